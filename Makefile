@@ -1,0 +1,57 @@
+# Two entry points for a fresh Debian 12 machine (as root): `make demo` and `make test`.
+# Both install what is missing (Debian packages, a venv at .venv with surfalign in it).
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+JOBS ?= $(shell nproc)
+APT_PACKAGES := g++ cmake make pkg-config python3 python3-venv python3-dev \
+  libopenmesh-dev libembree-dev libmetis-dev libeigen3-dev libgtest-dev libnanoflann-dev
+BUILD_DEPS := "scikit-build-core>=0.10" "nanobind>=2.0"
+
+.PHONY: all demo test sysdeps venv install test-cpp test-py bench clean
+
+all: install
+
+sysdeps:
+	@missing=""; \
+	for p in $(APT_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "apt-get install:$$missing"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+
+$(VENV)/.deps: pyproject.toml | sysdeps
+	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q $(BUILD_DEPS)
+	$(PIP) install -q $$($(PY) -c "import tomllib as t; p=t.load(open('pyproject.toml','rb'))['project']; \
+	  print(' '.join(p['dependencies'] + sum(p['optional-dependencies'].values(), [])))")
+	@touch $@
+
+venv: $(VENV)/.deps
+
+install: venv
+	$(PIP) install -q --no-build-isolation --no-deps .
+
+demo: install
+	$(VENV)/bin/surfalign demo --out demo_out
+
+test-cpp: sysdeps
+	cmake -S . -B build/cpp -DSURFALIGN_TESTS=ON -DSURFALIGN_PYTHON=OFF -DCMAKE_BUILD_TYPE=Release > /dev/null
+	cmake --build build/cpp -j $(JOBS)
+	ctest --test-dir build/cpp --output-on-failure -j $(JOBS)
+
+test-py: install
+	$(VENV)/bin/python -m pytest -q tests
+
+test: test-cpp test-py
+
+bench: install
+	$(PY) scripts/bench_surface.py
+
+clean:
+	rm -rf build demo_out

@@ -1,0 +1,96 @@
+// Bindings of the surface stage: the exact SES distance and the SES mesh.
+#include "bindings.hpp"
+
+#include "surfalign/ses.hpp"
+#include "surfalign/surface.hpp"
+
+#include <nanobind/stl/string.h>
+
+namespace surfalign::bindings {
+
+namespace {
+
+nb::dict mesh_to_dict(SurfaceMesh&& s) {
+  MeshArrays a = to_arrays(s.mesh);
+  const size_t nv = a.vertices.size() / 3, nf = a.faces.size() / 3;
+  nb::dict d;
+  d["vertices"] = to_numpy(std::move(a.vertices), {nv, 3});
+  d["normals"] = to_numpy(std::move(a.normals), {nv, 3});
+  d["faces"] = to_numpy(std::move(a.faces), {nf, 3});
+  const size_t na = s.nearest_atom.size();
+  d["nearest_atom"] = to_numpy(std::move(s.nearest_atom), {na});
+  const size_t nm = s.min_angles.size();
+  d["min_angles"] = to_numpy(std::move(s.min_angles), {nm});
+  d["area"] = s.area;
+  d["volume"] = s.volume;
+  d["components"] = s.components;
+  d["cavities"] = s.cavities;
+  d["cavity_volume"] = s.cavity_volume;
+  d["closed_manifold"] = s.closed_manifold;
+  d["grid_spacing"] = s.grid_spacing;
+  d["max_abs_distance"] = s.max_abs_distance;
+  return d;
+}
+
+}  // namespace
+
+void add_surface(nb::module_& m) {
+  m.def(
+      "ses_mesh",
+      [](const CoordsIn& xyz, const VectorIn& radii, double probe_radius, double vertex_density,
+         int remesh_iterations, bool unbias) {
+        if (xyz.shape(0) != radii.shape(0))
+          throw std::invalid_argument("coordinates and radii differ in length");
+        SurfaceOptions o;
+        o.probe_radius = probe_radius;
+        o.vertex_density = vertex_density;
+        o.remesh_iterations = remesh_iterations;
+        o.unbias = unbias;
+        auto pts = to_points(xyz);
+        auto r = to_vector(radii);
+        SurfaceMesh s;
+        {
+          nb::gil_scoped_release release;
+          s = ses_mesh(pts, r, o);
+        }
+        return mesh_to_dict(std::move(s));
+      },
+      nb::arg("xyz"), nb::arg("radii"), nb::arg("probe_radius") = 1.4,
+      nb::arg("vertex_density") = 20.0, nb::arg("remesh_iterations") = 4,
+      nb::arg("unbias") = true,
+      "Closed 2-manifold mesh of the exact solvent-excluded surface; returns a dict of\n"
+      "arrays (vertices, normals, faces, nearest_atom, min_angles) and figures.");
+
+  m.def(
+      "ses_signed_distance",
+      [](const CoordsIn& xyz, const VectorIn& radii, double probe_radius, const CoordsIn& points) {
+        if (xyz.shape(0) != radii.shape(0))
+          throw std::invalid_argument("coordinates and radii differ in length");
+        SesDistance f(to_points(xyz), to_vector(radii), probe_radius);
+        std::vector<double> out(points.shape(0));
+        const double* p = points.data();
+        for (size_t i = 0; i < out.size(); ++i)
+          out[i] = f.signed_distance({p[3 * i], p[3 * i + 1], p[3 * i + 2]});
+        return to_numpy(std::move(out), {out.size()});
+      },
+      nb::arg("xyz"), nb::arg("radii"), nb::arg("probe_radius"), nb::arg("points"),
+      "Exact SES signed distance at each point (> 0 solvent side, < 0 inside).");
+
+  m.def(
+      "write_ply",
+      [](const std::string& path, const CoordsIn& vertices, const CoordsIn& normals,
+         nb::ndarray<const int32_t, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu> faces,
+         nb::ndarray<const uint8_t, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu> colors) {
+        MeshArrays a;
+        a.vertices.assign(vertices.data(), vertices.data() + 3 * vertices.shape(0));
+        a.normals.assign(normals.data(), normals.data() + 3 * normals.shape(0));
+        a.faces.assign(faces.data(), faces.data() + 3 * faces.shape(0));
+        std::vector<uint8_t> c(colors.data(), colors.data() + 3 * colors.shape(0));
+        write_ply(path, a, c);
+      },
+      nb::arg("path"), nb::arg("vertices"), nb::arg("normals"), nb::arg("faces"),
+      nb::arg("colors"),
+      "Binary PLY: vertex x y z nx ny nz [red green blue], face vertex_indices.");
+}
+
+}  // namespace surfalign::bindings

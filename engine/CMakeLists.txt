@@ -1,0 +1,28 @@
+# The engine: one static library for every pipeline stage, linked into the Python
+# module and into the native executable.
+add_library(surfalign_engine STATIC
+  src/ses_distance.cpp
+  src/marching_tetrahedra.cpp
+  src/remesh.cpp
+  src/surface.cpp
+  src/mesh.cpp
+  src/points.cpp
+)
+target_include_directories(surfalign_engine
+  PUBLIC  ${CMAKE_CURRENT_SOURCE_DIR}/include
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_compile_features(surfalign_engine PUBLIC cxx_std_17)
+target_compile_definitions(surfalign_engine PUBLIC _USE_MATH_DEFINES
+  SURFALIGN_VERSION="${PROJECT_VERSION}")
+set_target_properties(surfalign_engine PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_compile_options(surfalign_engine PRIVATE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wno-unused-parameter>)
+target_link_libraries(surfalign_engine
+  PUBLIC Eigen3::Eigen OpenMeshCore
+  PRIVATE embree METIS::METIS Threads::Threads)
+
+add_executable(surfalign-engine cli/main.cpp cli/input.cpp cli/json.cpp)
+target_link_libraries(surfalign-engine PRIVATE surfalign_engine)
+if(SKBUILD)
+  install(TARGETS surfalign-engine RUNTIME DESTINATION "${SKBUILD_SCRIPTS_DIR}")
+endif()

@@ -1,0 +1,60 @@
+// The exact solvent-excluded surface (SES) as a distance function.
+// With SAS spheres S_i = (c_i, r_i + r_p), the probe centres that touch no atom form
+// A = {c : |c - c_i| >= r_i + r_p for all i}; the SES is {x : dist(x, A) = r_p}. The
+// nearest point of the boundary of A is a radial projection onto one sphere, the
+// nearest point of a circle where two spheres meet, or a point where three meet,
+// whichever is closest among those no other sphere buries (Connolly 1983; DESIGN.md).
+#pragma once
+
+#include <Eigen/Core>
+
+#include <memory>
+#include <vector>
+
+namespace surfalign {
+
+struct SesQuery {
+  // r_p - dist(x, A): > 0 on the solvent side, < 0 inside the molecule, 0 on the SES.
+  // Exact where |value| < band, clamped to [-band, r_p] beyond.
+  double value = 0.0;
+  // Nearest probe centre (nearest point of the boundary of A); valid when has_probe.
+  Eigen::Vector3d probe = Eigen::Vector3d::Zero();
+  bool has_probe = false;
+};
+
+class SesDistance {
+ public:
+  // Throws std::invalid_argument for empty input, non-finite values or radii <= 0.
+  SesDistance(const std::vector<Eigen::Vector3d>& centres, const std::vector<double>& radii,
+              double probe_radius, double band = 1.0);
+  ~SesDistance();
+  SesDistance(SesDistance&&) noexcept;
+  SesDistance& operator=(SesDistance&&) noexcept;
+
+  SesQuery query(const Eigen::Vector3d& x) const;
+  double signed_distance(const Eigen::Vector3d& x) const { return query(x).value; }
+
+  // Nearest point on the SES to x (x within the band); the outward unit normal there.
+  // Returns false where the nearest point is not unique (a cusp, or x outside the SAS).
+  bool project(const Eigen::Vector3d& x, Eigen::Vector3d* on_surface,
+               Eigen::Vector3d* normal) const;
+
+  double probe_radius() const;
+  double band() const;
+  int n_atoms() const;
+
+  // Evaluates the function on a regular grid origin + (i, j, k) * h, i fastest, with the
+  // same values query() would give; uses blocks so each block gathers its features once.
+  void evaluate_grid(const Eigen::Vector3d& origin, double h, int nx, int ny, int nz,
+                     std::vector<double>* values) const;
+
+  // Counts of the features of the SAS boundary (for reports and tests).
+  int n_exposed_circles() const;
+  int n_exposed_vertices() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace surfalign

@@ -1,0 +1,43 @@
+// Stage 1, surface: a closed, oriented 2-manifold triangle mesh of the exact SES.
+// Implicit route: the exact SES distance (ses.hpp) on a grid in the molecule's
+// principal-axes frame, marching tetrahedra (Freudenthal cells, always a closed
+// manifold), vertices projected onto the exact surface, isotropic remeshing to the
+// target density with exact re-projection, and a last step that removes the chord
+// bias of an interpolating mesh. Interior cavities are counted and removed.
+#pragma once
+
+#include "surfalign/mesh.hpp"
+
+#include <Eigen/Core>
+
+#include <vector>
+
+namespace surfalign {
+
+struct SurfaceOptions {
+  double probe_radius = 1.4;     // Å, water
+  double vertex_density = 20.0;  // vertices per Å², as in Baum & Hege 2006
+  int remesh_iterations = 4;     // isotropic remeshing passes
+  bool unbias = true;            // zero-mean deviation placement (|offset| <= max_offset)
+  double max_offset = 0.008;     // Å
+};
+
+struct SurfaceMesh {
+  TriMesh mesh;                    // outer surface(s), outward normals set per vertex
+  std::vector<int32_t> nearest_atom;  // per vertex: atom whose vdW sphere is nearest
+  double area = 0.0;               // of this mesh, Å²
+  double volume = 0.0;             // enclosed by this mesh, Å³
+  int components = 0;              // outer components kept
+  int cavities = 0;                // interior cavities found and removed
+  double cavity_volume = 0.0;      // their total volume, Å³
+  bool closed_manifold = false;
+  double grid_spacing = 0.0;       // Å, of the polygonisation grid
+  double max_abs_distance = 0.0;   // max |SES signed distance| over vertices, Å
+  std::vector<double> min_angles;  // per triangle, degrees
+};
+
+// Throws std::invalid_argument for bad input (empty, non-finite, radii <= 0, options).
+SurfaceMesh ses_mesh(const std::vector<Eigen::Vector3d>& centres,
+                     const std::vector<double>& radii, const SurfaceOptions& options = {});
+
+}  // namespace surfalign
