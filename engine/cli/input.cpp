@@ -1,0 +1,160 @@
+#include "input.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+
+namespace surfalign::cli {
+
+namespace {
+
+std::vector<std::string> split_ws(const std::string& line) {
+  std::vector<std::string> fields;
+  size_t i = 0;
+  while (i < line.size()) {
+    while (i < line.size() && std::isspace(static_cast<unsigned char>(line[i]))) ++i;
+    const size_t start = i;
+    while (i < line.size() && !std::isspace(static_cast<unsigned char>(line[i]))) ++i;
+    if (i > start) fields.push_back(line.substr(start, i - start));
+  }
+  return fields;
+}
+
+// The whole field as a number, or nothing ("1.5x" and "" are not numbers).
+std::optional<double> to_number(const std::string& s) {
+  if (s.empty()) return std::nullopt;
+  errno = 0;
+  char* end = nullptr;
+  const double d = std::strtod(s.c_str(), &end);
+  if (end != s.c_str() + s.size() || errno == ERANGE) return std::nullopt;
+  return d;
+}
+
+std::ifstream open_input(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw InputError(path + ": is a directory");
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open (" + std::strerror(errno) + ")");
+  return in;
+}
+
+std::string where(const std::string& path, size_t line_no) {
+  return path + ":" + std::to_string(line_no) + ": ";
+}
+
+std::string lower(std::string s) {
+  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// x y z charge radius of a PQR record. The last five whitespace fields first; when a
+// wide coordinate has fused with its neighbour ("-100.123-200.456"), the PDB columns
+// 31-54 for x y z and the fields after them for charge and radius.
+std::optional<std::array<double, 5>> pqr_numbers(const std::string& line) {
+  std::array<double, 5> v;
+  const auto fields = split_ws(line);
+  if (fields.size() >= 6) {
+    bool ok = true;
+    for (int k = 0; k < 5 && ok; ++k) {
+      auto d = to_number(fields[fields.size() - 5 + k]);
+      ok = d.has_value();
+      if (ok) v[k] = *d;
+    }
+    if (ok) return v;
+  }
+  if (line.size() < 54) return std::nullopt;
+  for (int k = 0; k < 3; ++k) {
+    std::string col = line.substr(30 + 8 * k, 8);
+    col.erase(std::remove_if(col.begin(), col.end(),
+                             [](char c) { return std::isspace(static_cast<unsigned char>(c)); }),
+              col.end());
+    auto d = to_number(col);
+    if (!d) return std::nullopt;
+    v[k] = *d;
+  }
+  const auto rest = split_ws(line.substr(54));
+  if (rest.size() < 2) return std::nullopt;
+  for (int k = 0; k < 2; ++k) {
+    auto d = to_number(rest[k]);
+    if (!d) return std::nullopt;
+    v[3 + k] = *d;
+  }
+  return v;
+}
+
+}  // namespace
+
+Atoms read_pqr(const std::string& path) {
+  auto in = open_input(path);
+  Atoms atoms;
+  std::string line;
+  size_t line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.rfind("ATOM", 0) != 0 && line.rfind("HETATM", 0) != 0) continue;
+    auto v = pqr_numbers(line);
+    if (!v)
+      throw InputError(where(path, line_no) +
+                       "expected x y z charge radius at the end of the ATOM/HETATM record");
+    atoms.xyz.emplace_back((*v)[0], (*v)[1], (*v)[2]);
+    atoms.charge.push_back((*v)[3]);
+    atoms.radius.push_back((*v)[4]);
+  }
+  if (in.bad()) throw InputError(path + ": read error");
+  if (atoms.xyz.empty()) throw InputError(path + ": no ATOM or HETATM records");
+  return atoms;
+}
+
+Atoms read_xyzr(const std::string& path) {
+  auto in = open_input(path);
+  Atoms atoms;
+  std::string line;
+  size_t line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    const auto hash = line.find('#');
+    if (hash != std::string::npos) line.erase(hash);
+    const auto fields = split_ws(line);
+    if (fields.empty()) continue;
+    double v[4];
+    bool ok = fields.size() >= 4;
+    for (int k = 0; k < 4 && ok; ++k) {
+      auto d = to_number(fields[k]);
+      ok = d.has_value();
+      if (ok) v[k] = *d;
+    }
+    if (!ok) throw InputError(where(path, line_no) + "expected 4 numbers (x y z radius)");
+    atoms.xyz.emplace_back(v[0], v[1], v[2]);
+    atoms.radius.push_back(v[3]);
+    atoms.charge.push_back(0.0);
+  }
+  if (in.bad()) throw InputError(path + ": read error");
+  if (atoms.xyz.empty()) throw InputError(path + ": no atoms");
+  return atoms;
+}
+
+Atoms read_atoms(const std::string& path) {
+  const auto dot = path.find_last_of('.');
+  const std::string ext = dot == std::string::npos ? "" : lower(path.substr(dot));
+  if (ext == ".pqr") return read_pqr(path);
+  if (ext == ".xyzr") return read_xyzr(path);
+  throw InputError(path + ": unknown format (expected .pqr or .xyzr; other formats: "
+                          "the Python command `surfalign`)");
+}
+
+std::string file_stem(const std::string& path) {
+  const auto slash = path.find_last_of('/');
+  std::string base = slash == std::string::npos ? path : path.substr(slash + 1);
+  const auto dot = base.find_last_of('.');
+  if (dot != std::string::npos && dot > 0) base.erase(dot);
+  return base;
+}
+
+}  // namespace surfalign::cli

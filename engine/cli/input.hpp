@@ -1,0 +1,34 @@
+// Atom input of the native executable: PQR (ATOM/HETATM records whose last five fields
+// are x y z charge radius) and XYZR (x y z r per line). Radii come from the file, so no
+// chemistry is needed here; the engine validates the numbers (finite, radii > 0).
+#pragma once
+
+#include <Eigen/Core>
+
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace surfalign::cli {
+
+struct Atoms {
+  std::vector<Eigen::Vector3d> xyz;
+  std::vector<double> radius;
+  std::vector<double> charge;  // 0 where the format has none (XYZR)
+};
+
+// A file that cannot be read; what() is one line, "FILE:LINE: what is wrong".
+class InputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+Atoms read_pqr(const std::string& path);
+Atoms read_xyzr(const std::string& path);
+// By extension (.pqr, .xyzr, case-insensitive); throws InputError for any other.
+Atoms read_atoms(const std::string& path);
+
+// "dir/aspirin.pqr" -> "aspirin": the record's name.
+std::string file_stem(const std::string& path);
+
+}  // namespace surfalign::cli

@@ -1,0 +1,489 @@
+// surfalign-engine: the native command line over the engine library, for PQR and XYZR
+// input (radii and charges from the file, so no chemistry toolkit is needed). It mirrors
+// the subcommands of the Python `surfalign` and writes the same JSON records; one small
+// function per subcommand, as gemmi's prog/ does.
+#include "input.hpp"
+#include "json.hpp"
+
+#include "surfalign/mesh.hpp"
+#include "surfalign/points.hpp"
+#include "surfalign/surface.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <optional>
+#include <set>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace {
+
+using surfalign::cli::Json;
+
+constexpr int kOk = 0;            // every record succeeded
+constexpr int kRecordFailed = 1;  // some record failed; the others are still written
+constexpr int kUsage = 2;         // usage error, or no readable input
+
+const char* const kProgram = "surfalign-engine";
+
+const char* const kUsageText =
+    "usage: surfalign-engine [--version] [--help] COMMAND [ARGS]\n"
+    "\n"
+    "Native surfalign engine for PQR and XYZR files (radii taken from the file).\n"
+    "Same subcommands and JSON records as the Python command `surfalign`.\n"
+    "\n"
+    "commands:\n"
+    "  surface   solvent-excluded surface mesh: area, volume, manifold check, PLY\n"
+    "  points    uniform points on the surface (Baum & Hege 2006, section 2.1)\n"
+    "\n"
+    "`surfalign-engine COMMAND --help` shows the options of one command.\n";
+
+const char* const kSurfaceHelp =
+    "usage: surfalign-engine surface FILE.pqr|FILE.xyzr... [--probe R] [--density D]\n"
+    "                                [--ply OUT] [--json OUT]\n"
+    "\n"
+    "Closed 2-manifold mesh of the exact solvent-excluded surface of each input.\n"
+    "\n"
+    "options:\n"
+    "  --probe R     probe radius in Angstrom (default 1.4)\n"
+    "  --density D   mesh vertices per square Angstrom (default 20)\n"
+    "  --ply OUT     write the mesh as binary PLY (vertex x y z nx ny nz, face\n"
+    "                vertex_indices); with several inputs OUT is a directory\n"
+    "  --json OUT    write the JSON record ('-' for standard output)\n"
+    "\n"
+    "exit status: 0 all records done, 1 some failed, 2 usage error or no readable input\n"
+    "\n"
+    "example:\n"
+    "  surfalign-engine surface ../shared/data/ses_reference/molecules/aspirin.pqr \\\n"
+    "      --ply aspirin.ply --json aspirin.json\n";
+
+const char* const kPointsHelp =
+    "usage: surfalign-engine points FILE.pqr|FILE.xyzr... [--spacing D | --point-density RHO]\n"
+    "                               [--probe R] [--density D] [--max-iterations N]\n"
+    "                               [--csv OUT] [--json OUT]\n"
+    "\n"
+    "N = area * rho points spread uniformly over each solvent-excluded surface: METIS\n"
+    "patches, projected barycentres, geodesic Lloyd relaxation.\n"
+    "\n"
+    "options:\n"
+    "  --spacing D          approximate point spacing in Angstrom (default 2.0;\n"
+    "                       hexagonal packing, rho = 2 / (sqrt(3) D^2))\n"
+    "  --point-density RHO  points per square Angstrom (instead of --spacing)\n"
+    "  --probe R            probe radius in Angstrom (default 1.4)\n"
+    "  --density D          mesh vertices per square Angstrom (default 20)\n"
+    "  --max-iterations N   Lloyd relaxation steps at most (default 50)\n"
+    "  --csv OUT            write the points as CSV (x,y,z,nx,ny,nz,atom_index,\n"
+    "                       triangle,cell_area); with several inputs OUT is a directory\n"
+    "  --json OUT           write the JSON record ('-' for standard output)\n"
+    "\n"
+    "exit status: 0 all records done, 1 some failed, 2 usage error or no readable input\n"
+    "\n"
+    "example:\n"
+    "  surfalign-engine points ../shared/data/ses_reference/molecules/tipranavir.pqr \\\n"
+    "      --spacing 1.0 --csv tipranavir_points.csv --json tipranavir_points.json\n";
+
+class UsageError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// The arguments of one subcommand: options that take a value (--name V or --name=V),
+// flags, and positional arguments (after "--" everything is positional).
+class Args {
+ public:
+  Args(const std::vector<std::string>& argv, const std::set<std::string>& with_value,
+       const std::set<std::string>& flags) {
+    bool only_positional = false;
+    for (size_t i = 0; i < argv.size(); ++i) {
+      const std::string& a = argv[i];
+      if (only_positional || a.size() < 2 || a[0] != '-') {
+        positional_.push_back(a);
+        continue;
+      }
+      if (a == "--") {
+        only_positional = true;
+        continue;
+      }
+      if (a == "-h") {
+        flags_.insert("--help");
+        continue;
+      }
+      const auto eq = a.find('=');
+      const std::string name = a.substr(0, eq);
+      if (with_value.count(name)) {
+        if (eq != std::string::npos) {
+          values_[name] = a.substr(eq + 1);
+        } else {
+          if (i + 1 >= argv.size()) throw UsageError(name + " needs a value");
+          values_[name] = argv[++i];
+        }
+      } else if (flags.count(name) && eq == std::string::npos) {
+        flags_.insert(name);
+      } else {
+        throw UsageError("unknown option " + a);
+      }
+    }
+  }
+
+  bool flag(const std::string& name) const { return flags_.count(name) > 0; }
+  bool has(const std::string& name) const { return values_.count(name) > 0; }
+  std::optional<std::string> text(const std::string& name) const {
+    auto it = values_.find(name);
+    if (it == values_.end()) return std::nullopt;
+    return it->second;
+  }
+  double number(const std::string& name, double fallback) const {
+    auto t = text(name);
+    if (!t) return fallback;
+    char* end = nullptr;
+    const double d = std::strtod(t->c_str(), &end);
+    if (t->empty() || end != t->c_str() + t->size() || !std::isfinite(d))
+      throw UsageError(name + ": expected a number, got '" + *t + "'");
+    return d;
+  }
+  int integer(const std::string& name, int fallback) const {
+    auto t = text(name);
+    if (!t) return fallback;
+    char* end = nullptr;
+    const long v = std::strtol(t->c_str(), &end, 10);
+    if (t->empty() || end != t->c_str() + t->size() || v < std::numeric_limits<int>::min() ||
+        v > std::numeric_limits<int>::max())
+      throw UsageError(name + ": expected an integer, got '" + *t + "'");
+    return static_cast<int>(v);
+  }
+  const std::vector<std::string>& positional() const { return positional_; }
+
+ private:
+  std::map<std::string, std::string> values_;
+  std::set<std::string> flags_;
+  std::vector<std::string> positional_;
+};
+
+// Where each molecule's file goes: OUT itself for one input; for several, OUT is a
+// directory (created when missing) holding STEM.EXT, STEM_2.EXT, ... (unique names).
+class OutputFiles {
+ public:
+  OutputFiles(std::optional<std::string> out, size_t n_inputs, std::string ext)
+      : out_(std::move(out)), as_directory_(n_inputs > 1), ext_(std::move(ext)) {
+    if (out_ && as_directory_) std::filesystem::create_directories(*out_);
+  }
+  std::optional<std::string> next(const std::string& stem) {
+    if (!out_) return std::nullopt;
+    if (!as_directory_) return out_;
+    std::string name = stem + ext_;
+    for (int k = 2; used_.count(name); ++k) name = stem + "_" + std::to_string(k) + ext_;
+    used_.insert(name);
+    return (std::filesystem::path(*out_) / name).string();
+  }
+
+ private:
+  std::optional<std::string> out_;
+  bool as_directory_;
+  std::string ext_;
+  std::set<std::string> used_;
+};
+
+struct Molecule {
+  std::string source;  // the path as given
+  std::string name;    // file stem
+  int index = 0;       // record index in the file (PQR and XYZR hold one)
+  surfalign::cli::Atoms atoms;
+};
+
+// The record list and the error list of one run; every error also goes to stderr.
+struct Report {
+  Json molecules = Json::array();
+  Json errors = Json::array();
+  size_t n_failed = 0;
+
+  void fail(const std::string& source, int index, const std::string& message) {
+    std::cerr << kProgram << ": " << message << "\n";
+    errors.push(Json::object().set("source", source).set("index", index).set("message", message));
+    ++n_failed;
+  }
+};
+
+std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report* report) {
+  std::vector<Molecule> mols;
+  for (const auto& path : paths) {
+    try {
+      Molecule m;
+      m.source = path;
+      m.name = surfalign::cli::file_stem(path);
+      m.atoms = surfalign::cli::read_atoms(path);
+      mols.push_back(std::move(m));
+    } catch (const std::exception& e) {
+      report->fail(path, 0, e.what());
+    }
+  }
+  return mols;
+}
+
+// Engine failures name the file; the message itself is the engine's, one line.
+std::string one_line(const std::string& source, const std::string& what) {
+  std::string msg = source + ": " + what;
+  std::replace(msg.begin(), msg.end(), '\n', ' ');
+  return msg;
+}
+
+// The JSON file (or standard output for "-"); false when it cannot be written.
+bool write_json(const Json& doc, const std::string& path) {
+  if (path == "-") {
+    doc.write(std::cout);
+    std::cout << "\n";
+    return static_cast<bool>(std::cout.flush());
+  }
+  std::ofstream out(path);
+  if (out) {
+    doc.write(out);
+    out << "\n";
+  }
+  if (!out) {
+    std::cerr << kProgram << ": cannot write '" << path << "'\n";
+    return false;
+  }
+  return true;
+}
+
+int finish(const Report& report, size_t n_read, const std::optional<std::string>& json_path) {
+  if (json_path) {
+    Json doc = Json::object();
+    doc.set("molecules", report.molecules).set("errors", report.errors);
+    if (!write_json(doc, *json_path)) return kUsage;
+  }
+  if (n_read == 0) return kUsage;
+  return report.n_failed ? kRecordFailed : kOk;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Linear interpolation between order statistics (numpy's default percentile).
+double percentile(const std::vector<double>& sorted, double q) {
+  if (sorted.empty()) return std::numeric_limits<double>::quiet_NaN();
+  const double pos = q / 100.0 * static_cast<double>(sorted.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(lo + 1, sorted.size() - 1);
+  return sorted[lo] + (pos - static_cast<double>(lo)) * (sorted[hi] - sorted[lo]);
+}
+
+Json min_angle_summary(std::vector<double> angles) {
+  std::sort(angles.begin(), angles.end());
+  return Json::object()
+      .set("min", angles.empty() ? std::numeric_limits<double>::quiet_NaN() : angles.front())
+      .set("p01", percentile(angles, 1))
+      .set("p05", percentile(angles, 5))
+      .set("median", percentile(angles, 50));
+}
+
+surfalign::SurfaceOptions surface_options(const Args& args) {
+  surfalign::SurfaceOptions o;
+  o.probe_radius = args.number("--probe", o.probe_radius);
+  o.vertex_density = args.number("--density", o.vertex_density);
+  return o;
+}
+
+void usage_if_no_input(const Args& args, const char* command) {
+  if (args.positional().empty())
+    throw UsageError(std::string("no input file (see: ") + kProgram + " " + command + " --help)");
+}
+
+// ---- surface ---------------------------------------------------------------------
+
+int cmd_surface(const std::vector<std::string>& argv) {
+  const Args args(argv, {"--probe", "--density", "--ply", "--json"}, {"--help"});
+  if (args.flag("--help")) {
+    std::cout << kSurfaceHelp;
+    return kOk;
+  }
+  usage_if_no_input(args, "surface");
+  const auto options = surface_options(args);
+  Report report;
+  const auto mols = read_inputs(args.positional(), &report);
+  OutputFiles ply(args.text("--ply"), args.positional().size(), ".ply");
+  const bool table = !args.has("--json");
+
+  for (const auto& m : mols) {
+    try {
+      const auto t0 = std::chrono::steady_clock::now();
+      const auto s = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, options);
+      const double seconds = seconds_since(t0);
+      const auto mesh_file = ply.next(m.name);
+      if (mesh_file) surfalign::write_ply(*mesh_file, surfalign::to_arrays(s.mesh));
+      Json rec = Json::object();
+      rec.set("name", m.name)
+          .set("source", m.source)
+          .set("index", m.index)
+          .set("n_atoms", m.atoms.xyz.size())
+          .set("area", s.area)
+          .set("volume", s.volume)
+          .set("n_vertices", s.mesh.n_vertices())
+          .set("n_triangles", s.mesh.n_faces())
+          .set("closed_manifold", s.closed_manifold)
+          .set("components", s.components)
+          .set("cavities", s.cavities)
+          .set("seconds", seconds)
+          .set("mesh_file", mesh_file ? Json(*mesh_file) : Json())
+          .set("max_abs_distance", s.max_abs_distance)
+          .set("min_angle_deg", min_angle_summary(s.min_angles));
+      report.molecules.push(std::move(rec));
+      if (table)
+        std::printf("%-24s %5zu atoms  area %10.3f A^2  volume %10.3f A^3  %7zu vertices  %s  %.3f s\n",
+                    m.name.c_str(), m.atoms.xyz.size(), s.area, s.volume, s.mesh.n_vertices(),
+                    s.closed_manifold ? "closed" : "NOT closed", seconds);
+    } catch (const std::exception& e) {
+      report.fail(m.source, m.index, one_line(m.source, e.what()));
+    }
+  }
+  return finish(report, mols.size(), args.text("--json"));
+}
+
+// ---- points ----------------------------------------------------------------------
+
+Json vectors_json(const std::vector<Eigen::Vector3d>& v) {
+  Json a = Json::array();
+  for (const auto& x : v) a.push(Json::array().push(x.x()).push(x.y()).push(x.z()));
+  return a;
+}
+
+void write_points_csv(const std::string& path, const surfalign::SurfacePoints& sp) {
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error("cannot write '" + path + "'");
+  out << "x,y,z,nx,ny,nz,atom_index,triangle,cell_area\n";
+  // Missing per-point fields read -1 rather than aborting the file.
+  auto at = [](const auto& v, size_t i) {
+    using T = std::decay_t<decltype(v[0])>;
+    return i < v.size() ? v[i] : T(-1);
+  };
+  char line[256];
+  for (size_t i = 0; i < sp.positions.size(); ++i) {
+    const auto& x = sp.positions[i];
+    const Eigen::Vector3d n = i < sp.normals.size() ? sp.normals[i] : Eigen::Vector3d::Zero();
+    std::snprintf(line, sizeof line, "%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%d,%d,%.6f\n", x.x(), x.y(),
+                  x.z(), n.x(), n.y(), n.z(), at(sp.nearest_atom, i), at(sp.triangle, i),
+                  at(sp.cell_area, i));
+    out << line;
+  }
+  if (!out) throw std::runtime_error("error while writing '" + path + "'");
+}
+
+int cmd_points(const std::vector<std::string>& argv) {
+  const Args args(argv,
+                  {"--spacing", "--point-density", "--probe", "--density", "--max-iterations",
+                   "--csv", "--json"},
+                  {"--help"});
+  if (args.flag("--help")) {
+    std::cout << kPointsHelp;
+    return kOk;
+  }
+  usage_if_no_input(args, "points");
+  if (args.has("--spacing") && args.has("--point-density"))
+    throw UsageError("give --spacing or --point-density, not both");
+  const auto surface = surface_options(args);
+  surfalign::PointOptions options;
+  options.spacing = args.number("--spacing", options.spacing);
+  options.point_density = args.number("--point-density", options.point_density);
+  options.max_iterations = args.integer("--max-iterations", options.max_iterations);
+
+  Report report;
+  const auto mols = read_inputs(args.positional(), &report);
+  OutputFiles csv(args.text("--csv"), args.positional().size(), ".csv");
+  const bool table = !args.has("--json");
+
+  for (const auto& m : mols) {
+    try {
+      auto t0 = std::chrono::steady_clock::now();
+      const auto s = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, surface);
+      const double surface_seconds = seconds_since(t0);
+      t0 = std::chrono::steady_clock::now();
+      const auto sp = surfalign::uniform_points(s.mesh, s.nearest_atom, options);
+      const double seconds = seconds_since(t0);
+      if (auto path = csv.next(m.name)) write_points_csv(*path, sp);
+      Json rec = Json::object();
+      rec.set("name", m.name)
+          .set("source", m.source)
+          .set("index", m.index)
+          .set("area", s.area)
+          .set("n_points", sp.positions.size())
+          .set("iterations", sp.iterations)
+          .set("converged", sp.converged)
+          .set("nn_distance_mean", sp.nn_distance_mean)
+          .set("nn_distance_cv", sp.nn_distance_cv)
+          .set("nn_distance_cv_initial", sp.nn_distance_cv_initial)
+          .set("points", vectors_json(sp.positions))
+          .set("normals", vectors_json(sp.normals))
+          .set("atom_index", Json::numbers(sp.nearest_atom.begin(), sp.nearest_atom.end()))
+          .set("seconds", seconds)
+          .set("surface_seconds", surface_seconds);
+      report.molecules.push(std::move(rec));
+      if (table)
+        std::printf("%-24s area %10.3f A^2  %6zu points  nn %.3f A (cv %.3f)  %d iterations%s  %.3f s\n",
+                    m.name.c_str(), s.area, sp.positions.size(), sp.nn_distance_mean, sp.nn_distance_cv,
+                    sp.iterations,
+                    sp.converged ? "" : " (not converged)", seconds);
+    } catch (const std::exception& e) {
+      report.fail(m.source, m.index, one_line(m.source, e.what()));
+    }
+  }
+  return finish(report, mols.size(), args.text("--json"));
+}
+
+// ---- dispatch --------------------------------------------------------------------
+
+int run(int argc, char** argv) {
+  const std::vector<std::string> all(argv + 1, argv + argc);
+  if (all.empty()) {
+    std::cerr << kUsageText;
+    return kUsage;
+  }
+  const std::string& command = all[0];
+  const std::vector<std::string> rest(all.begin() + 1, all.end());
+  if (command == "--version" || command == "-V") {
+    std::cout << kProgram << " " << SURFALIGN_VERSION << "\n";
+    return kOk;
+  }
+  if (command == "--help" || command == "-h" || command == "help") {
+    std::cout << kUsageText;
+    return kOk;
+  }
+  using Command = int (*)(const std::vector<std::string>&);
+  static const std::map<std::string, Command> commands = {
+      {"surface", cmd_surface},
+      {"points", cmd_points},
+  };
+  auto it = commands.find(command);
+  if (it == commands.end()) {
+    std::cerr << kProgram << ": unknown command '" << command << "'\n\n" << kUsageText;
+    return kUsage;
+  }
+  try {
+    return it->second(rest);
+  } catch (const UsageError& e) {
+    std::cerr << kProgram << " " << command << ": " << e.what() << "\n";
+    return kUsage;
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // Nothing may escape as a crash: an unexpected failure is still one line and a status.
+  try {
+    return run(argc, argv);
+  } catch (const std::exception& e) {
+    std::cerr << kProgram << ": " << e.what() << "\n";
+  } catch (...) {
+    std::cerr << kProgram << ": unknown error\n";
+  }
+  return kUsage;
+}
