@@ -4,6 +4,7 @@
 #include <array>
 #include <cctype>
 #include <cerrno>
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -53,31 +54,41 @@ std::string lower(std::string s) {
   return s;
 }
 
-// x y z charge radius of a PQR record. The last five whitespace fields first; when a
-// wide coordinate has fused with its neighbour ("-100.123-200.456"), the PDB columns
-// 31-54 for x y z and the fields after them for charge and radius.
+// x y z in the PDB columns 31-54, when each 8-column field holds one number.
+std::optional<std::array<double, 3>> pdb_columns_xyz(const std::string& line) {
+  if (line.size() < 54) return std::nullopt;
+  std::array<double, 3> xyz;
+  for (int k = 0; k < 3; ++k) {
+    const auto f = split_ws(line.substr(30 + 8 * k, 8));
+    if (f.size() != 1) return std::nullopt;
+    auto d = to_number(f[0]);
+    if (!d) return std::nullopt;
+    xyz[k] = *d;
+  }
+  return xyz;
+}
+
+// x y z charge radius of a PQR record: the last five whitespace fields of a record that
+// has all ten (record, serial, atom, residue, residue number, five numbers; the chain is
+// optional), unless the PDB columns 31-54 hold other coordinates (then a number is
+// missing and the residue number would be read as x). Otherwise, as when a wide
+// coordinate has fused with its neighbour ("-100.123-200.456"), the columns give x y z
+// and the two fields after them charge and radius.
 std::optional<std::array<double, 5>> pqr_numbers(const std::string& line) {
   std::array<double, 5> v;
   const auto fields = split_ws(line);
-  if (fields.size() >= 6) {
+  const auto columns = pdb_columns_xyz(line);
+  if (fields.size() >= 10) {
     bool ok = true;
     for (int k = 0; k < 5 && ok; ++k) {
       auto d = to_number(fields[fields.size() - 5 + k]);
       ok = d.has_value();
       if (ok) v[k] = *d;
     }
+    for (int k = 0; k < 3 && ok && columns; ++k) ok = std::abs(v[k] - (*columns)[k]) < 1e-3;
     if (ok) return v;
   }
-  if (line.size() < 54) return std::nullopt;
-  for (int k = 0; k < 3; ++k) {
-    std::string col = line.substr(30 + 8 * k, 8);
-    col.erase(std::remove_if(col.begin(), col.end(),
-                             [](char c) { return std::isspace(static_cast<unsigned char>(c)); }),
-              col.end());
-    auto d = to_number(col);
-    if (!d) return std::nullopt;
-    v[k] = *d;
-  }
+  if (!columns) return std::nullopt;
   const auto rest = split_ws(line.substr(54));
   if (rest.size() < 2) return std::nullopt;
   for (int k = 0; k < 2; ++k) {
@@ -85,6 +96,7 @@ std::optional<std::array<double, 5>> pqr_numbers(const std::string& line) {
     if (!d) return std::nullopt;
     v[3 + k] = *d;
   }
+  for (int k = 0; k < 3; ++k) v[k] = (*columns)[k];
   return v;
 }
 
