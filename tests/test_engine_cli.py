@@ -1,0 +1,364 @@
+"""The native executable `surfalign-engine`, run as a subprocess on the small fixtures in
+tests/data/engine/: the JSON contract (the same record as `surfalign surface`), exit
+codes, one-line errors, and the PLY it writes."""
+
+import json
+import math
+import os
+import shutil
+import struct
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DATA = Path(__file__).parent / "data" / "engine"
+
+# Closed forms for the analytic fixtures (probe 1.4, r = 1.7; ses_reference values).
+SPHERE_AREA, SPHERE_VOLUME = 4 * math.pi * 1.7**2, 4 / 3 * math.pi * 1.7**3
+TWO_D3_AREA, TWO_D3_VOLUME = 66.078, 42.3467  # two atoms 3.0 Å apart
+TWO_D2_AREA, TWO_D2_VOLUME = 57.0424, 37.0896  # two atoms 2.0 Å apart
+TRI_AREA, TRI_VOLUME = 89.249, 64.0813  # three atoms, triangle of side 3.0 Å
+
+SURFACE_KEYS = {
+    "name", "source", "index", "n_atoms", "area", "volume", "n_vertices", "n_triangles",
+    "closed_manifold", "components", "cavities", "seconds", "mesh_file",
+    "max_abs_distance", "min_angle_deg",
+}
+POINTS_KEYS = {
+    "name", "source", "index", "area", "n_points", "iterations", "converged",
+    "nn_distance_mean", "nn_distance_cv", "points", "normals", "atom_index", "seconds",
+}
+
+
+def _find_engine():
+    next_to_python = Path(sys.executable).parent / "surfalign-engine"
+    if next_to_python.exists():
+        return str(next_to_python)
+    return shutil.which("surfalign-engine")
+
+
+ENGINE = _find_engine()
+
+
+@pytest.fixture(scope="module")
+def engine():
+    assert ENGINE, "surfalign-engine is not installed (make install puts it in .venv/bin)"
+    return ENGINE
+
+
+def run(engine, *args, cwd=None):
+    return subprocess.run([engine, *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300)
+
+
+def strict_json(text):
+    """JSON as the standard defines it: NaN or Infinity anywhere is an error."""
+    def no_constants(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+    return json.loads(text, parse_constant=no_constants)
+
+
+def surface(engine, tmp_path, *args):
+    out = tmp_path / "out.json"
+    proc = run(engine, "surface", *args, "--json", out)
+    doc = strict_json(out.read_text()) if out.exists() else None
+    return proc, doc
+
+
+def assert_one_line(stderr, *fragments):
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    for fragment in fragments:
+        assert fragment in lines[0], stderr
+
+
+def read_ply(path):
+    """Header lines, vertices (n, 6) and faces (m, 3) of a binary PLY as write_ply makes it."""
+    raw = Path(path).read_bytes()
+    end = raw.index(b"end_header\n") + len(b"end_header\n")
+    header = raw[:end].decode("ascii").splitlines()
+    nv = int(next(h for h in header if h.startswith("element vertex")).split()[-1])
+    nf = int(next(h for h in header if h.startswith("element face")).split()[-1])
+    verts = np.frombuffer(raw, dtype="<f4", count=6 * nv, offset=end).reshape(nv, 6)
+    face_dtype = np.dtype([("n", "u1"), ("v", "<i4", 3)])
+    faces = np.frombuffer(raw, dtype=face_dtype, count=nf, offset=end + 24 * nv)
+    assert len(raw) == end + 24 * nv + 13 * nf, "PLY size does not match its header"
+    assert (faces["n"] == 3).all()
+    return header, verts, faces["v"].astype(np.int64)
+
+
+def mesh_area_volume(vertices, faces):
+    a, b, c = (vertices[faces[:, k]].astype(np.float64) for k in range(3))
+    cross = np.cross(b - a, c - a)
+    return 0.5 * np.linalg.norm(cross, axis=1).sum(), np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6
+
+
+# ---- version and usage -------------------------------------------------------------
+
+
+def test_version_is_the_package_version(engine):
+    proc = run(engine, "--version")
+    assert proc.returncode == 0
+    assert proc.stdout.split() == ["surfalign-engine", metadata.version("surfalign")]
+
+
+@pytest.mark.parametrize("command", ["surface", "points"])
+def test_help_shows_a_real_example(engine, command):
+    proc = run(engine, command, "--help")
+    assert proc.returncode == 0
+    assert "example:" in proc.stdout
+    assert f"surfalign-engine {command} ../shared/data/ses_reference/molecules/" in proc.stdout
+
+
+@pytest.mark.parametrize("args", [
+    [],
+    ["align"],
+    ["surface"],
+    ["surface", DATA / "two_atoms_reentrant_torus.xyzr", "--no-such-option"],
+    ["surface", DATA / "two_atoms_reentrant_torus.xyzr", "--probe", "wide"],
+    ["surface", DATA / "two_atoms_reentrant_torus.xyzr", "--density"],
+    ["points", DATA / "two_atoms_reentrant_torus.xyzr", "--spacing", "2", "--point-density", "0.3"],
+])
+def test_usage_errors_exit_2(engine, args):
+    proc = run(engine, *args)
+    assert proc.returncode == 2
+    assert proc.stderr.strip()
+    assert proc.stdout == ""
+
+
+# ---- the surface record ------------------------------------------------------------
+
+
+def test_surface_record_contract(engine, tmp_path):
+    src = DATA / "two_atoms_reentrant_torus.xyzr"
+    proc, doc = surface(engine, tmp_path, src)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    assert set(doc) == {"molecules", "errors"}
+    assert doc["errors"] == []
+    (rec,) = doc["molecules"]
+    assert SURFACE_KEYS <= set(rec)
+    assert rec["name"] == "two_atoms_reentrant_torus"
+    assert rec["source"] == str(src)
+    assert rec["index"] == 0
+    assert rec["n_atoms"] == 2
+    assert rec["mesh_file"] is None
+    assert rec["closed_manifold"] is True
+    assert rec["components"] == 1
+    assert rec["cavities"] == 0
+    assert isinstance(rec["area"], float) and isinstance(rec["volume"], float)
+    assert isinstance(rec["n_vertices"], int) and isinstance(rec["n_triangles"], int)
+    # A closed genus-0 triangle mesh: F = 2V - 4.
+    assert rec["n_triangles"] == 2 * rec["n_vertices"] - 4
+    assert rec["seconds"] >= 0
+    assert 0 <= rec["max_abs_distance"] <= 0.01
+    angles = rec["min_angle_deg"]
+    assert set(angles) == {"min", "p01", "p05", "median"}
+    assert 0 < angles["min"] <= angles["p01"] <= angles["p05"] <= angles["median"] <= 60
+
+
+@pytest.mark.parametrize("fixture, area, volume", [
+    ("one_atom_comments.xyzr", SPHERE_AREA, SPHERE_VOLUME),
+    ("two_atoms_reentrant_torus.xyzr", TWO_D3_AREA, TWO_D3_VOLUME),
+    ("three_atoms_concave.pqr", TRI_AREA, TRI_VOLUME),
+    # Same geometry as two atoms 2.0 Å apart, read through the PDB columns.
+    ("fused_columns.pqr", TWO_D2_AREA, TWO_D2_VOLUME),
+])
+def test_surface_matches_closed_forms(engine, tmp_path, fixture, area, volume):
+    proc, doc = surface(engine, tmp_path, DATA / fixture)
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = doc["molecules"]
+    assert rec["area"] == pytest.approx(area, rel=5e-3)
+    assert rec["volume"] == pytest.approx(volume, rel=5e-3)
+    assert 15 <= rec["n_vertices"] / rec["area"] <= 30  # default 20 vertices per Å²
+
+
+def test_density_option_changes_the_resolution(engine, tmp_path):
+    src = DATA / "two_atoms_reentrant_torus.xyzr"
+    _, coarse = surface(engine, tmp_path, src, "--density", "5")
+    _, fine = surface(engine, tmp_path, src, "--density", "40")
+    assert coarse["molecules"][0]["n_vertices"] * 4 < fine["molecules"][0]["n_vertices"]
+
+
+def test_probe_option(engine, tmp_path):
+    # A smaller probe fills less of the groove between two atoms 3.0 Å apart: the SES
+    # area grows towards that of the union of the two spheres (each loses a cap of
+    # height 1.7 - 1.5).
+    union_area = 2 * (4 * math.pi * 1.7**2 - 2 * math.pi * 1.7 * 0.2)
+    _, doc = surface(engine, tmp_path, DATA / "two_atoms_reentrant_torus.xyzr", "--probe", "0.3")
+    assert TWO_D3_AREA < doc["molecules"][0]["area"] < union_area
+
+
+def test_ply_header_and_area_match_the_record(engine, tmp_path):
+    ply = tmp_path / "tri.ply"
+    proc, doc = surface(engine, tmp_path, DATA / "three_atoms_concave.pqr", "--ply", ply)
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = doc["molecules"]
+    assert rec["mesh_file"] == str(ply)
+    header, verts, faces = read_ply(ply)
+    assert header[:2] == ["ply", "format binary_little_endian 1.0"]
+    assert f"element vertex {rec['n_vertices']}" in header
+    assert f"element face {rec['n_triangles']}" in header
+    props = [h.split()[-1] for h in header if h.startswith("property float")]
+    assert props == ["x", "y", "z", "nx", "ny", "nz"]
+    assert "property list uchar int vertex_indices" in header
+    assert faces.min() >= 0 and faces.max() < len(verts)
+    area, volume = mesh_area_volume(verts[:, :3], faces)
+    assert area == pytest.approx(rec["area"], rel=1e-5)  # float32 vertices in the file
+    assert volume == pytest.approx(rec["volume"], rel=1e-5)
+    assert np.linalg.norm(verts[:, 3:], axis=1) == pytest.approx(1.0, abs=1e-4)
+    # Outward normals: they point away from the molecule's centre on this convex-ish shape.
+    centre = verts[:, :3].mean(axis=0)
+    assert (np.einsum("ij,ij->i", verts[:, :3] - centre, verts[:, 3:]) > 0).mean() > 0.9
+
+
+def test_json_to_stdout_and_repeatable(engine):
+    src = DATA / "two_atoms_reentrant_torus.xyzr"
+    first, second = (run(engine, "surface", src, "--json", "-") for _ in range(2))
+    assert first.returncode == second.returncode == 0
+    a, b = strict_json(first.stdout), strict_json(second.stdout)
+    for rec in (a["molecules"][0], b["molecules"][0]):
+        rec.pop("seconds")
+    assert a == b
+
+
+def test_table_without_json(engine):
+    proc = run(engine, "surface", DATA / "two_atoms_reentrant_torus.xyzr")
+    assert proc.returncode == 0
+    assert proc.stdout.startswith("two_atoms_reentrant_torus")
+    assert "closed" in proc.stdout
+
+
+# ---- bad input ---------------------------------------------------------------------
+
+
+def test_bad_line_names_file_and_line(engine, tmp_path):
+    src = DATA / "bad_line.xyzr"
+    proc, doc = surface(engine, tmp_path, src)
+    assert proc.returncode == 2  # no readable input
+    assert_one_line(proc.stderr, f"{src}:2: expected 4 numbers")
+    assert doc["molecules"] == []
+    (err,) = doc["errors"]
+    assert err["source"] == str(src) and err["index"] == 0
+    assert f"{src}:2: expected 4 numbers" in err["message"]
+
+
+@pytest.mark.parametrize("fixture, message", [
+    ("empty.xyzr", "no atoms"),
+    ("does_not_exist.pqr", "cannot open"),
+    ("two_atoms_reentrant_torus.sdf", "unknown format"),
+])
+def test_unreadable_input_exits_2(engine, tmp_path, fixture, message):
+    proc, doc = surface(engine, tmp_path, DATA / fixture)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, fixture, message)
+    assert doc["molecules"] == [] and len(doc["errors"]) == 1
+
+
+def test_pqr_without_atoms(engine, tmp_path):
+    src = tmp_path / "remarks_only.pqr"
+    src.write_text("REMARK nothing here\nEND\n")
+    proc, _ = surface(engine, tmp_path, src)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "remarks_only.pqr", "no ATOM or HETATM records")
+
+
+def test_short_pqr_record(engine, tmp_path):
+    src = tmp_path / "short.pqr"
+    src.write_text("ATOM      1  C1  LIG A   1       0.000   0.000   0.000  1.7000\n")
+    proc, _ = surface(engine, tmp_path, src)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, f"{src}:1: expected x y z charge radius")
+
+
+def test_engine_refusal_is_a_failed_record(engine, tmp_path):
+    src = DATA / "zero_radius.xyzr"
+    proc, doc = surface(engine, tmp_path, src)
+    assert proc.returncode == 1
+    assert_one_line(proc.stderr, str(src))
+    assert doc["molecules"] == []
+    (err,) = doc["errors"]
+    assert err["source"] == str(src)
+
+
+@pytest.mark.parametrize("line", ["nan 0.0 0.0 1.7", "0.0 inf 0.0 1.7", "0.0 0.0 0.0 -1.0"])
+def test_non_finite_or_negative_values_never_crash(engine, tmp_path, line):
+    src = tmp_path / "bad_values.xyzr"
+    src.write_text("0.0 0.0 0.0 1.7\n" + line + "\n")
+    proc, doc = surface(engine, tmp_path, src)
+    assert proc.returncode == 1, proc.stderr  # readable, refused by the engine
+    assert_one_line(proc.stderr, "bad_values.xyzr")
+    assert len(doc["errors"]) == 1
+
+
+def test_mixed_inputs_keep_the_good_records(engine, tmp_path):
+    good, bad = DATA / "two_atoms_reentrant_torus.xyzr", DATA / "bad_line.xyzr"
+    mesh_dir = tmp_path / "meshes"
+    proc, doc = surface(engine, tmp_path, good, bad, good, "--ply", mesh_dir)
+    assert proc.returncode == 1
+    assert_one_line(proc.stderr, "bad_line.xyzr:2")
+    assert [m["name"] for m in doc["molecules"]] == ["two_atoms_reentrant_torus"] * 2
+    files = [m["mesh_file"] for m in doc["molecules"]]
+    assert len(set(files)) == 2  # unique file names for the same stem
+    assert all(Path(f).parent == mesh_dir and Path(f).exists() for f in files)
+    assert [e["source"] for e in doc["errors"]] == [str(bad)]
+
+
+def test_unicode_and_quotes_in_file_names(engine, tmp_path):
+    src = tmp_path / 'Zwei "Atome" ä.xyzr'
+    shutil.copy(DATA / "two_atoms_reentrant_torus.xyzr", src)
+    proc, doc = surface(engine, tmp_path, src)
+    assert proc.returncode == 0, proc.stderr
+    assert doc["molecules"][0]["name"] == 'Zwei "Atome" ä'
+    assert doc["molecules"][0]["source"] == str(src)
+
+
+# ---- points ------------------------------------------------------------------------
+
+
+def test_points_record_contract(engine, tmp_path):
+    out, csv = tmp_path / "points.json", tmp_path / "points.csv"
+    src = DATA / "three_atoms_concave.pqr"
+    proc = run(engine, "points", src, "--spacing", "1.0", "--json", out, "--csv", csv)
+    assert proc.returncode == 0, proc.stderr
+    doc = strict_json(out.read_text())
+    assert doc["errors"] == []
+    (rec,) = doc["molecules"]
+    assert POINTS_KEYS <= set(rec)
+    assert rec["name"] == "three_atoms_concave" and rec["source"] == str(src)
+    n = rec["n_points"]
+    rho = 2 / (math.sqrt(3) * 1.0**2)
+    assert n == round(rec["area"] * rho)
+    assert len(rec["points"]) == len(rec["normals"]) == len(rec["atom_index"]) == n
+    assert all(len(p) == 3 for p in rec["points"] + rec["normals"])
+    assert set(rec["atom_index"]) <= {0, 1, 2}
+    assert np.linalg.norm(rec["normals"], axis=1) == pytest.approx(1.0, abs=1e-6)
+    assert rec["area"] == pytest.approx(TRI_AREA, rel=5e-3)
+    assert 0 < rec["nn_distance_mean"] and 0 <= rec["nn_distance_cv"] < 0.5
+    assert isinstance(rec["converged"], bool) and rec["iterations"] >= 0
+    rows = csv.read_text().splitlines()
+    assert rows[0].split(",")[:6] == ["x", "y", "z", "nx", "ny", "nz"]
+    assert len(rows) == n + 1
+    assert np.allclose([[float(v) for v in r.split(",")[:3]] for r in rows[1:]],
+                       rec["points"], atol=1e-5)
+
+
+def test_points_density_option(engine, tmp_path):
+    out = tmp_path / "points.json"
+    proc = run(engine, "points", DATA / "two_atoms_reentrant_torus.xyzr",
+               "--point-density", "0.5", "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = strict_json(out.read_text())["molecules"]
+    assert rec["n_points"] == round(rec["area"] * 0.5)
+
+
+def test_points_bad_input(engine, tmp_path):
+    out = tmp_path / "points.json"
+    proc = run(engine, "points", DATA / "bad_line.xyzr", "--json", out)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "bad_line.xyzr:2: expected 4 numbers")
+    assert strict_json(out.read_text())["molecules"] == []
