@@ -1,0 +1,612 @@
+"""Reading molecules: the atoms a surface is built from, with names, radii and charges.
+
+SDF/MOL, MOL2, PDB and SMILES go through RDKit; PQR and XYZR carry their own radii
+(and, for PQR, charges) and are parsed here. A file gives a sequence of records and each
+record becomes either a `Molecule` or a `RecordError`, so one bad record never stops the
+others. Checks made here are the ones the engine cannot phrase for a chemist: a 2D
+drawing, non-finite coordinates, atoms on top of each other, an element without a
+radius. Radii are Bondi's (see `surfalign.radii`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from typing import Iterator, Optional, Union
+
+import numpy as np
+from rdkit import Chem, rdBase
+from rdkit.Chem import AllChem
+
+from .radii import VDW_RADII
+
+# File name ending -> format.
+FORMATS = {
+    ".sdf": "sdf", ".sd": "sdf", ".mol": "sdf",
+    ".mol2": "mol2",
+    ".pdb": "pdb", ".ent": "pdb",
+    ".pqr": "pqr",
+    ".xyzr": "xyzr",
+    ".smi": "smiles", ".smiles": "smiles",
+}
+
+EMBED_SEED = 0xF00D          # ETKDG seed: the same SMILES always gives the same conformer
+MIN_ATOM_DISTANCE = 0.1      # Å; closer atoms are taken to be duplicates
+
+
+class InputError(ValueError):
+    """A molecule file or record that cannot be used. `str()` names the file and record."""
+
+    def __init__(self, error: "RecordError"):
+        super().__init__(str(error))
+        self.error = error
+
+
+@dataclass(frozen=True)
+class RecordError:
+    """Why one record (or, with index None, a whole file) could not be read."""
+
+    source: str
+    index: Optional[int]        # 0-based record index; None when the file as a whole failed
+    name: Optional[str]
+    message: str
+
+    def where(self) -> str:
+        if self.index is None:
+            return self.source
+        name = f" ({self.name})" if self.name else ""
+        return f"{self.source} record {self.index + 1}{name}"
+
+    def __str__(self) -> str:
+        return f"{self.where()}: {self.message}"
+
+
+@dataclass
+class Molecule:
+    """One record: atoms with coordinates (Å), van der Waals radii and elements."""
+
+    name: str
+    source: str
+    index: int                  # 0-based position of the record in its file
+    xyz: np.ndarray             # (n, 3) float64, C-contiguous
+    radii: np.ndarray           # (n,) float64
+    elements: tuple
+    charges: Optional[np.ndarray] = None   # partial charges from the file, if it has them
+    mol: Optional[Chem.Mol] = None         # None for PQR and XYZR
+    hydrogens_added: int = 0
+    embedded: bool = False                 # coordinates made by ETKDG, not read
+    warnings: tuple = ()                   # what a user should know about this record
+
+    @property
+    def n_atoms(self) -> int:
+        return len(self.xyz)
+
+    @classmethod
+    def from_rdkit(cls, mol: Chem.Mol, name: Optional[str] = None, *, add_hs: bool = True,
+                   embed: bool = False) -> "Molecule":
+        """A Molecule from an RDKit Mol with a conformer; raises InputError if unusable."""
+        if name is None:
+            name = mol.GetProp("_Name") if mol.HasProp("_Name") else ""
+        ctx = _Context(source="<rdkit>", stem="molecule", fmt="rdkit", add_hs=add_hs,
+                       embed=embed)
+        result = _from_rdkit(ctx, 0, name or "molecule_1", Chem.Mol(mol))
+        if isinstance(result, RecordError):
+            raise InputError(result)
+        return result
+
+
+Record = Union[Molecule, RecordError]
+
+
+def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
+                   embed: bool = False) -> Iterator[Record]:
+    """Yields one Molecule or RecordError per record of a molecule file.
+
+    The format follows the file name (.sdf .sd .mol .mol2 .pdb .ent .pqr .xyzr .smi
+    .smiles). add_hs: add missing hydrogens with coordinates (RDKit formats only).
+    embed: build 3D coordinates with ETKDG for records that are 2D drawings.
+    """
+    source = os.fspath(path)
+    stem = os.path.splitext(os.path.basename(source))[0] or "molecule"
+    fmt = FORMATS.get(os.path.splitext(source)[1].lower())
+    if fmt is None:
+        known = " ".join(sorted(FORMATS))
+        yield RecordError(source, None, None,
+                          f"unknown file type '{os.path.splitext(source)[1] or source}' "
+                          f"(known: {known})")
+        return
+    try:
+        with open(source, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        yield RecordError(source, None, None, f"cannot read the file: {e.strerror}")
+        return
+    if not data.strip():
+        yield RecordError(source, None, None, "empty file")
+        return
+    if b"\0" in data:
+        yield RecordError(source, None, None, "a binary file, not a molecule file")
+        return
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        text = data.decode("latin-1")
+    ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed)
+    yield from _READERS[fmt](ctx, text)
+
+
+def read_molecule(path: Union[str, os.PathLike], **options) -> Molecule:
+    """The first record of a file as a Molecule; raises InputError if it cannot be read."""
+    for record in read_molecules(path, **options):
+        if isinstance(record, RecordError):
+            raise InputError(record)
+        return record
+    raise InputError(RecordError(os.fspath(path), None, None, "no molecule in the file"))
+
+
+# --------------------------------------------------------------------------- internals
+
+@dataclass
+class _Context:
+    source: str
+    stem: str
+    fmt: str
+    add_hs: bool
+    embed: bool
+
+    def default_name(self, index: int, one_record: bool = False) -> str:
+        # A file that holds a single record (XYZR, PQR or PDB without MODELs) is named
+        # after the file, as the native surfalign-engine does; records of a multi-record
+        # file are numbered from 1.
+        return self.stem if one_record else f"{self.stem}_{index + 1}"
+
+    def error(self, index: Optional[int], name: Optional[str], message: str) -> RecordError:
+        return RecordError(self.source, index, name, message)
+
+
+class _RDKitMessages(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.DEBUG)
+        self.lines: list = []
+
+    def emit(self, record):
+        for line in record.getMessage().splitlines():
+            line = re.sub(r"^\[\d\d:\d\d:\d\d\]\s*", "", line).strip()
+            line = re.sub(r"^ERROR:\s*", "", line)
+            if line and line.strip("*") and line not in self.lines:
+                self.lines.append(line)
+
+    def first(self, default: str) -> str:
+        # These say where RDKit gave up, not why.
+        useful = [l for l in self.lines
+                  if not l.startswith(("moving to the", "Could not sanitize molecule"))]
+        return useful[0] if useful else default
+
+    def sanitize_failed(self) -> bool:
+        return any(l.startswith("Could not sanitize molecule") for l in self.lines)
+
+
+@contextlib.contextmanager
+def _rdkit_messages():
+    """Collects RDKit's error messages (instead of printing them) and mutes its warnings,
+    so that each record ends in at most one line of ours."""
+    logger = logging.getLogger("rdkit")
+    saved = (logger.handlers[:], logger.propagate, logger.level, rdBase.LogStatus())
+    handler = _RDKitMessages()
+    rdBase.LogToPythonLogger()
+    logger.handlers[:] = [handler]
+    logger.propagate = False
+    logger.setLevel(logging.DEBUG)
+    rdBase.DisableLog("rdApp.warning")
+    try:
+        yield handler
+    finally:
+        logger.handlers[:], logger.propagate = saved[0], saved[1]
+        logger.setLevel(saved[2])
+        rdBase.LogToCppStreams()
+        if "rdApp.warning:enabled" in saved[3]:
+            rdBase.EnableLog("rdApp.warning")
+
+
+def _first_line(text: str) -> str:
+    return text.split("\n", 1)[0].strip()
+
+
+# SDF ---------------------------------------------------------------------------------
+
+def _split_sdf(text: str) -> list:
+    blocks, current = [], []
+    for line in text.splitlines(keepends=True):
+        if line.strip() == "$$$$":
+            blocks.append("".join(current))
+            current = []
+        else:
+            current.append(line)
+    if "".join(current).strip():
+        blocks.append("".join(current))
+    return [b for b in blocks if b.strip()]
+
+
+def _molblock_problem(block: str) -> Optional[str]:
+    """A clearer reason than RDKit's for a V2000 block RDKit refused, if there is one."""
+    lines = block.splitlines()
+    if len(lines) < 4:
+        return None
+    try:
+        n_atoms = int(lines[3][0:3])
+    except ValueError:
+        return None
+    for k, line in enumerate(lines[4:4 + n_atoms]):
+        try:
+            xyz = [float(line[0:10]), float(line[10:20]), float(line[20:30])]
+        except ValueError:
+            return None
+        if not all(math.isfinite(v) for v in xyz):
+            return f"NaN or infinite coordinates (atom {k + 1})"
+    return None
+
+
+def _read_sdf(ctx: _Context, text: str) -> Iterator[Record]:
+    if "V2000" not in text and "V3000" not in text:
+        yield ctx.error(None, None, "not an SDF/MOL file: no V2000 or V3000 molfile record")
+        return
+    for index, block in enumerate(_split_sdf(text)):
+        name = _first_line(block) or ctx.default_name(index)
+        with _rdkit_messages() as log:
+            supplier = Chem.ForwardSDMolSupplier(io.BytesIO((block + "$$$$\n").encode()),
+                                                 sanitize=True, removeHs=False)
+            mol = next(iter(supplier), None)
+        if mol is None:
+            verb = "sanitise" if log.sanitize_failed() else "read"
+            yield ctx.error(index, name, _molblock_problem(block) or
+                            f"RDKit cannot {verb} it: {log.first('not a molfile record')}")
+            continue
+        yield _from_rdkit(ctx, index, name, mol)
+
+
+# MOL2 --------------------------------------------------------------------------------
+
+def _split_mol2(text: str) -> list:
+    parts = re.split(r"^(?=@<TRIPOS>MOLECULE)", text, flags=re.MULTILINE)
+    return [p for p in parts if p.startswith("@<TRIPOS>MOLECULE")]
+
+
+def _mol2_charges(block: str, mol: Chem.Mol) -> Optional[np.ndarray]:
+    lines = block.splitlines()
+    if len(lines) > 4 and lines[4].strip().upper() == "NO_CHARGES":
+        return None
+    if not all(a.HasProp("_TriposPartialCharge") for a in mol.GetAtoms()):
+        return None
+    return np.array([a.GetDoubleProp("_TriposPartialCharge") for a in mol.GetAtoms()])
+
+
+def _read_mol2(ctx: _Context, text: str) -> Iterator[Record]:
+    blocks = _split_mol2(text)
+    if not blocks:
+        yield ctx.error(None, None, "not a MOL2 file: no @<TRIPOS>MOLECULE record")
+        return
+    for index, block in enumerate(blocks):
+        lines = block.splitlines()
+        name = (lines[1].strip() if len(lines) > 1 else "") or ctx.default_name(index)
+        mol, warning = _parse_with_fallback(
+            lambda sanitize: Chem.MolFromMol2Block(block, sanitize=sanitize, removeHs=False))
+        if mol is None:
+            yield ctx.error(index, name, f"RDKit cannot read it: {warning}")
+            continue
+        yield _from_rdkit(ctx, index, name, mol, charges=_mol2_charges(block, mol),
+                          sanitized=warning is None, warning=warning)
+
+
+def _parse_with_fallback(parse):
+    """(mol, None) when RDKit reads and sanitises the record; (mol, why) when only the
+    unsanitised form reads (crystal ligands with unusual valences: a surface needs only
+    elements and coordinates); (None, why) when neither does."""
+    with _rdkit_messages() as log:
+        mol = parse(True)
+    if mol is not None:
+        return mol, None
+    why = log.first("not a valid record")
+    with _rdkit_messages():
+        mol = parse(False)
+    if mol is None:
+        return None, why
+    mol.UpdatePropertyCache(strict=False)
+    return mol, f"RDKit could not sanitise it ({why}); read as it is, without sanitising"
+
+
+# PDB ---------------------------------------------------------------------------------
+
+def _split_models(text: str) -> list:
+    """(header lines, [model text, ...]): one model per MODEL/ENDMDL pair, else one."""
+    lines = text.splitlines(keepends=True)
+    if not any(l.startswith("MODEL") for l in lines):
+        return [text]
+    header, models, current = [], [], None
+    for line in lines:
+        if line.startswith("MODEL"):
+            current = []
+        elif line.startswith("ENDMDL"):
+            if current is not None:
+                models.append("".join(header + current))
+            current = None
+        elif current is not None:
+            current.append(line)
+        elif not line.startswith(("ATOM", "HETATM")):
+            header.append(line)
+    if current:
+        models.append("".join(header + current))
+    return models
+
+
+def _pdb_title(text: str) -> str:
+    compnd = [l[10:].strip() for l in text.splitlines() if l.startswith("COMPND")]
+    for entry in compnd:
+        m = re.match(r"MOLECULE:\s*(.*?);?$", entry)
+        if m and m.group(1):
+            return m.group(1).strip()
+    plain = [c for c in compnd if c and not re.match(r"[A-Z_]+:", c)]
+    if plain:
+        return plain[0]
+    for line in text.splitlines():
+        if line.startswith("HEADER") and line[10:50].strip():
+            return line[10:50].strip()
+    return ""
+
+
+def _has_atoms(text: str) -> bool:
+    return any(l.startswith(("ATOM", "HETATM")) for l in text.splitlines())
+
+
+def _read_pdb(ctx: _Context, text: str) -> Iterator[Record]:
+    if not _has_atoms(text):
+        yield ctx.error(None, None, "not a PDB file: no ATOM or HETATM records")
+        return
+    models = _split_models(text)
+    for index, block in enumerate(models):
+        name = _pdb_title(block) or ctx.default_name(index, one_record=len(models) == 1)
+        mol, warning = _parse_with_fallback(
+            lambda sanitize: Chem.MolFromPDBBlock(block, sanitize=sanitize, removeHs=False))
+        if mol is None:
+            yield ctx.error(index, name, f"RDKit cannot read it: {warning}")
+            continue
+        yield _from_rdkit(ctx, index, name, mol, sanitized=warning is None, warning=warning)
+
+
+# PQR and XYZR ------------------------------------------------------------------------
+
+def _element_from_atom_name(atom_name: str) -> str:
+    letters = re.sub(r"[^A-Za-z]", "", atom_name)
+    if not letters:
+        return "X"
+    # 'Cl1' spells its element; in upper case only CL and BR are read as two letters,
+    # because protein names such as CA, HG, NE are carbon, hydrogen and nitrogen.
+    if len(letters) > 1 and (letters[1].islower() or letters[:2].upper() in ("CL", "BR")):
+        return letters[0].upper() + letters[1].lower()
+    return letters[0].upper()
+
+
+def _pqr_atom(line: str):
+    """(element, x, y, z, charge, radius) from an ATOM/HETATM line of a PQR file.
+
+    Whitespace-separated from the right end (the chain and residue fields vary between
+    programs); when coordinates run together, the PDB columns 31-54 are used."""
+    tokens = line.split()
+    try:
+        x, y, z, q, r = (float(t) for t in tokens[-5:])
+        atom_name = tokens[2] if len(tokens) > 7 else ""
+    except (ValueError, IndexError):
+        try:
+            x, y, z = float(line[30:38]), float(line[38:46]), float(line[46:54])
+            q, r = (float(t) for t in line[54:].split()[:2])
+        except ValueError:
+            return None
+        atom_name = line[12:16]
+    return _element_from_atom_name(atom_name), x, y, z, q, r
+
+
+def _read_pqr(ctx: _Context, text: str) -> Iterator[Record]:
+    if not _has_atoms(text):
+        yield ctx.error(None, None, "not a PQR file: no ATOM or HETATM records")
+        return
+    models = _split_models(text)
+    for index, block in enumerate(models):
+        name = _pdb_title(block) or ctx.default_name(index, one_record=len(models) == 1)
+        atoms = []
+        for number, line in enumerate(block.splitlines(), 1):
+            if not line.startswith(("ATOM", "HETATM")):
+                continue
+            atom = _pqr_atom(line)
+            if atom is None:
+                atoms = None
+                yield ctx.error(index, name, f"line {number}: cannot read x y z charge "
+                                             "radius")
+                break
+            atoms.append(atom)
+        if atoms is None:
+            continue
+        elements = tuple(a[0] for a in atoms)
+        xyz = np.array([a[1:4] for a in atoms], dtype=np.float64).reshape(-1, 3)
+        charges = np.array([a[4] for a in atoms], dtype=np.float64)
+        radii = np.array([a[5] for a in atoms], dtype=np.float64)
+        yield _from_arrays(ctx, index, name, xyz, radii, elements, charges)
+
+
+def _read_xyzr(ctx: _Context, text: str) -> Iterator[Record]:
+    name = ctx.default_name(0, one_record=True)
+    rows = []
+    for number, line in enumerate(text.splitlines(), 1):
+        line = line.split("#", 1)[0]
+        if not line.strip():
+            continue
+        try:
+            rows.append([float(t) for t in line.split()[:4]])
+            if len(rows[-1]) < 4:
+                raise ValueError
+        except ValueError:
+            yield ctx.error(0, name, f"line {number}: expected x y z radius, got "
+                                     f"'{line.strip()[:40]}'")
+            return
+    xyz = np.array([r[:3] for r in rows], dtype=np.float64).reshape(-1, 3)
+    radii = np.array([r[3] for r in rows], dtype=np.float64)
+    yield _from_arrays(ctx, 0, name, xyz, radii, ("X",) * len(rows), None)
+
+
+# SMILES ------------------------------------------------------------------------------
+
+def _read_smiles(ctx: _Context, text: str) -> Iterator[Record]:
+    index = 0
+    for number, line in enumerate(text.splitlines(), 1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        tokens = line.split(None, 1)
+        smiles = tokens[0]
+        if index == 0 and smiles.lower() in ("smiles", "smi"):
+            continue            # a column header
+        name = tokens[1].strip() if len(tokens) > 1 else ctx.default_name(index)
+        with _rdkit_messages() as log:
+            mol = Chem.MolFromSmiles(smiles)
+        if mol is None:
+            yield ctx.error(index, name,
+                            f"RDKit cannot read SMILES '{smiles}': {log.first('invalid')}")
+        else:
+            mol.SetProp("_Name", name)
+            yield _from_rdkit(ctx, index, name, mol, needs_embedding=True)
+        index += 1
+    if index == 0:
+        yield ctx.error(None, None, "no SMILES in the file")
+
+
+# RDKit Mol -> Molecule ---------------------------------------------------------------
+
+def _embed(mol: Chem.Mol, keep_added_hydrogens: bool):
+    """ETKDG conformer, built with hydrogens (needed for a sensible geometry); those it
+    added are removed again when the user asked for the molecule as it is.
+    Returns (mol, number of hydrogens added) or (None, 0)."""
+    n = mol.GetNumAtoms()
+    molh = Chem.AddHs(mol)
+    params = AllChem.ETKDGv3()
+    params.randomSeed = EMBED_SEED
+    if AllChem.EmbedMolecule(molh, params) < 0:
+        params.useRandomCoords = True
+        if AllChem.EmbedMolecule(molh, params) < 0:
+            return None, 0
+    if keep_added_hydrogens:
+        return molh, molh.GetNumAtoms() - n
+    editable = Chem.RWMol(molh)
+    for idx in range(molh.GetNumAtoms() - 1, n - 1, -1):   # AddHs appends at the end
+        editable.RemoveAtom(idx)
+    return editable.GetMol(), 0
+
+
+def _add_hydrogens(ctx: _Context, mol: Chem.Mol) -> tuple:
+    # PDB files carry no bond orders, so RDKit's valences there are only a guess: a
+    # file that has any hydrogens is taken as protonated.
+    if ctx.fmt == "pdb" and any(a.GetAtomicNum() == 1 for a in mol.GetAtoms()):
+        return mol, 0
+    n = mol.GetNumAtoms()
+    molh = Chem.AddHs(mol, addCoords=True)
+    return molh, molh.GetNumAtoms() - n
+
+
+def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
+                charges: Optional[np.ndarray] = None, sanitized: bool = True,
+                warning: Optional[str] = None, needs_embedding: bool = False) -> Record:
+    if mol.GetNumAtoms() == 0:
+        return ctx.error(index, name, "no atoms")
+    dummies = [a.GetIdx() + 1 for a in mol.GetAtoms() if a.GetAtomicNum() == 0]
+    if dummies:
+        return ctx.error(index, name, f"dummy atom (*) at atom {dummies[0]}: it has no "
+                                      "van der Waals radius")
+    flat = no_coordinates = False
+    if not needs_embedding:
+        if mol.GetNumConformers() == 0:
+            flat = no_coordinates = True
+        else:
+            z = mol.GetConformer().GetPositions()[:, 2]
+            flat = mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
+    hydrogens_added, embedded = 0, False
+    if needs_embedding or (flat and ctx.embed):
+        with _rdkit_messages() as log:
+            embedded_mol, hydrogens_added = _embed(mol, keep_added_hydrogens=ctx.add_hs)
+        if embedded_mol is None:
+            return ctx.error(index, name, "ETKDG could not build 3D coordinates "
+                                          f"({log.first('embedding failed')})")
+        mol, embedded, charges = embedded_mol, True, None
+    elif flat:
+        what = "no coordinates" if no_coordinates else "2D coordinates (all z = 0)"
+        return ctx.error(index, name, f"{what}: use --embed to build 3D coordinates with "
+                                      "ETKDG")
+    elif ctx.add_hs and sanitized:
+        # unsanitised records keep what the file has: their valences are not trusted
+        with _rdkit_messages():
+            mol, hydrogens_added = _add_hydrogens(ctx, mol)
+        if hydrogens_added:
+            charges = None      # the new atoms have no charges from the file
+    xyz = np.ascontiguousarray(mol.GetConformer().GetPositions(), dtype=np.float64)
+    elements = tuple(a.GetSymbol() for a in mol.GetAtoms())
+    radii = []
+    for k, element in enumerate(elements):
+        r = VDW_RADII.get(element)
+        if r is None:
+            return ctx.error(index, name, f"no van der Waals radius for element {element} "
+                                          f"(atom {k + 1}); give radii in a PQR or XYZR file")
+        radii.append(r)
+    result = _from_arrays(ctx, index, name, xyz, np.array(radii), elements, charges)
+    if isinstance(result, Molecule):
+        mol.SetProp("_Name", name)
+        result.mol = mol
+        result.hydrogens_added = hydrogens_added
+        result.embedded = embedded
+        result.warnings = (warning,) if warning else ()
+    return result
+
+
+def _close_pair(xyz: np.ndarray, limit: float):
+    """The first pair of atoms (i < j) closer than limit, as (i, j, distance), or None."""
+    n = len(xyz)
+    block = 256
+    for start in range(0, n, block):
+        part = xyz[start:start + block]
+        d2 = ((part[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=-1)
+        rows = np.arange(start, start + len(part))
+        d2[np.arange(n)[None, :] <= rows[:, None]] = np.inf
+        hits = np.argwhere(d2 < limit * limit)
+        if len(hits):
+            i, j = hits[0]
+            return int(rows[i]), int(j), float(math.sqrt(d2[i, j]))
+    return None
+
+
+def _from_arrays(ctx: _Context, index: int, name: str, xyz: np.ndarray, radii: np.ndarray,
+                 elements: tuple, charges: Optional[np.ndarray]) -> Record:
+    if len(xyz) == 0:
+        return ctx.error(index, name, "no atoms")
+    bad = np.flatnonzero(~np.isfinite(xyz).all(axis=1))
+    if len(bad):
+        return ctx.error(index, name, f"NaN or infinite coordinates (atom {bad[0] + 1})")
+    pair = _close_pair(xyz, MIN_ATOM_DISTANCE)
+    if pair:
+        i, j, d = pair
+        label = (lambda k: f"{k + 1}" if elements[k] == "X" else f"{k + 1} ({elements[k]})")
+        return ctx.error(index, name, f"atoms {label(i)} and {label(j)} are on top of each "
+                                      f"other ({d:.3f} Å apart, less than "
+                                      f"{MIN_ATOM_DISTANCE} Å)")
+    return Molecule(name=name, source=ctx.source, index=index,
+                    xyz=np.ascontiguousarray(xyz, dtype=np.float64),
+                    radii=np.ascontiguousarray(radii, dtype=np.float64),
+                    elements=tuple(elements), charges=charges)
+
+
+_READERS = {
+    "sdf": _read_sdf,
+    "mol2": _read_mol2,
+    "pdb": _read_pdb,
+    "pqr": _read_pqr,
+    "xyzr": _read_xyzr,
+    "smiles": _read_smiles,
+}
