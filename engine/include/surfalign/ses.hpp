@@ -7,6 +7,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include <memory>
 #include <vector>
@@ -32,12 +33,18 @@ class SesDistance {
   SesDistance& operator=(SesDistance&&) noexcept;
 
   SesQuery query(const Eigen::Vector3d& x) const;
+  // The same value, with the features of each 1 Å cell gathered once and kept: much
+  // faster for many queries on one surface; not safe to call from several threads.
+  SesQuery query_cached(const Eigen::Vector3d& x) const;
   double signed_distance(const Eigen::Vector3d& x) const { return query(x).value; }
 
   // Nearest point on the SES to x (x within the band); the outward unit normal there.
   // Returns false where the nearest point is not unique (a cusp, or x outside the SAS).
   bool project(const Eigen::Vector3d& x, Eigen::Vector3d* on_surface,
                Eigen::Vector3d* normal) const;
+
+  // Index of the atom whose van der Waals sphere is nearest to x.
+  int nearest_atom(const Eigen::Vector3d& x) const;
 
   double probe_radius() const;
   double band() const;

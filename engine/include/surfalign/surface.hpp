@@ -10,6 +10,7 @@
 
 #include <Eigen/Core>
 
+#include <string>
 #include <vector>
 
 namespace surfalign {
@@ -34,6 +35,8 @@ struct SurfaceMesh {
   double grid_spacing = 0.0;       // Å, of the polygonisation grid
   double max_abs_distance = 0.0;   // max |SES signed distance| over vertices, Å
   std::vector<double> min_angles;  // per triangle, degrees
+  // Wall seconds per step: grid, polygonise, remesh, finish.
+  double seconds_grid = 0, seconds_polygonise = 0, seconds_remesh = 0, seconds_finish = 0;
 };
 
 // Throws std::invalid_argument for bad input (empty, non-finite, radii <= 0, options).

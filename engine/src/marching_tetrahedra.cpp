@@ -1,0 +1,86 @@
+#include "marching_tetrahedra.hpp"
+
+#include <unordered_map>
+
+namespace surfalign::detail {
+
+using Eigen::Vector3d;
+
+Polygonised marching_tetrahedra(const std::vector<double>& values, int nx, int ny, int nz,
+                                const Vector3d& origin, double h) {
+  Polygonised out;
+  auto gid = [&](int x, int y, int z) { return (static_cast<long long>(z) * ny + y) * nx + x; };
+  auto pos = [&](long long g) {
+    const long long x = g % nx, y = (g / nx) % ny, z = g / (static_cast<long long>(nx) * ny);
+    return Vector3d(origin.x() + h * x, origin.y() + h * y, origin.z() + h * z);
+  };
+  // Corner c of a cube (bit 0: +x, bit 1: +y, bit 2: +z); every tetrahedron edge joins
+  // corners a ⊂ b, so (grid point of a, b - a) names a grid edge uniquely.
+  const int perms[6][3] = {{1, 2, 4}, {1, 4, 2}, {2, 1, 4}, {2, 4, 1}, {4, 1, 2}, {4, 2, 1}};
+  std::unordered_map<long long, int> edge_vertex;
+  edge_vertex.reserve(1 << 16);
+
+  auto vertex_on = [&](long long ga, int ca, long long gb, int cb) {
+    if (ca > cb) {
+      std::swap(ca, cb);
+      std::swap(ga, gb);
+    }
+    const long long key = ga * 8 + (cb - ca);
+    auto it = edge_vertex.find(key);
+    if (it != edge_vertex.end()) return it->second;
+    const double fa = values[ga], fb = values[gb];
+    const double t = fa / (fa - fb);
+    const Vector3d pa = pos(ga), pb = pos(gb);
+    out.vertices.push_back(pa + t * (pb - pa));
+    const int id = static_cast<int>(out.vertices.size()) - 1;
+    edge_vertex.emplace(key, id);
+    return id;
+  };
+  auto emit = [&](int a, int b, int c, const Vector3d& towards_positive) {
+    const Vector3d& pa = out.vertices[a];
+    Vector3d n = (out.vertices[b] - pa).cross(out.vertices[c] - pa);
+    if (n.dot(towards_positive) < 0) std::swap(b, c);
+    out.triangles.push_back({a, b, c});
+  };
+
+  for (int z = 0; z + 1 < nz; ++z)
+    for (int y = 0; y + 1 < ny; ++y)
+      for (int x = 0; x + 1 < nx; ++x) {
+        long long g[8];
+        int npos = 0;
+        for (int c = 0; c < 8; ++c) {
+          g[c] = gid(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
+          npos += values[g[c]] >= 0.0;
+        }
+        if (npos == 0 || npos == 8) continue;
+        for (const auto& p : perms) {
+          const int corner[4] = {0, p[0], p[0] | p[1], 7};
+          int neg[4], posi[4], nn = 0, np = 0;
+          for (int k = 0; k < 4; ++k) {
+            if (values[g[corner[k]]] >= 0.0)
+              posi[np++] = corner[k];
+            else
+              neg[nn++] = corner[k];
+          }
+          if (nn == 0 || np == 0) continue;
+          Vector3d cp = Vector3d::Zero(), cn = Vector3d::Zero();
+          for (int k = 0; k < np; ++k) cp += pos(g[posi[k]]);
+          for (int k = 0; k < nn; ++k) cn += pos(g[neg[k]]);
+          const Vector3d up = cp / np - cn / nn;
+          auto V = [&](int a, int b) { return vertex_on(g[a], a, g[b], b); };
+          if (nn == 1) {
+            emit(V(neg[0], posi[0]), V(neg[0], posi[1]), V(neg[0], posi[2]), up);
+          } else if (np == 1) {
+            emit(V(posi[0], neg[0]), V(posi[0], neg[1]), V(posi[0], neg[2]), up);
+          } else {
+            const int a = V(neg[0], posi[0]), b = V(neg[0], posi[1]);
+            const int c = V(neg[1], posi[1]), d = V(neg[1], posi[0]);
+            emit(a, b, c, up);
+            emit(a, c, d, up);
+          }
+        }
+      }
+  return out;
+}
+
+}  // namespace surfalign::detail

@@ -1,0 +1,148 @@
+#include "remesh.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+namespace surfalign::detail {
+
+using Eigen::Vector3d;
+using VH = TriMesh::VertexHandle;
+
+namespace {
+
+Vector3d face_normal_if(const TriMesh& m, TriMesh::FaceHandle f, VH moved, const Vector3d& at) {
+  Vector3d p[3];
+  int k = 0;
+  for (auto v : m.fv_range(f)) p[k++] = v == moved ? at : to_eigen(m.point(v));
+  return (p[1] - p[0]).cross(p[2] - p[0]);
+}
+
+// Would placing `v` at `at` (with surface normal n) keep every incident face facing out?
+bool keeps_orientation(const TriMesh& m, VH v, const Vector3d& at, const Vector3d& n) {
+  for (auto f : m.vf_range(v)) {
+    Vector3d fn = face_normal_if(m, f, v, at);
+    const double len = fn.norm();
+    if (len < 1e-14 || fn.dot(n) < 0.2 * len) return false;
+  }
+  return true;
+}
+
+void split_long_edges(TriMesh& m, const Projector& project, double hi) {
+  const double hi2 = hi * hi;
+  for (size_t i = 0; i < m.n_edges(); ++i) {
+    auto e = m.edge_handle(static_cast<int>(i));
+    if (m.status(e).deleted()) continue;
+    auto h = m.halfedge_handle(e, 0);
+    VH a = m.from_vertex_handle(h), b = m.to_vertex_handle(h);
+    Vector3d pa = to_eigen(m.point(a)), pb = to_eigen(m.point(b));
+    if ((pa - pb).squaredNorm() <= hi2) continue;
+    Vector3d mid = 0.5 * (pa + pb), on, n;
+    if (!project(mid, &on, &n) || (on - mid).norm() > 0.5 * (pa - pb).norm()) {
+      on = mid;
+      n = to_eigen(m.normal(a) + m.normal(b)).normalized();
+    }
+    VH v = m.split(e, to_om(on));
+    m.set_normal(v, to_om(n));
+  }
+}
+
+void collapse_short_edges(TriMesh& m, double lo, double hi) {
+  const double lo2 = lo * lo, hi2 = hi * hi;
+  for (auto e : m.edges()) {
+    if (m.status(e).deleted()) continue;
+    auto h = m.halfedge_handle(e, 0);
+    VH a = m.from_vertex_handle(h), b = m.to_vertex_handle(h);
+    if ((m.point(a) - m.point(b)).sqrnorm() >= lo2) continue;
+    // Keep the vertex of higher valence (fewer poor triangles), remove the other.
+    if (m.valence(a) > m.valence(b)) {
+      h = m.opposite_halfedge_handle(h);
+      std::swap(a, b);
+    }
+    if (!m.is_collapse_ok(h)) continue;
+    const Vector3d pb = to_eigen(m.point(b));
+    bool ok = true;
+    for (auto w : m.vv_range(a))
+      if ((to_eigen(m.point(w)) - pb).squaredNorm() > hi2) {
+        ok = false;
+        break;
+      }
+    if (!ok) continue;
+    // Faces around a that survive must still face outwards with a moved onto b.
+    const Vector3d nb = to_eigen(m.normal(b));
+    auto fl = m.face_handle(h), fr = m.face_handle(m.opposite_halfedge_handle(h));
+    for (auto f : m.vf_range(a)) {
+      if (f == fl || f == fr) continue;
+      Vector3d fn = face_normal_if(m, f, a, pb);
+      const double len = fn.norm();
+      if (len < 1e-14 || fn.dot(nb) < 0.2 * len) {
+        ok = false;
+        break;
+      }
+    }
+    if (ok) m.collapse(h);
+  }
+  m.garbage_collection();
+}
+
+void flip_to_valence(TriMesh& m) {
+  for (auto e : m.edges()) {
+    if (m.status(e).deleted() || m.is_boundary(e) || !m.is_flip_ok(e)) continue;
+    auto h0 = m.halfedge_handle(e, 0), h1 = m.halfedge_handle(e, 1);
+    VH a = m.to_vertex_handle(h0), b = m.to_vertex_handle(h1);
+    VH c = m.to_vertex_handle(m.next_halfedge_handle(h0));
+    VH d = m.to_vertex_handle(m.next_halfedge_handle(h1));
+    auto dev = [](int v) { return std::abs(v - 6); };
+    const int va = m.valence(a), vb = m.valence(b), vc = m.valence(c), vd = m.valence(d);
+    const int before = dev(va) + dev(vb) + dev(vc) + dev(vd);
+    const int after = dev(va - 1) + dev(vb - 1) + dev(vc + 1) + dev(vd + 1);
+    if (after >= before) continue;
+    // The new triangles (c, d, ...) must face outwards and the quad be nearly flat.
+    const Vector3d pa = to_eigen(m.point(a)), pb = to_eigen(m.point(b));
+    const Vector3d pc = to_eigen(m.point(c)), pd = to_eigen(m.point(d));
+    Vector3d n0 = (pc - pb).cross(pa - pb), n1 = (pd - pa).cross(pb - pa);  // old faces
+    Vector3d m0 = (pd - pc).cross(pa - pc), m1 = (pc - pd).cross(pb - pd);  // new faces
+    const Vector3d ns = to_eigen(m.normal(a) + m.normal(b) + m.normal(c) + m.normal(d));
+    if (m0.dot(ns) <= 0 || m1.dot(ns) <= 0) continue;
+    if (n0.normalized().dot(n1.normalized()) < 0.7) continue;
+    if (m0.normalized().dot(m1.normalized()) < 0.7) continue;
+    m.flip(e);
+  }
+}
+
+void smooth_tangentially(TriMesh& m, const Projector& project) {
+  const size_t n = m.n_vertices();
+  std::vector<Vector3d> target(n);
+  for (auto v : m.vertices()) {
+    Vector3d c = Vector3d::Zero();
+    int k = 0;
+    for (auto w : m.vv_range(v)) {
+      c += to_eigen(m.point(w));
+      ++k;
+    }
+    const Vector3d p = to_eigen(m.point(v)), nv = to_eigen(m.normal(v));
+    Vector3d d = c / std::max(k, 1) - p;
+    target[v.idx()] = p + 0.5 * (d - d.dot(nv) * nv);
+  }
+  for (auto v : m.vertices()) {
+    Vector3d on, nrm;
+    if (!project(target[v.idx()], &on, &nrm)) continue;
+    if (!keeps_orientation(m, v, on, nrm)) continue;
+    m.set_point(v, to_om(on));
+    m.set_normal(v, to_om(nrm));
+  }
+}
+
+}  // namespace
+
+void isotropic_remesh(TriMesh& mesh, const Projector& project, const RemeshOptions& o) {
+  const double lo = 0.8 * o.target_edge, hi = 4.0 / 3.0 * o.target_edge;
+  for (int it = 0; it < o.iterations; ++it) {
+    split_long_edges(mesh, project, hi);
+    collapse_short_edges(mesh, lo, hi);
+    flip_to_valence(mesh);
+    smooth_tangentially(mesh, project);
+  }
+}
+
+}  // namespace surfalign::detail

@@ -1,0 +1,28 @@
+// Isotropic remeshing (Botsch & Kobbelt 2004) onto an exact surface: split long
+// edges, collapse short ones, flip towards valence 6, tangential smoothing, each
+// moved vertex re-projected onto the surface by its closest-point function. Moves
+// that would fold a triangle against the surface normal are refused.
+#pragma once
+
+#include "surfalign/mesh.hpp"
+
+#include <Eigen/Core>
+
+#include <functional>
+
+namespace surfalign::detail {
+
+// Closest point on the surface and the outward normal there; false where undefined.
+using Projector = std::function<bool(const Eigen::Vector3d& x, Eigen::Vector3d* on_surface,
+                                     Eigen::Vector3d* normal)>;
+
+struct RemeshOptions {
+  double target_edge = 0.24;  // Å
+  int iterations = 4;
+};
+
+// Vertex normals of `mesh` must hold the surface normals on entry; they are kept up
+// to date.
+void isotropic_remesh(TriMesh& mesh, const Projector& project, const RemeshOptions& options);
+
+}  // namespace surfalign::detail

@@ -1,0 +1,514 @@
+// Exact SES distance: features of the SAS boundary (exposed spheres, circles, triple
+// points) are found once; a query takes the nearest unburied candidate among them.
+#include "surfalign/ses.hpp"
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <unordered_map>
+
+namespace surfalign {
+
+using Eigen::Vector3d;
+
+namespace {
+
+struct Sphere {
+  Vector3d c;
+  double R = 0, R2 = 0;
+  bool candidate = true;  // some part of it is exposed
+};
+
+struct Circle {
+  int i = 0, j = 0;
+  Vector3d centre, axis;
+  double radius = 0;
+  std::vector<int> buriers;  // spheres (other than i, j) meeting both i and j
+};
+
+struct TriplePoint {
+  Vector3d p;
+};
+
+// Spheres that contain p (strictly, with a relative tolerance) among `which`.
+inline bool buried(const Vector3d& p, const std::vector<int>& which, const std::vector<Sphere>& s,
+                   int skip_a, int skip_b) {
+  for (int k : which) {
+    if (k == skip_a || k == skip_b) continue;
+    if ((p - s[k].c).squaredNorm() < s[k].R2 * (1.0 - 1e-10)) return true;
+  }
+  return false;
+}
+
+// Uniform cell hash over sphere centres.
+struct CellHash {
+  Vector3d lo;
+  double cell = 4.0;
+  int nx = 1, ny = 1, nz = 1;
+  std::vector<std::vector<int>> cells;
+
+  void build(const std::vector<Sphere>& s) {
+    Vector3d mn = s[0].c, mx = s[0].c;
+    for (const auto& a : s) {
+      mn = mn.cwiseMin(a.c);
+      mx = mx.cwiseMax(a.c);
+    }
+    lo = mn;
+    Vector3d ext = (mx - mn) / cell;
+    nx = static_cast<int>(ext.x()) + 1;
+    ny = static_cast<int>(ext.y()) + 1;
+    nz = static_cast<int>(ext.z()) + 1;
+    cells.assign(static_cast<size_t>(nx) * ny * nz, {});
+    for (int i = 0; i < static_cast<int>(s.size()); ++i) cells[index_of(s[i].c)].push_back(i);
+  }
+  int clampi(double v, int n) const {
+    return std::min(n - 1, std::max(0, static_cast<int>(std::floor(v))));
+  }
+  size_t index_of(const Vector3d& p) const {
+    Vector3d q = (p - lo) / cell;
+    return (static_cast<size_t>(clampi(q.z(), nz)) * ny + clampi(q.y(), ny)) * nx + clampi(q.x(), nx);
+  }
+  // Calls fn(i) for every sphere whose centre lies within r of p (a superset).
+  template <typename F>
+  void around(const Vector3d& p, double r, F&& fn) const {
+    Vector3d a = (p - lo) / cell, rr = Vector3d::Constant(r / cell);
+    int x0 = clampi(a.x() - rr.x(), nx), x1 = clampi(a.x() + rr.x(), nx);
+    int y0 = clampi(a.y() - rr.y(), ny), y1 = clampi(a.y() + rr.y(), ny);
+    int z0 = clampi(a.z() - rr.z(), nz), z1 = clampi(a.z() + rr.z(), nz);
+    // Cells beyond the grid are clamped onto its border, so nothing is missed.
+    for (int z = z0; z <= z1; ++z)
+      for (int y = y0; y <= y1; ++y)
+        for (int x = x0; x <= x1; ++x)
+          for (int i : cells[(static_cast<size_t>(z) * ny + y) * nx + x]) fn(i);
+  }
+};
+
+}  // namespace
+
+struct SesDistance::Impl {
+  double rp = 1.4, band = 1.0, reach = 2.4;  // reach = rp + band: farthest distance we resolve
+  double max_R = 0;
+  std::vector<Sphere> s;
+  std::vector<std::vector<int>> nbr;
+  std::vector<Circle> circles;
+  std::vector<std::vector<int>> circles_of;   // listed under the lower sphere index
+  std::vector<TriplePoint> points;
+  std::vector<std::vector<int>> points_of;    // listed under the lowest sphere index
+  CellHash hash;
+
+  // The features near a region, gathered once and reused for many queries.
+  struct Local {
+    std::vector<int> spheres, circles, points;
+    std::vector<std::pair<int, int>> circle_ends;  // local sphere indices of each circle
+    std::vector<double> depth;  // scratch, per local sphere
+    std::vector<int> order;     // scratch, local spheres by decreasing depth
+  };
+
+  static constexpr double kCacheCell = 0.5;
+  mutable std::unordered_map<long long, Local> cache;
+
+  Local& cached(const Vector3d& x) const {
+    const long long ix = static_cast<long long>(std::floor(x.x() / kCacheCell)) + (1 << 20);
+    const long long iy = static_cast<long long>(std::floor(x.y() / kCacheCell)) + (1 << 20);
+    const long long iz = static_cast<long long>(std::floor(x.z() / kCacheCell)) + (1 << 20);
+    const long long key = (iz << 42) | (iy << 21) | ix;
+    auto it = cache.find(key);
+    if (it != cache.end()) return it->second;
+    Local& L = cache[key];
+    Vector3d centre = kCacheCell * Vector3d(ix - (1 << 20) + 0.5, iy - (1 << 20) + 0.5,
+                                            iz - (1 << 20) + 0.5);
+    const double r = 0.5 * std::sqrt(3.0) * kCacheCell;
+    gather(centre, r, &L);
+    prune(centre, r, &L);
+    return L;
+  }
+
+  // Drops the features that cannot be nearest for any point within r of q: with D(q)
+  // exact, D(x) <= D(q) + r, so a feature farther than D(q) + 2r from q never wins.
+  // Every sphere containing a point of the cell passes the same test, so "deepest
+  // sphere" and "inside the SAS" stay exact.
+  void prune(const Vector3d& q, double r, Local* L) const {
+    SesQuery c = eval(q, *L);
+    if (!c.has_probe) return;
+    const double keep = (q - c.probe).norm() + 2 * r;
+    std::vector<int> spheres;
+    for (int i : L->spheres) {
+      const double len = (q - s[i].c).norm();
+      if (std::abs(len - s[i].R) < keep) spheres.push_back(i);
+    }
+    std::vector<int> circ;
+    for (int c : L->circles) {
+      const Circle& ci = circles[c];
+      // Distance from q to the circle, exactly.
+      Vector3d u = q - ci.centre;
+      const double along = u.dot(ci.axis);
+      const double across = (u - along * ci.axis).norm();
+      if (std::hypot(along, across - ci.radius) < keep) circ.push_back(c);
+    }
+    std::vector<int> pts;
+    for (int t : L->points)
+      if ((q - points[t].p).norm() < keep) pts.push_back(t);
+    L->spheres = std::move(spheres);
+    L->circles = std::move(circ);
+    L->points = std::move(pts);
+    finish_local(L);
+  }
+
+  void gather(const Vector3d& q, double radius, Local* L) const {
+    L->spheres.clear();
+    L->circles.clear();
+    L->points.clear();
+    const double r = reach + radius;
+    hash.around(q, r + max_R, [&](int i) {
+      if ((q - s[i].c).norm() < s[i].R + r) L->spheres.push_back(i);
+    });
+    std::sort(L->spheres.begin(), L->spheres.end());
+    for (int i : L->spheres) {
+      for (int c : circles_of[i])
+        if ((q - circles[c].centre).norm() < circles[c].radius + r) L->circles.push_back(c);
+      for (int p : points_of[i])
+        if ((q - points[p].p).norm() < r) L->points.push_back(p);
+    }
+    finish_local(L);
+  }
+
+  void finish_local(Local* L) const {
+    L->depth.resize(L->spheres.size());
+    L->circle_ends.resize(L->circles.size());
+    auto local_index = [&](int i) {
+      return static_cast<int>(std::lower_bound(L->spheres.begin(), L->spheres.end(), i) -
+                              L->spheres.begin());
+    };
+    for (size_t c = 0; c < L->circles.size(); ++c) {
+      const Circle& ci = circles[L->circles[c]];
+      L->circle_ends[c] = {local_index(ci.i), local_index(ci.j)};
+    }
+  }
+
+  // Is p, at distance d from the query point, inside a sphere other than a and b? Any
+  // such sphere is in the local list (it reaches within d of the query point, d < reach)
+  // and has depth > -d at the query point, which filters most of them cheaply.
+  bool buried_local(const Vector3d& p, double d, const Local& L, int a, int b) const {
+    for (int k : L.order) {  // deepest first: a burier is usually found at once
+      if (L.depth[k] <= -d) return false;
+      const int i = L.spheres[k];
+      if (i == a || i == b) continue;
+      if ((p - s[i].c).squaredNorm() < s[i].R2 * (1.0 - 1e-10)) return true;
+    }
+    return false;
+  }
+
+  SesQuery eval(const Vector3d& x, Local& L) const {
+    SesQuery out;
+    const int n = static_cast<int>(L.spheres.size());
+    double deepest = 0.0;
+    int arg = -1;
+    // Squared distances first: only spheres that contain x need a square root here.
+    for (int a = 0; a < n; ++a) {
+      const Sphere& sp = s[L.spheres[a]];
+      const double d2 = (x - sp.c).squaredNorm();
+      L.depth[a] = d2;  // holds |x - c|^2 until the distances are needed
+      if (d2 < sp.R2) {
+        const double depth = sp.R - std::sqrt(d2);
+        if (depth > deepest) {
+          deepest = depth;
+          arg = a;
+        }
+      }
+    }
+    if (arg < 0) {  // outside every SAS sphere: a probe fits at x
+      out.value = rp;
+      return out;
+    }
+    if (deepest >= reach) {
+      out.value = -band;
+      return out;
+    }
+    double best = reach;
+    Vector3d witness;
+    bool found = false;
+    // Sphere a's nearest point to x, if no other sphere buries it.
+    auto try_sphere = [&](int a) {
+      const int i = L.spheres[a];
+      const Sphere& sp = s[i];
+      const double dist = std::abs(L.depth[a]), len = sp.R - L.depth[a];
+      if (!sp.candidate || dist >= best) return;
+      // At the centre every point of the sphere is as near: any exposed one will do,
+      // and if the one tried is buried, a circle through an exposed one is as near.
+      Vector3d p = len < 1e-12 ? Vector3d(sp.c + Vector3d(sp.R, 0, 0))
+                               : Vector3d(sp.c + (x - sp.c) * (sp.R / len));
+      if (!buried_local(p, dist, L, i, i)) {
+        best = dist;
+        witness = p;
+        found = true;
+      }
+    };
+    // The deepest sphere bounds the distance from below: if its projection is exposed,
+    // that is the answer (the common, convex case).
+    // From here on depth[a] holds the signed depth R - |x - c| of each local sphere.
+    for (int a = 0; a < n; ++a)
+      L.depth[a] = a == arg ? deepest : s[L.spheres[a]].R - std::sqrt(L.depth[a]);
+    L.order.resize(n);
+    for (int a = 0; a < n; ++a) {  // insertion sort: n is a few dozen at most
+      int b = a;
+      while (b > 0 && L.depth[L.order[b - 1]] < L.depth[a]) {
+        L.order[b] = L.order[b - 1];
+        --b;
+      }
+      L.order[b] = a;
+    }
+    try_sphere(arg);
+    if (found) return finish(x, best, witness);
+    // Triple points need no burial test: they give a good bound cheaply.
+    for (int t : L.points) {
+      const double d = (x - points[t].p).norm();
+      if (d < best) {
+        best = d;
+        witness = points[t].p;
+        found = true;
+      }
+    }
+    for (size_t c = 0; c < L.circles.size(); ++c) {
+      const auto [ea, eb] = L.circle_ends[c];
+      if (std::max(std::abs(L.depth[ea]), std::abs(L.depth[eb])) >= best) continue;
+      const Circle& ci = circles[L.circles[c]];
+      Vector3d u = x - ci.centre;
+      Vector3d w = u - u.dot(ci.axis) * ci.axis;
+      const double wl = w.norm();
+      // On the axis every point of the circle is as near: any exposed one will do, and
+      // if the one tried is buried, an exposed arc ends in a triple point as near.
+      Vector3d p = wl < 1e-12 ? Vector3d(ci.centre + ci.radius * ci.axis.unitOrthogonal())
+                              : Vector3d(ci.centre + w * (ci.radius / wl));
+      const double d = (x - p).norm();
+      if (d < best && !buried_local(p, d, L, ci.i, ci.j)) {
+        best = d;
+        witness = p;
+        found = true;
+      }
+    }
+    for (int a = 0; a < n; ++a)
+      if (a != arg) try_sphere(a);
+    if (!found) {
+      out.value = -band;
+      return out;
+    }
+    return finish(x, best, witness);
+  }
+
+  SesQuery finish(const Vector3d& x, double dist, const Vector3d& witness) const {
+    SesQuery out;
+    out.value = std::max(-band, rp - dist);
+    out.probe = witness;
+    out.has_probe = true;
+    return out;
+  }
+
+  void build() {
+    const int n = static_cast<int>(s.size());
+    for (const auto& a : s) max_R = std::max(max_R, a.R);
+    hash.cell = std::max(2.0, max_R);
+    hash.build(s);
+    nbr.assign(n, {});
+    std::vector<char> contained(n, 0);
+    for (int i = 0; i < n; ++i) {
+      hash.around(s[i].c, s[i].R + max_R, [&](int j) {
+        if (j == i) return;
+        const double d = (s[i].c - s[j].c).norm();
+        if (d >= s[i].R + s[j].R) return;
+        nbr[i].push_back(j);
+        if (d + s[i].R <= s[j].R && (d + s[i].R < s[j].R || i > j)) contained[i] = 1;
+      });
+      std::sort(nbr[i].begin(), nbr[i].end());
+    }
+    for (int i = 0; i < n; ++i) s[i].candidate = !contained[i];
+
+    circles_of.assign(n, {});
+    points_of.assign(n, {});
+    std::vector<std::vector<int>> circles_touching(n);  // both ends
+    for (int i = 0; i < n; ++i) {
+      if (contained[i]) continue;
+      for (int j : nbr[i]) {
+        if (j <= i || contained[j]) continue;
+        Vector3d u = s[j].c - s[i].c;
+        const double d = u.norm();
+        if (d <= std::abs(s[i].R - s[j].R) || d < 1e-9) continue;
+        Circle ci;
+        ci.i = i;
+        ci.j = j;
+        ci.axis = u / d;
+        const double a = (d * d + s[i].R2 - s[j].R2) / (2 * d);
+        ci.centre = s[i].c + a * ci.axis;
+        ci.radius = std::sqrt(std::max(0.0, s[i].R2 - a * a));
+        std::set_intersection(nbr[i].begin(), nbr[i].end(), nbr[j].begin(), nbr[j].end(),
+                              std::back_inserter(ci.buriers));
+        circles.push_back(std::move(ci));
+      }
+    }
+    // Exposed triple points and which circles carry one.
+    std::vector<char> circle_has_point(circles.size(), 0);
+    auto circle_index = [&](int i, int j) -> int {
+      for (int c : circles_touching[i])
+        if ((circles[c].i == i && circles[c].j == j) || (circles[c].i == j && circles[c].j == i))
+          return c;
+      return -1;
+    };
+    for (int c = 0; c < static_cast<int>(circles.size()); ++c) {
+      circles_touching[circles[c].i].push_back(c);
+      circles_touching[circles[c].j].push_back(c);
+    }
+    for (int c = 0; c < static_cast<int>(circles.size()); ++c) {
+      const int i = circles[c].i, j = circles[c].j;
+      for (int k : circles[c].buriers) {
+        if (k <= j || contained[k]) continue;  // each triple once, i < j < k
+        Vector3d u = s[j].c - s[i].c, v = s[k].c - s[i].c;
+        Vector3d nrm = u.cross(v);
+        const double nn = nrm.squaredNorm();
+        if (nn < 1e-14) continue;  // collinear centres: the circles meet in a circle or not at all
+        const double alpha = 0.5 * (s[i].R2 - s[j].R2 + u.squaredNorm());
+        const double beta = 0.5 * (s[i].R2 - s[k].R2 + v.squaredNorm());
+        const double uu = u.squaredNorm(), uv = u.dot(v), vv = v.squaredNorm();
+        const double det = uu * vv - uv * uv;
+        const double a = (alpha * vv - beta * uv) / det;
+        const double b = (beta * uu - alpha * uv) / det;
+        Vector3d q = a * u + b * v;
+        const double t2 = (s[i].R2 - q.squaredNorm()) / nn;
+        if (t2 < 0) continue;
+        const double t = std::sqrt(t2);
+        for (double sign : {-1.0, 1.0}) {
+          Vector3d p = s[i].c + q + sign * t * nrm;
+          if (buried(p, nbr[i], s, j, k)) continue;
+          // Also buried by a neighbour of j or k that does not meet i? Such a sphere
+          // cannot contain a point of sphere i, so nbr[i] suffices.
+          points.push_back({p});
+          points_of[i].push_back(static_cast<int>(points.size()) - 1);
+          for (auto [x, y] : {std::pair{i, j}, std::pair{i, k}, std::pair{j, k}}) {
+            int ci = circle_index(x, y);
+            if (ci >= 0) circle_has_point[ci] = 1;
+          }
+        }
+      }
+    }
+    // A circle without exposed triple points is wholly exposed or wholly buried.
+    std::vector<Circle> kept;
+    std::vector<char> sphere_has_circle(n, 0);
+    for (int c = 0; c < static_cast<int>(circles.size()); ++c) {
+      Circle& ci = circles[c];
+      if (!circle_has_point[c]) {
+        Vector3d e = ci.axis.unitOrthogonal();
+        if (buried(ci.centre + ci.radius * e, ci.buriers, s, -1, -1)) continue;
+      }
+      sphere_has_circle[ci.i] = sphere_has_circle[ci.j] = 1;
+      kept.push_back(std::move(ci));
+    }
+    circles = std::move(kept);
+    for (int c = 0; c < static_cast<int>(circles.size()); ++c) circles_of[circles[c].i].push_back(c);
+    // A sphere that meets others but has no exposed circle is wholly buried.
+    for (int i = 0; i < n; ++i)
+      if (!nbr[i].empty() && !sphere_has_circle[i]) s[i].candidate = false;
+  }
+};
+
+SesDistance::SesDistance(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
+                         double probe_radius, double band)
+    : impl_(std::make_unique<Impl>()) {
+  if (centres.empty()) throw std::invalid_argument("the molecule has no atoms");
+  if (centres.size() != radii.size())
+    throw std::invalid_argument("coordinates and radii differ in length");
+  if (!(probe_radius > 0) || !std::isfinite(probe_radius))
+    throw std::invalid_argument("probe radius must be > 0 Å");
+  if (!(band > 0)) throw std::invalid_argument("band must be > 0 Å");
+  impl_->rp = probe_radius;
+  impl_->band = band;
+  impl_->reach = probe_radius + band;
+  impl_->s.resize(centres.size());
+  for (size_t i = 0; i < centres.size(); ++i) {
+    if (!centres[i].allFinite())
+      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
+    if (!(radii[i] > 0) || !std::isfinite(radii[i]))
+      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has radius <= 0");
+    auto& sp = impl_->s[i];
+    sp.c = centres[i];
+    sp.R = radii[i] + probe_radius;
+    sp.R2 = sp.R * sp.R;
+  }
+  impl_->build();
+}
+
+SesDistance::~SesDistance() = default;
+SesDistance::SesDistance(SesDistance&&) noexcept = default;
+SesDistance& SesDistance::operator=(SesDistance&&) noexcept = default;
+
+SesQuery SesDistance::query(const Vector3d& x) const {
+  Impl::Local L;
+  impl_->gather(x, 0.0, &L);
+  return impl_->eval(x, L);
+}
+
+SesQuery SesDistance::query_cached(const Vector3d& x) const {
+  return impl_->eval(x, impl_->cached(x));
+}
+
+int SesDistance::nearest_atom(const Vector3d& x) const {
+  const auto& s = impl_->s;
+  int best = -1;
+  double bd = std::numeric_limits<double>::infinity();
+  double r = impl_->reach + impl_->max_R;
+  while (best < 0) {
+    impl_->hash.around(x, r, [&](int i) {
+      const double d = (x - s[i].c).norm() - s[i].R;
+      if (d < bd) {
+        bd = d;
+        best = i;
+      }
+    });
+    r *= 2;
+  }
+  return best;
+}
+
+bool SesDistance::project(const Vector3d& x, Vector3d* on_surface, Vector3d* normal) const {
+  SesQuery q = query_cached(x);
+  if (!q.has_probe) return false;
+  Vector3d d = x - q.probe;
+  const double len = d.norm();
+  if (len < 1e-12) return false;
+  Vector3d n = -d / len;
+  if (on_surface) *on_surface = q.probe - n * impl_->rp;
+  if (normal) *normal = n;
+  return true;
+}
+
+double SesDistance::probe_radius() const { return impl_->rp; }
+double SesDistance::band() const { return impl_->band; }
+int SesDistance::n_atoms() const { return static_cast<int>(impl_->s.size()); }
+int SesDistance::n_exposed_circles() const { return static_cast<int>(impl_->circles.size()); }
+int SesDistance::n_exposed_vertices() const { return static_cast<int>(impl_->points.size()); }
+
+void SesDistance::evaluate_grid(const Vector3d& origin, double h, int nx, int ny, int nz,
+                                std::vector<double>* values) const {
+  constexpr int B = 4;
+  values->assign(static_cast<size_t>(nx) * ny * nz, impl_->rp);
+  Impl::Local L;
+  const double half_diag = 0.5 * std::sqrt(3.0) * (B - 1) * h;
+  for (int bz = 0; bz < nz; bz += B)
+    for (int by = 0; by < ny; by += B)
+      for (int bx = 0; bx < nx; bx += B) {
+        const int ex = std::min(nx, bx + B), ey = std::min(ny, by + B), ez = std::min(nz, bz + B);
+        Vector3d q = origin + h * Vector3d(0.5 * (bx + ex - 1), 0.5 * (by + ey - 1),
+                                           0.5 * (bz + ez - 1));
+        impl_->gather(q, half_diag, &L);
+        if (L.spheres.empty()) continue;  // wholly outside the SAS: already r_p
+        for (int z = bz; z < ez; ++z)
+          for (int y = by; y < ey; ++y)
+            for (int x = bx; x < ex; ++x) {
+              Vector3d p = origin + h * Vector3d(x, y, z);
+              (*values)[(static_cast<size_t>(z) * ny + y) * nx + x] = impl_->eval(p, L).value;
+            }
+      }
+}
+
+}  // namespace surfalign

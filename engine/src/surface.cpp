@@ -1,0 +1,284 @@
+#include "surfalign/surface.hpp"
+
+#include "marching_tetrahedra.hpp"
+#include "remesh.hpp"
+#include "surfalign/ses.hpp"
+
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace surfalign {
+
+using Eigen::Matrix3d;
+using Eigen::Vector3d;
+
+namespace {
+
+// Grid spacing per target edge length: coarse enough that the polygoniser does not
+// make far more vertices than the remesher keeps, fine enough for narrow necks.
+constexpr double kGridPerEdge = 1.6;
+// The remesher keeps edges in [0.8 L, 4/3 L], shorter than L on average; this factor
+// makes the output carry the asked density (measured 20.4-20.6 per Å² on drugs at 20).
+constexpr double kEdgeScale = 1.1;
+// A second unbiasing pass changes areas by < 0.03 % (measured): one is enough.
+constexpr int kUnbiasPasses = 1;
+
+double now() {
+  using clock = std::chrono::steady_clock;
+  return std::chrono::duration<double>(clock::now().time_since_epoch()).count();
+}
+
+// A frame that moves with the molecule: principal axes, signs fixed by the atoms in
+// input order; where axes are degenerate, axes through atoms instead. Any rigid
+// motion of the input moves this frame with it, so the mesh built in it does too.
+Matrix3d molecule_frame(const std::vector<Vector3d>& x, const Vector3d& centroid) {
+  Matrix3d C = Matrix3d::Zero();
+  for (const auto& p : x) C += (p - centroid) * (p - centroid).transpose();
+  Eigen::SelfAdjointEigenSolver<Matrix3d> es(C);
+  const Vector3d ev = es.eigenvalues();  // ascending
+  const double scale = std::max(ev(2), 1e-12);
+  const bool distinct = (ev(2) - ev(1)) > 1e-3 * scale && (ev(1) - ev(0)) > 1e-3 * scale;
+  auto first_with_component = [&](const Vector3d& axis, Vector3d* dir) {
+    for (const auto& p : x) {
+      Vector3d d = p - centroid;
+      Vector3d perp = d - d.dot(axis) * axis;
+      if (axis.isZero() ? d.norm() > 1e-3 : perp.norm() > 1e-3) {
+        *dir = axis.isZero() ? d : perp;
+        return true;
+      }
+    }
+    return false;
+  };
+  Vector3d e1, e2;
+  if (distinct) {
+    e1 = es.eigenvectors().col(2);
+    e2 = es.eigenvectors().col(1);
+    auto orient = [&](Vector3d& e) {
+      for (const auto& p : x) {
+        const double s = (p - centroid).dot(e);
+        if (std::abs(s) > 1e-3) {
+          if (s < 0) e = -e;
+          return;
+        }
+      }
+    };
+    orient(e1);
+    orient(e2);
+  } else {
+    Vector3d d;
+    if (!first_with_component(Vector3d::Zero(), &d)) return Matrix3d::Identity();  // one atom
+    e1 = d.normalized();
+    if (first_with_component(e1, &d))
+      e2 = d.normalized();
+    else
+      e2 = e1.unitOrthogonal();  // collinear atoms: the surface is symmetric about e1
+  }
+  Matrix3d R;
+  R.col(0) = e1;
+  R.col(1) = (e2 - e2.dot(e1) * e1).normalized();
+  R.col(2) = R.col(0).cross(R.col(1));
+  return R;
+}
+
+void validate(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
+              const SurfaceOptions& o) {
+  if (centres.empty()) throw std::invalid_argument("the molecule has no atoms");
+  if (centres.size() != radii.size())
+    throw std::invalid_argument("coordinates and radii differ in length");
+  if (!(o.probe_radius > 0) || !std::isfinite(o.probe_radius))
+    throw std::invalid_argument("probe radius must be > 0 Å (got " +
+                                std::to_string(o.probe_radius) + ")");
+  if (!(o.vertex_density > 0) || !(o.vertex_density <= 2000))
+    throw std::invalid_argument("vertex density must be in (0, 2000] per Å² (got " +
+                                std::to_string(o.vertex_density) + ")");
+  if (o.remesh_iterations < 0) throw std::invalid_argument("remesh iterations must be >= 0");
+  for (size_t i = 0; i < centres.size(); ++i) {
+    if (!centres[i].allFinite())
+      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
+    if (!(radii[i] > 0) || !std::isfinite(radii[i]))
+      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has radius <= 0");
+  }
+}
+
+double min_angle_deg(const TriMesh& m, TriMesh::FaceHandle f) {
+  Vector3d p[3];
+  int k = 0;
+  for (auto v : m.fv_range(f)) p[k++] = to_eigen(m.point(v));
+  double best = 180.0;
+  for (int i = 0; i < 3; ++i) {
+    Vector3d a = p[(i + 1) % 3] - p[i], b = p[(i + 2) % 3] - p[i];
+    const double c = a.dot(b) / std::max(1e-300, a.norm() * b.norm());
+    best = std::min(best, std::acos(std::clamp(c, -1.0, 1.0)) * 180.0 / M_PI);
+  }
+  return best;
+}
+
+// An interpolating mesh lies inside convex parts of the surface and outside concave
+// ones (chord error). Moving each vertex along the normal by the area-weighted mean
+// deviation of its triangles (measured exactly at edge midpoints, which integrates a
+// quadratic deviation exactly) makes the mesh unbiased: its enclosed volume and area
+// converge an order faster. The offset is capped at max_offset.
+void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int passes) {
+  std::vector<double> offset(m.n_vertices(), 0.0), edge_dev(m.n_edges());
+  std::vector<double> sum(m.n_vertices()), wsum(m.n_vertices());
+  for (int pass = 0; pass < passes; ++pass) {
+    for (auto e : m.edges()) {
+      auto h = m.halfedge_handle(e, 0);
+      edge_dev[e.idx()] =
+          f.query_cached(0.5 * to_eigen(m.point(m.from_vertex_handle(h)) + m.point(m.to_vertex_handle(h))))
+              .value;
+    }
+    std::fill(sum.begin(), sum.end(), 0.0);
+    std::fill(wsum.begin(), wsum.end(), 0.0);
+    for (auto fh : m.faces()) {
+      const double area = m.calc_face_area(fh);
+      double dev = 0;
+      for (auto e : m.fe_range(fh)) dev += edge_dev[e.idx()];
+      dev *= area / 3.0;
+      for (auto v : m.fv_range(fh)) {
+        sum[v.idx()] += dev;
+        wsum[v.idx()] += area;
+      }
+    }
+    for (auto v : m.vertices()) {
+      if (wsum[v.idx()] <= 0) continue;
+      const double next =
+          std::clamp(offset[v.idx()] - sum[v.idx()] / wsum[v.idx()], -max_offset, max_offset);
+      m.set_point(v, m.point(v) + (next - offset[v.idx()]) * m.normal(v));
+      offset[v.idx()] = next;
+    }
+  }
+}
+
+}  // namespace
+
+SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
+                     const SurfaceOptions& o) {
+  validate(centres, radii, o);
+  SurfaceMesh out;
+  double t0 = now();
+
+  Vector3d centroid = Vector3d::Zero();
+  for (const auto& c : centres) centroid += c;
+  centroid /= static_cast<double>(centres.size());
+  const Matrix3d R = molecule_frame(centres, centroid);
+  std::vector<Vector3d> local(centres.size());
+  for (size_t i = 0; i < centres.size(); ++i) local[i] = R.transpose() * (centres[i] - centroid);
+
+  // Regular triangles of edge L carry 2 / (sqrt(3) L^2) vertices per Å².
+  const double edge = kEdgeScale * std::sqrt(2.0 / (std::sqrt(3.0) * o.vertex_density));
+  const double h = std::clamp(kGridPerEdge * edge, 0.05, 0.6);
+  const double band = std::clamp(3.0 * h, 0.3, 1.0);
+  SesDistance f(local, radii, o.probe_radius, band);
+
+  Vector3d lo = local[0], hi = local[0];
+  for (size_t i = 0; i < local.size(); ++i) {
+    lo = lo.cwiseMin(local[i] - Vector3d::Constant(radii[i]));
+    hi = hi.cwiseMax(local[i] + Vector3d::Constant(radii[i]));
+  }
+  Vector3d origin;
+  int dims[3];
+  for (int k = 0; k < 3; ++k) {
+    origin(k) = std::floor(lo(k) / h - 2.0) * h;  // lattice at multiples of h in the frame
+    dims[k] = static_cast<int>(std::ceil((hi(k) - origin(k)) / h)) + 3;
+  }
+  const double cells = double(dims[0]) * dims[1] * dims[2];
+  if (cells > 4e8)
+    throw std::invalid_argument("molecule too large for vertex density " +
+                                std::to_string(o.vertex_density) + " (grid of " +
+                                std::to_string(static_cast<long long>(cells)) + " points)");
+  std::vector<double> values;
+  f.evaluate_grid(origin, h, dims[0], dims[1], dims[2], &values);
+  out.grid_spacing = h;
+  double t1 = now();
+  out.seconds_grid = t1 - t0;
+
+  detail::Polygonised poly = detail::marching_tetrahedra(values, dims[0], dims[1], dims[2], origin, h);
+  values.clear();
+  values.shrink_to_fit();
+  TriMesh& m = out.mesh;
+  std::vector<TriMesh::VertexHandle> vh(poly.vertices.size());
+  for (size_t i = 0; i < poly.vertices.size(); ++i) {
+    Vector3d p = poly.vertices[i], on, n;
+    if (f.project(p, &on, &n) && (on - p).norm() < 2 * h) {
+      vh[i] = m.add_vertex(to_om(on));
+      m.set_normal(vh[i], to_om(n));
+    } else {
+      vh[i] = m.add_vertex(to_om(p));
+      m.set_normal(vh[i], OpenMesh::Vec3d(0, 0, 0));
+    }
+  }
+  int failed_faces = 0;
+  for (const auto& t : poly.triangles)
+    if (!m.add_face(vh[t[0]], vh[t[1]], vh[t[2]]).is_valid()) ++failed_faces;
+  if (failed_faces)
+    throw std::runtime_error("surface polygonisation produced " + std::to_string(failed_faces) +
+                             " faces that do not form a manifold");
+  // Vertices the projection could not place (cusps) take the mesh normal.
+  m.update_face_normals();
+  for (auto v : m.vertices())
+    if (m.normal(v).sqrnorm() == 0) m.set_normal(v, m.calc_vertex_normal(v));
+  double t2 = now();
+  out.seconds_polygonise = t2 - t1;
+
+  detail::Projector project = [&f](const Vector3d& x, Vector3d* on, Vector3d* n) {
+    return f.project(x, on, n);
+  };
+  detail::RemeshOptions ro;
+  ro.target_edge = edge;
+  ro.iterations = o.remesh_iterations;
+  detail::isotropic_remesh(m, project, ro);
+  double t3 = now();
+  out.seconds_remesh = t3 - t2;
+
+  if (o.unbias) remove_chord_bias(m, f, o.max_offset, kUnbiasPasses);
+
+  // Interior cavities are components enclosing negative volume; keep the rest.
+  int nc = 0;
+  std::vector<int> comp = face_components(m, &nc);
+  std::vector<double> vol(nc, 0.0);
+  for (auto fh : m.faces()) {
+    Vector3d p[3];
+    int k = 0;
+    for (auto v : m.fv_range(fh)) p[k++] = to_eigen(m.point(v));
+    vol[comp[fh.idx()]] += p[0].dot(p[1].cross(p[2])) / 6.0;
+  }
+  for (int c = 0; c < nc; ++c) {
+    if (vol[c] < 0) {
+      ++out.cavities;
+      out.cavity_volume += -vol[c];
+    } else {
+      ++out.components;
+    }
+  }
+  if (out.cavities) {
+    for (auto fh : m.faces())
+      if (vol[comp[fh.idx()]] < 0) m.delete_face(fh, true);
+    m.garbage_collection();
+  }
+
+  out.max_abs_distance = 0;
+  out.nearest_atom.resize(m.n_vertices());
+  for (auto v : m.vertices()) {
+    const Vector3d p = to_eigen(m.point(v));
+    out.max_abs_distance = std::max(out.max_abs_distance, std::abs(f.query_cached(p).value));
+    out.nearest_atom[v.idx()] = f.nearest_atom(p);
+    m.set_point(v, to_om(centroid + R * p));
+    m.set_normal(v, to_om(R * to_eigen(m.normal(v))));
+  }
+  m.update_face_normals();
+  out.area = mesh_area(m);
+  out.volume = mesh_volume(m);
+  out.closed_manifold = check_manifold(m).closed_manifold;
+  out.min_angles.reserve(m.n_faces());
+  for (auto fh : m.faces()) out.min_angles.push_back(min_angle_deg(m, fh));
+  out.seconds_finish = now() - t3;
+  return out;
+}
+
+}  // namespace surfalign

@@ -1,0 +1,227 @@
+// The SES stage against closed forms: one sphere, two spheres with a toroidal patch
+// (ordinary and self-intersecting), three spheres with concave patches; manifold
+// invariants and pose invariance.
+#include "surfalign/mesh.hpp"
+#include "surfalign/ses.hpp"
+#include "surfalign/surface.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include <cmath>
+#include <vector>
+
+using namespace surfalign;
+using Eigen::Vector3d;
+
+namespace {
+
+constexpr double kProbe = 1.4;
+
+// Two atoms of radius r at distance d: contact caps plus the toroidal belt, the belt
+// cut where it would cross the axis (spindle torus, then two components with cusps).
+double two_sphere_area(double r, double d, double p) {
+  const double R = r + p, rho = std::sqrt(R * R - d * d / 4);
+  const double cos_a = (d / 2) / R;
+  const double contact = 2 * 2 * M_PI * r * r * (1 + cos_a);
+  const double phi0 = std::asin((d / 2) / R);
+  double phic = 0;
+  if (rho < p) phic = std::acos(rho / p);
+  double belt = 0;
+  if (phi0 > phic)
+    belt = 2 * M_PI * p * 2 * (rho * (phi0 - phic) - p * (std::sin(phi0) - std::sin(phic)));
+  return contact + belt;
+}
+
+SurfaceMesh mesh_of(const std::vector<Vector3d>& x, const std::vector<double>& r,
+                    double density = 20.0) {
+  SurfaceOptions o;
+  o.probe_radius = kProbe;
+  o.vertex_density = density;
+  return ses_mesh(x, r, o);
+}
+
+void expect_closed_genus0(const SurfaceMesh& s, int components) {
+  ManifoldReport rep = check_manifold(s.mesh);
+  EXPECT_TRUE(rep.closed_manifold);
+  EXPECT_EQ(rep.boundary_edges, 0);
+  EXPECT_EQ(rep.nonmanifold_vertices, 0);
+  EXPECT_EQ(rep.components, components);
+  for (int chi : rep.euler) EXPECT_EQ(chi, 2);
+  EXPECT_TRUE(s.closed_manifold);
+  EXPECT_EQ(s.components, components);
+}
+
+// A small synthetic "molecule": a bent chain with side atoms, no two atoms closer
+// than 1 Å, radii of C, N, O and H.
+void synthetic_molecule(std::vector<Vector3d>* x, std::vector<double>* r) {
+  const double radii[4] = {1.70, 1.55, 1.52, 1.20};
+  for (int i = 0; i < 14; ++i) {
+    const double t = 0.55 * i;
+    x->push_back({1.45 * i * std::cos(0.3 * t), 1.2 * std::sin(1.1 * t), 0.8 * std::cos(0.7 * t)});
+    r->push_back(radii[i % 4]);
+    if (i % 3 == 0) {
+      x->push_back(x->back() + Vector3d(0.3, 1.05, 0.4));
+      r->push_back(1.20);
+    }
+  }
+}
+
+}  // namespace
+
+TEST(SesDistance, SphereIsDistanceToTheVdwSphere) {
+  SesDistance f({Vector3d(1, 2, 3)}, {1.7}, kProbe);
+  for (double rho : {1.2, 1.6, 1.7, 1.75, 2.3})
+    EXPECT_NEAR(f.signed_distance(Vector3d(1, 2, 3) + rho * Vector3d(0.6, 0.0, 0.8)), rho - 1.7,
+                1e-12);
+  EXPECT_DOUBLE_EQ(f.signed_distance(Vector3d(10, 2, 3)), kProbe);  // a probe fits there
+}
+
+TEST(SesDistance, TorusOnTheMidplane) {
+  // Midplane point at distance t from the axis: the nearest probe centre is on the
+  // circle of radius rho where the SAS spheres meet.
+  SesDistance f({Vector3d(0, 0, 0), Vector3d(3, 0, 0)}, {1.7, 1.7}, kProbe);
+  const double rho = std::sqrt(3.1 * 3.1 - 1.5 * 1.5);
+  for (double t : {1.25, 1.3, 1.35, 1.4})
+    EXPECT_NEAR(f.signed_distance(Vector3d(1.5, 0, t)), kProbe - (rho - t), 1e-12);
+  Vector3d on, n;
+  ASSERT_TRUE(f.project(Vector3d(1.5, 0.0, 1.25), &on, &n));
+  EXPECT_NEAR(on.z(), rho - kProbe, 1e-12);
+  EXPECT_NEAR(n.z(), 1.0, 1e-12);
+  EXPECT_EQ(f.n_exposed_circles(), 1);
+  EXPECT_EQ(f.n_exposed_vertices(), 0);
+}
+
+TEST(SesMesh, OneSphere) {
+  SurfaceMesh s = mesh_of({Vector3d(0.3, -1, 2)}, {1.7});
+  expect_closed_genus0(s, 1);
+  const double area = 4 * M_PI * 1.7 * 1.7, vol = 4.0 / 3.0 * M_PI * std::pow(1.7, 3);
+  EXPECT_NEAR(s.area / area, 1.0, 0.005);
+  EXPECT_NEAR(s.volume / vol, 1.0, 0.005);
+  EXPECT_LE(s.max_abs_distance, 0.01);
+  EXPECT_NEAR(s.mesh.n_vertices() / s.area, 20.0, 2.0);
+  EXPECT_DOUBLE_EQ(s.area, mesh_area(s.mesh));
+  for (int a : s.nearest_atom) EXPECT_EQ(a, 0);
+}
+
+TEST(SesMesh, TwoSpheresToroidalPatch) {
+  for (double d : {2.0, 3.0}) {
+    SurfaceMesh s = mesh_of({Vector3d(0, 0, 0), Vector3d(d, 0, 0)}, {1.7, 1.7});
+    expect_closed_genus0(s, 1);
+    EXPECT_NEAR(s.area / two_sphere_area(1.7, d, kProbe), 1.0, 0.005) << "d = " << d;
+    EXPECT_LE(s.max_abs_distance, 0.01);
+  }
+}
+
+TEST(SesMesh, TwoSpheresDenseIsWithinATenthOfAPercent) {
+  SurfaceMesh s = mesh_of({Vector3d(0, 0, 0), Vector3d(3.0, 0, 0)}, {1.7, 1.7}, 80.0);
+  expect_closed_genus0(s, 1);
+  EXPECT_NEAR(s.area / two_sphere_area(1.7, 3.0, kProbe), 1.0, 0.001);
+}
+
+TEST(SesMesh, SelfIntersectingTorusGivesTwoCuspedComponents) {
+  // rho = sqrt(3.1^2 - 2.8^2) = 1.33 < probe: the belt is a spindle torus and the
+  // probe passes through the neck, leaving two solids with cone points.
+  SurfaceMesh s = mesh_of({Vector3d(0, 0, 0), Vector3d(5.6, 0, 0)}, {1.7, 1.7});
+  expect_closed_genus0(s, 2);
+  EXPECT_NEAR(s.area / two_sphere_area(1.7, 5.6, kProbe), 1.0, 0.01);
+  EXPECT_EQ(s.cavities, 0);
+}
+
+TEST(SesMesh, ThreeSpheresConcavePatch) {
+  // ../shared/data/ses_reference tri_s3p0: r = 1.7 on an equilateral triangle of
+  // side 3; its closed-form SES area is 89.2490 Å² (contact 65.196, toric 22.064,
+  // reentrant 1.988) and volume 64.0813 Å³.
+  const double h = 3.0 * std::sqrt(3.0) / 2.0;
+  std::vector<Vector3d> x = {{0, 0, 0}, {3, 0, 0}, {1.5, h, 0}};
+  SurfaceMesh s = mesh_of(x, {1.7, 1.7, 1.7});
+  expect_closed_genus0(s, 1);
+  EXPECT_NEAR(s.area / 89.2490, 1.0, 0.005);
+  EXPECT_NEAR(s.volume / 64.0813, 1.0, 0.005);
+  SesDistance f(x, {1.7, 1.7, 1.7}, kProbe);
+  EXPECT_EQ(f.n_exposed_vertices(), 2);  // the two probe positions above and below
+}
+
+TEST(SesMesh, VerticesOnTheExactSurface) {
+  std::vector<Vector3d> x;
+  std::vector<double> r;
+  synthetic_molecule(&x, &r);
+  SurfaceMesh s = mesh_of(x, r);
+  expect_closed_genus0(s, 1);
+  SesDistance f(x, r, kProbe);
+  double worst = 0;
+  for (auto v : s.mesh.vertices())
+    worst = std::max(worst, std::abs(f.signed_distance(to_eigen(s.mesh.point(v)))));
+  EXPECT_LE(worst, 0.01);
+  EXPECT_NEAR(worst, s.max_abs_distance, 1e-9);
+  // Normals are unit and point outwards (the solvent side).
+  for (auto v : s.mesh.vertices()) {
+    Vector3d p = to_eigen(s.mesh.point(v)), n = to_eigen(s.mesh.normal(v));
+    EXPECT_NEAR(n.norm(), 1.0, 1e-9);
+    EXPECT_GT(f.signed_distance(p + 0.05 * n), f.signed_distance(p - 0.05 * n));
+  }
+}
+
+TEST(SesMesh, MovesWithTheMolecule) {
+  std::vector<Vector3d> x;
+  std::vector<double> r;
+  synthetic_molecule(&x, &r);
+  Eigen::Matrix3d R = Eigen::AngleAxisd(1.234, Vector3d(0.3, -0.5, 0.8).normalized()).toRotationMatrix();
+  Vector3d t(7.5, -3.25, 12.0);
+  std::vector<Vector3d> y;
+  for (const auto& p : x) y.push_back(R * p + t);
+  SurfaceMesh a = mesh_of(x, r), b = mesh_of(y, r);
+  ASSERT_EQ(a.mesh.n_vertices(), b.mesh.n_vertices());
+  ASSERT_EQ(a.mesh.n_faces(), b.mesh.n_faces());
+  double worst = 0;
+  for (auto v : a.mesh.vertices()) {
+    Vector3d pa = R * to_eigen(a.mesh.point(v)) + t, pb = to_eigen(b.mesh.point(v));
+    worst = std::max(worst, (pa - pb).norm());
+  }
+  EXPECT_LT(worst, 1e-6);
+  EXPECT_NEAR(a.area, b.area, 1e-8);
+}
+
+TEST(SesMesh, CavityIsCountedAndRemoved) {
+  // Twelve atoms on an icosahedron of radius 4.6 Å leave a hollow a probe fits in
+  // but cannot reach from outside.
+  const double g = (1 + std::sqrt(5.0)) / 2;
+  std::vector<Vector3d> x;
+  for (double a : {-1.0, 1.0})
+    for (double b : {-g, g}) {
+      x.push_back(Vector3d(0, a, b).normalized() * 4.6);
+      x.push_back(Vector3d(a, b, 0).normalized() * 4.6);
+      x.push_back(Vector3d(b, 0, a).normalized() * 4.6);
+    }
+  std::vector<double> r(x.size(), 2.4);
+  SurfaceMesh s = mesh_of(x, r, 10.0);
+  EXPECT_EQ(s.cavities, 1);
+  EXPECT_GT(s.cavity_volume, 0.1);
+  EXPECT_TRUE(s.closed_manifold);
+  EXPECT_EQ(check_manifold(s.mesh).components, 1);
+  EXPECT_GT(s.volume, 0);
+}
+
+TEST(SesMesh, RejectsBadInput) {
+  EXPECT_THROW(mesh_of({}, {}), std::invalid_argument);
+  EXPECT_THROW(mesh_of({Vector3d(NAN, 0, 0)}, {1.7}), std::invalid_argument);
+  EXPECT_THROW(mesh_of({Vector3d(0, 0, 0)}, {0.0}), std::invalid_argument);
+  SurfaceOptions o;
+  o.probe_radius = 0;
+  EXPECT_THROW(ses_mesh({Vector3d(0, 0, 0)}, {1.7}, o), std::invalid_argument);
+  o = {};
+  o.vertex_density = -1;
+  EXPECT_THROW(ses_mesh({Vector3d(0, 0, 0)}, {1.7}, o), std::invalid_argument);
+}
+
+TEST(SesDistance, QueryOnTheAxisOfAnExposedCircle) {
+  // Regression: a point exactly on the line through two atoms (grid points of
+  // symmetric molecules sit there) saw every circle point as equidistant, tried none,
+  // and came out "deep inside"; the spindle neck then closed up.
+  SesDistance f({Vector3d(0, 0, 0), Vector3d(5.6, 0, 0)}, {1.7, 1.7}, kProbe);
+  const double rho = std::sqrt(3.1 * 3.1 - 2.8 * 2.8);
+  EXPECT_NEAR(f.signed_distance(Vector3d(2.8, 0, 0)), kProbe - rho, 1e-12);
+  SesDistance g({Vector3d(0, 0, 0)}, {1.7}, kProbe);
+  EXPECT_DOUBLE_EQ(g.signed_distance(Vector3d(0, 0, 0)), -1.0);  // clamped at -band
+}
