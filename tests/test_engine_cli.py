@@ -138,7 +138,8 @@ def test_surface_record_contract(engine, tmp_path):
     proc, doc = surface(engine, tmp_path, src)
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
-    assert set(doc) == {"molecules", "errors"}
+    assert {"molecules", "errors", "parameters", "surfalign_version"} <= set(doc)
+    assert doc["parameters"] == {"probe_radius": 1.4, "vertex_density": 20.0}
     assert doc["errors"] == []
     (rec,) = doc["molecules"]
     assert SURFACE_KEYS <= set(rec)
@@ -243,8 +244,9 @@ def test_bad_line_names_file_and_line(engine, tmp_path):
     assert_one_line(proc.stderr, f"{src}:2: expected 4 numbers")
     assert doc["molecules"] == []
     (err,) = doc["errors"]
-    assert err["source"] == str(src) and err["index"] == 0
-    assert f"{src}:2: expected 4 numbers" in err["message"]
+    # The record failed at a line: index and name as the Python CLI gives them.
+    assert err == {"source": str(src), "index": 0, "name": "bad_line",
+                   "message": f"{src}:2: expected 4 numbers (x y z radius)"}
 
 
 @pytest.mark.parametrize("fixture, message", [
@@ -256,7 +258,9 @@ def test_unreadable_input_exits_2(engine, tmp_path, fixture, message):
     proc, doc = surface(engine, tmp_path, DATA / fixture)
     assert proc.returncode == 2
     assert_one_line(proc.stderr, fixture, message)
-    assert doc["molecules"] == [] and len(doc["errors"]) == 1
+    assert doc["molecules"] == []
+    (err,) = doc["errors"]
+    assert err["index"] is None and err["name"] is None  # the file as a whole failed
 
 
 def test_pqr_without_atoms(engine, tmp_path):
@@ -283,6 +287,7 @@ def test_engine_refusal_is_a_failed_record(engine, tmp_path):
     assert doc["molecules"] == []
     (err,) = doc["errors"]
     assert err["source"] == str(src)
+    assert err["index"] == 0 and err["name"] == "zero_radius"
 
 
 @pytest.mark.parametrize("line", ["nan 0.0 0.0 1.7", "0.0 inf 0.0 1.7", "0.0 0.0 0.0 -1.0"])
@@ -362,3 +367,27 @@ def test_points_bad_input(engine, tmp_path):
     assert proc.returncode == 2
     assert_one_line(proc.stderr, "bad_line.xyzr:2: expected 4 numbers")
     assert strict_json(out.read_text())["molecules"] == []
+
+
+# ---- the same record as the Python command ------------------------------------------
+
+
+def test_same_record_as_the_python_cli(engine, tmp_path):
+    python_cli = Path(engine).parent / "surfalign"
+    if not python_cli.exists():
+        pytest.skip("the Python command `surfalign` is not installed next to surfalign-engine")
+    src = DATA / "three_atoms_concave.pqr"
+    _, native = surface(engine, tmp_path, src)
+    out = tmp_path / "python.json"
+    proc = subprocess.run([str(python_cli), "surface", str(src), "--json", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    py = strict_json(out.read_text())
+    (a,), (b,) = native["molecules"], py["molecules"]
+    assert set(a) <= set(b), set(a) - set(b)
+    for key in sorted(set(a) - {"seconds"}):
+        if isinstance(a[key], float):
+            assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-12), key
+        else:
+            assert a[key] == b[key], key
+    assert native["parameters"] == py["parameters"]

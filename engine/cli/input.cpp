@@ -113,8 +113,9 @@ Atoms read_pqr(const std::string& path) {
     if (line.rfind("ATOM", 0) != 0 && line.rfind("HETATM", 0) != 0) continue;
     auto v = pqr_numbers(line);
     if (!v)
-      throw InputError(where(path, line_no) +
-                       "expected x y z charge radius at the end of the ATOM/HETATM record");
+      throw InputError(
+          where(path, line_no) + "expected x y z charge radius at the end of the ATOM/HETATM record",
+          static_cast<int>(line_no));
     atoms.xyz.emplace_back((*v)[0], (*v)[1], (*v)[2]);
     atoms.charge.push_back((*v)[3]);
     atoms.radius.push_back((*v)[4]);
@@ -142,7 +143,9 @@ Atoms read_xyzr(const std::string& path) {
       ok = d.has_value();
       if (ok) v[k] = *d;
     }
-    if (!ok) throw InputError(where(path, line_no) + "expected 4 numbers (x y z radius)");
+    if (!ok)
+      throw InputError(where(path, line_no) + "expected 4 numbers (x y z radius)",
+                       static_cast<int>(line_no));
     atoms.xyz.emplace_back(v[0], v[1], v[2]);
     atoms.radius.push_back(v[3]);
     atoms.charge.push_back(0.0);

@@ -17,10 +17,17 @@ struct Atoms {
   std::vector<double> charge;  // 0 where the format has none (XYZR)
 };
 
-// A file that cannot be read; what() is one line, "FILE:LINE: what is wrong".
+// A file that cannot be read; what() is one line, "FILE:LINE: what is wrong", or
+// "FILE: what is wrong" when the file as a whole fails (line() == 0: cannot open, no
+// atoms, unknown format), as opposed to its record.
 class InputError : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit InputError(const std::string& message, int line = 0)
+      : std::runtime_error(message), line_(line) {}
+  int line() const { return line_; }
+
+ private:
+  int line_;
 };
 
 Atoms read_pqr(const std::string& path);

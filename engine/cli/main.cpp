@@ -205,12 +205,24 @@ struct Report {
   Json errors = Json::array();
   size_t n_failed = 0;
 
-  void fail(const std::string& source, int index, const std::string& message) {
+  // index and name are null when the file as a whole failed, as in the Python CLI.
+  void fail(const std::string& source, Json index, Json name, const std::string& message) {
     std::cerr << kProgram << ": " << message << "\n";
-    errors.push(Json::object().set("source", source).set("index", index).set("message", message));
+    errors.push(Json::object()
+                    .set("source", source)
+                    .set("index", std::move(index))
+                    .set("name", std::move(name))
+                    .set("message", message));
     ++n_failed;
   }
 };
+
+// Engine failures name the file; the message itself is the engine's, one line.
+std::string one_line(const std::string& source, const std::string& what) {
+  std::string msg = source + ": " + what;
+  std::replace(msg.begin(), msg.end(), '\n', ' ');
+  return msg;
+}
 
 std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report* report) {
   std::vector<Molecule> mols;
@@ -221,18 +233,16 @@ std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report*
       m.name = surfalign::cli::file_stem(path);
       m.atoms = surfalign::cli::read_atoms(path);
       mols.push_back(std::move(m));
+    } catch (const surfalign::cli::InputError& e) {
+      if (e.line() > 0)
+        report->fail(path, 0, surfalign::cli::file_stem(path), e.what());
+      else
+        report->fail(path, Json(), Json(), e.what());
     } catch (const std::exception& e) {
-      report->fail(path, 0, e.what());
+      report->fail(path, Json(), Json(), one_line(path, e.what()));
     }
   }
   return mols;
-}
-
-// Engine failures name the file; the message itself is the engine's, one line.
-std::string one_line(const std::string& source, const std::string& what) {
-  std::string msg = source + ": " + what;
-  std::replace(msg.begin(), msg.end(), '\n', ' ');
-  return msg;
 }
 
 // The JSON file (or standard output for "-"); false when it cannot be written.
@@ -254,10 +264,14 @@ bool write_json(const Json& doc, const std::string& path) {
   return true;
 }
 
-int finish(const Report& report, size_t n_read, const std::optional<std::string>& json_path) {
+int finish(const Report& report, Json parameters, size_t n_read,
+           const std::optional<std::string>& json_path) {
   if (json_path) {
     Json doc = Json::object();
-    doc.set("molecules", report.molecules).set("errors", report.errors);
+    doc.set("molecules", report.molecules)
+        .set("errors", report.errors)
+        .set("parameters", std::move(parameters))
+        .set("surfalign_version", SURFALIGN_VERSION);
     if (!write_json(doc, *json_path)) return kUsage;
   }
   if (n_read == 0) return kUsage;
@@ -334,18 +348,23 @@ int cmd_surface(const std::vector<std::string>& argv) {
           .set("cavities", s.cavities)
           .set("seconds", seconds)
           .set("mesh_file", mesh_file ? Json(*mesh_file) : Json())
+          .set("cavity_volume", s.cavity_volume)
           .set("max_abs_distance", s.max_abs_distance)
-          .set("min_angle_deg", min_angle_summary(s.min_angles));
+          .set("min_angle_deg", min_angle_summary(s.min_angles))
+          .set("grid_spacing", s.grid_spacing);
       report.molecules.push(std::move(rec));
       if (table)
         std::printf("%-24s %5zu atoms  area %10.3f A^2  volume %10.3f A^3  %7zu vertices  %s  %.3f s\n",
                     m.name.c_str(), m.atoms.xyz.size(), s.area, s.volume, s.mesh.n_vertices(),
                     s.closed_manifold ? "closed" : "NOT closed", seconds);
     } catch (const std::exception& e) {
-      report.fail(m.source, m.index, one_line(m.source, e.what()));
+      report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
     }
   }
-  return finish(report, mols.size(), args.text("--json"));
+  const Json parameters = Json::object()
+                              .set("probe_radius", options.probe_radius)
+                              .set("vertex_density", options.vertex_density);
+  return finish(report, parameters, mols.size(), args.text("--json"));
 }
 
 // ---- points ----------------------------------------------------------------------
@@ -432,10 +451,16 @@ int cmd_points(const std::vector<std::string>& argv) {
                     sp.iterations,
                     sp.converged ? "" : " (not converged)", seconds);
     } catch (const std::exception& e) {
-      report.fail(m.source, m.index, one_line(m.source, e.what()));
+      report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
     }
   }
-  return finish(report, mols.size(), args.text("--json"));
+  const Json parameters = Json::object()
+                              .set("probe_radius", surface.probe_radius)
+                              .set("vertex_density", surface.vertex_density)
+                              .set("spacing", options.spacing)
+                              .set("point_density", options.point_density)
+                              .set("max_iterations", options.max_iterations);
+  return finish(report, parameters, mols.size(), args.text("--json"));
 }
 
 // ---- dispatch --------------------------------------------------------------------
