@@ -280,7 +280,8 @@ def reference_rows() -> list:
         return [r for r in csv.DictReader(f)]
 
 
-def bench_reference(density, repeats, sa, engine, msms, workdir) -> dict:
+def bench_reference(density, repeats, sa, engine, msms, workdir, msms_scale=1.0) -> dict:
+    msms_density = density * msms_scale
     rows = []
     for ref in reference_rows():
         name = ref["molecule"]
@@ -303,7 +304,7 @@ def bench_reference(density, repeats, sa, engine, msms, workdir) -> dict:
                     row["engine_error"] = str(e)
             if msms:
                 try:
-                    m = msms.run(xyzr, density, workdir)
+                    m = msms.run(xyzr, msms_density, workdir)
                     ms_times.append(m["seconds"])
                     ms_cpu.append(m["cpu_seconds"])
                     ms_res = ms_res or m
@@ -340,7 +341,8 @@ def bench_reference(density, repeats, sa, engine, msms, workdir) -> dict:
                 row["engine_time_ratio"] = row["engine_seconds"] / row["msms_seconds"]
         rows.append(row)
         print(f"  {name:<13s} done", file=sys.stderr, flush=True)
-    return {"density": density, "repeats": repeats, "rows": rows, "summary": summarise(rows)}
+    return {"density": density, "msms_density": msms_density, "repeats": repeats,
+            "rows": rows, "summary": summarise(rows)}
 
 
 def summarise(rows) -> dict:
@@ -386,9 +388,10 @@ def fmt(v, spec):
 
 
 def print_reference(run) -> None:
-    d = run["density"]
-    print(f"\nSES meshes at density {d:g} (probe {PROBE} Å; errors against AREA_REF / VOL_REF; "
-          f"times: median of {run['repeats']})")
+    d, dm = run["density"], run["msms_density"]
+    at = f"density {d:g}" + (f" (MSMS -density {dm:g})" if dm != d else "")
+    print(f"\nSES meshes at {at}, probe {PROBE} Å; errors against AREA_REF / VOL_REF; "
+          f"times: median of {run['repeats']}")
     head = (f"{'molecule':<13s} {'atoms':>5s} | {'sa dA%':>7s} {'sa dV%':>7s} {'v/Å²':>5s} "
             f"{'closed':>6s} {'ms':>8s} | {'msms dA%':>8s} {'dV%':>7s} {'anal%':>6s} "
             f"{'v/Å²':>5s} {'closed':>6s} {'ms':>7s} | {'ratio':>5s} {'exe':>5s}")
@@ -463,7 +466,8 @@ def _read_with_rdkit(path):
     return xyz, np.array(radii, dtype=np.float64)
 
 
-def bench_ccdc(limit, density, sa, msms, workdir) -> dict:
+def bench_ccdc(limit, density, sa, msms, workdir, msms_density=None) -> dict:
+    msms_density = msms_density or density
     files = sorted(CCDC.glob("*.mol2"))
     if limit and limit < len(files):
         step = len(files) / limit  # an even sample over the sorted list, reproducible
@@ -500,7 +504,7 @@ def bench_ccdc(limit, density, sa, msms, workdir) -> dict:
             xyzr = workdir / "ligand.xyzr"
             write_xyzr(xyzr, xyz, radii)
             try:
-                m = msms.run(xyzr, density, workdir)
+                m = msms.run(xyzr, msms_density, workdir)
                 ms_ms.append(1000 * m["seconds"])
                 counts["msms_closed"] += manifold_report(m["n_vertices"], m["faces"])["closed_manifold"]
                 if r is not None and m["analytic_area"]:
@@ -513,6 +517,7 @@ def bench_ccdc(limit, density, sa, msms, workdir) -> dict:
     ok = counts["read"] - counts["sa_failed"]
     out = {
         "n_files": len(files), "reader": reader_name, "density": density,
+        "msms_density": msms_density,
         "read": counts["read"], "unreadable": counts["unreadable"],
         "sa_meshes": ok, "sa_failed": counts["sa_failed"], "sa_closed": counts["sa_closed"],
         "sa_not_closed": not_closed, "sa_with_cavities": counts["sa_cavities"],
@@ -599,6 +604,9 @@ def main(argv=None) -> int:
     p.add_argument("--density", type=float, default=20.0, help="vertices per Å² (default 20)")
     p.add_argument("--fine-density", type=float, default=80.0,
                    help="second run at this density, 0 to skip (default 80)")
+    p.add_argument("--msms-scale", type=float, default=1.0, metavar="S",
+                   help="run MSMS at S times the density, e.g. to match surfalign's "
+                        "vertices per Å² (default 1)")
     p.add_argument("--repeats", type=int, default=5, help="timing repeats (median; default 5)")
     p.add_argument("--ccdc", type=int, nargs="?", const=0, default=None, metavar="N",
                    help="also sweep the CCDC ligands (all, or an even sample of N)")
@@ -630,6 +638,7 @@ def main(argv=None) -> int:
     record = {"date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
               "machine": machine(), "versions": versions(sa, engine, msms),
               "settings": {"probe_radius": PROBE, "repeats": args.repeats,
+                           "msms_density_scale": args.msms_scale,
                            "input": "ses_reference/molecules/*.xyzr (the same file for both)",
                            "surfalign_timing": "in-process ses_mesh call (perf_counter)",
                            "msms_timing": "subprocess wall time incl. start and file output"},
@@ -639,12 +648,13 @@ def main(argv=None) -> int:
         densities = [args.density] + ([args.fine_density] if args.fine_density > 0 else [])
         for d in densities:
             print(f"density {d:g} ...", file=sys.stderr)
-            run = bench_reference(d, args.repeats, sa, engine, msms, workdir)
+            run = bench_reference(d, args.repeats, sa, engine, msms, workdir, args.msms_scale)
             record["runs"].append(run)
             print_reference(run)
         if args.ccdc is not None:
             if CCDC.is_dir():
-                record["ccdc"] = bench_ccdc(args.ccdc, args.density, sa, msms, workdir)
+                record["ccdc"] = bench_ccdc(args.ccdc, args.density, sa, msms, workdir,
+                                            args.density * args.msms_scale)
                 print_ccdc(record["ccdc"])
             else:
                 print(f"skipping the CCDC sweep: {CCDC} not found")
