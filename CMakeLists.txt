@@ -16,7 +16,12 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(SURFALIGN_TESTS "Build the GoogleTest suites" OFF)
-option(SURFALIGN_PYTHON "Build the nanobind module" ${SKBUILD})
+if(SKBUILD)
+  set(_python_default ON)
+else()
+  set(_python_default OFF)
+endif()
+option(SURFALIGN_PYTHON "Build the nanobind module" ${_python_default})
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 

@@ -56,7 +56,7 @@ void add_surface(nb::module_& m) {
         return mesh_to_dict(std::move(s));
       },
       nb::arg("xyz"), nb::arg("radii"), nb::arg("probe_radius") = 1.4,
-      nb::arg("vertex_density") = 20.0, nb::arg("remesh_iterations") = 4,
+      nb::arg("vertex_density") = 20.0, nb::arg("remesh_iterations") = 3,
       nb::arg("unbias") = true,
       "Closed 2-manifold mesh of the exact solvent-excluded surface; returns a dict of\n"
       "arrays (vertices, normals, faces, nearest_atom, min_angles) and figures.");

@@ -18,7 +18,7 @@ namespace surfalign {
 struct SurfaceOptions {
   double probe_radius = 1.4;     // Å, water
   double vertex_density = 20.0;  // vertices per Å², as in Baum & Hege 2006
-  int remesh_iterations = 4;     // isotropic remeshing passes
+  int remesh_iterations = 3;     // isotropic remeshing passes (p05 min angle ~39°)
   bool unbias = true;            // zero-mean deviation placement (|offset| <= max_offset)
   double max_offset = 0.008;     // Å
 };
