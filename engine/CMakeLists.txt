@@ -7,6 +7,9 @@ add_library(surfalign_engine STATIC
   src/surface.cpp
   src/mesh.cpp
   src/points.cpp
+  src/face_graph.cpp
+  src/metis_partition.cpp
+  src/embree_scene.cpp
 )
 target_include_directories(surfalign_engine
   PUBLIC  ${CMAKE_CURRENT_SOURCE_DIR}/include
