@@ -59,7 +59,7 @@ void collapse_short_edges(TriMesh& m, double lo, double hi) {
       h = m.opposite_halfedge_handle(h);
       std::swap(a, b);
     }
-    if (!m.is_collapse_ok(h)) continue;
+    // Cheap geometric tests before OpenMesh's topological one (the costly part).
     const Vector3d pb = to_eigen(m.point(b));
     bool ok = true;
     for (auto w : m.vv_range(a))
@@ -80,23 +80,28 @@ void collapse_short_edges(TriMesh& m, double lo, double hi) {
         break;
       }
     }
-    if (ok) m.collapse(h);
+    if (ok && m.is_collapse_ok(h)) m.collapse(h);
   }
   m.garbage_collection();
 }
 
 void flip_to_valence(TriMesh& m) {
+  std::vector<int> valence(m.n_vertices());
+  for (auto v : m.vertices()) valence[v.idx()] = static_cast<int>(m.valence(v));
   for (auto e : m.edges()) {
-    if (m.status(e).deleted() || m.is_boundary(e) || !m.is_flip_ok(e)) continue;
+    if (m.status(e).deleted() || m.is_boundary(e)) continue;
     auto h0 = m.halfedge_handle(e, 0), h1 = m.halfedge_handle(e, 1);
     VH a = m.to_vertex_handle(h0), b = m.to_vertex_handle(h1);
     VH c = m.to_vertex_handle(m.next_halfedge_handle(h0));
     VH d = m.to_vertex_handle(m.next_halfedge_handle(h1));
     auto dev = [](int v) { return std::abs(v - 6); };
-    const int va = m.valence(a), vb = m.valence(b), vc = m.valence(c), vd = m.valence(d);
+    int& va = valence[a.idx()];
+    int& vb = valence[b.idx()];
+    int& vc = valence[c.idx()];
+    int& vd = valence[d.idx()];
     const int before = dev(va) + dev(vb) + dev(vc) + dev(vd);
     const int after = dev(va - 1) + dev(vb - 1) + dev(vc + 1) + dev(vd + 1);
-    if (after >= before) continue;
+    if (after >= before || !m.is_flip_ok(e)) continue;
     // The new triangles (c, d, ...) must face outwards and the quad be nearly flat.
     const Vector3d pa = to_eigen(m.point(a)), pb = to_eigen(m.point(b));
     const Vector3d pc = to_eigen(m.point(c)), pd = to_eigen(m.point(d));
@@ -107,6 +112,7 @@ void flip_to_valence(TriMesh& m) {
     if (n0.normalized().dot(n1.normalized()) < 0.7) continue;
     if (m0.normalized().dot(m1.normalized()) < 0.7) continue;
     m.flip(e);
+    --va, --vb, ++vc, ++vd;
   }
 }
 
