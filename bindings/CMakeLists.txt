@@ -7,6 +7,7 @@ find_package(nanobind CONFIG REQUIRED)
 nanobind_add_module(_engine NB_STATIC
   module.cpp
   surface.cpp
+  points.cpp
 )
 target_link_libraries(_engine PRIVATE surfalign_engine)
 install(TARGETS _engine LIBRARY DESTINATION surfalign)

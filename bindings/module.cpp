@@ -7,4 +7,5 @@ NB_MODULE(_engine, m) {
   m.doc() = "surfalign C++ engine (private; use the surfalign package)";
   m.attr("__version__") = SURFALIGN_VERSION;
   surfalign::bindings::add_surface(m);
+  surfalign::bindings::add_points(m);
 }
