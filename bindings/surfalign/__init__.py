@@ -1,0 +1,26 @@
+"""surfalign: align drug-sized molecules by matching uniform points on their
+solvent-excluded surfaces (after Baum & Hege, CompLife 2006).
+
+    import surfalign
+    for record in surfalign.read_molecules("ligands.sdf"):
+        if isinstance(record, surfalign.RecordError):
+            print(record)
+            continue
+        surface = surfalign.ses_surface(record, probe_radius=1.4, vertex_density=20.0)
+        print(record.name, surface.area, surface.volume, surface.closed_manifold)
+"""
+
+from importlib.metadata import PackageNotFoundError, version as _version
+
+from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
+from .surface import Surface, ses_signed_distance, ses_surface
+
+try:
+    __version__ = _version("surfalign")     # the one version number is in pyproject.toml
+except PackageNotFoundError:                # pragma: no cover - not installed
+    __version__ = "unknown"
+
+__all__ = [
+    "InputError", "Molecule", "RecordError", "Surface", "__version__", "read_molecule",
+    "read_molecules", "ses_signed_distance", "ses_surface",
+]

@@ -1,0 +1,136 @@
+"""Output files: written whole or not at all, checked before any work, never clobbered.
+
+Every file is written to a temporary name in its own directory and renamed when complete
+(`os.replace` is atomic on one file system), so a crash never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import re
+import sys
+import tempfile
+from typing import Iterator
+
+
+class OutputError(OSError):
+    """An output path that cannot be written; the message names it and says why."""
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def atomic_path(path: str) -> Iterator[str]:
+    """Yields a temporary path next to `path`; renames it to `path` if the block succeeds,
+    removes it otherwise."""
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(path)}.",
+                               suffix=".tmp")
+    os.close(fd)
+    try:
+        yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())     # mkstemp makes 0600; outputs are ordinary files
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        raise
+
+
+def write_text(path: str, text: str) -> None:
+    """Writes text atomically; '-' means standard output."""
+    if path == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+
+
+def _finite(value):
+    """JSON has no NaN or infinity: they become null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def write_json(path: str, document) -> None:
+    write_text(path, json.dumps(_finite(document), indent=1, allow_nan=False) + "\n")
+
+
+def check_output_file(path: str) -> None:
+    """Raises OutputError unless `path` can be created or replaced ('-' always can)."""
+    if path == "-":
+        return
+    if os.path.isdir(path):
+        raise OutputError(f"cannot write {path}: it is a directory")
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise OutputError(f"cannot write {path}: directory {os.path.dirname(path) or '.'} "
+                          "does not exist")
+    _probe_directory(directory, path)
+
+
+def prepare_output_dir(path: str) -> None:
+    """Creates the directory if needed; raises OutputError unless files can be made in it."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise OutputError(f"cannot write into {path}: it is a file, not a directory")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"cannot create directory {path}: {e.strerror}") from None
+    _probe_directory(path, path)
+
+
+def _probe_directory(directory: str, shown: str) -> None:
+    # os.access is not enough (read-only mounts, ACLs): really create a file.
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".surfalign-check.")
+    except OSError as e:
+        raise OutputError(f"cannot write {shown}: {e.strerror}") from None
+    os.close(fd)
+    os.remove(tmp)
+
+
+def safe_file_stem(name: str, default: str = "molecule") -> str:
+    """A file name stem from a molecule name: letters, digits and ._- only, at most 80
+    characters, never hidden and never empty."""
+    stem = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._")
+    return stem[:80] or default
+
+
+class UniqueNames:
+    """Hands out file paths in a directory, one per molecule, never the same twice.
+
+    A name already taken in this run gets _2, _3, ...; so does a file that was in the
+    directory before (unless overwrite=True), so earlier results are never replaced."""
+
+    def __init__(self, directory: str, suffix: str, overwrite: bool = False):
+        self.directory = directory
+        self.suffix = suffix
+        self.overwrite = overwrite
+        self._used: set = set()
+
+    def path(self, name: str) -> str:
+        stem = safe_file_stem(name)
+        candidate, k = stem, 1
+        while True:
+            file_name = candidate + self.suffix
+            full = os.path.join(self.directory, file_name)
+            if file_name not in self._used and (self.overwrite or not os.path.exists(full)):
+                self._used.add(file_name)
+                return full
+            k += 1
+            candidate = f"{stem}_{k}"

@@ -1,0 +1,117 @@
+"""Stage 1, surface: the exact solvent-excluded surface of a molecule as a triangle mesh.
+
+A thin layer over the engine's `ses_mesh` (a closed, oriented 2-manifold whose vertices
+lie on the exact SES; see engine/include/surfalign/surface.hpp): `ses_surface` takes a
+`Molecule` (or coordinates and radii) and returns a `Surface` holding the arrays and the
+figures the command line reports. Options keep the engine's names.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from . import _engine
+from .chem import Molecule
+from .files import atomic_path
+
+
+@dataclass
+class Surface:
+    vertices: np.ndarray        # (nv, 3) float64, Å
+    normals: np.ndarray         # (nv, 3) outward unit normals
+    faces: np.ndarray           # (nf, 3) int32, counter-clockwise seen from outside
+    nearest_atom: np.ndarray    # (nv,) int32: atom whose vdW sphere is nearest
+    min_angles: np.ndarray      # (nf,) smallest angle of each triangle, degrees
+    area: float                 # Å², of this mesh
+    volume: float               # Å³, enclosed by it
+    components: int             # outer components kept
+    cavities: int               # interior cavities found (and removed)
+    cavity_volume: float        # Å³, their total volume
+    closed_manifold: bool
+    grid_spacing: float         # Å, of the polygonisation grid
+    max_abs_distance: float     # Å, largest |exact SES distance| over the vertices
+    probe_radius: float
+    vertex_density: float
+    seconds: float              # wall time of the mesh
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def n_triangles(self) -> int:
+        return len(self.faces)
+
+    def min_angle_stats(self) -> dict:
+        """Smallest, 1st and 5th percentile and median of the triangles' minimum angles
+        (degrees); numpy's linear percentiles, as surfalign-engine reports them."""
+        a = np.asarray(self.min_angles, dtype=np.float64)
+        if a.size == 0:
+            return {"min": None, "p01": None, "p05": None, "median": None}
+        p01, p05, median = np.percentile(a, [1, 5, 50])
+        return {"min": float(a.min()), "p01": float(p01), "p05": float(p05),
+                "median": float(median)}
+
+    def write_ply(self, path: str, colors: Optional[np.ndarray] = None) -> None:
+        """Binary PLY (vertex x y z nx ny nz [red green blue], face vertex_indices),
+        written atomically. colors: (nv, 3) uint8 or None."""
+        if colors is None:
+            colors = np.zeros((0, 3), dtype=np.uint8)
+        colors = np.ascontiguousarray(colors, dtype=np.uint8)
+        with atomic_path(path) as tmp:
+            _engine.write_ply(tmp, np.ascontiguousarray(self.vertices, dtype=np.float64),
+                              np.ascontiguousarray(self.normals, dtype=np.float64),
+                              np.ascontiguousarray(self.faces, dtype=np.int32), colors)
+
+
+def ses_surface(molecule, radii=None, *, probe_radius: float = 1.4,
+                vertex_density: float = 20.0, **engine_options) -> Surface:
+    """The SES mesh of a Molecule, or of coordinates (n, 3) with radii (n,), in Å.
+
+    probe_radius in Å, vertex_density in vertices per Å² (the paper's 20). Further
+    keyword options go to the engine's `ses_mesh` unchanged (remesh_iterations, unbias);
+    their defaults are the engine's own, documented in surfalign/surface.hpp.
+    Raises ValueError for input the engine refuses (empty, non-finite, radius <= 0,
+    options out of range) and RuntimeError if the mesh cannot be built."""
+    if isinstance(molecule, Molecule):
+        if radii is not None:
+            raise TypeError("radii come with the Molecule; pass them only with coordinates")
+        xyz, radii = molecule.xyz, molecule.radii
+    else:
+        if radii is None:
+            raise TypeError("ses_surface(xyz, radii): radii are needed with coordinates")
+        xyz = molecule
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3)
+    radii = np.ascontiguousarray(radii, dtype=np.float64).reshape(-1)
+    t0 = time.perf_counter()
+    m = _engine.ses_mesh(xyz, radii, probe_radius=probe_radius,
+                         vertex_density=vertex_density, **engine_options)
+    seconds = time.perf_counter() - t0
+    return Surface(
+        vertices=np.asarray(m["vertices"]), normals=np.asarray(m["normals"]),
+        faces=np.asarray(m["faces"]), nearest_atom=np.asarray(m["nearest_atom"]),
+        min_angles=np.asarray(m["min_angles"]),
+        area=float(m["area"]), volume=float(m["volume"]),
+        components=int(m["components"]), cavities=int(m["cavities"]),
+        cavity_volume=float(m["cavity_volume"]),
+        closed_manifold=bool(m["closed_manifold"]),
+        grid_spacing=float(m["grid_spacing"]),
+        max_abs_distance=float(m["max_abs_distance"]),
+        probe_radius=float(probe_radius), vertex_density=float(vertex_density),
+        seconds=seconds)
+
+
+def ses_signed_distance(molecule, points, radii=None, *, probe_radius: float = 1.4):
+    """The exact SES signed distance (Å; > 0 on the solvent side) at each point (m, 3)."""
+    if isinstance(molecule, Molecule):
+        xyz, radii = molecule.xyz, molecule.radii
+    else:
+        xyz = molecule
+    return _engine.ses_signed_distance(
+        np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3),
+        np.ascontiguousarray(radii, dtype=np.float64).reshape(-1), float(probe_radius),
+        np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3))
