@@ -1,0 +1,66 @@
+"""The `surfalign` command: one module per subcommand behind this dispatcher.
+
+Each subcommand module has `add_parser(subparsers, common)` and a `run(args) -> int`
+(set as the parser's default `run`). Exit status: 0 all done, 1 some records failed
+(the others were still written), 2 usage error, unwritable output or no readable input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .. import __version__
+from . import demo, surface
+from ._common import EXIT_USAGE, ArgumentParser, UsageError
+
+COMMANDS = (surface, demo)
+
+DESCRIPTION = """\
+Align drug-sized molecules by matching uniform points on their solvent-excluded
+surfaces (after Baum & Hege 2006).
+
+example:
+  surfalign surface ligands.sdf --mesh-out meshes --json surface.json
+  surfalign demo --out demo_out
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(prog="surfalign", description=DESCRIPTION,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"surfalign {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--quiet", action="store_true",
+                        help="no progress and no notes on stderr (errors are still shown)")
+    common.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an unexpected error")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module in COMMANDS:
+        module.add_parser(sub, common)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Runs the command line; returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:                  # --help, --version, usage errors
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_USAGE)
+    try:
+        return args.run(args)
+    except UsageError as e:
+        print(f"surfalign {args.command}: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("surfalign: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:                  # output piped into head and closed
+        return 0
+    except Exception as e:                   # a bug: one line unless --debug
+        if args.debug:
+            raise
+        print(f"surfalign {args.command}: internal error: {type(e).__name__}: {e} "
+              "(run again with --debug for the traceback)", file=sys.stderr)
+        return EXIT_USAGE

@@ -1,0 +1,143 @@
+"""What the subcommands share: argument types, stderr messages, reading the inputs."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Optional
+
+from ..chem import Molecule, RecordError, read_molecules
+
+EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+class UsageError(Exception):
+    """A mistake in the command line or an output that cannot be written (exit 2)."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    def error(self, message):
+        # one line, not argparse's usage block: the user sees what is wrong at once
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text}")
+    return value
+
+
+def add_input_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("inputs", nargs="+", metavar="INPUT",
+                        help="molecule files: .sdf .sd .mol .mol2 .pdb .ent .pqr .xyzr "
+                             ".smi .smiles (PQR and XYZR give their own radii)")
+    parser.add_argument("--no-add-hs", dest="add_hs", action="store_false",
+                        help="keep the molecules as in the file (by default missing "
+                             "hydrogens are added with 3D coordinates)")
+    parser.add_argument("--embed", action="store_true",
+                        help="build 3D coordinates with RDKit's ETKDG for records that are "
+                             "2D drawings")
+
+
+class Reporter:
+    """Messages on stderr: one line per error, notes unless --quiet, and a progress line
+    when stderr is a terminal."""
+
+    def __init__(self, quiet: bool = False, stream=None):
+        self.quiet = quiet
+        self.stream = stream if stream is not None else sys.stderr
+        self.show_progress = not quiet and self.stream.isatty()
+        self._progress_shown = False
+
+    def _clear_progress(self):
+        if self._progress_shown:
+            self.stream.write("\r\033[K")
+            self._progress_shown = False
+
+    def error(self, error: RecordError) -> None:
+        self._clear_progress()
+        print(f"surfalign: {error}", file=self.stream, flush=True)
+
+    def note(self, text: str) -> None:
+        if not self.quiet:
+            self._clear_progress()
+            print(f"surfalign: {text}", file=self.stream, flush=True)
+
+    def progress(self, done: int, total: int, name: str) -> None:
+        """Shows that `done` of `total` are finished and `name` is being worked on."""
+        if not self.show_progress or total < 2:
+            return
+        width = 30
+        filled = width * done // total
+        bar = "#" * filled + "-" * (width - filled)
+        self.stream.write(f"\r\033[K[{bar}] {done + 1}/{total} {name[:40]}")
+        self.stream.flush()
+        self._progress_shown = True
+
+    def done(self) -> None:
+        self._clear_progress()
+
+
+def error_record(error: RecordError) -> dict:
+    return {"source": error.source, "index": error.index, "name": error.name,
+            "message": error.message}
+
+
+def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool = False):
+    """All records of all files: (molecules, errors). Errors are reported as they come;
+    that hydrogens were added or coordinates embedded is said once per file."""
+    molecules, errors = [], []
+    for path in paths:
+        n_records = n_with_h = n_embedded = 0
+        for record in read_molecules(path, add_hs=add_hs, embed=embed):
+            if isinstance(record, RecordError):
+                errors.append(record)
+                reporter.error(record)
+                if record.index is not None:
+                    n_records += 1
+                continue
+            molecules.append(record)
+            n_records += 1
+            n_with_h += record.hydrogens_added > 0
+            n_embedded += record.embedded
+            for warning in record.warnings:
+                reporter.note(f"{_where(record)}: {warning}")
+        if n_embedded:
+            reporter.note(f"{path}: {_count(n_embedded, n_records)} embedded in 3D with "
+                          "ETKDG (fixed seed)")
+        if n_with_h:
+            reporter.note(f"{path}: hydrogens added with 3D coordinates to "
+                          f"{_count(n_with_h, n_records)} (--no-add-hs keeps the file as it is)")
+    return molecules, errors
+
+
+def _where(molecule: Molecule) -> str:
+    return f"{molecule.source} record {molecule.index + 1} ({molecule.name})"
+
+
+def _count(n: int, total: int) -> str:
+    return f"{n} of {total} records" if total > 1 else "the molecule"
+
+
+def one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def engine_error(molecule: Molecule, exc: Exception, debug: bool) -> Optional[RecordError]:
+    """The RecordError for an exception raised while building a molecule's surface; an
+    unexpected exception type (a bug) is re-raised with --debug."""
+    if isinstance(exc, (ValueError, RuntimeError)):
+        message = one_line(exc)
+    elif isinstance(exc, OSError):
+        message = one_line(f"cannot write: {exc.strerror or exc}"
+                           + (f" ({exc.filename})" if exc.filename else ""))
+    else:
+        if debug:
+            raise exc
+        message = one_line(f"internal error: {type(exc).__name__}: {exc} (run again with "
+                           "--debug for the traceback)")
+    return RecordError(molecule.source, molecule.index, molecule.name, message)

@@ -1,0 +1,133 @@
+"""surfalign surface: the solvent-excluded surface of each molecule, as figures and PLY."""
+
+from __future__ import annotations
+
+import argparse
+
+from .. import __version__
+from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, write_json
+from ..surface import ses_surface
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
+                      add_input_options, engine_error, error_record, positive_float,
+                      read_inputs)
+
+DESCRIPTION = """\
+Builds the exact solvent-excluded surface (SES) of every molecule in the input files as
+a closed triangle mesh, and reports its area, volume and mesh quality as JSON. Radii are
+Bondi's van der Waals radii (PQR and XYZR files give their own).
+"""
+
+EPILOG = """\
+example:
+  surfalign surface ligands.sdf aspirin.pqr --mesh-out meshes --json surface.json
+
+Mesh files are named after the molecules (meshes/aspirin.ply). A file that is already
+in DIR is never replaced: the new mesh gets the next free name (aspirin_2.ply) unless
+--overwrite is given; the path written is in each record's "mesh_file".
+
+exit status: 0 all records done; 1 some failed (the others are still written, each
+failure is in "errors" and on one stderr line); 2 usage error, an output that cannot be
+written, or no readable input.
+"""
+
+
+def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "surface", parents=[common], help="solvent-excluded surface mesh of each molecule",
+        description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_input_options(p)
+    p.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
+                   default=1.4, metavar="R", help="probe radius in Å (default 1.4, water)")
+    p.add_argument("--density", "--vertex-density", dest="vertex_density",
+                   type=positive_float, default=20.0, metavar="D",
+                   help="mesh vertices per Å² (default 20, as in Baum & Hege 2006)")
+    p.add_argument("--mesh-out", metavar="DIR",
+                   help="write one binary PLY mesh per molecule into DIR (created if needed)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="with --mesh-out: replace files of the same name already in DIR")
+    p.add_argument("--json", required=True, metavar="FILE",
+                   help="write the results as JSON to FILE ('-' for standard output)")
+    p.set_defaults(run=run)
+
+
+def surface_record(molecule, surface, mesh_file) -> dict:
+    """The JSON record of one molecule (the contract later tools rely on, plus extras)."""
+    return {
+        "name": molecule.name,
+        "source": molecule.source,
+        "index": molecule.index,
+        "n_atoms": molecule.n_atoms,
+        "area": surface.area,
+        "volume": surface.volume,
+        "n_vertices": surface.n_vertices,
+        "n_triangles": surface.n_triangles,
+        "closed_manifold": surface.closed_manifold,
+        "components": surface.components,
+        "cavities": surface.cavities,
+        "seconds": round(surface.seconds, 4),
+        "mesh_file": mesh_file,
+        "cavity_volume": surface.cavity_volume,
+        "max_abs_distance": surface.max_abs_distance,
+        "min_angle_deg": surface.min_angle_stats(),
+        "grid_spacing": surface.grid_spacing,
+        "hydrogens_added": molecule.hydrogens_added,
+        "embedded": molecule.embedded,
+    }
+
+
+def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius: float,
+                   vertex_density: float, meshes: UniqueNames = None, debug: bool = False):
+    """Yields (molecule, surface, record) for each molecule whose surface was built (and
+    written, with `meshes`); failures are reported and appended to `errors`."""
+    for i, molecule in enumerate(molecules):
+        reporter.progress(i, len(molecules), molecule.name)
+        try:
+            surface = ses_surface(molecule, probe_radius=probe_radius,
+                                  vertex_density=vertex_density)
+            mesh_file = None
+            if meshes is not None:
+                mesh_file = meshes.path(molecule.name)
+                surface.write_ply(mesh_file)
+        except Exception as exc:            # noqa: BLE001 - each record fails on its own
+            error = engine_error(molecule, exc, debug)
+            errors.append(error)
+            reporter.error(error)
+            continue
+        yield molecule, surface, surface_record(molecule, surface, mesh_file)
+    reporter.done()
+
+
+def document(records, errors, *, probe_radius, vertex_density) -> dict:
+    return {
+        "molecules": records,
+        "errors": [error_record(e) for e in errors],
+        "parameters": {"probe_radius": probe_radius, "vertex_density": vertex_density},
+        "surfalign_version": __version__,
+    }
+
+
+def run(args) -> int:
+    # Outputs are checked before any work, so a long run never ends in "cannot write".
+    try:
+        check_output_file(args.json)
+        if args.mesh_out:
+            prepare_output_dir(args.mesh_out)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+    reporter = Reporter(quiet=args.quiet)
+    molecules, errors = read_inputs(args.inputs, reporter, add_hs=args.add_hs,
+                                    embed=args.embed)
+    meshes = UniqueNames(args.mesh_out, ".ply", overwrite=args.overwrite) \
+        if args.mesh_out else None
+    records = [record for _, _, record in build_surfaces(
+        molecules, reporter, errors, probe_radius=args.probe_radius,
+        vertex_density=args.vertex_density, meshes=meshes, debug=args.debug)]
+    try:
+        write_json(args.json, document(records, errors, probe_radius=args.probe_radius,
+                                       vertex_density=args.vertex_density))
+    except OSError as e:
+        raise UsageError(f"cannot write {args.json}: {e.strerror or e}") from None
+    if not molecules:
+        return EXIT_USAGE
+    return EXIT_SOME_FAILED if errors else EXIT_OK
