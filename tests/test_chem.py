@@ -1,0 +1,223 @@
+"""Reading molecules (surfalign.chem): each format on small fixtures named for what they
+catch, per-record errors that never stop the other records, names, radii, hydrogens."""
+
+import numpy as np
+import pytest
+from rdkit import Chem
+
+from conftest import DATA, shared_path
+from surfalign import InputError, Molecule, RecordError, read_molecule, read_molecules
+from surfalign.radii import VDW_RADII
+
+
+def records(name, **options):
+    return list(read_molecules(DATA / name, **options))
+
+
+def only_error(name, **options):
+    result = records(name, **options)
+    assert len(result) == 1 and isinstance(result[0], RecordError), result
+    return result[0]
+
+
+def test_bondi_radii_of_the_issue():
+    bondi = {"H": 1.20, "C": 1.70, "N": 1.55, "O": 1.52, "S": 1.80, "F": 1.47, "Cl": 1.75,
+             "Br": 1.85, "P": 1.80, "I": 1.98}
+    for element, radius in bondi.items():
+        assert VDW_RADII[element] == radius
+    assert VDW_RADII["B"] == 1.92 and VDW_RADII["Se"] == 1.90   # Mantina 2009, Bondi 1964
+    assert "Fe" not in VDW_RADII        # no agreed van der Waals radius: an error, not a guess
+
+
+# SDF -----------------------------------------------------------------------------------
+
+def test_sdf_record_rdkit_cannot_sanitise_is_skipped_and_named():
+    first, middle, last = records("middle_record_bad_valence.sdf")
+    assert isinstance(first, Molecule) and first.name == "ethanol" and first.index == 0
+    assert isinstance(middle, RecordError)
+    assert middle.index == 1 and middle.name == "pentavalent_nitrogen"
+    assert "sanitise" in middle.message and "valence" in middle.message
+    assert str(middle).startswith(f"{DATA / 'middle_record_bad_valence.sdf'} record 2 "
+                                  "(pentavalent_nitrogen): ")
+    assert isinstance(last, Molecule) and last.name == "phenol" and last.index == 2
+
+
+def test_sdf_keeps_hydrogens_of_the_file_and_gives_bondi_radii():
+    mol = records("middle_record_bad_valence.sdf")[0]
+    assert mol.n_atoms == 9 and mol.hydrogens_added == 0
+    assert mol.elements == ("C", "C", "O", "H", "H", "H", "H", "H", "H")
+    assert mol.radii.tolist() == [1.70, 1.70, 1.52] + [1.20] * 6
+    assert mol.xyz.dtype == np.float64 and mol.xyz.shape == (9, 3)
+    assert mol.xyz.flags["C_CONTIGUOUS"] and mol.radii.flags["C_CONTIGUOUS"]
+    assert mol.mol is not None and mol.mol.GetNumAtoms() == 9
+    # the coordinates are the file's, unchanged
+    ref = Chem.MolFromMolFile(str(DATA / "middle_record_bad_valence.sdf"), removeHs=False)
+    assert np.allclose(mol.xyz, ref.GetConformer().GetPositions())
+
+
+def test_missing_hydrogens_are_added_with_coordinates():
+    (mol,) = records("ethanol_no_hydrogens.sdf")
+    assert mol.n_atoms == 9 and mol.hydrogens_added == 6
+    h = mol.xyz[[i for i, e in enumerate(mol.elements) if e == "H"]]
+    heavy = mol.xyz[[i for i, e in enumerate(mol.elements) if e != "H"]]
+    d = np.linalg.norm(h[:, None] - heavy[None], axis=-1).min(axis=1)
+    assert np.all((d > 0.9) & (d < 1.2))           # bonded, real 3D positions
+    (kept,) = records("ethanol_no_hydrogens.sdf", add_hs=False)
+    assert kept.n_atoms == 3 and kept.hydrogens_added == 0
+
+
+def test_untitled_records_are_named_after_the_file_from_1():
+    names = [(r.name, r.index) for r in records("untitled_records.sdf")]
+    assert names == [("untitled_records_1", 0), ("untitled_records_2", 1)]
+
+
+def test_2d_drawing_is_refused_with_a_hint_and_embedded_on_request():
+    error = only_error("flat_2d.sdf")
+    assert error.index == 0 and error.name == "aspirin_2d_drawing"
+    assert "2D" in error.message and "--embed" in error.message
+    (mol,) = records("flat_2d.sdf", embed=True)
+    assert mol.embedded and mol.n_atoms == 21 and mol.hydrogens_added == 8
+    assert np.ptp(mol.xyz[:, 2]) > 0.5
+    (again,) = records("flat_2d.sdf", embed=True)
+    assert np.array_equal(mol.xyz, again.xyz)      # fixed seed: the same conformer
+
+
+def test_nan_coordinates_are_named():
+    error = only_error("nan_coords.sdf")
+    assert error.name == "ethanol_nan" and "NaN or infinite coordinates" in error.message
+
+
+def test_record_without_atoms():
+    assert only_error("no_atoms.sdf").message == "no atoms"
+
+
+def test_one_atom_molecule_is_valid():
+    (mol,) = records("one_atom_chloride.sdf")
+    assert mol.n_atoms == 1 and mol.elements == ("Cl",) and mol.radii.tolist() == [1.75]
+    (sphere,) = records("one_atom.xyzr")
+    assert sphere.n_atoms == 1 and sphere.radii.tolist() == [1.70]
+
+
+@pytest.mark.parametrize("name, fragment", [
+    ("empty.sdf", "empty file"),
+    ("not_a_molecule.sdf", "not an SDF/MOL file"),
+    ("unknown_extension.xyz", "unknown file type '.xyz'"),
+])
+def test_file_level_errors(name, fragment):
+    error = only_error(name)
+    assert error.index is None and fragment in error.message
+    assert str(error) == f"{DATA / name}: {error.message}"
+
+
+def test_missing_file():
+    (error,) = read_molecules(DATA / "no_such_file.sdf")
+    assert error.index is None and "cannot read the file" in error.message
+
+
+def test_read_molecule_raises_input_error():
+    with pytest.raises(InputError, match="2D coordinates"):
+        read_molecule(DATA / "flat_2d.sdf")
+    assert read_molecule(DATA / "one_atom_chloride.sdf").name == "chloride"
+
+
+# MOL2 ----------------------------------------------------------------------------------
+
+def test_mol2_multi_record_with_partial_charges():
+    ethanol, phenol = records("two_records.mol2")
+    assert (ethanol.name, ethanol.index, ethanol.n_atoms) == ("ethanol", 0, 9)
+    assert (phenol.name, phenol.index, phenol.n_atoms) == ("phenol", 1, 13)
+    assert ethanol.charges is not None and ethanol.charges[2] == pytest.approx(-0.3967)
+
+
+def test_mol2_that_rdkit_cannot_sanitise_is_read_as_it_is_with_a_warning():
+    (mol,) = records("cyclopentadienyl_unkekulizable.mol2")
+    assert mol.n_atoms == 10 and mol.hydrogens_added == 0
+    assert mol.warnings and "sanitise" in mol.warnings[0]
+    assert mol.charges is None                      # NO_CHARGES
+
+
+# PDB, PQR, XYZR ------------------------------------------------------------------------
+
+def test_pdb_title_from_compnd_and_hydrogens_kept():
+    (mol,) = records("ethanol.pdb")
+    assert mol.name == "ethanol" and mol.n_atoms == 9 and mol.hydrogens_added == 0
+
+
+def test_element_without_radius_is_named():
+    error = only_error("unknown_element_iron.pdb")
+    assert error.name == "iron diaqua"
+    assert "no van der Waals radius for element Fe" in error.message
+
+
+def test_pqr_radii_and_charges_come_from_the_file():
+    (water,) = records("water_charges_radii.pqr")
+    assert water.name == "water_charges_radii"       # one record: the file's name
+    assert water.elements == ("O", "H", "H")
+    assert water.radii.tolist() == [1.7682, 0.2245, 0.2245]
+    assert water.charges.tolist() == [-0.834, 0.417, 0.417]
+    assert water.mol is None
+
+
+def test_pqr_models_and_coordinates_that_run_together():
+    first, second = records("two_models_fused_columns.pqr")
+    assert (first.name, second.name) == ("two_models_fused_columns_1",
+                                         "two_models_fused_columns_2")
+    assert first.elements == ("C", "Cl") and first.charges.tolist() == [0.0, -0.1]
+    assert second.xyz.tolist() == [[-100.0, -100.0, 0.0], [-101.75, -100.0, 0.0]]
+
+
+def test_overlapping_atoms_are_refused():
+    error = only_error("overlapping_atoms.xyzr")
+    assert "atoms 1 and 2 are on top of each other" in error.message
+    assert "0.050 Å" in error.message
+
+
+def test_xyzr_lines_that_are_not_numbers(tmp_path):
+    path = tmp_path / "bad.xyzr"
+    path.write_text("0 0 0 1.7\n1.5 0 0\n")
+    (error,) = read_molecules(path)
+    assert error.index == 0 and "line 2: expected x y z radius" in error.message
+
+
+# SMILES --------------------------------------------------------------------------------
+
+def test_smiles_file_embedded_with_fixed_seed():
+    ethanol, bad, phenol = records("three_smiles_one_bad.smi")
+    assert ethanol.name == "ethanol" and ethanol.embedded and ethanol.n_atoms == 9
+    assert isinstance(bad, RecordError) and bad.index == 1 and bad.name == "unclosed_ring"
+    assert phenol.name == "phenol" and phenol.index == 2 and phenol.n_atoms == 13
+    again = records("three_smiles_one_bad.smi")[2]
+    assert np.array_equal(phenol.xyz, again.xyz)
+    heavy_only = records("three_smiles_one_bad.smi", add_hs=False)[2]
+    assert heavy_only.n_atoms == 7 and heavy_only.elements.count("H") == 0
+
+
+# RDKit Mol and shared data -------------------------------------------------------------
+
+def test_molecule_from_rdkit_mol():
+    mol = Chem.MolFromSmiles("CCN")
+    with pytest.raises(InputError, match="no coordinates"):
+        Molecule.from_rdkit(mol, "ethylamine")
+    m = Molecule.from_rdkit(mol, "ethylamine", embed=True)
+    assert m.n_atoms == 10 and m.name == "ethylamine"
+
+
+def test_every_ses_reference_sdf_and_pqr_agree():
+    folder = shared_path("ses_reference", "molecules")
+    for sdf in sorted(folder.glob("*.sdf")):
+        (from_sdf,) = read_molecules(sdf)
+        (from_pqr,) = read_molecules(sdf.with_suffix(".pqr"))
+        assert from_sdf.name == from_pqr.name == sdf.stem
+        assert from_sdf.hydrogens_added == 0
+        assert np.allclose(from_sdf.xyz, from_pqr.xyz, atol=1e-3)
+        assert np.allclose(from_sdf.radii, from_pqr.radii)       # both Bondi
+
+
+def test_ccdc_ligands_all_read():
+    folder = shared_path("ccdc_protein_ligand_complexes_2025_ligands", "ligands")
+    files = sorted(folder.glob("*.mol2"))
+    results = [r for f in files for r in read_molecules(f)]
+    assert len(results) == len(files) == 486
+    assert all(isinstance(r, Molecule) for r in results)
+    unsanitised = [r for r in results if r.warnings]
+    assert len(unsanitised) == 10                    # as the data set's README says

@@ -1,0 +1,210 @@
+"""`surfalign surface` run as a subprocess on the fixtures: the JSON contract, exit codes,
+one stderr line per failed record, PLY files that read back, and the good records of a
+run written even when others fail."""
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from conftest import DATA, mesh_area, read_ply, run_surfalign, strict_json
+
+CONTRACT = {
+    "name": str, "source": str, "index": int, "n_atoms": int, "area": float,
+    "volume": float, "n_vertices": int, "n_triangles": int, "closed_manifold": bool,
+    "components": int, "cavities": int, "seconds": float, "mesh_file": (str, type(None)),
+}
+SPHERE_AREA = 4 * math.pi * 1.7 ** 2
+SPHERE_VOLUME = 4 / 3 * math.pi * 1.7 ** 3
+
+
+def surface(tmp_path, *args):
+    out = tmp_path / "surface.json"
+    proc = run_surfalign("surface", *args, "--json", out)
+    doc = strict_json(out.read_text()) if out.exists() else None
+    return proc, doc
+
+
+def stderr_lines(proc):
+    return [l for l in proc.stderr.splitlines() if l.strip()]
+
+
+def test_version():
+    from surfalign import __version__
+    proc = run_surfalign("--version")
+    assert proc.returncode == 0 and proc.stdout.strip() == f"surfalign {__version__}"
+
+
+def test_help_shows_an_example():
+    proc = run_surfalign("surface", "--help")
+    assert proc.returncode == 0
+    assert "example:" in proc.stdout and "--mesh-out" in proc.stdout
+
+
+def test_contract_and_ply_of_one_sphere(tmp_path):
+    proc, doc = surface(tmp_path, DATA / "one_atom.xyzr", "--mesh-out", tmp_path / "m")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""                    # not a terminal: no progress, no notes
+    assert doc["errors"] == []
+    (rec,) = doc["molecules"]
+    for key, kind in CONTRACT.items():
+        assert isinstance(rec[key], kind), (key, rec[key])
+    assert rec["name"] == "one_atom" and rec["index"] == 0 and rec["n_atoms"] == 1
+    assert rec["source"] == str(DATA / "one_atom.xyzr")
+    assert rec["closed_manifold"] is True and rec["components"] == 1 and rec["cavities"] == 0
+    assert rec["area"] == pytest.approx(SPHERE_AREA, rel=5e-3)
+    assert rec["volume"] == pytest.approx(SPHERE_VOLUME, rel=5e-3)
+    stats = rec["min_angle_deg"]
+    assert set(stats) == {"min", "p01", "p05", "median"}
+    assert 0 < stats["min"] <= stats["p01"] <= stats["p05"] <= stats["median"] <= 60
+    assert 0 <= rec["max_abs_distance"] <= 0.01
+    # the PLY: its counts, its area and outward normals
+    assert rec["mesh_file"] == str(tmp_path / "m" / "one_atom.ply")
+    header, v, faces = read_ply(rec["mesh_file"])
+    assert f"element vertex {rec['n_vertices']}" in header
+    assert f"element face {rec['n_triangles']}" in header
+    xyz = np.column_stack([v["x"], v["y"], v["z"]])
+    normals = np.column_stack([v["nx"], v["ny"], v["nz"]])
+    assert faces.min() == 0 and faces.max() == len(xyz) - 1
+    assert mesh_area(xyz, faces) == pytest.approx(rec["area"], rel=1e-5)
+    assert np.all(np.einsum("ij,ij->i", normals, xyz) > 0)      # outward on a sphere
+    assert np.allclose(np.linalg.norm(xyz, axis=1), 1.7, atol=0.01)
+
+
+def test_failed_record_in_the_middle_one_line_and_the_rest_written(tmp_path):
+    sdf = DATA / "middle_record_bad_valence.sdf"
+    proc, doc = surface(tmp_path, sdf, "--mesh-out", tmp_path / "m")
+    assert proc.returncode == 1
+    assert stderr_lines(proc) == [
+        f"surfalign: {sdf} record 2 (pentavalent_nitrogen): RDKit cannot sanitise it: "
+        "Explicit valence for atom # 1 N, 5, is greater than permitted"]
+    assert [(m["name"], m["index"]) for m in doc["molecules"]] == [("ethanol", 0),
+                                                                   ("phenol", 2)]
+    (error,) = doc["errors"]
+    assert error["source"] == str(sdf) and error["index"] == 1 and "valence" in error["message"]
+    for m in doc["molecules"]:
+        assert m["closed_manifold"] and os.path.exists(m["mesh_file"])
+
+
+@pytest.mark.parametrize("fixture, fragment", [
+    ("flat_2d.sdf", "record 1 (aspirin_2d_drawing): 2D coordinates (all z = 0): use --embed"),
+    ("nan_coords.sdf", "record 1 (ethanol_nan): NaN or infinite coordinates"),
+    ("overlapping_atoms.xyzr", "record 1 (overlapping_atoms): atoms 1 and 2 are on top"),
+    ("unknown_element_iron.pdb", "(iron diaqua): no van der Waals radius for element Fe"),
+    ("no_atoms.sdf", "record 1 (no_atoms): no atoms"),
+    ("empty.sdf", ": empty file"),
+    ("not_a_molecule.sdf", ": not an SDF/MOL file"),
+    ("unknown_extension.xyz", ": unknown file type '.xyz'"),
+])
+def test_bad_input_one_line_and_good_file_of_the_same_run_written(tmp_path, fixture,
+                                                                 fragment):
+    bad, good = DATA / fixture, DATA / "one_atom.xyzr"
+    proc, doc = surface(tmp_path, bad, good, "--mesh-out", tmp_path / "m")
+    assert proc.returncode == 1, proc.stderr
+    (line,) = stderr_lines(proc)
+    assert line.startswith(f"surfalign: {bad}") and fragment in line, line
+    assert "Traceback" not in proc.stderr
+    (error,) = doc["errors"]
+    assert error["source"] == str(bad) and error["message"] in line
+    (rec,) = doc["molecules"]
+    assert rec["name"] == "one_atom" and os.path.exists(rec["mesh_file"])
+
+
+def test_no_readable_input_is_exit_2_with_json_of_the_errors(tmp_path):
+    proc, doc = surface(tmp_path, DATA / "empty.sdf", DATA / "flat_2d.sdf")
+    assert proc.returncode == 2
+    assert len(stderr_lines(proc)) == 2
+    assert doc["molecules"] == [] and len(doc["errors"]) == 2
+    assert doc["errors"][0]["index"] is None and doc["errors"][1]["index"] == 0
+
+
+def test_embed_option_builds_the_2d_record(tmp_path):
+    proc, doc = surface(tmp_path, DATA / "flat_2d.sdf", "--embed", "--quiet")
+    assert proc.returncode == 0 and proc.stderr == ""
+    (rec,) = doc["molecules"]
+    assert rec["embedded"] is True and rec["n_atoms"] == 21 and rec["closed_manifold"]
+
+
+def test_hydrogens_added_said_once_per_file_and_no_add_hs(tmp_path):
+    sdf = DATA / "ethanol_no_hydrogens.sdf"
+    proc, doc = surface(tmp_path, sdf)
+    assert proc.returncode == 0
+    (line,) = stderr_lines(proc)
+    assert line.startswith(f"surfalign: {sdf}: hydrogens added") and "--no-add-hs" in line
+    assert doc["molecules"][0]["n_atoms"] == 9
+    proc, doc = surface(tmp_path, sdf, "--no-add-hs")
+    assert proc.returncode == 0 and proc.stderr == ""
+    assert doc["molecules"][0]["n_atoms"] == 3
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--probe", "0"], "must be a number > 0, got 0"),
+    (["--probe", "-1.4"], "must be a number > 0, got -1.4"),
+    (["--density", "0"], "must be a number > 0, got 0"),
+    (["--density", "nan"], "must be a number > 0, got nan"),
+    (["--probe", "water"], "expected a number, got 'water'"),
+])
+def test_parameters_out_of_range_are_usage_errors(tmp_path, args, fragment):
+    proc, doc = surface(tmp_path, DATA / "one_atom.xyzr", *args)
+    assert proc.returncode == 2 and doc is None
+    (line,) = stderr_lines(proc)
+    assert line.startswith(f"surfalign surface: error: argument {args[0]}")
+    assert fragment in line
+
+
+def test_missing_json_option_is_a_usage_error():
+    proc = run_surfalign("surface", DATA / "one_atom.xyzr")
+    assert proc.returncode == 2 and len(stderr_lines(proc)) == 1
+    assert "--json" in proc.stderr
+
+
+def test_unwritable_output_reported_before_any_work(tmp_path):
+    proc = run_surfalign("surface", DATA / "one_atom.xyzr", "--json",
+                         tmp_path / "no_such_dir" / "out.json")
+    assert proc.returncode == 2
+    (line,) = stderr_lines(proc)
+    assert "cannot write" in line and "does not exist" in line
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    proc, doc = surface(tmp_path, DATA / "one_atom.xyzr", "--mesh-out", blocker)
+    assert proc.returncode == 2 and doc is None
+    assert "it is a file, not a directory" in proc.stderr
+
+
+def test_mesh_names_unique_and_earlier_files_never_replaced(tmp_path):
+    meshes = tmp_path / "m"
+    meshes.mkdir()
+    (meshes / "ethanol.ply").write_text("an earlier result")
+    proc, doc = surface(tmp_path, DATA / "two_records_same_name.sdf", "--mesh-out", meshes)
+    assert proc.returncode == 0, proc.stderr
+    files = [m["mesh_file"] for m in doc["molecules"]]
+    assert files == [str(meshes / "ethanol_2.ply"), str(meshes / "ethanol_3.ply")]
+    assert (meshes / "ethanol.ply").read_text() == "an earlier result"
+    assert all(read_ply(f)[2].shape[0] > 0 for f in files)
+    assert not [p for p in os.listdir(meshes) if p.endswith(".tmp")]
+    proc, doc = surface(tmp_path, DATA / "two_records_same_name.sdf", "--mesh-out", meshes,
+                        "--overwrite")
+    assert [m["mesh_file"] for m in doc["molecules"]] == [str(meshes / "ethanol.ply"),
+                                                          str(meshes / "ethanol_2.ply")]
+    read_ply(meshes / "ethanol.ply")
+
+
+def test_json_to_stdout_and_options_reach_the_engine(tmp_path):
+    proc = run_surfalign("surface", DATA / "one_atom.xyzr", "--density", "5", "--probe",
+                         "1.0", "--json", "-")
+    assert proc.returncode == 0, proc.stderr
+    doc = strict_json(proc.stdout)
+    assert doc["parameters"] == {"probe_radius": 1.0, "vertex_density": 5.0}
+    (rec,) = doc["molecules"]
+    assert rec["mesh_file"] is None
+    # about 5 vertices per Å² instead of 20
+    assert 2.5 < rec["n_vertices"] / rec["area"] < 10
+
+
+def test_python_dash_m_runs_the_same_command():
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, "-m", "surfalign", "--version"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.startswith("surfalign ")

@@ -1,0 +1,51 @@
+"""`surfalign demo` on the bundled ligands, and the PNG pictures it draws."""
+
+import os
+
+from rdkit import Chem
+
+from conftest import png_size, read_ply, run_surfalign, strict_json
+from surfalign import read_molecules, ses_surface
+from surfalign.cli.demo import example_path
+from surfalign.pictures import write_surface_png
+
+
+def test_bundled_ligands_share_a_core():
+    ligand, core = read_molecules(example_path())
+    assert (ligand.name, core.name) == ("gefitinib", "gefitinib_core")
+    assert ligand.hydrogens_added == core.hydrogens_added == 0
+    assert ligand.xyz[:, 2].std() > 0.5 and core.xyz[:, 2].std() > 0.5
+    assert ligand.mol.HasSubstructMatch(Chem.RemoveHs(core.mol))
+
+
+def test_demo_writes_meshes_pictures_and_json(tmp_path):
+    out = tmp_path / "demo"
+    proc = run_surfalign("demo", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    doc = strict_json((out / "surface.json").read_text())
+    assert [m["name"] for m in doc["molecules"]] == ["gefitinib", "gefitinib_core"]
+    assert doc["errors"] == []
+    for m in doc["molecules"]:
+        assert m["closed_manifold"]
+        assert m["mesh_file"] == str(out / f"{m['name']}.ply")
+        header, _, faces = read_ply(m["mesh_file"])
+        assert len(faces) == m["n_triangles"]
+        assert png_size(out / f"{m['name']}.png") == (1200, 900)
+        assert m["name"] in proc.stdout
+    assert str(out / "surface.json") in proc.stdout
+    # a second run replaces the first one's files rather than piling up copies
+    proc = run_surfalign("demo", "--out", out, "--quiet")
+    assert proc.returncode == 0
+    assert sorted(os.listdir(out)) == ["gefitinib.ply", "gefitinib.png", "gefitinib_core.ply",
+                                      "gefitinib_core.png", "surface.json"]
+
+
+def test_picture_is_deterministic(tmp_path):
+    _, core = read_molecules(example_path())
+    s = ses_surface(core, vertex_density=5.0)
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    write_surface_png(str(a), s, core)
+    write_surface_png(str(b), s, core)
+    assert a.read_bytes() == b.read_bytes()
+    assert png_size(a) == (1200, 900)
+    assert os.path.getsize(a) > 20_000           # a drawn surface, not an empty canvas

@@ -1,0 +1,89 @@
+"""Output files (surfalign.files) and the stderr reporter of the command line."""
+
+import io
+import json
+import os
+
+import pytest
+
+from surfalign import RecordError
+from surfalign.cli._common import Reporter
+from surfalign.files import (OutputError, UniqueNames, atomic_path, check_output_file,
+                             prepare_output_dir, safe_file_stem, write_json)
+
+
+def test_atomic_path_leaves_nothing_when_the_writer_fails(tmp_path):
+    target = tmp_path / "out.json"
+    with pytest.raises(RuntimeError):
+        with atomic_path(str(target)) as tmp:
+            with open(tmp, "w") as f:
+                f.write("half a fi")
+            raise RuntimeError("crash while writing")
+    assert os.listdir(tmp_path) == []
+
+
+def test_atomic_path_replaces_only_when_complete(tmp_path):
+    target = tmp_path / "out.json"
+    target.write_text("old")
+    write_json(str(target), {"a": 1.5, "b": float("nan")})
+    assert json.loads(target.read_text()) == {"a": 1.5, "b": None}   # no NaN in JSON
+    assert os.listdir(tmp_path) == ["out.json"]
+    assert oct(target.stat().st_mode & 0o777) != oct(0o600)          # not mkstemp's mode
+
+
+def test_check_output_file(tmp_path):
+    check_output_file(str(tmp_path / "new.json"))
+    check_output_file("-")
+    with pytest.raises(OutputError, match="does not exist"):
+        check_output_file(str(tmp_path / "missing" / "x.json"))
+    with pytest.raises(OutputError, match="is a directory"):
+        check_output_file(str(tmp_path))
+    assert os.listdir(tmp_path) == []          # the check leaves no file behind
+
+
+def test_prepare_output_dir(tmp_path):
+    prepare_output_dir(str(tmp_path / "a" / "b"))
+    assert (tmp_path / "a" / "b").is_dir()
+    (tmp_path / "f").write_text("")
+    with pytest.raises(OutputError, match="not a directory"):
+        prepare_output_dir(str(tmp_path / "f"))
+
+
+@pytest.mark.parametrize("name, stem", [
+    ("aspirin", "aspirin"), ("E:RA2468", "E_RA2468"), ("../../etc/passwd", "etc_passwd"),
+    ("iron diaqua", "iron_diaqua"), ("", "molecule"), ("...", "molecule"),
+    ("a" * 200, "a" * 80),
+])
+def test_safe_file_stem(name, stem):
+    assert safe_file_stem(name) == stem
+
+
+def test_unique_names_never_reuse_and_avoid_earlier_files(tmp_path):
+    (tmp_path / "x.ply").write_text("earlier")
+    names = UniqueNames(str(tmp_path), ".ply")
+    assert [os.path.basename(names.path(n)) for n in ("x", "x", "y", "y")] == \
+        ["x_2.ply", "x_3.ply", "y.ply", "y_2.ply"]
+    again = UniqueNames(str(tmp_path), ".ply", overwrite=True)
+    assert [os.path.basename(again.path(n)) for n in ("x", "x")] == ["x.ply", "x_2.ply"]
+
+
+class FakeTerminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_only_on_a_terminal_and_cleared_before_an_error():
+    tty = FakeTerminal()
+    reporter = Reporter(stream=tty)
+    reporter.progress(0, 4, "aspirin")
+    reporter.error(RecordError("a.sdf", 1, "bad", "no atoms"))
+    reporter.progress(2, 4, "caffeine")
+    reporter.done()
+    text = tty.getvalue()
+    assert "1/4 aspirin" in text and "3/4 caffeine" in text
+    assert "\r\033[Ksurfalign: a.sdf record 2 (bad): no atoms\n" in text
+    assert text.endswith("\r\033[K")
+    quiet, pipe = FakeTerminal(), io.StringIO()
+    Reporter(quiet=True, stream=quiet).progress(0, 4, "aspirin")
+    Reporter(stream=pipe).progress(0, 4, "aspirin")
+    assert quiet.getvalue() == pipe.getvalue() == ""

@@ -1,0 +1,80 @@
+"""The Python API of the surface stage: ses_surface on a Molecule or on arrays, the
+Surface it returns, its PLY, and the engine's errors as Python exceptions."""
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import DATA, mesh_area, read_ply
+import surfalign
+from surfalign import Surface, read_molecule, ses_signed_distance, ses_surface
+
+
+def test_package_api():
+    assert surfalign.__version__[0].isdigit()
+    for name in ("read_molecules", "read_molecule", "Molecule", "Surface", "ses_surface",
+                 "InputError", "RecordError"):
+        assert hasattr(surfalign, name), name
+
+
+def test_one_sphere_from_arrays():
+    s = ses_surface(np.zeros((1, 3)), [1.7])
+    assert isinstance(s, Surface)
+    assert s.area == pytest.approx(4 * math.pi * 1.7 ** 2, rel=5e-3)
+    assert s.closed_manifold and s.components == 1 and s.cavities == 0
+    assert s.vertices.shape == (s.n_vertices, 3) and s.normals.shape == s.vertices.shape
+    assert s.faces.shape == (s.n_triangles, 3) and s.faces.dtype == np.int32
+    assert s.nearest_atom.shape == (s.n_vertices,) and set(s.nearest_atom.tolist()) == {0}
+    assert s.min_angles.shape == (s.n_triangles,)
+    assert s.area == pytest.approx(mesh_area(s.vertices, s.faces), rel=1e-9)
+    # about 20 vertices per Å² by default
+    assert 15 < s.n_vertices / s.area < 25
+    d = ses_signed_distance(np.zeros((1, 3)), s.vertices, [1.7])
+    assert np.abs(d).max() <= 0.01
+
+
+def test_molecule_surface_nearest_atoms_and_ply(tmp_path):
+    mol = read_molecule(DATA / "two_records.mol2")          # ethanol, with hydrogens
+    s = ses_surface(mol, probe_radius=1.4, vertex_density=10.0)
+    assert s.closed_manifold and s.probe_radius == 1.4 and s.vertex_density == 10.0
+    assert 0 <= s.nearest_atom.min() and s.nearest_atom.max() < mol.n_atoms
+    # every vertex lies on the vdW sphere of its nearest atom, or outside all of them
+    gap = np.linalg.norm(s.vertices - mol.xyz[s.nearest_atom], axis=1) \
+        - mol.radii[s.nearest_atom]
+    assert gap.min() > -0.01
+    path = tmp_path / "ethanol.ply"
+    colors = np.full((s.n_vertices, 3), 200, dtype=np.uint8)
+    s.write_ply(str(path), colors)
+    header, v, faces = read_ply(path)
+    assert "property uchar red" in header
+    assert np.array_equal(faces, s.faces)
+    assert np.allclose(v["x"], s.vertices[:, 0], atol=1e-4)
+    assert set(v["red"].tolist()) == {200.0}
+    stats = s.min_angle_stats()
+    assert stats["min"] == pytest.approx(float(s.min_angles.min()))
+
+
+def test_pose_invariance_of_the_area():
+    mol = read_molecule(DATA / "two_records.mol2")
+    a = ses_surface(mol, vertex_density=10.0)
+    t = np.radians(40.0)
+    r = np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
+    b = ses_surface(mol.xyz @ r.T + [5.0, -3.0, 2.0], mol.radii, vertex_density=10.0)
+    assert b.area == pytest.approx(a.area, rel=1e-3)
+    assert b.volume == pytest.approx(a.volume, rel=1e-3)
+
+
+@pytest.mark.parametrize("xyz, radii", [
+    (np.zeros((0, 3)), []),                       # empty
+    (np.array([[np.nan, 0.0, 0.0]]), [1.7]),      # not finite
+    (np.zeros((1, 3)), [0.0]),                    # radius <= 0
+])
+def test_engine_refuses_bad_input_with_value_error(xyz, radii):
+    with pytest.raises(ValueError):
+        ses_surface(xyz, radii)
+
+
+def test_probe_radius_out_of_range_is_refused_by_the_engine():
+    with pytest.raises(ValueError):
+        ses_surface(np.zeros((1, 3)), [1.7], probe_radius=-1.0)
