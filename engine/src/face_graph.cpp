@@ -22,7 +22,6 @@ FaceGraph build_face_graph(const TriMesh& mesh) {
   }
 
   g.face_vertex.resize(3 * nf);
-  g.face_face.assign(3 * nf, -1);
   for (auto f : mesh.faces()) {
     int32_t* c = &g.face_vertex[3 * static_cast<size_t>(f.idx())];
     int k = 0;
@@ -31,12 +30,6 @@ FaceGraph build_face_graph(const TriMesh& mesh) {
       c[k++] = v.idx();
     }
     if (k != 3) throw std::invalid_argument("the surface mesh has a face that is not a triangle");
-    for (auto h : mesh.fh_range(f)) {
-      const int from = mesh.from_vertex_handle(h).idx();
-      const auto across = mesh.opposite_face_handle(h);
-      for (int e = 0; e < 3; ++e)
-        if (c[e] == from) g.face_face[3 * f.idx() + e] = across.is_valid() ? across.idx() : -1;
-    }
   }
 
   g.face_area.resize(nf);
@@ -77,23 +70,45 @@ FaceGraph build_face_graph(const TriMesh& mesh) {
       for (int k = 0; k < 3; ++k) vf[fill[g.face_vertex[3 * f + k]]++] = static_cast<int32_t>(f);
   }
 
-  // Extended dual graph: every face sharing a vertex with f.
+  // Across edge (a, b) of f: the face around a that has the edge as (b, a).
+  g.face_face.assign(3 * nf, -1);
+  for (size_t f = 0; f < nf; ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int32_t a = g.face_vertex[3 * f + k], b = g.face_vertex[3 * f + (k + 1) % 3];
+      for (int32_t i = vf_offset[a]; i < vf_offset[a + 1]; ++i) {
+        const int32_t t = vf[i];
+        const int32_t* c = g.corners(t);
+        if ((c[0] == b && c[1] == a) || (c[1] == b && c[2] == a) || (c[2] == b && c[0] == a)) {
+          g.face_face[3 * f + k] = t;
+          break;
+        }
+      }
+    }
+
+  // Extended dual graph: every face sharing a vertex with f, in the order the vertex
+  // rings list them (deterministic); a stamp per face removes repeats without sorting.
   g.offset.resize(nf + 1);
   g.offset[0] = 0;
+  g.arcs.clear();
   g.arcs.reserve(13 * nf);
-  std::vector<int32_t> ring;
-  ring.reserve(64);
+  std::vector<int32_t> stamp(nf, -1);
+  g.shortest_arc = std::numeric_limits<float>::infinity();
+  g.longest_arc = 0.0f;
   for (size_t f = 0; f < nf; ++f) {
-    ring.clear();
+    stamp[f] = static_cast<int32_t>(f);
+    const Eigen::Vector3d& cf = g.face_centre[f];
     for (int k = 0; k < 3; ++k) {
       const int32_t v = g.face_vertex[3 * f + k];
-      for (int32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i)
-        if (vf[i] != static_cast<int32_t>(f)) ring.push_back(vf[i]);
+      for (int32_t i = vf_offset[v]; i < vf_offset[v + 1]; ++i) {
+        const int32_t t = vf[i];
+        if (stamp[t] == static_cast<int32_t>(f)) continue;
+        stamp[t] = static_cast<int32_t>(f);
+        const float w = static_cast<float>((g.face_centre[t] - cf).norm());
+        g.shortest_arc = std::min(g.shortest_arc, w);
+        g.longest_arc = std::max(g.longest_arc, w);
+        g.arcs.push_back({t, w});
+      }
     }
-    std::sort(ring.begin(), ring.end());
-    ring.erase(std::unique(ring.begin(), ring.end()), ring.end());
-    for (int32_t t : ring)
-      g.arcs.push_back({t, static_cast<float>((g.face_centre[t] - g.face_centre[f]).norm())});
     g.offset[f + 1] = static_cast<int32_t>(g.arcs.size());
   }
   return g;
@@ -101,11 +116,8 @@ FaceGraph build_face_graph(const TriMesh& mesh) {
 
 DualDijkstra::DualDijkstra(const FaceGraph& graph)
     : graph_(graph), distance_(graph.n_faces), owner_(graph.n_faces), settled_(graph.n_faces) {
-  float shortest = std::numeric_limits<float>::infinity(), longest = 0.0f;
-  for (const auto& a : graph.arcs) {
-    shortest = std::min(shortest, a.weight);
-    longest = std::max(longest, a.weight);
-  }
+  const float shortest = graph.shortest_arc;
+  float longest = graph.longest_arc;
   // Degenerate faces can make arcs of length ~0; a floor on the width keeps the number of
   // buckets bounded, at the price of settling such faces in approximate order.
   width_ = std::max(shortest, 1e-3f);

@@ -28,13 +28,14 @@ struct FaceGraph {
   std::vector<Eigen::Vector3d> face_normal;    // unit (zero for a degenerate face)
 
   // Extended dual graph in compressed rows: the arcs of face f are
-  // arcs[offset[f] .. offset[f + 1]), sorted by target.
+  // arcs[offset[f] .. offset[f + 1]).
   struct Arc {
     int32_t to;
     float weight;  // Å; float halves the memory the Dijkstra streams through
   };
   std::vector<int32_t> offset;
   std::vector<Arc> arcs;
+  float shortest_arc = 0.0f, longest_arc = 0.0f;
 
   const int32_t* corners(int f) const { return &face_vertex[3 * static_cast<size_t>(f)]; }
 };

@@ -6,10 +6,9 @@
 
 #include <algorithm>
 #include <chrono>
-#include <functional>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
+#include <functional>
 #include <limits>
 #include <numeric>
 #include <stdexcept>
@@ -38,21 +37,28 @@ std::string fmt(double x) {
 
 }  // namespace
 
+// Per-label sums of area, area-weighted barycentre and normal; one per call, reused
+// across its relaxation steps (so that a sampler may serve several threads).
+namespace detail {
+struct CellSums {
+  std::vector<Eigen::Vector3d> centre, normal;
+  std::vector<double> area;
+};
+}  // namespace detail
+using detail::CellSums;
+
 struct PointSampler::Impl {
   FaceGraph graph;
   std::vector<int32_t> nearest_atom;
   std::unique_ptr<EmbreeScene> scene;  // refers to graph: Impl never moves
   double setup_seconds = 0.0;
 
-  // Per-label sums, kept to avoid reallocating them every relaxation step.
-  mutable std::vector<Eigen::Vector3d> sum_centre, sum_normal;
-  mutable std::vector<double> sum_area;
-
   // For every label 0..n-1 of the faces: the area-weighted barycentre of its faces,
   // projected onto the mesh along ± their area-weighted normal (the nearer hit); the
   // closest mesh point where no ray hits or the normal cancels (a patch that wraps
   // around a whole sphere). A label without faces gets face -1.
-  void place(const std::vector<int32_t>& label, int n, std::vector<SurfaceHit>* out) const;
+  void place(const std::vector<int32_t>& label, int n, CellSums* sums,
+             std::vector<SurfaceHit>* out) const;
   SurfacePoints relax_from(std::vector<SurfaceHit> points, std::vector<int32_t> patch,
                            const PointOptions& options, double spacing,
                            SurfacePoints&& result) const;
@@ -61,8 +67,11 @@ struct PointSampler::Impl {
   static void check_relaxation(const PointOptions& o);
 };
 
-void PointSampler::Impl::place(const std::vector<int32_t>& label, int n,
+void PointSampler::Impl::place(const std::vector<int32_t>& label, int n, CellSums* sums,
                                std::vector<SurfaceHit>* out) const {
+  std::vector<Eigen::Vector3d>& sum_centre = sums->centre;
+  std::vector<Eigen::Vector3d>& sum_normal = sums->normal;
+  std::vector<double>& sum_area = sums->area;
   sum_centre.assign(n, Eigen::Vector3d::Zero());
   sum_normal.assign(n, Eigen::Vector3d::Zero());
   sum_area.assign(n, 0.0);
@@ -105,6 +114,7 @@ SurfacePoints PointSampler::Impl::relax_from(std::vector<SurfaceHit> points,
   r.nn_distance_cv_initial = before.cv;
 
   DualDijkstra cells(graph);
+  CellSums sums;
   std::vector<SurfaceHit> next;
   std::vector<char> taken(graph.n_faces, 0);
   const double omega = options.over_relaxation;
@@ -114,7 +124,8 @@ SurfacePoints PointSampler::Impl::relax_from(std::vector<SurfaceHit> points,
   // (measured: nearest-neighbour CV 0.10 instead of 0.05 on a sphere of 58 points).
   for (int it = 0; it < options.max_iterations; ++it) {
     cells.run(tri, xyz);
-    place(cells.owner(), n, &next);
+    if (patch.empty()) patch = cells.owner();  // no partition given: the start points' cells
+    place(cells.owner(), n, &sums, &next);
     bool relocated = false;
     double step2 = 0.0;
     for (int i = 0; i < n; ++i) {
@@ -153,7 +164,10 @@ SurfacePoints PointSampler::Impl::relax_from(std::vector<SurfaceHit> points,
       break;
     }
   }
-  if (r.iterations == 0) cells.run(tri, xyz);
+  if (r.iterations == 0) {
+    cells.run(tri, xyz);
+    if (patch.empty()) patch = cells.owner();
+  }
 
   r.positions.resize(n);
   r.normals.resize(n);
@@ -265,32 +279,31 @@ SurfacePoints PointSampler::sample(const PointOptions& options) const {
     patch = std::move(partition.part);
     r.seconds.partition = seconds_since(t0);
     t0 = Clock::now();
-    impl_->place(patch, n, &points);
+    CellSums sums;
+    impl_->place(patch, n, &sums, &points);
     r.seconds.projection = seconds_since(t0);
   } else {
     // Euclidean farthest-point sample of the face barycentres, from the face farthest
-    // from the area centroid; the patches are then the start points' cells.
+    // from the area centroid. Every stride-th face is a candidate, ~16 per point: the
+    // relaxation does not need a finer start, and the sample costs 1/stride as much.
+    const int stride = std::max(1, g.n_faces / (16 * n));
+    const int n_cand = (g.n_faces + stride - 1) / stride;
     Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
     for (int f = 0; f < g.n_faces; ++f) centroid += g.face_area[f] * g.face_centre[f];
     centroid /= g.area > 0.0 ? g.area : 1.0;
-    std::vector<double> dist(g.n_faces);
-    for (int f = 0; f < g.n_faces; ++f) dist[f] = (g.face_centre[f] - centroid).squaredNorm();
+    std::vector<double> dist(n_cand);
+    for (int c = 0; c < n_cand; ++c) dist[c] = (g.face_centre[c * stride] - centroid).squaredNorm();
     points.resize(n);
-    std::vector<int32_t> tri(n);
     for (int k = 0; k < n; ++k) {
-      const int32_t s = static_cast<int32_t>(std::max_element(dist.begin(), dist.end()) - dist.begin());
-      tri[k] = s;
+      const int c = static_cast<int>(std::max_element(dist.begin(), dist.end()) - dist.begin());
+      const int32_t s = c * stride;
       points[k] = {s, g.face_centre[s], Eigen::Vector3d::Constant(1.0 / 3.0), 0.0};
       if (k == 0) std::fill(dist.begin(), dist.end(), std::numeric_limits<double>::infinity());
-      for (int f = 0; f < g.n_faces; ++f)
-        dist[f] = std::min(dist[f], (g.face_centre[f] - g.face_centre[s]).squaredNorm());
+      for (int i = 0; i < n_cand; ++i)
+        dist[i] = std::min(dist[i], (g.face_centre[i * stride] - g.face_centre[s]).squaredNorm());
     }
     r.seconds.partition = seconds_since(t0);
-    t0 = Clock::now();
-    DualDijkstra cells(g);
-    cells.run(tri);
-    patch = cells.owner();
-    r.seconds.projection = seconds_since(t0);
+    // patch: the first relaxation step's cells, the start points' own.
   }
   return impl_->relax_from(std::move(points), std::move(patch), options, Impl::spacing_of(options),
                            std::move(r));
@@ -305,20 +318,14 @@ SurfacePoints PointSampler::relax(const std::vector<Eigen::Vector3d>& start,
   SurfacePoints r;
   const auto t0 = Clock::now();
   std::vector<SurfaceHit> points(start.size());
-  std::vector<int32_t> tri(start.size());
-  std::vector<Eigen::Vector3d> xyz(start.size());
   for (size_t i = 0; i < start.size(); ++i) {
     if (!start[i].allFinite()) throw std::invalid_argument("a start point is not finite");
     points[i] = impl_->scene->closest_point(start[i]);
-    tri[i] = points[i].face;
-    xyz[i] = points[i].point;
   }
-  DualDijkstra cells(impl_->graph);
-  cells.run(tri, xyz);
   r.seconds.projection = seconds_since(t0);
   // The tolerance refers to the spacing these points have on this area.
   const double spacing = std::sqrt(2.0 * impl_->graph.area / (std::sqrt(3.0) * start.size()));
-  return impl_->relax_from(std::move(points), cells.owner(), options, spacing, std::move(r));
+  return impl_->relax_from(std::move(points), {}, options, spacing, std::move(r));
 }
 
 SurfacePoints uniform_points(const TriMesh& mesh, const std::vector<int32_t>& nearest_atom,

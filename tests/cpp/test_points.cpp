@@ -421,6 +421,32 @@ TEST_F(PointsTest, RelaxedSpacingBeatsFarthestPointSampling) {
   }
 }
 
+TEST_F(PointsTest, FarthestPointStartIsAsGoodAfterRelaxation) {
+  for (const TriMesh* m : {sphere_, peanut_}) {
+    PointOptions o;
+    o.init = surfalign::PointInit::farthest_point;
+    const SurfacePoints p = surfalign::uniform_points(*m, {}, o);
+    const int n = static_cast<int>(p.positions.size());
+    EXPECT_EQ(n, expected_n(surfalign::mesh_area(*m), 2.0));
+    EXPECT_EQ(check_connected(*m, p.patch, n, true), n);  // the start points' cells
+    for (int i = 0; i < n; ++i) expect_on_triangle(*m, p.positions[i], p.triangle[i]);
+    EXPECT_TRUE(p.converged);
+    EXPECT_LT(p.nn_distance_cv, fps_cv(*m, n, false));
+  }
+}
+
+TEST_F(PointsTest, SamplerServesRepeatedCallsAlike) {
+  PointSampler sampler(*peanut_, {});
+  PointOptions fine;
+  fine.spacing = 1.0;
+  const SurfacePoints a = sampler.sample();
+  const SurfacePoints b = sampler.sample(fine);
+  const SurfacePoints c = sampler.sample();
+  EXPECT_GT(b.positions.size(), 3 * a.positions.size());
+  EXPECT_EQ(a.positions, c.positions);
+  EXPECT_EQ(a.cell, c.cell);
+}
+
 TEST_F(PointsTest, SameInputSameOutput) {
   const SurfacePoints a = surfalign::uniform_points(*peanut_, {});
   const SurfacePoints b = surfalign::uniform_points(*peanut_, {});
