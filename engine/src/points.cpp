@@ -35,6 +35,88 @@ std::string fmt(double x) {
   return buf;
 }
 
+// Euclidean farthest-point sample of n face barycentres, from the face farthest from
+// the area centroid. One face in stride is a candidate, ~16 per point: the relaxation
+// needs no finer start. A grid of spacing-sized cells limits each update to candidates
+// nearer the new sample than the largest distance left (the new sample's own), and a
+// lazy max-heap finds the next sample: about linear in n instead of quadratic.
+std::vector<int32_t> farthest_faces(const FaceGraph& g, int n, double spacing) {
+  const int stride = std::max(1, g.n_faces / (16 * n));
+  const int m = (g.n_faces + stride - 1) / stride;
+  std::vector<Eigen::Vector3d> x(m);
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector3d hi = -lo;
+  for (int i = 0; i < m; ++i) {
+    x[i] = g.face_centre[static_cast<size_t>(i) * stride];
+    lo = lo.cwiseMin(x[i]);
+    hi = hi.cwiseMax(x[i]);
+  }
+  const double h = std::max(spacing, (hi - lo).maxCoeff() / 48.0);
+  int dim[3];
+  for (int k = 0; k < 3; ++k) dim[k] = static_cast<int>((hi[k] - lo[k]) / h) + 1;
+  auto cell_coord = [&](double v, int k) {
+    return std::clamp(static_cast<int>(std::floor((v - lo[k]) / h)), 0, dim[k] - 1);
+  };
+  const size_t n_cells = static_cast<size_t>(dim[0]) * dim[1] * dim[2];
+  std::vector<int32_t> start(n_cells + 1, 0), member(m), cell(m);
+  for (int i = 0; i < m; ++i) {
+    cell[i] = (cell_coord(x[i][2], 2) * dim[1] + cell_coord(x[i][1], 1)) * dim[0] +
+              cell_coord(x[i][0], 0);
+    ++start[cell[i] + 1];
+  }
+  for (size_t c = 0; c < n_cells; ++c) start[c + 1] += start[c];
+  {
+    std::vector<int32_t> fill(start.begin(), start.end() - 1);
+    for (int i = 0; i < m; ++i) member[fill[cell[i]]++] = i;
+  }
+
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (int f = 0; f < g.n_faces; ++f) centroid += g.face_area[f] * g.face_centre[f];
+  centroid /= g.area > 0.0 ? g.area : 1.0;
+  int s = 0;
+  for (int i = 1; i < m; ++i)
+    if ((x[i] - centroid).squaredNorm() > (x[s] - centroid).squaredNorm()) s = i;
+
+  std::vector<double> dist(m, std::numeric_limits<double>::infinity());
+  std::vector<std::pair<double, int32_t>> heap;  // max-heap, entries may be stale (too large)
+  std::vector<int32_t> sample;
+  sample.reserve(n);
+  double reach2 = std::numeric_limits<double>::infinity();  // largest distance² left
+  for (int k = 0; k < n; ++k) {
+    sample.push_back(static_cast<int32_t>(s) * stride);
+    if (k + 1 == n) break;
+    const double reach = std::sqrt(reach2);
+    int c0[3], c1[3];
+    for (int a = 0; a < 3; ++a) {
+      c0[a] = std::isfinite(reach) ? cell_coord(x[s][a] - reach, a) : 0;
+      c1[a] = std::isfinite(reach) ? cell_coord(x[s][a] + reach, a) : dim[a] - 1;
+    }
+    for (int cz = c0[2]; cz <= c1[2]; ++cz)
+      for (int cy = c0[1]; cy <= c1[1]; ++cy)
+        for (int cx = c0[0]; cx <= c1[0]; ++cx) {
+          const size_t c = (static_cast<size_t>(cz) * dim[1] + cy) * dim[0] + cx;
+          for (int32_t j = start[c]; j < start[c + 1]; ++j) {
+            const int32_t i = member[j];
+            dist[i] = std::min(dist[i], (x[i] - x[s]).squaredNorm());
+          }
+        }
+    if (k == 0) {
+      heap.reserve(m);
+      for (int i = 0; i < m; ++i) heap.emplace_back(dist[i], i);
+      std::make_heap(heap.begin(), heap.end());
+    }
+    // The top is the farthest candidate once its entry is current.
+    while (heap.front().first > dist[heap.front().second]) {
+      std::pop_heap(heap.begin(), heap.end());
+      heap.back().first = dist[heap.back().second];
+      std::push_heap(heap.begin(), heap.end());
+    }
+    s = heap.front().second;
+    reach2 = heap.front().first;
+  }
+  return sample;
+}
+
 }  // namespace
 
 // Per-label sums of area, area-weighted barycentre and normal; one per call, reused
@@ -283,25 +365,10 @@ SurfacePoints PointSampler::sample(const PointOptions& options) const {
     impl_->place(patch, n, &sums, &points);
     r.seconds.projection = seconds_since(t0);
   } else {
-    // Euclidean farthest-point sample of the face barycentres, from the face farthest
-    // from the area centroid. Every stride-th face is a candidate, ~16 per point: the
-    // relaxation does not need a finer start, and the sample costs 1/stride as much.
-    const int stride = std::max(1, g.n_faces / (16 * n));
-    const int n_cand = (g.n_faces + stride - 1) / stride;
-    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-    for (int f = 0; f < g.n_faces; ++f) centroid += g.face_area[f] * g.face_centre[f];
-    centroid /= g.area > 0.0 ? g.area : 1.0;
-    std::vector<double> dist(n_cand);
-    for (int c = 0; c < n_cand; ++c) dist[c] = (g.face_centre[c * stride] - centroid).squaredNorm();
+    const std::vector<int32_t> faces = farthest_faces(g, n, Impl::spacing_of(options));
     points.resize(n);
-    for (int k = 0; k < n; ++k) {
-      const int c = static_cast<int>(std::max_element(dist.begin(), dist.end()) - dist.begin());
-      const int32_t s = c * stride;
-      points[k] = {s, g.face_centre[s], Eigen::Vector3d::Constant(1.0 / 3.0), 0.0};
-      if (k == 0) std::fill(dist.begin(), dist.end(), std::numeric_limits<double>::infinity());
-      for (int i = 0; i < n_cand; ++i)
-        dist[i] = std::min(dist[i], (g.face_centre[i * stride] - g.face_centre[s]).squaredNorm());
-    }
+    for (int k = 0; k < n; ++k)
+      points[k] = {faces[k], g.face_centre[faces[k]], Eigen::Vector3d::Constant(1.0 / 3.0), 0.0};
     r.seconds.partition = seconds_since(t0);
     // patch: the first relaxation step's cells, the start points' own.
   }
