@@ -66,86 +66,66 @@ def area_volume(vertices: np.ndarray, faces: np.ndarray) -> tuple:
 
 
 def manifold_report(n_vertices: int, faces: np.ndarray) -> dict:
-    """Closed oriented 2-manifold: every directed edge once, its twin present, every
+    """Closed oriented 2-manifold: every directed edge once and its twin present, every
     vertex used and its faces one fan; Euler characteristic V - E + F per component."""
-    faces = np.asarray(faces, dtype=np.int64)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
     nf = len(faces)
     if nf == 0:
         return {"closed_manifold": False, "components": 0, "euler": []}
-    directed = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    key = directed[:, 0] * n_vertices + directed[:, 1]
-    twin = directed[:, 1] * n_vertices + directed[:, 0]
-    unique_directed = len(np.unique(key)) == len(key)
-    sorted_key = np.sort(key)
-    pos = np.searchsorted(sorted_key, twin)
-    has_twin = bool(np.all((pos < len(key)) & (sorted_key[np.minimum(pos, len(key) - 1)] == twin)))
+    nxt = np.roll(faces, -1, axis=1)
+    key = (faces * n_vertices + nxt).ravel()          # directed edge of each corner
+    twin = (nxt * n_vertices + faces).ravel()
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    unique_directed = bool(np.all(sorted_key[1:] != sorted_key[:-1]))
+    pos = np.minimum(np.searchsorted(sorted_key, twin), len(key) - 1)
+    has_twin = bool(np.all(sorted_key[pos] == twin))
     used = np.zeros(n_vertices, bool)
     used[faces.ravel()] = True
-    # One fan per vertex: in a closed oriented mesh each vertex has as many outgoing
-    # edges as faces, and following "next outgoing edge" from one returns after all.
-    fans_ok = unique_directed and has_twin and _single_fans(n_vertices, faces)
-    closed = bool(unique_directed and has_twin and used.all() and fans_ok)
-    # Components by union-find over the vertices of each face.
-    parent = np.arange(n_vertices)
-
-    def find(i):
-        root = i
-        while parent[root] != root:
-            root = parent[root]
-        while parent[i] != root:
-            parent[i], i = root, parent[i]
-        return root
-
-    for f in faces:
-        ra, rb, rc = find(f[0]), find(f[1]), find(f[2])
-        parent[rb] = ra
-        parent[find(rc)] = ra
-    roots = np.array([find(i) for i in range(n_vertices)])
-    comp_of_face = roots[faces[:, 0]]
-    euler = []
-    for r in np.unique(comp_of_face):
-        fmask = comp_of_face == r
-        v = int(np.count_nonzero(used & (roots == r)))
-        e_keys = np.unique(np.sort(directed.reshape(nf, 3, 2)[fmask].reshape(-1, 2), axis=1), axis=0)
-        euler.append(v - len(e_keys) + int(fmask.sum()))
-    return {"closed_manifold": closed, "components": len(euler), "euler": sorted(euler)}
+    closed = unique_directed and has_twin and bool(used.all())
+    if closed:
+        # Corner (f, k) at vertex v: the next face around v holds the twin of the edge
+        # prev -> v that enters v, i.e. the directed edge v -> prev, whose corner is at v.
+        twin_enter = (faces * n_vertices + np.roll(faces, 1, axis=1)).ravel()
+        step = order[np.searchsorted(sorted_key, twin_enter)]
+        # One fan per vertex: the permutation `step` has one cycle per used vertex.
+        closed = _count_cycles(step) == int(used.sum())
+    labels = _vertex_components(n_vertices, faces)
+    comp_of_face = labels[faces[:, 0]]
+    roots, comp_index = np.unique(comp_of_face, return_inverse=True)
+    f_count = np.bincount(comp_index, minlength=len(roots))
+    v_count = np.bincount(np.searchsorted(roots, labels[used]), minlength=len(roots))
+    edges = np.unique(np.sort(np.stack([faces.ravel(), nxt.ravel()], axis=1), axis=1), axis=0)
+    e_count = np.bincount(np.searchsorted(roots, labels[edges[:, 0]]), minlength=len(roots))
+    euler = sorted(int(x) for x in v_count - e_count + f_count)
+    return {"closed_manifold": bool(closed), "components": len(roots), "euler": euler}
 
 
-def _single_fans(n_vertices: int, faces: np.ndarray) -> bool:
-    # For each corner (face f, vertex v): the next face around v is the face holding the
-    # twin of the edge entering v. Walk every fan; each corner must be visited once per
-    # vertex cycle, and one cycle must cover all corners of the vertex.
-    faces = faces.tolist()
-    nf = len(faces)
-    edge_face = {}
-    for f in range(nf):
-        a, b, c = faces[f]
-        edge_face[(a, b)] = f
-        edge_face[(b, c)] = f
-        edge_face[(c, a)] = f
-    corners_of = collections.defaultdict(list)
-    for f in range(nf):
-        for k in range(3):
-            corners_of[faces[f][k]].append(f)
-    for v, fs in corners_of.items():
-        start = fs[0]
-        seen = {start}
-        f = start
-        while True:
-            a, b, c = faces[f]
-            prev = {a: c, b: a, c: b}[v]  # edge prev -> v enters v in face f
-            g = edge_face.get((v, prev))
-            if g is None:
-                return False
-            if g == start:
-                break
-            if g in seen:
-                return False
-            seen.add(g)
-            f = g
-        if len(seen) != len(fs):
-            return False
-    return True
+def _count_cycles(perm: np.ndarray) -> int:
+    """Cycles of a permutation. Pointer doubling: after round t each element holds the
+    smallest index among the next 2^t of its cycle; a round that changes nothing means
+    every element holds its cycle's minimum."""
+    label = np.arange(len(perm))
+    jump = perm.copy()
+    while True:
+        new = np.minimum(label, label[jump])
+        if np.array_equal(new, label):
+            return int(np.count_nonzero(label == np.arange(len(perm))))
+        label, jump = new, jump[jump]
+
+
+def _vertex_components(n_vertices: int, faces: np.ndarray) -> np.ndarray:
+    """Per vertex the smallest vertex index of its connected component (min-label
+    propagation over the faces with pointer jumping)."""
+    labels = np.arange(n_vertices)
+    flat = faces.ravel()
+    while True:
+        new = labels.copy()
+        np.minimum.at(new, flat, np.repeat(labels[faces].min(axis=1), 3))
+        new = new[new]
+        if np.array_equal(new, labels):
+            return labels
+        labels = new
 
 
 # ---- the tools ---------------------------------------------------------------------
@@ -611,10 +591,20 @@ def main(argv=None) -> int:
     p.add_argument("--ccdc", type=int, nargs="?", const=0, default=None, metavar="N",
                    help="also sweep the CCDC ligands (all, or an even sample of N)")
     p.add_argument("--no-msms", action="store_true", help="surfalign only")
+    p.add_argument("--max-memory-gb", type=float, default=8.0, metavar="GB",
+                   help="address-space limit of this process (and MSMS): a runaway mesh "
+                        "then fails with MemoryError instead of taking a shared machine "
+                        "down (default 8; 0: no limit)")
     p.add_argument("--json", type=Path, help="write the JSON record here")
     args = p.parse_args(argv)
     if args.repeats < 1:
         p.error("--repeats must be >= 1")
+    if args.max_memory_gb > 0:
+        limit = int(args.max_memory_gb * 2**30)
+        _, hard = resource.getrlimit(resource.RLIMIT_AS)
+        if hard != resource.RLIM_INFINITY:
+            limit = min(limit, hard)
+        resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
 
     if not SES_REF.is_dir():
         print(f"skipping: the shared data is not there ({SES_REF}; expected ../shared/data "
@@ -639,6 +629,7 @@ def main(argv=None) -> int:
               "machine": machine(), "versions": versions(sa, engine, msms),
               "settings": {"probe_radius": PROBE, "repeats": args.repeats,
                            "msms_density_scale": args.msms_scale,
+                           "max_memory_gb": args.max_memory_gb,
                            "input": "ses_reference/molecules/*.xyzr (the same file for both)",
                            "surfalign_timing": "in-process ses_mesh call (perf_counter)",
                            "msms_timing": "subprocess wall time incl. start and file output"},
