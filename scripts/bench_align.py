@@ -1,0 +1,607 @@
+#!/usr/bin/env python3
+"""Pose reproduction and throughput of surfalign against RDKit's aligners, same run.
+
+Peers (all from `pip install rdkit`): rdShapeAlign shape only (useColors=False),
+rdShapeAlign with colour (useColors=True, opt_param=0.5: shape and colour weighted
+equally in the optimisation), and Open3DAlign (rdMolAlign.GetO3A(...).Align(), MMFF
+typing). Every probe is first put in a random rigid pose (fixed seed per pair), so no tool
+starts from the answer; success is the heavy-atom, symmetry-aware RMSD of the aligned
+probe to its crystal (or modelled) pose (rdMolAlign.CalcRMS, no fitting) within the
+set's threshold.
+
+Sets (../shared/data, relative to the repository):
+  self     each PKA ligand onto a moved copy of itself (success < 0.5 Å)
+  pka      the 13 PKA crystal ligands, all 156 ordered pairs (< 2 Å)
+  mac1     SARS-CoV-2 Mac1 fragment hits, pairs in the same site (< 2 Å)
+  ev       enterovirus EV-A71 2A and EV-D68 3C fragment hits, same site (< 2 Å)
+  fep      pairs within FEP+ congeneric series, modelled poses (< 2 Å)
+  partial  each ring system of a PKA ligand with its first substituent atoms, cut out,
+           in a random pose, onto its parent (< 1 Å to its place in the parent)
+Same site: centroids closer than 4 Å; chain copies and alternate locations of one
+compound (equal canonical SMILES) are no pair. Fragment and FEP pairs are sampled with
+a fixed seed (--pairs per set).
+
+Throughput: pairs per second on one core over the 156 PKA pairs with everything
+prepared beforehand: surfalign on prepared surfaces (surfalign.prepare, engine Aligner)
+against rdShapeAlign.AlignShapes on shapes from rdShapeAlign.PrepareConformer; median
+over --repeats.
+
+    .venv/bin/python scripts/bench_align.py --quick
+    .venv/bin/python scripts/bench_align.py --json bench_align.json
+    .venv/bin/python scripts/bench_align.py --sets pka,partial --tools surfalign \\
+        --option alpha=1.2 --option d_max=1.5
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import pickle
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")      # per-core figures
+
+import numpy as np
+from rdkit import Chem, RDLogger, rdBase
+from rdkit.Chem import rdMolAlign, rdShapeAlign
+from rdkit.Geometry import Point3D
+
+import surfalign
+from surfalign import align as sa
+
+RDLogger.DisableLog("rdApp.*")
+
+REPO = Path(__file__).resolve().parent.parent
+DATA = REPO / ".." / "shared" / "data"
+PKA = DATA / "rdkit_testdata_alignment" / "P17612_PKA_crystal_ligands.sdf"
+MAC1 = DATA / "fragmenstein_mac1_hits" / "mac1_mols"
+EV = DATA / "xchem_fragment_hits_enterovirus"
+FEP = DATA / "fep_plus_benchmark_congeneric" / "jacs_set"
+FEP_SERIES = ("tyk2", "cdk2", "p38", "thrombin_core", "ptp1b", "bace")
+
+ALL_SETS = ("self", "pka", "mac1", "ev", "fep", "partial")
+ALL_TOOLS = ("surfalign", "shape", "color", "o3a")
+TOOL_LABELS = {"surfalign": "surfalign", "shape": "rdShapeAlign shape",
+               "color": "rdShapeAlign color", "o3a": "O3A"}
+THRESHOLDS = {"self": 0.5, "partial": 1.0}
+SAME_SITE = 4.0     # Å between centroids
+
+
+# ------------------------------------------------------------------------- molecules
+
+def read(path) -> list:
+    """(name, RDKit Mol with hydrogens) of each readable record, as surfalign reads it."""
+    out = []
+    for record in surfalign.read_molecules(str(path)):
+        if isinstance(record, surfalign.RecordError) or record.mol is None:
+            continue
+        out.append((record.name, record.mol))
+    return out
+
+
+def heavy_centroid(mol) -> np.ndarray:
+    xyz = mol.GetConformer().GetPositions()
+    heavy = [a.GetIdx() for a in mol.GetAtoms() if a.GetAtomicNum() > 1]
+    return xyz[heavy].mean(axis=0)
+
+
+def canonical(mol) -> str:
+    try:
+        return Chem.MolToSmiles(Chem.RemoveHs(mol))
+    except Exception:       # noqa: BLE001
+        return Chem.MolToSmiles(mol)
+
+
+def random_pose(mol, rng) -> Chem.Mol:
+    """A copy of mol turned by a uniformly random rotation about its centroid and moved
+    by up to 5 Å."""
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    shift = rng.normal(size=3)
+    shift *= rng.uniform(0, 5.0) / np.linalg.norm(shift)
+    out = Chem.Mol(mol)
+    conf = out.GetConformer()
+    xyz = conf.GetPositions()
+    c = xyz.mean(axis=0)
+    moved = (xyz - c) @ rot.T + c + shift
+    for i, p in enumerate(moved):
+        conf.SetAtomPosition(i, Point3D(*map(float, p)))
+    return out
+
+
+def heavy_rmsd(aligned, truth) -> float:
+    """Symmetry-aware heavy-atom RMSD without fitting."""
+    try:
+        return float(rdMolAlign.CalcRMS(Chem.RemoveHs(aligned, sanitize=False),
+                                        Chem.RemoveHs(truth, sanitize=False)))
+    except Exception:       # noqa: BLE001 - e.g. no substructure match after a bad read
+        a = aligned.GetConformer().GetPositions()
+        b = truth.GetConformer().GetPositions()
+        heavy = [x.GetIdx() for x in truth.GetAtoms() if x.GetAtomicNum() > 1]
+        return float(np.sqrt(((a[heavy] - b[heavy]) ** 2).sum(1).mean()))
+
+
+# ------------------------------------------------------------------------- the sets
+
+class Case:
+    def __init__(self, set_name, label, ref, truth, threshold, key):
+        self.set_name, self.label = set_name, label
+        self.ref, self.truth = ref, truth            # crystal reference, probe's true pose
+        self.threshold = threshold
+        self.key = key                               # for the random pose and the cache
+
+
+def pka_ligands():
+    return read(PKA)
+
+
+def set_self(ligands):
+    return [Case("self", f"{n}", m, m, THRESHOLDS["self"], f"self/{n}") for n, m in ligands]
+
+
+def set_pka(ligands):
+    return [Case("pka", f"{a}<-{b}", ma, mb, 2.0, f"pka/{a}/{b}")
+            for a, ma in ligands for b, mb in ligands if a != b]
+
+
+def same_site_pairs(entries, rng, n_pairs, set_name):
+    """Ordered pairs of (name, mol, group) with the same group, centroids < 4 Å apart and
+    different compounds; a fixed-seed sample of n_pairs."""
+    cen = [heavy_centroid(m) for _, m, _ in entries]
+    smi = [canonical(m) for _, m, _ in entries]
+    pairs = []
+    for i, (a, ma, ga) in enumerate(entries):
+        for j, (b, mb, gb) in enumerate(entries):
+            if i == j or ga != gb or smi[i] == smi[j]:
+                continue
+            if np.linalg.norm(cen[i] - cen[j]) < SAME_SITE:
+                pairs.append((i, j))
+    if n_pairs and len(pairs) > n_pairs:
+        pick = rng.choice(len(pairs), size=n_pairs, replace=False)
+        pairs = [pairs[k] for k in sorted(pick)]
+    return [Case(set_name, f"{entries[i][0]}<-{entries[j][0]}", entries[i][1], entries[j][1],
+                 2.0, f"{set_name}/{entries[i][2]}/{entries[i][0]}/{entries[j][0]}")
+            for i, j in pairs], len(entries)
+
+
+def set_mac1(rng, n_pairs):
+    entries = []
+    for path in sorted(MAC1.glob("*.mol")):
+        for name, mol in read(path):
+            entries.append((path.stem, mol, "mac1"))
+    return same_site_pairs(entries, rng, n_pairs, "mac1")[0]
+
+
+def set_ev(rng, n_pairs):
+    entries = []
+    for target, files in (("EV-A71_2A", ("clean_hits_iter1.sdf", "clean_hits_iter2.sdf")),
+                          ("EV-D68_3C", ("hits.sdf",))):
+        for f in files:
+            for name, mol in read(EV / target / f):
+                entries.append((name, mol, target))
+    return same_site_pairs(entries, rng, n_pairs, "ev")[0]
+
+
+def set_fep(rng, n_pairs, series=FEP_SERIES):
+    cases = []
+    per_series = max(1, n_pairs // len(series)) if n_pairs else 0
+    for s in series:
+        ligands = read(FEP / f"{s}_ligands.sdf")
+        seen, unique = set(), []
+        for name, mol in ligands:            # one record per ligand name
+            if name not in seen:
+                seen.add(name)
+                unique.append((name, mol))
+        pairs = [(i, j) for i in range(len(unique)) for j in range(len(unique)) if i != j]
+        if per_series and len(pairs) > per_series:
+            pick = rng.choice(len(pairs), size=per_series, replace=False)
+            pairs = [pairs[k] for k in sorted(pick)]
+        cases += [Case("fep", f"{s}:{unique[i][0]}<-{unique[j][0]}", unique[i][1],
+                       unique[j][1], 2.0, f"fep/{s}/{unique[i][0]}/{unique[j][0]}")
+                  for i, j in pairs]
+    return cases
+
+
+def ring_system_fragments(mol, min_heavy=6):
+    """Each ring system (rings sharing atoms) of mol with its first substituent atoms
+    (and what those carry by double or triple bonds), cut out with the parent's
+    coordinates; cut single bonds are capped with hydrogens along the bond."""
+    rings = [set(r) for r in mol.GetRingInfo().AtomRings()]
+    systems = []
+    for r in rings:
+        merged = [s for s in systems if s & r]
+        for s in merged:
+            systems.remove(s)
+            r = r | s
+        systems.append(r)
+    n_heavy = mol.GetNumHeavyAtoms()
+    out = []
+    for system in systems:
+        keep = set(system)
+        for i in system:
+            for nb in mol.GetAtomWithIdx(i).GetNeighbors():
+                if nb.GetAtomicNum() > 1:
+                    keep.add(nb.GetIdx())
+        grow = True
+        while grow:                           # through non-single bonds (C=O, C#N)
+            grow = False
+            for i in list(keep):
+                for b in mol.GetAtomWithIdx(i).GetBonds():
+                    j = b.GetOtherAtomIdx(i)
+                    if j not in keep and b.GetBondType() != Chem.BondType.SINGLE:
+                        keep.add(j)
+                        grow = True
+        for i in list(keep):                  # the hydrogens of kept atoms
+            for nb in mol.GetAtomWithIdx(i).GetNeighbors():
+                if nb.GetAtomicNum() == 1:
+                    keep.add(nb.GetIdx())
+        heavy = sum(mol.GetAtomWithIdx(i).GetAtomicNum() > 1 for i in keep)
+        if heavy < min_heavy or heavy > n_heavy - 3:
+            continue
+        frag = _cut(mol, keep)
+        if frag is not None:
+            out.append(frag)
+    return out
+
+
+def _cut(mol, keep):
+    rw = Chem.RWMol(mol)
+    conf = rw.GetConformer()
+    xyz = mol.GetConformer().GetPositions()
+    bond_length = {"C": 1.09, "N": 1.01, "O": 0.96, "S": 1.34}
+    for bond in mol.GetBonds():
+        i, j = bond.GetBeginAtomIdx(), bond.GetEndAtomIdx()
+        if (i in keep) == (j in keep):
+            continue
+        if i not in keep:
+            i, j = j, i
+        if bond.GetBondType() != Chem.BondType.SINGLE:
+            return None
+        d = xyz[j] - xyz[i]
+        length = bond_length.get(mol.GetAtomWithIdx(i).GetSymbol(), 1.09)
+        h = rw.AddAtom(Chem.Atom(1))
+        rw.AddBond(i, h, Chem.BondType.SINGLE)
+        conf.SetAtomPosition(h, Point3D(*map(float, xyz[i] + length * d / np.linalg.norm(d))))
+    for idx in sorted(set(range(mol.GetNumAtoms())) - set(keep), reverse=True):
+        rw.RemoveAtom(idx)
+    frag = rw.GetMol()
+    try:
+        Chem.SanitizeMol(frag)
+    except Exception:       # noqa: BLE001
+        return None
+    return frag
+
+
+def set_partial(ligands):
+    cases = []
+    for name, mol in ligands:
+        for k, frag in enumerate(ring_system_fragments(mol)):
+            cases.append(Case("partial", f"{name}<-ring{k + 1}({frag.GetNumHeavyAtoms()})",
+                              mol, frag, THRESHOLDS["partial"], f"partial/{name}/{k}"))
+    return cases
+
+
+# ------------------------------------------------------------------------- the tools
+
+class SurfalignTool:
+    def __init__(self, options, spacing, cache_dir=None):
+        self.options = options
+        self.spacing = spacing
+        self.cache_dir = Path(cache_dir) if cache_dir else None
+        self._refs = {}
+
+    def _prepared(self, key, mol):
+        if self.cache_dir is None:
+            return sa.prepare(mol, spacing=self.spacing, keep_surface=False)
+        path = self.cache_dir / (key.replace("/", "__").replace("<", "_").replace(">", "_")
+                                 + f"__d{self.spacing:g}.pkl")
+        if path.exists():
+            with open(path, "rb") as f:
+                return pickle.load(f)
+        prepared = sa.prepare(mol, spacing=self.spacing, keep_surface=False)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as f:
+            pickle.dump(prepared, f)
+        return prepared
+
+    def reference(self, case):
+        rkey = "ref/" + case.key.rsplit("/", 1)[0] if case.set_name != "self" else \
+            "ref/" + case.key
+        if rkey not in self._refs:
+            self._refs[rkey] = self._prepared(rkey, case.ref)
+        return self._refs[rkey]
+
+    def run(self, case, moved):
+        ref = self.reference(case)
+        t0 = time.perf_counter()
+        probe = self._prepared("probe/" + case.key, moved)
+        t1 = time.perf_counter()
+        result = sa.align(ref, probe, top=1, **self.options)
+        t2 = time.perf_counter()
+        if not result:
+            return None, t2 - t0, t2 - t1
+        return result[0].aligned_mol(), t2 - t0, t2 - t1
+
+
+def run_shape(case, moved, colors):
+    probe = Chem.Mol(moved)
+    t0 = time.perf_counter()
+    if colors:
+        rdShapeAlign.AlignMol(case.ref, probe, useColors=True, opt_param=0.5)
+    else:
+        rdShapeAlign.AlignMol(case.ref, probe, useColors=False, opt_param=1.0)
+    t = time.perf_counter() - t0
+    return probe, t, t
+
+
+def run_o3a(case, moved):
+    probe = Chem.Mol(moved)
+    t0 = time.perf_counter()
+    try:
+        rdMolAlign.GetO3A(probe, case.ref).Align()
+    except Exception:       # noqa: BLE001 - MMFF typing can fail on odd fragments
+        return None, time.perf_counter() - t0, time.perf_counter() - t0
+    t = time.perf_counter() - t0
+    return probe, t, t
+
+
+def run_set(cases, tools, surf, seed, progress=True):
+    """Per tool: list of (rmsd, seconds incl. preparation, seconds of alignment)."""
+    results = {t: [] for t in tools}
+    for n, case in enumerate(cases):
+        rng = np.random.default_rng([seed, abs(hash_key(case.key))])
+        moved = random_pose(case.truth, rng)
+        for tool in tools:
+            if tool == "surfalign":
+                aligned, t_all, t_align = surf.run(case, moved)
+            elif tool == "shape":
+                aligned, t_all, t_align = run_shape(case, moved, colors=False)
+            elif tool == "color":
+                aligned, t_all, t_align = run_shape(case, moved, colors=True)
+            else:
+                aligned, t_all, t_align = run_o3a(case, moved)
+            rmsd = heavy_rmsd(aligned, case.truth) if aligned is not None else float("inf")
+            results[tool].append((rmsd, t_all, t_align))
+        if progress and sys.stderr.isatty():
+            sys.stderr.write(f"\r  {cases[0].set_name}: {n + 1}/{len(cases)}")
+            sys.stderr.flush()
+    if progress and sys.stderr.isatty():
+        sys.stderr.write("\r\033[K")
+    return results
+
+
+def hash_key(key: str) -> int:
+    """A stable (not per-process salted) hash of a case key, for its random pose."""
+    h = 1469598103934665603
+    for ch in key.encode():
+        h = ((h ^ ch) * 1099511628211) % (1 << 61)
+    return h
+
+
+def throughput(ligands, options, spacing, repeats):
+    """Pairs per second over all ordered PKA pairs, everything prepared beforehand."""
+    mols = [m for _, m in ligands]
+    prepared = [sa.prepare(m, spacing=spacing, keep_surface=False) for m in mols]
+    pairs = [(i, j) for i in range(len(mols)) for j in range(len(mols)) if i != j]
+    opts = dict(options)
+    opts["top_k"] = 1
+    out = {}
+    times = []
+    for _ in range(repeats):
+        aligners = [surfalign._engine.Aligner(p.descriptor(), **opts) for p in prepared]
+        descriptors = [p.descriptor() for p in prepared]
+        t0 = time.perf_counter()
+        for i, j in pairs:
+            aligners[i].align(descriptors[j])
+        times.append(time.perf_counter() - t0)
+    out["surfalign"] = len(pairs) / statistics.median(times)
+    for label, use_colors, opt_param in (("shape", False, 1.0), ("color", True, 0.5)):
+        opts_shape = rdShapeAlign.ShapeInputOptions()
+        opts_shape.useColors = use_colors
+        times = []
+        for _ in range(repeats):
+            refs = [rdShapeAlign.PrepareConformer(m, -1, opts_shape) for m in mols]
+            probes = {(i, j): rdShapeAlign.PrepareConformer(mols[j], -1, opts_shape)
+                      for i, j in pairs}
+            t0 = time.perf_counter()
+            for i, j in pairs:
+                rdShapeAlign.AlignShapes(refs[i], probes[(i, j)], opt_param)
+            times.append(time.perf_counter() - t0)
+        out[label] = len(pairs) / statistics.median(times)
+    return out
+
+
+# ------------------------------------------------------------------------- reporting
+
+def machine():
+    cpu = ""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"platform": platform.platform(), "cpu": cpu, "nproc": os.cpu_count(),
+            "python": platform.python_version()}
+
+
+def summarise(cases, results, threshold):
+    out = {"n": len(cases), "threshold": threshold, "tools": {}}
+    for tool, rows in results.items():
+        rmsd = np.array([r[0] for r in rows])
+        ok = rmsd <= np.array([c.threshold for c in cases])
+        out["tools"][tool] = {
+            "success": float(ok.mean()) if len(ok) else None,
+            "n_success": int(ok.sum()),
+            "median_rmsd": float(np.median(rmsd)) if len(rmsd) else None,
+            "median_seconds": float(np.median([r[1] for r in rows])) if rows else None,
+            "median_seconds_align": float(np.median([r[2] for r in rows])) if rows else None,
+            "rmsd": [round(float(x), 3) if np.isfinite(x) else None for x in rmsd],
+        }
+    out["labels"] = [c.label for c in cases]
+    return out
+
+
+def print_table(summary, tools, tput):
+    head = f"{'set':<9} {'pairs':>5} {'<Å':>4}  " + "  ".join(
+        f"{TOOL_LABELS[t][:18]:>18}" for t in tools)
+    print("\nsuccess fraction (heavy-atom RMSD to the crystal/modelled pose within <Å)")
+    print(head)
+    for name, s in summary.items():
+        row = f"{name:<9} {s['n']:>5} {s['threshold']:>4.1f}  "
+        row += "  ".join(f"{s['tools'][t]['success']:>18.2f}" if s['tools'][t]['success']
+                         is not None else f"{'-':>18}" for t in tools)
+        print(row)
+    if "surfalign" in tools:
+        print("\nmedian seconds per pair (surfalign: probe surface prepared + aligned; "
+              "ratio = tool / surfalign)")
+        print(f"{'set':<9} " + "  ".join(f"{TOOL_LABELS[t][:18]:>18}" for t in tools))
+        for name, s in summary.items():
+            base = s["tools"]["surfalign"]["median_seconds"]
+            cells = []
+            for t in tools:
+                v = s["tools"][t]["median_seconds"]
+                cells.append(f"{v:>9.4f} ({v / base:>5.2f}x)" if base else f"{v:>18.4f}")
+            print(f"{name:<9} " + "  ".join(f"{c:>18}" for c in cells))
+    if tput:
+        print("\nthroughput on prepared inputs, one core (156 PKA pairs, median of repeats)")
+        for t, v in tput.items():
+            print(f"  {TOOL_LABELS.get(t, t):<20} {v:>8.1f} pairs/s")
+        if "surfalign" in tput and "shape" in tput:
+            print(f"  surfalign / rdShapeAlign shape: {tput['surfalign'] / tput['shape']:.2f}")
+
+
+def parse_option(text):
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
+    k, v = text.split("=", 1)
+    k = k.strip().replace("-", "_")
+    low = v.strip().lower()
+    if low in ("true", "false"):
+        return k, low == "true"
+    try:
+        return k, int(v)
+    except ValueError:
+        pass
+    try:
+        return k, float(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"option {k}: expected a number or true/false, "
+                                         f"got '{v}'") from None
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog="example:\n  .venv/bin/python scripts/bench_align.py "
+                                       "--quick --json bench.json")
+    p.add_argument("--sets", default=",".join(ALL_SETS),
+                   help=f"comma-separated, from {','.join(ALL_SETS)} (default all)")
+    p.add_argument("--tools", default=",".join(ALL_TOOLS),
+                   help=f"comma-separated, from {','.join(ALL_TOOLS)} (default all)")
+    p.add_argument("--quick", action="store_true",
+                   help="a small sample: 30 PKA pairs, 10 pairs per fragment set, "
+                        "1 repeat")
+    p.add_argument("--pairs", type=int, default=120,
+                   help="pairs sampled per fragment set and in total over the FEP+ "
+                        "series (default 120)")
+    p.add_argument("--repeats", type=int, default=3, help="throughput repeats (median)")
+    p.add_argument("--no-throughput", action="store_true")
+    p.add_argument("--seed", type=int, default=20260822, help="poses and pair samples")
+    p.add_argument("--spacing", type=float, default=2.0, help="surfalign point spacing, Å")
+    p.add_argument("--option", type=parse_option, action="append", default=[],
+                   metavar="NAME=VALUE", help="a surfalign engine option (repeatable)")
+    p.add_argument("--alpha", type=float, help="surfalign alpha (= --option alpha=A)")
+    p.add_argument("--d-max", type=float, help="surfalign d_max (= --option d_max=D)")
+    p.add_argument("--cache", metavar="DIR",
+                   help="keep prepared surfalign surfaces in DIR between runs (tuning)")
+    p.add_argument("--json", metavar="FILE", help="write the record as JSON")
+    args = p.parse_args(argv)
+
+    sets = [s for s in args.sets.split(",") if s]
+    tools = [t for t in args.tools.split(",") if t]
+    for s in sets:
+        if s not in ALL_SETS:
+            p.error(f"unknown set {s}")
+    for t in tools:
+        if t not in ALL_TOOLS:
+            p.error(f"unknown tool {t}")
+    if not PKA.exists():
+        print(f"bench_align: needs the shared data ({DATA}); not found", file=sys.stderr)
+        return 2
+    options = dict(args.option)
+    if args.alpha is not None:
+        options["alpha"] = args.alpha
+    if args.d_max is not None:
+        options["d_max"] = args.d_max
+    effective = {**sa.align_defaults(), **options} if "surfalign" in tools else options
+    n_pairs = 10 if args.quick else args.pairs
+    repeats = 1 if args.quick else args.repeats
+    rng = np.random.default_rng(args.seed)
+    ligands = pka_ligands()
+    surf = SurfalignTool(options, args.spacing, args.cache)
+
+    summary = {}
+    t_start = time.time()
+    for name in sets:
+        if name == "self":
+            cases = set_self(ligands)
+        elif name == "pka":
+            cases = set_pka(ligands)
+            if args.quick:
+                pick = np.random.default_rng(args.seed).choice(len(cases), 30, replace=False)
+                cases = [cases[k] for k in sorted(pick)]
+        elif name == "mac1":
+            cases = set_mac1(rng, n_pairs)
+        elif name == "ev":
+            cases = set_ev(rng, n_pairs)
+        elif name == "fep":
+            cases = set_fep(rng, n_pairs)
+        else:
+            cases = set_partial(ligands)
+        t0 = time.time()
+        results = run_set(cases, tools, surf, args.seed)
+        summary[name] = summarise(cases, results, cases[0].threshold if cases else None)
+        summary[name]["seconds"] = time.time() - t0
+        line = "  ".join(f"{t}={summary[name]['tools'][t]['success']:.2f}" for t in tools)
+        print(f"{name}: {len(cases)} pairs  {line}  ({time.time() - t0:.0f} s)",
+              file=sys.stderr, flush=True)
+    tput = {}
+    if not args.no_throughput and "surfalign" in tools:
+        tput = throughput(ligands, options, args.spacing, repeats)
+    print_table(summary, tools, tput)
+    if args.json:
+        record = {
+            "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+            "machine": machine(),
+            "versions": {"surfalign": surfalign.__version__, "rdkit": rdBase.rdkitVersion,
+                         "numpy": np.__version__},
+            "parameters": {"seed": args.seed, "quick": args.quick, "pairs": n_pairs,
+                           "repeats": repeats, "spacing": args.spacing,
+                           "surfalign_options": effective, "same_site_angstrom": SAME_SITE,
+                           "fep_series": list(FEP_SERIES),
+                           "rdshapealign_color": {"useColors": True, "opt_param": 0.5},
+                           "rdshapealign_shape": {"useColors": False, "opt_param": 1.0}},
+            "sets": summary,
+            "throughput_pairs_per_second": tput,
+            "seconds": time.time() - t_start,
+        }
+        with open(args.json, "w") as f:
+            json.dump(record, f, indent=1)
+        print(f"\nwritten: {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
