@@ -199,7 +199,9 @@ void DualDijkstra::propagate() {
       for (int32_t i = offset[f], end = offset[f + 1]; i < end; ++i) {
         const int32_t t = arcs[i].to;
         const float nd = d + arcs[i].weight;
-        if (nd < dist[t] && !done[t]) {
+        // A settled face already has dist <= d < nd (bucket width <= shortest arc),
+        // so the distance test alone keeps it settled.
+        if (nd < dist[t]) {
           dist[t] = nd;
           own[t] = o;
           push(nd, t);

@@ -3,6 +3,8 @@
 // patch's area-weighted barycentre is projected onto the mesh along its normal
 // (Embree rays); Lloyd relaxation with approximate geodesic Voronoi cells
 // (multi-source Dijkstra on the extended dual graph) then evens the spacing.
+// Unlike the paper, the Dijkstra starts at the points rather than at their triangles,
+// and steps may be over-relaxed; both are measured choices (see PointOptions).
 #pragma once
 
 #include "surfalign/mesh.hpp"
@@ -18,7 +20,11 @@ namespace surfalign {
 // How the points start before relaxation.
 enum class PointInit {
   metis,           // the paper: METIS PartMeshDual patches, barycentres projected onto the mesh
-  farthest_point,  // Euclidean farthest-point sample of the face barycentres: ~10x cheaper
+  // Euclidean farthest-point sample of the face barycentres: 1 ms instead of METIS's
+  // 60-90 ms for ~150 points on 22k triangles; after relaxation slightly less even
+  // (nearest-neighbour CV 0.061 vs 0.054 mean over eight drugs at the defaults, 0.054
+  // with tolerance 0.005). Points are not shared out per mesh component as with METIS.
+  farthest_point,
 };
 
 struct PointOptions {
