@@ -11,6 +11,7 @@ input gives the same picture.
 from __future__ import annotations
 
 import numpy as np
+from PIL import Image
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
@@ -81,9 +82,10 @@ def draw_surface(ax, surface, molecule=None, rotation=None) -> None:
     specular = np.clip(n @ HALFWAY, 0.0, 1.0) ** 40
     base = vertex_colors(surface, molecule)[f].mean(axis=1)
     rgb = np.clip(base * (0.28 + 0.72 * diffuse)[:, None] + 0.22 * specular[:, None], 0, 1)
-    # edges in the face colour hide the hairline seams antialiasing leaves between faces
-    ax.add_collection(PolyCollection(tri[:, :, :2], facecolors=rgb, edgecolors=rgb,
-                                     linewidths=0.25, antialiaseds=True))
+    # Without antialiasing, neighbouring triangles tile without hairline seams; the
+    # picture is drawn supersampled and reduced, which smooths the silhouette instead.
+    ax.add_collection(PolyCollection(tri[:, :, :2], facecolors=rgb, edgecolors="none",
+                                     linewidths=0.0, antialiaseds=False))
     lo, hi = p[:, :2].min(axis=0), p[:, :2].max(axis=0)
     pad = 0.06 * float(np.max(hi - lo)) + 0.5
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
@@ -94,9 +96,10 @@ def draw_surface(ax, surface, molecule=None, rotation=None) -> None:
 
 def surface_figure(surface, molecule=None, *, title=None, size=(1200, 900),
                    dpi=100) -> Figure:
+    """The picture as a matplotlib Figure of `size` pixels at `dpi`."""
     fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.02, 0.04, 0.96, 0.84))
+    ax = fig.add_axes((0.02, 0.04, 0.84, 0.84))
     draw_surface(ax, surface, molecule)
     name = molecule.name if molecule is not None else "surface"
     fig.suptitle(title or name, fontsize=22, y=0.97)
@@ -108,14 +111,189 @@ def surface_figure(surface, molecule=None, *, title=None, size=(1200, 900),
         present = sorted(set(molecule.elements), key=lambda e: (e != "C", e != "H", e))
         handles = [Patch(facecolor=ELEMENT_COLORS.get(e, OTHER_COLOR), edgecolor="0.4",
                          label=e) for e in present]
-        ax.legend(handles=handles, loc="lower right", frameon=False, fontsize=13,
-                  title="nearest atom", title_fontsize=12)
+        fig.legend(handles=handles, loc="center right", frameon=False, fontsize=13,
+                   title="nearest atom", title_fontsize=12)
     return fig
 
 
-def write_surface_png(path: str, surface, molecule=None, **options) -> None:
-    """Writes the picture of `surface_figure` as PNG, atomically."""
-    fig = surface_figure(surface, molecule, **options)
+def write_surface_png(path: str, surface, molecule=None, *, size=(1200, 900),
+                      supersample: int = 2, **options) -> None:
+    """Writes the picture of `surface_figure` as a PNG of `size` pixels, atomically:
+    drawn at `supersample` times the resolution and reduced (Lanczos)."""
+    big = (size[0] * supersample, size[1] * supersample)
+    fig = surface_figure(surface, molecule, size=big, dpi=100 * supersample, **options)
+    fig.canvas.draw()
+    image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
+    if supersample > 1:
+        image = image.resize(size, Image.LANCZOS)
     with atomic_path(path) as tmp:
-        # no timestamp in the metadata: the same input gives the same file
-        fig.savefig(tmp, format="png", metadata={"Software": None})
+        image.save(tmp, format="PNG", optimize=True)     # no timestamp: reproducible
+
+
+# ---- points on the surface, in the manner of Baum & Hege 2006, Fig. 2 --------------
+
+# Soft, well separated colours for patches; neighbouring patches never share one.
+PATCH_PALETTE = np.array([
+    (0.55, 0.75, 0.95), (0.98, 0.70, 0.45), (0.60, 0.86, 0.58), (0.95, 0.60, 0.62),
+    (0.78, 0.68, 0.92), (0.94, 0.86, 0.48), (0.55, 0.85, 0.85), (0.93, 0.68, 0.86),
+    (0.74, 0.80, 0.55), (0.80, 0.72, 0.60), (0.64, 0.66, 0.88), (0.98, 0.80, 0.70),
+])
+UNREACHED_COLOR = (0.75, 0.75, 0.75)
+POINT_COLOR = (0.08, 0.08, 0.10)
+
+
+def face_adjacency(faces: np.ndarray) -> np.ndarray:
+    """(m, 2) pairs of faces that share an edge (each pair once)."""
+    f = np.asarray(faces, dtype=np.int64)
+    a = f.ravel()
+    b = np.roll(f, -1, axis=1).ravel()
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo * (int(f.max()) + 1) + hi
+    owner = np.repeat(np.arange(len(f)), 3)
+    order = np.argsort(key, kind="stable")
+    key, owner = key[order], owner[order]
+    same = np.flatnonzero(key[1:] == key[:-1])
+    return np.column_stack([owner[same], owner[same + 1]])
+
+
+def label_colors(labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n_labels, 3) RGB, one colour per label (patch or cell) such that labels whose
+    faces share an edge get different colours: greedy colouring in label order, the
+    same for the same input."""
+    labels = np.asarray(labels, dtype=np.int64)
+    n = int(labels.max()) + 1 if labels.size else 0
+    pairs = face_adjacency(faces)
+    la, lb = labels[pairs[:, 0]], labels[pairs[:, 1]]
+    keep = (la != lb) & (la >= 0) & (lb >= 0)
+    edges = np.unique(np.sort(np.column_stack([la[keep], lb[keep]]), axis=1), axis=0)
+    neighbours = [[] for _ in range(n)]
+    for x, y in edges:
+        neighbours[x].append(y)
+        neighbours[y].append(x)
+    k = len(PATCH_PALETTE)
+    colour = np.full(n, -1, dtype=np.int64)
+    for label in range(n):
+        used = {colour[m] for m in neighbours[label] if colour[m] >= 0}
+        free = [c for c in range(k) if c not in used]
+        # more neighbours than colours cannot happen on Voronoi-like patches; cycle then
+        colour[label] = free[0] if free else label % k
+    return PATCH_PALETTE[colour] if n else np.zeros((0, 3))
+
+
+def _tangent_discs(centres, normals, radius, segments=18) -> np.ndarray:
+    """(n, segments, 3) polygons of discs of `radius` in the tangent planes."""
+    n = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w = np.cross(n, u)
+    t = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
+    ring = np.cos(t)[None, :, None] * u[:, None, :] + np.sin(t)[None, :, None] * w[:, None, :]
+    return centres[:, None, :] + radius * ring
+
+
+def draw_points_on_patches(ax, surface, face_labels, points=None, normals=None, *,
+                           rotation=None, point_radius=0.25) -> None:
+    """The shaded mesh with each face in the colour of its label (patch or Voronoi
+    cell) and the points as dark discs lying on the surface, drawn into a 2D Axes
+    together, far to near, so that the surface hides the points behind it."""
+    v = np.asarray(surface.vertices, dtype=np.float64)
+    centre = v.mean(axis=0)
+    r = view_rotation(v) if rotation is None else rotation
+    p = (v - centre) @ r.T
+    vn = np.asarray(surface.normals, dtype=np.float64) @ r.T
+    f = np.asarray(surface.faces, dtype=np.int64)
+    labels = np.asarray(face_labels, dtype=np.int64)
+    palette = label_colors(labels, f)
+    base = np.where(labels[:, None] >= 0, palette[np.maximum(labels, 0)] if len(palette)
+                    else UNREACHED_COLOR, UNREACHED_COLOR)
+    tri = p[f]
+    face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    front = face_n[:, 2] > 0
+    tri, fv, base = tri[front], f[front], base[front]
+    n = vn[fv].mean(axis=1)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    diffuse = np.clip(n @ LIGHT, 0.0, 1.0)
+    specular = np.clip(n @ HALFWAY, 0.0, 1.0) ** 40
+    rgb = np.clip(base * (0.35 + 0.65 * diffuse)[:, None] + 0.18 * specular[:, None], 0, 1)
+    polygons = list(tri[:, :, :2])
+    depth = list(tri[:, :, 2].mean(axis=1))
+    colours = [tuple(c) + (1.0,) for c in rgb]
+    edges = [(0.0, 0.0, 0.0, 0.0)] * len(polygons)
+    widths = [0.0] * len(polygons)
+    if points is not None and len(points):
+        x = (np.asarray(points, dtype=np.float64) - centre) @ r.T
+        xn = np.asarray(normals, dtype=np.float64) @ r.T
+        facing = xn[:, 2] > 0.05
+        discs = _tangent_discs(x[facing] + 0.03 * xn[facing], xn[facing], point_radius)
+        shade = 0.75 + 0.25 * np.clip(xn[facing] @ LIGHT, 0.0, 1.0)
+        for disc, s in zip(discs, shade):
+            polygons.append(disc[:, :2])
+            # ordered by its nearest rim point: the faces around it do not cover it
+            depth.append(float(disc[:, 2].max()) + 0.05)
+            colours.append(tuple(np.array(POINT_COLOR) * s) + (1.0,))
+            edges.append((1.0, 1.0, 1.0, 0.9))
+            widths.append(0.8)
+    order = np.argsort(np.asarray(depth), kind="stable")
+    ax.add_collection(PolyCollection(
+        [polygons[i] for i in order], facecolors=[colours[i] for i in order],
+        edgecolors=[edges[i] for i in order], linewidths=[widths[i] for i in order],
+        antialiaseds=False))
+    lo, hi = p[:, :2].min(axis=0), p[:, :2].max(axis=0)
+    pad = 0.04 * float(np.max(hi - lo)) + 0.5
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+
+
+def points_figure(surface, points, initial=None, molecule=None, *, title=None,
+                  size=(1600, 860), dpi=100) -> Figure:
+    """Fig. 2 of the paper for one molecule: (a) the initial patches with their
+    projected barycentres, (b) the Voronoi cells and points after relaxation, in the
+    same view. points, initial: `SurfacePoints` after relaxation and before it (the
+    same call with max_iterations=0); without `initial` only (b) is drawn."""
+    fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi, facecolor="white")
+    FigureCanvasAgg(fig)
+    rotation = view_rotation(np.asarray(surface.vertices, dtype=np.float64))
+    d = points.spacing or float(np.sqrt(2.0 / (np.sqrt(3.0) * points.point_density)))
+    radius = 0.12 * d
+    panels = []
+    if initial is not None:
+        panels.append((initial.patch, initial.positions, initial.normals,
+                       f"(a) initial patches (METIS), NN distance CV "
+                       f"{initial.nn_distance_cv:.3f}"))
+    steps = "step" if points.iterations == 1 else "steps"
+    panels.append((points.cell, points.positions, points.normals,
+                   f"({'b' if initial is not None else 'a'}) Voronoi cells after "
+                   f"{points.iterations} {steps}, NN distance CV {points.nn_distance_cv:.3f}"))
+    width = 0.96 / len(panels)
+    for k, (labels, x, n, caption) in enumerate(panels):
+        ax = fig.add_axes((0.02 + k * width, 0.08, width - 0.01, 0.78))
+        draw_points_on_patches(ax, surface, labels, x, n, rotation=rotation,
+                               point_radius=radius)
+        fig.text(0.02 + (k + 0.5) * width, 0.035, caption, ha="center", fontsize=14,
+                 color="0.2")
+    name = title or (molecule.name if molecule is not None else "surface")
+    fig.suptitle(name, fontsize=22, y=0.975)
+    spacing = f"{points.spacing:g} Å spacing" if points.spacing else \
+        f"{points.point_density:g} points/Å²"
+    fig.text(0.5, 0.895, f"{points.n_points} points ({spacing}) on the solvent-excluded "
+                         f"surface, {points.area:.1f} Å², {surface.n_triangles} triangles",
+             ha="center", fontsize=14, color="0.25")
+    return fig
+
+
+def write_points_png(path: str, surface, points, initial=None, molecule=None, *,
+                     size=(1600, 860), supersample: int = 2, **options) -> None:
+    """Writes `points_figure` as a PNG of `size` pixels, atomically, drawn at
+    `supersample` times the resolution and reduced (Lanczos); deterministic."""
+    big = (size[0] * supersample, size[1] * supersample)
+    fig = points_figure(surface, points, initial, molecule, size=big,
+                        dpi=100 * supersample, **options)
+    fig.canvas.draw()
+    image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
+    if supersample > 1:
+        image = image.resize(size, Image.LANCZOS)
+    with atomic_path(path) as tmp:
+        image.save(tmp, format="PNG", optimize=True)
