@@ -10,6 +10,9 @@ add_library(surfalign_engine STATIC
   src/face_graph.cpp
   src/metis_partition.cpp
   src/embree_scene.cpp
+  src/starts.cpp
+  src/matching.cpp
+  src/alignment.cpp
 )
 target_include_directories(surfalign_engine
   PUBLIC  ${CMAKE_CURRENT_SOURCE_DIR}/include

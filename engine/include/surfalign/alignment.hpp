@@ -1,0 +1,175 @@
+// Stages 4-5, starts + matching + alignment: a rigid transform that places a probe
+// molecule's surface points onto a reference's (Baum & Hege 2006, §2.2). Starts come from
+// cliques of the typed heavy-atom correspondence graph (Bron–Kerbosch with pivoting) and
+// principal-axes frames; from each, greedy point matching scored k/N·exp(−α·rmsd) over its
+// prefixes alternates with a Kabsch refit (ICP-like), coarse (a probe subsample) then fine.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace surfalign {
+
+// Bits of SurfaceDescriptor::point_class, from the atom nearest to the point.
+enum PointClass : int32_t {
+  point_donor = 1,
+  point_acceptor = 2,
+  point_cation = 4,
+  point_anion = 8,
+  point_aromatic = 16,
+  point_apolar = 32,     // C, halogen, C-bound H
+  point_polar_h = 64,    // H on N/O/S: the donor's own surface
+};
+
+// Two point classes may be matched when either is 0 (unknown) or both share a feature:
+//   donor-like    = donor | polar H | cation,
+//   acceptor-like = acceptor | anion,
+//   apolar-like   = apolar | aromatic,
+// and a cation never matches an anion. So donor↔donor, an OH (donor|acceptor) ↔ either,
+// acceptor↔anion, aromatic↔aromatic or apolar; but not donor↔acceptor nor polar↔apolar.
+bool classes_compatible(int32_t a, int32_t b);
+
+// A prepared molecule as the matcher sees it. Only points is required; the other arrays
+// are either empty (the term is not used) or one entry per point (per atom for atom_type).
+struct SurfaceDescriptor {
+  std::vector<Eigen::Vector3d> points;     // Å, uniform on the SES (the points stage)
+  std::vector<Eigen::Vector3d> normals;    // outward unit normals
+  std::vector<int32_t> point_class;        // PointClass bits
+  std::vector<double> potential;           // electrostatic potential, any unit (only signs and ratios count)
+  std::vector<double> lipophilicity;       // lipophilicity potential, any unit
+  std::vector<double> shape_index;         // in [-1, 1]
+  std::vector<Eigen::Vector3d> atom_xyz;   // heavy atoms, Å: the starts' correspondence graph
+  // Atoms may correspond when their codes are equal; the caller chooses the typing, e.g.
+  // element + 256·aromatic + 512·donor + 1024·acceptor. Empty: any atom may match any.
+  std::vector<int32_t> atom_type;
+};
+
+// Defaults are for points at ~2 Å spacing (139 on tipranavir, as in the paper), chosen on
+// the PKA crystal ligands, the Mac1 and enterovirus fragments and FEP+ series (DESIGN.md).
+struct AlignOptions {
+  // Matching (§2.2). A pair (p, q) is a candidate when |x(p) − T x(q)| < d_max; 1.5 Å is
+  // 3/4 of the spacing: nearly every point of an identical surface sampled elsewhere has a
+  // partner that close, and a neighbour one spacing away does not.
+  double d_max = 1.5;
+  // score = k / min(|P|, |Q|) · exp(−alpha · rmsd), Å⁻¹. With rmsd r, one more pair at
+  // distance d raises the score iff d² < r² + 2r/alpha: at alpha = 1 and r ≈ 0.7 Å (two
+  // samplings of one surface) pairs up to ~1.4 Å are worth taking.
+  double alpha = 1.0;
+  double epsilon = 1e-3;          // iterate while the score improves by more than this
+  int max_iterations = 50;        // matching + refit rounds per start, fine stage
+  bool mean_size_normalisation = false;  // k / ((|P| + |Q|) / 2): small probes score lower
+  bool exact_matching = false;    // min-cost matchings of every size (successive shortest paths) instead of greedy
+  bool match_classes = true;      // only classes_compatible pairs are candidates
+  // Pairs whose normals (after T) differ by more than this are no candidates, so the two
+  // faces of a thin ring never match; 180 turns the test off.
+  double max_normal_angle = 90.0; // degrees
+  // Soft property terms, in Å added to a pair's distance in the sort order (a full
+  // mismatch costs that much): potential and lipophilicity compare tanh(v / s), s the
+  // RMS of the property over both molecules' points; shape index compares |Δ| / 2.
+  double potential_weight = 0.5;
+  double lipophilicity_weight = 0.25;
+  double shape_weight = 0.25;
+
+  // Starts: correspondence graph of heavy atoms (nodes: atom pairs of equal type; an edge
+  // when |d_A(i, j) − d_B(k, l)| < clique_tolerance and both distances >= clique_min_distance,
+  // which leaves out the bonds every C–C pair would agree on).
+  double clique_tolerance = 1.0;  // Å
+  double clique_min_distance = 2.0;  // Å
+  int clique_min = 3, clique_max = 4;
+  int max_cliques = 1000;         // cliques enumerated (those of high-degree nodes first)
+  int max_starts = 24;            // clique starts kept after ranking and clustering
+  bool principal_axes_starts = true;  // + the 4 proper rotations between the principal frames
+  double start_cluster_rmsd = 1.0;    // Å: starts that move the probe atoms less apart are one
+
+  // Coarse-to-fine: every start is first iterated on a farthest-point subsample of the
+  // probe's points; only the best distinct ones are refined on all points.
+  int coarse_points = 48;         // 0: no coarse stage
+  int coarse_iterations = 8;
+  int refine_starts = 6;          // at least top_k are refined
+
+  // Results.
+  int top_k = 5;
+  // Two solutions are distinct when the probe's atoms (its points if it has none) lie
+  // more than this apart, RMS, between the two poses.
+  double distinct_rmsd = 1.0;     // Å
+};
+
+// Throws std::invalid_argument naming the first bad option.
+void validate(const AlignOptions& options);
+// Throws std::invalid_argument for a descriptor the matcher cannot use (fewer than 3
+// points, array sizes that differ, non-finite values); what names it in the message.
+void validate(const SurfaceDescriptor& surface, const std::string& what);
+
+struct Alignment {
+  Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();  // applied to the probe
+  double score = 0.0;
+  double rmsd = 0.0;              // Å, over the matched pairs, under transform
+  int n_matched = 0;
+  std::vector<std::pair<int32_t, int32_t>> matched;  // (reference point, probe point)
+  int start = -1;                 // index of its start: cliques first, then principal axes; -1 given
+  std::string start_kind;         // "clique", "principal_axes" or "given"
+  int iterations = 0;             // matching rounds, coarse + fine
+};
+
+// Least-squares rigid fit: the proper rigid transform T minimising
+// Σ w_i |target_i − T moving_i|² (Kabsch; SVD of the weighted cross-covariance, with the
+// reflection case turned into the nearest rotation). weights empty: all 1. Throws
+// std::invalid_argument for size mismatches, no points, negative or zero-sum weights.
+Eigen::Matrix4d kabsch(const std::vector<Eigen::Vector3d>& target,
+                       const std::vector<Eigen::Vector3d>& moving,
+                       const std::vector<double>& weights = {});
+
+// Eq. (2) of the paper: n_matched / N · exp(−alpha · rmsd), N = min(n_reference, n_probe)
+// or their mean with mean_size_normalisation.
+double matching_score(int n_matched, double rmsd, int n_reference, int n_probe,
+                      const AlignOptions& options = {});
+
+// Aligns many probes onto one reference: builds the reference's neighbour grid, nearest-
+// point voxels and atom distances once. align() is const and safe to call from several
+// threads at once.
+class Aligner {
+ public:
+  // Throws std::invalid_argument for an unusable reference or options.
+  explicit Aligner(SurfaceDescriptor reference, const AlignOptions& options = {});
+  ~Aligner();
+  Aligner(Aligner&&) noexcept;
+  Aligner& operator=(Aligner&&) noexcept;
+
+  // Up to top_k distinct alignments, best score first; empty when no start matched 3 pairs.
+  std::vector<Alignment> align(const SurfaceDescriptor& probe) const;
+  // One matching under the given transform, no refit: the score of a given pose.
+  Alignment match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const;
+  // Matching and refit iterated from the given transform on all points.
+  Alignment refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const;
+
+  const AlignOptions& options() const;
+  const SurfaceDescriptor& reference() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// One-shot forms of the Aligner.
+std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference,
+                                      const SurfaceDescriptor& probe,
+                                      const AlignOptions& options = {});
+Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                       const Eigen::Matrix4d& transform, const AlignOptions& options = {});
+
+// The options by name, one list for the bindings and the command line (so neither
+// repeats a default): exactly one of the member pointers is set.
+struct AlignOptionField {
+  const char* name;
+  double AlignOptions::*real;
+  int AlignOptions::*integer;
+  bool AlignOptions::*boolean;
+};
+const std::vector<AlignOptionField>& align_option_fields();
+
+}  // namespace surfalign

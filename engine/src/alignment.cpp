@@ -1,0 +1,394 @@
+// Pairwise alignment: validation, starts (cliques ranked on the probe subsample, then
+// clustered; principal axes), coarse iteration of every start, fine refinement of the
+// best distinct ones, and the top-k distinct solutions.
+#include "surfalign/alignment.hpp"
+
+#include "matching.hpp"
+#include "starts.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace surfalign {
+
+namespace {
+
+using detail::Match;
+using detail::Matcher;
+using detail::PointSet;
+using detail::PoseDistance;
+using detail::Rigid;
+
+// A start whose coarse score after two rounds is below this fraction of the best so far
+// is abandoned: starts come in order of their pre-score, so the good ones come first.
+constexpr double kGiveUpFraction = 0.5;
+// Voxel edge of the nearest-point grid that pre-scores clique starts, as a fraction of d_max.
+constexpr double kVoxelFraction = 1.0 / 3.0;
+
+[[noreturn]] void bad(const std::string& message) { throw std::invalid_argument(message); }
+
+std::string count(size_t n, const char* what) { return std::to_string(n) + " " + what; }
+
+void require_finite(const std::vector<Eigen::Vector3d>& x, const std::string& what, const char* name) {
+  for (size_t i = 0; i < x.size(); ++i)
+    if (!x[i].allFinite())
+      bad(what + ": " + name + " " + std::to_string(i) + " has non-finite coordinates");
+}
+
+void require_finite(const std::vector<double>& x, const std::string& what, const char* name) {
+  for (size_t i = 0; i < x.size(); ++i)
+    if (!std::isfinite(x[i])) bad(what + ": " + name + " of point " + std::to_string(i) + " is not finite");
+}
+
+double normaliser(int n_ref, int n_probe, const AlignOptions& o) {
+  return o.mean_size_normalisation ? 0.5 * (n_ref + n_probe) : std::min(n_ref, n_probe);
+}
+
+// Farthest-point subsample, from the point farthest from the centroid; empty when n does
+// not make it smaller than the whole set (the caller then takes all points).
+std::vector<int32_t> farthest_point_subset(const std::vector<Eigen::Vector3d>& x, int n) {
+  if (n <= 0 || n >= static_cast<int>(x.size())) return {};
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const auto& p : x) c += p;
+  c /= static_cast<double>(x.size());
+  std::vector<double> d(x.size());
+  for (size_t i = 0; i < x.size(); ++i) d[i] = (x[i] - c).squaredNorm();
+  std::vector<int32_t> out;
+  out.reserve(n);
+  int32_t next = static_cast<int32_t>(std::max_element(d.begin(), d.end()) - d.begin());
+  std::fill(d.begin(), d.end(), std::numeric_limits<double>::max());
+  while (static_cast<int>(out.size()) < n) {
+    out.push_back(next);
+    int32_t far = 0;
+    for (size_t i = 0; i < x.size(); ++i) {
+      d[i] = std::min(d[i], (x[i] - x[next]).squaredNorm());
+      if (d[i] > d[far]) far = static_cast<int32_t>(i);
+    }
+    next = far;
+  }
+  return out;
+}
+
+struct Start {
+  Rigid T;
+  double prescore = 0.0;
+  bool clique = true;
+};
+
+struct Solution {
+  Match match;
+  int start = -1;
+  int iterations = 0;
+};
+
+Alignment to_alignment(Match&& m, int start, const char* kind, int iterations) {
+  Alignment a;
+  a.transform = m.T.matrix();
+  a.score = m.score;
+  a.rmsd = m.rmsd;
+  a.n_matched = static_cast<int>(m.pairs.size());
+  a.matched = std::move(m.pairs);
+  a.start = start;
+  a.start_kind = kind;
+  a.iterations = iterations;
+  return a;
+}
+
+}  // namespace
+
+void validate(const AlignOptions& o) {
+  auto positive = [](double v, const char* name) {
+    if (!(std::isfinite(v) && v > 0.0)) bad(std::string(name) + " must be a finite number > 0");
+  };
+  auto non_negative = [](double v, const char* name) {
+    if (!(std::isfinite(v) && v >= 0.0)) bad(std::string(name) + " must be a finite number >= 0");
+  };
+  auto at_least = [](int v, int lo, const char* name) {
+    if (v < lo) bad(std::string(name) + " must be >= " + std::to_string(lo) + ", not " + std::to_string(v));
+  };
+  positive(o.d_max, "d_max");
+  non_negative(o.alpha, "alpha");
+  non_negative(o.epsilon, "epsilon");
+  at_least(o.max_iterations, 1, "max_iterations");
+  if (!(o.max_normal_angle > 0.0 && o.max_normal_angle <= 180.0))
+    bad("max_normal_angle must be in (0, 180] degrees");
+  non_negative(o.potential_weight, "potential_weight");
+  non_negative(o.lipophilicity_weight, "lipophilicity_weight");
+  non_negative(o.shape_weight, "shape_weight");
+  positive(o.clique_tolerance, "clique_tolerance");
+  non_negative(o.clique_min_distance, "clique_min_distance");
+  at_least(o.clique_min, 3, "clique_min");
+  if (o.clique_max < o.clique_min) bad("clique_max must be >= clique_min");
+  at_least(o.max_cliques, 0, "max_cliques");
+  at_least(o.max_starts, 0, "max_starts");
+  if (o.max_starts == 0 && !o.principal_axes_starts)
+    bad("no starts: set max_starts > 0 or principal_axes_starts");
+  non_negative(o.start_cluster_rmsd, "start_cluster_rmsd");
+  at_least(o.coarse_points, 0, "coarse_points");
+  if (o.coarse_points > 0 && o.coarse_points < 3) bad("coarse_points must be 0 (no coarse stage) or >= 3");
+  at_least(o.coarse_iterations, 1, "coarse_iterations");
+  at_least(o.refine_starts, 1, "refine_starts");
+  at_least(o.top_k, 1, "top_k");
+  non_negative(o.distinct_rmsd, "distinct_rmsd");
+}
+
+void validate(const SurfaceDescriptor& s, const std::string& what) {
+  const size_t n = s.points.size();
+  if (n == 0) bad(what + " has no surface points");
+  if (n < 3) bad(what + " has " + count(n, "surface points") + "; aligning needs at least 3");
+  auto per_point = [&](size_t m, const char* name) {
+    if (m != 0 && m != n)
+      bad(what + " has " + count(n, "surface points") + " but " + count(m, name) + " (give one per point, or none)");
+  };
+  per_point(s.normals.size(), "normals");
+  per_point(s.point_class.size(), "point classes");
+  per_point(s.potential.size(), "potential values");
+  per_point(s.lipophilicity.size(), "lipophilicity values");
+  per_point(s.shape_index.size(), "shape index values");
+  if (!s.atom_type.empty() && s.atom_type.size() != s.atom_xyz.size())
+    bad(what + " has " + count(s.atom_xyz.size(), "atoms") + " but " + count(s.atom_type.size(), "atom types"));
+  require_finite(s.points, what, "surface point");
+  require_finite(s.normals, what, "normal");
+  for (size_t i = 0; i < s.normals.size(); ++i)
+    if (!(s.normals[i].squaredNorm() > 1e-24)) bad(what + ": the normal of point " + std::to_string(i) + " is zero");
+  for (size_t i = 0; i < s.point_class.size(); ++i)
+    if (s.point_class[i] < 0 || s.point_class[i] > 127)
+      bad(what + ": point class " + std::to_string(s.point_class[i]) + " of point " + std::to_string(i) +
+          " is not a combination of the bits 1..64");
+  require_finite(s.potential, what, "the potential");
+  require_finite(s.lipophilicity, what, "the lipophilicity");
+  require_finite(s.shape_index, what, "the shape index");
+  require_finite(s.atom_xyz, what, "atom");
+}
+
+struct Aligner::Impl {
+  SurfaceDescriptor reference;
+  AlignOptions o;
+  PointSet ref;
+  detail::PointGrid grid;
+  detail::NearestVoxels voxels;
+
+  // Everything one probe needs, built per call so align() stays const and thread-safe.
+  struct Pair {
+    PointSet probe;
+    detail::PropertyTerms terms;
+    Matcher matcher;
+    double n_full;
+    Pair(const Impl& I, const SurfaceDescriptor& d)
+        : probe(detail::make_point_set(d)), terms(detail::property_terms(I.ref, probe, I.o)),
+          matcher(I.ref, I.grid, probe, terms, I.o), n_full(normaliser(I.ref.size(), probe.size(), I.o)) {}
+  };
+
+  // Fraction-weighted count of subsample points whose (approximately) nearest reference
+  // point under T is a candidate partner: a fast stand-in for one matching round.
+  double prescore(const Pair& pr, const std::vector<int32_t>& sub, const Rigid& T) const {
+    const double d2max = o.d_max * o.d_max;
+    const bool normals = !ref.n.empty() && !pr.probe.n.empty() && o.max_normal_angle < 180.0;
+    const double cos_max = std::cos(o.max_normal_angle * M_PI / 180.0);
+    double s = 0.0;
+    for (int32_t q : sub) {
+      const Eigen::Vector3d y = T(pr.probe.x[q]);
+      const int32_t p = voxels.nearest(y);
+      if (p < 0) continue;
+      const double d2 = (ref.x[p] - y).squaredNorm();
+      if (d2 >= d2max) continue;
+      if (o.match_classes && !classes_compatible(ref.cls[p], pr.probe.cls[q])) continue;
+      if (normals && ref.n[p].dot(T.R * pr.probe.n[q]) < cos_max) continue;
+      s += 1.0 - d2 / d2max;
+    }
+    return s;
+  }
+
+  std::vector<Start> starts(const Pair& pr, const SurfaceDescriptor& probe,
+                            const std::vector<int32_t>& sub, const PoseDistance& pose) const {
+    std::vector<Start> out;
+    if (o.max_starts > 0 && reference.atom_xyz.size() >= 3 && probe.atom_xyz.size() >= 3 && o.max_cliques > 0) {
+      const detail::CorrespondenceGraph g = detail::correspondence_graph(
+          reference.atom_xyz, reference.atom_type, probe.atom_xyz, probe.atom_type, o.clique_tolerance,
+          o.clique_min_distance);
+      const auto cliques = detail::correspondence_cliques(g, o.clique_min, o.clique_max, o.max_cliques);
+      std::vector<Start> cand;
+      cand.reserve(cliques.size());
+      for (const auto& c : cliques) {
+        detail::KabschSums sums;
+        for (const auto& [i, k] : c) sums.add(reference.atom_xyz[i], probe.atom_xyz[k]);
+        Start s;
+        s.T = sums.solve();
+        double e2 = 0.0;
+        for (const auto& [i, k] : c) e2 += (reference.atom_xyz[i] - s.T(probe.atom_xyz[k])).squaredNorm();
+        // distances can agree while the atoms are mirror images: such a fit is poor
+        if (std::sqrt(e2 / c.size()) > o.clique_tolerance) continue;
+        s.prescore = prescore(pr, sub, s.T);
+        cand.push_back(s);
+      }
+      std::stable_sort(cand.begin(), cand.end(),
+                       [](const Start& a, const Start& b) { return a.prescore > b.prescore; });
+      for (const Start& s : cand) {
+        if (static_cast<int>(out.size()) >= o.max_starts) break;
+        bool near = false;
+        for (const Start& k : out)
+          if (pose.rms(s.T, k.T) < o.start_cluster_rmsd) {
+            near = true;
+            break;
+          }
+        if (!near) out.push_back(s);
+      }
+    }
+    if (o.principal_axes_starts)
+      for (const Rigid& T : detail::principal_axes_starts(ref.x, pr.probe.x)) {
+        Start s;
+        s.T = T;
+        s.clique = false;
+        out.push_back(s);
+      }
+    return out;
+  }
+
+  // Keeps solutions in order, dropping any within distinct_rmsd of one kept, up to n.
+  static std::vector<Solution> distinct(std::vector<Solution>&& sols, const PoseDistance& pose,
+                                        double rmsd, size_t n) {
+    std::stable_sort(sols.begin(), sols.end(),
+                     [](const Solution& a, const Solution& b) { return a.match.score > b.match.score; });
+    std::vector<Solution> out;
+    for (Solution& s : sols) {
+      if (out.size() >= n) break;
+      if (s.match.pairs.size() < 3) continue;
+      bool near = false;
+      for (const Solution& k : out)
+        if (pose.rms(s.match.T, k.match.T) <= rmsd) {
+          near = true;
+          break;
+        }
+      if (!near) out.push_back(std::move(s));
+    }
+    return out;
+  }
+};
+
+Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  validate(options);
+  validate(reference, "the reference");
+  impl_->reference = std::move(reference);
+  impl_->o = options;
+  impl_->ref = detail::make_point_set(impl_->reference);
+  impl_->grid.build(impl_->ref.x, options.d_max);
+  impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + std::sqrt(3.0) * kVoxelFraction / 2.0),
+                      options.d_max * kVoxelFraction);
+}
+
+Aligner::~Aligner() = default;
+Aligner::Aligner(Aligner&&) noexcept = default;
+Aligner& Aligner::operator=(Aligner&&) noexcept = default;
+
+const AlignOptions& Aligner::options() const { return impl_->o; }
+const SurfaceDescriptor& Aligner::reference() const { return impl_->reference; }
+
+std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
+  validate(probe, "the probe");
+  const Impl& I = *impl_;
+  const AlignOptions& o = I.o;
+  Impl::Pair pr(I, probe);
+  const PoseDistance pose(probe.atom_xyz.empty() ? probe.points : probe.atom_xyz);
+
+  std::vector<int32_t> sub = farthest_point_subset(pr.probe.x, o.coarse_points);
+  const bool coarse = !sub.empty();
+  if (!coarse) {
+    sub.resize(pr.probe.size());
+    for (int i = 0; i < pr.probe.size(); ++i) sub[i] = i;
+  }
+  const double n_coarse = pr.n_full * sub.size() / pr.probe.size();
+  const std::vector<Start> starts = I.starts(pr, probe, sub, pose);
+
+  std::vector<Solution> rough;
+  rough.reserve(starts.size());
+  double best = 0.0;
+  for (size_t s = 0; s < starts.size(); ++s) {
+    Solution sol;
+    sol.match = pr.matcher.iterate(starts[s].T, &sub, n_coarse, o.coarse_iterations, kGiveUpFraction * best);
+    sol.start = static_cast<int>(s);
+    sol.iterations = sol.match.iterations;
+    best = std::max(best, sol.match.score);
+    rough.push_back(std::move(sol));
+  }
+  const size_t n_refine = static_cast<size_t>(std::max(o.refine_starts, o.top_k));
+  std::vector<Solution> fine = Impl::distinct(std::move(rough), pose, o.distinct_rmsd, n_refine);
+  for (Solution& sol : fine) {
+    Match m = pr.matcher.iterate(sol.match.T, nullptr, pr.n_full, o.max_iterations);
+    sol.iterations += m.iterations;
+    sol.match = std::move(m);
+  }
+  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
+  std::vector<Alignment> out;
+  out.reserve(fine.size());
+  for (Solution& sol : fine)
+    out.push_back(to_alignment(std::move(sol.match), sol.start,
+                               starts[sol.start].clique ? "clique" : "principal_axes", sol.iterations));
+  return out;
+}
+
+Alignment Aligner::match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const {
+  validate(probe, "the probe");
+  if (!transform.allFinite()) bad("the transform is not finite");
+  Impl::Pair pr(*impl_, probe);
+  Match m;
+  pr.matcher.match(Rigid::from_matrix(transform), nullptr, pr.n_full, &m);
+  return to_alignment(std::move(m), -1, "given", 1);
+}
+
+Alignment Aligner::refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const {
+  validate(probe, "the probe");
+  if (!transform.allFinite()) bad("the transform is not finite");
+  Impl::Pair pr(*impl_, probe);
+  Match m = pr.matcher.iterate(Rigid::from_matrix(transform), nullptr, pr.n_full, impl_->o.max_iterations);
+  const int it = m.iterations;
+  return to_alignment(std::move(m), -1, "given", it);
+}
+
+std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                                      const AlignOptions& options) {
+  return Aligner(reference, options).align(probe);
+}
+
+Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                       const Eigen::Matrix4d& transform, const AlignOptions& options) {
+  return Aligner(reference, options).match(probe, transform);
+}
+
+const std::vector<AlignOptionField>& align_option_fields() {
+  using O = AlignOptions;
+  auto real = [](const char* n, double O::*m) { return AlignOptionField{n, m, nullptr, nullptr}; };
+  auto integer = [](const char* n, int O::*m) { return AlignOptionField{n, nullptr, m, nullptr}; };
+  auto boolean = [](const char* n, bool O::*m) { return AlignOptionField{n, nullptr, nullptr, m}; };
+  static const std::vector<AlignOptionField> fields = {
+      real("d_max", &O::d_max),
+      real("alpha", &O::alpha),
+      real("epsilon", &O::epsilon),
+      integer("max_iterations", &O::max_iterations),
+      boolean("mean_size_normalisation", &O::mean_size_normalisation),
+      boolean("exact_matching", &O::exact_matching),
+      boolean("match_classes", &O::match_classes),
+      real("max_normal_angle", &O::max_normal_angle),
+      real("potential_weight", &O::potential_weight),
+      real("lipophilicity_weight", &O::lipophilicity_weight),
+      real("shape_weight", &O::shape_weight),
+      real("clique_tolerance", &O::clique_tolerance),
+      real("clique_min_distance", &O::clique_min_distance),
+      integer("clique_min", &O::clique_min),
+      integer("clique_max", &O::clique_max),
+      integer("max_cliques", &O::max_cliques),
+      integer("max_starts", &O::max_starts),
+      boolean("principal_axes_starts", &O::principal_axes_starts),
+      real("start_cluster_rmsd", &O::start_cluster_rmsd),
+      integer("coarse_points", &O::coarse_points),
+      integer("coarse_iterations", &O::coarse_iterations),
+      integer("refine_starts", &O::refine_starts),
+      integer("top_k", &O::top_k),
+      real("distinct_rmsd", &O::distinct_rmsd),
+  };
+  return fields;
+}
+
+}  // namespace surfalign

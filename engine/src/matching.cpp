@@ -1,0 +1,476 @@
+// Matching (Baum & Hege 2006, §2.2): candidate pairs under T from a grid hash of the
+// reference, sorted by distance (+ property penalty), accepted greedily or by successive
+// shortest paths, every prefix scored; Kabsch refits in between.
+#include "matching.hpp"
+
+#include <Eigen/LU>
+#include <Eigen/SVD>
+
+#include <array>
+#include <cmath>
+#include <limits>
+#include <queue>
+#include <stdexcept>
+
+namespace surfalign {
+
+namespace {
+
+constexpr int32_t kDonorLike = point_donor | point_polar_h | point_cation;
+constexpr int32_t kAcceptorLike = point_acceptor | point_anion;
+constexpr int32_t kApolarLike = point_apolar | point_aromatic;
+
+bool compatible_rule(int32_t a, int32_t b) {
+  if (a == 0 || b == 0) return true;
+  if (((a & point_cation) && (b & point_anion)) || ((a & point_anion) && (b & point_cation)))
+    return false;
+  for (int32_t f : {kDonorLike, kAcceptorLike, kApolarLike})
+    if ((a & f) && (b & f)) return true;
+  return false;
+}
+
+// All 7-bit class pairs, looked up in the inner loop.
+const std::array<std::array<uint8_t, 128>, 128>& compatibility_table() {
+  static const auto table = [] {
+    std::array<std::array<uint8_t, 128>, 128> t{};
+    for (int a = 0; a < 128; ++a)
+      for (int b = 0; b < 128; ++b) t[a][b] = compatible_rule(a, b) ? 1 : 0;
+    return t;
+  }();
+  return table;
+}
+
+}  // namespace
+
+bool classes_compatible(int32_t a, int32_t b) { return compatible_rule(a, b); }
+
+double matching_score(int n_matched, double rmsd, int n_reference, int n_probe,
+                      const AlignOptions& o) {
+  if (n_matched <= 0 || n_reference <= 0 || n_probe <= 0) return 0.0;
+  const double n = o.mean_size_normalisation ? 0.5 * (n_reference + n_probe)
+                                             : std::min(n_reference, n_probe);
+  return n_matched / n * std::exp(-o.alpha * rmsd);
+}
+
+Eigen::Matrix4d kabsch(const std::vector<Eigen::Vector3d>& target,
+                       const std::vector<Eigen::Vector3d>& moving,
+                       const std::vector<double>& weights) {
+  if (target.size() != moving.size())
+    throw std::invalid_argument("kabsch: " + std::to_string(target.size()) + " target points but " +
+                                std::to_string(moving.size()) + " moving points");
+  if (target.empty()) throw std::invalid_argument("kabsch: no points to fit");
+  if (!weights.empty() && weights.size() != target.size())
+    throw std::invalid_argument("kabsch: " + std::to_string(weights.size()) + " weights for " +
+                                std::to_string(target.size()) + " points");
+  detail::KabschSums sums;
+  for (size_t i = 0; i < target.size(); ++i) {
+    const double w = weights.empty() ? 1.0 : weights[i];
+    if (!(w >= 0.0) || !std::isfinite(w))
+      throw std::invalid_argument("kabsch: weights must be finite and >= 0");
+    if (!target[i].allFinite() || !moving[i].allFinite())
+      throw std::invalid_argument("kabsch: point " + std::to_string(i) + " is not finite");
+    sums.add(target[i], moving[i], w);
+  }
+  if (!(sums.weight() > 0.0)) throw std::invalid_argument("kabsch: the weights sum to 0");
+  return sums.solve().matrix();
+}
+
+namespace detail {
+
+Eigen::Matrix4d Rigid::matrix() const {
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  m.topLeftCorner<3, 3>() = R;
+  m.topRightCorner<3, 1>() = t;
+  return m;
+}
+
+Rigid Rigid::from_matrix(const Eigen::Matrix4d& m) {
+  Rigid r;
+  r.R = m.topLeftCorner<3, 3>();
+  r.t = m.topRightCorner<3, 1>();
+  return r;
+}
+
+Rigid KabschSums::solve() const {
+  Rigid T;
+  if (!(w_ > 0.0)) return T;
+  const Eigen::Vector3d mt = st_ / w_, mm = sm_ / w_;
+  const Eigen::Matrix3d H = smt_ - w_ * mm * mt.transpose();  // Σ w (m − m̄)(t − t̄)ᵀ
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Matrix3d& U = svd.matrixU();
+  const Eigen::Matrix3d& V = svd.matrixV();
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  // det < 0: the best orthogonal map is a reflection; flipping the axis of the smallest
+  // singular value gives the best proper rotation
+  if ((V * U.transpose()).determinant() < 0.0) D(2, 2) = -1.0;
+  T.R = V * D * U.transpose();
+  T.t = mt - T.R * mm;
+  return T;
+}
+
+PoseDistance::PoseDistance(const std::vector<Eigen::Vector3d>& x) {
+  if (x.empty()) return;
+  for (const auto& p : x) {
+    mean_ += p;
+    second_.noalias() += p * p.transpose();
+  }
+  mean_ /= static_cast<double>(x.size());
+  second_ /= static_cast<double>(x.size());
+}
+
+double PoseDistance::rms(const Rigid& a, const Rigid& b) const {
+  const Eigen::Matrix3d A = a.R - b.R;
+  const Eigen::Vector3d d = a.t - b.t;
+  const double v = (A * second_ * A.transpose()).trace() + 2.0 * d.dot(A * mean_) + d.squaredNorm();
+  return std::sqrt(std::max(v, 0.0));
+}
+
+PointSet make_point_set(const SurfaceDescriptor& d) {
+  PointSet s;
+  s.x = d.points;
+  s.n.reserve(d.normals.size());
+  for (const auto& v : d.normals) s.n.push_back(v.normalized());
+  s.cls.assign(d.points.size(), 0);
+  for (size_t i = 0; i < d.point_class.size(); ++i) s.cls[i] = static_cast<uint8_t>(d.point_class[i] & 127);
+  s.potential = d.potential;
+  s.lipophilicity = d.lipophilicity;
+  s.shape_index = d.shape_index;
+  auto mean_square = [](const std::vector<double>& v) {
+    double m = 0.0;
+    for (double a : v) m += a * a;
+    return v.empty() ? 0.0 : m / v.size();
+  };
+  s.potential_ms = mean_square(s.potential);
+  s.lipophilicity_ms = mean_square(s.lipophilicity);
+  return s;
+}
+
+void PointGrid::build(const std::vector<Eigen::Vector3d>& x, double cell) {
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
+  Eigen::Vector3d hi = -lo;
+  for (const auto& p : x) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  origin_ = lo;
+  inv_cell_ = 1.0 / cell;
+  const Eigen::Vector3d ext = (hi - lo) * inv_cell_;
+  nx_ = static_cast<int>(ext[0]) + 1;
+  ny_ = static_cast<int>(ext[1]) + 1;
+  nz_ = static_cast<int>(ext[2]) + 1;
+  const size_t cells = static_cast<size_t>(nx_) * ny_ * nz_;
+  std::vector<int32_t> cell_of(x.size());
+  start_.assign(cells + 1, 0);
+  for (size_t i = 0; i < x.size(); ++i) {
+    const Eigen::Vector3d c = (x[i] - origin_) * inv_cell_;
+    const int ix = std::min(static_cast<int>(c[0]), nx_ - 1), iy = std::min(static_cast<int>(c[1]), ny_ - 1),
+              iz = std::min(static_cast<int>(c[2]), nz_ - 1);
+    cell_of[i] = (iz * ny_ + iy) * nx_ + ix;
+    ++start_[cell_of[i] + 1];
+  }
+  for (size_t c = 0; c < cells; ++c) start_[c + 1] += start_[c];
+  items_.assign(x.size(), 0);
+  xs_.assign(x.size(), Eigen::Vector3d::Zero());
+  std::vector<int32_t> fill(start_.begin(), start_.end() - 1);
+  for (size_t i = 0; i < x.size(); ++i) {
+    const int32_t s = fill[cell_of[i]]++;
+    items_[s] = static_cast<int32_t>(i);
+    xs_[s] = x[i];
+  }
+}
+
+void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, double h) {
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
+  Eigen::Vector3d hi = -lo;
+  for (const auto& p : x) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  lo.array() -= radius;
+  hi.array() += radius;
+  // a large molecule gets coarser voxels rather than an unbounded grid
+  constexpr double kMaxVoxels = 4.0e6;
+  const Eigen::Vector3d ext = hi - lo;
+  h = std::max(h, std::cbrt(ext.prod() / kMaxVoxels));
+  origin_ = lo;
+  inv_h_ = 1.0 / h;
+  nx_ = static_cast<int>(ext[0] * inv_h_) + 1;
+  ny_ = static_cast<int>(ext[1] * inv_h_) + 1;
+  nz_ = static_cast<int>(ext[2] * inv_h_) + 1;
+  const size_t n = static_cast<size_t>(nx_) * ny_ * nz_;
+  nearest_.assign(n, -1);
+  std::vector<float> best(n, std::numeric_limits<float>::max());
+  const double r2 = radius * radius;
+  for (size_t i = 0; i < x.size(); ++i) {
+    const Eigen::Vector3d c = (x[i] - origin_) * inv_h_;
+    const double r = radius * inv_h_;
+    const int x0 = std::max(0, static_cast<int>(c[0] - r - 0.5)), x1 = std::min(nx_ - 1, static_cast<int>(c[0] + r));
+    const int y0 = std::max(0, static_cast<int>(c[1] - r - 0.5)), y1 = std::min(ny_ - 1, static_cast<int>(c[1] + r));
+    const int z0 = std::max(0, static_cast<int>(c[2] - r - 0.5)), z1 = std::min(nz_ - 1, static_cast<int>(c[2] + r));
+    for (int iz = z0; iz <= z1; ++iz)
+      for (int iy = y0; iy <= y1; ++iy)
+        for (int ix = x0; ix <= x1; ++ix) {
+          const Eigen::Vector3d centre = origin_ + h * Eigen::Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
+          const double d2 = (centre - x[i]).squaredNorm();
+          const size_t v = (static_cast<size_t>(iz) * ny_ + iy) * nx_ + ix;
+          if (d2 <= r2 && d2 < best[v]) {
+            best[v] = static_cast<float>(d2);
+            nearest_[v] = static_cast<int32_t>(i);
+          }
+        }
+  }
+}
+
+PropertyTerms property_terms(const PointSet& ref, const PointSet& probe, const AlignOptions& o) {
+  PropertyTerms t;
+  bool any = false;
+  std::vector<Eigen::Vector3f> a(ref.x.size(), Eigen::Vector3f::Zero()),
+      b(probe.x.size(), Eigen::Vector3f::Zero());
+  // tanh(v / s) / 2 · w, s the RMS over both molecules: unit-free, saturating, so the
+  // sign and the rough size of a potential count, not its far tail
+  auto scaled = [&](const std::vector<double>& va, const std::vector<double>& vb, double msa,
+                    double msb, double w, int axis) {
+    if (!(w > 0.0) || va.empty() || vb.empty()) return;
+    const double s = std::sqrt(0.5 * (msa + msb));
+    if (!(s > 0.0)) return;
+    for (size_t i = 0; i < va.size(); ++i) a[i][axis] = static_cast<float>(0.5 * w * std::tanh(va[i] / s));
+    for (size_t i = 0; i < vb.size(); ++i) b[i][axis] = static_cast<float>(0.5 * w * std::tanh(vb[i] / s));
+    any = true;
+  };
+  scaled(ref.potential, probe.potential, ref.potential_ms, probe.potential_ms, o.potential_weight, 0);
+  scaled(ref.lipophilicity, probe.lipophilicity, ref.lipophilicity_ms, probe.lipophilicity_ms,
+         o.lipophilicity_weight, 1);
+  if (o.shape_weight > 0.0 && !ref.shape_index.empty() && !probe.shape_index.empty()) {
+    for (size_t i = 0; i < ref.shape_index.size(); ++i) a[i][2] = static_cast<float>(0.5 * o.shape_weight * ref.shape_index[i]);
+    for (size_t i = 0; i < probe.shape_index.size(); ++i) b[i][2] = static_cast<float>(0.5 * o.shape_weight * probe.shape_index[i]);
+    any = true;
+  }
+  if (any) {
+    t.ref = std::move(a);
+    t.probe = std::move(b);
+  }
+  return t;
+}
+
+Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& probe,
+                 const PropertyTerms& terms, const AlignOptions& options)
+    : ref_(ref), grid_(grid), probe_(probe), terms_(terms), o_(options) {
+  d2_max_ = o_.d_max * o_.d_max;
+  use_normals_ = !ref_.n.empty() && !probe_.n.empty() && o_.max_normal_angle < 180.0;
+  cos_max_ = std::cos(o_.max_normal_angle * M_PI / 180.0);
+  auto any_class = [](const PointSet& s) {
+    for (uint8_t c : s.cls)
+      if (c) return true;
+    return false;
+  };
+  use_classes_ = o_.match_classes && any_class(ref_) && any_class(probe_);
+  y_.assign(probe_.x.size(), Eigen::Vector3d::Zero());
+  ref_used_.assign(ref_.x.size(), 0);
+  probe_used_.assign(probe_.x.size(), 0);
+  const size_t kmax = std::min(ref_.x.size(), probe_.x.size());
+  log_k_.resize(kmax + 1, 0.0);
+  for (size_t k = 1; k <= kmax; ++k) log_k_[k] = std::log(static_cast<double>(k));
+  cand_.reserve(8 * probe_.x.size());
+  accepted_.reserve(kmax);
+}
+
+void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
+  cand_.clear();
+  const auto& table = compatibility_table();
+  const bool props = !terms_.ref.empty();
+  const int n = subset ? static_cast<int>(subset->size()) : probe_.size();
+  for (int i = 0; i < n; ++i) {
+    const int32_t q = subset ? (*subset)[i] : i;
+    const Eigen::Vector3d y = T(probe_.x[q]);
+    y_[q] = y;
+    Eigen::Vector3d nq = Eigen::Vector3d::Zero();
+    if (use_normals_) nq = T.R * probe_.n[q];
+    const auto& row = table[probe_.cls[q]];
+    const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
+    grid_.for_each_near(y, [&](int32_t p, const Eigen::Vector3d& xp) {
+      const double d2 = (xp - y).squaredNorm();
+      if (d2 >= d2_max_) return;
+      if (use_classes_ && !row[ref_.cls[p]]) return;
+      if (use_normals_ && ref_.n[p].dot(nq) < cos_max_) return;
+      float key = static_cast<float>(std::sqrt(d2));
+      if (props) key += (terms_.ref[p] - pq).cwiseAbs().sum();
+      cand_.push_back({key, p, q});
+    });
+  }
+}
+
+double Matcher::match(const Rigid& T, const std::vector<int32_t>* subset, double normaliser,
+                      Match* out) {
+  collect(T, subset);
+  out->T = T;
+  out->pairs.clear();
+  out->score = 0.0;
+  out->rmsd = 0.0;
+  return o_.exact_matching ? exact(normaliser, out) : greedy(normaliser, out);
+}
+
+double Matcher::greedy(double normaliser, Match* out) {
+  std::sort(cand_.begin(), cand_.end(), [](const Candidate& a, const Candidate& b) {
+    if (a.key != b.key) return a.key < b.key;
+    return a.p != b.p ? a.p < b.p : a.q < b.q;
+  });
+  accepted_.clear();
+  const size_t kmax = log_k_.size() - 1;
+  const double log_n = std::log(normaliser);
+  double s2 = 0.0, best = -std::numeric_limits<double>::infinity(), best_rmsd = 0.0;
+  size_t best_k = 0;
+  for (const Candidate& c : cand_) {
+    if (ref_used_[c.p] || probe_used_[c.q]) continue;
+    ref_used_[c.p] = probe_used_[c.q] = 1;
+    accepted_.emplace_back(c.p, c.q);
+    s2 += (ref_.x[c.p] - y_[c.q]).squaredNorm();
+    const size_t k = accepted_.size();
+    if (k >= 3) {
+      const double rmsd = std::sqrt(s2 / k);
+      const double log_score = log_k_[k] - log_n - o_.alpha * rmsd;  // log of eq. (2)
+      if (log_score > best) {
+        best = log_score;
+        best_k = k;
+        best_rmsd = rmsd;
+      }
+    }
+    if (k == kmax) break;
+  }
+  for (const auto& [p, q] : accepted_) ref_used_[p] = probe_used_[q] = 0;
+  if (best_k < 3) return 0.0;
+  out->pairs.assign(accepted_.begin(), accepted_.begin() + best_k);
+  out->rmsd = best_rmsd;
+  out->score = std::exp(best);
+  return out->score;
+}
+
+// Min-cost matchings of every size k = 1, 2, ... by successive shortest augmenting paths
+// (Dijkstra with potentials; costs key² >= 0), each the cheapest matching of its size
+// among the candidates; the best-scoring size is kept.
+double Matcher::exact(double normaliser, Match* out) {
+  std::vector<int32_t> probe_node(probe_.x.size(), -1), ref_node(ref_.x.size(), -1);
+  std::vector<int32_t> node_point;  // nodes: 0 source, then probes, then references, last sink
+  node_point.push_back(-1);
+  for (const Candidate& c : cand_)
+    if (probe_node[c.q] < 0) {
+      probe_node[c.q] = static_cast<int32_t>(node_point.size());
+      node_point.push_back(c.q);
+    }
+  const int first_ref = static_cast<int>(node_point.size());
+  for (const Candidate& c : cand_)
+    if (ref_node[c.p] < 0) {
+      ref_node[c.p] = static_cast<int32_t>(node_point.size());
+      node_point.push_back(c.p);
+    }
+  const int sink = static_cast<int>(node_point.size());
+  const int n_nodes = sink + 1;
+  struct Edge {
+    int to, rev, cap;
+    double cost;
+    int cand;  // candidate index of a probe→reference edge, else -1
+  };
+  std::vector<std::vector<Edge>> g(n_nodes);
+  auto add = [&](int u, int v, double cost, int cand) {
+    g[u].push_back({v, static_cast<int>(g[v].size()), 1, cost, cand});
+    g[v].push_back({u, static_cast<int>(g[u].size()) - 1, 0, -cost, cand});
+  };
+  for (int v = 1; v < first_ref; ++v) add(0, v, 0.0, -1);
+  for (int v = first_ref; v < sink; ++v) add(v, sink, 0.0, -1);
+  std::vector<double> d2(cand_.size());
+  for (size_t i = 0; i < cand_.size(); ++i) {
+    const Candidate& c = cand_[i];
+    d2[i] = (ref_.x[c.p] - y_[c.q]).squaredNorm();
+    add(probe_node[c.q], ref_node[c.p], static_cast<double>(c.key) * c.key, static_cast<int>(i));
+  }
+
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<double> pot(n_nodes, 0.0), dist(n_nodes);
+  std::vector<int> prev_node(n_nodes), prev_edge(n_nodes);
+  using Item = std::pair<double, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+  const size_t kmax = log_k_.size() - 1;
+  const double log_n = std::log(normaliser);
+  double s2 = 0.0, best = -inf, best_rmsd = 0.0;
+  for (size_t k = 1; k <= kmax; ++k) {
+    std::fill(dist.begin(), dist.end(), inf);
+    dist[0] = 0.0;
+    heap.push({0.0, 0});
+    while (!heap.empty()) {
+      const auto [du, u] = heap.top();
+      heap.pop();
+      if (du > dist[u]) continue;
+      for (int e = 0; e < static_cast<int>(g[u].size()); ++e) {
+        const Edge& ed = g[u][e];
+        if (ed.cap <= 0) continue;
+        const double nd = du + ed.cost + pot[u] - pot[ed.to];
+        if (nd < dist[ed.to] - 1e-12) {
+          dist[ed.to] = nd;
+          prev_node[ed.to] = u;
+          prev_edge[ed.to] = e;
+          heap.push({nd, ed.to});
+        }
+      }
+    }
+    if (dist[sink] == inf) break;
+    for (int v = 0; v < n_nodes; ++v)
+      if (dist[v] < inf) pot[v] += dist[v];
+    for (int v = sink; v != 0; v = prev_node[v]) {
+      Edge& ed = g[prev_node[v]][prev_edge[v]];
+      ed.cap -= 1;
+      g[v][ed.rev].cap += 1;
+      // probe→reference adds a pair, reference→probe takes one back
+      if (ed.cand >= 0) s2 += prev_node[v] < first_ref ? d2[ed.cand] : -d2[ed.cand];
+    }
+    if (k < 3) continue;
+    const double rmsd = std::sqrt(std::max(s2, 0.0) / k);
+    const double log_score = log_k_[k] - log_n - o_.alpha * rmsd;
+    if (log_score > best) {
+      best = log_score;
+      best_rmsd = rmsd;
+      out->pairs.clear();
+      for (int u = 1; u < first_ref; ++u)
+        for (const Edge& ed : g[u])
+          if (ed.cand >= 0 && ed.to >= first_ref && ed.cap == 0)
+            out->pairs.emplace_back(cand_[ed.cand].p, cand_[ed.cand].q);
+    }
+  }
+  if (out->pairs.size() < 3) {
+    out->pairs.clear();
+    return 0.0;
+  }
+  std::sort(out->pairs.begin(), out->pairs.end(), [&](const auto& a, const auto& b) {
+    return (ref_.x[a.first] - y_[a.second]).squaredNorm() < (ref_.x[b.first] - y_[b.second]).squaredNorm();
+  });
+  out->rmsd = best_rmsd;
+  out->score = std::exp(best);
+  return out->score;
+}
+
+Rigid Matcher::refit(const Match& m) const {
+  KabschSums sums;
+  for (const auto& [p, q] : m.pairs) sums.add(ref_.x[p], probe_.x[q]);
+  return sums.solve();
+}
+
+Match Matcher::iterate(const Rigid& T0, const std::vector<int32_t>* subset, double normaliser,
+                       int max_iterations, double give_up_below) {
+  Match* best = &scratch_[0];
+  Match* trial = &scratch_[1];
+  match(T0, subset, normaliser, best);
+  int it = 1;
+  while (it < max_iterations && best->pairs.size() >= 3) {
+    if (it >= 2 && best->score < give_up_below) break;
+    const Rigid T = refit(*best);
+    match(T, subset, normaliser, trial);
+    ++it;
+    const bool better = trial->score > best->score;
+    const bool enough = trial->score > best->score + o_.epsilon;
+    if (better) std::swap(best, trial);
+    if (!enough) break;
+  }
+  best->iterations = it;
+  return *best;
+}
+
+}  // namespace detail
+}  // namespace surfalign

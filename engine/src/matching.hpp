@@ -1,0 +1,178 @@
+// The matching kernel of the alignment stage (private): rigid transforms, running Kabsch
+// sums, the reference's neighbour grid and nearest-point voxels, and the Matcher that
+// matches a probe's points under a transform (greedy or exact) and iterates match + refit.
+#pragma once
+
+#include "surfalign/alignment.hpp"
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+namespace surfalign::detail {
+
+struct Rigid {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+
+  Eigen::Vector3d operator()(const Eigen::Vector3d& x) const { return R * x + t; }
+  Eigen::Matrix4d matrix() const;
+  static Rigid from_matrix(const Eigen::Matrix4d& m);
+};
+
+// Sums of a weighted least-squares rigid fit, so a refit needs no copy of the pairs.
+class KabschSums {
+ public:
+  void add(const Eigen::Vector3d& target, const Eigen::Vector3d& moving, double w = 1.0) {
+    w_ += w;
+    st_ += w * target;
+    sm_ += w * moving;
+    smt_.noalias() += (w * moving) * target.transpose();
+  }
+  double weight() const { return w_; }
+  // The proper rigid T minimising Σ w |target − T moving|²; identity when no weight.
+  Rigid solve() const;
+
+ private:
+  double w_ = 0.0;
+  Eigen::Vector3d st_ = Eigen::Vector3d::Zero(), sm_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d smt_ = Eigen::Matrix3d::Zero();  // Σ w moving targetᵀ
+};
+
+// RMS distance between two poses of one point set, from its first and second moments:
+// mean |A x + b|² = tr(A M Aᵀ) + 2 bᵀ A μ + |b|², A = R1 − R2, b = t1 − t2.
+class PoseDistance {
+ public:
+  PoseDistance() = default;
+  explicit PoseDistance(const std::vector<Eigen::Vector3d>& x);
+  double rms(const Rigid& a, const Rigid& b) const;
+
+ private:
+  Eigen::Vector3d mean_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d second_ = Eigen::Matrix3d::Zero();  // mean x xᵀ
+};
+
+// One molecule's points in the form the matcher reads.
+struct PointSet {
+  std::vector<Eigen::Vector3d> x, n;   // n empty: no normals
+  std::vector<uint8_t> cls;            // point_class, 0 where not given
+  std::vector<double> potential, lipophilicity, shape_index;  // empty: not given
+  double potential_ms = 0.0, lipophilicity_ms = 0.0;          // mean squares
+  int size() const { return static_cast<int>(x.size()); }
+};
+PointSet make_point_set(const SurfaceDescriptor& d);
+
+// Uniform grid hash with cells of the query radius: the 27 cells around a query hold
+// every point within that radius. Points are stored in cell order.
+class PointGrid {
+ public:
+  void build(const std::vector<Eigen::Vector3d>& x, double cell);
+  template <typename F>
+  void for_each_near(const Eigen::Vector3d& y, F&& f) const {
+    // clamped first, so a point far away cannot overflow the cell index
+    const Eigen::Vector3d c = ((y - origin_) * inv_cell_).cwiseMax(-2.0).cwiseMin(
+        Eigen::Vector3d(nx_ + 1.0, ny_ + 1.0, nz_ + 1.0));
+    const int ix = static_cast<int>(std::floor(c[0])), iy = static_cast<int>(std::floor(c[1])),
+              iz = static_cast<int>(std::floor(c[2]));
+    for (int z = std::max(iz - 1, 0); z <= std::min(iz + 1, nz_ - 1); ++z)
+      for (int yy = std::max(iy - 1, 0); yy <= std::min(iy + 1, ny_ - 1); ++yy) {
+        const int row = (z * ny_ + yy) * nx_;
+        const int x0 = std::max(ix - 1, 0), x1 = std::min(ix + 1, nx_ - 1);
+        if (x0 > x1) continue;
+        // cells x0..x1 of one row are contiguous in storage
+        for (int s = start_[row + x0], e = start_[row + x1 + 1]; s < e; ++s) f(items_[s], xs_[s]);
+      }
+  }
+
+ private:
+  Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
+  double inv_cell_ = 1.0;
+  int nx_ = 0, ny_ = 0, nz_ = 0;
+  std::vector<int32_t> start_, items_;
+  std::vector<Eigen::Vector3d> xs_;
+};
+
+// For each voxel of a fine grid, the point nearest its centre (-1 when none is within
+// radius): an O(1) approximate nearest point, for ranking many starts cheaply.
+class NearestVoxels {
+ public:
+  void build(const std::vector<Eigen::Vector3d>& x, double radius, double h);
+  int32_t nearest(const Eigen::Vector3d& y) const {
+    const Eigen::Vector3d c = (y - origin_) * inv_h_;
+    if (!(c[0] >= 0 && c[1] >= 0 && c[2] >= 0 && c[0] < nx_ && c[1] < ny_ && c[2] < nz_)) return -1;
+    const size_t ix = static_cast<size_t>(c[0]), iy = static_cast<size_t>(c[1]),
+                 iz = static_cast<size_t>(c[2]);
+    return nearest_[(iz * ny_ + iy) * nx_ + ix];
+  }
+
+ private:
+  Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
+  double inv_h_ = 1.0;
+  int nx_ = 0, ny_ = 0, nz_ = 0;
+  std::vector<int32_t> nearest_;
+};
+
+// What the property terms need of one reference/probe pair: per point, the weighted
+// property coordinates whose L1 distance is the pair's penalty in Å.
+struct PropertyTerms {
+  std::vector<Eigen::Vector3f> ref, probe;  // empty: no property term applies
+};
+PropertyTerms property_terms(const PointSet& ref, const PointSet& probe, const AlignOptions& o);
+
+struct Match {
+  Rigid T;
+  double score = 0.0;
+  double rmsd = 0.0;
+  std::vector<std::pair<int32_t, int32_t>> pairs;  // (reference, probe), in acceptance order
+  int iterations = 0;
+};
+
+// Matches one probe against one reference; keeps its buffers between calls. Not shared
+// between threads.
+class Matcher {
+ public:
+  Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& probe,
+          const PropertyTerms& terms, const AlignOptions& options);
+
+  // The best-scoring prefix of the matching under T of the probe points in subset (all
+  // when null); normaliser is the N of the score. Fewer than 3 pairs: score 0, no pairs.
+  double match(const Rigid& T, const std::vector<int32_t>* subset, double normaliser, Match* out);
+  // Match and refit from T until the score gains no more than epsilon or max_iterations;
+  // gives up early (returning what it has) when after two rounds the score is below
+  // give_up_below. The result's T is the transform its pairs were matched under.
+  Match iterate(const Rigid& T, const std::vector<int32_t>* subset, double normaliser,
+                int max_iterations, double give_up_below = 0.0);
+  // The refit of a match's pairs.
+  Rigid refit(const Match& m) const;
+  // The first step of match(): the candidate pairs under T. Exposed for the pre-scoring.
+  void collect(const Rigid& T, const std::vector<int32_t>* subset);
+
+ private:
+  struct Candidate {
+    float key;
+    int32_t p, q;
+  };
+  double greedy(double normaliser, Match* out);
+  double exact(double normaliser, Match* out);
+
+  const PointSet& ref_;
+  const PointGrid& grid_;
+  const PointSet& probe_;
+  const PropertyTerms& terms_;
+  const AlignOptions& o_;
+  double d2_max_ = 0.0, cos_max_ = -1.0;
+  bool use_normals_ = false, use_classes_ = false;
+
+  std::vector<Candidate> cand_;
+  std::vector<Eigen::Vector3d> y_;      // transformed probe points (only those of the subset)
+  std::vector<char> ref_used_, probe_used_;
+  std::vector<std::pair<int32_t, int32_t>> accepted_;
+  std::vector<double> log_k_;          // log k for k = 0..min(|P|, |Q|)
+  Match scratch_[2];
+};
+
+}  // namespace surfalign::detail

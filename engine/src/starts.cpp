@@ -1,0 +1,232 @@
+// Starts: "small common substructures of the molecular skeletons" (Baum & Hege 2006, §2)
+// as cliques of the correspondence graph, plus principal-axes frames.
+#include "starts.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <numeric>
+
+namespace surfalign::detail {
+
+BitGraph::BitGraph(int n) : n_(n), words_((n + 63) / 64), bits_(static_cast<size_t>(n) * words_, 0) {}
+
+void BitGraph::add_edge(int a, int b) {
+  if (a == b) return;
+  bits_[static_cast<size_t>(a) * words_ + (b >> 6)] |= uint64_t{1} << (b & 63);
+  bits_[static_cast<size_t>(b) * words_ + (a >> 6)] |= uint64_t{1} << (a & 63);
+}
+
+int BitGraph::degree(int v) const {
+  int d = 0;
+  const uint64_t* r = row(v);
+  for (int w = 0; w < words_; ++w) d += __builtin_popcountll(r[w]);
+  return d;
+}
+
+namespace {
+
+// One search; P and X of each depth live in one buffer, so the recursion allocates nothing.
+class CliqueSearch {
+ public:
+  CliqueSearch(const BitGraph& g, int min_size, int max_size, size_t cap, size_t per_root_cap)
+      : g_(g), w_(g.words()), min_(min_size), max_(std::min(max_size, g.size())), cap_(cap),
+        per_root_cap_(per_root_cap) {
+    const int depths = max_ + 2;
+    buf_.assign(static_cast<size_t>(depths) * 2 * w_, 0);
+    cand_.resize(depths);
+  }
+
+  std::vector<std::vector<int32_t>> run() {
+    if (g_.size() == 0 || max_ < min_ || cap_ == 0) return {};
+    uint64_t* P = level(0);
+    for (int v = 0; v < g_.size(); ++v) P[v >> 6] |= uint64_t{1} << (v & 63);
+    expand(0);
+    return std::move(out_);
+  }
+
+ private:
+  uint64_t* level(int depth) { return buf_.data() + static_cast<size_t>(depth) * 2 * w_; }
+
+  int count(const uint64_t* a) const {
+    int c = 0;
+    for (int i = 0; i < w_; ++i) c += __builtin_popcountll(a[i]);
+    return c;
+  }
+
+  void report() {
+    out_.push_back(R_);
+    ++root_count_;
+    if (out_.size() >= cap_) stop_ = true;
+  }
+
+  bool root_full() const { return per_root_cap_ > 0 && root_count_ >= per_root_cap_; }
+
+  void expand(int depth) {
+    uint64_t* P = level(depth);
+    uint64_t* X = P + w_;
+    const int r = static_cast<int>(R_.size());
+    if (r == max_) {
+      report();
+      return;
+    }
+    const int np = count(P);
+    if (np == 0) {
+      if (count(X) == 0 && r >= min_) report();
+      return;
+    }
+    if (r + np < min_) return;
+    // Tomita pivot: the u in P ∪ X with most neighbours in P; only P \ N(u) is branched on
+    int pivot = -1, best = -1;
+    for (int i = 0; i < w_; ++i)
+      for (uint64_t m = P[i] | X[i]; m; m &= m - 1) {
+        const int u = i * 64 + __builtin_ctzll(m);
+        const uint64_t* nu = g_.row(u);
+        int c = 0;
+        for (int k = 0; k < w_; ++k) c += __builtin_popcountll(P[k] & nu[k]);
+        if (c > best) {
+          best = c;
+          pivot = u;
+        }
+      }
+    std::vector<int32_t>& cand = cand_[depth];
+    cand.clear();
+    const uint64_t* npiv = g_.row(pivot);
+    for (int i = 0; i < w_; ++i)
+      for (uint64_t m = P[i] & ~npiv[i]; m; m &= m - 1) cand.push_back(i * 64 + __builtin_ctzll(m));
+    uint64_t* P1 = level(depth + 1);
+    uint64_t* X1 = P1 + w_;
+    for (int32_t v : cand) {
+      if (depth == 0) root_count_ = 0;
+      const uint64_t* nv = g_.row(v);
+      for (int i = 0; i < w_; ++i) {
+        P1[i] = P[i] & nv[i];
+        X1[i] = X[i] & nv[i];
+      }
+      R_.push_back(v);
+      expand(depth + 1);
+      R_.pop_back();
+      if (stop_) return;
+      if (depth > 0 && root_full()) return;
+      P[v >> 6] &= ~(uint64_t{1} << (v & 63));
+      X[v >> 6] |= uint64_t{1} << (v & 63);
+    }
+  }
+
+  const BitGraph& g_;
+  const int w_, min_, max_;
+  const size_t cap_, per_root_cap_;
+  std::vector<uint64_t> buf_;
+  std::vector<std::vector<int32_t>> cand_;
+  std::vector<int32_t> R_;
+  std::vector<std::vector<int32_t>> out_;
+  size_t root_count_ = 0;
+  bool stop_ = false;
+};
+
+std::vector<double> distances(const std::vector<Eigen::Vector3d>& x) {
+  const size_t n = x.size();
+  std::vector<double> d(n * n, 0.0);
+  for (size_t i = 0; i < n; ++i)
+    for (size_t j = i + 1; j < n; ++j) d[i * n + j] = d[j * n + i] = (x[i] - x[j]).norm();
+  return d;
+}
+
+}  // namespace
+
+std::vector<std::vector<int32_t>> bron_kerbosch(const BitGraph& g, int min_size, int max_size,
+                                                size_t cap, size_t per_root_cap) {
+  return CliqueSearch(g, min_size, max_size, cap, per_root_cap).run();
+}
+
+CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref_atoms,
+                                         const std::vector<int32_t>& ref_types,
+                                         const std::vector<Eigen::Vector3d>& probe_atoms,
+                                         const std::vector<int32_t>& probe_types,
+                                         double tolerance, double min_distance) {
+  const bool typed = !ref_types.empty() && !probe_types.empty();
+  std::vector<std::pair<int32_t, int32_t>> nodes;
+  for (int32_t i = 0; i < static_cast<int32_t>(ref_atoms.size()); ++i)
+    for (int32_t k = 0; k < static_cast<int32_t>(probe_atoms.size()); ++k)
+      if (!typed || ref_types[i] == probe_types[k]) nodes.emplace_back(i, k);
+  const size_t na = ref_atoms.size(), nb = probe_atoms.size();
+  const std::vector<double> da = distances(ref_atoms), db = distances(probe_atoms);
+  const int n = static_cast<int>(nodes.size());
+  BitGraph raw(n);
+  for (int a = 0; a < n; ++a) {
+    const auto [i, k] = nodes[a];
+    for (int b = a + 1; b < n; ++b) {
+      const auto [j, l] = nodes[b];
+      if (i == j || k == l) continue;
+      const double x = da[i * na + j], y = db[k * nb + l];
+      if (x >= min_distance && y >= min_distance && std::abs(x - y) < tolerance) raw.add_edge(a, b);
+    }
+  }
+  std::vector<int> degree(n), order(n);
+  for (int v = 0; v < n; ++v) degree[v] = raw.degree(v);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return degree[a] > degree[b]; });
+  std::vector<int> rank(n);
+  for (int r = 0; r < n; ++r) rank[order[r]] = r;
+  CorrespondenceGraph out;
+  out.graph = BitGraph(n);
+  out.nodes.resize(n);
+  for (int r = 0; r < n; ++r) {
+    out.nodes[r] = nodes[order[r]];
+    const uint64_t* row = raw.row(order[r]);
+    for (int w = 0; w < raw.words(); ++w)
+      for (uint64_t m = row[w]; m; m &= m - 1) {
+        const int v = w * 64 + __builtin_ctzll(m);
+        if (rank[v] > r) out.graph.add_edge(r, rank[v]);
+      }
+  }
+  return out;
+}
+
+std::vector<std::vector<std::pair<int32_t, int32_t>>> correspondence_cliques(
+    const CorrespondenceGraph& g, int clique_min, int clique_max, size_t cap) {
+  const size_t per_root = std::max<size_t>(8, cap / 16);
+  std::vector<std::vector<int32_t>> cliques = bron_kerbosch(g.graph, clique_min, clique_max, cap, per_root);
+  std::stable_sort(cliques.begin(), cliques.end(),
+                   [](const auto& a, const auto& b) { return a.size() > b.size(); });
+  std::vector<std::vector<std::pair<int32_t, int32_t>>> out;
+  out.reserve(cliques.size());
+  for (const auto& c : cliques) {
+    std::vector<std::pair<int32_t, int32_t>> pairs;
+    pairs.reserve(c.size());
+    for (int32_t v : c) pairs.push_back(g.nodes[v]);
+    out.push_back(std::move(pairs));
+  }
+  return out;
+}
+
+std::vector<Rigid> principal_axes_starts(const std::vector<Eigen::Vector3d>& ref,
+                                         const std::vector<Eigen::Vector3d>& probe) {
+  auto frame = [](const std::vector<Eigen::Vector3d>& x, Eigen::Vector3d* centroid) {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (const auto& p : x) c += p;
+    c /= static_cast<double>(x.size());
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (const auto& p : x) cov.noalias() += (p - c) * (p - c).transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    Eigen::Matrix3d e = eig.eigenvectors();  // columns by increasing eigenvalue
+    if (e.determinant() < 0.0) e.col(0) = -e.col(0);
+    *centroid = c;
+    return e;
+  };
+  Eigen::Vector3d ca, cb;
+  const Eigen::Matrix3d ea = frame(ref, &ca), eb = frame(probe, &cb);
+  std::vector<Rigid> out;
+  for (double s1 : {1.0, -1.0})
+    for (double s2 : {1.0, -1.0}) {
+      Rigid T;
+      // det(diag(s1 s2, s2, s1)) = 1: each sign choice is a proper rotation
+      T.R = ea * Eigen::Vector3d(s1 * s2, s2, s1).asDiagonal() * eb.transpose();
+      T.t = ca - T.R * cb;
+      out.push_back(T);
+    }
+  return out;
+}
+
+}  // namespace surfalign::detail

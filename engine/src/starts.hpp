@@ -1,0 +1,69 @@
+// Starts of the alignment stage (private): the typed correspondence graph of two
+// molecules' heavy atoms, its small cliques by Bron–Kerbosch with Tomita pivoting
+// (Tomita, Tanaka & Takahashi 2006), and the principal-axes frames.
+#pragma once
+
+#include "matching.hpp"
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+namespace surfalign::detail {
+
+// Undirected graph as rows of adjacency bits.
+class BitGraph {
+ public:
+  explicit BitGraph(int n = 0);
+  void add_edge(int a, int b);
+  bool has_edge(int a, int b) const { return (row(a)[b >> 6] >> (b & 63)) & 1u; }
+  int size() const { return n_; }
+  int words() const { return words_; }
+  const uint64_t* row(int v) const { return bits_.data() + static_cast<size_t>(v) * words_; }
+  int degree(int v) const;
+
+ private:
+  int n_ = 0, words_ = 0;
+  std::vector<uint64_t> bits_;
+};
+
+// Bron–Kerbosch with pivoting, cut at max_size: each reported set is a clique of
+// min_size..max_size vertices, those smaller than max_size are maximal, none is reported
+// twice, and (uncapped) every maximal clique C with |C| >= min_size contains a reported
+// one of min(|C|, max_size) vertices (the first ones along the search). With max_size >=
+// the number of vertices, exactly the maximal cliques. Vertices are tried in index order.
+// Stops after cap cliques; per_root_cap > 0 also limits the cliques under each top-level
+// vertex, so a capped search still spreads over the graph.
+std::vector<std::vector<int32_t>> bron_kerbosch(const BitGraph& g, int min_size, int max_size,
+                                                size_t cap, size_t per_root_cap = 0);
+
+struct CorrespondenceGraph {
+  // (reference atom, probe atom) of equal type, by decreasing degree: a pair of truly
+  // corresponding atoms agrees in distance with many others, so it comes first.
+  std::vector<std::pair<int32_t, int32_t>> nodes;
+  BitGraph graph;
+};
+
+// Edge between (i, k) and (j, l) when i != j, k != l, both distances d_A(i, j) and
+// d_B(k, l) are >= min_distance and they differ by less than tolerance. Types empty on
+// either side: every pair is a node.
+CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref_atoms,
+                                         const std::vector<int32_t>& ref_types,
+                                         const std::vector<Eigen::Vector3d>& probe_atoms,
+                                         const std::vector<int32_t>& probe_types,
+                                         double tolerance, double min_distance);
+
+// Cliques of clique_min..clique_max nodes, as atom pairs; larger ones first, each size in
+// search order (high-degree nodes first). At most cap, at most max(8, cap / 16) under
+// one top-level node.
+std::vector<std::vector<std::pair<int32_t, int32_t>>> correspondence_cliques(
+    const CorrespondenceGraph& g, int clique_min, int clique_max, size_t cap);
+
+// The 4 proper rotations that carry the probe's principal axes onto the reference's
+// (axes paired by eigenvalue, signs free), centroid onto centroid.
+std::vector<Rigid> principal_axes_starts(const std::vector<Eigen::Vector3d>& ref,
+                                         const std::vector<Eigen::Vector3d>& probe);
+
+}  // namespace surfalign::detail

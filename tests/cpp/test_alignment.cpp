@@ -1,0 +1,594 @@
+// The alignment stage on point sets built here: Kabsch fits, the score formula, greedy
+// and exact matching on hand-made sets, Bron–Kerbosch against brute force, and whole
+// alignments of synthetic "molecules" (points on unions of spheres around a random atom
+// chain): a moved copy, a moved fragment, distinct top-k, property rules, bad input.
+#include "surfalign/alignment.hpp"
+
+#include "matching.hpp"
+#include "starts.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <set>
+#include <stdexcept>
+#include <vector>
+
+namespace {
+
+using surfalign::AlignOptions;
+using surfalign::Alignment;
+using surfalign::SurfaceDescriptor;
+using Eigen::Matrix3d;
+using Eigen::Matrix4d;
+using Eigen::Vector3d;
+
+Matrix4d rigid(const Vector3d& axis, double angle, const Vector3d& t) {
+  Matrix4d m = Matrix4d::Identity();
+  m.topLeftCorner<3, 3>() = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+  m.topRightCorner<3, 1>() = t;
+  return m;
+}
+
+Vector3d apply(const Matrix4d& m, const Vector3d& x) {
+  return m.topLeftCorner<3, 3>() * x + m.topRightCorner<3, 1>();
+}
+
+double rms_between(const std::vector<Vector3d>& x, const Matrix4d& a, const Matrix4d& b) {
+  double s = 0.0;
+  for (const auto& p : x) s += (apply(a, p) - apply(b, p)).squaredNorm();
+  return std::sqrt(s / x.size());
+}
+
+std::vector<Vector3d> random_points(int n, std::mt19937& rng, double spread = 5.0) {
+  std::uniform_real_distribution<double> u(-spread, spread);
+  std::vector<Vector3d> x(n);
+  for (auto& p : x) p = {u(rng), u(rng), u(rng)};
+  return x;
+}
+
+// A synthetic molecule: a self-avoiding chain of atoms 1.5 Å apart; its "surface" is
+// Fibonacci points (~2 Å apart) on spheres of radius 1.8 Å around the atoms, those inside
+// another sphere dropped; each point keeps its atom's class.
+struct Molecule {
+  SurfaceDescriptor d;
+  std::vector<int> owner;  // per point: atom
+};
+
+Molecule make_molecule(int n_atoms, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::vector<Vector3d> atoms{Vector3d::Zero()};
+  while (static_cast<int>(atoms.size()) < n_atoms) {
+    const Vector3d dir = Vector3d(g(rng), g(rng), g(rng)).normalized();
+    const int from = atoms.size() > 3 && g(rng) > 1.0 ? static_cast<int>(atoms.size()) - 3
+                                                      : static_cast<int>(atoms.size()) - 1;
+    const Vector3d c = atoms[from] + 1.5 * dir;
+    bool ok = true;
+    for (size_t j = 0; j < atoms.size(); ++j)
+      if (static_cast<int>(j) != from && (atoms[j] - c).norm() < 2.4) ok = false;
+    if (ok) atoms.push_back(c);
+  }
+  const double r = 1.8, spacing_area = 2.0 * 2.0 * std::sqrt(3.0) / 2.0;
+  const int per_sphere = static_cast<int>(std::round(4.0 * M_PI * r * r / spacing_area));
+  Molecule m;
+  const int32_t classes[3] = {surfalign::point_apolar, surfalign::point_donor, surfalign::point_acceptor};
+  for (size_t a = 0; a < atoms.size(); ++a) {
+    for (int i = 0; i < per_sphere; ++i) {
+      const double z = 1.0 - (2.0 * i + 1.0) / per_sphere;
+      const double phi = i * M_PI * (3.0 - std::sqrt(5.0)) + a;  // a: a different phase per atom
+      const Vector3d u(std::sqrt(1 - z * z) * std::cos(phi), std::sqrt(1 - z * z) * std::sin(phi), z);
+      const Vector3d p = atoms[a] + r * u;
+      bool buried = false;
+      for (size_t b = 0; b < atoms.size(); ++b)
+        if (b != a && (atoms[b] - p).norm() < r) buried = true;
+      if (buried) continue;
+      m.d.points.push_back(p);
+      m.d.normals.push_back(u);
+      m.d.point_class.push_back(classes[a % 3]);
+      m.owner.push_back(static_cast<int>(a));
+    }
+    m.d.atom_xyz.push_back(atoms[a]);
+    m.d.atom_type.push_back(static_cast<int32_t>(a % 3));
+  }
+  return m;
+}
+
+// The descriptor moved by T, its points shuffled by perm (new index i holds old perm[i]).
+SurfaceDescriptor moved(const SurfaceDescriptor& d, const Matrix4d& T, const std::vector<int>& perm) {
+  SurfaceDescriptor o;
+  const Matrix3d R = T.topLeftCorner<3, 3>();
+  for (int i : perm) {
+    o.points.push_back(apply(T, d.points[i]));
+    o.normals.push_back(R * d.normals[i]);
+    o.point_class.push_back(d.point_class[i]);
+  }
+  for (const auto& a : d.atom_xyz) o.atom_xyz.push_back(apply(T, a));
+  o.atom_type = d.atom_type;
+  return o;
+}
+
+std::vector<int> shuffled(int n, unsigned seed) {
+  std::vector<int> p(n);
+  std::iota(p.begin(), p.end(), 0);
+  std::mt19937 rng(seed);
+  std::shuffle(p.begin(), p.end(), rng);
+  return p;
+}
+
+// ---------------------------------------------------------------- Kabsch
+
+TEST(Kabsch, RecoversKnownRotation) {
+  std::mt19937 rng(1);
+  const auto x = random_points(20, rng);
+  const Matrix4d M = rigid({1, 2, 3}, 2.5, {4, -3, 7});
+  std::vector<Vector3d> y;
+  for (const auto& p : x) y.push_back(apply(M, p));
+  const Matrix4d T = surfalign::kabsch(y, x);
+  EXPECT_LT((T - M).norm(), 1e-9);
+  EXPECT_NEAR((T.topLeftCorner<3, 3>().determinant()), 1.0, 1e-12);
+}
+
+TEST(Kabsch, MirroredTargetGivesBestProperRotation) {
+  std::mt19937 rng(2);
+  const auto x = random_points(15, rng);
+  std::vector<Vector3d> y;
+  for (const auto& p : x) y.push_back({-p[0], p[1], p[2]});  // a reflection: no rotation reaches it
+  const Matrix4d T = surfalign::kabsch(y, x);
+  const Matrix3d R = T.topLeftCorner<3, 3>();
+  EXPECT_NEAR(R.determinant(), 1.0, 1e-12);
+  EXPECT_LT((R.transpose() * R - Matrix3d::Identity()).norm(), 1e-12);
+  auto residual = [&](const Matrix4d& m) {
+    double s = 0.0;
+    for (size_t i = 0; i < x.size(); ++i) s += (y[i] - apply(m, x[i])).squaredNorm();
+    return s;
+  };
+  // a minimum among proper rotations: no small rotation about any axis does better
+  const double best = residual(T);
+  for (const Vector3d& axis : std::vector<Vector3d>{Vector3d::UnitX(), Vector3d::UnitY(), Vector3d::UnitZ(), Vector3d(1, 1, 1)})
+    for (double eps : {-1e-3, 1e-3}) {
+      Matrix4d P = T;
+      P.topLeftCorner<3, 3>() = Eigen::AngleAxisd(eps, axis.normalized()).toRotationMatrix() * R;
+      Vector3d cx = Vector3d::Zero(), cy = Vector3d::Zero();
+      for (size_t i = 0; i < x.size(); ++i) {
+        cx += x[i];
+        cy += y[i];
+      }
+      P.topRightCorner<3, 1>() = (cy - P.topLeftCorner<3, 3>() * cx) / x.size();
+      EXPECT_GE(residual(P), best - 1e-9);
+    }
+  // planar points: a rotation does reach the mirror image
+  std::vector<Vector3d> flat = x, flat_mirror;
+  for (auto& p : flat) p[2] = 0.0;
+  for (const auto& p : flat) flat_mirror.push_back({-p[0], p[1], 0.0});
+  const Matrix4d F = surfalign::kabsch(flat_mirror, flat);
+  for (size_t i = 0; i < flat.size(); ++i) EXPECT_LT((apply(F, flat[i]) - flat_mirror[i]).norm(), 1e-9);
+}
+
+TEST(Kabsch, WeightsSelectThePointsThatCount) {
+  std::mt19937 rng(3);
+  auto x = random_points(12, rng);
+  const Matrix4d M = rigid({0, 1, 1}, -1.0, {1, 2, 3});
+  std::vector<Vector3d> y;
+  for (const auto& p : x) y.push_back(apply(M, p));
+  y[0] += Vector3d(5, 5, 5);  // an outlier
+  std::vector<double> w(x.size(), 2.0);
+  w[0] = 0.0;
+  EXPECT_LT((surfalign::kabsch(y, x, w) - M).norm(), 1e-9);
+  EXPECT_GT((surfalign::kabsch(y, x) - M).norm(), 1e-2);
+  // weights: only ratios count
+  std::vector<double> w2 = w;
+  for (auto& v : w2) v *= 7.0;
+  EXPECT_LT((surfalign::kabsch(y, x, w2) - surfalign::kabsch(y, x, w)).norm(), 1e-9);
+}
+
+TEST(Kabsch, RejectsBadInput) {
+  std::vector<Vector3d> a(3, Vector3d::Ones()), b(2, Vector3d::Ones());
+  EXPECT_THROW(surfalign::kabsch(a, b), std::invalid_argument);
+  EXPECT_THROW(surfalign::kabsch({}, {}), std::invalid_argument);
+  EXPECT_THROW(surfalign::kabsch(a, a, {1.0, -1.0, 1.0}), std::invalid_argument);
+  EXPECT_THROW(surfalign::kabsch(a, a, {0.0, 0.0, 0.0}), std::invalid_argument);
+  EXPECT_THROW(surfalign::kabsch(a, a, {1.0}), std::invalid_argument);
+}
+
+// ---------------------------------------------------------------- score and matching
+
+TEST(MatchingScore, FormulaOnAHandExample) {
+  AlignOptions o;
+  o.alpha = 2.0;
+  EXPECT_NEAR(surfalign::matching_score(10, 0.5, 20, 40, o), 10.0 / 20.0 * std::exp(-1.0), 1e-15);
+  o.mean_size_normalisation = true;
+  EXPECT_NEAR(surfalign::matching_score(10, 0.5, 20, 40, o), 10.0 / 30.0 * std::exp(-1.0), 1e-15);
+  EXPECT_EQ(surfalign::matching_score(0, 0.0, 20, 40, o), 0.0);
+}
+
+// Five pairs far apart from each other: four at distance 0, one at 2 Å.
+SurfaceDescriptor line(const std::vector<double>& dy) {
+  SurfaceDescriptor d;
+  for (size_t i = 0; i < dy.size(); ++i) d.points.push_back({10.0 * i, dy[i], 0.0});
+  return d;
+}
+
+TEST(Matching, GreedyKeepsTheBestPrefix) {
+  const SurfaceDescriptor ref = line({0, 0, 0, 0, 0}), probe = line({0, 0, 0, 0, 2});
+  AlignOptions o;
+  o.d_max = 3.0;
+  o.alpha = 1.0;
+  // prefix 4: rmsd 0, score 4/5; prefix 5: rmsd sqrt(4/5), score exp(-0.894) < 4/5
+  Alignment a = surfalign::match_points(ref, probe, Matrix4d::Identity(), o);
+  EXPECT_EQ(a.n_matched, 4);
+  EXPECT_NEAR(a.score, 0.8, 1e-12);
+  EXPECT_NEAR(a.rmsd, 0.0, 1e-12);
+  for (const auto& [p, q] : a.matched) EXPECT_EQ(p, q);
+  // without the rmsd term every pair is worth taking
+  o.alpha = 0.0;
+  a = surfalign::match_points(ref, probe, Matrix4d::Identity(), o);
+  EXPECT_EQ(a.n_matched, 5);
+  EXPECT_NEAR(a.score, 1.0, 1e-12);
+  EXPECT_NEAR(a.rmsd, std::sqrt(4.0 / 5.0), 1e-12);
+  // too far: no candidate, and fewer than 3 pairs is no matching
+  a = surfalign::match_points(ref, probe, rigid({0, 0, 1}, 0.0, {0, 50, 0}), o);
+  EXPECT_EQ(a.n_matched, 0);
+  EXPECT_EQ(a.score, 0.0);
+}
+
+TEST(Matching, ExactFindsTheLargerMatchingGreedyMisses) {
+  // p1 = 0, p2 = 2, q1 = 0.95, q2 = -1 on the x axis: greedy takes (p1, q1) first and
+  // strands q2; the min-cost matching of size 2 is (p1, q2) + (p2, q1). Three exact pairs
+  // far away make the matchings score.
+  SurfaceDescriptor ref, probe;
+  ref.points = {{0, 0, 0}, {2, 0, 0}, {20, 0, 0}, {30, 0, 0}, {40, 0, 0}};
+  probe.points = {{0.95, 0, 0}, {-1, 0, 0}, {20, 0, 0}, {30, 0, 0}, {40, 0, 0}};
+  AlignOptions o;
+  o.d_max = 2.5;
+  o.alpha = 0.0;
+  const Alignment g = surfalign::match_points(ref, probe, Matrix4d::Identity(), o);
+  EXPECT_EQ(g.n_matched, 4);
+  EXPECT_NEAR(g.score, 0.8, 1e-12);
+  o.exact_matching = true;
+  const Alignment e = surfalign::match_points(ref, probe, Matrix4d::Identity(), o);
+  EXPECT_EQ(e.n_matched, 5);
+  EXPECT_NEAR(e.score, 1.0, 1e-12);
+  std::set<std::pair<int32_t, int32_t>> pairs(e.matched.begin(), e.matched.end());
+  EXPECT_TRUE(pairs.count({0, 1}) && pairs.count({1, 0}));
+  EXPECT_NEAR(e.rmsd, std::sqrt((1.0 + 1.05 * 1.05) / 5.0), 1e-12);
+}
+
+TEST(Matching, IncompatibleClassesAreNeverPaired) {
+  using namespace surfalign;
+  EXPECT_TRUE(classes_compatible(point_donor, point_donor));
+  EXPECT_TRUE(classes_compatible(point_donor, point_polar_h));
+  EXPECT_TRUE(classes_compatible(point_donor | point_acceptor, point_acceptor));
+  EXPECT_TRUE(classes_compatible(point_acceptor, point_anion | point_acceptor));
+  EXPECT_TRUE(classes_compatible(point_aromatic, point_apolar));
+  EXPECT_TRUE(classes_compatible(0, point_cation));
+  EXPECT_FALSE(classes_compatible(point_donor, point_acceptor));
+  EXPECT_FALSE(classes_compatible(point_apolar, point_donor));
+  EXPECT_FALSE(classes_compatible(point_cation | point_donor, point_anion | point_acceptor | point_donor));
+
+  const Molecule m = make_molecule(8, 5);
+  SurfaceDescriptor probe = m.d;
+  AlignOptions o;
+  EXPECT_EQ(match_points(m.d, probe, Matrix4d::Identity(), o).n_matched, static_cast<int>(m.d.points.size()));
+  // an all-donor probe against the same shape whose apolar and acceptor points stay so
+  for (auto& c : probe.point_class) c = point_donor;
+  const Alignment a = match_points(m.d, probe, Matrix4d::Identity(), o);
+  for (const auto& [p, q] : a.matched) EXPECT_EQ(m.d.point_class[p], point_donor);
+  for (auto& c : probe.point_class) c = point_cation;
+  SurfaceDescriptor anions = m.d;
+  for (auto& c : anions.point_class) c = point_anion;
+  EXPECT_EQ(match_points(anions, probe, Matrix4d::Identity(), o).n_matched, 0);
+  o.match_classes = false;
+  EXPECT_EQ(match_points(anions, probe, Matrix4d::Identity(), o).n_matched, static_cast<int>(m.d.points.size()));
+}
+
+TEST(Matching, OppositeNormalsAreNeverPaired) {
+  const Molecule m = make_molecule(6, 7);
+  SurfaceDescriptor probe = m.d;
+  for (auto& n : probe.normals) n = -n;
+  AlignOptions o;
+  EXPECT_EQ(surfalign::match_points(m.d, probe, Matrix4d::Identity(), o).n_matched, 0);
+  o.max_normal_angle = 180.0;
+  EXPECT_EQ(surfalign::match_points(m.d, probe, Matrix4d::Identity(), o).n_matched,
+            static_cast<int>(m.d.points.size()));
+}
+
+TEST(Matching, RefineFromANearbyPoseConverges) {
+  const Molecule m = make_molecule(14, 11);
+  const Matrix4d M = rigid({1, -1, 2}, 0.1, {0.3, -0.2, 0.25});  // a small error
+  const SurfaceDescriptor probe = moved(m.d, M, shuffled(static_cast<int>(m.d.points.size()), 3));
+  const surfalign::Aligner aligner(m.d);
+  const Alignment a = aligner.refine(probe, Matrix4d::Identity());
+  EXPECT_LT((a.transform * M - Matrix4d::Identity()).norm(), 1e-6);
+  EXPECT_EQ(a.n_matched, static_cast<int>(m.d.points.size()));
+  EXPECT_LT(a.rmsd, 1e-6);
+  EXPECT_GT(a.iterations, 1);
+}
+
+// ---------------------------------------------------------------- cliques
+
+surfalign::detail::BitGraph graph_of(int n, const std::vector<std::pair<int, int>>& edges) {
+  surfalign::detail::BitGraph g(n);
+  for (auto [a, b] : edges) g.add_edge(a, b);
+  return g;
+}
+
+std::set<std::vector<int32_t>> as_set(std::vector<std::vector<int32_t>> cliques) {
+  std::set<std::vector<int32_t>> s;
+  for (auto& c : cliques) {
+    std::sort(c.begin(), c.end());
+    s.insert(c);
+  }
+  return s;
+}
+
+TEST(Clique, TinyGraphWithKnownCliques) {
+  // K4 on {0, 1, 2, 3}, a triangle {3, 4, 5}, an edge {5, 6}
+  const auto g = graph_of(7, {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}, {3, 4}, {3, 5}, {4, 5}, {5, 6}});
+  using surfalign::detail::bron_kerbosch;
+  EXPECT_EQ(as_set(bron_kerbosch(g, 1, 7, 1000)),
+            (std::set<std::vector<int32_t>>{{0, 1, 2, 3}, {3, 4, 5}, {5, 6}}));
+  EXPECT_EQ(as_set(bron_kerbosch(g, 3, 4, 1000)), (std::set<std::vector<int32_t>>{{0, 1, 2, 3}, {3, 4, 5}}));
+  // cut at 3: the K4 gives one of its triangles
+  const auto cut = as_set(bron_kerbosch(g, 3, 3, 1000));
+  ASSERT_EQ(cut.size(), 2u);
+  EXPECT_TRUE(cut.count({3, 4, 5}));
+  for (const auto& c : cut) EXPECT_EQ(c.size(), 3u);
+  EXPECT_EQ(bron_kerbosch(g, 3, 4, 1).size(), 1u);  // the cap
+}
+
+TEST(Clique, PivotingAgreesWithBruteForce) {
+  using surfalign::detail::bron_kerbosch;
+  std::mt19937 rng(17);
+  for (int trial = 0; trial < 60; ++trial) {
+    const int n = 4 + trial % 11;
+    const double density = 0.2 + 0.6 * ((trial * 7) % 10) / 10.0;
+    std::bernoulli_distribution edge(density);
+    surfalign::detail::BitGraph g(n);
+    for (int a = 0; a < n; ++a)
+      for (int b = a + 1; b < n; ++b)
+        if (edge(rng)) g.add_edge(a, b);
+    std::vector<std::vector<int32_t>> cliques;  // brute force: all subsets, keep maximal cliques
+    auto is_clique = [&](unsigned s) {
+      for (int a = 0; a < n; ++a)
+        for (int b = a + 1; b < n; ++b)
+          if ((s >> a & 1) && (s >> b & 1) && !g.has_edge(a, b)) return false;
+      return true;
+    };
+    std::set<std::vector<int32_t>> maximal;
+    for (unsigned s = 1; s < (1u << n); ++s) {
+      if (!is_clique(s)) continue;
+      bool grows = false;
+      for (int v = 0; v < n && !grows; ++v)
+        if (!(s >> v & 1) && is_clique(s | 1u << v)) grows = true;
+      if (grows) continue;
+      std::vector<int32_t> c;
+      for (int v = 0; v < n; ++v)
+        if (s >> v & 1) c.push_back(v);
+      maximal.insert(c);
+    }
+    const auto all = bron_kerbosch(g, 1, n, 1u << 20);
+    EXPECT_EQ(all.size(), maximal.size()) << "no duplicates";
+    EXPECT_EQ(as_set(all), maximal) << "graph " << trial;
+    // cut at 3..4: cliques, no duplicates, each maximal clique of >= 3 represented
+    const auto cut = bron_kerbosch(g, 3, 4, 1u << 20);
+    const auto cut_set = as_set(cut);
+    EXPECT_EQ(cut.size(), cut_set.size());
+    for (const auto& c : cut_set) {
+      ASSERT_GE(c.size(), 3u);
+      ASSERT_LE(c.size(), 4u);
+      unsigned s = 0;
+      for (int v : c) s |= 1u << v;
+      EXPECT_TRUE(is_clique(s));
+      if (c.size() < 4) EXPECT_TRUE(maximal.count(c));
+    }
+    for (const auto& m : maximal) {
+      if (m.size() < 3) continue;
+      bool found = false;
+      for (const auto& c : cut_set)
+        if (c.size() == std::min<size_t>(m.size(), 4) && std::includes(m.begin(), m.end(), c.begin(), c.end()))
+          found = true;
+      EXPECT_TRUE(found) << "graph " << trial;
+    }
+  }
+}
+
+TEST(Clique, CorrespondenceGraphOfAMovedCopy) {
+  const Molecule m = make_molecule(12, 21);
+  const Matrix4d M = rigid({3, 1, 0}, 1.2, {2, 0, -1});
+  std::vector<Vector3d> moved_atoms;
+  for (const auto& a : m.d.atom_xyz) moved_atoms.push_back(apply(M, a));
+  const auto g = surfalign::detail::correspondence_graph(m.d.atom_xyz, m.d.atom_type, moved_atoms,
+                                                         m.d.atom_type, 0.5, 2.0);
+  for (const auto& [i, k] : g.nodes) EXPECT_EQ(m.d.atom_type[i], m.d.atom_type[k]);
+  for (int v = 1; v < g.graph.size(); ++v) EXPECT_GE(g.graph.degree(v - 1), g.graph.degree(v));
+  // the identity pairs are the best connected nodes
+  int identity_rank_max = 0;
+  for (int v = 0; v < g.graph.size(); ++v)
+    if (g.nodes[v].first == g.nodes[v].second) identity_rank_max = std::max(identity_rank_max, v);
+  EXPECT_LT(identity_rank_max, 3 * 12);
+  const auto cliques = surfalign::detail::correspondence_cliques(g, 3, 4, 1000);
+  ASSERT_FALSE(cliques.empty());
+  EXPECT_EQ(cliques.front().size(), 4u);  // larger first
+  bool identity = false;
+  for (const auto& c : cliques) {
+    bool all = true;
+    for (const auto& [i, k] : c) all = all && i == k;
+    identity = identity || (all && c.size() == 4);
+  }
+  EXPECT_TRUE(identity);
+}
+
+// ---------------------------------------------------------------- whole alignments
+
+TEST(Alignment, MovedCopyIsFoundExactly) {
+  for (unsigned seed : {1u, 2u, 3u}) {
+    const Molecule m = make_molecule(20, seed);
+    const int n = static_cast<int>(m.d.points.size());
+    const Matrix4d M = rigid({1.0, 2.0 + seed, -1.0}, 2.0 + 0.3 * seed, {5, -2, 3});
+    const auto perm = shuffled(n, seed);
+    const SurfaceDescriptor probe = moved(m.d, M, perm);
+    for (bool exact : {false, true}) {
+      AlignOptions o;
+      o.exact_matching = exact;
+      const auto result = surfalign::align_surfaces(m.d, probe, o);
+      ASSERT_FALSE(result.empty());
+      const Alignment& a = result.front();
+      EXPECT_LT((a.transform * M - Matrix4d::Identity()).norm(), 1e-6) << "seed " << seed;
+      EXPECT_EQ(a.n_matched, n);
+      EXPECT_LT(a.rmsd, 1e-6);
+      EXPECT_NEAR(a.score, 1.0, 1e-6);
+      for (const auto& [p, q] : a.matched) EXPECT_EQ(p, perm[q]);
+    }
+  }
+}
+
+TEST(Alignment, FragmentLandsOnItsPlaceInTheParent) {
+  for (unsigned seed : {4u, 5u, 6u}) {
+    const Molecule m = make_molecule(20, seed);
+    // the fragment: atoms 0..6 and the points on them, moved
+    SurfaceDescriptor frag;
+    const Matrix4d M = rigid({1.0 * seed, 1.0, 1.0}, -2.2, {-4, 6, 1});
+    for (size_t i = 0; i < m.d.points.size(); ++i)
+      if (m.owner[i] < 7) {
+        frag.points.push_back(apply(M, m.d.points[i]));
+        frag.normals.push_back(M.topLeftCorner<3, 3>() * m.d.normals[i]);
+        frag.point_class.push_back(m.d.point_class[i]);
+      }
+    for (int a = 0; a < 7; ++a) {
+      frag.atom_xyz.push_back(apply(M, m.d.atom_xyz[a]));
+      frag.atom_type.push_back(m.d.atom_type[a]);
+    }
+    const auto result = surfalign::align_surfaces(m.d, frag);
+    ASSERT_FALSE(result.empty());
+    const Alignment& a = result.front();
+    EXPECT_LT(rms_between(frag.atom_xyz, a.transform, M.inverse()), 1e-6) << "seed " << seed;
+    EXPECT_EQ(a.n_matched, static_cast<int>(frag.points.size()));
+    EXPECT_NEAR(a.score, 1.0, 1e-6);
+  }
+}
+
+TEST(Alignment, TopKAreDistinctAndRanked) {
+  const Molecule m = make_molecule(16, 9);
+  const SurfaceDescriptor probe = moved(m.d, rigid({0, 1, 0}, 1.0, {1, 1, 1}), shuffled(static_cast<int>(m.d.points.size()), 9));
+  AlignOptions o;
+  o.top_k = 4;
+  o.distinct_rmsd = 1.5;
+  const auto result = surfalign::align_surfaces(m.d, probe, o);
+  ASSERT_GE(result.size(), 2u);
+  ASSERT_LE(result.size(), 4u);
+  for (size_t i = 0; i < result.size(); ++i) {
+    if (i > 0) {
+      EXPECT_GE(result[i - 1].score, result[i].score);
+    }
+    for (size_t j = 0; j < i; ++j)
+      EXPECT_GT(rms_between(probe.atom_xyz, result[i].transform, result[j].transform), o.distinct_rmsd);
+    EXPECT_NEAR(result[i].score,
+                surfalign::matching_score(result[i].n_matched, result[i].rmsd, static_cast<int>(m.d.points.size()),
+                                          static_cast<int>(probe.points.size()), o),
+                1e-9);
+  }
+}
+
+TEST(Alignment, AlignerGivesTheOneShotResultForEachProbe) {
+  const Molecule ref = make_molecule(18, 31);
+  const surfalign::Aligner aligner(ref.d);
+  for (unsigned seed : {32u, 33u}) {
+    const Molecule other = make_molecule(15, seed);
+    const auto a = aligner.align(other.d);
+    const auto b = surfalign::align_surfaces(ref.d, other.d);
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].transform, b[i].transform);
+      EXPECT_EQ(a[i].matched, b[i].matched);
+    }
+  }
+}
+
+TEST(Alignment, WithoutAtomsPrincipalAxesStillAlign) {
+  const Molecule m = make_molecule(14, 41);
+  SurfaceDescriptor ref = m.d, probe = moved(m.d, rigid({1, 0, 0}, 0.7, {2, 3, 4}), shuffled(static_cast<int>(m.d.points.size()), 41));
+  ref.atom_xyz.clear();
+  ref.atom_type.clear();
+  const auto result = surfalign::align_surfaces(ref, probe);
+  ASSERT_FALSE(result.empty());
+  for (const auto& a : result) EXPECT_EQ(a.start_kind, "principal_axes");
+}
+
+TEST(Alignment, RejectsBadInput) {
+  const Molecule m = make_molecule(6, 51);
+  auto expect_bad = [&](SurfaceDescriptor r, SurfaceDescriptor p, AlignOptions o, const char* why) {
+    EXPECT_THROW(surfalign::align_surfaces(r, p, o), std::invalid_argument) << why;
+  };
+  const AlignOptions o;
+  SurfaceDescriptor bad = m.d;
+  bad.points.clear();
+  bad.normals.clear();
+  bad.point_class.clear();
+  expect_bad(bad, m.d, o, "empty reference");
+  expect_bad(m.d, bad, o, "empty probe");
+  bad = m.d;
+  bad.normals.pop_back();
+  expect_bad(m.d, bad, o, "normals size");
+  bad = m.d;
+  bad.points[3][1] = std::numeric_limits<double>::quiet_NaN();
+  expect_bad(m.d, bad, o, "NaN point");
+  bad = m.d;
+  bad.potential.assign(bad.points.size(), 0.0);
+  bad.potential[0] = std::numeric_limits<double>::infinity();
+  expect_bad(m.d, bad, o, "infinite potential");
+  bad = m.d;
+  bad.atom_type.pop_back();
+  expect_bad(m.d, bad, o, "atom types");
+  bad = m.d;
+  bad.point_class[0] = 128;
+  expect_bad(m.d, bad, o, "class bits");
+  bad = m.d;
+  bad.normals[2] = Vector3d::Zero();
+  expect_bad(m.d, bad, o, "zero normal");
+  AlignOptions w;
+  w.d_max = 0.0;
+  expect_bad(m.d, m.d, w, "d_max");
+  w = o;
+  w.top_k = 0;
+  expect_bad(m.d, m.d, w, "top_k");
+  w = o;
+  w.clique_min = 2;
+  expect_bad(m.d, m.d, w, "clique_min");
+  w = o;
+  w.clique_max = 2;
+  expect_bad(m.d, m.d, w, "clique_max");
+  w = o;
+  w.max_starts = 0;
+  w.principal_axes_starts = false;
+  expect_bad(m.d, m.d, w, "no starts");
+  w = o;
+  w.alpha = std::numeric_limits<double>::quiet_NaN();
+  expect_bad(m.d, m.d, w, "alpha");
+  SurfaceDescriptor short_shape = m.d;
+  short_shape.shape_index.assign(5, 0.0);
+  try {
+    surfalign::align_surfaces(m.d, short_shape);
+    ADD_FAILURE() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("the probe"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("shape index"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Alignment, OptionTableNamesEveryOptionOnce) {
+  std::set<std::string> names;
+  for (const auto& f : surfalign::align_option_fields()) {
+    EXPECT_TRUE(names.insert(f.name).second) << f.name;
+    EXPECT_EQ((f.real != nullptr) + (f.integer != nullptr) + (f.boolean != nullptr), 1) << f.name;
+  }
+  EXPECT_TRUE(names.count("d_max") && names.count("alpha") && names.count("top_k"));
+}
+
+}  // namespace
