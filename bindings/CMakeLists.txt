@@ -8,6 +8,7 @@ nanobind_add_module(_engine NB_STATIC
   module.cpp
   surface.cpp
   points.cpp
+  alignment.cpp
 )
 target_link_libraries(_engine PRIVATE surfalign_engine)
 install(TARGETS _engine LIBRARY DESTINATION surfalign)

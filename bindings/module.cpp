@@ -8,4 +8,5 @@ NB_MODULE(_engine, m) {
   m.attr("__version__") = SURFALIGN_VERSION;
   surfalign::bindings::add_surface(m);
   surfalign::bindings::add_points(m);
+  surfalign::bindings::add_alignment(m);
 }

@@ -1,0 +1,279 @@
+// Bindings of the alignment stage. A prepared molecule crosses as a dict of NumPy arrays
+// (keys as in SurfaceDescriptor); options are keyword arguments named as in AlignOptions,
+// read through the engine's option table, so no default is repeated here.
+#include "bindings.hpp"
+
+#include "surfalign/alignment.hpp"
+
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+
+#include <algorithm>
+
+namespace surfalign::bindings {
+
+namespace {
+
+using IntsIn = nb::ndarray<const int32_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
+using TransformIn = nb::ndarray<const double, nb::shape<4, 4>, nb::c_contig, nb::device::cpu>;
+
+constexpr const char* kKeys[] = {"points",    "normals",       "point_class", "potential",
+                                 "lipophilicity", "shape_index", "atom_xyz",    "atom_type"};
+
+std::string key_list() {
+  std::string s;
+  for (const char* k : kKeys) s += (s.empty() ? "" : ", ") + std::string(k);
+  return s;
+}
+
+// Fills out from d[key] when the key is present and not None; converts dtype and layout
+// as NumPy would (a float32 or Fortran-ordered array is copied), refuses other shapes.
+template <typename A>
+bool lookup(const nb::dict& d, const char* key, const std::string& what, const char* expected, A* out) {
+  if (!d.contains(key)) return false;
+  nb::handle h = d[key];
+  if (h.is_none()) return false;
+  if (!nb::try_cast(h, *out, true))
+    throw std::invalid_argument(what + "'s '" + key + "' must be " + expected);
+  return true;
+}
+
+SurfaceDescriptor descriptor_of(const nb::dict& d, const std::string& what) {
+  for (auto [k, v] : d) {
+    std::string key;
+    if (!nb::try_cast(k, key) ||
+        std::none_of(std::begin(kKeys), std::end(kKeys), [&](const char* s) { return key == s; }))
+      throw std::invalid_argument(what + " has an unknown key " + nb::repr(k).c_str() +
+                                  "; the keys are " + key_list());
+  }
+  SurfaceDescriptor s;
+  CoordsIn xyz;
+  VectorIn values;
+  IntsIn ints;
+  if (!lookup(d, "points", what, "an (n, 3) float64 array", &xyz))
+    throw std::invalid_argument(what + " has no 'points'");
+  s.points = to_points(xyz);
+  if (lookup(d, "normals", what, "an (n, 3) float64 array", &xyz)) s.normals = to_points(xyz);
+  if (lookup(d, "atom_xyz", what, "an (m, 3) float64 array", &xyz)) s.atom_xyz = to_points(xyz);
+  if (lookup(d, "point_class", what, "an (n,) int32 array", &ints))
+    s.point_class.assign(ints.data(), ints.data() + ints.shape(0));
+  if (lookup(d, "atom_type", what, "an (m,) int32 array", &ints))
+    s.atom_type.assign(ints.data(), ints.data() + ints.shape(0));
+  if (lookup(d, "potential", what, "an (n,) float64 array", &values)) s.potential = to_vector(values);
+  if (lookup(d, "lipophilicity", what, "an (n,) float64 array", &values)) s.lipophilicity = to_vector(values);
+  if (lookup(d, "shape_index", what, "an (n,) float64 array", &values)) s.shape_index = to_vector(values);
+  return s;
+}
+
+AlignOptions options_of(const nb::kwargs& kw) {
+  AlignOptions o;
+  const auto& fields = align_option_fields();
+  for (auto [k, v] : kw) {
+    const std::string name = nb::cast<std::string>(k);
+    const auto f = std::find_if(fields.begin(), fields.end(),
+                                [&](const AlignOptionField& x) { return name == x.name; });
+    if (f == fields.end()) throw nb::type_error(("unknown alignment option '" + name + "'").c_str());
+    bool ok = false;
+    // a bool is no number here and a float no int: top_k=2.5 or d_max=True is a mistake
+    const bool is_bool = nb::isinstance<nb::bool_>(v);
+    if (f->real && !is_bool) ok = nb::try_cast(v, o.*(f->real), true);
+    if (f->integer && !is_bool && nb::isinstance<nb::int_>(v)) ok = nb::try_cast(v, o.*(f->integer), false);
+    if (f->boolean && is_bool) ok = nb::try_cast(v, o.*(f->boolean), false);
+    if (!ok) {
+      const char* kind = f->real ? "a number" : f->integer ? "an int" : "True or False";
+      throw nb::type_error(("alignment option '" + name + "' must be " + kind + ", not " +
+                            nb::repr(v).c_str()).c_str());
+    }
+  }
+  validate(o);
+  return o;
+}
+
+nb::dict options_to_dict(const AlignOptions& o) {
+  nb::dict d;
+  for (const AlignOptionField& f : align_option_fields()) {
+    if (f.real) d[f.name] = o.*(f.real);
+    if (f.integer) d[f.name] = o.*(f.integer);
+    if (f.boolean) d[f.name] = o.*(f.boolean);
+  }
+  return d;
+}
+
+Eigen::Matrix4d transform_of(const TransformIn& t) {
+  Eigen::Matrix4d m;
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) m(i, j) = t.data()[4 * i + j];
+  return m;
+}
+
+nb::dict alignment_to_dict(Alignment&& a) {
+  std::vector<double> t(16);
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) t[4 * i + j] = a.transform(i, j);
+  const size_t k = a.matched.size();
+  std::vector<int32_t> pairs(2 * k);
+  for (size_t i = 0; i < k; ++i) {
+    pairs[2 * i] = a.matched[i].first;
+    pairs[2 * i + 1] = a.matched[i].second;
+  }
+  nb::dict d;
+  d["transform"] = to_numpy(std::move(t), {4, 4});
+  d["score"] = a.score;
+  d["rmsd"] = a.rmsd;
+  d["n_matched"] = a.n_matched;
+  d["matched"] = to_numpy(std::move(pairs), {k, 2});
+  d["start"] = a.start;
+  d["start_kind"] = a.start_kind;
+  d["iterations"] = a.iterations;
+  return d;
+}
+
+nb::list alignments_to_list(std::vector<Alignment>&& v) {
+  nb::list out;
+  for (Alignment& a : v) out.append(alignment_to_dict(std::move(a)));
+  return out;
+}
+
+const char* kDescriptorDoc =
+    "A molecule is a dict of NumPy arrays: points (n, 3) float64 (required), normals\n"
+    "(n, 3) float64, point_class (n,) int32 (bits of point_class_bits()), potential,\n"
+    "lipophilicity, shape_index (n,) float64, atom_xyz (m, 3) float64 (heavy atoms, for\n"
+    "the starts), atom_type (m,) int32 (atoms may correspond when equal); absent or None\n"
+    "means not used. Options are keywords named as in align_defaults(), whose values\n"
+    "are the defaults (documented in surfalign/alignment.hpp). Each alignment is a dict:\n"
+    "transform (4, 4) float64 applied to the probe, score, rmsd (Å), n_matched, matched\n"
+    "(k, 2) int32 (reference point, probe point), start, start_kind, iterations.";
+
+}  // namespace
+
+void add_alignment(nb::module_& m) {
+  static const std::string align_doc =
+      std::string("Up to top_k distinct alignments of probe onto reference, best first (Baum &\n"
+                  "Hege 2006: clique and principal-axes starts, greedy point matching with\n"
+                  "Kabsch refits).\n") + kDescriptorDoc;
+  m.def(
+      "align_surfaces",
+      [](const nb::dict& reference, const nb::dict& probe, const nb::kwargs& kw) {
+        const AlignOptions o = options_of(kw);
+        SurfaceDescriptor r = descriptor_of(reference, "the reference");
+        SurfaceDescriptor p = descriptor_of(probe, "the probe");
+        std::vector<Alignment> out;
+        {
+          nb::gil_scoped_release release;
+          out = align_surfaces(r, p, o);
+        }
+        return alignments_to_list(std::move(out));
+      },
+      nb::arg("reference"), nb::arg("probe"), nb::arg("options"), align_doc.c_str());
+
+  m.def(
+      "match_points",
+      [](const nb::dict& reference, const nb::dict& probe, const TransformIn& transform,
+         const nb::kwargs& kw) {
+        const AlignOptions o = options_of(kw);
+        SurfaceDescriptor r = descriptor_of(reference, "the reference");
+        SurfaceDescriptor p = descriptor_of(probe, "the probe");
+        const Eigen::Matrix4d t = transform_of(transform);
+        Alignment a;
+        {
+          nb::gil_scoped_release release;
+          a = match_points(r, p, t, o);
+        }
+        return alignment_to_dict(std::move(a));
+      },
+      nb::arg("reference"), nb::arg("probe"), nb::arg("transform"), nb::arg("options"),
+      "One matching of the probe, moved by transform (4, 4), onto the reference, no refit:\n"
+      "the score of a given pose. Same dicts and options as align_surfaces.");
+
+  m.def(
+      "kabsch",
+      [](const CoordsIn& target, const CoordsIn& moving, std::optional<VectorIn> weights) {
+        const auto a = to_points(target), b = to_points(moving);
+        const std::vector<double> w = weights ? to_vector(*weights) : std::vector<double>{};
+        const Eigen::Matrix4d t = kabsch(a, b, w);
+        std::vector<double> out(16);
+        for (int i = 0; i < 4; ++i)
+          for (int j = 0; j < 4; ++j) out[4 * i + j] = t(i, j);
+        return to_numpy(std::move(out), {4, 4});
+      },
+      nb::arg("target"), nb::arg("moving"), nb::arg("weights") = nb::none(),
+      "The proper rigid transform (4, 4) T minimising sum w |target - T moving|^2 (Kabsch).");
+
+  m.def("align_defaults", [] { return options_to_dict(AlignOptions{}); },
+        "The alignment options and their defaults, by name.");
+
+  m.def(
+      "point_class_bits",
+      [] {
+        nb::dict d;
+        d["donor"] = static_cast<int>(point_donor);
+        d["acceptor"] = static_cast<int>(point_acceptor);
+        d["cation"] = static_cast<int>(point_cation);
+        d["anion"] = static_cast<int>(point_anion);
+        d["aromatic"] = static_cast<int>(point_aromatic);
+        d["apolar"] = static_cast<int>(point_apolar);
+        d["polar_h"] = static_cast<int>(point_polar_h);
+        return d;
+      },
+      "The bits of a descriptor's point_class.");
+
+  m.def("classes_compatible", &classes_compatible, nb::arg("a"), nb::arg("b"),
+        "Whether points of these classes may be matched (the rule in surfalign/alignment.hpp).");
+
+  static const std::string aligner_doc =
+      std::string("Aligns many probes onto one reference, whose search structures are built once.\n"
+                  "Aligner(reference, **options); align() releases the GIL and may run in\n"
+                  "several threads at once.\n") + kDescriptorDoc;
+  nb::class_<Aligner>(m, "Aligner", aligner_doc.c_str())
+      .def(
+          "__init__",
+          [](Aligner* self, const nb::dict& reference, const nb::kwargs& kw) {
+            const AlignOptions o = options_of(kw);
+            SurfaceDescriptor r = descriptor_of(reference, "the reference");
+            nb::gil_scoped_release release;
+            new (self) Aligner(std::move(r), o);
+          },
+          nb::arg("reference"), nb::arg("options"))
+      .def(
+          "align",
+          [](const Aligner& self, const nb::dict& probe) {
+            SurfaceDescriptor p = descriptor_of(probe, "the probe");
+            std::vector<Alignment> out;
+            {
+              nb::gil_scoped_release release;
+              out = self.align(p);
+            }
+            return alignments_to_list(std::move(out));
+          },
+          nb::arg("probe"), "Up to top_k distinct alignments of probe, best first.")
+      .def(
+          "match",
+          [](const Aligner& self, const nb::dict& probe, const TransformIn& transform) {
+            SurfaceDescriptor p = descriptor_of(probe, "the probe");
+            const Eigen::Matrix4d t = transform_of(transform);
+            Alignment a;
+            {
+              nb::gil_scoped_release release;
+              a = self.match(p, t);
+            }
+            return alignment_to_dict(std::move(a));
+          },
+          nb::arg("probe"), nb::arg("transform"), "One matching under transform, no refit.")
+      .def(
+          "refine",
+          [](const Aligner& self, const nb::dict& probe, const TransformIn& transform) {
+            SurfaceDescriptor p = descriptor_of(probe, "the probe");
+            const Eigen::Matrix4d t = transform_of(transform);
+            Alignment a;
+            {
+              nb::gil_scoped_release release;
+              a = self.refine(p, t);
+            }
+            return alignment_to_dict(std::move(a));
+          },
+          nb::arg("probe"), nb::arg("transform"), "Matching and refit iterated from transform.")
+      .def_prop_ro("options", [](const Aligner& self) { return options_to_dict(self.options()); })
+      .def_prop_ro("n_points", [](const Aligner& self) { return self.reference().points.size(); });
+}
+
+}  // namespace surfalign::bindings
