@@ -4,11 +4,13 @@ run written even when others fail."""
 
 import math
 import os
+import resource
+import subprocess
 
 import numpy as np
 import pytest
 
-from conftest import DATA, mesh_area, read_ply, run_surfalign, strict_json
+from conftest import DATA, mesh_area, read_ply, run_surfalign, strict_json, surfalign_command
 
 CONTRACT = {
     "name": str, "source": str, "index": int, "n_atoms": int, "area": float,
@@ -208,3 +210,19 @@ def test_python_dash_m_runs_the_same_command():
     proc = subprocess.run([sys.executable, "-m", "surfalign", "--version"],
                           capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stdout.startswith("surfalign ")
+
+
+def test_ordinary_ligand_that_ran_out_of_memory(tmp_path):
+    """A 62-atom crystal ligand on which the engine once asked for tens of GB. Run under
+    a 3 GB address-space limit (1.5 GB is plenty for ritonavir) so that a regression
+    fails this test instead of the machine."""
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+    out = tmp_path / "out.json"
+    proc = subprocess.run([*surfalign_command(), "surface",
+                           str(DATA / "ccdc_1LRU_BB2_out_of_memory.xyzr"), "--json", str(out)],
+                          capture_output=True, text=True, timeout=600, preexec_fn=limit)
+    doc = strict_json(out.read_text())
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = doc["molecules"]
+    assert rec["n_atoms"] == 62 and rec["closed_manifold"]

@@ -130,7 +130,9 @@ def one_line(text: str) -> str:
 def engine_error(molecule: Molecule, exc: Exception, debug: bool) -> Optional[RecordError]:
     """The RecordError for an exception raised while building a molecule's surface; an
     unexpected exception type (a bug) is re-raised with --debug."""
-    if isinstance(exc, (ValueError, RuntimeError)):
+    if isinstance(exc, MemoryError):
+        message = "out of memory while building the surface"
+    elif isinstance(exc, (ValueError, RuntimeError)):
         message = one_line(exc)
     elif isinstance(exc, OSError):
         message = one_line(f"cannot write: {exc.strerror or exc}"
