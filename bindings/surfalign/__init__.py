@@ -13,6 +13,7 @@ solvent-excluded surfaces (after Baum & Hege, CompLife 2006).
 from importlib.metadata import PackageNotFoundError, version as _version
 
 from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
+from .points import SurfacePoints, farthest_point_sample, uniform_points
 from .surface import Surface, ses_signed_distance, ses_surface
 
 try:
@@ -23,4 +24,5 @@ except PackageNotFoundError:                # pragma: no cover - not installed
 __all__ = [
     "InputError", "Molecule", "RecordError", "Surface", "__version__", "read_molecule",
     "read_molecules", "ses_signed_distance", "ses_surface",
+    "SurfacePoints", "farthest_point_sample", "uniform_points",
 ]

@@ -9,7 +9,7 @@ figures the command line reports. Options keep the engine's names.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
@@ -17,6 +17,7 @@ import numpy as np
 from . import _engine
 from .chem import Molecule
 from .files import atomic_path
+from .points import SurfacePoints, uniform_points
 
 
 @dataclass
@@ -37,6 +38,8 @@ class Surface:
     probe_radius: float
     vertex_density: float
     seconds: float              # wall time of the mesh
+    # uniform point sets on this mesh by their options (see points()), made once each
+    _points: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def n_vertices(self) -> int:
@@ -55,6 +58,18 @@ class Surface:
         p01, p05, median = np.percentile(a, [1, 5, 50])
         return {"min": float(a.min()), "p01": float(p01), "p05": float(p05),
                 "median": float(median)}
+
+    def points(self, spacing: float = 2.0, *, point_density=None,
+               **engine_options) -> SurfacePoints:
+        """Uniform points on this mesh (`surfalign.points.uniform_points`: spacing in Å,
+        or point_density in points per Å², and the engine's options), computed once per
+        set of options and kept with the surface for the stages that reuse them."""
+        key = (None if point_density is not None else float(spacing), point_density,
+               tuple(sorted(engine_options.items())))
+        if key not in self._points:
+            self._points[key] = uniform_points(self, spacing, point_density=point_density,
+                                               **engine_options)
+        return self._points[key]
 
     def write_ply(self, path: str, colors: Optional[np.ndarray] = None) -> None:
         """Binary PLY (vertex x y z nx ny nz [red green blue], face vertex_indices),

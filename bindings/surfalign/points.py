@@ -1,0 +1,159 @@
+"""Stage 2, points: a small number of points spread uniformly over a surface mesh.
+
+A thin layer over the engine's `uniform_points` (Baum & Hege 2006, §2.1; see
+engine/include/surfalign/points.hpp): N = round(A·ρ) METIS patches of the mesh, one point
+per patch at its area-weighted barycentre projected onto the mesh, then Lloyd relaxation
+with approximate geodesic Voronoi cells. The user gives the point spacing d (hexagonal
+packing, ρ = 2 / (√3 d²)) or the density ρ. `SurfacePoints` holds the result with the
+mesh it lies on, so the alignment can reuse both; `Surface.points()` caches it.
+
+    surface = surfalign.ses_surface(molecule)
+    pts = surface.points(spacing=2.0)          # the same call again is free
+    print(pts.n_points, pts.nn_distance_cv, pts.positions.shape)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from . import _engine
+from .files import write_text
+
+CSV_COLUMNS = ("x", "y", "z", "nx", "ny", "nz", "cell_area", "atom_index", "atom_element")
+
+
+def hexagonal_density(spacing: float) -> float:
+    """Points per Å² of a hexagonal packing with nearest-neighbour distance `spacing`."""
+    return 2.0 / (math.sqrt(3.0) * spacing * spacing)
+
+
+@dataclass
+class SurfacePoints:
+    """Uniform points on a surface mesh, in the mesh's frame, with what each step cost."""
+
+    positions: np.ndarray       # (n, 3) float64, Å, on the mesh
+    normals: np.ndarray         # (n, 3) outward unit normals
+    cell_area: np.ndarray       # (n,) Å², of each point's Voronoi cell (they sum to area)
+    triangle: np.ndarray        # (n,) int32, mesh face each point lies on
+    nearest_atom: np.ndarray    # (n,) int32, atom index; -1 when the mesh has no atoms
+    patch: np.ndarray           # (nf,) int32 per mesh face: its initial (METIS) patch
+    cell: np.ndarray            # (nf,) int32 per mesh face: its final Voronoi cell
+    area: float                 # Å², of the mesh
+    spacing: Optional[float]    # Å, as asked (None when the density was given)
+    point_density: float        # points per Å², as used
+    iterations: int             # relaxation steps done
+    converged: bool             # stopped by the engine's test, not by max_iterations
+    last_step_rms: float        # Å, RMS point-to-barycentre distance of the last step
+    nn_distance_mean_initial: float   # Å, nearest-neighbour distance before relaxation
+    nn_distance_cv_initial: float     # its coefficient of variation (std / mean)
+    nn_distance_mean: float           # the same after relaxation
+    nn_distance_cv: float
+    step_seconds: dict          # engine wall time: setup, partition, projection, relaxation
+    seconds: float              # wall time of the whole call
+    options: dict               # the engine options used (max_iterations, seed, init, ...)
+
+    @property
+    def n_points(self) -> int:
+        return len(self.positions)
+
+    def atom_elements(self, elements) -> list:
+        """The element of each point's nearest atom ('' where unknown)."""
+        return [elements[i] if 0 <= i < len(elements) else "" for i in self.nearest_atom]
+
+    def write_csv(self, path: str, elements=None) -> None:
+        """One row per point (CSV_COLUMNS), written atomically; elements: per atom of the
+        molecule, for the atom_element column (empty without)."""
+        names = self.atom_elements(elements) if elements is not None \
+            else [""] * self.n_points
+        rows = [",".join(CSV_COLUMNS)]
+        for x, n, a, i, e in zip(self.positions, self.normals, self.cell_area,
+                                 self.nearest_atom, names):
+            rows.append(f"{x[0]:.6f},{x[1]:.6f},{x[2]:.6f},{n[0]:.6f},{n[1]:.6f},"
+                        f"{n[2]:.6f},{a:.6f},{int(i)},{e}")
+        write_text(path, "\n".join(rows) + "\n")
+
+
+def uniform_points(surface, spacing: Optional[float] = 2.0, *,
+                   point_density: Optional[float] = None, **engine_options) -> SurfacePoints:
+    """Uniform points on a `Surface` (any object with vertices, faces, nearest_atom).
+
+    spacing: approximate distance between neighbouring points, Å (the paper's d);
+    point_density: points per Å² instead (then spacing is ignored). Further keyword
+    options go to the engine unchanged (max_iterations, seed, tolerance,
+    over_relaxation, init='metis' or 'farthest_point'); their defaults are the engine's,
+    documented in surfalign/points.hpp. Raises ValueError for options out of range or a
+    surface too small for one point, RuntimeError if METIS or Embree fail."""
+    if point_density is not None:
+        spacing, rho = None, float(point_density)
+        engine_options["point_density"] = rho
+    else:
+        rho = hexagonal_density(float(spacing))
+        engine_options["spacing"] = float(spacing)
+    nearest = getattr(surface, "nearest_atom", None)
+    nearest = np.zeros(0, dtype=np.int32) if nearest is None else nearest
+    t0 = time.perf_counter()
+    p = _engine.uniform_points(
+        np.ascontiguousarray(surface.vertices, dtype=np.float64),
+        np.ascontiguousarray(surface.faces, dtype=np.int32),
+        np.ascontiguousarray(nearest, dtype=np.int32), **engine_options)
+    positions, triangle = np.asarray(p["positions"]), np.asarray(p["triangle"])
+    normals = _surface_normals(surface, positions, triangle)
+    seconds = time.perf_counter() - t0
+    return SurfacePoints(
+        positions=positions,
+        normals=np.asarray(p["normals"]) if normals is None else normals,
+        cell_area=np.asarray(p["cell_area"]), triangle=triangle,
+        nearest_atom=np.asarray(p["nearest_atom"]), patch=np.asarray(p["patch"]),
+        cell=np.asarray(p["cell"]), area=float(p["area"]), spacing=spacing,
+        point_density=rho, iterations=int(p["iterations"]),
+        converged=bool(p["converged"]), last_step_rms=float(p["last_step_rms"]),
+        nn_distance_mean_initial=float(p["nn_distance_mean_initial"]),
+        nn_distance_cv_initial=float(p["nn_distance_cv_initial"]),
+        nn_distance_mean=float(p["nn_distance_mean"]),
+        nn_distance_cv=float(p["nn_distance_cv"]),
+        step_seconds={k: float(v) for k, v in dict(p["seconds"]).items()},
+        seconds=seconds, options=dict(engine_options))
+
+
+def _surface_normals(surface, positions, triangle):
+    """The surface's own vertex normals (for an SES mesh, the exact surface normals)
+    interpolated at each point on its triangle, as surfalign-engine does; None when the
+    surface has none. The engine's binding takes no normals and falls back to normals
+    estimated from the triangles, which differ by several degrees on coarse meshes."""
+    vertex_normals = getattr(surface, "normals", None)
+    if vertex_normals is None or len(positions) == 0:
+        return None
+    vertex_normals = np.asarray(vertex_normals, dtype=np.float64)
+    corners = np.asarray(surface.faces, dtype=np.int64)[triangle]
+    a, b, c = (np.asarray(surface.vertices, dtype=np.float64)[corners[:, k]]
+               for k in range(3))
+    e0, e1, e2 = b - a, c - a, positions - a
+    d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    d20, d21 = (e2 * e0).sum(1), (e2 * e1).sum(1)
+    den = d00 * d11 - d01 * d01
+    w1 = np.divide(d11 * d20 - d01 * d21, den, out=np.full_like(den, 1 / 3), where=den > 0)
+    w2 = np.divide(d00 * d21 - d01 * d20, den, out=np.full_like(den, 1 / 3), where=den > 0)
+    w = np.column_stack([1.0 - w1 - w2, w1, w2])
+    n = np.einsum("ik,ikj->ij", w, vertex_normals[corners])
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return n / np.maximum(length, 1e-12)
+
+
+def farthest_point_sample(surface, n: int, geodesic: bool = True) -> dict:
+    """The baseline: n mesh vertices by farthest-point sampling (geodesic along mesh
+    edges, or Euclidean). Returns the engine's dict: vertex, positions,
+    nn_distance_mean, nn_distance_cv."""
+    return dict(_engine.farthest_point_sample(
+        np.ascontiguousarray(surface.vertices, dtype=np.float64),
+        np.ascontiguousarray(surface.faces, dtype=np.int32), int(n), geodesic=geodesic))
+
+
+def nn_distance_stats(points) -> dict:
+    """Euclidean nearest-neighbour distances of the points: mean (Å) and CV."""
+    return dict(_engine.nn_distance_stats(
+        np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)))
