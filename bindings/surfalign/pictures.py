@@ -172,11 +172,15 @@ def label_colors(labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
         neighbours[y].append(x)
     k = len(PATCH_PALETTE)
     colour = np.full(n, -1, dtype=np.int64)
+    count = [0] * k
     for label in range(n):
         used = {colour[m] for m in neighbours[label] if colour[m] >= 0}
         free = [c for c in range(k) if c not in used]
-        # more neighbours than colours cannot happen on Voronoi-like patches; cycle then
-        colour[label] = free[0] if free else label % k
+        # the least used free colour, so that all of the palette shows; more neighbours
+        # than colours does not happen on Voronoi-like patches (cycle if it does)
+        c = min(free, key=lambda c: (count[c], c)) if free else label % k
+        colour[label] = c
+        count[c] += 1
     return PATCH_PALETTE[colour] if n else np.zeros((0, 3))
 
 
@@ -247,12 +251,32 @@ def draw_points_on_patches(ax, surface, face_labels, points=None, normals=None, 
     ax.set_axis_off()
 
 
+def points_picture_size(surface, panels: int = 2, width: int = 1600) -> tuple:
+    """(width, height) in pixels that fits `panels` views of the surface side by side
+    with little white space: the height follows the molecule's shape in the view."""
+    v = np.asarray(surface.vertices, dtype=np.float64)
+    p = (v - v.mean(axis=0)) @ view_rotation(v).T
+    w, h = np.ptp(p[:, 0]) + 1.0, np.ptp(p[:, 1]) + 1.0
+    height = (0.96 / panels) * width * h / w / 0.72
+    return width, int(np.clip(round(height / 20.0) * 20, 0.4 * width, 0.75 * width))
+
+
+def _spacing_text(points) -> str:
+    if not points.spacing:
+        return f"{points.point_density:g} points/Å²"
+    d = f"{points.spacing:g}"
+    return f"{d if '.' in d else d + '.0'} Å spacing"
+
+
 def points_figure(surface, points, initial=None, molecule=None, *, title=None,
-                  size=(1600, 860), dpi=100) -> Figure:
+                  size=None, dpi=100) -> Figure:
     """Fig. 2 of the paper for one molecule: (a) the initial patches with their
     projected barycentres, (b) the Voronoi cells and points after relaxation, in the
     same view. points, initial: `SurfacePoints` after relaxation and before it (the
-    same call with max_iterations=0); without `initial` only (b) is drawn."""
+    same call with max_iterations=0); without `initial` only (b) is drawn. size in
+    pixels; by default `points_picture_size`."""
+    if size is None:
+        size = points_picture_size(surface, 1 if initial is None else 2)
     fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
     rotation = view_rotation(np.asarray(surface.vertices, dtype=np.float64))
@@ -269,25 +293,28 @@ def points_figure(surface, points, initial=None, molecule=None, *, title=None,
                    f"{points.iterations} {steps}, NN distance CV {points.nn_distance_cv:.3f}"))
     width = 0.96 / len(panels)
     for k, (labels, x, n, caption) in enumerate(panels):
-        ax = fig.add_axes((0.02 + k * width, 0.08, width - 0.01, 0.78))
+        ax = fig.add_axes((0.02 + k * width, 0.1, width - 0.01, 0.72))
         draw_points_on_patches(ax, surface, labels, x, n, rotation=rotation,
                                point_radius=radius)
-        fig.text(0.02 + (k + 0.5) * width, 0.035, caption, ha="center", fontsize=14,
-                 color="0.2")
+        fig.text(0.02 + (k + 0.5) * width, 0.04, caption, ha="center", va="center",
+                 fontsize=14, color="0.2")
     name = title or (molecule.name if molecule is not None else "surface")
-    fig.suptitle(name, fontsize=22, y=0.975)
-    spacing = f"{points.spacing:g} Å spacing" if points.spacing else \
-        f"{points.point_density:g} points/Å²"
-    fig.text(0.5, 0.895, f"{points.n_points} points ({spacing}) on the solvent-excluded "
-                         f"surface, {points.area:.1f} Å², {surface.n_triangles} triangles",
-             ha="center", fontsize=14, color="0.25")
+    top = 1.0 - 34.0 / size[1] * dpi / 100.0
+    fig.text(0.5, top, name, ha="center", va="center", fontsize=22)
+    fig.text(0.5, top - 36.0 / size[1] * dpi / 100.0,
+             f"{points.n_points} points ({_spacing_text(points)}) on the solvent-excluded "
+             f"surface, {points.area:.1f} Å², {surface.n_triangles} triangles",
+             ha="center", va="center", fontsize=14, color="0.25")
     return fig
 
 
 def write_points_png(path: str, surface, points, initial=None, molecule=None, *,
-                     size=(1600, 860), supersample: int = 2, **options) -> None:
-    """Writes `points_figure` as a PNG of `size` pixels, atomically, drawn at
-    `supersample` times the resolution and reduced (Lanczos); deterministic."""
+                     size=None, supersample: int = 2, **options) -> None:
+    """Writes `points_figure` as a PNG of `size` pixels (by default
+    `points_picture_size`), atomically, drawn at `supersample` times the resolution and
+    reduced (Lanczos); the same input gives the same file."""
+    if size is None:
+        size = points_picture_size(surface, 1 if initial is None else 2)
     big = (size[0] * supersample, size[1] * supersample)
     fig = points_figure(surface, points, initial, molecule, size=big,
                         dpi=100 * supersample, **options)
