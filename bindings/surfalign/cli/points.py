@@ -1,0 +1,176 @@
+"""surfalign points: uniform points on each molecule's solvent-excluded surface."""
+
+from __future__ import annotations
+
+import argparse
+
+from .. import __version__
+from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, write_json
+from ..pictures import write_points_png
+from ..points import hexagonal_density
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
+                      add_input_options, engine_error, error_record, positive_float,
+                      read_inputs)
+from .surface import build_surfaces
+
+DESCRIPTION = """\
+Spreads N = area x density points uniformly over the solvent-excluded surface (SES) of
+every molecule in the input files, as in Baum & Hege 2006 (section 2.1): METIS cuts the
+SES mesh into N patches, each patch's barycentre is projected onto the mesh, and Lloyd
+relaxation with geodesic Voronoi cells evens out the spacing. The same molecule gives
+the same points in any pose. Reports the points, their normals and nearest atoms and
+how even they are (the coefficient of variation of nearest-neighbour distances) as JSON.
+"""
+
+EPILOG = """\
+example:
+  surfalign points ligands.sdf --spacing 2.0 --points-out points --png pictures \\
+      --json points.json
+
+--spacing D asks for points about D Å apart (hexagonal packing, density 2/(sqrt(3) D²);
+the paper's Fig. 2 shows 2.0 and 1.0); --point-density gives the points per Å² instead. Files are named after the molecules (points/aspirin.csv with
+columns x,y,z,nx,ny,nz,cell_area,atom_index,atom_element; pictures/aspirin.png: the
+initial METIS patches and the relaxed Voronoi cells with their points, as the paper's
+Fig. 2). A file already in DIR is never replaced: the new one gets the next free name
+(aspirin_2.csv) unless --overwrite is given; the paths are in each record.
+
+exit status: 0 all records done; 1 some failed (the others are still written, each
+failure is in "errors" and on one stderr line); 2 usage error, an output that cannot be
+written, or no readable input.
+"""
+
+
+def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "points", parents=[common], help="uniform points on each molecule's surface",
+        description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_input_options(p)
+    how_many = p.add_mutually_exclusive_group()
+    how_many.add_argument("--spacing", type=positive_float, default=None, metavar="D",
+                          help="approximate distance between neighbouring points in Å "
+                               "(default 2.0)")
+    how_many.add_argument("--point-density", type=positive_float, default=None,
+                          metavar="RHO", help="points per Å² (instead of --spacing)")
+    p.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
+                   default=1.4, metavar="R", help="probe radius in Å (default 1.4, water)")
+    p.add_argument("--density", "--vertex-density", dest="vertex_density",
+                   type=positive_float, default=20.0, metavar="D",
+                   help="mesh vertices per Å² (default 20, as in Baum & Hege 2006)")
+    p.add_argument("--max-iterations", type=_non_negative_int, default=50, metavar="N",
+                   help="relaxation steps at most (default 50; 0 keeps the METIS points)")
+    p.add_argument("--points-out", metavar="DIR",
+                   help="write one CSV of points per molecule into DIR (created if needed)")
+    p.add_argument("--png", metavar="DIR",
+                   help="write one PNG picture per molecule into DIR (created if needed)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace files of the same name already in the output directories")
+    p.add_argument("--json", required=True, metavar="FILE",
+                   help="write the results as JSON to FILE ('-' for standard output)")
+    p.set_defaults(run=run)
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
+    return value
+
+
+def _xyz(rows) -> list:
+    # full precision, as surfalign-engine writes them: the two give the same numbers
+    return [[float(x), float(y), float(z)] for x, y, z in rows]
+
+
+def points_record(molecule, surface, points, points_file, png_file) -> dict:
+    """The JSON record of one molecule: the contract of issue 3 first, then extras."""
+    return {
+        "name": molecule.name,
+        "source": molecule.source,
+        "index": molecule.index,
+        "area": surface.area,
+        "n_points": points.n_points,
+        "iterations": points.iterations,
+        "converged": points.converged,
+        "nn_distance_mean": points.nn_distance_mean,
+        "nn_distance_cv": points.nn_distance_cv,
+        "points": _xyz(points.positions),
+        "normals": _xyz(points.normals),
+        "atom_index": [int(i) for i in points.nearest_atom],
+        "seconds": round(points.seconds, 4),
+        "surface_seconds": round(surface.seconds, 4),
+        "step_seconds": {k: round(v, 5) for k, v in points.step_seconds.items()},
+        "nn_distance_mean_initial": points.nn_distance_mean_initial,
+        "nn_distance_cv_initial": points.nn_distance_cv_initial,
+        "last_step_rms": points.last_step_rms,
+        "n_atoms": molecule.n_atoms,
+        "n_triangles": surface.n_triangles,
+        "points_file": points_file,
+        "png_file": png_file,
+        "hydrogens_added": molecule.hydrogens_added,
+        "embedded": molecule.embedded,
+    }
+
+
+def run(args) -> int:
+    # Outputs are checked before any work, so a long run never ends in "cannot write".
+    try:
+        check_output_file(args.json)
+        for directory in (args.points_out, args.png):
+            if directory:
+                prepare_output_dir(directory)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+    if args.point_density is not None:
+        how_many = {"point_density": args.point_density}
+        density = args.point_density
+    else:
+        spacing = 2.0 if args.spacing is None else args.spacing
+        how_many = {"spacing": spacing}
+        density = hexagonal_density(spacing)
+    options = {"max_iterations": args.max_iterations}
+    reporter = Reporter(quiet=args.quiet)
+    molecules, errors = read_inputs(args.inputs, reporter, add_hs=args.add_hs,
+                                    embed=args.embed)
+    csvs = UniqueNames(args.points_out, ".csv", overwrite=args.overwrite) \
+        if args.points_out else None
+    pngs = UniqueNames(args.png, ".png", overwrite=args.overwrite) if args.png else None
+    records = []
+    for molecule, surface, _ in build_surfaces(
+            molecules, reporter, errors, probe_radius=args.probe_radius,
+            vertex_density=args.vertex_density, debug=args.debug):
+        try:
+            points = surface.points(**how_many, **options)
+            csv_file = png_file = None
+            if csvs is not None:
+                csv_file = csvs.path(molecule.name)
+                points.write_csv(csv_file, molecule.elements)
+            if pngs is not None:
+                png_file = pngs.path(molecule.name)
+                initial = surface.points(**how_many, max_iterations=0)
+                write_points_png(png_file, surface, points, initial, molecule)
+        except Exception as exc:            # noqa: BLE001 - each record fails on its own
+            error = engine_error(molecule, exc, args.debug)
+            errors.append(error)
+            reporter.error(error)
+            continue
+        records.append(points_record(molecule, surface, points, csv_file, png_file))
+    document = {
+        "molecules": records,
+        "errors": [error_record(e) for e in errors],
+        "parameters": {"probe_radius": args.probe_radius,
+                       "vertex_density": args.vertex_density,
+                       "spacing": how_many.get("spacing"), "point_density": density,
+                       "max_iterations": args.max_iterations},
+        "surfalign_version": __version__,
+    }
+    try:
+        write_json(args.json, document)
+    except OSError as e:
+        raise UsageError(f"cannot write {args.json}: {e.strerror or e}") from None
+    if not molecules:
+        return EXIT_USAGE
+    return EXIT_SOME_FAILED if errors else EXIT_OK
