@@ -214,10 +214,10 @@ def test_python_dash_m_runs_the_same_command():
 
 def test_ordinary_ligand_that_ran_out_of_memory(tmp_path):
     """A 62-atom crystal ligand on which the engine once asked for tens of GB. Run under
-    a 3 GB address-space limit (1.5 GB is plenty for ritonavir) so that a regression
+    a 2 GB address-space limit (1.5 GB is plenty for ritonavir) so that a regression
     fails this test instead of the machine."""
     def limit():
-        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
     out = tmp_path / "out.json"
     proc = subprocess.run([*surfalign_command(), "surface",
                            str(DATA / "ccdc_1LRU_BB2_out_of_memory.xyzr"), "--json", str(out)],
