@@ -30,7 +30,10 @@ bool keeps_orientation(const TriMesh& m, VH v, const Vector3d& at, const Vector3
 
 void split_long_edges(TriMesh& m, const Projector& project, double hi) {
   const double hi2 = hi * hi;
-  for (size_t i = 0; i < m.n_edges(); ++i) {
+  // One pass may split each edge it started with, and the halves once more: enough for
+  // a factor 4 in length, and a bound however the projection behaves.
+  const size_t last = 3 * m.n_edges();
+  for (size_t i = 0; i < m.n_edges() && i < last; ++i) {
     auto e = m.edge_handle(static_cast<int>(i));
     if (m.status(e).deleted()) continue;
     auto h = m.halfedge_handle(e, 0);
@@ -38,10 +41,24 @@ void split_long_edges(TriMesh& m, const Projector& project, double hi) {
     Vector3d pa = to_eigen(m.point(a)), pb = to_eigen(m.point(b));
     if ((pa - pb).squaredNorm() <= hi2) continue;
     Vector3d mid = 0.5 * (pa + pb), on, n;
-    if (!project(mid, &on, &n) || (on - mid).norm() > 0.5 * (pa - pb).norm()) {
-      on = mid;
-      n = to_eigen(m.normal(a) + m.normal(b)).normalized();
+    // The projected midpoint must split the edge: both halves clearly shorter. Across a
+    // crease (where two concave patches meet) it lands by one end; such an edge stays
+    // long rather than gain a vertex off the surface or be split without end.
+    const double limit2 = 0.5625 * (pa - pb).squaredNorm();  // (3/4 of the length)^2
+    if (!project(mid, &on, &n) || (on - pa).squaredNorm() > limit2 ||
+        (on - pb).squaredNorm() > limit2)
+      continue;
+    // The four triangles around the new vertex must face outwards.
+    bool faces_out = true;
+    for (auto hh : {h, m.opposite_halfedge_handle(h)}) {
+      if (m.is_boundary(hh)) continue;
+      const Vector3d pc = to_eigen(m.point(m.to_vertex_handle(m.next_halfedge_handle(hh))));
+      const Vector3d p0 = to_eigen(m.point(m.from_vertex_handle(hh)));
+      const Vector3d p1 = to_eigen(m.point(m.to_vertex_handle(hh)));
+      for (const Vector3d& fn : {Vector3d((on - p0).cross(pc - p0)), Vector3d((p1 - on).cross(pc - on))})
+        if (fn.dot(n) <= 0) faces_out = false;
     }
+    if (!faces_out) continue;
     VH v = m.split(e, to_om(on));
     m.set_normal(v, to_om(n));
   }
