@@ -163,3 +163,19 @@ def test_shape_index_pose_invariant():
     moved = surface.vertices @ q.T + [4.0, -2.0, 7.0]
     s1 = P.shape_index(moved[idx], surface.normals[idx] @ q.T, moved, surface.normals @ q.T)
     assert np.allclose(s0, s1, atol=1e-8)
+
+
+def test_polar_aromatic_atoms_are_not_apolar():
+    # a pyridine N is an acceptor, not an aromatic (apolar-like) point; its carbons are
+    molecule, props = atom_flags("c1ccncc1")
+    f = props.flags
+    assert f[3] & P.ACCEPTOR and not f[3] & (P.AROMATIC | P.APOLAR)
+    assert all(f[i] & P.AROMATIC and f[i] & P.APOLAR for i in (0, 1, 2, 4, 5))
+
+
+def test_nitro_is_no_ion_fluorine_no_acceptor_thioether_apolar():
+    _, props = atom_flags("CSc1ccc(F)cc1[N+](=O)[O-]")
+    f = props.flags
+    assert not (f & (P.CATION | P.ANION)).any()
+    assert f[1] == P.APOLAR                           # thioether S
+    assert f[6] == P.APOLAR                           # aryl F

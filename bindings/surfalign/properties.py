@@ -6,21 +6,27 @@ contribution. Per surface point: the class of its nearest atom (the engine's
 potential, a molecular lipophilicity potential and the shape index of the surface there.
 The matching stage (engine) compares points by these; see DESIGN.md, "properties".
 
-Atom classes (`DONOR` ... `POLAR_H`, combinable):
+Atom classes (`DONOR` ... `POLAR_H`, combinable). Polar features first:
 - donor, acceptor: RDKit's feature definitions (`BaseFeatures.fdef`, families Donor and
   Acceptor), plus anionic O and S (carboxylate, phenolate) and aromatic o as
-  acceptors: the fdef lines meant for them are spelt `Atomtype`, which RDKit skips.
-  A hydrogen on a donor is also a donor: on the surface the donor is mostly its
-  hydrogen.
+  acceptors (the fdef lines meant for them are spelt `Atomtype`, which RDKit skips),
+  minus organic fluorine (the fdef's "HalogenAcceptor": too weak an acceptor to decide
+  a pose). A hydrogen on a donor is also a donor: on the surface the donor is mostly
+  its hydrogen.
 - cation, anion: a formal charge, or the ionisable groups of BaseFeatures.fdef
   (PosIonizable: basic aliphatic amines, guanidines; NegIonizable: [C,S](=[O,S,P])-[OH]
   acids) except imidazole, whose pKa (about 7) leaves it mostly neutral, plus neutral
   unsubstituted amidines (`[NH2]C(=[NH])[#6]`, pKa about 11, as in benzamidine), which
   the fdef lacks. Only the N and O atoms of a group carry the flag, not its central C.
+  Opposite charges on bonded atoms (nitro, N-oxide) are a neutral group, not ions.
   Hydrogens on a cationic atom are cationic too.
-- aromatic: RDKit aromatic atoms (and the hydrogens on them).
-- apolar: carbon, halogens (F Cl Br I) and hydrogens bound to carbon.
+Then, only for heavy atoms without a polar feature (so that a pyridine N, an acceptor,
+is never taken for an apolar aromatic point):
+- aromatic: RDKit aromatic atoms, and the hydrogens on aromatic carbons.
+- apolar: carbon, halogens (F Cl Br I), sulfur bound to neither O nor N (thioethers,
+  thiophene), and hydrogens bound to carbon.
 - polar H: hydrogens bound to N, O or S.
+Other atoms (a tertiary amide N, a sulfonyl S, P) get no class: they match any point.
 Without an RDKit molecule (PQR, XYZR) only what elements and distances say is known:
 C and halogens apolar, H polar when its nearest heavy atom is N, O or S (within 1.3 Å),
 apolar otherwise; N and O get no donor/acceptor flag then.
@@ -56,6 +62,7 @@ from .chem import Molecule
 
 # Point and atom class bit flags (the engine's point_class).
 DONOR, ACCEPTOR, CATION, ANION, AROMATIC, APOLAR, POLAR_H = 1, 2, 4, 8, 16, 32, 64
+POLAR_FEATURES = DONOR | ACCEPTOR | CATION | ANION
 CLASS_NAMES = {DONOR: "donor", ACCEPTOR: "acceptor", CATION: "cation", ANION: "anion",
                AROMATIC: "aromatic", APOLAR: "apolar", POLAR_H: "polar_h"}
 
@@ -135,20 +142,19 @@ def _perceived(molecule: Molecule, mol) -> AtomProperties:
     n = mol.GetNumAtoms()
     flags = np.zeros(n, dtype=np.int32)
     atoms = list(mol.GetAtoms())
+    # polar features first
     for atom in atoms:
         i, element = atom.GetIdx(), atom.GetSymbol()
-        if atom.GetIsAromatic():
-            flags[i] |= AROMATIC
-        if element == "C" or element in HALOGENS:
-            flags[i] |= APOLAR
         charge = atom.GetFormalCharge()
-        if charge > 0:
+        # a charge paired with an opposite one on a neighbour is a way of drawing a
+        # neutral group (nitro, N-oxide, azide), not an ion
+        paired = any(a.GetFormalCharge() * charge < 0 for a in atom.GetNeighbors())
+        if charge > 0 and not paired:
             flags[i] |= CATION
-        elif charge < 0:
+        elif charge < 0 and not paired:
             flags[i] |= ANION
-        if element in ("O", "S") and (charge < 0 or (element == "O" and atom.GetIsAromatic())) \
-                and not any(a.GetSymbol() == "N" and a.GetFormalCharge() > 0
-                            for a in atom.GetNeighbors()):        # not a nitro oxygen
+        if element in ("O", "S") and ((charge < 0 and not paired)
+                                      or (element == "O" and atom.GetIsAromatic())):
             flags[i] |= ACCEPTOR
     for feature in _feature_factory().GetFeaturesForMol(mol):
         family, ids = feature.GetFamily(), feature.GetAtomIds()
@@ -162,12 +168,23 @@ def _perceived(molecule: Molecule, mol) -> AtomProperties:
             bit = ANION
         else:
             continue
-        if bit in (CATION, ANION):
-            # acid and guanidine groups list their carbon; the charge sits on N and O
-            ids = [k for k in ids if atoms[k].GetSymbol() != "C"] or list(ids)
-        flags[list(ids)] |= bit
+        # acid and guanidine groups list their carbon; the charge sits on N and O. An
+        # organic fluorine is too weak an acceptor to count (the fdef lists some).
+        ids = [k for k in ids if atoms[k].GetSymbol() not in ("C", "F")]
+        flags[ids] |= bit
     for match in mol.GetSubstructMatches(_AMIDINE):
         flags[[match[0], match[2]]] |= CATION
+    # then what is not polar: aromatic, apolar
+    for atom in atoms:
+        i, element = atom.GetIdx(), atom.GetSymbol()
+        if element == "H" or flags[i] & POLAR_FEATURES:
+            continue
+        if atom.GetIsAromatic():
+            flags[i] |= AROMATIC
+        if element == "C" or element in HALOGENS or (
+                element == "S" and not any(a.GetSymbol() in ("O", "N") for a in
+                                           atom.GetNeighbors())):
+            flags[i] |= APOLAR
     for atom in atoms:
         if atom.GetAtomicNum() != 1:
             continue
@@ -177,10 +194,9 @@ def _perceived(molecule: Molecule, mol) -> AtomProperties:
         parent = heavy[0]
         i, p = atom.GetIdx(), parent.GetIdx()
         if parent.GetSymbol() in POLAR_HEAVY:
-            flags[i] |= POLAR_H
-            flags[i] |= flags[p] & (DONOR | CATION | ANION)
+            flags[i] |= POLAR_H | (flags[p] & (DONOR | CATION | ANION))
         else:
-            flags[i] |= APOLAR | (flags[p] & (AROMATIC | CATION))
+            flags[i] |= APOLAR | (flags[p] & AROMATIC)
     if molecule.charges is not None and len(molecule.charges) == n:
         charges, source = np.asarray(molecule.charges, dtype=np.float64), "file"
     else:
