@@ -12,6 +12,7 @@ solvent-excluded surfaces (after Baum & Hege, CompLife 2006).
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
+from .align import Aligner, Alignment, PreparedMolecule, align, align_defaults, prepare
 from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
 from .points import SurfacePoints, farthest_point_sample, uniform_points
 from .surface import Surface, ses_signed_distance, ses_surface
@@ -22,6 +23,7 @@ except PackageNotFoundError:                # pragma: no cover - not installed
     __version__ = "unknown"
 
 __all__ = [
+    "Aligner", "Alignment", "PreparedMolecule", "align", "align_defaults", "prepare",
     "InputError", "Molecule", "RecordError", "Surface", "__version__", "read_molecule",
     "read_molecules", "ses_signed_distance", "ses_surface",
     "SurfacePoints", "farthest_point_sample", "uniform_points",

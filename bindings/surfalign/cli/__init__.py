@@ -11,10 +11,10 @@ import argparse
 import sys
 
 from .. import __version__
-from . import demo, points, surface
+from . import align, demo, points, surface
 from ._common import EXIT_USAGE, ArgumentParser, UsageError
 
-COMMANDS = (surface, points, demo)
+COMMANDS = (surface, points, align, demo)
 
 DESCRIPTION = """\
 Align drug-sized molecules by matching uniform points on their solvent-excluded
@@ -23,6 +23,7 @@ surfaces (after Baum & Hege 2006).
 example:
   surfalign surface ligands.sdf --mesh-out meshes --json surface.json
   surfalign points ligands.sdf --spacing 2.0 --png pictures --json points.json
+  surfalign align crystal_ligand.sdf library.sdf -o aligned.sdf --json align.json
   surfalign demo --out demo_out
 """
 

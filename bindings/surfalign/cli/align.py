@@ -1,0 +1,271 @@
+"""surfalign align: every molecule of PROBES placed onto the first molecule of REFERENCE."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import time
+
+from rdkit import Chem
+
+from .. import __version__
+from ..align import Aligner, align_defaults, prepare
+from ..chem import RecordError, read_molecules
+from ..files import OutputError, atomic_path, check_output_file, write_json
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
+                      engine_error, error_record, one_line, positive_float, read_inputs)
+
+DESCRIPTION = """\
+Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
+uniform points on their solvent-excluded surfaces (Baum & Hege 2006): surface points
+with their chemistry (donor, acceptor, charge, aromatic, apolar), electrostatic and
+lipophilicity potentials and shape index; starts from small common substructures of
+the skeletons, greedy point matching with rigid refits, the best distinct poses kept.
+The score is k/min(|P|,|Q|)·exp(−α·rmsd) over the k matched point pairs.
+"""
+
+EPILOG = """\
+example:
+  surfalign align crystal_ligand.sdf library.sdf -o aligned.sdf --json align.json --top 3
+
+aligned.sdf holds each probe in the reference frame (K poses with --top K, best
+first) with the SD properties surfalign_score, surfalign_rmsd (Å, over the matched
+point pairs), surfalign_matched (matched pairs) and surfalign_rank. align.json lists per
+probe the poses with their 4x4 transforms (applied to the probe's input coordinates)
+and the matched (reference point, probe point) pairs. Matching options default to the
+engine's values (shown below); the defaults were tuned on kinase, macrodomain, protease
+and FEP+ ligand sets at 2 Å spacing.
+
+exit status: 0 all probes aligned; 1 some probes failed (the others are still written,
+each failure is in "errors" and on one stderr line); 2 usage error, an output that
+cannot be written, an unusable reference, or no readable probe.
+"""
+
+# The engine's options the command line sets under its own names.
+_OWN = {"top_k"}
+
+
+def _engine_defaults() -> dict:
+    try:
+        return align_defaults()
+    except RuntimeError:            # a build without the alignment stage: no options
+        return {}
+
+
+def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "align", parents=[common], help="align probe molecules onto a reference",
+        description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("reference", metavar="REFERENCE",
+                   help="molecule file whose first molecule is the reference")
+    p.add_argument("probes", nargs="+", metavar="PROBES",
+                   help="molecule files; every molecule in them is aligned")
+    p.add_argument("-o", "--out", metavar="OUT.sdf",
+                   help="write the aligned probes as SDF with score properties")
+    p.add_argument("--json", metavar="FILE",
+                   help="write the results as JSON to FILE ('-' for standard output)")
+    p.add_argument("--top", type=_positive_int, default=1, metavar="K",
+                   help="distinct poses kept per probe (default 1)")
+    p.add_argument("--spacing", type=positive_float, default=2.0, metavar="D",
+                   help="distance between surface points in Å (default 2.0)")
+    p.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
+                   default=1.4, metavar="R", help="solvent probe radius in Å (default 1.4)")
+    p.add_argument("--density", "--vertex-density", dest="vertex_density",
+                   type=positive_float, default=20.0, metavar="V",
+                   help="surface mesh vertices per Å² (default 20)")
+    p.add_argument("--no-add-hs", dest="add_hs", action="store_false",
+                   help="keep the molecules as in the files (by default missing hydrogens "
+                        "are added with 3D coordinates)")
+    p.add_argument("--embed", action="store_true",
+                   help="build 3D coordinates with RDKit's ETKDG for 2D records")
+    engine = p.add_argument_group(
+        "matching options (defaults are the engine's)")
+    for name, default in _engine_defaults().items():
+        if name in _OWN:
+            continue
+        flag = "--" + name.replace("_", "-")
+        helptext = _OPTION_HELP.get(name, "engine option")
+        if isinstance(default, bool):
+            engine.add_argument(flag, dest=f"opt_{name}", default=None,
+                                action=argparse.BooleanOptionalAction,
+                                help=f"{helptext} (default {'on' if default else 'off'})")
+        else:
+            engine.add_argument(flag, dest=f"opt_{name}", default=None,
+                                type=int if isinstance(default, int) else float,
+                                metavar=name.split("_")[-1][0].upper(),
+                                help=f"{helptext} (default {default:g})")
+    p.set_defaults(run=run)
+
+
+_OPTION_HELP = {
+    "alpha": "α of the score k/N·exp(−α·rmsd), 1/Å",
+    "d_max": "largest distance of a matched point pair, Å",
+    "epsilon": "iterate while the score improves by more than this",
+    "max_iterations": "matching and refit rounds per start",
+    "mean_size_normalisation": "N = mean of the point counts instead of the smaller",
+    "exact_matching": "min-cost matching instead of greedy",
+    "match_classes": "match only points of compatible chemistry",
+    "max_normal_angle": "largest angle between matched normals, degrees",
+    "potential_weight": "weight of the electrostatic potential, Å per mismatch",
+    "lipophilicity_weight": "weight of the lipophilicity potential, Å per mismatch",
+    "shape_weight": "weight of the shape index, Å per mismatch",
+    "clique_tolerance": "distance tolerance of the start cliques, Å",
+    "clique_min_distance": "shortest atom distance used by the start cliques, Å",
+    "clique_min": "smallest start clique",
+    "clique_max": "largest start clique",
+    "max_cliques": "cliques enumerated",
+    "max_starts": "clique starts kept",
+    "principal_axes_starts": "add starts from the principal axes",
+    "start_cluster_rmsd": "starts closer than this are one, Å",
+    "coarse_points": "probe points of the coarse stage (0: none)",
+    "coarse_iterations": "rounds of the coarse stage",
+    "refine_starts": "starts refined on all points",
+    "distinct_rmsd": "poses closer than this are one, Å",
+}
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def engine_options(args) -> dict:
+    """The matching options given on the command line (the rest stay the engine's)."""
+    return {k[4:]: v for k, v in vars(args).items() if k.startswith("opt_") and v is not None}
+
+
+def _first_record(path: str, args):
+    for record in read_molecules(path, add_hs=args.add_hs, embed=args.embed):
+        return record
+    return RecordError(path, None, None, "no molecule in the file")
+
+
+def _sdf_block(alignment, reference_name: str) -> str:
+    mol = alignment.aligned_mol()
+    mol.SetProp("surfalign_score", f"{alignment.score:.6f}")
+    mol.SetProp("surfalign_rmsd", f"{alignment.rmsd:.4f}")
+    mol.SetProp("surfalign_matched", str(alignment.n_matched))
+    mol.SetProp("surfalign_rank", str(alignment.rank))
+    mol.SetProp("surfalign_reference", reference_name)
+    for kekulize in (True, False):      # unsanitised records may not kekulize
+        text = io.StringIO()
+        writer = Chem.SDWriter(text)
+        writer.SetKekulize(kekulize)
+        try:
+            writer.write(mol)
+            writer.close()
+            return text.getvalue()
+        except (RuntimeError, ValueError, Chem.KekulizeException):
+            continue
+    raise RuntimeError("RDKit cannot write the aligned molecule as SDF")
+
+
+def _molecule_record(molecule, prepared) -> dict:
+    return {"name": molecule.name, "source": molecule.source, "index": molecule.index,
+            "n_atoms": molecule.n_atoms, "n_points": prepared.n_points,
+            "area": prepared.area}
+
+
+def run(args) -> int:
+    try:
+        if args.json:
+            check_output_file(args.json)
+        if args.out:
+            check_output_file(args.out)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+    try:
+        align_defaults()
+    except RuntimeError as e:
+        raise UsageError(str(e)) from None
+    reporter = Reporter(quiet=args.quiet)
+    options = engine_options(args)
+    prep = {"spacing": args.spacing, "probe": args.probe_radius,
+            "vertex_density": args.vertex_density}
+
+    record = _first_record(args.reference, args)
+    if isinstance(record, RecordError):
+        raise UsageError(f"reference {record}")
+    t0 = time.perf_counter()
+    try:
+        reference = prepare(record, **prep)
+        aligner = Aligner(reference, top=args.top, **options)
+    except (ValueError, RuntimeError) as e:
+        raise UsageError(f"reference {record.source} record {record.index + 1} "
+                         f"({record.name}): {one_line(e)}") from None
+    seconds_reference = time.perf_counter() - t0
+
+    molecules, errors = read_inputs(args.probes, reporter, add_hs=args.add_hs,
+                                    embed=args.embed)
+    results, blocks, rows = [], [], []
+    for i, molecule in enumerate(molecules):
+        reporter.progress(i, len(molecules), molecule.name)
+        try:
+            t0 = time.perf_counter()
+            probe = prepare(molecule, **prep)
+            t1 = time.perf_counter()
+            alignments = aligner.align(probe)
+            t2 = time.perf_counter()
+            if args.out:
+                blocks += [_sdf_block(a, reference.name) for a in alignments]
+        except Exception as exc:            # noqa: BLE001 - each record fails on its own
+            error = engine_error(molecule, exc, args.debug)
+            errors.append(error)
+            reporter.error(error)
+            continue
+        if not alignments:
+            reporter.note(f"{molecule.source} record {molecule.index + 1} ({molecule.name}): "
+                          "no alignment matched 3 or more surface points")
+        results.append({
+            "name": molecule.name, "source": molecule.source, "index": molecule.index,
+            "n_points": probe.n_points,
+            "alignments": [a.to_dict() for a in alignments],
+            "seconds_prepare": round(t1 - t0, 4), "seconds_align": round(t2 - t1, 4),
+        })
+        best = alignments[0] if alignments else None
+        rows.append((molecule.name, probe.n_points, best, t2 - t0))
+    reporter.done()
+
+    try:
+        if args.out:
+            with atomic_path(args.out) as tmp:
+                with open(tmp, "w", encoding="utf-8") as f:
+                    f.write("".join(blocks))
+        if args.json:
+            write_json(args.json, {
+                "reference": {**_molecule_record(record, reference),
+                              "seconds_prepare": round(seconds_reference, 4)},
+                "results": results,
+                "errors": [error_record(e) for e in errors],
+                "parameters": {"spacing": args.spacing, "probe_radius": args.probe_radius,
+                               "vertex_density": args.vertex_density, "top": args.top,
+                               "options": {**align_defaults(), **aligner.options}},
+                "surfalign_version": __version__,
+            })
+    except OSError as e:
+        raise UsageError(f"cannot write: {e.strerror or e}") from None
+    if args.json != "-" and not args.quiet:
+        _print_summary(reference, rows, args)
+    if not molecules:
+        return EXIT_USAGE
+    return EXIT_SOME_FAILED if errors else EXIT_OK
+
+
+def _print_summary(reference, rows, args) -> None:
+    print(f"reference: {reference.name} ({reference.n_points} points)")
+    print(f"{'probe':<28} {'points':>6} {'score':>7} {'rmsd/Å':>7} {'matched':>7} "
+          f"{'seconds':>8}")
+    for name, n_points, best, seconds in rows:
+        if best is None:
+            print(f"{name[:28]:<28} {n_points:>6} {'-':>7} {'-':>7} {'-':>7} {seconds:>8.2f}")
+        else:
+            print(f"{name[:28]:<28} {n_points:>6} {best.score:>7.3f} {best.rmsd:>7.2f} "
+                  f"{best.n_matched:>7} {seconds:>8.2f}")
+    if args.out:
+        print(f"\naligned: {args.out}")

@@ -1,0 +1,281 @@
+"""Pairwise alignment through the installed package: the Python API (prepare, align,
+Alignment) on small molecules, the `surfalign align` command-line contract as a
+subprocess, and a regression against stored scores.
+
+The stored reference (tests/data/reference/align_regression.json) was made by
+`python tests/test_align.py --make-reference` from a run that was checked by hand;
+remake it when the engine's defaults change on purpose, and say so in the commit.
+"""
+
+import json
+import pickle
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rdkit import Chem
+from rdkit.Chem import AllChem, rdMolAlign
+from rdkit.Geometry import Point3D
+
+import surfalign
+from surfalign import _engine
+
+from conftest import DATA, run_surfalign, strict_json
+
+ALIGN = DATA / "align"
+REFERENCE_JSON = DATA / "reference" / "align_regression.json"
+REGRESSION_PAIRS = [("toluene", "phenol"), ("phenol", "benzoic_acid"),
+                    ("aniline", "toluene")]
+
+pytestmark = pytest.mark.skipif(not hasattr(_engine, "align_surfaces"),
+                                reason="this build of the engine has no alignment stage")
+
+
+def embedded(smiles, seed=11):
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    params = AllChem.ETKDGv3()
+    params.randomSeed = seed
+    assert AllChem.EmbedMolecule(mol, params) == 0
+    return mol
+
+
+def random_pose(mol, seed):
+    rng = np.random.default_rng(seed)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    if np.linalg.det(q) < 0:
+        q[:, 0] *= -1
+    out = Chem.Mol(mol)
+    conf = out.GetConformer()
+    xyz = conf.GetPositions()
+    c = xyz.mean(axis=0)
+    moved = (xyz - c) @ q.T + c + rng.normal(scale=3.0, size=3)
+    for i, p in enumerate(moved):
+        conf.SetAtomPosition(i, Point3D(*map(float, p)))
+    return out
+
+
+def heavy_rmsd(a, b):
+    return rdMolAlign.CalcRMS(Chem.RemoveHs(a), Chem.RemoveHs(b))
+
+
+def read_sdf(path):
+    return [m for m in Chem.SDMolSupplier(str(path), removeHs=False)]
+
+
+# --------------------------------------------------------------------------- API
+
+@pytest.mark.parametrize("smiles", ["CC(=O)Nc1ccc(O)cc1", "Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl"])
+def test_self_alignment_recovers_the_pose(smiles):
+    mol = embedded(smiles)
+    moved = random_pose(mol, seed=3)
+    assert heavy_rmsd(moved, mol) > 2.0
+    results = surfalign.align(mol, moved, top=1)
+    assert len(results) == 1
+    best = results[0]
+    assert heavy_rmsd(best.aligned_mol(), mol) < 0.5
+    assert best.score > 0.5 and best.n_matched >= 0.6 * min(
+        best.reference.n_points, best.probe.n_points)
+
+
+def test_fragment_lands_on_its_place_in_the_parent():
+    parent, fragment = read_sdf(ALIGN / "parent_and_indole_fragment.sdf")
+    moved = random_pose(fragment, seed=8)
+    best = surfalign.align(parent, moved, top=3)[0]
+    assert heavy_rmsd(best.aligned_mol(), fragment) < 1.0
+
+
+def test_alignment_fields_and_aligned_mol_leaves_the_input_alone():
+    mol = embedded("OC(=O)c1ccccc1N")
+    moved = random_pose(mol, seed=4)
+    before = moved.GetConformer().GetPositions().copy()
+    ref = surfalign.prepare(mol)
+    results = surfalign.align(ref, moved, top=3)
+    assert 1 <= len(results) <= 3
+    assert [a.rank for a in results] == list(range(1, len(results) + 1))
+    assert all(results[i].score >= results[i + 1].score for i in range(len(results) - 1))
+    for a in results:
+        R = a.transform[:3, :3]
+        assert a.transform.shape == (4, 4)
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0
+        assert np.allclose(a.transform[3], [0, 0, 0, 1])
+        assert a.matched.shape == (a.n_matched, 2) and a.matched.dtype == np.int32
+        assert a.matched[:, 0].max() < a.reference.n_points
+        assert a.matched[:, 1].max() < a.probe.n_points
+        assert len(set(a.matched[:, 0])) == a.n_matched       # one partner per point
+        assert len(set(a.matched[:, 1])) == a.n_matched
+        # rmsd is that of the matched points under the transform
+        d = ref.points[a.matched[:, 0]] - a.aligned_points()[a.matched[:, 1]]
+        assert np.sqrt((d * d).sum(1).mean()) == pytest.approx(a.rmsd, abs=1e-6)
+        out = a.aligned_mol()
+        assert out is not moved and out.GetNumAtoms() == moved.GetNumAtoms()
+    assert np.array_equal(moved.GetConformer().GetPositions(), before)
+
+
+def test_options_come_from_the_engine():
+    defaults = surfalign.align_defaults()
+    for name in ("alpha", "d_max", "top_k"):
+        assert name in defaults
+    mol = embedded("c1ccccc1CCO")
+    ref = surfalign.prepare(mol)
+    with pytest.raises(TypeError, match="unknown alignment option"):
+        surfalign.align(ref, ref, alphaa=1.0)
+    tight = surfalign.align(ref, random_pose(mol, 1), top=1, d_max=0.3)
+    loose = surfalign.align(ref, random_pose(mol, 1), top=1)
+    assert tight[0].n_matched <= loose[0].n_matched
+    with pytest.raises(ValueError):
+        surfalign.align(ref, ref, d_max=-1.0)
+
+
+def test_prepared_molecule_pickles_and_aligns_the_same():
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    a = surfalign.prepare(mol)
+    b = pickle.loads(pickle.dumps(a))
+    assert b.n_points == a.n_points and np.array_equal(b.points, a.points)
+    moved = random_pose(mol, 9)
+    r1 = surfalign.align(a, moved, top=1)[0]
+    r2 = surfalign.align(b, moved, top=1)[0]
+    assert r1.score == pytest.approx(r2.score) and np.allclose(r1.transform, r2.transform)
+
+
+def test_aligner_reuses_the_reference():
+    mol = embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl")
+    aligner = surfalign.Aligner(mol, top=1)
+    for seed in (1, 2):
+        best = aligner.align(random_pose(mol, seed))[0]
+        assert heavy_rmsd(best.aligned_mol(), mol) < 0.5
+
+
+# --------------------------------------------------------------------------- CLI
+
+def cli(tmp_path, *extra, probes="probes_moved_copy_bad_valence_analogue.sdf"):
+    out, js = tmp_path / "aligned.sdf", tmp_path / "align.json"
+    r = run_surfalign("align", ALIGN / "reference_hydroxybenzyl_acetamide.sdf",
+                      ALIGN / probes, "-o", out, "--json", js, *extra)
+    return r, out, js
+
+
+def test_cli_contract_sdf_json_and_a_bad_record(tmp_path):
+    r, out, js = cli(tmp_path, "--top", "2")
+    assert r.returncode == 1, r.stderr                  # one record failed
+    bad = [l for l in r.stderr.splitlines() if "pentavalent_carbon" in l]
+    assert len(bad) == 1 and "record 2" in bad[0] and "Traceback" not in r.stderr
+    doc = strict_json(js.read_text())
+    assert set(doc) >= {"reference", "results", "errors", "parameters"}
+    assert doc["reference"]["name"] == "hydroxybenzyl_acetamide"
+    assert [e["index"] for e in doc["errors"]] == [1]
+    names = [res["name"] for res in doc["results"]]
+    assert names == ["hydroxybenzyl_acetamide_moved", "fluorobenzyl_acetamide"]
+    for res in doc["results"]:
+        assert set(res) >= {"name", "source", "index", "n_points", "alignments",
+                            "seconds_prepare", "seconds_align"}
+        assert 1 <= len(res["alignments"]) <= 2
+        for rank, a in enumerate(res["alignments"], 1):
+            assert set(a) >= {"rank", "score", "rmsd", "n_matched", "transform", "matched"}
+            assert a["rank"] == rank
+            assert np.array(a["transform"]).shape == (4, 4)
+            assert len(a["matched"]) == a["n_matched"]
+    assert doc["parameters"]["top"] == 2
+    assert set(doc["parameters"]["options"]) >= {"alpha", "d_max"}
+    poses = read_sdf(out)
+    assert len(poses) == sum(len(res["alignments"]) for res in doc["results"])
+    for mol in poses:
+        for prop in ("surfalign_score", "surfalign_rmsd", "surfalign_matched",
+                     "surfalign_rank"):
+            assert mol.HasProp(prop)
+    first = [m for m in poses if m.GetProp("_Name") == "hydroxybenzyl_acetamide_moved"]
+    assert first[0].GetProp("surfalign_rank") == "1"
+    assert float(first[0].GetProp("surfalign_score")) == pytest.approx(
+        doc["results"][0]["alignments"][0]["score"], abs=1e-5)
+    reference = read_sdf(ALIGN / "reference_hydroxybenzyl_acetamide.sdf")[0]
+    assert heavy_rmsd(first[0], reference) < 0.5       # the moved copy is put back
+
+
+def test_cli_options_reach_the_engine(tmp_path):
+    r, out, js = cli(tmp_path, "--alpha", "0.5", "--d-max", "1.2", "--spacing", "2.5",
+                     probes="reference_hydroxybenzyl_acetamide.sdf")
+    assert r.returncode == 0, r.stderr
+    doc = strict_json(js.read_text())
+    assert doc["parameters"]["options"]["alpha"] == 0.5
+    assert doc["parameters"]["options"]["d_max"] == 1.2
+    assert doc["parameters"]["spacing"] == 2.5
+    a = doc["results"][0]["alignments"][0]
+    assert np.allclose(np.array(a["transform"]), np.eye(4), atol=0.2)   # itself
+
+
+def test_cli_exit_codes(tmp_path):
+    r, _, _ = cli(tmp_path, probes="reference_hydroxybenzyl_acetamide.sdf")
+    assert r.returncode == 0, r.stderr
+    # unreadable reference
+    r = run_surfalign("align", DATA / "empty.sdf", ALIGN / "regression_benzenes.sdf",
+                      "--json", tmp_path / "x.json")
+    assert r.returncode == 2 and "empty" in r.stderr and "Traceback" not in r.stderr
+    # no readable probe
+    r = run_surfalign("align", ALIGN / "reference_hydroxybenzyl_acetamide.sdf",
+                      DATA / "not_a_molecule.sdf", "--json", tmp_path / "y.json")
+    assert r.returncode == 2
+    assert strict_json((tmp_path / "y.json").read_text())["results"] == []
+    # usage errors
+    r, _, _ = cli(tmp_path, "--top", "0")
+    assert r.returncode == 2 and "--top" in r.stderr
+    r, _, _ = cli(tmp_path, "--d-max", "-1")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    r = run_surfalign("align", ALIGN / "reference_hydroxybenzyl_acetamide.sdf",
+                      ALIGN / "regression_benzenes.sdf", "-o",
+                      tmp_path / "missing_dir" / "out.sdf")
+    assert r.returncode == 2 and "does not exist" in r.stderr
+
+
+def test_cli_help_shows_an_example_and_engine_defaults():
+    r = run_surfalign("align", "--help")
+    assert r.returncode == 0
+    assert "example:" in r.stdout and "surfalign align" in r.stdout
+    assert "--d-max" in r.stdout and "--alpha" in r.stdout
+
+
+# --------------------------------------------------------------------------- regression
+
+def regression_results():
+    mols = {m.GetProp("_Name"): m for m in read_sdf(ALIGN / "regression_benzenes.sdf")}
+    prepared = {n: surfalign.prepare(m) for n, m in mols.items()}
+    out = []
+    for ref, probe in REGRESSION_PAIRS:
+        best = surfalign.align(prepared[ref], prepared[probe], top=1)[0]
+        out.append({"reference": ref, "probe": probe, "score": best.score,
+                    "rmsd": best.rmsd, "n_matched": best.n_matched,
+                    "n_points": [prepared[ref].n_points, prepared[probe].n_points],
+                    "aligned_heavy_xyz": np.round(
+                        best.aligned_xyz()[[a.GetIdx() for a in mols[probe].GetAtoms()
+                                            if a.GetAtomicNum() > 1]], 3).tolist()})
+    return out
+
+
+def test_regression_against_stored_reference():
+    stored = json.loads(REFERENCE_JSON.read_text())
+    tol = stored["tolerance"]
+    for want, got in zip(stored["pairs"], regression_results()):
+        assert (got["reference"], got["probe"]) == (want["reference"], want["probe"])
+        assert got["n_points"] == want["n_points"]
+        assert got["score"] == pytest.approx(want["score"], abs=tol["score"])
+        assert got["rmsd"] == pytest.approx(want["rmsd"], abs=tol["rmsd"])
+        assert abs(got["n_matched"] - want["n_matched"]) <= tol["n_matched"]
+        d = np.array(got["aligned_heavy_xyz"]) - np.array(want["aligned_heavy_xyz"])
+        assert np.sqrt((d * d).sum(1).mean()) < tol["pose_rmsd"]
+
+
+def make_reference():
+    doc = {"made_by": "python tests/test_align.py --make-reference",
+           "surfalign_version": surfalign.__version__,
+           "options": surfalign.align_defaults(),
+           "tolerance": {"score": 0.02, "rmsd": 0.05, "n_matched": 3, "pose_rmsd": 0.3},
+           "pairs": regression_results()}
+    REFERENCE_JSON.parent.mkdir(parents=True, exist_ok=True)
+    REFERENCE_JSON.write_text(json.dumps(doc, indent=1) + "\n")
+    print("written", REFERENCE_JSON)
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] == ["--make-reference"]:
+        make_reference()
+    else:
+        print("usage: python tests/test_align.py --make-reference")
