@@ -156,6 +156,45 @@ void smooth_tangentially(TriMesh& m, const Projector& project) {
   }
 }
 
+// Vertices the remeshing could not project (moving them would have folded a triangle,
+// typically next to a cusp) are moved now if they can be, else merged into the
+// neighbour that keeps every triangle facing out.
+void snap_to_surface(TriMesh& m, const Projector& project, double tol) {
+  bool collapsed = false;
+  for (auto v : m.vertices()) {
+    if (m.status(v).deleted()) continue;
+    const Vector3d p = to_eigen(m.point(v));
+    Vector3d on, n;
+    if (project(p, &on, &n) && (on - p).norm() <= tol) continue;
+    if (project(p, &on, &n) && keeps_orientation(m, v, on, n)) {
+      m.set_point(v, to_om(on));
+      m.set_normal(v, to_om(n));
+      continue;
+    }
+    for (auto h : m.voh_range(v)) {
+      VH w = m.to_vertex_handle(h);
+      if (!m.is_collapse_ok(h)) continue;
+      const Vector3d pw = to_eigen(m.point(w)), nw = to_eigen(m.normal(w));
+      auto fl = m.face_handle(h), fr = m.face_handle(m.opposite_halfedge_handle(h));
+      bool ok = true;
+      for (auto f : m.vf_range(v)) {
+        if (f == fl || f == fr) continue;
+        Vector3d fn = face_normal_if(m, f, v, pw);
+        if (fn.dot(nw) <= 0.2 * fn.norm()) {
+          ok = false;
+          break;
+        }
+      }
+      if (ok) {
+        m.collapse(h);
+        collapsed = true;
+        break;
+      }
+    }
+  }
+  if (collapsed) m.garbage_collection();
+}
+
 }  // namespace
 
 void isotropic_remesh(TriMesh& mesh, const Projector& project, const RemeshOptions& o) {
@@ -166,6 +205,7 @@ void isotropic_remesh(TriMesh& mesh, const Projector& project, const RemeshOptio
     flip_to_valence(mesh);
     smooth_tangentially(mesh, project);
   }
+  snap_to_surface(mesh, project, 1e-4 * o.target_edge);
 }
 
 }  // namespace surfalign::detail

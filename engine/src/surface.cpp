@@ -265,8 +265,17 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   out.max_abs_distance = 0;
   out.nearest_atom.resize(m.n_vertices());
   for (auto v : m.vertices()) {
-    const Vector3d p = to_eigen(m.point(v));
-    out.max_abs_distance = std::max(out.max_abs_distance, std::abs(f.query_cached(p).value));
+    Vector3d p = to_eigen(m.point(v));
+    double d = f.query_cached(p).value;
+    // Next to a crease the normal offset can move a vertex farther than intended:
+    // such a vertex goes back onto the surface.
+    Vector3d on;
+    if (std::abs(d) > o.max_offset * 1.25 && f.project(p, &on, nullptr)) {
+      p = on;
+      m.set_point(v, to_om(p));
+      d = f.query_cached(p).value;
+    }
+    out.max_abs_distance = std::max(out.max_abs_distance, std::abs(d));
     out.nearest_atom[v.idx()] = f.nearest_atom(p);
     m.set_point(v, to_om(centroid + R * p));
     m.set_normal(v, to_om(R * to_eigen(m.normal(v))));
