@@ -10,7 +10,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import DATA, mesh_area, read_ply, run_surfalign, strict_json, surfalign_command
+from conftest import (DATA, mesh_area, read_ply, run_surfalign, shared_path, strict_json,
+                      surfalign_command)
 
 CONTRACT = {
     "name": str, "source": str, "index": int, "n_atoms": int, "area": float,
@@ -212,17 +213,28 @@ def test_python_dash_m_runs_the_same_command():
     assert proc.returncode == 0 and proc.stdout.startswith("surfalign ")
 
 
-def test_ordinary_ligand_that_ran_out_of_memory(tmp_path):
-    """A 62-atom crystal ligand on which the engine once asked for tens of GB. Run under
-    a 2 GB address-space limit (1.5 GB is plenty for ritonavir) so that a regression
-    fails this test instead of the machine."""
+# CCDC ligands (../shared/data/ccdc_protein_ligand_complexes_2025_ligands) on which the
+# mesh once failed: the first six split an edge across a concave crease without end and
+# ran out of memory (1LRU_BB2 past 20 GB); 7QF4_RBF kept a vertex 0.022 A off the surface.
+CREASE_LIGANDS = ["1LRU_BB2", "2BM2_PM2", "2ICA_2IC", "3FRJ_A49", "7QHG_T3B", "7ROU_66I",
+                  "7QF4_RBF"]
+
+
+def test_crease_split_runaway_and_vertex_off_surface(tmp_path):
+    """Run under a 3 GB address-space limit (1.5 GB is plenty for ritonavir) so that a
+    regression fails this test instead of the machine."""
+    folder = shared_path("ccdc_protein_ligand_complexes_2025_ligands", "ligands")
+    files = [next(folder.glob(f"*{name}*")) for name in CREASE_LIGANDS]
+
     def limit():
-        resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
     out = tmp_path / "out.json"
-    proc = subprocess.run([*surfalign_command(), "surface",
-                           str(DATA / "ccdc_1LRU_BB2_out_of_memory.xyzr"), "--json", str(out)],
-                          capture_output=True, text=True, timeout=600, preexec_fn=limit)
+    proc = subprocess.run([*surfalign_command(), "surface", *map(str, files), "--json", str(out)],
+                          capture_output=True, text=True, timeout=900, preexec_fn=limit)
     doc = strict_json(out.read_text())
     assert proc.returncode == 0, proc.stderr
-    (rec,) = doc["molecules"]
-    assert rec["n_atoms"] == 62 and rec["closed_manifold"]
+    assert len(doc["molecules"]) == len(CREASE_LIGANDS)
+    for rec in doc["molecules"]:
+        assert rec["closed_manifold"], rec["name"]
+        assert rec["max_abs_distance"] <= 0.01, rec["name"]
+
