@@ -35,6 +35,7 @@ nb::dict mesh_to_dict(SurfaceMesh&& s) {
 }  // namespace
 
 void add_surface(nb::module_& m) {
+  const SurfaceOptions defaults;  // the engine's, documented in surface.hpp
   m.def(
       "ses_mesh",
       [](const CoordsIn& xyz, const VectorIn& radii, double probe_radius, double vertex_density,
@@ -55,11 +56,21 @@ void add_surface(nb::module_& m) {
         }
         return mesh_to_dict(std::move(s));
       },
-      nb::arg("xyz"), nb::arg("radii"), nb::arg("probe_radius") = 1.4,
-      nb::arg("vertex_density") = 20.0, nb::arg("remesh_iterations") = 3,
-      nb::arg("unbias") = true,
+      nb::arg("xyz"), nb::arg("radii"), nb::arg("probe_radius") = defaults.probe_radius,
+      nb::arg("vertex_density") = defaults.vertex_density,
+      nb::arg("remesh_iterations") = defaults.remesh_iterations, nb::arg("unbias") = defaults.unbias,
       "Closed 2-manifold mesh of the exact solvent-excluded surface; returns a dict of\n"
       "arrays (vertices, normals, faces, nearest_atom, min_angles) and figures.");
+
+  m.def("surface_defaults", [defaults]() {
+    nb::dict d;
+    d["probe_radius"] = defaults.probe_radius;
+    d["vertex_density"] = defaults.vertex_density;
+    d["remesh_iterations"] = defaults.remesh_iterations;
+    d["unbias"] = defaults.unbias;
+    d["max_offset"] = defaults.max_offset;
+    return d;
+  }, "The surface stage's default options.");
 
   m.def(
       "ses_signed_distance",
