@@ -121,6 +121,7 @@ nb::dict alignment_to_dict(Alignment&& a) {
   d["score"] = a.score;
   d["rmsd"] = a.rmsd;
   d["n_matched"] = a.n_matched;
+  d["matched_weight"] = a.matched_weight;
   d["matched"] = to_numpy(std::move(pairs), {k, 2});
   d["start"] = a.start;
   d["start_kind"] = a.start_kind;
@@ -141,8 +142,9 @@ const char* kDescriptorDoc =
     "the starts), atom_type (m,) int32 (atoms may correspond when equal); absent or None\n"
     "means not used. Options are keywords named as in align_defaults(), whose values\n"
     "are the defaults (documented in surfalign/alignment.hpp). Each alignment is a dict:\n"
-    "transform (4, 4) float64 applied to the probe, score, rmsd (Å), n_matched, matched\n"
-    "(k, 2) int32 (reference point, probe point), start, start_kind, iterations.";
+    "transform (4, 4) float64 applied to the probe, score, rmsd (Å), n_matched,\n"
+    "matched_weight (the score's k), matched (k, 2) int32 (reference point, probe\n"
+    "point), start, start_kind, iterations.";
 
 }  // namespace
 

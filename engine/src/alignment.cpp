@@ -24,8 +24,13 @@ using detail::Rigid;
 // A start whose coarse score after two rounds is below this fraction of the best so far
 // is abandoned: starts come in order of their pre-score, so the good ones come first.
 constexpr double kGiveUpFraction = 0.5;
+// The same in the fine stage, where the solutions come in order of their coarse score.
+constexpr double kFineGiveUpFraction = 0.7;
+// Clique starts are pre-scored on the first points of the farthest-point subsample (its
+// prefix is itself spread evenly): enough to rank, and the cost of a start stays small.
+constexpr size_t kPrescorePoints = 32;
 // Voxel edge of the nearest-point grid that pre-scores clique starts, as a fraction of d_max.
-constexpr double kVoxelFraction = 1.0 / 3.0;
+constexpr double kVoxelFraction = 0.5;
 
 [[noreturn]] void bad(const std::string& message) { throw std::invalid_argument(message); }
 
@@ -42,7 +47,7 @@ void require_finite(const std::vector<double>& x, const std::string& what, const
     if (!std::isfinite(x[i])) bad(what + ": " + name + " of point " + std::to_string(i) + " is not finite");
 }
 
-double normaliser(int n_ref, int n_probe, const AlignOptions& o) {
+double normaliser(double n_ref, double n_probe, const AlignOptions& o) {
   return o.mean_size_normalisation ? 0.5 * (n_ref + n_probe) : std::min(n_ref, n_probe);
 }
 
@@ -89,6 +94,7 @@ Alignment to_alignment(Match&& m, int start, const char* kind, int iterations) {
   a.score = m.score;
   a.rmsd = m.rmsd;
   a.n_matched = static_cast<int>(m.pairs.size());
+  a.matched_weight = m.weight;
   a.matched = std::move(m.pairs);
   a.start = start;
   a.start_kind = kind;
@@ -117,6 +123,7 @@ void validate(const AlignOptions& o) {
   non_negative(o.potential_weight, "potential_weight");
   non_negative(o.lipophilicity_weight, "lipophilicity_weight");
   non_negative(o.shape_weight, "shape_weight");
+  non_negative(o.polar_weight, "polar_weight");
   positive(o.clique_tolerance, "clique_tolerance");
   non_negative(o.clique_min_distance, "clique_min_distance");
   at_least(o.clique_min, 3, "clique_min");
@@ -169,6 +176,7 @@ struct Aligner::Impl {
   PointSet ref;
   detail::PointGrid grid;
   detail::NearestVoxels voxels;
+  std::unique_ptr<detail::ClassTables> tables;
 
   // Everything one probe needs, built per call so align() stays const and thread-safe.
   struct Pair {
@@ -178,7 +186,7 @@ struct Aligner::Impl {
     double n_full;
     Pair(const Impl& I, const SurfaceDescriptor& d)
         : probe(detail::make_point_set(d)), terms(detail::property_terms(I.ref, probe, I.o)),
-          matcher(I.ref, I.grid, probe, terms, I.o), n_full(normaliser(I.ref.size(), probe.size(), I.o)) {}
+          matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), n_full(normaliser(detail::weighted_size(I.ref, I.o), detail::weighted_size(probe, I.o), I.o)) {}
   };
 
   // Fraction-weighted count of subsample points whose (approximately) nearest reference
@@ -188,15 +196,17 @@ struct Aligner::Impl {
     const bool normals = !ref.n.empty() && !pr.probe.n.empty() && o.max_normal_angle < 180.0;
     const double cos_max = std::cos(o.max_normal_angle * M_PI / 180.0);
     double s = 0.0;
-    for (int32_t q : sub) {
+    const size_t n = std::min(sub.size(), kPrescorePoints);
+    for (size_t i = 0; i < n; ++i) {
+      const int32_t q = sub[i];
       const Eigen::Vector3d y = T(pr.probe.x[q]);
       const int32_t p = voxels.nearest(y);
       if (p < 0) continue;
       const double d2 = (ref.x[p] - y).squaredNorm();
       if (d2 >= d2max) continue;
-      if (o.match_classes && !classes_compatible(ref.cls[p], pr.probe.cls[q])) continue;
+      if (!tables->compatible[pr.probe.cls[q]][ref.cls[p]]) continue;
       if (normals && ref.n[p].dot(T.R * pr.probe.n[q]) < cos_max) continue;
-      s += 1.0 - d2 / d2max;
+      s += tables->weight[ref.cls[p]][pr.probe.cls[q]] * (1.0 - d2 / d2max);
     }
     return s;
   }
@@ -275,6 +285,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
   impl_->grid.build(impl_->ref.x, options.d_max);
+  impl_->tables = std::make_unique<detail::ClassTables>(options);
   impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + std::sqrt(3.0) * kVoxelFraction / 2.0),
                       options.d_max * kVoxelFraction);
 }
@@ -315,8 +326,11 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   }
   const size_t n_refine = static_cast<size_t>(std::max(o.refine_starts, o.top_k));
   std::vector<Solution> fine = Impl::distinct(std::move(rough), pose, o.distinct_rmsd, n_refine);
+  double best_fine = 0.0;
   for (Solution& sol : fine) {
-    Match m = pr.matcher.iterate(sol.match.T, nullptr, pr.n_full, o.max_iterations);
+    Match m = pr.matcher.iterate(sol.match.T, nullptr, pr.n_full, o.max_iterations,
+                                 kFineGiveUpFraction * best_fine);
+    best_fine = std::max(best_fine, m.score);
     sol.iterations += m.iterations;
     sol.match = std::move(m);
   }
@@ -374,6 +388,7 @@ const std::vector<AlignOptionField>& align_option_fields() {
       real("potential_weight", &O::potential_weight),
       real("lipophilicity_weight", &O::lipophilicity_weight),
       real("shape_weight", &O::shape_weight),
+      real("polar_weight", &O::polar_weight),
       real("clique_tolerance", &O::clique_tolerance),
       real("clique_min_distance", &O::clique_min_distance),
       integer("clique_min", &O::clique_min),

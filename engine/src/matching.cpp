@@ -3,10 +3,10 @@
 // shortest paths, every prefix scored; Kabsch refits in between.
 #include "matching.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
 
-#include <array>
 #include <cmath>
 #include <limits>
 #include <queue>
@@ -29,27 +29,31 @@ bool compatible_rule(int32_t a, int32_t b) {
   return false;
 }
 
-// All 7-bit class pairs, looked up in the inner loop.
-const std::array<std::array<uint8_t, 128>, 128>& compatibility_table() {
-  static const auto table = [] {
-    std::array<std::array<uint8_t, 128>, 128> t{};
-    for (int a = 0; a < 128; ++a)
-      for (int b = 0; b < 128; ++b) t[a][b] = compatible_rule(a, b) ? 1 : 0;
-    return t;
-  }();
-  return table;
-}
-
 }  // namespace
 
 bool classes_compatible(int32_t a, int32_t b) { return compatible_rule(a, b); }
 
-double matching_score(int n_matched, double rmsd, int n_reference, int n_probe,
+bool polar_pair(int32_t a, int32_t b) {
+  return ((a & kDonorLike) && (b & kDonorLike)) || ((a & kAcceptorLike) && (b & kAcceptorLike));
+}
+
+double pair_weight(int32_t a, int32_t b, const AlignOptions& o) {
+  return polar_pair(a, b) ? 1.0 + o.polar_weight : 1.0;
+}
+
+double surface_weight(const SurfaceDescriptor& s, const AlignOptions& o) {
+  if (s.point_class.empty()) return static_cast<double>(s.points.size());
+  double w = 0.0;
+  for (int32_t c : s.point_class) w += pair_weight(c, c, o);
+  return w;
+}
+
+double matching_score(double k, double rmsd, double n_reference, double n_probe,
                       const AlignOptions& o) {
-  if (n_matched <= 0 || n_reference <= 0 || n_probe <= 0) return 0.0;
+  if (k <= 0 || n_reference <= 0 || n_probe <= 0) return 0.0;
   const double n = o.mean_size_normalisation ? 0.5 * (n_reference + n_probe)
                                              : std::min(n_reference, n_probe);
-  return n_matched / n * std::exp(-o.alpha * rmsd);
+  return k / n * std::exp(-o.alpha * rmsd);
 }
 
 Eigen::Matrix4d kabsch(const std::vector<Eigen::Vector3d>& target,
@@ -96,6 +100,26 @@ Rigid KabschSums::solve() const {
   if (!(w_ > 0.0)) return T;
   const Eigen::Vector3d mt = st_ / w_, mm = sm_ / w_;
   const Eigen::Matrix3d H = smt_ - w_ * mm * mt.transpose();  // Σ w (m − m̄)(t − t̄)ᵀ
+  // Fast path, 4x cheaper than the SVD: H = U S Vᵀ with V and S² from the closed-form
+  // eigen decomposition of HᵀH, u_i = H v_i / s_i for the two largest. The third column
+  // is never needed: R = V diag(1, 1, det V det U) Uᵀ and u3 = det U · (u1 × u2) give
+  // R = v1 u1ᵀ + v2 u2ᵀ + det V · v3 (u1 × u2)ᵀ, also when s3 = 0 (planar points). Squaring
+  // H costs accuracy when s2 << s1 (nearly collinear points): those take the SVD below;
+  // with s2² > 1e-3 s1² the two agree to ~1e-10.
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+  eig.computeDirect(H.transpose() * H);
+  const Eigen::Vector3d& l = eig.eigenvalues();  // increasing
+  if (l[2] > 0.0 && l[1] > 1e-3 * l[2]) {
+    const Eigen::Matrix3d& E = eig.eigenvectors();
+    const Eigen::Vector3d v1 = E.col(2), v2 = E.col(1), v3 = E.col(0);
+    const Eigen::Vector3d u1 = (H * v1).normalized();
+    Eigen::Vector3d u2 = H * v2;
+    u2 = (u2 - u1.dot(u2) * u1).normalized();
+    const double det_v = v1.dot(v2.cross(v3)) < 0.0 ? -1.0 : 1.0;
+    T.R = v1 * u1.transpose() + v2 * u2.transpose() + det_v * v3 * u1.cross(u2).transpose();
+    T.t = mt - T.R * mm;
+    return T;
+  }
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Eigen::Matrix3d& U = svd.matrixU();
   const Eigen::Matrix3d& V = svd.matrixV();
@@ -143,6 +167,12 @@ PointSet make_point_set(const SurfaceDescriptor& d) {
   s.potential_ms = mean_square(s.potential);
   s.lipophilicity_ms = mean_square(s.lipophilicity);
   return s;
+}
+
+double weighted_size(const PointSet& s, const AlignOptions& o) {
+  double w = 0.0;
+  for (uint8_t c : s.cls) w += pair_weight(c, c, o);
+  return w;
 }
 
 void PointGrid::build(const std::vector<Eigen::Vector3d>& x, double cell) {
@@ -252,31 +282,30 @@ PropertyTerms property_terms(const PointSet& ref, const PointSet& probe, const A
   return t;
 }
 
+ClassTables::ClassTables(const AlignOptions& o) {
+  for (int a = 0; a < 128; ++a)
+    for (int b = 0; b < 128; ++b) {
+      compatible[a][b] = !o.match_classes || classes_compatible(a, b);
+      weight[a][b] = static_cast<float>(pair_weight(a, b, o));
+    }
+}
+
 Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& probe,
-                 const PropertyTerms& terms, const AlignOptions& options)
-    : ref_(ref), grid_(grid), probe_(probe), terms_(terms), o_(options) {
+                 const PropertyTerms& terms, const ClassTables& tables, const AlignOptions& options)
+    : ref_(ref), grid_(grid), probe_(probe), terms_(terms), tables_(tables), o_(options) {
   d2_max_ = o_.d_max * o_.d_max;
   use_normals_ = !ref_.n.empty() && !probe_.n.empty() && o_.max_normal_angle < 180.0;
   cos_max_ = std::cos(o_.max_normal_angle * M_PI / 180.0);
-  auto any_class = [](const PointSet& s) {
-    for (uint8_t c : s.cls)
-      if (c) return true;
-    return false;
-  };
-  use_classes_ = o_.match_classes && any_class(ref_) && any_class(probe_);
   y_.assign(probe_.x.size(), Eigen::Vector3d::Zero());
   ref_used_.assign(ref_.x.size(), 0);
   probe_used_.assign(probe_.x.size(), 0);
   const size_t kmax = std::min(ref_.x.size(), probe_.x.size());
-  log_k_.resize(kmax + 1, 0.0);
-  for (size_t k = 1; k <= kmax; ++k) log_k_[k] = std::log(static_cast<double>(k));
   cand_.reserve(8 * probe_.x.size());
   accepted_.reserve(kmax);
 }
 
 void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
   cand_.clear();
-  const auto& table = compatibility_table();
   const bool props = !terms_.ref.empty();
   const int n = subset ? static_cast<int>(subset->size()) : probe_.size();
   for (int i = 0; i < n; ++i) {
@@ -285,12 +314,12 @@ void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
     y_[q] = y;
     Eigen::Vector3d nq = Eigen::Vector3d::Zero();
     if (use_normals_) nq = T.R * probe_.n[q];
-    const auto& row = table[probe_.cls[q]];
+    const uint8_t* row = tables_.compatible[probe_.cls[q]];
     const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
     grid_.for_each_near(y, [&](int32_t p, const Eigen::Vector3d& xp) {
       const double d2 = (xp - y).squaredNorm();
       if (d2 >= d2_max_) return;
-      if (use_classes_ && !row[ref_.cls[p]]) return;
+      if (!row[ref_.cls[p]]) return;
       if (use_normals_ && ref_.n[p].dot(nq) < cos_max_) return;
       float key = static_cast<float>(std::sqrt(d2));
       if (props) key += (terms_.ref[p] - pq).cwiseAbs().sum();
@@ -315,23 +344,26 @@ double Matcher::greedy(double normaliser, Match* out) {
     return a.p != b.p ? a.p < b.p : a.q < b.q;
   });
   accepted_.clear();
-  const size_t kmax = log_k_.size() - 1;
+  const size_t kmax = std::min(ref_.x.size(), probe_.x.size());
   const double log_n = std::log(normaliser);
-  double s2 = 0.0, best = -std::numeric_limits<double>::infinity(), best_rmsd = 0.0;
+  double s2 = 0.0, sw = 0.0, best = -std::numeric_limits<double>::infinity(), best_rmsd = 0.0,
+         best_w = 0.0;
   size_t best_k = 0;
   for (const Candidate& c : cand_) {
     if (ref_used_[c.p] || probe_used_[c.q]) continue;
     ref_used_[c.p] = probe_used_[c.q] = 1;
     accepted_.emplace_back(c.p, c.q);
     s2 += (ref_.x[c.p] - y_[c.q]).squaredNorm();
+    sw += tables_.weight[ref_.cls[c.p]][probe_.cls[c.q]];
     const size_t k = accepted_.size();
     if (k >= 3) {
       const double rmsd = std::sqrt(s2 / k);
-      const double log_score = log_k_[k] - log_n - o_.alpha * rmsd;  // log of eq. (2)
+      const double log_score = std::log(sw) - log_n - o_.alpha * rmsd;  // log of eq. (2)
       if (log_score > best) {
         best = log_score;
         best_k = k;
         best_rmsd = rmsd;
+        best_w = sw;
       }
     }
     if (k == kmax) break;
@@ -340,6 +372,7 @@ double Matcher::greedy(double normaliser, Match* out) {
   if (best_k < 3) return 0.0;
   out->pairs.assign(accepted_.begin(), accepted_.begin() + best_k);
   out->rmsd = best_rmsd;
+  out->weight = best_w;
   out->score = std::exp(best);
   return out->score;
 }
@@ -388,9 +421,9 @@ double Matcher::exact(double normaliser, Match* out) {
   std::vector<int> prev_node(n_nodes), prev_edge(n_nodes);
   using Item = std::pair<double, int>;
   std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
-  const size_t kmax = log_k_.size() - 1;
+  const size_t kmax = std::min(ref_.x.size(), probe_.x.size());
   const double log_n = std::log(normaliser);
-  double s2 = 0.0, best = -inf, best_rmsd = 0.0;
+  double s2 = 0.0, sw = 0.0, best = -inf, best_rmsd = 0.0, best_w = 0.0;
   for (size_t k = 1; k <= kmax; ++k) {
     std::fill(dist.begin(), dist.end(), inf);
     dist[0] = 0.0;
@@ -419,14 +452,20 @@ double Matcher::exact(double normaliser, Match* out) {
       ed.cap -= 1;
       g[v][ed.rev].cap += 1;
       // probe→reference adds a pair, reference→probe takes one back
-      if (ed.cand >= 0) s2 += prev_node[v] < first_ref ? d2[ed.cand] : -d2[ed.cand];
+      if (ed.cand >= 0) {
+        const double sign = prev_node[v] < first_ref ? 1.0 : -1.0;
+        const Candidate& c = cand_[ed.cand];
+        s2 += sign * d2[ed.cand];
+        sw += sign * tables_.weight[ref_.cls[c.p]][probe_.cls[c.q]];
+      }
     }
     if (k < 3) continue;
     const double rmsd = std::sqrt(std::max(s2, 0.0) / k);
-    const double log_score = log_k_[k] - log_n - o_.alpha * rmsd;
+    const double log_score = std::log(std::max(sw, 1e-300)) - log_n - o_.alpha * rmsd;
     if (log_score > best) {
       best = log_score;
       best_rmsd = rmsd;
+      best_w = sw;
       out->pairs.clear();
       for (int u = 1; u < first_ref; ++u)
         for (const Edge& ed : g[u])
@@ -442,13 +481,14 @@ double Matcher::exact(double normaliser, Match* out) {
     return (ref_.x[a.first] - y_[a.second]).squaredNorm() < (ref_.x[b.first] - y_[b.second]).squaredNorm();
   });
   out->rmsd = best_rmsd;
+  out->weight = best_w;
   out->score = std::exp(best);
   return out->score;
 }
 
 Rigid Matcher::refit(const Match& m) const {
   KabschSums sums;
-  for (const auto& [p, q] : m.pairs) sums.add(ref_.x[p], probe_.x[q]);
+  for (const auto& [p, q] : m.pairs) sums.add(ref_.x[p], probe_.x[q], tables_.weight[ref_.cls[p]][probe_.cls[q]]);
   return sums.solve();
 }
 

@@ -65,6 +65,8 @@ struct PointSet {
   int size() const { return static_cast<int>(x.size()); }
 };
 PointSet make_point_set(const SurfaceDescriptor& d);
+// Σ over the points of pair_weight(c, c): the weighted size of the score's normaliser.
+double weighted_size(const PointSet& s, const AlignOptions& o);
 
 // Uniform grid hash with cells of the query radius: the 27 cells around a query hold
 // every point within that radius. Points are stored in cell order.
@@ -123,11 +125,20 @@ struct PropertyTerms {
 };
 PropertyTerms property_terms(const PointSet& ref, const PointSet& probe, const AlignOptions& o);
 
+// Per pair of point classes (7 bits each), from the options: may the two be matched
+// (classes_compatible, or always without match_classes) and the pair's weight.
+struct ClassTables {
+  explicit ClassTables(const AlignOptions& o);
+  uint8_t compatible[128][128];
+  float weight[128][128];
+};
+
 struct Match {
   Rigid T;
   double score = 0.0;
   double rmsd = 0.0;
   std::vector<std::pair<int32_t, int32_t>> pairs;  // (reference, probe), in acceptance order
+  double weight = 0.0;                             // Σ pair weights
   int iterations = 0;
 };
 
@@ -136,7 +147,7 @@ struct Match {
 class Matcher {
  public:
   Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& probe,
-          const PropertyTerms& terms, const AlignOptions& options);
+          const PropertyTerms& terms, const ClassTables& tables, const AlignOptions& options);
 
   // The best-scoring prefix of the matching under T of the probe points in subset (all
   // when null); normaliser is the N of the score. Fewer than 3 pairs: score 0, no pairs.
@@ -163,15 +174,15 @@ class Matcher {
   const PointGrid& grid_;
   const PointSet& probe_;
   const PropertyTerms& terms_;
+  const ClassTables& tables_;
   const AlignOptions& o_;
   double d2_max_ = 0.0, cos_max_ = -1.0;
-  bool use_normals_ = false, use_classes_ = false;
+  bool use_normals_ = false;
 
   std::vector<Candidate> cand_;
   std::vector<Eigen::Vector3d> y_;      // transformed probe points (only those of the subset)
   std::vector<char> ref_used_, probe_used_;
   std::vector<std::pair<int32_t, int32_t>> accepted_;
-  std::vector<double> log_k_;          // log k for k = 0..min(|P|, |Q|)
   Match scratch_[2];
 };
 

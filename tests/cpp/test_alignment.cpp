@@ -208,6 +208,37 @@ TEST(MatchingScore, FormulaOnAHandExample) {
   EXPECT_EQ(surfalign::matching_score(0, 0.0, 20, 40, o), 0.0);
 }
 
+TEST(MatchingScore, PolarPairsCountMore) {
+  using namespace surfalign;
+  AlignOptions o;
+  o.polar_weight = 2.0;
+  EXPECT_EQ(pair_weight(point_donor, point_polar_h, o), 3.0);
+  EXPECT_EQ(pair_weight(point_acceptor, point_anion | point_acceptor, o), 3.0);
+  EXPECT_EQ(pair_weight(point_apolar, point_aromatic, o), 1.0);
+  EXPECT_EQ(pair_weight(point_donor, point_acceptor, o), 1.0);  // compatible or not, no shared feature
+  // 3 apolar + 2 donor points matched onto themselves: k = 3 + 2·3 = 9 = the weighted size
+  SurfaceDescriptor d;
+  for (int i = 0; i < 5; ++i) {
+    d.points.push_back({10.0 * i, 0, 0});
+    d.point_class.push_back(i < 3 ? point_apolar : point_donor);
+  }
+  EXPECT_EQ(surface_weight(d, o), 9.0);
+  Alignment a = match_points(d, d, Matrix4d::Identity(), o);
+  EXPECT_EQ(a.n_matched, 5);
+  EXPECT_EQ(a.matched_weight, 9.0);
+  EXPECT_NEAR(a.score, 1.0, 1e-12);
+  // a probe whose two donors are now apolar: k = 5 of a weighted size min(9, 5)
+  SurfaceDescriptor apolar = d;
+  for (auto& c : apolar.point_class) c = point_apolar;
+  o.match_classes = false;
+  a = match_points(d, apolar, Matrix4d::Identity(), o);
+  EXPECT_EQ(a.matched_weight, 5.0);
+  EXPECT_NEAR(a.score, 1.0, 1e-12);
+  o.mean_size_normalisation = true;
+  a = match_points(d, apolar, Matrix4d::Identity(), o);
+  EXPECT_NEAR(a.score, 5.0 / 7.0, 1e-12);
+}
+
 // Five pairs far apart from each other: four at distance 0, one at 2 Å.
 SurfaceDescriptor line(const std::vector<double>& dy) {
   SurfaceDescriptor d;
@@ -490,8 +521,8 @@ TEST(Alignment, TopKAreDistinctAndRanked) {
     for (size_t j = 0; j < i; ++j)
       EXPECT_GT(rms_between(probe.atom_xyz, result[i].transform, result[j].transform), o.distinct_rmsd);
     EXPECT_NEAR(result[i].score,
-                surfalign::matching_score(result[i].n_matched, result[i].rmsd, static_cast<int>(m.d.points.size()),
-                                          static_cast<int>(probe.points.size()), o),
+                surfalign::matching_score(result[i].matched_weight, result[i].rmsd,
+                                          surfalign::surface_weight(m.d, o), surfalign::surface_weight(probe, o), o),
                 1e-9);
   }
 }

@@ -52,13 +52,14 @@ struct SurfaceDescriptor {
 // Defaults are for points at ~2 Å spacing (139 on tipranavir, as in the paper), chosen on
 // the PKA crystal ligands, the Mac1 and enterovirus fragments and FEP+ series (DESIGN.md).
 struct AlignOptions {
-  // Matching (§2.2). A pair (p, q) is a candidate when |x(p) − T x(q)| < d_max; 1.5 Å is
-  // 3/4 of the spacing: nearly every point of an identical surface sampled elsewhere has a
-  // partner that close, and a neighbour one spacing away does not.
-  double d_max = 1.5;
+  // Matching (§2.2). A pair (p, q) is a candidate when |x(p) − T x(q)| < d_max. One
+  // spacing: two samplings of one surface always have partners that close, and the looser
+  // overlap of two different ligands in one pocket still counts (1.5 Å placed fewer PKA
+  // ligands; the rmsd term below keeps the far pairs out anyway).
+  double d_max = 2.0;
   // score = k / min(|P|, |Q|) · exp(−alpha · rmsd), Å⁻¹. With rmsd r, one more pair at
-  // distance d raises the score iff d² < r² + 2r/alpha: at alpha = 1 and r ≈ 0.7 Å (two
-  // samplings of one surface) pairs up to ~1.4 Å are worth taking.
+  // distance d raises the score iff d² < r² + 2r/alpha: at alpha = 1 and r ≈ 0.8 Å (two
+  // different ligands) pairs up to ~1.5 Å are worth taking.
   double alpha = 1.0;
   double epsilon = 1e-3;          // iterate while the score improves by more than this
   int max_iterations = 50;        // matching + refit rounds per start, fine stage
@@ -74,6 +75,11 @@ struct AlignOptions {
   double potential_weight = 0.5;
   double lipophilicity_weight = 0.25;
   double shape_weight = 0.25;
+  // A matched pair whose points share a donor-like or an acceptor-like feature counts
+  // 1 + polar_weight in the score's k, and each molecule's size is the same weighted
+  // count of its points (so a perfect self-match still scores 1): the few polar points
+  // that decide a binding mode are not outvoted by the many apolar ones. 0: the paper.
+  double polar_weight = 2.0;
 
   // Starts: correspondence graph of heavy atoms (nodes: atom pairs of equal type; an edge
   // when |d_A(i, j) − d_B(k, l)| < clique_tolerance and both distances >= clique_min_distance,
@@ -82,14 +88,14 @@ struct AlignOptions {
   double clique_min_distance = 2.0;  // Å
   int clique_min = 3, clique_max = 4;
   int max_cliques = 1000;         // cliques enumerated (those of high-degree nodes first)
-  int max_starts = 24;            // clique starts kept after ranking and clustering
+  int max_starts = 16;            // clique starts kept after ranking and clustering
   bool principal_axes_starts = true;  // + the 4 proper rotations between the principal frames
   double start_cluster_rmsd = 1.0;    // Å: starts that move the probe atoms less apart are one
 
   // Coarse-to-fine: every start is first iterated on a farthest-point subsample of the
   // probe's points; only the best distinct ones are refined on all points.
   int coarse_points = 48;         // 0: no coarse stage
-  int coarse_iterations = 8;
+  int coarse_iterations = 5;
   int refine_starts = 6;          // at least top_k are refined
 
   // Results.
@@ -110,6 +116,7 @@ struct Alignment {
   double score = 0.0;
   double rmsd = 0.0;              // Å, over the matched pairs, under transform
   int n_matched = 0;
+  double matched_weight = 0.0;    // Σ pair_weight over the matched pairs: the score's k
   std::vector<std::pair<int32_t, int32_t>> matched;  // (reference point, probe point)
   int start = -1;                 // index of its start: cliques first, then principal axes; -1 given
   std::string start_kind;         // "clique", "principal_axes" or "given"
@@ -124,10 +131,15 @@ Eigen::Matrix4d kabsch(const std::vector<Eigen::Vector3d>& target,
                        const std::vector<Eigen::Vector3d>& moving,
                        const std::vector<double>& weights = {});
 
-// Eq. (2) of the paper: n_matched / N · exp(−alpha · rmsd), N = min(n_reference, n_probe)
-// or their mean with mean_size_normalisation.
-double matching_score(int n_matched, double rmsd, int n_reference, int n_probe,
+// Eq. (2) of the paper: k / N · exp(−alpha · rmsd), N = min(n_reference, n_probe) or their
+// mean with mean_size_normalisation; k and the sizes are counts of pairs and points, or
+// with polar_weight > 0 their weighted counts (Alignment::matched_weight, surface_weight).
+double matching_score(double k, double rmsd, double n_reference, double n_probe,
                       const AlignOptions& options = {});
+// The weight of a point pair (1, or 1 + polar_weight for shared polar features) and the
+// weighted size of a descriptor's points, as the score counts them.
+double pair_weight(int32_t class_a, int32_t class_b, const AlignOptions& options = {});
+double surface_weight(const SurfaceDescriptor& surface, const AlignOptions& options = {});
 
 // Aligns many probes onto one reference: builds the reference's neighbour grid, nearest-
 // point voxels and atom distances once. align() is const and safe to call from several
