@@ -15,8 +15,10 @@ Sets (../shared/data, relative to the repository):
   mac1     SARS-CoV-2 Mac1 fragment hits, pairs in the same site (< 2 Å)
   ev       enterovirus EV-A71 2A and EV-D68 3C fragment hits, same site (< 2 Å)
   fep      pairs within FEP+ congeneric series, modelled poses (< 2 Å)
-  partial  each ring system of a PKA ligand with its first substituent atoms, cut out,
-           in a random pose, onto its parent (< 1 Å to its place in the parent)
+  partial  the largest ring system of each PKA ligand with its first acyclic substituent
+           atoms, cut out, in a random pose, onto its parent (< 1 Å to its place there)
+  partial_all  the same for every ring system of 6 or more heavy atoms (harder: many
+           are a toluene or a phenol, and the parent has two such rings)
 Same site: centroids closer than 4 Å; chain copies and alternate locations of one
 compound (equal canonical SMILES) are no pair. Fragment and FEP pairs are sampled with
 a fixed seed (--pairs per set).
@@ -53,7 +55,8 @@ from rdkit.Chem import rdMolAlign, rdShapeAlign
 from rdkit.Geometry import Point3D
 
 import surfalign
-from surfalign import align as sa
+from surfalign import align_defaults, prepare
+from surfalign import align as surfalign_align
 
 RDLogger.DisableLog("rdApp.*")
 
@@ -65,7 +68,7 @@ EV = DATA / "xchem_fragment_hits_enterovirus"
 FEP = DATA / "fep_plus_benchmark_congeneric" / "jacs_set"
 FEP_SERIES = ("tyk2", "cdk2", "p38", "thrombin_core", "ptp1b", "bace")
 
-ALL_SETS = ("self", "pka", "mac1", "ev", "fep", "partial")
+ALL_SETS = ("self", "pka", "mac1", "ev", "fep", "partial", "partial_all")
 ALL_TOOLS = ("surfalign", "shape", "color", "o3a")
 TOOL_LABELS = {"surfalign": "surfalign", "shape": "rdShapeAlign shape",
                "color": "rdShapeAlign color", "o3a": "O3A"}
@@ -213,9 +216,11 @@ def set_fep(rng, n_pairs, series=FEP_SERIES):
 
 
 def ring_system_fragments(mol, min_heavy=6):
-    """Each ring system (rings sharing atoms) of mol with its first substituent atoms
-    (and what those carry by double or triple bonds), cut out with the parent's
-    coordinates; cut single bonds are capped with hydrogens along the bond."""
+    """Each ring system (rings sharing atoms) of mol with its first acyclic substituent
+    atoms (and what those carry by double or triple bonds: C=O, C=N, C#N), cut out with
+    the parent's coordinates; cut single bonds (to the rest of the chain, or to another
+    ring system) are capped with hydrogens along the bond. Fragments of fewer than
+    min_heavy heavy atoms, or within 3 of the whole, are left out. Largest first."""
     rings = [set(r) for r in mol.GetRingInfo().AtomRings()]
     systems = []
     for r in rings:
@@ -230,15 +235,16 @@ def ring_system_fragments(mol, min_heavy=6):
         keep = set(system)
         for i in system:
             for nb in mol.GetAtomWithIdx(i).GetNeighbors():
-                if nb.GetAtomicNum() > 1:
+                if nb.GetAtomicNum() > 1 and not nb.IsInRing():
                     keep.add(nb.GetIdx())
         grow = True
-        while grow:                           # through non-single bonds (C=O, C#N)
+        while grow:                           # through acyclic multiple bonds
             grow = False
             for i in list(keep):
                 for b in mol.GetAtomWithIdx(i).GetBonds():
                     j = b.GetOtherAtomIdx(i)
-                    if j not in keep and b.GetBondType() != Chem.BondType.SINGLE:
+                    if j not in keep and not b.IsInRing() and \
+                            b.GetBondType() != Chem.BondType.SINGLE:
                         keep.add(j)
                         grow = True
         for i in list(keep):                  # the hydrogens of kept atoms
@@ -251,7 +257,7 @@ def ring_system_fragments(mol, min_heavy=6):
         frag = _cut(mol, keep)
         if frag is not None:
             out.append(frag)
-    return out
+    return sorted(out, key=lambda f: -f.GetNumHeavyAtoms())
 
 
 def _cut(mol, keep):
@@ -282,11 +288,15 @@ def _cut(mol, keep):
     return frag
 
 
-def set_partial(ligands):
+def set_partial(ligands, every=False):
+    """The largest ring-system fragment of each ligand (every=False: set 'partial'),
+    or all of them (set 'partial_all')."""
+    name_of_set = "partial_all" if every else "partial"
     cases = []
     for name, mol in ligands:
-        for k, frag in enumerate(ring_system_fragments(mol)):
-            cases.append(Case("partial", f"{name}<-ring{k + 1}({frag.GetNumHeavyAtoms()})",
+        fragments = ring_system_fragments(mol)
+        for k, frag in enumerate(fragments if every else fragments[:1]):
+            cases.append(Case(name_of_set, f"{name}<-ring{k + 1}({frag.GetNumHeavyAtoms()})",
                               mol, frag, THRESHOLDS["partial"], f"partial/{name}/{k}"))
     return cases
 
@@ -302,13 +312,13 @@ class SurfalignTool:
 
     def _prepared(self, key, mol):
         if self.cache_dir is None:
-            return sa.prepare(mol, spacing=self.spacing, keep_surface=False)
+            return prepare(mol, spacing=self.spacing, keep_surface=False)
         path = self.cache_dir / (key.replace("/", "__").replace("<", "_").replace(">", "_")
                                  + f"__d{self.spacing:g}.pkl")
         if path.exists():
             with open(path, "rb") as f:
                 return pickle.load(f)
-        prepared = sa.prepare(mol, spacing=self.spacing, keep_surface=False)
+        prepared = prepare(mol, spacing=self.spacing, keep_surface=False)
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "wb") as f:
             pickle.dump(prepared, f)
@@ -322,15 +332,18 @@ class SurfalignTool:
         return self._refs[rkey]
 
     def run(self, case, moved):
+        """(aligned Mol or None, seconds to prepare the probe and align, seconds to
+        align); the preparation time is the one measured when it was made (a cached
+        surface costs nothing to load, but is not counted as free)."""
         ref = self.reference(case)
-        t0 = time.perf_counter()
         probe = self._prepared("probe/" + case.key, moved)
+        t_prepare = sum(probe.seconds.values())
         t1 = time.perf_counter()
-        result = sa.align(ref, probe, top=1, **self.options)
-        t2 = time.perf_counter()
+        result = surfalign_align(ref, probe, top=1, **self.options)
+        t_align = time.perf_counter() - t1
         if not result:
-            return None, t2 - t0, t2 - t1
-        return result[0].aligned_mol(), t2 - t0, t2 - t1
+            return None, t_prepare + t_align, t_align
+        return result[0].aligned_mol(), t_prepare + t_align, t_align
 
 
 def run_shape(case, moved, colors):
@@ -391,7 +404,7 @@ def hash_key(key: str) -> int:
 def throughput(ligands, options, spacing, repeats):
     """Pairs per second over all ordered PKA pairs, everything prepared beforehand."""
     mols = [m for _, m in ligands]
-    prepared = [sa.prepare(m, spacing=spacing, keep_surface=False) for m in mols]
+    prepared = [prepare(m, spacing=spacing, keep_surface=False) for m in mols]
     pairs = [(i, j) for i in range(len(mols)) for j in range(len(mols)) if i != j]
     opts = dict(options)
     opts["top_k"] = 1
@@ -464,16 +477,20 @@ def print_table(summary, tools, tput):
                          is not None else f"{'-':>18}" for t in tools)
         print(row)
     if "surfalign" in tools:
-        print("\nmedian seconds per pair (surfalign: probe surface prepared + aligned; "
-              "ratio = tool / surfalign)")
-        print(f"{'set':<9} " + "  ".join(f"{TOOL_LABELS[t][:18]:>18}" for t in tools))
+        print("\nmedian milliseconds per pair; ratio = tool / surfalign's alignment "
+              "(surfalign: + preparing the probe's surface, points and properties)")
+        print(f"{'set':<9} {'surfalign prep':>14} " +
+              "  ".join(f"{TOOL_LABELS[t][:18]:>18}" for t in tools))
         for name, s in summary.items():
-            base = s["tools"]["surfalign"]["median_seconds"]
+            sa_tool = s["tools"]["surfalign"]
+            base = sa_tool["median_seconds_align"]
+            prep = sa_tool["median_seconds"] - base
             cells = []
             for t in tools:
-                v = s["tools"][t]["median_seconds"]
-                cells.append(f"{v:>9.4f} ({v / base:>5.2f}x)" if base else f"{v:>18.4f}")
-            print(f"{name:<9} " + "  ".join(f"{c:>18}" for c in cells))
+                v = s["tools"][t]["median_seconds_align"]
+                cells.append(f"{1e3 * v:>8.2f} ({v / base:>5.2f}x)" if base else
+                             f"{1e3 * v:>18.2f}")
+            print(f"{name:<9} {1e3 * prep:>14.1f} " + "  ".join(f"{c:>18}" for c in cells))
     if tput:
         print("\nthroughput on prepared inputs, one core (156 PKA pairs, median of repeats)")
         for t, v in tput.items():
@@ -545,7 +562,7 @@ def main(argv=None):
         options["alpha"] = args.alpha
     if args.d_max is not None:
         options["d_max"] = args.d_max
-    effective = {**sa.align_defaults(), **options} if "surfalign" in tools else options
+    effective = {**align_defaults(), **options} if "surfalign" in tools else options
     n_pairs = 10 if args.quick else args.pairs
     repeats = 1 if args.quick else args.repeats
     rng = np.random.default_rng(args.seed)
@@ -569,7 +586,7 @@ def main(argv=None):
         elif name == "fep":
             cases = set_fep(rng, n_pairs)
         else:
-            cases = set_partial(ligands)
+            cases = set_partial(ligands, every=name == "partial_all")
         t0 = time.time()
         results = run_set(cases, tools, surf, args.seed)
         summary[name] = summarise(cases, results, cases[0].threshold if cases else None)
