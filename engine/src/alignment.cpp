@@ -315,6 +315,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
 
   std::vector<Solution> rough;
   rough.reserve(starts.size());
+  pr.matcher.set_exact(false);  // greedy in the search; exact_matching polishes the results
   double best = 0.0;
   for (size_t s = 0; s < starts.size(); ++s) {
     Solution sol;
@@ -335,6 +336,16 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
     sol.match = std::move(m);
   }
   fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
+  if (o.exact_matching) {
+    // the greedy solutions polished with exact matchings: what greedy costs, measured
+    pr.matcher.set_exact(true);
+    for (Solution& sol : fine) {
+      Match m = pr.matcher.iterate(sol.match.T, nullptr, pr.n_full, o.max_iterations);
+      sol.iterations += m.iterations;
+      sol.match = std::move(m);
+    }
+    fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
+  }
   std::vector<Alignment> out;
   out.reserve(fine.size());
   for (Solution& sol : fine)

@@ -9,7 +9,6 @@
 
 #include <cmath>
 #include <limits>
-#include <queue>
 #include <stdexcept>
 
 namespace surfalign {
@@ -294,6 +293,7 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
                  const PropertyTerms& terms, const ClassTables& tables, const AlignOptions& options)
     : ref_(ref), grid_(grid), probe_(probe), terms_(terms), tables_(tables), o_(options) {
   d2_max_ = o_.d_max * o_.d_max;
+  exact_ = o_.exact_matching;
   use_normals_ = !ref_.n.empty() && !probe_.n.empty() && o_.max_normal_angle < 180.0;
   cos_max_ = std::cos(o_.max_normal_angle * M_PI / 180.0);
   y_.assign(probe_.x.size(), Eigen::Vector3d::Zero());
@@ -335,7 +335,7 @@ double Matcher::match(const Rigid& T, const std::vector<int32_t>* subset, double
   out->pairs.clear();
   out->score = 0.0;
   out->rmsd = 0.0;
-  return o_.exact_matching ? exact(normaliser, out) : greedy(normaliser, out);
+  return exact_ ? exact(normaliser, out) : greedy(normaliser, out);
 }
 
 double Matcher::greedy(double normaliser, Match* out) {
@@ -379,83 +379,95 @@ double Matcher::greedy(double normaliser, Match* out) {
 
 // Min-cost matchings of every size k = 1, 2, ... by successive shortest augmenting paths
 // (Dijkstra with potentials; costs key² >= 0), each the cheapest matching of its size
-// among the candidates; the best-scoring size is kept.
+// among the candidates; the best-scoring size is kept. Each Dijkstra stops when it
+// reaches the sink; nodes not settled by then take the sink's distance in the potential
+// update, which keeps every reduced cost >= 0.
 double Matcher::exact(double normaliser, Match* out) {
-  std::vector<int32_t> probe_node(probe_.x.size(), -1), ref_node(ref_.x.size(), -1);
-  std::vector<int32_t> node_point;  // nodes: 0 source, then probes, then references, last sink
-  node_point.push_back(-1);
+  ExactBuffers& b = exact_buffers_;
+  const int n_probe = probe_.size(), n_ref = ref_.size();
+  b.node_of_probe.assign(n_probe, -1);
+  b.node_of_ref.assign(n_ref, -1);
+  // nodes: 0 source, probes, references, sink
+  int n_nodes = 1;
   for (const Candidate& c : cand_)
-    if (probe_node[c.q] < 0) {
-      probe_node[c.q] = static_cast<int32_t>(node_point.size());
-      node_point.push_back(c.q);
-    }
-  const int first_ref = static_cast<int>(node_point.size());
+    if (b.node_of_probe[c.q] < 0) b.node_of_probe[c.q] = n_nodes++;
+  const int first_ref = n_nodes;
   for (const Candidate& c : cand_)
-    if (ref_node[c.p] < 0) {
-      ref_node[c.p] = static_cast<int32_t>(node_point.size());
-      node_point.push_back(c.p);
-    }
-  const int sink = static_cast<int>(node_point.size());
-  const int n_nodes = sink + 1;
-  struct Edge {
-    int to, rev, cap;
-    double cost;
-    int cand;  // candidate index of a probe→reference edge, else -1
-  };
-  std::vector<std::vector<Edge>> g(n_nodes);
+    if (b.node_of_ref[c.p] < 0) b.node_of_ref[c.p] = n_nodes++;
+  const int sink = n_nodes++;
+  // edges in pairs (e, e ^ 1 its reverse), adjacency as CSR
+  const int n_edges = 2 * ((first_ref - 1) + (sink - first_ref) + static_cast<int>(cand_.size()));
+  b.to.resize(n_edges);
+  b.cap.resize(n_edges);
+  b.cost.resize(n_edges);
+  b.cand.resize(n_edges);
+  b.start.assign(n_nodes + 1, 0);
+  int e = 0;
   auto add = [&](int u, int v, double cost, int cand) {
-    g[u].push_back({v, static_cast<int>(g[v].size()), 1, cost, cand});
-    g[v].push_back({u, static_cast<int>(g[u].size()) - 1, 0, -cost, cand});
+    b.to[e] = v, b.cap[e] = 1, b.cost[e] = cost, b.cand[e] = cand, ++b.start[u + 1], ++e;
+    b.to[e] = u, b.cap[e] = 0, b.cost[e] = -cost, b.cand[e] = cand, ++b.start[v + 1], ++e;
   };
   for (int v = 1; v < first_ref; ++v) add(0, v, 0.0, -1);
   for (int v = first_ref; v < sink; ++v) add(v, sink, 0.0, -1);
-  std::vector<double> d2(cand_.size());
+  b.d2.resize(cand_.size());
   for (size_t i = 0; i < cand_.size(); ++i) {
     const Candidate& c = cand_[i];
-    d2[i] = (ref_.x[c.p] - y_[c.q]).squaredNorm();
-    add(probe_node[c.q], ref_node[c.p], static_cast<double>(c.key) * c.key, static_cast<int>(i));
+    b.d2[i] = (ref_.x[c.p] - y_[c.q]).squaredNorm();
+    add(b.node_of_probe[c.q], b.node_of_ref[c.p], static_cast<double>(c.key) * c.key, static_cast<int>(i));
   }
+  for (int v = 0; v < n_nodes; ++v) b.start[v + 1] += b.start[v];
+  b.adj.resize(n_edges);
+  b.fill.assign(b.start.begin(), b.start.end() - 1);
+  for (int k = 0; k < n_edges; ++k) b.adj[b.fill[b.to[k ^ 1]]++] = k;  // edge k leaves to[k ^ 1]
 
   const double inf = std::numeric_limits<double>::infinity();
-  std::vector<double> pot(n_nodes, 0.0), dist(n_nodes);
-  std::vector<int> prev_node(n_nodes), prev_edge(n_nodes);
+  b.pot.assign(n_nodes, 0.0);
+  b.dist.resize(n_nodes);
+  b.prev.resize(n_nodes);
+  b.done.resize(n_nodes);
   using Item = std::pair<double, int>;
-  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
+  std::vector<Item>& heap = b.heap;
   const size_t kmax = std::min(ref_.x.size(), probe_.x.size());
   const double log_n = std::log(normaliser);
   double s2 = 0.0, sw = 0.0, best = -inf, best_rmsd = 0.0, best_w = 0.0;
   for (size_t k = 1; k <= kmax; ++k) {
-    std::fill(dist.begin(), dist.end(), inf);
-    dist[0] = 0.0;
-    heap.push({0.0, 0});
+    std::fill(b.dist.begin(), b.dist.end(), inf);
+    std::fill(b.done.begin(), b.done.end(), 0);
+    b.dist[0] = 0.0;
+    heap.clear();
+    heap.push_back({0.0, 0});
     while (!heap.empty()) {
-      const auto [du, u] = heap.top();
-      heap.pop();
-      if (du > dist[u]) continue;
-      for (int e = 0; e < static_cast<int>(g[u].size()); ++e) {
-        const Edge& ed = g[u][e];
-        if (ed.cap <= 0) continue;
-        const double nd = du + ed.cost + pot[u] - pot[ed.to];
-        if (nd < dist[ed.to] - 1e-12) {
-          dist[ed.to] = nd;
-          prev_node[ed.to] = u;
-          prev_edge[ed.to] = e;
-          heap.push({nd, ed.to});
+      std::pop_heap(heap.begin(), heap.end(), std::greater<Item>());
+      const auto [du, u] = heap.back();
+      heap.pop_back();
+      if (b.done[u]) continue;
+      b.done[u] = 1;
+      if (u == sink) break;
+      for (int i = b.start[u]; i < b.start[u + 1]; ++i) {
+        const int ed = b.adj[i];
+        if (b.cap[ed] <= 0) continue;
+        const int v = b.to[ed];
+        const double nd = du + b.cost[ed] + b.pot[u] - b.pot[v];
+        if (nd < b.dist[v] - 1e-12) {
+          b.dist[v] = nd;
+          b.prev[v] = ed;
+          heap.push_back({nd, v});
+          std::push_heap(heap.begin(), heap.end(), std::greater<Item>());
         }
       }
     }
-    if (dist[sink] == inf) break;
-    for (int v = 0; v < n_nodes; ++v)
-      if (dist[v] < inf) pot[v] += dist[v];
-    for (int v = sink; v != 0; v = prev_node[v]) {
-      Edge& ed = g[prev_node[v]][prev_edge[v]];
-      ed.cap -= 1;
-      g[v][ed.rev].cap += 1;
+    if (!b.done[sink]) break;
+    const double ds = b.dist[sink];
+    for (int v = 0; v < n_nodes; ++v) b.pot[v] += std::min(b.dist[v], ds);
+    for (int v = sink; v != 0; v = b.to[b.prev[v] ^ 1]) {
+      const int ed = b.prev[v];
+      b.cap[ed] -= 1;
+      b.cap[ed ^ 1] += 1;
       // probe→reference adds a pair, reference→probe takes one back
-      if (ed.cand >= 0) {
-        const double sign = prev_node[v] < first_ref ? 1.0 : -1.0;
-        const Candidate& c = cand_[ed.cand];
-        s2 += sign * d2[ed.cand];
+      if (b.cand[ed] >= 0) {
+        const double sign = (ed & 1) ? -1.0 : 1.0;
+        const Candidate& c = cand_[b.cand[ed]];
+        s2 += sign * b.d2[b.cand[ed]];
         sw += sign * tables_.weight[ref_.cls[c.p]][probe_.cls[c.q]];
       }
     }
@@ -467,18 +479,17 @@ double Matcher::exact(double normaliser, Match* out) {
       best_rmsd = rmsd;
       best_w = sw;
       out->pairs.clear();
-      for (int u = 1; u < first_ref; ++u)
-        for (const Edge& ed : g[u])
-          if (ed.cand >= 0 && ed.to >= first_ref && ed.cap == 0)
-            out->pairs.emplace_back(cand_[ed.cand].p, cand_[ed.cand].q);
+      for (size_t i = 0; i < cand_.size(); ++i)  // forward candidate edges carrying flow
+        if (b.cap[2 * ((first_ref - 1) + (sink - first_ref) + i)] == 0)
+          out->pairs.emplace_back(cand_[i].p, cand_[i].q);
     }
   }
   if (out->pairs.size() < 3) {
     out->pairs.clear();
     return 0.0;
   }
-  std::sort(out->pairs.begin(), out->pairs.end(), [&](const auto& a, const auto& b) {
-    return (ref_.x[a.first] - y_[a.second]).squaredNorm() < (ref_.x[b.first] - y_[b.second]).squaredNorm();
+  std::sort(out->pairs.begin(), out->pairs.end(), [&](const auto& x, const auto& y) {
+    return (ref_.x[x.first] - y_[x.second]).squaredNorm() < (ref_.x[y.first] - y_[y.second]).squaredNorm();
   });
   out->rmsd = best_rmsd;
   out->weight = best_w;

@@ -157,6 +157,8 @@ class Matcher {
   // give_up_below. The result's T is the transform its pairs were matched under.
   Match iterate(const Rigid& T, const std::vector<int32_t>* subset, double normaliser,
                 int max_iterations, double give_up_below = 0.0);
+  // Whether match() uses the exact min-cost matching (the option's value at first).
+  void set_exact(bool exact) { exact_ = exact; }
   // The refit of a match's pairs.
   Rigid refit(const Match& m) const;
   // The first step of match(): the candidate pairs under T. Exposed for the pre-scoring.
@@ -177,13 +179,19 @@ class Matcher {
   const ClassTables& tables_;
   const AlignOptions& o_;
   double d2_max_ = 0.0, cos_max_ = -1.0;
-  bool use_normals_ = false;
+  bool use_normals_ = false, exact_ = false;
 
   std::vector<Candidate> cand_;
   std::vector<Eigen::Vector3d> y_;      // transformed probe points (only those of the subset)
   std::vector<char> ref_used_, probe_used_;
   std::vector<std::pair<int32_t, int32_t>> accepted_;
   Match scratch_[2];
+  struct ExactBuffers {
+    std::vector<int32_t> node_of_probe, node_of_ref, to, cap, cand, start, adj, fill, prev;
+    std::vector<double> cost, d2, pot, dist;
+    std::vector<char> done;
+    std::vector<std::pair<double, int>> heap;
+  } exact_buffers_;
 };
 
 }  // namespace surfalign::detail

@@ -64,7 +64,10 @@ struct AlignOptions {
   double epsilon = 1e-3;          // iterate while the score improves by more than this
   int max_iterations = 50;        // matching + refit rounds per start, fine stage
   bool mean_size_normalisation = false;  // k / ((|P| + |Q|) / 2): small probes score lower
-  bool exact_matching = false;    // min-cost matchings of every size (successive shortest paths) instead of greedy
+  // Min-cost matchings of every size (successive shortest paths) instead of greedy ones in
+  // match/refine and in a last refinement of each result; the search stays greedy. An
+  // alignment then takes ~3x longer (PKA: 0.44 instead of 0.42 placed within 2 Å).
+  bool exact_matching = false;
   bool match_classes = true;      // only classes_compatible pairs are candidates
   // Pairs whose normals (after T) differ by more than this are no candidates, so the two
   // faces of a thin ring never match; 180 turns the test off.
