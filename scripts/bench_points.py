@@ -94,19 +94,28 @@ def bench_molecule(molecule, spacing: float, repeats: int, rng) -> dict:
     row = {"name": molecule.name, "source": os.path.relpath(molecule.source, REPO),
            "n_atoms": molecule.n_atoms}
     mesh_times, step_times = [], {k: [] for k in STEPS}
+    mesh_cpu, points_cpu = [], []
     for _ in range(repeats):
+        c0 = time.process_time()
         surface = ses_surface(molecule)
+        c1 = time.process_time()
         pts = uniform_points(surface, spacing)
+        c2 = time.process_time()
         mesh_times.append(surface.seconds)
+        mesh_cpu.append(c1 - c0)
+        points_cpu.append(c2 - c1)
         for k in STEPS:
             step_times[k].append(pts.step_seconds[k])
     row.update({"area": surface.area, "n_triangles": surface.n_triangles,
                 "n_points": pts.n_points, "iterations": pts.iterations,
                 "converged": pts.converged,
                 "mesh_seconds": median(mesh_times),
+                # CPU time of this process: what the steps cost when others share the core
+                "mesh_cpu_seconds": median(mesh_cpu), "points_cpu_seconds": median(points_cpu),
                 **{f"{k}_seconds": median(step_times[k]) for k in STEPS}})
     row["points_seconds"] = sum(row[f"{k}_seconds"] for k in STEPS)
     row["prepare_seconds"] = row["mesh_seconds"] + row["points_seconds"]
+    row["prepare_cpu_seconds"] = row["mesh_cpu_seconds"] + row["points_cpu_seconds"]
     row.update({"cv_initial": pts.nn_distance_cv_initial, "cv": pts.nn_distance_cv,
                 "nn_mean": pts.nn_distance_mean})
     fps = farthest_point_sample(surface, pts.n_points, geodesic=True)
@@ -141,7 +150,8 @@ def summarise(rows) -> dict:
     if not ok:
         return s
     for key in ("mesh_seconds", *(f"{k}_seconds" for k in STEPS), "points_seconds",
-                "prepare_seconds", "fp_init_points_seconds", "fp_init_partition_seconds",
+                "prepare_seconds", "mesh_cpu_seconds", "points_cpu_seconds",
+                "prepare_cpu_seconds", "fp_init_points_seconds", "fp_init_partition_seconds",
                 "cv_initial", "cv", "cv_farthest_point_sample", "fp_init_cv",
                 "max_abs_ses_distance", "pose_mean_deviation", "iterations", "n_points",
                 "area"):
@@ -158,21 +168,26 @@ def summarise(rows) -> dict:
 
 
 def tipranavir(spacings=(2.0, 1.0)) -> list:
+    """Tipranavir at the paper's two spacings, with hydrogens (as in ses_reference) and
+    with heavy atoms only (as a crystal structure has it)."""
     path = DRUGS / "tipranavir.sdf"
     if not path.exists():
         return []
     molecule = next(iter(read_molecules(path)))
-    surface = ses_surface(molecule)
+    heavy = np.array([e != "H" for e in molecule.elements])
     out = []
-    for d in spacings:
-        pts = uniform_points(surface, d)
-        out.append({"spacing": d, "n_points": pts.n_points, "paper_n_points":
-                    PAPER_TIPRANAVIR.get(d), "area": surface.area,
-                    "point_density": pts.point_density,
-                    # the area the paper's count implies at the same density
-                    "paper_area_implied": PAPER_TIPRANAVIR[d] / pts.point_density,
-                    "n_points_at_1_over_d2": round(surface.area / d ** 2),
-                    "cv": pts.nn_distance_cv, "iterations": pts.iterations})
+    for atoms, keep in (("all atoms", np.ones_like(heavy)), ("heavy atoms", heavy)):
+        surface = ses_surface(np.ascontiguousarray(molecule.xyz[keep]),
+                              np.ascontiguousarray(molecule.radii[keep]))
+        for d in spacings:
+            pts = uniform_points(surface, d)
+            out.append({"atoms": atoms, "n_atoms": int(keep.sum()), "spacing": d,
+                        "n_points": pts.n_points, "paper_n_points": PAPER_TIPRANAVIR.get(d),
+                        "area": surface.area, "point_density": pts.point_density,
+                        # the area the paper's count implies at the same density
+                        "paper_area_implied": PAPER_TIPRANAVIR[d] / pts.point_density,
+                        "n_points_at_1_over_d2": round(surface.area / d ** 2),
+                        "cv": pts.nn_distance_cv, "iterations": pts.iterations})
     return out
 
 
@@ -222,6 +237,10 @@ def print_summary(title, s) -> None:
           f"{ms(s['median_projection_seconds']).strip()} + relaxation "
           f"{ms(s['median_relaxation_seconds']).strip()} | mesh + points "
           f"{ms(total).strip()} (goal 50)")
+    print(f"  median CPU time per molecule (ms): mesh {ms(s['median_mesh_cpu_seconds']).strip()}"
+          f" | points {ms(s['median_points_cpu_seconds']).strip()} | mesh + points "
+          f"{ms(s['median_prepare_cpu_seconds']).strip()} (wall above includes waiting for "
+          f"the CPU when others use it)")
     print(f"  NN distance CV (median):  before relaxation {s['median_cv_initial']:.3f}, "
           f"after {s['median_cv']:.3f}, farthest-point sampling {s['median_cv_farthest_point_sample']:.3f}"
           f"; max after {s['max_cv']:.3f}; <= {CV_GOAL}: "
@@ -239,12 +258,27 @@ def print_summary(title, s) -> None:
           f"(limit {POSE_TOLERANCE}); point count differs for {s['pose_count_differs']}")
 
 
+def print_outliers(rows) -> None:
+    """The molecules beyond the limits, by file, worst first."""
+    ok = [r for r in rows if "error" not in r]
+    checks = (("NN distance CV >", CV_GOAL, "cv"),
+              ("max |SES distance| >", SES_TOLERANCE, "max_abs_ses_distance"),
+              ("pose mean deviation >", POSE_TOLERANCE, "pose_mean_deviation"))
+    for label, limit, key in checks:
+        over = sorted((r for r in ok if r.get(key, 0.0) > limit), key=lambda r: -r[key])
+        if over:
+            listed = ", ".join(f"{Path(r['source']).stem} {r[key]:.3f}" for r in over[:12])
+            more = f" and {len(over) - 12} more" if len(over) > 12 else ""
+            print(f"    {label} {limit}: {len(over)}: {listed}{more}")
+
+
 def print_tipranavir(rows) -> None:
     if not rows:
         return
     print("\ntipranavir (paper, Fig. 2: 139 points at ~2.0 Å, 559 at ~1.0 Å)")
     for r in rows:
-        print(f"  spacing {r['spacing']:.1f} Å: {r['n_points']} points (paper "
+        print(f"  {r['atoms']} ({r['n_atoms']}), spacing {r['spacing']:.1f} Å: "
+              f"{r['n_points']} points (paper "
               f"{r['paper_n_points']}) on {r['area']:.1f} Å² at {r['point_density']:.4f} "
               f"points/Å²; the paper's count at this density implies "
               f"{r['paper_area_implied']:.0f} Å²; area/d² would give "
@@ -375,6 +409,7 @@ def main(argv=None) -> int:
         for r in failed:
             print(f"  failed: {r['name']}: {r['error']}")
         print_summary("CCDC ligands", results["ccdc"]["summary"])
+        print_outliers(results["ccdc"]["rows"])
     print_tipranavir(tip)
     print(f"\n{elapsed:.0f} s in all")
     if args.json:
