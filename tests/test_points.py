@@ -316,23 +316,56 @@ def test_one_relaxation_step_on_a_sphere_evens_the_cells():
     assert 0.8 < done.nn_distance_mean < 1.0
 
 
+def matched_deviation(a, b):
+    """Mean distance from each point of a to the nearest point of b."""
+    d = np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=2))
+    return float(d.min(axis=1).mean())
+
+
 def test_pose_invariance(lidocaine, lidocaine_surface):
-    rng = np.random.default_rng(7)
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    shift = np.array([4.0, -7.5, 12.0])
-    moved = Molecule(name=lidocaine.name, source=lidocaine.source, index=0,
-                     xyz=np.ascontiguousarray(lidocaine.xyz @ q.T + shift),
-                     radii=lidocaine.radii, elements=lidocaine.elements)
+    moved, q, shift = _rigidly_moved(lidocaine, seed=7)
     a = lidocaine_surface.points(2.0)
     b = ses_surface(moved).points(2.0)
     assert a.n_points == b.n_points
     back = (b.positions - shift) @ q
-    distance = np.sqrt(((back[:, None, :] - a.positions[None, :, :]) ** 2).sum(axis=2))
-    assert distance.min(axis=1).mean() <= 0.1
-    assert distance.min(axis=0).mean() <= 0.1
+    assert matched_deviation(back, a.positions) <= 0.1
+    assert matched_deviation(a.positions, back) <= 0.1
+
+
+def _rigidly_moved(mol, seed=11):
+    rng = np.random.default_rng(seed)
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    shift = rng.uniform(-10.0, 10.0, size=3)
+    moved = Molecule(name=mol.name, source=mol.source, index=0,
+                     xyz=np.ascontiguousarray(mol.xyz @ q.T + shift), radii=mol.radii,
+                     elements=mol.elements)
+    return moved, q, shift
+
+
+def test_pose_invariance_ccdc_1UNL_RRC_remesh_ties():
+    # The mesh of this ligand differs by a few triangles between poses (15118-15126),
+    # and METIS then cuts a different partition: the points are as even but not the
+    # same (0.7 Å mean deviation). Exactly invariant before the remeshing of 97742b7.
+    mol = read_molecule(shared_path("ccdc_protein_ligand_complexes_2025_ligands", "ligands",
+                                    "1UNL_RRC_ligand.mol2"))
+    moved, q, shift = _rigidly_moved(mol)
+    a, b = ses_surface(mol).points(2.0), ses_surface(moved).points(2.0)
+    assert a.n_points == b.n_points
+    deviation = matched_deviation((b.positions - shift) @ q, a.positions)
+    assert deviation <= 0.1
+
+
+def test_points_on_the_ses_ccdc_3FRJ_A49_long_edges_at_a_crease():
+    # Its mesh vertices are on the SES (<= 0.008 Å) but a 0.5 Å triangle spans a crease
+    # and a point inside it is 0.17 Å off the exact surface.
+    mol = read_molecule(shared_path("ccdc_protein_ligand_complexes_2025_ligands", "ligands",
+                                    "3FRJ_A49_ligand.mol2"))
+    p = ses_surface(mol).points(2.0)
+    worst = float(np.abs(ses_signed_distance(mol, p.positions)).max())
+    assert worst <= 0.05
 
 
 def test_same_input_twice_identical_points(lidocaine):
