@@ -348,7 +348,8 @@ def _rigidly_moved(mol, seed=11):
 def test_pose_invariance_ccdc_1UNL_RRC_remesh_ties():
     # The mesh of this ligand differs by a few triangles between poses (15118-15126),
     # and METIS then cuts a different partition: the points are as even but not the
-    # same (0.7 Å mean deviation). Exactly invariant before the remeshing of 97742b7.
+    # same (0.7 Å mean deviation). Exactly invariant with the mesher before dc84e19 and
+    # 97742b7 (remeshing next to creases and cusps).
     mol = read_molecule(shared_path("ccdc_protein_ligand_complexes_2025_ligands", "ligands",
                                     "1UNL_RRC_ligand.mol2"))
     moved, q, shift = _rigidly_moved(mol)
