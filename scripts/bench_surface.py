@@ -457,6 +457,7 @@ def bench_ccdc(limit, density, sa, msms, workdir, msms_density=None) -> dict:
     counts = collections.Counter()
     euler = collections.Counter()
     sa_ms, ms_ms, area_diff, failures, msms_failures, not_closed = [], [], [], [], [], []
+    rows = []  # one per ligand, for the JSON record
     for i, path in enumerate(files):
         try:
             xyz, radii = read(path)
@@ -465,6 +466,8 @@ def bench_ccdc(limit, density, sa, msms, workdir, msms_density=None) -> dict:
             failures.append({"ligand": path.stem, "stage": "read", "message": str(e)})
             continue
         counts["read"] += 1
+        row = {"ligand": path.stem, "n_atoms": len(xyz)}
+        rows.append(row)
         try:
             r = sa.run(xyz, radii, density)
         except Exception as e:
@@ -480,12 +483,15 @@ def bench_ccdc(limit, density, sa, msms, workdir, msms_density=None) -> dict:
             counts["sa_cavities"] += r["cavities"] > 0
             euler.update(str(e) for e in rep["euler"])
             sa_ms.append(1000 * r["seconds"])
+            row.update({"sa_area": r["area"], "sa_closed": bool(closed), "sa_euler": rep["euler"],
+                        "sa_ms": 1000 * r["seconds"]})
         if msms:
             xyzr = workdir / "ligand.xyzr"
             write_xyzr(xyzr, xyz, radii)
             try:
                 m = msms.run(xyzr, msms_density, workdir)
                 ms_ms.append(1000 * m["seconds"])
+                row.update({"msms_analytic_area": m["analytic_area"], "msms_ms": 1000 * m["seconds"]})
                 counts["msms_closed"] += manifold_report(m["n_vertices"], m["faces"])["closed_manifold"]
                 if r is not None and m["analytic_area"]:
                     area_diff.append(pct(r["area"], m["analytic_area"]))
@@ -503,7 +509,7 @@ def bench_ccdc(limit, density, sa, msms, workdir, msms_density=None) -> dict:
         "sa_not_closed": not_closed, "sa_with_cavities": counts["sa_cavities"],
         "sa_euler_histogram": dict(sorted(euler.items())),
         "sa_median_ms": median(sa_ms), "sa_max_ms": max(sa_ms, default=None),
-        "failures": failures,
+        "failures": failures, "rows": rows,
     }
     if msms:
         out.update({

@@ -215,7 +215,8 @@ def test_python_dash_m_runs_the_same_command():
 
 # CCDC ligands (../shared/data/ccdc_protein_ligand_complexes_2025_ligands) on which the
 # mesh once failed: the first six split an edge across a concave crease without end and
-# ran out of memory (1LRU_BB2 past 20 GB); 7QF4_RBF kept a vertex 0.022 A off the surface.
+# ran out of memory (1LRU_BB2 past 20 GB); 7QF4_RBF kept a vertex 0.022 A off the surface;
+# 3FRJ_A49 came out with a handle (genus 1) that its SES does not have (MSMS: genus 0).
 CREASE_LIGANDS = ["1LRU_BB2", "2BM2_PM2", "2ICA_2IC", "3FRJ_A49", "7QHG_T3B", "7ROU_66I",
                   "7QF4_RBF"]
 
@@ -229,7 +230,8 @@ def test_crease_split_runaway_and_vertex_off_surface(tmp_path):
     def limit():
         resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
     out = tmp_path / "out.json"
-    proc = subprocess.run([*surfalign_command(), "surface", *map(str, files), "--json", str(out)],
+    proc = subprocess.run([*surfalign_command(), "surface", *map(str, files), "--json", str(out),
+                           "--mesh-out", str(tmp_path / "meshes")],
                           capture_output=True, text=True, timeout=900, preexec_fn=limit)
     doc = strict_json(out.read_text())
     assert proc.returncode == 0, proc.stderr
@@ -237,4 +239,7 @@ def test_crease_split_runaway_and_vertex_off_surface(tmp_path):
     for rec in doc["molecules"]:
         assert rec["closed_manifold"], rec["name"]
         assert rec["max_abs_distance"] <= 0.01, rec["name"]
+        _, vertices, faces = read_ply(rec["mesh_file"])
+        edges = {tuple(sorted(e)) for f in faces for e in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
+        assert len(vertices["x"]) - len(edges) + len(faces) == 2, rec["name"]  # genus 0
 

@@ -155,32 +155,11 @@ void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int 
   }
 }
 
-}  // namespace
-
-SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
-                     const SurfaceOptions& o) {
-  validate(centres, radii, o);
-  SurfaceMesh out;
-  double t0 = now();
-
-  Vector3d centroid = Vector3d::Zero();
-  for (const auto& c : centres) centroid += c;
-  centroid /= static_cast<double>(centres.size());
-  const Matrix3d R = molecule_frame(centres, centroid);
-  std::vector<Vector3d> local(centres.size());
-  for (size_t i = 0; i < centres.size(); ++i) local[i] = R.transpose() * (centres[i] - centroid);
-
-  // Regular triangles of edge L carry 2 / (sqrt(3) L^2) vertices per Å².
-  const double edge = kEdgeScale * std::sqrt(2.0 / (std::sqrt(3.0) * o.vertex_density));
-  const double h = std::clamp(kGridPerEdge * edge, 0.05, 0.6);
-  const double band = std::clamp(3.0 * h, 0.3, 1.0);
-  SesDistance f(local, radii, o.probe_radius, band);
-
-  Vector3d lo = local[0], hi = local[0];
-  for (size_t i = 0; i < local.size(); ++i) {
-    lo = lo.cwiseMin(local[i] - Vector3d::Constant(radii[i]));
-    hi = hi.cwiseMax(local[i] + Vector3d::Constant(radii[i]));
-  }
+// The exact SES distance on a grid of spacing h over [lo, hi] (padded), polygonised by
+// marching tetrahedra, each vertex projected onto the exact surface.
+void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, double h,
+                double density, TriMesh* out, double* seconds_grid, double* seconds_polygonise) {
+  const double t0 = now();
   Vector3d origin;
   int dims[3];
   for (int k = 0; k < 3; ++k) {
@@ -190,18 +169,18 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   const double cells = double(dims[0]) * dims[1] * dims[2];
   if (cells > 4e8)
     throw std::invalid_argument("molecule too large for vertex density " +
-                                std::to_string(o.vertex_density) + " (grid of " +
+                                std::to_string(density) + " (grid of " +
                                 std::to_string(static_cast<long long>(cells)) + " points)");
   std::vector<double> values;
   f.evaluate_grid(origin, h, dims[0], dims[1], dims[2], &values);
-  out.grid_spacing = h;
-  double t1 = now();
-  out.seconds_grid = t1 - t0;
+  const double t1 = now();
+  *seconds_grid = t1 - t0;
 
   detail::Polygonised poly = detail::marching_tetrahedra(values, dims[0], dims[1], dims[2], origin, h);
   values.clear();
   values.shrink_to_fit();
-  TriMesh& m = out.mesh;
+  TriMesh& m = *out;
+  m.clear();
   std::vector<TriMesh::VertexHandle> vh(poly.vertices.size());
   for (size_t i = 0; i < poly.vertices.size(); ++i) {
     Vector3d p = poly.vertices[i], on, n;
@@ -223,8 +202,61 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   m.update_face_normals();
   for (auto v : m.vertices())
     if (m.normal(v).sqrnorm() == 0) m.set_normal(v, m.calc_vertex_normal(v));
-  double t2 = now();
-  out.seconds_polygonise = t2 - t1;
+  *seconds_polygonise = now() - t1;
+}
+
+// Handles (genus) summed over the components of a closed mesh.
+int count_handles(const TriMesh& m) {
+  int handles = 0;
+  for (int chi : check_manifold(m).euler) handles += std::max(0, (2 - chi) / 2);
+  return handles;
+}
+
+}  // namespace
+
+SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
+                     const SurfaceOptions& o) {
+  validate(centres, radii, o);
+  SurfaceMesh out;
+
+  Vector3d centroid = Vector3d::Zero();
+  for (const auto& c : centres) centroid += c;
+  centroid /= static_cast<double>(centres.size());
+  const Matrix3d R = molecule_frame(centres, centroid);
+  std::vector<Vector3d> local(centres.size());
+  for (size_t i = 0; i < centres.size(); ++i) local[i] = R.transpose() * (centres[i] - centroid);
+
+  // Regular triangles of edge L carry 2 / (sqrt(3) L^2) vertices per Å².
+  const double edge = kEdgeScale * std::sqrt(2.0 / (std::sqrt(3.0) * o.vertex_density));
+  const double h = std::clamp(kGridPerEdge * edge, 0.05, 0.6);
+  const double band = std::clamp(3.0 * h, 0.3, 1.0);
+  SesDistance f(local, radii, o.probe_radius, band);
+
+  Vector3d lo = local[0], hi = local[0];
+  for (size_t i = 0; i < local.size(); ++i) {
+    lo = lo.cwiseMin(local[i] - Vector3d::Constant(radii[i]));
+    hi = hi.cwiseMax(local[i] + Vector3d::Constant(radii[i]));
+  }
+  TriMesh& m = out.mesh;
+  polygonise(f, lo, hi, h, o.vertex_density, &m, &out.seconds_grid, &out.seconds_polygonise);
+  out.grid_spacing = h;
+  // A neck or crease narrower than the grid can come out as a handle the surface does
+  // not have (3FRJ_A49 at 20 per Å²). Handles from the grid vanish on a finer one; real
+  // ones (a macrocycle the probe passes through) stay, and then the coarse mesh is kept.
+  for (int refine = 0, handles = count_handles(m); refine < 2 && handles > 0; ++refine) {
+    const double finer = out.grid_spacing * 0.6;
+    double sg = 0, sp = 0;
+    TriMesh candidate;
+    polygonise(f, lo, hi, finer, o.vertex_density, &candidate, &sg, &sp);
+    out.seconds_grid += sg;
+    out.seconds_polygonise += sp;
+    const int fewer = count_handles(candidate);
+    if (fewer >= handles) break;
+    polygonise(f, lo, hi, finer, o.vertex_density, &m, &sg, &sp);  // in place: see above
+    out.grid_spacing = finer;
+    handles = fewer;
+  }
+  const double t2 = now();
 
   detail::Projector project = [&f](const Vector3d& x, Vector3d* on, Vector3d* n) {
     return f.project(x, on, n);
