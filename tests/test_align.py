@@ -3,8 +3,11 @@ Alignment) on small molecules, the `surfalign align` command-line contract as a
 subprocess, and a regression against stored scores.
 
 The stored reference (tests/data/reference/align_regression.json) was made by
-`python tests/test_align.py --make-reference` from a run that was checked by hand;
-remake it when the engine's defaults change on purpose, and say so in the commit.
+`python tests/test_align.py --make-reference` from a run that was checked by hand (the
+poses put each ring onto the other's ring); it records the options it was made with and
+the test passes them again, so it fails when the same options give other results, not
+when the defaults move. Remake it when the results change on purpose, and say so in the
+commit.
 """
 
 import json
@@ -235,12 +238,12 @@ def test_cli_help_shows_an_example_and_engine_defaults():
 
 # --------------------------------------------------------------------------- regression
 
-def regression_results():
+def regression_results(options):
     mols = {m.GetProp("_Name"): m for m in read_sdf(ALIGN / "regression_benzenes.sdf")}
     prepared = {n: surfalign.prepare(m) for n, m in mols.items()}
     out = []
     for ref, probe in REGRESSION_PAIRS:
-        best = surfalign.align(prepared[ref], prepared[probe], top=1)[0]
+        best = surfalign.align(prepared[ref], prepared[probe], top=1, **options)[0]
         out.append({"reference": ref, "probe": probe, "score": best.score,
                     "rmsd": best.rmsd, "n_matched": best.n_matched,
                     "n_points": [prepared[ref].n_points, prepared[probe].n_points],
@@ -251,9 +254,14 @@ def regression_results():
 
 
 def test_regression_against_stored_reference():
+    # The options the reference was made with are passed explicitly, so that a change
+    # of the engine's defaults does not fail this test; a change of what the same
+    # options compute does.
     stored = json.loads(REFERENCE_JSON.read_text())
     tol = stored["tolerance"]
-    for want, got in zip(stored["pairs"], regression_results()):
+    known = surfalign.align_defaults()
+    options = {k: v for k, v in stored["options"].items() if k in known and k != "top_k"}
+    for want, got in zip(stored["pairs"], regression_results(options)):
         assert (got["reference"], got["probe"]) == (want["reference"], want["probe"])
         assert got["n_points"] == want["n_points"]
         assert got["score"] == pytest.approx(want["score"], abs=tol["score"])
@@ -268,7 +276,7 @@ def make_reference():
            "surfalign_version": surfalign.__version__,
            "options": surfalign.align_defaults(),
            "tolerance": {"score": 0.02, "rmsd": 0.05, "n_matched": 3, "pose_rmsd": 0.3},
-           "pairs": regression_results()}
+           "pairs": regression_results({})}
     REFERENCE_JSON.parent.mkdir(parents=True, exist_ok=True)
     REFERENCE_JSON.write_text(json.dumps(doc, indent=1) + "\n")
     print("written", REFERENCE_JSON)
