@@ -15,6 +15,8 @@ Sets (../shared/data, relative to the repository):
   mac1     SARS-CoV-2 Mac1 fragment hits, pairs in the same site (< 2 Å)
   ev       enterovirus EV-A71 2A and EV-D68 3C fragment hits, same site (< 2 Å)
   fep      pairs within FEP+ congeneric series, modelled poses (< 2 Å)
+  bzr      the 10 benzodiazepine-receptor ligands of RDKit's test data, all 90 ordered
+           pairs, against their pharmacophore (not crystal) overlay (< 2 Å)
   partial  the largest ring system of each PKA ligand with its first acyclic substituent
            atoms, cut out, in a random pose, onto its parent (< 1 Å to its place there)
   partial_all  the same for every ring system of 6 or more heavy atoms (harder: many
@@ -63,12 +65,13 @@ RDLogger.DisableLog("rdApp.*")
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / ".." / "shared" / "data"
 PKA = DATA / "rdkit_testdata_alignment" / "P17612_PKA_crystal_ligands.sdf"
+BZR = DATA / "rdkit_testdata_alignment" / "bzr_data.sdf"
 MAC1 = DATA / "fragmenstein_mac1_hits" / "mac1_mols"
 EV = DATA / "xchem_fragment_hits_enterovirus"
 FEP = DATA / "fep_plus_benchmark_congeneric" / "jacs_set"
 FEP_SERIES = ("tyk2", "cdk2", "p38", "thrombin_core", "ptp1b", "bace")
 
-ALL_SETS = ("self", "pka", "mac1", "ev", "fep", "partial", "partial_all")
+ALL_SETS = ("self", "pka", "mac1", "ev", "fep", "bzr", "partial", "partial_all")
 ALL_TOOLS = ("surfalign", "shape", "color", "o3a")
 TOOL_LABELS = {"surfalign": "surfalign", "shape": "rdShapeAlign shape",
                "color": "rdShapeAlign color", "o3a": "O3A"}
@@ -152,9 +155,13 @@ def set_self(ligands):
     return [Case("self", f"{n}", m, m, THRESHOLDS["self"], f"self/{n}") for n, m in ligands]
 
 
-def set_pka(ligands):
-    return [Case("pka", f"{a}<-{b}", ma, mb, 2.0, f"pka/{a}/{b}")
+def set_pka(ligands, set_name="pka"):
+    return [Case(set_name, f"{a}<-{b}", ma, mb, 2.0, f"{set_name}/{a}/{b}")
             for a, ma in ligands for b, mb in ligands if a != b]
+
+
+def set_bzr():
+    return set_pka(read(BZR), "bzr")
 
 
 def same_site_pairs(entries, rng, n_pairs, set_name):
@@ -585,6 +592,8 @@ def main(argv=None):
             cases = set_ev(rng, n_pairs)
         elif name == "fep":
             cases = set_fep(rng, n_pairs)
+        elif name == "bzr":
+            cases = set_bzr()
         else:
             cases = set_partial(ligands, every=name == "partial_all")
         t0 = time.time()
