@@ -28,7 +28,14 @@ constexpr double kGiveUpFraction = 0.5;
 constexpr double kFineGiveUpFraction = 0.7;
 // Clique starts are pre-scored on the first points of the farthest-point subsample (its
 // prefix is itself spread evenly): enough to rank, and the cost of a start stays small.
-constexpr size_t kPrescorePoints = 32;
+constexpr size_t kPrescorePoints = 16;
+// ... and the best kRescoreFactor · max_starts of them again on the whole subsample.
+constexpr int kRescoreFactor = 4;
+// Å: how far off the line through its two farthest atoms a clique must reach.
+constexpr double kMinCliqueWidth = 0.5;
+// The matcher's neighbour lists reach this fraction of d_max beyond it, and hold while an
+// ICP step moves no probe point further: most rounds after a start's first reuse them.
+constexpr double kListMargin = 0.5;
 // Voxel edge of the nearest-point grid that pre-scores clique starts, as a fraction of d_max.
 constexpr double kVoxelFraction = 0.5;
 
@@ -74,6 +81,25 @@ std::vector<int32_t> farthest_point_subset(const std::vector<Eigen::Vector3d>& x
     next = far;
   }
   return out;
+}
+
+// Whether the reference atoms of a clique are off one line by kMinCliqueWidth: atoms
+// nearly in a row leave the rotation about that row open, a start worth nothing.
+bool spans_plane(const std::vector<Eigen::Vector3d>& atoms, const std::pair<int32_t, int32_t>* first,
+                 const std::pair<int32_t, int32_t>* last) {
+  const std::pair<int32_t, int32_t>*a = first, *b = first + 1;
+  double far = -1.0;
+  for (const auto* i = first; i != last; ++i)
+    for (const auto* j = i + 1; j != last; ++j) {
+      const double d = (atoms[i->first] - atoms[j->first]).squaredNorm();
+      if (d > far) far = d, a = i, b = j;
+    }
+  const Eigen::Vector3d p = atoms[a->first], u = (atoms[b->first] - p).normalized();
+  for (const auto* i = first; i != last; ++i) {
+    const Eigen::Vector3d v = atoms[i->first] - p;
+    if ((v - v.dot(u) * u).norm() >= kMinCliqueWidth) return true;
+  }
+  return false;
 }
 
 struct Start {
@@ -191,12 +217,12 @@ struct Aligner::Impl {
 
   // Fraction-weighted count of subsample points whose (approximately) nearest reference
   // point under T is a candidate partner: a fast stand-in for one matching round.
-  double prescore(const Pair& pr, const std::vector<int32_t>& sub, const Rigid& T) const {
+  double prescore(const Pair& pr, const std::vector<int32_t>& sub, size_t n_points, const Rigid& T) const {
     const double d2max = o.d_max * o.d_max;
     const bool normals = !ref.n.empty() && !pr.probe.n.empty() && o.max_normal_angle < 180.0;
     const double cos_max = std::cos(o.max_normal_angle * M_PI / 180.0);
     double s = 0.0;
-    const size_t n = std::min(sub.size(), kPrescorePoints);
+    const size_t n = std::min(sub.size(), n_points);
     for (size_t i = 0; i < n; ++i) {
       const int32_t q = sub[i];
       const Eigen::Vector3d y = T(pr.probe.x[q]);
@@ -219,23 +245,35 @@ struct Aligner::Impl {
           reference.atom_xyz, reference.atom_type, probe.atom_xyz, probe.atom_type, o.clique_tolerance,
           o.clique_min_distance);
       const auto cliques = detail::correspondence_cliques(g, o.clique_min, o.clique_max, o.max_cliques);
-      std::vector<Start> cand;
-      cand.reserve(cliques.size());
-      for (const auto& c : cliques) {
+      std::vector<Rigid> fits;
+      std::vector<std::pair<double, int32_t>> ranked;  // (-prescore, fit): ascending is best first
+      fits.reserve(cliques.size());
+      ranked.reserve(cliques.size());
+      for (size_t c = 0; c < cliques.size(); ++c) {
+        const auto* first = cliques.pairs.data() + cliques.start[c];
+        const auto* last = cliques.pairs.data() + cliques.start[c + 1];
+        if (!spans_plane(reference.atom_xyz, first, last)) continue;
         detail::KabschSums sums;
-        for (const auto& [i, k] : c) sums.add(reference.atom_xyz[i], probe.atom_xyz[k]);
-        Start s;
-        s.T = sums.solve();
+        for (const auto* p = first; p != last; ++p) sums.add(reference.atom_xyz[p->first], probe.atom_xyz[p->second]);
+        const Rigid T = sums.solve();
         double e2 = 0.0;
-        for (const auto& [i, k] : c) e2 += (reference.atom_xyz[i] - s.T(probe.atom_xyz[k])).squaredNorm();
+        for (const auto* p = first; p != last; ++p)
+          e2 += (reference.atom_xyz[p->first] - T(probe.atom_xyz[p->second])).squaredNorm();
         // distances can agree while the atoms are mirror images: such a fit is poor
-        if (std::sqrt(e2 / c.size()) > o.clique_tolerance) continue;
-        s.prescore = prescore(pr, sub, s.T);
-        cand.push_back(s);
+        if (std::sqrt(e2 / (last - first)) > o.clique_tolerance) continue;
+        ranked.emplace_back(-prescore(pr, sub, kPrescorePoints, T), static_cast<int32_t>(fits.size()));
+        fits.push_back(T);
       }
-      std::stable_sort(cand.begin(), cand.end(),
-                       [](const Start& a, const Start& b) { return a.prescore > b.prescore; });
-      for (const Start& s : cand) {
+      // the best few again on the whole subsample, which ranks them more surely
+      const size_t n_best = std::min(ranked.size(), static_cast<size_t>(kRescoreFactor * o.max_starts));
+      std::partial_sort(ranked.begin(), ranked.begin() + n_best, ranked.end());
+      ranked.resize(n_best);
+      for (auto& r : ranked) r.first = -prescore(pr, sub, sub.size(), fits[r.second]);
+      std::sort(ranked.begin(), ranked.end());
+      for (const auto& r : ranked) {
+        Start s;
+        s.T = fits[r.second];
+        s.prescore = -r.first;
         if (static_cast<int>(out.size()) >= o.max_starts) break;
         bool near = false;
         for (const Start& k : out)
@@ -284,7 +322,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->reference = std::move(reference);
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
-  impl_->grid.build(impl_->ref.x, options.d_max);
+  impl_->grid.build(impl_->ref, options.d_max + kListMargin * options.d_max);
   impl_->tables = std::make_unique<detail::ClassTables>(options);
   impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + std::sqrt(3.0) * kVoxelFraction / 2.0),
                       options.d_max * kVoxelFraction);

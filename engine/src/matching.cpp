@@ -174,7 +174,8 @@ double weighted_size(const PointSet& s, const AlignOptions& o) {
   return w;
 }
 
-void PointGrid::build(const std::vector<Eigen::Vector3d>& x, double cell) {
+void PointGrid::build(const PointSet& set, double cell) {
+  const std::vector<Eigen::Vector3d>& x = set.x;
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
   Eigen::Vector3d hi = -lo;
   for (const auto& p : x) {
@@ -198,13 +199,14 @@ void PointGrid::build(const std::vector<Eigen::Vector3d>& x, double cell) {
     ++start_[cell_of[i] + 1];
   }
   for (size_t c = 0; c < cells; ++c) start_[c + 1] += start_[c];
-  items_.assign(x.size(), 0);
-  xs_.assign(x.size(), Eigen::Vector3d::Zero());
+  slots_.resize(x.size());
   std::vector<int32_t> fill(start_.begin(), start_.end() - 1);
   for (size_t i = 0; i < x.size(); ++i) {
-    const int32_t s = fill[cell_of[i]]++;
-    items_[s] = static_cast<int32_t>(i);
-    xs_[s] = x[i];
+    Slot& s = slots_[fill[cell_of[i]]++];
+    s.x = x[i].cast<float>();
+    s.index = static_cast<int32_t>(i);
+    s.n = set.n.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(set.n[i].cast<float>());
+    s.cls = set.cls[i];
   }
 }
 
@@ -293,7 +295,9 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
                  const PropertyTerms& terms, const ClassTables& tables, const AlignOptions& options)
     : ref_(ref), grid_(grid), probe_(probe), terms_(terms), tables_(tables), o_(options) {
   d2_max_ = o_.d_max * o_.d_max;
+  key_max_ = static_cast<float>(o_.d_max + o_.potential_weight + o_.lipophilicity_weight + o_.shape_weight);
   exact_ = o_.exact_matching;
+  margin_ = std::max(0.0, grid_.cell() - o_.d_max);
   use_normals_ = !ref_.n.empty() && !probe_.n.empty() && o_.max_normal_angle < 180.0;
   cos_max_ = std::cos(o_.max_normal_angle * M_PI / 180.0);
   y_.assign(probe_.x.size(), Eigen::Vector3d::Zero());
@@ -304,27 +308,73 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
   accepted_.reserve(kmax);
 }
 
+template <typename Slots>
+void Matcher::test_slots(int32_t q, const Eigen::Vector3d& y, const Eigen::Vector3d& nq_d, Slots&& for_each) {
+  const float d2_max = static_cast<float>(d2_max_), cos_max = static_cast<float>(cos_max_);
+  const Eigen::Vector3f yf = y.cast<float>(), nq = nq_d.cast<float>();
+  const uint8_t* row = tables_.compatible[probe_.cls[q]];
+  const bool props = !terms_.ref.empty();
+  const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
+  // single precision is plenty to pick candidates; accepted pairs are measured in double
+  for_each([&](const PointGrid::Slot& s) {
+    const float d2 = (s.x - yf).squaredNorm();
+    if (d2 >= d2_max) return;
+    if (!row[s.cls]) return;
+    if (use_normals_ && s.n.dot(nq) < cos_max) return;
+    float key = std::sqrt(d2);
+    if (props) key += (terms_.ref[s.index] - pq).cwiseAbs().sum();
+    cand_.push_back({key, s.index, q});
+  });
+}
+
 void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
   cand_.clear();
-  const bool props = !terms_.ref.empty();
   const int n = subset ? static_cast<int>(subset->size()) : probe_.size();
+  auto point = [&](int i) { return subset ? (*subset)[i] : i; };
+  // while T moves no point further than the margin from where the list's transform put
+  // it, the list still holds every candidate
+  bool reuse = false;
+  if (list_valid_ && list_subset_ == subset && list_n_ == n) {
+    const Eigen::Matrix3d A = T.R - list_T_.R;
+    const Eigen::Vector3d b = T.t - list_T_.t;
+    const double m2 = margin_ * margin_;
+    reuse = true;
+    for (int i = 0; i < n && reuse; ++i) reuse = (A * probe_.x[point(i)] + b).squaredNorm() <= m2;
+  }
+  if (!reuse && margin_ > 0.0) {
+    // rebuild the list under T
+    list_valid_ = true;
+    list_subset_ = subset;
+    list_n_ = n;
+    list_T_ = T;
+    list_start_.resize(n + 1);
+    list_slots_.clear();
+    const float r2 = static_cast<float>((o_.d_max + margin_) * (o_.d_max + margin_));
+    for (int i = 0; i < n; ++i) {
+      list_start_[i] = static_cast<int32_t>(list_slots_.size());
+      const Eigen::Vector3d y = T(probe_.x[point(i)]);
+      const Eigen::Vector3f yf = y.cast<float>();
+      const uint8_t* row = tables_.compatible[probe_.cls[point(i)]];
+      grid_.for_each_near(y, [&](int32_t k, const PointGrid::Slot& s) {
+        if ((s.x - yf).squaredNorm() < r2 && row[s.cls]) list_slots_.push_back(k);
+      });
+    }
+    list_start_[n] = static_cast<int32_t>(list_slots_.size());
+    reuse = true;
+  }
   for (int i = 0; i < n; ++i) {
-    const int32_t q = subset ? (*subset)[i] : i;
+    const int32_t q = point(i);
     const Eigen::Vector3d y = T(probe_.x[q]);
     y_[q] = y;
-    Eigen::Vector3d nq = Eigen::Vector3d::Zero();
-    if (use_normals_) nq = T.R * probe_.n[q];
-    const uint8_t* row = tables_.compatible[probe_.cls[q]];
-    const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
-    grid_.for_each_near(y, [&](int32_t p, const Eigen::Vector3d& xp) {
-      const double d2 = (xp - y).squaredNorm();
-      if (d2 >= d2_max_) return;
-      if (!row[ref_.cls[p]]) return;
-      if (use_normals_ && ref_.n[p].dot(nq) < cos_max_) return;
-      float key = static_cast<float>(std::sqrt(d2));
-      if (props) key += (terms_.ref[p] - pq).cwiseAbs().sum();
-      cand_.push_back({key, p, q});
-    });
+    const Eigen::Vector3d nq = use_normals_ ? Eigen::Vector3d(T.R * probe_.n[q]) : Eigen::Vector3d::Zero();
+    if (reuse)
+      test_slots(q, y, nq, [&](auto&& f) {
+        for (int32_t k = list_start_[i]; k < list_start_[i + 1]; ++k) f(grid_.slot(list_slots_[k]));
+      });
+    else
+      test_slots(q, y, nq, [&](auto&& f) {
+        grid_.for_each_near(y, [&](int32_t, const PointGrid::Slot& s) { f(s); });
+      });
   }
 }
 
@@ -338,11 +388,38 @@ double Matcher::match(const Rigid& T, const std::vector<int32_t>* subset, double
   return exact_ ? exact(normaliser, out) : greedy(normaliser, out);
 }
 
-double Matcher::greedy(double normaliser, Match* out) {
-  std::sort(cand_.begin(), cand_.end(), [](const Candidate& a, const Candidate& b) {
+// By (key, p, q): a counting sort on the key's range, then insertion sort, which has
+// only the few inversions within a bucket left to undo. Linear, where std::sort was a
+// tenth of an alignment's time.
+void Matcher::sort_candidates() {
+  auto less = [](const Candidate& a, const Candidate& b) {
     if (a.key != b.key) return a.key < b.key;
     return a.p != b.p ? a.p < b.p : a.q < b.q;
-  });
+  };
+  const size_t n = cand_.size();
+  if (n < 32) {
+    std::sort(cand_.begin(), cand_.end(), less);
+    return;
+  }
+  constexpr int kBuckets = 256;
+  int count[kBuckets + 1] = {};
+  const float scale = kBuckets / key_max_;
+  auto bucket = [&](float key) { return std::min(kBuckets - 1, static_cast<int>(key * scale)); };
+  for (const Candidate& c : cand_) ++count[bucket(c.key) + 1];
+  for (int b = 0; b < kBuckets; ++b) count[b + 1] += count[b];
+  sorted_.resize(n);
+  for (const Candidate& c : cand_) sorted_[count[bucket(c.key)]++] = c;
+  cand_.swap(sorted_);
+  for (size_t i = 1; i < n; ++i) {
+    const Candidate c = cand_[i];
+    size_t j = i;
+    for (; j > 0 && less(c, cand_[j - 1]); --j) cand_[j] = cand_[j - 1];
+    cand_[j] = c;
+  }
+}
+
+double Matcher::greedy(double normaliser, Match* out) {
+  sort_candidates();
   accepted_.clear();
   const size_t kmax = std::min(ref_.x.size(), probe_.x.size());
   const double log_n = std::log(normaliser);

@@ -69,10 +69,19 @@ PointSet make_point_set(const SurfaceDescriptor& d);
 double weighted_size(const PointSet& s, const AlignOptions& o);
 
 // Uniform grid hash with cells of the query radius: the 27 cells around a query hold
-// every point within that radius. Points are stored in cell order.
+// every point within that radius. Points are stored in cell order, with what the
+// candidate test reads, in single precision (32 bytes a point).
 class PointGrid {
  public:
-  void build(const std::vector<Eigen::Vector3d>& x, double cell);
+  struct Slot {
+    Eigen::Vector3f x;
+    int32_t index;
+    Eigen::Vector3f n;  // zero without normals
+    int32_t cls;
+  };
+  void build(const PointSet& s, double cell);
+  double cell() const { return 1.0 / inv_cell_; }
+  const Slot& slot(int32_t s) const { return slots_[s]; }
   template <typename F>
   void for_each_near(const Eigen::Vector3d& y, F&& f) const {
     // clamped first, so a point far away cannot overflow the cell index
@@ -86,7 +95,7 @@ class PointGrid {
         const int x0 = std::max(ix - 1, 0), x1 = std::min(ix + 1, nx_ - 1);
         if (x0 > x1) continue;
         // cells x0..x1 of one row are contiguous in storage
-        for (int s = start_[row + x0], e = start_[row + x1 + 1]; s < e; ++s) f(items_[s], xs_[s]);
+        for (int s = start_[row + x0], e = start_[row + x1 + 1]; s < e; ++s) f(s, slots_[s]);
       }
   }
 
@@ -94,8 +103,8 @@ class PointGrid {
   Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
   double inv_cell_ = 1.0;
   int nx_ = 0, ny_ = 0, nz_ = 0;
-  std::vector<int32_t> start_, items_;
-  std::vector<Eigen::Vector3d> xs_;
+  std::vector<int32_t> start_;
+  std::vector<Slot> slots_;
 };
 
 // For each voxel of a fine grid, the point nearest its centre (-1 when none is within
@@ -169,6 +178,10 @@ class Matcher {
     float key;
     int32_t p, q;
   };
+  // The candidate test of one probe point (moved to y, normal nq) against one slot.
+  template <typename Slots>
+  void test_slots(int32_t q, const Eigen::Vector3d& y, const Eigen::Vector3d& nq, Slots&& for_each);
+  void sort_candidates();
   double greedy(double normaliser, Match* out);
   double exact(double normaliser, Match* out);
 
@@ -179,9 +192,18 @@ class Matcher {
   const ClassTables& tables_;
   const AlignOptions& o_;
   double d2_max_ = 0.0, cos_max_ = -1.0;
+  float key_max_ = 0.0f;                // bound of the sort keys: d_max + the property weights
   bool use_normals_ = false, exact_ = false;
 
-  std::vector<Candidate> cand_;
+  std::vector<Candidate> cand_, sorted_;
+  // Neighbour list (Verlet): the slots within d_max + margin of each subset point under
+  // list_T_; valid for any T that moves no subset point by more than the margin.
+  double margin_ = 0.0;
+  bool list_valid_ = false;
+  const std::vector<int32_t>* list_subset_ = nullptr;
+  int list_n_ = 0;
+  Rigid list_T_;
+  std::vector<int32_t> list_start_, list_slots_;
   std::vector<Eigen::Vector3d> y_;      // transformed probe points (only those of the subset)
   std::vector<char> ref_used_, probe_used_;
   std::vector<std::pair<int32_t, int32_t>> accepted_;

@@ -10,6 +10,22 @@
 
 namespace surfalign::detail {
 
+namespace {
+
+// Without -mpopcnt the builtin is a library call; this is the branch-free bit count.
+inline int popcount(uint64_t x) {
+#if defined(__POPCNT__)
+  return __builtin_popcountll(x);
+#else
+  x = x - ((x >> 1) & 0x5555555555555555ULL);
+  x = (x & 0x3333333333333333ULL) + ((x >> 2) & 0x3333333333333333ULL);
+  x = (x + (x >> 4)) & 0x0F0F0F0F0F0F0F0FULL;
+  return static_cast<int>((x * 0x0101010101010101ULL) >> 56);
+#endif
+}
+
+}  // namespace
+
 BitGraph::BitGraph(int n) : n_(n), words_((n + 63) / 64), bits_(static_cast<size_t>(n) * words_, 0) {}
 
 void BitGraph::add_edge(int a, int b) {
@@ -21,7 +37,7 @@ void BitGraph::add_edge(int a, int b) {
 int BitGraph::degree(int v) const {
   int d = 0;
   const uint64_t* r = row(v);
-  for (int w = 0; w < words_; ++w) d += __builtin_popcountll(r[w]);
+  for (int w = 0; w < words_; ++w) d += popcount(r[w]);
   return d;
 }
 
@@ -38,12 +54,15 @@ class CliqueSearch {
     cand_.resize(depths);
   }
 
-  std::vector<std::vector<int32_t>> run() {
-    if (g_.size() == 0 || max_ < min_ || cap_ == 0) return {};
+  // The cliques one after another in out.vertices, the i-th from out.start[i].
+  void run(CliqueList* out) {
+    out_ = out;
+    out_->vertices.clear();
+    out_->start.assign(1, 0);
+    if (g_.size() == 0 || max_ < min_ || cap_ == 0) return;
     uint64_t* P = level(0);
     for (int v = 0; v < g_.size(); ++v) P[v >> 6] |= uint64_t{1} << (v & 63);
     expand(0);
-    return std::move(out_);
   }
 
  private:
@@ -51,14 +70,15 @@ class CliqueSearch {
 
   int count(const uint64_t* a) const {
     int c = 0;
-    for (int i = 0; i < w_; ++i) c += __builtin_popcountll(a[i]);
+    for (int i = 0; i < w_; ++i) c += popcount(a[i]);
     return c;
   }
 
   void report() {
-    out_.push_back(R_);
+    out_->vertices.insert(out_->vertices.end(), R_.begin(), R_.end());
+    out_->start.push_back(static_cast<int32_t>(out_->vertices.size()));
     ++root_count_;
-    if (out_.size() >= cap_) stop_ = true;
+    if (out_->size() >= cap_) stop_ = true;
   }
 
   bool root_full() const { return per_root_cap_ > 0 && root_count_ >= per_root_cap_; }
@@ -84,7 +104,7 @@ class CliqueSearch {
         const int u = i * 64 + __builtin_ctzll(m);
         const uint64_t* nu = g_.row(u);
         int c = 0;
-        for (int k = 0; k < w_; ++k) c += __builtin_popcountll(P[k] & nu[k]);
+        for (int k = 0; k < w_; ++k) c += popcount(P[k] & nu[k]);
         if (c > best) {
           best = c;
           pivot = u;
@@ -120,7 +140,7 @@ class CliqueSearch {
   std::vector<uint64_t> buf_;
   std::vector<std::vector<int32_t>> cand_;
   std::vector<int32_t> R_;
-  std::vector<std::vector<int32_t>> out_;
+  CliqueList* out_ = nullptr;
   size_t root_count_ = 0;
   bool stop_ = false;
 };
@@ -135,9 +155,19 @@ std::vector<double> distances(const std::vector<Eigen::Vector3d>& x) {
 
 }  // namespace
 
+void bron_kerbosch(const BitGraph& g, int min_size, int max_size, size_t cap, size_t per_root_cap,
+                   CliqueList* out) {
+  CliqueSearch(g, min_size, max_size, cap, per_root_cap).run(out);
+}
+
 std::vector<std::vector<int32_t>> bron_kerbosch(const BitGraph& g, int min_size, int max_size,
                                                 size_t cap, size_t per_root_cap) {
-  return CliqueSearch(g, min_size, max_size, cap, per_root_cap).run();
+  CliqueList flat;
+  bron_kerbosch(g, min_size, max_size, cap, per_root_cap, &flat);
+  std::vector<std::vector<int32_t>> out(flat.size());
+  for (size_t i = 0; i < flat.size(); ++i)
+    out[i].assign(flat.vertices.begin() + flat.start[i], flat.vertices.begin() + flat.start[i + 1]);
+  return out;
 }
 
 CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref_atoms,
@@ -184,20 +214,20 @@ CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref
   return out;
 }
 
-std::vector<std::vector<std::pair<int32_t, int32_t>>> correspondence_cliques(
-    const CorrespondenceGraph& g, int clique_min, int clique_max, size_t cap) {
+CorrespondenceCliques correspondence_cliques(const CorrespondenceGraph& g, int clique_min,
+                                             int clique_max, size_t cap) {
   const size_t per_root = std::max<size_t>(8, cap / 16);
-  std::vector<std::vector<int32_t>> cliques = bron_kerbosch(g.graph, clique_min, clique_max, cap, per_root);
-  std::stable_sort(cliques.begin(), cliques.end(),
-                   [](const auto& a, const auto& b) { return a.size() > b.size(); });
-  std::vector<std::vector<std::pair<int32_t, int32_t>>> out;
-  out.reserve(cliques.size());
-  for (const auto& c : cliques) {
-    std::vector<std::pair<int32_t, int32_t>> pairs;
-    pairs.reserve(c.size());
-    for (int32_t v : c) pairs.push_back(g.nodes[v]);
-    out.push_back(std::move(pairs));
-  }
+  CliqueList found;
+  bron_kerbosch(g.graph, clique_min, clique_max, cap, per_root, &found);
+  CorrespondenceCliques out;
+  out.start.assign(1, 0);
+  out.pairs.reserve(found.vertices.size());
+  for (int size = clique_max; size >= clique_min; --size)  // larger first, each in search order
+    for (size_t i = 0; i < found.size(); ++i) {
+      if (found.start[i + 1] - found.start[i] != size) continue;
+      for (int32_t k = found.start[i]; k < found.start[i + 1]; ++k) out.pairs.push_back(g.nodes[found.vertices[k]]);
+      out.start.push_back(static_cast<int32_t>(out.pairs.size()));
+    }
   return out;
 }
 

@@ -38,6 +38,13 @@ class BitGraph {
 // vertex, so a capped search still spreads over the graph.
 std::vector<std::vector<int32_t>> bron_kerbosch(const BitGraph& g, int min_size, int max_size,
                                                 size_t cap, size_t per_root_cap = 0);
+// The same into flat storage: clique i is vertices[start[i] .. start[i + 1]).
+struct CliqueList {
+  std::vector<int32_t> vertices, start;
+  size_t size() const { return start.empty() ? 0 : start.size() - 1; }
+};
+void bron_kerbosch(const BitGraph& g, int min_size, int max_size, size_t cap, size_t per_root_cap,
+                   CliqueList* out);
 
 struct CorrespondenceGraph {
   // (reference atom, probe atom) of equal type, by decreasing degree: a pair of truly
@@ -55,11 +62,16 @@ CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref
                                          const std::vector<int32_t>& probe_types,
                                          double tolerance, double min_distance);
 
-// Cliques of clique_min..clique_max nodes, as atom pairs; larger ones first, each size in
-// search order (high-degree nodes first). At most cap, at most max(8, cap / 16) under
-// one top-level node.
-std::vector<std::vector<std::pair<int32_t, int32_t>>> correspondence_cliques(
-    const CorrespondenceGraph& g, int clique_min, int clique_max, size_t cap);
+// Cliques of clique_min..clique_max nodes as atom pairs, flat: clique i is
+// pairs[start[i] .. start[i + 1]). Larger ones first, each size in search order (high-
+// degree nodes first). At most cap, at most max(8, cap / 16) under one top-level node.
+struct CorrespondenceCliques {
+  std::vector<std::pair<int32_t, int32_t>> pairs;
+  std::vector<int32_t> start;
+  size_t size() const { return start.empty() ? 0 : start.size() - 1; }
+};
+CorrespondenceCliques correspondence_cliques(const CorrespondenceGraph& g, int clique_min,
+                                             int clique_max, size_t cap);
 
 // The 4 proper rotations that carry the probe's principal axes onto the reference's
 // (axes paired by eigenvalue, signs free), centroid onto centroid.

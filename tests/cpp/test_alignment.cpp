@@ -445,13 +445,14 @@ TEST(Clique, CorrespondenceGraphOfAMovedCopy) {
     if (g.nodes[v].first == g.nodes[v].second) identity_rank_max = std::max(identity_rank_max, v);
   EXPECT_LT(identity_rank_max, 3 * 12);
   const auto cliques = surfalign::detail::correspondence_cliques(g, 3, 4, 1000);
-  ASSERT_FALSE(cliques.empty());
-  EXPECT_EQ(cliques.front().size(), 4u);  // larger first
+  ASSERT_GT(cliques.size(), 0u);
+  EXPECT_EQ(cliques.start[1] - cliques.start[0], 4);  // larger first
   bool identity = false;
-  for (const auto& c : cliques) {
+  for (size_t c = 0; c < cliques.size(); ++c) {
     bool all = true;
-    for (const auto& [i, k] : c) all = all && i == k;
-    identity = identity || (all && c.size() == 4);
+    for (int32_t k = cliques.start[c]; k < cliques.start[c + 1]; ++k)
+      all = all && cliques.pairs[k].first == cliques.pairs[k].second;
+    identity = identity || (all && cliques.start[c + 1] - cliques.start[c] == 4);
   }
   EXPECT_TRUE(identity);
 }

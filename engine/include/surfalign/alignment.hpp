@@ -97,9 +97,9 @@ struct AlignOptions {
 
   // Coarse-to-fine: every start is first iterated on a farthest-point subsample of the
   // probe's points; only the best distinct ones are refined on all points.
-  int coarse_points = 48;         // 0: no coarse stage
+  int coarse_points = 32;         // 0: no coarse stage
   int coarse_iterations = 5;
-  int refine_starts = 6;          // at least top_k are refined
+  int refine_starts = 3;          // at least top_k are refined
 
   // Results.
   int top_k = 5;
