@@ -50,7 +50,12 @@ struct SurfaceDescriptor {
 };
 
 // Defaults are for points at ~2 Å spacing (139 on tipranavir, as in the paper), chosen on
-// the PKA crystal ligands, the Mac1 and enterovirus fragments and FEP+ series (DESIGN.md).
+// the PKA crystal ligands, Mac1 and EV-D68 fragment pairs, FEP+ series and fragments cut
+// from the PKA ligands (DESIGN.md); the choices moved those figures by a few pairs each,
+// which is within what another set would move them. With them, scripts/bench_align.py
+// measured (one run, random start poses): PKA pairs within 2 Å 0.44 (rdShapeAlign 0.26,
+// O3A 0.29), self 1.00, largest ring system onto its parent within 1 Å 0.83 (O3A 0.83),
+// ~700 pairs/s on prepared PKA surfaces (rdShapeAlign on its prepared shapes: ~850).
 struct AlignOptions {
   // Matching (§2.2). A pair (p, q) is a candidate when |x(p) − T x(q)| < d_max. One
   // spacing: two samplings of one surface always have partners that close, and the looser
@@ -74,7 +79,9 @@ struct AlignOptions {
   double max_normal_angle = 90.0; // degrees
   // Soft property terms, in Å added to a pair's distance in the sort order (a full
   // mismatch costs that much): potential and lipophilicity compare tanh(v / s), s the
-  // RMS of the property over both molecules' points; shape index compares |Δ| / 2.
+  // RMS of the property over both molecules' points; shape index compares |Δ| / 2. They
+  // only decide which of two near pairs is taken: as terms of the score itself they
+  // placed no more ligands (re-ranking the top poses of the sets above).
   double potential_weight = 0.5;
   double lipophilicity_weight = 0.25;
   double shape_weight = 0.25;
