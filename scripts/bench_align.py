@@ -474,19 +474,19 @@ def summarise(cases, results, threshold):
 
 
 def print_table(summary, tools, tput):
-    head = f"{'set':<9} {'pairs':>5} {'<Å':>4}  " + "  ".join(
+    head = f"{'set':<11} {'pairs':>5} {'<Å':>4}  " + "  ".join(
         f"{TOOL_LABELS[t][:18]:>18}" for t in tools)
     print("\nsuccess fraction (heavy-atom RMSD to the crystal/modelled pose within <Å)")
     print(head)
     for name, s in summary.items():
-        row = f"{name:<9} {s['n']:>5} {s['threshold']:>4.1f}  "
+        row = f"{name:<11} {s['n']:>5} {s['threshold']:>4.1f}  "
         row += "  ".join(f"{s['tools'][t]['success']:>18.2f}" if s['tools'][t]['success']
                          is not None else f"{'-':>18}" for t in tools)
         print(row)
     if "surfalign" in tools:
         print("\nmedian milliseconds per pair; ratio = tool / surfalign's alignment "
               "(surfalign: + preparing the probe's surface, points and properties)")
-        print(f"{'set':<9} {'surfalign prep':>14} " +
+        print(f"{'set':<11} {'surfalign prep':>14} " +
               "  ".join(f"{TOOL_LABELS[t][:18]:>18}" for t in tools))
         for name, s in summary.items():
             sa_tool = s["tools"]["surfalign"]
@@ -497,7 +497,7 @@ def print_table(summary, tools, tput):
                 v = s["tools"][t]["median_seconds_align"]
                 cells.append(f"{1e3 * v:>8.2f} ({v / base:>5.2f}x)" if base else
                              f"{1e3 * v:>18.2f}")
-            print(f"{name:<9} {1e3 * prep:>14.1f} " + "  ".join(f"{c:>18}" for c in cells))
+            print(f"{name:<11} {1e3 * prep:>14.1f} " + "  ".join(f"{c:>18}" for c in cells))
     if tput:
         print("\nthroughput on prepared inputs, one core (156 PKA pairs, median of repeats)")
         for t, v in tput.items():
@@ -549,7 +549,8 @@ def main(argv=None):
     p.add_argument("--alpha", type=float, help="surfalign alpha (= --option alpha=A)")
     p.add_argument("--d-max", type=float, help="surfalign d_max (= --option d_max=D)")
     p.add_argument("--cache", metavar="DIR",
-                   help="keep prepared surfalign surfaces in DIR between runs (tuning)")
+                   help="keep prepared surfalign surfaces in DIR between runs (tuning; "
+                        "empty DIR when the surface, points or properties code changes)")
     p.add_argument("--json", metavar="FILE", help="write the record as JSON")
     args = p.parse_args(argv)
 
@@ -572,13 +573,14 @@ def main(argv=None):
     effective = {**align_defaults(), **options} if "surfalign" in tools else options
     n_pairs = 10 if args.quick else args.pairs
     repeats = 1 if args.quick else args.repeats
-    rng = np.random.default_rng(args.seed)
     ligands = pka_ligands()
     surf = SurfalignTool(options, args.spacing, args.cache)
 
     summary = {}
     t_start = time.time()
     for name in sets:
+        # each set samples with its own generator: a set picked alone gets the same pairs
+        rng = np.random.default_rng([args.seed, hash_key(name)])
         if name == "self":
             cases = set_self(ligands)
         elif name == "pka":
