@@ -360,8 +360,8 @@ def test_pose_invariance_ccdc_1UNL_RRC_remesh_ties():
 
 
 def test_points_on_the_ses_ccdc_3FRJ_A49_long_edges_at_a_crease():
-    # Its mesh vertices are on the SES (<= 0.008 Å) but a 0.5 Å triangle spans a crease
-    # and a point inside it is 0.17 Å off the exact surface.
+    # With the mesher of 97742b7 its vertices were on the SES (<= 0.008 Å) but a 0.5 Å
+    # triangle spanned a crease and a point inside it was 0.17 Å off the exact surface.
     mol = read_molecule(shared_path("ccdc_protein_ligand_complexes_2025_ligands", "ligands",
                                     "3FRJ_A49_ligand.mol2"))
     p = ses_surface(mol).points(2.0)
