@@ -24,14 +24,16 @@ from typing import Optional, Union
 import numpy as np
 
 from . import _engine
-from .chem import InputError, Molecule
+from .chem import Molecule
 from .properties import AtomProperties, PointProperties, atom_properties, point_properties
 from .surface import Surface, ses_surface
 
 # How heavy atoms are typed for the starts' correspondence graph (atoms correspond when
-# their codes are equal). "pharmacophore": element group (C; N/O; S; halogen; other) +
-# donor/acceptor/charge/aromatic bits, so an amide N matches an amide N and an aromatic C
-# an aromatic C, while N and O of the same function stay apart.
+# their codes are equal). "pharmacophore": element group (C; N/O; S/P; halogen; other) +
+# donor/acceptor/charge/aromatic bits, so an amide N may stand for an amide O but an
+# aromatic C never for an sp3 C. On the PKA pairs it placed more ligands than plain
+# elements (0.47 against 0.42) or than adding ring membership or hybridisation (0.44-0.45),
+# and it leaves fewer, better cliques than "any" (every atom matches every atom).
 ATOM_TYPINGS = ("pharmacophore", "element", "any")
 
 
@@ -161,7 +163,8 @@ def prepare(mol, spacing: float = 2.0, probe: float = 1.4, *, vertex_density: fl
 
     spacing: approximate distance between surface points, Å (the paper's d; 2 Å gives
     ~139 points on tipranavir). probe: solvent probe radius, Å. vertex_density: mesh
-    vertices per Å². point_options: extra keywords of the engine's uniform_points.
+    vertices per Å². point_options: extra keywords of `Surface.points` (the points
+    stage's engine options). atom_typing: one of ATOM_TYPINGS, for the starts.
     Raises ValueError/RuntimeError (from the engine) or InputError."""
     if isinstance(mol, PreparedMolecule):
         return mol
@@ -169,21 +172,19 @@ def prepare(mol, spacing: float = 2.0, probe: float = 1.4, *, vertex_density: fl
     t0 = time.perf_counter()
     surface = ses_surface(molecule, probe_radius=probe, vertex_density=vertex_density)
     t1 = time.perf_counter()
-    pts = _engine.uniform_points(surface.vertices, surface.faces, surface.nearest_atom,
-                                 spacing=spacing, **(point_options or {}))
+    pts = surface.points(spacing=spacing, **(point_options or {}))
     t2 = time.perf_counter()
     atoms = atom_properties(molecule)
-    points = np.asarray(pts["positions"])
-    normals = np.asarray(pts["normals"])
-    fields = point_properties(atoms, molecule.xyz, points, normals, pts["nearest_atom"],
-                              mesh_vertices=surface.vertices, mesh_normals=surface.normals,
+    fields = point_properties(atoms, molecule.xyz, pts.positions, pts.normals,
+                              pts.nearest_atom, mesh_vertices=surface.vertices,
+                              mesh_normals=surface.normals,
                               curvature_radius=curvature_radius)
     heavy, types = heavy_atom_types(molecule, atoms, atom_typing)
     t3 = time.perf_counter()
     return PreparedMolecule(
-        molecule=molecule, points=points, normals=normals,
-        nearest_atom=np.asarray(pts["nearest_atom"], dtype=np.int32),
-        cell_area=np.asarray(pts["cell_area"]), atoms=atoms, fields=fields,
+        molecule=molecule, points=pts.positions, normals=pts.normals,
+        nearest_atom=np.asarray(pts.nearest_atom, dtype=np.int32),
+        cell_area=np.asarray(pts.cell_area), atoms=atoms, fields=fields,
         heavy_atoms=heavy, atom_type=types, surface=surface if keep_surface else None,
         parameters={"spacing": spacing, "probe_radius": probe,
                     "vertex_density": vertex_density, "atom_typing": atom_typing,
@@ -335,5 +336,5 @@ def align(reference: PrepareInput, probe: PrepareInput, top: int = 5, *,
     return _alignments(results, ref, prb)
 
 
-__all__ = ["ATOM_TYPINGS", "Aligner", "Alignment", "InputError", "PreparedMolecule",
-           "align", "align_defaults", "apply_transform", "heavy_atom_types", "prepare"]
+__all__ = ["ATOM_TYPINGS", "Aligner", "Alignment", "PreparedMolecule", "align",
+           "align_defaults", "apply_transform", "heavy_atom_types", "prepare"]

@@ -101,15 +101,6 @@ class AtomProperties:
     charge_source: str          # "file", "gasteiger" or "none"
     perceived: bool             # False when only elements were known (no RDKit chemistry)
 
-    def heavy_types(self, elements) -> np.ndarray:
-        """An int32 type per atom for the engine's correspondence graph: element number
-        * 128 + class flags, so that atoms agree in type when element and chemistry do."""
-        from rdkit.Chem import GetPeriodicTable
-        table = GetPeriodicTable()
-        z = np.array([table.GetAtomicNumber(e) if e != "X" else 0 for e in elements],
-                     dtype=np.int32)
-        return (z * 128 + self.flags).astype(np.int32)
-
 
 def atom_properties(molecule: Molecule) -> AtomProperties:
     """Classes, charges and logP contributions of every atom of a Molecule."""
