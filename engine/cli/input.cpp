@@ -100,6 +100,15 @@ std::optional<std::array<double, 5>> pqr_numbers(const std::string& line) {
   return v;
 }
 
+// The atom name: the third whitespace field ("ATOM 1 C1 LIG ..."), or the second when
+// a serial of 5+ digits has fused with "HETATM".
+std::string pqr_atom_name(const std::string& line) {
+  const auto fields = split_ws(line);
+  const bool fused = fields.size() > 0 && fields[0] != "ATOM" && fields[0] != "HETATM";
+  const size_t k = fused ? 1 : 2;
+  return k < fields.size() ? fields[k] : std::string();
+}
+
 }  // namespace
 
 Atoms read_pqr(const std::string& path) {
@@ -119,6 +128,7 @@ Atoms read_pqr(const std::string& path) {
     atoms.xyz.emplace_back((*v)[0], (*v)[1], (*v)[2]);
     atoms.charge.push_back((*v)[3]);
     atoms.radius.push_back((*v)[4]);
+    atoms.name.push_back(pqr_atom_name(line));
   }
   if (in.bad()) throw InputError(path + ": read error");
   if (atoms.xyz.empty()) throw InputError(path + ": no ATOM or HETATM records");

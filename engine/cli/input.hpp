@@ -15,6 +15,7 @@ struct Atoms {
   std::vector<Eigen::Vector3d> xyz;
   std::vector<double> radius;
   std::vector<double> charge;  // 0 where the format has none (XYZR)
+  std::vector<std::string> name;  // PQR atom names ("C1", "HN2"); empty for XYZR
 };
 
 // A file that cannot be read; what() is one line, "FILE:LINE: what is wrong", or
