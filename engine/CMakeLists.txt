@@ -27,7 +27,7 @@ target_link_libraries(surfalign_engine
   PUBLIC Eigen3::Eigen OpenMeshCore
   PRIVATE embree METIS::METIS Threads::Threads)
 
-add_executable(surfalign-engine cli/main.cpp cli/input.cpp cli/json.cpp)
+add_executable(surfalign-engine cli/main.cpp cli/input.cpp cli/json.cpp cli/prepare.cpp)
 target_link_libraries(surfalign-engine PRIVATE surfalign_engine)
 if(SKBUILD)
   install(TARGETS surfalign-engine RUNTIME DESTINATION "${SKBUILD_SCRIPTS_DIR}")

@@ -4,7 +4,9 @@
 // function per subcommand, as gemmi's prog/ does.
 #include "input.hpp"
 #include "json.hpp"
+#include "prepare.hpp"
 
+#include "surfalign/alignment.hpp"
 #include "surfalign/mesh.hpp"
 #include "surfalign/points.hpp"
 #include "surfalign/surface.hpp"
@@ -14,6 +16,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -44,6 +47,7 @@ const char* const kUsageText =
     "commands:\n"
     "  surface   solvent-excluded surface mesh: area, volume, manifold check, PLY\n"
     "  points    uniform points on the surface (Baum & Hege 2006, section 2.1)\n"
+    "  align     align probe molecules onto a reference by their surface points\n"
     "\n"
     "`surfalign-engine COMMAND --help` shows the options of one command.\n";
 
@@ -463,6 +467,252 @@ int cmd_points(const std::vector<std::string>& argv) {
   return finish(report, parameters, mols.size(), args.text("--json"));
 }
 
+// ---- align -----------------------------------------------------------------------
+
+const char* const kAlignHelp =
+    "usage: surfalign-engine align REFERENCE PROBE... [--json OUT] [--top K] [--spacing D]\n"
+    "                              [--probe R] [--density D] [engine options]\n"
+    "\n"
+    "Aligns each PROBE (PQR or XYZR) onto REFERENCE by matching uniform points on their\n"
+    "solvent-excluded surfaces (Baum & Hege 2006): clique and principal-axes starts,\n"
+    "greedy point matching scored k/min(|P|,|Q|)*exp(-alpha*rmsd), rigid refits. The\n"
+    "point chemistry comes from the file alone: elements guessed from PQR atom names\n"
+    "(C and halogens apolar, N and O polar, H on N/O polar), the potential from the PQR\n"
+    "charges; an XYZR file gives no classes (see the notes in the JSON).\n"
+    "\n"
+    "options:\n"
+    "  --json OUT     write the results ('-' for standard output): the record of the\n"
+    "                 Python `surfalign align --json`\n"
+    "  --top K        distinct poses kept per probe (default 1)\n"
+    "  --spacing D    distance between surface points in Angstrom (default 2.0)\n"
+    "  --probe R      solvent probe radius in Angstrom (default 1.4)\n"
+    "  --density D    surface mesh vertices per square Angstrom (default 20)\n"
+    "\n"
+    "engine options (AlignOptions in surfalign/alignment.hpp; defaults are the engine's):\n"
+    "%s"
+    "\n"
+    "exit status: 0 all probes aligned, 1 some probes failed, 2 usage error, an\n"
+    "unusable reference or no readable probe\n"
+    "\n"
+    "example:\n"
+    "  surfalign-engine align ../shared/data/ses_reference/molecules/aspirin.pqr \\\n"
+    "      ../shared/data/ses_reference/molecules/ibuprofen.pqr --json align.json --top 3\n";
+
+// "--d-max" for d_max.
+std::string option_flag(const char* name) {
+  std::string flag = std::string("--") + name;
+  std::replace(flag.begin(), flag.end(), '_', '-');
+  return flag;
+}
+
+// The engine options the command line sets under its own names (--top).
+bool own_option(const surfalign::AlignOptionField& f) { return std::string(f.name) == "top_k"; }
+
+std::string engine_options_help() {
+  const surfalign::AlignOptions defaults;
+  std::string text;
+  char line[160];
+  for (const auto& f : surfalign::align_option_fields()) {
+    if (own_option(f)) continue;
+    const std::string flag = option_flag(f.name);
+    if (f.real)
+      std::snprintf(line, sizeof line, "  %-28s (default %g)\n", (flag + " X").c_str(), defaults.*(f.real));
+    else if (f.integer)
+      std::snprintf(line, sizeof line, "  %-28s (default %d)\n", (flag + " N").c_str(), defaults.*(f.integer));
+    else
+      std::snprintf(line, sizeof line, "  %-28s (default %s)\n",
+                    ("--[no-]" + flag.substr(2)).c_str(), defaults.*(f.boolean) ? "on" : "off");
+    text += line;
+  }
+  return text;
+}
+
+Json options_json(const surfalign::AlignOptions& o) {
+  Json d = Json::object();
+  for (const auto& f : surfalign::align_option_fields()) {
+    if (f.real) d.set(f.name, o.*(f.real));
+    if (f.integer) d.set(f.name, o.*(f.integer));
+    if (f.boolean) d.set(f.name, o.*(f.boolean));
+  }
+  return d;
+}
+
+Json alignment_json(const surfalign::Alignment& a, int rank) {
+  Json transform = Json::array();
+  for (int i = 0; i < 4; ++i) {
+    Json row = Json::array();
+    for (int j = 0; j < 4; ++j) row.push(a.transform(i, j));
+    transform.push(std::move(row));
+  }
+  Json matched = Json::array();
+  for (const auto& [r, p] : a.matched) matched.push(Json::array().push(r).push(p));
+  return Json::object()
+      .set("rank", rank)
+      .set("score", a.score)
+      .set("rmsd", a.rmsd)
+      .set("n_matched", a.n_matched)
+      .set("transform", std::move(transform))
+      .set("start", a.start)
+      .set("start_kind", a.start_kind)
+      .set("matched", std::move(matched));
+}
+
+Json notes_json(const std::vector<std::string>& notes) {
+  Json a = Json::array();
+  for (const auto& n : notes) a.push(n);
+  return a;
+}
+
+double rounded(double seconds) { return std::round(seconds * 1e4) / 1e4; }
+
+int cmd_align(const std::vector<std::string>& argv) {
+  std::set<std::string> with_value = {"--json", "--top", "--spacing", "--probe", "--density"};
+  std::set<std::string> flags = {"--help"};
+  for (const auto& f : surfalign::align_option_fields()) {
+    if (own_option(f)) continue;
+    const std::string flag = option_flag(f.name);
+    if (f.boolean) {
+      flags.insert(flag);
+      flags.insert("--no-" + flag.substr(2));
+    } else {
+      with_value.insert(flag);
+    }
+  }
+  const Args args(argv, with_value, flags);
+  if (args.flag("--help")) {
+    std::vector<char> text(std::strlen(kAlignHelp) + 8192);
+    std::snprintf(text.data(), text.size(), kAlignHelp, engine_options_help().c_str());
+    std::cout << text.data();
+    return kOk;
+  }
+  if (args.positional().size() < 2)
+    throw UsageError(std::string("give a REFERENCE and at least one PROBE (see: ") + kProgram +
+                     " align --help)");
+
+  const auto surface = surface_options(args);
+  surfalign::PointOptions points;
+  points.spacing = args.number("--spacing", points.spacing);
+  surfalign::AlignOptions options;
+  options.top_k = args.integer("--top", 1);  // the Python CLI's default: the best pose
+  for (const auto& f : surfalign::align_option_fields()) {
+    if (own_option(f)) continue;
+    const std::string flag = option_flag(f.name);
+    if (f.real) options.*(f.real) = args.number(flag, options.*(f.real));
+    if (f.integer) options.*(f.integer) = args.integer(flag, options.*(f.integer));
+    if (f.boolean) {
+      const std::string no = "--no-" + flag.substr(2);
+      if (args.flag(flag) && args.flag(no)) throw UsageError("give " + flag + " or " + no + ", not both");
+      if (args.flag(flag)) options.*(f.boolean) = true;
+      if (args.flag(no)) options.*(f.boolean) = false;
+    }
+  }
+  if (options.top_k < 1) throw UsageError("--top: must be at least 1");
+  if (surface.probe_radius <= 0) throw UsageError("--probe: must be positive");
+  if (surface.vertex_density <= 0) throw UsageError("--density: must be positive");
+  if (points.spacing <= 0) throw UsageError("--spacing: must be positive");
+  try {
+    surfalign::validate(options);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+
+  // The reference: any failure is a usage error (nothing can be aligned onto it).
+  const std::string& reference_path = args.positional()[0];
+  Molecule reference;
+  reference.source = reference_path;
+  reference.name = surfalign::cli::file_stem(reference_path);
+  try {
+    reference.atoms = surfalign::cli::read_atoms(reference_path);
+  } catch (const std::exception& e) {
+    std::string what = e.what();  // an InputError names the file (and line) itself
+    std::replace(what.begin(), what.end(), '\n', ' ');
+    throw UsageError("reference " + what);
+  }
+  auto t0 = std::chrono::steady_clock::now();
+  std::optional<surfalign::Aligner> aligner;
+  surfalign::cli::PreparedSurface ref;
+  try {
+    ref = surfalign::cli::prepare_surface(reference.atoms, surface, points);
+    aligner.emplace(ref.descriptor, options);
+  } catch (const std::exception& e) {
+    throw UsageError("reference " + one_line(reference_path, e.what()));
+  }
+  const double seconds_reference = seconds_since(t0);
+
+  Report report;
+  const std::vector<std::string> probe_paths(args.positional().begin() + 1, args.positional().end());
+  const auto mols = read_inputs(probe_paths, &report);
+  const bool table = !args.has("--json") || *args.text("--json") != "-";
+  Json results = Json::array();
+  struct Row { std::string name; size_t n_points; std::optional<surfalign::Alignment> best; double seconds; };
+  std::vector<Row> rows;
+  for (const auto& m : mols) {
+    try {
+      t0 = std::chrono::steady_clock::now();
+      const auto probe = surfalign::cli::prepare_surface(m.atoms, surface, points);
+      const auto t1 = std::chrono::steady_clock::now();
+      const auto alignments = aligner->align(probe.descriptor);
+      const auto t2 = std::chrono::steady_clock::now();
+      if (alignments.empty())
+        std::cerr << kProgram << ": note: " << m.source
+                  << ": no alignment matched 3 or more surface points\n";
+      Json list = Json::array();
+      for (size_t k = 0; k < alignments.size(); ++k)
+        list.push(alignment_json(alignments[k], static_cast<int>(k) + 1));
+      results.push(Json::object()
+                       .set("name", m.name)
+                       .set("source", m.source)
+                       .set("index", m.index)
+                       .set("n_points", probe.descriptor.points.size())
+                       .set("alignments", std::move(list))
+                       .set("seconds_prepare", rounded(std::chrono::duration<double>(t1 - t0).count()))
+                       .set("seconds_align", rounded(std::chrono::duration<double>(t2 - t1).count()))
+                       .set("notes", notes_json(probe.notes)));
+      rows.push_back({m.name, probe.descriptor.points.size(),
+                      alignments.empty() ? std::nullopt : std::optional(alignments[0]),
+                      seconds_since(t0)});
+    } catch (const std::exception& e) {
+      report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
+    }
+  }
+
+  if (const auto json_path = args.text("--json")) {
+    Json doc = Json::object();
+    doc.set("reference", Json::object()
+                             .set("name", reference.name)
+                             .set("source", reference.source)
+                             .set("index", reference.index)
+                             .set("n_atoms", reference.atoms.xyz.size())
+                             .set("n_points", ref.descriptor.points.size())
+                             .set("area", ref.area)
+                             .set("seconds_prepare", rounded(seconds_reference))
+                             .set("notes", notes_json(ref.notes)))
+        .set("results", std::move(results))
+        .set("errors", report.errors)
+        .set("parameters", Json::object()
+                               .set("spacing", points.spacing)
+                               .set("probe_radius", surface.probe_radius)
+                               .set("vertex_density", surface.vertex_density)
+                               .set("top", options.top_k)
+                               .set("options", options_json(options)))
+        .set("surfalign_version", SURFALIGN_VERSION);
+    if (!write_json(doc, *json_path)) return kUsage;
+  }
+  if (table) {
+    std::printf("reference: %s (%zu points)\n", reference.name.c_str(), ref.descriptor.points.size());
+    std::printf("%-28s %6s %7s %7s %7s %8s\n", "probe", "points", "score", "rmsd/A", "matched", "seconds");
+    for (const auto& r : rows) {
+      if (r.best)
+        std::printf("%-28.28s %6zu %7.3f %7.2f %7d %8.2f\n", r.name.c_str(), r.n_points, r.best->score,
+                    r.best->rmsd, r.best->n_matched, r.seconds);
+      else
+        std::printf("%-28.28s %6zu %7s %7s %7s %8.2f\n", r.name.c_str(), r.n_points, "-", "-", "-", r.seconds);
+    }
+  }
+  if (mols.empty()) return kUsage;
+  return report.n_failed ? kRecordFailed : kOk;
+}
+
 // ---- dispatch --------------------------------------------------------------------
 
 int run(int argc, char** argv) {
@@ -485,6 +735,7 @@ int run(int argc, char** argv) {
   static const std::map<std::string, Command> commands = {
       {"surface", cmd_surface},
       {"points", cmd_points},
+      {"align", cmd_align},
   };
   auto it = commands.find(command);
   if (it == commands.end()) {
