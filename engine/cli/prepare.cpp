@@ -1,5 +1,9 @@
 #include "prepare.hpp"
 
+#include "surfalign/mesh.hpp"
+
+#include <Eigen/LU>
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -14,6 +18,7 @@ namespace {
 constexpr double kCoulomb = 332.0636;       // kcal Å / (mol e²)
 constexpr double kDielectricSlope = 4.0;    // eps(r) = 4 r
 constexpr double kBondedH = 1.2;            // Å: an H this close to a heavy atom is on it
+constexpr double kCurvatureRadius = 1.5;    // Å, align.prepare's curvature_radius
 
 double crippen(const std::string& e) {
   static const std::map<std::string, double> table = {
@@ -62,6 +67,51 @@ int32_t atom_type_code(const std::string& e, int32_t f) {
   return code;
 }
 
+Eigen::Vector3d unit(const Eigen::Vector3d& v) {
+  const double n = v.norm();
+  return n > 0 ? Eigen::Vector3d(v / n) : v;
+}
+
+// properties.shape_index: the Weingarten map W (dn = W dx in the tangent plane of the
+// point's normal) fitted by Gaussian-weighted least squares to the mesh vertices within
+// radius, S = (2/pi) atan2(k1 + k2, k1 - k2) of its eigenvalues k1 >= k2 (+1 a cap).
+std::vector<double> shape_index(const std::vector<Eigen::Vector3d>& points,
+                                const std::vector<Eigen::Vector3d>& normals,
+                                const MeshArrays& mesh, double radius) {
+  const size_t n_vertices = mesh.vertices.size() / 3;
+  const double sigma2 = 0.25 * radius * radius;
+  std::vector<double> out(points.size());
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector3d n = unit(normals[i]);
+    const Eigen::Vector3d helper =
+        std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+    const Eigen::Vector3d e1 = unit(n.cross(helper));
+    const Eigen::Vector3d e2 = n.cross(e1);
+    double s11 = 0, s12 = 0, s22 = 0, r1 = 0, r2 = 0, r3 = 0;
+    for (size_t v = 0; v < n_vertices; ++v) {
+      const Eigen::Vector3d dx = Eigen::Vector3d(mesh.vertices[3 * v], mesh.vertices[3 * v + 1],
+                                                 mesh.vertices[3 * v + 2]) - points[i];
+      const double d2 = dx.squaredNorm();
+      if (d2 >= radius * radius) continue;
+      const Eigen::Vector3d dn = unit(Eigen::Vector3d(mesh.normals[3 * v], mesh.normals[3 * v + 1],
+                                                      mesh.normals[3 * v + 2])) - n;
+      const double w = std::exp(-d2 / (2.0 * sigma2));
+      const double x1 = dx.dot(e1), x2 = dx.dot(e2), n1 = dn.dot(e1), n2 = dn.dot(e2);
+      s11 += w * x1 * x1, s12 += w * x1 * x2, s22 += w * x2 * x2;
+      r1 += w * x1 * n1, r2 += w * (x2 * n1 + x1 * n2), r3 += w * x2 * n2;
+    }
+    Eigen::Matrix3d m;
+    m << s11, s12, 0, s12, s11 + s22, s12, 0, s12, s22;
+    m += 1e-9 * Eigen::Matrix3d::Identity();
+    const Eigen::Vector3d abc = m.partialPivLu().solve(Eigen::Vector3d(r1, r2, r3));
+    const double half_trace = 0.5 * (abc[0] + abc[2]);
+    const double diff = std::sqrt(0.25 * (abc[0] - abc[2]) * (abc[0] - abc[2]) + abc[1] * abc[1]);
+    const double k1 = half_trace + diff, k2 = half_trace - diff;
+    out[i] = 2.0 / M_PI * std::atan2(k1 + k2, k1 - k2);
+  }
+  return out;
+}
+
 }  // namespace
 
 std::string guess_element(const std::string& atom_name) {
@@ -88,6 +138,7 @@ PreparedSurface prepare_surface(const Atoms& atoms, const SurfaceOptions& surfac
   SurfaceDescriptor& d = out.descriptor;
   d.points = sp.positions;
   d.normals = sp.normals;
+  d.shape_index = shape_index(d.points, d.normals, to_arrays(mesh.mesh), kCurvatureRadius);
   const size_t n_atoms = atoms.xyz.size(), n_points = d.points.size();
 
   const bool named = atoms.name.size() == n_atoms;
@@ -96,7 +147,6 @@ PreparedSurface prepare_surface(const Atoms& atoms, const SurfaceOptions& surfac
     out.notes.push_back(
         "no atom names (XYZR): no elements, so no point classes, potential or lipophilicity "
         "(classes are not guessed from radii); every atom is a start atom of any type");
-    out.notes.push_back("shape index not computed by surfalign-engine: no shape term");
     return out;
   }
 
@@ -148,7 +198,6 @@ PreparedSurface prepare_surface(const Atoms& atoms, const SurfaceOptions& surfac
                         "Cl Br I: no class, no lipophilicity contribution");
   out.notes.push_back("elements guessed from PQR atom names; no bonds, so N and O are polar "
                       "(donor or acceptor) and no atom is aromatic");
-  out.notes.push_back("shape index not computed by surfalign-engine: no shape term");
   return out;
 }
 

@@ -40,9 +40,11 @@ struct PreparedSurface {
 //     properties.CRIPPEN_BY_ELEMENT;
 //   atom_xyz, atom_type: the heavy atoms, typed as align.heavy_atom_types'
 //     "pharmacophore" typing (element group + aromatic/donor/acceptor/ion bits).
+//   shape index: from the mesh vertices' normals within 1.5 Å of each point
+//     (properties.shape_index, curvature_radius 1.5 as in align.prepare).
 // Without names (XYZR) classes are not guessed from radii: no class, potential or
 // lipophilicity term, every atom a start atom of any type; the notes say so. The shape
-// index is not computed here (no term). Throws what the engine throws.
+// index is computed for both. Throws what the engine throws.
 PreparedSurface prepare_surface(const Atoms& atoms, const SurfaceOptions& surface_options,
                                 const PointOptions& point_options);
 
