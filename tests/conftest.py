@@ -2,6 +2,7 @@
 running the installed `surfalign` command, and reading back the files it writes."""
 
 import json
+import shutil
 import struct
 import subprocess
 import sys
@@ -34,6 +35,36 @@ def surfalign_command():
 def run_surfalign(*args, cwd=None, timeout=600):
     return subprocess.run([*surfalign_command(), *map(str, args)], capture_output=True,
                           text=True, cwd=cwd, timeout=timeout)
+
+
+def _find_engine():
+    next_to_python = Path(sys.executable).parent / "surfalign-engine"
+    if next_to_python.exists():
+        return str(next_to_python)
+    return shutil.which("surfalign-engine")
+
+
+ENGINE = _find_engine()
+
+
+@pytest.fixture(scope="module")
+def engine():
+    """The installed native executable `surfalign-engine`."""
+    assert ENGINE, "surfalign-engine is not installed (make install puts it in .venv/bin)"
+    return ENGINE
+
+
+def run_engine(engine, *args, cwd=None):
+    return subprocess.run([engine, *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300)
+
+
+def assert_one_line(stderr, *fragments):
+    """stderr holds exactly one line, and it says each of the fragments."""
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    for fragment in fragments:
+        assert fragment in lines[0], stderr
 
 
 def strict_json(text):

@@ -5,14 +5,13 @@ copy of itself gets the motion back, the JSON record is the one of `surfalign al
 paracetamol_self_alignment.pqr was made once with RDKit (ETKDG seed 7, MMFF, Gasteiger
 charges, Bondi radii; see its REMARK lines); the moved copy is written by the test."""
 
-import json
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import assert_one_line, engine, run_engine, strict_json  # noqa: F401 (fixture)
 
 DATA = Path(__file__).parent / "data" / "engine"
 PARACETAMOL = DATA / "paracetamol_self_alignment.pqr"
@@ -23,31 +22,11 @@ RESULT_KEYS = {"name", "source", "index", "n_points", "alignments", "seconds_pre
 ALIGNMENT_KEYS = {"rank", "score", "rmsd", "n_matched", "transform", "matched"}
 
 
-def _find_engine():
-    next_to_python = Path(sys.executable).parent / "surfalign-engine"
-    if next_to_python.exists():
-        return str(next_to_python)
-    return shutil.which("surfalign-engine")
 
 
-ENGINE = _find_engine()
+run = run_engine
 
 
-@pytest.fixture(scope="module")
-def engine():
-    assert ENGINE, "surfalign-engine is not installed (make install puts it in .venv/bin)"
-    return ENGINE
-
-
-def run(engine, *args):
-    return subprocess.run([engine, *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
-
-
-def strict_json(text):
-    def no_constants(name):
-        raise ValueError(f"non-standard JSON constant {name}")
-    return json.loads(text, parse_constant=no_constants)
 
 
 def align(engine, tmp_path, *args):
@@ -57,11 +36,6 @@ def align(engine, tmp_path, *args):
     return proc, doc
 
 
-def assert_one_line(stderr, *fragments):
-    lines = stderr.strip().splitlines()
-    assert len(lines) == 1, stderr
-    for fragment in fragments:
-        assert fragment in lines[0], stderr
 
 
 def pqr_xyz(path):

@@ -2,18 +2,16 @@
 tests/data/engine/: the JSON contract (the same record as `surfalign surface`), exit
 codes, one-line errors, and the PLY it writes."""
 
-import json
 import math
-import os
 import shutil
-import struct
 import subprocess
-import sys
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import assert_one_line, engine, run_engine, strict_json  # noqa: F401 (fixture)
 
 DATA = Path(__file__).parent / "data" / "engine"
 
@@ -34,32 +32,11 @@ POINTS_KEYS = {
 }
 
 
-def _find_engine():
-    next_to_python = Path(sys.executable).parent / "surfalign-engine"
-    if next_to_python.exists():
-        return str(next_to_python)
-    return shutil.which("surfalign-engine")
 
 
-ENGINE = _find_engine()
+run = run_engine
 
 
-@pytest.fixture(scope="module")
-def engine():
-    assert ENGINE, "surfalign-engine is not installed (make install puts it in .venv/bin)"
-    return ENGINE
-
-
-def run(engine, *args, cwd=None):
-    return subprocess.run([engine, *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=300)
-
-
-def strict_json(text):
-    """JSON as the standard defines it: NaN or Infinity anywhere is an error."""
-    def no_constants(name):
-        raise ValueError(f"non-standard JSON constant {name}")
-    return json.loads(text, parse_constant=no_constants)
 
 
 def surface(engine, tmp_path, *args):
@@ -69,11 +46,6 @@ def surface(engine, tmp_path, *args):
     return proc, doc
 
 
-def assert_one_line(stderr, *fragments):
-    lines = stderr.strip().splitlines()
-    assert len(lines) == 1, stderr
-    for fragment in fragments:
-        assert fragment in lines[0], stderr
 
 
 def read_ply(path):
