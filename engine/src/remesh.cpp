@@ -11,6 +11,15 @@ using VH = TriMesh::VertexHandle;
 
 namespace {
 
+// Does a triangle with (unnormalised) normal fn face along n, by more than `cosine` of
+// the angle? A triangle of area below 1e-9 of scale2 (a squared length) counts as not:
+// the sign of its normal is rounding noise, and a decision on it would differ between
+// two poses of the same molecule.
+bool faces_along(const Vector3d& fn, const Vector3d& n, double cosine, double scale2) {
+  const double len = fn.norm();
+  return len > 1e-9 * scale2 && fn.dot(n) > cosine * len * n.norm();
+}
+
 Vector3d face_normal_if(const TriMesh& m, TriMesh::FaceHandle f, VH moved, const Vector3d& at) {
   Vector3d p[3];
   int k = 0;
@@ -56,7 +65,7 @@ void split_long_edges(TriMesh& m, const Projector& project, double hi) {
       const Vector3d p0 = to_eigen(m.point(m.from_vertex_handle(hh)));
       const Vector3d p1 = to_eigen(m.point(m.to_vertex_handle(hh)));
       for (const Vector3d& fn : {Vector3d((on - p0).cross(pc - p0)), Vector3d((p1 - on).cross(pc - on))})
-        if (fn.dot(n) <= 0) faces_out = false;
+        if (!faces_along(fn, n, 0.0, hi2)) faces_out = false;
     }
     if (!faces_out) continue;
     VH v = m.split(e, to_om(on));
@@ -125,7 +134,8 @@ void flip_to_valence(TriMesh& m) {
     Vector3d n0 = (pc - pb).cross(pa - pb), n1 = (pd - pa).cross(pb - pa);  // old faces
     Vector3d m0 = (pd - pc).cross(pa - pc), m1 = (pc - pd).cross(pb - pd);  // new faces
     const Vector3d ns = to_eigen(m.normal(a) + m.normal(b) + m.normal(c) + m.normal(d));
-    if (m0.dot(ns) <= 0 || m1.dot(ns) <= 0) continue;
+    const double scale2 = (pa - pb).squaredNorm() + (pc - pd).squaredNorm();
+    if (!faces_along(m0, ns, 0.0, scale2) || !faces_along(m1, ns, 0.0, scale2)) continue;
     if (n0.normalized().dot(n1.normalized()) < 0.7) continue;
     if (m0.normalized().dot(m1.normalized()) < 0.7) continue;
     m.flip(e);
