@@ -88,6 +88,34 @@ void add_surface(nb::module_& m) {
       "Exact SES signed distance at each point (> 0 solvent side, < 0 inside).");
 
   m.def(
+      "ses_project",
+      [](const CoordsIn& xyz, const VectorIn& radii, double probe_radius, const CoordsIn& points) {
+        if (xyz.shape(0) != radii.shape(0))
+          throw std::invalid_argument("coordinates and radii differ in length");
+        SesDistance f(to_points(xyz), to_vector(radii), probe_radius);
+        const size_t n = points.shape(0);
+        std::vector<double> pos(3 * n), nrm(3 * n);
+        std::vector<uint8_t> ok(n);
+        const double* p = points.data();
+        for (size_t i = 0; i < n; ++i) {
+          Eigen::Vector3d x(p[3 * i], p[3 * i + 1], p[3 * i + 2]), on = x, nn(0, 0, 0);
+          ok[i] = f.project(x, &on, &nn);
+          for (int k = 0; k < 3; ++k) {
+            pos[3 * i + k] = ok[i] ? on[k] : x[k];
+            nrm[3 * i + k] = nn[k];
+          }
+        }
+        nb::dict d;
+        d["positions"] = to_numpy(std::move(pos), {n, 3});
+        d["normals"] = to_numpy(std::move(nrm), {n, 3});
+        d["projected"] = to_numpy(std::move(ok), {n});
+        return d;
+      },
+      nb::arg("xyz"), nb::arg("radii"), nb::arg("probe_radius"), nb::arg("points"),
+      "Nearest point of the exact SES to each point and the outward normal there;\n"
+      "'projected' is false where it is not unique (a cusp): the point is kept.");
+
+  m.def(
       "write_ply",
       [](const std::string& path, const CoordsIn& vertices, const CoordsIn& normals,
          nb::ndarray<const int32_t, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu> faces,

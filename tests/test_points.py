@@ -256,11 +256,13 @@ def test_surface_points_are_cached_and_complete(lidocaine, lidocaine_surface):
     assert p.cell_area.sum() == pytest.approx(s.area, rel=1e-9)
     assert 0 <= p.triangle.min() and p.triangle.max() < nf
     assert 0 <= p.nearest_atom.min() and p.nearest_atom.max() < lidocaine.n_atoms
-    # each point lies in the plane of its triangle, inside it
+    # each point lies on the exact SES, next to its triangle's plane (chord deviation)
     tri = s.vertices[s.faces[p.triangle]]
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-    assert np.abs(np.einsum("ij,ij->i", p.positions - tri[:, 0], normal)).max() < 1e-6
+    assert np.abs(np.einsum("ij,ij->i", p.positions - tri[:, 0], normal)).max() < 0.1
+    assert np.abs(ses_signed_distance(s.atom_xyz, np.ascontiguousarray(p.positions),
+                                      s.atom_radii)).max() < 1e-9
     assert np.einsum("ij,ij->i", p.normals, normal).min() > 0.5
 
 

@@ -36,7 +36,7 @@ def hexagonal_density(spacing: float) -> float:
 class SurfacePoints:
     """Uniform points on a surface mesh, in the mesh's frame, with what each step cost."""
 
-    positions: np.ndarray       # (n, 3) float64, Å, on the mesh
+    positions: np.ndarray       # (n, 3) float64, Å, on the exact SES (else the mesh)
     normals: np.ndarray         # (n, 3) outward unit normals
     cell_area: np.ndarray       # (n,) Å², of each point's Voronoi cell (they sum to area)
     triangle: np.ndarray        # (n,) int32, mesh face each point lies on
@@ -103,6 +103,19 @@ def uniform_points(surface, spacing: Optional[float] = 2.0, *,
         np.ascontiguousarray(nearest, dtype=np.int32), **engine_options)
     positions, triangle = np.asarray(p["positions"]), np.asarray(p["triangle"])
     normals = _surface_normals(surface, positions, triangle)
+    atoms = getattr(surface, "atom_xyz", None), getattr(surface, "atom_radii", None)
+    if atoms[0] is not None and len(positions):
+        # The paper's points lie on the mesh; inside a triangle that spans a crease that
+        # is up to ~0.07 Å off the SES, so they go onto the exact surface, normals too.
+        q = _engine.ses_project(atoms[0], atoms[1], surface.probe_radius,
+                                np.ascontiguousarray(positions))
+        ok = np.asarray(q["projected"])
+        positions = np.where(ok[:, None], np.asarray(q["positions"]), positions)
+        if normals is not None:
+            normals = np.where(ok[:, None], np.asarray(q["normals"]), normals)
+        p = dict(p)
+        stats = _engine.nn_distance_stats(np.ascontiguousarray(positions))
+        p["nn_distance_mean"], p["nn_distance_cv"] = stats["mean"], stats["cv"]
     seconds = time.perf_counter() - t0
     return SurfacePoints(
         positions=positions,

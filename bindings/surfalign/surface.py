@@ -38,6 +38,9 @@ class Surface:
     probe_radius: float
     vertex_density: float
     seconds: float              # wall time of the mesh
+    # the atoms it was built from (centres, radii), so points can go onto the exact SES
+    atom_xyz: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
+    atom_radii: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
     # uniform point sets on this mesh by their options (see points()), made once each
     _points: dict = field(default_factory=dict, repr=False, compare=False)
 
@@ -117,7 +120,7 @@ def ses_surface(molecule, radii=None, *, probe_radius: float = 1.4,
         grid_spacing=float(m["grid_spacing"]),
         max_abs_distance=float(m["max_abs_distance"]),
         probe_radius=float(probe_radius), vertex_density=float(vertex_density),
-        seconds=seconds)
+        seconds=seconds, atom_xyz=xyz, atom_radii=radii)
 
 
 def ses_signed_distance(molecule, points, radii=None, *, probe_radius: float = 1.4):
