@@ -32,8 +32,13 @@ over --repeats.
 
     .venv/bin/python scripts/bench_align.py --quick
     .venv/bin/python scripts/bench_align.py --json bench_align.json
-    .venv/bin/python scripts/bench_align.py --sets pka,partial --tools surfalign \\
-        --option alpha=1.2 --option d_max=1.5
+    .venv/bin/python scripts/bench_align.py --sets pka,partial,partial_all \\
+        --tools surfalign --option max_normal_angle=60
+
+The surfalign pipeline is pose-invariant (points move with the molecule), so another
+--seed changes the peers' results a little and surfalign's not at all; a change of a few
+pairs between code versions or options is within what any perturbation of the points
+does (one pair of 156 is 0.006).
 """
 
 from __future__ import annotations
