@@ -35,10 +35,10 @@ over --repeats.
     .venv/bin/python scripts/bench_align.py --sets pka,partial,partial_all \\
         --tools surfalign --option max_normal_angle=60
 
-The surfalign pipeline is pose-invariant (points move with the molecule), so another
---seed changes the peers' results a little and surfalign's not at all; a change of a few
-pairs between code versions or options is within what any perturbation of the points
-does (one pair of 156 is 0.006).
+The surfalign pipeline is pose-invariant (points move with the molecule): --seed 7
+instead of the default gave the same PKA and partial figures for every tool. A change
+of a few pairs between code versions or options is within what any perturbation of the
+points does (one pair of 156 is 0.006).
 """
 
 from __future__ import annotations
