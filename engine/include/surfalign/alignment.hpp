@@ -75,8 +75,11 @@ struct AlignOptions {
   bool exact_matching = false;
   bool match_classes = true;      // only classes_compatible pairs are candidates
   // Pairs whose normals (after T) differ by more than this are no candidates, so the two
-  // faces of a thin ring never match; 180 turns the test off.
-  double max_normal_angle = 90.0; // degrees
+  // faces of a thin ring never match; 180 turns the test off. Matched patches of two
+  // surfaces face the same way: 60 rather than 90 placed more ligands on two point
+  // samplings (bench_align.py, 2.0 Å: PKA 0.44 -> 0.46, ring system onto its parent
+  // 0.83 -> 0.92, every ring system 0.71 -> 0.77) at no cost in time.
+  double max_normal_angle = 60.0; // degrees
   // Soft property terms, in Å added to a pair's distance in the sort order (a full
   // mismatch costs that much): potential and lipophilicity compare tanh(v / s), s the
   // RMS of the property over both molecules' points; shape index compares |Δ| / 2. They
