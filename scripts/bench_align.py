@@ -48,7 +48,6 @@ import datetime
 import json
 import os
 import pickle
-import platform
 import statistics
 import sys
 import time
@@ -64,6 +63,8 @@ from rdkit.Geometry import Point3D
 import surfalign
 from surfalign import align_defaults, prepare
 from surfalign import align as surfalign_align
+
+from bench_common import machine  # scripts/ is on sys.path when a script runs
 
 RDLogger.DisableLog("rdApp.*")
 
@@ -447,18 +448,6 @@ def throughput(ligands, options, spacing, repeats):
 
 
 # ------------------------------------------------------------------------- reporting
-
-def machine():
-    cpu = ""
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"platform": platform.platform(), "cpu": cpu, "nproc": os.cpu_count(),
-            "python": platform.python_version()}
 
 
 def summarise(cases, results, threshold):

@@ -28,7 +28,6 @@ import argparse
 import dataclasses
 import datetime
 import os
-import platform
 import resource
 import statistics
 import subprocess
@@ -43,6 +42,8 @@ import surfalign
 from surfalign import RecordError, read_molecules, ses_signed_distance, ses_surface
 from surfalign.files import write_json
 from surfalign.points import farthest_point_sample, uniform_points
+
+from bench_common import machine  # scripts/ is on sys.path when a script runs
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO.parent / "shared" / "data"
@@ -286,18 +287,6 @@ def print_tipranavir(rows) -> None:
 
 
 # ---- environment --------------------------------------------------------------------
-
-def machine() -> dict:
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"platform": platform.platform(), "cpu": cpu, "nproc": os.cpu_count(),
-            "python": platform.python_version()}
 
 
 def versions() -> dict:

@@ -28,8 +28,6 @@ import datetime
 import importlib
 import json
 import math
-import os
-import platform
 import re
 import resource
 import shutil
@@ -41,6 +39,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from bench_common import machine  # scripts/ is on sys.path when a script runs
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO.parent / "shared" / "data"
@@ -548,18 +548,6 @@ def print_ccdc(c) -> None:
 
 
 # ---- the record --------------------------------------------------------------------
-
-def machine() -> dict:
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"platform": platform.platform(), "cpu": cpu, "nproc": os.cpu_count(),
-            "python": platform.python_version()}
 
 
 def versions(sa, engine, msms) -> dict:
