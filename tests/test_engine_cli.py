@@ -318,8 +318,12 @@ def test_points_record_contract(engine, tmp_path):
     assert 0 < rec["nn_distance_mean"] and 0 <= rec["nn_distance_cv"] < 0.5
     assert isinstance(rec["converged"], bool) and rec["iterations"] >= 0
     rows = csv.read_text().splitlines()
-    assert rows[0].split(",")[:6] == ["x", "y", "z", "nx", "ny", "nz"]
+    # the columns of `surfalign points --points-out`
+    assert rows[0].split(",") == ["x", "y", "z", "nx", "ny", "nz", "cell_area", "atom_index",
+                                  "atom_element"]
     assert len(rows) == n + 1
+    assert {r.split(",")[8] for r in rows[1:]} <= {"C", "N", "O", ""}
+    assert sum(float(r.split(",")[6]) for r in rows[1:]) == pytest.approx(rec["area"], rel=1e-6)
     assert np.allclose([[float(v) for v in r.split(",")[:3]] for r in rows[1:]],
                        rec["points"], atol=1e-5)
 

@@ -9,6 +9,7 @@
 #include "surfalign/alignment.hpp"
 #include "surfalign/mesh.hpp"
 #include "surfalign/points.hpp"
+#include "surfalign/ses.hpp"
 #include "surfalign/surface.hpp"
 
 #include <algorithm>
@@ -85,8 +86,9 @@ const char* const kPointsHelp =
     "  --probe R            probe radius in Angstrom (default 1.4)\n"
     "  --density D          mesh vertices per square Angstrom (default 20)\n"
     "  --max-iterations N   Lloyd relaxation steps at most (default 50)\n"
-    "  --csv OUT            write the points as CSV (x,y,z,nx,ny,nz,atom_index,\n"
-    "                       triangle,cell_area); with several inputs OUT is a directory\n"
+    "  --csv OUT            write the points as CSV (x,y,z,nx,ny,nz,cell_area,\n"
+    "                       atom_index,atom_element), the points on the exact SES;\n"
+    "                       with several inputs OUT is a directory\n"
     "  --json OUT           write the JSON record ('-' for standard output)\n"
     "\n"
     "exit status: 0 all records done, 1 some failed, 2 usage error or no readable input\n"
@@ -379,25 +381,39 @@ Json vectors_json(const std::vector<Eigen::Vector3d>& v) {
   return a;
 }
 
-void write_points_csv(const std::string& path, const surfalign::SurfacePoints& sp) {
+// The columns of `surfalign points --points-out`: x,y,z,nx,ny,nz,cell_area,atom_index,
+// atom_element (the element guessed from a PQR atom name; empty for XYZR input).
+void write_points_csv(const std::string& path, const surfalign::SurfacePoints& sp,
+                      const std::vector<std::string>& atom_names) {
   std::ofstream out(path);
   if (!out) throw std::runtime_error("cannot write '" + path + "'");
-  out << "x,y,z,nx,ny,nz,atom_index,triangle,cell_area\n";
-  // Missing per-point fields read -1 rather than aborting the file.
-  auto at = [](const auto& v, size_t i) {
-    using T = std::decay_t<decltype(v[0])>;
-    return i < v.size() ? v[i] : T(-1);
-  };
+  out << "x,y,z,nx,ny,nz,cell_area,atom_index,atom_element\n";
   char line[256];
   for (size_t i = 0; i < sp.positions.size(); ++i) {
     const auto& x = sp.positions[i];
     const Eigen::Vector3d n = i < sp.normals.size() ? sp.normals[i] : Eigen::Vector3d::Zero();
-    std::snprintf(line, sizeof line, "%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%d,%d,%.6f\n", x.x(), x.y(),
-                  x.z(), n.x(), n.y(), n.z(), at(sp.nearest_atom, i), at(sp.triangle, i),
-                  at(sp.cell_area, i));
-    out << line;
+    const int atom = i < sp.nearest_atom.size() ? sp.nearest_atom[i] : -1;
+    const double cell = i < sp.cell_area.size() ? sp.cell_area[i] : 0.0;
+    const std::string element =
+        atom >= 0 && static_cast<size_t>(atom) < atom_names.size() ? surfalign::cli::guess_element(atom_names[atom]) : "";
+    std::snprintf(line, sizeof line, "%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%d,", x.x(), x.y(), x.z(),
+                  n.x(), n.y(), n.z(), cell, atom);
+    out << line << element << "\n";
   }
   if (!out) throw std::runtime_error("error while writing '" + path + "'");
+}
+
+// The paper's points lie on the mesh; like `surfalign points`, put them onto the exact
+// SES (with its normals) where the nearest surface point is unique.
+void project_onto_ses(const surfalign::cli::Atoms& atoms, double probe,
+                      surfalign::SurfacePoints* sp) {
+  const surfalign::SesDistance f(atoms.xyz, atoms.radius, probe);
+  for (size_t i = 0; i < sp->positions.size(); ++i) {
+    Eigen::Vector3d on, n;
+    if (!f.project(sp->positions[i], &on, &n)) continue;
+    sp->positions[i] = on;
+    if (i < sp->normals.size()) sp->normals[i] = n;
+  }
 }
 
 int cmd_points(const std::vector<std::string>& argv) {
@@ -429,9 +445,10 @@ int cmd_points(const std::vector<std::string>& argv) {
       const auto s = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, surface);
       const double surface_seconds = seconds_since(t0);
       t0 = std::chrono::steady_clock::now();
-      const auto sp = surfalign::uniform_points(s.mesh, s.nearest_atom, options);
+      auto sp = surfalign::uniform_points(s.mesh, s.nearest_atom, options);
+      project_onto_ses(m.atoms, surface.probe_radius, &sp);
       const double seconds = seconds_since(t0);
-      if (auto path = csv.next(m.name)) write_points_csv(*path, sp);
+      if (auto path = csv.next(m.name)) write_points_csv(*path, sp, m.atoms.name);
       Json rec = Json::object();
       rec.set("name", m.name)
           .set("source", m.source)
