@@ -2,6 +2,7 @@
 
 import os
 
+import pytest
 from rdkit import Chem
 
 from conftest import png_size, read_ply, run_surfalign, strict_json
@@ -36,8 +37,20 @@ def test_demo_writes_meshes_pictures_and_json(tmp_path):
     # a second run replaces the first one's files rather than piling up copies
     proc = run_surfalign("demo", "--out", out, "--quiet")
     assert proc.returncode == 0
-    assert sorted(os.listdir(out)) == ["gefitinib.ply", "gefitinib.png", "gefitinib_core.ply",
-                                      "gefitinib_core.png", "surface.json"]
+    assert sorted(os.listdir(out)) == ["aligned_core.sdf", "gefitinib.ply", "gefitinib.png",
+                                      "gefitinib_core.ply", "gefitinib_core.png", "surface.json"]
+
+
+def test_demo_aligns_the_core_back_onto_its_place(tmp_path):
+    out = tmp_path / "demo"
+    proc = run_surfalign("demo", "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    line = next(l for l in proc.stdout.splitlines() if l.startswith("gefitinib_core -> "))
+    score, rmsd, matched, to_true_place, seconds = map(float, line.split()[3:])
+    assert 0 < score <= 1 and matched >= 3 and to_true_place < 1.0
+    (mol,) = [m for m in Chem.SDMolSupplier(str(out / "aligned_core.sdf"), removeHs=False)]
+    assert float(mol.GetProp("surfalign_score")) == pytest.approx(score, abs=1e-3)
+    assert mol.GetProp("surfalign_reference") == "gefitinib"
 
 
 def test_picture_is_deterministic(tmp_path):

@@ -1,18 +1,24 @@
 """surfalign demo: the pipeline on the ligands bundled with the package.
 
-For now (the surface stage): the SES of each bundled ligand as PLY, PNG and one JSON
-document in the `surfalign surface` format. Later stages add their steps here.
+The SES of each bundled ligand as PLY, PNG and one JSON document in the `surfalign
+surface` format; then the core aligned onto the whole ligand, written as SDF, with its
+distance from the place it was cut from (the right answer, stored in the file).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import time
 from importlib import resources
 
-from ..files import OutputError, UniqueNames, prepare_output_dir, write_json
+import numpy as np
+
+from ..files import OutputError, UniqueNames, prepare_output_dir, write_json, write_text
 from ..pictures import write_surface_png
+from ..align import align
 from ._common import EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, read_inputs
+from .align import _sdf_block
 from .surface import build_surfaces, document
 
 EXAMPLES = "ligands.sdf"
@@ -21,7 +27,9 @@ DESCRIPTION = """\
 Runs surfalign on two bundled ligands that share part of their structure (gefitinib,
 an EGFR kinase inhibitor, and its anilinoquinazoline core cut from the same
 conformer): the solvent-excluded surface of each, written as PLY mesh, PNG picture and
-DIR/surface.json. Files of an earlier demo run in DIR are replaced.
+DIR/surface.json; then the core, moved away by a known transform, aligned back onto
+gefitinib by its surface points (DIR/aligned_core.sdf), with the heavy-atom RMSD to
+where it belongs. Files of an earlier demo run in DIR are replaced.
 """
 
 
@@ -67,7 +75,36 @@ def run(args) -> int:
           f"{'vertices':>8} {'seconds':>8}")
     for name, atoms, area, volume, nv, seconds in rows:
         print(f"{name:<22} {atoms:>5} {area:>9.1f} {volume:>10.1f} {nv:>8} {seconds:>8.2f}")
+    aligned = align_core(molecules, args.out) if len(molecules) == 2 else None
     print(f"\nresults:  {json_path}")
     for record, png in zip(records, pictures):
         print(f"          {record['mesh_file']}  {png}")
+    if aligned:
+        print(f"          {aligned}")
     return EXIT_SOME_FAILED if errors else EXIT_OK
+
+
+def align_core(molecules, out_dir: str):
+    """Aligns the bundled core onto gefitinib, prints the result and the heavy-atom RMSD
+    to the place it was cut from; returns the SDF written."""
+    ligand, core = molecules
+    t0 = time.perf_counter()
+    best = align(ligand, core, top=1)
+    seconds = time.perf_counter() - t0
+    print(f"\n{'alignment':<28} {'score':>6} {'rmsd/Å':>7} {'matched':>7} "
+          f"{'atoms to true place/Å':>22} {'seconds':>8}")
+    if not best:
+        print(f"{core.name + ' -> ' + ligand.name:<28} no alignment found")
+        return None
+    a = best[0]
+    truth = np.array(core.mol.GetProp("transform_to_gefitinib").split(), dtype=np.float64)
+    heavy = np.array([atom.GetAtomicNum() > 1 for atom in core.mol.GetAtoms()])
+    x = core.xyz[heavy]
+    placed = x @ a.transform[:3, :3].T + a.transform[:3, 3]
+    true_place = x @ truth[:9].reshape(3, 3).T + truth[9:]
+    error = float(np.sqrt(((placed - true_place) ** 2).sum(axis=1).mean()))
+    print(f"{core.name + ' -> ' + ligand.name:<28} {a.score:>6.3f} {a.rmsd:>7.2f} "
+          f"{a.n_matched:>7} {error:>22.2f} {seconds:>8.2f}")
+    path = os.path.join(out_dir, "aligned_core.sdf")
+    write_text(path, _sdf_block(a, ligand.name))
+    return path
