@@ -146,6 +146,19 @@ const char* kDescriptorDoc =
     "matched_weight (the score's k), matched (k, 2) int32 (reference point, probe\n"
     "point), start, start_kind, iterations.";
 
+// Aligner::match and Aligner::refine: a probe and a starting pose in, one alignment out.
+template <Alignment (Aligner::*method)(const SurfaceDescriptor&, const Eigen::Matrix4d&) const>
+nb::dict pose_method(const Aligner& self, const nb::dict& probe, const TransformIn& transform) {
+  SurfaceDescriptor p = descriptor_of(probe, "the probe");
+  const Eigen::Matrix4d t = transform_of(transform);
+  Alignment a;
+  {
+    nb::gil_scoped_release release;
+    a = (self.*method)(p, t);
+  }
+  return alignment_to_dict(std::move(a));
+}
+
 }  // namespace
 
 void add_alignment(nb::module_& m) {
@@ -248,32 +261,10 @@ void add_alignment(nb::module_& m) {
             return alignments_to_list(std::move(out));
           },
           nb::arg("probe"), "Up to top_k distinct alignments of probe, best first.")
-      .def(
-          "match",
-          [](const Aligner& self, const nb::dict& probe, const TransformIn& transform) {
-            SurfaceDescriptor p = descriptor_of(probe, "the probe");
-            const Eigen::Matrix4d t = transform_of(transform);
-            Alignment a;
-            {
-              nb::gil_scoped_release release;
-              a = self.match(p, t);
-            }
-            return alignment_to_dict(std::move(a));
-          },
-          nb::arg("probe"), nb::arg("transform"), "One matching under transform, no refit.")
-      .def(
-          "refine",
-          [](const Aligner& self, const nb::dict& probe, const TransformIn& transform) {
-            SurfaceDescriptor p = descriptor_of(probe, "the probe");
-            const Eigen::Matrix4d t = transform_of(transform);
-            Alignment a;
-            {
-              nb::gil_scoped_release release;
-              a = self.refine(p, t);
-            }
-            return alignment_to_dict(std::move(a));
-          },
-          nb::arg("probe"), nb::arg("transform"), "Matching and refit iterated from transform.")
+      .def("match", pose_method<&Aligner::match>, nb::arg("probe"), nb::arg("transform"),
+           "One matching under transform, no refit.")
+      .def("refine", pose_method<&Aligner::refine>, nb::arg("probe"), nb::arg("transform"),
+           "Matching and refit iterated from transform.")
       .def_prop_ro("options", [](const Aligner& self) { return options_to_dict(self.options()); })
       .def_prop_ro("n_points", [](const Aligner& self) { return self.reference().points.size(); });
 }

@@ -62,14 +62,20 @@ def vertex_colors(surface, molecule=None) -> np.ndarray:
     return palette[np.asarray(surface.nearest_atom, dtype=np.int64)]
 
 
-def draw_surface(ax, surface, molecule=None, rotation=None) -> None:
-    """Draws the shaded surface into a 2D matplotlib Axes."""
+def _view(surface, rotation=None):
+    """The mesh in view coordinates: its centre, the rotation (the principal-axes view
+    unless given), vertices and normals turned, and the faces."""
     v = np.asarray(surface.vertices, dtype=np.float64)
     centre = v.mean(axis=0)
     r = view_rotation(v) if rotation is None else rotation
     p = (v - centre) @ r.T
     vn = np.asarray(surface.normals, dtype=np.float64) @ r.T
-    f = np.asarray(surface.faces, dtype=np.int64)
+    return centre, r, p, vn, np.asarray(surface.faces, dtype=np.int64)
+
+
+def draw_surface(ax, surface, molecule=None, rotation=None) -> None:
+    """Draws the shaded surface into a 2D matplotlib Axes."""
+    centre, r, p, vn, f = _view(surface, rotation)
     tri = p[f]
     face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     front = face_n[:, 2] > 0                  # counter-clockwise seen from outside
@@ -201,12 +207,7 @@ def draw_points_on_patches(ax, surface, face_labels, points=None, normals=None, 
     """The shaded mesh with each face in the colour of its label (patch or Voronoi
     cell) and the points as dark discs lying on the surface, drawn into a 2D Axes
     together, far to near, so that the surface hides the points behind it."""
-    v = np.asarray(surface.vertices, dtype=np.float64)
-    centre = v.mean(axis=0)
-    r = view_rotation(v) if rotation is None else rotation
-    p = (v - centre) @ r.T
-    vn = np.asarray(surface.normals, dtype=np.float64) @ r.T
-    f = np.asarray(surface.faces, dtype=np.int64)
+    centre, r, p, vn, f = _view(surface, rotation)
     labels = np.asarray(face_labels, dtype=np.int64)
     palette = label_colors(labels, f)
     base = np.where(labels[:, None] >= 0, palette[np.maximum(labels, 0)] if len(palette)
