@@ -13,7 +13,7 @@ import os
 import re
 import sys
 import tempfile
-from typing import Iterator
+from typing import Iterator, Optional
 
 
 class OutputError(OSError):
@@ -26,22 +26,69 @@ def _umask() -> int:
     return mask
 
 
-@contextlib.contextmanager
-def atomic_path(path: str) -> Iterator[str]:
-    """Yields a temporary path next to `path`; renames it to `path` if the block succeeds,
-    removes it otherwise."""
+def _temporary_next_to(path: str) -> str:
     directory = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(path)}.",
                                suffix=".tmp")
     os.close(fd)
+    return tmp
+
+
+def _commit(tmp: str, path: str) -> None:
+    os.chmod(tmp, 0o666 & ~_umask())     # mkstemp makes 0600; outputs are ordinary files
+    os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str) -> Iterator[str]:
+    """Yields a temporary path next to `path`; renames it to `path` if the block succeeds,
+    removes it otherwise."""
+    tmp = _temporary_next_to(path)
     try:
         yield tmp
-        os.chmod(tmp, 0o666 & ~_umask())     # mkstemp makes 0600; outputs are ordinary files
-        os.replace(tmp, path)
+        _commit(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.remove(tmp)
         raise
+
+
+class AtomicFile:
+    """A text file written over a long run (one record after another) under a temporary
+    name next to `path`: commit() renames it into place, discard() removes it. Used as a
+    context manager it commits when the block succeeds and discards otherwise."""
+
+    def __init__(self, path: str, newline: Optional[str] = None):
+        self.path = path
+        self._tmp = _temporary_next_to(path)
+        self.file = open(self._tmp, "w", encoding="utf-8", newline=newline)
+
+    def write(self, text: str) -> None:
+        self.file.write(text)
+
+    def commit(self) -> None:
+        self.file.close()
+        try:
+            _commit(self._tmp, self.path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.remove(self._tmp)
+            raise
+
+    def discard(self) -> None:
+        self.file.close()
+        with contextlib.suppress(OSError):
+            os.remove(self._tmp)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, value, tb):
+        if kind is None:
+            self.commit()
+        else:
+            self.discard()
+        return False
 
 
 def write_text(path: str, text: str) -> None:

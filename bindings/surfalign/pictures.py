@@ -73,9 +73,14 @@ def _view(surface, rotation=None):
     return centre, r, p, vn, np.asarray(surface.faces, dtype=np.int64)
 
 
-def draw_surface(ax, surface, molecule=None, rotation=None) -> None:
-    """Draws the shaded surface into a 2D matplotlib Axes."""
-    centre, r, p, vn, f = _view(surface, rotation)
+def draw_surface(ax, surface, molecule=None, rotation=None, *, colors=None,
+                 centre=None) -> None:
+    """Draws the shaded surface into a 2D matplotlib Axes. colors: (nv, 3) RGB per
+    vertex (default: the element of the nearest atom); rotation, centre: the view (by
+    default the surface's own principal axes and centroid)."""
+    own_centre, r, p, vn, f = _view(surface, rotation)
+    if centre is not None:
+        p = p + (own_centre - np.asarray(centre)) @ r.T
     tri = p[f]
     face_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     front = face_n[:, 2] > 0                  # counter-clockwise seen from outside
@@ -86,7 +91,8 @@ def draw_surface(ax, surface, molecule=None, rotation=None) -> None:
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     diffuse = np.clip(n @ LIGHT, 0.0, 1.0)
     specular = np.clip(n @ HALFWAY, 0.0, 1.0) ** 40
-    base = vertex_colors(surface, molecule)[f].mean(axis=1)
+    base = (vertex_colors(surface, molecule) if colors is None
+            else np.asarray(colors, dtype=np.float64))[f].mean(axis=1)
     rgb = np.clip(base * (0.28 + 0.72 * diffuse)[:, None] + 0.22 * specular[:, None], 0, 1)
     # Without antialiasing, neighbouring triangles tile without hairline seams; the
     # picture is drawn supersampled and reduced, which smooths the silhouette instead.
@@ -323,5 +329,125 @@ def write_points_png(path: str, surface, points, initial=None, molecule=None, *,
     image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
     if supersample > 1:
         image = image.resize(size, Image.LANCZOS)
+    with atomic_path(path) as tmp:
+        image.save(tmp, format="PNG", optimize=True)
+
+
+# ---- alignments: matched regions on both surfaces and the molecules overlaid -------
+
+def draw_sticks(ax, items, centre, rotation) -> None:
+    """Sticks (`surfalign.views.Sticks`) projected into the view, each item (sticks,
+    width in points) drawn as coloured half-bonds with a dark rim, far to near."""
+    from matplotlib.collections import LineCollection
+    segments, colours, widths, depth = [], [], [], []
+    for st, width in items:
+        if len(st.segments):
+            p = (st.segments.reshape(-1, 3) - centre) @ rotation.T
+            p = p.reshape(-1, 2, 3)
+            for seg, c in zip(p, st.colors):
+                d = float(seg[:, 2].mean())
+                # the rim first, then the colour, both at the segment's depth
+                segments += [seg[:, :2], seg[:, :2]]
+                colours += [(0.15, 0.15, 0.15, 1.0), tuple(c) + (1.0,)]
+                widths += [width + 1.6, width]
+                depth += [d, d + 1e-6]
+        if len(st.atoms):
+            a = (st.atoms - centre) @ rotation.T
+            ax.scatter(a[:, 0], a[:, 1], s=(1.6 * width) ** 2, c=st.atom_colors,
+                       edgecolors="0.15", linewidths=0.8, zorder=3)
+    if segments:
+        order = np.argsort(np.asarray(depth), kind="stable")
+        ax.add_collection(LineCollection(
+            [segments[i] for i in order], colors=[colours[i] for i in order],
+            linewidths=[widths[i] for i in order], capstyle="round", zorder=2))
+
+
+def _set_limits(ax, xy: np.ndarray, pad_fraction: float = 0.05) -> None:
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = pad_fraction * float(np.max(hi - lo)) + 0.5
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+
+
+MAX_PICTURE_ROWS = 6
+
+
+def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure:
+    """Per alignment (up to MAX_PICTURE_ROWS, one row each) three panels seen from the
+    same side: (a) the reference's surface with the matched regions coloured, (b) the
+    probe's surface in the reference frame, coloured alike, (c) the reference (grey
+    carbons) and the placed probe (green carbons) as sticks."""
+    from .views import (PROBE_CARBON, REFERENCE_CARBON, match_colors, moved_surface,
+                        sticks, vertex_colors as point_vertex_colors)
+    alignments = list(alignments)[:MAX_PICTURE_ROWS]
+    if not alignments:
+        raise ValueError("no alignment to draw")
+    reference = alignments[0].reference
+    ref_surface = reference.surface
+    if ref_surface is None or any(a.probe.surface is None for a in alignments):
+        raise ValueError("the molecules were prepared without their surfaces "
+                         "(keep_surface=False): nothing to draw")
+    rows = len(alignments)
+    px = width / 1800.0                 # pixels of a 1800-wide picture
+    head, row_h = int(110 * px), int(0.32 * width)
+    height = head + rows * row_h
+    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
+    FigureCanvasAgg(fig)
+    v = np.asarray(ref_surface.vertices, dtype=np.float64)
+    rotation, centre = view_rotation(v), v.mean(axis=0)
+    captions = ("(a) reference surface, matched regions", "(b) probe surface, placed",
+                "(c) reference (grey) and probe (green)")
+    for row, a in enumerate(alignments):
+        colors = match_colors(a)
+        probe_surface = moved_surface(a.probe.surface, a.transform)
+        ref_rgb = point_vertex_colors(ref_surface.vertices, reference.points,
+                                      colors.reference)
+        probe_rgb = point_vertex_colors(probe_surface.vertices, a.aligned_points(),
+                                        colors.probe)
+        both = np.concatenate([v, probe_surface.vertices])
+        xy = ((both - centre) @ rotation.T)[:, :2]
+        top = 1.0 - (head + row * row_h) / height
+        h = (row_h - 70 * px) / height
+        axes = [fig.add_axes((0.01 + k * 0.33, top - h - 40 * px / height, 0.31, h))
+                for k in range(3)]
+        draw_surface(axes[0], ref_surface, rotation=rotation, colors=ref_rgb, centre=centre)
+        draw_surface(axes[1], probe_surface, rotation=rotation, colors=probe_rgb,
+                     centre=centre)
+        draw_sticks(axes[2], [(sticks(reference.molecule, carbon=REFERENCE_CARBON), 2.5),
+                              (sticks(a.probe.molecule, a.aligned_xyz(),
+                                      carbon=PROBE_CARBON), 4.5)], centre, rotation)
+        for ax in axes:
+            _set_limits(ax, xy)
+        fig.text(0.5, top - 12 * px / height,
+                 f"{a.probe.name}, pose {a.rank}: score {a.score:.3f}, rmsd {a.rmsd:.2f} Å, "
+                 f"{a.n_matched} of {min(reference.n_points, a.probe.n_points)} points "
+                 "matched", ha="center", va="center", fontsize=15, color="0.15")
+        if row == 0:
+            for k, caption in enumerate(captions):
+                fig.text(0.01 + k * 0.33 + 0.155, top - 38 * px / height, caption,
+                         ha="center", va="center", fontsize=12, color="0.35")
+    title = (f"{alignments[0].probe.name} on {reference.name}" if rows == 1
+             else f"best poses on {reference.name}")
+    fig.text(0.5, 1.0 - 40 * px / height, f"surfalign: {title}", ha="center", va="center",
+             fontsize=22)
+    fig.text(0.5, 1.0 - 78 * px / height,
+             "matched regions share a colour on both surfaces (the colours run along "
+             "the reference's longest axis); grey: not matched", ha="center",
+             va="center", fontsize=12, color="0.35")
+    return fig
+
+
+def write_alignment_png(path: str, alignments, *, width: int = 1800,
+                        supersample: int = 2) -> None:
+    """Writes `alignment_figure` as a PNG `width` pixels wide, atomically (drawn at
+    `supersample` times the resolution and reduced with Lanczos)."""
+    fig = alignment_figure(alignments, width=width * supersample, dpi=100 * supersample)
+    fig.canvas.draw()
+    image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
+    if supersample > 1:
+        image = image.resize((image.width // supersample, image.height // supersample),
+                             Image.LANCZOS)
     with atomic_path(path) as tmp:
         image.save(tmp, format="PNG", optimize=True)

@@ -1,0 +1,261 @@
+"""One self-contained HTML page of alignments: plotly, with its JavaScript embedded, so
+the page opens offline and can be mailed.
+
+The page shows the reference and the selected pose of a probe as sticks, both solvent-
+excluded surfaces in the reference frame with the matched regions coloured alike on
+both (`surfalign.views.match_colors`) in two views that turn together, a selector for the poses (probe, rank, score) and
+a table of all of them. Surfaces are drawn from a coarser mesh than the one the points
+were made on (about DISPLAY_VERTICES vertices per molecule) to keep the page small; the
+colours come from the same points.
+"""
+
+from __future__ import annotations
+
+import html
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .align import Alignment
+from .files import write_text
+from .views import (PROBE_CARBON, REFERENCE_CARBON, match_colors, moved_surface, sticks,
+                    vertex_colors)
+
+DISPLAY_VERTICES = 3000
+SURFACE_OPACITY = 0.7
+PLOT_ID = "surfalign-view"
+
+
+def _css(rgb) -> str:
+    r, g, b = (int(round(255 * float(c))) for c in rgb)
+    return f"rgb({r},{g},{b})"
+
+
+class _DisplayMeshes:
+    """Coarse meshes for the page, one per prepared molecule."""
+
+    def __init__(self):
+        self._cache = {}
+
+    def get(self, prepared):
+        key = id(prepared)
+        if key not in self._cache:
+            surface = prepared.surface
+            if surface is None or surface.n_vertices > 1.3 * DISPLAY_VERTICES:
+                from .surface import ses_surface
+                area = surface.area if surface is not None else prepared.area
+                density = max(1.5, DISPLAY_VERTICES / max(area, 1.0))
+                surface = ses_surface(prepared.molecule,
+                                      probe_radius=prepared.parameters["probe_radius"],
+                                      vertex_density=density)
+            self._cache[key] = (prepared, surface)      # prepared kept: id stays unique
+        return self._cache[key][1]
+
+
+def _mesh_trace(surface, rgb, name, group, scene, visible):
+    import plotly.graph_objects as go
+    v = np.asarray(surface.vertices, dtype=np.float32)
+    f = np.asarray(surface.faces, dtype=np.int32)
+    return go.Mesh3d(
+        x=v[:, 0], y=v[:, 1], z=v[:, 2], i=f[:, 0], j=f[:, 1], k=f[:, 2],
+        vertexcolor=[_css(c) for c in rgb], opacity=SURFACE_OPACITY, name=name,
+        legendgroup=group, showlegend=True, visible=visible, hoverinfo="skip",
+        scene=scene, flatshading=False,
+        lighting={"ambient": 0.45, "diffuse": 0.7, "specular": 0.25, "roughness": 0.6},
+        lightposition={"x": -1000, "y": 1200, "z": 2000})
+
+
+def _stick_traces(st, name, group, scene, visible, width, legend):
+    """One line trace per colour (plotly colours a 3D line per trace) and one marker
+    trace for the atoms at the ends; in the legend (once per group) when legend."""
+    import plotly.graph_objects as go
+    traces = []
+    keys = [tuple(np.round(c, 3)) for c in st.colors]
+    for colour in sorted(set(keys), key=lambda c: (c != tuple(np.round(st.carbon, 3)), c)):
+        seg = st.segments[np.array([k == colour for k in keys], dtype=bool)]
+        xyz = np.full((len(seg) * 3, 3), np.nan, dtype=np.float32)
+        xyz[0::3], xyz[1::3] = seg[:, 0], seg[:, 1]
+        traces.append(go.Scatter3d(
+            x=xyz[:, 0], y=xyz[:, 1], z=xyz[:, 2], mode="lines", connectgaps=False,
+            line={"color": _css(colour), "width": width}, name=name, legendgroup=group,
+            showlegend=legend and not traces, visible=visible, hoverinfo="skip",
+            scene=scene))
+    ends = np.concatenate([st.segments[:, 0], st.atoms]) if len(st.segments) else st.atoms
+    end_colors = np.concatenate([st.colors, st.atom_colors]) if len(st.segments) \
+        else st.atom_colors
+    if len(ends):
+        traces.append(go.Scatter3d(
+            x=ends[:, 0], y=ends[:, 1], z=ends[:, 2], mode="markers",
+            marker={"size": width * 0.55, "color": [_css(c) for c in end_colors]},
+            name=name, legendgroup=group, showlegend=legend and not traces,
+            visible=visible, hoverinfo="skip", scene=scene))
+    return traces
+
+
+def _label(a: Alignment) -> str:
+    return f"{a.probe.name} · pose {a.rank} · score {a.score:.3f}"
+
+
+def _title(a: Alignment) -> str:
+    return (f"{html.escape(a.probe.name)} on {html.escape(a.reference.name)}: pose {a.rank}, "
+            f"score {a.score:.3f}, rmsd {a.rmsd:.2f} Å, {a.n_matched} matched points")
+
+
+SCENES = ("scene", "scene2")
+
+
+def alignment_figure(alignments: Sequence[Alignment]):
+    """The plotly Figure: two views turned together (the page's script), the
+    reference's surface on the left and the placed probe's on the right, both
+    molecules as sticks in each; per alignment its traces, shown one alignment at a
+    time by the selector (the first is shown)."""
+    import plotly.graph_objects as go
+    if not alignments:
+        raise ValueError("no alignment to show")
+    reference = alignments[0].reference
+    meshes = _DisplayMeshes()
+    ref_mesh = meshes.get(reference)
+    ref_sticks = sticks(reference.molecule, carbon=REFERENCE_CARBON)
+    fig = go.Figure()
+    for scene in SCENES:
+        for t in _stick_traces(ref_sticks, f"reference: {reference.name}", "reference",
+                               scene, True, 6, legend=scene == "scene"):
+            fig.add_trace(t)
+    fixed = len(fig.data)
+    owner = []                                  # per trace: the alignment it belongs to
+    for n, a in enumerate(alignments):
+        colors = match_colors(a)
+        show = n == 0
+        probe_mesh = moved_surface(meshes.get(a.probe), a.transform)
+        probe_sticks = sticks(a.probe.molecule, a.aligned_xyz(), carbon=PROBE_CARBON)
+        traces = [
+            _mesh_trace(ref_mesh, vertex_colors(ref_mesh.vertices, reference.points,
+                                                colors.reference),
+                        "reference surface", "reference surface", "scene", show),
+            _mesh_trace(probe_mesh, vertex_colors(probe_mesh.vertices,
+                                                  a.aligned_points(), colors.probe),
+                        "probe surface", "probe surface", "scene2", show)]
+        for scene in SCENES:
+            traces += _stick_traces(probe_sticks, f"probe: {a.probe.name}", "probe", scene,
+                                    show, 9, legend=scene == "scene")
+        for t in traces:
+            fig.add_trace(t)
+        owner += [n] * len(traces)
+    buttons = []
+    for n, a in enumerate(alignments):
+        visible = [True] * fixed + [o == n for o in owner]
+        buttons.append({"label": _label(a), "method": "update",
+                        "args": [{"visible": visible}, {"title.text": _title(a)}]})
+    hidden = {axis: {"visible": False} for axis in ("xaxis", "yaxis", "zaxis")}
+    camera = _camera(ref_mesh)
+    fig.update_layout(
+        title={"text": _title(alignments[0]), "x": 0.5, "font": {"size": 17}},
+        paper_bgcolor="white", margin={"l": 0, "r": 0, "t": 60, "b": 40}, height=700,
+        scene={"domain": {"x": [0.0, 0.5]}, "aspectmode": "data", "bgcolor": "white",
+               "camera": camera, **hidden},
+        scene2={"domain": {"x": [0.5, 1.0]}, "aspectmode": "data", "bgcolor": "white",
+                "camera": camera, **hidden},
+        annotations=[
+            {"text": "reference surface: matched regions", "x": 0.25, "y": 0.06,
+             "xref": "paper", "yref": "paper", "showarrow": False, "font": {"size": 14}},
+            {"text": "probe surface, placed on the reference", "x": 0.75, "y": 0.06,
+             "xref": "paper", "yref": "paper", "showarrow": False, "font": {"size": 14}}],
+        legend={"orientation": "h", "x": 0.5, "xanchor": "center", "y": 0.0,
+                "yanchor": "top", "title": {"text": "click to show or hide:"}},
+        updatemenus=[{"buttons": buttons, "direction": "down", "x": 0.01, "y": 1.0,
+                      "xanchor": "left", "yanchor": "top", "showactive": True,
+                      "bgcolor": "white", "active": 0}] if len(alignments) > 1 else [])
+    return fig
+
+
+def _camera(surface) -> dict:
+    """Looking at the molecule's widest side, as the PNG picture does (its principal
+    axes: the longest across, the flattest towards the viewer)."""
+    from .pictures import view_rotation
+    r = view_rotation(np.asarray(surface.vertices, dtype=np.float64), tilt_deg=(0.0, 0.0))
+    xyz = ("x", "y", "z")
+    return {"eye": dict(zip(xyz, (2.1 * r[2]).tolist())), "up": dict(zip(xyz, r[1].tolist())),
+            "center": {"x": 0.0, "y": 0.0, "z": 0.0}}
+
+
+# Turning or zooming one view turns the other the same way.
+_SYNC_CAMERAS = """
+var gd = document.getElementById('{plot_id}');
+var syncing = false;
+gd.on('plotly_relayout', function (e) {
+  if (syncing) return;
+  var pairs = [['scene.camera', 'scene2.camera'], ['scene2.camera', 'scene.camera']];
+  for (var i = 0; i < pairs.length; i++) {
+    if (e[pairs[i][0]]) {
+      var update = {};
+      update[pairs[i][1]] = e[pairs[i][0]];
+      syncing = true;
+      Plotly.relayout(gd, update).then(function () { syncing = false; });
+      return;
+    }
+  }
+});
+"""
+
+
+_PAGE = """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 1.2em 2em;
+       color: #222; }}
+h1 {{ font-size: 1.35em; margin-bottom: 0.2em; }}
+p.note {{ color: #555; margin-top: 0.2em; max-width: 60em; }}
+table {{ border-collapse: collapse; margin-top: 1em; font-size: 0.92em; }}
+th, td {{ padding: 0.25em 0.8em; border-bottom: 1px solid #ddd; text-align: right; }}
+th:first-child, td:first-child {{ text-align: left; }}
+</style>
+</head>
+<body>
+<h1>{title}</h1>
+<p class="note">Coloured: the matched surface regions, in the same colour on the
+reference and on the probe (the colours run along the reference's longest axis); grey:
+not matched. The probe is shown in the reference's frame. Drag to turn, scroll to zoom;
+the menu at the top left selects a pose, the legend shows or hides each part.
+{extra}</p>
+{figure}
+<table>
+<tr><th>probe</th><th>pose</th><th>score</th><th>rmsd / Å</th><th>matched points</th>
+<th>probe points</th></tr>
+{rows}
+</table>
+<p class="note">surfalign {version}; score = k / min(|P|, |Q|) · exp(−α · rmsd) over the k
+matched point pairs (Baum &amp; Hege 2006); reference {reference} with {n_ref} points.</p>
+</body>
+</html>
+"""
+
+
+def alignment_page(alignments: Sequence[Alignment], *, note: Optional[str] = None) -> str:
+    """The whole page as text."""
+    from . import __version__
+    fig = alignment_figure(alignments)
+    figure = fig.to_html(full_html=False, include_plotlyjs=True, div_id=PLOT_ID,
+                         post_script=_SYNC_CAMERAS,
+                         config={"displaylogo": False, "responsive": True})
+    reference = alignments[0].reference
+    rows = "\n".join(
+        f"<tr><td>{html.escape(a.probe.name)}</td><td>{a.rank}</td><td>{a.score:.3f}</td>"
+        f"<td>{a.rmsd:.2f}</td><td>{a.n_matched}</td><td>{a.probe.n_points}</td></tr>"
+        for a in alignments)
+    return _PAGE.format(
+        title=f"surfalign: alignments onto {html.escape(reference.name)}",
+        extra=html.escape(note) if note else "", figure=figure, rows=rows,
+        version=html.escape(__version__), reference=html.escape(reference.name),
+        n_ref=reference.n_points)
+
+
+def write_alignment_html(path: str, alignments: Sequence[Alignment], *,
+                         note: Optional[str] = None) -> None:
+    """Writes `alignment_page` to path, atomically."""
+    write_text(path, alignment_page(alignments, note=note))
+
+
+__all__ = ["alignment_figure", "alignment_page", "write_alignment_html"]

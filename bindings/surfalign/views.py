@@ -1,0 +1,261 @@
+"""What an alignment looks like: the matched surface regions as colours, the molecules
+as sticks, and the files made of them (coloured PLY meshes, a CSV of the points).
+
+Matched regions. Each surface point owns the mesh vertices nearest to it (its cell,
+nearly the geodesic Voronoi cell the points stage relaxed). A matched pair (reference
+point i, probe point j) gets one colour, the same on both surfaces, from a rainbow
+along the reference's longest axis: the colours run from one end of the reference to
+the other, so a glance at two pictures tells which part of the probe sits on which
+part of the reference. Unmatched cells stay grey. `match_colors` gives the colours
+per point; `vertex_colors` spreads them over a mesh.
+
+The HTML page (`surfalign.html`) and the PNG picture (`surfalign.pictures`) are drawn
+from the same colours and sticks.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from typing import Iterable, Optional
+
+import numpy as np
+
+from .align import Alignment, apply_transform
+from .files import AtomicFile
+from .properties import class_names
+
+UNMATCHED = np.array([0.80, 0.80, 0.80])
+REFERENCE_CARBON = (0.55, 0.57, 0.60)
+PROBE_CARBON = (0.20, 0.72, 0.45)
+
+
+# ---------------------------------------------------------------- matched regions
+
+def nearest_index(queries: np.ndarray, points: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """(m,) int64: for each query row, the index of the nearest row of points."""
+    q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        return np.full(len(q), -1, dtype=np.int64)
+    out = np.empty(len(q), dtype=np.int64)
+    pp = (p * p).sum(axis=1)
+    for start in range(0, len(q), chunk):
+        block = q[start:start + chunk]
+        d2 = pp[None, :] - 2.0 * block @ p.T
+        out[start:start + chunk] = np.argmin(d2, axis=1)
+    return out
+
+
+def _long_axis(points: np.ndarray) -> np.ndarray:
+    """Unit vector of the largest extent, its sign fixed by the third moment so that
+    the same molecule in any pose gets the same colours."""
+    centred = points - points.mean(axis=0)
+    _, vectors = np.linalg.eigh(np.cov(centred.T) if len(points) > 2 else np.eye(3))
+    axis = vectors[:, -1]
+    if np.sum((centred @ axis) ** 3) < 0:
+        axis = -axis
+    return axis
+
+
+def rainbow(values: np.ndarray) -> np.ndarray:
+    """(n, 3) RGB of values in [0, 1]: matplotlib's turbo, its darkest ends cut off."""
+    from matplotlib import colormaps
+    return colormaps["turbo"](0.08 + 0.84 * np.clip(values, 0.0, 1.0))[:, :3]
+
+
+@dataclasses.dataclass
+class MatchColors:
+    """Per surface point an RGB colour (grey when unmatched) and whether it is matched,
+    for the reference and the probe of one alignment."""
+
+    reference: np.ndarray          # (n_ref, 3)
+    probe: np.ndarray              # (n_probe, 3)
+    reference_matched: np.ndarray  # (n_ref,) bool
+    probe_matched: np.ndarray      # (n_probe,) bool
+
+
+def match_colors(alignment: Alignment) -> MatchColors:
+    """The colours of the matched pairs of an alignment (see the module's text)."""
+    ref_points = np.asarray(alignment.reference.points, dtype=np.float64)
+    n_ref, n_probe = len(ref_points), alignment.probe.n_points
+    ref_rgb = np.tile(UNMATCHED, (n_ref, 1))
+    probe_rgb = np.tile(UNMATCHED, (n_probe, 1))
+    ref_on = np.zeros(n_ref, dtype=bool)
+    probe_on = np.zeros(n_probe, dtype=bool)
+    pairs = np.asarray(alignment.matched, dtype=np.int64).reshape(-1, 2)
+    if len(pairs):
+        s = ref_points @ _long_axis(ref_points)
+        lo, hi = float(s.min()), float(s.max())
+        t = (s[pairs[:, 0]] - lo) / max(hi - lo, 1e-9)
+        rgb = rainbow(t)
+        ref_rgb[pairs[:, 0]] = rgb
+        probe_rgb[pairs[:, 1]] = rgb
+        ref_on[pairs[:, 0]] = True
+        probe_on[pairs[:, 1]] = True
+    return MatchColors(ref_rgb, probe_rgb, ref_on, probe_on)
+
+
+def vertex_colors(vertices: np.ndarray, points: np.ndarray,
+                  point_rgb: np.ndarray) -> np.ndarray:
+    """(nv, 3) RGB: each vertex in the colour of its nearest point (same frame)."""
+    return np.asarray(point_rgb)[nearest_index(vertices, points)]
+
+
+def to_uint8(rgb: np.ndarray) -> np.ndarray:
+    return np.clip(np.round(np.asarray(rgb) * 255.0), 0, 255).astype(np.uint8)
+
+
+def moved_surface(surface, transform: np.ndarray):
+    """A copy of a Surface moved by a 4x4 rigid transform (vertices and normals)."""
+    transform = np.asarray(transform, dtype=np.float64)
+    return dataclasses.replace(
+        surface, vertices=apply_transform(transform, surface.vertices),
+        normals=np.asarray(surface.normals, dtype=np.float64) @ transform[:3, :3].T,
+        _points={})
+
+
+# ---------------------------------------------------------------- sticks
+
+def bonds(molecule) -> np.ndarray:
+    """(m, 2) atom index pairs: the RDKit bonds, or for PQR/XYZR input atoms closer than
+    their covalent radii plus 0.45 Å."""
+    mol = molecule.mol
+    if mol is not None and mol.GetNumAtoms() == molecule.n_atoms:
+        pairs = [(b.GetBeginAtomIdx(), b.GetEndAtomIdx()) for b in mol.GetBonds()]
+        return np.array(pairs, dtype=np.int64).reshape(-1, 2)
+    from rdkit.Chem import GetPeriodicTable
+    table = GetPeriodicTable()
+
+    def covalent(element):
+        try:
+            return table.GetRcovalent(element)
+        except RuntimeError:
+            return 0.75
+    r = np.array([covalent(e) if e != "X" else 0.75 for e in molecule.elements])
+    xyz = np.asarray(molecule.xyz, dtype=np.float64)
+    d = np.linalg.norm(xyz[:, None, :] - xyz[None, :, :], axis=2)
+    i, j = np.nonzero(np.triu(d < r[:, None] + r[None, :] + 0.45, k=1))
+    return np.column_stack([i, j]).astype(np.int64)
+
+
+def shown_atoms(molecule, pairs: np.ndarray) -> np.ndarray:
+    """(n,) bool: heavy atoms and the hydrogens on N, O or S (polar H) are shown."""
+    elements = molecule.elements
+    shown = np.array([e != "H" for e in elements], dtype=bool)
+    for i, j in pairs:
+        for h, other in ((i, j), (j, i)):
+            if elements[h] == "H" and elements[other] in ("N", "O", "S"):
+                shown[h] = True
+    if not shown.any():
+        shown[:] = True
+    return shown
+
+
+def atom_colors(molecule, carbon) -> np.ndarray:
+    from .pictures import ELEMENT_COLORS, OTHER_COLOR
+    return np.array([carbon if e == "C" else ELEMENT_COLORS.get(e, OTHER_COLOR)
+                     for e in molecule.elements], dtype=np.float64).reshape(-1, 3)
+
+
+@dataclasses.dataclass
+class Sticks:
+    """Half-bond segments of a molecule: each bond cut in the middle, each half in its
+    atom's colour; lone atoms as points."""
+
+    segments: np.ndarray    # (s, 2, 3)
+    colors: np.ndarray      # (s, 3)
+    atoms: np.ndarray       # (a, 3) atoms without a shown bond
+    atom_colors: np.ndarray  # (a, 3)
+    carbon: tuple = REFERENCE_CARBON
+
+
+def sticks(molecule, xyz: Optional[np.ndarray] = None, carbon=REFERENCE_CARBON) -> Sticks:
+    """The sticks of molecule at coordinates xyz (default: its own)."""
+    xyz = np.asarray(molecule.xyz if xyz is None else xyz, dtype=np.float64)
+    pairs = bonds(molecule)
+    shown = shown_atoms(molecule, pairs)
+    pairs = pairs[shown[pairs[:, 0]] & shown[pairs[:, 1]]] if len(pairs) else pairs
+    colors = atom_colors(molecule, carbon)
+    mid = 0.5 * (xyz[pairs[:, 0]] + xyz[pairs[:, 1]])
+    segments = np.concatenate([np.stack([xyz[pairs[:, 0]], mid], axis=1),
+                               np.stack([xyz[pairs[:, 1]], mid], axis=1)])
+    seg_colors = np.concatenate([colors[pairs[:, 0]], colors[pairs[:, 1]]])
+    bonded = np.zeros(len(xyz), dtype=bool)
+    bonded[pairs.ravel()] = True
+    lone = shown & ~bonded
+    return Sticks(segments.reshape(-1, 2, 3), seg_colors.reshape(-1, 3), xyz[lone],
+                  colors[lone], tuple(carbon))
+
+
+# ---------------------------------------------------------------- files
+
+def write_colored_meshes(alignment: Alignment, reference_path: str, probe_path: str,
+                         colors: Optional[MatchColors] = None) -> None:
+    """The reference mesh and the probe mesh in the reference frame as binary PLY with
+    per-vertex colours marking the matched regions (both written atomically)."""
+    colors = colors or match_colors(alignment)
+    ref_surface, probe_surface = alignment.reference.surface, alignment.probe.surface
+    if ref_surface is None or probe_surface is None:
+        raise ValueError("the molecules were prepared without their surfaces "
+                         "(keep_surface=False): no meshes to write")
+    ref_rgb = vertex_colors(ref_surface.vertices, alignment.reference.points,
+                            colors.reference)
+    moved = moved_surface(probe_surface, alignment.transform)
+    probe_rgb = vertex_colors(moved.vertices, alignment.aligned_points(), colors.probe)
+    ref_surface.write_ply(reference_path, to_uint8(ref_rgb))
+    moved.write_ply(probe_path, to_uint8(probe_rgb))
+
+
+POINT_COLUMNS = ["probe", "rank", "molecule", "point", "x", "y", "z", "nx", "ny", "nz",
+                 "class", "potential", "lipophilicity", "shape_index", "atom_index",
+                 "atom_element", "partner", "pair_distance"]
+
+
+def point_rows(alignment: Alignment) -> Iterable[list]:
+    """Rows of POINT_COLUMNS for one alignment: every reference point, then every probe
+    point in the reference frame, each with its match partner (the other molecule's
+    point index, empty when unmatched) and the pair's distance in Å."""
+    pairs = np.asarray(alignment.matched, dtype=np.int64).reshape(-1, 2)
+    ref, probe = alignment.reference, alignment.probe
+    ref_xyz = np.asarray(ref.points, dtype=np.float64)
+    probe_xyz = alignment.aligned_points()
+    probe_normals = np.asarray(probe.normals, dtype=np.float64) \
+        @ np.asarray(alignment.transform)[:3, :3].T
+    partner = {"reference": np.full(len(ref_xyz), -1), "probe": np.full(len(probe_xyz), -1)}
+    partner["reference"][pairs[:, 0]] = pairs[:, 1]
+    partner["probe"][pairs[:, 1]] = pairs[:, 0]
+    for role, prepared, xyz, normals, other in (
+            ("reference", ref, ref_xyz, ref.normals, probe_xyz),
+            ("probe", probe, probe_xyz, probe_normals, ref_xyz)):
+        fields = prepared.fields
+        elements = prepared.molecule.elements
+        for k in range(len(xyz)):
+            j = int(partner[role][k])
+            atom = int(prepared.nearest_atom[k])
+            yield [probe.name, alignment.rank, role, k,
+                   *(f"{v:.4f}" for v in xyz[k]), *(f"{v:.4f}" for v in normals[k]),
+                   "+".join(class_names(int(fields.point_class[k]))),
+                   f"{fields.potential[k]:.4f}", f"{fields.lipophilicity[k]:.4f}",
+                   f"{fields.shape_index[k]:.4f}", atom,
+                   elements[atom] if 0 <= atom < len(elements) else "",
+                   "" if j < 0 else j,
+                   "" if j < 0 else f"{np.linalg.norm(xyz[k] - other[j]):.4f}"]
+
+
+class PointsCsv(AtomicFile):
+    """A CSV of the points of many alignments (POINT_COLUMNS), written under a temporary
+    name and renamed into place by commit() (see `surfalign.files.AtomicFile`)."""
+
+    def __init__(self, path: str):
+        super().__init__(path, newline="")
+        self._writer = csv.writer(self.file)
+        self._writer.writerow(POINT_COLUMNS)
+
+    def add(self, alignment: Alignment) -> None:
+        self._writer.writerows(point_rows(alignment))
+
+
+__all__ = ["MatchColors", "POINT_COLUMNS", "PointsCsv", "Sticks", "bonds", "match_colors",
+           "moved_surface", "nearest_index", "point_rows", "sticks", "vertex_colors",
+           "write_colored_meshes"]
