@@ -31,16 +31,45 @@ def positive_float(text: str) -> float:
     return value
 
 
-def add_input_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("inputs", nargs="+", metavar="INPUT",
-                        help="molecule files: .sdf .sd .mol .mol2 .pdb .ent .pqr .xyzr "
-                             ".smi .smiles (PQR and XYZR give their own radii)")
+# Drug-sized molecules have up to a few hundred atoms with their hydrogens; a protein
+# (thousands) takes seconds per surface and is most likely the wrong file.
+DEFAULT_MAX_ATOMS = 1000
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def add_reading_options(parser: argparse.ArgumentParser) -> None:
+    """--no-add-hs, --embed and --max-atoms: how records are read (see reading_options)."""
     parser.add_argument("--no-add-hs", dest="add_hs", action="store_false",
                         help="keep the molecules as in the file (by default missing "
                              "hydrogens are added with 3D coordinates)")
     parser.add_argument("--embed", action="store_true",
                         help="build 3D coordinates with RDKit's ETKDG for records that are "
                              "2D drawings")
+    parser.add_argument("--max-atoms", type=positive_int, default=DEFAULT_MAX_ATOMS,
+                        metavar="N",
+                        help="refuse records with more atoms than N, hydrogens included "
+                             f"(default {DEFAULT_MAX_ATOMS}: drug-sized molecules; a protein "
+                             "has thousands)")
+
+
+def reading_options(args) -> dict:
+    return {"add_hs": args.add_hs, "embed": args.embed, "max_atoms": args.max_atoms}
+
+
+def add_input_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("inputs", nargs="+", metavar="INPUT",
+                        help="molecule files: .sdf .sd .mol .mol2 .pdb .ent .pqr .xyzr "
+                             ".smi .smiles (PQR and XYZR give their own radii)")
+    add_reading_options(parser)
 
 
 class Reporter:
@@ -87,13 +116,25 @@ def error_record(error: RecordError) -> dict:
             "message": error.message}
 
 
-def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool = False):
+def too_many_atoms(record, max_atoms: Optional[int]):
+    """The record, or a RecordError when it has more than max_atoms atoms."""
+    if isinstance(record, RecordError) or max_atoms is None or record.n_atoms <= max_atoms:
+        return record
+    return RecordError(record.source, record.index, record.name,
+                       f"{record.n_atoms} atoms (hydrogens included), more than --max-atoms "
+                       f"{max_atoms}: surfalign is made for drug-sized molecules (a protein? "
+                       "raise --max-atoms to take it anyway)")
+
+
+def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool = False,
+                max_atoms: Optional[int] = None):
     """All records of all files: (molecules, errors). Errors are reported as they come;
     that hydrogens were added or coordinates embedded is said once per file."""
     molecules, errors = [], []
     for path in paths:
         n_records = n_with_h = n_embedded = 0
         for record in read_molecules(path, add_hs=add_hs, embed=embed):
+            record = too_many_atoms(record, max_atoms)
             if isinstance(record, RecordError):
                 errors.append(record)
                 reporter.error(record)

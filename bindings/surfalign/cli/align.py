@@ -11,9 +11,13 @@ from rdkit import Chem
 from .. import __version__
 from ..align import Aligner, align_defaults, prepare
 from ..chem import RecordError, read_molecules
-from ..files import OutputError, atomic_path, check_output_file, write_json
+from ..files import (AtomicFile, OutputError, UniqueNames, check_output_file,
+                     prepare_output_dir, write_json)
+from ..views import PointsCsv, write_colored_meshes
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      engine_error, error_record, one_line, positive_float, read_inputs)
+                      add_reading_options, engine_error, error_record, one_line,
+                      positive_float, positive_int, read_inputs, reading_options,
+                      too_many_atoms)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -27,6 +31,13 @@ The score is k/min(|P|,|Q|)·exp(−α·rmsd) over the k matched point pairs.
 EPILOG = """\
 example:
   surfalign align crystal_ligand.sdf library.sdf -o aligned.sdf --json align.json --top 3
+  surfalign align crystal_ligand.sdf fragment.sdf --html view.html --png view.png
+
+view.html is one page that opens offline (plotly embedded): the reference and the
+placed probe as sticks, both surfaces with the matched regions in the same colours on
+both, and a menu of the poses; view.png shows the same for a slide; --ply-dir writes
+the coloured meshes for PyMOL, ChimeraX or MeshLab and --points-csv every point with its
+chemistry and its match partner.
 
 aligned.sdf holds each probe in the reference frame (K poses with --top K, best
 first) with the SD properties surfalign_score, surfalign_rmsd (Å, over the matched
@@ -65,7 +76,19 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="write the aligned probes as SDF with score properties")
     p.add_argument("--json", metavar="FILE",
                    help="write the results as JSON to FILE ('-' for standard output)")
-    p.add_argument("--top", type=_positive_int, default=1, metavar="K",
+    p.add_argument("--html", metavar="FILE",
+                   help="an interactive page (opens offline): both molecules as sticks, both "
+                        "surfaces with the matched regions coloured, a selector for the poses")
+    p.add_argument("--png", metavar="FILE",
+                   help="a picture of the matched regions on both surfaces and the placed "
+                        "probe (the best poses of up to 6 probes)")
+    p.add_argument("--ply-dir", metavar="DIR",
+                   help="per pose the probe's mesh in the reference frame and the "
+                        "reference's mesh, as PLY with the matched regions coloured")
+    p.add_argument("--points-csv", metavar="FILE",
+                   help="every surface point of every pose with its properties and its "
+                        "match partner")
+    p.add_argument("--top", type=positive_int, default=1, metavar="K",
                    help="distinct poses kept per probe (default 1)")
     p.add_argument("--spacing", type=positive_float, default=2.0, metavar="D",
                    help="distance between surface points in Å (default 2.0)")
@@ -74,11 +97,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--density", "--vertex-density", dest="vertex_density",
                    type=positive_float, default=20.0, metavar="V",
                    help="surface mesh vertices per Å² (default 20)")
-    p.add_argument("--no-add-hs", dest="add_hs", action="store_false",
-                   help="keep the molecules as in the files (by default missing hydrogens "
-                        "are added with 3D coordinates)")
-    p.add_argument("--embed", action="store_true",
-                   help="build 3D coordinates with RDKit's ETKDG for 2D records")
+    add_reading_options(p)
     engine = p.add_argument_group(
         "matching options (defaults are the engine's)")
     for name, default in _engine_defaults().items():
@@ -125,16 +144,6 @@ _OPTION_HELP = {
 }
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
-    return value
-
-
 def engine_options(args) -> dict:
     """The matching options given on the command line (the rest stay the engine's)."""
     return {k[4:]: v for k, v in vars(args).items() if k.startswith("opt_") and v is not None}
@@ -172,24 +181,58 @@ def _molecule_record(molecule, prepared) -> dict:
             "area": prepared.area}
 
 
-def run(args) -> int:
+class _Views:
+    """The poses the HTML page and the PNG picture show: all poses of the
+    HTML_PROBES best-scoring probes (their prepared surfaces are kept, the others'
+    dropped as the run goes on)."""
+
+    HTML_PROBES = 12
+
+    def __init__(self):
+        self.kept = []              # (best score, order, alignments), best first
+        self.n_probes = 0
+
+    def add(self, alignments) -> None:
+        if not alignments:
+            return
+        self.n_probes += 1
+        self.kept.append((alignments[0].score, self.n_probes, alignments))
+        self.kept.sort(key=lambda item: (-item[0], item[1]))
+        del self.kept[self.HTML_PROBES:]
+
+    def html_poses(self) -> list:
+        return [a for _, _, alignments in self.kept for a in alignments]
+
+    def picture_poses(self) -> list:
+        if len(self.kept) == 1:
+            return list(self.kept[0][2])
+        return [alignments[0] for _, _, alignments in self.kept]
+
+    def note(self) -> str:
+        if self.n_probes <= len(self.kept):
+            return ""
+        return (f"The page shows the {len(self.kept)} best-scoring of the "
+                f"{self.n_probes} aligned probes.")
+
+
+def _check_outputs(args) -> None:
+    """Every output can be written, or a UsageError before any work."""
     try:
-        if args.json:
-            check_output_file(args.json)
-        if args.out:
-            check_output_file(args.out)
+        for path in (args.json, args.out, args.html, args.png, args.points_csv):
+            if path:
+                check_output_file(path)
+        if args.ply_dir:
+            prepare_output_dir(args.ply_dir)
     except OutputError as e:
         raise UsageError(str(e)) from None
-    try:
-        align_defaults()
-    except RuntimeError as e:
-        raise UsageError(str(e)) from None
-    reporter = Reporter(quiet=args.quiet)
-    options = engine_options(args)
-    prep = {"spacing": args.spacing, "probe": args.probe_radius,
-            "vertex_density": args.vertex_density}
+    for flag, path in (("--html", args.html), ("--png", args.png),
+                       ("--points-csv", args.points_csv)):
+        if path == "-":
+            raise UsageError(f"{flag} needs a file name, not '-'")
 
-    record = _first_record(args.reference, args)
+
+def _reference(args, prep: dict, options: dict):
+    record = too_many_atoms(_first_record(args.reference, args), args.max_atoms)
     if isinstance(record, RecordError):
         raise UsageError(f"reference {record}")
     t0 = time.perf_counter()
@@ -199,44 +242,75 @@ def run(args) -> int:
     except (ValueError, RuntimeError) as e:
         raise UsageError(f"reference {record.source} record {record.index + 1} "
                          f"({record.name}): {one_line(e)}") from None
-    seconds_reference = time.perf_counter() - t0
+    return record, reference, aligner, time.perf_counter() - t0
 
-    molecules, errors = read_inputs(args.probes, reporter, add_hs=args.add_hs,
-                                    embed=args.embed)
-    results, blocks, rows = [], [], []
-    for i, molecule in enumerate(molecules):
-        reporter.progress(i, len(molecules), molecule.name)
-        try:
-            t0 = time.perf_counter()
-            probe = prepare(molecule, **prep)
-            t1 = time.perf_counter()
-            alignments = aligner.align(probe)
-            t2 = time.perf_counter()
-            if args.out:
-                blocks += [_sdf_block(a, reference.name) for a in alignments]
-        except Exception as exc:            # noqa: BLE001 - each record fails on its own
-            error = engine_error(molecule, exc, args.debug)
-            errors.append(error)
-            reporter.error(error)
-            continue
-        if not alignments:
-            reporter.note(f"{molecule.source} record {molecule.index + 1} ({molecule.name}): "
-                          "no alignment matched 3 or more surface points")
-        results.append({
-            "name": molecule.name, "source": molecule.source, "index": molecule.index,
-            "n_points": probe.n_points,
-            "alignments": [a.to_dict() for a in alignments],
-            "seconds_prepare": round(t1 - t0, 4), "seconds_align": round(t2 - t1, 4),
-        })
-        best = alignments[0] if alignments else None
-        rows.append((molecule.name, probe.n_points, best, t2 - t0))
-    reporter.done()
 
+def _write_meshes(names: UniqueNames, alignment) -> dict:
+    stem = f"{alignment.probe.name}_pose{alignment.rank}"
+    probe_path = names.path(stem)
+    reference_path = names.path(stem + "_reference")
+    write_colored_meshes(alignment, reference_path, probe_path)
+    return {"probe_mesh_file": probe_path, "reference_mesh_file": reference_path}
+
+
+def run(args) -> int:
+    _check_outputs(args)
     try:
-        if args.out:
-            with atomic_path(args.out) as tmp:
-                with open(tmp, "w", encoding="utf-8") as f:
-                    f.write("".join(blocks))
+        align_defaults()
+    except RuntimeError as e:
+        raise UsageError(str(e)) from None
+    reporter = Reporter(quiet=args.quiet)
+    options = engine_options(args)
+    prep = {"spacing": args.spacing, "probe": args.probe_radius,
+            "vertex_density": args.vertex_density}
+    record, reference, aligner, seconds_reference = _reference(args, prep, options)
+
+    molecules, errors = read_inputs(args.probes, reporter, **reading_options(args))
+    results, rows, views = [], [], _Views()
+    sdf = AtomicFile(args.out) if args.out else None
+    points_csv = PointsCsv(args.points_csv) if args.points_csv else None
+    meshes = UniqueNames(args.ply_dir, ".ply") if args.ply_dir else None
+    try:
+        for i, molecule in enumerate(molecules):
+            reporter.progress(i, len(molecules), molecule.name)
+            try:
+                t0 = time.perf_counter()
+                probe = prepare(molecule, **prep)
+                t1 = time.perf_counter()
+                alignments = aligner.align(probe)
+                t2 = time.perf_counter()
+                blocks = [_sdf_block(a, reference.name) for a in alignments] if sdf else []
+                records = [a.to_dict() for a in alignments]
+                if meshes:
+                    for a, rec in zip(alignments, records):
+                        rec.update(_write_meshes(meshes, a))
+            except Exception as exc:        # noqa: BLE001 - each record fails on its own
+                error = engine_error(molecule, exc, args.debug)
+                errors.append(error)
+                reporter.error(error)
+                continue
+            if sdf:
+                sdf.write("".join(blocks))
+            if points_csv:
+                for a in alignments:
+                    points_csv.add(a)
+            views.add(alignments)
+            if not alignments:
+                reporter.note(f"{molecule.source} record {molecule.index + 1} "
+                              f"({molecule.name}): no alignment matched 3 or more surface "
+                              "points")
+            results.append({
+                "name": molecule.name, "source": molecule.source, "index": molecule.index,
+                "n_points": probe.n_points, "alignments": records,
+                "seconds_prepare": round(t1 - t0, 4), "seconds_align": round(t2 - t1, 4),
+            })
+            rows.append((molecule.name, probe.n_points, alignments[0] if alignments else None,
+                         t2 - t0))
+        reporter.done()
+        written = _write_views(args, views, reporter)
+        for f in (sdf, points_csv):
+            if f:
+                f.commit()
         if args.json:
             write_json(args.json, {
                 "reference": {**_molecule_record(record, reference),
@@ -246,18 +320,44 @@ def run(args) -> int:
                 "parameters": {"spacing": args.spacing, "probe_radius": args.probe_radius,
                                "vertex_density": args.vertex_density, "top": args.top,
                                "options": {**align_defaults(), **aligner.options}},
+                "outputs": {"sdf": args.out, "points_csv": args.points_csv,
+                            "ply_dir": args.ply_dir, **written},
                 "surfalign_version": __version__,
             })
     except OSError as e:
-        raise UsageError(f"cannot write: {e.strerror or e}") from None
+        raise UsageError(f"cannot write: {e.strerror or e}"
+                         + (f" ({e.filename})" if e.filename else "")) from None
+    finally:
+        for f in (sdf, points_csv):
+            if f and not f.file.closed:
+                f.discard()
     if args.json != "-" and not args.quiet:
-        _print_summary(reference, rows, args)
+        _print_summary(reference, rows, args, written)
     if not molecules:
         return EXIT_USAGE
     return EXIT_SOME_FAILED if errors else EXIT_OK
 
 
-def _print_summary(reference, rows, args) -> None:
+def _write_views(args, views: _Views, reporter: Reporter) -> dict:
+    """The HTML page and the PNG picture of the kept poses; their paths."""
+    written = {}
+    if not (args.html or args.png):
+        return written
+    if not views.kept:
+        reporter.note("no probe was aligned: no HTML page or picture written")
+        return written
+    if args.html:
+        from ..html import write_alignment_html
+        write_alignment_html(args.html, views.html_poses(), note=views.note())
+        written["html"] = args.html
+    if args.png:
+        from ..pictures import write_alignment_png
+        write_alignment_png(args.png, views.picture_poses())
+        written["png"] = args.png
+    return written
+
+
+def _print_summary(reference, rows, args, written: dict) -> None:
     print(f"reference: {reference.name} ({reference.n_points} points)")
     print(f"{'probe':<28} {'points':>6} {'score':>7} {'rmsd/Å':>7} {'matched':>7} "
           f"{'seconds':>8}")
@@ -267,5 +367,11 @@ def _print_summary(reference, rows, args) -> None:
         else:
             print(f"{name[:28]:<28} {n_points:>6} {best.score:>7.3f} {best.rmsd:>7.2f} "
                   f"{best.n_matched:>7} {seconds:>8.2f}")
-    if args.out:
-        print(f"\naligned: {args.out}")
+    files = [("aligned", args.out), ("page", written.get("html")),
+             ("picture", written.get("png")), ("points", args.points_csv),
+             ("meshes", args.ply_dir)]
+    files = [(label, path) for label, path in files if path]
+    if files:
+        print()
+        for label, path in files:
+            print(f"{label + ':':<9} {path}")

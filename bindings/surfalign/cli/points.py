@@ -10,7 +10,7 @@ from ..pictures import write_points_png
 from ..points import hexagonal_density
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
                       add_input_options, engine_error, error_record, positive_float,
-                      read_inputs)
+                      read_inputs, reading_options)
 from .surface import build_surfaces
 
 DESCRIPTION = """\
@@ -133,8 +133,7 @@ def run(args) -> int:
         density = hexagonal_density(spacing)
     options = {"max_iterations": args.max_iterations}
     reporter = Reporter(quiet=args.quiet)
-    molecules, errors = read_inputs(args.inputs, reporter, add_hs=args.add_hs,
-                                    embed=args.embed)
+    molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
     csvs = UniqueNames(args.points_out, ".csv", overwrite=args.overwrite) \
         if args.points_out else None
     pngs = UniqueNames(args.png, ".png", overwrite=args.overwrite) if args.png else None

@@ -9,7 +9,7 @@ from ..files import OutputError, UniqueNames, check_output_file, prepare_output_
 from ..surface import ses_surface
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
                       add_input_options, engine_error, error_record, positive_float,
-                      read_inputs)
+                      read_inputs, reading_options)
 
 DESCRIPTION = """\
 Builds the exact solvent-excluded surface (SES) of every molecule in the input files as
@@ -116,8 +116,7 @@ def run(args) -> int:
     except OutputError as e:
         raise UsageError(str(e)) from None
     reporter = Reporter(quiet=args.quiet)
-    molecules, errors = read_inputs(args.inputs, reporter, add_hs=args.add_hs,
-                                    embed=args.embed)
+    molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
     meshes = UniqueNames(args.mesh_out, ".ply", overwrite=args.overwrite) \
         if args.mesh_out else None
     records = [record for _, _, record in build_surfaces(

@@ -1,0 +1,353 @@
+"""What `surfalign align` leaves behind, opened the way a user would open it: the SDF in
+RDKit with its SD properties, the PLY meshes with their colours, the points CSV, the
+HTML page (library embedded, data inside; in headless Chromium when it is installed)
+and the PNG; and every kind of bad input ending in one line on stderr with the good
+records of the same run written."""
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from PIL import Image
+from rdkit import Chem
+
+from surfalign import _engine
+
+from conftest import DATA, read_ply, run_surfalign, shared_path, strict_json
+
+pytestmark = pytest.mark.skipif(not hasattr(_engine, "align_surfaces"),
+                                reason="this build of the engine has no alignment stage")
+
+ALIGN = DATA / "align"
+REFERENCE = ALIGN / "reference_hydroxybenzyl_acetamide.sdf"
+GOOD = ALIGN / "regression_benzenes.sdf"          # four small benzenes, all align
+GREY = (204, 204, 204)                            # views.UNMATCHED as bytes
+
+
+def stderr_lines(proc):
+    return [line for line in proc.stderr.splitlines() if line.strip()]
+
+
+def sdf_names(path):
+    return [m.GetProp("_Name") for m in Chem.SDMolSupplier(str(path), removeHs=False)]
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    """One run with every output, two poses per probe."""
+    d = tmp_path_factory.mktemp("outputs")
+    files = {"sdf": d / "aligned.sdf", "json": d / "align.json", "html": d / "view.html",
+             "png": d / "view.png", "ply": d / "meshes", "csv": d / "points.csv"}
+    proc = run_surfalign("align", REFERENCE, GOOD, "--top", "2", "-o", files["sdf"],
+                         "--json", files["json"], "--html", files["html"], "--png",
+                         files["png"], "--ply-dir", files["ply"], "--points-csv",
+                         files["csv"])
+    assert proc.returncode == 0, proc.stderr
+    doc = strict_json(files["json"].read_text())
+    return proc, files, doc
+
+
+def poses(doc):
+    return [(res, a) for res in doc["results"] for a in res["alignments"]]
+
+
+def test_summary_names_every_output(full_run):
+    proc, files, _ = full_run
+    for key in ("sdf", "html", "png", "csv", "ply"):
+        assert str(files[key]) in proc.stdout, (key, proc.stdout)
+    assert "score" in proc.stdout and "matched" in proc.stdout
+
+
+def test_sdf_reads_back_with_the_sd_properties(full_run):
+    _, files, doc = full_run
+    mols = list(Chem.SDMolSupplier(str(files["sdf"]), removeHs=False))
+    assert len(mols) == len(poses(doc)) and all(m is not None for m in mols)
+    for mol, (res, a) in zip(mols, poses(doc)):
+        assert mol.GetProp("_Name") == res["name"]
+        assert int(mol.GetProp("surfalign_rank")) == a["rank"]
+        assert int(mol.GetProp("surfalign_matched")) == a["n_matched"]
+        assert float(mol.GetProp("surfalign_score")) == pytest.approx(a["score"], abs=1e-5)
+        assert float(mol.GetProp("surfalign_rmsd")) == pytest.approx(a["rmsd"], abs=1e-3)
+        assert mol.GetNumConformers() == 1 and mol.GetConformer().Is3D()
+
+
+def test_ply_meshes_read_back_with_colours_marking_the_matched_regions(full_run):
+    _, files, doc = full_run
+    assert doc["outputs"]["ply_dir"] == str(files["ply"])
+    reference_counts = set()
+    for res, a in poses(doc):
+        for key in ("probe_mesh_file", "reference_mesh_file"):
+            header, v, faces = read_ply(a[key])
+            assert {"red", "green", "blue", "nx"} <= set(v), header
+            rgb = np.column_stack([v["red"], v["green"], v["blue"]]).astype(int)
+            grey = np.all(rgb == GREY, axis=1)
+            # matched regions are coloured, the rest grey: both occur
+            assert 0.05 < 1.0 - grey.mean() <= 1.0, (key, grey.mean())
+            assert faces.max() == len(rgb) - 1
+        reference_counts.add(len(read_ply(a["reference_mesh_file"])[1]["x"]))
+        assert os.path.basename(a["probe_mesh_file"]).startswith(
+            f"{res['name']}_pose{a['rank']}")
+    assert len(reference_counts) == 1             # one reference mesh, coloured per pose
+
+
+def test_probe_mesh_is_placed_in_the_reference_frame(full_run):
+    _, files, doc = full_run
+    res, a = poses(doc)[0]
+    _, placed, _ = read_ply(a["probe_mesh_file"])
+    _, ref, _ = read_ply(a["reference_mesh_file"])
+    xyz = np.column_stack([placed["x"], placed["y"], placed["z"]])
+    ref_xyz = np.column_stack([ref["x"], ref["y"], ref["z"]])
+    # a benzene placed on the reference's ring: centroids a few Å apart, not the 3+ Å of
+    # the probe's own input frame
+    assert np.linalg.norm(xyz.mean(0) - ref_xyz.mean(0)) < 3.0
+
+
+def test_points_csv_has_every_point_with_properties_and_symmetric_partners(full_run):
+    _, files, doc = full_run
+    with open(files["csv"], newline="") as f:
+        rows = list(csv.DictReader(f))
+    from surfalign.views import POINT_COLUMNS
+    assert list(rows[0]) == POINT_COLUMNS
+    n_ref = doc["reference"]["n_points"]
+    d_max = doc["parameters"]["options"]["d_max"]
+    for res, a in poses(doc):
+        mine = [r for r in rows if r["probe"] == res["name"] and int(r["rank"]) == a["rank"]]
+        ref = {int(r["point"]): r for r in mine if r["molecule"] == "reference"}
+        probe = {int(r["point"]): r for r in mine if r["molecule"] == "probe"}
+        assert len(ref) == n_ref and len(probe) == res["n_points"]
+        pairs = {(int(r["point"]), int(r["partner"])) for r in ref.values() if r["partner"]}
+        assert pairs == {tuple(p) for p in a["matched"]}
+        for i, j in pairs:
+            assert int(probe[j]["partner"]) == i
+            assert float(ref[i]["pair_distance"]) <= d_max + 1e-3
+        for r in mine:
+            assert r["class"] and -1.0 <= float(r["shape_index"]) <= 1.0
+            assert abs(np.linalg.norm([float(r[k]) for k in ("nx", "ny", "nz")]) - 1) < 1e-3
+
+
+def test_html_page_embeds_plotly_and_the_data(full_run):
+    _, files, doc = full_run
+    text = files["html"].read_text(encoding="utf-8")
+    assert doc["outputs"]["html"] == str(files["html"])
+    assert len(text) > 3_000_000                   # plotly.js itself, a few MB
+    assert "<script src=" not in text.replace("<script src=\"data:", "")   # nothing fetched
+    assert "Plotly.newPlot" in text and 'id="surfalign-view"' in text
+    for res, a in poses(doc):
+        assert res["name"] in text
+        assert f"{a['score']:.3f}" in text
+    assert "reference surface" in text and "probe surface" in text
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") \
+    or shutil.which("google-chrome")
+
+_BROWSER_CHECK = """<script>
+setTimeout(function () {
+  var gd = document.getElementById('surfalign-view');
+  var cam = {eye: {x: 3.25, y: 0.5, z: 0.5}, up: {x: 0, y: 0, z: 1},
+             center: {x: 0, y: 0, z: 0}};
+  Plotly.relayout(gd, {'scene.camera': cam}).then(function () {
+    setTimeout(function () {
+      document.body.setAttribute('data-sync', gd.layout.scene2.camera.eye.x);
+      var b = gd.layout.updatemenus[0].buttons[1];
+      Plotly.update(gd, b.args[0], b.args[1]).then(function () {
+        var shown = gd.data.filter(function (t) { return t.visible === true; });
+        document.body.setAttribute('data-shown', JSON.stringify(
+          shown.map(function (t) { return t.name; })));
+        document.body.setAttribute('data-title', gd.layout.title.text);
+      });
+    }, 500);
+  });
+}, 1500);
+</script></body>"""
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs a headless Chromium to run the page")
+def test_html_page_runs_offline_views_turn_together_and_the_menu_selects(full_run,
+                                                                         tmp_path):
+    _, files, doc = full_run
+    page = tmp_path / "checked.html"
+    page.write_text(files["html"].read_text(encoding="utf-8").replace("</body>",
+                                                                      _BROWSER_CHECK))
+    proc = subprocess.run(
+        [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+         "--enable-unsafe-swiftshader", "--virtual-time-budget=20000", "--dump-dom",
+         page.as_uri()], capture_output=True, text=True, timeout=180)
+    body = proc.stdout[proc.stdout.find("<body"):]
+    body = body[:body.find(">")]
+    assert 'data-sync="3.25"' in body, proc.stderr[-2000:]
+    second_res, second = poses(doc)[1]
+    title = body.split('data-title="')[1].split('"')[0]
+    assert title.startswith(f"{second_res['name']} on ") and f"pose {second['rank']}" in title
+    shown = json.loads(body.split("data-shown=\"")[1].split("\"")[0].replace("&quot;", '"'))
+    assert shown.count("reference surface") == 1 and shown.count("probe surface") == 1
+    assert {n for n in shown if n.startswith("probe:")} == {f"probe: {second_res['name']}"}
+
+
+def test_png_is_a_picture_of_sensible_size(full_run):
+    _, files, doc = full_run
+    assert doc["outputs"]["png"] == str(files["png"])
+    with Image.open(files["png"]) as image:
+        image.verify()
+    with Image.open(files["png"]) as image:
+        assert image.format == "PNG" and image.width == 1800
+        n_probes = len(doc["results"])              # best pose of each, one row each
+        assert 400 * n_probes < image.height < 900 * n_probes
+        pixels = np.asarray(image.convert("RGB"), dtype=np.float64)
+    assert pixels.std() > 20                         # not a blank page
+    coloured = (pixels.max(axis=2) - pixels.min(axis=2)) > 60
+    assert coloured.mean() > 0.01                    # matched regions and sticks show
+
+
+def test_one_probe_picture_shows_its_poses(tmp_path):
+    png = tmp_path / "one.png"
+    proc = run_surfalign("align", REFERENCE, REFERENCE, "--top", "2", "--png", png)
+    assert proc.returncode == 0, proc.stderr
+    with Image.open(png) as image:
+        assert image.width == 1800 and image.height > 400
+
+
+# ------------------------------------------------------------------- bad input
+
+@pytest.mark.parametrize("fixture, fragment", [
+    ("flat_2d.sdf", "record 1 (aspirin_2d_drawing): 2D coordinates (all z = 0): use --embed"),
+    ("nan_coords.sdf", "record 1 (ethanol_nan): NaN or infinite coordinates"),
+    ("overlapping_atoms.xyzr", "record 1 (overlapping_atoms): atoms 1 and 2 are on top"),
+    ("unknown_element_iron.pdb", "(iron diaqua): no van der Waals radius for element Fe"),
+    ("no_atoms.sdf", "record 1 (no_atoms): no atoms"),
+    ("empty.sdf", ": empty file"),
+    ("not_a_molecule.sdf", ": not an SDF/MOL file"),
+    ("unknown_extension.xyz", ": unknown file type '.xyz'"),
+    ("middle_record_bad_valence.sdf", "record 2 (pentavalent_nitrogen): RDKit cannot sanitise"),
+])
+def test_bad_probe_one_line_and_the_good_probes_of_the_run_written(tmp_path, fixture,
+                                                                  fragment):
+    bad = DATA / fixture
+    out, js = tmp_path / "aligned.sdf", tmp_path / "align.json"
+    proc = run_surfalign("align", REFERENCE, bad, GOOD, "-o", out, "--json", js)
+    assert proc.returncode == 1, proc.stderr
+    (line,) = stderr_lines(proc)
+    assert line.startswith(f"surfalign: {bad}") and fragment in line, line
+    doc = strict_json(js.read_text())
+    (error,) = doc["errors"]
+    assert error["source"] == str(bad) and error["message"] in line
+    good = [m.GetProp("_Name") for m in Chem.SDMolSupplier(str(GOOD))]
+    written = sdf_names(out)
+    assert written[-len(good):] == good                   # every good probe, in order
+    if fixture == "middle_record_bad_valence.sdf":        # its first and last records too
+        assert written[:-len(good)] == ["ethanol", "phenol"]
+
+
+def test_one_atom_molecules_align_as_spheres(tmp_path):
+    chloride = DATA / "one_atom_chloride.sdf"
+    out = tmp_path / "aligned.sdf"
+    proc = run_surfalign("align", chloride, chloride, DATA / "one_atom.xyzr", "-o", out)
+    assert proc.returncode == 0 and stderr_lines(proc) == [], proc.stderr
+    mols = list(Chem.SDMolSupplier(str(out), removeHs=False))
+    assert [m.GetNumAtoms() for m in mols] == [1, 1]
+    reference_atom = np.array(Chem.MolFromMolFile(str(chloride)).GetConformer()
+                              .GetAtomPosition(0))
+    for mol in mols:
+        assert int(mol.GetProp("surfalign_matched")) >= 3
+        placed = np.array(mol.GetConformer().GetAtomPosition(0))
+        assert np.linalg.norm(placed - reference_atom) < 0.5      # sphere onto sphere
+
+
+def test_one_atom_probe_with_nothing_to_match_is_said_not_failed(tmp_path):
+    # a chloride has no surface chemistry in common with the acetamide: no pose, a note
+    proc = run_surfalign("align", REFERENCE, DATA / "one_atom_chloride.sdf", "--json",
+                         tmp_path / "a.json")
+    assert proc.returncode == 0
+    doc = strict_json((tmp_path / "a.json").read_text())
+    (result,) = doc["results"]
+    for a in result["alignments"]:
+        assert a["n_matched"] >= 3
+    if not result["alignments"]:
+        (line,) = stderr_lines(proc)
+        assert "(chloride): no alignment matched 3 or more surface points" in line
+
+
+def _protein_sized_xyzr(path, n=1500):
+    # a compact lump of n carbon-sized atoms, 1.6 Å apart on a grid: "thousands of atoms"
+    side = int(np.ceil(n ** (1 / 3)))
+    grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    with open(path, "w") as f:
+        for x, y, z in grid[:n] * 1.6:
+            f.write(f"{x:.3f} {y:.3f} {z:.3f} 1.70\n")
+
+
+def test_protein_sized_probe_refused_above_max_atoms_with_the_count(tmp_path):
+    big = tmp_path / "lump.xyzr"
+    _protein_sized_xyzr(big)
+    out = tmp_path / "aligned.sdf"
+    proc = run_surfalign("align", REFERENCE, big, GOOD, "-o", out)
+    assert proc.returncode == 1
+    (line,) = stderr_lines(proc)
+    assert line.startswith(f"surfalign: {big} record 1") and "1500 atoms" in line
+    assert "--max-atoms 1000" in line
+    assert len(sdf_names(out)) == 4
+
+
+def test_protein_reference_refused_with_exit_2(tmp_path):
+    receptor = shared_path("dude_fabp4", "fabp4", "receptor.pdb")
+    proc = run_surfalign("align", receptor, GOOD, "--json", tmp_path / "a.json")
+    assert proc.returncode == 2
+    (line,) = [l for l in stderr_lines(proc) if "max-atoms" in l]
+    assert line.startswith(f"surfalign align: reference {receptor}") and " atoms" in line
+    assert not (tmp_path / "a.json").exists()
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--spacing", "-2"], "argument --spacing: must be a number > 0, got -2"),
+    (["--probe", "0"], "argument --probe/--probe-radius: must be a number > 0, got 0"),
+    (["--top", "0"], "argument --top: must be at least 1, got 0"),
+    (["--max-atoms", "0"], "argument --max-atoms: must be at least 1, got 0"),
+    (["--density", "inf"], "argument --density/--vertex-density: must be a number > 0"),
+    (["--html", "-"], "--html needs a file name"),
+])
+def test_parameters_out_of_range_one_line_exit_2_nothing_written(tmp_path, args, fragment):
+    out = tmp_path / "aligned.sdf"
+    proc = run_surfalign("align", REFERENCE, GOOD, "-o", out, *args)
+    assert proc.returncode == 2
+    (line,) = stderr_lines(proc)
+    assert fragment in line, line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("flag", ["--html", "--png", "--points-csv", "-o", "--json"])
+def test_unwritable_output_reported_before_any_work(tmp_path, flag):
+    target = tmp_path / "no_such_dir" / "file"
+    other = ["--png", tmp_path / "p.png"] if flag != "--png" else ["-o", tmp_path / "p.png"]
+    proc = run_surfalign("align", REFERENCE, GOOD, flag, target, *other)
+    assert proc.returncode == 2
+    (line,) = stderr_lines(proc)
+    assert "does not exist" in line and str(target) in line
+    assert not (tmp_path / "p.png").exists()        # no work was done
+
+
+def test_ply_dir_never_replaces_earlier_files(tmp_path):
+    meshes = tmp_path / "m"
+    meshes.mkdir()
+    earlier = meshes / "toluene_pose1.ply"
+    earlier.write_text("earlier result")
+    proc = run_surfalign("align", REFERENCE, GOOD, "--ply-dir", meshes, "--json",
+                         tmp_path / "a.json")
+    assert proc.returncode == 0, proc.stderr
+    assert earlier.read_text() == "earlier result"
+    doc = strict_json((tmp_path / "a.json").read_text())
+    toluene = [r for r in doc["results"] if r["name"] == "toluene"][0]
+    assert toluene["alignments"][0]["probe_mesh_file"] == str(meshes / "toluene_pose1_2.ply")
+
+
+def test_no_temporary_files_left_after_a_failed_run(tmp_path):
+    out = tmp_path / "aligned.sdf"
+    csv_path = tmp_path / "p.csv"
+    proc = run_surfalign("align", REFERENCE, DATA / "empty.sdf", "-o", out, "--points-csv",
+                         csv_path)
+    assert proc.returncode == 2                     # no readable probe
+    leftovers = [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+    assert leftovers == []
