@@ -8,15 +8,23 @@ PIP := $(PY) -m pip
 JOBS ?= $(shell nproc)
 APT_PACKAGES := g++ cmake make pkg-config python3 python3-venv python3-dev \
   libopenmesh-dev libembree-dev libmetis-dev libeigen3-dev libgtest-dev libnanoflann-dev
+# Only for the tests: a headless browser opens the HTML page surfalign writes.
+TEST_APT_PACKAGES := chromium
 BUILD_DEPS := "scikit-build-core>=0.10" "nanobind>=2.0"
 
-.PHONY: all demo test sysdeps venv install test-cpp test-py bench clean
+.PHONY: all demo test sysdeps sysdeps-test apt-install venv install test-cpp test-py bench clean
 
 all: install
 
 sysdeps:
+	@$(MAKE) --no-print-directory apt-install PACKAGES="$(APT_PACKAGES)"
+
+sysdeps-test:
+	@$(MAKE) --no-print-directory apt-install PACKAGES="$(TEST_APT_PACKAGES)"
+
+apt-install:
 	@missing=""; \
-	for p in $(APT_PACKAGES); do \
+	for p in $(PACKAGES); do \
 	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
 	done; \
 	if [ -n "$$missing" ]; then \
@@ -45,7 +53,7 @@ test-cpp: sysdeps
 	cmake --build build/cpp -j $(JOBS)
 	ctest --test-dir build/cpp --output-on-failure -j $(JOBS)
 
-test-py: install
+test-py: install sysdeps-test
 	$(VENV)/bin/python -m pytest -q tests
 
 test: test-cpp test-py

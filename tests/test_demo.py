@@ -37,8 +37,9 @@ def test_demo_writes_meshes_pictures_and_json(tmp_path):
     # a second run replaces the first one's files rather than piling up copies
     proc = run_surfalign("demo", "--out", out, "--quiet")
     assert proc.returncode == 0
-    assert sorted(os.listdir(out)) == ["aligned_core.sdf", "gefitinib.ply", "gefitinib.png",
-                                      "gefitinib_core.ply", "gefitinib_core.png", "surface.json"]
+    assert sorted(os.listdir(out)) == ["aligned_core.sdf", "alignment.html", "alignment.png",
+                                      "gefitinib.ply", "gefitinib.png", "gefitinib_core.ply",
+                                      "gefitinib_core.png", "surface.json"]
 
 
 def test_demo_aligns_the_core_back_onto_its_place(tmp_path):
@@ -51,6 +52,13 @@ def test_demo_aligns_the_core_back_onto_its_place(tmp_path):
     (mol,) = [m for m in Chem.SDMolSupplier(str(out / "aligned_core.sdf"), removeHs=False)]
     assert float(mol.GetProp("surfalign_score")) == pytest.approx(score, abs=1e-3)
     assert mol.GetProp("surfalign_reference") == "gefitinib"
+    # the page and the picture of the matched regions, their paths said
+    for name in ("alignment.html", "alignment.png"):
+        assert str(out / name) in proc.stdout
+    page = (out / "alignment.html").read_text(encoding="utf-8")
+    assert "Plotly.newPlot" in page and "gefitinib_core" in page
+    width, height = png_size(out / "alignment.png")
+    assert width == 1800 and 400 < height < 900
 
 
 def test_picture_is_deterministic(tmp_path):

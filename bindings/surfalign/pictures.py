@@ -391,17 +391,21 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
                          "(keep_surface=False): nothing to draw")
     rows = len(alignments)
     px = width / 1800.0                 # pixels of a 1800-wide picture
-    head, row_h = int(110 * px), int(0.32 * width)
+    v = np.asarray(ref_surface.vertices, dtype=np.float64)
+    rotation, centre = view_rotation(v), v.mean(axis=0)
+    placed = [moved_surface(a.probe.surface, a.transform) for a in alignments]
+    # rows as tall as the widest view needs: its height over width in a 0.31-wide panel
+    aspect = max(float(np.ptp(xy[:, 1]) + 1.0) / float(np.ptp(xy[:, 0]) + 1.0) for xy in (
+        ((np.concatenate([v, p.vertices]) - centre) @ rotation.T)[:, :2] for p in placed))
+    head = int(110 * px)
+    row_h = int(np.clip(0.31 * width * 1.1 * aspect + 80 * px, 0.2 * width, 0.45 * width))
     height = head + rows * row_h
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
-    v = np.asarray(ref_surface.vertices, dtype=np.float64)
-    rotation, centre = view_rotation(v), v.mean(axis=0)
     captions = ("(a) reference surface, matched regions", "(b) probe surface, placed",
                 "(c) reference (grey) and probe (green)")
-    for row, a in enumerate(alignments):
+    for row, (a, probe_surface) in enumerate(zip(alignments, placed)):
         colors = match_colors(a)
-        probe_surface = moved_surface(a.probe.surface, a.transform)
         ref_rgb = point_vertex_colors(ref_surface.vertices, reference.points,
                                       colors.reference)
         probe_rgb = point_vertex_colors(probe_surface.vertices, a.aligned_points(),
@@ -409,15 +413,15 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
         both = np.concatenate([v, probe_surface.vertices])
         xy = ((both - centre) @ rotation.T)[:, :2]
         top = 1.0 - (head + row * row_h) / height
-        h = (row_h - 70 * px) / height
+        h = (row_h - 60 * px) / height
         axes = [fig.add_axes((0.01 + k * 0.33, top - h - 40 * px / height, 0.31, h))
                 for k in range(3)]
         draw_surface(axes[0], ref_surface, rotation=rotation, colors=ref_rgb, centre=centre)
         draw_surface(axes[1], probe_surface, rotation=rotation, colors=probe_rgb,
                      centre=centre)
-        draw_sticks(axes[2], [(sticks(reference.molecule, carbon=REFERENCE_CARBON), 2.5),
+        draw_sticks(axes[2], [(sticks(reference.molecule, carbon=REFERENCE_CARBON), 3.0),
                               (sticks(a.probe.molecule, a.aligned_xyz(),
-                                      carbon=PROBE_CARBON), 4.5)], centre, rotation)
+                                      carbon=PROBE_CARBON), 5.0)], centre, rotation)
         for ax in axes:
             _set_limits(ax, xy)
         fig.text(0.5, top - 12 * px / height,

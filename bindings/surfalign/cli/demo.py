@@ -15,7 +15,8 @@ from importlib import resources
 import numpy as np
 
 from ..files import OutputError, UniqueNames, prepare_output_dir, write_json, write_text
-from ..pictures import write_surface_png
+from ..html import write_alignment_html
+from ..pictures import write_alignment_png, write_surface_png
 from ..align import align
 from ._common import EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, read_inputs
 from .align import _sdf_block
@@ -28,8 +29,10 @@ Runs surfalign on two bundled ligands that share part of their structure (gefiti
 an EGFR kinase inhibitor, and its anilinoquinazoline core cut from the same
 conformer): the solvent-excluded surface of each, written as PLY mesh, PNG picture and
 DIR/surface.json; then the core, moved away by a known transform, aligned back onto
-gefitinib by its surface points (DIR/aligned_core.sdf), with the heavy-atom RMSD to
-where it belongs. Files of an earlier demo run in DIR are replaced.
+gefitinib by its surface points, with the heavy-atom RMSD to where it belongs: the pose
+(DIR/aligned_core.sdf), an interactive page of the matched surface regions that opens
+offline (DIR/alignment.html) and a picture of them (DIR/alignment.png). Files of an
+earlier demo run in DIR are replaced.
 """
 
 
@@ -76,17 +79,20 @@ def run(args) -> int:
     for name, atoms, area, volume, nv, seconds in rows:
         print(f"{name:<22} {atoms:>5} {area:>9.1f} {volume:>10.1f} {nv:>8} {seconds:>8.2f}")
     aligned = align_core(molecules, args.out) if len(molecules) == 2 else None
-    print(f"\nresults:  {json_path}")
+    print(f"\nsurfaces: {json_path}")
     for record, png in zip(records, pictures):
         print(f"          {record['mesh_file']}  {png}")
     if aligned:
-        print(f"          {aligned}")
+        sdf, page, picture = aligned
+        print(f"pose:     {sdf}\npage:     {page}  (open in a web browser; works offline)"
+              f"\npicture:  {picture}")
     return EXIT_SOME_FAILED if errors else EXIT_OK
 
 
 def align_core(molecules, out_dir: str):
     """Aligns the bundled core onto gefitinib, prints the result and the heavy-atom RMSD
-    to the place it was cut from; returns the SDF written."""
+    to the place it was cut from; writes the pose (SDF), the page (HTML) and the picture
+    (PNG) and returns their paths."""
     ligand, core = molecules
     t0 = time.perf_counter()
     best = align(ligand, core, top=1)
@@ -105,6 +111,9 @@ def align_core(molecules, out_dir: str):
     error = float(np.sqrt(((placed - true_place) ** 2).sum(axis=1).mean()))
     print(f"{core.name + ' -> ' + ligand.name:<28} {a.score:>6.3f} {a.rmsd:>7.2f} "
           f"{a.n_matched:>7} {error:>22.2f} {seconds:>8.2f}")
-    path = os.path.join(out_dir, "aligned_core.sdf")
-    write_text(path, _sdf_block(a, ligand.name))
-    return path
+    paths = [os.path.join(out_dir, name) for name in
+             ("aligned_core.sdf", "alignment.html", "alignment.png")]
+    write_text(paths[0], _sdf_block(a, ligand.name))
+    write_alignment_html(paths[1], best)
+    write_alignment_png(paths[2], best)
+    return paths
