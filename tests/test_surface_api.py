@@ -78,3 +78,13 @@ def test_engine_refuses_bad_input_with_value_error(xyz, radii):
 def test_probe_radius_out_of_range_is_refused_by_the_engine():
     with pytest.raises(ValueError):
         ses_surface(np.zeros((1, 3)), [1.7], probe_radius=-1.0)
+
+
+def test_engine_errors_reach_python_through_one_translator():
+    # bad input -> ValueError with the engine's sentence; nanobind's own argument
+    # checks still raise TypeError (the translator passes them through)
+    from surfalign import _engine
+    with pytest.raises(ValueError, match="probe radius must be > 0"):
+        _engine.ses_mesh(np.zeros((1, 3)), np.array([1.5]), probe_radius=-1.0)
+    with pytest.raises(TypeError, match="incompatible function arguments"):
+        _engine.ses_mesh("not coordinates", np.array([1.5]))
