@@ -351,3 +351,36 @@ def test_no_temporary_files_left_after_a_failed_run(tmp_path):
     assert proc.returncode == 2                     # no readable probe
     leftovers = [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
     assert leftovers == []
+
+
+def _run_with_terminal_stderr(*args):
+    """Runs surfalign with stderr on a pseudo-terminal; (exit code, what it showed)."""
+    import pty
+    from conftest import surfalign_command
+    master, slave = pty.openpty()
+    proc = subprocess.Popen([*surfalign_command(), *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=slave, text=True)
+    os.close(slave)
+    shown = b""
+    while True:
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:                 # the child closed the terminal
+            break
+        if not chunk:
+            break
+        shown += chunk
+    proc.communicate(timeout=300)
+    os.close(master)
+    return proc.returncode, shown.decode("utf-8", "replace")
+
+
+def test_progress_bar_on_a_terminal_and_not_with_quiet(tmp_path):
+    code, shown = _run_with_terminal_stderr("align", REFERENCE, GOOD, "--json",
+                                            tmp_path / "a.json")
+    assert code == 0
+    assert "[" in shown and "] 4/4 " in shown and " left" in shown, shown
+    assert "\r\033[K" in shown                                   # the line is cleared
+    code, shown = _run_with_terminal_stderr("align", REFERENCE, GOOD, "--json",
+                                            tmp_path / "b.json", "--quiet")
+    assert code == 0 and shown == ""

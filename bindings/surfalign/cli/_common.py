@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from typing import Optional
 
 from ..chem import Molecule, RecordError, read_molecules
@@ -81,6 +82,7 @@ class Reporter:
         self.stream = stream if stream is not None else sys.stderr
         self.show_progress = not quiet and self.stream.isatty()
         self._progress_shown = False
+        self._started = None
 
     def _clear_progress(self):
         if self._progress_shown:
@@ -97,13 +99,21 @@ class Reporter:
             print(f"surfalign: {text}", file=self.stream, flush=True)
 
     def progress(self, done: int, total: int, name: str) -> None:
-        """Shows that `done` of `total` are finished and `name` is being worked on."""
+        """Shows that `done` of `total` are finished and `name` is being worked on, with
+        the time left at the rate so far."""
         if not self.show_progress or total < 2:
             return
+        now = time.monotonic()
+        if done == 0 or self._started is None:
+            self._started = now
         width = 30
         filled = width * done // total
         bar = "#" * filled + "-" * (width - filled)
-        self.stream.write(f"\r\033[K[{bar}] {done + 1}/{total} {name[:40]}")
+        left = ""
+        if done > 0:
+            seconds = (now - self._started) / done * (total - done)
+            left = f"  {int(seconds // 60)}:{int(seconds % 60):02d} left"
+        self.stream.write(f"\r\033[K[{bar}] {done + 1}/{total} {name[:40]}{left}")
         self.stream.flush()
         self._progress_shown = True
 
