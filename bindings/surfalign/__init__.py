@@ -16,6 +16,7 @@ from .align import Aligner, Alignment, PreparedMolecule, align, align_defaults, 
 from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
 from .points import SurfacePoints, farthest_point_sample, uniform_points
 from .surface import Surface, ses_signed_distance, ses_surface
+from . import html, views   # pages, colours and files of alignments
 
 try:
     __version__ = _version("surfalign")     # the one version number is in pyproject.toml
