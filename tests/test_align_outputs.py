@@ -384,3 +384,13 @@ def test_progress_bar_on_a_terminal_and_not_with_quiet(tmp_path):
     code, shown = _run_with_terminal_stderr("align", REFERENCE, GOOD, "--json",
                                             tmp_path / "b.json", "--quiet")
     assert code == 0 and shown == ""
+
+
+def test_output_that_is_an_input_is_refused_and_the_input_kept(tmp_path):
+    library = tmp_path / "library.sdf"
+    library.write_bytes(GOOD.read_bytes())
+    proc = run_surfalign("align", REFERENCE, library, "-o", library)
+    assert proc.returncode == 2
+    (line,) = stderr_lines(proc)
+    assert f"cannot write {library}: it is an input of this run" in line
+    assert library.read_bytes() == GOOD.read_bytes()

@@ -117,10 +117,14 @@ def write_json(path: str, document) -> None:
     write_text(path, json.dumps(_finite(document), indent=1, allow_nan=False) + "\n")
 
 
-def check_output_file(path: str) -> None:
-    """Raises OutputError unless `path` can be created or replaced ('-' always can)."""
+def check_output_file(path: str, inputs=()) -> None:
+    """Raises OutputError unless `path` can be created or replaced ('-' always can); it
+    must not be one of the `inputs` (a run never writes over what it reads)."""
     if path == "-":
         return
+    for given in inputs:
+        if os.path.exists(given) and os.path.exists(path) and os.path.samefile(given, path):
+            raise OutputError(f"cannot write {path}: it is an input of this run")
     if os.path.isdir(path):
         raise OutputError(f"cannot write {path}: it is a directory")
     directory = os.path.dirname(os.path.abspath(path))

@@ -218,9 +218,10 @@ class _Views:
 def _check_outputs(args) -> None:
     """Every output can be written, or a UsageError before any work."""
     try:
+        inputs = [args.reference, *args.probes]
         for path in (args.json, args.out, args.html, args.png, args.points_csv):
             if path:
-                check_output_file(path)
+                check_output_file(path, inputs)
         if args.ply_dir:
             prepare_output_dir(args.ply_dir)
     except OutputError as e:

@@ -118,7 +118,7 @@ def points_record(molecule, surface, points, points_file, png_file) -> dict:
 def run(args) -> int:
     # Outputs are checked before any work, so a long run never ends in "cannot write".
     try:
-        check_output_file(args.json)
+        check_output_file(args.json, args.inputs)
         for directory in (args.points_out, args.png):
             if directory:
                 prepare_output_dir(directory)

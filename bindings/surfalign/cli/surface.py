@@ -110,7 +110,7 @@ def document(records, errors, *, probe_radius, vertex_density) -> dict:
 def run(args) -> int:
     # Outputs are checked before any work, so a long run never ends in "cannot write".
     try:
-        check_output_file(args.json)
+        check_output_file(args.json, args.inputs)
         if args.mesh_out:
             prepare_output_dir(args.mesh_out)
     except OutputError as e:
