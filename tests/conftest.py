@@ -127,3 +127,13 @@ def png_size(path):
     assert raw[:8] == b"\x89PNG\r\n\x1a\n", "not a PNG file"
     assert raw[12:16] == b"IHDR"
     return struct.unpack(">II", raw[16:24])
+
+
+def protein_sized_xyzr(path, n=1500):
+    """Writes a compact lump of n carbon-sized atoms 1.6 Å apart on a grid: an input of
+    protein size for the --max-atoms checks."""
+    side = int(np.ceil(n ** (1 / 3)))
+    grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    with open(path, "w") as f:
+        for x, y, z in grid[:n] * 1.6:
+            f.write(f"{x:.3f} {y:.3f} {z:.3f} 1.70\n")

@@ -17,7 +17,8 @@ from rdkit import Chem
 
 from surfalign import _engine
 
-from conftest import DATA, read_ply, run_surfalign, shared_path, strict_json
+from conftest import (DATA, protein_sized_xyzr, read_ply, run_surfalign, shared_path,
+                      strict_json)
 
 pytestmark = pytest.mark.skipif(not hasattr(_engine, "align_surfaces"),
                                 reason="this build of the engine has no alignment stage")
@@ -271,18 +272,9 @@ def test_one_atom_probe_with_nothing_to_match_is_said_not_failed(tmp_path):
         assert "(chloride): no alignment matched 3 or more surface points" in line
 
 
-def _protein_sized_xyzr(path, n=1500):
-    # a compact lump of n carbon-sized atoms, 1.6 Å apart on a grid: "thousands of atoms"
-    side = int(np.ceil(n ** (1 / 3)))
-    grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    with open(path, "w") as f:
-        for x, y, z in grid[:n] * 1.6:
-            f.write(f"{x:.3f} {y:.3f} {z:.3f} 1.70\n")
-
-
 def test_protein_sized_probe_refused_above_max_atoms_with_the_count(tmp_path):
     big = tmp_path / "lump.xyzr"
-    _protein_sized_xyzr(big)
+    protein_sized_xyzr(big)
     out = tmp_path / "aligned.sdf"
     proc = run_surfalign("align", REFERENCE, big, GOOD, "-o", out)
     assert proc.returncode == 1

@@ -10,8 +10,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import (DATA, mesh_area, read_ply, run_surfalign, shared_path, strict_json,
-                      surfalign_command)
+from conftest import (DATA, mesh_area, protein_sized_xyzr, read_ply, run_surfalign,
+                      shared_path, strict_json, surfalign_command)
 
 CONTRACT = {
     "name": str, "source": str, "index": int, "n_atoms": int, "area": float,
@@ -243,3 +243,15 @@ def test_crease_split_runaway_and_vertex_off_surface(tmp_path):
         edges = {tuple(sorted(e)) for f in faces for e in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
         assert len(vertices["x"]) - len(edges) + len(faces) == 2, rec["name"]  # genus 0
 
+
+def test_protein_sized_record_refused_above_max_atoms_and_taken_below(tmp_path):
+    big = tmp_path / "lump.xyzr"
+    protein_sized_xyzr(big, n=1200)
+    proc, doc = surface(tmp_path, big, DATA / "one_atom.xyzr")
+    assert proc.returncode == 1
+    (line,) = stderr_lines(proc)
+    assert "record 1 (lump): 1200 atoms (hydrogens included), more than --max-atoms 1000" \
+        in line
+    assert [m["name"] for m in doc["molecules"]] == ["one_atom"]
+    proc, doc = surface(tmp_path, DATA / "one_atom.xyzr", "--max-atoms", "1")
+    assert proc.returncode == 0 and doc["molecules"][0]["n_atoms"] == 1
