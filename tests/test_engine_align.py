@@ -193,7 +193,8 @@ def test_same_record_as_the_python_cli(engine, tmp_path, moved):
                            "--json", str(out)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     py = strict_json(out.read_text())
-    assert set(py) <= set(native)
+    # "outputs" names the SDF, page, picture, meshes and CSV only the Python CLI writes
+    assert set(py) - {"outputs"} <= set(native)
     assert set(py["reference"]) <= set(native["reference"])
     assert set(py["results"][0]) <= set(native["results"][0])
     assert set(py["results"][0]["alignments"][0]) <= set(native["results"][0]["alignments"][0])

@@ -102,6 +102,16 @@ def test_without_chemistry_elements_decide():
     assert props.flags[0] == P.APOLAR
 
 
+def test_pqr_nitrogen_and_oxygen_are_polar_as_in_the_engine():
+    # without bonds N and O may be donor or acceptor; they were classless in Python
+    # while surfalign-engine called them polar, so the two CLIs matched differently
+    molecule = embedded("CCO")
+    bare = surfalign.Molecule(name="bare", source="-", index=0, xyz=molecule.xyz,
+                              radii=molecule.radii, elements=molecule.elements)
+    oxygen = molecule.elements.index("O")
+    assert P.atom_properties(bare).flags[oxygen] == P.DONOR | P.ACCEPTOR
+
+
 def surface_fields(molecule):
     surface = surfalign.ses_surface(molecule)
     props = P.atom_properties(molecule)

@@ -214,6 +214,9 @@ def _element_flags(elements, xyz: np.ndarray) -> np.ndarray:
     for i, e in enumerate(elements):
         if e == "C" or e in HALOGENS:
             flags[i] = APOLAR
+        elif e in ("N", "O"):
+            # no bonds, so no telling donor from acceptor: either (as surfalign-engine)
+            flags[i] = DONOR | ACCEPTOR
         elif e == "H":
             flags[i] = APOLAR
             if len(heavy_idx):
