@@ -93,6 +93,13 @@ class Reporter:
         self._clear_progress()
         print(f"surfalign: {error}", file=self.stream, flush=True)
 
+    def failed(self, errors: list, molecule: Molecule, exc: Exception,
+               debug: bool = False) -> None:
+        """A record that failed: its one line on stderr and its entry in `errors`."""
+        error = engine_error(molecule, exc, debug)
+        errors.append(error)
+        self.error(error)
+
     def note(self, text: str) -> None:
         if not self.quiet:
             self._clear_progress()

@@ -15,7 +15,7 @@ from ..files import (AtomicFile, OutputError, UniqueNames, check_output_file,
                      prepare_output_dir, write_json)
 from ..views import PointsCsv, write_colored_meshes
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      add_reading_options, engine_error, error_record, one_line,
+                      add_reading_options, error_record, one_line,
                       positive_float, positive_int, read_inputs, reading_options,
                       too_many_atoms)
 
@@ -286,9 +286,7 @@ def run(args) -> int:
                     for a, rec in zip(alignments, records):
                         rec.update(_write_meshes(meshes, a))
             except Exception as exc:        # noqa: BLE001 - each record fails on its own
-                error = engine_error(molecule, exc, args.debug)
-                errors.append(error)
-                reporter.error(error)
+                reporter.failed(errors, molecule, exc, args.debug)
                 continue
             if sdf:
                 sdf.write("".join(blocks))

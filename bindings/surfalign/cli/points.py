@@ -9,7 +9,7 @@ from ..files import OutputError, UniqueNames, check_output_file, prepare_output_
 from ..pictures import write_points_png
 from ..points import hexagonal_density
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      add_input_options, engine_error, error_record, positive_float,
+                      add_input_options, error_record, positive_float,
                       read_inputs, reading_options)
 from .surface import build_surfaces
 
@@ -152,9 +152,7 @@ def run(args) -> int:
                 initial = surface.points(**how_many, max_iterations=0)
                 write_points_png(png_file, surface, points, initial, molecule)
         except Exception as exc:            # noqa: BLE001 - each record fails on its own
-            error = engine_error(molecule, exc, args.debug)
-            errors.append(error)
-            reporter.error(error)
+            reporter.failed(errors, molecule, exc, args.debug)
             continue
         records.append(points_record(molecule, surface, points, csv_file, png_file))
     document = {

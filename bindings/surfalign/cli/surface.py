@@ -8,7 +8,7 @@ from .. import __version__
 from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, write_json
 from ..surface import ses_surface
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      add_input_options, engine_error, error_record, positive_float,
+                      add_input_options, error_record, positive_float,
                       read_inputs, reading_options)
 
 DESCRIPTION = """\
@@ -90,9 +90,7 @@ def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius:
                 mesh_file = meshes.path(molecule.name)
                 surface.write_ply(mesh_file)
         except Exception as exc:            # noqa: BLE001 - each record fails on its own
-            error = engine_error(molecule, exc, debug)
-            errors.append(error)
-            reporter.error(error)
+            reporter.failed(errors, molecule, exc, debug)
             continue
         yield molecule, surface, surface_record(molecule, surface, mesh_file)
     reporter.done()
