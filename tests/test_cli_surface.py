@@ -255,3 +255,21 @@ def test_protein_sized_record_refused_above_max_atoms_and_taken_below(tmp_path):
     assert [m["name"] for m in doc["molecules"]] == ["one_atom"]
     proc, doc = surface(tmp_path, DATA / "one_atom.xyzr", "--max-atoms", "1")
     assert proc.returncode == 0 and doc["molecules"][0]["n_atoms"] == 1
+
+
+def test_a_bug_in_one_record_is_one_line_and_its_traceback_only_with_debug(
+        tmp_path, monkeypatch, capsys):
+    # in-process, with the surface stage made to fail the way a bug would (not a
+    # ValueError/RuntimeError of bad input)
+    import surfalign.cli.surface as surface_cli
+    from surfalign.cli import main
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("a bug")
+    monkeypatch.setattr(surface_cli, "ses_surface", broken)
+    args = ["surface", str(DATA / "one_atom.xyzr"), "--json", str(tmp_path / "s.json")]
+    assert main(args) == 1                      # the record failed, the run did not
+    (line,) = [l for l in capsys.readouterr().err.splitlines() if l.strip()]
+    assert "internal error: ZeroDivisionError: a bug" in line and "--debug" in line
+    with pytest.raises(ZeroDivisionError):
+        main(args + ["--debug"])
