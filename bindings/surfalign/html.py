@@ -5,8 +5,8 @@ The page shows the reference and the selected pose of a probe as sticks, both so
 excluded surfaces in the reference frame with the matched regions coloured alike on
 both (`surfalign.views.match_colors`) in two views that turn together, a selector for the poses (probe, rank, score) and
 a table of all of them. Surfaces are drawn from a coarser mesh than the one the points
-were made on (about DISPLAY_VERTICES vertices per molecule) to keep the page small; the
-colours come from the same points.
+were made on (DISPLAY_VERTICES vertices per molecule at most, fewer when the page holds
+many poses) to keep the page small; the colours come from the same points.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from .files import write_text
 from .views import (PROBE_CARBON, REFERENCE_CARBON, match_colors, moved_surface, sticks,
                     vertex_colors)
 
-DISPLAY_VERTICES = 3000
+DISPLAY_VERTICES = 3000      # per molecule, at most
+PAGE_VERTICES = 60000        # over all meshes of a page, about
 SURFACE_OPACITY = 0.7
 PLOT_ID = "surfalign-view"
 
@@ -32,19 +33,20 @@ def _css(rgb) -> str:
 
 
 class _DisplayMeshes:
-    """Coarse meshes for the page, one per prepared molecule."""
+    """Coarse meshes for the page, one per prepared molecule, of about `vertices`."""
 
-    def __init__(self):
+    def __init__(self, vertices: int = DISPLAY_VERTICES):
+        self.vertices = vertices
         self._cache = {}
 
     def get(self, prepared):
         key = id(prepared)
         if key not in self._cache:
             surface = prepared.surface
-            if surface is None or surface.n_vertices > 1.3 * DISPLAY_VERTICES:
+            if surface is None or surface.n_vertices > 1.3 * self.vertices:
                 from .surface import ses_surface
                 area = surface.area if surface is not None else prepared.area
-                density = max(1.5, DISPLAY_VERTICES / max(area, 1.0))
+                density = max(1.0, self.vertices / max(area, 1.0))
                 surface = ses_surface(prepared.molecule,
                                       probe_radius=prepared.parameters["probe_radius"],
                                       vertex_density=density)
@@ -113,7 +115,9 @@ def alignment_figure(alignments: Sequence[Alignment]):
     if not alignments:
         raise ValueError("no alignment to show")
     reference = alignments[0].reference
-    meshes = _DisplayMeshes()
+    # two meshes per pose; many poses get coarser meshes so the page stays ~10 MB
+    meshes = _DisplayMeshes(int(np.clip(PAGE_VERTICES / (2 * len(alignments)), 800,
+                                        DISPLAY_VERTICES)))
     ref_mesh = meshes.get(reference)
     ref_sticks = sticks(reference.molecule, carbon=REFERENCE_CARBON)
     fig = go.Figure()

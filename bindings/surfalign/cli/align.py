@@ -182,11 +182,12 @@ def _molecule_record(molecule, prepared) -> dict:
 
 
 class _Views:
-    """The poses the HTML page and the PNG picture show: all poses of the
-    HTML_PROBES best-scoring probes (their prepared surfaces are kept, the others'
-    dropped as the run goes on)."""
+    """The poses the HTML page and the PNG picture show: the poses of the HTML_PROBES
+    best-scoring probes, at most HTML_POSES in all (their prepared surfaces are kept,
+    the others' dropped as the run goes on)."""
 
     HTML_PROBES = 12
+    HTML_POSES = 24
 
     def __init__(self):
         self.kept = []              # (best score, order, alignments), best first
@@ -201,7 +202,7 @@ class _Views:
         del self.kept[self.HTML_PROBES:]
 
     def html_poses(self) -> list:
-        return [a for _, _, alignments in self.kept for a in alignments]
+        return [a for _, _, alignments in self.kept for a in alignments][:self.HTML_POSES]
 
     def picture_poses(self) -> list:
         if len(self.kept) == 1:
@@ -209,10 +210,14 @@ class _Views:
         return [alignments[0] for _, _, alignments in self.kept]
 
     def note(self) -> str:
-        if self.n_probes <= len(self.kept):
-            return ""
-        return (f"The page shows the {len(self.kept)} best-scoring of the "
-                f"{self.n_probes} aligned probes.")
+        shown = len({id(a.probe) for a in self.html_poses()})
+        poses = sum(len(alignments) for _, _, alignments in self.kept)
+        if self.n_probes > shown:
+            return (f"The page shows the {shown} best-scoring of the {self.n_probes} "
+                    "aligned probes.")
+        if poses > self.HTML_POSES:
+            return f"The page shows the first {self.HTML_POSES} of the {poses} poses."
+        return ""
 
 
 def _check_outputs(args) -> None:
