@@ -33,9 +33,9 @@ constexpr size_t kPrescorePoints = 16;
 constexpr int kRescoreFactor = 4;
 // Å: how far off the line through its two farthest atoms a clique must reach.
 constexpr double kMinCliqueWidth = 0.5;
-// The matcher's neighbour lists reach this fraction of d_max beyond it, and hold while an
-// ICP step moves no probe point further: most rounds after a start's first reuse them.
-constexpr double kListMargin = 0.5;
+// Voxel edge of the matcher's candidate lists, as a fraction of d_max: smaller voxels
+// hold fewer points that are too far, at more memory (a few hundred kB a ligand).
+constexpr double kCandidateVoxelFraction = 0.25;
 // Voxel edge of the nearest-point grid that pre-scores clique starts, as a fraction of d_max.
 constexpr double kVoxelFraction = 0.5;
 
@@ -322,7 +322,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->reference = std::move(reference);
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
-  impl_->grid.build(impl_->ref, options.d_max + kListMargin * options.d_max);
+  impl_->grid.build(impl_->ref, options.d_max, options.d_max * kCandidateVoxelFraction);
   impl_->tables = std::make_unique<detail::ClassTables>(options);
   impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + std::sqrt(3.0) * kVoxelFraction / 2.0),
                       options.d_max * kVoxelFraction);

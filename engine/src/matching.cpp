@@ -174,40 +174,63 @@ double weighted_size(const PointSet& s, const AlignOptions& o) {
   return w;
 }
 
-void PointGrid::build(const PointSet& set, double cell) {
+void PointGrid::build(const PointSet& set, double radius, double h, size_t max_voxels) {
   const std::vector<Eigen::Vector3d>& x = set.x;
+  slots_.resize(x.size());
+  for (size_t i = 0; i < x.size(); ++i) {
+    Slot& s = slots_[i];
+    s.x = x[i].cast<float>();
+    s.index = static_cast<int32_t>(i);
+    s.n = set.n.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(set.n[i].cast<float>());
+    s.cls = set.cls[i];
+  }
+  radius_ = radius;
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
   Eigen::Vector3d hi = -lo;
   for (const auto& p : x) {
     lo = lo.cwiseMin(p);
     hi = hi.cwiseMax(p);
   }
-  origin_ = lo;
-  inv_cell_ = 1.0 / cell;
-  const Eigen::Vector3d ext = (hi - lo) * inv_cell_;
-  nx_ = static_cast<int>(ext[0]) + 1;
-  ny_ = static_cast<int>(ext[1]) + 1;
-  nz_ = static_cast<int>(ext[2]) + 1;
-  const size_t cells = static_cast<size_t>(nx_) * ny_ * nz_;
-  std::vector<int32_t> cell_of(x.size());
-  start_.assign(cells + 1, 0);
-  for (size_t i = 0; i < x.size(); ++i) {
-    const Eigen::Vector3d c = (x[i] - origin_) * inv_cell_;
-    const int ix = std::min(static_cast<int>(c[0]), nx_ - 1), iy = std::min(static_cast<int>(c[1]), ny_ - 1),
-              iz = std::min(static_cast<int>(c[2]), nz_ - 1);
-    cell_of[i] = (iz * ny_ + iy) * nx_ + ix;
-    ++start_[cell_of[i] + 1];
-  }
-  for (size_t c = 0; c < cells; ++c) start_[c + 1] += start_[c];
-  slots_.resize(x.size());
+  lo.array() -= radius;
+  hi.array() += radius;
+  const Eigen::Vector3d size = hi - lo;
+  h = std::max(h, std::cbrt(size.prod() / static_cast<double>(max_voxels)));
+  nx_ = static_cast<int>(size[0] / h) + 1;
+  ny_ = static_cast<int>(size[1] / h) + 1;
+  nz_ = static_cast<int>(size[2] / h) + 1;
+  origin_ = lo.cast<float>();
+  inv_h_ = static_cast<float>(1.0 / h);
+  // a point within radius of anywhere in a voxel is within this of its centre; the
+  // slack covers the single-precision voxel index near a face
+  const double reach = radius + 0.5 * std::sqrt(3.0) * h + 1e-3;
+  const double r2 = reach * reach;
+  const size_t voxels = static_cast<size_t>(nx_) * ny_ * nz_;
+  start_.assign(voxels + 1, 0);
+  auto visit = [&](auto&& f) {
+    for (size_t i = 0; i < x.size(); ++i) {
+      const Eigen::Vector3d c = (x[i] - lo) / h;
+      const double r = reach / h;
+      const int x0 = std::max(0, static_cast<int>(std::floor(c[0] - r))), x1 = std::min(nx_ - 1, static_cast<int>(c[0] + r));
+      const int y0 = std::max(0, static_cast<int>(std::floor(c[1] - r))), y1 = std::min(ny_ - 1, static_cast<int>(c[1] + r));
+      const int z0 = std::max(0, static_cast<int>(std::floor(c[2] - r))), z1 = std::min(nz_ - 1, static_cast<int>(c[2] + r));
+      for (int iz = z0; iz <= z1; ++iz)
+        for (int iy = y0; iy <= y1; ++iy) {
+          const double dz = (iz + 0.5) * h - (x[i][2] - lo[2]), dy = (iy + 0.5) * h - (x[i][1] - lo[1]);
+          const double ryz = dz * dz + dy * dy;
+          if (ryz > r2) continue;
+          const size_t row = (static_cast<size_t>(iz) * ny_ + iy) * nx_;
+          for (int ix = x0; ix <= x1; ++ix) {
+            const double dx = (ix + 0.5) * h - (x[i][0] - lo[0]);
+            if (ryz + dx * dx <= r2) f(row + ix, static_cast<int32_t>(i));
+          }
+        }
+    }
+  };
+  visit([&](size_t v, int32_t) { ++start_[v + 1]; });
+  for (size_t v = 0; v < voxels; ++v) start_[v + 1] += start_[v];
+  list_.resize(start_[voxels]);
   std::vector<int32_t> fill(start_.begin(), start_.end() - 1);
-  for (size_t i = 0; i < x.size(); ++i) {
-    Slot& s = slots_[fill[cell_of[i]]++];
-    s.x = x[i].cast<float>();
-    s.index = static_cast<int32_t>(i);
-    s.n = set.n.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(set.n[i].cast<float>());
-    s.cls = set.cls[i];
-  }
+  visit([&](size_t v, int32_t i) { list_[fill[v]++] = i; });
 }
 
 void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, double h) {
@@ -297,7 +320,6 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
   d2_max_ = o_.d_max * o_.d_max;
   key_max_ = static_cast<float>(o_.d_max + o_.potential_weight + o_.lipophilicity_weight + o_.shape_weight);
   exact_ = o_.exact_matching;
-  margin_ = std::max(0.0, grid_.cell() - o_.d_max);
   use_normals_ = !ref_.n.empty() && !probe_.n.empty() && o_.max_normal_angle < 180.0;
   cos_max_ = std::cos(o_.max_normal_angle * M_PI / 180.0);
   y_.assign(probe_.x.size(), Eigen::Vector3d::Zero());
@@ -309,9 +331,8 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
 }
 
 template <typename Slots>
-void Matcher::test_slots(int32_t q, const Eigen::Vector3d& y, const Eigen::Vector3d& nq_d, Slots&& for_each) {
+void Matcher::test_slots(int32_t q, const Eigen::Vector3f& yf, const Eigen::Vector3f& nq, Slots&& for_each) {
   const float d2_max = static_cast<float>(d2_max_), cos_max = static_cast<float>(cos_max_);
-  const Eigen::Vector3f yf = y.cast<float>(), nq = nq_d.cast<float>();
   const uint8_t* row = tables_.compatible[probe_.cls[q]];
   const bool props = !terms_.ref.empty();
   const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
@@ -330,51 +351,15 @@ void Matcher::test_slots(int32_t q, const Eigen::Vector3d& y, const Eigen::Vecto
 void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
   cand_.clear();
   const int n = subset ? static_cast<int>(subset->size()) : probe_.size();
-  auto point = [&](int i) { return subset ? (*subset)[i] : i; };
-  // while T moves no point further than the margin from where the list's transform put
-  // it, the list still holds every candidate
-  bool reuse = false;
-  if (list_valid_ && list_subset_ == subset && list_n_ == n) {
-    const Eigen::Matrix3d A = T.R - list_T_.R;
-    const Eigen::Vector3d b = T.t - list_T_.t;
-    const double m2 = margin_ * margin_;
-    reuse = true;
-    for (int i = 0; i < n && reuse; ++i) reuse = (A * probe_.x[point(i)] + b).squaredNorm() <= m2;
-  }
-  if (!reuse && margin_ > 0.0) {
-    // rebuild the list under T
-    list_valid_ = true;
-    list_subset_ = subset;
-    list_n_ = n;
-    list_T_ = T;
-    list_start_.resize(n + 1);
-    list_slots_.clear();
-    const float r2 = static_cast<float>((o_.d_max + margin_) * (o_.d_max + margin_));
-    for (int i = 0; i < n; ++i) {
-      list_start_[i] = static_cast<int32_t>(list_slots_.size());
-      const Eigen::Vector3d y = T(probe_.x[point(i)]);
-      const Eigen::Vector3f yf = y.cast<float>();
-      const uint8_t* row = tables_.compatible[probe_.cls[point(i)]];
-      grid_.for_each_near(y, [&](int32_t k, const PointGrid::Slot& s) {
-        if ((s.x - yf).squaredNorm() < r2 && row[s.cls]) list_slots_.push_back(k);
-      });
-    }
-    list_start_[n] = static_cast<int32_t>(list_slots_.size());
-    reuse = true;
-  }
   for (int i = 0; i < n; ++i) {
-    const int32_t q = point(i);
+    const int32_t q = subset ? (*subset)[i] : i;
     const Eigen::Vector3d y = T(probe_.x[q]);
     y_[q] = y;
-    const Eigen::Vector3d nq = use_normals_ ? Eigen::Vector3d(T.R * probe_.n[q]) : Eigen::Vector3d::Zero();
-    if (reuse)
-      test_slots(q, y, nq, [&](auto&& f) {
-        for (int32_t k = list_start_[i]; k < list_start_[i + 1]; ++k) f(grid_.slot(list_slots_[k]));
-      });
-    else
-      test_slots(q, y, nq, [&](auto&& f) {
-        grid_.for_each_near(y, [&](int32_t, const PointGrid::Slot& s) { f(s); });
-      });
+    const Eigen::Vector3f yf = y.cast<float>();
+    const Eigen::Vector3f nq = use_normals_ ? Eigen::Vector3f((T.R * probe_.n[q]).cast<float>()) : Eigen::Vector3f::Zero();
+    test_slots(q, yf, nq, [&](auto&& f) {
+      grid_.for_each_near(yf, [&](int32_t, const PointGrid::Slot& s) { f(s); });
+    });
   }
 }
 

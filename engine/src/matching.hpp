@@ -68,9 +68,11 @@ PointSet make_point_set(const SurfaceDescriptor& d);
 // Σ over the points of pair_weight(c, c): the weighted size of the score's normaliser.
 double weighted_size(const PointSet& s, const AlignOptions& o);
 
-// Uniform grid hash with cells of the query radius: the 27 cells around a query hold
-// every point within that radius. Points are stored in cell order, with what the
-// candidate test reads, in single precision (32 bytes a point).
+// Candidate voxels: for each voxel of a fine grid over the reference (padded by the
+// query radius), the points within radius of some place in the voxel (of its centre
+// within radius + h·√3/2). A query is one voxel's short list, with no cell scan and no
+// per-start neighbour list to rebuild; positions off the grid have no point that near.
+// Points are stored with what the candidate test reads, in single precision.
 class PointGrid {
  public:
   struct Slot {
@@ -79,31 +81,24 @@ class PointGrid {
     Eigen::Vector3f n;  // zero without normals
     int32_t cls;
   };
-  void build(const PointSet& s, double cell);
-  double cell() const { return 1.0 / inv_cell_; }
+  // h is raised as needed to keep the grid below max_voxels.
+  void build(const PointSet& s, double radius, double h, size_t max_voxels = size_t{1} << 21);
+  double radius() const { return radius_; }
   const Slot& slot(int32_t s) const { return slots_[s]; }
   template <typename F>
-  void for_each_near(const Eigen::Vector3d& y, F&& f) const {
-    // clamped first, so a point far away cannot overflow the cell index
-    const Eigen::Vector3d c = ((y - origin_) * inv_cell_).cwiseMax(-2.0).cwiseMin(
-        Eigen::Vector3d(nx_ + 1.0, ny_ + 1.0, nz_ + 1.0));
-    const int ix = static_cast<int>(std::floor(c[0])), iy = static_cast<int>(std::floor(c[1])),
-              iz = static_cast<int>(std::floor(c[2]));
-    for (int z = std::max(iz - 1, 0); z <= std::min(iz + 1, nz_ - 1); ++z)
-      for (int yy = std::max(iy - 1, 0); yy <= std::min(iy + 1, ny_ - 1); ++yy) {
-        const int row = (z * ny_ + yy) * nx_;
-        const int x0 = std::max(ix - 1, 0), x1 = std::min(ix + 1, nx_ - 1);
-        if (x0 > x1) continue;
-        // cells x0..x1 of one row are contiguous in storage
-        for (int s = start_[row + x0], e = start_[row + x1 + 1]; s < e; ++s) f(s, slots_[s]);
-      }
+  void for_each_near(const Eigen::Vector3f& y, F&& f) const {
+    const Eigen::Vector3f c = (y - origin_) * inv_h_;
+    if (!(c[0] >= 0.0f && c[1] >= 0.0f && c[2] >= 0.0f && c[0] < nx_ && c[1] < ny_ && c[2] < nz_)) return;
+    const size_t v = (static_cast<size_t>(c[2]) * ny_ + static_cast<size_t>(c[1])) * nx_ + static_cast<size_t>(c[0]);
+    for (int32_t k = start_[v], e = start_[v + 1]; k < e; ++k) f(list_[k], slots_[list_[k]]);
   }
 
  private:
-  Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
-  double inv_cell_ = 1.0;
+  Eigen::Vector3f origin_ = Eigen::Vector3f::Zero();
+  float inv_h_ = 1.0f;
+  double radius_ = 0.0;
   int nx_ = 0, ny_ = 0, nz_ = 0;
-  std::vector<int32_t> start_;
+  std::vector<int32_t> start_, list_;
   std::vector<Slot> slots_;
 };
 
@@ -170,7 +165,7 @@ class Matcher {
   void set_exact(bool exact) { exact_ = exact; }
   // The refit of a match's pairs.
   Rigid refit(const Match& m) const;
-  // The first step of match(): the candidate pairs under T. Exposed for the pre-scoring.
+  // The first step of match(): the candidate pairs under T.
   void collect(const Rigid& T, const std::vector<int32_t>* subset);
 
  private:
@@ -180,7 +175,7 @@ class Matcher {
   };
   // The candidate test of one probe point (moved to y, normal nq) against one slot.
   template <typename Slots>
-  void test_slots(int32_t q, const Eigen::Vector3d& y, const Eigen::Vector3d& nq, Slots&& for_each);
+  void test_slots(int32_t q, const Eigen::Vector3f& y, const Eigen::Vector3f& nq, Slots&& for_each);
   void sort_candidates();
   double greedy(double normaliser, Match* out);
   double exact(double normaliser, Match* out);
@@ -196,14 +191,6 @@ class Matcher {
   bool use_normals_ = false, exact_ = false;
 
   std::vector<Candidate> cand_, sorted_;
-  // Neighbour list (Verlet): the slots within d_max + margin of each subset point under
-  // list_T_; valid for any T that moves no subset point by more than the margin.
-  double margin_ = 0.0;
-  bool list_valid_ = false;
-  const std::vector<int32_t>* list_subset_ = nullptr;
-  int list_n_ = 0;
-  Rigid list_T_;
-  std::vector<int32_t> list_start_, list_slots_;
   std::vector<Eigen::Vector3d> y_;      // transformed probe points (only those of the subset)
   std::vector<char> ref_used_, probe_used_;
   std::vector<std::pair<int32_t, int32_t>> accepted_;

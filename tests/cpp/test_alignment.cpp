@@ -342,6 +342,30 @@ TEST(Matching, RefineFromANearbyPoseConverges) {
   EXPECT_GT(a.iterations, 1);
 }
 
+// The candidate voxels list every reference point within the radius of any query (and
+// the query far outside the grid finds none), also when max_voxels coarsens the grid.
+TEST(Matching, CandidateVoxelsHoldEveryPointInRadius) {
+  std::mt19937 rng(5);
+  surfalign::detail::PointSet s;
+  s.x = random_points(300, rng, 6.0);
+  s.cls.assign(s.x.size(), 0);
+  for (size_t max_voxels : {size_t{1} << 21, size_t{500}}) {
+    surfalign::detail::PointGrid grid;
+    grid.build(s, 2.0, 0.5, max_voxels);
+    for (const Vector3d& y : random_points(2000, rng, 9.0)) {
+      std::set<int32_t> listed;
+      grid.for_each_near(y.cast<float>(), [&](int32_t, const surfalign::detail::PointGrid::Slot& slot) {
+        listed.insert(slot.index);
+      });
+      for (size_t i = 0; i < s.x.size(); ++i)
+        if ((s.x[i] - y).norm() < 2.0) EXPECT_TRUE(listed.count(static_cast<int32_t>(i))) << i;
+    }
+    int n = 0;
+    grid.for_each_near(Eigen::Vector3f(100.0f, 0.0f, 0.0f), [&](int32_t, const auto&) { ++n; });
+    EXPECT_EQ(n, 0);
+  }
+}
+
 // ---------------------------------------------------------------- cliques
 
 surfalign::detail::BitGraph graph_of(int n, const std::vector<std::pair<int, int>>& edges) {
