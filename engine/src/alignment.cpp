@@ -255,10 +255,8 @@ struct Aligner::Impl {
         if (!spans_plane(reference.atom_xyz, first, last)) continue;
         detail::KabschSums sums;
         for (const auto* p = first; p != last; ++p) sums.add(reference.atom_xyz[p->first], probe.atom_xyz[p->second]);
-        const Rigid T = sums.solve();
         double e2 = 0.0;
-        for (const auto* p = first; p != last; ++p)
-          e2 += (reference.atom_xyz[p->first] - T(probe.atom_xyz[p->second])).squaredNorm();
+        const Rigid T = sums.solve(&e2);
         // distances can agree while the atoms are mirror images: such a fit is poor
         if (std::sqrt(e2 / (last - first)) > o.clique_tolerance) continue;
         ranked.emplace_back(-prescore(pr, sub, kPrescorePoints, T), static_cast<int32_t>(fits.size()));

@@ -94,31 +94,103 @@ Rigid Rigid::from_matrix(const Eigen::Matrix4d& m) {
   return r;
 }
 
-Rigid KabschSums::solve() const {
+// Horn's unit-quaternion form of the fit (the "quaternion characteristic polynomial"
+// route of Theobald 2005): with H = Σ w (m − m̄)(t − t̄)ᵀ, the best rotation's quaternion
+// is the eigenvector of the traceless symmetric 4×4 K(H) for its largest eigenvalue λ,
+// and the least residual is G − 2λ, G = Σ w (|t − t̄|² + |m − m̄|²). λ <= G / 2, and
+// Newton's method from there descends monotonically onto the largest root of
+// det(K − λI) = λ⁴ − 2|H|²λ² − 8 det(H) λ + det K. The eigenvector is the largest
+// column of adj(K − λI). No trigonometry and no SVD: a few times cheaper than either,
+// which counts for the thousand clique fits of a pair. The SVD remains for the case
+// where the largest eigenvalue is (nearly) double, i.e. points (nearly) on a line.
+double KabschSums::max_eigenvalue(Eigen::Matrix4d* Kp, double* g) const {
+  const Eigen::Vector3d mt = st_ / w_, mm = sm_ / w_;
+  const Eigen::Matrix3d H = smt_ - w_ * mm * mt.transpose();
+  *g = std::max(0.0, sq_ - w_ * (mt.squaredNorm() + mm.squaredNorm()));
+  const double sxx = H(0, 0), sxy = H(0, 1), sxz = H(0, 2), syx = H(1, 0), syy = H(1, 1),
+               syz = H(1, 2), szx = H(2, 0), szy = H(2, 1), szz = H(2, 2);
+  Eigen::Matrix4d& K = *Kp;
+  K << sxx + syy + szz, syz - szy, szx - sxz, sxy - syx,
+       syz - szy, sxx - syy - szz, sxy + syx, szx + sxz,
+       szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy,
+       sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz;
+  const double c2 = -2.0 * H.squaredNorm(), c1 = -8.0 * H.determinant(), c0 = K.determinant();
+  double l = 0.5 * *g;
+  for (int it = 0; it < 50; ++it) {
+    const double l2 = l * l;
+    const double p = (l2 + c2) * l2 + c1 * l + c0, dp = 4.0 * l2 * l + 2.0 * c2 * l + c1;
+    if (!(dp > 0.0)) break;  // at a double root (or beyond): as near as Newton gets
+    const double next = l - p / dp;
+    if (!(std::abs(next - l) > 1e-13 * std::max(*g, 1e-300))) {
+      l = next;
+      break;
+    }
+    l = next;
+  }
+  return l;
+}
+
+Rigid KabschSums::solve(double* residual) const {
   Rigid T;
+  if (residual) *residual = 0.0;
   if (!(w_ > 0.0)) return T;
   const Eigen::Vector3d mt = st_ / w_, mm = sm_ / w_;
-  const Eigen::Matrix3d H = smt_ - w_ * mm * mt.transpose();  // Σ w (m − m̄)(t − t̄)ᵀ
-  // Fast path, 4x cheaper than the SVD: H = U S Vᵀ with V and S² from the closed-form
-  // eigen decomposition of HᵀH, u_i = H v_i / s_i for the two largest. The third column
-  // is never needed: R = V diag(1, 1, det V det U) Uᵀ and u3 = det U · (u1 × u2) give
-  // R = v1 u1ᵀ + v2 u2ᵀ + det V · v3 (u1 × u2)ᵀ, also when s3 = 0 (planar points). Squaring
-  // H costs accuracy when s2 << s1 (nearly collinear points): those take the SVD below;
-  // with s2² > 1e-3 s1² the two agree to ~1e-10.
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
-  eig.computeDirect(H.transpose() * H);
-  const Eigen::Vector3d& l = eig.eigenvalues();  // increasing
-  if (l[2] > 0.0 && l[1] > 1e-3 * l[2]) {
-    const Eigen::Matrix3d& E = eig.eigenvectors();
-    const Eigen::Vector3d v1 = E.col(2), v2 = E.col(1), v3 = E.col(0);
-    const Eigen::Vector3d u1 = (H * v1).normalized();
-    Eigen::Vector3d u2 = H * v2;
-    u2 = (u2 - u1.dot(u2) * u1).normalized();
-    const double det_v = v1.dot(v2.cross(v3)) < 0.0 ? -1.0 : 1.0;
-    T.R = v1 * u1.transpose() + v2 * u2.transpose() + det_v * v3 * u1.cross(u2).transpose();
+  Eigen::Matrix4d K;
+  double g = 0.0;
+  const double l = max_eigenvalue(&K, &g);
+  if (residual) *residual = std::max(0.0, g - 2.0 * l);
+  if (!(g > 0.0)) {  // all points on their centroids: only the translation is defined
+    T.t = mt - mm;
+    return T;
+  }
+  // A = K − λI is symmetric, so adj(A) is too: its column j holds the cofactors of row j.
+  // Rows 0 and 1 take their cofactors from the 2×2 minors of rows 2 and 3, rows 2 and 3
+  // from those of rows 0 and 1.
+  const Eigen::Matrix4d A = K - l * Eigen::Matrix4d::Identity();
+  auto minors = [&](int r, int s, double m[4][4]) {
+    for (int i = 0; i < 4; ++i)
+      for (int k = i + 1; k < 4; ++k) m[i][k] = A(r, i) * A(s, k) - A(r, k) * A(s, i);
+  };
+  // cofactor of row j, column i: (−1)^(i+j) times the 3×3 minor without both, expanded
+  // along the row u of the other pair (first or last of the three, sign + either way)
+  // with the 2×2 minors m of the pair without j
+  auto column = [&](int j, int u, const double m[4][4]) {
+    Eigen::Vector4d c;
+    for (int i = 0; i < 4; ++i) {
+      int k[3];
+      for (int a = 0, n = 0; a < 4; ++a)
+        if (a != i) k[n++] = a;
+      const double det3 = A(u, k[0]) * m[k[1]][k[2]] - A(u, k[1]) * m[k[0]][k[2]] + A(u, k[2]) * m[k[0]][k[1]];
+      c[i] = ((i + j) & 1) ? -det3 : det3;
+    }
+    return c;
+  };
+  // |adj column j| = |q_j| (λ1 − λ2)(λ1 − λ3)(λ1 − λ4), q the unit eigenvector: all are
+  // tiny when λ1 is nearly double, where no column says much about the direction. (G/2)³
+  // bounds the product; column 0 serves unless the rotation is near a half turn (q_0 ~ 0)
+  const double scale = 0.125 * g * g * g, enough = 1e-2 * scale * scale;
+  double m23[4][4], m01[4][4];
+  minors(2, 3, m23);
+  Eigen::Vector4d q = column(0, 1, m23);
+  double best = q.squaredNorm();
+  if (best < enough) {
+    minors(0, 1, m01);
+    for (int j = 1; j < 4; ++j) {
+      const Eigen::Vector4d c = j < 2 ? column(j, 1 - j, m23) : column(j, 5 - j, m01);
+      const double n2 = c.squaredNorm();
+      if (n2 > best) best = n2, q = c;
+    }
+  }
+  if (best > 1e-12 * scale * scale) {
+    q /= std::sqrt(best);
+    const double a = q[0], b = q[1], c = q[2], d = q[3];
+    T.R << a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c),
+           2.0 * (b * c + a * d), a * a - b * b + c * c - d * d, 2.0 * (c * d - a * b),
+           2.0 * (b * d - a * c), 2.0 * (c * d + a * b), a * a - b * b - c * c + d * d;
     T.t = mt - T.R * mm;
     return T;
   }
+  const Eigen::Matrix3d H = smt_ - w_ * mm * mt.transpose();  // Σ w (m − m̄)(t − t̄)ᵀ
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Eigen::Matrix3d& U = svd.matrixU();
   const Eigen::Matrix3d& V = svd.matrixV();
@@ -128,6 +200,8 @@ Rigid KabschSums::solve() const {
   if ((V * U.transpose()).determinant() < 0.0) D(2, 2) = -1.0;
   T.R = V * D * U.transpose();
   T.t = mt - T.R * mm;
+  // near a double root λ is only good to ~1e-8 G; Σ w t·(R m) = tr(R H) is not limited so
+  if (residual) *residual = std::max(0.0, g - 2.0 * (T.R * H).trace());
   return T;
 }
 

@@ -31,14 +31,21 @@ class KabschSums {
     w_ += w;
     st_ += w * target;
     sm_ += w * moving;
+    sq_ += w * (target.squaredNorm() + moving.squaredNorm());
     smt_.noalias() += (w * moving) * target.transpose();
   }
   double weight() const { return w_; }
   // The proper rigid T minimising Σ w |target − T moving|²; identity when no weight.
-  Rigid solve() const;
+  Rigid solve() const { return solve(nullptr); }
+  // The same, and that minimum (the weighted sum of squared residuals) in *residual.
+  Rigid solve(double* residual) const;
 
  private:
-  double w_ = 0.0;
+  // The largest eigenvalue of Horn's quaternion matrix K (= Σ w t·(R m) at the best R,
+  // centred) by Newton's method on its characteristic polynomial, with K and the
+  // centred Σ w (|t|² + |m|²).
+  double max_eigenvalue(Eigen::Matrix4d* K, double* g) const;
+  double w_ = 0.0, sq_ = 0.0;
   Eigen::Vector3d st_ = Eigen::Vector3d::Zero(), sm_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d smt_ = Eigen::Matrix3d::Zero();  // Σ w moving targetᵀ
 };

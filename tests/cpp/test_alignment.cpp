@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <Eigen/SVD>
 
 #include <algorithm>
 #include <cmath>
@@ -186,6 +187,62 @@ TEST(Kabsch, WeightsSelectThePointsThatCount) {
   std::vector<double> w2 = w;
   for (auto& v : w2) v *= 7.0;
   EXPECT_LT((surfalign::kabsch(y, x, w2) - surfalign::kabsch(y, x, w)).norm(), 1e-9);
+}
+
+// The quaternion solver against an SVD of the cross-covariance, on the cases that strain
+// it: 3 and 4 points (clique fits), noise, mirror images, planar and nearly collinear
+// sets, half turns (quaternion w = 0), and its residual against the one measured.
+TEST(Kabsch, QuaternionFitAgreesWithSvdAndItsResidual) {
+  std::mt19937 rng(9);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  auto svd_fit = [](const std::vector<Vector3d>& t, const std::vector<Vector3d>& m) {
+    Vector3d ct = Vector3d::Zero(), cm = Vector3d::Zero();
+    for (size_t i = 0; i < t.size(); ++i) ct += t[i], cm += m[i];
+    ct /= t.size();
+    cm /= t.size();
+    Matrix3d H = Matrix3d::Zero();
+    for (size_t i = 0; i < t.size(); ++i) H += (m[i] - cm) * (t[i] - ct).transpose();
+    Eigen::JacobiSVD<Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Matrix3d D = Matrix3d::Identity();
+    if ((svd.matrixV() * svd.matrixU().transpose()).determinant() < 0.0) D(2, 2) = -1.0;
+    Matrix4d T = Matrix4d::Identity();
+    T.topLeftCorner<3, 3>() = svd.matrixV() * D * svd.matrixU().transpose();
+    T.topRightCorner<3, 1>() = ct - T.topLeftCorner<3, 3>() * cm;
+    return T;
+  };
+  for (int trial = 0; trial < 400; ++trial) {
+    const int n = 3 + trial % 5;
+    std::vector<Vector3d> m = random_points(n, rng, 4.0);
+    if (trial % 7 == 1)
+      for (auto& p : m) p[2] = 0.0;  // planar
+    if (trial % 7 == 2)
+      for (auto& p : m) p = Vector3d(p[0], 1e-3 * p[1], 1e-3 * p[2]);  // nearly on a line
+    const double angle = trial % 5 == 3 ? M_PI : std::uniform_real_distribution<double>(0.0, M_PI)(rng);
+    const Matrix4d M = rigid(Vector3d(noise(rng), noise(rng), noise(rng)), angle, {noise(rng), 3.0, -1.0});
+    std::vector<Vector3d> t;
+    for (const auto& p : m) {
+      Vector3d y = apply(M, p);
+      if (trial % 3 == 0) y += 0.3 * Vector3d(noise(rng), noise(rng), noise(rng));
+      if (trial % 11 == 4) y[0] = -y[0];  // mirror image
+      t.push_back(y);
+    }
+    surfalign::detail::KabschSums sums;
+    for (int i = 0; i < n; ++i) sums.add(t[i], m[i]);
+    double e2 = -1.0;
+    const Matrix4d T = sums.solve(&e2).matrix();
+    const Matrix3d R = T.topLeftCorner<3, 3>();
+    EXPECT_LT((R.transpose() * R - Matrix3d::Identity()).norm(), 1e-10) << trial;
+    EXPECT_NEAR(R.determinant(), 1.0, 1e-10) << trial;
+    double measured = 0.0, reference = 0.0;
+    const Matrix4d S = svd_fit(t, m);
+    for (int i = 0; i < n; ++i) {
+      measured += (t[i] - apply(T, m[i])).squaredNorm();
+      reference += (t[i] - apply(S, m[i])).squaredNorm();
+    }
+    EXPECT_NEAR(measured, reference, 1e-8 * (1.0 + reference)) << trial;  // both the least
+    EXPECT_NEAR(e2, measured, 1e-8 * (1.0 + measured)) << trial;
+    if (trial % 7 != 2) EXPECT_LT((T - S).norm(), 1e-6) << trial;  // unique where not near a line
+  }
 }
 
 TEST(Kabsch, RejectsBadInput) {
