@@ -203,6 +203,8 @@ struct Aligner::Impl {
   detail::PointGrid grid;
   detail::NearestVoxels voxels;
   std::unique_ptr<detail::ClassTables> tables;
+  bool use_normals = false;  // in the prescore
+  double cos_max = -1.0;
 
   // Everything one probe needs, built per call so align() stays const and thread-safe.
   struct Pair {
@@ -215,24 +217,38 @@ struct Aligner::Impl {
           matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), n_full(normaliser(detail::weighted_size(I.ref, I.o), detail::weighted_size(probe, I.o), I.o)) {}
   };
 
+  // The probe's subsample as prescore() reads it, in order.
+  struct PrescorePoints {
+    std::vector<Eigen::Vector3d> x, n;
+    std::vector<int32_t> cls;
+    bool normals = false;  // both have normals and the angle test is on
+  };
+  PrescorePoints prescore_points(const Pair& pr, const std::vector<int32_t>& sub) const {
+    PrescorePoints s;
+    s.normals = use_normals && !pr.probe.n.empty();
+    for (int32_t q : sub) {
+      s.x.push_back(pr.probe.x[q]);
+      s.n.push_back(pr.probe.n.empty() ? Eigen::Vector3d::Zero() : pr.probe.n[q]);
+      s.cls.push_back(pr.probe.cls[q]);
+    }
+    return s;
+  }
+
   // Fraction-weighted count of subsample points whose (approximately) nearest reference
   // point under T is a candidate partner: a fast stand-in for one matching round.
-  double prescore(const Pair& pr, const std::vector<int32_t>& sub, size_t n_points, const Rigid& T) const {
+  double prescore(const PrescorePoints& pts, size_t n_points, const Rigid& T) const {
     const double d2max = o.d_max * o.d_max;
-    const bool normals = !ref.n.empty() && !pr.probe.n.empty() && o.max_normal_angle < 180.0;
-    const double cos_max = std::cos(o.max_normal_angle * M_PI / 180.0);
     double s = 0.0;
-    const size_t n = std::min(sub.size(), n_points);
+    const size_t n = std::min(pts.x.size(), n_points);
     for (size_t i = 0; i < n; ++i) {
-      const int32_t q = sub[i];
-      const Eigen::Vector3d y = T(pr.probe.x[q]);
+      const Eigen::Vector3d y = T(pts.x[i]);
       const int32_t p = voxels.nearest(y);
       if (p < 0) continue;
       const double d2 = (ref.x[p] - y).squaredNorm();
       if (d2 >= d2max) continue;
-      if (!tables->compatible[pr.probe.cls[q]][ref.cls[p]]) continue;
-      if (normals && ref.n[p].dot(T.R * pr.probe.n[q]) < cos_max) continue;
-      s += tables->weight[ref.cls[p]][pr.probe.cls[q]] * (1.0 - d2 / d2max);
+      if (!tables->compatible[pts.cls[i]][ref.cls[p]]) continue;
+      if (pts.normals && ref.n[p].dot(T.R * pts.n[i]) < cos_max) continue;
+      s += tables->weight[ref.cls[p]][pts.cls[i]] * (1.0 - d2 / d2max);
     }
     return s;
   }
@@ -249,6 +265,7 @@ struct Aligner::Impl {
       std::vector<std::pair<double, int32_t>> ranked;  // (-prescore, fit): ascending is best first
       fits.reserve(cliques.size());
       ranked.reserve(cliques.size());
+      const PrescorePoints pts = prescore_points(pr, sub);
       for (size_t c = 0; c < cliques.size(); ++c) {
         const auto* first = cliques.pairs.data() + cliques.start[c];
         const auto* last = cliques.pairs.data() + cliques.start[c + 1];
@@ -259,14 +276,14 @@ struct Aligner::Impl {
         const Rigid T = sums.solve(&e2);
         // distances can agree while the atoms are mirror images: such a fit is poor
         if (std::sqrt(e2 / (last - first)) > o.clique_tolerance) continue;
-        ranked.emplace_back(-prescore(pr, sub, kPrescorePoints, T), static_cast<int32_t>(fits.size()));
+        ranked.emplace_back(-prescore(pts, kPrescorePoints, T), static_cast<int32_t>(fits.size()));
         fits.push_back(T);
       }
       // the best few again on the whole subsample, which ranks them more surely
       const size_t n_best = std::min(ranked.size(), static_cast<size_t>(kRescoreFactor * o.max_starts));
       std::partial_sort(ranked.begin(), ranked.begin() + n_best, ranked.end());
       ranked.resize(n_best);
-      for (auto& r : ranked) r.first = -prescore(pr, sub, sub.size(), fits[r.second]);
+      for (auto& r : ranked) r.first = -prescore(pts, pts.x.size(), fits[r.second]);
       std::sort(ranked.begin(), ranked.end());
       for (const auto& r : ranked) {
         Start s;
@@ -322,6 +339,8 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->ref = detail::make_point_set(impl_->reference);
   impl_->grid.build(impl_->ref, options.d_max, options.d_max * kCandidateVoxelFraction);
   impl_->tables = std::make_unique<detail::ClassTables>(options);
+  impl_->use_normals = !impl_->ref.n.empty() && options.max_normal_angle < 180.0;
+  impl_->cos_max = std::cos(options.max_normal_angle * M_PI / 180.0);
   impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + std::sqrt(3.0) * kVoxelFraction / 2.0),
                       options.d_max * kVoxelFraction);
 }

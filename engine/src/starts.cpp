@@ -119,6 +119,16 @@ class CliqueSearch {
     uint64_t* X1 = P1 + w_;
     for (int32_t v : cand) {
       if (depth == 0) root_count_ = 0;
+      if (r + 1 == max_) {  // R + v has the largest size: what expand(depth + 1) would do
+        R_.push_back(v);
+        report();
+        R_.pop_back();
+        if (stop_) return;
+        if (depth > 0 && root_full()) return;
+        P[v >> 6] &= ~(uint64_t{1} << (v & 63));
+        X[v >> 6] |= uint64_t{1} << (v & 63);
+        continue;
+      }
       const uint64_t* nv = g_.row(v);
       for (int i = 0; i < w_; ++i) {
         P1[i] = P[i] & nv[i];
@@ -183,18 +193,32 @@ CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref
   const size_t na = ref_atoms.size(), nb = probe_atoms.size();
   const std::vector<double> da = distances(ref_atoms), db = distances(probe_atoms);
   const int n = static_cast<int>(nodes.size());
-  BitGraph raw(n);
+  // nodes come by reference atom: first[i] .. first[i + 1] are those of atom i, so the
+  // partners j > i of a node are whole blocks, each with one reference distance
+  std::vector<int> first(na + 1, 0);
+  for (const auto& nd : nodes) ++first[nd.first + 1];
+  for (size_t i = 0; i < na; ++i) first[i + 1] += first[i];
+  std::vector<std::pair<int, int>> edges;
+  std::vector<int> degree(n, 0);
   for (int a = 0; a < n; ++a) {
     const auto [i, k] = nodes[a];
-    for (int b = a + 1; b < n; ++b) {
-      const auto [j, l] = nodes[b];
-      if (i == j || k == l) continue;
-      const double x = da[i * na + j], y = db[k * nb + l];
-      if (x >= min_distance && y >= min_distance && std::abs(x - y) < tolerance) raw.add_edge(a, b);
+    const double* dbk = db.data() + static_cast<size_t>(k) * nb;
+    for (size_t j = i + 1; j < na; ++j) {
+      const double x = da[i * na + j];
+      if (x < min_distance) continue;
+      for (int b = first[j]; b < first[j + 1]; ++b) {
+        const int32_t l = nodes[b].second;
+        if (l == k) continue;
+        const double y = dbk[l];
+        if (y >= min_distance && std::abs(x - y) < tolerance) {
+          edges.emplace_back(a, b);
+          ++degree[a];
+          ++degree[b];
+        }
+      }
     }
   }
-  std::vector<int> degree(n), order(n);
-  for (int v = 0; v < n; ++v) degree[v] = raw.degree(v);
+  std::vector<int> order(n);
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return degree[a] > degree[b]; });
   std::vector<int> rank(n);
@@ -202,15 +226,8 @@ CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref
   CorrespondenceGraph out;
   out.graph = BitGraph(n);
   out.nodes.resize(n);
-  for (int r = 0; r < n; ++r) {
-    out.nodes[r] = nodes[order[r]];
-    const uint64_t* row = raw.row(order[r]);
-    for (int w = 0; w < raw.words(); ++w)
-      for (uint64_t m = row[w]; m; m &= m - 1) {
-        const int v = w * 64 + __builtin_ctzll(m);
-        if (rank[v] > r) out.graph.add_edge(r, rank[v]);
-      }
-  }
+  for (int r = 0; r < n; ++r) out.nodes[r] = nodes[order[r]];
+  for (const auto& [a, b] : edges) out.graph.add_edge(rank[a], rank[b]);
   return out;
 }
 
