@@ -460,12 +460,16 @@ void Matcher::sort_candidates() {
     std::sort(cand_.begin(), cand_.end(), less);
     return;
   }
-  constexpr int kBuckets = 256;
-  int count[kBuckets + 1] = {};
-  const float scale = kBuckets / key_max_;
-  auto bucket = [&](float key) { return std::min(kBuckets - 1, static_cast<int>(key * scale)); };
+  // about two candidates a bucket: the coarse stage's hundred or so would spend more
+  // on clearing and summing 256 counts than on the sort
+  constexpr int kMaxBuckets = 256;
+  const int buckets = static_cast<int>(std::min<size_t>(kMaxBuckets, n / 2));
+  int count[kMaxBuckets + 1];
+  std::fill(count, count + buckets + 1, 0);
+  const float scale = buckets / key_max_;
+  auto bucket = [&](float key) { return std::min(buckets - 1, static_cast<int>(key * scale)); };
   for (const Candidate& c : cand_) ++count[bucket(c.key) + 1];
-  for (int b = 0; b < kBuckets; ++b) count[b + 1] += count[b];
+  for (int b = 0; b < buckets; ++b) count[b + 1] += count[b];
   sorted_.resize(n);
   for (const Candidate& c : cand_) sorted_[count[bucket(c.key)]++] = c;
   cand_.swap(sorted_);
