@@ -217,9 +217,11 @@ struct Aligner::Impl {
           matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), n_full(normaliser(detail::weighted_size(I.ref, I.o), detail::weighted_size(probe, I.o), I.o)) {}
   };
 
-  // The probe's subsample as prescore() reads it, in order.
+  // The probe's subsample as prescore() reads it, in order, in single precision, the
+  // coordinates as separate arrays.
   struct PrescorePoints {
-    std::vector<Eigen::Vector3d> x, n;
+    std::vector<float> x, y, z;
+    std::vector<Eigen::Vector3f> n;
     std::vector<int32_t> cls;
     bool normals = false;  // both have normals and the angle test is on
   };
@@ -227,28 +229,52 @@ struct Aligner::Impl {
     PrescorePoints s;
     s.normals = use_normals && !pr.probe.n.empty();
     for (int32_t q : sub) {
-      s.x.push_back(pr.probe.x[q]);
-      s.n.push_back(pr.probe.n.empty() ? Eigen::Vector3d::Zero() : pr.probe.n[q]);
+      s.x.push_back(static_cast<float>(pr.probe.x[q][0]));
+      s.y.push_back(static_cast<float>(pr.probe.x[q][1]));
+      s.z.push_back(static_cast<float>(pr.probe.x[q][2]));
+      s.n.push_back(pr.probe.n.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(pr.probe.n[q].cast<float>()));
       s.cls.push_back(pr.probe.cls[q]);
     }
     return s;
   }
 
   // Fraction-weighted count of subsample points whose (approximately) nearest reference
-  // point under T is a candidate partner: a fast stand-in for one matching round.
+  // point under T is a candidate partner: a fast stand-in for one matching round. In
+  // single precision, like the matcher's candidate test (it only ranks starts), and in
+  // batches: transforming and locating a batch vectorise, the tests that follow do not.
   double prescore(const PrescorePoints& pts, size_t n_points, const Rigid& T) const {
-    const double d2max = o.d_max * o.d_max;
-    double s = 0.0;
-    const size_t n = std::min(pts.x.size(), n_points);
-    for (size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3d y = T(pts.x[i]);
-      const int32_t p = voxels.nearest(y);
-      if (p < 0) continue;
-      const double d2 = (ref.x[p] - y).squaredNorm();
-      if (d2 >= d2max) continue;
-      if (!tables->compatible[pts.cls[i]][ref.cls[p]]) continue;
-      if (pts.normals && ref.n[p].dot(T.R * pts.n[i]) < cos_max) continue;
-      s += tables->weight[ref.cls[p]][pts.cls[i]] * (1.0 - d2 / d2max);
+    const float d2max = static_cast<float>(o.d_max * o.d_max), inv_d2max = 1.0f / d2max,
+                cos = static_cast<float>(cos_max);
+    const Eigen::Matrix3f R = T.R.cast<float>();
+    const Eigen::Vector3f t = T.t.cast<float>();
+    constexpr int kBatch = 32;
+    float yx[kBatch], yy[kBatch], yz[kBatch];
+    int32_t near[kBatch];
+    float s = 0.0f;
+    const int n = static_cast<int>(std::min(pts.x.size(), n_points));
+    for (int b = 0; b < n; b += kBatch) {
+      const int m = std::min(kBatch, n - b);
+      const float* px = pts.x.data() + b;
+      const float* py = pts.y.data() + b;
+      const float* pz = pts.z.data() + b;
+      for (int i = 0; i < m; ++i) {
+        yx[i] = R(0, 0) * px[i] + R(0, 1) * py[i] + R(0, 2) * pz[i] + t[0];
+        yy[i] = R(1, 0) * px[i] + R(1, 1) * py[i] + R(1, 2) * pz[i] + t[1];
+        yz[i] = R(2, 0) * px[i] + R(2, 1) * py[i] + R(2, 2) * pz[i] + t[2];
+      }
+      voxels.nearest(yx, yy, yz, m, near);
+      for (int i = 0; i < m; ++i) {
+        const int32_t p = near[i];
+        if (p < 0) continue;
+        const detail::PointGrid::Slot& r = grid.slot(p);
+        const float dx = r.x[0] - yx[i], dy = r.x[1] - yy[i], dz = r.x[2] - yz[i];
+        const float d2 = dx * dx + dy * dy + dz * dz;
+        if (d2 >= d2max) continue;
+        const int32_t c = pts.cls[b + i];
+        if (!tables->compatible[c][r.cls]) continue;
+        if (pts.normals && r.n.dot(R * pts.n[b + i]) < cos) continue;
+        s += tables->weight[r.cls][c] * (1.0f - d2 * inv_d2max);
+      }
     }
     return s;
   }

@@ -322,6 +322,8 @@ void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, 
   h = std::max(h, std::cbrt(ext.prod() / kMaxVoxels));
   origin_ = lo;
   inv_h_ = 1.0 / h;
+  origin_f_ = lo.cast<float>();
+  inv_h_f_ = static_cast<float>(inv_h_);
   nx_ = static_cast<int>(ext[0] * inv_h_) + 1;
   ny_ = static_cast<int>(ext[1] * inv_h_) + 1;
   nz_ = static_cast<int>(ext[2] * inv_h_) + 1;
@@ -347,6 +349,28 @@ void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, 
           }
         }
   }
+}
+
+void NearestVoxels::nearest(const float* x, const float* y, const float* z, int n, int32_t* out) const {
+  const float ox = origin_f_[0], oy = origin_f_[1], oz = origin_f_[2], ih = inv_h_f_;
+  const float fx = static_cast<float>(nx_), fy = static_cast<float>(ny_), fz = static_cast<float>(nz_);
+  const int32_t nx = nx_, ny = ny_;
+  for (int i = 0; i < n; ++i) {
+    const float cx = (x[i] - ox) * ih, cy = (y[i] - oy) * ih, cz = (z[i] - oz) * ih;
+    // no branches, so the loop vectorises: every index is clamped onto the grid (NaN to
+    // 0) before the conversion, and the test picks -1 afterwards
+    const bool in = (cx >= 0.0f) & (cy >= 0.0f) & (cz >= 0.0f) & (cx < fx) & (cy < fy) & (cz < fz);
+    auto clamp = [](float c, float hi) {
+      c = c > 0.0f ? c : 0.0f;
+      return c < hi ? c : hi;
+    };
+    const int32_t ix = static_cast<int32_t>(clamp(cx, fx - 1.0f)), iy = static_cast<int32_t>(clamp(cy, fy - 1.0f)),
+                  iz = static_cast<int32_t>(clamp(cz, fz - 1.0f));
+    const int32_t v = (iz * ny + iy) * nx + ix;
+    out[i] = in ? v : -1;
+  }
+  for (int i = 0; i < n; ++i)
+    if (out[i] >= 0) out[i] = nearest_[out[i]];
 }
 
 PropertyTerms property_terms(const PointSet& ref, const PointSet& probe, const AlignOptions& o) {

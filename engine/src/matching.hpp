@@ -121,10 +121,15 @@ class NearestVoxels {
                  iz = static_cast<size_t>(c[2]);
     return nearest_[(iz * ny_ + iy) * nx_ + ix];
   }
+  // The same for n positions given as coordinate arrays, in single precision and in a
+  // form the compiler vectorises: the many small batches of the prescore.
+  void nearest(const float* x, const float* y, const float* z, int n, int32_t* out) const;
 
  private:
   Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
   double inv_h_ = 1.0;
+  Eigen::Vector3f origin_f_ = Eigen::Vector3f::Zero();
+  float inv_h_f_ = 1.0f;
   int nx_ = 0, ny_ = 0, nz_ = 0;
   std::vector<int32_t> nearest_;
 };
