@@ -280,24 +280,29 @@ void PointGrid::build(const PointSet& set, double radius, double h, size_t max_v
   const double r2 = reach * reach;
   const size_t voxels = static_cast<size_t>(nx_) * ny_ * nz_;
   start_.assign(voxels + 1, 0);
+  // per point, the voxel rows (z, y) within reach and on each the run of x whose centres
+  // are: the run's ends from the chord, so no voxel outside is visited
   auto visit = [&](auto&& f) {
     for (size_t i = 0; i < x.size(); ++i) {
-      const Eigen::Vector3d c = (x[i] - lo) / h;
-      const double r = reach / h;
-      const int x0 = std::max(0, static_cast<int>(std::floor(c[0] - r))), x1 = std::min(nx_ - 1, static_cast<int>(c[0] + r));
-      const int y0 = std::max(0, static_cast<int>(std::floor(c[1] - r))), y1 = std::min(ny_ - 1, static_cast<int>(c[1] + r));
-      const int z0 = std::max(0, static_cast<int>(std::floor(c[2] - r))), z1 = std::min(nz_ - 1, static_cast<int>(c[2] + r));
-      for (int iz = z0; iz <= z1; ++iz)
+      const Eigen::Vector3d p = x[i] - lo;
+      const int z0 = std::max(0, static_cast<int>(std::ceil((p[2] - reach) / h - 0.5)));
+      const int z1 = std::min(nz_ - 1, static_cast<int>(std::floor((p[2] + reach) / h - 0.5)));
+      for (int iz = z0; iz <= z1; ++iz) {
+        const double dz = (iz + 0.5) * h - p[2], rz = r2 - dz * dz;
+        if (rz < 0.0) continue;
+        const double cy = std::sqrt(rz);
+        const int y0 = std::max(0, static_cast<int>(std::ceil((p[1] - cy) / h - 0.5)));
+        const int y1 = std::min(ny_ - 1, static_cast<int>(std::floor((p[1] + cy) / h - 0.5)));
         for (int iy = y0; iy <= y1; ++iy) {
-          const double dz = (iz + 0.5) * h - (x[i][2] - lo[2]), dy = (iy + 0.5) * h - (x[i][1] - lo[1]);
-          const double ryz = dz * dz + dy * dy;
-          if (ryz > r2) continue;
+          const double dy = (iy + 0.5) * h - p[1], ry = rz - dy * dy;
+          if (ry < 0.0) continue;
+          const double cx = std::sqrt(ry);
+          const int x0 = std::max(0, static_cast<int>(std::ceil((p[0] - cx) / h - 0.5)));
+          const int x1 = std::min(nx_ - 1, static_cast<int>(std::floor((p[0] + cx) / h - 0.5)));
           const size_t row = (static_cast<size_t>(iz) * ny_ + iy) * nx_;
-          for (int ix = x0; ix <= x1; ++ix) {
-            const double dx = (ix + 0.5) * h - (x[i][0] - lo[0]);
-            if (ryz + dx * dx <= r2) f(row + ix, static_cast<int32_t>(i));
-          }
+          for (int ix = x0; ix <= x1; ++ix) f(row + ix, static_cast<int32_t>(i));
         }
+      }
     }
   };
   visit([&](size_t v, int32_t) { ++start_[v + 1]; });
@@ -404,11 +409,19 @@ PropertyTerms property_terms(const PointSet& ref, const PointSet& probe, const A
   return t;
 }
 
+// The rules of classes_compatible and pair_weight by feature masks, once per class: the
+// 16 k entries are built for every Aligner, so a one-shot alignment pays for them.
 ClassTables::ClassTables(const AlignOptions& o) {
+  uint8_t features[128];  // 1 donor-like, 2 acceptor-like, 4 apolar-like
+  for (int a = 0; a < 128; ++a)
+    features[a] = ((a & kDonorLike) ? 1 : 0) | ((a & kAcceptorLike) ? 2 : 0) | ((a & kApolarLike) ? 4 : 0);
+  const float polar = static_cast<float>(1.0 + o.polar_weight);
   for (int a = 0; a < 128; ++a)
     for (int b = 0; b < 128; ++b) {
-      compatible[a][b] = !o.match_classes || classes_compatible(a, b);
-      weight[a][b] = static_cast<float>(pair_weight(a, b, o));
+      const bool clash = ((a & point_cation) && (b & point_anion)) || ((a & point_anion) && (b & point_cation));
+      const bool rule = a == 0 || b == 0 || (!clash && (features[a] & features[b]));
+      compatible[a][b] = !o.match_classes || rule;
+      weight[a][b] = (features[a] & features[b] & 3) ? polar : 1.0f;
     }
 }
 

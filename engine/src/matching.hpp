@@ -114,15 +114,9 @@ class PointGrid {
 class NearestVoxels {
  public:
   void build(const std::vector<Eigen::Vector3d>& x, double radius, double h);
-  int32_t nearest(const Eigen::Vector3d& y) const {
-    const Eigen::Vector3d c = (y - origin_) * inv_h_;
-    if (!(c[0] >= 0 && c[1] >= 0 && c[2] >= 0 && c[0] < nx_ && c[1] < ny_ && c[2] < nz_)) return -1;
-    const size_t ix = static_cast<size_t>(c[0]), iy = static_cast<size_t>(c[1]),
-                 iz = static_cast<size_t>(c[2]);
-    return nearest_[(iz * ny_ + iy) * nx_ + ix];
-  }
-  // The same for n positions given as coordinate arrays, in single precision and in a
-  // form the compiler vectorises: the many small batches of the prescore.
+  // The nearest point to each of n positions (-1 off the grid), given as coordinate
+  // arrays in single precision, in a form the compiler vectorises: the many small
+  // batches of the prescore.
   void nearest(const float* x, const float* y, const float* z, int n, int32_t* out) const;
 
  private:

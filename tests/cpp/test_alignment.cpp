@@ -399,6 +399,21 @@ TEST(Matching, RefineFromANearbyPoseConverges) {
   EXPECT_GT(a.iterations, 1);
 }
 
+// The class tables are built by feature masks; they must say what the rules say.
+TEST(Matching, ClassTablesFollowTheRules) {
+  for (bool match_classes : {true, false}) {
+    AlignOptions o;
+    o.match_classes = match_classes;
+    o.polar_weight = 1.5;
+    const surfalign::detail::ClassTables t(o);
+    for (int a = 0; a < 128; ++a)
+      for (int b = 0; b < 128; ++b) {
+        EXPECT_EQ(static_cast<bool>(t.compatible[a][b]), !match_classes || surfalign::classes_compatible(a, b)) << a << " " << b;
+        EXPECT_EQ(t.weight[a][b], static_cast<float>(surfalign::pair_weight(a, b, o))) << a << " " << b;
+      }
+  }
+}
+
 // The candidate voxels list every reference point within the radius of any query (and
 // the query far outside the grid finds none), also when max_voxels coarsens the grid.
 TEST(Matching, CandidateVoxelsHoldEveryPointInRadius) {
