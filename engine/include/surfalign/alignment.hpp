@@ -55,7 +55,8 @@ struct SurfaceDescriptor {
 // which is within what another set would move them. With them, scripts/bench_align.py
 // measured (one run, random start poses): PKA pairs within 2 Å 0.44 (rdShapeAlign 0.26,
 // O3A 0.29), self 1.00, largest ring system onto its parent within 1 Å 0.83 (O3A 0.83),
-// ~700 pairs/s on prepared PKA surfaces (rdShapeAlign on its prepared shapes: ~850).
+// ~900-1050 pairs/s on prepared PKA surfaces, 1.17-1.28x rdShapeAlign on its prepared
+// shapes in the same run (one core, a shared machine).
 struct AlignOptions {
   // Matching (§2.2). A pair (p, q) is a candidate when |x(p) − T x(q)| < d_max. One
   // spacing: two samplings of one surface always have partners that close, and the looser
@@ -154,9 +155,9 @@ double matching_score(double k, double rmsd, double n_reference, double n_probe,
 double pair_weight(int32_t class_a, int32_t class_b, const AlignOptions& options = {});
 double surface_weight(const SurfaceDescriptor& surface, const AlignOptions& options = {});
 
-// Aligns many probes onto one reference: builds the reference's neighbour grid, nearest-
-// point voxels and atom distances once. align() is const and safe to call from several
-// threads at once.
+// Aligns many probes onto one reference: builds the reference's candidate voxels (the
+// points within d_max of each 1 Å voxel), nearest-point voxels and class tables once.
+// align() is const and safe to call from several threads at once.
 class Aligner {
  public:
   // Throws std::invalid_argument for an unusable reference or options.
