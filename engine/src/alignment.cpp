@@ -33,9 +33,10 @@ constexpr size_t kPrescorePoints = 16;
 constexpr int kRescoreFactor = 4;
 // Å: how far off the line through its two farthest atoms a clique must reach.
 constexpr double kMinCliqueWidth = 0.5;
-// The matcher's neighbour lists reach this fraction of d_max beyond it, and hold while an
-// ICP step moves no probe point further: most rounds after a start's first reuse them.
-constexpr double kListMargin = 0.5;
+// Voxel edge of the matcher's candidate lists, as a fraction of d_max. Half of it (0.5 Å)
+// matched ~2% faster on the PKA pairs but took 0.3 ms more to build, which a one-shot
+// alignment of a fragment pays in full.
+constexpr double kCandidateVoxelFraction = 0.5;
 // Voxel edge of the nearest-point grid that pre-scores clique starts, as a fraction of d_max.
 constexpr double kVoxelFraction = 0.5;
 
@@ -203,6 +204,8 @@ struct Aligner::Impl {
   detail::PointGrid grid;
   detail::NearestVoxels voxels;
   std::unique_ptr<detail::ClassTables> tables;
+  bool use_normals = false;  // in the prescore
+  double cos_max = -1.0;
 
   // Everything one probe needs, built per call so align() stays const and thread-safe.
   struct Pair {
@@ -215,24 +218,64 @@ struct Aligner::Impl {
           matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), n_full(normaliser(detail::weighted_size(I.ref, I.o), detail::weighted_size(probe, I.o), I.o)) {}
   };
 
+  // The probe's subsample as prescore() reads it, in order, in single precision, the
+  // coordinates as separate arrays.
+  struct PrescorePoints {
+    std::vector<float> x, y, z;
+    std::vector<Eigen::Vector3f> n;
+    std::vector<int32_t> cls;
+    bool normals = false;  // both have normals and the angle test is on
+  };
+  PrescorePoints prescore_points(const Pair& pr, const std::vector<int32_t>& sub) const {
+    PrescorePoints s;
+    s.normals = use_normals && !pr.probe.n.empty();
+    for (int32_t q : sub) {
+      s.x.push_back(static_cast<float>(pr.probe.x[q][0]));
+      s.y.push_back(static_cast<float>(pr.probe.x[q][1]));
+      s.z.push_back(static_cast<float>(pr.probe.x[q][2]));
+      s.n.push_back(pr.probe.n.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(pr.probe.n[q].cast<float>()));
+      s.cls.push_back(pr.probe.cls[q]);
+    }
+    return s;
+  }
+
   // Fraction-weighted count of subsample points whose (approximately) nearest reference
-  // point under T is a candidate partner: a fast stand-in for one matching round.
-  double prescore(const Pair& pr, const std::vector<int32_t>& sub, size_t n_points, const Rigid& T) const {
-    const double d2max = o.d_max * o.d_max;
-    const bool normals = !ref.n.empty() && !pr.probe.n.empty() && o.max_normal_angle < 180.0;
-    const double cos_max = std::cos(o.max_normal_angle * M_PI / 180.0);
-    double s = 0.0;
-    const size_t n = std::min(sub.size(), n_points);
-    for (size_t i = 0; i < n; ++i) {
-      const int32_t q = sub[i];
-      const Eigen::Vector3d y = T(pr.probe.x[q]);
-      const int32_t p = voxels.nearest(y);
-      if (p < 0) continue;
-      const double d2 = (ref.x[p] - y).squaredNorm();
-      if (d2 >= d2max) continue;
-      if (!tables->compatible[pr.probe.cls[q]][ref.cls[p]]) continue;
-      if (normals && ref.n[p].dot(T.R * pr.probe.n[q]) < cos_max) continue;
-      s += tables->weight[ref.cls[p]][pr.probe.cls[q]] * (1.0 - d2 / d2max);
+  // point under T is a candidate partner: a fast stand-in for one matching round. In
+  // single precision, like the matcher's candidate test (it only ranks starts), and in
+  // batches: transforming and locating a batch vectorise, the tests that follow do not.
+  double prescore(const PrescorePoints& pts, size_t n_points, const Rigid& T) const {
+    const float d2max = static_cast<float>(o.d_max * o.d_max), inv_d2max = 1.0f / d2max,
+                cos = static_cast<float>(cos_max);
+    const Eigen::Matrix3f R = T.R.cast<float>();
+    const Eigen::Vector3f t = T.t.cast<float>();
+    constexpr int kBatch = 32;
+    float yx[kBatch], yy[kBatch], yz[kBatch];
+    int32_t near[kBatch];
+    float s = 0.0f;
+    const int n = static_cast<int>(std::min(pts.x.size(), n_points));
+    for (int b = 0; b < n; b += kBatch) {
+      const int m = std::min(kBatch, n - b);
+      const float* px = pts.x.data() + b;
+      const float* py = pts.y.data() + b;
+      const float* pz = pts.z.data() + b;
+      for (int i = 0; i < m; ++i) {
+        yx[i] = R(0, 0) * px[i] + R(0, 1) * py[i] + R(0, 2) * pz[i] + t[0];
+        yy[i] = R(1, 0) * px[i] + R(1, 1) * py[i] + R(1, 2) * pz[i] + t[1];
+        yz[i] = R(2, 0) * px[i] + R(2, 1) * py[i] + R(2, 2) * pz[i] + t[2];
+      }
+      voxels.nearest(yx, yy, yz, m, near);
+      for (int i = 0; i < m; ++i) {
+        const int32_t p = near[i];
+        if (p < 0) continue;
+        const detail::PointGrid::Slot& r = grid.slot(p);
+        const float dx = r.x[0] - yx[i], dy = r.x[1] - yy[i], dz = r.x[2] - yz[i];
+        const float d2 = dx * dx + dy * dy + dz * dz;
+        if (d2 >= d2max) continue;
+        const int32_t c = pts.cls[b + i];
+        if (!tables->compatible[c][r.cls]) continue;
+        if (pts.normals && r.n.dot(R * pts.n[b + i]) < cos) continue;
+        s += tables->weight[r.cls][c] * (1.0f - d2 * inv_d2max);
+      }
     }
     return s;
   }
@@ -249,26 +292,25 @@ struct Aligner::Impl {
       std::vector<std::pair<double, int32_t>> ranked;  // (-prescore, fit): ascending is best first
       fits.reserve(cliques.size());
       ranked.reserve(cliques.size());
+      const PrescorePoints pts = prescore_points(pr, sub);
       for (size_t c = 0; c < cliques.size(); ++c) {
         const auto* first = cliques.pairs.data() + cliques.start[c];
         const auto* last = cliques.pairs.data() + cliques.start[c + 1];
         if (!spans_plane(reference.atom_xyz, first, last)) continue;
         detail::KabschSums sums;
         for (const auto* p = first; p != last; ++p) sums.add(reference.atom_xyz[p->first], probe.atom_xyz[p->second]);
-        const Rigid T = sums.solve();
         double e2 = 0.0;
-        for (const auto* p = first; p != last; ++p)
-          e2 += (reference.atom_xyz[p->first] - T(probe.atom_xyz[p->second])).squaredNorm();
+        const Rigid T = sums.solve(&e2);
         // distances can agree while the atoms are mirror images: such a fit is poor
         if (std::sqrt(e2 / (last - first)) > o.clique_tolerance) continue;
-        ranked.emplace_back(-prescore(pr, sub, kPrescorePoints, T), static_cast<int32_t>(fits.size()));
+        ranked.emplace_back(-prescore(pts, kPrescorePoints, T), static_cast<int32_t>(fits.size()));
         fits.push_back(T);
       }
       // the best few again on the whole subsample, which ranks them more surely
       const size_t n_best = std::min(ranked.size(), static_cast<size_t>(kRescoreFactor * o.max_starts));
       std::partial_sort(ranked.begin(), ranked.begin() + n_best, ranked.end());
       ranked.resize(n_best);
-      for (auto& r : ranked) r.first = -prescore(pr, sub, sub.size(), fits[r.second]);
+      for (auto& r : ranked) r.first = -prescore(pts, pts.x.size(), fits[r.second]);
       std::sort(ranked.begin(), ranked.end());
       for (const auto& r : ranked) {
         Start s;
@@ -322,8 +364,10 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->reference = std::move(reference);
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
-  impl_->grid.build(impl_->ref, options.d_max + kListMargin * options.d_max);
+  impl_->grid.build(impl_->ref, options.d_max, options.d_max * kCandidateVoxelFraction);
   impl_->tables = std::make_unique<detail::ClassTables>(options);
+  impl_->use_normals = !impl_->ref.n.empty() && options.max_normal_angle < 180.0;
+  impl_->cos_max = std::cos(options.max_normal_angle * M_PI / 180.0);
   impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + std::sqrt(3.0) * kVoxelFraction / 2.0),
                       options.d_max * kVoxelFraction);
 }

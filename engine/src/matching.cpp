@@ -94,31 +94,103 @@ Rigid Rigid::from_matrix(const Eigen::Matrix4d& m) {
   return r;
 }
 
-Rigid KabschSums::solve() const {
+// Horn's unit-quaternion form of the fit (the "quaternion characteristic polynomial"
+// route of Theobald 2005): with H = Σ w (m − m̄)(t − t̄)ᵀ, the best rotation's quaternion
+// is the eigenvector of the traceless symmetric 4×4 K(H) for its largest eigenvalue λ,
+// and the least residual is G − 2λ, G = Σ w (|t − t̄|² + |m − m̄|²). λ <= G / 2, and
+// Newton's method from there descends monotonically onto the largest root of
+// det(K − λI) = λ⁴ − 2|H|²λ² − 8 det(H) λ + det K. The eigenvector is the largest
+// column of adj(K − λI). No trigonometry and no SVD: a few times cheaper than either,
+// which counts for the thousand clique fits of a pair. The SVD remains for the case
+// where the largest eigenvalue is (nearly) double, i.e. points (nearly) on a line.
+double KabschSums::max_eigenvalue(Eigen::Matrix4d* Kp, double* g) const {
+  const Eigen::Vector3d mt = st_ / w_, mm = sm_ / w_;
+  const Eigen::Matrix3d H = smt_ - w_ * mm * mt.transpose();
+  *g = std::max(0.0, sq_ - w_ * (mt.squaredNorm() + mm.squaredNorm()));
+  const double sxx = H(0, 0), sxy = H(0, 1), sxz = H(0, 2), syx = H(1, 0), syy = H(1, 1),
+               syz = H(1, 2), szx = H(2, 0), szy = H(2, 1), szz = H(2, 2);
+  Eigen::Matrix4d& K = *Kp;
+  K << sxx + syy + szz, syz - szy, szx - sxz, sxy - syx,
+       syz - szy, sxx - syy - szz, sxy + syx, szx + sxz,
+       szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy,
+       sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz;
+  const double c2 = -2.0 * H.squaredNorm(), c1 = -8.0 * H.determinant(), c0 = K.determinant();
+  double l = 0.5 * *g;
+  for (int it = 0; it < 50; ++it) {
+    const double l2 = l * l;
+    const double p = (l2 + c2) * l2 + c1 * l + c0, dp = 4.0 * l2 * l + 2.0 * c2 * l + c1;
+    if (!(dp > 0.0)) break;  // at a double root (or beyond): as near as Newton gets
+    const double next = l - p / dp;
+    if (!(std::abs(next - l) > 1e-13 * std::max(*g, 1e-300))) {
+      l = next;
+      break;
+    }
+    l = next;
+  }
+  return l;
+}
+
+Rigid KabschSums::solve(double* residual) const {
   Rigid T;
+  if (residual) *residual = 0.0;
   if (!(w_ > 0.0)) return T;
   const Eigen::Vector3d mt = st_ / w_, mm = sm_ / w_;
-  const Eigen::Matrix3d H = smt_ - w_ * mm * mt.transpose();  // Σ w (m − m̄)(t − t̄)ᵀ
-  // Fast path, 4x cheaper than the SVD: H = U S Vᵀ with V and S² from the closed-form
-  // eigen decomposition of HᵀH, u_i = H v_i / s_i for the two largest. The third column
-  // is never needed: R = V diag(1, 1, det V det U) Uᵀ and u3 = det U · (u1 × u2) give
-  // R = v1 u1ᵀ + v2 u2ᵀ + det V · v3 (u1 × u2)ᵀ, also when s3 = 0 (planar points). Squaring
-  // H costs accuracy when s2 << s1 (nearly collinear points): those take the SVD below;
-  // with s2² > 1e-3 s1² the two agree to ~1e-10.
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
-  eig.computeDirect(H.transpose() * H);
-  const Eigen::Vector3d& l = eig.eigenvalues();  // increasing
-  if (l[2] > 0.0 && l[1] > 1e-3 * l[2]) {
-    const Eigen::Matrix3d& E = eig.eigenvectors();
-    const Eigen::Vector3d v1 = E.col(2), v2 = E.col(1), v3 = E.col(0);
-    const Eigen::Vector3d u1 = (H * v1).normalized();
-    Eigen::Vector3d u2 = H * v2;
-    u2 = (u2 - u1.dot(u2) * u1).normalized();
-    const double det_v = v1.dot(v2.cross(v3)) < 0.0 ? -1.0 : 1.0;
-    T.R = v1 * u1.transpose() + v2 * u2.transpose() + det_v * v3 * u1.cross(u2).transpose();
+  Eigen::Matrix4d K;
+  double g = 0.0;
+  const double l = max_eigenvalue(&K, &g);
+  if (residual) *residual = std::max(0.0, g - 2.0 * l);
+  if (!(g > 0.0)) {  // all points on their centroids: only the translation is defined
+    T.t = mt - mm;
+    return T;
+  }
+  // A = K − λI is symmetric, so adj(A) is too: its column j holds the cofactors of row j.
+  // Rows 0 and 1 take their cofactors from the 2×2 minors of rows 2 and 3, rows 2 and 3
+  // from those of rows 0 and 1.
+  const Eigen::Matrix4d A = K - l * Eigen::Matrix4d::Identity();
+  auto minors = [&](int r, int s, double m[4][4]) {
+    for (int i = 0; i < 4; ++i)
+      for (int k = i + 1; k < 4; ++k) m[i][k] = A(r, i) * A(s, k) - A(r, k) * A(s, i);
+  };
+  // cofactor of row j, column i: (−1)^(i+j) times the 3×3 minor without both, expanded
+  // along the row u of the other pair (first or last of the three, sign + either way)
+  // with the 2×2 minors m of the pair without j
+  auto column = [&](int j, int u, const double m[4][4]) {
+    Eigen::Vector4d c;
+    for (int i = 0; i < 4; ++i) {
+      int k[3];
+      for (int a = 0, n = 0; a < 4; ++a)
+        if (a != i) k[n++] = a;
+      const double det3 = A(u, k[0]) * m[k[1]][k[2]] - A(u, k[1]) * m[k[0]][k[2]] + A(u, k[2]) * m[k[0]][k[1]];
+      c[i] = ((i + j) & 1) ? -det3 : det3;
+    }
+    return c;
+  };
+  // |adj column j| = |q_j| (λ1 − λ2)(λ1 − λ3)(λ1 − λ4), q the unit eigenvector: all are
+  // tiny when λ1 is nearly double, where no column says much about the direction. (G/2)³
+  // bounds the product; column 0 serves unless the rotation is near a half turn (q_0 ~ 0)
+  const double scale = 0.125 * g * g * g, enough = 1e-2 * scale * scale;
+  double m23[4][4], m01[4][4];
+  minors(2, 3, m23);
+  Eigen::Vector4d q = column(0, 1, m23);
+  double best = q.squaredNorm();
+  if (best < enough) {
+    minors(0, 1, m01);
+    for (int j = 1; j < 4; ++j) {
+      const Eigen::Vector4d c = j < 2 ? column(j, 1 - j, m23) : column(j, 5 - j, m01);
+      const double n2 = c.squaredNorm();
+      if (n2 > best) best = n2, q = c;
+    }
+  }
+  if (best > 1e-12 * scale * scale) {
+    q /= std::sqrt(best);
+    const double a = q[0], b = q[1], c = q[2], d = q[3];
+    T.R << a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c),
+           2.0 * (b * c + a * d), a * a - b * b + c * c - d * d, 2.0 * (c * d - a * b),
+           2.0 * (b * d - a * c), 2.0 * (c * d + a * b), a * a - b * b - c * c + d * d;
     T.t = mt - T.R * mm;
     return T;
   }
+  const Eigen::Matrix3d H = smt_ - w_ * mm * mt.transpose();  // Σ w (m − m̄)(t − t̄)ᵀ
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Eigen::Matrix3d& U = svd.matrixU();
   const Eigen::Matrix3d& V = svd.matrixV();
@@ -128,6 +200,8 @@ Rigid KabschSums::solve() const {
   if ((V * U.transpose()).determinant() < 0.0) D(2, 2) = -1.0;
   T.R = V * D * U.transpose();
   T.t = mt - T.R * mm;
+  // near a double root λ is only good to ~1e-8 G; Σ w t·(R m) = tr(R H) is not limited so
+  if (residual) *residual = std::max(0.0, g - 2.0 * (T.R * H).trace());
   return T;
 }
 
@@ -174,40 +248,68 @@ double weighted_size(const PointSet& s, const AlignOptions& o) {
   return w;
 }
 
-void PointGrid::build(const PointSet& set, double cell) {
+void PointGrid::build(const PointSet& set, double radius, double h, size_t max_voxels) {
   const std::vector<Eigen::Vector3d>& x = set.x;
+  slots_.resize(x.size());
+  for (size_t i = 0; i < x.size(); ++i) {
+    Slot& s = slots_[i];
+    s.x = x[i].cast<float>();
+    s.index = static_cast<int32_t>(i);
+    s.n = set.n.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(set.n[i].cast<float>());
+    s.cls = set.cls[i];
+  }
+  radius_ = radius;
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
   Eigen::Vector3d hi = -lo;
   for (const auto& p : x) {
     lo = lo.cwiseMin(p);
     hi = hi.cwiseMax(p);
   }
-  origin_ = lo;
-  inv_cell_ = 1.0 / cell;
-  const Eigen::Vector3d ext = (hi - lo) * inv_cell_;
-  nx_ = static_cast<int>(ext[0]) + 1;
-  ny_ = static_cast<int>(ext[1]) + 1;
-  nz_ = static_cast<int>(ext[2]) + 1;
-  const size_t cells = static_cast<size_t>(nx_) * ny_ * nz_;
-  std::vector<int32_t> cell_of(x.size());
-  start_.assign(cells + 1, 0);
-  for (size_t i = 0; i < x.size(); ++i) {
-    const Eigen::Vector3d c = (x[i] - origin_) * inv_cell_;
-    const int ix = std::min(static_cast<int>(c[0]), nx_ - 1), iy = std::min(static_cast<int>(c[1]), ny_ - 1),
-              iz = std::min(static_cast<int>(c[2]), nz_ - 1);
-    cell_of[i] = (iz * ny_ + iy) * nx_ + ix;
-    ++start_[cell_of[i] + 1];
-  }
-  for (size_t c = 0; c < cells; ++c) start_[c + 1] += start_[c];
-  slots_.resize(x.size());
+  lo.array() -= radius;
+  hi.array() += radius;
+  const Eigen::Vector3d size = hi - lo;
+  h = std::max(h, std::cbrt(size.prod() / static_cast<double>(max_voxels)));
+  nx_ = static_cast<int>(size[0] / h) + 1;
+  ny_ = static_cast<int>(size[1] / h) + 1;
+  nz_ = static_cast<int>(size[2] / h) + 1;
+  origin_ = lo.cast<float>();
+  inv_h_ = static_cast<float>(1.0 / h);
+  // a point within radius of anywhere in a voxel is within this of its centre; the
+  // slack covers the single-precision voxel index near a face
+  const double reach = radius + 0.5 * std::sqrt(3.0) * h + 1e-3;
+  const double r2 = reach * reach;
+  const size_t voxels = static_cast<size_t>(nx_) * ny_ * nz_;
+  start_.assign(voxels + 1, 0);
+  // per point, the voxel rows (z, y) within reach and on each the run of x whose centres
+  // are: the run's ends from the chord, so no voxel outside is visited
+  auto visit = [&](auto&& f) {
+    for (size_t i = 0; i < x.size(); ++i) {
+      const Eigen::Vector3d p = x[i] - lo;
+      const int z0 = std::max(0, static_cast<int>(std::ceil((p[2] - reach) / h - 0.5)));
+      const int z1 = std::min(nz_ - 1, static_cast<int>(std::floor((p[2] + reach) / h - 0.5)));
+      for (int iz = z0; iz <= z1; ++iz) {
+        const double dz = (iz + 0.5) * h - p[2], rz = r2 - dz * dz;
+        if (rz < 0.0) continue;
+        const double cy = std::sqrt(rz);
+        const int y0 = std::max(0, static_cast<int>(std::ceil((p[1] - cy) / h - 0.5)));
+        const int y1 = std::min(ny_ - 1, static_cast<int>(std::floor((p[1] + cy) / h - 0.5)));
+        for (int iy = y0; iy <= y1; ++iy) {
+          const double dy = (iy + 0.5) * h - p[1], ry = rz - dy * dy;
+          if (ry < 0.0) continue;
+          const double cx = std::sqrt(ry);
+          const int x0 = std::max(0, static_cast<int>(std::ceil((p[0] - cx) / h - 0.5)));
+          const int x1 = std::min(nx_ - 1, static_cast<int>(std::floor((p[0] + cx) / h - 0.5)));
+          const size_t row = (static_cast<size_t>(iz) * ny_ + iy) * nx_;
+          for (int ix = x0; ix <= x1; ++ix) f(row + ix, static_cast<int32_t>(i));
+        }
+      }
+    }
+  };
+  visit([&](size_t v, int32_t) { ++start_[v + 1]; });
+  for (size_t v = 0; v < voxels; ++v) start_[v + 1] += start_[v];
+  list_.resize(start_[voxels]);
   std::vector<int32_t> fill(start_.begin(), start_.end() - 1);
-  for (size_t i = 0; i < x.size(); ++i) {
-    Slot& s = slots_[fill[cell_of[i]]++];
-    s.x = x[i].cast<float>();
-    s.index = static_cast<int32_t>(i);
-    s.n = set.n.empty() ? Eigen::Vector3f::Zero() : Eigen::Vector3f(set.n[i].cast<float>());
-    s.cls = set.cls[i];
-  }
+  visit([&](size_t v, int32_t i) { list_[fill[v]++] = i; });
 }
 
 void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, double h) {
@@ -225,6 +327,8 @@ void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, 
   h = std::max(h, std::cbrt(ext.prod() / kMaxVoxels));
   origin_ = lo;
   inv_h_ = 1.0 / h;
+  origin_f_ = lo.cast<float>();
+  inv_h_f_ = static_cast<float>(inv_h_);
   nx_ = static_cast<int>(ext[0] * inv_h_) + 1;
   ny_ = static_cast<int>(ext[1] * inv_h_) + 1;
   nz_ = static_cast<int>(ext[2] * inv_h_) + 1;
@@ -250,6 +354,28 @@ void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, 
           }
         }
   }
+}
+
+void NearestVoxels::nearest(const float* x, const float* y, const float* z, int n, int32_t* out) const {
+  const float ox = origin_f_[0], oy = origin_f_[1], oz = origin_f_[2], ih = inv_h_f_;
+  const float fx = static_cast<float>(nx_), fy = static_cast<float>(ny_), fz = static_cast<float>(nz_);
+  const int32_t nx = nx_, ny = ny_;
+  for (int i = 0; i < n; ++i) {
+    const float cx = (x[i] - ox) * ih, cy = (y[i] - oy) * ih, cz = (z[i] - oz) * ih;
+    // no branches, so the loop vectorises: every index is clamped onto the grid (NaN to
+    // 0) before the conversion, and the test picks -1 afterwards
+    const bool in = (cx >= 0.0f) & (cy >= 0.0f) & (cz >= 0.0f) & (cx < fx) & (cy < fy) & (cz < fz);
+    auto clamp = [](float c, float hi) {
+      c = c > 0.0f ? c : 0.0f;
+      return c < hi ? c : hi;
+    };
+    const int32_t ix = static_cast<int32_t>(clamp(cx, fx - 1.0f)), iy = static_cast<int32_t>(clamp(cy, fy - 1.0f)),
+                  iz = static_cast<int32_t>(clamp(cz, fz - 1.0f));
+    const int32_t v = (iz * ny + iy) * nx + ix;
+    out[i] = in ? v : -1;
+  }
+  for (int i = 0; i < n; ++i)
+    if (out[i] >= 0) out[i] = nearest_[out[i]];
 }
 
 PropertyTerms property_terms(const PointSet& ref, const PointSet& probe, const AlignOptions& o) {
@@ -283,11 +409,19 @@ PropertyTerms property_terms(const PointSet& ref, const PointSet& probe, const A
   return t;
 }
 
+// The rules of classes_compatible and pair_weight by feature masks, once per class: the
+// 16 k entries are built for every Aligner, so a one-shot alignment pays for them.
 ClassTables::ClassTables(const AlignOptions& o) {
+  uint8_t features[128];  // 1 donor-like, 2 acceptor-like, 4 apolar-like
+  for (int a = 0; a < 128; ++a)
+    features[a] = ((a & kDonorLike) ? 1 : 0) | ((a & kAcceptorLike) ? 2 : 0) | ((a & kApolarLike) ? 4 : 0);
+  const float polar = static_cast<float>(1.0 + o.polar_weight);
   for (int a = 0; a < 128; ++a)
     for (int b = 0; b < 128; ++b) {
-      compatible[a][b] = !o.match_classes || classes_compatible(a, b);
-      weight[a][b] = static_cast<float>(pair_weight(a, b, o));
+      const bool clash = ((a & point_cation) && (b & point_anion)) || ((a & point_anion) && (b & point_cation));
+      const bool rule = a == 0 || b == 0 || (!clash && (features[a] & features[b]));
+      compatible[a][b] = !o.match_classes || rule;
+      weight[a][b] = (features[a] & features[b] & 3) ? polar : 1.0f;
     }
 }
 
@@ -297,7 +431,6 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
   d2_max_ = o_.d_max * o_.d_max;
   key_max_ = static_cast<float>(o_.d_max + o_.potential_weight + o_.lipophilicity_weight + o_.shape_weight);
   exact_ = o_.exact_matching;
-  margin_ = std::max(0.0, grid_.cell() - o_.d_max);
   use_normals_ = !ref_.n.empty() && !probe_.n.empty() && o_.max_normal_angle < 180.0;
   cos_max_ = std::cos(o_.max_normal_angle * M_PI / 180.0);
   y_.assign(probe_.x.size(), Eigen::Vector3d::Zero());
@@ -309,9 +442,8 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
 }
 
 template <typename Slots>
-void Matcher::test_slots(int32_t q, const Eigen::Vector3d& y, const Eigen::Vector3d& nq_d, Slots&& for_each) {
+void Matcher::test_slots(int32_t q, const Eigen::Vector3f& yf, const Eigen::Vector3f& nq, Slots&& for_each) {
   const float d2_max = static_cast<float>(d2_max_), cos_max = static_cast<float>(cos_max_);
-  const Eigen::Vector3f yf = y.cast<float>(), nq = nq_d.cast<float>();
   const uint8_t* row = tables_.compatible[probe_.cls[q]];
   const bool props = !terms_.ref.empty();
   const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
@@ -330,51 +462,15 @@ void Matcher::test_slots(int32_t q, const Eigen::Vector3d& y, const Eigen::Vecto
 void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
   cand_.clear();
   const int n = subset ? static_cast<int>(subset->size()) : probe_.size();
-  auto point = [&](int i) { return subset ? (*subset)[i] : i; };
-  // while T moves no point further than the margin from where the list's transform put
-  // it, the list still holds every candidate
-  bool reuse = false;
-  if (list_valid_ && list_subset_ == subset && list_n_ == n) {
-    const Eigen::Matrix3d A = T.R - list_T_.R;
-    const Eigen::Vector3d b = T.t - list_T_.t;
-    const double m2 = margin_ * margin_;
-    reuse = true;
-    for (int i = 0; i < n && reuse; ++i) reuse = (A * probe_.x[point(i)] + b).squaredNorm() <= m2;
-  }
-  if (!reuse && margin_ > 0.0) {
-    // rebuild the list under T
-    list_valid_ = true;
-    list_subset_ = subset;
-    list_n_ = n;
-    list_T_ = T;
-    list_start_.resize(n + 1);
-    list_slots_.clear();
-    const float r2 = static_cast<float>((o_.d_max + margin_) * (o_.d_max + margin_));
-    for (int i = 0; i < n; ++i) {
-      list_start_[i] = static_cast<int32_t>(list_slots_.size());
-      const Eigen::Vector3d y = T(probe_.x[point(i)]);
-      const Eigen::Vector3f yf = y.cast<float>();
-      const uint8_t* row = tables_.compatible[probe_.cls[point(i)]];
-      grid_.for_each_near(y, [&](int32_t k, const PointGrid::Slot& s) {
-        if ((s.x - yf).squaredNorm() < r2 && row[s.cls]) list_slots_.push_back(k);
-      });
-    }
-    list_start_[n] = static_cast<int32_t>(list_slots_.size());
-    reuse = true;
-  }
   for (int i = 0; i < n; ++i) {
-    const int32_t q = point(i);
+    const int32_t q = subset ? (*subset)[i] : i;
     const Eigen::Vector3d y = T(probe_.x[q]);
     y_[q] = y;
-    const Eigen::Vector3d nq = use_normals_ ? Eigen::Vector3d(T.R * probe_.n[q]) : Eigen::Vector3d::Zero();
-    if (reuse)
-      test_slots(q, y, nq, [&](auto&& f) {
-        for (int32_t k = list_start_[i]; k < list_start_[i + 1]; ++k) f(grid_.slot(list_slots_[k]));
-      });
-    else
-      test_slots(q, y, nq, [&](auto&& f) {
-        grid_.for_each_near(y, [&](int32_t, const PointGrid::Slot& s) { f(s); });
-      });
+    const Eigen::Vector3f yf = y.cast<float>();
+    const Eigen::Vector3f nq = use_normals_ ? Eigen::Vector3f((T.R * probe_.n[q]).cast<float>()) : Eigen::Vector3f::Zero();
+    test_slots(q, yf, nq, [&](auto&& f) {
+      grid_.for_each_near(yf, [&](int32_t, const PointGrid::Slot& s) { f(s); });
+    });
   }
 }
 
@@ -401,12 +497,16 @@ void Matcher::sort_candidates() {
     std::sort(cand_.begin(), cand_.end(), less);
     return;
   }
-  constexpr int kBuckets = 256;
-  int count[kBuckets + 1] = {};
-  const float scale = kBuckets / key_max_;
-  auto bucket = [&](float key) { return std::min(kBuckets - 1, static_cast<int>(key * scale)); };
+  // about two candidates a bucket: the coarse stage's hundred or so would spend more
+  // on clearing and summing 256 counts than on the sort
+  constexpr int kMaxBuckets = 256;
+  const int buckets = static_cast<int>(std::min<size_t>(kMaxBuckets, n / 2));
+  int count[kMaxBuckets + 1];
+  std::fill(count, count + buckets + 1, 0);
+  const float scale = buckets / key_max_;
+  auto bucket = [&](float key) { return std::min(buckets - 1, static_cast<int>(key * scale)); };
   for (const Candidate& c : cand_) ++count[bucket(c.key) + 1];
-  for (int b = 0; b < kBuckets; ++b) count[b + 1] += count[b];
+  for (int b = 0; b < buckets; ++b) count[b + 1] += count[b];
   sorted_.resize(n);
   for (const Candidate& c : cand_) sorted_[count[bucket(c.key)]++] = c;
   cand_.swap(sorted_);
