@@ -37,12 +37,34 @@ std::optional<double> to_number(const std::string& s) {
   return d;
 }
 
-std::ifstream open_input(const std::string& path) {
+// fields[first, first + n) as numbers into out; false when one of them is not a number
+// or there are fewer fields.
+bool numbers(const std::vector<std::string>& fields, size_t first, size_t n, double* out) {
+  if (fields.size() < first + n) return false;
+  for (size_t k = 0; k < n; ++k) {
+    const auto d = to_number(fields[first + k]);
+    if (!d) return false;
+    out[k] = *d;
+  }
+  return true;
+}
+
+// Calls each_line(line, line_no) for every line of the file (line_no from 1, a trailing
+// '\r' removed); InputError when it cannot be opened or read.
+template <class EachLine>
+void read_lines(const std::string& path, EachLine&& each_line) {
   std::error_code ec;
   if (std::filesystem::is_directory(path, ec)) throw InputError(path + ": is a directory");
   std::ifstream in(path);
   if (!in) throw InputError(path + ": cannot open (" + std::strerror(errno) + ")");
-  return in;
+  std::string line;
+  size_t line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    each_line(line, line_no);
+  }
+  if (in.bad()) throw InputError(path + ": read error");
 }
 
 std::string where(const std::string& path, size_t line_no) {
@@ -79,23 +101,11 @@ std::optional<std::array<double, 5>> pqr_numbers(const std::string& line) {
   const auto fields = split_ws(line);
   const auto columns = pdb_columns_xyz(line);
   if (fields.size() >= 10) {
-    bool ok = true;
-    for (int k = 0; k < 5 && ok; ++k) {
-      auto d = to_number(fields[fields.size() - 5 + k]);
-      ok = d.has_value();
-      if (ok) v[k] = *d;
-    }
+    bool ok = numbers(fields, fields.size() - 5, 5, v.data());
     for (int k = 0; k < 3 && ok && columns; ++k) ok = std::abs(v[k] - (*columns)[k]) < 1e-3;
     if (ok) return v;
   }
-  if (!columns) return std::nullopt;
-  const auto rest = split_ws(line.substr(54));
-  if (rest.size() < 2) return std::nullopt;
-  for (int k = 0; k < 2; ++k) {
-    auto d = to_number(rest[k]);
-    if (!d) return std::nullopt;
-    v[3 + k] = *d;
-  }
+  if (!columns || !numbers(split_ws(line.substr(54)), 0, 2, v.data() + 3)) return std::nullopt;
   for (int k = 0; k < 3; ++k) v[k] = (*columns)[k];
   return v;
 }
@@ -112,15 +122,10 @@ std::string pqr_atom_name(const std::string& line) {
 }  // namespace
 
 Atoms read_pqr(const std::string& path) {
-  auto in = open_input(path);
   Atoms atoms;
-  std::string line;
-  size_t line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.rfind("ATOM", 0) != 0 && line.rfind("HETATM", 0) != 0) continue;
-    auto v = pqr_numbers(line);
+  read_lines(path, [&](const std::string& line, size_t line_no) {
+    if (line.rfind("ATOM", 0) != 0 && line.rfind("HETATM", 0) != 0) return;
+    const auto v = pqr_numbers(line);
     if (!v)
       throw InputError(
           where(path, line_no) + "expected x y z charge radius at the end of the ATOM/HETATM record",
@@ -129,38 +134,26 @@ Atoms read_pqr(const std::string& path) {
     atoms.charge.push_back((*v)[3]);
     atoms.radius.push_back((*v)[4]);
     atoms.name.push_back(pqr_atom_name(line));
-  }
-  if (in.bad()) throw InputError(path + ": read error");
+  });
   if (atoms.xyz.empty()) throw InputError(path + ": no ATOM or HETATM records");
   return atoms;
 }
 
 Atoms read_xyzr(const std::string& path) {
-  auto in = open_input(path);
   Atoms atoms;
-  std::string line;
-  size_t line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
+  read_lines(path, [&](std::string line, size_t line_no) {
     const auto hash = line.find('#');
     if (hash != std::string::npos) line.erase(hash);
     const auto fields = split_ws(line);
-    if (fields.empty()) continue;
+    if (fields.empty()) return;
     double v[4];
-    bool ok = fields.size() >= 4;
-    for (int k = 0; k < 4 && ok; ++k) {
-      auto d = to_number(fields[k]);
-      ok = d.has_value();
-      if (ok) v[k] = *d;
-    }
-    if (!ok)
+    if (!numbers(fields, 0, 4, v))
       throw InputError(where(path, line_no) + "expected 4 numbers (x y z radius)",
                        static_cast<int>(line_no));
     atoms.xyz.emplace_back(v[0], v[1], v[2]);
     atoms.radius.push_back(v[3]);
     atoms.charge.push_back(0.0);
-  }
-  if (in.bad()) throw InputError(path + ": read error");
+  });
   if (atoms.xyz.empty()) throw InputError(path + ": no atoms");
   return atoms;
 }
