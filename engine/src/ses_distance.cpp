@@ -100,62 +100,161 @@ struct SesDistance::Impl {
   std::vector<std::vector<int>> points_of;    // listed under the lowest sphere index
   CellHash hash;
 
-  // The features near a region, gathered once and reused for many queries.
+  // The only spheres that can bury a point of sphere i are its neighbours (they must
+  // overlap it), and a point of circle (i, j) only spheres meeting both: the burial
+  // test of a candidate scans those, packed as (centre, R^2 (1 - 1e-10)).
+  struct Burier {
+    Vector3d c;
+    double limit;  // R^2 (1 - 1e-10): the burial test
+    double inner;  // R (1 - 1e-9): a safe radius for bounds that hold on a region
+  };
+  std::vector<Burier> buriers;
+  std::vector<int> sphere_buriers, circle_buriers;  // offsets into buriers, n + 1 each
+
+  bool buried_by(const Vector3d& p, int from, int to) const {
+    for (int k = from; k < to; ++k)
+      if ((p - buriers[k].c).squaredNorm() < buriers[k].limit) return true;
+    return false;
+  }
+
+  // The features near a region, gathered once and reused for many queries. Besides
+  // the indices, eval() reads packed copies of the features, in the same order, so a
+  // query walks a few contiguous arrays.
+  struct LocalSphere {
+    Vector3d c;
+    double R, R2;
+    bool candidate;
+    int from, to;  // its buriers
+  };
+  struct LocalCircle {
+    Vector3d centre, axis;
+    double radius;
+    int a, b;      // local indices of its two spheres
+    int from, to;  // its buriers
+  };
   struct Local {
     std::vector<int> spheres, circles, points;
-    std::vector<std::pair<int, int>> circle_ends;  // local sphere indices of each circle
-    std::vector<double> depth;  // scratch, per local sphere
-    std::vector<int> order;     // scratch, local spheres by decreasing depth
+    std::vector<char> exposed;  // per local sphere: its projection may be exposed here
+    std::vector<LocalSphere> ls;
+    std::vector<LocalCircle> lc;
+    std::vector<Vector3d> lp;
+    std::vector<double> d2, depth;  // scratch, per local sphere
   };
 
-  static constexpr double kCacheCell = 0.5;
-  mutable std::unordered_map<long long, Local> cache;
+  // Two levels: 0.5 Å cells gather their features from the atom hash; their eight
+  // 0.25 Å children, where queries look, prune the parent's lists again (the smaller
+  // the cell, the fewer features can be nearest for some point of it).
+  static constexpr double kCacheCell = 0.25;
+  mutable std::unordered_map<long long, Local> cache, coarse_cache;
+
+  static long long cell_key(long long ix, long long iy, long long iz) {
+    return ((iz + (1 << 20)) << 42) | ((iy + (1 << 20)) << 21) | (ix + (1 << 20));
+  }
 
   Local& cached(const Vector3d& x) const {
-    const long long ix = static_cast<long long>(std::floor(x.x() / kCacheCell)) + (1 << 20);
-    const long long iy = static_cast<long long>(std::floor(x.y() / kCacheCell)) + (1 << 20);
-    const long long iz = static_cast<long long>(std::floor(x.z() / kCacheCell)) + (1 << 20);
-    const long long key = (iz << 42) | (iy << 21) | ix;
+    const long long ix = static_cast<long long>(std::floor(x.x() / kCacheCell));
+    const long long iy = static_cast<long long>(std::floor(x.y() / kCacheCell));
+    const long long iz = static_cast<long long>(std::floor(x.z() / kCacheCell));
+    const long long key = cell_key(ix, iy, iz);
     auto it = cache.find(key);
     if (it != cache.end()) return it->second;
+    // The parent: floor division by two, also for negative indices.
+    const long long px = ix >> 1, py = iy >> 1, pz = iz >> 1;
+    const long long pkey = cell_key(px, py, pz);
+    auto pit = coarse_cache.find(pkey);
+    if (pit == coarse_cache.end()) {
+      Local& P = coarse_cache[pkey];
+      const double h = 2 * kCacheCell;
+      Vector3d centre = h * Vector3d(px + 0.5, py + 0.5, pz + 0.5);
+      const double r = 0.5 * std::sqrt(3.0) * h;
+      gather(centre, r, &P);
+      prune(centre, r, P, &P);
+      pit = coarse_cache.find(pkey);
+    }
     Local& L = cache[key];
-    Vector3d centre = kCacheCell * Vector3d(ix - (1 << 20) + 0.5, iy - (1 << 20) + 0.5,
-                                            iz - (1 << 20) + 0.5);
-    const double r = 0.5 * std::sqrt(3.0) * kCacheCell;
-    gather(centre, r, &L);
-    prune(centre, r, &L);
+    Vector3d centre = kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
+    prune(centre, 0.5 * std::sqrt(3.0) * kCacheCell, pit->second, &L, true);
     return L;
   }
 
-  // Drops the features that cannot be nearest for any point within r of q: with D(q)
-  // exact, D(x) <= D(q) + r, so a feature farther than D(q) + 2r from q never wins.
-  // Every sphere containing a point of the cell passes the same test, so "deepest
-  // sphere" and "inside the SAS" stay exact.
-  void prune(const Vector3d& q, double r, Local* L) const {
-    SesQuery c = eval(q, *L);
-    if (!c.has_probe) return;
+  // Keeps in `out` the features of `in` that can be nearest for some point within r of
+  // q: with D(q) exact, D(x) <= D(q) + r, so a feature farther than D(q) + 2r from q
+  // never wins. Every sphere containing a point of the cell passes the same test, so
+  // "deepest sphere" and "inside the SAS" stay exact. `out` may be `in`.
+  // With `buried_here`, also drops the candidates (nearest point of a sphere or of a
+  // circle) that one sphere buries for every point of the cell: most of those nearer
+  // than the answer, which would each need a burial test in every query.
+  void prune(const Vector3d& q, double r, Local& in, Local* out, bool buried_here = false) const {
+    SesQuery c = eval(q, in);
+    if (!c.has_probe) {
+      if (out != &in) {
+        out->spheres = in.spheres;
+        out->circles = in.circles;
+        out->points = in.points;
+        out->exposed.clear();
+        finish_local(out);
+      }
+      return;
+    }
     const double keep = (q - c.probe).norm() + 2 * r;
     std::vector<int> spheres;
-    for (int i : L->spheres) {
+    for (int i : in.spheres) {
       const double len = (q - s[i].c).norm();
       if (std::abs(len - s[i].R) < keep) spheres.push_back(i);
     }
     std::vector<int> circ;
-    for (int c : L->circles) {
+    for (int c : in.circles) {
       const Circle& ci = circles[c];
       // Distance from q to the circle, exactly.
       Vector3d u = q - ci.centre;
       const double along = u.dot(ci.axis);
       const double across = (u - along * ci.axis).norm();
-      if (std::hypot(along, across - ci.radius) < keep) circ.push_back(c);
+      const double off = across - ci.radius;
+      if (along * along + off * off < keep * keep) circ.push_back(c);
     }
     std::vector<int> pts;
-    for (int t : L->points)
+    for (int t : in.points)
       if ((q - points[t].p).norm() < keep) pts.push_back(t);
-    L->spheres = std::move(spheres);
-    L->circles = std::move(circ);
-    L->points = std::move(pts);
-    finish_local(L);
+    std::vector<char> exposed;
+    if (buried_here) {
+      // For x within r of q the nearest point of a sphere or circle moves by at most
+      // delta from that of q (|u/|u| - v/|v|| <= 2 |u - v| / |v|); if one burier holds
+      // that point deeper than delta, it buries it for the whole cell.
+      auto held = [&](const Vector3d& p, double delta, int from, int to) {
+        for (int k = from; k < to; ++k) {
+          const double lim = buriers[k].inner - delta;
+          if (lim > 0 && (p - buriers[k].c).squaredNorm() < lim * lim) return true;
+        }
+        return false;
+      };
+      exposed.resize(spheres.size(), 1);
+      for (size_t a = 0; a < spheres.size(); ++a) {
+        const int i = spheres[a];
+        Vector3d b = q - s[i].c;
+        const double len = b.norm();
+        if (len <= 2 * r) continue;
+        const Vector3d p = s[i].c + b * (s[i].R / len);
+        if (held(p, 2 * s[i].R * r / len, sphere_buriers[i], sphere_buriers[i + 1]))
+          exposed[a] = 0;
+      }
+      std::vector<int> kept;
+      for (int cidx : circ) {
+        const Circle& ci = circles[cidx];
+        Vector3d u = q - ci.centre;
+        Vector3d w = u - u.dot(ci.axis) * ci.axis;
+        const double wl = w.norm();
+        if (wl > 2 * r && held(ci.centre + w * (ci.radius / wl), 2 * ci.radius * r / wl,
+                               circle_buriers[cidx], circle_buriers[cidx + 1]))
+          continue;
+        kept.push_back(cidx);
+      }
+      circ = std::move(kept);
+    }
+    out->spheres = std::move(spheres);
+    out->circles = std::move(circ);
+    out->points = std::move(pts);
+    out->exposed = std::move(exposed);
+    finish_local(out);
   }
 
   void gather(const Vector3d& q, double radius, Local* L) const {
@@ -177,45 +276,46 @@ struct SesDistance::Impl {
   }
 
   void finish_local(Local* L) const {
-    L->depth.resize(L->spheres.size());
-    L->circle_ends.resize(L->circles.size());
+    const size_t n = L->spheres.size();
+    L->ls.resize(n);
+    L->d2.resize(n);
+    L->depth.resize(n);
+    for (size_t a = 0; a < n; ++a) {
+      const int i = L->spheres[a];
+      const Sphere& sp = s[i];
+      const bool candidate = sp.candidate && (L->exposed.empty() || L->exposed[a]);
+      L->ls[a] = {sp.c, sp.R, sp.R2, candidate, sphere_buriers[i], sphere_buriers[i + 1]};
+    }
     auto local_index = [&](int i) {
       return static_cast<int>(std::lower_bound(L->spheres.begin(), L->spheres.end(), i) -
                               L->spheres.begin());
     };
+    L->lc.resize(L->circles.size());
     for (size_t c = 0; c < L->circles.size(); ++c) {
-      const Circle& ci = circles[L->circles[c]];
-      L->circle_ends[c] = {local_index(ci.i), local_index(ci.j)};
+      const int g = L->circles[c];
+      const Circle& ci = circles[g];
+      L->lc[c] = {ci.centre, ci.axis, ci.radius, local_index(ci.i), local_index(ci.j),
+                  circle_buriers[g], circle_buriers[g + 1]};
     }
-  }
-
-  // Is p, at distance d from the query point, inside a sphere other than a and b? Any
-  // such sphere is in the local list (it reaches within d of the query point, d < reach)
-  // and has depth > -d at the query point, which filters most of them cheaply.
-  bool buried_local(const Vector3d& p, double d, const Local& L, int a, int b) const {
-    for (int k : L.order) {  // deepest first: a burier is usually found at once
-      if (L.depth[k] <= -d) return false;
-      const int i = L.spheres[k];
-      if (i == a || i == b) continue;
-      if ((p - s[i].c).squaredNorm() < s[i].R2 * (1.0 - 1e-10)) return true;
-    }
-    return false;
+    L->lp.resize(L->points.size());
+    for (size_t t = 0; t < L->points.size(); ++t) L->lp[t] = points[L->points[t]].p;
   }
 
   SesQuery eval(const Vector3d& x, Local& L) const {
     SesQuery out;
-    const int n = static_cast<int>(L.spheres.size());
+    const int n = static_cast<int>(L.ls.size());
+    double* d2 = L.d2.data();
+    double* depth = L.depth.data();
     double deepest = 0.0;
     int arg = -1;
     // Squared distances first: only spheres that contain x need a square root here.
     for (int a = 0; a < n; ++a) {
-      const Sphere& sp = s[L.spheres[a]];
-      const double d2 = (x - sp.c).squaredNorm();
-      L.depth[a] = d2;  // holds |x - c|^2 until the distances are needed
-      if (d2 < sp.R2) {
-        const double depth = sp.R - std::sqrt(d2);
-        if (depth > deepest) {
-          deepest = depth;
+      const LocalSphere& sp = L.ls[a];
+      d2[a] = (x - sp.c).squaredNorm();
+      if (d2[a] < sp.R2) {
+        const double dep = sp.R - std::sqrt(d2[a]);
+        if (dep > deepest) {
+          deepest = dep;
           arg = a;
         }
       }
@@ -231,17 +331,16 @@ struct SesDistance::Impl {
     double best = reach;
     Vector3d witness;
     bool found = false;
-    // Sphere a's nearest point to x, if no other sphere buries it.
-    auto try_sphere = [&](int a) {
-      const int i = L.spheres[a];
-      const Sphere& sp = s[i];
-      const double dist = std::abs(L.depth[a]), len = sp.R - L.depth[a];
+    // Sphere a's nearest point to x (dist = |depth|, at len = |x - c|), if no other
+    // sphere buries it.
+    auto try_sphere = [&](int a, double dist, double len) {
+      const LocalSphere& sp = L.ls[a];
       if (!sp.candidate || dist >= best) return;
       // At the centre every point of the sphere is as near: any exposed one will do,
       // and if the one tried is buried, a circle through an exposed one is as near.
       Vector3d p = len < 1e-12 ? Vector3d(sp.c + Vector3d(sp.R, 0, 0))
                                : Vector3d(sp.c + (x - sp.c) * (sp.R / len));
-      if (!buried_local(p, dist, L, i, i)) {
+      if (!buried_by(p, sp.from, sp.to)) {
         best = dist;
         witness = p;
         found = true;
@@ -249,33 +348,22 @@ struct SesDistance::Impl {
     };
     // The deepest sphere bounds the distance from below: if its projection is exposed,
     // that is the answer (the common, convex case).
-    // From here on depth[a] holds the signed depth R - |x - c| of each local sphere.
-    for (int a = 0; a < n; ++a)
-      L.depth[a] = a == arg ? deepest : s[L.spheres[a]].R - std::sqrt(L.depth[a]);
-    L.order.resize(n);
-    for (int a = 0; a < n; ++a) {  // insertion sort: n is a few dozen at most
-      int b = a;
-      while (b > 0 && L.depth[L.order[b - 1]] < L.depth[a]) {
-        L.order[b] = L.order[b - 1];
-        --b;
-      }
-      L.order[b] = a;
-    }
-    try_sphere(arg);
+    try_sphere(arg, deepest, L.ls[arg].R - deepest);
     if (found) return finish(x, best, witness);
+    // From here on depth[a] holds the signed depth R - |x - c| of each local sphere.
+    for (int a = 0; a < n; ++a) depth[a] = a == arg ? deepest : L.ls[a].R - std::sqrt(d2[a]);
     // Triple points need no burial test: they give a good bound cheaply.
-    for (int t : L.points) {
-      const double d = (x - points[t].p).norm();
+    for (const Vector3d& tp : L.lp) {
+      const double d = (x - tp).norm();
       if (d < best) {
         best = d;
-        witness = points[t].p;
+        witness = tp;
         found = true;
       }
     }
-    for (size_t c = 0; c < L.circles.size(); ++c) {
-      const auto [ea, eb] = L.circle_ends[c];
-      if (std::max(std::abs(L.depth[ea]), std::abs(L.depth[eb])) >= best) continue;
-      const Circle& ci = circles[L.circles[c]];
+    for (const LocalCircle& ci : L.lc) {
+      // The circle lies on both its spheres: it is no nearer than either surface.
+      if (std::max(std::abs(depth[ci.a]), std::abs(depth[ci.b])) >= best) continue;
       Vector3d u = x - ci.centre;
       Vector3d w = u - u.dot(ci.axis) * ci.axis;
       const double wl = w.norm();
@@ -284,14 +372,14 @@ struct SesDistance::Impl {
       Vector3d p = wl < 1e-12 ? Vector3d(ci.centre + ci.radius * ci.axis.unitOrthogonal())
                               : Vector3d(ci.centre + w * (ci.radius / wl));
       const double d = (x - p).norm();
-      if (d < best && !buried_local(p, d, L, ci.i, ci.j)) {
+      if (d < best && !buried_by(p, ci.from, ci.to)) {
         best = d;
         witness = p;
         found = true;
       }
     }
     for (int a = 0; a < n; ++a)
-      if (a != arg) try_sphere(a);
+      if (a != arg) try_sphere(a, std::abs(depth[a]), L.ls[a].R - depth[a]);
     if (!found) {
       out.value = -band;
       return out;
@@ -406,6 +494,19 @@ struct SesDistance::Impl {
     }
     circles = std::move(kept);
     for (int c = 0; c < static_cast<int>(circles.size()); ++c) circles_of[circles[c].i].push_back(c);
+    auto pack = [&](const std::vector<int>& which) {
+      for (int k : which) buriers.push_back({s[k].c, s[k].R2 * (1.0 - 1e-10), s[k].R * (1.0 - 1e-9)});
+    };
+    sphere_buriers.assign(1, 0);
+    for (int i = 0; i < n; ++i) {
+      pack(nbr[i]);
+      sphere_buriers.push_back(static_cast<int>(buriers.size()));
+    }
+    circle_buriers.assign(1, static_cast<int>(buriers.size()));
+    for (const Circle& ci : circles) {
+      pack(ci.buriers);
+      circle_buriers.push_back(static_cast<int>(buriers.size()));
+    }
     // A sphere that meets others but has no exposed circle is wholly buried.
     for (int i = 0; i < n; ++i)
       if (!nbr[i].empty() && !sphere_has_circle[i]) s[i].candidate = false;
