@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <thread>
 #include <vector>
 
 namespace surfalign::detail {
@@ -37,11 +38,27 @@ bool keeps_orientation(const TriMesh& m, VH v, const Vector3d& at, const Vector3
   return true;
 }
 
-void split_long_edges(TriMesh& m, const Projector& project, double hi) {
+void split_long_edges(TriMesh& m, const Projector& project, double hi, int threads) {
   const double hi2 = hi * hi;
+  // The midpoints of the edges that are long at the start, projected in parallel: a
+  // split changes the ends of no other edge, so the loop below meets these same points.
+  const size_t n0 = m.n_edges();
+  std::vector<char> pre_ok(n0, 0);
+  std::vector<Vector3d> pre_on(n0), pre_n(n0);
+  parallel_for(n0, threads, [&](size_t begin, size_t end, int slot) {
+    for (size_t i = begin; i < end; ++i) {
+      auto e = m.edge_handle(static_cast<int>(i));
+      if (m.status(e).deleted()) continue;
+      auto h = m.halfedge_handle(e, 0);
+      const Vector3d pa = to_eigen(m.point(m.from_vertex_handle(h)));
+      const Vector3d pb = to_eigen(m.point(m.to_vertex_handle(h)));
+      if ((pa - pb).squaredNorm() > hi2)
+        pre_ok[i] = project(0.5 * (pa + pb), &pre_on[i], &pre_n[i], slot);
+    }
+  });
   // One pass may split each edge it started with, and the halves once more: enough for
   // a factor 4 in length, and a bound however the projection behaves.
-  const size_t last = 3 * m.n_edges();
+  const size_t last = 3 * n0;
   for (size_t i = 0; i < m.n_edges() && i < last; ++i) {
     auto e = m.edge_handle(static_cast<int>(i));
     if (m.status(e).deleted()) continue;
@@ -49,13 +66,20 @@ void split_long_edges(TriMesh& m, const Projector& project, double hi) {
     VH a = m.from_vertex_handle(h), b = m.to_vertex_handle(h);
     Vector3d pa = to_eigen(m.point(a)), pb = to_eigen(m.point(b));
     if ((pa - pb).squaredNorm() <= hi2) continue;
-    Vector3d mid = 0.5 * (pa + pb), on, n;
+    Vector3d on, n;
+    bool projected;
+    if (i < n0) {
+      projected = pre_ok[i];
+      on = pre_on[i];
+      n = pre_n[i];
+    } else {
+      projected = project(0.5 * (pa + pb), &on, &n, 0);
+    }
     // The projected midpoint must split the edge: both halves clearly shorter. Across a
     // crease (where two concave patches meet) it lands by one end; such an edge stays
     // long rather than gain a vertex off the surface or be split without end.
     const double limit2 = 0.5625 * (pa - pb).squaredNorm();  // (3/4 of the length)^2
-    if (!project(mid, &on, &n) || (on - pa).squaredNorm() > limit2 ||
-        (on - pb).squaredNorm() > limit2)
+    if (!projected || (on - pa).squaredNorm() > limit2 || (on - pb).squaredNorm() > limit2)
       continue;
     // The four triangles around the new vertex must face outwards.
     bool faces_out = true;
@@ -108,7 +132,6 @@ void collapse_short_edges(TriMesh& m, double lo, double hi) {
     }
     if (ok && m.is_collapse_ok(h)) m.collapse(h);
   }
-  m.garbage_collection();
 }
 
 void flip_to_valence(TriMesh& m) {
@@ -143,40 +166,56 @@ void flip_to_valence(TriMesh& m) {
   }
 }
 
-void smooth_tangentially(TriMesh& m, const Projector& project) {
+void smooth_tangentially(TriMesh& m, const Projector& project, int threads) {
   const size_t n = m.n_vertices();
-  std::vector<Vector3d> target(n);
-  for (auto v : m.vertices()) {
-    Vector3d c = Vector3d::Zero();
-    int k = 0;
-    for (auto w : m.vv_range(v)) {
-      c += to_eigen(m.point(w));
-      ++k;
+  // Every target and its projection depend on the positions before the pass only: all
+  // computed first, in parallel; the moves that keep the orientation follow in order.
+  std::vector<Vector3d> on(n), nrm(n);
+  std::vector<char> ok(n, 0);
+  parallel_for(n, threads, [&](size_t begin, size_t end, int slot) {
+    for (size_t i = begin; i < end; ++i) {
+      const VH v = m.vertex_handle(static_cast<int>(i));
+      if (m.status(v).deleted()) continue;
+      Vector3d c = Vector3d::Zero();
+      int k = 0;
+      for (auto w : m.vv_range(v)) {
+        c += to_eigen(m.point(w));
+        ++k;
+      }
+      const Vector3d p = to_eigen(m.point(v)), nv = to_eigen(m.normal(v));
+      Vector3d d = c / std::max(k, 1) - p;
+      ok[i] = project(p + 0.5 * (d - d.dot(nv) * nv), &on[i], &nrm[i], slot);
     }
-    const Vector3d p = to_eigen(m.point(v)), nv = to_eigen(m.normal(v));
-    Vector3d d = c / std::max(k, 1) - p;
-    target[v.idx()] = p + 0.5 * (d - d.dot(nv) * nv);
-  }
+  });
   for (auto v : m.vertices()) {
-    Vector3d on, nrm;
-    if (!project(target[v.idx()], &on, &nrm)) continue;
-    if (!keeps_orientation(m, v, on, nrm)) continue;
-    m.set_point(v, to_om(on));
-    m.set_normal(v, to_om(nrm));
+    const size_t i = v.idx();
+    if (!ok[i] || !keeps_orientation(m, v, on[i], nrm[i])) continue;
+    m.set_point(v, to_om(on[i]));
+    m.set_normal(v, to_om(nrm[i]));
   }
 }
 
 // Vertices the remeshing could not project (moving them would have folded a triangle,
 // typically next to a cusp) are moved now if they can be, else merged into the
 // neighbour that keeps every triangle facing out.
-void snap_to_surface(TriMesh& m, const Projector& project, double tol) {
+void snap_to_surface(TriMesh& m, const Projector& project, double tol, int threads) {
+  // A collapse moves no surviving vertex: every projection can be made first.
+  const size_t nv = m.n_vertices();
+  std::vector<Vector3d> pre_on(nv), pre_n(nv);
+  std::vector<char> pre_ok(nv, 0);
+  parallel_for(nv, threads, [&](size_t begin, size_t end, int slot) {
+    for (size_t i = begin; i < end; ++i)
+      pre_ok[i] = project(to_eigen(m.point(m.vertex_handle(static_cast<int>(i)))), &pre_on[i],
+                          &pre_n[i], slot);
+  });
   bool collapsed = false;
   for (auto v : m.vertices()) {
     if (m.status(v).deleted()) continue;
     const Vector3d p = to_eigen(m.point(v));
-    Vector3d on, n;
-    if (project(p, &on, &n) && (on - p).norm() <= tol) continue;
-    if (project(p, &on, &n) && keeps_orientation(m, v, on, n)) {
+    Vector3d on = pre_on[v.idx()], n = pre_n[v.idx()];
+    const bool projected = pre_ok[v.idx()];
+    if (projected && (on - p).norm() <= tol) continue;
+    if (projected && keeps_orientation(m, v, on, n)) {
       m.set_point(v, to_om(on));
       m.set_normal(v, to_om(n));
       continue;
@@ -207,15 +246,26 @@ void snap_to_surface(TriMesh& m, const Projector& project, double tol) {
 
 }  // namespace
 
+void parallel_for(size_t n, int threads, const std::function<void(size_t, size_t, int)>& body) {
+  threads = static_cast<int>(std::clamp<size_t>(threads, 1, std::max<size_t>(n / 256, 1)));
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(body, n * t / threads, n * (t + 1) / threads, t);
+  body(0, n / threads, 0);
+  for (auto& th : pool) th.join();
+}
+
 void isotropic_remesh(TriMesh& mesh, const Projector& project, const RemeshOptions& o) {
   const double lo = 0.8 * o.target_edge, hi = 4.0 / 3.0 * o.target_edge;
   for (int it = 0; it < o.iterations; ++it) {
-    split_long_edges(mesh, project, hi);
+    split_long_edges(mesh, project, hi, o.threads);
     collapse_short_edges(mesh, lo, hi);
     flip_to_valence(mesh);
-    smooth_tangentially(mesh, project);
+    smooth_tangentially(mesh, project, o.threads);
   }
-  snap_to_surface(mesh, project, 1e-4 * o.target_edge);
+  // Every step skips deleted elements: one compaction at the end is enough (OpenMesh's
+  // garbage collection costs as much as the collapses).
+  mesh.garbage_collection();
+  snap_to_surface(mesh, project, 1e-4 * o.target_edge, o.threads);
 }
 
 }  // namespace surfalign::detail

@@ -9,6 +9,7 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <unordered_map>
 
 namespace surfalign {
@@ -145,13 +146,18 @@ struct SesDistance::Impl {
   // 0.25 Å children, where queries look, prune the parent's lists again (the smaller
   // the cell, the fewer features can be nearest for some point of it).
   static constexpr double kCacheCell = 0.25;
-  mutable std::unordered_map<long long, Local> cache, coarse_cache;
+  struct CacheSlot {
+    std::unordered_map<long long, Local> cache, coarse_cache;
+  };
+  mutable CacheSlot slots[SesDistance::kCacheSlots];
 
   static long long cell_key(long long ix, long long iy, long long iz) {
     return ((iz + (1 << 20)) << 42) | ((iy + (1 << 20)) << 21) | (ix + (1 << 20));
   }
 
-  Local& cached(const Vector3d& x) const {
+  Local& cached(const Vector3d& x, int slot) const {
+    auto& cache = slots[slot].cache;
+    auto& coarse_cache = slots[slot].coarse_cache;
     const long long ix = static_cast<long long>(std::floor(x.x() / kCacheCell));
     const long long iy = static_cast<long long>(std::floor(x.y() / kCacheCell));
     const long long iz = static_cast<long long>(std::floor(x.z() / kCacheCell));
@@ -549,8 +555,10 @@ SesQuery SesDistance::query(const Vector3d& x) const {
   return impl_->eval(x, L);
 }
 
-SesQuery SesDistance::query_cached(const Vector3d& x) const {
-  return impl_->eval(x, impl_->cached(x));
+SesQuery SesDistance::query_cached(const Vector3d& x, int slot) const {
+  if (slot < 0 || slot >= kCacheSlots)
+    throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
+  return impl_->eval(x, impl_->cached(x, slot));
 }
 
 int SesDistance::nearest_atom(const Vector3d& x) const {
@@ -571,8 +579,9 @@ int SesDistance::nearest_atom(const Vector3d& x) const {
   return best;
 }
 
-bool SesDistance::project(const Vector3d& x, Vector3d* on_surface, Vector3d* normal) const {
-  SesQuery q = query_cached(x);
+bool SesDistance::project(const Vector3d& x, Vector3d* on_surface, Vector3d* normal,
+                          int slot) const {
+  SesQuery q = query_cached(x, slot);
   if (!q.has_probe) return false;
   Vector3d d = x - q.probe;
   const double len = d.norm();
@@ -590,26 +599,36 @@ int SesDistance::n_exposed_circles() const { return static_cast<int>(impl_->circ
 int SesDistance::n_exposed_vertices() const { return static_cast<int>(impl_->points.size()); }
 
 void SesDistance::evaluate_grid(const Vector3d& origin, double h, int nx, int ny, int nz,
-                                std::vector<double>* values) const {
+                                std::vector<double>* values, int threads) const {
   constexpr int B = 4;
   values->assign(static_cast<size_t>(nx) * ny * nz, impl_->rp);
-  Impl::Local L;
   const double half_diag = 0.5 * std::sqrt(3.0) * (B - 1) * h;
-  for (int bz = 0; bz < nz; bz += B)
-    for (int by = 0; by < ny; by += B)
-      for (int bx = 0; bx < nx; bx += B) {
-        const int ex = std::min(nx, bx + B), ey = std::min(ny, by + B), ez = std::min(nz, bz + B);
-        Vector3d q = origin + h * Vector3d(0.5 * (bx + ex - 1), 0.5 * (by + ey - 1),
-                                           0.5 * (bz + ez - 1));
-        impl_->gather(q, half_diag, &L);
-        if (L.spheres.empty()) continue;  // wholly outside the SAS: already r_p
-        for (int z = bz; z < ez; ++z)
-          for (int y = by; y < ey; ++y)
-            for (int x = bx; x < ex; ++x) {
-              Vector3d p = origin + h * Vector3d(x, y, z);
-              (*values)[(static_cast<size_t>(z) * ny + y) * nx + x] = impl_->eval(p, L).value;
-            }
-      }
+  const int zblocks = (nz + B - 1) / B;
+  // Slabs of blocks along z, one contiguous range per thread; each writes its own points.
+  auto slab = [&](int zb0, int zb1) {
+    Impl::Local L;
+    for (int bz = zb0 * B; bz < std::min(nz, zb1 * B); bz += B)
+      for (int by = 0; by < ny; by += B)
+        for (int bx = 0; bx < nx; bx += B) {
+          const int ex = std::min(nx, bx + B), ey = std::min(ny, by + B), ez = std::min(nz, bz + B);
+          Vector3d q = origin + h * Vector3d(0.5 * (bx + ex - 1), 0.5 * (by + ey - 1),
+                                             0.5 * (bz + ez - 1));
+          impl_->gather(q, half_diag, &L);
+          if (L.spheres.empty()) continue;  // wholly outside the SAS: already r_p
+          for (int z = bz; z < ez; ++z)
+            for (int y = by; y < ey; ++y)
+              for (int x = bx; x < ex; ++x) {
+                Vector3d p = origin + h * Vector3d(x, y, z);
+                (*values)[(static_cast<size_t>(z) * ny + y) * nx + x] = impl_->eval(p, L).value;
+              }
+        }
+  };
+  threads = std::clamp(threads, 1, std::max(1, zblocks));
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t)
+    pool.emplace_back(slab, zblocks * t / threads, zblocks * (t + 1) / threads);
+  slab(0, zblocks / threads);
+  for (auto& th : pool) th.join();
 }
 
 }  // namespace surfalign

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <thread>
 
 namespace surfalign {
 
@@ -97,6 +98,7 @@ void validate(const std::vector<Vector3d>& centres, const std::vector<double>& r
     throw std::invalid_argument("vertex density must be in (0, 2000] per Å² (got " +
                                 std::to_string(o.vertex_density) + ")");
   if (o.remesh_iterations < 0) throw std::invalid_argument("remesh iterations must be >= 0");
+  if (o.threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
   for (size_t i = 0; i < centres.size(); ++i) {
     if (!centres[i].allFinite())
       throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
@@ -123,16 +125,21 @@ double min_angle_deg(const TriMesh& m, TriMesh::FaceHandle f) {
 // deviation of its triangles (measured exactly at edge midpoints, which integrates a
 // quadratic deviation exactly) makes the mesh unbiased: its enclosed volume and area
 // converge an order faster. The offset is capped at max_offset.
-void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int passes) {
+void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int passes,
+                       int threads) {
   std::vector<double> offset(m.n_vertices(), 0.0), edge_dev(m.n_edges());
   std::vector<double> sum(m.n_vertices()), wsum(m.n_vertices());
   for (int pass = 0; pass < passes; ++pass) {
-    for (auto e : m.edges()) {
-      auto h = m.halfedge_handle(e, 0);
-      edge_dev[e.idx()] =
-          f.query_cached(0.5 * to_eigen(m.point(m.from_vertex_handle(h)) + m.point(m.to_vertex_handle(h))))
-              .value;
-    }
+    detail::parallel_for(m.n_edges(), threads, [&](size_t begin, size_t end, int slot) {
+      for (size_t i = begin; i < end; ++i) {
+        auto e = m.edge_handle(static_cast<int>(i));
+        if (m.status(e).deleted()) continue;
+        auto h = m.halfedge_handle(e, 0);
+        const Vector3d mid =
+            0.5 * to_eigen(m.point(m.from_vertex_handle(h)) + m.point(m.to_vertex_handle(h)));
+        edge_dev[i] = f.query_cached(mid, slot).value;
+      }
+    });
     std::fill(sum.begin(), sum.end(), 0.0);
     std::fill(wsum.begin(), wsum.end(), 0.0);
     for (auto fh : m.faces()) {
@@ -158,7 +165,8 @@ void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int 
 // The exact SES distance on a grid of spacing h over [lo, hi] (padded), polygonised by
 // marching tetrahedra, each vertex projected onto the exact surface.
 void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, double h,
-                double density, TriMesh* out, double* seconds_grid, double* seconds_polygonise) {
+                double density, int threads, TriMesh* out, double* seconds_grid,
+                double* seconds_polygonise) {
   const double t0 = now();
   Vector3d origin;
   int dims[3];
@@ -172,7 +180,7 @@ void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, do
                                 std::to_string(density) + " (grid of " +
                                 std::to_string(static_cast<long long>(cells)) + " points)");
   std::vector<double> values;
-  f.evaluate_grid(origin, h, dims[0], dims[1], dims[2], &values);
+  f.evaluate_grid(origin, h, dims[0], dims[1], dims[2], &values, threads);
   const double t1 = now();
   *seconds_grid = t1 - t0;
 
@@ -181,14 +189,22 @@ void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, do
   values.shrink_to_fit();
   TriMesh& m = *out;
   m.clear();
-  std::vector<TriMesh::VertexHandle> vh(poly.vertices.size());
-  for (size_t i = 0; i < poly.vertices.size(); ++i) {
-    Vector3d p = poly.vertices[i], on, n;
-    if (f.project(p, &on, &n) && (on - p).norm() < 2 * h) {
-      vh[i] = m.add_vertex(to_om(on));
-      m.set_normal(vh[i], to_om(n));
+  const size_t nv = poly.vertices.size();
+  std::vector<Vector3d> on(nv), normal(nv);
+  std::vector<char> placed(nv, 0);
+  detail::parallel_for(nv, threads, [&](size_t begin, size_t end, int slot) {
+    for (size_t i = begin; i < end; ++i) {
+      const Vector3d& p = poly.vertices[i];
+      placed[i] = f.project(p, &on[i], &normal[i], slot) && (on[i] - p).norm() < 2 * h;
+    }
+  });
+  std::vector<TriMesh::VertexHandle> vh(nv);
+  for (size_t i = 0; i < nv; ++i) {
+    if (placed[i]) {
+      vh[i] = m.add_vertex(to_om(on[i]));
+      m.set_normal(vh[i], to_om(normal[i]));
     } else {
-      vh[i] = m.add_vertex(to_om(p));
+      vh[i] = m.add_vertex(to_om(poly.vertices[i]));
       m.set_normal(vh[i], OpenMesh::Vec3d(0, 0, 0));
     }
   }
@@ -237,8 +253,12 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
     lo = lo.cwiseMin(local[i] - Vector3d::Constant(radii[i]));
     hi = hi.cwiseMax(local[i] + Vector3d::Constant(radii[i]));
   }
+  const int threads = std::clamp<int>(
+      o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()), 1,
+      SesDistance::kCacheSlots);
   TriMesh& m = out.mesh;
-  polygonise(f, lo, hi, h, o.vertex_density, &m, &out.seconds_grid, &out.seconds_polygonise);
+  polygonise(f, lo, hi, h, o.vertex_density, threads, &m, &out.seconds_grid,
+             &out.seconds_polygonise);
   out.grid_spacing = h;
   // A neck or crease narrower than the grid can come out as a handle the surface does
   // not have (3FRJ_A49 at 20 per Å²). Handles from the grid vanish on a finer one; real
@@ -247,28 +267,29 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
     const double finer = out.grid_spacing * 0.6;
     double sg = 0, sp = 0;
     TriMesh candidate;
-    polygonise(f, lo, hi, finer, o.vertex_density, &candidate, &sg, &sp);
+    polygonise(f, lo, hi, finer, o.vertex_density, threads, &candidate, &sg, &sp);
     out.seconds_grid += sg;
     out.seconds_polygonise += sp;
     const int fewer = count_handles(candidate);
     if (fewer >= handles) break;
-    polygonise(f, lo, hi, finer, o.vertex_density, &m, &sg, &sp);  // in place: see above
+    polygonise(f, lo, hi, finer, o.vertex_density, threads, &m, &sg, &sp);  // in place: see above
     out.grid_spacing = finer;
     handles = fewer;
   }
   const double t2 = now();
 
-  detail::Projector project = [&f](const Vector3d& x, Vector3d* on, Vector3d* n) {
-    return f.project(x, on, n);
+  detail::Projector project = [&f](const Vector3d& x, Vector3d* on, Vector3d* n, int slot) {
+    return f.project(x, on, n, slot);
   };
   detail::RemeshOptions ro;
   ro.target_edge = edge;
   ro.iterations = o.remesh_iterations;
+  ro.threads = threads;
   detail::isotropic_remesh(m, project, ro);
   double t3 = now();
   out.seconds_remesh = t3 - t2;
 
-  if (o.unbias) remove_chord_bias(m, f, o.max_offset, kUnbiasPasses);
+  if (o.unbias) remove_chord_bias(m, f, o.max_offset, kUnbiasPasses, threads);
 
   // Interior cavities are components enclosing negative volume; keep the rest.
   int nc = 0;
@@ -296,22 +317,27 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
 
   out.max_abs_distance = 0;
   out.nearest_atom.resize(m.n_vertices());
-  for (auto v : m.vertices()) {
-    Vector3d p = to_eigen(m.point(v));
-    double d = f.query_cached(p).value;
-    // Next to a crease the normal offset can move a vertex farther than intended:
-    // such a vertex goes back onto the surface.
-    Vector3d on;
-    if (std::abs(d) > o.max_offset * 1.25 && f.project(p, &on, nullptr)) {
-      p = on;
-      m.set_point(v, to_om(p));
-      d = f.query_cached(p).value;
+  std::vector<double> worst(threads, 0.0);
+  // Each vertex is read and written by one thread only.
+  detail::parallel_for(m.n_vertices(), threads, [&](size_t begin, size_t end, int slot) {
+    for (size_t i = begin; i < end; ++i) {
+      const auto v = m.vertex_handle(static_cast<int>(i));
+      Vector3d p = to_eigen(m.point(v));
+      double d = f.query_cached(p, slot).value;
+      // Next to a crease the normal offset can move a vertex farther than intended:
+      // such a vertex goes back onto the surface.
+      Vector3d on;
+      if (std::abs(d) > o.max_offset * 1.25 && f.project(p, &on, nullptr, slot)) {
+        p = on;
+        d = f.query_cached(p, slot).value;
+      }
+      worst[slot] = std::max(worst[slot], std::abs(d));
+      out.nearest_atom[i] = f.nearest_atom(p);
+      m.set_point(v, to_om(centroid + R * p));
+      m.set_normal(v, to_om(R * to_eigen(m.normal(v))));
     }
-    out.max_abs_distance = std::max(out.max_abs_distance, std::abs(d));
-    out.nearest_atom[v.idx()] = f.nearest_atom(p);
-    m.set_point(v, to_om(centroid + R * p));
-    m.set_normal(v, to_om(R * to_eigen(m.normal(v))));
-  }
+  });
+  for (double w : worst) out.max_abs_distance = std::max(out.max_abs_distance, w);
   m.update_face_normals();
   out.area = mesh_area(m);
   out.volume = mesh_volume(m);

@@ -183,6 +183,25 @@ TEST(SesMesh, MovesWithTheMolecule) {
   EXPECT_NEAR(a.area, b.area, 1e-8);
 }
 
+TEST(SesMesh, SameMeshWithAnyNumberOfThreads) {
+  std::vector<Vector3d> x;
+  std::vector<double> r;
+  synthetic_molecule(&x, &r);
+  SurfaceOptions o;
+  o.threads = 1;
+  SurfaceMesh a = ses_mesh(x, r, o);
+  for (int threads : {2, 3}) {
+    o.threads = threads;
+    SurfaceMesh b = ses_mesh(x, r, o);
+    ASSERT_EQ(a.mesh.n_vertices(), b.mesh.n_vertices());
+    ASSERT_EQ(a.mesh.n_faces(), b.mesh.n_faces());
+    for (auto v : a.mesh.vertices())
+      ASSERT_EQ(to_eigen(a.mesh.point(v)), to_eigen(b.mesh.point(v))) << threads << " threads";
+    EXPECT_EQ(a.area, b.area);
+    EXPECT_EQ(a.nearest_atom, b.nearest_atom);
+  }
+}
+
 TEST(SesMesh, CavityIsCountedAndRemoved) {
   // Twelve atoms on an icosahedron of radius 4.6 Å leave a hollow a probe fits in
   // but cannot reach from outside.
@@ -212,6 +231,9 @@ TEST(SesMesh, RejectsBadInput) {
   EXPECT_THROW(ses_mesh({Vector3d(0, 0, 0)}, {1.7}, o), std::invalid_argument);
   o = {};
   o.vertex_density = -1;
+  EXPECT_THROW(ses_mesh({Vector3d(0, 0, 0)}, {1.7}, o), std::invalid_argument);
+  o = {};
+  o.threads = -1;
   EXPECT_THROW(ses_mesh({Vector3d(0, 0, 0)}, {1.7}, o), std::invalid_argument);
 }
 

@@ -32,16 +32,22 @@ class SesDistance {
   SesDistance(SesDistance&&) noexcept;
   SesDistance& operator=(SesDistance&&) noexcept;
 
+  // Up to this many threads may query one SesDistance at once, each with its own slot.
+  static constexpr int kCacheSlots = 4;
+
   SesQuery query(const Eigen::Vector3d& x) const;
-  // The same value, with the features of each 1 Å cell gathered once and kept: much
-  // faster for many queries on one surface; not safe to call from several threads.
-  SesQuery query_cached(const Eigen::Vector3d& x) const;
+  // The same value, with the features near each small cell gathered once and kept:
+  // much faster for many queries on one surface. One cache per slot in
+  // [0, kCacheSlots): calls with different slots may run in parallel, calls with the
+  // same slot may not. The value does not depend on the slot.
+  SesQuery query_cached(const Eigen::Vector3d& x, int slot = 0) const;
   double signed_distance(const Eigen::Vector3d& x) const { return query(x).value; }
 
   // Nearest point on the SES to x (x within the band); the outward unit normal there.
   // Returns false where the nearest point is not unique (a cusp, or x outside the SAS).
+  // Uses query_cached(x, slot).
   bool project(const Eigen::Vector3d& x, Eigen::Vector3d* on_surface,
-               Eigen::Vector3d* normal) const;
+               Eigen::Vector3d* normal, int slot = 0) const;
 
   // Index of the atom whose van der Waals sphere is nearest to x.
   int nearest_atom(const Eigen::Vector3d& x) const;
@@ -51,9 +57,10 @@ class SesDistance {
   int n_atoms() const;
 
   // Evaluates the function on a regular grid origin + (i, j, k) * h, i fastest, with the
-  // same values query() would give; uses blocks so each block gathers its features once.
+  // same values query() would give; uses blocks so each block gathers its features once,
+  // shared out over `threads` threads.
   void evaluate_grid(const Eigen::Vector3d& origin, double h, int nx, int ny, int nz,
-                     std::vector<double>* values) const;
+                     std::vector<double>* values, int threads = 1) const;
 
   // Counts of the features of the SAS boundary (for reports and tests).
   int n_exposed_circles() const;

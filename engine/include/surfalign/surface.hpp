@@ -21,6 +21,8 @@ struct SurfaceOptions {
   int remesh_iterations = 3;     // isotropic remeshing passes (p05 min angle ~39°)
   bool unbias = true;            // zero-mean deviation placement (|offset| <= max_offset)
   double max_offset = 0.008;     // Å
+  int threads = 0;               // 0: one per core, at most SesDistance::kCacheSlots;
+                                 // the mesh does not depend on it
 };
 
 struct SurfaceMesh {
