@@ -3,12 +3,13 @@
 #include <algorithm>
 #include <cmath>
 #include <thread>
+#include <utility>
 #include <vector>
 
 namespace surfalign::detail {
 
 using Eigen::Vector3d;
-using VH = TriMesh::VertexHandle;
+using L = LeanMesh;
 
 namespace {
 
@@ -21,230 +22,458 @@ bool faces_along(const Vector3d& fn, const Vector3d& n, double cosine, double sc
   return len > 1e-9 * scale2 && fn.dot(n) > cosine * len * n.norm();
 }
 
-Vector3d face_normal_if(const TriMesh& m, TriMesh::FaceHandle f, VH moved, const Vector3d& at) {
-  Vector3d p[3];
+// Normal of the face of corner x with its vertex placed at `at`.
+Vector3d normal_with(const LeanMesh& m, int x, const Vector3d& at) {
+  return (m.p[m.V[L::next(x)]] - at).cross(m.p[m.V[L::prev(x)]] - at);
+}
+
+// Calls fn(corner) for every corner at the vertex of corner c.
+template <typename F>
+void around(const LeanMesh& m, int c, F&& fn) {
+  int x = c;
+  do {
+    fn(x);
+    x = m.swing(x);
+  } while (x != c);
+}
+
+int valence(const LeanMesh& m, int v) {
   int k = 0;
-  for (auto v : m.fv_range(f)) p[k++] = v == moved ? at : to_eigen(m.point(v));
-  return (p[1] - p[0]).cross(p[2] - p[0]);
+  around(m, m.vc[v], [&](int) { ++k; });
+  return k;
 }
 
-// Would placing `v` at `at` (with surface normal n) keep every incident face facing out?
-bool keeps_orientation(const TriMesh& m, VH v, const Vector3d& at, const Vector3d& n) {
-  for (auto f : m.vf_range(v)) {
-    Vector3d fn = face_normal_if(m, f, v, at);
+bool adjacent(const LeanMesh& m, int a, int b) {
+  bool found = false;
+  around(m, m.vc[a], [&](int x) { found = found || m.V[L::next(x)] == b; });
+  return found;
+}
+
+// Would placing the vertex of corner c at `at` (with surface normal n) keep every
+// incident face facing out?
+bool keeps_orientation(const LeanMesh& m, int c, const Vector3d& at, const Vector3d& n) {
+  bool ok = true;
+  around(m, c, [&](int x) {
+    if (!ok) return;
+    Vector3d fn = normal_with(m, x, at);
     const double len = fn.norm();
-    if (len < 1e-14 || fn.dot(n) < 0.2 * len) return false;
-  }
-  return true;
+    if (len < 1e-14 || fn.dot(n) < 0.2 * len) ok = false;
+  });
+  return ok;
 }
 
-void split_long_edges(TriMesh& m, const Projector& project, double hi, int threads) {
+// Splits the edge opposite corner c at a new vertex (q, nq): faces (A, B, C) and
+// (D, C, B) become (A, B, M), (A, M, C), (D, C, M), (D, M, B).
+void split(LeanMesh& m, int c, const Vector3d& q, const Vector3d& nq) {
+  const int c1 = L::next(c), c2 = L::prev(c), o = m.O[c], o1 = L::next(o), o2 = L::prev(o);
+  const int A = m.V[c], B = m.V[c1], C = m.V[c2], D = m.V[o];
+  const int X1 = m.O[c1], Y1 = m.O[o1];
+  const int M = m.n_vertices();
+  m.p.push_back(q);
+  m.n.push_back(nq);
+  m.vc.push_back(c2);
+  const int g = m.n_corners(), h = g + 3;
+  m.V.insert(m.V.end(), {A, M, C, D, M, B});
+  m.O.resize(m.V.size());
+  m.dead.insert(m.dead.end(), {0, 0});
+  m.V[c2] = M;
+  m.V[o2] = M;
+  auto link = [&](int x, int y) {
+    m.O[x] = y;
+    m.O[y] = x;
+  };
+  link(c, h);
+  link(c1, g + 2);
+  link(g, o);
+  link(o1, h + 2);
+  link(g + 1, X1);
+  link(h + 1, Y1);
+  m.vc[A] = c;
+  m.vc[B] = c1;
+  m.vc[C] = o1;
+  m.vc[D] = o;
+}
+
+// Link condition for collapsing the edge opposite c: the two ends share no neighbour
+// but the two opposite vertices (else the collapse pinches the surface), and these
+// keep three neighbours at least (else a tetrahedron would fold flat).
+bool collapse_ok(const LeanMesh& m, int c) {
+  const int o = m.O[c];
+  const int A = m.V[c], C = m.V[L::prev(c)], D = m.V[o];
+  if (A == D || valence(m, A) <= 3 || valence(m, D) <= 3) return false;
+  int common = 0;
+  around(m, L::next(c), [&](int x) {
+    const int w = m.V[L::next(x)];
+    if (w != A && w != D && w != C && adjacent(m, C, w)) ++common;
+  });
+  return common == 0;
+}
+
+// Collapses the edge opposite c: the vertex V[next(c)] goes, V[prev(c)] stays where it
+// is; the two faces of the edge go.
+void collapse(LeanMesh& m, int c) {
+  const int c1 = L::next(c), c2 = L::prev(c), o = m.O[c], o1 = L::next(o), o2 = L::prev(o);
+  const int A = m.V[c], B = m.V[c1], C = m.V[c2], D = m.V[o];
+  const int X1 = m.O[c1], X2 = m.O[c2], Y1 = m.O[o1], Y2 = m.O[o2];
+  around(m, c1, [&](int x) { m.V[x] = C; });
+  m.O[X1] = X2;
+  m.O[X2] = X1;
+  m.O[Y1] = Y2;
+  m.O[Y2] = Y1;
+  m.vc[A] = L::prev(X2);
+  m.vc[C] = L::prev(X1);
+  m.vc[D] = L::prev(Y2);
+  m.vc[B] = -1;
+  m.dead[c / 3] = 1;
+  m.dead[o / 3] = 1;
+}
+
+// Flips the edge opposite c: faces (A, B, C), (D, C, B) become (A, B, D), (D, C, A).
+void flip(LeanMesh& m, int c) {
+  const int c1 = L::next(c), c2 = L::prev(c), o = m.O[c], o1 = L::next(o), o2 = L::prev(o);
+  const int A = m.V[c], B = m.V[c1], C = m.V[c2], D = m.V[o];
+  const int X1 = m.O[c1], Y1 = m.O[o1];
+  m.V[c2] = D;
+  m.V[o2] = A;
+  m.O[c] = Y1;
+  m.O[Y1] = c;
+  m.O[o] = X1;
+  m.O[X1] = o;
+  m.O[c1] = o1;
+  m.O[o1] = c1;
+  m.vc[A] = c;
+  m.vc[B] = c1;
+  m.vc[C] = o1;
+  m.vc[D] = o;
+}
+
+bool live_edge(const LeanMesh& m, int c) { return !m.dead[c / 3] && c < m.O[c]; }
+
+// The corner whose opposite edge runs a -> b, or -1.
+int find_edge(const LeanMesh& m, int a, int b) {
+  int found = -1;
+  around(m, m.vc[a], [&](int y) {
+    if (m.V[L::next(y)] == b) found = L::prev(y);
+  });
+  return found;
+}
+
+void split_long_edges(LeanMesh& m, const Projector& project, double hi, int threads) {
   const double hi2 = hi * hi;
-  // The midpoints of the edges that are long at the start, projected in parallel: a
-  // split changes the ends of no other edge, so the loop below meets these same points.
-  const size_t n0 = m.n_edges();
+  // The midpoints of the edges that are long at the start, projected in parallel; the
+  // loop uses them where the edge still has the same ends.
+  const int n0 = m.n_corners();
   std::vector<char> pre_ok(n0, 0);
+  std::vector<std::pair<int, int>> pre_ends(n0, {-1, -1});
   std::vector<Vector3d> pre_on(n0), pre_n(n0);
   parallel_for(n0, threads, [&](size_t begin, size_t end, int slot) {
     for (size_t i = begin; i < end; ++i) {
-      auto e = m.edge_handle(static_cast<int>(i));
-      if (m.status(e).deleted()) continue;
-      auto h = m.halfedge_handle(e, 0);
-      const Vector3d pa = to_eigen(m.point(m.from_vertex_handle(h)));
-      const Vector3d pb = to_eigen(m.point(m.to_vertex_handle(h)));
-      if ((pa - pb).squaredNorm() > hi2)
-        pre_ok[i] = project(0.5 * (pa + pb), &pre_on[i], &pre_n[i], slot);
+      const int c = static_cast<int>(i);
+      if (!live_edge(m, c)) continue;
+      const int a = m.V[L::next(c)], b = m.V[L::prev(c)];
+      if ((m.p[a] - m.p[b]).squaredNorm() <= hi2) continue;
+      pre_ends[i] = {a, b};
+      pre_ok[i] = project(0.5 * (m.p[a] + m.p[b]), &pre_on[i], &pre_n[i], slot);
     }
   });
-  // One pass may split each edge it started with, and the halves once more: enough for
-  // a factor 4 in length, and a bound however the projection behaves.
-  const size_t last = 3 * n0;
-  for (size_t i = 0; i < m.n_edges() && i < last; ++i) {
-    auto e = m.edge_handle(static_cast<int>(i));
-    if (m.status(e).deleted()) continue;
-    auto h = m.halfedge_handle(e, 0);
-    VH a = m.from_vertex_handle(h), b = m.to_vertex_handle(h);
-    Vector3d pa = to_eigen(m.point(a)), pb = to_eigen(m.point(b));
-    if ((pa - pb).squaredNorm() <= hi2) continue;
-    Vector3d on, n;
-    bool projected;
-    if (i < n0) {
-      projected = pre_ok[i];
-      on = pre_on[i];
-      n = pre_n[i];
-    } else {
-      projected = project(0.5 * (pa + pb), &on, &n, 0);
+  // First the long edges of the mesh as it was, then once more the long edges the
+  // splits made (halves and spokes: enough for a factor 4 in length, and a bound
+  // however the projection behaves). Each list is taken before its sweep: a split
+  // moves edges between corners, so a walk over the corners would miss some.
+  const int nv0 = m.n_vertices();
+  std::vector<std::pair<int, int>> todo;
+  for (int sweep = 0; sweep < 2; ++sweep) {
+    todo.clear();
+    for (int c = 0; c < m.n_corners(); ++c) {
+      if (!live_edge(m, c)) continue;
+      const int a = m.V[L::next(c)], b = m.V[L::prev(c)];
+      if ((a < nv0 && b < nv0) == (sweep == 0) && (m.p[a] - m.p[b]).squaredNorm() > hi2)
+        todo.push_back({a, b});
     }
-    // The projected midpoint must split the edge: both halves clearly shorter. Across a
-    // crease (where two concave patches meet) it lands by one end; such an edge stays
-    // long rather than gain a vertex off the surface or be split without end.
-    const double limit2 = 0.5625 * (pa - pb).squaredNorm();  // (3/4 of the length)^2
-    if (!projected || (on - pa).squaredNorm() > limit2 || (on - pb).squaredNorm() > limit2)
-      continue;
-    // The four triangles around the new vertex must face outwards.
-    bool faces_out = true;
-    for (auto hh : {h, m.opposite_halfedge_handle(h)}) {
-      if (m.is_boundary(hh)) continue;
-      const Vector3d pc = to_eigen(m.point(m.to_vertex_handle(m.next_halfedge_handle(hh))));
-      const Vector3d p0 = to_eigen(m.point(m.from_vertex_handle(hh)));
-      const Vector3d p1 = to_eigen(m.point(m.to_vertex_handle(hh)));
-      for (const Vector3d& fn : {Vector3d((on - p0).cross(pc - p0)), Vector3d((p1 - on).cross(pc - on))})
-        if (!faces_along(fn, n, 0.0, hi2)) faces_out = false;
+    for (const auto& [a, b] : todo) {
+      const int c = find_edge(m, a, b);
+      if (c < 0) continue;
+      const Vector3d pa = m.p[a], pb = m.p[b];
+      Vector3d on, n;
+      bool projected;
+      if (c < n0 && pre_ends[c] == std::pair{a, b}) {
+        projected = pre_ok[c];
+        on = pre_on[c];
+        n = pre_n[c];
+      } else {
+        projected = project(0.5 * (pa + pb), &on, &n, 0);
+      }
+      // The projected midpoint must split the edge: both halves clearly shorter. Across
+      // a crease (where two concave patches meet) it lands by one end; such an edge
+      // stays long rather than gain a vertex off the surface or be split without end.
+      const double limit2 = 0.5625 * (pa - pb).squaredNorm();  // (3/4 of the length)^2
+      if (!projected || (on - pa).squaredNorm() > limit2 || (on - pb).squaredNorm() > limit2)
+        continue;
+      // The four triangles around the new vertex must face outwards.
+      bool faces_out = true;
+      for (int x : {c, m.O[c]}) {
+        const Vector3d& p0 = m.p[m.V[L::next(x)]];
+        const Vector3d& p1 = m.p[m.V[L::prev(x)]];
+        const Vector3d& pc = m.p[m.V[x]];
+        for (const Vector3d& fn : {Vector3d((on - p0).cross(pc - p0)), Vector3d((p1 - on).cross(pc - on))})
+          if (!faces_along(fn, n, 0.0, hi2)) faces_out = false;
+      }
+      if (faces_out) split(m, c, on, n);
     }
-    if (!faces_out) continue;
-    VH v = m.split(e, to_om(on));
-    m.set_normal(v, to_om(n));
   }
 }
 
-void collapse_short_edges(TriMesh& m, double lo, double hi) {
+void collapse_short_edges(LeanMesh& m, double lo, double hi) {
   const double lo2 = lo * lo, hi2 = hi * hi;
-  for (auto e : m.edges()) {
-    if (m.status(e).deleted()) continue;
-    auto h = m.halfedge_handle(e, 0);
-    VH a = m.from_vertex_handle(h), b = m.to_vertex_handle(h);
-    if ((m.point(a) - m.point(b)).sqrnorm() >= lo2) continue;
+  for (int c = 0; c < m.n_corners(); ++c) {
+    if (!live_edge(m, c)) continue;
+    // x: the edge opposite x loses V[next(x)] into V[prev(x)].
+    int x = c;
+    int a = m.V[L::next(x)], b = m.V[L::prev(x)];
+    if ((m.p[a] - m.p[b]).squaredNorm() >= lo2) continue;
     // Keep the vertex of higher valence (fewer poor triangles), remove the other.
-    if (m.valence(a) > m.valence(b)) {
-      h = m.opposite_halfedge_handle(h);
+    if (valence(m, a) > valence(m, b)) {
+      x = m.O[c];
       std::swap(a, b);
     }
-    // Cheap geometric tests before OpenMesh's topological one (the costly part).
-    const Vector3d pb = to_eigen(m.point(b));
+    // Cheap geometric tests before the topological one.
+    const Vector3d pb = m.p[b];
     bool ok = true;
-    for (auto w : m.vv_range(a))
-      if ((to_eigen(m.point(w)) - pb).squaredNorm() > hi2) {
-        ok = false;
-        break;
-      }
+    around(m, L::next(x), [&](int y) {
+      if (ok && (m.p[m.V[L::next(y)]] - pb).squaredNorm() > hi2) ok = false;
+    });
     if (!ok) continue;
     // Faces around a that survive must still face outwards with a moved onto b.
-    const Vector3d nb = to_eigen(m.normal(b));
-    auto fl = m.face_handle(h), fr = m.face_handle(m.opposite_halfedge_handle(h));
-    for (auto f : m.vf_range(a)) {
-      if (f == fl || f == fr) continue;
-      Vector3d fn = face_normal_if(m, f, a, pb);
+    const Vector3d nb = m.n[b];
+    const int fl = x / 3, fr = m.O[x] / 3;
+    around(m, L::next(x), [&](int y) {
+      if (!ok || y / 3 == fl || y / 3 == fr) return;
+      Vector3d fn = normal_with(m, y, pb);
       const double len = fn.norm();
-      if (len < 1e-14 || fn.dot(nb) < 0.2 * len) {
-        ok = false;
-        break;
-      }
-    }
-    if (ok && m.is_collapse_ok(h)) m.collapse(h);
+      if (len < 1e-14 || fn.dot(nb) < 0.2 * len) ok = false;
+    });
+    if (ok && collapse_ok(m, x)) collapse(m, x);
   }
 }
 
-void flip_to_valence(TriMesh& m) {
-  std::vector<int> valence(m.n_vertices());
-  for (auto v : m.vertices()) valence[v.idx()] = static_cast<int>(m.valence(v));
-  for (auto e : m.edges()) {
-    if (m.status(e).deleted() || m.is_boundary(e)) continue;
-    auto h0 = m.halfedge_handle(e, 0), h1 = m.halfedge_handle(e, 1);
-    VH a = m.to_vertex_handle(h0), b = m.to_vertex_handle(h1);
-    VH c = m.to_vertex_handle(m.next_halfedge_handle(h0));
-    VH d = m.to_vertex_handle(m.next_halfedge_handle(h1));
+void flip_to_valence(LeanMesh& m) {
+  std::vector<int> val(m.n_vertices(), 0);
+  for (int v = 0; v < m.n_vertices(); ++v)
+    if (m.vc[v] >= 0) val[v] = valence(m, v);
+  for (int e = 0; e < m.n_corners(); ++e) {
+    if (!live_edge(m, e)) continue;
+    // Edge ends a, b; opposite vertices c, d.
+    const int a = m.V[L::prev(e)], b = m.V[L::next(e)], c = m.V[e], d = m.V[m.O[e]];
     auto dev = [](int v) { return std::abs(v - 6); };
-    int& va = valence[a.idx()];
-    int& vb = valence[b.idx()];
-    int& vc = valence[c.idx()];
-    int& vd = valence[d.idx()];
+    int& va = val[a];
+    int& vb = val[b];
+    int& vc = val[c];
+    int& vd = val[d];
     const int before = dev(va) + dev(vb) + dev(vc) + dev(vd);
     const int after = dev(va - 1) + dev(vb - 1) + dev(vc + 1) + dev(vd + 1);
-    if (after >= before || !m.is_flip_ok(e)) continue;
+    if (after >= before || c == d || adjacent(m, c, d)) continue;
     // The new triangles (c, d, ...) must face outwards and the quad be nearly flat.
-    const Vector3d pa = to_eigen(m.point(a)), pb = to_eigen(m.point(b));
-    const Vector3d pc = to_eigen(m.point(c)), pd = to_eigen(m.point(d));
+    const Vector3d pa = m.p[a], pb = m.p[b], pc = m.p[c], pd = m.p[d];
     Vector3d n0 = (pc - pb).cross(pa - pb), n1 = (pd - pa).cross(pb - pa);  // old faces
     Vector3d m0 = (pd - pc).cross(pa - pc), m1 = (pc - pd).cross(pb - pd);  // new faces
-    const Vector3d ns = to_eigen(m.normal(a) + m.normal(b) + m.normal(c) + m.normal(d));
+    const Vector3d ns = m.n[a] + m.n[b] + m.n[c] + m.n[d];
     const double scale2 = (pa - pb).squaredNorm() + (pc - pd).squaredNorm();
     if (!faces_along(m0, ns, 0.0, scale2) || !faces_along(m1, ns, 0.0, scale2)) continue;
     if (n0.normalized().dot(n1.normalized()) < 0.7) continue;
     if (m0.normalized().dot(m1.normalized()) < 0.7) continue;
-    m.flip(e);
+    flip(m, e);
     --va, --vb, ++vc, ++vd;
   }
 }
 
-void smooth_tangentially(TriMesh& m, const Projector& project, int threads) {
+void smooth_tangentially(LeanMesh& m, const Projector& project, int threads) {
   const size_t n = m.n_vertices();
   // Every target and its projection depend on the positions before the pass only: all
   // computed first, in parallel; the moves that keep the orientation follow in order.
   std::vector<Vector3d> on(n), nrm(n);
   std::vector<char> ok(n, 0);
   parallel_for(n, threads, [&](size_t begin, size_t end, int slot) {
-    for (size_t i = begin; i < end; ++i) {
-      const VH v = m.vertex_handle(static_cast<int>(i));
-      if (m.status(v).deleted()) continue;
+    for (size_t v = begin; v < end; ++v) {
+      if (m.vc[v] < 0) continue;
       Vector3d c = Vector3d::Zero();
       int k = 0;
-      for (auto w : m.vv_range(v)) {
-        c += to_eigen(m.point(w));
+      around(m, m.vc[v], [&](int x) {
+        c += m.p[m.V[L::next(x)]];
         ++k;
-      }
-      const Vector3d p = to_eigen(m.point(v)), nv = to_eigen(m.normal(v));
+      });
+      const Vector3d& p = m.p[v];
+      const Vector3d& nv = m.n[v];
       Vector3d d = c / std::max(k, 1) - p;
-      ok[i] = project(p + 0.5 * (d - d.dot(nv) * nv), &on[i], &nrm[i], slot);
+      ok[v] = project(p + 0.5 * (d - d.dot(nv) * nv), &on[v], &nrm[v], slot);
     }
   });
-  for (auto v : m.vertices()) {
-    const size_t i = v.idx();
-    if (!ok[i] || !keeps_orientation(m, v, on[i], nrm[i])) continue;
-    m.set_point(v, to_om(on[i]));
-    m.set_normal(v, to_om(nrm[i]));
+  for (size_t v = 0; v < n; ++v) {
+    if (!ok[v] || !keeps_orientation(m, m.vc[v], on[v], nrm[v])) continue;
+    m.p[v] = on[v];
+    m.n[v] = nrm[v];
   }
 }
 
 // Vertices the remeshing could not project (moving them would have folded a triangle,
 // typically next to a cusp) are moved now if they can be, else merged into the
 // neighbour that keeps every triangle facing out.
-void snap_to_surface(TriMesh& m, const Projector& project, double tol, int threads) {
+void snap_to_surface(LeanMesh& m, const Projector& project, double tol, int threads) {
   // A collapse moves no surviving vertex: every projection can be made first.
   const size_t nv = m.n_vertices();
   std::vector<Vector3d> pre_on(nv), pre_n(nv);
   std::vector<char> pre_ok(nv, 0);
   parallel_for(nv, threads, [&](size_t begin, size_t end, int slot) {
-    for (size_t i = begin; i < end; ++i)
-      pre_ok[i] = project(to_eigen(m.point(m.vertex_handle(static_cast<int>(i)))), &pre_on[i],
-                          &pre_n[i], slot);
+    for (size_t v = begin; v < end; ++v)
+      if (m.vc[v] >= 0) pre_ok[v] = project(m.p[v], &pre_on[v], &pre_n[v], slot);
   });
-  bool collapsed = false;
-  for (auto v : m.vertices()) {
-    if (m.status(v).deleted()) continue;
-    const Vector3d p = to_eigen(m.point(v));
-    Vector3d on = pre_on[v.idx()], n = pre_n[v.idx()];
-    const bool projected = pre_ok[v.idx()];
-    if (projected && (on - p).norm() <= tol) continue;
-    if (projected && keeps_orientation(m, v, on, n)) {
-      m.set_point(v, to_om(on));
-      m.set_normal(v, to_om(n));
+  for (size_t v = 0; v < nv; ++v) {
+    if (m.vc[v] < 0) continue;
+    const Vector3d p = m.p[v];
+    if (pre_ok[v] && (pre_on[v] - p).norm() <= tol) continue;
+    if (pre_ok[v] && keeps_orientation(m, m.vc[v], pre_on[v], pre_n[v])) {
+      m.p[v] = pre_on[v];
+      m.n[v] = pre_n[v];
       continue;
     }
-    for (auto h : m.voh_range(v)) {
-      VH w = m.to_vertex_handle(h);
-      if (!m.is_collapse_ok(h)) continue;
-      const Vector3d pw = to_eigen(m.point(w)), nw = to_eigen(m.normal(w));
-      auto fl = m.face_handle(h), fr = m.face_handle(m.opposite_halfedge_handle(h));
+    // Corner y at v: collapsing the edge opposite x = prev(y) merges v into V[next(y)].
+    int chosen = -1;
+    around(m, m.vc[v], [&](int y) {
+      if (chosen >= 0) return;
+      const int x = L::prev(y), w = m.V[L::next(y)];
+      if (!collapse_ok(m, x)) return;
+      const Vector3d& pw = m.p[w];
+      const Vector3d& nw = m.n[w];
+      const int fl = x / 3, fr = m.O[x] / 3;
       bool ok = true;
-      for (auto f : m.vf_range(v)) {
-        if (f == fl || f == fr) continue;
-        Vector3d fn = face_normal_if(m, f, v, pw);
-        if (fn.dot(nw) <= 0.2 * fn.norm()) {
-          ok = false;
-          break;
-        }
-      }
-      if (ok) {
-        m.collapse(h);
-        collapsed = true;
-        break;
-      }
-    }
+      around(m, y, [&](int z) {
+        if (!ok || z / 3 == fl || z / 3 == fr) return;
+        Vector3d fn = normal_with(m, z, pw);
+        if (fn.dot(nw) <= 0.2 * fn.norm()) ok = false;
+      });
+      if (ok) chosen = x;
+    });
+    if (chosen >= 0) collapse(m, chosen);
   }
-  if (collapsed) m.garbage_collection();
 }
 
 }  // namespace
+
+bool build_lean_mesh(std::vector<Vector3d> points, std::vector<Vector3d> normals,
+                     const std::vector<std::array<int, 3>>& triangles, LeanMesh* out) {
+  LeanMesh& m = *out;
+  const int nv = static_cast<int>(points.size());
+  m.p = std::move(points);
+  m.n = std::move(normals);
+  m.n.resize(m.p.size(), Vector3d::Zero());
+  m.V.clear();
+  m.V.reserve(3 * triangles.size());
+  for (const auto& t : triangles) {
+    for (int k = 0; k < 3; ++k)
+      if (t[k] < 0 || t[k] >= nv) return false;
+    m.V.insert(m.V.end(), {t[0], t[1], t[2]});
+  }
+  m.dead.assign(triangles.size(), 0);
+  // Directed edge of corner c: V[next(c)] -> V[prev(c)]; its twin is the reverse.
+  const int nc = m.n_corners();
+  std::vector<std::pair<long long, int>> edges(nc);
+  auto key = [&](int from, int to) { return static_cast<long long>(from) * nv + to; };
+  for (int c = 0; c < nc; ++c) edges[c] = {key(m.V[L::next(c)], m.V[L::prev(c)]), c};
+  std::sort(edges.begin(), edges.end());
+  for (int i = 1; i < nc; ++i)
+    if (edges[i].first == edges[i - 1].first) return false;  // a directed edge twice
+  m.O.assign(nc, -1);
+  for (int c = 0; c < nc; ++c) {
+    const long long twin = key(m.V[L::prev(c)], m.V[L::next(c)]);
+    auto it = std::lower_bound(edges.begin(), edges.end(), std::pair<long long, int>{twin, -1});
+    if (it == edges.end() || it->first != twin) return false;  // a boundary edge
+    m.O[c] = it->second;
+  }
+  // One fan per vertex: the fan of its first corner holds all of its corners.
+  std::vector<int> corners(nv, 0);
+  m.vc.assign(nv, -1);
+  for (int c = 0; c < nc; ++c) {
+    ++corners[m.V[c]];
+    if (m.vc[m.V[c]] < 0) m.vc[m.V[c]] = c;
+  }
+  for (int v = 0; v < nv; ++v) {
+    if (m.vc[v] < 0) return false;  // unused vertex
+    if (valence(m, v) != corners[v]) return false;
+  }
+  return true;
+}
+
+void compact(LeanMesh& m) {
+  std::vector<int> index(m.n_vertices(), -1);
+  int nv = 0;
+  for (int v = 0; v < m.n_vertices(); ++v) {
+    if (m.vc[v] < 0) continue;
+    index[v] = nv;
+    m.p[nv] = m.p[v];
+    m.n[nv] = m.n[v];
+    ++nv;
+  }
+  m.p.resize(nv);
+  m.n.resize(nv);
+  std::vector<int> corner(m.n_corners(), -1);
+  int nc = 0;
+  for (int c = 0; c < m.n_corners(); ++c)
+    if (!m.dead[c / 3]) corner[c] = nc++;
+  std::vector<int> V(nc), O(nc);
+  for (int c = 0; c < m.n_corners(); ++c) {
+    if (corner[c] < 0) continue;
+    V[corner[c]] = index[m.V[c]];
+    O[corner[c]] = corner[m.O[c]];
+  }
+  m.V = std::move(V);
+  m.O = std::move(O);
+  m.dead.assign(nc / 3, 0);
+  m.vc.assign(nv, -1);
+  for (int c = 0; c < nc; ++c)
+    if (m.vc[m.V[c]] < 0) m.vc[m.V[c]] = c;
+}
+
+std::vector<int> euler_characteristics(const LeanMesh& m) {
+  const int nf = m.n_corners() / 3;
+  std::vector<int> comp(nf, -1), stack;
+  int n = 0;
+  for (int f0 = 0; f0 < nf; ++f0) {
+    if (comp[f0] >= 0) continue;
+    comp[f0] = n;
+    stack.push_back(f0);
+    while (!stack.empty()) {
+      const int f = stack.back();
+      stack.pop_back();
+      for (int k = 0; k < 3; ++k) {
+        const int g = m.O[3 * f + k] / 3;
+        if (comp[g] < 0) {
+          comp[g] = n;
+          stack.push_back(g);
+        }
+      }
+    }
+    ++n;
+  }
+  std::vector<long> F(n, 0), V(n, 0);
+  for (int f = 0; f < nf; ++f) ++F[comp[f]];
+  for (int v = 0; v < m.n_vertices(); ++v)
+    if (m.vc[v] >= 0) ++V[comp[m.vc[v] / 3]];
+  std::vector<int> chi(n);
+  for (int c = 0; c < n; ++c) chi[c] = static_cast<int>(V[c] - 3 * F[c] / 2 + F[c]);
+  return chi;
+}
+
+void to_trimesh(const LeanMesh& m, TriMesh* mesh) {
+  TriMesh& out = *mesh;
+  out.clear();
+  out.reserve(m.n_vertices(), m.n_corners() / 2, m.n_corners() / 3);
+  std::vector<TriMesh::VertexHandle> vh(m.n_vertices());
+  for (int v = 0; v < m.n_vertices(); ++v) {
+    vh[v] = out.add_vertex(to_om(m.p[v]));
+    out.set_normal(vh[v], to_om(m.n[v]));
+  }
+  for (int c = 0; c < m.n_corners(); c += 3)
+    out.add_face(vh[m.V[c]], vh[m.V[c + 1]], vh[m.V[c + 2]]);
+}
 
 void parallel_for(size_t n, int threads, const std::function<void(size_t, size_t, int)>& body) {
   threads = static_cast<int>(std::clamp<size_t>(threads, 1, std::max<size_t>(n / 256, 1)));
@@ -254,18 +483,20 @@ void parallel_for(size_t n, int threads, const std::function<void(size_t, size_t
   for (auto& th : pool) th.join();
 }
 
-void isotropic_remesh(TriMesh& mesh, const Projector& project, const RemeshOptions& o) {
+void isotropic_remesh(LeanMesh& mesh, const Projector& project, const RemeshOptions& o) {
   const double lo = 0.8 * o.target_edge, hi = 4.0 / 3.0 * o.target_edge;
   for (int it = 0; it < o.iterations; ++it) {
     split_long_edges(mesh, project, hi, o.threads);
     collapse_short_edges(mesh, lo, hi);
     flip_to_valence(mesh);
     smooth_tangentially(mesh, project, o.threads);
+    compact(mesh);
   }
-  // Every step skips deleted elements: one compaction at the end is enough (OpenMesh's
-  // garbage collection costs as much as the collapses).
-  mesh.garbage_collection();
+  // The last smoothing can bring vertices together where projections converge (a
+  // crease): such edges go.
+  collapse_short_edges(mesh, 0.25 * lo, hi);
   snap_to_surface(mesh, project, 1e-4 * o.target_edge, o.threads);
+  compact(mesh);
 }
 
 }  // namespace surfalign::detail

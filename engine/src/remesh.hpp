@@ -1,16 +1,49 @@
 // Isotropic remeshing (Botsch & Kobbelt 2004) onto an exact surface: split long
 // edges, collapse short ones, flip towards valence 6, tangential smoothing, each
 // moved vertex re-projected onto the surface by its closest-point function. Moves
-// that would fold a triangle against the surface normal are refused.
+// that would fold a triangle against the surface normal are refused. It works on a
+// corner table (Rossignac's: per corner its vertex and the opposite corner), three
+// flat arrays that the local operations rewrite in place; OpenMesh's general half-edge
+// operations cost as much as all the projections.
 #pragma once
 
 #include "surfalign/mesh.hpp"
 
 #include <Eigen/Core>
 
+#include <array>
 #include <functional>
+#include <vector>
 
 namespace surfalign::detail {
+
+// A closed, oriented triangle mesh as a corner table. Corner c = 3 f + k is corner k
+// of face f (counter-clockwise seen from outside); the edge opposite c joins
+// V[next(c)] and V[prev(c)], and O[c] is the corner facing c across it.
+struct LeanMesh {
+  std::vector<Eigen::Vector3d> p, n;  // per vertex: position, surface normal
+  std::vector<int> vc;                // per vertex: a corner at it (-1: removed)
+  std::vector<int> V, O;              // per corner
+  std::vector<char> dead;             // per face: removed
+
+  static int next(int c) { return c % 3 == 2 ? c - 2 : c + 1; }
+  static int prev(int c) { return c % 3 == 0 ? c + 2 : c - 1; }
+  // The next corner around the vertex of c.
+  int swing(int c) const { return next(O[next(c)]); }
+  int n_corners() const { return static_cast<int>(V.size()); }
+  int n_vertices() const { return static_cast<int>(p.size()); }
+};
+
+// The corner table of triangles (counter-clockwise); false unless they form a closed
+// oriented 2-manifold (every directed edge once with its twin, one fan per vertex).
+bool build_lean_mesh(std::vector<Eigen::Vector3d> points, std::vector<Eigen::Vector3d> normals,
+                     const std::vector<std::array<int, 3>>& triangles, LeanMesh* out);
+// Drops removed faces and vertices, keeping the order of the rest.
+void compact(LeanMesh& mesh);
+// Euler characteristic V - E + F of each connected component (of a compact mesh).
+std::vector<int> euler_characteristics(const LeanMesh& mesh);
+// The OpenMesh form, vertex normals from n (of a compact mesh), into an empty `out`.
+void to_trimesh(const LeanMesh& mesh, TriMesh* out);
 
 // Closest point on the surface and the outward normal there; false where undefined.
 // Calls with different slots (0 .. threads - 1) may run at once.
@@ -27,8 +60,8 @@ struct RemeshOptions {
 // t on its own thread with slot t (the caller runs range 0).
 void parallel_for(size_t n, int threads, const std::function<void(size_t, size_t, int)>& body);
 
-// Vertex normals of `mesh` must hold the surface normals on entry; they are kept up
-// to date.
-void isotropic_remesh(TriMesh& mesh, const Projector& project, const RemeshOptions& options);
+// Normals n of `mesh` must hold the surface normals on entry; they are kept up to
+// date. The result is compact.
+void isotropic_remesh(LeanMesh& mesh, const Projector& project, const RemeshOptions& options);
 
 }  // namespace surfalign::detail

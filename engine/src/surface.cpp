@@ -165,7 +165,7 @@ void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int 
 // The exact SES distance on a grid of spacing h over [lo, hi] (padded), polygonised by
 // marching tetrahedra, each vertex projected onto the exact surface.
 void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, double h,
-                double density, int threads, TriMesh* out, double* seconds_grid,
+                double density, int threads, detail::LeanMesh* out, double* seconds_grid,
                 double* seconds_polygonise) {
   const double t0 = now();
   Vector3d origin;
@@ -187,44 +187,42 @@ void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, do
   detail::Polygonised poly = detail::marching_tetrahedra(values, dims[0], dims[1], dims[2], origin, h);
   values.clear();
   values.shrink_to_fit();
-  TriMesh& m = *out;
-  m.clear();
   const size_t nv = poly.vertices.size();
-  std::vector<Vector3d> on(nv), normal(nv);
-  std::vector<char> placed(nv, 0);
+  std::vector<Vector3d> on(nv), normal(nv, Vector3d::Zero());
   detail::parallel_for(nv, threads, [&](size_t begin, size_t end, int slot) {
     for (size_t i = begin; i < end; ++i) {
       const Vector3d& p = poly.vertices[i];
-      placed[i] = f.project(p, &on[i], &normal[i], slot) && (on[i] - p).norm() < 2 * h;
+      Vector3d n;
+      if (f.project(p, &on[i], &n, slot) && (on[i] - p).norm() < 2 * h)
+        normal[i] = n;
+      else
+        on[i] = p;  // normal stays zero: set below
     }
   });
-  std::vector<TriMesh::VertexHandle> vh(nv);
-  for (size_t i = 0; i < nv; ++i) {
-    if (placed[i]) {
-      vh[i] = m.add_vertex(to_om(on[i]));
-      m.set_normal(vh[i], to_om(normal[i]));
-    } else {
-      vh[i] = m.add_vertex(to_om(poly.vertices[i]));
-      m.set_normal(vh[i], OpenMesh::Vec3d(0, 0, 0));
-    }
-  }
-  int failed_faces = 0;
-  for (const auto& t : poly.triangles)
-    if (!m.add_face(vh[t[0]], vh[t[1]], vh[t[2]]).is_valid()) ++failed_faces;
-  if (failed_faces)
-    throw std::runtime_error("surface polygonisation produced " + std::to_string(failed_faces) +
-                             " faces that do not form a manifold");
+  if (!detail::build_lean_mesh(std::move(on), std::move(normal), poly.triangles, out))
+    throw std::runtime_error("surface polygonisation produced faces that do not form a "
+                             "closed manifold");
   // Vertices the projection could not place (cusps) take the mesh normal.
-  m.update_face_normals();
-  for (auto v : m.vertices())
-    if (m.normal(v).sqrnorm() == 0) m.set_normal(v, m.calc_vertex_normal(v));
+  detail::LeanMesh& m = *out;
+  for (int v = 0; v < m.n_vertices(); ++v) {
+    if (m.n[v].squaredNorm() != 0) continue;
+    Vector3d sum = Vector3d::Zero();
+    int c = m.vc[v];
+    do {
+      sum += (m.p[m.V[detail::LeanMesh::next(c)]] - m.p[v])
+                 .cross(m.p[m.V[detail::LeanMesh::prev(c)]] - m.p[v])
+                 .normalized();
+      c = m.swing(c);
+    } while (c != m.vc[v]);
+    m.n[v] = sum.normalized();
+  }
   *seconds_polygonise = now() - t1;
 }
 
 // Handles (genus) summed over the components of a closed mesh.
-int count_handles(const TriMesh& m) {
+int count_handles(const detail::LeanMesh& m) {
   int handles = 0;
-  for (int chi : check_manifold(m).euler) handles += std::max(0, (2 - chi) / 2);
+  for (int chi : detail::euler_characteristics(m)) handles += std::max(0, (2 - chi) / 2);
   return handles;
 }
 
@@ -256,23 +254,23 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   const int threads = std::clamp<int>(
       o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()), 1,
       SesDistance::kCacheSlots);
-  TriMesh& m = out.mesh;
-  polygonise(f, lo, hi, h, o.vertex_density, threads, &m, &out.seconds_grid,
+  detail::LeanMesh lean;
+  polygonise(f, lo, hi, h, o.vertex_density, threads, &lean, &out.seconds_grid,
              &out.seconds_polygonise);
   out.grid_spacing = h;
   // A neck or crease narrower than the grid can come out as a handle the surface does
   // not have (3FRJ_A49 at 20 per Å²). Handles from the grid vanish on a finer one; real
   // ones (a macrocycle the probe passes through) stay, and then the coarse mesh is kept.
-  for (int refine = 0, handles = count_handles(m); refine < 2 && handles > 0; ++refine) {
+  for (int refine = 0, handles = count_handles(lean); refine < 2 && handles > 0; ++refine) {
     const double finer = out.grid_spacing * 0.6;
     double sg = 0, sp = 0;
-    TriMesh candidate;
+    detail::LeanMesh candidate;
     polygonise(f, lo, hi, finer, o.vertex_density, threads, &candidate, &sg, &sp);
     out.seconds_grid += sg;
     out.seconds_polygonise += sp;
     const int fewer = count_handles(candidate);
     if (fewer >= handles) break;
-    polygonise(f, lo, hi, finer, o.vertex_density, threads, &m, &sg, &sp);  // in place: see above
+    lean = std::move(candidate);
     out.grid_spacing = finer;
     handles = fewer;
   }
@@ -285,7 +283,9 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   ro.target_edge = edge;
   ro.iterations = o.remesh_iterations;
   ro.threads = threads;
-  detail::isotropic_remesh(m, project, ro);
+  detail::isotropic_remesh(lean, project, ro);
+  TriMesh& m = out.mesh;
+  detail::to_trimesh(lean, &m);
   double t3 = now();
   out.seconds_remesh = t3 - t2;
 
