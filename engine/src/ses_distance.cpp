@@ -135,11 +135,11 @@ struct SesDistance::Impl {
   };
   struct Local {
     std::vector<int> spheres, circles, points;
-    std::vector<char> exposed;  // per local sphere: its projection may be exposed here
     std::vector<LocalSphere> ls;
     std::vector<LocalCircle> lc;
     std::vector<Vector3d> lp;
     std::vector<double> d2, depth;  // scratch, per local sphere
+    std::vector<int> scratch;
   };
 
   // Two levels: 0.5 Å cells gather their features from the atom hash; their eight
@@ -179,25 +179,79 @@ struct SesDistance::Impl {
     }
     Local& L = cache[key];
     Vector3d centre = kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
-    prune(centre, 0.5 * std::sqrt(3.0) * kCacheCell, pit->second, &L, true);
+    prune_child(centre, 0.5 * std::sqrt(3.0) * kCacheCell, pit->second, &L);
     return L;
+  }
+
+  // The pruning of prune(), from the packed lists of a parent cell
+  // straight into the packed lists of a child (which keeps no index lists: no cell is
+  // pruned from it). The same features in the same order.
+  void prune_child(const Vector3d& q, double r, Local& in, Local* out) const {
+    SesQuery c = eval(q, in);
+    const size_t n = in.ls.size();
+    if (!c.has_probe) {
+      out->ls = in.ls;
+      out->lc = in.lc;
+      out->lp = in.lp;
+    } else {
+      const double keep = (q - c.probe).norm() + 2 * r;
+      // For x within r of q the nearest point of a sphere or circle moves by at most
+      // delta from that of q (|u/|u| - v/|v|| <= 2 |u - v| / |v|); if one burier holds
+      // that point deeper than delta, it buries it for the whole cell.
+      auto held = [&](const Vector3d& p, double delta, int from, int to) {
+        for (int k = from; k < to; ++k) {
+          const double lim = buriers[k].inner - delta;
+          if (lim > 0 && (p - buriers[k].c).squaredNorm() < lim * lim) return true;
+        }
+        return false;
+      };
+      std::vector<int>& index = in.scratch;  // parent local -> child local
+      index.assign(n, -1);
+      out->ls.reserve(n);
+      for (size_t a = 0; a < n; ++a) {
+        LocalSphere sp = in.ls[a];
+        Vector3d b = q - sp.c;
+        const double len = b.norm();
+        if (!(std::abs(len - sp.R) < keep)) continue;
+        if (sp.candidate && len > 2 * r && held(sp.c + b * (sp.R / len), 2 * sp.R * r / len, sp.from, sp.to))
+          sp.candidate = false;
+        index[a] = static_cast<int>(out->ls.size());
+        out->ls.push_back(sp);
+      }
+      out->lc.reserve(in.lc.size());
+      for (const LocalCircle& ci : in.lc) {
+        // Distance from q to the circle, exactly.
+        Vector3d u = q - ci.centre;
+        const double along = u.dot(ci.axis);
+        Vector3d w = u - along * ci.axis;
+        const double wl = w.norm();
+        const double off = wl - ci.radius;
+        if (!(along * along + off * off < keep * keep)) continue;
+        if (wl > 2 * r && held(ci.centre + w * (ci.radius / wl), 2 * ci.radius * r / wl, ci.from, ci.to))
+          continue;
+        LocalCircle kept = ci;
+        kept.a = index[ci.a];
+        kept.b = index[ci.b];
+        out->lc.push_back(kept);
+      }
+      for (const Vector3d& tp : in.lp)
+        if ((q - tp).norm() < keep) out->lp.push_back(tp);
+    }
+    out->d2.resize(out->ls.size());
+    out->depth.resize(out->ls.size());
   }
 
   // Keeps in `out` the features of `in` that can be nearest for some point within r of
   // q: with D(q) exact, D(x) <= D(q) + r, so a feature farther than D(q) + 2r from q
   // never wins. Every sphere containing a point of the cell passes the same test, so
   // "deepest sphere" and "inside the SAS" stay exact. `out` may be `in`.
-  // With `buried_here`, also drops the candidates (nearest point of a sphere or of a
-  // circle) that one sphere buries for every point of the cell: most of those nearer
-  // than the answer, which would each need a burial test in every query.
-  void prune(const Vector3d& q, double r, Local& in, Local* out, bool buried_here = false) const {
+  void prune(const Vector3d& q, double r, Local& in, Local* out) const {
     SesQuery c = eval(q, in);
     if (!c.has_probe) {
       if (out != &in) {
         out->spheres = in.spheres;
         out->circles = in.circles;
         out->points = in.points;
-        out->exposed.clear();
         finish_local(out);
       }
       return;
@@ -221,45 +275,9 @@ struct SesDistance::Impl {
     std::vector<int> pts;
     for (int t : in.points)
       if ((q - points[t].p).norm() < keep) pts.push_back(t);
-    std::vector<char> exposed;
-    if (buried_here) {
-      // For x within r of q the nearest point of a sphere or circle moves by at most
-      // delta from that of q (|u/|u| - v/|v|| <= 2 |u - v| / |v|); if one burier holds
-      // that point deeper than delta, it buries it for the whole cell.
-      auto held = [&](const Vector3d& p, double delta, int from, int to) {
-        for (int k = from; k < to; ++k) {
-          const double lim = buriers[k].inner - delta;
-          if (lim > 0 && (p - buriers[k].c).squaredNorm() < lim * lim) return true;
-        }
-        return false;
-      };
-      exposed.resize(spheres.size(), 1);
-      for (size_t a = 0; a < spheres.size(); ++a) {
-        const int i = spheres[a];
-        Vector3d b = q - s[i].c;
-        const double len = b.norm();
-        if (len <= 2 * r) continue;
-        const Vector3d p = s[i].c + b * (s[i].R / len);
-        if (held(p, 2 * s[i].R * r / len, sphere_buriers[i], sphere_buriers[i + 1]))
-          exposed[a] = 0;
-      }
-      std::vector<int> kept;
-      for (int cidx : circ) {
-        const Circle& ci = circles[cidx];
-        Vector3d u = q - ci.centre;
-        Vector3d w = u - u.dot(ci.axis) * ci.axis;
-        const double wl = w.norm();
-        if (wl > 2 * r && held(ci.centre + w * (ci.radius / wl), 2 * ci.radius * r / wl,
-                               circle_buriers[cidx], circle_buriers[cidx + 1]))
-          continue;
-        kept.push_back(cidx);
-      }
-      circ = std::move(kept);
-    }
     out->spheres = std::move(spheres);
     out->circles = std::move(circ);
     out->points = std::move(pts);
-    out->exposed = std::move(exposed);
     finish_local(out);
   }
 
@@ -289,8 +307,7 @@ struct SesDistance::Impl {
     for (size_t a = 0; a < n; ++a) {
       const int i = L->spheres[a];
       const Sphere& sp = s[i];
-      const bool candidate = sp.candidate && (L->exposed.empty() || L->exposed[a]);
-      L->ls[a] = {sp.c, sp.R, sp.R2, candidate, sphere_buriers[i], sphere_buriers[i + 1]};
+      L->ls[a] = {sp.c, sp.R, sp.R2, sp.candidate, sphere_buriers[i], sphere_buriers[i + 1]};
     }
     auto local_index = [&](int i) {
       return static_cast<int>(std::lower_bound(L->spheres.begin(), L->spheres.end(), i) -
