@@ -158,7 +158,7 @@ int find_edge(const LeanMesh& m, int a, int b) {
   return found;
 }
 
-void split_long_edges(LeanMesh& m, const Projector& project, double hi, int threads) {
+void split_long_edges(LeanMesh& m, const Projector& project, double hi, const Slabs& slabs) {
   const double hi2 = hi * hi;
   // The midpoints of the edges that are long at the start, projected in parallel; the
   // loop uses them where the edge still has the same ends.
@@ -166,16 +166,16 @@ void split_long_edges(LeanMesh& m, const Projector& project, double hi, int thre
   std::vector<char> pre_ok(n0, 0);
   std::vector<std::pair<int, int>> pre_ends(n0, {-1, -1});
   std::vector<Vector3d> pre_on(n0), pre_n(n0);
-  parallel_for(n0, threads, [&](size_t begin, size_t end, int slot) {
-    for (size_t i = begin; i < end; ++i) {
-      const int c = static_cast<int>(i);
-      if (!live_edge(m, c)) continue;
-      const int a = m.V[L::next(c)], b = m.V[L::prev(c)];
-      if ((m.p[a] - m.p[b]).squaredNorm() <= hi2) continue;
-      pre_ends[i] = {a, b};
-      pre_ok[i] = project(0.5 * (m.p[a] + m.p[b]), &pre_on[i], &pre_n[i], slot);
-    }
-  });
+  parallel_for(
+      n0, slabs, [&](size_t i) { return m.p[m.V[L::next(static_cast<int>(i))]].z(); },
+      [&](size_t i, int slot) {
+        const int c = static_cast<int>(i);
+        if (!live_edge(m, c)) return;
+        const int a = m.V[L::next(c)], b = m.V[L::prev(c)];
+        if ((m.p[a] - m.p[b]).squaredNorm() <= hi2) return;
+        pre_ends[i] = {a, b};
+        pre_ok[i] = project(0.5 * (m.p[a] + m.p[b]), &pre_on[i], &pre_n[i], slot);
+      });
   // First the long edges of the mesh as it was, then once more the long edges the
   // splits made (halves and spokes: enough for a factor 4 in length, and a bound
   // however the projection behaves). Each list is taken before its sweep: a split
@@ -201,7 +201,7 @@ void split_long_edges(LeanMesh& m, const Projector& project, double hi, int thre
         on = pre_on[c];
         n = pre_n[c];
       } else {
-        projected = project(0.5 * (pa + pb), &on, &n, 0);
+        projected = project(0.5 * (pa + pb), &on, &n, slabs.of(pa.z()));
       }
       // The projected midpoint must split the edge: both halves clearly shorter. Across
       // a crease (where two concave patches meet) it lands by one end; such an edge
@@ -286,27 +286,27 @@ void flip_to_valence(LeanMesh& m) {
   }
 }
 
-void smooth_tangentially(LeanMesh& m, const Projector& project, int threads) {
+void smooth_tangentially(LeanMesh& m, const Projector& project, const Slabs& slabs) {
   const size_t n = m.n_vertices();
   // Every target and its projection depend on the positions before the pass only: all
   // computed first, in parallel; the moves that keep the orientation follow in order.
   std::vector<Vector3d> on(n), nrm(n);
   std::vector<char> ok(n, 0);
-  parallel_for(n, threads, [&](size_t begin, size_t end, int slot) {
-    for (size_t v = begin; v < end; ++v) {
-      if (m.vc[v] < 0) continue;
-      Vector3d c = Vector3d::Zero();
-      int k = 0;
-      around(m, m.vc[v], [&](int x) {
-        c += m.p[m.V[L::next(x)]];
-        ++k;
+  parallel_for(
+      n, slabs, [&](size_t v) { return m.p[v].z(); },
+      [&](size_t v, int slot) {
+        if (m.vc[v] < 0) return;
+        Vector3d c = Vector3d::Zero();
+        int k = 0;
+        around(m, m.vc[v], [&](int x) {
+          c += m.p[m.V[L::next(x)]];
+          ++k;
+        });
+        const Vector3d& p = m.p[v];
+        const Vector3d& nv = m.n[v];
+        Vector3d d = c / std::max(k, 1) - p;
+        ok[v] = project(p + 0.5 * (d - d.dot(nv) * nv), &on[v], &nrm[v], slot);
       });
-      const Vector3d& p = m.p[v];
-      const Vector3d& nv = m.n[v];
-      Vector3d d = c / std::max(k, 1) - p;
-      ok[v] = project(p + 0.5 * (d - d.dot(nv) * nv), &on[v], &nrm[v], slot);
-    }
-  });
   for (size_t v = 0; v < n; ++v) {
     if (!ok[v] || !keeps_orientation(m, m.vc[v], on[v], nrm[v])) continue;
     m.p[v] = on[v];
@@ -317,15 +317,16 @@ void smooth_tangentially(LeanMesh& m, const Projector& project, int threads) {
 // Vertices the remeshing could not project (moving them would have folded a triangle,
 // typically next to a cusp) are moved now if they can be, else merged into the
 // neighbour that keeps every triangle facing out.
-void snap_to_surface(LeanMesh& m, const Projector& project, double tol, int threads) {
+void snap_to_surface(LeanMesh& m, const Projector& project, double tol, const Slabs& slabs) {
   // A collapse moves no surviving vertex: every projection can be made first.
   const size_t nv = m.n_vertices();
   std::vector<Vector3d> pre_on(nv), pre_n(nv);
   std::vector<char> pre_ok(nv, 0);
-  parallel_for(nv, threads, [&](size_t begin, size_t end, int slot) {
-    for (size_t v = begin; v < end; ++v)
-      if (m.vc[v] >= 0) pre_ok[v] = project(m.p[v], &pre_on[v], &pre_n[v], slot);
-  });
+  parallel_for(
+      nv, slabs, [&](size_t v) { return m.p[v].z(); },
+      [&](size_t v, int slot) {
+        if (m.vc[v] >= 0) pre_ok[v] = project(m.p[v], &pre_on[v], &pre_n[v], slot);
+      });
   for (size_t v = 0; v < nv; ++v) {
     if (m.vc[v] < 0) continue;
     const Vector3d p = m.p[v];
@@ -475,27 +476,53 @@ void to_trimesh(const LeanMesh& m, TriMesh* mesh) {
     out.add_face(vh[m.V[c]], vh[m.V[c + 1]], vh[m.V[c + 2]]);
 }
 
-void parallel_for(size_t n, int threads, const std::function<void(size_t, size_t, int)>& body) {
-  threads = static_cast<int>(std::clamp<size_t>(threads, 1, std::max<size_t>(n / 256, 1)));
+int Slabs::of(double z) const {
+  return static_cast<int>(std::upper_bound(cuts.begin(), cuts.end(), z) - cuts.begin());
+}
+
+Slabs Slabs::balanced(const std::vector<Vector3d>& points, int threads) {
+  Slabs out;
+  if (threads <= 1 || points.size() < 1024) return out;
+  std::vector<double> z(points.size());
+  for (size_t i = 0; i < points.size(); ++i) z[i] = points[i].z();
+  std::sort(z.begin(), z.end());
+  for (int t = 1; t < threads; ++t) out.cuts.push_back(z[z.size() * t / threads]);
+  return out;
+}
+
+void parallel_for(size_t n, const Slabs& slabs, const std::function<double(size_t)>& z,
+                  const std::function<void(size_t, int)>& body) {
+  const int threads = slabs.count();
+  if (threads == 1) {
+    for (size_t i = 0; i < n; ++i) body(i, 0);
+    return;
+  }
+  // Slots first: the body may move the points z() reads.
+  std::vector<unsigned char> slot(n);
+  for (size_t i = 0; i < n; ++i) slot[i] = static_cast<unsigned char>(slabs.of(z(i)));
+  auto run = [&](int t) {
+    for (size_t i = 0; i < n; ++i)
+      if (slot[i] == t) body(i, t);
+  };
   std::vector<std::thread> pool;
-  for (int t = 1; t < threads; ++t) pool.emplace_back(body, n * t / threads, n * (t + 1) / threads, t);
-  body(0, n / threads, 0);
+  for (int t = 1; t < threads; ++t) pool.emplace_back(run, t);
+  run(0);
   for (auto& th : pool) th.join();
 }
 
 void isotropic_remesh(LeanMesh& mesh, const Projector& project, const RemeshOptions& o) {
   const double lo = 0.8 * o.target_edge, hi = 4.0 / 3.0 * o.target_edge;
   for (int it = 0; it < o.iterations; ++it) {
-    split_long_edges(mesh, project, hi, o.threads);
+    split_long_edges(mesh, project, hi, o.slabs);
     collapse_short_edges(mesh, lo, hi);
     flip_to_valence(mesh);
-    smooth_tangentially(mesh, project, o.threads);
+    smooth_tangentially(mesh, project, o.slabs);
     compact(mesh);
   }
   // The last smoothing can bring vertices together where projections converge (a
   // crease): such edges go.
   collapse_short_edges(mesh, 0.25 * lo, hi);
-  snap_to_surface(mesh, project, 1e-4 * o.target_edge, o.threads);
+  snap_to_surface(mesh, project, 1e-4 * o.target_edge, o.slabs);
   compact(mesh);
 }
 

@@ -50,15 +50,26 @@ void to_trimesh(const LeanMesh& mesh, TriMesh* out);
 using Projector = std::function<bool(const Eigen::Vector3d& x, Eigen::Vector3d* on_surface,
                                      Eigen::Vector3d* normal, int slot)>;
 
+// Space cut into slabs along z with about as many points each, one per thread: work at
+// a point goes to the thread of its slab, so each thread's query cache covers its own
+// part of the surface and no cell is set up twice.
+struct Slabs {
+  std::vector<double> cuts;  // ascending; slab t is [cuts[t - 1], cuts[t])
+  int count() const { return static_cast<int>(cuts.size()) + 1; }
+  int of(double z) const;
+  static Slabs balanced(const std::vector<Eigen::Vector3d>& points, int threads);
+};
+
+// Runs body(i, slot) for every i in [0, n), slot = slabs.of(z(i)) taken before any body
+// runs, slot t on thread t (the caller runs slot 0).
+void parallel_for(size_t n, const Slabs& slabs, const std::function<double(size_t)>& z,
+                  const std::function<void(size_t, int)>& body);
+
 struct RemeshOptions {
   double target_edge = 0.24;  // Å
   int iterations = 4;
-  int threads = 1;  // for the projections; the result does not depend on it
+  Slabs slabs;  // for the projections; the result does not depend on them
 };
-
-// Runs body(begin, end, slot) over [0, n) cut into `threads` contiguous ranges, range
-// t on its own thread with slot t (the caller runs range 0).
-void parallel_for(size_t n, int threads, const std::function<void(size_t, size_t, int)>& body);
 
 // Normals n of `mesh` must hold the surface normals on entry; they are kept up to
 // date. The result is compact.

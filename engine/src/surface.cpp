@@ -126,20 +126,21 @@ double min_angle_deg(const TriMesh& m, TriMesh::FaceHandle f) {
 // quadratic deviation exactly) makes the mesh unbiased: its enclosed volume and area
 // converge an order faster. The offset is capped at max_offset.
 void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int passes,
-                       int threads) {
+                       const detail::Slabs& slabs) {
   std::vector<double> offset(m.n_vertices(), 0.0), edge_dev(m.n_edges());
   std::vector<double> sum(m.n_vertices()), wsum(m.n_vertices());
   for (int pass = 0; pass < passes; ++pass) {
-    detail::parallel_for(m.n_edges(), threads, [&](size_t begin, size_t end, int slot) {
-      for (size_t i = begin; i < end; ++i) {
-        auto e = m.edge_handle(static_cast<int>(i));
-        if (m.status(e).deleted()) continue;
-        auto h = m.halfedge_handle(e, 0);
-        const Vector3d mid =
-            0.5 * to_eigen(m.point(m.from_vertex_handle(h)) + m.point(m.to_vertex_handle(h)));
-        edge_dev[i] = f.query_cached(mid, slot).value;
-      }
-    });
+    auto from = [&](size_t i) {
+      return m.point(m.from_vertex_handle(m.halfedge_handle(m.edge_handle(static_cast<int>(i)), 0)));
+    };
+    detail::parallel_for(
+        m.n_edges(), slabs, [&](size_t i) { return from(i)[2]; },
+        [&](size_t i, int slot) {
+          auto h = m.halfedge_handle(m.edge_handle(static_cast<int>(i)), 0);
+          const Vector3d mid =
+              0.5 * to_eigen(m.point(m.from_vertex_handle(h)) + m.point(m.to_vertex_handle(h)));
+          edge_dev[i] = f.query_cached(mid, slot).value;
+        });
     std::fill(sum.begin(), sum.end(), 0.0);
     std::fill(wsum.begin(), wsum.end(), 0.0);
     for (auto fh : m.faces()) {
@@ -165,8 +166,8 @@ void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int 
 // The exact SES distance on a grid of spacing h over [lo, hi] (padded), polygonised by
 // marching tetrahedra, each vertex projected onto the exact surface.
 void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, double h,
-                double density, int threads, detail::LeanMesh* out, double* seconds_grid,
-                double* seconds_polygonise) {
+                double density, int threads, detail::LeanMesh* out, detail::Slabs* slabs,
+                double* seconds_grid, double* seconds_polygonise) {
   const double t0 = now();
   Vector3d origin;
   int dims[3];
@@ -189,16 +190,17 @@ void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, do
   values.shrink_to_fit();
   const size_t nv = poly.vertices.size();
   std::vector<Vector3d> on(nv), normal(nv, Vector3d::Zero());
-  detail::parallel_for(nv, threads, [&](size_t begin, size_t end, int slot) {
-    for (size_t i = begin; i < end; ++i) {
-      const Vector3d& p = poly.vertices[i];
-      Vector3d n;
-      if (f.project(p, &on[i], &n, slot) && (on[i] - p).norm() < 2 * h)
-        normal[i] = n;
-      else
-        on[i] = p;  // normal stays zero: set below
-    }
-  });
+  *slabs = detail::Slabs::balanced(poly.vertices, threads);
+  detail::parallel_for(
+      nv, *slabs, [&](size_t i) { return poly.vertices[i].z(); },
+      [&](size_t i, int slot) {
+        const Vector3d& p = poly.vertices[i];
+        Vector3d n;
+        if (f.project(p, &on[i], &n, slot) && (on[i] - p).norm() < 2 * h)
+          normal[i] = n;
+        else
+          on[i] = p;  // normal stays zero: set below
+      });
   if (!detail::build_lean_mesh(std::move(on), std::move(normal), poly.triangles, out))
     throw std::runtime_error("surface polygonisation produced faces that do not form a "
                              "closed manifold");
@@ -255,7 +257,8 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
       o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()), 1,
       SesDistance::kCacheSlots);
   detail::LeanMesh lean;
-  polygonise(f, lo, hi, h, o.vertex_density, threads, &lean, &out.seconds_grid,
+  detail::Slabs slabs;
+  polygonise(f, lo, hi, h, o.vertex_density, threads, &lean, &slabs, &out.seconds_grid,
              &out.seconds_polygonise);
   out.grid_spacing = h;
   // A neck or crease narrower than the grid can come out as a handle the surface does
@@ -265,12 +268,15 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
     const double finer = out.grid_spacing * 0.6;
     double sg = 0, sp = 0;
     detail::LeanMesh candidate;
-    polygonise(f, lo, hi, finer, o.vertex_density, threads, &candidate, &sg, &sp);
+    detail::Slabs candidate_slabs;
+    polygonise(f, lo, hi, finer, o.vertex_density, threads, &candidate, &candidate_slabs, &sg,
+               &sp);
     out.seconds_grid += sg;
     out.seconds_polygonise += sp;
     const int fewer = count_handles(candidate);
     if (fewer >= handles) break;
     lean = std::move(candidate);
+    slabs = std::move(candidate_slabs);
     out.grid_spacing = finer;
     handles = fewer;
   }
@@ -282,14 +288,14 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   detail::RemeshOptions ro;
   ro.target_edge = edge;
   ro.iterations = o.remesh_iterations;
-  ro.threads = threads;
+  ro.slabs = slabs;
   detail::isotropic_remesh(lean, project, ro);
   TriMesh& m = out.mesh;
   detail::to_trimesh(lean, &m);
   double t3 = now();
   out.seconds_remesh = t3 - t2;
 
-  if (o.unbias) remove_chord_bias(m, f, o.max_offset, kUnbiasPasses, threads);
+  if (o.unbias) remove_chord_bias(m, f, o.max_offset, kUnbiasPasses, slabs);
 
   // Interior cavities are components enclosing negative volume; keep the rest.
   int nc = 0;
@@ -317,10 +323,11 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
 
   out.max_abs_distance = 0;
   out.nearest_atom.resize(m.n_vertices());
-  std::vector<double> worst(threads, 0.0);
+  std::vector<double> worst(slabs.count(), 0.0);
   // Each vertex is read and written by one thread only.
-  detail::parallel_for(m.n_vertices(), threads, [&](size_t begin, size_t end, int slot) {
-    for (size_t i = begin; i < end; ++i) {
+  detail::parallel_for(
+      m.n_vertices(), slabs, [&](size_t i) { return m.point(m.vertex_handle(static_cast<int>(i)))[2]; },
+      [&](size_t i, int slot) {
       const auto v = m.vertex_handle(static_cast<int>(i));
       Vector3d p = to_eigen(m.point(v));
       double d = f.query_cached(p, slot).value;
@@ -335,7 +342,6 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
       out.nearest_atom[i] = f.nearest_atom(p);
       m.set_point(v, to_om(centroid + R * p));
       m.set_normal(v, to_om(R * to_eigen(m.normal(v))));
-    }
   });
   for (double w : worst) out.max_abs_distance = std::max(out.max_abs_distance, w);
   m.update_face_normals();
