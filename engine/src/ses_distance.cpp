@@ -142,9 +142,10 @@ struct SesDistance::Impl {
     std::vector<int> scratch;
   };
 
-  // Two levels: 0.5 Å cells gather their features from the atom hash; their eight
-  // 0.25 Å children, where queries look, prune the parent's lists again (the smaller
-  // the cell, the fewer features can be nearest for some point of it).
+  // Two levels: 1 Å cells gather their features from the atom hash; their 0.25 Å
+  // children, where queries look, prune the parent's lists again (the smaller the cell,
+  // the fewer features can be nearest for some point of it). A surface crosses about a
+  // dozen children of a parent: the costly gathering is shared by them.
   static constexpr double kCacheCell = 0.25;
   struct CacheSlot {
     std::unordered_map<long long, Local> cache, coarse_cache;
@@ -164,13 +165,13 @@ struct SesDistance::Impl {
     const long long key = cell_key(ix, iy, iz);
     auto it = cache.find(key);
     if (it != cache.end()) return it->second;
-    // The parent: floor division by two, also for negative indices.
-    const long long px = ix >> 1, py = iy >> 1, pz = iz >> 1;
+    // The parent: floor division by four, also for negative indices.
+    const long long px = ix >> 2, py = iy >> 2, pz = iz >> 2;
     const long long pkey = cell_key(px, py, pz);
     auto pit = coarse_cache.find(pkey);
     if (pit == coarse_cache.end()) {
       Local& P = coarse_cache[pkey];
-      const double h = 2 * kCacheCell;
+      const double h = 4 * kCacheCell;
       Vector3d centre = h * Vector3d(px + 0.5, py + 0.5, pz + 0.5);
       const double r = 0.5 * std::sqrt(3.0) * h;
       gather(centre, r, &P);
