@@ -71,6 +71,7 @@ void split(LeanMesh& m, int c, const Vector3d& q, const Vector3d& nq) {
   const int M = m.n_vertices();
   m.p.push_back(q);
   m.n.push_back(nq);
+  m.placed.push_back(1);
   m.vc.push_back(c2);
   const int g = m.n_corners(), h = g + 3;
   m.V.insert(m.V.end(), {A, M, C, D, M, B});
@@ -311,6 +312,7 @@ void smooth_tangentially(LeanMesh& m, const Projector& project, const Slabs& sla
     if (!ok[v] || !keeps_orientation(m, m.vc[v], on[v], nrm[v])) continue;
     m.p[v] = on[v];
     m.n[v] = nrm[v];
+    m.placed[v] = 1;
   }
 }
 
@@ -322,18 +324,21 @@ void snap_to_surface(LeanMesh& m, const Projector& project, double tol, const Sl
   const size_t nv = m.n_vertices();
   std::vector<Vector3d> pre_on(nv), pre_n(nv);
   std::vector<char> pre_ok(nv, 0);
+  // A vertex placed by a projection is on the surface: projecting it again gives it.
   parallel_for(
       nv, slabs, [&](size_t v) { return m.p[v].z(); },
       [&](size_t v, int slot) {
-        if (m.vc[v] >= 0) pre_ok[v] = project(m.p[v], &pre_on[v], &pre_n[v], slot);
+        if (m.vc[v] >= 0 && !m.placed[v])
+          pre_ok[v] = project(m.p[v], &pre_on[v], &pre_n[v], slot);
       });
   for (size_t v = 0; v < nv; ++v) {
-    if (m.vc[v] < 0) continue;
+    if (m.vc[v] < 0 || m.placed[v]) continue;
     const Vector3d p = m.p[v];
     if (pre_ok[v] && (pre_on[v] - p).norm() <= tol) continue;
     if (pre_ok[v] && keeps_orientation(m, m.vc[v], pre_on[v], pre_n[v])) {
       m.p[v] = pre_on[v];
       m.n[v] = pre_n[v];
+      m.placed[v] = 1;
       continue;
     }
     // Corner y at v: collapsing the edge opposite x = prev(y) merges v into V[next(y)].
@@ -366,6 +371,8 @@ bool build_lean_mesh(std::vector<Vector3d> points, std::vector<Vector3d> normals
   m.p = std::move(points);
   m.n = std::move(normals);
   m.n.resize(m.p.size(), Vector3d::Zero());
+  m.placed.resize(m.p.size());
+  for (size_t v = 0; v < m.p.size(); ++v) m.placed[v] = m.n[v].squaredNorm() != 0;
   m.V.clear();
   m.V.reserve(3 * triangles.size());
   for (const auto& t : triangles) {
@@ -374,20 +381,28 @@ bool build_lean_mesh(std::vector<Vector3d> points, std::vector<Vector3d> normals
     m.V.insert(m.V.end(), {t[0], t[1], t[2]});
   }
   m.dead.assign(triangles.size(), 0);
-  // Directed edge of corner c: V[next(c)] -> V[prev(c)]; its twin is the reverse.
+  // Directed edge of corner c: V[next(c)] -> V[prev(c)]; its twin is the reverse. The
+  // corners grouped by the start of their edge (a few per vertex) find both.
   const int nc = m.n_corners();
-  std::vector<std::pair<long long, int>> edges(nc);
-  auto key = [&](int from, int to) { return static_cast<long long>(from) * nv + to; };
-  for (int c = 0; c < nc; ++c) edges[c] = {key(m.V[L::next(c)], m.V[L::prev(c)]), c};
-  std::sort(edges.begin(), edges.end());
-  for (int i = 1; i < nc; ++i)
-    if (edges[i].first == edges[i - 1].first) return false;  // a directed edge twice
+  std::vector<int> start(nv + 1, 0), by_start(nc);
+  for (int c = 0; c < nc; ++c) ++start[m.V[L::next(c)] + 1];
+  for (int v = 0; v < nv; ++v) start[v + 1] += start[v];
+  {
+    std::vector<int> fill(start.begin(), start.end() - 1);
+    for (int c = 0; c < nc; ++c) by_start[fill[m.V[L::next(c)]]++] = c;
+  }
   m.O.assign(nc, -1);
   for (int c = 0; c < nc; ++c) {
-    const long long twin = key(m.V[L::prev(c)], m.V[L::next(c)]);
-    auto it = std::lower_bound(edges.begin(), edges.end(), std::pair<long long, int>{twin, -1});
-    if (it == edges.end() || it->first != twin) return false;  // a boundary edge
-    m.O[c] = it->second;
+    const int u = m.V[L::next(c)], w = m.V[L::prev(c)];
+    int same = 0, twin = -1, twins = 0;
+    for (int k = start[u]; k < start[u + 1]; ++k) same += m.V[L::prev(by_start[k])] == w;
+    for (int k = start[w]; k < start[w + 1]; ++k)
+      if (m.V[L::prev(by_start[k])] == u) {
+        twin = by_start[k];
+        ++twins;
+      }
+    if (same != 1 || twins != 1) return false;  // a directed edge twice, or a boundary
+    m.O[c] = twin;
   }
   // One fan per vertex: the fan of its first corner holds all of its corners.
   std::vector<int> corners(nv, 0);
@@ -411,10 +426,12 @@ void compact(LeanMesh& m) {
     index[v] = nv;
     m.p[nv] = m.p[v];
     m.n[nv] = m.n[v];
+    m.placed[nv] = m.placed[v];
     ++nv;
   }
   m.p.resize(nv);
   m.n.resize(nv);
+  m.placed.resize(nv);
   std::vector<int> corner(m.n_corners(), -1);
   int nc = 0;
   for (int c = 0; c < m.n_corners(); ++c)
@@ -472,8 +489,24 @@ void to_trimesh(const LeanMesh& m, TriMesh* mesh) {
     vh[v] = out.add_vertex(to_om(m.p[v]));
     out.set_normal(vh[v], to_om(m.n[v]));
   }
-  for (int c = 0; c < m.n_corners(); c += 3)
-    out.add_face(vh[m.V[c]], vh[m.V[c + 1]], vh[m.V[c + 2]]);
+  // The half-edges straight from the corner table (add_face would search for each
+  // edge): the half-edge of corner c runs V[next(c)] -> V[prev(c)] in the face of c.
+  const int nc = m.n_corners();
+  std::vector<OpenMesh::HalfedgeHandle> he(nc);
+  for (int c = 0; c < nc; ++c) {
+    if (c > m.O[c]) continue;
+    he[c] = out.new_edge(vh[m.V[L::next(c)]], vh[m.V[L::prev(c)]]);
+    he[m.O[c]] = out.opposite_halfedge_handle(he[c]);
+  }
+  for (int f = 0; f < nc / 3; ++f) {
+    const auto fh = out.new_face();
+    out.set_halfedge_handle(fh, he[3 * f]);
+    for (int c = 3 * f; c < 3 * f + 3; ++c) {
+      out.set_face_handle(he[c], fh);
+      out.set_next_halfedge_handle(he[c], he[L::next(c)]);
+    }
+  }
+  for (int v = 0; v < m.n_vertices(); ++v) out.set_halfedge_handle(vh[v], he[L::prev(m.vc[v])]);
 }
 
 int Slabs::of(double z) const {

@@ -22,6 +22,7 @@ namespace surfalign::detail {
 // V[next(c)] and V[prev(c)], and O[c] is the corner facing c across it.
 struct LeanMesh {
   std::vector<Eigen::Vector3d> p, n;  // per vertex: position, surface normal
+  std::vector<char> placed;           // per vertex: p is a projection onto the surface
   std::vector<int> vc;                // per vertex: a corner at it (-1: removed)
   std::vector<int> V, O;              // per corner
   std::vector<char> dead;             // per face: removed
@@ -36,6 +37,7 @@ struct LeanMesh {
 
 // The corner table of triangles (counter-clockwise); false unless they form a closed
 // oriented 2-manifold (every directed edge once with its twin, one fan per vertex).
+// Vertices with a zero normal count as not placed on the surface.
 bool build_lean_mesh(std::vector<Eigen::Vector3d> points, std::vector<Eigen::Vector3d> normals,
                      const std::vector<std::array<int, 3>>& triangles, LeanMesh* out);
 // Drops removed faces and vertices, keeping the order of the rest.
