@@ -142,11 +142,12 @@ struct SesDistance::Impl {
     std::vector<int> scratch;
   };
 
-  // Two levels: 1 Å cells gather their features from the atom hash; their 0.25 Å
+  // Two levels: 1.6 Å cells gather their features from the atom hash; their 0.4 Å
   // children, where queries look, prune the parent's lists again (the smaller the cell,
-  // the fewer features can be nearest for some point of it). A surface crosses about a
-  // dozen children of a parent: the costly gathering is shared by them.
-  static constexpr double kCacheCell = 0.25;
+  // the fewer features can be nearest for some point of it, but the more cells to set
+  // up: at 20 vertices per Å² a 0.4 Å cell serves ~25 queries; measured best between
+  // 0.25 and 0.5 Å at densities 20 and 80).
+  static constexpr double kCacheCell = 0.4;
   struct CacheSlot {
     std::unordered_map<long long, Local> cache, coarse_cache;
   };
