@@ -283,11 +283,12 @@ struct SesDistance::Impl {
     finish_local(out);
   }
 
-  void gather(const Vector3d& q, double radius, Local* L) const {
+  // The features within `limit` (default reach) of some point within radius of q.
+  void gather(const Vector3d& q, double radius, Local* L, double limit = 0) const {
     L->spheres.clear();
     L->circles.clear();
     L->points.clear();
-    const double r = reach + radius;
+    const double r = (limit > 0 && limit < reach ? limit : reach) + radius;
     hash.around(q, r + max_R, [&](int i) {
       if ((q - s[i].c).norm() < s[i].R + r) L->spheres.push_back(i);
     });
@@ -326,8 +327,12 @@ struct SesDistance::Impl {
     for (size_t t = 0; t < L->points.size(); ++t) L->lp[t] = points[L->points[t]].p;
   }
 
-  SesQuery eval(const Vector3d& x, Local& L) const {
+  // With `limit` (< reach), distances from limit on are not resolved: the value is
+  // clamped at r_p - limit instead of -band.
+  SesQuery eval(const Vector3d& x, Local& L, double limit = 0) const {
     SesQuery out;
+    if (!(limit > 0 && limit < reach)) limit = reach;
+    const double floor_value = limit == reach ? -band : rp - limit;
     const int n = static_cast<int>(L.ls.size());
     double* d2 = L.d2.data();
     double* depth = L.depth.data();
@@ -349,11 +354,11 @@ struct SesDistance::Impl {
       out.value = rp;
       return out;
     }
-    if (deepest >= reach) {
-      out.value = -band;
+    if (deepest >= limit) {
+      out.value = floor_value;
       return out;
     }
-    double best = reach;
+    double best = limit;
     Vector3d witness;
     bool found = false;
     // Sphere a's nearest point to x (dist = |depth|, at len = |x - c|), if no other
@@ -406,7 +411,7 @@ struct SesDistance::Impl {
     for (int a = 0; a < n; ++a)
       if (a != arg) try_sphere(a, std::abs(depth[a]), L.ls[a].R - depth[a]);
     if (!found) {
-      out.value = -band;
+      out.value = floor_value;
       return out;
     }
     return finish(x, best, witness);
@@ -623,6 +628,11 @@ void SesDistance::evaluate_grid(const Vector3d& origin, double h, int nx, int ny
   values->assign(static_cast<size_t>(nx) * ny * nz, impl_->rp);
   const double half_diag = 0.5 * std::sqrt(3.0) * (B - 1) * h;
   const int zblocks = (nz + B - 1) / B;
+  // The function is 1-Lipschitz (a clamped distance): at a point where it is below
+  // -sqrt(3) h no grid edge (at most the cube diagonal long) changes sign, and the
+  // polygoniser reads only signs there. So distances beyond r_p + sqrt(3) h need not be
+  // resolved: fewer candidates, and the mesh is the same.
+  const double limit = impl_->rp + std::sqrt(3.0) * h * (1 + 1e-9);
   // Slabs of blocks along z, one contiguous range per thread; each writes its own points.
   auto slab = [&](int zb0, int zb1) {
     Impl::Local L;
@@ -632,13 +642,14 @@ void SesDistance::evaluate_grid(const Vector3d& origin, double h, int nx, int ny
           const int ex = std::min(nx, bx + B), ey = std::min(ny, by + B), ez = std::min(nz, bz + B);
           Vector3d q = origin + h * Vector3d(0.5 * (bx + ex - 1), 0.5 * (by + ey - 1),
                                              0.5 * (bz + ez - 1));
-          impl_->gather(q, half_diag, &L);
+          impl_->gather(q, half_diag, &L, limit);
           if (L.spheres.empty()) continue;  // wholly outside the SAS: already r_p
           for (int z = bz; z < ez; ++z)
             for (int y = by; y < ey; ++y)
               for (int x = bx; x < ex; ++x) {
                 Vector3d p = origin + h * Vector3d(x, y, z);
-                (*values)[(static_cast<size_t>(z) * ny + y) * nx + x] = impl_->eval(p, L).value;
+                (*values)[(static_cast<size_t>(z) * ny + y) * nx + x] =
+                    impl_->eval(p, L, limit).value;
               }
         }
   };

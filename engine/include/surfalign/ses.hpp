@@ -56,9 +56,10 @@ class SesDistance {
   double band() const;
   int n_atoms() const;
 
-  // Evaluates the function on a regular grid origin + (i, j, k) * h, i fastest, with the
-  // same values query() would give; uses blocks so each block gathers its features once,
-  // shared out over `threads` threads.
+  // Evaluates the function on a regular grid origin + (i, j, k) * h, i fastest, for a
+  // polygoniser: the values query() would give, except below -sqrt(3) h (where no grid
+  // edge at the point changes sign), clamped there. Uses blocks so each block gathers
+  // its features once, shared out over `threads` threads.
   void evaluate_grid(const Eigen::Vector3d& origin, double h, int nx, int ny, int nz,
                      std::vector<double>* values, int threads = 1) const;
 
