@@ -226,6 +226,25 @@ void split_long_edges(LeanMesh& m, const Projector& project, double hi, const Sl
 
 void collapse_short_edges(LeanMesh& m, double lo, double hi) {
   const double lo2 = lo * lo, hi2 = hi * hi;
+  // Valences kept up to date, and the link condition by marking one ring: the same
+  // decisions as valence() and collapse_ok(), without walking rings for them.
+  std::vector<int> val(m.n_vertices(), 0), mark(m.n_vertices(), -1);
+  for (int v = 0; v < m.n_vertices(); ++v)
+    if (m.vc[v] >= 0) val[v] = valence(m, v);
+  int stamp = 0;
+  auto link_ok = [&](int x) {
+    const int A = m.V[x], B = m.V[L::next(x)], C = m.V[L::prev(x)], D = m.V[m.O[x]];
+    if (A == D || val[A] <= 3 || val[D] <= 3) return false;
+    ++stamp;
+    around(m, L::prev(x), [&](int y) { mark[m.V[L::next(y)]] = stamp; });
+    bool ok = true;
+    around(m, L::next(x), [&](int y) {
+      const int w = m.V[L::next(y)];
+      if (w != A && w != D && w != C && mark[w] == stamp) ok = false;
+    });
+    (void)B;
+    return ok;
+  };
   for (int c = 0; c < m.n_corners(); ++c) {
     if (!live_edge(m, c)) continue;
     // x: the edge opposite x loses V[next(x)] into V[prev(x)].
@@ -233,7 +252,7 @@ void collapse_short_edges(LeanMesh& m, double lo, double hi) {
     int a = m.V[L::next(x)], b = m.V[L::prev(x)];
     if ((m.p[a] - m.p[b]).squaredNorm() >= lo2) continue;
     // Keep the vertex of higher valence (fewer poor triangles), remove the other.
-    if (valence(m, a) > valence(m, b)) {
+    if (val[a] > val[b]) {
       x = m.O[c];
       std::swap(a, b);
     }
@@ -253,7 +272,13 @@ void collapse_short_edges(LeanMesh& m, double lo, double hi) {
       const double len = fn.norm();
       if (len < 1e-14 || fn.dot(nb) < 0.2 * len) ok = false;
     });
-    if (ok && collapse_ok(m, x)) collapse(m, x);
+    if (!ok || !link_ok(x)) continue;
+    const int A = m.V[x], D = m.V[m.O[x]];
+    collapse(m, x);
+    --val[A];
+    --val[D];
+    val[b] += val[a] - 4;
+    val[a] = 0;
   }
 }
 
