@@ -161,28 +161,15 @@ int find_edge(const LeanMesh& m, int a, int b) {
 
 void split_long_edges(LeanMesh& m, const Projector& project, double hi, const Slabs& slabs) {
   const double hi2 = hi * hi;
-  // The midpoints of the edges that are long at the start, projected in parallel; the
-  // loop uses them where the edge still has the same ends.
-  const int n0 = m.n_corners();
-  std::vector<char> pre_ok(n0, 0);
-  std::vector<std::pair<int, int>> pre_ends(n0, {-1, -1});
-  std::vector<Vector3d> pre_on(n0), pre_n(n0);
-  parallel_for(
-      n0, slabs, [&](size_t i) { return m.p[m.V[L::next(static_cast<int>(i))]].z(); },
-      [&](size_t i, int slot) {
-        const int c = static_cast<int>(i);
-        if (!live_edge(m, c)) return;
-        const int a = m.V[L::next(c)], b = m.V[L::prev(c)];
-        if ((m.p[a] - m.p[b]).squaredNorm() <= hi2) return;
-        pre_ends[i] = {a, b};
-        pre_ok[i] = project(0.5 * (m.p[a] + m.p[b]), &pre_on[i], &pre_n[i], slot);
-      });
   // First the long edges of the mesh as it was, then once more the long edges the
   // splits made (halves and spokes: enough for a factor 4 in length, and a bound
-  // however the projection behaves). Each list is taken before its sweep: a split
-  // moves edges between corners, so a walk over the corners would miss some.
+  // however the projection behaves). Each list is taken before its sweep (a split moves
+  // edges between corners, so a walk over the corners would miss some), and its
+  // midpoints projected in parallel: a split moves no vertex, so they stay the same.
   const int nv0 = m.n_vertices();
   std::vector<std::pair<int, int>> todo;
+  std::vector<Vector3d> pre_on, pre_n;
+  std::vector<char> pre_ok;
   for (int sweep = 0; sweep < 2; ++sweep) {
     todo.clear();
     for (int c = 0; c < m.n_corners(); ++c) {
@@ -191,19 +178,23 @@ void split_long_edges(LeanMesh& m, const Projector& project, double hi, const Sl
       if ((a < nv0 && b < nv0) == (sweep == 0) && (m.p[a] - m.p[b]).squaredNorm() > hi2)
         todo.push_back({a, b});
     }
-    for (const auto& [a, b] : todo) {
+    pre_on.resize(todo.size());
+    pre_n.resize(todo.size());
+    pre_ok.assign(todo.size(), 0);
+    parallel_for(
+        todo.size(), slabs, [&](size_t i) { return m.p[todo[i].first].z(); },
+        [&](size_t i, int slot) {
+          const auto [a, b] = todo[i];
+          pre_ok[i] = project(0.5 * (m.p[a] + m.p[b]), &pre_on[i], &pre_n[i], slot);
+        });
+    for (size_t i = 0; i < todo.size(); ++i) {
+      const auto [a, b] = todo[i];
       const int c = find_edge(m, a, b);
       if (c < 0) continue;
       const Vector3d pa = m.p[a], pb = m.p[b];
-      Vector3d on, n;
-      bool projected;
-      if (c < n0 && pre_ends[c] == std::pair{a, b}) {
-        projected = pre_ok[c];
-        on = pre_on[c];
-        n = pre_n[c];
-      } else {
-        projected = project(0.5 * (pa + pb), &on, &n, slabs.of(pa.z()));
-      }
+      const Vector3d& on = pre_on[i];
+      const Vector3d& n = pre_n[i];
+      const bool projected = pre_ok[i];
       // The projected midpoint must split the edge: both halves clearly shorter. Across
       // a crease (where two concave patches meet) it lands by one end; such an edge
       // stays long rather than gain a vertex off the surface or be split without end.
