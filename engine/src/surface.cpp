@@ -125,42 +125,83 @@ double min_angle_deg(const TriMesh& m, TriMesh::FaceHandle f) {
 // deviation of its triangles (measured exactly at edge midpoints, which integrates a
 // quadratic deviation exactly) makes the mesh unbiased: its enclosed volume and area
 // converge an order faster. The offset is capped at max_offset.
-void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int passes,
+void remove_chord_bias(detail::LeanMesh& m, const SesDistance& f, double max_offset, int passes,
                        const detail::Slabs& slabs) {
-  std::vector<double> offset(m.n_vertices(), 0.0), edge_dev(m.n_edges());
-  std::vector<double> sum(m.n_vertices()), wsum(m.n_vertices());
+  using L = detail::LeanMesh;
+  const int nc = m.n_corners(), nv = m.n_vertices();
+  std::vector<double> offset(nv, 0.0), edge_dev(nc), sum(nv), wsum(nv);
   for (int pass = 0; pass < passes; ++pass) {
-    auto from = [&](size_t i) {
-      return m.point(m.from_vertex_handle(m.halfedge_handle(m.edge_handle(static_cast<int>(i)), 0)));
-    };
+    // One deviation per edge, kept at its lower corner.
     detail::parallel_for(
-        m.n_edges(), slabs, [&](size_t i) { return from(i)[2]; },
+        nc, slabs, [&](size_t c) { return m.p[m.V[L::next(static_cast<int>(c))]].z(); },
         [&](size_t i, int slot) {
-          auto h = m.halfedge_handle(m.edge_handle(static_cast<int>(i)), 0);
-          const Vector3d mid =
-              0.5 * to_eigen(m.point(m.from_vertex_handle(h)) + m.point(m.to_vertex_handle(h)));
-          edge_dev[i] = f.query_cached(mid, slot).value;
+          const int c = static_cast<int>(i);
+          if (c > m.O[c]) return;
+          const Vector3d mid = 0.5 * (m.p[m.V[L::next(c)]] + m.p[m.V[L::prev(c)]]);
+          edge_dev[c] = f.query_cached(mid, slot).value;
         });
     std::fill(sum.begin(), sum.end(), 0.0);
     std::fill(wsum.begin(), wsum.end(), 0.0);
-    for (auto fh : m.faces()) {
-      const double area = m.calc_face_area(fh);
+    for (int c = 0; c < nc; c += 3) {
+      const int a = m.V[c], b = m.V[c + 1], d = m.V[c + 2];
+      const double area = 0.5 * (m.p[b] - m.p[a]).cross(m.p[d] - m.p[a]).norm();
       double dev = 0;
-      for (auto e : m.fe_range(fh)) dev += edge_dev[e.idx()];
+      for (int k = c; k < c + 3; ++k) dev += edge_dev[std::min(k, m.O[k])];
       dev *= area / 3.0;
-      for (auto v : m.fv_range(fh)) {
-        sum[v.idx()] += dev;
-        wsum[v.idx()] += area;
+      for (int v : {a, b, d}) {
+        sum[v] += dev;
+        wsum[v] += area;
       }
     }
-    for (auto v : m.vertices()) {
-      if (wsum[v.idx()] <= 0) continue;
-      const double next =
-          std::clamp(offset[v.idx()] - sum[v.idx()] / wsum[v.idx()], -max_offset, max_offset);
-      m.set_point(v, m.point(v) + (next - offset[v.idx()]) * m.normal(v));
-      offset[v.idx()] = next;
+    for (int v = 0; v < nv; ++v) {
+      if (wsum[v] <= 0) continue;
+      const double next = std::clamp(offset[v] - sum[v] / wsum[v], -max_offset, max_offset);
+      m.p[v] += (next - offset[v]) * m.n[v];
+      offset[v] = next;
     }
   }
+}
+
+// Components of a closed mesh enclosing negative volume are interior cavities: they go.
+void remove_cavities(detail::LeanMesh& m, SurfaceMesh* out) {
+  const int nf = m.n_corners() / 3;
+  std::vector<int> comp(nf, -1), stack;
+  std::vector<double> vol;
+  for (int f0 = 0; f0 < nf; ++f0) {
+    if (comp[f0] >= 0) continue;
+    const int id = static_cast<int>(vol.size());
+    vol.push_back(0.0);
+    comp[f0] = id;
+    stack.push_back(f0);
+    while (!stack.empty()) {
+      const int f = stack.back();
+      stack.pop_back();
+      const Vector3d &p0 = m.p[m.V[3 * f]], &p1 = m.p[m.V[3 * f + 1]], &p2 = m.p[m.V[3 * f + 2]];
+      vol[id] += p0.dot(p1.cross(p2)) / 6.0;
+      for (int k = 0; k < 3; ++k) {
+        const int g = m.O[3 * f + k] / 3;
+        if (comp[g] < 0) {
+          comp[g] = id;
+          stack.push_back(g);
+        }
+      }
+    }
+  }
+  for (double v : vol) {
+    if (v < 0) {
+      ++out->cavities;
+      out->cavity_volume += -v;
+    } else {
+      ++out->components;
+    }
+  }
+  if (!out->cavities) return;
+  for (int f = 0; f < nf; ++f) {
+    if (vol[comp[f]] >= 0) continue;
+    m.dead[f] = 1;
+    for (int k = 0; k < 3; ++k) m.vc[m.V[3 * f + k]] = -1;  // a closed component goes whole
+  }
+  detail::compact(m);
 }
 
 // The exact SES distance on a grid of spacing h over [lo, hi] (padded), polygonised by
@@ -290,60 +331,35 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   ro.iterations = o.remesh_iterations;
   ro.slabs = slabs;
   detail::isotropic_remesh(lean, project, ro);
-  TriMesh& m = out.mesh;
-  detail::to_trimesh(lean, &m);
   double t3 = now();
   out.seconds_remesh = t3 - t2;
 
-  if (o.unbias) remove_chord_bias(m, f, o.max_offset, kUnbiasPasses, slabs);
-
-  // Interior cavities are components enclosing negative volume; keep the rest.
-  int nc = 0;
-  std::vector<int> comp = face_components(m, &nc);
-  std::vector<double> vol(nc, 0.0);
-  for (auto fh : m.faces()) {
-    Vector3d p[3];
-    int k = 0;
-    for (auto v : m.fv_range(fh)) p[k++] = to_eigen(m.point(v));
-    vol[comp[fh.idx()]] += p[0].dot(p[1].cross(p[2])) / 6.0;
-  }
-  for (int c = 0; c < nc; ++c) {
-    if (vol[c] < 0) {
-      ++out.cavities;
-      out.cavity_volume += -vol[c];
-    } else {
-      ++out.components;
-    }
-  }
-  if (out.cavities) {
-    for (auto fh : m.faces())
-      if (vol[comp[fh.idx()]] < 0) m.delete_face(fh, true);
-    m.garbage_collection();
-  }
+  if (o.unbias) remove_chord_bias(lean, f, o.max_offset, kUnbiasPasses, slabs);
+  remove_cavities(lean, &out);
 
   out.max_abs_distance = 0;
-  out.nearest_atom.resize(m.n_vertices());
+  out.nearest_atom.resize(lean.n_vertices());
   std::vector<double> worst(slabs.count(), 0.0);
-  // Each vertex is read and written by one thread only.
   detail::parallel_for(
-      m.n_vertices(), slabs, [&](size_t i) { return m.point(m.vertex_handle(static_cast<int>(i)))[2]; },
-      [&](size_t i, int slot) {
-      const auto v = m.vertex_handle(static_cast<int>(i));
-      Vector3d p = to_eigen(m.point(v));
-      double d = f.query_cached(p, slot).value;
-      // Next to a crease the normal offset can move a vertex farther than intended:
-      // such a vertex goes back onto the surface.
-      Vector3d on;
-      if (std::abs(d) > o.max_offset * 1.25 && f.project(p, &on, nullptr, slot)) {
-        p = on;
-        d = f.query_cached(p, slot).value;
-      }
-      worst[slot] = std::max(worst[slot], std::abs(d));
-      out.nearest_atom[i] = f.nearest_atom(p);
-      m.set_point(v, to_om(centroid + R * p));
-      m.set_normal(v, to_om(R * to_eigen(m.normal(v))));
-  });
+      lean.n_vertices(), slabs, [&](size_t v) { return lean.p[v].z(); },
+      [&](size_t v, int slot) {
+        Vector3d p = lean.p[v];
+        double d = f.query_cached(p, slot).value;
+        // Next to a crease the normal offset can move a vertex farther than intended:
+        // such a vertex goes back onto the surface.
+        Vector3d on;
+        if (std::abs(d) > o.max_offset * 1.25 && f.project(p, &on, nullptr, slot)) {
+          p = on;
+          d = f.query_cached(p, slot).value;
+        }
+        worst[slot] = std::max(worst[slot], std::abs(d));
+        out.nearest_atom[v] = f.nearest_atom(p);
+        lean.p[v] = centroid + R * p;
+        lean.n[v] = R * lean.n[v];
+      });
   for (double w : worst) out.max_abs_distance = std::max(out.max_abs_distance, w);
+  TriMesh& m = out.mesh;
+  detail::to_trimesh(lean, &m);
   m.update_face_normals();
   out.area = mesh_area(m);
   out.volume = mesh_volume(m);
