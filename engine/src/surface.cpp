@@ -107,10 +107,7 @@ void validate(const std::vector<Vector3d>& centres, const std::vector<double>& r
   }
 }
 
-double min_angle_deg(const TriMesh& m, TriMesh::FaceHandle f) {
-  Vector3d p[3];
-  int k = 0;
-  for (auto v : m.fv_range(f)) p[k++] = to_eigen(m.point(v));
+double min_angle_deg(const Vector3d (&p)[3]) {
   double best = 180.0;
   for (int i = 0; i < 3; ++i) {
     Vector3d a = p[(i + 1) % 3] - p[i], b = p[(i + 2) % 3] - p[i];
@@ -364,8 +361,18 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   out.area = mesh_area(m);
   out.volume = mesh_volume(m);
   out.closed_manifold = check_manifold(m).closed_manifold;
-  out.min_angles.reserve(m.n_faces());
-  for (auto fh : m.faces()) out.min_angles.push_back(min_angle_deg(m, fh));
+  // No queries here: index ranges do, one per thread.
+  const size_t nf = lean.n_corners() / 3;
+  out.min_angles.resize(nf);
+  detail::Slabs ranges;
+  for (int t = 1; t < slabs.count(); ++t) ranges.cuts.push_back(double(nf * t / slabs.count()));
+  detail::parallel_for(
+      nf, ranges, [](size_t f) { return double(f); },
+      [&](size_t f, int) {
+        const Vector3d p[3] = {lean.p[lean.V[3 * f]], lean.p[lean.V[3 * f + 1]],
+                               lean.p[lean.V[3 * f + 2]]};
+        out.min_angles[f] = min_angle_deg(p);
+      });
   out.seconds_finish = now() - t3;
   return out;
 }
