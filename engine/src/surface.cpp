@@ -22,7 +22,7 @@ namespace {
 
 // Grid spacing per target edge length: coarse enough that the polygoniser does not
 // make far more vertices than the remesher keeps, fine enough for narrow necks.
-constexpr double kGridPerEdge = 2.0;
+constexpr double kGridPerEdge = 1.6;
 // The remesher keeps edges in [0.8 L, 4/3 L], shorter than L on average; this factor
 // makes the output carry the asked density (measured 20.4-20.6 per Å² on drugs at 20).
 constexpr double kEdgeScale = 1.1;
