@@ -24,7 +24,7 @@ namespace {
 // make far more vertices than the remesher keeps, fine enough for narrow necks.
 constexpr double kGridPerEdge = 1.6;
 // The remesher keeps edges in [0.8 L, 4/3 L], shorter than L on average; this factor
-// makes the output carry the asked density (measured 20.4-20.6 per Å² on drugs at 20).
+// makes the output carry the asked density (measured 20.2-20.6 per Å² on drugs at 20).
 constexpr double kEdgeScale = 1.1;
 // A second unbiasing pass changes areas by < 0.03 % (measured): one is enough.
 constexpr int kUnbiasPasses = 1;

@@ -1,6 +1,7 @@
 // The SES stage against closed forms: one sphere, two spheres with a toroidal patch
 // (ordinary and self-intersecting), three spheres with concave patches; manifold
 // invariants and pose invariance.
+#include "remesh.hpp"
 #include "surfalign/mesh.hpp"
 #include "surfalign/ses.hpp"
 #include "surfalign/surface.hpp"
@@ -9,6 +10,7 @@
 
 #include <Eigen/Geometry>
 
+#include <array>
 #include <cmath>
 #include <vector>
 
@@ -69,6 +71,34 @@ void synthetic_molecule(std::vector<Vector3d>* x, std::vector<double>* r) {
 }
 
 }  // namespace
+
+TEST(LeanMesh, OctahedronCornerTable) {
+  // The corner table of a closed octahedron: twins, one fan per vertex, Euler
+  // characteristic 2, and the same closed manifold in OpenMesh.
+  std::vector<Vector3d> p = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  std::vector<std::array<int, 3>> t = {{0, 2, 4}, {2, 1, 4}, {1, 3, 4}, {3, 0, 4},
+                                       {2, 0, 5}, {1, 2, 5}, {3, 1, 5}, {0, 3, 5}};
+  detail::LeanMesh m;
+  ASSERT_TRUE(detail::build_lean_mesh(p, p, t, &m));
+  for (int c = 0; c < m.n_corners(); ++c) {
+    EXPECT_EQ(m.O[m.O[c]], c);
+    EXPECT_EQ(m.V[detail::LeanMesh::next(c)], m.V[detail::LeanMesh::prev(m.O[c])]);
+  }
+  EXPECT_EQ(detail::euler_characteristics(m), std::vector<int>{2});
+  TriMesh om;
+  detail::to_trimesh(m, &om);
+  ManifoldReport rep = check_manifold(om);
+  EXPECT_TRUE(rep.closed_manifold);
+  EXPECT_EQ(rep.euler, std::vector<int>{2});
+  EXPECT_NEAR(mesh_volume(om), 4.0 / 3.0, 1e-12);  // outward: positive
+  // An open surface (one face missing) and a repeated face are not closed manifolds.
+  auto open = t;
+  open.pop_back();
+  EXPECT_FALSE(detail::build_lean_mesh(p, p, open, &m));
+  auto twice = t;
+  twice.push_back(t[0]);
+  EXPECT_FALSE(detail::build_lean_mesh(p, p, twice, &m));
+}
 
 TEST(SesDistance, SphereIsDistanceToTheVdwSphere) {
   SesDistance f({Vector3d(1, 2, 3)}, {1.7}, kProbe);
