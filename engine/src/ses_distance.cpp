@@ -358,6 +358,12 @@ struct SesDistance::Impl {
       out.value = floor_value;
       return out;
     }
+    // A candidate nearer than the answer is buried, most often by the sphere x is
+    // deepest in: that one is tried before the candidate's list (a point strictly inside
+    // any other sphere is buried, and no sphere holds a point of its own surface so).
+    const Vector3d c_arg = L.ls[arg].c;
+    const double lim_arg = L.ls[arg].R2 * (1.0 - 1e-10);
+    auto buried_first = [&](const Vector3d& p) { return (p - c_arg).squaredNorm() < lim_arg; };
     double best = limit;
     Vector3d witness;
     bool found = false;
@@ -370,7 +376,7 @@ struct SesDistance::Impl {
       // and if the one tried is buried, a circle through an exposed one is as near.
       Vector3d p = len < 1e-12 ? Vector3d(sp.c + Vector3d(sp.R, 0, 0))
                                : Vector3d(sp.c + (x - sp.c) * (sp.R / len));
-      if (!buried_by(p, sp.from, sp.to)) {
+      if (!buried_first(p) && !buried_by(p, sp.from, sp.to)) {
         best = dist;
         witness = p;
         found = true;
@@ -402,7 +408,7 @@ struct SesDistance::Impl {
       Vector3d p = wl < 1e-12 ? Vector3d(ci.centre + ci.radius * ci.axis.unitOrthogonal())
                               : Vector3d(ci.centre + w * (ci.radius / wl));
       const double d = (x - p).norm();
-      if (d < best && !buried_by(p, ci.from, ci.to)) {
+      if (d < best && !buried_first(p) && !buried_by(p, ci.from, ci.to)) {
         best = d;
         witness = p;
         found = true;
