@@ -453,6 +453,7 @@ struct SesDistance::Impl {
     circles_of.assign(n, {});
     points_of.assign(n, {});
     std::vector<std::vector<int>> circles_touching(n);  // both ends
+    std::vector<char> sphere_meets(n, 0);  // its surface crosses another's
     for (int i = 0; i < n; ++i) {
       if (contained[i]) continue;
       for (int j : nbr[i]) {
@@ -469,6 +470,7 @@ struct SesDistance::Impl {
         ci.radius = std::sqrt(std::max(0.0, s[i].R2 - a * a));
         std::set_intersection(nbr[i].begin(), nbr[i].end(), nbr[j].begin(), nbr[j].end(),
                               std::back_inserter(ci.buriers));
+        sphere_meets[i] = sphere_meets[j] = 1;
         circles.push_back(std::move(ci));
       }
     }
@@ -543,9 +545,11 @@ struct SesDistance::Impl {
       pack(ci.buriers);
       circle_buriers.push_back(static_cast<int>(buriers.size()));
     }
-    // A sphere that meets others but has no exposed circle is wholly buried.
+    // A sphere whose surface crosses others' but has no exposed circle is wholly
+    // buried. Spheres it merely contains do not count: a sphere with only those (water
+    // with TIP3P hydrogen radii) is wholly exposed, not buried.
     for (int i = 0; i < n; ++i)
-      if (!nbr[i].empty() && !sphere_has_circle[i]) s[i].candidate = false;
+      if (sphere_meets[i] && !sphere_has_circle[i]) s[i].candidate = false;
   }
 };
 

@@ -173,6 +173,17 @@ TEST(SesMesh, ThreeSpheresConcavePatch) {
   EXPECT_EQ(f.n_exposed_vertices(), 2);  // the two probe positions above and below
 }
 
+TEST(SesMesh, SphereContainingItsOnlyNeighboursIsExposed) {
+  // Regression (tests/data/water_charges_radii.pqr): with TIP3P radii both hydrogens lie
+  // inside the oxygen. The oxygen has neighbours but no circle, and was taken for
+  // wholly buried: every query came out "deep inside", the mesh open, 105 Å² for 39.
+  std::vector<Vector3d> x = {{0, 0, 0}, {0.957, 0, 0}, {-0.240, 0.927, 0}};
+  SurfaceMesh s = mesh_of(x, {1.7682, 0.2245, 0.2245});
+  expect_closed_genus0(s, 1);
+  EXPECT_NEAR(s.area / (4 * M_PI * 1.7682 * 1.7682), 1.0, 0.005);
+  EXPECT_LE(s.max_abs_distance, 0.01);
+}
+
 TEST(SesMesh, VerticesOnTheExactSurface) {
   std::vector<Vector3d> x;
   std::vector<double> r;
