@@ -11,6 +11,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <thread>
 
 namespace surfalign {
 
@@ -23,7 +24,7 @@ namespace {
 // make far more vertices than the remesher keeps, fine enough for narrow necks.
 constexpr double kGridPerEdge = 1.6;
 // The remesher keeps edges in [0.8 L, 4/3 L], shorter than L on average; this factor
-// makes the output carry the asked density (measured 20.4-20.6 per Å² on drugs at 20).
+// makes the output carry the asked density (measured 20.2-20.6 per Å² on drugs at 20).
 constexpr double kEdgeScale = 1.1;
 // A second unbiasing pass changes areas by < 0.03 % (measured): one is enough.
 constexpr int kUnbiasPasses = 1;
@@ -97,6 +98,7 @@ void validate(const std::vector<Vector3d>& centres, const std::vector<double>& r
     throw std::invalid_argument("vertex density must be in (0, 2000] per Å² (got " +
                                 std::to_string(o.vertex_density) + ")");
   if (o.remesh_iterations < 0) throw std::invalid_argument("remesh iterations must be >= 0");
+  if (o.threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
   for (size_t i = 0; i < centres.size(); ++i) {
     if (!centres[i].allFinite())
       throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
@@ -105,10 +107,7 @@ void validate(const std::vector<Vector3d>& centres, const std::vector<double>& r
   }
 }
 
-double min_angle_deg(const TriMesh& m, TriMesh::FaceHandle f) {
-  Vector3d p[3];
-  int k = 0;
-  for (auto v : m.fv_range(f)) p[k++] = to_eigen(m.point(v));
+double min_angle_deg(const Vector3d (&p)[3]) {
   double best = 180.0;
   for (int i = 0; i < 3; ++i) {
     Vector3d a = p[(i + 1) % 3] - p[i], b = p[(i + 2) % 3] - p[i];
@@ -123,42 +122,90 @@ double min_angle_deg(const TriMesh& m, TriMesh::FaceHandle f) {
 // deviation of its triangles (measured exactly at edge midpoints, which integrates a
 // quadratic deviation exactly) makes the mesh unbiased: its enclosed volume and area
 // converge an order faster. The offset is capped at max_offset.
-void remove_chord_bias(TriMesh& m, const SesDistance& f, double max_offset, int passes) {
-  std::vector<double> offset(m.n_vertices(), 0.0), edge_dev(m.n_edges());
-  std::vector<double> sum(m.n_vertices()), wsum(m.n_vertices());
+void remove_chord_bias(detail::LeanMesh& m, const SesDistance& f, double max_offset, int passes,
+                       const detail::Slabs& slabs) {
+  using L = detail::LeanMesh;
+  const int nc = m.n_corners(), nv = m.n_vertices();
+  std::vector<double> offset(nv, 0.0), edge_dev(nc), sum(nv), wsum(nv);
   for (int pass = 0; pass < passes; ++pass) {
-    for (auto e : m.edges()) {
-      auto h = m.halfedge_handle(e, 0);
-      edge_dev[e.idx()] =
-          f.query_cached(0.5 * to_eigen(m.point(m.from_vertex_handle(h)) + m.point(m.to_vertex_handle(h))))
-              .value;
-    }
+    // One deviation per edge, kept at its lower corner.
+    detail::parallel_for(
+        nc, slabs, [&](size_t c) { return m.p[m.V[L::next(static_cast<int>(c))]].z(); },
+        [&](size_t i, int slot) {
+          const int c = static_cast<int>(i);
+          if (c > m.O[c]) return;
+          const Vector3d mid = 0.5 * (m.p[m.V[L::next(c)]] + m.p[m.V[L::prev(c)]]);
+          edge_dev[c] = f.query_cached(mid, slot).value;
+        });
     std::fill(sum.begin(), sum.end(), 0.0);
     std::fill(wsum.begin(), wsum.end(), 0.0);
-    for (auto fh : m.faces()) {
-      const double area = m.calc_face_area(fh);
+    for (int c = 0; c < nc; c += 3) {
+      const int a = m.V[c], b = m.V[c + 1], d = m.V[c + 2];
+      const double area = 0.5 * (m.p[b] - m.p[a]).cross(m.p[d] - m.p[a]).norm();
       double dev = 0;
-      for (auto e : m.fe_range(fh)) dev += edge_dev[e.idx()];
+      for (int k = c; k < c + 3; ++k) dev += edge_dev[std::min(k, m.O[k])];
       dev *= area / 3.0;
-      for (auto v : m.fv_range(fh)) {
-        sum[v.idx()] += dev;
-        wsum[v.idx()] += area;
+      for (int v : {a, b, d}) {
+        sum[v] += dev;
+        wsum[v] += area;
       }
     }
-    for (auto v : m.vertices()) {
-      if (wsum[v.idx()] <= 0) continue;
-      const double next =
-          std::clamp(offset[v.idx()] - sum[v.idx()] / wsum[v.idx()], -max_offset, max_offset);
-      m.set_point(v, m.point(v) + (next - offset[v.idx()]) * m.normal(v));
-      offset[v.idx()] = next;
+    for (int v = 0; v < nv; ++v) {
+      if (wsum[v] <= 0) continue;
+      const double next = std::clamp(offset[v] - sum[v] / wsum[v], -max_offset, max_offset);
+      m.p[v] += (next - offset[v]) * m.n[v];
+      offset[v] = next;
     }
   }
+}
+
+// Components of a closed mesh enclosing negative volume are interior cavities: they go.
+void remove_cavities(detail::LeanMesh& m, SurfaceMesh* out) {
+  const int nf = m.n_corners() / 3;
+  std::vector<int> comp(nf, -1), stack;
+  std::vector<double> vol;
+  for (int f0 = 0; f0 < nf; ++f0) {
+    if (comp[f0] >= 0) continue;
+    const int id = static_cast<int>(vol.size());
+    vol.push_back(0.0);
+    comp[f0] = id;
+    stack.push_back(f0);
+    while (!stack.empty()) {
+      const int f = stack.back();
+      stack.pop_back();
+      const Vector3d &p0 = m.p[m.V[3 * f]], &p1 = m.p[m.V[3 * f + 1]], &p2 = m.p[m.V[3 * f + 2]];
+      vol[id] += p0.dot(p1.cross(p2)) / 6.0;
+      for (int k = 0; k < 3; ++k) {
+        const int g = m.O[3 * f + k] / 3;
+        if (comp[g] < 0) {
+          comp[g] = id;
+          stack.push_back(g);
+        }
+      }
+    }
+  }
+  for (double v : vol) {
+    if (v < 0) {
+      ++out->cavities;
+      out->cavity_volume += -v;
+    } else {
+      ++out->components;
+    }
+  }
+  if (!out->cavities) return;
+  for (int f = 0; f < nf; ++f) {
+    if (vol[comp[f]] >= 0) continue;
+    m.dead[f] = 1;
+    for (int k = 0; k < 3; ++k) m.vc[m.V[3 * f + k]] = -1;  // a closed component goes whole
+  }
+  detail::compact(m);
 }
 
 // The exact SES distance on a grid of spacing h over [lo, hi] (padded), polygonised by
 // marching tetrahedra, each vertex projected onto the exact surface.
 void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, double h,
-                double density, TriMesh* out, double* seconds_grid, double* seconds_polygonise) {
+                double density, int threads, detail::LeanMesh* out, detail::Slabs* slabs,
+                double* seconds_grid, double* seconds_polygonise) {
   const double t0 = now();
   Vector3d origin;
   int dims[3];
@@ -172,43 +219,50 @@ void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, do
                                 std::to_string(density) + " (grid of " +
                                 std::to_string(static_cast<long long>(cells)) + " points)");
   std::vector<double> values;
-  f.evaluate_grid(origin, h, dims[0], dims[1], dims[2], &values);
+  f.evaluate_grid(origin, h, dims[0], dims[1], dims[2], &values, threads);
   const double t1 = now();
   *seconds_grid = t1 - t0;
 
   detail::Polygonised poly = detail::marching_tetrahedra(values, dims[0], dims[1], dims[2], origin, h);
   values.clear();
   values.shrink_to_fit();
-  TriMesh& m = *out;
-  m.clear();
-  std::vector<TriMesh::VertexHandle> vh(poly.vertices.size());
-  for (size_t i = 0; i < poly.vertices.size(); ++i) {
-    Vector3d p = poly.vertices[i], on, n;
-    if (f.project(p, &on, &n) && (on - p).norm() < 2 * h) {
-      vh[i] = m.add_vertex(to_om(on));
-      m.set_normal(vh[i], to_om(n));
-    } else {
-      vh[i] = m.add_vertex(to_om(p));
-      m.set_normal(vh[i], OpenMesh::Vec3d(0, 0, 0));
-    }
-  }
-  int failed_faces = 0;
-  for (const auto& t : poly.triangles)
-    if (!m.add_face(vh[t[0]], vh[t[1]], vh[t[2]]).is_valid()) ++failed_faces;
-  if (failed_faces)
-    throw std::runtime_error("surface polygonisation produced " + std::to_string(failed_faces) +
-                             " faces that do not form a manifold");
+  const size_t nv = poly.vertices.size();
+  std::vector<Vector3d> on(nv), normal(nv, Vector3d::Zero());
+  *slabs = detail::Slabs::balanced(poly.vertices, threads);
+  detail::parallel_for(
+      nv, *slabs, [&](size_t i) { return poly.vertices[i].z(); },
+      [&](size_t i, int slot) {
+        const Vector3d& p = poly.vertices[i];
+        Vector3d n;
+        if (f.project(p, &on[i], &n, slot) && (on[i] - p).norm() < 2 * h)
+          normal[i] = n;
+        else
+          on[i] = p;  // normal stays zero: set below
+      });
+  if (!detail::build_lean_mesh(std::move(on), std::move(normal), poly.triangles, out))
+    throw std::runtime_error("surface polygonisation produced faces that do not form a "
+                             "closed manifold");
   // Vertices the projection could not place (cusps) take the mesh normal.
-  m.update_face_normals();
-  for (auto v : m.vertices())
-    if (m.normal(v).sqrnorm() == 0) m.set_normal(v, m.calc_vertex_normal(v));
+  detail::LeanMesh& m = *out;
+  for (int v = 0; v < m.n_vertices(); ++v) {
+    if (m.n[v].squaredNorm() != 0) continue;
+    Vector3d sum = Vector3d::Zero();
+    int c = m.vc[v];
+    do {
+      sum += (m.p[m.V[detail::LeanMesh::next(c)]] - m.p[v])
+                 .cross(m.p[m.V[detail::LeanMesh::prev(c)]] - m.p[v])
+                 .normalized();
+      c = m.swing(c);
+    } while (c != m.vc[v]);
+    m.n[v] = sum.normalized();
+  }
   *seconds_polygonise = now() - t1;
 }
 
 // Handles (genus) summed over the components of a closed mesh.
-int count_handles(const TriMesh& m) {
+int count_handles(const detail::LeanMesh& m) {
   int handles = 0;
-  for (int chi : check_manifold(m).euler) handles += std::max(0, (2 - chi) / 2);
+  for (int chi : detail::euler_characteristics(m)) handles += std::max(0, (2 - chi) / 2);
   return handles;
 }
 
@@ -237,87 +291,88 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
     lo = lo.cwiseMin(local[i] - Vector3d::Constant(radii[i]));
     hi = hi.cwiseMax(local[i] + Vector3d::Constant(radii[i]));
   }
-  TriMesh& m = out.mesh;
-  polygonise(f, lo, hi, h, o.vertex_density, &m, &out.seconds_grid, &out.seconds_polygonise);
+  const int threads = std::clamp<int>(
+      o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()), 1,
+      SesDistance::kCacheSlots);
+  detail::LeanMesh lean;
+  detail::Slabs slabs;
+  polygonise(f, lo, hi, h, o.vertex_density, threads, &lean, &slabs, &out.seconds_grid,
+             &out.seconds_polygonise);
   out.grid_spacing = h;
   // A neck or crease narrower than the grid can come out as a handle the surface does
   // not have (3FRJ_A49 at 20 per Å²). Handles from the grid vanish on a finer one; real
   // ones (a macrocycle the probe passes through) stay, and then the coarse mesh is kept.
-  for (int refine = 0, handles = count_handles(m); refine < 2 && handles > 0; ++refine) {
+  for (int refine = 0, handles = count_handles(lean); refine < 2 && handles > 0; ++refine) {
     const double finer = out.grid_spacing * 0.6;
     double sg = 0, sp = 0;
-    TriMesh candidate;
-    polygonise(f, lo, hi, finer, o.vertex_density, &candidate, &sg, &sp);
+    detail::LeanMesh candidate;
+    detail::Slabs candidate_slabs;
+    polygonise(f, lo, hi, finer, o.vertex_density, threads, &candidate, &candidate_slabs, &sg,
+               &sp);
     out.seconds_grid += sg;
     out.seconds_polygonise += sp;
     const int fewer = count_handles(candidate);
     if (fewer >= handles) break;
-    polygonise(f, lo, hi, finer, o.vertex_density, &m, &sg, &sp);  // in place: see above
+    lean = std::move(candidate);
+    slabs = std::move(candidate_slabs);
     out.grid_spacing = finer;
     handles = fewer;
   }
   const double t2 = now();
 
-  detail::Projector project = [&f](const Vector3d& x, Vector3d* on, Vector3d* n) {
-    return f.project(x, on, n);
+  detail::Projector project = [&f](const Vector3d& x, Vector3d* on, Vector3d* n, int slot) {
+    return f.project(x, on, n, slot);
   };
   detail::RemeshOptions ro;
   ro.target_edge = edge;
   ro.iterations = o.remesh_iterations;
-  detail::isotropic_remesh(m, project, ro);
+  ro.slabs = slabs;
+  detail::isotropic_remesh(lean, project, ro);
   double t3 = now();
   out.seconds_remesh = t3 - t2;
 
-  if (o.unbias) remove_chord_bias(m, f, o.max_offset, kUnbiasPasses);
-
-  // Interior cavities are components enclosing negative volume; keep the rest.
-  int nc = 0;
-  std::vector<int> comp = face_components(m, &nc);
-  std::vector<double> vol(nc, 0.0);
-  for (auto fh : m.faces()) {
-    Vector3d p[3];
-    int k = 0;
-    for (auto v : m.fv_range(fh)) p[k++] = to_eigen(m.point(v));
-    vol[comp[fh.idx()]] += p[0].dot(p[1].cross(p[2])) / 6.0;
-  }
-  for (int c = 0; c < nc; ++c) {
-    if (vol[c] < 0) {
-      ++out.cavities;
-      out.cavity_volume += -vol[c];
-    } else {
-      ++out.components;
-    }
-  }
-  if (out.cavities) {
-    for (auto fh : m.faces())
-      if (vol[comp[fh.idx()]] < 0) m.delete_face(fh, true);
-    m.garbage_collection();
-  }
+  if (o.unbias) remove_chord_bias(lean, f, o.max_offset, kUnbiasPasses, slabs);
+  remove_cavities(lean, &out);
 
   out.max_abs_distance = 0;
-  out.nearest_atom.resize(m.n_vertices());
-  for (auto v : m.vertices()) {
-    Vector3d p = to_eigen(m.point(v));
-    double d = f.query_cached(p).value;
-    // Next to a crease the normal offset can move a vertex farther than intended:
-    // such a vertex goes back onto the surface.
-    Vector3d on;
-    if (std::abs(d) > o.max_offset * 1.25 && f.project(p, &on, nullptr)) {
-      p = on;
-      m.set_point(v, to_om(p));
-      d = f.query_cached(p).value;
-    }
-    out.max_abs_distance = std::max(out.max_abs_distance, std::abs(d));
-    out.nearest_atom[v.idx()] = f.nearest_atom(p);
-    m.set_point(v, to_om(centroid + R * p));
-    m.set_normal(v, to_om(R * to_eigen(m.normal(v))));
-  }
+  out.nearest_atom.resize(lean.n_vertices());
+  std::vector<double> worst(slabs.count(), 0.0);
+  detail::parallel_for(
+      lean.n_vertices(), slabs, [&](size_t v) { return lean.p[v].z(); },
+      [&](size_t v, int slot) {
+        Vector3d p = lean.p[v];
+        double d = f.query_cached(p, slot).value;
+        // Next to a crease the normal offset can move a vertex farther than intended:
+        // such a vertex goes back onto the surface.
+        Vector3d on;
+        if (std::abs(d) > o.max_offset * 1.25 && f.project(p, &on, nullptr, slot)) {
+          p = on;
+          d = f.query_cached(p, slot).value;
+        }
+        worst[slot] = std::max(worst[slot], std::abs(d));
+        out.nearest_atom[v] = f.nearest_atom(p);
+        lean.p[v] = centroid + R * p;
+        lean.n[v] = R * lean.n[v];
+      });
+  for (double w : worst) out.max_abs_distance = std::max(out.max_abs_distance, w);
+  TriMesh& m = out.mesh;
+  detail::to_trimesh(lean, &m);
   m.update_face_normals();
   out.area = mesh_area(m);
   out.volume = mesh_volume(m);
   out.closed_manifold = check_manifold(m).closed_manifold;
-  out.min_angles.reserve(m.n_faces());
-  for (auto fh : m.faces()) out.min_angles.push_back(min_angle_deg(m, fh));
+  // No queries here: index ranges do, one per thread.
+  const size_t nf = lean.n_corners() / 3;
+  out.min_angles.resize(nf);
+  detail::Slabs ranges;
+  for (int t = 1; t < slabs.count(); ++t) ranges.cuts.push_back(double(nf * t / slabs.count()));
+  detail::parallel_for(
+      nf, ranges, [](size_t f) { return double(f); },
+      [&](size_t f, int) {
+        const Vector3d p[3] = {lean.p[lean.V[3 * f]], lean.p[lean.V[3 * f + 1]],
+                               lean.p[lean.V[3 * f + 2]]};
+        out.min_angles[f] = min_angle_deg(p);
+      });
   out.seconds_finish = now() - t3;
   return out;
 }

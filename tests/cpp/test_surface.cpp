@@ -1,6 +1,7 @@
 // The SES stage against closed forms: one sphere, two spheres with a toroidal patch
 // (ordinary and self-intersecting), three spheres with concave patches; manifold
 // invariants and pose invariance.
+#include "remesh.hpp"
 #include "surfalign/mesh.hpp"
 #include "surfalign/ses.hpp"
 #include "surfalign/surface.hpp"
@@ -9,6 +10,7 @@
 
 #include <Eigen/Geometry>
 
+#include <array>
 #include <cmath>
 #include <vector>
 
@@ -69,6 +71,34 @@ void synthetic_molecule(std::vector<Vector3d>* x, std::vector<double>* r) {
 }
 
 }  // namespace
+
+TEST(LeanMesh, OctahedronCornerTable) {
+  // The corner table of a closed octahedron: twins, one fan per vertex, Euler
+  // characteristic 2, and the same closed manifold in OpenMesh.
+  std::vector<Vector3d> p = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  std::vector<std::array<int, 3>> t = {{0, 2, 4}, {2, 1, 4}, {1, 3, 4}, {3, 0, 4},
+                                       {2, 0, 5}, {1, 2, 5}, {3, 1, 5}, {0, 3, 5}};
+  detail::LeanMesh m;
+  ASSERT_TRUE(detail::build_lean_mesh(p, p, t, &m));
+  for (int c = 0; c < m.n_corners(); ++c) {
+    EXPECT_EQ(m.O[m.O[c]], c);
+    EXPECT_EQ(m.V[detail::LeanMesh::next(c)], m.V[detail::LeanMesh::prev(m.O[c])]);
+  }
+  EXPECT_EQ(detail::euler_characteristics(m), std::vector<int>{2});
+  TriMesh om;
+  detail::to_trimesh(m, &om);
+  ManifoldReport rep = check_manifold(om);
+  EXPECT_TRUE(rep.closed_manifold);
+  EXPECT_EQ(rep.euler, std::vector<int>{2});
+  EXPECT_NEAR(mesh_volume(om), 4.0 / 3.0, 1e-12);  // outward: positive
+  // An open surface (one face missing) and a repeated face are not closed manifolds.
+  auto open = t;
+  open.pop_back();
+  EXPECT_FALSE(detail::build_lean_mesh(p, p, open, &m));
+  auto twice = t;
+  twice.push_back(t[0]);
+  EXPECT_FALSE(detail::build_lean_mesh(p, p, twice, &m));
+}
 
 TEST(SesDistance, SphereIsDistanceToTheVdwSphere) {
   SesDistance f({Vector3d(1, 2, 3)}, {1.7}, kProbe);
@@ -143,6 +173,17 @@ TEST(SesMesh, ThreeSpheresConcavePatch) {
   EXPECT_EQ(f.n_exposed_vertices(), 2);  // the two probe positions above and below
 }
 
+TEST(SesMesh, SphereContainingItsOnlyNeighboursIsExposed) {
+  // Regression (tests/data/water_charges_radii.pqr): with TIP3P radii both hydrogens lie
+  // inside the oxygen. The oxygen has neighbours but no circle, and was taken for
+  // wholly buried: every query came out "deep inside", the mesh open, 105 Å² for 39.
+  std::vector<Vector3d> x = {{0, 0, 0}, {0.957, 0, 0}, {-0.240, 0.927, 0}};
+  SurfaceMesh s = mesh_of(x, {1.7682, 0.2245, 0.2245});
+  expect_closed_genus0(s, 1);
+  EXPECT_NEAR(s.area / (4 * M_PI * 1.7682 * 1.7682), 1.0, 0.005);
+  EXPECT_LE(s.max_abs_distance, 0.01);
+}
+
 TEST(SesMesh, VerticesOnTheExactSurface) {
   std::vector<Vector3d> x;
   std::vector<double> r;
@@ -183,6 +224,25 @@ TEST(SesMesh, MovesWithTheMolecule) {
   EXPECT_NEAR(a.area, b.area, 1e-8);
 }
 
+TEST(SesMesh, SameMeshWithAnyNumberOfThreads) {
+  std::vector<Vector3d> x;
+  std::vector<double> r;
+  synthetic_molecule(&x, &r);
+  SurfaceOptions o;
+  o.threads = 1;
+  SurfaceMesh a = ses_mesh(x, r, o);
+  for (int threads : {2, 3}) {
+    o.threads = threads;
+    SurfaceMesh b = ses_mesh(x, r, o);
+    ASSERT_EQ(a.mesh.n_vertices(), b.mesh.n_vertices());
+    ASSERT_EQ(a.mesh.n_faces(), b.mesh.n_faces());
+    for (auto v : a.mesh.vertices())
+      ASSERT_EQ(to_eigen(a.mesh.point(v)), to_eigen(b.mesh.point(v))) << threads << " threads";
+    EXPECT_EQ(a.area, b.area);
+    EXPECT_EQ(a.nearest_atom, b.nearest_atom);
+  }
+}
+
 TEST(SesMesh, CavityIsCountedAndRemoved) {
   // Twelve atoms on an icosahedron of radius 4.6 Å leave a hollow a probe fits in
   // but cannot reach from outside.
@@ -212,6 +272,9 @@ TEST(SesMesh, RejectsBadInput) {
   EXPECT_THROW(ses_mesh({Vector3d(0, 0, 0)}, {1.7}, o), std::invalid_argument);
   o = {};
   o.vertex_density = -1;
+  EXPECT_THROW(ses_mesh({Vector3d(0, 0, 0)}, {1.7}, o), std::invalid_argument);
+  o = {};
+  o.threads = -1;
   EXPECT_THROW(ses_mesh({Vector3d(0, 0, 0)}, {1.7}, o), std::invalid_argument);
 }
 
