@@ -28,6 +28,7 @@ import datetime
 import importlib
 import json
 import math
+import os
 import re
 import resource
 import shutil
@@ -149,13 +150,15 @@ def write_xyzr(path: Path, xyz: np.ndarray, radii: np.ndarray) -> None:
 class Surfalign:
     """surfalign in-process: the nanobind module of the installed package."""
 
-    def __init__(self):
+    def __init__(self, threads: int = 0):
         self.engine = importlib.import_module("surfalign._engine")
         self.version = getattr(self.engine, "__version__", "?")
+        self.threads = threads          # 0: one per core (the engine's default)
 
     def run(self, xyz, radii, density) -> dict:
         t0, c0 = time.perf_counter(), time.process_time()
-        m = self.engine.ses_mesh(xyz, radii, probe_radius=PROBE, vertex_density=density)
+        m = self.engine.ses_mesh(xyz, radii, probe_radius=PROBE, vertex_density=density,
+                                 threads=self.threads)
         seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
         v, f = np.asarray(m["vertices"]), np.asarray(m["faces"])
         area, volume = area_volume(v, f)
@@ -582,6 +585,8 @@ def main(argv=None) -> int:
                    help="run MSMS at S times the density, e.g. to match surfalign's "
                         "vertices per Å² (default 1)")
     p.add_argument("--repeats", type=int, default=5, help="timing repeats (median; default 5)")
+    p.add_argument("--threads", type=int, default=0, metavar="N",
+                   help="surfalign's threads (default 0: one per core; MSMS uses one)")
     p.add_argument("--ccdc", type=int, nargs="?", const=0, default=None, metavar="N",
                    help="also sweep the CCDC ligands (all, or an even sample of N)")
     p.add_argument("--no-msms", action="store_true", help="surfalign only")
@@ -605,7 +610,7 @@ def main(argv=None) -> int:
               f"next to the repository)")
         return 0
     try:
-        sa = Surfalign()
+        sa = Surfalign(args.threads)
     except ImportError as e:
         print(f"surfalign is not installed ({e}); run `make install` first", file=sys.stderr)
         return 2
@@ -626,6 +631,7 @@ def main(argv=None) -> int:
                            "max_memory_gb": args.max_memory_gb,
                            "input": "ses_reference/molecules/*.xyzr (the same file for both)",
                            "surfalign_timing": "in-process ses_mesh call (perf_counter)",
+                           "surfalign_threads": args.threads or os.cpu_count(),
                            "msms_timing": "subprocess wall time incl. start and file output"},
               "runs": []}
     with tempfile.TemporaryDirectory(prefix="bench_surface_") as tmp:
