@@ -98,7 +98,13 @@ struct AlignOptions {
   // Starts: correspondence graph of heavy atoms (nodes: atom pairs of equal type; an edge
   // when |d_A(i, j) − d_B(k, l)| < clique_tolerance and both distances >= clique_min_distance,
   // which leaves out the bonds every C–C pair would agree on).
-  double clique_tolerance = 1.0;  // Å
+  // Tighter cliques and a larger coarse sample: after the faster mesh moved every point a
+  // little, the old 1.0 Å / 32 points placed PKA 0.43 and the ring systems 0.83 (10 of
+  // 12); 0.8 Å / 40 placed 0.47 and 0.92, every ring system 0.77 -> 0.81, FEP 1.00, at
+  // the same throughput (more starts, 24, or 48 coarse points placed as many or more but
+  // cost a quarter of it). Any change to the points moves these figures by about ±0.03
+  // (PKA) and ±1 case (rings); the sets this was not tuned on are in the README.
+  double clique_tolerance = 0.8;  // Å
   double clique_min_distance = 2.0;  // Å
   int clique_min = 3, clique_max = 4;
   int max_cliques = 1000;         // cliques enumerated (those of high-degree nodes first)
@@ -108,7 +114,7 @@ struct AlignOptions {
 
   // Coarse-to-fine: every start is first iterated on a farthest-point subsample of the
   // probe's points; only the best distinct ones are refined on all points.
-  int coarse_points = 32;         // 0: no coarse stage
+  int coarse_points = 40;         // 0: no coarse stage
   int coarse_iterations = 5;
   int refine_starts = 3;          // at least top_k are refined
 
