@@ -73,6 +73,15 @@ def _view(surface, rotation=None):
     return centre, r, p, vn, np.asarray(surface.faces, dtype=np.int64)
 
 
+def _set_limits(ax, xy: np.ndarray, pad_fraction: float = 0.05) -> None:
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = pad_fraction * float(np.max(hi - lo)) + 0.5
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+
+
 def draw_surface(ax, surface, molecule=None, rotation=None, *, colors=None,
                  centre=None) -> None:
     """Draws the shaded surface into a 2D matplotlib Axes. colors: (nv, 3) RGB per
@@ -98,12 +107,7 @@ def draw_surface(ax, surface, molecule=None, rotation=None, *, colors=None,
     # picture is drawn supersampled and reduced, which smooths the silhouette instead.
     ax.add_collection(PolyCollection(tri[:, :, :2], facecolors=rgb, edgecolors="none",
                                      linewidths=0.0, antialiaseds=False))
-    lo, hi = p[:, :2].min(axis=0), p[:, :2].max(axis=0)
-    pad = 0.06 * float(np.max(hi - lo)) + 0.5
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
-    ax.set_aspect("equal")
-    ax.set_axis_off()
+    _set_limits(ax, p[:, :2], 0.06)
 
 
 def surface_figure(surface, molecule=None, *, title=None, size=(1200, 900),
@@ -250,12 +254,7 @@ def draw_points_on_patches(ax, surface, face_labels, points=None, normals=None, 
         [polygons[i] for i in order], facecolors=[colours[i] for i in order],
         edgecolors=[edges[i] for i in order], linewidths=[widths[i] for i in order],
         antialiaseds=False))
-    lo, hi = p[:, :2].min(axis=0), p[:, :2].max(axis=0)
-    pad = 0.04 * float(np.max(hi - lo)) + 0.5
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
-    ax.set_aspect("equal")
-    ax.set_axis_off()
+    _set_limits(ax, p[:, :2], 0.04)
 
 
 def points_picture_size(surface, panels: int = 2, width: int = 1600) -> tuple:
@@ -360,15 +359,6 @@ def draw_sticks(ax, items, centre, rotation) -> None:
         ax.add_collection(LineCollection(
             [segments[i] for i in order], colors=[colours[i] for i in order],
             linewidths=[widths[i] for i in order], capstyle="round", zorder=2))
-
-
-def _set_limits(ax, xy: np.ndarray, pad_fraction: float = 0.05) -> None:
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    pad = pad_fraction * float(np.max(hi - lo)) + 0.5
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
-    ax.set_aspect("equal")
-    ax.set_axis_off()
 
 
 MAX_PICTURE_ROWS = 6
