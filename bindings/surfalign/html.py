@@ -18,8 +18,7 @@ import numpy as np
 
 from .align import Alignment
 from .files import write_text
-from .views import (PROBE_CARBON, REFERENCE_CARBON, match_colors, moved_surface, sticks,
-                    vertex_colors)
+from .views import PROBE_CARBON, REFERENCE_CARBON, moved_surface, region_colors, sticks
 
 DISPLAY_VERTICES = 3000      # per molecule, at most
 PAGE_VERTICES = 60000        # over all meshes of a page, about
@@ -128,17 +127,15 @@ def alignment_figure(alignments: Sequence[Alignment]):
     fixed = len(fig.data)
     owner = []                                  # per trace: the alignment it belongs to
     for n, a in enumerate(alignments):
-        colors = match_colors(a)
         show = n == 0
         probe_mesh = moved_surface(meshes.get(a.probe), a.transform)
+        ref_rgb, probe_rgb = region_colors(a, ref_mesh, probe_mesh)
         probe_sticks = sticks(a.probe.molecule, a.aligned_xyz(), carbon=PROBE_CARBON)
         traces = [
-            _mesh_trace(ref_mesh, vertex_colors(ref_mesh.vertices, reference.points,
-                                                colors.reference),
-                        "reference surface", "reference surface", "scene", show),
-            _mesh_trace(probe_mesh, vertex_colors(probe_mesh.vertices,
-                                                  a.aligned_points(), colors.probe),
-                        "probe surface", "probe surface", "scene2", show)]
+            _mesh_trace(ref_mesh, ref_rgb, "reference surface", "reference surface", "scene",
+                        show),
+            _mesh_trace(probe_mesh, probe_rgb, "probe surface", "probe surface", "scene2",
+                        show)]
         for scene in SCENES:
             traces += _stick_traces(probe_sticks, f"probe: {a.probe.name}", "probe", scene,
                                     show, 9, legend=scene == "scene")

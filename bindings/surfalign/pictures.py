@@ -369,8 +369,7 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
     same side: (a) the reference's surface with the matched regions coloured, (b) the
     probe's surface in the reference frame, coloured alike, (c) the reference (grey
     carbons) and the placed probe (green carbons) as sticks."""
-    from .views import (PROBE_CARBON, REFERENCE_CARBON, match_colors, moved_surface,
-                        sticks, vertex_colors as point_vertex_colors)
+    from .views import PROBE_CARBON, REFERENCE_CARBON, moved_surface, region_colors, sticks
     alignments = list(alignments)[:MAX_PICTURE_ROWS]
     if not alignments:
         raise ValueError("no alignment to draw")
@@ -395,11 +394,7 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
     captions = ("(a) reference surface, matched regions", "(b) probe surface, placed",
                 "(c) reference (grey) and probe (green)")
     for row, (a, probe_surface) in enumerate(zip(alignments, placed)):
-        colors = match_colors(a)
-        ref_rgb = point_vertex_colors(ref_surface.vertices, reference.points,
-                                      colors.reference)
-        probe_rgb = point_vertex_colors(probe_surface.vertices, a.aligned_points(),
-                                        colors.probe)
+        ref_rgb, probe_rgb = region_colors(a, ref_surface, probe_surface)
         both = np.concatenate([v, probe_surface.vertices])
         xy = ((both - centre) @ rotation.T)[:, :2]
         top = 1.0 - (head + row * row_h) / height

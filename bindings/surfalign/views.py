@@ -102,6 +102,18 @@ def vertex_colors(vertices: np.ndarray, points: np.ndarray,
     return np.asarray(point_rgb)[nearest_index(vertices, points)]
 
 
+def region_colors(alignment: Alignment, reference_surface, placed_probe_surface,
+                  colors: Optional[MatchColors] = None) -> tuple:
+    """(reference vertex RGB, probe vertex RGB): the matched regions on a reference mesh
+    and on a probe mesh already moved into the reference frame (any resolution: each
+    vertex takes its nearest point's colour)."""
+    colors = colors or match_colors(alignment)
+    return (vertex_colors(reference_surface.vertices, alignment.reference.points,
+                          colors.reference),
+            vertex_colors(placed_probe_surface.vertices, alignment.aligned_points(),
+                          colors.probe))
+
+
 def to_uint8(rgb: np.ndarray) -> np.ndarray:
     return np.clip(np.round(np.asarray(rgb) * 255.0), 0, 255).astype(np.uint8)
 
@@ -194,15 +206,12 @@ def write_colored_meshes(alignment: Alignment, reference_path: str, probe_path: 
                          colors: Optional[MatchColors] = None) -> None:
     """The reference mesh and the probe mesh in the reference frame as binary PLY with
     per-vertex colours marking the matched regions (both written atomically)."""
-    colors = colors or match_colors(alignment)
     ref_surface, probe_surface = alignment.reference.surface, alignment.probe.surface
     if ref_surface is None or probe_surface is None:
         raise ValueError("the molecules were prepared without their surfaces "
                          "(keep_surface=False): no meshes to write")
-    ref_rgb = vertex_colors(ref_surface.vertices, alignment.reference.points,
-                            colors.reference)
     moved = moved_surface(probe_surface, alignment.transform)
-    probe_rgb = vertex_colors(moved.vertices, alignment.aligned_points(), colors.probe)
+    ref_rgb, probe_rgb = region_colors(alignment, ref_surface, moved, colors)
     ref_surface.write_ply(reference_path, to_uint8(ref_rgb))
     moved.write_ply(probe_path, to_uint8(probe_rgb))
 
@@ -257,5 +266,5 @@ class PointsCsv(AtomicFile):
 
 
 __all__ = ["MatchColors", "POINT_COLUMNS", "PointsCsv", "Sticks", "bonds", "match_colors",
-           "moved_surface", "nearest_index", "point_rows", "sticks", "vertex_colors",
-           "write_colored_meshes"]
+           "moved_surface", "nearest_index", "point_rows", "region_colors", "sticks",
+           "vertex_colors", "write_colored_meshes"]
