@@ -67,6 +67,25 @@ def assert_one_line(stderr, *fragments):
         assert fragment in lines[0], stderr
 
 
+def run_with_json(command, *args, out):
+    """Runs command(*args, "--json", out); (the process, the JSON it wrote or None)."""
+    proc = command(*args, "--json", out)
+    return proc, strict_json(out.read_text()) if out.exists() else None
+
+
+# Records or files the Python CLI refuses, with a fragment of the one line it prints.
+BAD_INPUTS = [
+    ("flat_2d.sdf", "record 1 (aspirin_2d_drawing): 2D coordinates (all z = 0): use --embed"),
+    ("nan_coords.sdf", "record 1 (ethanol_nan): NaN or infinite coordinates"),
+    ("overlapping_atoms.xyzr", "record 1 (overlapping_atoms): atoms 1 and 2 are on top"),
+    ("unknown_element_iron.pdb", "(iron diaqua): no van der Waals radius for element Fe"),
+    ("no_atoms.sdf", "record 1 (no_atoms): no atoms"),
+    ("empty.sdf", ": empty file"),
+    ("not_a_molecule.sdf", ": not an SDF/MOL file"),
+    ("unknown_extension.xyz", ": unknown file type '.xyz'"),
+]
+
+
 def strict_json(text):
     """JSON as the standard defines it: NaN or Infinity anywhere is an error."""
     def refuse(name):

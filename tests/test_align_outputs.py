@@ -17,7 +17,7 @@ from rdkit import Chem
 
 from surfalign import _engine
 
-from conftest import (DATA, protein_sized_xyzr, read_ply, run_surfalign, shared_path,
+from conftest import (BAD_INPUTS, DATA, protein_sized_xyzr, read_ply, run_surfalign, shared_path,
                       strict_json)
 
 pytestmark = pytest.mark.skipif(not hasattr(_engine, "align_surfaces"),
@@ -214,15 +214,7 @@ def test_one_probe_picture_shows_its_poses(tmp_path):
 
 # ------------------------------------------------------------------- bad input
 
-@pytest.mark.parametrize("fixture, fragment", [
-    ("flat_2d.sdf", "record 1 (aspirin_2d_drawing): 2D coordinates (all z = 0): use --embed"),
-    ("nan_coords.sdf", "record 1 (ethanol_nan): NaN or infinite coordinates"),
-    ("overlapping_atoms.xyzr", "record 1 (overlapping_atoms): atoms 1 and 2 are on top"),
-    ("unknown_element_iron.pdb", "(iron diaqua): no van der Waals radius for element Fe"),
-    ("no_atoms.sdf", "record 1 (no_atoms): no atoms"),
-    ("empty.sdf", ": empty file"),
-    ("not_a_molecule.sdf", ": not an SDF/MOL file"),
-    ("unknown_extension.xyz", ": unknown file type '.xyz'"),
+@pytest.mark.parametrize("fixture, fragment", BAD_INPUTS + [
     ("middle_record_bad_valence.sdf", "record 2 (pentavalent_nitrogen): RDKit cannot sanitise"),
 ])
 def test_bad_probe_one_line_and_the_good_probes_of_the_run_written(tmp_path, fixture,

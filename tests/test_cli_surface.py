@@ -10,8 +10,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import (DATA, mesh_area, protein_sized_xyzr, read_ply, run_surfalign,
-                      shared_path, strict_json, surfalign_command)
+from conftest import (BAD_INPUTS, DATA, mesh_area, protein_sized_xyzr, read_ply,
+                      run_surfalign, run_with_json, shared_path, strict_json,
+                      surfalign_command)
 
 CONTRACT = {
     "name": str, "source": str, "index": int, "n_atoms": int, "area": float,
@@ -23,10 +24,7 @@ SPHERE_VOLUME = 4 / 3 * math.pi * 1.7 ** 3
 
 
 def surface(tmp_path, *args):
-    out = tmp_path / "surface.json"
-    proc = run_surfalign("surface", *args, "--json", out)
-    doc = strict_json(out.read_text()) if out.exists() else None
-    return proc, doc
+    return run_with_json(run_surfalign, "surface", *args, out=tmp_path / "surface.json")
 
 
 def stderr_lines(proc):
@@ -90,16 +88,7 @@ def test_failed_record_in_the_middle_one_line_and_the_rest_written(tmp_path):
         assert m["closed_manifold"] and os.path.exists(m["mesh_file"])
 
 
-@pytest.mark.parametrize("fixture, fragment", [
-    ("flat_2d.sdf", "record 1 (aspirin_2d_drawing): 2D coordinates (all z = 0): use --embed"),
-    ("nan_coords.sdf", "record 1 (ethanol_nan): NaN or infinite coordinates"),
-    ("overlapping_atoms.xyzr", "record 1 (overlapping_atoms): atoms 1 and 2 are on top"),
-    ("unknown_element_iron.pdb", "(iron diaqua): no van der Waals radius for element Fe"),
-    ("no_atoms.sdf", "record 1 (no_atoms): no atoms"),
-    ("empty.sdf", ": empty file"),
-    ("not_a_molecule.sdf", ": not an SDF/MOL file"),
-    ("unknown_extension.xyz", ": unknown file type '.xyz'"),
-])
+@pytest.mark.parametrize("fixture, fragment", BAD_INPUTS)
 def test_bad_input_one_line_and_good_file_of_the_same_run_written(tmp_path, fixture,
                                                                  fragment):
     bad, good = DATA / fixture, DATA / "one_atom.xyzr"

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import assert_one_line, engine, run_engine, strict_json  # noqa: F401 (fixture)
+from conftest import (assert_one_line, engine, run_engine, run_with_json,  # noqa: F401
+                      strict_json)
 
 DATA = Path(__file__).parent / "data" / "engine"
 PARACETAMOL = DATA / "paracetamol_self_alignment.pqr"
@@ -22,20 +23,11 @@ RESULT_KEYS = {"name", "source", "index", "n_points", "alignments", "seconds_pre
 ALIGNMENT_KEYS = {"rank", "score", "rmsd", "n_matched", "transform", "matched"}
 
 
-
-
 run = run_engine
 
 
-
-
 def align(engine, tmp_path, *args):
-    out = tmp_path / "align.json"
-    proc = run(engine, "align", *args, "--json", out)
-    doc = strict_json(out.read_text()) if out.exists() else None
-    return proc, doc
-
-
+    return run_with_json(run, engine, "align", *args, out=tmp_path / "align.json")
 
 
 def pqr_xyz(path):

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import assert_one_line, engine, run_engine, strict_json  # noqa: F401 (fixture)
+from conftest import (assert_one_line, engine, run_engine, run_with_json,  # noqa: F401
+                      strict_json)
 
 DATA = Path(__file__).parent / "data" / "engine"
 
@@ -32,20 +33,11 @@ POINTS_KEYS = {
 }
 
 
-
-
 run = run_engine
 
 
-
-
 def surface(engine, tmp_path, *args):
-    out = tmp_path / "out.json"
-    proc = run(engine, "surface", *args, "--json", out)
-    doc = strict_json(out.read_text()) if out.exists() else None
-    return proc, doc
-
-
+    return run_with_json(run, engine, "surface", *args, out=tmp_path / "out.json")
 
 
 def read_ply(path):

@@ -37,14 +37,23 @@ def positive_float(text: str) -> float:
 DEFAULT_MAX_ATOMS = 1000
 
 
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
-    return value
+def whole_number(minimum: int):
+    """An argparse type: a whole number >= minimum, else a one-line argument error."""
+    bound = "0 or more" if minimum == 0 else f"at least {minimum}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number, got '{text}'") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {text}")
+        return value
+    return parse
+
+
+positive_int = whole_number(1)
 
 
 def add_reading_options(parser: argparse.ArgumentParser) -> None:

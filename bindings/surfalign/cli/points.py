@@ -10,7 +10,7 @@ from ..pictures import write_points_png
 from ..points import hexagonal_density
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
                       add_input_options, error_record, positive_float,
-                      read_inputs, reading_options)
+                      read_inputs, reading_options, whole_number)
 from .surface import build_surfaces
 
 DESCRIPTION = """\
@@ -57,7 +57,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--density", "--vertex-density", dest="vertex_density",
                    type=positive_float, default=20.0, metavar="D",
                    help="mesh vertices per Å² (default 20, as in Baum & Hege 2006)")
-    p.add_argument("--max-iterations", type=_non_negative_int, default=50, metavar="N",
+    p.add_argument("--max-iterations", type=whole_number(0), default=50, metavar="N",
                    help="relaxation steps at most (default 50; 0 keeps the METIS points)")
     p.add_argument("--points-out", metavar="DIR",
                    help="write one CSV of points per molecule into DIR (created if needed)")
@@ -68,16 +68,6 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--json", required=True, metavar="FILE",
                    help="write the results as JSON to FILE ('-' for standard output)")
     p.set_defaults(run=run)
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
-    return value
 
 
 def _xyz(rows) -> list:
