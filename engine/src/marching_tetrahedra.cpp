@@ -1,5 +1,6 @@
 #include "marching_tetrahedra.hpp"
 
+#include <algorithm>
 #include <unordered_map>
 
 namespace surfalign::detail {
@@ -29,17 +30,24 @@ Polygonised marching_tetrahedra(const std::vector<double>& values, int nx, int n
     auto it = edge_vertex.find(key);
     if (it != edge_vertex.end()) return it->second;
     const double fa = values[ga], fb = values[gb];
-    const double t = fa / (fa - fb);
+    // Kept off the grid points: a value of exactly 0 would put the vertices of all the
+    // point's crossing edges on one spot, in triangles of zero area that the remesher
+    // can neither orient nor collapse (one atom of radius 3 Å on a 0.6 Å grid).
+    const double t = std::clamp(fa / (fa - fb), 0.02, 0.98);
     const Vector3d pa = pos(ga), pb = pos(gb);
     out.vertices.push_back(pa + t * (pb - pa));
     const int id = static_cast<int>(out.vertices.size()) - 1;
     edge_vertex.emplace(key, id);
     return id;
   };
-  auto emit = [&](int a, int b, int c, const Vector3d& towards_positive) {
-    const Vector3d& pa = out.vertices[a];
-    Vector3d n = (out.vertices[b] - pa).cross(out.vertices[c] - pa);
-    if (n.dot(towards_positive) < 0) std::swap(b, c);
+  // The triangle (a, b, c) on the grid edges whose midpoints are ma, mb, mc, facing
+  // the positive side. Its orientation is read off the midpoints: the vertices may
+  // coincide (a grid value exactly 0 puts the vertices of its edges all on the grid
+  // point), the midpoints of distinct edges of a tetrahedron never do, and between the
+  // two the triangle never turns over.
+  auto emit = [&](int a, int b, int c, const Vector3d& ma, const Vector3d& mb,
+                  const Vector3d& mc, const Vector3d& towards_positive) {
+    if ((mb - ma).cross(mc - ma).dot(towards_positive) < 0) std::swap(b, c);
     out.triangles.push_back({a, b, c});
   };
 
@@ -68,15 +76,20 @@ Polygonised marching_tetrahedra(const std::vector<double>& values, int nx, int n
           for (int k = 0; k < nn; ++k) cn += pos(g[neg[k]]);
           const Vector3d up = cp / np - cn / nn;
           auto V = [&](int a, int b) { return vertex_on(g[a], a, g[b], b); };
+          auto M = [&](int a, int b) { return Vector3d(0.5 * (pos(g[a]) + pos(g[b]))); };
           if (nn == 1) {
-            emit(V(neg[0], posi[0]), V(neg[0], posi[1]), V(neg[0], posi[2]), up);
+            emit(V(neg[0], posi[0]), V(neg[0], posi[1]), V(neg[0], posi[2]), M(neg[0], posi[0]),
+                 M(neg[0], posi[1]), M(neg[0], posi[2]), up);
           } else if (np == 1) {
-            emit(V(posi[0], neg[0]), V(posi[0], neg[1]), V(posi[0], neg[2]), up);
+            emit(V(posi[0], neg[0]), V(posi[0], neg[1]), V(posi[0], neg[2]), M(posi[0], neg[0]),
+                 M(posi[0], neg[1]), M(posi[0], neg[2]), up);
           } else {
             const int a = V(neg[0], posi[0]), b = V(neg[0], posi[1]);
             const int c = V(neg[1], posi[1]), d = V(neg[1], posi[0]);
-            emit(a, b, c, up);
-            emit(a, c, d, up);
+            const Vector3d ma = M(neg[0], posi[0]), mb = M(neg[0], posi[1]);
+            const Vector3d mc = M(neg[1], posi[1]), md = M(neg[1], posi[0]);
+            emit(a, b, c, ma, mb, mc, up);
+            emit(a, c, d, ma, mc, md, up);
           }
         }
       }

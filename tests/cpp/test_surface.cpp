@@ -10,6 +10,7 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <vector>
@@ -133,6 +134,21 @@ TEST(SesMesh, OneSphere) {
   EXPECT_NEAR(s.mesh.n_vertices() / s.area, 20.0, 2.0);
   EXPECT_DOUBLE_EQ(s.area, mesh_area(s.mesh));
   for (int a : s.nearest_atom) EXPECT_EQ(a, 0);
+}
+
+TEST(SesMesh, GridPointsExactlyOnTheSurface) {
+  // Regression: at 20 per Å² the grid spacing is 0.6 Å, so points such as
+  // (0, -1.8, -2.4) lie exactly on the SES of one atom of radius 3 Å at the origin.
+  // Their crossing edges all put a vertex on the grid point: triangles of zero area,
+  // which marching tetrahedra oriented by their (zero) normals, making a directed edge
+  // twice ("faces that do not form a closed manifold"), and which the remesher could
+  // not collapse (area +0.6 %, minimum angle 0°).
+  for (double density : {10.0, 20.0}) {
+    SurfaceMesh s = mesh_of({Vector3d(0, 0, 0)}, {3.0}, density);
+    expect_closed_genus0(s, 1);
+    EXPECT_NEAR(s.area / (4 * M_PI * 9.0), 1.0, 0.002);
+    EXPECT_GT(*std::min_element(s.min_angles.begin(), s.min_angles.end()), 15.0);
+  }
 }
 
 TEST(SesMesh, TwoSpheresToroidalPatch) {
