@@ -29,6 +29,12 @@ nb::dict mesh_to_dict(SurfaceMesh&& s) {
   d["closed_manifold"] = s.closed_manifold;
   d["grid_spacing"] = s.grid_spacing;
   d["max_abs_distance"] = s.max_abs_distance;
+  nb::dict t;  // wall seconds per step, as points' "seconds"
+  t["grid"] = s.seconds_grid;
+  t["polygonise"] = s.seconds_polygonise;
+  t["remesh"] = s.seconds_remesh;
+  t["finish"] = s.seconds_finish;
+  d["seconds"] = t;
   return d;
 }
 

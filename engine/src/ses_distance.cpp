@@ -126,6 +126,7 @@ struct SesDistance::Impl {
     double R, R2;
     bool candidate;
     int from, to;  // its buriers
+    int atom;      // its index
   };
   struct LocalCircle {
     Vector3d centre, axis;
@@ -310,7 +311,7 @@ struct SesDistance::Impl {
     for (size_t a = 0; a < n; ++a) {
       const int i = L->spheres[a];
       const Sphere& sp = s[i];
-      L->ls[a] = {sp.c, sp.R, sp.R2, sp.candidate, sphere_buriers[i], sphere_buriers[i + 1]};
+      L->ls[a] = {sp.c, sp.R, sp.R2, sp.candidate, sphere_buriers[i], sphere_buriers[i + 1], i};
     }
     auto local_index = [&](int i) {
       return static_cast<int>(std::lower_bound(L->spheres.begin(), L->spheres.end(), i) -
@@ -354,6 +355,7 @@ struct SesDistance::Impl {
       out.value = rp;
       return out;
     }
+    out.atom = L.ls[arg].atom;
     if (deepest >= limit) {
       out.value = floor_value;
       return out;
@@ -385,7 +387,7 @@ struct SesDistance::Impl {
     // The deepest sphere bounds the distance from below: if its projection is exposed,
     // that is the answer (the common, convex case).
     try_sphere(arg, deepest, L.ls[arg].R - deepest);
-    if (found) return finish(x, best, witness);
+    if (found) return finish(x, best, witness, out.atom);
     // From here on depth[a] holds the signed depth R - |x - c| of each local sphere.
     for (int a = 0; a < n; ++a) depth[a] = a == arg ? deepest : L.ls[a].R - std::sqrt(d2[a]);
     // Triple points need no burial test: they give a good bound cheaply.
@@ -420,14 +422,15 @@ struct SesDistance::Impl {
       out.value = floor_value;
       return out;
     }
-    return finish(x, best, witness);
+    return finish(x, best, witness, out.atom);
   }
 
-  SesQuery finish(const Vector3d& x, double dist, const Vector3d& witness) const {
+  SesQuery finish(const Vector3d& x, double dist, const Vector3d& witness, int atom) const {
     SesQuery out;
     out.value = std::max(-band, rp - dist);
     out.probe = witness;
     out.has_probe = true;
+    out.atom = atom;
     return out;
   }
 

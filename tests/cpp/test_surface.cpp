@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <random>
 #include <vector>
 
 using namespace surfalign;
@@ -303,4 +304,48 @@ TEST(SesDistance, QueryOnTheAxisOfAnExposedCircle) {
   EXPECT_NEAR(f.signed_distance(Vector3d(2.8, 0, 0)), kProbe - rho, 1e-12);
   SesDistance g({Vector3d(0, 0, 0)}, {1.7}, kProbe);
   EXPECT_DOUBLE_EQ(g.signed_distance(Vector3d(0, 0, 0)), -1.0);  // clamped at -band
+}
+
+TEST(SesDistance, QueryNamesTheNearestAtom) {
+  // The atom a query reports (the SAS sphere holding x deepest) is nearest_atom(x),
+  // cached or not, on both sides of the surface; outside the SAS it is -1.
+  std::vector<Vector3d> x;
+  std::vector<double> r;
+  synthetic_molecule(&x, &r);
+  SesDistance f(x, r, kProbe);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int inside = 0;
+  for (int k = 0; k < 2000; ++k) {
+    const Vector3d p = x[k % x.size()] + 2.6 * Vector3d(u(rng), u(rng), u(rng));
+    const SesQuery q = f.query(p), c = f.query_cached(p);
+    EXPECT_EQ(q.atom, c.atom);
+    if (q.atom < 0) {
+      EXPECT_EQ(q.value, kProbe);
+      continue;
+    }
+    ++inside;
+    const int n = f.nearest_atom(p);
+    // Equal, or a tie in the distance to the two van der Waals spheres.
+    if (q.atom != n)
+      EXPECT_NEAR((p - x[q.atom]).norm() - r[q.atom], (p - x[n]).norm() - r[n], 1e-12);
+  }
+  EXPECT_GT(inside, 1000);
+}
+
+TEST(SesDistance, CachedQueryIsTheQuery) {
+  // The per-cell candidate lists must lose no feature that can be nearest: the cached
+  // value is the uncached one everywhere in the band, across cells of every kind.
+  std::vector<Vector3d> x;
+  std::vector<double> r;
+  synthetic_molecule(&x, &r);
+  SesDistance f(x, r, kProbe);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  double worst = 0;
+  for (int k = 0; k < 20000; ++k) {
+    const Vector3d p = x[k % x.size()] + 3.0 * Vector3d(u(rng), u(rng), u(rng));
+    worst = std::max(worst, std::abs(f.query(p).value - f.query_cached(p).value));
+  }
+  EXPECT_LT(worst, 1e-12);
 }

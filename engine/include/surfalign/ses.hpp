@@ -21,6 +21,9 @@ struct SesQuery {
   // Nearest probe centre (nearest point of the boundary of A); valid when has_probe.
   Eigen::Vector3d probe = Eigen::Vector3d::Zero();
   bool has_probe = false;
+  // The atom whose SAS sphere holds x deepest, which is the atom whose van der Waals
+  // sphere is nearest to x (as nearest_atom()); -1 where x is outside the SAS.
+  int atom = -1;
 };
 
 class SesDistance {
