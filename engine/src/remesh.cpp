@@ -64,14 +64,14 @@ bool keeps_orientation(const LeanMesh& m, int c, const Vector3d& at, const Vecto
 
 // Splits the edge opposite corner c at a new vertex (q, nq): faces (A, B, C) and
 // (D, C, B) become (A, B, M), (A, M, C), (D, C, M), (D, M, B).
-void split(LeanMesh& m, int c, const Vector3d& q, const Vector3d& nq) {
+void split(LeanMesh& m, int c, const Vector3d& q, const Vector3d& nq, bool placed) {
   const int c1 = L::next(c), c2 = L::prev(c), o = m.O[c], o1 = L::next(o), o2 = L::prev(o);
   const int A = m.V[c], B = m.V[c1], C = m.V[c2], D = m.V[o];
   const int X1 = m.O[c1], Y1 = m.O[o1];
   const int M = m.n_vertices();
   m.p.push_back(q);
   m.n.push_back(nq);
-  m.placed.push_back(1);
+  m.placed.push_back(placed);
   m.vc.push_back(c2);
   const int g = m.n_corners(), h = g + 3;
   m.V.insert(m.V.end(), {A, M, C, D, M, B});
@@ -159,7 +159,12 @@ int find_edge(const LeanMesh& m, int a, int b) {
   return found;
 }
 
-void split_long_edges(LeanMesh& m, const Projector& project, double hi, const Slabs& slabs) {
+// With project_midpoints false the new vertices are the edges' midpoints, not yet on the
+// surface, with the mean normal of the two ends (for the first pass over a
+// polygoniser's mesh, where most of them are collapsed again before the smoothing
+// projects the rest).
+void split_long_edges(LeanMesh& m, const Projector& project, bool project_midpoints, double hi,
+                      const Slabs& slabs) {
   const double hi2 = hi * hi;
   // First the long edges of the mesh as it was, then once more the long edges the
   // splits made (halves and spokes: enough for a factor 4 in length, and a bound
@@ -181,17 +186,23 @@ void split_long_edges(LeanMesh& m, const Projector& project, double hi, const Sl
     pre_on.resize(todo.size());
     pre_n.resize(todo.size());
     pre_ok.assign(todo.size(), 0);
-    parallel_for(
-        todo.size(), slabs, [&](size_t i) { return m.p[todo[i].first].z(); },
-        [&](size_t i, int slot) {
-          const auto [a, b] = todo[i];
-          pre_ok[i] = project(0.5 * (m.p[a] + m.p[b]), &pre_on[i], &pre_n[i], slot);
-        });
+    if (project_midpoints)
+      parallel_for(
+          todo.size(), slabs, [&](size_t i) { return m.p[todo[i].first].z(); },
+          [&](size_t i, int slot) {
+            const auto [a, b] = todo[i];
+            pre_ok[i] = project(0.5 * (m.p[a] + m.p[b]), &pre_on[i], &pre_n[i], slot);
+          });
     for (size_t i = 0; i < todo.size(); ++i) {
       const auto [a, b] = todo[i];
       const int c = find_edge(m, a, b);
       if (c < 0) continue;
       const Vector3d pa = m.p[a], pb = m.p[b];
+      if (!project_midpoints) {
+        pre_on[i] = 0.5 * (pa + pb);
+        pre_n[i] = (m.n[a] + m.n[b]).normalized();
+        pre_ok[i] = pre_n[i].squaredNorm() > 0;
+      }
       const Vector3d& on = pre_on[i];
       const Vector3d& n = pre_n[i];
       const bool projected = pre_ok[i];
@@ -210,7 +221,7 @@ void split_long_edges(LeanMesh& m, const Projector& project, double hi, const Sl
         for (const Vector3d& fn : {Vector3d((on - p0).cross(pc - p0)), Vector3d((p1 - on).cross(pc - on))})
           if (!faces_along(fn, n, 0.0, hi2)) faces_out = false;
       }
-      if (faces_out) split(m, c, on, n);
+      if (faces_out) split(m, c, on, n, project_midpoints);
     }
   }
 }
@@ -273,6 +284,22 @@ void collapse_short_edges(LeanMesh& m, double lo, double hi) {
   }
 }
 
+// May the edge opposite e be flipped? Its new edge must be no edge yet, the new
+// triangles must face outwards, and the old and the new pair be nearly flat, so the
+// surface they approximate stays the same.
+bool flip_keeps_shape(const LeanMesh& m, int e) {
+  const int a = m.V[L::prev(e)], b = m.V[L::next(e)], c = m.V[e], d = m.V[m.O[e]];
+  if (c == d || adjacent(m, c, d)) return false;
+  const Vector3d pa = m.p[a], pb = m.p[b], pc = m.p[c], pd = m.p[d];
+  Vector3d n0 = (pc - pb).cross(pa - pb), n1 = (pd - pa).cross(pb - pa);  // old faces
+  Vector3d m0 = (pd - pc).cross(pa - pc), m1 = (pc - pd).cross(pb - pd);  // new faces
+  const Vector3d ns = m.n[a] + m.n[b] + m.n[c] + m.n[d];
+  const double scale2 = (pa - pb).squaredNorm() + (pc - pd).squaredNorm();
+  return faces_along(m0, ns, 0.0, scale2) && faces_along(m1, ns, 0.0, scale2) &&
+         n0.normalized().dot(n1.normalized()) >= 0.7 &&
+         m0.normalized().dot(m1.normalized()) >= 0.7;
+}
+
 void flip_to_valence(LeanMesh& m) {
   std::vector<int> val(m.n_vertices(), 0);
   for (int v = 0; v < m.n_vertices(); ++v)
@@ -288,27 +315,43 @@ void flip_to_valence(LeanMesh& m) {
     int& vd = val[d];
     const int before = dev(va) + dev(vb) + dev(vc) + dev(vd);
     const int after = dev(va - 1) + dev(vb - 1) + dev(vc + 1) + dev(vd + 1);
-    if (after >= before || c == d || adjacent(m, c, d)) continue;
-    // The new triangles (c, d, ...) must face outwards and the quad be nearly flat.
-    const Vector3d pa = m.p[a], pb = m.p[b], pc = m.p[c], pd = m.p[d];
-    Vector3d n0 = (pc - pb).cross(pa - pb), n1 = (pd - pa).cross(pb - pa);  // old faces
-    Vector3d m0 = (pd - pc).cross(pa - pc), m1 = (pc - pd).cross(pb - pd);  // new faces
-    const Vector3d ns = m.n[a] + m.n[b] + m.n[c] + m.n[d];
-    const double scale2 = (pa - pb).squaredNorm() + (pc - pd).squaredNorm();
-    if (!faces_along(m0, ns, 0.0, scale2) || !faces_along(m1, ns, 0.0, scale2)) continue;
-    if (n0.normalized().dot(n1.normalized()) < 0.7) continue;
-    if (m0.normalized().dot(m1.normalized()) < 0.7) continue;
+    if (after >= before || !flip_keeps_shape(m, e)) continue;
     flip(m, e);
     --va, --vb, ++vc, ++vd;
+  }
+}
+
+// Do the angles at corners c and d sum to more than pi? With u, v the edges at a
+// corner, |u x v| and u . v are sin and cos of its angle times one positive factor, so
+// the sign of sin(c + d) needs no angle.
+bool opposite_angles_exceed_pi(const LeanMesh& m, int c, int d) {
+  auto sin_cos = [&](int x, double* sn, double* cs) {
+    const Vector3d& p = m.p[m.V[x]];
+    const Vector3d u = m.p[m.V[L::next(x)]] - p, v = m.p[m.V[L::prev(x)]] - p;
+    *sn = u.cross(v).norm();
+    *cs = u.dot(v);
+  };
+  double s1, c1, s2, c2;
+  sin_cos(c, &s1, &c1);
+  sin_cos(d, &s2, &c2);
+  return s1 * c2 + c1 * s2 < -1e-12 * (s1 + std::abs(c1)) * (s2 + std::abs(c2));
+}
+
+// Flips every edge whose two opposite angles sum to more than pi (a Delaunay flip):
+// the smallest angles of the pair grow.
+void flip_to_delaunay(LeanMesh& m) {
+  for (int e = 0; e < m.n_corners(); ++e) {
+    if (!live_edge(m, e)) continue;
+    if (opposite_angles_exceed_pi(m, e, m.O[e]) && flip_keeps_shape(m, e)) flip(m, e);
   }
 }
 
 void smooth_tangentially(LeanMesh& m, const Projector& project, const Slabs& slabs) {
   const size_t n = m.n_vertices();
   // Every target and its projection depend on the positions before the pass only: all
-  // computed first, in parallel; the moves that keep the orientation follow in order.
+  // computed first, in parallel.
   std::vector<Vector3d> on(n), nrm(n);
-  std::vector<char> ok(n, 0);
+  std::vector<char> moved(n, 0);
   parallel_for(
       n, slabs, [&](size_t v) { return m.p[v].z(); },
       [&](size_t v, int slot) {
@@ -322,14 +365,44 @@ void smooth_tangentially(LeanMesh& m, const Projector& project, const Slabs& sla
         const Vector3d& p = m.p[v];
         const Vector3d& nv = m.n[v];
         Vector3d d = c / std::max(k, 1) - p;
-        ok[v] = project(p + 0.5 * (d - d.dot(nv) * nv), &on[v], &nrm[v], slot);
+        moved[v] = project(p + 0.5 * (d - d.dot(nv) * nv), &on[v], &nrm[v], slot);
       });
-  for (size_t v = 0; v < n; ++v) {
-    if (!ok[v] || !keeps_orientation(m, m.vc[v], on[v], nrm[v])) continue;
-    m.p[v] = on[v];
-    m.n[v] = nrm[v];
-    m.placed[v] = 1;
+  // All moves at once; a face that the moves turn against the normal of one of its
+  // moved vertices sends its moved vertices back, until no face is turned. The result
+  // depends on no order, so the checks run in parallel too.
+  for (size_t v = 0; v < n; ++v)
+    if (moved[v]) {
+      std::swap(m.p[v], on[v]);  // on, nrm now keep the old place
+      std::swap(m.n[v], nrm[v]);
+    }
+  const size_t nf = m.n_corners() / 3;
+  std::vector<char> turned(nf, 0);
+  for (bool again = true; again;) {
+    parallel_ranges(nf, slabs.count(), [&](size_t f) {
+      turned[f] = 0;
+      if (m.dead[f]) return;
+      const int* t = &m.V[3 * f];
+      if (!moved[t[0]] && !moved[t[1]] && !moved[t[2]]) return;
+      const Vector3d fn = (m.p[t[1]] - m.p[t[0]]).cross(m.p[t[2]] - m.p[t[0]]);
+      const double len = fn.norm();
+      for (int k = 0; k < 3; ++k)
+        if (moved[t[k]] && (len < 1e-14 || fn.dot(m.n[t[k]]) < 0.2 * len)) turned[f] = 1;
+    });
+    again = false;
+    for (size_t f = 0; f < nf; ++f) {
+      if (!turned[f]) continue;
+      for (int k = 0; k < 3; ++k) {
+        const int v = m.V[3 * f + k];
+        if (!moved[v]) continue;
+        std::swap(m.p[v], on[v]);
+        std::swap(m.n[v], nrm[v]);
+        moved[v] = 0;
+        again = true;
+      }
+    }
   }
+  for (size_t v = 0; v < n; ++v)
+    if (moved[v]) m.placed[v] = 1;
 }
 
 // Vertices the remeshing could not project (moving them would have folded a triangle,
@@ -379,6 +452,12 @@ void snap_to_surface(LeanMesh& m, const Projector& project, double tol, const Sl
 }
 
 }  // namespace
+
+Vector3d mesh_normal(const LeanMesh& m, int v) {
+  Vector3d sum = Vector3d::Zero();
+  around(m, m.vc[v], [&](int x) { sum += normal_with(m, x, m.p[v]).normalized(); });
+  return sum.normalized();
+}
 
 bool build_lean_mesh(std::vector<Vector3d> points, std::vector<Vector3d> normals,
                      const std::vector<std::array<int, 3>>& triangles, LeanMesh* out) {
@@ -539,6 +618,16 @@ Slabs Slabs::balanced(const std::vector<Vector3d>& points, int threads) {
   return out;
 }
 
+void parallel_ranges(size_t n, int threads, const std::function<void(size_t)>& body) {
+  auto run = [&](int t) {
+    for (size_t i = n * t / threads; i < n * (t + 1) / threads; ++i) body(i);
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(run, t);
+  run(0);
+  for (auto& th : pool) th.join();
+}
+
 void parallel_for(size_t n, const Slabs& slabs, const std::function<double(size_t)>& z,
                   const std::function<void(size_t, int)>& body) {
   const int threads = slabs.count();
@@ -562,7 +651,7 @@ void parallel_for(size_t n, const Slabs& slabs, const std::function<double(size_
 void isotropic_remesh(LeanMesh& mesh, const Projector& project, const RemeshOptions& o) {
   const double lo = 0.8 * o.target_edge, hi = 4.0 / 3.0 * o.target_edge;
   for (int it = 0; it < o.iterations; ++it) {
-    split_long_edges(mesh, project, hi, o.slabs);
+    split_long_edges(mesh, project, /*project_midpoints=*/it > 0, hi, o.slabs);
     collapse_short_edges(mesh, lo, hi);
     flip_to_valence(mesh);
     smooth_tangentially(mesh, project, o.slabs);
@@ -572,6 +661,7 @@ void isotropic_remesh(LeanMesh& mesh, const Projector& project, const RemeshOpti
   // crease): such edges go.
   collapse_short_edges(mesh, 0.25 * lo, hi);
   snap_to_surface(mesh, project, 1e-4 * o.target_edge, o.slabs);
+  flip_to_delaunay(mesh);
   compact(mesh);
 }
 

@@ -1,7 +1,9 @@
 // Isotropic remeshing (Botsch & Kobbelt 2004) onto an exact surface: split long
 // edges, collapse short ones, flip towards valence 6, tangential smoothing, each
-// moved vertex re-projected onto the surface by its closest-point function. Moves
-// that would fold a triangle against the surface normal are refused. It works on a
+// moved vertex re-projected onto the surface by its closest-point function; at the
+// end Delaunay flips. The first pass splits at edge midpoints without projecting them
+// (on a polygoniser's mesh most are collapsed again; the smoothing places the rest).
+// Moves that would fold a triangle against the surface normal are refused. It works on a
 // corner table (Rossignac's: per corner its vertex and the opposite corner), three
 // flat arrays that the local operations rewrite in place; OpenMesh's general half-edge
 // operations cost as much as all the projections.
@@ -40,6 +42,8 @@ struct LeanMesh {
 // Vertices with a zero normal count as not placed on the surface.
 bool build_lean_mesh(std::vector<Eigen::Vector3d> points, std::vector<Eigen::Vector3d> normals,
                      const std::vector<std::array<int, 3>>& triangles, LeanMesh* out);
+// The mean of the unit normals of the faces at vertex v.
+Eigen::Vector3d mesh_normal(const LeanMesh& mesh, int v);
 // Drops removed faces and vertices, keeping the order of the rest.
 void compact(LeanMesh& mesh);
 // Euler characteristic V - E + F of each connected component (of a compact mesh).
@@ -67,14 +71,18 @@ struct Slabs {
 void parallel_for(size_t n, const Slabs& slabs, const std::function<double(size_t)>& z,
                   const std::function<void(size_t, int)>& body);
 
+// Runs body(i) for every i in [0, n), in `threads` contiguous ranges, one per thread
+// (the caller runs the first); for work that makes no queries.
+void parallel_ranges(size_t n, int threads, const std::function<void(size_t)>& body);
+
 struct RemeshOptions {
   double target_edge = 0.24;  // Å
   int iterations = 4;
   Slabs slabs;  // for the projections; the result does not depend on them
 };
 
-// Normals n of `mesh` must hold the surface normals on entry; they are kept up to
-// date. The result is compact.
+// Normals n of `mesh` must hold the surface normals on entry (mesh normals where a
+// vertex is not placed); they are kept up to date. The result is compact.
 void isotropic_remesh(LeanMesh& mesh, const Projector& project, const RemeshOptions& options);
 
 }  // namespace surfalign::detail

@@ -143,12 +143,12 @@ struct SesDistance::Impl {
     std::vector<int> scratch;
   };
 
-  // Two levels: 1.6 Å cells gather their features from the atom hash; their 0.4 Å
+  // Two levels: 3.2 Å cells gather their features from the atom hash; their 0.8 Å
   // children, where queries look, prune the parent's lists again (the smaller the cell,
   // the fewer features can be nearest for some point of it, but the more cells to set
-  // up: at 20 vertices per Å² a 0.4 Å cell serves ~25 queries; measured best between
-  // 0.25 and 0.5 Å at densities 20 and 80).
-  static constexpr double kCacheCell = 0.4;
+  // up). Instructions for tipranavir's mesh at density 20 with children of 0.4, 0.6,
+  // 0.8 and 1.0 Å: 480, 439, 428, 427 M (ibuprofen 198, 182, 177, 177 M).
+  static constexpr double kCacheCell = 0.8;
   struct CacheSlot {
     std::unordered_map<long long, Local> cache, coarse_cache;
   };

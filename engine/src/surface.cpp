@@ -20,14 +20,14 @@ using Eigen::Vector3d;
 
 namespace {
 
-// Grid spacing per target edge length: coarse enough that the polygoniser does not
-// make far more vertices than the remesher keeps, fine enough for narrow necks.
-constexpr double kGridPerEdge = 1.6;
+// Grid spacing per target edge length (at most 0.6 Å, below): the grid and the
+// polygoniser's vertices cost less the coarser it is, and the remesher makes the
+// vertices the grid lacks. Measured against 1.6: the same accuracy on the 13 reference
+// molecules at 20 and 80 per Å², all 486 CCDC ligands still closed and of genus 0.
+constexpr double kGridPerEdge = 2.4;
 // The remesher keeps edges in [0.8 L, 4/3 L], shorter than L on average; this factor
-// makes the output carry the asked density (measured 20.2-20.6 per Å² on drugs at 20).
+// makes the output carry the asked density (measured 19.8-20.4 per Å² on drugs at 20).
 constexpr double kEdgeScale = 1.1;
-// A second unbiasing pass changes areas by < 0.03 % (measured): one is enough.
-constexpr int kUnbiasPasses = 1;
 
 double now() {
   using clock = std::chrono::steady_clock;
@@ -119,44 +119,65 @@ double min_angle_deg(const Vector3d (&p)[3]) {
 
 // An interpolating mesh lies inside convex parts of the surface and outside concave
 // ones (chord error). Moving each vertex along the normal by the area-weighted mean
-// deviation of its triangles (measured exactly at edge midpoints, which integrates a
-// quadratic deviation exactly) makes the mesh unbiased: its enclosed volume and area
-// converge an order faster. The offset is capped at max_offset.
-void remove_chord_bias(detail::LeanMesh& m, const SesDistance& f, double max_offset, int passes,
-                       const detail::Slabs& slabs) {
+// deviation of its triangles makes the mesh unbiased: its enclosed volume and area
+// converge an order faster. A triangle whose corners lie on the surface deviates from
+// it by a quadratic that vanishes at the corners, so its mean deviation is the mean of
+// the deviations at its edge midpoints; with the exact normals at both ends, an edge's
+// midpoint lies off the surface by (n_b - n_a) . (p_b - p_a) / 8 (the sagitta
+// kappa L^2 / 8 of the normal section, to third order in L), which needs no distance
+// query. Across a crease the estimate is poor; the offset is capped at max_offset.
+void remove_chord_bias(detail::LeanMesh& m, double max_offset) {
   using L = detail::LeanMesh;
-  const int nc = m.n_corners(), nv = m.n_vertices();
-  std::vector<double> offset(nv, 0.0), edge_dev(nc), sum(nv), wsum(nv);
-  for (int pass = 0; pass < passes; ++pass) {
-    // One deviation per edge, kept at its lower corner.
-    detail::parallel_for(
-        nc, slabs, [&](size_t c) { return m.p[m.V[L::next(static_cast<int>(c))]].z(); },
-        [&](size_t i, int slot) {
-          const int c = static_cast<int>(i);
-          if (c > m.O[c]) return;
-          const Vector3d mid = 0.5 * (m.p[m.V[L::next(c)]] + m.p[m.V[L::prev(c)]]);
-          edge_dev[c] = f.query_cached(mid, slot).value;
-        });
-    std::fill(sum.begin(), sum.end(), 0.0);
-    std::fill(wsum.begin(), wsum.end(), 0.0);
-    for (int c = 0; c < nc; c += 3) {
-      const int a = m.V[c], b = m.V[c + 1], d = m.V[c + 2];
-      const double area = 0.5 * (m.p[b] - m.p[a]).cross(m.p[d] - m.p[a]).norm();
-      double dev = 0;
-      for (int k = c; k < c + 3; ++k) dev += edge_dev[std::min(k, m.O[k])];
-      dev *= area / 3.0;
-      for (int v : {a, b, d}) {
-        sum[v] += dev;
-        wsum[v] += area;
-      }
-    }
-    for (int v = 0; v < nv; ++v) {
-      if (wsum[v] <= 0) continue;
-      const double next = std::clamp(offset[v] - sum[v] / wsum[v], -max_offset, max_offset);
-      m.p[v] += (next - offset[v]) * m.n[v];
-      offset[v] = next;
+  const int nv = m.n_vertices();
+  std::vector<double> sum(nv, 0.0), wsum(nv, 0.0);
+  auto edge_dev = [&](int c) {  // signed SES value at the midpoint of the edge opposite c
+    const int a = m.V[L::next(c)], b = m.V[L::prev(c)];
+    return -0.125 * (m.n[b] - m.n[a]).dot(m.p[b] - m.p[a]);
+  };
+  for (int c = 0; c < m.n_corners(); c += 3) {
+    const int a = m.V[c], b = m.V[c + 1], d = m.V[c + 2];
+    const double area = 0.5 * (m.p[b] - m.p[a]).cross(m.p[d] - m.p[a]).norm();
+    const double dev = (edge_dev(c) + edge_dev(c + 1) + edge_dev(c + 2)) * area / 3.0;
+    for (int v : {a, b, d}) {
+      sum[v] += dev;
+      wsum[v] += area;
     }
   }
+  for (int v = 0; v < nv; ++v)
+    if (wsum[v] > 0) m.p[v] -= std::clamp(sum[v] / wsum[v], -max_offset, max_offset) * m.n[v];
+}
+
+// A point on the surface near p: its closest point, or, where that is not on the
+// surface (from the solvent side of a crease the nearest probe position changes along
+// the way), the surface crossing of a line through p, along the distance gradient or
+// the vertex normal n, by bisection. *q holds the query at p on entry and at the result
+// on return; p itself comes back if neither line crosses the surface nearby.
+Vector3d onto_surface(const SesDistance& f, const Vector3d& p, const Vector3d& n, SesQuery* q,
+                      int slot) {
+  Vector3d on, grad;
+  if (f.project(p, &on, &grad, slot)) {
+    const SesQuery at = f.query_cached(on, slot);
+    if (std::abs(at.value) < 1e-6) {
+      *q = at;
+      return on;
+    }
+  } else {
+    grad = n;
+  }
+  const double d = q->value;
+  const bool outside = d > 0;
+  for (const Vector3d& dir : {grad, n}) {
+    // Towards the other side, far enough for a line a little off the gradient.
+    Vector3d lo = p, hi = p - (outside ? 1.0 : -1.0) * (4 * std::abs(d) + 0.02) * dir;
+    if ((f.query_cached(hi, slot).value > 0) == outside) continue;
+    for (int k = 0; k < 40; ++k) {
+      const Vector3d mid = 0.5 * (lo + hi);
+      ((f.query_cached(mid, slot).value > 0) == outside ? lo : hi) = mid;
+    }
+    *q = f.query_cached(lo, slot);
+    return lo;
+  }
+  return p;
 }
 
 // Components of a closed mesh enclosing negative volume are interior cavities: they go.
@@ -202,7 +223,7 @@ void remove_cavities(detail::LeanMesh& m, SurfaceMesh* out) {
 }
 
 // The exact SES distance on a grid of spacing h over [lo, hi] (padded), polygonised by
-// marching tetrahedra, each vertex projected onto the exact surface.
+// marching tetrahedra (vertices not yet on the surface).
 void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, double h,
                 double density, int threads, detail::LeanMesh* out, detail::Slabs* slabs,
                 double* seconds_grid, double* seconds_polygonise) {
@@ -226,36 +247,13 @@ void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, do
   detail::Polygonised poly = detail::marching_tetrahedra(values, dims[0], dims[1], dims[2], origin, h);
   values.clear();
   values.shrink_to_fit();
-  const size_t nv = poly.vertices.size();
-  std::vector<Vector3d> on(nv), normal(nv, Vector3d::Zero());
   *slabs = detail::Slabs::balanced(poly.vertices, threads);
-  detail::parallel_for(
-      nv, *slabs, [&](size_t i) { return poly.vertices[i].z(); },
-      [&](size_t i, int slot) {
-        const Vector3d& p = poly.vertices[i];
-        Vector3d n;
-        if (f.project(p, &on[i], &n, slot) && (on[i] - p).norm() < 2 * h)
-          normal[i] = n;
-        else
-          on[i] = p;  // normal stays zero: set below
-      });
-  if (!detail::build_lean_mesh(std::move(on), std::move(normal), poly.triangles, out))
+  // The vertices stay where the grid put them, with the mesh normals, until the remesher
+  // has collapsed the polygoniser's short edges.
+  if (!detail::build_lean_mesh(std::move(poly.vertices), {}, poly.triangles, out))
     throw std::runtime_error("surface polygonisation produced faces that do not form a "
                              "closed manifold");
-  // Vertices the projection could not place (cusps) take the mesh normal.
-  detail::LeanMesh& m = *out;
-  for (int v = 0; v < m.n_vertices(); ++v) {
-    if (m.n[v].squaredNorm() != 0) continue;
-    Vector3d sum = Vector3d::Zero();
-    int c = m.vc[v];
-    do {
-      sum += (m.p[m.V[detail::LeanMesh::next(c)]] - m.p[v])
-                 .cross(m.p[m.V[detail::LeanMesh::prev(c)]] - m.p[v])
-                 .normalized();
-      c = m.swing(c);
-    } while (c != m.vc[v]);
-    m.n[v] = sum.normalized();
-  }
+  for (int v = 0; v < out->n_vertices(); ++v) out->n[v] = detail::mesh_normal(*out, v);
   *seconds_polygonise = now() - t1;
 }
 
@@ -331,7 +329,7 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   double t3 = now();
   out.seconds_remesh = t3 - t2;
 
-  if (o.unbias) remove_chord_bias(lean, f, o.max_offset, kUnbiasPasses, slabs);
+  if (o.unbias) remove_chord_bias(lean, o.max_offset);
   remove_cavities(lean, &out);
 
   out.max_abs_distance = 0;
@@ -341,38 +339,38 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
       lean.n_vertices(), slabs, [&](size_t v) { return lean.p[v].z(); },
       [&](size_t v, int slot) {
         Vector3d p = lean.p[v];
-        double d = f.query_cached(p, slot).value;
-        // Next to a crease the normal offset can move a vertex farther than intended:
-        // such a vertex goes back onto the surface.
-        Vector3d on;
-        if (std::abs(d) > o.max_offset * 1.25 && f.project(p, &on, nullptr, slot)) {
-          p = on;
-          d = f.query_cached(p, slot).value;
-        }
-        worst[slot] = std::max(worst[slot], std::abs(d));
-        out.nearest_atom[v] = f.nearest_atom(p);
+        SesQuery q = f.query_cached(p, slot);
+        // A vertex the remesher could not place (next to a cusp or crease) goes onto
+        // the surface now.
+        if (std::abs(q.value) > o.max_offset * 1.25) p = onto_surface(f, p, lean.n[v], &q, slot);
+        worst[slot] = std::max(worst[slot], std::abs(q.value));
+        out.nearest_atom[v] = q.atom >= 0 ? q.atom : f.nearest_atom(p);
         lean.p[v] = centroid + R * p;
         lean.n[v] = R * lean.n[v];
       });
   for (double w : worst) out.max_abs_distance = std::max(out.max_abs_distance, w);
-  TriMesh& m = out.mesh;
-  detail::to_trimesh(lean, &m);
-  m.update_face_normals();
-  out.area = mesh_area(m);
-  out.volume = mesh_volume(m);
-  out.closed_manifold = check_manifold(m).closed_manifold;
-  // No queries here: index ranges do, one per thread.
+  // The OpenMesh form and its checks, on a second thread while this one measures angles.
+  auto build_trimesh = [&] {
+    TriMesh& m = out.mesh;
+    detail::to_trimesh(lean, &m);
+    m.update_face_normals();
+    out.area = mesh_area(m);
+    out.volume = mesh_volume(m);
+    out.closed_manifold = check_manifold(m).closed_manifold;
+  };
+  std::thread build;
+  if (threads > 1)
+    build = std::thread(build_trimesh);
+  else
+    build_trimesh();
   const size_t nf = lean.n_corners() / 3;
   out.min_angles.resize(nf);
-  detail::Slabs ranges;
-  for (int t = 1; t < slabs.count(); ++t) ranges.cuts.push_back(double(nf * t / slabs.count()));
-  detail::parallel_for(
-      nf, ranges, [](size_t f) { return double(f); },
-      [&](size_t f, int) {
-        const Vector3d p[3] = {lean.p[lean.V[3 * f]], lean.p[lean.V[3 * f + 1]],
-                               lean.p[lean.V[3 * f + 2]]};
-        out.min_angles[f] = min_angle_deg(p);
-      });
+  for (size_t f = 0; f < nf; ++f) {
+    const Vector3d p[3] = {lean.p[lean.V[3 * f]], lean.p[lean.V[3 * f + 1]],
+                           lean.p[lean.V[3 * f + 2]]};
+    out.min_angles[f] = min_angle_deg(p);
+  }
+  if (build.joinable()) build.join();
   out.seconds_finish = now() - t3;
   return out;
 }

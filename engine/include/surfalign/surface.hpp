@@ -1,9 +1,9 @@
 // Stage 1, surface: a closed, oriented 2-manifold triangle mesh of the exact SES.
 // Implicit route: the exact SES distance (ses.hpp) on a grid in the molecule's
 // principal-axes frame, marching tetrahedra (Freudenthal cells, always a closed
-// manifold), vertices projected onto the exact surface, isotropic remeshing to the
-// target density with exact re-projection, and a last step that removes the chord
-// bias of an interpolating mesh. Interior cavities are counted and removed.
+// manifold), isotropic remeshing to the target density whose smoothing projects every
+// vertex onto the exact surface, Delaunay flips, and a last step that removes the
+// chord bias of an interpolating mesh. Interior cavities are counted and removed.
 #pragma once
 
 #include "surfalign/mesh.hpp"
@@ -18,7 +18,7 @@ namespace surfalign {
 struct SurfaceOptions {
   double probe_radius = 1.4;     // Å, water
   double vertex_density = 20.0;  // vertices per Å², as in Baum & Hege 2006
-  int remesh_iterations = 3;     // isotropic remeshing passes (p05 min angle ~39°)
+  int remesh_iterations = 2;     // isotropic remeshing passes (p01/p05 min angle ~32°/37°)
   bool unbias = true;            // zero-mean deviation placement (|offset| <= max_offset)
   double max_offset = 0.008;     // Å
   int threads = 0;               // 0: one per core, at most SesDistance::kCacheSlots;
