@@ -1,7 +1,7 @@
 #include "marching_tetrahedra.hpp"
 
 #include <algorithm>
-#include <unordered_map>
+#include <vector>
 
 namespace surfalign::detail {
 
@@ -16,19 +16,23 @@ Polygonised marching_tetrahedra(const std::vector<double>& values, int nx, int n
     return Vector3d(origin.x() + h * x, origin.y() + h * y, origin.z() + h * z);
   };
   // Corner c of a cube (bit 0: +x, bit 1: +y, bit 2: +z); every tetrahedron edge joins
-  // corners a ⊂ b, so (grid point of a, b - a) names a grid edge uniquely.
+  // corners a ⊂ b, so (grid point of a, b - a) names a grid edge uniquely. The cubes of
+  // layer z reach grid points of layers z and z + 1 only: two planes of eight slots
+  // per point (by the parity of z) hold the vertex of each edge.
   const int perms[6][3] = {{1, 2, 4}, {1, 4, 2}, {2, 1, 4}, {2, 4, 1}, {4, 1, 2}, {4, 2, 1}};
-  std::unordered_map<long long, int> edge_vertex;
-  edge_vertex.reserve(1 << 16);
+  const long long plane = static_cast<long long>(nx) * ny;
+  std::vector<int> edge_vertex(2 * plane * 8, -1);
+  auto slot = [&](long long g, int dir) -> int& {
+    return edge_vertex[(((g / plane) & 1) * plane + g % plane) * 8 + dir];
+  };
 
   auto vertex_on = [&](long long ga, int ca, long long gb, int cb) {
     if (ca > cb) {
       std::swap(ca, cb);
       std::swap(ga, gb);
     }
-    const long long key = ga * 8 + (cb - ca);
-    auto it = edge_vertex.find(key);
-    if (it != edge_vertex.end()) return it->second;
+    int& id = slot(ga, cb - ca);
+    if (id >= 0) return id;
     const double fa = values[ga], fb = values[gb];
     // Kept off the grid points: a value of exactly 0 would put the vertices of all the
     // point's crossing edges on one spot, in triangles of zero area that the remesher
@@ -36,8 +40,7 @@ Polygonised marching_tetrahedra(const std::vector<double>& values, int nx, int n
     const double t = std::clamp(fa / (fa - fb), 0.02, 0.98);
     const Vector3d pa = pos(ga), pb = pos(gb);
     out.vertices.push_back(pa + t * (pb - pa));
-    const int id = static_cast<int>(out.vertices.size()) - 1;
-    edge_vertex.emplace(key, id);
+    id = static_cast<int>(out.vertices.size()) - 1;
     return id;
   };
   // The triangle (a, b, c) on the grid edges whose midpoints are ma, mb, mc, facing
@@ -51,7 +54,9 @@ Polygonised marching_tetrahedra(const std::vector<double>& values, int nx, int n
     out.triangles.push_back({a, b, c});
   };
 
-  for (int z = 0; z + 1 < nz; ++z)
+  for (int z = 0; z + 1 < nz; ++z) {
+    // The plane that held layer z - 1 now takes layer z + 1.
+    if (z > 0) std::fill_n(edge_vertex.begin() + ((z + 1) & 1) * plane * 8, plane * 8, -1);
     for (int y = 0; y + 1 < ny; ++y)
       for (int x = 0; x + 1 < nx; ++x) {
         long long g[8];
@@ -93,6 +98,7 @@ Polygonised marching_tetrahedra(const std::vector<double>& values, int nx, int n
           }
         }
       }
+  }
   return out;
 }
 

@@ -1,6 +1,7 @@
 #include "remesh.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <thread>
 #include <utility>
@@ -41,6 +42,14 @@ int valence(const LeanMesh& m, int v) {
   int k = 0;
   around(m, m.vc[v], [&](int) { ++k; });
   return k;
+}
+
+// Valence of every vertex: on a closed manifold, its number of corners.
+std::vector<int> valences(const LeanMesh& m) {
+  std::vector<int> val(m.n_vertices(), 0);
+  for (int c = 0; c < m.n_corners(); ++c)
+    if (!m.dead[c / 3]) ++val[m.V[c]];
+  return val;
 }
 
 bool adjacent(const LeanMesh& m, int a, int b) {
@@ -230,9 +239,7 @@ void collapse_short_edges(LeanMesh& m, double lo, double hi) {
   const double lo2 = lo * lo, hi2 = hi * hi;
   // Valences kept up to date, and the link condition by marking one ring: the same
   // decisions as valence() and collapse_ok(), without walking rings for them.
-  std::vector<int> val(m.n_vertices(), 0), mark(m.n_vertices(), -1);
-  for (int v = 0; v < m.n_vertices(); ++v)
-    if (m.vc[v] >= 0) val[v] = valence(m, v);
+  std::vector<int> val = valences(m), mark(m.n_vertices(), -1);
   int stamp = 0;
   auto link_ok = [&](int x) {
     const int A = m.V[x], B = m.V[L::next(x)], C = m.V[L::prev(x)], D = m.V[m.O[x]];
@@ -301,9 +308,7 @@ bool flip_keeps_shape(const LeanMesh& m, int e) {
 }
 
 void flip_to_valence(LeanMesh& m) {
-  std::vector<int> val(m.n_vertices(), 0);
-  for (int v = 0; v < m.n_vertices(); ++v)
-    if (m.vc[v] >= 0) val[v] = valence(m, v);
+  std::vector<int> val = valences(m);
   for (int e = 0; e < m.n_corners(); ++e) {
     if (!live_edge(m, e)) continue;
     // Edge ends a, b; opposite vertices c, d.
@@ -460,7 +465,8 @@ Vector3d mesh_normal(const LeanMesh& m, int v) {
 }
 
 bool build_lean_mesh(std::vector<Vector3d> points, std::vector<Vector3d> normals,
-                     const std::vector<std::array<int, 3>>& triangles, LeanMesh* out) {
+                     const std::vector<std::array<int, 3>>& triangles, LeanMesh* out,
+                     int threads) {
   LeanMesh& m = *out;
   const int nv = static_cast<int>(points.size());
   m.p = std::move(points);
@@ -487,7 +493,9 @@ bool build_lean_mesh(std::vector<Vector3d> points, std::vector<Vector3d> normals
     for (int c = 0; c < nc; ++c) by_start[fill[m.V[L::next(c)]]++] = c;
   }
   m.O.assign(nc, -1);
-  for (int c = 0; c < nc; ++c) {
+  std::atomic<bool> manifold{true};
+  parallel_ranges(nc, threads, [&](size_t i) {
+    const int c = static_cast<int>(i);
     const int u = m.V[L::next(c)], w = m.V[L::prev(c)];
     int same = 0, twin = -1, twins = 0;
     for (int k = start[u]; k < start[u + 1]; ++k) same += m.V[L::prev(by_start[k])] == w;
@@ -496,9 +504,12 @@ bool build_lean_mesh(std::vector<Vector3d> points, std::vector<Vector3d> normals
         twin = by_start[k];
         ++twins;
       }
-    if (same != 1 || twins != 1) return false;  // a directed edge twice, or a boundary
-    m.O[c] = twin;
-  }
+    if (same != 1 || twins != 1)  // a directed edge twice, or a boundary
+      manifold.store(false, std::memory_order_relaxed);
+    else
+      m.O[c] = twin;
+  });
+  if (!manifold) return false;
   // One fan per vertex: the fan of its first corner holds all of its corners.
   std::vector<int> corners(nv, 0);
   m.vc.assign(nv, -1);
@@ -506,11 +517,12 @@ bool build_lean_mesh(std::vector<Vector3d> points, std::vector<Vector3d> normals
     ++corners[m.V[c]];
     if (m.vc[m.V[c]] < 0) m.vc[m.V[c]] = c;
   }
-  for (int v = 0; v < nv; ++v) {
-    if (m.vc[v] < 0) return false;  // unused vertex
-    if (valence(m, v) != corners[v]) return false;
-  }
-  return true;
+  parallel_ranges(nv, threads, [&](size_t v) {
+    // An unused vertex, or one with more than one fan.
+    if (m.vc[v] < 0 || valence(m, static_cast<int>(v)) != corners[v])
+      manifold.store(false, std::memory_order_relaxed);
+  });
+  return manifold;
 }
 
 void compact(LeanMesh& m) {

@@ -41,7 +41,8 @@ struct LeanMesh {
 // oriented 2-manifold (every directed edge once with its twin, one fan per vertex).
 // Vertices with a zero normal count as not placed on the surface.
 bool build_lean_mesh(std::vector<Eigen::Vector3d> points, std::vector<Eigen::Vector3d> normals,
-                     const std::vector<std::array<int, 3>>& triangles, LeanMesh* out);
+                     const std::vector<std::array<int, 3>>& triangles, LeanMesh* out,
+                     int threads = 1);
 // The mean of the unit normals of the faces at vertex v.
 Eigen::Vector3d mesh_normal(const LeanMesh& mesh, int v);
 // Drops removed faces and vertices, keeping the order of the rest.

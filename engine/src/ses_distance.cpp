@@ -616,6 +616,24 @@ int SesDistance::nearest_atom(const Vector3d& x) const {
   return best;
 }
 
+int SesDistance::nearest_atom_cached(const Vector3d& x, int slot) const {
+  if (slot < 0 || slot >= kCacheSlots)
+    throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
+  // The deepest SAS sphere at x, as eval() finds it; the cell keeps every sphere that
+  // holds a point of it.
+  const Impl::Local& L = impl_->cached(x, slot);
+  double deepest = 0.0;
+  int atom = -1;
+  for (const auto& sp : L.ls) {
+    const double d2 = (x - sp.c).squaredNorm();
+    if (d2 < sp.R2 && sp.R - std::sqrt(d2) > deepest) {
+      deepest = sp.R - std::sqrt(d2);
+      atom = sp.atom;
+    }
+  }
+  return atom >= 0 ? atom : nearest_atom(x);
+}
+
 bool SesDistance::project(const Vector3d& x, Vector3d* on_surface, Vector3d* normal,
                           int slot) const {
   SesQuery q = query_cached(x, slot);

@@ -107,14 +107,19 @@ void validate(const std::vector<Vector3d>& centres, const std::vector<double>& r
   }
 }
 
+// The smallest angle of a triangle, in degrees: the one opposite its shortest edge.
 double min_angle_deg(const Vector3d (&p)[3]) {
-  double best = 180.0;
-  for (int i = 0; i < 3; ++i) {
-    Vector3d a = p[(i + 1) % 3] - p[i], b = p[(i + 2) % 3] - p[i];
-    const double c = a.dot(b) / std::max(1e-300, a.norm() * b.norm());
-    best = std::min(best, std::acos(std::clamp(c, -1.0, 1.0)) * 180.0 / M_PI);
+  int i = 0;
+  double shortest = (p[1] - p[2]).squaredNorm();
+  for (int k = 1; k < 3; ++k) {
+    const double e = (p[(k + 1) % 3] - p[(k + 2) % 3]).squaredNorm();
+    if (e < shortest) {
+      shortest = e;
+      i = k;
+    }
   }
-  return best;
+  const Vector3d a = p[(i + 1) % 3] - p[i], b = p[(i + 2) % 3] - p[i];
+  return std::atan2(a.cross(b).norm(), a.dot(b)) * 180.0 / M_PI;
 }
 
 // An interpolating mesh lies inside convex parts of the surface and outside concave
@@ -126,7 +131,8 @@ double min_angle_deg(const Vector3d (&p)[3]) {
 // midpoint lies off the surface by (n_b - n_a) . (p_b - p_a) / 8 (the sagitta
 // kappa L^2 / 8 of the normal section, to third order in L), which needs no distance
 // query. Across a crease the estimate is poor; the offset is capped at max_offset.
-void remove_chord_bias(detail::LeanMesh& m, double max_offset) {
+// Returns the offset of each vertex.
+std::vector<double> remove_chord_bias(detail::LeanMesh& m, double max_offset) {
   using L = detail::LeanMesh;
   const int nv = m.n_vertices();
   std::vector<double> sum(nv, 0.0), wsum(nv, 0.0);
@@ -143,8 +149,12 @@ void remove_chord_bias(detail::LeanMesh& m, double max_offset) {
       wsum[v] += area;
     }
   }
-  for (int v = 0; v < nv; ++v)
-    if (wsum[v] > 0) m.p[v] -= std::clamp(sum[v] / wsum[v], -max_offset, max_offset) * m.n[v];
+  std::vector<double> offset(nv, 0.0);
+  for (int v = 0; v < nv; ++v) {
+    if (wsum[v] > 0) offset[v] = -std::clamp(sum[v] / wsum[v], -max_offset, max_offset);
+    m.p[v] += offset[v] * m.n[v];
+  }
+  return offset;
 }
 
 // A point on the surface near p: its closest point, or, where that is not on the
@@ -250,7 +260,7 @@ void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, do
   *slabs = detail::Slabs::balanced(poly.vertices, threads);
   // The vertices stay where the grid put them, with the mesh normals, until the remesher
   // has collapsed the polygoniser's short edges.
-  if (!detail::build_lean_mesh(std::move(poly.vertices), {}, poly.triangles, out))
+  if (!detail::build_lean_mesh(std::move(poly.vertices), {}, poly.triangles, out, threads))
     throw std::runtime_error("surface polygonisation produced faces that do not form a "
                              "closed manifold");
   for (int v = 0; v < out->n_vertices(); ++v) out->n[v] = detail::mesh_normal(*out, v);
@@ -329,48 +339,62 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   double t3 = now();
   out.seconds_remesh = t3 - t2;
 
-  if (o.unbias) remove_chord_bias(lean, o.max_offset);
   remove_cavities(lean, &out);
+  std::vector<double> offset(lean.n_vertices(), 0.0);
+  if (o.unbias) offset = remove_chord_bias(lean, o.max_offset);
 
-  out.max_abs_distance = 0;
-  out.nearest_atom.resize(lean.n_vertices());
-  std::vector<double> worst(slabs.count(), 0.0);
-  detail::parallel_for(
-      lean.n_vertices(), slabs, [&](size_t v) { return lean.p[v].z(); },
-      [&](size_t v, int slot) {
-        Vector3d p = lean.p[v];
-        SesQuery q = f.query_cached(p, slot);
-        // A vertex the remesher could not place (next to a cusp or crease) goes onto
-        // the surface now.
-        if (std::abs(q.value) > o.max_offset * 1.25) p = onto_surface(f, p, lean.n[v], &q, slot);
-        worst[slot] = std::max(worst[slot], std::abs(q.value));
-        out.nearest_atom[v] = q.atom >= 0 ? q.atom : f.nearest_atom(p);
-        lean.p[v] = centroid + R * p;
-        lean.n[v] = R * lean.n[v];
-      });
-  for (double w : worst) out.max_abs_distance = std::max(out.max_abs_distance, w);
-  // The OpenMesh form and its checks, on a second thread while this one measures angles.
+  // The topology is final: the OpenMesh form and its manifold check go to a second
+  // thread while this one places, measures and moves the vertices into the input frame.
   auto build_trimesh = [&] {
-    TriMesh& m = out.mesh;
-    detail::to_trimesh(lean, &m);
-    m.update_face_normals();
-    out.area = mesh_area(m);
-    out.volume = mesh_volume(m);
-    out.closed_manifold = check_manifold(m).closed_manifold;
+    detail::to_trimesh(lean, &out.mesh);
+    out.closed_manifold = check_manifold(out.mesh).closed_manifold;
   };
   std::thread build;
   if (threads > 1)
     build = std::thread(build_trimesh);
   else
     build_trimesh();
+  const int nv = lean.n_vertices();
+  std::vector<Vector3d> at(nv), normal(nv);  // in the input frame
+  out.max_abs_distance = 0;
+  out.nearest_atom.resize(nv);
+  std::vector<double> worst(slabs.count(), 0.0);
+  detail::parallel_for(
+      nv, slabs, [&](size_t v) { return lean.p[v].z(); },
+      [&](size_t v, int slot) {
+        Vector3d p = lean.p[v];
+        if (lean.placed[v]) {
+          // On the surface before the offset: as the distance is 1-Lipschitz, it is
+          // now within |offset| of it; no query needed.
+          worst[slot] = std::max(worst[slot], std::abs(offset[v]));
+          out.nearest_atom[v] = f.nearest_atom_cached(p, slot);
+        } else {
+          // A vertex the remesher could not place (next to a cusp or crease): measured,
+          // and put onto the surface if it is off.
+          SesQuery q = f.query_cached(p, slot);
+          if (std::abs(q.value) > o.max_offset * 1.25) p = onto_surface(f, p, lean.n[v], &q, slot);
+          worst[slot] = std::max(worst[slot], std::abs(q.value));
+          out.nearest_atom[v] = q.atom >= 0 ? q.atom : f.nearest_atom(p);
+        }
+        at[v] = centroid + R * p;
+        normal[v] = R * lean.n[v];
+      });
+  for (double w : worst) out.max_abs_distance = std::max(out.max_abs_distance, w);
   const size_t nf = lean.n_corners() / 3;
   out.min_angles.resize(nf);
   for (size_t f = 0; f < nf; ++f) {
-    const Vector3d p[3] = {lean.p[lean.V[3 * f]], lean.p[lean.V[3 * f + 1]],
-                           lean.p[lean.V[3 * f + 2]]};
+    const Vector3d p[3] = {at[lean.V[3 * f]], at[lean.V[3 * f + 1]], at[lean.V[3 * f + 2]]};
     out.min_angles[f] = min_angle_deg(p);
   }
   if (build.joinable()) build.join();
+  TriMesh& m = out.mesh;
+  for (auto v : m.vertices()) {  // to_trimesh keeps the vertex order
+    m.set_point(v, to_om(at[v.idx()]));
+    m.set_normal(v, to_om(normal[v.idx()]));
+  }
+  m.update_face_normals();
+  out.area = mesh_area(m);
+  out.volume = mesh_volume(m);
   out.seconds_finish = now() - t3;
   return out;
 }

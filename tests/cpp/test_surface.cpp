@@ -211,8 +211,9 @@ TEST(SesMesh, VerticesOnTheExactSurface) {
   double worst = 0;
   for (auto v : s.mesh.vertices())
     worst = std::max(worst, std::abs(f.signed_distance(to_eigen(s.mesh.point(v)))));
-  EXPECT_LE(worst, 0.01);
-  EXPECT_NEAR(worst, s.max_abs_distance, 1e-9);
+  EXPECT_LE(s.max_abs_distance, 0.01);
+  EXPECT_LE(worst, s.max_abs_distance + 1e-12);  // a bound, met within 5 % here
+  EXPECT_GE(worst, 0.95 * s.max_abs_distance);
   // Normals are unit and point outwards (the solvent side).
   for (auto v : s.mesh.vertices()) {
     Vector3d p = to_eigen(s.mesh.point(v)), n = to_eigen(s.mesh.normal(v));
@@ -320,6 +321,7 @@ TEST(SesDistance, QueryNamesTheNearestAtom) {
     const Vector3d p = x[k % x.size()] + 2.6 * Vector3d(u(rng), u(rng), u(rng));
     const SesQuery q = f.query(p), c = f.query_cached(p);
     EXPECT_EQ(q.atom, c.atom);
+    if (q.atom >= 0) EXPECT_EQ(f.nearest_atom_cached(p), q.atom);
     if (q.atom < 0) {
       EXPECT_EQ(q.value, kProbe);
       continue;

@@ -54,6 +54,9 @@ class SesDistance {
 
   // Index of the atom whose van der Waals sphere is nearest to x.
   int nearest_atom(const Eigen::Vector3d& x) const;
+  // The same through the query cache of `slot` (as query_cached(x, slot).atom where x
+  // is inside the SAS), without resolving the distance: a fraction of a query.
+  int nearest_atom_cached(const Eigen::Vector3d& x, int slot = 0) const;
 
   double probe_radius() const;
   double band() const;

@@ -35,7 +35,10 @@ struct SurfaceMesh {
   double cavity_volume = 0.0;      // their total volume, Å³
   bool closed_manifold = false;
   double grid_spacing = 0.0;       // Å, of the polygonisation grid
-  double max_abs_distance = 0.0;   // max |SES signed distance| over vertices, Å
+  // Max |SES signed distance| over the vertices, Å: measured where the remesher left a
+  // vertex unplaced, elsewhere its unbiasing offset from the surface point it had (the
+  // distance is 1-Lipschitz, so the offset bounds it).
+  double max_abs_distance = 0.0;
   std::vector<double> min_angles;  // per triangle, degrees
   // Wall seconds per step: grid, polygonise, remesh, finish.
   double seconds_grid = 0, seconds_polygonise = 0, seconds_remesh = 0, seconds_finish = 0;
