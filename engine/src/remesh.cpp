@@ -195,6 +195,14 @@ void split_long_edges(LeanMesh& m, const Projector& project, bool project_midpoi
     pre_on.resize(todo.size());
     pre_n.resize(todo.size());
     pre_ok.assign(todo.size(), 0);
+    // Room for every split of the sweep: one vertex and two faces each.
+    const size_t nv = m.p.size() + todo.size(), nc = m.V.size() + 6 * todo.size();
+    for (auto* v : {&m.p, &m.n}) v->reserve(nv);
+    m.placed.reserve(nv);
+    m.vc.reserve(nv);
+    m.V.reserve(nc);
+    m.O.reserve(nc);
+    m.dead.reserve(nc / 3);
     if (project_midpoints)
       parallel_for(
           todo.size(), slabs, [&](size_t i) { return m.p[todo[i].first].z(); },
@@ -351,7 +359,8 @@ void flip_to_delaunay(LeanMesh& m) {
   }
 }
 
-void smooth_tangentially(LeanMesh& m, const Projector& project, const Slabs& slabs) {
+void smooth_tangentially(LeanMesh& m, const Projector& project, bool project_targets,
+                         const Slabs& slabs) {
   const size_t n = m.n_vertices();
   // Every target and its projection depend on the positions before the pass only: all
   // computed first, in parallel.
@@ -370,7 +379,14 @@ void smooth_tangentially(LeanMesh& m, const Projector& project, const Slabs& sla
         const Vector3d& p = m.p[v];
         const Vector3d& nv = m.n[v];
         Vector3d d = c / std::max(k, 1) - p;
-        moved[v] = project(p + 0.5 * (d - d.dot(nv) * nv), &on[v], &nrm[v], slot);
+        const Vector3d target = p + 0.5 * (d - d.dot(nv) * nv);
+        if (project_targets) {
+          moved[v] = project(target, &on[v], &nrm[v], slot);
+        } else {
+          on[v] = target;
+          nrm[v] = nv;
+          moved[v] = 1;
+        }
       });
   // All moves at once; a face that the moves turn against the normal of one of its
   // moved vertices sends its moved vertices back, until no face is turned. The result
@@ -407,7 +423,7 @@ void smooth_tangentially(LeanMesh& m, const Projector& project, const Slabs& sla
     }
   }
   for (size_t v = 0; v < n; ++v)
-    if (moved[v]) m.placed[v] = 1;
+    if (moved[v]) m.placed[v] = project_targets;
 }
 
 // Vertices the remeshing could not project (moving them would have folded a triangle,
@@ -666,7 +682,7 @@ void isotropic_remesh(LeanMesh& mesh, const Projector& project, const RemeshOpti
     split_long_edges(mesh, project, /*project_midpoints=*/it > 0, hi, o.slabs);
     collapse_short_edges(mesh, lo, hi);
     flip_to_valence(mesh);
-    smooth_tangentially(mesh, project, o.slabs);
+    smooth_tangentially(mesh, project, /*project_targets=*/it > 0, o.slabs);
     compact(mesh);
   }
   // The last smoothing can bring vertices together where projections converge (a

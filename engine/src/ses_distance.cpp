@@ -368,7 +368,7 @@ struct SesDistance::Impl {
     auto buried_first = [&](const Vector3d& p) { return (p - c_arg).squaredNorm() < lim_arg; };
     double best = limit;
     Vector3d witness;
-    bool found = false;
+    bool found = false, radial = false;  // radial: the witness projects x onto a sphere
     // Sphere a's nearest point to x (dist = |depth|, at len = |x - c|), if no other
     // sphere buries it.
     auto try_sphere = [&](int a, double dist, double len) {
@@ -382,12 +382,13 @@ struct SesDistance::Impl {
         best = dist;
         witness = p;
         found = true;
+        radial = true;
       }
     };
     // The deepest sphere bounds the distance from below: if its projection is exposed,
     // that is the answer (the common, convex case).
     try_sphere(arg, deepest, L.ls[arg].R - deepest);
-    if (found) return finish(x, best, witness, out.atom);
+    if (found) return finish(x, best, witness, out.atom, true);
     // From here on depth[a] holds the signed depth R - |x - c| of each local sphere.
     for (int a = 0; a < n; ++a) depth[a] = a == arg ? deepest : L.ls[a].R - std::sqrt(d2[a]);
     // Triple points need no burial test: they give a good bound cheaply.
@@ -397,6 +398,7 @@ struct SesDistance::Impl {
         best = d;
         witness = tp;
         found = true;
+        radial = false;
       }
     }
     for (const LocalCircle& ci : L.lc) {
@@ -414,6 +416,7 @@ struct SesDistance::Impl {
         best = d;
         witness = p;
         found = true;
+        radial = false;
       }
     }
     for (int a = 0; a < n; ++a)
@@ -422,11 +425,13 @@ struct SesDistance::Impl {
       out.value = floor_value;
       return out;
     }
-    return finish(x, best, witness, out.atom);
+    return finish(x, best, witness, out.atom, radial);
   }
 
-  SesQuery finish(const Vector3d& x, double dist, const Vector3d& witness, int atom) const {
+  SesQuery finish(const Vector3d& x, double dist, const Vector3d& witness, int atom,
+                  bool radial) const {
     SesQuery out;
+    out.radial = radial;
     out.value = std::max(-band, rp - dist);
     out.probe = witness;
     out.has_probe = true;
@@ -642,7 +647,14 @@ bool SesDistance::project(const Vector3d& x, Vector3d* on_surface, Vector3d* nor
   const double len = d.norm();
   if (len < 1e-12) return false;
   Vector3d n = -d / len;
-  if (on_surface) *on_surface = q.probe - n * impl_->rp;
+  const Vector3d on = q.probe - n * impl_->rp;
+  // From inside, the point at r_p from the nearest probe position towards x has that
+  // one nearest too: it is on the surface. From outside it lies beyond x, where another
+  // position can be nearer (next to a crease of the concave or toroidal parts; never
+  // for a radial projection, as every position lies outside that atom's SAS sphere):
+  // then there is no closest point to give.
+  if (q.value > 0 && !q.radial && std::abs(query_cached(on, slot).value) > 1e-9) return false;
+  if (on_surface) *on_surface = on;
   if (normal) *normal = n;
   return true;
 }

@@ -157,37 +157,44 @@ std::vector<double> remove_chord_bias(detail::LeanMesh& m, double max_offset) {
   return offset;
 }
 
-// A point on the surface near p: its closest point, or, where that is not on the
-// surface (from the solvent side of a crease the nearest probe position changes along
-// the way), the surface crossing of a line through p, along the distance gradient or
-// the vertex normal n, by bisection. *q holds the query at p on entry and at the result
-// on return; p itself comes back if neither line crosses the surface nearby.
-Vector3d onto_surface(const SesDistance& f, const Vector3d& p, const Vector3d& n, SesQuery* q,
-                      int slot) {
+// A point on the surface near vertex v of m (at p, SES value q->value): its closest
+// point where that is on the surface, else the crossing of a line from p by bisection:
+// along the distance gradient or the vertex normal, or towards a neighbour on the
+// other side (next to a crease, where the closest point from the solvent side is not on
+// the surface, and the normal can point along the crease). *q holds the query at the
+// result on return; p itself comes back if no line crosses the surface nearby.
+Vector3d onto_surface(const SesDistance& f, const detail::LeanMesh& m, int v, const Vector3d& p,
+                      SesQuery* q, int slot) {
   Vector3d on, grad;
   if (f.project(p, &on, &grad, slot)) {
-    const SesQuery at = f.query_cached(on, slot);
-    if (std::abs(at.value) < 1e-6) {
-      *q = at;
-      return on;
-    }
-  } else {
-    grad = n;
+    *q = f.query_cached(on, slot);
+    return on;
   }
   const double d = q->value;
   const bool outside = d > 0;
-  for (const Vector3d& dir : {grad, n}) {
-    // Towards the other side, far enough for a line a little off the gradient.
-    Vector3d lo = p, hi = p - (outside ? 1.0 : -1.0) * (4 * std::abs(d) + 0.02) * dir;
-    if ((f.query_cached(hi, slot).value > 0) == outside) continue;
+  auto bisect = [&](Vector3d lo, Vector3d hi) {  // lo on p's side, hi on the other
     for (int k = 0; k < 40; ++k) {
       const Vector3d mid = 0.5 * (lo + hi);
       ((f.query_cached(mid, slot).value > 0) == outside ? lo : hi) = mid;
     }
     *q = f.query_cached(lo, slot);
     return lo;
-  }
-  return p;
+  };
+  // Along the normal, far enough for a line a little off the gradient.
+  const Vector3d& n = m.n[v];
+  const Vector3d across = p - (outside ? 1.0 : -1.0) * (4 * std::abs(d) + 0.02) * n;
+  if ((f.query_cached(across, slot).value > 0) != outside) return bisect(p, across);
+  // Towards the nearest neighbour on the other side.
+  const Vector3d* other = nullptr;
+  int c = m.vc[v];
+  do {
+    const Vector3d& w = m.p[m.V[detail::LeanMesh::next(c)]];
+    if ((f.query_cached(w, slot).value > 0) != outside &&
+        (!other || (w - p).squaredNorm() < (*other - p).squaredNorm()))
+      other = &w;
+    c = m.swing(c);
+  } while (c != m.vc[v]);
+  return other ? bisect(p, *other) : p;
 }
 
 // Components of a closed mesh enclosing negative volume are interior cavities: they go.
@@ -372,7 +379,8 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
           // A vertex the remesher could not place (next to a cusp or crease): measured,
           // and put onto the surface if it is off.
           SesQuery q = f.query_cached(p, slot);
-          if (std::abs(q.value) > o.max_offset * 1.25) p = onto_surface(f, p, lean.n[v], &q, slot);
+          if (std::abs(q.value) > o.max_offset * 1.25)
+            p = onto_surface(f, lean, static_cast<int>(v), p, &q, slot);
           worst[slot] = std::max(worst[slot], std::abs(q.value));
           out.nearest_atom[v] = q.atom >= 0 ? q.atom : f.nearest_atom(p);
         }

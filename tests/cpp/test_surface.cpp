@@ -351,3 +351,33 @@ TEST(SesDistance, CachedQueryIsTheQuery) {
   }
   EXPECT_LT(worst, 1e-12);
 }
+
+TEST(SesDistance, ProjectionFromTheSolventSideOfACreaseIsOnTheSurfaceOrRefused) {
+  // Regression (7Q27_8KC, 7QF4_RBF): from the solvent side of a crease the point at r_p
+  // from the nearest probe position lies where a second position is nearer, 0.01-0.03 Å
+  // off the surface, and vertices "placed" there broke the mesh's distance bound.
+  // Three atoms 5 Å apart: the probe positions above and below the triangle are 2.3 Å
+  // apart, closer than 2 r_p, so their concave patches cut each other in a crease.
+  const double a = 5.0;
+  std::vector<Vector3d> x = {{0, 0, 0}, {a, 0, 0}, {a / 2, a * std::sqrt(3.0) / 2, 0}};
+  std::vector<double> r(3, 1.7);
+  SesDistance f(x, r, kProbe);
+  const Vector3d centre = (x[0] + x[1] + x[2]) / 3.0;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int projected = 0, refused = 0;
+  for (int k = 0; k < 40000; ++k) {
+    const Vector3d p = centre + Vector3d(2.0 * u(rng), 2.0 * u(rng), 0.6 * u(rng));
+    const double d = f.signed_distance(p);
+    if (!(d > 0 && d < 0.3)) continue;
+    Vector3d on, n;
+    if (!f.project(p, &on, &n)) {
+      ++refused;
+      continue;
+    }
+    ++projected;
+    EXPECT_LT(std::abs(f.signed_distance(on)), 1e-9);
+  }
+  EXPECT_GT(projected, 1000);
+  EXPECT_GT(refused, 100);  // the case is exercised
+}

@@ -24,6 +24,9 @@ struct SesQuery {
   // The atom whose SAS sphere holds x deepest, which is the atom whose van der Waals
   // sphere is nearest to x (as nearest_atom()); -1 where x is outside the SAS.
   int atom = -1;
+  // The nearest probe position is the radial projection of x onto an SAS sphere (x
+  // faces a convex, contact part of the surface).
+  bool radial = false;
 };
 
 class SesDistance {
@@ -47,7 +50,9 @@ class SesDistance {
   double signed_distance(const Eigen::Vector3d& x) const { return query(x).value; }
 
   // Nearest point on the SES to x (x within the band); the outward unit normal there.
-  // Returns false where the nearest point is not unique (a cusp, or x outside the SAS).
+  // Returns false where the nearest point is not unique (a cusp, or x outside the SAS),
+  // and where the point it would give is not on the surface (x on the solvent side of
+  // a crease, where a second probe position comes nearer on the way).
   // Uses query_cached(x, slot).
   bool project(const Eigen::Vector3d& x, Eigen::Vector3d* on_surface,
                Eigen::Vector3d* normal, int slot = 0) const;
