@@ -631,8 +631,10 @@ int SesDistance::nearest_atom_cached(const Vector3d& x, int slot) const {
   int atom = -1;
   for (const auto& sp : L.ls) {
     const double d2 = (x - sp.c).squaredNorm();
-    if (d2 < sp.R2 && sp.R - std::sqrt(d2) > deepest) {
-      deepest = sp.R - std::sqrt(d2);
+    if (d2 >= sp.R2) continue;
+    const double depth = sp.R - std::sqrt(d2);
+    if (depth > deepest) {
+      deepest = depth;
       atom = sp.atom;
     }
   }

@@ -158,15 +158,15 @@ std::vector<double> remove_chord_bias(detail::LeanMesh& m, double max_offset) {
 }
 
 // A point on the surface near vertex v of m (at p, SES value q->value): its closest
-// point where that is on the surface, else the crossing of a line from p by bisection:
-// along the distance gradient or the vertex normal, or towards a neighbour on the
-// other side (next to a crease, where the closest point from the solvent side is not on
-// the surface, and the normal can point along the crease). *q holds the query at the
-// result on return; p itself comes back if no line crosses the surface nearby.
+// point where project() gives one, else the crossing of a line from p by bisection:
+// along the vertex normal, or towards the nearest neighbour on the other side (next to
+// a crease the closest point from the solvent side is not on the surface, and the
+// normal can run along the crease). *q holds the query at the result on return; p
+// itself comes back if neither line crosses the surface.
 Vector3d onto_surface(const SesDistance& f, const detail::LeanMesh& m, int v, const Vector3d& p,
                       SesQuery* q, int slot) {
-  Vector3d on, grad;
-  if (f.project(p, &on, &grad, slot)) {
+  Vector3d on;
+  if (f.project(p, &on, nullptr, slot)) {
     *q = f.query_cached(on, slot);
     return on;
   }
@@ -180,7 +180,7 @@ Vector3d onto_surface(const SesDistance& f, const detail::LeanMesh& m, int v, co
     *q = f.query_cached(lo, slot);
     return lo;
   };
-  // Along the normal, far enough for a line a little off the gradient.
+  // Along the normal, far enough for a normal a little off the gradient.
   const Vector3d& n = m.n[v];
   const Vector3d across = p - (outside ? 1.0 : -1.0) * (4 * std::abs(d) + 0.02) * n;
   if ((f.query_cached(across, slot).value > 0) != outside) return bisect(p, across);
@@ -265,8 +265,8 @@ void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, do
   values.clear();
   values.shrink_to_fit();
   *slabs = detail::Slabs::balanced(poly.vertices, threads);
-  // The vertices stay where the grid put them, with the mesh normals, until the remesher
-  // has collapsed the polygoniser's short edges.
+  // The vertices stay where the grid put them, with the mesh normals: the remesher's
+  // first pass works on them as they are, its second projects them.
   if (!detail::build_lean_mesh(std::move(poly.vertices), {}, poly.triangles, out, threads))
     throw std::runtime_error("surface polygonisation produced faces that do not form a "
                              "closed manifold");

@@ -72,6 +72,16 @@ void synthetic_molecule(std::vector<Vector3d>* x, std::vector<double>* r) {
   }
 }
 
+// n random points within `reach` (per axis) of the atoms x, taken in turn.
+std::vector<Vector3d> points_near_atoms(const std::vector<Vector3d>& x, int n, double reach,
+                                        unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-reach, reach);
+  std::vector<Vector3d> out;
+  for (int k = 0; k < n; ++k) out.push_back(x[k % x.size()] + Vector3d(u(rng), u(rng), u(rng)));
+  return out;
+}
+
 }  // namespace
 
 TEST(LeanMesh, OctahedronCornerTable) {
@@ -314,19 +324,16 @@ TEST(SesDistance, QueryNamesTheNearestAtom) {
   std::vector<double> r;
   synthetic_molecule(&x, &r);
   SesDistance f(x, r, kProbe);
-  std::mt19937 rng(7);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
   int inside = 0;
-  for (int k = 0; k < 2000; ++k) {
-    const Vector3d p = x[k % x.size()] + 2.6 * Vector3d(u(rng), u(rng), u(rng));
+  for (const Vector3d& p : points_near_atoms(x, 2000, 2.6, 7)) {
     const SesQuery q = f.query(p), c = f.query_cached(p);
     EXPECT_EQ(q.atom, c.atom);
-    if (q.atom >= 0) EXPECT_EQ(f.nearest_atom_cached(p), q.atom);
     if (q.atom < 0) {
       EXPECT_EQ(q.value, kProbe);
       continue;
     }
     ++inside;
+    EXPECT_EQ(f.nearest_atom_cached(p), q.atom);
     const int n = f.nearest_atom(p);
     // Equal, or a tie in the distance to the two van der Waals spheres.
     if (q.atom != n)
@@ -342,13 +349,9 @@ TEST(SesDistance, CachedQueryIsTheQuery) {
   std::vector<double> r;
   synthetic_molecule(&x, &r);
   SesDistance f(x, r, kProbe);
-  std::mt19937 rng(11);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
   double worst = 0;
-  for (int k = 0; k < 20000; ++k) {
-    const Vector3d p = x[k % x.size()] + 3.0 * Vector3d(u(rng), u(rng), u(rng));
+  for (const Vector3d& p : points_near_atoms(x, 20000, 3.0, 11))
     worst = std::max(worst, std::abs(f.query(p).value - f.query_cached(p).value));
-  }
   EXPECT_LT(worst, 1e-12);
 }
 
