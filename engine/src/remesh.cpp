@@ -58,16 +58,18 @@ bool adjacent(const LeanMesh& m, int a, int b) {
   return found;
 }
 
+// Does a face with (unnormalised) normal fn face out along the unit surface normal n of
+// one of its vertices, within about 78 degrees? A face of no area does not.
+bool faces_out(const Vector3d& fn, const Vector3d& n) {
+  const double len = fn.norm();
+  return len >= 1e-14 && fn.dot(n) >= 0.2 * len;
+}
+
 // Would placing the vertex of corner c at `at` (with surface normal n) keep every
 // incident face facing out?
 bool keeps_orientation(const LeanMesh& m, int c, const Vector3d& at, const Vector3d& n) {
   bool ok = true;
-  around(m, c, [&](int x) {
-    if (!ok) return;
-    Vector3d fn = normal_with(m, x, at);
-    const double len = fn.norm();
-    if (len < 1e-14 || fn.dot(n) < 0.2 * len) ok = false;
-  });
+  around(m, c, [&](int x) { ok = ok && faces_out(normal_with(m, x, at), n); });
   return ok;
 }
 
@@ -170,7 +172,7 @@ int find_edge(const LeanMesh& m, int a, int b) {
 
 // With project_midpoints false the new vertices are the edges' midpoints, not yet on the
 // surface, with the mean normal of the two ends (for the first pass over a
-// polygoniser's mesh, where most of them are collapsed again before the smoothing
+// polygoniser's mesh, where most of them are collapsed again before the next pass
 // projects the rest).
 void split_long_edges(LeanMesh& m, const Projector& project, bool project_midpoints, double hi,
                       const Slabs& slabs) {
@@ -285,9 +287,7 @@ void collapse_short_edges(LeanMesh& m, double lo, double hi) {
     const int fl = x / 3, fr = m.O[x] / 3;
     around(m, L::next(x), [&](int y) {
       if (!ok || y / 3 == fl || y / 3 == fr) return;
-      Vector3d fn = normal_with(m, y, pb);
-      const double len = fn.norm();
-      if (len < 1e-14 || fn.dot(nb) < 0.2 * len) ok = false;
+      ok = faces_out(normal_with(m, y, pb), nb);
     });
     if (!ok || !link_ok(x)) continue;
     const int A = m.V[x], D = m.V[m.O[x]];
@@ -405,9 +405,8 @@ void smooth_tangentially(LeanMesh& m, const Projector& project, bool project_tar
       const int* t = &m.V[3 * f];
       if (!moved[t[0]] && !moved[t[1]] && !moved[t[2]]) return;
       const Vector3d fn = (m.p[t[1]] - m.p[t[0]]).cross(m.p[t[2]] - m.p[t[0]]);
-      const double len = fn.norm();
       for (int k = 0; k < 3; ++k)
-        if (moved[t[k]] && (len < 1e-14 || fn.dot(m.n[t[k]]) < 0.2 * len)) turned[f] = 1;
+        if (moved[t[k]] && !faces_out(fn, m.n[t[k]])) turned[f] = 1;
     });
     again = false;
     for (size_t f = 0; f < nf; ++f) {

@@ -1,8 +1,9 @@
 // Isotropic remeshing (Botsch & Kobbelt 2004) onto an exact surface: split long
 // edges, collapse short ones, flip towards valence 6, tangential smoothing, each
 // moved vertex re-projected onto the surface by its closest-point function; at the
-// end Delaunay flips. The first pass splits at edge midpoints without projecting them
-// (on a polygoniser's mesh most are collapsed again; the smoothing places the rest).
+// end Delaunay flips. The first pass splits at edge midpoints and smooths without
+// projecting (on a polygoniser's mesh most of its vertices are collapsed again; the
+// second pass projects the rest).
 // Moves that would fold a triangle against the surface normal are refused. It works on a
 // corner table (Rossignac's: per corner its vertex and the opposite corner), three
 // flat arrays that the local operations rewrite in place; OpenMesh's general half-edge

@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <memory>
 #include <random>
 #include <vector>
 
@@ -317,13 +318,22 @@ TEST(SesDistance, QueryOnTheAxisOfAnExposedCircle) {
   EXPECT_DOUBLE_EQ(g.signed_distance(Vector3d(0, 0, 0)), -1.0);  // clamped at -band
 }
 
-TEST(SesDistance, QueryNamesTheNearestAtom) {
-  // The atom a query reports (the SAS sphere holding x deepest) is nearest_atom(x),
-  // cached or not, on both sides of the surface; outside the SAS it is -1.
+// The synthetic molecule's exact distance, for tests that sample around it.
+class SyntheticSes : public ::testing::Test {
+ protected:
+  SyntheticSes() {
+    synthetic_molecule(&x, &r);
+    f = std::make_unique<SesDistance>(x, r, kProbe);
+  }
   std::vector<Vector3d> x;
   std::vector<double> r;
-  synthetic_molecule(&x, &r);
-  SesDistance f(x, r, kProbe);
+  std::unique_ptr<SesDistance> f;
+};
+
+TEST_F(SyntheticSes, QueryNamesTheNearestAtom) {
+  // The atom a query reports (the SAS sphere holding x deepest) is nearest_atom(x),
+  // cached or not, on both sides of the surface; outside the SAS it is -1.
+  const SesDistance& f = *this->f;
   int inside = 0;
   for (const Vector3d& p : points_near_atoms(x, 2000, 2.6, 7)) {
     const SesQuery q = f.query(p), c = f.query_cached(p);
@@ -342,13 +352,10 @@ TEST(SesDistance, QueryNamesTheNearestAtom) {
   EXPECT_GT(inside, 1000);
 }
 
-TEST(SesDistance, CachedQueryIsTheQuery) {
+TEST_F(SyntheticSes, CachedQueryIsTheQuery) {
   // The per-cell candidate lists must lose no feature that can be nearest: the cached
   // value is the uncached one everywhere in the band, across cells of every kind.
-  std::vector<Vector3d> x;
-  std::vector<double> r;
-  synthetic_molecule(&x, &r);
-  SesDistance f(x, r, kProbe);
+  const SesDistance& f = *this->f;
   double worst = 0;
   for (const Vector3d& p : points_near_atoms(x, 20000, 3.0, 11))
     worst = std::max(worst, std::abs(f.query(p).value - f.query_cached(p).value));
