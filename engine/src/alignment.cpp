@@ -195,6 +195,16 @@ void validate(const SurfaceDescriptor& s, const std::string& what) {
   require_finite(s.lipophilicity, what, "the lipophilicity");
   require_finite(s.shape_index, what, "the shape index");
   require_finite(s.atom_xyz, what, "atom");
+  per_point(s.point_area.size(), "point areas");
+  require_finite(s.point_area, what, "a point area");
+  if (s.ses_radii.size() != s.ses_atoms.size())
+    bad(what + " has " + count(s.ses_atoms.size(), "surface atoms") + " but " + count(s.ses_radii.size(), "radii"));
+  require_finite(s.ses_atoms, what, "surface atom");
+  require_finite(s.ses_radii, what, "a surface atom radius");
+  if (!(s.probe_radius >= 0) || !std::isfinite(s.probe_radius))
+    bad(what + ": the probe radius must be >= 0 Å (0: not known)");
+  if (!s.ses_atoms.empty() && s.probe_radius == 0)
+    bad(what + " has surface atoms but no probe radius");
 }
 
 struct Aligner::Impl {

@@ -47,6 +47,18 @@ struct SurfaceDescriptor {
   // Atoms may correspond when their codes are equal; the caller chooses the typing, e.g.
   // element + 256·aromatic + 512·donor + 1024·acceptor. Empty: any atom may match any.
   std::vector<int32_t> atom_type;
+
+  // The surface itself, for the last refinement (the probe fitted onto the reference's
+  // exact SES, not onto its points) and the final score. Empty (probe_radius 0): not
+  // known; what needs them is then skipped for this molecule.
+  std::vector<Eigen::Vector3d> ses_atoms;  // every atom's centre (hydrogens too), Å, as the SES was built
+  std::vector<double> ses_radii;           // their van der Waals radii, Å
+  double probe_radius = 0.0;               // Å
+  std::vector<double> point_area;          // Å², each point's share of the surface (one per point, or none)
+  // What shaped the points (probe, mesh density, spacing, engine version): descriptors
+  // with different fingerprints were sampled differently and cannot be compared.
+  // Empty: not checked.
+  std::string fingerprint;
 };
 
 // Defaults are for points at ~2 Å spacing (139 on tipranavir, as in the paper), chosen on
