@@ -13,6 +13,8 @@ add_library(surfalign_engine STATIC
   src/starts.cpp
   src/matching.cpp
   src/alignment.cpp
+  src/properties.cpp
+  src/prepare.cpp
 )
 target_include_directories(surfalign_engine
   PUBLIC  ${CMAKE_CURRENT_SOURCE_DIR}/include

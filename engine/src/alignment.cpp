@@ -389,8 +389,33 @@ Aligner& Aligner::operator=(Aligner&&) noexcept = default;
 const AlignOptions& Aligner::options() const { return impl_->o; }
 const SurfaceDescriptor& Aligner::reference() const { return impl_->reference; }
 
+void check_same_preparation(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe) {
+  if (reference.fingerprint.empty() || probe.fingerprint.empty() ||
+      reference.fingerprint == probe.fingerprint)
+    return;
+  // Fingerprints are "; "-separated items: name only those that differ.
+  auto items = [](const std::string& f) {
+    std::vector<std::string> out;
+    for (size_t start = 0; start <= f.size();) {
+      const size_t end = std::min(f.find("; ", start), f.size());
+      out.push_back(f.substr(start, end - start));
+      start = end + 2;
+    }
+    return out;
+  };
+  const auto a = items(reference.fingerprint), b = items(probe.fingerprint);
+  std::string differ;
+  for (size_t i = 0; i < std::max(a.size(), b.size()); ++i) {
+    const std::string x = i < a.size() ? a[i] : "-", y = i < b.size() ? b[i] : "-";
+    if (x != y) differ += (differ.empty() ? "" : ", ") + x + " against " + y;
+  }
+  bad("the reference and the probe were prepared with different options (" + differ +
+      "): their points cannot be compared; prepare both alike");
+}
+
 std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   validate(probe, "the probe");
+  check_same_preparation(impl_->reference, probe);
   const Impl& I = *impl_;
   const AlignOptions& o = I.o;
   Impl::Pair pr(I, probe);
@@ -448,6 +473,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
 
 Alignment Aligner::match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const {
   validate(probe, "the probe");
+  check_same_preparation(impl_->reference, probe);
   if (!transform.allFinite()) bad("the transform is not finite");
   Impl::Pair pr(*impl_, probe);
   Match m;
@@ -457,6 +483,7 @@ Alignment Aligner::match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& 
 
 Alignment Aligner::refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const {
   validate(probe, "the probe");
+  check_same_preparation(impl_->reference, probe);
   if (!transform.allFinite()) bad("the transform is not finite");
   Impl::Pair pr(*impl_, probe);
   Match m = pr.matcher.iterate(Rigid::from_matrix(transform), nullptr, pr.n_full, impl_->o.max_iterations);

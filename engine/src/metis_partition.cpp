@@ -4,12 +4,18 @@
 
 #include <algorithm>
 #include <cmath>
+#include <mutex>
 #include <stdexcept>
 #include <string>
 
 namespace surfalign::detail {
 
 namespace {
+
+// Work arrays of the METIS calls, kept between the components of one mesh.
+struct MetisBuffers {
+  std::vector<idx_t> local, xadj, adjncy, vwgt, epart;
+};
 
 static_assert(sizeof(idx_t) == sizeof(int32_t), "surfalign expects METIS built with 32-bit idx_t");
 
@@ -62,44 +68,69 @@ std::vector<int> share_parts(int n_parts, const std::vector<double>& area,
   return alloc;
 }
 
+// METIS_PartMeshDual would rebuild the edge-dual graph from the triangles (and a node
+// partition nobody reads); the engine holds that graph already, so METIS_PartGraphKway
+// gets it directly. Its adjacency lists are in the order METIS's own dual builder
+// (CreateGraphDual) gives them, by the first corner a neighbour shares and then by
+// index, so the patches are the ones PartMeshDual made.
 void metis_component(const FaceGraph& g, const std::vector<int32_t>& faces, int n_parts, int seed,
-                     int base, std::vector<int32_t>* part) {
+                     int base, std::vector<int32_t>* part, MetisBuffers* buf) {
   const size_t ne = faces.size();
-  std::vector<idx_t> node(g.n_vertices, -1);
-  std::vector<idx_t> eptr(ne + 1), eind(3 * ne), vwgt(ne);
-  idx_t nn = 0;
+  std::vector<idx_t>& local = buf->local;
+  local.resize(static_cast<size_t>(g.n_faces));
+  for (size_t i = 0; i < ne; ++i) local[static_cast<size_t>(faces[i])] = static_cast<idx_t>(i);
+  std::vector<idx_t>&xadj = buf->xadj, &adjncy = buf->adjncy, &vwgt = buf->vwgt, &epart = buf->epart;
+  xadj.resize(ne + 1);
+  adjncy.clear();
+  vwgt.resize(ne);
+  epart.resize(ne);
   double area = 0.0;
   for (int32_t f : faces) area += g.face_area[f];
   const double mean_area = area / static_cast<double>(ne);
   for (size_t i = 0; i < ne; ++i) {
-    eptr[i] = static_cast<idx_t>(3 * i);
-    const int32_t* c = g.corners(faces[i]);
+    xadj[i] = static_cast<idx_t>(adjncy.size());
+    const int32_t f = faces[i];
+    const int32_t* c = g.corners(f);
+    std::pair<int, idx_t> nbr[3];
+    int k_nbr = 0;
     for (int k = 0; k < 3; ++k) {
-      if (node[c[k]] < 0) node[c[k]] = nn++;
-      eind[3 * i + k] = node[c[k]];
+      const int32_t t = g.face_face[3 * static_cast<size_t>(f) + k];
+      if (t < 0) continue;
+      const int32_t* d = g.corners(t);
+      int first = 3;  // the first corner of f that t shares
+      for (int j = 0; j < 3 && first == 3; ++j)
+        if (c[j] == d[0] || c[j] == d[1] || c[j] == d[2]) first = j;
+      nbr[k_nbr++] = {first, local[static_cast<size_t>(t)]};
     }
+    std::sort(nbr, nbr + k_nbr);
+    for (int k = 0; k < k_nbr; ++k) adjncy.push_back(nbr[k].second);
     // Area weights: patches of equal area rather than of equal triangle count.
-    const double w = mean_area > 0.0 ? 100.0 * g.face_area[faces[i]] / mean_area : 100.0;
+    const double w = mean_area > 0.0 ? 100.0 * g.face_area[f] / mean_area : 100.0;
     vwgt[i] = std::max<idx_t>(1, static_cast<idx_t>(std::lround(w)));
   }
-  eptr[ne] = static_cast<idx_t>(3 * ne);
+  xadj[ne] = static_cast<idx_t>(adjncy.size());
 
+  // METIS draws from GKlib's one process-wide random generator (seeded at every call),
+  // so two calls at once would take each other's numbers and the patches would depend
+  // on the timing: one METIS call at a time keeps the points the same for any thread
+  // count (the rest of the preparation runs in parallel).
+  static std::mutex metis_mutex;
+  const std::lock_guard<std::mutex> lock(metis_mutex);
   idx_t options[METIS_NOPTIONS];
   METIS_SetDefaultOptions(options);
   options[METIS_OPTION_SEED] = seed;
   options[METIS_OPTION_NUMBERING] = 0;
   // Ask k-way refinement for connected parts; the repair below catches what remains.
   options[METIS_OPTION_CONTIG] = 1;
-  idx_t n_elements = static_cast<idx_t>(ne), ncommon = 2, nparts = n_parts, objval = 0;
-  std::vector<idx_t> epart(ne), npart(nn);
-  const int status = METIS_PartMeshDual(&n_elements, &nn, eptr.data(), eind.data(), vwgt.data(),
-                                        nullptr, &ncommon, &nparts, nullptr, options, &objval,
-                                        epart.data(), npart.data());
+  idx_t n_vertices = static_cast<idx_t>(ne), ncon = 1, nparts = n_parts, objval = 0;
+  const int status = METIS_PartGraphKway(&n_vertices, &ncon, xadj.data(), adjncy.data(), vwgt.data(),
+                                         nullptr, nullptr, &nparts, nullptr, nullptr, options, &objval,
+                                         epart.data());
   if (status != METIS_OK) {
     const char* why = status == METIS_ERROR_INPUT    ? "input error"
                       : status == METIS_ERROR_MEMORY ? "out of memory"
                                                      : "internal error";
-    throw std::runtime_error(std::string("METIS PartMeshDual failed (") + why + ") on a mesh of " +
+    throw std::runtime_error(std::string("METIS PartGraphKway failed (") + why + ") on a mesh of " +
                              std::to_string(ne) + " triangles into " + std::to_string(n_parts) +
                              " patches");
   }
@@ -259,12 +290,13 @@ FacePartition partition_faces(const FaceGraph& g, int n_parts, int seed) {
   std::vector<int32_t> label_comp;
   label_comp.reserve(n_parts);
   int base = 0;
+  MetisBuffers buffers;
   for (int c = 0; c < n_comp; ++c) {
     if (alloc[c] == 0) continue;
     if (alloc[c] == 1) {  // METIS needs nparts >= 2
       for (int32_t f : faces[c]) r.part[f] = base;
     } else {
-      metis_component(g, faces[c], alloc[c], seed, base, &r.part);
+      metis_component(g, faces[c], alloc[c], seed, base, &r.part, &buffers);
     }
     label_comp.insert(label_comp.end(), alloc[c], c);
     base += alloc[c];

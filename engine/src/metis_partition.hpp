@@ -1,7 +1,7 @@
-// The initial patches of the points stage: METIS PartMeshDual (triangles as elements,
-// ncommon = 2, i.e. the edge-dual graph), run per connected component of the mesh with
-// the parts shared out by area, followed by a repair of what METIS does not guarantee
-// (every part non-empty and edge-connected). METIS status codes become exceptions here.
+// The initial patches of the points stage: METIS k-way partitions of the edge-dual graph
+// (triangles as nodes, the graph PartMeshDual with ncommon = 2 would build), run per
+// connected component of the mesh with the parts shared out by area, followed by a
+// repair of what METIS does not guarantee (every part non-empty and edge-connected). METIS status codes become exceptions here.
 #pragma once
 
 #include "face_graph.hpp"

@@ -142,6 +142,10 @@ void validate(const AlignOptions& options);
 // Throws std::invalid_argument for a descriptor the matcher cannot use (fewer than 3
 // points, array sizes that differ, non-finite values); what names it in the message.
 void validate(const SurfaceDescriptor& surface, const std::string& what);
+// Throws std::invalid_argument when both fingerprints are set and differ: the two were
+// sampled with different options (probe, density, spacing, ...) or engine versions, so
+// their points are not comparable. Every Aligner call checks it.
+void check_same_preparation(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe);
 
 struct Alignment {
   Eigen::Matrix4d transform = Eigen::Matrix4d::Identity();  // applied to the probe

@@ -1,0 +1,127 @@
+// Preparation, stages 1-3 in one call: from atoms with their per-atom chemistry to the
+// surface a molecule is aligned by (the SES mesh, uniform points on it projected onto the
+// exact SES, and per point what the nearest atoms say), as a SurfaceDescriptor the
+// Aligner takes as it is. Both front ends (the Python package after RDKit's perception,
+// surfalign-engine after reading PQR/XYZR) call this, so they prepare alike.
+#pragma once
+
+#include "surfalign/alignment.hpp"
+#include "surfalign/mesh.hpp"
+#include "surfalign/points.hpp"
+#include "surfalign/surface.hpp"
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace surfalign {
+
+// One molecule's atoms, hydrogens included, as the chemistry perception left them.
+struct MoleculeAtoms {
+  std::vector<Eigen::Vector3d> xyz;   // Å
+  std::vector<double> radii;          // van der Waals, Å
+  std::vector<std::string> elements;  // "C", "Cl", ...; "X" unknown. Empty: all "X"
+  std::vector<int32_t> atom_class;    // PointClass bits per atom; empty: none (match any)
+  std::vector<double> charges;        // partial charges, e; empty: all 0
+  std::vector<double> logp;           // Crippen logP contributions; empty: all 0
+};
+
+// Every option of the preparation, with its default. The surface and point defaults are
+// those of SurfaceOptions and PointOptions (documented there), not repeated here.
+struct PrepareOptions {
+  // surface (SurfaceOptions)
+  double probe_radius = SurfaceOptions{}.probe_radius;
+  double vertex_density = SurfaceOptions{}.vertex_density;
+  int remesh_iterations = SurfaceOptions{}.remesh_iterations;
+  bool unbias = SurfaceOptions{}.unbias;
+  // points (PointOptions)
+  double spacing = PointOptions{}.spacing;
+  double point_density = PointOptions{}.point_density;
+  int relaxation_iterations = PointOptions{}.max_iterations;  // PointOptions::max_iterations
+  double tolerance = PointOptions{}.tolerance;
+  double over_relaxation = PointOptions{}.over_relaxation;
+  std::string init = "metis";         // "metis" or "farthest_point" (PointInit)
+  int seed = PointOptions{}.seed;
+  // properties: the shape index's fitting radius (Å; a few mesh edges, well below an
+  // atom's radius, so caps, seams and cups stay apart) and the starts' atom typing.
+  double curvature_radius = 1.5;
+  std::string atom_typing = "pharmacophore";  // one of atom_typings()
+  // Not part of the result (nor of its fingerprint):
+  int threads = 0;                    // molecules prepared at once; 0: one per core
+  bool keep_surface = true;           // false: PreparedSurface::mesh is left empty
+};
+
+// The options by name, for the bindings and both command lines, so a default exists
+// once: exactly one member pointer is set. `fingerprinted` options shape the result.
+struct PrepareOptionField {
+  const char* name;
+  double PrepareOptions::*real;
+  int PrepareOptions::*integer;
+  bool PrepareOptions::*boolean;
+  std::string PrepareOptions::*text;
+  bool fingerprinted;
+  const char* help;                   // one line, with the unit
+};
+const std::vector<PrepareOptionField>& prepare_option_fields();
+
+// Throws std::invalid_argument naming the first bad option.
+void validate(const PrepareOptions& options);
+// The options that shape a prepared surface and the engine version, as one line
+// ("surfalign 0.1.0; probe_radius=1.4; ..."): SurfaceDescriptor::fingerprint.
+std::string fingerprint(const PrepareOptions& options);
+SurfaceOptions surface_options(const PrepareOptions& options);
+PointOptions point_options(const PrepareOptions& options);
+
+struct PrepareTimings {  // wall seconds per stage
+  double surface = 0.0;
+  double points = 0.0;
+  double properties = 0.0;
+};
+
+struct PreparedSurface {
+  // What the Aligner compares: points (on the exact SES where the projection is unique,
+  // else on the mesh), normals, classes, potential, lipophilicity, shape index, the
+  // heavy atoms and their types, the SES atoms and radii, probe, point areas and the
+  // fingerprint.
+  SurfaceDescriptor descriptor;
+  std::vector<int32_t> nearest_atom;  // per point: atom whose vdW sphere is nearest
+  std::vector<int32_t> triangle;      // per point: mesh face it was placed on
+  std::vector<int32_t> heavy_atoms;   // per descriptor.atom_xyz: its index in the atoms
+  std::vector<int32_t> atom_class;    // per atom, the classes used (after defaults)
+  // The mesh (empty with keep_surface = false) and its figures.
+  MeshArrays mesh;
+  std::vector<int32_t> mesh_nearest_atom;  // per vertex
+  std::vector<double> min_angles;          // per triangle, degrees
+  double area = 0.0, volume = 0.0, cavity_volume = 0.0, grid_spacing = 0.0;
+  double max_abs_distance = 0.0;
+  int components = 0, cavities = 0;
+  bool closed_manifold = false;
+  // The points' figures (SurfacePoints).
+  int iterations = 0;
+  bool converged = false;
+  double nn_distance_mean = 0.0, nn_distance_cv = 0.0, nn_distance_cv_initial = 0.0;
+  PrepareTimings seconds;
+};
+
+// Mesh, points and properties of one molecule. Throws std::invalid_argument for bad
+// atoms (empty, non-finite, radii <= 0, arrays of the wrong length, unknown element
+// arrays) or options, std::runtime_error when a stage fails (METIS, Embree).
+PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& options = {});
+
+// Many molecules, options.threads at once (one molecule per thread, each with its own
+// SES distance and its caches); the results do not depend on the thread count. A
+// molecule that fails leaves its error in `error` and the others go on.
+struct PrepareResult {
+  PreparedSurface surface;
+  std::string error;                  // empty: prepared
+  bool invalid_input = false;         // the error is bad input (std::invalid_argument)
+};
+std::vector<PrepareResult> prepare_many(const std::vector<MoleculeAtoms>& molecules,
+                                        const PrepareOptions& options = {});
+
+// Threads a `threads` option means: itself when > 0, else one per core (at least 1).
+int thread_count(int threads);
+
+}  // namespace surfalign

@@ -1,0 +1,281 @@
+#include "surfalign/prepare.hpp"
+
+#include "surfalign/properties.hpp"
+#include "surfalign/ses.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+#include <thread>
+
+namespace surfalign {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+std::string shortest(double x) {
+  char buf[32];
+  const auto res = std::to_chars(buf, buf + sizeof buf, x);  // round-trips
+  return std::string(buf, res.ptr);
+}
+
+void check_atoms(const MoleculeAtoms& a) {
+  const size_t n = a.xyz.size();
+  if (n == 0) throw std::invalid_argument("the molecule has no atoms");
+  if (a.radii.size() != n)
+    throw std::invalid_argument(std::to_string(a.radii.size()) + " radii for " +
+                                std::to_string(n) + " atoms");
+  auto sized = [n](size_t k, const char* what) {
+    if (k != 0 && k != n)
+      throw std::invalid_argument(std::to_string(k) + " " + what + " for " + std::to_string(n) +
+                                  " atoms (one per atom, or none)");
+  };
+  sized(a.elements.size(), "elements");
+  sized(a.atom_class.size(), "atom classes");
+  sized(a.charges.size(), "charges");
+  sized(a.logp.size(), "logP contributions");
+  for (size_t i = 0; i < n; ++i) {
+    if (!a.xyz[i].allFinite())
+      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
+    if (!(a.radii[i] > 0) || !std::isfinite(a.radii[i]))
+      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has radius " +
+                                  shortest(a.radii[i]) + " (must be > 0)");
+    if (!a.charges.empty() && !std::isfinite(a.charges[i]))
+      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has a non-finite charge");
+    if (!a.logp.empty() && !std::isfinite(a.logp[i]))
+      throw std::invalid_argument("atom " + std::to_string(i + 1) +
+                                  " has a non-finite logP contribution");
+  }
+}
+
+}  // namespace
+
+const std::vector<PrepareOptionField>& prepare_option_fields() {
+  using O = PrepareOptions;
+  static const std::vector<PrepareOptionField> fields = {
+      {"probe_radius", &O::probe_radius, nullptr, nullptr, nullptr, true,
+       "solvent probe radius, Å"},
+      {"vertex_density", &O::vertex_density, nullptr, nullptr, nullptr, true,
+       "SES mesh vertices per Å²"},
+      {"remesh_iterations", nullptr, &O::remesh_iterations, nullptr, nullptr, true,
+       "isotropic remeshing passes of the mesh"},
+      {"unbias", nullptr, nullptr, &O::unbias, nullptr, true,
+       "remove the chord bias of the mesh vertices"},
+      {"spacing", &O::spacing, nullptr, nullptr, nullptr, true,
+       "approximate distance between surface points, Å"},
+      {"point_density", &O::point_density, nullptr, nullptr, nullptr, true,
+       "surface points per Å², overrides spacing when > 0"},
+      {"relaxation_iterations", nullptr, &O::relaxation_iterations, nullptr, nullptr, true,
+       "Lloyd relaxation steps of the points"},
+      {"tolerance", &O::tolerance, nullptr, nullptr, nullptr, true,
+       "relaxation stops when the points move less than this times the spacing"},
+      {"over_relaxation", &O::over_relaxation, nullptr, nullptr, nullptr, true,
+       "relaxation step factor (1: plain Lloyd)"},
+      {"init", nullptr, nullptr, nullptr, &O::init, true,
+       "initial points: metis (the paper) or farthest_point"},
+      {"seed", nullptr, &O::seed, nullptr, nullptr, true, "METIS seed"},
+      {"curvature_radius", &O::curvature_radius, nullptr, nullptr, nullptr, true,
+       "radius of the shape index fit, Å"},
+      {"atom_typing", nullptr, nullptr, nullptr, &O::atom_typing, true,
+       "heavy-atom types of the starts: pharmacophore, element or any"},
+      {"threads", nullptr, &O::threads, nullptr, nullptr, false,
+       "molecules prepared at once (0: one per core); the result does not depend on it"},
+      {"keep_surface", nullptr, nullptr, &O::keep_surface, nullptr, false,
+       "keep the SES mesh with the prepared surface"},
+  };
+  return fields;
+}
+
+void validate(const PrepareOptions& o) {
+  auto positive = [](double v, const char* name) {
+    if (!(v > 0) || !std::isfinite(v))
+      throw std::invalid_argument(std::string(name) + " must be > 0, not " + shortest(v));
+  };
+  positive(o.probe_radius, "probe_radius");
+  positive(o.vertex_density, "vertex_density");
+  positive(o.spacing, "spacing");
+  positive(o.curvature_radius, "curvature_radius");
+  if (!(o.point_density >= 0) || !std::isfinite(o.point_density))
+    throw std::invalid_argument("point_density must be >= 0 (0: from spacing), not " +
+                                shortest(o.point_density));
+  if (o.remesh_iterations < 0) throw std::invalid_argument("remesh_iterations must be >= 0");
+  if (o.relaxation_iterations < 0) throw std::invalid_argument("relaxation_iterations must be >= 0");
+  if (o.threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
+  if (o.init != "metis" && o.init != "farthest_point")
+    throw std::invalid_argument("init must be 'metis' or 'farthest_point', not '" + o.init + "'");
+  const auto& typings = atom_typings();
+  if (std::find(typings.begin(), typings.end(), o.atom_typing) == typings.end())
+    throw std::invalid_argument("atom_typing must be one of pharmacophore, element, any, not '" +
+                                o.atom_typing + "'");
+}
+
+std::string fingerprint(const PrepareOptions& o) {
+  std::string s = std::string("surfalign ") + SURFALIGN_VERSION;
+  for (const PrepareOptionField& f : prepare_option_fields()) {
+    if (!f.fingerprinted) continue;
+    s += std::string("; ") + f.name + "=";
+    if (f.real) s += shortest(o.*(f.real));
+    if (f.integer) s += std::to_string(o.*(f.integer));
+    if (f.boolean) s += o.*(f.boolean) ? "true" : "false";
+    if (f.text) s += o.*(f.text);
+  }
+  return s;
+}
+
+SurfaceOptions surface_options(const PrepareOptions& o) {
+  SurfaceOptions s;
+  s.probe_radius = o.probe_radius;
+  s.vertex_density = o.vertex_density;
+  s.remesh_iterations = o.remesh_iterations;
+  s.unbias = o.unbias;
+  s.threads = o.threads;
+  return s;
+}
+
+PointOptions point_options(const PrepareOptions& o) {
+  PointOptions p;
+  p.spacing = o.spacing;
+  p.point_density = o.point_density;
+  p.max_iterations = o.relaxation_iterations;
+  p.tolerance = o.tolerance;
+  p.over_relaxation = o.over_relaxation;
+  p.init = o.init == "farthest_point" ? PointInit::farthest_point : PointInit::metis;
+  p.seed = o.seed;
+  return p;
+}
+
+int thread_count(int threads) {
+  if (threads > 0) return threads;
+  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
+
+PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& options) {
+  validate(options);
+  check_atoms(atoms);
+  const size_t n_atoms = atoms.xyz.size();
+  PreparedSurface out;
+  SurfaceDescriptor& d = out.descriptor;
+
+  auto t0 = Clock::now();
+  SurfaceMesh mesh = ses_mesh(atoms.xyz, atoms.radii, surface_options(options));
+  out.seconds.surface = seconds_since(t0);
+
+  t0 = Clock::now();
+  SurfacePoints sp = PointSampler(mesh.mesh, mesh.nearest_atom).sample(point_options(options));
+  // The points lie on the mesh; inside a triangle that spans a crease that is up to
+  // ~0.07 Å off the SES, so they go onto the exact surface, normals too, where the
+  // nearest surface point is unique (elsewhere they stay on the mesh).
+  const SesDistance ses(atoms.xyz, atoms.radii, options.probe_radius);
+  for (size_t i = 0; i < sp.positions.size(); ++i) {
+    Eigen::Vector3d on = sp.positions[i], normal = sp.normals[i];
+    if (ses.project(sp.positions[i], &on, &normal)) {
+      sp.positions[i] = on;
+      sp.normals[i] = normal;
+    }
+  }
+  out.seconds.points = seconds_since(t0);
+
+  t0 = Clock::now();
+  std::vector<std::string> elements = atoms.elements;
+  if (elements.empty()) elements.assign(n_atoms, "X");
+  out.atom_class = atoms.atom_class;
+  if (out.atom_class.empty()) out.atom_class.assign(n_atoms, 0);
+  const std::vector<double> charges =
+      atoms.charges.empty() ? std::vector<double>(n_atoms, 0.0) : atoms.charges;
+  const std::vector<double> logp =
+      atoms.logp.empty() ? std::vector<double>(n_atoms, 0.0) : atoms.logp;
+
+  d.points = sp.positions;
+  d.normals = sp.normals;
+  out.nearest_atom = sp.nearest_atom;
+  out.triangle = sp.triangle;
+  d.point_class.resize(d.points.size());
+  for (size_t i = 0; i < d.points.size(); ++i) {
+    int32_t a = i < out.nearest_atom.size() ? out.nearest_atom[i] : -1;
+    if (a < 0 || static_cast<size_t>(a) >= n_atoms) {  // unknown: the nearest centre
+      double best = std::numeric_limits<double>::infinity();
+      for (size_t j = 0; j < n_atoms; ++j) {
+        const double r = (d.points[i] - atoms.xyz[j]).norm();
+        if (r < best) best = r, a = static_cast<int32_t>(j);
+      }
+      if (i < out.nearest_atom.size()) out.nearest_atom[i] = a;
+    }
+    d.point_class[i] = out.atom_class[static_cast<size_t>(a)];
+  }
+  d.potential = electrostatic_potential(d.points, atoms.xyz, charges);
+  d.lipophilicity = lipophilicity_potential(d.points, atoms.xyz, logp);
+  std::vector<Eigen::Vector3d> vx(mesh.mesh.n_vertices()), vn(mesh.mesh.n_vertices());
+  for (const auto v : mesh.mesh.vertices()) {
+    vx[static_cast<size_t>(v.idx())] = to_eigen(mesh.mesh.point(v));
+    vn[static_cast<size_t>(v.idx())] = to_eigen(mesh.mesh.normal(v));
+  }
+  d.shape_index = shape_index(d.points, d.normals, vx, vn, options.curvature_radius);
+  heavy_atom_types(elements, out.atom_class, options.atom_typing, &out.heavy_atoms, &d.atom_type);
+  for (int32_t i : out.heavy_atoms) d.atom_xyz.push_back(atoms.xyz[static_cast<size_t>(i)]);
+  d.ses_atoms = atoms.xyz;
+  d.ses_radii = atoms.radii;
+  d.probe_radius = options.probe_radius;
+  d.point_area = sp.cell_area;
+  d.fingerprint = fingerprint(options);
+  out.seconds.properties = seconds_since(t0);
+
+  out.area = mesh.area;
+  out.volume = mesh.volume;
+  out.cavity_volume = mesh.cavity_volume;
+  out.grid_spacing = mesh.grid_spacing;
+  out.max_abs_distance = mesh.max_abs_distance;
+  out.components = mesh.components;
+  out.cavities = mesh.cavities;
+  out.closed_manifold = mesh.closed_manifold;
+  out.iterations = sp.iterations;
+  out.converged = sp.converged;
+  out.nn_distance_mean = sp.nn_distance_mean;
+  out.nn_distance_cv = sp.nn_distance_cv;
+  out.nn_distance_cv_initial = sp.nn_distance_cv_initial;
+  if (options.keep_surface) {
+    out.mesh = to_arrays(mesh.mesh);
+    out.mesh_nearest_atom = std::move(mesh.nearest_atom);
+    out.min_angles = std::move(mesh.min_angles);
+  }
+  return out;
+}
+
+std::vector<PrepareResult> prepare_many(const std::vector<MoleculeAtoms>& molecules,
+                                        const PrepareOptions& options) {
+  validate(options);
+  std::vector<PrepareResult> results(molecules.size());
+  const int n_threads =
+      std::min<int>(thread_count(options.threads), std::max<int>(1, static_cast<int>(molecules.size())));
+  // One molecule per thread: each builds its own SES distance (whose query caches are
+  // per object), so nothing is shared; with one thread the mesh may use the cores.
+  PrepareOptions each = options;
+  if (n_threads > 1) each.threads = 1;
+  std::atomic<size_t> next{0};
+  auto work = [&]() {
+    for (size_t i = next++; i < molecules.size(); i = next++) {
+      try {
+        results[i].surface = prepare(molecules[i], each);
+      } catch (const std::invalid_argument& e) {
+        results[i].error = e.what();
+        results[i].invalid_input = true;
+      } catch (const std::exception& e) {
+        results[i].error = e.what();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < n_threads; ++t) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  return results;
+}
+
+}  // namespace surfalign
