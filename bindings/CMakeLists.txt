@@ -9,6 +9,7 @@ nanobind_add_module(_engine NB_STATIC
   surface.cpp
   points.cpp
   alignment.cpp
+  prepare.cpp
 )
 target_link_libraries(_engine PRIVATE surfalign_engine)
 install(TARGETS _engine LIBRARY DESTINATION surfalign)

@@ -4,6 +4,7 @@
 #include "bindings.hpp"
 
 #include "surfalign/alignment.hpp"
+#include "surfalign/prepare.hpp"
 
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
@@ -38,7 +39,13 @@ bool lookup(const nb::dict& d, const char* key, const std::string& what, const c
   return true;
 }
 
-SurfaceDescriptor descriptor_of(const nb::dict& d, const std::string& what) {
+SurfaceDescriptor descriptor_of(nb::handle h, const std::string& what) {
+  // A bound SurfaceDescriptor (or PreparedSurface) crosses whole, fingerprint and all.
+  if (nb::isinstance<SurfaceDescriptor>(h)) return nb::cast<const SurfaceDescriptor&>(h);
+  if (nb::isinstance<PreparedSurface>(h)) return nb::cast<const PreparedSurface&>(h).descriptor;
+  if (!nb::isinstance<nb::dict>(h))
+    throw std::invalid_argument(what + " must be a PreparedSurface, SurfaceDescriptor or dict");
+  const nb::dict d = nb::borrow<nb::dict>(h);
   for (auto [k, v] : d) {
     std::string key;
     if (!nb::try_cast(k, key) ||
@@ -148,7 +155,7 @@ const char* kDescriptorDoc =
 
 // Aligner::match and Aligner::refine: a probe and a starting pose in, one alignment out.
 template <Alignment (Aligner::*method)(const SurfaceDescriptor&, const Eigen::Matrix4d&) const>
-nb::dict pose_method(const Aligner& self, const nb::dict& probe, const TransformIn& transform) {
+nb::dict pose_method(const Aligner& self, nb::handle probe, const TransformIn& transform) {
   SurfaceDescriptor p = descriptor_of(probe, "the probe");
   const Eigen::Matrix4d t = transform_of(transform);
   Alignment a;
@@ -168,7 +175,7 @@ void add_alignment(nb::module_& m) {
                   "Kabsch refits).\n") + kDescriptorDoc;
   m.def(
       "align_surfaces",
-      [](const nb::dict& reference, const nb::dict& probe, const nb::kwargs& kw) {
+      [](nb::handle reference, nb::handle probe, const nb::kwargs& kw) {
         const AlignOptions o = options_of(kw);
         SurfaceDescriptor r = descriptor_of(reference, "the reference");
         SurfaceDescriptor p = descriptor_of(probe, "the probe");
@@ -183,7 +190,7 @@ void add_alignment(nb::module_& m) {
 
   m.def(
       "match_points",
-      [](const nb::dict& reference, const nb::dict& probe, const TransformIn& transform,
+      [](nb::handle reference, nb::handle probe, const TransformIn& transform,
          const nb::kwargs& kw) {
         const AlignOptions o = options_of(kw);
         SurfaceDescriptor r = descriptor_of(reference, "the reference");
@@ -242,7 +249,7 @@ void add_alignment(nb::module_& m) {
   nb::class_<Aligner>(m, "Aligner", aligner_doc.c_str())
       .def(
           "__init__",
-          [](Aligner* self, const nb::dict& reference, const nb::kwargs& kw) {
+          [](Aligner* self, nb::handle reference, const nb::kwargs& kw) {
             const AlignOptions o = options_of(kw);
             SurfaceDescriptor r = descriptor_of(reference, "the reference");
             nb::gil_scoped_release release;
@@ -251,7 +258,7 @@ void add_alignment(nb::module_& m) {
           nb::arg("reference"), nb::arg("options"))
       .def(
           "align",
-          [](const Aligner& self, const nb::dict& probe) {
+          [](const Aligner& self, nb::handle probe) {
             SurfaceDescriptor p = descriptor_of(probe, "the probe");
             std::vector<Alignment> out;
             {

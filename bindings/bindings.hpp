@@ -41,5 +41,6 @@ nb::ndarray<nb::numpy, T> to_numpy(std::vector<T>&& v, std::initializer_list<siz
 void add_surface(nb::module_& m);
 void add_points(nb::module_& m);
 void add_alignment(nb::module_& m);
+void add_prepare(nb::module_& m);
 
 }  // namespace surfalign::bindings

@@ -41,5 +41,6 @@ NB_MODULE(_engine, m) {
   nanobind::register_exception_translator(translate_engine_errors);
   surfalign::bindings::add_surface(m);
   surfalign::bindings::add_points(m);
+  surfalign::bindings::add_prepare(m);
   surfalign::bindings::add_alignment(m);
 }

@@ -113,16 +113,13 @@ def test_pqr_nitrogen_and_oxygen_are_polar_as_in_the_engine():
 
 
 def surface_fields(molecule):
-    surface = surfalign.ses_surface(molecule)
-    props = P.atom_properties(molecule)
-    fields = P.point_properties(props, molecule.xyz, surface.vertices, surface.normals,
-                                surface.nearest_atom, mesh_vertices=surface.vertices,
-                                mesh_normals=surface.normals)
-    return surface, props, fields
+    # the engine's fields at dense points (1 Å apart), so that every group has some
+    prepared = surfalign.prepare(molecule, spacing=1.0)
+    return prepared, prepared.atoms, prepared.fields
 
 
-def near(surface, atoms):
-    return np.isin(surface.nearest_atom, list(atoms))
+def near(prepared, atoms):
+    return np.isin(prepared.nearest_atom, list(atoms))
 
 
 def test_potential_negative_at_carboxylate_positive_at_ammonium():

@@ -12,7 +12,8 @@ solvent-excluded surfaces (after Baum & Hege, CompLife 2006).
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from .align import Aligner, Alignment, PreparedMolecule, align, align_defaults, prepare
+from .align import (Aligner, Alignment, PreparedMolecule, align, align_defaults, apply_transform,
+                    prepare, prepare_defaults, prepare_many)
 from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
 from .points import SurfacePoints, farthest_point_sample, uniform_points
 from .surface import Surface, ses_signed_distance, ses_surface
@@ -24,7 +25,8 @@ except PackageNotFoundError:                # pragma: no cover - not installed
     __version__ = "unknown"
 
 __all__ = [
-    "Aligner", "Alignment", "PreparedMolecule", "align", "align_defaults", "prepare",
+    "Aligner", "Alignment", "PreparedMolecule", "align", "align_defaults", "apply_transform",
+    "prepare", "prepare_defaults", "prepare_many",
     "InputError", "Molecule", "RecordError", "Surface", "__version__", "read_molecule",
     "read_molecules", "ses_signed_distance", "ses_surface",
     "SurfacePoints", "farthest_point_sample", "uniform_points",

@@ -4,7 +4,7 @@ engine/include/surfalign/alignment.hpp).
 
     import surfalign
     ref = surfalign.prepare(reference_mol)            # mesh + points + properties, reusable
-    for a in surfalign.align(ref, probe_mol, top=3):
+    for a in surfalign.align(ref, probe_mol, top=3):   # default: the best pose
         print(a.rank, a.score, a.rmsd, a.n_matched)
         pose = a.aligned_mol()                        # an RDKit Mol in the reference frame
 
@@ -25,16 +25,15 @@ import numpy as np
 
 from . import _engine
 from .chem import Molecule
-from .properties import AtomProperties, PointProperties, atom_properties, point_properties
-from .surface import Surface, ses_surface
+from .properties import AtomProperties, PointProperties, atom_properties
+from .surface import Surface
 
-# How heavy atoms are typed for the starts' correspondence graph (atoms correspond when
-# their codes are equal). "pharmacophore": element group (C; N/O; S/P; halogen; other) +
-# donor/acceptor/charge/aromatic bits, so an amide N may stand for an amide O but an
-# aromatic C never for an sp3 C. On the PKA pairs it placed more ligands than plain
-# elements (0.47 against 0.42) or than adding ring membership or hybridisation (0.44-0.45),
-# and it leaves fewer, better cliques than "any" (every atom matches every atom).
-ATOM_TYPINGS = ("pharmacophore", "element", "any")
+# How heavy atoms are typed for the starts (the engine's rule, surfalign/properties.hpp).
+ATOM_TYPINGS = tuple(_engine.atom_typings())
+
+# Poses returned per probe by align(), Aligner and the CLI's --top: the best one. (The
+# engine's top_k default serves its own callers, which mostly ask for several.)
+DEFAULT_TOP = 1
 
 
 def _has_engine() -> bool:
@@ -55,28 +54,80 @@ def align_defaults() -> dict:
     return dict(_engine.align_defaults())
 
 
+def prepare_defaults() -> dict:
+    """The preparation options (surface, points, properties) and their defaults, from
+    the engine (surfalign/prepare.hpp, the only place they are set)."""
+    return dict(_engine.prepare_defaults())
+
+
 @dataclass
 class PreparedMolecule:
-    """A molecule with everything the matcher needs, in the molecule's own frame."""
+    """A molecule with everything the matcher needs, in the molecule's own frame: the
+    engine's PreparedSurface (read-only arrays) with the molecule and its perception."""
 
     molecule: Molecule
-    points: np.ndarray          # (n, 3) uniform SES points, Å
-    normals: np.ndarray         # (n, 3) outward unit normals
-    nearest_atom: np.ndarray    # (n,) int32, atom index in molecule
-    cell_area: np.ndarray       # (n,) Å², each point's share of the surface
-    atoms: AtomProperties
-    fields: PointProperties
-    heavy_atoms: np.ndarray     # (m,) int32: indices of the heavy atoms in molecule
-    atom_type: np.ndarray       # (m,) int32 codes for the starts
-    surface: Optional[Surface]  # the mesh (None when prepared with keep_surface=False)
-    parameters: dict            # spacing, probe_radius, vertex_density, atom_typing
-    seconds: dict               # wall time per step: surface, points, properties
+    prepared: object            # surfalign._engine.PreparedSurface
+    atoms: AtomProperties       # the per-atom chemistry it was prepared from
+    parameters: dict            # the preparation options (prepare_defaults() names)
+    seconds: dict               # wall time per step: perception, surface, points, properties
     source_mol: object = None   # the RDKit Mol given to prepare(), untouched
-    _descriptor: Optional[dict] = field(default=None, repr=False, compare=False)
+    conf_id: int = -1           # its conformer that was prepared
+    _surface: Optional[Surface] = field(default=None, repr=False, compare=False)
 
     @property
     def name(self) -> str:
         return self.molecule.name
+
+    @property
+    def points(self) -> np.ndarray:         # (n, 3) uniform SES points, Å
+        return self.prepared.descriptor.points
+
+    @property
+    def normals(self) -> np.ndarray:        # (n, 3) outward unit normals
+        return self.prepared.descriptor.normals
+
+    @property
+    def nearest_atom(self) -> np.ndarray:   # (n,) int32, atom index in molecule
+        return self.prepared.nearest_atom
+
+    @property
+    def cell_area(self) -> np.ndarray:      # (n,) Å², each point's share of the surface
+        return self.prepared.descriptor.point_area
+
+    @property
+    def heavy_atoms(self) -> np.ndarray:    # (m,) int32: indices of the heavy atoms
+        return self.prepared.heavy_atoms
+
+    @property
+    def atom_type(self) -> np.ndarray:      # (m,) int32 codes for the starts
+        return self.prepared.descriptor.atom_type
+
+    @property
+    def fingerprint(self) -> str:
+        return self.prepared.descriptor.fingerprint
+
+    @property
+    def fields(self) -> PointProperties:
+        d = self.prepared.descriptor
+        return PointProperties(point_class=d.point_class, potential=d.potential,
+                               lipophilicity=d.lipophilicity, shape_index=d.shape_index)
+
+    @property
+    def surface(self) -> Optional[Surface]:
+        """The SES mesh (None when prepared with keep_surface=False)."""
+        p = self.prepared
+        if self._surface is None and len(p.faces):
+            self._surface = Surface(
+                vertices=p.vertices, normals=p.vertex_normals, faces=p.faces,
+                nearest_atom=p.mesh_nearest_atom, min_angles=p.min_angles, area=p.area,
+                volume=p.volume, components=p.components, cavities=p.cavities,
+                cavity_volume=p.cavity_volume, closed_manifold=p.closed_manifold,
+                grid_spacing=p.grid_spacing, max_abs_distance=p.max_abs_distance,
+                probe_radius=self.parameters["probe_radius"],
+                vertex_density=self.parameters["vertex_density"],
+                seconds=self.seconds["surface"], atom_xyz=self.molecule.xyz,
+                atom_radii=self.molecule.radii)
+        return self._surface
 
     @property
     def n_points(self) -> int:
@@ -86,111 +137,117 @@ class PreparedMolecule:
     def area(self) -> float:
         return float(self.cell_area.sum())
 
-    def descriptor(self) -> dict:
-        """The engine's SurfaceDescriptor as a dict of C-contiguous arrays."""
-        if self._descriptor is None:
-            c = np.ascontiguousarray
-            self._descriptor = {
-                "points": c(self.points, dtype=np.float64),
-                "normals": c(self.normals, dtype=np.float64),
-                "point_class": c(self.fields.point_class, dtype=np.int32),
-                "potential": c(self.fields.potential, dtype=np.float64),
-                "lipophilicity": c(self.fields.lipophilicity, dtype=np.float64),
-                "shape_index": c(self.fields.shape_index, dtype=np.float64),
-                "atom_xyz": c(self.molecule.xyz[self.heavy_atoms], dtype=np.float64)
-                .reshape(-1, 3),
-                "atom_type": c(self.atom_type, dtype=np.int32),
-            }
-        return self._descriptor
+    def descriptor(self):
+        """The engine's SurfaceDescriptor (what the Aligner takes), read-only."""
+        return self.prepared.descriptor
 
     def __getstate__(self):
         state = dict(self.__dict__)
-        state["_descriptor"] = None      # rebuilt on demand
+        state["_surface"] = None         # rebuilt on demand
         return state
 
 
 def heavy_atom_types(molecule: Molecule, atoms: AtomProperties,
                      typing: str = "pharmacophore") -> tuple:
-    """(indices of heavy atoms, their int32 type codes) under one of ATOM_TYPINGS."""
-    from .properties import ACCEPTOR, ANION, AROMATIC, CATION, DONOR
-    elements = molecule.elements
-    heavy = np.array([i for i, e in enumerate(elements) if e != "H"], dtype=np.int32)
-    if len(heavy) == 0:                  # e.g. H2: every atom counts
-        heavy = np.arange(len(elements), dtype=np.int32)
-    if typing == "any":
-        return heavy, np.zeros(len(heavy), dtype=np.int32)
-    if typing == "element":
-        return heavy, np.array([_element_code(elements[i]) for i in heavy], dtype=np.int32)
-    if typing != "pharmacophore":
-        raise ValueError(f"atom_typing must be one of {', '.join(ATOM_TYPINGS)}, "
-                         f"not '{typing}'")
-    group = {"C": 1, "N": 2, "O": 2, "S": 3, "P": 3, "F": 4, "Cl": 4, "Br": 4, "I": 4}
-    codes = []
-    for i in heavy:
-        f = int(atoms.flags[i])
-        code = group.get(elements[i], 5)
-        code |= (bool(f & AROMATIC) << 3) | (bool(f & DONOR) << 4) \
-            | (bool(f & ACCEPTOR) << 5) | (bool(f & (CATION | ANION)) << 6)
-        codes.append(code)
-    return heavy, np.array(codes, dtype=np.int32)
+    """(indices of heavy atoms, their int32 type codes) under one of ATOM_TYPINGS (the
+    engine's rule)."""
+    return _engine.heavy_atom_types(list(molecule.elements),
+                                    np.ascontiguousarray(atoms.flags, dtype=np.int32), typing)
 
 
-def _element_code(element: str) -> int:
-    from rdkit.Chem import GetPeriodicTable
-    try:
-        return GetPeriodicTable().GetAtomicNumber(element)
-    except RuntimeError:
-        return 0
-
-
-def _as_molecule(mol) -> tuple:
-    """(Molecule, the RDKit Mol given or None)."""
+def _as_molecule(mol, conf_id: int = -1) -> tuple:
+    """(Molecule, the RDKit Mol given or None) of one conformer."""
     if isinstance(mol, Molecule):
+        if conf_id != -1:
+            raise ValueError("conf_id applies to an RDKit Mol, not to a Molecule (one "
+                             "conformer)")
         return mol, None
     from rdkit import Chem
     if isinstance(mol, Chem.Mol):
-        return Molecule.from_rdkit(mol), mol
+        if conf_id != -1:
+            ids = [c.GetId() for c in mol.GetConformers()]
+            if conf_id not in ids:
+                raise ValueError(f"the molecule has no conformer {conf_id} (its conformer "
+                                 f"ids: {', '.join(map(str, ids)) or 'none'})")
+            one = Chem.Mol(mol, False, conf_id)     # a copy with that conformer only
+        else:
+            one = mol
+        return Molecule.from_rdkit(one), mol
     raise TypeError(f"expected a PreparedMolecule, Molecule or RDKit Mol, not "
                     f"{type(mol).__name__}")
 
 
-def prepare(mol, spacing: float = 2.0, probe: float = 1.4, *, vertex_density: float = 20.0,
-            atom_typing: str = "pharmacophore", curvature_radius: float = 1.5,
-            keep_surface: bool = True, point_options: Optional[dict] = None,
-            ) -> PreparedMolecule:
+def _check_options(options: dict) -> dict:
+    defaults = prepare_defaults()
+    unknown = sorted(set(options) - set(defaults))
+    if unknown:
+        raise TypeError(f"unknown preparation option(s) {', '.join(unknown)}; the engine "
+                        f"knows {', '.join(sorted(defaults))}")
+    return {**defaults, **options}
+
+
+def _perceive(mol, conf_id: int):
+    """(Molecule, source Mol, AtomProperties, engine input tuple, seconds)."""
+    t0 = time.perf_counter()
+    molecule, source_mol = _as_molecule(mol, conf_id)
+    atoms = atom_properties(molecule)
+    c = np.ascontiguousarray
+    inputs = (c(molecule.xyz, dtype=np.float64).reshape(-1, 3),
+              c(molecule.radii, dtype=np.float64), list(molecule.elements),
+              c(atoms.flags, dtype=np.int32), c(atoms.charges, dtype=np.float64),
+              c(atoms.logp, dtype=np.float64))
+    return molecule, source_mol, atoms, inputs, time.perf_counter() - t0
+
+
+def _prepared(perceived, surface, parameters: dict, conf_id: int) -> PreparedMolecule:
+    molecule, source_mol, atoms, _, seconds = perceived
+    return PreparedMolecule(molecule=molecule, prepared=surface, atoms=atoms,
+                            parameters=parameters,
+                            seconds={"perception": seconds, **surface.seconds},
+                            source_mol=source_mol, conf_id=conf_id)
+
+
+def prepare(mol, *, conf_id: int = -1, **options) -> PreparedMolecule:
     """Mesh, points and properties of a molecule (Molecule or RDKit Mol with a 3D
     conformer; an RDKit Mol is read as `Molecule.from_rdkit` reads it: hydrogens added).
 
-    spacing: approximate distance between surface points, Å (the paper's d; 2 Å gives
-    ~139 points on tipranavir). probe: solvent probe radius, Å. vertex_density: mesh
-    vertices per Å². point_options: extra keywords of `Surface.points` (the points
-    stage's engine options). atom_typing: one of ATOM_TYPINGS, for the starts.
-    Raises ValueError/RuntimeError (from the engine) or InputError."""
+    RDKit perceives the atoms (classes, charges, logP contributions); the engine's
+    prepare does the rest. conf_id: which conformer of an RDKit Mol (-1: the default
+    one, as in RDKit). options: the engine's, by name, defaults in prepare_defaults():
+    probe_radius (Å), vertex_density (mesh vertices per Å²), spacing (Å between points,
+    the paper's d), point_density, curvature_radius, atom_typing (one of ATOM_TYPINGS),
+    keep_surface, threads, and the points stage's. Raises ValueError/RuntimeError (from
+    the engine) or InputError."""
     if isinstance(mol, PreparedMolecule):
         return mol
-    molecule, source_mol = _as_molecule(mol)
-    t0 = time.perf_counter()
-    surface = ses_surface(molecule, probe_radius=probe, vertex_density=vertex_density)
-    t1 = time.perf_counter()
-    pts = surface.points(spacing=spacing, **(point_options or {}))
-    t2 = time.perf_counter()
-    atoms = atom_properties(molecule)
-    fields = point_properties(atoms, molecule.xyz, pts.positions, pts.normals,
-                              pts.nearest_atom, mesh_vertices=surface.vertices,
-                              mesh_normals=surface.normals,
-                              curvature_radius=curvature_radius)
-    heavy, types = heavy_atom_types(molecule, atoms, atom_typing)
-    t3 = time.perf_counter()
-    return PreparedMolecule(
-        molecule=molecule, points=pts.positions, normals=pts.normals,
-        nearest_atom=np.asarray(pts.nearest_atom, dtype=np.int32),
-        cell_area=np.asarray(pts.cell_area), atoms=atoms, fields=fields,
-        heavy_atoms=heavy, atom_type=types, surface=surface if keep_surface else None,
-        parameters={"spacing": spacing, "probe_radius": probe,
-                    "vertex_density": vertex_density, "atom_typing": atom_typing,
-                    "curvature_radius": curvature_radius},
-        seconds={"surface": t1 - t0, "points": t2 - t1, "properties": t3 - t2},
-        source_mol=source_mol)
+    parameters = _check_options(options)
+    perceived = _perceive(mol, conf_id)
+    surface = _engine.prepare(*perceived[3], **options)
+    return _prepared(perceived, surface, parameters, conf_id)
+
+
+def prepare_many(mols, *, conf_id: int = -1, threads: int = 0, **options) -> list:
+    """prepare() of many molecules: RDKit's perception one after another, then the
+    engine on `threads` cores at once (0: all) with the GIL released. Returns one
+    PreparedMolecule per molecule, in order, or the exception (TypeError, InputError,
+    ValueError, RuntimeError) of one that could not be prepared; the others go on. The result does
+    not depend on the number of threads."""
+    parameters = _check_options({**options, "threads": threads})
+    out, todo = [], []
+    for mol in mols:
+        if isinstance(mol, PreparedMolecule):
+            out.append(mol)
+            continue
+        try:
+            out.append(_perceive(mol, conf_id))
+            todo.append(len(out) - 1)
+        except (TypeError, ValueError, RuntimeError) as e:   # InputError is a ValueError
+            out.append(e)
+    surfaces = _engine.prepare_many([out[i][3] for i in todo], threads=threads, **options)
+    for i, surface in zip(todo, surfaces):
+        out[i] = surface if isinstance(surface, Exception) else \
+            _prepared(out[i], surface, parameters, conf_id)
+    return out
 
 
 def apply_transform(transform: np.ndarray, xyz: np.ndarray) -> np.ndarray:
@@ -234,7 +291,7 @@ class Alignment:
         src = self.probe.source_mol
         if src is not None and src.GetNumConformers():
             mol = Chem.Mol(src)
-            conf = mol.GetConformer()
+            conf = mol.GetConformer(self.probe.conf_id)
             xyz = apply_transform(self.transform, conf.GetPositions())
             keep = conf.GetId()
             for other in [c.GetId() for c in mol.GetConformers() if c.GetId() != keep]:
@@ -303,38 +360,52 @@ def _alignments(results, reference: PreparedMolecule, probe: PreparedMolecule) -
 PrepareInput = Union[PreparedMolecule, Molecule, object]
 
 
+def _split_options(options: dict) -> tuple:
+    """(preparation options, matching options) of one keyword set; the two engine
+    tables share no name."""
+    prep_names = set(prepare_defaults())
+    return ({k: v for k, v in options.items() if k in prep_names},
+            {k: v for k, v in options.items() if k not in prep_names})
+
+
 class Aligner:
     """One reference, many probes: the engine's Aligner keeps the reference's search
-    structures between calls. options: the engine's (see align_defaults())."""
+    structures between calls. options: the preparation options (prepare_defaults(),
+    used for the probes that are not prepared yet) and the matching options
+    (align_defaults()); top: the number of poses (as the CLI's --top)."""
 
-    def __init__(self, reference: PrepareInput, *, spacing: float = 2.0,
-                 probe_radius: float = 1.4, top: Optional[int] = None, **options):
+    def __init__(self, reference: PrepareInput, *, top: int = DEFAULT_TOP,
+                 conf_id: int = -1, **options):
         _need_engine()
-        self.prepare_options = {"spacing": spacing, "probe": probe_radius}
-        self.reference = prepare(reference, **self.prepare_options)
-        self.options = _engine_options(options, top)
+        self.prepare_options, matching = _split_options(options)
+        self.reference = prepare(reference, conf_id=conf_id, **self.prepare_options)
+        self.options = _engine_options(matching, top)
         self._engine = _engine.Aligner(self.reference.descriptor(), **self.options)
 
-    def align(self, probe: PrepareInput) -> list:
+    def align(self, probe: PrepareInput, *, conf_id: int = -1) -> list:
         """The best distinct alignments of probe (prepared here if it is not yet),
         best first."""
-        probe = prepare(probe, **self.prepare_options)
+        probe = prepare(probe, conf_id=conf_id, **self.prepare_options)
         return _alignments(self._engine.align(probe.descriptor()), self.reference, probe)
 
 
-def align(reference: PrepareInput, probe: PrepareInput, top: int = 5, *,
-          spacing: float = 2.0, probe_radius: float = 1.4, **options) -> list:
+def align(reference: PrepareInput, probe: PrepareInput, top: int = DEFAULT_TOP, *,
+          reference_conf_id: int = -1, probe_conf_id: int = -1, **options) -> list:
     """The top distinct alignments of probe onto reference, best first (a list of
     `Alignment`; empty when nothing matched). Either may be a PreparedMolecule, a
-    Molecule or an RDKit Mol (prepared here with spacing and probe_radius).
-    options: the engine's matching options (alpha, d_max, ...; see align_defaults())."""
+    Molecule or an RDKit Mol (prepared here; *_conf_id: which conformer, as in RDKit's
+    rdMolAlign). top: the number of poses (as the CLI's --top). options: preparation options (spacing, probe_radius, ...; see
+    prepare_defaults()) and the engine's matching options (alpha, d_max, ...; see
+    align_defaults()). Two molecules prepared with different options are refused."""
     _need_engine()
-    ref = prepare(reference, spacing, probe_radius)
-    prb = prepare(probe, spacing, probe_radius)
+    prep, matching = _split_options(options)
+    ref = prepare(reference, conf_id=reference_conf_id, **prep)
+    prb = prepare(probe, conf_id=probe_conf_id, **prep)
     results = _engine.align_surfaces(ref.descriptor(), prb.descriptor(),
-                                     **_engine_options(options, top))
+                                     **_engine_options(matching, top))
     return _alignments(results, ref, prb)
 
 
-__all__ = ["ATOM_TYPINGS", "Aligner", "Alignment", "PreparedMolecule", "align",
-           "align_defaults", "apply_transform", "heavy_atom_types", "prepare"]
+__all__ = ["ATOM_TYPINGS", "DEFAULT_TOP", "Aligner", "Alignment", "PreparedMolecule", "align",
+           "align_defaults", "apply_transform", "heavy_atom_types", "prepare",
+           "prepare_defaults", "prepare_many"]

@@ -380,14 +380,9 @@ def _read_pdb(ctx: _Context, text: str) -> Iterator[Record]:
 # PQR and XYZR ------------------------------------------------------------------------
 
 def _element_from_atom_name(atom_name: str) -> str:
-    letters = re.sub(r"[^A-Za-z]", "", atom_name)
-    if not letters:
-        return "X"
-    # 'Cl1' spells its element; in upper case only CL and BR are read as two letters,
-    # because protein names such as CA, HG, NE are carbon, hydrogen and nitrogen.
-    if len(letters) > 1 and (letters[1].islower() or letters[:2].upper() in ("CL", "BR")):
-        return letters[0].upper() + letters[1].lower()
-    return letters[0].upper()
+    # the engine's rule, shared with surfalign-engine's PQR reader ("NA" is sodium)
+    from . import _engine
+    return _engine.element_from_atom_name(atom_name)
 
 
 def _pqr_atom(line: str):

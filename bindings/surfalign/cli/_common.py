@@ -56,6 +56,13 @@ def whole_number(minimum: int):
 positive_int = whole_number(1)
 
 
+def add_threads_option(parser: argparse.ArgumentParser) -> None:
+    """--threads N: molecules prepared at once (the output does not depend on it)."""
+    parser.add_argument("--threads", type=whole_number(0), default=0, metavar="N",
+                        help="molecules prepared at once, one per core (default 0: every "
+                             "core); the output is the same for any N")
+
+
 def add_reading_options(parser: argparse.ArgumentParser) -> None:
     """--no-add-hs, --embed and --max-atoms: how records are read (see reading_options)."""
     parser.add_argument("--no-add-hs", dest="add_hs", action="store_false",

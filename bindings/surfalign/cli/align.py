@@ -9,13 +9,13 @@ import time
 from rdkit import Chem
 
 from .. import __version__
-from ..align import Aligner, align_defaults, prepare
+from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_defaults, prepare_many
 from ..chem import RecordError, read_molecules
 from ..files import (AtomicFile, OutputError, UniqueNames, check_output_file,
                      prepare_output_dir, write_json)
 from ..views import PointsCsv, write_colored_meshes
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      add_reading_options, error_record, one_line,
+                      add_reading_options, add_threads_option, error_record, one_line,
                       positive_float, positive_int, read_inputs, reading_options,
                       too_many_atoms)
 
@@ -88,15 +88,18 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--points-csv", metavar="FILE",
                    help="every surface point of every pose with its properties and its "
                         "match partner")
-    p.add_argument("--top", type=positive_int, default=1, metavar="K",
-                   help="distinct poses kept per probe (default 1)")
-    p.add_argument("--spacing", type=positive_float, default=2.0, metavar="D",
-                   help="distance between surface points in Å (default 2.0)")
+    prep = prepare_defaults()
+    p.add_argument("--top", type=positive_int, default=DEFAULT_TOP, metavar="K",
+                   help=f"distinct poses kept per probe (default {DEFAULT_TOP})")
+    p.add_argument("--spacing", type=positive_float, default=prep["spacing"], metavar="D",
+                   help=f"distance between surface points in Å (default {prep['spacing']:g})")
     p.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
-                   default=1.4, metavar="R", help="solvent probe radius in Å (default 1.4)")
+                   default=prep["probe_radius"], metavar="R",
+                   help=f"solvent probe radius in Å (default {prep['probe_radius']:g})")
     p.add_argument("--density", "--vertex-density", dest="vertex_density",
-                   type=positive_float, default=20.0, metavar="V",
-                   help="surface mesh vertices per Å² (default 20)")
+                   type=positive_float, default=prep["vertex_density"], metavar="V",
+                   help=f"surface mesh vertices per Å² (default {prep['vertex_density']:g})")
+    add_threads_option(p)
     add_reading_options(p)
     engine = p.add_argument_group(
         "matching options (defaults are the engine's)")
@@ -267,7 +270,7 @@ def run(args) -> int:
         raise UsageError(str(e)) from None
     reporter = Reporter(quiet=args.quiet)
     options = engine_options(args)
-    prep = {"spacing": args.spacing, "probe": args.probe_radius,
+    prep = {"spacing": args.spacing, "probe_radius": args.probe_radius,
             "vertex_density": args.vertex_density}
     record, reference, aligner, seconds_reference = _reference(args, prep, options)
 
@@ -277,14 +280,12 @@ def run(args) -> int:
     points_csv = PointsCsv(args.points_csv) if args.points_csv else None
     meshes = UniqueNames(args.ply_dir, ".ply") if args.ply_dir else None
     try:
-        for i, molecule in enumerate(molecules):
+        for i, molecule, probe, alignments, seconds in _prepared_and_aligned(
+                molecules, aligner, prep, args.threads):
             reporter.progress(i, len(molecules), molecule.name)
             try:
-                t0 = time.perf_counter()
-                probe = prepare(molecule, **prep)
-                t1 = time.perf_counter()
-                alignments = aligner.align(probe)
-                t2 = time.perf_counter()
+                if isinstance(probe, Exception):
+                    raise probe
                 blocks = [_sdf_block(a, reference.name) for a in alignments] if sdf else []
                 records = [a.to_dict() for a in alignments]
                 if meshes:
@@ -306,10 +307,10 @@ def run(args) -> int:
             results.append({
                 "name": molecule.name, "source": molecule.source, "index": molecule.index,
                 "n_points": probe.n_points, "alignments": records,
-                "seconds_prepare": round(t1 - t0, 4), "seconds_align": round(t2 - t1, 4),
+                "seconds_prepare": round(seconds[0], 4), "seconds_align": round(seconds[1], 4),
             })
             rows.append((molecule.name, probe.n_points, alignments[0] if alignments else None,
-                         t2 - t0))
+                         sum(seconds)))
         reporter.done()
         written = _write_views(args, views, reporter)
         for f in (sdf, points_csv):
@@ -340,6 +341,40 @@ def run(args) -> int:
     if not molecules:
         return EXIT_USAGE
     return EXIT_SOME_FAILED if errors else EXIT_OK
+
+
+def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int):
+    """(index, molecule, PreparedMolecule or its exception, alignments, (seconds of
+    preparation, of alignment)) per probe, in order. The probes are prepared and aligned
+    a batch at a time, `threads` at once (the engine releases the GIL), so the output is
+    that of one thread and only a batch's surfaces are held at a time."""
+    from concurrent.futures import ThreadPoolExecutor
+    from .. import _engine
+    n = _engine.thread_count(threads)
+    batch = 4 * n
+
+    def timed_align(probe):
+        if isinstance(probe, Exception):
+            return probe, 0.0
+        t0 = time.perf_counter()
+        try:
+            return aligner.align(probe), time.perf_counter() - t0
+        except Exception as exc:            # noqa: BLE001 - reported with its record
+            return exc, time.perf_counter() - t0
+
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        for start in range(0, len(molecules), batch):
+            chunk = molecules[start:start + batch]
+            prepared = prepare_many(chunk, threads=n, **prep)
+            aligned = list(pool.map(timed_align, prepared))
+            for k, (molecule, probe, (alignments, seconds)) in enumerate(
+                    zip(chunk, prepared, aligned)):
+                if isinstance(probe, Exception):
+                    yield start + k, molecule, probe, [], (0.0, 0.0)
+                    continue
+                outcome = alignments if isinstance(alignments, Exception) else probe
+                yield (start + k, molecule, outcome, alignments,
+                       (sum(probe.seconds.values()), seconds))
 
 
 def _write_views(args, views: _Views, reporter: Reporter) -> dict:

@@ -15,8 +15,6 @@ from importlib import resources
 import numpy as np
 
 from ..files import OutputError, UniqueNames, prepare_output_dir, write_json, write_text
-from ..html import write_alignment_html
-from ..pictures import write_alignment_png, write_surface_png
 from ..align import align
 from ._common import EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, read_inputs
 from .align import _sdf_block
@@ -66,6 +64,7 @@ def run(args) -> int:
             molecules, reporter, errors, probe_radius=probe_radius,
             vertex_density=vertex_density, meshes=meshes, debug=args.debug):
         png = os.path.splitext(record["mesh_file"])[0] + ".png"
+        from ..pictures import write_surface_png    # matplotlib only when drawing
         write_surface_png(png, surface, molecule)
         records.append(record)
         pictures.append(png)
@@ -114,6 +113,8 @@ def align_core(molecules, out_dir: str):
     paths = [os.path.join(out_dir, name) for name in
              ("aligned_core.sdf", "alignment.html", "alignment.png")]
     write_text(paths[0], _sdf_block(a, ligand.name))
+    from ..html import write_alignment_html         # plotly and matplotlib only here
+    from ..pictures import write_alignment_png
     write_alignment_html(paths[1], best)
     write_alignment_png(paths[2], best)
     return paths

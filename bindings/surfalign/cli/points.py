@@ -6,9 +6,9 @@ import argparse
 
 from .. import __version__
 from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, write_json
-from ..pictures import write_points_png
 from ..points import hexagonal_density
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
+                      add_threads_option,
                       add_input_options, error_record, positive_float,
                       read_inputs, reading_options, whole_number)
 from .surface import build_surfaces
@@ -59,6 +59,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="mesh vertices per Å² (default 20, as in Baum & Hege 2006)")
     p.add_argument("--max-iterations", type=whole_number(0), default=50, metavar="N",
                    help="relaxation steps at most (default 50; 0 keeps the METIS points)")
+    add_threads_option(p)
     p.add_argument("--points-out", metavar="DIR",
                    help="write one CSV of points per molecule into DIR (created if needed)")
     p.add_argument("--png", metavar="DIR",
@@ -130,7 +131,8 @@ def run(args) -> int:
     records = []
     for molecule, surface, _ in build_surfaces(
             molecules, reporter, errors, probe_radius=args.probe_radius,
-            vertex_density=args.vertex_density, debug=args.debug):
+            vertex_density=args.vertex_density, debug=args.debug, threads=args.threads,
+            points={**how_many, **options}):
         try:
             points = surface.points(**how_many, **options)
             csv_file = png_file = None
@@ -140,6 +142,7 @@ def run(args) -> int:
             if pngs is not None:
                 png_file = pngs.path(molecule.name)
                 initial = surface.points(**how_many, max_iterations=0)
+                from ..pictures import write_points_png     # matplotlib only when drawing
                 write_points_png(png_file, surface, points, initial, molecule)
         except Exception as exc:            # noqa: BLE001 - each record fails on its own
             reporter.failed(errors, molecule, exc, args.debug)

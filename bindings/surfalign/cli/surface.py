@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 
-from .. import __version__
+from .. import __version__, _engine
 from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, write_json
 from ..surface import ses_surface
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
+                      add_threads_option,
                       add_input_options, error_record, positive_float,
                       read_inputs, reading_options)
 
@@ -42,6 +43,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--density", "--vertex-density", dest="vertex_density",
                    type=positive_float, default=20.0, metavar="D",
                    help="mesh vertices per Å² (default 20, as in Baum & Hege 2006)")
+    add_threads_option(p)
     p.add_argument("--mesh-out", metavar="DIR",
                    help="write one binary PLY mesh per molecule into DIR (created if needed)")
     p.add_argument("--overwrite", action="store_true",
@@ -77,22 +79,43 @@ def surface_record(molecule, surface, mesh_file) -> dict:
 
 
 def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius: float,
-                   vertex_density: float, meshes: UniqueNames = None, debug: bool = False):
+                   vertex_density: float, meshes: UniqueNames = None, debug: bool = False,
+                   threads: int = 0, points: dict = None):
     """Yields (molecule, surface, record) for each molecule whose surface was built (and
-    written, with `meshes`); failures are reported and appended to `errors`."""
-    for i, molecule in enumerate(molecules):
-        reporter.progress(i, len(molecules), molecule.name)
+    written, with `meshes`), in input order; failures are reported and appended to
+    `errors`. A batch of molecules is meshed `threads` at once (0: one per core; the
+    engine releases the GIL, and the meshes do not depend on it); with `points` (the
+    options of Surface.points) their points are made there too."""
+    from concurrent.futures import ThreadPoolExecutor
+    n = _engine.thread_count(threads)
+    one_each = {"threads": 1} if n > 1 else {}      # one molecule per core
+
+    def work(molecule):
         try:
             surface = ses_surface(molecule, probe_radius=probe_radius,
-                                  vertex_density=vertex_density)
-            mesh_file = None
-            if meshes is not None:
-                mesh_file = meshes.path(molecule.name)
-                surface.write_ply(mesh_file)
+                                  vertex_density=vertex_density, **one_each)
+            if points is not None:
+                surface.points(**points)            # kept with the surface
+            return surface
         except Exception as exc:            # noqa: BLE001 - each record fails on its own
-            reporter.failed(errors, molecule, exc, debug)
-            continue
-        yield molecule, surface, surface_record(molecule, surface, mesh_file)
+            return exc
+
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        for start in range(0, len(molecules), 4 * n):
+            chunk = molecules[start:start + 4 * n]
+            for k, (molecule, surface) in enumerate(zip(chunk, pool.map(work, chunk))):
+                reporter.progress(start + k, len(molecules), molecule.name)
+                try:
+                    if isinstance(surface, Exception):
+                        raise surface
+                    mesh_file = None
+                    if meshes is not None:
+                        mesh_file = meshes.path(molecule.name)
+                        surface.write_ply(mesh_file)
+                except Exception as exc:    # noqa: BLE001 - each record fails on its own
+                    reporter.failed(errors, molecule, exc, debug)
+                    continue
+                yield molecule, surface, surface_record(molecule, surface, mesh_file)
     reporter.done()
 
 
@@ -119,7 +142,8 @@ def run(args) -> int:
         if args.mesh_out else None
     records = [record for _, _, record in build_surfaces(
         molecules, reporter, errors, probe_radius=args.probe_radius,
-        vertex_density=args.vertex_density, meshes=meshes, debug=args.debug)]
+        vertex_density=args.vertex_density, meshes=meshes, debug=args.debug,
+        threads=args.threads)]
     try:
         write_json(args.json, document(records, errors, probe_radius=args.probe_radius,
                                        vertex_density=args.vertex_density))
