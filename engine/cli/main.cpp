@@ -9,10 +9,13 @@
 #include "surfalign/alignment.hpp"
 #include "surfalign/mesh.hpp"
 #include "surfalign/points.hpp"
+#include "surfalign/prepare.hpp"
+#include "surfalign/properties.hpp"
 #include "surfalign/ses.hpp"
 #include "surfalign/surface.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -27,6 +30,7 @@
 #include <set>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace {
@@ -54,13 +58,15 @@ const char* const kUsageText =
 
 const char* const kSurfaceHelp =
     "usage: surfalign-engine surface FILE.pqr|FILE.xyzr... [--probe R] [--density D]\n"
-    "                                [--ply OUT] [--json OUT]\n"
+    "                                [--threads N] [--ply OUT] [--json OUT]\n"
     "\n"
     "Closed 2-manifold mesh of the exact solvent-excluded surface of each input.\n"
     "\n"
     "options:\n"
     "  --probe R     probe radius in Angstrom (default 1.4)\n"
     "  --density D   mesh vertices per square Angstrom (default 20)\n"
+    "  --threads N   molecules meshed at once (default 0: one per core); the output is\n"
+    "                the same for any N\n"
     "  --ply OUT     write the mesh as binary PLY (vertex x y z nx ny nz, face\n"
     "                vertex_indices); with several inputs OUT is a directory\n"
     "  --json OUT    write the JSON record ('-' for standard output)\n"
@@ -74,7 +80,7 @@ const char* const kSurfaceHelp =
 const char* const kPointsHelp =
     "usage: surfalign-engine points FILE.pqr|FILE.xyzr... [--spacing D | --point-density RHO]\n"
     "                               [--probe R] [--density D] [--max-iterations N]\n"
-    "                               [--csv OUT] [--json OUT]\n"
+    "                               [--threads N] [--csv OUT] [--json OUT]\n"
     "\n"
     "N = area * rho points spread uniformly over each solvent-excluded surface: METIS\n"
     "patches, projected barycentres, geodesic Lloyd relaxation.\n"
@@ -86,6 +92,8 @@ const char* const kPointsHelp =
     "  --probe R            probe radius in Angstrom (default 1.4)\n"
     "  --density D          mesh vertices per square Angstrom (default 20)\n"
     "  --max-iterations N   Lloyd relaxation steps at most (default 50)\n"
+    "  --threads N          molecules prepared at once (default 0: one per core); the\n"
+    "                       output is the same for any N\n"
     "  --csv OUT            write the points as CSV (x,y,z,nx,ny,nz,cell_area,\n"
     "                       atom_index,atom_element), the points on the exact SES;\n"
     "                       with several inputs OUT is a directory\n"
@@ -318,53 +326,113 @@ void usage_if_no_input(const Args& args, const char* command) {
     throw UsageError(std::string("no input file (see: ") + kProgram + " " + command + " --help)");
 }
 
+// fn(i) for every i in [0, n), `threads` at once (0: one per core), each i once; fn
+// must not touch what another i touches. The results do not depend on the threads.
+template <typename F>
+void parallel_for(size_t n, int threads, F&& fn) {
+  const size_t k = std::min<size_t>(static_cast<size_t>(surfalign::thread_count(threads)), std::max<size_t>(n, 1));
+  std::atomic<size_t> next{0};
+  auto work = [&]() {
+    for (size_t i = next++; i < n; i = next++) fn(i);
+  };
+  std::vector<std::thread> pool;
+  for (size_t t = 1; t < k; ++t) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+}
+
+int threads_option(const Args& args) {
+  const int threads = args.integer("--threads", surfalign::PrepareOptions{}.threads);
+  if (threads < 0) throw UsageError("--threads: must be 0 (one per core) or more");
+  return threads;
+}
+
+// The preparation options of the command line; the rest keep the engine's defaults.
+surfalign::PrepareOptions prepare_options(const Args& args) {
+  surfalign::PrepareOptions o;
+  o.probe_radius = args.number("--probe", o.probe_radius);
+  o.vertex_density = args.number("--density", o.vertex_density);
+  o.spacing = args.number("--spacing", o.spacing);
+  o.point_density = args.number("--point-density", o.point_density);
+  o.relaxation_iterations = args.integer("--max-iterations", o.relaxation_iterations);
+  o.threads = threads_option(args);
+  try {
+    surfalign::validate(o);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+  return o;
+}
+
 // ---- surface ---------------------------------------------------------------------
 
 int cmd_surface(const std::vector<std::string>& argv) {
-  const Args args(argv, {"--probe", "--density", "--ply", "--json"}, {"--help"});
+  const Args args(argv, {"--probe", "--density", "--threads", "--ply", "--json"}, {"--help"});
   if (args.flag("--help")) {
     std::cout << kSurfaceHelp;
     return kOk;
   }
   usage_if_no_input(args, "surface");
-  const auto options = surface_options(args);
+  auto options = surface_options(args);
+  const int threads = threads_option(args);
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
   OutputFiles ply(args.text("--ply"), args.positional().size(), ".ply");
   const bool table = !args.has("--json");
 
-  for (const auto& m : mols) {
-    try {
-      const auto t0 = std::chrono::steady_clock::now();
-      const auto s = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, options);
-      const double seconds = seconds_since(t0);
-      const auto mesh_file = ply.next(m.name);
-      if (mesh_file) surfalign::write_ply(*mesh_file, surfalign::to_arrays(s.mesh));
-      Json rec = Json::object();
-      rec.set("name", m.name)
-          .set("source", m.source)
-          .set("index", m.index)
-          .set("n_atoms", m.atoms.xyz.size())
-          .set("area", s.area)
-          .set("volume", s.volume)
-          .set("n_vertices", s.mesh.n_vertices())
-          .set("n_triangles", s.mesh.n_faces())
-          .set("closed_manifold", s.closed_manifold)
-          .set("components", s.components)
-          .set("cavities", s.cavities)
-          .set("seconds", seconds)
-          .set("mesh_file", mesh_file ? Json(*mesh_file) : Json())
-          .set("cavity_volume", s.cavity_volume)
-          .set("max_abs_distance", s.max_abs_distance)
-          .set("min_angle_deg", min_angle_summary(s.min_angles))
-          .set("grid_spacing", s.grid_spacing);
-      report.molecules.push(std::move(rec));
-      if (table)
-        std::printf("%-24s %5zu atoms  area %10.3f A^2  volume %10.3f A^3  %7zu vertices  %s  %.3f s\n",
-                    m.name.c_str(), m.atoms.xyz.size(), s.area, s.volume, s.mesh.n_vertices(),
-                    s.closed_manifold ? "closed" : "NOT closed", seconds);
-    } catch (const std::exception& e) {
-      report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
+  // A batch of molecules is meshed at once, one per thread (then each mesh on one
+  // thread), and reported in input order.
+  const size_t batch = 4 * static_cast<size_t>(surfalign::thread_count(threads));
+  if (std::min(batch, mols.size()) > 1) options.threads = 1;
+  for (size_t start = 0; start < mols.size(); start += batch) {
+    const size_t n = std::min(batch, mols.size() - start);
+    std::vector<surfalign::SurfaceMesh> meshes(n);
+    std::vector<double> seconds(n);
+    std::vector<std::string> failed(n);
+    parallel_for(n, threads, [&](size_t k) {
+      const auto& m = mols[start + k];
+      try {
+        const auto t0 = std::chrono::steady_clock::now();
+        meshes[k] = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, options);
+        seconds[k] = seconds_since(t0);
+      } catch (const std::exception& e) {
+        failed[k] = e.what();
+        if (failed[k].empty()) failed[k] = "failed";
+      }
+    });
+    for (size_t k = 0; k < n; ++k) {
+      const auto& m = mols[start + k];
+      const auto& s = meshes[k];
+      try {
+        if (!failed[k].empty()) throw std::runtime_error(failed[k]);
+        const auto mesh_file = ply.next(m.name);
+        if (mesh_file) surfalign::write_ply(*mesh_file, surfalign::to_arrays(s.mesh));
+        Json rec = Json::object();
+        rec.set("name", m.name)
+            .set("source", m.source)
+            .set("index", m.index)
+            .set("n_atoms", m.atoms.xyz.size())
+            .set("area", s.area)
+            .set("volume", s.volume)
+            .set("n_vertices", s.mesh.n_vertices())
+            .set("n_triangles", s.mesh.n_faces())
+            .set("closed_manifold", s.closed_manifold)
+            .set("components", s.components)
+            .set("cavities", s.cavities)
+            .set("seconds", seconds[k])
+            .set("mesh_file", mesh_file ? Json(*mesh_file) : Json())
+            .set("cavity_volume", s.cavity_volume)
+            .set("max_abs_distance", s.max_abs_distance)
+            .set("min_angle_deg", min_angle_summary(s.min_angles))
+            .set("grid_spacing", s.grid_spacing);
+        report.molecules.push(std::move(rec));
+        if (table)
+          std::printf("%-24s %5zu atoms  area %10.3f A^2  volume %10.3f A^3  %7zu vertices  %s  %.3f s\n",
+                      m.name.c_str(), m.atoms.xyz.size(), s.area, s.volume, s.mesh.n_vertices(),
+                      s.closed_manifold ? "closed" : "NOT closed", seconds[k]);
+      } catch (const std::exception& e) {
+        report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
+      }
     }
   }
   const Json parameters = Json::object()
@@ -375,51 +443,38 @@ int cmd_surface(const std::vector<std::string>& argv) {
 
 // ---- points ----------------------------------------------------------------------
 
-Json vectors_json(const std::vector<Eigen::Vector3d>& v) {
+Json vectors_json(const std::vector<Eigen::Vector3d>& v) {  // (n, 3) as rows
   Json a = Json::array();
   for (const auto& x : v) a.push(Json::array().push(x.x()).push(x.y()).push(x.z()));
   return a;
 }
 
 // The columns of `surfalign points --points-out`: x,y,z,nx,ny,nz,cell_area,atom_index,
-// atom_element (the element guessed from a PQR atom name; empty for XYZR input).
-void write_points_csv(const std::string& path, const surfalign::SurfacePoints& sp,
-                      const std::vector<std::string>& atom_names) {
+// atom_element (the element of the PQR atom name; "X" for XYZR input).
+void write_points_csv(const std::string& path, const surfalign::PreparedSurface& p,
+                      const std::vector<std::string>& elements) {
   std::ofstream out(path);
   if (!out) throw std::runtime_error("cannot write '" + path + "'");
   out << "x,y,z,nx,ny,nz,cell_area,atom_index,atom_element\n";
   char line[256];
-  for (size_t i = 0; i < sp.positions.size(); ++i) {
-    const auto& x = sp.positions[i];
-    const Eigen::Vector3d n = i < sp.normals.size() ? sp.normals[i] : Eigen::Vector3d::Zero();
-    const int atom = i < sp.nearest_atom.size() ? sp.nearest_atom[i] : -1;
-    const double cell = i < sp.cell_area.size() ? sp.cell_area[i] : 0.0;
+  const auto& d = p.descriptor;
+  for (size_t i = 0; i < d.points.size(); ++i) {
+    const auto& x = d.points[i];
+    const auto& n = d.normals[i];
+    const int atom = p.nearest_atom[i];
     const std::string element =
-        atom >= 0 && static_cast<size_t>(atom) < atom_names.size() ? surfalign::cli::guess_element(atom_names[atom]) : "";
+        atom >= 0 && static_cast<size_t>(atom) < elements.size() ? elements[static_cast<size_t>(atom)] : "";
     std::snprintf(line, sizeof line, "%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%d,", x.x(), x.y(), x.z(),
-                  n.x(), n.y(), n.z(), cell, atom);
+                  n.x(), n.y(), n.z(), d.point_area[i], atom);
     out << line << element << "\n";
   }
   if (!out) throw std::runtime_error("error while writing '" + path + "'");
 }
 
-// The paper's points lie on the mesh; like `surfalign points`, put them onto the exact
-// SES (with its normals) where the nearest surface point is unique.
-void project_onto_ses(const surfalign::cli::Atoms& atoms, double probe,
-                      surfalign::SurfacePoints* sp) {
-  const surfalign::SesDistance f(atoms.xyz, atoms.radius, probe);
-  for (size_t i = 0; i < sp->positions.size(); ++i) {
-    Eigen::Vector3d on, n;
-    if (!f.project(sp->positions[i], &on, &n)) continue;
-    sp->positions[i] = on;
-    if (i < sp->normals.size()) sp->normals[i] = n;
-  }
-}
-
 int cmd_points(const std::vector<std::string>& argv) {
   const Args args(argv,
                   {"--spacing", "--point-density", "--probe", "--density", "--max-iterations",
-                   "--csv", "--json"},
+                   "--threads", "--csv", "--json"},
                   {"--help"});
   if (args.flag("--help")) {
     std::cout << kPointsHelp;
@@ -428,59 +483,61 @@ int cmd_points(const std::vector<std::string>& argv) {
   usage_if_no_input(args, "points");
   if (args.has("--spacing") && args.has("--point-density"))
     throw UsageError("give --spacing or --point-density, not both");
-  const auto surface = surface_options(args);
-  surfalign::PointOptions options;
-  options.spacing = args.number("--spacing", options.spacing);
-  options.point_density = args.number("--point-density", options.point_density);
-  options.max_iterations = args.integer("--max-iterations", options.max_iterations);
+  surfalign::PrepareOptions options = prepare_options(args);
+  options.keep_surface = false;
 
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
   OutputFiles csv(args.text("--csv"), args.positional().size(), ".csv");
   const bool table = !args.has("--json");
 
-  for (const auto& m : mols) {
-    try {
-      auto t0 = std::chrono::steady_clock::now();
-      const auto s = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, surface);
-      const double surface_seconds = seconds_since(t0);
-      t0 = std::chrono::steady_clock::now();
-      auto sp = surfalign::uniform_points(s.mesh, s.nearest_atom, options);
-      project_onto_ses(m.atoms, surface.probe_radius, &sp);
-      const double seconds = seconds_since(t0);
-      if (auto path = csv.next(m.name)) write_points_csv(*path, sp, m.atoms.name);
-      Json rec = Json::object();
-      rec.set("name", m.name)
-          .set("source", m.source)
-          .set("index", m.index)
-          .set("area", s.area)
-          .set("n_points", sp.positions.size())
-          .set("iterations", sp.iterations)
-          .set("converged", sp.converged)
-          .set("nn_distance_mean", sp.nn_distance_mean)
-          .set("nn_distance_cv", sp.nn_distance_cv)
-          .set("nn_distance_cv_initial", sp.nn_distance_cv_initial)
-          .set("points", vectors_json(sp.positions))
-          .set("normals", vectors_json(sp.normals))
-          .set("atom_index", Json::numbers(sp.nearest_atom.begin(), sp.nearest_atom.end()))
-          .set("seconds", seconds)
-          .set("surface_seconds", surface_seconds);
-      report.molecules.push(std::move(rec));
-      if (table)
-        std::printf("%-24s area %10.3f A^2  %6zu points  nn %.3f A (cv %.3f)  %d iterations%s  %.3f s\n",
-                    m.name.c_str(), s.area, sp.positions.size(), sp.nn_distance_mean, sp.nn_distance_cv,
-                    sp.iterations,
-                    sp.converged ? "" : " (not converged)", seconds);
-    } catch (const std::exception& e) {
-      report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
+  // The engine's preparation (mesh, points on the exact SES, properties), as the
+  // Python `surfalign points` and both align commands place their points.
+  const size_t batch = 4 * static_cast<size_t>(surfalign::thread_count(options.threads));
+  for (size_t start = 0; start < mols.size(); start += batch) {
+    const size_t n = std::min(batch, mols.size() - start);
+    std::vector<surfalign::MoleculeAtoms> inputs;
+    for (size_t k = 0; k < n; ++k) inputs.push_back(surfalign::cli::molecule_atoms(mols[start + k].atoms));
+    auto results = surfalign::prepare_many(inputs, options);
+    for (size_t k = 0; k < n; ++k) {
+      const auto& m = mols[start + k];
+      const auto& p = results[k].surface;
+      try {
+        if (!results[k].error.empty()) throw std::runtime_error(results[k].error);
+        if (auto path = csv.next(m.name)) write_points_csv(*path, p, inputs[k].elements);
+        Json rec = Json::object();
+        rec.set("name", m.name)
+            .set("source", m.source)
+            .set("index", m.index)
+            .set("area", p.area)
+            .set("n_points", p.descriptor.points.size())
+            .set("iterations", p.iterations)
+            .set("converged", p.converged)
+            .set("nn_distance_mean", p.nn_distance_mean)
+            .set("nn_distance_cv", p.nn_distance_cv)
+            .set("nn_distance_cv_initial", p.nn_distance_cv_initial)
+            .set("points", vectors_json(p.descriptor.points))
+            .set("normals", vectors_json(p.descriptor.normals))
+            .set("atom_index", Json::numbers(p.nearest_atom.begin(), p.nearest_atom.end()))
+            .set("seconds", p.seconds.points)
+            .set("surface_seconds", p.seconds.surface);
+        report.molecules.push(std::move(rec));
+        if (table)
+          std::printf("%-24s area %10.3f A^2  %6zu points  nn %.3f A (cv %.3f)  %d iterations%s  %.3f s\n",
+                      m.name.c_str(), p.area, p.descriptor.points.size(), p.nn_distance_mean,
+                      p.nn_distance_cv, p.iterations, p.converged ? "" : " (not converged)",
+                      p.seconds.points);
+      } catch (const std::exception& e) {
+        report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
+      }
     }
   }
   const Json parameters = Json::object()
-                              .set("probe_radius", surface.probe_radius)
-                              .set("vertex_density", surface.vertex_density)
+                              .set("probe_radius", options.probe_radius)
+                              .set("vertex_density", options.vertex_density)
                               .set("spacing", options.spacing)
                               .set("point_density", options.point_density)
-                              .set("max_iterations", options.max_iterations);
+                              .set("max_iterations", options.relaxation_iterations);
   return finish(report, parameters, mols.size(), args.text("--json"));
 }
 
@@ -488,14 +545,14 @@ int cmd_points(const std::vector<std::string>& argv) {
 
 const char* const kAlignHelp =
     "usage: surfalign-engine align REFERENCE PROBE... [--json OUT] [--top K] [--spacing D]\n"
-    "                              [--probe R] [--density D] [engine options]\n"
+    "                              [--probe R] [--density D] [--threads N]\n"
+    "                              [--out-dir DIR] [--descriptors OUT] [engine options]\n"
     "\n"
     "Aligns each PROBE (PQR or XYZR) onto REFERENCE by matching uniform points on their\n"
     "solvent-excluded surfaces (Baum & Hege 2006): clique and principal-axes starts,\n"
-    "greedy point matching scored k/min(|P|,|Q|)*exp(-alpha*rmsd), rigid refits. The\n"
-    "point chemistry comes from the file alone: elements guessed from PQR atom names\n"
-    "(C and halogens apolar, N and O polar, H on N/O polar), the potential from the PQR\n"
-    "charges; an XYZR file gives no classes (see the notes in the JSON).\n"
+    "greedy point matching scored k/min(|P|,|Q|)*exp(-alpha*rmsd), rigid refits.\n"
+    "\n"
+    "%s"
     "\n"
     "options:\n"
     "  --json OUT     write the results ('-' for standard output): the record of the\n"
@@ -504,6 +561,12 @@ const char* const kAlignHelp =
     "  --spacing D    distance between surface points in Angstrom (default 2.0)\n"
     "  --probe R      solvent probe radius in Angstrom (default 1.4)\n"
     "  --density D    surface mesh vertices per square Angstrom (default 20)\n"
+    "  --threads N    probes prepared and aligned at once (default 0: one per core);\n"
+    "                 the output is the same for any N\n"
+    "  --out-dir DIR  write each pose's probe atoms placed in the reference frame as\n"
+    "                 DIR/PROBE_poseK.pqr (names, charges, radii as read)\n"
+    "  --descriptors OUT  write what the matcher compared, per molecule (reference\n"
+    "                 first): points, normals, classes, fields, atoms, fingerprint\n"
     "\n"
     "engine options (AlignOptions in surfalign/alignment.hpp; defaults are the engine's):\n"
     "%s"
@@ -582,8 +645,54 @@ Json notes_json(const std::vector<std::string>& notes) {
 
 double rounded(double seconds) { return std::round(seconds * 1e4) / 1e4; }
 
+// What the matcher compares of one molecule, every array at full precision (the
+// record of `--descriptors`; the field names are SurfaceDescriptor's).
+Json descriptor_json(const std::string& name, const surfalign::SurfaceDescriptor& d) {
+  return Json::object()
+      .set("name", name)
+      .set("points", vectors_json(d.points))
+      .set("normals", vectors_json(d.normals))
+      .set("point_class", Json::numbers(d.point_class.begin(), d.point_class.end()))
+      .set("potential", Json::numbers(d.potential.begin(), d.potential.end()))
+      .set("lipophilicity", Json::numbers(d.lipophilicity.begin(), d.lipophilicity.end()))
+      .set("shape_index", Json::numbers(d.shape_index.begin(), d.shape_index.end()))
+      .set("atom_xyz", vectors_json(d.atom_xyz))
+      .set("atom_type", Json::numbers(d.atom_type.begin(), d.atom_type.end()))
+      .set("ses_atoms", vectors_json(d.ses_atoms))
+      .set("ses_radii", Json::numbers(d.ses_radii.begin(), d.ses_radii.end()))
+      .set("probe_radius", d.probe_radius)
+      .set("point_area", Json::numbers(d.point_area.begin(), d.point_area.end()))
+      .set("fingerprint", d.fingerprint);
+}
+
+// The probe's atoms in the pose, as PQR (names, charges and radii as read; XYZR input
+// gets the name X): DIR/STEM_poseK.pqr. An existing file is not replaced.
+std::string write_placed_pqr(const std::string& dir, const Molecule& m,
+                             const surfalign::Alignment& a, int rank) {
+  std::filesystem::create_directories(dir);
+  const std::string path = (std::filesystem::path(dir) / (m.name + "_pose" + std::to_string(rank) + ".pqr")).string();
+  if (std::filesystem::exists(path)) throw std::runtime_error(path + " exists; it is not replaced");
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error("cannot write '" + path + "'");
+  out << "REMARK   placed by " << kProgram << " " << SURFALIGN_VERSION << ": pose " << rank
+      << ", score " << a.score << "\n";
+  char line[128];
+  for (size_t i = 0; i < m.atoms.xyz.size(); ++i) {
+    const Eigen::Vector3d x = a.transform.topLeftCorner<3, 3>() * m.atoms.xyz[i] + a.transform.topRightCorner<3, 1>();
+    const std::string name = i < m.atoms.name.size() ? m.atoms.name[i] : "X";
+    const double q = i < m.atoms.charge.size() ? m.atoms.charge[i] : 0.0;
+    std::snprintf(line, sizeof line, "ATOM  %5zu %-4.4s LIG     1    %8.3f%8.3f%8.3f %8.4f %7.4f\n",
+                  i + 1, name.c_str(), x.x(), x.y(), x.z(), q, m.atoms.radius[i]);
+    out << line;
+  }
+  out << "END\n";
+  if (!out) throw std::runtime_error("error while writing '" + path + "'");
+  return path;
+}
+
 int cmd_align(const std::vector<std::string>& argv) {
-  std::set<std::string> with_value = {"--json", "--top", "--spacing", "--probe", "--density"};
+  std::set<std::string> with_value = {"--json", "--top", "--spacing", "--probe", "--density",
+                                      "--threads", "--descriptors", "--out-dir"};
   std::set<std::string> flags = {"--help"};
   for (const auto& f : surfalign::align_option_fields()) {
     if (own_option(f)) continue;
@@ -598,7 +707,8 @@ int cmd_align(const std::vector<std::string>& argv) {
   const Args args(argv, with_value, flags);
   if (args.flag("--help")) {
     std::vector<char> text(std::strlen(kAlignHelp) + 8192);
-    std::snprintf(text.data(), text.size(), kAlignHelp, engine_options_help().c_str());
+    std::snprintf(text.data(), text.size(), kAlignHelp, surfalign::cli::kChemistryHelp,
+                  engine_options_help().c_str());
     std::cout << text.data();
     return kOk;
   }
@@ -606,9 +716,8 @@ int cmd_align(const std::vector<std::string>& argv) {
     throw UsageError(std::string("give a REFERENCE and at least one PROBE (see: ") + kProgram +
                      " align --help)");
 
-  const auto surface = surface_options(args);
-  surfalign::PointOptions points;
-  points.spacing = args.number("--spacing", points.spacing);
+  surfalign::PrepareOptions prep = prepare_options(args);
+  prep.keep_surface = false;
   surfalign::AlignOptions options;
   options.top_k = args.integer("--top", 1);  // the Python CLI's default: the best pose
   for (const auto& f : surfalign::align_option_fields()) {
@@ -624,9 +733,6 @@ int cmd_align(const std::vector<std::string>& argv) {
     }
   }
   if (options.top_k < 1) throw UsageError("--top: must be at least 1");
-  if (surface.probe_radius <= 0) throw UsageError("--probe: must be positive");
-  if (surface.vertex_density <= 0) throw UsageError("--density: must be positive");
-  if (points.spacing <= 0) throw UsageError("--spacing: must be positive");
   try {
     surfalign::validate(options);
   } catch (const std::invalid_argument& e) {
@@ -647,9 +753,10 @@ int cmd_align(const std::vector<std::string>& argv) {
   }
   auto t0 = std::chrono::steady_clock::now();
   std::optional<surfalign::Aligner> aligner;
-  surfalign::cli::PreparedSurface ref;
+  const surfalign::MoleculeAtoms reference_input = surfalign::cli::molecule_atoms(reference.atoms);
+  surfalign::PreparedSurface ref;
   try {
-    ref = surfalign::cli::prepare_surface(reference.atoms, surface, points);
+    ref = surfalign::prepare(reference_input, prep);
     aligner.emplace(ref.descriptor, options);
   } catch (const std::exception& e) {
     throw UsageError("reference " + one_line(reference_path, e.what()));
@@ -661,37 +768,69 @@ int cmd_align(const std::vector<std::string>& argv) {
   const auto mols = read_inputs(probe_paths, &report);
   const bool table = !args.has("--json") || *args.text("--json") != "-";
   Json results = Json::array();
+  Json descriptors = Json::array();
+  if (args.has("--descriptors")) descriptors.push(descriptor_json(reference.name, ref.descriptor));
   struct Row { std::string name; size_t n_points; std::optional<surfalign::Alignment> best; double seconds; };
   std::vector<Row> rows;
-  for (const auto& m : mols) {
-    try {
-      t0 = std::chrono::steady_clock::now();
-      const auto probe = surfalign::cli::prepare_surface(m.atoms, surface, points);
-      const auto t1 = std::chrono::steady_clock::now();
-      const auto alignments = aligner->align(probe.descriptor);
-      const auto t2 = std::chrono::steady_clock::now();
-      if (alignments.empty())
-        std::cerr << kProgram << ": note: " << m.source
-                  << ": no alignment matched 3 or more surface points\n";
-      Json list = Json::array();
-      for (size_t k = 0; k < alignments.size(); ++k)
-        list.push(alignment_json(alignments[k], static_cast<int>(k) + 1));
-      results.push(Json::object()
-                       .set("name", m.name)
-                       .set("source", m.source)
-                       .set("index", m.index)
-                       .set("n_points", probe.descriptor.points.size())
-                       .set("alignments", std::move(list))
-                       .set("seconds_prepare", rounded(std::chrono::duration<double>(t1 - t0).count()))
-                       .set("seconds_align", rounded(std::chrono::duration<double>(t2 - t1).count()))
-                       .set("notes", notes_json(probe.notes)));
-      rows.push_back({m.name, probe.descriptor.points.size(),
-                      alignments.empty() ? std::nullopt : std::optional(alignments[0]),
-                      seconds_since(t0)});
-    } catch (const std::exception& e) {
-      report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
+  // A batch of probes is prepared and aligned `threads` at once (one probe per thread;
+  // the Aligner is shared, its align() is const), then reported in input order.
+  const size_t batch = 4 * static_cast<size_t>(surfalign::thread_count(prep.threads));
+  for (size_t start = 0; start < mols.size(); start += batch) {
+    const size_t n = std::min(batch, mols.size() - start);
+    std::vector<surfalign::MoleculeAtoms> inputs;
+    for (size_t k = 0; k < n; ++k) inputs.push_back(surfalign::cli::molecule_atoms(mols[start + k].atoms));
+    auto prepared = surfalign::prepare_many(inputs, prep);
+    std::vector<std::vector<surfalign::Alignment>> aligned(n);
+    std::vector<double> align_seconds(n);
+    std::vector<std::string> failed(n);
+    parallel_for(n, prep.threads, [&](size_t k) {
+      if (!prepared[k].error.empty()) return;
+      try {
+        const auto t = std::chrono::steady_clock::now();
+        aligned[k] = aligner->align(prepared[k].surface.descriptor);
+        align_seconds[k] = seconds_since(t);
+      } catch (const std::exception& e) {
+        failed[k] = e.what();
+      }
+    });
+    for (size_t k = 0; k < n; ++k) {
+      const auto& m = mols[start + k];
+      const auto& probe = prepared[k].surface;
+      const auto& alignments = aligned[k];
+      try {
+        if (!prepared[k].error.empty()) throw std::runtime_error(prepared[k].error);
+        if (!failed[k].empty()) throw std::runtime_error(failed[k]);
+        if (alignments.empty())
+          std::cerr << kProgram << ": note: " << m.source
+                    << ": no alignment matched 3 or more surface points\n";
+        Json list = Json::array();
+        for (size_t j = 0; j < alignments.size(); ++j) {
+          Json rec = alignment_json(alignments[j], static_cast<int>(j) + 1);
+          if (const auto dir = args.text("--out-dir"))
+            rec.set("pqr_file", write_placed_pqr(*dir, m, alignments[j], static_cast<int>(j) + 1));
+          list.push(std::move(rec));
+        }
+        const double prepare_seconds = probe.seconds.surface + probe.seconds.points + probe.seconds.properties;
+        results.push(Json::object()
+                         .set("name", m.name)
+                         .set("source", m.source)
+                         .set("index", m.index)
+                         .set("n_points", probe.descriptor.points.size())
+                         .set("alignments", std::move(list))
+                         .set("seconds_prepare", rounded(prepare_seconds))
+                         .set("seconds_align", rounded(align_seconds[k]))
+                         .set("notes", notes_json(surfalign::cli::chemistry_notes(m.atoms, inputs[k]))));
+        if (args.has("--descriptors")) descriptors.push(descriptor_json(m.name, probe.descriptor));
+        rows.push_back({m.name, probe.descriptor.points.size(),
+                        alignments.empty() ? std::nullopt : std::optional(alignments[0]),
+                        prepare_seconds + align_seconds[k]});
+      } catch (const std::exception& e) {
+        report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
+      }
     }
   }
+  if (const auto path = args.text("--descriptors"))
+    if (!write_json(descriptors, *path)) return kUsage;
 
   if (const auto json_path = args.text("--json")) {
     Json doc = Json::object();
@@ -703,13 +842,13 @@ int cmd_align(const std::vector<std::string>& argv) {
                              .set("n_points", ref.descriptor.points.size())
                              .set("area", ref.area)
                              .set("seconds_prepare", rounded(seconds_reference))
-                             .set("notes", notes_json(ref.notes)))
+                             .set("notes", notes_json(surfalign::cli::chemistry_notes(reference.atoms, reference_input))))
         .set("results", std::move(results))
         .set("errors", report.errors)
         .set("parameters", Json::object()
-                               .set("spacing", points.spacing)
-                               .set("probe_radius", surface.probe_radius)
-                               .set("vertex_density", surface.vertex_density)
+                               .set("spacing", prep.spacing)
+                               .set("probe_radius", prep.probe_radius)
+                               .set("vertex_density", prep.vertex_density)
                                .set("top", options.top_k)
                                .set("options", options_json(options)))
         .set("surfalign_version", SURFALIGN_VERSION);

@@ -1,0 +1,226 @@
+"""The engine's preparation (surfalign/prepare.hpp) as both front ends use it: one path
+from atoms and their chemistry to a descriptor, the same through Python and through
+surfalign-engine, for any thread count, refused when two were prepared differently."""
+
+import json
+import pickle
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from rdkit import Chem
+from rdkit.Chem import AllChem
+
+import surfalign
+from surfalign import _engine
+from conftest import run_engine
+
+DESCRIPTOR_ARRAYS = ("points", "normals", "point_class", "potential", "lipophilicity",
+                     "shape_index", "atom_xyz", "atom_type", "ses_atoms", "ses_radii",
+                     "point_area")
+
+
+def embedded(smiles, seed=7, n_conformers=1):
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    params = AllChem.ETKDGv3()
+    params.randomSeed = seed
+    ids = AllChem.EmbedMultipleConfs(mol, n_conformers, params)
+    assert len(ids) == n_conformers
+    mol.SetProp("_Name", smiles)
+    return mol
+
+
+def write_pqr(path, mol, names=None):
+    """A PQR of an RDKit molecule: Gasteiger charges, Bondi radii, names element+index."""
+    from rdkit.Chem import rdPartialCharges
+    rdPartialCharges.ComputeGasteigerCharges(mol)
+    radii = {"H": 1.1, "C": 1.7, "N": 1.55, "O": 1.52, "S": 1.8, "F": 1.47, "Cl": 1.75}
+    xyz = mol.GetConformer().GetPositions()
+    lines = []
+    for i, atom in enumerate(mol.GetAtoms()):
+        name = names[i] if names else f"{atom.GetSymbol().upper()}{i + 1}"
+        q = atom.GetDoubleProp("_GasteigerCharge")
+        x, y, z = xyz[i]
+        lines.append(f"ATOM  {i + 1:5d} {name:<4s} LIG     1    {x:8.3f}{y:8.3f}{z:8.3f} "
+                     f"{q:8.4f} {radii[atom.GetSymbol()]:7.4f}")
+    path.write_text("\n".join(lines) + "\nEND\n")
+    return path
+
+
+def assert_same_descriptor(a, b, atol=0.0):
+    for key in DESCRIPTOR_ARRAYS:
+        x, y = np.asarray(getattr(a, key)), np.asarray(getattr(b, key))
+        assert x.shape == y.shape, key
+        assert np.allclose(x, y, rtol=0, atol=atol), key
+    assert a.fingerprint == b.fingerprint and a.probe_radius == b.probe_radius
+
+
+def test_fingerprint_differs_so_aligning_is_an_error():
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    coarse = surfalign.prepare(mol, spacing=2.0)
+    fine = surfalign.prepare(mol, spacing=1.5)
+    assert coarse.fingerprint != fine.fingerprint
+    assert "spacing=2" in coarse.fingerprint and surfalign.__version__ in coarse.fingerprint
+    with pytest.raises(ValueError, match="prepared with different options.*spacing"):
+        surfalign.align(coarse, fine)
+    with pytest.raises(ValueError, match="prepared with different options"):
+        surfalign.Aligner(coarse).align(fine)
+    # the same options: aligned as before
+    assert surfalign.align(coarse, surfalign.prepare(mol, spacing=2.0))
+
+
+def test_prepare_many_is_bitwise_the_same_for_any_thread_count():
+    mols = [embedded(s) for s in ("CCO", "c1ccccc1O", "CC(=O)Nc1ccc(O)cc1", "CCN")]
+    one = surfalign.prepare_many(mols, threads=1)
+    two = surfalign.prepare_many(mols, threads=2)
+    three = surfalign.prepare_many(mols, threads=3)
+    for a, b, c in zip(one, two, three):
+        for key in DESCRIPTOR_ARRAYS:
+            x = np.asarray(getattr(a.descriptor(), key))
+            assert x.tobytes() == np.asarray(getattr(b.descriptor(), key)).tobytes(), key
+            assert x.tobytes() == np.asarray(getattr(c.descriptor(), key)).tobytes(), key
+        assert a.surface.faces.tobytes() == b.surface.faces.tobytes()
+    # and prepare() of one molecule gives the same
+    assert_same_descriptor(surfalign.prepare(mols[2]).descriptor(), one[2].descriptor())
+
+
+def test_prepare_many_reports_a_bad_molecule_and_goes_on():
+    good = embedded("CCO")
+    out = surfalign.prepare_many([good, "not a molecule", good], threads=2)
+    assert isinstance(out[0], surfalign.PreparedMolecule)
+    assert isinstance(out[1], TypeError)
+    assert isinstance(out[2], surfalign.PreparedMolecule)
+
+
+def test_conf_id_prepares_that_conformer():
+    mol = embedded("CCCCC(=O)Nc1ccccc1", n_conformers=3)
+    ids = [c.GetId() for c in mol.GetConformers()]
+    first = surfalign.prepare(mol)
+    second = surfalign.prepare(mol, conf_id=ids[1])
+    only_second = surfalign.prepare(Chem.Mol(mol, False, ids[1]))
+    assert_same_descriptor(second.descriptor(), only_second.descriptor())
+    assert not np.allclose(first.molecule.xyz, second.molecule.xyz)
+    # the pose written is the conformer prepared, moved
+    a = surfalign.align(first, second)[0]
+    placed = a.aligned_mol().GetConformer().GetPositions()
+    assert np.allclose(placed, surfalign.apply_transform(a.transform, second.molecule.xyz))
+    with pytest.raises(ValueError, match="no conformer 99"):
+        surfalign.prepare(mol, conf_id=99)
+
+
+def test_prepared_molecule_pickles_with_read_only_views():
+    p = surfalign.prepare(embedded("c1ccccc1CC(=O)O"))
+    q = pickle.loads(pickle.dumps(p))
+    assert_same_descriptor(p.descriptor(), q.descriptor())
+    assert q.surface.faces.shape == p.surface.faces.shape
+    assert q.seconds == p.seconds and q.parameters == p.parameters
+    with pytest.raises(ValueError):
+        p.points[0, 0] = 1.0                # a view onto the engine's array, read-only
+    # keep_surface=False drops the mesh, not the points
+    bare = surfalign.prepare(p.source_mol, keep_surface=False)
+    assert bare.surface is None and bare.n_points == p.n_points
+
+
+def test_api_defaults_are_the_cli_defaults():
+    import inspect
+    from surfalign.cli import align as align_cli
+    defaults = surfalign.prepare_defaults()
+    parser = __import__("argparse").ArgumentParser()
+    sub = parser.add_subparsers()
+    align_cli.add_parser(sub, __import__("argparse").ArgumentParser(add_help=False))
+    args = parser.parse_args(["align", "ref.sdf", "probe.sdf"])
+    assert args.top == inspect.signature(surfalign.align).parameters["top"].default
+    assert args.spacing == defaults["spacing"]
+    assert args.probe_radius == defaults["probe_radius"]
+    assert args.vertex_density == defaults["vertex_density"]
+
+
+def test_cli_help_imports_neither_matplotlib_nor_plotly():
+    code = ("import sys\n"
+            "from surfalign.cli import main\n"
+            "for command in ([], ['align'], ['points'], ['surface'], ['demo']):\n"
+            "    try:\n"
+            "        main([*command, '--help'])\n"
+            "    except SystemExit:\n"
+            "        pass\n"
+            "print(sorted(m for m in ('matplotlib', 'plotly', 'PIL') if m in sys.modules))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_pqr_element_guessing_na_is_sodium_fe_is_iron_not_n_and_f():
+    guess = _engine.element_from_atom_name
+    assert guess("NA") == "Na" and guess("Na") == "Na" and guess("Na1") == "Na"
+    assert guess("FE") == "Fe" and guess("Fe1") == "Fe"
+    assert guess("N1") == "N" and guess("NZ") == "N" and guess("F3") == "F"
+    assert guess("CA") == "C" and guess("HG") == "H" and guess("1HB") == "H"
+    assert guess("CL2") == "Cl" and guess("Br") == "Br" and guess("123") == "X"
+
+
+def test_pqr_sodium_is_no_nitrogen_in_either_front_end(tmp_path, engine):
+    # sodium acetate: the Na named NA was read as a polar nitrogen by surfalign-engine
+    mol = embedded("CC(=O)O")
+    path = write_pqr(tmp_path / "acetic.pqr", mol)
+    text = path.read_text().replace("END\n", "")
+    text += "ATOM     99 NA   LIG     1       4.000   0.000   0.000   1.0000  1.0200\nEND\n"
+    path.write_text(text)
+    molecule = surfalign.read_molecule(path)
+    assert molecule.elements[-1] == "Na"
+    p = surfalign.prepare(molecule)
+    assert p.atoms.flags[-1] == 0           # no N class, no donor/acceptor
+    out = tmp_path / "descriptors.json"
+    proc = run_engine(engine, "align", path, path, "--descriptors", out, "--json", tmp_path / "a.json")
+    assert proc.returncode == 0, proc.stderr
+    native = json.loads(out.read_text())[0]
+    assert native["atom_type"] == [int(t) for t in p.atom_type]
+    assert native["atom_type"][-1] == 5     # "other" group, not N/O
+
+
+def test_python_and_engine_prepare_a_pqr_alike_array_by_array(tmp_path, engine):
+    mols = [embedded("CC(=O)Nc1ccc(O)cc1"), embedded("OCCc1ccccc1[NH3+]")]
+    paths = [write_pqr(tmp_path / f"m{i}.pqr", m) for i, m in enumerate(mols)]
+    out = tmp_path / "descriptors.json"
+    proc = run_engine(engine, "align", paths[0], paths[1], "--descriptors", out,
+                      "--json", tmp_path / "a.json", "--threads", "2")
+    assert proc.returncode == 0, proc.stderr
+    native = json.loads(out.read_text())
+    assert len(native) == 2
+    for path, record in zip(paths, native):
+        python = surfalign.prepare(surfalign.read_molecule(path)).descriptor()
+        for key in DESCRIPTOR_ARRAYS:
+            a = np.asarray(getattr(python, key), dtype=np.float64)
+            b = np.asarray(record[key], dtype=np.float64).reshape(a.shape)
+            assert np.allclose(a, b, rtol=0, atol=1e-9), key
+        assert record["fingerprint"] == python.fingerprint
+        assert record["probe_radius"] == python.probe_radius
+
+
+def test_engine_align_threads_give_the_same_output_and_placed_pqr(tmp_path, engine):
+    mols = [embedded(s) for s in ("CC(=O)Nc1ccc(O)cc1", "OCCc1ccccc1", "CCOC(=O)c1ccccc1",
+                                  "NCc1ccccc1O")]
+    paths = [write_pqr(tmp_path / f"m{i}.pqr", m) for i, m in enumerate(mols)]
+    docs = []
+    for threads in (1, 2):
+        out = tmp_path / f"t{threads}.json"
+        proc = run_engine(engine, "align", *paths, "--threads", threads, "--json", out,
+                          "--out-dir", tmp_path / f"poses{threads}")
+        assert proc.returncode == 0, proc.stderr
+        doc = json.loads(out.read_text())
+        for r in doc["results"]:
+            for k in ("seconds_prepare", "seconds_align"):
+                r.pop(k)
+            for a in r["alignments"]:
+                a.pop("pqr_file")
+        doc["reference"].pop("seconds_prepare")
+        docs.append(doc)
+    assert docs[0] == docs[1]
+    # the placed probe, read back, is the probe moved by the pose's transform
+    first = docs[0]["results"][0]
+    placed = surfalign.read_molecule(tmp_path / "poses1" / "m1_pose1.pqr")
+    original = surfalign.read_molecule(paths[1])
+    moved = surfalign.apply_transform(np.array(first["alignments"][0]["transform"]), original.xyz)
+    assert np.allclose(placed.xyz, moved, atol=2e-3)
+    assert placed.elements == original.elements
