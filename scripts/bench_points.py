@@ -30,10 +30,8 @@ import datetime
 import os
 import resource
 import statistics
-import subprocess
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +41,7 @@ from surfalign import RecordError, read_molecules, ses_signed_distance, ses_surf
 from surfalign.files import write_json
 from surfalign.points import farthest_point_sample, uniform_points
 
-from bench_common import machine  # scripts/ is on sys.path when a script runs
+from bench_common import machine, pin_to_one_cpu, versions  # scripts/ is on sys.path
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO.parent / "shared" / "data"
@@ -287,32 +285,6 @@ def print_tipranavir(rows) -> None:
 
 
 # ---- environment --------------------------------------------------------------------
-
-
-def versions() -> dict:
-    out = {"surfalign": surfalign.__version__}
-    for name in ("numpy", "rdkit", "matplotlib"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    for package in ("libmetis-dev", "libembree-dev", "libopenmesh-dev"):
-        try:
-            out[package] = subprocess.run(
-                ["dpkg-query", "-W", "-f=${Version}", package], capture_output=True,
-                text=True, timeout=10).stdout.strip() or None
-        except (OSError, subprocess.SubprocessError):
-            out[package] = None
-    return out
-
-
-def pin_to_one_cpu():
-    """Runs the rest on one CPU (the first this process may use); returns it or None."""
-    if not hasattr(os, "sched_setaffinity"):
-        return None
-    cpu = min(os.sched_getaffinity(0))
-    os.sched_setaffinity(0, {cpu})
-    return cpu
 
 
 def main(argv=None) -> int:
