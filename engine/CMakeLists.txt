@@ -29,7 +29,8 @@ target_link_libraries(surfalign_engine
   PUBLIC Eigen3::Eigen OpenMeshCore
   PRIVATE embree METIS::METIS Threads::Threads)
 
-add_executable(surfalign-engine cli/main.cpp cli/input.cpp cli/json.cpp cli/prepare.cpp)
+add_executable(surfalign-engine cli/main.cpp cli/command.cpp cli/surface.cpp cli/points.cpp
+  cli/align.cpp cli/input.cpp cli/json.cpp cli/prepare.cpp)
 target_link_libraries(surfalign-engine PRIVATE surfalign_engine)
 if(SKBUILD)
   install(TARGETS surfalign-engine RUNTIME DESTINATION "${SKBUILD_SCRIPTS_DIR}")

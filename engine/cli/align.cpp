@@ -1,0 +1,346 @@
+// surfalign-engine align: each probe placed onto the reference by the engine's
+// Aligner, with the poses as JSON and, on request, the placed probes as PQR and the
+// descriptors the matcher compared.
+#include "command.hpp"
+
+#include "prepare.hpp"
+
+#include "surfalign/alignment.hpp"
+
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+
+namespace surfalign::cli {
+
+namespace {
+
+
+const char* const kAlignHelp =
+    "usage: surfalign-engine align REFERENCE PROBE... [--json OUT] [--top K] [--spacing D]\n"
+    "                              [--probe R] [--density D] [--threads N]\n"
+    "                              [--out-dir DIR] [--descriptors OUT] [engine options]\n"
+    "\n"
+    "Aligns each PROBE (PQR or XYZR) onto REFERENCE by matching uniform points on their\n"
+    "solvent-excluded surfaces (Baum & Hege 2006): clique and principal-axes starts,\n"
+    "greedy point matching scored k/min(|P|,|Q|)*exp(-alpha*rmsd), rigid refits.\n"
+    "\n"
+    "%s"
+    "\n"
+    "options:\n"
+    "  --json OUT     write the results ('-' for standard output): the record of the\n"
+    "                 Python `surfalign align --json`\n"
+    "  --top K        distinct poses kept per probe (default 1)\n"
+    "  --spacing D    distance between surface points in Angstrom (default 2.0)\n"
+    "  --probe R      solvent probe radius in Angstrom (default 1.4)\n"
+    "  --density D    surface mesh vertices per square Angstrom (default 20)\n"
+    "  --threads N    probes prepared and aligned at once (default 0: one per core);\n"
+    "                 the output is the same for any N\n"
+    "  --out-dir DIR  write each pose's probe atoms placed in the reference frame as\n"
+    "                 DIR/PROBE_poseK.pqr (names, charges, radii as read)\n"
+    "  --descriptors OUT  write what the matcher compared, per molecule (reference\n"
+    "                 first): points, normals, classes, fields, atoms, fingerprint\n"
+    "\n"
+    "engine options (AlignOptions in surfalign/alignment.hpp; defaults are the engine's):\n"
+    "%s"
+    "\n"
+    "exit status: 0 all probes aligned, 1 some probes failed, 2 usage error, an\n"
+    "unusable reference or no readable probe\n"
+    "\n"
+    "example:\n"
+    "  surfalign-engine align ../shared/data/ses_reference/molecules/aspirin.pqr \\\n"
+    "      ../shared/data/ses_reference/molecules/ibuprofen.pqr --json align.json --top 3\n";
+
+// "--d-max" for d_max.
+std::string option_flag(const char* name) {
+  std::string flag = std::string("--") + name;
+  std::replace(flag.begin(), flag.end(), '_', '-');
+  return flag;
+}
+
+// The engine options the command line sets under its own names (--top).
+bool own_option(const surfalign::AlignOptionField& f) { return std::string(f.name) == "top_k"; }
+
+std::string engine_options_help() {
+  const surfalign::AlignOptions defaults;
+  std::string text;
+  char line[160];
+  for (const auto& f : surfalign::align_option_fields()) {
+    if (own_option(f)) continue;
+    const std::string flag = option_flag(f.name);
+    if (f.real)
+      std::snprintf(line, sizeof line, "  %-28s (default %g)\n", (flag + " X").c_str(), defaults.*(f.real));
+    else if (f.integer)
+      std::snprintf(line, sizeof line, "  %-28s (default %d)\n", (flag + " N").c_str(), defaults.*(f.integer));
+    else
+      std::snprintf(line, sizeof line, "  %-28s (default %s)\n",
+                    ("--[no-]" + flag.substr(2)).c_str(), defaults.*(f.boolean) ? "on" : "off");
+    text += line;
+  }
+  return text;
+}
+
+Json options_json(const surfalign::AlignOptions& o) {
+  Json d = Json::object();
+  for (const auto& f : surfalign::align_option_fields()) {
+    if (f.real) d.set(f.name, o.*(f.real));
+    if (f.integer) d.set(f.name, o.*(f.integer));
+    if (f.boolean) d.set(f.name, o.*(f.boolean));
+  }
+  return d;
+}
+
+Json alignment_json(const surfalign::Alignment& a, int rank) {
+  Json transform = Json::array();
+  for (int i = 0; i < 4; ++i) {
+    Json row = Json::array();
+    for (int j = 0; j < 4; ++j) row.push(a.transform(i, j));
+    transform.push(std::move(row));
+  }
+  Json matched = Json::array();
+  for (const auto& [r, p] : a.matched) matched.push(Json::array().push(r).push(p));
+  return Json::object()
+      .set("rank", rank)
+      .set("score", a.score)
+      .set("rmsd", a.rmsd)
+      .set("n_matched", a.n_matched)
+      .set("transform", std::move(transform))
+      .set("start", a.start)
+      .set("start_kind", a.start_kind)
+      .set("matched", std::move(matched));
+}
+
+Json notes_json(const std::vector<std::string>& notes) {
+  Json a = Json::array();
+  for (const auto& n : notes) a.push(n);
+  return a;
+}
+
+double rounded(double seconds) { return std::round(seconds * 1e4) / 1e4; }
+
+// What the matcher compares of one molecule, every array at full precision (the
+// record of `--descriptors`; the field names are SurfaceDescriptor's).
+Json descriptor_json(const std::string& name, const surfalign::SurfaceDescriptor& d) {
+  return Json::object()
+      .set("name", name)
+      .set("points", vectors_json(d.points))
+      .set("normals", vectors_json(d.normals))
+      .set("point_class", Json::numbers(d.point_class.begin(), d.point_class.end()))
+      .set("potential", Json::numbers(d.potential.begin(), d.potential.end()))
+      .set("lipophilicity", Json::numbers(d.lipophilicity.begin(), d.lipophilicity.end()))
+      .set("shape_index", Json::numbers(d.shape_index.begin(), d.shape_index.end()))
+      .set("atom_xyz", vectors_json(d.atom_xyz))
+      .set("atom_type", Json::numbers(d.atom_type.begin(), d.atom_type.end()))
+      .set("ses_atoms", vectors_json(d.ses_atoms))
+      .set("ses_radii", Json::numbers(d.ses_radii.begin(), d.ses_radii.end()))
+      .set("probe_radius", d.probe_radius)
+      .set("point_area", Json::numbers(d.point_area.begin(), d.point_area.end()))
+      .set("fingerprint", d.fingerprint);
+}
+
+// The probe's atoms in the pose, as PQR (names, charges and radii as read; XYZR input
+// gets the name X): DIR/STEM_poseK.pqr. An existing file is not replaced.
+std::string write_placed_pqr(const std::string& dir, const Molecule& m,
+                             const surfalign::Alignment& a, int rank) {
+  std::filesystem::create_directories(dir);
+  const std::string path = (std::filesystem::path(dir) / (m.name + "_pose" + std::to_string(rank) + ".pqr")).string();
+  if (std::filesystem::exists(path)) throw std::runtime_error(path + " exists; it is not replaced");
+  std::ofstream out(path);
+  if (!out) throw std::runtime_error("cannot write '" + path + "'");
+  out << "REMARK   placed by " << kProgram << " " << SURFALIGN_VERSION << ": pose " << rank
+      << ", score " << a.score << "\n";
+  char line[128];
+  for (size_t i = 0; i < m.atoms.xyz.size(); ++i) {
+    const Eigen::Vector3d x = a.transform.topLeftCorner<3, 3>() * m.atoms.xyz[i] + a.transform.topRightCorner<3, 1>();
+    const std::string name = i < m.atoms.name.size() ? m.atoms.name[i] : "X";
+    const double q = i < m.atoms.charge.size() ? m.atoms.charge[i] : 0.0;
+    std::snprintf(line, sizeof line, "ATOM  %5zu %-4.4s LIG     1    %8.3f%8.3f%8.3f %8.4f %7.4f\n",
+                  i + 1, name.c_str(), x.x(), x.y(), x.z(), q, m.atoms.radius[i]);
+    out << line;
+  }
+  out << "END\n";
+  if (!out) throw std::runtime_error("error while writing '" + path + "'");
+  return path;
+}
+
+}  // namespace
+
+int cmd_align(const std::vector<std::string>& argv) {
+  std::set<std::string> with_value = {"--json", "--top", "--spacing", "--probe", "--density",
+                                      "--threads", "--descriptors", "--out-dir"};
+  std::set<std::string> flags = {"--help"};
+  for (const auto& f : surfalign::align_option_fields()) {
+    if (own_option(f)) continue;
+    const std::string flag = option_flag(f.name);
+    if (f.boolean) {
+      flags.insert(flag);
+      flags.insert("--no-" + flag.substr(2));
+    } else {
+      with_value.insert(flag);
+    }
+  }
+  const Args args(argv, with_value, flags);
+  if (args.flag("--help")) {
+    std::vector<char> text(std::strlen(kAlignHelp) + 8192);
+    std::snprintf(text.data(), text.size(), kAlignHelp, surfalign::cli::kChemistryHelp,
+                  engine_options_help().c_str());
+    std::cout << text.data();
+    return kOk;
+  }
+  if (args.positional().size() < 2)
+    throw UsageError(std::string("give a REFERENCE and at least one PROBE (see: ") + kProgram +
+                     " align --help)");
+
+  surfalign::PrepareOptions prep = prepare_options(args);
+  prep.keep_surface = false;
+  surfalign::AlignOptions options;
+  options.top_k = args.integer("--top", 1);  // the Python CLI's default: the best pose
+  for (const auto& f : surfalign::align_option_fields()) {
+    if (own_option(f)) continue;
+    const std::string flag = option_flag(f.name);
+    if (f.real) options.*(f.real) = args.number(flag, options.*(f.real));
+    if (f.integer) options.*(f.integer) = args.integer(flag, options.*(f.integer));
+    if (f.boolean) {
+      const std::string no = "--no-" + flag.substr(2);
+      if (args.flag(flag) && args.flag(no)) throw UsageError("give " + flag + " or " + no + ", not both");
+      if (args.flag(flag)) options.*(f.boolean) = true;
+      if (args.flag(no)) options.*(f.boolean) = false;
+    }
+  }
+  if (options.top_k < 1) throw UsageError("--top: must be at least 1");
+  try {
+    surfalign::validate(options);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+
+  // The reference: any failure is a usage error (nothing can be aligned onto it).
+  const std::string& reference_path = args.positional()[0];
+  Molecule reference;
+  reference.source = reference_path;
+  reference.name = surfalign::cli::file_stem(reference_path);
+  try {
+    reference.atoms = surfalign::cli::read_atoms(reference_path);
+  } catch (const std::exception& e) {
+    std::string what = e.what();  // an InputError names the file (and line) itself
+    std::replace(what.begin(), what.end(), '\n', ' ');
+    throw UsageError("reference " + what);
+  }
+  auto t0 = std::chrono::steady_clock::now();
+  std::optional<surfalign::Aligner> aligner;
+  const surfalign::MoleculeAtoms reference_input = surfalign::cli::molecule_atoms(reference.atoms);
+  surfalign::PreparedSurface ref;
+  try {
+    ref = surfalign::prepare(reference_input, prep);
+    aligner.emplace(ref.descriptor, options);
+  } catch (const std::exception& e) {
+    throw UsageError("reference " + one_line(reference_path, e.what()));
+  }
+  const double seconds_reference = seconds_since(t0);
+
+  Report report;
+  const std::vector<std::string> probe_paths(args.positional().begin() + 1, args.positional().end());
+  const auto mols = read_inputs(probe_paths, &report);
+  const bool table = !args.has("--json") || *args.text("--json") != "-";
+  Json results = Json::array();
+  Json descriptors = Json::array();
+  if (args.has("--descriptors")) descriptors.push(descriptor_json(reference.name, ref.descriptor));
+  struct Row { std::string name; size_t n_points; std::optional<surfalign::Alignment> best; double seconds; };
+  std::vector<Row> rows;
+  // A batch of probes is prepared and aligned `threads` at once (one probe per thread;
+  // the Aligner is shared, its align() is const), then reported in input order.
+  const size_t batch = batch_size(prep.threads);
+  std::vector<MoleculeAtoms> inputs;
+  for (size_t start = 0; start < mols.size(); start += batch) {
+    const size_t n = std::min(batch, mols.size() - start);
+    auto prepared = prepare_batch(mols, start, n, prep, &inputs);
+    std::vector<std::vector<surfalign::Alignment>> aligned(n);
+    std::vector<double> align_seconds(n);
+    std::vector<std::string> failed(n);
+    parallel_for(n, prep.threads, [&](size_t k) {
+      if (!prepared[k].error.empty()) return;
+      try {
+        const auto t = std::chrono::steady_clock::now();
+        aligned[k] = aligner->align(prepared[k].surface.descriptor);
+        align_seconds[k] = seconds_since(t);
+      } catch (const std::exception& e) {
+        failed[k] = e.what();
+      }
+    });
+    for (size_t k = 0; k < n; ++k) {
+      const auto& m = mols[start + k];
+      const auto& probe = prepared[k].surface;
+      const auto& alignments = aligned[k];
+      try {
+        if (!prepared[k].error.empty()) throw std::runtime_error(prepared[k].error);
+        if (!failed[k].empty()) throw std::runtime_error(failed[k]);
+        if (alignments.empty())
+          std::cerr << kProgram << ": note: " << m.source
+                    << ": no alignment matched 3 or more surface points\n";
+        Json list = Json::array();
+        for (size_t j = 0; j < alignments.size(); ++j) {
+          Json rec = alignment_json(alignments[j], static_cast<int>(j) + 1);
+          if (const auto dir = args.text("--out-dir"))
+            rec.set("pqr_file", write_placed_pqr(*dir, m, alignments[j], static_cast<int>(j) + 1));
+          list.push(std::move(rec));
+        }
+        const double prepare_seconds = probe.seconds.surface + probe.seconds.points + probe.seconds.properties;
+        results.push(Json::object()
+                         .set("name", m.name)
+                         .set("source", m.source)
+                         .set("index", m.index)
+                         .set("n_points", probe.descriptor.points.size())
+                         .set("alignments", std::move(list))
+                         .set("seconds_prepare", rounded(prepare_seconds))
+                         .set("seconds_align", rounded(align_seconds[k]))
+                         .set("notes", notes_json(surfalign::cli::chemistry_notes(m.atoms, inputs[k]))));
+        if (args.has("--descriptors")) descriptors.push(descriptor_json(m.name, probe.descriptor));
+        rows.push_back({m.name, probe.descriptor.points.size(),
+                        alignments.empty() ? std::nullopt : std::optional(alignments[0]),
+                        prepare_seconds + align_seconds[k]});
+      } catch (const std::exception& e) {
+        report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
+      }
+    }
+  }
+  if (const auto path = args.text("--descriptors"))
+    if (!write_json(descriptors, *path)) return kUsage;
+
+  if (const auto json_path = args.text("--json")) {
+    Json doc = Json::object();
+    doc.set("reference", Json::object()
+                             .set("name", reference.name)
+                             .set("source", reference.source)
+                             .set("index", reference.index)
+                             .set("n_atoms", reference.atoms.xyz.size())
+                             .set("n_points", ref.descriptor.points.size())
+                             .set("area", ref.area)
+                             .set("seconds_prepare", rounded(seconds_reference))
+                             .set("notes", notes_json(surfalign::cli::chemistry_notes(reference.atoms, reference_input))))
+        .set("results", std::move(results))
+        .set("errors", report.errors)
+        .set("parameters", Json::object()
+                               .set("spacing", prep.spacing)
+                               .set("probe_radius", prep.probe_radius)
+                               .set("vertex_density", prep.vertex_density)
+                               .set("top", options.top_k)
+                               .set("options", options_json(options)))
+        .set("surfalign_version", SURFALIGN_VERSION);
+    if (!write_json(doc, *json_path)) return kUsage;
+  }
+  if (table) {
+    std::printf("reference: %s (%zu points)\n", reference.name.c_str(), ref.descriptor.points.size());
+    std::printf("%-28s %6s %7s %7s %7s %8s\n", "probe", "points", "score", "rmsd/A", "matched", "seconds");
+    for (const auto& r : rows) {
+      if (r.best)
+        std::printf("%-28.28s %6zu %7.3f %7.2f %7d %8.2f\n", r.name.c_str(), r.n_points, r.best->score,
+                    r.best->rmsd, r.best->n_matched, r.seconds);
+      else
+        std::printf("%-28.28s %6zu %7s %7s %7s %8.2f\n", r.name.c_str(), r.n_points, "-", "-", "-", r.seconds);
+    }
+  }
+  if (mols.empty()) return kUsage;
+  return report.n_failed ? kRecordFailed : kOk;
+}
+
+}  // namespace surfalign::cli

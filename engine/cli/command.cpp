@@ -1,0 +1,117 @@
+#include "command.hpp"
+
+#include "prepare.hpp"
+
+#include <fstream>
+
+namespace surfalign::cli {
+
+// Engine failures name the file; the message itself is the engine's, one line.
+std::string one_line(const std::string& source, const std::string& what) {
+  std::string msg = source + ": " + what;
+  std::replace(msg.begin(), msg.end(), '\n', ' ');
+  return msg;
+}
+
+std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report* report) {
+  std::vector<Molecule> mols;
+  for (const auto& path : paths) {
+    try {
+      Molecule m;
+      m.source = path;
+      m.name = surfalign::cli::file_stem(path);
+      m.atoms = surfalign::cli::read_atoms(path);
+      mols.push_back(std::move(m));
+    } catch (const surfalign::cli::InputError& e) {
+      if (e.line() > 0)
+        report->fail(path, 0, surfalign::cli::file_stem(path), e.what());
+      else
+        report->fail(path, Json(), Json(), e.what());
+    } catch (const std::exception& e) {
+      report->fail(path, Json(), Json(), one_line(path, e.what()));
+    }
+  }
+  return mols;
+}
+
+// The JSON file (or standard output for "-"); false when it cannot be written.
+bool write_json(const Json& doc, const std::string& path) {
+  if (path == "-") {
+    doc.write(std::cout);
+    std::cout << "\n";
+    return static_cast<bool>(std::cout.flush());
+  }
+  std::ofstream out(path);
+  if (out) {
+    doc.write(out);
+    out << "\n";
+  }
+  if (!out) {
+    std::cerr << kProgram << ": cannot write '" << path << "'\n";
+    return false;
+  }
+  return true;
+}
+
+int finish(const Report& report, Json parameters, size_t n_read,
+           const std::optional<std::string>& json_path) {
+  if (json_path) {
+    Json doc = Json::object();
+    doc.set("molecules", report.molecules)
+        .set("errors", report.errors)
+        .set("parameters", std::move(parameters))
+        .set("surfalign_version", SURFALIGN_VERSION);
+    if (!write_json(doc, *json_path)) return kUsage;
+  }
+  if (n_read == 0) return kUsage;
+  return report.n_failed ? kRecordFailed : kOk;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void usage_if_no_input(const Args& args, const char* command) {
+  if (args.positional().empty())
+    throw UsageError(std::string("no input file (see: ") + kProgram + " " + command + " --help)");
+}
+
+int threads_option(const Args& args) {
+  const int threads = args.integer("--threads", surfalign::PrepareOptions{}.threads);
+  if (threads < 0) throw UsageError("--threads: must be 0 (one per core) or more");
+  return threads;
+}
+
+surfalign::PrepareOptions prepare_options(const Args& args) {
+  surfalign::PrepareOptions o;
+  o.probe_radius = args.number("--probe", o.probe_radius);
+  o.vertex_density = args.number("--density", o.vertex_density);
+  o.spacing = args.number("--spacing", o.spacing);
+  o.point_density = args.number("--point-density", o.point_density);
+  o.relaxation_iterations = args.integer("--max-iterations", o.relaxation_iterations);
+  o.threads = threads_option(args);
+  try {
+    surfalign::validate(o);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+  return o;
+}
+
+Json vectors_json(const std::vector<Eigen::Vector3d>& v) {
+  Json a = Json::array();
+  for (const auto& x : v) a.push(Json::array().push(x.x()).push(x.y()).push(x.z()));
+  return a;
+}
+
+size_t batch_size(int threads) { return 4 * static_cast<size_t>(surfalign::thread_count(threads)); }
+
+std::vector<PrepareResult> prepare_batch(const std::vector<Molecule>& mols, size_t start,
+                                         size_t n, const PrepareOptions& options,
+                                         std::vector<MoleculeAtoms>* inputs) {
+  inputs->clear();
+  for (size_t k = 0; k < n; ++k) inputs->push_back(molecule_atoms(mols[start + k].atoms));
+  return surfalign::prepare_many(*inputs, options);
+}
+
+}  // namespace surfalign::cli

@@ -1,0 +1,211 @@
+// What the subcommands of surfalign-engine share: the argument parser, the report of
+// records and errors, reading the inputs, writing the JSON record, the preparation
+// options every command reads the same way, and running a batch of molecules one per
+// thread. Each subcommand is one file (surface.cpp, points.cpp, align.cpp), as gemmi's
+// prog/ does; main.cpp only dispatches.
+#pragma once
+
+#include "input.hpp"
+#include "json.hpp"
+
+#include "surfalign/prepare.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <optional>
+#include <set>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace surfalign::cli {
+
+constexpr int kOk = 0;            // every record succeeded
+constexpr int kRecordFailed = 1;  // some record failed; the others are still written
+constexpr int kUsage = 2;         // usage error, or no readable input
+
+inline constexpr const char* kProgram = "surfalign-engine";
+
+class UsageError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// The arguments of one subcommand: options that take a value (--name V or --name=V),
+// flags, and positional arguments (after "--" everything is positional).
+class Args {
+ public:
+  Args(const std::vector<std::string>& argv, const std::set<std::string>& with_value,
+       const std::set<std::string>& flags) {
+    bool only_positional = false;
+    for (size_t i = 0; i < argv.size(); ++i) {
+      const std::string& a = argv[i];
+      if (only_positional || a.size() < 2 || a[0] != '-') {
+        positional_.push_back(a);
+        continue;
+      }
+      if (a == "--") {
+        only_positional = true;
+        continue;
+      }
+      if (a == "-h") {
+        flags_.insert("--help");
+        continue;
+      }
+      const auto eq = a.find('=');
+      const std::string name = a.substr(0, eq);
+      if (with_value.count(name)) {
+        if (eq != std::string::npos) {
+          values_[name] = a.substr(eq + 1);
+        } else {
+          if (i + 1 >= argv.size()) throw UsageError(name + " needs a value");
+          values_[name] = argv[++i];
+        }
+      } else if (flags.count(name) && eq == std::string::npos) {
+        flags_.insert(name);
+      } else {
+        throw UsageError("unknown option " + a);
+      }
+    }
+  }
+
+  bool flag(const std::string& name) const { return flags_.count(name) > 0; }
+  bool has(const std::string& name) const { return values_.count(name) > 0; }
+  std::optional<std::string> text(const std::string& name) const {
+    auto it = values_.find(name);
+    if (it == values_.end()) return std::nullopt;
+    return it->second;
+  }
+  double number(const std::string& name, double fallback) const {
+    auto t = text(name);
+    if (!t) return fallback;
+    char* end = nullptr;
+    const double d = std::strtod(t->c_str(), &end);
+    if (t->empty() || end != t->c_str() + t->size() || !std::isfinite(d))
+      throw UsageError(name + ": expected a number, got '" + *t + "'");
+    return d;
+  }
+  int integer(const std::string& name, int fallback) const {
+    auto t = text(name);
+    if (!t) return fallback;
+    char* end = nullptr;
+    const long v = std::strtol(t->c_str(), &end, 10);
+    if (t->empty() || end != t->c_str() + t->size() || v < std::numeric_limits<int>::min() ||
+        v > std::numeric_limits<int>::max())
+      throw UsageError(name + ": expected an integer, got '" + *t + "'");
+    return static_cast<int>(v);
+  }
+  const std::vector<std::string>& positional() const { return positional_; }
+
+ private:
+  std::map<std::string, std::string> values_;
+  std::set<std::string> flags_;
+  std::vector<std::string> positional_;
+};
+
+// Where each molecule's file goes: OUT itself for one input; for several, OUT is a
+// directory (created when missing) holding STEM.EXT, STEM_2.EXT, ... (unique names).
+class OutputFiles {
+ public:
+  OutputFiles(std::optional<std::string> out, size_t n_inputs, std::string ext)
+      : out_(std::move(out)), as_directory_(n_inputs > 1), ext_(std::move(ext)) {
+    if (out_ && as_directory_) std::filesystem::create_directories(*out_);
+  }
+  std::optional<std::string> next(const std::string& stem) {
+    if (!out_) return std::nullopt;
+    if (!as_directory_) return out_;
+    std::string name = stem + ext_;
+    for (int k = 2; used_.count(name); ++k) name = stem + "_" + std::to_string(k) + ext_;
+    used_.insert(name);
+    return (std::filesystem::path(*out_) / name).string();
+  }
+
+ private:
+  std::optional<std::string> out_;
+  bool as_directory_;
+  std::string ext_;
+  std::set<std::string> used_;
+};
+
+struct Molecule {
+  std::string source;  // the path as given
+  std::string name;    // file stem
+  int index = 0;       // record index in the file (PQR and XYZR hold one)
+  surfalign::cli::Atoms atoms;
+};
+
+// The record list and the error list of one run; every error also goes to stderr.
+struct Report {
+  Json molecules = Json::array();
+  Json errors = Json::array();
+  size_t n_failed = 0;
+
+  // index and name are null when the file as a whole failed, as in the Python CLI.
+  void fail(const std::string& source, Json index, Json name, const std::string& message) {
+    std::cerr << kProgram << ": " << message << "\n";
+    errors.push(Json::object()
+                    .set("source", source)
+                    .set("index", std::move(index))
+                    .set("name", std::move(name))
+                    .set("message", message));
+    ++n_failed;
+  }
+};
+
+// Engine failures name the file; the message itself is the engine's, one line.
+std::string one_line(const std::string& source, const std::string& what);
+// Every input file read; a file that cannot be read is reported and left out.
+std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report* report);
+// The JSON file (or standard output for "-"); false when it cannot be written.
+bool write_json(const Json& doc, const std::string& path);
+// Writes the record of a surface/points run and returns the exit status.
+int finish(const Report& report, Json parameters, size_t n_read,
+           const std::optional<std::string>& json_path);
+double seconds_since(std::chrono::steady_clock::time_point t0);
+void usage_if_no_input(const Args& args, const char* command);
+Json vectors_json(const std::vector<Eigen::Vector3d>& v);  // (n, 3) as rows
+
+// --threads N (0: one per core).
+int threads_option(const Args& args);
+// The preparation options of the command line (--probe, --density, --spacing,
+// --point-density, --max-iterations, --threads); the rest keep the engine's defaults.
+PrepareOptions prepare_options(const Args& args);
+
+// fn(i) for every i in [0, n), `threads` at once (0: one per core), each i once; fn
+// must not touch what another i touches. The results do not depend on the threads.
+template <typename F>
+void parallel_for(size_t n, int threads, F&& fn) {
+  const size_t k = std::min<size_t>(static_cast<size_t>(surfalign::thread_count(threads)), std::max<size_t>(n, 1));
+  std::atomic<size_t> next{0};
+  auto work = [&]() {
+    for (size_t i = next++; i < n; i = next++) fn(i);
+  };
+  std::vector<std::thread> pool;
+  for (size_t t = 1; t < k; ++t) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+}
+
+// Molecules handled per batch: enough to keep every thread busy, few enough that only
+// a batch's surfaces are held at once.
+size_t batch_size(int threads);
+// The engine's input of mols[start, start + n) (inputs, by the rules of prepare.hpp)
+// and their preparation, one molecule per thread.
+std::vector<PrepareResult> prepare_batch(const std::vector<Molecule>& mols, size_t start,
+                                         size_t n, const PrepareOptions& options,
+                                         std::vector<MoleculeAtoms>* inputs);
+
+// The subcommands: argv after the command name; return the exit status.
+int cmd_surface(const std::vector<std::string>& argv);
+int cmd_points(const std::vector<std::string>& argv);
+int cmd_align(const std::vector<std::string>& argv);
+
+}  // namespace surfalign::cli
