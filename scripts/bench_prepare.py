@@ -9,7 +9,9 @@ aligns, and what a screen of 100 probes costs against rdShapeAlign, in the same 
 2. `surfalign align` of one reference against 100 CCDC ligands, wall time with
    --threads 1 and --threads 2 (speed-up goal 1.8x), next to rdShapeAlign's prepare
    (PrepareConformer of the reference and each probe, from the same files read by
-   RDKit) + AlignShapes of the same 100 pairs on one core.
+   RDKit) + AlignShapes of the same 100 pairs on one core. CPU seconds are reported
+   next to wall seconds: on a shared machine they say what the work cost, and the
+   wall time what the threads made of it.
 
     python scripts/bench_prepare.py [--limit N] [--repeats R] [--json out.json]
 
@@ -40,7 +42,7 @@ def prepare_stages(paths) -> list:
     """Seconds per stage of each ligand (one core); None for a ligand that failed."""
     rows = []
     for path in paths:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             record = next(iter(surfalign.read_molecules(path)))
             if isinstance(record, surfalign.RecordError):
@@ -53,27 +55,34 @@ def prepare_stages(paths) -> list:
         s = dict(p.seconds)
         s["perception"] += read             # reading and hydrogens are RDKit's part too
         s["total"] = sum(s[k] for k in STAGES)
+        # CPU seconds of the whole preparation: what a core spent, whatever else ran
+        s["cpu_total"] = time.process_time() - c0
         rows.append({"name": path.stem, "n_atoms": p.molecule.n_atoms,
                      "n_points": p.n_points, **s})
     return rows
 
 
-def surfalign_align_wall(reference, probes, threads: int, repeats: int) -> float:
-    """Median wall seconds of the `surfalign align` command line."""
+def surfalign_align_wall(reference, probes, threads: int, repeats: int) -> tuple:
+    """Median wall seconds and CPU seconds (user + system) of the `surfalign align`
+    command line."""
+    import resource
     script = Path(sys.executable).parent / "surfalign"
     command = [str(script)] if script.exists() else [sys.executable, "-m", "surfalign"]
-    times = []
+    times, cpu = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(repeats):
             out = Path(tmp) / f"align_{threads}_{r}.json"
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
             proc = subprocess.run([*command, "align", str(reference), *map(str, probes),
                                    "--threads", str(threads), "--json", str(out), "--quiet"],
                                   capture_output=True, text=True)
             times.append(time.perf_counter() - t0)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
             if proc.returncode not in (0, 1):
                 raise RuntimeError(f"surfalign align failed: {proc.stderr.strip()}")
-    return median(times)
+    return median(times), median(cpu)
 
 
 def rdshape_wall(reference, probes, repeats: int) -> float:
@@ -117,8 +126,10 @@ def main(argv=None) -> int:
     reference, probes = paths[0], paths[1:101]
 
     # 2 first, on every core the process may use: wall times of the command lines.
-    wall = {f"surfalign_threads_{n}": surfalign_align_wall(reference, probes, n, args.repeats)
-            for n in (1, 2)}
+    wall, cpu_seconds = {}, {}
+    for n in (1, 2):
+        wall[f"surfalign_threads_{n}"], cpu_seconds[f"surfalign_threads_{n}"] = \
+            surfalign_align_wall(reference, probes, n, args.repeats)
     cpu = pin_to_one_cpu()
     wall["rdshapealign"] = rdshape_wall(reference, probes, args.repeats)
     speedup = wall["surfalign_threads_1"] / wall["surfalign_threads_2"]
@@ -126,17 +137,19 @@ def main(argv=None) -> int:
     # 1, pinned to one core.
     rows = prepare_stages(paths[:args.limit] if args.limit else paths)
     ok = [r for r in rows if "error" not in r]
-    medians = {k: median([r[k] for r in ok]) for k in (*STAGES, "total")}
+    medians = {k: median([r[k] for r in ok]) for k in (*STAGES, "total", "cpu_total")}
 
     print(f"preparation per CCDC ligand, one core (cpu {cpu}), {len(ok)} of {len(rows)}:")
     print(f"{'stage':<12} {'median ms':>9}")
-    for k in (*STAGES, "total"):
+    for k in (*STAGES, "total", "cpu_total"):
         print(f"{k:<12} {ms(medians[k]):>9}")
     print(f"goal         {GOAL_MS:8.1f}  ({'met' if medians['total'] * 1000 <= GOAL_MS else 'not met'})")
     print()
     print(f"1 reference x {len(probes)} probes, wall seconds (median of {args.repeats}):")
-    print(f"  surfalign align --threads 1   {wall['surfalign_threads_1']:8.2f}")
+    print(f"  surfalign align --threads 1   {wall['surfalign_threads_1']:8.2f}"
+          f"   (CPU {cpu_seconds['surfalign_threads_1']:.2f})")
     print(f"  surfalign align --threads 2   {wall['surfalign_threads_2']:8.2f}"
+          f"   (CPU {cpu_seconds['surfalign_threads_2']:.2f})"
           f"   speed-up {speedup:.2f}x (goal {SPEEDUP_GOAL}x)")
     print(f"  rdShapeAlign prepare + align  {wall['rdshapealign']:8.2f}   (one core)")
     failed = [r for r in rows if "error" in r]
@@ -146,7 +159,8 @@ def main(argv=None) -> int:
         "benchmark": "prepare", "machine": machine(), "versions": versions(),
         "cpu": cpu, "goal_ms": GOAL_MS, "speedup_goal": SPEEDUP_GOAL,
         "median_seconds": medians, "n_ligands": len(rows), "n_failed": len(failed),
-        "align_100": {**wall, "speedup": speedup, "reference": reference.name,
+        "align_100": {**wall, "speedup": speedup,
+                      "cpu_seconds": cpu_seconds, "reference": reference.name,
                       "n_probes": len(probes), "nproc": os.cpu_count()},
         "rows": rows,
     })

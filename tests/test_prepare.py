@@ -224,3 +224,21 @@ def test_engine_align_threads_give_the_same_output_and_placed_pqr(tmp_path, engi
     moved = surfalign.apply_transform(np.array(first["alignments"][0]["transform"]), original.xyz)
     assert np.allclose(placed.xyz, moved, atol=2e-3)
     assert placed.elements == original.elements
+
+
+def test_surfalign_points_threads_give_the_same_points(tmp_path):
+    from conftest import run_surfalign
+    sdf = tmp_path / "three.sdf"
+    writer = Chem.SDWriter(str(sdf))
+    for s in ("CCO", "c1ccccc1O", "CC(=O)Nc1ccc(O)cc1"):
+        writer.write(embedded(s))
+    writer.close()
+    docs = []
+    for threads in (1, 2):
+        out = tmp_path / f"points{threads}.json"
+        proc = run_surfalign("points", sdf, "--threads", threads, "--json", out, "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        doc = json.loads(out.read_text())
+        docs.append([{k: v for k, v in m.items() if "seconds" not in k}
+                     for m in doc["molecules"]])
+    assert docs[0] == docs[1]

@@ -4,7 +4,7 @@ Per atom (RDKit): a class as bit flags, a partial charge and a Crippen logP
 contribution. Per surface point: the class of its nearest atom (the engine's
 `nearest_atom`, by distance to the atom's van der Waals sphere), the electrostatic
 potential, a molecular lipophilicity potential and the shape index of the surface there.
-The matching stage (engine) compares points by these; see DESIGN.md, "properties".
+The matching stage (engine) compares points by these; see the README, "How it works".
 
 Atom classes (`DONOR` ... `POLAR_H`, combinable). Polar features first:
 - donor, acceptor: RDKit's feature definitions (`BaseFeatures.fdef`, families Donor and
@@ -58,6 +58,7 @@ HALOGENS = {"F", "Cl", "Br", "I"}
 POLAR_HEAVY = {"N", "O", "S"}
 
 _FEATURE_FACTORY = None
+_FAMILIES = ("Donor", "Acceptor", "PosIonizable", "NegIonizable")
 _AMIDINE = None
 
 
@@ -127,7 +128,12 @@ def _perceived(molecule: Molecule, mol) -> AtomProperties:
         if element in ("O", "S") and ((charge < 0 and not paired)
                                       or (element == "O" and atom.GetIsAromatic())):
             flags[i] |= ACCEPTOR
-    for feature in _feature_factory().GetFeaturesForMol(mol):
+    # Only the four families used, one call each: matching all eight families of the
+    # fdef (the hydrophobe patterns above all) took most of the perception's time.
+    factory = _feature_factory()
+    features = [f for family in _FAMILIES for f in factory.GetFeaturesForMol(
+        mol, includeOnly=family)]
+    for feature in features:
         family, ids = feature.GetFamily(), feature.GetAtomIds()
         if family == "Donor":
             bit = DONOR

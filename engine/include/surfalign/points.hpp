@@ -1,5 +1,5 @@
 // Stage 2, points: N = round(A * rho) points spread uniformly over a surface mesh
-// (Baum & Hege 2006, §2.1). METIS PartMeshDual cuts the mesh into N patches; each
+// (Baum & Hege 2006, §2.1). METIS cuts the mesh's edge-dual graph into N patches; each
 // patch's area-weighted barycentre is projected onto the mesh along its normal
 // (Embree rays); Lloyd relaxation with approximate geodesic Voronoi cells
 // (multi-source Dijkstra on the extended dual graph) then evens the spacing.
@@ -19,11 +19,11 @@ namespace surfalign {
 
 // How the points start before relaxation.
 enum class PointInit {
-  metis,           // the paper: METIS PartMeshDual patches, barycentres projected onto the mesh
-  // Euclidean farthest-point sample of the face barycentres: 1 ms instead of METIS's
-  // 60-90 ms for ~150 points on 22k triangles; after relaxation slightly less even
-  // (nearest-neighbour CV 0.061 vs 0.054 mean over eight drugs at the defaults, 0.054
-  // with tolerance 0.005). Points are not shared out per mesh component as with METIS.
+  metis,           // the paper: METIS patches of the dual graph, barycentres projected onto the mesh
+  // Euclidean farthest-point sample of the face barycentres: a small fraction of
+  // METIS's time, after relaxation slightly less even on some molecules (figures in
+  // the README's benchmark section). Points are not shared out per mesh component as
+  // with METIS.
   farthest_point,
 };
 

@@ -1,5 +1,5 @@
-// Stage 3, properties: what the nearest atoms say about each surface point (docs/method.md,
-// "properties"). Per point: the class of its nearest atom, the electrostatic potential of
+// Stage 3, properties: what the nearest atoms say about each surface point (README, "How
+// it works"). Per point: the class of its nearest atom, the electrostatic potential of
 // the partial charges with the distance-dependent dielectric eps(r) = 4 r, Fauchère's
 // molecular lipophilicity potential (1988) of the Crippen contributions, and the shape
 // index (Koenderink & van Doorn 1992) of a Weingarten map fitted to the mesh's normals.
