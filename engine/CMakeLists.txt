@@ -13,6 +13,7 @@ add_library(surfalign_engine STATIC
   src/starts.cpp
   src/matching.cpp
   src/alignment.cpp
+  src/refine.cpp
 )
 target_include_directories(surfalign_engine
   PUBLIC  ${CMAKE_CURRENT_SOURCE_DIR}/include

@@ -4,6 +4,7 @@
 #include "surfalign/alignment.hpp"
 
 #include "matching.hpp"
+#include "refine.hpp"
 #include "starts.hpp"
 
 #include <algorithm>
@@ -26,6 +27,9 @@ using detail::Rigid;
 constexpr double kGiveUpFraction = 0.5;
 // The same in the fine stage, where the solutions come in order of their coarse score.
 constexpr double kFineGiveUpFraction = 0.7;
+// Poses whose matching score is below this fraction of the best get no last refinement
+// and no final score (0): they rank after those that do.
+constexpr double kFinishFraction = 0.7;
 // Clique starts are pre-scored on the first points of the farthest-point subsample (its
 // prefix is itself spread evenly): enough to rank, and the cost of a start stays small.
 constexpr size_t kPrescorePoints = 16;
@@ -59,31 +63,6 @@ double normaliser(double n_ref, double n_probe, const AlignOptions& o) {
   return o.mean_size_normalisation ? 0.5 * (n_ref + n_probe) : std::min(n_ref, n_probe);
 }
 
-// Farthest-point subsample, from the point farthest from the centroid; empty when n does
-// not make it smaller than the whole set (the caller then takes all points).
-std::vector<int32_t> farthest_point_subset(const std::vector<Eigen::Vector3d>& x, int n) {
-  if (n <= 0 || n >= static_cast<int>(x.size())) return {};
-  Eigen::Vector3d c = Eigen::Vector3d::Zero();
-  for (const auto& p : x) c += p;
-  c /= static_cast<double>(x.size());
-  std::vector<double> d(x.size());
-  for (size_t i = 0; i < x.size(); ++i) d[i] = (x[i] - c).squaredNorm();
-  std::vector<int32_t> out;
-  out.reserve(n);
-  int32_t next = static_cast<int32_t>(std::max_element(d.begin(), d.end()) - d.begin());
-  std::fill(d.begin(), d.end(), std::numeric_limits<double>::max());
-  while (static_cast<int>(out.size()) < n) {
-    out.push_back(next);
-    int32_t far = 0;
-    for (size_t i = 0; i < x.size(); ++i) {
-      d[i] = std::min(d[i], (x[i] - x[next]).squaredNorm());
-      if (d[i] > d[far]) far = static_cast<int32_t>(i);
-    }
-    next = far;
-  }
-  return out;
-}
-
 // Whether the reference atoms of a clique are off one line by kMinCliqueWidth: atoms
 // nearly in a row leave the rotation about that row open, a start worth nothing.
 bool spans_plane(const std::vector<Eigen::Vector3d>& atoms, const std::pair<int32_t, int32_t>* first,
@@ -113,9 +92,12 @@ struct Solution {
   Match match;
   int start = -1;
   int iterations = 0;
+  detail::SurfaceFit fit;
+  SurfaceOverlap overlap;
 };
 
-Alignment to_alignment(Match&& m, int start, const char* kind, int iterations) {
+Alignment to_alignment(Match&& m, int start, const char* kind, int iterations,
+                       const detail::SurfaceFit& fit, const SurfaceOverlap& ov) {
   Alignment a;
   a.transform = m.T.matrix();
   a.score = m.score;
@@ -126,6 +108,13 @@ Alignment to_alignment(Match&& m, int start, const char* kind, int iterations) {
   a.start = start;
   a.start_kind = kind;
   a.iterations = iterations;
+  a.surface_iterations = fit.iterations;
+  a.surface_pairs = fit.pairs;
+  a.surface_rmsd = fit.rmsd;
+  a.similarity = ov.similarity;
+  a.tversky = ov.tversky;
+  a.probe_coverage = ov.probe_area > 0.0 ? ov.shared_area / ov.probe_area : 0.0;
+  a.reference_coverage = ov.reference_area > 0.0 ? ov.shared_area / ov.reference_area : 0.0;
   return a;
 }
 
@@ -166,6 +155,13 @@ void validate(const AlignOptions& o) {
   at_least(o.refine_starts, 1, "refine_starts");
   at_least(o.top_k, 1, "top_k");
   non_negative(o.distinct_rmsd, "distinct_rmsd");
+  at_least(o.surface_iterations, 0, "surface_iterations");
+  positive(o.surface_cut, "surface_cut");
+  if (!(o.surface_cut_angle > 0.0 && o.surface_cut_angle <= 180.0))
+    bad("surface_cut_angle must be in (0, 180] degrees");
+  positive(o.contact_tolerance, "contact_tolerance");
+  if (!(o.tversky_probe_weight >= 0.0 && o.tversky_probe_weight <= 1.0))
+    bad("tversky_probe_weight must be in [0, 1]");
 }
 
 void validate(const SurfaceDescriptor& s, const std::string& what) {
@@ -211,6 +207,8 @@ struct Aligner::Impl {
   SurfaceDescriptor reference;
   AlignOptions o;
   PointSet ref;
+  detail::ExactSurface ref_surface;
+  mutable detail::SlotPool slots;  // of ref_surface's query caches
   detail::PointGrid grid;
   detail::NearestVoxels voxels;
   std::unique_ptr<detail::ClassTables> tables;
@@ -220,11 +218,13 @@ struct Aligner::Impl {
   // Everything one probe needs, built per call so align() stays const and thread-safe.
   struct Pair {
     PointSet probe;
+    detail::ExactSurface surface;
     detail::PropertyTerms terms;
     Matcher matcher;
     double n_full;
     Pair(const Impl& I, const SurfaceDescriptor& d)
-        : probe(detail::make_point_set(d)), terms(detail::property_terms(I.ref, probe, I.o)),
+        : probe(detail::make_point_set(d)), surface(detail::exact_surface(d, I.o, false)),
+          terms(detail::property_terms(I.ref, probe, I.o)),
           matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), n_full(normaliser(detail::weighted_size(I.ref, I.o), detail::weighted_size(probe, I.o), I.o)) {}
   };
 
@@ -346,11 +346,33 @@ struct Aligner::Impl {
     return out;
   }
 
-  // Keeps solutions in order, dropping any within distinct_rmsd of one kept, up to n.
+  // The last refinement of a matched pose on the reference's exact surface, then one
+  // matching there (so score, rmsd and pairs describe the pose reported) and the final
+  // score. Without surface atoms on either side only the matching stands.
+  void finish(Pair& pr, Solution* sol, bool fit) const {
+    if (!ref_surface.ses || pr.surface.atom_class.empty()) return;
+    detail::SlotPool::Lease lease(slots);
+    if (fit && o.surface_iterations > 0 && sol->match.pairs.size() >= 3) {
+      std::vector<int32_t> region;
+      region.reserve(sol->match.pairs.size());
+      for (const auto& pq : sol->match.pairs) region.push_back(pq.second);
+      sol->fit = detail::fit_to_surface(*ref_surface.ses, lease.slot(), pr.probe, pr.surface.area, region,
+                                        sol->match.T, o);
+      Match m;
+      pr.matcher.match(sol->fit.T, nullptr, pr.n_full, &m);
+      if (m.pairs.size() >= 3) sol->match = std::move(m);
+    }
+    sol->overlap = detail::overlap(ref_surface, lease.slot(), pr.probe, pr.surface, sol->match.T, o);
+  }
+
+  // Keeps solutions in order (of the final score, then the matching's), dropping any
+  // within distinct_rmsd of one kept, up to n.
   static std::vector<Solution> distinct(std::vector<Solution>&& sols, const PoseDistance& pose,
                                         double rmsd, size_t n) {
-    std::stable_sort(sols.begin(), sols.end(),
-                     [](const Solution& a, const Solution& b) { return a.match.score > b.match.score; });
+    std::stable_sort(sols.begin(), sols.end(), [](const Solution& a, const Solution& b) {
+      if (a.overlap.similarity != b.overlap.similarity) return a.overlap.similarity > b.overlap.similarity;
+      return a.match.score > b.match.score;
+    });
     std::vector<Solution> out;
     for (Solution& s : sols) {
       if (out.size() >= n) break;
@@ -374,6 +396,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->reference = std::move(reference);
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
+  impl_->ref_surface = detail::exact_surface(impl_->reference, options, true);
   impl_->grid.build(impl_->ref, options.d_max, options.d_max * kCandidateVoxelFraction);
   impl_->tables = std::make_unique<detail::ClassTables>(options);
   impl_->use_normals = !impl_->ref.n.empty() && options.max_normal_angle < 180.0;
@@ -396,7 +419,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   Impl::Pair pr(I, probe);
   const PoseDistance pose(probe.atom_xyz.empty() ? probe.points : probe.atom_xyz);
 
-  std::vector<int32_t> sub = farthest_point_subset(pr.probe.x, o.coarse_points);
+  std::vector<int32_t> sub = detail::farthest_point_subset(pr.probe.x, o.coarse_points);
   const bool coarse = !sub.empty();
   if (!coarse) {
     sub.resize(pr.probe.size());
@@ -427,7 +450,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
     sol.iterations += m.iterations;
     sol.match = std::move(m);
   }
-  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
+  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, n_refine);
   if (o.exact_matching) {
     // the greedy solutions polished with exact matchings: what greedy costs, measured
     pr.matcher.set_exact(true);
@@ -436,13 +459,20 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
       sol.iterations += m.iterations;
       sol.match = std::move(m);
     }
-    fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
   }
+  // the last refinement and the final score, which then picks the top_k: the matching's
+  // score ranks near-ties of different poses poorly, but what it puts far below is no
+  // near-tie (and each refinement costs about a matching)
+  const double best_matched = fine.empty() ? 0.0 : fine.front().match.score;
+  for (Solution& sol : fine)
+    if (sol.match.score >= kFinishFraction * best_matched) I.finish(pr, &sol, true);
+  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
   std::vector<Alignment> out;
   out.reserve(fine.size());
   for (Solution& sol : fine)
     out.push_back(to_alignment(std::move(sol.match), sol.start,
-                               starts[sol.start].clique ? "clique" : "principal_axes", sol.iterations));
+                               starts[sol.start].clique ? "clique" : "principal_axes", sol.iterations,
+                               sol.fit, sol.overlap));
   return out;
 }
 
@@ -450,23 +480,39 @@ Alignment Aligner::match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& 
   validate(probe, "the probe");
   if (!transform.allFinite()) bad("the transform is not finite");
   Impl::Pair pr(*impl_, probe);
-  Match m;
-  pr.matcher.match(Rigid::from_matrix(transform), nullptr, pr.n_full, &m);
-  return to_alignment(std::move(m), -1, "given", 1);
+  Solution sol;
+  pr.matcher.match(Rigid::from_matrix(transform), nullptr, pr.n_full, &sol.match);
+  sol.match.T = Rigid::from_matrix(transform);
+  impl_->finish(pr, &sol, false);
+  return to_alignment(std::move(sol.match), -1, "given", 1, sol.fit, sol.overlap);
 }
 
 Alignment Aligner::refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const {
   validate(probe, "the probe");
   if (!transform.allFinite()) bad("the transform is not finite");
   Impl::Pair pr(*impl_, probe);
-  Match m = pr.matcher.iterate(Rigid::from_matrix(transform), nullptr, pr.n_full, impl_->o.max_iterations);
-  const int it = m.iterations;
-  return to_alignment(std::move(m), -1, "given", it);
+  Solution sol;
+  sol.match = pr.matcher.iterate(Rigid::from_matrix(transform), nullptr, pr.n_full, impl_->o.max_iterations);
+  sol.iterations = sol.match.iterations;
+  impl_->finish(pr, &sol, true);
+  return to_alignment(std::move(sol.match), -1, "given", sol.iterations, sol.fit, sol.overlap);
 }
 
 std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                                       const AlignOptions& options) {
   return Aligner(reference, options).align(probe);
+}
+
+SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                               const Eigen::Matrix4d& transform, const AlignOptions& options) {
+  validate(options);
+  validate(reference, "the reference");
+  validate(probe, "the probe");
+  if (!transform.allFinite()) bad("the transform is not finite");
+  if (reference.ses_atoms.empty()) bad("the reference has no surface atoms (ses_atoms) to score on");
+  const detail::ExactSurface r = detail::exact_surface(reference, options, true),
+                             p = detail::exact_surface(probe, options, false);
+  return detail::overlap(r, 0, detail::make_point_set(probe), p, Rigid::from_matrix(transform), options);
 }
 
 Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
@@ -505,6 +551,11 @@ const std::vector<AlignOptionField>& align_option_fields() {
       integer("refine_starts", &O::refine_starts),
       integer("top_k", &O::top_k),
       real("distinct_rmsd", &O::distinct_rmsd),
+      integer("surface_iterations", &O::surface_iterations),
+      real("surface_cut", &O::surface_cut),
+      real("surface_cut_angle", &O::surface_cut_angle),
+      real("contact_tolerance", &O::contact_tolerance),
+      real("tversky_probe_weight", &O::tversky_probe_weight),
   };
   return fields;
 }

@@ -242,6 +242,29 @@ PointSet make_point_set(const SurfaceDescriptor& d) {
   return s;
 }
 
+std::vector<int32_t> farthest_point_subset(const std::vector<Eigen::Vector3d>& x, int n) {
+  if (n <= 0 || n >= static_cast<int>(x.size())) return {};
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (const auto& p : x) c += p;
+  c /= static_cast<double>(x.size());
+  std::vector<double> d(x.size());
+  for (size_t i = 0; i < x.size(); ++i) d[i] = (x[i] - c).squaredNorm();
+  std::vector<int32_t> out;
+  out.reserve(n);
+  int32_t next = static_cast<int32_t>(std::max_element(d.begin(), d.end()) - d.begin());
+  std::fill(d.begin(), d.end(), std::numeric_limits<double>::max());
+  while (static_cast<int>(out.size()) < n) {
+    out.push_back(next);
+    int32_t far = 0;
+    for (size_t i = 0; i < x.size(); ++i) {
+      d[i] = std::min(d[i], (x[i] - x[next]).squaredNorm());
+      if (d[i] > d[far]) far = static_cast<int32_t>(i);
+    }
+    next = far;
+  }
+  return out;
+}
+
 double weighted_size(const PointSet& s, const AlignOptions& o) {
   double w = 0.0;
   for (uint8_t c : s.cls) w += pair_weight(c, c, o);

@@ -72,6 +72,9 @@ struct PointSet {
   int size() const { return static_cast<int>(x.size()); }
 };
 PointSet make_point_set(const SurfaceDescriptor& d);
+// Farthest-point subsample, from the point farthest from the centroid; empty when n does
+// not make it smaller than the whole set (the caller then takes all points).
+std::vector<int32_t> farthest_point_subset(const std::vector<Eigen::Vector3d>& x, int n);
 // Σ over the points of pair_weight(c, c): the weighted size of the score's normaliser.
 double weighted_size(const PointSet& s, const AlignOptions& o);
 

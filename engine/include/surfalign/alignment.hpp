@@ -130,6 +130,22 @@ struct AlignOptions {
   int coarse_iterations = 5;
   int refine_starts = 3;          // at least top_k are refined
 
+  // The last refinement (docs: "refinement and the final score"): the probe's matched
+  // points fitted onto the reference's exact SES, point to plane (each point pulled
+  // along the surface normal at its closest point), iterated; a point whose closest
+  // point lies farther than surface_cut, or whose normal turns more than
+  // surface_cut_angle from the surface's there, is left out of that round, so a partial
+  // match stays partial. Needs both molecules' surface atoms (else skipped).
+  int surface_iterations = 6;     // rounds at most; 0: no refinement on the surface
+  double surface_cut = 1.0;       // Å
+  double surface_cut_angle = 45.0;  // degrees
+  // The final score (see surface_overlap() below): a point lies on the other's surface
+  // with the weight (1 − (d / contact_tolerance)²)₊ at distance d from it.
+  double contact_tolerance = 1.0;  // Å
+  // Tversky weight of the probe's own area in Alignment::tversky (1 − this weights the
+  // reference's): near 1, a probe wholly on part of the reference scores near 1.
+  double tversky_probe_weight = 0.95;
+
   // Results.
   int top_k = 5;
   // Two solutions are distinct when the probe's atoms (its points if it has none) lie
@@ -153,6 +169,36 @@ struct Alignment {
   int start = -1;                 // index of its start: cliques first, then principal axes; -1 given
   std::string start_kind;         // "clique", "principal_axes" or "given"
   int iterations = 0;             // matching rounds, coarse + fine
+  // After the refinement on the reference's surface (0 when not done):
+  int surface_iterations = 0;     // its rounds
+  int surface_pairs = 0;          // probe points fitted in its last round
+  double surface_rmsd = 0.0;      // Å, their RMS distance to the reference's SES
+  // The final score at transform (surface_overlap(); 0 without surface atoms): the poses
+  // of a probe are ranked by similarity, best first.
+  double similarity = 0.0;        // symmetric, in [0, 1]
+  double tversky = 0.0;           // probe-weighted, in [0, 1]
+  double probe_coverage = 0.0;    // fraction of the probe's area on the reference's surface
+  double reference_coverage = 0.0;  // fraction of the reference's area on the probe's surface
+};
+
+// The final score of a pose: how much of the probe's surface lies on the reference's. A
+// probe point (area a_i, normal n_i) at distance d_i from the reference's exact SES, with
+// normal m_i there and the class of the reference atom nearest there, covers
+//   a_i · (1 − (d_i / τ)²)₊ · max(0, n_i·m_i) · [the classes of the two nearest atoms
+//   are compatible (classes_compatible)],   τ = contact_tolerance.
+// Their sum C is the patch the two surfaces share, measured on the probe; it is the same
+// patch on the reference, so with the areas A_P, A_R and I = min(C, A_R)
+//   similarity = I / (A_P + A_R − I)            (Tanimoto: symmetric, for ranking a library)
+//   tversky    = I / (β A_P + (1 − β) A_R)      (β = tversky_probe_weight: fragments)
+// both in [0, 1]. For one probe both grow with I only, so they order its poses alike.
+// Only the reference's exact surface is read (building a probe's costs more than an
+// alignment), so swapping the two molecules gives the same similarity up to how τ reads
+// the two sides of the patch. Without point_area each point counts 1 Å².
+struct SurfaceOverlap {
+  double reference_area = 0.0, probe_area = 0.0;  // Å²
+  double probe_on_reference = 0.0;  // C, Å²
+  double shared_area = 0.0;         // I, Å²
+  double similarity = 0.0, tversky = 0.0;
 };
 
 // Least-squares rigid fit: the proper rigid transform T minimising
@@ -205,6 +251,11 @@ std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference,
                                       const AlignOptions& options = {});
 Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                        const Eigen::Matrix4d& transform, const AlignOptions& options = {});
+
+// The final score of the probe under transform; throws std::invalid_argument when the
+// reference has no surface atoms.
+SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                               const Eigen::Matrix4d& transform, const AlignOptions& options = {});
 
 // The options by name, one list for the bindings and the command line (so neither
 // repeats a default): exactly one of the member pointers is set.

@@ -1,0 +1,228 @@
+// The last refinement and the final score (docs: "refinement and the final score").
+// Matching two samplings leaves the pose as precise as their spacing allows; fitting the
+// probe's matched points onto the reference's exact SES (Chen & Medioni 1992: point to
+// the tangent plane at its closest point, linearised, solved as one 6×6 system a round)
+// removes that, since the SES does not depend on how either surface was sampled. The
+// score reads the same exact surfaces, so it too is free of the sampling.
+#include "refine.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+
+namespace surfalign::detail {
+
+namespace {
+
+// Å beyond the farthest distance the refinement or the score asks about, so every query
+// they make is resolved exactly (SesDistance clamps beyond its band).
+constexpr double kBandMargin = 0.5;
+// A round moves the points by less than this (Å, at the region's radius): converged. The
+// probe's points lie on its mesh, about this far from its exact surface, so no finer
+// step is resolved.
+constexpr double kConverged = 0.01;
+// Tikhonov weight, relative to the mean diagonal of the normal equations: the motions a
+// patch leaves free (sliding along a cylinder, turning about a sphere's centre) stay
+// where the matching put them instead of drifting on rounding.
+constexpr double kDamping = 1e-6;
+// The fewest points that can fix the six degrees of freedom.
+constexpr int kMinFitPoints = 6;
+// The fit reads at most this many of the matched points, spread evenly over them (a
+// farthest-point subset): the exact surface, not their number, sets the precision, and
+// each costs a distance query a round.
+constexpr int kMaxFitPoints = 24;
+
+double sqr(double x) { return x * x; }
+
+// The closest point s of the surface to y and the outward normal m there, from the
+// nearest probe position; false where y is beyond the band or outside the SAS. Unlike
+// SesDistance::project() it does not test that the closest point is unique (a second
+// query): next to a crease either side's normal serves the fit and the score alike.
+bool closest(const SesDistance& surface, const Eigen::Vector3d& y, int slot, Eigen::Vector3d* s,
+             Eigen::Vector3d* m) {
+  const SesQuery q = surface.query_cached(y, slot);
+  if (!q.has_probe) return false;
+  const Eigen::Vector3d to_probe = q.probe - y;
+  const double len = to_probe.norm();
+  if (!(len > 0.0)) return false;
+  *m = to_probe / len;
+  *s = y - q.value * *m;
+  return true;
+}
+
+}  // namespace
+
+ExactSurface exact_surface(const SurfaceDescriptor& d, const AlignOptions& o, bool with_ses) {
+  ExactSurface s;
+  if (!d.point_area.empty())
+    s.area = d.point_area;
+  else
+    s.area.assign(d.points.size(), 1.0);
+  for (double a : s.area) s.total_area += a;
+  if (d.ses_atoms.empty() || !(d.probe_radius > 0.0)) return s;
+  if (with_ses)
+    s.ses = std::make_unique<SesDistance>(d.ses_atoms, d.ses_radii, d.probe_radius,
+                                          std::max(o.surface_cut, o.contact_tolerance) + kBandMargin);
+  s.atom_class.assign(d.ses_atoms.size(), 0);
+  if (d.point_class.empty()) return s;
+  // the nearest van der Waals sphere, as SesDistance::nearest_atom finds it: the few
+  // hundred points of a ligand against its atoms cost less than building the function
+  std::vector<int32_t> atom(d.points.size());
+  std::vector<std::array<int, 128>> votes(d.ses_atoms.size());
+  for (auto& v : votes) v.fill(0);
+  for (size_t i = 0; i < d.points.size(); ++i) {
+    double best = std::numeric_limits<double>::max();
+    for (size_t a = 0; a < d.ses_atoms.size(); ++a) {
+      const double e = (d.points[i] - d.ses_atoms[a]).norm() - d.ses_radii[a];
+      if (e < best) best = e, atom[i] = static_cast<int32_t>(a);
+    }
+    ++votes[atom[i]][d.point_class[i] & 127];
+  }
+  for (size_t a = 0; a < votes.size(); ++a)
+    s.atom_class[a] = static_cast<uint8_t>(std::max_element(votes[a].begin(), votes[a].end()) - votes[a].begin());
+  s.point_class.resize(d.points.size());
+  for (size_t i = 0; i < d.points.size(); ++i) s.point_class[i] = s.atom_class[atom[i]];
+  return s;
+}
+
+SlotPool::Lease::Lease(SlotPool& pool) : pool_(pool), slot_(-1) {
+  std::unique_lock<std::mutex> lock(pool_.mutex_);
+  pool_.freed_.wait(lock, [&] {
+    for (int i = 0; i < SesDistance::kCacheSlots; ++i)
+      if (!pool_.busy_[i]) {
+        slot_ = i;
+        return true;
+      }
+    return false;
+  });
+  pool_.busy_[slot_] = true;
+}
+
+SlotPool::Lease::~Lease() {
+  {
+    std::lock_guard<std::mutex> lock(pool_.mutex_);
+    pool_.busy_[slot_] = false;
+  }
+  pool_.freed_.notify_one();
+}
+
+SurfaceFit fit_to_surface(const SesDistance& surface, int slot, const PointSet& probe,
+                          const std::vector<double>& area, const std::vector<int32_t>& region,
+                          const Rigid& T0, const AlignOptions& o) {
+  SurfaceFit f;
+  f.T = T0;
+  if (region.empty()) return f;
+  std::vector<int32_t> subset;
+  {
+    std::vector<Eigen::Vector3d> x;
+    x.reserve(region.size());
+    for (int32_t q : region) x.push_back(probe.x[q]);
+    const std::vector<int32_t> pick = farthest_point_subset(x, kMaxFitPoints);
+    for (int32_t i : pick) subset.push_back(region[i]);
+  }
+  const std::vector<int32_t>& fitted = subset.empty() ? region : subset;
+  const double cut2 = sqr(o.surface_cut), cos_cut = std::cos(o.surface_cut_angle * M_PI / 180.0);
+  const bool normals = !probe.n.empty();
+  using Vector6d = Eigen::Matrix<double, 6, 1>;
+  using Matrix6d = Eigen::Matrix<double, 6, 6>;
+  bool converged = false;
+  for (int it = 0;; ++it) {
+    // rotations about the region's centroid keep the two halves of the step apart
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    double wc = 0.0;
+    for (int32_t q : fitted) {
+      c += area[q] * f.T(probe.x[q]);
+      wc += area[q];
+    }
+    c /= wc;
+    double radius2 = 0.0;
+    Matrix6d A = Matrix6d::Zero();
+    Vector6d b = Vector6d::Zero();
+    double sw = 0.0, s2 = 0.0;
+    int k = 0;
+    for (int32_t q : fitted) {
+      const Eigen::Vector3d y = f.T(probe.x[q]);
+      Eigen::Vector3d s, m;
+      if (!closest(surface, y, slot, &s, &m)) continue;
+      const Eigen::Vector3d d = y - s;
+      if (d.squaredNorm() > cut2) continue;
+      if (normals && m.dot(f.T.R * probe.n[q]) < cos_cut) continue;
+      Vector6d J;
+      J.head<3>() = (y - c).cross(m);
+      J.tail<3>() = m;
+      const double w = area[q];
+      A.noalias() += w * J * J.transpose();
+      b.noalias() -= (w * m.dot(d)) * J;
+      s2 += w * d.squaredNorm();
+      sw += w;
+      radius2 = std::max(radius2, (y - c).squaredNorm());
+      ++k;
+    }
+    f.iterations = it;
+    f.pairs = k;
+    f.rmsd = sw > 0.0 ? std::sqrt(s2 / sw) : 0.0;
+    if (converged || it >= o.surface_iterations || k < kMinFitPoints) break;
+    A.diagonal().array() += kDamping * A.trace() / 6.0;
+    const Vector6d x = A.ldlt().solve(b);
+    if (!x.allFinite()) break;
+    const Eigen::Vector3d w = x.head<3>(), v = x.tail<3>();
+    const double angle = w.norm();
+    const Eigen::Matrix3d Rw =
+        angle > 0.0 ? Eigen::AngleAxisd(angle, w / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
+    f.T.R = Rw * f.T.R;
+    f.T.t = Rw * (f.T.t - c) + c + v;
+    converged = angle * std::sqrt(radius2) + v.norm() < kConverged;
+  }
+  return f;
+}
+
+namespace {
+
+// Σ over the points of `pts` (moved into the frame of `other` by M) of what each covers
+// of other's surface (SurfaceOverlap's formula).
+double covered(const ExactSurface& other, int slot, const PointSet& pts, const ExactSurface& own,
+               const Rigid& M, const AlignOptions& o) {
+  const std::vector<double>& area = own.area;
+  const SesDistance& surface = *other.ses;
+  const double tau2 = sqr(o.contact_tolerance);
+  const bool classes = o.match_classes;
+  double sum = 0.0;
+  for (int i = 0; i < pts.size(); ++i) {
+    const Eigen::Vector3d y = M(pts.x[i]);
+    Eigen::Vector3d s, m;
+    if (!closest(surface, y, slot, &s, &m)) continue;
+    const double d2 = (y - s).squaredNorm();
+    if (d2 >= tau2) continue;
+    double w = area[i] * (1.0 - d2 / tau2);
+    if (!pts.n.empty()) w *= std::max(0.0, m.dot(M.R * pts.n[i]));
+    if (!(w > 0.0)) continue;
+    if (classes && !own.point_class.empty() && !other.atom_class.empty() &&
+        !classes_compatible(own.point_class[i], other.atom_class[surface.nearest_atom_cached(s, slot)]))
+      continue;
+    sum += w;
+  }
+  return sum;
+}
+
+}  // namespace
+
+SurfaceOverlap overlap(const ExactSurface& ref_surface, int ref_slot, const PointSet& probe,
+                       const ExactSurface& probe_surface, const Rigid& T, const AlignOptions& o) {
+  SurfaceOverlap out;
+  out.reference_area = ref_surface.total_area;
+  out.probe_area = probe_surface.total_area;
+  const double a_p = out.probe_area, a_r = out.reference_area;
+  if (!ref_surface.ses || !(a_p > 0.0 && a_r > 0.0)) return out;
+  out.probe_on_reference = covered(ref_surface, ref_slot, probe, probe_surface, T, o);
+  out.shared_area = std::min(out.probe_on_reference, a_r);
+  const double beta = o.tversky_probe_weight;
+  out.similarity = out.shared_area / (a_p + a_r - out.shared_area);
+  out.tversky = out.shared_area / (beta * a_p + (1.0 - beta) * a_r);
+  return out;
+}
+
+}  // namespace surfalign::detail

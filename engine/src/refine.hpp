@@ -1,0 +1,75 @@
+// The last stage of an alignment (private): the probe's matched points fitted onto the
+// reference's exact SES (point-to-plane ICP, trimmed), and the final score from each
+// molecule's area lying on the other's surface.
+#pragma once
+
+#include "matching.hpp"
+#include "surfalign/alignment.hpp"
+#include "surfalign/ses.hpp"
+
+#include <array>
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <vector>
+
+namespace surfalign::detail {
+
+// What the refinement and the score read of a molecule besides its points: its exact
+// SES (only the reference's is built: a SesDistance costs several alignments), the
+// points' areas and the class of each surface atom.
+struct ExactSurface {
+  std::unique_ptr<SesDistance> ses;  // null: not built, or no surface atoms
+  std::vector<double> area;          // per point, Å² (1 each without point_area)
+  double total_area = 0.0;
+  // Per surface atom: the point class most of the points nearest to it have (0: none),
+  // so that the class of any place on the surface is that of its nearest atom whatever
+  // the sampling; and per point, the class of its nearest atom.
+  std::vector<uint8_t> atom_class;
+  std::vector<uint8_t> point_class;
+};
+// with_ses: build the distance function (its band covers every query made of it).
+ExactSurface exact_surface(const SurfaceDescriptor& d, const AlignOptions& o, bool with_ses);
+
+// One of SesDistance::kCacheSlots per thread: a call takes a free slot for as long as it
+// queries and gives it back, waiting while all are taken.
+class SlotPool {
+ public:
+  class Lease {
+   public:
+    Lease(SlotPool& pool);
+    ~Lease();
+    Lease(const Lease&) = delete;
+    Lease& operator=(const Lease&) = delete;
+    int slot() const { return slot_; }
+
+   private:
+    SlotPool& pool_;
+    int slot_;
+  };
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable freed_;
+  std::array<bool, SesDistance::kCacheSlots> busy_{};
+};
+
+struct SurfaceFit {
+  Rigid T;
+  int iterations = 0;
+  int pairs = 0;       // points kept in the last round
+  double rmsd = 0.0;   // Å, their RMS point-to-surface distance at T
+};
+
+// Point-to-plane ICP of the probe's points `region` (moved by T0) onto `surface`, each
+// point weighted by its area.
+SurfaceFit fit_to_surface(const SesDistance& surface, int slot, const PointSet& probe,
+                          const std::vector<double>& area, const std::vector<int32_t>& region,
+                          const Rigid& T0, const AlignOptions& o);
+
+// The final score of the probe moved by T, as SurfaceOverlap documents it, read on the
+// reference's surface (which must have its ses).
+SurfaceOverlap overlap(const ExactSurface& ref_surface, int ref_slot, const PointSet& probe,
+                       const ExactSurface& probe_surface, const Rigid& T, const AlignOptions& o);
+
+}  // namespace surfalign::detail

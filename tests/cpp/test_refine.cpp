@@ -1,0 +1,218 @@
+// The last refinement (the probe's matched points fitted onto the reference's exact SES)
+// and the final score, on real surfaces: the SES mesh and uniform points of small
+// synthetic molecules (atom chains), so that a moved copy is a new sampling.
+#include "surfalign/alignment.hpp"
+#include "surfalign/points.hpp"
+#include "surfalign/surface.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <vector>
+
+namespace {
+
+using surfalign::AlignOptions;
+using surfalign::SurfaceDescriptor;
+using Eigen::Matrix3d;
+using Eigen::Matrix4d;
+using Eigen::Vector3d;
+
+constexpr double kProbe = 1.4;
+
+Matrix4d rigid(const Vector3d& axis, double angle, const Vector3d& t) {
+  Matrix4d m = Matrix4d::Identity();
+  m.topLeftCorner<3, 3>() = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
+  m.topRightCorner<3, 1>() = t;
+  return m;
+}
+
+Vector3d apply(const Matrix4d& m, const Vector3d& x) {
+  return m.topLeftCorner<3, 3>() * x + m.topRightCorner<3, 1>();
+}
+
+double rms_after(const std::vector<Vector3d>& x, const Matrix4d& a, const std::vector<Vector3d>& truth) {
+  double s = 0.0;
+  for (size_t i = 0; i < x.size(); ++i) s += (apply(a, x[i]) - truth[i]).squaredNorm();
+  return std::sqrt(s / x.size());
+}
+
+// A self-avoiding chain of atoms 1.5 Å apart with a branch now and then.
+std::vector<Vector3d> chain(int n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::vector<Vector3d> atoms{Vector3d::Zero()};
+  while (static_cast<int>(atoms.size()) < n) {
+    const Vector3d dir = Vector3d(g(rng), g(rng), g(rng)).normalized();
+    const int from = atoms.size() > 3 && g(rng) > 1.0 ? static_cast<int>(atoms.size()) - 3
+                                                      : static_cast<int>(atoms.size()) - 1;
+    const Vector3d c = atoms[from] + 1.5 * dir;
+    bool ok = true;
+    for (size_t j = 0; j < atoms.size(); ++j)
+      if (static_cast<int>(j) != from && (atoms[j] - c).norm() < 2.4) ok = false;
+    if (ok) atoms.push_back(c);
+  }
+  return atoms;
+}
+
+// The descriptor of atoms as the pipeline prepares it: the SES mesh, uniform points at
+// 2 Å, their cell areas, a class per point from its nearest atom.
+SurfaceDescriptor prepared(const std::vector<Vector3d>& atoms) {
+  const int32_t classes[3] = {surfalign::point_apolar, surfalign::point_donor, surfalign::point_acceptor};
+  const std::vector<double> radii(atoms.size(), 1.7);
+  surfalign::SurfaceOptions so;
+  so.probe_radius = kProbe;
+  so.threads = 1;
+  const surfalign::SurfaceMesh mesh = surfalign::ses_mesh(atoms, radii, so);
+  const surfalign::SurfacePoints p = surfalign::uniform_points(mesh.mesh, mesh.nearest_atom);
+  SurfaceDescriptor d;
+  d.points = p.positions;
+  d.normals = p.normals;
+  d.point_area = p.cell_area;
+  for (int32_t a : p.nearest_atom) d.point_class.push_back(classes[(a < 0 ? 0 : a) % 3]);
+  d.atom_xyz = atoms;
+  for (size_t a = 0; a < atoms.size(); ++a) d.atom_type.push_back(static_cast<int32_t>(a % 3));
+  d.ses_atoms = atoms;
+  d.ses_radii = radii;
+  d.probe_radius = kProbe;
+  return d;
+}
+
+// Coordinates moved by T and written with 4 decimals, as a file would hold them.
+std::vector<Vector3d> moved_and_rounded(const std::vector<Vector3d>& x, const Matrix4d& T) {
+  std::vector<Vector3d> out;
+  for (const auto& p : x) {
+    Vector3d y = apply(T, p);
+    for (int k = 0; k < 3; ++k) y[k] = std::round(y[k] * 1e4) / 1e4;
+    out.push_back(y);
+  }
+  return out;
+}
+
+class Refinement : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    atoms_ = new std::vector<Vector3d>(chain(12, 5));
+    ref_ = new SurfaceDescriptor(prepared(*atoms_));
+  }
+  static void TearDownTestSuite() {
+    delete atoms_;
+    delete ref_;
+  }
+  static std::vector<Vector3d>* atoms_;
+  static SurfaceDescriptor* ref_;
+};
+std::vector<Vector3d>* Refinement::atoms_ = nullptr;
+SurfaceDescriptor* Refinement::ref_ = nullptr;
+
+// The matched pose of a new sampling is as good as the spacing allows (a few tenths of an
+// Å); on the exact surface it lands on itself.
+TEST_F(Refinement, MovedCopyWithNewSamplingLandsOnItself) {
+  const Matrix4d M = rigid({1, -2, 0.5}, 2.1, {3.3, -1.2, 7.9});
+  const std::vector<Vector3d> moved = moved_and_rounded(*atoms_, M);
+  const SurfaceDescriptor probe = prepared(moved);
+  AlignOptions without;
+  without.surface_iterations = 0;
+  const auto a = surfalign::align_surfaces(*ref_, probe);
+  const auto b = surfalign::align_surfaces(*ref_, probe, without);
+  ASSERT_FALSE(a.empty());
+  ASSERT_FALSE(b.empty());
+  const double refined = rms_after(moved, a[0].transform, *atoms_);
+  const double matched = rms_after(moved, b[0].transform, *atoms_);
+  EXPECT_LT(refined, 0.05) << "matched only: " << matched;
+  EXPECT_LT(refined, matched);
+  EXPECT_GT(a[0].surface_iterations, 0);
+  EXPECT_LT(a[0].surface_rmsd, 0.05);
+  // a copy covers itself: the final score is near 1 and ranks this pose first
+  EXPECT_GT(a[0].similarity, 0.9);
+  EXPECT_GT(a[0].probe_coverage, 0.9);
+  EXPECT_GT(a[0].reference_coverage, 0.9);
+  for (size_t i = 1; i < a.size(); ++i) EXPECT_LE(a[i].similarity, a[0].similarity);
+}
+
+// A fragment (the first atoms of the chain, sampled on its own: its surface closes where
+// the parent's goes on) refined from near its place stays there: the points off the
+// parent's surface are cut, not pulled onto it.
+TEST_F(Refinement, PartialMatchStaysPartial) {
+  const std::vector<Vector3d> part(atoms_->begin(), atoms_->begin() + 5);
+  const Matrix4d M = rigid({0.3, 1, -1}, -0.9, {-4.0, 2.5, 1.0});
+  const std::vector<Vector3d> moved = moved_and_rounded(part, M);
+  const SurfaceDescriptor probe = prepared(moved);
+  const Matrix4d off = rigid({1, 1, 0}, 0.08, {0.25, -0.15, 0.1}) * M.inverse();
+  surfalign::Aligner aligner(*ref_);
+  const surfalign::Alignment r = aligner.refine(probe, off);
+  EXPECT_LT(rms_after(moved, r.transform, part), 0.15)
+      << "started " << rms_after(moved, off, part) << " Å off";
+  EXPECT_GT(r.surface_pairs, 0);
+  EXPECT_LT(r.surface_pairs, static_cast<int>(probe.points.size()));
+  // most of the fragment lies on its parent, a small part of the parent on the fragment
+  EXPECT_GT(r.probe_coverage, 0.5);
+  EXPECT_LT(r.reference_coverage, 0.6);
+  EXPECT_GT(r.tversky, r.similarity);
+}
+
+TEST_F(Refinement, ScoreIsBoundedAndSymmetric) {
+  const std::vector<Vector3d> part(atoms_->begin(), atoms_->begin() + 6);
+  const SurfaceDescriptor frag = prepared(part);
+  AlignOptions o, swapped;
+  swapped.tversky_probe_weight = 1.0 - o.tversky_probe_weight;
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g(0.0, 1.0);
+  for (int k = 0; k < 6; ++k) {
+    const Matrix4d T = k == 0 ? Matrix4d::Identity()
+                              : rigid({g(rng), g(rng), g(rng)}, 0.1 * k * g(rng), 0.2 * k * Vector3d(g(rng), g(rng), g(rng)));
+    const auto a = surfalign::surface_overlap(*ref_, frag, T, o);
+    const auto b = surfalign::surface_overlap(frag, *ref_, T.inverse(), swapped);
+    for (double v : {a.similarity, a.tversky, b.similarity, b.tversky}) {
+      EXPECT_GE(v, 0.0);
+      EXPECT_LE(v, 1.0);
+    }
+    EXPECT_EQ(a.shared_area, std::min(a.probe_on_reference, a.reference_area));
+    // the shared patch measured on either side: the same up to the tolerance's reading
+    printf("DBG %d %f %f %f %f\n", k, a.shared_area, b.shared_area, a.similarity, b.similarity);
+    EXPECT_NEAR(a.shared_area, b.shared_area, 0.05 * a.probe_area) << k;
+    EXPECT_NEAR(a.similarity, b.similarity, 0.03) << k;
+    EXPECT_NEAR(a.tversky, b.tversky, 0.05) << k;
+    EXPECT_LE(a.similarity, a.tversky + 1e-12);  // the small probe is weighted: it scores higher
+    if (k == 0) {
+      // the fragment in its place: most of it lies on the parent, a small part of the parent on it
+      EXPECT_GT(a.shared_area / a.probe_area, 0.6);
+      EXPECT_GT(a.tversky, 0.6);
+      EXPECT_LT(a.similarity, 0.7);
+    }
+  }
+  // itself: 1 (up to the mesh); far away: 0
+  const auto self = surfalign::surface_overlap(*ref_, *ref_, Matrix4d::Identity(), o);
+  EXPECT_GT(self.similarity, 0.97);
+  EXPECT_LE(self.similarity, 1.0);
+  EXPECT_NEAR(self.similarity, self.tversky, 0.02);
+  const auto far = surfalign::surface_overlap(*ref_, frag, rigid({0, 0, 1}, 0.0, {30, 0, 0}), o);
+  EXPECT_EQ(far.similarity, 0.0);
+  EXPECT_EQ(far.tversky, 0.0);
+}
+
+// An exact overlay scores above the same overlay 0.3 Å off, for every probe.
+TEST_F(Refinement, ScoreSeparatesExactFromApproximateOverlays) {
+  const auto exact = surfalign::surface_overlap(*ref_, *ref_, Matrix4d::Identity());
+  const auto approx = surfalign::surface_overlap(*ref_, *ref_, rigid({0, 0, 1}, 0.0, {0.3, 0.0, 0.0}));
+  EXPECT_GT(exact.similarity - approx.similarity, 0.15);
+}
+
+TEST_F(Refinement, WithoutSurfaceAtomsTheScoreIsRefused) {
+  SurfaceDescriptor bare = *ref_;
+  bare.ses_atoms.clear();
+  bare.ses_radii.clear();
+  bare.probe_radius = 0.0;
+  EXPECT_THROW(surfalign::surface_overlap(bare, *ref_, Matrix4d::Identity()), std::invalid_argument);
+  // the alignment still runs, on the matching alone
+  const auto a = surfalign::align_surfaces(bare, *ref_);
+  ASSERT_FALSE(a.empty());
+  EXPECT_EQ(a[0].surface_iterations, 0);
+  EXPECT_EQ(a[0].similarity, 0.0);
+}
+
+}  // namespace
