@@ -18,7 +18,8 @@ using IntsIn = nb::ndarray<const int32_t, nb::shape<-1>, nb::c_contig, nb::devic
 using TransformIn = nb::ndarray<const double, nb::shape<4, 4>, nb::c_contig, nb::device::cpu>;
 
 constexpr const char* kKeys[] = {"points",    "normals",       "point_class", "potential",
-                                 "lipophilicity", "shape_index", "atom_xyz",    "atom_type"};
+                                 "lipophilicity", "shape_index", "atom_xyz",    "atom_type",
+                                 "ses_atoms", "ses_radii", "probe_radius", "point_area"};
 
 std::string key_list() {
   std::string s;
@@ -62,6 +63,10 @@ SurfaceDescriptor descriptor_of(const nb::dict& d, const std::string& what) {
   if (lookup(d, "potential", what, "an (n,) float64 array", &values)) s.potential = to_vector(values);
   if (lookup(d, "lipophilicity", what, "an (n,) float64 array", &values)) s.lipophilicity = to_vector(values);
   if (lookup(d, "shape_index", what, "an (n,) float64 array", &values)) s.shape_index = to_vector(values);
+  if (lookup(d, "ses_atoms", what, "an (a, 3) float64 array", &xyz)) s.ses_atoms = to_points(xyz);
+  if (lookup(d, "ses_radii", what, "an (a,) float64 array", &values)) s.ses_radii = to_vector(values);
+  if (lookup(d, "point_area", what, "an (n,) float64 array", &values)) s.point_area = to_vector(values);
+  lookup(d, "probe_radius", what, "a number (Å)", &s.probe_radius);
   return s;
 }
 
@@ -126,6 +131,13 @@ nb::dict alignment_to_dict(Alignment&& a) {
   d["start"] = a.start;
   d["start_kind"] = a.start_kind;
   d["iterations"] = a.iterations;
+  d["surface_iterations"] = a.surface_iterations;
+  d["surface_pairs"] = a.surface_pairs;
+  d["surface_rmsd"] = a.surface_rmsd;
+  d["similarity"] = a.similarity;
+  d["tversky"] = a.tversky;
+  d["probe_coverage"] = a.probe_coverage;
+  d["reference_coverage"] = a.reference_coverage;
   return d;
 }
 
@@ -139,12 +151,16 @@ const char* kDescriptorDoc =
     "A molecule is a dict of NumPy arrays: points (n, 3) float64 (required), normals\n"
     "(n, 3) float64, point_class (n,) int32 (bits of point_class_bits()), potential,\n"
     "lipophilicity, shape_index (n,) float64, atom_xyz (m, 3) float64 (heavy atoms, for\n"
-    "the starts), atom_type (m,) int32 (atoms may correspond when equal); absent or None\n"
-    "means not used. Options are keywords named as in align_defaults(), whose values\n"
+    "the starts), atom_type (m,) int32 (atoms may correspond when equal), ses_atoms (a, 3)\n"
+    "and ses_radii (a,) float64 and probe_radius (Å; the atoms the SES was built from, for\n"
+    "the last refinement and the final score), point_area (n,) float64 (Å²); absent or\n"
+    "None means not used. Options are keywords named as in align_defaults(), whose values\n"
     "are the defaults (documented in surfalign/alignment.hpp). Each alignment is a dict:\n"
     "transform (4, 4) float64 applied to the probe, score, rmsd (Å), n_matched,\n"
     "matched_weight (the score's k), matched (k, 2) int32 (reference point, probe\n"
-    "point), start, start_kind, iterations.";
+    "point), start, start_kind, iterations, surface_iterations, surface_pairs,\n"
+    "surface_rmsd (Å), similarity, tversky, probe_coverage, reference_coverage (the\n"
+    "final score, see surface_overlap).";
 
 // Aligner::match and Aligner::refine: a probe and a starting pose in, one alignment out.
 template <Alignment (Aligner::*method)(const SurfaceDescriptor&, const Eigen::Matrix4d&) const>
@@ -199,6 +215,34 @@ void add_alignment(nb::module_& m) {
       nb::arg("reference"), nb::arg("probe"), nb::arg("transform"), nb::arg("options"),
       "One matching of the probe, moved by transform (4, 4), onto the reference, no refit:\n"
       "the score of a given pose. Same dicts and options as align_surfaces.");
+
+  m.def(
+      "surface_overlap",
+      [](const nb::dict& reference, const nb::dict& probe, const TransformIn& transform,
+         const nb::kwargs& kw) {
+        const AlignOptions o = options_of(kw);
+        SurfaceDescriptor r = descriptor_of(reference, "the reference");
+        SurfaceDescriptor p = descriptor_of(probe, "the probe");
+        const Eigen::Matrix4d t = transform_of(transform);
+        SurfaceOverlap v;
+        {
+          nb::gil_scoped_release release;
+          v = surface_overlap(r, p, t, o);
+        }
+        nb::dict d;
+        d["reference_area"] = v.reference_area;
+        d["probe_area"] = v.probe_area;
+        d["probe_on_reference"] = v.probe_on_reference;
+        d["shared_area"] = v.shared_area;
+        d["similarity"] = v.similarity;
+        d["tversky"] = v.tversky;
+        return d;
+      },
+      nb::arg("reference"), nb::arg("probe"), nb::arg("transform"), nb::arg("options"),
+      "The final score of the probe moved by transform (4, 4): areas (Å²), the probe's area\n"
+      "on the reference's surface, the shared area, similarity (symmetric) and tversky\n"
+      "(probe-weighted); the formula is in surfalign/alignment.hpp. The reference needs\n"
+      "ses_atoms.");
 
   m.def(
       "kabsch",

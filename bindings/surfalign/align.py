@@ -100,6 +100,11 @@ class PreparedMolecule:
                 "atom_xyz": c(self.molecule.xyz[self.heavy_atoms], dtype=np.float64)
                 .reshape(-1, 3),
                 "atom_type": c(self.atom_type, dtype=np.int32),
+                # the surface itself, for the last refinement and the final score
+                "ses_atoms": c(self.molecule.xyz, dtype=np.float64).reshape(-1, 3),
+                "ses_radii": c(self.molecule.radii, dtype=np.float64),
+                "probe_radius": float(self.parameters["probe_radius"]),
+                "point_area": c(self.cell_area, dtype=np.float64),
             }
         return self._descriptor
 
@@ -205,9 +210,9 @@ class Alignment:
     (x -> R x + t) into the reference frame; matched holds (reference point, probe
     point) index pairs, the corresponding surface regions."""
 
-    rank: int                   # 1 = best
+    rank: int                   # 1 = best, by similarity
     transform: np.ndarray       # (4, 4)
-    score: float
+    score: float                # the paper's k/N·exp(−α·rmsd) at transform
     rmsd: float                 # Å, over the matched point pairs
     n_matched: int
     matched: np.ndarray         # (k, 2) int32
@@ -215,6 +220,12 @@ class Alignment:
     start_kind: str
     reference: PreparedMolecule = field(repr=False)
     probe: PreparedMolecule = field(repr=False)
+    # the final score (engine: surface_overlap in surfalign/alignment.hpp)
+    similarity: float = 0.0     # symmetric, in [0, 1]: ranks poses and library molecules
+    tversky: float = 0.0        # probe-weighted, in [0, 1]: fragment searches
+    probe_coverage: float = 0.0       # fraction of the probe's area on the reference's SES
+    reference_coverage: float = 0.0   # fraction of the reference's area on the probe's SES
+    surface_rmsd: float = 0.0   # Å, refined points to the reference's SES
 
     def aligned_xyz(self) -> np.ndarray:
         """The probe's atom coordinates in the reference frame."""
@@ -253,9 +264,12 @@ class Alignment:
         return mol
 
     def to_dict(self, matched: bool = True) -> dict:
-        """The record of the CLI's JSON: rank, score, rmsd, n_matched, transform,
-        matched (and start)."""
-        d = {"rank": self.rank, "score": self.score, "rmsd": self.rmsd,
+        """The record of the CLI's JSON: rank, the final score (similarity, tversky,
+        coverages), the paper's score, rmsd, n_matched, transform, matched (and start)."""
+        d = {"rank": self.rank, "similarity": self.similarity, "tversky": self.tversky,
+             "probe_coverage": self.probe_coverage,
+             "reference_coverage": self.reference_coverage, "score": self.score,
+             "rmsd": self.rmsd, "surface_rmsd": self.surface_rmsd,
              "n_matched": self.n_matched,
              "transform": [[float(v) for v in row] for row in self.transform],
              "start": self.start, "start_kind": self.start_kind}
@@ -296,7 +310,11 @@ def _alignments(results, reference: PreparedMolecule, probe: PreparedMolecule) -
             rank=rank, transform=np.asarray(r["transform"], dtype=np.float64).reshape(4, 4),
             score=float(r["score"]), rmsd=float(r["rmsd"]), n_matched=int(r["n_matched"]),
             matched=matched, start=int(r.get("start", -1)),
-            start_kind=str(r.get("start_kind", "")), reference=reference, probe=probe))
+            start_kind=str(r.get("start_kind", "")), reference=reference, probe=probe,
+            similarity=float(r.get("similarity", 0.0)), tversky=float(r.get("tversky", 0.0)),
+            probe_coverage=float(r.get("probe_coverage", 0.0)),
+            reference_coverage=float(r.get("reference_coverage", 0.0)),
+            surface_rmsd=float(r.get("surface_rmsd", 0.0))))
     return out
 
 
