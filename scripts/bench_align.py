@@ -21,6 +21,22 @@ Sets (../shared/data, relative to the repository):
            atoms, cut out, in a random pose, onto its parent (< 1 Å to its place there)
   partial_all  the same for every ring system of 6 or more heavy atoms (harder: many
            are a toluene or a phenol, and the parent has two such rings)
+  self_ccdc  --ligands CCDC crystal ligands (a seeded sample), each moved by a random
+           rigid motion, written to an SDF file and read back (so surfalign samples the
+           copy anew), onto the original (< 0.5 Å)
+  fragments  --fragments BRICS fragments of CCDC ligands: connected pieces of one to
+           three BRICS units of 8 heavy atoms up to 60 % of the parent, cut bonds capped
+           with H, a seeded sample (at most 3 per parent), in a random pose, onto the
+           parent (< 1 Å to the fragment's place there)
+  conformers  the second seeded ETKDG conformer of --ligands CCDC ligands, in a random
+           pose, onto the first; success: the RMSD to the first conformer exceeds the
+           best rigid superposition's (rdMolAlign.GetBestRMS) by < 0.5 Å
+  dude     DUD-E FABP4: the crystal ligand against all actives (the first record of
+           each) and a seeded sample of --decoys decoys, their given conformers, the same
+           for every tool: ROC AUC and EF1 % of surfalign's final score (similarity,
+           rank 1), of the paper's score and of rdShapeAlign shape and colour
+For every pose set, surfalign's rank 1 is shown next to the best of its top 5 (the gap
+its ranking leaves).
 Same site: centroids closer than 4 Å; chain copies and alternate locations of one
 compound (equal canonical SMILES) are no pair. Fragment and FEP pairs are sampled with
 a fixed seed (--pairs per set).
@@ -45,11 +61,12 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import gzip
 import json
 import os
 import pickle
-import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -57,31 +74,34 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")      # per-core figures
 
 import numpy as np
 from rdkit import Chem, RDLogger, rdBase
-from rdkit.Chem import rdMolAlign, rdShapeAlign
+from rdkit.Chem import BRICS, AllChem, rdMolAlign, rdShapeAlign
 from rdkit.Geometry import Point3D
 
 import surfalign
 from surfalign import align_defaults, prepare
 from surfalign import align as surfalign_align
 
-from bench_common import machine  # scripts/ is on sys.path when a script runs
+# scripts/ is on sys.path when a script runs
+from bench_common import DATA, REPO, machine, median, random_motion, versions
 
 RDLogger.DisableLog("rdApp.*")
 
-REPO = Path(__file__).resolve().parent.parent
-DATA = REPO / ".." / "shared" / "data"
 PKA = DATA / "rdkit_testdata_alignment" / "P17612_PKA_crystal_ligands.sdf"
 BZR = DATA / "rdkit_testdata_alignment" / "bzr_data.sdf"
 MAC1 = DATA / "fragmenstein_mac1_hits" / "mac1_mols"
 EV = DATA / "xchem_fragment_hits_enterovirus"
 FEP = DATA / "fep_plus_benchmark_congeneric" / "jacs_set"
 FEP_SERIES = ("tyk2", "cdk2", "p38", "thrombin_core", "ptp1b", "bace")
+CCDC = DATA / "ccdc_protein_ligand_complexes_2025_ligands" / "ligands"
+DUDE = DATA / "dude_fabp4" / "fabp4"
 
-ALL_SETS = ("self", "pka", "mac1", "ev", "fep", "bzr", "partial", "partial_all")
+ALL_SETS = ("self", "pka", "mac1", "ev", "fep", "bzr", "partial", "partial_all",
+            "self_ccdc", "fragments", "conformers", "dude")
+POSE_TOP = 5        # surfalign poses kept per pair: rank 1 and the best of these
 ALL_TOOLS = ("surfalign", "shape", "color", "o3a")
 TOOL_LABELS = {"surfalign": "surfalign", "shape": "rdShapeAlign shape",
                "color": "rdShapeAlign color", "o3a": "O3A"}
-THRESHOLDS = {"self": 0.5, "partial": 1.0}
+THRESHOLDS = {"self": 0.5, "partial": 1.0, "fragments": 1.0, "conformers": 0.5}
 SAME_SITE = 4.0     # Å between centroids
 
 
@@ -112,15 +132,8 @@ def canonical(mol) -> str:
 
 def random_pose(mol, rng) -> Chem.Mol:
     """A copy of mol turned by a uniformly random rotation about its centroid and moved
-    by up to 5 Å."""
-    q = rng.normal(size=4)
-    q /= np.linalg.norm(q)
-    w, x, y, z = q
-    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-    shift = rng.normal(size=3)
-    shift *= rng.uniform(0, 5.0) / np.linalg.norm(shift)
+    (bench_common.random_motion)."""
+    rot, shift = random_motion(rng)
     out = Chem.Mol(mol)
     conf = out.GetConformer()
     xyz = conf.GetPositions()
@@ -146,11 +159,13 @@ def heavy_rmsd(aligned, truth) -> float:
 # ------------------------------------------------------------------------- the sets
 
 class Case:
-    def __init__(self, set_name, label, ref, truth, threshold, key):
+    def __init__(self, set_name, label, ref, truth, threshold, key, probe=None, offset=0.0):
         self.set_name, self.label = set_name, label
         self.ref, self.truth = ref, truth            # crystal reference, probe's true pose
         self.threshold = threshold
         self.key = key                               # for the random pose and the cache
+        self.probe = probe      # the probe as given to every tool (None: truth, moved)
+        self.offset = offset    # Å subtracted from the RMSD before the threshold
 
 
 def pka_ligands():
@@ -314,6 +329,139 @@ def set_partial(ligands, every=False):
     return cases
 
 
+def ccdc_ligands(n, rng):
+    """A seeded sample of n readable CCDC ligands (name, Mol with hydrogens)."""
+    paths = sorted(CCDC.glob("*.mol2"))
+    out = []
+    for k in rng.permutation(len(paths)):
+        records = read(paths[k])
+        if records:
+            out.append((paths[k].name.split("_ligand")[0], records[0][1]))
+        if len(out) == n:
+            break
+    return out
+
+
+def set_self_ccdc(ligands, rng, folder):
+    """Each ligand moved, written to an SDF file and read back as surfalign reads it."""
+    cases = []
+    for name, mol in ligands:
+        path = Path(folder) / f"{name}_moved.sdf"
+        with Chem.SDWriter(str(path)) as w:
+            w.write(random_pose(mol, rng))
+        moved = read(path)[0][1]
+        cases.append(Case("self_ccdc", name, mol, mol, THRESHOLDS["self"],
+                          f"self_ccdc/{name}", probe=moved))
+    return cases
+
+
+def brics_fragments(mol, min_heavy=8, max_fraction=0.6, max_units=3):
+    """Connected unions of one to max_units BRICS units of mol (hydrogens kept), with
+    min_heavy heavy atoms up to max_fraction of the parent's, as atom index sets."""
+    heavy = [a.GetIdx() for a in mol.GetAtoms() if a.GetAtomicNum() > 1]
+    cut = {frozenset(b) for b, _ in BRICS.FindBRICSBonds(mol)}
+    unit = {}                                       # heavy atom -> BRICS unit
+    for start in heavy:
+        if start in unit:
+            continue
+        stack, u = [start], len(set(unit.values()))
+        while stack:
+            i = stack.pop()
+            if i in unit:
+                continue
+            unit[i] = u
+            for nb in mol.GetAtomWithIdx(i).GetNeighbors():
+                j = nb.GetIdx()
+                if nb.GetAtomicNum() > 1 and j not in unit and frozenset((i, j)) not in cut:
+                    stack.append(j)
+    n_units = len(set(unit.values()))
+    members = [[i for i in heavy if unit[i] == u] for u in range(n_units)]
+    links = {u: set() for u in range(n_units)}
+    for b in cut:
+        i, j = tuple(b)
+        links[unit[i]].add(unit[j])
+        links[unit[j]].add(unit[i])
+    found, frontier = set(), {frozenset([u]) for u in range(n_units)}
+    for _ in range(max_units):
+        found |= frontier
+        frontier = {f | {v} for f in frontier for u in f for v in links[u] if v not in f}
+    out = []
+    limit = max_fraction * len(heavy)
+    for f in sorted(found, key=sorted):
+        atoms = {i for u in f for i in members[u]}
+        if min_heavy <= len(atoms) <= limit:
+            out.append(atoms)
+    return out
+
+
+def set_fragments(ligands, rng, n_fragments, per_parent=3):
+    cases = []
+    for name, mol in ligands:
+        frags = []
+        for atoms in brics_fragments(mol):
+            keep = set(atoms)
+            for i in atoms:
+                keep |= {nb.GetIdx() for nb in mol.GetAtomWithIdx(i).GetNeighbors()
+                         if nb.GetAtomicNum() == 1}
+            frag = _cut(mol, keep)
+            if frag is not None:
+                frags.append(frag)
+        for k in sorted(rng.permutation(len(frags))[:per_parent]):
+            f = frags[k]
+            cases.append(Case("fragments", f"{name}<-brics{k}({f.GetNumHeavyAtoms()})", mol,
+                              f, THRESHOLDS["fragments"], f"fragments/{name}/{k}"))
+        if len(cases) >= n_fragments:
+            break
+    return cases[:n_fragments]
+
+
+def set_conformers(ligands, seed):
+    """Two seeded ETKDG conformers per ligand: the second (posed at random by run_set)
+    onto the first; offset is their best rigid superposition's RMSD."""
+    cases = []
+    for name, mol in ligands:
+        m = Chem.Mol(mol)
+        m.RemoveAllConformers()
+        params = AllChem.ETKDGv3()
+        params.randomSeed = seed
+        try:
+            ids = list(AllChem.EmbedMultipleConfs(m, 2, params))
+        except Exception:       # noqa: BLE001
+            ids = []
+        if len(ids) < 2:
+            continue
+        first, second = Chem.Mol(m, confId=ids[0]), Chem.Mol(m, confId=ids[1])
+        for x, cid in ((first, ids[0]), (second, ids[1])):
+            keep = x.GetConformer(cid)
+            for c in [c.GetId() for c in x.GetConformers() if c.GetId() != cid]:
+                x.RemoveConformer(c)
+            keep.SetId(0)
+        best = rdMolAlign.GetBestRMS(Chem.RemoveHs(Chem.Mol(second)), Chem.RemoveHs(first))
+        cases.append(Case("conformers", name, first, first, THRESHOLDS["conformers"],
+                          f"conformers/{name}", probe=None, offset=best))
+        cases[-1].moving = second
+    return cases
+
+
+def dude_molecules(rng, n_decoys):
+    """(crystal ligand, [(name, Mol, is_active)]): every active (first record per name)
+    and a seeded sample of n_decoys decoys, as given (one conformer each)."""
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, active in (("actives_final", True), ("decoys_final", False)):
+            path = Path(tmp) / f"{label}.mol2"
+            path.write_bytes(gzip.decompress((DUDE / f"{label}.mol2.gz").read_bytes()))
+            seen, mols = set(), []
+            for name, mol in read(path):
+                if name not in seen:
+                    seen.add(name)
+                    mols.append((name, mol, active))
+            if not active and n_decoys and len(mols) > n_decoys:
+                mols = [mols[k] for k in sorted(rng.choice(len(mols), n_decoys, replace=False))]
+            out += mols
+    return read(DUDE / "crystal_ligand.mol2")[0][1], out
+
+
 # ------------------------------------------------------------------------- the tools
 
 class SurfalignTool:
@@ -338,25 +486,27 @@ class SurfalignTool:
         return prepared
 
     def reference(self, case):
-        rkey = "ref/" + case.key.rsplit("/", 1)[0] if case.set_name != "self" else \
-            "ref/" + case.key
+        rkey = "ref/" + (case.key if case.set_name in ("self", "self_ccdc", "conformers")
+                         else case.key.rsplit("/", 1)[0])
         if rkey not in self._refs:
             self._refs[rkey] = self._prepared(rkey, case.ref)
         return self._refs[rkey]
 
     def run(self, case, moved):
-        """(aligned Mol or None, seconds to prepare the probe and align, seconds to
-        align); the preparation time is the one measured when it was made (a cached
-        surface costs nothing to load, but is not counted as free)."""
+        """(aligned Mols of the top POSE_TOP poses, rank 1 first, seconds to prepare the
+        probe and align, seconds to align); the preparation time is the one measured
+        when it was made (a cached surface costs nothing to load, but is not counted as
+        free)."""
         ref = self.reference(case)
         probe = self._prepared("probe/" + case.key, moved)
         t_prepare = sum(probe.seconds.values())
         t1 = time.perf_counter()
-        result = surfalign_align(ref, probe, top=1, **self.options)
+        result = surfalign_align(ref, probe, top=POSE_TOP, **self.options)
         t_align = time.perf_counter() - t1
-        if not result:
-            return None, t_prepare + t_align, t_align
-        return result[0].aligned_mol(), t_prepare + t_align, t_align
+        # the pose the paper's score would rank first, moved to the front of a copy
+        by_paper = sorted(result, key=lambda a: -a.score)[:1] if result else []
+        return ([a.aligned_mol() for a in result] + [a.aligned_mol() for a in by_paper],
+                t_prepare + t_align, t_align)
 
 
 def run_shape(case, moved, colors):
@@ -382,22 +532,28 @@ def run_o3a(case, moved):
 
 
 def run_set(cases, tools, surf, seed, progress=True):
-    """Per tool: list of (rmsd, seconds incl. preparation, seconds of alignment)."""
+    """Per tool: list of (rmsd of rank 1, seconds incl. preparation, seconds of
+    alignment, best rmsd of the top POSE_TOP poses: surfalign's, others rank 1's)."""
     results = {t: [] for t in tools}
     for n, case in enumerate(cases):
         rng = np.random.default_rng([seed, abs(hash_key(case.key))])
-        moved = random_pose(case.truth, rng)
+        moving = getattr(case, "moving", case.truth)
+        moved = case.probe if case.probe is not None else random_pose(moving, rng)
         for tool in tools:
             if tool == "surfalign":
-                aligned, t_all, t_align = surf.run(case, moved)
-            elif tool == "shape":
+                poses, t_all, t_align = surf.run(case, moved)
+                rmsds = [heavy_rmsd(p, case.truth) for p in poses] or [float("inf")] * 2
+                # rank 1 by the final score, ..., and last rank 1 by the paper's score
+                results[tool].append((rmsds[0], t_all, t_align, min(rmsds), rmsds[-1]))
+                continue
+            if tool == "shape":
                 aligned, t_all, t_align = run_shape(case, moved, colors=False)
             elif tool == "color":
                 aligned, t_all, t_align = run_shape(case, moved, colors=True)
             else:
                 aligned, t_all, t_align = run_o3a(case, moved)
             rmsd = heavy_rmsd(aligned, case.truth) if aligned is not None else float("inf")
-            results[tool].append((rmsd, t_all, t_align))
+            results[tool].append((rmsd, t_all, t_align, rmsd))
         if progress and sys.stderr.isatty():
             sys.stderr.write(f"\r  {cases[0].set_name}: {n + 1}/{len(cases)}")
             sys.stderr.flush()
@@ -430,7 +586,7 @@ def throughput(ligands, options, spacing, repeats):
         for i, j in pairs:
             aligners[i].align(descriptors[j])
         times.append(time.perf_counter() - t0)
-    out["surfalign"] = len(pairs) / statistics.median(times)
+    out["surfalign"] = len(pairs) / median(times)
     for label, use_colors, opt_param in (("shape", False, 1.0), ("color", True, 0.5)):
         opts_shape = rdShapeAlign.ShapeInputOptions()
         opts_shape.useColors = use_colors
@@ -443,7 +599,7 @@ def throughput(ligands, options, spacing, repeats):
             for i, j in pairs:
                 rdShapeAlign.AlignShapes(refs[i], probes[(i, j)], opt_param)
             times.append(time.perf_counter() - t0)
-        out[label] = len(pairs) / statistics.median(times)
+        out[label] = len(pairs) / median(times)
     return out
 
 
@@ -451,14 +607,23 @@ def throughput(ligands, options, spacing, repeats):
 
 
 def summarise(cases, results, threshold):
+    """Per tool: success of rank 1 (and of the best of the top POSE_TOP poses), median
+    and largest RMSD (less each case's offset: the excess for conformers), times."""
     out = {"n": len(cases), "threshold": threshold, "tools": {}}
+    limit = np.array([c.threshold for c in cases])
+    offset = np.array([c.offset for c in cases])
     for tool, rows in results.items():
-        rmsd = np.array([r[0] for r in rows])
-        ok = rmsd <= np.array([c.threshold for c in cases])
+        rmsd = np.array([r[0] for r in rows]) - offset
+        best = np.array([r[3] for r in rows]) - offset
+        paper = np.array([r[4] if len(r) > 4 else r[0] for r in rows]) - offset
+        ok = rmsd <= limit
         out["tools"][tool] = {
             "success": float(ok.mean()) if len(ok) else None,
             "n_success": int(ok.sum()),
+            "success_top5": float((best <= limit).mean()) if len(best) else None,
+            "success_paper_rank1": float((paper <= limit).mean()) if len(paper) else None,
             "median_rmsd": float(np.median(rmsd)) if len(rmsd) else None,
+            "max_rmsd": float(np.max(rmsd)) if len(rmsd) else None,
             "median_seconds": float(np.median([r[1] for r in rows])) if rows else None,
             "median_seconds_align": float(np.median([r[2] for r in rows])) if rows else None,
             "rmsd": [round(float(x), 3) if np.isfinite(x) else None for x in rmsd],
@@ -467,16 +632,30 @@ def summarise(cases, results, threshold):
     return out
 
 
-def print_table(summary, tools, tput):
+def print_table(summary, tools, tput, dude=None):
     head = f"{'set':<11} {'pairs':>5} {'<Å':>4}  " + "  ".join(
         f"{TOOL_LABELS[t][:18]:>18}" for t in tools)
-    print("\nsuccess fraction (heavy-atom RMSD to the crystal/modelled pose within <Å)")
+    if "surfalign" in tools:
+        head += f"  {'top 5':>6}  {'by paper':>8}  {'median Å':>8}  {'max Å':>6}"
+    print("\nsuccess fraction of rank 1 (heavy-atom RMSD to the crystal/modelled pose "
+          "within <Å; conformers: the excess over the best rigid fit); surfalign: also the "
+          "best of its top 5, its rank 1 by the paper's score, its median and largest RMSD")
     print(head)
     for name, s in summary.items():
         row = f"{name:<11} {s['n']:>5} {s['threshold']:>4.1f}  "
         row += "  ".join(f"{s['tools'][t]['success']:>18.2f}" if s['tools'][t]['success']
                          is not None else f"{'-':>18}" for t in tools)
+        if "surfalign" in tools and s["tools"]["surfalign"]["success"] is not None:
+            sa = s["tools"]["surfalign"]
+            row += (f"  {sa['success_top5']:>6.2f}  {sa['success_paper_rank1']:>8.2f}  "
+                    f"{sa['median_rmsd']:>8.3f}  {sa['max_rmsd']:>6.2f}")
         print(row)
+    if dude:
+        print(f"\nDUD-E FABP4: crystal ligand against {dude['n_actives']} actives and "
+              f"{dude['n_decoys']} decoys")
+        print(f"{'score':<28} {'ROC AUC':>8} {'EF1%':>6}")
+        for label, v in dude["scores"].items():
+            print(f"{label:<28} {v['auc']:>8.3f} {v['ef1']:>6.1f}")
     if "surfalign" in tools:
         print("\nmedian milliseconds per pair; ratio = tool / surfalign's alignment "
               "(surfalign: + preparing the probe's surface, points and properties)")
@@ -498,6 +677,55 @@ def print_table(summary, tools, tput):
             print(f"  {TOOL_LABELS.get(t, t):<20} {v:>8.1f} pairs/s")
         if "surfalign" in tput and "shape" in tput:
             print(f"  surfalign / rdShapeAlign shape: {tput['surfalign'] / tput['shape']:.2f}")
+
+
+def roc_auc(scores, active) -> float:
+    """The probability that an active outscores a decoy (ties count a half)."""
+    scores, active = np.asarray(scores, dtype=float), np.asarray(active, dtype=bool)
+    a, d = scores[active], scores[~active]
+    if not len(a) or not len(d):
+        return float("nan")
+    greater = (a[:, None] > d[None, :]).sum() + 0.5 * (a[:, None] == d[None, :]).sum()
+    return float(greater / (len(a) * len(d)))
+
+
+def enrichment(scores, active, fraction=0.01) -> float:
+    """Actives among the top fraction of the ranking over those expected at random."""
+    scores, active = np.asarray(scores, dtype=float), np.asarray(active, dtype=bool)
+    n = max(1, int(round(fraction * len(scores))))
+    top = np.argsort(-scores, kind="stable")[:n]
+    return float(active[top].sum() / n / (active.sum() / len(active)))
+
+
+def run_dude(surf, rng, n_decoys, tools):
+    """Scores of every tool for the crystal ligand against actives and decoys."""
+    crystal, mols = dude_molecules(rng, n_decoys)
+    active = [a for _, _, a in mols]
+    scores = {}
+    if "surfalign" in tools:
+        ref = surf._prepared("ref/dude/crystal", crystal)
+        aligner = surfalign.Aligner(ref, top=POSE_TOP, **surf.options)
+        sim, tv, paper = [], [], []
+        for name, mol, _ in mols:
+            poses = aligner.align(surf._prepared(f"probe/dude/{name}", mol))
+            sim.append(poses[0].similarity if poses else 0.0)
+            tv.append(poses[0].tversky if poses else 0.0)
+            paper.append(max((p.score for p in poses), default=0.0))
+        scores["surfalign similarity"] = sim
+        scores["surfalign tversky"] = tv
+        scores["surfalign paper score (best)"] = paper
+    for tool, colors in (("shape", False), ("color", True)):
+        if tool not in tools:
+            continue
+        vals = []
+        for _, mol, _ in mols:
+            shape, color = rdShapeAlign.AlignMol(crystal, Chem.Mol(mol), useColors=colors,
+                                                 opt_param=0.5 if colors else 1.0)
+            vals.append(0.5 * (shape + color) if colors else shape)
+        scores[f"rdShapeAlign {'colour combo/2' if colors else 'shape'}"] = vals
+    return {"n_actives": int(sum(active)), "n_decoys": int(len(active) - sum(active)),
+            "scores": {k: {"auc": roc_auc(v, active), "ef1": enrichment(v, active)}
+                       for k, v in scores.items()}}
 
 
 def parse_option(text):
@@ -534,6 +762,12 @@ def main(argv=None):
     p.add_argument("--pairs", type=int, default=120,
                    help="pairs sampled per fragment set and in total over the FEP+ "
                         "series (default 120)")
+    p.add_argument("--ligands", type=int, default=50,
+                   help="CCDC ligands of self_ccdc and conformers (default 50)")
+    p.add_argument("--fragments", type=int, default=100,
+                   help="BRICS fragments of the fragments set (default 100)")
+    p.add_argument("--decoys", type=int, default=500,
+                   help="DUD-E decoys sampled (default 500; 0: all 2,750)")
     p.add_argument("--repeats", type=int, default=3, help="throughput repeats (median)")
     p.add_argument("--no-throughput", action="store_true")
     p.add_argument("--seed", type=int, default=20260822, help="poses and pair samples")
@@ -571,6 +805,10 @@ def main(argv=None):
     surf = SurfalignTool(options, args.spacing, args.cache)
 
     summary = {}
+    dude = None
+    n_ligands = 10 if args.quick else args.ligands
+    n_fragments = 10 if args.quick else args.fragments
+    scratch = tempfile.TemporaryDirectory()
     t_start = time.time()
     for name in sets:
         # each set samples with its own generator: a set picked alone gets the same pairs
@@ -590,6 +828,20 @@ def main(argv=None):
             cases = set_fep(rng, n_pairs)
         elif name == "bzr":
             cases = set_bzr()
+        elif name == "self_ccdc":
+            cases = set_self_ccdc(ccdc_ligands(n_ligands, rng), rng, scratch.name)
+        elif name == "fragments":
+            cases = set_fragments(ccdc_ligands(len(list(CCDC.glob("*.mol2"))), rng),
+                                  rng, n_fragments)
+        elif name == "conformers":
+            cases = set_conformers(ccdc_ligands(n_ligands, rng), args.seed)
+        elif name == "dude":
+            t0 = time.time()
+            dude = run_dude(surf, rng, args.decoys, tools)
+            dude["seconds"] = time.time() - t0
+            print(f"dude: {dude['n_actives']} actives, {dude['n_decoys']} decoys "
+                  f"({dude['seconds']:.0f} s)", file=sys.stderr, flush=True)
+            continue
         else:
             cases = set_partial(ligands, every=name == "partial_all")
         t0 = time.time()
@@ -602,13 +854,12 @@ def main(argv=None):
     tput = {}
     if not args.no_throughput and "surfalign" in tools:
         tput = throughput(ligands, options, args.spacing, repeats)
-    print_table(summary, tools, tput)
+    print_table(summary, tools, tput, dude)
     if args.json:
         record = {
             "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
             "machine": machine(),
-            "versions": {"surfalign": surfalign.__version__, "rdkit": rdBase.rdkitVersion,
-                         "numpy": np.__version__},
+            "versions": {**versions(("numpy", "rdkit")), "rdkit_build": rdBase.rdkitVersion},
             "parameters": {"seed": args.seed, "quick": args.quick, "pairs": n_pairs,
                            "repeats": repeats, "spacing": args.spacing,
                            "surfalign_options": effective, "same_site_angstrom": SAME_SITE,
@@ -616,6 +867,9 @@ def main(argv=None):
                            "rdshapealign_color": {"useColors": True, "opt_param": 0.5},
                            "rdshapealign_shape": {"useColors": False, "opt_param": 1.0}},
             "sets": summary,
+            "dude": dude,
+            "dude_parameters": {"decoys": args.decoys, "ligands": n_ligands,
+                                "fragments": n_fragments},
             "throughput_pairs_per_second": tput,
             "seconds": time.time() - t_start,
         }

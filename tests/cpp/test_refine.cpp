@@ -173,7 +173,6 @@ TEST_F(Refinement, ScoreIsBoundedAndSymmetric) {
     }
     EXPECT_EQ(a.shared_area, std::min(a.probe_on_reference, a.reference_area));
     // the shared patch measured on either side: the same up to the tolerance's reading
-    printf("DBG %d %f %f %f %f\n", k, a.shared_area, b.shared_area, a.similarity, b.similarity);
     EXPECT_NEAR(a.shared_area, b.shared_area, 0.05 * a.probe_area) << k;
     EXPECT_NEAR(a.similarity, b.similarity, 0.03) << k;
     EXPECT_NEAR(a.tversky, b.tversky, 0.05) << k;
