@@ -262,6 +262,15 @@ void add_alignment(nb::module_& m) {
         "The alignment options and their defaults, by name.");
 
   m.def(
+      "align_option_help",
+      [] {
+        nb::dict d;
+        for (const AlignOptionField& f : align_option_fields()) d[f.name] = nb::make_tuple(f.help, f.unit);
+        return d;
+      },
+      "Per alignment option, (one-line help, unit; '' for counts, switches, pure numbers).");
+
+  m.def(
       "point_class_bits",
       [] {
         nb::dict d;

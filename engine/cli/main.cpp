@@ -497,6 +497,13 @@ const char* const kAlignHelp =
     "(C and halogens apolar, N and O polar, H on N/O polar), the potential from the PQR\n"
     "charges; an XYZR file gives no classes (see the notes in the JSON).\n"
     "\n"
+    "Each pose is then fitted onto the reference's exact SES and ranked by the final\n"
+    "score, from the shared surface area I: each probe point (area a) at distance d from\n"
+    "the reference's SES adds a*(1-(d/tol)^2)*cos(normals) where the chemistry agrees,\n"
+    "I = min(that sum, A_ref); similarity = I/(A_probe + A_ref - I) (symmetric, in [0,1])\n"
+    "and tversky = I/(b*A_probe + (1-b)*A_ref) (probe-weighted; b = tversky-probe-weight).\n"
+    "The paper's score stays in the JSON as \"score\".\n"
+    "\n"
     "options:\n"
     "  --json OUT     write the results ('-' for standard output): the record of the\n"
     "                 Python `surfalign align --json`\n"
@@ -528,17 +535,24 @@ bool own_option(const surfalign::AlignOptionField& f) { return std::string(f.nam
 std::string engine_options_help() {
   const surfalign::AlignOptions defaults;
   std::string text;
-  char line[160];
+  char line[320];
+  char value[64];
   for (const auto& f : surfalign::align_option_fields()) {
     if (own_option(f)) continue;
     const std::string flag = option_flag(f.name);
-    if (f.real)
-      std::snprintf(line, sizeof line, "  %-28s (default %g)\n", (flag + " X").c_str(), defaults.*(f.real));
-    else if (f.integer)
-      std::snprintf(line, sizeof line, "  %-28s (default %d)\n", (flag + " N").c_str(), defaults.*(f.integer));
-    else
-      std::snprintf(line, sizeof line, "  %-28s (default %s)\n",
-                    ("--[no-]" + flag.substr(2)).c_str(), defaults.*(f.boolean) ? "on" : "off");
+    const std::string unit = *f.unit ? std::string(" ") + f.unit : "";
+    std::string head;
+    if (f.real) {
+      head = flag + " X";
+      std::snprintf(value, sizeof value, "%g%s", defaults.*(f.real), unit.c_str());
+    } else if (f.integer) {
+      head = flag + " N";
+      std::snprintf(value, sizeof value, "%d", defaults.*(f.integer));
+    } else {
+      head = "--[no-]" + flag.substr(2);
+      std::snprintf(value, sizeof value, "%s", defaults.*(f.boolean) ? "on" : "off");
+    }
+    std::snprintf(line, sizeof line, "  %-28s %s (default %s)\n", head.c_str(), f.help, value);
     text += line;
   }
   return text;
@@ -565,7 +579,12 @@ Json alignment_json(const surfalign::Alignment& a, int rank) {
   for (const auto& [r, p] : a.matched) matched.push(Json::array().push(r).push(p));
   return Json::object()
       .set("rank", rank)
+      .set("similarity", a.similarity)
+      .set("tversky", a.tversky)
+      .set("probe_coverage", a.probe_coverage)
+      .set("reference_coverage", a.reference_coverage)
       .set("score", a.score)
+      .set("surface_rmsd", a.surface_rmsd)
       .set("rmsd", a.rmsd)
       .set("n_matched", a.n_matched)
       .set("transform", std::move(transform))

@@ -139,6 +139,10 @@ PreparedSurface prepare_surface(const Atoms& atoms, const SurfaceOptions& surfac
   d.points = sp.positions;
   d.normals = sp.normals;
   d.shape_index = shape_index(d.points, d.normals, to_arrays(mesh.mesh), kCurvatureRadius);
+  d.ses_atoms = atoms.xyz;
+  d.ses_radii = atoms.radius;
+  d.probe_radius = surface_options.probe_radius;
+  d.point_area = sp.cell_area;
   const size_t n_atoms = atoms.xyz.size(), n_points = d.points.size();
 
   const bool named = atoms.name.size() == n_atoms;

@@ -522,40 +522,51 @@ Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescript
 
 const std::vector<AlignOptionField>& align_option_fields() {
   using O = AlignOptions;
-  auto real = [](const char* n, double O::*m) { return AlignOptionField{n, m, nullptr, nullptr}; };
-  auto integer = [](const char* n, int O::*m) { return AlignOptionField{n, nullptr, m, nullptr}; };
-  auto boolean = [](const char* n, bool O::*m) { return AlignOptionField{n, nullptr, nullptr, m}; };
+  auto real = [](const char* n, double O::*m, const char* unit, const char* help) {
+    return AlignOptionField{n, m, nullptr, nullptr, unit, help};
+  };
+  auto integer = [](const char* n, int O::*m, const char* help) {
+    return AlignOptionField{n, nullptr, m, nullptr, "", help};
+  };
+  auto boolean = [](const char* n, bool O::*m, const char* help) {
+    return AlignOptionField{n, nullptr, nullptr, m, "", help};
+  };
   static const std::vector<AlignOptionField> fields = {
-      real("d_max", &O::d_max),
-      real("alpha", &O::alpha),
-      real("epsilon", &O::epsilon),
-      integer("max_iterations", &O::max_iterations),
-      boolean("mean_size_normalisation", &O::mean_size_normalisation),
-      boolean("exact_matching", &O::exact_matching),
-      boolean("match_classes", &O::match_classes),
-      real("max_normal_angle", &O::max_normal_angle),
-      real("potential_weight", &O::potential_weight),
-      real("lipophilicity_weight", &O::lipophilicity_weight),
-      real("shape_weight", &O::shape_weight),
-      real("polar_weight", &O::polar_weight),
-      real("clique_tolerance", &O::clique_tolerance),
-      real("clique_min_distance", &O::clique_min_distance),
-      integer("clique_min", &O::clique_min),
-      integer("clique_max", &O::clique_max),
-      integer("max_cliques", &O::max_cliques),
-      integer("max_starts", &O::max_starts),
-      boolean("principal_axes_starts", &O::principal_axes_starts),
-      real("start_cluster_rmsd", &O::start_cluster_rmsd),
-      integer("coarse_points", &O::coarse_points),
-      integer("coarse_iterations", &O::coarse_iterations),
-      integer("refine_starts", &O::refine_starts),
-      integer("top_k", &O::top_k),
-      real("distinct_rmsd", &O::distinct_rmsd),
-      integer("surface_iterations", &O::surface_iterations),
-      real("surface_cut", &O::surface_cut),
-      real("surface_cut_angle", &O::surface_cut_angle),
-      real("contact_tolerance", &O::contact_tolerance),
-      real("tversky_probe_weight", &O::tversky_probe_weight),
+      real("d_max", &O::d_max, "Å", "largest distance of a matched point pair"),
+      real("alpha", &O::alpha, "1/Å", "α of the paper's score k/N·exp(−α·rmsd)"),
+      real("epsilon", &O::epsilon, "", "iterate while the paper's score improves by more than this"),
+      integer("max_iterations", &O::max_iterations, "matching and refit rounds per start (fine stage)"),
+      boolean("mean_size_normalisation", &O::mean_size_normalisation,
+              "N of the paper's score = mean of the two sizes instead of the smaller"),
+      boolean("exact_matching", &O::exact_matching, "min-cost matchings instead of greedy ones (~3x slower)"),
+      boolean("match_classes", &O::match_classes, "match (and score) only points of compatible chemistry"),
+      real("max_normal_angle", &O::max_normal_angle, "degrees", "largest angle between the normals of a matched pair"),
+      real("potential_weight", &O::potential_weight, "Å", "electrostatic potential mismatch, added to a pair's distance"),
+      real("lipophilicity_weight", &O::lipophilicity_weight, "Å", "lipophilicity mismatch, added to a pair's distance"),
+      real("shape_weight", &O::shape_weight, "Å", "shape index mismatch, added to a pair's distance"),
+      real("polar_weight", &O::polar_weight, "", "a pair sharing a donor or acceptor feature counts 1 + this in k"),
+      real("clique_tolerance", &O::clique_tolerance, "Å", "distance tolerance of the start cliques of atoms"),
+      real("clique_min_distance", &O::clique_min_distance, "Å", "shortest atom distance the start cliques use"),
+      integer("clique_min", &O::clique_min, "smallest start clique, atoms"),
+      integer("clique_max", &O::clique_max, "largest start clique, atoms"),
+      integer("max_cliques", &O::max_cliques, "cliques enumerated"),
+      integer("max_starts", &O::max_starts, "clique starts kept after ranking and clustering"),
+      boolean("principal_axes_starts", &O::principal_axes_starts, "add the 4 principal-axes starts"),
+      real("start_cluster_rmsd", &O::start_cluster_rmsd, "Å", "starts that move the probe atoms less apart are one"),
+      integer("coarse_points", &O::coarse_points, "probe points of the coarse stage (0: none)"),
+      integer("coarse_iterations", &O::coarse_iterations, "rounds of the coarse stage"),
+      integer("refine_starts", &O::refine_starts, "poses refined on all points, and given the final score (>= top_k)"),
+      integer("top_k", &O::top_k, "distinct poses returned"),
+      real("distinct_rmsd", &O::distinct_rmsd, "Å", "poses that move the probe atoms less apart are one"),
+      integer("surface_iterations", &O::surface_iterations,
+              "rounds of the last refinement on the reference's exact SES (0: none)"),
+      real("surface_cut", &O::surface_cut, "Å", "points farther from the reference's SES sit out a refinement round"),
+      real("surface_cut_angle", &O::surface_cut_angle, "degrees",
+           "points whose normal turns more from the SES's sit out a round"),
+      real("contact_tolerance", &O::contact_tolerance, "Å",
+           "the final score: a point at d from the other's SES counts (1 − (d/this)²)"),
+      real("tversky_probe_weight", &O::tversky_probe_weight, "",
+           "β of tversky = I / (β·A_probe + (1 − β)·A_reference)"),
   };
   return fields;
 }

@@ -19,32 +19,38 @@ constexpr int32_t kDonorLike = point_donor | point_polar_h | point_cation;
 constexpr int32_t kAcceptorLike = point_acceptor | point_anion;
 constexpr int32_t kApolarLike = point_apolar | point_aromatic;
 
-bool compatible_rule(int32_t a, int32_t b) {
-  if (a == 0 || b == 0) return true;
-  if (((a & point_cation) && (b & point_anion)) || ((a & point_anion) && (b & point_cation)))
-    return false;
-  for (int32_t f : {kDonorLike, kAcceptorLike, kApolarLike})
-    if ((a & f) && (b & f)) return true;
-  return false;
+// The rule of classes_compatible and pair_weight, by feature masks: 1 donor-like,
+// 2 acceptor-like, 4 apolar-like. Cheap enough for the 16 k entries of ClassTables,
+// which every Aligner builds (a one-shot alignment pays for them).
+constexpr uint8_t features(int32_t c) {
+  return ((c & kDonorLike) ? 1 : 0) | ((c & kAcceptorLike) ? 2 : 0) | ((c & kApolarLike) ? 4 : 0);
+}
+
+constexpr bool charge_clash(int32_t a, int32_t b) {
+  return ((a & point_cation) && (b & point_anion)) || ((a & point_anion) && (b & point_cation));
+}
+
+template <typename Classes>
+double size_of(const Classes& classes, const AlignOptions& o) {
+  double w = 0.0;
+  for (const auto c : classes) w += pair_weight(c, c, o);
+  return w;
 }
 
 }  // namespace
 
-bool classes_compatible(int32_t a, int32_t b) { return compatible_rule(a, b); }
-
-bool polar_pair(int32_t a, int32_t b) {
-  return ((a & kDonorLike) && (b & kDonorLike)) || ((a & kAcceptorLike) && (b & kAcceptorLike));
+bool classes_compatible(int32_t a, int32_t b) {
+  return a == 0 || b == 0 || (!charge_clash(a, b) && (features(a) & features(b)));
 }
+
+bool polar_pair(int32_t a, int32_t b) { return (features(a) & features(b) & 3) != 0; }
 
 double pair_weight(int32_t a, int32_t b, const AlignOptions& o) {
   return polar_pair(a, b) ? 1.0 + o.polar_weight : 1.0;
 }
 
 double surface_weight(const SurfaceDescriptor& s, const AlignOptions& o) {
-  if (s.point_class.empty()) return static_cast<double>(s.points.size());
-  double w = 0.0;
-  for (int32_t c : s.point_class) w += pair_weight(c, c, o);
-  return w;
+  return s.point_class.empty() ? static_cast<double>(s.points.size()) : size_of(s.point_class, o);
 }
 
 double matching_score(double k, double rmsd, double n_reference, double n_probe,
@@ -265,11 +271,7 @@ std::vector<int32_t> farthest_point_subset(const std::vector<Eigen::Vector3d>& x
   return out;
 }
 
-double weighted_size(const PointSet& s, const AlignOptions& o) {
-  double w = 0.0;
-  for (uint8_t c : s.cls) w += pair_weight(c, c, o);
-  return w;
-}
+double weighted_size(const PointSet& s, const AlignOptions& o) { return size_of(s.cls, o); }
 
 void PointGrid::build(const PointSet& set, double radius, double h, size_t max_voxels) {
   const std::vector<Eigen::Vector3d>& x = set.x;
@@ -432,19 +434,12 @@ PropertyTerms property_terms(const PointSet& ref, const PointSet& probe, const A
   return t;
 }
 
-// The rules of classes_compatible and pair_weight by feature masks, once per class: the
-// 16 k entries are built for every Aligner, so a one-shot alignment pays for them.
+// classes_compatible and pair_weight, once per pair of classes.
 ClassTables::ClassTables(const AlignOptions& o) {
-  uint8_t features[128];  // 1 donor-like, 2 acceptor-like, 4 apolar-like
-  for (int a = 0; a < 128; ++a)
-    features[a] = ((a & kDonorLike) ? 1 : 0) | ((a & kAcceptorLike) ? 2 : 0) | ((a & kApolarLike) ? 4 : 0);
-  const float polar = static_cast<float>(1.0 + o.polar_weight);
   for (int a = 0; a < 128; ++a)
     for (int b = 0; b < 128; ++b) {
-      const bool clash = ((a & point_cation) && (b & point_anion)) || ((a & point_anion) && (b & point_cation));
-      const bool rule = a == 0 || b == 0 || (!clash && (features[a] & features[b]));
-      compatible[a][b] = !o.match_classes || rule;
-      weight[a][b] = (features[a] & features[b] & 3) ? polar : 1.0f;
+      compatible[a][b] = !o.match_classes || classes_compatible(a, b);
+      weight[a][b] = static_cast<float>(pair_weight(a, b, o));
     }
 }
 

@@ -25,7 +25,16 @@ uniform points on their solvent-excluded surfaces (Baum & Hege 2006): surface po
 with their chemistry (donor, acceptor, charge, aromatic, apolar), electrostatic and
 lipophilicity potentials and shape index; starts from small common substructures of
 the skeletons, greedy point matching with rigid refits, the best distinct poses kept.
-The score is k/min(|P|,|Q|)·exp(−α·rmsd) over the k matched point pairs.
+Each pose is then fitted onto the reference's exact SES (point to plane, on the matched
+region only) and the poses are ranked by the final score. From the shared surface area
+  I = min(Σ a·(1 − (d/τ)²)₊·max(0, cos θ)·[chemistry compatible], A_ref)
+over the probe's points (area a, distance d to the reference's SES, θ between the
+normals, τ = --contact-tolerance):
+  similarity = I / (A_probe + A_ref − I)          symmetric, in [0, 1]: rank a library
+  tversky    = I / (β·A_probe + (1 − β)·A_ref)     probe-weighted (β = --tversky-probe-
+                                                   weight): fragment searches
+The paper's score k/min(|P|,|Q|)·exp(−α·rmsd) over the k matched point pairs stays in
+the output as score.
 """
 
 EPILOG = """\
@@ -40,8 +49,9 @@ the coloured meshes for PyMOL, ChimeraX or MeshLab and --points-csv every point 
 chemistry and its match partner.
 
 aligned.sdf holds each probe in the reference frame (K poses with --top K, best
-first) with the SD properties surfalign_score, surfalign_rmsd (Å, over the matched
-point pairs), surfalign_matched (matched pairs) and surfalign_rank. align.json lists per
+first) with the SD properties surfalign_similarity, surfalign_tversky (the final
+score), surfalign_score (the paper's), surfalign_rmsd (Å, over the matched point pairs),
+surfalign_matched (matched pairs) and surfalign_rank. align.json lists per
 probe the poses with their 4x4 transforms (applied to the probe's input coordinates)
 and the matched (reference point, probe point) pairs. Matching options default to the
 engine's values (shown below); the defaults were tuned on kinase, macrodomain, protease
@@ -61,6 +71,12 @@ def _engine_defaults() -> dict:
         return align_defaults()
     except RuntimeError:            # a build without the alignment stage: no options
         return {}
+
+
+def _engine_help() -> dict:
+    """Per engine option, the help text with its unit, from the engine's option table."""
+    from .. import _engine
+    return {name: (text, unit) for name, (text, unit) in _engine.align_option_help().items()}
 
 
 def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
@@ -100,11 +116,13 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     add_reading_options(p)
     engine = p.add_argument_group(
         "matching options (defaults are the engine's)")
-    for name, default in _engine_defaults().items():
+    defaults = _engine_defaults()
+    helps = _engine_help() if defaults else {}
+    for name, default in defaults.items():
         if name in _OWN:
             continue
         flag = "--" + name.replace("_", "-")
-        helptext = _OPTION_HELP.get(name, "engine option")
+        helptext, unit = helps[name]
         if isinstance(default, bool):
             engine.add_argument(flag, dest=f"opt_{name}", default=None,
                                 action=argparse.BooleanOptionalAction,
@@ -113,35 +131,11 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
             engine.add_argument(flag, dest=f"opt_{name}", default=None,
                                 type=int if isinstance(default, int) else float,
                                 metavar=name.split("_")[-1][0].upper(),
-                                help=f"{helptext} (default {default:g})")
+                                help=f"{helptext} (default {default:g}"
+                                     f"{' ' + unit if unit else ''})")
     p.set_defaults(run=run)
 
 
-_OPTION_HELP = {
-    "alpha": "α of the score k/N·exp(−α·rmsd), 1/Å",
-    "d_max": "largest distance of a matched point pair, Å",
-    "epsilon": "iterate while the score improves by more than this",
-    "max_iterations": "matching and refit rounds per start",
-    "mean_size_normalisation": "N = mean of the point counts instead of the smaller",
-    "exact_matching": "min-cost matching instead of greedy",
-    "match_classes": "match only points of compatible chemistry",
-    "max_normal_angle": "largest angle between matched normals, degrees",
-    "potential_weight": "weight of the electrostatic potential, Å per mismatch",
-    "lipophilicity_weight": "weight of the lipophilicity potential, Å per mismatch",
-    "shape_weight": "weight of the shape index, Å per mismatch",
-    "clique_tolerance": "distance tolerance of the start cliques, Å",
-    "clique_min_distance": "shortest atom distance used by the start cliques, Å",
-    "clique_min": "smallest start clique",
-    "clique_max": "largest start clique",
-    "max_cliques": "cliques enumerated",
-    "max_starts": "clique starts kept",
-    "principal_axes_starts": "add starts from the principal axes",
-    "start_cluster_rmsd": "starts closer than this are one, Å",
-    "coarse_points": "probe points of the coarse stage (0: none)",
-    "coarse_iterations": "rounds of the coarse stage",
-    "refine_starts": "starts refined on all points",
-    "distinct_rmsd": "poses closer than this are one, Å",
-}
 
 
 def engine_options(args) -> dict:
@@ -157,6 +151,8 @@ def _first_record(path: str, args):
 
 def _sdf_block(alignment, reference_name: str) -> str:
     mol = alignment.aligned_mol()
+    mol.SetProp("surfalign_similarity", f"{alignment.similarity:.6f}")
+    mol.SetProp("surfalign_tversky", f"{alignment.tversky:.6f}")
     mol.SetProp("surfalign_score", f"{alignment.score:.6f}")
     mol.SetProp("surfalign_rmsd", f"{alignment.rmsd:.4f}")
     mol.SetProp("surfalign_matched", str(alignment.n_matched))
@@ -197,7 +193,7 @@ class _Views:
         if not alignments:
             return
         self.n_probes += 1
-        self.kept.append((alignments[0].score, self.n_probes, alignments))
+        self.kept.append((alignments[0].similarity, self.n_probes, alignments))
         self.kept.sort(key=lambda item: (-item[0], item[1]))
         del self.kept[self.HTML_PROBES:]
 
@@ -363,14 +359,15 @@ def _write_views(args, views: _Views, reporter: Reporter) -> dict:
 
 def _print_summary(reference, rows, args, written: dict) -> None:
     print(f"reference: {reference.name} ({reference.n_points} points)")
-    print(f"{'probe':<28} {'points':>6} {'score':>7} {'rmsd/Å':>7} {'matched':>7} "
-          f"{'seconds':>8}")
+    print(f"{'probe':<28} {'points':>6} {'simil.':>7} {'tversky':>7} {'score':>7} "
+          f"{'rmsd/Å':>7} {'matched':>7} {'seconds':>8}")
     for name, n_points, best, seconds in rows:
         if best is None:
-            print(f"{name[:28]:<28} {n_points:>6} {'-':>7} {'-':>7} {'-':>7} {seconds:>8.2f}")
+            print(f"{name[:28]:<28} {n_points:>6} {'-':>7} {'-':>7} {'-':>7} {'-':>7} {'-':>7} "
+                  f"{seconds:>8.2f}")
         else:
-            print(f"{name[:28]:<28} {n_points:>6} {best.score:>7.3f} {best.rmsd:>7.2f} "
-                  f"{best.n_matched:>7} {seconds:>8.2f}")
+            print(f"{name[:28]:<28} {n_points:>6} {best.similarity:>7.3f} {best.tversky:>7.3f} "
+                  f"{best.score:>7.3f} {best.rmsd:>7.2f} {best.n_matched:>7} {seconds:>8.2f}")
     files = [("aligned", args.out), ("page", written.get("html")),
              ("picture", written.get("png")), ("points", args.points_csv),
              ("meshes", args.ply_dir)]

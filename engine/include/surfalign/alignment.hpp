@@ -258,12 +258,15 @@ SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const Surface
                                const Eigen::Matrix4d& transform, const AlignOptions& options = {});
 
 // The options by name, one list for the bindings and the command line (so neither
-// repeats a default): exactly one of the member pointers is set.
+// repeats a default or a help text): exactly one of the member pointers is set; unit is
+// "" for counts, switches and pure numbers.
 struct AlignOptionField {
   const char* name;
   double AlignOptions::*real;
   int AlignOptions::*integer;
   bool AlignOptions::*boolean;
+  const char* unit;
+  const char* help;  // one line, for --help
 };
 const std::vector<AlignOptionField>& align_option_fields();
 
