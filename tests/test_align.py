@@ -81,6 +81,24 @@ def test_self_alignment_recovers_the_pose(smiles):
         best.reference.n_points, best.probe.n_points)
 
 
+def test_moved_copy_written_to_a_file_lands_on_itself(tmp_path):
+    # issue 11: a copy read back from a file is a new sampling of the same surface; the
+    # last refinement on the reference's exact SES lands it on itself all the same
+    mol = embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl")
+    path = tmp_path / "moved.sdf"
+    with Chem.SDWriter(str(path)) as w:
+        w.write(random_pose(mol, seed=5))
+    moved = read_sdf(path)[0]
+    best = surfalign.align(mol, moved, top=3)[0]
+    assert heavy_rmsd(best.aligned_mol(), mol) < 0.05
+    assert best.surface_rmsd < 0.05
+    assert best.similarity > 0.9 and best.probe_coverage > 0.9
+    d = best.probe.descriptor()
+    assert d["ses_atoms"].shape == (best.probe.molecule.n_atoms, 3)
+    assert d["point_area"].shape == (best.probe.n_points,)
+    assert d["point_area"].sum() == pytest.approx(best.probe.area)
+
+
 def test_fragment_lands_on_its_place_in_the_parent():
     parent, fragment = read_sdf(ALIGN / "parent_and_indole_fragment.sdf")
     moved = random_pose(fragment, seed=8)
@@ -96,7 +114,10 @@ def test_alignment_fields_and_aligned_mol_leaves_the_input_alone():
     results = surfalign.align(ref, moved, top=3)
     assert 1 <= len(results) <= 3
     assert [a.rank for a in results] == list(range(1, len(results) + 1))
-    assert all(results[i].score >= results[i + 1].score for i in range(len(results) - 1))
+    # ranked by the final score; the paper's stays a field
+    assert all(results[i].similarity >= results[i + 1].similarity
+               for i in range(len(results) - 1))
+    assert all(0.0 <= a.similarity <= 1.0 and 0.0 <= a.tversky <= 1.0 for a in results)
     for a in results:
         R = a.transform[:3, :3]
         assert a.transform.shape == (4, 4)

@@ -218,10 +218,11 @@ SurfaceOverlap overlap(const ExactSurface& ref_surface, int ref_slot, const Poin
   const double a_p = out.probe_area, a_r = out.reference_area;
   if (!ref_surface.ses || !(a_p > 0.0 && a_r > 0.0)) return out;
   out.probe_on_reference = covered(ref_surface, ref_slot, probe, probe_surface, T, o);
-  out.shared_area = std::min(out.probe_on_reference, a_r);
+  // C <= A_P holds but for rounding (the sums run in different orders): bounded here
+  out.shared_area = std::min({out.probe_on_reference, a_r, a_p});
   const double beta = o.tversky_probe_weight;
-  out.similarity = out.shared_area / (a_p + a_r - out.shared_area);
-  out.tversky = out.shared_area / (beta * a_p + (1.0 - beta) * a_r);
+  out.similarity = std::min(1.0, out.shared_area / (a_p + a_r - out.shared_area));
+  out.tversky = std::min(1.0, out.shared_area / (beta * a_p + (1.0 - beta) * a_r));
   return out;
 }
 

@@ -171,7 +171,7 @@ TEST_F(Refinement, ScoreIsBoundedAndSymmetric) {
       EXPECT_GE(v, 0.0);
       EXPECT_LE(v, 1.0);
     }
-    EXPECT_EQ(a.shared_area, std::min(a.probe_on_reference, a.reference_area));
+    EXPECT_EQ(a.shared_area, std::min({a.probe_on_reference, a.reference_area, a.probe_area}));
     // the shared patch measured on either side: the same up to the tolerance's reading
     EXPECT_NEAR(a.shared_area, b.shared_area, 0.05 * a.probe_area) << k;
     EXPECT_NEAR(a.similarity, b.similarity, 0.03) << k;
