@@ -162,6 +162,18 @@ const char* kDescriptorDoc =
     "surface_rmsd (Å), similarity, tversky, probe_coverage, reference_coverage (the\n"
     "final score, see surface_overlap).";
 
+// A one-shot function of (reference, probe, transform, options) run with the GIL released.
+template <typename F>
+auto with_pose(const nb::dict& reference, const nb::dict& probe, const TransformIn& transform,
+               const nb::kwargs& kw, F&& f) {
+  const AlignOptions o = options_of(kw);
+  SurfaceDescriptor r = descriptor_of(reference, "the reference");
+  SurfaceDescriptor p = descriptor_of(probe, "the probe");
+  const Eigen::Matrix4d t = transform_of(transform);
+  nb::gil_scoped_release release;
+  return f(r, p, t, o);
+}
+
 // Aligner::match and Aligner::refine: a probe and a starting pose in, one alignment out.
 template <Alignment (Aligner::*method)(const SurfaceDescriptor&, const Eigen::Matrix4d&) const>
 nb::dict pose_method(const Aligner& self, const nb::dict& probe, const TransformIn& transform) {
@@ -201,16 +213,9 @@ void add_alignment(nb::module_& m) {
       "match_points",
       [](const nb::dict& reference, const nb::dict& probe, const TransformIn& transform,
          const nb::kwargs& kw) {
-        const AlignOptions o = options_of(kw);
-        SurfaceDescriptor r = descriptor_of(reference, "the reference");
-        SurfaceDescriptor p = descriptor_of(probe, "the probe");
-        const Eigen::Matrix4d t = transform_of(transform);
-        Alignment a;
-        {
-          nb::gil_scoped_release release;
-          a = match_points(r, p, t, o);
-        }
-        return alignment_to_dict(std::move(a));
+        return alignment_to_dict(with_pose(reference, probe, transform, kw, [](auto&... a) {
+          return match_points(a...);
+        }));
       },
       nb::arg("reference"), nb::arg("probe"), nb::arg("transform"), nb::arg("options"),
       "One matching of the probe, moved by transform (4, 4), onto the reference, no refit:\n"
@@ -220,15 +225,9 @@ void add_alignment(nb::module_& m) {
       "surface_overlap",
       [](const nb::dict& reference, const nb::dict& probe, const TransformIn& transform,
          const nb::kwargs& kw) {
-        const AlignOptions o = options_of(kw);
-        SurfaceDescriptor r = descriptor_of(reference, "the reference");
-        SurfaceDescriptor p = descriptor_of(probe, "the probe");
-        const Eigen::Matrix4d t = transform_of(transform);
-        SurfaceOverlap v;
-        {
-          nb::gil_scoped_release release;
-          v = surface_overlap(r, p, t, o);
-        }
+        const SurfaceOverlap v = with_pose(reference, probe, transform, kw, [](auto&... a) {
+          return surface_overlap(a...);
+        });
         nb::dict d;
         d["reference_area"] = v.reference_area;
         d["probe_area"] = v.probe_area;

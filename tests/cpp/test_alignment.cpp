@@ -6,6 +6,7 @@
 
 #include "matching.hpp"
 #include "starts.hpp"
+#include "synthetic.hpp"
 
 #include <gtest/gtest.h>
 
@@ -30,16 +31,8 @@ using Eigen::Matrix3d;
 using Eigen::Matrix4d;
 using Eigen::Vector3d;
 
-Matrix4d rigid(const Vector3d& axis, double angle, const Vector3d& t) {
-  Matrix4d m = Matrix4d::Identity();
-  m.topLeftCorner<3, 3>() = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
-  m.topRightCorner<3, 1>() = t;
-  return m;
-}
-
-Vector3d apply(const Matrix4d& m, const Vector3d& x) {
-  return m.topLeftCorner<3, 3>() * x + m.topRightCorner<3, 1>();
-}
+using surfalign_test::apply;
+using surfalign_test::rigid;
 
 double rms_between(const std::vector<Vector3d>& x, const Matrix4d& a, const Matrix4d& b) {
   double s = 0.0;
@@ -63,19 +56,7 @@ struct Molecule {
 };
 
 Molecule make_molecule(int n_atoms, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> g(0.0, 1.0);
-  std::vector<Vector3d> atoms{Vector3d::Zero()};
-  while (static_cast<int>(atoms.size()) < n_atoms) {
-    const Vector3d dir = Vector3d(g(rng), g(rng), g(rng)).normalized();
-    const int from = atoms.size() > 3 && g(rng) > 1.0 ? static_cast<int>(atoms.size()) - 3
-                                                      : static_cast<int>(atoms.size()) - 1;
-    const Vector3d c = atoms[from] + 1.5 * dir;
-    bool ok = true;
-    for (size_t j = 0; j < atoms.size(); ++j)
-      if (static_cast<int>(j) != from && (atoms[j] - c).norm() < 2.4) ok = false;
-    if (ok) atoms.push_back(c);
-  }
+  const std::vector<Vector3d> atoms = surfalign_test::atom_chain(n_atoms, seed);
   const double r = 1.8, spacing_area = 2.0 * 2.0 * std::sqrt(3.0) / 2.0;
   const int per_sphere = static_cast<int>(std::round(4.0 * M_PI * r * r / spacing_area));
   Molecule m;

@@ -4,6 +4,7 @@
 #include "surfalign/alignment.hpp"
 #include "surfalign/points.hpp"
 #include "surfalign/surface.hpp"
+#include "synthetic.hpp"
 
 #include <gtest/gtest.h>
 
@@ -24,39 +25,13 @@ using Eigen::Vector3d;
 
 constexpr double kProbe = 1.4;
 
-Matrix4d rigid(const Vector3d& axis, double angle, const Vector3d& t) {
-  Matrix4d m = Matrix4d::Identity();
-  m.topLeftCorner<3, 3>() = Eigen::AngleAxisd(angle, axis.normalized()).toRotationMatrix();
-  m.topRightCorner<3, 1>() = t;
-  return m;
-}
-
-Vector3d apply(const Matrix4d& m, const Vector3d& x) {
-  return m.topLeftCorner<3, 3>() * x + m.topRightCorner<3, 1>();
-}
+using surfalign_test::apply;
+using surfalign_test::rigid;
 
 double rms_after(const std::vector<Vector3d>& x, const Matrix4d& a, const std::vector<Vector3d>& truth) {
   double s = 0.0;
   for (size_t i = 0; i < x.size(); ++i) s += (apply(a, x[i]) - truth[i]).squaredNorm();
   return std::sqrt(s / x.size());
-}
-
-// A self-avoiding chain of atoms 1.5 Å apart with a branch now and then.
-std::vector<Vector3d> chain(int n, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> g(0.0, 1.0);
-  std::vector<Vector3d> atoms{Vector3d::Zero()};
-  while (static_cast<int>(atoms.size()) < n) {
-    const Vector3d dir = Vector3d(g(rng), g(rng), g(rng)).normalized();
-    const int from = atoms.size() > 3 && g(rng) > 1.0 ? static_cast<int>(atoms.size()) - 3
-                                                      : static_cast<int>(atoms.size()) - 1;
-    const Vector3d c = atoms[from] + 1.5 * dir;
-    bool ok = true;
-    for (size_t j = 0; j < atoms.size(); ++j)
-      if (static_cast<int>(j) != from && (atoms[j] - c).norm() < 2.4) ok = false;
-    if (ok) atoms.push_back(c);
-  }
-  return atoms;
 }
 
 // The descriptor of atoms as the pipeline prepares it: the SES mesh, uniform points at
@@ -96,7 +71,7 @@ std::vector<Vector3d> moved_and_rounded(const std::vector<Vector3d>& x, const Ma
 class Refinement : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    atoms_ = new std::vector<Vector3d>(chain(12, 5));
+    atoms_ = new std::vector<Vector3d>(surfalign_test::atom_chain(12, 5));
     ref_ = new SurfaceDescriptor(prepared(*atoms_));
   }
   static void TearDownTestSuite() {
