@@ -181,7 +181,10 @@ def test_html_page_runs_offline_views_turn_together_and_the_menu_selects(full_ru
     body = proc.stdout[proc.stdout.find("<body"):]
     body = body[:body.find(">")]
     assert 'data-sync="3.25"' in body, proc.stderr[-2000:]
-    second_res, second = poses(doc)[1]
+    # the page shows the probes best first by their final score (comparable across
+    # probes), each probe's poses in rank order
+    ranked = sorted(doc["results"], key=lambda res: -res["alignments"][0]["similarity"])
+    second_res, second = [(res, a) for res in ranked for a in res["alignments"]][1]
     title = body.split('data-title="')[1].split('"')[0]
     assert title.startswith(f"{second_res['name']} on ") and f"pose {second['rank']}" in title
     shown = json.loads(body.split("data-shown=\"")[1].split("\"")[0].replace("&quot;", '"'))
