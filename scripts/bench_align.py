@@ -571,35 +571,34 @@ def hash_key(key: str) -> int:
 
 
 def throughput(ligands, options, spacing, repeats):
-    """Pairs per second over all ordered PKA pairs, everything prepared beforehand."""
+    """Pairs per second over all ordered PKA pairs, everything prepared beforehand. The
+    tools take turns within each repeat, so a change of the machine's load between
+    repeats moves them alike; median over the repeats."""
     mols = [m for _, m in ligands]
     prepared = [prepare(m, spacing=spacing, keep_surface=False) for m in mols]
     pairs = [(i, j) for i in range(len(mols)) for j in range(len(mols)) if i != j]
     opts = dict(options)
     opts["top_k"] = 1
-    out = {}
-    times = []
+    times = {"surfalign": [], "shape": [], "color": []}
     for _ in range(repeats):
         aligners = [surfalign._engine.Aligner(p.descriptor(), **opts) for p in prepared]
         descriptors = [p.descriptor() for p in prepared]
         t0 = time.perf_counter()
         for i, j in pairs:
             aligners[i].align(descriptors[j])
-        times.append(time.perf_counter() - t0)
-    out["surfalign"] = len(pairs) / median(times)
-    for label, use_colors, opt_param in (("shape", False, 1.0), ("color", True, 0.5)):
-        opts_shape = rdShapeAlign.ShapeInputOptions()
-        opts_shape.useColors = use_colors
-        times = []
-        for _ in range(repeats):
+        times["surfalign"].append(time.perf_counter() - t0)
+        for label, use_colors, opt_param in (("shape", False, 1.0), ("color", True, 0.5)):
+            opts_shape = rdShapeAlign.ShapeInputOptions()
+            opts_shape.useColors = use_colors
             refs = [rdShapeAlign.PrepareConformer(m, -1, opts_shape) for m in mols]
             probes = {(i, j): rdShapeAlign.PrepareConformer(mols[j], -1, opts_shape)
                       for i, j in pairs}
             t0 = time.perf_counter()
             for i, j in pairs:
                 rdShapeAlign.AlignShapes(refs[i], probes[(i, j)], opt_param)
-            times.append(time.perf_counter() - t0)
-        out[label] = len(pairs) / median(times)
+            times[label].append(time.perf_counter() - t0)
+    out = {label: len(pairs) / median(t) for label, t in times.items()}
+    out["ratio_per_repeat"] = [s / a for s, a in zip(times["shape"], times["surfalign"])]
     return out
 
 
@@ -674,7 +673,10 @@ def print_table(summary, tools, tput, dude=None):
     if tput:
         print("\nthroughput on prepared inputs, one core (156 PKA pairs, median of repeats)")
         for t, v in tput.items():
-            print(f"  {TOOL_LABELS.get(t, t):<20} {v:>8.1f} pairs/s")
+            if t in TOOL_LABELS:
+                print(f"  {TOOL_LABELS[t]:<20} {v:>8.1f} pairs/s")
+        print("  surfalign / rdShapeAlign shape per repeat: " +
+              ", ".join(f"{r:.2f}" for r in tput["ratio_per_repeat"]))
         if "surfalign" in tput and "shape" in tput:
             print(f"  surfalign / rdShapeAlign shape: {tput['surfalign'] / tput['shape']:.2f}")
 
