@@ -63,17 +63,14 @@ struct SurfaceDescriptor {
 
 // Defaults are for points at ~2 Å spacing (139 on tipranavir, as in the paper), chosen on
 // the PKA crystal ligands, Mac1 and EV-D68 fragment pairs, FEP+ series and fragments cut
-// from the PKA ligands (DESIGN.md); the choices moved those figures by a few pairs each,
-// which is within what another set would move them. With them, scripts/bench_align.py
-// measured (one run, random start poses): PKA pairs within 2 Å 0.44 (rdShapeAlign 0.26,
-// O3A 0.29), self 1.00, largest ring system onto its parent within 1 Å 0.83 (O3A 0.83),
-// ~900-1050 pairs/s on prepared PKA surfaces, 1.17-1.28x rdShapeAlign on its prepared
-// shapes in the same run (one core, a shared machine).
+// from the PKA ligands; the choices moved those figures by a few pairs each, which is
+// within what another set would move them. What they measure is in the README's
+// benchmark tables (scripts/bench_align.py).
 struct AlignOptions {
   // Matching (§2.2). A pair (p, q) is a candidate when |x(p) − T x(q)| < d_max. One
   // spacing: two samplings of one surface always have partners that close, and the looser
-  // overlap of two different ligands in one pocket still counts (1.5 Å placed fewer PKA
-  // ligands; the rmsd term below keeps the far pairs out anyway).
+  // overlap of two different ligands in one pocket still counts (a tighter cut placed
+  // fewer of them; the rmsd term below keeps the far pairs out anyway).
   double d_max = 2.0;
   // score = k / min(|P|, |Q|) · exp(−alpha · rmsd), Å⁻¹. With rmsd r, one more pair at
   // distance d raises the score iff d² < r² + 2r/alpha: at alpha = 1 and r ≈ 0.8 Å (two
@@ -84,14 +81,12 @@ struct AlignOptions {
   bool mean_size_normalisation = false;  // k / ((|P| + |Q|) / 2): small probes score lower
   // Min-cost matchings of every size (successive shortest paths) instead of greedy ones in
   // match/refine and in a last refinement of each result; the search stays greedy. An
-  // alignment then takes ~3x longer (PKA: 0.44 instead of 0.42 placed within 2 Å).
+  // alignment then takes ~3x longer for a few more pairs placed.
   bool exact_matching = false;
   bool match_classes = true;      // only classes_compatible pairs are candidates
   // Pairs whose normals (after T) differ by more than this are no candidates, so the two
   // faces of a thin ring never match; 180 turns the test off. Matched patches of two
-  // surfaces face the same way: 60 rather than 90 placed more ligands on two point
-  // samplings (bench_align.py, 2.0 Å: PKA 0.44 -> 0.46, ring system onto its parent
-  // 0.83 -> 0.92, every ring system 0.71 -> 0.77) at no cost in time.
+  // surfaces face the same way: 60 rather than 90 placed more ligands at no cost in time.
   double max_normal_angle = 60.0; // degrees
   // Soft property terms, in Å added to a pair's distance in the sort order (a full
   // mismatch costs that much): potential and lipophilicity compare tanh(v / s), s the
@@ -110,12 +105,8 @@ struct AlignOptions {
   // Starts: correspondence graph of heavy atoms (nodes: atom pairs of equal type; an edge
   // when |d_A(i, j) − d_B(k, l)| < clique_tolerance and both distances >= clique_min_distance,
   // which leaves out the bonds every C–C pair would agree on).
-  // Tighter cliques and a larger coarse sample: after the faster mesh moved every point a
-  // little, the old 1.0 Å / 32 points placed PKA 0.43 and the ring systems 0.83 (10 of
-  // 12); 0.8 Å / 40 placed 0.47 and 0.92, every ring system 0.77 -> 0.81, FEP 1.00, at
-  // the same throughput (more starts, 24, or 48 coarse points placed as many or more but
-  // cost a quarter of it). Any change to the points moves these figures by about ±0.03
-  // (PKA) and ±1 case (rings); the sets this was not tuned on are in the README.
+  // Tight cliques: after the mesh moved every point a little, 1.0 Å placed fewer ligands
+  // than 0.8 at the same throughput (README: "choices of the matching defaults").
   double clique_tolerance = 0.8;  // Å
   double clique_min_distance = 2.0;  // Å
   int clique_min = 3, clique_max = 4;
