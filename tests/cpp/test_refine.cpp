@@ -3,6 +3,7 @@
 // synthetic molecules (atom chains), so that a moved copy is a new sampling.
 #include "surfalign/alignment.hpp"
 #include "surfalign/points.hpp"
+#include "surfalign/ses.hpp"
 #include "surfalign/surface.hpp"
 #include "synthetic.hpp"
 
@@ -13,6 +14,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <thread>
 #include <vector>
 
 namespace {
@@ -174,6 +176,31 @@ TEST_F(Refinement, ScoreSeparatesExactFromApproximateOverlays) {
   const auto exact = surfalign::surface_overlap(*ref_, *ref_, Matrix4d::Identity());
   const auto approx = surfalign::surface_overlap(*ref_, *ref_, rigid({0, 0, 1}, 0.0, {0.3, 0.0, 0.0}));
   EXPECT_GT(exact.similarity - approx.similarity, 0.15);
+}
+
+// align() is const and thread-safe: more threads than the reference's query-cache slots
+// wait for a slot and get what one thread gets.
+TEST_F(Refinement, AlignerFromMoreThreadsThanCacheSlotsGivesTheSameResults) {
+  surfalign::Aligner aligner(*ref_);
+  std::vector<SurfaceDescriptor> probes;
+  for (double k : {0.0, 1.0})
+    probes.push_back(prepared(moved_and_rounded(*atoms_, rigid({1.0, k, 2.0}, 0.7 + k, {k, 2.0, -1.0}))));
+  std::vector<std::vector<surfalign::Alignment>> serial;
+  for (const auto& p : probes) serial.push_back(aligner.align(p));
+  constexpr int kThreads = surfalign::SesDistance::kCacheSlots + 2;
+  std::vector<std::vector<surfalign::Alignment>> parallel(kThreads);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t)
+    threads.emplace_back([&, t] { parallel[t] = aligner.align(probes[t % probes.size()]); });
+  for (auto& th : threads) th.join();
+  for (int t = 0; t < kThreads; ++t) {
+    const auto& want = serial[t % probes.size()];
+    ASSERT_EQ(parallel[t].size(), want.size());
+    for (size_t i = 0; i < want.size(); ++i) {
+      EXPECT_EQ(parallel[t][i].transform, want[i].transform);
+      EXPECT_EQ(parallel[t][i].similarity, want[i].similarity);
+    }
+  }
 }
 
 TEST_F(Refinement, WithoutSurfaceAtomsTheScoreIsRefused) {
