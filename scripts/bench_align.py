@@ -82,7 +82,7 @@ from surfalign import align_defaults, prepare
 from surfalign import align as surfalign_align
 
 # scripts/ is on sys.path when a script runs
-from bench_common import DATA, REPO, machine, median, random_motion, versions
+from bench_common import CCDC, DATA, machine, median, random_motion, versions
 
 RDLogger.DisableLog("rdApp.*")
 
@@ -92,7 +92,6 @@ MAC1 = DATA / "fragmenstein_mac1_hits" / "mac1_mols"
 EV = DATA / "xchem_fragment_hits_enterovirus"
 FEP = DATA / "fep_plus_benchmark_congeneric" / "jacs_set"
 FEP_SERIES = ("tyk2", "cdk2", "p38", "thrombin_core", "ptp1b", "bace")
-CCDC = DATA / "ccdc_protein_ligand_complexes_2025_ligands" / "ligands"
 DUDE = DATA / "dude_fabp4" / "fabp4"
 
 ALL_SETS = ("self", "pka", "mac1", "ev", "fep", "bzr", "partial", "partial_all",
@@ -861,7 +860,7 @@ def main(argv=None):
         record = {
             "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
             "machine": machine(),
-            "versions": {**versions(("numpy", "rdkit")), "rdkit_build": rdBase.rdkitVersion},
+            "versions": {**versions(), "rdkit_build": rdBase.rdkitVersion},
             "parameters": {"seed": args.seed, "quick": args.quick, "pairs": n_pairs,
                            "repeats": repeats, "spacing": args.spacing,
                            "surfalign_options": effective, "same_site_angstrom": SAME_SITE,

@@ -13,6 +13,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO.parent / "shared" / "data"
+CCDC = DATA / "ccdc_protein_ligand_complexes_2025_ligands" / "ligands"
 
 
 def median(values):
