@@ -13,6 +13,7 @@ add_library(surfalign_engine STATIC
   src/starts.cpp
   src/matching.cpp
   src/alignment.cpp
+  src/refine.cpp
   src/properties.cpp
   src/prepare.cpp
 )

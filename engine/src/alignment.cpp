@@ -4,6 +4,7 @@
 #include "surfalign/alignment.hpp"
 
 #include "matching.hpp"
+#include "refine.hpp"
 #include "starts.hpp"
 
 #include <algorithm>
@@ -26,6 +27,9 @@ using detail::Rigid;
 constexpr double kGiveUpFraction = 0.5;
 // The same in the fine stage, where the solutions come in order of their coarse score.
 constexpr double kFineGiveUpFraction = 0.7;
+// Poses whose matching score is below this fraction of the best get no last refinement
+// and no final score (0): they rank after those that do.
+constexpr double kFinishFraction = 0.7;
 // Clique starts are pre-scored on the first points of the farthest-point subsample (its
 // prefix is itself spread evenly): enough to rank, and the cost of a start stays small.
 constexpr size_t kPrescorePoints = 16;
@@ -59,31 +63,6 @@ double normaliser(double n_ref, double n_probe, const AlignOptions& o) {
   return o.mean_size_normalisation ? 0.5 * (n_ref + n_probe) : std::min(n_ref, n_probe);
 }
 
-// Farthest-point subsample, from the point farthest from the centroid; empty when n does
-// not make it smaller than the whole set (the caller then takes all points).
-std::vector<int32_t> farthest_point_subset(const std::vector<Eigen::Vector3d>& x, int n) {
-  if (n <= 0 || n >= static_cast<int>(x.size())) return {};
-  Eigen::Vector3d c = Eigen::Vector3d::Zero();
-  for (const auto& p : x) c += p;
-  c /= static_cast<double>(x.size());
-  std::vector<double> d(x.size());
-  for (size_t i = 0; i < x.size(); ++i) d[i] = (x[i] - c).squaredNorm();
-  std::vector<int32_t> out;
-  out.reserve(n);
-  int32_t next = static_cast<int32_t>(std::max_element(d.begin(), d.end()) - d.begin());
-  std::fill(d.begin(), d.end(), std::numeric_limits<double>::max());
-  while (static_cast<int>(out.size()) < n) {
-    out.push_back(next);
-    int32_t far = 0;
-    for (size_t i = 0; i < x.size(); ++i) {
-      d[i] = std::min(d[i], (x[i] - x[next]).squaredNorm());
-      if (d[i] > d[far]) far = static_cast<int32_t>(i);
-    }
-    next = far;
-  }
-  return out;
-}
-
 // Whether the reference atoms of a clique are off one line by kMinCliqueWidth: atoms
 // nearly in a row leave the rotation about that row open, a start worth nothing.
 bool spans_plane(const std::vector<Eigen::Vector3d>& atoms, const std::pair<int32_t, int32_t>* first,
@@ -113,9 +92,12 @@ struct Solution {
   Match match;
   int start = -1;
   int iterations = 0;
+  detail::SurfaceFit fit;
+  SurfaceOverlap overlap;
 };
 
-Alignment to_alignment(Match&& m, int start, const char* kind, int iterations) {
+Alignment to_alignment(Match&& m, int start, const char* kind, int iterations,
+                       const detail::SurfaceFit& fit, const SurfaceOverlap& ov) {
   Alignment a;
   a.transform = m.T.matrix();
   a.score = m.score;
@@ -126,6 +108,13 @@ Alignment to_alignment(Match&& m, int start, const char* kind, int iterations) {
   a.start = start;
   a.start_kind = kind;
   a.iterations = iterations;
+  a.surface_iterations = fit.iterations;
+  a.surface_pairs = fit.pairs;
+  a.surface_rmsd = fit.rmsd;
+  a.similarity = ov.similarity;
+  a.tversky = ov.tversky;
+  a.probe_coverage = ov.probe_area > 0.0 ? ov.shared_area / ov.probe_area : 0.0;
+  a.reference_coverage = ov.reference_area > 0.0 ? ov.shared_area / ov.reference_area : 0.0;
   return a;
 }
 
@@ -166,6 +155,13 @@ void validate(const AlignOptions& o) {
   at_least(o.refine_starts, 1, "refine_starts");
   at_least(o.top_k, 1, "top_k");
   non_negative(o.distinct_rmsd, "distinct_rmsd");
+  at_least(o.surface_iterations, 0, "surface_iterations");
+  positive(o.surface_cut, "surface_cut");
+  if (!(o.surface_cut_angle > 0.0 && o.surface_cut_angle <= 180.0))
+    bad("surface_cut_angle must be in (0, 180] degrees");
+  positive(o.contact_tolerance, "contact_tolerance");
+  if (!(o.tversky_probe_weight >= 0.0 && o.tversky_probe_weight <= 1.0))
+    bad("tversky_probe_weight must be in [0, 1]");
 }
 
 void validate(const SurfaceDescriptor& s, const std::string& what) {
@@ -211,6 +207,8 @@ struct Aligner::Impl {
   SurfaceDescriptor reference;
   AlignOptions o;
   PointSet ref;
+  detail::ExactSurface ref_surface;
+  mutable detail::SlotPool slots;  // of ref_surface's query caches
   detail::PointGrid grid;
   detail::NearestVoxels voxels;
   std::unique_ptr<detail::ClassTables> tables;
@@ -220,11 +218,13 @@ struct Aligner::Impl {
   // Everything one probe needs, built per call so align() stays const and thread-safe.
   struct Pair {
     PointSet probe;
+    detail::ExactSurface surface;
     detail::PropertyTerms terms;
     Matcher matcher;
     double n_full;
     Pair(const Impl& I, const SurfaceDescriptor& d)
-        : probe(detail::make_point_set(d)), terms(detail::property_terms(I.ref, probe, I.o)),
+        : probe(detail::make_point_set(d)), surface(detail::exact_surface(d, I.o, false)),
+          terms(detail::property_terms(I.ref, probe, I.o)),
           matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), n_full(normaliser(detail::weighted_size(I.ref, I.o), detail::weighted_size(probe, I.o), I.o)) {}
   };
 
@@ -346,11 +346,33 @@ struct Aligner::Impl {
     return out;
   }
 
-  // Keeps solutions in order, dropping any within distinct_rmsd of one kept, up to n.
+  // The last refinement of a matched pose on the reference's exact surface, then one
+  // matching there (so score, rmsd and pairs describe the pose reported) and the final
+  // score. Without surface atoms on either side only the matching stands.
+  void finish(Pair& pr, Solution* sol, bool fit) const {
+    if (!ref_surface.ses || pr.surface.atom_class.empty()) return;
+    detail::SlotPool::Lease lease(slots);
+    if (fit && o.surface_iterations > 0 && sol->match.pairs.size() >= 3) {
+      std::vector<int32_t> region;
+      region.reserve(sol->match.pairs.size());
+      for (const auto& pq : sol->match.pairs) region.push_back(pq.second);
+      sol->fit = detail::fit_to_surface(*ref_surface.ses, lease.slot(), pr.probe, pr.surface.area, region,
+                                        sol->match.T, o);
+      Match m;
+      pr.matcher.match(sol->fit.T, nullptr, pr.n_full, &m);
+      if (m.pairs.size() >= 3) sol->match = std::move(m);
+    }
+    sol->overlap = detail::overlap(ref_surface, lease.slot(), pr.probe, pr.surface, sol->match.T, o);
+  }
+
+  // Keeps solutions in order (of the final score, then the matching's), dropping any
+  // within distinct_rmsd of one kept, up to n.
   static std::vector<Solution> distinct(std::vector<Solution>&& sols, const PoseDistance& pose,
                                         double rmsd, size_t n) {
-    std::stable_sort(sols.begin(), sols.end(),
-                     [](const Solution& a, const Solution& b) { return a.match.score > b.match.score; });
+    std::stable_sort(sols.begin(), sols.end(), [](const Solution& a, const Solution& b) {
+      if (a.overlap.similarity != b.overlap.similarity) return a.overlap.similarity > b.overlap.similarity;
+      return a.match.score > b.match.score;
+    });
     std::vector<Solution> out;
     for (Solution& s : sols) {
       if (out.size() >= n) break;
@@ -374,6 +396,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->reference = std::move(reference);
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
+  impl_->ref_surface = detail::exact_surface(impl_->reference, options, true);
   impl_->grid.build(impl_->ref, options.d_max, options.d_max * kCandidateVoxelFraction);
   impl_->tables = std::make_unique<detail::ClassTables>(options);
   impl_->use_normals = !impl_->ref.n.empty() && options.max_normal_angle < 180.0;
@@ -421,7 +444,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   Impl::Pair pr(I, probe);
   const PoseDistance pose(probe.atom_xyz.empty() ? probe.points : probe.atom_xyz);
 
-  std::vector<int32_t> sub = farthest_point_subset(pr.probe.x, o.coarse_points);
+  std::vector<int32_t> sub = detail::farthest_point_subset(pr.probe.x, o.coarse_points);
   const bool coarse = !sub.empty();
   if (!coarse) {
     sub.resize(pr.probe.size());
@@ -452,7 +475,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
     sol.iterations += m.iterations;
     sol.match = std::move(m);
   }
-  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
+  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, n_refine);
   if (o.exact_matching) {
     // the greedy solutions polished with exact matchings: what greedy costs, measured
     pr.matcher.set_exact(true);
@@ -461,13 +484,20 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
       sol.iterations += m.iterations;
       sol.match = std::move(m);
     }
-    fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
   }
+  // the last refinement and the final score, which then picks the top_k: the matching's
+  // score ranks near-ties of different poses poorly, but what it puts far below is no
+  // near-tie (and each refinement costs about a matching)
+  const double best_matched = fine.empty() ? 0.0 : fine.front().match.score;
+  for (Solution& sol : fine)
+    if (sol.match.score >= kFinishFraction * best_matched) I.finish(pr, &sol, true);
+  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
   std::vector<Alignment> out;
   out.reserve(fine.size());
   for (Solution& sol : fine)
     out.push_back(to_alignment(std::move(sol.match), sol.start,
-                               starts[sol.start].clique ? "clique" : "principal_axes", sol.iterations));
+                               starts[sol.start].clique ? "clique" : "principal_axes", sol.iterations,
+                               sol.fit, sol.overlap));
   return out;
 }
 
@@ -476,9 +506,11 @@ Alignment Aligner::match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& 
   check_same_preparation(impl_->reference, probe);
   if (!transform.allFinite()) bad("the transform is not finite");
   Impl::Pair pr(*impl_, probe);
-  Match m;
-  pr.matcher.match(Rigid::from_matrix(transform), nullptr, pr.n_full, &m);
-  return to_alignment(std::move(m), -1, "given", 1);
+  Solution sol;
+  pr.matcher.match(Rigid::from_matrix(transform), nullptr, pr.n_full, &sol.match);
+  sol.match.T = Rigid::from_matrix(transform);
+  impl_->finish(pr, &sol, false);
+  return to_alignment(std::move(sol.match), -1, "given", 1, sol.fit, sol.overlap);
 }
 
 Alignment Aligner::refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const {
@@ -486,14 +518,28 @@ Alignment Aligner::refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d&
   check_same_preparation(impl_->reference, probe);
   if (!transform.allFinite()) bad("the transform is not finite");
   Impl::Pair pr(*impl_, probe);
-  Match m = pr.matcher.iterate(Rigid::from_matrix(transform), nullptr, pr.n_full, impl_->o.max_iterations);
-  const int it = m.iterations;
-  return to_alignment(std::move(m), -1, "given", it);
+  Solution sol;
+  sol.match = pr.matcher.iterate(Rigid::from_matrix(transform), nullptr, pr.n_full, impl_->o.max_iterations);
+  sol.iterations = sol.match.iterations;
+  impl_->finish(pr, &sol, true);
+  return to_alignment(std::move(sol.match), -1, "given", sol.iterations, sol.fit, sol.overlap);
 }
 
 std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                                       const AlignOptions& options) {
   return Aligner(reference, options).align(probe);
+}
+
+SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                               const Eigen::Matrix4d& transform, const AlignOptions& options) {
+  validate(options);
+  validate(reference, "the reference");
+  validate(probe, "the probe");
+  if (!transform.allFinite()) bad("the transform is not finite");
+  if (reference.ses_atoms.empty()) bad("the reference has no surface atoms (ses_atoms) to score on");
+  const detail::ExactSurface r = detail::exact_surface(reference, options, true),
+                             p = detail::exact_surface(probe, options, false);
+  return detail::overlap(r, 0, detail::make_point_set(probe), p, Rigid::from_matrix(transform), options);
 }
 
 Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
@@ -503,35 +549,51 @@ Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescript
 
 const std::vector<AlignOptionField>& align_option_fields() {
   using O = AlignOptions;
-  auto real = [](const char* n, double O::*m) { return AlignOptionField{n, m, nullptr, nullptr}; };
-  auto integer = [](const char* n, int O::*m) { return AlignOptionField{n, nullptr, m, nullptr}; };
-  auto boolean = [](const char* n, bool O::*m) { return AlignOptionField{n, nullptr, nullptr, m}; };
+  auto real = [](const char* n, double O::*m, const char* unit, const char* help) {
+    return AlignOptionField{n, m, nullptr, nullptr, unit, help};
+  };
+  auto integer = [](const char* n, int O::*m, const char* help) {
+    return AlignOptionField{n, nullptr, m, nullptr, "", help};
+  };
+  auto boolean = [](const char* n, bool O::*m, const char* help) {
+    return AlignOptionField{n, nullptr, nullptr, m, "", help};
+  };
   static const std::vector<AlignOptionField> fields = {
-      real("d_max", &O::d_max),
-      real("alpha", &O::alpha),
-      real("epsilon", &O::epsilon),
-      integer("max_iterations", &O::max_iterations),
-      boolean("mean_size_normalisation", &O::mean_size_normalisation),
-      boolean("exact_matching", &O::exact_matching),
-      boolean("match_classes", &O::match_classes),
-      real("max_normal_angle", &O::max_normal_angle),
-      real("potential_weight", &O::potential_weight),
-      real("lipophilicity_weight", &O::lipophilicity_weight),
-      real("shape_weight", &O::shape_weight),
-      real("polar_weight", &O::polar_weight),
-      real("clique_tolerance", &O::clique_tolerance),
-      real("clique_min_distance", &O::clique_min_distance),
-      integer("clique_min", &O::clique_min),
-      integer("clique_max", &O::clique_max),
-      integer("max_cliques", &O::max_cliques),
-      integer("max_starts", &O::max_starts),
-      boolean("principal_axes_starts", &O::principal_axes_starts),
-      real("start_cluster_rmsd", &O::start_cluster_rmsd),
-      integer("coarse_points", &O::coarse_points),
-      integer("coarse_iterations", &O::coarse_iterations),
-      integer("refine_starts", &O::refine_starts),
-      integer("top_k", &O::top_k),
-      real("distinct_rmsd", &O::distinct_rmsd),
+      real("d_max", &O::d_max, "Å", "largest distance of a matched point pair"),
+      real("alpha", &O::alpha, "1/Å", "α of the paper's score k/N·exp(−α·rmsd)"),
+      real("epsilon", &O::epsilon, "", "iterate while the paper's score improves by more than this"),
+      integer("max_iterations", &O::max_iterations, "matching and refit rounds per start (fine stage)"),
+      boolean("mean_size_normalisation", &O::mean_size_normalisation,
+              "N of the paper's score = mean of the two sizes instead of the smaller"),
+      boolean("exact_matching", &O::exact_matching, "min-cost matchings instead of greedy ones (~3x slower)"),
+      boolean("match_classes", &O::match_classes, "match (and score) only points of compatible chemistry"),
+      real("max_normal_angle", &O::max_normal_angle, "degrees", "largest angle between the normals of a matched pair"),
+      real("potential_weight", &O::potential_weight, "Å", "electrostatic potential mismatch, added to a pair's distance"),
+      real("lipophilicity_weight", &O::lipophilicity_weight, "Å", "lipophilicity mismatch, added to a pair's distance"),
+      real("shape_weight", &O::shape_weight, "Å", "shape index mismatch, added to a pair's distance"),
+      real("polar_weight", &O::polar_weight, "", "a pair sharing a donor or acceptor feature counts 1 + this in k"),
+      real("clique_tolerance", &O::clique_tolerance, "Å", "distance tolerance of the start cliques of atoms"),
+      real("clique_min_distance", &O::clique_min_distance, "Å", "shortest atom distance the start cliques use"),
+      integer("clique_min", &O::clique_min, "smallest start clique, atoms"),
+      integer("clique_max", &O::clique_max, "largest start clique, atoms"),
+      integer("max_cliques", &O::max_cliques, "cliques enumerated"),
+      integer("max_starts", &O::max_starts, "clique starts kept after ranking and clustering"),
+      boolean("principal_axes_starts", &O::principal_axes_starts, "add the 4 principal-axes starts"),
+      real("start_cluster_rmsd", &O::start_cluster_rmsd, "Å", "starts that move the probe atoms less apart are one"),
+      integer("coarse_points", &O::coarse_points, "probe points of the coarse stage (0: none)"),
+      integer("coarse_iterations", &O::coarse_iterations, "rounds of the coarse stage"),
+      integer("refine_starts", &O::refine_starts, "poses refined on all points, and given the final score (>= top_k)"),
+      integer("top_k", &O::top_k, "distinct poses returned"),
+      real("distinct_rmsd", &O::distinct_rmsd, "Å", "poses that move the probe atoms less apart are one"),
+      integer("surface_iterations", &O::surface_iterations,
+              "rounds of the last refinement on the reference's exact SES (0: none)"),
+      real("surface_cut", &O::surface_cut, "Å", "points farther from the reference's SES sit out a refinement round"),
+      real("surface_cut_angle", &O::surface_cut_angle, "degrees",
+           "points whose normal turns more from the SES's sit out a round"),
+      real("contact_tolerance", &O::contact_tolerance, "Å",
+           "the final score: a point at d from the other's SES counts (1 − (d/this)²)"),
+      real("tversky_probe_weight", &O::tversky_probe_weight, "",
+           "β of tversky = I / (β·A_probe + (1 − β)·A_reference)"),
   };
   return fields;
 }

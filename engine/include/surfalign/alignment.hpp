@@ -63,17 +63,14 @@ struct SurfaceDescriptor {
 
 // Defaults are for points at ~2 Å spacing (139 on tipranavir, as in the paper), chosen on
 // the PKA crystal ligands, Mac1 and EV-D68 fragment pairs, FEP+ series and fragments cut
-// from the PKA ligands (DESIGN.md); the choices moved those figures by a few pairs each,
-// which is within what another set would move them. With them, scripts/bench_align.py
-// measured (one run, random start poses): PKA pairs within 2 Å 0.44 (rdShapeAlign 0.26,
-// O3A 0.29), self 1.00, largest ring system onto its parent within 1 Å 0.83 (O3A 0.83),
-// ~900-1050 pairs/s on prepared PKA surfaces, 1.17-1.28x rdShapeAlign on its prepared
-// shapes in the same run (one core, a shared machine).
+// from the PKA ligands; the choices moved those figures by a few pairs each, which is
+// within what another set would move them. What they measure is in the README's
+// benchmark tables (scripts/bench_align.py).
 struct AlignOptions {
   // Matching (§2.2). A pair (p, q) is a candidate when |x(p) − T x(q)| < d_max. One
   // spacing: two samplings of one surface always have partners that close, and the looser
-  // overlap of two different ligands in one pocket still counts (1.5 Å placed fewer PKA
-  // ligands; the rmsd term below keeps the far pairs out anyway).
+  // overlap of two different ligands in one pocket still counts (a tighter cut placed
+  // fewer of them; the rmsd term below keeps the far pairs out anyway).
   double d_max = 2.0;
   // score = k / min(|P|, |Q|) · exp(−alpha · rmsd), Å⁻¹. With rmsd r, one more pair at
   // distance d raises the score iff d² < r² + 2r/alpha: at alpha = 1 and r ≈ 0.8 Å (two
@@ -84,14 +81,12 @@ struct AlignOptions {
   bool mean_size_normalisation = false;  // k / ((|P| + |Q|) / 2): small probes score lower
   // Min-cost matchings of every size (successive shortest paths) instead of greedy ones in
   // match/refine and in a last refinement of each result; the search stays greedy. An
-  // alignment then takes ~3x longer (PKA: 0.44 instead of 0.42 placed within 2 Å).
+  // alignment then takes ~3x longer for a few more pairs placed.
   bool exact_matching = false;
   bool match_classes = true;      // only classes_compatible pairs are candidates
   // Pairs whose normals (after T) differ by more than this are no candidates, so the two
   // faces of a thin ring never match; 180 turns the test off. Matched patches of two
-  // surfaces face the same way: 60 rather than 90 placed more ligands on two point
-  // samplings (bench_align.py, 2.0 Å: PKA 0.44 -> 0.46, ring system onto its parent
-  // 0.83 -> 0.92, every ring system 0.71 -> 0.77) at no cost in time.
+  // surfaces face the same way: 60 rather than 90 placed more ligands at no cost in time.
   double max_normal_angle = 60.0; // degrees
   // Soft property terms, in Å added to a pair's distance in the sort order (a full
   // mismatch costs that much): potential and lipophilicity compare tanh(v / s), s the
@@ -110,12 +105,8 @@ struct AlignOptions {
   // Starts: correspondence graph of heavy atoms (nodes: atom pairs of equal type; an edge
   // when |d_A(i, j) − d_B(k, l)| < clique_tolerance and both distances >= clique_min_distance,
   // which leaves out the bonds every C–C pair would agree on).
-  // Tighter cliques and a larger coarse sample: after the faster mesh moved every point a
-  // little, the old 1.0 Å / 32 points placed PKA 0.43 and the ring systems 0.83 (10 of
-  // 12); 0.8 Å / 40 placed 0.47 and 0.92, every ring system 0.77 -> 0.81, FEP 1.00, at
-  // the same throughput (more starts, 24, or 48 coarse points placed as many or more but
-  // cost a quarter of it). Any change to the points moves these figures by about ±0.03
-  // (PKA) and ±1 case (rings); the sets this was not tuned on are in the README.
+  // Tight cliques: after the mesh moved every point a little, 1.0 Å placed fewer ligands
+  // than 0.8 at the same throughput (README: "choices of the matching defaults").
   double clique_tolerance = 0.8;  // Å
   double clique_min_distance = 2.0;  // Å
   int clique_min = 3, clique_max = 4;
@@ -129,6 +120,22 @@ struct AlignOptions {
   int coarse_points = 40;         // 0: no coarse stage
   int coarse_iterations = 5;
   int refine_starts = 3;          // at least top_k are refined
+
+  // The last refinement (docs: "refinement and the final score"): the probe's matched
+  // points fitted onto the reference's exact SES, point to plane (each point pulled
+  // along the surface normal at its closest point), iterated; a point whose closest
+  // point lies farther than surface_cut, or whose normal turns more than
+  // surface_cut_angle from the surface's there, is left out of that round, so a partial
+  // match stays partial. Needs both molecules' surface atoms (else skipped).
+  int surface_iterations = 6;     // rounds at most; 0: no refinement on the surface
+  double surface_cut = 1.0;       // Å
+  double surface_cut_angle = 45.0;  // degrees
+  // The final score (see surface_overlap() below): a point lies on the other's surface
+  // with the weight (1 − (d / contact_tolerance)²)₊ at distance d from it.
+  double contact_tolerance = 1.0;  // Å
+  // Tversky weight of the probe's own area in Alignment::tversky (1 − this weights the
+  // reference's): near 1, a probe wholly on part of the reference scores near 1.
+  double tversky_probe_weight = 0.95;
 
   // Results.
   int top_k = 5;
@@ -157,6 +164,36 @@ struct Alignment {
   int start = -1;                 // index of its start: cliques first, then principal axes; -1 given
   std::string start_kind;         // "clique", "principal_axes" or "given"
   int iterations = 0;             // matching rounds, coarse + fine
+  // After the refinement on the reference's surface (0 when not done):
+  int surface_iterations = 0;     // its rounds
+  int surface_pairs = 0;          // probe points fitted in its last round
+  double surface_rmsd = 0.0;      // Å, their RMS distance to the reference's SES
+  // The final score at transform (surface_overlap(); 0 without surface atoms): the poses
+  // of a probe are ranked by similarity, best first.
+  double similarity = 0.0;        // symmetric, in [0, 1]
+  double tversky = 0.0;           // probe-weighted, in [0, 1]
+  double probe_coverage = 0.0;    // fraction of the probe's area on the reference's surface
+  double reference_coverage = 0.0;  // fraction of the reference's area on the probe's surface
+};
+
+// The final score of a pose: how much of the probe's surface lies on the reference's. A
+// probe point (area a_i, normal n_i) at distance d_i from the reference's exact SES, with
+// normal m_i there and the class of the reference atom nearest there, covers
+//   a_i · (1 − (d_i / τ)²)₊ · max(0, n_i·m_i) · [the classes of the two nearest atoms
+//   are compatible (classes_compatible)],   τ = contact_tolerance.
+// Their sum C is the patch the two surfaces share, measured on the probe; it is the same
+// patch on the reference, so with the areas A_P, A_R and I = min(C, A_R)
+//   similarity = I / (A_P + A_R − I)            (Tanimoto: symmetric, for ranking a library)
+//   tversky    = I / (β A_P + (1 − β) A_R)      (β = tversky_probe_weight: fragments)
+// both in [0, 1]. For one probe both grow with I only, so they order its poses alike.
+// Only the reference's exact surface is read (building a probe's costs more than an
+// alignment), so swapping the two molecules gives the same similarity up to how τ reads
+// the two sides of the patch. Without point_area each point counts 1 Å².
+struct SurfaceOverlap {
+  double reference_area = 0.0, probe_area = 0.0;  // Å²
+  double probe_on_reference = 0.0;  // C, Å²
+  double shared_area = 0.0;         // I, Å²
+  double similarity = 0.0, tversky = 0.0;
 };
 
 // Least-squares rigid fit: the proper rigid transform T minimising
@@ -210,13 +247,21 @@ std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference,
 Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                        const Eigen::Matrix4d& transform, const AlignOptions& options = {});
 
+// The final score of the probe under transform; throws std::invalid_argument when the
+// reference has no surface atoms.
+SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                               const Eigen::Matrix4d& transform, const AlignOptions& options = {});
+
 // The options by name, one list for the bindings and the command line (so neither
-// repeats a default): exactly one of the member pointers is set.
+// repeats a default or a help text): exactly one of the member pointers is set; unit is
+// "" for counts, switches and pure numbers.
 struct AlignOptionField {
   const char* name;
   double AlignOptions::*real;
   int AlignOptions::*integer;
   bool AlignOptions::*boolean;
+  const char* unit;
+  const char* help;  // one line, for --help
 };
 const std::vector<AlignOptionField>& align_option_fields();
 
