@@ -78,38 +78,10 @@ SurfaceDescriptor descriptor_of(nb::handle h, const std::string& what) {
 }
 
 AlignOptions options_of(const nb::kwargs& kw) {
-  AlignOptions o;
-  const auto& fields = align_option_fields();
-  for (auto [k, v] : kw) {
-    const std::string name = nb::cast<std::string>(k);
-    const auto f = std::find_if(fields.begin(), fields.end(),
-                                [&](const AlignOptionField& x) { return name == x.name; });
-    if (f == fields.end()) throw nb::type_error(("unknown alignment option '" + name + "'").c_str());
-    bool ok = false;
-    // a bool is no number here and a float no int: top_k=2.5 or d_max=True is a mistake
-    const bool is_bool = nb::isinstance<nb::bool_>(v);
-    if (f->real && !is_bool) ok = nb::try_cast(v, o.*(f->real), true);
-    if (f->integer && !is_bool && nb::isinstance<nb::int_>(v)) ok = nb::try_cast(v, o.*(f->integer), false);
-    if (f->boolean && is_bool) ok = nb::try_cast(v, o.*(f->boolean), false);
-    if (!ok) {
-      const char* kind = f->real ? "a number" : f->integer ? "an int" : "True or False";
-      throw nb::type_error(("alignment option '" + name + "' must be " + kind + ", not " +
-                            nb::repr(v).c_str()).c_str());
-    }
-  }
-  validate(o);
-  return o;
+  return options_from_kwargs<AlignOptions>(kw, align_option_fields(), "alignment");
 }
 
-nb::dict options_to_dict(const AlignOptions& o) {
-  nb::dict d;
-  for (const AlignOptionField& f : align_option_fields()) {
-    if (f.real) d[f.name] = o.*(f.real);
-    if (f.integer) d[f.name] = o.*(f.integer);
-    if (f.boolean) d[f.name] = o.*(f.boolean);
-  }
-  return d;
-}
+nb::dict options_to_dict(const AlignOptions& o) { return options_as_dict(o, align_option_fields()); }
 
 Eigen::Matrix4d transform_of(const TransformIn& t) {
   Eigen::Matrix4d m;

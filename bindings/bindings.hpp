@@ -6,10 +6,12 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 namespace surfalign::bindings {
@@ -36,6 +38,58 @@ nb::ndarray<nb::numpy, T> to_numpy(std::vector<T>&& v, std::initializer_list<siz
   auto* heap = new std::vector<T>(std::move(v));
   nb::capsule owner(heap, [](void* p) noexcept { delete static_cast<std::vector<T>*>(p); });
   return nb::ndarray<nb::numpy, T>(heap->data(), shape, owner);
+}
+
+// Keyword options read through one of the engine's option tables (align_option_fields,
+// prepare_option_fields), so neither the bindings nor the CLIs repeat a default. A bool
+// is no number here and a float no int: top_k=2.5 or d_max=True is a mistake. `kind`
+// names the options in messages ("alignment", "preparation").
+template <typename Field, typename = void>
+struct has_text_field : std::false_type {};
+template <typename Field>
+struct has_text_field<Field, std::void_t<decltype(&Field::text)>> : std::true_type {};
+
+template <typename Options, typename Field>
+Options options_from_kwargs(const nb::kwargs& kw, const std::vector<Field>& fields,
+                            const char* kind) {
+  Options o;
+  for (auto [k, v] : kw) {
+    const std::string name = nb::cast<std::string>(k);
+    const auto f = std::find_if(fields.begin(), fields.end(),
+                                [&](const Field& x) { return name == x.name; });
+    if (f == fields.end())
+      throw nb::type_error(("unknown " + std::string(kind) + " option '" + name + "'").c_str());
+    bool ok = false;
+    const bool is_bool = nb::isinstance<nb::bool_>(v);
+    if (f->real && !is_bool) ok = nb::try_cast(v, o.*(f->real), true);
+    if (f->integer && !is_bool && nb::isinstance<nb::int_>(v)) ok = nb::try_cast(v, o.*(f->integer), false);
+    if (f->boolean && is_bool) ok = nb::try_cast(v, o.*(f->boolean), false);
+    if constexpr (has_text_field<Field>::value) {
+      if (f->text && nb::isinstance<nb::str>(v)) ok = nb::try_cast(v, o.*(f->text), false);
+    }
+    if (!ok) {
+      const char* want = f->real ? "a number" : f->integer ? "an int" : f->boolean ? "True or False" : "a string";
+      throw nb::type_error((std::string(kind) + " option '" + name + "' must be " + want + ", not " +
+                            nb::repr(v).c_str()).c_str());
+    }
+  }
+  validate(o);
+  return o;
+}
+
+// The options as a dict by the table's names.
+template <typename Options, typename Field>
+nb::dict options_as_dict(const Options& o, const std::vector<Field>& fields) {
+  nb::dict d;
+  for (const Field& f : fields) {
+    if (f.real) d[f.name] = o.*(f.real);
+    if (f.integer) d[f.name] = o.*(f.integer);
+    if (f.boolean) d[f.name] = o.*(f.boolean);
+    if constexpr (has_text_field<Field>::value) {
+      if (f.text) d[f.name] = o.*(f.text);
+    }
+  }
+  return d;
 }
 
 void add_surface(nb::module_& m);

@@ -37,39 +37,10 @@ View<T> view3(const std::vector<T>& v, nb::handle owner) {  // flat x y z ... as
 
 // Reads keyword options through the engine's option table.
 PrepareOptions options_of(const nb::kwargs& kw) {
-  PrepareOptions o;
-  const auto& fields = prepare_option_fields();
-  for (auto [k, v] : kw) {
-    const std::string name = nb::cast<std::string>(k);
-    const auto f = std::find_if(fields.begin(), fields.end(),
-                                [&](const PrepareOptionField& x) { return name == x.name; });
-    if (f == fields.end()) throw nb::type_error(("unknown preparation option '" + name + "'").c_str());
-    bool ok = false;
-    const bool is_bool = nb::isinstance<nb::bool_>(v);
-    if (f->real && !is_bool) ok = nb::try_cast(v, o.*(f->real), true);
-    if (f->integer && !is_bool && nb::isinstance<nb::int_>(v)) ok = nb::try_cast(v, o.*(f->integer), false);
-    if (f->boolean && is_bool) ok = nb::try_cast(v, o.*(f->boolean), false);
-    if (f->text && nb::isinstance<nb::str>(v)) ok = nb::try_cast(v, o.*(f->text), false);
-    if (!ok) {
-      const char* kind = f->real ? "a number" : f->integer ? "an int" : f->boolean ? "True or False" : "a string";
-      throw nb::type_error(("preparation option '" + name + "' must be " + kind + ", not " +
-                            nb::repr(v).c_str()).c_str());
-    }
-  }
-  validate(o);
-  return o;
+  return options_from_kwargs<PrepareOptions>(kw, prepare_option_fields(), "preparation");
 }
 
-nb::dict options_to_dict(const PrepareOptions& o) {
-  nb::dict d;
-  for (const PrepareOptionField& f : prepare_option_fields()) {
-    if (f.real) d[f.name] = o.*(f.real);
-    if (f.integer) d[f.name] = o.*(f.integer);
-    if (f.boolean) d[f.name] = o.*(f.boolean);
-    if (f.text) d[f.name] = o.*(f.text);
-  }
-  return d;
-}
+nb::dict options_to_dict(const PrepareOptions& o) { return options_as_dict(o, prepare_option_fields()); }
 
 MoleculeAtoms atoms_of(const CoordsIn& xyz, const VectorIn& radii,
                        const std::vector<std::string>& elements, const IntsIn& atom_class,
