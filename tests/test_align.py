@@ -220,8 +220,8 @@ def test_cli_exit_codes(tmp_path):
     # no readable probe
     r = run_surfalign("align", ALIGN / "reference_hydroxybenzyl_acetamide.sdf",
                       DATA / "not_a_molecule.sdf", "--json", tmp_path / "y.json")
-    assert r.returncode == 2
-    assert strict_json((tmp_path / "y.json").read_text())["results"] == []
+    assert r.returncode == 2 and r.stdout == ""
+    assert not (tmp_path / "y.json").exists()                # nothing written
     # usage errors
     r, _, _ = cli(tmp_path, "--top", "0")
     assert r.returncode == 2 and "--top" in r.stderr

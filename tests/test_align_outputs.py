@@ -79,20 +79,29 @@ def test_sdf_reads_back_with_the_sd_properties(full_run):
 def test_ply_meshes_read_back_with_colours_marking_the_matched_regions(full_run):
     _, files, doc = full_run
     assert doc["outputs"]["ply_dir"] == str(files["ply"])
-    reference_counts = set()
     for res, a in poses(doc):
-        for key in ("probe_mesh_file", "reference_mesh_file"):
-            header, v, faces = read_ply(a[key])
-            assert {"red", "green", "blue", "nx"} <= set(v), header
-            rgb = np.column_stack([v["red"], v["green"], v["blue"]]).astype(int)
-            grey = np.all(rgb == GREY, axis=1)
-            # matched regions are coloured, the rest grey: both occur
-            assert 0.05 < 1.0 - grey.mean() <= 1.0, (key, grey.mean())
-            assert faces.max() == len(rgb) - 1
-        reference_counts.add(len(read_ply(a["reference_mesh_file"])[1]["x"]))
-        assert os.path.basename(a["probe_mesh_file"]).startswith(
-            f"{res['name']}_pose{a['rank']}")
-    assert len(reference_counts) == 1             # one reference mesh, coloured per pose
+        header, v, faces = read_ply(a["probe_mesh_file"])
+        assert {"red", "green", "blue", "nx"} <= set(v), header
+        rgb = np.column_stack([v["red"], v["green"], v["blue"]]).astype(int)
+        grey = np.all(rgb == GREY, axis=1)
+        # matched regions are coloured, the rest grey: both occur
+        assert 0.05 < 1.0 - grey.mean() < 1.0, grey.mean()
+        assert faces.max() == len(rgb) - 1
+        assert os.path.basename(a["probe_mesh_file"]) == f"{res['name']}_pose{a['rank']}.ply"
+
+
+def test_ply_dir_writes_the_reference_mesh_once(full_run):
+    _, files, doc = full_run
+    (reference,) = {a["reference_mesh_file"] for _, a in poses(doc)}
+    assert doc["outputs"]["reference_mesh_file"] == reference
+    assert sorted(os.listdir(files["ply"])) == sorted(
+        [os.path.basename(reference)] + [os.path.basename(a["probe_mesh_file"])
+                                         for _, a in poses(doc)])
+    _, v, _ = read_ply(reference)
+    rgb = np.column_stack([v["red"], v["green"], v["blue"]]).astype(int)
+    # the key to the probes' colours: every region in the colour its matches get
+    assert not np.all(rgb == GREY, axis=1).any()
+    assert len(np.unique(rgb, axis=0)) >= 10
 
 
 def test_probe_mesh_is_placed_in_the_reference_frame(full_run):
@@ -304,13 +313,16 @@ def test_parameters_out_of_range_one_line_exit_2_nothing_written(tmp_path, args,
 
 @pytest.mark.parametrize("flag", ["--html", "--png", "--points-csv", "-o", "--json"])
 def test_unwritable_output_reported_before_any_work(tmp_path, flag):
-    target = tmp_path / "no_such_dir" / "file"
-    other = ["--png", tmp_path / "p.png"] if flag != "--png" else ["-o", tmp_path / "p.png"]
-    proc = run_surfalign("align", REFERENCE, GOOD, flag, target, *other)
+    name = {"--html": "f.html", "--png": "f.png", "--points-csv": "f.csv", "-o": "f.sdf",
+            "--json": "f.json"}[flag]
+    target = tmp_path / "no_such_dir" / name
+    other = tmp_path / ("p.png" if flag != "--png" else "p.sdf")
+    proc = run_surfalign("align", REFERENCE, GOOD, flag, target,
+                         "--png" if flag != "--png" else "-o", other)
     assert proc.returncode == 2
     (line,) = stderr_lines(proc)
     assert "does not exist" in line and str(target) in line
-    assert not (tmp_path / "p.png").exists()        # no work was done
+    assert not other.exists()        # no work was done
 
 
 def test_ply_dir_never_replaces_earlier_files(tmp_path):
@@ -320,11 +332,15 @@ def test_ply_dir_never_replaces_earlier_files(tmp_path):
     earlier.write_text("earlier result")
     proc = run_surfalign("align", REFERENCE, GOOD, "--ply-dir", meshes, "--json",
                          tmp_path / "a.json")
+    assert proc.returncode == 2 and proc.stdout == ""
+    (line,) = stderr_lines(proc)
+    assert f"cannot write {earlier}: it exists" in line
+    assert earlier.read_text() == "earlier result" and os.listdir(meshes) == [earlier.name]
+    assert not (tmp_path / "a.json").exists()
+    proc = run_surfalign("align", REFERENCE, GOOD, "--ply-dir", meshes, "--json",
+                         tmp_path / "a.json", "--overwrite")
     assert proc.returncode == 0, proc.stderr
-    assert earlier.read_text() == "earlier result"
-    doc = strict_json((tmp_path / "a.json").read_text())
-    toluene = [r for r in doc["results"] if r["name"] == "toluene"][0]
-    assert toluene["alignments"][0]["probe_mesh_file"] == str(meshes / "toluene_pose1_2.ply")
+    read_ply(earlier)
 
 
 def test_no_temporary_files_left_after_a_failed_run(tmp_path):

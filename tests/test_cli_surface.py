@@ -24,7 +24,13 @@ SPHERE_VOLUME = 4 / 3 * math.pi * 1.7 ** 3
 
 
 def surface(tmp_path, *args):
-    return run_with_json(run_surfalign, "surface", *args, out=tmp_path / "surface.json")
+    """Runs `surfalign surface` with a JSON file of its own: a JSON that exists is refused
+    (each call of a test gets surface.json, surface_2.json, ...)."""
+    out, k = tmp_path / "surface.json", 1
+    while out.exists():
+        k += 1
+        out = tmp_path / f"surface_{k}.json"
+    return run_with_json(run_surfalign, "surface", *args, out=out)
 
 
 def stderr_lines(proc):
@@ -103,12 +109,14 @@ def test_bad_input_one_line_and_good_file_of_the_same_run_written(tmp_path, fixt
     assert rec["name"] == "one_atom" and os.path.exists(rec["mesh_file"])
 
 
-def test_no_readable_input_is_exit_2_with_json_of_the_errors(tmp_path):
-    proc, doc = surface(tmp_path, DATA / "empty.sdf", DATA / "flat_2d.sdf")
-    assert proc.returncode == 2
-    assert len(stderr_lines(proc)) == 2
-    assert doc["molecules"] == [] and len(doc["errors"]) == 2
-    assert doc["errors"][0]["index"] is None and doc["errors"][1]["index"] == 0
+def test_no_readable_input_is_exit_2_and_nothing_written(tmp_path):
+    proc, doc = surface(tmp_path, DATA / "empty.sdf", DATA / "flat_2d.sdf", "--mesh-out",
+                        tmp_path / "m")
+    assert proc.returncode == 2 and doc is None
+    lines = stderr_lines(proc)
+    assert len(lines) == 3 and "empty file" in lines[0] and "2D coordinates" in lines[1]
+    assert lines[2] == "surfalign surface: no readable input (2 errors above): nothing written"
+    assert os.listdir(tmp_path / "m") == []
 
 
 def test_embed_option_builds_the_2d_record(tmp_path):
@@ -167,14 +175,13 @@ def test_unwritable_output_reported_before_any_work(tmp_path):
 def test_mesh_names_unique_and_earlier_files_never_replaced(tmp_path):
     meshes = tmp_path / "m"
     meshes.mkdir()
-    (meshes / "ethanol.ply").write_text("an earlier result")
+    (meshes / "ethanol_2.ply").write_text("an earlier result")
     proc, doc = surface(tmp_path, DATA / "two_records_same_name.sdf", "--mesh-out", meshes)
-    assert proc.returncode == 0, proc.stderr
-    files = [m["mesh_file"] for m in doc["molecules"]]
-    assert files == [str(meshes / "ethanol_2.ply"), str(meshes / "ethanol_3.ply")]
-    assert (meshes / "ethanol.ply").read_text() == "an earlier result"
-    assert all(read_ply(f)[2].shape[0] > 0 for f in files)
-    assert not [p for p in os.listdir(meshes) if p.endswith(".tmp")]
+    assert proc.returncode == 2 and doc is None          # refused before any work
+    (line,) = stderr_lines(proc)
+    assert f"cannot write {meshes / 'ethanol_2.ply'}: it exists" in line and "--overwrite" in line
+    assert os.listdir(meshes) == ["ethanol_2.ply"]
+    assert (meshes / "ethanol_2.ply").read_text() == "an earlier result"
     proc, doc = surface(tmp_path, DATA / "two_records_same_name.sdf", "--mesh-out", meshes,
                         "--overwrite")
     assert [m["mesh_file"] for m in doc["molecules"]] == [str(meshes / "ethanol.ply"),
@@ -261,4 +268,4 @@ def test_a_bug_in_one_record_is_one_line_and_its_traceback_only_with_debug(
     (line,) = [l for l in capsys.readouterr().err.splitlines() if l.strip()]
     assert "internal error: ZeroDivisionError: a bug" in line and "--debug" in line
     with pytest.raises(ZeroDivisionError):
-        main(args + ["--debug"])
+        main(args + ["--debug", "--overwrite"])

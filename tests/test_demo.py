@@ -34,8 +34,13 @@ def test_demo_writes_meshes_pictures_and_json(tmp_path):
         assert png_size(out / f"{m['name']}.png") == (1200, 900)
         assert m["name"] in proc.stdout
     assert str(out / "surface.json") in proc.stdout
-    # a second run replaces the first one's files rather than piling up copies
+    # a second run is refused before any work; with --overwrite (as `make demo` runs it)
+    # it replaces the first one's files rather than piling up copies
+    before = (out / "surface.json").read_bytes()
     proc = run_surfalign("demo", "--out", out, "--quiet")
+    assert proc.returncode == 2 and "surface.json: it exists (and 7 more)" in proc.stderr
+    assert (out / "surface.json").read_bytes() == before
+    proc = run_surfalign("demo", "--out", out, "--quiet", "--overwrite")
     assert proc.returncode == 0
     assert sorted(os.listdir(out)) == ["aligned_core.sdf", "alignment.html", "alignment.png",
                                       "gefitinib.ply", "gefitinib.png", "gefitinib_core.ply",

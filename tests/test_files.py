@@ -9,6 +9,7 @@ import pytest
 from surfalign import RecordError
 from surfalign.cli._common import Reporter
 from surfalign.files import (OutputError, UniqueNames, atomic_path, check_output_file,
+                            refuse_existing,
                              prepare_output_dir, safe_file_stem, write_json)
 
 
@@ -39,6 +40,15 @@ def test_check_output_file(tmp_path):
     with pytest.raises(OutputError, match="is a directory"):
         check_output_file(str(tmp_path))
     assert os.listdir(tmp_path) == []          # the check leaves no file behind
+    (tmp_path / "old.json").write_text("earlier")
+    with pytest.raises(OutputError, match="old.json: it exists; give a new name or "
+                                          "--overwrite"):
+        check_output_file(str(tmp_path / "old.json"))
+    check_output_file(str(tmp_path / "old.json"), overwrite=True)
+    with pytest.raises(OutputError, match=r"out.mol2: the file written is SDF; give a name "
+                                          r"ending in .sdf or .sd"):
+        check_output_file(str(tmp_path / "out.mol2"), extensions=(".sdf", ".sd"))
+    check_output_file(str(tmp_path / "OUT.SDF"), extensions=(".sdf", ".sd"))
 
 
 def test_prepare_output_dir(tmp_path):
@@ -58,13 +68,15 @@ def test_safe_file_stem(name, stem):
     assert safe_file_stem(name) == stem
 
 
-def test_unique_names_never_reuse_and_avoid_earlier_files(tmp_path):
+def test_unique_names_never_reuse_and_earlier_files_refused(tmp_path):
     (tmp_path / "x.ply").write_text("earlier")
     names = UniqueNames(str(tmp_path), ".ply")
-    assert [os.path.basename(names.path(n)) for n in ("x", "x", "y", "y")] == \
-        ["x_2.ply", "x_3.ply", "y.ply", "y_2.ply"]
-    again = UniqueNames(str(tmp_path), ".ply", overwrite=True)
-    assert [os.path.basename(again.path(n)) for n in ("x", "x")] == ["x.ply", "x_2.ply"]
+    paths = [names.path(n) for n in ("x", "x", "y", "y")]
+    assert [os.path.basename(p) for p in paths] == ["x.ply", "x_2.ply", "y.ply", "y_2.ply"]
+    with pytest.raises(OutputError, match="x.ply: it exists"):
+        refuse_existing(paths)
+    refuse_existing(paths, overwrite=True)
+    refuse_existing(paths[1:])
 
 
 class FakeTerminal(io.StringIO):

@@ -176,7 +176,9 @@ def test_usage_errors_exit_2(tmp_path, args):
 
 def test_no_readable_input_and_unwritable_output_exit_2(tmp_path):
     proc, doc = points_cli(tmp_path, DATA / "empty.sdf")
-    assert proc.returncode == 2 and doc["molecules"] == [] and len(doc["errors"]) == 1
+    assert proc.returncode == 2 and doc is None               # nothing written
+    assert stderr_lines(proc)[-1] == ("surfalign points: no readable input (1 error "
+                                      "above): nothing written")
     proc = run_surfalign("points", DATA / "one_atom.xyzr", "--json",
                          tmp_path / "missing" / "points.json")
     assert proc.returncode == 2 and "does not exist" in proc.stderr
@@ -195,21 +197,21 @@ def test_same_input_twice_same_output_and_no_file_replaced(tmp_path):
     assert len(names) == 2 and names[0] == names[1]        # two records, one name
     files = [Path(m["points_file"]).name for m in first["molecules"]]
     assert files[0] != files[1]
-    before = {p: p.read_bytes() for p in (tmp_path / "csv").iterdir()}
+    before = {p: p.read_bytes() for d in ("csv", "png") for p in (tmp_path / d).iterdir()}
     proc, second = points_cli(tmp_path, *args, json_name="second.json")
+    assert proc.returncode == 2 and second is None          # the files exist: refused
+    assert "it exists (and 1 more); give a new name or --overwrite" in proc.stderr
+    proc, second = points_cli(tmp_path, *args, "--overwrite", json_name="second.json")
     assert proc.returncode == 0, proc.stderr
-    # the same numbers, new file names, the first run's files untouched
+    # the same numbers and the same files, byte for byte
     assert without_times(first)["molecules"][0]["points"] == \
         without_times(second)["molecules"][0]["points"]
     for a, b in zip(first["molecules"], second["molecules"]):
-        assert a["points_file"] != b["points_file"] and a["png_file"] != b["png_file"]
-        assert Path(a["points_file"]).read_bytes() == Path(b["points_file"]).read_bytes()
-        assert Path(a["png_file"]).read_bytes() == Path(b["png_file"]).read_bytes()
-        for key in set(a) - set(TIMES) - {"points_file", "png_file"}:
+        for key in set(a) - set(TIMES):
             assert a[key] == b[key], key
     for p, data in before.items():
         assert p.read_bytes() == data
-    assert len(os.listdir(tmp_path / "csv")) == len(os.listdir(tmp_path / "png")) == 4
+    assert len(os.listdir(tmp_path / "csv")) == len(os.listdir(tmp_path / "png")) == 2
 
 
 def _engine_executable():

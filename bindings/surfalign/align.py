@@ -302,13 +302,18 @@ def _alignments(results, reference: PreparedMolecule, probe: PreparedMolecule) -
 
 PrepareInput = Union[PreparedMolecule, Molecule, object]
 
+# Poses kept per probe unless asked: the best one, as ROCS and rdShapeAlign give. The one
+# default of align(), Aligner and `surfalign align --top` (the engine's own top_k is for
+# its native command line).
+DEFAULT_TOP = 1
+
 
 class Aligner:
     """One reference, many probes: the engine's Aligner keeps the reference's search
     structures between calls. options: the engine's (see align_defaults())."""
 
     def __init__(self, reference: PrepareInput, *, spacing: float = 2.0,
-                 probe_radius: float = 1.4, top: Optional[int] = None, **options):
+                 probe_radius: float = 1.4, top: Optional[int] = DEFAULT_TOP, **options):
         _need_engine()
         self.prepare_options = {"spacing": spacing, "probe": probe_radius}
         self.reference = prepare(reference, **self.prepare_options)
@@ -322,7 +327,7 @@ class Aligner:
         return _alignments(self._engine.align(probe.descriptor()), self.reference, probe)
 
 
-def align(reference: PrepareInput, probe: PrepareInput, top: int = 5, *,
+def align(reference: PrepareInput, probe: PrepareInput, top: int = DEFAULT_TOP, *,
           spacing: float = 2.0, probe_radius: float = 1.4, **options) -> list:
     """The top distinct alignments of probe onto reference, best first (a list of
     `Alignment`; empty when nothing matched). Either may be a PreparedMolecule, a
@@ -336,5 +341,5 @@ def align(reference: PrepareInput, probe: PrepareInput, top: int = 5, *,
     return _alignments(results, ref, prb)
 
 
-__all__ = ["ATOM_TYPINGS", "Aligner", "Alignment", "PreparedMolecule", "align",
+__all__ = ["ATOM_TYPINGS", "Aligner", "Alignment", "DEFAULT_TOP", "PreparedMolecule", "align",
            "align_defaults", "apply_transform", "heavy_atom_types", "prepare"]

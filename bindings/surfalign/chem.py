@@ -169,10 +169,14 @@ class _Context:
         return RecordError(self.source, index, name, message)
 
 
-class _RDKitMessages(logging.Handler):
-    def __init__(self):
+class RDKitMessages(logging.Handler):
+    """RDKit's log lines (timestamps and "ERROR:" taken off, each line once), collected
+    instead of printed; with `echo`, each new line is also passed to echo(line)."""
+
+    def __init__(self, echo=None):
         super().__init__(logging.DEBUG)
         self.lines: list = []
+        self.echo = echo
 
     def emit(self, record):
         for line in record.getMessage().splitlines():
@@ -180,8 +184,10 @@ class _RDKitMessages(logging.Handler):
             line = re.sub(r"^ERROR:\s*", "", line)
             if line and line.strip("*") and line not in self.lines:
                 self.lines.append(line)
+                if self.echo is not None:
+                    self.echo(line)
 
-    def first(self, default: str) -> str:
+    def first(self, default: Optional[str]) -> Optional[str]:
         # These say where RDKit gave up, not why.
         useful = [l for l in self.lines
                   if not l.startswith(("moving to the", "Could not sanitize molecule"))]
@@ -191,26 +197,40 @@ class _RDKitMessages(logging.Handler):
         return any(l.startswith("Could not sanitize molecule") for l in self.lines)
 
 
+# The handlers of the rdkit_messages blocks now open, innermost last; RDKit's C++ streams
+# are redirected while there is one.
+_HANDLERS: list = []
+_SAVED: list = []
+
+
 @contextlib.contextmanager
-def _rdkit_messages():
-    """Collects RDKit's error messages (instead of printing them) and mutes its warnings,
-    so that each record ends in at most one line of ours."""
+def rdkit_messages(echo=None):
+    """Collects RDKit's log (errors and info; its warnings muted) in a RDKitMessages
+    instead of letting RDKit print to the C++ stderr, so that each record ends in at
+    most one line of ours. Blocks nest: the innermost one collects."""
     logger = logging.getLogger("rdkit")
-    saved = (logger.handlers[:], logger.propagate, logger.level, rdBase.LogStatus())
-    handler = _RDKitMessages()
-    rdBase.LogToPythonLogger()
+    handler = RDKitMessages(echo)
+    if not _HANDLERS:
+        _SAVED[:] = [(logger.handlers[:], logger.propagate, logger.level, rdBase.LogStatus())]
+        rdBase.LogToPythonLogger()
+        logger.propagate = False
+        logger.setLevel(logging.DEBUG)
+        rdBase.DisableLog("rdApp.warning")
+    _HANDLERS.append(handler)
     logger.handlers[:] = [handler]
-    logger.propagate = False
-    logger.setLevel(logging.DEBUG)
-    rdBase.DisableLog("rdApp.warning")
     try:
         yield handler
     finally:
-        logger.handlers[:], logger.propagate = saved[0], saved[1]
-        logger.setLevel(saved[2])
-        rdBase.LogToCppStreams()
-        if "rdApp.warning:enabled" in saved[3]:
-            rdBase.EnableLog("rdApp.warning")
+        _HANDLERS.pop()
+        if _HANDLERS:
+            logger.handlers[:] = [_HANDLERS[-1]]
+        else:
+            handlers, propagate, level, status = _SAVED.pop()
+            logger.handlers[:], logger.propagate = handlers, propagate
+            logger.setLevel(level)
+            rdBase.LogToCppStreams()
+            if "rdApp.warning:enabled" in status:
+                rdBase.EnableLog("rdApp.warning")
 
 
 def _first_line(text: str) -> str:
@@ -257,7 +277,7 @@ def _read_sdf(ctx: _Context, text: str) -> Iterator[Record]:
         return
     for index, block in enumerate(_split_sdf(text)):
         name = _first_line(block) or ctx.default_name(index)
-        with _rdkit_messages() as log:
+        with rdkit_messages() as log:
             supplier = Chem.ForwardSDMolSupplier(io.BytesIO((block + "$$$$\n").encode()),
                                                  sanitize=True, removeHs=False)
             mol = next(iter(supplier), None)
@@ -306,12 +326,12 @@ def _parse_with_fallback(parse):
     """(mol, None) when RDKit reads and sanitises the record; (mol, why) when only the
     unsanitised form reads (crystal ligands with unusual valences: a surface needs only
     elements and coordinates); (None, why) when neither does."""
-    with _rdkit_messages() as log:
+    with rdkit_messages() as log:
         mol = parse(True)
     if mol is not None:
         return mol, None
     why = log.first("not a valid record")
-    with _rdkit_messages():
+    with rdkit_messages():
         mol = parse(False)
     if mol is None:
         return None, why
@@ -468,7 +488,7 @@ def _read_smiles(ctx: _Context, text: str) -> Iterator[Record]:
         if index == 0 and smiles.lower() in ("smiles", "smi"):
             continue            # a column header
         name = tokens[1].strip() if len(tokens) > 1 else ctx.default_name(index)
-        with _rdkit_messages() as log:
+        with rdkit_messages() as log:
             mol = Chem.MolFromSmiles(smiles)
         if mol is None:
             yield ctx.error(index, name,
@@ -531,7 +551,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
             flat = mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
     hydrogens_added, embedded = 0, False
     if needs_embedding or (flat and ctx.embed):
-        with _rdkit_messages() as log:
+        with rdkit_messages() as log:
             embedded_mol, hydrogens_added = _embed(mol, keep_added_hydrogens=ctx.add_hs)
         if embedded_mol is None:
             return ctx.error(index, name, "ETKDG could not build 3D coordinates "
@@ -543,7 +563,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
                                       "ETKDG")
     elif ctx.add_hs and sanitized:
         # unsanitised records keep what the file has: their valences are not trusted
-        with _rdkit_messages():
+        with rdkit_messages():
             mol, hydrogens_added = _add_hydrogens(ctx, mol)
         if hydrogens_added:
             charges = None      # the new atoms have no charges from the file

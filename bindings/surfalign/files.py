@@ -1,7 +1,10 @@
 """Output files: written whole or not at all, checked before any work, never clobbered.
 
 Every file is written to a temporary name in its own directory and renamed when complete
-(`os.replace` is atomic on one file system), so a crash never leaves half a file.
+(`os.replace` is atomic on one file system), so a crash never leaves half a file. One rule
+for every output of every subcommand: a file that exists is never replaced unless the
+run was given --overwrite, and that is checked before any work (`check_output_file`,
+`refuse_existing`).
 """
 
 from __future__ import annotations
@@ -117,16 +120,24 @@ def write_json(path: str, document) -> None:
     write_text(path, json.dumps(_finite(document), indent=1, allow_nan=False) + "\n")
 
 
-def check_output_file(path: str, inputs=()) -> None:
-    """Raises OutputError unless `path` can be created or replaced ('-' always can); it
-    must not be one of the `inputs` (a run never writes over what it reads)."""
+def check_output_file(path: str, inputs=(), overwrite: bool = False,
+                      extensions: Optional[tuple] = None) -> None:
+    """Raises OutputError unless `path` can be created ('-' always can): its directory
+    exists and takes files, it is not one of the `inputs` (a run never writes over what
+    it reads), it does not exist unless `overwrite`, and its name ends in one of
+    `extensions` (lower case, with the dot) when they are given."""
     if path == "-":
         return
+    if extensions and not path.lower().endswith(tuple(extensions)):
+        raise OutputError(f"cannot write {path}: the file written is "
+                          f"{extensions[0][1:].upper()}; give a name ending in "
+                          f"{' or '.join(extensions)}")
     for given in inputs:
         if os.path.exists(given) and os.path.exists(path) and os.path.samefile(given, path):
             raise OutputError(f"cannot write {path}: it is an input of this run")
     if os.path.isdir(path):
         raise OutputError(f"cannot write {path}: it is a directory")
+    refuse_existing([path], overwrite)
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
         raise OutputError(f"cannot write {path}: directory {os.path.dirname(path) or '.'} "
@@ -162,16 +173,27 @@ def safe_file_stem(name: str, default: str = "molecule") -> str:
     return stem[:80] or default
 
 
+def refuse_existing(paths, overwrite: bool = False) -> None:
+    """Raises OutputError naming the first of `paths` that exists (and how many do),
+    unless `overwrite`: an earlier result is never replaced silently."""
+    if overwrite:
+        return
+    existing = [p for p in paths if p != "-" and os.path.lexists(p)]
+    if existing:
+        more = f" (and {len(existing) - 1} more)" if len(existing) > 1 else ""
+        raise OutputError(f"cannot write {existing[0]}: it exists{more}; give a new name "
+                          "or --overwrite to replace it")
+
+
 class UniqueNames:
-    """Hands out file paths in a directory, one per molecule, never the same twice.
+    """Hands out file paths in a directory, one per molecule, never the same twice in a
+    run: a name already taken gets _2, _3, ... (two records called 'ethanol' give
+    ethanol.ply and ethanol_2.ply). Files from before the run are `refuse_existing`'s
+    business: the paths are handed out before any work and checked together."""
 
-    A name already taken in this run gets _2, _3, ...; so does a file that was in the
-    directory before (unless overwrite=True), so earlier results are never replaced."""
-
-    def __init__(self, directory: str, suffix: str, overwrite: bool = False):
+    def __init__(self, directory: str, suffix: str):
         self.directory = directory
         self.suffix = suffix
-        self.overwrite = overwrite
         self._used: set = set()
 
     def path(self, name: str) -> str:
@@ -179,9 +201,8 @@ class UniqueNames:
         candidate, k = stem, 1
         while True:
             file_name = candidate + self.suffix
-            full = os.path.join(self.directory, file_name)
-            if file_name not in self._used and (self.overwrite or not os.path.exists(full)):
+            if file_name not in self._used:
                 self._used.add(file_name)
-                return full
+                return os.path.join(self.directory, file_name)
             k += 1
             candidate = f"{stem}_{k}"

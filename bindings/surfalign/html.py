@@ -18,7 +18,8 @@ import numpy as np
 
 from .align import Alignment
 from .files import write_text
-from .views import PROBE_CARBON, REFERENCE_CARBON, moved_surface, region_colors, sticks
+from .style import PROBE_CARBON, REFERENCE_CARBON, view_rotation
+from .views import moved_surface, region_colors, sticks
 
 DISPLAY_VERTICES = 3000      # per molecule, at most
 PAGE_VERTICES = 60000        # over all meshes of a page, about
@@ -172,7 +173,6 @@ def alignment_figure(alignments: Sequence[Alignment]):
 def _camera(surface) -> dict:
     """Looking at the molecule's widest side, as the PNG picture does (its principal
     axes: the longest across, the flattest towards the viewer)."""
-    from .pictures import view_rotation
     r = view_rotation(np.asarray(surface.vertices, dtype=np.float64), tilt_deg=(0.0, 0.0))
     xyz = ("x", "y", "z")
     return {"eye": dict(zip(xyz, (2.1 * r[2]).tolist())), "up": dict(zip(xyz, r[1].tolist())),

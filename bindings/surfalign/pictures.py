@@ -18,39 +18,13 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from .files import atomic_path
-
-# Element colours: the usual chemistry conventions, softened so shading stays readable.
-ELEMENT_COLORS = {
-    "C": (0.62, 0.64, 0.62), "H": (0.93, 0.93, 0.93), "N": (0.27, 0.42, 0.93),
-    "O": (0.90, 0.20, 0.18), "S": (0.93, 0.78, 0.23), "P": (0.98, 0.55, 0.15),
-    "F": (0.55, 0.85, 0.40), "Cl": (0.30, 0.80, 0.30), "Br": (0.62, 0.25, 0.20),
-    "I": (0.50, 0.20, 0.60), "B": (0.95, 0.70, 0.65), "Si": (0.85, 0.75, 0.55),
-    "Se": (0.95, 0.60, 0.10),
-}
-OTHER_COLOR = (0.80, 0.55, 0.80)
-PLAIN_COLOR = (0.70, 0.74, 0.80)      # when atoms are not known (XYZR)
+from .style import (ELEMENT_COLORS, OTHER_COLOR, PLAIN_COLOR, PROBE_CARBON, REFERENCE_CARBON,
+                    view_rotation)
 
 LIGHT = np.array([-0.45, 0.55, 0.70])
 LIGHT /= np.linalg.norm(LIGHT)
 HALFWAY = LIGHT + np.array([0.0, 0.0, 1.0])
 HALFWAY /= np.linalg.norm(HALFWAY)
-
-
-def view_rotation(points: np.ndarray, tilt_deg=(-20.0, 25.0)) -> np.ndarray:
-    """A rotation (3x3, rows = screen x, y, depth) from the principal axes of the
-    points, with signs fixed by the third moments so that it does not depend on the
-    eigensolver; then tilted about x and y for a sense of depth."""
-    centred = points - points.mean(axis=0)
-    _, vectors = np.linalg.eigh(np.cov(centred.T))
-    axes = vectors[:, ::-1].T.copy()          # largest variance first
-    for k in range(2):
-        if np.sum((centred @ axes[k]) ** 3) < 0:
-            axes[k] = -axes[k]
-    axes[2] = np.cross(axes[0], axes[1])
-    ax, ay = np.radians(tilt_deg)
-    rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
-    ry = np.array([[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]])
-    return ry @ rx @ axes
 
 
 def vertex_colors(surface, molecule=None) -> np.ndarray:
@@ -368,8 +342,8 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
     """Per alignment (up to MAX_PICTURE_ROWS, one row each) three panels seen from the
     same side: (a) the reference's surface with the matched regions coloured, (b) the
     probe's surface in the reference frame, coloured alike, (c) the reference (grey
-    carbons) and the placed probe (green carbons) as sticks."""
-    from .views import PROBE_CARBON, REFERENCE_CARBON, moved_surface, region_colors, sticks
+    carbons) and the placed probe (cyan carbons) as sticks."""
+    from .views import moved_surface, region_colors, sticks
     alignments = list(alignments)[:MAX_PICTURE_ROWS]
     if not alignments:
         raise ValueError("no alignment to draw")
@@ -392,7 +366,7 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
     captions = ("(a) reference surface, matched regions", "(b) probe surface, placed",
-                "(c) reference (grey) and probe (green)")
+                "(c) reference (grey) and probe (cyan)")
     for row, (a, probe_surface) in enumerate(zip(alignments, placed)):
         ref_rgb, probe_rgb = region_colors(a, ref_surface, probe_surface)
         both = np.concatenate([v, probe_surface.vertices])

@@ -24,10 +24,8 @@ import numpy as np
 from .align import Alignment, apply_transform
 from .files import AtomicFile
 from .properties import class_names
+from .style import REFERENCE_CARBON, UNMATCHED, element_color, rainbow
 
-UNMATCHED = np.array([0.80, 0.80, 0.80])
-REFERENCE_CARBON = (0.55, 0.57, 0.60)
-PROBE_CARBON = (0.20, 0.72, 0.45)
 
 
 # ---------------------------------------------------------------- matched regions
@@ -58,12 +56,6 @@ def _long_axis(points: np.ndarray) -> np.ndarray:
     return axis
 
 
-def rainbow(values: np.ndarray) -> np.ndarray:
-    """(n, 3) RGB of values in [0, 1]: matplotlib's turbo, its darkest ends cut off."""
-    from matplotlib import colormaps
-    return colormaps["turbo"](0.08 + 0.84 * np.clip(values, 0.0, 1.0))[:, :3]
-
-
 @dataclasses.dataclass
 class MatchColors:
     """Per surface point an RGB colour (grey when unmatched) and whether it is matched,
@@ -75,20 +67,29 @@ class MatchColors:
     probe_matched: np.ndarray      # (n_probe,) bool
 
 
+def reference_point_colors(reference) -> np.ndarray:
+    """(n_ref, 3) RGB: the colour each point of a prepared reference gives the pairs it
+    is matched in, from its place along the reference's longest axis. The same in every
+    alignment onto this reference: a reference mesh in these colours is the key to the
+    colours of every probe placed on it."""
+    ref_points = np.asarray(reference.points, dtype=np.float64).reshape(-1, 3)
+    if len(ref_points) == 0:
+        return np.zeros((0, 3))
+    s = ref_points @ _long_axis(ref_points)
+    lo, hi = float(s.min()), float(s.max())
+    return rainbow((s - lo) / max(hi - lo, 1e-9))
+
+
 def match_colors(alignment: Alignment) -> MatchColors:
     """The colours of the matched pairs of an alignment (see the module's text)."""
-    ref_points = np.asarray(alignment.reference.points, dtype=np.float64)
-    n_ref, n_probe = len(ref_points), alignment.probe.n_points
+    n_ref, n_probe = alignment.reference.n_points, alignment.probe.n_points
     ref_rgb = np.tile(UNMATCHED, (n_ref, 1))
     probe_rgb = np.tile(UNMATCHED, (n_probe, 1))
     ref_on = np.zeros(n_ref, dtype=bool)
     probe_on = np.zeros(n_probe, dtype=bool)
     pairs = np.asarray(alignment.matched, dtype=np.int64).reshape(-1, 2)
     if len(pairs):
-        s = ref_points @ _long_axis(ref_points)
-        lo, hi = float(s.min()), float(s.max())
-        t = (s[pairs[:, 0]] - lo) / max(hi - lo, 1e-9)
-        rgb = rainbow(t)
+        rgb = reference_point_colors(alignment.reference)[pairs[:, 0]]
         ref_rgb[pairs[:, 0]] = rgb
         probe_rgb[pairs[:, 1]] = rgb
         ref_on[pairs[:, 0]] = True
@@ -165,9 +166,8 @@ def shown_atoms(molecule, pairs: np.ndarray) -> np.ndarray:
 
 
 def atom_colors(molecule, carbon) -> np.ndarray:
-    from .pictures import ELEMENT_COLORS, OTHER_COLOR
-    return np.array([carbon if e == "C" else ELEMENT_COLORS.get(e, OTHER_COLOR)
-                     for e in molecule.elements], dtype=np.float64).reshape(-1, 3)
+    return np.array([element_color(e, carbon) for e in molecule.elements],
+                    dtype=np.float64).reshape(-1, 3)
 
 
 @dataclasses.dataclass
@@ -202,18 +202,79 @@ def sticks(molecule, xyz: Optional[np.ndarray] = None, carbon=REFERENCE_CARBON) 
 
 # ---------------------------------------------------------------- files
 
-def write_colored_meshes(alignment: Alignment, reference_path: str, probe_path: str,
+def reference_mesh_colors(reference) -> np.ndarray:
+    """(nv, 3) uint8: the reference's mesh in `reference_point_colors`, each vertex in
+    its nearest point's colour (the one reference PLY of `align --ply-dir`)."""
+    surface = reference.surface
+    if surface is None:
+        raise ValueError("the reference was prepared without its surface "
+                         "(keep_surface=False): no mesh to write")
+    return to_uint8(vertex_colors(surface.vertices, reference.points,
+                                  reference_point_colors(reference)))
+
+
+def write_colored_meshes(alignment: Alignment, probe_path: str,
+                         reference_path: Optional[str] = None,
                          colors: Optional[MatchColors] = None) -> None:
-    """The reference mesh and the probe mesh in the reference frame as binary PLY with
-    per-vertex colours marking the matched regions (both written atomically)."""
+    """The probe mesh in the reference frame as binary PLY with per-vertex colours
+    marking the matched regions, and with `reference_path` the reference mesh coloured
+    alike (both written atomically)."""
     ref_surface, probe_surface = alignment.reference.surface, alignment.probe.surface
     if ref_surface is None or probe_surface is None:
         raise ValueError("the molecules were prepared without their surfaces "
                          "(keep_surface=False): no meshes to write")
     moved = moved_surface(probe_surface, alignment.transform)
     ref_rgb, probe_rgb = region_colors(alignment, ref_surface, moved, colors)
-    ref_surface.write_ply(reference_path, to_uint8(ref_rgb))
+    if reference_path:
+        ref_surface.write_ply(reference_path, to_uint8(ref_rgb))
     moved.write_ply(probe_path, to_uint8(probe_rgb))
+
+
+SDF_PROPERTIES = ("surfalign_score", "surfalign_rmsd", "surfalign_matched", "surfalign_rank",
+                  "surfalign_reference")
+# Said in the SD record (and on stderr by the command line) when RDKit reads the written
+# record back only unsanitised, as it read the input.
+UNSANITISED_NOTE = ("RDKit reads this record only with sanitize=False, as it read the "
+                    "input: its bonds and valences are as the input had them")
+
+
+def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] = None) -> str:
+    """One SD record of the probe placed in the reference frame, with the SD properties
+    surfalign_score, surfalign_rmsd (Å), surfalign_matched, surfalign_rank and
+    surfalign_reference. Checked by reading it back with RDKit: a record that reads back
+    only unsanitised (its input did too) carries surfalign_note = UNSANITISED_NOTE, which
+    is also appended to `notes`."""
+    from rdkit import Chem
+    from .chem import rdkit_messages
+    mol = alignment.aligned_mol()
+    values = (f"{alignment.score:.6f}", f"{alignment.rmsd:.4f}", str(alignment.n_matched),
+              str(alignment.rank), reference_name)
+    for key, value in zip(SDF_PROPERTIES, values):
+        mol.SetProp(key, value)
+    with rdkit_messages():              # the failed attempts say nothing on stderr
+        text = _sd_text(mol)
+        if Chem.MolFromMolBlock(text, sanitize=True, removeHs=False) is None:
+            mol.SetProp("surfalign_note", UNSANITISED_NOTE)
+            text = _sd_text(mol)
+            if notes is not None:
+                notes.append(UNSANITISED_NOTE)
+    return text
+
+
+def _sd_text(mol) -> str:
+    import io
+    from rdkit import Chem
+    for kekulize in (True, False):      # unsanitised records may not kekulize
+        text = io.StringIO()
+        writer = Chem.SDWriter(text)
+        writer.SetKekulize(kekulize)
+        try:
+            writer.write(mol)
+            writer.close()
+            return text.getvalue()
+        except (RuntimeError, ValueError, Chem.KekulizeException):
+            continue
+    raise RuntimeError("RDKit cannot write the aligned molecule as SDF")
 
 
 POINT_COLUMNS = ["probe", "rank", "molecule", "point", "x", "y", "z", "nx", "ny", "nz",
@@ -265,6 +326,7 @@ class PointsCsv(AtomicFile):
         self._writer.writerows(point_rows(alignment))
 
 
-__all__ = ["MatchColors", "POINT_COLUMNS", "PointsCsv", "Sticks", "bonds", "match_colors",
-           "moved_surface", "nearest_index", "point_rows", "region_colors", "sticks",
+__all__ = ["MatchColors", "POINT_COLUMNS", "PointsCsv", "SDF_PROPERTIES", "sdf_block", "Sticks", "bonds", "match_colors",
+           "moved_surface", "nearest_index", "point_rows", "reference_mesh_colors",
+           "reference_point_colors", "region_colors", "sticks",
            "vertex_colors", "write_colored_meshes"]

@@ -8,9 +8,11 @@ Each subcommand module has `add_parser(subparsers, common)` and a `run(args) -> 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 
 from .. import __version__
+from ..chem import rdkit_messages
 from . import align, demo, points, surface
 from ._common import EXIT_USAGE, ArgumentParser, UsageError
 
@@ -34,13 +36,31 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"surfalign {__version__}")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--quiet", action="store_true",
-                        help="no progress and no notes on stderr (errors are still shown)")
+                        help="no progress and no notes on stderr, errors are still shown "
+                             "(default: a progress line on a terminal, and notes)")
     common.add_argument("--debug", action="store_true",
-                        help="show the full traceback of an unexpected error")
+                        help="show the full traceback of an unexpected error (default: "
+                             "one line)")
+    common.add_argument("--overwrite", action="store_true",
+                        help="replace output files that exist (by default a file that "
+                             "exists stops the run before any work)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in COMMANDS:
         module.add_parser(sub, common)
     return parser
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so that it ends as Ctrl-C does: every
+    output being written is removed (`surfalign.files`), none is left half-written."""
+
+
+def _terminate(signum, frame):
+    raise Terminated()
+
+
+def _rdkit_line(line: str) -> None:
+    print(f"surfalign: RDKit: {line}", file=sys.stderr, flush=True)
 
 
 def main(argv=None) -> int:
@@ -50,11 +70,18 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:                  # --help, --version, usage errors
         return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_USAGE)
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        return args.run(args)
+        # RDKit's own messages never reach stderr raw: one line each here, or one line
+        # per record where a subcommand collects them (`_common.record_messages`)
+        with rdkit_messages(echo=None if args.quiet else _rdkit_line):
+            return args.run(args)
     except UsageError as e:
         print(f"surfalign {args.command}: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except Terminated:
+        print("surfalign: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print("surfalign: interrupted", file=sys.stderr)
         return 130
@@ -66,3 +93,5 @@ def main(argv=None) -> int:
         print(f"surfalign {args.command}: internal error: {type(e).__name__}: {e} "
               "(run again with --debug for the traceback)", file=sys.stderr)
         return EXIT_USAGE
+    finally:
+        signal.signal(signal.SIGTERM, previous)

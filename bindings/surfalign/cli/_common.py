@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from typing import Optional
 
-from ..chem import Molecule, RecordError, read_molecules
+from ..chem import Molecule, RecordError, rdkit_messages, read_molecules
+from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, \
+    refuse_existing
 
 EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -56,14 +59,52 @@ def whole_number(minimum: int):
 positive_int = whole_number(1)
 
 
+def check_outputs(args, files=(), directories=(), inputs=()) -> None:
+    """Every output can be written, or a UsageError before any work: files as
+    (path, extensions or None), directories as paths (created if needed); with
+    --overwrite an existing file may be replaced, without it a file that exists stops
+    the run (`surfalign.files`)."""
+    try:
+        for path, extensions in files:
+            if path:
+                check_output_file(path, inputs, args.overwrite, extensions)
+        for directory in directories:
+            if directory:
+                prepare_output_dir(directory)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+
+
+def planned_files(directory: Optional[str], suffix: str, names, overwrite: bool) -> list:
+    """One path in `directory` per name (unique within the run, see UniqueNames), all
+    handed out before any work; a UsageError when one exists and not `overwrite`. None
+    per name without a directory."""
+    names = list(names)
+    if not directory:
+        return [None] * len(names)
+    unique = UniqueNames(directory, suffix)
+    paths = [unique.path(name) for name in names]
+    try:
+        refuse_existing(paths, overwrite)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+    return paths
+
+
+def no_readable_input(errors: list, what: str = "input") -> UsageError:
+    """The error of a run whose every record failed to read: nothing is written."""
+    return UsageError(f"no readable {what} ({len(errors)} "
+                      f"{'error' if len(errors) == 1 else 'errors'} above): nothing written")
+
+
 def add_reading_options(parser: argparse.ArgumentParser) -> None:
     """--no-add-hs, --embed and --max-atoms: how records are read (see reading_options)."""
     parser.add_argument("--no-add-hs", dest="add_hs", action="store_false",
                         help="keep the molecules as in the file (by default missing "
                              "hydrogens are added with 3D coordinates)")
     parser.add_argument("--embed", action="store_true",
-                        help="build 3D coordinates with RDKit's ETKDG for records that are "
-                             "2D drawings")
+                        help="build 3D coordinates with RDKit's ETKDG (fixed seed) for "
+                             "records that are 2D drawings (default: 2D records are refused)")
     parser.add_argument("--max-atoms", type=positive_int, default=DEFAULT_MAX_ATOMS,
                         metavar="N",
                         help="refuse records with more atoms than N, hydrogens included "
@@ -135,6 +176,19 @@ class Reporter:
 
     def done(self) -> None:
         self._clear_progress()
+
+
+@contextlib.contextmanager
+def record_messages(reporter: "Reporter", molecule: Molecule):
+    """RDKit's messages while one record is worked on, said as one note naming the record
+    when the work succeeds (a failure has its own line); what the record's reading
+    already said is not said again."""
+    with rdkit_messages() as log:
+        yield
+    new = [line for line in log.lines if not any(line in w for w in molecule.warnings)]
+    if new:
+        more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
+        reporter.note(f"{_where(molecule)}: RDKit: {new[0]}{more}")
 
 
 def error_record(error: RecordError) -> dict:

@@ -3,21 +3,17 @@
 from __future__ import annotations
 
 import argparse
-import io
 import time
 
-from rdkit import Chem
-
 from .. import __version__
-from ..align import Aligner, align_defaults, prepare
+from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare
 from ..chem import RecordError, read_molecules
-from ..files import (AtomicFile, OutputError, UniqueNames, check_output_file,
-                     prepare_output_dir, write_json)
-from ..views import PointsCsv, write_colored_meshes
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      add_reading_options, error_record, one_line,
-                      positive_float, positive_int, read_inputs, reading_options,
-                      too_many_atoms)
+from ..files import AtomicFile, write_json
+from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
+                      check_outputs, error_record, no_readable_input, one_line,
+                      planned_files, positive_float, positive_int, read_inputs,
+                      reading_options, record_messages, too_many_atoms)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -33,23 +29,26 @@ example:
   surfalign align crystal_ligand.sdf library.sdf -o aligned.sdf --json align.json --top 3
   surfalign align crystal_ligand.sdf fragment.sdf --html view.html --png view.png
 
-view.html is one page that opens offline (plotly embedded): the reference and the
-placed probe as sticks, both surfaces with the matched regions in the same colours on
-both, and a menu of the poses; view.png shows the same for a slide; --ply-dir writes
-the coloured meshes for PyMOL, ChimeraX or MeshLab and --points-csv every point with its
-chemistry and its match partner.
+view.html is one page that opens offline (plotly embedded): both surfaces with the
+matched regions in the same colours on both, the reference and the placed probe as
+sticks, a menu of the poses and a switch between opaque and see-through surfaces;
+view.png shows the same for a slide; --ply-dir writes the coloured meshes for PyMOL,
+ChimeraX or MeshLab (the reference's once, in the colour each of its regions gives a
+probe region matched to it; per pose the placed probe's) and --points-csv every point
+with its chemistry and its match partner.
 
 aligned.sdf holds each probe in the reference frame (K poses with --top K, best
 first) with the SD properties surfalign_score, surfalign_rmsd (Å, over the matched
 point pairs), surfalign_matched (matched pairs) and surfalign_rank. align.json lists per
 probe the poses with their 4x4 transforms (applied to the probe's input coordinates)
-and the matched (reference point, probe point) pairs. Matching options default to the
-engine's values (shown below); the defaults were tuned on kinase, macrodomain, protease
-and FEP+ ligand sets at 2 Å spacing.
+and the matched (reference point, probe point) pairs. Only the first record of
+REFERENCE is used (said when it has more). No existing file is replaced: an output that
+exists stops the run before any work, unless --overwrite is given.
 
 exit status: 0 all probes aligned; 1 some probes failed (the others are still written,
 each failure is in "errors" and on one stderr line); 2 usage error, an output that
-cannot be written, an unusable reference, or no readable probe.
+cannot be written or exists, an unusable reference, or no readable probe (then nothing
+is written).
 """
 
 # The engine's options the command line sets under its own names.
@@ -73,23 +72,27 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("probes", nargs="+", metavar="PROBES",
                    help="molecule files; every molecule in them is aligned")
     p.add_argument("-o", "--out", metavar="OUT.sdf",
-                   help="write the aligned probes as SDF with score properties")
+                   help="write the aligned probes as SDF (a name ending in .sdf or .sd) "
+                        "with score properties (default: no SDF)")
     p.add_argument("--json", metavar="FILE",
-                   help="write the results as JSON to FILE ('-' for standard output)")
+                   help="write the results as JSON to FILE ('-' for standard output; "
+                        "default: no JSON)")
     p.add_argument("--html", metavar="FILE",
-                   help="an interactive page (opens offline): both molecules as sticks, both "
-                        "surfaces with the matched regions coloured, a selector for the poses")
+                   help="an interactive page, .html (opens offline): both surfaces with the "
+                        "matched regions coloured, both molecules as sticks, a menu of the "
+                        "poses (default: no page)")
     p.add_argument("--png", metavar="FILE",
-                   help="a picture of the matched regions on both surfaces and the placed "
-                        "probe (the best poses of up to 6 probes)")
+                   help="a picture, .png, of the matched regions on both surfaces and the "
+                        "placed probe (the best poses of up to 6 probes; default: none)")
     p.add_argument("--ply-dir", metavar="DIR",
-                   help="per pose the probe's mesh in the reference frame and the "
-                        "reference's mesh, as PLY with the matched regions coloured")
+                   help="write into DIR (created if needed) the reference's mesh once and "
+                        "per pose the probe's mesh in the reference frame, as PLY with the "
+                        "matched regions coloured (default: no meshes)")
     p.add_argument("--points-csv", metavar="FILE",
-                   help="every surface point of every pose with its properties and its "
-                        "match partner")
-    p.add_argument("--top", type=positive_int, default=1, metavar="K",
-                   help="distinct poses kept per probe (default 1)")
+                   help="write every surface point of every pose with its properties and "
+                        "its match partner as CSV (default: none)")
+    p.add_argument("--top", type=positive_int, default=DEFAULT_TOP, metavar="K",
+                   help=f"distinct poses kept per probe (default {DEFAULT_TOP})")
     p.add_argument("--spacing", type=positive_float, default=2.0, metavar="D",
                    help="distance between surface points in Å (default 2.0)")
     p.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
@@ -99,7 +102,8 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="surface mesh vertices per Å² (default 20)")
     add_reading_options(p)
     engine = p.add_argument_group(
-        "matching options (defaults are the engine's)")
+        "matching options", "The engine's; the default shown with each was tuned on\n"
+        "kinase, macrodomain, protease and FEP+ ligand sets at 2 Å spacing.")
     for name, default in _engine_defaults().items():
         if name in _OWN:
             continue
@@ -149,36 +153,22 @@ def engine_options(args) -> dict:
     return {k[4:]: v for k, v in vars(args).items() if k.startswith("opt_") and v is not None}
 
 
-def _first_record(path: str, args):
-    for record in read_molecules(path, add_hs=args.add_hs, embed=args.embed):
-        return record
-    return RecordError(path, None, None, "no molecule in the file")
-
-
-def _sdf_block(alignment, reference_name: str) -> str:
-    mol = alignment.aligned_mol()
-    mol.SetProp("surfalign_score", f"{alignment.score:.6f}")
-    mol.SetProp("surfalign_rmsd", f"{alignment.rmsd:.4f}")
-    mol.SetProp("surfalign_matched", str(alignment.n_matched))
-    mol.SetProp("surfalign_rank", str(alignment.rank))
-    mol.SetProp("surfalign_reference", reference_name)
-    for kekulize in (True, False):      # unsanitised records may not kekulize
-        text = io.StringIO()
-        writer = Chem.SDWriter(text)
-        writer.SetKekulize(kekulize)
-        try:
-            writer.write(mol)
-            writer.close()
-            return text.getvalue()
-        except (RuntimeError, ValueError, Chem.KekulizeException):
-            continue
-    raise RuntimeError("RDKit cannot write the aligned molecule as SDF")
+def _first_record(path: str, args) -> tuple:
+    """(the first record of the reference file, whether the file holds more)."""
+    records = read_molecules(path, add_hs=args.add_hs, embed=args.embed)
+    first = next(records, None)
+    if first is None:
+        return RecordError(path, None, None, "no molecule in the file"), False
+    more = next(records, None) is not None
+    records.close()
+    return first, more
 
 
 def _molecule_record(molecule, prepared) -> dict:
     return {"name": molecule.name, "source": molecule.source, "index": molecule.index,
             "n_atoms": molecule.n_atoms, "n_points": prepared.n_points,
-            "area": prepared.area}
+            "area": prepared.area, "hydrogens_added": molecule.hydrogens_added,
+            "embedded": molecule.embedded}
 
 
 class _Views:
@@ -220,27 +210,45 @@ class _Views:
         return ""
 
 
+# What each output file holds, by the name endings it may have (the first names it).
+SDF_EXTENSIONS = (".sdf", ".sd")
+HTML_EXTENSIONS = (".html", ".htm")
+PNG_EXTENSIONS = (".png",)
+
+
 def _check_outputs(args) -> None:
-    """Every output can be written, or a UsageError before any work."""
-    try:
-        inputs = [args.reference, *args.probes]
-        for path in (args.json, args.out, args.html, args.png, args.points_csv):
-            if path:
-                check_output_file(path, inputs)
-        if args.ply_dir:
-            prepare_output_dir(args.ply_dir)
-    except OutputError as e:
-        raise UsageError(str(e)) from None
+    """Every output can be written and none exists (unless --overwrite), or a
+    UsageError before any work."""
     for flag, path in (("--html", args.html), ("--png", args.png),
-                       ("--points-csv", args.points_csv)):
+                       ("--points-csv", args.points_csv), ("-o", args.out)):
         if path == "-":
             raise UsageError(f"{flag} needs a file name, not '-'")
+    check_outputs(args, files=[(args.json, None), (args.out, SDF_EXTENSIONS),
+                               (args.html, HTML_EXTENSIONS), (args.png, PNG_EXTENSIONS),
+                               (args.points_csv, None)],
+                  directories=[args.ply_dir], inputs=[args.reference, *args.probes])
 
 
-def _reference(args, prep: dict, options: dict):
-    record = too_many_atoms(_first_record(args.reference, args), args.max_atoms)
+def _reference_record(args, reporter: Reporter):
+    """The reference's record, with what was done to it said on stderr."""
+    record, more = _first_record(args.reference, args)
+    record = too_many_atoms(record, args.max_atoms)
     if isinstance(record, RecordError):
         raise UsageError(f"reference {record}")
+    where = f"reference {record.source} record {record.index + 1} ({record.name})"
+    if more:
+        reporter.note(f"{where}: the file holds more records; only this first one is used")
+    if record.hydrogens_added:
+        reporter.note(f"{where}: {record.hydrogens_added} hydrogens added with 3D "
+                      "coordinates (--no-add-hs keeps the file as it is)")
+    if record.embedded:
+        reporter.note(f"{where}: embedded in 3D with ETKDG (fixed seed)")
+    for warning in record.warnings:
+        reporter.note(f"{where}: {warning}")
+    return record, more
+
+
+def _reference(args, record, prep: dict, options: dict):
     t0 = time.perf_counter()
     try:
         reference = prepare(record, **prep)
@@ -248,15 +256,30 @@ def _reference(args, prep: dict, options: dict):
     except (ValueError, RuntimeError) as e:
         raise UsageError(f"reference {record.source} record {record.index + 1} "
                          f"({record.name}): {one_line(e)}") from None
-    return record, reference, aligner, time.perf_counter() - t0
+    return reference, aligner, time.perf_counter() - t0
 
 
-def _write_meshes(names: UniqueNames, alignment) -> dict:
-    stem = f"{alignment.probe.name}_pose{alignment.rank}"
-    probe_path = names.path(stem)
-    reference_path = names.path(stem + "_reference")
-    write_colored_meshes(alignment, reference_path, probe_path)
-    return {"probe_mesh_file": probe_path, "reference_mesh_file": reference_path}
+class _Meshes:
+    """The PLY files of --ply-dir, all named before any work: the reference's mesh once
+    (written with the first pose) and per probe and rank the placed probe's."""
+
+    def __init__(self, args, reference_name: str, molecules):
+        names = [f"{reference_name}_reference"] + [
+            f"{m.name}_pose{rank}" for m in molecules for rank in range(1, args.top + 1)]
+        paths = planned_files(args.ply_dir, ".ply", names, args.overwrite)
+        self.reference_path = paths[0]
+        self._paths = dict(zip([(id(m), rank) for m in molecules
+                                for rank in range(1, args.top + 1)], paths[1:]))
+        self._reference_written = False
+
+    def write(self, molecule, alignment) -> dict:
+        if not self._reference_written:
+            surface = alignment.reference.surface
+            surface.write_ply(self.reference_path, reference_mesh_colors(alignment.reference))
+            self._reference_written = True
+        probe_path = self._paths[(id(molecule), alignment.rank)]
+        write_colored_meshes(alignment, probe_path)
+        return {"probe_mesh_file": probe_path, "reference_mesh_file": self.reference_path}
 
 
 def run(args) -> int:
@@ -269,35 +292,47 @@ def run(args) -> int:
     options = engine_options(args)
     prep = {"spacing": args.spacing, "probe": args.probe_radius,
             "vertex_density": args.vertex_density}
-    record, reference, aligner, seconds_reference = _reference(args, prep, options)
-
+    record, more = _reference_record(args, reporter)
     molecules, errors = read_inputs(args.probes, reporter, **reading_options(args))
+    if not molecules:
+        raise no_readable_input(errors, "probe")
+    meshes = _Meshes(args, record.name, molecules) if args.ply_dir else None
+    reference, aligner, seconds_reference = _reference(args, record, prep, options)
+
     results, rows, views = [], [], _Views()
-    sdf = AtomicFile(args.out) if args.out else None
-    points_csv = PointsCsv(args.points_csv) if args.points_csv else None
-    meshes = UniqueNames(args.ply_dir, ".ply") if args.ply_dir else None
+    sdf = points_csv = None
+    n_poses = 0
     try:
+        sdf = AtomicFile(args.out) if args.out else None
+        points_csv = PointsCsv(args.points_csv) if args.points_csv else None
         for i, molecule in enumerate(molecules):
             reporter.progress(i, len(molecules), molecule.name)
             try:
-                t0 = time.perf_counter()
-                probe = prepare(molecule, **prep)
-                t1 = time.perf_counter()
-                alignments = aligner.align(probe)
-                t2 = time.perf_counter()
-                blocks = [_sdf_block(a, reference.name) for a in alignments] if sdf else []
-                records = [a.to_dict() for a in alignments]
-                if meshes:
-                    for a, rec in zip(alignments, records):
-                        rec.update(_write_meshes(meshes, a))
+                with record_messages(reporter, molecule):
+                    t0 = time.perf_counter()
+                    probe = prepare(molecule, **prep)
+                    t1 = time.perf_counter()
+                    alignments = aligner.align(probe)
+                    t2 = time.perf_counter()
+                    notes = []
+                    blocks = [sdf_block(a, reference.name, notes) for a in alignments] \
+                        if sdf else []
+                    records = [a.to_dict() for a in alignments]
+                    if meshes:
+                        for a, rec in zip(alignments, records):
+                            rec.update(meshes.write(molecule, a))
             except Exception as exc:        # noqa: BLE001 - each record fails on its own
                 reporter.failed(errors, molecule, exc, args.debug)
                 continue
+            if notes:
+                reporter.note(f"{molecule.source} record {molecule.index + 1} "
+                              f"({molecule.name}): {notes[0]}")
             if sdf:
                 sdf.write("".join(blocks))
             if points_csv:
                 for a in alignments:
                     points_csv.add(a)
+            n_poses += len(alignments)
             views.add(alignments)
             if not alignments:
                 reporter.note(f"{molecule.source} record {molecule.index + 1} "
@@ -307,25 +342,37 @@ def run(args) -> int:
                 "name": molecule.name, "source": molecule.source, "index": molecule.index,
                 "n_points": probe.n_points, "alignments": records,
                 "seconds_prepare": round(t1 - t0, 4), "seconds_align": round(t2 - t1, 4),
+                **({"notes": notes} if notes else {}),
             })
             rows.append((molecule.name, probe.n_points, alignments[0] if alignments else None,
                          t2 - t0))
         reporter.done()
         written = _write_views(args, views, reporter)
-        for f in (sdf, points_csv):
-            if f:
+        # an SDF or CSV without a pose would only claim a result: not written
+        for flag, f in (("-o", sdf), ("--points-csv", points_csv)):
+            if f and n_poses:
                 f.commit()
+                written[flag] = f.path
+            elif f:
+                reporter.note(f"no pose to write: {f.path} ({flag}) not written")
+        if meshes and n_poses:
+            written["--ply-dir"] = args.ply_dir
         if args.json:
             write_json(args.json, {
                 "reference": {**_molecule_record(record, reference),
+                              "only_first_record_used": more,
                               "seconds_prepare": round(seconds_reference, 4)},
                 "results": results,
                 "errors": [error_record(e) for e in errors],
                 "parameters": {"spacing": args.spacing, "probe_radius": args.probe_radius,
                                "vertex_density": args.vertex_density, "top": args.top,
                                "options": {**align_defaults(), **aligner.options}},
-                "outputs": {"sdf": args.out, "points_csv": args.points_csv,
-                            "ply_dir": args.ply_dir, **written},
+                "outputs": {"sdf": written.get("-o"),
+                            "points_csv": written.get("--points-csv"),
+                            "ply_dir": written.get("--ply-dir"),
+                            "reference_mesh_file": meshes.reference_path
+                            if meshes and n_poses else None,
+                            "html": written.get("html"), "png": written.get("png")},
                 "surfalign_version": __version__,
             })
     except OSError as e:
@@ -336,9 +383,7 @@ def run(args) -> int:
             if f and not f.file.closed:
                 f.discard()
     if args.json != "-" and not args.quiet:
-        _print_summary(reference, rows, args, written)
-    if not molecules:
-        return EXIT_USAGE
+        _print_summary(reference, rows, written)
     return EXIT_SOME_FAILED if errors else EXIT_OK
 
 
@@ -361,7 +406,7 @@ def _write_views(args, views: _Views, reporter: Reporter) -> dict:
     return written
 
 
-def _print_summary(reference, rows, args, written: dict) -> None:
+def _print_summary(reference, rows, written: dict) -> None:
     print(f"reference: {reference.name} ({reference.n_points} points)")
     print(f"{'probe':<28} {'points':>6} {'score':>7} {'rmsd/Å':>7} {'matched':>7} "
           f"{'seconds':>8}")
@@ -371,9 +416,9 @@ def _print_summary(reference, rows, args, written: dict) -> None:
         else:
             print(f"{name[:28]:<28} {n_points:>6} {best.score:>7.3f} {best.rmsd:>7.2f} "
                   f"{best.n_matched:>7} {seconds:>8.2f}")
-    files = [("aligned", args.out), ("page", written.get("html")),
-             ("picture", written.get("png")), ("points", args.points_csv),
-             ("meshes", args.ply_dir)]
+    files = [("aligned", written.get("-o")), ("page", written.get("html")),
+             ("picture", written.get("png")), ("points", written.get("--points-csv")),
+             ("meshes", written.get("--ply-dir"))]
     files = [(label, path) for label, path in files if path]
     if files:
         print()

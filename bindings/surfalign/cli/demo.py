@@ -14,12 +14,13 @@ from importlib import resources
 
 import numpy as np
 
-from ..files import OutputError, UniqueNames, prepare_output_dir, write_json, write_text
+from ..files import OutputError, refuse_existing, write_json, write_text
 from ..html import write_alignment_html
 from ..pictures import write_alignment_png, write_surface_png
 from ..align import align
-from ._common import EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, read_inputs
-from .align import _sdf_block
+from ..views import sdf_block
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, check_outputs,
+                      planned_files, read_inputs)
 from .surface import build_surfaces, document
 
 EXAMPLES = "ligands.sdf"
@@ -32,8 +33,11 @@ DIR/surface.json; then the core, moved away by a known transform, aligned back o
 gefitinib by its surface points, with the heavy-atom RMSD to where it belongs: the pose
 (DIR/aligned_core.sdf), an interactive page of the matched surface regions that opens
 offline (DIR/alignment.html) and a picture of them (DIR/alignment.png). Files of an
-earlier demo run in DIR are replaced.
+earlier run in DIR stop the run before any work, unless --overwrite is given (`make
+demo` gives it: the demo's directory is its own).
 """
+
+ALIGNMENT_FILES = ("aligned_core.sdf", "alignment.html", "alignment.png")
 
 
 def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
@@ -42,7 +46,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
         description=DESCRIPTION, epilog="example:\n  surfalign demo --out demo_out\n",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", required=True, metavar="DIR",
-                   help="directory for the results (created if needed)")
+                   help="directory for the results (created if needed; required)")
     p.set_defaults(run=run)
 
 
@@ -52,26 +56,29 @@ def example_path(name: str = EXAMPLES) -> str:
 
 
 def run(args) -> int:
-    try:
-        prepare_output_dir(args.out)
-    except OutputError as e:
-        raise UsageError(str(e)) from None
+    check_outputs(args, directories=[args.out])
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs([example_path()], reporter)
     probe_radius, vertex_density = 1.4, 20.0
-    # the demo owns its directory: a second run replaces the files of the first
-    meshes = UniqueNames(args.out, ".ply", overwrite=True)
+    mesh_files = planned_files(args.out, ".ply", [m.name for m in molecules], True)
+    json_path = os.path.join(args.out, "surface.json")
+    try:
+        refuse_existing([json_path, *mesh_files,
+                         *(os.path.splitext(m)[0] + ".png" for m in mesh_files),
+                         *(os.path.join(args.out, name) for name in ALIGNMENT_FILES)],
+                        args.overwrite)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
     rows, records, pictures = [], [], []
     for molecule, surface, record in build_surfaces(
             molecules, reporter, errors, probe_radius=probe_radius,
-            vertex_density=vertex_density, meshes=meshes, debug=args.debug):
+            vertex_density=vertex_density, mesh_files=mesh_files, debug=args.debug):
         png = os.path.splitext(record["mesh_file"])[0] + ".png"
         write_surface_png(png, surface, molecule)
         records.append(record)
         pictures.append(png)
         rows.append((molecule.name, molecule.n_atoms, surface.area, surface.volume,
                      surface.n_vertices, surface.seconds))
-    json_path = os.path.join(args.out, "surface.json")
     write_json(json_path, document(records, errors, probe_radius=probe_radius,
                                    vertex_density=vertex_density))
     print(f"{'molecule':<22} {'atoms':>5} {'area/Å²':>9} {'volume/Å³':>10} "
@@ -111,9 +118,8 @@ def align_core(molecules, out_dir: str):
     error = float(np.sqrt(((placed - true_place) ** 2).sum(axis=1).mean()))
     print(f"{core.name + ' -> ' + ligand.name:<28} {a.score:>6.3f} {a.rmsd:>7.2f} "
           f"{a.n_matched:>7} {error:>22.2f} {seconds:>8.2f}")
-    paths = [os.path.join(out_dir, name) for name in
-             ("aligned_core.sdf", "alignment.html", "alignment.png")]
-    write_text(paths[0], _sdf_block(a, ligand.name))
+    paths = [os.path.join(out_dir, name) for name in ALIGNMENT_FILES]
+    write_text(paths[0], sdf_block(a, ligand.name))
     write_alignment_html(paths[1], best)
     write_alignment_png(paths[2], best)
     return paths

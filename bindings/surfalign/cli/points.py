@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__
-from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, write_json
+from ..files import write_json
 from ..pictures import write_points_png
 from ..points import hexagonal_density
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      add_input_options, error_record, positive_float,
-                      read_inputs, reading_options, whole_number)
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
+                      check_outputs, error_record, no_readable_input, planned_files,
+                      positive_float, read_inputs, reading_options, whole_number)
 from .surface import build_surfaces
 
 DESCRIPTION = """\
@@ -28,15 +28,17 @@ example:
       --json points.json
 
 --spacing D asks for points about D Å apart (hexagonal packing, density 2/(sqrt(3) D²);
-the paper's Fig. 2 shows 2.0 and 1.0); --point-density gives the points per Å² instead. Files are named after the molecules (points/aspirin.csv with
-columns x,y,z,nx,ny,nz,cell_area,atom_index,atom_element; pictures/aspirin.png: the
-initial METIS patches and the relaxed Voronoi cells with their points, as the paper's
-Fig. 2). A file already in DIR is never replaced: the new one gets the next free name
-(aspirin_2.csv) unless --overwrite is given; the paths are in each record.
+the paper's Fig. 2 shows 2.0 and 1.0); --point-density gives the points per Å² instead.
+Files are named after the molecules (points/aspirin.csv with columns
+x,y,z,nx,ny,nz,cell_area,atom_index,atom_element; pictures/aspirin.png: the initial
+METIS patches and the relaxed Voronoi cells with their points, as the paper's Fig. 2;
+a second record of the same name in the run gets aspirin_2); the paths are in each
+record. No existing file is replaced: a JSON, CSV or PNG file that exists stops the run
+before any surface is built, unless --overwrite is given.
 
 exit status: 0 all records done; 1 some failed (the others are still written, each
 failure is in "errors" and on one stderr line); 2 usage error, an output that cannot be
-written, or no readable input.
+written or exists, or no readable input (then nothing is written).
 """
 
 
@@ -51,7 +53,8 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                           help="approximate distance between neighbouring points in Å "
                                "(default 2.0)")
     how_many.add_argument("--point-density", type=positive_float, default=None,
-                          metavar="RHO", help="points per Å² (instead of --spacing)")
+                          metavar="RHO", help="points per Å² (instead of --spacing; default: "
+                          "the density of --spacing 2.0, 0.29 per Å²)")
     p.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
                    default=1.4, metavar="R", help="probe radius in Å (default 1.4, water)")
     p.add_argument("--density", "--vertex-density", dest="vertex_density",
@@ -60,13 +63,14 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--max-iterations", type=whole_number(0), default=50, metavar="N",
                    help="relaxation steps at most (default 50; 0 keeps the METIS points)")
     p.add_argument("--points-out", metavar="DIR",
-                   help="write one CSV of points per molecule into DIR (created if needed)")
+                   help="write one CSV of points per molecule into DIR (created if needed; "
+                        "default: no CSV)")
     p.add_argument("--png", metavar="DIR",
-                   help="write one PNG picture per molecule into DIR (created if needed)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace files of the same name already in the output directories")
+                   help="write one PNG picture per molecule into DIR (created if needed; "
+                        "default: no pictures)")
     p.add_argument("--json", required=True, metavar="FILE",
-                   help="write the results as JSON to FILE ('-' for standard output)")
+                   help="write the results as JSON to FILE ('-' for standard output; "
+                        "required)")
     p.set_defaults(run=run)
 
 
@@ -107,13 +111,8 @@ def points_record(molecule, surface, points, points_file, png_file) -> dict:
 
 def run(args) -> int:
     # Outputs are checked before any work, so a long run never ends in "cannot write".
-    try:
-        check_output_file(args.json, args.inputs)
-        for directory in (args.points_out, args.png):
-            if directory:
-                prepare_output_dir(directory)
-    except OutputError as e:
-        raise UsageError(str(e)) from None
+    check_outputs(args, files=[(args.json, None)], directories=[args.points_out, args.png],
+                  inputs=args.inputs)
     if args.point_density is not None:
         how_many = {"point_density": args.point_density}
         density = args.point_density
@@ -124,21 +123,22 @@ def run(args) -> int:
     options = {"max_iterations": args.max_iterations}
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
-    csvs = UniqueNames(args.points_out, ".csv", overwrite=args.overwrite) \
-        if args.points_out else None
-    pngs = UniqueNames(args.png, ".png", overwrite=args.overwrite) if args.png else None
+    if not molecules:
+        raise no_readable_input(errors)
+    names = [m.name for m in molecules]
+    csvs = dict(zip(map(id, molecules),
+                    planned_files(args.points_out, ".csv", names, args.overwrite)))
+    pngs = dict(zip(map(id, molecules), planned_files(args.png, ".png", names, args.overwrite)))
     records = []
     for molecule, surface, _ in build_surfaces(
             molecules, reporter, errors, probe_radius=args.probe_radius,
             vertex_density=args.vertex_density, debug=args.debug):
         try:
             points = surface.points(**how_many, **options)
-            csv_file = png_file = None
-            if csvs is not None:
-                csv_file = csvs.path(molecule.name)
+            csv_file, png_file = csvs[id(molecule)], pngs[id(molecule)]
+            if csv_file:
                 points.write_csv(csv_file, molecule.elements)
-            if pngs is not None:
-                png_file = pngs.path(molecule.name)
+            if png_file:
                 initial = surface.points(**how_many, max_iterations=0)
                 write_points_png(png_file, surface, points, initial, molecule)
         except Exception as exc:            # noqa: BLE001 - each record fails on its own
@@ -158,6 +158,4 @@ def run(args) -> int:
         write_json(args.json, document)
     except OSError as e:
         raise UsageError(f"cannot write {args.json}: {e.strerror or e}") from None
-    if not molecules:
-        return EXIT_USAGE
     return EXIT_SOME_FAILED if errors else EXIT_OK

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__
-from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, write_json
+from ..files import write_json
 from ..surface import ses_surface
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      add_input_options, error_record, positive_float,
-                      read_inputs, reading_options)
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
+                      check_outputs, error_record, no_readable_input, planned_files,
+                      positive_float, read_inputs, reading_options)
 
 DESCRIPTION = """\
 Builds the exact solvent-excluded surface (SES) of every molecule in the input files as
@@ -21,13 +21,14 @@ EPILOG = """\
 example:
   surfalign surface ligands.sdf aspirin.pqr --mesh-out meshes --json surface.json
 
-Mesh files are named after the molecules (meshes/aspirin.ply). A file that is already
-in DIR is never replaced: the new mesh gets the next free name (aspirin_2.ply) unless
---overwrite is given; the path written is in each record's "mesh_file".
+Mesh files are named after the molecules (meshes/aspirin.ply; a second record of the
+same name in the run gets aspirin_2.ply); the path written is in each record's
+"mesh_file". No existing file is replaced: a JSON or mesh file that exists stops the run
+before any surface is built, unless --overwrite is given.
 
 exit status: 0 all records done; 1 some failed (the others are still written, each
 failure is in "errors" and on one stderr line); 2 usage error, an output that cannot be
-written, or no readable input.
+written or exists, or no readable input (then nothing is written).
 """
 
 
@@ -43,11 +44,11 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    type=positive_float, default=20.0, metavar="D",
                    help="mesh vertices per Å² (default 20, as in Baum & Hege 2006)")
     p.add_argument("--mesh-out", metavar="DIR",
-                   help="write one binary PLY mesh per molecule into DIR (created if needed)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="with --mesh-out: replace files of the same name already in DIR")
+                   help="write one binary PLY mesh per molecule into DIR (created if "
+                        "needed; default: no meshes)")
     p.add_argument("--json", required=True, metavar="FILE",
-                   help="write the results as JSON to FILE ('-' for standard output)")
+                   help="write the results as JSON to FILE ('-' for standard output; "
+                        "required)")
     p.set_defaults(run=run)
 
 
@@ -77,17 +78,17 @@ def surface_record(molecule, surface, mesh_file) -> dict:
 
 
 def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius: float,
-                   vertex_density: float, meshes: UniqueNames = None, debug: bool = False):
+                   vertex_density: float, mesh_files=None, debug: bool = False):
     """Yields (molecule, surface, record) for each molecule whose surface was built (and
-    written, with `meshes`); failures are reported and appended to `errors`."""
+    written to its path in `mesh_files`, one per molecule, when given); failures are
+    reported and appended to `errors`."""
     for i, molecule in enumerate(molecules):
         reporter.progress(i, len(molecules), molecule.name)
         try:
             surface = ses_surface(molecule, probe_radius=probe_radius,
                                   vertex_density=vertex_density)
-            mesh_file = None
-            if meshes is not None:
-                mesh_file = meshes.path(molecule.name)
+            mesh_file = mesh_files[i] if mesh_files else None
+            if mesh_file:
                 surface.write_ply(mesh_file)
         except Exception as exc:            # noqa: BLE001 - each record fails on its own
             reporter.failed(errors, molecule, exc, debug)
@@ -107,24 +108,20 @@ def document(records, errors, *, probe_radius, vertex_density) -> dict:
 
 def run(args) -> int:
     # Outputs are checked before any work, so a long run never ends in "cannot write".
-    try:
-        check_output_file(args.json, args.inputs)
-        if args.mesh_out:
-            prepare_output_dir(args.mesh_out)
-    except OutputError as e:
-        raise UsageError(str(e)) from None
+    check_outputs(args, files=[(args.json, None)], directories=[args.mesh_out],
+                  inputs=args.inputs)
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
-    meshes = UniqueNames(args.mesh_out, ".ply", overwrite=args.overwrite) \
-        if args.mesh_out else None
+    if not molecules:
+        raise no_readable_input(errors)
+    mesh_files = planned_files(args.mesh_out, ".ply", [m.name for m in molecules],
+                               args.overwrite)
     records = [record for _, _, record in build_surfaces(
         molecules, reporter, errors, probe_radius=args.probe_radius,
-        vertex_density=args.vertex_density, meshes=meshes, debug=args.debug)]
+        vertex_density=args.vertex_density, mesh_files=mesh_files, debug=args.debug)]
     try:
         write_json(args.json, document(records, errors, probe_radius=args.probe_radius,
                                        vertex_density=args.vertex_density))
     except OSError as e:
         raise UsageError(f"cannot write {args.json}: {e.strerror or e}") from None
-    if not molecules:
-        return EXIT_USAGE
     return EXIT_SOME_FAILED if errors else EXIT_OK

@@ -1,0 +1,237 @@
+"""The output rules every subcommand keeps, each test named after the defect it catches:
+an output name says what it holds, an existing file is never replaced without
+--overwrite (refused before any work), nothing is written or claimed when nothing was
+readable, no empty, truncated or temporary file is left by a failed, killed or
+size-limited run, what was done to the reference is said, and RDKit's own messages
+reach stderr only as one line of ours."""
+
+import os
+import re
+import resource
+import signal
+import subprocess
+import time
+
+import pytest
+from rdkit import Chem
+
+from surfalign import _engine
+
+from conftest import DATA, run_surfalign, strict_json, surfalign_command
+
+ALIGN = DATA / "align"
+REFERENCE = ALIGN / "reference_hydroxybenzyl_acetamide.sdf"
+GOOD = ALIGN / "regression_benzenes.sdf"
+EARLIER = "an earlier result\n"
+
+needs_alignment = pytest.mark.skipif(not hasattr(_engine, "align_surfaces"),
+                                     reason="this build of the engine has no alignment stage")
+
+
+def lines(text):
+    return [line for line in text.splitlines() if line.strip()]
+
+
+def everything_in(directory):
+    return sorted(str(p.relative_to(directory)) for p in directory.rglob("*"))
+
+
+# --------------------------------------------------- -o with a name that is not SDF
+
+@needs_alignment
+@pytest.mark.parametrize("name", ["out.mol2", "out.pdb", "out", "out.sdf.txt"])
+def test_out_name_that_is_not_sdf_is_refused_with_the_extensions_written(tmp_path, name):
+    proc = run_surfalign("align", REFERENCE, GOOD, "-o", tmp_path / name, "--json",
+                         tmp_path / "a.json")
+    assert proc.returncode == 2 and proc.stdout == ""
+    (line,) = lines(proc.stderr)
+    assert f"cannot write {tmp_path / name}: the file written is SDF; give a name ending " \
+           "in .sdf or .sd" in line
+    assert everything_in(tmp_path) == []
+
+
+# ------------------------------------- an existing output is refused unless --overwrite
+
+def _align(d, flag, target):
+    return ["align", REFERENCE, REFERENCE, flag, target]
+
+
+# (subcommand arguments given the output directory, the file that exists beforehand)
+EXISTING_OUTPUTS = {
+    "align -o": (lambda d: _align(d, "-o", d / "out.sdf"), "out.sdf"),
+    "align --json": (lambda d: _align(d, "--json", d / "a.json"), "a.json"),
+    "align --html": (lambda d: _align(d, "--html", d / "v.html"), "v.html"),
+    "align --png": (lambda d: _align(d, "--png", d / "v.png"), "v.png"),
+    "align --points-csv": (lambda d: _align(d, "--points-csv", d / "p.csv"), "p.csv"),
+    "align --ply-dir probe": (lambda d: _align(d, "--ply-dir", d / "m"),
+                              "m/hydroxybenzyl_acetamide_pose1.ply"),
+    "align --ply-dir reference": (lambda d: _align(d, "--ply-dir", d / "m"),
+                                  "m/hydroxybenzyl_acetamide_reference.ply"),
+    "surface --json": (lambda d: ["surface", DATA / "one_atom.xyzr", "--json", d / "s.json"],
+                       "s.json"),
+    "surface --mesh-out": (lambda d: ["surface", DATA / "one_atom.xyzr", "--json",
+                                      d / "s.json", "--mesh-out", d / "m"], "m/one_atom.ply"),
+    "points --json": (lambda d: ["points", DATA / "one_atom.xyzr", "--json", d / "p.json"],
+                      "p.json"),
+    "points --points-out": (lambda d: ["points", DATA / "one_atom.xyzr", "--json",
+                                       d / "p.json", "--points-out", d / "c"],
+                            "c/one_atom.csv"),
+    "points --png": (lambda d: ["points", DATA / "one_atom.xyzr", "--json", d / "p.json",
+                                "--png", d / "g"], "g/one_atom.png"),
+    "demo --out": (lambda d: ["demo", "--out", d / "demo"], "demo/alignment.html"),
+}
+
+
+@pytest.mark.parametrize("output", list(EXISTING_OUTPUTS))
+def test_existing_output_never_replaced_silently_refused_before_any_work(tmp_path, output):
+    if output.startswith("align") and not hasattr(_engine, "align_surfaces"):
+        pytest.skip("this build of the engine has no alignment stage")
+    make_args, existing = EXISTING_OUTPUTS[output]
+    target = tmp_path / existing
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(EARLIER)
+    before = everything_in(tmp_path)
+    proc = run_surfalign(*make_args(tmp_path))
+    assert proc.returncode == 2 and proc.stdout == "", proc.stderr
+    (line,) = lines(proc.stderr)
+    assert f"cannot write {target}: it exists" in line and "--overwrite" in line, line
+    assert target.read_text() == EARLIER
+    assert everything_in(tmp_path) == before        # refused before any work
+    proc = run_surfalign(*make_args(tmp_path), "--overwrite")
+    assert proc.returncode == 0, proc.stderr
+    assert target.read_bytes() != EARLIER.encode()
+    assert not [p for p in everything_in(tmp_path) if p.endswith(".tmp")]
+
+
+# ----------------------------------------------------------- what is done to the reference
+
+@needs_alignment
+def test_hydrogens_added_to_the_reference_said_and_in_the_json(tmp_path):
+    reference = DATA / "ethanol_no_hydrogens.sdf"
+    proc = run_surfalign("align", reference, reference, "--json", tmp_path / "a.json")
+    assert proc.returncode == 0, proc.stderr
+    said = [l for l in lines(proc.stderr) if l.startswith(f"surfalign: reference {reference}")]
+    assert len(said) == 1 and "6 hydrogens added with 3D coordinates" in said[0], proc.stderr
+    record = strict_json((tmp_path / "a.json").read_text())["reference"]
+    assert record["hydrogens_added"] == 6 and record["n_atoms"] == 9
+    assert record["only_first_record_used"] is False
+    proc = run_surfalign("align", reference, reference, "--json", tmp_path / "b.json",
+                         "--no-add-hs")
+    assert strict_json((tmp_path / "b.json").read_text())["reference"]["hydrogens_added"] == 0
+    assert "reference" not in proc.stderr
+
+
+@needs_alignment
+def test_reference_file_of_several_records_says_only_the_first_is_used(tmp_path):
+    reference = ALIGN / "parent_and_indole_fragment.sdf"
+    proc = run_surfalign("align", reference, GOOD, "--json", tmp_path / "a.json")
+    assert proc.returncode == 0, proc.stderr
+    (line,) = [l for l in lines(proc.stderr) if "reference" in l]
+    assert line == (f"surfalign: reference {reference} record 1 (indole_benzylamide): the "
+                    "file holds more records; only this first one is used")
+    record = strict_json((tmp_path / "a.json").read_text())["reference"]
+    assert record["only_first_record_used"] is True and record["name"] == "indole_benzylamide"
+
+
+# ---------------------------------------------------------------- no readable probe
+
+@needs_alignment
+def test_no_readable_probe_exit_2_nothing_written_nothing_claimed(tmp_path):
+    proc = run_surfalign("align", REFERENCE, DATA / "empty.sdf", DATA / "flat_2d.sdf",
+                         "-o", tmp_path / "out.sdf", "--json", tmp_path / "a.json",
+                         "--html", tmp_path / "v.html", "--png", tmp_path / "v.png",
+                         "--points-csv", tmp_path / "p.csv", "--ply-dir", tmp_path / "m")
+    assert proc.returncode == 2
+    assert proc.stdout == ""                        # no table, no "aligned: <file>"
+    said = lines(proc.stderr)
+    assert len(said) == 3 and said[-1] == ("surfalign align: no readable probe (2 errors "
+                                           "above): nothing written")
+    assert everything_in(tmp_path) == ["m"]         # the directory checked, left empty
+
+
+# ------------------------------------------ no empty, truncated or temporary file left
+
+@needs_alignment
+def test_no_empty_sdf_after_a_run_without_a_pose(tmp_path):
+    # a chloride has no surface chemistry in common with the acetamide: no pose at all
+    proc = run_surfalign("align", REFERENCE, DATA / "one_atom_chloride.sdf", "-o",
+                         tmp_path / "out.sdf", "--points-csv", tmp_path / "p.csv", "--json",
+                         tmp_path / "a.json")
+    doc = strict_json((tmp_path / "a.json").read_text())
+    if any(r["alignments"] for r in doc["results"]):
+        pytest.skip("the chloride matched this time: the case needs a run without a pose")
+    assert proc.returncode == 0
+    assert f"no pose to write: {tmp_path / 'out.sdf'} (-o) not written" in proc.stderr
+    assert everything_in(tmp_path) == ["a.json"]
+    assert doc["outputs"]["sdf"] is None and doc["outputs"]["points_csv"] is None
+    assert "aligned:" not in proc.stdout
+
+
+def _start(args, **kwargs):
+    return subprocess.Popen([*surfalign_command(), *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+@needs_alignment
+def test_sigterm_mid_run_leaves_no_temporary_or_partial_file(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    probes = [GOOD] * 6                             # long enough to be stopped mid-run
+    proc = _start(["align", REFERENCE, *probes, "-o", out / "aligned.sdf", "--points-csv",
+                   out / "points.csv", "--json", out / "a.json", "--ply-dir", out / "m"])
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if list((out / "m").glob("*pose1.ply")):
+            break                                   # the run is writing: stop it now
+        time.sleep(0.05)
+    if proc.poll() is not None:
+        pytest.skip("the run ended before it could be stopped")
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM, stderr
+    assert lines(stderr)[-1] == "surfalign: terminated" and "Traceback" not in stderr
+    left = everything_in(out)
+    assert not [p for p in left if p.endswith(".tmp") or ".surfalign-check." in p], left
+    for name in ("aligned.sdf", "points.csv", "a.json"):
+        assert name not in left                     # never half a file
+    for ply in (out / "m").glob("*.ply"):           # meshes finished before the signal
+        assert ply.stat().st_size > 0
+
+
+@needs_alignment
+def test_file_size_limit_leaves_no_truncated_or_empty_output(tmp_path):
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+    proc = _start(["align", REFERENCE, GOOD, "-o", tmp_path / "aligned.sdf", "--points-csv",
+                   tmp_path / "points.csv", "--json", tmp_path / "a.json"], preexec_fn=limit)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 2, stderr
+    (line,) = lines(stderr)
+    assert line.startswith("surfalign align: cannot write: File too large"), line
+    assert everything_in(tmp_path) == []            # nothing half-written, no .tmp
+    assert stdout == ""
+
+
+# ------------------------------------------------------------- SDF and RDKit's messages
+
+@needs_alignment
+def test_sdf_of_an_unsanitisable_input_reads_back_and_rdkit_says_nothing_raw(tmp_path):
+    probe = DATA / "cyclopentadienyl_unkekulizable.mol2"
+    out = tmp_path / "out.sdf"
+    proc = run_surfalign("align", REFERENCE, probe, GOOD, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    # every stderr line is ours: none of RDKit's "[hh:mm:ss] ..." lines
+    for line in lines(proc.stderr):
+        assert line.startswith("surfalign") and not re.match(r"\[\d\d:", line), proc.stderr
+    (note,) = [l for l in lines(proc.stderr) if "sanitize=False" in l]
+    assert note.startswith(f"surfalign: {probe} record 1 (cyclopentadienyl): RDKit reads this")
+    raw = list(Chem.SDMolSupplier(str(out), removeHs=False, sanitize=False))
+    sanitised = list(Chem.SDMolSupplier(str(out), removeHs=False))
+    assert len(raw) == 5 and all(m is not None for m in raw)
+    for unsanitised, mol in zip(raw, sanitised):
+        if mol is None:                              # said in the record itself
+            assert unsanitised.GetProp("_Name") == "cyclopentadienyl"
+            assert "sanitize=False" in unsanitised.GetProp("surfalign_note")
+        else:
+            assert not mol.HasProp("surfalign_note")
+    assert sum(m is None for m in sanitised) == 1
