@@ -32,21 +32,29 @@ apt-install:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
 	fi
 
+# pip without -q: the first run downloads RDKit, matplotlib and plotly and compiles the
+# engine for minutes, and should show that it does.
 $(VENV)/.deps: pyproject.toml | sysdeps
 	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
+	@echo "== Python packages into $(VENV) (RDKit, NumPy, matplotlib, plotly, build tools)"
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q $(BUILD_DEPS)
-	$(PIP) install -q $$($(PY) -c "import tomllib as t; p=t.load(open('pyproject.toml','rb'))['project']; \
+	$(PIP) install $(BUILD_DEPS)
+	$(PIP) install $$($(PY) -c "import tomllib as t; p=t.load(open('pyproject.toml','rb'))['project']; \
 	  print(' '.join(p['dependencies'] + sum(p['optional-dependencies'].values(), [])))")
 	@touch $@
 
 venv: $(VENV)/.deps
 
+# The build's progress lines ([3/15] Building CXX ...) are shown as it goes, the whole
+# log (build/install.log) only when it fails.
 install: venv
-	$(PIP) install -q --no-build-isolation --no-deps .
+	@echo "== building surfalign: the C++ engine and its Python module (minutes the first time)"
+	@mkdir -p build; $(PIP) install -v --no-build-isolation --no-deps . 2>&1 \
+	  | tee build/install.log | grep --line-buffered -E '^ *\[ *[0-9]+(%|/[0-9]+)\]|^Successfully'; \
+	  status=$${PIPESTATUS[0]}; [ $$status = 0 ] || tail -n 60 build/install.log; exit $$status
 
 demo: install
-	$(VENV)/bin/surfalign demo --out demo_out
+	$(VENV)/bin/surfalign demo --out demo_out --overwrite
 
 test-cpp: sysdeps
 	cmake -S . -B build/cpp -DSURFALIGN_TESTS=ON -DSURFALIGN_PYTHON=OFF -DCMAKE_BUILD_TYPE=Release > /dev/null
