@@ -163,12 +163,29 @@ setTimeout(function () {
   Plotly.relayout(gd, {'scene.camera': cam}).then(function () {
     setTimeout(function () {
       document.body.setAttribute('data-sync', gd.layout.scene2.camera.eye.x);
-      var b = gd.layout.updatemenus[0].buttons[1];
+      document.body.setAttribute('data-sync3', gd.layout.scene3.camera.eye.x);
+      var menu = gd.layout.updatemenus[0], b = menu.buttons[1];
       Plotly.update(gd, b.args[0], b.args[1]).then(function () {
+        // what a click on the menu's second entry also does: the page's own handler
+        gd.emit('plotly_buttonclicked', {menu: menu, button: b, active: 1});
         var shown = gd.data.filter(function (t) { return t.visible === true; });
         document.body.setAttribute('data-shown', JSON.stringify(
           shown.map(function (t) { return t.name; })));
         document.body.setAttribute('data-title', gd.layout.title.text);
+        setTimeout(function () {
+          var meta = gd.layout.meta, colours = gd.data[0].vertexcolor;
+          var first = meta.reference_vertex_point.every(function (p, v) {
+            return colours[v] === meta.pose_colors[0][p]; });
+          var second = meta.reference_vertex_point.every(function (p, v) {
+            return colours[v] === meta.pose_colors[1][p]; });
+          document.body.setAttribute('data-recoloured', String(second && !first));
+          var see = gd.layout.updatemenus[1].buttons[1];
+          Plotly.restyle(gd, see.args[0], see.args[1]).then(function () {
+            document.body.setAttribute('data-opacity', JSON.stringify(gd.data.filter(
+              function (t) { return t.type === 'mesh3d'; }).map(function (t) {
+                return t.opacity; })));
+          });
+        }, 300);
       });
     }, 500);
   });
@@ -189,13 +206,56 @@ def test_html_page_runs_offline_views_turn_together_and_the_menu_selects(full_ru
          page.as_uri()], capture_output=True, text=True, timeout=180)
     body = proc.stdout[proc.stdout.find("<body"):]
     body = body[:body.find(">")]
-    assert 'data-sync="3.25"' in body, proc.stderr[-2000:]
+    assert 'data-sync="3.25"' in body and 'data-sync3="3.25"' in body, proc.stderr[-2000:]
+    assert 'data-recoloured="true"' in body            # the one reference mesh, re-coloured
+    opacity = json.loads(body.split('data-opacity="')[1].split('"')[0].replace("&quot;", '"'))
+    assert len(opacity) == 1 + len(poses(doc)) and set(opacity) == {0.45}
     second_res, second = poses(doc)[1]
     title = body.split('data-title="')[1].split('"')[0]
     assert title.startswith(f"{second_res['name']} on ") and f"pose {second['rank']}" in title
     shown = json.loads(body.split("data-shown=\"")[1].split("\"")[0].replace("&quot;", '"'))
     assert shown.count("reference surface") == 1 and shown.count("probe surface") == 1
     assert {n for n in shown if n.startswith("probe:")} == {f"probe: {second_res['name']}"}
+
+
+def _screenshot(page, png):
+    subprocess.run(
+        [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+         "--enable-unsafe-swiftshader", "--hide-scrollbars", "--window-size=1500,1000",
+         "--virtual-time-budget=20000", f"--screenshot={png}", page.as_uri()],
+        capture_output=True, text=True, timeout=180)
+    with Image.open(png) as image:
+        return np.asarray(image.convert("RGB"), dtype=np.int64)
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs a headless Chromium to run the page")
+def test_html_page_screenshot_shows_opaque_matched_regions_and_visible_sticks(full_run,
+                                                                            tmp_path):
+    """What a user sees, not what the DOM holds: the rendered page has the surfaces'
+    matched regions in several rainbow colours in the first two views, and the probe's
+    cyan carbons drawn in the third."""
+    _, files, _ = full_run
+    pixels = _screenshot(files["html"], tmp_path / "page.png")
+    assert pixels.shape[:2] == (1000, 1500)
+    band = pixels[150:700]                          # the three views, below the text
+    assert band.std() > 20                          # not a blank canvas
+    views = np.array_split(band, 3, axis=1)
+    for view in views[:2]:
+        saturated = (view.max(axis=2) - view.min(axis=2)) > 60
+        assert saturated.mean() > 0.03, saturated.mean()
+        hues = {tuple(c) for c in (view[saturated] // 64).tolist()}
+        assert len(hues) >= 4, hues                 # a rainbow, not one colour
+    right = views[2]
+    cyan = (right[..., 2] > 150) & (right[..., 1] > 130) & (right[..., 0] < 80)
+    assert cyan.mean() > 0.001, cyan.mean()         # the probe's sticks
+    assert not cyan[:, :10].any()
+
+
+def test_html_page_stores_the_reference_mesh_once(full_run):
+    _, files, doc = full_run
+    text = files["html"].read_text(encoding="utf-8")
+    assert text.count('"name":"reference surface"') == 1
+    assert text.count('"name":"probe surface"') == len(poses(doc))
 
 
 def test_png_is_a_picture_of_sensible_size(full_run):

@@ -1,17 +1,25 @@
 """One self-contained HTML page of alignments: plotly, with its JavaScript embedded, so
 the page opens offline and can be mailed.
 
-The page shows the reference and the selected pose of a probe as sticks, both solvent-
-excluded surfaces in the reference frame with the matched regions coloured alike on
-both (`surfalign.views.match_colors`) in two views that turn together, a selector for the poses (probe, rank, score) and
-a table of all of them. Surfaces are drawn from a coarser mesh than the one the points
-were made on (DISPLAY_VERTICES vertices per molecule at most, fewer when the page holds
-many poses) to keep the page small; the colours come from the same points.
+Three views that turn together: the reference's solvent-excluded surface and the
+selected pose's probe surface in the reference frame, with the matched regions coloured
+alike on both (`surfalign.views.match_colors`), and the two molecules as sticks on their
+own (inside an opaque surface they could not be seen; see-through surfaces, a switch on
+the page, sort their triangles badly in WebGL and speckle, so they are not the default).
+A menu selects the pose (probe, rank, score) and a table lists all of them.
+
+The reference mesh is stored once: a pose brings only its matched regions, as a colour
+per reference point that the page's script spreads over the mesh's vertices (each
+vertex takes its nearest point's colour). Surfaces are drawn from a coarser mesh than
+the one the points were made on (DISPLAY_VERTICES vertices per molecule at most, fewer
+when the page holds many poses) to keep the page small; the colours come from the same
+points.
 """
 
 from __future__ import annotations
 
 import html
+import json
 from typing import Optional, Sequence
 
 import numpy as np
@@ -19,17 +27,17 @@ import numpy as np
 from .align import Alignment
 from .files import write_text
 from .style import PROBE_CARBON, REFERENCE_CARBON, view_rotation
-from .views import moved_surface, region_colors, sticks
+from .views import match_colors, moved_surface, nearest_index, vertex_colors, sticks
 
 DISPLAY_VERTICES = 3000      # per molecule, at most
 PAGE_VERTICES = 60000        # over all meshes of a page, about
-SURFACE_OPACITY = 0.7
+SEE_THROUGH_OPACITY = 0.45   # the page's switch; opaque by default
 PLOT_ID = "surfalign-view"
 
 
 def _css(rgb) -> str:
     r, g, b = (int(round(255 * float(c))) for c in rgb)
-    return f"rgb({r},{g},{b})"
+    return f"#{r:02x}{g:02x}{b:02x}"
 
 
 class _DisplayMeshes:
@@ -60,10 +68,11 @@ def _mesh_trace(surface, rgb, name, group, scene, visible):
     f = np.asarray(surface.faces, dtype=np.int32)
     return go.Mesh3d(
         x=v[:, 0], y=v[:, 1], z=v[:, 2], i=f[:, 0], j=f[:, 1], k=f[:, 2],
-        vertexcolor=[_css(c) for c in rgb], opacity=SURFACE_OPACITY, name=name,
+        vertexcolor=[_css(c) for c in rgb], opacity=1.0, name=name,
         legendgroup=group, showlegend=True, visible=visible, hoverinfo="skip",
         scene=scene, flatshading=False,
-        lighting={"ambient": 0.45, "diffuse": 0.7, "specular": 0.25, "roughness": 0.6},
+        lighting={"ambient": 0.35, "diffuse": 0.8, "specular": 0.3, "roughness": 0.5,
+                  "fresnel": 0.1},
         lightposition={"x": -1000, "y": 1200, "z": 2000})
 
 
@@ -103,40 +112,46 @@ def _title(a: Alignment) -> str:
             f"score {a.score:.3f}, rmsd {a.rmsd:.2f} Å, {a.n_matched} matched points")
 
 
-SCENES = ("scene", "scene2")
+SCENES = ("scene", "scene2", "scene3")        # reference surface, probe surface, sticks
+CAPTIONS = ("reference surface: matched regions", "probe surface, placed on the reference",
+            "reference (grey carbons) and probe (cyan carbons)")
 
 
 def alignment_figure(alignments: Sequence[Alignment]):
-    """The plotly Figure: two views turned together (the page's script), the
-    reference's surface on the left and the placed probe's on the right, both
-    molecules as sticks in each; per alignment its traces, shown one alignment at a
-    time by the selector (the first is shown)."""
+    """The plotly Figure: three views turned together (the page's script), the
+    reference's surface, the placed probe's and both molecules as sticks (in every view:
+    they show through the see-through surfaces); per alignment its probe traces, shown
+    one alignment at a time by the pose menu (the first is shown). The reference's
+    surface is one trace in the first alignment's colours; `figure.layout.meta` holds
+    what the page's script needs to colour it for the others (`pose_colors`)."""
     import plotly.graph_objects as go
     if not alignments:
         raise ValueError("no alignment to show")
     reference = alignments[0].reference
-    # two meshes per pose; many poses get coarser meshes so the page stays ~10 MB
-    meshes = _DisplayMeshes(int(np.clip(PAGE_VERTICES / (2 * len(alignments)), 800,
+    # one reference mesh and one probe mesh per pose; many poses get coarser meshes so
+    # the page stays ~10 MB
+    meshes = _DisplayMeshes(int(np.clip(PAGE_VERTICES / (1 + len(alignments)), 800,
                                         DISPLAY_VERTICES)))
     ref_mesh = meshes.get(reference)
     ref_sticks = sticks(reference.molecule, carbon=REFERENCE_CARBON)
+    colors = [match_colors(a) for a in alignments]
     fig = go.Figure()
+    fig.add_trace(_mesh_trace(ref_mesh, vertex_colors(ref_mesh.vertices, reference.points,
+                                                      colors[0].reference),
+                              "reference surface", "reference surface", "scene", True))
     for scene in SCENES:
         for t in _stick_traces(ref_sticks, f"reference: {reference.name}", "reference",
                                scene, True, 6, legend=scene == "scene"):
             fig.add_trace(t)
     fixed = len(fig.data)
     owner = []                                  # per trace: the alignment it belongs to
-    for n, a in enumerate(alignments):
+    for n, (a, c) in enumerate(zip(alignments, colors)):
         show = n == 0
         probe_mesh = moved_surface(meshes.get(a.probe), a.transform)
-        ref_rgb, probe_rgb = region_colors(a, ref_mesh, probe_mesh)
+        probe_rgb = vertex_colors(probe_mesh.vertices, a.aligned_points(), c.probe)
+        traces = [_mesh_trace(probe_mesh, probe_rgb, "probe surface", "probe surface",
+                              "scene2", show)]
         probe_sticks = sticks(a.probe.molecule, a.aligned_xyz(), carbon=PROBE_CARBON)
-        traces = [
-            _mesh_trace(ref_mesh, ref_rgb, "reference surface", "reference surface", "scene",
-                        show),
-            _mesh_trace(probe_mesh, probe_rgb, "probe surface", "probe surface", "scene2",
-                        show)]
         for scene in SCENES:
             traces += _stick_traces(probe_sticks, f"probe: {a.probe.name}", "probe", scene,
                                     show, 9, legend=scene == "scene")
@@ -148,26 +163,59 @@ def alignment_figure(alignments: Sequence[Alignment]):
         visible = [True] * fixed + [o == n for o in owner]
         buttons.append({"label": _label(a), "method": "update",
                         "args": [{"visible": visible}, {"title.text": _title(a)}]})
-    hidden = {axis: {"visible": False} for axis in ("xaxis", "yaxis", "zaxis")}
+    meshes_shown = [k for k, t in enumerate(fig.data) if t.type == "mesh3d"]
+    opacity = [{"label": "opaque surfaces", "method": "restyle",
+                "args": [{"opacity": 1.0}, meshes_shown]},
+               {"label": "see-through surfaces", "method": "restyle",
+                "args": [{"opacity": SEE_THROUGH_OPACITY}, meshes_shown]}]
+    axes = _shared_axes([ref_mesh.vertices] + [t.vertices for t in _placed_meshes(fig)])
     camera = _camera(ref_mesh)
+    third = 1.0 / len(SCENES)
     fig.update_layout(
         title={"text": _title(alignments[0]), "x": 0.5, "font": {"size": 17}},
-        paper_bgcolor="white", margin={"l": 0, "r": 0, "t": 60, "b": 40}, height=700,
-        scene={"domain": {"x": [0.0, 0.5]}, "aspectmode": "data", "bgcolor": "white",
-               "camera": camera, **hidden},
-        scene2={"domain": {"x": [0.5, 1.0]}, "aspectmode": "data", "bgcolor": "white",
-                "camera": camera, **hidden},
-        annotations=[
-            {"text": "reference surface: matched regions", "x": 0.25, "y": 0.06,
-             "xref": "paper", "yref": "paper", "showarrow": False, "font": {"size": 14}},
-            {"text": "probe surface, placed on the reference", "x": 0.75, "y": 0.06,
-             "xref": "paper", "yref": "paper", "showarrow": False, "font": {"size": 14}}],
+        paper_bgcolor="white", margin={"l": 0, "r": 0, "t": 90, "b": 40}, height=640,
+        **{scene: {"domain": {"x": [k * third, (k + 1) * third], "y": [0.08, 1.0]},
+                   "bgcolor": "white", "camera": camera, **axes}
+           for k, scene in enumerate(SCENES)},
+        annotations=[{"text": caption, "x": (k + 0.5) * third, "y": 0.04, "xref": "paper",
+                      "yref": "paper", "showarrow": False, "font": {"size": 14}}
+                     for k, caption in enumerate(CAPTIONS)],
         legend={"orientation": "h", "x": 0.5, "xanchor": "center", "y": 0.0,
                 "yanchor": "top", "title": {"text": "click to show or hide:"}},
-        updatemenus=[{"buttons": buttons, "direction": "down", "x": 0.01, "y": 1.0,
-                      "xanchor": "left", "yanchor": "top", "showactive": True,
-                      "bgcolor": "white", "active": 0}] if len(alignments) > 1 else [])
+        updatemenus=[
+            {"buttons": buttons, "direction": "down", "x": 0.01, "y": 1.13,
+             "xanchor": "left", "yanchor": "top", "showactive": True, "bgcolor": "white",
+             "active": 0, "name": "pose"},
+            {"buttons": opacity, "type": "buttons", "direction": "right", "x": 0.99,
+             "y": 1.13, "xanchor": "right", "yanchor": "top", "showactive": True,
+             "bgcolor": "white", "active": 0, "name": "surfaces"}],
+        meta={"reference_vertex_point": nearest_index(ref_mesh.vertices,
+                                                      reference.points).tolist(),
+              "pose_colors": [[_css(rgb) for rgb in c.reference] for c in colors]})
     return fig
+
+
+class _Vertices:
+    def __init__(self, trace):
+        self.vertices = np.column_stack([trace.x, trace.y, trace.z])
+
+
+def _placed_meshes(fig) -> list:
+    return [_Vertices(t) for t in fig.data if t.type == "mesh3d"]
+
+
+def _shared_axes(vertex_sets) -> dict:
+    """The same hidden axes for every view, spanning all surfaces with a margin, at one
+    scale: the sticks' view (no surface in it) shows the molecules as large as the
+    surfaces' views do, and the views turn as one."""
+    v = np.concatenate([np.asarray(x, dtype=np.float64) for x in vertex_sets])
+    lo, hi = v.min(axis=0) - 1.0, v.max(axis=0) + 1.0
+    span = hi - lo
+    layout = {"aspectmode": "manual",
+              "aspectratio": dict(zip("xyz", (span / span.max()).tolist()))}
+    for k, axis in enumerate(("xaxis", "yaxis", "zaxis")):
+        layout[axis] = {"visible": False, "range": [float(lo[k]), float(hi[k])]}
+    return layout
 
 
 def _camera(surface) -> dict:
@@ -175,26 +223,34 @@ def _camera(surface) -> dict:
     axes: the longest across, the flattest towards the viewer)."""
     r = view_rotation(np.asarray(surface.vertices, dtype=np.float64), tilt_deg=(0.0, 0.0))
     xyz = ("x", "y", "z")
-    return {"eye": dict(zip(xyz, (2.1 * r[2]).tolist())), "up": dict(zip(xyz, r[1].tolist())),
+    return {"eye": dict(zip(xyz, (1.3 * r[2]).tolist())), "up": dict(zip(xyz, r[1].tolist())),
             "center": {"x": 0.0, "y": 0.0, "z": 0.0}}
 
 
-# Turning or zooming one view turns the other the same way.
-_SYNC_CAMERAS = """
+# Turning or zooming one view turns the others the same way; choosing a pose colours
+# the one reference mesh with that pose's matched regions (per reference point, spread
+# over the vertices by the nearest-point map stored once).
+_PAGE_SCRIPT = """
 var gd = document.getElementById('{plot_id}');
+var scenes = ['scene', 'scene2', 'scene3'];
 var syncing = false;
 gd.on('plotly_relayout', function (e) {
   if (syncing) return;
-  var pairs = [['scene.camera', 'scene2.camera'], ['scene2.camera', 'scene.camera']];
-  for (var i = 0; i < pairs.length; i++) {
-    if (e[pairs[i][0]]) {
-      var update = {};
-      update[pairs[i][1]] = e[pairs[i][0]];
-      syncing = true;
-      Plotly.relayout(gd, update).then(function () { syncing = false; });
-      return;
-    }
+  for (var i = 0; i < scenes.length; i++) {
+    var camera = e[scenes[i] + '.camera'];
+    if (!camera) continue;
+    var update = {};
+    scenes.forEach(function (s) { if (s !== scenes[i]) update[s + '.camera'] = camera; });
+    syncing = true;
+    Plotly.relayout(gd, update).then(function () { syncing = false; });
+    return;
   }
+});
+gd.on('plotly_buttonclicked', function (e) {
+  if (e.menu.name !== 'pose') return;
+  var meta = gd.layout.meta, colors = meta.pose_colors[e.active];
+  var per_vertex = meta.reference_vertex_point.map(function (p) { return colors[p]; });
+  Plotly.restyle(gd, {vertexcolor: [per_vertex]}, [0]);
 });
 """
 
@@ -219,7 +275,8 @@ th:first-child, td:first-child {{ text-align: left; }}
 <p class="note">Coloured: the matched surface regions, in the same colour on the
 reference and on the probe (the colours run along the reference's longest axis); grey:
 not matched. The probe is shown in the reference's frame. Drag to turn, scroll to zoom;
-the menu at the top left selects a pose, the legend shows or hides each part.
+the menu at the top left selects a pose, the switch at the top right makes the surfaces
+see-through (the sticks inside then show), the legend shows or hides each part.
 {extra}</p>
 {figure}
 <table>
@@ -239,7 +296,7 @@ def alignment_page(alignments: Sequence[Alignment], *, note: Optional[str] = Non
     from . import __version__
     fig = alignment_figure(alignments)
     figure = fig.to_html(full_html=False, include_plotlyjs=True, div_id=PLOT_ID,
-                         post_script=_SYNC_CAMERAS,
+                         post_script=_PAGE_SCRIPT,
                          config={"displaylogo": False, "responsive": True})
     reference = alignments[0].reference
     rows = "\n".join(
