@@ -273,6 +273,27 @@ def test_png_is_a_picture_of_sensible_size(full_run):
     assert coloured.mean() > 0.01                    # matched regions and sticks show
 
 
+def test_png_has_a_colour_key_probe_carbons_unlike_any_halogen_little_empty_space(full_run):
+    from surfalign.style import ELEMENT_COLORS, PROBE_CARBON
+    for halogen in ("F", "Cl", "Br", "I"):
+        assert np.abs(np.subtract(PROBE_CARBON, ELEMENT_COLORS[halogen])).max() > 0.3
+    _, files, _ = full_run
+    with Image.open(files["png"]) as image:
+        pixels = np.asarray(image.convert("RGB"), dtype=np.int64)
+    key = pixels[-int(0.06 * len(pixels)):]          # the key along the bottom
+    saturated = (key.max(axis=2) - key.min(axis=2)) > 60
+    assert len({tuple(c) for c in (key[saturated] // 64).tolist()}) >= 8   # the rainbow
+    probe_carbon = np.round(np.array(PROBE_CARBON) * 255)
+    assert (np.abs(key - probe_carbon).max(axis=2) < 12).any()   # its swatch in the key
+    # no band of white across the picture taller than 8 % of it
+    white = (pixels.min(axis=2) > 245).all(axis=1)
+    longest = run = 0
+    for row in white:
+        run = run + 1 if row else 0
+        longest = max(longest, run)
+    assert longest < 0.08 * len(pixels), longest
+
+
 def test_one_probe_picture_shows_its_poses(tmp_path):
     png = tmp_path / "one.png"
     proc = run_surfalign("align", REFERENCE, REFERENCE, "--top", "2", "--png", png)

@@ -360,9 +360,10 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
     # rows as tall as the widest view needs: its height over width in a 0.31-wide panel
     aspect = max(float(np.ptp(xy[:, 1]) + 1.0) / float(np.ptp(xy[:, 0]) + 1.0) for xy in (
         ((np.concatenate([v, p.vertices]) - centre) @ rotation.T)[:, :2] for p in placed))
-    head = int(110 * px)
-    row_h = int(np.clip(0.31 * width * 1.1 * aspect + 80 * px, 0.2 * width, 0.45 * width))
-    height = head + rows * row_h
+    head = int(100 * px)
+    key_h = int(KEY_HEIGHT * px)
+    row_h = int(np.clip(0.31 * width * aspect + 64 * px, 0.15 * width, 0.45 * width))
+    height = head + rows * row_h + key_h
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
     captions = ("(a) reference surface, matched regions", "(b) probe surface, placed",
@@ -372,8 +373,8 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
         both = np.concatenate([v, probe_surface.vertices])
         xy = ((both - centre) @ rotation.T)[:, :2]
         top = 1.0 - (head + row * row_h) / height
-        h = (row_h - 60 * px) / height
-        axes = [fig.add_axes((0.01 + k * 0.33, top - h - 40 * px / height, 0.31, h))
+        h = (row_h - 50 * px) / height
+        axes = [fig.add_axes((0.01 + k * 0.33, top - h - 44 * px / height, 0.31, h))
                 for k in range(3)]
         draw_surface(axes[0], ref_surface, rotation=rotation, colors=ref_rgb, centre=centre)
         draw_surface(axes[1], probe_surface, rotation=rotation, colors=probe_rgb,
@@ -382,7 +383,7 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
                               (sticks(a.probe.molecule, a.aligned_xyz(),
                                       carbon=PROBE_CARBON), 5.0)], centre, rotation)
         for ax in axes:
-            _set_limits(ax, xy)
+            _set_limits(ax, xy, 0.02)
         fig.text(0.5, top - 12 * px / height,
                  f"{a.probe.name}, pose {a.rank}: score {a.score:.3f}, rmsd {a.rmsd:.2f} Å, "
                  f"{a.n_matched} of {min(reference.n_points, a.probe.n_points)} points "
@@ -393,13 +394,42 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
                          ha="center", va="center", fontsize=12, color="0.35")
     title = (f"{alignments[0].probe.name} on {reference.name}" if rows == 1
              else f"best poses on {reference.name}")
-    fig.text(0.5, 1.0 - 40 * px / height, f"surfalign: {title}", ha="center", va="center",
+    fig.text(0.5, 1.0 - 36 * px / height, f"surfalign: {title}", ha="center", va="center",
              fontsize=22)
-    fig.text(0.5, 1.0 - 78 * px / height,
-             "matched regions share a colour on both surfaces (the colours run along "
-             "the reference's longest axis); grey: not matched", ha="center",
-             va="center", fontsize=12, color="0.35")
+    fig.text(0.5, 1.0 - 72 * px / height,
+             "matched regions share a colour on both surfaces; grey: not matched",
+             ha="center", va="center", fontsize=12, color="0.35")
+    _draw_key(fig, key_h / height, [reference.molecule] + [a.probe.molecule
+                                                             for a in alignments])
     return fig
+
+
+KEY_HEIGHT = 80          # pixels of an 1800-wide picture
+
+
+def _draw_key(fig, height: float, molecules) -> None:
+    """The key along the bottom, `height` (figure fraction) tall: the colours of the
+    matched regions (a bar from one end of the reference to the other, and grey) and
+    the atoms of the sticks."""
+    from .style import UNMATCHED, element_color, rainbow
+    y = 0.5 * height
+    bar = fig.add_axes((0.05, y - 0.14 * height, 0.28, 0.28 * height))
+    bar.imshow(rainbow(np.linspace(0.0, 1.0, 256))[None, :, :], aspect="auto")
+    bar.set_axis_off()
+    fig.text(0.19, y + 0.32 * height, "matched regions: where on the reference",
+             ha="center", va="center", fontsize=12, color="0.25")
+    fig.text(0.045, y, "one end", ha="right", va="center", fontsize=11, color="0.35")
+    fig.text(0.335, y, "the other", ha="left", va="center", fontsize=11, color="0.35")
+    elements = sorted({e for m in molecules for e in m.elements} - {"C", "X"},
+                      key=lambda e: (e == "H", e))
+    handles = [Patch(facecolor=UNMATCHED, edgecolor="0.4", label="not matched"),
+               Patch(facecolor=REFERENCE_CARBON, edgecolor="0.4", label="C reference"),
+               Patch(facecolor=PROBE_CARBON, edgecolor="0.4", label="C probe")]
+    handles += [Patch(facecolor=element_color(e), edgecolor="0.4",
+                      label="H on N, O, S" if e == "H" else e) for e in elements]
+    fig.legend(handles=handles, loc="center left", bbox_to_anchor=(0.40, y),
+               ncol=len(handles), frameon=False, fontsize=12, handlelength=1.2,
+               columnspacing=1.2)
 
 
 def write_alignment_png(path: str, alignments, *, width: int = 1800,
