@@ -235,3 +235,64 @@ def test_sdf_of_an_unsanitisable_input_reads_back_and_rdkit_says_nothing_raw(tmp
         else:
             assert not mol.HasProp("surfalign_note")
     assert sum(m is None for m in sanitised) == 1
+
+
+# ------------------------------------------------------------------------------ help
+
+def _options(parser):
+    """(subcommand, action) of every option of every subcommand but the engine's
+    matching options (their words are the engine's option table's)."""
+    import argparse
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        engine = {id(a) for g in p._action_groups if g.title == "matching options"
+                  for a in g._group_actions}
+        for action in p._actions:
+            if action.option_strings and action.dest != "help" and id(action) not in engine:
+                yield name, action
+
+
+def test_help_every_option_says_what_it_does_and_its_default():
+    from surfalign.cli import build_parser
+    options = list(_options(build_parser()))
+    assert len(options) > 30
+    for name, action in options:
+        words = action.help or ""
+        assert len(words.split()) >= 4, (name, action.option_strings)
+        assert "default" in words or "required" in words, (name, action.option_strings)
+        if action.type is not None and action.default is not None and \
+                not isinstance(action.default, bool):
+            assert f"{action.default:g}" in words, (name, action.option_strings, words)
+    for name, action in options:                    # lengths and densities have a unit
+        if action.dest in ("spacing", "probe_radius", "vertex_density", "point_density"):
+            assert "Å" in action.help, (name, action.dest)
+
+
+def test_help_paragraphs_wrapped_and_matching_defaults_said_above_them():
+    for command in ("surface", "points", "align", "demo"):
+        proc = run_surfalign(command, "--help")
+        assert proc.returncode == 0
+        assert max(len(line) for line in proc.stdout.splitlines()) <= 90, command
+    text = run_surfalign("align", "--help").stdout
+    heading = text.index("matching options:")
+    assert "the default shown with each" in text[heading:heading + 200]
+    assert "(shown below)" not in text
+
+
+def test_python_api_defaults_equal_the_command_line_defaults():
+    import inspect
+    import surfalign
+    from surfalign.cli import build_parser
+    align_args = build_parser().parse_args(["align", "r.sdf", "p.sdf"])
+    signature = inspect.signature(surfalign.align).parameters
+    assert align_args.top == signature["top"].default == 1
+    assert inspect.signature(surfalign.Aligner).parameters["top"].default == 1
+    assert align_args.spacing == signature["spacing"].default
+    assert align_args.probe_radius == signature["probe_radius"].default
+    prepare = inspect.signature(surfalign.prepare).parameters
+    assert align_args.vertex_density == prepare["vertex_density"].default
+    surface = inspect.signature(surfalign.ses_surface).parameters
+    for command in ("surface", "points"):
+        args = build_parser().parse_args([command, "x.sdf", "--json", "x.json"])
+        assert args.probe_radius == surface["probe_radius"].default
+        assert args.vertex_density == surface["vertex_density"].default

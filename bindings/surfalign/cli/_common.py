@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import inspect
 import sys
 import time
 from typing import Optional
@@ -57,6 +58,26 @@ def whole_number(minimum: int):
 
 
 positive_int = whole_number(1)
+
+
+def api_default(function, name: str):
+    """The default of a parameter of the Python API: the one place a command line
+    default comes from, so `surfalign.align(...)` and `surfalign align` agree."""
+    return inspect.signature(function).parameters[name].default
+
+
+def add_surface_options(parser: argparse.ArgumentParser) -> None:
+    """--probe and --density, with the defaults of `surfalign.ses_surface`."""
+    from ..surface import ses_surface
+    probe = api_default(ses_surface, "probe_radius")
+    density = api_default(ses_surface, "vertex_density")
+    parser.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
+                        default=probe, metavar="R",
+                        help=f"solvent probe radius in Å (default {probe:g}, water)")
+    parser.add_argument("--density", "--vertex-density", dest="vertex_density",
+                        type=positive_float, default=density, metavar="V",
+                        help=f"SES mesh vertices per Å² (default {density:g}, as in Baum & "
+                             "Hege 2006)")
 
 
 def check_outputs(args, files=(), directories=(), inputs=()) -> None:

@@ -11,7 +11,7 @@ from ..chem import RecordError, read_molecules
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
-                      check_outputs, error_record, no_readable_input, one_line,
+                      add_surface_options, api_default, check_outputs, error_record, no_readable_input, one_line,
                       planned_files, positive_float, positive_int, read_inputs,
                       reading_options, record_messages, too_many_atoms)
 
@@ -93,13 +93,10 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                         "its match partner as CSV (default: none)")
     p.add_argument("--top", type=positive_int, default=DEFAULT_TOP, metavar="K",
                    help=f"distinct poses kept per probe (default {DEFAULT_TOP})")
-    p.add_argument("--spacing", type=positive_float, default=2.0, metavar="D",
-                   help="distance between surface points in Å (default 2.0)")
-    p.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
-                   default=1.4, metavar="R", help="solvent probe radius in Å (default 1.4)")
-    p.add_argument("--density", "--vertex-density", dest="vertex_density",
-                   type=positive_float, default=20.0, metavar="V",
-                   help="surface mesh vertices per Å² (default 20)")
+    spacing = api_default(prepare, "spacing")
+    p.add_argument("--spacing", type=positive_float, default=spacing, metavar="D",
+                   help=f"distance between surface points in Å (default {spacing:g})")
+    add_surface_options(p)
     add_reading_options(p)
     engine = p.add_argument_group(
         "matching options", "The engine's; the default shown with each was tuned on\n"

@@ -9,7 +9,7 @@ from ..files import write_json
 from ..pictures import write_points_png
 from ..points import hexagonal_density
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
-                      check_outputs, error_record, no_readable_input, planned_files,
+                      add_surface_options, api_default, check_outputs, error_record, no_readable_input, planned_files,
                       positive_float, read_inputs, reading_options, whole_number)
 from .surface import build_surfaces
 
@@ -49,17 +49,15 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_input_options(p)
     how_many = p.add_mutually_exclusive_group()
+    spacing = _default_spacing()
     how_many.add_argument("--spacing", type=positive_float, default=None, metavar="D",
                           help="approximate distance between neighbouring points in Å "
-                               "(default 2.0)")
+                               f"(default {spacing:g})")
     how_many.add_argument("--point-density", type=positive_float, default=None,
                           metavar="RHO", help="points per Å² (instead of --spacing; default: "
-                          "the density of --spacing 2.0, 0.29 per Å²)")
-    p.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
-                   default=1.4, metavar="R", help="probe radius in Å (default 1.4, water)")
-    p.add_argument("--density", "--vertex-density", dest="vertex_density",
-                   type=positive_float, default=20.0, metavar="D",
-                   help="mesh vertices per Å² (default 20, as in Baum & Hege 2006)")
+                          f"the density of --spacing {spacing:g}, "
+                          f"{hexagonal_density(spacing):.2f} per Å²)")
+    add_surface_options(p)
     p.add_argument("--max-iterations", type=whole_number(0), default=50, metavar="N",
                    help="relaxation steps at most (default 50; 0 keeps the METIS points)")
     p.add_argument("--points-out", metavar="DIR",
@@ -72,6 +70,11 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="write the results as JSON to FILE ('-' for standard output; "
                         "required)")
     p.set_defaults(run=run)
+
+
+def _default_spacing() -> float:
+    from ..surface import Surface
+    return api_default(Surface.points, "spacing")
 
 
 def _xyz(rows) -> list:
@@ -117,7 +120,7 @@ def run(args) -> int:
         how_many = {"point_density": args.point_density}
         density = args.point_density
     else:
-        spacing = 2.0 if args.spacing is None else args.spacing
+        spacing = _default_spacing() if args.spacing is None else args.spacing
         how_many = {"spacing": spacing}
         density = hexagonal_density(spacing)
     options = {"max_iterations": args.max_iterations}

@@ -8,8 +8,8 @@ from .. import __version__
 from ..files import write_json
 from ..surface import ses_surface
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
-                      check_outputs, error_record, no_readable_input, planned_files,
-                      positive_float, read_inputs, reading_options)
+                      add_surface_options, check_outputs, error_record, no_readable_input,
+                      planned_files, read_inputs, reading_options)
 
 DESCRIPTION = """\
 Builds the exact solvent-excluded surface (SES) of every molecule in the input files as
@@ -38,11 +38,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
         description=DESCRIPTION, epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_input_options(p)
-    p.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
-                   default=1.4, metavar="R", help="probe radius in Å (default 1.4, water)")
-    p.add_argument("--density", "--vertex-density", dest="vertex_density",
-                   type=positive_float, default=20.0, metavar="D",
-                   help="mesh vertices per Å² (default 20, as in Baum & Hege 2006)")
+    add_surface_options(p)
     p.add_argument("--mesh-out", metavar="DIR",
                    help="write one binary PLY mesh per molecule into DIR (created if "
                         "needed; default: no meshes)")
