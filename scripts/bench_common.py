@@ -1,8 +1,23 @@
-"""What the benchmark scripts share: the machine they ran on, for their JSON records."""
+"""What the benchmark scripts share: where the data is, the machine and the versions
+they ran with (for their JSON records), the median they report and the random rigid
+motion they put molecules in. One copy each; the tests have their own helper for the
+motion (tests/conftest.py `random_rigid_motion`), as tests import only the package."""
 
+from __future__ import annotations
+
+import math
 import os
 import platform
+import statistics
+import subprocess
+from importlib import metadata
 from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+# The project's shared read-only data sits beside the repository (../shared/data).
+DATA = REPO.parent / "shared" / "data"
 
 
 def machine() -> dict:
@@ -17,3 +32,45 @@ def machine() -> dict:
         pass
     return {"platform": platform.platform(), "cpu": cpu, "nproc": os.cpu_count(),
             "python": platform.python_version()}
+
+
+def median(values):
+    """The median of the values that are numbers (None and NaN, a failed run, are left
+    out); None when there are none."""
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    return statistics.median(values) if values else None
+
+
+PYTHON_PACKAGES = ("surfalign", "numpy", "rdkit", "matplotlib", "plotly")
+DEBIAN_PACKAGES = ("libmetis-dev", "libembree-dev", "libopenmesh-dev")
+
+
+def versions(**extra) -> dict:
+    """The versions of the Python and Debian packages a run used (None when one is not
+    installed), and the `extra` entries a script adds (its peers' versions)."""
+    out = {}
+    for name in PYTHON_PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    for package in DEBIAN_PACKAGES:
+        try:
+            out[package] = subprocess.run(
+                ["dpkg-query", "-W", "-f=${Version}", package], capture_output=True,
+                text=True, timeout=10).stdout.strip() or None
+        except (OSError, subprocess.SubprocessError):
+            out[package] = None
+    out.update(extra)
+    return out
+
+
+def random_motion(rng: np.random.Generator, max_shift: float = 10.0) -> tuple:
+    """(R, t): a uniformly random proper rotation (QR of a Gaussian matrix with the signs
+    of R's diagonal fixed, so that it is Haar-distributed, then det +1) and a
+    translation of up to max_shift Å per axis. x -> x @ R.T + t."""
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q, rng.uniform(-max_shift, max_shift, size=3)

@@ -29,11 +29,8 @@ import dataclasses
 import datetime
 import os
 import resource
-import statistics
-import subprocess
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -43,10 +40,8 @@ from surfalign import RecordError, read_molecules, ses_signed_distance, ses_surf
 from surfalign.files import write_json
 from surfalign.points import farthest_point_sample, uniform_points
 
-from bench_common import machine  # scripts/ is on sys.path when a script runs
-
-REPO = Path(__file__).resolve().parent.parent
-DATA = REPO.parent / "shared" / "data"
+# scripts/ is on sys.path when a script runs
+from bench_common import DATA, REPO, machine, median, random_motion, versions
 DRUGS = DATA / "ses_reference" / "molecules"
 CCDC = DATA / "ccdc_protein_ligand_complexes_2025_ligands" / "ligands"
 PAPER_TIPRANAVIR = {2.0: 139, 1.0: 559}     # Fig. 2 of the paper
@@ -54,21 +49,6 @@ SES_TOLERANCE = 0.05                        # Å, points on the exact SES
 POSE_TOLERANCE = 0.1                        # Å, mean deviation after a rigid motion
 CV_GOAL = 0.07
 STEPS = ("setup", "partition", "projection", "relaxation")
-
-
-def median(values):
-    values = [v for v in values if v is not None]
-    return statistics.median(values) if values else None
-
-
-def random_motion(rng) -> tuple:
-    """(R, t): a uniformly random rotation (QR of a Gaussian matrix, det +1) and a
-    translation of up to 10 Å per axis."""
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q, rng.uniform(-10.0, 10.0, size=3)
 
 
 def matched_deviation(a: np.ndarray, b: np.ndarray) -> tuple:
@@ -287,23 +267,6 @@ def print_tipranavir(rows) -> None:
 
 
 # ---- environment --------------------------------------------------------------------
-
-
-def versions() -> dict:
-    out = {"surfalign": surfalign.__version__}
-    for name in ("numpy", "rdkit", "matplotlib"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    for package in ("libmetis-dev", "libembree-dev", "libopenmesh-dev"):
-        try:
-            out[package] = subprocess.run(
-                ["dpkg-query", "-W", "-f=${Version}", package], capture_output=True,
-                text=True, timeout=10).stdout.strip() or None
-        except (OSError, subprocess.SubprocessError):
-            out[package] = None
-    return out
 
 
 def pin_to_one_cpu():

@@ -148,6 +148,18 @@ def png_size(path):
     return struct.unpack(">II", raw[16:24])
 
 
+def random_rigid_motion(rng, max_shift=10.0):
+    """(R, t): a uniformly random proper rotation (QR of a Gaussian matrix, signs fixed,
+    det +1) and a translation of up to max_shift Å per axis; x -> x @ R.T + t. The
+    tests' one copy of scripts/bench_common.random_motion (tests import only the
+    package, not the scripts)."""
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q, rng.uniform(-max_shift, max_shift, size=3)
+
+
 def protein_sized_xyzr(path, n=1500):
     """Writes a compact lump of n carbon-sized atoms 1.6 Å apart on a grid: an input of
     protein size for the --max-atoms checks."""

@@ -24,7 +24,7 @@ from rdkit.Geometry import Point3D
 import surfalign
 from surfalign import _engine
 
-from conftest import DATA, run_surfalign, strict_json
+from conftest import DATA, random_rigid_motion, run_surfalign, strict_json
 
 ALIGN = DATA / "align"
 REFERENCE_JSON = DATA / "reference" / "align_regression.json"
@@ -44,15 +44,13 @@ def embedded(smiles, seed=11):
 
 
 def random_pose(mol, seed):
-    rng = np.random.default_rng(seed)
-    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-    if np.linalg.det(q) < 0:
-        q[:, 0] *= -1
+    """A copy of mol turned about its centroid and moved up to 5 Å per axis."""
+    q, shift = random_rigid_motion(np.random.default_rng(seed), max_shift=5.0)
     out = Chem.Mol(mol)
     conf = out.GetConformer()
     xyz = conf.GetPositions()
     c = xyz.mean(axis=0)
-    moved = (xyz - c) @ q.T + c + rng.normal(scale=3.0, size=3)
+    moved = (xyz - c) @ q.T + c + shift
     for i, p in enumerate(moved):
         conf.SetAtomPosition(i, Point3D(*map(float, p)))
     return out

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import DATA, png_size, run_surfalign, shared_path, strict_json
+from conftest import (DATA, png_size, random_rigid_motion, run_surfalign, shared_path,
+                      strict_json)
 import surfalign
 from surfalign import (Molecule, SurfacePoints, farthest_point_sample, read_molecule,
                        read_molecules, ses_signed_distance, ses_surface, uniform_points)
@@ -337,12 +338,7 @@ def test_pose_invariance(lidocaine, lidocaine_surface):
 
 
 def _rigidly_moved(mol, seed=11):
-    rng = np.random.default_rng(seed)
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    shift = rng.uniform(-10.0, 10.0, size=3)
+    q, shift = random_rigid_motion(np.random.default_rng(seed))
     moved = Molecule(name=mol.name, source=mol.source, index=0,
                      xyz=np.ascontiguousarray(mol.xyz @ q.T + shift), radii=mol.radii,
                      elements=mol.elements)

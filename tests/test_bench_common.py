@@ -1,0 +1,56 @@
+"""The benchmark scripts' helpers exist once (scripts/bench_common.py), the tests' copy
+of the rigid motion agrees with it, and no script keeps a radii table of its own."""
+
+import ast
+import importlib.util
+
+import numpy as np
+import pytest
+
+from conftest import REPO, random_rigid_motion
+
+SCRIPTS = REPO / "scripts"
+SHARED = {"median", "versions", "random_motion", "machine"}
+# bench_align.py is being extended under issue 11, which folds its copies in.
+NOT_YET = {"bench_align.py"}
+
+
+def _bench_common():
+    spec = importlib.util.spec_from_file_location("bench_common", SCRIPTS / "bench_common.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in SCRIPTS.glob("*.py")
+                                          if p.name != "bench_common.py"))
+def test_benchmark_helpers_written_once_in_bench_common(script):
+    if script in NOT_YET:
+        pytest.skip(f"{script}: its copies are folded in by issue 11")
+    tree = ast.parse((SCRIPTS / script).read_text())
+    own = {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
+    assert not own & (SHARED - {"versions"}), own & SHARED
+    assigned = {t.id for node in tree.body if isinstance(node, ast.Assign)
+                for t in node.targets if isinstance(t, ast.Name)}
+    assert not {"REPO", "RADII"} & assigned, assigned   # paths and radii have one home
+
+
+def test_bench_surface_reads_radii_from_the_package():
+    text = (SCRIPTS / "bench_surface.py").read_text()
+    assert '"Fe"' not in text                         # a radius radii.py refuses
+
+
+def test_random_motion_of_scripts_and_tests_agree_and_is_rigid():
+    motion = _bench_common().random_motion
+    for seed in range(5):
+        r, t = motion(np.random.default_rng(seed), 7.0)
+        r2, t2 = random_rigid_motion(np.random.default_rng(seed), 7.0)
+        assert np.array_equal(r, r2) and np.array_equal(t, t2)
+        assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0)
+        assert np.all(np.abs(t) <= 7.0)
+
+
+def test_median_leaves_out_failed_runs():
+    median = _bench_common().median
+    assert median([3.0, None, float("nan"), 1.0, 2.0]) == 2.0
+    assert median([None]) is None
