@@ -54,3 +54,21 @@ def test_median_leaves_out_failed_runs():
     median = _bench_common().median
     assert median([3.0, None, float("nan"), 1.0, 2.0]) == 2.0
     assert median([None]) is None
+
+
+def test_docs_cited_in_the_code_are_in_the_repository():
+    """Comments once cited a DESIGN.md that is not in the repository; the method is in
+    docs/method.md, and every docs/ file cited exists."""
+    import re
+    assert (REPO / "docs" / "method.md").exists()
+    files = [REPO / "README.md", *REPO.glob("bindings/**/*.py"), *REPO.glob("scripts/*.py"),
+             *REPO.glob("bindings/*.cpp"), *REPO.glob("engine/**/*.[ch]pp")]
+    cited = set()
+    for path in files:
+        text = path.read_text(encoding="utf-8")
+        cited |= set(re.findall(r"docs/[\w./-]+\.(?:md|png)", text))
+        if "engine" not in path.parts:      # the engine's two comments: issue 10/14's files
+            assert "DESIGN.md" not in text, path
+    assert "docs/method.md" in cited
+    for name in cited:
+        assert (REPO / name).exists(), name

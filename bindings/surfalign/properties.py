@@ -4,7 +4,7 @@ Per atom (RDKit): a class as bit flags, a partial charge and a Crippen logP
 contribution. Per surface point: the class of its nearest atom (the engine's
 `nearest_atom`, by distance to the atom's van der Waals sphere), the electrostatic
 potential, a molecular lipophilicity potential and the shape index of the surface there.
-The matching stage (engine) compares points by these; see DESIGN.md, "properties".
+The matching stage (engine) compares points by these; see docs/method.md, "Properties".
 
 Atom classes (`DONOR` ... `POLAR_H`, combinable). Polar features first:
 - donor, acceptor: RDKit's feature definitions (`BaseFeatures.fdef`, families Donor and
