@@ -17,7 +17,7 @@ from rdkit import Chem
 
 from surfalign import _engine
 
-from conftest import (BAD_INPUTS, DATA, protein_sized_xyzr, read_ply, run_surfalign, shared_path,
+from conftest import (BAD_INPUTS, DATA, protein_sized_xyzr, read_ply, run_surfalign,
                       strict_json)
 
 pytestmark = pytest.mark.skipif(not hasattr(_engine, "align_surfaces"),
@@ -367,11 +367,14 @@ def test_protein_sized_probe_refused_above_max_atoms_with_the_count(tmp_path):
 
 
 def test_protein_reference_refused_with_exit_2(tmp_path):
-    receptor = shared_path("dude_fabp4", "fabp4", "receptor.pdb")
+    # a protein-sized lump of atoms stands in for the receptor PDB that showed it
+    receptor = tmp_path / "receptor.xyzr"
+    protein_sized_xyzr(receptor)
     proc = run_surfalign("align", receptor, GOOD, "--json", tmp_path / "a.json")
-    assert proc.returncode == 2
-    (line,) = [l for l in stderr_lines(proc) if "max-atoms" in l]
-    assert line.startswith(f"surfalign align: reference {receptor}") and " atoms" in line
+    assert proc.returncode == 2 and proc.stdout == ""
+    (line,) = stderr_lines(proc)
+    assert line.startswith(f"surfalign align: reference {receptor} record 1") and \
+        "1500 atoms" in line and "--max-atoms 1000" in line
     assert not (tmp_path / "a.json").exists()
 
 
