@@ -209,6 +209,22 @@ def test_python_dash_m_runs_the_same_command():
     assert proc.returncode == 0 and proc.stdout.startswith("surfalign ")
 
 
+def test_grid_handle_3FRJ_A49_reduced_to_11_atoms(tmp_path):
+    """11 atoms of the CCDC ligand 3FRJ_A49 (4 C, 1 F, 6 H, with their Bondi radii): the
+    fewest of its atoms on which the mesher before 2292c01 still made a handle that the
+    SES does not have (Euler characteristic 0; MSMS and a finer grid: genus 0). Found
+    by removing atoms while that mesher kept the handle and this one did not."""
+    proc, doc = surface(tmp_path, DATA / "handle_3FRJ_A49_11_atoms.xyzr", "--mesh-out",
+                        tmp_path / "m")
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = doc["molecules"]
+    assert rec["closed_manifold"] and rec["components"] == 1
+    assert rec["max_abs_distance"] <= 0.01
+    _, vertices, faces = read_ply(rec["mesh_file"])
+    edges = {tuple(sorted(e)) for f in faces for e in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
+    assert len(vertices["x"]) - len(edges) + len(faces) == 2          # genus 0
+
+
 # CCDC ligands (../shared/data/ccdc_protein_ligand_complexes_2025_ligands) on which the
 # mesh once failed: the first six split an edge across a concave crease without end and
 # ran out of memory (1LRU_BB2 past 20 GB); 7QF4_RBF kept a vertex 0.022 A off the surface;

@@ -404,6 +404,8 @@ def _write_views(args, views: _Views, reporter: Reporter) -> dict:
 
 
 def _print_summary(reference, rows, written: dict) -> None:
+    if not rows:                    # every probe failed: its line on stderr says it all
+        return
     print(f"reference: {reference.name} ({reference.n_points} points)")
     print(f"{'probe':<28} {'points':>6} {'score':>7} {'rmsd/Å':>7} {'matched':>7} "
           f"{'seconds':>8}")
