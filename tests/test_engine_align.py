@@ -187,7 +187,10 @@ def test_same_record_as_the_python_cli(engine, tmp_path, moved):
     py = strict_json(out.read_text())
     # "outputs" names the SDF, page, picture, meshes and CSV only the Python CLI writes
     assert set(py) - {"outputs"} <= set(native)
-    assert set(py["reference"]) <= set(native["reference"])
+    # what RDKit did to the reference (hydrogens, embedding) and whether its file held more
+    # records are the Python CLI's to say: the native one reads PQR/XYZR as they are
+    python_only = {"hydrogens_added", "embedded", "only_first_record_used"}
+    assert set(py["reference"]) - python_only <= set(native["reference"])
     assert set(py["results"][0]) <= set(native["results"][0])
     assert set(py["results"][0]["alignments"][0]) <= set(native["results"][0]["alignments"][0])
     for key in ("n_atoms", "n_points"):
