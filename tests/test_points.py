@@ -369,6 +369,17 @@ def test_points_on_the_ses_ccdc_3FRJ_A49_long_edges_at_a_crease():
     assert worst <= 0.05
 
 
+def test_points_on_the_ses_3FRJ_A49_crease_reduced_to_13_atoms():
+    # 13 atoms of 3FRJ_A49 (5 C, 1 O, 7 H, Bondi radii): the fewest on which the mesher
+    # of 97742b7 (built from git archive) still put a point 0.11 Å off the exact SES (a
+    # long triangle across a crease; the whole ligand: 0.17 Å), found by removing atoms
+    # while it did and this mesher did not.
+    mol = read_molecule(DATA / "crease_points_3FRJ_A49_13_atoms.xyzr")
+    assert mol.n_atoms == 13
+    p = ses_surface(mol).points(2.0)
+    assert float(np.abs(ses_signed_distance(mol, p.positions)).max()) <= 0.05
+
+
 def test_same_input_twice_identical_points(lidocaine):
     a = ses_surface(lidocaine).points(2.0)
     b = ses_surface(lidocaine).points(2.0)
