@@ -145,9 +145,11 @@ def alignment_figure(alignments: Sequence[Alignment]):
             fig.add_trace(t)
     fixed = len(fig.data)
     owner = []                                  # per trace: the alignment it belongs to
+    placed = []                                 # the probe meshes in the reference frame
     for n, (a, c) in enumerate(zip(alignments, colors)):
         show = n == 0
         probe_mesh = moved_surface(meshes.get(a.probe), a.transform)
+        placed.append(probe_mesh)
         probe_rgb = vertex_colors(probe_mesh.vertices, a.aligned_points(), c.probe)
         traces = [_mesh_trace(probe_mesh, probe_rgb, "probe surface", "probe surface",
                               "scene2", show)]
@@ -168,7 +170,7 @@ def alignment_figure(alignments: Sequence[Alignment]):
                 "args": [{"opacity": 1.0}, meshes_shown]},
                {"label": "see-through surfaces", "method": "restyle",
                 "args": [{"opacity": SEE_THROUGH_OPACITY}, meshes_shown]}]
-    axes = _shared_axes([ref_mesh.vertices] + [t.vertices for t in _placed_meshes(fig)])
+    axes = _shared_axes([ref_mesh.vertices] + [m.vertices for m in placed])
     camera = _camera(ref_mesh)
     third = 1.0 / len(SCENES)
     fig.update_layout(
@@ -193,15 +195,6 @@ def alignment_figure(alignments: Sequence[Alignment]):
                                                       reference.points).tolist(),
               "pose_colors": [[_css(rgb) for rgb in c.reference] for c in colors]})
     return fig
-
-
-class _Vertices:
-    def __init__(self, trace):
-        self.vertices = np.column_stack([trace.x, trace.y, trace.z])
-
-
-def _placed_meshes(fig) -> list:
-    return [_Vertices(t) for t in fig.data if t.type == "mesh3d"]
 
 
 def _shared_axes(vertex_sets) -> dict:
