@@ -225,6 +225,18 @@ def test_grid_handle_3FRJ_A49_reduced_to_11_atoms(tmp_path):
     assert len(vertices["x"]) - len(edges) + len(faces) == 2          # genus 0
 
 
+def test_vertex_off_the_surface_7QF4_RBF_reduced_to_20_atoms(tmp_path):
+    """20 atoms of 7QF4_RBF (12 heavy, 8 H): the fewest on which the mesher before
+    97742b7 (built from git archive) still left a vertex 0.014 Å off the exact SES next
+    to a crease (the whole ligand: 0.022 Å), found by removing atoms while it did and
+    this mesher kept every vertex within 0.01 Å."""
+    proc, doc = surface(tmp_path, DATA / "vertex_off_7QF4_RBF_20_atoms.xyzr")
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = doc["molecules"]
+    assert rec["n_atoms"] == 20 and rec["closed_manifold"]
+    assert rec["max_abs_distance"] <= 0.01
+
+
 # CCDC ligands (../shared/data/ccdc_protein_ligand_complexes_2025_ligands) on which the
 # mesh once failed: the first six split an edge across a concave crease without end and
 # ran out of memory (1LRU_BB2 past 20 GB); 7QF4_RBF kept a vertex 0.022 A off the surface;
