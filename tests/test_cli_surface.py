@@ -237,6 +237,25 @@ def test_vertex_off_the_surface_7QF4_RBF_reduced_to_20_atoms(tmp_path):
     assert rec["max_abs_distance"] <= 0.01
 
 
+def test_crease_split_runaway_2BM2_PM2_reduced_to_25_atoms(tmp_path):
+    """25 atoms of 2BM2_PM2 (12 heavy, 13 H): the fewest on which the mesher before
+    dc84e19 (built from git archive) still split an edge across a concave crease
+    without end and ran out of a 1.5 GB address space, found by removing atoms while it
+    did and this mesher gave a closed mesh. Run under a 3 GB limit so that a regression
+    fails this test instead of the machine."""
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+    out = tmp_path / "out.json"
+    proc = subprocess.run([*surfalign_command(), "surface",
+                           str(DATA / "crease_runaway_2BM2_PM2_25_atoms.xyzr"), "--json",
+                           str(out)], capture_output=True, text=True, timeout=300,
+                          preexec_fn=limit)
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = strict_json(out.read_text())["molecules"]
+    assert rec["n_atoms"] == 25 and rec["closed_manifold"]
+    assert rec["max_abs_distance"] <= 0.01
+
+
 # CCDC ligands (../shared/data/ccdc_protein_ligand_complexes_2025_ligands) on which the
 # mesh once failed: the first six split an edge across a concave crease without end and
 # ran out of memory (1LRU_BB2 past 20 GB); 7QF4_RBF kept a vertex 0.022 A off the surface;
