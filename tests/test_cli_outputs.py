@@ -212,6 +212,29 @@ def test_file_size_limit_leaves_no_truncated_or_empty_output(tmp_path):
     assert stdout == ""
 
 
+@pytest.mark.parametrize("command", ["surface", "points"])
+def test_file_size_limit_mesh_csv_png_never_left_truncated(tmp_path, command):
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (10_000, 10_000))
+    outputs = {"surface": ["--mesh-out", tmp_path / "m"],
+               "points": ["--points-out", tmp_path / "c", "--png", tmp_path / "g"]}[command]
+    proc = _start([command, DATA / "ethanol.pdb", "--json", tmp_path / "out.json", *outputs],
+                  preexec_fn=limit)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 1, stderr              # the record failed, said in one line
+    (line,) = lines(stderr)
+    assert line.startswith(f"surfalign: {DATA / 'ethanol.pdb'} record 1 (ethanol): ")
+    doc = strict_json((tmp_path / "out.json").read_text())
+    assert doc["molecules"] == [] and len(doc["errors"]) == 1
+    left = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert not [p for p in left if p.name.endswith(".tmp")], left
+    for p in left:                                   # whatever is there is whole
+        if p.suffix == ".csv":
+            text = p.read_text()
+            assert text.endswith("\n") and len(text.splitlines()) > 1
+        assert p.suffix != ".ply" and p.suffix != ".png", p   # over the limit: not written
+
+
 # ------------------------------------------------------------- SDF and RDKit's messages
 
 @needs_alignment
