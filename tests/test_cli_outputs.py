@@ -319,3 +319,16 @@ def test_python_api_defaults_equal_the_command_line_defaults():
         args = build_parser().parse_args([command, "x.sdf", "--json", "x.json"])
         assert args.probe_radius == surface["probe_radius"].default
         assert args.vertex_density == surface["vertex_density"].default
+
+
+def test_json_written_as_the_readme_says_always_by_surface_points_align_on_request(tmp_path):
+    # README: surface and points always report as JSON (--json is required), align only
+    # when given --json
+    for command in ("surface", "points"):
+        proc = run_surfalign(command, DATA / "one_atom.xyzr")
+        assert proc.returncode == 2 and "--json" in proc.stderr and "required" in proc.stderr
+    if hasattr(_engine, "align_surfaces"):
+        proc = run_surfalign("align", REFERENCE, REFERENCE, "-o", tmp_path / "out.sdf",
+                             cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        assert everything_in(tmp_path) == ["out.sdf"]
