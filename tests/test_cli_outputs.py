@@ -188,12 +188,12 @@ def test_sigterm_mid_run_leaves_no_temporary_or_partial_file(tmp_path):
         pytest.skip("the run ended before it could be stopped")
     proc.send_signal(signal.SIGTERM)
     stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 128 + signal.SIGTERM, stderr
+    assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, stderr)
     assert lines(stderr)[-1] == "surfalign: terminated" and "Traceback" not in stderr
     left = everything_in(out)
     assert not [p for p in left if p.endswith(".tmp") or ".surfalign-check." in p], left
     for name in ("aligned.sdf", "points.csv", "a.json"):
-        assert name not in left                     # never half a file
+        assert name not in left, (name, left, stderr)   # never half a file
     for ply in (out / "m").glob("*.ply"):           # meshes finished before the signal
         assert ply.stat().st_size > 0
 

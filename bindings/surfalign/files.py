@@ -29,17 +29,38 @@ def _umask() -> int:
     return mask
 
 
+# Temporary files not yet renamed into place or removed. A signal can interrupt a run
+# between creating one and entering the block that would remove it; the command line
+# removes what is left here on its way out (remove_temporaries).
+_LIVE: set = set()
+
+
 def _temporary_next_to(path: str) -> str:
     directory = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(path)}.",
                                suffix=".tmp")
+    _LIVE.add(tmp)
     os.close(fd)
     return tmp
+
+
+def _remove(tmp: str) -> None:
+    with contextlib.suppress(OSError):
+        os.remove(tmp)
+    _LIVE.discard(tmp)
+
+
+def remove_temporaries() -> None:
+    """Removes every temporary file of this process that was neither committed nor
+    discarded (after an interruption)."""
+    for tmp in list(_LIVE):
+        _remove(tmp)
 
 
 def _commit(tmp: str, path: str) -> None:
     os.chmod(tmp, 0o666 & ~_umask())     # mkstemp makes 0600; outputs are ordinary files
     os.replace(tmp, path)
+    _LIVE.discard(tmp)
 
 
 @contextlib.contextmanager
@@ -51,8 +72,7 @@ def atomic_path(path: str) -> Iterator[str]:
         yield tmp
         _commit(tmp, path)
     except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
+        _remove(tmp)
         raise
 
 
@@ -74,14 +94,12 @@ class AtomicFile:
         try:
             _commit(self._tmp, self.path)
         except BaseException:
-            with contextlib.suppress(OSError):
-                os.remove(self._tmp)
+            _remove(self._tmp)
             raise
 
     def discard(self) -> None:
         self.file.close()
-        with contextlib.suppress(OSError):
-            os.remove(self._tmp)
+        _remove(self._tmp)
 
     def __enter__(self):
         return self
@@ -162,8 +180,9 @@ def _probe_directory(directory: str, shown: str) -> None:
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=".surfalign-check.")
     except OSError as e:
         raise OutputError(f"cannot write {shown}: {e.strerror}") from None
+    _LIVE.add(tmp)
     os.close(fd)
-    os.remove(tmp)
+    _remove(tmp)
 
 
 def safe_file_stem(name: str, default: str = "molecule") -> str:

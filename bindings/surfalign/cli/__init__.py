@@ -13,6 +13,7 @@ import sys
 
 from .. import __version__
 from ..chem import rdkit_messages
+from ..files import remove_temporaries
 from . import align, demo, points, surface
 from ._common import EXIT_USAGE, ArgumentParser, UsageError
 
@@ -95,3 +96,4 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     finally:
         signal.signal(signal.SIGTERM, previous)
+        remove_temporaries()
