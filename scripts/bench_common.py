@@ -1,7 +1,11 @@
-"""What the benchmark scripts share: the shared data's place, a random rigid motion, a
-median that skips missing values, and the machine and versions they ran on, for their
-JSON records."""
+"""What the benchmark scripts share: where the data is, the machine and the versions
+they ran with (for their JSON records), the median they report and the random rigid
+motion they put molecules in. One copy each; the tests have their own helper for the
+motion (tests/conftest.py `random_rigid_motion`), as tests import only the package."""
 
+from __future__ import annotations
+
+import math
 import os
 import platform
 import statistics
@@ -12,42 +16,9 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
+# The project's shared read-only data sits beside the repository (../shared/data).
 DATA = REPO.parent / "shared" / "data"
 CCDC = DATA / "ccdc_protein_ligand_complexes_2025_ligands" / "ligands"
-
-
-def median(values):
-    values = [v for v in values if v is not None]
-    return statistics.median(values) if values else None
-
-
-def random_motion(rng) -> tuple:
-    """(R, t): a uniformly random rotation (QR of a Gaussian matrix, det +1) and a
-    translation of up to 10 Å per axis."""
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q, rng.uniform(-10.0, 10.0, size=3)
-
-
-def versions(python_packages=("numpy", "rdkit", "matplotlib")) -> dict:
-    """surfalign's, the Python packages' and the system libraries' versions."""
-    import surfalign
-    out = {"surfalign": surfalign.__version__}
-    for name in python_packages:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    for package in ("libmetis-dev", "libembree-dev", "libopenmesh-dev"):
-        try:
-            out[package] = subprocess.run(
-                ["dpkg-query", "-W", "-f=${Version}", package], capture_output=True,
-                text=True, timeout=10).stdout.strip() or None
-        except (OSError, subprocess.SubprocessError):
-            out[package] = None
-    return out
 
 
 def machine() -> dict:
@@ -71,3 +42,45 @@ def pin_to_one_cpu():
     cpu = min(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cpu})
     return cpu
+
+
+def median(values):
+    """The median of the values that are numbers (None and NaN, a failed run, are left
+    out); None when there are none."""
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    return statistics.median(values) if values else None
+
+
+PYTHON_PACKAGES = ("surfalign", "numpy", "rdkit", "matplotlib", "plotly")
+DEBIAN_PACKAGES = ("libmetis-dev", "libembree-dev", "libopenmesh-dev")
+
+
+def versions(**extra) -> dict:
+    """The versions of the Python and Debian packages a run used (None when one is not
+    installed), and the `extra` entries a script adds (its peers' versions)."""
+    out = {}
+    for name in PYTHON_PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    for package in DEBIAN_PACKAGES:
+        try:
+            out[package] = subprocess.run(
+                ["dpkg-query", "-W", "-f=${Version}", package], capture_output=True,
+                text=True, timeout=10).stdout.strip() or None
+        except (OSError, subprocess.SubprocessError):
+            out[package] = None
+    out.update(extra)
+    return out
+
+
+def random_motion(rng: np.random.Generator, max_shift: float = 10.0) -> tuple:
+    """(R, t): a uniformly random proper rotation (QR of a Gaussian matrix with the signs
+    of R's diagonal fixed, so that it is Haar-distributed, then det +1) and a
+    translation of up to max_shift Å per axis. x -> x @ R.T + t."""
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q, rng.uniform(-max_shift, max_shift, size=3)

@@ -41,9 +41,9 @@ from surfalign.files import write_json
 from surfalign.points import farthest_point_sample, uniform_points
 
 # scripts/ is on sys.path when a script runs
-from bench_common import DATA, REPO, machine, median, pin_to_one_cpu, random_motion, versions
+from bench_common import (CCDC, DATA, REPO, machine, median, pin_to_one_cpu, random_motion,
+                          versions)
 DRUGS = DATA / "ses_reference" / "molecules"
-CCDC = DATA / "ccdc_protein_ligand_complexes_2025_ligands" / "ligands"
 PAPER_TIPRANAVIR = {2.0: 139, 1.0: 559}     # Fig. 2 of the paper
 SES_TOLERANCE = 0.05                        # Å, points on the exact SES
 POSE_TOLERANCE = 0.1                        # Å, mean deviation after a rigid motion

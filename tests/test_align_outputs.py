@@ -17,7 +17,7 @@ from rdkit import Chem
 
 from surfalign import _engine
 
-from conftest import (BAD_INPUTS, DATA, protein_sized_xyzr, read_ply, run_surfalign, shared_path,
+from conftest import (BAD_INPUTS, DATA, protein_sized_xyzr, read_ply, run_surfalign,
                       strict_json)
 
 pytestmark = pytest.mark.skipif(not hasattr(_engine, "align_surfaces"),
@@ -79,20 +79,29 @@ def test_sdf_reads_back_with_the_sd_properties(full_run):
 def test_ply_meshes_read_back_with_colours_marking_the_matched_regions(full_run):
     _, files, doc = full_run
     assert doc["outputs"]["ply_dir"] == str(files["ply"])
-    reference_counts = set()
     for res, a in poses(doc):
-        for key in ("probe_mesh_file", "reference_mesh_file"):
-            header, v, faces = read_ply(a[key])
-            assert {"red", "green", "blue", "nx"} <= set(v), header
-            rgb = np.column_stack([v["red"], v["green"], v["blue"]]).astype(int)
-            grey = np.all(rgb == GREY, axis=1)
-            # matched regions are coloured, the rest grey: both occur
-            assert 0.05 < 1.0 - grey.mean() <= 1.0, (key, grey.mean())
-            assert faces.max() == len(rgb) - 1
-        reference_counts.add(len(read_ply(a["reference_mesh_file"])[1]["x"]))
-        assert os.path.basename(a["probe_mesh_file"]).startswith(
-            f"{res['name']}_pose{a['rank']}")
-    assert len(reference_counts) == 1             # one reference mesh, coloured per pose
+        header, v, faces = read_ply(a["probe_mesh_file"])
+        assert {"red", "green", "blue", "nx"} <= set(v), header
+        rgb = np.column_stack([v["red"], v["green"], v["blue"]]).astype(int)
+        grey = np.all(rgb == GREY, axis=1)
+        # matched regions are coloured, the rest grey: both occur
+        assert 0.05 < 1.0 - grey.mean() < 1.0, grey.mean()
+        assert faces.max() == len(rgb) - 1
+        assert os.path.basename(a["probe_mesh_file"]) == f"{res['name']}_pose{a['rank']}.ply"
+
+
+def test_ply_dir_writes_the_reference_mesh_once(full_run):
+    _, files, doc = full_run
+    (reference,) = {a["reference_mesh_file"] for _, a in poses(doc)}
+    assert doc["outputs"]["reference_mesh_file"] == reference
+    assert sorted(os.listdir(files["ply"])) == sorted(
+        [os.path.basename(reference)] + [os.path.basename(a["probe_mesh_file"])
+                                         for _, a in poses(doc)])
+    _, v, _ = read_ply(reference)
+    rgb = np.column_stack([v["red"], v["green"], v["blue"]]).astype(int)
+    # the key to the probes' colours: every region in the colour its matches get
+    assert not np.all(rgb == GREY, axis=1).any()
+    assert len(np.unique(rgb, axis=0)) >= 10
 
 
 def test_probe_mesh_is_placed_in_the_reference_frame(full_run):
@@ -154,12 +163,29 @@ setTimeout(function () {
   Plotly.relayout(gd, {'scene.camera': cam}).then(function () {
     setTimeout(function () {
       document.body.setAttribute('data-sync', gd.layout.scene2.camera.eye.x);
-      var b = gd.layout.updatemenus[0].buttons[1];
+      document.body.setAttribute('data-sync3', gd.layout.scene3.camera.eye.x);
+      var menu = gd.layout.updatemenus[0], b = menu.buttons[1];
       Plotly.update(gd, b.args[0], b.args[1]).then(function () {
+        // what a click on the menu's second entry also does: the page's own handler
+        gd.emit('plotly_buttonclicked', {menu: menu, button: b, active: 1});
         var shown = gd.data.filter(function (t) { return t.visible === true; });
         document.body.setAttribute('data-shown', JSON.stringify(
           shown.map(function (t) { return t.name; })));
         document.body.setAttribute('data-title', gd.layout.title.text);
+        setTimeout(function () {
+          var meta = gd.layout.meta, colours = gd.data[0].vertexcolor;
+          var first = meta.reference_vertex_point.every(function (p, v) {
+            return colours[v] === meta.pose_colors[0][p]; });
+          var second = meta.reference_vertex_point.every(function (p, v) {
+            return colours[v] === meta.pose_colors[1][p]; });
+          document.body.setAttribute('data-recoloured', String(second && !first));
+          var see = gd.layout.updatemenus[1].buttons[1];
+          Plotly.restyle(gd, see.args[0], see.args[1]).then(function () {
+            document.body.setAttribute('data-opacity', JSON.stringify(gd.data.filter(
+              function (t) { return t.type === 'mesh3d'; }).map(function (t) {
+                return t.opacity; })));
+          });
+        }, 300);
       });
     }, 500);
   });
@@ -180,7 +206,10 @@ def test_html_page_runs_offline_views_turn_together_and_the_menu_selects(full_ru
          page.as_uri()], capture_output=True, text=True, timeout=180)
     body = proc.stdout[proc.stdout.find("<body"):]
     body = body[:body.find(">")]
-    assert 'data-sync="3.25"' in body, proc.stderr[-2000:]
+    assert 'data-sync="3.25"' in body and 'data-sync3="3.25"' in body, proc.stderr[-2000:]
+    assert 'data-recoloured="true"' in body            # the one reference mesh, re-coloured
+    opacity = json.loads(body.split('data-opacity="')[1].split('"')[0].replace("&quot;", '"'))
+    assert len(opacity) == 1 + len(poses(doc)) and set(opacity) == {0.45}
     # the page shows the probes best first by their final score (comparable across
     # probes), each probe's poses in rank order
     ranked = sorted(doc["results"], key=lambda res: -res["alignments"][0]["similarity"])
@@ -190,6 +219,46 @@ def test_html_page_runs_offline_views_turn_together_and_the_menu_selects(full_ru
     shown = json.loads(body.split("data-shown=\"")[1].split("\"")[0].replace("&quot;", '"'))
     assert shown.count("reference surface") == 1 and shown.count("probe surface") == 1
     assert {n for n in shown if n.startswith("probe:")} == {f"probe: {second_res['name']}"}
+
+
+def _screenshot(page, png):
+    subprocess.run(
+        [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+         "--enable-unsafe-swiftshader", "--hide-scrollbars", "--window-size=1500,1000",
+         "--virtual-time-budget=20000", f"--screenshot={png}", page.as_uri()],
+        capture_output=True, text=True, timeout=180)
+    with Image.open(png) as image:
+        return np.asarray(image.convert("RGB"), dtype=np.int64)
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs a headless Chromium to run the page")
+def test_html_page_screenshot_shows_opaque_matched_regions_and_visible_sticks(full_run,
+                                                                            tmp_path):
+    """What a user sees, not what the DOM holds: the rendered page has the surfaces'
+    matched regions in several rainbow colours in the first two views, and the probe's
+    cyan carbons drawn in the third."""
+    _, files, _ = full_run
+    pixels = _screenshot(files["html"], tmp_path / "page.png")
+    assert pixels.shape[:2] == (1000, 1500)
+    band = pixels[150:700]                          # the three views, below the text
+    assert band.std() > 20                          # not a blank canvas
+    views = np.array_split(band, 3, axis=1)
+    for view in views[:2]:
+        saturated = (view.max(axis=2) - view.min(axis=2)) > 60
+        assert saturated.mean() > 0.03, saturated.mean()
+        hues = {tuple(c) for c in (view[saturated] // 64).tolist()}
+        assert len(hues) >= 4, hues                 # a rainbow, not one colour
+    right = views[2]
+    cyan = (right[..., 2] > 150) & (right[..., 1] > 130) & (right[..., 0] < 80)
+    assert cyan.mean() > 0.001, cyan.mean()         # the probe's sticks
+    assert not cyan[:, :10].any()
+
+
+def test_html_page_stores_the_reference_mesh_once(full_run):
+    _, files, doc = full_run
+    text = files["html"].read_text(encoding="utf-8")
+    assert text.count('"name":"reference surface"') == 1
+    assert text.count('"name":"probe surface"') == len(poses(doc))
 
 
 def test_png_is_a_picture_of_sensible_size(full_run):
@@ -205,6 +274,27 @@ def test_png_is_a_picture_of_sensible_size(full_run):
     assert pixels.std() > 20                         # not a blank page
     coloured = (pixels.max(axis=2) - pixels.min(axis=2)) > 60
     assert coloured.mean() > 0.01                    # matched regions and sticks show
+
+
+def test_png_has_a_colour_key_probe_carbons_unlike_any_halogen_little_empty_space(full_run):
+    from surfalign.style import ELEMENT_COLORS, PROBE_CARBON
+    for halogen in ("F", "Cl", "Br", "I"):
+        assert np.abs(np.subtract(PROBE_CARBON, ELEMENT_COLORS[halogen])).max() > 0.3
+    _, files, _ = full_run
+    with Image.open(files["png"]) as image:
+        pixels = np.asarray(image.convert("RGB"), dtype=np.int64)
+    key = pixels[-int(0.06 * len(pixels)):]          # the key along the bottom
+    saturated = (key.max(axis=2) - key.min(axis=2)) > 60
+    assert len({tuple(c) for c in (key[saturated] // 64).tolist()}) >= 8   # the rainbow
+    probe_carbon = np.round(np.array(PROBE_CARBON) * 255)
+    assert (np.abs(key - probe_carbon).max(axis=2) < 12).any()   # its swatch in the key
+    # no band of white across the picture taller than 8 % of it
+    white = (pixels.min(axis=2) > 245).all(axis=1)
+    longest = run = 0
+    for row in white:
+        run = run + 1 if row else 0
+        longest = max(longest, run)
+    assert longest < 0.08 * len(pixels), longest
 
 
 def test_one_probe_picture_shows_its_poses(tmp_path):
@@ -280,11 +370,14 @@ def test_protein_sized_probe_refused_above_max_atoms_with_the_count(tmp_path):
 
 
 def test_protein_reference_refused_with_exit_2(tmp_path):
-    receptor = shared_path("dude_fabp4", "fabp4", "receptor.pdb")
+    # a protein-sized lump of atoms stands in for the receptor PDB that showed it
+    receptor = tmp_path / "receptor.xyzr"
+    protein_sized_xyzr(receptor)
     proc = run_surfalign("align", receptor, GOOD, "--json", tmp_path / "a.json")
-    assert proc.returncode == 2
-    (line,) = [l for l in stderr_lines(proc) if "max-atoms" in l]
-    assert line.startswith(f"surfalign align: reference {receptor}") and " atoms" in line
+    assert proc.returncode == 2 and proc.stdout == ""
+    (line,) = stderr_lines(proc)
+    assert line.startswith(f"surfalign align: reference {receptor} record 1") and \
+        "1500 atoms" in line and "--max-atoms 1000" in line
     assert not (tmp_path / "a.json").exists()
 
 
@@ -307,13 +400,16 @@ def test_parameters_out_of_range_one_line_exit_2_nothing_written(tmp_path, args,
 
 @pytest.mark.parametrize("flag", ["--html", "--png", "--points-csv", "-o", "--json"])
 def test_unwritable_output_reported_before_any_work(tmp_path, flag):
-    target = tmp_path / "no_such_dir" / "file"
-    other = ["--png", tmp_path / "p.png"] if flag != "--png" else ["-o", tmp_path / "p.png"]
-    proc = run_surfalign("align", REFERENCE, GOOD, flag, target, *other)
+    name = {"--html": "f.html", "--png": "f.png", "--points-csv": "f.csv", "-o": "f.sdf",
+            "--json": "f.json"}[flag]
+    target = tmp_path / "no_such_dir" / name
+    other = tmp_path / ("p.png" if flag != "--png" else "p.sdf")
+    proc = run_surfalign("align", REFERENCE, GOOD, flag, target,
+                         "--png" if flag != "--png" else "-o", other)
     assert proc.returncode == 2
     (line,) = stderr_lines(proc)
     assert "does not exist" in line and str(target) in line
-    assert not (tmp_path / "p.png").exists()        # no work was done
+    assert not other.exists()        # no work was done
 
 
 def test_ply_dir_never_replaces_earlier_files(tmp_path):
@@ -323,11 +419,15 @@ def test_ply_dir_never_replaces_earlier_files(tmp_path):
     earlier.write_text("earlier result")
     proc = run_surfalign("align", REFERENCE, GOOD, "--ply-dir", meshes, "--json",
                          tmp_path / "a.json")
+    assert proc.returncode == 2 and proc.stdout == ""
+    (line,) = stderr_lines(proc)
+    assert f"cannot write {earlier}: it exists" in line
+    assert earlier.read_text() == "earlier result" and os.listdir(meshes) == [earlier.name]
+    assert not (tmp_path / "a.json").exists()
+    proc = run_surfalign("align", REFERENCE, GOOD, "--ply-dir", meshes, "--json",
+                         tmp_path / "a.json", "--overwrite")
     assert proc.returncode == 0, proc.stderr
-    assert earlier.read_text() == "earlier result"
-    doc = strict_json((tmp_path / "a.json").read_text())
-    toluene = [r for r in doc["results"] if r["name"] == "toluene"][0]
-    assert toluene["alignments"][0]["probe_mesh_file"] == str(meshes / "toluene_pose1_2.ply")
+    read_ply(earlier)
 
 
 def test_no_temporary_files_left_after_a_failed_run(tmp_path):

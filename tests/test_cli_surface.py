@@ -24,7 +24,13 @@ SPHERE_VOLUME = 4 / 3 * math.pi * 1.7 ** 3
 
 
 def surface(tmp_path, *args):
-    return run_with_json(run_surfalign, "surface", *args, out=tmp_path / "surface.json")
+    """Runs `surfalign surface` with a JSON file of its own: a JSON that exists is refused
+    (each call of a test gets surface.json, surface_2.json, ...)."""
+    out, k = tmp_path / "surface.json", 1
+    while out.exists():
+        k += 1
+        out = tmp_path / f"surface_{k}.json"
+    return run_with_json(run_surfalign, "surface", *args, out=out)
 
 
 def stderr_lines(proc):
@@ -103,12 +109,14 @@ def test_bad_input_one_line_and_good_file_of_the_same_run_written(tmp_path, fixt
     assert rec["name"] == "one_atom" and os.path.exists(rec["mesh_file"])
 
 
-def test_no_readable_input_is_exit_2_with_json_of_the_errors(tmp_path):
-    proc, doc = surface(tmp_path, DATA / "empty.sdf", DATA / "flat_2d.sdf")
-    assert proc.returncode == 2
-    assert len(stderr_lines(proc)) == 2
-    assert doc["molecules"] == [] and len(doc["errors"]) == 2
-    assert doc["errors"][0]["index"] is None and doc["errors"][1]["index"] == 0
+def test_no_readable_input_is_exit_2_and_nothing_written(tmp_path):
+    proc, doc = surface(tmp_path, DATA / "empty.sdf", DATA / "flat_2d.sdf", "--mesh-out",
+                        tmp_path / "m")
+    assert proc.returncode == 2 and doc is None
+    lines = stderr_lines(proc)
+    assert len(lines) == 3 and "empty file" in lines[0] and "2D coordinates" in lines[1]
+    assert lines[2] == "surfalign surface: no readable input (2 errors above): nothing written"
+    assert os.listdir(tmp_path / "m") == []
 
 
 def test_embed_option_builds_the_2d_record(tmp_path):
@@ -167,14 +175,13 @@ def test_unwritable_output_reported_before_any_work(tmp_path):
 def test_mesh_names_unique_and_earlier_files_never_replaced(tmp_path):
     meshes = tmp_path / "m"
     meshes.mkdir()
-    (meshes / "ethanol.ply").write_text("an earlier result")
+    (meshes / "ethanol_2.ply").write_text("an earlier result")
     proc, doc = surface(tmp_path, DATA / "two_records_same_name.sdf", "--mesh-out", meshes)
-    assert proc.returncode == 0, proc.stderr
-    files = [m["mesh_file"] for m in doc["molecules"]]
-    assert files == [str(meshes / "ethanol_2.ply"), str(meshes / "ethanol_3.ply")]
-    assert (meshes / "ethanol.ply").read_text() == "an earlier result"
-    assert all(read_ply(f)[2].shape[0] > 0 for f in files)
-    assert not [p for p in os.listdir(meshes) if p.endswith(".tmp")]
+    assert proc.returncode == 2 and doc is None          # refused before any work
+    (line,) = stderr_lines(proc)
+    assert f"cannot write {meshes / 'ethanol_2.ply'}: it exists" in line and "--overwrite" in line
+    assert os.listdir(meshes) == ["ethanol_2.ply"]
+    assert (meshes / "ethanol_2.ply").read_text() == "an earlier result"
     proc, doc = surface(tmp_path, DATA / "two_records_same_name.sdf", "--mesh-out", meshes,
                         "--overwrite")
     assert [m["mesh_file"] for m in doc["molecules"]] == [str(meshes / "ethanol.ply"),
@@ -200,6 +207,53 @@ def test_python_dash_m_runs_the_same_command():
     proc = subprocess.run([sys.executable, "-m", "surfalign", "--version"],
                           capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stdout.startswith("surfalign ")
+
+
+def test_grid_handle_3FRJ_A49_reduced_to_11_atoms(tmp_path):
+    """11 atoms of the CCDC ligand 3FRJ_A49 (4 C, 1 F, 6 H, with their Bondi radii): the
+    fewest of its atoms on which the mesher before 2292c01 still made a handle that the
+    SES does not have (Euler characteristic 0; MSMS and a finer grid: genus 0). Found
+    by removing atoms while that mesher kept the handle and this one did not."""
+    proc, doc = surface(tmp_path, DATA / "handle_3FRJ_A49_11_atoms.xyzr", "--mesh-out",
+                        tmp_path / "m")
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = doc["molecules"]
+    assert rec["closed_manifold"] and rec["components"] == 1
+    assert rec["max_abs_distance"] <= 0.01
+    _, vertices, faces = read_ply(rec["mesh_file"])
+    edges = {tuple(sorted(e)) for f in faces for e in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
+    assert len(vertices["x"]) - len(edges) + len(faces) == 2          # genus 0
+
+
+def test_vertex_off_the_surface_7QF4_RBF_reduced_to_20_atoms(tmp_path):
+    """20 atoms of 7QF4_RBF (12 heavy, 8 H): the fewest on which the mesher before
+    97742b7 (built from git archive) still left a vertex 0.014 Å off the exact SES next
+    to a crease (the whole ligand: 0.022 Å), found by removing atoms while it did and
+    this mesher kept every vertex within 0.01 Å."""
+    proc, doc = surface(tmp_path, DATA / "vertex_off_7QF4_RBF_20_atoms.xyzr")
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = doc["molecules"]
+    assert rec["n_atoms"] == 20 and rec["closed_manifold"]
+    assert rec["max_abs_distance"] <= 0.01
+
+
+def test_crease_split_runaway_2BM2_PM2_reduced_to_25_atoms(tmp_path):
+    """25 atoms of 2BM2_PM2 (12 heavy, 13 H): the fewest on which the mesher before
+    dc84e19 (built from git archive) still split an edge across a concave crease
+    without end and ran out of a 1.5 GB address space, found by removing atoms while it
+    did and this mesher gave a closed mesh. Run under a 3 GB limit so that a regression
+    fails this test instead of the machine."""
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+    out = tmp_path / "out.json"
+    proc = subprocess.run([*surfalign_command(), "surface",
+                           str(DATA / "crease_runaway_2BM2_PM2_25_atoms.xyzr"), "--json",
+                           str(out)], capture_output=True, text=True, timeout=300,
+                          preexec_fn=limit)
+    assert proc.returncode == 0, proc.stderr
+    (rec,) = strict_json(out.read_text())["molecules"]
+    assert rec["n_atoms"] == 25 and rec["closed_manifold"]
+    assert rec["max_abs_distance"] <= 0.01
 
 
 # CCDC ligands (../shared/data/ccdc_protein_ligand_complexes_2025_ligands) on which the
@@ -261,4 +315,4 @@ def test_a_bug_in_one_record_is_one_line_and_its_traceback_only_with_debug(
     (line,) = [l for l in capsys.readouterr().err.splitlines() if l.strip()]
     assert "internal error: ZeroDivisionError: a bug" in line and "--debug" in line
     with pytest.raises(ZeroDivisionError):
-        main(args + ["--debug"])
+        main(args + ["--debug", "--overwrite"])

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import DATA, png_size, run_surfalign, shared_path, strict_json
+from conftest import (DATA, png_size, random_rigid_motion, run_surfalign, shared_path,
+                      strict_json)
 import surfalign
 from surfalign import (Molecule, SurfacePoints, farthest_point_sample, read_molecule,
                        read_molecules, ses_signed_distance, ses_surface, uniform_points)
@@ -176,7 +177,9 @@ def test_usage_errors_exit_2(tmp_path, args):
 
 def test_no_readable_input_and_unwritable_output_exit_2(tmp_path):
     proc, doc = points_cli(tmp_path, DATA / "empty.sdf")
-    assert proc.returncode == 2 and doc["molecules"] == [] and len(doc["errors"]) == 1
+    assert proc.returncode == 2 and doc is None               # nothing written
+    assert stderr_lines(proc)[-1] == ("surfalign points: no readable input (1 error "
+                                      "above): nothing written")
     proc = run_surfalign("points", DATA / "one_atom.xyzr", "--json",
                          tmp_path / "missing" / "points.json")
     assert proc.returncode == 2 and "does not exist" in proc.stderr
@@ -195,21 +198,21 @@ def test_same_input_twice_same_output_and_no_file_replaced(tmp_path):
     assert len(names) == 2 and names[0] == names[1]        # two records, one name
     files = [Path(m["points_file"]).name for m in first["molecules"]]
     assert files[0] != files[1]
-    before = {p: p.read_bytes() for p in (tmp_path / "csv").iterdir()}
+    before = {p: p.read_bytes() for d in ("csv", "png") for p in (tmp_path / d).iterdir()}
     proc, second = points_cli(tmp_path, *args, json_name="second.json")
+    assert proc.returncode == 2 and second is None          # the files exist: refused
+    assert "it exists (and 1 more); give a new name or --overwrite" in proc.stderr
+    proc, second = points_cli(tmp_path, *args, "--overwrite", json_name="second.json")
     assert proc.returncode == 0, proc.stderr
-    # the same numbers, new file names, the first run's files untouched
+    # the same numbers and the same files, byte for byte
     assert without_times(first)["molecules"][0]["points"] == \
         without_times(second)["molecules"][0]["points"]
     for a, b in zip(first["molecules"], second["molecules"]):
-        assert a["points_file"] != b["points_file"] and a["png_file"] != b["png_file"]
-        assert Path(a["points_file"]).read_bytes() == Path(b["points_file"]).read_bytes()
-        assert Path(a["png_file"]).read_bytes() == Path(b["png_file"]).read_bytes()
-        for key in set(a) - set(TIMES) - {"points_file", "png_file"}:
+        for key in set(a) - set(TIMES):
             assert a[key] == b[key], key
     for p, data in before.items():
         assert p.read_bytes() == data
-    assert len(os.listdir(tmp_path / "csv")) == len(os.listdir(tmp_path / "png")) == 4
+    assert len(os.listdir(tmp_path / "csv")) == len(os.listdir(tmp_path / "png")) == 2
 
 
 def _engine_executable():
@@ -335,12 +338,7 @@ def test_pose_invariance(lidocaine, lidocaine_surface):
 
 
 def _rigidly_moved(mol, seed=11):
-    rng = np.random.default_rng(seed)
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    shift = rng.uniform(-10.0, 10.0, size=3)
+    q, shift = random_rigid_motion(np.random.default_rng(seed))
     moved = Molecule(name=mol.name, source=mol.source, index=0,
                      xyz=np.ascontiguousarray(mol.xyz @ q.T + shift), radii=mol.radii,
                      elements=mol.elements)
@@ -369,6 +367,17 @@ def test_points_on_the_ses_ccdc_3FRJ_A49_long_edges_at_a_crease():
     p = ses_surface(mol).points(2.0)
     worst = float(np.abs(ses_signed_distance(mol, p.positions)).max())
     assert worst <= 0.05
+
+
+def test_points_on_the_ses_3FRJ_A49_crease_reduced_to_13_atoms():
+    # 13 atoms of 3FRJ_A49 (5 C, 1 O, 7 H, Bondi radii): the fewest on which the mesher
+    # of 97742b7 (built from git archive) still put a point 0.11 Å off the exact SES (a
+    # long triangle across a crease; the whole ligand: 0.17 Å), found by removing atoms
+    # while it did and this mesher did not.
+    mol = read_molecule(DATA / "crease_points_3FRJ_A49_13_atoms.xyzr")
+    assert mol.n_atoms == 13
+    p = ses_surface(mol).points(2.0)
+    assert float(np.abs(ses_signed_distance(mol, p.positions)).max()) <= 0.05
 
 
 def test_same_input_twice_identical_points(lidocaine):

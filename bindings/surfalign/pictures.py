@@ -18,39 +18,13 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from .files import atomic_path
-
-# Element colours: the usual chemistry conventions, softened so shading stays readable.
-ELEMENT_COLORS = {
-    "C": (0.62, 0.64, 0.62), "H": (0.93, 0.93, 0.93), "N": (0.27, 0.42, 0.93),
-    "O": (0.90, 0.20, 0.18), "S": (0.93, 0.78, 0.23), "P": (0.98, 0.55, 0.15),
-    "F": (0.55, 0.85, 0.40), "Cl": (0.30, 0.80, 0.30), "Br": (0.62, 0.25, 0.20),
-    "I": (0.50, 0.20, 0.60), "B": (0.95, 0.70, 0.65), "Si": (0.85, 0.75, 0.55),
-    "Se": (0.95, 0.60, 0.10),
-}
-OTHER_COLOR = (0.80, 0.55, 0.80)
-PLAIN_COLOR = (0.70, 0.74, 0.80)      # when atoms are not known (XYZR)
+from .style import (ELEMENT_COLORS, OTHER_COLOR, PLAIN_COLOR, PROBE_CARBON, REFERENCE_CARBON,
+                    view_rotation)
 
 LIGHT = np.array([-0.45, 0.55, 0.70])
 LIGHT /= np.linalg.norm(LIGHT)
 HALFWAY = LIGHT + np.array([0.0, 0.0, 1.0])
 HALFWAY /= np.linalg.norm(HALFWAY)
-
-
-def view_rotation(points: np.ndarray, tilt_deg=(-20.0, 25.0)) -> np.ndarray:
-    """A rotation (3x3, rows = screen x, y, depth) from the principal axes of the
-    points, with signs fixed by the third moments so that it does not depend on the
-    eigensolver; then tilted about x and y for a sense of depth."""
-    centred = points - points.mean(axis=0)
-    _, vectors = np.linalg.eigh(np.cov(centred.T))
-    axes = vectors[:, ::-1].T.copy()          # largest variance first
-    for k in range(2):
-        if np.sum((centred @ axes[k]) ** 3) < 0:
-            axes[k] = -axes[k]
-    axes[2] = np.cross(axes[0], axes[1])
-    ax, ay = np.radians(tilt_deg)
-    rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
-    ry = np.array([[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]])
-    return ry @ rx @ axes
 
 
 def vertex_colors(surface, molecule=None) -> np.ndarray:
@@ -368,8 +342,8 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
     """Per alignment (up to MAX_PICTURE_ROWS, one row each) three panels seen from the
     same side: (a) the reference's surface with the matched regions coloured, (b) the
     probe's surface in the reference frame, coloured alike, (c) the reference (grey
-    carbons) and the placed probe (green carbons) as sticks."""
-    from .views import PROBE_CARBON, REFERENCE_CARBON, moved_surface, region_colors, sticks
+    carbons) and the placed probe (cyan carbons) as sticks."""
+    from .views import moved_surface, region_colors, sticks
     alignments = list(alignments)[:MAX_PICTURE_ROWS]
     if not alignments:
         raise ValueError("no alignment to draw")
@@ -386,20 +360,21 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
     # rows as tall as the widest view needs: its height over width in a 0.31-wide panel
     aspect = max(float(np.ptp(xy[:, 1]) + 1.0) / float(np.ptp(xy[:, 0]) + 1.0) for xy in (
         ((np.concatenate([v, p.vertices]) - centre) @ rotation.T)[:, :2] for p in placed))
-    head = int(110 * px)
-    row_h = int(np.clip(0.31 * width * 1.1 * aspect + 80 * px, 0.2 * width, 0.45 * width))
-    height = head + rows * row_h
+    head = int(100 * px)
+    key_h = int(KEY_HEIGHT * px)
+    row_h = int(np.clip(0.31 * width * aspect + 64 * px, 0.15 * width, 0.45 * width))
+    height = head + rows * row_h + key_h
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
     captions = ("(a) reference surface, matched regions", "(b) probe surface, placed",
-                "(c) reference (grey) and probe (green)")
+                "(c) reference (grey) and probe (cyan)")
     for row, (a, probe_surface) in enumerate(zip(alignments, placed)):
         ref_rgb, probe_rgb = region_colors(a, ref_surface, probe_surface)
         both = np.concatenate([v, probe_surface.vertices])
         xy = ((both - centre) @ rotation.T)[:, :2]
         top = 1.0 - (head + row * row_h) / height
-        h = (row_h - 60 * px) / height
-        axes = [fig.add_axes((0.01 + k * 0.33, top - h - 40 * px / height, 0.31, h))
+        h = (row_h - 50 * px) / height
+        axes = [fig.add_axes((0.01 + k * 0.33, top - h - 44 * px / height, 0.31, h))
                 for k in range(3)]
         draw_surface(axes[0], ref_surface, rotation=rotation, colors=ref_rgb, centre=centre)
         draw_surface(axes[1], probe_surface, rotation=rotation, colors=probe_rgb,
@@ -408,7 +383,7 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
                               (sticks(a.probe.molecule, a.aligned_xyz(),
                                       carbon=PROBE_CARBON), 5.0)], centre, rotation)
         for ax in axes:
-            _set_limits(ax, xy)
+            _set_limits(ax, xy, 0.02)
         fig.text(0.5, top - 12 * px / height,
                  f"{a.probe.name}, pose {a.rank}: score {a.score:.3f}, rmsd {a.rmsd:.2f} Å, "
                  f"{a.n_matched} of {min(reference.n_points, a.probe.n_points)} points "
@@ -419,13 +394,42 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
                          ha="center", va="center", fontsize=12, color="0.35")
     title = (f"{alignments[0].probe.name} on {reference.name}" if rows == 1
              else f"best poses on {reference.name}")
-    fig.text(0.5, 1.0 - 40 * px / height, f"surfalign: {title}", ha="center", va="center",
+    fig.text(0.5, 1.0 - 36 * px / height, f"surfalign: {title}", ha="center", va="center",
              fontsize=22)
-    fig.text(0.5, 1.0 - 78 * px / height,
-             "matched regions share a colour on both surfaces (the colours run along "
-             "the reference's longest axis); grey: not matched", ha="center",
-             va="center", fontsize=12, color="0.35")
+    fig.text(0.5, 1.0 - 72 * px / height,
+             "matched regions share a colour on both surfaces; grey: not matched",
+             ha="center", va="center", fontsize=12, color="0.35")
+    _draw_key(fig, key_h / height, [reference.molecule] + [a.probe.molecule
+                                                             for a in alignments])
     return fig
+
+
+KEY_HEIGHT = 80          # pixels of an 1800-wide picture
+
+
+def _draw_key(fig, height: float, molecules) -> None:
+    """The key along the bottom, `height` (figure fraction) tall: the colours of the
+    matched regions (a bar from one end of the reference to the other, and grey) and
+    the atoms of the sticks."""
+    from .style import UNMATCHED, element_color, rainbow
+    y = 0.5 * height
+    bar = fig.add_axes((0.05, y - 0.14 * height, 0.28, 0.28 * height))
+    bar.imshow(rainbow(np.linspace(0.0, 1.0, 256))[None, :, :], aspect="auto")
+    bar.set_axis_off()
+    fig.text(0.19, y + 0.32 * height, "matched regions: where on the reference",
+             ha="center", va="center", fontsize=12, color="0.25")
+    fig.text(0.045, y, "one end", ha="right", va="center", fontsize=11, color="0.35")
+    fig.text(0.335, y, "the other", ha="left", va="center", fontsize=11, color="0.35")
+    elements = sorted({e for m in molecules for e in m.elements} - {"C", "X"},
+                      key=lambda e: (e == "H", e))
+    handles = [Patch(facecolor=UNMATCHED, edgecolor="0.4", label="not matched"),
+               Patch(facecolor=REFERENCE_CARBON, edgecolor="0.4", label="C reference"),
+               Patch(facecolor=PROBE_CARBON, edgecolor="0.4", label="C probe")]
+    handles += [Patch(facecolor=element_color(e), edgecolor="0.4",
+                      label="H on N, O, S" if e == "H" else e) for e in elements]
+    fig.legend(handles=handles, loc="center left", bbox_to_anchor=(0.40, y),
+               ncol=len(handles), frameon=False, fontsize=12, handlelength=1.2,
+               columnspacing=1.2)
 
 
 def write_alignment_png(path: str, alignments, *, width: int = 1800,

@@ -19,6 +19,10 @@ from .chem import Molecule
 from .files import atomic_path
 from .points import SurfacePoints, uniform_points
 
+# The engine's preparation defaults: the one place the probe radius, mesh density and
+# point spacing are set (surfalign/prepare.hpp).
+_DEFAULTS = _engine.prepare_defaults()
+
 
 @dataclass
 class Surface:
@@ -62,7 +66,7 @@ class Surface:
         return {"min": float(a.min()), "p01": float(p01), "p05": float(p05),
                 "median": float(median)}
 
-    def points(self, spacing: float = 2.0, *, point_density=None,
+    def points(self, spacing: float = _DEFAULTS["spacing"], *, point_density=None,
                **engine_options) -> SurfacePoints:
         """Uniform points on this mesh (`surfalign.points.uniform_points`: spacing in Å,
         or point_density in points per Å², and the engine's options), computed once per
@@ -86,8 +90,9 @@ class Surface:
                               np.ascontiguousarray(self.faces, dtype=np.int32), colors)
 
 
-def ses_surface(molecule, radii=None, *, probe_radius: float = 1.4,
-                vertex_density: float = 20.0, **engine_options) -> Surface:
+def ses_surface(molecule, radii=None, *, probe_radius: float = _DEFAULTS["probe_radius"],
+                vertex_density: float = _DEFAULTS["vertex_density"],
+                **engine_options) -> Surface:
     """The SES mesh of a Molecule, or of coordinates (n, 3) with radii (n,), in Å.
 
     probe_radius in Å, vertex_density in vertices per Å² (the paper's 20). Further
