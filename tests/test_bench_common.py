@@ -67,8 +67,7 @@ def test_docs_cited_in_the_code_are_in_the_repository():
     for path in files:
         text = path.read_text(encoding="utf-8")
         cited |= set(re.findall(r"docs/[\w./-]+\.(?:md|png)", text))
-        if "engine" not in path.parts:      # the engine's two comments: issue 10/14's files
-            assert "DESIGN.md" not in text, path
+        assert "DESIGN.md" not in text, path
     assert "docs/method.md" in cited
     for name in cited:
         assert (REPO / name).exists(), name

@@ -3,7 +3,7 @@
 // A = {c : |c - c_i| >= r_i + r_p for all i}; the SES is {x : dist(x, A) = r_p}. The
 // nearest point of the boundary of A is a radial projection onto one sphere, the
 // nearest point of a circle where two spheres meet, or a point where three meet,
-// whichever is closest among those no other sphere buries (Connolly 1983; DESIGN.md).
+// whichever is closest among those no other sphere buries (Connolly 1983; docs/method.md, section 1).
 #pragma once
 
 #include <Eigen/Core>
