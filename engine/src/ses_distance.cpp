@@ -232,6 +232,10 @@ struct SesDistance::Impl {
         if (!(along * along + off * off < keep * keep)) continue;
         if (wl > 2 * r && held(ci.centre + w * (ci.radius / wl), 2 * ci.radius * r / wl, ci.from, ci.to))
           continue;
+        // A circle lies on both its spheres, so it is no nearer than either: if one
+        // was dropped the circle is out of reach too (only rounding at equality can
+        // keep it), and it must go with it.
+        if (index[ci.a] < 0 || index[ci.b] < 0) continue;
         LocalCircle kept = ci;
         kept.a = index[ci.a];
         kept.b = index[ci.b];
@@ -268,6 +272,7 @@ struct SesDistance::Impl {
     std::vector<int> circ;
     for (int c : in.circles) {
       const Circle& ci = circles[c];
+      if (!has_sphere(spheres, ci.i) || !has_sphere(spheres, ci.j)) continue;  // as in gather()
       // Distance from q to the circle, exactly.
       Vector3d u = q - ci.centre;
       const double along = u.dot(ci.axis);
@@ -295,14 +300,25 @@ struct SesDistance::Impl {
     });
     std::sort(L->spheres.begin(), L->spheres.end());
     for (int i : L->spheres) {
+      // A circle lies on its second sphere j too: if j is not within R_j + r of q, no
+      // point of the circle is within r, so the circle is out of reach as well (and
+      // eval() could not look up j's depth).
       for (int c : circles_of[i])
-        if ((q - circles[c].centre).norm() < circles[c].radius + r) L->circles.push_back(c);
+        if ((q - circles[c].centre).norm() < circles[c].radius + r &&
+            has_sphere(L->spheres, circles[c].j))
+          L->circles.push_back(c);
       for (int p : points_of[i])
         if ((q - points[p].p).norm() < r) L->points.push_back(p);
     }
     finish_local(L);
   }
 
+  static bool has_sphere(const std::vector<int>& sorted, int i) {
+    return std::binary_search(sorted.begin(), sorted.end(), i);
+  }
+
+  // Every circle kept must have both its spheres kept (gather() and prune() see to it):
+  // eval() reads their depths by local index.
   void finish_local(Local* L) const {
     const size_t n = L->spheres.size();
     L->ls.resize(n);
@@ -314,8 +330,10 @@ struct SesDistance::Impl {
       L->ls[a] = {sp.c, sp.R, sp.R2, sp.candidate, sphere_buriers[i], sphere_buriers[i + 1], i};
     }
     auto local_index = [&](int i) {
-      return static_cast<int>(std::lower_bound(L->spheres.begin(), L->spheres.end(), i) -
-                              L->spheres.begin());
+      const auto it = std::lower_bound(L->spheres.begin(), L->spheres.end(), i);
+      if (it == L->spheres.end() || *it != i)
+        throw std::logic_error("SES distance: a circle kept without its sphere");
+      return static_cast<int>(it - L->spheres.begin());
     };
     L->lc.resize(L->circles.size());
     for (size_t c = 0; c < L->circles.size(); ++c) {

@@ -391,3 +391,25 @@ TEST(SesDistance, ProjectionFromTheSolventSideOfACreaseIsOnTheSurfaceOrRefused) 
   EXPECT_GT(projected, 1000);
   EXPECT_GT(refused, 100);  // the case is exercised
 }
+
+TEST(SesDistance, CircleWhoseSecondSphereIsOutOfReachIsNotRead) {
+  // Regression (heap-buffer-overflow in eval, issue 14): a circle was gathered from its
+  // first sphere by a loose bound though its second sphere was out of reach, and the
+  // depth of that sphere was read one past the end of the local arrays. Atoms 0 and 1
+  // overlap, x sits just inside their circle where the deepest sphere's projection is
+  // buried (so the circles are scanned); circle (1, 2) passes the bound, atom 2 does not.
+  const std::vector<Vector3d> x = {{-2, 0, 0}, {0, 0, 0}, {4, 0, 0}};
+  const std::vector<double> r(3, 1.5);
+  SesDistance f(x, r, kProbe);
+  const Vector3d p(-1, 2.6, 0);
+  // The nearest probe position is on circle (0, 1): centre (-1, 0, 0), in the x = -1 plane.
+  const double rho = std::sqrt(2.9 * 2.9 - 1.0);
+  const SesQuery q = f.query(p);
+  ASSERT_TRUE(q.has_probe);
+  EXPECT_NEAR(q.value, kProbe - (rho - 2.6), 1e-12);
+  EXPECT_NEAR((q.probe - Vector3d(-1, rho, 0)).norm(), 0.0, 1e-12);
+  EXPECT_EQ(f.query_cached(p).value, q.value);
+  std::vector<double> grid;
+  f.evaluate_grid(p, 0.1, 1, 1, 1, &grid);
+  EXPECT_EQ(grid[0], q.value);
+}
