@@ -22,6 +22,9 @@ else()
   set(_python_default OFF)
 endif()
 option(SURFALIGN_PYTHON "Build the nanobind module" ${_python_default})
+# Sanitizers for the engine and everything linked to it (tests, surfalign-engine), e.g.
+# "address,undefined" or "thread"; set on the engine target, never in global flags.
+set(SURFALIGN_SANITIZE "" CACHE STRING "-fsanitize= list for the engine, its tests and CLI")
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 

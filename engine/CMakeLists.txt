@@ -13,6 +13,7 @@ add_library(surfalign_engine STATIC
   src/starts.cpp
   src/matching.cpp
   src/alignment.cpp
+  src/validate.cpp
 )
 target_include_directories(surfalign_engine
   PUBLIC  ${CMAKE_CURRENT_SOURCE_DIR}/include
@@ -26,6 +27,14 @@ target_compile_options(surfalign_engine PRIVATE
 target_link_libraries(surfalign_engine
   PUBLIC Eigen3::Eigen OpenMeshCore
   PRIVATE embree METIS::METIS Threads::Threads)
+if(SURFALIGN_SANITIZE)
+  # PUBLIC: the tests and the executable must be built and linked the same way. A
+  # finding stops the program (no recovery), and libstdc++ checks its own bounds too.
+  target_compile_options(surfalign_engine PUBLIC -fsanitize=${SURFALIGN_SANITIZE}
+    -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  target_compile_definitions(surfalign_engine PUBLIC _GLIBCXX_ASSERTIONS)
+  target_link_options(surfalign_engine PUBLIC -fsanitize=${SURFALIGN_SANITIZE})
+endif()
 
 add_executable(surfalign-engine cli/main.cpp cli/input.cpp cli/json.cpp cli/prepare.cpp)
 target_link_libraries(surfalign-engine PRIVATE surfalign_engine)

@@ -572,7 +572,8 @@ def _close_pair(xyz: np.ndarray, limit: float):
     block = 256
     for start in range(0, n, block):
         part = xyz[start:start + block]
-        d2 = ((part[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=-1)
+        with np.errstate(over="ignore", invalid="ignore"):  # far atoms: the engine says it
+            d2 = ((part[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=-1)
         rows = np.arange(start, start + len(part))
         d2[np.arange(n)[None, :] <= rows[:, None]] = np.inf
         hits = np.argwhere(d2 < limit * limit)

@@ -11,6 +11,7 @@
 #include "surfalign/points.hpp"
 #include "surfalign/ses.hpp"
 #include "surfalign/surface.hpp"
+#include "surfalign/validate.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -310,6 +311,11 @@ surfalign::SurfaceOptions surface_options(const Args& args) {
   surfalign::SurfaceOptions o;
   o.probe_radius = args.number("--probe", o.probe_radius);
   o.vertex_density = args.number("--density", o.vertex_density);
+  try {
+    surfalign::validate(o);  // said before any work, as a usage error
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
   return o;
 }
 
@@ -433,6 +439,11 @@ int cmd_points(const std::vector<std::string>& argv) {
   options.spacing = args.number("--spacing", options.spacing);
   options.point_density = args.number("--point-density", options.point_density);
   options.max_iterations = args.integer("--max-iterations", options.max_iterations);
+  try {
+    surfalign::validate(options);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
 
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
@@ -624,8 +635,6 @@ int cmd_align(const std::vector<std::string>& argv) {
     }
   }
   if (options.top_k < 1) throw UsageError("--top: must be at least 1");
-  if (surface.probe_radius <= 0) throw UsageError("--probe: must be positive");
-  if (surface.vertex_density <= 0) throw UsageError("--density: must be positive");
   if (points.spacing <= 0) throw UsageError("--spacing: must be positive");
   try {
     surfalign::validate(options);

@@ -1,4 +1,5 @@
 #include "surfalign/points.hpp"
+#include "surfalign/validate.hpp"
 
 #include "embree_scene.hpp"
 #include "face_graph.hpp"
@@ -311,25 +312,17 @@ PointSampler& PointSampler::operator=(PointSampler&&) noexcept = default;
 double PointSampler::area() const { return impl_->graph.area; }
 
 double PointSampler::Impl::spacing_of(const PointOptions& o) {
-  if (!(o.point_density >= 0.0) || !std::isfinite(o.point_density))
-    throw std::invalid_argument("point_density must be a finite number >= 0 (0: use spacing), not " +
-                                fmt(o.point_density));
+  validate(o);
   if (o.point_density > 0.0) return std::sqrt(2.0 / (std::sqrt(3.0) * o.point_density));
-  if (!(o.spacing > 0.0) || !std::isfinite(o.spacing))
-    throw std::invalid_argument("point spacing must be a finite number > 0 Å, not " +
-                                fmt(o.spacing));
   return o.spacing;
 }
 
+// relax() ignores spacing and point density: only the relaxation's own options count.
 void PointSampler::Impl::check_relaxation(const PointOptions& o) {
-  if (o.max_iterations < 0)
-    throw std::invalid_argument("max_iterations must be >= 0, not " +
-                                std::to_string(o.max_iterations));
-  if (!(o.tolerance >= 0.0) || !std::isfinite(o.tolerance))
-    throw std::invalid_argument("tolerance must be a finite number >= 0, not " + fmt(o.tolerance));
-  if (!(o.over_relaxation > 0.0 && o.over_relaxation < 2.0))
-    throw std::invalid_argument("over_relaxation must lie in (0, 2), not " +
-                                fmt(o.over_relaxation));
+  PointOptions relaxation = o;
+  relaxation.spacing = PointOptions{}.spacing;
+  relaxation.point_density = 0.0;
+  validate(relaxation);
 }
 
 int PointSampler::point_count(const PointOptions& o) const {

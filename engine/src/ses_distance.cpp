@@ -1,6 +1,7 @@
 // Exact SES distance: features of the SAS boundary (exposed spheres, circles, triple
 // points) are found once; a query takes the nearest unburied candidate among them.
 #include "surfalign/ses.hpp"
+#include "surfalign/validate.hpp"
 
 #include <Eigen/Geometry>
 
@@ -59,15 +60,29 @@ struct CellHash {
       mx = mx.cwiseMax(a.c);
     }
     lo = mn;
-    Vector3d ext = (mx - mn) / cell;
+    // Atoms far apart would make most cells empty (and the counts overflow an int):
+    // past a few cells per atom the cells grow instead, which only lengthens the lists.
+    const double max_cells = 8.0 * static_cast<double>(s.size()) + 4096.0;
+    const Vector3d span = mx - mn;
+    auto count = [&](double c) {
+      return (std::floor(span.x() / c) + 1) * (std::floor(span.y() / c) + 1) *
+             (std::floor(span.z() / c) + 1);
+    };
+    if (count(cell) > max_cells) cell = std::max(cell, std::cbrt(span.prod() / max_cells));
+    while (count(cell) > max_cells) cell *= 2;  // flat or thin molecules
+    Vector3d ext = span / cell;
     nx = static_cast<int>(ext.x()) + 1;
     ny = static_cast<int>(ext.y()) + 1;
     nz = static_cast<int>(ext.z()) + 1;
     cells.assign(static_cast<size_t>(nx) * ny * nz, {});
     for (int i = 0; i < static_cast<int>(s.size()); ++i) cells[index_of(s[i].c)].push_back(i);
   }
+  // Clamped in floating point first: a far (or non-finite) point must not overflow the cast.
   int clampi(double v, int n) const {
-    return std::min(n - 1, std::max(0, static_cast<int>(std::floor(v))));
+    v = std::floor(v);
+    if (!(v > 0)) return 0;
+    if (v >= n - 1) return n - 1;
+    return static_cast<int>(v);
   }
   size_t index_of(const Vector3d& p) const {
     Vector3d q = (p - lo) / cell;
@@ -151,16 +166,28 @@ struct SesDistance::Impl {
   static constexpr double kCacheCell = 0.8;
   struct CacheSlot {
     std::unordered_map<long long, Local> cache, coarse_cache;
+    Local uncached;  // for a point beyond the keys' range
   };
   mutable CacheSlot slots[SesDistance::kCacheSlots];
 
+  // 21 bits per axis: cells within ±2^20 of the origin, ±838 km. ses_mesh works in
+  // the molecule's own frame, so only queries far from any atom come near the edge.
+  static constexpr long long kKeyHalfRange = 1 << 20;
   static long long cell_key(long long ix, long long iy, long long iz) {
-    return ((iz + (1 << 20)) << 42) | ((iy + (1 << 20)) << 21) | (ix + (1 << 20));
+    return ((iz + kKeyHalfRange) << 42) | ((iy + kKeyHalfRange) << 21) | (ix + kKeyHalfRange);
+  }
+  static bool has_key(const Vector3d& x) {
+    const double limit = (kKeyHalfRange - 8) * kCacheCell;  // the parent cell too
+    return std::abs(x.x()) < limit && std::abs(x.y()) < limit && std::abs(x.z()) < limit;
   }
 
   Local& cached(const Vector3d& x, int slot) const {
     auto& cache = slots[slot].cache;
     auto& coarse_cache = slots[slot].coarse_cache;
+    if (!has_key(x)) {  // (also NaN) not cached: the features of this point alone
+      gather(x, 0.0, &slots[slot].uncached);
+      return slots[slot].uncached;
+    }
     const long long ix = static_cast<long long>(std::floor(x.x() / kCacheCell));
     const long long iy = static_cast<long long>(std::floor(x.y() / kCacheCell));
     const long long iz = static_cast<long long>(std::floor(x.z() / kCacheCell));
@@ -462,6 +489,18 @@ struct SesDistance::Impl {
     for (const auto& a : s) max_R = std::max(max_R, a.R);
     hash.cell = std::max(2.0, max_R);
     hash.build(s);
+    // Counted before anything is allocated for them: atoms repeated on top of each
+    // other make the lists (and the burial tests) grow as n^2.
+    double overlaps = 0;
+    for (int i = 0; i < n; ++i)
+      hash.around(s[i].c, s[i].R + max_R, [&](int j) {
+        if (j != i && (s[i].c - s[j].c).norm() < s[i].R + s[j].R) ++overlaps;
+      });
+    if (overlaps > kMaxOverlaps)
+      throw std::invalid_argument(
+          "the atoms' spheres overlap " + format_number(overlaps / 2) + " times (" +
+          format_number(overlaps / n) + " per atom; a molecule has about 20, the limit is " +
+          format_number(kMaxOverlaps / 2) + " in all): are atoms repeated on top of each other?");
     nbr.assign(n, {});
     std::vector<char> contained(n, 0);
     for (int i = 0; i < n; ++i) {
@@ -582,21 +621,13 @@ struct SesDistance::Impl {
 SesDistance::SesDistance(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
                          double probe_radius, double band)
     : impl_(std::make_unique<Impl>()) {
-  if (centres.empty()) throw std::invalid_argument("the molecule has no atoms");
-  if (centres.size() != radii.size())
-    throw std::invalid_argument("coordinates and radii differ in length");
-  if (!(probe_radius > 0) || !std::isfinite(probe_radius))
-    throw std::invalid_argument("probe radius must be > 0 Å");
-  if (!(band > 0)) throw std::invalid_argument("band must be > 0 Å");
+  validate_atoms(centres, radii, probe_radius);
+  if (!(band > 0) || !std::isfinite(band)) throw std::invalid_argument("band must be > 0 Å");
   impl_->rp = probe_radius;
   impl_->band = band;
   impl_->reach = probe_radius + band;
   impl_->s.resize(centres.size());
   for (size_t i = 0; i < centres.size(); ++i) {
-    if (!centres[i].allFinite())
-      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
-    if (!(radii[i] > 0) || !std::isfinite(radii[i]))
-      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has radius <= 0");
     auto& sp = impl_->s[i];
     sp.c = centres[i];
     sp.R = radii[i] + probe_radius;
@@ -682,6 +713,11 @@ bool SesDistance::project(const Vector3d& x, Vector3d* on_surface, Vector3d* nor
 double SesDistance::probe_radius() const { return impl_->rp; }
 double SesDistance::band() const { return impl_->band; }
 int SesDistance::n_atoms() const { return static_cast<int>(impl_->s.size()); }
+bool SesDistance::exposed(int atom) const {
+  if (atom < 0 || atom >= n_atoms())
+    throw std::invalid_argument("atom index out of range: " + std::to_string(atom));
+  return impl_->s[atom].candidate;
+}
 int SesDistance::n_exposed_circles() const { return static_cast<int>(impl_->circles.size()); }
 int SesDistance::n_exposed_vertices() const { return static_cast<int>(impl_->points.size()); }
 

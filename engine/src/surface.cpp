@@ -3,6 +3,7 @@
 #include "marching_tetrahedra.hpp"
 #include "remesh.hpp"
 #include "surfalign/ses.hpp"
+#include "surfalign/validate.hpp"
 
 #include <Eigen/Eigenvalues>
 
@@ -25,9 +26,6 @@ namespace {
 // vertices the grid lacks. Measured against 1.6: the same accuracy on the 13 reference
 // molecules at 20 and 80 per Å², all 486 CCDC ligands still closed and of genus 0.
 constexpr double kGridPerEdge = 2.4;
-// The remesher keeps edges in [0.8 L, 4/3 L], shorter than L on average; this factor
-// makes the output carry the asked density (measured 19.8-20.4 per Å² on drugs at 20).
-constexpr double kEdgeScale = 1.1;
 
 double now() {
   using clock = std::chrono::steady_clock;
@@ -84,27 +82,6 @@ Matrix3d molecule_frame(const std::vector<Vector3d>& x, const Vector3d& centroid
   R.col(1) = (e2 - e2.dot(e1) * e1).normalized();
   R.col(2) = R.col(0).cross(R.col(1));
   return R;
-}
-
-void validate(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
-              const SurfaceOptions& o) {
-  if (centres.empty()) throw std::invalid_argument("the molecule has no atoms");
-  if (centres.size() != radii.size())
-    throw std::invalid_argument("coordinates and radii differ in length");
-  if (!(o.probe_radius > 0) || !std::isfinite(o.probe_radius))
-    throw std::invalid_argument("probe radius must be > 0 Å (got " +
-                                std::to_string(o.probe_radius) + ")");
-  if (!(o.vertex_density > 0) || !(o.vertex_density <= 2000))
-    throw std::invalid_argument("vertex density must be in (0, 2000] per Å² (got " +
-                                std::to_string(o.vertex_density) + ")");
-  if (o.remesh_iterations < 0) throw std::invalid_argument("remesh iterations must be >= 0");
-  if (o.threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
-  for (size_t i = 0; i < centres.size(); ++i) {
-    if (!centres[i].allFinite())
-      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
-    if (!(radii[i] > 0) || !std::isfinite(radii[i]))
-      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has radius <= 0");
-  }
 }
 
 // The smallest angle of a triangle, in degrees: the one opposite its shortest edge.
@@ -245,17 +222,14 @@ void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, do
                 double density, int threads, detail::LeanMesh* out, detail::Slabs* slabs,
                 double* seconds_grid, double* seconds_polygonise) {
   const double t0 = now();
+  // ses_mesh() checked the size of this grid (check_grid_size), before any allocation
+  // and before the casts below could overflow.
   Vector3d origin;
   int dims[3];
   for (int k = 0; k < 3; ++k) {
     origin(k) = std::floor(lo(k) / h - 2.0) * h;  // lattice at multiples of h in the frame
     dims[k] = static_cast<int>(std::ceil((hi(k) - origin(k)) / h)) + 3;
   }
-  const double cells = double(dims[0]) * dims[1] * dims[2];
-  if (cells > 4e8)
-    throw std::invalid_argument("molecule too large for vertex density " +
-                                std::to_string(density) + " (grid of " +
-                                std::to_string(static_cast<long long>(cells)) + " points)");
   std::vector<double> values;
   f.evaluate_grid(origin, h, dims[0], dims[1], dims[2], &values, threads);
   const double t1 = now();
@@ -285,7 +259,8 @@ int count_handles(const detail::LeanMesh& m) {
 
 SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
                      const SurfaceOptions& o) {
-  validate(centres, radii, o);
+  validate_atoms(centres, radii, o.probe_radius);
+  validate(o);
   SurfaceMesh out;
 
   Vector3d centroid = Vector3d::Zero();
@@ -295,17 +270,26 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   std::vector<Vector3d> local(centres.size());
   for (size_t i = 0; i < centres.size(); ++i) local[i] = R.transpose() * (centres[i] - centroid);
 
-  // Regular triangles of edge L carry 2 / (sqrt(3) L^2) vertices per Å².
-  const double edge = kEdgeScale * std::sqrt(2.0 / (std::sqrt(3.0) * o.vertex_density));
+  const double edge = mesh_edge_length(o.vertex_density);
   const double h = std::clamp(kGridPerEdge * edge, 0.05, 0.6);
   const double band = std::clamp(3.0 * h, 0.3, 1.0);
-  SesDistance f(local, radii, o.probe_radius, band);
-
   Vector3d lo = local[0], hi = local[0];
   for (size_t i = 0; i < local.size(); ++i) {
     lo = lo.cwiseMin(local[i] - Vector3d::Constant(radii[i]));
     hi = hi.cwiseMax(local[i] + Vector3d::Constant(radii[i]));
   }
+  check_grid_size(hi - lo, h, o.vertex_density);
+  SesDistance f(local, radii, o.probe_radius, band);
+  // An exposed atom is a convex patch of its own radius: like the probe (validate()),
+  // it must be wider than one triangle for the mesh to follow it.
+  for (int i = 0; i < f.n_atoms(); ++i)
+    if (radii[i] < edge && f.exposed(i))
+      throw std::invalid_argument(
+          "atom " + std::to_string(i + 1) + " (radius " + format_number(radii[i]) +
+          " Å) is on the surface but smaller than the mesh edge, " + format_number(edge) +
+          " Å at " + format_number(o.vertex_density) + " vertices per Å²: use larger radii "
+          "or a vertex density of at least " +
+          format_number(o.vertex_density * (edge / radii[i]) * (edge / radii[i])));
   const int threads = std::clamp<int>(
       o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()), 1,
       SesDistance::kCacheSlots);
@@ -319,6 +303,11 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   // ones (a macrocycle the probe passes through) stay, and then the coarse mesh is kept.
   for (int refine = 0, handles = count_handles(lean); refine < 2 && handles > 0; ++refine) {
     const double finer = out.grid_spacing * 0.6;
+    try {
+      check_grid_size(hi - lo, finer, o.vertex_density);
+    } catch (const std::invalid_argument&) {
+      break;  // too large to refine: the coarse mesh stays, as when refining does not help
+    }
     double sg = 0, sp = 0;
     detail::LeanMesh candidate;
     detail::Slabs candidate_slabs;

@@ -31,7 +31,8 @@ struct SesQuery {
 
 class SesDistance {
  public:
-  // Throws std::invalid_argument for empty input, non-finite values or radii <= 0.
+  // Throws std::invalid_argument for input outside validate_atoms()'s ranges, and for
+  // atoms so crowded that their spheres overlap more than kMaxOverlaps times.
   SesDistance(const std::vector<Eigen::Vector3d>& centres, const std::vector<double>& radii,
               double probe_radius, double band = 1.0);
   ~SesDistance();
@@ -73,6 +74,9 @@ class SesDistance {
   // its features once, shared out over `threads` threads.
   void evaluate_grid(const Eigen::Vector3d& origin, double h, int nx, int ny, int nz,
                      std::vector<double>* values, int threads = 1) const;
+
+  // Some part of the atom's SAS sphere is on the SAS boundary (the atom is on the SES).
+  bool exposed(int atom) const;
 
   // Counts of the features of the SAS boundary (for reports and tests).
   int n_exposed_circles() const;

@@ -1,0 +1,58 @@
+// The engine's boundary: every range an input must lie in, checked once, before any
+// work or allocation, with a message a chemist can act on (what is wrong, the value,
+// the range). The stages (ses_mesh, uniform_points, SesDistance) call these, and so
+// may any caller that wants to refuse an input early; each throws std::invalid_argument.
+#pragma once
+
+#include "surfalign/points.hpp"
+#include "surfalign/surface.hpp"
+
+#include <Eigen/Core>
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace surfalign {
+
+// The ranges, in Å unless said otherwise. Coordinates: PDB columns hold ±9999.999 Å;
+// beyond ±1e5 Å the single-precision PLY output loses a hundredth of an Ångström.
+inline constexpr double kMaxCoordinate = 1e5;
+// Van der Waals radii are 1-3.5 Å (Bondi 1964, Mantina 2009); force fields put smaller
+// ones on hydrogens inside their heavy atom, which is why there is no fixed lower bound
+// above 0: an *exposed* atom must still be resolvable by the mesh (ses_mesh checks it).
+inline constexpr double kMaxAtomRadius = 10.0;
+// Water is 1.4 Å. The lower bound of the probe, like that of an exposed atom, is the
+// mesh edge (mesh_edge_length): a concave or toroidal patch of radius r_p narrower than
+// one triangle cannot be followed by the mesh.
+inline constexpr double kMaxProbeRadius = 10.0;
+inline constexpr double kMaxVertexDensity = 2000.0;  // per Å² (edge 0.026 Å)
+inline constexpr size_t kMaxAtoms = 200000;
+// SAS spheres that overlap, counted over all atoms (each pair twice). A drug has some
+// 20 per atom; atoms repeated on top of each other make it n^2, and the neighbour
+// lists and burial tests grow with it.
+inline constexpr double kMaxOverlaps = 1e7;
+// Points of the surface grid: 8 bytes each for the distance, more for the polygoniser.
+inline constexpr double kMaxGridPoints = 1e8;
+
+// The remesher's target edge length at a vertex density (vertices per Å²); the grid
+// and the lower bounds of radii and probe follow from it.
+double mesh_edge_length(double vertex_density);
+
+// Atom centres and radii (one per atom), and the probe radius. `what` names the input
+// in the message ("caffeine.pqr: atom 3 has ..."); empty for none.
+void validate_atoms(const std::vector<Eigen::Vector3d>& centres, const std::vector<double>& radii,
+                    double probe_radius, const std::string& what = "");
+
+// The options alone (probe radius against the mesh it asks for, density, passes).
+void validate(const SurfaceOptions& options);
+void validate(const PointOptions& options);
+
+// The surface grid over a molecule spanning `extent` (its box, Å) at grid spacing h,
+// refused with its size before it is allocated.
+void check_grid_size(const Eigen::Vector3d& extent, double h, double vertex_density);
+
+// Short form of a number for messages (4 significant digits, "nan", "inf").
+std::string format_number(double x);
+
+}  // namespace surfalign

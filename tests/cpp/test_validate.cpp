@@ -1,0 +1,146 @@
+// The engine's boundary (validate.hpp) on the hostile inputs of issue 14: each is
+// refused before any work with a message naming the quantity and its range, or gets
+// the right answer.
+#include "surfalign/points.hpp"
+#include "surfalign/ses.hpp"
+#include "surfalign/surface.hpp"
+#include "surfalign/validate.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+using namespace surfalign;
+using Eigen::Vector3d;
+
+namespace {
+
+// The message of the std::invalid_argument that f throws ("" if none).
+template <class F>
+std::string refusal(F&& f) {
+  try {
+    f();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+bool contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+// Three atoms in a bent row, a small molecule whose surface takes milliseconds.
+std::vector<Vector3d> three_atoms() { return {{0, 0, 0}, {1.5, 0, 0}, {2.3, 1.2, 0}}; }
+
+}  // namespace
+
+TEST(Validate, CoordinateOf1e308IsRefusedWithItsRange) {
+  auto x = three_atoms();
+  x[1].x() = 1e308;
+  const std::string m = refusal([&] { ses_mesh(x, {1.7, 1.7, 1.7}); });
+  EXPECT_TRUE(contains(m, "atom 2")) << m;
+  EXPECT_TRUE(contains(m, "1e+308")) << m;
+  EXPECT_TRUE(contains(m, "±1e+05 Å")) << m;
+}
+
+TEST(Validate, NanOrInfiniteRadiusIsNotCalledNegative) {
+  for (double r : {std::nan(""), std::numeric_limits<double>::infinity()}) {
+    const std::string m = refusal([&] { SesDistance(three_atoms(), {1.7, r, 1.7}, 1.4); });
+    EXPECT_TRUE(contains(m, "atom 2 has a radius that is not a number")) << m;
+    EXPECT_FALSE(contains(m, "<= 0")) << m;
+  }
+  const std::string m = refusal([&] { SesDistance(three_atoms(), {1.7, 1.7, -1}, 1.4); });
+  EXPECT_TRUE(contains(m, "atom 3 has radius -1 Å")) << m;
+}
+
+TEST(Validate, SphereOfRadius100IsRefusedBeforeMeshing) {
+  const std::string m = refusal([] { ses_mesh({Vector3d(0, 0, 0)}, {100.0}); });
+  EXPECT_TRUE(contains(m, "radius 100 Å")) << m;
+  EXPECT_TRUE(contains(m, "(0, 10] Å")) << m;
+}
+
+TEST(Validate, AllRadii001AreRefusedNotMeshedEmpty) {
+  const std::string m = refusal([] { ses_mesh(three_atoms(), {0.01, 0.01, 0.01}); });
+  EXPECT_TRUE(contains(m, "smaller than the mesh edge")) << m;
+  // A small atom inside its neighbour is not on the surface and does not matter.
+  const SurfaceMesh s = ses_mesh({Vector3d(0, 0, 0), Vector3d(0.5, 0, 0)}, {1.7, 0.01});
+  EXPECT_TRUE(s.closed_manifold);
+  EXPECT_NEAR(s.area, 4 * M_PI * 1.7 * 1.7, 0.01 * 4 * M_PI * 1.7 * 1.7);
+}
+
+TEST(Validate, ProbeBelowTheMeshEdgeIsRefused) {
+  SurfaceOptions o;
+  o.probe_radius = 0.05;
+  const std::string m = refusal([&] { validate(o); });
+  EXPECT_TRUE(contains(m, "probe radius 0.05 Å is below the mesh edge")) << m;
+  EXPECT_THROW(ses_mesh(three_atoms(), {1.7, 1.7, 1.7}, o), std::invalid_argument);
+  // The bound is the edge: a denser mesh takes the same probe.
+  o.vertex_density = 20 * std::pow(mesh_edge_length(20) / 0.05, 2) * 1.01;
+  EXPECT_NO_THROW(validate(o));
+  o = {};
+  o.probe_radius = std::nan("");
+  EXPECT_TRUE(contains(refusal([&] { validate(o); }), "probe radius nan Å"));
+}
+
+TEST(Validate, AtomFarFromTheOthersIsRefusedWithTheGridSizeBeforeAllocating) {
+  // A flat molecule 14 Å across and one atom 9e4 Å from it (as ritonavir with one
+  // atom moved, which peaked at 9.6 GB): refused with the grid's size before any of it
+  // is allocated.
+  std::vector<Vector3d> x;
+  for (int i = 0; i < 8; ++i)
+    for (int j = 0; j < 8; ++j) x.emplace_back(0.3 * ((i + j) % 2), 1.5 * i, 1.5 * j);
+  x.emplace_back(9e4, 0, 0);
+  const std::string m = refusal([&] { ses_mesh(x, std::vector<double>(x.size(), 1.7)); });
+  EXPECT_TRUE(contains(m, "the molecule spans 9e+04 x")) << m;
+  EXPECT_TRUE(contains(m, "more than the 1e+08 points allowed")) << m;
+}
+
+TEST(Validate, TwoAtoms1e5ApartGetTwoSpheres) {
+  const SurfaceMesh s = ses_mesh({Vector3d(0, 0, 0), Vector3d(1e5, 0, 0)}, {1.7, 1.7});
+  EXPECT_TRUE(s.closed_manifold);
+  EXPECT_EQ(s.components, 2);
+  EXPECT_NEAR(s.area, 2 * 4 * M_PI * 1.7 * 1.7, 0.005 * 2 * 4 * M_PI * 1.7 * 1.7);
+}
+
+TEST(Validate, FiveThousandIdenticalAtomsAreRefusedBeforeTheirNeighbourLists) {
+  const std::vector<Vector3d> x(5000, Vector3d(1, 2, 3));
+  const std::string m = refusal([&] { SesDistance(x, std::vector<double>(5000, 1.7), 1.4); });
+  EXPECT_TRUE(contains(m, "4999 per atom")) << m;
+  EXPECT_TRUE(contains(m, "on top of each other")) << m;
+}
+
+TEST(Validate, QueriesFarAwayOrNotFiniteDoNotOverflowTheCellKeys) {
+  // UBSan: float-to-int overflow in the cache's cell index and the atom hash.
+  const SesDistance f(three_atoms(), {1.7, 1.7, 1.7}, 1.4);
+  for (double far : {1e7, -1e300, std::numeric_limits<double>::infinity()}) {
+    EXPECT_EQ(f.query_cached(Vector3d(far, 0, 0)).value, 1.4);
+    EXPECT_EQ(f.query(Vector3d(0, far, 0)).value, 1.4);
+  }
+  EXPECT_EQ(f.nearest_atom_cached(Vector3d(1e7, 0, 0)), 2);
+}
+
+TEST(Validate, AtomHashOfAtomsFarApartStaysSmall) {
+  // The hash over atoms 2e5 Å apart on three axes: 1e15 cells of 3 Å before the fix.
+  const std::vector<Vector3d> x = {{-1e5, -1e5, -1e5}, {1e5, 1e5, 1e5}, {0, 0, 0}};
+  const SesDistance f(x, {1.7, 1.7, 1.7}, 1.4);
+  EXPECT_NEAR(f.signed_distance(Vector3d(1e5 + 1.7, 1e5, 1e5)), 0.0, 1e-9);
+  EXPECT_EQ(f.nearest_atom(Vector3d(-1e5, -1e5, -1e5 + 3)), 0);
+}
+
+TEST(Validate, PointOptionsOutOfRange) {
+  PointOptions o;
+  o.spacing = std::nan("");
+  EXPECT_TRUE(contains(refusal([&] { validate(o); }), "point spacing must be a number > 0 Å"));
+  o = {};
+  o.over_relaxation = 2.0;
+  EXPECT_TRUE(contains(refusal([&] { validate(o); }), "over_relaxation must lie in (0, 2)"));
+  o = {};
+  o.point_density = 0.5;
+  o.spacing = -1;  // ignored when the density is given
+  EXPECT_NO_THROW(validate(o));
+}
