@@ -1,5 +1,7 @@
 #include "surfalign/mesh.hpp"
 
+#include "flood_fill.hpp"
+
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -47,38 +49,30 @@ double mesh_area(const TriMesh& mesh) {
 }
 
 double mesh_volume(const TriMesh& mesh) {
+  // Tetrahedra from the vertices' centroid rather than the origin: the sum is the same
+  // for a closed mesh, but far from the origin each term grows with the distance and
+  // the cancellation between them eats the digits of the result.
+  OpenMesh::Vec3d o(0, 0, 0);
+  for (auto v : mesh.vertices()) o += mesh.point(v);
+  if (mesh.n_vertices() > 0) o /= static_cast<double>(mesh.n_vertices());
   double six_v = 0.0;
   for (auto f : mesh.faces()) {
     auto it = mesh.cfv_iter(f);
-    const auto& a = mesh.point(*it);
-    const auto& b = mesh.point(*++it);
-    const auto& c = mesh.point(*++it);
+    const auto a = mesh.point(*it) - o;
+    const auto b = mesh.point(*++it) - o;
+    const auto c = mesh.point(*++it) - o;
     six_v += OpenMesh::dot(a, OpenMesh::cross(b, c));
   }
   return six_v / 6.0;
 }
 
 std::vector<int> face_components(const TriMesh& mesh, int* n_components) {
-  std::vector<int> comp(mesh.n_faces(), -1);
-  std::vector<TriMesh::FaceHandle> stack;
-  int n = 0;
-  for (auto f0 : mesh.faces()) {
-    if (comp[f0.idx()] >= 0) continue;
-    comp[f0.idx()] = n;
-    stack.push_back(f0);
-    while (!stack.empty()) {
-      auto f = stack.back();
-      stack.pop_back();
-      for (auto g : mesh.ff_range(f))
-        if (comp[g.idx()] < 0) {
-          comp[g.idx()] = n;
-          stack.push_back(g);
-        }
-    }
-    ++n;
-  }
-  if (n_components) *n_components = n;
-  return comp;
+  return detail::flood_fill(
+      static_cast<int>(mesh.n_faces()),
+      [&](int f, auto&& reach) {
+        for (auto g : mesh.ff_range(TriMesh::FaceHandle(f))) reach(g.idx());
+      },
+      [](int, int) {}, n_components);
 }
 
 ManifoldReport check_manifold(const TriMesh& mesh) {

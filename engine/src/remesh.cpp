@@ -1,5 +1,7 @@
 #include "remesh.hpp"
 
+#include "flood_fill.hpp"
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -573,26 +575,14 @@ void compact(LeanMesh& m) {
 }
 
 std::vector<int> euler_characteristics(const LeanMesh& m) {
-  const int nf = m.n_corners() / 3;
-  std::vector<int> comp(nf, -1), stack;
   int n = 0;
-  for (int f0 = 0; f0 < nf; ++f0) {
-    if (comp[f0] >= 0) continue;
-    comp[f0] = n;
-    stack.push_back(f0);
-    while (!stack.empty()) {
-      const int f = stack.back();
-      stack.pop_back();
-      for (int k = 0; k < 3; ++k) {
-        const int g = m.O[3 * f + k] / 3;
-        if (comp[g] < 0) {
-          comp[g] = n;
-          stack.push_back(g);
-        }
-      }
-    }
-    ++n;
-  }
+  const std::vector<int> comp = flood_fill(
+      m.n_corners() / 3,
+      [&](int f, auto&& reach) {
+        for (int k = 0; k < 3; ++k) reach(m.O[3 * f + k] / 3);
+      },
+      [](int, int) {}, &n);
+  const int nf = m.n_corners() / 3;
   std::vector<long> F(n, 0), V(n, 0);
   for (int f = 0; f < nf; ++f) ++F[comp[f]];
   for (int v = 0; v < m.n_vertices(); ++v)

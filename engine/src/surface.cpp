@@ -1,5 +1,6 @@
 #include "surfalign/surface.hpp"
 
+#include "flood_fill.hpp"
 #include "marching_tetrahedra.hpp"
 #include "remesh.hpp"
 #include "surfalign/ses.hpp"
@@ -177,28 +178,18 @@ Vector3d onto_surface(const SesDistance& f, const detail::LeanMesh& m, int v, co
 // Components of a closed mesh enclosing negative volume are interior cavities: they go.
 void remove_cavities(detail::LeanMesh& m, SurfaceMesh* out) {
   const int nf = m.n_corners() / 3;
-  std::vector<int> comp(nf, -1), stack;
   std::vector<double> vol;
-  for (int f0 = 0; f0 < nf; ++f0) {
-    if (comp[f0] >= 0) continue;
-    const int id = static_cast<int>(vol.size());
-    vol.push_back(0.0);
-    comp[f0] = id;
-    stack.push_back(f0);
-    while (!stack.empty()) {
-      const int f = stack.back();
-      stack.pop_back();
-      const Vector3d &p0 = m.p[m.V[3 * f]], &p1 = m.p[m.V[3 * f + 1]], &p2 = m.p[m.V[3 * f + 2]];
-      vol[id] += p0.dot(p1.cross(p2)) / 6.0;
-      for (int k = 0; k < 3; ++k) {
-        const int g = m.O[3 * f + k] / 3;
-        if (comp[g] < 0) {
-          comp[g] = id;
-          stack.push_back(g);
-        }
-      }
-    }
-  }
+  const std::vector<int> comp = detail::flood_fill(
+      nf,
+      [&](int f, auto&& reach) {
+        for (int k = 0; k < 3; ++k) reach(m.O[3 * f + k] / 3);
+      },
+      [&](int f, int id) {
+        if (id == static_cast<int>(vol.size())) vol.push_back(0.0);
+        const Vector3d &p0 = m.p[m.V[3 * f]], &p1 = m.p[m.V[3 * f + 1]], &p2 = m.p[m.V[3 * f + 2]];
+        vol[id] += p0.dot(p1.cross(p2)) / 6.0;
+      },
+      nullptr);
   for (double v : vol) {
     if (v < 0) {
       ++out->cavities;

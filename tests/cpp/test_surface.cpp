@@ -413,3 +413,13 @@ TEST(SesDistance, CircleWhoseSecondSphereIsOutOfReachIsNotRead) {
   f.evaluate_grid(p, 0.1, 1, 1, 1, &grid);
   EXPECT_EQ(grid[0], q.value);
 }
+
+TEST(MeshVolume, SameVolumeFarFromTheOrigin) {
+  // Regression (issue 14): the volume was summed about the origin, and a molecule moved
+  // 1e5 Å away gained 0.2 % (4x at 1e6 Å) from cancellation between large terms.
+  const SurfaceMesh s = ses_mesh({Vector3d(0, 0, 0), Vector3d(1.5, 0, 0), Vector3d(2.3, 1.2, 0)},
+                                 {1.7, 1.7, 1.7});
+  TriMesh moved = s.mesh;
+  for (auto v : moved.vertices()) moved.set_point(v, moved.point(v) + OpenMesh::Vec3d(1e6, -1e6, 1e6));
+  EXPECT_NEAR(mesh_volume(moved), s.volume, 1e-6 * s.volume);
+}
