@@ -27,9 +27,11 @@ std::vector<std::string> split_ws(const std::string& line) {
   return fields;
 }
 
-// The whole field as a number, or nothing ("1.5x" and "" are not numbers).
+// The whole field as a decimal number, or nothing ("1.5x", "" and the hexadecimal
+// "0x1p3" that strtod would take are not numbers; "nan" and "inf" pass, for the
+// engine to name).
 std::optional<double> to_number(const std::string& s) {
-  if (s.empty()) return std::nullopt;
+  if (s.empty() || s.find_first_of("xX") != std::string::npos) return std::nullopt;
   errno = 0;
   char* end = nullptr;
   const double d = std::strtod(s.c_str(), &end);
@@ -49,22 +51,28 @@ bool numbers(const std::vector<std::string>& fields, size_t first, size_t n, dou
   return true;
 }
 
-// Calls each_line(line, line_no) for every line of the file (line_no from 1, a trailing
-// '\r' removed); InputError when it cannot be opened or read.
+// Calls each_line(line, line_no) for every line of the file (line_no from 1); a line
+// ends at "\n", "\r\n" or a lone "\r" (old Mac files: read as one line, they lost
+// all atoms but the first). InputError when it cannot be opened or read.
 template <class EachLine>
 void read_lines(const std::string& path, EachLine&& each_line) {
   std::error_code ec;
   if (std::filesystem::is_directory(path, ec)) throw InputError(path + ": is a directory");
-  std::ifstream in(path);
+  std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot open (" + std::strerror(errno) + ")");
   std::string line;
   size_t line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    each_line(line, line_no);
+  for (int c; (c = in.get()) != std::char_traits<char>::eof();) {
+    if (c != '\n' && c != '\r') {
+      line.push_back(static_cast<char>(c));
+      continue;
+    }
+    if (c == '\r' && in.peek() == '\n') in.get();
+    each_line(line, ++line_no);
+    line.clear();
   }
   if (in.bad()) throw InputError(path + ": read error");
+  if (!line.empty()) each_line(line, ++line_no);
 }
 
 std::string where(const std::string& path, size_t line_no) {
@@ -90,24 +98,48 @@ std::optional<std::array<double, 3>> pdb_columns_xyz(const std::string& line) {
   return xyz;
 }
 
-// x y z charge radius of a PQR record: the last five whitespace fields of a record that
-// has all ten (record, serial, atom, residue, residue number, five numbers; the chain is
-// optional), unless the PDB columns 31-54 hold other coordinates (then a number is
+// x y z charge radius of a PQR record, or a message saying what is wrong. Whitespace
+// form: "record serial name residue [chain] number x y z charge radius", ten fields, or
+// eleven with the chain (told by a field that is not a number after the residue): the
+// last five, unless the PDB columns 31-54 hold other coordinates (then a number is
 // missing and the residue number would be read as x). Otherwise, as when a wide
 // coordinate has fused with its neighbour ("-100.123-200.456"), the columns give x y z
 // and the two fields after them charge and radius.
-std::optional<std::array<double, 5>> pqr_numbers(const std::string& line) {
+std::optional<std::array<double, 5>> pqr_numbers(const std::string& line, std::string* error) {
   std::array<double, 5> v;
   const auto fields = split_ws(line);
   const auto columns = pdb_columns_xyz(line);
-  if (fields.size() >= 10) {
+  // A serial of 5+ digits fused with "HETATM" makes one field less.
+  const size_t fused = fields[0] != "ATOM" && fields[0] != "HETATM" ? 1 : 0;
+  const bool chain = fields.size() > 4 - fused && !to_number(fields[4 - fused]);
+  const size_t expected = (chain ? 11 : 10) - fused;
+  if (fields.size() == expected) {
     bool ok = numbers(fields, fields.size() - 5, 5, v.data());
     for (int k = 0; k < 3 && ok && columns; ++k) ok = std::abs(v[k] - (*columns)[k]) < 1e-3;
     if (ok) return v;
   }
-  if (!columns || !numbers(split_ws(line.substr(54)), 0, 2, v.data() + 3)) return std::nullopt;
-  for (int k = 0; k < 3; ++k) v[k] = (*columns)[k];
-  return v;
+  if (columns) {
+    const auto rest = split_ws(line.substr(54));
+    if (rest.size() == 2 && numbers(rest, 0, 2, v.data() + 3)) {
+      for (int k = 0; k < 3; ++k) v[k] = (*columns)[k];
+      return v;
+    }
+  }
+  *error = "expected x y z charge radius at the end of the " + fields[0] + " record (" +
+           std::to_string(expected) + " fields with" + (chain ? "" : "out") + " a chain ID, found " +
+           std::to_string(fields.size()) + ")";
+  return std::nullopt;
+}
+
+// ATOM or HETATM, alone or fused with a long serial ("HETATM12345"); not "ATOMXX".
+bool atom_record(const std::string& line) {
+  for (const std::string name : {"ATOM", "HETATM"}) {
+    if (line.rfind(name, 0) != 0) continue;
+    if (line.size() == name.size()) return true;
+    const unsigned char next = static_cast<unsigned char>(line[name.size()]);
+    if (std::isspace(next) || std::isdigit(next)) return true;
+  }
+  return false;
 }
 
 // The atom name: the third whitespace field ("ATOM 1 C1 LIG ..."), or the second when
@@ -125,11 +157,13 @@ Atoms read_pqr(const std::string& path) {
   Atoms atoms;
   read_lines(path, [&](const std::string& line, size_t line_no) {
     if (line.rfind("ATOM", 0) != 0 && line.rfind("HETATM", 0) != 0) return;
-    const auto v = pqr_numbers(line);
-    if (!v)
-      throw InputError(
-          where(path, line_no) + "expected x y z charge radius at the end of the ATOM/HETATM record",
-          static_cast<int>(line_no));
+    if (!atom_record(line))
+      throw InputError(where(path, line_no) + "record '" + split_ws(line)[0] +
+                           "' is neither ATOM nor HETATM",
+                       static_cast<int>(line_no));
+    std::string error;
+    const auto v = pqr_numbers(line, &error);
+    if (!v) throw InputError(where(path, line_no) + error, static_cast<int>(line_no));
     atoms.xyz.emplace_back((*v)[0], (*v)[1], (*v)[2]);
     atoms.charge.push_back((*v)[3]);
     atoms.radius.push_back((*v)[4]);
@@ -147,8 +181,10 @@ Atoms read_xyzr(const std::string& path) {
     const auto fields = split_ws(line);
     if (fields.empty()) return;
     double v[4];
-    if (!numbers(fields, 0, 4, v))
-      throw InputError(where(path, line_no) + "expected 4 numbers (x y z radius)",
+    if (fields.size() != 4 || !numbers(fields, 0, 4, v))
+      throw InputError(where(path, line_no) + "expected 4 numbers (x y z radius), found " +
+                           (fields.size() == 4 ? std::string("'") + line.substr(0, 60) + "'"
+                                               : std::to_string(fields.size()) + " fields"),
                        static_cast<int>(line_no));
     atoms.xyz.emplace_back(v[0], v[1], v[2]);
     atoms.radius.push_back(v[3]);
