@@ -36,7 +36,8 @@ if(SURFALIGN_SANITIZE)
   target_link_options(surfalign_engine PUBLIC -fsanitize=${SURFALIGN_SANITIZE})
 endif()
 
-add_executable(surfalign-engine cli/main.cpp cli/input.cpp cli/json.cpp cli/prepare.cpp)
+add_executable(surfalign-engine cli/main.cpp cli/input.cpp cli/json.cpp cli/output.cpp
+  cli/prepare.cpp)
 target_link_libraries(surfalign-engine PRIVATE surfalign_engine)
 if(SKBUILD)
   install(TARGETS surfalign-engine RUNTIME DESTINATION "${SKBUILD_SCRIPTS_DIR}")

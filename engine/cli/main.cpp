@@ -4,6 +4,7 @@
 // function per subcommand, as gemmi's prog/ does.
 #include "input.hpp"
 #include "json.hpp"
+#include "output.hpp"
 #include "prepare.hpp"
 
 #include "surfalign/alignment.hpp"
@@ -259,13 +260,16 @@ bool write_json(const Json& doc, const std::string& path) {
     std::cout << "\n";
     return static_cast<bool>(std::cout.flush());
   }
-  std::ofstream out(path);
-  if (out) {
-    doc.write(out);
-    out << "\n";
-  }
-  if (!out) {
-    std::cerr << kProgram << ": cannot write '" << path << "'\n";
+  try {
+    surfalign::cli::write_atomically(path, [&](const std::string& temp) {
+      std::ofstream out(temp);
+      doc.write(out);
+      out << "\n";
+      out.close();
+      if (!out) throw std::runtime_error("cannot write '" + temp + "'");
+    });
+  } catch (const std::exception& e) {
+    std::cerr << kProgram << ": " << e.what() << "\n";
     return false;
   }
   return true;
@@ -345,7 +349,10 @@ int cmd_surface(const std::vector<std::string>& argv) {
       const auto s = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, options);
       const double seconds = seconds_since(t0);
       const auto mesh_file = ply.next(m.name);
-      if (mesh_file) surfalign::write_ply(*mesh_file, surfalign::to_arrays(s.mesh));
+      if (mesh_file)
+        surfalign::cli::write_atomically(*mesh_file, [&](const std::string& temp) {
+          surfalign::write_ply(temp, surfalign::to_arrays(s.mesh));
+        });
       Json rec = Json::object();
       rec.set("name", m.name)
           .set("source", m.source)
@@ -406,6 +413,7 @@ void write_points_csv(const std::string& path, const surfalign::SurfacePoints& s
                   n.x(), n.y(), n.z(), cell, atom);
     out << line << element << "\n";
   }
+  out.close();
   if (!out) throw std::runtime_error("error while writing '" + path + "'");
 }
 
@@ -459,7 +467,9 @@ int cmd_points(const std::vector<std::string>& argv) {
       auto sp = surfalign::uniform_points(s.mesh, s.nearest_atom, options);
       project_onto_ses(m.atoms, surface.probe_radius, &sp);
       const double seconds = seconds_since(t0);
-      if (auto path = csv.next(m.name)) write_points_csv(*path, sp, m.atoms.name);
+      if (auto path = csv.next(m.name))
+        surfalign::cli::write_atomically(
+            *path, [&](const std::string& temp) { write_points_csv(temp, sp, m.atoms.name); });
       Json rec = Json::object();
       rec.set("name", m.name)
           .set("source", m.source)
@@ -780,6 +790,7 @@ int run(int argc, char** argv) {
 
 int main(int argc, char** argv) {
   // Nothing may escape as a crash: an unexpected failure is still one line and a status.
+  surfalign::cli::install_output_cleanup();
   try {
     return run(argc, argv);
   } catch (const std::exception& e) {

@@ -154,6 +154,7 @@ void write_ply(const std::string& path, const MeshArrays& mesh, const std::vecto
     out.write(reinterpret_cast<const char*>(&three), 1);
     out.write(reinterpret_cast<const char*>(&mesh.faces[3 * f]), 3 * sizeof(int32_t));
   }
+  out.close();  // the last buffer's write can fail too (a full disk, a size limit)
   if (!out) throw std::runtime_error("error while writing '" + path + "'");
 }
 
