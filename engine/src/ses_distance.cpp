@@ -602,7 +602,7 @@ struct SesDistance::Impl {
     };
     sphere_buriers.assign(1, 0);
     for (int i = 0; i < n; ++i) {
-      pack(nbr[i]);
+      if (!contained[i]) pack(nbr[i]);  // a contained sphere is never a candidate
       sphere_buriers.push_back(static_cast<int>(buriers.size()));
     }
     circle_buriers.assign(1, static_cast<int>(buriers.size()));

@@ -31,7 +31,7 @@ inline constexpr size_t kMaxAtoms = 200000;
 // SAS spheres that overlap, counted over all atoms (each pair twice). A drug has some
 // 20 per atom; atoms repeated on top of each other make it n^2, and the neighbour
 // lists and burial tests grow with it.
-inline constexpr double kMaxOverlaps = 1e7;
+inline constexpr double kMaxOverlaps = 4e6;
 // Points of the surface grid: 8 bytes each for the distance, more for the polygoniser.
 inline constexpr double kMaxGridPoints = 1e8;
 
