@@ -396,17 +396,44 @@ def _pqr_atom(line: str):
     Whitespace-separated from the right end (the chain and residue fields vary between
     programs); when coordinates run together, the PDB columns 31-54 are used."""
     tokens = line.split()
+    # "record serial name residue [chain] number x y z charge radius": 10 fields, 11
+    # with a chain ID (a field after the residue that is not a number), one less when
+    # a long serial has fused with HETATM; with a field missing, the rest would shift.
+    fused = tokens[0] not in ("ATOM", "HETATM")
+    chain = len(tokens) > 4 - fused and not _is_number(tokens[4 - fused])
     try:
+        if len(tokens) != (11 if chain else 10) - fused:
+            raise ValueError
         x, y, z, q, r = (float(t) for t in tokens[-5:])
-        atom_name = tokens[2] if len(tokens) > 7 else ""
+        atom_name = tokens[2 - fused]
     except (ValueError, IndexError):
         try:
+            rest = line[54:].split()
+            if len(rest) != 2:
+                return None
             x, y, z = float(line[30:38]), float(line[38:46]), float(line[46:54])
-            q, r = (float(t) for t in line[54:].split()[:2])
+            q, r = (float(t) for t in rest)
         except ValueError:
             return None
         atom_name = line[12:16]
     return _element_from_atom_name(atom_name), x, y, z, q, r
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _atom_record(line: str) -> bool:
+    """ATOM or HETATM, alone or fused with a long serial; not 'ATOMXX'."""
+    for name in ("ATOM", "HETATM"):
+        if line.startswith(name):
+            rest = line[len(name):len(name) + 1]
+            return rest == "" or rest.isspace() or rest.isdigit()
+    return False
 
 
 def _read_pqr(ctx: _Context, text: str) -> Iterator[Record]:
@@ -420,6 +447,11 @@ def _read_pqr(ctx: _Context, text: str) -> Iterator[Record]:
         for number, line in enumerate(block.splitlines(), 1):
             if not line.startswith(("ATOM", "HETATM")):
                 continue
+            if not _atom_record(line):
+                atoms = None
+                yield ctx.error(index, name, f"line {number}: record '{line.split()[0]}' is "
+                                             "neither ATOM nor HETATM")
+                break
             atom = _pqr_atom(line)
             if atom is None:
                 atoms = None
@@ -443,13 +475,14 @@ def _read_xyzr(ctx: _Context, text: str) -> Iterator[Record]:
         line = line.split("#", 1)[0]
         if not line.strip():
             continue
+        fields = line.split()
         try:
-            rows.append([float(t) for t in line.split()[:4]])
-            if len(rows[-1]) < 4:
+            if len(fields) != 4:
                 raise ValueError
+            rows.append([float(t) for t in fields])
         except ValueError:
-            yield ctx.error(0, name, f"line {number}: expected x y z radius, got "
-                                     f"'{line.strip()[:40]}'")
+            got = f"'{line.strip()[:40]}'" if len(fields) == 4 else f"{len(fields)} fields"
+            yield ctx.error(0, name, f"line {number}: expected x y z radius, got {got}")
             return
     xyz = np.array([r[:3] for r in rows], dtype=np.float64).reshape(-1, 3)
     radii = np.array([r[3] for r in rows], dtype=np.float64)
