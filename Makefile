@@ -12,7 +12,8 @@ APT_PACKAGES := g++ cmake make pkg-config python3 python3-venv python3-dev \
 TEST_APT_PACKAGES := chromium
 BUILD_DEPS := "scikit-build-core>=0.10" "nanobind>=2.0"
 
-.PHONY: all demo test sysdeps sysdeps-test apt-install venv install test-cpp test-py bench clean
+.PHONY: all demo test sysdeps sysdeps-test apt-install venv install test-cpp test-py \
+  test-sanitize test-tsan bench clean
 
 all: install
 
@@ -56,7 +57,29 @@ test-cpp: sysdeps
 test-py: install sysdeps-test
 	$(VENV)/bin/python -m pytest -q tests
 
-test: test-cpp test-py
+# The engine, its GoogleTest suites and surfalign-engine built with AddressSanitizer +
+# UndefinedBehaviorSanitizer (or ThreadSanitizer) in a build folder of their own; ctest
+# and the native CLI on the reference molecules and the hostile corpus, stopping at the
+# first finding. test-tsan is not part of `make test` (see the README).
+SAN_OPTIONS := halt_on_error=1:exitcode=86:print_stacktrace=1
+define sanitizer_job
+	cmake -S . -B build/$(1) -DSURFALIGN_TESTS=ON -DSURFALIGN_PYTHON=OFF \
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSURFALIGN_SANITIZE=$(2) > /dev/null
+	cmake --build build/$(1) -j $(JOBS)
+	ASAN_OPTIONS=$(SAN_OPTIONS):detect_leaks=1 UBSAN_OPTIONS=$(SAN_OPTIONS) TSAN_OPTIONS=$(SAN_OPTIONS) \
+	  ctest --test-dir build/$(1) --output-on-failure -j $(JOBS)
+	$(PYTHON) scripts/sanitize_cli.py build/$(1)/engine/surfalign-engine
+endef
+
+test-sanitize: sysdeps
+	$(call sanitizer_job,sanitize,address$(COMMA)undefined)
+
+test-tsan: sysdeps
+	$(call sanitizer_job,tsan,thread)
+
+COMMA := ,
+
+test: test-cpp test-sanitize test-py
 
 bench: install
 	$(PY) scripts/bench_surface.py
