@@ -210,7 +210,7 @@ def test_bad_line_names_file_and_line(engine, tmp_path):
     (err,) = doc["errors"]
     # The record failed at a line: index and name as the Python CLI gives them.
     assert err == {"source": str(src), "index": 0, "name": "bad_line",
-                   "message": f"{src}:2: expected 4 numbers (x y z radius)"}
+                   "message": f"{src}:2: expected 4 numbers (x y z radius), found 3 fields"}
 
 
 @pytest.mark.parametrize("fixture, message", [
@@ -359,3 +359,50 @@ def test_same_record_as_the_python_cli(engine, tmp_path):
         else:
             assert a[key] == b[key], key
     assert native["parameters"] == py["parameters"]
+
+
+# ---- no partial output (issue 14) ----------------------------------------------------
+
+SMALL = Path(__file__).parent / "data" / "hostile" / "small_molecule.xyzr"
+
+
+def no_temporaries(directory):
+    return [p.name for p in Path(directory).rglob("*") if ".tmp" in p.name]
+
+
+def test_file_size_limit_leaves_no_truncated_ply(engine, tmp_path):
+    # A PLY over RLIMIT_FSIZE was cut short (or the run killed by SIGXFSZ), and the
+    # truncated file stayed under its final name.
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))
+
+    ply, out = tmp_path / "mesh.ply", tmp_path / "out.json"
+    proc = subprocess.run([engine, "surface", str(SMALL), "--ply", str(ply), "--json", str(out)],
+                          capture_output=True, text=True, timeout=300, preexec_fn=limit)
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, "small_molecule.xyzr", "error while writing", "mesh.ply")
+    assert not ply.exists()
+    assert not no_temporaries(tmp_path)
+    (err,) = strict_json(out.read_text())["errors"]  # the JSON, small, is complete
+    assert "mesh.ply" in err["message"]
+
+
+def test_sigterm_leaves_only_complete_files(engine, tmp_path):
+    # Killed at any moment, a run leaves complete meshes and no temporaries: each file
+    # appears under its name only once written.
+    import signal
+    import time
+    for k, delay in enumerate([0.05, 0.2, 0.4, 0.7, 1.0, 1.5]):
+        out = tmp_path / f"run{k}"
+        proc = subprocess.Popen([engine, "surface", *[str(SMALL)] * 60, "--density", "80",
+                                 "--ply", str(out)], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGTERM)
+        _, stderr = proc.communicate(timeout=300)
+        assert proc.returncode in (0, -signal.SIGTERM), stderr
+        assert not no_temporaries(out)
+        for ply in out.glob("*.ply"):
+            read_ply(ply)  # asserts the size its header implies
