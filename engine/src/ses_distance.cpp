@@ -46,6 +46,27 @@ inline bool buried(const Vector3d& p, const std::vector<int>& which, const std::
   return false;
 }
 
+// Where x lies against a circle (centre, unit axis, radius): `along` the axis, and w
+// in the circle's plane, |w| = wl. Its distance to the circle is
+// sqrt(along^2 + (wl - radius)^2), and its nearest point of the circle
+// centre + w radius / wl (any point of it, on the axis).
+struct CircleFoot {
+  double along, wl;
+  Vector3d w;
+  double squared_distance(double radius) const {
+    const double off = wl - radius;
+    return along * along + off * off;
+  }
+};
+inline CircleFoot circle_foot(const Vector3d& x, const Vector3d& centre, const Vector3d& axis) {
+  const Vector3d u = x - centre;
+  CircleFoot f;
+  f.along = u.dot(axis);
+  f.w = u - f.along * axis;
+  f.wl = f.w.norm();
+  return f;
+}
+
 // Uniform cell hash over sphere centres.
 struct CellHash {
   Vector3d lo;
@@ -158,15 +179,14 @@ struct SesDistance::Impl {
     std::vector<int> scratch;
   };
 
-  // Two levels: 3.2 Å cells gather their features from the atom hash; their 0.8 Å
-  // children, where queries look, prune the parent's lists again (the smaller the cell,
-  // the fewer features can be nearest for some point of it, but the more cells to set
-  // up). Instructions for tipranavir's mesh at density 20 with children of 0.4, 0.6,
-  // 0.8 and 1.0 Å: 480, 439, 428, 427 M (ibuprofen 198, 182, 177, 177 M).
+  // Two levels: 3.2 Å cells gather their features from the atom hash and prune them;
+  // their 0.8 Å children, where queries look, prune the parent's lists again (the
+  // smaller the cell, the fewer features can be nearest for some point of it, but the
+  // more cells to set up; 0.8 Å was measured best).
   static constexpr double kCacheCell = 0.8;
   struct CacheSlot {
     std::unordered_map<long long, Local> cache, coarse_cache;
-    Local uncached;  // for a point beyond the keys' range
+    Local uncached;  // for a point beyond the keys' range, and a coarse cell's gathering
   };
   mutable CacheSlot slots[SesDistance::kCacheSlots];
 
@@ -203,20 +223,25 @@ struct SesDistance::Impl {
       const double h = 4 * kCacheCell;
       Vector3d centre = h * Vector3d(px + 0.5, py + 0.5, pz + 0.5);
       const double r = 0.5 * std::sqrt(3.0) * h;
-      gather(centre, r, &P);
-      prune(centre, r, P, &P);
+      Local& found = slots[slot].uncached;
+      gather(centre, r, &found);
+      prune(centre, r, found, &P);
       pit = coarse_cache.find(pkey);
     }
     Local& L = cache[key];
     Vector3d centre = kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
-    prune_child(centre, 0.5 * std::sqrt(3.0) * kCacheCell, pit->second, &L);
+    prune(centre, 0.5 * std::sqrt(3.0) * kCacheCell, pit->second, &L);
     return L;
   }
 
-  // The pruning of prune(), from the packed lists of a parent cell
-  // straight into the packed lists of a child (which keeps no index lists: no cell is
-  // pruned from it). The same features in the same order.
-  void prune_child(const Vector3d& q, double r, Local& in, Local* out) const {
+  // Keeps in `out` the features of `in` that can be nearest for some point within r of
+  // q: with D(q) exact, D(x) <= D(q) + r, so a feature farther than D(q) + 2r from q
+  // never wins. Every sphere containing a point of the cell passes the same test, so
+  // "deepest sphere" and "inside the SAS" stay exact. A sphere or circle whose nearest
+  // point is buried for the whole cell is dropped too (a sphere stays, as a
+  // non-candidate, for the depths). From packed lists into packed lists, in order: a
+  // coarse cell from what gather() found, a child cell from its parent.
+  void prune(const Vector3d& q, double r, Local& in, Local* out) const {
     SesQuery c = eval(q, in);
     const size_t n = in.ls.size();
     if (!c.has_probe) {
@@ -250,14 +275,10 @@ struct SesDistance::Impl {
       }
       out->lc.reserve(in.lc.size());
       for (const LocalCircle& ci : in.lc) {
-        // Distance from q to the circle, exactly.
-        Vector3d u = q - ci.centre;
-        const double along = u.dot(ci.axis);
-        Vector3d w = u - along * ci.axis;
-        const double wl = w.norm();
-        const double off = wl - ci.radius;
-        if (!(along * along + off * off < keep * keep)) continue;
-        if (wl > 2 * r && held(ci.centre + w * (ci.radius / wl), 2 * ci.radius * r / wl, ci.from, ci.to))
+        const CircleFoot f = circle_foot(q, ci.centre, ci.axis);
+        if (!(f.squared_distance(ci.radius) < keep * keep)) continue;
+        if (f.wl > 2 * r &&
+            held(ci.centre + f.w * (ci.radius / f.wl), 2 * ci.radius * r / f.wl, ci.from, ci.to))
           continue;
         // A circle lies on both its spheres, so it is no nearer than either: if one
         // was dropped the circle is out of reach too (only rounding at equality can
@@ -273,47 +294,6 @@ struct SesDistance::Impl {
     }
     out->d2.resize(out->ls.size());
     out->depth.resize(out->ls.size());
-  }
-
-  // Keeps in `out` the features of `in` that can be nearest for some point within r of
-  // q: with D(q) exact, D(x) <= D(q) + r, so a feature farther than D(q) + 2r from q
-  // never wins. Every sphere containing a point of the cell passes the same test, so
-  // "deepest sphere" and "inside the SAS" stay exact. `out` may be `in`.
-  void prune(const Vector3d& q, double r, Local& in, Local* out) const {
-    SesQuery c = eval(q, in);
-    if (!c.has_probe) {
-      if (out != &in) {
-        out->spheres = in.spheres;
-        out->circles = in.circles;
-        out->points = in.points;
-        finish_local(out);
-      }
-      return;
-    }
-    const double keep = (q - c.probe).norm() + 2 * r;
-    std::vector<int> spheres;
-    for (int i : in.spheres) {
-      const double len = (q - s[i].c).norm();
-      if (std::abs(len - s[i].R) < keep) spheres.push_back(i);
-    }
-    std::vector<int> circ;
-    for (int c : in.circles) {
-      const Circle& ci = circles[c];
-      if (!has_sphere(spheres, ci.i) || !has_sphere(spheres, ci.j)) continue;  // as in gather()
-      // Distance from q to the circle, exactly.
-      Vector3d u = q - ci.centre;
-      const double along = u.dot(ci.axis);
-      const double across = (u - along * ci.axis).norm();
-      const double off = across - ci.radius;
-      if (along * along + off * off < keep * keep) circ.push_back(c);
-    }
-    std::vector<int> pts;
-    for (int t : in.points)
-      if ((q - points[t].p).norm() < keep) pts.push_back(t);
-    out->spheres = std::move(spheres);
-    out->circles = std::move(circ);
-    out->points = std::move(pts);
-    finish_local(out);
   }
 
   // The features within `limit` (default reach) of some point within radius of q.
@@ -449,13 +429,11 @@ struct SesDistance::Impl {
     for (const LocalCircle& ci : L.lc) {
       // The circle lies on both its spheres: it is no nearer than either surface.
       if (std::max(std::abs(depth[ci.a]), std::abs(depth[ci.b])) >= best) continue;
-      Vector3d u = x - ci.centre;
-      Vector3d w = u - u.dot(ci.axis) * ci.axis;
-      const double wl = w.norm();
+      const CircleFoot f = circle_foot(x, ci.centre, ci.axis);
       // On the axis every point of the circle is as near: any exposed one will do, and
       // if the one tried is buried, an exposed arc ends in a triple point as near.
-      Vector3d p = wl < 1e-12 ? Vector3d(ci.centre + ci.radius * ci.axis.unitOrthogonal())
-                              : Vector3d(ci.centre + w * (ci.radius / wl));
+      Vector3d p = f.wl < 1e-12 ? Vector3d(ci.centre + ci.radius * ci.axis.unitOrthogonal())
+                                : Vector3d(ci.centre + f.w * (ci.radius / f.wl));
       const double d = (x - p).norm();
       if (d < best && !buried_first(p) && !buried_by(p, ci.from, ci.to)) {
         best = d;
