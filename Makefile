@@ -62,9 +62,12 @@ test-py: install sysdeps-test
 # and the native CLI on the reference molecules and the hostile corpus, stopping at the
 # first finding. test-tsan is not part of `make test` (see the README).
 SAN_OPTIONS := halt_on_error=1:exitcode=86:print_stacktrace=1
+# -O1 -g1 in these build folders: half the compile time of -O2 -g (the build is most
+# of the job), line numbers in the reports, and still fast enough to run the suites.
 define sanitizer_job
 	cmake -S . -B build/$(1) -DSURFALIGN_TESTS=ON -DSURFALIGN_PYTHON=OFF \
-	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSURFALIGN_SANITIZE=$(2) > /dev/null
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1" \
+	  -DSURFALIGN_SANITIZE=$(2) > /dev/null
 	cmake --build build/$(1) -j $(JOBS)
 	ASAN_OPTIONS=$(SAN_OPTIONS):detect_leaks=1 UBSAN_OPTIONS=$(SAN_OPTIONS) TSAN_OPTIONS=$(SAN_OPTIONS) \
 	  ctest --test-dir build/$(1) --output-on-failure -j $(JOBS)

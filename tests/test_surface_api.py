@@ -84,7 +84,7 @@ def test_engine_errors_reach_python_through_one_translator():
     # bad input -> ValueError with the engine's sentence; nanobind's own argument
     # checks still raise TypeError (the translator passes them through)
     from surfalign import _engine
-    with pytest.raises(ValueError, match="probe radius must be > 0"):
+    with pytest.raises(ValueError, match=r"probe radius -1 Å: it must be a number in \(0, 10\] Å"):
         _engine.ses_mesh(np.zeros((1, 3)), np.array([1.5]), probe_radius=-1.0)
     with pytest.raises(TypeError, match="incompatible function arguments"):
         _engine.ses_mesh("not coordinates", np.array([1.5]))

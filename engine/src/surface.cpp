@@ -210,7 +210,7 @@ void remove_cavities(detail::LeanMesh& m, SurfaceMesh* out) {
 // The exact SES distance on a grid of spacing h over [lo, hi] (padded), polygonised by
 // marching tetrahedra (vertices not yet on the surface).
 void polygonise(const SesDistance& f, const Vector3d& lo, const Vector3d& hi, double h,
-                double density, int threads, detail::LeanMesh* out, detail::Slabs* slabs,
+                int threads, detail::LeanMesh* out, detail::Slabs* slabs,
                 double* seconds_grid, double* seconds_polygonise) {
   const double t0 = now();
   // ses_mesh() checked the size of this grid (check_grid_size), before any allocation
@@ -286,7 +286,7 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
       SesDistance::kCacheSlots);
   detail::LeanMesh lean;
   detail::Slabs slabs;
-  polygonise(f, lo, hi, h, o.vertex_density, threads, &lean, &slabs, &out.seconds_grid,
+  polygonise(f, lo, hi, h, threads, &lean, &slabs, &out.seconds_grid,
              &out.seconds_polygonise);
   out.grid_spacing = h;
   // A neck or crease narrower than the grid can come out as a handle the surface does
@@ -302,7 +302,7 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
     double sg = 0, sp = 0;
     detail::LeanMesh candidate;
     detail::Slabs candidate_slabs;
-    polygonise(f, lo, hi, finer, o.vertex_density, threads, &candidate, &candidate_slabs, &sg,
+    polygonise(f, lo, hi, finer, threads, &candidate, &candidate_slabs, &sg,
                &sp);
     out.seconds_grid += sg;
     out.seconds_polygonise += sp;
