@@ -274,13 +274,15 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   // An exposed atom is a convex patch of its own radius: like the probe (validate()),
   // it must be wider than one triangle for the mesh to follow it.
   for (int i = 0; i < f.n_atoms(); ++i)
-    if (radii[i] < edge && f.exposed(i))
+    if (radii[i] < edge && f.exposed(i)) {
+      const double denser = o.vertex_density * (edge / radii[i]) * (edge / radii[i]);
       throw std::invalid_argument(
           "atom " + std::to_string(i + 1) + " (radius " + format_number(radii[i]) +
           " Å) is on the surface but smaller than the mesh edge, " + format_number(edge) +
-          " Å at " + format_number(o.vertex_density) + " vertices per Å²: use larger radii "
-          "or a vertex density of at least " +
-          format_number(o.vertex_density * (edge / radii[i]) * (edge / radii[i])));
+          " Å at " + format_number(o.vertex_density) + " vertices per Å²: use larger radii" +
+          (denser <= kMaxVertexDensity ? " or a vertex density of at least " + format_number(denser)
+                                       : std::string()));
+    }
   const int threads = std::clamp<int>(
       o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()), 1,
       SesDistance::kCacheSlots);

@@ -79,13 +79,18 @@ void validate(const SurfaceOptions& o) {
                                 " Å: it must be a number in (0, " +
                                 format_number(kMaxProbeRadius) + "] Å (water: 1.4 Å)");
   const double edge = mesh_edge_length(o.vertex_density);
-  if (o.probe_radius < edge)
+  if (o.probe_radius < edge) {
+    const double denser = density_for_edge(o.probe_radius);
     throw std::invalid_argument(
         "probe radius " + format_number(o.probe_radius) + " Å is below the mesh edge, " +
         format_number(edge) + " Å at " + format_number(o.vertex_density) +
         " vertices per Å²: the concave and toroidal parts of the surface, of that radius, "
-        "would be narrower than one triangle; use a larger probe or a vertex density of at "
-        "least " + format_number(density_for_edge(o.probe_radius)));
+        "would be narrower than one triangle; use a larger probe" +
+        (denser <= kMaxVertexDensity ? " or a vertex density of at least " + format_number(denser)
+                                     : std::string(" (at least ") +
+                                           format_number(mesh_edge_length(kMaxVertexDensity)) +
+                                           " Å at the densest mesh)"));
+  }
   if (o.remesh_iterations < 0 || o.remesh_iterations > 100)
     throw std::invalid_argument("remesh iterations must be in [0, 100], not " +
                                 std::to_string(o.remesh_iterations));
