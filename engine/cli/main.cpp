@@ -311,15 +311,21 @@ Json min_angle_summary(std::vector<double> angles) {
       .set("median", percentile(angles, 50));
 }
 
+// The engine's range checks on a stage's options, said before any work as a usage error.
+template <class Options>
+void check_options(const Options& options) {
+  try {
+    surfalign::validate(options);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+}
+
 surfalign::SurfaceOptions surface_options(const Args& args) {
   surfalign::SurfaceOptions o;
   o.probe_radius = args.number("--probe", o.probe_radius);
   o.vertex_density = args.number("--density", o.vertex_density);
-  try {
-    surfalign::validate(o);  // said before any work, as a usage error
-  } catch (const std::invalid_argument& e) {
-    throw UsageError(e.what());
-  }
+  check_options(o);
   return o;
 }
 
@@ -447,11 +453,7 @@ int cmd_points(const std::vector<std::string>& argv) {
   options.spacing = args.number("--spacing", options.spacing);
   options.point_density = args.number("--point-density", options.point_density);
   options.max_iterations = args.integer("--max-iterations", options.max_iterations);
-  try {
-    surfalign::validate(options);
-  } catch (const std::invalid_argument& e) {
-    throw UsageError(e.what());
-  }
+  check_options(options);
 
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
@@ -646,11 +648,7 @@ int cmd_align(const std::vector<std::string>& argv) {
   }
   if (options.top_k < 1) throw UsageError("--top: must be at least 1");
   if (points.spacing <= 0) throw UsageError("--spacing: must be positive");
-  try {
-    surfalign::validate(options);
-  } catch (const std::invalid_argument& e) {
-    throw UsageError(e.what());
-  }
+  check_options(options);
 
   // The reference: any failure is a usage error (nothing can be aligned onto it).
   const std::string& reference_path = args.positional()[0];
