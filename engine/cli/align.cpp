@@ -164,21 +164,25 @@ std::string write_placed_pqr(const std::string& dir, const Molecule& m,
   std::filesystem::create_directories(dir);
   const std::string path = (std::filesystem::path(dir) / (m.name + "_pose" + std::to_string(rank) + ".pqr")).string();
   if (std::filesystem::exists(path)) throw std::runtime_error(path + " exists; it is not replaced");
-  std::ofstream out(path);
-  if (!out) throw std::runtime_error("cannot write '" + path + "'");
-  out << "REMARK   placed by " << kProgram << " " << SURFALIGN_VERSION << ": pose " << rank
-      << ", score " << a.score << "\n";
-  char line[128];
-  for (size_t i = 0; i < m.atoms.xyz.size(); ++i) {
-    const Eigen::Vector3d x = a.transform.topLeftCorner<3, 3>() * m.atoms.xyz[i] + a.transform.topRightCorner<3, 1>();
-    const std::string name = i < m.atoms.name.size() ? m.atoms.name[i] : "X";
-    const double q = i < m.atoms.charge.size() ? m.atoms.charge[i] : 0.0;
-    std::snprintf(line, sizeof line, "ATOM  %5zu %-4.4s LIG     1    %8.3f%8.3f%8.3f %8.4f %7.4f\n",
-                  i + 1, name.c_str(), x.x(), x.y(), x.z(), q, m.atoms.radius[i]);
-    out << line;
-  }
-  out << "END\n";
-  if (!out) throw std::runtime_error("error while writing '" + path + "'");
+  write_atomically(path, [&](const std::string& temp) {
+    std::ofstream out(temp);
+    if (!out) throw std::runtime_error("cannot write '" + temp + "'");
+    out << "REMARK   placed by " << kProgram << " " << SURFALIGN_VERSION << ": pose " << rank
+        << ", similarity " << a.similarity << ", score " << a.score << "\n";
+    char line[128];
+    for (size_t i = 0; i < m.atoms.xyz.size(); ++i) {
+      const Eigen::Vector3d x =
+          a.transform.topLeftCorner<3, 3>() * m.atoms.xyz[i] + a.transform.topRightCorner<3, 1>();
+      const std::string name = i < m.atoms.name.size() ? m.atoms.name[i] : "X";
+      const double q = i < m.atoms.charge.size() ? m.atoms.charge[i] : 0.0;
+      std::snprintf(line, sizeof line, "ATOM  %5zu %-4.4s LIG     1    %8.3f%8.3f%8.3f %8.4f %7.4f\n",
+                    i + 1, name.c_str(), x.x(), x.y(), x.z(), q, m.atoms.radius[i]);
+      out << line;
+    }
+    out << "END\n";
+    out.close();
+    if (!out) throw std::runtime_error("error while writing '" + temp + "'");
+  });
   return path;
 }
 
@@ -229,11 +233,7 @@ int cmd_align(const std::vector<std::string>& argv) {
     }
   }
   if (options.top_k < 1) throw UsageError("--top: must be at least 1");
-  try {
-    surfalign::validate(options);
-  } catch (const std::invalid_argument& e) {
-    throw UsageError(e.what());
-  }
+  check_options(options);
 
   // The reference: any failure is a usage error (nothing can be aligned onto it).
   const std::string& reference_path = args.positional()[0];

@@ -41,13 +41,16 @@ bool write_json(const Json& doc, const std::string& path) {
     std::cout << "\n";
     return static_cast<bool>(std::cout.flush());
   }
-  std::ofstream out(path);
-  if (out) {
-    doc.write(out);
-    out << "\n";
-  }
-  if (!out) {
-    std::cerr << kProgram << ": cannot write '" << path << "'\n";
+  try {
+    write_atomically(path, [&](const std::string& temp) {
+      std::ofstream out(temp);
+      doc.write(out);
+      out << "\n";
+      out.close();
+      if (!out) throw std::runtime_error("cannot write '" + temp + "'");
+    });
+  } catch (const std::exception& e) {
+    std::cerr << kProgram << ": " << e.what() << "\n";
     return false;
   }
   return true;
@@ -90,11 +93,7 @@ surfalign::PrepareOptions prepare_options(const Args& args) {
   o.point_density = args.number("--point-density", o.point_density);
   o.relaxation_iterations = args.integer("--max-iterations", o.relaxation_iterations);
   o.threads = threads_option(args);
-  try {
-    surfalign::validate(o);
-  } catch (const std::invalid_argument& e) {
-    throw UsageError(e.what());
-  }
+  check_options(o);
   return o;
 }
 

@@ -7,8 +7,10 @@
 
 #include "input.hpp"
 #include "json.hpp"
+#include "output.hpp"
 
 #include "surfalign/prepare.hpp"
+#include "surfalign/validate.hpp"
 
 #include <algorithm>
 #include <atomic>
@@ -38,6 +40,17 @@ class UsageError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+// The engine's range checks on a stage's options (surfalign/validate.hpp), said before
+// any work as a usage error.
+template <class Options>
+void check_options(const Options& options) {
+  try {
+    surfalign::validate(options);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+}
 
 // The arguments of one subcommand: options that take a value (--name V or --name=V),
 // flags, and positional arguments (after "--" everything is positional).

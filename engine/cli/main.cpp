@@ -66,6 +66,7 @@ int run(int argc, char** argv) {
 
 int main(int argc, char** argv) {
   // Nothing may escape as a crash: an unexpected failure is still one line and a status.
+  surfalign::cli::install_output_cleanup();
   try {
     return run(argc, argv);
   } catch (const std::exception& e) {

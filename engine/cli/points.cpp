@@ -56,6 +56,7 @@ void write_points_csv(const std::string& path, const surfalign::PreparedSurface&
                   n.x(), n.y(), n.z(), d.point_area[i], atom);
     out << line << element << "\n";
   }
+  out.close();
   if (!out) throw std::runtime_error("error while writing '" + path + "'");
 }
 
@@ -93,7 +94,10 @@ int cmd_points(const std::vector<std::string>& argv) {
       const auto& p = results[k].surface;
       try {
         if (!results[k].error.empty()) throw std::runtime_error(results[k].error);
-        if (auto path = csv.next(m.name)) write_points_csv(*path, p, inputs[k].elements);
+        if (auto path = csv.next(m.name))
+          write_atomically(*path, [&](const std::string& temp) {
+            write_points_csv(temp, p, inputs[k].elements);
+          });
         Json rec = Json::object();
         rec.set("name", m.name)
             .set("source", m.source)

@@ -53,6 +53,7 @@ surfalign::SurfaceOptions surface_options(const Args& args) {
   surfalign::SurfaceOptions o;
   o.probe_radius = args.number("--probe", o.probe_radius);
   o.vertex_density = args.number("--density", o.vertex_density);
+  check_options(o);
   return o;
 }
 
@@ -98,7 +99,10 @@ int cmd_surface(const std::vector<std::string>& argv) {
       try {
         if (!failed[k].empty()) throw std::runtime_error(failed[k]);
         const auto mesh_file = ply.next(m.name);
-        if (mesh_file) surfalign::write_ply(*mesh_file, surfalign::to_arrays(s.mesh));
+        if (mesh_file)
+          write_atomically(*mesh_file, [&](const std::string& temp) {
+            surfalign::write_ply(temp, surfalign::to_arrays(s.mesh));
+          });
         Json rec = Json::object();
         rec.set("name", m.name)
             .set("source", m.source)

@@ -1,6 +1,7 @@
 // Exact SES distance: features of the SAS boundary (exposed spheres, circles, triple
 // points) are found once; a query takes the nearest unburied candidate among them.
 #include "surfalign/ses.hpp"
+#include "surfalign/validate.hpp"
 
 #include <Eigen/Geometry>
 
@@ -45,6 +46,27 @@ inline bool buried(const Vector3d& p, const std::vector<int>& which, const std::
   return false;
 }
 
+// Where x lies against a circle (centre, unit axis, radius): `along` the axis, and w
+// in the circle's plane, |w| = wl. Its distance to the circle is
+// sqrt(along^2 + (wl - radius)^2), and its nearest point of the circle
+// centre + w radius / wl (any point of it, on the axis).
+struct CircleFoot {
+  double along, wl;
+  Vector3d w;
+  double squared_distance(double radius) const {
+    const double off = wl - radius;
+    return along * along + off * off;
+  }
+};
+inline CircleFoot circle_foot(const Vector3d& x, const Vector3d& centre, const Vector3d& axis) {
+  const Vector3d u = x - centre;
+  CircleFoot f;
+  f.along = u.dot(axis);
+  f.w = u - f.along * axis;
+  f.wl = f.w.norm();
+  return f;
+}
+
 // Uniform cell hash over sphere centres.
 struct CellHash {
   Vector3d lo;
@@ -59,15 +81,29 @@ struct CellHash {
       mx = mx.cwiseMax(a.c);
     }
     lo = mn;
-    Vector3d ext = (mx - mn) / cell;
+    // Atoms far apart would make most cells empty (and the counts overflow an int):
+    // past a few cells per atom the cells grow instead, which only lengthens the lists.
+    const double max_cells = 8.0 * static_cast<double>(s.size()) + 4096.0;
+    const Vector3d span = mx - mn;
+    auto count = [&](double c) {
+      return (std::floor(span.x() / c) + 1) * (std::floor(span.y() / c) + 1) *
+             (std::floor(span.z() / c) + 1);
+    };
+    if (count(cell) > max_cells) cell = std::max(cell, std::cbrt(span.prod() / max_cells));
+    while (count(cell) > max_cells) cell *= 2;  // flat or thin molecules
+    Vector3d ext = span / cell;
     nx = static_cast<int>(ext.x()) + 1;
     ny = static_cast<int>(ext.y()) + 1;
     nz = static_cast<int>(ext.z()) + 1;
     cells.assign(static_cast<size_t>(nx) * ny * nz, {});
     for (int i = 0; i < static_cast<int>(s.size()); ++i) cells[index_of(s[i].c)].push_back(i);
   }
+  // Clamped in floating point first: a far (or non-finite) point must not overflow the cast.
   int clampi(double v, int n) const {
-    return std::min(n - 1, std::max(0, static_cast<int>(std::floor(v))));
+    v = std::floor(v);
+    if (!(v > 0)) return 0;
+    if (v >= n - 1) return n - 1;
+    return static_cast<int>(v);
   }
   size_t index_of(const Vector3d& p) const {
     Vector3d q = (p - lo) / cell;
@@ -143,24 +179,35 @@ struct SesDistance::Impl {
     std::vector<int> scratch;
   };
 
-  // Two levels: 3.2 Å cells gather their features from the atom hash; their 0.8 Å
-  // children, where queries look, prune the parent's lists again (the smaller the cell,
-  // the fewer features can be nearest for some point of it, but the more cells to set
-  // up). Instructions for tipranavir's mesh at density 20 with children of 0.4, 0.6,
-  // 0.8 and 1.0 Å: 480, 439, 428, 427 M (ibuprofen 198, 182, 177, 177 M).
+  // Two levels: 3.2 Å cells gather their features from the atom hash and prune them;
+  // their 0.8 Å children, where queries look, prune the parent's lists again (the
+  // smaller the cell, the fewer features can be nearest for some point of it, but the
+  // more cells to set up; 0.8 Å was measured best).
   static constexpr double kCacheCell = 0.8;
   struct CacheSlot {
     std::unordered_map<long long, Local> cache, coarse_cache;
+    Local uncached;  // for a point beyond the keys' range, and a coarse cell's gathering
   };
   mutable CacheSlot slots[SesDistance::kCacheSlots];
 
+  // 21 bits per axis: cells within ±2^20 of the origin, ±838 km. ses_mesh works in
+  // the molecule's own frame, so only queries far from any atom come near the edge.
+  static constexpr long long kKeyHalfRange = 1 << 20;
   static long long cell_key(long long ix, long long iy, long long iz) {
-    return ((iz + (1 << 20)) << 42) | ((iy + (1 << 20)) << 21) | (ix + (1 << 20));
+    return ((iz + kKeyHalfRange) << 42) | ((iy + kKeyHalfRange) << 21) | (ix + kKeyHalfRange);
+  }
+  static bool has_key(const Vector3d& x) {
+    const double limit = (kKeyHalfRange - 8) * kCacheCell;  // the parent cell too
+    return std::abs(x.x()) < limit && std::abs(x.y()) < limit && std::abs(x.z()) < limit;
   }
 
   Local& cached(const Vector3d& x, int slot) const {
     auto& cache = slots[slot].cache;
     auto& coarse_cache = slots[slot].coarse_cache;
+    if (!has_key(x)) {  // (also NaN) not cached: the features of this point alone
+      gather(x, 0.0, &slots[slot].uncached);
+      return slots[slot].uncached;
+    }
     const long long ix = static_cast<long long>(std::floor(x.x() / kCacheCell));
     const long long iy = static_cast<long long>(std::floor(x.y() / kCacheCell));
     const long long iz = static_cast<long long>(std::floor(x.z() / kCacheCell));
@@ -176,20 +223,25 @@ struct SesDistance::Impl {
       const double h = 4 * kCacheCell;
       Vector3d centre = h * Vector3d(px + 0.5, py + 0.5, pz + 0.5);
       const double r = 0.5 * std::sqrt(3.0) * h;
-      gather(centre, r, &P);
-      prune(centre, r, P, &P);
+      Local& found = slots[slot].uncached;
+      gather(centre, r, &found);
+      prune(centre, r, found, &P);
       pit = coarse_cache.find(pkey);
     }
     Local& L = cache[key];
     Vector3d centre = kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
-    prune_child(centre, 0.5 * std::sqrt(3.0) * kCacheCell, pit->second, &L);
+    prune(centre, 0.5 * std::sqrt(3.0) * kCacheCell, pit->second, &L);
     return L;
   }
 
-  // The pruning of prune(), from the packed lists of a parent cell
-  // straight into the packed lists of a child (which keeps no index lists: no cell is
-  // pruned from it). The same features in the same order.
-  void prune_child(const Vector3d& q, double r, Local& in, Local* out) const {
+  // Keeps in `out` the features of `in` that can be nearest for some point within r of
+  // q: with D(q) exact, D(x) <= D(q) + r, so a feature farther than D(q) + 2r from q
+  // never wins. Every sphere containing a point of the cell passes the same test, so
+  // "deepest sphere" and "inside the SAS" stay exact. A sphere or circle whose nearest
+  // point is buried for the whole cell is dropped too (a sphere stays, as a
+  // non-candidate, for the depths). From packed lists into packed lists, in order: a
+  // coarse cell from what gather() found, a child cell from its parent.
+  void prune(const Vector3d& q, double r, Local& in, Local* out) const {
     SesQuery c = eval(q, in);
     const size_t n = in.ls.size();
     if (!c.has_probe) {
@@ -223,15 +275,15 @@ struct SesDistance::Impl {
       }
       out->lc.reserve(in.lc.size());
       for (const LocalCircle& ci : in.lc) {
-        // Distance from q to the circle, exactly.
-        Vector3d u = q - ci.centre;
-        const double along = u.dot(ci.axis);
-        Vector3d w = u - along * ci.axis;
-        const double wl = w.norm();
-        const double off = wl - ci.radius;
-        if (!(along * along + off * off < keep * keep)) continue;
-        if (wl > 2 * r && held(ci.centre + w * (ci.radius / wl), 2 * ci.radius * r / wl, ci.from, ci.to))
+        const CircleFoot f = circle_foot(q, ci.centre, ci.axis);
+        if (!(f.squared_distance(ci.radius) < keep * keep)) continue;
+        if (f.wl > 2 * r &&
+            held(ci.centre + f.w * (ci.radius / f.wl), 2 * ci.radius * r / f.wl, ci.from, ci.to))
           continue;
+        // A circle lies on both its spheres, so it is no nearer than either: if one
+        // was dropped the circle is out of reach too (only rounding at equality can
+        // keep it), and it must go with it.
+        if (index[ci.a] < 0 || index[ci.b] < 0) continue;
         LocalCircle kept = ci;
         kept.a = index[ci.a];
         kept.b = index[ci.b];
@@ -242,46 +294,6 @@ struct SesDistance::Impl {
     }
     out->d2.resize(out->ls.size());
     out->depth.resize(out->ls.size());
-  }
-
-  // Keeps in `out` the features of `in` that can be nearest for some point within r of
-  // q: with D(q) exact, D(x) <= D(q) + r, so a feature farther than D(q) + 2r from q
-  // never wins. Every sphere containing a point of the cell passes the same test, so
-  // "deepest sphere" and "inside the SAS" stay exact. `out` may be `in`.
-  void prune(const Vector3d& q, double r, Local& in, Local* out) const {
-    SesQuery c = eval(q, in);
-    if (!c.has_probe) {
-      if (out != &in) {
-        out->spheres = in.spheres;
-        out->circles = in.circles;
-        out->points = in.points;
-        finish_local(out);
-      }
-      return;
-    }
-    const double keep = (q - c.probe).norm() + 2 * r;
-    std::vector<int> spheres;
-    for (int i : in.spheres) {
-      const double len = (q - s[i].c).norm();
-      if (std::abs(len - s[i].R) < keep) spheres.push_back(i);
-    }
-    std::vector<int> circ;
-    for (int c : in.circles) {
-      const Circle& ci = circles[c];
-      // Distance from q to the circle, exactly.
-      Vector3d u = q - ci.centre;
-      const double along = u.dot(ci.axis);
-      const double across = (u - along * ci.axis).norm();
-      const double off = across - ci.radius;
-      if (along * along + off * off < keep * keep) circ.push_back(c);
-    }
-    std::vector<int> pts;
-    for (int t : in.points)
-      if ((q - points[t].p).norm() < keep) pts.push_back(t);
-    out->spheres = std::move(spheres);
-    out->circles = std::move(circ);
-    out->points = std::move(pts);
-    finish_local(out);
   }
 
   // The features within `limit` (default reach) of some point within radius of q.
@@ -295,14 +307,25 @@ struct SesDistance::Impl {
     });
     std::sort(L->spheres.begin(), L->spheres.end());
     for (int i : L->spheres) {
+      // A circle lies on its second sphere j too: if j is not within R_j + r of q, no
+      // point of the circle is within r, so the circle is out of reach as well (and
+      // eval() could not look up j's depth).
       for (int c : circles_of[i])
-        if ((q - circles[c].centre).norm() < circles[c].radius + r) L->circles.push_back(c);
+        if ((q - circles[c].centre).norm() < circles[c].radius + r &&
+            has_sphere(L->spheres, circles[c].j))
+          L->circles.push_back(c);
       for (int p : points_of[i])
         if ((q - points[p].p).norm() < r) L->points.push_back(p);
     }
     finish_local(L);
   }
 
+  static bool has_sphere(const std::vector<int>& sorted, int i) {
+    return std::binary_search(sorted.begin(), sorted.end(), i);
+  }
+
+  // Every circle kept must have both its spheres kept (gather() and prune() see to it):
+  // eval() reads their depths by local index.
   void finish_local(Local* L) const {
     const size_t n = L->spheres.size();
     L->ls.resize(n);
@@ -314,8 +337,10 @@ struct SesDistance::Impl {
       L->ls[a] = {sp.c, sp.R, sp.R2, sp.candidate, sphere_buriers[i], sphere_buriers[i + 1], i};
     }
     auto local_index = [&](int i) {
-      return static_cast<int>(std::lower_bound(L->spheres.begin(), L->spheres.end(), i) -
-                              L->spheres.begin());
+      const auto it = std::lower_bound(L->spheres.begin(), L->spheres.end(), i);
+      if (it == L->spheres.end() || *it != i)
+        throw std::logic_error("SES distance: a circle kept without its sphere");
+      return static_cast<int>(it - L->spheres.begin());
     };
     L->lc.resize(L->circles.size());
     for (size_t c = 0; c < L->circles.size(); ++c) {
@@ -404,13 +429,11 @@ struct SesDistance::Impl {
     for (const LocalCircle& ci : L.lc) {
       // The circle lies on both its spheres: it is no nearer than either surface.
       if (std::max(std::abs(depth[ci.a]), std::abs(depth[ci.b])) >= best) continue;
-      Vector3d u = x - ci.centre;
-      Vector3d w = u - u.dot(ci.axis) * ci.axis;
-      const double wl = w.norm();
+      const CircleFoot f = circle_foot(x, ci.centre, ci.axis);
       // On the axis every point of the circle is as near: any exposed one will do, and
       // if the one tried is buried, an exposed arc ends in a triple point as near.
-      Vector3d p = wl < 1e-12 ? Vector3d(ci.centre + ci.radius * ci.axis.unitOrthogonal())
-                              : Vector3d(ci.centre + w * (ci.radius / wl));
+      Vector3d p = f.wl < 1e-12 ? Vector3d(ci.centre + ci.radius * ci.axis.unitOrthogonal())
+                                : Vector3d(ci.centre + f.w * (ci.radius / f.wl));
       const double d = (x - p).norm();
       if (d < best && !buried_first(p) && !buried_by(p, ci.from, ci.to)) {
         best = d;
@@ -444,6 +467,18 @@ struct SesDistance::Impl {
     for (const auto& a : s) max_R = std::max(max_R, a.R);
     hash.cell = std::max(2.0, max_R);
     hash.build(s);
+    // Counted before anything is allocated for them: atoms repeated on top of each
+    // other make the lists (and the burial tests) grow as n^2.
+    double overlaps = 0;
+    for (int i = 0; i < n; ++i)
+      hash.around(s[i].c, s[i].R + max_R, [&](int j) {
+        if (j != i && (s[i].c - s[j].c).norm() < s[i].R + s[j].R) ++overlaps;
+      });
+    if (overlaps > kMaxOverlaps)
+      throw std::invalid_argument(
+          "the atoms' spheres overlap " + format_number(overlaps / 2) + " times (" +
+          format_number(overlaps / n) + " per atom; a molecule has about 20, the limit is " +
+          format_number(kMaxOverlaps / 2) + " in all): are atoms repeated on top of each other?");
     nbr.assign(n, {});
     std::vector<char> contained(n, 0);
     for (int i = 0; i < n; ++i) {
@@ -545,7 +580,7 @@ struct SesDistance::Impl {
     };
     sphere_buriers.assign(1, 0);
     for (int i = 0; i < n; ++i) {
-      pack(nbr[i]);
+      if (!contained[i]) pack(nbr[i]);  // a contained sphere is never a candidate
       sphere_buriers.push_back(static_cast<int>(buriers.size()));
     }
     circle_buriers.assign(1, static_cast<int>(buriers.size()));
@@ -564,21 +599,13 @@ struct SesDistance::Impl {
 SesDistance::SesDistance(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
                          double probe_radius, double band)
     : impl_(std::make_unique<Impl>()) {
-  if (centres.empty()) throw std::invalid_argument("the molecule has no atoms");
-  if (centres.size() != radii.size())
-    throw std::invalid_argument("coordinates and radii differ in length");
-  if (!(probe_radius > 0) || !std::isfinite(probe_radius))
-    throw std::invalid_argument("probe radius must be > 0 Å");
-  if (!(band > 0)) throw std::invalid_argument("band must be > 0 Å");
+  validate_atoms(centres, radii, probe_radius);
+  if (!(band > 0) || !std::isfinite(band)) throw std::invalid_argument("band must be > 0 Å");
   impl_->rp = probe_radius;
   impl_->band = band;
   impl_->reach = probe_radius + band;
   impl_->s.resize(centres.size());
   for (size_t i = 0; i < centres.size(); ++i) {
-    if (!centres[i].allFinite())
-      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
-    if (!(radii[i] > 0) || !std::isfinite(radii[i]))
-      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has radius <= 0");
     auto& sp = impl_->s[i];
     sp.c = centres[i];
     sp.R = radii[i] + probe_radius;
@@ -664,6 +691,11 @@ bool SesDistance::project(const Vector3d& x, Vector3d* on_surface, Vector3d* nor
 double SesDistance::probe_radius() const { return impl_->rp; }
 double SesDistance::band() const { return impl_->band; }
 int SesDistance::n_atoms() const { return static_cast<int>(impl_->s.size()); }
+bool SesDistance::exposed(int atom) const {
+  if (atom < 0 || atom >= n_atoms())
+    throw std::invalid_argument("atom index out of range: " + std::to_string(atom));
+  return impl_->s[atom].candidate;
+}
 int SesDistance::n_exposed_circles() const { return static_cast<int>(impl_->circles.size()); }
 int SesDistance::n_exposed_vertices() const { return static_cast<int>(impl_->points.size()); }
 
