@@ -158,32 +158,47 @@ struct SesDistance::Impl {
     return ((iz + (1 << 20)) << 42) | ((iy + (1 << 20)) << 21) | (ix + (1 << 20));
   }
 
-  Local& cached(const Vector3d& x, int slot) const {
-    auto& cache = slots[slot].cache;
+  // The 3.2 Å cell holding the 0.8 Å cell (ix, iy, iz): floor division by four, also
+  // for negative indices.
+  Local& parent(long long ix, long long iy, long long iz, int slot) const {
     auto& coarse_cache = slots[slot].coarse_cache;
-    const long long ix = static_cast<long long>(std::floor(x.x() / kCacheCell));
-    const long long iy = static_cast<long long>(std::floor(x.y() / kCacheCell));
-    const long long iz = static_cast<long long>(std::floor(x.z() / kCacheCell));
-    const long long key = cell_key(ix, iy, iz);
-    auto it = cache.find(key);
-    if (it != cache.end()) return it->second;
-    // The parent: floor division by four, also for negative indices.
     const long long px = ix >> 2, py = iy >> 2, pz = iz >> 2;
     const long long pkey = cell_key(px, py, pz);
     auto pit = coarse_cache.find(pkey);
-    if (pit == coarse_cache.end()) {
-      Local& P = coarse_cache[pkey];
-      const double h = 4 * kCacheCell;
-      Vector3d centre = h * Vector3d(px + 0.5, py + 0.5, pz + 0.5);
-      const double r = 0.5 * std::sqrt(3.0) * h;
-      gather(centre, r, &P);
-      prune(centre, r, P, &P);
-      pit = coarse_cache.find(pkey);
-    }
+    if (pit != coarse_cache.end()) return pit->second;
+    Local& P = coarse_cache[pkey];
+    const double h = 4 * kCacheCell;
+    Vector3d centre = h * Vector3d(px + 0.5, py + 0.5, pz + 0.5);
+    const double r = 0.5 * std::sqrt(3.0) * h;
+    gather(centre, r, &P);
+    prune(centre, r, P, &P);
+    return P;
+  }
+
+  static long long cell_index(double v) { return static_cast<long long>(std::floor(v / kCacheCell)); }
+
+  Local& cached(const Vector3d& x, int slot) const {
+    auto& cache = slots[slot].cache;
+    const long long ix = cell_index(x.x()), iy = cell_index(x.y()), iz = cell_index(x.z());
+    const long long key = cell_key(ix, iy, iz);
+    auto it = cache.find(key);
+    if (it != cache.end()) return it->second;
+    Local& P = parent(ix, iy, iz, slot);
     Local& L = cache[key];
     Vector3d centre = kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
-    prune_child(centre, 0.5 * std::sqrt(3.0) * kCacheCell, pit->second, &L);
+    prune_child(centre, 0.5 * std::sqrt(3.0) * kCacheCell, P, &L);
     return L;
+  }
+
+  // For scattered queries: the 0.8 Å cell where one is set up already, else its parent,
+  // whose longer lists cost a query a few times what the child's do, but far less than
+  // setting up a child that no second query may visit.
+  Local& sparse(const Vector3d& x, int slot) const {
+    auto& cache = slots[slot].cache;
+    const long long ix = cell_index(x.x()), iy = cell_index(x.y()), iz = cell_index(x.z());
+    auto it = cache.find(cell_key(ix, iy, iz));
+    if (it != cache.end()) return it->second;
+    return parent(ix, iy, iz, slot);
   }
 
   // The pruning of prune(), from the packed lists of a parent cell
@@ -601,6 +616,12 @@ SesQuery SesDistance::query_cached(const Vector3d& x, int slot) const {
   if (slot < 0 || slot >= kCacheSlots)
     throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
   return impl_->eval(x, impl_->cached(x, slot));
+}
+
+SesQuery SesDistance::query_sparse(const Vector3d& x, int slot) const {
+  if (slot < 0 || slot >= kCacheSlots)
+    throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
+  return impl_->eval(x, impl_->sparse(x, slot));
 }
 
 int SesDistance::nearest_atom(const Vector3d& x) const {

@@ -362,6 +362,23 @@ TEST_F(SyntheticSes, CachedQueryIsTheQuery) {
   EXPECT_LT(worst, 1e-12);
 }
 
+TEST_F(SyntheticSes, SparseQueryIsTheQuery) {
+  // The sparse query reads a 0.8 Å cell where one is set up and the 3.2 Å cell around it
+  // elsewhere: either way the value, probe position and atom of the query. Slot 1 first
+  // (no small cells), then slot 0 once query_cached has set some up.
+  const SesDistance& f = *this->f;
+  const std::vector<Vector3d> pts = points_near_atoms(x, 5000, 3.0, 13);
+  for (size_t i = 0; i < pts.size(); i += 3) f.query_cached(pts[i], 0);
+  for (int slot : {1, 0})
+    for (const Vector3d& p : pts) {
+      const SesQuery q = f.query(p), s = f.query_sparse(p, slot);
+      ASSERT_NEAR(q.value, s.value, 1e-12);
+      ASSERT_EQ(q.has_probe, s.has_probe);
+      ASSERT_EQ(q.atom, s.atom);
+      if (q.has_probe) ASSERT_LT((q.probe - s.probe).norm(), 1e-9);
+    }
+}
+
 TEST(SesDistance, ProjectionFromTheSolventSideOfACreaseIsOnTheSurfaceOrRefused) {
   // Regression (7Q27_8KC, 7QF4_RBF): from the solvent side of a crease the point at r_p
   // from the nearest probe position lies where a second position is nearer, 0.01-0.03 Å

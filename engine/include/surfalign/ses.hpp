@@ -47,6 +47,10 @@ class SesDistance {
   // [0, kCacheSlots): calls with different slots may run in parallel, calls with the
   // same slot may not. The value does not depend on the slot.
   SesQuery query_cached(const Eigen::Vector3d& x, int slot = 0) const;
+  // The same value through the same caches, for queries scattered a few per small cell
+  // (points of another molecule): the cell a query shares with no other is not set up,
+  // the query reads the larger cell around it instead.
+  SesQuery query_sparse(const Eigen::Vector3d& x, int slot = 0) const;
   double signed_distance(const Eigen::Vector3d& x) const { return query(x).value; }
 
   // Nearest point on the SES to x (x within the band); the outward unit normal there.
