@@ -356,7 +356,7 @@ struct Aligner::Impl {
       std::vector<int32_t> region;
       region.reserve(sol->match.pairs.size());
       for (const auto& pq : sol->match.pairs) region.push_back(pq.second);
-      sol->fit = detail::fit_to_surface(*ref_surface.ses, lease.slot(), pr.probe, pr.surface.area, region,
+      sol->fit = detail::fit_to_surface(ref_surface, lease.slot(), pr.probe, pr.surface.area, region,
                                         sol->match.T, o);
       Match m;
       pr.matcher.match(sol->fit.T, nullptr, pr.n_full, &m);

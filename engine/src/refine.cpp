@@ -35,16 +35,55 @@ constexpr int kMinFitPoints = 6;
 // farthest-point subset): the exact surface, not their number, sets the precision, and
 // each costs a distance query a round.
 constexpr int kMaxFitPoints = 24;
+// Å: beyond() decides "deeper than the cut" with this to spare, so rounding never drops
+// a point the exact query would keep.
+constexpr double kBoundSlack = 1e-9;
 
 double sqr(double x) { return x * x; }
+
+// Whether y is surely farther than `cut` from the SES, or outside the SAS, from the atoms
+// alone: outside every SAS sphere the query finds no probe position (the sphere test is
+// the one SesDistance makes), and a point deeper than d in a van der Waals sphere is at
+// least d inside the SES (no probe centre comes nearer than r_i + r_p to atom i). Those
+// points count neither in the fit nor in the score, and a query costs far more.
+bool beyond(const ExactSurface& surface, const Eigen::Vector3d& y, double cut) {
+  bool in_sas = false;
+  for (const ExactSurface::Atom& a : surface.atoms) {
+    const double d2 = (y - a.c).squaredNorm();
+    if (d2 < a.R2) {
+      in_sas = true;
+      const double deep = a.r - cut - kBoundSlack;
+      if (deep > 0.0 && d2 < deep * deep) return true;
+    }
+  }
+  return !in_sas;
+}
+
+// The atom whose SAS sphere holds x deepest, as SesDistance::nearest_atom_cached finds
+// it (same order, same arithmetic), without the cell of the query cache it would set up
+// for x, a closest point that few other queries come near.
+int nearest_atom(const ExactSurface& surface, const Eigen::Vector3d& x) {
+  double deepest = 0.0, nearest = std::numeric_limits<double>::infinity();
+  int atom = -1, outside = -1;
+  for (size_t a = 0; a < surface.atoms.size(); ++a) {
+    const ExactSurface::Atom& at = surface.atoms[a];
+    const double d2 = (x - at.c).squaredNorm(), len = std::sqrt(d2);
+    if (len - at.R < nearest) nearest = len - at.R, outside = static_cast<int>(a);  // nearest_atom()
+    if (d2 >= at.R2) continue;
+    if (at.R - len > deepest) deepest = at.R - len, atom = static_cast<int>(a);
+  }
+  return atom >= 0 ? atom : outside;
+}
 
 // The closest point s of the surface to y and the outward normal m there, from the
 // nearest probe position; false where y is beyond the band or outside the SAS. Unlike
 // SesDistance::project() it does not test that the closest point is unique (a second
 // query): next to a crease either side's normal serves the fit and the score alike.
+// The points of another molecule come a few to a cell of the query cache, so they take
+// the sparse query.
 bool closest(const SesDistance& surface, const Eigen::Vector3d& y, int slot, Eigen::Vector3d* s,
              Eigen::Vector3d* m) {
-  const SesQuery q = surface.query_cached(y, slot);
+  const SesQuery q = surface.query_sparse(y, slot);
   if (!q.has_probe) return false;
   const Eigen::Vector3d to_probe = q.probe - y;
   const double len = to_probe.norm();
@@ -64,6 +103,10 @@ ExactSurface exact_surface(const SurfaceDescriptor& d, const AlignOptions& o, bo
     s.area.assign(d.points.size(), 1.0);
   for (double a : s.area) s.total_area += a;
   if (d.ses_atoms.empty() || !(d.probe_radius > 0.0)) return s;
+  for (size_t a = 0; a < d.ses_atoms.size(); ++a) {
+    const double R = d.ses_radii[a] + d.probe_radius;
+    s.atoms.push_back({d.ses_atoms[a], d.ses_radii[a], R, R * R});
+  }
   if (with_ses)
     s.ses = std::make_unique<SesDistance>(d.ses_atoms, d.ses_radii, d.probe_radius,
                                           std::max(o.surface_cut, o.contact_tolerance) + kBandMargin);
@@ -110,7 +153,7 @@ SlotPool::Lease::~Lease() {
   pool_.freed_.notify_one();
 }
 
-SurfaceFit fit_to_surface(const SesDistance& surface, int slot, const PointSet& probe,
+SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, const PointSet& probe,
                           const std::vector<double>& area, const std::vector<int32_t>& region,
                           const Rigid& T0, const AlignOptions& o) {
   SurfaceFit f;
@@ -147,7 +190,7 @@ SurfaceFit fit_to_surface(const SesDistance& surface, int slot, const PointSet& 
     for (int32_t q : fitted) {
       const Eigen::Vector3d y = f.T(probe.x[q]);
       Eigen::Vector3d s, m;
-      if (!closest(surface, y, slot, &s, &m)) continue;
+      if (beyond(surface, y, o.surface_cut) || !closest(*surface.ses, y, slot, &s, &m)) continue;
       const Eigen::Vector3d d = y - s;
       if (d.squaredNorm() > cut2) continue;
       if (normals && m.dot(f.T.R * probe.n[q]) < cos_cut) continue;
@@ -194,14 +237,14 @@ double covered(const ExactSurface& other, int slot, const PointSet& pts, const E
   for (int i = 0; i < pts.size(); ++i) {
     const Eigen::Vector3d y = M(pts.x[i]);
     Eigen::Vector3d s, m;
-    if (!closest(surface, y, slot, &s, &m)) continue;
+    if (beyond(other, y, o.contact_tolerance) || !closest(surface, y, slot, &s, &m)) continue;
     const double d2 = (y - s).squaredNorm();
     if (d2 >= tau2) continue;
     double w = area[i] * (1.0 - d2 / tau2);
     if (!pts.n.empty()) w *= std::max(0.0, m.dot(M.R * pts.n[i]));
     if (!(w > 0.0)) continue;
     if (classes && !own.point_class.empty() && !other.atom_class.empty() &&
-        !classes_compatible(own.point_class[i], other.atom_class[surface.nearest_atom_cached(s, slot)]))
+        !classes_compatible(own.point_class[i], other.atom_class[nearest_atom(other, s)]))
       continue;
     sum += w;
   }

@@ -27,6 +27,13 @@ struct ExactSurface {
   // the sampling; and per point, the class of its nearest atom.
   std::vector<uint8_t> atom_class;
   std::vector<uint8_t> point_class;
+  // The SES's atoms, for bounds a query need not be made for: (centre, van der Waals
+  // radius, SAS radius and its square), in SesDistance's order and arithmetic.
+  struct Atom {
+    Eigen::Vector3d c;
+    double r, R, R2;
+  };
+  std::vector<Atom> atoms;
 };
 // with_ses: build the distance function (its band covers every query made of it).
 ExactSurface exact_surface(const SurfaceDescriptor& d, const AlignOptions& o, bool with_ses);
@@ -61,9 +68,9 @@ struct SurfaceFit {
   double rmsd = 0.0;   // Å, their RMS point-to-surface distance at T
 };
 
-// Point-to-plane ICP of the probe's points `region` (moved by T0) onto `surface`, each
-// point weighted by its area.
-SurfaceFit fit_to_surface(const SesDistance& surface, int slot, const PointSet& probe,
+// Point-to-plane ICP of the probe's points `region` (moved by T0) onto `surface` (which
+// must have its ses), each point weighted by its area.
+SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, const PointSet& probe,
                           const std::vector<double>& area, const std::vector<int32_t>& region,
                           const Rigid& T0, const AlignOptions& o);
 
