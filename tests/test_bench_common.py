@@ -12,7 +12,6 @@ from conftest import REPO, random_rigid_motion
 SCRIPTS = REPO / "scripts"
 SHARED = {"median", "versions", "random_motion", "machine"}
 # bench_align.py is being extended under issue 11, which folds its copies in.
-NOT_YET = {"bench_align.py"}
 
 
 def _bench_common():
@@ -25,8 +24,6 @@ def _bench_common():
 @pytest.mark.parametrize("script", sorted(p.name for p in SCRIPTS.glob("*.py")
                                           if p.name != "bench_common.py"))
 def test_benchmark_helpers_written_once_in_bench_common(script):
-    if script in NOT_YET:
-        pytest.skip(f"{script}: its copies are folded in by issue 11")
     tree = ast.parse((SCRIPTS / script).read_text())
     own = {node.name for node in tree.body if isinstance(node, ast.FunctionDef)}
     assert not own & (SHARED - {"versions"}), own & SHARED
