@@ -52,10 +52,12 @@ def test_demo_aligns_the_core_back_onto_its_place(tmp_path):
     proc = run_surfalign("demo", "--out", out, "--quiet")
     assert proc.returncode == 0, proc.stderr
     line = next(l for l in proc.stdout.splitlines() if l.startswith("gefitinib_core -> "))
-    score, rmsd, matched, to_true_place, seconds = map(float, line.split()[3:])
+    tversky, score, rmsd, matched, to_true_place, seconds = map(float, line.split()[3:])
     assert 0 < score <= 1 and matched >= 3 and to_true_place < 1.0
+    assert 0 < tversky <= 1
     (mol,) = [m for m in Chem.SDMolSupplier(str(out / "aligned_core.sdf"), removeHs=False)]
     assert float(mol.GetProp("surfalign_score")) == pytest.approx(score, abs=1e-3)
+    assert float(mol.GetProp("surfalign_tversky")) == pytest.approx(tversky, abs=1e-3)
     assert mol.GetProp("surfalign_reference") == "gefitinib"
     # the page and the picture of the matched regions, their paths said
     for name in ("alignment.html", "alignment.png"):

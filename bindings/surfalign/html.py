@@ -104,12 +104,13 @@ def _stick_traces(st, name, group, scene, visible, width, legend):
 
 
 def _label(a: Alignment) -> str:
-    return f"{a.probe.name} · pose {a.rank} · score {a.score:.3f}"
+    return f"{a.probe.name} · pose {a.rank} · similarity {a.similarity:.3f}"
 
 
 def _title(a: Alignment) -> str:
     return (f"{html.escape(a.probe.name)} on {html.escape(a.reference.name)}: pose {a.rank}, "
-            f"score {a.score:.3f}, rmsd {a.rmsd:.2f} Å, {a.n_matched} matched points")
+            f"similarity {a.similarity:.3f}, tversky {a.tversky:.3f} (paper's score "
+            f"{a.score:.3f}), rmsd {a.rmsd:.2f} Å, {a.n_matched} matched points")
 
 
 SCENES = ("scene", "scene2", "scene3")        # reference surface, probe surface, sticks

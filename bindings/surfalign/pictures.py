@@ -385,9 +385,9 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
         for ax in axes:
             _set_limits(ax, xy, 0.02)
         fig.text(0.5, top - 12 * px / height,
-                 f"{a.probe.name}, pose {a.rank}: score {a.score:.3f}, rmsd {a.rmsd:.2f} Å, "
-                 f"{a.n_matched} of {min(reference.n_points, a.probe.n_points)} points "
-                 "matched", ha="center", va="center", fontsize=15, color="0.15")
+                 f"{a.probe.name}, pose {a.rank}: similarity {a.similarity:.3f}, tversky "
+                 f"{a.tversky:.3f} (paper's score {a.score:.3f}), {a.n_matched} of "
+                 f"{min(reference.n_points, a.probe.n_points)} points matched", ha="center", va="center", fontsize=15, color="0.15")
         if row == 0:
             for k, caption in enumerate(captions):
                 fig.text(0.01 + k * 0.33 + 0.155, top - 38 * px / height, caption,

@@ -103,7 +103,7 @@ def align_core(molecules, out_dir: str):
     t0 = time.perf_counter()
     best = align(ligand, core, top=1)
     seconds = time.perf_counter() - t0
-    print(f"\n{'alignment':<28} {'score':>6} {'rmsd/Å':>7} {'matched':>7} "
+    print(f"\n{'alignment':<28} {'tversky':>7} {'score':>6} {'rmsd/Å':>7} {'matched':>7} "
           f"{'atoms to true place/Å':>22} {'seconds':>8}")
     if not best:
         print(f"{core.name + ' -> ' + ligand.name:<28} no alignment found")
@@ -115,8 +115,8 @@ def align_core(molecules, out_dir: str):
     placed = x @ a.transform[:3, :3].T + a.transform[:3, 3]
     true_place = x @ truth[:9].reshape(3, 3).T + truth[9:]
     error = float(np.sqrt(((placed - true_place) ** 2).sum(axis=1).mean()))
-    print(f"{core.name + ' -> ' + ligand.name:<28} {a.score:>6.3f} {a.rmsd:>7.2f} "
-          f"{a.n_matched:>7} {error:>22.2f} {seconds:>8.2f}")
+    print(f"{core.name + ' -> ' + ligand.name:<28} {a.tversky:>7.3f} {a.score:>6.3f} "
+          f"{a.rmsd:>7.2f} {a.n_matched:>7} {error:>22.2f} {seconds:>8.2f}")
     paths = [os.path.join(out_dir, name) for name in ALIGNMENT_FILES]
     write_text(paths[0], sdf_block(a, ligand.name))
     from ..html import write_alignment_html         # plotly and matplotlib only here
