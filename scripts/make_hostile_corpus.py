@@ -74,7 +74,7 @@ def build():
     case("probe_0.05.xyzr", xyzr(rows), "error",
          "a probe below the mesh edge gave half the vertices and +21 % volume",
          message="probe radius 0.05", args=["--probe", "0.05"],
-         exit={"surfalign-engine": 2})
+         exit={"surfalign-engine": 2, "surfalign": 2})
     case("two_atoms_1e5_apart.xyzr", xyzr([(0, 0, 0, CARBON), (1e5, 0, 0, CARBON)]), "ok",
          "was 'internal error: MemoryError' in Python: two separate spheres",
          check={"area": [2 * sphere_area(CARBON), 0.005]})

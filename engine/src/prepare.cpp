@@ -1,4 +1,5 @@
 #include "surfalign/prepare.hpp"
+#include "surfalign/validate.hpp"
 
 #include "surfalign/properties.hpp"
 #include "surfalign/ses.hpp"
@@ -94,29 +95,6 @@ const std::vector<PrepareOptionField>& prepare_option_fields() {
   return fields;
 }
 
-void validate(const PrepareOptions& o) {
-  auto positive = [](double v, const char* name) {
-    if (!(v > 0) || !std::isfinite(v))
-      throw std::invalid_argument(std::string(name) + " must be > 0, not " + shortest(v));
-  };
-  positive(o.probe_radius, "probe_radius");
-  positive(o.vertex_density, "vertex_density");
-  positive(o.spacing, "spacing");
-  positive(o.curvature_radius, "curvature_radius");
-  if (!(o.point_density >= 0) || !std::isfinite(o.point_density))
-    throw std::invalid_argument("point_density must be >= 0 (0: from spacing), not " +
-                                shortest(o.point_density));
-  if (o.remesh_iterations < 0) throw std::invalid_argument("remesh_iterations must be >= 0");
-  if (o.relaxation_iterations < 0) throw std::invalid_argument("relaxation_iterations must be >= 0");
-  if (o.threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
-  if (o.init != "metis" && o.init != "farthest_point")
-    throw std::invalid_argument("init must be 'metis' or 'farthest_point', not '" + o.init + "'");
-  const auto& typings = atom_typings();
-  if (std::find(typings.begin(), typings.end(), o.atom_typing) == typings.end())
-    throw std::invalid_argument("atom_typing must be one of pharmacophore, element, any, not '" +
-                                o.atom_typing + "'");
-}
-
 std::string fingerprint(const PrepareOptions& o) {
   std::string s = std::string("surfalign ") + SURFALIGN_VERSION;
   for (const PrepareOptionField& f : prepare_option_fields()) {
@@ -150,6 +128,22 @@ PointOptions point_options(const PrepareOptions& o) {
   p.init = o.init == "farthest_point" ? PointInit::farthest_point : PointInit::metis;
   p.seed = o.seed;
   return p;
+}
+
+// The surface and point options are checked by their stages' own rules
+// (surfalign/validate.hpp), so a range is written once; here only what is prepare()'s.
+void validate(const PrepareOptions& o) {
+  validate(surface_options(o));
+  validate(point_options(o));
+  if (!(o.curvature_radius > 0) || !std::isfinite(o.curvature_radius))
+    throw std::invalid_argument("curvature_radius must be > 0 Å, not " + shortest(o.curvature_radius));
+  if (o.threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
+  if (o.init != "metis" && o.init != "farthest_point")
+    throw std::invalid_argument("init must be 'metis' or 'farthest_point', not '" + o.init + "'");
+  const auto& typings = atom_typings();
+  if (std::find(typings.begin(), typings.end(), o.atom_typing) == typings.end())
+    throw std::invalid_argument("atom_typing must be one of pharmacophore, element, any, not '" +
+                                o.atom_typing + "'");
 }
 
 int thread_count(int threads) {

@@ -88,6 +88,17 @@ def add_surface_options(parser: argparse.ArgumentParser) -> None:
                              "Hege 2006)")
 
 
+def check_preparation_options(**options) -> None:
+    """The engine's range checks on the preparation options (probe radius, mesh
+    density, spacing, ...), said before any work as a usage error (exit 2), as
+    surfalign-engine says them."""
+    from .. import _engine
+    try:
+        _engine.fingerprint(**options)      # validates them as prepare() would
+    except (ValueError, TypeError) as e:
+        raise UsageError(one_line(e)) from None
+
+
 def check_outputs(args, files=(), directories=(), inputs=()) -> None:
     """Every output can be written, or a UsageError before any work: files as
     (path, extensions or None), directories as paths (created if needed); with

@@ -12,6 +12,7 @@ from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_surface_options, add_threads_option, check_outputs,
+                      check_preparation_options,
                       error_record, no_readable_input, one_line, planned_files,
                       positive_float, positive_int, read_inputs, reading_options,
                       record_messages, too_many_atoms)
@@ -283,6 +284,7 @@ def run(args) -> int:
     options = engine_options(args)
     prep = {"spacing": args.spacing, "probe_radius": args.probe_radius,
             "vertex_density": args.vertex_density}
+    check_preparation_options(**prep)
     record, more = _reference_record(args, reporter)
     molecules, errors = read_inputs(args.probes, reporter, **reading_options(args))
     if not molecules:

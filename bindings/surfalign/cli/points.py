@@ -9,6 +9,7 @@ from ..files import write_json
 from ..points import hexagonal_density
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
                       add_surface_options, add_threads_option, api_default, check_outputs,
+                      check_preparation_options,
                       error_record, no_readable_input, planned_files, positive_float,
                       read_inputs, reading_options, whole_number)
 from .surface import build_surfaces
@@ -125,6 +126,8 @@ def run(args) -> int:
         how_many = {"spacing": spacing}
         density = hexagonal_density(spacing)
     options = {"max_iterations": args.max_iterations}
+    check_preparation_options(probe_radius=args.probe_radius, vertex_density=args.vertex_density,
+                              relaxation_iterations=args.max_iterations, **how_many)
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
     if not molecules:

@@ -9,6 +9,7 @@ from ..files import write_json
 from ..surface import ses_surface
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
                       add_surface_options, add_threads_option, check_outputs,
+                      check_preparation_options,
                       error_record, no_readable_input, planned_files, read_inputs,
                       reading_options)
 
@@ -128,6 +129,7 @@ def run(args) -> int:
     # Outputs are checked before any work, so a long run never ends in "cannot write".
     check_outputs(args, files=[(args.json, None)], directories=[args.mesh_out],
                   inputs=args.inputs)
+    check_preparation_options(probe_radius=args.probe_radius, vertex_density=args.vertex_density)
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
     if not molecules:
