@@ -1,6 +1,7 @@
 #include "surfalign/points.hpp"
 #include "surfalign/validate.hpp"
 
+#include "stopwatch.hpp"
 #include "embree_scene.hpp"
 #include "face_graph.hpp"
 #include "metis_partition.hpp"
@@ -24,11 +25,8 @@ using detail::SurfaceHit;
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
+using detail::Clock;
+using detail::seconds_since;
 
 std::string fmt(double x) {
   char buf[32];

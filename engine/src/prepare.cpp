@@ -4,6 +4,8 @@
 #include "surfalign/properties.hpp"
 #include "surfalign/ses.hpp"
 
+#include "stopwatch.hpp"
+
 #include <algorithm>
 #include <atomic>
 #include <charconv>
@@ -16,11 +18,8 @@ namespace surfalign {
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
+using detail::Clock;
+using detail::seconds_since;
 
 std::string shortest(double x) {
   char buf[32];
