@@ -17,6 +17,7 @@ namespace {
 
 using IntsIn = nb::ndarray<const int32_t, nb::shape<-1>, nb::c_contig, nb::device::cpu>;
 using TransformIn = nb::ndarray<const double, nb::shape<4, 4>, nb::c_contig, nb::device::cpu>;
+using TransformsIn = nb::ndarray<const double, nb::shape<-1, 4, 4>, nb::c_contig, nb::device::cpu>;
 
 constexpr const char* kKeys[] = {"points",    "normals",       "point_class", "potential",
                                  "lipophilicity", "shape_index", "atom_xyz",    "atom_type",
@@ -296,6 +297,45 @@ void add_alignment(nb::module_& m) {
            "One matching under transform, no refit.")
       .def("refine", pose_method<&Aligner::refine>, nb::arg("probe"), nb::arg("transform"),
            "Matching and refit iterated from transform.")
+      .def(
+          "overlap",
+          [](const Aligner& self, nb::handle probe, const TransformsIn& transforms) {
+            // a bound descriptor is read in place: no copy per call
+            SurfaceDescriptor copy;
+            const SurfaceDescriptor* p = nullptr;
+            if (nb::isinstance<SurfaceDescriptor>(probe)) {
+              p = &nb::cast<const SurfaceDescriptor&>(probe);
+            } else if (nb::isinstance<PreparedSurface>(probe)) {
+              p = &nb::cast<const PreparedSurface&>(probe).descriptor;
+            } else {
+              copy = descriptor_of(probe, "the probe");
+              p = &copy;
+            }
+            std::vector<Eigen::Matrix4d> ts(transforms.shape(0));
+            for (size_t k = 0; k < ts.size(); ++k)
+              for (int i = 0; i < 4; ++i)
+                for (int j = 0; j < 4; ++j) ts[k](i, j) = transforms.data()[16 * k + 4 * i + j];
+            std::vector<SurfaceOverlap> v;
+            {
+              nb::gil_scoped_release release;
+              v = self.overlap(*p, ts);
+            }
+            const size_t n = v.size();
+            std::vector<double> sim(n), tv(n), shared(n);
+            for (size_t k = 0; k < n; ++k) {
+              sim[k] = v[k].similarity;
+              tv[k] = v[k].tversky;
+              shared[k] = v[k].shared_area;
+            }
+            nb::dict d;
+            d["similarity"] = to_numpy(std::move(sim), {n});
+            d["tversky"] = to_numpy(std::move(tv), {n});
+            d["shared_area"] = to_numpy(std::move(shared), {n});
+            return d;
+          },
+          nb::arg("probe"), nb::arg("transforms"),
+          "The final score of probe under each transform (k, 4, 4): a dict of (k,) arrays\n"
+          "similarity, tversky and shared_area (Å²), as surface_overlap gives them.")
       .def_prop_ro("options", [](const Aligner& self) { return options_to_dict(self.options()); })
       .def_prop_ro("n_points", [](const Aligner& self) { return self.reference().points.size(); });
 }

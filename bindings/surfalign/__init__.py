@@ -14,6 +14,7 @@ from importlib.metadata import PackageNotFoundError, version as _version
 
 from .align import (Aligner, Alignment, PreparedMolecule, align, align_defaults, apply_transform,
                     prepare, prepare_defaults, prepare_many)
+from .multi import MultipleAlignment, multi, multi_defaults
 from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
 from .points import SurfacePoints, farthest_point_sample, uniform_points
 from .surface import Surface, ses_signed_distance, ses_surface
@@ -27,6 +28,7 @@ except PackageNotFoundError:                # pragma: no cover - not installed
 __all__ = [
     "Aligner", "Alignment", "PreparedMolecule", "align", "align_defaults", "apply_transform",
     "prepare", "prepare_defaults", "prepare_many",
+    "MultipleAlignment", "multi", "multi_defaults",
     "InputError", "Molecule", "RecordError", "Surface", "__version__", "read_molecule",
     "read_molecules", "ses_signed_distance", "ses_surface",
     "SurfacePoints", "farthest_point_sample", "uniform_points",

@@ -525,6 +525,23 @@ Alignment Aligner::refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d&
   return to_alignment(std::move(sol.match), -1, "given", sol.iterations, sol.fit, sol.overlap);
 }
 
+std::vector<SurfaceOverlap> Aligner::overlap(const SurfaceDescriptor& probe,
+                                             const std::vector<Eigen::Matrix4d>& transforms) const {
+  validate(probe, "the probe");
+  check_same_preparation(impl_->reference, probe);
+  if (!impl_->ref_surface.ses) bad("the reference has no surface atoms (ses_atoms) to score on");
+  for (const Eigen::Matrix4d& t : transforms)
+    if (!t.allFinite()) bad("a transform is not finite");
+  const detail::ExactSurface p = detail::exact_surface(probe, impl_->o, false);
+  const PointSet points = detail::make_point_set(probe);
+  detail::SlotPool::Lease lease(impl_->slots);
+  std::vector<SurfaceOverlap> out;
+  out.reserve(transforms.size());
+  for (const Eigen::Matrix4d& t : transforms)
+    out.push_back(detail::overlap(impl_->ref_surface, lease.slot(), points, p, Rigid::from_matrix(t), impl_->o));
+  return out;
+}
+
 std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                                       const AlignOptions& options) {
   return Aligner(reference, options).align(probe);

@@ -231,6 +231,12 @@ class Aligner {
   Alignment match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const;
   // Matching and refit iterated from the given transform on all points.
   Alignment refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const;
+  // The final score of the probe under each transform (surface_overlap() on this
+  // reference's surface, built once): many candidate poses of one probe, as the multiple
+  // alignment weighs them. Throws std::invalid_argument when the reference has no
+  // surface atoms.
+  std::vector<SurfaceOverlap> overlap(const SurfaceDescriptor& probe,
+                                      const std::vector<Eigen::Matrix4d>& transforms) const;
 
   const AlignOptions& options() const;
   const SurfaceDescriptor& reference() const;
