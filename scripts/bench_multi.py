@@ -104,26 +104,37 @@ def core_atoms(ligands, timeout):
                  "timed_out": bool(mcs.canceled)}
 
 
-def core_coverage(result, cores) -> list:
+def _atoms_under(mol, atoms) -> set:
+    """Heavy atoms among `atoms` or bonded to a hydrogen among them."""
+    out = set()
+    for a in atoms:
+        atom = mol.GetAtomWithIdx(int(a))
+        if atom.GetAtomicNum() == 1:
+            out.update(n.GetIdx() for n in atom.GetNeighbors())
+        else:
+            out.add(int(a))
+    return out
+
+
+def core_coverage(result, cores, support: float = 1.0) -> tuple:
     """Per molecule: the fraction of its core heavy atoms under its points matched to
-    full-support pivot points."""
-    full = result.point_support >= 1.0 - 1e-9
-    out = []
+    full-support pivot points; and the same among the core atoms that have a surface
+    point at all (a core atom buried under its substituents has none)."""
+    full = result.point_support >= support - 1e-9
+    all_atoms, exposed = [], []
     for m, core in zip(result.molecules, cores):
         if not core:
             continue
         mol = m.prepared.molecule.mol
+        nearest = np.asarray(m.prepared.nearest_atom)
         pairs = m.matched
         points = pairs[full[pairs[:, 0]], 1] if len(pairs) else []
-        covered = set()
-        for a in np.asarray(m.prepared.nearest_atom)[points]:
-            atom = mol.GetAtomWithIdx(int(a))
-            if atom.GetAtomicNum() == 1:
-                covered.update(n.GetIdx() for n in atom.GetNeighbors())
-            else:
-                covered.add(int(a))
-        out.append(len(core & covered) / len(core))
-    return out
+        covered = _atoms_under(mol, nearest[points])
+        on_surface = core & _atoms_under(mol, nearest)
+        all_atoms.append(len(core & covered) / len(core))
+        if on_surface:
+            exposed.append(len(on_surface & covered) / len(on_surface))
+    return all_atoms, exposed
 
 
 def run_set(name, ligands, seed, threads, tools, mcs_timeout):
@@ -188,10 +199,13 @@ def run_set(name, ligands, seed, threads, tools, mcs_timeout):
     }
     if name != "pka":
         cores, mcs = core_atoms(ligands, mcs_timeout)
-        cover = core_coverage(result, cores)
+        cover, exposed = core_coverage(result, cores)
         record["core"] = {**mcs, "coverage_mean": float(np.mean(cover)) if cover else None,
                           "coverage_median": median(cover),
+                          "exposed_coverage_mean": float(np.mean(exposed)) if exposed else None,
                           "coverage": [round(c, 3) for c in cover]}
+        at_min = core_coverage(result, cores, result.parameters["min_support"])[0]
+        record["core"]["coverage_min_support_mean"] = float(np.mean(at_min)) if at_min else None
     return record
 
 
@@ -225,8 +239,11 @@ def print_table(sets, tools):
         print(f"{name:<16} {rec['molecules']:>3} {rec['pivot'][:14]:<14} {cells}")
     for name, rec in sets.items():
         if "core" in rec:
-            print(f"{name}: core {rec['core']['atoms']} atoms, under full-support points "
-                  f"{rec['core']['coverage_mean']:.2f} (mean over molecules)")
+            print(f"{name}: core {rec['core']['atoms']} atoms; under full-support points "
+                  f"{rec['core']['coverage_mean']:.2f} of them, "
+                  f"{rec['core']['exposed_coverage_mean']:.2f} of those with a surface point, "
+                  f"{rec['core']['coverage_min_support_mean']:.2f} under the regions "
+                  "(means over the molecules)")
 
 
 def main(argv=None):

@@ -19,7 +19,6 @@ points.
 from __future__ import annotations
 
 import html
-import json
 from typing import Optional, Sequence
 
 import numpy as np
@@ -310,4 +309,156 @@ def write_alignment_html(path: str, alignments: Sequence[Alignment], *,
     write_text(path, alignment_page(alignments, note=note))
 
 
-__all__ = ["alignment_figure", "alignment_page", "write_alignment_html"]
+
+
+# ---- multiple alignments ---------------------------------------------------------
+
+MULTI_PAGE_MOLECULES = 60    # molecules drawn on a page, at most
+
+_MULTI_PAGE = """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 1.2em 2em;
+       color: #222; }}
+h1 {{ font-size: 1.35em; margin-bottom: 0.2em; }}
+p.note {{ color: #555; margin-top: 0.2em; max-width: 60em; }}
+table {{ border-collapse: collapse; margin-top: 1em; font-size: 0.92em; }}
+th, td {{ padding: 0.25em 0.8em; border-bottom: 1px solid #ddd; text-align: right; }}
+th:first-child, td:first-child {{ text-align: left; }}
+</style>
+</head>
+<body>
+<h1>{title}</h1>
+<p class="note">Left: the consensus surface, the pivot's, coloured by support (the
+fraction of the molecules whose surface matches it there; grey: below {min_support:g},
+in no common region). Right: every molecule in the common frame as sticks, the atoms
+under the common regions as balls in the colour of their support. The views turn
+together; the legend shows or hides each molecule. {extra}</p>
+{figure}
+<table>
+<tr><th>molecule</th><th>score to pivot</th><th>score to consensus</th>
+<th>atoms under regions</th></tr>
+{rows}
+</table>
+<p class="note">surfalign {version}; scores are the final score (similarity, in [0, 1]);
+{n_regions} common regions on {n_points} of the pivot's {n_pivot} points.</p>
+</body>
+</html>
+"""
+
+
+def _atom_support(result, index: int) -> np.ndarray:
+    """Per atom of molecule `index`, the largest support of the pivot points its
+    points match (0: none)."""
+    m = result.molecules[index]
+    out = np.zeros(m.prepared.molecule.n_atoms)
+    pairs = m.matched
+    if len(pairs):
+        atoms = np.asarray(m.prepared.nearest_atom)[pairs[:, 1]]
+        np.maximum.at(out, atoms, result.point_support[pairs[:, 0]])
+    return out
+
+
+def multi_figure(result):
+    """The plotly Figure of a multiple alignment: the pivot's surface coloured by
+    support (scene) and the molecules as sticks with the atoms under the common regions
+    (scene2)."""
+    import plotly.graph_objects as go
+    from .style import support_colors
+    min_support = result.parameters["min_support"]
+    pivot = result.pivot_molecule.prepared
+    surface = _DisplayMeshes().get(pivot)
+    rgb = vertex_colors(surface.vertices, np.asarray(pivot.points),
+                        support_colors(result.point_support, min_support))
+    traces = [_mesh_trace(surface, rgb, f"{pivot.name} (pivot) surface", "surface",
+                          "scene", True)]
+    shown = [k for k in range(len(result.molecules))][:MULTI_PAGE_MOLECULES]
+    if result.pivot not in shown:
+        shown[-1] = result.pivot
+    for k in shown:
+        m = result.molecules[k]
+        carbon = REFERENCE_CARBON if k == result.pivot else PROBE_CARBON
+        name = f"{m.name} (pivot)" if k == result.pivot else m.name
+        xyz = m.aligned_xyz()
+        traces += _stick_traces(sticks(m.prepared.molecule, xyz, carbon=carbon), name,
+                                f"m{k}", "scene2", True, 6 if k == result.pivot else 3, True)
+        support = _atom_support(result, k)
+        under = np.flatnonzero(support >= min_support - 1e-12)
+        if len(under):
+            traces.append(go.Scatter3d(
+                x=xyz[under, 0], y=xyz[under, 1], z=xyz[under, 2], mode="markers",
+                marker={"size": 5, "color": [_css(c) for c in
+                                             support_colors(support[under], min_support)]},
+                name=name, legendgroup=f"m{k}", showlegend=False, hoverinfo="text",
+                text=[f"{m.name} atom {a + 1}: support {support[a]:.2f}" for a in under],
+                scene="scene2"))
+    fig = go.Figure(traces)
+    axes = _shared_axes([surface.vertices] + [result.molecules[k].aligned_xyz()
+                                             for k in shown])
+    camera = _camera(surface)
+    fig.update_layout(
+        scene={**axes, "domain": {"x": [0.0, 0.5]}, "camera": camera},
+        scene2={**axes, "domain": {"x": [0.5, 1.0]}, "camera": camera},
+        height=720, margin={"l": 0, "r": 0, "t": 30, "b": 0},
+        legend={"itemsizing": "constant"}, paper_bgcolor="white")
+    return fig
+
+
+_MULTI_SCRIPT = """
+var gd = document.getElementById('{plot_id}');
+var syncing = false;
+gd.on('plotly_relayout', function (e) {
+  if (syncing) return;
+  var pairs = [['scene', 'scene2'], ['scene2', 'scene']];
+  for (var i = 0; i < pairs.length; i++) {
+    var camera = e[pairs[i][0] + '.camera'];
+    if (!camera) continue;
+    var update = {};
+    update[pairs[i][1] + '.camera'] = camera;
+    syncing = true;
+    Plotly.relayout(gd, update).then(function () { syncing = false; });
+    return;
+  }
+});
+"""
+
+
+def multi_page(result, *, note: Optional[str] = None) -> str:
+    """The page of a multiple alignment (surfalign.multi) as text."""
+    from . import __version__
+    fig = multi_figure(result)
+    figure = fig.to_html(full_html=False, include_plotlyjs=True, div_id=PLOT_ID,
+                         post_script=_MULTI_SCRIPT,
+                         config={"displaylogo": False, "responsive": True})
+    min_support = result.parameters["min_support"]
+    rows = []
+    for k, m in enumerate(result.molecules):
+        n_under = int((_atom_support(result, k) >= min_support - 1e-12).sum())
+        label = f"{m.name} (pivot)" if k == result.pivot else m.name
+        rows.append(f"<tr><td>{html.escape(label)}</td><td>{m.score_to_pivot:.3f}</td>"
+                    f"<td>{m.score_to_consensus:.3f}</td><td>{n_under}</td></tr>")
+    n = len(result.molecules)
+    extra = f"The first {MULTI_PAGE_MOLECULES} of the {n} molecules are drawn." \
+        if n > MULTI_PAGE_MOLECULES else ""
+    if note:
+        extra += " " + note
+    pivot = result.pivot_molecule
+    return _MULTI_PAGE.format(
+        title=html.escape(f"surfalign multi: {n} molecules in the frame of {pivot.name}"),
+        min_support=min_support, extra=html.escape(extra), figure=figure,
+        rows="\n".join(rows), version=html.escape(__version__),
+        n_regions=len(result.regions),
+        n_points=int((result.point_support >= min_support - 1e-12).sum()),
+        n_pivot=len(result.point_support))
+
+
+def write_multi_html(path: str, result, *, note: Optional[str] = None) -> None:
+    """Writes `multi_page` to path, atomically."""
+    write_text(path, multi_page(result, note=note))
+
+
+__all__ = ["alignment_figure", "alignment_page", "multi_figure", "multi_page",
+           "write_alignment_html", "write_multi_html"]

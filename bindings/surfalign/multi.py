@@ -220,6 +220,52 @@ def _consensus_descriptor(prepared: list, transforms: list, members: Sequence[in
     return out
 
 
+def _class_table() -> np.ndarray:
+    global _CLASSES
+    if _CLASSES is None:
+        size = 1 + sum(_engine.point_class_bits().values())
+        _CLASSES = np.array([[_engine.classes_compatible(a, b) for b in range(size)]
+                             for a in range(size)], dtype=bool)
+    return _CLASSES
+
+
+_CLASSES = None
+
+
+def _on_surface(pivot: PreparedMolecule, other: PreparedMolecule, transform: np.ndarray,
+                options: dict) -> np.ndarray:
+    """(pivot point, other's point) pairs, one per pivot point that lies on the other
+    molecule's surface in the common frame, as the final score counts a point on a
+    surface (surfalign/alignment.hpp, surface_overlap): within contact_tolerance of its
+    exact SES, facing the same way (normals within max_normal_angle) and of a class
+    compatible with the other's point nearest to it, which is its partner. The pivot
+    against itself: every point with itself."""
+    pts = np.asarray(pivot.points)
+    if other is pivot:
+        idx = np.arange(len(pts), dtype=np.int32)
+        return np.stack([idx, idx], axis=1)
+    o = {**align_defaults(), **options}
+    d = other.descriptor()
+    atoms = _moved(transform, np.asarray(d.ses_atoms))
+    distance = _engine.ses_signed_distance(np.ascontiguousarray(atoms),
+                                           np.ascontiguousarray(d.ses_radii),
+                                           float(d.probe_radius), np.ascontiguousarray(pts))
+    theirs = _moved(transform, np.asarray(d.points))
+    nearest = np.argmin(((pts[:, None, :] - theirs[None, :, :]) ** 2).sum(-1), axis=1)
+    ok = np.abs(distance) < o["contact_tolerance"]
+    if o["max_normal_angle"] < 180 and len(d.normals):
+        normals = np.asarray(d.normals) @ transform[:3, :3].T
+        cos = np.einsum("ij,ij->i", np.asarray(pivot.normals), normals[nearest])
+        ok &= cos > np.cos(np.radians(o["max_normal_angle"]))
+    if o["match_classes"]:
+        mine = np.asarray(pivot.descriptor().point_class)
+        yours = np.asarray(d.point_class)[nearest]
+        if len(mine) and len(yours):
+            ok &= _class_table()[mine, yours]
+    keep = np.flatnonzero(ok).astype(np.int32)
+    return np.stack([keep, nearest[keep].astype(np.int32)], axis=1)
+
+
 def _regions(pivot: PreparedMolecule, pivot_index: int, support: np.ndarray,
              matched: list, prepared: list, min_support: float) -> list:
     """Connected patches of the pivot points with support >= min_support; points are
@@ -258,7 +304,7 @@ def _regions(pivot: PreparedMolecule, pivot_index: int, support: np.ndarray,
                 points = pp
             else:
                 pairs = matched[m]
-                points = np.sort(pairs[in_region[pairs[:, 0]], 1]).astype(np.int32) \
+                points = np.unique(pairs[in_region[pairs[:, 0]], 1]).astype(np.int32) \
                     if len(pairs) else np.zeros(0, dtype=np.int32)
             if not len(points):
                 continue
@@ -409,15 +455,10 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
             if m != p else None, range(n)))
         to_consensus = [float(agreement(m, [transforms[m]])[0]) for m in range(n)]
 
-    support = np.ones(len(prepared[p].points))
-    matched = []
-    for m in range(n):
-        if m == p:
-            pp = np.arange(len(prepared[p].points), dtype=np.int32)
-            matched.append(np.stack([pp, pp], axis=1))
-            continue
-        pairs_m = np.asarray(final[m]["matched"], dtype=np.int32).reshape(-1, 2)
-        matched.append(pairs_m)
+    matched = [_on_surface(prepared[p], prepared[m], transforms[m], engine_options)
+               for m in range(n)]
+    support = np.zeros(len(prepared[p].points))
+    for pairs_m in matched:
         support[pairs_m[:, 0]] += 1.0
     support /= n
     regions = _regions(prepared[p], p, support, matched, prepared, settings["min_support"])

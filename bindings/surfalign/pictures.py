@@ -444,3 +444,79 @@ def write_alignment_png(path: str, alignments, *, width: int = 1800,
                              Image.LANCZOS)
     with atomic_path(path) as tmp:
         image.save(tmp, format="PNG", optimize=True)
+
+
+# ---- multiple alignments: the consensus surface by support beside the overlay -------
+
+def multi_figure(result, *, width: int = 1800, dpi: int = 100) -> Figure:
+    """Two panels seen from the same side: (a) the consensus surface, the pivot's SES
+    coloured by the support of its nearest point (the fraction of the molecules
+    matching it; grey below the regions' min_support), (b) every molecule in the
+    common frame as sticks (the pivot's carbons grey, the others' cyan, thinner)."""
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from .style import support_colors
+    from .views import sticks, vertex_colors as point_vertex_colors
+    pivot = result.pivot_molecule.prepared
+    surface = pivot.surface
+    if surface is None:
+        raise ValueError("the pivot was prepared without its surface (keep_surface=False): "
+                         "nothing to draw")
+    min_support = result.parameters["min_support"]
+    px = width / 1800.0
+    v = np.asarray(surface.vertices, dtype=np.float64)
+    rotation, centre = view_rotation(v), v.mean(axis=0)
+    xyz = np.concatenate([v] + [m.aligned_xyz() for m in result.molecules])
+    xy = ((xyz - centre) @ rotation.T)[:, :2]
+    aspect = float(np.ptp(xy[:, 1]) + 1.0) / float(np.ptp(xy[:, 0]) + 1.0)
+    head, foot = int(120 * px), int(90 * px)
+    panel_h = int(np.clip(0.47 * width * aspect, 0.25 * width, 0.6 * width))
+    height = head + panel_h + foot
+    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
+    FigureCanvasAgg(fig)
+    bottom, h = foot / height, panel_h / height
+    a0 = fig.add_axes((0.02, bottom, 0.47, h))
+    a1 = fig.add_axes((0.51, bottom, 0.47, h))
+    rgb = point_vertex_colors(v, np.asarray(pivot.points),
+                              support_colors(result.point_support, min_support))
+    draw_surface(a0, surface, rotation=rotation, colors=rgb, centre=centre)
+    shown = result.molecules[:MAX_OVERLAY]
+    items = [(sticks(m.prepared.molecule, m.aligned_xyz(), carbon=PROBE_CARBON), 1.8)
+             for k, m in enumerate(shown) if k != result.pivot]
+    items.append((sticks(pivot.molecule, carbon=REFERENCE_CARBON), 3.5))
+    draw_sticks(a1, items, centre, rotation)
+    for ax in (a0, a1):
+        _set_limits(ax, xy, 0.02)
+    n = len(result.molecules)
+    fig.text(0.5, 1.0 - 38 * px / height,
+             f"surfalign multi: {n} molecules in the frame of {pivot.name}",
+             ha="center", va="center", fontsize=22)
+    more = f" (the first {MAX_OVERLAY} shown)" if n > MAX_OVERLAY else ""
+    fig.text(0.255, 1.0 - 90 * px / height,
+             "(a) consensus surface (the pivot's) by support", ha="center",
+             va="center", fontsize=13, color="0.3")
+    fig.text(0.745, 1.0 - 90 * px / height,
+             f"(b) every molecule in the common frame{more}; pivot grey", ha="center",
+             va="center", fontsize=13, color="0.3")
+    bar = fig.add_axes((0.08, 0.35 * foot / height, 0.34, 0.22 * foot / height))
+    fig.colorbar(ScalarMappable(Normalize(min_support, 1.0), colormaps["plasma"]), cax=bar,
+                 orientation="horizontal")
+    bar.set_title(f"fraction of the molecules matching a point (grey: below "
+                  f"{min_support:g})", fontsize=11, color="0.25")
+    return fig
+
+
+MAX_OVERLAY = 60         # molecules drawn as sticks in the overlay panel
+
+
+def write_multi_png(path: str, result, *, width: int = 1800, supersample: int = 2) -> None:
+    """Writes `multi_figure` as a PNG `width` pixels wide, atomically."""
+    fig = multi_figure(result, width=width * supersample, dpi=100 * supersample)
+    fig.canvas.draw()
+    image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
+    if supersample > 1:
+        image = image.resize((image.width // supersample, image.height // supersample),
+                             Image.LANCZOS)
+    with atomic_path(path) as tmp:
+        image.save(tmp, format="PNG", optimize=True)

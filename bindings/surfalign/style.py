@@ -62,3 +62,15 @@ def rainbow(values: np.ndarray) -> np.ndarray:
 
 __all__ = ["ELEMENT_COLORS", "OTHER_COLOR", "PLAIN_COLOR", "PROBE_CARBON",
            "REFERENCE_CARBON", "UNMATCHED", "element_color", "rainbow", "view_rotation"]
+
+
+def support_colors(support: np.ndarray, min_support: float) -> np.ndarray:
+    """(n, 3) RGB of the support of surface points (the fraction of a series' molecules
+    matching each, `surfalign.multi`): matplotlib's plasma from min_support (dark blue) to
+    full support (yellow); points below min_support, in no common region, grey."""
+    from matplotlib import colormaps
+    support = np.asarray(support, dtype=np.float64)
+    span = max(1.0 - min_support, 1e-9)
+    rgb = colormaps["plasma"](np.clip((support - min_support) / span, 0, 1))[:, :3]
+    rgb[support < min_support - 1e-12] = UNMATCHED
+    return rgb

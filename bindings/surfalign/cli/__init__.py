@@ -14,10 +14,10 @@ import sys
 from .. import __version__
 from ..chem import rdkit_messages
 from ..files import remove_temporaries
-from . import align, demo, points, surface
+from . import align, demo, multi, points, surface
 from ._common import EXIT_USAGE, ArgumentParser, UsageError
 
-COMMANDS = (surface, points, align, demo)
+COMMANDS = (surface, points, align, multi, demo)
 
 DESCRIPTION = """\
 Align drug-sized molecules by matching uniform points on their solvent-excluded

@@ -1,0 +1,258 @@
+"""surfalign multi: every molecule of the INPUT files in one frame, on the surface regions
+they share."""
+
+from __future__ import annotations
+
+import argparse
+
+from .. import __version__
+from ..align import prepare_defaults, prepare_many
+from ..chem import rdkit_messages
+from ..files import AtomicFile, write_json
+from ..multi import multi, multi_defaults
+from ..views import _sd_text
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
+                      add_surface_options, add_threads_option, check_outputs,
+                      check_preparation_options, error_record, no_readable_input, one_line,
+                      positive_float, reading_options, read_inputs)
+from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
+
+DESCRIPTION = """\
+Aligns all molecules of the INPUT files into one frame, the pivot's, on the surface
+regions they share (Baum & Hege 2006: matched surface points identify common regions),
+and reports those regions. The scheme: pairwise alignments (every pair up to 30
+molecules, beyond each molecule against 8 others: its nearest by 2D fingerprint and
+seeded random ones), the pivot with the highest mean final score (or --pivot), every
+molecule placed onto the pivot, then rounds in which each molecule takes, of its poses
+onto the pivot and the poses composed through the others' places, the one that agrees
+best with all others where they are (mean final score), refined against their points,
+until no molecule moves more than 0.1 Å.
+
+Common regions: connected patches of the pivot's surface points on which at least
+--min-support of the molecules (the pivot counted) lie: a point lies on a molecule's
+surface when it is within the final score's contact tolerance of that molecule's exact
+SES, the normals agree and the chemistry is compatible.
+"""
+
+EPILOG = """\
+example:
+  surfalign multi series.sdf -o aligned.sdf --json multi.json
+  surfalign multi a.sdf b.mol2 c.sdf -o aligned.sdf --json multi.json --pivot ligand_7 \\
+      --html multi.html --png multi.png
+
+aligned.sdf holds every molecule in the common frame, in input order, with the SD
+properties surfalign_pivot (the pivot's name), surfalign_score_to_pivot and
+surfalign_score_to_consensus (the final score, similarity in [0, 1], onto the pivot and
+its mean against the others) and surfalign_region_atoms (1-based indices of the atoms
+under the common regions). multi.json: {"pivot", "molecules": [{"name", "source",
+"index", "transform", "score_to_pivot", "score_to_consensus"}], "regions":
+[{"pivot_points", "support", "members"}], "errors", "parameters"}; transform is the 4x4
+applied to the molecule's input coordinates, a region's support is per pivot point the
+fraction of the molecules on it, and members lists per molecule ("molecule": its
+position in "molecules") its points on the region and the atoms under them (0-based).
+The page and the picture show the pivot's surface coloured by support beside all
+molecules overlaid. No existing file is replaced unless --overwrite is given.
+
+exit status: 0 all molecules aligned; 1 some records failed (reported, the rest aligned
+and written); 2 usage error, an output that exists or cannot be written, or fewer than
+2 usable molecules (then nothing is written).
+"""
+
+
+def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
+    defaults = multi_defaults()
+    p = subparsers.add_parser(
+        "multi", parents=[common], help="align a series of molecules into one frame",
+        description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_input_options(p)
+    p.add_argument("-o", "--out", metavar="OUT.sdf", required=True,
+                   help="write every molecule in the common frame as SDF (.sdf or .sd)")
+    p.add_argument("--json", metavar="FILE", required=True,
+                   help="write the result as JSON to FILE ('-' for standard output)")
+    p.add_argument("--pivot", default="auto", metavar="auto|NAME",
+                   help="the molecule whose frame is the common one: auto (the highest "
+                        "mean pairwise final score) or a molecule's name (default auto)")
+    p.add_argument("--html", metavar="FILE",
+                   help="an interactive page, .html (opens offline): the pivot's surface "
+                        "coloured by support and all molecules (default: no page)")
+    p.add_argument("--png", metavar="FILE",
+                   help="a picture, .png: the consensus surface by support beside the "
+                        "overlay (default: none)")
+    p.add_argument("--min-support", type=_fraction, default=defaults["min_support"],
+                   metavar="F",
+                   help="a common region's points lie on at least this fraction of the "
+                        f"molecules, the pivot counted (default {defaults['min_support']:g})")
+    spacing = prepare_defaults()["spacing"]
+    p.add_argument("--spacing", type=positive_float, default=spacing, metavar="D",
+                   help=f"distance between surface points in Å (default {spacing:g})")
+    add_surface_options(p)
+    add_threads_option(p)
+    p.set_defaults(run=run)
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1], got {text}")
+    return value
+
+
+def _prepared(molecules, prep: dict, threads: int, reporter: Reporter, errors: list,
+              debug: bool) -> list:
+    """(molecule, PreparedMolecule) of each molecule that could be prepared, in order; the
+    others reported. Prepared in batches so that the progress line moves."""
+    from .. import _engine
+    batch = 4 * _engine.thread_count(threads)
+    out = []
+    for start in range(0, len(molecules), batch):
+        reporter.progress(start, len(molecules), "preparing surfaces")
+        chunk = molecules[start:start + batch]
+        with rdkit_messages() as log:
+            prepared = prepare_many(chunk, threads=threads, **prep)
+        if log.lines:
+            more = f" (and {len(log.lines) - 1} more)" if len(log.lines) > 1 else ""
+            reporter.note(f"records {start + 1}-{start + len(chunk)}: RDKit: "
+                          f"{log.lines[0]}{more}")
+        for molecule, p in zip(chunk, prepared):
+            if isinstance(p, Exception):
+                reporter.failed(errors, molecule, p, debug)
+            else:
+                out.append((molecule, p))
+    reporter.done()
+    return out
+
+
+def _sdf_records(result) -> str:
+    pivot = result.pivot_molecule.name
+    min_support = result.parameters["min_support"]
+    blocks = []
+    for k, m in enumerate(result.molecules):
+        mol = m.aligned_mol()
+        under = set()
+        for region in result.regions:
+            for member in region.members:
+                if member.molecule == k:
+                    under.update(int(a) for a in member.atoms)
+        mol.SetProp("surfalign_pivot", pivot)
+        mol.SetProp("surfalign_score_to_pivot", f"{m.score_to_pivot:.6f}")
+        mol.SetProp("surfalign_score_to_consensus", f"{m.score_to_consensus:.6f}")
+        mol.SetProp("surfalign_region_atoms", " ".join(str(a + 1) for a in sorted(under)))
+        mol.SetProp("surfalign_min_support", f"{min_support:g}")
+        with rdkit_messages():          # what RDKit says on writing was said on reading
+            blocks.append(_sd_text(mol))
+    return "".join(blocks)
+
+
+def document(result, molecules: list, errors: list, parameters: dict) -> dict:
+    """The JSON document of a run (the contract in the command's help)."""
+    return {
+        "pivot": result.pivot_molecule.name,
+        "molecules": [{"name": mol.name, "source": mol.source, "index": mol.index,
+                       "transform": [[round(float(x), 8) for x in row] for row in m.transform],
+                       "score_to_pivot": round(m.score_to_pivot, 6),
+                       "score_to_consensus": round(m.score_to_consensus, 6)}
+                      for mol, m in zip(molecules, result.molecules)],
+        "regions": [{"pivot_points": r.pivot_points.tolist(),
+                     "support": [round(float(s), 6) for s in r.point_support],
+                     "members": [member.to_dict() for member in r.members]}
+                    for r in result.regions],
+        "errors": [error_record(e) for e in errors],
+        "parameters": parameters,
+    }
+
+
+def run(args) -> int:
+    for flag, path in (("--html", args.html), ("--png", args.png), ("-o", args.out)):
+        if path == "-":
+            raise UsageError(f"{flag} needs a file name, not '-'")
+    check_outputs(args, files=[(args.json, None), (args.out, SDF_EXTENSIONS),
+                               (args.html, HTML_EXTENSIONS), (args.png, PNG_EXTENSIONS)],
+                  inputs=args.inputs)
+    prep = {"spacing": args.spacing, "probe_radius": args.probe_radius,
+            "vertex_density": args.vertex_density}
+    check_preparation_options(**prep)
+    reporter = Reporter(quiet=args.quiet)
+    molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
+    if not molecules:
+        raise no_readable_input(errors, "molecule")
+    good = _prepared(molecules, prep, args.threads, reporter, errors, args.debug)
+    if len(good) < 2:
+        raise UsageError(f"a multiple alignment needs at least 2 molecules, "
+                         f"{len(good)} could be prepared ({len(errors)} "
+                         f"{'error' if len(errors) == 1 else 'errors'} above): nothing written")
+    names = [m.name for m, _ in good]
+    pivot = args.pivot
+    if pivot != "auto":
+        hits = [k for k, name in enumerate(names) if name == pivot]
+        if not hits:
+            failed = any(e.name == pivot for e in errors)
+            raise UsageError(f"--pivot {pivot}: " + (
+                "that molecule could not be prepared (its error is above)" if failed else
+                "no molecule of that name (names are the records' titles)"))
+        if len(hits) > 1:
+            reporter.note(f"--pivot {pivot}: {len(hits)} molecules have that name; the first "
+                          f"({good[hits[0]][0].source} record {good[hits[0]][0].index + 1}) "
+                          "is the pivot")
+        pivot = hits[0]
+
+    def progress(stage: str, done: int, total: int) -> None:
+        reporter.progress(done, total, stage)
+
+    try:
+        result = multi([p for _, p in good], pivot=pivot, threads=args.threads,
+                       progress=progress, min_support=args.min_support)
+    except (ValueError, RuntimeError) as e:
+        raise UsageError(one_line(e)) from None
+    finally:
+        reporter.done()
+    molecules = [m for m, _ in good]
+    parameters = {**{k: v for k, v in result.parameters.items()},
+                  "spacing": args.spacing, "probe_radius": args.probe_radius,
+                  "vertex_density": args.vertex_density, "rounds": result.rounds,
+                  "converged": result.converged, "pairs_aligned": result.n_pairs,
+                  "surfalign_version": __version__}
+    parameters["pivot"] = args.pivot
+    written = {}
+    try:
+        with AtomicFile(args.out) as sdf:
+            sdf.write(_sdf_records(result))
+        written["aligned"] = args.out
+        if args.html:
+            from ..html import write_multi_html
+            write_multi_html(args.html, result)
+            written["page"] = args.html
+        if args.png:
+            from ..pictures import write_multi_png
+            write_multi_png(args.png, result)
+            written["picture"] = args.png
+        write_json(args.json, document(result, molecules, errors, parameters))
+    except OSError as e:
+        raise UsageError(f"cannot write: {e.strerror or e}"
+                         + (f" ({e.filename})" if e.filename else "")) from None
+    if args.json != "-" and not args.quiet:
+        _print_summary(result, written)
+    return EXIT_SOME_FAILED if errors else EXIT_OK
+
+
+def _print_summary(result, written: dict) -> None:
+    n = len(result.molecules)
+    state = "converged" if result.converged else "stopped at the round limit"
+    print(f"{n} molecules in the frame of {result.pivot_molecule.name} "
+          f"({result.n_pairs} pairwise alignments, {result.rounds} consensus rounds, {state})")
+    print(f"{'molecule':<28} {'to pivot':>9} {'to consensus':>12}")
+    for k, m in enumerate(result.molecules):
+        label = (m.name[:20] + " (pivot)") if k == result.pivot else m.name[:28]
+        print(f"{label:<28} {m.score_to_pivot:>9.3f} {m.score_to_consensus:>12.3f}")
+    min_support = result.parameters["min_support"]
+    full = int((result.point_support >= 1 - 1e-9).sum())
+    print(f"\ncommon regions: {len(result.regions)} on the pivot's surface, "
+          f"{int((result.point_support >= min_support - 1e-12).sum())} of its "
+          f"{len(result.point_support)} points on >= {min_support:g} of the molecules, "
+          f"{full} on all")
+    print()
+    for label, path in written.items():
+        print(f"{label + ':':<9} {path}")
