@@ -1,0 +1,221 @@
+"""Multiple alignment (surfalign.multi and `surfalign multi`): a synthetic series with a
+known common part (one quinoline core, different substituents, every molecule embedded
+from SMILES and put in its own random pose), the JSON contract, bad records and the
+output rule."""
+
+import json
+
+import numpy as np
+import pytest
+from rdkit import Chem
+from rdkit.Chem import AllChem
+from rdkit.Geometry import Point3D
+
+import surfalign
+from conftest import random_rigid_motion, run_surfalign, strict_json
+
+CORE = "c1ccc2ncccc2c1"           # quinoline: no symmetry, so its atoms map one way
+SERIES = [("amide", "NC(=O)c1cccc2ncccc12"), ("methylamide", "CNC(=O)c1cccc2ncccc12"),
+          ("ester", "CCOC(=O)c1cccc2ncccc12"), ("chloro", "Clc1cccc2ncccc12"),
+          ("hydroxyethyl", "OCCc1cccc2ncccc12")]
+
+
+def embedded_series(seed=11):
+    """The series embedded (ETKDG, fixed seed), each in a random rigid pose."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for name, smiles in SERIES:
+        mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+        assert AllChem.EmbedMolecule(mol, randomSeed=7) == 0
+        rot, shift = random_rigid_motion(rng)
+        conf = mol.GetConformer()
+        xyz = conf.GetPositions() @ rot.T + shift
+        for i, p in enumerate(xyz):
+            conf.SetAtomPosition(i, Point3D(*map(float, p)))
+        mol.SetProp("_Name", name)
+        out.append(mol)
+    return out
+
+
+def core_atoms(mol):
+    match = mol.GetSubstructMatch(Chem.MolFromSmarts(CORE))
+    assert len(match) == 10
+    return list(match)
+
+
+@pytest.fixture(scope="module")
+def series():
+    return embedded_series()
+
+
+@pytest.fixture(scope="module")
+def result(series):
+    return surfalign.multi(series, threads=1)
+
+
+def test_multi_superposes_the_common_core(series, result):
+    pivot = result.pivot_molecule
+    ref = pivot.aligned_xyz()[core_atoms(series[result.pivot])]
+    for mol, m in zip(series, result.molecules):
+        core = m.aligned_xyz()[core_atoms(mol)]
+        rmsd = float(np.sqrt(((core - ref) ** 2).sum(1).mean()))
+        assert rmsd < 0.6, (m.name, rmsd)
+    assert np.allclose(pivot.transform, np.eye(4))
+    assert pivot.score_to_pivot == 1.0
+    for m in result.molecules:
+        assert 0.0 < m.score_to_consensus <= 1.0
+        assert 0.0 < m.score_to_pivot <= 1.0
+        r = m.transform[:3, :3]
+        assert np.allclose(r @ r.T, np.eye(3), atol=1e-9) and np.linalg.det(r) > 0
+
+
+def test_multi_common_region_covers_the_core(series, result):
+    """Every molecule's core atoms (a heavy atom counted with its hydrogens) lie under
+    the common regions, and its substituent's far end mostly does not."""
+    for k, (mol, m) in enumerate(zip(series, result.molecules)):
+        under = set()
+        for region in result.regions:
+            for member in region.members:
+                if member.molecule == k:
+                    under.update(int(a) for a in member.atoms)
+        heavy_under = set()
+        for a in under:
+            atom = mol.GetAtomWithIdx(a)
+            heavy_under.update([n.GetIdx() for n in atom.GetNeighbors()]
+                               if atom.GetAtomicNum() == 1 else [a])
+        core = set(core_atoms(mol))
+        exposed = {a for a in core if a in heavy_under or any(
+            n.GetAtomicNum() == 1 for n in mol.GetAtomWithIdx(a).GetNeighbors())}
+        assert len(core & heavy_under) >= 0.8 * len(exposed), (m.name, core - heavy_under)
+    # the regions are the pivot's points of enough support, with that support
+    min_support = result.parameters["min_support"]
+    for region in result.regions:
+        assert np.all(region.point_support >= min_support - 1e-12)
+        assert np.allclose(region.point_support, result.point_support[region.pivot_points])
+        assert region.members[0].molecule == result.pivot
+    assert result.point_support.max() == 1.0
+    assert result.point_support.min() >= 1.0 / len(series) - 1e-12   # the pivot's own
+
+
+def test_multi_does_not_depend_on_threads(series, result):
+    again = surfalign.multi(series, threads=2)
+    assert again.pivot == result.pivot
+    for a, b in zip(again.molecules, result.molecules):
+        assert np.allclose(a.transform, b.transform, atol=1e-9)
+
+
+def test_multi_pivot_by_name_and_refusals(series):
+    chosen = surfalign.multi(series[:3], pivot="ester")
+    assert chosen.pivot_molecule.name == "ester"
+    with pytest.raises(ValueError, match="no molecule is named 'nitro'"):
+        surfalign.multi(series[:3], pivot="nitro")
+    with pytest.raises(ValueError, match="at least 2 molecules"):
+        surfalign.multi(series[:1])
+    with pytest.raises(ValueError, match="min_support"):
+        surfalign.multi(series[:2], min_support=1.5)
+
+
+@pytest.fixture(scope="module")
+def series_sdf(tmp_path_factory, series):
+    """The series as SDF with one unreadable record in the middle."""
+    path = tmp_path_factory.mktemp("multi") / "series.sdf"
+    blocks = [Chem.MolToMolBlock(m) + "$$$$\n" for m in series]
+    bad = "broken\n  x\n\n  3  2  0  0  0  0  0  0  0  0999 V2000\nM  END\n$$$$\n"
+    path.write_text("".join(blocks[:2]) + bad + "".join(blocks[2:]))
+    return path
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory, series_sdf):
+    out = tmp_path_factory.mktemp("multi_out")
+    proc = run_surfalign("multi", series_sdf, "-o", out / "aligned.sdf", "--json",
+                         out / "multi.json", "--html", out / "multi.html", "--png",
+                         out / "multi.png", "--threads", "1")
+    return proc, out
+
+
+def test_cli_multi_json_contract(cli_run, series_sdf):
+    proc, out = cli_run
+    assert proc.returncode == 1, proc.stderr        # one bad record, the rest aligned
+    doc = strict_json((out / "multi.json").read_text())
+    assert list(doc) == ["pivot", "molecules", "regions", "errors", "parameters"]
+    assert [m["name"] for m in doc["molecules"]] == [n for n, _ in SERIES]
+    assert doc["pivot"] in [n for n, _ in SERIES]
+    for m in doc["molecules"]:
+        assert set(m) == {"name", "source", "index", "transform", "score_to_pivot",
+                          "score_to_consensus"}
+        assert m["source"] == str(series_sdf)
+        assert np.asarray(m["transform"]).shape == (4, 4)
+    assert [m["index"] for m in doc["molecules"]] == [0, 1, 3, 4, 5]
+    assert doc["regions"]
+    n_mols = len(doc["molecules"])
+    for region in doc["regions"]:
+        assert set(region) == {"pivot_points", "support", "members"}
+        assert len(region["support"]) == len(region["pivot_points"])
+        assert all(doc["parameters"]["min_support"] <= s <= 1 for s in region["support"])
+        for member in region["members"]:
+            assert 0 <= member["molecule"] < n_mols
+            assert member["points"] and member["atoms"]
+    assert doc["errors"] == [{"source": str(series_sdf), "index": 2, "name": "broken",
+                              "message": doc["errors"][0]["message"]}]
+    assert doc["parameters"]["pivot"] == "auto"
+
+
+def test_cli_multi_sdf_holds_the_common_frame(cli_run, series_sdf):
+    """The SDF's coordinates are the input's moved by the JSON's transforms, with the
+    scores as SD properties."""
+    _, out = cli_run
+    doc = json.loads((out / "multi.json").read_text())
+    placed = [m for m in Chem.SDMolSupplier(str(out / "aligned.sdf"), removeHs=False)]
+    given = [m for m in Chem.SDMolSupplier(str(series_sdf), removeHs=False) if m is not None]
+    assert len(placed) == len(given) == len(doc["molecules"])
+    for mol, src, record in zip(placed, given, doc["molecules"]):
+        t = np.asarray(record["transform"])
+        expected = src.GetConformer().GetPositions() @ t[:3, :3].T + t[:3, 3]
+        assert np.allclose(mol.GetConformer().GetPositions(), expected, atol=1e-3)
+        assert mol.GetProp("surfalign_pivot") == doc["pivot"]
+        assert float(mol.GetProp("surfalign_score_to_pivot")) == pytest.approx(
+            record["score_to_pivot"], abs=1e-5)
+        assert float(mol.GetProp("surfalign_score_to_consensus")) == pytest.approx(
+            record["score_to_consensus"], abs=1e-5)
+        assert mol.GetProp("surfalign_region_atoms")
+
+
+def test_cli_multi_reports_the_bad_record_once(cli_run):
+    proc, out = cli_run
+    lines = [l for l in proc.stderr.splitlines() if "record 3 (broken)" in l]
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (out / "multi.html").stat().st_size > 1000
+    assert (out / "multi.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "in the frame of" in proc.stdout
+
+
+def test_cli_multi_output_rule(tmp_path, series_sdf):
+    """An output that exists stops the run before any work (exit 2, the file untouched);
+    --overwrite replaces it."""
+    sdf, js = tmp_path / "aligned.sdf", tmp_path / "multi.json"
+    sdf.write_text("mine\n")
+    proc = run_surfalign("multi", series_sdf, "-o", sdf, "--json", js)
+    assert proc.returncode == 2
+    assert "exists" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert sdf.read_text() == "mine\n" and not js.exists()
+    proc = run_surfalign("multi", series_sdf, "-o", sdf, "--json", js, "--overwrite",
+                         "--quiet", "--threads", "1")
+    assert proc.returncode == 1, proc.stderr
+    assert sdf.read_text() != "mine\n" and js.exists()
+
+
+def test_cli_multi_usage_errors(tmp_path, series_sdf):
+    proc = run_surfalign("multi", series_sdf, "-o", tmp_path / "a.sdf", "--json",
+                         tmp_path / "a.json", "--pivot", "nitro")
+    assert proc.returncode == 2 and "--pivot nitro" in proc.stderr, proc.stderr
+    assert not (tmp_path / "a.sdf").exists() and not (tmp_path / "a.json").exists()
+    proc = run_surfalign("multi", series_sdf, "-o", tmp_path / "a.txt", "--json",
+                         tmp_path / "a.json")
+    assert proc.returncode == 2
+    one = tmp_path / "one.sdf"
+    one.write_text(series_sdf.read_text().split("$$$$\n")[0] + "$$$$\n")
+    proc = run_surfalign("multi", one, "-o", tmp_path / "b.sdf", "--json", tmp_path / "b.json")
+    assert proc.returncode == 2 and "at least 2 molecules" in proc.stderr, proc.stderr
+    assert not (tmp_path / "b.sdf").exists()
