@@ -137,14 +137,41 @@ def core_coverage(result, cores, support: float = 1.0) -> tuple:
     return all_atoms, exposed
 
 
-def run_set(name, ligands, seed, threads, tools, mcs_timeout):
+def run_set(name, ligands, seed, threads, tools, mcs_timeout, all_pivots=False):
     moved = moved_set(ligands, seed, name)
-    truths = [m for _, m in ligands]
     t0 = time.perf_counter()
     prepared = surfalign.prepare_many(moved, threads=threads, keep_surface=False)
     t_prepare = time.perf_counter() - t0
+    record = placements(ligands, moved, prepared, threads, tools, "auto")
+    record["seconds_prepare"] = round(t_prepare, 2)
+    if all_pivots:
+        # every molecule as the pivot in turn: the comparison not hanging on one choice
+        per = [placements(ligands, moved, prepared, threads, tools, k)
+               for k in range(len(ligands))]
+        record["all_pivots"] = {
+            t: {"mean_success": float(np.mean([r["tools"][t]["success"] for r in per])),
+                "placed": int(sum(r["tools"][t]["placed"] for r in per)),
+                "cases": int(sum(len(r["tools"][t]["rmsd"]) for r in per)),
+                "per_pivot": [r["tools"][t]["placed"] for r in per]} for t in tools}
+    if name != "pka":
+        cores, mcs = core_atoms(ligands, mcs_timeout)
+        result = record.pop("_result")
+        cover, exposed = core_coverage(result, cores)
+        at_min = core_coverage(result, cores, result.parameters["min_support"])[0]
+        record["core"] = {**mcs, "coverage_mean": float(np.mean(cover)) if cover else None,
+                          "coverage_median": median(cover),
+                          "exposed_coverage_mean": float(np.mean(exposed)) if exposed else None,
+                          "coverage_min_support_mean": float(np.mean(at_min)) if at_min else None,
+                          "coverage": [round(c, 3) for c in cover]}
+    return record
+
+
+def placements(ligands, moved, prepared, threads, tools, pivot):
+    """Each tool's RMSDs to the crystal poses of the molecules other than the pivot, the
+    common frame mapped onto the crystal frame through the pivot."""
+    truths = [m for _, m in ligands]
     t0 = time.perf_counter()
-    result = surfalign.multi(prepared, threads=threads)
+    result = surfalign.multi(prepared, threads=threads, pivot=pivot)
     t_multi = time.perf_counter() - t0
     p = result.pivot
     to_truth = frame_map(moved[p], truths[p])
@@ -186,7 +213,6 @@ def run_set(name, ligands, seed, threads, tools, mcs_timeout):
     record = {
         "molecules": len(ligands), "pivot": ligands[p][0], "rounds": result.rounds,
         "converged": result.converged, "pairs_aligned": result.n_pairs,
-        "seconds_prepare": round(t_prepare, 2),
         "tools": {t: {"success": float(np.mean([r < THRESHOLD for r in rmsd[t]])),
                       "placed": int(sum(r < THRESHOLD for r in rmsd[t])),
                       "median_rmsd": median(rmsd[t]),
@@ -197,15 +223,8 @@ def run_set(name, ligands, seed, threads, tools, mcs_timeout):
         "full_support_points": int((result.point_support >= 1 - 1e-9).sum()),
         "pivot_points": int(len(result.point_support)),
     }
-    if name != "pka":
-        cores, mcs = core_atoms(ligands, mcs_timeout)
-        cover, exposed = core_coverage(result, cores)
-        record["core"] = {**mcs, "coverage_mean": float(np.mean(cover)) if cover else None,
-                          "coverage_median": median(cover),
-                          "exposed_coverage_mean": float(np.mean(exposed)) if exposed else None,
-                          "coverage": [round(c, 3) for c in cover]}
-        at_min = core_coverage(result, cores, result.parameters["min_support"])[0]
-        record["core"]["coverage_min_support_mean"] = float(np.mean(at_min)) if at_min else None
+    if pivot == "auto":
+        record["_result"] = result
     return record
 
 
@@ -238,6 +257,11 @@ def print_table(sets, tools):
                          .rjust(20) for t in tools)
         print(f"{name:<16} {rec['molecules']:>3} {rec['pivot'][:14]:<14} {cells}")
     for name, rec in sets.items():
+        if "all_pivots" in rec:
+            cells = " ".join(f"{rec['all_pivots'][t]['mean_success']:>14.2f}".rjust(20)
+                             for t in tools)
+            print(f"{name + ' (every pivot)':<35} {cells}")
+    for name, rec in sets.items():
         if "core" in rec:
             print(f"{name}: core {rec['core']['atoms']} atoms; under full-support points "
                   f"{rec['core']['coverage_mean']:.2f} of them, "
@@ -252,6 +276,9 @@ def main(argv=None):
     p.add_argument("--sets", default=",".join(ALL_SETS))
     p.add_argument("--series", default=",".join(FEP_SERIES),
                    help="FEP+ series of the fep set (default bench_align.FEP_SERIES)")
+    p.add_argument("--all-pivots", default="pka",
+                   help="sets also measured with every molecule as the pivot in turn "
+                        "(default pka)")
     p.add_argument("--no-cost", action="store_true", help="skip the time against N")
     p.add_argument("--cost-sizes", default=",".join(map(str, COST_SIZES)))
     p.add_argument("--threads", type=int, default=0, help="engine threads (0: every core)")
@@ -278,7 +305,8 @@ def main(argv=None):
         for label, ligands in groups:
             t0 = time.time()
             sets[label] = run_set(label, ligands, args.seed, args.threads, tools,
-                                  args.mcs_timeout)
+                                  args.mcs_timeout, all_pivots=label in args.all_pivots)
+            sets[label].pop("_result", None)
             line = "  ".join(f"{t}={sets[label]['tools'][t]['success']:.2f}" for t in tools)
             print(f"{label}: {len(ligands)} molecules  {line}  ({time.time() - t0:.0f} s)",
                   file=sys.stderr, flush=True)

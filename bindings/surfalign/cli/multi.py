@@ -20,13 +20,13 @@ from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 DESCRIPTION = """\
 Aligns all molecules of the INPUT files into one frame, the pivot's, on the surface
 regions they share (Baum & Hege 2006: matched surface points identify common regions),
-and reports those regions. The scheme: pairwise alignments (every pair up to 30
-molecules, beyond each molecule against 8 others: its nearest by 2D fingerprint and
+and reports those regions. The scheme: pairwise alignments (every pair up to {all_pairs_max}
+molecules, beyond each molecule against {neighbours} others: its nearest by 2D fingerprint and
 seeded random ones), the pivot with the highest mean final score (or --pivot), every
 molecule placed onto the pivot, then rounds in which each molecule takes, of its poses
 onto the pivot and the poses composed through the others' places, the one that agrees
 best with all others where they are (mean final score), refined against their points,
-until no molecule moves more than 0.1 Å.
+until no molecule moves more than {converged_rmsd:g} Å (at most {max_rounds} rounds).
 
 Common regions: connected patches of the pivot's surface points on which at least
 --min-support of the molecules (the pivot counted) lie: a point lies on a molecule's
@@ -63,7 +63,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     defaults = multi_defaults()
     p = subparsers.add_parser(
         "multi", parents=[common], help="align a series of molecules into one frame",
-        description=DESCRIPTION, epilog=EPILOG,
+        description=DESCRIPTION.format(**defaults), epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_input_options(p)
     p.add_argument("-o", "--out", metavar="OUT.sdf", required=True,
