@@ -418,9 +418,20 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
         order = sorted((m for m in range(n) if m != p),
                        key=lambda m: -best.get((min(p, m), max(p, m)), 0.0))
         rounds, converged = 0, False
+        # a molecule whose pose and whose consensus and neighbours' poses are as at its
+        # last turn would decide as then: it sits the round out
+        changed_at = [0] * n            # the last turn (a counter) at which a pose changed
+        turn_of = [-1] * n              # the counter at each molecule's last turn
+        counter = 0
         for rounds in range(1, settings["max_rounds"] + 1):
             largest_move = 0.0
             for done, m in enumerate(order, 1):
+                counter += 1
+                seen = set(consensus[m]) | neighbour_of[m] | {m}
+                if turn_of[m] >= 0 and all(changed_at[k] < turn_of[m] for k in seen):
+                    report(f"consensus round {rounds}", done, len(order))
+                    continue
+                turn_of[m] = counter
                 current = transforms[m]
                 candidates = [current] + [transforms[p] @ t for t in poses_into(p, m)]
                 for k in sorted(neighbour_of[m]):
@@ -443,6 +454,8 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
                 if refined_score > score:
                     chosen, score = refined, refined_score
                 largest_move = max(largest_move, _pose_rms(heavy[m], current, chosen))
+                if not np.array_equal(chosen, current):
+                    changed_at[m] = counter
                 transforms[m] = chosen
                 report(f"consensus round {rounds}", done, len(order))
             if largest_move < settings["converged_rmsd"]:
