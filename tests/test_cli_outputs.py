@@ -56,6 +56,14 @@ def _align(d, flag, target):
     return ["align", REFERENCE, REFERENCE, flag, target]
 
 
+def _multi(d, flag, target):
+    """multi on the reference twice (a series of two), the other required output
+    beside the one tested."""
+    outputs = {"-o": d / "multi_out.sdf", "--json": d / "multi_out.json"}
+    outputs[flag] = target
+    return ["multi", REFERENCE, REFERENCE, *[x for k, v in outputs.items() for x in (k, v)]]
+
+
 # (subcommand arguments given the output directory, the file that exists beforehand)
 EXISTING_OUTPUTS = {
     "align -o": (lambda d: _align(d, "-o", d / "out.sdf"), "out.sdf"),
@@ -79,6 +87,10 @@ EXISTING_OUTPUTS = {
     "points --png": (lambda d: ["points", DATA / "one_atom.xyzr", "--json", d / "p.json",
                                 "--png", d / "g"], "g/one_atom.png"),
     "demo --out": (lambda d: ["demo", "--out", d / "demo"], "demo/alignment.html"),
+    "multi -o": (lambda d: _multi(d, "-o", d / "m.sdf"), "m.sdf"),
+    "multi --json": (lambda d: _multi(d, "--json", d / "m.json"), "m.json"),
+    "multi --html": (lambda d: _multi(d, "--html", d / "m.html"), "m.html"),
+    "multi --png": (lambda d: _multi(d, "--png", d / "m.png"), "m.png"),
 }
 
 
@@ -292,7 +304,7 @@ def test_help_every_option_says_what_it_does_and_its_default():
 
 
 def test_help_paragraphs_wrapped_and_matching_defaults_said_above_them():
-    for command in ("surface", "points", "align", "demo"):
+    for command in ("surface", "points", "align", "multi", "demo"):
         proc = run_surfalign(command, "--help")
         assert proc.returncode == 0
         assert max(len(line) for line in proc.stdout.splitlines()) <= 90, command

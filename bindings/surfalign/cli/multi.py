@@ -67,9 +67,11 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_input_options(p)
     p.add_argument("-o", "--out", metavar="OUT.sdf", required=True,
-                   help="write every molecule in the common frame as SDF (.sdf or .sd)")
+                   help="write every molecule in the common frame as SDF (.sdf or .sd; "
+                        "required)")
     p.add_argument("--json", metavar="FILE", required=True,
-                   help="write the result as JSON to FILE ('-' for standard output)")
+                   help="write the result as JSON to FILE ('-' for standard output; "
+                        "required)")
     p.add_argument("--pivot", default="auto", metavar="auto|NAME",
                    help="the molecule whose frame is the common one: auto (the highest "
                         "mean pairwise final score) or a molecule's name (default auto)")
