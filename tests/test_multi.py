@@ -186,7 +186,9 @@ def test_cli_multi_reports_the_bad_record_once(cli_run):
     lines = [l for l in proc.stderr.splitlines() if "record 3 (broken)" in l]
     assert len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr
-    assert (out / "multi.html").stat().st_size > 1000
+    page = (out / "multi.html").read_text(encoding="utf-8")
+    assert "surfalign multi: 5 molecules in the frame of" in page
+    assert all(name in page for name, _ in SERIES) and "Plotly" in page
     assert (out / "multi.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "in the frame of" in proc.stdout
 

@@ -340,7 +340,7 @@ together; the legend shows or hides each molecule. {extra}</p>
 {figure}
 <table>
 <tr><th>molecule</th><th>score to pivot</th><th>score to consensus</th>
-<th>atoms under regions</th></tr>
+<th>atoms under regions (H included)</th></tr>
 {rows}
 </table>
 <p class="note">surfalign {version}; scores are the final score (similarity, in [0, 1]);
@@ -359,6 +359,20 @@ def _atom_support(result, index: int) -> np.ndarray:
     if len(pairs):
         atoms = np.asarray(m.prepared.nearest_atom)[pairs[:, 1]]
         np.maximum.at(out, atoms, result.point_support[pairs[:, 0]])
+    return out
+
+
+def _shown_support(molecule, support: np.ndarray) -> np.ndarray:
+    """The atoms' support as the sticks show them: a hydrogen the sticks leave out
+    passes its support to the atom it is bonded to."""
+    from .views import bonds, shown_atoms
+    pairs = bonds(molecule)
+    shown = shown_atoms(molecule, pairs)
+    out = np.where(shown, support, 0.0)
+    for i, j in pairs:
+        for h, heavy in ((i, j), (j, i)):
+            if not shown[h] and shown[heavy]:
+                out[heavy] = max(out[heavy], support[h])
     return out
 
 
@@ -385,7 +399,7 @@ def multi_figure(result):
         xyz = m.aligned_xyz()
         traces += _stick_traces(sticks(m.prepared.molecule, xyz, carbon=carbon), name,
                                 f"m{k}", "scene2", True, 6 if k == result.pivot else 3, True)
-        support = _atom_support(result, k)
+        support = _shown_support(m.prepared.molecule, _atom_support(result, k))
         under = np.flatnonzero(support >= min_support - 1e-12)
         if len(under):
             traces.append(go.Scatter3d(
