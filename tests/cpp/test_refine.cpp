@@ -171,6 +171,29 @@ TEST_F(Refinement, ScoreIsBoundedAndSymmetric) {
   EXPECT_EQ(far.tversky, 0.0);
 }
 
+// Aligner::overlap (many poses on the reference's surface built once, as the multiple
+// alignment scores them) gives surface_overlap's figures pose by pose.
+TEST_F(Refinement, AlignerOverlapOfManyPosesEqualsSurfaceOverlap) {
+  const std::vector<Vector3d> part(atoms_->begin(), atoms_->begin() + 6);
+  const SurfaceDescriptor frag = prepared(part);
+  const surfalign::Aligner aligner(*ref_);
+  std::vector<Matrix4d> poses = {Matrix4d::Identity(), rigid({0, 1, 1}, 0.3, {0.4, 0.0, -0.2}),
+                                 rigid({0, 0, 1}, 0.0, {30, 0, 0})};
+  const auto many = aligner.overlap(frag, poses);
+  ASSERT_EQ(many.size(), poses.size());
+  for (size_t k = 0; k < poses.size(); ++k) {
+    const auto one = surfalign::surface_overlap(*ref_, frag, poses[k]);
+    EXPECT_DOUBLE_EQ(many[k].similarity, one.similarity) << k;
+    EXPECT_DOUBLE_EQ(many[k].tversky, one.tversky) << k;
+    EXPECT_DOUBLE_EQ(many[k].shared_area, one.shared_area) << k;
+  }
+  EXPECT_GT(many[0].similarity, many[1].similarity);
+  EXPECT_EQ(many[2].similarity, 0.0);
+  EXPECT_TRUE(aligner.overlap(frag, {}).empty());
+  poses[1](0, 3) = std::nan("");
+  EXPECT_THROW(aligner.overlap(frag, poses), std::invalid_argument);
+}
+
 // An exact overlay scores above the same overlay 0.3 Å off, for every probe.
 TEST_F(Refinement, ScoreSeparatesExactFromApproximateOverlays) {
   const auto exact = surfalign::surface_overlap(*ref_, *ref_, Matrix4d::Identity());
