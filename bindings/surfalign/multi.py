@@ -328,7 +328,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
     alike) in one frame, the pivot's. pivot: "auto" (the highest mean pairwise final
     score), a molecule's name or its index. threads: engine threads (0: every core);
     the result does not depend on it. progress(stage, done, total) is called as the
-    work goes on. The scheme's options default to multi_defaults(); options: the
+    work goes on (done = 0 as a stage starts). The scheme's options default to multi_defaults(); options: the
     preparation (prepare_defaults()) and matching (align_defaults()) options. Raises
     ValueError for a molecule that cannot be prepared (naming it), an unknown pivot,
     fewer than 2 molecules or options out of range."""
@@ -366,6 +366,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
         poses, best = {}, {}
 
         def run_pairs(todo, stage):
+            report(stage, 0, len(todo))
             for done, ((i, j), result) in enumerate(zip(todo, pool.map(
                     lambda ij: aligners[ij[0]].align(descs[ij[1]]), todo)), 1):
                 poses[(i, j)] = [(np.asarray(r["transform"]).reshape(4, 4),
@@ -425,6 +426,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
         counter = 0
         for rounds in range(1, settings["max_rounds"] + 1):
             largest_move = 0.0
+            report(f"consensus round {rounds}", 0, len(order))
             for done, m in enumerate(order, 1):
                 counter += 1
                 seen = set(consensus[m]) | neighbour_of[m] | {m}

@@ -202,7 +202,9 @@ def run(args) -> int:
         pivot = hits[0]
 
     def progress(stage: str, done: int, total: int) -> None:
-        reporter.progress(done, total, stage)
+        # multi says how many of a stage are done; the line names the one under way,
+        # and its clock restarts with each stage
+        reporter.progress(min(done, total - 1), total, stage)
 
     try:
         result = multi([p for _, p in good], pivot=pivot, threads=args.threads,
