@@ -98,7 +98,7 @@ struct Reader {
     s.assign(c.begin(), c.end());
   }
 };
-constexpr uint32_t kStateVersion = 1;
+constexpr uint32_t kStateVersion = 2;  // 2: cpu_seconds
 
 template <typename F>
 void visit(PreparedSurface& s, F& f) {
@@ -112,6 +112,7 @@ void visit(PreparedSurface& s, F& f) {
   f(s.components), f(s.cavities), f(s.closed_manifold);
   f(s.iterations), f(s.converged), f(s.nn_distance_mean), f(s.nn_distance_cv), f(s.nn_distance_cv_initial);
   f(s.seconds.surface), f(s.seconds.points), f(s.seconds.properties);
+  f(s.cpu_seconds.surface), f(s.cpu_seconds.points), f(s.cpu_seconds.properties);
 }
 
 }  // namespace
@@ -170,6 +171,14 @@ void add_prepare(nb::module_& m) {
         d["properties"] = s.seconds.properties;
         return d;
       }, "Wall seconds per stage: surface, points, properties.")
+      .def_prop_ro("cpu_seconds", [](const PreparedSurface& s) {
+        nb::dict d;
+        d["surface"] = s.cpu_seconds.surface;
+        d["points"] = s.cpu_seconds.points;
+        d["properties"] = s.cpu_seconds.properties;
+        return d;
+      }, "CPU seconds per stage of the thread that prepared it (all of the work with "
+         "threads=1, as prepare_many gives each molecule when it runs several at once).")
       .def("__getstate__", [](const PreparedSurface& s) {
         Writer w;
         uint32_t version = kStateVersion;

@@ -315,11 +315,16 @@ def test_python_api_defaults_equal_the_command_line_defaults():
     assert align_args.spacing == prep["spacing"]
     assert align_args.probe_radius == prep["probe_radius"]
     assert align_args.vertex_density == prep["vertex_density"]
+    # `surfalign surface` meshes at the surface stage's density (ses_surface's), `points`
+    # places the points align uses: the preparation's mesh and point options
     surface = inspect.signature(surfalign.ses_surface).parameters
-    for command in ("surface", "points"):
-        args = build_parser().parse_args([command, "x.sdf", "--json", "x.json"])
-        assert args.probe_radius == surface["probe_radius"].default
-        assert args.vertex_density == surface["vertex_density"].default
+    args = build_parser().parse_args(["surface", "x.sdf", "--json", "x.json"])
+    assert args.probe_radius == surface["probe_radius"].default
+    assert args.vertex_density == surface["vertex_density"].default
+    args = build_parser().parse_args(["points", "x.sdf", "--json", "x.json"])
+    assert args.probe_radius == prep["probe_radius"]
+    assert args.vertex_density == prep["vertex_density"]
+    assert args.init == prep["init"] and args.max_iterations == prep["relaxation_iterations"]
 
 
 def test_json_written_as_the_readme_says_always_by_surface_points_align_on_request(tmp_path):

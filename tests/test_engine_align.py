@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from surfalign import _engine
 
 from conftest import (assert_one_line, engine, run_engine, run_with_json,  # noqa: F401
                       strict_json)
@@ -130,7 +131,10 @@ def test_record_contract(engine, tmp_path, moved):
     assert doc["errors"] == []
     params = doc["parameters"]
     assert params["top"] == 3 and params["spacing"] == 2.0
-    assert params["probe_radius"] == 1.4 and params["vertex_density"] == 20.0
+    # the preparation's defaults (prepare.hpp), which the Python package reads too
+    prep = _engine.prepare_defaults()
+    assert params["probe_radius"] == prep["probe_radius"] == 1.4
+    assert params["vertex_density"] == prep["vertex_density"]
     assert params["options"]["top_k"] == 3
 
 

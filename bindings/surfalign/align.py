@@ -72,6 +72,9 @@ class PreparedMolecule:
     seconds: dict               # wall time per step: perception, surface, points, properties
     source_mol: object = None   # the RDKit Mol given to prepare(), untouched
     conf_id: int = -1           # its conformer that was prepared
+    # CPU seconds of the same steps, of the thread that did them (what the work cost,
+    # whatever else the machine ran)
+    cpu_seconds: dict = field(default_factory=dict)
     _surface: Optional[Surface] = field(default=None, repr=False, compare=False)
 
     @property
@@ -187,8 +190,8 @@ def _check_options(options: dict) -> dict:
 
 
 def _perceive(mol, conf_id: int):
-    """(Molecule, source Mol, AtomProperties, engine input tuple, seconds)."""
-    t0 = time.perf_counter()
+    """(Molecule, source Mol, AtomProperties, engine input tuple, (wall, CPU seconds))."""
+    t0, c0 = time.perf_counter(), time.thread_time()
     molecule, source_mol = _as_molecule(mol, conf_id)
     atoms = atom_properties(molecule)
     c = np.ascontiguousarray
@@ -196,15 +199,17 @@ def _perceive(mol, conf_id: int):
               c(molecule.radii, dtype=np.float64), list(molecule.elements),
               c(atoms.flags, dtype=np.int32), c(atoms.charges, dtype=np.float64),
               c(atoms.logp, dtype=np.float64))
-    return molecule, source_mol, atoms, inputs, time.perf_counter() - t0
+    return molecule, source_mol, atoms, inputs, (time.perf_counter() - t0,
+                                                 time.thread_time() - c0)
 
 
 def _prepared(perceived, surface, parameters: dict, conf_id: int) -> PreparedMolecule:
-    molecule, source_mol, atoms, _, seconds = perceived
+    molecule, source_mol, atoms, _, (seconds, cpu) = perceived
     return PreparedMolecule(molecule=molecule, prepared=surface, atoms=atoms,
                             parameters=parameters,
                             seconds={"perception": seconds, **surface.seconds},
-                            source_mol=source_mol, conf_id=conf_id)
+                            source_mol=source_mol, conf_id=conf_id,
+                            cpu_seconds={"perception": cpu, **surface.cpu_seconds})
 
 
 def prepare(mol, *, conf_id: int = -1, **options) -> PreparedMolecule:

@@ -265,7 +265,7 @@ def points_figure(surface, points, initial=None, molecule=None, *, title=None,
     panels = []
     if initial is not None:
         panels.append((initial.patch, initial.positions, initial.normals,
-                       f"(a) initial patches (METIS), NN distance CV "
+                       f"(a) initial {'patches (METIS)' if initial.options.get('init') == 'metis' else 'cells (farthest-point start)'}, NN distance CV "
                        f"{initial.nn_distance_cv:.3f}"))
     steps = "step" if points.iterations == 1 else "steps"
     panels.append((points.cell, points.positions, points.normals,

@@ -19,9 +19,10 @@ from .chem import Molecule
 from .files import atomic_path
 from .points import SurfacePoints, uniform_points
 
-# The engine's preparation defaults: the one place the probe radius, mesh density and
-# point spacing are set (surfalign/prepare.hpp).
-_DEFAULTS = _engine.prepare_defaults()
+# The engine's defaults, the one place they are set: the surface stage's probe radius and
+# mesh density (surfalign/surface.hpp; the preparation meshes coarser, prepare.hpp) and
+# the point spacing.
+_DEFAULTS = {**_engine.prepare_defaults(), **_engine.surface_defaults()}
 
 
 @dataclass
@@ -91,7 +92,7 @@ class Surface:
 
 
 def ses_surface(molecule, radii=None, *, probe_radius: float = _DEFAULTS["probe_radius"],
-                vertex_density: float = _DEFAULTS["vertex_density"],
+                vertex_density: float = _DEFAULTS["vertex_density"],  # 20, surface.hpp
                 **engine_options) -> Surface:
     """The SES mesh of a Molecule, or of coordinates (n, 3) with radii (n,), in Å.
 

@@ -40,7 +40,7 @@ const char* const kAlignHelp =
     "  --top K        distinct poses kept per probe (default 1)\n"
     "  --spacing D    distance between surface points in Angstrom (default 2.0)\n"
     "  --probe R      solvent probe radius in Angstrom (default 1.4)\n"
-    "  --density D    surface mesh vertices per square Angstrom (default 20)\n"
+    "  --density D    surface mesh vertices per square Angstrom (default 10)\n"
     "  --threads N    probes prepared and aligned at once (default 0: one per core);\n"
     "                 the output is the same for any N\n"
     "  --out-dir DIR  write each pose's probe atoms placed in the reference frame as\n"

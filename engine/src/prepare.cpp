@@ -20,6 +20,7 @@ namespace {
 
 using detail::Clock;
 using detail::seconds_since;
+using detail::thread_cpu_seconds;
 
 std::string shortest(double x) {
   char buf[32];
@@ -80,8 +81,8 @@ const std::vector<PrepareOptionField>& prepare_option_fields() {
       {"over_relaxation", &O::over_relaxation, nullptr, nullptr, nullptr, true,
        "relaxation step factor (1: plain Lloyd)"},
       {"init", nullptr, nullptr, nullptr, &O::init, true,
-       "initial points: metis (the paper) or farthest_point"},
-      {"seed", nullptr, &O::seed, nullptr, nullptr, true, "METIS seed"},
+       "initial points: farthest_point or metis (the paper)"},
+      {"seed", nullptr, &O::seed, nullptr, nullptr, true, "METIS seed (init=metis)"},
       {"curvature_radius", &O::curvature_radius, nullptr, nullptr, nullptr, true,
        "radius of the shape index fit, Å"},
       {"atom_typing", nullptr, nullptr, nullptr, &O::atom_typing, true,
@@ -158,10 +159,13 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
   SurfaceDescriptor& d = out.descriptor;
 
   auto t0 = Clock::now();
+  double c0 = thread_cpu_seconds();
   SurfaceMesh mesh = ses_mesh(atoms.xyz, atoms.radii, surface_options(options));
   out.seconds.surface = seconds_since(t0);
+  out.cpu_seconds.surface = thread_cpu_seconds() - c0;
 
   t0 = Clock::now();
+  c0 = thread_cpu_seconds();
   SurfacePoints sp = PointSampler(mesh.mesh, mesh.nearest_atom).sample(point_options(options));
   // The points lie on the mesh; inside a triangle that spans a crease that is up to
   // ~0.07 Å off the SES, so they go onto the exact surface, normals too, where the
@@ -175,8 +179,10 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
     }
   }
   out.seconds.points = seconds_since(t0);
+  out.cpu_seconds.points = thread_cpu_seconds() - c0;
 
   t0 = Clock::now();
+  c0 = thread_cpu_seconds();
   std::vector<std::string> elements = atoms.elements;
   if (elements.empty()) elements.assign(n_atoms, "X");
   out.atom_class = atoms.atom_class;
@@ -219,6 +225,7 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
   d.point_area = sp.cell_area;
   d.fingerprint = fingerprint(options);
   out.seconds.properties = seconds_since(t0);
+  out.cpu_seconds.properties = thread_cpu_seconds() - c0;
 
   out.area = mesh.area;
   out.volume = mesh.volume;

@@ -73,19 +73,22 @@ def api_default(function, name: str):
     return inspect.signature(function).parameters[name].default
 
 
-def add_surface_options(parser: argparse.ArgumentParser) -> None:
-    """--probe and --density, with the engine's preparation defaults (the one place they
-    are set; `surfalign.prepare_defaults()`)."""
-    from ..align import prepare_defaults
-    defaults = prepare_defaults()
+def add_surface_options(parser: argparse.ArgumentParser, stage: str = "prepare") -> None:
+    """--probe and --density, with the engine's defaults (the one place they are set):
+    the preparation's (`surfalign.prepare_defaults()`, for points and align) or, with
+    stage="surface", the surface stage's (`_engine.surface_defaults()`, a finer mesh
+    for its area and volume)."""
+    from .. import _engine
+    defaults = _engine.surface_defaults() if stage == "surface" else _engine.prepare_defaults()
     probe, density = defaults["probe_radius"], defaults["vertex_density"]
     parser.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
                         default=probe, metavar="R",
                         help=f"solvent probe radius in Å (default {probe:g}, water)")
+    why = "as in Baum & Hege 2006" if stage == "surface" else \
+        "the points go onto the exact SES; `surfalign surface` meshes at 20"
     parser.add_argument("--density", "--vertex-density", dest="vertex_density",
                         type=positive_float, default=density, metavar="V",
-                        help=f"SES mesh vertices per Å² (default {density:g}, as in Baum & "
-                             "Hege 2006)")
+                        help=f"SES mesh vertices per Å² (default {density:g}; {why})")
 
 
 def check_preparation_options(**options) -> None:

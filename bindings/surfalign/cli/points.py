@@ -16,11 +16,13 @@ from .surface import build_surfaces
 
 DESCRIPTION = """\
 Spreads N = area x density points uniformly over the solvent-excluded surface (SES) of
-every molecule in the input files, as in Baum & Hege 2006 (section 2.1): METIS cuts the
-SES mesh into N patches, each patch's barycentre is projected onto the mesh, and Lloyd
-relaxation with geodesic Voronoi cells evens out the spacing. The same molecule gives
-the same points in any pose. Reports the points, their normals and nearest atoms and
-how even they are (the coefficient of variation of nearest-neighbour distances) as JSON.
+every molecule in the input files, as surfalign align places them: a farthest-point
+sample of the SES mesh (or, with --init metis, as in Baum & Hege 2006, section 2.1:
+METIS cuts the mesh into N patches and each patch's barycentre is projected onto it),
+then Lloyd relaxation with geodesic Voronoi cells evens out the spacing, and the points
+go onto the exact SES. The same molecule gives the same points in any pose. Reports
+the points, their normals and nearest atoms and how even they are (the coefficient of
+variation of nearest-neighbour distances) as JSON.
 """
 
 EPILOG = """\
@@ -32,7 +34,8 @@ example:
 the paper's Fig. 2 shows 2.0 and 1.0); --point-density gives the points per Å² instead.
 Files are named after the molecules (points/aspirin.csv with columns
 x,y,z,nx,ny,nz,cell_area,atom_index,atom_element; pictures/aspirin.png: the initial
-METIS patches and the relaxed Voronoi cells with their points, as the paper's Fig. 2;
+cells (with --init metis the METIS patches, as the paper's Fig. 2) and the relaxed
+Voronoi cells with their points;
 a second record of the same name in the run gets aspirin_2); the paths are in each
 record. No existing file is replaced: a JSON, CSV or PNG file that exists stops the run
 before any surface is built, unless --overwrite is given.
@@ -59,8 +62,15 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                           f"the density of --spacing {spacing:g}, "
                           f"{hexagonal_density(spacing):.2f} per Å²)")
     add_surface_options(p)
-    p.add_argument("--max-iterations", type=whole_number(0), default=50, metavar="N",
-                   help="relaxation steps at most (default 50; 0 keeps the METIS points)")
+    from .. import _engine
+    defaults = _engine.prepare_defaults()
+    p.add_argument("--init", choices=("farthest_point", "metis"), default=defaults["init"],
+                   help=f"initial points (default {defaults['init']}; metis: the paper's "
+                        "patches, slower)")
+    p.add_argument("--max-iterations", type=whole_number(0),
+                   default=defaults["relaxation_iterations"], metavar="N",
+                   help=f"relaxation steps at most (default {defaults['relaxation_iterations']}; "
+                        "0 keeps the initial points)")
     add_threads_option(p)
     p.add_argument("--points-out", metavar="DIR",
                    help="write one CSV of points per molecule into DIR (created if needed; "
@@ -125,9 +135,15 @@ def run(args) -> int:
         spacing = _default_spacing() if args.spacing is None else args.spacing
         how_many = {"spacing": spacing}
         density = hexagonal_density(spacing)
-    options = {"max_iterations": args.max_iterations}
+    # the preparation's point options, so these are the points `surfalign align` uses
+    from .. import _engine
+    defaults = _engine.prepare_defaults()
+    options = {"max_iterations": args.max_iterations, "init": args.init,
+               "tolerance": defaults["tolerance"],
+               "over_relaxation": defaults["over_relaxation"], "seed": defaults["seed"]}
     check_preparation_options(probe_radius=args.probe_radius, vertex_density=args.vertex_density,
-                              relaxation_iterations=args.max_iterations, **how_many)
+                              relaxation_iterations=args.max_iterations, init=args.init,
+                              **how_many)
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
     if not molecules:
@@ -147,7 +163,7 @@ def run(args) -> int:
             if csv_file:
                 points.write_csv(csv_file, molecule.elements)
             if png_file:
-                initial = surface.points(**how_many, max_iterations=0)
+                initial = surface.points(**how_many, **{**options, "max_iterations": 0})
                 from ..pictures import write_points_png     # matplotlib only when drawing
                 write_points_png(png_file, surface, points, initial, molecule)
         except Exception as exc:            # noqa: BLE001 - each record fails on its own
@@ -160,7 +176,7 @@ def run(args) -> int:
         "parameters": {"probe_radius": args.probe_radius,
                        "vertex_density": args.vertex_density,
                        "spacing": how_many.get("spacing"), "point_density": density,
-                       "max_iterations": args.max_iterations},
+                       "max_iterations": args.max_iterations, "init": args.init},
         "surfalign_version": __version__,
     }
     try:

@@ -40,7 +40,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
         description=DESCRIPTION, epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_input_options(p)
-    add_surface_options(p)
+    add_surface_options(p, stage="surface")
     add_threads_option(p)
     p.add_argument("--mesh-out", metavar="DIR",
                    help="write one binary PLY mesh per molecule into DIR (created if "

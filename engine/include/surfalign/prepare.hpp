@@ -29,20 +29,33 @@ struct MoleculeAtoms {
 };
 
 // Every option of the preparation, with its default. The surface and point defaults are
-// those of SurfaceOptions and PointOptions (documented there), not repeated here.
+// those of SurfaceOptions and PointOptions (documented there), not repeated here, except
+// three the preparation sets for itself, because it needs the points, not the mesh:
+// - vertex_density: a coarser mesh than the surface stage's (whose default is for the
+//   accuracy of area and volume). The points are projected onto the exact SES, so the
+//   mesh only has to carry the Voronoi cells of points 2 Å apart (some 70 triangles per
+//   cell at 10 per Å²) and the shape index's fit (some 70 vertices within 1.5 Å); the
+//   mesh costs about its vertex count.
+// - init: the farthest-point start, a small fraction of METIS's time (which was a third
+//   of a preparation and, METIS's random generator being process-wide, ran one molecule
+//   at a time); with the tighter tolerance its points end as even.
+// - tolerance: a third of the points stage's, since a farthest-point start is further
+//   from the centroids than METIS's patches and the relaxation steps are cheap.
+// docs/method.md ("Preparation") gives the measurements behind these choices.
 struct PrepareOptions {
   // surface (SurfaceOptions)
   double probe_radius = SurfaceOptions{}.probe_radius;
-  double vertex_density = SurfaceOptions{}.vertex_density;
+  double vertex_density = 10.0;       // SES mesh vertices per Å² (the surface stage: 20)
   int remesh_iterations = SurfaceOptions{}.remesh_iterations;
   bool unbias = SurfaceOptions{}.unbias;
   // points (PointOptions)
   double spacing = PointOptions{}.spacing;
   double point_density = PointOptions{}.point_density;
   int relaxation_iterations = PointOptions{}.max_iterations;  // PointOptions::max_iterations
-  double tolerance = PointOptions{}.tolerance;
+  double tolerance = 0.003;           // PointOptions::tolerance (the points stage: 0.01)
   double over_relaxation = PointOptions{}.over_relaxation;
-  std::string init = "metis";         // "metis" or "farthest_point" (PointInit)
+  std::string init = "farthest_point";  // "metis" (the paper, the points stage's) or
+                                        // "farthest_point" (PointInit)
   int seed = PointOptions{}.seed;
   // properties: the shape index's fitting radius (Å; a few mesh edges, well below an
   // atom's radius, so caps, seams and cups stay apart) and the starts' atom typing.
@@ -74,7 +87,7 @@ std::string fingerprint(const PrepareOptions& options);
 SurfaceOptions surface_options(const PrepareOptions& options);
 PointOptions point_options(const PrepareOptions& options);
 
-struct PrepareTimings {  // wall seconds per stage
+struct PrepareTimings {  // seconds per stage
   double surface = 0.0;
   double points = 0.0;
   double properties = 0.0;
@@ -102,7 +115,11 @@ struct PreparedSurface {
   int iterations = 0;
   bool converged = false;
   double nn_distance_mean = 0.0, nn_distance_cv = 0.0, nn_distance_cv_initial = 0.0;
-  PrepareTimings seconds;
+  PrepareTimings seconds;      // wall
+  // CPU of the thread that ran prepare(); with threads = 1 (as prepare_many gives each
+  // molecule when it runs several at once) that is all of it, else the mesh's helper
+  // threads are not counted.
+  PrepareTimings cpu_seconds;
 };
 
 // Mesh, points and properties of one molecule. Throws std::invalid_argument for bad
