@@ -6,6 +6,7 @@ import json
 import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -242,3 +243,22 @@ def test_surfalign_points_threads_give_the_same_points(tmp_path):
         docs.append([{k: v for k, v in m.items() if "seconds" not in k}
                      for m in doc["molecules"]])
     assert docs[0] == docs[1]
+
+
+def test_surfalign_align_threads_give_the_same_output(tmp_path):
+    # each probe is one task (perception, engine, alignment) on a worker: the poses,
+    # their order and the bad record's place do not depend on the number of workers
+    from conftest import run_surfalign
+    align_dir = Path(__file__).parent / "data" / "align"
+    outputs = []
+    for threads in (1, 2):
+        out, sdf = tmp_path / f"align{threads}.json", tmp_path / f"poses{threads}.sdf"
+        proc = run_surfalign("align", align_dir / "reference_hydroxybenzyl_acetamide.sdf",
+                             align_dir / "probes_moved_copy_bad_valence_analogue.sdf",
+                             "--threads", threads, "--json", out, "-o", sdf, "--quiet")
+        assert proc.returncode == 1, proc.stderr        # the bad-valence record fails
+        doc = json.loads(out.read_text())
+        outputs.append(([{k: v for k, v in r.items() if "seconds" not in k}
+                         for r in doc["results"]], doc["errors"], sdf.read_text()))
+    assert outputs[0] == outputs[1]
+    assert len(outputs[0][1]) == 1 and len(outputs[0][0]) == 2

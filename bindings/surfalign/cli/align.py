@@ -380,37 +380,41 @@ def run(args) -> int:
 
 def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter: Reporter):
     """(index, molecule, PreparedMolecule or its exception, alignments, (seconds of
-    preparation, of alignment)) per probe, in order. The probes are prepared and aligned
-    a batch at a time, `threads` at once (the engine releases the GIL), so the output is
-    that of one thread and only a batch's surfaces are held at a time."""
+    preparation, of alignment)) per probe, in order. Each probe is one task, prepared
+    (RDKit's perception, then the engine on one core) and aligned by one of `threads`
+    workers; a batch of tasks at a time, so only a batch's surfaces are held at a time
+    and the output is that of one thread. The perception holds the GIL, the engine
+    releases it, so one worker's perception runs while the others' engine work does:
+    no step of a batch runs on one core alone."""
     from concurrent.futures import ThreadPoolExecutor
     from .. import _engine
     n = _engine.thread_count(threads)
     batch = 4 * n
+    # one probe only: its mesh may use every core; else one core per probe
+    each = n if len(molecules) == 1 else 1
 
-    def timed_align(probe):
+    def task(molecule):
+        probe = prepare_many([molecule], threads=each, **prep)[0]
         if isinstance(probe, Exception):
-            return probe, 0.0
+            return probe, probe, 0.0
         t0 = time.perf_counter()
         try:
-            return aligner.align(probe), time.perf_counter() - t0
+            return probe, aligner.align(probe), time.perf_counter() - t0
         except Exception as exc:            # noqa: BLE001 - reported with its record
-            return exc, time.perf_counter() - t0
+            return probe, exc, time.perf_counter() - t0
 
     with ThreadPoolExecutor(max_workers=n) as pool:
         for start in range(0, len(molecules), batch):
             chunk = molecules[start:start + batch]
-            # RDKit's perception runs here for the whole batch: what it says is
-            # collected (never printed raw) and said once for the batch
+            # RDKit's perception runs in the workers: what it says is collected (never
+            # printed raw) and said once for the batch
             with rdkit_messages() as log:
-                prepared = prepare_many(chunk, threads=n, **prep)
+                done = list(pool.map(task, chunk))
             if log.lines:
                 more = f" (and {len(log.lines) - 1} more)" if len(log.lines) > 1 else ""
                 reporter.note(f"records {start + 1}-{start + len(chunk)} of the probes: "
                               f"RDKit: {log.lines[0]}{more}")
-            aligned = list(pool.map(timed_align, prepared))
-            for k, (molecule, probe, (alignments, seconds)) in enumerate(
-                    zip(chunk, prepared, aligned)):
+            for k, (molecule, (probe, alignments, seconds)) in enumerate(zip(chunk, done)):
                 if isinstance(probe, Exception):
                     yield start + k, molecule, probe, [], (0.0, 0.0)
                     continue
