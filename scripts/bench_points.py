@@ -11,6 +11,9 @@ per molecule:
 - evenness: the coefficient of variation (CV) of the nearest-neighbour distances before
   relaxation, after it, and of farthest-point sampling (geodesic, the same mesh and N);
 - the farthest-point start (init="farthest_point") against the METIS one: time and CV;
+- the preparation's own points (what `surfalign align` uses: surfalign.prepare_defaults(),
+  a farthest-point start, a tighter tolerance, a coarser mesh): mesh and points CPU
+  time, CV, points on the exact SES and pose invariance;
 - points on the exact SES: max |signed distance| of the points (ses_signed_distance);
 - pose invariance: the molecule moved by a random rigid motion, its points moved back and
   matched to the original ones by nearest neighbour: same count, mean deviation;
@@ -112,6 +115,18 @@ def bench_molecule(molecule, spacing: float, repeats: int, rng) -> dict:
                 "fp_init_n_points": fp.n_points})
     d = np.abs(ses_signed_distance(molecule, pts.positions))
     row["max_abs_ses_distance"] = float(d.max())
+    # the preparation's points: its own mesh density and point options
+    prep = surfalign.prepare_defaults()
+    mesh_options = {"vertex_density": prep["vertex_density"]}
+    point_options = {k: prep[k] for k in ("init", "tolerance", "over_relaxation")}
+    mesh_cpu, points_cpu = [], []
+    for _ in range(repeats):
+        c0 = time.process_time()
+        prep_surface = ses_surface(molecule, **mesh_options)
+        c1 = time.process_time()
+        pp = uniform_points(prep_surface, spacing, **point_options)
+        mesh_cpu.append(c1 - c0)
+        points_cpu.append(time.process_time() - c1)
     # pose invariance: move the molecule, build everything again, move the points back
     rotation, shift = random_motion(rng)
     moved = dataclasses.replace(molecule, xyz=np.ascontiguousarray(
@@ -122,6 +137,17 @@ def bench_molecule(molecule, spacing: float, repeats: int, rng) -> dict:
     if moved_pts.n_points and pts.n_points:
         row["pose_mean_deviation"], row["pose_max_deviation"] = \
             matched_deviation(back, pts.positions)
+    moved_pp = uniform_points(ses_surface(moved, **mesh_options), spacing, **point_options)
+    row.update({"prep_mesh_cpu_seconds": median(mesh_cpu),
+                "prep_points_cpu_seconds": median(points_cpu),
+                "prep_cpu_seconds": median(mesh_cpu) + median(points_cpu),
+                "prep_cv": pp.nn_distance_cv, "prep_n_points": pp.n_points,
+                "prep_iterations": pp.iterations,
+                "prep_max_abs_ses_distance": float(np.abs(ses_signed_distance(
+                    molecule, pp.positions)).max()),
+                "prep_pose_mean_deviation": matched_deviation(
+                    (moved_pp.positions - shift) @ rotation, pp.positions)[0]
+                if moved_pp.n_points == pp.n_points else None})
     return row
 
 
@@ -135,9 +161,18 @@ def summarise(rows) -> dict:
                 "prepare_cpu_seconds", "fp_init_points_seconds", "fp_init_partition_seconds",
                 "cv_initial", "cv", "cv_farthest_point_sample", "fp_init_cv",
                 "max_abs_ses_distance", "pose_mean_deviation", "iterations", "n_points",
-                "area"):
-        s[f"median_{key}"] = median([r.get(key) for r in ok])
+                "area", "prep_mesh_cpu_seconds", "prep_points_cpu_seconds",
+                "prep_cpu_seconds", "prep_cv", "prep_iterations",
+                "prep_max_abs_ses_distance", "prep_pose_mean_deviation"):
+        s[f"median_{key}"] = median([r.get(key) for r in ok if r.get(key) is not None])
     s["max_cv"] = max(r["cv"] for r in ok)
+    s["prep_max_cv"] = max(r["prep_cv"] for r in ok)
+    s["prep_fraction_cv_at_most_goal"] = sum(r["prep_cv"] <= CV_GOAL for r in ok) / len(ok)
+    s["prep_max_abs_ses_distance"] = max(r["prep_max_abs_ses_distance"] for r in ok)
+    s["prep_max_pose_mean_deviation"] = max(
+        (r["prep_pose_mean_deviation"] for r in ok if r["prep_pose_mean_deviation"] is not None),
+        default=None)
+    s["prep_pose_count_differs"] = sum(r["prep_pose_mean_deviation"] is None for r in ok)
     s["fraction_cv_at_most_goal"] = sum(r["cv"] <= CV_GOAL for r in ok) / len(ok)
     s["fraction_cv_below_farthest_point"] = \
         sum(r["cv"] < r["cv_farthest_point_sample"] for r in ok) / len(ok)
@@ -232,6 +267,18 @@ def print_summary(title, s) -> None:
           f"{ms(s['median_fp_init_partition_seconds']).strip()} ms vs METIS "
           f"{ms(s['median_partition_seconds']).strip()} ms), CV {s['median_fp_init_cv']:.3f}"
           f" vs {s['median_cv']:.3f}")
+    prep = surfalign.prepare_defaults()
+    print(f"  the preparation's points (init {prep['init']}, tolerance {prep['tolerance']}, "
+          f"mesh {prep['vertex_density']:g} per Å²; median): CPU mesh "
+          f"{ms(s['median_prep_mesh_cpu_seconds']).strip()} + points "
+          f"{ms(s['median_prep_points_cpu_seconds']).strip()} = "
+          f"{ms(s['median_prep_cpu_seconds']).strip()} ms; CV {s['median_prep_cv']:.3f} "
+          f"(max {s['prep_max_cv']:.3f}, <= {CV_GOAL}: "
+          f"{100 * s['prep_fraction_cv_at_most_goal']:.1f} %); max |SES distance| "
+          f"{s['prep_max_abs_ses_distance']:.4f} Å; pose deviation median "
+          f"{s['median_prep_pose_mean_deviation']:.4f} Å, max "
+          f"{s['prep_max_pose_mean_deviation']:.4f} Å, count differs for "
+          f"{s['prep_pose_count_differs']}")
     print(f"  points on the exact SES: max |signed distance| {s['max_abs_ses_distance']:.4f} Å"
           f" (median {s['median_max_abs_ses_distance']:.4f}; limit {SES_TOLERANCE})")
     print(f"  pose invariance (random rigid motion): mean deviation median "

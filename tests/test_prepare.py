@@ -152,6 +152,17 @@ def test_cli_help_imports_neither_matplotlib_nor_plotly():
     assert proc.stdout.strip().splitlines()[-1] == "[]"
 
 
+def test_version_is_the_installed_package_s_without_importlib_metadata():
+    # the engine's compiled version (pyproject.toml's, by the build) is the package's;
+    # importing importlib.metadata for it was a third of `surfalign --help`
+    import importlib.metadata
+    assert surfalign.__version__ == importlib.metadata.version("surfalign")
+    code = "import sys, surfalign; print('importlib.metadata' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "False", proc.stderr
+
+
 def test_pqr_element_guessing_na_is_sodium_fe_is_iron_not_n_and_f():
     guess = _engine.element_from_atom_name
     assert guess("NA") == "Na" and guess("Na") == "Na" and guess("Na1") == "Na"

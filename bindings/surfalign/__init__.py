@@ -10,8 +10,6 @@ solvent-excluded surfaces (after Baum & Hege, CompLife 2006).
         print(record.name, surface.area, surface.volume, surface.closed_manifold)
 """
 
-from importlib.metadata import PackageNotFoundError, version as _version
-
 from .align import (Aligner, Alignment, PreparedMolecule, align, align_defaults, apply_transform,
                     prepare, prepare_defaults, prepare_many)
 from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
@@ -19,10 +17,10 @@ from .points import SurfacePoints, farthest_point_sample, uniform_points
 from .surface import Surface, ses_signed_distance, ses_surface
 from . import html, views   # pages, colours and files of alignments
 
-try:
-    __version__ = _version("surfalign")     # the one version number is in pyproject.toml
-except PackageNotFoundError:                # pragma: no cover - not installed
-    __version__ = "unknown"
+# The one version number is pyproject.toml's, compiled into the engine by the build
+# (importlib.metadata would find the same, but importing it was a third of the time of
+# `surfalign --help`).
+from ._engine import __version__
 
 __all__ = [
     "Aligner", "Alignment", "PreparedMolecule", "align", "align_defaults", "apply_transform",
