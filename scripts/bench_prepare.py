@@ -16,9 +16,9 @@ aligns, and what a screen of 100 probes costs against rdShapeAlign, in the same 
 3. A parallel profile of the same `surfalign align` runs that does not depend on the
    machine's load: the command is run in-process with its worker pool timed (CPU
    seconds of each worker thread, of the work outside the pool, and of RDKit's
-   perception, which holds the GIL), from which the speed-up two free cores would give
-   follows: the CPU of the one-thread run over (work outside the pool + the busiest
-   worker's CPU, or the GIL-held CPU if that is more).
+   perception, which holds the GIL, and of the imports), from which the speed-up two
+   free cores would give follows: the two-thread run's CPU over (imports + work outside
+   the pool + the busiest worker's CPU, or the GIL-held CPU if that is more).
 
     python scripts/bench_prepare.py [--limit N] [--repeats R] [--json out.json]
     python scripts/bench_prepare.py --quick     # 100 ligands, 30 probes, 1 repeat
@@ -48,7 +48,9 @@ STAGES = ("perception", "surface", "points", "properties")
 # Run in a child process: `surfalign align` in-process with its worker pool and RDKit's
 # perception timed by the threads' own CPU clocks. Prints one JSON line.
 PROFILE_CHILD = r"""
-import json, sys, threading, time
+import time
+start = time.process_time()
+import json, sys, threading
 import concurrent.futures as cf
 lock = threading.Lock()
 workers, perception = {}, [0.0]
@@ -78,9 +80,10 @@ def timed_perceive(*args, **kwargs):
 sa._perceive = timed_perceive
 from surfalign.cli import main
 c0, t0 = time.process_time(), time.perf_counter()
+imports = c0 - start
 rc = main(sys.argv[1:])
 cpu, wall = time.process_time() - c0, time.perf_counter() - t0
-print(json.dumps({"rc": rc, "wall": wall, "cpu": cpu,
+print(json.dumps({"rc": rc, "wall": wall, "cpu": cpu, "import_cpu": imports,
                   "worker_cpu": sorted(workers.values(), reverse=True),
                   "perception_cpu": perception[0]}))
 """
@@ -211,12 +214,14 @@ def main(argv=None) -> int:
             surfalign_align_wall(reference, probes, n, args.repeats)
     for n in (1, 2):
         profile[f"threads_{n}"] = parallel_profile(reference, probes, n)
-    p1, p2 = profile["threads_1"], profile["threads_2"]
-    # what two free cores would make of the two-thread run's CPU times
-    bound = p2["outside_pool_cpu"] + max(max(p2["worker_cpu"], default=0.0),
-                                         p2["perception_cpu"])
-    profile["speedup_two_free_cores"] = p1["cpu"] / bound if bound > 0 else None
-    profile["fraction_outside_pool"] = p2["outside_pool_cpu"] / p2["cpu"]
+    p2 = profile["threads_2"]
+    # What two free cores would make of the two-thread run's CPU times: the imports and
+    # the work outside the pool run alone, then the busiest worker (or the GIL-held
+    # perception, if that is more); on one core all of it runs one after another.
+    serial = p2["import_cpu"] + p2["outside_pool_cpu"]
+    bound = serial + max(max(p2["worker_cpu"], default=0.0), p2["perception_cpu"])
+    profile["speedup_two_free_cores"] = (p2["import_cpu"] + p2["cpu"]) / bound
+    profile["fraction_outside_pool"] = serial / (p2["import_cpu"] + p2["cpu"])
     cpu = pin_to_one_cpu()
     wall["rdshapealign"] = rdshape_wall(reference, probes, args.repeats)
     speedup = wall["surfalign_threads_1"] / wall["surfalign_threads_2"]
@@ -247,13 +252,13 @@ def main(argv=None) -> int:
     print("parallel profile (CPU seconds, in-process runs; independent of the load):")
     for n in (1, 2):
         r = profile[f"threads_{n}"]
-        print(f"  --threads {n}: total {r['cpu']:.2f}, workers "
+        print(f"  --threads {n}: imports {r['import_cpu']:.2f}, then {r['cpu']:.2f}: workers "
               f"{' + '.join(f'{w:.2f}' for w in r['worker_cpu'])}, outside the pool "
               f"{r['outside_pool_cpu']:.2f}, perception (holds the GIL) "
               f"{r['perception_cpu']:.2f}; wall {r['wall']:.2f}")
     sp = profile["speedup_two_free_cores"]
-    print(f"  work outside the pool {100 * profile['fraction_outside_pool']:.1f} % of the "
-          f"two-thread run's CPU; speed-up on two free cores these allow: "
+    print(f"  imports and work outside the pool {100 * profile['fraction_outside_pool']:.1f} % "
+          f"of the two-thread run's CPU; speed-up on two free cores these allow: "
           f"{sp:.2f}x (goal {SPEEDUP_GOAL}x)")
     failed = [r for r in rows if "error" in r]
     for r in failed:

@@ -382,14 +382,16 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
     """(index, molecule, PreparedMolecule or its exception, alignments, (seconds of
     preparation, of alignment)) per probe, in order. Each probe is one task, prepared
     (RDKit's perception, then the engine on one core) and aligned by one of `threads`
-    workers; a batch of tasks at a time, so only a batch's surfaces are held at a time
-    and the output is that of one thread. The perception holds the GIL, the engine
-    releases it, so one worker's perception runs while the others' engine work does:
-    no step of a batch runs on one core alone."""
+    workers. The perception holds the GIL, the engine releases it, so one worker's
+    perception runs while the others' engine work does. A window of 4 tasks per worker
+    is kept in flight, with no barrier between batches (a worker never waits for the
+    slowest probe of a batch), and the results are yielded in input order, so the
+    output is that of one thread and only the window's surfaces are held at once."""
+    from collections import deque
     from concurrent.futures import ThreadPoolExecutor
     from .. import _engine
     n = _engine.thread_count(threads)
-    batch = 4 * n
+    window = 4 * n
     # one probe only: its mesh may use every core; else one core per probe
     each = n if len(molecules) == 1 else 1
 
@@ -403,24 +405,26 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
         except Exception as exc:            # noqa: BLE001 - reported with its record
             return probe, exc, time.perf_counter() - t0
 
-    with ThreadPoolExecutor(max_workers=n) as pool:
-        for start in range(0, len(molecules), batch):
-            chunk = molecules[start:start + batch]
-            # RDKit's perception runs in the workers: what it says is collected (never
-            # printed raw) and said once for the batch
-            with rdkit_messages() as log:
-                done = list(pool.map(task, chunk))
-            if log.lines:
-                more = f" (and {len(log.lines) - 1} more)" if len(log.lines) > 1 else ""
-                reporter.note(f"records {start + 1}-{start + len(chunk)} of the probes: "
-                              f"RDKit: {log.lines[0]}{more}")
-            for k, (molecule, (probe, alignments, seconds)) in enumerate(zip(chunk, done)):
-                if isinstance(probe, Exception):
-                    yield start + k, molecule, probe, [], (0.0, 0.0)
-                    continue
-                outcome = alignments if isinstance(alignments, Exception) else probe
-                yield (start + k, molecule, outcome, alignments,
-                       (sum(probe.seconds.values()), seconds))
+    # RDKit's perception runs in the workers: what it says is collected (never printed
+    # raw) and said once per window of records that were being prepared meanwhile
+    with ThreadPoolExecutor(max_workers=n) as pool, rdkit_messages() as log:
+        pending, submitted, said, first = deque(), 0, 0, 1
+        for k, molecule in enumerate(molecules):
+            while submitted < len(molecules) and len(pending) < window:
+                pending.append(pool.submit(task, molecules[submitted]))
+                submitted += 1
+            probe, alignments, seconds = pending.popleft().result()
+            if len(log.lines) > said and ((k + 1) % window == 0 or k + 1 == len(molecules)):
+                new, said = log.lines[said:], len(log.lines)
+                more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
+                reporter.note(f"records {first}-{submitted} of the probes: RDKit: "
+                              f"{new[0]}{more}")
+                first = submitted + 1
+            if isinstance(probe, Exception):
+                yield k, molecule, probe, [], (0.0, 0.0)
+                continue
+            outcome = alignments if isinstance(alignments, Exception) else probe
+            yield k, molecule, outcome, alignments, (sum(probe.seconds.values()), seconds)
 
 
 def _write_views(args, views: _Views, reporter: Reporter) -> dict:
