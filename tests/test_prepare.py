@@ -94,6 +94,20 @@ def test_prepare_many_reports_a_bad_molecule_and_goes_on():
     assert isinstance(out[2], surfalign.PreparedMolecule)
 
 
+def test_prepare_many_in_chunks_perceived_while_the_engine_works_keeps_the_order():
+    # one thread: chunks of 4, so 9 molecules take three, each perceived while the
+    # engine prepares the one before; a bad record and a prepared one in between
+    smiles = ("CCO", "CCN", "CCC", "c1ccccc1O", "CO", "CCCl", "OCCO", "CC#N")
+    mols = [embedded(s) for s in smiles]
+    done = surfalign.prepare(mols[0])
+    out = surfalign.prepare_many([*mols[:5], "not a molecule", done, *mols[5:]], threads=1)
+    assert isinstance(out[5], TypeError) and out[6] is done
+    kept = [m for k, m in enumerate(out) if k not in (5, 6)]
+    for mol, prepared in zip(mols, kept):
+        assert prepared.molecule.name == mol.GetProp("_Name")
+        assert_same_descriptor(prepared.descriptor(), surfalign.prepare(mol).descriptor())
+
+
 def test_conf_id_prepares_that_conformer():
     mol = embedded("CCCCC(=O)Nc1ccccc1", n_conformers=3)
     ids = [c.GetId() for c in mol.GetConformers()]

@@ -232,26 +232,52 @@ def prepare(mol, *, conf_id: int = -1, **options) -> PreparedMolecule:
 
 
 def prepare_many(mols, *, conf_id: int = -1, threads: int = 0, **options) -> list:
-    """prepare() of many molecules: RDKit's perception one after another, then the
-    engine on `threads` cores at once (0: all) with the GIL released. Returns one
+    """prepare() of many molecules: RDKit's perception on this thread, the engine on
+    `threads` cores at once (0: all) with the GIL released, a chunk at a time, so the
+    next chunk is perceived while the engine prepares the last. Returns one
     PreparedMolecule per molecule, in order, or the exception (TypeError, InputError,
-    ValueError, RuntimeError) of one that could not be prepared; the others go on. The result does
-    not depend on the number of threads."""
+    ValueError, RuntimeError) of one that could not be prepared; the others go on. The
+    result does not depend on the number of threads."""
+    from concurrent.futures import ThreadPoolExecutor
     parameters = _check_options({**options, "threads": threads})
-    out, todo = [], []
-    for mol in mols:
-        if isinstance(mol, PreparedMolecule):
-            out.append(mol)
-            continue
-        try:
-            out.append(_perceive(mol, conf_id))
-            todo.append(len(out) - 1)
-        except (TypeError, ValueError, RuntimeError) as e:   # InputError is a ValueError
-            out.append(e)
-    surfaces = _engine.prepare_many([out[i][3] for i in todo], threads=threads, **options)
-    for i, surface in zip(todo, surfaces):
-        out[i] = surface if isinstance(surface, Exception) else \
-            _prepared(out[i], surface, parameters, conf_id)
+    mols = list(mols)
+    out = [None] * len(mols)
+    chunk = 4 * _engine.thread_count(threads)
+
+    def perceive(start):
+        """Indices of the chunk at start that go to the engine (perceived here)."""
+        todo = []
+        for i in range(start, min(start + chunk, len(mols))):
+            if isinstance(mols[i], PreparedMolecule):
+                out[i] = mols[i]
+                continue
+            try:
+                out[i] = _perceive(mols[i], conf_id)
+                todo.append(i)
+            except (TypeError, ValueError, RuntimeError) as e:   # InputError: ValueError
+                out[i] = e
+        return todo
+
+    def engine(todo):
+        return _engine.prepare_many([out[i][3] for i in todo], threads=threads, **options)
+
+    def finish(todo, surfaces):
+        for i, surface in zip(todo, surfaces):
+            out[i] = surface if isinstance(surface, Exception) else \
+                _prepared(out[i], surface, parameters, conf_id)
+
+    if len(mols) <= chunk:                  # one chunk: nothing to overlap
+        todo = perceive(0)
+        finish(todo, engine(todo))
+        return out
+    with ThreadPoolExecutor(max_workers=1) as background:
+        running = None                      # (indices, future) of the chunk in the engine
+        for start in range(0, len(mols), chunk):
+            todo = perceive(start)
+            if running is not None:
+                finish(running[0], running[1].result())
+            running = (todo, background.submit(engine, todo))
+        finish(running[0], running[1].result())
     return out
 
 
