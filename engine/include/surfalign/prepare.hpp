@@ -36,12 +36,13 @@ struct MoleculeAtoms {
 //   mesh only has to carry the Voronoi cells of points 2 Å apart (some 70 triangles per
 //   cell at 10 per Å²) and the shape index's fit (some 70 vertices within 1.5 Å); the
 //   mesh costs about its vertex count.
-// - init: the farthest-point start, a small fraction of METIS's time (which was a third
-//   of a preparation and, METIS's random generator being process-wide, ran one molecule
-//   at a time); with the tighter tolerance its points end as even.
-// - tolerance: a third of the points stage's, since a farthest-point start is further
+// - init: the farthest-point start, a small fraction of METIS's time (METIS took most
+//   of the points stage and, its random generator being process-wide, could only run
+//   one molecule at a time); with the tighter tolerance its points end as even.
+// - tolerance: tighter than the points stage's, since a farthest-point start is further
 //   from the centroids than METIS's patches and the relaxation steps are cheap.
-// docs/method.md ("Preparation") gives the measurements behind these choices.
+// docs/method.md ("Preparation's choices") and the README's benchmarks give the
+// measurements behind these choices.
 struct PrepareOptions {
   // surface (SurfaceOptions)
   double probe_radius = SurfaceOptions{}.probe_radius;
