@@ -287,3 +287,21 @@ def test_surfalign_align_threads_give_the_same_output(tmp_path):
                          for r in doc["results"]], doc["errors"], sdf.read_text()))
     assert outputs[0] == outputs[1]
     assert len(outputs[0][1]) == 1 and len(outputs[0][0]) == 2
+
+
+def test_rdkit_message_of_a_worker_thread_is_not_said_for_the_record_being_written():
+    # surfalign align writes one record (its RDKit messages collected for it) while
+    # worker threads perceive the next: what a worker's RDKit call says goes to the
+    # block around, not to the record being written
+    import threading
+    from surfalign.chem import rdkit_messages
+    with rdkit_messages() as around:
+        with rdkit_messages(own_thread=True) as record:
+            Chem.MolFromSmiles("C1CC")                       # unclosed ring, this thread
+            worker = threading.Thread(target=Chem.MolFromSmiles, args=("c1cccc1N(",))
+            worker.start()
+            worker.join()
+    assert record.lines and all("C1CC" in line or "unclosed" in line.lower()
+                                for line in record.lines), record.lines
+    assert around.lines and not any("C1CC" in line for line in around.lines), around.lines
+    assert any("c1cccc1N(" in line for line in around.lines), around.lines

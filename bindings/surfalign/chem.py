@@ -16,6 +16,7 @@ import logging
 import math
 import os
 import re
+import threading
 from dataclasses import dataclass
 from typing import Iterator, Optional, Union
 
@@ -173,12 +174,24 @@ class RDKitMessages(logging.Handler):
     """RDKit's log lines (timestamps and "ERROR:" taken off, each line once), collected
     instead of printed; with `echo`, each new line is also passed to echo(line)."""
 
-    def __init__(self, echo=None):
+    def __init__(self, echo=None, own_thread: bool = False):
         super().__init__(logging.DEBUG)
         self.lines: list = []
         self.echo = echo
+        # own_thread: only what this thread's RDKit calls say (a record being written
+        # while worker threads perceive others); the rest goes to the block around it
+        self.thread = threading.get_ident() if own_thread else None
 
     def emit(self, record):
+        # Installed is the innermost block's handler: the line goes to the innermost
+        # block that takes the thread that logged it.
+        for handler in reversed(_HANDLERS) if self in _HANDLERS else (self,):
+            if handler.thread is None or handler.thread == record.thread:
+                handler.collect(record)
+                return
+        self.collect(record)
+
+    def collect(self, record):
         for line in record.getMessage().splitlines():
             line = re.sub(r"^\[\d\d:\d\d:\d\d\]\s*", "", line).strip()
             line = re.sub(r"^ERROR:\s*", "", line)
@@ -204,12 +217,13 @@ _SAVED: list = []
 
 
 @contextlib.contextmanager
-def rdkit_messages(echo=None):
+def rdkit_messages(echo=None, own_thread: bool = False):
     """Collects RDKit's log (errors and info; its warnings muted) in a RDKitMessages
     instead of letting RDKit print to the C++ stderr, so that each record ends in at
-    most one line of ours. Blocks nest: the innermost one collects."""
+    most one line of ours. Blocks nest: the innermost one collects, or with own_thread
+    only what the thread that opened it logs (the rest goes to the next block out)."""
     logger = logging.getLogger("rdkit")
-    handler = RDKitMessages(echo)
+    handler = RDKitMessages(echo, own_thread)
     if not _HANDLERS:
         _SAVED[:] = [(logger.handlers[:], logger.propagate, logger.level, rdBase.LogStatus())]
         rdBase.LogToPythonLogger()

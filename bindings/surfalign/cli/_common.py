@@ -225,8 +225,9 @@ class Reporter:
 def record_messages(reporter: "Reporter", molecule: Molecule):
     """RDKit's messages while one record is worked on, said as one note naming the record
     when the work succeeds (a failure has its own line); what the record's reading
-    already said is not said again."""
-    with rdkit_messages() as log:
+    already said is not said again. Only this thread's messages: worker threads may be
+    perceiving other records meanwhile (`surfalign align`)."""
+    with rdkit_messages(own_thread=True) as log:
         yield
     new = [line for line in log.lines if not any(line in w for w in molecule.warnings)]
     if new:
