@@ -6,6 +6,7 @@ import json
 import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,6 +94,20 @@ def test_prepare_many_reports_a_bad_molecule_and_goes_on():
     assert isinstance(out[2], surfalign.PreparedMolecule)
 
 
+def test_prepare_many_in_chunks_perceived_while_the_engine_works_keeps_the_order():
+    # one thread: chunks of 4, so 9 molecules take three, each perceived while the
+    # engine prepares the one before; a bad record and a prepared one in between
+    smiles = ("CCO", "CCN", "CCC", "c1ccccc1O", "CO", "CCCl", "OCCO", "CC#N")
+    mols = [embedded(s) for s in smiles]
+    done = surfalign.prepare(mols[0])
+    out = surfalign.prepare_many([*mols[:5], "not a molecule", done, *mols[5:]], threads=1)
+    assert isinstance(out[5], TypeError) and out[6] is done
+    kept = [m for k, m in enumerate(out) if k not in (5, 6)]
+    for mol, prepared in zip(mols, kept):
+        assert prepared.molecule.name == mol.GetProp("_Name")
+        assert_same_descriptor(prepared.descriptor(), surfalign.prepare(mol).descriptor())
+
+
 def test_conf_id_prepares_that_conformer():
     mol = embedded("CCCCC(=O)Nc1ccccc1", n_conformers=3)
     ids = [c.GetId() for c in mol.GetConformers()]
@@ -149,6 +164,17 @@ def test_cli_help_imports_neither_matplotlib_nor_plotly():
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_version_is_the_installed_package_s_without_importlib_metadata():
+    # the engine's compiled version (pyproject.toml's, by the build) is the package's;
+    # importing importlib.metadata for it was a third of `surfalign --help`
+    import importlib.metadata
+    assert surfalign.__version__ == importlib.metadata.version("surfalign")
+    code = "import sys, surfalign; print('importlib.metadata' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "False", proc.stderr
 
 
 def test_pqr_element_guessing_na_is_sodium_fe_is_iron_not_n_and_f():
@@ -242,3 +268,40 @@ def test_surfalign_points_threads_give_the_same_points(tmp_path):
         docs.append([{k: v for k, v in m.items() if "seconds" not in k}
                      for m in doc["molecules"]])
     assert docs[0] == docs[1]
+
+
+def test_surfalign_align_threads_give_the_same_output(tmp_path):
+    # each probe is one task (perception, engine, alignment) on a worker: the poses,
+    # their order and the bad record's place do not depend on the number of workers
+    from conftest import run_surfalign
+    align_dir = Path(__file__).parent / "data" / "align"
+    outputs = []
+    for threads in (1, 2):
+        out, sdf = tmp_path / f"align{threads}.json", tmp_path / f"poses{threads}.sdf"
+        proc = run_surfalign("align", align_dir / "reference_hydroxybenzyl_acetamide.sdf",
+                             align_dir / "probes_moved_copy_bad_valence_analogue.sdf",
+                             "--threads", threads, "--json", out, "-o", sdf, "--quiet")
+        assert proc.returncode == 1, proc.stderr        # the bad-valence record fails
+        doc = json.loads(out.read_text())
+        outputs.append(([{k: v for k, v in r.items() if "seconds" not in k}
+                         for r in doc["results"]], doc["errors"], sdf.read_text()))
+    assert outputs[0] == outputs[1]
+    assert len(outputs[0][1]) == 1 and len(outputs[0][0]) == 2
+
+
+def test_rdkit_message_of_a_worker_thread_is_not_said_for_the_record_being_written():
+    # surfalign align writes one record (its RDKit messages collected for it) while
+    # worker threads perceive the next: what a worker's RDKit call says goes to the
+    # block around, not to the record being written
+    import threading
+    from surfalign.chem import rdkit_messages
+    with rdkit_messages() as around:
+        with rdkit_messages(own_thread=True) as record:
+            Chem.MolFromSmiles("C1CC")                       # unclosed ring, this thread
+            worker = threading.Thread(target=Chem.MolFromSmiles, args=("c1cccc1N(",))
+            worker.start()
+            worker.join()
+    assert record.lines and all("C1CC" in line or "unclosed" in line.lower()
+                                for line in record.lines), record.lines
+    assert around.lines and not any("C1CC" in line for line in around.lines), around.lines
+    assert any("c1cccc1N(" in line for line in around.lines), around.lines

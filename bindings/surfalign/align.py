@@ -72,6 +72,9 @@ class PreparedMolecule:
     seconds: dict               # wall time per step: perception, surface, points, properties
     source_mol: object = None   # the RDKit Mol given to prepare(), untouched
     conf_id: int = -1           # its conformer that was prepared
+    # CPU seconds of the same steps, of the thread that did them (what the work cost,
+    # whatever else the machine ran)
+    cpu_seconds: dict = field(default_factory=dict)
     _surface: Optional[Surface] = field(default=None, repr=False, compare=False)
 
     @property
@@ -187,8 +190,8 @@ def _check_options(options: dict) -> dict:
 
 
 def _perceive(mol, conf_id: int):
-    """(Molecule, source Mol, AtomProperties, engine input tuple, seconds)."""
-    t0 = time.perf_counter()
+    """(Molecule, source Mol, AtomProperties, engine input tuple, (wall, CPU seconds))."""
+    t0, c0 = time.perf_counter(), time.thread_time()
     molecule, source_mol = _as_molecule(mol, conf_id)
     atoms = atom_properties(molecule)
     c = np.ascontiguousarray
@@ -196,15 +199,17 @@ def _perceive(mol, conf_id: int):
               c(molecule.radii, dtype=np.float64), list(molecule.elements),
               c(atoms.flags, dtype=np.int32), c(atoms.charges, dtype=np.float64),
               c(atoms.logp, dtype=np.float64))
-    return molecule, source_mol, atoms, inputs, time.perf_counter() - t0
+    return molecule, source_mol, atoms, inputs, (time.perf_counter() - t0,
+                                                 time.thread_time() - c0)
 
 
 def _prepared(perceived, surface, parameters: dict, conf_id: int) -> PreparedMolecule:
-    molecule, source_mol, atoms, _, seconds = perceived
+    molecule, source_mol, atoms, _, (seconds, cpu) = perceived
     return PreparedMolecule(molecule=molecule, prepared=surface, atoms=atoms,
                             parameters=parameters,
                             seconds={"perception": seconds, **surface.seconds},
-                            source_mol=source_mol, conf_id=conf_id)
+                            source_mol=source_mol, conf_id=conf_id,
+                            cpu_seconds={"perception": cpu, **surface.cpu_seconds})
 
 
 def prepare(mol, *, conf_id: int = -1, **options) -> PreparedMolecule:
@@ -227,26 +232,52 @@ def prepare(mol, *, conf_id: int = -1, **options) -> PreparedMolecule:
 
 
 def prepare_many(mols, *, conf_id: int = -1, threads: int = 0, **options) -> list:
-    """prepare() of many molecules: RDKit's perception one after another, then the
-    engine on `threads` cores at once (0: all) with the GIL released. Returns one
+    """prepare() of many molecules: RDKit's perception on this thread, the engine on
+    `threads` cores at once (0: all) with the GIL released, a chunk at a time, so the
+    next chunk is perceived while the engine prepares the last. Returns one
     PreparedMolecule per molecule, in order, or the exception (TypeError, InputError,
-    ValueError, RuntimeError) of one that could not be prepared; the others go on. The result does
-    not depend on the number of threads."""
+    ValueError, RuntimeError) of one that could not be prepared; the others go on. The
+    result does not depend on the number of threads."""
+    from concurrent.futures import ThreadPoolExecutor
     parameters = _check_options({**options, "threads": threads})
-    out, todo = [], []
-    for mol in mols:
-        if isinstance(mol, PreparedMolecule):
-            out.append(mol)
-            continue
-        try:
-            out.append(_perceive(mol, conf_id))
-            todo.append(len(out) - 1)
-        except (TypeError, ValueError, RuntimeError) as e:   # InputError is a ValueError
-            out.append(e)
-    surfaces = _engine.prepare_many([out[i][3] for i in todo], threads=threads, **options)
-    for i, surface in zip(todo, surfaces):
-        out[i] = surface if isinstance(surface, Exception) else \
-            _prepared(out[i], surface, parameters, conf_id)
+    mols = list(mols)
+    out = [None] * len(mols)
+    chunk = 4 * _engine.thread_count(threads)
+
+    def perceive(start):
+        """Indices of the chunk at start that go to the engine (perceived here)."""
+        todo = []
+        for i in range(start, min(start + chunk, len(mols))):
+            if isinstance(mols[i], PreparedMolecule):
+                out[i] = mols[i]
+                continue
+            try:
+                out[i] = _perceive(mols[i], conf_id)
+                todo.append(i)
+            except (TypeError, ValueError, RuntimeError) as e:   # InputError: ValueError
+                out[i] = e
+        return todo
+
+    def engine(todo):
+        return _engine.prepare_many([out[i][3] for i in todo], threads=threads, **options)
+
+    def finish(todo, surfaces):
+        for i, surface in zip(todo, surfaces):
+            out[i] = surface if isinstance(surface, Exception) else \
+                _prepared(out[i], surface, parameters, conf_id)
+
+    if len(mols) <= chunk:                  # one chunk: nothing to overlap
+        todo = perceive(0)
+        finish(todo, engine(todo))
+        return out
+    with ThreadPoolExecutor(max_workers=1) as background:
+        running = None                      # (indices, future) of the chunk in the engine
+        for start in range(0, len(mols), chunk):
+            todo = perceive(start)
+            if running is not None:
+                finish(running[0], running[1].result())
+            running = (todo, background.submit(engine, todo))
+        finish(running[0], running[1].result())
     return out
 
 
