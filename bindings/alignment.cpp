@@ -115,6 +115,13 @@ nb::dict alignment_to_dict(Alignment&& a) {
   d["surface_rmsd"] = a.surface_rmsd;
   d["similarity"] = a.similarity;
   d["tversky"] = a.tversky;
+  d["surface_similarity"] = a.surface_similarity;
+  d["surface_tversky"] = a.surface_tversky;
+  d["volume_similarity"] = a.volume_similarity;
+  d["volume_tversky"] = a.volume_tversky;
+  d["colour_similarity"] = a.colour_similarity;
+  d["colour_tversky"] = a.colour_tversky;
+  d["volume_steps"] = a.volume_steps;
   d["probe_coverage"] = a.probe_coverage;
   d["reference_coverage"] = a.reference_coverage;
   return d;
@@ -138,8 +145,10 @@ const char* kDescriptorDoc =
     "transform (4, 4) float64 applied to the probe, score, rmsd (Å), n_matched,\n"
     "matched_weight (the score's k), matched (k, 2) int32 (reference point, probe\n"
     "point), start, start_kind, iterations, surface_iterations, surface_pairs,\n"
-    "surface_rmsd (Å), similarity, tversky, probe_coverage, reference_coverage (the\n"
-    "final score, see surface_overlap).";
+    "surface_rmsd (Å), similarity and tversky (the final score: the weighted mean of\n"
+    "surface_, volume_ and colour_similarity or _tversky, each also given),\n"
+    "probe_coverage, reference_coverage (see surface_overlap), volume_steps (see\n"
+    "volume_overlap).";
 
 // A one-shot function of (reference, probe, transform, options) run with the GIL released.
 template <typename F>
@@ -221,6 +230,32 @@ void add_alignment(nb::module_& m) {
       "on the reference's surface, the shared area, similarity (symmetric) and tversky\n"
       "(probe-weighted); the formula is in surfalign/alignment.hpp. The reference needs\n"
       "ses_atoms.");
+
+  m.def(
+      "volume_overlap",
+      [](nb::handle reference, nb::handle probe, const TransformIn& transform,
+         const nb::kwargs& kw) {
+        const VolumeOverlap v = with_pose(reference, probe, transform, kw, [](auto&... a) {
+          return volume_overlap(a...);
+        });
+        nb::dict d;
+        d["reference_volume"] = v.reference_volume;
+        d["probe_volume"] = v.probe_volume;
+        d["volume_overlap"] = v.volume_overlap;
+        d["reference_colour"] = v.reference_colour;
+        d["probe_colour"] = v.probe_colour;
+        d["colour_overlap"] = v.colour_overlap;
+        d["volume_similarity"] = v.volume_similarity;
+        d["volume_tversky"] = v.volume_tversky;
+        d["colour_similarity"] = v.colour_similarity;
+        d["colour_tversky"] = v.colour_tversky;
+        return d;
+      },
+      nb::arg("reference"), nb::arg("probe"), nb::arg("transform"), nb::arg("options"),
+      "The volume and colour terms of the final score of the probe moved by transform\n"
+      "(4, 4): Gaussian self-overlaps and overlap (Å³) of the heavy atoms and of the\n"
+      "features, and their similarity (Tanimoto) and tversky; the formula is in\n"
+      "surfalign/alignment.hpp. Colour needs ses_atoms and point_class.");
 
   m.def(
       "kabsch",

@@ -14,6 +14,7 @@ add_library(surfalign_engine STATIC
   src/matching.cpp
   src/alignment.cpp
   src/refine.cpp
+  src/volume.cpp
   src/properties.cpp
   src/prepare.cpp
   src/validate.cpp

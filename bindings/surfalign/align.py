@@ -272,9 +272,16 @@ class Alignment:
     start_kind: str
     reference: PreparedMolecule = field(repr=False)
     probe: PreparedMolecule = field(repr=False)
-    # the final score (engine: surface_overlap in surfalign/alignment.hpp)
+    # the final score: the weighted mean of the surface, volume and colour terms
+    # (engine: Alignment, surface_overlap and volume_overlap in surfalign/alignment.hpp)
     similarity: float = 0.0     # symmetric, in [0, 1]: ranks poses and library molecules
     tversky: float = 0.0        # probe-weighted, in [0, 1]: fragment searches
+    surface_similarity: float = 0.0   # shared SES area, Tanimoto form
+    surface_tversky: float = 0.0
+    volume_similarity: float = 0.0    # heavy-atom Gaussian volumes, Tanimoto form
+    volume_tversky: float = 0.0
+    colour_similarity: float = 0.0    # donor/acceptor/ion/aromatic Gaussians
+    colour_tversky: float = 0.0
     probe_coverage: float = 0.0       # fraction of the probe's area on the reference's SES
     reference_coverage: float = 0.0   # fraction of the reference's area on the probe's SES
     surface_rmsd: float = 0.0   # Å, refined points to the reference's SES
@@ -319,6 +326,9 @@ class Alignment:
         """The record of the CLI's JSON: rank, the final score (similarity, tversky,
         coverages), the paper's score, rmsd, n_matched, transform, matched (and start)."""
         d = {"rank": self.rank, "similarity": self.similarity, "tversky": self.tversky,
+             **{f"{term}_{form}": getattr(self, f"{term}_{form}")
+                for term in ("surface", "volume", "colour")
+                for form in ("similarity", "tversky")},
              "probe_coverage": self.probe_coverage,
              "reference_coverage": self.reference_coverage, "score": self.score,
              "rmsd": self.rmsd, "surface_rmsd": self.surface_rmsd,
@@ -364,6 +374,8 @@ def _alignments(results, reference: PreparedMolecule, probe: PreparedMolecule) -
             matched=matched, start=int(r.get("start", -1)),
             start_kind=str(r.get("start_kind", "")), reference=reference, probe=probe,
             similarity=float(r.get("similarity", 0.0)), tversky=float(r.get("tversky", 0.0)),
+            **{f"{term}_{form}": float(r.get(f"{term}_{form}", 0.0))
+               for term in ("surface", "volume", "colour") for form in ("similarity", "tversky")},
             probe_coverage=float(r.get("probe_coverage", 0.0)),
             reference_coverage=float(r.get("reference_coverage", 0.0)),
             surface_rmsd=float(r.get("surface_rmsd", 0.0))))

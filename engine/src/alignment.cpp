@@ -6,6 +6,7 @@
 #include "matching.hpp"
 #include "refine.hpp"
 #include "starts.hpp"
+#include "volume.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -94,10 +95,24 @@ struct Solution {
   int iterations = 0;
   detail::SurfaceFit fit;
   SurfaceOverlap overlap;
+  VolumeOverlap volume;
+  int volume_steps = 0;
+  double similarity = 0.0, tversky = 0.0;  // the final score
 };
 
-Alignment to_alignment(Match&& m, int start, const char* kind, int iterations,
-                       const detail::SurfaceFit& fit, const SurfaceOverlap& ov) {
+// The final score: the three similarities (Tversky forms) weighted by their options.
+void combine(Solution* sol, const AlignOptions& o) {
+  const double ws = o.surface_score_weight, wv = o.volume_score_weight, wc = o.colour_score_weight;
+  const double w = ws + wv + wc;
+  if (!(w > 0.0)) return;
+  sol->similarity = (ws * sol->overlap.similarity + wv * sol->volume.volume_similarity +
+                     wc * sol->volume.colour_similarity) / w;
+  sol->tversky = (ws * sol->overlap.tversky + wv * sol->volume.volume_tversky + wc * sol->volume.colour_tversky) / w;
+}
+
+Alignment to_alignment(Match&& m, int start, const char* kind, int iterations, const Solution& sol) {
+  const detail::SurfaceFit& fit = sol.fit;
+  const SurfaceOverlap& ov = sol.overlap;
   Alignment a;
   a.transform = m.T.matrix();
   a.score = m.score;
@@ -111,8 +126,15 @@ Alignment to_alignment(Match&& m, int start, const char* kind, int iterations,
   a.surface_iterations = fit.iterations;
   a.surface_pairs = fit.pairs;
   a.surface_rmsd = fit.rmsd;
-  a.similarity = ov.similarity;
-  a.tversky = ov.tversky;
+  a.similarity = sol.similarity;
+  a.tversky = sol.tversky;
+  a.surface_similarity = ov.similarity;
+  a.surface_tversky = ov.tversky;
+  a.volume_similarity = sol.volume.volume_similarity;
+  a.volume_tversky = sol.volume.volume_tversky;
+  a.colour_similarity = sol.volume.colour_similarity;
+  a.colour_tversky = sol.volume.colour_tversky;
+  a.volume_steps = sol.volume_steps;
   a.probe_coverage = ov.probe_area > 0.0 ? ov.shared_area / ov.probe_area : 0.0;
   a.reference_coverage = ov.reference_area > 0.0 ? ov.shared_area / ov.reference_area : 0.0;
   return a;
@@ -162,6 +184,12 @@ void validate(const AlignOptions& o) {
   positive(o.contact_tolerance, "contact_tolerance");
   if (!(o.tversky_probe_weight >= 0.0 && o.tversky_probe_weight <= 1.0))
     bad("tversky_probe_weight must be in [0, 1]");
+  non_negative(o.surface_score_weight, "surface_score_weight");
+  non_negative(o.volume_score_weight, "volume_score_weight");
+  non_negative(o.colour_score_weight, "colour_score_weight");
+  if (!(o.surface_score_weight + o.volume_score_weight + o.colour_score_weight > 0.0))
+    bad("surface_score_weight, volume_score_weight and colour_score_weight must not all be 0");
+  at_least(o.volume_iterations, 0, "volume_iterations");
 }
 
 void validate(const SurfaceDescriptor& s, const std::string& what) {
@@ -208,6 +236,7 @@ struct Aligner::Impl {
   AlignOptions o;
   PointSet ref;
   detail::ExactSurface ref_surface;
+  detail::GaussianMolecule ref_gauss;
   mutable detail::SlotPool slots;  // of ref_surface's query caches
   detail::PointGrid grid;
   detail::NearestVoxels voxels;
@@ -219,11 +248,13 @@ struct Aligner::Impl {
   struct Pair {
     PointSet probe;
     detail::ExactSurface surface;
+    detail::GaussianMolecule gauss;
     detail::PropertyTerms terms;
     Matcher matcher;
     double n_full;
     Pair(const Impl& I, const SurfaceDescriptor& d)
         : probe(detail::make_point_set(d)), surface(detail::exact_surface(d, I.o, false)),
+          gauss(detail::gaussian_molecule(d, surface)),
           terms(detail::property_terms(I.ref, probe, I.o)),
           matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), n_full(normaliser(detail::weighted_size(I.ref, I.o), detail::weighted_size(probe, I.o), I.o)) {}
   };
@@ -346,23 +377,61 @@ struct Aligner::Impl {
     return out;
   }
 
+  // The final score of sol at sol->match.T (slot: a lease of ref_surface's caches).
+  void score(const Pair& pr, Solution* sol, int slot) const {
+    sol->overlap = detail::overlap(ref_surface, slot, pr.probe, pr.surface, sol->match.T, o);
+    sol->volume = detail::volume_terms(ref_gauss, pr.gauss,
+                                       detail::gaussian_overlap(ref_gauss, pr.gauss, sol->match.T, false),
+                                       o.tversky_probe_weight);
+    combine(sol, o);
+  }
+
+  bool has_surface(const Pair& pr) const { return ref_surface.ses && !pr.surface.atom_class.empty(); }
+
   // The last refinement of a matched pose on the reference's exact surface, then one
   // matching there (so score, rmsd and pairs describe the pose reported) and the final
-  // score. Without surface atoms on either side only the matching stands.
+  // score. Without surface atoms on either side only the matching stands (no final
+  // score: 0), as in the paper.
   void finish(Pair& pr, Solution* sol, bool fit) const {
-    if (!ref_surface.ses || pr.surface.atom_class.empty()) return;
+    if (!has_surface(pr)) return;
     detail::SlotPool::Lease lease(slots);
+    refine_on_surface(pr, sol, fit, lease.slot());
+    score(pr, sol, lease.slot());
+  }
+
+  // The pose the ascent of the volume terms reaches from a finished one, matched and
+  // scored there; false when it took no step or leaves fewer than 3 pairs. The two are
+  // then both candidates: the ascent places a second copy of a molecule where its atoms
+  // lie, while a different ligand sharing a pocket's surface is better left where the
+  // surface put it, and the final score decides between them.
+  bool climb(Pair& pr, const Solution& from, Solution* out) const {
+    if (o.volume_iterations <= 0 || !has_surface(pr)) return false;
+    int steps = 0;
+    const Rigid T = detail::polish_volume(ref_gauss, pr.gauss, from.match.T, o, &steps);
+    if (steps == 0) return false;
+    *out = Solution();
+    pr.matcher.match(T, nullptr, pr.n_full, &out->match);
+    if (out->match.pairs.size() < 3) return false;
+    out->start = from.start;
+    out->iterations = from.iterations;
+    out->fit = from.fit;
+    out->volume_steps = steps;
+    detail::SlotPool::Lease lease(slots);
+    score(pr, out, lease.slot());
+    return true;
+  }
+
+  void refine_on_surface(Pair& pr, Solution* sol, bool fit, int slot) const {
     if (fit && o.surface_iterations > 0 && sol->match.pairs.size() >= 3) {
       std::vector<int32_t> region;
       region.reserve(sol->match.pairs.size());
       for (const auto& pq : sol->match.pairs) region.push_back(pq.second);
-      sol->fit = detail::fit_to_surface(ref_surface, lease.slot(), pr.probe, pr.surface.area, region,
+      sol->fit = detail::fit_to_surface(ref_surface, slot, pr.probe, pr.surface.area, region,
                                         sol->match.T, o);
       Match m;
       pr.matcher.match(sol->fit.T, nullptr, pr.n_full, &m);
       if (m.pairs.size() >= 3) sol->match = std::move(m);
     }
-    sol->overlap = detail::overlap(ref_surface, lease.slot(), pr.probe, pr.surface, sol->match.T, o);
   }
 
   // Keeps solutions in order (of the final score, then the matching's), dropping any
@@ -370,7 +439,7 @@ struct Aligner::Impl {
   static std::vector<Solution> distinct(std::vector<Solution>&& sols, const PoseDistance& pose,
                                         double rmsd, size_t n) {
     std::stable_sort(sols.begin(), sols.end(), [](const Solution& a, const Solution& b) {
-      if (a.overlap.similarity != b.overlap.similarity) return a.overlap.similarity > b.overlap.similarity;
+      if (a.similarity != b.similarity) return a.similarity > b.similarity;
       return a.match.score > b.match.score;
     });
     std::vector<Solution> out;
@@ -397,6 +466,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
   impl_->ref_surface = detail::exact_surface(impl_->reference, options, true);
+  impl_->ref_gauss = detail::gaussian_molecule(impl_->reference, impl_->ref_surface);
   impl_->grid.build(impl_->ref, options.d_max, options.d_max * kCandidateVoxelFraction);
   impl_->tables = std::make_unique<detail::ClassTables>(options);
   impl_->use_normals = !impl_->ref.n.empty() && options.max_normal_angle < 180.0;
@@ -489,15 +559,20 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   // score ranks near-ties of different poses poorly, but what it puts far below is no
   // near-tie (and each refinement costs about a matching)
   const double best_matched = fine.empty() ? 0.0 : fine.front().match.score;
-  for (Solution& sol : fine)
-    if (sol.match.score >= kFinishFraction * best_matched) I.finish(pr, &sol, true);
+  const size_t n_fine = fine.size();
+  for (size_t i = 0; i < n_fine; ++i)
+    if (fine[i].match.score >= kFinishFraction * best_matched) {
+      I.finish(pr, &fine[i], true);
+      Solution climbed;
+      if (I.climb(pr, fine[i], &climbed)) fine.push_back(std::move(climbed));
+    }
   fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
   std::vector<Alignment> out;
   out.reserve(fine.size());
   for (Solution& sol : fine)
     out.push_back(to_alignment(std::move(sol.match), sol.start,
                                starts[sol.start].clique ? "clique" : "principal_axes", sol.iterations,
-                               sol.fit, sol.overlap));
+                               sol));
   return out;
 }
 
@@ -510,7 +585,7 @@ Alignment Aligner::match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& 
   pr.matcher.match(Rigid::from_matrix(transform), nullptr, pr.n_full, &sol.match);
   sol.match.T = Rigid::from_matrix(transform);
   impl_->finish(pr, &sol, false);
-  return to_alignment(std::move(sol.match), -1, "given", 1, sol.fit, sol.overlap);
+  return to_alignment(std::move(sol.match), -1, "given", 1, sol);
 }
 
 Alignment Aligner::refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const {
@@ -522,7 +597,9 @@ Alignment Aligner::refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d&
   sol.match = pr.matcher.iterate(Rigid::from_matrix(transform), nullptr, pr.n_full, impl_->o.max_iterations);
   sol.iterations = sol.match.iterations;
   impl_->finish(pr, &sol, true);
-  return to_alignment(std::move(sol.match), -1, "given", sol.iterations, sol.fit, sol.overlap);
+  Solution climbed;
+  if (impl_->climb(pr, sol, &climbed) && climbed.similarity > sol.similarity) sol = std::move(climbed);
+  return to_alignment(std::move(sol.match), -1, "given", sol.iterations, sol);
 }
 
 std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
@@ -540,6 +617,18 @@ SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const Surface
   const detail::ExactSurface r = detail::exact_surface(reference, options, true),
                              p = detail::exact_surface(probe, options, false);
   return detail::overlap(r, 0, detail::make_point_set(probe), p, Rigid::from_matrix(transform), options);
+}
+
+VolumeOverlap volume_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                             const Eigen::Matrix4d& transform, const AlignOptions& options) {
+  validate(options);
+  validate(reference, "the reference");
+  validate(probe, "the probe");
+  if (!transform.allFinite()) bad("the transform is not finite");
+  const detail::GaussianMolecule r = detail::gaussian_molecule(reference, detail::exact_surface(reference, options, false)),
+                                 p = detail::gaussian_molecule(probe, detail::exact_surface(probe, options, false));
+  return detail::volume_terms(r, p, detail::gaussian_overlap(r, p, Rigid::from_matrix(transform), false),
+                              options.tversky_probe_weight);
 }
 
 Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
@@ -593,7 +682,15 @@ const std::vector<AlignOptionField>& align_option_fields() {
       real("contact_tolerance", &O::contact_tolerance, "Å",
            "the final score: a point at d from the other's SES counts (1 − (d/this)²)"),
       real("tversky_probe_weight", &O::tversky_probe_weight, "",
-           "β of tversky = I / (β·A_probe + (1 − β)·A_reference)"),
+           "β of every tversky form: overlap / (β·probe's own + (1 − β)·reference's own)"),
+      real("surface_score_weight", &O::surface_score_weight, "",
+           "weight of surface_similarity (shared SES area) in the final score"),
+      real("volume_score_weight", &O::volume_score_weight, "",
+           "weight of volume_similarity (heavy-atom Gaussian overlap) in the final score"),
+      real("colour_score_weight", &O::colour_score_weight, "",
+           "weight of colour_similarity (donor/acceptor/ion/aromatic Gaussians) in the final score"),
+      integer("volume_iterations", &O::volume_iterations,
+              "steps of the rigid ascent of the volume and colour terms from each pose (0: none)"),
   };
   return fields;
 }

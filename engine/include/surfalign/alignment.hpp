@@ -133,9 +133,24 @@ struct AlignOptions {
   // The final score (see surface_overlap() below): a point lies on the other's surface
   // with the weight (1 − (d / contact_tolerance)²)₊ at distance d from it.
   double contact_tolerance = 1.0;  // Å
-  // Tversky weight of the probe's own area in Alignment::tversky (1 − this weights the
+  // Tversky weight of the probe's own share in every tversky form (1 − this weights the
   // reference's): near 1, a probe wholly on part of the reference scores near 1.
   double tversky_probe_weight = 0.95;
+  // The final score (Alignment::similarity, tversky) is the weighted mean of three
+  // similarities of the pose: the shared surface area (surface_overlap()), the overlap
+  // of the heavy atoms' Gaussian volumes and that of their features' (volume_overlap()).
+  // The surface measures where the two molecules touch a partner alike; the volumes
+  // measure where their atoms lie, which a surface patch shared by two different
+  // ligands leaves open (README: "the final score"). The surface counts as much as the
+  // two atom terms together: more weight on the atoms placed more second conformers and
+  // ring systems but ranked different ligands in one pocket worse, and less the reverse.
+  double surface_score_weight = 1.0;
+  double volume_score_weight = 0.5;
+  double colour_score_weight = 0.5;
+  // Steps of a rigid ascent of volume_score_weight·volume + colour_score_weight·colour
+  // similarity from each finished pose (0: none); the climbed pose replaces the pose
+  // when its final score is higher.
+  int volume_iterations = 30;
 
   // Results.
   int top_k = 5;
@@ -168,12 +183,17 @@ struct Alignment {
   int surface_iterations = 0;     // its rounds
   int surface_pairs = 0;          // probe points fitted in its last round
   double surface_rmsd = 0.0;      // Å, their RMS distance to the reference's SES
-  // The final score at transform (surface_overlap(); 0 without surface atoms): the poses
-  // of a probe are ranked by similarity, best first.
+  // The final score at transform: the poses of a probe are ranked by similarity, best
+  // first. similarity (tversky) = the mean of surface_, volume_ and colour_similarity
+  // (_tversky) weighted by surface_, volume_ and colour_score_weight.
   double similarity = 0.0;        // symmetric, in [0, 1]
   double tversky = 0.0;           // probe-weighted, in [0, 1]
+  double surface_similarity = 0.0, surface_tversky = 0.0;  // surface_overlap(); 0 without surface atoms
+  double volume_similarity = 0.0, volume_tversky = 0.0;    // volume_overlap(): heavy-atom Gaussians
+  double colour_similarity = 0.0, colour_tversky = 0.0;    // volume_overlap(): feature Gaussians
   double probe_coverage = 0.0;    // fraction of the probe's area on the reference's surface
   double reference_coverage = 0.0;  // fraction of the reference's area on the probe's surface
+  int volume_steps = 0;           // steps of the volume ascent tried (0: none)
 };
 
 // The final score of a pose: how much of the probe's surface lies on the reference's. A
@@ -194,6 +214,23 @@ struct SurfaceOverlap {
   double probe_on_reference = 0.0;  // C, Å²
   double shared_area = 0.0;         // I, Å²
   double similarity = 0.0, tversky = 0.0;
+};
+
+// The volume and colour terms of the final score. Every heavy atom (atom_xyz) is a
+// Gaussian ρ(r) = p·exp(−κ|r − c|²), p = 2√2, κ = π(3p / 4πσ³)^{2/3}, σ = 1.7 Å for every
+// element (Grant & Pickup 1995; the integral of one is the volume of its sphere), and
+// O_AB = ∫ρ_Aρ_B = Σ_ij p²(π/2κ)^{3/2}·exp(−κ d_ij²/2) (first order). Colour: the same
+// Gaussians at the centres of the surface atoms (ses_atoms nearest to some point) whose
+// class has a feature, the five features donor-like (donor or polar H), acceptor,
+// cation, anion and aromatic each overlapping only itself, summed. For each term
+//   similarity = O_PR / (O_PP + O_RR − O_PR)         (Tanimoto)
+//   tversky    = O_PR / (β O_PP + (1 − β) O_RR)       (β = tversky_probe_weight)
+// clamped to [0, 1]; 0 when a molecule has no atoms (no features) to overlap.
+struct VolumeOverlap {
+  double reference_volume = 0.0, probe_volume = 0.0, volume_overlap = 0.0;  // O_RR, O_PP, O_PR, Å³
+  double reference_colour = 0.0, probe_colour = 0.0, colour_overlap = 0.0;  // the same, features
+  double volume_similarity = 0.0, volume_tversky = 0.0;
+  double colour_similarity = 0.0, colour_tversky = 0.0;
 };
 
 // Least-squares rigid fit: the proper rigid transform T minimising
@@ -251,6 +288,10 @@ Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescript
 // reference has no surface atoms.
 SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                                const Eigen::Matrix4d& transform, const AlignOptions& options = {});
+
+// The volume and colour terms of the probe under transform (VolumeOverlap).
+VolumeOverlap volume_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                             const Eigen::Matrix4d& transform, const AlignOptions& options = {});
 
 // The options by name, one list for the bindings and the command line (so neither
 // repeats a default or a help text): exactly one of the member pointers is set; unit is

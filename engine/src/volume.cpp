@@ -1,0 +1,236 @@
+// The volume and colour terms of the final score (docs/method.md, "the final score").
+// Every heavy atom is a Gaussian ρ(r) = p·exp(−κ|r − c|²) whose integral is the volume
+// of a sphere of radius σ (Grant & Pickup 1995: κ = π(3p / 4πσ³)^{2/3}); two of them
+// overlap by p²(π/2κ)^{3/2}·exp(−κd²/2) at distance d, so the first-order overlap of two
+// molecules is a sum over atom pairs, exact and smooth in the pose. One width for every
+// heavy atom (as PubChem's shape similarity uses): the elements' radii differ by less
+// than what a first-order overlap resolves, and the descriptor need not carry them.
+#include "volume.hpp"
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+namespace surfalign::detail {
+
+namespace {
+
+// Å: the Gaussian sphere of a heavy atom (PubChem3D's uniform radius, that of carbon).
+constexpr double kSigma = 1.7;
+// Grant & Pickup's amplitude: with it a lone atom's Gaussian has a sphere's volume and
+// the overlaps of bonded atoms come close to the hard spheres'.
+constexpr double kAmplitude = 2.828427124746190;  // 2√2
+// Pairs farther apart than this contribute below 1e-4 of an atom's self-overlap (κd²/2 > 9.2).
+constexpr double kCutExponent = 9.2;
+// The polish: first step (Å the atoms move at the molecule's radius), growth after an
+// accepted step and shrink after a refused one, the largest step and the smallest one
+// before it stops.
+constexpr double kFirstStep = 0.25, kGrow = 1.5, kShrink = 0.5, kMaxStep = 1.0, kMinStep = 0.005;
+
+double kappa() {
+  const double v = 4.0 / 3.0 * M_PI * kSigma * kSigma * kSigma;
+  return M_PI * std::pow(kAmplitude / v, 2.0 / 3.0);
+}
+
+const double kKappa = kappa();
+const double kPairFactor = kAmplitude * kAmplitude * std::pow(M_PI / (2.0 * kKappa), 1.5);
+const double kCut2 = 2.0 * kCutExponent / kKappa;
+
+// e^x for x <= 0 in single precision, a third of std::exp's cost:
+// 2^(x·log2 e) split into 2^n (the float's exponent bits) and 2^f, |f| <= 1/2, by a
+// degree-5 polynomial (relative error ~2e-7, below what the score or the ascent resolve).
+inline float exp_neg(float x) {
+  x = std::max(x, -80.0f);
+  const float t = x * 1.44269504f;
+  const float n = (t + 12582912.0f) - 12582912.0f;  // round to nearest: 1.5·2^23 trick
+  const float f = t - n;
+  float p = 1.8775767e-3f;
+  p = p * f + 8.9893397e-3f;
+  p = p * f + 5.5826318e-2f;
+  p = p * f + 2.4015361e-1f;
+  p = p * f + 6.9315308e-1f;
+  p = p * f + 1.0f;
+  const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return p * scale;
+}
+
+// Σ over pairs of a·b of the pair overlap; grad (if not null) gets d/d(pose) of it, the
+// pose moving b's points (already moved: y) about c. Beyond kCut2 a pair counts 0.
+double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& y, const Eigen::Vector3d& c,
+                Eigen::Matrix<double, 6, 1>* grad) {
+  const float half_kappa = static_cast<float>(0.5 * kKappa), cut2 = static_cast<float>(kCut2);
+  const size_t n = a.x.size();
+  double s = 0.0;
+  for (const Eigen::Vector3d& yj : y) {
+    const float yx = static_cast<float>(yj[0]), yy = static_cast<float>(yj[1]), yz = static_cast<float>(yj[2]);
+    float sv = 0.0f, fx = 0.0f, fy = 0.0f, fz = 0.0f;
+    for (size_t i = 0; i < n; ++i) {
+      const float dx = a.x[i] - yx, dy = a.y[i] - yy, dz = a.z[i] - yz;
+      const float d2 = dx * dx + dy * dy + dz * dz;
+      if (d2 >= cut2) continue;
+      const float v = exp_neg(-half_kappa * d2);
+      sv += v;
+      fx += v * dx;
+      fy += v * dy;
+      fz += v * dz;
+    }
+    s += sv;
+    if (grad) {
+      const Eigen::Vector3d f = (kKappa * kPairFactor) * Eigen::Vector3d(fx, fy, fz);  // dO/dy_j
+      grad->head<3>() += (yj - c).cross(f);
+      grad->tail<3>() += f;
+    }
+  }
+  return kPairFactor * s;
+}
+
+Centres centres(const std::vector<Eigen::Vector3d>& x) {
+  Centres c;
+  for (const Eigen::Vector3d& v : x) {
+    c.x.push_back(static_cast<float>(v[0]));
+    c.y.push_back(static_cast<float>(v[1]));
+    c.z.push_back(static_cast<float>(v[2]));
+  }
+  return c;
+}
+
+std::vector<Eigen::Vector3d> moved(const std::vector<Eigen::Vector3d>& x, const Rigid& T) {
+  std::vector<Eigen::Vector3d> y;
+  y.reserve(x.size());
+  for (const Eigen::Vector3d& v : x) y.push_back(T(v));
+  return y;
+}
+
+double tanimoto(double o, double a, double b) {
+  const double u = a + b - o;
+  return u > 0.0 ? std::clamp(o / u, 0.0, 1.0) : 0.0;
+}
+
+double tversky(double o, double probe, double ref, double beta) {
+  const double u = beta * probe + (1.0 - beta) * ref;
+  return u > 0.0 ? std::clamp(o / u, 0.0, 1.0) : 0.0;
+}
+
+}  // namespace
+
+double gaussian_pair_overlap(double d2) { return d2 < kCut2 ? kPairFactor * std::exp(-0.5 * kKappa * d2) : 0.0; }
+
+GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurface& surface) {
+  GaussianMolecule g;
+  g.shape = d.atom_xyz;
+  // features of the atoms the surface shows (an atom no point lies nearest to is buried
+  // and shows the partner nothing)
+  for (size_t a = 0; a < surface.atom_class.size() && a < d.ses_atoms.size(); ++a) {
+    const int c = surface.atom_class[a];
+    const bool f[kFeatures] = {(c & (point_donor | point_polar_h)) != 0, (c & point_acceptor) != 0,
+                               (c & point_cation) != 0, (c & point_anion) != 0, (c & point_aromatic) != 0};
+    for (int k = 0; k < kFeatures; ++k)
+      if (f[k]) g.colour[k].push_back(d.ses_atoms[a]);
+  }
+  const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
+  g.shape_soa = centres(g.shape);
+  g.shape_self = pair_sum(g.shape_soa, g.shape, zero, nullptr);
+  for (int k = 0; k < kFeatures; ++k) {
+    g.colour_soa[k] = centres(g.colour[k]);
+    g.colour_self += pair_sum(g.colour_soa[k], g.colour[k], zero, nullptr);
+  }
+  if (!g.shape.empty()) {
+    for (const auto& x : g.shape) g.centroid += x;
+    g.centroid /= static_cast<double>(g.shape.size());
+    double r2 = 0.0;
+    for (const auto& x : g.shape) r2 += (x - g.centroid).squaredNorm();
+    g.radius = std::max(1.0, std::sqrt(r2 / g.shape.size()));
+  }
+  return g;
+}
+
+GaussianOverlap gaussian_overlap(const GaussianMolecule& reference, const GaussianMolecule& probe,
+                                 const Rigid& T, bool gradient) {
+  GaussianOverlap g;
+  g.c = T(probe.centroid);
+  g.shape = pair_sum(reference.shape_soa, moved(probe.shape, T), g.c, gradient ? &g.d_shape : nullptr);
+  for (int k = 0; k < kFeatures; ++k)
+    if (!reference.colour[k].empty() && !probe.colour[k].empty())
+      g.colour += pair_sum(reference.colour_soa[k], moved(probe.colour[k], T), g.c, gradient ? &g.d_colour : nullptr);
+  return g;
+}
+
+VolumeOverlap volume_terms(const GaussianMolecule& reference, const GaussianMolecule& probe,
+                           const GaussianOverlap& g, double beta) {
+  VolumeOverlap v;
+  v.reference_volume = reference.shape_self;
+  v.probe_volume = probe.shape_self;
+  v.volume_overlap = g.shape;
+  v.reference_colour = reference.colour_self;
+  v.probe_colour = probe.colour_self;
+  v.colour_overlap = g.colour;
+  v.volume_similarity = tanimoto(g.shape, reference.shape_self, probe.shape_self);
+  v.volume_tversky = tversky(g.shape, probe.shape_self, reference.shape_self, beta);
+  v.colour_similarity = tanimoto(g.colour, reference.colour_self, probe.colour_self);
+  v.colour_tversky = tversky(g.colour, probe.colour_self, reference.colour_self, beta);
+  return v;
+}
+
+Rigid polish_volume(const GaussianMolecule& reference, const GaussianMolecule& probe, const Rigid& T0,
+                    const AlignOptions& o, int* steps) {
+  *steps = 0;
+  const double ws = o.volume_score_weight, wc = o.colour_score_weight;
+  if (o.volume_iterations <= 0 || probe.shape.empty() || reference.shape.empty() || !(ws + wc > 0.0))
+    return T0;
+  const double us = reference.shape_self + probe.shape_self, uc = reference.colour_self + probe.colour_self;
+  // f = ws·O_s/(u_s − O_s) + wc·O_c/(u_c − O_c): both Tanimotos, whose denominators the
+  // rigid motion leaves but for the overlap itself
+  auto value = [&](const GaussianOverlap& g, Eigen::Matrix<double, 6, 1>* grad) {
+    double f = 0.0;
+    if (grad) grad->setZero();
+    if (us - g.shape > 0.0) {
+      f += ws * g.shape / (us - g.shape);
+      if (grad) *grad += (ws * us / ((us - g.shape) * (us - g.shape))) * g.d_shape;
+    }
+    if (wc > 0.0 && uc - g.colour > 0.0) {
+      f += wc * g.colour / (uc - g.colour);
+      if (grad) *grad += (wc * uc / ((uc - g.colour) * (uc - g.colour))) * g.d_colour;
+    }
+    return f;
+  };
+  Rigid T = T0;
+  GaussianOverlap g = gaussian_overlap(reference, probe, T, true);
+  Eigen::Matrix<double, 6, 1> grad;
+  double f = value(g, &grad);
+  double h = kFirstStep;
+  const double r = probe.radius;
+  for (int it = 0; it < o.volume_iterations && h >= kMinStep; ++it) {
+    ++*steps;
+    // the steepest direction in the metric where a rotation ω moves the atoms by |ω|·r
+    Eigen::Matrix<double, 6, 1> u;
+    u.head<3>() = grad.head<3>() / r;
+    u.tail<3>() = grad.tail<3>();
+    const double norm = u.norm();
+    if (!(norm > 0.0)) break;
+    u /= norm;
+    const Eigen::Vector3d w = u.head<3>() * (h / r), v = u.tail<3>() * h;
+    const double angle = w.norm();
+    const Eigen::Matrix3d Rw =
+        angle > 0.0 ? Eigen::AngleAxisd(angle, w / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
+    Rigid trial;
+    trial.R = Rw * T.R;
+    trial.t = Rw * (T.t - g.c) + g.c + v;
+    const GaussianOverlap gt = gaussian_overlap(reference, probe, trial, true);
+    Eigen::Matrix<double, 6, 1> gradt;
+    const double ft = value(gt, &gradt);
+    if (ft > f) {
+      T = trial, g = gt, f = ft, grad = gradt;
+      h = std::min(kMaxStep, h * kGrow);
+    } else {
+      h *= kShrink;
+    }
+  }
+  return T;
+}
+
+}  // namespace surfalign::detail

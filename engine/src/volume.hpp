@@ -1,0 +1,66 @@
+// The volume and colour terms of the final score (private; docs/method.md, "the final
+// score"): each molecule's heavy atoms as Gaussian spheres (Grant & Pickup 1995), its
+// surface atoms' features as Gaussians of the same width at their centres, the overlap of
+// two such densities in closed form, its gradient in the probe's pose and a rigid
+// polish that climbs it.
+#pragma once
+
+#include "matching.hpp"
+#include "refine.hpp"
+#include "surfalign/alignment.hpp"
+
+#include <Eigen/Core>
+
+#include <array>
+#include <vector>
+
+namespace surfalign::detail {
+
+// Colour feature channels: donor-like (donor or polar H), acceptor, cation, anion,
+// aromatic. A feature overlaps only the same feature of the other molecule.
+constexpr int kFeatures = 5;
+
+// Centres as separate single-precision arrays, for the pair loop.
+struct Centres {
+  std::vector<float> x, y, z;
+};
+
+struct GaussianMolecule {
+  std::vector<Eigen::Vector3d> shape;                            // heavy-atom centres, Å
+  std::array<std::vector<Eigen::Vector3d>, kFeatures> colour;     // feature centres, Å
+  Centres shape_soa;                                             // the same, for the loop
+  std::array<Centres, kFeatures> colour_soa;
+  double shape_self = 0.0, colour_self = 0.0;                     // self-overlaps, Å³
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();             // of shape
+  double radius = 1.0;                                            // RMS distance to it, Å (>= 1)
+};
+// From the descriptor's heavy atoms and the classes its surface atoms carry (surface
+// must be exact_surface(d, ...) of the same descriptor).
+GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurface& surface);
+
+// ∫ρ_Aρ_B of two atoms at distance² d2: p²(π/2κ)^{3/2} exp(−κ d²/2), 0 beyond the
+// cut-off the sums use (κd²/2 > 9.2: below 1e-4 of the self-overlap).
+double gaussian_pair_overlap(double d2);
+
+struct GaussianOverlap {
+  double shape = 0.0, colour = 0.0;   // Å³
+  // d/d(pose) of shape and colour: rotation (about the moved probe's centroid c) and
+  // translation components, filled when asked for
+  Eigen::Matrix<double, 6, 1> d_shape = Eigen::Matrix<double, 6, 1>::Zero();
+  Eigen::Matrix<double, 6, 1> d_colour = Eigen::Matrix<double, 6, 1>::Zero();
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+};
+GaussianOverlap gaussian_overlap(const GaussianMolecule& reference, const GaussianMolecule& probe,
+                                 const Rigid& T, bool gradient);
+
+// The four similarities of an overlap (VolumeOverlap's formula).
+VolumeOverlap volume_terms(const GaussianMolecule& reference, const GaussianMolecule& probe,
+                           const GaussianOverlap& g, double tversky_probe_weight);
+
+// Rigid ascent of volume_score_weight·S_volume + colour_score_weight·S_colour
+// (Tanimotos) from T0, at most `iterations` accepted or refused steps; returns the pose
+// and the number of steps taken.
+Rigid polish_volume(const GaussianMolecule& reference, const GaussianMolecule& probe, const Rigid& T0,
+                    const AlignOptions& o, int* steps);
+
+}  // namespace surfalign::detail

@@ -1,0 +1,199 @@
+// The volume and colour terms of the final score: Gaussian atom overlaps (closed form,
+// against a numerical integral), their invariance under a rigid motion, the feature
+// channels and the rigid ascent that climbs them.
+#include "surfalign/alignment.hpp"
+#include "synthetic.hpp"
+#include "volume.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+namespace {
+
+using Eigen::Matrix4d;
+using Eigen::Vector3d;
+using surfalign::SurfaceDescriptor;
+using surfalign_test::apply;
+using surfalign_test::rigid;
+
+constexpr double kSigma = 1.7;  // the documented radius of every heavy atom's Gaussian
+
+// Atoms with the given classes; each shows its class through six points on its sphere
+// (the descriptor's nearest-atom classes, as preparation leaves them).
+SurfaceDescriptor atoms(const std::vector<Vector3d>& xyz, const std::vector<int32_t>& cls) {
+  SurfaceDescriptor d;
+  d.atom_xyz = xyz;
+  d.ses_atoms = xyz;
+  d.ses_radii.assign(xyz.size(), 1.5);
+  d.probe_radius = 1.4;
+  const Vector3d dirs[6] = {Vector3d::UnitX(), -Vector3d::UnitX(), Vector3d::UnitY(),
+                            -Vector3d::UnitY(), Vector3d::UnitZ(), -Vector3d::UnitZ()};
+  for (size_t a = 0; a < xyz.size(); ++a)
+    for (const Vector3d& u : dirs) {
+      const Vector3d p = xyz[a] + 1.5 * u;
+      bool nearest_is_a = true;  // a point inside another atom would vote for that one
+      for (size_t b = 0; b < xyz.size(); ++b)
+        if (b != a && (p - xyz[b]).norm() < 1.5) nearest_is_a = false;
+      if (!nearest_is_a) continue;
+      d.points.push_back(p);
+      d.normals.push_back(u);
+      d.point_class.push_back(cls[a]);
+    }
+  return d;
+}
+
+SurfaceDescriptor moved(const SurfaceDescriptor& d, const Matrix4d& m) {
+  SurfaceDescriptor out = d;
+  for (auto& x : out.atom_xyz) x = apply(m, x);
+  for (auto& x : out.ses_atoms) x = apply(m, x);
+  for (auto& x : out.points) x = apply(m, x);
+  for (auto& n : out.normals) n = m.topLeftCorner<3, 3>() * n;
+  return out;
+}
+
+// ∫ p e^{−κ|r−a|²} p e^{−κ|r−b|²} dr by the midpoint rule on a fine grid.
+double numerical_overlap(double d) {
+  const double p = 2.0 * std::sqrt(2.0), v = 4.0 / 3.0 * M_PI * std::pow(kSigma, 3);
+  const double kappa = M_PI * std::pow(p / v, 2.0 / 3.0);
+  const double h = 0.15, lim = 6.0 + d;
+  double s = 0.0;
+  for (double x = -lim; x < lim; x += h)
+    for (double y = -6.0; y < 6.0; y += h)
+      for (double z = -6.0; z < 6.0; z += h) {
+        const double cx = x + h / 2, cy = y + h / 2, cz = z + h / 2;
+        const double ra = cx * cx + cy * cy + cz * cz, rb = (cx - d) * (cx - d) + cy * cy + cz * cz;
+        s += p * std::exp(-kappa * ra) * p * std::exp(-kappa * rb);
+      }
+  return s * h * h * h;
+}
+
+TEST(Volume, OneAtomSelfOverlapIsItsSphereVolume) {
+  const SurfaceDescriptor a = atoms({Vector3d::Zero()}, {surfalign::point_apolar});
+  const auto v = surfalign::volume_overlap(a, a, Matrix4d::Identity());
+  // with p = 2√2, ∫ρ² = p²(π/2κ)^{3/2} = p·(π/κ)^{3/2}/2^{3/2} = ∫ρ = (4/3)πσ³
+  EXPECT_NEAR(v.reference_volume, 4.0 / 3.0 * M_PI * std::pow(kSigma, 3), 1e-9);
+  EXPECT_NEAR(v.volume_similarity, 1.0, 1e-12);
+}
+
+TEST(Volume, TwoAtomsOverlapAsTheClosedFormAndTheIntegralSay) {
+  const SurfaceDescriptor a = atoms({Vector3d::Zero()}, {surfalign::point_apolar});
+  for (double d : {0.0, 1.0, 2.5}) {
+    const auto v = surfalign::volume_overlap(a, a, rigid(Vector3d::UnitZ(), 0.0, Vector3d(d, 0, 0)));
+    EXPECT_NEAR(v.volume_overlap, numerical_overlap(d), 1e-3 * v.reference_volume) << d;
+    EXPECT_NEAR(v.volume_overlap, surfalign::detail::gaussian_pair_overlap(d * d), 1e-12) << d;
+    // Tanimoto of two equal spheres: O / (2V − O)
+    EXPECT_NEAR(v.volume_similarity, v.volume_overlap / (2 * v.reference_volume - v.volume_overlap), 1e-12);
+  }
+}
+
+TEST(Volume, IdenticalMoleculesOverlapByTheirSelfOverlap) {
+  const auto xyz = surfalign_test::atom_chain(12, 3);
+  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
+  cls[2] = surfalign::point_donor;
+  cls[7] = surfalign::point_acceptor;
+  cls[9] = surfalign::point_aromatic;
+  const SurfaceDescriptor a = atoms(xyz, cls);
+  const auto v = surfalign::volume_overlap(a, a, Matrix4d::Identity());
+  EXPECT_NEAR(v.volume_overlap, v.reference_volume, 1e-9 * v.reference_volume);
+  EXPECT_NEAR(v.probe_volume, v.reference_volume, 1e-9 * v.reference_volume);
+  EXPECT_GT(v.reference_colour, 0.0);
+  EXPECT_NEAR(v.colour_overlap, v.reference_colour, 1e-9 * v.reference_colour);
+  EXPECT_NEAR(v.volume_similarity, 1.0, 1e-9);
+  EXPECT_NEAR(v.colour_similarity, 1.0, 1e-9);
+  EXPECT_NEAR(v.volume_tversky, 1.0, 1e-9);
+}
+
+TEST(Volume, InvariantUnderARigidMotion) {
+  const auto xyz = surfalign_test::atom_chain(10, 5);
+  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
+  cls[1] = surfalign::point_donor;
+  cls[6] = surfalign::point_acceptor;
+  const SurfaceDescriptor a = atoms(xyz, cls);
+  const Matrix4d off = rigid(Vector3d(1, 2, 0.5), 0.3, Vector3d(0.4, -0.2, 0.7));  // a pose
+  const Matrix4d m = rigid(Vector3d(-1, 0.3, 2), 2.1, Vector3d(5, -3, 8));       // both moved
+  const auto v0 = surfalign::volume_overlap(a, a, off);
+  // the probe moved by m and put back by m⁻¹ before the pose: the same overlap
+  const auto v1 = surfalign::volume_overlap(a, moved(a, m), off * m.inverse());
+  // both molecules moved by m: the same overlap again
+  const auto v2 = surfalign::volume_overlap(moved(a, m), moved(a, m), m * off * m.inverse());
+  for (const auto& v : {v1, v2}) {
+    EXPECT_NEAR(v.volume_overlap, v0.volume_overlap, 1e-9 * v0.reference_volume);
+    EXPECT_NEAR(v.colour_overlap, v0.colour_overlap, 1e-9 * v0.reference_colour);
+  }
+  EXPECT_LT(v0.volume_similarity, 1.0);
+}
+
+TEST(Volume, FeaturesOverlapOnlyTheirOwnKind) {
+  const SurfaceDescriptor donor = atoms({Vector3d::Zero()}, {surfalign::point_donor});
+  const SurfaceDescriptor acceptor = atoms({Vector3d::Zero()}, {surfalign::point_acceptor});
+  const SurfaceDescriptor both = atoms({Vector3d::Zero()}, {surfalign::point_donor | surfalign::point_acceptor});
+  const SurfaceDescriptor polar_h = atoms({Vector3d::Zero()}, {surfalign::point_polar_h});
+  EXPECT_EQ(surfalign::volume_overlap(donor, acceptor, Matrix4d::Identity()).colour_overlap, 0.0);
+  EXPECT_GT(surfalign::volume_overlap(donor, both, Matrix4d::Identity()).colour_overlap, 0.0);
+  EXPECT_NEAR(surfalign::volume_overlap(donor, polar_h, Matrix4d::Identity()).colour_similarity, 1.0, 1e-12);
+  // a molecule without features has no colour to share: 0, not a division by zero
+  const SurfaceDescriptor apolar = atoms({Vector3d::Zero()}, {surfalign::point_apolar});
+  EXPECT_EQ(surfalign::volume_overlap(apolar, apolar, Matrix4d::Identity()).colour_similarity, 0.0);
+}
+
+TEST(Volume, TverskyOfAPartInsideTheWholeIsNearOne) {
+  const auto xyz = surfalign_test::atom_chain(14, 11);
+  const std::vector<Vector3d> part(xyz.begin(), xyz.begin() + 5);
+  const std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
+  const SurfaceDescriptor whole = atoms(xyz, cls), piece = atoms(part, {cls.begin(), cls.begin() + 5});
+  surfalign::AlignOptions o;
+  o.tversky_probe_weight = 1.0;
+  const auto v = surfalign::volume_overlap(whole, piece, Matrix4d::Identity(), o);
+  // the probe's own overlap is all inside the reference, plus what the neighbours add
+  EXPECT_GE(v.volume_tversky, 1.0 - 1e-12);
+  EXPECT_LT(v.volume_similarity, 0.6);
+}
+
+TEST(Volume, GradientMatchesFiniteDifferences) {
+  const auto xyz = surfalign_test::atom_chain(9, 2);
+  const std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
+  const SurfaceDescriptor a = atoms(xyz, cls);
+  const surfalign::AlignOptions o;
+  const auto ea = surfalign::detail::exact_surface(a, o, false);
+  const auto g = surfalign::detail::gaussian_molecule(a, ea);
+  const auto T = surfalign::detail::Rigid::from_matrix(rigid(Vector3d(0, 1, 1), 0.4, Vector3d(0.8, 0.1, -0.5)));
+  const auto o0 = surfalign::detail::gaussian_overlap(g, g, T, true);
+  const double h = 1e-6;
+  for (int k = 0; k < 6; ++k) {
+    Vector3d w = Vector3d::Zero(), v = Vector3d::Zero();
+    (k < 3 ? w : v)[k % 3] = h;
+    surfalign::detail::Rigid Tk;
+    const Eigen::Matrix3d Rw = Eigen::AngleAxisd(w.norm(), w.norm() > 0 ? w.normalized() : Vector3d::UnitX())
+                                   .toRotationMatrix();
+    Tk.R = Rw * T.R;
+    Tk.t = Rw * (T.t - o0.c) + o0.c + v;
+    const double numeric = (surfalign::detail::gaussian_overlap(g, g, Tk, false).shape - o0.shape) / h;
+    EXPECT_NEAR(o0.d_shape[k], numeric, 1e-4 * (1.0 + std::abs(numeric))) << k;
+  }
+}
+
+TEST(Volume, AscentBringsAShiftedCopyBack) {
+  const auto xyz = surfalign_test::atom_chain(12, 8);
+  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
+  cls[3] = surfalign::point_donor;
+  const SurfaceDescriptor a = atoms(xyz, cls);
+  surfalign::AlignOptions o;
+  o.volume_iterations = 200;
+  const auto g = surfalign::detail::gaussian_molecule(a, surfalign::detail::exact_surface(a, o, false));
+  const Matrix4d off = rigid(Vector3d(1, -1, 2), 0.25, Vector3d(0.6, -0.5, 0.4));
+  int steps = 0;
+  const auto T = surfalign::detail::polish_volume(g, g, surfalign::detail::Rigid::from_matrix(off), o, &steps);
+  EXPECT_GT(steps, 0);
+  double rms = 0.0;
+  for (const Vector3d& x : xyz) rms += (T(x) - x).squaredNorm();
+  rms = std::sqrt(rms / xyz.size());
+  EXPECT_LT(rms, 0.05);
+  o.volume_iterations = 0;
+  EXPECT_EQ(surfalign::detail::polish_volume(g, g, surfalign::detail::Rigid::from_matrix(off), o, &steps).t,
+            surfalign::detail::Rigid::from_matrix(off).t);
+  EXPECT_EQ(steps, 0);
+}
+
+}  // namespace
