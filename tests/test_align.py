@@ -104,6 +104,52 @@ def test_fragment_lands_on_its_place_in_the_parent():
     assert heavy_rmsd(best.aligned_mol(), fragment) < 1.0
 
 
+def test_final_score_is_the_weighted_mean_of_its_three_terms():
+    mol = embedded("OC(=O)c1ccccc1N")
+    ref = surfalign.prepare(mol)
+    probe = surfalign.prepare(random_pose(embedded("OC(=O)c1ccccc1N", seed=5), seed=6))
+    defaults = surfalign.align_defaults()
+    w = [defaults[f"{t}_score_weight"] for t in ("surface", "volume", "colour")]
+    results = surfalign.align(ref, probe, top=3)
+    assert results
+    for a in results:
+        for form in ("similarity", "tversky"):
+            terms = [getattr(a, f"{t}_{form}") for t in ("surface", "volume", "colour")]
+            assert all(0.0 <= v <= 1.0 for v in terms)
+            assert getattr(a, form) == pytest.approx(np.dot(w, terms) / sum(w), abs=1e-12)
+        record = a.to_dict(matched=False)
+        assert record["volume_similarity"] == a.volume_similarity
+        assert record["colour_tversky"] == a.colour_tversky
+    # the same molecule in another conformer overlays its volume well at rank 1
+    assert results[0].volume_similarity > 0.7
+    # one term alone ranks by itself: the weights are the engine's options
+    only_volume = surfalign.align(ref, probe, top=3, surface_score_weight=0.0,
+                                  colour_score_weight=0.0)
+    assert all(a.similarity == pytest.approx(a.volume_similarity, abs=1e-12)
+               for a in only_volume)
+    with pytest.raises(ValueError, match="must not all be 0"):
+        surfalign.align(ref, probe, surface_score_weight=0.0, volume_score_weight=0.0,
+                        colour_score_weight=0.0)
+
+
+def test_volume_overlap_of_a_moved_copy_is_its_self_overlap():
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    ref = surfalign.prepare(mol).descriptor()
+    moved = surfalign.prepare(random_pose(mol, seed=9))
+    # the moved copy put back by its own transform: prepared anew, yet the heavy atoms
+    # sit where the reference's do, so the volume terms are exact
+    xyz = np.array(moved.descriptor().atom_xyz)
+    back = _engine.kabsch(np.array(ref.atom_xyz), xyz)
+    v = _engine.volume_overlap(ref, moved.descriptor(), back)
+    assert v["volume_overlap"] == pytest.approx(v["reference_volume"], rel=1e-5)
+    assert v["volume_similarity"] == pytest.approx(1.0, abs=1e-5)
+    assert v["colour_similarity"] > 0.9   # features from the points nearest each atom
+    # and far apart nothing overlaps
+    far = back.copy()
+    far[:3, 3] += 100.0
+    assert _engine.volume_overlap(ref, moved.descriptor(), far)["volume_similarity"] == 0.0
+
+
 def test_alignment_fields_and_aligned_mol_leaves_the_input_alone():
     mol = embedded("OC(=O)c1ccccc1N")
     moved = random_pose(mol, seed=4)

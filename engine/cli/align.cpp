@@ -27,12 +27,18 @@ const char* const kAlignHelp =
     "\n"
     "%s"
     "\n"
-    "Each pose is then fitted onto the reference's exact SES and ranked by the final\n"
-    "score, from the shared surface area I: each probe point (area a) at distance d from\n"
-    "the reference's SES adds a*(1-(d/tol)^2)*cos(normals) where the chemistry agrees,\n"
-    "I = min(that sum, A_ref); similarity = I/(A_probe + A_ref - I) (symmetric, in [0,1])\n"
-    "and tversky = I/(b*A_probe + (1-b)*A_ref) (probe-weighted; b = tversky-probe-weight).\n"
-    "The paper's score stays in the JSON as \"score\".\n"
+    "Each pose is then fitted onto the reference's exact SES, climbed (a second\n"
+    "candidate) on its heavy atoms' volume overlap, and ranked by the final score\n"
+    "  similarity = (ws*S_surface + wv*S_volume + wc*S_colour) / (ws + wv + wc)\n"
+    "(ws, wv, wc = surface-, volume-, colour-score-weight; tversky the same of the\n"
+    "Tversky forms). Surface: the shared surface area I (each probe point, area a, at\n"
+    "distance d from the reference's SES adds a*(1-(d/tol)^2)*cos(normals) where the\n"
+    "chemistry agrees; I = min(that sum, A_ref)): S = I/(A_probe + A_ref - I), Tversky\n"
+    "I/(b*A_probe + (1-b)*A_ref), b = tversky-probe-weight. Volume: heavy atoms as\n"
+    "Gaussians (sigma 1.7 A, Grant & Pickup), O = overlap integral, S = O_PR/(O_PP + O_RR\n"
+    "- O_PR), Tversky O_PR/(b*O_PP + (1-b)*O_RR); colour: the same of donor, acceptor,\n"
+    "cation, anion and aromatic Gaussians of the surface atoms, each with its own kind.\n"
+    "Every term is in the JSON; the paper's score stays there as \"score\".\n"
     "\n"
     "options:\n"
     "  --json OUT     write the results ('-' for standard output): the record of the\n"
@@ -117,6 +123,12 @@ Json alignment_json(const surfalign::Alignment& a, int rank) {
       .set("rank", rank)
       .set("similarity", a.similarity)
       .set("tversky", a.tversky)
+      .set("surface_similarity", a.surface_similarity)
+      .set("surface_tversky", a.surface_tversky)
+      .set("volume_similarity", a.volume_similarity)
+      .set("volume_tversky", a.volume_tversky)
+      .set("colour_similarity", a.colour_similarity)
+      .set("colour_tversky", a.colour_tversky)
       .set("probe_coverage", a.probe_coverage)
       .set("reference_coverage", a.reference_coverage)
       .set("score", a.score)

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -73,8 +74,8 @@ TEST(Volume, OneAtomSelfOverlapIsItsSphereVolume) {
   const SurfaceDescriptor a = atoms({Vector3d::Zero()}, {surfalign::point_apolar});
   const auto v = surfalign::volume_overlap(a, a, Matrix4d::Identity());
   // with p = 2√2, ∫ρ² = p²(π/2κ)^{3/2} = p·(π/κ)^{3/2}/2^{3/2} = ∫ρ = (4/3)πσ³
-  EXPECT_NEAR(v.reference_volume, 4.0 / 3.0 * M_PI * std::pow(kSigma, 3), 1e-9);
-  EXPECT_NEAR(v.volume_similarity, 1.0, 1e-12);
+  EXPECT_NEAR(v.reference_volume, 4.0 / 3.0 * M_PI * std::pow(kSigma, 3), 1e-5);
+  EXPECT_NEAR(v.volume_similarity, 1.0, 1e-6);
 }
 
 TEST(Volume, TwoAtomsOverlapAsTheClosedFormAndTheIntegralSay) {
@@ -82,9 +83,10 @@ TEST(Volume, TwoAtomsOverlapAsTheClosedFormAndTheIntegralSay) {
   for (double d : {0.0, 1.0, 2.5}) {
     const auto v = surfalign::volume_overlap(a, a, rigid(Vector3d::UnitZ(), 0.0, Vector3d(d, 0, 0)));
     EXPECT_NEAR(v.volume_overlap, numerical_overlap(d), 1e-3 * v.reference_volume) << d;
-    EXPECT_NEAR(v.volume_overlap, surfalign::detail::gaussian_pair_overlap(d * d), 1e-12) << d;
+    // the sums run in single precision
+    EXPECT_NEAR(v.volume_overlap, surfalign::detail::gaussian_pair_overlap(d * d), 1e-6 * v.reference_volume) << d;
     // Tanimoto of two equal spheres: O / (2V − O)
-    EXPECT_NEAR(v.volume_similarity, v.volume_overlap / (2 * v.reference_volume - v.volume_overlap), 1e-12);
+    EXPECT_NEAR(v.volume_similarity, v.volume_overlap / (2 * v.reference_volume - v.volume_overlap), 1e-6);
   }
 }
 
@@ -96,13 +98,13 @@ TEST(Volume, IdenticalMoleculesOverlapByTheirSelfOverlap) {
   cls[9] = surfalign::point_aromatic;
   const SurfaceDescriptor a = atoms(xyz, cls);
   const auto v = surfalign::volume_overlap(a, a, Matrix4d::Identity());
-  EXPECT_NEAR(v.volume_overlap, v.reference_volume, 1e-9 * v.reference_volume);
-  EXPECT_NEAR(v.probe_volume, v.reference_volume, 1e-9 * v.reference_volume);
+  EXPECT_NEAR(v.volume_overlap, v.reference_volume, 1e-6 * v.reference_volume);
+  EXPECT_NEAR(v.probe_volume, v.reference_volume, 1e-6 * v.reference_volume);
   EXPECT_GT(v.reference_colour, 0.0);
-  EXPECT_NEAR(v.colour_overlap, v.reference_colour, 1e-9 * v.reference_colour);
-  EXPECT_NEAR(v.volume_similarity, 1.0, 1e-9);
-  EXPECT_NEAR(v.colour_similarity, 1.0, 1e-9);
-  EXPECT_NEAR(v.volume_tversky, 1.0, 1e-9);
+  EXPECT_NEAR(v.colour_overlap, v.reference_colour, 1e-6 * v.reference_colour);
+  EXPECT_NEAR(v.volume_similarity, 1.0, 1e-6);
+  EXPECT_NEAR(v.colour_similarity, 1.0, 1e-6);
+  EXPECT_NEAR(v.volume_tversky, 1.0, 1e-6);
 }
 
 TEST(Volume, InvariantUnderARigidMotion) {
@@ -118,9 +120,9 @@ TEST(Volume, InvariantUnderARigidMotion) {
   const auto v1 = surfalign::volume_overlap(a, moved(a, m), off * m.inverse());
   // both molecules moved by m: the same overlap again
   const auto v2 = surfalign::volume_overlap(moved(a, m), moved(a, m), m * off * m.inverse());
-  for (const auto& v : {v1, v2}) {
-    EXPECT_NEAR(v.volume_overlap, v0.volume_overlap, 1e-9 * v0.reference_volume);
-    EXPECT_NEAR(v.colour_overlap, v0.colour_overlap, 1e-9 * v0.reference_colour);
+  for (const auto& v : {v1, v2}) {  // single precision sums: 1e-6 of the self-overlap
+    EXPECT_NEAR(v.volume_overlap, v0.volume_overlap, 1e-6 * v0.reference_volume);
+    EXPECT_NEAR(v.colour_overlap, v0.colour_overlap, 1e-6 * v0.reference_colour);
   }
   EXPECT_LT(v0.volume_similarity, 1.0);
 }
@@ -132,7 +134,7 @@ TEST(Volume, FeaturesOverlapOnlyTheirOwnKind) {
   const SurfaceDescriptor polar_h = atoms({Vector3d::Zero()}, {surfalign::point_polar_h});
   EXPECT_EQ(surfalign::volume_overlap(donor, acceptor, Matrix4d::Identity()).colour_overlap, 0.0);
   EXPECT_GT(surfalign::volume_overlap(donor, both, Matrix4d::Identity()).colour_overlap, 0.0);
-  EXPECT_NEAR(surfalign::volume_overlap(donor, polar_h, Matrix4d::Identity()).colour_similarity, 1.0, 1e-12);
+  EXPECT_NEAR(surfalign::volume_overlap(donor, polar_h, Matrix4d::Identity()).colour_similarity, 1.0, 1e-6);
   // a molecule without features has no colour to share: 0, not a division by zero
   const SurfaceDescriptor apolar = atoms({Vector3d::Zero()}, {surfalign::point_apolar});
   EXPECT_EQ(surfalign::volume_overlap(apolar, apolar, Matrix4d::Identity()).colour_similarity, 0.0);
@@ -147,7 +149,7 @@ TEST(Volume, TverskyOfAPartInsideTheWholeIsNearOne) {
   o.tversky_probe_weight = 1.0;
   const auto v = surfalign::volume_overlap(whole, piece, Matrix4d::Identity(), o);
   // the probe's own overlap is all inside the reference, plus what the neighbours add
-  EXPECT_GE(v.volume_tversky, 1.0 - 1e-12);
+  EXPECT_GE(v.volume_tversky, 1.0 - 1e-6);
   EXPECT_LT(v.volume_similarity, 0.6);
 }
 
@@ -160,17 +162,24 @@ TEST(Volume, GradientMatchesFiniteDifferences) {
   const auto g = surfalign::detail::gaussian_molecule(a, ea);
   const auto T = surfalign::detail::Rigid::from_matrix(rigid(Vector3d(0, 1, 1), 0.4, Vector3d(0.8, 0.1, -0.5)));
   const auto o0 = surfalign::detail::gaussian_overlap(g, g, T, true);
-  const double h = 1e-6;
-  for (int k = 0; k < 6; ++k) {
+  // central differences over a step the single-precision sums resolve
+  const double h = 1e-3;
+  auto at = [&](int k, double step) {
     Vector3d w = Vector3d::Zero(), v = Vector3d::Zero();
-    (k < 3 ? w : v)[k % 3] = h;
+    (k < 3 ? w : v)[k % 3] = step;
     surfalign::detail::Rigid Tk;
     const Eigen::Matrix3d Rw = Eigen::AngleAxisd(w.norm(), w.norm() > 0 ? w.normalized() : Vector3d::UnitX())
                                    .toRotationMatrix();
     Tk.R = Rw * T.R;
     Tk.t = Rw * (T.t - o0.c) + o0.c + v;
-    const double numeric = (surfalign::detail::gaussian_overlap(g, g, Tk, false).shape - o0.shape) / h;
-    EXPECT_NEAR(o0.d_shape[k], numeric, 1e-4 * (1.0 + std::abs(numeric))) << k;
+    return surfalign::detail::gaussian_overlap(g, g, Tk, false).shape;
+  };
+  double scale = 0.0;
+  for (int k = 0; k < 6; ++k) scale = std::max(scale, std::abs(o0.d_shape[k]));
+  ASSERT_GT(scale, 1.0);
+  for (int k = 0; k < 6; ++k) {
+    const double numeric = (at(k, h) - at(k, -h)) / (2 * h);
+    EXPECT_NEAR(o0.d_shape[k], numeric, 2e-3 * scale) << k;
   }
 }
 

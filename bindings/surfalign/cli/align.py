@@ -24,15 +24,23 @@ with their chemistry (donor, acceptor, charge, aromatic, apolar), electrostatic 
 lipophilicity potentials and shape index; starts from small common substructures of
 the skeletons, greedy point matching with rigid refits, the best distinct poses kept.
 Each pose is then fitted onto the reference's exact SES (point to plane, on the matched
-region only) and the poses are ranked by the final score. From the shared surface area
-  I = min(Σ a·(1 − (d/τ)²)₊·max(0, cos θ)·[chemistry compatible], A_ref)
-over the probe's points (area a, distance d to the reference's SES, θ between the
-normals, τ = --contact-tolerance):
-  similarity = I / (A_probe + A_ref − I)          symmetric, in [0, 1]: rank a library
-  tversky    = I / (β·A_probe + (1 − β)·A_ref)     probe-weighted (β = --tversky-probe-
-                                                   weight): fragment searches
-The paper's score k/min(|P|,|Q|)·exp(−α·rmsd) over the k matched point pairs stays in
-the output as score.
+region only), climbed on the overlap of its heavy atoms' volumes and features (the
+climbed pose is a second candidate), and the poses are ranked by the final score
+  similarity = (w_s·S_surface + w_v·S_volume + w_c·S_colour) / (w_s + w_v + w_c)
+  tversky    = the same of the three Tversky forms
+(w = --surface-score-weight, --volume-score-weight, --colour-score-weight). Surface,
+from the shared surface area I = min(Σ a·(1 − (d/τ)²)₊·max(0, cos θ)·[chemistry
+compatible], A_ref) over the probe's points (area a, distance d to the reference's SES,
+θ between the normals, τ = --contact-tolerance):
+  S = I / (A_probe + A_ref − I)   Tversky I / (β·A_probe + (1 − β)·A_ref)
+(β = --tversky-probe-weight). Volume: every heavy atom a Gaussian of radius 1.7 Å
+(Grant & Pickup), O the overlap integral:
+  S = O_PR / (O_PP + O_RR − O_PR)   Tversky O_PR / (β·O_PP + (1 − β)·O_RR)
+Colour: the same of Gaussians on the surface atoms that are donors (or polar H),
+acceptors, cations, anions or aromatic, each overlapping its own kind. similarity is
+symmetric, in [0, 1] (rank a library); tversky is probe-weighted (fragment searches).
+Every term is in the JSON. The paper's score k/min(|P|,|Q|)·exp(−α·rmsd) over the k
+matched point pairs stays in the output as score.
 """
 
 EPILOG = """\
