@@ -226,7 +226,8 @@ void add_alignment(nb::module_& m) {
         return d;
       },
       nb::arg("reference"), nb::arg("probe"), nb::arg("transform"), nb::arg("options"),
-      "The final score of the probe moved by transform (4, 4): areas (Å²), the probe's area\n"
+      "The surface terms of the final score of the probe moved by transform (4, 4): areas\n"
+      "(Å²), the probe's area "
       "on the reference's surface, the shared area, similarity (symmetric) and tversky\n"
       "(probe-weighted); the formula is in surfalign/alignment.hpp. The reference needs\n"
       "ses_atoms.");

@@ -34,7 +34,8 @@ Sets (../shared/data, relative to the repository):
   dude     DUD-E FABP4: the crystal ligand against all actives (the first record of
            each) and a seeded sample of --decoys decoys, their given conformers, the same
            for every tool: ROC AUC and EF1 % of surfalign's final score (similarity,
-           rank 1), of the paper's score and of rdShapeAlign shape and colour
+           rank 1) and of its terms, of the paper's score and of rdShapeAlign shape
+           and colour
 For every pose set, surfalign's rank 1 is shown next to the best of its top 5 (the gap
 its ranking leaves).
 Same site: centroids closer than 4 Å; chain copies and alternate locations of one
@@ -706,14 +707,17 @@ def run_dude(surf, rng, n_decoys, tools):
     if "surfalign" in tools:
         ref = surf._prepared("ref/dude/crystal", crystal)
         aligner = surfalign.Aligner(ref, top=POSE_TOP, **surf.options)
-        sim, tv, paper = [], [], []
+        terms = ("similarity", "tversky", "surface_similarity", "volume_similarity",
+                 "colour_similarity")
+        rank1 = {t: [] for t in terms}
+        paper = []
         for name, mol, _ in mols:
             poses = aligner.align(surf._prepared(f"probe/dude/{name}", mol))
-            sim.append(poses[0].similarity if poses else 0.0)
-            tv.append(poses[0].tversky if poses else 0.0)
+            for t in terms:
+                rank1[t].append(getattr(poses[0], t) if poses else 0.0)
             paper.append(max((p.score for p in poses), default=0.0))
-        scores["surfalign similarity"] = sim
-        scores["surfalign tversky"] = tv
+        for t in terms:
+            scores[f"surfalign {t.replace('_', ' ')}"] = rank1[t]
         scores["surfalign paper score (best)"] = paper
     for tool, colors in (("shape", False), ("color", True)):
         if tool not in tools:

@@ -148,8 +148,8 @@ struct AlignOptions {
   double volume_score_weight = 0.5;
   double colour_score_weight = 0.5;
   // Steps of a rigid ascent of volume_score_weight·volume + colour_score_weight·colour
-  // similarity from each finished pose (0: none); the climbed pose replaces the pose
-  // when its final score is higher.
+  // similarity from each refined pose (0: none); the climbed pose joins the candidates
+  // and the final score decides (Aligner::refine keeps the better of the two).
   int volume_iterations = 30;
 
   // Results.
@@ -196,7 +196,8 @@ struct Alignment {
   int volume_steps = 0;           // steps of the volume ascent tried (0: none)
 };
 
-// The final score of a pose: how much of the probe's surface lies on the reference's. A
+// The surface terms of the final score (Alignment::surface_similarity, surface_tversky):
+// how much of the probe's surface lies on the reference's. A
 // probe point (area a_i, normal n_i) at distance d_i from the reference's exact SES, with
 // normal m_i there and the class of the reference atom nearest there, covers
 //   a_i · (1 − (d_i / τ)²)₊ · max(0, n_i·m_i) · [the classes of the two nearest atoms
@@ -284,7 +285,7 @@ std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference,
 Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                        const Eigen::Matrix4d& transform, const AlignOptions& options = {});
 
-// The final score of the probe under transform; throws std::invalid_argument when the
+// The surface terms of the probe under transform; throws std::invalid_argument when the
 // reference has no surface atoms.
 SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                                const Eigen::Matrix4d& transform, const AlignOptions& options = {});
