@@ -147,8 +147,8 @@ const char* kDescriptorDoc =
     "point), start, start_kind, iterations, surface_iterations, surface_pairs,\n"
     "surface_rmsd (Å), similarity and tversky (the final score: the weighted mean of\n"
     "surface_, volume_ and colour_similarity or _tversky, each also given),\n"
-    "probe_coverage, reference_coverage (see surface_overlap), volume_steps (see\n"
-    "volume_overlap).";
+    "probe_coverage, reference_coverage (see surface_overlap), volume_steps (of the\n"
+    "volume ascent that reached the pose; 0: not climbed).";
 
 // A one-shot function of (reference, probe, transform, options) run with the GIL released.
 template <typename F>
