@@ -34,10 +34,11 @@ apt-install:
 	fi
 
 # pip without -q: the first run downloads RDKit, matplotlib and plotly and compiles the
-# engine for minutes, and should show that it does.
+# engine for minutes, and should show that it does. Every optional extra is installed
+# (test, bench, cluster: dask.distributed for `screen --scheduler` and its tests).
 $(VENV)/.deps: pyproject.toml | sysdeps
 	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
-	@echo "== Python packages into $(VENV) (RDKit, NumPy, matplotlib, plotly, build tools)"
+	@echo "== Python packages into $(VENV) (RDKit, NumPy, h5py, matplotlib, plotly, Dask, build tools)"
 	$(PIP) install -q --upgrade pip
 	$(PIP) install $(BUILD_DEPS)
 	$(PIP) install $$($(PY) -c "import tomllib as t; p=t.load(open('pyproject.toml','rb'))['project']; \

@@ -15,6 +15,9 @@ from importlib.metadata import PackageNotFoundError, version as _version
 from .align import (Aligner, Alignment, PreparedMolecule, align, align_defaults, apply_transform,
                     prepare, prepare_defaults, prepare_many)
 from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
+from .conformers import conformer_groups, generate_conformers
+from .library import Library, LibraryError, prepare_library
+from .screen import Hit, ScreenResult, screen
 from .points import SurfacePoints, farthest_point_sample, uniform_points
 from .surface import Surface, ses_signed_distance, ses_surface
 from . import html, views   # pages, colours and files of alignments
@@ -27,6 +30,8 @@ except PackageNotFoundError:                # pragma: no cover - not installed
 __all__ = [
     "Aligner", "Alignment", "PreparedMolecule", "align", "align_defaults", "apply_transform",
     "prepare", "prepare_defaults", "prepare_many",
+    "Hit", "Library", "LibraryError", "ScreenResult", "conformer_groups",
+    "generate_conformers", "prepare_library", "screen",
     "InputError", "Molecule", "RecordError", "Surface", "__version__", "read_molecule",
     "read_molecules", "ses_signed_distance", "ses_surface",
     "SurfacePoints", "farthest_point_sample", "uniform_points",

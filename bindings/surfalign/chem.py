@@ -108,36 +108,134 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     """Yields one Molecule or RecordError per record of a molecule file.
 
     The format follows the file name (.sdf .sd .mol .mol2 .pdb .ent .pqr .xyzr .smi
-    .smiles). add_hs: add missing hydrogens with coordinates (RDKit formats only).
-    embed: build 3D coordinates with ETKDG for records that are 2D drawings.
+    .smiles), each also gzip-compressed with .gz after it (DUD-E ships .mol2.gz).
+    SDF, MOL2 and SMILES files are read a record at a time (a library of millions of
+    records is never held in memory); the others whole. add_hs: add missing hydrogens
+    with coordinates (RDKit formats only). embed: build 3D coordinates with ETKDG for
+    records that are 2D drawings.
     """
     source = os.fspath(path)
-    stem = os.path.splitext(os.path.basename(source))[0] or "molecule"
-    fmt = FORMATS.get(os.path.splitext(source)[1].lower())
+    fmt, stem = file_format(source)
     if fmt is None:
         known = " ".join(sorted(FORMATS))
         yield RecordError(source, None, None,
-                          f"unknown file type '{os.path.splitext(source)[1] or source}' "
-                          f"(known: {known})")
+                          f"unknown file type '{_extension(source) or source}' "
+                          f"(known: {known}, each also as .gz)")
         return
     try:
-        with open(source, "rb") as f:
-            data = f.read()
-    except OSError as e:
-        yield RecordError(source, None, None, f"cannot read the file: {e.strerror}")
-        return
-    if not data.strip():
-        yield RecordError(source, None, None, "empty file")
-        return
-    if b"\0" in data:
-        yield RecordError(source, None, None, "a binary file, not a molecule file")
+        stream = _open_binary(source)
+        head = stream.read(_SNIFF_BYTES)
+    except (OSError, EOFError) as e:
+        yield RecordError(source, None, None, f"cannot read the file: {_read_error(e)}")
         return
     try:
-        text = data.decode("utf-8")
+        if not head.strip():
+            yield RecordError(source, None, None, "empty file")
+            return
+        if b"\0" in head:
+            yield RecordError(source, None, None, "a binary file, not a molecule file")
+            return
+        ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed)
+        lines = _lines(head, stream)
+        try:
+            if fmt in _LINE_READERS:
+                yield from _LINE_READERS[fmt](ctx, lines)
+            else:
+                yield from _READERS[fmt](ctx, "".join(lines))
+        except _ReadFailure as e:
+            yield RecordError(source, None, None, f"cannot read the rest of the file: {e}")
+    finally:
+        stream.close()
+
+
+def count_records(path: Union[str, os.PathLike]) -> Optional[int]:
+    """The number of records of an SDF, MOL2 or SMILES file (also .gz), counted from
+    its record separators without parsing a molecule (for a progress line); None for
+    another format or a file that cannot be read."""
+    source = os.fspath(path)
+    fmt, _ = file_format(source)
+    if fmt not in _LINE_READERS:
+        return None
+    marker = {"sdf": b"$$$$", "mol2": b"@<TRIPOS>MOLECULE"}.get(fmt)
+    n = 0
+    try:
+        with _open_binary(source) as f:
+            for line in f:
+                if marker is None:
+                    stripped = line.strip()
+                    n += bool(stripped) and not stripped.startswith(b"#")
+                elif line.startswith(marker):
+                    n += 1
+    except (OSError, EOFError):
+        return None
+    return n
+
+
+# Bytes looked at before reading records: enough to tell an empty or binary file.
+_SNIFF_BYTES = 1 << 16
+
+
+def _extension(source: str) -> str:
+    """The name's format ending, under a .gz if there is one ('.mol2' of x.mol2.gz)."""
+    base = os.path.basename(source).lower()
+    if base.endswith(".gz"):
+        base = base[:-3]
+    return os.path.splitext(base)[1]
+
+
+def file_format(source: str) -> tuple:
+    """(format or None, name stem) of a molecule file name: the ending, under a .gz if
+    there is one, says the format."""
+    base = os.path.basename(source)
+    if base.lower().endswith(".gz"):
+        base = base[:-3]
+    stem, ext = os.path.splitext(base)
+    return FORMATS.get(ext.lower()), stem or "molecule"
+
+
+def _open_binary(source: str):
+    if source.lower().endswith(".gz"):
+        import gzip
+        return gzip.open(source, "rb")
+    return open(source, "rb")
+
+
+def _read_error(e: BaseException) -> str:
+    if isinstance(e, OSError) and e.strerror:
+        return e.strerror
+    return f"not a valid gzip file ({e})" if "gzip" in type(e).__name__.lower() or \
+        isinstance(e, EOFError) else str(e)
+
+
+class _ReadFailure(Exception):
+    """The file stopped being readable part way (a truncated or corrupt .gz)."""
+
+
+def _lines(head: bytes, stream) -> Iterator[str]:
+    """The text lines of a file whose first bytes were already read (UTF-8, else
+    Latin-1 per line), with their line ends."""
+    pending = head
+    while True:
+        try:
+            more = stream.read(_SNIFF_BYTES)
+        except (OSError, EOFError) as e:
+            raise _ReadFailure(_read_error(e)) from None
+        data = pending + more
+        if not more:
+            break
+        cut = data.rfind(b"\n") + 1
+        pending = data[cut:]
+        for line in data[:cut].splitlines(keepends=True):
+            yield _decode(line)
+    for line in data.splitlines(keepends=True):
+        yield _decode(line)
+
+
+def _decode(line: bytes) -> str:
+    try:
+        return line.decode("utf-8")
     except UnicodeDecodeError:
-        text = data.decode("latin-1")
-    ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed)
-    yield from _READERS[fmt](ctx, text)
+        return line.decode("latin-1")
 
 
 def read_molecule(path: Union[str, os.PathLike], **options) -> Molecule:
@@ -239,17 +337,20 @@ def _first_line(text: str) -> str:
 
 # SDF ---------------------------------------------------------------------------------
 
-def _split_sdf(text: str) -> list:
-    blocks, current = [], []
-    for line in text.splitlines(keepends=True):
+def _split_sdf(lines) -> Iterator[str]:
+    """The records of an SDF, one at a time (blank ones left out)."""
+    current = []
+    for line in lines:
         if line.strip() == "$$$$":
-            blocks.append("".join(current))
+            block = "".join(current)
             current = []
+            if block.strip():
+                yield block
         else:
             current.append(line)
-    if "".join(current).strip():
-        blocks.append("".join(current))
-    return [b for b in blocks if b.strip()]
+    block = "".join(current)
+    if block.strip():
+        yield block
 
 
 def _molblock_problem(block: str) -> Optional[str]:
@@ -271,11 +372,12 @@ def _molblock_problem(block: str) -> Optional[str]:
     return None
 
 
-def _read_sdf(ctx: _Context, text: str) -> Iterator[Record]:
-    if "V2000" not in text and "V3000" not in text:
-        yield ctx.error(None, None, "not an SDF/MOL file: no V2000 or V3000 molfile record")
-        return
-    for index, block in enumerate(_split_sdf(text)):
+def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
+    for index, block in enumerate(_split_sdf(lines)):
+        if index == 0 and "V2000" not in block and "V3000" not in block:
+            yield ctx.error(None, None, "not an SDF/MOL file: no V2000 or V3000 molfile "
+                                        "record")
+            return
         name = _first_line(block) or ctx.default_name(index)
         with rdkit_messages() as log:
             supplier = Chem.ForwardSDMolSupplier(io.BytesIO((block + "$$$$\n").encode()),
@@ -291,9 +393,19 @@ def _read_sdf(ctx: _Context, text: str) -> Iterator[Record]:
 
 # MOL2 --------------------------------------------------------------------------------
 
-def _split_mol2(text: str) -> list:
-    parts = re.split(r"^(?=@<TRIPOS>MOLECULE)", text, flags=re.MULTILINE)
-    return [p for p in parts if p.startswith("@<TRIPOS>MOLECULE")]
+def _split_mol2(lines) -> Iterator[str]:
+    """The @<TRIPOS>MOLECULE records of a MOL2 file, one at a time (what comes before
+    the first is not a record)."""
+    current = None
+    for line in lines:
+        if line.startswith("@<TRIPOS>MOLECULE"):
+            if current is not None:
+                yield "".join(current)
+            current = []
+        if current is not None:
+            current.append(line)
+    if current is not None:
+        yield "".join(current)
 
 
 def _mol2_charges(block: str, mol: Chem.Mol) -> Optional[np.ndarray]:
@@ -305,12 +417,9 @@ def _mol2_charges(block: str, mol: Chem.Mol) -> Optional[np.ndarray]:
     return np.array([a.GetDoubleProp("_TriposPartialCharge") for a in mol.GetAtoms()])
 
 
-def _read_mol2(ctx: _Context, text: str) -> Iterator[Record]:
-    blocks = _split_mol2(text)
-    if not blocks:
-        yield ctx.error(None, None, "not a MOL2 file: no @<TRIPOS>MOLECULE record")
-        return
-    for index, block in enumerate(blocks):
+def _read_mol2(ctx: _Context, lines) -> Iterator[Record]:
+    index = -1
+    for index, block in enumerate(_split_mol2(lines)):
         lines = block.splitlines()
         name = (lines[1].strip() if len(lines) > 1 else "") or ctx.default_name(index)
         mol, warning = _parse_with_fallback(
@@ -320,6 +429,8 @@ def _read_mol2(ctx: _Context, text: str) -> Iterator[Record]:
             continue
         yield _from_rdkit(ctx, index, name, mol, charges=_mol2_charges(block, mol),
                           sanitized=warning is None, warning=warning)
+    if index < 0:
+        yield ctx.error(None, None, "not a MOL2 file: no @<TRIPOS>MOLECULE record")
 
 
 def _parse_with_fallback(parse):
@@ -506,9 +617,9 @@ def _read_xyzr(ctx: _Context, text: str) -> Iterator[Record]:
 
 # SMILES ------------------------------------------------------------------------------
 
-def _read_smiles(ctx: _Context, text: str) -> Iterator[Record]:
+def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
     index = 0
-    for number, line in enumerate(text.splitlines(), 1):
+    for number, line in enumerate(lines, 1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         tokens = line.split(None, 1)
@@ -651,11 +762,14 @@ def _from_arrays(ctx: _Context, index: int, name: str, xyz: np.ndarray, radii: n
                     elements=tuple(elements), charges=charges)
 
 
-_READERS = {
+# Formats read a record at a time from the file's lines, and those read whole.
+_LINE_READERS = {
     "sdf": _read_sdf,
     "mol2": _read_mol2,
+    "smiles": _read_smiles,
+}
+_READERS = {
     "pdb": _read_pdb,
     "pqr": _read_pqr,
     "xyzr": _read_xyzr,
-    "smiles": _read_smiles,
 }

@@ -14,10 +14,10 @@ import sys
 from .. import __version__
 from ..chem import rdkit_messages
 from ..files import remove_temporaries
-from . import align, demo, points, surface
+from . import align, demo, points, prepare, screen, surface
 from ._common import EXIT_USAGE, ArgumentParser, UsageError
 
-COMMANDS = (surface, points, align, demo)
+COMMANDS = (surface, points, align, prepare, screen, demo)
 
 DESCRIPTION = """\
 Align drug-sized molecules by matching uniform points on their solvent-excluded
@@ -27,6 +27,8 @@ example:
   surfalign surface ligands.sdf --mesh-out meshes --json surface.json
   surfalign points ligands.sdf --spacing 2.0 --png pictures --json points.json
   surfalign align crystal_ligand.sdf library.sdf -o aligned.sdf --json align.json
+  surfalign prepare library.sdf.gz -o library.surf --conformers 10
+  surfalign screen crystal_ligand.sdf library.surf -o hits.sdf --scores scores.csv
   surfalign demo --out demo_out
 """
 

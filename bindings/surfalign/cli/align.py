@@ -117,6 +117,13 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     add_surface_options(p)
     add_threads_option(p)
     add_reading_options(p)
+    add_matching_options(p)
+    p.set_defaults(run=run)
+
+
+def add_matching_options(p: argparse.ArgumentParser) -> None:
+    """The engine's matching options, each as --name-with-dashes, with the engine's
+    defaults and help (align and screen take the same)."""
     engine = p.add_argument_group(
         "matching options", "The engine's; the default shown with each was tuned on\n"
         "kinase, macrodomain, protease and FEP+ ligand sets at 2 Å spacing.")
@@ -137,7 +144,6 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                                 metavar=name.split("_")[-1][0].upper(),
                                 help=f"{helptext} (default {default:g}"
                                      f"{' ' + unit if unit else ''})")
-    p.set_defaults(run=run)
 
 
 def engine_options(args) -> dict:

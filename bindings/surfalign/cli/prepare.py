@@ -1,0 +1,124 @@
+"""surfalign prepare: a molecule library prepared once into a .surf file for screens."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from ..align import prepare_defaults
+from ..library import FORMAT_VERSION, Library, LibraryError, is_library, prepare_library
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
+                      add_surface_options, add_threads_option, check_outputs,
+                      check_preparation_options, positive_float, positive_int, whole_number)
+
+DESCRIPTION = f"""\
+Prepares every molecule of the LIBRARY files once (SES mesh, uniform surface points and
+their chemistry: what an alignment needs) and stores them in LIB.surf, an HDF5 file
+(format version {FORMAT_VERSION}, described in docs/library.md) with each conformer's
+mol block, name, source file, record index and conformer number, and the preparation
+options' fingerprint. `surfalign screen QUERY LIB.surf` then only aligns.
+
+Consecutive records with the same name are conformers of one molecule; --conformers K
+replaces them by K seeded ETKDG conformers (RMSD-pruned) of the first. The file is
+written a chunk of molecules at a time and flushed: an interrupted run (Ctrl-C, a
+crash) loses nothing already written, and running the same command again continues
+where it stopped (records the file holds are skipped). A record that cannot be read or
+prepared is reported on one line, stored as an error and skipped.
+"""
+
+EPILOG = """\
+example:
+  surfalign prepare actives.mol2.gz decoys.mol2.gz -o dude.surf --threads 2
+  surfalign prepare library.smi -o library.surf --conformers 10
+
+LIB.surf that exists is continued (with the same options and --conformers, else the
+run stops before any work); --overwrite starts it afresh.
+
+exit status: 0 every record prepared; 1 some records failed (the others are stored);
+2 usage error, an output that cannot be written, or no readable record.
+"""
+
+DEFAULT_CHUNK = 64
+
+
+def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "prepare", parents=[common], help="prepare a molecule library into a .surf file",
+        description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("inputs", nargs="+", metavar="LIBRARY",
+                   help="molecule files: .sdf .mol2 .smi (each also .gz)")
+    p.add_argument("-o", "--out", required=True, metavar="LIB.surf",
+                   help="the prepared library to write or continue (.surf)")
+    p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
+                   help="generate K conformers per molecule (seeded ETKDG, RMSD-pruned; "
+                        "default 0: the records' own, consecutive records with one name "
+                        "being conformers of one molecule)")
+    p.add_argument("--chunk", type=positive_int, default=DEFAULT_CHUNK, metavar="N",
+                   help=f"molecules prepared and written at a time (default {DEFAULT_CHUNK})")
+    spacing = prepare_defaults()["spacing"]
+    p.add_argument("--spacing", type=positive_float, default=spacing, metavar="D",
+                   help=f"distance between surface points in Å (default {spacing:g})")
+    add_surface_options(p)
+    add_threads_option(p)
+    add_reading_options(p)
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    if not is_library(args.out):
+        raise UsageError(f"cannot write {args.out}: the file written is a prepared "
+                         "library; give a name ending in .surf")
+    prep = {"spacing": args.spacing, "probe_radius": args.probe_radius,
+            "vertex_density": args.vertex_density}
+    check_preparation_options(**prep)
+    reporter = Reporter(quiet=args.quiet)
+    resume = os.path.exists(args.out) and not args.overwrite
+    if resume:
+        try:
+            with Library(args.out) as lib:
+                stored, molecules = len(lib), lib.n_molecules()
+        except LibraryError as e:
+            raise UsageError(f"cannot continue {e} (--overwrite replaces it)") from None
+        reporter.note(f"{args.out} exists: continuing it ({molecules} molecules, {stored} "
+                      "conformers stored; --overwrite starts afresh)")
+    else:
+        check_outputs(args, files=[(args.out, None)], inputs=args.inputs)
+        if os.path.exists(args.out):
+            os.remove(args.out)
+    n_errors = 0
+
+    def on_error(error):
+        nonlocal n_errors
+        n_errors += 1
+        reporter.error(error)
+
+    def progress(done, total):
+        if total:
+            reporter.progress(done, total, f"{done} records")
+
+    try:
+        counts = prepare_library(
+            args.inputs, args.out, conformers=args.conformers, threads=args.threads,
+            chunk=args.chunk, add_hs=args.add_hs, embed=args.embed,
+            max_atoms=args.max_atoms, on_error=on_error, progress=progress, **prep)
+    except LibraryError as e:
+        raise UsageError(str(e)) from None
+    except KeyboardInterrupt:
+        reporter.done()
+        if os.path.exists(args.out):
+            reporter.note(f"{args.out} holds every chunk finished before the interruption; "
+                          "run the same command again to continue")
+        raise
+    reporter.done()
+    if not counts["conformers"] and not counts["skipped"] and not counts["stored_conformers"]:
+        raise UsageError(f"no record could be prepared ({n_errors} errors above): "
+                         f"{args.out} holds no molecule")
+    size = os.path.getsize(args.out)
+    stored = counts["stored_conformers"]
+    if not args.quiet:
+        skipped = f", {counts['skipped']} records already stored" if counts["skipped"] else ""
+        print(f"{args.out}: {counts['molecules']} molecules, {counts['conformers']} "
+              f"conformers added{skipped}, {counts['errors']} errors; {stored} conformers in "
+              f"all, {size / 1e6:.1f} MB ({size / max(stored, 1) / 1e3:.1f} kB per conformer)")
+    return EXIT_SOME_FAILED if counts["errors"] else EXIT_OK

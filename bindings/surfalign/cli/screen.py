@@ -1,0 +1,260 @@
+"""surfalign screen: every molecule of a library aligned onto a query, ranked."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+
+from .. import __version__
+from ..align import prepare_defaults
+from ..chem import InputError
+from ..files import AtomicFile, check_output_file, OutputError
+from ..library import LibraryError
+from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
+                      add_surface_options, check_outputs, check_preparation_options,
+                      one_line, positive_float, positive_int, whole_number)
+from .align import add_matching_options, engine_options
+
+DESCRIPTION = """\
+Aligns every molecule of LIBRARY onto QUERY and ranks the library by the final score
+(similarity = I / (A_query + A_molecule − I), the shared surface area over the union;
+see `surfalign align --help`). A molecule is scored by its best alignment over its
+conformers (consecutive records with the same name, as OMEGA writes them, or K
+generated with --conformers) and over the query's conformers (the records of the
+query's first molecule, or K generated with --query-conformers).
+
+LIBRARY: molecule files (.sdf .mol2 .smi, each also .gz) or prepared libraries
+(.surf from `surfalign prepare`, which then only need aligning). The library is read
+a chunk of molecules at a time and never held in memory; each chunk's conformers are
+prepared and aligned on --threads cores, or, with --scheduler, as a task on a Dask
+cluster's workers.
+"""
+
+EPILOG = """\
+example:
+  surfalign screen crystal_ligand.mol2 decoys.mol2.gz -o hits.sdf --scores scores.csv
+  surfalign prepare library.smi -o library.surf --conformers 10
+  surfalign screen query.sdf library.surf -o hits.sdf --scores scores.csv --top 500
+  dask scheduler &   dask worker tcp://HOST:8786 &     (on each machine)
+  surfalign screen query.sdf library.surf --scores scores.csv --scheduler tcp://HOST:8786
+
+HITS.sdf: the best pose of each of the --top best molecules, ranked, in the query's
+frame, with the SD properties surfalign_screen_rank, surfalign_similarity,
+surfalign_tversky, surfalign_score (the paper's), surfalign_rmsd, surfalign_matched,
+surfalign_conformer and surfalign_query_conformer. SCORES.csv: one row per library
+molecule (rank, name, source, index = 0-based record index of its first record,
+conformer = the best one's number from 0, n_conformers, query_conformer, every score,
+seconds, error), best first; molecules that could not be scored come last without a
+rank. While the screen runs, rows are appended as they finish to SCORES.csv.partial
+(unranked, flushed per chunk); at the end, and on Ctrl-C for what was done, SCORES.csv
+and HITS.sdf are written whole and ranked and the .partial file is removed (it stays
+only when the process is killed outright). No existing file is replaced unless
+--overwrite is given.
+
+exit status: 0 every molecule scored; 1 some records failed (the others are ranked);
+2 usage error, an unusable query, an output that exists or cannot be written, or no
+readable library molecule; 130 interrupted (the outputs hold what was done).
+"""
+
+SDF_EXTENSIONS = (".sdf", ".sd")
+
+
+def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
+    p = subparsers.add_parser(
+        "screen", parents=[common], help="rank a library by its alignment onto a query",
+        description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("query", metavar="QUERY",
+                   help="molecule file whose first molecule (and its conformers) is the query")
+    p.add_argument("library", nargs="+", metavar="LIBRARY",
+                   help="molecule files (.sdf .mol2 .smi, also .gz) or .surf libraries")
+    p.add_argument("-o", "--out", metavar="HITS.sdf",
+                   help="write the best poses of the top molecules, ranked, as SDF "
+                        "(default: none)")
+    p.add_argument("--scores", metavar="SCORES.csv",
+                   help="write one row per library molecule, ranked (default: none)")
+    p.add_argument("--top", type=whole_number(0), default=DEFAULT_TOP, metavar="N",
+                   help=f"poses written to HITS.sdf (default {DEFAULT_TOP})")
+    p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
+                   help="generate K conformers per library molecule (seeded ETKDG, "
+                        "RMSD-pruned; default 0: the records' own)")
+    p.add_argument("--query-conformers", type=whole_number(0), default=0, metavar="K",
+                   help="generate K conformers of the query (default 0: the query "
+                        "file's own records of its first molecule)")
+    p.add_argument("--threads", type=whole_number(0), default=0, metavar="W",
+                   help="cores used at once (default 0: every core; with --scheduler, "
+                        "per task, default 1); the ranking is the same for any W")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask cluster: the scheduler's address, "
+                        "tcp://HOST:PORT (needs dask.distributed: pip install "
+                        "'surfalign[cluster]')")
+    p.add_argument("--chunk", type=positive_int, default=DEFAULT_CHUNK, metavar="N",
+                   help=f"library molecules per chunk (a task on a cluster; default "
+                        f"{DEFAULT_CHUNK})")
+    spacing = prepare_defaults()["spacing"]
+    p.add_argument("--spacing", type=positive_float, default=None, metavar="D",
+                   help=f"distance between surface points in Å (default {spacing:g}, or a "
+                        ".surf library's own)")
+    add_surface_options(p)
+    add_reading_options(p)
+    add_matching_options(p)
+    p.set_defaults(run=run)
+
+
+def _preparation(args) -> dict:
+    """The preparation options given on the command line; a .surf library brings its
+    own, so only those given differently from the defaults are passed on."""
+    defaults = prepare_defaults()
+    prep = {}
+    if args.spacing is not None:
+        prep["spacing"] = args.spacing
+    for name in ("probe_radius", "vertex_density"):
+        if getattr(args, name) != defaults[name]:
+            prep[name] = getattr(args, name)
+    return prep
+
+
+class _Partial:
+    """SCORES.csv.partial: the rows as they finish, unranked, flushed per chunk."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self.file = open(path, "w", newline="", encoding="utf-8")
+        self.writer = csv.writer(self.file)
+        self.writer.writerow(CSV_COLUMNS)
+
+    def add(self, hits) -> None:
+        self.writer.writerows(h.csv_row() for h in hits)
+        self.file.flush()
+
+    def remove(self) -> None:
+        self.file.close()
+        os.remove(self.path)
+
+
+def _screen_block(hit) -> str:
+    """The hit's SD record with the screen's properties added before its end."""
+    extra = (f">  <surfalign_screen_rank>\n{hit.rank}\n\n"
+             f">  <surfalign_conformer>\n{hit.conformer}\n\n"
+             f">  <surfalign_query_conformer>\n{hit.query_conformer}\n\n")
+    block = hit.pose
+    end = block.rstrip().rfind("$$$$")
+    return block[:end] + extra + "$$$$\n"
+
+
+def _write_outputs(args, result) -> dict:
+    written = {}
+    if args.scores:
+        with AtomicFile(args.scores, newline="") as f:
+            writer = csv.writer(f.file)
+            writer.writerow(CSV_COLUMNS)
+            writer.writerows(h.csv_row() for h in result.hits)
+        written["scores"] = args.scores
+    if args.out:
+        top = result.top(args.top)
+        with AtomicFile(args.out) as f:
+            for hit in top:
+                if hit.pose is not None:
+                    f.write(_screen_block(hit))
+        written["hits"] = args.out
+    return written
+
+
+def run(args) -> int:
+    partial = args.scores + ".partial" if args.scores else None
+    for flag, path in (("-o", args.out), ("--scores", args.scores)):
+        if path == "-":
+            raise UsageError(f"{flag} needs a file name, not '-'")
+    inputs = [args.query, *args.library]
+    check_outputs(args, files=[(args.out, SDF_EXTENSIONS), (args.scores, None),
+                               (partial, None)], inputs=inputs)
+    prep = _preparation(args)
+    if prep:
+        check_preparation_options(**prep)
+    reporter = Reporter(quiet=args.quiet)
+    scheduler = args.scheduler
+    if scheduler:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise UsageError("--scheduler needs dask.distributed: pip install "
+                             "'surfalign[cluster]' (or 'dask[distributed]')") from None
+    try:
+        screen = Screen(args.query, args.library, top=args.top, conformers=args.conformers,
+                        query_conformers=args.query_conformers, threads=args.threads,
+                        scheduler=scheduler, chunk=args.chunk, add_hs=args.add_hs,
+                        embed=args.embed, max_atoms=args.max_atoms, **prep,
+                        **engine_options(args))
+    except InputError as e:
+        raise UsageError(f"query {e}") from None
+    except (LibraryError, ValueError, RuntimeError) as e:
+        raise UsageError(one_line(e)) from None
+    if len(screen.query) > 1:
+        reporter.note(f"query {screen.query_name}: {len(screen.query)} conformers; each "
+                      "library molecule is scored by its best")
+    total = count_molecules(args.library)
+    stream = _Partial(partial) if partial else None
+    done = shown = 0
+    interrupted = False
+    try:
+        for chunk in screen.run():
+            for error in screen._read_errors[shown:]:
+                reporter.error(error)
+            shown = len(screen._read_errors)
+            for error in chunk.errors:
+                reporter.error(error)
+            if stream:
+                stream.add(chunk.hits)
+            done += sum(h.n_records for h in chunk.hits)
+            if total:
+                reporter.progress(min(done, total), total, chunk.hits[-1].name
+                                  if chunk.hits else "")
+    except KeyboardInterrupt:
+        interrupted = True
+    except (LibraryError, RuntimeError, OSError) as e:
+        if stream:
+            stream.file.close()
+        raise UsageError(one_line(e)) from None
+    finally:
+        reporter.done()
+    for error in screen._read_errors[shown:]:
+        reporter.error(error)
+    result = screen.result()
+    if not result.hits:
+        if stream:
+            stream.remove()
+        raise UsageError(f"no readable library molecule ({len(result.errors)} errors "
+                         "above): nothing written")
+    try:
+        written = _write_outputs(args, result)
+    except OSError as e:
+        raise UsageError(f"cannot write: {e.strerror or e}") from None
+    if stream:
+        stream.remove()
+    if not args.quiet:
+        _print_summary(result, written, screen)
+    if interrupted:
+        print(f"surfalign screen: interrupted after {len(result.hits)} library molecules; "
+              "the outputs hold those, ranked", file=sys.stderr)
+        return 130
+    failed = sum(1 for h in result.hits if h.rank is None)
+    return EXIT_SOME_FAILED if result.errors or failed else EXIT_OK
+
+
+def _print_summary(result, written: dict, screen) -> None:
+    ranked = [h for h in result.hits if h.rank is not None]
+    rate = screen.n_conformers * len(screen.query) / result.seconds if result.seconds else 0
+    print(f"query: {result.query_name} ({result.n_query_conformers} conformer"
+          f"{'s' if result.n_query_conformers > 1 else ''}); {len(ranked)} molecules "
+          f"ranked, {screen.n_conformers} conformers in {result.seconds:.1f} s "
+          f"({rate:.1f} alignments/s)")
+    print(f"{'rank':>5} {'name':<28} {'simil.':>7} {'tversky':>7} {'conf':>4}")
+    for hit in ranked[:10]:
+        print(f"{hit.rank:>5} {hit.name[:28]:<28} {hit.similarity:>7.3f} "
+              f"{hit.tversky:>7.3f} {hit.conformer:>4}")
+    for label, key in (("scores:", "scores"), ("hits:", "hits")):
+        if key in written:
+            print(f"{label:<8} {written[key]}")

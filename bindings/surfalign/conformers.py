@@ -1,0 +1,127 @@
+"""Conformer ensembles: which records are conformers of one molecule, and how surfalign
+makes K conformers of a molecule. One rule each, used by `surfalign prepare`,
+`surfalign screen` (library and query) and `surfalign.screen()`.
+
+Grouping: consecutive records of one file with the same name are conformers of one
+molecule (as OMEGA writes them and ROCS reads them); a molecule is scored by its best
+conformer.
+
+Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
+molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
+superposition): two conformers closer than PRUNE_RMSD are one, so a rigid molecule has
+fewer than K. The conformers replace the record's own coordinates.
+
+    from surfalign.conformers import conformer_groups, generate_conformers
+    for group in conformer_groups(surfalign.read_molecules("library.sdf")):
+        ...                      # group.molecules: its conformers, group.errors
+    ensemble = generate_conformers(molecule, 10)   # list of Molecule, one per conformer
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable, Iterator, List
+
+from .chem import EMBED_SEED, InputError, Molecule, RecordError, rdkit_messages
+
+# Å, heavy-atom RMSD below which two generated conformers count as one (ETKDG's
+# pruneRmsThresh; 0.5 Å is the usual choice of conformer generators for shape screens:
+# closer conformers overlay to within the 2 Å spacing of the surface points anyway).
+PRUNE_RMSD = 0.5
+
+
+@dataclass
+class ConformerGroup:
+    """One molecule of a library: its conformers (records or generated), in order, and
+    the errors of records of it that could not be read."""
+
+    name: str
+    source: str
+    index: int                  # 0-based record index of its first record
+    molecules: List[Molecule] = field(default_factory=list)
+    errors: List[RecordError] = field(default_factory=list)
+
+    @property
+    def n_records(self) -> int:
+        return len(self.molecules) + len(self.errors)
+
+
+def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
+    """Groups a stream of Molecule / RecordError (read_molecules of one or several
+    files) into molecules: consecutive records of one source with the same name. A
+    record that failed with the group's name stays in the group (its other conformers
+    are still used); a file-level error (index None) is a group of its own with no
+    molecule."""
+    group = None
+    for record in records:
+        name = record.name if record.name is not None else ""
+        same = group is not None and record.source == group.source and name == group.name \
+            and record.index is not None
+        if not same:
+            if group is not None:
+                yield group
+            index = record.index if record.index is not None else -1
+            group = ConformerGroup(name=name, source=record.source, index=index)
+        if isinstance(record, RecordError):
+            group.errors.append(record)
+        else:
+            group.molecules.append(record)
+    if group is not None:
+        yield group
+
+
+def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
+                        prune_rmsd: float = PRUNE_RMSD) -> List[Molecule]:
+    """Up to k conformers of a molecule read from an RDKit format (seeded ETKDGv3,
+    RMSD-pruned, see the module's text), each a Molecule with the record's name, source
+    and index. Hydrogens the molecule does not have are used for the geometry and
+    removed again. Raises InputError when the molecule has no bonds to embed (PQR,
+    XYZR) or ETKDG cannot embed it."""
+    from rdkit import Chem
+    from rdkit.Chem import AllChem
+    if k < 1:
+        raise ValueError(f"the number of conformers must be at least 1, got {k}")
+    if molecule.mol is None:
+        raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
+                                     "conformers need bonds: give the library as SDF, "
+                                     "MOL2 or SMILES, not PQR or XYZR"))
+    mol = Chem.Mol(molecule.mol)
+    n = mol.GetNumAtoms()
+    molh = Chem.AddHs(mol, addCoords=True)
+    params = AllChem.ETKDGv3()
+    params.randomSeed = seed
+    params.pruneRmsThresh = prune_rmsd
+    with rdkit_messages() as log:
+        ids = list(AllChem.EmbedMultipleConfs(molh, numConfs=k, params=params))
+        if not ids:
+            params.useRandomCoords = True
+            ids = list(AllChem.EmbedMultipleConfs(molh, numConfs=k, params=params))
+    if not ids:
+        raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
+                                     "ETKDG could not build conformers "
+                                     f"({log.first('embedding failed')})"))
+    if molh.GetNumAtoms() > n:          # AddHs appends: drop the ones it added
+        editable = Chem.RWMol(molh)
+        for idx in range(molh.GetNumAtoms() - 1, n - 1, -1):
+            editable.RemoveAtom(idx)
+        molh = editable.GetMol()
+    out = []
+    for cid in ids:
+        one = Chem.Mol(molh, False, cid)
+        conformer = Molecule.from_rdkit(one, molecule.name, add_hs=False)
+        conformer.source, conformer.index = molecule.source, molecule.index
+        conformer.embedded = True
+        out.append(conformer)
+    return out
+
+
+def ensemble(group: ConformerGroup, k: int = 0) -> List[Molecule]:
+    """The conformers a molecule is scored by: its records' (k = 0) or k generated from
+    its first record (generate_conformers)."""
+    if k <= 0 or not group.molecules:
+        return list(group.molecules)
+    return generate_conformers(group.molecules[0], k)
+
+
+__all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
+           "generate_conformers"]

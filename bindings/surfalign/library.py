@@ -1,0 +1,533 @@
+"""The prepared library (LIB.surf): every conformer of a molecule library prepared
+once, stored with its molecule, for screens that only align.
+
+Format (HDF5, written with h5py; FORMAT_VERSION = 1). HDF5 because a library is
+written over hours and read in slices: its datasets grow by appending rows (chunked,
+resizable) and are flushed to disk after every chunk of molecules, a reader takes any
+range of rows without reading the rest, the whole library is one self-describing file
+any HDF5 tool opens (h5dump, HDFView, h5py, pandas), and HDF5 and h5py are long-lived
+and well kept. (Parquet would need a new file per appended row group, and reading one
+row group still decodes whole columns.)
+
+    /                    attributes: format = "surfalign-library", format_version,
+                         surfalign_version (of the run that created the file),
+                         fingerprint (the preparation options' fingerprint, with the
+                         engine's version: every row has it), options (JSON: the
+                         preparation options), conformers (K of --conformers, 0: the
+                         records' own), created (UTC, ISO 8601)
+    /conformers/         one row per prepared conformer, molecules whole and in
+                         input order (the conformers of one molecule are consecutive):
+      name               str     molecule name
+      source             str     the input file as given
+      index              int64   0-based record index of the conformer in its source
+                                 (for generated conformers: of the record they came from)
+      molecule           int64   0-based record index of the molecule's first record
+      conformer          int32   the conformer's number within its molecule, from 0
+      molblock           str     MDL mol block of the conformer (hydrogens included):
+                                 the molecule a hit is written from
+      state              uint8[] the engine's PreparedSurface state (its pickled form,
+                                 `PreparedSurface.__getstate__`: points, normals,
+                                 classes, fields, atoms; no mesh), opaque bytes that
+                                 the same surfalign version reads back
+      n_points           int32   surface points (for a look without the engine)
+      seconds            float32 preparation wall time, perception included
+    /errors/             one row per record that could not be prepared (so a resumed
+                         run does not try it again): source, index, name, message
+    /meta/committed      int64[2]: rows of /conformers and /errors that are complete
+
+Rows past `committed` (a run killed while writing a chunk) are ignored and dropped by
+the next run that appends, which then continues after the last committed molecule: a
+record whose (source, index) is in the file, as a conformer or an error, is not prepared
+again. The file format version is checked on opening; another version is refused with
+a clear error, as is a fingerprint other than the one a run prepares with.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+from dataclasses import dataclass
+from typing import Iterator, List, Optional
+
+import numpy as np
+
+FORMAT = "surfalign-library"
+FORMAT_VERSION = 1
+SUFFIXES = (".surf",)
+_CONFORMER_FIELDS = ("name", "source", "index", "molecule", "conformer", "molblock",
+                     "state", "n_points", "seconds")
+_ERROR_FIELDS = ("source", "index", "name", "message")
+
+
+class LibraryError(ValueError):
+    """A library file that cannot be used; the message names the file and says why."""
+
+
+def _h5py():
+    try:
+        import h5py
+    except ImportError:                     # pragma: no cover - a dependency
+        raise LibraryError("reading and writing .surf libraries needs h5py "
+                           "(pip install h5py)") from None
+    return h5py
+
+
+def is_library(path: str) -> bool:
+    """Whether a path names a prepared library by its ending (.surf)."""
+    return os.fspath(path).lower().endswith(SUFFIXES)
+
+
+@dataclass
+class LibraryRow:
+    """One stored conformer."""
+
+    name: str
+    source: str
+    index: int
+    molecule: int
+    conformer: int
+    molblock: str
+    state: bytes
+    n_points: int
+    seconds: float
+
+    def prepared(self, parameters: dict):
+        """The PreparedMolecule of this conformer (no perception, no preparation)."""
+        from rdkit import Chem
+        from . import _engine
+        from .align import PreparedMolecule
+        from .chem import InputError, Molecule, RecordError, rdkit_messages
+        with rdkit_messages():
+            mol = Chem.MolFromMolBlock(self.molblock, sanitize=True, removeHs=False)
+            if mol is None:
+                mol = Chem.MolFromMolBlock(self.molblock, sanitize=False, removeHs=False)
+        if mol is None:
+            raise InputError(RecordError(self.source, self.index, self.name,
+                                         "the library's mol block does not read back"))
+        molecule = Molecule.from_rdkit(mol, self.name, add_hs=False)
+        molecule.source, molecule.index = self.source, self.index
+        surface = _engine.PreparedSurface.__new__(_engine.PreparedSurface)
+        surface.__setstate__(self.state)
+        return PreparedMolecule(molecule=molecule, prepared=surface, atoms=None,
+                                parameters=parameters,
+                                seconds={"perception": 0.0, **surface.seconds},
+                                source_mol=mol, conf_id=-1)
+
+
+def _str_dtype(h5py):
+    return h5py.string_dtype("utf-8")
+
+
+def _read_strings(values) -> list:
+    return [v.decode("utf-8") if isinstance(v, bytes) else str(v) for v in values]
+
+
+class Library:
+    """A prepared library opened for reading (or, through LibraryWriter, appending).
+
+        with Library("lib.surf") as lib:
+            print(len(lib), lib.fingerprint)
+            for rows in lib.chunks(256):       # lists of LibraryRow, molecules whole
+                ...
+    """
+
+    def __init__(self, path: str, mode: str = "r"):
+        h5py = _h5py()
+        self.path = os.fspath(path)
+        try:
+            self._file = h5py.File(self.path, mode)
+        except FileNotFoundError:
+            raise LibraryError(f"{self.path}: no such file") from None
+        except OSError as e:
+            raise LibraryError(f"{self.path}: not a surfalign library (not an HDF5 file: "
+                               f"{_h5_reason(e)})") from None
+        try:
+            self._check()
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _check(self) -> None:
+        attrs = self._file.attrs
+        if attrs.get("format") != FORMAT:
+            raise LibraryError(f"{self.path}: not a surfalign library (an HDF5 file "
+                               f"without format = '{FORMAT}')")
+        version = int(attrs.get("format_version", -1))
+        if version != FORMAT_VERSION:
+            raise LibraryError(
+                f"{self.path}: library format version {version}, this surfalign "
+                f"({_package_version()}) reads version {FORMAT_VERSION}: prepare the "
+                "library again with this version (surfalign prepare)")
+        for group, fields in (("conformers", _CONFORMER_FIELDS), ("errors", _ERROR_FIELDS)):
+            missing = [f for f in fields if f"{group}/{f}" not in self._file]
+            if missing:
+                raise LibraryError(f"{self.path}: damaged library: no {group}/{missing[0]}")
+
+    # -- what the file says
+    @property
+    def fingerprint(self) -> str:
+        return str(self._file.attrs["fingerprint"])
+
+    @property
+    def options(self) -> dict:
+        return json.loads(self._file.attrs["options"])
+
+    @property
+    def conformers(self) -> int:
+        return int(self._file.attrs.get("conformers", 0))
+
+    @property
+    def surfalign_version(self) -> str:
+        return str(self._file.attrs.get("surfalign_version", ""))
+
+    def _committed(self) -> tuple:
+        c = self._file["meta/committed"][()]
+        return int(c[0]), int(c[1])
+
+    def __len__(self) -> int:
+        """Conformers stored (complete rows)."""
+        return self._committed()[0]
+
+    @property
+    def n_errors(self) -> int:
+        return self._committed()[1]
+
+    def n_molecules(self) -> int:
+        n = len(self)
+        if not n:
+            return 0
+        g = self._file["conformers"]
+        return int(np.count_nonzero(np.asarray(g["conformer"][:n]) == 0))
+
+    def rows(self, start: int = 0, stop: Optional[int] = None) -> List[LibraryRow]:
+        """Rows start..stop (complete rows only), read from the file."""
+        n = len(self)
+        stop = n if stop is None else min(stop, n)
+        if start >= stop:
+            return []
+        g = self._file["conformers"]
+        cols = {f: g[f][start:stop] for f in _CONFORMER_FIELDS}
+        names, sources = _read_strings(cols["name"]), _read_strings(cols["source"])
+        blocks = _read_strings(cols["molblock"])
+        return [LibraryRow(name=names[k], source=sources[k], index=int(cols["index"][k]),
+                           molecule=int(cols["molecule"][k]),
+                           conformer=int(cols["conformer"][k]), molblock=blocks[k],
+                           state=np.asarray(cols["state"][k], dtype=np.uint8).tobytes(),
+                           n_points=int(cols["n_points"][k]),
+                           seconds=float(cols["seconds"][k]))
+                for k in range(stop - start)]
+
+    def molecule_bounds(self, size: int) -> Iterator[tuple]:
+        """(start, stop) row ranges of about `size` rows each that never split a
+        molecule's conformers; reads only the conformer numbers."""
+        n = len(self)
+        if not n:
+            return
+        first = np.flatnonzero(np.asarray(self._file["conformers/conformer"][:n]) == 0)
+        starts = list(first) + [n]
+        begin = 0
+        for k in range(1, len(starts)):
+            if starts[k] - begin >= size or k == len(starts) - 1:
+                yield begin, int(starts[k])
+                begin = int(starts[k])
+
+    def chunks(self, size: int = 256) -> Iterator[List[LibraryRow]]:
+        """The rows in lists of about `size`, molecules whole; one list at a time is
+        read, so a library of any size is never in memory at once."""
+        for start, stop in self.molecule_bounds(size):
+            yield self.rows(start, stop)
+
+    def errors(self) -> list:
+        from .chem import RecordError
+        n = self.n_errors
+        if not n:
+            return []
+        g = self._file["errors"]
+        src, names, msgs = (_read_strings(g[f][:n]) for f in ("source", "name", "message"))
+        idx = g["index"][:n]
+        return [RecordError(src[k], int(idx[k]), names[k] or None, msgs[k])
+                for k in range(n)]
+
+    def done(self) -> set:
+        """(source, index) of every record the file holds, as a conformer or an error:
+        what a resumed run does not prepare again."""
+        out = set()
+        n, m = self._committed()
+        if n:
+            g = self._file["conformers"]
+            out.update(zip(_read_strings(g["source"][:n]), (int(v) for v in g["index"][:n])))
+            # a molecule's conformers (generated) share its first record's index
+            out.update(zip(_read_strings(g["source"][:n]),
+                           (int(v) for v in g["molecule"][:n])))
+        if m:
+            g = self._file["errors"]
+            out.update(zip(_read_strings(g["source"][:m]), (int(v) for v in g["index"][:m])))
+        return out
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+def _h5_reason(e: OSError) -> str:
+    text = str(e)
+    return text.split("(", 1)[0].strip() or text
+
+
+def _package_version() -> str:
+    from . import __version__
+    return __version__
+
+
+class LibraryWriter(Library):
+    """Appends prepared conformers to a library, created if it does not exist. Every
+    `append` writes whole molecules and then the committed counts, and flushes: what
+    was appended before an interruption stays."""
+
+    def __init__(self, path: str, fingerprint: str, options: dict, conformers: int = 0):
+        h5py = _h5py()
+        self.path = os.fspath(path)
+        if not os.path.exists(self.path):
+            _create(h5py, self.path, fingerprint, options, conformers)
+        super().__init__(self.path, "r+")
+        stored = self.fingerprint
+        if stored != fingerprint:
+            self.close()
+            raise LibraryError(
+                f"{self.path} was prepared with other options or another surfalign "
+                f"({stored}); this run prepares with ({fingerprint}): give "
+                "the same options, a new file, or --overwrite")
+        if self.conformers != conformers:
+            stored = self.conformers
+            self.close()
+            raise LibraryError(
+                f"{self.path} holds {_conformer_words(stored)}; this run asks for "
+                f"{_conformer_words(conformers)}: give the same --conformers, a new "
+                "file, or --overwrite")
+        self._truncate()
+
+    def _truncate(self) -> None:
+        """Drops the rows of a chunk that was being written when a run was killed."""
+        n, m = self._committed()
+        for group, count, fields in (("conformers", n, _CONFORMER_FIELDS),
+                                     ("errors", m, _ERROR_FIELDS)):
+            for f in fields:
+                d = self._file[f"{group}/{f}"]
+                if d.shape[0] != count:
+                    d.resize((count,))
+
+    def append(self, rows: List[LibraryRow], errors=()) -> None:
+        """Adds conformer rows and failed records (RecordError) and commits them."""
+        n, m = self._committed()
+        g = self._file["conformers"]
+        if rows:
+            k = len(rows)
+            for f in _CONFORMER_FIELDS:
+                g[f].resize((n + k,))
+            g["name"][n:] = [r.name for r in rows]
+            g["source"][n:] = [r.source for r in rows]
+            g["index"][n:] = [r.index for r in rows]
+            g["molecule"][n:] = [r.molecule for r in rows]
+            g["conformer"][n:] = [r.conformer for r in rows]
+            g["molblock"][n:] = [r.molblock for r in rows]
+            state = np.empty(k, dtype=object)
+            state[:] = [np.frombuffer(r.state, dtype=np.uint8) for r in rows]
+            g["state"][n:] = state
+            g["n_points"][n:] = [r.n_points for r in rows]
+            g["seconds"][n:] = [r.seconds for r in rows]
+        errors = list(errors)
+        e = self._file["errors"]
+        if errors:
+            k = len(errors)
+            for f in _ERROR_FIELDS:
+                e[f].resize((m + k,))
+            e["source"][m:] = [x.source for x in errors]
+            e["index"][m:] = [-1 if x.index is None else x.index for x in errors]
+            e["name"][m:] = [x.name or "" for x in errors]
+            e["message"][m:] = [x.message for x in errors]
+        self._file["meta/committed"][:] = [n + len(rows), m + len(errors)]
+        self._file.flush()
+
+
+def _conformer_words(k: int) -> str:
+    return "the records' own conformers" if k <= 0 else f"{k} generated conformers per molecule"
+
+
+def _create(h5py, path: str, fingerprint: str, options: dict, conformers: int) -> None:
+    """A new, empty library (under a temporary name, renamed into place: a file at
+    `path` is always a whole library)."""
+    from .files import atomic_path
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = FORMAT
+            f.attrs["format_version"] = FORMAT_VERSION
+            f.attrs["surfalign_version"] = _package_version()
+            f.attrs["fingerprint"] = fingerprint
+            f.attrs["options"] = json.dumps(options, sort_keys=True)
+            f.attrs["conformers"] = int(conformers)
+            f.attrs["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(
+                timespec="seconds")
+            text = _str_dtype(h5py)
+            g = f.create_group("conformers")
+            kinds = {"name": text, "source": text, "index": np.int64, "molecule": np.int64,
+                     "conformer": np.int32, "molblock": text,
+                     "state": h5py.vlen_dtype(np.uint8), "n_points": np.int32,
+                     "seconds": np.float32}
+            for name in _CONFORMER_FIELDS:
+                # small fixed-size columns compress well; the variable-length ones
+                # (their data lives in HDF5's heap) are stored as they are
+                compress = {} if kinds[name] in (text,) or name == "state" else \
+                    {"compression": "gzip", "compression_opts": 4}
+                g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=kinds[name],
+                                 chunks=(1024,), **compress)
+            e = f.create_group("errors")
+            for name, kind in (("source", text), ("index", np.int64), ("name", text),
+                               ("message", text)):
+                e.create_dataset(name, shape=(0,), maxshape=(None,), dtype=kind,
+                                 chunks=(256,))
+            f.create_group("meta").create_dataset("committed", data=np.zeros(2, np.int64))
+
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "Library", "LibraryError", "LibraryRow",
+           "LibraryWriter", "SUFFIXES", "is_library"]
+
+
+# --------------------------------------------------------------------------- building
+
+def library_options(**options) -> dict:
+    """The preparation options a library is prepared with: the engine's defaults with
+    those given (keep_surface off: a screen needs no mesh; threads is not stored)."""
+    from .align import _check_options
+    opts = _check_options({k: v for k, v in options.items() if k != "threads"})
+    opts["keep_surface"] = False
+    opts.pop("threads", None)
+    return opts
+
+
+def _molblock(molecule) -> str:
+    from rdkit import Chem
+    try:
+        return Chem.MolToMolBlock(molecule.mol)
+    except (RuntimeError, ValueError, Chem.KekulizeException):
+        return Chem.MolToMolBlock(molecule.mol, kekulize=False)
+
+
+def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tuple:
+    """Prepares whole molecules (ConformerGroup list): their records' conformers, or
+    `conformers` generated from each. Returns (LibraryRow list, RecordError list)."""
+    from .align import prepare_many
+    from .chem import InputError, RecordError, rdkit_messages
+    from .conformers import ensemble
+    errors, todo = [], []
+    for group in groups:
+        errors.extend(group.errors)
+        try:
+            with rdkit_messages():
+                members = ensemble(group, conformers)
+        except (InputError, ValueError, RuntimeError) as e:
+            errors.append(e.error if isinstance(e, InputError) else
+                          RecordError(group.source, group.index, group.name, str(e)))
+            continue
+        for k, molecule in enumerate(members):
+            if molecule.mol is None:
+                errors.append(RecordError(molecule.source, molecule.index, molecule.name,
+                                          "a library needs bonds: give SDF, MOL2 or SMILES, "
+                                          "not PQR or XYZR"))
+                continue
+            todo.append((group, k, molecule))
+    with rdkit_messages():
+        prepared = prepare_many([m for _, _, m in todo], threads=threads,
+                                **{**options, "keep_surface": False})
+    rows = []
+    for (group, k, molecule), p in zip(todo, prepared):
+        if isinstance(p, Exception):
+            message = " ".join(str(p).split())
+            errors.append(RecordError(molecule.source, molecule.index, molecule.name,
+                                      f"conformer {k}: {message}" if conformers else message))
+            continue
+        rows.append(LibraryRow(name=group.name, source=group.source, index=molecule.index,
+                               molecule=group.index, conformer=k,
+                               molblock=_molblock(molecule),
+                               state=p.prepared.__getstate__(), n_points=p.n_points,
+                               seconds=float(sum(p.seconds.values()))))
+    # a conformer that failed leaves a gap in the numbers: renumber from 0 per molecule
+    # (a molecule's rows are recognised by conformer 0)
+    number, last = 0, None
+    for row in rows:
+        key = (row.source, row.molecule)
+        number = number + 1 if key == last else 0
+        last = key
+        row.conformer = number
+    return rows, errors
+
+
+def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
+                    chunk: int = 64, add_hs: bool = True, embed: bool = False,
+                    max_atoms: Optional[int] = None, on_error=None, progress=None,
+                    **options) -> dict:
+    """Prepares every molecule of `inputs` (molecule files, also .gz) into the library
+    `output` (.surf), appending to it if it exists (a resumed run: records it holds are
+    skipped). Writes and flushes a chunk of `chunk` molecules at a time. on_error(err)
+    is called per RecordError; progress(records done, records in all or None). Returns
+    counts: molecules, conformers, errors, skipped (records already in the file)."""
+    from . import _engine
+    from .chem import count_records, read_molecules
+    from .conformers import conformer_groups
+    from .screen import _check_size
+    if isinstance(inputs, (str, os.PathLike)):
+        inputs = [inputs]
+    opts = library_options(**options)
+    fingerprint = _engine.fingerprint(**{k: v for k, v in opts.items()
+                                         if k != "keep_surface"})
+    counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
+    totals = [count_records(p) for p in inputs]
+    total = None if None in totals else sum(totals)
+    done_records = 0
+    with LibraryWriter(output, fingerprint, opts, conformers) as writer:
+        done = writer.done()
+        for path in inputs:
+            source = os.fspath(path)
+            records = (_check_size(r, max_atoms) for r in
+                       read_molecules(source, add_hs=add_hs, embed=embed))
+            batch = []
+
+            def flush():
+                nonlocal done_records
+                rows, errors = prepare_groups(batch, conformers, threads, opts)
+                writer.append(rows, [e for e in errors if e.index is not None])
+                for e in errors:
+                    counts["errors"] += 1
+                    if on_error:
+                        on_error(e)
+                counts["conformers"] += len(rows)
+                counts["molecules"] += len({(r.source, r.molecule) for r in rows})
+                done_records += sum(g.n_records for g in batch)
+                batch.clear()
+                if progress:
+                    progress(done_records, total)
+
+            for group in conformer_groups(records):
+                if not group.molecules and all(e.index is None for e in group.errors):
+                    for e in group.errors:       # the file as a whole
+                        counts["errors"] += 1
+                        if on_error:
+                            on_error(e)
+                    continue
+                if (source, group.index) in done:
+                    counts["skipped"] += group.n_records
+                    done_records += group.n_records
+                    continue
+                batch.append(group)
+                if len(batch) >= chunk:
+                    flush()
+            if batch:
+                flush()
+        counts["stored_conformers"] = len(writer)
+    return counts

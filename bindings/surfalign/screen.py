@@ -1,0 +1,717 @@
+"""Screening: every molecule of a library aligned onto a query and ranked.
+
+    import surfalign
+    result = surfalign.screen("crystal_ligand.mol2", "library.sdf.gz", top=100)
+    for hit in result.hits[:10]:
+        print(hit.rank, hit.name, hit.similarity, hit.conformer)
+    mol = result.hits[0].mol()          # the best pose, an RDKit Mol on the query
+
+A library molecule is scored by its best alignment over its conformers (consecutive
+records with the same name, or K generated ones: `surfalign.conformers`) and over the
+query's conformers, by the final score `similarity` (surfalign/alignment.hpp's
+surface_overlap; ties keep the library's order). The library is read and worked on a
+chunk of molecules at a time, so it is never in memory as a whole: locally each chunk's
+conformers are prepared and aligned on `threads` cores at once (the engine releases the
+GIL), on a Dask cluster (`scheduler=`) each chunk is a task that a worker prepares and
+aligns. Only the scores of every molecule and the poses of the best `top` are kept.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import os
+import time
+import uuid
+from dataclasses import dataclass, field, fields as dataclass_fields
+from typing import Callable, Iterable, Iterator, List, Optional
+
+import numpy as np
+
+from .chem import InputError, Molecule, RecordError, rdkit_messages, read_molecules
+from .conformers import ConformerGroup, conformer_groups, ensemble
+
+# Molecules per chunk: the unit of reading, of a Dask task and of a flush of the
+# outputs. Big enough that a task's overhead (ms) is small against its work (seconds),
+# small enough that a chunk's prepared surfaces take little memory.
+DEFAULT_CHUNK = 64
+# Poses kept (and written to HITS.sdf) by default.
+DEFAULT_TOP = 100
+
+SCORE_FIELDS = ("similarity", "tversky", "score", "rmsd", "surface_rmsd",
+                "probe_coverage", "reference_coverage", "n_matched")
+CSV_COLUMNS = ("rank", "name", "source", "index", "conformer", "n_conformers",
+               "query_conformer", *SCORE_FIELDS, "seconds", "error")
+
+
+@dataclass
+class Hit:
+    """One library molecule's result: its best alignment onto the query (over its
+    conformers and the query's), or the error that kept it from being scored."""
+
+    order: int                  # 0-based position of the molecule in the library
+    name: str
+    source: str
+    index: int                  # 0-based record index of the molecule's first record
+    n_conformers: int = 0       # conformers prepared and aligned
+    conformer: int = -1         # the best one's number within the molecule, from 0
+    query_conformer: int = -1   # the query conformer it was best on
+    similarity: float = 0.0     # the final score (ranks the library)
+    tversky: float = 0.0
+    score: float = 0.0          # the paper's score of that pose
+    rmsd: float = float("nan")
+    surface_rmsd: float = float("nan")
+    probe_coverage: float = 0.0
+    reference_coverage: float = 0.0
+    n_matched: int = 0
+    seconds: float = 0.0        # preparation and alignment, summed over its conformers
+    n_records: int = 1          # input records it was read from (a .surf molecule: 1)
+    error: str = ""             # why it has no score (every conformer failed)
+    rank: Optional[int] = None  # 1 = best; None for a molecule that failed
+    pose: Optional[str] = field(default=None, repr=False)  # SD record, for the top ones
+
+    @property
+    def aligned(self) -> bool:
+        return self.conformer >= 0
+
+    def mol(self):
+        """The best pose as an RDKit Mol in the query's frame, with its scores as
+        properties (kept for the top molecules only; None otherwise)."""
+        if self.pose is None:
+            return None
+        import io
+        from rdkit import Chem
+        with rdkit_messages():
+            for sanitize in (True, False):
+                supplier = Chem.ForwardSDMolSupplier(io.BytesIO(self.pose.encode()),
+                                                     sanitize=sanitize, removeHs=False)
+                mol = next(iter(supplier), None)
+                if mol is not None:
+                    return mol
+        return None
+
+    def sort_key(self) -> tuple:
+        return (-self.similarity, self.order)
+
+    def csv_row(self) -> list:
+        def number(v, digits):
+            return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) \
+                else f"{v:.{digits}f}"
+        scored = self.aligned
+        return ["" if self.rank is None else self.rank, self.name, self.source, self.index,
+                self.conformer if scored else "", self.n_conformers,
+                self.query_conformer if scored else "",
+                *(number(getattr(self, f), 6) if scored and f != "n_matched" else
+                  (self.n_matched if scored else "") for f in SCORE_FIELDS),
+                f"{self.seconds:.4f}", self.error]
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in dataclass_fields(self)
+             if f.name not in ("pose", "n_records")}
+        return d
+
+
+@dataclass
+class ScreenResult:
+    """The ranked hits (best first; molecules that failed at the end, unranked), the
+    records that could not be read or prepared, and the query's conformers."""
+
+    hits: List[Hit]
+    errors: List[RecordError]
+    query_name: str
+    n_query_conformers: int
+    seconds: float = 0.0
+    complete: bool = True       # False: interrupted, the hits are those done
+
+    def __len__(self) -> int:
+        return len(self.hits)
+
+    def __iter__(self):
+        return iter(self.hits)
+
+    def top(self, n: int) -> List[Hit]:
+        return [h for h in self.hits if h.rank is not None][:n]
+
+
+@dataclass
+class _Settings:
+    """What a chunk needs besides its molecules (sent once per task)."""
+
+    key: str                    # names the query's aligners in a worker's cache
+    prepare: dict               # preparation options
+    matching: dict              # the engine's matching options
+    conformers: int             # K generated per library molecule; 0: the records'
+    threads: int
+    top: int                    # poses kept per chunk (the best overall are among them)
+    query_name: str
+    parameters: dict            # the library's preparation options (for .surf rows)
+
+
+@dataclass
+class _Item:
+    """One library molecule in a chunk: a ConformerGroup (to prepare) or the rows of
+    a prepared library (LibraryRow list)."""
+
+    order: int
+    group: Optional[ConformerGroup] = None
+    rows: Optional[list] = None
+
+    @property
+    def name(self):
+        return self.group.name if self.group is not None else self.rows[0].name
+
+    @property
+    def source(self):
+        return self.group.source if self.group is not None else self.rows[0].source
+
+    @property
+    def index(self):
+        return self.group.index if self.group is not None else self.rows[0].molecule
+
+
+@dataclass
+class ChunkResult:
+    hits: List[Hit]
+    errors: List[RecordError]
+    n_conformers: int
+    seconds: float
+
+
+@dataclass
+class _Query:
+    """The query's prepared conformers as one object (Dask scatters a list item by
+    item)."""
+
+    conformers: list
+
+
+# Per process: the query's engine Aligners by settings key (a Dask worker keeps them
+# between the tasks of one screen).
+_ALIGNERS: dict = {}
+
+
+def _aligners(query: list, settings: _Settings) -> list:
+    from . import _engine
+    aligners = _ALIGNERS.get(settings.key)
+    if aligners is None:
+        if len(_ALIGNERS) > 4:
+            _ALIGNERS.clear()
+        aligners = [_engine.Aligner(q.descriptor(), **settings.matching) for q in query]
+        _ALIGNERS[settings.key] = aligners
+    return aligners
+
+
+def screen_chunk(query: list, items: List[_Item], settings: _Settings) -> ChunkResult:
+    """Prepares (or reads) and aligns one chunk of library molecules onto the query's
+    conformers; the unit of work of a local run and of a Dask task."""
+    from concurrent.futures import ThreadPoolExecutor
+    from . import _engine
+    from .align import prepare_many
+    t_start = time.perf_counter()
+    if isinstance(query, _Query):
+        query = query.conformers
+    aligners = _aligners(query, settings)
+    threads = _engine.thread_count(settings.threads)
+    hits, errors = [], []
+    units = []                  # (hit, conformer number, descriptor holder, pose maker)
+    for item in items:
+        hit = Hit(order=item.order, name=item.name, source=item.source, index=item.index,
+                  n_records=item.group.n_records if item.group is not None else 1)
+        hits.append(hit)
+        if item.rows is not None:
+            for row in item.rows:
+                units.append((hit, row.conformer, _surface_of(row), row))
+            continue
+        try:           # the group's read errors were said when it was read
+            with rdkit_messages():
+                conformers = ensemble(item.group, settings.conformers)
+        except (InputError, ValueError, RuntimeError) as e:
+            errors.append(_record_error(item, e))
+            hit.error = _one_line(e)
+            continue
+        units.extend((hit, k, molecule, None) for k, molecule in enumerate(conformers))
+        if not conformers and not hit.error:
+            hit.error = _one_line(item.group.errors[0].message) if item.group.errors \
+                else "no conformer"
+    # prepare what is not prepared yet, a chunk at once on `threads` cores
+    todo = [u for u in units if isinstance(u[2], Molecule)]
+    if todo:
+        with rdkit_messages():
+            prepared = prepare_many([u[2] for u in todo], threads=threads,
+                                    keep_surface=False, **settings.prepare)
+        ready = {}
+        for (hit, k, molecule, _), p in zip(todo, prepared):
+            if isinstance(p, Exception):
+                errors.append(RecordError(molecule.source, molecule.index, molecule.name,
+                                          f"conformer {k}: {_one_line(p)}"))
+                hit.error = hit.error or _one_line(p)
+            else:
+                ready[(id(hit), k)] = p
+                hit.seconds += sum(p.seconds.values())
+        units = [(h, k, ready[(id(h), k)], ready[(id(h), k)]) if isinstance(s, Molecule)
+                 else (h, k, s, m) for h, k, s, m in units
+                 if not isinstance(s, Molecule) or (id(h), k) in ready]
+
+    pairs = [(u, q) for u in units for q in range(len(aligners))]
+
+    def align(pair):
+        (hit, k, surface, _), q = pair
+        t0 = time.perf_counter()
+        try:
+            return aligners[q].align(_descriptor(surface)), time.perf_counter() - t0
+        except (ValueError, RuntimeError) as e:
+            return e, time.perf_counter() - t0
+
+    if threads > 1 and len(pairs) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            outcomes = list(pool.map(align, pairs))
+    else:
+        outcomes = [align(p) for p in pairs]
+
+    best = {}                   # id(hit) -> (similarity, unit, query, result dict)
+    counted = set()
+    for ((hit, k, surface, maker), q), (result, seconds) in zip(pairs, outcomes):
+        hit.seconds += seconds
+        if (id(hit), k) not in counted:
+            counted.add((id(hit), k))
+            hit.n_conformers += 1
+        if isinstance(result, Exception):
+            errors.append(RecordError(hit.source, hit.index, hit.name,
+                                      f"conformer {k}: {_one_line(result)}"))
+            continue
+        if not result:
+            continue
+        r = result[0]
+        s = float(r.get("similarity", 0.0))
+        old = best.get(id(hit))
+        if old is None or s > old[0]:       # ties: the first conformer, query conformer
+            best[id(hit)] = (s, (hit, k, surface, maker), q, r)
+    for hit in hits:
+        if id(hit) in best:
+            _, (_, k, _, _), q, r = best[id(hit)]
+            hit.conformer, hit.query_conformer = k, q
+            for f in SCORE_FIELDS:
+                setattr(hit, f, type(getattr(hit, f))(r.get(f, getattr(hit, f))))
+            hit.error = ""
+        elif not hit.error and hit.n_conformers:
+            hit.error = ""               # aligned, nothing matched: similarity 0
+        elif not hit.error:
+            hit.error = "no conformer could be prepared"
+    # the poses of the chunk's best: the best `top` of the whole screen are among them
+    for hit in heapq.nsmallest(settings.top, [h for h in hits if id(h) in best],
+                               key=Hit.sort_key):
+        _, (_, k, surface, maker), q, r = best[id(hit)]
+        try:
+            hit.pose = _pose_block(r, query[q], maker, settings)
+        except (ValueError, RuntimeError) as e:
+            errors.append(RecordError(hit.source, hit.index, hit.name,
+                                      f"cannot write its pose: {_one_line(e)}"))
+    return ChunkResult(hits=hits, errors=errors, n_conformers=len(units),
+                       seconds=time.perf_counter() - t_start)
+
+
+def _surface_of(row):
+    from . import _engine
+    surface = _engine.PreparedSurface.__new__(_engine.PreparedSurface)
+    surface.__setstate__(row.state)
+    return surface
+
+
+def _descriptor(surface):
+    return surface.descriptor() if callable(getattr(surface, "descriptor", None)) \
+        else surface.descriptor
+
+
+def _pose_block(result: dict, query, maker, settings: _Settings) -> str:
+    """The SD record of the best pose, with the scores as SD properties
+    (views.sdf_block) and the screen's own: the conformer numbers."""
+    from .align import _alignments
+    from .views import sdf_block
+    from .library import LibraryRow
+    probe = maker.prepared(settings.parameters) if isinstance(maker, LibraryRow) else maker
+    alignment = _alignments([result], query, probe)[0]
+    return sdf_block(alignment, settings.query_name)
+
+
+def _one_line(e) -> str:
+    return " ".join(str(e).split())
+
+
+def _record_error(item: _Item, e: Exception) -> RecordError:
+    if isinstance(e, InputError):
+        return e.error
+    return RecordError(item.source, item.index, item.name, _one_line(e))
+
+
+# --------------------------------------------------------------------------- the query
+
+def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
+                     embed: bool = False) -> tuple:
+    """(name, [Molecule or PreparedMolecule, ...]) of a query: a file (its first
+    molecule: its first record and the records after it with the same name), a
+    Molecule, an RDKit Mol (every conformer), a PreparedMolecule or a list of these.
+    conformers > 0: that many generated from the first (surfalign.conformers)."""
+    from .align import PreparedMolecule
+    if isinstance(query, (str, os.PathLike)):
+        groups = conformer_groups(read_molecules(query, add_hs=add_hs, embed=embed))
+        group = next(groups, None)
+        groups.close()
+        if group is None or not group.molecules:
+            error = group.errors[0] if group and group.errors else \
+                RecordError(os.fspath(query), None, None, "no molecule in the file")
+            raise InputError(error)
+        name, molecules = group.name, list(group.molecules)
+    elif isinstance(query, (list, tuple)):
+        molecules = [m for q in query for m in query_conformers(q)[1]]
+        if not molecules:
+            raise ValueError("the query is an empty list")
+        name = _name_of(molecules[0])
+    else:
+        molecules = _rdkit_conformers(query) if _is_rdkit(query) else [query]
+        if not isinstance(molecules[0], (Molecule, PreparedMolecule)):
+            raise TypeError(f"a query is a file, Molecule, RDKit Mol or PreparedMolecule, "
+                            f"not {type(query).__name__}")
+        name = _name_of(molecules[0])
+    if conformers > 0:
+        first = molecules[0]
+        if isinstance(first, PreparedMolecule):
+            first = first.molecule
+        molecules = ensemble(ConformerGroup(name, first.source, first.index, [first]),
+                             conformers)
+    return name, molecules
+
+
+def _name_of(m) -> str:
+    return m.name
+
+
+def _is_rdkit(obj) -> bool:
+    try:
+        from rdkit import Chem
+    except ImportError:             # pragma: no cover
+        return False
+    return isinstance(obj, Chem.Mol)
+
+
+def _rdkit_conformers(mol) -> list:
+    from rdkit import Chem
+    ids = [c.GetId() for c in mol.GetConformers()] or [-1]
+    out = []
+    for cid in ids:
+        one = Chem.Mol(mol, False, cid) if cid != -1 else Chem.Mol(mol)
+        out.append(Molecule.from_rdkit(one))
+    return out
+
+
+# --------------------------------------------------------------------------- the library
+
+def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
+                   errors: list) -> Iterator[List[_Item]]:
+    """Chunks of library molecules (lists of _Item), read as they are needed."""
+    from .library import Library, is_library
+    order = itertools.count()
+    if isinstance(library, (str, os.PathLike)):
+        library = [library]
+    library = list(library)
+    if library and all(isinstance(p, (str, os.PathLike)) for p in library):
+        for path in library:
+            if is_library(path):
+                with Library(path) as lib:
+                    for rows in lib.chunks(chunk):
+                        yield _row_items(rows, order)
+                    errors.extend(lib.errors())
+                continue
+            records = (_check_size(r, max_atoms) for r in
+                       read_molecules(path, add_hs=add_hs, embed=embed))
+            batch = []
+            for group in conformer_groups(records):
+                errors.extend(group.errors)
+                if not group.molecules and all(e.index is None for e in group.errors):
+                    continue
+                batch.append(_Item(order=next(order), group=group))
+                if len(batch) >= chunk:
+                    yield batch
+                    batch = []
+            if batch:
+                yield batch
+        return
+    # molecules given in Python: Molecule, RDKit Mol (its conformers) or lists of them
+    groups = conformer_groups(m for x in library for m in
+                              (_rdkit_conformers(x) if _is_rdkit(x) else [x]))
+    batch = []
+    for group in groups:
+        errors.extend(group.errors)
+        batch.append(_Item(order=next(order), group=group))
+        if len(batch) >= chunk:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
+
+
+def _row_items(rows, order) -> List[_Item]:
+    items, current = [], []
+    for row in rows:
+        if current and row.conformer == 0:
+            items.append(_Item(order=next(order), rows=current))
+            current = []
+        current.append(row)
+    if current:
+        items.append(_Item(order=next(order), rows=current))
+    return items
+
+
+def _check_size(record, max_atoms):
+    if max_atoms is None or isinstance(record, RecordError) or record.n_atoms <= max_atoms:
+        return record
+    return RecordError(record.source, record.index, record.name,
+                       f"{record.n_atoms} atoms (hydrogens included), more than the "
+                       f"limit of {max_atoms}")
+
+
+def count_molecules(library) -> Optional[int]:
+    """The number of records (or, for a .surf, molecules) a library holds, counted
+    without parsing molecules (for the progress line); None when unknown."""
+    from .chem import count_records
+    from .library import Library, is_library
+    paths = [library] if isinstance(library, (str, os.PathLike)) else list(library)
+    total = 0
+    for path in paths:
+        if not isinstance(path, (str, os.PathLike)):
+            return len(paths)
+        if is_library(path):
+            with Library(path) as lib:
+                total += lib.n_molecules()
+        else:
+            n = count_records(path)
+            if n is None:
+                return None
+            total += n
+    return total
+
+
+# --------------------------------------------------------------------------- the screen
+
+class Screen:
+    """A screen run chunk by chunk: iterate `run()` for the ChunkResults as they finish
+    (stop at any time), then `result()` ranks what was done. `surfalign.screen()` does
+    both; the command line streams its outputs between them."""
+
+    def __init__(self, query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
+                 query_conformers: int = 0, threads: int = 0,
+                 scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
+                 embed: bool = False, max_atoms: Optional[int] = None, **options):
+        from .align import _check_options, _engine_options, _split_options, prepare_many
+        from .library import Library, is_library
+        if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
+            raise ValueError("top, conformers and query_conformers must be >= 0 and chunk "
+                             ">= 1")
+        prep, matching = _split_options(options)
+        prep.pop("keep_surface", None)
+        prep.pop("threads", None)
+        self.library = library
+        self.library_paths = [library] if isinstance(library, (str, os.PathLike)) else \
+            (list(library) if all(isinstance(p, (str, os.PathLike)) for p in library)
+             else [])
+        surf = [p for p in self.library_paths if is_library(p)]
+        parameters = {}
+        for path in surf:
+            with Library(path) as lib:
+                stored = lib.options
+            clash = {k: v for k, v in prep.items() if k in stored and stored[k] != v}
+            if clash:
+                k = sorted(clash)[0]
+                raise ValueError(f"{path} was prepared with {k}={stored[k]!r}, not "
+                                 f"{clash[k]!r}: screen it with its own options or prepare "
+                                 "it again")
+            parameters = stored
+            prep = {k: v for k, v in stored.items() if k not in ("threads", "keep_surface")}
+        if surf and conformers:
+            raise ValueError("conformers apply to molecule files: a .surf library holds "
+                             "its conformers (surfalign prepare --conformers K)")
+        self.parameters = parameters or _check_options(prep)
+        self.query_name, molecules = query_conformers_of(query, query_conformers,
+                                                         add_hs=add_hs, embed=embed)
+        with rdkit_messages():
+            prepared = prepare_many(molecules, threads=threads, **prep)
+        for m, p in zip(molecules, prepared):
+            if isinstance(p, Exception):
+                if isinstance(p, InputError):
+                    raise p
+                raise InputError(RecordError(m.source, m.index, m.name, _one_line(p)))
+        self.query = prepared
+        fingerprint = prepared[0].fingerprint
+        for path in surf:
+            with Library(path) as lib:
+                if lib.fingerprint != fingerprint:
+                    raise ValueError(f"{path} was prepared by another surfalign or with "
+                                     f"other options ({lib.fingerprint}); the query's "
+                                     f"are ({fingerprint}): prepare the library again")
+        self.settings = _Settings(
+            key=uuid.uuid4().hex, prepare=prep, matching=_engine_options(matching, 1),
+            conformers=conformers, threads=threads, top=top, query_name=self.query_name,
+            parameters=self.parameters)
+        self.top = top
+        self.scheduler = scheduler
+        self.chunk = chunk
+        self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
+        self.hits: List[Hit] = []
+        self.errors: List[RecordError] = []
+        self._read_errors: List[RecordError] = []
+        self._poses: list = []          # heap of the best `top`: (-similarity... )
+        self.seconds = 0.0
+        self.complete = False
+        self.n_conformers = 0
+
+    def _chunks(self):
+        return _library_items(self.library, chunk=self.chunk, errors=self._read_errors,
+                              **self.reading)
+
+    def run(self) -> Iterator[ChunkResult]:
+        """ChunkResults as they finish (in library order locally, as workers finish on a
+        cluster)."""
+        t0 = time.perf_counter()
+        try:
+            if self.scheduler is None:
+                source = (screen_chunk(self.query, items, self.settings)
+                          for items in self._chunks())
+            else:
+                source = _dask_chunks(self.scheduler, self.query, self._chunks(),
+                                      self.settings)
+            for result in source:
+                self._add(result)
+                yield result
+            self.complete = True
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def _add(self, result: ChunkResult) -> None:
+        self.n_conformers += result.n_conformers
+        self.errors.extend(result.errors)
+        for hit in result.hits:
+            if hit.pose is not None:
+                key = (hit.similarity, -hit.order)
+                if len(self._poses) < self.top:
+                    heapq.heappush(self._poses, (key, hit.order, hit))
+                elif key > self._poses[0][0]:
+                    _, _, dropped = heapq.heapreplace(self._poses, (key, hit.order, hit))
+                    dropped.pose = None
+                else:
+                    hit.pose = None
+            self.hits.append(hit)
+
+    def result(self) -> ScreenResult:
+        """The hits ranked by similarity (ties: library order); failed molecules last,
+        without a rank."""
+        scored = sorted((h for h in self.hits if h.n_conformers or not h.error),
+                        key=Hit.sort_key)
+        failed = sorted((h for h in self.hits if not (h.n_conformers or not h.error)),
+                        key=lambda h: h.order)
+        for rank, hit in enumerate(scored, 1):
+            hit.rank = rank
+        for hit in failed:
+            hit.rank = None
+        errors = self._read_errors + self.errors
+        return ScreenResult(hits=scored + failed, errors=_unique(errors),
+                            query_name=self.query_name, n_query_conformers=len(self.query),
+                            seconds=self.seconds, complete=self.complete)
+
+
+def _unique(errors: list) -> list:
+    seen, out = set(), []
+    for e in errors:
+        key = (e.source, e.index, e.message)
+        if key not in seen:
+            seen.add(key)
+            out.append(e)
+    return out
+
+
+def query_conformers_of(query, conformers: int, **reading) -> tuple:
+    return query_conformers(query, conformers, **reading)
+
+
+def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
+           query_conformers: int = 0, threads: int = 0, scheduler=None,
+           chunk: int = DEFAULT_CHUNK, progress: Optional[Callable] = None,
+           **options) -> ScreenResult:
+    """Every molecule of `library` aligned onto `query` and ranked by similarity.
+
+    query: a molecule file (its first molecule, with its conformers: records after the
+    first with the same name), a Molecule, an RDKit Mol (each of its conformers), a
+    PreparedMolecule, or a list of these (conformers of one query). library: molecule
+    files (.sdf .mol2 .smi ..., also .gz), prepared libraries (.surf, `surfalign
+    prepare`), or a list of Molecule / RDKit Mol. top: the best poses kept
+    (Hit.pose, Hit.mol()). conformers: K generated per library molecule (0: its
+    records); query_conformers: K generated for the query (0: as given). threads: cores
+    (0: all; on a cluster, per task). scheduler: a Dask scheduler address
+    ('tcp://host:8786') or a distributed.Client, to run the chunks as tasks there.
+    progress(done, total): called after each chunk (total None when unknown).
+    options: preparation (spacing, probe_radius, ...) and matching options, as
+    surfalign.align takes them; a .surf library's own preparation options are used.
+    Returns a ScreenResult; bad records are in its errors and the rest ranked."""
+    run = Screen(query, library, top=top, conformers=conformers,
+                 query_conformers=query_conformers, threads=threads, scheduler=scheduler,
+                 chunk=chunk, **options)
+    total = count_molecules(library) if progress else None
+    done = 0
+    for result in run.run():
+        done += len(result.hits)
+        if progress:
+            progress(done, total)
+    return run.result()
+
+
+# --------------------------------------------------------------------------- Dask
+
+def dask_client(scheduler):
+    """A distributed.Client for an address (or the Client given); a clear error when
+    dask.distributed is not installed."""
+    try:
+        import distributed
+    except ImportError:
+        raise RuntimeError("a Dask scheduler needs dask.distributed: pip install "
+                           "'surfalign[cluster]' (or dask[distributed])") from None
+    if isinstance(scheduler, distributed.Client):
+        return scheduler, False
+    try:
+        return distributed.Client(scheduler, timeout="20s"), True
+    except (OSError, TimeoutError) as e:
+        raise RuntimeError(f"cannot reach the Dask scheduler at {scheduler}: "
+                           f"{_one_line(e)}") from None
+
+
+def _dask_chunks(scheduler, query, chunks, settings: _Settings) -> Iterator[ChunkResult]:
+    """screen_chunk of each chunk as a task on the cluster, a bounded number in flight
+    (the library is read only as fast as the workers take it)."""
+    import distributed
+    client, own = dask_client(scheduler)
+    try:
+        settings = _Settings(**{**settings.__dict__,
+                                "threads": settings.threads or 1})
+        query_future = client.scatter(_Query(list(query)), broadcast=True, hash=False)
+        workers = client.nthreads()
+        in_flight = max(2, 2 * sum(workers.values()))
+        pending = distributed.as_completed()
+        chunks = iter(chunks)
+        n = 0
+        for items in itertools.islice(chunks, in_flight):
+            pending.add(client.submit(screen_chunk, query_future, items, settings,
+                                      pure=False))
+            n += 1
+        for future in pending:
+            result = future.result()
+            future.release()
+            nxt = next(chunks, None)
+            if nxt is not None:
+                pending.add(client.submit(screen_chunk, query_future, nxt, settings,
+                                          pure=False))
+            yield result
+    finally:
+        if own:
+            client.close()
+
+
+__all__ = ["CSV_COLUMNS", "DEFAULT_CHUNK", "DEFAULT_TOP", "SCORE_FIELDS", "ChunkResult", "Hit",
+           "Screen", "ScreenResult", "count_molecules", "dask_client", "query_conformers",
+           "screen", "screen_chunk"]

@@ -1,0 +1,417 @@
+"""Screening: the prepared-library file, conformer ensembles, gz input, the ranking, the
+command line (prepare and screen), resuming, bad records and the Dask path. Libraries
+are a few small molecules embedded from SMILES."""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from rdkit import Chem
+from rdkit.Chem import AllChem
+
+import surfalign
+from surfalign.conformers import PRUNE_RMSD, conformer_groups, generate_conformers
+from surfalign.library import FORMAT_VERSION, Library, LibraryError, LibraryWriter
+from surfalign.screen import CSV_COLUMNS
+
+from conftest import DATA, assert_one_line, run_surfalign
+
+LIBRARY_SMILES = [
+    ("toluene", "Cc1ccccc1"),
+    ("ethanol", "CCO"),
+    ("phenol", "Oc1ccccc1"),
+    ("propane", "CCC"),
+    ("naphthalene", "c1ccc2ccccc2c1"),
+    ("acetamide", "CC(N)=O"),
+]
+
+
+def embedded(smiles, name, seed=7, n_confs=1):
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    params = AllChem.ETKDGv3()
+    params.randomSeed = seed
+    if n_confs == 1:
+        AllChem.EmbedMolecule(mol, params)
+    else:
+        AllChem.EmbedMultipleConfs(mol, n_confs, params)
+    mol.SetProp("_Name", name)
+    return mol
+
+
+def write_sdf(path, mols):
+    writer = Chem.SDWriter(str(path))
+    for mol in mols:
+        for conf in mol.GetConformers():
+            writer.write(mol, confId=conf.GetId())
+    writer.close()
+    return path
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """query.sdf (toluene), library.sdf (six molecules, ethanol with 2 conformers) and
+    a prepared library.surf of it."""
+    d = tmp_path_factory.mktemp("screen")
+    query = write_sdf(d / "query.sdf", [embedded("Cc1ccccc1", "query_toluene", seed=3)])
+    mols = [embedded(s, n, n_confs=2 if n == "ethanol" else 1) for n, s in LIBRARY_SMILES]
+    library = write_sdf(d / "library.sdf", mols)
+    surf = d / "library.surf"
+    counts = surfalign.prepare_library([str(library)], str(surf), threads=2, chunk=2)
+    assert counts["errors"] == 0
+    return {"dir": d, "query": query, "library": library, "surf": surf}
+
+
+# ------------------------------------------------------------------ library file
+
+def test_library_round_trip(files):
+    """Every conformer stored with its molecule, and the stored state is the engine's
+    prepared surface, the same as preparing the molecule afresh."""
+    with Library(str(files["surf"])) as lib:
+        assert len(lib) == 7 and lib.n_molecules() == 6
+        rows = lib.rows()
+        assert [r.name for r in rows][:3] == ["toluene", "ethanol", "ethanol"]
+        assert [r.conformer for r in rows][:3] == [0, 0, 1]
+        assert [r.index for r in rows][:3] == [0, 1, 2]
+        assert [r.molecule for r in rows][:3] == [0, 1, 1]
+        assert all(r.source == str(files["library"]) for r in rows)
+        assert lib.fingerprint.startswith(f"surfalign {surfalign.__version__};")
+        assert lib._file.attrs["format_version"] == FORMAT_VERSION
+        row = rows[0]
+        restored = row.prepared(lib.options)
+    fresh = surfalign.prepare(next(surfalign.read_molecules(files["library"])),
+                              keep_surface=False)
+    np.testing.assert_array_equal(restored.points, fresh.points)
+    np.testing.assert_array_equal(restored.descriptor().point_class,
+                                  fresh.descriptor().point_class)
+    assert restored.fingerprint == fresh.fingerprint
+    assert restored.molecule.n_atoms == fresh.molecule.n_atoms
+
+
+def test_library_version_checked(files, tmp_path):
+    import h5py
+    import shutil
+    other = tmp_path / "other.surf"
+    shutil.copy(files["surf"], other)
+    with h5py.File(other, "r+") as f:
+        f.attrs["format_version"] = FORMAT_VERSION + 1
+    with pytest.raises(LibraryError, match=f"format version {FORMAT_VERSION + 1}"):
+        Library(str(other))
+    text = tmp_path / "text.surf"
+    text.write_text("not hdf5\n")
+    with pytest.raises(LibraryError, match="not a surfalign library"):
+        Library(str(text))
+
+
+def test_library_refuses_other_options(files, tmp_path):
+    import shutil
+    copy = tmp_path / "copy.surf"
+    shutil.copy(files["surf"], copy)
+    with pytest.raises(LibraryError, match="other options"):
+        surfalign.prepare_library([str(files["library"])], str(copy), spacing=3.0)
+
+
+def test_uncommitted_rows_are_dropped(files, tmp_path):
+    """Rows written past the committed count (a run killed inside a chunk) are not
+    read and are dropped by the next writer."""
+    import h5py
+    import shutil
+    copy = tmp_path / "partial.surf"
+    shutil.copy(files["surf"], copy)
+    with h5py.File(copy, "r+") as f:
+        for name in f["conformers"]:
+            f["conformers"][name].resize((9,))
+        f["meta/committed"][0] = 5
+    with Library(str(copy)) as lib:
+        assert len(lib) == 5 and len(lib.rows()) == 5
+    fp, opts = Library(str(files["surf"])).fingerprint, Library(str(files["surf"])).options
+    with LibraryWriter(str(copy), fp, opts) as w:
+        assert w._file["conformers/state"].shape == (5,)
+
+
+def test_resume_after_interruption(files, tmp_path):
+    """A run stopped after its first chunk keeps it; the same call again prepares only
+    the rest, and the file equals an uninterrupted run's."""
+    out = tmp_path / "resumed.surf"
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        surfalign.prepare_library([str(files["library"])], str(out), chunk=2, progress=stop)
+    with Library(str(out)) as lib:
+        first = len(lib)
+    assert 0 < first < 7
+    counts = surfalign.prepare_library([str(files["library"])], str(out), chunk=2)
+    assert counts["skipped"] == first and counts["stored_conformers"] == 7
+    with Library(str(out)) as a, Library(str(files["surf"])) as b:
+        ra, rb = a.rows(), b.rows()
+    assert [(r.name, r.index, r.conformer) for r in ra] == \
+        [(r.name, r.index, r.conformer) for r in rb]
+    for x, y in zip(ra, rb):        # the states differ only in their stage timings
+        np.testing.assert_array_equal(x.prepared({}).points, y.prepared({}).points)
+        assert x.molblock == y.molblock
+
+
+def test_resume_after_kill(files, tmp_path):
+    """SIGKILL after two chunks were written (no clean-up at all): the second run of
+    `surfalign prepare` continues the file and ends with every molecule once."""
+    out = tmp_path / "killed.surf"
+    script = textwrap.dedent(f"""
+        import os, signal, surfalign
+        calls = []
+        def progress(done, total):
+            calls.append(done)
+            if len(calls) == 2:
+                os.kill(os.getpid(), signal.SIGKILL)
+        surfalign.prepare_library([{str(files['library'])!r}], {str(out)!r}, chunk=2,
+                                  progress=progress)
+    """)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=300)
+    assert proc.returncode == -signal.SIGKILL
+    with Library(str(out)) as lib:
+        assert len(lib) == 5            # toluene, ethanol (2 conformers); phenol, propane
+    proc = run_surfalign("prepare", files["library"], "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "continuing" in proc.stderr and "records already stored" in proc.stdout
+    with Library(str(out)) as lib:
+        rows = lib.rows()
+    assert [r.name for r in rows] == ["toluene", "ethanol", "ethanol", "phenol", "propane",
+                                      "naphthalene", "acetamide"]
+
+
+# ------------------------------------------------------------------ conformers, input
+
+def test_conformer_groups_are_consecutive_same_name():
+    mols = [surfalign.Molecule.from_rdkit(embedded("CCO", n)) for n in "aaba"]
+    for k, m in enumerate(mols):
+        m.source, m.index = "x.sdf", k
+    groups = list(conformer_groups(mols))
+    assert [(g.name, len(g.molecules), g.index) for g in groups] == \
+        [("a", 2, 0), ("b", 1, 2), ("a", 1, 3)]
+
+
+def test_generate_conformers_seeded_and_pruned():
+    molecule = surfalign.Molecule.from_rdkit(embedded("CCCCCCOc1ccccc1", "hexyl"))
+    a = generate_conformers(molecule, 6)
+    b = generate_conformers(molecule, 6)
+    assert 2 <= len(a) <= 6
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.xyz, y.xyz)
+    heavy = [Chem.RemoveHs(x.mol) for x in a]
+    for i in range(len(heavy)):
+        for j in range(i):
+            assert AllChem.GetBestRMS(heavy[i], heavy[j]) >= PRUNE_RMSD - 1e-6
+    rigid = surfalign.Molecule.from_rdkit(embedded("c1ccccc1", "benzene"))
+    assert len(generate_conformers(rigid, 5)) == 1     # pruning: one distinct conformer
+    assert all(c.name == "hexyl" and c.embedded for c in a)
+
+
+def test_gz_input_reads_as_plain(files, tmp_path):
+    for name in ("library.sdf",):
+        plain = files["library"]
+        gz = tmp_path / (name + ".gz")
+        gz.write_bytes(gzip.compress(plain.read_bytes()))
+        a = list(surfalign.read_molecules(plain))
+        b = list(surfalign.read_molecules(gz))
+        assert [m.name for m in a] == [m.name for m in b]
+        np.testing.assert_array_equal(a[3].xyz, b[3].xyz)
+    smi = tmp_path / "two.smi.gz"
+    smi.write_bytes(gzip.compress(b"CCO ethanol\nc1ccccc1 benzene\n"))
+    assert [m.name for m in surfalign.read_molecules(smi)] == ["ethanol", "benzene"]
+    mol2 = tmp_path / "two.mol2.gz"
+    mol2.write_bytes(gzip.compress((DATA / "two_records.mol2").read_bytes()))
+    assert len(list(surfalign.read_molecules(mol2))) == 2
+    broken = tmp_path / "broken.sdf.gz"
+    broken.write_bytes(gzip.compress(plain.read_bytes())[:-30])
+    records = list(surfalign.read_molecules(broken))
+    assert isinstance(records[-1], surfalign.RecordError) and records[-1].index is None
+
+
+# ------------------------------------------------------------------ ranking
+
+def test_screen_ranks_by_similarity(files):
+    result = surfalign.screen(str(files["query"]), str(files["library"]), top=3, threads=2)
+    hits = result.hits
+    assert [h.rank for h in hits] == list(range(1, 7))
+    sims = [h.similarity for h in hits]
+    assert sims == sorted(sims, reverse=True)
+    assert hits[0].name == "toluene" and hits[0].similarity > 0.8
+    ethanol = next(h for h in hits if h.name == "ethanol")
+    assert ethanol.n_conformers == 2 and ethanol.conformer in (0, 1)
+    assert [h.pose is not None for h in hits] == [True] * 3 + [False] * 3
+    pose = hits[0].mol()
+    assert float(pose.GetProp("surfalign_similarity")) == pytest.approx(hits[0].similarity,
+                                                                        abs=1e-6)
+
+
+def test_best_conformer_is_the_best_alignment(files):
+    """A molecule's score is the maximum over its conformers of aligning each alone."""
+    result = surfalign.screen(str(files["query"]), str(files["library"]), threads=1)
+    ethanol = next(h for h in result.hits if h.name == "ethanol")
+    records = [m for m in surfalign.read_molecules(files["library"]) if m.name == "ethanol"]
+    query = next(surfalign.read_molecules(files["query"]))
+    each = [surfalign.align(query, m)[0].similarity for m in records]
+    assert ethanol.similarity == pytest.approx(max(each), abs=1e-9)
+    assert ethanol.conformer == int(np.argmax(each))
+
+
+def test_surf_library_same_ranking_as_file(files):
+    a = surfalign.screen(str(files["query"]), str(files["library"]), threads=2)
+    b = surfalign.screen(str(files["query"]), str(files["surf"]), threads=1)
+    assert [(h.name, h.conformer) for h in a] == [(h.name, h.conformer) for h in b]
+    np.testing.assert_allclose([h.similarity for h in a], [h.similarity for h in b],
+                               atol=1e-12)
+
+
+def test_query_conformers_take_the_best(files):
+    q = embedded("Cc1ccccc1", "query_toluene", seed=3)
+    one = surfalign.screen(q, str(files["surf"]))
+    two = surfalign.screen([q, embedded("CCO", "second")], str(files["surf"]))
+    assert two.n_query_conformers == 2
+    for h2 in two.hits:
+        h1 = next(h for h in one.hits if h.name == h2.name)
+        assert h2.similarity >= h1.similarity - 1e-12
+    ethanol = next(h for h in two.hits if h.name == "ethanol")
+    assert ethanol.query_conformer == 1
+
+
+def test_bad_records_reported_rest_ranked(files, tmp_path):
+    text = files["library"].read_text()
+    blocks = text.split("$$$$\n")
+    bad = blocks[3].replace("V2000", "V2000", 1).split("\n")
+    bad[4] = "    nan    0.0000    0.0000 C   0  0  0  0  0  0  0  0  0  0  0  0"
+    blocks.insert(4, "\n".join(["broken"] + bad[1:]))
+    path = tmp_path / "with_bad.sdf"
+    path.write_text("$$$$\n".join(blocks))
+    result = surfalign.screen(str(files["query"]), str(path))
+    assert any(e.name == "broken" for e in result.errors)
+    ranked = [h for h in result.hits if h.rank is not None]
+    assert {h.name for h in ranked} >= {n for n, _ in LIBRARY_SMILES}
+
+
+# ------------------------------------------------------------------ Dask
+
+def test_dask_local_cluster_same_ranking(files):
+    distributed = pytest.importorskip("distributed")
+    local = surfalign.screen(str(files["query"]), str(files["library"]), chunk=2, top=3)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = surfalign.screen(str(files["query"]), str(files["library"]), chunk=2,
+                                  top=3, scheduler=client)
+        by_address = surfalign.screen(str(files["query"]), str(files["surf"]), chunk=2,
+                                      top=3, scheduler=cluster.scheduler_address)
+    for other in (remote, by_address):
+        assert [(h.rank, h.name, h.conformer) for h in other] == \
+            [(h.rank, h.name, h.conformer) for h in local]
+        np.testing.assert_allclose([h.similarity for h in other],
+                                   [h.similarity for h in local], atol=1e-12)
+        assert [h.pose is not None for h in other] == [h.pose is not None for h in local]
+
+
+def test_missing_dask_is_one_line(files, tmp_path):
+    script = ("import sys; sys.modules['distributed'] = None\n"
+              "from surfalign.cli import main\n"
+              f"sys.exit(main(['screen', {str(files['query'])!r}, {str(files['surf'])!r}, "
+              f"'--scores', {str(tmp_path / 's.csv')!r}, '--scheduler', 'tcp://127.0.0.1:1']))")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "dask.distributed", "pip install")
+
+
+# ------------------------------------------------------------------ command line
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_cli_prepare_and_screen(files, tmp_path):
+    gz = tmp_path / "library.sdf.gz"
+    gz.write_bytes(gzip.compress(files["library"].read_bytes()))
+    surf = tmp_path / "lib.surf"
+    proc = run_surfalign("prepare", gz, "-o", surf, "--threads", "2")
+    assert proc.returncode == 0, proc.stderr
+    assert "6 molecules, 7 conformers added" in proc.stdout
+    hits, scores = tmp_path / "hits.sdf", tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], surf, "-o", hits, "--scores", scores,
+                         "--top", "2", "--threads", "2")
+    assert proc.returncode == 0, proc.stderr
+    rows = read_csv(scores)
+    assert list(rows[0]) == list(CSV_COLUMNS)
+    assert [int(r["rank"]) for r in rows] == list(range(1, 7))
+    assert rows[0]["name"] == "toluene"
+    assert [float(r["similarity"]) for r in rows] == \
+        sorted((float(r["similarity"]) for r in rows), reverse=True)
+    poses = [m for m in Chem.SDMolSupplier(str(hits), removeHs=False)]
+    assert [p.GetProp("_Name") for p in poses] == [r["name"] for r in rows[:2]]
+    assert poses[0].GetProp("surfalign_screen_rank") == "1"
+    assert float(poses[0].GetProp("surfalign_similarity")) == \
+        pytest.approx(float(rows[0]["similarity"]), abs=1e-5)
+    assert not (tmp_path / "scores.csv.partial").exists()
+    # the same from the molecule file (prepared on the fly) ranks the same
+    scores2 = tmp_path / "scores2.csv"
+    proc = run_surfalign("screen", files["query"], gz, "--scores", scores2)
+    assert proc.returncode == 0, proc.stderr
+    assert [r["name"] for r in read_csv(scores2)] == [r["name"] for r in rows]
+    # the output rule: nothing is replaced without --overwrite, before any work
+    before = scores.read_bytes()
+    proc = run_surfalign("screen", files["query"], surf, "--scores", scores)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "exists", "--overwrite")
+    assert scores.read_bytes() == before
+
+
+def test_cli_screen_bad_record_exit_1(files, tmp_path):
+    path = tmp_path / "lib.smi"
+    path.write_text("CCO ethanol\nC1CC bad_ring\nc1ccccc1C toluene\n")
+    scores = tmp_path / "s.csv"
+    proc = run_surfalign("screen", files["query"], path, "--scores", scores)
+    assert proc.returncode == 1, proc.stderr
+    assert "bad_ring" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    rows = read_csv(scores)
+    assert [(r["name"], r["rank"]) for r in rows] == \
+        [("toluene", "1"), ("ethanol", "2"), ("bad_ring", "")]
+    assert "SMILES" in rows[2]["error"]
+
+
+def test_cli_screen_interrupted_writes_what_was_done(files, tmp_path):
+    """SIGINT during a screen (one molecule per chunk, slowed by conformer generation):
+    SCORES.csv and HITS.sdf are written, ranked, for the molecules done; no .partial."""
+    lib = tmp_path / "many.smi"
+    lib.write_text("".join(f"{'C' * (3 + k % 5)}O{'C' * (k % 4)} m{k}\n" for k in range(60)))
+    scores, hits = tmp_path / "s.csv", tmp_path / "h.sdf"
+    from conftest import surfalign_command
+    proc = subprocess.Popen([*surfalign_command(), "screen", str(files["query"]), str(lib),
+                             "--scores", str(scores), "-o", str(hits), "--chunk", "1",
+                             "--conformers", "3", "--threads", "1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            # Ctrl-C as in a shell: a Dask cluster started by an earlier
+                            # test leaves this process ignoring SIGINT, which a child
+                            # would inherit
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    partial = tmp_path / "s.csv.partial"
+    import time
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if partial.exists() and len(partial.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    rows = read_csv(scores)
+    assert 2 <= len(rows) < 60
+    assert [int(r["rank"]) for r in rows] == list(range(1, len(rows) + 1))
+    assert not partial.exists()
+    assert len(list(Chem.SDMolSupplier(str(hits)))) >= 2
+    assert "interrupted" in err
