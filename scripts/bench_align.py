@@ -82,7 +82,8 @@ from surfalign import align_defaults, prepare
 from surfalign import align as surfalign_align
 
 # scripts/ is on sys.path when a script runs
-from bench_common import CCDC, DATA, machine, median, random_motion, versions
+from bench_common import (CCDC, DATA, enrichment, machine, median, random_motion, roc_auc,
+                          versions)
 
 RDLogger.DisableLog("rdApp.*")
 
@@ -678,24 +679,6 @@ def print_table(summary, tools, tput, dude=None):
               ", ".join(f"{r:.2f}" for r in tput["ratio_per_repeat"]))
         if "surfalign" in tput and "shape" in tput:
             print(f"  surfalign / rdShapeAlign shape: {tput['surfalign'] / tput['shape']:.2f}")
-
-
-def roc_auc(scores, active) -> float:
-    """The probability that an active outscores a decoy (ties count a half)."""
-    scores, active = np.asarray(scores, dtype=float), np.asarray(active, dtype=bool)
-    a, d = scores[active], scores[~active]
-    if not len(a) or not len(d):
-        return float("nan")
-    greater = (a[:, None] > d[None, :]).sum() + 0.5 * (a[:, None] == d[None, :]).sum()
-    return float(greater / (len(a) * len(d)))
-
-
-def enrichment(scores, active, fraction=0.01) -> float:
-    """Actives among the top fraction of the ranking over those expected at random."""
-    scores, active = np.asarray(scores, dtype=float), np.asarray(active, dtype=bool)
-    n = max(1, int(round(fraction * len(scores))))
-    top = np.argsort(-scores, kind="stable")[:n]
-    return float(active[top].sum() / n / (active.sum() / len(active)))
 
 
 def run_dude(surf, rng, n_decoys, tools):

@@ -84,3 +84,32 @@ def random_motion(rng: np.random.Generator, max_shift: float = 10.0) -> tuple:
     if np.linalg.det(q) < 0:
         q[:, 0] = -q[:, 0]
     return q, rng.uniform(-max_shift, max_shift, size=3)
+
+
+# Virtual-screening figures: scores of a library (higher is better) and which are actives.
+
+def roc_auc(scores, active) -> float:
+    """The probability that an active outscores a decoy (ties count a half)."""
+    scores, active = np.asarray(scores, dtype=float), np.asarray(active, dtype=bool)
+    a, d = scores[active], scores[~active]
+    if not len(a) or not len(d):
+        return float("nan")
+    greater = (a[:, None] > d[None, :]).sum() + 0.5 * (a[:, None] == d[None, :]).sum()
+    return float(greater / (len(a) * len(d)))
+
+
+def enrichment(scores, active, fraction=0.01) -> float:
+    """Actives among the top fraction of the ranking over those expected at random."""
+    scores, active = np.asarray(scores, dtype=float), np.asarray(active, dtype=bool)
+    n = max(1, int(round(fraction * len(scores))))
+    top = np.argsort(-scores, kind="stable")[:n]
+    return float(active[top].sum() / n / (active.sum() / len(active)))
+
+
+def bedroc(scores, active, alpha=20.0) -> float:
+    """BEDROC (Truchon & Bayly, J. Chem. Inf. Model. 2007), RDKit's implementation, of the
+    ranking by score (ties in input order)."""
+    from rdkit.ML.Scoring import Scoring
+    scores, active = np.asarray(scores, dtype=float), np.asarray(active, dtype=bool)
+    order = np.argsort(-scores, kind="stable")
+    return float(Scoring.CalcBEDROC([[bool(active[k])] for k in order], 0, alpha))

@@ -10,7 +10,7 @@ import pytest
 from conftest import REPO, random_rigid_motion
 
 SCRIPTS = REPO / "scripts"
-SHARED = {"median", "versions", "random_motion", "machine"}
+SHARED = {"median", "versions", "random_motion", "machine", "roc_auc", "enrichment", "bedroc"}
 # bench_align.py is being extended under issue 11, which folds its copies in.
 
 

@@ -49,7 +49,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("inputs", nargs="+", metavar="LIBRARY",
                    help="molecule files: .sdf .mol2 .smi (each also .gz)")
     p.add_argument("-o", "--out", required=True, metavar="LIB.surf",
-                   help="the prepared library to write or continue (.surf)")
+                   help="the prepared library to write or continue (.surf; required)")
     p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
                    help="generate K conformers per molecule (seeded ETKDG, RMSD-pruned; "
                         "default 0: the records' own, consecutive records with one name "

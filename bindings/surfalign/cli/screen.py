@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import signal
 import sys
 
 from .. import __version__
@@ -56,7 +57,8 @@ only when the process is killed outright). No existing file is replaced unless
 
 exit status: 0 every molecule scored; 1 some records failed (the others are ranked);
 2 usage error, an unusable query, an output that exists or cannot be written, or no
-readable library molecule; 130 interrupted (the outputs hold what was done).
+readable library molecule; 130 interrupted by Ctrl-C, 143 by SIGTERM (the outputs
+hold what was done, ranked).
 """
 
 SDF_EXTENSIONS = (".sdf", ".sd")
@@ -90,7 +92,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask cluster: the scheduler's address, "
                         "tcp://HOST:PORT (needs dask.distributed: pip install "
-                        "'surfalign[cluster]')")
+                        "'surfalign[cluster]'; default: this machine)")
     p.add_argument("--chunk", type=positive_int, default=DEFAULT_CHUNK, metavar="N",
                    help=f"library molecules per chunk (a task on a cluster; default "
                         f"{DEFAULT_CHUNK})")
@@ -198,7 +200,7 @@ def run(args) -> int:
     total = count_molecules(args.library)
     stream = _Partial(partial) if partial else None
     done = shown = 0
-    interrupted = False
+    interrupted = 0
     try:
         for chunk in screen.run():
             for error in screen._read_errors[shown:]:
@@ -212,8 +214,8 @@ def run(args) -> int:
             if total:
                 reporter.progress(min(done, total), total, chunk.hits[-1].name
                                   if chunk.hits else "")
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as e:      # Ctrl-C, or SIGTERM (the CLI's Terminated)
+        interrupted = 128 + signal.SIGTERM if type(e).__name__ == "Terminated" else 130
     except (LibraryError, RuntimeError, OSError) as e:
         if stream:
             stream.file.close()
@@ -239,7 +241,7 @@ def run(args) -> int:
     if interrupted:
         print(f"surfalign screen: interrupted after {len(result.hits)} library molecules; "
               "the outputs hold those, ranked", file=sys.stderr)
-        return 130
+        return interrupted
     failed = sum(1 for h in result.hits if h.rank is None)
     return EXIT_SOME_FAILED if result.errors or failed else EXIT_OK
 
