@@ -415,3 +415,40 @@ def test_cli_screen_interrupted_writes_what_was_done(files, tmp_path):
     assert not partial.exists()
     assert len(list(Chem.SDMolSupplier(str(hits)))) >= 2
     assert "interrupted" in err
+
+
+def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
+    lib = tmp_path / "lib.smi"
+    lib.write_text("CCO ethanol\nC1CC bad_ring\nCCC propane\n")
+    surf = tmp_path / "lib.surf"
+    proc = run_surfalign("prepare", lib, "-o", surf)
+    assert proc.returncode == 1
+    assert_one_line(proc.stderr, "record 2 (bad_ring)", "SMILES")
+    with Library(str(surf)) as l:
+        assert [r.name for r in l.rows()] == ["ethanol", "propane"]
+        (error,) = l.errors()
+        assert error.index == 1 and error.name == "bad_ring"
+    proc = run_surfalign("prepare", lib, "-o", surf)       # continued: nothing to do
+    assert proc.returncode == 0, proc.stderr
+    assert "3 records already stored" in proc.stdout
+
+
+def test_cli_prepare_and_screen_refuse_what_is_not_a_library(files, tmp_path):
+    not_lib = tmp_path / "x.surf"
+    not_lib.write_text("hello\n")
+    proc = run_surfalign("prepare", files["library"], "-o", not_lib)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "not a surfalign library", "--overwrite")
+    assert not_lib.read_text() == "hello\n"
+    import h5py
+    import shutil
+    old = tmp_path / "old.surf"
+    shutil.copy(files["surf"], old)
+    with h5py.File(old, "r+") as f:
+        f.attrs["format_version"] = 0
+    proc = run_surfalign("screen", files["query"], old, "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "format version 0", "prepare the library again")
+    proc = run_surfalign("prepare", files["library"], "-o", tmp_path / "lib.txt")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, ".surf")
