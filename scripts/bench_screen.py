@@ -235,25 +235,52 @@ def throughput(library: Path, n: int, repeats: int) -> dict:
     options = {**surfalign.align_defaults(), "top_k": 1}
     aligner = _engine.Aligner(query.descriptor(), **options)
     times = {"surfalign": [], "shape": [], "color": []}
+    cpu = {"surfalign": [], "shape": [], "color": []}
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for s in surfaces:
             aligner.align(s.descriptor)
         times["surfalign"].append(time.perf_counter() - t0)
+        cpu["surfalign"].append(time.process_time() - c0)
         for label, colors, opt in (("shape", False, 1.0), ("color", True, 0.5)):
             o = rdShapeAlign.ShapeInputOptions()
             o.useColors = colors
             ref = rdShapeAlign.PrepareConformer(crystal, -1, o)
             probes = [rdShapeAlign.PrepareConformer(m, -1, o) for m in mols]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for p in probes:
                 rdShapeAlign.AlignShapes(ref, p, opt)
             times[label].append(time.perf_counter() - t0)
+            cpu[label].append(time.process_time() - c0)
     rate = {k: n / median(v) for k, v in times.items()}
-    say(f"alignments/s/core: surfalign {rate['surfalign']:.1f}, rdShapeAlign shape "
-        f"{rate['shape']:.0f}, shape+colour {rate['color']:.0f}  (rdShapeAlign shape / "
-        f"surfalign {rate['shape'] / rate['surfalign']:.1f}x)")
-    return {"n": n, "per_second_per_core": rate, "seconds": times}
+    rate_cpu = {k: n / median(v) for k, v in cpu.items()}
+    say(f"alignments per wall second, one thread: surfalign {rate['surfalign']:.1f}, "
+        f"rdShapeAlign shape {rate['shape']:.1f}, shape+colour {rate['color']:.1f}; per CPU "
+        f"second: {rate_cpu['surfalign']:.1f}, {rate_cpu['shape']:.1f}, "
+        f"{rate_cpu['color']:.1f} (surfalign / rdShapeAlign shape "
+        f"{rate_cpu['surfalign'] / rate_cpu['shape']:.2f}x, per repeat "
+        f"{', '.join(f'{b / a:.2f}' for a, b in zip(cpu['surfalign'], cpu['shape']))})")
+    return {"n": n, "per_second_per_core": rate, "per_cpu_second": rate_cpu,
+            "seconds": times, "cpu_seconds": cpu}
+
+
+def prepare_cpu(library: Path, n: int) -> dict:
+    """CPU seconds to prepare one conformer (RDKit perception and the engine, one
+    thread): the conformers of the library's first n rows, from their mol blocks; CPU
+    time, so the figure does not move with the machine's load as wall time does."""
+    from rdkit import Chem
+    rows = restored(library, n)
+    mols = [surfalign.Molecule.from_rdkit(
+        Chem.MolFromMolBlock(r.molblock, removeHs=False) or
+        Chem.MolFromMolBlock(r.molblock, sanitize=False, removeHs=False), r.name,
+        add_hs=False) for r in rows]
+    t0, c0 = time.perf_counter(), time.process_time()
+    for m in mols:
+        surfalign.prepare(m, keep_surface=False, threads=1)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    say(f"\n== preparation of {n} conformers on one thread: {cpu / n:.3f} CPU s per "
+        f"conformer ({wall / n:.3f} s wall)")
+    return {"n": n, "cpu_seconds_per_conformer": cpu / n, "wall_seconds_per_conformer": wall / n}
 
 
 def subset_library(source: Path, out: Path, n_rows: int, copies_to: int = 0) -> Path:
@@ -291,24 +318,33 @@ def subset_library(source: Path, out: Path, n_rows: int, copies_to: int = 0) -> 
     return out
 
 
-def timed_screen(library: Path, threads: int, scheduler=None) -> tuple:
-    t0 = time.perf_counter()
+def timed_screen(library: Path, threads: int, scheduler=None, cpu: list = None) -> tuple:
+    t0, c0 = time.perf_counter(), time.process_time()
     r = surfalign.screen(str(CRYSTAL), str(library), top=10, threads=threads,
                          scheduler=scheduler)
+    if cpu is not None:
+        cpu.append(time.process_time() - c0)
     return time.perf_counter() - t0, r
 
 
 def speedup(library: Path, repeats: int) -> dict:
     say(f"\n== screen wall time, 1 vs 2 threads ({library.name}), median of {repeats}")
-    t1, t2 = [], []
+    t1, t2, c1, c2 = [], [], [], []
+    load = os.getloadavg()[0]
     for _ in range(repeats):
-        t1.append(timed_screen(library, 1)[0])
-        t2.append(timed_screen(library, 2)[0])
+        t1.append(timed_screen(library, 1, cpu=c1)[0])
+        t2.append(timed_screen(library, 2, cpu=c2)[0])
     s = median(t1) / median(t2)
+    # CPU seconds over wall seconds: the cores the run kept busy (2 when both threads
+    # ran all the time; less when the GIL, serial parts or other work held them)
+    busy = median(c2) / median(t2)
     say(f"1 thread {median(t1):.1f} s, 2 threads {median(t2):.1f} s: speed-up {s:.2f}x "
-        f"(per repeat: {', '.join(f'{a / b:.2f}' for a, b in zip(t1, t2))})")
-    return {"seconds_1": t1, "seconds_2": t2, "speedup": s,
-            "speedup_per_repeat": [a / b for a, b in zip(t1, t2)]}
+        f"(per repeat: {', '.join(f'{a / b:.2f}' for a, b in zip(t1, t2))}); CPU s "
+        f"{median(c1):.1f} and {median(c2):.1f}: {busy:.2f} cores busy with 2 threads; "
+        f"load average {load:.1f} on {os.cpu_count()} cores")
+    return {"seconds_1": t1, "seconds_2": t2, "cpu_seconds_1": c1, "cpu_seconds_2": c2,
+            "speedup": s, "speedup_per_repeat": [a / b for a, b in zip(t1, t2)],
+            "cores_busy_2_threads": busy, "load_average": load}
 
 
 def dask_run(library: Path) -> dict:
@@ -384,11 +420,16 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=20261218)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--throughput-n", type=int, default=400)
-    p.add_argument("--speedup-rows", type=int, default=600)
+    p.add_argument("--speedup-rows", type=int, default=0,
+                   help="conformers of the K = 1 library the speed-up and LocalCluster "
+                        "screens use (0: all; the query's preparation, serial, is then a "
+                        "small part)")
     p.add_argument("--memory-sizes", default="1000,3000,10000")
     p.add_argument("--skip", default="", help="comma list of stages to skip: "
                    "k1,k10,throughput,speedup,dask,memory")
     p.add_argument("--json", metavar="FILE")
+    p.add_argument("--update", action="store_true",
+                   help="merge this run's stages into the JSON record that exists")
     args = p.parse_args(argv)
     skip = set(filter(None, args.skip.split(",")))
     if not DUDE.exists():
@@ -428,8 +469,9 @@ def main(argv=None):
                                                  "seed": args.seed}
     if "throughput" not in skip:
         record["throughput"] = throughput(k1, args.throughput_n, args.repeats)
+        record["prepare_cpu"] = prepare_cpu(k1, 100)
     sub = subset_library(k1, work / f"dude_k1_first{args.speedup_rows}.surf",
-                         args.speedup_rows)
+                         args.speedup_rows) if args.speedup_rows else k1
     if "speedup" not in skip:
         record["speedup"] = speedup(sub, max(2, args.repeats - 1))
     if "dask" not in skip:
@@ -441,9 +483,10 @@ def main(argv=None):
         record["memory"] = memory(libs)
 
     # the projection: 1M molecules x 10 conformers on 100 single-core workers
-    prep = record["prepare_k1"]["seconds_per_conformer_median"]
     if "throughput" in record:
-        align = 1.0 / record["throughput"]["per_second_per_core"]["surfalign"]
+        # CPU seconds per conformer: what a worker's core spends, whatever the load
+        prep = record["prepare_cpu"]["cpu_seconds_per_conformer"]
+        align = 1.0 / record["throughput"]["per_cpu_second"]["surfalign"]
         n = 1_000_000 * 10
         record["projection"] = {
             "conformers": n, "workers": 100, "seconds_prepare_per_conformer": prep,
@@ -458,6 +501,11 @@ def main(argv=None):
             f"{pr['library_terabytes'] * 1e3:.0f} GB")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        if args.update and Path(args.json).exists():
+            old = json.loads(Path(args.json).read_text())
+            old.update({k: v for k, v in record.items() if k not in ("args",)})
+            old.setdefault("args_updates", []).append(vars(args))
+            record = old
         with open(args.json, "w") as f:
             json.dump(record, f, indent=1, default=float)
         say(f"\nwritten: {args.json}")

@@ -201,9 +201,12 @@ def _aligners(query: list, settings: _Settings) -> list:
     return aligners
 
 
-def screen_chunk(query: list, items: List[_Item], settings: _Settings) -> ChunkResult:
+def screen_chunk(query: list, items: List[_Item], settings: _Settings,
+                 pose_above: float = -1.0) -> ChunkResult:
     """Prepares (or reads) and aligns one chunk of library molecules onto the query's
-    conformers; the unit of work of a local run and of a Dask task."""
+    conformers; the unit of work of a local run and of a Dask task. Poses are written
+    for the chunk's best `settings.top` whose similarity is above pose_above (the
+    screen's top so far: a molecule below it cannot be among the poses kept)."""
     from concurrent.futures import ThreadPoolExecutor
     from . import _engine
     from .align import prepare_many
@@ -298,7 +301,8 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings) -> ChunkR
         elif not hit.error:
             hit.error = "no conformer could be prepared"
     # the poses of the chunk's best: the best `top` of the whole screen are among them
-    for hit in heapq.nsmallest(settings.top, [h for h in hits if id(h) in best],
+    for hit in heapq.nsmallest(settings.top, [h for h in hits if id(h) in best
+                                              and h.similarity > pose_above],
                                key=Hit.sort_key):
         _, (_, k, surface, maker), q, r = best[id(hit)]
         try:
@@ -573,17 +577,24 @@ class Screen:
         t0 = time.perf_counter()
         try:
             if self.scheduler is None:
-                source = (screen_chunk(self.query, items, self.settings)
+                source = (screen_chunk(self.query, items, self.settings, self.pose_above())
                           for items in self._chunks())
             else:
                 source = _dask_chunks(self.scheduler, self.query, self._chunks(),
-                                      self.settings)
+                                      self.settings, self.pose_above)
             for result in source:
                 self._add(result)
                 yield result
             self.complete = True
         finally:
             self.seconds += time.perf_counter() - t0
+
+    def pose_above(self) -> float:
+        """The similarity a molecule must beat for its pose to be kept: that of the
+        top-th best so far (ties keep the earlier molecule), -1 until there are top."""
+        if self.top and len(self._poses) >= self.top:
+            return self._poses[0][0][0]
+        return -1.0 if self.top else float("inf")
 
     def _add(self, result: ChunkResult) -> None:
         self.n_conformers += result.n_conformers
@@ -681,7 +692,8 @@ def dask_client(scheduler):
                            f"{_one_line(e)}") from None
 
 
-def _dask_chunks(scheduler, query, chunks, settings: _Settings) -> Iterator[ChunkResult]:
+def _dask_chunks(scheduler, query, chunks, settings: _Settings,
+                 pose_above: Callable) -> Iterator[ChunkResult]:
     """screen_chunk of each chunk as a task on the cluster, a bounded number in flight
     (the library is read only as fast as the workers take it)."""
     import distributed
@@ -697,7 +709,7 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings) -> Iterator[Chun
         n = 0
         for items in itertools.islice(chunks, in_flight):
             pending.add(client.submit(screen_chunk, query_future, items, settings,
-                                      pure=False))
+                                      pose_above(), pure=False))
             n += 1
         for future in pending:
             result = future.result()
@@ -705,7 +717,7 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings) -> Iterator[Chun
             nxt = next(chunks, None)
             if nxt is not None:
                 pending.add(client.submit(screen_chunk, query_future, nxt, settings,
-                                          pure=False))
+                                          pose_above(), pure=False))
             yield result
     finally:
         if own:
