@@ -50,6 +50,7 @@ import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
 from surfalign.conformers import conformer_groups, generate_conformers  # noqa: E402
 from surfalign.library import Library, LibraryWriter  # noqa: E402
+from surfalign.screen import Screen  # noqa: E402
 
 DUDE = DATA / "dude_fabp4" / "fabp4"
 CRYSTAL = DUDE / "crystal_ligand.mol2"
@@ -334,6 +335,15 @@ def speedup(library: Path, repeats: int) -> dict:
     for _ in range(repeats):
         t1.append(timed_screen(library, 1, cpu=c1)[0])
         t2.append(timed_screen(library, 2, cpu=c2)[0])
+    # the part of a one-thread screen spent aligning (what the threads share out): the
+    # speed-up two free cores would give by Amdahl's law, from wall times of one run
+    # (the machine's load stretches both alike)
+    t0 = time.perf_counter()
+    run = Screen(str(CRYSTAL), str(library), top=10, threads=1)   # the query's preparation
+    chunks = list(run.run())
+    run.result()
+    parallel = sum(c.seconds_align for c in chunks) / (time.perf_counter() - t0)
+    amdahl = 1.0 / ((1.0 - parallel) + parallel / 2.0)
     s = median(t1) / median(t2)
     # CPU seconds over wall seconds: the cores the run kept busy (2 when both threads
     # ran all the time; less when the GIL, serial parts or other work held them)
@@ -341,8 +351,9 @@ def speedup(library: Path, repeats: int) -> dict:
     say(f"1 thread {median(t1):.1f} s, 2 threads {median(t2):.1f} s: speed-up {s:.2f}x "
         f"(per repeat: {', '.join(f'{a / b:.2f}' for a, b in zip(t1, t2))}); CPU s "
         f"{median(c1):.1f} and {median(c2):.1f}: {busy:.2f} cores busy with 2 threads; "
-        f"load average {load:.1f} on {os.cpu_count()} cores")
-    return {"seconds_1": t1, "seconds_2": t2, "cpu_seconds_1": c1, "cpu_seconds_2": c2,
+        f"load average {load:.1f} on {os.cpu_count()} cores; aligning is {parallel:.1%} "
+        f"of a one-thread screen: {amdahl:.2f}x on two free cores by Amdahl's law")
+    return {"aligning_fraction_1_thread": parallel, "amdahl_speedup_2": amdahl, "seconds_1": t1, "seconds_2": t2, "cpu_seconds_1": c1, "cpu_seconds_2": c2,
             "speedup": s, "speedup_per_repeat": [a / b for a, b in zip(t1, t2)],
             "cores_busy_2_threads": busy, "load_average": load}
 
@@ -367,12 +378,28 @@ def dask_run(library: Path) -> dict:
 
 
 MEMORY_CHILD = """
-import json, resource, sys, time, surfalign
+import json, resource, sys, time
+from surfalign.screen import Screen
+
+def peak():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+def now():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+
 t0 = time.perf_counter()
-r = surfalign.screen(sys.argv[1], sys.argv[2], top=100, threads=2)
+run = Screen(sys.argv[1], sys.argv[2], top=100, threads=2)    # imports, query prepared
+before, during = peak(), []
+for k, chunk in enumerate(run.run()):
+    if k % 10 == 0:
+        during.append(now())
+r = run.result()
 print(json.dumps({"seconds": time.perf_counter() - t0, "molecules": len(r.hits),
                   "conformers": sum(h.n_conformers for h in r.hits),
-                  "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+                  "max_rss_mb": peak(), "max_rss_before_screening_mb": before,
+                  "rss_during_mb": [min(during), max(during)], "rss_end_mb": now()}))
 """
 
 
@@ -390,11 +417,15 @@ def memory(libraries: list) -> dict:
         m["file_bytes"] = os.path.getsize(lib)
         out.append(m)
         say(f"{m['rows']:>6} conformers ({m['file_bytes'] / 1e6:.0f} MB): peak RSS "
-            f"{m['max_rss_mb']:.0f} MB, {m['seconds']:.0f} s")
+            f"{m['max_rss_mb']:.0f} MB ({m['max_rss_before_screening_mb']:.0f} MB before the "
+            f"library is read: imports and the query), RSS while screening "
+            f"{m['rss_during_mb'][0]:.0f}-{m['rss_during_mb'][1]:.0f} MB, at the end "
+            f"{m['rss_end_mb']:.0f} MB; {m['seconds']:.0f} s")
     if len(out) > 1:
-        slope = (out[-1]["max_rss_mb"] - out[0]["max_rss_mb"]) / \
+        slope = (out[-1]["rss_end_mb"] - out[0]["rss_end_mb"]) / \
             (out[-1]["rows"] - out[0]["rows"]) * 1000
-        say(f"slope: {slope:.2f} MB per 1,000 conformers")
+        say(f"slope of the RSS at the end: {slope:.2f} MB per 1,000 conformers (the scores "
+            "of every molecule are kept; the surfaces of a chunk at a time)")
         return {"runs": out, "mb_per_1000_conformers": slope}
     return {"runs": out}
 

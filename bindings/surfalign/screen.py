@@ -174,7 +174,8 @@ class ChunkResult:
     hits: List[Hit]
     errors: List[RecordError]
     n_conformers: int
-    seconds: float
+    seconds: float              # wall time of the chunk
+    seconds_align: float = 0.0  # of it, aligning (engine calls, `threads` at once)
 
 
 @dataclass
@@ -265,11 +266,13 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         except (ValueError, RuntimeError) as e:
             return e, time.perf_counter() - t0
 
+    t_align = time.perf_counter()
     if threads > 1 and len(pairs) > 1:
         with ThreadPoolExecutor(max_workers=threads) as pool:
             outcomes = list(pool.map(align, pairs))
     else:
         outcomes = [align(p) for p in pairs]
+    t_align = time.perf_counter() - t_align
 
     best = {}                   # id(hit) -> (similarity, unit, query, result dict)
     counted = set()
@@ -311,7 +314,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             errors.append(RecordError(hit.source, hit.index, hit.name,
                                       f"cannot write its pose: {_one_line(e)}"))
     return ChunkResult(hits=hits, errors=errors, n_conformers=len(units),
-                       seconds=time.perf_counter() - t_start)
+                       seconds=time.perf_counter() - t_start, seconds_align=t_align)
 
 
 def _surface_of(row):
