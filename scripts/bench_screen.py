@@ -469,7 +469,7 @@ def main(argv=None):
     work.mkdir(parents=True, exist_ok=True)
     record = {"script": "scripts/bench_screen.py", "machine": machine(),
               "versions": versions(h5py=_version("h5py"), distributed=_version("distributed")),
-              "date": time.strftime("%Y-%m-%d"), "args": vars(args)}
+              "date": time.strftime("%Y-%m-%d"), "args": _args_record(args)}
 
     k1 = work / "dude_k1.surf"
     say(f"== surfalign prepare (K = 1, every record) -> {k1}")
@@ -535,11 +535,21 @@ def main(argv=None):
         if args.update and Path(args.json).exists():
             old = json.loads(Path(args.json).read_text())
             old.update({k: v for k, v in record.items() if k not in ("args",)})
-            old.setdefault("args_updates", []).append(vars(args))
+            old.setdefault("args_updates", []).append(_args_record(args))
             record = old
         with open(args.json, "w") as f:
             json.dump(record, f, indent=1, default=float)
         say(f"\nwritten: {args.json}")
+
+
+def _args_record(args) -> dict:
+    """The arguments, the work folder relative to the repository (no machine path)."""
+    out = dict(vars(args))
+    try:
+        out["work"] = os.path.relpath(out["work"], REPO)
+    except ValueError:
+        pass
+    return out
 
 
 def _version(name):
