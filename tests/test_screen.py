@@ -452,3 +452,42 @@ def test_cli_prepare_and_screen_refuse_what_is_not_a_library(files, tmp_path):
     proc = run_surfalign("prepare", files["library"], "-o", tmp_path / "lib.txt")
     assert proc.returncode == 2
     assert_one_line(proc.stderr, ".surf")
+
+
+def _interrupt_soon(seconds=0.3):
+    import threading
+    import time
+
+    def fire():
+        time.sleep(seconds)
+        os.kill(os.getpid(), signal.SIGINT)
+    threading.Thread(target=fire, daemon=True).start()
+
+
+LONG_CHAIN = "C" * 24 + "O" + "C" * 24 + "N" + "C" * 16
+
+
+def test_ctrl_c_during_conformer_generation_stops_the_run():
+    """RDKit's embedding catches SIGINT itself and returns no conformer: that must stop
+    the run as Ctrl-C, not be taken for a molecule ETKDG cannot embed."""
+    molecule = surfalign.Molecule.from_rdkit(embedded("C" * 12 + "O" + "C" * 12, "chain"))
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _interrupt_soon()
+        with pytest.raises(KeyboardInterrupt):
+            generate_conformers(molecule, 300)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def test_ctrl_c_during_smiles_embedding_stops_the_run(tmp_path):
+    path = tmp_path / "chain.smi"
+    path.write_text("".join(f"{LONG_CHAIN} chain{k}\n" for k in range(200)))
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _interrupt_soon()
+        with pytest.raises(KeyboardInterrupt):
+            for record in surfalign.read_molecules(path):
+                assert not isinstance(record, surfalign.RecordError), record
+    finally:
+        signal.signal(signal.SIGINT, previous)

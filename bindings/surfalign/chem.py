@@ -331,6 +331,24 @@ def rdkit_messages(echo=None):
                 rdBase.EnableLog("rdApp.warning")
 
 
+@contextlib.contextmanager
+def interruptible(log: RDKitMessages):
+    """Around an RDKit embedding in a rdkit_messages block. RDKit's embedding catches
+    Ctrl-C itself: it stops, returns no conformer and says so as a warning (which the
+    block mutes), and the signal never reaches Python. Here its warnings are collected
+    too, and the Ctrl-C is raised as the KeyboardInterrupt it was, so that a run stops
+    instead of taking it for a molecule that cannot be embedded."""
+    muted = "rdApp.warning:disabled" in rdBase.LogStatus()
+    rdBase.EnableLog("rdApp.warning")
+    try:
+        yield
+    finally:
+        if muted:
+            rdBase.DisableLog("rdApp.warning")
+    if any(line.startswith("Interrupted") for line in log.lines):
+        raise KeyboardInterrupt
+
+
 def _first_line(text: str) -> str:
     return text.split("\n", 1)[0].strip()
 
@@ -642,18 +660,23 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
 
 # RDKit Mol -> Molecule ---------------------------------------------------------------
 
-def _embed(mol: Chem.Mol, keep_added_hydrogens: bool):
+def _embed(mol: Chem.Mol, keep_added_hydrogens: bool, log: Optional[RDKitMessages] = None):
     """ETKDG conformer, built with hydrogens (needed for a sensible geometry); those it
-    added are removed again when the user asked for the molecule as it is.
+    added are removed again when the user asked for the molecule as it is. log: the
+    RDKit messages being collected, to see a Ctrl-C RDKit caught (interruptible).
     Returns (mol, number of hydrogens added) or (None, 0)."""
     n = mol.GetNumAtoms()
     molh = Chem.AddHs(mol)
     params = AllChem.ETKDGv3()
     params.randomSeed = EMBED_SEED
-    if AllChem.EmbedMolecule(molh, params) < 0:
+    with interruptible(log) if log is not None else contextlib.nullcontext():
+        failed = AllChem.EmbedMolecule(molh, params) < 0
+    if failed:
         params.useRandomCoords = True
-        if AllChem.EmbedMolecule(molh, params) < 0:
-            return None, 0
+        with interruptible(log) if log is not None else contextlib.nullcontext():
+            failed = AllChem.EmbedMolecule(molh, params) < 0
+    if failed:
+        return None, 0
     if keep_added_hydrogens:
         return molh, molh.GetNumAtoms() - n
     editable = Chem.RWMol(molh)
@@ -691,7 +714,8 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
     hydrogens_added, embedded = 0, False
     if needs_embedding or (flat and ctx.embed):
         with rdkit_messages() as log:
-            embedded_mol, hydrogens_added = _embed(mol, keep_added_hydrogens=ctx.add_hs)
+            embedded_mol, hydrogens_added = _embed(mol, keep_added_hydrogens=ctx.add_hs,
+                                                   log=log)
         if embedded_mol is None:
             return ctx.error(index, name, "ETKDG could not build 3D coordinates "
                                           f"({log.first('embedding failed')})")

@@ -22,7 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator, List
 
-from .chem import EMBED_SEED, InputError, Molecule, RecordError, rdkit_messages
+from .chem import (EMBED_SEED, InputError, Molecule, RecordError, interruptible,
+                   rdkit_messages)
 
 # Å, heavy-atom RMSD below which two generated conformers count as one (ETKDG's
 # pruneRmsThresh; 0.5 Å is the usual choice of conformer generators for shape screens:
@@ -92,10 +93,12 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     params.randomSeed = seed
     params.pruneRmsThresh = prune_rmsd
     with rdkit_messages() as log:
-        ids = list(AllChem.EmbedMultipleConfs(molh, numConfs=k, params=params))
+        with interruptible(log):
+            ids = list(AllChem.EmbedMultipleConfs(molh, numConfs=k, params=params))
         if not ids:
             params.useRandomCoords = True
-            ids = list(AllChem.EmbedMultipleConfs(molh, numConfs=k, params=params))
+            with interruptible(log):
+                ids = list(AllChem.EmbedMultipleConfs(molh, numConfs=k, params=params))
     if not ids:
         raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
                                      "ETKDG could not build conformers "
