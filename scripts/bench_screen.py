@@ -328,13 +328,40 @@ def timed_screen(library: Path, threads: int, scheduler=None, cpu: list = None) 
     return time.perf_counter() - t0, r
 
 
+CONTROL_CHILD = """
+import json, sys, time, surfalign
+from surfalign import _engine
+from surfalign.library import Library
+from surfalign.screen import _surface_of
+with Library(sys.argv[2]) as lib:
+    surfaces = [_surface_of(r) for r in lib.rows(0, int(sys.argv[3]))]
+query = surfalign.prepare(surfalign.read_molecule(sys.argv[1]), keep_surface=False)
+aligner = _engine.Aligner(query.descriptor(), top_k=1)
+t0, c0 = time.perf_counter(), time.process_time()
+for s in surfaces:
+    aligner.align(s.descriptor)
+print(json.dumps({"wall": time.perf_counter() - t0, "cpu": time.process_time() - c0}))
+"""
+
+
+def cores_available(library: Path, n: int = 400) -> float:
+    """The control for the speed-up: two separate processes (no GIL shared) aligning
+    the same n conformers at once; the cores they got between them (CPU s / wall s)."""
+    procs = [subprocess.Popen([sys.executable, "-c", CONTROL_CHILD, str(CRYSTAL),
+                               str(library), str(n)], stdout=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    runs = [json.loads(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+    return sum(r["cpu"] / r["wall"] for r in runs)
+
+
 def speedup(library: Path, repeats: int) -> dict:
     say(f"\n== screen wall time, 1 vs 2 threads ({library.name}), median of {repeats}")
-    t1, t2, c1, c2 = [], [], [], []
+    t1, t2, c1, c2, control = [], [], [], [], []
     load = os.getloadavg()[0]
     for _ in range(repeats):
         t1.append(timed_screen(library, 1, cpu=c1)[0])
         t2.append(timed_screen(library, 2, cpu=c2)[0])
+        control.append(cores_available(library))
     # the part of a one-thread screen spent aligning (what the threads share out): the
     # speed-up two free cores would give by Amdahl's law, from wall times of one run
     # (the machine's load stretches both alike)
@@ -352,8 +379,11 @@ def speedup(library: Path, repeats: int) -> dict:
         f"(per repeat: {', '.join(f'{a / b:.2f}' for a, b in zip(t1, t2))}); CPU s "
         f"{median(c1):.1f} and {median(c2):.1f}: {busy:.2f} cores busy with 2 threads; "
         f"load average {load:.1f} on {os.cpu_count()} cores; aligning is {parallel:.1%} "
-        f"of a one-thread screen: {amdahl:.2f}x on two free cores by Amdahl's law")
-    return {"aligning_fraction_1_thread": parallel, "amdahl_speedup_2": amdahl, "seconds_1": t1, "seconds_2": t2, "cpu_seconds_1": c1, "cpu_seconds_2": c2,
+        f"of a one-thread screen: {amdahl:.2f}x on two free cores by Amdahl's law; "
+        f"control: two separate processes aligning at once got {median(control):.2f} cores "
+        f"between them (per repeat {', '.join(f'{c:.2f}' for c in control)})")
+    return {"aligning_fraction_1_thread": parallel, "amdahl_speedup_2": amdahl,
+            "control_cores_two_processes": control, "seconds_1": t1, "seconds_2": t2, "cpu_seconds_1": c1, "cpu_seconds_2": c2,
             "speedup": s, "speedup_per_repeat": [a / b for a, b in zip(t1, t2)],
             "cores_busy_2_threads": busy, "load_average": load}
 
