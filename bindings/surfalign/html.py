@@ -248,7 +248,8 @@ gd.on('plotly_buttonclicked', function (e) {
 """
 
 
-_PAGE = """<!DOCTYPE html>
+# The head and title of every page (a str.format template: braces doubled).
+_HEAD = """<!DOCTYPE html>
 <html lang="en">
 <head>
 <meta charset="utf-8">
@@ -265,6 +266,9 @@ th:first-child, td:first-child {{ text-align: left; }}
 </head>
 <body>
 <h1>{title}</h1>
+"""
+
+_PAGE = _HEAD + """\
 <p class="note">Coloured: the matched surface regions, in the same colour on the
 reference and on the probe (the colours run along the reference's longest axis); grey:
 not matched. The probe is shown in the reference's frame. Drag to turn, scroll to zoom;
@@ -315,23 +319,7 @@ def write_alignment_html(path: str, alignments: Sequence[Alignment], *,
 
 MULTI_PAGE_MOLECULES = 60    # molecules drawn on a page, at most
 
-_MULTI_PAGE = """<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<title>{title}</title>
-<style>
-body {{ font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 1.2em 2em;
-       color: #222; }}
-h1 {{ font-size: 1.35em; margin-bottom: 0.2em; }}
-p.note {{ color: #555; margin-top: 0.2em; max-width: 60em; }}
-table {{ border-collapse: collapse; margin-top: 1em; font-size: 0.92em; }}
-th, td {{ padding: 0.25em 0.8em; border-bottom: 1px solid #ddd; text-align: right; }}
-th:first-child, td:first-child {{ text-align: left; }}
-</style>
-</head>
-<body>
-<h1>{title}</h1>
+_MULTI_PAGE = _HEAD + """\
 <p class="note">Left: the consensus surface, the pivot's, coloured by support (the
 fraction of the molecules whose surface matches it there; grey: below {min_support:g},
 in no common region). Right: every molecule in the common frame as sticks, the atoms

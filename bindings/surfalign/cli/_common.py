@@ -91,6 +91,17 @@ def add_surface_options(parser: argparse.ArgumentParser, stage: str = "prepare")
                         help=f"SES mesh vertices per Å² (default {density:g}; {why})")
 
 
+def add_spacing_option(parser: argparse.ArgumentParser, library_note: bool = False) -> None:
+    """--spacing D with the preparation's default (`surfalign.prepare_defaults()`); with
+    library_note the default is None, so that a .surf library's own spacing applies."""
+    from .. import _engine
+    spacing = _engine.prepare_defaults()["spacing"]
+    note = ", or a .surf library's own" if library_note else ""
+    parser.add_argument("--spacing", type=positive_float,
+                        default=None if library_note else spacing, metavar="D",
+                        help=f"distance between surface points in Å (default {spacing:g}{note})")
+
+
 def check_preparation_options(**options) -> None:
     """The engine's range checks on the preparation options (probe radius, mesh
     density, spacing, ...), said before any work as a usage error (exit 2), as

@@ -6,15 +6,15 @@ import argparse
 import time
 
 from .. import __version__
-from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_defaults, prepare_many
+from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_many
 from ..chem import RecordError, rdkit_messages, read_molecules
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
-                      add_surface_options, add_threads_option, check_outputs,
+                      add_spacing_option, add_surface_options, add_threads_option, check_outputs,
                       check_preparation_options,
                       error_record, no_readable_input, one_line, planned_files,
-                      positive_float, positive_int, read_inputs, reading_options,
+                      positive_int, read_inputs, reading_options,
                       record_messages, too_many_atoms)
 
 DESCRIPTION = """\
@@ -119,9 +119,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                         "its match partner as CSV (default: none)")
     p.add_argument("--top", type=positive_int, default=DEFAULT_TOP, metavar="K",
                    help=f"distinct poses kept per probe (default {DEFAULT_TOP})")
-    spacing = prepare_defaults()["spacing"]
-    p.add_argument("--spacing", type=positive_float, default=spacing, metavar="D",
-                   help=f"distance between surface points in Å (default {spacing:g})")
+    add_spacing_option(p)
     add_surface_options(p)
     add_threads_option(p)
     add_reading_options(p)

@@ -6,15 +6,15 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__
-from ..align import prepare_defaults, prepare_many
+from ..align import prepare_many
 from ..chem import rdkit_messages
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
 from ..views import _sd_text
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
-                      add_surface_options, add_threads_option, check_outputs,
+                      add_spacing_option, add_surface_options, add_threads_option, check_outputs,
                       check_preparation_options, error_record, no_readable_input, one_line,
-                      positive_float, reading_options, read_inputs)
+                      reading_options, read_inputs)
 from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 
 DESCRIPTION = """\
@@ -85,9 +85,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    metavar="F",
                    help="a common region's points lie on at least this fraction of the "
                         f"molecules, the pivot counted (default {defaults['min_support']:g})")
-    spacing = prepare_defaults()["spacing"]
-    p.add_argument("--spacing", type=positive_float, default=spacing, metavar="D",
-                   help=f"distance between surface points in Å (default {spacing:g})")
+    add_spacing_option(p)
     add_surface_options(p)
     add_threads_option(p)
     p.set_defaults(run=run)

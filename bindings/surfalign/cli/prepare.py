@@ -5,11 +5,10 @@ from __future__ import annotations
 import argparse
 import os
 
-from ..align import prepare_defaults
 from ..library import FORMAT_VERSION, Library, LibraryError, is_library, prepare_library
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
-                      add_surface_options, add_threads_option, check_outputs,
-                      check_preparation_options, positive_float, positive_int, whole_number)
+                      add_spacing_option, add_surface_options, add_threads_option, check_outputs,
+                      check_preparation_options, positive_int, whole_number)
 
 DESCRIPTION = f"""\
 Prepares every molecule of the LIBRARY files once (SES mesh, uniform surface points and
@@ -56,9 +55,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                         "being conformers of one molecule)")
     p.add_argument("--chunk", type=positive_int, default=DEFAULT_CHUNK, metavar="N",
                    help=f"molecules prepared and written at a time (default {DEFAULT_CHUNK})")
-    spacing = prepare_defaults()["spacing"]
-    p.add_argument("--spacing", type=positive_float, default=spacing, metavar="D",
-                   help=f"distance between surface points in Å (default {spacing:g})")
+    add_spacing_option(p)
     add_surface_options(p)
     add_threads_option(p)
     add_reading_options(p)

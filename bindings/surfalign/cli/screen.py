@@ -8,15 +8,14 @@ import os
 import signal
 import sys
 
-from .. import __version__
 from ..align import prepare_defaults
 from ..chem import InputError
-from ..files import AtomicFile, check_output_file, OutputError
+from ..files import AtomicFile
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
-                      add_surface_options, check_outputs, check_preparation_options,
-                      one_line, positive_float, positive_int, whole_number)
+                      add_spacing_option, add_surface_options, check_outputs,
+                      check_preparation_options, one_line, positive_int, whole_number)
 from .align import add_matching_options, engine_options
 
 DESCRIPTION = """\
@@ -96,10 +95,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--chunk", type=positive_int, default=DEFAULT_CHUNK, metavar="N",
                    help=f"library molecules per chunk (a task on a cluster; default "
                         f"{DEFAULT_CHUNK})")
-    spacing = prepare_defaults()["spacing"]
-    p.add_argument("--spacing", type=positive_float, default=None, metavar="D",
-                   help=f"distance between surface points in Å (default {spacing:g}, or a "
-                        ".surf library's own)")
+    add_spacing_option(p, library_note=True)
     add_surface_options(p)
     add_reading_options(p)
     add_matching_options(p)
