@@ -42,48 +42,74 @@ const double kCut2 = 2.0 * kCutExponent / kKappa;
 // e^x for x <= 0 in single precision, a third of std::exp's cost:
 // 2^(x·log2 e) split into 2^n (the float's exponent bits) and 2^f, |f| <= 1/2, by a
 // degree-5 polynomial (relative error ~2e-7, below what the score or the ascent resolve).
-inline float exp_neg(float x) {
-  x = std::max(x, -80.0f);
-  const float t = x * 1.44269504f;
-  const float n = (t + 12582912.0f) - 12582912.0f;  // round to nearest: 1.5·2^23 trick
-  const float f = t - n;
-  float p = 1.8775767e-3f;
-  p = p * f + 8.9893397e-3f;
+// kLanes values at once (GCC/Clang vector extensions, which compile to whatever SIMD the
+// target has), each lane the same operations in the same order as one value alone.
+constexpr int kLanes = 4;
+typedef float Lanes __attribute__((vector_size(4 * kLanes)));
+typedef int32_t LaneInts __attribute__((vector_size(4 * kLanes)));
+
+inline Lanes exp_neg(Lanes x) {
+  const Lanes lo = Lanes{} - 80.0f;
+  const LaneInts below = x < lo;  // std::max(x, −80) as a select
+  x = reinterpret_cast<Lanes>((reinterpret_cast<LaneInts>(x) & ~below) | (reinterpret_cast<LaneInts>(lo) & below));
+  const Lanes t = x * 1.44269504f;
+  const Lanes n = (t + 12582912.0f) - 12582912.0f;
+  const Lanes f = t - n;
+  Lanes p = f * 1.8775767e-3f + 8.9893397e-3f;
   p = p * f + 5.5826318e-2f;
   p = p * f + 2.4015361e-1f;
   p = p * f + 6.9315308e-1f;
   p = p * f + 1.0f;
-  const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
-  float scale;
-  std::memcpy(&scale, &bits, sizeof scale);
-  return p * scale;
+  const LaneInts bits = (__builtin_convertvector(n, LaneInts) + 127) << 23;
+  return p * reinterpret_cast<Lanes>(bits);
 }
 
 // Σ over pairs of a·b of the pair overlap; grad (if not null) gets d/d(pose) of it, the
 // pose moving b's points (already moved: y) about c. Beyond kCut2 a pair counts 0.
+// kLanes points of y at a time, each lane summing over a in the same order as one point
+// alone would (so the sums are the same to the bit as one point at a time), branch-free
+// (a pair beyond the cut-off adds an exact 0): the lanes vectorise, which the reduction
+// over a alone cannot without reordering it.
 double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& y, const Eigen::Vector3d& c,
                 Eigen::Matrix<double, 6, 1>* grad) {
   const float half_kappa = static_cast<float>(0.5 * kKappa), cut2 = static_cast<float>(kCut2);
   const size_t n = a.x.size();
+  const float* ax = a.x.data();
+  const float* ay = a.y.data();
+  const float* az = a.z.data();
   double s = 0.0;
-  for (const Eigen::Vector3d& yj : y) {
-    const float yx = static_cast<float>(yj[0]), yy = static_cast<float>(yj[1]), yz = static_cast<float>(yj[2]);
-    float sv = 0.0f, fx = 0.0f, fy = 0.0f, fz = 0.0f;
+  for (size_t j0 = 0; j0 < y.size(); j0 += kLanes) {
+    const int m = static_cast<int>(std::min<size_t>(kLanes, y.size() - j0));
+    // lanes past the end sit far away: every pair beyond the cut-off, and unread
+    Lanes yx, yy, yz;
+    for (int l = 0; l < kLanes; ++l) {
+      if (l < m) {
+        const Eigen::Vector3d& yj = y[j0 + l];
+        yx[l] = static_cast<float>(yj[0]), yy[l] = static_cast<float>(yj[1]), yz[l] = static_cast<float>(yj[2]);
+      } else {
+        yx[l] = yy[l] = yz[l] = 1.0e4f;
+      }
+    }
+    Lanes sv = {}, fx = {}, fy = {}, fz = {};
     for (size_t i = 0; i < n; ++i) {
-      const float dx = a.x[i] - yx, dy = a.y[i] - yy, dz = a.z[i] - yz;
-      const float d2 = dx * dx + dy * dy + dz * dz;
-      if (d2 >= cut2) continue;
-      const float v = exp_neg(-half_kappa * d2);
+      const Lanes dx = ax[i] - yx, dy = ay[i] - yy, dz = az[i] - yz;
+      const Lanes d2 = dx * dx + dy * dy + dz * dz;
+      const Lanes e = exp_neg((-half_kappa) * d2);
+      const LaneInts inside = d2 < cut2;
+      const Lanes v = reinterpret_cast<Lanes>(reinterpret_cast<LaneInts>(e) & inside);
       sv += v;
       fx += v * dx;
       fy += v * dy;
       fz += v * dz;
     }
-    s += sv;
-    if (grad) {
-      const Eigen::Vector3d f = (kKappa * kPairFactor) * Eigen::Vector3d(fx, fy, fz);  // dO/dy_j
-      grad->head<3>() += (yj - c).cross(f);
-      grad->tail<3>() += f;
+    for (int l = 0; l < m; ++l) {
+      s += sv[l];
+      if (grad) {
+        const Eigen::Vector3d& yj = y[j0 + l];
+        const Eigen::Vector3d f = (kKappa * kPairFactor) * Eigen::Vector3d(fx[l], fy[l], fz[l]);  // dO/dy_j
+        grad->head<3>() += (yj - c).cross(f);
+        grad->tail<3>() += f;
+      }
     }
   }
   return kPairFactor * s;
