@@ -64,13 +64,14 @@ inline Lanes exp_neg(Lanes x) {
   return p * reinterpret_cast<Lanes>(bits);
 }
 
-// Σ over pairs of a·b of the pair overlap; grad (if not null) gets d/d(pose) of it, the
-// pose moving b's points (already moved: y) about c. Beyond kCut2 a pair counts 0.
-// kLanes points of y at a time, each lane summing over a in the same order as one point
+// Σ over pairs of a·b of the pair overlap, b's points x moved by T (null: as they are,
+// with no copy made: the ascent calls this a few hundred times a probe); grad (if not
+// null) gets d/d(pose) of it, the pose moving b's points about c. Beyond kCut2 a pair counts 0.
+// kLanes points of x at a time, each lane summing over a in the same order as one point
 // alone would (so the sums are the same to the bit as one point at a time), branch-free
 // (a pair beyond the cut-off adds an exact 0): the lanes vectorise, which the reduction
 // over a alone cannot without reordering it.
-double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& y, const Eigen::Vector3d& c,
+double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& x, const Rigid* T, const Eigen::Vector3d& c,
                 Eigen::Matrix<double, 6, 1>* grad) {
   const float half_kappa = static_cast<float>(0.5 * kKappa), cut2 = static_cast<float>(kCut2);
   const size_t n = a.x.size();
@@ -78,13 +79,14 @@ double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& y, const E
   const float* ay = a.y.data();
   const float* az = a.z.data();
   double s = 0.0;
-  for (size_t j0 = 0; j0 < y.size(); j0 += kLanes) {
-    const int m = static_cast<int>(std::min<size_t>(kLanes, y.size() - j0));
+  Eigen::Vector3d y[kLanes];
+  for (size_t j0 = 0; j0 < x.size(); j0 += kLanes) {
+    const int m = static_cast<int>(std::min<size_t>(kLanes, x.size() - j0));
     // lanes past the end sit far away: every pair beyond the cut-off, and unread
     Lanes yx, yy, yz;
     for (int l = 0; l < kLanes; ++l) {
       if (l < m) {
-        const Eigen::Vector3d& yj = y[j0 + l];
+        const Eigen::Vector3d& yj = y[l] = T ? (*T)(x[j0 + l]) : x[j0 + l];
         yx[l] = static_cast<float>(yj[0]), yy[l] = static_cast<float>(yj[1]), yz[l] = static_cast<float>(yj[2]);
       } else {
         yx[l] = yy[l] = yz[l] = 1.0e4f;
@@ -105,7 +107,7 @@ double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& y, const E
     for (int l = 0; l < m; ++l) {
       s += sv[l];
       if (grad) {
-        const Eigen::Vector3d& yj = y[j0 + l];
+        const Eigen::Vector3d& yj = y[l];
         const Eigen::Vector3d f = (kKappa * kPairFactor) * Eigen::Vector3d(fx[l], fy[l], fz[l]);  // dO/dy_j
         grad->head<3>() += (yj - c).cross(f);
         grad->tail<3>() += f;
@@ -123,13 +125,6 @@ Centres centres(const std::vector<Eigen::Vector3d>& x) {
     c.z.push_back(static_cast<float>(v[2]));
   }
   return c;
-}
-
-std::vector<Eigen::Vector3d> moved(const std::vector<Eigen::Vector3d>& x, const Rigid& T) {
-  std::vector<Eigen::Vector3d> y;
-  y.reserve(x.size());
-  for (const Eigen::Vector3d& v : x) y.push_back(T(v));
-  return y;
 }
 
 double tanimoto(double o, double a, double b) {
@@ -160,10 +155,10 @@ GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurfac
   }
   const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
   g.shape_soa = centres(g.shape);
-  g.shape_self = pair_sum(g.shape_soa, g.shape, zero, nullptr);
+  g.shape_self = pair_sum(g.shape_soa, g.shape, nullptr, zero, nullptr);
   for (int k = 0; k < kFeatures; ++k) {
     g.colour_soa[k] = centres(g.colour[k]);
-    g.colour_self += pair_sum(g.colour_soa[k], g.colour[k], zero, nullptr);
+    g.colour_self += pair_sum(g.colour_soa[k], g.colour[k], nullptr, zero, nullptr);
   }
   if (!g.shape.empty()) {
     for (const auto& x : g.shape) g.centroid += x;
@@ -179,10 +174,10 @@ GaussianOverlap gaussian_overlap(const GaussianMolecule& reference, const Gaussi
                                  const Rigid& T, bool gradient) {
   GaussianOverlap g;
   g.c = T(probe.centroid);
-  g.shape = pair_sum(reference.shape_soa, moved(probe.shape, T), g.c, gradient ? &g.d_shape : nullptr);
+  g.shape = pair_sum(reference.shape_soa, probe.shape, &T, g.c, gradient ? &g.d_shape : nullptr);
   for (int k = 0; k < kFeatures; ++k)
     if (!reference.colour[k].empty() && !probe.colour[k].empty())
-      g.colour += pair_sum(reference.colour_soa[k], moved(probe.colour[k], T), g.c, gradient ? &g.d_colour : nullptr);
+      g.colour += pair_sum(reference.colour_soa[k], probe.colour[k], &T, g.c, gradient ? &g.d_colour : nullptr);
   return g;
 }
 
