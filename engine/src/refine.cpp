@@ -38,6 +38,10 @@ constexpr int kMaxFitPoints = 24;
 // Å: beyond() decides "deeper than the cut" with this to spare, so rounding never drops
 // a point the exact query would keep.
 constexpr double kBoundSlack = 1e-9;
+// Å: the edge of beyond()'s cells (a point's cell then lists about a quarter of a
+// ligand's atoms), and how near a SAS sphere must come to a cell to be listed in it.
+constexpr double kCellEdge = 1.5;
+constexpr double kCellSlack = 1e-6;
 
 double sqr(double x) { return x * x; }
 
@@ -48,7 +52,19 @@ double sqr(double x) { return x * x; }
 // points count neither in the fit nor in the score, and a query costs far more.
 bool beyond(const ExactSurface& surface, const Eigen::Vector3d& y, double cut) {
   bool in_sas = false;
-  for (const ExactSurface::Atom& a : surface.atoms) {
+  const int32_t* first = nullptr;
+  const int32_t* last = nullptr;
+  if (!surface.cell_start.empty()) {
+    const Eigen::Vector3d u = (y - surface.lo) / surface.cell_edge;
+    if (!(u.minCoeff() >= 0.0 && u[0] < surface.nx && u[1] < surface.ny && u[2] < surface.nz)) return true;
+    const size_t c = (static_cast<size_t>(u[2]) * surface.ny + static_cast<size_t>(u[1])) * surface.nx +
+                     static_cast<size_t>(u[0]);
+    first = surface.cell_atoms.data() + surface.cell_start[c];
+    last = surface.cell_atoms.data() + surface.cell_start[c + 1];
+  }
+  const size_t n = first ? static_cast<size_t>(last - first) : surface.atoms.size();
+  for (size_t k = 0; k < n; ++k) {
+    const ExactSurface::Atom& a = surface.atoms[first ? first[k] : k];
     const double d2 = (y - a.c).squaredNorm();
     if (d2 < a.R2) {
       in_sas = true;
@@ -93,6 +109,58 @@ bool closest(const SesDistance& surface, const Eigen::Vector3d& y, int slot, Eig
   return true;
 }
 
+// The cells of beyond(): each lists every atom whose SAS sphere comes within
+// kCellSlack of it (so rounding in the cell a point falls in never hides a sphere that
+// holds it), in the atoms' order. A few hundred cells of a ligand, built with the
+// reference once.
+void atom_cells(ExactSurface* s) {
+  if (s->atoms.empty()) return;
+  Eigen::Vector3d lo = s->atoms[0].c, hi = lo;
+  for (const ExactSurface::Atom& a : s->atoms) {
+    lo = lo.cwiseMin(a.c - Eigen::Vector3d::Constant(a.R));
+    hi = hi.cwiseMax(a.c + Eigen::Vector3d::Constant(a.R));
+  }
+  lo -= Eigen::Vector3d::Constant(kCellSlack);
+  hi += Eigen::Vector3d::Constant(kCellSlack);
+  const double h = kCellEdge;
+  s->lo = lo;
+  s->cell_edge = h;
+  s->nx = static_cast<int>(std::ceil((hi[0] - lo[0]) / h));
+  s->ny = static_cast<int>(std::ceil((hi[1] - lo[1]) / h));
+  s->nz = static_cast<int>(std::ceil((hi[2] - lo[2]) / h));
+  const size_t cells = static_cast<size_t>(s->nx) * s->ny * s->nz;
+  std::vector<std::vector<int32_t>> lists(cells);
+  for (size_t k = 0; k < s->atoms.size(); ++k) {
+    const ExactSurface::Atom& a = s->atoms[k];
+    const double reach = a.R + kCellSlack;
+    int from[3], to[3];
+    const int n[3] = {s->nx, s->ny, s->nz};
+    for (int d = 0; d < 3; ++d) {
+      from[d] = std::max(0, static_cast<int>(std::floor((a.c[d] - reach - lo[d]) / h)));
+      to[d] = std::min(n[d] - 1, static_cast<int>(std::floor((a.c[d] + reach - lo[d]) / h)));
+    }
+    for (int z = from[2]; z <= to[2]; ++z)
+      for (int y = from[1]; y <= to[1]; ++y)
+        for (int x = from[0]; x <= to[0]; ++x) {
+          // the squared distance from the centre to the cell's box
+          const int i[3] = {x, y, z};
+          double d2 = 0.0;
+          for (int d = 0; d < 3; ++d) {
+            const double b0 = lo[d] + i[d] * h, b1 = b0 + h;
+            const double e = a.c[d] < b0 ? b0 - a.c[d] : (a.c[d] > b1 ? a.c[d] - b1 : 0.0);
+            d2 += e * e;
+          }
+          if (d2 < reach * reach) lists[(static_cast<size_t>(z) * s->ny + y) * s->nx + x].push_back(static_cast<int32_t>(k));
+        }
+  }
+  s->cell_start.assign(1, 0);
+  s->cell_start.reserve(cells + 1);
+  for (const auto& l : lists) {
+    s->cell_atoms.insert(s->cell_atoms.end(), l.begin(), l.end());
+    s->cell_start.push_back(static_cast<int32_t>(s->cell_atoms.size()));
+  }
+}
+
 }  // namespace
 
 ExactSurface exact_surface(const SurfaceDescriptor& d, const AlignOptions& o, bool with_ses) {
@@ -107,9 +175,11 @@ ExactSurface exact_surface(const SurfaceDescriptor& d, const AlignOptions& o, bo
     const double R = d.ses_radii[a] + d.probe_radius;
     s.atoms.push_back({d.ses_atoms[a], d.ses_radii[a], R, R * R});
   }
-  if (with_ses)
+  if (with_ses) {
     s.ses = std::make_unique<SesDistance>(d.ses_atoms, d.ses_radii, d.probe_radius,
                                           std::max(o.surface_cut, o.contact_tolerance) + kBandMargin);
+    atom_cells(&s);
+  }
   s.atom_class.assign(d.ses_atoms.size(), 0);
   if (d.point_class.empty()) return s;
   // the nearest van der Waals sphere, as SesDistance::nearest_atom finds it: the few

@@ -34,6 +34,13 @@ struct ExactSurface {
     double r, R, R2;
   };
   std::vector<Atom> atoms;
+  // With the SES: a grid of cells (edge cell_edge, from lo), each listing in order the
+  // atoms whose SAS sphere meets it, so the bounds read a point's few atoms instead of
+  // all; a point outside the grid is outside every SAS sphere.
+  Eigen::Vector3d lo = Eigen::Vector3d::Zero();
+  double cell_edge = 0.0;
+  int nx = 0, ny = 0, nz = 0;
+  std::vector<int32_t> cell_start, cell_atoms;  // cell c: cell_atoms[cell_start[c] .. cell_start[c + 1])
 };
 // with_ses: build the distance function (its band covers every query made of it).
 ExactSurface exact_surface(const SurfaceDescriptor& d, const AlignOptions& o, bool with_ses);
