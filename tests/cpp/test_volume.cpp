@@ -90,6 +90,25 @@ TEST(Volume, TwoAtomsOverlapAsTheClosedFormAndTheIntegralSay) {
   }
 }
 
+// The sums take the probe's atoms a few at a time: every count, the last group partly
+// filled, must give the pair-by-pair closed form (the cut-off included).
+TEST(Volume, OverlapOfEveryAtomCountIsTheSumOfItsPairs) {
+  const auto ref_xyz = surfalign_test::atom_chain(9, 3);
+  const SurfaceDescriptor ref = atoms(ref_xyz, std::vector<int32_t>(ref_xyz.size(), surfalign::point_apolar));
+  const Matrix4d m = rigid(Vector3d(1, 2, 3).normalized(), 0.7, Vector3d(0.8, -0.5, 1.1));
+  for (int n = 1; n <= 10; ++n) {
+    const auto xyz = surfalign_test::atom_chain(n, 5);
+    const SurfaceDescriptor probe = atoms(xyz, std::vector<int32_t>(xyz.size(), surfalign::point_apolar));
+    double expected = 0.0;
+    for (const Vector3d& a : ref_xyz)
+      for (const Vector3d& b : xyz) expected += surfalign::detail::gaussian_pair_overlap((a - apply(m, b)).squaredNorm());
+    const auto v = surfalign::volume_overlap(ref, probe, m);
+    // single precision and the polynomial exponential leave ~2e-5; an atom left out or
+    // counted twice moves the sum by a few per cent
+    EXPECT_NEAR(v.volume_overlap, expected, 1e-4 * expected) << n;
+  }
+}
+
 TEST(Volume, IdenticalMoleculesOverlapByTheirSelfOverlap) {
   const auto xyz = surfalign_test::atom_chain(12, 3);
   std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
