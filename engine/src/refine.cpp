@@ -50,18 +50,26 @@ double sqr(double x) { return x * x; }
 // the one SesDistance makes), and a point deeper than d in a van der Waals sphere is at
 // least d inside the SES (no probe centre comes nearer than r_i + r_p to atom i). Those
 // points count neither in the fit nor in the score, and a query costs far more.
+// The atoms whose SAS sphere can hold y, in order: [*first, *last) of its cell; false
+// when y lies outside the grid (and so outside every SAS sphere); first = null without a
+// grid (every atom can).
+bool cell_of(const ExactSurface& surface, const Eigen::Vector3d& y, const int32_t** first, const int32_t** last) {
+  *first = *last = nullptr;
+  if (surface.cell_start.empty()) return true;
+  const Eigen::Vector3d u = (y - surface.lo) / surface.cell_edge;
+  if (!(u.minCoeff() >= 0.0 && u[0] < surface.nx && u[1] < surface.ny && u[2] < surface.nz)) return false;
+  const size_t c = (static_cast<size_t>(u[2]) * surface.ny + static_cast<size_t>(u[1])) * surface.nx +
+                   static_cast<size_t>(u[0]);
+  *first = surface.cell_atoms.data() + surface.cell_start[c];
+  *last = surface.cell_atoms.data() + surface.cell_start[c + 1];
+  return true;
+}
+
 bool beyond(const ExactSurface& surface, const Eigen::Vector3d& y, double cut) {
   bool in_sas = false;
-  const int32_t* first = nullptr;
-  const int32_t* last = nullptr;
-  if (!surface.cell_start.empty()) {
-    const Eigen::Vector3d u = (y - surface.lo) / surface.cell_edge;
-    if (!(u.minCoeff() >= 0.0 && u[0] < surface.nx && u[1] < surface.ny && u[2] < surface.nz)) return true;
-    const size_t c = (static_cast<size_t>(u[2]) * surface.ny + static_cast<size_t>(u[1])) * surface.nx +
-                     static_cast<size_t>(u[0]);
-    first = surface.cell_atoms.data() + surface.cell_start[c];
-    last = surface.cell_atoms.data() + surface.cell_start[c + 1];
-  }
+  const int32_t* first;
+  const int32_t* last;
+  if (!cell_of(surface, y, &first, &last)) return true;
   const size_t n = first ? static_cast<size_t>(last - first) : surface.atoms.size();
   for (size_t k = 0; k < n; ++k) {
     const ExactSurface::Atom& a = surface.atoms[first ? first[k] : k];
@@ -79,6 +87,20 @@ bool beyond(const ExactSurface& surface, const Eigen::Vector3d& y, double cut) {
 // it (same order, same arithmetic), without the cell of the query cache it would set up
 // for x, a closest point that few other queries come near.
 int nearest_atom(const ExactSurface& surface, const Eigen::Vector3d& x) {
+  // the deepest sphere is one of those x's cell lists, met in the same order
+  const int32_t* first;
+  const int32_t* last;
+  if (cell_of(surface, x, &first, &last) && first) {
+    double deepest = 0.0;
+    int atom = -1;
+    for (const int32_t* k = first; k != last; ++k) {
+      const ExactSurface::Atom& at = surface.atoms[*k];
+      const double d2 = (x - at.c).squaredNorm(), len = std::sqrt(d2);
+      if (d2 >= at.R2) continue;
+      if (at.R - len > deepest) deepest = at.R - len, atom = *k;
+    }
+    if (atom >= 0) return atom;
+  }
   double deepest = 0.0, nearest = std::numeric_limits<double>::infinity();
   int atom = -1, outside = -1;
   for (size_t a = 0; a < surface.atoms.size(); ++a) {
