@@ -22,7 +22,7 @@ EF1 % and BEDROC(20) of the molecule ranking; alignments/s per core (surfalign's
 Aligner on prepared surfaces vs rdShapeAlign.AlignShapes on shapes from
 PrepareConformer, alternated, median of --repeats); screen wall time with 1 and 2
 threads; the same screen on a LocalCluster(n_workers=2, threads_per_worker=1); peak
-RSS (ru_maxrss of a child process) of screens against libraries of 1,000 / 3,000 /
+RSS (VmHWM of a child process) of screens against libraries of 1,000 / 3,000 /
 10,000 conformers (built from the K = 1 library's prepared rows, each copied under new
 names: the rows are real prepared surfaces, duplicated to reach the size).
 
@@ -408,16 +408,21 @@ def dask_run(library: Path) -> dict:
 
 
 MEMORY_CHILD = """
-import json, resource, sys, time
+import json, sys, time
 from surfalign.screen import Screen
 
+# VmHWM, not ru_maxrss: Linux keeps ru_maxrss across exec, so a child forked from a
+# large benchmark process would report the parent's size; VmHWM is this process's own.
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) / 1024
+
 def peak():
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return status("VmHWM")
 
 def now():
-    for line in open("/proc/self/status"):
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
+    return status("VmRSS")
 
 t0 = time.perf_counter()
 run = Screen(sys.argv[1], sys.argv[2], top=100, threads=2)    # imports, query prepared
@@ -434,7 +439,7 @@ print(json.dumps({"seconds": time.perf_counter() - t0, "molecules": len(r.hits),
 
 
 def memory(libraries: list) -> dict:
-    say("\n== peak memory (ru_maxrss of a child process) of screens, 2 threads")
+    say("\n== peak memory (VmHWM of a child process) of screens, 2 threads")
     out = []
     for lib in libraries:
         proc = subprocess.run([sys.executable, "-c", MEMORY_CHILD, str(CRYSTAL), str(lib)],
