@@ -370,8 +370,9 @@ void add_alignment(nb::module_& m) {
             return d;
           },
           nb::arg("probe"), nb::arg("transforms"),
-          "The final score of probe under each transform (k, 4, 4): a dict of (k,) arrays\n"
-          "similarity, tversky and shared_area (Å²), as surface_overlap gives them.")
+          "The surface term of the final score of probe under each transform (k, 4, 4): a\n"
+          "dict of (k,) arrays similarity, tversky and shared_area (Å²), as surface_overlap\n"
+          "gives them.")
       .def_prop_ro("options", [](const Aligner& self) { return options_to_dict(self.options()); })
       .def_prop_ro("n_points", [](const Aligner& self) { return self.reference().points.size(); });
 }

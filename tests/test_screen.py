@@ -406,9 +406,17 @@ def test_cli_screen_interrupted_writes_what_was_done(files, tmp_path):
         if partial.exists() and len(partial.read_text().splitlines()) >= 3:
             break
         time.sleep(0.1)
-    proc.send_signal(signal.SIGINT)
+    # RDKit's ETKDG takes over SIGINT while it embeds and, when the signal lands just as
+    # it finishes, drops it without a word (README, Limitations): like a user, press
+    # Ctrl-C again while the run goes on
+    while proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=0.5)
+        except subprocess.TimeoutExpired:
+            pass
     out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, (proc.returncode, err)
     rows = read_csv(scores)
     assert 2 <= len(rows) < 60
     assert [int(r["rank"]) for r in rows] == list(range(1, len(rows) + 1))
@@ -491,3 +499,44 @@ def test_ctrl_c_during_smiles_embedding_stops_the_run(tmp_path):
                 assert not isinstance(record, surfalign.RecordError), record
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+# ------------------------------------------------------------------ bugs found in review
+
+def _damaged_gzip(text: bytes) -> bytes:
+    """A gzip file whose deflate stream is damaged a little way in (zlib.error when read,
+    not the OSError or EOFError of a truncated file)."""
+    data = bytearray(gzip.compress(text, compresslevel=9))
+    for k in range(40, min(len(data) - 10, 60)):
+        data[k] ^= 0xFF
+    return bytes(data)
+
+
+def test_corrupt_gz_library_is_one_line_error(files, tmp_path):
+    """A damaged .gz raised zlib.error, which escaped every reader's error handling: the
+    screen ended as an internal error naming no file."""
+    lines = "".join(f"{'C' * (2 + k % 6)}O m{k}\n" for k in range(200)).encode()
+    broken = tmp_path / "broken.smi.gz"
+    broken.write_bytes(_damaged_gzip(lines))
+    records = list(surfalign.read_molecules(broken))
+    assert isinstance(records[-1], surfalign.RecordError) and records[-1].index is None
+    assert "broken.smi.gz" in str(records[-1])
+    scores = tmp_path / "s.csv"
+    proc = run_surfalign("screen", files["query"], broken, "--scores", scores)
+    assert proc.returncode in (1, 2), proc.stderr
+    assert "Traceback" not in proc.stderr and "internal error" not in proc.stderr
+    assert "broken.smi.gz" in proc.stderr
+    assert not (tmp_path / "s.csv.partial").exists()
+
+
+def test_screen_of_unnamed_rdkit_mols_keeps_them_apart(files):
+    """surfalign.screen(query, [mol, mol, ...]) took unnamed RDKit Mols (all
+    "molecule_1", index 0) for conformers of one molecule."""
+    mols = [embedded(s, n) for n, s in LIBRARY_SMILES[:3]]
+    for mol in mols:
+        mol.ClearProp("_Name")
+    result = surfalign.screen(files["query"], mols)
+    assert len(result.hits) == 3
+    assert sorted(h.index for h in result.hits) == [0, 1, 2]
+    assert len({h.name for h in result.hits}) == 3
+    assert all(h.n_conformers == 1 for h in result.hits)

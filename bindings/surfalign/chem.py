@@ -17,6 +17,7 @@ import math
 import os
 import re
 import threading
+import zlib
 from dataclasses import dataclass
 from typing import Iterator, Optional, Union
 
@@ -38,6 +39,26 @@ FORMATS = {
 
 EMBED_SEED = 0xF00D          # ETKDG seed: the same SMILES always gives the same conformer
 MIN_ATOM_DISTANCE = 0.1      # Å; closer atoms are taken to be duplicates
+# Records with more atoms (hydrogens included) are refused unless the caller raises the
+# limit: surfalign is made for drug-sized molecules, and a protein given by mistake would
+# take seconds per surface and align meaninglessly.
+DEFAULT_MAX_ATOMS = 1000
+
+
+# What reading a file can raise part way: a damaged deflate stream is a zlib.error,
+# which is neither an OSError nor an EOFError.
+_READ_ERRORS = (OSError, EOFError, zlib.error)
+
+
+def too_many_atoms(record, max_atoms: Optional[int]):
+    """The record, or a RecordError when it has more than max_atoms atoms (None: no
+    limit)."""
+    if isinstance(record, RecordError) or max_atoms is None or record.n_atoms <= max_atoms:
+        return record
+    return RecordError(record.source, record.index, record.name,
+                       f"{record.n_atoms} atoms (hydrogens included), more than --max-atoms "
+                       f"{max_atoms}: surfalign is made for drug-sized molecules (a protein? "
+                       "raise --max-atoms to take it anyway)")
 
 
 class InputError(ValueError):
@@ -126,7 +147,7 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     try:
         stream = _open_binary(source)
         head = stream.read(_SNIFF_BYTES)
-    except (OSError, EOFError) as e:
+    except _READ_ERRORS as e:
         yield RecordError(source, None, None, f"cannot read the file: {_read_error(e)}")
         return
     try:
@@ -167,7 +188,7 @@ def count_records(path: Union[str, os.PathLike]) -> Optional[int]:
                     n += bool(stripped) and not stripped.startswith(b"#")
                 elif line.startswith(marker):
                     n += 1
-    except (OSError, EOFError):
+    except _READ_ERRORS:
         return None
     return n
 
@@ -205,7 +226,7 @@ def _read_error(e: BaseException) -> str:
     if isinstance(e, OSError) and e.strerror:
         return e.strerror
     return f"not a valid gzip file ({e})" if "gzip" in type(e).__name__.lower() or \
-        isinstance(e, EOFError) else str(e)
+        isinstance(e, (EOFError, zlib.error)) else str(e)
 
 
 class _ReadFailure(Exception):
@@ -219,7 +240,7 @@ def _lines(head: bytes, stream) -> Iterator[str]:
     while True:
         try:
             more = stream.read(_SNIFF_BYTES)
-        except (OSError, EOFError) as e:
+        except _READ_ERRORS as e:
             raise _ReadFailure(_read_error(e)) from None
         data = pending + more
         if not more:
@@ -278,12 +299,21 @@ class RDKitMessages(logging.Handler):
         self.echo = echo
         # own_thread: only what this thread's RDKit calls say (a record being written
         # while worker threads perceive others); the rest goes to the block around it
-        self.thread = threading.get_ident() if own_thread else None
+        self.opener = threading.get_ident()
+        self.thread = self.opener if own_thread else None
 
     def emit(self, record):
-        # Installed is the innermost block's handler: the line goes to the innermost
-        # block that takes the thread that logged it.
-        for handler in reversed(_HANDLERS) if self in _HANDLERS else (self,):
+        # Installed is the innermost block's handler, whichever thread opened it. A line
+        # goes to the innermost block its own thread opened (blocks of other threads
+        # interleave on the stack: a worker's perception block must not take the main
+        # thread's messages, such as the warning by which interruptible sees a Ctrl-C),
+        # else to the innermost block that takes any thread.
+        handlers = list(reversed(_HANDLERS)) if self in _HANDLERS else [self]
+        for handler in handlers:
+            if handler.opener == record.thread:
+                handler.collect(record)
+                return
+        for handler in handlers:
             if handler.thread is None or handler.thread == record.thread:
                 handler.collect(record)
                 return
@@ -333,7 +363,7 @@ def rdkit_messages(echo=None, own_thread: bool = False):
     try:
         yield handler
     finally:
-        _HANDLERS.pop()
+        _HANDLERS.remove(handler)       # its own: another thread's block may be above it
         if _HANDLERS:
             logger.handlers[:] = [_HANDLERS[-1]]
         else:

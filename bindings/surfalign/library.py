@@ -52,9 +52,14 @@ from typing import Iterator, List, Optional
 
 import numpy as np
 
+from .chem import DEFAULT_MAX_ATOMS, too_many_atoms
+
 FORMAT = "surfalign-library"
 FORMAT_VERSION = 1
 SUFFIXES = (".surf",)
+# Molecules prepared (or screened, a task on a cluster) and written at a time: a resumed
+# run loses at most one chunk, and a chunk's surfaces are all a screen holds in memory.
+DEFAULT_CHUNK = 64
 _CONFORMER_FIELDS = ("name", "source", "index", "molecule", "conformer", "molblock",
                      "state", "n_points", "seconds")
 _ERROR_FIELDS = ("source", "index", "name", "message")
@@ -140,8 +145,14 @@ class Library:
         except FileNotFoundError:
             raise LibraryError(f"{self.path}: no such file") from None
         except OSError as e:
+            reason = _h5_reason(e)
+            if isinstance(e, PermissionError) or "lock" in reason.lower():
+                # another process writing it (HDF5 locks a file open for writing), or no
+                # permission: the file may well be a library
+                raise LibraryError(f"{self.path}: cannot open ({reason}; is a `surfalign "
+                                   "prepare` still writing it?)") from None
             raise LibraryError(f"{self.path}: not a surfalign library (not an HDF5 file: "
-                               f"{_h5_reason(e)})") from None
+                               f"{reason})") from None
         try:
             self._check()
         except BaseException:
@@ -469,8 +480,9 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
 
 
 def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
-                    chunk: int = 64, add_hs: bool = True, embed: bool = False,
-                    max_atoms: Optional[int] = None, on_error=None, progress=None,
+                    chunk: int = DEFAULT_CHUNK, add_hs: bool = True, embed: bool = False,
+                    max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, on_error=None,
+                    progress=None,
                     **options) -> dict:
     """Prepares every molecule of `inputs` (molecule files, also .gz) into the library
     `output` (.surf), appending to it if it exists (a resumed run: records it holds are
@@ -480,7 +492,6 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     from . import _engine
     from .chem import count_records, read_molecules
     from .conformers import conformer_groups
-    from .screen import _check_size
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
     opts = library_options(**options)
@@ -494,7 +505,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         done = writer.done()
         for path in inputs:
             source = os.fspath(path)
-            records = (_check_size(r, max_atoms) for r in
+            records = (too_many_atoms(r, max_atoms) for r in
                        read_molecules(source, add_hs=add_hs, embed=embed))
             batch = []
 

@@ -97,7 +97,9 @@ class MultiMolecule:
     prepared: PreparedMolecule = field(repr=False)
     transform: np.ndarray
     score_to_pivot: float       # final score (similarity) onto the pivot at transform
-    score_to_consensus: float   # its mean against the other molecules of its consensus
+    # the mean against the other molecules of its consensus of the final score's surface
+    # term (surface_similarity: Aligner.overlap scores many poses on one reference)
+    score_to_consensus: float
     alignment: Alignment = field(repr=False)
     matched: np.ndarray = field(repr=False)  # (k, 2) int32 (pivot point, its point)
 

@@ -8,8 +8,9 @@
 
 A library molecule is scored by its best alignment over its conformers (consecutive
 records with the same name, or K generated ones: `surfalign.conformers`) and over the
-query's conformers, by the final score `similarity` (surfalign/alignment.hpp's
-surface_overlap; ties keep the library's order). The library is read and worked on a
+query's conformers, by the final score `similarity` (the weighted mean of its surface,
+volume and colour terms, see surfalign/alignment.hpp and `surfalign align --help`; ties
+keep the library's order). The library is read and worked on a
 chunk of molecules at a time, so it is never in memory as a whole: locally each chunk's
 conformers are prepared and aligned on `threads` cores at once (the engine releases the
 GIL), on a Dask cluster (`scheduler=`) each chunk is a task that a worker prepares and
@@ -23,18 +24,19 @@ import itertools
 import os
 import time
 import uuid
-from dataclasses import dataclass, field, fields as dataclass_fields
-from typing import Callable, Iterable, Iterator, List, Optional
+from dataclasses import dataclass, field, fields as dataclass_fields, replace
+from typing import Callable, Iterator, List, Optional
 
 import numpy as np
 
-from .chem import InputError, Molecule, RecordError, rdkit_messages, read_molecules
+from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError, rdkit_messages,
+                   read_molecules, too_many_atoms)
+from .library import DEFAULT_CHUNK
 from .conformers import ConformerGroup, conformer_groups, ensemble
 
 # Molecules per chunk: the unit of reading, of a Dask task and of a flush of the
 # outputs. Big enough that a task's overhead (ms) is small against its work (seconds),
 # small enough that a chunk's prepared surfaces take little memory.
-DEFAULT_CHUNK = 64
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
 
@@ -276,15 +278,19 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
 
     best = {}                   # id(hit) -> (similarity, unit, query, result dict)
     counted = set()
+    failed = {}                 # id(hit) -> the first alignment error, if every one failed
+    aligned = set()             # id(hit) of molecules with at least one alignment that ran
     for ((hit, k, surface, maker), q), (result, seconds) in zip(pairs, outcomes):
         hit.seconds += seconds
-        if (id(hit), k) not in counted:
-            counted.add((id(hit), k))
-            hit.n_conformers += 1
         if isinstance(result, Exception):
             errors.append(RecordError(hit.source, hit.index, hit.name,
                                       f"conformer {k}: {_one_line(result)}"))
+            failed.setdefault(id(hit), f"conformer {k}: {_one_line(result)}")
             continue
+        if (id(hit), k) not in counted:      # conformers aligned, failures not counted
+            counted.add((id(hit), k))
+            hit.n_conformers += 1
+        aligned.add(id(hit))
         if not result:
             continue
         r = result[0]
@@ -299,8 +305,10 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             for f in SCORE_FIELDS:
                 setattr(hit, f, type(getattr(hit, f))(r.get(f, getattr(hit, f))))
             hit.error = ""
-        elif not hit.error and hit.n_conformers:
+        elif not hit.error and id(hit) in aligned:
             hit.error = ""               # aligned, nothing matched: similarity 0
+        elif not hit.error and id(hit) in failed:
+            hit.error = failed[id(hit)]  # every alignment failed: no score, not ranked
         elif not hit.error:
             hit.error = "no conformer could be prepared"
     # the poses of the chunk's best: the best `top` of the whole screen are among them
@@ -400,13 +408,15 @@ def _is_rdkit(obj) -> bool:
     return isinstance(obj, Chem.Mol)
 
 
-def _rdkit_conformers(mol) -> list:
+def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -> list:
     from rdkit import Chem
+    name = mol.GetProp("_Name") if mol.HasProp("_Name") else ""
     ids = [c.GetId() for c in mol.GetConformers()] or [-1]
     out = []
     for cid in ids:
         one = Chem.Mol(mol, False, cid) if cid != -1 else Chem.Mol(mol)
-        out.append(Molecule.from_rdkit(one))
+        m = Molecule.from_rdkit(one, name or default_name)
+        out.append(replace(m, index=index))
     return out
 
 
@@ -428,7 +438,7 @@ def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
                         yield _row_items(rows, order)
                     errors.extend(lib.errors())
                 continue
-            records = (_check_size(r, max_atoms) for r in
+            records = (too_many_atoms(r, max_atoms) for r in
                        read_molecules(path, add_hs=add_hs, embed=embed))
             batch = []
             for group in conformer_groups(records):
@@ -442,12 +452,19 @@ def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
             if batch:
                 yield batch
         return
-    # molecules given in Python: Molecule, RDKit Mol (its conformers) or lists of them
-    groups = conformer_groups(m for x in library for m in
-                              (_rdkit_conformers(x) if _is_rdkit(x) else [x]))
+    # molecules given in Python (a Molecule or an RDKit Mol with its conformers): each
+    # element is one molecule, whatever its name (a list of unnamed Mols would otherwise
+    # all be "molecule_1" and group as conformers of one); index: its place in the list
     batch = []
-    for group in groups:
-        errors.extend(group.errors)
+    for i, x in enumerate(library):
+        try:
+            members = _rdkit_conformers(x, default_name=f"molecule_{i + 1}", index=i) \
+                if _is_rdkit(x) else [replace(x, index=i)]
+        except InputError as e:             # reported; the rest are still screened
+            errors.append(replace(e.error, index=i))
+            continue
+        group = ConformerGroup(name=members[0].name, source=members[0].source, index=i,
+                               molecules=members)
         batch.append(_Item(order=next(order), group=group))
         if len(batch) >= chunk:
             yield batch
@@ -466,14 +483,6 @@ def _row_items(rows, order) -> List[_Item]:
     if current:
         items.append(_Item(order=next(order), rows=current))
     return items
-
-
-def _check_size(record, max_atoms):
-    if max_atoms is None or isinstance(record, RecordError) or record.n_atoms <= max_atoms:
-        return record
-    return RecordError(record.source, record.index, record.name,
-                       f"{record.n_atoms} atoms (hydrogens included), more than the "
-                       f"limit of {max_atoms}")
 
 
 def count_molecules(library) -> Optional[int]:
@@ -507,7 +516,7 @@ class Screen:
     def __init__(self, query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
                  query_conformers: int = 0, threads: int = 0,
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
-                 embed: bool = False, max_atoms: Optional[int] = None, **options):
+                 embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, **options):
         from .align import _check_options, _engine_options, _split_options, prepare_many
         from .library import Library, is_library
         if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
@@ -670,7 +679,7 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     total = count_molecules(library) if progress else None
     done = 0
     for result in run.run():
-        done += len(result.hits)
+        done += sum(h.n_records for h in result.hits)   # total counts records, as the CLI
         if progress:
             progress(done, total)
     return run.result()

@@ -39,7 +39,7 @@ const double kKappa = kappa();
 const double kPairFactor = kAmplitude * kAmplitude * std::pow(M_PI / (2.0 * kKappa), 1.5);
 const double kCut2 = 2.0 * kCutExponent / kKappa;
 
-// e^x for x <= 0 in single precision, a third of std::exp's cost:
+// e^x for x <= 0 in single precision, cheaper than std::exp:
 // 2^(x·log2 e) split into 2^n (the float's exponent bits) and 2^f, |f| <= 1/2, by a
 // degree-5 polynomial (relative error ~2e-7, below what the score or the ascent resolve).
 // kLanes values at once (GCC/Clang vector extensions, which compile to whatever SIMD the

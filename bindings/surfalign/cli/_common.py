@@ -9,7 +9,8 @@ import sys
 import time
 from typing import Optional
 
-from ..chem import Molecule, RecordError, rdkit_messages, read_molecules
+from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, rdkit_messages,  # noqa: F401
+                    read_molecules, too_many_atoms)
 from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, \
     refuse_existing
 
@@ -34,11 +35,6 @@ def positive_float(text: str) -> float:
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a number > 0, got {text}")
     return value
-
-
-# Drug-sized molecules have up to a few hundred atoms with their hydrogens; a protein
-# (thousands) takes seconds per surface and is most likely the wrong file.
-DEFAULT_MAX_ATOMS = 1000
 
 
 def whole_number(minimum: int):
@@ -249,16 +245,6 @@ def record_messages(reporter: "Reporter", molecule: Molecule):
 def error_record(error: RecordError) -> dict:
     return {"source": error.source, "index": error.index, "name": error.name,
             "message": error.message}
-
-
-def too_many_atoms(record, max_atoms: Optional[int]):
-    """The record, or a RecordError when it has more than max_atoms atoms."""
-    if isinstance(record, RecordError) or max_atoms is None or record.n_atoms <= max_atoms:
-        return record
-    return RecordError(record.source, record.index, record.name,
-                       f"{record.n_atoms} atoms (hydrogens included), more than --max-atoms "
-                       f"{max_atoms}: surfalign is made for drug-sized molecules (a protein? "
-                       "raise --max-atoms to take it anyway)")
 
 
 def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool = False,

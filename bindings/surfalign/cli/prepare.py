@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
-from ..library import FORMAT_VERSION, Library, LibraryError, is_library, prepare_library
+from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, Library, LibraryError, is_library,
+                       prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_options, add_threads_option, check_outputs,
                       check_preparation_options, positive_int, whole_number)
@@ -37,7 +38,6 @@ exit status: 0 every record prepared; 1 some records failed (the others are stor
 2 usage error, an output that cannot be written, or no readable record.
 """
 
-DEFAULT_CHUNK = 64
 
 
 def add_parser(subparsers, common: argparse.ArgumentParser) -> None:

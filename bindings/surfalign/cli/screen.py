@@ -7,24 +7,26 @@ import csv
 import os
 import signal
 import sys
+import zlib
 
 from ..align import prepare_defaults
 from ..chem import InputError
 from ..files import AtomicFile
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
-                      add_spacing_option, add_surface_options, check_outputs,
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
+                      add_reading_options, add_spacing_option, add_surface_options, check_outputs,
                       check_preparation_options, one_line, positive_int, whole_number)
 from .align import add_matching_options, engine_options
 
 DESCRIPTION = """\
 Aligns every molecule of LIBRARY onto QUERY and ranks the library by the final score
-(similarity = I / (A_query + A_molecule − I), the shared surface area over the union;
-see `surfalign align --help`). A molecule is scored by its best alignment over its
-conformers (consecutive records with the same name, as OMEGA writes them, or K
-generated with --conformers) and over the query's conformers (the records of the
-query's first molecule, or K generated with --query-conformers).
+(similarity: the weighted mean of its shared-surface, atom-volume and feature-colour
+terms, each in [0, 1]; the formula is in `surfalign align --help`). A molecule is
+scored by its best alignment over its conformers (consecutive records with the same
+name, as OMEGA writes them, or K generated with --conformers) and over the query's
+conformers (the records of the query's first molecule, or K generated with
+--query-conformers).
 
 LIBRARY: molecule files (.sdf .mol2 .smi, each also .gz) or prepared libraries
 (.surf from `surfalign prepare`, which then only need aligning). The library is read
@@ -197,6 +199,7 @@ def run(args) -> int:
     stream = _Partial(partial) if partial else None
     done = shown = 0
     interrupted = 0
+    broken = None                   # the error that stopped the run part way, if any
     try:
         for chunk in screen.run():
             for error in screen._read_errors[shown:]:
@@ -212,20 +215,24 @@ def run(args) -> int:
                                   if chunk.hits else "")
     except KeyboardInterrupt as e:      # Ctrl-C, or SIGTERM (the CLI's Terminated)
         interrupted = 128 + signal.SIGTERM if type(e).__name__ == "Terminated" else 130
-    except (LibraryError, RuntimeError, OSError) as e:
-        if stream:
-            stream.file.close()
-        raise UsageError(one_line(e)) from None
+    except (LibraryError, RuntimeError, OSError, zlib.error) as e:
+        # a library that breaks part way (a damaged .surf or .gz, a lost cluster): said
+        # in one line, and what was done is still ranked and written, as after Ctrl-C
+        broken = one_line(e)
     finally:
         reporter.done()
     for error in screen._read_errors[shown:]:
         reporter.error(error)
     result = screen.result()
+    if broken:
+        print(f"surfalign screen: error: {broken}", file=sys.stderr)
     if not result.hits:
         if stream:
             stream.remove()
-        raise UsageError(f"no readable library molecule ({len(result.errors)} errors "
-                         "above): nothing written")
+        if interrupted:
+            return interrupted
+        raise UsageError(f"{broken or 'no readable library molecule'} "
+                         f"({len(result.errors)} errors above): nothing written")
     try:
         written = _write_outputs(args, result)
     except OSError as e:
@@ -238,6 +245,10 @@ def run(args) -> int:
         print(f"surfalign screen: interrupted after {len(result.hits)} library molecules; "
               "the outputs hold those, ranked", file=sys.stderr)
         return interrupted
+    if broken:
+        print(f"surfalign screen: stopped after {len(result.hits)} library molecules; the "
+              "outputs hold those, ranked", file=sys.stderr)
+        return EXIT_USAGE
     failed = sum(1 for h in result.hits if h.rank is None)
     return EXIT_SOME_FAILED if result.errors or failed else EXIT_OK
 

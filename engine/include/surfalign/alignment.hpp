@@ -269,7 +269,7 @@ class Aligner {
   Alignment match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const;
   // Matching and refit iterated from the given transform on all points.
   Alignment refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const;
-  // The final score of the probe under each transform (surface_overlap() on this
+  // The surface term of the final score under each transform (surface_overlap() on this
   // reference's surface, built once): many candidate poses of one probe, as the multiple
   // alignment weighs them. Throws std::invalid_argument when the reference has no
   // surface atoms.
