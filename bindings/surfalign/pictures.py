@@ -436,7 +436,13 @@ def write_alignment_png(path: str, alignments, *, width: int = 1800,
                         supersample: int = 2) -> None:
     """Writes `alignment_figure` as a PNG `width` pixels wide, atomically (drawn at
     `supersample` times the resolution and reduced with Lanczos)."""
-    fig = alignment_figure(alignments, width=width * supersample, dpi=100 * supersample)
+    _save_png(path, alignment_figure(alignments, width=width * supersample,
+                                     dpi=100 * supersample), supersample)
+
+
+def _save_png(path: str, fig, supersample: int) -> None:
+    """A figure drawn at `supersample` times the resolution, reduced with Lanczos and
+    written as a PNG atomically."""
     fig.canvas.draw()
     image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
     if supersample > 1:
@@ -512,11 +518,5 @@ MAX_OVERLAY = 60         # molecules drawn as sticks in the overlay panel
 
 def write_multi_png(path: str, result, *, width: int = 1800, supersample: int = 2) -> None:
     """Writes `multi_figure` as a PNG `width` pixels wide, atomically."""
-    fig = multi_figure(result, width=width * supersample, dpi=100 * supersample)
-    fig.canvas.draw()
-    image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB")
-    if supersample > 1:
-        image = image.resize((image.width // supersample, image.height // supersample),
-                             Image.LANCZOS)
-    with atomic_path(path) as tmp:
-        image.save(tmp, format="PNG", optimize=True)
+    _save_png(path, multi_figure(result, width=width * supersample, dpi=100 * supersample),
+              supersample)

@@ -44,9 +44,10 @@ aligned.sdf holds every molecule in the common frame, in input order, with the S
 properties surfalign_pivot (the pivot's name), surfalign_score_to_pivot and
 surfalign_score_to_consensus (the final score, similarity in [0, 1], onto the pivot;
 the mean of its shared-surface term against the others) and surfalign_region_atoms
-(1-based indices of the atoms under the common regions). multi.json: {"pivot", "molecules": [{"name", "source",
-"index", "transform", "score_to_pivot", "score_to_consensus"}], "regions":
-[{"pivot_points", "support", "members"}], "errors", "parameters"}; transform is the 4x4
+(1-based indices of the atoms under the common regions). multi.json: {"pivot",
+"molecules": [{"name", "source", "index", "transform", "score_to_pivot",
+"score_to_consensus"}], "regions": [{"pivot_points", "support", "members"}], "errors",
+"parameters"}; transform is the 4x4
 applied to the molecule's input coordinates, a region's support is per pivot point the
 fraction of the molecules on it, and members lists per molecule ("molecule": its
 position in "molecules") its points on the region and the atoms under them (0-based).
