@@ -228,10 +228,9 @@ void add_alignment(nb::module_& m) {
       },
       nb::arg("reference"), nb::arg("probe"), nb::arg("transform"), nb::arg("options"),
       "The surface terms of the final score of the probe moved by transform (4, 4): areas\n"
-      "(Å²), the probe's area "
-      "on the reference's surface, the shared area, similarity (symmetric) and tversky\n"
-      "(probe-weighted); the formula is in surfalign/alignment.hpp. The reference needs\n"
-      "ses_atoms.");
+      "(Å²), the probe's area on the reference's surface, the shared area, similarity\n"
+      "(symmetric) and tversky (probe-weighted); the formula is in surfalign/alignment.hpp.\n"
+      "The reference needs ses_atoms.");
 
   m.def(
       "volume_overlap",

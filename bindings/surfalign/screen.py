@@ -430,32 +430,34 @@ def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
     if isinstance(library, (str, os.PathLike)):
         library = [library]
     library = list(library)
-    if library and all(isinstance(p, (str, os.PathLike)) for p in library):
-        for path in library:
-            if is_library(path):
-                with Library(path) as lib:
-                    for rows in lib.chunks(chunk):
-                        yield _row_items(rows, order)
-                    errors.extend(lib.errors())
-                continue
+    if not (library and all(isinstance(p, (str, os.PathLike)) for p in library)):
+        yield from _chunks(_python_groups(library, errors), chunk, order)
+        return
+    for path in library:
+        if is_library(path):
+            with Library(path) as lib:
+                for rows in lib.chunks(chunk):
+                    yield _row_items(rows, order)
+                errors.extend(lib.errors())
+        else:
             records = (too_many_atoms(r, max_atoms) for r in
                        read_molecules(path, add_hs=add_hs, embed=embed))
-            batch = []
-            for group in conformer_groups(records):
-                errors.extend(group.errors)
-                if not group.molecules and all(e.index is None for e in group.errors):
-                    continue
-                batch.append(_Item(order=next(order), group=group))
-                if len(batch) >= chunk:
-                    yield batch
-                    batch = []
-            if batch:
-                yield batch
-        return
-    # molecules given in Python (a Molecule or an RDKit Mol with its conformers): each
-    # element is one molecule, whatever its name (a list of unnamed Mols would otherwise
-    # all be "molecule_1" and group as conformers of one); index: its place in the list
-    batch = []
+            yield from _chunks(_file_groups(records, errors), chunk, order)
+
+
+def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:
+    """The molecules of a molecule file (consecutive records with one name); every
+    read error goes to errors, a group with nothing readable is left out."""
+    for group in conformer_groups(records):
+        errors.extend(group.errors)
+        if group.molecules or any(e.index is not None for e in group.errors):
+            yield group
+
+
+def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
+    """Molecules given in Python (a Molecule, or an RDKit Mol with its conformers): each
+    element is one molecule, whatever its name (a list of unnamed Mols would otherwise
+    all be "molecule_1" and group as conformers of one); index: its place in the list."""
     for i, x in enumerate(library):
         try:
             members = _rdkit_conformers(x, default_name=f"molecule_{i + 1}", index=i) \
@@ -463,8 +465,13 @@ def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
         except InputError as e:             # reported; the rest are still screened
             errors.append(replace(e.error, index=i))
             continue
-        group = ConformerGroup(name=members[0].name, source=members[0].source, index=i,
-                               molecules=members)
+        yield ConformerGroup(name=members[0].name, source=members[0].source, index=i,
+                             molecules=members)
+
+
+def _chunks(groups, chunk: int, order) -> Iterator[List[_Item]]:
+    batch = []
+    for group in groups:
         batch.append(_Item(order=next(order), group=group))
         if len(batch) >= chunk:
             yield batch

@@ -624,12 +624,20 @@ std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference, const 
   return Aligner(reference, options).align(probe);
 }
 
-SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
-                               const Eigen::Matrix4d& transform, const AlignOptions& options) {
+namespace {
+// The checks of a one-shot score of a given pose (surface_overlap, volume_overlap).
+void validate_pose(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                   const Eigen::Matrix4d& transform, const AlignOptions& options) {
   validate(options);
   validate(reference, "the reference");
   validate(probe, "the probe");
   if (!transform.allFinite()) bad("the transform is not finite");
+}
+}  // namespace
+
+SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
+                               const Eigen::Matrix4d& transform, const AlignOptions& options) {
+  validate_pose(reference, probe, transform, options);
   if (reference.ses_atoms.empty()) bad("the reference has no surface atoms (ses_atoms) to score on");
   const detail::ExactSurface r = detail::exact_surface(reference, options, true),
                              p = detail::exact_surface(probe, options, false);
@@ -638,10 +646,7 @@ SurfaceOverlap surface_overlap(const SurfaceDescriptor& reference, const Surface
 
 VolumeOverlap volume_overlap(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                              const Eigen::Matrix4d& transform, const AlignOptions& options) {
-  validate(options);
-  validate(reference, "the reference");
-  validate(probe, "the probe");
-  if (!transform.allFinite()) bad("the transform is not finite");
+  validate_pose(reference, probe, transform, options);
   const detail::GaussianMolecule r = detail::gaussian_molecule(reference, detail::exact_surface(reference, options, false)),
                                  p = detail::gaussian_molecule(probe, detail::exact_surface(probe, options, false));
   return detail::volume_terms(r, p, detail::gaussian_overlap(r, p, Rigid::from_matrix(transform), false),
