@@ -13,8 +13,9 @@ actives_final.mol2.gz and decoys_final.mol2.gz). Records with one name are one m
          (shape + colour) / 2 as bench_align.py does).
   K = 10: 10 seeded ETKDG conformers (surfalign.conformers, RMSD-pruned at 0.5 Å) of each
          molecule's first record, written once to an SDF that every tool reads: all
-         actives and a seeded sample of --k10-decoys decoy molecules (the full set is
-         ~1.5 h of preparation on this machine; the script says which it ran).
+         actives and a seeded sample of --k10-decoys decoy molecules; or, --k10-all,
+         every molecule, prepared by `surfalign prepare --conformers 10` from the DUD-E
+         files and every tool given the conformers stored in that library.
 
 Work files (prepared libraries, conformer SDF) go to --work (default build/bench_screen)
 and are reused: `surfalign prepare` continues a library it finds. Figures: ROC AUC,
@@ -114,10 +115,17 @@ def k10_sdf(work: Path, n_decoys: int, seed: int, k: int) -> tuple:
     writer = Chem.SDWriter(str(tmp))
     t0 = time.perf_counter()
     n_conf = 0
+    failed = []                 # no conformer: left out for every tool alike
     for label, g in chosen:
         if not g.molecules:
             continue
-        for conf in generate_conformers(g.molecules[0], k):
+        try:
+            conformers = generate_conformers(g.molecules[0], k)
+        except surfalign.InputError as error:
+            say(f"left out: {error}")
+            failed.append(g.name)
+            continue
+        for conf in conformers:
             mol = Chem.Mol(conf.mol)
             mol.SetProp("_Name", g.name)
             writer.write(mol)
@@ -126,6 +134,7 @@ def k10_sdf(work: Path, n_decoys: int, seed: int, k: int) -> tuple:
     os.replace(tmp, path)
     meta.write_text(json.dumps({"actives": [g.name for g in actives], "n_decoys": len(pick),
                                 "n_decoys_all": len(decoys), "conformers": n_conf,
+                                "not_embedded": failed,
                                 "seconds_generate": time.perf_counter() - t0}))
     return path, {g.name for g in actives}, len(pick), len(decoys)
 
@@ -483,6 +492,10 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--k10-decoys", type=int, default=250,
                    help="decoy molecules sampled for K = 10 (0: skip K = 10)")
+    p.add_argument("--k10-all", action="store_true",
+                   help="K = 10 for every molecule: `surfalign prepare --conformers 10` of "
+                        "the DUD-E files, whose stored conformers every tool is given "
+                        "(instead of the --k10-decoys sample)")
     p.add_argument("--seed", type=int, default=20261218)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--throughput-n", type=int, default=400)
@@ -521,7 +534,15 @@ def main(argv=None):
     if "k1" not in skip:
         record["enrichment_k1"] = enrichment_run("K = 1 (DUD-E's records)", k1, is_active_k1,
                                                  args.threads)
-    if args.k10_decoys and "k10" not in skip:
+    if args.k10_all and "k10" not in skip:
+        k10 = work / "dude_k10_all.surf"
+        say(f"\n== surfalign prepare --conformers 10 (every molecule) -> {k10}")
+        record["prepare_k10"] = prepare(work, [ACTIVES, DECOYS], k10.name, args.threads,
+                                        ("--conformers", "10"))
+        record["prepare_k10"].update(prepare_cost(k10))
+        record["enrichment_k10"] = enrichment_run("K = 10, every molecule", k10,
+                                                  is_active_k1, args.threads)
+    elif args.k10_decoys and "k10" not in skip:
         sdf, active_names, n_dec, n_dec_all = k10_sdf(work, args.k10_decoys, args.seed, 10)
         k10 = work / f"{sdf.stem}.surf"
         say(f"\n== surfalign prepare (K = 10 ETKDG conformers of all actives and {n_dec} of "

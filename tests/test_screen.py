@@ -214,6 +214,31 @@ def test_generate_conformers_seeded_and_pruned():
     assert all(c.name == "hexyl" and c.embedded for c in a)
 
 
+# A DUD-E fabp4 decoy (ZINC55392567): a cage whose stereocentres no geometry satisfies;
+# ETKDG retried it for hours and `surfalign prepare --conformers 10` of the set never
+# finished.
+UNEMBEDDABLE_CAGE = ("C#C[C@@]1([O-])[C@@H]2[C@]34[C@H]1[C@@H](c1ccccc1)N(CN([C@H]2c1ccccc1)"
+                     "[C@@H]3c1ccccc1)[C@@H]4c1ccccc1")
+
+
+def test_conformers_of_an_unembeddable_cage_stop_at_the_time_bound(monkeypatch):
+    from surfalign import chem
+    monkeypatch.setattr(chem, "EMBED_TIMEOUT", 2.0)
+    mol = Chem.MolFromSmiles(UNEMBEDDABLE_CAGE)
+    AllChem.Compute2DCoords(mol)
+    conf = mol.GetConformer()           # a record's own coordinates: not flat, never used
+    for i in range(mol.GetNumAtoms()):
+        p = conf.GetAtomPosition(i)
+        conf.SetAtomPosition(i, (p.x, p.y, 0.1 * (i % 3)))
+    molecule = surfalign.Molecule.from_rdkit(mol, "ZINC55392567", add_hs=False)
+    try:
+        conformers = generate_conformers(molecule, 10)
+    except surfalign.InputError as error:
+        assert "within 2 s" in str(error) and "ZINC55392567" in str(error)
+    else:                       # what was found within the bound is kept
+        assert 1 <= len(conformers) <= 10
+
+
 def test_gz_input_reads_as_plain(files, tmp_path):
     for name in ("library.sdf",):
         plain = files["library"]

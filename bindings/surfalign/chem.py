@@ -17,9 +17,10 @@ import math
 import os
 import re
 import threading
+import time
 import zlib
 from dataclasses import dataclass
-from typing import Iterator, Optional, Union
+from typing import Iterator, List, Optional, Tuple, Union
 
 import numpy as np
 from rdkit import Chem, rdBase
@@ -38,6 +39,12 @@ FORMATS = {
 }
 
 EMBED_SEED = 0xF00D          # ETKDG seed: the same SMILES always gives the same conformer
+# s, wall-clock bound of one molecule's ETKDG embedding, both tries together. Some
+# library molecules carry stereochemistry no geometry satisfies (a caged DUD-E decoy
+# retried for hours); a drug-sized molecule embeds ten conformers in well under a
+# second, so only such hopeless cases reach the bound. Those then keep what was found
+# by then, which depends on the machine's speed; every other molecule stays seeded.
+EMBED_TIMEOUT = 30.0
 MIN_ATOM_DISTANCE = 0.1      # Å; closer atoms are taken to be duplicates
 # Records with more atoms (hydrogens included) are refused unless the caller raises the
 # limit: surfalign is made for drug-sized molecules, and a protein given by mistake would
@@ -704,22 +711,45 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
 
 # RDKit Mol -> Molecule ---------------------------------------------------------------
 
+def embed_conformers(molh: Chem.Mol, k: int, log: Optional[RDKitMessages] = None, *,
+                     seed: int = EMBED_SEED, prune_rmsd: float = 0.0,
+                     threads: int = 1) -> Tuple[List[int], bool]:
+    """Up to k seeded ETKDGv3 conformers of a molecule with its hydrogens: the one
+    embedding rule of the SMILES reader and of conformer generation. A failed embedding
+    is tried again from random coordinates; both tries share EMBED_TIMEOUT. log: the
+    RDKit messages being collected, to see a Ctrl-C RDKit caught (interruptible).
+    threads: RDKit's embedding threads (the conformers are the same for any number).
+    Returns (RDKit conformer ids, none when ETKDG could not embed it; whether the time
+    bound was reached)."""
+    params = AllChem.ETKDGv3()
+    params.randomSeed = seed
+    params.pruneRmsThresh = prune_rmsd
+    params.numThreads = max(1, int(threads))
+    started = time.monotonic()
+    ids: List[int] = []
+    for random_coords in (False, True):
+        left = EMBED_TIMEOUT - (time.monotonic() - started)
+        if left <= 0:
+            break
+        params.useRandomCoords = random_coords
+        if hasattr(params, "timeout"):      # RDKit 2024.09 and later
+            params.timeout = max(1, int(math.ceil(left)))
+        with interruptible(log) if log is not None else contextlib.nullcontext():
+            # a try stopped by the bound gives the id -1
+            ids = [i for i in AllChem.EmbedMultipleConfs(molh, numConfs=k, params=params)
+                   if i >= 0]
+        if ids:
+            break
+    return ids, time.monotonic() - started >= EMBED_TIMEOUT
+
+
 def _embed(mol: Chem.Mol, keep_added_hydrogens: bool, log: Optional[RDKitMessages] = None):
     """ETKDG conformer, built with hydrogens (needed for a sensible geometry); those it
-    added are removed again when the user asked for the molecule as it is. log: the
-    RDKit messages being collected, to see a Ctrl-C RDKit caught (interruptible).
-    Returns (mol, number of hydrogens added) or (None, 0)."""
+    added are removed again when the user asked for the molecule as it is. Returns
+    (mol, number of hydrogens added) or (None, 0)."""
     n = mol.GetNumAtoms()
     molh = Chem.AddHs(mol)
-    params = AllChem.ETKDGv3()
-    params.randomSeed = EMBED_SEED
-    with interruptible(log) if log is not None else contextlib.nullcontext():
-        failed = AllChem.EmbedMolecule(molh, params) < 0
-    if failed:
-        params.useRandomCoords = True
-        with interruptible(log) if log is not None else contextlib.nullcontext():
-            failed = AllChem.EmbedMolecule(molh, params) < 0
-    if failed:
+    if not embed_conformers(molh, 1, log)[0]:
         return None, 0
     if keep_added_hydrogens:
         return molh, molh.GetNumAtoms() - n

@@ -9,7 +9,9 @@ conformer.
 Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
 molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
 superposition): two conformers closer than PRUNE_RMSD are one, so a rigid molecule has
-fewer than K. The conformers replace the record's own coordinates.
+fewer than K. The conformers replace the record's own coordinates. One molecule's
+embedding is bounded in time (chem.EMBED_TIMEOUT): a molecule whose stereochemistry no
+geometry satisfies is reported as a bad record instead of being retried for hours.
 
     from surfalign.conformers import conformer_groups, generate_conformers
     for group in conformer_groups(surfalign.read_molecules("library.sdf")):
@@ -22,8 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator, List
 
-from .chem import (EMBED_SEED, InputError, Molecule, RecordError, interruptible,
-                   rdkit_messages)
+from . import chem
+from .chem import EMBED_SEED, InputError, Molecule, RecordError, embed_conformers, rdkit_messages
 
 # Å, heavy-atom RMSD below which two generated conformers count as one (ETKDG's
 # pruneRmsThresh; 0.5 Å is the usual choice of conformer generators for shape screens:
@@ -72,14 +74,14 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
 
 
 def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
-                        prune_rmsd: float = PRUNE_RMSD) -> List[Molecule]:
+                        prune_rmsd: float = PRUNE_RMSD, threads: int = 1) -> List[Molecule]:
     """Up to k conformers of a molecule read from an RDKit format (seeded ETKDGv3,
     RMSD-pruned, see the module's text), each a Molecule with the record's name, source
     and index. Hydrogens the molecule does not have are used for the geometry and
     removed again. Raises InputError when the molecule has no bonds to embed (PQR,
-    XYZR) or ETKDG cannot embed it."""
+    XYZR) or ETKDG cannot embed it (within chem.EMBED_TIMEOUT seconds). threads: RDKit
+    embeds the conformers on that many threads; they are the same for any number."""
     from rdkit import Chem
-    from rdkit.Chem import AllChem
     if k < 1:
         raise ValueError(f"the number of conformers must be at least 1, got {k}")
     if molecule.mol is None:
@@ -89,20 +91,14 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     mol = Chem.Mol(molecule.mol)
     n = mol.GetNumAtoms()
     molh = Chem.AddHs(mol, addCoords=True)
-    params = AllChem.ETKDGv3()
-    params.randomSeed = seed
-    params.pruneRmsThresh = prune_rmsd
     with rdkit_messages() as log:
-        with interruptible(log):
-            ids = list(AllChem.EmbedMultipleConfs(molh, numConfs=k, params=params))
-        if not ids:
-            params.useRandomCoords = True
-            with interruptible(log):
-                ids = list(AllChem.EmbedMultipleConfs(molh, numConfs=k, params=params))
+        ids, timed_out = embed_conformers(molh, k, log, seed=seed, prune_rmsd=prune_rmsd,
+                                           threads=threads)
     if not ids:
+        why = f"none within {chem.EMBED_TIMEOUT:g} s" if timed_out else \
+            log.first("embedding failed")
         raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
-                                     "ETKDG could not build conformers "
-                                     f"({log.first('embedding failed')})"))
+                                     f"ETKDG could not build conformers ({why})"))
     if molh.GetNumAtoms() > n:          # AddHs appends: drop the ones it added
         editable = Chem.RWMol(molh)
         for idx in range(molh.GetNumAtoms() - 1, n - 1, -1):
@@ -118,12 +114,12 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     return out
 
 
-def ensemble(group: ConformerGroup, k: int = 0) -> List[Molecule]:
+def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecule]:
     """The conformers a molecule is scored by: its records' (k = 0) or k generated from
-    its first record (generate_conformers)."""
+    its first record (generate_conformers, on `threads` threads)."""
     if k <= 0 or not group.molecules:
         return list(group.molecules)
-    return generate_conformers(group.molecules[0], k)
+    return generate_conformers(group.molecules[0], k, threads=threads)
 
 
 __all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",

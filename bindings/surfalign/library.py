@@ -433,15 +433,17 @@ def _molblock(molecule) -> str:
 def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tuple:
     """Prepares whole molecules (ConformerGroup list): their records' conformers, or
     `conformers` generated from each. Returns (LibraryRow list, RecordError list)."""
+    from . import _engine
     from .align import prepare_many
     from .chem import InputError, RecordError, rdkit_messages
     from .conformers import ensemble
     errors, todo = [], []
+    embed_threads = _engine.thread_count(threads)
     for group in groups:
         errors.extend(group.errors)
         try:
             with rdkit_messages():
-                members = ensemble(group, conformers)
+                members = ensemble(group, conformers, embed_threads)
         except (InputError, ValueError, RuntimeError) as e:
             errors.append(e.error if isinstance(e, InputError) else
                           RecordError(group.source, group.index, group.name, str(e)))

@@ -230,7 +230,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             continue
         try:           # the group's read errors were said when it was read
             with rdkit_messages():
-                conformers = ensemble(item.group, settings.conformers)
+                conformers = ensemble(item.group, settings.conformers, threads)
         except (InputError, ValueError, RuntimeError) as e:
             errors.append(_record_error(item, e))
             hit.error = _one_line(e)
