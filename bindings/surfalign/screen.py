@@ -10,7 +10,8 @@ A library molecule is scored by its best alignment over its conformers (consecut
 records with the same name, or K generated ones: `surfalign.conformers`) and over the
 query's conformers, by the final score `similarity` (the weighted mean of its surface,
 volume and colour terms, see surfalign/alignment.hpp and `surfalign align --help`; ties
-keep the library's order). The library is read and worked on a
+keep the library's order), or by its probe-weighted form `tversky` with the matching
+option rank_by_tversky (a fragment library against a larger query). The library is read and worked on a
 chunk of molecules at a time, so it is never in memory as a whole: locally each chunk's
 conformers are prepared and aligned on `threads` cores at once (the engine releases the
 GIL), on a Dask cluster (`scheduler=`) each chunk is a task that a worker prepares and
@@ -58,7 +59,7 @@ class Hit:
     n_conformers: int = 0       # conformers prepared and aligned
     conformer: int = -1         # the best one's number within the molecule, from 0
     query_conformer: int = -1   # the query conformer it was best on
-    similarity: float = 0.0     # the final score (ranks the library)
+    similarity: float = 0.0     # the final score (ranks the library, unless ranked_by)
     tversky: float = 0.0
     score: float = 0.0          # the paper's score of that pose
     rmsd: float = float("nan")
@@ -71,6 +72,8 @@ class Hit:
     error: str = ""             # why it has no score (every conformer failed)
     rank: Optional[int] = None  # 1 = best; None for a molecule that failed
     pose: Optional[str] = field(default=None, repr=False)  # SD record, for the top ones
+    # the score field that ranks: "similarity", or "tversky" with rank_by_tversky
+    ranked_by: str = field(default="similarity", repr=False)
 
     @property
     def aligned(self) -> bool:
@@ -92,8 +95,13 @@ class Hit:
                     return mol
         return None
 
+    @property
+    def rank_score(self) -> float:
+        """The score the library is ranked by (similarity, or tversky)."""
+        return getattr(self, self.ranked_by)
+
     def sort_key(self) -> tuple:
-        return (-self.similarity, self.order)
+        return (-self.rank_score, self.order)
 
     def csv_row(self) -> list:
         def number(v, digits):
@@ -109,7 +117,7 @@ class Hit:
 
     def to_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in dataclass_fields(self)
-             if f.name not in ("pose", "n_records")}
+             if f.name not in ("pose", "n_records", "ranked_by")}
         return d
 
 
@@ -208,7 +216,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
                  pose_above: float = -1.0) -> ChunkResult:
     """Prepares (or reads) and aligns one chunk of library molecules onto the query's
     conformers; the unit of work of a local run and of a Dask task. Poses are written
-    for the chunk's best `settings.top` whose similarity is above pose_above (the
+    for the chunk's best `settings.top` whose rank score is above pose_above (the
     screen's top so far: a molecule below it cannot be among the poses kept)."""
     from concurrent.futures import ThreadPoolExecutor
     from . import _engine
@@ -217,12 +225,14 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
     if isinstance(query, _Query):
         query = query.conformers
     aligners = _aligners(query, settings)
+    ranked_by = rank_field(settings.matching)
     threads = _engine.thread_count(settings.threads)
     hits, errors = [], []
     units = []                  # (hit, conformer number, descriptor holder, pose maker)
     for item in items:
         hit = Hit(order=item.order, name=item.name, source=item.source, index=item.index,
-                  n_records=item.group.n_records if item.group is not None else 1)
+                  n_records=item.group.n_records if item.group is not None else 1,
+                  ranked_by=ranked_by)
         hits.append(hit)
         if item.rows is not None:
             for row in item.rows:
@@ -276,7 +286,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         outcomes = [align(p) for p in pairs]
     t_align = time.perf_counter() - t_align
 
-    best = {}                   # id(hit) -> (similarity, unit, query, result dict)
+    best = {}                   # id(hit) -> (rank score, unit, query, result dict)
     counted = set()
     failed = {}                 # id(hit) -> the first alignment error, if every one failed
     aligned = set()             # id(hit) of molecules with at least one alignment that ran
@@ -294,7 +304,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         if not result:
             continue
         r = result[0]
-        s = float(r.get("similarity", 0.0))
+        s = float(r.get(ranked_by, 0.0))
         old = best.get(id(hit))
         if old is None or s > old[0]:       # ties: the first conformer, query conformer
             best[id(hit)] = (s, (hit, k, surface, maker), q, r)
@@ -313,7 +323,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             hit.error = "no conformer could be prepared"
     # the poses of the chunk's best: the best `top` of the whole screen are among them
     for hit in heapq.nsmallest(settings.top, [h for h in hits if id(h) in best
-                                              and h.similarity > pose_above],
+                                              and h.rank_score > pose_above],
                                key=Hit.sort_key):
         _, (_, k, surface, maker), q, r = best[id(hit)]
         try:
@@ -323,6 +333,14 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
                                       f"cannot write its pose: {_one_line(e)}"))
     return ChunkResult(hits=hits, errors=errors, n_conformers=len(units),
                        seconds=time.perf_counter() - t_start, seconds_align=t_align)
+
+
+def rank_field(matching: dict) -> str:
+    """The score field that ranks poses and library molecules under these matching
+    options: the engine's rank_by_tversky (surfalign/alignment.hpp) decides."""
+    from .align import align_defaults
+    return "tversky" if matching.get("rank_by_tversky", align_defaults()["rank_by_tversky"]) \
+        else "similarity"
 
 
 def _surface_of(row):
@@ -581,7 +599,7 @@ class Screen:
         self.hits: List[Hit] = []
         self.errors: List[RecordError] = []
         self._read_errors: List[RecordError] = []
-        self._poses: list = []          # heap of the best `top`: (-similarity... )
+        self._poses: list = []          # heap of the best `top`: ((rank score, -order), ...)
         self.seconds = 0.0
         self.complete = False
         self.n_conformers = 0
@@ -609,7 +627,7 @@ class Screen:
             self.seconds += time.perf_counter() - t0
 
     def pose_above(self) -> float:
-        """The similarity a molecule must beat for its pose to be kept: that of the
+        """The rank score a molecule must beat for its pose to be kept: that of the
         top-th best so far (ties keep the earlier molecule), -1 until there are top."""
         if self.top and len(self._poses) >= self.top:
             return self._poses[0][0][0]
@@ -620,7 +638,7 @@ class Screen:
         self.errors.extend(result.errors)
         for hit in result.hits:
             if hit.pose is not None:
-                key = (hit.similarity, -hit.order)
+                key = (hit.rank_score, -hit.order)
                 if len(self._poses) < self.top:
                     heapq.heappush(self._poses, (key, hit.order, hit))
                 elif key > self._poses[0][0]:
@@ -631,7 +649,8 @@ class Screen:
             self.hits.append(hit)
 
     def result(self) -> ScreenResult:
-        """The hits ranked by similarity (ties: library order); failed molecules last,
+        """The hits ranked by similarity, or tversky (rank_by_tversky; ties: library
+        order); failed molecules last,
         without a rank."""
         scored = sorted((h for h in self.hits if h.n_conformers or not h.error),
                         key=Hit.sort_key)
@@ -665,7 +684,8 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
            query_conformers: int = 0, threads: int = 0, scheduler=None,
            chunk: int = DEFAULT_CHUNK, progress: Optional[Callable] = None,
            **options) -> ScreenResult:
-    """Every molecule of `library` aligned onto `query` and ranked by similarity.
+    """Every molecule of `library` aligned onto `query` and ranked by similarity (by
+    tversky with rank_by_tversky=True: a fragment library against a larger query).
 
     query: a molecule file (its first molecule, with its conformers: records after the
     first with the same name), a Molecule, an RDKit Mol (each of its conformers), a

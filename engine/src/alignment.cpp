@@ -98,6 +98,8 @@ struct Solution {
   VolumeOverlap volume;
   int volume_steps = 0;
   double similarity = 0.0, tversky = 0.0;  // the final score
+  // The form that ranks (AlignOptions::rank_by_tversky).
+  double rank_score(const AlignOptions& o) const { return o.rank_by_tversky ? tversky : similarity; }
 };
 
 // The final score: the three similarities (Tversky forms) weighted by their options.
@@ -437,9 +439,10 @@ struct Aligner::Impl {
   // Keeps solutions in order (of the final score, then the matching's), dropping any
   // within distinct_rmsd of one kept, up to n.
   static std::vector<Solution> distinct(std::vector<Solution>&& sols, const PoseDistance& pose,
-                                        double rmsd, size_t n) {
-    std::stable_sort(sols.begin(), sols.end(), [](const Solution& a, const Solution& b) {
-      if (a.similarity != b.similarity) return a.similarity > b.similarity;
+                                        double rmsd, size_t n, const AlignOptions& o) {
+    std::stable_sort(sols.begin(), sols.end(), [&o](const Solution& a, const Solution& b) {
+      const double x = a.rank_score(o), y = b.rank_score(o);
+      if (x != y) return x > y;
       return a.match.score > b.match.score;
     });
     std::vector<Solution> out;
@@ -536,7 +539,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
     rough.push_back(std::move(sol));
   }
   const size_t n_refine = static_cast<size_t>(std::max(o.refine_starts, o.top_k));
-  std::vector<Solution> fine = Impl::distinct(std::move(rough), pose, o.distinct_rmsd, n_refine);
+  std::vector<Solution> fine = Impl::distinct(std::move(rough), pose, o.distinct_rmsd, n_refine, o);
   double best_fine = 0.0;
   for (Solution& sol : fine) {
     Match m = pr.matcher.iterate(sol.match.T, nullptr, pr.n_full, o.max_iterations,
@@ -545,7 +548,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
     sol.iterations += m.iterations;
     sol.match = std::move(m);
   }
-  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, n_refine);
+  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, n_refine, o);
   if (o.exact_matching) {
     // the greedy solutions polished with exact matchings: what greedy costs, measured
     pr.matcher.set_exact(true);
@@ -566,7 +569,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
       Solution climbed;
       if (I.climb(pr, fine[i], &climbed)) fine.push_back(std::move(climbed));
     }
-  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k));
+  fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k), o);
   std::vector<Alignment> out;
   out.reserve(fine.size());
   for (Solution& sol : fine)
@@ -598,7 +601,8 @@ Alignment Aligner::refine(const SurfaceDescriptor& probe, const Eigen::Matrix4d&
   sol.iterations = sol.match.iterations;
   impl_->finish(pr, &sol, true);
   Solution climbed;
-  if (impl_->climb(pr, sol, &climbed) && climbed.similarity > sol.similarity) sol = std::move(climbed);
+  if (impl_->climb(pr, sol, &climbed) && climbed.rank_score(impl_->o) > sol.rank_score(impl_->o))
+    sol = std::move(climbed);
   return to_alignment(std::move(sol.match), -1, "given", sol.iterations, sol);
 }
 
@@ -713,6 +717,8 @@ const std::vector<AlignOptionField>& align_option_fields() {
            "weight of colour_similarity (donor/acceptor/ion/aromatic Gaussians) in the final score"),
       integer("volume_iterations", &O::volume_iterations,
               "steps of the rigid ascent of the volume and colour terms from each pose (0: none)"),
+      boolean("rank_by_tversky", &O::rank_by_tversky,
+              "order the poses (and a screen's library) by tversky, not similarity: fragment searches"),
   };
   return fields;
 }

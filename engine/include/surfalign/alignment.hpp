@@ -151,6 +151,14 @@ struct AlignOptions {
   // similarity from each refined pose (0: none); the climbed pose joins the candidates
   // and the final score decides (Aligner::refine keeps the better of the two).
   int volume_iterations = 30;
+  // Which form of the final score orders the poses of a probe (and, in a screen, the
+  // library): false, similarity (symmetric: a library of lead-like molecules, a second
+  // conformer, a different ligand in the same pocket); true, tversky (probe-weighted:
+  // fragments placed on a larger reference, where the symmetric form marks every pose
+  // down by the reference's unmatched part alike but weighs the three terms by how
+  // much of each the reference has). Measured: the same fragments placed either way
+  // (README, "the final score").
+  bool rank_by_tversky = false;
 
   // Results.
   int top_k = 5;
@@ -183,8 +191,8 @@ struct Alignment {
   int surface_iterations = 0;     // its rounds
   int surface_pairs = 0;          // probe points fitted in its last round
   double surface_rmsd = 0.0;      // Å, their RMS distance to the reference's SES
-  // The final score at transform: the poses of a probe are ranked by similarity, best
-  // first. similarity (tversky) = the mean of surface_, volume_ and colour_similarity
+  // The final score at transform: the poses of a probe are ranked by similarity (by
+  // tversky with AlignOptions::rank_by_tversky), best first. similarity (tversky) = the mean of surface_, volume_ and colour_similarity
   // (_tversky) weighted by surface_, volume_ and colour_score_weight.
   double similarity = 0.0;        // symmetric, in [0, 1]
   double tversky = 0.0;           // probe-weighted, in [0, 1]
@@ -263,7 +271,8 @@ class Aligner {
   Aligner(Aligner&&) noexcept;
   Aligner& operator=(Aligner&&) noexcept;
 
-  // Up to top_k distinct alignments, best score first; empty when no start matched 3 pairs.
+  // Up to top_k distinct alignments, best final score first (similarity, or tversky with
+  // rank_by_tversky); empty when no start matched 3 pairs.
   std::vector<Alignment> align(const SurfaceDescriptor& probe) const;
   // One matching under the given transform, no refit: the score of a given pose.
   Alignment match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const;
