@@ -104,6 +104,21 @@ def test_fragment_lands_on_its_place_in_the_parent():
     assert heavy_rmsd(best.aligned_mol(), fragment) < 1.0
 
 
+def test_rank_by_tversky_orders_a_fragments_poses_by_tversky():
+    parent, fragment = read_sdf(ALIGN / "parent_and_indole_fragment.sdf")
+    moved = random_pose(fragment, seed=8)
+    default = surfalign.align(parent, moved, top=5)
+    by_tversky = surfalign.align(parent, moved, top=5, rank_by_tversky=True)
+    assert len(default) >= 2 and len(by_tversky) >= 2
+    sims = [a.similarity for a in default]
+    assert sims == sorted(sims, reverse=True)
+    tversky = [a.tversky for a in by_tversky]
+    assert tversky == sorted(tversky, reverse=True)
+    assert [a.rank for a in by_tversky] == list(range(1, len(by_tversky) + 1))
+    assert by_tversky[0].tversky >= max(a.tversky for a in default) - 1e-12
+    assert heavy_rmsd(by_tversky[0].aligned_mol(), fragment) < 1.0
+
+
 def test_final_score_is_the_weighted_mean_of_its_three_terms():
     mol = embedded("OC(=O)c1ccccc1N")
     ref = surfalign.prepare(mol)
@@ -303,6 +318,7 @@ def test_cli_help_shows_an_example_and_engine_defaults():
     assert r.returncode == 0
     assert "example:" in r.stdout and "surfalign align" in r.stdout
     assert "--d-max" in r.stdout and "--alpha" in r.stdout
+    assert "--rank-by-tversky" in r.stdout
 
 
 # --------------------------------------------------------------------------- regression

@@ -252,6 +252,31 @@ def test_screen_ranks_by_similarity(files):
                                                                         abs=1e-6)
 
 
+def test_screen_ranks_by_tversky_when_asked(files):
+    """rank_by_tversky (a fragment library against a larger query) ranks the library by
+    the probe-weighted score, chooses each molecule's conformer by it and keeps the
+    poses of the best by it; the default ranks by similarity."""
+    by_tversky = surfalign.screen(str(files["query"]), str(files["library"]), top=3,
+                                  threads=2, rank_by_tversky=True)
+    hits = by_tversky.hits
+    assert [h.rank for h in hits] == list(range(1, 7))
+    tversky = [h.tversky for h in hits]
+    assert tversky == sorted(tversky, reverse=True)
+    assert [h.pose is not None for h in hits] == [True] * 3 + [False] * 3
+    assert float(hits[0].mol().GetProp("surfalign_tversky")) == \
+        pytest.approx(hits[0].tversky, abs=1e-6)
+    # each molecule's best conformer by tversky: ethanol's two aligned alone
+    ethanol = next(h for h in hits if h.name == "ethanol")
+    records = [m for m in surfalign.read_molecules(files["library"]) if m.name == "ethanol"]
+    query = next(surfalign.read_molecules(files["query"]))
+    each = [surfalign.align(query, m, rank_by_tversky=True)[0].tversky for m in records]
+    assert ethanol.tversky == pytest.approx(max(each), abs=1e-9)
+    # the small molecules a toluene covers wholly score higher by tversky than by
+    # similarity, so the two rankings differ
+    by_similarity = surfalign.screen(str(files["query"]), str(files["library"]), threads=2)
+    assert [h.name for h in by_similarity.hits] != [h.name for h in hits]
+
+
 def test_best_conformer_is_the_best_alignment(files):
     """A molecule's score is the maximum over its conformers of aligning each alone."""
     result = surfalign.screen(str(files["query"]), str(files["library"]), threads=1)
@@ -369,6 +394,17 @@ def test_cli_prepare_and_screen(files, tmp_path):
     assert proc.returncode == 2
     assert_one_line(proc.stderr, "exists", "--overwrite")
     assert scores.read_bytes() == before
+
+
+def test_cli_screen_rank_by_tversky(files, tmp_path):
+    scores = tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], files["surf"], "--scores", scores,
+                         "--rank-by-tversky", "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    rows = read_csv(scores)
+    assert [int(r["rank"]) for r in rows] == list(range(1, 7))
+    assert [float(r["tversky"]) for r in rows] == \
+        sorted((float(r["tversky"]) for r in rows), reverse=True)
 
 
 def test_cli_screen_bad_record_exit_1(files, tmp_path):

@@ -132,6 +132,27 @@ TEST_F(Refinement, PartialMatchStaysPartial) {
   EXPECT_GT(r.tversky, r.similarity);
 }
 
+// rank_by_tversky orders the poses of a fragment by the probe-weighted final score,
+// the default by the symmetric one; the poses themselves are scored alike either way.
+TEST_F(Refinement, RankByTverskyOrdersPosesByTversky) {
+  const std::vector<Vector3d> part(atoms_->begin(), atoms_->begin() + 5);
+  const Matrix4d M = rigid({0.3, 1, -1}, -0.9, {-4.0, 2.5, 1.0});
+  const SurfaceDescriptor probe = prepared(moved_and_rounded(part, M));
+  AlignOptions by_similarity, by_tversky;
+  by_similarity.top_k = by_tversky.top_k = 5;
+  by_tversky.rank_by_tversky = true;
+  const auto s = surfalign::Aligner(*ref_, by_similarity).align(probe);
+  const auto t = surfalign::Aligner(*ref_, by_tversky).align(probe);
+  ASSERT_GE(s.size(), 2u);
+  ASSERT_GE(t.size(), 2u);
+  for (size_t i = 1; i < s.size(); ++i) EXPECT_LE(s[i].similarity, s[i - 1].similarity) << i;
+  for (size_t i = 1; i < t.size(); ++i) EXPECT_LE(t[i].tversky, t[i - 1].tversky) << i;
+  // the best pose by tversky is the best of every pose the default returns
+  double best = 0.0;
+  for (const auto& a : s) best = std::max(best, a.tversky);
+  EXPECT_GE(t[0].tversky, best - 1e-12);
+}
+
 TEST_F(Refinement, ScoreIsBoundedAndSymmetric) {
   const std::vector<Vector3d> part(atoms_->begin(), atoms_->begin() + 6);
   const SurfaceDescriptor frag = prepared(part);
