@@ -36,8 +36,14 @@ Sets (../shared/data, relative to the repository):
            for every tool: ROC AUC and EF1 % of surfalign's final score (similarity,
            rank 1) and of its terms, of the paper's score and of rdShapeAlign shape
            and colour
+  fragment_screen  the fragments set as a fragment library: each parent in turn the
+           query, all --fragments fragments (random poses) ranked against it; ROC AUC of
+           the parent's own fragments among them, surfalign ranked by similarity and, with
+           rank_by_tversky, by tversky, rdShapeAlign by shape and (shape + colour) / 2
 For every pose set, surfalign's rank 1 is shown next to the best of its top 5 (the gap
-its ranking leaves).
+its ranking leaves); --poses FILE writes every one of those poses with its RMSD and
+every term of its final score (JSON lines), to see what separates a right pose from
+the chosen one.
 Same site: centroids closer than 4 Å; chain copies and alternate locations of one
 compound (equal canonical SMILES) are no pair. Fragment and FEP pairs are sampled with
 a fixed seed (--pairs per set).
@@ -97,7 +103,7 @@ FEP_SERIES = ("tyk2", "cdk2", "p38", "thrombin_core", "ptp1b", "bace")
 DUDE = DATA / "dude_fabp4" / "fabp4"
 
 ALL_SETS = ("self", "pka", "mac1", "ev", "fep", "bzr", "partial", "partial_all",
-            "self_ccdc", "fragments", "conformers", "dude")
+            "self_ccdc", "fragments", "conformers", "dude", "fragment_screen")
 POSE_TOP = 5        # surfalign poses kept per pair: rank 1 and the best of these
 ALL_TOOLS = ("surfalign", "shape", "color", "o3a")
 TOOL_LABELS = {"surfalign": "surfalign", "shape": "rdShapeAlign shape",
@@ -471,6 +477,7 @@ class SurfalignTool:
         self.spacing = spacing
         self.cache_dir = Path(cache_dir) if cache_dir else None
         self._refs = {}
+        self.last = []          # the alignments of the last run()
 
     def _prepared(self, key, mol):
         if self.cache_dir is None:
@@ -504,6 +511,7 @@ class SurfalignTool:
         t1 = time.perf_counter()
         result = surfalign_align(ref, probe, top=POSE_TOP, **self.options)
         t_align = time.perf_counter() - t1
+        self.last = result
         # the pose the paper's score would rank first, moved to the front of a copy
         by_paper = sorted(result, key=lambda a: -a.score)[:1] if result else []
         return ([a.aligned_mol() for a in result] + [a.aligned_mol() for a in by_paper],
@@ -532,9 +540,11 @@ def run_o3a(case, moved):
     return probe, t, t
 
 
-def run_set(cases, tools, surf, seed, progress=True):
+def run_set(cases, tools, surf, seed, progress=True, poses_out=None):
     """Per tool: list of (rmsd of rank 1, seconds incl. preparation, seconds of
-    alignment, best rmsd of the top POSE_TOP poses: surfalign's, others rank 1's)."""
+    alignment, best rmsd of the top POSE_TOP poses: surfalign's, others rank 1's).
+    poses_out: a text file that gets one JSON line per surfalign pose (set, pair, rank,
+    every score term, rmsd_to_truth: its RMSD less the case's offset, success)."""
     results = {t: [] for t in tools}
     for n, case in enumerate(cases):
         rng = np.random.default_rng([seed, abs(hash_key(case.key))])
@@ -544,6 +554,14 @@ def run_set(cases, tools, surf, seed, progress=True):
             if tool == "surfalign":
                 poses, t_all, t_align = surf.run(case, moved)
                 rmsds = [heavy_rmsd(p, case.truth) for p in poses] or [float("inf")] * 2
+                if poses_out is not None:
+                    for a, r in zip(surf.last, rmsds):
+                        row = {"set": case.set_name, "pair": case.label,
+                               **a.to_dict(matched=False),
+                               "rmsd_to_truth": round(r - case.offset, 4),
+                               "success": bool(r - case.offset <= case.threshold)}
+                        row.pop("transform")
+                        poses_out.write(json.dumps(row) + "\n")
                 # rank 1 by the final score, ..., and last rank 1 by the paper's score
                 results[tool].append((rmsds[0], t_all, t_align, min(rmsds), rmsds[-1]))
                 continue
@@ -632,7 +650,7 @@ def summarise(cases, results, threshold):
     return out
 
 
-def print_table(summary, tools, tput, dude=None):
+def print_table(summary, tools, tput, dude=None, fragment_screen=None):
     head = f"{'set':<11} {'pairs':>5} {'<Å':>4}  " + "  ".join(
         f"{TOOL_LABELS[t][:18]:>18}" for t in tools)
     if "surfalign" in tools:
@@ -656,6 +674,13 @@ def print_table(summary, tools, tput, dude=None):
         print(f"{'score':<28} {'ROC AUC':>8} {'EF1%':>6}")
         for label, v in dude["scores"].items():
             print(f"{label:<28} {v['auc']:>8.3f} {v['ef1']:>6.1f}")
+    if fragment_screen:
+        print(f"\nfragment library: {fragment_screen['n_fragments']} fragments ranked against "
+              f"each of their {fragment_screen['n_parents']} parents; ROC AUC of the "
+              "parent's own fragments")
+        print(f"{'score':<36} {'median AUC':>10} {'mean AUC':>9}")
+        for label, v in fragment_screen["scores"].items():
+            print(f"{label:<36} {v['median_auc']:>10.3f} {v['mean_auc']:>9.3f}")
     if "surfalign" in tools:
         print("\nmedian milliseconds per pair; ratio = tool / surfalign's alignment "
               "(surfalign: + preparing the probe's surface, points and properties)")
@@ -716,6 +741,51 @@ def run_dude(surf, rng, n_decoys, tools):
                        for k, v in scores.items()}}
 
 
+def run_fragment_screen(cases, surf, seed, tools):
+    """The fragments set as a library: every parent the query in turn, all fragments
+    (the random poses run_set gives them) ranked against it; per tool and score the ROC
+    AUC of the parent's own fragments, median and mean over the parents."""
+    parents = {}
+    for c in cases:
+        parents.setdefault(c.key.split("/")[1], c)
+    probes = []
+    for c in cases:
+        rng = np.random.default_rng([seed, abs(hash_key(c.key))])
+        probes.append((c.key.split("/")[1], c, random_pose(c.truth, rng)))
+    scores = {}
+    if "surfalign" in tools:
+        prepared = [surf._prepared("probe/" + c.key, m) for _, c, m in probes]
+        for label, extra in (("surfalign similarity", {}),
+                             ("surfalign tversky (rank_by_tversky)", {"rank_by_tversky": True})):
+            per_parent = []
+            for name, case in parents.items():
+                aligner = surfalign.Aligner(surf.reference(case), top=1,
+                                            **{**surf.options, **extra})
+                field = "tversky" if extra else "similarity"
+                vals = []
+                for p in prepared:
+                    poses = aligner.align(p)
+                    vals.append(getattr(poses[0], field) if poses else 0.0)
+                per_parent.append(roc_auc(vals, [n == name for n, _, _ in probes]))
+            scores[label] = per_parent
+    for tool, colors in (("shape", False), ("color", True)):
+        if tool not in tools:
+            continue
+        per_parent = []
+        for name, case in parents.items():
+            vals = []
+            for _, _, mol in probes:
+                shape, color = rdShapeAlign.AlignMol(case.ref, Chem.Mol(mol), useColors=colors,
+                                                     opt_param=0.5 if colors else 1.0)
+                vals.append(0.5 * (shape + color) if colors else shape)
+            per_parent.append(roc_auc(vals, [n == name for n, _, _ in probes]))
+        scores[f"rdShapeAlign {'colour combo/2' if colors else 'shape'}"] = per_parent
+    return {"n_parents": len(parents), "n_fragments": len(probes),
+            "scores": {k: {"median_auc": median(v), "mean_auc": float(np.mean(v)),
+                           "auc": [round(float(x), 4) for x in v]}
+                       for k, v in scores.items()}}
+
+
 def parse_option(text):
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
@@ -768,6 +838,9 @@ def main(argv=None):
                    help="keep prepared surfalign surfaces in DIR between runs (tuning; "
                         "empty DIR when the surface, points or properties code changes)")
     p.add_argument("--json", metavar="FILE", help="write the record as JSON")
+    p.add_argument("--poses", metavar="FILE",
+                   help="write every surfalign pose of the pose sets (top 5 per pair) with "
+                        "its RMSD and score terms, one JSON line each")
     args = p.parse_args(argv)
 
     sets = [s for s in args.sets.split(",") if s]
@@ -794,6 +867,8 @@ def main(argv=None):
 
     summary = {}
     dude = None
+    fragment_screen = None
+    poses_out = open(args.poses, "w") if args.poses else None
     n_ligands = 10 if args.quick else args.ligands
     n_fragments = 10 if args.quick else args.fragments
     scratch = tempfile.TemporaryDirectory()
@@ -823,6 +898,16 @@ def main(argv=None):
                                   rng, n_fragments)
         elif name == "conformers":
             cases = set_conformers(ccdc_ligands(n_ligands, rng), args.seed)
+        elif name == "fragment_screen":
+            t0 = time.time()
+            frng = np.random.default_rng([args.seed, hash_key("fragments")])  # its pairs
+            fragment_screen = run_fragment_screen(
+                set_fragments(ccdc_ligands(len(list(CCDC.glob("*.mol2"))), frng), frng,
+                              n_fragments), surf, args.seed, tools)
+            fragment_screen["seconds"] = time.time() - t0
+            print(f"fragment_screen: {fragment_screen['n_parents']} parents "
+                  f"({fragment_screen['seconds']:.0f} s)", file=sys.stderr, flush=True)
+            continue
         elif name == "dude":
             t0 = time.time()
             dude = run_dude(surf, rng, args.decoys, tools)
@@ -833,7 +918,7 @@ def main(argv=None):
         else:
             cases = set_partial(ligands, every=name == "partial_all")
         t0 = time.time()
-        results = run_set(cases, tools, surf, args.seed)
+        results = run_set(cases, tools, surf, args.seed, poses_out=poses_out)
         summary[name] = summarise(cases, results, cases[0].threshold if cases else None)
         summary[name]["seconds"] = time.time() - t0
         line = "  ".join(f"{t}={summary[name]['tools'][t]['success']:.2f}" for t in tools)
@@ -842,7 +927,9 @@ def main(argv=None):
     tput = {}
     if not args.no_throughput and "surfalign" in tools:
         tput = throughput(ligands, options, args.spacing, repeats)
-    print_table(summary, tools, tput, dude)
+    if poses_out is not None:
+        poses_out.close()
+    print_table(summary, tools, tput, dude, fragment_screen)
     if args.json:
         record = {
             "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
@@ -856,6 +943,7 @@ def main(argv=None):
                            "rdshapealign_shape": {"useColors": False, "opt_param": 1.0}},
             "sets": summary,
             "dude": dude,
+            "fragment_screen": fragment_screen,
             "dude_parameters": {"decoys": args.decoys, "ligands": n_ligands,
                                 "fragments": n_fragments},
             "throughput_pairs_per_second": tput,
