@@ -26,7 +26,9 @@ terms, each in [0, 1]; the formula is in `surfalign align --help`). A molecule i
 scored by its best alignment over its conformers (consecutive records with the same
 name, as OMEGA writes them, or K generated with --conformers) and over the query's
 conformers (the records of the query's first molecule, or K generated with
---query-conformers).
+--query-conformers). --rank-by-tversky ranks (and picks each molecule's conformer) by
+the probe-weighted tversky instead: a fragment library against a larger query, where
+similarity marks a small fragment down for the query's part it does not cover.
 
 LIBRARY: molecule files (.sdf .mol2 .smi, each also .gz) or prepared libraries
 (.surf from `surfalign prepare`, which then only need aligning). The library is read
