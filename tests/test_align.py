@@ -105,18 +105,32 @@ def test_fragment_lands_on_its_place_in_the_parent():
 
 
 def test_rank_by_tversky_orders_a_fragments_poses_by_tversky():
-    parent, fragment = read_sdf(ALIGN / "parent_and_indole_fragment.sdf")
-    moved = random_pose(fragment, seed=8)
-    default = surfalign.align(parent, moved, top=5)
-    by_tversky = surfalign.align(parent, moved, top=5, rank_by_tversky=True)
+    # phenol on a fenamate: the pose best by tversky is not the one best by similarity
+    # (the two forms weigh the three terms differently), so the option decides rank 1
+    ref = surfalign.prepare(embedded("O=C(O)c1ccccc1Nc1cccc(C(F)(F)F)c1", seed=1))
+    probe = surfalign.prepare(embedded("Oc1ccccc1", seed=2))
+    default = surfalign.align(ref, probe, top=5)
+    by_tversky = surfalign.align(ref, probe, top=5, rank_by_tversky=True)
     assert len(default) >= 2 and len(by_tversky) >= 2
     sims = [a.similarity for a in default]
     assert sims == sorted(sims, reverse=True)
     tversky = [a.tversky for a in by_tversky]
     assert tversky == sorted(tversky, reverse=True)
     assert [a.rank for a in by_tversky] == list(range(1, len(by_tversky) + 1))
-    assert by_tversky[0].tversky >= max(a.tversky for a in default) - 1e-12
-    assert heavy_rmsd(by_tversky[0].aligned_mol(), fragment) < 1.0
+    # both runs score the same candidates: each rank 1 is the best of all by its own form
+    both = default + by_tversky
+    assert by_tversky[0].tversky == max(a.tversky for a in both)
+    assert default[0].similarity == max(a.similarity for a in both)
+    # on this pair the two differ (tversky 0.827 against 0.823 at similarity's rank 1):
+    # were the option ignored, both runs would give the same rank 1. Should a change of
+    # the candidates make them agree here, choose another pair where they differ.
+    assert by_tversky[0].tversky > default[0].tversky
+    assert by_tversky[0].similarity < default[0].similarity
+    # and a fragment still lands on its place in the parent ranked by tversky
+    parent, fragment = read_sdf(ALIGN / "parent_and_indole_fragment.sdf")
+    best = surfalign.align(parent, random_pose(fragment, seed=8), top=3,
+                           rank_by_tversky=True)[0]
+    assert heavy_rmsd(best.aligned_mol(), fragment) < 1.0
 
 
 def test_final_score_is_the_weighted_mean_of_its_three_terms():
