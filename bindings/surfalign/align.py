@@ -293,7 +293,7 @@ class Alignment:
     (x -> R x + t) into the reference frame; matched holds (reference point, probe
     point) index pairs, the corresponding surface regions."""
 
-    rank: int                   # 1 = best, by similarity
+    rank: int                   # 1 = best, by similarity (by tversky with rank_by_tversky)
     transform: np.ndarray       # (4, 4)
     score: float                # the paper's k/N·exp(−α·rmsd) at transform
     rmsd: float                 # Å, over the matched point pairs
