@@ -39,6 +39,7 @@ const char* const kAlignHelp =
     "- O_PR), Tversky O_PR/(b*O_PP + (1-b)*O_RR); colour: the same of donor, acceptor,\n"
     "cation, anion and aromatic Gaussians of the surface atoms, each with its own kind.\n"
     "Every term is in the JSON; the paper's score stays there as \"score\".\n"
+    "--rank-by-tversky ranks the poses by tversky instead (fragment searches).\n"
     "\n"
     "options:\n"
     "  --json OUT     write the results ('-' for standard output): the record of the\n"
