@@ -133,11 +133,13 @@ TEST_F(Refinement, PartialMatchStaysPartial) {
 }
 
 // rank_by_tversky orders the poses of a fragment by the probe-weighted final score,
-// the default by the symmetric one; the poses themselves are scored alike either way.
+// the default by the symmetric one. On this fragment (six atoms of the chain, moved)
+// the two forms prefer different poses (they weigh the three terms differently), so
+// an option that were ignored would fail here; should a change of the candidates make
+// them agree on it, choose another fragment where they differ.
 TEST_F(Refinement, RankByTverskyOrdersPosesByTversky) {
-  const std::vector<Vector3d> part(atoms_->begin(), atoms_->begin() + 5);
-  const Matrix4d M = rigid({0.3, 1, -1}, -0.9, {-4.0, 2.5, 1.0});
-  const SurfaceDescriptor probe = prepared(moved_and_rounded(part, M));
+  const std::vector<Vector3d> part(atoms_->begin() + 1, atoms_->begin() + 7);
+  const SurfaceDescriptor probe = prepared(moved_and_rounded(part, rigid({0.3, 1, -1}, -1.8, {-4.0, 2.5, 1.0})));
   AlignOptions by_similarity, by_tversky;
   by_similarity.top_k = by_tversky.top_k = 5;
   by_tversky.rank_by_tversky = true;
@@ -147,10 +149,14 @@ TEST_F(Refinement, RankByTverskyOrdersPosesByTversky) {
   ASSERT_GE(t.size(), 2u);
   for (size_t i = 1; i < s.size(); ++i) EXPECT_LE(s[i].similarity, s[i - 1].similarity) << i;
   for (size_t i = 1; i < t.size(); ++i) EXPECT_LE(t[i].tversky, t[i - 1].tversky) << i;
-  // the best pose by tversky is the best of every pose the default returns
-  double best = 0.0;
-  for (const auto& a : s) best = std::max(best, a.tversky);
-  EXPECT_GE(t[0].tversky, best - 1e-12);
+  // both score the same candidates: each rank 1 is the best of all by its own form
+  for (const auto* list : {&s, &t})
+    for (const auto& a : *list) {
+      EXPECT_LE(a.tversky, t[0].tversky);
+      EXPECT_LE(a.similarity, s[0].similarity);
+    }
+  EXPECT_GT(t[0].tversky, s[0].tversky);
+  EXPECT_LT(t[0].similarity, s[0].similarity);
 }
 
 TEST_F(Refinement, ScoreIsBoundedAndSymmetric) {
