@@ -104,6 +104,35 @@ def test_fragment_lands_on_its_place_in_the_parent():
     assert heavy_rmsd(best.aligned_mol(), fragment) < 1.0
 
 
+def test_rank_by_tversky_orders_a_fragments_poses_by_tversky():
+    # phenol on a fenamate: the pose best by tversky is not the one best by similarity
+    # (the two forms weigh the three terms differently), so the option decides rank 1
+    ref = surfalign.prepare(embedded("O=C(O)c1ccccc1Nc1cccc(C(F)(F)F)c1", seed=1))
+    probe = surfalign.prepare(embedded("Oc1ccccc1", seed=2))
+    default = surfalign.align(ref, probe, top=5)
+    by_tversky = surfalign.align(ref, probe, top=5, rank_by_tversky=True)
+    assert len(default) >= 2 and len(by_tversky) >= 2
+    sims = [a.similarity for a in default]
+    assert sims == sorted(sims, reverse=True)
+    tversky = [a.tversky for a in by_tversky]
+    assert tversky == sorted(tversky, reverse=True)
+    assert [a.rank for a in by_tversky] == list(range(1, len(by_tversky) + 1))
+    # both runs score the same candidates: each rank 1 is the best of all by its own form
+    both = default + by_tversky
+    assert by_tversky[0].tversky == max(a.tversky for a in both)
+    assert default[0].similarity == max(a.similarity for a in both)
+    # on this pair the two differ (tversky 0.827 against 0.823 at similarity's rank 1):
+    # were the option ignored, both runs would give the same rank 1. Should a change of
+    # the candidates make them agree here, choose another pair where they differ.
+    assert by_tversky[0].tversky > default[0].tversky
+    assert by_tversky[0].similarity < default[0].similarity
+    # and a fragment still lands on its place in the parent ranked by tversky
+    parent, fragment = read_sdf(ALIGN / "parent_and_indole_fragment.sdf")
+    best = surfalign.align(parent, random_pose(fragment, seed=8), top=3,
+                           rank_by_tversky=True)[0]
+    assert heavy_rmsd(best.aligned_mol(), fragment) < 1.0
+
+
 def test_final_score_is_the_weighted_mean_of_its_three_terms():
     mol = embedded("OC(=O)c1ccccc1N")
     ref = surfalign.prepare(mol)
@@ -303,6 +332,7 @@ def test_cli_help_shows_an_example_and_engine_defaults():
     assert r.returncode == 0
     assert "example:" in r.stdout and "surfalign align" in r.stdout
     assert "--d-max" in r.stdout and "--alpha" in r.stdout
+    assert "--rank-by-tversky" in r.stdout
 
 
 # --------------------------------------------------------------------------- regression
