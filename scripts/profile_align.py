@@ -33,9 +33,8 @@ import numpy as np
 import surfalign
 from surfalign import _engine
 
+from bench_align import PKA, pka_ligands
 from bench_common import DATA
-
-PKA = DATA / "rdkit_testdata_alignment" / "P17612_PKA_crystal_ligands.sdf"
 
 
 def ligands(cache: Path | None):
@@ -43,9 +42,7 @@ def ligands(cache: Path | None):
     if cache is not None and cache.exists():
         with open(cache, "rb") as f:
             return pickle.load(f)
-    mols = [r.mol for r in surfalign.read_molecules(str(PKA))
-            if not isinstance(r, surfalign.RecordError) and r.mol is not None]
-    prepared = [surfalign.prepare(m, spacing=2.0, keep_surface=False) for m in mols]
+    prepared = [surfalign.prepare(m, spacing=2.0, keep_surface=False) for _, m in pka_ligands()]
     if cache is not None:
         with open(cache, "wb") as f:
             pickle.dump(prepared, f)
