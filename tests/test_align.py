@@ -104,6 +104,60 @@ def test_fragment_lands_on_its_place_in_the_parent():
     assert heavy_rmsd(best.aligned_mol(), fragment) < 1.0
 
 
+def cut_out(mol, smarts):
+    """The atoms of mol matching smarts (one match) with their hydrogens, every cut bond
+    capped by a hydrogen along it (X–H bond length), in mol's coordinates."""
+    (match,) = mol.GetSubstructMatches(Chem.MolFromSmarts(smarts))
+    keep = set(match) | {nb.GetIdx() for i in match for nb in mol.GetAtomWithIdx(i).GetNeighbors()
+                         if nb.GetAtomicNum() == 1}
+    rw = Chem.RWMol(mol)
+    xyz = mol.GetConformer().GetPositions()
+    for bond in mol.GetBonds():
+        i, j = bond.GetBeginAtomIdx(), bond.GetEndAtomIdx()
+        if (i in keep) != (j in keep):
+            i, j = (i, j) if i in keep else (j, i)
+            h = rw.AddAtom(Chem.Atom(1))
+            rw.AddBond(i, h, Chem.BondType.SINGLE)
+            d = xyz[j] - xyz[i]
+            length = {"N": 1.01, "O": 0.96}.get(mol.GetAtomWithIdx(i).GetSymbol(), 1.09)
+            rw.GetConformer().SetAtomPosition(h, Point3D(*(xyz[i] + length * d / np.linalg.norm(d))))
+    for idx in sorted(set(range(mol.GetNumAtoms())) - keep, reverse=True):
+        rw.RemoveAtom(idx)
+    frag = rw.GetMol()
+    Chem.SanitizeMol(frag)
+    return frag
+
+
+def test_fragment_near_tie_of_the_coarse_score_is_refined():
+    # imatinib's toluidine ring fits several places of imatinib about as well on 40
+    # points; its own place came after the best 3 coarse poses, so only refining every
+    # coarse pose within refine_fraction of the best puts it first (it was 7 Å off)
+    parent = embedded("Cc1ccc(NC(=O)c2ccc(CN3CCN(C)CC3)cc2)cc1Nc1nccc(-c2cccnc2)n1")
+    fragment = cut_out(parent, "[CH3]c1ccc([NH])cc1")
+    assert fragment.GetNumHeavyAtoms() == 8
+    moved = random_pose(fragment, seed=5)
+    defaults = surfalign.align_defaults()
+    assert defaults["refine_fraction"] < 1.0
+    best = surfalign.align(parent, moved, top=1)[0]
+    assert heavy_rmsd(best.aligned_mol(), fragment) < 1.0
+    # only the best refine_starts refined: the near-tie is lost (this case's failure)
+    only_best = surfalign.align(parent, moved, top=1, refine_fraction=1.0)[0]
+    assert heavy_rmsd(only_best.aligned_mol(), fragment) > 2.0
+    assert best.similarity > only_best.similarity
+
+
+def test_like_sized_molecules_refine_only_the_best_starts():
+    # between molecules of like size the coarse ranking holds: refine_fraction does not
+    # apply (refine_size_ratio), so the result is the one of refine_starts alone
+    ref = embedded("CC(=O)Nc1ccc(O)cc1")
+    probe = random_pose(embedded("CC(=O)Nc1ccc(OC)cc1", seed=4), seed=2)
+    a = surfalign.align(ref, probe, top=1)[0]
+    b = surfalign.align(ref, probe, top=1, refine_fraction=1.0)[0]
+    np.testing.assert_allclose(a.transform, b.transform, atol=1e-12)
+    with pytest.raises(ValueError, match="refine_fraction"):
+        surfalign.align(ref, probe, top=1, refine_fraction=1.5)
+
+
 def test_final_score_is_the_weighted_mean_of_its_three_terms():
     mol = embedded("OC(=O)c1ccccc1N")
     ref = surfalign.prepare(mol)

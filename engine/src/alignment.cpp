@@ -176,6 +176,7 @@ void validate(const AlignOptions& o) {
   at_least(o.coarse_iterations, 1, "coarse_iterations");
   at_least(o.refine_starts, 1, "refine_starts");
   if (!(o.refine_fraction >= 0.0 && o.refine_fraction <= 1.0)) bad("refine_fraction must be in [0, 1]");
+  non_negative(o.refine_size_ratio, "refine_size_ratio");
   at_least(o.top_k, 1, "top_k");
   non_negative(o.distinct_rmsd, "distinct_rmsd");
   at_least(o.surface_iterations, 0, "surface_iterations");
@@ -536,13 +537,15 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
     best = std::max(best, sol.match.score);
     rough.push_back(std::move(sol));
   }
-  // the best distinct coarse solutions: at least refine_starts (and top_k), and every one
-  // within refine_fraction of the best, whose order the coarse score does not settle
+  // the best distinct coarse solutions: at least refine_starts (and top_k), and for a probe
+  // much smaller than the reference every one within refine_fraction of the best, whose
+  // order the coarse score does not settle
   const size_t n_min = static_cast<size_t>(std::max(o.refine_starts, o.top_k));
   std::vector<Solution> fine = Impl::distinct(std::move(rough), pose, o.distinct_rmsd, starts.size());
   size_t n_refine = std::min(n_min, fine.size());
   const double best_coarse = fine.empty() ? 0.0 : fine.front().match.score;
-  while (n_refine < fine.size() && fine[n_refine].match.score >= o.refine_fraction * best_coarse) ++n_refine;
+  const bool small = detail::weighted_size(pr.probe, o) <= o.refine_size_ratio * detail::weighted_size(I.ref, o);
+  while (small && n_refine < fine.size() && fine[n_refine].match.score >= o.refine_fraction * best_coarse) ++n_refine;
   fine.resize(n_refine);
   double best_fine = 0.0;
   for (Solution& sol : fine) {
@@ -703,6 +706,8 @@ const std::vector<AlignOptionField>& align_option_fields() {
       integer("refine_starts", &O::refine_starts, "poses refined on all points, and given the final score (>= top_k)"),
       real("refine_fraction", &O::refine_fraction, "",
            "coarse poses scoring at least this fraction of the best are refined too (1: refine_starts only)"),
+      real("refine_size_ratio", &O::refine_size_ratio, "",
+           "refine_fraction applies when the probe has at most this fraction of the reference's points"),
       integer("top_k", &O::top_k, "distinct poses returned"),
       real("distinct_rmsd", &O::distinct_rmsd, "Å", "poses that move the probe atoms less apart are one"),
       integer("surface_iterations", &O::surface_iterations,

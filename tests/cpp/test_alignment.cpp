@@ -680,6 +680,12 @@ TEST(Alignment, RejectsBadInput) {
   w = o;
   w.alpha = std::numeric_limits<double>::quiet_NaN();
   expect_bad(m.d, m.d, w, "alpha");
+  w = o;
+  w.refine_fraction = 1.5;
+  expect_bad(m.d, m.d, w, "refine_fraction");
+  w = o;
+  w.refine_size_ratio = -1.0;
+  expect_bad(m.d, m.d, w, "refine_size_ratio");
   SurfaceDescriptor short_shape = m.d;
   short_shape.shape_index.assign(5, 0.0);
   try {

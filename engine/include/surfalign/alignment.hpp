@@ -120,13 +120,17 @@ struct AlignOptions {
   int coarse_points = 40;         // 0: no coarse stage
   int coarse_iterations = 5;
   int refine_starts = 3;          // at least top_k are refined
-  // ... and every other distinct coarse solution whose coarse score is at least this
-  // fraction of the best one's. The coarse score (the paper's, on the subsample) does
-  // not rank near-ties surely: a fragment fits many places of its parent about equally
-  // well, and the right one was often 4th-10th. The fraction is the one below which a
-  // pose is given no final score (the matching's score puts it far below: no near-tie),
-  // so what could still be scored is refined. 1: only refine_starts.
+  // ... and, for a probe with at most refine_size_ratio of the reference's (weighted)
+  // points, every other distinct coarse solution whose coarse score is at least
+  // refine_fraction of the best one's. The coarse score k/min(|P|, |Q|) saturates wherever
+  // a small probe is wholly covered, so it does not order the many places a fragment fits
+  // on its parent: the right one was often 4th-10th (README: "candidate poses"). The
+  // fraction is the one below which a pose gets no final score (the matching's score puts
+  // it far below: no near-tie), so what could still be scored is refined. Between
+  // molecules of like size the coarse ranking holds, and refining its near-ties too
+  // nearly halved the PKA throughput for nothing placed. refine_fraction 1: refine_starts only.
   double refine_fraction = 0.7;
+  double refine_size_ratio = 0.5;
 
   // The last refinement (docs: "refinement and the final score"): the probe's matched
   // points fitted onto the reference's exact SES, point to plane (each point pulled
