@@ -138,8 +138,14 @@ struct AlignOptions {
   // point lies farther than surface_cut, or whose normal turns more than
   // surface_cut_angle from the surface's there, is left out of that round, so a partial
   // match stays partial. Needs both molecules' surface atoms (else skipped).
+  // The fit removes the error two samplings leave in a matched pose (a moved copy: ~0.2 Å),
+  // so the cut is half the contact tolerance: a point farther from the reference's SES
+  // lies where the two surfaces differ (a flexed part of a second conformer, another
+  // substituent), and pulling it in slides the pose along the surface. From the
+  // RMSD-optimal overlay of two conformers the fit at 1 Å moved 11 of 48 more than 0.5 Å,
+  // at 0.5 Å 8; 0.5 also placed more PKA pairs (README: "candidate poses").
   int surface_iterations = 6;     // rounds at most; 0: no refinement on the surface
-  double surface_cut = 1.0;       // Å
+  double surface_cut = 0.5;       // Å
   double surface_cut_angle = 45.0;  // degrees
   // The final score (see surface_overlap() below): a point lies on the other's surface
   // with the weight (1 − (d / contact_tolerance)²)₊ at distance d from it.
