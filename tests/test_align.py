@@ -158,6 +158,29 @@ def test_like_sized_molecules_refine_only_the_best_starts():
         surfalign.align(ref, probe, top=1, refine_fraction=1.5)
 
 
+def test_second_conformer_fit_on_the_surface_does_not_slide_off():
+    # two ETKDG conformers of verapamil (best rigid fit 2.9 Å apart): with a cut of 1 Å
+    # the last fit pulled in points of the parts that differ and slid every pose off
+    # (best of the top 5 2.9 Å beyond the rigid fit); at surface_cut 0.5 Å one stays
+    mol = Chem.AddHs(Chem.MolFromSmiles("COc1ccc(CCN(C)CCCC(C#N)(C(C)C)c2ccc(OC)c(OC)c2)cc1OC"))
+    params = AllChem.ETKDGv3()
+    params.randomSeed = 1
+    ids = list(AllChem.EmbedMultipleConfs(mol, 2, params))
+    first, second = Chem.Mol(mol, confId=ids[0]), Chem.Mol(mol, confId=ids[1])
+    best = rdMolAlign.GetBestRMS(Chem.RemoveHs(second), Chem.RemoveHs(first))
+    assert best > 2.0
+    moved = random_pose(second, seed=1)
+    ref, probe = surfalign.prepare(first), surfalign.prepare(moved)
+
+    def excess(**options):
+        return min(heavy_rmsd(a.aligned_mol(), first) - best
+                   for a in surfalign.align(ref, probe, top=5, **options))
+
+    assert surfalign.align_defaults()["surface_cut"] == 0.5
+    assert excess() < 0.5
+    assert excess(surface_cut=1.0) > 1.0
+
+
 def test_final_score_is_the_weighted_mean_of_its_three_terms():
     mol = embedded("OC(=O)c1ccccc1N")
     ref = surfalign.prepare(mol)
