@@ -120,6 +120,17 @@ struct AlignOptions {
   int coarse_points = 40;         // 0: no coarse stage
   int coarse_iterations = 5;
   int refine_starts = 3;          // at least top_k are refined
+  // ... and, for a probe with at most refine_size_ratio of the reference's (weighted)
+  // points, every other distinct coarse solution whose coarse score is at least
+  // refine_fraction of the best one's. The coarse score k/min(|P|, |Q|) saturates wherever
+  // a small probe is wholly covered, so it does not order the many places a fragment fits
+  // on its parent: the right one was often 4th-10th (README: "candidate poses"). The
+  // fraction is the one below which a pose gets no final score (the matching's score puts
+  // it far below: no near-tie), so what could still be scored is refined. Between
+  // molecules of like size the coarse ranking holds, and refining its near-ties too
+  // nearly halved the PKA throughput for nothing placed. refine_fraction 1: refine_starts only.
+  double refine_fraction = 0.7;
+  double refine_size_ratio = 0.5;
 
   // The last refinement (docs: "refinement and the final score"): the probe's matched
   // points fitted onto the reference's exact SES, point to plane (each point pulled
@@ -127,8 +138,14 @@ struct AlignOptions {
   // point lies farther than surface_cut, or whose normal turns more than
   // surface_cut_angle from the surface's there, is left out of that round, so a partial
   // match stays partial. Needs both molecules' surface atoms (else skipped).
+  // The fit removes the error two samplings leave in a matched pose (a moved copy: ~0.2 Å),
+  // so the cut is half the contact tolerance: a point farther from the reference's SES
+  // lies where the two surfaces differ (a flexed part of a second conformer, another
+  // substituent), and pulling it in slides the pose along the surface. From the
+  // RMSD-optimal overlay of two conformers the fit at 1 Å moved 11 of 48 more than 0.5 Å,
+  // at 0.5 Å 8; 0.5 also placed more PKA pairs (README: "candidate poses").
   int surface_iterations = 6;     // rounds at most; 0: no refinement on the surface
-  double surface_cut = 1.0;       // Å
+  double surface_cut = 0.5;       // Å
   double surface_cut_angle = 45.0;  // degrees
   // The final score (see surface_overlap() below): a point lies on the other's surface
   // with the weight (1 − (d / contact_tolerance)²)₊ at distance d from it.
