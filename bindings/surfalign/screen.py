@@ -11,8 +11,9 @@ records with the same name, or K generated ones: `surfalign.conformers`) and ove
 query's conformers, by the final score `similarity` (the weighted mean of its surface,
 volume and colour terms, see surfalign/alignment.hpp and `surfalign align --help`; ties
 keep the library's order), or by its probe-weighted form `tversky` with the matching
-option rank_by_tversky (a fragment library against a larger query). The library is read and worked on a
-chunk of molecules at a time, so it is never in memory as a whole: locally each chunk's
+option rank_by_tversky (a fragment library against a larger query). The library is
+read and worked on a chunk of molecules at a time, so it is never in memory as a
+whole: locally each chunk's
 conformers are prepared and aligned on `threads` cores at once (the engine releases the
 GIL), on a Dask cluster (`scheduler=`) each chunk is a task that a worker prepares and
 aligns. Only the scores of every molecule and the poses of the best `top` are kept.

@@ -209,8 +209,9 @@ struct Alignment {
   int surface_pairs = 0;          // probe points fitted in its last round
   double surface_rmsd = 0.0;      // Å, their RMS distance to the reference's SES
   // The final score at transform: the poses of a probe are ranked by similarity (by
-  // tversky with AlignOptions::rank_by_tversky), best first. similarity (tversky) = the mean of surface_, volume_ and colour_similarity
-  // (_tversky) weighted by surface_, volume_ and colour_score_weight.
+  // tversky with AlignOptions::rank_by_tversky), best first. similarity (tversky) = the
+  // mean of surface_, volume_ and colour_similarity (_tversky) weighted by surface_,
+  // volume_ and colour_score_weight.
   double similarity = 0.0;        // symmetric, in [0, 1]
   double tversky = 0.0;           // probe-weighted, in [0, 1]
   double surface_similarity = 0.0, surface_tversky = 0.0;  // surface_overlap(); 0 without surface atoms
