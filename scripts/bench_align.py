@@ -450,6 +450,37 @@ def set_conformers(ligands, seed):
     return cases
 
 
+def set_cases(name, ligands, rng, *, seed, n_pairs, n_ligands, n_fragments, scratch,
+              quick=False) -> list:
+    """The cases of one pose set (not dude or fragment_screen), sampled with rng, the
+    set's own generator (np.random.default_rng([seed, hash_key(name)])): so a set picked
+    alone, or by another script, gets the same pairs."""
+    if name == "self":
+        return set_self(ligands)
+    if name == "pka":
+        cases = set_pka(ligands)
+        if quick:
+            pick = np.random.default_rng(seed).choice(len(cases), 30, replace=False)
+            cases = [cases[k] for k in sorted(pick)]
+        return cases
+    if name == "mac1":
+        return set_mac1(rng, n_pairs)
+    if name == "ev":
+        return set_ev(rng, n_pairs)
+    if name == "fep":
+        return set_fep(rng, n_pairs)
+    if name == "bzr":
+        return set_bzr()
+    if name == "self_ccdc":
+        return set_self_ccdc(ccdc_ligands(n_ligands, rng), rng, scratch)
+    if name == "fragments":
+        return set_fragments(ccdc_ligands(len(list(CCDC.glob("*.mol2"))), rng), rng,
+                             n_fragments)
+    if name == "conformers":
+        return set_conformers(ccdc_ligands(n_ligands, rng), seed)
+    return set_partial(ligands, every=name == "partial_all")
+
+
 def dude_molecules(rng, n_decoys):
     """(crystal ligand, [(name, Mol, is_active)]): every active (first record per name)
     and a seeded sample of n_decoys decoys, as given (one conformer each)."""
@@ -876,29 +907,7 @@ def main(argv=None):
     for name in sets:
         # each set samples with its own generator: a set picked alone gets the same pairs
         rng = np.random.default_rng([args.seed, hash_key(name)])
-        if name == "self":
-            cases = set_self(ligands)
-        elif name == "pka":
-            cases = set_pka(ligands)
-            if args.quick:
-                pick = np.random.default_rng(args.seed).choice(len(cases), 30, replace=False)
-                cases = [cases[k] for k in sorted(pick)]
-        elif name == "mac1":
-            cases = set_mac1(rng, n_pairs)
-        elif name == "ev":
-            cases = set_ev(rng, n_pairs)
-        elif name == "fep":
-            cases = set_fep(rng, n_pairs)
-        elif name == "bzr":
-            cases = set_bzr()
-        elif name == "self_ccdc":
-            cases = set_self_ccdc(ccdc_ligands(n_ligands, rng), rng, scratch.name)
-        elif name == "fragments":
-            cases = set_fragments(ccdc_ligands(len(list(CCDC.glob("*.mol2"))), rng),
-                                  rng, n_fragments)
-        elif name == "conformers":
-            cases = set_conformers(ccdc_ligands(n_ligands, rng), args.seed)
-        elif name == "fragment_screen":
+        if name == "fragment_screen":
             t0 = time.time()
             frng = np.random.default_rng([args.seed, hash_key("fragments")])  # its pairs
             fragment_screen = run_fragment_screen(
@@ -908,15 +917,16 @@ def main(argv=None):
             print(f"fragment_screen: {fragment_screen['n_parents']} parents "
                   f"({fragment_screen['seconds']:.0f} s)", file=sys.stderr, flush=True)
             continue
-        elif name == "dude":
+        if name == "dude":
             t0 = time.time()
             dude = run_dude(surf, rng, args.decoys, tools)
             dude["seconds"] = time.time() - t0
             print(f"dude: {dude['n_actives']} actives, {dude['n_decoys']} decoys "
                   f"({dude['seconds']:.0f} s)", file=sys.stderr, flush=True)
             continue
-        else:
-            cases = set_partial(ligands, every=name == "partial_all")
+        cases = set_cases(name, ligands, rng, seed=args.seed, n_pairs=n_pairs,
+                          n_ligands=n_ligands, n_fragments=n_fragments,
+                          scratch=scratch.name, quick=args.quick)
         t0 = time.time()
         results = run_set(cases, tools, surf, args.seed, poses_out=poses_out)
         summary[name] = summarise(cases, results, cases[0].threshold if cases else None)
