@@ -98,6 +98,25 @@ def roc_auc(scores, active) -> float:
     return float(greater / (len(a) * len(d)))
 
 
+def auc_difference(scores_a, scores_b, active, repeats=2000, seed=0, level=0.95) -> tuple:
+    """ROC AUC of scores_a less that of scores_b on the same molecules, with a paired
+    bootstrap interval (actives and decoys resampled apart, each sample the same
+    molecules for both): (difference, low, high). With tens of actives an AUC moves by
+    a few hundredths from the sample alone; the interval says whether a difference is
+    more than that."""
+    a, b = np.asarray(scores_a, dtype=float), np.asarray(scores_b, dtype=float)
+    active = np.asarray(active, dtype=bool)
+    act, dec = np.flatnonzero(active), np.flatnonzero(~active)
+    rng = np.random.default_rng(seed)
+    diffs = np.empty(repeats)
+    for k in range(repeats):
+        pick = np.concatenate([rng.choice(act, len(act)), rng.choice(dec, len(dec))])
+        diffs[k] = roc_auc(a[pick], active[pick]) - roc_auc(b[pick], active[pick])
+    tail = (1.0 - level) / 2
+    return (roc_auc(a, active) - roc_auc(b, active),
+            float(np.quantile(diffs, tail)), float(np.quantile(diffs, 1 - tail)))
+
+
 def enrichment(scores, active, fraction=0.01) -> float:
     """Actives among the top fraction of the ranking over those expected at random."""
     scores, active = np.asarray(scores, dtype=float), np.asarray(active, dtype=bool)

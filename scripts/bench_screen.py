@@ -44,8 +44,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_common import (DATA, REPO, bedroc, enrichment, machine, median, roc_auc,  # noqa: E402
-                          versions)
+from bench_common import (DATA, REPO, auc_difference, bedroc, enrichment, machine,  # noqa: E402
+                          median, roc_auc, versions)
 
 import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
@@ -216,6 +216,16 @@ def enrichment_run(label: str, library: Path, active_of, threads: int) -> dict:
     say(f"{'':28} {'ROC AUC':>8} {'EF1%':>7} {'BEDROC20':>9}")
     for tool, f in out["scores"].items():
         say(f"{tool:28} {f['auc']:>8.3f} {f['ef1']:>7.2f} {f['bedroc20']:>9.3f}")
+    # whether an AUC difference is more than the sample of actives moves it
+    labels = [active[k] for k in keys]
+    ours = [sim.get(k, 0.0) for k in keys]
+    out["auc_difference_95"] = {}
+    for tool, peer in (("rdShapeAlign shape", shape["shape"]),
+                       ("rdShapeAlign shape+colour", shape["color"])):
+        d, low, high = auc_difference(ours, [peer.get(k, 0.0) for k in keys], labels)
+        out["auc_difference_95"][tool] = {"difference": d, "low": low, "high": high}
+        say(f"surfalign similarity - {tool} ROC AUC: {d:+.3f} (paired bootstrap 95 %: "
+            f"{low:+.3f} to {high:+.3f})")
     return out
 
 

@@ -10,7 +10,8 @@ import pytest
 from conftest import REPO, random_rigid_motion
 
 SCRIPTS = REPO / "scripts"
-SHARED = {"median", "versions", "random_motion", "machine", "roc_auc", "enrichment", "bedroc"}
+SHARED = {"median", "versions", "random_motion", "machine", "roc_auc", "enrichment", "bedroc",
+          "auc_difference"}
 # bench_align.py is being extended under issue 11, which folds its copies in.
 
 
@@ -68,3 +69,16 @@ def test_docs_cited_in_the_code_are_in_the_repository():
     assert "docs/method.md" in cited
     for name in cited:
         assert (REPO / name).exists(), name
+
+
+def test_auc_difference_interval_holds_zero_for_one_score_and_not_for_a_better_one():
+    bc = _bench_common()
+    rng = np.random.default_rng(3)
+    active = np.r_[np.ones(40, bool), np.zeros(400, bool)]
+    noisy = rng.normal(size=440) + 0.5 * active
+    diff, low, high = bc.auc_difference(noisy, noisy, active, repeats=200)
+    assert diff == 0.0 and low == 0.0 and high == 0.0
+    perfect = active.astype(float) + 0.01 * rng.normal(size=440)
+    diff, low, high = bc.auc_difference(perfect, noisy, active, repeats=200)
+    assert diff == pytest.approx(1.0 - bc.roc_auc(noisy, active))
+    assert 0.0 < low <= diff <= high
