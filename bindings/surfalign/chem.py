@@ -732,7 +732,7 @@ def embed_conformers(molh: Chem.Mol, k: int, log: Optional[RDKitMessages] = None
         if left <= 0:
             break
         params.useRandomCoords = random_coords
-        if hasattr(params, "timeout"):      # RDKit 2024.09 and later
+        if hasattr(params, "timeout"):      # RDKit releases that have the bound
             params.timeout = max(1, int(math.ceil(left)))
         with interruptible(log) if log is not None else contextlib.nullcontext():
             # a try stopped by the bound gives the id -1
