@@ -42,6 +42,14 @@ PrepareOptions options_of(const nb::kwargs& kw) {
 
 nb::dict options_to_dict(const PrepareOptions& o) { return options_as_dict(o, prepare_option_fields()); }
 
+nb::dict stage_dict(const PrepareTimings& t) {
+  nb::dict d;
+  d["surface"] = t.surface;
+  d["points"] = t.points;
+  d["properties"] = t.properties;
+  return d;
+}
+
 MoleculeAtoms atoms_of(const CoordsIn& xyz, const VectorIn& radii,
                        const std::vector<std::string>& elements, const IntsIn& atom_class,
                        const VectorIn& charges, const VectorIn& logp) {
@@ -164,21 +172,11 @@ void add_prepare(nb::module_& m) {
       .def_ro("nn_distance_mean", &PreparedSurface::nn_distance_mean)
       .def_ro("nn_distance_cv", &PreparedSurface::nn_distance_cv)
       .def_ro("nn_distance_cv_initial", &PreparedSurface::nn_distance_cv_initial)
-      .def_prop_ro("seconds", [](const PreparedSurface& s) {
-        nb::dict d;
-        d["surface"] = s.seconds.surface;
-        d["points"] = s.seconds.points;
-        d["properties"] = s.seconds.properties;
-        return d;
-      }, "Wall seconds per stage: surface, points, properties.")
-      .def_prop_ro("cpu_seconds", [](const PreparedSurface& s) {
-        nb::dict d;
-        d["surface"] = s.cpu_seconds.surface;
-        d["points"] = s.cpu_seconds.points;
-        d["properties"] = s.cpu_seconds.properties;
-        return d;
-      }, "CPU seconds per stage of the thread that prepared it (all of the work with "
-         "threads=1, as prepare_many gives each molecule when it runs several at once).")
+      .def_prop_ro("seconds", [](const PreparedSurface& s) { return stage_dict(s.seconds); },
+                   "Wall seconds per stage: surface, points, properties.")
+      .def_prop_ro("cpu_seconds", [](const PreparedSurface& s) { return stage_dict(s.cpu_seconds); },
+                   "CPU seconds per stage of the thread that prepared it (all of the work with "
+                   "threads=1, as prepare_many gives each molecule when it runs several at once).")
       .def("__getstate__", [](const PreparedSurface& s) {
         Writer w;
         uint32_t version = kStateVersion;

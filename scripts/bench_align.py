@@ -87,6 +87,7 @@ from rdkit.Geometry import Point3D
 import surfalign
 from surfalign import align_defaults, prepare
 from surfalign import align as surfalign_align
+from surfalign.files import write_json
 
 # scripts/ is on sys.path when a script runs
 from bench_common import (CCDC, DATA, enrichment, machine, median, random_motion, roc_auc,
@@ -959,8 +960,7 @@ def main(argv=None):
             "throughput_pairs_per_second": tput,
             "seconds": time.time() - t_start,
         }
-        with open(args.json, "w") as f:
-            json.dump(record, f, indent=1)
+        write_json(args.json, record)
         print(f"\nwritten: {args.json}")
     return 0
 

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import os
 import sys
 import time
@@ -44,6 +43,7 @@ from rdkit import Chem, RDLogger, rdBase
 from rdkit.Chem import rdFMCS, rdMolAlign, rdShapeAlign
 
 import surfalign
+from surfalign.files import write_json
 
 from bench_align import (BZR, FEP, FEP_SERIES, PKA, ccdc_ligands, hash_key, heavy_rmsd,
                          random_pose, read)
@@ -328,8 +328,7 @@ def main(argv=None):
                                  "rdshapealign_color": {"useColors": True, "opt_param": 0.5},
                                  "rdshapealign_shape": {"useColors": False, "opt_param": 1.0}},
                   "sets": sets, "cost": costs, "seconds": time.time() - t_start}
-        with open(args.json, "w") as f:
-            json.dump(record, f, indent=1)
+        write_json(args.json, record)
         print(f"\nwritten: {args.json}")
     return 0
 
