@@ -84,12 +84,38 @@ AlignOptions options_of(const nb::kwargs& kw) {
 
 nb::dict options_to_dict(const AlignOptions& o) { return options_as_dict(o, align_option_fields()); }
 
-Eigen::Matrix4d transform_of(const TransformIn& t) {
+// A row-major 4 × 4 at data.
+Eigen::Matrix4d transform_at(const double* data) {
   Eigen::Matrix4d m;
   for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j) m(i, j) = t.data()[4 * i + j];
+    for (int j = 0; j < 4; ++j) m(i, j) = data[4 * i + j];
   return m;
 }
+
+Eigen::Matrix4d transform_of(const TransformIn& t) { return transform_at(t.data()); }
+
+// A probe as an Aligner method reads it: a bound SurfaceDescriptor or PreparedSurface in
+// place (both are read-only from Python, so the GIL may be released while it is read;
+// no copy per call, and a screen makes thousands), anything else converted by
+// descriptor_of.
+class ProbeArg {
+ public:
+  ProbeArg(nb::handle h, const std::string& what) {
+    if (nb::isinstance<SurfaceDescriptor>(h)) {
+      p_ = &nb::cast<const SurfaceDescriptor&>(h);
+    } else if (nb::isinstance<PreparedSurface>(h)) {
+      p_ = &nb::cast<const PreparedSurface&>(h).descriptor;
+    } else {
+      copy_ = descriptor_of(h, what);
+      p_ = &copy_;
+    }
+  }
+  const SurfaceDescriptor& get() const { return *p_; }
+
+ private:
+  SurfaceDescriptor copy_;
+  const SurfaceDescriptor* p_ = nullptr;
+};
 
 nb::dict alignment_to_dict(Alignment&& a) {
   std::vector<double> t(16);
@@ -166,12 +192,12 @@ auto with_pose(nb::handle reference, nb::handle probe, const TransformIn& transf
 // Aligner::match and Aligner::refine: a probe and a starting pose in, one alignment out.
 template <Alignment (Aligner::*method)(const SurfaceDescriptor&, const Eigen::Matrix4d&) const>
 nb::dict pose_method(const Aligner& self, nb::handle probe, const TransformIn& transform) {
-  SurfaceDescriptor p = descriptor_of(probe, "the probe");
+  const ProbeArg p(probe, "the probe");
   const Eigen::Matrix4d t = transform_of(transform);
   Alignment a;
   {
     nb::gil_scoped_release release;
-    a = (self.*method)(p, t);
+    a = (self.*method)(p.get(), t);
   }
   return alignment_to_dict(std::move(a));
 }
@@ -319,11 +345,11 @@ void add_alignment(nb::module_& m) {
       .def(
           "align",
           [](const Aligner& self, nb::handle probe) {
-            SurfaceDescriptor p = descriptor_of(probe, "the probe");
+            const ProbeArg p(probe, "the probe");
             std::vector<Alignment> out;
             {
               nb::gil_scoped_release release;
-              out = self.align(p);
+              out = self.align(p.get());
             }
             return alignments_to_list(std::move(out));
           },
@@ -335,25 +361,13 @@ void add_alignment(nb::module_& m) {
       .def(
           "overlap",
           [](const Aligner& self, nb::handle probe, const TransformsIn& transforms) {
-            // a bound descriptor is read in place: no copy per call
-            SurfaceDescriptor copy;
-            const SurfaceDescriptor* p = nullptr;
-            if (nb::isinstance<SurfaceDescriptor>(probe)) {
-              p = &nb::cast<const SurfaceDescriptor&>(probe);
-            } else if (nb::isinstance<PreparedSurface>(probe)) {
-              p = &nb::cast<const PreparedSurface&>(probe).descriptor;
-            } else {
-              copy = descriptor_of(probe, "the probe");
-              p = &copy;
-            }
+            const ProbeArg p(probe, "the probe");
             std::vector<Eigen::Matrix4d> ts(transforms.shape(0));
-            for (size_t k = 0; k < ts.size(); ++k)
-              for (int i = 0; i < 4; ++i)
-                for (int j = 0; j < 4; ++j) ts[k](i, j) = transforms.data()[16 * k + 4 * i + j];
+            for (size_t k = 0; k < ts.size(); ++k) ts[k] = transform_at(transforms.data() + 16 * k);
             std::vector<SurfaceOverlap> v;
             {
               nb::gil_scoped_release release;
-              v = self.overlap(*p, ts);
+              v = self.overlap(p.get(), ts);
             }
             const size_t n = v.size();
             std::vector<double> sim(n), tv(n), shared(n);
