@@ -243,10 +243,9 @@ def throughput(library: Path, n: int, repeats: int) -> dict:
     same molecules and conformers, the tools alternating in each repeat."""
     from rdkit import Chem
     from rdkit.Chem import rdShapeAlign
-    from surfalign.screen import _surface_of
     say(f"\n== throughput on {n} prepared conformers, one thread, median of {repeats}")
     rows = restored(library, n)
-    surfaces = [_surface_of(r) for r in rows]
+    surfaces = [r.surface() for r in rows]
     mols = [Chem.MolFromMolBlock(r.molblock, removeHs=False) or
             Chem.MolFromMolBlock(r.molblock, sanitize=False, removeHs=False) for r in rows]
     crystal = Chem.MolFromMol2File(str(CRYSTAL), removeHs=False)
@@ -351,9 +350,8 @@ CONTROL_CHILD = """
 import json, sys, time, surfalign
 from surfalign import _engine
 from surfalign.library import Library
-from surfalign.screen import _surface_of
 with Library(sys.argv[2]) as lib:
-    surfaces = [_surface_of(r) for r in lib.rows(0, int(sys.argv[3]))]
+    surfaces = [r.surface() for r in lib.rows(0, int(sys.argv[3]))]
 query = surfalign.prepare(surfalign.read_molecule(sys.argv[1]), keep_surface=False)
 aligner = _engine.Aligner(query.descriptor(), top_k=1)
 t0, c0 = time.perf_counter(), time.process_time()

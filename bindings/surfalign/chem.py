@@ -753,10 +753,18 @@ def _embed(mol: Chem.Mol, keep_added_hydrogens: bool, log: Optional[RDKitMessage
         return None, 0
     if keep_added_hydrogens:
         return molh, molh.GetNumAtoms() - n
+    return drop_added_hydrogens(molh, n), 0
+
+
+def drop_added_hydrogens(molh: Chem.Mol, n: int) -> Chem.Mol:
+    """molh without the atoms Chem.AddHs appended after the first n (all conformers
+    kept): the hydrogens an embedding needed but the molecule as given did not have."""
+    if molh.GetNumAtoms() <= n:
+        return molh
     editable = Chem.RWMol(molh)
     for idx in range(molh.GetNumAtoms() - 1, n - 1, -1):   # AddHs appends at the end
         editable.RemoveAtom(idx)
-    return editable.GetMol(), 0
+    return editable.GetMol()
 
 
 def _add_hydrogens(ctx: _Context, mol: Chem.Mol) -> tuple:

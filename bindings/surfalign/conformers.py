@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from typing import Iterable, Iterator, List
 
 from . import chem
-from .chem import EMBED_SEED, InputError, Molecule, RecordError, embed_conformers, rdkit_messages
+from .chem import (EMBED_SEED, InputError, Molecule, RecordError, drop_added_hydrogens,
+                   embed_conformers, rdkit_messages)
 
 # Å, heavy-atom RMSD below which two generated conformers count as one (ETKDG's
 # pruneRmsThresh; 0.5 Å is the usual choice of conformer generators for shape screens:
@@ -99,11 +100,7 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
             log.first("embedding failed")
         raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
                                      f"ETKDG could not build conformers ({why})"))
-    if molh.GetNumAtoms() > n:          # AddHs appends: drop the ones it added
-        editable = Chem.RWMol(molh)
-        for idx in range(molh.GetNumAtoms() - 1, n - 1, -1):
-            editable.RemoveAtom(idx)
-        molh = editable.GetMol()
+    molh = drop_added_hydrogens(molh, n)
     out = []
     for cid in ids:
         one = Chem.Mol(molh, False, cid)

@@ -97,23 +97,27 @@ class LibraryRow:
     n_points: int
     seconds: float
 
+    def surface(self):
+        """The engine's PreparedSurface of this conformer, restored from its state."""
+        from . import _engine
+        surface = _engine.PreparedSurface.__new__(_engine.PreparedSurface)
+        surface.__setstate__(self.state)
+        return surface
+
     def prepared(self, parameters: dict):
         """The PreparedMolecule of this conformer (no perception, no preparation)."""
         from rdkit import Chem
-        from . import _engine
         from .align import PreparedMolecule
-        from .chem import InputError, Molecule, RecordError, rdkit_messages
-        with rdkit_messages():
-            mol = Chem.MolFromMolBlock(self.molblock, sanitize=True, removeHs=False)
-            if mol is None:
-                mol = Chem.MolFromMolBlock(self.molblock, sanitize=False, removeHs=False)
+        from .chem import InputError, Molecule, RecordError, _parse_with_fallback
+        mol, _ = _parse_with_fallback(
+            lambda sanitize: Chem.MolFromMolBlock(self.molblock, sanitize=sanitize,
+                                                  removeHs=False))
         if mol is None:
             raise InputError(RecordError(self.source, self.index, self.name,
                                          "the library's mol block does not read back"))
         molecule = Molecule.from_rdkit(mol, self.name, add_hs=False)
         molecule.source, molecule.index = self.source, self.index
-        surface = _engine.PreparedSurface.__new__(_engine.PreparedSurface)
-        surface.__setstate__(self.state)
+        surface = self.surface()
         return PreparedMolecule(molecule=molecule, prepared=surface, atoms=None,
                                 parameters=parameters,
                                 seconds={"perception": 0.0, **surface.seconds},
@@ -500,7 +504,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     fingerprint = _engine.fingerprint(**{k: v for k, v in opts.items()
                                          if k != "keep_surface"})
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
-    totals = [count_records(p) for p in inputs]
+    # counting reads every file once more: only for a progress line
+    totals = [count_records(p) for p in inputs] if progress else [None]
     total = None if None in totals else sum(totals)
     done_records = 0
     with LibraryWriter(output, fingerprint, opts, conformers) as writer:

@@ -31,14 +31,11 @@ from typing import Callable, Iterator, List, Optional
 
 import numpy as np
 
-from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError, rdkit_messages,
-                   read_molecules, too_many_atoms)
+from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
+                   _parse_with_fallback, rdkit_messages, read_molecules, too_many_atoms)
 from .library import DEFAULT_CHUNK
 from .conformers import ConformerGroup, conformer_groups, ensemble
 
-# Molecules per chunk: the unit of reading, of a Dask task and of a flush of the
-# outputs. Big enough that a task's overhead (ms) is small against its work (seconds),
-# small enough that a chunk's prepared surfaces take little memory.
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
 
@@ -87,14 +84,8 @@ class Hit:
             return None
         import io
         from rdkit import Chem
-        with rdkit_messages():
-            for sanitize in (True, False):
-                supplier = Chem.ForwardSDMolSupplier(io.BytesIO(self.pose.encode()),
-                                                     sanitize=sanitize, removeHs=False)
-                mol = next(iter(supplier), None)
-                if mol is not None:
-                    return mol
-        return None
+        return _parse_with_fallback(lambda sanitize: next(iter(Chem.ForwardSDMolSupplier(
+            io.BytesIO(self.pose.encode()), sanitize=sanitize, removeHs=False)), None))[0]
 
     @property
     def rank_score(self) -> float:
@@ -237,7 +228,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         hits.append(hit)
         if item.rows is not None:
             for row in item.rows:
-                units.append((hit, row.conformer, _surface_of(row), row))
+                units.append((hit, row.conformer, row.surface(), row))
             continue
         try:           # the group's read errors were said when it was read
             with rdkit_messages():
@@ -289,8 +280,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
 
     best = {}                   # id(hit) -> (rank score, unit, query, result dict)
     counted = set()
-    failed = {}                 # id(hit) -> the first alignment error, if every one failed
-    aligned = set()             # id(hit) of molecules with at least one alignment that ran
+    failed = {}                 # id(hit) -> its first alignment error
     for ((hit, k, surface, maker), q), (result, seconds) in zip(pairs, outcomes):
         hit.seconds += seconds
         if isinstance(result, Exception):
@@ -301,7 +291,6 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         if (id(hit), k) not in counted:      # conformers aligned, failures not counted
             counted.add((id(hit), k))
             hit.n_conformers += 1
-        aligned.add(id(hit))
         if not result:
             continue
         r = result[0]
@@ -316,12 +305,10 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             for f in SCORE_FIELDS:
                 setattr(hit, f, type(getattr(hit, f))(r.get(f, getattr(hit, f))))
             hit.error = ""
-        elif not hit.error and id(hit) in aligned:
-            hit.error = ""               # aligned, nothing matched: similarity 0
-        elif not hit.error and id(hit) in failed:
-            hit.error = failed[id(hit)]  # every alignment failed: no score, not ranked
-        elif not hit.error:
-            hit.error = "no conformer could be prepared"
+        elif not hit.error and not hit.n_conformers:
+            # every alignment failed, or no conformer could be prepared: not ranked (an
+            # aligned molecule that matched nothing keeps similarity 0 and is ranked)
+            hit.error = failed.get(id(hit), "no conformer could be prepared")
     # the poses of the chunk's best: the best `top` of the whole screen are among them
     for hit in heapq.nsmallest(settings.top, [h for h in hits if id(h) in best
                                               and h.rank_score > pose_above],
@@ -342,13 +329,6 @@ def rank_field(matching: dict) -> str:
     from .align import align_defaults
     return "tversky" if matching.get("rank_by_tversky", align_defaults()["rank_by_tversky"]) \
         else "similarity"
-
-
-def _surface_of(row):
-    from . import _engine
-    surface = _engine.PreparedSurface.__new__(_engine.PreparedSurface)
-    surface.__setstate__(row.state)
-    return surface
 
 
 def _descriptor(surface):
@@ -678,6 +658,8 @@ def _unique(errors: list) -> list:
 
 
 def query_conformers_of(query, conformers: int, **reading) -> tuple:
+    # query_conformers under a name that Screen's and screen()'s parameter
+    # query_conformers does not hide
     return query_conformers(query, conformers, **reading)
 
 
@@ -739,18 +721,15 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings,
     import distributed
     client, own = dask_client(scheduler)
     try:
-        settings = _Settings(**{**settings.__dict__,
-                                "threads": settings.threads or 1})
+        settings = replace(settings, threads=settings.threads or 1)
         query_future = client.scatter(_Query(list(query)), broadcast=True, hash=False)
         workers = client.nthreads()
         in_flight = max(2, 2 * sum(workers.values()))
         pending = distributed.as_completed()
         chunks = iter(chunks)
-        n = 0
         for items in itertools.islice(chunks, in_flight):
             pending.add(client.submit(screen_chunk, query_future, items, settings,
                                       pose_above(), pure=False))
-            n += 1
         for future in pending:
             result = future.result()
             future.release()

@@ -98,7 +98,8 @@ def run(args) -> int:
         counts = prepare_library(
             args.inputs, args.out, conformers=args.conformers, threads=args.threads,
             chunk=args.chunk, add_hs=args.add_hs, embed=args.embed,
-            max_atoms=args.max_atoms, on_error=on_error, progress=progress, **prep)
+            max_atoms=args.max_atoms, on_error=on_error,
+            progress=progress if reporter.show_progress else None, **prep)
     except LibraryError as e:
         raise UsageError(str(e)) from None
     except KeyboardInterrupt:

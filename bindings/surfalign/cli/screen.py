@@ -197,7 +197,8 @@ def run(args) -> int:
     if len(screen.query) > 1:
         reporter.note(f"query {screen.query_name}: {len(screen.query)} conformers; each "
                       "library molecule is scored by its best")
-    total = count_molecules(args.library)
+    # counting reads every file once more: only for a progress line
+    total = count_molecules(args.library) if reporter.show_progress else 0
     stream = _Partial(partial) if partial else None
     done = shown = 0
     interrupted = 0
