@@ -68,6 +68,11 @@ def too_many_atoms(record, max_atoms: Optional[int]):
                        "raise --max-atoms to take it anyway)")
 
 
+def one_line(text) -> str:
+    """A message on one line (what every error report prints)."""
+    return " ".join(str(text).split())
+
+
 class InputError(ValueError):
     """A molecule file or record that cannot be used. `str()` names the file and record."""
 
@@ -84,6 +89,14 @@ class RecordError:
     index: Optional[int]        # 0-based record index; None when the file as a whole failed
     name: Optional[str]
     message: str
+
+    @classmethod
+    def of(cls, e: Exception, source: str, index: Optional[int], name: Optional[str]):
+        """The RecordError of an exception raised for that record: an InputError's own,
+        else its message on one line."""
+        if isinstance(e, InputError):
+            return e.error
+        return cls(source, index, name, one_line(e))
 
     def where(self) -> str:
         if self.index is None:

@@ -439,7 +439,7 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
     `conformers` generated from each. Returns (LibraryRow list, RecordError list)."""
     from . import _engine
     from .align import prepare_many
-    from .chem import InputError, RecordError, rdkit_messages
+    from .chem import InputError, RecordError, one_line, rdkit_messages
     from .conformers import ensemble
     errors, todo = [], []
     embed_threads = _engine.thread_count(threads)
@@ -449,8 +449,7 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
             with rdkit_messages():
                 members = ensemble(group, conformers, embed_threads)
         except (InputError, ValueError, RuntimeError) as e:
-            errors.append(e.error if isinstance(e, InputError) else
-                          RecordError(group.source, group.index, group.name, str(e)))
+            errors.append(RecordError.of(e, group.source, group.index, group.name))
             continue
         for k, molecule in enumerate(members):
             if molecule.mol is None:
@@ -465,7 +464,7 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
     rows = []
     for (group, k, molecule), p in zip(todo, prepared):
         if isinstance(p, Exception):
-            message = " ".join(str(p).split())
+            message = one_line(p)
             errors.append(RecordError(molecule.source, molecule.index, molecule.name,
                                       f"conformer {k}: {message}" if conformers else message))
             continue

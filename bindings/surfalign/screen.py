@@ -32,7 +32,8 @@ from typing import Callable, Iterator, List, Optional
 import numpy as np
 
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
-                   _parse_with_fallback, rdkit_messages, read_molecules, too_many_atoms)
+                   _parse_with_fallback, one_line, rdkit_messages, read_molecules,
+                   too_many_atoms)
 from .library import DEFAULT_CHUNK
 from .conformers import ConformerGroup, conformer_groups, ensemble
 
@@ -234,12 +235,12 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             with rdkit_messages():
                 conformers = ensemble(item.group, settings.conformers, threads)
         except (InputError, ValueError, RuntimeError) as e:
-            errors.append(_record_error(item, e))
-            hit.error = _one_line(e)
+            errors.append(RecordError.of(e, item.source, item.index, item.name))
+            hit.error = one_line(e)
             continue
         units.extend((hit, k, molecule, None) for k, molecule in enumerate(conformers))
         if not conformers and not hit.error:
-            hit.error = _one_line(item.group.errors[0].message) if item.group.errors \
+            hit.error = one_line(item.group.errors[0].message) if item.group.errors \
                 else "no conformer"
     # prepare what is not prepared yet, a chunk at once on `threads` cores
     todo = [u for u in units if isinstance(u[2], Molecule)]
@@ -251,8 +252,8 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         for (hit, k, molecule, _), p in zip(todo, prepared):
             if isinstance(p, Exception):
                 errors.append(RecordError(molecule.source, molecule.index, molecule.name,
-                                          f"conformer {k}: {_one_line(p)}"))
-                hit.error = hit.error or _one_line(p)
+                                          f"conformer {k}: {one_line(p)}"))
+                hit.error = hit.error or one_line(p)
             else:
                 ready[(id(hit), k)] = p
                 hit.seconds += sum(p.seconds.values())
@@ -285,8 +286,8 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         hit.seconds += seconds
         if isinstance(result, Exception):
             errors.append(RecordError(hit.source, hit.index, hit.name,
-                                      f"conformer {k}: {_one_line(result)}"))
-            failed.setdefault(id(hit), f"conformer {k}: {_one_line(result)}")
+                                      f"conformer {k}: {one_line(result)}"))
+            failed.setdefault(id(hit), f"conformer {k}: {one_line(result)}")
             continue
         if (id(hit), k) not in counted:      # conformers aligned, failures not counted
             counted.add((id(hit), k))
@@ -318,7 +319,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             hit.pose = _pose_block(r, query[q], maker, settings)
         except (ValueError, RuntimeError) as e:
             errors.append(RecordError(hit.source, hit.index, hit.name,
-                                      f"cannot write its pose: {_one_line(e)}"))
+                                      f"cannot write its pose: {one_line(e)}"))
     return ChunkResult(hits=hits, errors=errors, n_conformers=len(units),
                        seconds=time.perf_counter() - t_start, seconds_align=t_align)
 
@@ -345,16 +346,6 @@ def _pose_block(result: dict, query, maker, settings: _Settings) -> str:
     probe = maker.prepared(settings.parameters) if isinstance(maker, LibraryRow) else maker
     alignment = _alignments([result], query, probe)[0]
     return sdf_block(alignment, settings.query_name)
-
-
-def _one_line(e) -> str:
-    return " ".join(str(e).split())
-
-
-def _record_error(item: _Item, e: Exception) -> RecordError:
-    if isinstance(e, InputError):
-        return e.error
-    return RecordError(item.source, item.index, item.name, _one_line(e))
 
 
 # --------------------------------------------------------------------------- the query
@@ -558,9 +549,7 @@ class Screen:
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
             if isinstance(p, Exception):
-                if isinstance(p, InputError):
-                    raise p
-                raise InputError(RecordError(m.source, m.index, m.name, _one_line(p)))
+                raise InputError(RecordError.of(p, m.source, m.index, m.name))
         self.query = prepared
         fingerprint = prepared[0].fingerprint
         for path in surf:
@@ -711,7 +700,7 @@ def dask_client(scheduler):
         return distributed.Client(scheduler, timeout="20s"), True
     except (OSError, TimeoutError) as e:
         raise RuntimeError(f"cannot reach the Dask scheduler at {scheduler}: "
-                           f"{_one_line(e)}") from None
+                           f"{one_line(e)}") from None
 
 
 def _dask_chunks(scheduler, query, chunks, settings: _Settings,

@@ -9,8 +9,8 @@ import sys
 import time
 from typing import Optional
 
-from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, rdkit_messages,  # noqa: F401
-                    read_molecules, too_many_atoms)
+from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, one_line,  # noqa: F401
+                    rdkit_messages, read_molecules, too_many_atoms)
 from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, \
     refuse_existing
 
@@ -283,10 +283,6 @@ def _where(molecule: Molecule) -> str:
 
 def _count(n: int, total: int) -> str:
     return f"{n} of {total} records" if total > 1 else "the molecule"
-
-
-def one_line(text: str) -> str:
-    return " ".join(str(text).split())
 
 
 def engine_error(molecule: Molecule, exc: Exception, debug: bool) -> Optional[RecordError]:
