@@ -432,6 +432,25 @@ def test_cli_screen_rank_by_tversky(files, tmp_path):
         sorted((float(r["tversky"]) for r in rows), reverse=True)
 
 
+def test_cli_screen_explicit_default_probe_against_a_library_of_another_is_refused(
+        files, tmp_path):
+    """`--probe 1.4` (the default value, given) against a .surf prepared at 1.2 was
+    taken for "not given" and silently screened at the library's 1.2."""
+    library = tmp_path / "lib.smi"
+    library.write_text("CCO ethanol\nc1ccccc1C toluene\n")
+    surf = tmp_path / "probe12.surf"
+    assert surfalign.prepare_library([str(library)], str(surf), threads=1,
+                                     probe_radius=1.2)["errors"] == 0
+    default = surfalign.prepare_defaults()["probe_radius"]
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "a.csv",
+                         "--probe", str(default), "--threads", "1")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "prepared with probe_radius=1.2")
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "b.csv",
+                         "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_cli_screen_bad_record_exit_1(files, tmp_path):
     path = tmp_path / "lib.smi"
     path.write_text("CCO ethanol\nC1CC bad_ring\nc1ccccc1C toluene\n")

@@ -69,22 +69,27 @@ def api_default(function, name: str):
     return inspect.signature(function).parameters[name].default
 
 
-def add_surface_options(parser: argparse.ArgumentParser, stage: str = "prepare") -> None:
+def add_surface_options(parser: argparse.ArgumentParser, stage: str = "prepare",
+                        library_note: bool = False) -> None:
     """--probe and --density, with the engine's defaults (the one place they are set):
     the preparation's (`surfalign.prepare_defaults()`, for points and align) or, with
     stage="surface", the surface stage's (`_engine.surface_defaults()`, a finer mesh
-    for its area and volume)."""
+    for its area and volume). With library_note the parsed default is None (the help
+    still names the engine's), so that an option given, even at its default value, can
+    be told from one not given, against a .surf library's own."""
     from .. import _engine
     defaults = _engine.surface_defaults() if stage == "surface" else _engine.prepare_defaults()
     probe, density = defaults["probe_radius"], defaults["vertex_density"]
+    note = ", or a .surf library's own" if library_note else ""
     parser.add_argument("--probe", "--probe-radius", dest="probe_radius", type=positive_float,
-                        default=probe, metavar="R",
-                        help=f"solvent probe radius in Å (default {probe:g}, water)")
+                        default=None if library_note else probe, metavar="R",
+                        help=f"solvent probe radius in Å (default {probe:g}, water{note})")
     why = "as in Baum & Hege 2006" if stage == "surface" else \
         "the points go onto the exact SES; `surfalign surface` meshes at 20"
     parser.add_argument("--density", "--vertex-density", dest="vertex_density",
-                        type=positive_float, default=density, metavar="V",
-                        help=f"SES mesh vertices per Å² (default {density:g}; {why})")
+                        type=positive_float, default=None if library_note else density,
+                        metavar="V",
+                        help=f"SES mesh vertices per Å² (default {density:g}; {why}{note})")
 
 
 def add_spacing_option(parser: argparse.ArgumentParser, library_note: bool = False) -> None:

@@ -9,7 +9,6 @@ import signal
 import sys
 import zlib
 
-from ..align import prepare_defaults
 from ..chem import InputError
 from ..files import AtomicFile
 from ..library import LibraryError
@@ -100,23 +99,17 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help=f"library molecules per chunk (a task on a cluster; default "
                         f"{DEFAULT_CHUNK})")
     add_spacing_option(p, library_note=True)
-    add_surface_options(p)
+    add_surface_options(p, library_note=True)
     add_reading_options(p)
     add_matching_options(p)
     p.set_defaults(run=run)
 
 
 def _preparation(args) -> dict:
-    """The preparation options given on the command line; a .surf library brings its
-    own, so only those given differently from the defaults are passed on."""
-    defaults = prepare_defaults()
-    prep = {}
-    if args.spacing is not None:
-        prep["spacing"] = args.spacing
-    for name in ("probe_radius", "vertex_density"):
-        if getattr(args, name) != defaults[name]:
-            prep[name] = getattr(args, name)
-    return prep
+    """The preparation options given on the command line (a .surf library brings its
+    own, and one given that differs from it is refused)."""
+    return {name: getattr(args, name) for name in ("spacing", "probe_radius", "vertex_density")
+            if getattr(args, name) is not None}
 
 
 class _Partial:
