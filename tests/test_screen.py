@@ -521,6 +521,20 @@ def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
     assert "3 records already stored" in proc.stdout
 
 
+def test_cli_prepare_of_a_library_of_one_conformer_is_stored(files, tmp_path):
+    """A chunk of exactly one conformer (a one-molecule library, or the last chunk of
+    one) stopped prepare with an internal error: h5py read the one state as 2-D."""
+    lib = tmp_path / "one.smi"
+    lib.write_text("CCO ethanol\n")
+    surf = tmp_path / "one.surf"
+    proc = run_surfalign("prepare", lib, "-o", surf)
+    assert proc.returncode == 0, proc.stderr
+    with Library(str(surf)) as l:
+        (row,) = l.rows()
+        assert row.name == "ethanol" and row.n_points > 0
+        assert len(row.surface().descriptor.points) == row.n_points
+
+
 def test_cli_prepare_and_screen_refuse_what_is_not_a_library(files, tmp_path):
     not_lib = tmp_path / "x.surf"
     not_lib.write_text("hello\n")

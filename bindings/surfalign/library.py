@@ -352,9 +352,10 @@ class LibraryWriter(Library):
             g["molecule"][n:] = [r.molecule for r in rows]
             g["conformer"][n:] = [r.conformer for r in rows]
             g["molblock"][n:] = [r.molblock for r in rows]
-            state = np.empty(k, dtype=object)
-            state[:] = [np.frombuffer(r.state, dtype=np.uint8) for r in rows]
-            g["state"][n:] = state
+            # one element at a time: h5py takes an object array of one byte array for
+            # a 2-D array and refuses it (a chunk of one conformer)
+            for i, r in enumerate(rows):
+                g["state"][n + i] = np.frombuffer(r.state, dtype=np.uint8)
             g["n_points"][n:] = [r.n_points for r in rows]
             g["seconds"][n:] = [r.seconds for r in rows]
         errors = list(errors)
