@@ -535,6 +535,39 @@ def test_cli_prepare_of_a_library_of_one_conformer_is_stored(files, tmp_path):
         assert len(row.surface().descriptor.points) == row.n_points
 
 
+def test_screen_of_a_library_file_keeps_its_bad_records_as_rows_of_the_scores(files, tmp_path):
+    """A record prepare could not prepare is stored as an error; screening the .surf
+    left it out of the scores while screening the molecule file gave it a row (one row
+    per library molecule, failed ones last without a rank). A bad conformer beside good
+    ones of its molecule is only reported, in both."""
+    lib = tmp_path / "lib.smi"
+    lib.write_text("CCO ethanol\nC1CC bad_ring\nCCC propane\n")
+    surf = tmp_path / "lib.surf"
+    surfalign.prepare_library([str(lib)], str(surf))
+    from_file = surfalign.screen(str(files["query"]), str(lib))
+    from_surf = surfalign.screen(str(files["query"]), str(surf))
+    for result in (from_file, from_surf):
+        assert [(h.name, h.rank) for h in result.hits][-1] == ("bad_ring", None)
+        assert [h.name for h in result.hits if h.rank] == \
+            [h.name for h in from_file.hits if h.rank]
+        assert [e.name for e in result.errors] == ["bad_ring"]
+    failed = from_surf.hits[-1]
+    assert failed.index == 1 and "SMILES" in failed.error
+    conformers = tmp_path / "conformers.sdf"
+    ethanol = embedded("CCO", "ethanol", n_confs=2)
+    write_sdf(conformers, [ethanol])
+    text = conformers.read_text().split("$$$$\n")
+    lines = text[1].split("\n")
+    lines[4] = "    nan    0.0000    0.0000 C   0  0  0  0  0  0  0  0  0  0  0  0"
+    text[1] = "\n".join(lines)
+    conformers.write_text("$$$$\n".join(text))
+    surf2 = tmp_path / "conformers.surf"
+    surfalign.prepare_library([str(conformers)], str(surf2))
+    result = surfalign.screen(str(files["query"]), str(surf2))
+    assert [(h.name, h.rank) for h in result.hits] == [("ethanol", 1)]
+    assert len(result.errors) == 1
+
+
 def test_cli_prepare_and_screen_refuse_what_is_not_a_library(files, tmp_path):
     not_lib = tmp_path / "x.surf"
     not_lib.write_text("hello\n")

@@ -426,9 +426,18 @@ def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
     for path in library:
         if is_library(path):
             with Library(path) as lib:
+                scored = set()
                 for rows in lib.chunks(chunk):
+                    scored.update((row.source, row.name) for row in rows)
                     yield _row_items(rows, order)
-                errors.extend(lib.errors())
+                stored = lib.errors()
+            errors.extend(stored)
+            # a molecule that could not be prepared is a row of the scores, as when its
+            # file is screened; a bad record beside prepared conformers of its molecule
+            # is only reported, as conformer_groups does
+            failed = (ConformerGroup(e.name or "", e.source, e.index, errors=[e])
+                      for e in stored if (e.source, e.name) not in scored)
+            yield from _chunks(failed, chunk, order)
         else:
             records = (too_many_atoms(r, max_atoms) for r in
                        read_molecules(path, add_hs=add_hs, embed=embed))
