@@ -378,6 +378,19 @@ def test_missing_dask_is_one_line(files, tmp_path):
     assert_one_line(proc.stderr, "dask.distributed", "pip install")
 
 
+def test_cli_screen_scheduler_address_that_is_not_one_is_one_line(files, tmp_path):
+    """--scheduler with no port stopped with an internal error (Dask's ValueError), and
+    a cluster the screen could not reach was said twice."""
+    pytest.importorskip("distributed")
+    scores = tmp_path / "s.csv"
+    proc = run_surfalign("screen", files["query"], files["surf"], "--scores", scores,
+                         "--scheduler", "nonsense")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "'nonsense' is not a Dask scheduler address",
+                    "nothing written")
+    assert not scores.exists()
+
+
 # ------------------------------------------------------------------ command line
 
 def read_csv(path):

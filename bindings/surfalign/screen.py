@@ -710,6 +710,9 @@ def dask_client(scheduler):
     except (OSError, TimeoutError) as e:
         raise RuntimeError(f"cannot reach the Dask scheduler at {scheduler}: "
                            f"{one_line(e)}") from None
+    except ValueError as e:         # Dask's own word on an address it cannot parse
+        raise RuntimeError(f"'{scheduler}' is not a Dask scheduler address "
+                           f"(tcp://HOST:PORT): {one_line(e)}") from None
 
 
 def _dask_chunks(scheduler, query, chunks, settings: _Settings,

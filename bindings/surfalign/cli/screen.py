@@ -220,15 +220,16 @@ def run(args) -> int:
     for error in screen._read_errors[shown:]:
         reporter.error(error)
     result = screen.result()
-    if broken:
-        print(f"surfalign screen: error: {broken}", file=sys.stderr)
     if not result.hits:
         if stream:
             stream.remove()
         if interrupted:
             return interrupted
-        raise UsageError(f"{broken or 'no readable library molecule'} "
-                         f"({len(result.errors)} errors above): nothing written")
+        raise UsageError(f"{broken}: nothing written" if broken else
+                         f"no readable library molecule ({len(result.errors)} errors "
+                         "above): nothing written")
+    if broken:
+        print(f"surfalign screen: error: {broken}", file=sys.stderr)
     try:
         written = _write_outputs(args, result)
     except OSError as e:
