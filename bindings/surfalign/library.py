@@ -416,14 +416,24 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "Library", "LibraryError", "LibraryRow",
 
 # --------------------------------------------------------------------------- building
 
+# Preparation options that say how a run prepares, not what: threads (the result is the
+# same on any number of cores) and keep_surface (a library keeps no mesh, so its
+# molecules are prepared without one whatever was asked).
+_RUN_OPTIONS = ("threads", "keep_surface")
+
+
+def stored_options(options: dict) -> dict:
+    """The preparation options among `options` that a library's molecules are prepared
+    and compared with: all but threads and keep_surface (the one rule for a library's
+    options: preparing it, its fingerprint and a screen of it)."""
+    return {k: v for k, v in options.items() if k not in _RUN_OPTIONS}
+
+
 def library_options(**options) -> dict:
-    """The preparation options a library is prepared with: the engine's defaults with
-    those given (keep_surface off: a screen needs no mesh; threads is not stored)."""
+    """The preparation options a library is prepared with and stores: the engine's
+    defaults with those given (stored_options), keep_surface recorded as off."""
     from .align import _check_options
-    opts = _check_options({k: v for k, v in options.items() if k != "threads"})
-    opts["keep_surface"] = False
-    opts.pop("threads", None)
-    return opts
+    return {**stored_options(_check_options(options)), "keep_surface": False}
 
 
 def _molblock(molecule) -> str:
@@ -460,7 +470,7 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
             todo.append((group, k, molecule))
     with rdkit_messages():
         prepared = prepare_many([m for _, _, m in todo], threads=threads,
-                                **{**options, "keep_surface": False})
+                                keep_surface=False, **stored_options(options))
     rows = []
     for (group, k, molecule), p in zip(todo, prepared):
         if isinstance(p, Exception):
@@ -500,8 +510,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
     opts = library_options(**options)
-    fingerprint = _engine.fingerprint(**{k: v for k, v in opts.items()
-                                         if k != "keep_surface"})
+    fingerprint = _engine.fingerprint(**stored_options(opts))
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
     # counting reads every file once more: only for a progress line
     totals = [count_records(p) for p in inputs] if progress else [None]

@@ -515,13 +515,12 @@ class Screen:
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, **options):
         from .align import _check_options, _engine_options, _split_options, prepare_many
-        from .library import Library, is_library
+        from .library import Library, is_library, stored_options
         if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
             raise ValueError("top, conformers and query_conformers must be >= 0 and chunk "
                              ">= 1")
         prep, matching = _split_options(options)
-        prep.pop("keep_surface", None)
-        prep.pop("threads", None)
+        prep = stored_options(prep)
         self.library = library
         self.library_paths = [library] if isinstance(library, (str, os.PathLike)) else \
             (list(library) if all(isinstance(p, (str, os.PathLike)) for p in library)
@@ -538,7 +537,7 @@ class Screen:
                                  f"{clash[k]!r}: screen it with its own options or prepare "
                                  "it again")
             parameters = stored
-            prep = {k: v for k, v in stored.items() if k not in ("threads", "keep_surface")}
+            prep = stored_options(stored)
         if surf and conformers:
             raise ValueError("conformers apply to molecule files: a .surf library holds "
                              "its conformers (surfalign prepare --conformers K)")
