@@ -57,9 +57,9 @@ DEFAULT_MAX_ATOMS = 1000
 _READ_ERRORS = (OSError, EOFError, zlib.error)
 
 
-def too_many_atoms(record, max_atoms: Optional[int]):
+def _too_many_atoms(record, max_atoms: Optional[int]):
     """The record, or a RecordError when it has more than max_atoms atoms (None: no
-    limit)."""
+    limit): read_molecules' max_atoms."""
     if isinstance(record, RecordError) or max_atoms is None or record.n_atoms <= max_atoms:
         return record
     return RecordError(record.source, record.index, record.name,
@@ -146,7 +146,7 @@ Record = Union[Molecule, RecordError]
 
 
 def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
-                   embed: bool = False) -> Iterator[Record]:
+                   embed: bool = False, max_atoms: Optional[int] = None) -> Iterator[Record]:
     """Yields one Molecule or RecordError per record of a molecule file.
 
     The format follows the file name (.sdf .sd .mol .mol2 .pdb .ent .pqr .xyzr .smi
@@ -154,7 +154,9 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     SDF, MOL2 and SMILES files are read a record at a time (a library of millions of
     records is never held in memory); the others whole. add_hs: add missing hydrogens
     with coordinates (RDKit formats only). embed: build 3D coordinates with ETKDG for
-    records that are 2D drawings.
+    records that are 2D drawings. max_atoms: a record with more atoms (hydrogens
+    included) is a RecordError (None: no limit; the command line's --max-atoms,
+    DEFAULT_MAX_ATOMS).
     """
     source = os.fspath(path)
     fmt, stem = file_format(source)
@@ -180,10 +182,10 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed)
         lines = _lines(head, stream)
         try:
-            if fmt in _LINE_READERS:
-                yield from _LINE_READERS[fmt](ctx, lines)
-            else:
-                yield from _READERS[fmt](ctx, "".join(lines))
+            records = _LINE_READERS[fmt](ctx, lines) if fmt in _LINE_READERS else \
+                _READERS[fmt](ctx, "".join(lines))
+            for record in records:
+                yield _too_many_atoms(record, max_atoms)
         except _ReadFailure as e:
             yield RecordError(source, None, None, f"cannot read the rest of the file: {e}")
     finally:

@@ -52,7 +52,7 @@ from typing import Iterator, List, Optional
 
 import numpy as np
 
-from .chem import DEFAULT_MAX_ATOMS, too_many_atoms
+from .chem import DEFAULT_MAX_ATOMS
 
 FORMAT = "surfalign-library"
 FORMAT_VERSION = 1
@@ -520,8 +520,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         done = writer.done()
         for path in inputs:
             source = os.fspath(path)
-            records = (too_many_atoms(r, max_atoms) for r in
-                       read_molecules(source, add_hs=add_hs, embed=embed))
+            records = read_molecules(source, add_hs=add_hs, embed=embed,
+                                     max_atoms=max_atoms)
             batch = []
 
             def flush():

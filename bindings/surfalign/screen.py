@@ -32,8 +32,7 @@ from typing import Callable, Iterator, List, Optional
 import numpy as np
 
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
-                   _parse_with_fallback, one_line, rdkit_messages, read_molecules,
-                   too_many_atoms)
+                   _parse_with_fallback, one_line, rdkit_messages, read_molecules)
 from .library import DEFAULT_CHUNK
 from .conformers import ConformerGroup, conformer_groups, ensemble
 
@@ -412,9 +411,10 @@ def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -
 
 # --------------------------------------------------------------------------- the library
 
-def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
-                   errors: list) -> Iterator[List[_Item]]:
-    """Chunks of library molecules (lists of _Item), read as they are needed."""
+def _library_items(library, *, chunk: int, errors: list,
+                   **reading) -> Iterator[List[_Item]]:
+    """Chunks of library molecules (lists of _Item), read as they are needed (reading:
+    read_molecules' options)."""
     from .library import Library, is_library
     order = itertools.count()
     if isinstance(library, (str, os.PathLike)):
@@ -430,9 +430,8 @@ def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
                     yield _row_items(rows, order)
                 errors.extend(lib.errors())
         else:
-            records = (too_many_atoms(r, max_atoms) for r in
-                       read_molecules(path, add_hs=add_hs, embed=embed))
-            yield from _chunks(_file_groups(records, errors), chunk, order)
+            yield from _chunks(_file_groups(read_molecules(path, **reading), errors),
+                               chunk, order)
 
 
 def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:

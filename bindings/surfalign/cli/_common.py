@@ -10,7 +10,7 @@ import time
 from typing import Optional
 
 from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, one_line,  # noqa: F401
-                    rdkit_messages, read_molecules, too_many_atoms)
+                    rdkit_messages, read_molecules)
 from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, \
     refuse_existing
 
@@ -259,8 +259,7 @@ def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool =
     molecules, errors = [], []
     for path in paths:
         n_records = n_with_h = n_embedded = 0
-        for record in read_molecules(path, add_hs=add_hs, embed=embed):
-            record = too_many_atoms(record, max_atoms)
+        for record in read_molecules(path, add_hs=add_hs, embed=embed, max_atoms=max_atoms):
             if isinstance(record, RecordError):
                 errors.append(record)
                 reporter.error(record)

@@ -15,7 +15,7 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_readi
                       check_preparation_options,
                       error_record, no_readable_input, one_line, planned_files,
                       positive_int, read_inputs, reading_options,
-                      record_messages, too_many_atoms)
+                      record_messages)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -160,7 +160,8 @@ def engine_options(args) -> dict:
 
 def _first_record(path: str, args) -> tuple:
     """(the first record of the reference file, whether the file holds more)."""
-    records = read_molecules(path, add_hs=args.add_hs, embed=args.embed)
+    records = read_molecules(path, add_hs=args.add_hs, embed=args.embed,
+                             max_atoms=args.max_atoms)
     first = next(records, None)
     if first is None:
         return RecordError(path, None, None, "no molecule in the file"), False
@@ -237,7 +238,6 @@ def _check_outputs(args) -> None:
 def _reference_record(args, reporter: Reporter):
     """The reference's record, with what was done to it said on stderr."""
     record, more = _first_record(args.reference, args)
-    record = too_many_atoms(record, args.max_atoms)
     if isinstance(record, RecordError):
         raise UsageError(f"reference {record}")
     where = f"reference {record.source} record {record.index + 1} ({record.name})"
