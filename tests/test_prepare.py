@@ -108,6 +108,32 @@ def test_prepare_many_in_chunks_perceived_while_the_engine_works_keeps_the_order
         assert_same_descriptor(prepared.descriptor(), surfalign.prepare(mol).descriptor())
 
 
+def test_prepare_stream_takes_its_input_a_batch_ahead_and_yields_in_order():
+    # one thread: batches of 4; when the first result is out, the first batch is done
+    # and the second perceived (while the engine prepared the first), no more
+    smiles = ("CCO", "CCN", "CCC", "CO", "CCCl", "OCCO", "CC#N", "CCS", "NCCO")
+    mols = [embedded(s) for s in smiles]
+    taken = []
+
+    def source():
+        for mol in mols:
+            taken.append(mol)
+            yield mol
+    with pytest.raises(TypeError, match="unknown preparation option"):
+        surfalign.prepare_stream(source(), threads=1, no_such_option=1)
+    assert not taken
+    stream = surfalign.prepare_stream(source(), threads=1)
+    from surfalign.align import prepare_batch
+    assert prepare_batch(1) == 4
+    first = next(stream)
+    assert len(taken) == 8
+    out = [first, *stream]
+    assert len(taken) == len(mols)
+    assert [p.molecule.name for p in out] == list(smiles)
+    for a, b in zip(out, surfalign.prepare_many(mols, threads=2)):
+        assert_same_descriptor(a.descriptor(), b.descriptor())
+
+
 def test_conf_id_prepares_that_conformer():
     mol = embedded("CCCCC(=O)Nc1ccccc1", n_conformers=3)
     ids = [c.GetId() for c in mol.GetConformers()]

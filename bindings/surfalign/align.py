@@ -17,9 +17,10 @@ options are the engine's, by the engine's names; their defaults live in the engi
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
-from typing import Optional, Union
+from typing import Iterator, Optional, Union
 
 import numpy as np
 
@@ -231,54 +232,76 @@ def prepare(mol, *, conf_id: int = -1, **options) -> PreparedMolecule:
     return _prepared(perceived, surface, parameters, conf_id)
 
 
-def prepare_many(mols, *, conf_id: int = -1, threads: int = 0, **options) -> list:
-    """prepare() of many molecules: RDKit's perception on this thread, the engine on
-    `threads` cores at once (0: all) with the GIL released, a chunk at a time, so the
-    next chunk is perceived while the engine prepares the last. Returns one
-    PreparedMolecule per molecule, in order, or the exception (TypeError, InputError,
-    ValueError, RuntimeError) of one that could not be prepared; the others go on. The
-    result does not depend on the number of threads."""
-    from concurrent.futures import ThreadPoolExecutor
-    parameters = _check_options({**options, "threads": threads})
-    mols = list(mols)
-    out = [None] * len(mols)
-    chunk = 4 * _engine.thread_count(threads)
+def prepare_batch(threads: int) -> int:
+    """Molecules handed to the engine at once on `threads` cores (0: every core): 4 per
+    core, so that a core that finishes early takes the next molecule while the slowest
+    one runs, and few enough that a batch's meshes stay a small part of memory. The one
+    rule for prepare_stream's batches and the command line's work in flight."""
+    return 4 * _engine.thread_count(threads)
 
-    def perceive(start):
-        """Indices of the chunk at start that go to the engine (perceived here)."""
-        todo = []
-        for i in range(start, min(start + chunk, len(mols))):
-            if isinstance(mols[i], PreparedMolecule):
-                out[i] = mols[i]
+
+def prepare_stream(mols, *, conf_id: int = -1, threads: int = 0,
+                   **options) -> Iterator:
+    """prepare() of many molecules, taken from any iterable as they are needed and
+    yielded in order: RDKit's perception of a batch (prepare_batch) on this thread
+    while the engine prepares the batch before on `threads` cores (0: all) with the GIL
+    released, and what the caller does with a batch's results while the engine
+    prepares the next. Yields per molecule a PreparedMolecule or the exception
+    (TypeError, InputError, ValueError, RuntimeError) of one that could not be
+    prepared; the others go on. The results do not depend on the number of threads.
+    Unknown options raise TypeError at the call, before any molecule is taken."""
+    parameters = _check_options({**options, "threads": threads})
+    return _stream(iter(mols), conf_id, threads, parameters, options)
+
+
+def _stream(mols, conf_id: int, threads: int, parameters: dict, options: dict):
+    from concurrent.futures import ThreadPoolExecutor
+    batch = prepare_batch(threads)
+
+    def perceive() -> tuple:
+        """The next batch: its entries (perceived here) and the positions of those that
+        go to the engine."""
+        entries, todo = [], []
+        for mol in itertools.islice(mols, batch):
+            if isinstance(mol, PreparedMolecule):
+                entries.append(mol)
                 continue
             try:
-                out[i] = _perceive(mols[i], conf_id)
-                todo.append(i)
+                entries.append(_perceive(mol, conf_id))
+                todo.append(len(entries) - 1)
             except (TypeError, ValueError, RuntimeError) as e:   # InputError: ValueError
-                out[i] = e
-        return todo
+                entries.append(e)
+        return entries, todo
 
-    def engine(todo):
-        return _engine.prepare_many([out[i][3] for i in todo], threads=threads, **options)
+    def engine(entries, todo):
+        return _engine.prepare_many([entries[i][3] for i in todo], threads=threads, **options)
 
-    def finish(todo, surfaces):
+    def finish(entries, todo, surfaces) -> list:
         for i, surface in zip(todo, surfaces):
-            out[i] = surface if isinstance(surface, Exception) else \
-                _prepared(out[i], surface, parameters, conf_id)
+            entries[i] = surface if isinstance(surface, Exception) else \
+                _prepared(entries[i], surface, parameters, conf_id)
+        return entries
 
-    if len(mols) <= chunk:                  # one chunk: nothing to overlap
-        todo = perceive(0)
-        finish(todo, engine(todo))
-        return out
+    entries, todo = perceive()
+    if len(entries) < batch:                # one batch: nothing to overlap
+        yield from finish(entries, todo, engine(entries, todo))
+        return
     with ThreadPoolExecutor(max_workers=1) as background:
-        running = None                      # (indices, future) of the chunk in the engine
-        for start in range(0, len(mols), chunk):
-            todo = perceive(start)
-            if running is not None:
-                finish(running[0], running[1].result())
-            running = (todo, background.submit(engine, todo))
-        finish(running[0], running[1].result())
-    return out
+        running = (entries, todo, background.submit(engine, entries, todo))
+        while running is not None:
+            entries, todo = perceive()      # while the engine prepares the batch before
+            done = finish(running[0], running[1], running[2].result())
+            running = (entries, todo, background.submit(engine, entries, todo)) \
+                if entries else None
+            yield from done
+
+
+def prepare_many(mols, *, conf_id: int = -1, threads: int = 0, **options) -> list:
+    """prepare() of many molecules (prepare_stream, as a list): one PreparedMolecule per
+    molecule, in order, or the exception (TypeError, InputError, ValueError,
+    RuntimeError) of one that could not be prepared; the others go on. The result does
+    not depend on the number of threads."""
+    return list(prepare_stream(mols, conf_id=conf_id, threads=threads, **options))
 
 
 def apply_transform(transform: np.ndarray, xyz: np.ndarray) -> np.ndarray:
@@ -464,4 +487,4 @@ def align(reference: PrepareInput, probe: PrepareInput, top: int = DEFAULT_TOP, 
 
 __all__ = ["ATOM_TYPINGS", "DEFAULT_TOP", "Aligner", "Alignment", "PreparedMolecule", "align",
            "align_defaults", "apply_transform", "heavy_atom_types", "prepare",
-           "prepare_defaults", "prepare_many"]
+           "prepare_batch", "prepare_defaults", "prepare_many", "prepare_stream"]

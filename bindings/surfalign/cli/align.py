@@ -6,7 +6,7 @@ import argparse
 import time
 
 from .. import __version__
-from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_many
+from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_batch, prepare_many
 from ..chem import RecordError, rdkit_messages, read_molecules
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
@@ -396,15 +396,15 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
     preparation, of alignment)) per probe, in order. Each probe is one task, prepared
     (RDKit's perception, then the engine on one core) and aligned by one of `threads`
     workers. The perception holds the GIL, the engine releases it, so one worker's
-    perception runs while the others' engine work does. A window of 4 tasks per worker
-    is kept in flight, with no barrier between batches (a worker never waits for the
+    perception runs while the others' engine work does. A window of prepare_batch
+    tasks (4 per worker) is kept in flight, with no barrier between batches (a worker never waits for the
     slowest probe of a batch), and the results are yielded in input order, so the
     output is that of one thread and only the window's surfaces are held at once."""
     from collections import deque
     from concurrent.futures import ThreadPoolExecutor
     from .. import _engine
     n = _engine.thread_count(threads)
-    window = 4 * n
+    window = prepare_batch(threads)
     # one probe only: its mesh may use every core; else one core per probe
     each = n if len(molecules) == 1 else 1
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__
-from ..align import prepare_many
+from ..align import prepare_batch, prepare_stream
 from ..chem import rdkit_messages
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
@@ -105,20 +105,24 @@ def _fraction(text: str) -> float:
 def _prepared(molecules, prep: dict, threads: int, reporter: Reporter, errors: list,
               debug: bool) -> list:
     """(molecule, PreparedMolecule) of each molecule that could be prepared, in order; the
-    others reported. Prepared in batches so that the progress line moves."""
-    from .. import _engine
-    batch = 4 * _engine.thread_count(threads)
+    others reported. Streamed (prepare_stream: each batch perceived while the engine
+    prepares the one before), the progress line moving per molecule; RDKit's messages
+    are said once per batch, naming the records perceived by then."""
+    batch = prepare_batch(threads)
+    n = len(molecules)
     out = []
-    for start in range(0, len(molecules), batch):
-        reporter.progress(start, len(molecules), "preparing surfaces")
-        chunk = molecules[start:start + batch]
-        with rdkit_messages() as log:
-            prepared = prepare_many(chunk, threads=threads, **prep)
-        if log.lines:
-            more = f" (and {len(log.lines) - 1} more)" if len(log.lines) > 1 else ""
-            reporter.note(f"records {start + 1}-{start + len(chunk)}: RDKit: "
-                          f"{log.lines[0]}{more}")
-        for molecule, p in zip(chunk, prepared):
+    with rdkit_messages() as log:
+        stream = prepare_stream(molecules, threads=threads, **prep)
+        said, first = 0, 1
+        for k, molecule in enumerate(molecules):
+            reporter.progress(k, n, "preparing surfaces")
+            p = next(stream)
+            if len(log.lines) > said and ((k + 1) % batch == 0 or k + 1 == n):
+                last = min(n, k + 1 + batch)    # the stream perceives a batch ahead
+                new, said = log.lines[said:], len(log.lines)
+                more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
+                reporter.note(f"records {first}-{last}: RDKit: {new[0]}{more}")
+                first = last + 1
             if isinstance(p, Exception):
                 reporter.failed(errors, molecule, p, debug)
             else:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__, _engine
+from ..align import prepare_batch
 from ..files import write_json
 from ..surface import ses_surface
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
@@ -98,9 +99,10 @@ def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius:
         except Exception as exc:            # noqa: BLE001 - each record fails on its own
             return exc
 
+    batch = prepare_batch(threads)
     with ThreadPoolExecutor(max_workers=n) as pool:
-        for start in range(0, len(molecules), 4 * n):
-            chunk = molecules[start:start + 4 * n]
+        for start in range(0, len(molecules), batch):
+            chunk = molecules[start:start + batch]
             for k, (molecule, surface) in enumerate(zip(chunk, pool.map(work, chunk))):
                 reporter.progress(start + k, len(molecules), molecule.name)
                 try:
