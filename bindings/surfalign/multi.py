@@ -192,34 +192,48 @@ def _pair_list(prepared: list, settings: dict) -> list:
     return sorted(pairs)
 
 
-def _consensus_descriptor(prepared: list, transforms: list, members: Sequence[int]) -> dict:
-    """The points of `members` in the common frame as one descriptor (no atoms, no
-    surface: the matcher's refinement against them, not its starts or final score)."""
-    pts, nrm, cls, pot, lip, shp, area = [], [], [], [], [], [], []
-    for k in members:
-        d = prepared[k].descriptor()
-        t = transforms[k]
-        pts.append(_moved(t, np.asarray(d.points)))
-        nrm.append(np.asarray(d.normals) @ t[:3, :3].T if len(d.normals) else None)
-        cls.append(np.asarray(d.point_class))
-        pot.append(np.asarray(d.potential))
-        lip.append(np.asarray(d.lipophilicity))
-        shp.append(np.asarray(d.shape_index))
-        area.append(np.asarray(d.point_area))
-    n_points = [len(p) for p in pts]
-    out = {"points": np.ascontiguousarray(np.concatenate(pts))}
+# The descriptor fields of a molecule's points that do not move with its pose, with
+# the dtype the engine reads them in.
+_STILL_FIELDS = (("point_class", np.int32), ("potential", np.float64),
+                 ("lipophilicity", np.float64), ("shape_index", np.float64),
+                 ("point_area", np.float64))
 
-    def joined(parts, key, dtype):
-        # a field only when every member has one per point (else the term is not used)
-        if all(p is not None and len(p) == n for p, n in zip(parts, n_points)):
-            out[key] = np.ascontiguousarray(np.concatenate(parts), dtype=dtype)
-    joined(nrm, "normals", np.float64)
-    joined(cls, "point_class", np.int32)
-    joined(pot, "potential", np.float64)
-    joined(lip, "lipophilicity", np.float64)
-    joined(shp, "shape_index", np.float64)
-    joined(area, "point_area", np.float64)
-    return out
+
+class _Consensus:
+    """The points of some molecules in the common frame as one descriptor (no atoms, no
+    surface: the matcher's refinement against them, not its starts or final score).
+    Only points and normals move with the poses; the other fields are read once per
+    molecule and joined once per set of members (a molecule's are the same each turn)."""
+
+    def __init__(self, prepared: list):
+        self.points, self.normals, self.fields = [], [], []
+        for p in prepared:
+            d = p.descriptor()
+            points = np.asarray(d.points)
+            self.points.append(points)
+            # a field only when it has one value per point (else the term is not used)
+            self.normals.append(np.asarray(d.normals) if len(d.normals) == len(points)
+                                else None)
+            self.fields.append({key: np.asarray(getattr(d, key)) for key, _ in _STILL_FIELDS
+                                if len(getattr(d, key)) == len(points)})
+        self._joined = {}
+
+    def descriptor(self, transforms: list, members: Sequence[int]) -> dict:
+        members = tuple(members)
+        out = {"points": np.ascontiguousarray(np.concatenate(
+            [_moved(transforms[k], self.points[k]) for k in members]))}
+        if all(self.normals[k] is not None for k in members):
+            out["normals"] = np.ascontiguousarray(np.concatenate(
+                [self.normals[k] @ transforms[k][:3, :3].T for k in members]),
+                dtype=np.float64)
+        if members not in self._joined:
+            self._joined[members] = {
+                key: np.ascontiguousarray(np.concatenate([self.fields[k][key]
+                                                          for k in members]), dtype=dtype)
+                for key, dtype in _STILL_FIELDS
+                if all(key in self.fields[k] for k in members)}
+        out.update(self._joined[members])
+        return out
 
 
 def _class_table() -> np.ndarray:
@@ -240,13 +254,13 @@ def _on_surface(pivot: PreparedMolecule, other: PreparedMolecule, transform: np.
     molecule's surface in the common frame, as the final score counts a point on a
     surface (surfalign/alignment.hpp, surface_overlap): within contact_tolerance of its
     exact SES, facing the same way (normals within max_normal_angle) and of a class
-    compatible with the other's point nearest to it, which is its partner. The pivot
-    against itself: every point with itself."""
+    compatible with the other's point nearest to it, which is its partner. options:
+    every matching option (align_defaults() with those given). The pivot against
+    itself: every point with itself."""
     pts = np.asarray(pivot.points)
     if other is pivot:
         idx = np.arange(len(pts), dtype=np.int32)
         return np.stack([idx, idx], axis=1)
-    o = {**align_defaults(), **options}
     d = other.descriptor()
     atoms = _moved(transform, np.asarray(d.ses_atoms))
     distance = _engine.ses_signed_distance(np.ascontiguousarray(atoms),
@@ -254,12 +268,12 @@ def _on_surface(pivot: PreparedMolecule, other: PreparedMolecule, transform: np.
                                            float(d.probe_radius), np.ascontiguousarray(pts))
     theirs = _moved(transform, np.asarray(d.points))
     nearest = np.argmin(((pts[:, None, :] - theirs[None, :, :]) ** 2).sum(-1), axis=1)
-    ok = np.abs(distance) < o["contact_tolerance"]
-    if o["max_normal_angle"] < 180 and len(d.normals):
+    ok = np.abs(distance) < options["contact_tolerance"]
+    if options["max_normal_angle"] < 180 and len(d.normals):
         normals = np.asarray(d.normals) @ transform[:3, :3].T
         cos = np.einsum("ij,ij->i", np.asarray(pivot.normals), normals[nearest])
-        ok &= cos > np.cos(np.radians(o["max_normal_angle"]))
-    if o["match_classes"]:
+        ok &= cos > np.cos(np.radians(options["max_normal_angle"]))
+    if options["match_classes"]:
         mine = np.asarray(pivot.descriptor().point_class)
         yours = np.asarray(d.point_class)[nearest]
         if len(mine) and len(yours):
@@ -342,6 +356,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
     _check_settings(settings)
     prep_options, matching = _split_options(options)
     engine_options = _engine_options(matching, settings["pose_top"])
+    resolved = {**align_defaults(), **engine_options}      # every matching option
     t_start = time.perf_counter()
     report = progress or (lambda stage, done, total: None)
 
@@ -361,6 +376,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
     aligners = [_engine.Aligner(p.descriptor(), **engine_options) for p in prepared]
     descs = [p.descriptor() for p in prepared]
     heavy = [_heavy_xyz(p) for p in prepared]
+    consensus = _Consensus(prepared)
 
     with ThreadPoolExecutor(max_workers=n_threads) as pool:
         # 1. pairwise alignments; poses[(i, j)]: transforms of j into i's frame, best first
@@ -382,21 +398,20 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
         missing = [(min(p, m), max(p, m)) for m in range(n)
                    if m != p and (min(p, m), max(p, m)) not in poses]
         run_pairs(missing, "alignments to the pivot")
+        # the others a molecule was aligned with, the pivot among them: all of them for a
+        # small series (every pair), its aligned neighbours for a large one; a molecule
+        # is scored against these
         neighbour_of = [set() for _ in range(n)]
         for i, j in poses:
             neighbour_of[i].add(j)
             neighbour_of[j].add(i)
+        neighbours = [sorted(others) for others in neighbour_of]
 
         def poses_into(k, m):
             """m's poses into k's frame, best first."""
             if (k, m) in poses:
                 return [t for t, _ in poses[(k, m)]]
             return [_inverse(t) for t, _ in poses[(m, k)]]
-
-        # the others a molecule is scored against: all of them for a small series, its
-        # aligned neighbours (the pivot among them) for a large one
-        consensus = [sorted(neighbour_of[m]) if n > settings["all_pairs_max"]
-                     else [k for k in range(n) if k != m] for m in range(n)]
 
         # 3. every molecule onto the pivot
         transforms = [np.eye(4) for _ in range(n)]
@@ -406,14 +421,14 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
                 transforms[m] = into[0] if into else np.eye(4)
 
         def agreement(m, candidates) -> np.ndarray:
-            """Per candidate pose of m, its mean final score against m's consensus
-            molecules where they are (one engine call per such molecule)."""
+            """Per candidate pose of m, its mean final score against m's neighbours
+            where they are (one engine call per neighbour)."""
             stack = np.ascontiguousarray(np.stack(candidates))
 
             def against(k):
                 into_k = np.ascontiguousarray(_inverse(transforms[k]) @ stack)
                 return aligners[k].overlap(descs[m], into_k)["similarity"]
-            scores = list(pool.map(against, consensus[m]))
+            scores = list(pool.map(against, neighbours[m]))
             return np.mean(scores, axis=0) if scores else np.zeros(len(candidates))
 
         # 4. consensus rounds (Gauss-Seidel: a molecule sees the others' latest poses),
@@ -421,8 +436,8 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
         order = sorted((m for m in range(n) if m != p),
                        key=lambda m: -best.get((min(p, m), max(p, m)), 0.0))
         rounds, converged = 0, False
-        # a molecule whose pose and whose consensus and neighbours' poses are as at its
-        # last turn would decide as then: it sits the round out
+        # a molecule whose pose and whose neighbours' poses are as at its last turn
+        # would decide as then: it sits the round out
         changed_at = [0] * n            # the last turn (a counter) at which a pose changed
         turn_of = [-1] * n              # the counter at each molecule's last turn
         counter = 0
@@ -431,14 +446,14 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
             report(f"consensus round {rounds}", 0, len(order))
             for done, m in enumerate(order, 1):
                 counter += 1
-                seen = set(consensus[m]) | neighbour_of[m] | {m}
-                if turn_of[m] >= 0 and all(changed_at[k] < turn_of[m] for k in seen):
+                if turn_of[m] >= 0 and all(changed_at[k] < turn_of[m]
+                                           for k in (m, *neighbours[m])):
                     report(f"consensus round {rounds}", done, len(order))
                     continue
                 turn_of[m] = counter
                 current = transforms[m]
                 candidates = [current] + [transforms[p] @ t for t in poses_into(p, m)]
-                for k in sorted(neighbour_of[m]):
+                for k in neighbours[m]:
                     if k != p:
                         candidates += [transforms[k] @ t for t in poses_into(k, m)]
                 distinct = []
@@ -449,8 +464,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
                 pick = int(np.argmax(scores))       # the first of equals: the current pose
                 chosen, score = distinct[pick], float(scores[pick])
                 # refined against the others' points in the common frame
-                others = [k for k in consensus[m]]
-                ref = _engine.Aligner(_consensus_descriptor(prepared, transforms, others),
+                ref = _engine.Aligner(consensus.descriptor(transforms, neighbours[m]),
                                       **{**engine_options, "top_k": 1})
                 refined = np.asarray(ref.refine(descs[m], np.ascontiguousarray(chosen))
                                      ["transform"]).reshape(4, 4)
@@ -472,7 +486,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
             if m != p else None, range(n)))
         to_consensus = [float(agreement(m, [transforms[m]])[0]) for m in range(n)]
 
-    matched = [_on_surface(prepared[p], prepared[m], transforms[m], engine_options)
+    matched = [_on_surface(prepared[p], prepared[m], transforms[m], resolved)
                for m in range(n)]
     support = np.zeros(len(prepared[p].points))
     for pairs_m in matched:
@@ -501,7 +515,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
     parameters = {**settings, "pivot": pivot if isinstance(pivot, str) else int(pivot),
                   "scheme": "all_pairs" if n <= settings["all_pairs_max"] else "sparse",
                   "preparation": dict(prepared[p].parameters),
-                  "options": {**align_defaults(), **engine_options}}
+                  "options": resolved}
     return MultipleAlignment(
         molecules=out, pivot=p, regions=regions, point_support=support,
         parameters=parameters, rounds=rounds, converged=converged, n_pairs=len(poses),
