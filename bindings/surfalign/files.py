@@ -146,10 +146,8 @@ def check_output_file(path: str, inputs=(), overwrite: bool = False,
     `extensions` (lower case, with the dot) when they are given."""
     if path == "-":
         return
-    if extensions and not path.lower().endswith(tuple(extensions)):
-        raise OutputError(f"cannot write {path}: the file written is "
-                          f"{extensions[0][1:].upper()}; give a name ending in "
-                          f"{' or '.join(extensions)}")
+    if extensions:
+        check_ending(path, extensions)
     for given in inputs:
         if os.path.exists(given) and os.path.exists(path) and os.path.samefile(given, path):
             raise OutputError(f"cannot write {path}: it is an input of this run")
@@ -161,6 +159,15 @@ def check_output_file(path: str, inputs=(), overwrite: bool = False,
         raise OutputError(f"cannot write {path}: directory {os.path.dirname(path) or '.'} "
                           "does not exist")
     _probe_directory(directory, path)
+
+
+def check_ending(path: str, extensions, kind: Optional[str] = None) -> None:
+    """Raises OutputError unless `path` ends in one of `extensions` (lower case, with the
+    dot); kind: what the file is, for the message (default: the first ending, 'SDF')."""
+    if not path.lower().endswith(tuple(extensions)):
+        raise OutputError(f"cannot write {path}: the file written is "
+                          f"{kind or extensions[0][1:].upper()}; give a name ending in "
+                          f"{' or '.join(extensions)}")
 
 
 def prepare_output_dir(path: str) -> None:

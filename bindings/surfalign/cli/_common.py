@@ -11,8 +11,8 @@ from typing import Optional
 
 from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, one_line,  # noqa: F401
                     rdkit_messages, read_molecules)
-from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, \
-    refuse_existing
+from ..files import OutputError, UniqueNames, check_ending, check_output_file, \
+    prepare_output_dir, refuse_existing
 
 EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -103,6 +103,16 @@ def add_spacing_option(parser: argparse.ArgumentParser, library_note: bool = Fal
                         help=f"distance between surface points in Å (default {spacing:g}{note})")
 
 
+def preparation_options(args) -> dict:
+    """The preparation options of the command line (--spacing, --probe, --density)
+    that were given (with library_note, one not given is None and left out: a .surf
+    library's own apply), checked (check_preparation_options)."""
+    prep = {name: getattr(args, name) for name in ("spacing", "probe_radius", "vertex_density")
+            if getattr(args, name) is not None}
+    check_preparation_options(**prep)
+    return prep
+
+
 def check_preparation_options(**options) -> None:
     """The engine's range checks on the preparation options (probe radius, mesh
     density, spacing, ...), said before any work as a usage error (exit 2), as
@@ -112,6 +122,29 @@ def check_preparation_options(**options) -> None:
         _engine.fingerprint(**options)      # validates them as prepare() would
     except (ValueError, TypeError) as e:
         raise UsageError(one_line(e)) from None
+
+
+def need_file_names(*outputs) -> None:
+    """A UsageError for an output that is written as a file only but was given as '-'
+    (standard output): outputs as (flag, path or None)."""
+    for flag, path in outputs:
+        if path == "-":
+            raise UsageError(f"{flag} needs a file name, not '-'")
+
+
+def need_ending(path: str, extensions, kind: str) -> None:
+    """A UsageError unless `path` ends in one of `extensions`: what check_outputs says of
+    a file's ending, for an output checked apart (a .surf that may be continued)."""
+    try:
+        check_ending(path, extensions, kind)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+
+
+def cannot_write(e: OSError) -> str:
+    """The one line of an output that failed part way: why, and the file."""
+    return one_line(f"cannot write: {e.strerror or e}"
+                    + (f" ({e.filename})" if e.filename else ""))
 
 
 def check_outputs(args, files=(), directories=(), inputs=()) -> None:
@@ -297,8 +330,7 @@ def engine_error(molecule: Molecule, exc: Exception, debug: bool) -> Optional[Re
     elif isinstance(exc, (ValueError, RuntimeError)):
         message = one_line(exc)
     elif isinstance(exc, OSError):
-        message = one_line(f"cannot write: {exc.strerror or exc}"
-                           + (f" ({exc.filename})" if exc.filename else ""))
+        message = cannot_write(exc)
     else:
         if debug:
             raise exc

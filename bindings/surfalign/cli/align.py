@@ -11,11 +11,10 @@ from ..chem import RecordError, rdkit_messages, read_molecules
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
-                      add_spacing_option, add_surface_options, add_threads_option, check_outputs,
-                      check_preparation_options,
-                      error_record, no_readable_input, one_line, planned_files,
-                      positive_int, read_inputs, reading_options,
-                      record_messages)
+                      add_spacing_option, add_surface_options, add_threads_option, cannot_write,
+                      check_outputs, error_record, need_file_names, no_readable_input,
+                      one_line, planned_files, positive_int, preparation_options,
+                      read_inputs, reading_options, record_messages)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -225,10 +224,8 @@ PNG_EXTENSIONS = (".png",)
 def _check_outputs(args) -> None:
     """Every output can be written and none exists (unless --overwrite), or a
     UsageError before any work."""
-    for flag, path in (("--html", args.html), ("--png", args.png),
-                       ("--points-csv", args.points_csv), ("-o", args.out)):
-        if path == "-":
-            raise UsageError(f"{flag} needs a file name, not '-'")
+    need_file_names(("--html", args.html), ("--png", args.png),
+                    ("--points-csv", args.points_csv), ("-o", args.out))
     check_outputs(args, files=[(args.json, None), (args.out, SDF_EXTENSIONS),
                                (args.html, HTML_EXTENSIONS), (args.png, PNG_EXTENSIONS),
                                (args.points_csv, None)],
@@ -295,9 +292,7 @@ def run(args) -> int:
         raise UsageError(str(e)) from None
     reporter = Reporter(quiet=args.quiet)
     options = engine_options(args)
-    prep = {"spacing": args.spacing, "probe_radius": args.probe_radius,
-            "vertex_density": args.vertex_density}
-    check_preparation_options(**prep)
+    prep = preparation_options(args)
     record, more = _reference_record(args, reporter)
     molecules, errors = read_inputs(args.probes, reporter, **reading_options(args))
     if not molecules:
@@ -368,8 +363,7 @@ def run(args) -> int:
                               "seconds_prepare": round(seconds_reference, 4)},
                 "results": results,
                 "errors": [error_record(e) for e in errors],
-                "parameters": {"spacing": args.spacing, "probe_radius": args.probe_radius,
-                               "vertex_density": args.vertex_density, "top": args.top,
+                "parameters": {**prep, "top": args.top,
                                "options": {**align_defaults(), **aligner.options}},
                 "outputs": {"sdf": written.get("-o"),
                             "points_csv": written.get("--points-csv"),
@@ -380,8 +374,7 @@ def run(args) -> int:
                 "surfalign_version": __version__,
             })
     except OSError as e:
-        raise UsageError(f"cannot write: {e.strerror or e}"
-                         + (f" ({e.filename})" if e.filename else "")) from None
+        raise UsageError(cannot_write(e)) from None
     finally:
         for f in (sdf, points_csv):
             if f and not f.file.closed:

@@ -12,9 +12,9 @@ from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
 from ..views import _sd_text
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
-                      add_spacing_option, add_surface_options, add_threads_option, check_outputs,
-                      check_preparation_options, error_record, no_readable_input, one_line,
-                      reading_options, read_inputs)
+                      add_spacing_option, add_surface_options, add_threads_option, cannot_write,
+                      check_outputs, error_record, need_file_names, no_readable_input,
+                      one_line, preparation_options, reading_options, read_inputs)
 from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 
 DESCRIPTION = """\
@@ -171,15 +171,11 @@ def document(result, molecules: list, errors: list, parameters: dict) -> dict:
 
 
 def run(args) -> int:
-    for flag, path in (("--html", args.html), ("--png", args.png), ("-o", args.out)):
-        if path == "-":
-            raise UsageError(f"{flag} needs a file name, not '-'")
+    need_file_names(("--html", args.html), ("--png", args.png), ("-o", args.out))
     check_outputs(args, files=[(args.json, None), (args.out, SDF_EXTENSIONS),
                                (args.html, HTML_EXTENSIONS), (args.png, PNG_EXTENSIONS)],
                   inputs=args.inputs)
-    prep = {"spacing": args.spacing, "probe_radius": args.probe_radius,
-            "vertex_density": args.vertex_density}
-    check_preparation_options(**prep)
+    prep = preparation_options(args)
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
     if not molecules:
@@ -217,9 +213,7 @@ def run(args) -> int:
     finally:
         reporter.done()
     molecules = [m for m, _ in good]
-    parameters = {**{k: v for k, v in result.parameters.items()},
-                  "spacing": args.spacing, "probe_radius": args.probe_radius,
-                  "vertex_density": args.vertex_density, "rounds": result.rounds,
+    parameters = {**result.parameters, **prep, "rounds": result.rounds,
                   "converged": result.converged, "pairs_aligned": result.n_pairs,
                   "surfalign_version": __version__}
     parameters["pivot"] = args.pivot
@@ -238,8 +232,7 @@ def run(args) -> int:
             written["picture"] = args.png
         write_json(args.json, document(result, molecules, errors, parameters))
     except OSError as e:
-        raise UsageError(f"cannot write: {e.strerror or e}"
-                         + (f" ({e.filename})" if e.filename else "")) from None
+        raise UsageError(cannot_write(e)) from None
     if args.json != "-" and not args.quiet:
         _print_summary(result, written)
     return EXIT_SOME_FAILED if errors else EXIT_OK

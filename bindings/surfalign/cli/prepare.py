@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import os
 
-from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, Library, LibraryError, is_library,
+from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
                        prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_options, add_threads_option, check_outputs,
-                      check_preparation_options, positive_int, whole_number)
+                      need_ending, positive_int, preparation_options, whole_number)
 
 DESCRIPTION = f"""\
 Prepares every molecule of the LIBRARY files once (SES mesh, uniform surface points and
@@ -63,12 +63,8 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    if not is_library(args.out):
-        raise UsageError(f"cannot write {args.out}: the file written is a prepared "
-                         "library; give a name ending in .surf")
-    prep = {"spacing": args.spacing, "probe_radius": args.probe_radius,
-            "vertex_density": args.vertex_density}
-    check_preparation_options(**prep)
+    need_ending(args.out, SUFFIXES, "a prepared library")
+    prep = preparation_options(args)
     reporter = Reporter(quiet=args.quiet)
     resume = os.path.exists(args.out) and not args.overwrite
     if resume:

@@ -15,7 +15,8 @@ from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_options, check_outputs,
-                      check_preparation_options, one_line, positive_int, whole_number)
+                      need_file_names, one_line, positive_int, preparation_options,
+                      whole_number)
 from .align import add_matching_options, engine_options
 
 DESCRIPTION = """\
@@ -105,13 +106,6 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.set_defaults(run=run)
 
 
-def _preparation(args) -> dict:
-    """The preparation options given on the command line (a .surf library brings its
-    own, and one given that differs from it is refused)."""
-    return {name: getattr(args, name) for name in ("spacing", "probe_radius", "vertex_density")
-            if getattr(args, name) is not None}
-
-
 class _Partial:
     """SCORES.csv.partial: the rows as they finish, unranked, flushed per chunk."""
 
@@ -160,15 +154,12 @@ def _write_outputs(args, result) -> dict:
 
 def run(args) -> int:
     partial = args.scores + ".partial" if args.scores else None
-    for flag, path in (("-o", args.out), ("--scores", args.scores)):
-        if path == "-":
-            raise UsageError(f"{flag} needs a file name, not '-'")
+    need_file_names(("-o", args.out), ("--scores", args.scores))
     inputs = [args.query, *args.library]
     check_outputs(args, files=[(args.out, SDF_EXTENSIONS), (args.scores, None),
                                (partial, None)], inputs=inputs)
-    prep = _preparation(args)
-    if prep:
-        check_preparation_options(**prep)
+    # those given: a .surf library brings its own, and one given that differs is refused
+    prep = preparation_options(args)
     reporter = Reporter(quiet=args.quiet)
     scheduler = args.scheduler
     if scheduler:
