@@ -451,6 +451,25 @@ def test_cli_screen_explicit_default_probe_against_a_library_of_another_is_refus
     assert proc.returncode == 0, proc.stderr
 
 
+def test_screen_query_above_max_atoms_is_refused_as_the_library_is(tmp_path):
+    """--max-atoms refused library records but not the query: a protein given as the
+    query was prepared and screened (seconds per alignment, meaningless)."""
+    query = write_sdf(tmp_path / "query.sdf", [embedded("Cc1ccccc1", "query_toluene")])
+    library = tmp_path / "lib.smi"
+    library.write_text("CCO ethanol\n")            # 9 atoms; the query 15
+    proc = run_surfalign("screen", query, library, "--scores", tmp_path / "a.csv",
+                         "--max-atoms", "12", "--threads", "1")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "query ", "record 1 (query_toluene): 15 atoms",
+                    "more than --max-atoms 12")
+    assert not (tmp_path / "a.csv").exists()
+    with pytest.raises(surfalign.InputError, match="more than --max-atoms 12"):
+        surfalign.screen(str(query), str(library), max_atoms=12, threads=1)
+    proc = run_surfalign("screen", query, library, "--scores", tmp_path / "b.csv",
+                         "--max-atoms", "15", "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_cli_screen_bad_record_exit_1(files, tmp_path):
     path = tmp_path / "lib.smi"
     path.write_text("CCO ethanol\nC1CC bad_ring\nc1ccccc1C toluene\n")

@@ -350,14 +350,16 @@ def _pose_block(result: dict, query, maker, settings: _Settings) -> str:
 # --------------------------------------------------------------------------- the query
 
 def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
-                     embed: bool = False) -> tuple:
+                     embed: bool = False, max_atoms: Optional[int] = None) -> tuple:
     """(name, [Molecule or PreparedMolecule, ...]) of a query: a file (its first
-    molecule: its first record and the records after it with the same name), a
-    Molecule, an RDKit Mol (every conformer), a PreparedMolecule or a list of these.
-    conformers > 0: that many generated from the first (surfalign.conformers)."""
+    molecule: its first record and the records after it with the same name; read as
+    read_molecules reads it), a Molecule, an RDKit Mol (every conformer), a
+    PreparedMolecule or a list of these. conformers > 0: that many generated from the
+    first (surfalign.conformers)."""
     from .align import PreparedMolecule
     if isinstance(query, (str, os.PathLike)):
-        groups = conformer_groups(read_molecules(query, add_hs=add_hs, embed=embed))
+        groups = conformer_groups(read_molecules(query, add_hs=add_hs, embed=embed,
+                                                 max_atoms=max_atoms))
         group = next(groups, None)
         groups.close()
         if group is None or not group.molecules:
@@ -541,8 +543,9 @@ class Screen:
             raise ValueError("conformers apply to molecule files: a .surf library holds "
                              "its conformers (surfalign prepare --conformers K)")
         self.parameters = parameters or _check_options(prep)
+        self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
         self.query_name, molecules = query_conformers_of(query, query_conformers,
-                                                         add_hs=add_hs, embed=embed)
+                                                         **self.reading)
         with rdkit_messages():
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
@@ -563,7 +566,6 @@ class Screen:
         self.top = top
         self.scheduler = scheduler
         self.chunk = chunk
-        self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
         self.hits: List[Hit] = []
         self.errors: List[RecordError] = []
         self._read_errors: List[RecordError] = []
