@@ -285,6 +285,18 @@ void add_alignment(nb::module_& m) {
       "surfalign/alignment.hpp. Colour needs ses_atoms and point_class.");
 
   m.def(
+      "gaussian_pair_overlap",
+      [](const VectorIn& d2) {
+        const size_t n = d2.shape(0);
+        std::vector<double> out(n);
+        for (size_t i = 0; i < n; ++i) out[i] = gaussian_pair_overlap(d2(i));
+        return to_numpy(std::move(out), {n});
+      },
+      nb::arg("d2"),
+      "Per squared distance (Å²) the overlap (Å³) of two heavy atoms' Gaussians, the term\n"
+      "the volume and colour sums add up (0 beyond their cut-off; surfalign/alignment.hpp).");
+
+  m.def(
       "kabsch",
       [](const CoordsIn& target, const CoordsIn& moving, std::optional<VectorIn> weights) {
         const auto a = to_points(target), b = to_points(moving);

@@ -2,8 +2,8 @@
 """Would a typed-atom overlap term rank surfalign's poses better? An offline test of the
 final score (README, "Ranking": a negative result).
 
-The term: the volume term's Gaussians on the heavy atoms (σ 1.7 Å, p = 2√2, first
-order, as engine/src/volume.cpp; docs/method.md §6), but a pair of atoms overlaps only
+The term: the volume term's Gaussians on the heavy atoms (the engine's own pair overlap,
+_engine.gaussian_pair_overlap; docs/method.md §6), but a pair of atoms overlaps only
 when both have the same type; Tanimoto O_PR / (O_PP + O_RR − O_PR). Untyped it is the
 engine's volume term, which the script checks on every pose the engine scored. For each pair of
 bench_align.py's sets (the same cases, seeds and random poses: bench_align.set_cases),
@@ -30,12 +30,8 @@ import bench_align as B  # noqa: E402
 from bench_common import enrichment, roc_auc  # noqa: E402
 
 import surfalign  # noqa: E402
-from surfalign import apply_transform  # noqa: E402
+from surfalign import _engine, apply_transform  # noqa: E402
 
-SIGMA, P = 1.7, 2.0 * np.sqrt(2.0)
-KAPPA = np.pi * (3 * P / (4 * np.pi * SIGMA ** 3)) ** (2.0 / 3.0)
-PAIR = P * P * (np.pi / (2 * KAPPA)) ** 1.5
-CUT = 9.2                   # exponent beyond which a pair is left out, as the engine's
 WEIGHTS = (0.5, 1.0, 2.0)
 TYPINGS = ("element", "element + aromatic", "element + aromatic + donor + acceptor",
            "the starts' pharmacophore typing")
@@ -43,8 +39,8 @@ _PT = Chem.GetPeriodicTable()
 
 
 def overlap(xa, ta, xb, tb) -> float:
-    e = KAPPA * ((xa[:, None, :] - xb[None, :, :]) ** 2).sum(-1) / 2
-    g = np.where(e > CUT, 0.0, PAIR * np.exp(-np.minimum(e, CUT)))
+    d2 = ((xa[:, None, :] - xb[None, :, :]) ** 2).sum(-1)
+    g = _engine.gaussian_pair_overlap(np.ascontiguousarray(d2.ravel())).reshape(d2.shape)
     if ta is not None:
         g = g * (ta[:, None] == tb[None, :])
     return float(g.sum())

@@ -256,6 +256,21 @@ def test_volume_overlap_of_a_moved_copy_is_its_self_overlap():
     assert _engine.volume_overlap(ref, moved.descriptor(), far)["volume_similarity"] == 0.0
 
 
+def test_gaussian_pair_overlap_is_the_term_the_volume_overlap_sums():
+    # the engine's one definition of the atoms' Gaussians, for scripts that sum them
+    # otherwise (scripts/rerank_typed_atoms.py): over every pair of heavy atoms it
+    # gives the engine's self-overlap (whose sums run in single precision with a
+    # polynomial exponential: ~2e-5; an atom pair left out moves it by per cent)
+    ref = surfalign.prepare(embedded("CC(=O)Nc1ccc(O)cc1")).descriptor()
+    xyz = np.array(ref.atom_xyz)
+    d2 = ((xyz[:, None, :] - xyz[None, :, :]) ** 2).sum(-1)
+    g = _engine.gaussian_pair_overlap(np.ascontiguousarray(d2.ravel()))
+    v = _engine.volume_overlap(ref, ref, np.eye(4))
+    assert g.sum() == pytest.approx(v["reference_volume"], rel=1e-4)
+    far = _engine.gaussian_pair_overlap(np.array([0.0, 1.0, 4.0, 100.0]))
+    assert far[0] > far[1] > far[2] > 0 and far[3] == 0.0
+
+
 def test_alignment_fields_and_aligned_mol_leaves_the_input_alone():
     mol = embedded("OC(=O)c1ccccc1N")
     moved = random_pose(mol, seed=4)

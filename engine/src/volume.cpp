@@ -139,7 +139,6 @@ double tversky(double o, double probe, double ref, double beta) {
 
 }  // namespace
 
-double gaussian_pair_overlap(double d2) { return d2 < kCut2 ? kPairFactor * std::exp(-0.5 * kKappa * d2) : 0.0; }
 
 GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurface& surface) {
   GaussianMolecule g;
@@ -255,3 +254,11 @@ Rigid polish_volume(const GaussianMolecule& reference, const GaussianMolecule& p
 }
 
 }  // namespace surfalign::detail
+
+namespace surfalign {
+
+double gaussian_pair_overlap(double d2) {
+  return d2 < detail::kCut2 ? detail::kPairFactor * std::exp(-0.5 * detail::kKappa * d2) : 0.0;
+}
+
+}  // namespace surfalign

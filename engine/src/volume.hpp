@@ -38,10 +38,6 @@ struct GaussianMolecule {
 // must be exact_surface(d, ...) of the same descriptor).
 GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurface& surface);
 
-// ∫ρ_Aρ_B of two atoms at distance² d2: p²(π/2κ)^{3/2} exp(−κ d²/2), 0 beyond the
-// cut-off the sums use (κd²/2 > 9.2: below 1e-4 of the self-overlap).
-double gaussian_pair_overlap(double d2);
-
 struct GaussianOverlap {
   double shape = 0.0, colour = 0.0;   // Å³
   // d/d(pose) of shape and colour: rotation (about the moved probe's centroid c) and

@@ -84,7 +84,7 @@ TEST(Volume, TwoAtomsOverlapAsTheClosedFormAndTheIntegralSay) {
     const auto v = surfalign::volume_overlap(a, a, rigid(Vector3d::UnitZ(), 0.0, Vector3d(d, 0, 0)));
     EXPECT_NEAR(v.volume_overlap, numerical_overlap(d), 1e-3 * v.reference_volume) << d;
     // the sums run in single precision
-    EXPECT_NEAR(v.volume_overlap, surfalign::detail::gaussian_pair_overlap(d * d), 1e-6 * v.reference_volume) << d;
+    EXPECT_NEAR(v.volume_overlap, surfalign::gaussian_pair_overlap(d * d), 1e-6 * v.reference_volume) << d;
     // Tanimoto of two equal spheres: O / (2V − O)
     EXPECT_NEAR(v.volume_similarity, v.volume_overlap / (2 * v.reference_volume - v.volume_overlap), 1e-6);
   }
@@ -101,7 +101,7 @@ TEST(Volume, OverlapOfEveryAtomCountIsTheSumOfItsPairs) {
     const SurfaceDescriptor probe = atoms(xyz, std::vector<int32_t>(xyz.size(), surfalign::point_apolar));
     double expected = 0.0;
     for (const Vector3d& a : ref_xyz)
-      for (const Vector3d& b : xyz) expected += surfalign::detail::gaussian_pair_overlap((a - apply(m, b)).squaredNorm());
+      for (const Vector3d& b : xyz) expected += surfalign::gaussian_pair_overlap((a - apply(m, b)).squaredNorm());
     const auto v = surfalign::volume_overlap(ref, probe, m);
     // single precision and the polynomial exponential leave ~2e-5; an atom left out or
     // counted twice moves the sum by a few per cent

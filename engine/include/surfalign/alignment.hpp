@@ -260,6 +260,12 @@ struct VolumeOverlap {
   double colour_similarity = 0.0, colour_tversky = 0.0;
 };
 
+// One term of those sums: ∫ρ_Aρ_B of two atoms' Gaussians at squared distance d2 (Å²),
+// p²(π/2κ)^{3/2}·exp(−κd²/2) in Å³, 0 beyond the cut-off the sums use (κd²/2 > 9.2:
+// below 1e-4 of an atom's self-overlap). The one definition of the Gaussians for anyone
+// who sums them otherwise (typed atoms, another weighting).
+double gaussian_pair_overlap(double d2);
+
 // Least-squares rigid fit: the proper rigid transform T minimising
 // Σ w_i |target_i − T moving_i|² (Kabsch; SVD of the weighted cross-covariance, with the
 // reflection case turned into the nearest rotation). weights empty: all 1. Throws
