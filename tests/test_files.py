@@ -7,7 +7,7 @@ import os
 import pytest
 
 from surfalign import RecordError
-from surfalign.cli._common import Reporter
+from surfalign.cli._common import BatchNotes, Reporter
 from surfalign.files import (OutputError, UniqueNames, atomic_path, check_output_file,
                             refuse_existing,
                              prepare_output_dir, safe_file_stem, write_json)
@@ -99,3 +99,23 @@ def test_progress_only_on_a_terminal_and_cleared_before_an_error():
     Reporter(quiet=True, stream=quiet).progress(0, 4, "aspirin")
     Reporter(stream=pipe).progress(0, 4, "aspirin")
     assert quiet.getvalue() == pipe.getvalue() == ""
+
+
+def test_rdkit_messages_of_batches_in_flight_are_one_note_per_batch_naming_the_records():
+    class Log:
+        lines = []
+    pipe = io.StringIO()
+    notes = BatchNotes(Reporter(stream=pipe), Log, batch=4, total=10,
+                       where="records {first}-{last} of the probes")
+    Log.lines += ["Explicit valence", "Can't kekulize"]     # while records 1-8 were taken
+    for k in range(4):
+        notes.after(k, 8)
+    for k in range(4, 8):                                    # nothing new: no note
+        notes.after(k, 10)
+    Log.lines += ["unclosed ring"]
+    for k in range(8, 10):                                   # the last, partial batch
+        notes.after(k, 10)
+    assert pipe.getvalue().splitlines() == [
+        "surfalign: records 1-8 of the probes: RDKit: Explicit valence (and 1 more)",
+        "surfalign: records 9-10 of the probes: RDKit: unclosed ring"]
+

@@ -243,6 +243,11 @@ class Reporter:
             self._clear_progress()
             print(f"surfalign: {text}", file=self.stream, flush=True)
 
+    def rdkit(self, where: str, lines: list) -> None:
+        """RDKit's messages about `where` as one note: the first, and how many more."""
+        more = f" (and {len(lines) - 1} more)" if len(lines) > 1 else ""
+        self.note(f"{where}: RDKit: {lines[0]}{more}")
+
     def progress(self, done: int, total: int, name: str) -> None:
         """Shows that `done` of `total` are finished and `name` is being worked on, with
         the time left at the rate so far."""
@@ -276,8 +281,27 @@ def record_messages(reporter: "Reporter", molecule: Molecule):
         yield
     new = [line for line in log.lines if not any(line in w for w in molecule.warnings)]
     if new:
-        more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
-        reporter.note(f"{_where(molecule)}: RDKit: {new[0]}{more}")
+        reporter.rdkit(_where(molecule), new)
+
+
+class BatchNotes:
+    """RDKit's messages while records are worked on in batches, in flight together (which
+    record said a message cannot be told then): said once per batch, as one note naming
+    the records taken by then, where = "records {first}-{last}..." (`log`: an
+    rdkit_messages block around the work)."""
+
+    def __init__(self, reporter: "Reporter", log, batch: int, total: int, where: str):
+        self.reporter, self.log, self.batch, self.total = reporter, log, batch, total
+        self.where = where
+        self.said, self.first = 0, 1
+
+    def after(self, k: int, taken: int) -> None:
+        """After the k-th result (from 0), with `taken` records taken by then."""
+        if len(self.log.lines) > self.said and ((k + 1) % self.batch == 0
+                                                or k + 1 == self.total):
+            new, self.said = self.log.lines[self.said:], len(self.log.lines)
+            self.reporter.rdkit(self.where.format(first=self.first, last=taken), new)
+            self.first = taken + 1
 
 
 def error_record(error: RecordError) -> dict:

@@ -10,11 +10,12 @@ from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_batch
 from ..chem import RecordError, rdkit_messages, read_molecules
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
-                      add_spacing_option, add_surface_options, add_threads_option, cannot_write,
-                      check_outputs, error_record, need_file_names, no_readable_input,
-                      one_line, planned_files, positive_int, preparation_options,
-                      read_inputs, reading_options, record_messages)
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
+                      add_reading_options, add_spacing_option, add_surface_options,
+                      add_threads_option, cannot_write, check_outputs, error_record,
+                      need_file_names, no_readable_input, one_line, planned_files,
+                      positive_int, preparation_options, read_inputs, reading_options,
+                      record_messages)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -414,18 +415,15 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
     # RDKit's perception runs in the workers: what it says is collected (never printed
     # raw) and said once per window of records that were being prepared meanwhile
     with ThreadPoolExecutor(max_workers=n) as pool, rdkit_messages() as log:
-        pending, submitted, said, first = deque(), 0, 0, 1
+        pending, submitted = deque(), 0
+        notes = BatchNotes(reporter, log, window, len(molecules),
+                           "records {first}-{last} of the probes")
         for k, molecule in enumerate(molecules):
             while submitted < len(molecules) and len(pending) < window:
                 pending.append(pool.submit(task, molecules[submitted]))
                 submitted += 1
             probe, alignments, seconds = pending.popleft().result()
-            if len(log.lines) > said and ((k + 1) % window == 0 or k + 1 == len(molecules)):
-                new, said = log.lines[said:], len(log.lines)
-                more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
-                reporter.note(f"records {first}-{submitted} of the probes: RDKit: "
-                              f"{new[0]}{more}")
-                first = submitted + 1
+            notes.after(k, submitted)
             if isinstance(probe, Exception):
                 yield k, molecule, probe, [], (0.0, 0.0)
                 continue

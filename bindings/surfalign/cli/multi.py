@@ -11,10 +11,11 @@ from ..chem import rdkit_messages
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
 from ..views import _sd_text
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
-                      add_spacing_option, add_surface_options, add_threads_option, cannot_write,
-                      check_outputs, error_record, need_file_names, no_readable_input,
-                      one_line, preparation_options, reading_options, read_inputs)
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
+                      add_input_options, add_spacing_option, add_surface_options,
+                      add_threads_option, cannot_write, check_outputs, error_record,
+                      need_file_names, no_readable_input, one_line, preparation_options,
+                      reading_options, read_inputs)
 from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 
 DESCRIPTION = """\
@@ -113,16 +114,11 @@ def _prepared(molecules, prep: dict, threads: int, reporter: Reporter, errors: l
     out = []
     with rdkit_messages() as log:
         stream = prepare_stream(molecules, threads=threads, **prep)
-        said, first = 0, 1
+        notes = BatchNotes(reporter, log, batch, n, "records {first}-{last}")
         for k, molecule in enumerate(molecules):
             reporter.progress(k, n, "preparing surfaces")
             p = next(stream)
-            if len(log.lines) > said and ((k + 1) % batch == 0 or k + 1 == n):
-                last = min(n, k + 1 + batch)    # the stream perceives a batch ahead
-                new, said = log.lines[said:], len(log.lines)
-                more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
-                reporter.note(f"records {first}-{last}: RDKit: {new[0]}{more}")
-                first = last + 1
+            notes.after(k, min(n, k + 1 + batch))   # the stream perceives a batch ahead
             if isinstance(p, Exception):
                 reporter.failed(errors, molecule, p, debug)
             else:
