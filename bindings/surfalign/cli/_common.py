@@ -284,6 +284,19 @@ def record_messages(reporter: "Reporter", molecule: Molecule):
         reporter.rdkit(_where(molecule), new)
 
 
+def in_order(pool, work, items: list, window: int):
+    """(index, item, work(item), items submitted by then) per item, in input order,
+    `window` items in flight on the pool: no barrier between batches (a worker never
+    waits for the slowest item of a batch) and only the window's results held at once."""
+    from collections import deque
+    pending = deque()
+    for k, item in enumerate(items):
+        while len(pending) < window and k + len(pending) < len(items):
+            pending.append(pool.submit(work, items[k + len(pending)]))
+        result = pending.popleft().result()
+        yield k, item, result, k + 1 + len(pending)
+
+
 class BatchNotes:
     """RDKit's messages while records are worked on in batches, in flight together (which
     record said a message cannot be told then): said once per batch, as one note naming

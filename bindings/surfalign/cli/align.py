@@ -13,9 +13,9 @@ from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_m
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
-                      need_file_names, no_readable_input, one_line, planned_files,
-                      positive_int, preparation_options, read_inputs, reading_options,
-                      record_messages)
+                      in_order, need_file_names, no_readable_input, one_line,
+                      planned_files, positive_int, preparation_options, read_inputs,
+                      reading_options, record_messages)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -394,7 +394,6 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
     tasks (4 per worker) is kept in flight, with no barrier between batches (a worker never waits for the
     slowest probe of a batch), and the results are yielded in input order, so the
     output is that of one thread and only the window's surfaces are held at once."""
-    from collections import deque
     from concurrent.futures import ThreadPoolExecutor
     from .. import _engine
     n = _engine.thread_count(threads)
@@ -415,14 +414,10 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
     # RDKit's perception runs in the workers: what it says is collected (never printed
     # raw) and said once per window of records that were being prepared meanwhile
     with ThreadPoolExecutor(max_workers=n) as pool, rdkit_messages() as log:
-        pending, submitted = deque(), 0
         notes = BatchNotes(reporter, log, window, len(molecules),
                            "records {first}-{last} of the probes")
-        for k, molecule in enumerate(molecules):
-            while submitted < len(molecules) and len(pending) < window:
-                pending.append(pool.submit(task, molecules[submitted]))
-                submitted += 1
-            probe, alignments, seconds = pending.popleft().result()
+        for k, molecule, (probe, alignments, seconds), submitted in in_order(
+                pool, task, molecules, window):
             notes.after(k, submitted)
             if isinstance(probe, Exception):
                 yield k, molecule, probe, [], (0.0, 0.0)

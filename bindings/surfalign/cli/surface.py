@@ -11,8 +11,8 @@ from ..surface import ses_surface
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
                       add_surface_options, add_threads_option, check_outputs,
                       check_preparation_options,
-                      error_record, no_readable_input, planned_files, read_inputs,
-                      reading_options)
+                      error_record, in_order, no_readable_input, planned_files,
+                      read_inputs, reading_options)
 
 DESCRIPTION = """\
 Builds the exact solvent-excluded surface (SES) of every molecule in the input files as
@@ -82,9 +82,10 @@ def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius:
                    threads: int = 0, points: dict = None):
     """Yields (molecule, surface, record) for each molecule whose surface was built (and
     written to its path in `mesh_files`, one per molecule, when given), in input order;
-    failures are reported and appended to `errors`. A batch of molecules is meshed `threads` at once (0: one per core; the
-    engine releases the GIL, and the meshes do not depend on it); with `points` (the
-    options of Surface.points) their points are made there too."""
+    failures are reported and appended to `errors`. The molecules are meshed `threads`
+    at once (0: one per core; the engine releases the GIL, and the meshes do not depend
+    on it), a window of prepare_batch in flight (in_order); with `points` (the options
+    of Surface.points) their points are made there too."""
     from concurrent.futures import ThreadPoolExecutor
     n = _engine.thread_count(threads)
     one_each = {"threads": 1} if n > 1 else {}      # one molecule per core
@@ -99,22 +100,20 @@ def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius:
         except Exception as exc:            # noqa: BLE001 - each record fails on its own
             return exc
 
-    batch = prepare_batch(threads)
     with ThreadPoolExecutor(max_workers=n) as pool:
-        for start in range(0, len(molecules), batch):
-            chunk = molecules[start:start + batch]
-            for k, (molecule, surface) in enumerate(zip(chunk, pool.map(work, chunk))):
-                reporter.progress(start + k, len(molecules), molecule.name)
-                try:
-                    if isinstance(surface, Exception):
-                        raise surface
-                    mesh_file = mesh_files[start + k] if mesh_files else None
-                    if mesh_file:
-                        surface.write_ply(mesh_file)
-                except Exception as exc:    # noqa: BLE001 - each record fails on its own
-                    reporter.failed(errors, molecule, exc, debug)
-                    continue
-                yield molecule, surface, surface_record(molecule, surface, mesh_file)
+        for k, molecule, surface, _ in in_order(pool, work, molecules,
+                                                prepare_batch(threads)):
+            reporter.progress(k, len(molecules), molecule.name)
+            try:
+                if isinstance(surface, Exception):
+                    raise surface
+                mesh_file = mesh_files[k] if mesh_files else None
+                if mesh_file:
+                    surface.write_ply(mesh_file)
+            except Exception as exc:        # noqa: BLE001 - each record fails on its own
+                reporter.failed(errors, molecule, exc, debug)
+                continue
+            yield molecule, surface, surface_record(molecule, surface, mesh_file)
     reporter.done()
 
 
