@@ -516,6 +516,12 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     totals = [count_records(p) for p in inputs] if progress else [None]
     total = None if None in totals else sum(totals)
     done_records = 0
+
+    def failed(errors) -> None:
+        counts["errors"] += len(errors)
+        for e in errors if on_error else ():
+            on_error(e)
+
     with LibraryWriter(output, fingerprint, opts, conformers) as writer:
         done = writer.done()
         for path in inputs:
@@ -528,10 +534,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                 nonlocal done_records
                 rows, errors = prepare_groups(batch, conformers, threads, opts)
                 writer.append(rows, [e for e in errors if e.index is not None])
-                for e in errors:
-                    counts["errors"] += 1
-                    if on_error:
-                        on_error(e)
+                failed(errors)
                 counts["conformers"] += len(rows)
                 counts["molecules"] += len({(r.source, r.molecule) for r in rows})
                 done_records += sum(g.n_records for g in batch)
@@ -541,10 +544,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
 
             for group in conformer_groups(records):
                 if not group.molecules and all(e.index is None for e in group.errors):
-                    for e in group.errors:       # the file as a whole
-                        counts["errors"] += 1
-                        if on_error:
-                            on_error(e)
+                    failed(group.errors)        # the file as a whole
                     continue
                 if (source, group.index) in done:
                     counts["skipped"] += group.n_records
