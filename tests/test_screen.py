@@ -470,6 +470,18 @@ def test_screen_query_above_max_atoms_is_refused_as_the_library_is(tmp_path):
     assert proc.returncode == 0, proc.stderr
 
 
+def test_screen_query_list_of_files_is_read_with_the_screen_s_reading_options(tmp_path):
+    """A query given as a list of files (its conformers) was read with the default
+    reading options, whatever the screen was given: here max_atoms was ignored."""
+    query = write_sdf(tmp_path / "query.sdf", [embedded("Cc1ccccc1", "query_toluene")])
+    small = tmp_path / "small.smi"
+    small.write_text("CCO ethanol\n")              # 9 atoms; the toluene 15
+    with pytest.raises(surfalign.InputError, match="query_toluene.*more than --max-atoms 12"):
+        surfalign.screen([str(small), str(query)], str(small), max_atoms=12, threads=1)
+    result = surfalign.screen([str(small), str(query)], str(small), max_atoms=15, threads=1)
+    assert result.n_query_conformers == 2
+
+
 def test_cli_screen_bad_record_exit_1(files, tmp_path):
     path = tmp_path / "lib.smi"
     path.write_text("CCO ethanol\nC1CC bad_ring\nc1ccccc1C toluene\n")

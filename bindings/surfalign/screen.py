@@ -368,7 +368,8 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
             raise InputError(error)
         name, molecules = group.name, list(group.molecules)
     elif isinstance(query, (list, tuple)):
-        molecules = [m for q in query for m in query_conformers(q)[1]]
+        molecules = [m for q in query for m in query_conformers(
+            q, add_hs=add_hs, embed=embed, max_atoms=max_atoms)[1]]
         if not molecules:
             raise ValueError("the query is an empty list")
         name = _name_of(molecules[0])
