@@ -52,7 +52,7 @@ from typing import Iterator, List, Optional
 
 import numpy as np
 
-from .chem import DEFAULT_MAX_ATOMS, too_many_atoms
+from .chem import DEFAULT_MAX_ATOMS
 
 FORMAT = "surfalign-library"
 FORMAT_VERSION = 1
@@ -417,14 +417,24 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "Library", "LibraryError", "LibraryRow",
 
 # --------------------------------------------------------------------------- building
 
+# Preparation options that say how a run prepares, not what: threads (the result is the
+# same on any number of cores) and keep_surface (a library keeps no mesh, so its
+# molecules are prepared without one whatever was asked).
+_RUN_OPTIONS = ("threads", "keep_surface")
+
+
+def stored_options(options: dict) -> dict:
+    """The preparation options among `options` that a library's molecules are prepared
+    and compared with: all but threads and keep_surface (the one rule for a library's
+    options: preparing it, its fingerprint and a screen of it)."""
+    return {k: v for k, v in options.items() if k not in _RUN_OPTIONS}
+
+
 def library_options(**options) -> dict:
-    """The preparation options a library is prepared with: the engine's defaults with
-    those given (keep_surface off: a screen needs no mesh; threads is not stored)."""
+    """The preparation options a library is prepared with and stores: the engine's
+    defaults with those given (stored_options), keep_surface recorded as off."""
     from .align import _check_options
-    opts = _check_options({k: v for k, v in options.items() if k != "threads"})
-    opts["keep_surface"] = False
-    opts.pop("threads", None)
-    return opts
+    return {**stored_options(_check_options(options)), "keep_surface": False}
 
 
 def _molblock(molecule) -> str:
@@ -461,7 +471,7 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
             todo.append((group, k, molecule))
     with rdkit_messages():
         prepared = prepare_many([m for _, _, m in todo], threads=threads,
-                                **{**options, "keep_surface": False})
+                                keep_surface=False, **stored_options(options))
     rows = []
     for (group, k, molecule), p in zip(todo, prepared):
         if isinstance(p, Exception):
@@ -501,29 +511,31 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
     opts = library_options(**options)
-    fingerprint = _engine.fingerprint(**{k: v for k, v in opts.items()
-                                         if k != "keep_surface"})
+    fingerprint = _engine.fingerprint(**stored_options(opts))
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
     # counting reads every file once more: only for a progress line
     totals = [count_records(p) for p in inputs] if progress else [None]
     total = None if None in totals else sum(totals)
     done_records = 0
+
+    def failed(errors) -> None:
+        counts["errors"] += len(errors)
+        for e in errors if on_error else ():
+            on_error(e)
+
     with LibraryWriter(output, fingerprint, opts, conformers) as writer:
         done = writer.done()
         for path in inputs:
             source = os.fspath(path)
-            records = (too_many_atoms(r, max_atoms) for r in
-                       read_molecules(source, add_hs=add_hs, embed=embed))
+            records = read_molecules(source, add_hs=add_hs, embed=embed,
+                                     max_atoms=max_atoms)
             batch = []
 
             def flush():
                 nonlocal done_records
                 rows, errors = prepare_groups(batch, conformers, threads, opts)
                 writer.append(rows, [e for e in errors if e.index is not None])
-                for e in errors:
-                    counts["errors"] += 1
-                    if on_error:
-                        on_error(e)
+                failed(errors)
                 counts["conformers"] += len(rows)
                 counts["molecules"] += len({(r.source, r.molecule) for r in rows})
                 done_records += sum(g.n_records for g in batch)
@@ -533,10 +545,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
 
             for group in conformer_groups(records):
                 if not group.molecules and all(e.index is None for e in group.errors):
-                    for e in group.errors:       # the file as a whole
-                        counts["errors"] += 1
-                        if on_error:
-                            on_error(e)
+                    failed(group.errors)        # the file as a whole
                     continue
                 if (source, group.index) in done:
                     counts["skipped"] += group.n_records

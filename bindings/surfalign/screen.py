@@ -32,8 +32,7 @@ from typing import Callable, Iterator, List, Optional
 import numpy as np
 
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
-                   _parse_with_fallback, one_line, rdkit_messages, read_molecules,
-                   too_many_atoms)
+                   _parse_with_fallback, one_line, rdkit_messages, read_molecules)
 from .library import DEFAULT_CHUNK
 from .conformers import ConformerGroup, conformer_groups, ensemble
 
@@ -351,14 +350,16 @@ def _pose_block(result: dict, query, maker, settings: _Settings) -> str:
 # --------------------------------------------------------------------------- the query
 
 def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
-                     embed: bool = False) -> tuple:
+                     embed: bool = False, max_atoms: Optional[int] = None) -> tuple:
     """(name, [Molecule or PreparedMolecule, ...]) of a query: a file (its first
-    molecule: its first record and the records after it with the same name), a
-    Molecule, an RDKit Mol (every conformer), a PreparedMolecule or a list of these.
-    conformers > 0: that many generated from the first (surfalign.conformers)."""
+    molecule: its first record and the records after it with the same name; read as
+    read_molecules reads it), a Molecule, an RDKit Mol (every conformer), a
+    PreparedMolecule or a list of these. conformers > 0: that many generated from the
+    first (surfalign.conformers)."""
     from .align import PreparedMolecule
     if isinstance(query, (str, os.PathLike)):
-        groups = conformer_groups(read_molecules(query, add_hs=add_hs, embed=embed))
+        groups = conformer_groups(read_molecules(query, add_hs=add_hs, embed=embed,
+                                                 max_atoms=max_atoms))
         group = next(groups, None)
         groups.close()
         if group is None or not group.molecules:
@@ -367,7 +368,8 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
             raise InputError(error)
         name, molecules = group.name, list(group.molecules)
     elif isinstance(query, (list, tuple)):
-        molecules = [m for q in query for m in query_conformers(q)[1]]
+        molecules = [m for q in query for m in query_conformers(
+            q, add_hs=add_hs, embed=embed, max_atoms=max_atoms)[1]]
         if not molecules:
             raise ValueError("the query is an empty list")
         name = _name_of(molecules[0])
@@ -412,9 +414,10 @@ def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -
 
 # --------------------------------------------------------------------------- the library
 
-def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
-                   errors: list) -> Iterator[List[_Item]]:
-    """Chunks of library molecules (lists of _Item), read as they are needed."""
+def _library_items(library, *, chunk: int, errors: list,
+                   **reading) -> Iterator[List[_Item]]:
+    """Chunks of library molecules (lists of _Item), read as they are needed (reading:
+    read_molecules' options)."""
     from .library import Library, is_library
     order = itertools.count()
     if isinstance(library, (str, os.PathLike)):
@@ -439,9 +442,8 @@ def _library_items(library, *, chunk: int, add_hs: bool, embed: bool, max_atoms,
                       for e in stored if (e.source, e.name) not in scored)
             yield from _chunks(failed, chunk, order)
         else:
-            records = (too_many_atoms(r, max_atoms) for r in
-                       read_molecules(path, add_hs=add_hs, embed=embed))
-            yield from _chunks(_file_groups(records, errors), chunk, order)
+            yield from _chunks(_file_groups(read_molecules(path, **reading), errors),
+                               chunk, order)
 
 
 def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:
@@ -524,13 +526,12 @@ class Screen:
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, **options):
         from .align import _check_options, _engine_options, _split_options, prepare_many
-        from .library import Library, is_library
+        from .library import Library, is_library, stored_options
         if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
             raise ValueError("top, conformers and query_conformers must be >= 0 and chunk "
                              ">= 1")
         prep, matching = _split_options(options)
-        prep.pop("keep_surface", None)
-        prep.pop("threads", None)
+        prep = stored_options(prep)
         self.library = library
         self.library_paths = [library] if isinstance(library, (str, os.PathLike)) else \
             (list(library) if all(isinstance(p, (str, os.PathLike)) for p in library)
@@ -547,13 +548,14 @@ class Screen:
                                  f"{clash[k]!r}: screen it with its own options or prepare "
                                  "it again")
             parameters = stored
-            prep = {k: v for k, v in stored.items() if k not in ("threads", "keep_surface")}
+            prep = stored_options(stored)
         if surf and conformers:
             raise ValueError("conformers apply to molecule files: a .surf library holds "
                              "its conformers (surfalign prepare --conformers K)")
         self.parameters = parameters or _check_options(prep)
+        self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
         self.query_name, molecules = query_conformers_of(query, query_conformers,
-                                                         add_hs=add_hs, embed=embed)
+                                                         **self.reading)
         with rdkit_messages():
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
@@ -574,7 +576,6 @@ class Screen:
         self.top = top
         self.scheduler = scheduler
         self.chunk = chunk
-        self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
         self.hits: List[Hit] = []
         self.errors: List[RecordError] = []
         self._read_errors: List[RecordError] = []

@@ -10,9 +10,9 @@ import time
 from typing import Optional
 
 from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, one_line,  # noqa: F401
-                    rdkit_messages, read_molecules, too_many_atoms)
-from ..files import OutputError, UniqueNames, check_output_file, prepare_output_dir, \
-    refuse_existing
+                    rdkit_messages, read_molecules)
+from ..files import OutputError, UniqueNames, check_ending, check_output_file, \
+    prepare_output_dir, refuse_existing
 
 EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -103,6 +103,16 @@ def add_spacing_option(parser: argparse.ArgumentParser, library_note: bool = Fal
                         help=f"distance between surface points in Å (default {spacing:g}{note})")
 
 
+def preparation_options(args) -> dict:
+    """The preparation options of the command line (--spacing, --probe, --density)
+    that were given (with library_note, one not given is None and left out: a .surf
+    library's own apply), checked (check_preparation_options)."""
+    prep = {name: getattr(args, name) for name in ("spacing", "probe_radius", "vertex_density")
+            if getattr(args, name) is not None}
+    check_preparation_options(**prep)
+    return prep
+
+
 def check_preparation_options(**options) -> None:
     """The engine's range checks on the preparation options (probe radius, mesh
     density, spacing, ...), said before any work as a usage error (exit 2), as
@@ -112,6 +122,29 @@ def check_preparation_options(**options) -> None:
         _engine.fingerprint(**options)      # validates them as prepare() would
     except (ValueError, TypeError) as e:
         raise UsageError(one_line(e)) from None
+
+
+def need_file_names(*outputs) -> None:
+    """A UsageError for an output that is written as a file only but was given as '-'
+    (standard output): outputs as (flag, path or None)."""
+    for flag, path in outputs:
+        if path == "-":
+            raise UsageError(f"{flag} needs a file name, not '-'")
+
+
+def need_ending(path: str, extensions, kind: str) -> None:
+    """A UsageError unless `path` ends in one of `extensions`: what check_outputs says of
+    a file's ending, for an output checked apart (a .surf that may be continued)."""
+    try:
+        check_ending(path, extensions, kind)
+    except OutputError as e:
+        raise UsageError(str(e)) from None
+
+
+def cannot_write(e: OSError) -> str:
+    """The one line of an output that failed part way: why, and the file."""
+    return one_line(f"cannot write: {e.strerror or e}"
+                    + (f" ({e.filename})" if e.filename else ""))
 
 
 def check_outputs(args, files=(), directories=(), inputs=()) -> None:
@@ -210,6 +243,11 @@ class Reporter:
             self._clear_progress()
             print(f"surfalign: {text}", file=self.stream, flush=True)
 
+    def rdkit(self, where: str, lines: list) -> None:
+        """RDKit's messages about `where` as one note: the first, and how many more."""
+        more = f" (and {len(lines) - 1} more)" if len(lines) > 1 else ""
+        self.note(f"{where}: RDKit: {lines[0]}{more}")
+
     def progress(self, done: int, total: int, name: str) -> None:
         """Shows that `done` of `total` are finished and `name` is being worked on, with
         the time left at the rate so far."""
@@ -243,8 +281,40 @@ def record_messages(reporter: "Reporter", molecule: Molecule):
         yield
     new = [line for line in log.lines if not any(line in w for w in molecule.warnings)]
     if new:
-        more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
-        reporter.note(f"{_where(molecule)}: RDKit: {new[0]}{more}")
+        reporter.rdkit(_where(molecule), new)
+
+
+def in_order(pool, work, items: list, window: int):
+    """(index, item, work(item), items submitted by then) per item, in input order,
+    `window` items in flight on the pool: no barrier between batches (a worker never
+    waits for the slowest item of a batch) and only the window's results held at once."""
+    from collections import deque
+    pending = deque()
+    for k, item in enumerate(items):
+        while len(pending) < window and k + len(pending) < len(items):
+            pending.append(pool.submit(work, items[k + len(pending)]))
+        result = pending.popleft().result()
+        yield k, item, result, k + 1 + len(pending)
+
+
+class BatchNotes:
+    """RDKit's messages while records are worked on in batches, in flight together (which
+    record said a message cannot be told then): said once per batch, as one note naming
+    the records taken by then, where = "records {first}-{last}..." (`log`: an
+    rdkit_messages block around the work)."""
+
+    def __init__(self, reporter: "Reporter", log, batch: int, total: int, where: str):
+        self.reporter, self.log, self.batch, self.total = reporter, log, batch, total
+        self.where = where
+        self.said, self.first = 0, 1
+
+    def after(self, k: int, taken: int) -> None:
+        """After the k-th result (from 0), with `taken` records taken by then."""
+        if len(self.log.lines) > self.said and ((k + 1) % self.batch == 0
+                                                or k + 1 == self.total):
+            new, self.said = self.log.lines[self.said:], len(self.log.lines)
+            self.reporter.rdkit(self.where.format(first=self.first, last=taken), new)
+            self.first = taken + 1
 
 
 def error_record(error: RecordError) -> dict:
@@ -259,8 +329,7 @@ def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool =
     molecules, errors = [], []
     for path in paths:
         n_records = n_with_h = n_embedded = 0
-        for record in read_molecules(path, add_hs=add_hs, embed=embed):
-            record = too_many_atoms(record, max_atoms)
+        for record in read_molecules(path, add_hs=add_hs, embed=embed, max_atoms=max_atoms):
             if isinstance(record, RecordError):
                 errors.append(record)
                 reporter.error(record)
@@ -298,8 +367,7 @@ def engine_error(molecule: Molecule, exc: Exception, debug: bool) -> Optional[Re
     elif isinstance(exc, (ValueError, RuntimeError)):
         message = one_line(exc)
     elif isinstance(exc, OSError):
-        message = one_line(f"cannot write: {exc.strerror or exc}"
-                           + (f" ({exc.filename})" if exc.filename else ""))
+        message = cannot_write(exc)
     else:
         if debug:
             raise exc

@@ -6,16 +6,16 @@ import argparse
 import time
 
 from .. import __version__
-from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_many
+from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_batch, prepare_many
 from ..chem import RecordError, rdkit_messages, read_molecules
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
-                      add_spacing_option, add_surface_options, add_threads_option, check_outputs,
-                      check_preparation_options,
-                      error_record, no_readable_input, one_line, planned_files,
-                      positive_int, read_inputs, reading_options,
-                      record_messages, too_many_atoms)
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
+                      add_reading_options, add_spacing_option, add_surface_options,
+                      add_threads_option, cannot_write, check_outputs, error_record,
+                      in_order, need_file_names, no_readable_input, one_line,
+                      planned_files, positive_int, preparation_options, read_inputs,
+                      reading_options, record_messages)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -160,7 +160,8 @@ def engine_options(args) -> dict:
 
 def _first_record(path: str, args) -> tuple:
     """(the first record of the reference file, whether the file holds more)."""
-    records = read_molecules(path, add_hs=args.add_hs, embed=args.embed)
+    records = read_molecules(path, add_hs=args.add_hs, embed=args.embed,
+                             max_atoms=args.max_atoms)
     first = next(records, None)
     if first is None:
         return RecordError(path, None, None, "no molecule in the file"), False
@@ -224,10 +225,8 @@ PNG_EXTENSIONS = (".png",)
 def _check_outputs(args) -> None:
     """Every output can be written and none exists (unless --overwrite), or a
     UsageError before any work."""
-    for flag, path in (("--html", args.html), ("--png", args.png),
-                       ("--points-csv", args.points_csv), ("-o", args.out)):
-        if path == "-":
-            raise UsageError(f"{flag} needs a file name, not '-'")
+    need_file_names(("--html", args.html), ("--png", args.png),
+                    ("--points-csv", args.points_csv), ("-o", args.out))
     check_outputs(args, files=[(args.json, None), (args.out, SDF_EXTENSIONS),
                                (args.html, HTML_EXTENSIONS), (args.png, PNG_EXTENSIONS),
                                (args.points_csv, None)],
@@ -237,7 +236,6 @@ def _check_outputs(args) -> None:
 def _reference_record(args, reporter: Reporter):
     """The reference's record, with what was done to it said on stderr."""
     record, more = _first_record(args.reference, args)
-    record = too_many_atoms(record, args.max_atoms)
     if isinstance(record, RecordError):
         raise UsageError(f"reference {record}")
     where = f"reference {record.source} record {record.index + 1} ({record.name})"
@@ -295,9 +293,7 @@ def run(args) -> int:
         raise UsageError(str(e)) from None
     reporter = Reporter(quiet=args.quiet)
     options = engine_options(args)
-    prep = {"spacing": args.spacing, "probe_radius": args.probe_radius,
-            "vertex_density": args.vertex_density}
-    check_preparation_options(**prep)
+    prep = preparation_options(args)
     record, more = _reference_record(args, reporter)
     molecules, errors = read_inputs(args.probes, reporter, **reading_options(args))
     if not molecules:
@@ -368,8 +364,7 @@ def run(args) -> int:
                               "seconds_prepare": round(seconds_reference, 4)},
                 "results": results,
                 "errors": [error_record(e) for e in errors],
-                "parameters": {"spacing": args.spacing, "probe_radius": args.probe_radius,
-                               "vertex_density": args.vertex_density, "top": args.top,
+                "parameters": {**prep, "top": args.top,
                                "options": {**align_defaults(), **aligner.options}},
                 "outputs": {"sdf": written.get("-o"),
                             "points_csv": written.get("--points-csv"),
@@ -380,8 +375,7 @@ def run(args) -> int:
                 "surfalign_version": __version__,
             })
     except OSError as e:
-        raise UsageError(f"cannot write: {e.strerror or e}"
-                         + (f" ({e.filename})" if e.filename else "")) from None
+        raise UsageError(cannot_write(e)) from None
     finally:
         for f in (sdf, points_csv):
             if f and not f.file.closed:
@@ -396,15 +390,14 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
     preparation, of alignment)) per probe, in order. Each probe is one task, prepared
     (RDKit's perception, then the engine on one core) and aligned by one of `threads`
     workers. The perception holds the GIL, the engine releases it, so one worker's
-    perception runs while the others' engine work does. A window of 4 tasks per worker
-    is kept in flight, with no barrier between batches (a worker never waits for the
+    perception runs while the others' engine work does. A window of prepare_batch
+    tasks (4 per worker) is kept in flight, with no barrier between batches (a worker never waits for the
     slowest probe of a batch), and the results are yielded in input order, so the
     output is that of one thread and only the window's surfaces are held at once."""
-    from collections import deque
     from concurrent.futures import ThreadPoolExecutor
     from .. import _engine
     n = _engine.thread_count(threads)
-    window = 4 * n
+    window = prepare_batch(threads)
     # one probe only: its mesh may use every core; else one core per probe
     each = n if len(molecules) == 1 else 1
 
@@ -421,18 +414,11 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
     # RDKit's perception runs in the workers: what it says is collected (never printed
     # raw) and said once per window of records that were being prepared meanwhile
     with ThreadPoolExecutor(max_workers=n) as pool, rdkit_messages() as log:
-        pending, submitted, said, first = deque(), 0, 0, 1
-        for k, molecule in enumerate(molecules):
-            while submitted < len(molecules) and len(pending) < window:
-                pending.append(pool.submit(task, molecules[submitted]))
-                submitted += 1
-            probe, alignments, seconds = pending.popleft().result()
-            if len(log.lines) > said and ((k + 1) % window == 0 or k + 1 == len(molecules)):
-                new, said = log.lines[said:], len(log.lines)
-                more = f" (and {len(new) - 1} more)" if len(new) > 1 else ""
-                reporter.note(f"records {first}-{submitted} of the probes: RDKit: "
-                              f"{new[0]}{more}")
-                first = submitted + 1
+        notes = BatchNotes(reporter, log, window, len(molecules),
+                           "records {first}-{last} of the probes")
+        for k, molecule, (probe, alignments, seconds), submitted in in_order(
+                pool, task, molecules, window):
+            notes.after(k, submitted)
             if isinstance(probe, Exception):
                 yield k, molecule, probe, [], (0.0, 0.0)
                 continue

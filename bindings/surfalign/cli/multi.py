@@ -6,14 +6,15 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__
-from ..align import prepare_many
+from ..align import prepare_batch, prepare_stream
 from ..chem import rdkit_messages
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
 from ..views import _sd_text
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
-                      add_spacing_option, add_surface_options, add_threads_option, check_outputs,
-                      check_preparation_options, error_record, no_readable_input, one_line,
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
+                      add_input_options, add_spacing_option, add_surface_options,
+                      add_threads_option, cannot_write, check_outputs, error_record,
+                      need_file_names, no_readable_input, one_line, preparation_options,
                       reading_options, read_inputs)
 from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 
@@ -105,20 +106,19 @@ def _fraction(text: str) -> float:
 def _prepared(molecules, prep: dict, threads: int, reporter: Reporter, errors: list,
               debug: bool) -> list:
     """(molecule, PreparedMolecule) of each molecule that could be prepared, in order; the
-    others reported. Prepared in batches so that the progress line moves."""
-    from .. import _engine
-    batch = 4 * _engine.thread_count(threads)
+    others reported. Streamed (prepare_stream: each batch perceived while the engine
+    prepares the one before), the progress line moving per molecule; RDKit's messages
+    are said once per batch, naming the records perceived by then."""
+    batch = prepare_batch(threads)
+    n = len(molecules)
     out = []
-    for start in range(0, len(molecules), batch):
-        reporter.progress(start, len(molecules), "preparing surfaces")
-        chunk = molecules[start:start + batch]
-        with rdkit_messages() as log:
-            prepared = prepare_many(chunk, threads=threads, **prep)
-        if log.lines:
-            more = f" (and {len(log.lines) - 1} more)" if len(log.lines) > 1 else ""
-            reporter.note(f"records {start + 1}-{start + len(chunk)}: RDKit: "
-                          f"{log.lines[0]}{more}")
-        for molecule, p in zip(chunk, prepared):
+    with rdkit_messages() as log:
+        stream = prepare_stream(molecules, threads=threads, **prep)
+        notes = BatchNotes(reporter, log, batch, n, "records {first}-{last}")
+        for k, molecule in enumerate(molecules):
+            reporter.progress(k, n, "preparing surfaces")
+            p = next(stream)
+            notes.after(k, min(n, k + 1 + batch))   # the stream perceives a batch ahead
             if isinstance(p, Exception):
                 reporter.failed(errors, molecule, p, debug)
             else:
@@ -167,15 +167,11 @@ def document(result, molecules: list, errors: list, parameters: dict) -> dict:
 
 
 def run(args) -> int:
-    for flag, path in (("--html", args.html), ("--png", args.png), ("-o", args.out)):
-        if path == "-":
-            raise UsageError(f"{flag} needs a file name, not '-'")
+    need_file_names(("--html", args.html), ("--png", args.png), ("-o", args.out))
     check_outputs(args, files=[(args.json, None), (args.out, SDF_EXTENSIONS),
                                (args.html, HTML_EXTENSIONS), (args.png, PNG_EXTENSIONS)],
                   inputs=args.inputs)
-    prep = {"spacing": args.spacing, "probe_radius": args.probe_radius,
-            "vertex_density": args.vertex_density}
-    check_preparation_options(**prep)
+    prep = preparation_options(args)
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
     if not molecules:
@@ -213,9 +209,7 @@ def run(args) -> int:
     finally:
         reporter.done()
     molecules = [m for m, _ in good]
-    parameters = {**{k: v for k, v in result.parameters.items()},
-                  "spacing": args.spacing, "probe_radius": args.probe_radius,
-                  "vertex_density": args.vertex_density, "rounds": result.rounds,
+    parameters = {**result.parameters, **prep, "rounds": result.rounds,
                   "converged": result.converged, "pairs_aligned": result.n_pairs,
                   "surfalign_version": __version__}
     parameters["pivot"] = args.pivot
@@ -234,8 +228,7 @@ def run(args) -> int:
             written["picture"] = args.png
         write_json(args.json, document(result, molecules, errors, parameters))
     except OSError as e:
-        raise UsageError(f"cannot write: {e.strerror or e}"
-                         + (f" ({e.filename})" if e.filename else "")) from None
+        raise UsageError(cannot_write(e)) from None
     if args.json != "-" and not args.quiet:
         _print_summary(result, written)
     return EXIT_SOME_FAILED if errors else EXIT_OK
