@@ -42,49 +42,62 @@ const double kCut2 = 2.0 * kCutExponent / kKappa;
 // e^x for x <= 0 in single precision, cheaper than std::exp:
 // 2^(x·log2 e) split into 2^n (the float's exponent bits) and 2^f, |f| <= 1/2, by a
 // degree-5 polynomial (relative error ~2e-7, below what the score or the ascent resolve).
-// kLanes values at once (GCC/Clang vector extensions, which compile to whatever SIMD the
+// L values at once (GCC/Clang vector extensions, which compile to whatever SIMD the
 // target has), each lane the same operations in the same order as one value alone.
-constexpr int kLanes = 4;
-typedef float Lanes __attribute__((vector_size(4 * kLanes)));
-typedef int32_t LaneInts __attribute__((vector_size(4 * kLanes)));
+// The eight-lane types below are only ever inlined into a function compiled for AVX2
+// (pair_sum_avx2), so the ABI of passing them in a call, which GCC warns about (where
+// the templates are instantiated, at the end of this file), never comes into play.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wpsabi"
+#endif
+template <int L>
+struct Vec {
+  typedef float F __attribute__((vector_size(4 * L)));
+  typedef int32_t I __attribute__((vector_size(4 * L)));
+};
 
-inline Lanes exp_neg(Lanes x) {
-  const Lanes lo = Lanes{} - 80.0f;
-  const LaneInts below = x < lo;  // std::max(x, −80) as a select
-  x = reinterpret_cast<Lanes>((reinterpret_cast<LaneInts>(x) & ~below) | (reinterpret_cast<LaneInts>(lo) & below));
-  const Lanes t = x * 1.44269504f;
-  const Lanes n = (t + 12582912.0f) - 12582912.0f;
-  const Lanes f = t - n;
-  Lanes p = f * 1.8775767e-3f + 8.9893397e-3f;
+template <typename F, typename I>
+__attribute__((always_inline)) inline F exp_neg(F x) {
+  const F lo = F{} - 80.0f;
+  const I below = x < lo;  // std::max(x, −80) as a select
+  x = reinterpret_cast<F>((reinterpret_cast<I>(x) & ~below) | (reinterpret_cast<I>(lo) & below));
+  const F t = x * 1.44269504f;
+  const F n = (t + 12582912.0f) - 12582912.0f;
+  const F f = t - n;
+  F p = f * 1.8775767e-3f + 8.9893397e-3f;
   p = p * f + 5.5826318e-2f;
   p = p * f + 2.4015361e-1f;
   p = p * f + 6.9315308e-1f;
   p = p * f + 1.0f;
-  const LaneInts bits = (__builtin_convertvector(n, LaneInts) + 127) << 23;
-  return p * reinterpret_cast<Lanes>(bits);
+  const I bits = (__builtin_convertvector(n, I) + 127) << 23;
+  return p * reinterpret_cast<F>(bits);
 }
 
 // Σ over pairs of a·b of the pair overlap, b's points x moved by T (null: as they are,
 // with no copy made: the ascent calls this a few hundred times a probe); grad (if not
 // null) gets d/d(pose) of it, the pose moving b's points about c. Beyond kCut2 a pair counts 0.
-// kLanes points of x at a time, each lane summing over a in the same order as one point
-// alone would (so the sums are the same to the bit as one point at a time), branch-free
-// (a pair beyond the cut-off adds an exact 0): the lanes vectorise, which the reduction
-// over a alone cannot without reordering it.
-double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& x, const Rigid* T, const Eigen::Vector3d& c,
-                Eigen::Matrix<double, 6, 1>* grad) {
+// L points of x at a time, each lane summing over a in the same order as one point
+// alone would (so the sums are the same to the bit as one point at a time, for any L),
+// branch-free (a pair beyond the cut-off adds an exact 0): the lanes vectorise, which
+// the reduction over a alone cannot without reordering it.
+template <int L>
+__attribute__((always_inline)) inline double pair_sum_lanes(const Centres& a, const std::vector<Eigen::Vector3d>& x,
+                                                            const Rigid* T, const Eigen::Vector3d& c,
+                                                            Eigen::Matrix<double, 6, 1>* grad) {
+  typedef typename Vec<L>::F Lanes;
+  typedef typename Vec<L>::I LaneInts;
   const float half_kappa = static_cast<float>(0.5 * kKappa), cut2 = static_cast<float>(kCut2);
   const size_t n = a.x.size();
   const float* ax = a.x.data();
   const float* ay = a.y.data();
   const float* az = a.z.data();
   double s = 0.0;
-  Eigen::Vector3d y[kLanes];
-  for (size_t j0 = 0; j0 < x.size(); j0 += kLanes) {
-    const int m = static_cast<int>(std::min<size_t>(kLanes, x.size() - j0));
+  Eigen::Vector3d y[L];
+  for (size_t j0 = 0; j0 < x.size(); j0 += L) {
+    const int m = static_cast<int>(std::min<size_t>(L, x.size() - j0));
     // lanes past the end sit far away: every pair beyond the cut-off, and unread
     Lanes yx, yy, yz;
-    for (int l = 0; l < kLanes; ++l) {
+    for (int l = 0; l < L; ++l) {
       if (l < m) {
         const Eigen::Vector3d& yj = y[l] = T ? (*T)(x[j0 + l]) : x[j0 + l];
         yx[l] = static_cast<float>(yj[0]), yy[l] = static_cast<float>(yj[1]), yz[l] = static_cast<float>(yj[2]);
@@ -96,7 +109,7 @@ double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& x, const R
     for (size_t i = 0; i < n; ++i) {
       const Lanes dx = ax[i] - yx, dy = ay[i] - yy, dz = az[i] - yz;
       const Lanes d2 = dx * dx + dy * dy + dz * dz;
-      const Lanes e = exp_neg((-half_kappa) * d2);
+      const Lanes e = exp_neg<Lanes, LaneInts>((-half_kappa) * d2);
       const LaneInts inside = d2 < cut2;
       const Lanes v = reinterpret_cast<Lanes>(reinterpret_cast<LaneInts>(e) & inside);
       sv += v;
@@ -115,6 +128,35 @@ double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& x, const R
     }
   }
   return kPairFactor * s;
+}
+
+double pair_sum_generic(const Centres& a, const std::vector<Eigen::Vector3d>& x, const Rigid* T,
+                        const Eigen::Vector3d& c, Eigen::Matrix<double, 6, 1>* grad) {
+  return pair_sum_lanes<4>(a, x, T, c, grad);
+}
+
+// On x86-64 with AVX2, eight lanes in one register instead of four, chosen when the
+// library loads (the build stays portable). Only "avx2", not "fma": a fused
+// multiply-add would round differently, and the sums must not depend on the machine.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define SURFALIGN_AVX2_SUMS 1
+__attribute__((target("avx2"))) double pair_sum_avx2(const Centres& a, const std::vector<Eigen::Vector3d>& x,
+                                                     const Rigid* T, const Eigen::Vector3d& c,
+                                                     Eigen::Matrix<double, 6, 1>* grad) {
+  return pair_sum_lanes<8>(a, x, T, c, grad);
+}
+bool has_avx2() {
+  static const bool yes = (__builtin_cpu_init(), __builtin_cpu_supports("avx2"));
+  return yes;
+}
+#endif
+
+double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& x, const Rigid* T, const Eigen::Vector3d& c,
+                Eigen::Matrix<double, 6, 1>* grad, SumKernel kernel = SumKernel::best) {
+#ifdef SURFALIGN_AVX2_SUMS
+  if (kernel == SumKernel::best && has_avx2()) return pair_sum_avx2(a, x, T, c, grad);
+#endif
+  return pair_sum_generic(a, x, T, c, grad);
 }
 
 Centres centres(const std::vector<Eigen::Vector3d>& x) {
@@ -171,13 +213,13 @@ GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurfac
 }
 
 GaussianOverlap gaussian_overlap(const GaussianMolecule& reference, const GaussianMolecule& probe,
-                                 const Rigid& T, bool gradient) {
+                                 const Rigid& T, bool gradient, SumKernel kernel) {
   GaussianOverlap g;
   g.c = T(probe.centroid);
-  g.shape = pair_sum(reference.shape_soa, probe.shape, &T, g.c, gradient ? &g.d_shape : nullptr);
+  g.shape = pair_sum(reference.shape_soa, probe.shape, &T, g.c, gradient ? &g.d_shape : nullptr, kernel);
   for (int k = 0; k < kFeatures; ++k)
     if (!reference.colour[k].empty() && !probe.colour[k].empty())
-      g.colour += pair_sum(reference.colour_soa[k], probe.colour[k], &T, g.c, gradient ? &g.d_colour : nullptr);
+      g.colour += pair_sum(reference.colour_soa[k], probe.colour[k], &T, g.c, gradient ? &g.d_colour : nullptr, kernel);
   return g;
 }
 

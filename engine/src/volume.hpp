@@ -50,8 +50,11 @@ struct GaussianOverlap {
   Eigen::Matrix<double, 6, 1> d_colour = Eigen::Matrix<double, 6, 1>::Zero();
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
 };
+// The kernel of the sums: the widest vectors the CPU runs (eight lanes with AVX2) or the
+// portable four lanes; both give the same bits, which the tests check.
+enum class SumKernel { best, portable };
 GaussianOverlap gaussian_overlap(const GaussianMolecule& reference, const GaussianMolecule& probe,
-                                 const Rigid& T, bool gradient);
+                                 const Rigid& T, bool gradient, SumKernel kernel = SumKernel::best);
 
 // The four similarities of an overlap (VolumeOverlap's formula).
 VolumeOverlap volume_terms(const GaussianMolecule& reference, const GaussianMolecule& probe,

@@ -202,6 +202,37 @@ TEST(Volume, GradientMatchesFiniteDifferences) {
   }
 }
 
+// The sums take eight probe atoms at a time where the CPU has AVX2 and four otherwise;
+// every lane sums in the same order, so value and gradient must agree to the bit (the
+// ascent, and so every pose, would otherwise depend on the machine). Atom counts that
+// fill neither width, and colour channels of one and two atoms, included.
+TEST(Volume, WideAndPortableSumsAgreeToTheBit) {
+  for (int n : {1, 3, 4, 7, 9, 13, 17}) {
+    const auto ref_xyz = surfalign_test::atom_chain(11, 3);
+    const auto xyz = surfalign_test::atom_chain(n, 5);
+    std::vector<int32_t> ref_cls(ref_xyz.size(), surfalign::point_apolar), cls(xyz.size(), surfalign::point_apolar);
+    ref_cls[1] = ref_cls[6] = surfalign::point_donor;
+    ref_cls[4] = surfalign::point_aromatic;
+    cls[0] = surfalign::point_donor;
+    if (n > 2) cls[2] = surfalign::point_aromatic;
+    const SurfaceDescriptor r = atoms(ref_xyz, ref_cls), p = atoms(xyz, cls);
+    const surfalign::AlignOptions o;
+    const auto gr = surfalign::detail::gaussian_molecule(r, surfalign::detail::exact_surface(r, o, false));
+    const auto gp = surfalign::detail::gaussian_molecule(p, surfalign::detail::exact_surface(p, o, false));
+    const auto T = surfalign::detail::Rigid::from_matrix(rigid(Vector3d(1, -1, 2), 0.3, Vector3d(0.4, 0.2, -0.3)));
+    using surfalign::detail::SumKernel;
+    const auto wide = surfalign::detail::gaussian_overlap(gr, gp, T, true, SumKernel::best);
+    const auto portable = surfalign::detail::gaussian_overlap(gr, gp, T, true, SumKernel::portable);
+    ASSERT_GT(wide.shape, 0.0) << n;
+    EXPECT_EQ(wide.shape, portable.shape) << n;
+    EXPECT_EQ(wide.colour, portable.colour) << n;
+    for (int k = 0; k < 6; ++k) {
+      EXPECT_EQ(wide.d_shape[k], portable.d_shape[k]) << n << " " << k;
+      EXPECT_EQ(wide.d_colour[k], portable.d_colour[k]) << n << " " << k;
+    }
+  }
+}
+
 TEST(Volume, AscentBringsAShiftedCopyBack) {
   const auto xyz = surfalign_test::atom_chain(12, 8);
   std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
