@@ -288,7 +288,7 @@ struct Aligner::Impl {
   // point under T is a candidate partner: a fast stand-in for one matching round. In
   // single precision, like the matcher's candidate test (it only ranks starts), and in
   // batches: transforming and locating a batch vectorise, the tests that follow do not.
-  double prescore(const PrescorePoints& pts, size_t n_points, const Rigid& T) const {
+  SURFALIGN_WIDE double prescore(const PrescorePoints& pts, size_t n_points, const Rigid& T) const {
     const float d2max = static_cast<float>(o.d_max * o.d_max), inv_d2max = 1.0f / d2max,
                 cos = static_cast<float>(cos_max);
     const Eigen::Matrix3f R = T.R.cast<float>();

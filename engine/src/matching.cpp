@@ -381,7 +381,7 @@ void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, 
   }
 }
 
-void NearestVoxels::nearest(const float* x, const float* y, const float* z, int n, int32_t* out) const {
+SURFALIGN_WIDE void NearestVoxels::nearest(const float* x, const float* y, const float* z, int n, int32_t* out) const {
   const float ox = origin_f_[0], oy = origin_f_[1], oz = origin_f_[2], ih = inv_h_f_;
   const float fx = static_cast<float>(nx_), fy = static_cast<float>(ny_), fz = static_cast<float>(nz_);
   const int32_t nx = nx_, ny = ny_;

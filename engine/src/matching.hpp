@@ -13,6 +13,16 @@
 #include <utility>
 #include <vector>
 
+// Hot loops compiled twice, for AVX2 and for any x86-64, the clone the CPU runs chosen
+// when the library loads (GCC's target_clones; the build stays portable): AVX2 takes
+// eight floats a step where SSE2 takes four. Not FMA, which would round differently:
+// the results do not depend on the machine.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__)
+#define SURFALIGN_WIDE __attribute__((target_clones("avx2", "default")))
+#else
+#define SURFALIGN_WIDE
+#endif
+
 namespace surfalign::detail {
 
 struct Rigid {
