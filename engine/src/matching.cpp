@@ -109,7 +109,7 @@ Rigid Rigid::from_matrix(const Eigen::Matrix4d& m) {
 // column of adj(K − λI). No trigonometry and no SVD: a few times cheaper than either,
 // which counts for the thousand clique fits of a pair. The SVD remains for the case
 // where the largest eigenvalue is (nearly) double, i.e. points (nearly) on a line.
-double KabschSums::max_eigenvalue(Eigen::Matrix4d* Kp, double* g) const {
+SURFALIGN_WIDE double KabschSums::max_eigenvalue(Eigen::Matrix4d* Kp, double* g) const {
   const Eigen::Vector3d mt = st_ / w_, mm = sm_ / w_;
   const Eigen::Matrix3d H = smt_ - w_ * mm * mt.transpose();
   *g = std::max(0.0, sq_ - w_ * (mt.squaredNorm() + mm.squaredNorm()));
@@ -136,7 +136,7 @@ double KabschSums::max_eigenvalue(Eigen::Matrix4d* Kp, double* g) const {
   return l;
 }
 
-Rigid KabschSums::solve(double* residual) const {
+SURFALIGN_WIDE Rigid KabschSums::solve(double* residual) const {
   Rigid T;
   if (residual) *residual = 0.0;
   if (!(w_ > 0.0)) return T;
@@ -505,7 +505,7 @@ double Matcher::match(const Rigid& T, const std::vector<int32_t>* subset, double
 // By (key, p, q): a counting sort on the key's range, then insertion sort, which has
 // only the few inversions within a bucket left to undo. Linear, where std::sort was a
 // tenth of an alignment's time.
-void Matcher::sort_candidates() {
+SURFALIGN_WIDE void Matcher::sort_candidates() {
   auto less = [](const Candidate& a, const Candidate& b) {
     if (a.key != b.key) return a.key < b.key;
     return a.p != b.p ? a.p < b.p : a.q < b.q;
@@ -536,7 +536,7 @@ void Matcher::sort_candidates() {
   }
 }
 
-double Matcher::greedy(double normaliser, Match* out) {
+SURFALIGN_WIDE double Matcher::greedy(double normaliser, Match* out) {
   sort_candidates();
   accepted_.clear();
   const size_t kmax = std::min(ref_.x.size(), probe_.x.size());

@@ -3,6 +3,7 @@
 // matches a probe's points under a transform (greedy or exact) and iterates match + refit.
 #pragma once
 
+#include "simd.hpp"
 #include "surfalign/alignment.hpp"
 
 #include <Eigen/Core>
@@ -12,16 +13,6 @@
 #include <cstdint>
 #include <utility>
 #include <vector>
-
-// Hot loops compiled twice, for AVX2 and for any x86-64, the clone the CPU runs chosen
-// when the library loads (GCC's target_clones; the build stays portable): AVX2 takes
-// eight floats a step where SSE2 takes four. Not FMA, which would round differently:
-// the results do not depend on the machine.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__)
-#define SURFALIGN_WIDE __attribute__((target_clones("avx2", "default")))
-#else
-#define SURFALIGN_WIDE
-#endif
 
 namespace surfalign::detail {
 

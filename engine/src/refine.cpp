@@ -65,7 +65,7 @@ bool cell_of(const ExactSurface& surface, const Eigen::Vector3d& y, const int32_
   return true;
 }
 
-bool beyond(const ExactSurface& surface, const Eigen::Vector3d& y, double cut) {
+SURFALIGN_WIDE bool beyond(const ExactSurface& surface, const Eigen::Vector3d& y, double cut) {
   bool in_sas = false;
   const int32_t* first;
   const int32_t* last;
@@ -245,9 +245,9 @@ SlotPool::Lease::~Lease() {
   pool_.freed_.notify_one();
 }
 
-SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, const PointSet& probe,
-                          const std::vector<double>& area, const std::vector<int32_t>& region,
-                          const Rigid& T0, const AlignOptions& o) {
+SURFALIGN_WIDE SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, const PointSet& probe,
+                                         const std::vector<double>& area, const std::vector<int32_t>& region,
+                                         const Rigid& T0, const AlignOptions& o) {
   SurfaceFit f;
   f.T = T0;
   if (region.empty()) return f;
@@ -319,7 +319,7 @@ namespace {
 
 // Σ over the points of `pts` (moved into the frame of `other` by M) of what each covers
 // of other's surface (SurfaceOverlap's formula).
-double covered(const ExactSurface& other, int slot, const PointSet& pts, const ExactSurface& own,
+SURFALIGN_WIDE double covered(const ExactSurface& other, int slot, const PointSet& pts, const ExactSurface& own,
                const Rigid& M, const AlignOptions& o) {
   const std::vector<double>& area = own.area;
   const SesDistance& surface = *other.ses;

@@ -1,5 +1,6 @@
 // Exact SES distance: features of the SAS boundary (exposed spheres, circles, triple
 // points) are found once; a query takes the nearest unburied candidate among them.
+#include "simd.hpp"
 #include "surfalign/ses.hpp"
 #include "surfalign/validate.hpp"
 
@@ -375,7 +376,7 @@ struct SesDistance::Impl {
 
   // With `limit` (< reach), distances from limit on are not resolved: the value is
   // clamped at r_p - limit instead of -band.
-  SesQuery eval(const Vector3d& x, Local& L, double limit = 0) const {
+  SURFALIGN_WIDE SesQuery eval(const Vector3d& x, Local& L, double limit = 0) const {
     SesQuery out;
     if (!(limit > 0 && limit < reach)) limit = reach;
     const double floor_value = limit == reach ? -band : rp - limit;

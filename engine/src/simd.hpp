@@ -1,0 +1,12 @@
+// Functions compiled twice (private): for AVX2 and for any x86-64, the clone the CPU runs
+// chosen when the library loads (GCC's target_clones on glibc; elsewhere one plain
+// build). AVX2 takes eight floats (four doubles) a step where SSE2 takes four (two), and
+// its three-operand forms save the copies SSE2 needs. Not FMA, which would round
+// differently: the results do not depend on the machine, to the bit.
+#pragma once
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__)
+#define SURFALIGN_WIDE __attribute__((target_clones("avx2", "default")))
+#else
+#define SURFALIGN_WIDE
+#endif
