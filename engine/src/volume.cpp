@@ -44,12 +44,8 @@ const double kCut2 = 2.0 * kCutExponent / kKappa;
 // degree-5 polynomial (relative error ~2e-7, below what the score or the ascent resolve).
 // L values at once (GCC/Clang vector extensions, which compile to whatever SIMD the
 // target has), each lane the same operations in the same order as one value alone.
-// The eight-lane types below are only ever inlined into a function compiled for AVX2
-// (pair_sum_avx2), so the ABI of passing them in a call, which GCC warns about (where
-// the templates are instantiated, at the end of this file), never comes into play.
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wpsabi"
-#endif
+// (In place: no vector crosses a call by value, whose ABI would differ with and
+// without AVX.)
 template <int L>
 struct Vec {
   typedef float F __attribute__((vector_size(4 * L)));
@@ -57,7 +53,7 @@ struct Vec {
 };
 
 template <typename F, typename I>
-__attribute__((always_inline)) inline F exp_neg(F x) {
+__attribute__((always_inline)) inline void exp_neg_in_place(F& x) {
   const F lo = F{} - 80.0f;
   const I below = x < lo;  // std::max(x, −80) as a select
   x = reinterpret_cast<F>((reinterpret_cast<I>(x) & ~below) | (reinterpret_cast<I>(lo) & below));
@@ -70,7 +66,7 @@ __attribute__((always_inline)) inline F exp_neg(F x) {
   p = p * f + 6.9315308e-1f;
   p = p * f + 1.0f;
   const I bits = (__builtin_convertvector(n, I) + 127) << 23;
-  return p * reinterpret_cast<F>(bits);
+  x = p * reinterpret_cast<F>(bits);
 }
 
 // Σ over pairs of a·b of the pair overlap, b's points x moved by T (null: as they are,
@@ -109,7 +105,8 @@ __attribute__((always_inline)) inline double pair_sum_lanes(const Centres& a, co
     for (size_t i = 0; i < n; ++i) {
       const Lanes dx = ax[i] - yx, dy = ay[i] - yy, dz = az[i] - yz;
       const Lanes d2 = dx * dx + dy * dy + dz * dz;
-      const Lanes e = exp_neg<Lanes, LaneInts>((-half_kappa) * d2);
+      Lanes e = (-half_kappa) * d2;
+      exp_neg_in_place<Lanes, LaneInts>(e);
       const LaneInts inside = d2 < cut2;
       const Lanes v = reinterpret_cast<Lanes>(reinterpret_cast<LaneInts>(e) & inside);
       sv += v;
