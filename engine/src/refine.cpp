@@ -320,7 +320,7 @@ namespace {
 // Σ over the points of `pts` (moved into the frame of `other` by M) of what each covers
 // of other's surface (SurfaceOverlap's formula).
 SURFALIGN_WIDE double covered(const ExactSurface& other, int slot, const PointSet& pts, const ExactSurface& own,
-               const Rigid& M, const AlignOptions& o) {
+                              const Rigid& M, const AlignOptions& o) {
   const std::vector<double>& area = own.area;
   const SesDistance& surface = *other.ses;
   const double tau2 = sqr(o.contact_tolerance);

@@ -10,3 +10,11 @@
 #else
 #define SURFALIGN_WIDE
 #endif
+
+// The same for the bit counts of the start cliques' search, where the CPU has POPCNT
+// (any x86-64 of the last fifteen years): GCC makes the branch-free count one instruction.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__) && !defined(__POPCNT__)
+#define SURFALIGN_POPCNT __attribute__((target_clones("popcnt", "default")))
+#else
+#define SURFALIGN_POPCNT
+#endif

@@ -83,12 +83,8 @@ class CliqueSearch {
 
   bool root_full() const { return per_root_cap_ > 0 && root_count_ >= per_root_cap_; }
 
-  // Mostly bit counts of the candidate sets: with POPCNT (any x86-64 of the last fifteen
-  // years; a clone chosen when the library loads) GCC makes the count one instruction.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__) && !defined(__POPCNT__)
-  __attribute__((target_clones("popcnt", "default")))
-#endif
-  void expand(int depth) {
+  // mostly bit counts of the candidate sets
+  SURFALIGN_POPCNT void expand(int depth) {
     uint64_t* P = level(depth);
     uint64_t* X = P + w_;
     const int r = static_cast<int>(R_.size());
