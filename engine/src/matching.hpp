@@ -3,6 +3,7 @@
 // matches a probe's points under a transform (greedy or exact) and iterates match + refit.
 #pragma once
 
+#include "simd.hpp"
 #include "surfalign/alignment.hpp"
 
 #include <Eigen/Core>

@@ -83,7 +83,8 @@ class CliqueSearch {
 
   bool root_full() const { return per_root_cap_ > 0 && root_count_ >= per_root_cap_; }
 
-  void expand(int depth) {
+  // mostly bit counts of the candidate sets
+  SURFALIGN_POPCNT void expand(int depth) {
     uint64_t* P = level(depth);
     uint64_t* X = P + w_;
     const int r = static_cast<int>(R_.size());
