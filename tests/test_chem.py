@@ -82,6 +82,34 @@ def test_2d_drawing_is_refused_with_a_hint_and_embedded_on_request():
     assert np.array_equal(mol.xyz, again.xyz)      # fixed seed: the same conformer
 
 
+WATER_3D_IN_PLANE = """water
+     RDKit          3D
+
+  3  2  0  0  0  0  0  0  0  0999 V2000
+   -0.0008    0.3668    0.0000 O   0  0  0  0  0  0  0  0  0  0  0  0
+   -0.8119   -0.1837    0.0000 H   0  0  0  0  0  0  0  0  0  0  0  0
+    0.8127   -0.1831    0.0000 H   0  0  0  0  0  0  0  0  0  0  0  0
+  1  2  1  0
+  1  3  1  0
+M  END
+$$$$
+"""
+
+
+def test_bug_3d_record_lying_in_the_plane_z_0_was_refused_as_a_2d_drawing(tmp_path):
+    # RDKit writes every molecule of 2-3 atoms (water, HCN, an ion pair) with z = 0;
+    # the header says 3D, so it is read, and a 2D header (or none) is still refused
+    path = tmp_path / "water.sdf"
+    path.write_text(WATER_3D_IN_PLANE)
+    (water,) = read_molecules(path)
+    assert isinstance(water, Molecule) and water.n_atoms == 3 and not water.embedded
+    assert Molecule.from_rdkit(Chem.MolFromMolBlock(WATER_3D_IN_PLANE, removeHs=False))
+    for header in ("     RDKit          2D", "     RDKit"):
+        path.write_text(WATER_3D_IN_PLANE.replace("     RDKit          3D", header))
+        (error,) = read_molecules(path)
+        assert isinstance(error, RecordError) and "2D" in error.message
+
+
 def test_nan_coordinates_are_named():
     error = only_error("nan_coords.sdf")
     assert error.name == "ethanol_nan" and "NaN or infinite coordinates" in error.message

@@ -806,8 +806,14 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         if mol.GetNumConformers() == 0:
             flat = no_coordinates = True
         else:
-            z = mol.GetConformer().GetPositions()[:, 2]
-            flat = mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
+            # A molfile's header says 2D or 3D (RDKit's Is3D, as an RDKit Mol's own
+            # conformer does): a 3D record that lies in the plane z = 0 (water, any
+            # molecule of 2-3 atoms, a ring placed flat by its writer) is no drawing.
+            # MOL2 and PDB say nothing, so there all z = 0 means a drawing.
+            conformer = mol.GetConformer()
+            z = conformer.GetPositions()[:, 2]
+            flat = (mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
+                    and not (ctx.fmt in ("sdf", "rdkit") and conformer.Is3D()))
     hydrogens_added, embedded = 0, False
     if needs_embedding or (flat and ctx.embed):
         with rdkit_messages() as log:
