@@ -399,6 +399,14 @@ def test_bad_options_are_value_errors(lidocaine_surface):
     assert surfalign.uniform_points is uniform_points
 
 
+
+def test_bug_points_at_spacing_0_raised_zero_division_error(lidocaine_surface):
+    # the spacing's hexagonal density was computed before the engine's range check
+    with pytest.raises(ValueError, match="spacing"):
+        lidocaine_surface.points(spacing=0)
+    with pytest.raises(ValueError, match="spacing"):
+        uniform_points(lidocaine_surface, 0.0)
+
 # ---- the partition against pymetis --------------------------------------------------
 
 def dual_graph(faces):

@@ -89,10 +89,9 @@ def uniform_points(surface, spacing: Optional[float] = 2.0, *,
     documented in surfalign/points.hpp. Raises ValueError for options out of range or a
     surface too small for one point, RuntimeError if METIS or Embree fail."""
     if point_density is not None:
-        spacing, rho = None, float(point_density)
-        engine_options["point_density"] = rho
+        spacing = None
+        engine_options["point_density"] = float(point_density)
     else:
-        rho = hexagonal_density(float(spacing))
         engine_options["spacing"] = float(spacing)
     nearest = getattr(surface, "nearest_atom", None)
     nearest = np.zeros(0, dtype=np.int32) if nearest is None else nearest
@@ -116,6 +115,8 @@ def uniform_points(surface, spacing: Optional[float] = 2.0, *,
         # (the spacing statistics stay those of the relaxation on the mesh: the moves
         # are below 0.1 Å and change a CV in its fourth decimal)
     seconds = time.perf_counter() - t0
+    # after the engine's range check (a spacing of 0 is its one-line ValueError)
+    rho = float(point_density) if spacing is None else hexagonal_density(float(spacing))
     return SurfacePoints(
         positions=positions,
         normals=np.asarray(p["normals"]) if normals is None else normals,
