@@ -711,3 +711,17 @@ def test_screen_of_unnamed_rdkit_mols_keeps_them_apart(files):
     assert sorted(h.index for h in result.hits) == [0, 1, 2]
     assert len({h.name for h in result.hits}) == 3
     assert all(h.n_conformers == 1 for h in result.hits)
+
+
+def test_bug_screen_of_a_library_that_no_record_of_could_be_read_wrote_scores_of_errors(
+        files, tmp_path):
+    # the failed records' rows made the result look non-empty: exit 1, a SCORES.csv of
+    # errors alone and an empty HITS.sdf; nothing readable is exit 2 with nothing written
+    path = tmp_path / "bad.smi"
+    path.write_text("C1CC bad_ring\nC(C)(C)(C)(C)C pentavalent\n")
+    hits, scores = tmp_path / "hits.sdf", tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], path, "-o", hits, "--scores", scores)
+    assert proc.returncode == 2, proc.stderr
+    assert "no readable library molecule" in proc.stderr
+    assert sorted(os.listdir(tmp_path)) == ["bad.smi"]
+

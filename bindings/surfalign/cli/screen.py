@@ -142,12 +142,12 @@ def _write_outputs(args, result) -> dict:
             writer.writerow(CSV_COLUMNS)
             writer.writerows(h.csv_row() for h in result.hits)
         written["scores"] = args.scores
-    if args.out:
-        top = result.top(args.top)
+    blocks = [_screen_block(hit) for hit in result.top(args.top) if hit.pose is not None] \
+        if args.out else []
+    if blocks:                  # an SDF without a single pose is not written
         with AtomicFile(args.out) as f:
-            for hit in top:
-                if hit.pose is not None:
-                    f.write(_screen_block(hit))
+            for block in blocks:
+                f.write(block)
         written["hits"] = args.out
     return written
 
@@ -211,7 +211,9 @@ def run(args) -> int:
     for error in screen._read_errors[shown:]:
         reporter.error(error)
     result = screen.result()
-    if not result.hits:
+    # the rows of records that failed are hits without a rank: a screen that scored no
+    # molecule wrote nothing (exit 2), not a SCORES.csv of errors alone
+    if not any(h.rank is not None for h in result.hits):
         if stream:
             stream.remove()
         if interrupted:
