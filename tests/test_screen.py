@@ -725,3 +725,17 @@ def test_bug_screen_of_a_library_that_no_record_of_could_be_read_wrote_scores_of
     assert "no readable library molecule" in proc.stderr
     assert sorted(os.listdir(tmp_path)) == ["bad.smi"]
 
+
+def test_bug_screen_top_0_with_hits_sdf_wrote_an_empty_sdf(files, tmp_path):
+    # --top 0 asks for the scores alone: an -o that could hold no pose is a usage error
+    # before any work, and the scores alone are still written without -o
+    hits, scores = tmp_path / "hits.sdf", tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], files["library"], "--top", "0",
+                         "-o", hits, "--scores", scores)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "--top 0", str(hits))
+    assert not hits.exists() and not scores.exists()
+    proc = run_surfalign("screen", files["query"], files["library"], "--top", "0",
+                         "--scores", scores)
+    assert proc.returncode == 0, proc.stderr
+    assert len(read_csv(scores)) == len(LIBRARY_SMILES) and not hits.exists()

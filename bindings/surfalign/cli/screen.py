@@ -155,6 +155,9 @@ def _write_outputs(args, result) -> dict:
 def run(args) -> int:
     partial = args.scores + ".partial" if args.scores else None
     need_file_names(("-o", args.out), ("--scores", args.scores))
+    if args.out and args.top == 0:
+        raise UsageError(f"-o {args.out} with --top 0 would hold no pose: give --top N "
+                         "(N >= 1), or leave -o out for the scores alone")
     inputs = [args.query, *args.library]
     check_outputs(args, files=[(args.out, SDF_EXTENSIONS), (args.scores, None),
                                (partial, None)], inputs=inputs)
