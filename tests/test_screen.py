@@ -739,3 +739,19 @@ def test_bug_screen_top_0_with_hits_sdf_wrote_an_empty_sdf(files, tmp_path):
                          "--scores", scores)
     assert proc.returncode == 0, proc.stderr
     assert len(read_csv(scores)) == len(LIBRARY_SMILES) and not hits.exists()
+
+
+def test_bug_prepare_of_no_readable_record_left_a_surf_that_a_second_run_continued(
+        tmp_path):
+    # the .surf of errors alone stayed behind (exit 2 said "nothing readable"), and the
+    # same command with --embed then skipped the drawing as already stored
+    drawing = tmp_path / "drawing.sdf"
+    drawing.write_text(Chem.MolToMolBlock(Chem.MolFromSmiles("CC(=O)Oc1ccccc1C(=O)O")))
+    surf = tmp_path / "lib.surf"
+    proc = run_surfalign("prepare", drawing, "-o", surf)
+    assert proc.returncode == 2 and "nothing written" in proc.stderr, proc.stderr
+    assert not surf.exists()
+    proc = run_surfalign("prepare", drawing, "-o", surf, "--embed")
+    assert proc.returncode == 0, proc.stderr
+    with Library(str(surf)) as lib:
+        assert len(lib) == 1
