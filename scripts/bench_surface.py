@@ -171,7 +171,8 @@ class SurfalignEngine:
         js = workdir / "sa.json"
         t0 = time.perf_counter()
         proc = subprocess.run([self.exe, "surface", str(xyzr), "--density", str(density),
-                               "--ply", str(workdir / "sa.ply"), "--json", str(js)],
+                               "--ply", str(workdir / "sa.ply"), "--json", str(js),
+                               "--overwrite"],      # the repeats write the same files
                               capture_output=True, text=True)
         wall = time.perf_counter() - t0
         if proc.returncode != 0:

@@ -27,21 +27,25 @@ MARKERS = ("Sanitizer", "runtime error:")
 
 
 def runs(out: Path):
-    """(label, argv) of every run."""
+    """(label, argv) of every run (all into one directory: --overwrite replaces the
+    previous run's files)."""
     if REFERENCE.is_dir():
         molecules = sorted(REFERENCE.glob("*.xyzr"))
         for m in molecules:
-            yield f"surface {m.name}", ["surface", m, "--ply", out / "m.ply", "--json", out / "s.json"]
-            yield f"points {m.name}", ["points", m, "--csv", out / "p.csv", "--json", out / "p.json"]
+            yield f"surface {m.name}", ["surface", m, "--ply", out / "m.ply", "--json", out / "s.json",
+                                           "--overwrite"]
+            yield f"points {m.name}", ["points", m, "--csv", out / "p.csv", "--json", out / "p.json",
+                                          "--overwrite"]
         pqr = {p.stem: p for p in REFERENCE.glob("*.pqr")}
         if "aspirin" in pqr and "ibuprofen" in pqr:
             yield "align aspirin ibuprofen", ["align", pqr["aspirin"], pqr["ibuprofen"],
-                                              "--json", out / "a.json"]
+                                              "--json", out / "a.json", "--overwrite"]
     else:
         print(f"note: {REFERENCE} is absent: reference molecules skipped", flush=True)
     for case in json.loads((CORPUS / "manifest.json").read_text())["cases"]:
         yield f"corpus {case['name']}", ["surface", CORPUS / case["file"], *case["args"],
-                                         "--ply", out / "c.ply", "--json", out / "c.json"]
+                                         "--ply", out / "c.ply", "--json", out / "c.json",
+                                         "--overwrite"]
 
 
 def main(engine: str) -> int:

@@ -28,7 +28,8 @@ run = run_engine
 
 
 def align(engine, tmp_path, *args):
-    return run_with_json(run, engine, "align", *args, out=tmp_path / "align.json")
+    # one JSON per test, replaced by each call (the output rule: --overwrite)
+    return run_with_json(run, engine, "align", *args, "--overwrite", out=tmp_path / "align.json")
 
 
 def pqr_xyz(path):

@@ -37,7 +37,8 @@ run = run_engine
 
 
 def surface(engine, tmp_path, *args):
-    return run_with_json(run, engine, "surface", *args, out=tmp_path / "out.json")
+    # one JSON per test, replaced by each call (the output rule: --overwrite)
+    return run_with_json(run, engine, "surface", *args, "--overwrite", out=tmp_path / "out.json")
 
 
 def read_ply(path):
@@ -285,6 +286,46 @@ def test_unicode_and_quotes_in_file_names(engine, tmp_path):
     assert doc["molecules"][0]["name"] == 'Zwei "Atome" ä'
     assert doc["molecules"][0]["source"] == str(src)
 
+
+
+def test_bug_engine_replaced_existing_json_and_ply_without_overwrite(engine, tmp_path):
+    # surface and points wrote over an existing --json, --ply or --csv silently, and
+    # align refused an existing pose PQR only after the work, probe by probe (exit 1);
+    # every output that exists now stops the run before any work (exit 2) unless
+    # --overwrite, as in the Python command
+    src = DATA / "two_atoms_reentrant_torus.xyzr"
+    for command, extra in (("surface", ["--ply", tmp_path / "m.ply"]),
+                           ("points", ["--csv", tmp_path / "m.csv"])):
+        for existing in (tmp_path / "out.json", extra[1]):
+            for path in (tmp_path / "out.json", extra[1]):
+                path.unlink(missing_ok=True)
+            existing.write_text("mine\n")
+            proc = run(engine, command, src, "--json", tmp_path / "out.json", *extra)
+            assert proc.returncode == 2
+            assert_one_line(proc.stderr, str(existing), "exists", "--overwrite")
+            assert existing.read_text() == "mine\n" and proc.stdout == ""
+            proc = run(engine, command, src, "--json", tmp_path / "out.json", *extra,
+                       "--overwrite")
+            assert proc.returncode == 0, proc.stderr
+            assert existing.read_bytes() != b"mine\n"
+    proc = run(engine, "surface", src, "--json", tmp_path / "no_such_dir" / "out.json")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "does not exist")
+
+    # align: two probes of one name get a pose file each, an existing one is refused
+    poses = tmp_path / "poses"
+    (tmp_path / "b").mkdir()
+    shutil.copy(src, tmp_path / "b" / src.name)
+    args = ["align", src, src, tmp_path / "b" / src.name, "--top", "2", "--out-dir", poses]
+    proc = run(engine, *args)
+    assert proc.returncode == 0, proc.stderr
+    stem = src.stem
+    assert {f"{stem}_pose1.pqr", f"{stem}_2_pose1.pqr"} <= set(p.name for p in poses.iterdir())
+    proc = run(engine, *args)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "_pose1.pqr: it exists (and 3 more)", "--overwrite")
+    assert proc.stdout == ""            # refused before any work: no table
+    assert run(engine, *args, "--overwrite").returncode == 0
 
 # ---- points ------------------------------------------------------------------------
 

@@ -19,7 +19,8 @@ namespace {
 const char* const kAlignHelp =
     "usage: surfalign-engine align REFERENCE PROBE... [--json OUT] [--top K] [--spacing D]\n"
     "                              [--probe R] [--density D] [--threads N]\n"
-    "                              [--out-dir DIR] [--descriptors OUT] [engine options]\n"
+    "                              [--out-dir DIR] [--descriptors OUT] [--overwrite]\n"
+    "                              [engine options]\n"
     "\n"
     "Aligns each PROBE (PQR or XYZR) onto REFERENCE by matching uniform points on their\n"
     "solvent-excluded surfaces (Baum & Hege 2006): clique and principal-axes starts,\n"
@@ -51,9 +52,12 @@ const char* const kAlignHelp =
     "  --threads N    probes prepared and aligned at once (default 0: one per core);\n"
     "                 the output is the same for any N\n"
     "  --out-dir DIR  write each pose's probe atoms placed in the reference frame as\n"
-    "                 DIR/PROBE_poseK.pqr (names, charges, radii as read)\n"
+    "                 DIR/PROBE_poseK.pqr (names, charges, radii as read; a second\n"
+    "                 probe of the same name is PROBE_2)\n"
     "  --descriptors OUT  write what the matcher compared, per molecule (reference\n"
     "                 first): points, normals, classes, fields, atoms, fingerprint\n"
+    "  --overwrite    replace output files that exist (by default a file that exists\n"
+    "                 stops the run before any work)\n"
     "\n"
     "engine options (AlignOptions in surfalign/alignment.hpp; defaults are the engine's):\n"
     "%s"
@@ -170,13 +174,15 @@ Json descriptor_json(const std::string& name, const surfalign::SurfaceDescriptor
       .set("fingerprint", d.fingerprint);
 }
 
+// DIR/STEM_poseK.pqr of a probe: `stem` is DIR/STEM, unique in the run (OutputFiles).
+std::string pose_path(const std::string& stem, int rank) {
+  return stem + "_pose" + std::to_string(rank) + ".pqr";
+}
+
 // The probe's atoms in the pose, as PQR (names, charges and radii as read; XYZR input
-// gets the name X): DIR/STEM_poseK.pqr. An existing file is not replaced.
-std::string write_placed_pqr(const std::string& dir, const Molecule& m,
+// gets the name X) at `path` (pose_path; checked against the output rule before any work).
+std::string write_placed_pqr(const std::string& path, const Molecule& m,
                              const surfalign::Alignment& a, int rank) {
-  std::filesystem::create_directories(dir);
-  const std::string path = (std::filesystem::path(dir) / (m.name + "_pose" + std::to_string(rank) + ".pqr")).string();
-  if (std::filesystem::exists(path)) throw std::runtime_error(path + " exists; it is not replaced");
   write_atomically(path, [&](const std::string& temp) {
     std::ofstream out(temp);
     if (!out) throw std::runtime_error("cannot write '" + temp + "'");
@@ -204,7 +210,7 @@ std::string write_placed_pqr(const std::string& dir, const Molecule& m,
 int cmd_align(const std::vector<std::string>& argv) {
   std::set<std::string> with_value = {"--json", "--top", "--spacing", "--probe", "--density",
                                       "--threads", "--descriptors", "--out-dir"};
-  std::set<std::string> flags = {"--help"};
+  std::set<std::string> flags = {"--help", "--overwrite"};
   for (const auto& f : surfalign::align_option_fields()) {
     if (own_option(f)) continue;
     const std::string flag = option_flag(f.name);
@@ -247,6 +253,9 @@ int cmd_align(const std::vector<std::string>& argv) {
   }
   if (options.top_k < 1) throw UsageError("--top: must be at least 1");
   check_options(options);
+  const bool overwrite = args.flag("--overwrite");
+  check_output(args.text("--json"), overwrite);
+  check_output(args.text("--descriptors"), overwrite);
 
   // The reference: any failure is a usage error (nothing can be aligned onto it).
   const std::string& reference_path = args.positional()[0];
@@ -275,6 +284,31 @@ int cmd_align(const std::vector<std::string>& argv) {
   Report report;
   const std::vector<std::string> probe_paths(args.positional().begin() + 1, args.positional().end());
   const auto mols = read_inputs(probe_paths, &report);
+  // Every pose file a probe may get (ranks 1 to --top), checked before any work: the
+  // directory is listed once (--top may be large) for STEM_poseK.pqr with K <= --top.
+  std::vector<std::string> pose_stems;
+  if (const auto dir = args.text("--out-dir")) {
+    OutputFiles stems(dir, 2, "");  // a directory, created; one unique stem per probe
+    pose_stems = stems.planned(names_of(mols));
+    const std::set<std::string> ours(pose_stems.begin(), pose_stems.end());
+    std::set<std::string> existing;  // sorted: the message names the first, as Python's
+    for (const auto& entry : std::filesystem::directory_iterator(*dir)) {
+      const std::string path = entry.path().string();
+      const size_t at = path.rfind("_pose");
+      if (overwrite || at == std::string::npos || path.size() < 4 ||
+          path.compare(path.size() - 4, 4, ".pqr") != 0 || !ours.count(path.substr(0, at)))
+        continue;
+      const std::string digits = path.substr(at + 5, path.size() - 4 - at - 5);
+      if (digits.empty() || digits.size() > 9 ||
+          digits.find_first_not_of("0123456789") != std::string::npos || digits[0] == '0')
+        continue;
+      if (std::stol(digits) <= options.top_k) existing.insert(path);
+    }
+    if (!existing.empty())
+      throw UsageError("cannot write " + *existing.begin() + ": it exists" +
+                       (existing.size() > 1 ? " (and " + std::to_string(existing.size() - 1) + " more)" : "") +
+                       "; give a new name or --overwrite to replace it");
+  }
   const bool table = !args.has("--json") || *args.text("--json") != "-";
   Json results = Json::array();
   Json descriptors = Json::array();
@@ -314,8 +348,11 @@ int cmd_align(const std::vector<std::string>& argv) {
         Json list = Json::array();
         for (size_t j = 0; j < alignments.size(); ++j) {
           Json rec = alignment_json(alignments[j], static_cast<int>(j) + 1);
-          if (const auto dir = args.text("--out-dir"))
-            rec.set("pqr_file", write_placed_pqr(*dir, m, alignments[j], static_cast<int>(j) + 1));
+          if (!pose_stems.empty()) {
+            const int rank = static_cast<int>(j) + 1;
+            rec.set("pqr_file", write_placed_pqr(pose_path(pose_stems[start + k], rank), m,
+                                                 alignments[j], rank));
+          }
           list.push(std::move(rec));
         }
         const double prepare_seconds = probe.seconds.surface + probe.seconds.points + probe.seconds.properties;

@@ -2,6 +2,7 @@
 
 #include "prepare.hpp"
 
+#include <filesystem>
 #include <fstream>
 
 namespace surfalign::cli {
@@ -32,6 +33,18 @@ std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report*
     }
   }
   return mols;
+}
+
+void check_output(const std::optional<std::string>& path, bool overwrite) {
+  if (!path || *path == "-") return;
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::is_directory(*path, ec)) throw UsageError("cannot write " + *path + ": it is a directory");
+  if (fs::exists(fs::symlink_status(*path, ec)) && !overwrite)
+    throw UsageError("cannot write " + *path + ": it exists; give a new name or --overwrite to replace it");
+  const fs::path parent = fs::path(*path).parent_path();
+  if (!parent.empty() && !fs::is_directory(parent, ec))
+    throw UsageError("cannot write " + *path + ": directory " + parent.string() + " does not exist");
 }
 
 // The JSON file (or standard output for "-"); false when it cannot be written.

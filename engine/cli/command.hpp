@@ -132,6 +132,15 @@ class OutputFiles {
       : out_(std::move(out)), as_directory_(n_inputs > 1), ext_(std::move(ext)) {
     if (out_ && as_directory_) std::filesystem::create_directories(*out_);
   }
+  // The paths next() will hand out for these stems, in order (next() itself unchanged):
+  // checked against the one output rule before any work.
+  std::vector<std::string> planned(const std::vector<std::string>& stems) const {
+    OutputFiles copy = *this;
+    std::vector<std::string> paths;
+    for (const auto& stem : stems)
+      if (auto path = copy.next(stem)) paths.push_back(*path);
+    return paths;
+  }
   std::optional<std::string> next(const std::string& stem) {
     if (!out_) return std::nullopt;
     if (!as_directory_) return out_;
@@ -155,6 +164,12 @@ struct Molecule {
   surfalign::cli::Atoms atoms;
 };
 
+inline std::vector<std::string> names_of(const std::vector<Molecule>& mols) {
+  std::vector<std::string> names;
+  for (const auto& m : mols) names.push_back(m.name);
+  return names;
+}
+
 // The record list and the error list of one run; every error also goes to stderr.
 struct Report {
   Json molecules = Json::array();
@@ -177,6 +192,11 @@ struct Report {
 std::string one_line(const std::string& source, const std::string& what);
 // Every input file read; a file that cannot be read is reported and left out.
 std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report* report);
+// The one output rule of both command lines (the Python CLI's, README "Command line"):
+// an output that exists is never replaced unless --overwrite is given, and a file that
+// cannot be created (no such directory, a directory of that name) stops the run; both
+// are a UsageError before any work. No path, or "-" (standard output), passes.
+void check_output(const std::optional<std::string>& path, bool overwrite);
 // The JSON file (or standard output for "-"); false when it cannot be written.
 bool write_json(const Json& doc, const std::string& path);
 // Writes the record of a surface/points run and returns the exit status.

@@ -12,7 +12,7 @@ namespace {
 const char* const kPointsHelp =
     "usage: surfalign-engine points FILE.pqr|FILE.xyzr... [--spacing D | --point-density RHO]\n"
     "                               [--probe R] [--density D] [--max-iterations N]\n"
-    "                               [--threads N] [--csv OUT] [--json OUT]\n"
+    "                               [--threads N] [--csv OUT] [--json OUT] [--overwrite]\n"
     "\n"
     "N = area * rho points spread uniformly over each solvent-excluded surface, as\n"
     "align places them: a farthest-point start, geodesic Lloyd relaxation, then onto\n"
@@ -32,6 +32,8 @@ const char* const kPointsHelp =
     "                       atom_index,atom_element), the points on the exact SES;\n"
     "                       with several inputs OUT is a directory\n"
     "  --json OUT           write the JSON record ('-' for standard output)\n"
+    "  --overwrite          replace output files that exist (by default a file that\n"
+    "                       exists stops the run before any work)\n"
     "\n"
     "exit status: 0 all records done, 1 some failed, 2 usage error or no readable input\n"
     "\n"
@@ -68,7 +70,7 @@ int cmd_points(const std::vector<std::string>& argv) {
   const Args args(argv,
                   {"--spacing", "--point-density", "--probe", "--density", "--max-iterations",
                    "--threads", "--csv", "--json"},
-                  {"--help"});
+                  {"--help", "--overwrite"});
   if (args.flag("--help")) {
     std::cout << kPointsHelp;
     return kOk;
@@ -79,9 +81,12 @@ int cmd_points(const std::vector<std::string>& argv) {
   surfalign::PrepareOptions options = prepare_options(args);
   options.keep_surface = false;
 
+  const bool overwrite = args.flag("--overwrite");
+  check_output(args.text("--json"), overwrite);
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
   OutputFiles csv(args.text("--csv"), args.positional().size(), ".csv");
+  for (const auto& path : csv.planned(names_of(mols))) check_output(path, overwrite);
   const bool table = !args.has("--json");
 
   // The engine's preparation (mesh, points on the exact SES, properties), as the

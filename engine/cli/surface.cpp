@@ -12,7 +12,7 @@ namespace {
 
 const char* const kSurfaceHelp =
     "usage: surfalign-engine surface FILE.pqr|FILE.xyzr... [--probe R] [--density D]\n"
-    "                                [--threads N] [--ply OUT] [--json OUT]\n"
+    "                                [--threads N] [--ply OUT] [--json OUT] [--overwrite]\n"
     "\n"
     "Closed 2-manifold mesh of the exact solvent-excluded surface of each input.\n"
     "\n"
@@ -24,6 +24,8 @@ const char* const kSurfaceHelp =
     "  --ply OUT     write the mesh as binary PLY (vertex x y z nx ny nz, face\n"
     "                vertex_indices); with several inputs OUT is a directory\n"
     "  --json OUT    write the JSON record ('-' for standard output)\n"
+    "  --overwrite   replace output files that exist (by default a file that exists\n"
+    "                stops the run before any work)\n"
     "\n"
     "exit status: 0 all records done, 1 some failed, 2 usage error or no readable input\n"
     "\n"
@@ -60,7 +62,8 @@ surfalign::SurfaceOptions surface_options(const Args& args) {
 }  // namespace
 
 int cmd_surface(const std::vector<std::string>& argv) {
-  const Args args(argv, {"--probe", "--density", "--threads", "--ply", "--json"}, {"--help"});
+  const Args args(argv, {"--probe", "--density", "--threads", "--ply", "--json"},
+                  {"--help", "--overwrite"});
   if (args.flag("--help")) {
     std::cout << kSurfaceHelp;
     return kOk;
@@ -68,9 +71,12 @@ int cmd_surface(const std::vector<std::string>& argv) {
   usage_if_no_input(args, "surface");
   auto options = surface_options(args);
   const int threads = threads_option(args);
+  const bool overwrite = args.flag("--overwrite");
+  check_output(args.text("--json"), overwrite);
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
   OutputFiles ply(args.text("--ply"), args.positional().size(), ".ply");
+  for (const auto& path : ply.planned(names_of(mols))) check_output(path, overwrite);
   const bool table = !args.has("--json");
 
   // A batch of molecules is meshed at once, one per thread (then each mesh on one
