@@ -110,6 +110,25 @@ def test_bug_3d_record_lying_in_the_plane_z_0_was_refused_as_a_2d_drawing(tmp_pa
         assert isinstance(error, RecordError) and "2D" in error.message
 
 
+def test_bug_molfiles_concatenated_without_dollars_lost_every_record_but_the_first(
+        tmp_path):
+    # `cat a.mol b.mol > pair.sdf`: RDKit read the first molfile and dropped the others
+    # without a word; each is now a record, with a note on the one that had no $$$$
+    from rdkit.Chem import AllChem
+    blocks = []
+    for smiles in ("CCO", "CCN", "CCC"):
+        mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+        AllChem.EmbedMolecule(mol, randomSeed=1)
+        blocks.append(Chem.MolToMolBlock(mol))
+    path = tmp_path / "pair.sdf"
+    path.write_text(blocks[0] + blocks[1] + "> <note>\nvalue\n\n$$$$\n" + blocks[2])
+    result = list(read_molecules(path))
+    assert all(isinstance(r, Molecule) for r in result), result
+    assert [(r.index, r.n_atoms) for r in result] == [(0, 9), (1, 10), (2, 11)]
+    assert [bool(r.warnings) for r in result] == [False, True, False]
+    assert "$$$$" in result[1].warnings[0]
+
+
 def test_nan_coordinates_are_named():
     error = only_error("nan_coords.sdf")
     assert error.name == "ethanol_nan" and "NaN or infinite coordinates" in error.message

@@ -421,20 +421,39 @@ def _first_line(text: str) -> str:
 
 # SDF ---------------------------------------------------------------------------------
 
-def _split_sdf(lines) -> Iterator[str]:
-    """The records of an SDF, one at a time (blank ones left out)."""
+# A molfile's counts line (V2000 or V3000), which follows its three header lines.
+_COUNTS_LINE = re.compile(r"^[ \d]{6}.*V[23]000\s*$")
+
+UNTERMINATED_RECORD = "the record before it has no $$$$ line: read as a record of its own"
+
+
+def _split_sdf(lines) -> Iterator[tuple]:
+    """(block, follows_an_unterminated_record) per record of an SDF, one at a time (blank
+    ones left out). Molfiles concatenated without $$$$ (`cat a.mol b.mol`) are split
+    where a counts line follows the previous record's "M  END" by its three header
+    lines; RDKit would read the first alone and drop the rest without a word."""
     current = []
+    ended = None                # len(current) just after the record's "M  END"
+    unterminated = False
     for line in lines:
         if line.strip() == "$$$$":
             block = "".join(current)
-            current = []
             if block.strip():
-                yield block
-        else:
-            current.append(line)
+                yield block, unterminated
+            current, ended, unterminated = [], None, False
+            continue
+        if ended is not None and len(current) - ended >= 3 and _COUNTS_LINE.match(line):
+            start = len(current) - 3
+            block = "".join(current[:start])
+            if block.strip():
+                yield block, unterminated
+            current, ended, unterminated = current[start:], None, True
+        current.append(line)
+        if line.startswith("M  END"):
+            ended = len(current)
     block = "".join(current)
     if block.strip():
-        yield block
+        yield block, unterminated
 
 
 def _molblock_problem(block: str) -> Optional[str]:
@@ -457,7 +476,7 @@ def _molblock_problem(block: str) -> Optional[str]:
 
 
 def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
-    for index, block in enumerate(_split_sdf(lines)):
+    for index, (block, unterminated) in enumerate(_split_sdf(lines)):
         if index == 0 and "V2000" not in block and "V3000" not in block:
             yield ctx.error(None, None, "not an SDF/MOL file: no V2000 or V3000 molfile "
                                         "record")
@@ -472,7 +491,8 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
             yield ctx.error(index, name, _molblock_problem(block) or
                             f"RDKit cannot {verb} it: {log.first('not a molfile record')}")
             continue
-        yield _from_rdkit(ctx, index, name, mol)
+        yield _from_rdkit(ctx, index, name, mol,
+                          warning=UNTERMINATED_RECORD if unterminated else None)
 
 
 # MOL2 --------------------------------------------------------------------------------
