@@ -71,6 +71,16 @@ def test_untitled_records_are_named_after_the_file_from_1():
     assert names == [("untitled_records_1", 0), ("untitled_records_2", 1)]
 
 
+def test_bug_untitled_mol_file_was_named_after_the_file_with_1(tmp_path):
+    # a .mol file holds one molecule: x0091_B.mol is x0091_B (as the engine names a
+    # PQR), while the untitled records of an SDF stay numbered
+    block = (DATA / "middle_record_bad_valence.sdf").read_text().split("$$$$")[0]
+    path = tmp_path / "x0091_B.mol"
+    path.write_text("\n" + block.split("\n", 1)[1])
+    (mol,) = read_molecules(path)
+    assert mol.name == "x0091_B"
+
+
 def test_2d_drawing_is_refused_with_a_hint_and_embedded_on_request():
     error = only_error("flat_2d.sdf")
     assert error.index == 0 and error.name == "aspirin_2d_drawing"

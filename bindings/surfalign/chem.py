@@ -302,7 +302,7 @@ class _Context:
     embed: bool
 
     def default_name(self, index: int, one_record: bool = False) -> str:
-        # A file that holds a single record (XYZR, PQR or PDB without MODELs) is named
+        # A file that holds a single record (XYZR, PQR, PDB without MODELs, MOL) is named
         # after the file, as the native surfalign-engine does; records of a multi-record
         # file are numbered from 1.
         return self.stem if one_record else f"{self.stem}_{index + 1}"
@@ -481,7 +481,10 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
             yield ctx.error(None, None, "not an SDF/MOL file: no V2000 or V3000 molfile "
                                         "record")
             return
-        name = _first_line(block) or ctx.default_name(index)
+        # a .mol file holds one molecule: an untitled one is named after the file (a
+        # fragment screen's x0091_B.mol is x0091_B, not x0091_B_1)
+        name = _first_line(block) or ctx.default_name(
+            index, one_record=index == 0 and _extension(ctx.source) == ".mol")
         with rdkit_messages() as log:
             supplier = Chem.ForwardSDMolSupplier(io.BytesIO((block + "$$$$\n").encode()),
                                                  sanitize=True, removeHs=False)
