@@ -350,3 +350,15 @@ def test_json_written_as_the_readme_says_always_by_surface_points_align_on_reque
                              cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
         assert everything_in(tmp_path) == ["out.sdf"]
+
+
+def test_bug_a_surf_library_given_to_align_said_only_unknown_file_type(tmp_path):
+    # the user who prepared a library and aligns it was told the type is unknown,
+    # not where a .surf is read
+    lib = tmp_path / "library.surf"
+    lib.write_bytes(b"\x89HDF\r\n\x1a\n")
+    proc = run_surfalign("align", DATA / "ethanol_no_hydrogens.sdf", lib, "-o",
+                         tmp_path / "out.sdf")
+    assert proc.returncode == 2
+    assert "unknown file type '.surf'" in proc.stderr and "surfalign screen" in proc.stderr
+    assert not (tmp_path / "out.sdf").exists()

@@ -162,9 +162,12 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     fmt, stem = file_format(source)
     if fmt is None:
         known = " ".join(sorted(FORMATS))
+        # a prepared library given where molecules are read (align, multi, prepare)
+        hint = ("; a .surf library of `surfalign prepare` is read by `surfalign screen`"
+                if _extension(source) == ".surf" else "")
         yield RecordError(source, None, None,
                           f"unknown file type '{_extension(source) or source}' "
-                          f"(known: {known}, each also as .gz)")
+                          f"(known: {known}, each also as .gz){hint}")
         return
     try:
         stream = _open_binary(source)
