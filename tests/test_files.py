@@ -51,6 +51,16 @@ def test_check_output_file(tmp_path):
     check_output_file(str(tmp_path / "OUT.SDF"), extensions=(".sdf", ".sd"))
 
 
+def test_bug_output_under_a_file_said_the_directory_does_not_exist(tmp_path):
+    # -o notes.txt/out.sdf, where notes.txt is a file: "directory notes.txt does not
+    # exist" sent the user looking for a missing directory
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="notes.txt is a file, not a directory"):
+        check_output_file(str(tmp_path / "notes.txt" / "out.sdf"))
+    with pytest.raises(OutputError, match="directory .*missing does not exist"):
+        check_output_file(str(tmp_path / "missing" / "out.sdf"))
+
+
 def test_prepare_output_dir(tmp_path):
     prepare_output_dir(str(tmp_path / "a" / "b"))
     assert (tmp_path / "a" / "b").is_dir()

@@ -156,8 +156,10 @@ def check_output_file(path: str, inputs=(), overwrite: bool = False,
     refuse_existing([path], overwrite)
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
-        raise OutputError(f"cannot write {path}: directory {os.path.dirname(path) or '.'} "
-                          "does not exist")
+        shown = os.path.dirname(path) or "."
+        if os.path.exists(directory):
+            raise OutputError(f"cannot write {path}: {shown} is a file, not a directory")
+        raise OutputError(f"cannot write {path}: directory {shown} does not exist")
     _probe_directory(directory, path)
 
 
