@@ -755,3 +755,13 @@ def test_bug_prepare_of_no_readable_record_left_a_surf_that_a_second_run_continu
     assert proc.returncode == 0, proc.stderr
     with Library(str(surf)) as lib:
         assert len(lib) == 1
+
+
+@pytest.mark.parametrize("option", [{"conformers": -1}, {"chunk": 0}, {"threads": -1}])
+def test_bug_prepare_library_took_negative_conformers_and_chunk_0(files, tmp_path, option):
+    # conformers=-1 and chunk=0 were taken as they came (a library written as if 0 and
+    # 1 had been given) where screen refuses them: a ValueError before the file exists
+    surf = tmp_path / "lib.surf"
+    with pytest.raises(ValueError, match=next(iter(option))):
+        surfalign.prepare_library([str(files["library"])], str(surf), **option)
+    assert not surf.exists()

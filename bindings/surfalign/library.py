@@ -510,6 +510,10 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     from .conformers import conformer_groups
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
+    # said before the file is created, as `screen` says them
+    if conformers < 0 or chunk < 1 or threads < 0:
+        raise ValueError(f"conformers and threads must be >= 0 and chunk >= 1, not "
+                         f"conformers={conformers}, threads={threads}, chunk={chunk}")
     opts = library_options(**options)
     fingerprint = _engine.fingerprint(**stored_options(opts))
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
