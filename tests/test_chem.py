@@ -166,6 +166,13 @@ def test_file_level_errors(name, fragment):
     assert str(error) == f"{DATA / name}: {error.message}"
 
 
+def test_bug_a_directory_given_as_input_was_an_unknown_file_type(tmp_path):
+    (tmp_path / "ligands.sdf").mkdir()
+    for directory in (tmp_path, tmp_path / "ligands.sdf"):
+        (error,) = read_molecules(directory)
+        assert isinstance(error, RecordError) and "a directory" in error.message
+
+
 def test_missing_file():
     (error,) = read_molecules(DATA / "no_such_file.sdf")
     assert error.index is None and "cannot read the file" in error.message

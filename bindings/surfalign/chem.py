@@ -160,6 +160,10 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     """
     source = os.fspath(path)
     fmt, stem = file_format(source)
+    if os.path.isdir(source):           # `surfalign align ref.sdf ligands/` (no glob)
+        yield RecordError(source, None, None, "a directory, not a molecule file (give "
+                                              "its files, e.g. DIR/*.sdf)")
+        return
     if fmt is None:
         known = " ".join(sorted(FORMATS))
         # a prepared library given where molecules are read (align, multi, prepare)
