@@ -23,6 +23,16 @@ def test_atomic_path_leaves_nothing_when_the_writer_fails(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+def test_bug_output_into_a_missing_directory_named_the_temporary_file(tmp_path):
+    # the Python API (write_alignment_html, Surface.write_ply) said
+    # "No such file or directory: '.../.view.html.ng1ud2yn.tmp'"
+    target = tmp_path / "missing" / "view.html"
+    with pytest.raises(FileNotFoundError) as info:
+        with atomic_path(str(target)):
+            pass
+    assert info.value.filename == str(target) and ".tmp" not in str(info.value)
+
+
 def test_atomic_path_replaces_only_when_complete(tmp_path):
     target = tmp_path / "out.json"
     target.write_text("old")

@@ -37,8 +37,11 @@ _LIVE: set = set()
 
 def _temporary_next_to(path: str) -> str:
     directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(path)}.",
-                               suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(path)}.",
+                                   suffix=".tmp")
+    except OSError as e:        # named by the file asked for, not the temporary's name
+        raise type(e)(e.errno, e.strerror, path) from None
     _LIVE.add(tmp)
     os.close(fd)
     return tmp
