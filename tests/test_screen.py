@@ -765,3 +765,15 @@ def test_bug_prepare_library_took_negative_conformers_and_chunk_0(files, tmp_pat
     with pytest.raises(ValueError, match=next(iter(option))):
         surfalign.prepare_library([str(files["library"])], str(surf), **option)
     assert not surf.exists()
+
+
+def test_bug_truncated_surf_was_called_not_an_hdf5_file(files, tmp_path):
+    # a library whose copy was cut short was "not a surfalign library (not an HDF5
+    # file: Unable to synchronously open file)": the user would doubt the file's kind
+    data = files["surf"].read_bytes()
+    cut = tmp_path / "cut.surf"
+    cut.write_bytes(data[:len(data) // 2])
+    proc = run_surfalign("screen", files["query"], cut, "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "cut.surf: truncated", f"of its {len(data)}")
+    assert not (tmp_path / "s.csv").exists()

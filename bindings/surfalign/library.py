@@ -47,6 +47,7 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import re
 from dataclasses import dataclass
 from typing import Iterator, List, Optional
 
@@ -155,6 +156,12 @@ class Library:
                 # permission: the file may well be a library
                 raise LibraryError(f"{self.path}: cannot open ({reason}; is a `surfalign "
                                    "prepare` still writing it?)") from None
+            truncated = re.search(r"truncated file: eof = (\d+).*stored_eof = (\d+)", str(e))
+            if truncated:       # an HDF5 file whose end is missing: not a wrong file
+                have, want = truncated.groups()
+                raise LibraryError(f"{self.path}: truncated: the file ends at byte {have} "
+                                   f"of its {want} (a copy or transfer cut short?); copy "
+                                   "it again or prepare it again") from None
             raise LibraryError(f"{self.path}: not a surfalign library (not an HDF5 file: "
                                f"{reason})") from None
         try:
