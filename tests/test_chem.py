@@ -173,6 +173,25 @@ def test_bug_a_directory_given_as_input_was_an_unknown_file_type(tmp_path):
         assert isinstance(error, RecordError) and "a directory" in error.message
 
 
+def test_bug_records_before_the_break_of_a_truncated_gz_were_lost(tmp_path):
+    # a .gz cut short (a download or copy that stopped) lost every record of its first
+    # 64 kB, or all of a smaller file, although they decompress: the first read of the
+    # file, or the next one, failed before its lines were given
+    import gzip
+    rng = np.random.default_rng(1)       # names that do not compress away: many blocks
+    smiles = "".join(f"CO m{k}_" + rng.bytes(60).hex() + "\n" for k in range(300)).encode()
+    packed = gzip.compress(smiles)
+    assert len(smiles) < 1 << 16        # all of it within the first read of old
+    path = tmp_path / "cut.smi.gz"
+    path.write_bytes(packed[:len(packed) * 2 // 3])
+    result = list(read_molecules(path, add_hs=False))
+    *records, last = result
+    assert isinstance(last, RecordError) and last.index is None
+    assert "cannot read the rest of the file" in last.message
+    assert len(records) > 50
+    assert [r.name.split("_")[0] for r in records] == [f"m{k}" for k in range(len(records))]
+
+
 def test_missing_file():
     (error,) = read_molecules(DATA / "no_such_file.sdf")
     assert error.index is None and "cannot read the file" in error.message

@@ -175,9 +175,11 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         return
     try:
         stream = _open_binary(source)
-        head = stream.read(_SNIFF_BYTES)
+        head, failed = _read_head(stream)
     except _READ_ERRORS as e:
-        yield RecordError(source, None, None, f"cannot read the file: {_read_error(e)}")
+        head, failed = b"", e
+    if failed is not None and not head:
+        yield RecordError(source, None, None, f"cannot read the file: {_read_error(failed)}")
         return
     try:
         if not head.strip():
@@ -187,7 +189,7 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
             yield RecordError(source, None, None, "a binary file, not a molecule file")
             return
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed)
-        lines = _lines(head, stream)
+        lines = _lines(head, stream, failed)
         try:
             records = _LINE_READERS[fmt](ctx, lines) if fmt in _LINE_READERS else \
                 _READERS[fmt](ctx, "".join(lines))
@@ -262,23 +264,47 @@ class _ReadFailure(Exception):
     """The file stopped being readable part way (a truncated or corrupt .gz)."""
 
 
-def _lines(head: bytes, stream) -> Iterator[str]:
+# Bytes read at a time: a .gz that breaks part way loses the bytes of the read that
+# failed (gzip returns nothing of it), so the pieces are small.
+_PIECE = 1 << 13
+
+
+def _read_head(stream) -> tuple:
+    """(the first _SNIFF_BYTES of the file or fewer, the read error that stopped it or
+    None): what a truncated or damaged .gz gave before it broke is kept."""
+    parts, size = [], 0
+    while size < _SNIFF_BYTES:
+        try:
+            piece = stream.read(_PIECE)
+        except _READ_ERRORS as e:
+            return b"".join(parts), e
+        if not piece:
+            break
+        parts.append(piece)
+        size += len(piece)
+    return b"".join(parts), None
+
+
+def _lines(head: bytes, stream, failed: Optional[BaseException] = None) -> Iterator[str]:
     """The text lines of a file whose first bytes were already read (UTF-8, else
-    Latin-1 per line), with their line ends."""
+    Latin-1 per line), with their line ends. Every whole line read before the file
+    broke (failed: the head's own read error) is given before the _ReadFailure."""
     pending = head
     while True:
+        cut = pending.rfind(b"\n") + 1
+        for line in pending[:cut].splitlines(keepends=True):
+            yield _decode(line)
+        pending = pending[cut:]
+        if failed is not None:
+            raise _ReadFailure(_read_error(failed))
         try:
-            more = stream.read(_SNIFF_BYTES)
+            more = stream.read(_PIECE)
         except _READ_ERRORS as e:
             raise _ReadFailure(_read_error(e)) from None
-        data = pending + more
         if not more:
             break
-        cut = data.rfind(b"\n") + 1
-        pending = data[cut:]
-        for line in data[:cut].splitlines(keepends=True):
-            yield _decode(line)
-    for line in data.splitlines(keepends=True):
+        pending += more
+    for line in pending.splitlines(keepends=True):     # a last line without its end
         yield _decode(line)
 
 
