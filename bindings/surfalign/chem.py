@@ -294,16 +294,20 @@ def _lines(head: bytes, stream, failed: Optional[BaseException] = None) -> Itera
         cut = pending.rfind(b"\n") + 1
         for line in pending[:cut].splitlines(keepends=True):
             yield _decode(line)
-        pending = pending[cut:]
         if failed is not None:
             raise _ReadFailure(_read_error(failed))
-        try:
-            more = stream.read(_PIECE)
-        except _READ_ERRORS as e:
-            raise _ReadFailure(_read_error(e)) from None
+        parts = [pending[cut:]]     # joined once a line ends: a long line stays linear
+        while True:
+            try:
+                more = stream.read(_PIECE)
+            except _READ_ERRORS as e:
+                raise _ReadFailure(_read_error(e)) from None
+            parts.append(more)
+            if not more or b"\n" in more:
+                break
+        pending = b"".join(parts)
         if not more:
             break
-        pending += more
     for line in pending.splitlines(keepends=True):     # a last line without its end
         yield _decode(line)
 
