@@ -777,3 +777,17 @@ def test_bug_truncated_surf_was_called_not_an_hdf5_file(files, tmp_path):
     assert proc.returncode == 2
     assert_one_line(proc.stderr, "cut.surf: truncated", f"of its {len(data)}")
     assert not (tmp_path / "s.csv").exists()
+
+
+def test_bug_screen_query_file_of_several_molecules_used_the_first_without_a_word(
+        files, tmp_path):
+    # align says that only its reference's first record is used; screen took the first
+    # molecule of a query file of several silently
+    query = write_sdf(tmp_path / "two.sdf", [embedded("Cc1ccccc1", "toluene", seed=3),
+                                             embedded("Oc1ccccc1", "phenol")])
+    proc = run_surfalign("screen", query, files["library"], "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert "holds more molecules; only the first (toluene" in proc.stderr
+    proc = run_surfalign("screen", files["query"], files["library"], "--scores",
+                         tmp_path / "s2.csv")
+    assert proc.returncode == 0 and "more molecules" not in proc.stderr

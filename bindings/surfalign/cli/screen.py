@@ -124,6 +124,19 @@ class _Partial:
         os.remove(self.path)
 
 
+def _holds_more_molecules(path: str) -> bool:
+    """Whether a query file holds a record after its first molecule (its first record
+    and the records after it with the same name), as align says of its reference."""
+    from ..chem import read_molecules
+    from ..conformers import conformer_groups
+    # read as it is (no hydrogens, no embedding): only the records' names matter
+    groups = conformer_groups(read_molecules(path, add_hs=False, embed=False))
+    try:
+        return next(groups, None) is not None and next(groups, None) is not None
+    finally:
+        groups.close()
+
+
 def _screen_block(hit) -> str:
     """The hit's SD record with the screen's properties added before its end."""
     extra = (f">  <surfalign_screen_rank>\n{hit.rank}\n\n"
@@ -184,6 +197,9 @@ def run(args) -> int:
     if len(screen.query) > 1:
         reporter.note(f"query {screen.query_name}: {len(screen.query)} conformers; each "
                       "library molecule is scored by its best")
+    if _holds_more_molecules(args.query):
+        reporter.note(f"query {args.query}: the file holds more molecules; only the first "
+                      f"({screen.query_name}, with its conformers) is the query")
     # counting reads every file once more: only for a progress line
     total = count_molecules(args.library) if reporter.show_progress else 0
     stream = _Partial(partial) if partial else None
