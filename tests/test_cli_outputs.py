@@ -362,3 +362,23 @@ def test_bug_a_surf_library_given_to_align_said_only_unknown_file_type(tmp_path)
     assert proc.returncode == 2
     assert "unknown file type '.surf'" in proc.stderr and "surfalign screen" in proc.stderr
     assert not (tmp_path / "out.sdf").exists()
+
+
+def test_bug_two_outputs_of_one_name_lost_the_first(tmp_path):
+    # align -o x.sdf --json x.sdf wrote the poses, then the JSON over them (exit 0);
+    # surface --json m --mesh-out m made the directory and then failed after the work
+    ref = DATA / "ethanol_no_hydrogens.sdf"
+    same = tmp_path / "x.sdf"
+    proc = run_surfalign("align", ref, ref, "-o", same, "--json", same)
+    assert proc.returncode == 2
+    assert "given for two outputs" in proc.stderr and not same.exists()
+    mesh = tmp_path / "m"
+    proc = run_surfalign("surface", ref, "--json", mesh, "--mesh-out", mesh)
+    assert proc.returncode == 2
+    assert "given for two outputs" in proc.stderr and not mesh.exists()
+    # two directories may be one: the CSVs and the pictures do not collide
+    both = tmp_path / "both"
+    proc = run_surfalign("points", ref, "--json", tmp_path / "p.json", "--points-out", both,
+                         "--png", both)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.suffix for p in both.iterdir()) == [".csv", ".png"]

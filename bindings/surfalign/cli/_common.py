@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import inspect
+import os
 import sys
 import time
 from typing import Optional
@@ -151,7 +152,19 @@ def check_outputs(args, files=(), directories=(), inputs=()) -> None:
     """Every output can be written, or a UsageError before any work: files as
     (path, extensions or None), directories as paths (created if needed); with
     --overwrite an existing file may be replaced, without it a file that exists stops
-    the run (`surfalign.files`)."""
+    the run (`surfalign.files`). Two file outputs of the run may not name one file, nor
+    a file output a directory output: the second written would replace the first (two
+    directories may be one: their files' endings differ)."""
+    seen = set()
+    given_dirs = {os.path.realpath(d) for d in directories if d}
+    for path, _ in files:
+        if not path or path == "-":
+            continue
+        key = os.path.realpath(path)
+        if key in seen or key in given_dirs:
+            raise UsageError(f"cannot write {path}: it is given for two outputs of this "
+                             "run; give each its own name")
+        seen.add(key)
     try:
         for path, extensions in files:
             if path:
