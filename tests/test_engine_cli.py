@@ -327,6 +327,20 @@ def test_bug_engine_replaced_existing_json_and_ply_without_overwrite(engine, tmp
     assert proc.stdout == ""            # refused before any work: no table
     assert run(engine, *args, "--overwrite").returncode == 0
 
+
+def test_bug_engine_two_outputs_of_one_name_lost_the_first(engine, tmp_path):
+    # --json x --ply x wrote the mesh, then the JSON over it (exit 0); align's --json
+    # and --descriptors likewise
+    src = DATA / "two_atoms_reentrant_torus.xyzr"
+    same = tmp_path / "x.out"
+    for args in (["surface", src, "--json", same, "--ply", tmp_path / "." / "x.out"],
+                 ["points", src, "--json", same, "--csv", same],
+                 ["align", src, src, "--json", same, "--descriptors", same]):
+        proc = run(engine, *args)
+        assert proc.returncode == 2
+        assert_one_line(proc.stderr, "given for two outputs")
+        assert not same.exists()
+
 # ---- points ------------------------------------------------------------------------
 
 

@@ -47,6 +47,18 @@ void check_output(const std::optional<std::string>& path, bool overwrite) {
     throw UsageError("cannot write " + *path + ": directory " + parent.string() + " does not exist");
 }
 
+void check_distinct(const std::vector<std::optional<std::string>>& outputs) {
+  std::set<std::string> seen;
+  for (const auto& path : outputs) {
+    if (!path || *path == "-") continue;
+    std::error_code ec;
+    auto canonical = std::filesystem::weakly_canonical(std::filesystem::absolute(*path, ec), ec);
+    if (!canonical.has_filename()) canonical = canonical.parent_path();  // "dir/" is "dir"
+    if (!seen.insert(ec ? *path : canonical.string()).second)
+      throw UsageError("cannot write " + *path + ": it is given for two outputs of this run; give each its own name");
+  }
+}
+
 // The JSON file (or standard output for "-"); false when it cannot be written.
 bool write_json(const Json& doc, const std::string& path) {
   if (path == "-") {

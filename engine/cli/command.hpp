@@ -197,6 +197,9 @@ std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report*
 // cannot be created (no such directory, a directory of that name) stops the run; both
 // are a UsageError before any work. No path, or "-" (standard output), passes.
 void check_output(const std::optional<std::string>& path, bool overwrite);
+// Two outputs of one run (the options' values: files or directories) may not name one
+// path, as the second written would replace the first: a UsageError before any work.
+void check_distinct(const std::vector<std::optional<std::string>>& outputs);
 // The JSON file (or standard output for "-"); false when it cannot be written.
 bool write_json(const Json& doc, const std::string& path);
 // Writes the record of a surface/points run and returns the exit status.
