@@ -478,3 +478,15 @@ if __name__ == "__main__":
         make_reference()
     else:
         print("usage: python tests/test_align.py --make-reference")
+
+
+def test_bug_a_failed_record_given_to_align_was_a_type_error_without_its_reason():
+    # `ref, probe = surfalign.read_molecules(...)` hands a RecordError over for a bad
+    # record; align and prepare said only "not RecordError", not what was wrong
+    (bad,) = surfalign.read_molecules(DATA / "flat_2d.sdf")
+    assert isinstance(bad, surfalign.RecordError)
+    (good,) = surfalign.read_molecules(DATA / "ethanol_no_hydrogens.sdf")
+    for call in (lambda: surfalign.prepare(bad),
+                 lambda: surfalign.align(surfalign.prepare(good), bad)):
+        with pytest.raises(surfalign.InputError, match="aspirin_2d_drawing.*2D"):
+            call()

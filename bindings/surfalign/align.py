@@ -25,7 +25,7 @@ from typing import Iterator, Optional, Union
 import numpy as np
 
 from . import _engine
-from .chem import Molecule
+from .chem import InputError, Molecule, RecordError
 from .properties import AtomProperties, PointProperties, atom_properties
 from .surface import Surface
 
@@ -177,6 +177,8 @@ def _as_molecule(mol, conf_id: int = -1) -> tuple:
         else:
             one = mol
         return Molecule.from_rdkit(one), mol
+    if isinstance(mol, RecordError):    # a failed record of read_molecules: say its error
+        raise InputError(mol)
     raise TypeError(f"expected a PreparedMolecule, Molecule or RDKit Mol, not "
                     f"{type(mol).__name__}")
 
