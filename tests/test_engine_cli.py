@@ -341,6 +341,18 @@ def test_bug_engine_two_outputs_of_one_name_lost_the_first(engine, tmp_path):
         assert_one_line(proc.stderr, "given for two outputs")
         assert not same.exists()
 
+
+def test_bug_engine_ply_or_csv_dash_wrote_a_file_named_dash(engine, tmp_path):
+    # '-' is standard output for the JSON; --ply - and --csv - created a file called
+    # '-' in the working directory, past the output checks (which let '-' through)
+    src = DATA / "two_atoms_reentrant_torus.xyzr"
+    for args in (["surface", src, "--ply", "-"], ["points", src, "--csv", "-"],
+                 ["align", src, src, "--out-dir", "-"]):
+        proc = run(engine, *args, cwd=tmp_path)
+        assert proc.returncode == 2
+        assert_one_line(proc.stderr, "needs a file name, not '-'")
+    assert list(tmp_path.iterdir()) == []
+
 # ---- points ------------------------------------------------------------------------
 
 

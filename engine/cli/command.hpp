@@ -197,6 +197,12 @@ std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report*
 // cannot be created (no such directory, a directory of that name) stops the run; both
 // are a UsageError before any work. No path, or "-" (standard output), passes.
 void check_output(const std::optional<std::string>& path, bool overwrite);
+// An output written as a file only (a PLY, CSV or pose directory) given as "-": a
+// UsageError, as the Python command says it (standard output is for the JSON).
+inline void need_file_name(const Args& args, const std::string& flag) {
+  if (args.text(flag) == std::optional<std::string>("-"))
+    throw UsageError(flag + " needs a file name, not '-'");
+}
 // Two outputs of one run (the options' values: files or directories) may not name one
 // path, as the second written would replace the first: a UsageError before any work.
 void check_distinct(const std::vector<std::optional<std::string>>& outputs);

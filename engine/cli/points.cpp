@@ -82,6 +82,7 @@ int cmd_points(const std::vector<std::string>& argv) {
   options.keep_surface = false;
 
   const bool overwrite = args.flag("--overwrite");
+  need_file_name(args, "--csv");
   check_distinct({args.text("--json"), args.text("--csv")});
   check_output(args.text("--json"), overwrite);
   Report report;

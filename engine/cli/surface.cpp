@@ -72,6 +72,7 @@ int cmd_surface(const std::vector<std::string>& argv) {
   auto options = surface_options(args);
   const int threads = threads_option(args);
   const bool overwrite = args.flag("--overwrite");
+  need_file_name(args, "--ply");
   check_distinct({args.text("--json"), args.text("--ply")});
   check_output(args.text("--json"), overwrite);
   Report report;
