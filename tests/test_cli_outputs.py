@@ -382,3 +382,20 @@ def test_bug_two_outputs_of_one_name_lost_the_first(tmp_path):
                          "--png", both)
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.suffix for p in both.iterdir()) == [".csv", ".png"]
+
+
+@pytest.mark.parametrize("args", [
+    ["surface", "{mol}", "--json", "-", "--mesh-out", "-"],
+    ["points", "{mol}", "--json", "-", "--png", "-"],
+    ["align", "{mol}", "{mol}", "-o", "x.sdf", "--ply-dir", "-"],
+    ["demo", "--out", "-"],
+])
+def test_bug_an_output_directory_given_as_dash_made_a_directory_named_dash(tmp_path, args):
+    # '-' means standard output; as --mesh-out, --png DIR, --ply-dir or demo --out it
+    # made a directory called '-' and filled it
+    mol = str(DATA / "ethanol_no_hydrogens.sdf")
+    proc = subprocess.run([*surfalign_command(), *(a.format(mol=mol) for a in args)],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 2
+    assert "needs a name, not '-'" in proc.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -155,6 +155,9 @@ def check_outputs(args, files=(), directories=(), inputs=()) -> None:
     the run (`surfalign.files`). Two file outputs of the run may not name one file, nor
     a file output a directory output: the second written would replace the first (two
     directories may be one: their files' endings differ)."""
+    if "-" in directories:      # '-' is standard output, for a JSON or table only
+        raise UsageError("cannot write into '-': an output directory needs a name, "
+                         "not '-' (standard output)")
     seen = set()
     given_dirs = {os.path.realpath(d) for d in directories if d}
     for path, _ in files:
