@@ -71,6 +71,16 @@ def test_untitled_records_are_named_after_the_file_from_1():
     assert names == [("untitled_records_1", 0), ("untitled_records_2", 1)]
 
 
+def test_bug_untitled_mol_file_was_named_after_the_file_with_1(tmp_path):
+    # a .mol file holds one molecule: x0091_B.mol is x0091_B (as the engine names a
+    # PQR), while the untitled records of an SDF stay numbered
+    block = (DATA / "middle_record_bad_valence.sdf").read_text().split("$$$$")[0]
+    path = tmp_path / "x0091_B.mol"
+    path.write_text("\n" + block.split("\n", 1)[1])
+    (mol,) = read_molecules(path)
+    assert mol.name == "x0091_B"
+
+
 def test_2d_drawing_is_refused_with_a_hint_and_embedded_on_request():
     error = only_error("flat_2d.sdf")
     assert error.index == 0 and error.name == "aspirin_2d_drawing"
@@ -80,6 +90,53 @@ def test_2d_drawing_is_refused_with_a_hint_and_embedded_on_request():
     assert np.ptp(mol.xyz[:, 2]) > 0.5
     (again,) = records("flat_2d.sdf", embed=True)
     assert np.array_equal(mol.xyz, again.xyz)      # fixed seed: the same conformer
+
+
+WATER_3D_IN_PLANE = """water
+     RDKit          3D
+
+  3  2  0  0  0  0  0  0  0  0999 V2000
+   -0.0008    0.3668    0.0000 O   0  0  0  0  0  0  0  0  0  0  0  0
+   -0.8119   -0.1837    0.0000 H   0  0  0  0  0  0  0  0  0  0  0  0
+    0.8127   -0.1831    0.0000 H   0  0  0  0  0  0  0  0  0  0  0  0
+  1  2  1  0
+  1  3  1  0
+M  END
+$$$$
+"""
+
+
+def test_bug_3d_record_lying_in_the_plane_z_0_was_refused_as_a_2d_drawing(tmp_path):
+    # RDKit writes every molecule of 2-3 atoms (water, HCN, an ion pair) with z = 0;
+    # the header says 3D, so it is read, and a 2D header (or none) is still refused
+    path = tmp_path / "water.sdf"
+    path.write_text(WATER_3D_IN_PLANE)
+    (water,) = read_molecules(path)
+    assert isinstance(water, Molecule) and water.n_atoms == 3 and not water.embedded
+    assert Molecule.from_rdkit(Chem.MolFromMolBlock(WATER_3D_IN_PLANE, removeHs=False))
+    for header in ("     RDKit          2D", "     RDKit"):
+        path.write_text(WATER_3D_IN_PLANE.replace("     RDKit          3D", header))
+        (error,) = read_molecules(path)
+        assert isinstance(error, RecordError) and "2D" in error.message
+
+
+def test_bug_molfiles_concatenated_without_dollars_lost_every_record_but_the_first(
+        tmp_path):
+    # `cat a.mol b.mol > pair.sdf`: RDKit read the first molfile and dropped the others
+    # without a word; each is now a record, with a note on the one that had no $$$$
+    from rdkit.Chem import AllChem
+    blocks = []
+    for smiles in ("CCO", "CCN", "CCC"):
+        mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+        AllChem.EmbedMolecule(mol, randomSeed=1)
+        blocks.append(Chem.MolToMolBlock(mol))
+    path = tmp_path / "pair.sdf"
+    path.write_text(blocks[0] + blocks[1] + "> <note>\nvalue\n\n$$$$\n" + blocks[2])
+    result = list(read_molecules(path))
+    assert all(isinstance(r, Molecule) for r in result), result
+    assert [(r.index, r.n_atoms) for r in result] == [(0, 9), (1, 10), (2, 11)]
+    assert [bool(r.warnings) for r in result] == [False, True, False]
+    assert "$$$$" in result[1].warnings[0]
 
 
 def test_nan_coordinates_are_named():
@@ -107,6 +164,32 @@ def test_file_level_errors(name, fragment):
     error = only_error(name)
     assert error.index is None and fragment in error.message
     assert str(error) == f"{DATA / name}: {error.message}"
+
+
+def test_bug_a_directory_given_as_input_was_an_unknown_file_type(tmp_path):
+    (tmp_path / "ligands.sdf").mkdir()
+    for directory in (tmp_path, tmp_path / "ligands.sdf"):
+        (error,) = read_molecules(directory)
+        assert isinstance(error, RecordError) and "a directory" in error.message
+
+
+def test_bug_records_before_the_break_of_a_truncated_gz_were_lost(tmp_path):
+    # a .gz cut short (a download or copy that stopped) lost every record of its first
+    # 64 kB, or all of a smaller file, although they decompress: the first read of the
+    # file, or the next one, failed before its lines were given
+    import gzip
+    rng = np.random.default_rng(1)       # names that do not compress away: many blocks
+    smiles = "".join(f"CO m{k}_" + rng.bytes(60).hex() + "\n" for k in range(300)).encode()
+    packed = gzip.compress(smiles)
+    assert len(smiles) < 1 << 16        # all of it within the first read of old
+    path = tmp_path / "cut.smi.gz"
+    path.write_bytes(packed[:len(packed) * 2 // 3])
+    result = list(read_molecules(path, add_hs=False))
+    *records, last = result
+    assert isinstance(last, RecordError) and last.index is None
+    assert "cannot read the rest of the file" in last.message
+    assert len(records) > 50
+    assert [r.name.split("_")[0] for r in records] == [f"m{k}" for k in range(len(records))]
 
 
 def test_missing_file():

@@ -350,3 +350,52 @@ def test_json_written_as_the_readme_says_always_by_surface_points_align_on_reque
                              cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
         assert everything_in(tmp_path) == ["out.sdf"]
+
+
+def test_bug_a_surf_library_given_to_align_said_only_unknown_file_type(tmp_path):
+    # the user who prepared a library and aligns it was told the type is unknown,
+    # not where a .surf is read
+    lib = tmp_path / "library.surf"
+    lib.write_bytes(b"\x89HDF\r\n\x1a\n")
+    proc = run_surfalign("align", DATA / "ethanol_no_hydrogens.sdf", lib, "-o",
+                         tmp_path / "out.sdf")
+    assert proc.returncode == 2
+    assert "unknown file type '.surf'" in proc.stderr and "surfalign screen" in proc.stderr
+    assert not (tmp_path / "out.sdf").exists()
+
+
+def test_bug_two_outputs_of_one_name_lost_the_first(tmp_path):
+    # align -o x.sdf --json x.sdf wrote the poses, then the JSON over them (exit 0);
+    # surface --json m --mesh-out m made the directory and then failed after the work
+    ref = DATA / "ethanol_no_hydrogens.sdf"
+    same = tmp_path / "x.sdf"
+    proc = run_surfalign("align", ref, ref, "-o", same, "--json", same)
+    assert proc.returncode == 2
+    assert "given for two outputs" in proc.stderr and not same.exists()
+    mesh = tmp_path / "m"
+    proc = run_surfalign("surface", ref, "--json", mesh, "--mesh-out", mesh)
+    assert proc.returncode == 2
+    assert "given for two outputs" in proc.stderr and not mesh.exists()
+    # two directories may be one: the CSVs and the pictures do not collide
+    both = tmp_path / "both"
+    proc = run_surfalign("points", ref, "--json", tmp_path / "p.json", "--points-out", both,
+                         "--png", both)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.suffix for p in both.iterdir()) == [".csv", ".png"]
+
+
+@pytest.mark.parametrize("args", [
+    ["surface", "{mol}", "--json", "-", "--mesh-out", "-"],
+    ["points", "{mol}", "--json", "-", "--png", "-"],
+    ["align", "{mol}", "{mol}", "-o", "x.sdf", "--ply-dir", "-"],
+    ["demo", "--out", "-"],
+])
+def test_bug_an_output_directory_given_as_dash_made_a_directory_named_dash(tmp_path, args):
+    # '-' means standard output; as --mesh-out, --png DIR, --ply-dir or demo --out it
+    # made a directory called '-' and filled it
+    mol = str(DATA / "ethanol_no_hydrogens.sdf")
+    proc = subprocess.run([*surfalign_command(), *(a.format(mol=mol) for a in args)],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 2
+    assert "needs a name, not '-'" in proc.stderr
+    assert list(tmp_path.iterdir()) == []

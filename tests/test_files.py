@@ -23,6 +23,16 @@ def test_atomic_path_leaves_nothing_when_the_writer_fails(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+def test_bug_output_into_a_missing_directory_named_the_temporary_file(tmp_path):
+    # the Python API (write_alignment_html, Surface.write_ply) said
+    # "No such file or directory: '.../.view.html.ng1ud2yn.tmp'"
+    target = tmp_path / "missing" / "view.html"
+    with pytest.raises(FileNotFoundError) as info:
+        with atomic_path(str(target)):
+            pass
+    assert info.value.filename == str(target) and ".tmp" not in str(info.value)
+
+
 def test_atomic_path_replaces_only_when_complete(tmp_path):
     target = tmp_path / "out.json"
     target.write_text("old")
@@ -49,6 +59,16 @@ def test_check_output_file(tmp_path):
                                           r"ending in .sdf or .sd"):
         check_output_file(str(tmp_path / "out.mol2"), extensions=(".sdf", ".sd"))
     check_output_file(str(tmp_path / "OUT.SDF"), extensions=(".sdf", ".sd"))
+
+
+def test_bug_output_under_a_file_said_the_directory_does_not_exist(tmp_path):
+    # -o notes.txt/out.sdf, where notes.txt is a file: "directory notes.txt does not
+    # exist" sent the user looking for a missing directory
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="notes.txt is a file, not a directory"):
+        check_output_file(str(tmp_path / "notes.txt" / "out.sdf"))
+    with pytest.raises(OutputError, match="directory .*missing does not exist"):
+        check_output_file(str(tmp_path / "missing" / "out.sdf"))
 
 
 def test_prepare_output_dir(tmp_path):

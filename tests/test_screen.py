@@ -711,3 +711,83 @@ def test_screen_of_unnamed_rdkit_mols_keeps_them_apart(files):
     assert sorted(h.index for h in result.hits) == [0, 1, 2]
     assert len({h.name for h in result.hits}) == 3
     assert all(h.n_conformers == 1 for h in result.hits)
+
+
+def test_bug_screen_of_a_library_that_no_record_of_could_be_read_wrote_scores_of_errors(
+        files, tmp_path):
+    # the failed records' rows made the result look non-empty: exit 1, a SCORES.csv of
+    # errors alone and an empty HITS.sdf; nothing readable is exit 2 with nothing written
+    path = tmp_path / "bad.smi"
+    path.write_text("C1CC bad_ring\nC(C)(C)(C)(C)C pentavalent\n")
+    hits, scores = tmp_path / "hits.sdf", tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], path, "-o", hits, "--scores", scores)
+    assert proc.returncode == 2, proc.stderr
+    assert "no readable library molecule" in proc.stderr
+    assert sorted(os.listdir(tmp_path)) == ["bad.smi"]
+
+
+def test_bug_screen_top_0_with_hits_sdf_wrote_an_empty_sdf(files, tmp_path):
+    # --top 0 asks for the scores alone: an -o that could hold no pose is a usage error
+    # before any work, and the scores alone are still written without -o
+    hits, scores = tmp_path / "hits.sdf", tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], files["library"], "--top", "0",
+                         "-o", hits, "--scores", scores)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "--top 0", str(hits))
+    assert not hits.exists() and not scores.exists()
+    proc = run_surfalign("screen", files["query"], files["library"], "--top", "0",
+                         "--scores", scores)
+    assert proc.returncode == 0, proc.stderr
+    assert len(read_csv(scores)) == len(LIBRARY_SMILES) and not hits.exists()
+
+
+def test_bug_prepare_of_no_readable_record_left_a_surf_that_a_second_run_continued(
+        tmp_path):
+    # the .surf of errors alone stayed behind (exit 2 said "nothing readable"), and the
+    # same command with --embed then skipped the drawing as already stored
+    drawing = tmp_path / "drawing.sdf"
+    drawing.write_text(Chem.MolToMolBlock(Chem.MolFromSmiles("CC(=O)Oc1ccccc1C(=O)O")))
+    surf = tmp_path / "lib.surf"
+    proc = run_surfalign("prepare", drawing, "-o", surf)
+    assert proc.returncode == 2 and "nothing written" in proc.stderr, proc.stderr
+    assert not surf.exists()
+    proc = run_surfalign("prepare", drawing, "-o", surf, "--embed")
+    assert proc.returncode == 0, proc.stderr
+    with Library(str(surf)) as lib:
+        assert len(lib) == 1
+
+
+@pytest.mark.parametrize("option", [{"conformers": -1}, {"chunk": 0}, {"threads": -1}])
+def test_bug_prepare_library_took_negative_conformers_and_chunk_0(files, tmp_path, option):
+    # conformers=-1 and chunk=0 were taken as they came (a library written as if 0 and
+    # 1 had been given) where screen refuses them: a ValueError before the file exists
+    surf = tmp_path / "lib.surf"
+    with pytest.raises(ValueError, match=next(iter(option))):
+        surfalign.prepare_library([str(files["library"])], str(surf), **option)
+    assert not surf.exists()
+
+
+def test_bug_truncated_surf_was_called_not_an_hdf5_file(files, tmp_path):
+    # a library whose copy was cut short was "not a surfalign library (not an HDF5
+    # file: Unable to synchronously open file)": the user would doubt the file's kind
+    data = files["surf"].read_bytes()
+    cut = tmp_path / "cut.surf"
+    cut.write_bytes(data[:len(data) // 2])
+    proc = run_surfalign("screen", files["query"], cut, "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "cut.surf: truncated", f"of its {len(data)}")
+    assert not (tmp_path / "s.csv").exists()
+
+
+def test_bug_screen_query_file_of_several_molecules_used_the_first_without_a_word(
+        files, tmp_path):
+    # align says that only its reference's first record is used; screen took the first
+    # molecule of a query file of several silently
+    query = write_sdf(tmp_path / "two.sdf", [embedded("Cc1ccccc1", "toluene", seed=3),
+                                             embedded("Oc1ccccc1", "phenol")])
+    proc = run_surfalign("screen", query, files["library"], "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert "holds more molecules; only the first (toluene" in proc.stderr
+    proc = run_surfalign("screen", files["query"], files["library"], "--scores",
+                         tmp_path / "s2.csv")
+    assert proc.returncode == 0 and "more molecules" not in proc.stderr

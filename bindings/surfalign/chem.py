@@ -160,17 +160,26 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     """
     source = os.fspath(path)
     fmt, stem = file_format(source)
+    if os.path.isdir(source):           # `surfalign align ref.sdf ligands/` (no glob)
+        yield RecordError(source, None, None, "a directory, not a molecule file (give "
+                                              "its files, e.g. DIR/*.sdf)")
+        return
     if fmt is None:
         known = " ".join(sorted(FORMATS))
+        # a prepared library given where molecules are read (align, multi, prepare)
+        hint = ("; a .surf library of `surfalign prepare` is read by `surfalign screen`"
+                if _extension(source) == ".surf" else "")
         yield RecordError(source, None, None,
                           f"unknown file type '{_extension(source) or source}' "
-                          f"(known: {known}, each also as .gz)")
+                          f"(known: {known}, each also as .gz){hint}")
         return
     try:
         stream = _open_binary(source)
-        head = stream.read(_SNIFF_BYTES)
+        head, failed = _read_head(stream)
     except _READ_ERRORS as e:
-        yield RecordError(source, None, None, f"cannot read the file: {_read_error(e)}")
+        head, failed = b"", e
+    if failed is not None and not head:
+        yield RecordError(source, None, None, f"cannot read the file: {_read_error(failed)}")
         return
     try:
         if not head.strip():
@@ -180,7 +189,7 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
             yield RecordError(source, None, None, "a binary file, not a molecule file")
             return
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed)
-        lines = _lines(head, stream)
+        lines = _lines(head, stream, failed)
         try:
             records = _LINE_READERS[fmt](ctx, lines) if fmt in _LINE_READERS else \
                 _READERS[fmt](ctx, "".join(lines))
@@ -255,23 +264,51 @@ class _ReadFailure(Exception):
     """The file stopped being readable part way (a truncated or corrupt .gz)."""
 
 
-def _lines(head: bytes, stream) -> Iterator[str]:
+# Bytes read at a time: a .gz that breaks part way loses the bytes of the read that
+# failed (gzip returns nothing of it), so the pieces are small.
+_PIECE = 1 << 13
+
+
+def _read_head(stream) -> tuple:
+    """(the first _SNIFF_BYTES of the file or fewer, the read error that stopped it or
+    None): what a truncated or damaged .gz gave before it broke is kept."""
+    parts, size = [], 0
+    while size < _SNIFF_BYTES:
+        try:
+            piece = stream.read(_PIECE)
+        except _READ_ERRORS as e:
+            return b"".join(parts), e
+        if not piece:
+            break
+        parts.append(piece)
+        size += len(piece)
+    return b"".join(parts), None
+
+
+def _lines(head: bytes, stream, failed: Optional[BaseException] = None) -> Iterator[str]:
     """The text lines of a file whose first bytes were already read (UTF-8, else
-    Latin-1 per line), with their line ends."""
+    Latin-1 per line), with their line ends. Every whole line read before the file
+    broke (failed: the head's own read error) is given before the _ReadFailure."""
     pending = head
     while True:
-        try:
-            more = stream.read(_SNIFF_BYTES)
-        except _READ_ERRORS as e:
-            raise _ReadFailure(_read_error(e)) from None
-        data = pending + more
+        cut = pending.rfind(b"\n") + 1
+        for line in pending[:cut].splitlines(keepends=True):
+            yield _decode(line)
+        if failed is not None:
+            raise _ReadFailure(_read_error(failed))
+        parts = [pending[cut:]]     # joined once a line ends: a long line stays linear
+        while True:
+            try:
+                more = stream.read(_PIECE)
+            except _READ_ERRORS as e:
+                raise _ReadFailure(_read_error(e)) from None
+            parts.append(more)
+            if not more or b"\n" in more:
+                break
+        pending = b"".join(parts)
         if not more:
             break
-        cut = data.rfind(b"\n") + 1
-        pending = data[cut:]
-        for line in data[:cut].splitlines(keepends=True):
-            yield _decode(line)
-    for line in data.splitlines(keepends=True):
+    for line in pending.splitlines(keepends=True):     # a last line without its end
         yield _decode(line)
 
 
@@ -302,7 +339,7 @@ class _Context:
     embed: bool
 
     def default_name(self, index: int, one_record: bool = False) -> str:
-        # A file that holds a single record (XYZR, PQR or PDB without MODELs) is named
+        # A file that holds a single record (XYZR, PQR, PDB without MODELs, MOL) is named
         # after the file, as the native surfalign-engine does; records of a multi-record
         # file are numbered from 1.
         return self.stem if one_record else f"{self.stem}_{index + 1}"
@@ -421,20 +458,39 @@ def _first_line(text: str) -> str:
 
 # SDF ---------------------------------------------------------------------------------
 
-def _split_sdf(lines) -> Iterator[str]:
-    """The records of an SDF, one at a time (blank ones left out)."""
+# A molfile's counts line (V2000 or V3000), which follows its three header lines.
+_COUNTS_LINE = re.compile(r"^[ \d]{6}.*V[23]000\s*$")
+
+UNTERMINATED_RECORD = "the record before it has no $$$$ line: read as a record of its own"
+
+
+def _split_sdf(lines) -> Iterator[tuple]:
+    """(block, follows_an_unterminated_record) per record of an SDF, one at a time (blank
+    ones left out). Molfiles concatenated without $$$$ (`cat a.mol b.mol`) are split
+    where a counts line follows the previous record's "M  END" by its three header
+    lines; RDKit would read the first alone and drop the rest without a word."""
     current = []
+    ended = None                # len(current) just after the record's "M  END"
+    unterminated = False
     for line in lines:
         if line.strip() == "$$$$":
             block = "".join(current)
-            current = []
             if block.strip():
-                yield block
-        else:
-            current.append(line)
+                yield block, unterminated
+            current, ended, unterminated = [], None, False
+            continue
+        if ended is not None and len(current) - ended >= 3 and _COUNTS_LINE.match(line):
+            start = len(current) - 3
+            block = "".join(current[:start])
+            if block.strip():
+                yield block, unterminated
+            current, ended, unterminated = current[start:], None, True
+        current.append(line)
+        if line.startswith("M  END"):
+            ended = len(current)
     block = "".join(current)
     if block.strip():
-        yield block
+        yield block, unterminated
 
 
 def _molblock_problem(block: str) -> Optional[str]:
@@ -457,12 +513,15 @@ def _molblock_problem(block: str) -> Optional[str]:
 
 
 def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
-    for index, block in enumerate(_split_sdf(lines)):
+    for index, (block, unterminated) in enumerate(_split_sdf(lines)):
         if index == 0 and "V2000" not in block and "V3000" not in block:
             yield ctx.error(None, None, "not an SDF/MOL file: no V2000 or V3000 molfile "
                                         "record")
             return
-        name = _first_line(block) or ctx.default_name(index)
+        # a .mol file holds one molecule: an untitled one is named after the file (a
+        # fragment screen's x0091_B.mol is x0091_B, not x0091_B_1)
+        name = _first_line(block) or ctx.default_name(
+            index, one_record=index == 0 and _extension(ctx.source) == ".mol")
         with rdkit_messages() as log:
             supplier = Chem.ForwardSDMolSupplier(io.BytesIO((block + "$$$$\n").encode()),
                                                  sanitize=True, removeHs=False)
@@ -472,7 +531,8 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
             yield ctx.error(index, name, _molblock_problem(block) or
                             f"RDKit cannot {verb} it: {log.first('not a molfile record')}")
             continue
-        yield _from_rdkit(ctx, index, name, mol)
+        yield _from_rdkit(ctx, index, name, mol,
+                          warning=UNTERMINATED_RECORD if unterminated else None)
 
 
 # MOL2 --------------------------------------------------------------------------------
@@ -806,8 +866,14 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         if mol.GetNumConformers() == 0:
             flat = no_coordinates = True
         else:
-            z = mol.GetConformer().GetPositions()[:, 2]
-            flat = mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
+            # A molfile's header says 2D or 3D (RDKit's Is3D, as an RDKit Mol's own
+            # conformer does): a 3D record that lies in the plane z = 0 (water, any
+            # molecule of 2-3 atoms, a ring placed flat by its writer) is no drawing.
+            # MOL2 and PDB say nothing, so there all z = 0 means a drawing.
+            conformer = mol.GetConformer()
+            z = conformer.GetPositions()[:, 2]
+            flat = (mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
+                    and not (ctx.fmt in ("sdf", "rdkit") and conformer.Is3D()))
     hydrogens_added, embedded = 0, False
     if needs_embedding or (flat and ctx.embed):
         with rdkit_messages() as log:

@@ -37,8 +37,11 @@ _LIVE: set = set()
 
 def _temporary_next_to(path: str) -> str:
     directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(path)}.",
-                               suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{os.path.basename(path)}.",
+                                   suffix=".tmp")
+    except OSError as e:        # named by the file asked for, not the temporary's name
+        raise type(e)(e.errno, e.strerror, path) from None
     _LIVE.add(tmp)
     os.close(fd)
     return tmp
@@ -156,8 +159,10 @@ def check_output_file(path: str, inputs=(), overwrite: bool = False,
     refuse_existing([path], overwrite)
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
-        raise OutputError(f"cannot write {path}: directory {os.path.dirname(path) or '.'} "
-                          "does not exist")
+        shown = os.path.dirname(path) or "."
+        if os.path.exists(directory):
+            raise OutputError(f"cannot write {path}: {shown} is a file, not a directory")
+        raise OutputError(f"cannot write {path}: directory {shown} does not exist")
     _probe_directory(directory, path)
 
 

@@ -2,6 +2,7 @@
 
 #include "prepare.hpp"
 
+#include <filesystem>
 #include <fstream>
 
 namespace surfalign::cli {
@@ -32,6 +33,30 @@ std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report*
     }
   }
   return mols;
+}
+
+void check_output(const std::optional<std::string>& path, bool overwrite) {
+  if (!path || *path == "-") return;
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::is_directory(*path, ec)) throw UsageError("cannot write " + *path + ": it is a directory");
+  if (fs::exists(fs::symlink_status(*path, ec)) && !overwrite)
+    throw UsageError("cannot write " + *path + ": it exists; give a new name or --overwrite to replace it");
+  const fs::path parent = fs::path(*path).parent_path();
+  if (!parent.empty() && !fs::is_directory(parent, ec))
+    throw UsageError("cannot write " + *path + ": directory " + parent.string() + " does not exist");
+}
+
+void check_distinct(const std::vector<std::optional<std::string>>& outputs) {
+  std::set<std::string> seen;
+  for (const auto& path : outputs) {
+    if (!path || *path == "-") continue;
+    std::error_code ec;
+    auto canonical = std::filesystem::weakly_canonical(std::filesystem::absolute(*path, ec), ec);
+    if (!canonical.has_filename()) canonical = canonical.parent_path();  // "dir/" is "dir"
+    if (!seen.insert(ec ? *path : canonical.string()).second)
+      throw UsageError("cannot write " + *path + ": it is given for two outputs of this run; give each its own name");
+  }
 }
 
 // The JSON file (or standard output for "-"); false when it cannot be written.

@@ -132,6 +132,15 @@ class OutputFiles {
       : out_(std::move(out)), as_directory_(n_inputs > 1), ext_(std::move(ext)) {
     if (out_ && as_directory_) std::filesystem::create_directories(*out_);
   }
+  // The paths next() will hand out for these stems, in order (next() itself unchanged):
+  // checked against the one output rule before any work.
+  std::vector<std::string> planned(const std::vector<std::string>& stems) const {
+    OutputFiles copy = *this;
+    std::vector<std::string> paths;
+    for (const auto& stem : stems)
+      if (auto path = copy.next(stem)) paths.push_back(*path);
+    return paths;
+  }
   std::optional<std::string> next(const std::string& stem) {
     if (!out_) return std::nullopt;
     if (!as_directory_) return out_;
@@ -155,6 +164,12 @@ struct Molecule {
   surfalign::cli::Atoms atoms;
 };
 
+inline std::vector<std::string> names_of(const std::vector<Molecule>& mols) {
+  std::vector<std::string> names;
+  for (const auto& m : mols) names.push_back(m.name);
+  return names;
+}
+
 // The record list and the error list of one run; every error also goes to stderr.
 struct Report {
   Json molecules = Json::array();
@@ -177,6 +192,20 @@ struct Report {
 std::string one_line(const std::string& source, const std::string& what);
 // Every input file read; a file that cannot be read is reported and left out.
 std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report* report);
+// The one output rule of both command lines (the Python CLI's, README "Command line"):
+// an output that exists is never replaced unless --overwrite is given, and a file that
+// cannot be created (no such directory, a directory of that name) stops the run; both
+// are a UsageError before any work. No path, or "-" (standard output), passes.
+void check_output(const std::optional<std::string>& path, bool overwrite);
+// An output written as a file only (a PLY, CSV or pose directory) given as "-": a
+// UsageError, as the Python command says it (standard output is for the JSON).
+inline void need_file_name(const Args& args, const std::string& flag) {
+  if (args.text(flag) == std::optional<std::string>("-"))
+    throw UsageError(flag + " needs a file name, not '-'");
+}
+// Two outputs of one run (the options' values: files or directories) may not name one
+// path, as the second written would replace the first: a UsageError before any work.
+void check_distinct(const std::vector<std::optional<std::string>>& outputs);
 // The JSON file (or standard output for "-"); false when it cannot be written.
 bool write_json(const Json& doc, const std::string& path);
 // Writes the record of a surface/points run and returns the exit status.

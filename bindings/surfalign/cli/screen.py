@@ -124,6 +124,19 @@ class _Partial:
         os.remove(self.path)
 
 
+def _holds_more_molecules(path: str) -> bool:
+    """Whether a query file holds a record after its first molecule (its first record
+    and the records after it with the same name), as align says of its reference."""
+    from ..chem import read_molecules
+    from ..conformers import conformer_groups
+    # read as it is (no hydrogens, no embedding): only the records' names matter
+    groups = conformer_groups(read_molecules(path, add_hs=False, embed=False))
+    try:
+        return next(groups, None) is not None and next(groups, None) is not None
+    finally:
+        groups.close()
+
+
 def _screen_block(hit) -> str:
     """The hit's SD record with the screen's properties added before its end."""
     extra = (f">  <surfalign_screen_rank>\n{hit.rank}\n\n"
@@ -142,12 +155,12 @@ def _write_outputs(args, result) -> dict:
             writer.writerow(CSV_COLUMNS)
             writer.writerows(h.csv_row() for h in result.hits)
         written["scores"] = args.scores
-    if args.out:
-        top = result.top(args.top)
+    blocks = [_screen_block(hit) for hit in result.top(args.top) if hit.pose is not None] \
+        if args.out else []
+    if blocks:                  # an SDF without a single pose is not written
         with AtomicFile(args.out) as f:
-            for hit in top:
-                if hit.pose is not None:
-                    f.write(_screen_block(hit))
+            for block in blocks:
+                f.write(block)
         written["hits"] = args.out
     return written
 
@@ -155,6 +168,9 @@ def _write_outputs(args, result) -> dict:
 def run(args) -> int:
     partial = args.scores + ".partial" if args.scores else None
     need_file_names(("-o", args.out), ("--scores", args.scores))
+    if args.out and args.top == 0:
+        raise UsageError(f"-o {args.out} with --top 0 would hold no pose: give --top N "
+                         "(N >= 1), or leave -o out for the scores alone")
     inputs = [args.query, *args.library]
     check_outputs(args, files=[(args.out, SDF_EXTENSIONS), (args.scores, None),
                                (partial, None)], inputs=inputs)
@@ -181,6 +197,9 @@ def run(args) -> int:
     if len(screen.query) > 1:
         reporter.note(f"query {screen.query_name}: {len(screen.query)} conformers; each "
                       "library molecule is scored by its best")
+    if _holds_more_molecules(args.query):
+        reporter.note(f"query {args.query}: the file holds more molecules; only the first "
+                      f"({screen.query_name}, with its conformers) is the query")
     # counting reads every file once more: only for a progress line
     total = count_molecules(args.library) if reporter.show_progress else 0
     stream = _Partial(partial) if partial else None
@@ -211,7 +230,9 @@ def run(args) -> int:
     for error in screen._read_errors[shown:]:
         reporter.error(error)
     result = screen.result()
-    if not result.hits:
+    # the rows of records that failed are hits without a rank: a screen that scored no
+    # molecule wrote nothing (exit 2), not a SCORES.csv of errors alone
+    if not any(h.rank is not None for h in result.hits):
         if stream:
             stream.remove()
         if interrupted:
