@@ -756,6 +756,32 @@ def embed_conformers(molh: Chem.Mol, k: int, log: Optional[RDKitMessages] = None
     return ids, time.monotonic() - started >= EMBED_TIMEOUT
 
 
+# Force-field relaxation of generated conformers: at most this many iterations per
+# conformer (RDKit's default); a drug-sized molecule converges well within it from an
+# ETKDG geometry, which is already close to a minimum.
+MINIMIZE_MAX_ITERS = 200
+
+
+def minimize_conformers(molh: Chem.Mol, threads: int = 1,
+                        max_iters: int = MINIMIZE_MAX_ITERS) -> str:
+    """Relaxes every conformer of a molecule with its hydrogens in place, with MMFF94
+    where it has parameters for every atom, else UFF, else not at all; returns which
+    ("MMFF94", "UFF" or "none"). ETKDG satisfies distance bounds and torsion
+    preferences but leaves bond angles, ring puckers and hydrogen positions a little
+    strained; the surface is built from every atom with its hydrogens, so those
+    reach the surface directly. Conformer generators for shape screens (OMEGA, and
+    the conformers DUD-E and ZINC ship) minimise the same way. threads: RDKit's
+    optimisation threads (the result is the same for any number)."""
+    threads = max(1, int(threads))
+    if AllChem.MMFFHasAllMoleculeParams(molh):
+        AllChem.MMFFOptimizeMoleculeConfs(molh, numThreads=threads, maxIters=max_iters)
+        return "MMFF94"
+    if AllChem.UFFHasAllMoleculeParams(molh):
+        AllChem.UFFOptimizeMoleculeConfs(molh, numThreads=threads, maxIters=max_iters)
+        return "UFF"
+    return "none"
+
+
 def _embed(mol: Chem.Mol, keep_added_hydrogens: bool, log: Optional[RDKitMessages] = None):
     """ETKDG conformer, built with hydrogens (needed for a sensible geometry); those it
     added are removed again when the user asked for the molecule as it is. Returns

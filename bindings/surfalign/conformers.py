@@ -7,9 +7,12 @@ molecule (as OMEGA writes them and ROCS reads them); a molecule is scored by its
 conformer.
 
 Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
-molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
-superposition): two conformers closer than PRUNE_RMSD are one, so a rigid molecule has
-fewer than K. The conformers replace the record's own coordinates. One molecule's
+molecule always gives the same ensemble, relaxed with the MMFF94 force field (UFF for a
+molecule MMFF94 has no parameters for; chem.minimize_conformers says why; minimize=False
+keeps ETKDG's geometry), and RMSD pruning (heavy atoms, after optimal superposition):
+two conformers closer than PRUNE_RMSD are one, so a rigid molecule has fewer than K.
+Pruning runs in ETKDG and again after the relaxation, which can bring two conformers
+into one minimum. The conformers replace the record's own coordinates. One molecule's
 embedding is bounded in time (chem.EMBED_TIMEOUT): a molecule whose stereochemistry no
 geometry satisfies is reported as a bad record instead of being retried for hours.
 
@@ -26,12 +29,14 @@ from typing import Iterable, Iterator, List
 
 from . import chem
 from .chem import (EMBED_SEED, InputError, Molecule, RecordError, drop_added_hydrogens,
-                   embed_conformers, rdkit_messages)
+                   embed_conformers, minimize_conformers, rdkit_messages)
 
 # Å, heavy-atom RMSD below which two generated conformers count as one (ETKDG's
 # pruneRmsThresh; 0.5 Å is the usual choice of conformer generators for shape screens:
 # closer conformers overlay to within the 2 Å spacing of the surface points anyway).
 PRUNE_RMSD = 0.5
+# Generated conformers are force-field relaxed unless asked otherwise (see the text above).
+MINIMIZE = True
 
 
 @dataclass
@@ -75,13 +80,16 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
 
 
 def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
-                        prune_rmsd: float = PRUNE_RMSD, threads: int = 1) -> List[Molecule]:
+                        prune_rmsd: float = PRUNE_RMSD, threads: int = 1,
+                        minimize: bool = MINIMIZE) -> List[Molecule]:
     """Up to k conformers of a molecule read from an RDKit format (seeded ETKDGv3,
-    RMSD-pruned, see the module's text), each a Molecule with the record's name, source
-    and index. Hydrogens the molecule does not have are used for the geometry and
+    force-field relaxed unless minimize is False, RMSD-pruned, see the module's text),
+    each a Molecule with the record's name, source and index (and, when it had no
+    force-field parameters, a warning saying so). Hydrogens the molecule does not have are used for the geometry and
     removed again. Raises InputError when the molecule has no bonds to embed (PQR,
     XYZR) or ETKDG cannot embed it (within chem.EMBED_TIMEOUT seconds). threads: RDKit
-    embeds the conformers on that many threads; they are the same for any number."""
+    embeds and relaxes the conformers on that many threads; they are the same for any
+    number."""
     from rdkit import Chem
     if k < 1:
         raise ValueError(f"the number of conformers must be at least 1, got {k}")
@@ -100,6 +108,14 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
             log.first("embedding failed")
         raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
                                      f"ETKDG could not build conformers ({why})"))
+    warnings = ()
+    if minimize:
+        with rdkit_messages():
+            field = minimize_conformers(molh, threads)
+        if field != "MMFF94":
+            warnings = ("no MMFF94 parameters: conformers relaxed with UFF",) \
+                if field == "UFF" else ("no force-field parameters: conformers not relaxed",)
+        ids = _pruned(molh, ids, prune_rmsd)
     molh = drop_added_hydrogens(molh, n)
     out = []
     for cid in ids:
@@ -107,17 +123,36 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
         conformer = Molecule.from_rdkit(one, molecule.name, add_hs=False)
         conformer.source, conformer.index = molecule.source, molecule.index
         conformer.embedded = True
+        conformer.warnings = conformer.warnings + warnings
         out.append(conformer)
     return out
 
 
-def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecule]:
+def _pruned(molh, ids: List[int], threshold: float) -> List[int]:
+    """The conformers, in order, without those within `threshold` Å heavy-atom RMSD of
+    one kept before them, after optimal superposition and over the molecule's
+    symmetries (as ETKDG's own pruning measures it)."""
+    from rdkit import Chem
+    from rdkit.Chem import rdMolAlign
+    if threshold <= 0 or len(ids) < 2:
+        return list(ids)
+    heavy = {cid: Chem.RemoveHs(Chem.Mol(molh, False, cid), sanitize=False) for cid in ids}
+    kept: List[int] = []
+    for cid in ids:
+        if all(rdMolAlign.GetBestRMS(heavy[cid], heavy[j]) >= threshold for j in kept):
+            kept.append(cid)
+    return kept
+
+
+def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1,
+             minimize: bool = MINIMIZE) -> List[Molecule]:
     """The conformers a molecule is scored by: its records' (k = 0) or k generated from
-    its first record (generate_conformers, on `threads` threads)."""
+    its first record (generate_conformers, on `threads` threads, relaxed unless
+    minimize is False)."""
     if k <= 0 or not group.molecules:
         return list(group.molecules)
-    return generate_conformers(group.molecules[0], k, threads=threads)
+    return generate_conformers(group.molecules[0], k, threads=threads, minimize=minimize)
 
 
-__all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
+__all__ = ["MINIMIZE", "PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
            "generate_conformers"]

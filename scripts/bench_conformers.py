@@ -1,0 +1,193 @@
+"""Conformer experiment: how the geometry and the charges of generated conformers move
+DUD-E fabp4 enrichment, for surfalign and rdShapeAlign (shape, shape + colour), every
+tool given the same conformers in the same run.
+
+On all 57 actives and a seeded sample of --decoys decoy molecules (each molecule's first
+record, the one `surfalign prepare --conformers K` builds conformers from), the arms are:
+
+  dude           the record's own coordinates (DUD-E's minimised conformer) and the
+                 file's partial charges, as `surfalign prepare` of the mol2 reads them
+  dude_gasteiger the same coordinates, Gasteiger charges (what generated conformers get
+                 unless they keep the file's)
+  etkdg          K seeded ETKDGv3 conformers (surfalign.conformers.generate_conformers,
+                 minimize=False), Gasteiger charges
+  etkdg_mmff     the same embedding relaxed with MMFF94 (UFF where MMFF94 has no
+                 parameters; counted), Gasteiger charges
+  etkdg_mmff_file  the relaxed conformers with the record's file charges (same atoms)
+  etkdg_file     the unrelaxed conformers with the record's file charges
+
+For each K of --k (the first K conformers of each molecule's ensemble of max(--k)) the
+figures are ROC AUC, EF1 % and BEDROC(20) per tool, and surfalign's ROC AUC less
+rdShapeAlign's with a paired-bootstrap 95 % interval (bench_common.auc_difference).
+The query is the crystal ligand as DUD-E gives it (its file charges). Libraries are
+built in --work (default build/bench_conformers) and reused.
+
+    python scripts/bench_conformers.py --decoys 600 --k 1,3 --json bench_out/conformers.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_common import REPO, machine, versions  # noqa: E402
+from bench_screen import ACTIVES, DECOYS, DUDE, enrichment_run, say  # noqa: E402
+
+import surfalign  # noqa: E402
+from surfalign import _engine  # noqa: E402
+from surfalign.files import write_json  # noqa: E402
+from surfalign.conformers import ConformerGroup, conformer_groups, generate_conformers  # noqa: E402
+from surfalign.library import LibraryWriter, library_options, prepare_groups  # noqa: E402
+
+ARMS = ("dude", "dude_gasteiger", "etkdg", "etkdg_mmff", "etkdg_mmff_file", "etkdg_file")
+
+
+def sample(n_decoys: int, seed: int) -> list:
+    """[(is active, ConformerGroup)]: every active and a seeded sample of decoys."""
+    actives = [g for g in conformer_groups(surfalign.read_molecules(ACTIVES)) if g.molecules]
+    decoys = [g for g in conformer_groups(surfalign.read_molecules(DECOYS)) if g.molecules]
+    rng = np.random.default_rng(seed)
+    pick = sorted(rng.choice(len(decoys), min(n_decoys, len(decoys)), replace=False))
+    return [(True, g) for g in actives] + [(False, decoys[i]) for i in pick]
+
+
+def ensembles(chosen: list, k: int, threads: int) -> tuple:
+    """Per molecule its first record's k ETKDG conformers, unrelaxed and relaxed (the
+    same embedding), and which force field relaxed it; molecules that do not embed are
+    left out of every arm."""
+    raw, relaxed, fields, failed = {}, {}, {}, []
+    t = {"raw": 0.0, "relaxed": 0.0}
+    for _, g in chosen:
+        first = g.molecules[0]
+        try:
+            t0 = time.perf_counter()
+            raw[g.name] = generate_conformers(first, k, threads=threads, minimize=False)
+            t1 = time.perf_counter()
+            relaxed[g.name] = generate_conformers(first, k, threads=threads, minimize=True)
+            t["raw"] += t1 - t0
+            t["relaxed"] += time.perf_counter() - t1
+        except surfalign.InputError as e:
+            say(f"left out: {e}")
+            failed.append(g.name)
+            continue
+        w = relaxed[g.name][0].warnings
+        fields[g.name] = "UFF" if any("UFF" in x for x in w) else \
+            "none" if any("not relaxed" in x for x in w) else "MMFF94"
+    return raw, relaxed, fields, failed, t
+
+
+def with_charges(molecules: list, charges) -> list:
+    """The conformers with the record's file charges (when the atoms are the same)."""
+    out = []
+    for m in molecules:
+        m.charges = None if charges is None or len(charges) != len(m.elements) else \
+            np.asarray(charges, dtype=np.float64)
+        out.append(m)
+    return out
+
+
+def arm_molecules(arm: str, g: ConformerGroup, raw: dict, relaxed: dict, k: int) -> list:
+    import copy
+    first = g.molecules[0]
+    if arm == "dude":
+        return [first]
+    if arm == "dude_gasteiger":
+        return with_charges([copy.copy(first)], None)
+    base = relaxed if "mmff" in arm else raw
+    confs = [copy.copy(m) for m in base[g.name][:k]]
+    return with_charges(confs, first.charges if arm.endswith("_file") else None)
+
+
+def build(path: Path, arm: str, chosen: list, raw: dict, relaxed: dict, k: int,
+          threads: int) -> Path:
+    """The arm's library (prepare_groups, as `surfalign prepare` runs it), made once."""
+    if path.exists():
+        return path
+    opts = library_options()
+    fingerprint = _engine.fingerprint(**{a: b for a, b in opts.items() if a != "keep_surface"})
+    tmp = path.with_suffix(".tmp.surf")
+    if tmp.exists():
+        tmp.unlink()
+    groups = []
+    for _, g in chosen:
+        if g.name not in raw:
+            continue
+        groups.append(ConformerGroup(name=g.name, source=f"{arm}.sdf", index=g.index,
+                                     molecules=arm_molecules(arm, g, raw, relaxed, k)))
+    with LibraryWriter(str(tmp), fingerprint, opts, 0) as writer:
+        for start in range(0, len(groups), 64):
+            rows, errors = prepare_groups(groups[start:start + 64], 0, threads, opts)
+            for e in errors:
+                say(f"{arm}: {e}")
+            writer.append(rows, errors)
+    tmp.rename(path)
+    return path
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--work", default=str(REPO / "build" / "bench_conformers"))
+    p.add_argument("--decoys", type=int, default=600, help="decoy molecules sampled")
+    p.add_argument("--seed", type=int, default=20261218)
+    p.add_argument("--k", default="1,3", help="conformers per molecule, comma list")
+    p.add_argument("--arms", default=",".join(ARMS), help="comma list of " + ", ".join(ARMS))
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--json", metavar="FILE")
+    args = p.parse_args(argv)
+    if not DUDE.exists():
+        raise SystemExit(f"needs {DUDE} (../shared/data/dude_fabp4)")
+    ks = sorted({int(x) for x in args.k.split(",")})
+    arms = [a for a in args.arms.split(",") if a]
+    for a in arms:
+        if a not in ARMS:
+            raise SystemExit(f"unknown arm {a}: one of {', '.join(ARMS)}")
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    chosen = sample(args.decoys, args.seed)
+    n_act = sum(1 for a, _ in chosen if a)
+    say(f"{n_act} actives, {len(chosen) - n_act} decoys (seed {args.seed}); "
+        f"ETKDG ensembles of {ks[-1]}")
+    raw, relaxed, fields, failed, t_gen = ensembles(chosen, ks[-1], args.threads)
+    counts = {f: sum(1 for v in fields.values() if v == f) for f in ("MMFF94", "UFF", "none")}
+    say(f"relaxed with MMFF94 {counts['MMFF94']}, UFF {counts['UFF']} (no MMFF94 "
+        f"parameters), not relaxed {counts['none']}; not embedded {len(failed)}; "
+        f"generation {t_gen['raw']:.0f} s unrelaxed, {t_gen['relaxed']:.0f} s relaxed")
+    active = {g.name for a, g in chosen if a}
+    record = {"script": "scripts/bench_conformers.py", "machine": machine(),
+              "versions": versions(), "date": time.strftime("%Y-%m-%d"),
+              "args": {**vars(args), "work": None},
+              "sample": {"actives": n_act, "decoys": len(chosen) - n_act, "seed": args.seed,
+                         "not_embedded": failed},
+              "force_field": counts, "generation_seconds": t_gen, "runs": {}}
+    for k in ks:
+        for arm in arms:
+            if arm.startswith("dude") and k != ks[0]:
+                continue            # one conformer, the record's: the same for every K
+            tag = f"{arm}" if arm.startswith("dude") else f"{arm}_k{k}"
+            lib = build(work / f"sub{args.decoys}_{args.seed}_{tag}.surf", arm, chosen, raw,
+                        relaxed, k, args.threads)
+            record["runs"][tag] = enrichment_run(tag, lib, lambda h: h.name in active,
+                                                 args.threads)
+            if args.json:
+                Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+                write_json(args.json, record)       # after every run: a partial record
+    say("\n== summary: ROC AUC / EF1 % / BEDROC20; surfalign - shape+colour AUC (95 %)")
+    for tag, r in record["runs"].items():
+        s = r["scores"]
+        d = r["auc_difference_95"]["rdShapeAlign shape+colour"]
+        say(f"{tag:22} " + "  ".join(
+            f"{name.split()[-1]} {s[name]['auc']:.3f}/{s[name]['ef1']:.1f}/"
+            f"{s[name]['bedroc20']:.3f}" for name in
+            ("surfalign similarity", "rdShapeAlign shape", "rdShapeAlign shape+colour")) +
+            f"  diff {d['difference']:+.3f} ({d['low']:+.3f}..{d['high']:+.3f})")
+    if args.json:
+        say(f"\nwritten: {args.json}")
+
+
+if __name__ == "__main__":
+    main()
