@@ -2,23 +2,31 @@
 DUD-E fabp4 enrichment, for surfalign and rdShapeAlign (shape, shape + colour), every
 tool given the same conformers in the same run.
 
-On all 57 actives and a seeded sample of --decoys decoy molecules (each molecule's first
-record, the one `surfalign prepare --conformers K` builds conformers from), the arms are:
+On every active molecule (47; 57 records) and a seeded sample of --decoys decoy molecules,
+each molecule's first record (the one `surfalign prepare --conformers K` builds
+conformers from), the arms are:
 
-  dude           the record's own coordinates (DUD-E's minimised conformer) and the
+  dude           the record's own coordinates (DUD-E's conformer) and the
                  file's partial charges, as `surfalign prepare` of the mol2 reads them
   dude_gasteiger the same coordinates, Gasteiger charges (what generated conformers get
                  unless they keep the file's)
   etkdg          K seeded ETKDGv3 conformers (surfalign.conformers.generate_conformers,
                  minimize=False), Gasteiger charges
-  etkdg_mmff     the same embedding relaxed with MMFF94 (UFF where MMFF94 has no
-                 parameters; counted), Gasteiger charges
+  etkdg_mmff     the same embedding relaxed by generate_conformers(minimize=True)
+                 (MMFF94s without its Coulomb term, as OMEGA relaxes; UFF where MMFF94
+                 has no parameters; counted; pruned again), Gasteiger charges
+  etkdg_mmff94   the same embedding relaxed with plain MMFF94, Coulomb term included
+                 (chem.minimize_conformers with variant MMFF94, coulomb on), Gasteiger
+                 charges; not pruned
+                 again after the relaxation (for K = 1 the same)
   etkdg_mmff_file  the relaxed conformers with the record's file charges (same atoms)
   etkdg_file     the unrelaxed conformers with the record's file charges
 
 For each K of --k (the first K conformers of each molecule's ensemble of max(--k)) the
 figures are ROC AUC, EF1 % and BEDROC(20) per tool, and surfalign's ROC AUC less
-rdShapeAlign's with a paired-bootstrap 95 % interval (bench_common.auc_difference).
+rdShapeAlign's with a paired-bootstrap 95 % interval (bench_common.auc_difference);
+then each arm against the unrelaxed ETKDG arm of the same K, per tool, paired by
+molecule (whether relaxing, or the file's charges, moves a tool's AUC).
 The query is the crystal ligand as DUD-E gives it (its file charges). Libraries are
 built in --work (default build/bench_conformers) and reused.
 
@@ -28,6 +36,7 @@ built in --work (default build/bench_conformers) and reused.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -35,16 +44,18 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_common import REPO, machine, versions  # noqa: E402
+from bench_common import REPO, auc_difference, machine, versions  # noqa: E402
 from bench_screen import ACTIVES, DECOYS, DUDE, enrichment_run, say  # noqa: E402
 
 import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
 from surfalign.files import write_json  # noqa: E402
-from surfalign.conformers import ConformerGroup, conformer_groups, generate_conformers  # noqa: E402
+from surfalign.conformers import (ConformerGroup, conformer_groups,  # noqa: E402
+                                  generate_conformers)
 from surfalign.library import LibraryWriter, library_options, prepare_groups  # noqa: E402
 
-ARMS = ("dude", "dude_gasteiger", "etkdg", "etkdg_mmff", "etkdg_mmff_file", "etkdg_file")
+ARMS = ("dude", "dude_gasteiger", "etkdg", "etkdg_mmff", "etkdg_mmff_file", "etkdg_file",
+        "etkdg_mmff94")
 
 
 def sample(n_decoys: int, seed: int) -> list:
@@ -77,7 +88,7 @@ def ensembles(chosen: list, k: int, threads: int) -> tuple:
             continue
         w = relaxed[g.name][0].warnings
         fields[g.name] = "UFF" if any("UFF" in x for x in w) else \
-            "none" if any("not relaxed" in x for x in w) else "MMFF94"
+            "none" if any("not relaxed" in x for x in w) else "MMFF"
     return raw, relaxed, fields, failed, t
 
 
@@ -91,13 +102,26 @@ def with_charges(molecules: list, charges) -> list:
     return out
 
 
+def mmff94(molecule):
+    """A conformer relaxed with plain MMFF94, its Coulomb term included."""
+    from rdkit import Chem
+    from surfalign.chem import Molecule, minimize_conformers
+    mol = Chem.Mol(molecule.mol)
+    minimize_conformers(mol, variant="MMFF94", coulomb=True)
+    out = Molecule.from_rdkit(mol, molecule.name, add_hs=False)
+    out.source, out.index = molecule.source, molecule.index
+    return out
+
+
 def arm_molecules(arm: str, g: ConformerGroup, raw: dict, relaxed: dict, k: int) -> list:
     import copy
     first = g.molecules[0]
     if arm == "dude":
-        return [first]
+        return [copy.copy(first)]
     if arm == "dude_gasteiger":
         return with_charges([copy.copy(first)], None)
+    if arm == "etkdg_mmff94":
+        return [mmff94(m) for m in raw[g.name][:k]]
     base = relaxed if "mmff" in arm else raw
     confs = [copy.copy(m) for m in base[g.name][:k]]
     return with_charges(confs, first.charges if arm.endswith("_file") else None)
@@ -117,8 +141,13 @@ def build(path: Path, arm: str, chosen: list, raw: dict, relaxed: dict, k: int,
     for _, g in chosen:
         if g.name not in raw:
             continue
-        groups.append(ConformerGroup(name=g.name, source=f"{arm}.sdf", index=g.index,
-                                     molecules=arm_molecules(arm, g, raw, relaxed, k)))
+        # (source, index) names a molecule in a screen: the arm and the DUD-E file
+        source = f"{arm}:{Path(g.source).name}"
+        molecules = arm_molecules(arm, g, raw, relaxed, k)
+        for m in molecules:
+            m.source = source
+        groups.append(ConformerGroup(name=g.name, source=source, index=g.index,
+                                     molecules=molecules))
     with LibraryWriter(str(tmp), fingerprint, opts, 0) as writer:
         for start in range(0, len(groups), 64):
             rows, errors = prepare_groups(groups[start:start + 64], 0, threads, opts)
@@ -152,15 +181,31 @@ def main(argv=None):
     n_act = sum(1 for a, _ in chosen if a)
     say(f"{n_act} actives, {len(chosen) - n_act} decoys (seed {args.seed}); "
         f"ETKDG ensembles of {ks[-1]}")
-    raw, relaxed, fields, failed, t_gen = ensembles(chosen, ks[-1], args.threads)
-    counts = {f: sum(1 for v in fields.values() if v == f) for f in ("MMFF94", "UFF", "none")}
-    say(f"relaxed with MMFF94 {counts['MMFF94']}, UFF {counts['UFF']} (no MMFF94 "
-        f"parameters), not relaxed {counts['none']}; not embedded {len(failed)}; "
-        f"generation {t_gen['raw']:.0f} s unrelaxed, {t_gen['relaxed']:.0f} s relaxed")
+
+    def path_of(arm, k):
+        tag = arm if arm.startswith("dude") else f"{arm}_k{k}"
+        return tag, work / f"sub{args.decoys}_{args.seed}_{tag}.surf"
+
+    # the ensembles are generated only when a library is still to be built
+    left_out = work / f"sub{args.decoys}_{args.seed}_not_embedded.json"
+    if left_out.exists() and all(path_of(a, k)[1].exists() for k in ks for a in arms):
+        raw = relaxed = fields = {}
+        failed, t_gen = json.loads(left_out.read_text()), {}
+        say("every library of this run exists: reused (the ensembles not generated again)")
+    else:
+        raw, relaxed, fields, failed, t_gen = ensembles(chosen, ks[-1], args.threads)
+        left_out.write_text(json.dumps(failed))
+    per_arm = {}                # tag -> {tool: {name: score}}: the paired comparisons
+    counts = {f: sum(1 for v in fields.values() if v == f) for f in ("MMFF", "UFF", "none")}
+    if t_gen:
+        say(f"relaxed with MMFF94(s) {counts['MMFF']}, UFF {counts['UFF']} (no MMFF94 "
+            f"parameters), not relaxed {counts['none']}; not embedded {len(failed)}; "
+            f"generation {t_gen['raw']:.0f} s unrelaxed, {t_gen['relaxed']:.0f} s relaxed")
     active = {g.name for a, g in chosen if a}
     record = {"script": "scripts/bench_conformers.py", "machine": machine(),
               "versions": versions(), "date": time.strftime("%Y-%m-%d"),
-              "args": {**vars(args), "work": None},
+              # where the files went is no part of how the figures were made
+              "args": {**vars(args), "work": None, "json": None},
               "sample": {"actives": n_act, "decoys": len(chosen) - n_act, "seed": args.seed,
                          "not_embedded": failed},
               "force_field": counts, "generation_seconds": t_gen, "runs": {}}
@@ -168,11 +213,15 @@ def main(argv=None):
         for arm in arms:
             if arm.startswith("dude") and k != ks[0]:
                 continue            # one conformer, the record's: the same for every K
-            tag = f"{arm}" if arm.startswith("dude") else f"{arm}_k{k}"
-            lib = build(work / f"sub{args.decoys}_{args.seed}_{tag}.surf", arm, chosen, raw,
-                        relaxed, k, args.threads)
+            tag, path = path_of(arm, k)
+            lib = build(path, arm, chosen, raw, relaxed, k, args.threads)
+            per_arm[tag] = {}
             record["runs"][tag] = enrichment_run(tag, lib, lambda h: h.name in active,
-                                                 args.threads)
+                                                 args.threads, scores_out=per_arm[tag])
+            got = record["runs"][tag]["n_actives"], record["runs"][tag]["n_molecules"]
+            if got != (n_act - len(failed), len(chosen) - len(failed)):
+                raise SystemExit(f"{tag}: scored {got[1]} molecules ({got[0]} actives) of "
+                                 f"{len(chosen) - len(failed)}: molecules mixed up")
             if args.json:
                 Path(args.json).parent.mkdir(parents=True, exist_ok=True)
                 write_json(args.json, record)       # after every run: a partial record
@@ -185,7 +234,35 @@ def main(argv=None):
             f"{s[name]['bedroc20']:.3f}" for name in
             ("surfalign similarity", "rdShapeAlign shape", "rdShapeAlign shape+colour")) +
             f"  diff {d['difference']:+.3f} ({d['low']:+.3f}..{d['high']:+.3f})")
+    # each tool against itself on the unrelaxed ETKDG conformers, paired by molecule:
+    # whether an arm's change is more than the sample of actives moves an AUC
+    say("\n== each arm less etkdg of the same K, per tool: ROC AUC difference (paired "
+        "bootstrap 95 %)")
+    record["paired_vs_etkdg"] = {}
+    for tag, scores in per_arm.items():
+        base = f"etkdg_k{tag.rsplit('_k', 1)[1]}" if "_k" in tag else f"etkdg_k{ks[0]}"
+        if tag == base or base not in per_arm:
+            continue
+        names = [n for n in scores["active"] if n in per_arm[base]["active"]]
+        labels = [scores["active"][n] for n in names]
+        line, out = [], {}
+        for tool in ("surfalign similarity", "rdShapeAlign shape",
+                     "rdShapeAlign shape+colour"):
+            d, low, high = auc_difference([scores[tool][n] for n in names],
+                                          [per_arm[base][tool][n] for n in names], labels)
+            # how the arm moves each molecule's score, actives and decoys apart
+            change = np.array([scores[tool][n] - per_arm[base][tool][n] for n in names])
+            is_active = np.array(labels, dtype=bool)
+            out[tool] = {"difference": d, "low": low, "high": high,
+                         "median_change_actives": float(np.median(change[is_active])),
+                         "median_change_decoys": float(np.median(change[~is_active]))}
+            line.append(f"{tool.split()[-1]} {d:+.3f} ({low:+.3f}..{high:+.3f}; median "
+                        f"score change a {out[tool]['median_change_actives']:+.3f} "
+                        f"d {out[tool]['median_change_decoys']:+.3f})")
+        record["paired_vs_etkdg"][f"{tag} - {base}"] = out
+        say(f"{tag + ' - ' + base:34} " + "\n    ".join(line))
     if args.json:
+        write_json(args.json, record)
         say(f"\nwritten: {args.json}")
 
 

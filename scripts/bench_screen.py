@@ -190,7 +190,11 @@ def figures(keys, scores: dict, active: dict) -> dict:
     return {"auc": roc_auc(s, a), "ef1": enrichment(s, a, 0.01), "bedroc20": bedroc(s, a, 20.0)}
 
 
-def enrichment_run(label: str, library: Path, active_of, threads: int) -> dict:
+def enrichment_run(label: str, library: Path, active_of, threads: int,
+                   scores_out: dict = None) -> dict:
+    """The enrichment figures of surfalign and rdShapeAlign on one library; scores_out,
+    when given, receives each tool's score of every molecule by (name, record index), and
+    whether it is active ("active")."""
     from rdkit import Chem
     say(f"\n== enrichment, {label}: {library.name}")
     result, sec = surfalign_scores(library, threads)
@@ -216,6 +220,13 @@ def enrichment_run(label: str, library: Path, active_of, threads: int) -> dict:
     say(f"{'':28} {'ROC AUC':>8} {'EF1%':>7} {'BEDROC20':>9}")
     for tool, f in out["scores"].items():
         say(f"{tool:28} {f['auc']:>8.3f} {f['ef1']:>7.2f} {f['bedroc20']:>9.3f}")
+    if scores_out is not None:
+        names = {(h.source, h.index): (h.name, h.index) for h in result.hits}
+        for tool, values in (("surfalign similarity", sim),
+                             ("rdShapeAlign shape", shape["shape"]),
+                             ("rdShapeAlign shape+colour", shape["color"]),
+                             ("active", active)):
+            scores_out[tool] = {names[k]: values.get(k, 0.0) for k in keys}
     # whether an AUC difference is more than the sample of actives moves it
     labels = [active[k] for k in keys]
     ours = [sim.get(k, 0.0) for k in keys]

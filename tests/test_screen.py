@@ -215,23 +215,28 @@ def test_generate_conformers_seeded_and_pruned():
 
 
 def _force_field_energies(conformers, uff=False):
-    """MMFF94 (or UFF) energy of each generated conformer, hydrogens included."""
+    """Energy of each generated conformer (hydrogens included) on the field
+    minimize=True relaxes on: MMFF94s without its Coulomb term, or UFF."""
     out = []
     for c in conformers:
         mol = Chem.Mol(c.mol)
-        ff = AllChem.UFFGetMoleculeForceField(mol) if uff else AllChem.MMFFGetMoleculeForceField(
-            mol, AllChem.MMFFGetMoleculeProperties(mol))
+        if uff:
+            ff = AllChem.UFFGetMoleculeForceField(mol)
+        else:
+            props = AllChem.MMFFGetMoleculeProperties(mol, mmffVariant="MMFF94s")
+            props.SetMMFFEleTerm(False)
+            ff = AllChem.MMFFGetMoleculeForceField(mol, props)
         out.append(ff.CalcEnergy())
     return np.array(out)
 
 
-def test_generated_conformers_are_force_field_relaxed():
-    """By default generated conformers are MMFF94-relaxed ETKDG conformers; with
-    minimize=False they are ETKDG's own geometry, the same embedding unrelaxed."""
+def test_generate_conformers_minimize_relaxes_the_etkdg_embedding():
+    """Generated conformers are ETKDG's own geometry (the embedding, unchanged); with
+    minimize=True the same embedding relaxed on MMFF94s, and seeded all the same."""
     from surfalign.chem import EMBED_SEED, embed_conformers
     molecule = surfalign.Molecule.from_rdkit(embedded("CC(=O)Nc1ccc(OCCCN)cc1", "amide"))
-    relaxed = generate_conformers(molecule, 3)
-    raw = generate_conformers(molecule, 3, minimize=False)
+    relaxed = generate_conformers(molecule, 3, minimize=True)
+    raw = generate_conformers(molecule, 3)
     assert relaxed and raw and not any(c.warnings for c in relaxed)
     molh = Chem.AddHs(Chem.Mol(molecule.mol), addCoords=True)
     ids, _ = embed_conformers(molh, 3, seed=EMBED_SEED, prune_rmsd=PRUNE_RMSD)
@@ -244,7 +249,7 @@ def test_generated_conformers_are_force_field_relaxed():
     assert e_relaxed[0] < e_raw[0] - 1.0
     assert e_relaxed.max() < e_raw.max()
     assert {len(c.elements) for c in relaxed} == {molecule.n_atoms}
-    again = generate_conformers(molecule, 3)
+    again = generate_conformers(molecule, 3, minimize=True)
     for x, y in zip(relaxed, again):
         np.testing.assert_array_equal(x.xyz, y.xyz)        # seeded: the same ensemble
 
@@ -254,50 +259,12 @@ def test_conformers_without_mmff_parameters_are_relaxed_with_uff_and_say_so():
     mol = embedded("OB(O)c1ccccc1CCO", "boronic")           # MMFF94 has no boron
     assert not rdForceFieldHelpers.MMFFHasAllMoleculeParams(mol)
     molecule = surfalign.Molecule.from_rdkit(mol)
-    relaxed = generate_conformers(molecule, 2)
-    raw = generate_conformers(molecule, 2, minimize=False)
+    relaxed = generate_conformers(molecule, 2, minimize=True)
+    raw = generate_conformers(molecule, 2)
     assert all("UFF" in " ".join(c.warnings) for c in relaxed)
     assert not any(c.warnings for c in raw)
-    assert _force_field_energies(relaxed, uff=True)[0] < _force_field_energies(raw, uff=True)[0]
-
-
-def test_library_records_whether_generated_conformers_were_relaxed(files, tmp_path):
-    """A library of generated conformers says whether they were relaxed, and a run that
-    generates them otherwise is refused instead of mixing the two in one file; a file
-    written before the attribute existed holds unrelaxed conformers."""
-    import h5py
-    surf = tmp_path / "k2.surf"
-    surfalign.prepare_library([str(files["library"])], str(surf), conformers=2, threads=2)
-    with Library(str(surf)) as lib:
-        assert lib.conformers == 2 and lib.minimize
-    with pytest.raises(LibraryError, match=r"\(force-field relaxed\).*\(not relaxed\)"):
-        surfalign.prepare_library([str(files["library"])], str(surf), conformers=2,
-                                  minimize=False)
-    with Library(str(files["surf"])) as lib:              # the records' own conformers
-        assert lib.conformers == 0 and not lib.minimize
-    with h5py.File(surf, "r+") as f:
-        del f.attrs["minimize"]
-    with Library(str(surf)) as lib:
-        assert not lib.minimize
-    counts = surfalign.prepare_library([str(files["library"])], str(surf), conformers=2,
-                                       minimize=False)
-    assert counts["skipped"] == 7 and counts["errors"] == 0
-
-
-def test_cli_prepare_no_minimize_is_kept_apart(files, tmp_path):
-    surf = tmp_path / "raw.surf"
-    proc = run_surfalign("prepare", files["library"], "-o", surf, "--conformers", "2",
-                         "--no-minimize", "--threads", "2")
-    assert proc.returncode == 0, proc.stderr
-    with Library(str(surf)) as lib:
-        assert lib.conformers == 2 and not lib.minimize
-    before = surf.read_bytes()
-    proc = run_surfalign("prepare", files["library"], "-o", surf, "--conformers", "2")
-    assert proc.returncode == 2
-    assert "continuing it" in proc.stderr           # the note, then the one-line error
-    assert_one_line(proc.stderr.strip().splitlines()[-1], "(not relaxed)",
-                    "(force-field relaxed)", "give --no-minimize", "--overwrite")
-    assert surf.read_bytes() == before
+    e_relaxed = _force_field_energies(relaxed, uff=True)
+    assert e_relaxed[0] < _force_field_energies(raw, uff=True)[0]
 
 
 # A DUD-E fabp4 decoy (ZINC55392567): a cage whose stereocentres no geometry satisfies;

@@ -757,25 +757,33 @@ def embed_conformers(molh: Chem.Mol, k: int, log: Optional[RDKitMessages] = None
 
 
 # Force-field relaxation of generated conformers: at most this many iterations per
-# conformer (RDKit's default); a drug-sized molecule converges well within it from an
-# ETKDG geometry, which is already close to a minimum.
+# conformer (RDKit's default): a relaxation of ETKDG's strain, not a search for the
+# nearest minimum (many drug-sized molecules are not fully converged by then).
 MINIMIZE_MAX_ITERS = 200
 
 
 def minimize_conformers(molh: Chem.Mol, threads: int = 1,
-                        max_iters: int = MINIMIZE_MAX_ITERS) -> str:
-    """Relaxes every conformer of a molecule with its hydrogens in place, with MMFF94
-    where it has parameters for every atom, else UFF, else not at all; returns which
-    ("MMFF94", "UFF" or "none"). ETKDG satisfies distance bounds and torsion
-    preferences but leaves bond angles, ring puckers and hydrogen positions a little
-    strained; the surface is built from every atom with its hydrogens, so those
-    reach the surface directly. Conformer generators for shape screens (OMEGA, and
-    the conformers DUD-E and ZINC ship) minimise the same way. threads: RDKit's
-    optimisation threads (the result is the same for any number)."""
+                        max_iters: int = MINIMIZE_MAX_ITERS, *, variant: str = "MMFF94s",
+                        coulomb: bool = False) -> str:
+    """Relaxes every conformer of a molecule with its hydrogens in place, with MMFF94s
+    (variant) where it has parameters for every atom, else UFF, else not at all;
+    returns which ("MMFF94s", "UFF" or "none"). ETKDG satisfies distance bounds and
+    torsion preferences but leaves bond angles, ring puckers and hydrogen positions a
+    little strained; the surface is built from every atom with its hydrogens, so those
+    reach the surface directly. Without the Coulomb term by default (coulomb=False), as
+    OMEGA's default field (MMFF94s without it) relaxes: in vacuum it folds polar and
+    charged groups onto each other (intramolecular hydrogen bonds and salt bridges a
+    solvent would break). UFF, as RDKit sets it up, has no Coulomb term. Used by
+    surfalign.conformers.generate_conformers(minimize=True), an experiment's option
+    (see there why it is not the default). threads: RDKit's optimisation threads (the
+    result is the same for any number)."""
     threads = max(1, int(threads))
     if AllChem.MMFFHasAllMoleculeParams(molh):
-        AllChem.MMFFOptimizeMoleculeConfs(molh, numThreads=threads, maxIters=max_iters)
-        return "MMFF94"
+        props = AllChem.MMFFGetMoleculeProperties(molh, mmffVariant=variant)
+        props.SetMMFFEleTerm(bool(coulomb))
+        field = AllChem.MMFFGetMoleculeForceField(molh, props)
+        AllChem.OptimizeMoleculeConfs(molh, field, numThreads=threads, maxIters=max_iters)
+        return variant
     if AllChem.UFFHasAllMoleculeParams(molh):
         AllChem.UFFOptimizeMoleculeConfs(molh, numThreads=threads, maxIters=max_iters)
         return "UFF"

@@ -7,14 +7,15 @@ molecule (as OMEGA writes them and ROCS reads them); a molecule is scored by its
 conformer.
 
 Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
-molecule always gives the same ensemble, relaxed with the MMFF94 force field (UFF for a
-molecule MMFF94 has no parameters for; chem.minimize_conformers says why; minimize=False
-keeps ETKDG's geometry), and RMSD pruning (heavy atoms, after optimal superposition):
-two conformers closer than PRUNE_RMSD are one, so a rigid molecule has fewer than K.
-Pruning runs in ETKDG and again after the relaxation, which can bring two conformers
-into one minimum. The conformers replace the record's own coordinates. One molecule's
-embedding is bounded in time (chem.EMBED_TIMEOUT): a molecule whose stereochemistry no
-geometry satisfies is reported as a bad record instead of being retried for hours.
+molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
+superposition): two conformers closer than PRUNE_RMSD are one, so a rigid molecule has
+fewer than K. The conformers replace the record's own coordinates and keep ETKDG's
+geometry: relaxing them with a force field (minimize=True, chem.minimize_conformers, as
+OMEGA relaxes its conformers) lowered surfalign's enrichment on DUD-E fabp4 instead of
+raising it (scripts/bench_conformers.py; README, "Benchmarks", screening), so it is an
+option for experiments, not the rule of `--conformers`. One molecule's embedding is
+bounded in time (chem.EMBED_TIMEOUT): a molecule whose stereochemistry no geometry
+satisfies is reported as a bad record instead of being retried for hours.
 
     from surfalign.conformers import conformer_groups, generate_conformers
     for group in conformer_groups(surfalign.read_molecules("library.sdf")):
@@ -35,8 +36,6 @@ from .chem import (EMBED_SEED, InputError, Molecule, RecordError, drop_added_hyd
 # pruneRmsThresh; 0.5 Å is the usual choice of conformer generators for shape screens:
 # closer conformers overlay to within the 2 Å spacing of the surface points anyway).
 PRUNE_RMSD = 0.5
-# Generated conformers are force-field relaxed unless asked otherwise (see the text above).
-MINIMIZE = True
 
 
 @dataclass
@@ -81,15 +80,16 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
 
 def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
                         prune_rmsd: float = PRUNE_RMSD, threads: int = 1,
-                        minimize: bool = MINIMIZE) -> List[Molecule]:
+                        minimize: bool = False) -> List[Molecule]:
     """Up to k conformers of a molecule read from an RDKit format (seeded ETKDGv3,
-    force-field relaxed unless minimize is False, RMSD-pruned, see the module's text),
-    each a Molecule with the record's name, source and index (and, when it had no
-    force-field parameters, a warning saying so). Hydrogens the molecule does not have are used for the geometry and
-    removed again. Raises InputError when the molecule has no bonds to embed (PQR,
-    XYZR) or ETKDG cannot embed it (within chem.EMBED_TIMEOUT seconds). threads: RDKit
-    embeds and relaxes the conformers on that many threads; they are the same for any
-    number."""
+    RMSD-pruned, see the module's text), each a Molecule with the record's name, source
+    and index. Hydrogens the molecule does not have are used for the geometry and
+    removed again. minimize: relax them with chem.minimize_conformers and prune again
+    (two can relax into one minimum); a molecule without MMFF94 parameters gets UFF,
+    or no relaxation, and a warning on each conformer saying so. Raises InputError when
+    the molecule has no bonds to embed (PQR, XYZR) or ETKDG cannot embed it (within
+    chem.EMBED_TIMEOUT seconds). threads: RDKit embeds (and relaxes) the conformers on
+    that many threads; they are the same for any number."""
     from rdkit import Chem
     if k < 1:
         raise ValueError(f"the number of conformers must be at least 1, got {k}")
@@ -112,9 +112,10 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     if minimize:
         with rdkit_messages():
             field = minimize_conformers(molh, threads)
-        if field != "MMFF94":
-            warnings = ("no MMFF94 parameters: conformers relaxed with UFF",) \
-                if field == "UFF" else ("no force-field parameters: conformers not relaxed",)
+        if field == "UFF":
+            warnings = ("no MMFF94 parameters: conformers relaxed with UFF",)
+        elif field == "none":
+            warnings = ("no force-field parameters: conformers not relaxed",)
         ids = _pruned(molh, ids, prune_rmsd)
     molh = drop_added_hydrogens(molh, n)
     out = []
@@ -144,15 +145,13 @@ def _pruned(molh, ids: List[int], threshold: float) -> List[int]:
     return kept
 
 
-def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1,
-             minimize: bool = MINIMIZE) -> List[Molecule]:
+def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecule]:
     """The conformers a molecule is scored by: its records' (k = 0) or k generated from
-    its first record (generate_conformers, on `threads` threads, relaxed unless
-    minimize is False)."""
+    its first record (generate_conformers, on `threads` threads)."""
     if k <= 0 or not group.molecules:
         return list(group.molecules)
-    return generate_conformers(group.molecules[0], k, threads=threads, minimize=minimize)
+    return generate_conformers(group.molecules[0], k, threads=threads)
 
 
-__all__ = ["MINIMIZE", "PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
+__all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
            "generate_conformers"]

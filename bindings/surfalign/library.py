@@ -14,11 +14,7 @@ row group still decodes whole columns.)
                          fingerprint (the preparation options' fingerprint, with the
                          engine's version: every row has it), options (JSON: the
                          preparation options), conformers (K of --conformers, 0: the
-                         records' own), minimize (1: the generated conformers were
-                         force-field relaxed, 0: ETKDG's geometry as it is, --no-minimize;
-                         0 when conformers is 0, and in files written before the
-                         attribute existed, which were not relaxed), created (UTC,
-                         ISO 8601)
+                         records' own), created (UTC, ISO 8601)
     /conformers/         one row per prepared conformer, molecules whole and in
                          input order (the conformers of one molecule are consecutive):
       name               str     molecule name
@@ -43,8 +39,7 @@ Rows past `committed` (a run killed while writing a chunk) are ignored and dropp
 the next run that appends, which then continues after the last committed molecule: a
 record whose (source, index) is in the file, as a conformer or an error, is not prepared
 again. The file format version is checked on opening; another version is refused with
-a clear error, as is a fingerprint other than the one a run prepares with, and
-conformers generated otherwise (another K, relaxed or not) than a run generates.
+a clear error, as is a fingerprint other than the one a run prepares with.
 """
 
 from __future__ import annotations
@@ -58,7 +53,6 @@ from typing import Iterator, List, Optional
 import numpy as np
 
 from .chem import DEFAULT_MAX_ATOMS, too_many_atoms
-from .conformers import MINIMIZE
 
 FORMAT = "surfalign-library"
 FORMAT_VERSION = 1
@@ -199,12 +193,6 @@ class Library:
         return int(self._file.attrs.get("conformers", 0))
 
     @property
-    def minimize(self) -> bool:
-        """Whether the generated conformers were force-field relaxed (False for a library
-        of the records' own conformers)."""
-        return bool(self._file.attrs.get("minimize", 0)) and self.conformers > 0
-
-    @property
     def surfalign_version(self) -> str:
         return str(self._file.attrs.get("surfalign_version", ""))
 
@@ -318,13 +306,11 @@ class LibraryWriter(Library):
     `append` writes whole molecules and then the committed counts, and flushes: what
     was appended before an interruption stays."""
 
-    def __init__(self, path: str, fingerprint: str, options: dict, conformers: int = 0,
-                 minimize: bool = MINIMIZE):
+    def __init__(self, path: str, fingerprint: str, options: dict, conformers: int = 0):
         h5py = _h5py()
         self.path = os.fspath(path)
-        minimize = bool(minimize) and conformers > 0
         if not os.path.exists(self.path):
-            _create(h5py, self.path, fingerprint, options, conformers, minimize)
+            _create(h5py, self.path, fingerprint, options, conformers)
         super().__init__(self.path, "r+")
         stored = self.fingerprint
         if stored != fingerprint:
@@ -333,17 +319,13 @@ class LibraryWriter(Library):
                 f"{self.path} was prepared with other options or another surfalign "
                 f"({stored}); this run prepares with ({fingerprint}): give "
                 "the same options, a new file, or --overwrite")
-        if self.conformers != conformers or self.minimize != minimize:
-            stored, relaxed = self.conformers, self.minimize
+        if self.conformers != conformers:
+            stored = self.conformers
             self.close()
-            if stored != conformers:
-                fix = "give the same --conformers"
-            else:
-                fix = "leave out --no-minimize" if relaxed else "give --no-minimize"
             raise LibraryError(
-                f"{self.path} holds {_conformer_words(stored, relaxed)}; this run asks "
-                f"for {_conformer_words(conformers, minimize)}: {fix}, a new file, or "
-                "--overwrite")
+                f"{self.path} holds {_conformer_words(stored)}; this run asks for "
+                f"{_conformer_words(conformers)}: give the same --conformers, a new "
+                "file, or --overwrite")
         self._truncate()
 
     def _truncate(self) -> None:
@@ -389,15 +371,11 @@ class LibraryWriter(Library):
         self._file.flush()
 
 
-def _conformer_words(k: int, minimize: bool) -> str:
-    if k <= 0:
-        return "the records' own conformers"
-    how = "force-field relaxed" if minimize else "not relaxed"
-    return f"{k} generated conformers per molecule ({how})"
+def _conformer_words(k: int) -> str:
+    return "the records' own conformers" if k <= 0 else f"{k} generated conformers per molecule"
 
 
-def _create(h5py, path: str, fingerprint: str, options: dict, conformers: int,
-            minimize: bool) -> None:
+def _create(h5py, path: str, fingerprint: str, options: dict, conformers: int) -> None:
     """A new, empty library (under a temporary name, renamed into place: a file at
     `path` is always a whole library)."""
     from .files import atomic_path
@@ -409,7 +387,6 @@ def _create(h5py, path: str, fingerprint: str, options: dict, conformers: int,
             f.attrs["fingerprint"] = fingerprint
             f.attrs["options"] = json.dumps(options, sort_keys=True)
             f.attrs["conformers"] = int(conformers)
-            f.attrs["minimize"] = int(bool(minimize) and conformers > 0)
             f.attrs["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(
                 timespec="seconds")
             text = _str_dtype(h5py)
@@ -457,11 +434,9 @@ def _molblock(molecule) -> str:
         return Chem.MolToMolBlock(molecule.mol, kekulize=False)
 
 
-def prepare_groups(groups, conformers: int, threads: int, options: dict,
-                   minimize: bool = MINIMIZE) -> tuple:
+def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tuple:
     """Prepares whole molecules (ConformerGroup list): their records' conformers, or
-    `conformers` generated from each (force-field relaxed unless minimize is False).
-    Returns (LibraryRow list, RecordError list)."""
+    `conformers` generated from each. Returns (LibraryRow list, RecordError list)."""
     from . import _engine
     from .align import prepare_many
     from .chem import InputError, RecordError, one_line, rdkit_messages
@@ -472,7 +447,7 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict,
         errors.extend(group.errors)
         try:
             with rdkit_messages():
-                members = ensemble(group, conformers, embed_threads, minimize)
+                members = ensemble(group, conformers, embed_threads)
         except (InputError, ValueError, RuntimeError) as e:
             errors.append(RecordError.of(e, group.source, group.index, group.name))
             continue
@@ -509,16 +484,14 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict,
     return rows, errors
 
 
-def prepare_library(inputs, output: str, *, conformers: int = 0, minimize: bool = MINIMIZE,
-                    threads: int = 0, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
-                    embed: bool = False,
+def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
+                    chunk: int = DEFAULT_CHUNK, add_hs: bool = True, embed: bool = False,
                     max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, on_error=None,
                     progress=None,
                     **options) -> dict:
     """Prepares every molecule of `inputs` (molecule files, also .gz) into the library
     `output` (.surf), appending to it if it exists (a resumed run: records it holds are
-    skipped). conformers: K generated per molecule (0: the records' own), force-field
-    relaxed unless minimize is False (surfalign.conformers). Writes and flushes a chunk of `chunk` molecules at a time. on_error(err)
+    skipped). Writes and flushes a chunk of `chunk` molecules at a time. on_error(err)
     is called per RecordError; progress(records done, records in all or None). Returns
     counts: molecules, conformers, errors, skipped (records already in the file)."""
     from . import _engine
@@ -534,7 +507,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, minimize: bool 
     totals = [count_records(p) for p in inputs] if progress else [None]
     total = None if None in totals else sum(totals)
     done_records = 0
-    with LibraryWriter(output, fingerprint, opts, conformers, minimize) as writer:
+    with LibraryWriter(output, fingerprint, opts, conformers) as writer:
         done = writer.done()
         for path in inputs:
             source = os.fspath(path)
@@ -544,7 +517,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, minimize: bool 
 
             def flush():
                 nonlocal done_records
-                rows, errors = prepare_groups(batch, conformers, threads, opts, minimize)
+                rows, errors = prepare_groups(batch, conformers, threads, opts)
                 writer.append(rows, [e for e in errors if e.index is not None])
                 for e in errors:
                     counts["errors"] += 1

@@ -35,7 +35,7 @@ from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    _parse_with_fallback, one_line, rdkit_messages, read_molecules,
                    too_many_atoms)
 from .library import DEFAULT_CHUNK
-from .conformers import MINIMIZE, ConformerGroup, conformer_groups, ensemble
+from .conformers import ConformerGroup, conformer_groups, ensemble
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -144,7 +144,6 @@ class _Settings:
     prepare: dict               # preparation options
     matching: dict              # the engine's matching options
     conformers: int             # K generated per library molecule; 0: the records'
-    minimize: bool              # generated conformers force-field relaxed
     threads: int
     top: int                    # poses kept per chunk (the best overall are among them)
     query_name: str
@@ -234,8 +233,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             continue
         try:           # the group's read errors were said when it was read
             with rdkit_messages():
-                conformers = ensemble(item.group, settings.conformers, threads,
-                                      settings.minimize)
+                conformers = ensemble(item.group, settings.conformers, threads)
         except (InputError, ValueError, RuntimeError) as e:
             errors.append(RecordError.of(e, item.source, item.index, item.name))
             hit.error = one_line(e)
@@ -353,12 +351,11 @@ def _pose_block(result: dict, query, maker, settings: _Settings) -> str:
 # --------------------------------------------------------------------------- the query
 
 def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
-                     embed: bool = False, minimize: bool = MINIMIZE) -> tuple:
+                     embed: bool = False) -> tuple:
     """(name, [Molecule or PreparedMolecule, ...]) of a query: a file (its first
     molecule: its first record and the records after it with the same name), a
     Molecule, an RDKit Mol (every conformer), a PreparedMolecule or a list of these.
-    conformers > 0: that many generated from the first (surfalign.conformers; relaxed
-    unless minimize is False)."""
+    conformers > 0: that many generated from the first (surfalign.conformers)."""
     from .align import PreparedMolecule
     if isinstance(query, (str, os.PathLike)):
         groups = conformer_groups(read_molecules(query, add_hs=add_hs, embed=embed))
@@ -385,7 +382,7 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
         if isinstance(first, PreparedMolecule):
             first = first.molecule
         molecules = ensemble(ConformerGroup(name, first.source, first.index, [first]),
-                             conformers, minimize=minimize)
+                             conformers)
     return name, molecules
 
 
@@ -514,7 +511,7 @@ class Screen:
     both; the command line streams its outputs between them."""
 
     def __init__(self, query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
-                 query_conformers: int = 0, minimize: bool = MINIMIZE, threads: int = 0,
+                 query_conformers: int = 0, threads: int = 0,
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, **options):
         from .align import _check_options, _engine_options, _split_options, prepare_many
@@ -547,8 +544,7 @@ class Screen:
                              "its conformers (surfalign prepare --conformers K)")
         self.parameters = parameters or _check_options(prep)
         self.query_name, molecules = query_conformers_of(query, query_conformers,
-                                                         add_hs=add_hs, embed=embed,
-                                                         minimize=minimize)
+                                                         add_hs=add_hs, embed=embed)
         with rdkit_messages():
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
@@ -564,8 +560,7 @@ class Screen:
                                      f"are ({fingerprint}): prepare the library again")
         self.settings = _Settings(
             key=uuid.uuid4().hex, prepare=prep, matching=_engine_options(matching, 1),
-            conformers=conformers, minimize=bool(minimize), threads=threads, top=top,
-            query_name=self.query_name,
+            conformers=conformers, threads=threads, top=top, query_name=self.query_name,
             parameters=self.parameters)
         self.top = top
         self.scheduler = scheduler
@@ -658,8 +653,7 @@ def query_conformers_of(query, conformers: int, **reading) -> tuple:
 
 
 def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
-           query_conformers: int = 0, minimize: bool = MINIMIZE, threads: int = 0,
-           scheduler=None,
+           query_conformers: int = 0, threads: int = 0, scheduler=None,
            chunk: int = DEFAULT_CHUNK, progress: Optional[Callable] = None,
            **options) -> ScreenResult:
     """Every molecule of `library` aligned onto `query` and ranked by similarity (by
@@ -671,8 +665,7 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     files (.sdf .mol2 .smi ..., also .gz), prepared libraries (.surf, `surfalign
     prepare`), or a list of Molecule / RDKit Mol. top: the best poses kept
     (Hit.pose, Hit.mol()). conformers: K generated per library molecule (0: its
-    records); query_conformers: K generated for the query (0: as given); minimize:
-    whether generated conformers are force-field relaxed (surfalign.conformers). threads: cores
+    records); query_conformers: K generated for the query (0: as given). threads: cores
     (0: all; on a cluster, per task). scheduler: a Dask scheduler address
     ('tcp://host:8786') or a distributed.Client, to run the chunks as tasks there.
     progress(done, total): called after each chunk (total None when unknown).
@@ -680,8 +673,8 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     surfalign.align takes them; a .surf library's own preparation options are used.
     Returns a ScreenResult; bad records are in its errors and the rest ranked."""
     run = Screen(query, library, top=top, conformers=conformers,
-                 query_conformers=query_conformers, minimize=minimize, threads=threads,
-                 scheduler=scheduler, chunk=chunk, **options)
+                 query_conformers=query_conformers, threads=threads, scheduler=scheduler,
+                 chunk=chunk, **options)
     total = count_molecules(library) if progress else None
     done = 0
     for result in run.run():

@@ -63,17 +63,6 @@ def add_threads_option(parser: argparse.ArgumentParser) -> None:
                              "core); the output is the same for any N")
 
 
-def add_minimize_option(parser: argparse.ArgumentParser) -> None:
-    """--no-minimize: keep generated conformers as ETKDG builds them (the default, from
-    surfalign.conformers.MINIMIZE, relaxes them with MMFF94)."""
-    from ..conformers import MINIMIZE
-    parser.add_argument("--no-minimize", dest="minimize", action="store_false",
-                        default=MINIMIZE,
-                        help="keep generated conformers as ETKDG builds them (default: "
-                             "relaxed with the MMFF94 force field, UFF where MMFF94 has no "
-                             "parameters, as conformer generators for shape screens do)")
-
-
 def api_default(function, name: str):
     """The default of a parameter of the Python API: the one place a command line
     default comes from, so `surfalign.align(...)` and `surfalign align` agree."""

@@ -7,10 +7,9 @@ import os
 
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, Library, LibraryError, is_library,
                        prepare_library)
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_minimize_option,
-                      add_reading_options, add_spacing_option, add_surface_options,
-                      add_threads_option, check_outputs, check_preparation_options,
-                      positive_int, whole_number)
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
+                      add_spacing_option, add_surface_options, add_threads_option, check_outputs,
+                      check_preparation_options, positive_int, whole_number)
 
 DESCRIPTION = f"""\
 Prepares every molecule of the LIBRARY files once (SES mesh, uniform surface points and
@@ -20,8 +19,7 @@ mol block, name, source file, record index and conformer number, and the prepara
 options' fingerprint. `surfalign screen QUERY LIB.surf` then only aligns.
 
 Consecutive records with the same name are conformers of one molecule; --conformers K
-replaces them by K seeded ETKDG conformers of the first, relaxed with the MMFF94 force
-field (--no-minimize keeps ETKDG's geometry) and RMSD-pruned. The file is
+replaces them by K seeded ETKDG conformers (RMSD-pruned) of the first. The file is
 written a chunk of molecules at a time and flushed: an interrupted run (Ctrl-C, a
 crash) loses nothing already written, and running the same command again continues
 where it stopped (records the file holds are skipped). A record that cannot be read or
@@ -33,8 +31,8 @@ example:
   surfalign prepare actives.mol2.gz decoys.mol2.gz -o dude.surf --threads 2
   surfalign prepare library.smi -o library.surf --conformers 10
 
-LIB.surf that exists is continued (with the same options, --conformers and
---no-minimize, else the run stops before any work); --overwrite starts it afresh.
+LIB.surf that exists is continued (with the same options and --conformers, else the
+run stops before any work); --overwrite starts it afresh.
 
 exit status: 0 every record prepared; 1 some records failed (the others are stored);
 2 usage error, an output that cannot be written, or no readable record.
@@ -55,7 +53,6 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="generate K conformers per molecule (seeded ETKDG, RMSD-pruned; "
                         "default 0: the records' own, consecutive records with one name "
                         "being conformers of one molecule)")
-    add_minimize_option(p)
     p.add_argument("--chunk", type=positive_int, default=DEFAULT_CHUNK, metavar="N",
                    help=f"molecules prepared and written at a time (default {DEFAULT_CHUNK})")
     add_spacing_option(p)
@@ -99,8 +96,7 @@ def run(args) -> int:
 
     try:
         counts = prepare_library(
-            args.inputs, args.out, conformers=args.conformers, minimize=args.minimize,
-            threads=args.threads,
+            args.inputs, args.out, conformers=args.conformers, threads=args.threads,
             chunk=args.chunk, add_hs=args.add_hs, embed=args.embed,
             max_atoms=args.max_atoms, on_error=on_error,
             progress=progress if reporter.show_progress else None, **prep)

@@ -14,7 +14,7 @@ from ..files import AtomicFile
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      add_minimize_option, add_reading_options, add_spacing_option, add_surface_options, check_outputs,
+                      add_reading_options, add_spacing_option, add_surface_options, check_outputs,
                       check_preparation_options, one_line, positive_int, whole_number)
 from .align import add_matching_options, engine_options
 
@@ -84,11 +84,10 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help=f"poses written to HITS.sdf (default {DEFAULT_TOP})")
     p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
                    help="generate K conformers per library molecule (seeded ETKDG, "
-                        "MMFF94-relaxed, RMSD-pruned; default 0: the records' own)")
+                        "RMSD-pruned; default 0: the records' own)")
     p.add_argument("--query-conformers", type=whole_number(0), default=0, metavar="K",
                    help="generate K conformers of the query (default 0: the query "
                         "file's own records of its first molecule)")
-    add_minimize_option(p)
     p.add_argument("--threads", type=whole_number(0), default=0, metavar="W",
                    help="cores used at once (default 0: every core; with --scheduler, "
                         "per task, default 1); the ranking is the same for any W")
@@ -180,8 +179,7 @@ def run(args) -> int:
                              "'surfalign[cluster]' (or 'dask[distributed]')") from None
     try:
         screen = Screen(args.query, args.library, top=args.top, conformers=args.conformers,
-                        query_conformers=args.query_conformers, minimize=args.minimize,
-                        threads=args.threads,
+                        query_conformers=args.query_conformers, threads=args.threads,
                         scheduler=scheduler, chunk=args.chunk, add_hs=args.add_hs,
                         embed=args.embed, max_atoms=args.max_atoms, **prep,
                         **engine_options(args))
