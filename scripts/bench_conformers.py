@@ -208,7 +208,9 @@ def main(argv=None):
               "args": {**vars(args), "work": None, "json": None},
               "sample": {"actives": n_act, "decoys": len(chosen) - n_act, "seed": args.seed,
                          "not_embedded": failed},
-              "force_field": counts, "generation_seconds": t_gen, "runs": {}}
+              # None when the libraries were reused (not generated in this run)
+              "force_field": counts if t_gen else None,
+              "generation_seconds": t_gen or None, "runs": {}}
     for k in ks:
         for arm in arms:
             if arm.startswith("dude") and k != ks[0]:
