@@ -221,7 +221,8 @@ def main(argv=None):
             record["runs"][tag] = enrichment_run(tag, lib, lambda h: h.name in active,
                                                  args.threads, scores_out=per_arm[tag])
             got = record["runs"][tag]["n_actives"], record["runs"][tag]["n_molecules"]
-            if got != (n_act - len(failed), len(chosen) - len(failed)):
+            failed_actives = sum(1 for name in failed if name in active)
+            if got != (n_act - failed_actives, len(chosen) - len(failed)):
                 raise SystemExit(f"{tag}: scored {got[1]} molecules ({got[0]} actives) of "
                                  f"{len(chosen) - len(failed)}: molecules mixed up")
             if args.json:
