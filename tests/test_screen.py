@@ -214,6 +214,59 @@ def test_generate_conformers_seeded_and_pruned():
     assert all(c.name == "hexyl" and c.embedded for c in a)
 
 
+def _force_field_energies(conformers, uff=False):
+    """Energy of each generated conformer (hydrogens included) on the field
+    minimize=True relaxes on: MMFF94s without its Coulomb term, or UFF."""
+    out = []
+    for c in conformers:
+        mol = Chem.Mol(c.mol)
+        if uff:
+            ff = AllChem.UFFGetMoleculeForceField(mol)
+        else:
+            props = AllChem.MMFFGetMoleculeProperties(mol, mmffVariant="MMFF94s")
+            props.SetMMFFEleTerm(False)
+            ff = AllChem.MMFFGetMoleculeForceField(mol, props)
+        out.append(ff.CalcEnergy())
+    return np.array(out)
+
+
+def test_generate_conformers_minimize_relaxes_the_etkdg_embedding():
+    """Generated conformers are ETKDG's own geometry (the embedding, unchanged); with
+    minimize=True the same embedding relaxed on MMFF94s, and seeded all the same."""
+    from surfalign.chem import EMBED_SEED, embed_conformers
+    molecule = surfalign.Molecule.from_rdkit(embedded("CC(=O)Nc1ccc(OCCCN)cc1", "amide"))
+    relaxed = generate_conformers(molecule, 3, minimize=True)
+    raw = generate_conformers(molecule, 3)
+    assert relaxed and raw and not any(c.warnings for c in relaxed)
+    molh = Chem.AddHs(Chem.Mol(molecule.mol), addCoords=True)
+    ids, _ = embed_conformers(molh, 3, seed=EMBED_SEED, prune_rmsd=PRUNE_RMSD)
+    assert len(ids) == len(raw)
+    for cid, c in zip(ids, raw):
+        np.testing.assert_allclose(c.xyz, molh.GetConformer(cid).GetPositions(), atol=1e-4)
+    # each relaxed conformer sits lower on the force field than the embedding it came
+    # from (the first of each is the same embedding: pruning keeps the first)
+    e_relaxed, e_raw = _force_field_energies(relaxed), _force_field_energies(raw)
+    assert e_relaxed[0] < e_raw[0] - 1.0
+    assert e_relaxed.max() < e_raw.max()
+    assert {len(c.elements) for c in relaxed} == {molecule.n_atoms}
+    again = generate_conformers(molecule, 3, minimize=True)
+    for x, y in zip(relaxed, again):
+        np.testing.assert_array_equal(x.xyz, y.xyz)        # seeded: the same ensemble
+
+
+def test_conformers_without_mmff_parameters_are_relaxed_with_uff_and_say_so():
+    from rdkit.Chem import rdForceFieldHelpers
+    mol = embedded("OB(O)c1ccccc1CCO", "boronic")           # MMFF94 has no boron
+    assert not rdForceFieldHelpers.MMFFHasAllMoleculeParams(mol)
+    molecule = surfalign.Molecule.from_rdkit(mol)
+    relaxed = generate_conformers(molecule, 2, minimize=True)
+    raw = generate_conformers(molecule, 2)
+    assert all("UFF" in " ".join(c.warnings) for c in relaxed)
+    assert not any(c.warnings for c in raw)
+    e_relaxed = _force_field_energies(relaxed, uff=True)
+    assert e_relaxed[0] < _force_field_energies(raw, uff=True)[0]
+
+
 # A DUD-E fabp4 decoy (ZINC55392567): a cage whose stereocentres no geometry satisfies;
 # ETKDG retried it for hours and `surfalign prepare --conformers 10` of the set never
 # finished.
