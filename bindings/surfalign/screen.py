@@ -630,8 +630,7 @@ class Screen:
 
     def result(self) -> ScreenResult:
         """The hits ranked by similarity, or tversky (rank_by_tversky; ties: library
-        order); failed molecules last,
-        without a rank."""
+        order); failed molecules last, without a rank."""
         scored = sorted((h for h in self.hits if h.n_conformers or not h.error),
                         key=Hit.sort_key)
         failed = sorted((h for h in self.hits if not (h.n_conformers or not h.error)),

@@ -5,7 +5,15 @@
 // differently: the results do not depend on the machine, to the bit.
 #pragma once
 
+// Where the clones (and a kernel chosen by the CPU, as volume.cpp's sums) are built: GCC
+// on x86-64 Linux, whose loader picks a clone (glibc ifunc). One condition for all.
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__)
+#define SURFALIGN_CLONES 1
+#else
+#define SURFALIGN_CLONES 0
+#endif
+
+#if SURFALIGN_CLONES
 #define SURFALIGN_WIDE __attribute__((target_clones("avx2", "default")))
 #else
 #define SURFALIGN_WIDE
@@ -13,7 +21,7 @@
 
 // The same for the bit counts of the start cliques' search, where the CPU has POPCNT
 // (any x86-64 of the last fifteen years): GCC makes the branch-free count one instruction.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__) && !defined(__POPCNT__)
+#if SURFALIGN_CLONES && !defined(__POPCNT__)
 #define SURFALIGN_POPCNT __attribute__((target_clones("popcnt", "default")))
 #else
 #define SURFALIGN_POPCNT

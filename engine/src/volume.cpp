@@ -7,6 +7,8 @@
 // than what a first-order overlap resolves, and the descriptor need not carry them.
 #include "volume.hpp"
 
+#include "simd.hpp"
+
 #include <Eigen/Geometry>
 
 #include <algorithm>
@@ -132,11 +134,10 @@ double pair_sum_generic(const Centres& a, const std::vector<Eigen::Vector3d>& x,
   return pair_sum_lanes<4>(a, x, T, c, grad);
 }
 
-// On x86-64 with AVX2, eight lanes in one register instead of four, chosen when the
-// library loads (the build stays portable). Only "avx2", not "fma": a fused
+// On x86-64 with AVX2, eight lanes in one register instead of four, chosen by the CPU
+// at the first sum (the build stays portable; where simd.hpp builds clones). Only "avx2", not "fma": a fused
 // multiply-add would round differently, and the sums must not depend on the machine.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define SURFALIGN_AVX2_SUMS 1
+#if SURFALIGN_CLONES
 __attribute__((target("avx2"))) double pair_sum_avx2(const Centres& a, const std::vector<Eigen::Vector3d>& x,
                                                      const Rigid* T, const Eigen::Vector3d& c,
                                                      Eigen::Matrix<double, 6, 1>* grad) {
@@ -150,7 +151,7 @@ bool has_avx2() {
 
 double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& x, const Rigid* T, const Eigen::Vector3d& c,
                 Eigen::Matrix<double, 6, 1>* grad, SumKernel kernel = SumKernel::best) {
-#ifdef SURFALIGN_AVX2_SUMS
+#if SURFALIGN_CLONES
   if (kernel == SumKernel::best && has_avx2()) return pair_sum_avx2(a, x, T, c, grad);
 #endif
   return pair_sum_generic(a, x, T, c, grad);
@@ -177,7 +178,6 @@ double tversky(double o, double probe, double ref, double beta) {
 }
 
 }  // namespace
-
 
 GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurface& surface) {
   GaussianMolecule g;
