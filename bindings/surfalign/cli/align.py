@@ -391,9 +391,10 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
     (RDKit's perception, then the engine on one core) and aligned by one of `threads`
     workers. The perception holds the GIL, the engine releases it, so one worker's
     perception runs while the others' engine work does. A window of prepare_batch
-    tasks (4 per worker) is kept in flight, with no barrier between batches (a worker never waits for the
-    slowest probe of a batch), and the results are yielded in input order, so the
-    output is that of one thread and only the window's surfaces are held at once."""
+    tasks (4 per worker) is kept in flight, with no barrier between batches (a worker
+    never waits for the slowest probe of a batch), and the results are yielded in input
+    order, so the output is that of one thread and only the window's surfaces are held
+    at once."""
     from concurrent.futures import ThreadPoolExecutor
     from .. import _engine
     n = _engine.thread_count(threads)
