@@ -253,11 +253,7 @@ int cmd_align(const std::vector<std::string>& argv) {
   }
   if (options.top_k < 1) throw UsageError("--top: must be at least 1");
   check_options(options);
-  const bool overwrite = args.flag("--overwrite");
-  need_file_name(args, "--out-dir");
-  check_distinct({args.text("--json"), args.text("--descriptors"), args.text("--out-dir")});
-  check_output(args.text("--json"), overwrite);
-  check_output(args.text("--descriptors"), overwrite);
+  const bool overwrite = check_run_outputs(args, {"--json", "--descriptors"}, "--out-dir");
 
   // The reference: any failure is a usage error (nothing can be aligned onto it).
   const std::string& reference_path = args.positional()[0];

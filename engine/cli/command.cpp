@@ -59,6 +59,18 @@ void check_distinct(const std::vector<std::optional<std::string>>& outputs) {
   }
 }
 
+bool check_run_outputs(const Args& args, const std::vector<std::string>& files,
+                       const std::string& per_molecule) {
+  const bool overwrite = args.flag("--overwrite");
+  need_file_name(args, per_molecule);
+  std::vector<std::optional<std::string>> paths;
+  for (const auto& flag : files) paths.push_back(args.text(flag));
+  paths.push_back(args.text(per_molecule));
+  check_distinct(paths);
+  for (const auto& flag : files) check_output(args.text(flag), overwrite);
+  return overwrite;
+}
+
 // The JSON file (or standard output for "-"); false when it cannot be written.
 bool write_json(const Json& doc, const std::string& path) {
   if (path == "-") {

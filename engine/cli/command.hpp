@@ -206,6 +206,12 @@ inline void need_file_name(const Args& args, const std::string& flag) {
 // Two outputs of one run (the options' values: files or directories) may not name one
 // path, as the second written would replace the first: a UsageError before any work.
 void check_distinct(const std::vector<std::optional<std::string>>& outputs);
+// The output options of a run, by the rule above, before any work: `files` (each one
+// file, "-" allowed: the JSON, the descriptors) are checked, `per_molecule` (a file or
+// directory of one file per molecule, checked once the molecules are read: the planned
+// paths) may not be "-", and no two name one path. Returns --overwrite.
+bool check_run_outputs(const Args& args, const std::vector<std::string>& files,
+                       const std::string& per_molecule);
 // The JSON file (or standard output for "-"); false when it cannot be written.
 bool write_json(const Json& doc, const std::string& path);
 // Writes the record of a surface/points run and returns the exit status.

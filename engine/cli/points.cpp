@@ -81,10 +81,7 @@ int cmd_points(const std::vector<std::string>& argv) {
   surfalign::PrepareOptions options = prepare_options(args);
   options.keep_surface = false;
 
-  const bool overwrite = args.flag("--overwrite");
-  need_file_name(args, "--csv");
-  check_distinct({args.text("--json"), args.text("--csv")});
-  check_output(args.text("--json"), overwrite);
+  const bool overwrite = check_run_outputs(args, {"--json"}, "--csv");
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
   OutputFiles csv(args.text("--csv"), args.positional().size(), ".csv");

@@ -71,10 +71,7 @@ int cmd_surface(const std::vector<std::string>& argv) {
   usage_if_no_input(args, "surface");
   auto options = surface_options(args);
   const int threads = threads_option(args);
-  const bool overwrite = args.flag("--overwrite");
-  need_file_name(args, "--ply");
-  check_distinct({args.text("--json"), args.text("--ply")});
-  check_output(args.text("--json"), overwrite);
+  const bool overwrite = check_run_outputs(args, {"--json"}, "--ply");
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
   OutputFiles ply(args.text("--ply"), args.positional().size(), ".ply");
