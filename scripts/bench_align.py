@@ -550,13 +550,18 @@ class SurfalignTool:
                 t_prepare + t_align, t_align)
 
 
+def shape_align(ref, probe, colors) -> float:
+    """Aligns probe (in place) onto ref with rdShapeAlign as every set runs it (shape:
+    opt_param 1.0; shape + colour: 0.5); its score: shape, or (shape + colour) / 2."""
+    shape, color = rdShapeAlign.AlignMol(ref, probe, useColors=colors,
+                                         opt_param=0.5 if colors else 1.0)
+    return 0.5 * (shape + color) if colors else shape
+
+
 def run_shape(case, moved, colors):
     probe = Chem.Mol(moved)
     t0 = time.perf_counter()
-    if colors:
-        rdShapeAlign.AlignMol(case.ref, probe, useColors=True, opt_param=0.5)
-    else:
-        rdShapeAlign.AlignMol(case.ref, probe, useColors=False, opt_param=1.0)
+    shape_align(case.ref, probe, colors)
     t = time.perf_counter() - t0
     return probe, t, t
 
@@ -572,6 +577,16 @@ def run_o3a(case, moved):
     return probe, t, t
 
 
+def probe_pose(case, seed):
+    """The probe every tool is given for a case: case.probe, or the moving molecule (the
+    truth unless the case names another) at a random pose seeded by the case's key, so
+    that every script that runs a case runs the same pose."""
+    if case.probe is not None:
+        return case.probe
+    rng = np.random.default_rng([seed, abs(hash_key(case.key))])
+    return random_pose(getattr(case, "moving", case.truth), rng)
+
+
 def run_set(cases, tools, surf, seed, progress=True, poses_out=None):
     """Per tool: list of (rmsd of rank 1, seconds incl. preparation, seconds of
     alignment, best rmsd of the top POSE_TOP poses: surfalign's, others rank 1's).
@@ -579,9 +594,7 @@ def run_set(cases, tools, surf, seed, progress=True, poses_out=None):
     every score term, rmsd_to_truth: its RMSD less the case's offset, success)."""
     results = {t: [] for t in tools}
     for n, case in enumerate(cases):
-        rng = np.random.default_rng([seed, abs(hash_key(case.key))])
-        moving = getattr(case, "moving", case.truth)
-        moved = case.probe if case.probe is not None else random_pose(moving, rng)
+        moved = probe_pose(case, seed)
         for tool in tools:
             if tool == "surfalign":
                 poses, t_all, t_align = surf.run(case, moved)
@@ -762,11 +775,7 @@ def run_dude(surf, rng, n_decoys, tools):
     for tool, colors in (("shape", False), ("color", True)):
         if tool not in tools:
             continue
-        vals = []
-        for _, mol, _ in mols:
-            shape, color = rdShapeAlign.AlignMol(crystal, Chem.Mol(mol), useColors=colors,
-                                                 opt_param=0.5 if colors else 1.0)
-            vals.append(0.5 * (shape + color) if colors else shape)
+        vals = [shape_align(crystal, Chem.Mol(mol), colors) for _, mol, _ in mols]
         scores[f"rdShapeAlign {'colour combo/2' if colors else 'shape'}"] = vals
     return {"n_actives": int(sum(active)), "n_decoys": int(len(active) - sum(active)),
             "scores": {k: {"auc": roc_auc(v, active), "ef1": enrichment(v, active)}
@@ -777,13 +786,12 @@ def run_fragment_screen(cases, surf, seed, tools):
     """The fragments set as a library: every parent the query in turn, all fragments
     (the random poses run_set gives them) ranked against it; per tool and score the ROC
     AUC of the parent's own fragments, median and mean over the parents."""
-    parents = {}
+    parents = {}                # parent's name -> its first case (whose ref is the parent)
+    probes = []                 # (parent's name, case, the pose run_set gives the fragment)
     for c in cases:
-        parents.setdefault(c.key.split("/")[1], c)
-    probes = []
-    for c in cases:
-        rng = np.random.default_rng([seed, abs(hash_key(c.key))])
-        probes.append((c.key.split("/")[1], c, random_pose(c.truth, rng)))
+        parent = c.key.split("/")[1]
+        parents.setdefault(parent, c)
+        probes.append((parent, c, probe_pose(c, seed)))
     scores = {}
     if "surfalign" in tools:
         prepared = [surf._prepared("probe/" + c.key, m) for _, c, m in probes]
@@ -805,11 +813,7 @@ def run_fragment_screen(cases, surf, seed, tools):
             continue
         per_parent = []
         for name, case in parents.items():
-            vals = []
-            for _, _, mol in probes:
-                shape, color = rdShapeAlign.AlignMol(case.ref, Chem.Mol(mol), useColors=colors,
-                                                     opt_param=0.5 if colors else 1.0)
-                vals.append(0.5 * (shape + color) if colors else shape)
+            vals = [shape_align(case.ref, Chem.Mol(mol), colors) for _, _, mol in probes]
             per_parent.append(roc_auc(vals, [n == name for n, _, _ in probes]))
         scores[f"rdShapeAlign {'colour combo/2' if colors else 'shape'}"] = per_parent
     return {"n_parents": len(parents), "n_fragments": len(probes),
@@ -911,9 +915,10 @@ def main(argv=None):
         if name == "fragment_screen":
             t0 = time.time()
             frng = np.random.default_rng([args.seed, hash_key("fragments")])  # its pairs
-            fragment_screen = run_fragment_screen(
-                set_fragments(ccdc_ligands(len(list(CCDC.glob("*.mol2"))), frng), frng,
-                              n_fragments), surf, args.seed, tools)
+            fragments = set_cases("fragments", ligands, frng, seed=args.seed,
+                                  n_pairs=n_pairs, n_ligands=n_ligands,
+                                  n_fragments=n_fragments, scratch=scratch.name)
+            fragment_screen = run_fragment_screen(fragments, surf, args.seed, tools)
             fragment_screen["seconds"] = time.time() - t0
             print(f"fragment_screen: {fragment_screen['n_parents']} parents "
                   f"({fragment_screen['seconds']:.0f} s)", file=sys.stderr, flush=True)

@@ -95,10 +95,7 @@ def main(argv=None) -> int:
                             n_fragments=100, scratch=scratch.name)
         poses[name] = []
         for case in cases:
-            crng = np.random.default_rng([args.seed, abs(B.hash_key(case.key))])
-            moved = case.probe if case.probe is not None else \
-                B.random_pose(getattr(case, "moving", case.truth), crng)
-            aligned, _, _ = surf.run(case, moved)
+            aligned, _, _ = surf.run(case, B.probe_pose(case, args.seed))
             ref = surf.reference(case)
             pair = []
             for a, mol in zip(surf.last, aligned):
