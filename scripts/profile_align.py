@@ -33,7 +33,7 @@ import numpy as np
 import surfalign
 from surfalign import _engine
 
-from bench_align import PKA, pka_ligands
+from bench_align import PKA, parse_option, pka_ligands
 from bench_common import DATA
 
 
@@ -51,8 +51,8 @@ def ligands(cache: Path | None):
 
 def run(prepared, options: dict) -> tuple:
     """(every pair's poses as JSON-ready dicts, seconds of the alignments)."""
-    aligners = [_engine.Aligner(p.descriptor(), **options) for p in prepared]
     descriptors = [p.descriptor() for p in prepared]
+    aligners = [_engine.Aligner(d, **options) for d in descriptors]
     out = []
     t0 = time.perf_counter()
     for i, aligner in enumerate(aligners):
@@ -87,7 +87,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", metavar="FILE", help="write every pair's poses as JSON")
     p.add_argument("--cache", metavar="FILE", type=Path,
                    help="keep the prepared ligands in FILE between runs")
-    p.add_argument("--option", action="append", default=[], metavar="NAME=VALUE",
+    p.add_argument("--option", type=parse_option, action="append", default=[],
+                   metavar="NAME=VALUE",
                    help="an engine option (repeatable; top_k is 1 unless given)")
     p.add_argument("--compare", nargs=2, metavar=("A", "B"),
                    help="compare two --out files instead; exit 1 when they differ")
@@ -97,10 +98,7 @@ def main(argv=None) -> int:
     if not PKA.exists():
         print(f"profile_align: needs the shared data ({DATA}); not found", file=sys.stderr)
         return 2
-    options = {"top_k": 1}
-    for item in args.option:
-        name, _, value = item.partition("=")
-        options[name] = json.loads(value) if value not in ("true", "false") else value == "true"
+    options = {"top_k": 1, **dict(args.option)}
     plain, seconds = run(ligands(args.cache), options)
     print(f"{len(plain)} alignments in {seconds:.2f} s", file=sys.stderr)
     if args.out:
