@@ -36,6 +36,7 @@ built in --work (default build/bench_conformers) and reused.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -52,7 +53,8 @@ from surfalign import _engine  # noqa: E402
 from surfalign.files import write_json  # noqa: E402
 from surfalign.conformers import (ConformerGroup, conformer_groups,  # noqa: E402
                                   generate_conformers)
-from surfalign.library import LibraryWriter, library_options, prepare_groups  # noqa: E402
+from surfalign.library import (LibraryWriter, library_options, prepare_groups,  # noqa: E402
+                               stored_options)
 
 ARMS = ("dude", "dude_gasteiger", "etkdg", "etkdg_mmff", "etkdg_mmff_file", "etkdg_file",
         "etkdg_mmff94")
@@ -114,7 +116,6 @@ def mmff94(molecule):
 
 
 def arm_molecules(arm: str, g: ConformerGroup, raw: dict, relaxed: dict, k: int) -> list:
-    import copy
     first = g.molecules[0]
     if arm == "dude":
         return [copy.copy(first)]
@@ -133,7 +134,7 @@ def build(path: Path, arm: str, chosen: list, raw: dict, relaxed: dict, k: int,
     if path.exists():
         return path
     opts = library_options()
-    fingerprint = _engine.fingerprint(**{a: b for a, b in opts.items() if a != "keep_surface"})
+    fingerprint = _engine.fingerprint(**stored_options(opts))     # as prepare_library's
     tmp = path.with_suffix(".tmp.surf")
     if tmp.exists():
         tmp.unlink()
@@ -196,6 +197,7 @@ def main(argv=None):
         raw, relaxed, fields, failed, t_gen = ensembles(chosen, ks[-1], args.threads)
         left_out.write_text(json.dumps(failed))
     per_arm = {}                # tag -> {tool: {name: score}}: the paired comparisons
+    base_of = {}                # tag -> the tag of the unrelaxed ETKDG arm of its K
     counts = {f: sum(1 for v in fields.values() if v == f) for f in ("MMFF", "UFF", "none")}
     if t_gen:
         say(f"relaxed with MMFF94(s) {counts['MMFF']}, UFF {counts['UFF']} (no MMFF94 "
@@ -216,6 +218,7 @@ def main(argv=None):
             if arm.startswith("dude") and k != ks[0]:
                 continue            # one conformer, the record's: the same for every K
             tag, path = path_of(arm, k)
+            base_of[tag] = path_of("etkdg", k)[0]
             lib = build(path, arm, chosen, raw, relaxed, k, args.threads)
             per_arm[tag] = {}
             record["runs"][tag] = enrichment_run(tag, lib, lambda h: h.name in active,
@@ -243,7 +246,7 @@ def main(argv=None):
         "bootstrap 95 %)")
     record["paired_vs_etkdg"] = {}
     for tag, scores in per_arm.items():
-        base = f"etkdg_k{tag.rsplit('_k', 1)[1]}" if "_k" in tag else f"etkdg_k{ks[0]}"
+        base = base_of[tag]
         if tag == base or base not in per_arm:
             continue
         names = [n for n in scores["active"] if n in per_arm[base]["active"]]
