@@ -74,7 +74,8 @@ def rel(path: Path, work: Path) -> str:
 
 
 def prepare(work: Path, inputs, out: str, threads: int, extra=()) -> dict:
-    """`surfalign prepare` (continuing the file if it exists); wall seconds."""
+    """`surfalign prepare` (continuing the file if it exists): wall seconds, errors
+    reported and what the library costs (prepare_cost)."""
     t0 = time.perf_counter()
     proc = subprocess.run([*surfalign_cli(), "prepare", *[rel(p, work) for p in inputs],
                            "-o", out, "--threads", str(threads), "--quiet", *extra],
@@ -82,7 +83,8 @@ def prepare(work: Path, inputs, out: str, threads: int, extra=()) -> dict:
     if proc.returncode not in (0, 1):
         raise SystemExit(f"surfalign prepare failed: {proc.stderr}")
     n_errors = len(proc.stderr.strip().splitlines()) if proc.stderr.strip() else 0
-    return {"seconds_wall": time.perf_counter() - t0, "errors_reported": n_errors}
+    return {"seconds_wall": time.perf_counter() - t0, "errors_reported": n_errors,
+            **prepare_cost(work / out)}
 
 
 # ------------------------------------------------------------------------- inputs
@@ -541,7 +543,6 @@ def main(argv=None):
     k1 = work / "dude_k1.surf"
     say(f"== surfalign prepare (K = 1, every record) -> {k1}")
     record["prepare_k1"] = prepare(work, [ACTIVES, DECOYS], k1.name, args.threads)
-    record["prepare_k1"].update(prepare_cost(k1))
     c = record["prepare_k1"]
     say(f"{c['conformers']} conformers; {c['seconds_per_conformer_median']:.3f} s per "
         f"conformer on one core (median; mean {c['seconds_per_conformer_mean']:.3f}); "
@@ -558,7 +559,6 @@ def main(argv=None):
         say(f"\n== surfalign prepare --conformers 10 (every molecule) -> {k10}")
         record["prepare_k10"] = prepare(work, [ACTIVES, DECOYS], k10.name, args.threads,
                                         ("--conformers", "10"))
-        record["prepare_k10"].update(prepare_cost(k10))
         record["enrichment_k10"] = enrichment_run("K = 10, every molecule", k10,
                                                   is_active_k1, args.threads)
     elif args.k10_decoys and "k10" not in skip:
@@ -567,7 +567,6 @@ def main(argv=None):
         say(f"\n== surfalign prepare (K = 10 ETKDG conformers of all actives and {n_dec} of "
             f"{n_dec_all} decoy molecules, seed {args.seed}) -> {k10}")
         record["prepare_k10"] = prepare(work, [sdf], k10.name, args.threads)
-        record["prepare_k10"].update(prepare_cost(k10))
         record["enrichment_k10"] = enrichment_run(
             f"K = 10 (all actives, {n_dec} of {n_dec_all} decoys, seeded)", k10,
             lambda h: h.name in active_names, args.threads)
