@@ -46,13 +46,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_common import REPO, auc_difference, machine, versions  # noqa: E402
-from bench_screen import ACTIVES, DECOYS, DUDE, enrichment_run, say  # noqa: E402
+from bench_screen import DUDE, dude_sample, enrichment_run, say  # noqa: E402
 
 import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
 from surfalign.files import write_json  # noqa: E402
-from surfalign.conformers import (ConformerGroup, conformer_groups,  # noqa: E402
-                                  generate_conformers)
+from surfalign.conformers import ConformerGroup, generate_conformers  # noqa: E402
 from surfalign.library import (LibraryWriter, library_options, prepare_groups,  # noqa: E402
                                stored_options)
 
@@ -61,12 +60,10 @@ ARMS = ("dude", "dude_gasteiger", "etkdg", "etkdg_mmff", "etkdg_mmff_file", "etk
 
 
 def sample(n_decoys: int, seed: int) -> list:
-    """[(is active, ConformerGroup)]: every active and a seeded sample of decoys."""
-    actives = [g for g in conformer_groups(surfalign.read_molecules(ACTIVES)) if g.molecules]
-    decoys = [g for g in conformer_groups(surfalign.read_molecules(DECOYS)) if g.molecules]
-    rng = np.random.default_rng(seed)
-    pick = sorted(rng.choice(len(decoys), min(n_decoys, len(decoys)), replace=False))
-    return [(True, g) for g in actives] + [(False, decoys[i]) for i in pick]
+    """[(is active, ConformerGroup)]: every active and bench_screen's seeded sample of
+    decoys."""
+    actives, _, decoys = dude_sample(n_decoys, seed)
+    return [(True, g) for g in actives] + [(False, g) for g in decoys]
 
 
 def ensembles(chosen: list, k: int, threads: int) -> tuple:

@@ -99,6 +99,17 @@ def read_groups(path: Path, work: Path) -> list:
     return out
 
 
+def dude_sample(n_decoys: int, seed: int) -> tuple:
+    """(actives, decoys, sample): DUD-E's active and decoy molecules (ConformerGroups
+    with records) and a seeded sample of n_decoys of the decoys, in file order; the one
+    sample the K = 10 stage and bench_conformers.py draw."""
+    actives = [g for g in conformer_groups(surfalign.read_molecules(ACTIVES)) if g.molecules]
+    decoys = [g for g in conformer_groups(surfalign.read_molecules(DECOYS)) if g.molecules]
+    rng = np.random.default_rng(seed)
+    pick = sorted(rng.choice(len(decoys), min(n_decoys, len(decoys)), replace=False))
+    return actives, decoys, [decoys[i] for i in pick]
+
+
 def k10_sdf(work: Path, n_decoys: int, seed: int, k: int) -> tuple:
     """The K-conformer SDF of all actives and a seeded sample of decoy molecules (made
     once): (path, names of actives, sampled decoy count, total decoy molecules)."""
@@ -108,19 +119,13 @@ def k10_sdf(work: Path, n_decoys: int, seed: int, k: int) -> tuple:
     if path.exists() and meta.exists():
         m = json.loads(meta.read_text())
         return path, set(m["actives"]), m["n_decoys"], m["n_decoys_all"]
-    actives = list(conformer_groups(surfalign.read_molecules(ACTIVES)))
-    decoys = list(conformer_groups(surfalign.read_molecules(DECOYS)))
-    rng = np.random.default_rng(seed)
-    pick = sorted(rng.choice(len(decoys), min(n_decoys, len(decoys)), replace=False))
-    chosen = [("A", g) for g in actives] + [("D", decoys[i]) for i in pick]
+    actives, decoys, pick = dude_sample(n_decoys, seed)
     tmp = path.with_suffix(".tmp")
     writer = Chem.SDWriter(str(tmp))
     t0 = time.perf_counter()
     n_conf = 0
     failed = []                 # no conformer: left out for every tool alike
-    for label, g in chosen:
-        if not g.molecules:
-            continue
+    for g in actives + pick:
         try:
             conformers = generate_conformers(g.molecules[0], k)
         except surfalign.InputError as error:
