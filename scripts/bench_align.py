@@ -509,7 +509,6 @@ class SurfalignTool:
         self.spacing = spacing
         self.cache_dir = Path(cache_dir) if cache_dir else None
         self._refs = {}
-        self.last = []          # the alignments of the last run()
 
     def _prepared(self, key, mol):
         if self.cache_dir is None:
@@ -533,9 +532,10 @@ class SurfalignTool:
         return self._refs[rkey]
 
     def run(self, case, moved):
-        """(aligned Mols of the top POSE_TOP poses, rank 1 first, seconds to prepare the
-        probe and align, seconds to align); the preparation time is the one measured
-        when it was made (a cached surface costs nothing to load, but is not counted as
+        """(aligned Mols of the top POSE_TOP poses, rank 1 first, then the paper score's
+        rank 1; seconds to prepare the probe and align; seconds to align; the
+        Alignments of those top poses); the preparation time is the one measured when
+        it was made (a cached surface costs nothing to load, but is not counted as
         free)."""
         ref = self.reference(case)
         probe = self._prepared("probe/" + case.key, moved)
@@ -543,11 +543,10 @@ class SurfalignTool:
         t1 = time.perf_counter()
         result = surfalign_align(ref, probe, top=POSE_TOP, **self.options)
         t_align = time.perf_counter() - t1
-        self.last = result
         # the pose the paper's score would rank first, moved to the front of a copy
         by_paper = sorted(result, key=lambda a: -a.score)[:1] if result else []
         return ([a.aligned_mol() for a in result] + [a.aligned_mol() for a in by_paper],
-                t_prepare + t_align, t_align)
+                t_prepare + t_align, t_align, result)
 
 
 def shape_align(ref, probe, colors) -> float:
@@ -597,10 +596,10 @@ def run_set(cases, tools, surf, seed, progress=True, poses_out=None):
         moved = probe_pose(case, seed)
         for tool in tools:
             if tool == "surfalign":
-                poses, t_all, t_align = surf.run(case, moved)
+                poses, t_all, t_align, alignments = surf.run(case, moved)
                 rmsds = [heavy_rmsd(p, case.truth) for p in poses] or [float("inf")] * 2
                 if poses_out is not None:
-                    for a, r in zip(surf.last, rmsds):
+                    for a, r in zip(alignments, rmsds):
                         row = {"set": case.set_name, "pair": case.label,
                                **a.to_dict(matched=False),
                                "rmsd_to_truth": round(r - case.offset, 4),

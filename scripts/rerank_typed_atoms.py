@@ -95,10 +95,10 @@ def main(argv=None) -> int:
                             n_fragments=100, scratch=scratch.name)
         poses[name] = []
         for case in cases:
-            aligned, _, _ = surf.run(case, B.probe_pose(case, args.seed))
+            aligned, _, _, alignments = surf.run(case, B.probe_pose(case, args.seed))
             ref = surf.reference(case)
             pair = []
-            for a, mol in zip(surf.last, aligned):
+            for a, mol in zip(alignments, aligned):
                 t = tanimotos(ref, a.probe, a.transform)
                 if a.similarity > 0:    # a pose the engine gave a final score
                     worst = max(worst, abs(t[None] - a.volume_similarity))
