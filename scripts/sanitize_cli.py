@@ -27,25 +27,21 @@ MARKERS = ("Sanitizer", "runtime error:")
 
 
 def runs(out: Path):
-    """(label, argv) of every run (all into one directory: --overwrite replaces the
-    previous run's files)."""
+    """(label, argv) of every run; all write into `out` (main gives each --overwrite)."""
     if REFERENCE.is_dir():
         molecules = sorted(REFERENCE.glob("*.xyzr"))
         for m in molecules:
-            yield f"surface {m.name}", ["surface", m, "--ply", out / "m.ply", "--json", out / "s.json",
-                                           "--overwrite"]
-            yield f"points {m.name}", ["points", m, "--csv", out / "p.csv", "--json", out / "p.json",
-                                          "--overwrite"]
+            yield f"surface {m.name}", ["surface", m, "--ply", out / "m.ply", "--json", out / "s.json"]
+            yield f"points {m.name}", ["points", m, "--csv", out / "p.csv", "--json", out / "p.json"]
         pqr = {p.stem: p for p in REFERENCE.glob("*.pqr")}
         if "aspirin" in pqr and "ibuprofen" in pqr:
             yield "align aspirin ibuprofen", ["align", pqr["aspirin"], pqr["ibuprofen"],
-                                              "--json", out / "a.json", "--overwrite"]
+                                              "--json", out / "a.json"]
     else:
         print(f"note: {REFERENCE} is absent: reference molecules skipped", flush=True)
     for case in json.loads((CORPUS / "manifest.json").read_text())["cases"]:
         yield f"corpus {case['name']}", ["surface", CORPUS / case["file"], *case["args"],
-                                         "--ply", out / "c.ply", "--json", out / "c.json",
-                                         "--overwrite"]
+                                         "--ply", out / "c.ply", "--json", out / "c.json"]
 
 
 def main(engine: str) -> int:
@@ -53,8 +49,9 @@ def main(engine: str) -> int:
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
         for label, argv in runs(Path(tmp)):
-            proc = subprocess.run([engine, *map(str, argv)], capture_output=True, text=True,
-                                  env=ENV, timeout=1800)
+            # every run writes the same few files: --overwrite replaces the previous run's
+            proc = subprocess.run([engine, *map(str, argv), "--overwrite"], capture_output=True,
+                                  text=True, env=ENV, timeout=1800)
             finding = proc.returncode == FINDING or any(m in proc.stderr for m in MARKERS)
             if finding or proc.returncode < 0:
                 failed += 1
