@@ -210,6 +210,10 @@ def main(argv=None):
               # None when the libraries were reused (not generated in this run)
               "force_field": counts if t_gen else None,
               "generation_seconds": t_gen or None, "runs": {}}
+    # what every arm's screen must score: the sample less the molecules not embedded
+    expected = (n_act - sum(1 for name in failed if name in active), len(chosen) - len(failed))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     for k in ks:
         for arm in arms:
             if arm.startswith("dude") and k != ks[0]:
@@ -221,12 +225,10 @@ def main(argv=None):
             record["runs"][tag] = enrichment_run(tag, lib, lambda h: h.name in active,
                                                  args.threads, scores_out=per_arm[tag])
             got = record["runs"][tag]["n_actives"], record["runs"][tag]["n_molecules"]
-            failed_actives = sum(1 for name in failed if name in active)
-            if got != (n_act - failed_actives, len(chosen) - len(failed)):
+            if got != expected:
                 raise SystemExit(f"{tag}: scored {got[1]} molecules ({got[0]} actives) of "
-                                 f"{len(chosen) - len(failed)}: molecules mixed up")
+                                 f"{expected[1]}: molecules mixed up")
             if args.json:
-                Path(args.json).parent.mkdir(parents=True, exist_ok=True)
                 write_json(args.json, record)       # after every run: a partial record
     say("\n== summary: ROC AUC / EF1 % / BEDROC20; surfalign - shape+colour AUC (95 %)")
     for tag, r in record["runs"].items():
