@@ -794,13 +794,13 @@ def run_fragment_screen(cases, surf, seed, tools):
     scores = {}
     if "surfalign" in tools:
         prepared = [surf._prepared("probe/" + c.key, m) for _, c, m in probes]
-        for label, extra in (("surfalign similarity", {}),
-                             ("surfalign tversky (rank_by_tversky)", {"rank_by_tversky": True})):
+        for label, extra, field in (
+                ("surfalign similarity", {}, "similarity"),
+                ("surfalign tversky (rank_by_tversky)", {"rank_by_tversky": True}, "tversky")):
             per_parent = []
             for name, case in parents.items():
                 aligner = surfalign.Aligner(surf.reference(case), top=1,
                                             **{**surf.options, **extra})
-                field = "tversky" if extra else "similarity"
                 vals = []
                 for p in prepared:
                     poses = aligner.align(p)
