@@ -36,6 +36,7 @@ built in --work (default build/bench_conformers) and reused.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -45,26 +46,24 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_common import REPO, auc_difference, machine, versions  # noqa: E402
-from bench_screen import ACTIVES, DECOYS, DUDE, enrichment_run, say  # noqa: E402
+from bench_screen import DUDE, dude_sample, enrichment_run, say  # noqa: E402
 
 import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
 from surfalign.files import write_json  # noqa: E402
-from surfalign.conformers import (ConformerGroup, conformer_groups,  # noqa: E402
-                                  generate_conformers)
-from surfalign.library import LibraryWriter, library_options, prepare_groups  # noqa: E402
+from surfalign.conformers import ConformerGroup, generate_conformers  # noqa: E402
+from surfalign.library import (LibraryWriter, library_options, prepare_groups,  # noqa: E402
+                               stored_options)
 
 ARMS = ("dude", "dude_gasteiger", "etkdg", "etkdg_mmff", "etkdg_mmff_file", "etkdg_file",
         "etkdg_mmff94")
 
 
 def sample(n_decoys: int, seed: int) -> list:
-    """[(is active, ConformerGroup)]: every active and a seeded sample of decoys."""
-    actives = [g for g in conformer_groups(surfalign.read_molecules(ACTIVES)) if g.molecules]
-    decoys = [g for g in conformer_groups(surfalign.read_molecules(DECOYS)) if g.molecules]
-    rng = np.random.default_rng(seed)
-    pick = sorted(rng.choice(len(decoys), min(n_decoys, len(decoys)), replace=False))
-    return [(True, g) for g in actives] + [(False, decoys[i]) for i in pick]
+    """[(is active, ConformerGroup)]: every active and bench_screen's seeded sample of
+    decoys."""
+    actives, _, decoys = dude_sample(n_decoys, seed)
+    return [(True, g) for g in actives] + [(False, g) for g in decoys]
 
 
 def ensembles(chosen: list, k: int, threads: int) -> tuple:
@@ -114,7 +113,6 @@ def mmff94(molecule):
 
 
 def arm_molecules(arm: str, g: ConformerGroup, raw: dict, relaxed: dict, k: int) -> list:
-    import copy
     first = g.molecules[0]
     if arm == "dude":
         return [copy.copy(first)]
@@ -133,7 +131,7 @@ def build(path: Path, arm: str, chosen: list, raw: dict, relaxed: dict, k: int,
     if path.exists():
         return path
     opts = library_options()
-    fingerprint = _engine.fingerprint(**{a: b for a, b in opts.items() if a != "keep_surface"})
+    fingerprint = _engine.fingerprint(**stored_options(opts))     # as prepare_library's
     tmp = path.with_suffix(".tmp.surf")
     if tmp.exists():
         tmp.unlink()
@@ -196,6 +194,7 @@ def main(argv=None):
         raw, relaxed, fields, failed, t_gen = ensembles(chosen, ks[-1], args.threads)
         left_out.write_text(json.dumps(failed))
     per_arm = {}                # tag -> {tool: {name: score}}: the paired comparisons
+    base_of = {}                # tag -> the tag of the unrelaxed ETKDG arm of its K
     counts = {f: sum(1 for v in fields.values() if v == f) for f in ("MMFF", "UFF", "none")}
     if t_gen:
         say(f"relaxed with MMFF94(s) {counts['MMFF']}, UFF {counts['UFF']} (no MMFF94 "
@@ -211,22 +210,25 @@ def main(argv=None):
               # None when the libraries were reused (not generated in this run)
               "force_field": counts if t_gen else None,
               "generation_seconds": t_gen or None, "runs": {}}
+    # what every arm's screen must score: the sample less the molecules not embedded
+    expected = (n_act - sum(1 for name in failed if name in active), len(chosen) - len(failed))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     for k in ks:
         for arm in arms:
             if arm.startswith("dude") and k != ks[0]:
                 continue            # one conformer, the record's: the same for every K
             tag, path = path_of(arm, k)
+            base_of[tag] = path_of("etkdg", k)[0]
             lib = build(path, arm, chosen, raw, relaxed, k, args.threads)
             per_arm[tag] = {}
             record["runs"][tag] = enrichment_run(tag, lib, lambda h: h.name in active,
                                                  args.threads, scores_out=per_arm[tag])
             got = record["runs"][tag]["n_actives"], record["runs"][tag]["n_molecules"]
-            failed_actives = sum(1 for name in failed if name in active)
-            if got != (n_act - failed_actives, len(chosen) - len(failed)):
+            if got != expected:
                 raise SystemExit(f"{tag}: scored {got[1]} molecules ({got[0]} actives) of "
-                                 f"{len(chosen) - len(failed)}: molecules mixed up")
+                                 f"{expected[1]}: molecules mixed up")
             if args.json:
-                Path(args.json).parent.mkdir(parents=True, exist_ok=True)
                 write_json(args.json, record)       # after every run: a partial record
     say("\n== summary: ROC AUC / EF1 % / BEDROC20; surfalign - shape+colour AUC (95 %)")
     for tag, r in record["runs"].items():
@@ -243,7 +245,7 @@ def main(argv=None):
         "bootstrap 95 %)")
     record["paired_vs_etkdg"] = {}
     for tag, scores in per_arm.items():
-        base = f"etkdg_k{tag.rsplit('_k', 1)[1]}" if "_k" in tag else f"etkdg_k{ks[0]}"
+        base = base_of[tag]
         if tag == base or base not in per_arm:
             continue
         names = [n for n in scores["active"] if n in per_arm[base]["active"]]
