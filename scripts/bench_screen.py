@@ -149,7 +149,7 @@ def k10_sdf(work: Path, n_decoys: int, seed: int, k: int) -> tuple:
 # ------------------------------------------------------------------------- scoring
 
 def surfalign_scores(library: Path, threads: int) -> tuple:
-    """{(source, molecule index): similarity}, names, seconds."""
+    """(the ScreenResult of the crystal ligand against the library, wall seconds)."""
     t0 = time.perf_counter()
     result = surfalign.screen(str(CRYSTAL), str(library), top=0, threads=threads)
     seconds = time.perf_counter() - t0
