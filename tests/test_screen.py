@@ -198,6 +198,22 @@ def test_conformer_groups_are_consecutive_same_name():
         [("a", 2, 0), ("b", 1, 2), ("a", 1, 3)]
 
 
+def test_records_sharing_a_name_but_not_their_atoms_were_merged_as_conformers(tmp_path):
+    """Three compounds all named "same" (ethanol, propanol, ethylamine) were taken for
+    conformers of one molecule: screen scored one row and dropped the other two."""
+    mols = [embedded(s, "same") for s in ("CCO", "CCCO", "CCN")]
+    conformers = [embedded("CCO", "ethanol", n_confs=2)]
+    library = write_sdf(tmp_path / "same_name.sdf", mols + conformers)
+    records = list(surfalign.read_molecules(str(library)))
+    groups = list(conformer_groups(records))
+    assert [(g.name, g.index, len(g.molecules)) for g in groups] == \
+        [("same", 0, 1), ("same", 1, 1), ("same", 2, 1), ("ethanol", 3, 2)]
+    query = write_sdf(tmp_path / "query.sdf", [embedded("CCO", "query", seed=3)])
+    result = surfalign.screen(str(query), str(library), threads=1)
+    assert sorted(h.index for h in result.hits) == [0, 1, 2, 3]
+    assert sorted(h.n_conformers for h in result.hits) == [1, 1, 1, 2]
+
+
 def test_generate_conformers_seeded_and_pruned():
     molecule = surfalign.Molecule.from_rdkit(embedded("CCCCCCOc1ccccc1", "hexyl"))
     a = generate_conformers(molecule, 6)

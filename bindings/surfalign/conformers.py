@@ -4,7 +4,9 @@ makes K conformers of a molecule. One rule each, used by `surfalign prepare`,
 
 Grouping: consecutive records of one file with the same name are conformers of one
 molecule (as OMEGA writes them and ROCS reads them); a molecule is scored by its best
-conformer.
+conformer. A record named as the one before it but with other atoms or bonds is a
+molecule of its own: two compounds that share a name (a series numbered "1", "1",
+...) are not conformers, and taking them for one would drop all but one from a screen.
 
 Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
 molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
@@ -64,7 +66,7 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
     for record in records:
         name = record.name if record.name is not None else ""
         same = group is not None and record.source == group.source and name == group.name \
-            and record.index is not None
+            and record.index is not None and _same_structure(group, record)
         if not same:
             if group is not None:
                 yield group
@@ -76,6 +78,23 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
             group.molecules.append(record)
     if group is not None:
         yield group
+
+
+def _structure(molecule: Molecule) -> tuple:
+    """What two conformers of one molecule share: the elements in order and, when the
+    record has bonds, the bonded atom pairs."""
+    bonds = () if molecule.mol is None else tuple(sorted(
+        tuple(sorted((b.GetBeginAtomIdx(), b.GetEndAtomIdx())))
+        for b in molecule.mol.GetBonds()))
+    return tuple(molecule.elements), bonds
+
+
+def _same_structure(group: ConformerGroup, record) -> bool:
+    """record (a Molecule or a RecordError) can be a conformer of group's molecule: a
+    record that failed to read keeps its name's group, as it cannot be compared."""
+    if isinstance(record, RecordError) or not group.molecules:
+        return True
+    return _structure(group.molecules[0]) == _structure(record)
 
 
 def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
