@@ -481,3 +481,31 @@ def test_output_that_is_an_input_is_refused_and_the_input_kept(tmp_path):
     (line,) = stderr_lines(proc)
     assert f"cannot write {library}: it is an input of this run" in line
     assert library.read_bytes() == GOOD.read_bytes()
+
+
+def _embedded(smiles, name, seed=11):
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    AllChem.EmbedMolecule(mol, randomSeed=seed)
+    mol.SetProp("_Name", name)
+    return mol
+
+
+def test_html_table_showed_the_paper_s_score_but_not_the_final_score_that_ranks():
+    """The page's table had one score column, the paper's k/N·exp(−α·rmsd), while the
+    poses are ranked by similarity: its poses looked out of order."""
+    import re
+    import surfalign
+    from surfalign.html import alignment_page
+    reference = surfalign.prepare(_embedded("CC(=O)NCc1ccc(O)cc1", "hydroxybenzyl_acetamide"))
+    poses = surfalign.align(reference, _embedded("Oc1ccccc1", "phenol"), top=2)
+    page = alignment_page(poses)
+    header = re.search(r"<tr><th>probe</th>.*?</tr>", page, re.S).group(0)
+    columns = re.findall(r"<th>(.*?)</th>", header)
+    assert columns[:5] == ["probe", "pose", "similarity", "tversky", "paper's score"]
+    rows = re.findall(r"<tr><td>phenol</td>(.*?)</tr>", page)
+    assert len(rows) == len(poses)
+    for row, a in zip(rows, poses):
+        cells = re.findall(r"<td>(.*?)</td>", row)
+        assert cells[:4] == [str(a.rank), f"{a.similarity:.3f}", f"{a.tversky:.3f}",
+                             f"{a.score:.3f}"]

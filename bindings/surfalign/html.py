@@ -277,12 +277,14 @@ see-through (the sticks inside then show), the legend shows or hides each part.
 {extra}</p>
 {figure}
 <table>
-<tr><th>probe</th><th>pose</th><th>score</th><th>rmsd / Å</th><th>matched points</th>
-<th>probe points</th></tr>
+<tr><th>probe</th><th>pose</th><th>similarity</th><th>tversky</th><th>paper's score</th>
+<th>rmsd / Å</th><th>matched points</th><th>probe points</th></tr>
 {rows}
 </table>
-<p class="note">surfalign {version}; score = k / min(|P|, |Q|) · exp(−α · rmsd) over the k
-matched point pairs (Baum &amp; Hege 2006); reference {reference} with {n_ref} points.</p>
+<p class="note">surfalign {version}; similarity and tversky: the final score, which ranks
+the poses (`surfalign align --help` gives its terms); paper's score = k / min(|P|, |Q|) ·
+exp(−α · rmsd) over the k matched point pairs (Baum &amp; Hege 2006); reference
+{reference} with {n_ref} points.</p>
 </body>
 </html>
 """
@@ -297,7 +299,8 @@ def alignment_page(alignments: Sequence[Alignment], *, note: Optional[str] = Non
                          config={"displaylogo": False, "responsive": True})
     reference = alignments[0].reference
     rows = "\n".join(
-        f"<tr><td>{html.escape(a.probe.name)}</td><td>{a.rank}</td><td>{a.score:.3f}</td>"
+        f"<tr><td>{html.escape(a.probe.name)}</td><td>{a.rank}</td>"
+        f"<td>{a.similarity:.3f}</td><td>{a.tversky:.3f}</td><td>{a.score:.3f}</td>"
         f"<td>{a.rmsd:.2f}</td><td>{a.n_matched}</td><td>{a.probe.n_points}</td></tr>"
         for a in alignments)
     return _PAGE.format(
