@@ -509,3 +509,24 @@ def test_html_table_showed_the_paper_s_score_but_not_the_final_score_that_ranks(
         cells = re.findall(r"<td>(.*?)</td>", row)
         assert cells[:4] == [str(a.rank), f"{a.similarity:.3f}", f"{a.tversky:.3f}",
                              f"{a.score:.3f}"]
+
+
+def test_points_csv_rows_of_two_probes_sharing_a_name_could_not_be_told_apart(tmp_path):
+    """Two probes named alike gave rows with the same probe and rank: which point was
+    whose could not be read from the CSV. Each row now names its record."""
+    reference = tmp_path / "reference.sdf"
+    probes = tmp_path / "probes.sdf"
+    with Chem.SDWriter(str(reference)) as w:
+        w.write(_embedded("CC(=O)NCc1ccc(O)cc1", "reference"))
+    with Chem.SDWriter(str(probes)) as w:
+        w.write(_embedded("Oc1ccccc1", "same"))
+        w.write(_embedded("Cc1ccccc1", "same"))
+    out = tmp_path / "points.csv"
+    proc = run_surfalign("align", reference, probes, "--points-csv", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    with open(out, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["molecule"] == "probe"]
+    by_record = {(r["source"], r["index"]) for r in rows}
+    assert by_record == {(str(probes), "0"), (str(probes), "1")}
+    first = [r for r in rows if r["index"] == "0"]
+    assert [int(r["point"]) for r in first] == list(range(len(first)))

@@ -279,7 +279,9 @@ def _sd_text(mol) -> str:
     raise RuntimeError("RDKit cannot write the aligned molecule as SDF")
 
 
-POINT_COLUMNS = ["probe", "rank", "molecule", "point", "x", "y", "z", "nx", "ny", "nz",
+# source and index (0-based record index) name the probe's record: two probes of one
+# name would otherwise share their rows
+POINT_COLUMNS = ["probe", "source", "index", "rank", "molecule", "point", "x", "y", "z", "nx", "ny", "nz",
                  "class", "potential", "lipophilicity", "shape_index", "atom_index",
                  "atom_element", "partner", "pair_distance"]
 
@@ -305,7 +307,8 @@ def point_rows(alignment: Alignment) -> Iterable[list]:
         for k in range(len(xyz)):
             j = int(partner[role][k])
             atom = int(prepared.nearest_atom[k])
-            yield [probe.name, alignment.rank, role, k,
+            yield [probe.name, probe.molecule.source, probe.molecule.index, alignment.rank,
+                   role, k,
                    *(f"{v:.4f}" for v in xyz[k]), *(f"{v:.4f}" for v in normals[k]),
                    "+".join(class_names(int(fields.point_class[k]))),
                    f"{fields.potential[k]:.4f}", f"{fields.lipophilicity[k]:.4f}",
