@@ -634,6 +634,19 @@ def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
     assert "3 records already stored" in proc.stdout
 
 
+def test_prepare_of_an_unkekulizable_record_printed_rdkit_s_raw_message(tmp_path):
+    """Storing the mol block of a record read unsanitised printed RDKit's
+    "Can't kekulize mol" as a line of its own, naming neither file nor record."""
+    surf = tmp_path / "lib.surf"
+    source = DATA / "cyclopentadienyl_unkekulizable.mol2"
+    proc = run_surfalign("prepare", source, "-o", surf)
+    assert proc.returncode == 0, proc.stderr
+    assert all(f"{source} record 1" in line for line in proc.stderr.splitlines())
+    with Library(str(surf)) as lib:
+        (row,) = lib.rows()
+        assert Chem.MolFromMolBlock(row.molblock, sanitize=False).GetNumAtoms() == 10
+
+
 def test_cli_prepare_of_a_library_of_one_conformer_is_stored(files, tmp_path):
     """A chunk of exactly one conformer (a one-molecule library, or the last chunk of
     one) stopped prepare with an internal error: h5py read the one state as 2-D."""

@@ -445,9 +445,13 @@ def library_options(**options) -> dict:
 
 
 def _molblock(molecule) -> str:
+    """The record's mol block, kekulized when RDKit can (a record read unsanitised may
+    not kekulize: its reading already said so, and the failed attempt says nothing)."""
     from rdkit import Chem
+    from .chem import rdkit_messages
     try:
-        return Chem.MolToMolBlock(molecule.mol)
+        with rdkit_messages():
+            return Chem.MolToMolBlock(molecule.mol)
     except (RuntimeError, ValueError, Chem.KekulizeException):
         return Chem.MolToMolBlock(molecule.mol, kekulize=False)
 
