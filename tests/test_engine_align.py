@@ -166,6 +166,25 @@ def test_json_to_stdout_and_summary_table(engine, moved):
     assert "paracetamol_moved" in table.stdout
 
 
+def test_engine_table_showed_the_paper_s_score_but_not_the_final_score_that_ranks(
+        engine, tmp_path):
+    """The summary table had the paper's score only, while the poses are ranked by the
+    final score (similarity, tversky), which `surfalign align`'s table shows first."""
+    probe = tmp_path / "fragment.pqr"          # paracetamol's first 8 atoms: a part of it
+    atoms = [line for line in open(PARACETAMOL) if line.startswith(("ATOM", "HETATM"))]
+    probe.write_text("".join(atoms[:8]) + "END\n")
+    proc, doc = align(engine, tmp_path, PARACETAMOL, probe)
+    assert proc.returncode == 0, proc.stderr
+    header, row = proc.stdout.splitlines()[1:3]
+    assert header.split() == ["probe", "points", "simil.", "tversky", "score", "rmsd/A",
+                              "matched", "seconds"]
+    best = doc["results"][0]["alignments"][0]
+    assert row.split()[:5] == ["fragment", str(doc["results"][0]["n_points"]),
+                               f"{best['similarity']:.3f}", f"{best['tversky']:.3f}",
+                               f"{best['score']:.3f}"]
+    assert best["similarity"] < best["tversky"]       # a part: the two differ
+
+
 def test_xyzr_has_no_classes_and_says_so(engine, tmp_path):
     xyzr = tmp_path / "paracetamol.xyzr"
     radii = [line.split()[-1] for line in open(PARACETAMOL) if line.startswith("HETATM")]

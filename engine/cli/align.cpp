@@ -399,13 +399,18 @@ int cmd_align(const std::vector<std::string>& argv) {
   }
   if (table) {
     std::printf("reference: %s (%zu points)\n", reference.name.c_str(), ref.descriptor.points.size());
-    std::printf("%-28s %6s %7s %7s %7s %8s\n", "probe", "points", "score", "rmsd/A", "matched", "seconds");
+    // the columns of the Python `surfalign align`: the final score that ranks the poses
+    // first, then the paper's
+    std::printf("%-28s %6s %7s %7s %7s %7s %7s %8s\n", "probe", "points", "simil.", "tversky", "score",
+                "rmsd/A", "matched", "seconds");
     for (const auto& r : rows) {
       if (r.best)
-        std::printf("%-28.28s %6zu %7.3f %7.2f %7d %8.2f\n", r.name.c_str(), r.n_points, r.best->score,
-                    r.best->rmsd, r.best->n_matched, r.seconds);
+        std::printf("%-28.28s %6zu %7.3f %7.3f %7.3f %7.2f %7d %8.2f\n", r.name.c_str(), r.n_points,
+                    r.best->similarity, r.best->tversky, r.best->score, r.best->rmsd, r.best->n_matched,
+                    r.seconds);
       else
-        std::printf("%-28.28s %6zu %7s %7s %7s %8.2f\n", r.name.c_str(), r.n_points, "-", "-", "-", r.seconds);
+        std::printf("%-28.28s %6zu %7s %7s %7s %7s %7s %8.2f\n", r.name.c_str(), r.n_points, "-", "-", "-",
+                    "-", "-", r.seconds);
     }
   }
   if (mols.empty()) return kUsage;
