@@ -310,8 +310,10 @@ void add_alignment(nb::module_& m) {
       nb::arg("target"), nb::arg("moving"), nb::arg("weights") = nb::none(),
       "The proper rigid transform (4, 4) T minimising sum w |target - T moving|^2 (Kabsch).");
 
-  m.def("align_defaults", [] { return options_to_dict(AlignOptions{}); },
-        "The alignment options and their defaults, by name.");
+  m.def("align_defaults", [](const nb::kwargs& kw) { return options_to_dict(options_of(kw)); },
+        "The alignment options and their defaults, by name; with options given, those\n"
+        "replace the defaults after the engine's checks (ValueError naming the first bad\n"
+        "one), as every call that takes them would check them.");
 
   m.def(
       "align_option_help",

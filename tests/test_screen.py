@@ -647,6 +647,22 @@ def test_prepare_of_an_unkekulizable_record_printed_rdkit_s_raw_message(tmp_path
         assert Chem.MolFromMolBlock(row.molblock, sanitize=False).GetNumAtoms() == 10
 
 
+@pytest.mark.parametrize("command", ["align", "screen"])
+def test_matching_option_out_of_range_was_blamed_on_the_reference_or_an_internal_error(
+        command, tmp_path):
+    """--d-max 0 was said by align as a fault of the reference record ("reference x.sdf
+    record 1 (q): d_max must be ...") after reading it, and by screen as an "internal
+    error" in the middle of the run. It is a usage error, said before any work."""
+    query = write_sdf(tmp_path / "q.sdf", [embedded("CCO", "q")])
+    library = write_sdf(tmp_path / "lib.sdf", [embedded("CCC", "propane")])
+    for option in (["--d-max", "0"], ["--clique-min", "2"]):
+        proc = run_surfalign(command, query, library, *option)
+        assert proc.returncode == 2, proc.stderr
+        name = option[0][2:].replace("-", "_")
+        assert_one_line(proc.stderr, f"surfalign {command}: {name} must be")
+        assert "reference" not in proc.stderr and "internal error" not in proc.stderr
+
+
 def test_cli_prepare_of_a_library_of_one_conformer_is_stored(files, tmp_path):
     """A chunk of exactly one conformer (a one-molecule library, or the last chunk of
     one) stopped prepare with an internal error: h5py read the one state as 2-D."""

@@ -154,8 +154,17 @@ def add_matching_options(p: argparse.ArgumentParser) -> None:
 
 
 def engine_options(args) -> dict:
-    """The matching options given on the command line (the rest stay the engine's)."""
-    return {k[4:]: v for k, v in vars(args).items() if k.startswith("opt_") and v is not None}
+    """The matching options given on the command line (the rest stay the engine's),
+    checked by the engine: one out of range is a usage error before any work, as
+    surfalign-engine says it, not a fault of the first molecule aligned."""
+    from .. import _engine
+    given = {k[4:]: v for k, v in vars(args).items() if k.startswith("opt_") and v is not None}
+    if given:
+        try:
+            _engine.align_defaults(**given)
+        except (ValueError, TypeError) as e:
+            raise UsageError(one_line(e)) from None
+    return given
 
 
 def _first_record(path: str, args) -> tuple:
