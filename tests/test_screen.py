@@ -568,7 +568,8 @@ def test_cli_screen_bad_record_exit_1(files, tmp_path):
     path = tmp_path / "lib.smi"
     path.write_text("CCO ethanol\nC1CC bad_ring\nc1ccccc1C toluene\n")
     scores = tmp_path / "s.csv"
-    proc = run_surfalign("screen", files["query"], path, "--scores", scores)
+    # --quiet: the SMILES' embedding and hydrogens are notes; the error is still said
+    proc = run_surfalign("screen", files["query"], path, "--scores", scores, "--quiet")
     assert proc.returncode == 1, proc.stderr
     assert "bad_ring" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     rows = read_csv(scores)
@@ -622,7 +623,7 @@ def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
     lib = tmp_path / "lib.smi"
     lib.write_text("CCO ethanol\nC1CC bad_ring\nCCC propane\n")
     surf = tmp_path / "lib.surf"
-    proc = run_surfalign("prepare", lib, "-o", surf)
+    proc = run_surfalign("prepare", lib, "-o", surf, "--quiet")
     assert proc.returncode == 1
     assert_one_line(proc.stderr, "record 2 (bad_ring)", "SMILES")
     with Library(str(surf)) as l:
@@ -661,6 +662,34 @@ def test_matching_option_out_of_range_was_blamed_on_the_reference_or_an_internal
         name = option[0][2:].replace("-", "_")
         assert_one_line(proc.stderr, f"surfalign {command}: {name} must be")
         assert "reference" not in proc.stderr and "internal error" not in proc.stderr
+
+
+@pytest.mark.parametrize("command", ["prepare", "screen"])
+def test_prepare_and_screen_did_not_say_that_hydrogens_were_added(command, tmp_path):
+    """align, multi, surface and points say once per file that hydrogens were added (or
+    coordinates embedded, or a record read unsanitised), as the README promises;
+    prepare and screen, which read their files themselves, said none of it."""
+    bare = tmp_path / "no_hydrogens.sdf"
+    mol = Chem.RemoveHs(embedded("CC(=O)Oc1ccccc1C(=O)O", "aspirin"))
+    with Chem.SDWriter(str(bare)) as w:
+        w.write(mol)
+    smiles = tmp_path / "lib.smi"
+    smiles.write_text("CCO ethanol\nCCC propane\n")
+    unkekulizable = DATA / "cyclopentadienyl_unkekulizable.mol2"
+    inputs = [bare, smiles, unkekulizable]
+    if command == "prepare":
+        proc = run_surfalign("prepare", *inputs, "-o", tmp_path / "lib.surf")
+    else:
+        query = write_sdf(tmp_path / "q.sdf", [embedded("CCO", "q")])
+        proc = run_surfalign("screen", query, *inputs)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert f"surfalign: {bare}: hydrogens added with 3D coordinates to the molecule " \
+        "(--no-add-hs keeps the file as it is)" in lines
+    assert f"surfalign: {smiles}: 2 of 2 records embedded in 3D with ETKDG (fixed seed)" \
+        in lines
+    assert any(line.startswith(f"surfalign: {unkekulizable} record 1 (cyclopentadienyl): "
+                               "RDKit could not sanitise it") for line in lines)
 
 
 def test_cli_prepare_of_a_library_of_one_conformer_is_stored(files, tmp_path):

@@ -509,13 +509,15 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
 def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
                     chunk: int = DEFAULT_CHUNK, add_hs: bool = True, embed: bool = False,
                     max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, on_error=None,
-                    progress=None,
+                    progress=None, read=None,
                     **options) -> dict:
     """Prepares every molecule of `inputs` (molecule files, also .gz) into the library
     `output` (.surf), appending to it if it exists (a resumed run: records it holds are
     skipped). Writes and flushes a chunk of `chunk` molecules at a time. on_error(err)
-    is called per RecordError; progress(records done, records in all or None). Returns
-    counts: molecules, conformers, errors, skipped (records already in the file)."""
+    is called per RecordError; progress(records done, records in all or None); read:
+    what reads a file, read_molecules or one taking its arguments (the command line's
+    says what was done to the records). Returns counts: molecules, conformers, errors,
+    skipped (records already in the file)."""
     from . import _engine
     from .chem import count_records, read_molecules
     from .conformers import conformer_groups
@@ -542,8 +544,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         done = writer.done()
         for path in inputs:
             source = os.fspath(path)
-            records = read_molecules(source, add_hs=add_hs, embed=embed,
-                                     max_atoms=max_atoms)
+            records = (read or read_molecules)(source, add_hs=add_hs, embed=embed,
+                                               max_atoms=max_atoms)
             batch = []
 
             def flush():

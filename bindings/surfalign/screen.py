@@ -350,7 +350,8 @@ def _pose_block(result: dict, query, maker, settings: _Settings) -> str:
 # --------------------------------------------------------------------------- the query
 
 def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
-                     embed: bool = False, max_atoms: Optional[int] = None) -> tuple:
+                     embed: bool = False, max_atoms: Optional[int] = None,
+                     read=read_molecules) -> tuple:
     """(name, [Molecule or PreparedMolecule, ...]) of a query: a file (its first
     molecule: its first record and the records after it with the same name; read as
     read_molecules reads it), a Molecule, an RDKit Mol (every conformer), a
@@ -358,8 +359,8 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
     first (surfalign.conformers)."""
     from .align import PreparedMolecule
     if isinstance(query, (str, os.PathLike)):
-        groups = conformer_groups(read_molecules(query, add_hs=add_hs, embed=embed,
-                                                 max_atoms=max_atoms))
+        groups = conformer_groups(read(query, add_hs=add_hs, embed=embed,
+                                       max_atoms=max_atoms))
         group = next(groups, None)
         groups.close()
         if group is None or not group.molecules:
@@ -369,7 +370,7 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
         name, molecules = group.name, list(group.molecules)
     elif isinstance(query, (list, tuple)):
         molecules = [m for q in query for m in query_conformers(
-            q, add_hs=add_hs, embed=embed, max_atoms=max_atoms)[1]]
+            q, add_hs=add_hs, embed=embed, max_atoms=max_atoms, read=read)[1]]
         if not molecules:
             raise ValueError("the query is an empty list")
         name = _name_of(molecules[0])
@@ -414,10 +415,10 @@ def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -
 
 # --------------------------------------------------------------------------- the library
 
-def _library_items(library, *, chunk: int, errors: list,
+def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
                    **reading) -> Iterator[List[_Item]]:
-    """Chunks of library molecules (lists of _Item), read as they are needed (reading:
-    read_molecules' options)."""
+    """Chunks of library molecules (lists of _Item), read as they are needed by read
+    (read_molecules, or one taking its arguments: reading)."""
     from .library import Library, is_library
     order = itertools.count()
     if isinstance(library, (str, os.PathLike)):
@@ -442,8 +443,7 @@ def _library_items(library, *, chunk: int, errors: list,
                       for e in stored if (e.source, e.name) not in scored)
             yield from _chunks(failed, chunk, order)
         else:
-            yield from _chunks(_file_groups(read_molecules(path, **reading), errors),
-                               chunk, order)
+            yield from _chunks(_file_groups(read(path, **reading), errors), chunk, order)
 
 
 def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:
@@ -524,7 +524,8 @@ class Screen:
     def __init__(self, query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
                  query_conformers: int = 0, threads: int = 0,
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
-                 embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, **options):
+                 embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
+                 read: Optional[Callable] = None, **options):
         from .align import _check_options, _engine_options, _split_options, prepare_many
         from .library import Library, is_library, stored_options
         if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
@@ -554,8 +555,9 @@ class Screen:
                              "its conformers (surfalign prepare --conformers K)")
         self.parameters = parameters or _check_options(prep)
         self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
+        self.read = read or read_molecules      # what reads a file (read_molecules' arguments)
         self.query_name, molecules = query_conformers_of(query, query_conformers,
-                                                         **self.reading)
+                                                         read=self.read, **self.reading)
         with rdkit_messages():
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
@@ -586,7 +588,7 @@ class Screen:
 
     def _chunks(self):
         return _library_items(self.library, chunk=self.chunk, errors=self._read_errors,
-                              **self.reading)
+                              read=self.read, **self.reading)
 
     def run(self) -> Iterator[ChunkResult]:
         """ChunkResults as they finish (in library order locally, as workers finish on a

@@ -338,32 +338,49 @@ def error_record(error: RecordError) -> dict:
             "message": error.message}
 
 
-def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool = False,
-                max_atoms: Optional[int] = None):
-    """All records of all files: (molecules, errors). Errors are reported as they come;
-    that hydrogens were added or coordinates embedded is said once per file."""
-    molecules, errors = [], []
-    for path in paths:
-        n_records = n_with_h = n_embedded = 0
-        for record in read_molecules(path, add_hs=add_hs, embed=embed, max_atoms=max_atoms):
-            if isinstance(record, RecordError):
-                errors.append(record)
-                reporter.error(record)
-                if record.index is not None:
-                    n_records += 1
-                continue
-            molecules.append(record)
+def noted_reader(reporter: Reporter):
+    """read_molecules, with what was done to the records said on stderr as they are
+    read: each record's warnings, and once per file how many were embedded in 3D and how
+    many got hydrogens. Errors pass through unsaid (the caller reports them). For the
+    library code that reads files itself (`prepare`, `screen`: their `read`)."""
+    def read(path, **reading):
+        return _noted(path, read_molecules(path, **reading), reporter)
+    return read
+
+
+def _noted(path, records, reporter: Reporter):
+    n_records = n_with_h = n_embedded = 0
+    for record in records:
+        if isinstance(record, RecordError):
+            n_records += record.index is not None
+        else:
             n_records += 1
             n_with_h += record.hydrogens_added > 0
             n_embedded += record.embedded
             for warning in record.warnings:
                 reporter.note(f"{_where(record)}: {warning}")
-        if n_embedded:
-            reporter.note(f"{path}: {_count(n_embedded, n_records)} embedded in 3D with "
-                          "ETKDG (fixed seed)")
-        if n_with_h:
-            reporter.note(f"{path}: hydrogens added with 3D coordinates to "
-                          f"{_count(n_with_h, n_records)} (--no-add-hs keeps the file as it is)")
+        yield record
+    if n_embedded:
+        reporter.note(f"{path}: {_count(n_embedded, n_records)} embedded in 3D with "
+                      "ETKDG (fixed seed)")
+    if n_with_h:
+        reporter.note(f"{path}: hydrogens added with 3D coordinates to "
+                      f"{_count(n_with_h, n_records)} (--no-add-hs keeps the file as it is)")
+
+
+def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool = False,
+                max_atoms: Optional[int] = None):
+    """All records of all files: (molecules, errors). Errors are reported as they come;
+    that hydrogens were added or coordinates embedded is said once per file."""
+    molecules, errors = [], []
+    read = noted_reader(reporter)
+    for path in paths:
+        for record in read(path, add_hs=add_hs, embed=embed, max_atoms=max_atoms):
+            if isinstance(record, RecordError):
+                errors.append(record)
+                reporter.error(record)
+            else:
+                molecules.append(record)
     return molecules, errors
 
 

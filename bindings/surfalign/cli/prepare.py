@@ -9,7 +9,8 @@ from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, Library
                        prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_options, add_threads_option, check_outputs,
-                      need_ending, positive_int, preparation_options, whole_number)
+                      need_ending, noted_reader, positive_int, preparation_options,
+                      whole_number)
 
 DESCRIPTION = f"""\
 Prepares every molecule of the LIBRARY files once (SES mesh, uniform surface points and
@@ -96,7 +97,8 @@ def run(args) -> int:
             args.inputs, args.out, conformers=args.conformers, threads=args.threads,
             chunk=args.chunk, add_hs=args.add_hs, embed=args.embed,
             max_atoms=args.max_atoms, on_error=on_error,
-            progress=progress if reporter.show_progress else None, **prep)
+            progress=progress if reporter.show_progress else None,
+            read=noted_reader(reporter), **prep)
     except LibraryError as e:
         raise UsageError(str(e)) from None
     except KeyboardInterrupt:

@@ -15,8 +15,8 @@ from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_options, check_outputs,
-                      need_file_names, one_line, positive_int, preparation_options,
-                      whole_number)
+                      need_file_names, noted_reader, one_line, positive_int,
+                      preparation_options, whole_number)
 from .align import add_matching_options, engine_options
 
 DESCRIPTION = """\
@@ -188,8 +188,8 @@ def run(args) -> int:
         screen = Screen(args.query, args.library, top=args.top, conformers=args.conformers,
                         query_conformers=args.query_conformers, threads=args.threads,
                         scheduler=scheduler, chunk=args.chunk, add_hs=args.add_hs,
-                        embed=args.embed, max_atoms=args.max_atoms, **prep,
-                        **engine_options(args))
+                        embed=args.embed, max_atoms=args.max_atoms,
+                        read=noted_reader(reporter), **prep, **engine_options(args))
     except InputError as e:
         raise UsageError(f"query {e}") from None
     except (LibraryError, ValueError, RuntimeError) as e:
