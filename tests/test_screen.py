@@ -918,3 +918,17 @@ def test_bug_screen_query_file_of_several_molecules_used_the_first_without_a_wor
     proc = run_surfalign("screen", files["query"], files["library"], "--scores",
                          tmp_path / "s2.csv")
     assert proc.returncode == 0 and "more molecules" not in proc.stderr
+
+
+@pytest.mark.parametrize("command", ["prepare", "screen"])
+def test_nothing_readable_said_1_errors_above(command, tmp_path):
+    """prepare and screen counted one failed record as "(1 errors above)"; the count's
+    wording is now one rule for every command."""
+    empty = tmp_path / "empty.sdf"
+    empty.write_text("")
+    args = ["-o", tmp_path / "lib.surf"] if command == "prepare" else []
+    query = [write_sdf(tmp_path / "q.sdf", [embedded("CCO", "q")])] if command == "screen" \
+        else []
+    proc = run_surfalign(command, *query, empty, *args)
+    assert proc.returncode == 2, proc.stderr
+    assert "(1 error above): nothing written" in proc.stderr

@@ -195,10 +195,14 @@ def planned_files(directory: Optional[str], suffix: str, names, overwrite: bool)
     return paths
 
 
+def errors_above(n: int) -> str:
+    """'(1 error above)', '(3 errors above)': the count of the error lines said before."""
+    return f"({n} {'error' if n == 1 else 'errors'} above)"
+
+
 def no_readable_input(errors: list, what: str = "input") -> UsageError:
     """The error of a run whose every record failed to read: nothing is written."""
-    return UsageError(f"no readable {what} ({len(errors)} "
-                      f"{'error' if len(errors) == 1 else 'errors'} above): nothing written")
+    return UsageError(f"no readable {what} {errors_above(len(errors))}: nothing written")
 
 
 def add_reading_options(parser: argparse.ArgumentParser) -> None:

@@ -14,8 +14,8 @@ from ..views import _sd_text
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
                       add_input_options, add_spacing_option, add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
-                      need_file_names, no_readable_input, one_line, preparation_options,
-                      reading_options, read_inputs)
+                      errors_above, need_file_names, no_readable_input, one_line,
+                      preparation_options, reading_options, read_inputs)
 from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 
 DESCRIPTION = """\
@@ -179,8 +179,8 @@ def run(args) -> int:
     good = _prepared(molecules, prep, args.threads, reporter, errors, args.debug)
     if len(good) < 2:
         raise UsageError(f"a multiple alignment needs at least 2 molecules, "
-                         f"{len(good)} could be prepared ({len(errors)} "
-                         f"{'error' if len(errors) == 1 else 'errors'} above): nothing written")
+                         f"{len(good)} could be prepared {errors_above(len(errors))}: "
+                         "nothing written")
     names = [m.name for m, _ in good]
     pivot = args.pivot
     if pivot != "auto":

@@ -9,6 +9,7 @@ from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, Library
                        prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_options, add_threads_option, check_outputs,
+                      errors_above,
                       need_ending, noted_reader, positive_int, preparation_options,
                       whole_number)
 
@@ -114,7 +115,7 @@ def run(args) -> int:
         # not a continuation that skips those records as already stored
         if not resume and os.path.exists(args.out):
             os.remove(args.out)
-        raise UsageError(f"no record could be prepared ({n_errors} errors above): "
+        raise UsageError(f"no record could be prepared {errors_above(n_errors)}: "
                          "nothing written")
     size = os.path.getsize(args.out)
     stored = counts["stored_conformers"]

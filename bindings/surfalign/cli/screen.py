@@ -15,6 +15,7 @@ from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_options, check_outputs,
+                      errors_above,
                       need_file_names, noted_reader, one_line, positive_int,
                       preparation_options, whole_number)
 from .align import add_matching_options, engine_options
@@ -238,8 +239,8 @@ def run(args) -> int:
         if interrupted:
             return interrupted
         raise UsageError(f"{broken}: nothing written" if broken else
-                         f"no readable library molecule ({len(result.errors)} errors "
-                         "above): nothing written")
+                         f"no readable library molecule {errors_above(len(result.errors))}: "
+                         "nothing written")
     if broken:
         print(f"surfalign screen: error: {broken}", file=sys.stderr)
     try:
