@@ -185,6 +185,18 @@ def test_engine_table_showed_the_paper_s_score_but_not_the_final_score_that_rank
     assert best["similarity"] < best["tversky"]       # a part: the two differ
 
 
+def test_engine_out_dir_that_is_a_file_was_a_raw_filesystem_error(engine, tmp_path, moved):
+    """--out-dir naming a file said "filesystem error: cannot create directories: Not a
+    directory [x]"; it now says what the Python command says, before any work."""
+    taken = tmp_path / "poses"
+    taken.write_text("a file\n")
+    proc = run(engine, "align", PARACETAMOL, moved, "--out-dir", taken)
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, f"surfalign-engine align: cannot write into {taken}: it is "
+                    "a file, not a directory")
+    assert proc.stdout == ""                       # no table: nothing was aligned
+
+
 def test_xyzr_has_no_classes_and_says_so(engine, tmp_path):
     xyzr = tmp_path / "paracetamol.xyzr"
     radii = [line.split()[-1] for line in open(PARACETAMOL) if line.startswith("HETATM")]

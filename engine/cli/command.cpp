@@ -2,6 +2,11 @@
 
 #include "prepare.hpp"
 
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
@@ -35,6 +40,22 @@ std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report*
   return mols;
 }
 
+namespace {
+
+// Whether a file can be made in dir, by making one: permissions alone do not say it
+// (read-only mounts, ACLs, root); "" when it can, else the reason.
+std::string cannot_create_in(const std::filesystem::path& dir) {
+  std::string probe = (dir / ".surfalign-check.XXXXXX").string();
+  const int fd = ::mkstemp(probe.data());
+  if (fd < 0) return std::strerror(errno);
+  ::close(fd);
+  std::error_code ec;
+  std::filesystem::remove(probe, ec);
+  return "";
+}
+
+}  // namespace
+
 void check_output(const std::optional<std::string>& path, bool overwrite) {
   if (!path || *path == "-") return;
   namespace fs = std::filesystem;
@@ -45,6 +66,19 @@ void check_output(const std::optional<std::string>& path, bool overwrite) {
   const fs::path parent = fs::path(*path).parent_path();
   if (!parent.empty() && !fs::is_directory(parent, ec))
     throw UsageError("cannot write " + *path + ": directory " + parent.string() + " does not exist");
+  const std::string why = cannot_create_in(parent.empty() ? fs::path(".") : parent);
+  if (!why.empty()) throw UsageError("cannot write " + *path + ": " + why);
+}
+
+void prepare_output_dir(const std::string& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
+    throw UsageError("cannot write into " + dir + ": it is a file, not a directory");
+  fs::create_directories(dir, ec);
+  if (ec) throw UsageError("cannot create directory " + dir + ": " + ec.message());
+  const std::string why = cannot_create_in(dir);
+  if (!why.empty()) throw UsageError("cannot write " + dir + ": " + why);
 }
 
 void check_distinct(const std::vector<std::optional<std::string>>& outputs) {

@@ -124,13 +124,18 @@ class Args {
   std::vector<std::string> positional_;
 };
 
+// Creates the output directory if needed; a UsageError unless files can be made in it
+// (a file of that name, a parent that cannot be created, no permission), as the Python
+// CLI's prepare_output_dir says it: before any work.
+void prepare_output_dir(const std::string& dir);
+
 // Where each molecule's file goes: OUT itself for one input; for several, OUT is a
 // directory (created when missing) holding STEM.EXT, STEM_2.EXT, ... (unique names).
 class OutputFiles {
  public:
   OutputFiles(std::optional<std::string> out, size_t n_inputs, std::string ext)
       : out_(std::move(out)), as_directory_(n_inputs > 1), ext_(std::move(ext)) {
-    if (out_ && as_directory_) std::filesystem::create_directories(*out_);
+    if (out_ && as_directory_) prepare_output_dir(*out_);
   }
   // The paths next() will hand out for these stems, in order (next() itself unchanged):
   // checked against the one output rule before any work.
@@ -194,8 +199,9 @@ std::string one_line(const std::string& source, const std::string& what);
 std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report* report);
 // The one output rule of both command lines (the Python CLI's, README "Command line"):
 // an output that exists is never replaced unless --overwrite is given, and a file that
-// cannot be created (no such directory, a directory of that name) stops the run; both
-// are a UsageError before any work. No path, or "-" (standard output), passes.
+// cannot be created (no such directory, a directory of that name, a directory that takes
+// no files) stops the run; both are a UsageError before any work. No path, or "-"
+// (standard output), passes.
 void check_output(const std::optional<std::string>& path, bool overwrite);
 // An output written as a file only (a PLY, CSV or pose directory) given as "-": a
 // UsageError, as the Python command says it (standard output is for the JSON).
