@@ -221,3 +221,15 @@ def test_cli_multi_usage_errors(tmp_path, series_sdf):
     proc = run_surfalign("multi", one, "-o", tmp_path / "b.sdf", "--json", tmp_path / "b.json")
     assert proc.returncode == 2 and "at least 2 molecules" in proc.stderr, proc.stderr
     assert not (tmp_path / "b.sdf").exists()
+
+
+def test_multi_page_called_the_score_to_consensus_a_final_score(result):
+    """The page's note said both columns were the final score (similarity); the score to
+    consensus is the mean of the shared-surface term against the other molecules. It
+    also counted "1 common regions"."""
+    from surfalign.html import multi_page
+    page = multi_page(result)
+    assert "scores are the final score" not in page
+    assert "score to consensus: the mean of its shared-surface term" in page
+    n = len(result.regions)
+    assert f"{n} common region{'' if n == 1 else 's'} on " in page

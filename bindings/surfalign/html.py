@@ -334,8 +334,10 @@ together; the legend shows or hides each molecule. {extra}</p>
 <th>atoms under regions (H included)</th></tr>
 {rows}
 </table>
-<p class="note">surfalign {version}; scores are the final score (similarity, in [0, 1]);
-{n_regions} common regions on {n_points} of the pivot's {n_pivot} points.</p>
+<p class="note">surfalign {version}; score to pivot: the final score (similarity, in
+[0, 1]) onto the pivot; score to consensus: the mean of its shared-surface term
+(surface_similarity, in [0, 1]) against the other molecules; {regions} on {n_points} of
+the pivot's {n_pivot} points.</p>
 </body>
 </html>
 """
@@ -455,7 +457,8 @@ def multi_page(result, *, note: Optional[str] = None) -> str:
         title=html.escape(f"surfalign multi: {n} molecules in the frame of {pivot.name}"),
         min_support=min_support, extra=html.escape(extra), figure=figure,
         rows="\n".join(rows), version=html.escape(__version__),
-        n_regions=len(result.regions),
+        regions=f"{len(result.regions)} common region"
+                f"{'' if len(result.regions) == 1 else 's'}",
         n_points=int((result.point_support >= min_support - 1e-12).sum()),
         n_pivot=len(result.point_support))
 
