@@ -55,7 +55,8 @@ sticks, a menu of the poses and a switch between opaque and see-through surfaces
 view.png shows the same for a slide; --ply-dir writes the coloured meshes for PyMOL,
 ChimeraX or MeshLab (the reference's once, in the colour each of its regions gives a
 probe region matched to it; per pose the placed probe's) and --points-csv every point
-with its chemistry and its match partner.
+with its chemistry, its nearest atom (atom_index: 0-based), its match partner (partner:
+the other molecule's point) and the record it belongs to (probe, source, index: 0-based).
 
 aligned.sdf holds each probe in the reference frame (K poses with --top K, best
 first) with the SD properties surfalign_similarity, surfalign_tversky (the final

@@ -33,7 +33,8 @@ example:
 --spacing D asks for points about D Å apart (hexagonal packing, density 2/(sqrt(3) D²);
 the paper's Fig. 2 shows 2.0 and 1.0); --point-density gives the points per Å² instead.
 Files are named after the molecules (points/aspirin.csv with columns
-x,y,z,nx,ny,nz,cell_area,atom_index,atom_element; pictures/aspirin.png: the initial
+x,y,z,nx,ny,nz,cell_area,atom_index,atom_element, atom_index being the nearest atom's
+0-based index in the record; pictures/aspirin.png: the initial
 cells (with --init metis the METIS patches, as the paper's Fig. 2) and the relaxed
 Voronoi cells with their points;
 a second record of the same name in the run gets aspirin_2); the paths are in each
