@@ -932,3 +932,29 @@ def test_nothing_readable_said_1_errors_above(command, tmp_path):
     proc = run_surfalign(command, *query, empty, *args)
     assert proc.returncode == 2, proc.stderr
     assert "(1 error above): nothing written" in proc.stderr
+
+
+def test_query_conformers_put_the_hits_far_from_the_query_s_frame(tmp_path):
+    """--query-conformers K replaced the query by ETKDG conformers built about the
+    origin, so the hits were placed there, not on the query record given (a crystal
+    ligand in its pocket): they lay 20 Å off it. A hit on a generated conformer is now
+    moved with that conformer's superposition onto the record; the scores stay those of
+    the conformers as generated."""
+    query_mol = embedded("Cc1ccc(CC(=O)N)cc1", "query", seed=3)
+    conf = query_mol.GetConformer()
+    shift = np.array([20.0, -15.0, 8.0])              # a record far from the origin
+    for i, p in enumerate(conf.GetPositions() + shift):
+        conf.SetAtomPosition(i, p.tolist())
+    query = write_sdf(tmp_path / "query.sdf", [query_mol])
+    library = write_sdf(tmp_path / "lib.sdf", [embedded("Cc1ccccc1", "toluene")])
+    result = surfalign.screen(str(query), str(library), query_conformers=3, threads=1)
+    (hit,) = result.hits
+    centre = conf.GetPositions().mean(axis=0)
+    placed = hit.mol().GetConformer().GetPositions().mean(axis=0)
+    assert np.linalg.norm(placed - centre) < 3.0, (placed, centre)
+    # the same scores as with the query record moved to the origin, where ETKDG builds
+    at_origin = Chem.Mol(query_mol)
+    for i, p in enumerate(conf.GetPositions() - shift):
+        at_origin.GetConformer().SetAtomPosition(i, p.tolist())
+    other = surfalign.screen(at_origin, str(library), query_conformers=3, threads=1)
+    assert other.hits[0].similarity == hit.similarity

@@ -30,6 +30,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator, List
 
+import numpy as np
+
 from . import chem
 from .chem import (EMBED_SEED, InputError, Molecule, RecordError, drop_added_hydrogens,
                    embed_conformers, minimize_conformers, rdkit_messages)
@@ -164,6 +166,17 @@ def _pruned(molh, ids: List[int], threshold: float) -> List[int]:
     return kept
 
 
+def placement(conformer: Molecule, onto: Molecule) -> np.ndarray:
+    """The rigid transform (4, 4) that superposes `conformer` onto `onto` (the record it
+    was generated from) by their heavy atoms (Kabsch). ETKDG builds a conformer about
+    the origin: a query conformer's hits are moved by it into the query record's frame,
+    the conformer itself (and so every score) left as generated."""
+    from . import _engine
+    heavy = [i for i, e in enumerate(onto.elements) if e != "H"] or list(range(onto.n_atoms))
+    return np.asarray(_engine.kabsch(np.ascontiguousarray(onto.xyz[heavy]),
+                                     np.ascontiguousarray(conformer.xyz[heavy])))
+
+
 def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecule]:
     """The conformers a molecule is scored by: its records' (k = 0) or k generated from
     its first record (generate_conformers, on `threads` threads)."""
@@ -173,4 +186,4 @@ def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecu
 
 
 __all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
-           "generate_conformers"]
+           "generate_conformers", "placement"]

@@ -34,7 +34,7 @@ import numpy as np
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    _parse_with_fallback, one_line, rdkit_messages, read_molecules)
 from .library import DEFAULT_CHUNK
-from .conformers import ConformerGroup, conformer_groups, ensemble
+from .conformers import ConformerGroup, conformer_groups, ensemble, placement
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -147,6 +147,9 @@ class _Settings:
     top: int                    # poses kept per chunk (the best overall are among them)
     query_name: str
     parameters: dict            # the library's preparation options (for .surf rows)
+    # per query conformer generated (--query-conformers), the transform (4, 4 nested
+    # lists) into the query record's frame, where its hits are placed; () otherwise
+    query_frames: tuple = ()
 
 
 @dataclass
@@ -315,7 +318,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
                                key=Hit.sort_key):
         _, (_, k, surface, maker), q, r = best[id(hit)]
         try:
-            hit.pose = _pose_block(r, query[q], maker, settings)
+            hit.pose = _pose_block(r, query[q], maker, settings, q)
         except (ValueError, RuntimeError) as e:
             errors.append(RecordError(hit.source, hit.index, hit.name,
                                       f"cannot write its pose: {one_line(e)}"))
@@ -336,13 +339,16 @@ def _descriptor(surface):
         else surface.descriptor
 
 
-def _pose_block(result: dict, query, maker, settings: _Settings) -> str:
+def _pose_block(result: dict, query, maker, settings: _Settings, q: int = 0) -> str:
     """The SD record of the best pose, with the scores as SD properties
     (views.sdf_block) and the screen's own: the conformer numbers."""
     from .align import _alignments
     from .views import sdf_block
     from .library import LibraryRow
     probe = maker.prepared(settings.parameters) if isinstance(maker, LibraryRow) else maker
+    if settings.query_frames:           # a generated query conformer: into the record's frame
+        result = {**result, "transform": np.asarray(settings.query_frames[q])
+                  @ np.asarray(result["transform"])}
     alignment = _alignments([result], query, probe)[0]
     return sdf_block(alignment, settings.query_name)
 
@@ -356,7 +362,8 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
     molecule: its first record and the records after it with the same name; read as
     read_molecules reads it), a Molecule, an RDKit Mol (every conformer), a
     PreparedMolecule or a list of these. conformers > 0: that many generated from the
-    first (surfalign.conformers)."""
+    first (surfalign.conformers), each in the frame ETKDG built it in (Screen places
+    their hits in the first's: conformers.placement)."""
     from .align import PreparedMolecule
     if isinstance(query, (str, os.PathLike)):
         groups = conformer_groups(read(query, add_hs=add_hs, embed=embed,
@@ -526,7 +533,8 @@ class Screen:
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
                  read: Optional[Callable] = None, **options):
-        from .align import _check_options, _engine_options, _split_options, prepare_many
+        from .align import (PreparedMolecule, _check_options, _engine_options,
+                            _split_options, prepare_many)
         from .library import Library, is_library, stored_options
         if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
             raise ValueError("top, conformers and query_conformers must be >= 0 and chunk "
@@ -556,8 +564,14 @@ class Screen:
         self.parameters = parameters or _check_options(prep)
         self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
         self.read = read or read_molecules      # what reads a file (read_molecules' arguments)
-        self.query_name, molecules = query_conformers_of(query, query_conformers,
-                                                         read=self.read, **self.reading)
+        self.query_name, records = query_conformers_of(query, 0, read=self.read,
+                                                       **self.reading)
+        molecules, frames = records, ()
+        if query_conformers:
+            first = records[0].molecule if isinstance(records[0], PreparedMolecule) \
+                else records[0]
+            molecules = query_conformers_of([first], query_conformers)[1]
+            frames = tuple(placement(m, first).tolist() for m in molecules)
         with rdkit_messages():
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
@@ -574,7 +588,7 @@ class Screen:
         self.settings = _Settings(
             key=uuid.uuid4().hex, prepare=prep, matching=_engine_options(matching, 1),
             conformers=conformers, threads=threads, top=top, query_name=self.query_name,
-            parameters=self.parameters)
+            parameters=self.parameters, query_frames=frames)
         self.top = top
         self.scheduler = scheduler
         self.chunk = chunk

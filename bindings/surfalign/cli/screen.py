@@ -88,8 +88,9 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="generate K conformers per library molecule (seeded ETKDG, "
                         "RMSD-pruned; default 0: the records' own)")
     p.add_argument("--query-conformers", type=whole_number(0), default=0, metavar="K",
-                   help="generate K conformers of the query (default 0: the query "
-                        "file's own records of its first molecule)")
+                   help="generate K conformers of the query; the hits are placed in "
+                        "the query record's frame (default 0: the query file's own "
+                        "records of its first molecule)")
     p.add_argument("--threads", type=whole_number(0), default=0, metavar="W",
                    help="cores used at once (default 0: every core; with --scheduler, "
                         "per task, default 1); the ranking is the same for any W")
