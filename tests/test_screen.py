@@ -118,6 +118,20 @@ def test_library_refuses_other_options(files, tmp_path):
         surfalign.prepare_library([str(files["library"])], str(copy), spacing=3.0)
 
 
+def test_continuing_a_library_with_other_options_listed_every_option_twice(files, tmp_path):
+    """prepare -o LIB.surf with another --spacing printed both fingerprints whole (every
+    option, twice, on one line) for a reader to find the one that differs."""
+    import shutil
+    copy = tmp_path / "copy.surf"
+    shutil.copy(files["surf"], copy)
+    proc = run_surfalign("prepare", files["library"], "-o", copy, "--spacing", "3",
+                         "--quiet")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "(spacing=2); this run prepares with (spacing=3): give the "
+                    "same options, a new file, or --overwrite")
+    assert "probe_radius" not in proc.stderr
+
+
 def test_uncommitted_rows_are_dropped(files, tmp_path):
     """Rows written past the committed count (a run killed inside a chunk) are not
     read and are dropped by the next writer."""

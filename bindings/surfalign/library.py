@@ -303,6 +303,17 @@ def _h5_reason(e: OSError) -> str:
     return text.split("(", 1)[0].strip() or text
 
 
+def _differing(stored: str, fingerprint: str) -> tuple:
+    """The parts ("name=value"; the version) of two fingerprints that differ, each
+    joined as the fingerprint joins them; the whole fingerprints when they do not pair
+    up (other option tables)."""
+    a, b = stored.split("; "), fingerprint.split("; ")
+    if len(a) != len(b) or [x.split("=")[0] for x in a] != [y.split("=")[0] for y in b]:
+        return stored, fingerprint
+    pairs = [(x, y) for x, y in zip(a, b) if x != y]
+    return "; ".join(x for x, _ in pairs), "; ".join(y for _, y in pairs)
+
+
 def _package_version() -> str:
     from . import __version__
     return __version__
@@ -322,10 +333,11 @@ class LibraryWriter(Library):
         stored = self.fingerprint
         if stored != fingerprint:
             self.close()
+            was, now = _differing(stored, fingerprint)
             raise LibraryError(
                 f"{self.path} was prepared with other options or another surfalign "
-                f"({stored}); this run prepares with ({fingerprint}): give "
-                "the same options, a new file, or --overwrite")
+                f"({was}); this run prepares with ({now}): give the same options, a "
+                "new file, or --overwrite")
         if self.conformers != conformers:
             stored = self.conformers
             self.close()
