@@ -972,3 +972,39 @@ def test_query_conformers_put_the_hits_far_from_the_query_s_frame(tmp_path):
         at_origin.GetConformer().SetAtomPosition(i, p.tolist())
     other = surfalign.screen(at_origin, str(library), query_conformers=3, threads=1)
     assert other.hits[0].similarity == hit.similarity
+
+
+@pytest.mark.parametrize("command", ["screen", "align", "multi"])
+def test_a_record_from_an_earlier_run_kept_its_stale_surfalign_properties(command,
+                                                                           tmp_path):
+    """A hits file screened again wrote surfalign_screen_rank, _conformer and
+    _query_conformer twice per record, the first holding the earlier run's values
+    (RDKit reads the last, other readers the first); align and multi kept an earlier
+    run's properties beside their own."""
+    query = write_sdf(tmp_path / "q.sdf", [embedded("Cc1ccccc1", "q", seed=3)])
+    mols = [embedded("Cc1ccccc1C", "xylene"), embedded("CCc1ccccc1", "ethylbenzene")]
+    for mol in mols:
+        for name, value in (("surfalign_screen_rank", "7"), ("surfalign_conformer", "5"),
+                            ("surfalign_score_to_pivot", "0.123"), ("surfalign_note", "x")):
+            mol.SetProp(name, value)
+        mol.SetProp("activity", "12 nM")          # the chemist's own: kept
+    earlier = write_sdf(tmp_path / "earlier_hits.sdf", mols)
+    out = tmp_path / "out.sdf"
+    args = {"screen": ["screen", query, earlier, "-o", out],
+            "align": ["align", query, earlier, "-o", out],
+            "multi": ["multi", earlier, "-o", out, "--json", tmp_path / "m.json"]}[command]
+    proc = run_surfalign(*args, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    for block in out.read_text().split("$$$$")[:-1]:
+        names = [line.split("<")[1].split(">")[0] for line in block.splitlines()
+                 if line.startswith(">")]
+        assert len(names) == len(set(names)), names
+        assert "activity" in names
+        assert "surfalign_note" not in names
+        if command != "multi":
+            assert "surfalign_score_to_pivot" not in names
+    values = {m.GetProp("_Name"): m.GetPropsAsDict() for m in
+              Chem.SDMolSupplier(str(out), removeHs=False)}
+    for props in values.values():
+        assert props.get("surfalign_screen_rank", 1) != 7
+        assert props.get("surfalign_conformer", 0) != 5

@@ -247,7 +247,7 @@ def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] =
     is also appended to `notes`."""
     from rdkit import Chem
     from .chem import rdkit_messages
-    mol = alignment.aligned_mol()
+    mol = without_surfalign_properties(alignment.aligned_mol())
     values = (f"{alignment.similarity:.6f}", f"{alignment.tversky:.6f}",
               f"{alignment.score:.6f}", f"{alignment.rmsd:.4f}", str(alignment.n_matched),
               str(alignment.rank), reference_name)
@@ -261,6 +261,16 @@ def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] =
             if notes is not None:
                 notes.append(UNSANITISED_NOTE)
     return text
+
+
+def without_surfalign_properties(mol):
+    """mol without the surfalign_ SD properties its record brought from an earlier run
+    (a hits file screened again, an aligned series aligned once more): the ones written
+    are this run's, never a second item of one name holding a stale value."""
+    for name in list(mol.GetPropNames()):
+        if name.startswith("surfalign_"):
+            mol.ClearProp(name)
+    return mol
 
 
 def _sd_text(mol) -> str:
@@ -334,4 +344,4 @@ class PointsCsv(AtomicFile):
 __all__ = ["MatchColors", "POINT_COLUMNS", "PointsCsv", "SDF_PROPERTIES", "sdf_block", "Sticks", "bonds", "match_colors",
            "moved_surface", "nearest_index", "point_rows", "reference_mesh_colors",
            "reference_point_colors", "region_colors", "sticks",
-           "vertex_colors", "write_colored_meshes"]
+           "vertex_colors", "without_surfalign_properties", "write_colored_meshes"]

@@ -10,7 +10,7 @@ from ..align import prepare_batch, prepare_stream
 from ..chem import rdkit_messages
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
-from ..views import _sd_text
+from ..views import _sd_text, without_surfalign_properties
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
                       add_input_options, add_spacing_option, add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
@@ -132,7 +132,7 @@ def _sdf_records(result) -> str:
     min_support = result.parameters["min_support"]
     blocks = []
     for k, m in enumerate(result.molecules):
-        mol = m.aligned_mol()
+        mol = without_surfalign_properties(m.aligned_mol())
         under = set()
         for region in result.regions:
             for member in region.members:
