@@ -288,6 +288,39 @@ def test_unicode_and_quotes_in_file_names(engine, tmp_path):
 
 
 
+@pytest.mark.parametrize("command, flag", [("surface", "--json"), ("surface", "--ply"),
+                                           ("points", "--json"), ("points", "--csv")])
+def test_engine_overwrite_replaced_an_input_file_with_its_output(engine, tmp_path, command,
+                                                                 flag):
+    """`surfalign-engine surface a.xyzr --json a.xyzr --overwrite` wrote the JSON over the
+    molecule it read; the Python command refuses an output that is an input ("it is an
+    input of this run"), --overwrite or not, and so does the engine now."""
+    src = tmp_path / "two_atoms.xyzr"
+    text = "0.0 0.0 0.0 1.7\n1.5 0.0 0.0 1.5\n"
+    src.write_text(text)
+    proc = run_engine(engine, command, src, flag, src, "--overwrite")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, f"cannot write {src}: it is an input of this run")
+    assert src.read_text() == text
+
+
+def test_engine_align_pose_file_that_is_a_probe_was_replaced(engine, tmp_path):
+    """--out-dir D --overwrite wrote probe D/x.xyzr's pose D/x_pose1.pqr over the probe
+    of that name given in the same run."""
+    d = tmp_path / "d"
+    d.mkdir()
+    atoms = "".join(f"ATOM  {i + 1:5d}  C{i + 1:<2d} LIG     1    {x:8.3f}{y:8.3f}{z:8.3f}"
+                    f"  0.0000 1.7000\n" for i, (x, y, z) in enumerate(
+                        [(0, 0, 0), (1.5, 0, 0), (0, 1.5, 0), (0, 0, 1.5), (1.5, 1.5, 0)]))
+    for name in ("x.pqr", "x_pose1.pqr"):
+        (d / name).write_text(atoms + "END\n")
+    proc = run_engine(engine, "align", d / "x.pqr", d / "x.pqr", d / "x_pose1.pqr",
+                      "--out-dir", d, "--overwrite")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, f"cannot write {d / 'x_pose1.pqr'}: it is an input")
+    assert (d / "x_pose1.pqr").read_text() == atoms + "END\n"
+
+
 def test_bug_engine_replaced_existing_json_and_ply_without_overwrite(engine, tmp_path):
     # surface and points wrote over an existing --json, --ply or --csv silently, and
     # align refused an existing pose PQR only after the work, probe by probe (exit 1);

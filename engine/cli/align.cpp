@@ -293,14 +293,16 @@ int cmd_align(const std::vector<std::string>& argv) {
     for (const auto& entry : std::filesystem::directory_iterator(*dir)) {
       const std::string path = entry.path().string();
       const size_t at = path.rfind("_pose");
-      if (overwrite || at == std::string::npos || path.size() < 4 ||
+      if (at == std::string::npos || path.size() < 4 ||
           path.compare(path.size() - 4, 4, ".pqr") != 0 || !ours.count(path.substr(0, at)))
         continue;
       const std::string digits = path.substr(at + 5, path.size() - 4 - at - 5);
       if (digits.empty() || digits.size() > 9 ||
           digits.find_first_not_of("0123456789") != std::string::npos || digits[0] == '0')
         continue;
-      if (std::stol(digits) <= options.top_k) existing.insert(path);
+      if (std::stol(digits) > options.top_k) continue;
+      check_output(path, true, args.positional());  // a pose file that is an input: refused
+      if (!overwrite) existing.insert(path);
     }
     if (!existing.empty())
       throw UsageError("cannot write " + *existing.begin() + ": it exists" +

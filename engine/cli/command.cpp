@@ -56,10 +56,14 @@ std::string cannot_create_in(const std::filesystem::path& dir) {
 
 }  // namespace
 
-void check_output(const std::optional<std::string>& path, bool overwrite) {
+void check_output(const std::optional<std::string>& path, bool overwrite,
+                  const std::vector<std::string>& inputs) {
   if (!path || *path == "-") return;
   namespace fs = std::filesystem;
   std::error_code ec;
+  for (const auto& input : inputs)
+    if (fs::exists(*path, ec) && fs::equivalent(input, *path, ec))
+      throw UsageError("cannot write " + *path + ": it is an input of this run");
   if (fs::is_directory(*path, ec)) throw UsageError("cannot write " + *path + ": it is a directory");
   if (fs::exists(fs::symlink_status(*path, ec)) && !overwrite)
     throw UsageError("cannot write " + *path + ": it exists; give a new name or --overwrite to replace it");
@@ -101,7 +105,7 @@ bool check_run_outputs(const Args& args, const std::vector<std::string>& files,
   for (const auto& flag : files) paths.push_back(args.text(flag));
   paths.push_back(args.text(per_molecule));
   check_distinct(paths);
-  for (const auto& flag : files) check_output(args.text(flag), overwrite);
+  for (const auto& flag : files) check_output(args.text(flag), overwrite, args.positional());
   return overwrite;
 }
 

@@ -200,9 +200,11 @@ std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report*
 // The one output rule of both command lines (the Python CLI's, README "Command line"):
 // an output that exists is never replaced unless --overwrite is given, and a file that
 // cannot be created (no such directory, a directory of that name, a directory that takes
-// no files) stops the run; both are a UsageError before any work. No path, or "-"
-// (standard output), passes.
-void check_output(const std::optional<std::string>& path, bool overwrite);
+// no files) stops the run, and so does an output that is one of the run's `inputs`
+// (even with --overwrite: a run never writes over what it reads); all are a UsageError
+// before any work. No path, or "-" (standard output), passes.
+void check_output(const std::optional<std::string>& path, bool overwrite,
+                  const std::vector<std::string>& inputs = {});
 // An output written as a file only (a PLY, CSV or pose directory) given as "-": a
 // UsageError, as the Python command says it (standard output is for the JSON).
 inline void need_file_name(const Args& args, const std::string& flag) {

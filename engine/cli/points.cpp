@@ -86,7 +86,8 @@ int cmd_points(const std::vector<std::string>& argv) {
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
   OutputFiles csv(args.text("--csv"), args.positional().size(), ".csv");
-  for (const auto& path : csv.planned(names_of(mols))) check_output(path, overwrite);
+  for (const auto& path : csv.planned(names_of(mols)))
+    check_output(path, overwrite, args.positional());
   const bool table = !args.has("--json");
 
   // The engine's preparation (mesh, points on the exact SES, properties), as the

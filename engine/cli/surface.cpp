@@ -75,7 +75,8 @@ int cmd_surface(const std::vector<std::string>& argv) {
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
   OutputFiles ply(args.text("--ply"), args.positional().size(), ".ply");
-  for (const auto& path : ply.planned(names_of(mols))) check_output(path, overwrite);
+  for (const auto& path : ply.planned(names_of(mols)))
+    check_output(path, overwrite, args.positional());
   const bool table = !args.has("--json");
 
   // A batch of molecules is meshed at once, one per thread (then each mesh on one
