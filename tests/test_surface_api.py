@@ -88,3 +88,17 @@ def test_engine_errors_reach_python_through_one_translator():
         _engine.ses_mesh(np.zeros((1, 3)), np.array([1.5]), probe_radius=-1.0)
     with pytest.raises(TypeError, match="incompatible function arguments"):
         _engine.ses_mesh("not coordinates", np.array([1.5]))
+
+
+def test_ses_surface_of_a_record_that_failed_to_read_complained_of_missing_radii(tmp_path):
+    """read_molecules yields a RecordError for a bad record; ses_surface(that) said
+    "ses_surface(xyz, radii): radii are needed with coordinates" instead of why the
+    record failed, which prepare() says (InputError)."""
+    from surfalign.chem import InputError
+    empty = tmp_path / "empty.sdf"
+    empty.write_text("")
+    (record,) = surfalign.read_molecules(str(empty))
+    for call in (lambda: ses_surface(record),
+                 lambda: ses_signed_distance(record, np.zeros((1, 3)))):
+        with pytest.raises(InputError, match="empty.sdf: empty file"):
+            call()

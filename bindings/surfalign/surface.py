@@ -15,7 +15,7 @@ from typing import Optional
 import numpy as np
 
 from . import _engine
-from .chem import Molecule
+from .chem import InputError, Molecule, RecordError
 from .files import atomic_path
 from .points import SurfacePoints, uniform_points
 
@@ -101,16 +101,7 @@ def ses_surface(molecule, radii=None, *, probe_radius: float = _DEFAULTS["probe_
     their defaults are the engine's own, documented in surfalign/surface.hpp.
     Raises ValueError for input the engine refuses (empty, non-finite, radius <= 0,
     options out of range) and RuntimeError if the mesh cannot be built."""
-    if isinstance(molecule, Molecule):
-        if radii is not None:
-            raise TypeError("radii come with the Molecule; pass them only with coordinates")
-        xyz, radii = molecule.xyz, molecule.radii
-    else:
-        if radii is None:
-            raise TypeError("ses_surface(xyz, radii): radii are needed with coordinates")
-        xyz = molecule
-    xyz = np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3)
-    radii = np.ascontiguousarray(radii, dtype=np.float64).reshape(-1)
+    xyz, radii = _atoms(molecule, radii, "ses_surface")
     t0 = time.perf_counter()
     m = _engine.ses_mesh(xyz, radii, probe_radius=probe_radius,
                          vertex_density=vertex_density, **engine_options)
@@ -131,11 +122,26 @@ def ses_surface(molecule, radii=None, *, probe_radius: float = _DEFAULTS["probe_
 
 def ses_signed_distance(molecule, points, radii=None, *, probe_radius: float = 1.4):
     """The exact SES signed distance (Å; > 0 on the solvent side) at each point (m, 3)."""
+    xyz, radii = _atoms(molecule, radii, "ses_signed_distance")
+    return _engine.ses_signed_distance(
+        xyz, radii, float(probe_radius),
+        np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3))
+
+
+def _atoms(molecule, radii, function: str) -> tuple:
+    """(xyz (n, 3), radii (n,)) float64 of a Molecule, or of coordinates with radii. A
+    RecordError (a record read_molecules could not read) raises its own message as
+    InputError, as prepare() does, not a complaint about missing radii."""
+    if isinstance(molecule, RecordError):
+        raise InputError(molecule)
     if isinstance(molecule, Molecule):
+        if radii is not None:
+            raise TypeError("radii come with the Molecule; pass them only with coordinates")
         xyz, radii = molecule.xyz, molecule.radii
     else:
+        if radii is None:
+            raise TypeError(f"{function}(xyz, radii): radii are needed with coordinates "
+                            "(or give a Molecule of surfalign.read_molecules)")
         xyz = molecule
-    return _engine.ses_signed_distance(
-        np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3),
-        np.ascontiguousarray(radii, dtype=np.float64).reshape(-1), float(probe_radius),
-        np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3))
+    return (np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3),
+            np.ascontiguousarray(radii, dtype=np.float64).reshape(-1))
