@@ -304,3 +304,29 @@ def test_ccdc_ligands_all_read():
     assert all(isinstance(r, Molecule) for r in results)
     unsanitised = [r for r in results if r.warnings]
     assert len(unsanitised) == 10                    # as the data set's README says
+
+
+def test_smiles_of_a_salt_was_embedded_with_its_ion_inside_the_anion(tmp_path):
+    """ETKDG embeds each fragment of a SMILES with '.' on its own about the origin:
+    sodium acetate got its Na+ 0.7 Å from an acetate atom (a surface of no molecule),
+    two benzenes were refused as "atoms on top of each other". A record of several
+    fragments to embed is refused saying why; one fragment is embedded as before."""
+    from surfalign.conformers import generate_conformers
+    smi = tmp_path / "salts.smi"
+    smi.write_text("CC(=O)[O-].[Na+] sodium_acetate\nc1ccccc1.c1ccccc1 two_benzenes\n"
+                   "CC(=O)[O-] acetate\n")
+    salt, pair, alone = read_molecules(str(smi))
+    for record, n in ((salt, 2), (pair, 2)):
+        assert isinstance(record, RecordError), record
+        assert record.message.startswith(f"{n} separate fragments (a salt, solvent or "
+                                         "mixture)"), record.message
+    assert isinstance(alone, Molecule) and alone.embedded
+    # a 3D record of a salt is read as the file places it; its conformers are refused
+    mol = Chem.AddHs(Chem.MolFromSmiles("CC(=O)[O-].[Na+]"))
+    conf = Chem.Conformer(mol.GetNumAtoms())
+    for i in range(mol.GetNumAtoms()):
+        conf.SetAtomPosition(i, (1.5 * i, 0.3 * (i % 2), 0.2 * (i % 3)))
+    mol.AddConformer(conf, assignId=True)
+    molecule = Molecule.from_rdkit(mol, "sodium_acetate_3d")
+    with pytest.raises(InputError, match="no conformers: 2 separate fragments"):
+        generate_conformers(molecule, 3)

@@ -786,6 +786,19 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
 
 # RDKit Mol -> Molecule ---------------------------------------------------------------
 
+def fragments_problem(mol: Chem.Mol) -> Optional[str]:
+    """Why a molecule of several fragments (a salt, a solvent, a mixture: '.' in its
+    SMILES) cannot be embedded, or None for one fragment. ETKDG embeds each fragment on
+    its own about the origin, so they overlap (a sodium ion 0.7 Å from an acetate
+    carbon, two benzenes on one another) and the surface of that is no molecule's."""
+    n = len(Chem.GetMolFrags(mol))
+    if n < 2:
+        return None
+    return (f"{n} separate fragments (a salt, solvent or mixture): ETKDG would place them "
+            "on top of one another; give the molecule alone (salts stripped) or with 3D "
+            "coordinates")
+
+
 def embed_conformers(molh: Chem.Mol, k: int, log: Optional[RDKitMessages] = None, *,
                      seed: int = EMBED_SEED, prune_rmsd: float = 0.0,
                      threads: int = 1) -> Tuple[List[int], bool]:
@@ -910,6 +923,9 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
                     and not (ctx.fmt in ("sdf", "rdkit") and conformer.Is3D()))
     hydrogens_added, embedded = 0, False
     if needs_embedding or (flat and ctx.embed):
+        problem = fragments_problem(mol)
+        if problem:
+            return ctx.error(index, name, problem)
         with rdkit_messages() as log:
             embedded_mol, hydrogens_added = _embed(mol, keep_added_hydrogens=ctx.add_hs,
                                                    log=log)

@@ -119,6 +119,10 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
                                      "conformers need bonds: give the library as SDF, "
                                      "MOL2 or SMILES, not PQR or XYZR"))
     mol = Chem.Mol(molecule.mol)
+    problem = chem.fragments_problem(mol)
+    if problem:
+        raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
+                                     f"no conformers: {problem}"))
     n = mol.GetNumAtoms()
     molh = Chem.AddHs(mol, addCoords=True)
     with rdkit_messages() as log:
