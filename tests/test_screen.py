@@ -1008,3 +1008,16 @@ def test_a_record_from_an_earlier_run_kept_its_stale_surfalign_properties(comman
     for props in values.values():
         assert props.get("surfalign_screen_rank", 1) != 7
         assert props.get("surfalign_conformer", 0) != 5
+
+
+def test_protonation_states_sharing_a_name_stay_one_molecule(tmp_path):
+    """The rule that splits compounds sharing a name must not split what DUD-E writes as
+    one: a compound's protonation states (other hydrogens, charges) and tautomers, in
+    another atom order, under its name."""
+    acid = embedded("CC(=O)O", "acetic")
+    anion = embedded("CC(=O)[O-]", "acetic")
+    reordered = Chem.RenumberAtoms(acid, list(reversed(range(acid.GetNumAtoms()))))
+    reordered.SetProp("_Name", "acetic")
+    library = write_sdf(tmp_path / "states.sdf", [acid, anion, reordered])
+    groups = list(conformer_groups(surfalign.read_molecules(str(library))))
+    assert [(g.name, len(g.molecules)) for g in groups] == [("acetic", 3)]

@@ -4,9 +4,10 @@ makes K conformers of a molecule. One rule each, used by `surfalign prepare`,
 
 Grouping: consecutive records of one file with the same name are conformers of one
 molecule (as OMEGA writes them and ROCS reads them); a molecule is scored by its best
-conformer. A record named as the one before it but with other atoms or bonds is a
-molecule of its own: two compounds that share a name (a series numbered "1", "1",
-...) are not conformers, and taking them for one would drop all but one from a screen.
+conformer (the records may also be its protonation states or tautomers, as DUD-E
+writes them). A record named as the one before it but with another heavy-atom formula
+is a molecule of its own: two compounds that share a name (a series numbered "1", "1", ...)
+are not one molecule, and taking them for one would drop all but one from a screen.
 
 Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
 molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
@@ -83,12 +84,11 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
 
 
 def _structure(molecule: Molecule) -> tuple:
-    """What two conformers of one molecule share: the elements in order and, when the
-    record has bonds, the bonded atom pairs."""
-    bonds = () if molecule.mol is None else tuple(sorted(
-        tuple(sorted((b.GetBeginAtomIdx(), b.GetEndAtomIdx())))
-        for b in molecule.mol.GetBonds()))
-    return tuple(molecule.elements), bonds
+    """What the records of one molecule share: its heavy-atom formula. Hydrogens,
+    charges, bonds and the atoms' order may differ: DUD-E, LigPrep and Epik write a
+    compound's protonation states and tautomers as consecutive records of one name
+    (DUD-E's in another atom order), scored as one molecule by its best."""
+    return tuple(sorted(e for e in molecule.elements if e != "H"))
 
 
 def _same_structure(group: ConformerGroup, record) -> bool:
