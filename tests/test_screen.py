@@ -132,6 +132,19 @@ def test_continuing_a_library_with_other_options_listed_every_option_twice(files
     assert "probe_radius" not in proc.stderr
 
 
+def test_prepare_said_it_continued_a_library_it_then_refused(files, tmp_path):
+    """A library prepared with other options or --conformers: prepare said "LIB exists:
+    continuing it" and on the next line that it could not."""
+    import shutil
+    copy = tmp_path / "copy.surf"
+    shutil.copy(files["surf"], copy)
+    for option in (["--spacing", "3"], ["--conformers", "2"]):
+        proc = run_surfalign("prepare", files["library"], "-o", copy, *option)
+        assert proc.returncode == 2
+        assert_one_line(proc.stderr, "a new file, or --overwrite")
+        assert "continuing" not in proc.stderr
+
+
 def test_uncommitted_rows_are_dropped(files, tmp_path):
     """Rows written past the committed count (a run killed inside a chunk) are not
     read and are dropped by the next writer."""

@@ -260,6 +260,22 @@ class Library:
         for start, stop in self.molecule_bounds(size):
             yield self.rows(start, stop)
 
+    def check_continuable(self, fingerprint: str, conformers: int) -> None:
+        """Raises LibraryError unless a run preparing with this fingerprint (of
+        library_fingerprint) and --conformers may append to the library."""
+        stored = self.fingerprint
+        if stored != fingerprint:
+            was, now = _differing(stored, fingerprint)
+            raise LibraryError(
+                f"{self.path} was prepared with other options or another surfalign "
+                f"({was}); this run prepares with ({now}): give the same options, a "
+                "new file, or --overwrite")
+        if self.conformers != conformers:
+            raise LibraryError(
+                f"{self.path} holds {_conformer_words(self.conformers)}; this run asks "
+                f"for {_conformer_words(conformers)}: give the same --conformers, a new "
+                "file, or --overwrite")
+
     def errors(self) -> list:
         from .chem import RecordError
         n = self.n_errors
@@ -330,21 +346,11 @@ class LibraryWriter(Library):
         if not os.path.exists(self.path):
             _create(h5py, self.path, fingerprint, options, conformers)
         super().__init__(self.path, "r+")
-        stored = self.fingerprint
-        if stored != fingerprint:
+        try:
+            self.check_continuable(fingerprint, conformers)
+        except LibraryError:
             self.close()
-            was, now = _differing(stored, fingerprint)
-            raise LibraryError(
-                f"{self.path} was prepared with other options or another surfalign "
-                f"({was}); this run prepares with ({now}): give the same options, a "
-                "new file, or --overwrite")
-        if self.conformers != conformers:
-            stored = self.conformers
-            self.close()
-            raise LibraryError(
-                f"{self.path} holds {_conformer_words(stored)}; this run asks for "
-                f"{_conformer_words(conformers)}: give the same --conformers, a new "
-                "file, or --overwrite")
+            raise
         self._truncate()
 
     def _truncate(self) -> None:
@@ -456,6 +462,14 @@ def library_options(**options) -> dict:
     return {**stored_options(_check_options(options)), "keep_surface": False}
 
 
+def library_fingerprint(**options) -> str:
+    """The fingerprint a library prepared with these options (preparation options by
+    name, the engine's defaults for the rest) stores: what a run that continues it must
+    match."""
+    from . import _engine
+    return _engine.fingerprint(**stored_options(library_options(**options)))
+
+
 def _molblock(molecule) -> str:
     """The record's mol block, kekulized when RDKit can (a record read unsanitised may
     not kekulize: its reading already said so, and the failed attempt says nothing)."""
@@ -540,7 +554,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         raise ValueError(f"conformers and threads must be >= 0 and chunk >= 1, not "
                          f"conformers={conformers}, threads={threads}, chunk={chunk}")
     opts = library_options(**options)
-    fingerprint = _engine.fingerprint(**stored_options(opts))
+    fingerprint = library_fingerprint(**options)
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
     # counting reads every file once more: only for a progress line
     totals = [count_records(p) for p in inputs] if progress else [None]

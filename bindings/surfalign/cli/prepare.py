@@ -6,7 +6,7 @@ import argparse
 import os
 
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
-                       prepare_library)
+                       library_fingerprint, prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_options, add_threads_option, check_outputs,
                       errors_above,
@@ -71,11 +71,18 @@ def run(args) -> int:
     reporter = Reporter(quiet=args.quiet)
     resume = os.path.exists(args.out) and not args.overwrite
     if resume:
+        problem = None
         try:
             with Library(args.out) as lib:
                 stored, molecules = len(lib), lib.n_molecules()
+                try:            # said before the note that it is continued
+                    lib.check_continuable(library_fingerprint(**prep), args.conformers)
+                except LibraryError as e:
+                    problem = str(e)
         except LibraryError as e:
             raise UsageError(f"cannot continue {e} (--overwrite replaces it)") from None
+        if problem:
+            raise UsageError(problem)
         reporter.note(f"{args.out} exists: continuing it ({molecules} molecules, {stored} "
                       "conformers stored; --overwrite starts afresh)")
     else:
