@@ -1034,3 +1034,17 @@ def test_protonation_states_sharing_a_name_stay_one_molecule(tmp_path):
     library = write_sdf(tmp_path / "states.sdf", [acid, anion, reordered])
     groups = list(conformer_groups(surfalign.read_molecules(str(library))))
     assert [(g.name, len(g.molecules)) for g in groups] == [("acetic", 3)]
+
+
+def test_prepare_and_screen_summaries_said_1_molecules(tmp_path):
+    """A library of one molecule: "lib.surf: 1 molecules, 1 conformers added, 0 errors;
+    1 conformers in all" and "1 molecules ranked, 1 conformers"."""
+    library = write_sdf(tmp_path / "one.sdf", [embedded("CCO", "ethanol")])
+    surf = tmp_path / "one.surf"
+    proc = run_surfalign("prepare", library, "-o", surf)
+    assert proc.returncode == 0, proc.stderr
+    assert f"{surf}: 1 molecule, 1 conformer added, 0 errors; 1 conformer in all" \
+        in proc.stdout
+    proc = run_surfalign("screen", library, surf)
+    assert proc.returncode == 0, proc.stderr
+    assert "(1 conformer); 1 molecule ranked, 1 conformer in " in proc.stdout

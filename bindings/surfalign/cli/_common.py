@@ -195,9 +195,14 @@ def planned_files(directory: Optional[str], suffix: str, names, overwrite: bool)
     return paths
 
 
+def counted(n: int, noun: str) -> str:
+    """'1 molecule', '3 molecules', '0 errors': a count with its noun (plural in -s)."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def errors_above(n: int) -> str:
     """'(1 error above)', '(3 errors above)': the count of the error lines said before."""
-    return f"({n} {'error' if n == 1 else 'errors'} above)"
+    return f"({counted(n, 'error')} above)"
 
 
 def no_readable_input(errors: list, what: str = "input") -> UsageError:

@@ -9,7 +9,7 @@ from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, Library
                        library_fingerprint, prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_options, add_threads_option, check_outputs,
-                      errors_above,
+                      counted, errors_above,
                       need_ending, noted_reader, positive_int, preparation_options,
                       whole_number)
 
@@ -83,8 +83,8 @@ def run(args) -> int:
             raise UsageError(f"cannot continue {e} (--overwrite replaces it)") from None
         if problem:
             raise UsageError(problem)
-        reporter.note(f"{args.out} exists: continuing it ({molecules} molecules, {stored} "
-                      "conformers stored; --overwrite starts afresh)")
+        reporter.note(f"{args.out} exists: continuing it ({counted(molecules, 'molecule')}, "
+                      f"{counted(stored, 'conformer')} stored; --overwrite starts afresh)")
     else:
         check_outputs(args, files=[(args.out, None)], inputs=args.inputs)
         if os.path.exists(args.out):
@@ -127,8 +127,10 @@ def run(args) -> int:
     size = os.path.getsize(args.out)
     stored = counts["stored_conformers"]
     if not args.quiet:
-        skipped = f", {counts['skipped']} records already stored" if counts["skipped"] else ""
-        print(f"{args.out}: {counts['molecules']} molecules, {counts['conformers']} "
-              f"conformers added{skipped}, {counts['errors']} errors; {stored} conformers in "
+        skipped = f", {counted(counts['skipped'], 'record')} already stored" \
+            if counts["skipped"] else ""
+        print(f"{args.out}: {counted(counts['molecules'], 'molecule')}, "
+              f"{counted(counts['conformers'], 'conformer')} added{skipped}, "
+              f"{counted(counts['errors'], 'error')}; {counted(stored, 'conformer')} in "
               f"all, {size / 1e6:.1f} MB ({size / max(stored, 1) / 1e3:.1f} kB per conformer)")
     return EXIT_SOME_FAILED if counts["errors"] else EXIT_OK

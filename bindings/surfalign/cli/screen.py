@@ -15,7 +15,7 @@ from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_options, check_outputs,
-                      errors_above,
+                      counted, errors_above,
                       need_file_names, noted_reader, one_line, positive_int,
                       preparation_options, whole_number)
 from .align import add_matching_options, engine_options
@@ -267,9 +267,9 @@ def run(args) -> int:
 def _print_summary(result, written: dict, screen) -> None:
     ranked = [h for h in result.hits if h.rank is not None]
     rate = screen.n_conformers * len(screen.query) / result.seconds if result.seconds else 0
-    print(f"query: {result.query_name} ({result.n_query_conformers} conformer"
-          f"{'s' if result.n_query_conformers > 1 else ''}); {len(ranked)} molecules "
-          f"ranked, {screen.n_conformers} conformers in {result.seconds:.1f} s "
+    print(f"query: {result.query_name} ({counted(result.n_query_conformers, 'conformer')}); "
+          f"{counted(len(ranked), 'molecule')} ranked, "
+          f"{counted(screen.n_conformers, 'conformer')} in {result.seconds:.1f} s "
           f"({rate:.1f} alignments/s)")
     print(f"{'rank':>5} {'name':<28} {'simil.':>7} {'tversky':>7} {'conf':>4}")
     for hit in ranked[:10]:
