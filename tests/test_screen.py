@@ -118,6 +118,33 @@ def test_library_refuses_other_options(files, tmp_path):
         surfalign.prepare_library([str(files["library"])], str(copy), spacing=3.0)
 
 
+def test_continuing_a_library_with_other_options_listed_every_option_twice(files, tmp_path):
+    """prepare -o LIB.surf with another --spacing printed both fingerprints whole (every
+    option, twice, on one line) for a reader to find the one that differs."""
+    import shutil
+    copy = tmp_path / "copy.surf"
+    shutil.copy(files["surf"], copy)
+    proc = run_surfalign("prepare", files["library"], "-o", copy, "--spacing", "3",
+                         "--quiet")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "(spacing=2); this run prepares with (spacing=3): give the "
+                    "same options, a new file, or --overwrite")
+    assert "probe_radius" not in proc.stderr
+
+
+def test_prepare_said_it_continued_a_library_it_then_refused(files, tmp_path):
+    """A library prepared with other options or --conformers: prepare said "LIB exists:
+    continuing it" and on the next line that it could not."""
+    import shutil
+    copy = tmp_path / "copy.surf"
+    shutil.copy(files["surf"], copy)
+    for option in (["--spacing", "3"], ["--conformers", "2"]):
+        proc = run_surfalign("prepare", files["library"], "-o", copy, *option)
+        assert proc.returncode == 2
+        assert_one_line(proc.stderr, "a new file, or --overwrite")
+        assert "continuing" not in proc.stderr
+
+
 def test_uncommitted_rows_are_dropped(files, tmp_path):
     """Rows written past the committed count (a run killed inside a chunk) are not
     read and are dropped by the next writer."""
@@ -196,6 +223,22 @@ def test_conformer_groups_are_consecutive_same_name():
     groups = list(conformer_groups(mols))
     assert [(g.name, len(g.molecules), g.index) for g in groups] == \
         [("a", 2, 0), ("b", 1, 2), ("a", 1, 3)]
+
+
+def test_records_sharing_a_name_but_not_their_atoms_were_merged_as_conformers(tmp_path):
+    """Three compounds all named "same" (ethanol, propanol, ethylamine) were taken for
+    conformers of one molecule: screen scored one row and dropped the other two."""
+    mols = [embedded(s, "same") for s in ("CCO", "CCCO", "CCN")]
+    conformers = [embedded("CCO", "ethanol", n_confs=2)]
+    library = write_sdf(tmp_path / "same_name.sdf", mols + conformers)
+    records = list(surfalign.read_molecules(str(library)))
+    groups = list(conformer_groups(records))
+    assert [(g.name, g.index, len(g.molecules)) for g in groups] == \
+        [("same", 0, 1), ("same", 1, 1), ("same", 2, 1), ("ethanol", 3, 2)]
+    query = write_sdf(tmp_path / "query.sdf", [embedded("CCO", "query", seed=3)])
+    result = surfalign.screen(str(query), str(library), threads=1)
+    assert sorted(h.index for h in result.hits) == [0, 1, 2, 3]
+    assert sorted(h.n_conformers for h in result.hits) == [1, 1, 1, 2]
 
 
 def test_generate_conformers_seeded_and_pruned():
@@ -552,7 +595,8 @@ def test_cli_screen_bad_record_exit_1(files, tmp_path):
     path = tmp_path / "lib.smi"
     path.write_text("CCO ethanol\nC1CC bad_ring\nc1ccccc1C toluene\n")
     scores = tmp_path / "s.csv"
-    proc = run_surfalign("screen", files["query"], path, "--scores", scores)
+    # --quiet: the SMILES' embedding and hydrogens are notes; the error is still said
+    proc = run_surfalign("screen", files["query"], path, "--scores", scores, "--quiet")
     assert proc.returncode == 1, proc.stderr
     assert "bad_ring" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     rows = read_csv(scores)
@@ -606,7 +650,7 @@ def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
     lib = tmp_path / "lib.smi"
     lib.write_text("CCO ethanol\nC1CC bad_ring\nCCC propane\n")
     surf = tmp_path / "lib.surf"
-    proc = run_surfalign("prepare", lib, "-o", surf)
+    proc = run_surfalign("prepare", lib, "-o", surf, "--quiet")
     assert proc.returncode == 1
     assert_one_line(proc.stderr, "record 2 (bad_ring)", "SMILES")
     with Library(str(surf)) as l:
@@ -616,6 +660,63 @@ def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
     proc = run_surfalign("prepare", lib, "-o", surf)       # continued: nothing to do
     assert proc.returncode == 0, proc.stderr
     assert "3 records already stored" in proc.stdout
+
+
+def test_prepare_of_an_unkekulizable_record_printed_rdkit_s_raw_message(tmp_path):
+    """Storing the mol block of a record read unsanitised printed RDKit's
+    "Can't kekulize mol" as a line of its own, naming neither file nor record."""
+    surf = tmp_path / "lib.surf"
+    source = DATA / "cyclopentadienyl_unkekulizable.mol2"
+    proc = run_surfalign("prepare", source, "-o", surf)
+    assert proc.returncode == 0, proc.stderr
+    assert all(f"{source} record 1" in line for line in proc.stderr.splitlines())
+    with Library(str(surf)) as lib:
+        (row,) = lib.rows()
+        assert Chem.MolFromMolBlock(row.molblock, sanitize=False).GetNumAtoms() == 10
+
+
+@pytest.mark.parametrize("command", ["align", "screen"])
+def test_matching_option_out_of_range_was_blamed_on_the_reference_or_an_internal_error(
+        command, tmp_path):
+    """--d-max 0 was said by align as a fault of the reference record ("reference x.sdf
+    record 1 (q): d_max must be ...") after reading it, and by screen as an "internal
+    error" in the middle of the run. It is a usage error, said before any work."""
+    query = write_sdf(tmp_path / "q.sdf", [embedded("CCO", "q")])
+    library = write_sdf(tmp_path / "lib.sdf", [embedded("CCC", "propane")])
+    for option in (["--d-max", "0"], ["--clique-min", "2"]):
+        proc = run_surfalign(command, query, library, *option)
+        assert proc.returncode == 2, proc.stderr
+        name = option[0][2:].replace("-", "_")
+        assert_one_line(proc.stderr, f"surfalign {command}: {name} must be")
+        assert "reference" not in proc.stderr and "internal error" not in proc.stderr
+
+
+@pytest.mark.parametrize("command", ["prepare", "screen"])
+def test_prepare_and_screen_did_not_say_that_hydrogens_were_added(command, tmp_path):
+    """align, multi, surface and points say once per file that hydrogens were added (or
+    coordinates embedded, or a record read unsanitised), as the README promises;
+    prepare and screen, which read their files themselves, said none of it."""
+    bare = tmp_path / "no_hydrogens.sdf"
+    mol = Chem.RemoveHs(embedded("CC(=O)Oc1ccccc1C(=O)O", "aspirin"))
+    with Chem.SDWriter(str(bare)) as w:
+        w.write(mol)
+    smiles = tmp_path / "lib.smi"
+    smiles.write_text("CCO ethanol\nCCC propane\n")
+    unkekulizable = DATA / "cyclopentadienyl_unkekulizable.mol2"
+    inputs = [bare, smiles, unkekulizable]
+    if command == "prepare":
+        proc = run_surfalign("prepare", *inputs, "-o", tmp_path / "lib.surf")
+    else:
+        query = write_sdf(tmp_path / "q.sdf", [embedded("CCO", "q")])
+        proc = run_surfalign("screen", query, *inputs)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert f"surfalign: {bare}: hydrogens added with 3D coordinates to the molecule " \
+        "(--no-add-hs keeps the file as it is)" in lines
+    assert f"surfalign: {smiles}: 2 of 2 records embedded in 3D with ETKDG (fixed seed)" \
+        in lines
+    assert any(line.startswith(f"surfalign: {unkekulizable} record 1 (cyclopentadienyl): "
+                               "RDKit could not sanitise it") for line in lines)
 
 
 def test_cli_prepare_of_a_library_of_one_conformer_is_stored(files, tmp_path):
@@ -844,3 +945,106 @@ def test_bug_screen_query_file_of_several_molecules_used_the_first_without_a_wor
     proc = run_surfalign("screen", files["query"], files["library"], "--scores",
                          tmp_path / "s2.csv")
     assert proc.returncode == 0 and "more molecules" not in proc.stderr
+
+
+@pytest.mark.parametrize("command", ["prepare", "screen"])
+def test_nothing_readable_said_1_errors_above(command, tmp_path):
+    """prepare and screen counted one failed record as "(1 errors above)"; the count's
+    wording is now one rule for every command."""
+    empty = tmp_path / "empty.sdf"
+    empty.write_text("")
+    args = ["-o", tmp_path / "lib.surf"] if command == "prepare" else []
+    query = [write_sdf(tmp_path / "q.sdf", [embedded("CCO", "q")])] if command == "screen" \
+        else []
+    proc = run_surfalign(command, *query, empty, *args)
+    assert proc.returncode == 2, proc.stderr
+    assert "(1 error above): nothing written" in proc.stderr
+
+
+def test_query_conformers_put_the_hits_far_from_the_query_s_frame(tmp_path):
+    """--query-conformers K replaced the query by ETKDG conformers built about the
+    origin, so the hits were placed there, not on the query record given (a crystal
+    ligand in its pocket): they lay 20 Å off it. A hit on a generated conformer is now
+    moved with that conformer's superposition onto the record; the scores stay those of
+    the conformers as generated."""
+    query_mol = embedded("Cc1ccc(CC(=O)N)cc1", "query", seed=3)
+    conf = query_mol.GetConformer()
+    shift = np.array([20.0, -15.0, 8.0])              # a record far from the origin
+    for i, p in enumerate(conf.GetPositions() + shift):
+        conf.SetAtomPosition(i, p.tolist())
+    query = write_sdf(tmp_path / "query.sdf", [query_mol])
+    library = write_sdf(tmp_path / "lib.sdf", [embedded("Cc1ccccc1", "toluene")])
+    result = surfalign.screen(str(query), str(library), query_conformers=3, threads=1)
+    (hit,) = result.hits
+    centre = conf.GetPositions().mean(axis=0)
+    placed = hit.mol().GetConformer().GetPositions().mean(axis=0)
+    assert np.linalg.norm(placed - centre) < 3.0, (placed, centre)
+    # the same scores as with the query record moved to the origin, where ETKDG builds
+    at_origin = Chem.Mol(query_mol)
+    for i, p in enumerate(conf.GetPositions() - shift):
+        at_origin.GetConformer().SetAtomPosition(i, p.tolist())
+    other = surfalign.screen(at_origin, str(library), query_conformers=3, threads=1)
+    assert other.hits[0].similarity == hit.similarity
+
+
+@pytest.mark.parametrize("command", ["screen", "align", "multi"])
+def test_a_record_from_an_earlier_run_kept_its_stale_surfalign_properties(command,
+                                                                           tmp_path):
+    """A hits file screened again wrote surfalign_screen_rank, _conformer and
+    _query_conformer twice per record, the first holding the earlier run's values
+    (RDKit reads the last, other readers the first); align and multi kept an earlier
+    run's properties beside their own."""
+    query = write_sdf(tmp_path / "q.sdf", [embedded("Cc1ccccc1", "q", seed=3)])
+    mols = [embedded("Cc1ccccc1C", "xylene"), embedded("CCc1ccccc1", "ethylbenzene")]
+    for mol in mols:
+        for name, value in (("surfalign_screen_rank", "7"), ("surfalign_conformer", "5"),
+                            ("surfalign_score_to_pivot", "0.123"), ("surfalign_note", "x")):
+            mol.SetProp(name, value)
+        mol.SetProp("activity", "12 nM")          # the chemist's own: kept
+    earlier = write_sdf(tmp_path / "earlier_hits.sdf", mols)
+    out = tmp_path / "out.sdf"
+    args = {"screen": ["screen", query, earlier, "-o", out],
+            "align": ["align", query, earlier, "-o", out],
+            "multi": ["multi", earlier, "-o", out, "--json", tmp_path / "m.json"]}[command]
+    proc = run_surfalign(*args, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    for block in out.read_text().split("$$$$")[:-1]:
+        names = [line.split("<")[1].split(">")[0] for line in block.splitlines()
+                 if line.startswith(">")]
+        assert len(names) == len(set(names)), names
+        assert "activity" in names
+        assert "surfalign_note" not in names
+        if command != "multi":
+            assert "surfalign_score_to_pivot" not in names
+    values = {m.GetProp("_Name"): m.GetPropsAsDict() for m in
+              Chem.SDMolSupplier(str(out), removeHs=False)}
+    for props in values.values():
+        assert props.get("surfalign_screen_rank", 1) != 7
+        assert props.get("surfalign_conformer", 0) != 5
+
+
+def test_protonation_states_sharing_a_name_stay_one_molecule(tmp_path):
+    """The rule that splits compounds sharing a name must not split what DUD-E writes as
+    one: a compound's protonation states (other hydrogens, charges) and tautomers, in
+    another atom order, under its name."""
+    acid = embedded("CC(=O)O", "acetic")
+    anion = embedded("CC(=O)[O-]", "acetic")
+    reordered = Chem.RenumberAtoms(acid, list(reversed(range(acid.GetNumAtoms()))))
+    reordered.SetProp("_Name", "acetic")
+    library = write_sdf(tmp_path / "states.sdf", [acid, anion, reordered])
+    groups = list(conformer_groups(surfalign.read_molecules(str(library))))
+    assert [(g.name, len(g.molecules)) for g in groups] == [("acetic", 3)]
+
+
+def test_prepare_and_screen_summaries_said_1_molecules(tmp_path):
+    """A library of one molecule: "lib.surf: 1 molecules, 1 conformers added, 0 errors;
+    1 conformers in all" and "1 molecules ranked, 1 conformers"."""
+    library = write_sdf(tmp_path / "one.sdf", [embedded("CCO", "ethanol")])
+    surf = tmp_path / "one.surf"
+    proc = run_surfalign("prepare", library, "-o", surf)
+    assert proc.returncode == 0, proc.stderr
+    assert f"{surf}: 1 molecule, 1 conformer added, 0 errors; 1 conformer in all" \
+        in proc.stdout
+    proc = run_surfalign("screen", library, surf)
+    assert proc.returncode == 0, proc.stderr
+    assert "(1 conformer); 1 molecule ranked, 1 conformer in " in proc.stdout

@@ -4,7 +4,10 @@ makes K conformers of a molecule. One rule each, used by `surfalign prepare`,
 
 Grouping: consecutive records of one file with the same name are conformers of one
 molecule (as OMEGA writes them and ROCS reads them); a molecule is scored by its best
-conformer.
+conformer (the records may also be its protonation states or tautomers, as DUD-E
+writes them). A record named as the one before it but with another heavy-atom formula
+is a molecule of its own: two compounds that share a name (a series numbered "1", "1", ...)
+are not one molecule, and taking them for one would drop all but one from a screen.
 
 Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
 molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
@@ -27,6 +30,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator, List
+
+import numpy as np
 
 from . import chem
 from .chem import (EMBED_SEED, InputError, Molecule, RecordError, drop_added_hydrogens,
@@ -64,7 +69,7 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
     for record in records:
         name = record.name if record.name is not None else ""
         same = group is not None and record.source == group.source and name == group.name \
-            and record.index is not None
+            and record.index is not None and _same_structure(group, record)
         if not same:
             if group is not None:
                 yield group
@@ -76,6 +81,22 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
             group.molecules.append(record)
     if group is not None:
         yield group
+
+
+def _structure(molecule: Molecule) -> tuple:
+    """What the records of one molecule share: its heavy-atom formula. Hydrogens,
+    charges, bonds and the atoms' order may differ: DUD-E, LigPrep and Epik write a
+    compound's protonation states and tautomers as consecutive records of one name
+    (DUD-E's in another atom order), scored as one molecule by its best."""
+    return tuple(sorted(e for e in molecule.elements if e != "H"))
+
+
+def _same_structure(group: ConformerGroup, record) -> bool:
+    """record (a Molecule or a RecordError) can be a conformer of group's molecule: a
+    record that failed to read keeps its name's group, as it cannot be compared."""
+    if isinstance(record, RecordError) or not group.molecules:
+        return True
+    return _structure(group.molecules[0]) == _structure(record)
 
 
 def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
@@ -98,6 +119,10 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
                                      "conformers need bonds: give the library as SDF, "
                                      "MOL2 or SMILES, not PQR or XYZR"))
     mol = Chem.Mol(molecule.mol)
+    problem = chem.fragments_problem(mol)
+    if problem:
+        raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
+                                     f"no conformers: {problem}"))
     n = mol.GetNumAtoms()
     molh = Chem.AddHs(mol, addCoords=True)
     with rdkit_messages() as log:
@@ -145,6 +170,17 @@ def _pruned(molh, ids: List[int], threshold: float) -> List[int]:
     return kept
 
 
+def placement(conformer: Molecule, onto: Molecule) -> np.ndarray:
+    """The rigid transform (4, 4) that superposes `conformer` onto `onto` (the record it
+    was generated from) by their heavy atoms (Kabsch). ETKDG builds a conformer about
+    the origin: a query conformer's hits are moved by it into the query record's frame,
+    the conformer itself (and so every score) left as generated."""
+    from . import _engine
+    heavy = [i for i, e in enumerate(onto.elements) if e != "H"] or list(range(onto.n_atoms))
+    return np.asarray(_engine.kabsch(np.ascontiguousarray(onto.xyz[heavy]),
+                                     np.ascontiguousarray(conformer.xyz[heavy])))
+
+
 def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecule]:
     """The conformers a molecule is scored by: its records' (k = 0) or k generated from
     its first record (generate_conformers, on `threads` threads)."""
@@ -154,4 +190,4 @@ def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecu
 
 
 __all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
-           "generate_conformers"]
+           "generate_conformers", "placement"]

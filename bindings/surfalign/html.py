@@ -277,12 +277,14 @@ see-through (the sticks inside then show), the legend shows or hides each part.
 {extra}</p>
 {figure}
 <table>
-<tr><th>probe</th><th>pose</th><th>score</th><th>rmsd / Å</th><th>matched points</th>
-<th>probe points</th></tr>
+<tr><th>probe</th><th>pose</th><th>similarity</th><th>tversky</th><th>paper's score</th>
+<th>rmsd / Å</th><th>matched points</th><th>probe points</th></tr>
 {rows}
 </table>
-<p class="note">surfalign {version}; score = k / min(|P|, |Q|) · exp(−α · rmsd) over the k
-matched point pairs (Baum &amp; Hege 2006); reference {reference} with {n_ref} points.</p>
+<p class="note">surfalign {version}; similarity and tversky: the final score, which ranks
+the poses (`surfalign align --help` gives its terms); paper's score = k / min(|P|, |Q|) ·
+exp(−α · rmsd) over the k matched point pairs (Baum &amp; Hege 2006); reference
+{reference} with {n_ref} points.</p>
 </body>
 </html>
 """
@@ -297,7 +299,8 @@ def alignment_page(alignments: Sequence[Alignment], *, note: Optional[str] = Non
                          config={"displaylogo": False, "responsive": True})
     reference = alignments[0].reference
     rows = "\n".join(
-        f"<tr><td>{html.escape(a.probe.name)}</td><td>{a.rank}</td><td>{a.score:.3f}</td>"
+        f"<tr><td>{html.escape(a.probe.name)}</td><td>{a.rank}</td>"
+        f"<td>{a.similarity:.3f}</td><td>{a.tversky:.3f}</td><td>{a.score:.3f}</td>"
         f"<td>{a.rmsd:.2f}</td><td>{a.n_matched}</td><td>{a.probe.n_points}</td></tr>"
         for a in alignments)
     return _PAGE.format(
@@ -331,8 +334,10 @@ together; the legend shows or hides each molecule. {extra}</p>
 <th>atoms under regions (H included)</th></tr>
 {rows}
 </table>
-<p class="note">surfalign {version}; scores are the final score (similarity, in [0, 1]);
-{n_regions} common regions on {n_points} of the pivot's {n_pivot} points.</p>
+<p class="note">surfalign {version}; score to pivot: the final score (similarity, in
+[0, 1]) onto the pivot; score to consensus: the mean of its shared-surface term
+(surface_similarity, in [0, 1]) against the other molecules; {regions} on {n_points} of
+the pivot's {n_pivot} points.</p>
 </body>
 </html>
 """
@@ -452,7 +457,8 @@ def multi_page(result, *, note: Optional[str] = None) -> str:
         title=html.escape(f"surfalign multi: {n} molecules in the frame of {pivot.name}"),
         min_support=min_support, extra=html.escape(extra), figure=figure,
         rows="\n".join(rows), version=html.escape(__version__),
-        n_regions=len(result.regions),
+        regions=f"{len(result.regions)} common region"
+                f"{'' if len(result.regions) == 1 else 's'}",
         n_points=int((result.point_support >= min_support - 1e-12).sum()),
         n_pivot=len(result.point_support))
 

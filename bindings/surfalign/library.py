@@ -260,6 +260,22 @@ class Library:
         for start, stop in self.molecule_bounds(size):
             yield self.rows(start, stop)
 
+    def check_continuable(self, fingerprint: str, conformers: int) -> None:
+        """Raises LibraryError unless a run preparing with this fingerprint (of
+        library_fingerprint) and --conformers may append to the library."""
+        stored = self.fingerprint
+        if stored != fingerprint:
+            was, now = _differing(stored, fingerprint)
+            raise LibraryError(
+                f"{self.path} was prepared with other options or another surfalign "
+                f"({was}); this run prepares with ({now}): give the same options, a "
+                "new file, or --overwrite")
+        if self.conformers != conformers:
+            raise LibraryError(
+                f"{self.path} holds {_conformer_words(self.conformers)}; this run asks "
+                f"for {_conformer_words(conformers)}: give the same --conformers, a new "
+                "file, or --overwrite")
+
     def errors(self) -> list:
         from .chem import RecordError
         n = self.n_errors
@@ -303,6 +319,17 @@ def _h5_reason(e: OSError) -> str:
     return text.split("(", 1)[0].strip() or text
 
 
+def _differing(stored: str, fingerprint: str) -> tuple:
+    """The parts ("name=value"; the version) of two fingerprints that differ, each
+    joined as the fingerprint joins them; the whole fingerprints when they do not pair
+    up (other option tables)."""
+    a, b = stored.split("; "), fingerprint.split("; ")
+    if len(a) != len(b) or [x.split("=")[0] for x in a] != [y.split("=")[0] for y in b]:
+        return stored, fingerprint
+    pairs = [(x, y) for x, y in zip(a, b) if x != y]
+    return "; ".join(x for x, _ in pairs), "; ".join(y for _, y in pairs)
+
+
 def _package_version() -> str:
     from . import __version__
     return __version__
@@ -319,20 +346,11 @@ class LibraryWriter(Library):
         if not os.path.exists(self.path):
             _create(h5py, self.path, fingerprint, options, conformers)
         super().__init__(self.path, "r+")
-        stored = self.fingerprint
-        if stored != fingerprint:
+        try:
+            self.check_continuable(fingerprint, conformers)
+        except LibraryError:
             self.close()
-            raise LibraryError(
-                f"{self.path} was prepared with other options or another surfalign "
-                f"({stored}); this run prepares with ({fingerprint}): give "
-                "the same options, a new file, or --overwrite")
-        if self.conformers != conformers:
-            stored = self.conformers
-            self.close()
-            raise LibraryError(
-                f"{self.path} holds {_conformer_words(stored)}; this run asks for "
-                f"{_conformer_words(conformers)}: give the same --conformers, a new "
-                "file, or --overwrite")
+            raise
         self._truncate()
 
     def _truncate(self) -> None:
@@ -444,10 +462,22 @@ def library_options(**options) -> dict:
     return {**stored_options(_check_options(options)), "keep_surface": False}
 
 
+def library_fingerprint(**options) -> str:
+    """The fingerprint a library prepared with these options (preparation options by
+    name, the engine's defaults for the rest) stores: what a run that continues it must
+    match."""
+    from . import _engine
+    return _engine.fingerprint(**stored_options(library_options(**options)))
+
+
 def _molblock(molecule) -> str:
+    """The record's mol block, kekulized when RDKit can (a record read unsanitised may
+    not kekulize: its reading already said so, and the failed attempt says nothing)."""
     from rdkit import Chem
+    from .chem import rdkit_messages
     try:
-        return Chem.MolToMolBlock(molecule.mol)
+        with rdkit_messages():
+            return Chem.MolToMolBlock(molecule.mol)
     except (RuntimeError, ValueError, Chem.KekulizeException):
         return Chem.MolToMolBlock(molecule.mol, kekulize=False)
 
@@ -505,13 +535,15 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
 def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
                     chunk: int = DEFAULT_CHUNK, add_hs: bool = True, embed: bool = False,
                     max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, on_error=None,
-                    progress=None,
+                    progress=None, read=None,
                     **options) -> dict:
     """Prepares every molecule of `inputs` (molecule files, also .gz) into the library
     `output` (.surf), appending to it if it exists (a resumed run: records it holds are
     skipped). Writes and flushes a chunk of `chunk` molecules at a time. on_error(err)
-    is called per RecordError; progress(records done, records in all or None). Returns
-    counts: molecules, conformers, errors, skipped (records already in the file)."""
+    is called per RecordError; progress(records done, records in all or None); read:
+    what reads a file, read_molecules or one taking its arguments (the command line's
+    says what was done to the records). Returns counts: molecules, conformers, errors,
+    skipped (records already in the file)."""
     from . import _engine
     from .chem import count_records, read_molecules
     from .conformers import conformer_groups
@@ -522,7 +554,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         raise ValueError(f"conformers and threads must be >= 0 and chunk >= 1, not "
                          f"conformers={conformers}, threads={threads}, chunk={chunk}")
     opts = library_options(**options)
-    fingerprint = _engine.fingerprint(**stored_options(opts))
+    fingerprint = library_fingerprint(**options)
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
     # counting reads every file once more: only for a progress line
     totals = [count_records(p) for p in inputs] if progress else [None]
@@ -538,8 +570,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         done = writer.done()
         for path in inputs:
             source = os.fspath(path)
-            records = read_molecules(source, add_hs=add_hs, embed=embed,
-                                     max_atoms=max_atoms)
+            records = (read or read_molecules)(source, add_hs=add_hs, embed=embed,
+                                               max_atoms=max_atoms)
             batch = []
 
             def flush():

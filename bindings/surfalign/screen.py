@@ -34,7 +34,7 @@ import numpy as np
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    _parse_with_fallback, one_line, rdkit_messages, read_molecules)
 from .library import DEFAULT_CHUNK
-from .conformers import ConformerGroup, conformer_groups, ensemble
+from .conformers import ConformerGroup, conformer_groups, ensemble, placement
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -147,6 +147,9 @@ class _Settings:
     top: int                    # poses kept per chunk (the best overall are among them)
     query_name: str
     parameters: dict            # the library's preparation options (for .surf rows)
+    # per query conformer generated (--query-conformers), the transform (4, 4 nested
+    # lists) into the query record's frame, where its hits are placed; () otherwise
+    query_frames: tuple = ()
 
 
 @dataclass
@@ -315,7 +318,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
                                key=Hit.sort_key):
         _, (_, k, surface, maker), q, r = best[id(hit)]
         try:
-            hit.pose = _pose_block(r, query[q], maker, settings)
+            hit.pose = _pose_block(r, query[q], maker, settings, q)
         except (ValueError, RuntimeError) as e:
             errors.append(RecordError(hit.source, hit.index, hit.name,
                                       f"cannot write its pose: {one_line(e)}"))
@@ -336,13 +339,16 @@ def _descriptor(surface):
         else surface.descriptor
 
 
-def _pose_block(result: dict, query, maker, settings: _Settings) -> str:
+def _pose_block(result: dict, query, maker, settings: _Settings, q: int = 0) -> str:
     """The SD record of the best pose, with the scores as SD properties
     (views.sdf_block) and the screen's own: the conformer numbers."""
     from .align import _alignments
     from .views import sdf_block
     from .library import LibraryRow
     probe = maker.prepared(settings.parameters) if isinstance(maker, LibraryRow) else maker
+    if settings.query_frames:           # a generated query conformer: into the record's frame
+        result = {**result, "transform": np.asarray(settings.query_frames[q])
+                  @ np.asarray(result["transform"])}
     alignment = _alignments([result], query, probe)[0]
     return sdf_block(alignment, settings.query_name)
 
@@ -350,16 +356,18 @@ def _pose_block(result: dict, query, maker, settings: _Settings) -> str:
 # --------------------------------------------------------------------------- the query
 
 def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
-                     embed: bool = False, max_atoms: Optional[int] = None) -> tuple:
+                     embed: bool = False, max_atoms: Optional[int] = None,
+                     read=read_molecules) -> tuple:
     """(name, [Molecule or PreparedMolecule, ...]) of a query: a file (its first
     molecule: its first record and the records after it with the same name; read as
     read_molecules reads it), a Molecule, an RDKit Mol (every conformer), a
     PreparedMolecule or a list of these. conformers > 0: that many generated from the
-    first (surfalign.conformers)."""
+    first (surfalign.conformers), each in the frame ETKDG built it in (Screen places
+    their hits in the first's: conformers.placement)."""
     from .align import PreparedMolecule
     if isinstance(query, (str, os.PathLike)):
-        groups = conformer_groups(read_molecules(query, add_hs=add_hs, embed=embed,
-                                                 max_atoms=max_atoms))
+        groups = conformer_groups(read(query, add_hs=add_hs, embed=embed,
+                                       max_atoms=max_atoms))
         group = next(groups, None)
         groups.close()
         if group is None or not group.molecules:
@@ -369,7 +377,7 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
         name, molecules = group.name, list(group.molecules)
     elif isinstance(query, (list, tuple)):
         molecules = [m for q in query for m in query_conformers(
-            q, add_hs=add_hs, embed=embed, max_atoms=max_atoms)[1]]
+            q, add_hs=add_hs, embed=embed, max_atoms=max_atoms, read=read)[1]]
         if not molecules:
             raise ValueError("the query is an empty list")
         name = _name_of(molecules[0])
@@ -414,10 +422,10 @@ def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -
 
 # --------------------------------------------------------------------------- the library
 
-def _library_items(library, *, chunk: int, errors: list,
+def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
                    **reading) -> Iterator[List[_Item]]:
-    """Chunks of library molecules (lists of _Item), read as they are needed (reading:
-    read_molecules' options)."""
+    """Chunks of library molecules (lists of _Item), read as they are needed by read
+    (read_molecules, or one taking its arguments: reading)."""
     from .library import Library, is_library
     order = itertools.count()
     if isinstance(library, (str, os.PathLike)):
@@ -442,8 +450,7 @@ def _library_items(library, *, chunk: int, errors: list,
                       for e in stored if (e.source, e.name) not in scored)
             yield from _chunks(failed, chunk, order)
         else:
-            yield from _chunks(_file_groups(read_molecules(path, **reading), errors),
-                               chunk, order)
+            yield from _chunks(_file_groups(read(path, **reading), errors), chunk, order)
 
 
 def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:
@@ -524,8 +531,10 @@ class Screen:
     def __init__(self, query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
                  query_conformers: int = 0, threads: int = 0,
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
-                 embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, **options):
-        from .align import _check_options, _engine_options, _split_options, prepare_many
+                 embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
+                 read: Optional[Callable] = None, **options):
+        from .align import (PreparedMolecule, _check_options, _engine_options,
+                            _split_options, prepare_many)
         from .library import Library, is_library, stored_options
         if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
             raise ValueError("top, conformers and query_conformers must be >= 0 and chunk "
@@ -554,8 +563,15 @@ class Screen:
                              "its conformers (surfalign prepare --conformers K)")
         self.parameters = parameters or _check_options(prep)
         self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
-        self.query_name, molecules = query_conformers_of(query, query_conformers,
-                                                         **self.reading)
+        self.read = read or read_molecules      # what reads a file (read_molecules' arguments)
+        self.query_name, records = query_conformers_of(query, 0, read=self.read,
+                                                       **self.reading)
+        molecules, frames = records, ()
+        if query_conformers:
+            first = records[0].molecule if isinstance(records[0], PreparedMolecule) \
+                else records[0]
+            molecules = query_conformers_of([first], query_conformers)[1]
+            frames = tuple(placement(m, first).tolist() for m in molecules)
         with rdkit_messages():
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
@@ -572,7 +588,7 @@ class Screen:
         self.settings = _Settings(
             key=uuid.uuid4().hex, prepare=prep, matching=_engine_options(matching, 1),
             conformers=conformers, threads=threads, top=top, query_name=self.query_name,
-            parameters=self.parameters)
+            parameters=self.parameters, query_frames=frames)
         self.top = top
         self.scheduler = scheduler
         self.chunk = chunk
@@ -586,7 +602,7 @@ class Screen:
 
     def _chunks(self):
         return _library_items(self.library, chunk=self.chunk, errors=self._read_errors,
-                              **self.reading)
+                              read=self.read, **self.reading)
 
     def run(self) -> Iterator[ChunkResult]:
         """ChunkResults as they finish (in library order locally, as workers finish on a

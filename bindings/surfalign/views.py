@@ -247,7 +247,7 @@ def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] =
     is also appended to `notes`."""
     from rdkit import Chem
     from .chem import rdkit_messages
-    mol = alignment.aligned_mol()
+    mol = without_surfalign_properties(alignment.aligned_mol())
     values = (f"{alignment.similarity:.6f}", f"{alignment.tversky:.6f}",
               f"{alignment.score:.6f}", f"{alignment.rmsd:.4f}", str(alignment.n_matched),
               str(alignment.rank), reference_name)
@@ -261,6 +261,16 @@ def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] =
             if notes is not None:
                 notes.append(UNSANITISED_NOTE)
     return text
+
+
+def without_surfalign_properties(mol):
+    """mol without the surfalign_ SD properties its record brought from an earlier run
+    (a hits file screened again, an aligned series aligned once more): the ones written
+    are this run's, never a second item of one name holding a stale value."""
+    for name in list(mol.GetPropNames()):
+        if name.startswith("surfalign_"):
+            mol.ClearProp(name)
+    return mol
 
 
 def _sd_text(mol) -> str:
@@ -279,7 +289,9 @@ def _sd_text(mol) -> str:
     raise RuntimeError("RDKit cannot write the aligned molecule as SDF")
 
 
-POINT_COLUMNS = ["probe", "rank", "molecule", "point", "x", "y", "z", "nx", "ny", "nz",
+# source and index (0-based record index) name the probe's record: two probes of one
+# name would otherwise share their rows
+POINT_COLUMNS = ["probe", "source", "index", "rank", "molecule", "point", "x", "y", "z", "nx", "ny", "nz",
                  "class", "potential", "lipophilicity", "shape_index", "atom_index",
                  "atom_element", "partner", "pair_distance"]
 
@@ -305,7 +317,8 @@ def point_rows(alignment: Alignment) -> Iterable[list]:
         for k in range(len(xyz)):
             j = int(partner[role][k])
             atom = int(prepared.nearest_atom[k])
-            yield [probe.name, alignment.rank, role, k,
+            yield [probe.name, probe.molecule.source, probe.molecule.index, alignment.rank,
+                   role, k,
                    *(f"{v:.4f}" for v in xyz[k]), *(f"{v:.4f}" for v in normals[k]),
                    "+".join(class_names(int(fields.point_class[k]))),
                    f"{fields.potential[k]:.4f}", f"{fields.lipophilicity[k]:.4f}",
@@ -331,4 +344,4 @@ class PointsCsv(AtomicFile):
 __all__ = ["MatchColors", "POINT_COLUMNS", "PointsCsv", "SDF_PROPERTIES", "sdf_block", "Sticks", "bonds", "match_colors",
            "moved_surface", "nearest_index", "point_rows", "reference_mesh_colors",
            "reference_point_colors", "region_colors", "sticks",
-           "vertex_colors", "write_colored_meshes"]
+           "vertex_colors", "without_surfalign_properties", "write_colored_meshes"]

@@ -293,14 +293,16 @@ int cmd_align(const std::vector<std::string>& argv) {
     for (const auto& entry : std::filesystem::directory_iterator(*dir)) {
       const std::string path = entry.path().string();
       const size_t at = path.rfind("_pose");
-      if (overwrite || at == std::string::npos || path.size() < 4 ||
+      if (at == std::string::npos || path.size() < 4 ||
           path.compare(path.size() - 4, 4, ".pqr") != 0 || !ours.count(path.substr(0, at)))
         continue;
       const std::string digits = path.substr(at + 5, path.size() - 4 - at - 5);
       if (digits.empty() || digits.size() > 9 ||
           digits.find_first_not_of("0123456789") != std::string::npos || digits[0] == '0')
         continue;
-      if (std::stol(digits) <= options.top_k) existing.insert(path);
+      if (std::stol(digits) > options.top_k) continue;
+      check_output(path, true, args.positional());  // a pose file that is an input: refused
+      if (!overwrite) existing.insert(path);
     }
     if (!existing.empty())
       throw UsageError("cannot write " + *existing.begin() + ": it exists" +
@@ -399,13 +401,18 @@ int cmd_align(const std::vector<std::string>& argv) {
   }
   if (table) {
     std::printf("reference: %s (%zu points)\n", reference.name.c_str(), ref.descriptor.points.size());
-    std::printf("%-28s %6s %7s %7s %7s %8s\n", "probe", "points", "score", "rmsd/A", "matched", "seconds");
+    // the columns of the Python `surfalign align`: the final score that ranks the poses
+    // first, then the paper's
+    std::printf("%-28s %6s %7s %7s %7s %7s %7s %8s\n", "probe", "points", "simil.", "tversky", "score",
+                "rmsd/A", "matched", "seconds");
     for (const auto& r : rows) {
       if (r.best)
-        std::printf("%-28.28s %6zu %7.3f %7.2f %7d %8.2f\n", r.name.c_str(), r.n_points, r.best->score,
-                    r.best->rmsd, r.best->n_matched, r.seconds);
+        std::printf("%-28.28s %6zu %7.3f %7.3f %7.3f %7.2f %7d %8.2f\n", r.name.c_str(), r.n_points,
+                    r.best->similarity, r.best->tversky, r.best->score, r.best->rmsd, r.best->n_matched,
+                    r.seconds);
       else
-        std::printf("%-28.28s %6zu %7s %7s %7s %8.2f\n", r.name.c_str(), r.n_points, "-", "-", "-", r.seconds);
+        std::printf("%-28.28s %6zu %7s %7s %7s %7s %7s %8.2f\n", r.name.c_str(), r.n_points, "-", "-", "-",
+                    "-", "-", r.seconds);
     }
   }
   if (mols.empty()) return kUsage;

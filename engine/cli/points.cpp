@@ -29,8 +29,9 @@ const char* const kPointsHelp =
     "  --threads N          molecules prepared at once (default 0: one per core); the\n"
     "                       output is the same for any N\n"
     "  --csv OUT            write the points as CSV (x,y,z,nx,ny,nz,cell_area,\n"
-    "                       atom_index,atom_element), the points on the exact SES;\n"
-    "                       with several inputs OUT is a directory\n"
+    "                       atom_index,atom_element; atom_index: the nearest atom,\n"
+    "                       from 0), the points on the exact SES; with several\n"
+    "                       inputs OUT is a directory\n"
     "  --json OUT           write the JSON record ('-' for standard output)\n"
     "  --overwrite          replace output files that exist (by default a file that\n"
     "                       exists stops the run before any work)\n"
@@ -85,7 +86,8 @@ int cmd_points(const std::vector<std::string>& argv) {
   Report report;
   const auto mols = read_inputs(args.positional(), &report);
   OutputFiles csv(args.text("--csv"), args.positional().size(), ".csv");
-  for (const auto& path : csv.planned(names_of(mols))) check_output(path, overwrite);
+  for (const auto& path : csv.planned(names_of(mols)))
+    check_output(path, overwrite, args.positional());
   const bool table = !args.has("--json");
 
   // The engine's preparation (mesh, points on the exact SES, properties), as the

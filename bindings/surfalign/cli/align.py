@@ -55,7 +55,8 @@ sticks, a menu of the poses and a switch between opaque and see-through surfaces
 view.png shows the same for a slide; --ply-dir writes the coloured meshes for PyMOL,
 ChimeraX or MeshLab (the reference's once, in the colour each of its regions gives a
 probe region matched to it; per pose the placed probe's) and --points-csv every point
-with its chemistry and its match partner.
+with its chemistry, its nearest atom (atom_index: 0-based), its match partner (partner:
+the other molecule's point) and the record it belongs to (probe, source, index: 0-based).
 
 aligned.sdf holds each probe in the reference frame (K poses with --top K, best
 first) with the SD properties surfalign_similarity, surfalign_tversky (the final
@@ -154,8 +155,17 @@ def add_matching_options(p: argparse.ArgumentParser) -> None:
 
 
 def engine_options(args) -> dict:
-    """The matching options given on the command line (the rest stay the engine's)."""
-    return {k[4:]: v for k, v in vars(args).items() if k.startswith("opt_") and v is not None}
+    """The matching options given on the command line (the rest stay the engine's),
+    checked by the engine: one out of range is a usage error before any work, as
+    surfalign-engine says it, not a fault of the first molecule aligned."""
+    from .. import _engine
+    given = {k[4:]: v for k, v in vars(args).items() if k.startswith("opt_") and v is not None}
+    if given:
+        try:
+            _engine.align_defaults(**given)
+        except (ValueError, TypeError) as e:
+            raise UsageError(one_line(e)) from None
+    return given
 
 
 def _first_record(path: str, args) -> tuple:

@@ -10,12 +10,12 @@ from ..align import prepare_batch, prepare_stream
 from ..chem import rdkit_messages
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
-from ..views import _sd_text
+from ..views import _sd_text, without_surfalign_properties
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
                       add_input_options, add_spacing_option, add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
-                      need_file_names, no_readable_input, one_line, preparation_options,
-                      reading_options, read_inputs)
+                      errors_above, need_file_names, no_readable_input, one_line,
+                      preparation_options, reading_options, read_inputs)
 from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 
 DESCRIPTION = """\
@@ -132,7 +132,7 @@ def _sdf_records(result) -> str:
     min_support = result.parameters["min_support"]
     blocks = []
     for k, m in enumerate(result.molecules):
-        mol = m.aligned_mol()
+        mol = without_surfalign_properties(m.aligned_mol())
         under = set()
         for region in result.regions:
             for member in region.members:
@@ -179,8 +179,8 @@ def run(args) -> int:
     good = _prepared(molecules, prep, args.threads, reporter, errors, args.debug)
     if len(good) < 2:
         raise UsageError(f"a multiple alignment needs at least 2 molecules, "
-                         f"{len(good)} could be prepared ({len(errors)} "
-                         f"{'error' if len(errors) == 1 else 'errors'} above): nothing written")
+                         f"{len(good)} could be prepared {errors_above(len(errors))}: "
+                         "nothing written")
     names = [m.name for m, _ in good]
     pivot = args.pivot
     if pivot != "auto":

@@ -6,10 +6,12 @@ import argparse
 import os
 
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
-                       prepare_library)
+                       library_fingerprint, prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_options, add_threads_option, check_outputs,
-                      need_ending, positive_int, preparation_options, whole_number)
+                      counted, errors_above,
+                      need_ending, noted_reader, positive_int, preparation_options,
+                      whole_number)
 
 DESCRIPTION = f"""\
 Prepares every molecule of the LIBRARY files once (SES mesh, uniform surface points and
@@ -18,12 +20,13 @@ their chemistry: what an alignment needs) and stores them in LIB.surf, an HDF5 f
 mol block, name, source file, record index and conformer number, and the preparation
 options' fingerprint. `surfalign screen QUERY LIB.surf` then only aligns.
 
-Consecutive records with the same name are conformers of one molecule; --conformers K
-replaces them by K seeded ETKDG conformers (RMSD-pruned) of the first. The file is
-written a chunk of molecules at a time and flushed: an interrupted run (Ctrl-C, a
-crash) loses nothing already written, and running the same command again continues
-where it stopped (records the file holds are skipped). A record that cannot be read or
-prepared is reported on one line, stored as an error and skipped.
+Consecutive records with the same name (and heavy-atom formula) are conformers of one
+molecule (or its protonation states); --conformers K replaces them by K seeded ETKDG
+conformers (RMSD-pruned) of the first. The file is written a chunk of molecules at a
+time and flushed: an interrupted run (Ctrl-C, a crash) loses nothing already written,
+and running the same command again continues where it stopped (records the file holds
+are skipped). A record that cannot be read or prepared is reported on one line, stored
+as an error and skipped.
 """
 
 EPILOG = """\
@@ -68,13 +71,20 @@ def run(args) -> int:
     reporter = Reporter(quiet=args.quiet)
     resume = os.path.exists(args.out) and not args.overwrite
     if resume:
+        problem = None
         try:
             with Library(args.out) as lib:
                 stored, molecules = len(lib), lib.n_molecules()
+                try:            # said before the note that it is continued
+                    lib.check_continuable(library_fingerprint(**prep), args.conformers)
+                except LibraryError as e:
+                    problem = str(e)
         except LibraryError as e:
             raise UsageError(f"cannot continue {e} (--overwrite replaces it)") from None
-        reporter.note(f"{args.out} exists: continuing it ({molecules} molecules, {stored} "
-                      "conformers stored; --overwrite starts afresh)")
+        if problem:
+            raise UsageError(problem)
+        reporter.note(f"{args.out} exists: continuing it ({counted(molecules, 'molecule')}, "
+                      f"{counted(stored, 'conformer')} stored; --overwrite starts afresh)")
     else:
         check_outputs(args, files=[(args.out, None)], inputs=args.inputs)
         if os.path.exists(args.out):
@@ -95,7 +105,8 @@ def run(args) -> int:
             args.inputs, args.out, conformers=args.conformers, threads=args.threads,
             chunk=args.chunk, add_hs=args.add_hs, embed=args.embed,
             max_atoms=args.max_atoms, on_error=on_error,
-            progress=progress if reporter.show_progress else None, **prep)
+            progress=progress if reporter.show_progress else None,
+            read=noted_reader(reporter), **prep)
     except LibraryError as e:
         raise UsageError(str(e)) from None
     except KeyboardInterrupt:
@@ -111,13 +122,15 @@ def run(args) -> int:
         # not a continuation that skips those records as already stored
         if not resume and os.path.exists(args.out):
             os.remove(args.out)
-        raise UsageError(f"no record could be prepared ({n_errors} errors above): "
+        raise UsageError(f"no record could be prepared {errors_above(n_errors)}: "
                          "nothing written")
     size = os.path.getsize(args.out)
     stored = counts["stored_conformers"]
     if not args.quiet:
-        skipped = f", {counts['skipped']} records already stored" if counts["skipped"] else ""
-        print(f"{args.out}: {counts['molecules']} molecules, {counts['conformers']} "
-              f"conformers added{skipped}, {counts['errors']} errors; {stored} conformers in "
+        skipped = f", {counted(counts['skipped'], 'record')} already stored" \
+            if counts["skipped"] else ""
+        print(f"{args.out}: {counted(counts['molecules'], 'molecule')}, "
+              f"{counted(counts['conformers'], 'conformer')} added{skipped}, "
+              f"{counted(counts['errors'], 'error')}; {counted(stored, 'conformer')} in "
               f"all, {size / 1e6:.1f} MB ({size / max(stored, 1) / 1e3:.1f} kB per conformer)")
     return EXIT_SOME_FAILED if counts["errors"] else EXIT_OK

@@ -15,8 +15,9 @@ from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_options, check_outputs,
-                      need_file_names, one_line, positive_int, preparation_options,
-                      whole_number)
+                      counted, errors_above,
+                      need_file_names, noted_reader, one_line, positive_int,
+                      preparation_options, whole_number)
 from .align import add_matching_options, engine_options
 
 DESCRIPTION = """\
@@ -24,9 +25,9 @@ Aligns every molecule of LIBRARY onto QUERY and ranks the library by the final s
 (similarity: the weighted mean of its shared-surface, atom-volume and feature-colour
 terms, each in [0, 1]; the formula is in `surfalign align --help`). A molecule is
 scored by its best alignment over its conformers (consecutive records with the same
-name, as OMEGA writes them, or K generated with --conformers) and over the query's
-conformers (the records of the query's first molecule, or K generated with
---query-conformers). --rank-by-tversky ranks (and picks each molecule's conformer) by
+name and heavy-atom formula, as OMEGA writes them, or K generated with --conformers)
+and over the query's conformers (the records of the query's first molecule, or K
+generated with --query-conformers). --rank-by-tversky ranks (and picks each molecule's conformer) by
 the probe-weighted tversky instead: a fragment library against a larger query, where
 similarity marks a small fragment down for the query's part it does not cover.
 
@@ -87,8 +88,9 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="generate K conformers per library molecule (seeded ETKDG, "
                         "RMSD-pruned; default 0: the records' own)")
     p.add_argument("--query-conformers", type=whole_number(0), default=0, metavar="K",
-                   help="generate K conformers of the query (default 0: the query "
-                        "file's own records of its first molecule)")
+                   help="generate K conformers of the query; the hits are placed in "
+                        "the query record's frame (default 0: the query file's own "
+                        "records of its first molecule)")
     p.add_argument("--threads", type=whole_number(0), default=0, metavar="W",
                    help="cores used at once (default 0: every core; with --scheduler, "
                         "per task, default 1); the ranking is the same for any W")
@@ -188,8 +190,8 @@ def run(args) -> int:
         screen = Screen(args.query, args.library, top=args.top, conformers=args.conformers,
                         query_conformers=args.query_conformers, threads=args.threads,
                         scheduler=scheduler, chunk=args.chunk, add_hs=args.add_hs,
-                        embed=args.embed, max_atoms=args.max_atoms, **prep,
-                        **engine_options(args))
+                        embed=args.embed, max_atoms=args.max_atoms,
+                        read=noted_reader(reporter), **prep, **engine_options(args))
     except InputError as e:
         raise UsageError(f"query {e}") from None
     except (LibraryError, ValueError, RuntimeError) as e:
@@ -238,8 +240,8 @@ def run(args) -> int:
         if interrupted:
             return interrupted
         raise UsageError(f"{broken}: nothing written" if broken else
-                         f"no readable library molecule ({len(result.errors)} errors "
-                         "above): nothing written")
+                         f"no readable library molecule {errors_above(len(result.errors))}: "
+                         "nothing written")
     if broken:
         print(f"surfalign screen: error: {broken}", file=sys.stderr)
     try:
@@ -265,9 +267,9 @@ def run(args) -> int:
 def _print_summary(result, written: dict, screen) -> None:
     ranked = [h for h in result.hits if h.rank is not None]
     rate = screen.n_conformers * len(screen.query) / result.seconds if result.seconds else 0
-    print(f"query: {result.query_name} ({result.n_query_conformers} conformer"
-          f"{'s' if result.n_query_conformers > 1 else ''}); {len(ranked)} molecules "
-          f"ranked, {screen.n_conformers} conformers in {result.seconds:.1f} s "
+    print(f"query: {result.query_name} ({counted(result.n_query_conformers, 'conformer')}); "
+          f"{counted(len(ranked), 'molecule')} ranked, "
+          f"{counted(screen.n_conformers, 'conformer')} in {result.seconds:.1f} s "
           f"({rate:.1f} alignments/s)")
     print(f"{'rank':>5} {'name':<28} {'simil.':>7} {'tversky':>7} {'conf':>4}")
     for hit in ranked[:10]:
