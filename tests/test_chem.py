@@ -310,17 +310,22 @@ def test_smiles_of_a_salt_was_embedded_with_its_ion_inside_the_anion(tmp_path):
     """ETKDG embeds each fragment of a SMILES with '.' on its own about the origin:
     sodium acetate got its Na+ 0.7 Å from an acetate atom (a surface of no molecule),
     two benzenes were refused as "atoms on top of each other". A record of several
-    fragments to embed is refused saying why; one fragment is embedded as before."""
+    fragments to embed keeps its largest (the first of equals), with a warning naming
+    what was left out; one fragment is embedded as before."""
     from surfalign.conformers import generate_conformers
     smi = tmp_path / "salts.smi"
     smi.write_text("CC(=O)[O-].[Na+] sodium_acetate\nc1ccccc1.c1ccccc1 two_benzenes\n"
-                   "CC(=O)[O-] acetate\n")
-    salt, pair, alone = read_molecules(str(smi))
-    for record, n in ((salt, 2), (pair, 2)):
-        assert isinstance(record, RecordError), record
-        assert record.message.startswith(f"{n} separate fragments (a salt, solvent or "
-                                         "mixture)"), record.message
-    assert isinstance(alone, Molecule) and alone.embedded
+                   "Cl.OC(=O)c1ccccc1 benzoic_acid_hcl\nCC(=O)[O-] acetate\n")
+    salt, pair, hcl, alone = read_molecules(str(smi))
+    for record, heavy, left_out in ((salt, 4, "[Na+]"), (pair, 6, "c1ccccc1"),
+                                    (hcl, 9, "Cl")):
+        assert isinstance(record, Molecule) and record.embedded, record
+        assert sum(e != "H" for e in record.elements) == heavy
+        assert record.warnings == (f"kept the largest of 2 fragments ({heavy} heavy "
+                                   f"atoms); left out: {left_out}",)
+        assert len(Chem.GetMolFrags(record.mol)) == 1
+    assert "Na" not in salt.elements
+    assert isinstance(alone, Molecule) and alone.embedded and alone.warnings == ()
     # a 3D record of a salt is read as the file places it; its conformers are refused
     mol = Chem.AddHs(Chem.MolFromSmiles("CC(=O)[O-].[Na+]"))
     conf = Chem.Conformer(mol.GetNumAtoms())

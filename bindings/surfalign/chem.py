@@ -788,15 +788,36 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
 
 def fragments_problem(mol: Chem.Mol) -> Optional[str]:
     """Why a molecule of several fragments (a salt, a solvent, a mixture: '.' in its
-    SMILES) cannot be embedded, or None for one fragment. ETKDG embeds each fragment on
-    its own about the origin, so they overlap (a sodium ion 0.7 Å from an acetate
-    carbon, two benzenes on one another) and the surface of that is no molecule's."""
+    SMILES) cannot be embedded as it is, or None for one fragment. ETKDG embeds each
+    fragment on its own about the origin, so they overlap (a sodium ion 0.7 Å from an
+    acetate carbon, two benzenes on one another) and the surface of that is no
+    molecule's."""
     n = len(Chem.GetMolFrags(mol))
     if n < 2:
         return None
     return (f"{n} separate fragments (a salt, solvent or mixture): ETKDG would place them "
             "on top of one another; give the molecule alone (salts stripped) or with 3D "
             "coordinates")
+
+
+def largest_fragment(mol: Chem.Mol) -> Tuple[Chem.Mol, Optional[str]]:
+    """The fragment of most heavy atoms (the first of equals) of a molecule to embed,
+    and a note naming what was left out, or (mol, None) for one fragment. A salt or a
+    solvate in a SMILES library is the compound with its counter-ion, which a shape
+    screen compares without (salts stripped, as a library is usually prepared): refusing
+    the record would drop the compound, embedding it whole would pile the ions on it
+    (fragments_problem)."""
+    frags = Chem.GetMolFrags(mol, asMols=True, sanitizeFrags=False)
+    if len(frags) < 2:
+        return mol, None
+
+    def heavy(m):
+        return sum(a.GetAtomicNum() > 1 for a in m.GetAtoms())
+
+    keep = max(range(len(frags)), key=lambda i: (heavy(frags[i]), -i))
+    dropped = ", ".join(Chem.MolToSmiles(f) for i, f in enumerate(frags) if i != keep)
+    return frags[keep], (f"kept the largest of {len(frags)} fragments "
+                         f"({heavy(frags[keep])} heavy atoms); left out: {dropped}")
 
 
 def embed_conformers(molh: Chem.Mol, k: int, log: Optional[RDKitMessages] = None, *,
@@ -921,11 +942,9 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
             z = conformer.GetPositions()[:, 2]
             flat = (mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
                     and not (ctx.fmt in ("sdf", "rdkit") and conformer.Is3D()))
-    hydrogens_added, embedded = 0, False
+    hydrogens_added, embedded, stripped = 0, False, None
     if needs_embedding or (flat and ctx.embed):
-        problem = fragments_problem(mol)
-        if problem:
-            return ctx.error(index, name, problem)
+        mol, stripped = largest_fragment(mol)
         with rdkit_messages() as log:
             embedded_mol, hydrogens_added = _embed(mol, keep_added_hydrogens=ctx.add_hs,
                                                    log=log)
@@ -958,7 +977,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         result.mol = mol
         result.hydrogens_added = hydrogens_added
         result.embedded = embedded
-        result.warnings = (warning,) if warning else ()
+        result.warnings = tuple(w for w in (warning, stripped) if w)
     return result
 
 
