@@ -373,6 +373,25 @@ def test_screen_ranks_by_similarity(files):
                                                                         abs=1e-6)
 
 
+def test_hit_mol_lacked_the_screen_rank_and_conformers_the_cli_writes(files, tmp_path):
+    """Hit.mol() (a notebook's hit) had the scores but not surfalign_screen_rank,
+    surfalign_conformer and surfalign_query_conformer, which HITS.sdf has: the same
+    hit was two different records."""
+    result = surfalign.screen(str(files["query"]), str(files["library"]), top=2, threads=1)
+    out = tmp_path / "hits.sdf"
+    proc = run_surfalign("screen", files["query"], files["library"], "-o", out,
+                         "--top", "2", "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    written = list(Chem.SDMolSupplier(str(out), removeHs=False))
+    for hit, record in zip(result.top(2), written):
+        mol = hit.mol()
+        assert mol.GetProp("surfalign_screen_rank") == str(hit.rank)
+        assert mol.GetProp("surfalign_conformer") == str(hit.conformer)
+        assert mol.GetProp("surfalign_query_conformer") == str(hit.query_conformer)
+        assert mol.GetPropsAsDict() == record.GetPropsAsDict()
+    assert result.hits[-1].mol() is None and result.hits[-1].sdf_block() is None
+
+
 def test_screen_ranks_by_tversky_when_asked(files):
     """rank_by_tversky (a fragment library against a larger query) ranks the library by
     the probe-weighted score, chooses each molecule's conformer by it and keeps the

@@ -77,15 +77,28 @@ class Hit:
     def aligned(self) -> bool:
         return self.conformer >= 0
 
-    def mol(self):
-        """The best pose as an RDKit Mol in the query's frame, with its scores as
-        properties (kept for the top molecules only; None otherwise)."""
+    def sdf_block(self) -> Optional[str]:
+        """The best pose's SD record as `surfalign screen -o HITS.sdf` writes it: its
+        scores as SD properties and the screen's own (rank, conformer, query
+        conformer); None when no pose is kept (below the top)."""
         if self.pose is None:
+            return None
+        extra = (f">  <surfalign_screen_rank>\n{self.rank}\n\n"
+                 f">  <surfalign_conformer>\n{self.conformer}\n\n"
+                 f">  <surfalign_query_conformer>\n{self.query_conformer}\n\n")
+        end = self.pose.rstrip().rfind("$$$$")
+        return self.pose[:end] + extra + "$$$$\n"
+
+    def mol(self):
+        """The best pose as an RDKit Mol in the query's frame, with the properties of
+        sdf_block() (kept for the top molecules only; None otherwise)."""
+        block = self.sdf_block()
+        if block is None:
             return None
         import io
         from rdkit import Chem
         return _parse_with_fallback(lambda sanitize: next(iter(Chem.ForwardSDMolSupplier(
-            io.BytesIO(self.pose.encode()), sanitize=sanitize, removeHs=False)), None))[0]
+            io.BytesIO(block.encode()), sanitize=sanitize, removeHs=False)), None))[0]
 
     @property
     def rank_score(self) -> float:
@@ -341,7 +354,7 @@ def _descriptor(surface):
 
 def _pose_block(result: dict, query, maker, settings: _Settings, q: int = 0) -> str:
     """The SD record of the best pose, with the scores as SD properties
-    (views.sdf_block) and the screen's own: the conformer numbers."""
+    (views.sdf_block); Hit.sdf_block adds the screen's own."""
     from .align import _alignments
     from .views import sdf_block
     from .library import LibraryRow

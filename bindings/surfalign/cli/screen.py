@@ -139,16 +139,6 @@ def _holds_more_molecules(path: str) -> bool:
         groups.close()
 
 
-def _screen_block(hit) -> str:
-    """The hit's SD record with the screen's properties added before its end."""
-    extra = (f">  <surfalign_screen_rank>\n{hit.rank}\n\n"
-             f">  <surfalign_conformer>\n{hit.conformer}\n\n"
-             f">  <surfalign_query_conformer>\n{hit.query_conformer}\n\n")
-    block = hit.pose
-    end = block.rstrip().rfind("$$$$")
-    return block[:end] + extra + "$$$$\n"
-
-
 def _write_outputs(args, result) -> dict:
     written = {}
     if args.scores:
@@ -157,7 +147,7 @@ def _write_outputs(args, result) -> dict:
             writer.writerow(CSV_COLUMNS)
             writer.writerows(h.csv_row() for h in result.hits)
         written["scores"] = args.scores
-    blocks = [_screen_block(hit) for hit in result.top(args.top) if hit.pose is not None] \
+    blocks = [hit.sdf_block() for hit in result.top(args.top) if hit.pose is not None] \
         if args.out else []
     if blocks:                  # an SDF without a single pose is not written
         with AtomicFile(args.out) as f:
