@@ -97,6 +97,22 @@ def test_moved_copy_written_to_a_file_lands_on_itself(tmp_path):
     assert d.point_area.sum() == pytest.approx(best.probe.area)
 
 
+def test_surface_rmsd_read_zero_when_no_point_was_fitted(tmp_path):
+    """With no refinement on the surface (or none of its points within the cut) the
+    engine's surface_rmsd is 0, which read as a perfect fit; it is NaN (null in JSON,
+    empty in a CSV) when no point was fitted."""
+    import json
+    mol = embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl")
+    moved = random_pose(mol, seed=5)
+    fitted = surfalign.align(mol, moved, top=1)[0]
+    assert 0.0 < fitted.surface_rmsd < 0.05
+    unfitted = surfalign.align(mol, moved, top=1, surface_iterations=0)[0]
+    assert np.isnan(unfitted.surface_rmsd)
+    path = tmp_path / "a.json"
+    surfalign.files.write_json(str(path), unfitted.to_dict())
+    assert json.loads(path.read_text())["surface_rmsd"] is None
+
+
 def test_fragment_lands_on_its_place_in_the_parent():
     parent, fragment = read_sdf(ALIGN / "parent_and_indole_fragment.sdf")
     moved = random_pose(fragment, seed=8)

@@ -340,7 +340,7 @@ class Alignment:
     colour_tversky: float = 0.0
     probe_coverage: float = 0.0       # fraction of the probe's area on the reference's SES
     reference_coverage: float = 0.0   # fraction of the reference's area on the probe's SES
-    surface_rmsd: float = 0.0   # Å, refined points to the reference's SES
+    surface_rmsd: float = float("nan")  # Å, refined points to the reference's SES (NaN: none)
 
     def aligned_xyz(self) -> np.ndarray:
         """The probe's atom coordinates in the reference frame."""
@@ -434,8 +434,17 @@ def _alignments(results, reference: PreparedMolecule, probe: PreparedMolecule) -
                for term in ("surface", "volume", "colour") for form in ("similarity", "tversky")},
             probe_coverage=float(r.get("probe_coverage", 0.0)),
             reference_coverage=float(r.get("reference_coverage", 0.0)),
-            surface_rmsd=float(r.get("surface_rmsd", 0.0))))
+            surface_rmsd=fitted_surface_rmsd(r)))
     return out
+
+
+def fitted_surface_rmsd(result: dict) -> float:
+    """The RMS distance of the points the last refinement fitted to the reference's SES,
+    from an engine result; NaN when it fitted none (not done, a probe without surface
+    atoms, no point within its cut), which the engine gives as 0 and would read as a
+    perfect fit. JSON writes it as null, a CSV leaves it empty."""
+    return float(result["surface_rmsd"]) if result.get("surface_pairs", 0) > 0 \
+        else float("nan")
 
 
 PrepareInput = Union[PreparedMolecule, Molecule, object]

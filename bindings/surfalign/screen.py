@@ -228,7 +228,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
     screen's top so far: a molecule below it cannot be among the poses kept)."""
     from concurrent.futures import ThreadPoolExecutor
     from . import _engine
-    from .align import prepare_many
+    from .align import fitted_surface_rmsd, prepare_many
     t_start = time.perf_counter()
     if isinstance(query, _Query):
         query = query.conformers
@@ -320,6 +320,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             hit.conformer, hit.query_conformer = k, q
             for f in SCORE_FIELDS:
                 setattr(hit, f, type(getattr(hit, f))(r.get(f, getattr(hit, f))))
+            hit.surface_rmsd = fitted_surface_rmsd(r)
             hit.error = ""
         elif not hit.error and not hit.n_conformers:
             # every alignment failed, or no conformer could be prepared: not ranked (an
