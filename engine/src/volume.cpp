@@ -28,9 +28,16 @@ constexpr double kAmplitude = 2.828427124746190;  // 2√2
 // Pairs farther apart than this contribute below 1e-4 of an atom's self-overlap (κd²/2 > 9.2).
 constexpr double kCutExponent = 9.2;
 // The polish: first step (Å the atoms move at the molecule's radius), growth after an
-// accepted step and shrink after a refused one, the largest step and the smallest one
-// before it stops.
-constexpr double kFirstStep = 0.25, kGrow = 1.5, kShrink = 0.5, kMaxStep = 1.0, kMinStep = 0.005;
+// accepted step and the largest step.
+constexpr double kFirstStep = 0.25, kGrow = 1.5, kMaxStep = 1.0;
+// After a refused step the next one is the peak of the parabola through the objective,
+// its slope and the refused value (what halving only guesses at), kept within these
+// fractions of the refused step.
+constexpr double kLeastCut = 0.1, kMostCut = 0.5;
+// Å: the ascent stops when a step would move the atoms by less than this, far below
+// every threshold a pose is judged by (0.5 Å and up); its last few halvings only
+// confirmed the maximum it had reached.
+constexpr double kMinStep = 0.02;
 
 double kappa() {
   const double v = 4.0 / 3.0 * M_PI * kSigma * kSigma * kSigma;
@@ -286,7 +293,9 @@ Rigid polish_volume(const GaussianMolecule& reference, const GaussianMolecule& p
       T = trial, g = gt, f = ft, grad = gradt;
       h = std::min(kMaxStep, h * kGrow);
     } else {
-      h *= kShrink;
+      // norm is the objective's slope along the step: f + norm·s − a·s² through ft at
+      // s = h peaks at s = norm·h² / 2(f + norm·h − ft), below h/2 as ft <= f
+      h = std::clamp(norm * h * h / (2.0 * (f + norm * h - ft)), kLeastCut * h, kMostCut * h);
     }
   }
   return T;

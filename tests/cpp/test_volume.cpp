@@ -255,4 +255,24 @@ TEST(Volume, AscentBringsAShiftedCopyBack) {
   EXPECT_EQ(steps, 0);
 }
 
+// After a refused step the ascent steps to the parabola's peak instead of halving, and
+// stops once its step moves the atoms by hundredths of an Å: a shifted copy comes back
+// within the default 30 steps, stopped by its step length and not by the cap.
+TEST(Volume, AscentStopsByItsStepLengthWithinTheDefaultSteps) {
+  const auto xyz = surfalign_test::atom_chain(12, 8);
+  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
+  cls[3] = surfalign::point_donor;
+  const SurfaceDescriptor a = atoms(xyz, cls);
+  const surfalign::AlignOptions o;
+  const auto g = surfalign::detail::gaussian_molecule(a, surfalign::detail::exact_surface(a, o, false));
+  const Matrix4d off = rigid(Vector3d(1, -1, 2), 0.25, Vector3d(0.6, -0.5, 0.4));
+  int steps = 0;
+  const auto T = surfalign::detail::polish_volume(g, g, surfalign::detail::Rigid::from_matrix(off), o, &steps);
+  EXPECT_GT(steps, 0);
+  EXPECT_LT(steps, o.volume_iterations);
+  double rms = 0.0;
+  for (const Vector3d& x : xyz) rms += (T(x) - x).squaredNorm();
+  EXPECT_LT(std::sqrt(rms / xyz.size()), 0.05);
+}
+
 }  // namespace
