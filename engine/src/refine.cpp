@@ -21,10 +21,11 @@ namespace {
 // Å beyond the farthest distance the refinement or the score asks about, so every query
 // they make is resolved exactly (SesDistance clamps beyond its band).
 constexpr double kBandMargin = 0.5;
-// A round moves the points by less than this (Å, at the region's radius): converged. The
-// probe's points lie on its mesh, about this far from its exact surface, so no finer
-// step is resolved.
-constexpr double kConverged = 0.01;
+// A round moves the points by less than this (Å, at the region's radius): converged.
+// Small against every threshold a pose is judged by (0.5 Å for a copy or a conformer,
+// 1 Å for a fragment), and the rounds after such a step move the points by less still:
+// what they would add is below what the score and the ascent that follows resolve.
+constexpr double kConverged = 0.05;
 // Tikhonov weight, relative to the mean diagonal of the normal equations: the motions a
 // patch leaves free (sliding along a cylinder, turning about a sphere's centre) stay
 // where the matching put them instead of drifting on rounding.

@@ -1,6 +1,7 @@
 // The last refinement (the probe's matched points fitted onto the reference's exact SES)
 // and the final score, on real surfaces: the SES mesh and uniform points of small
 // synthetic molecules (atom chains), so that a moved copy is a new sampling.
+#include "refine.hpp"
 #include "surfalign/alignment.hpp"
 #include "surfalign/points.hpp"
 #include "surfalign/ses.hpp"
@@ -109,6 +110,23 @@ TEST_F(Refinement, MovedCopyWithNewSamplingLandsOnItself) {
   EXPECT_GT(a[0].probe_coverage, 0.9);
   EXPECT_GT(a[0].reference_coverage, 0.9);
   for (size_t i = 1; i < a.size(); ++i) EXPECT_LE(a[i].similarity, a[0].similarity);
+}
+
+// The fit stops at the first round that moves the points by less than its tolerance
+// (0.05 Å): a copy set 0.025 Å off its own surface comes back in one round and the
+// second only confirms it, where a tolerance at the mesh's own precision went on.
+TEST_F(Refinement, FitConvergesInOneRoundFromHundredthsOfAnAngstromOff) {
+  AlignOptions o;
+  const surfalign::detail::ExactSurface surface = surfalign::detail::exact_surface(*ref_, o, true);
+  const surfalign::detail::PointSet points = surfalign::detail::make_point_set(*ref_);
+  std::vector<int32_t> region(points.size());
+  for (int i = 0; i < points.size(); ++i) region[i] = i;
+  surfalign::detail::Rigid off;
+  off.t = Vector3d(0.015, -0.01, 0.017);
+  const surfalign::detail::SurfaceFit f =
+      surfalign::detail::fit_to_surface(surface, 0, points, surface.area, region, off, o);
+  EXPECT_EQ(f.iterations, 1);
+  EXPECT_LT(f.T.t.norm() + (f.T.R - Matrix3d::Identity()).norm(), 0.02);
 }
 
 // A fragment (the first atoms of the chain, sampled on its own: its surface closes where
