@@ -381,9 +381,10 @@ struct Aligner::Impl {
     return out;
   }
 
-  // The final score of sol at sol->match.T (slot: a lease of ref_surface's caches).
-  void score(const Pair& pr, Solution* sol, int slot) const {
-    sol->overlap = detail::overlap(ref_surface, slot, pr.probe, pr.surface, sol->match.T, o);
+  // The final score of sol at sol->match.T (slot: a lease of ref_surface's caches); fit:
+  // the surface fit that led there, if any, whose last queries the score need not repeat.
+  void score(const Pair& pr, Solution* sol, int slot, const detail::SurfaceFit* fit = nullptr) const {
+    sol->overlap = detail::overlap(ref_surface, slot, pr.probe, pr.surface, sol->match.T, o, fit);
     sol->volume = detail::volume_terms(ref_gauss, pr.gauss,
                                        detail::gaussian_overlap(ref_gauss, pr.gauss, sol->match.T, false),
                                        o.tversky_probe_weight);
@@ -400,7 +401,7 @@ struct Aligner::Impl {
     if (!has_surface(pr)) return;
     detail::SlotPool::Lease lease(slots);
     refine_on_surface(pr, sol, fit, lease.slot());
-    score(pr, sol, lease.slot());
+    score(pr, sol, lease.slot(), &sol->fit);
   }
 
   // The pose the ascent of the volume terms reaches from a finished one, matched and

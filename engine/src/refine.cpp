@@ -266,7 +266,9 @@ SURFALIGN_WIDE SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, 
   using Vector6d = Eigen::Matrix<double, 6, 1>;
   using Matrix6d = Eigen::Matrix<double, 6, 6>;
   bool converged = false;
+  SurfaceAnswers& last = f.last;
   for (int it = 0;; ++it) {
+    last.point.clear(), last.found.clear(), last.s.clear(), last.m.clear();
     // rotations about the region's centroid keep the two halves of the step apart
     Eigen::Vector3d c = Eigen::Vector3d::Zero();
     double wc = 0.0;
@@ -282,8 +284,11 @@ SURFALIGN_WIDE SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, 
     int k = 0;
     for (int32_t q : fitted) {
       const Eigen::Vector3d y = f.T(probe.x[q]);
-      Eigen::Vector3d s, m;
-      if (beyond(surface, y, o.surface_cut) || !closest(*surface.ses, y, slot, &s, &m)) continue;
+      Eigen::Vector3d s = Eigen::Vector3d::Zero(), m = Eigen::Vector3d::Zero();
+      if (beyond(surface, y, o.surface_cut)) continue;
+      const bool found = closest(*surface.ses, y, slot, &s, &m);
+      last.point.push_back(q), last.found.push_back(found), last.s.push_back(s), last.m.push_back(m);
+      if (!found) continue;
       const Eigen::Vector3d d = y - s;
       if (d.squaredNorm() > cut2) continue;
       if (normals && m.dot(f.T.R * probe.n[q]) < cos_cut) continue;
@@ -313,24 +318,44 @@ SURFALIGN_WIDE SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, 
     f.T.t = Rw * (f.T.t - c) + c + v;
     converged = angle * std::sqrt(radius2) + v.norm() < kConverged;
   }
+  // in the order of the points, which the score walks
+  std::vector<int32_t> order(last.point.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int32_t>(i);
+  std::sort(order.begin(), order.end(), [&](int32_t a, int32_t b) { return last.point[a] < last.point[b]; });
+  SurfaceAnswers sorted;
+  for (int32_t i : order) {
+    sorted.point.push_back(last.point[i]), sorted.found.push_back(last.found[i]);
+    sorted.s.push_back(last.s[i]), sorted.m.push_back(last.m[i]);
+  }
+  f.last = std::move(sorted);
   return f;
 }
 
 namespace {
 
 // Σ over the points of `pts` (moved into the frame of `other` by M) of what each covers
-// of other's surface (SurfaceOverlap's formula).
+// of other's surface (SurfaceOverlap's formula); known (may be null): answers of the
+// surface at M for some of the points, the same a query would give.
 SURFALIGN_WIDE double covered(const ExactSurface& other, int slot, const PointSet& pts, const ExactSurface& own,
-                              const Rigid& M, const AlignOptions& o) {
+                              const Rigid& M, const AlignOptions& o, const SurfaceAnswers* known) {
   const std::vector<double>& area = own.area;
   const SesDistance& surface = *other.ses;
   const double tau2 = sqr(o.contact_tolerance);
   const bool classes = o.match_classes;
+  const size_t n_known = known ? known->point.size() : 0;
+  size_t k = 0;
   double sum = 0.0;
   for (int i = 0; i < pts.size(); ++i) {
     const Eigen::Vector3d y = M(pts.x[i]);
     Eigen::Vector3d s, m;
-    if (beyond(other, y, o.contact_tolerance) || !closest(surface, y, slot, &s, &m)) continue;
+    if (beyond(other, y, o.contact_tolerance)) continue;
+    while (k < n_known && known->point[k] < i) ++k;
+    if (k < n_known && known->point[k] == i) {
+      if (!known->found[k]) continue;
+      s = known->s[k], m = known->m[k];
+    } else if (!closest(surface, y, slot, &s, &m)) {
+      continue;
+    }
     const double d2 = (y - s).squaredNorm();
     if (d2 >= tau2) continue;
     double w = area[i] * (1.0 - d2 / tau2);
@@ -347,13 +372,16 @@ SURFALIGN_WIDE double covered(const ExactSurface& other, int slot, const PointSe
 }  // namespace
 
 SurfaceOverlap overlap(const ExactSurface& ref_surface, int ref_slot, const PointSet& probe,
-                       const ExactSurface& probe_surface, const Rigid& T, const AlignOptions& o) {
+                       const ExactSurface& probe_surface, const Rigid& T, const AlignOptions& o,
+                       const SurfaceFit* fit) {
   SurfaceOverlap out;
   out.reference_area = ref_surface.total_area;
   out.probe_area = probe_surface.total_area;
   const double a_p = out.probe_area, a_r = out.reference_area;
   if (!ref_surface.ses || !(a_p > 0.0 && a_r > 0.0)) return out;
-  out.probe_on_reference = covered(ref_surface, ref_slot, probe, probe_surface, T, o);
+  // the fit's last answers hold where it queried at this very pose (the same y, bit for bit)
+  const bool same_pose = fit && fit->T.R == T.R && fit->T.t == T.t;
+  out.probe_on_reference = covered(ref_surface, ref_slot, probe, probe_surface, T, o, same_pose ? &fit->last : nullptr);
   // C <= A_P holds but for rounding (the sums run in different orders): bounded here
   out.shared_area = std::min({out.probe_on_reference, a_r, a_p});
   const double beta = o.tversky_probe_weight;

@@ -68,11 +68,21 @@ class SlotPool {
   std::array<bool, SesDistance::kCacheSlots> busy_{};
 };
 
+// What the surface told a fit about some probe points at one pose: for each point it
+// queried, whether it found a closest point and that point and the normal there. The
+// final score at the same pose reads these instead of asking the surface again.
+struct SurfaceAnswers {
+  std::vector<int32_t> point;           // probe point indices, ascending
+  std::vector<uint8_t> found;
+  std::vector<Eigen::Vector3d> s, m;
+};
+
 struct SurfaceFit {
   Rigid T;
   int iterations = 0;
   int pairs = 0;       // points kept in the last round
   double rmsd = 0.0;   // Å, their RMS point-to-surface distance at T
+  SurfaceAnswers last;  // of its last round, which queried at T
 };
 
 // Point-to-plane ICP of the probe's points `region` (moved by T0) onto `surface` (which
@@ -82,8 +92,10 @@ SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, const PointSet&
                           const Rigid& T0, const AlignOptions& o);
 
 // The final score of the probe moved by T, as SurfaceOverlap documents it, read on the
-// reference's surface (which must have its ses).
+// reference's surface (which must have its ses). fit (may be null): a fit of the probe on
+// that surface, whose last answers are reused where its pose is T to the bit.
 SurfaceOverlap overlap(const ExactSurface& ref_surface, int ref_slot, const PointSet& probe,
-                       const ExactSurface& probe_surface, const Rigid& T, const AlignOptions& o);
+                       const ExactSurface& probe_surface, const Rigid& T, const AlignOptions& o,
+                       const SurfaceFit* fit = nullptr);
 
 }  // namespace surfalign::detail

@@ -129,6 +129,34 @@ TEST_F(Refinement, FitConvergesInOneRoundFromHundredthsOfAnAngstromOff) {
   EXPECT_LT(f.T.t.norm() + (f.T.R - Matrix3d::Identity()).norm(), 0.02);
 }
 
+// The final score at a fit's pose reads the surface's answers of the fit's last round
+// instead of asking again: the same bits as a score that queries every point, and none
+// of them taken for another pose.
+TEST_F(Refinement, ScoreReusingTheFitsLastAnswersIsTheSameToTheBit) {
+  AlignOptions o;
+  const surfalign::detail::ExactSurface surface = surfalign::detail::exact_surface(*ref_, o, true);
+  const SurfaceDescriptor probe = prepared(moved_and_rounded(*atoms_, Matrix4d::Identity()));
+  const surfalign::detail::ExactSurface own = surfalign::detail::exact_surface(probe, o, false);
+  const surfalign::detail::PointSet points = surfalign::detail::make_point_set(probe);
+  std::vector<int32_t> region;
+  for (int i = 0; i < points.size(); i += 2) region.push_back(i);
+  surfalign::detail::Rigid off;
+  off.R = Eigen::AngleAxisd(0.05, Vector3d(1, 2, -1).normalized()).toRotationMatrix();
+  off.t = Vector3d(0.2, -0.3, 0.1);
+  const surfalign::detail::SurfaceFit f =
+      surfalign::detail::fit_to_surface(surface, 0, points, own.area, region, off, o);
+  ASSERT_FALSE(f.last.point.empty());
+  EXPECT_TRUE(std::is_sorted(f.last.point.begin(), f.last.point.end()));
+  const auto fresh = surfalign::detail::overlap(surface, 0, points, own, f.T, o);
+  const auto reused = surfalign::detail::overlap(surface, 0, points, own, f.T, o, &f);
+  EXPECT_GT(fresh.probe_on_reference, 0.0);
+  EXPECT_EQ(fresh.probe_on_reference, reused.probe_on_reference);
+  EXPECT_EQ(fresh.similarity, reused.similarity);
+  // at another pose the answers are not used
+  const auto elsewhere = surfalign::detail::overlap(surface, 0, points, own, off, o, &f);
+  EXPECT_EQ(elsewhere.probe_on_reference, surfalign::detail::overlap(surface, 0, points, own, off, o).probe_on_reference);
+}
+
 // A fragment (the first atoms of the chain, sampled on its own: its surface closes where
 // the parent's goes on) refined from near its place stays there: the points off the
 // parent's surface are cut, not pulled onto it.
