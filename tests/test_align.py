@@ -113,6 +113,22 @@ def test_surface_rmsd_read_zero_when_no_point_was_fitted(tmp_path):
     assert json.loads(path.read_text())["surface_rmsd"] is None
 
 
+def test_climbed_pose_reported_the_surface_fit_of_the_pose_it_left():
+    """A pose the volume ascent reached from a refined one carried that one's surface
+    fit (its rounds, points and surface_rmsd), though the ascent had moved it: it
+    reports no fit of its own."""
+    mol = embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl")
+    moved = random_pose(embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl", seed=3), seed=5)
+    ref, probe = surfalign.prepare(mol), surfalign.prepare(moved)
+    results = _engine.Aligner(ref.descriptor(), top_k=5).align(probe.descriptor())
+    climbed = [r for r in results if r["volume_steps"] > 0]
+    assert climbed
+    for r in climbed:
+        assert r["surface_iterations"] == 0 and r["surface_pairs"] == 0
+    best = surfalign.align(ref, probe, top=1)[0]
+    assert results[0]["volume_steps"] > 0 and np.isnan(best.surface_rmsd)
+
+
 def test_fragment_lands_on_its_place_in_the_parent():
     parent, fragment = read_sdf(ALIGN / "parent_and_indole_fragment.sdf")
     moved = random_pose(fragment, seed=8)

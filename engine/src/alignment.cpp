@@ -419,7 +419,8 @@ struct Aligner::Impl {
     if (out->match.pairs.size() < 3) return false;
     out->start = from.start;
     out->iterations = from.iterations;
-    out->fit = from.fit;
+    // no fit: the ascent moved the pose off the one fitted, whose surface_rmsd would
+    // describe another pose
     out->volume_steps = steps;
     detail::SlotPool::Lease lease(slots);
     score(pr, out, lease.slot());

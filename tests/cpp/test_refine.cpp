@@ -170,8 +170,13 @@ TEST_F(Refinement, PartialMatchStaysPartial) {
   const surfalign::Alignment r = aligner.refine(probe, off);
   EXPECT_LT(rms_after(moved, r.transform, part), 0.15)
       << "started " << rms_after(moved, off, part) << " Å off";
-  EXPECT_GT(r.surface_pairs, 0);
-  EXPECT_LT(r.surface_pairs, static_cast<int>(probe.points.size()));
+  // the fit itself (without the volume ascent, whose pose reports no fit): only the
+  // points on the parent's surface were fitted
+  AlignOptions fit_only;
+  fit_only.volume_iterations = 0;
+  const surfalign::Alignment f = surfalign::Aligner(*ref_, fit_only).refine(probe, off);
+  EXPECT_GT(f.surface_pairs, 0);
+  EXPECT_LT(f.surface_pairs, static_cast<int>(probe.points.size()));
   // most of the fragment lies on its parent, a small part of the parent on the fragment
   EXPECT_GT(r.probe_coverage, 0.5);
   EXPECT_LT(r.reference_coverage, 0.6);

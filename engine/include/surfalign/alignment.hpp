@@ -204,7 +204,8 @@ struct Alignment {
   int start = -1;                 // index of its start: cliques first, then principal axes; -1 given
   std::string start_kind;         // "clique", "principal_axes" or "given"
   int iterations = 0;             // matching rounds, coarse + fine
-  // After the refinement on the reference's surface (0 when not done):
+  // After the refinement on the reference's surface (0 when not done, as for a pose the
+  // volume ascent reached from a refined one: volume_steps > 0):
   int surface_iterations = 0;     // its rounds
   int surface_pairs = 0;          // probe points fitted in its last round
   double surface_rmsd = 0.0;      // Å, their RMS distance to the reference's SES
