@@ -156,10 +156,19 @@ def surfalign_scores(library: Path, threads: int) -> tuple:
     return result, seconds
 
 
-def rdshape_scores(groups_by_key: dict, crystal) -> dict:
-    """Per molecule the best rdShapeAlign score over its conformers: shape, colour."""
+def rdshape_score(crystal, mol, colors: bool) -> float:
+    """rdShapeAlign.AlignMol's score of one conformer on the crystal ligand: the shape
+    Tanimoto, or with colours (opt_param 0.5) (shape + colour) / 2, as bench_align.py
+    scores it."""
     from rdkit import Chem
     from rdkit.Chem import rdShapeAlign
+    shape, color = rdShapeAlign.AlignMol(crystal, Chem.Mol(mol), useColors=colors,
+                                         opt_param=0.5 if colors else 1.0)
+    return 0.5 * (shape + color) if colors else shape
+
+
+def rdshape_scores(groups_by_key: dict, crystal) -> dict:
+    """Per molecule the best rdShapeAlign score over its conformers: shape, colour."""
     out = {"shape": {}, "color": {}}
     t = {"shape": 0.0, "color": 0.0}
     n = 0
@@ -168,10 +177,9 @@ def rdshape_scores(groups_by_key: dict, crystal) -> dict:
             best = 0.0
             for mol in mols:
                 t0 = time.perf_counter()
-                shape, color = rdShapeAlign.AlignMol(crystal, Chem.Mol(mol), useColors=colors,
-                                                     opt_param=0.5 if colors else 1.0)
+                score = rdshape_score(crystal, mol, colors)
                 t[tool] += time.perf_counter() - t0
-                best = max(best, 0.5 * (shape + color) if colors else shape)
+                best = max(best, score)
             out[tool][key] = best
         n += len(mols)
     return out, t, n
