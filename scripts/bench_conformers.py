@@ -66,10 +66,10 @@ def sample(n_decoys: int, seed: int) -> list:
     return [(True, g) for g in actives] + [(False, g) for g in decoys]
 
 
-def ensembles(chosen: list, k: int, threads: int) -> tuple:
+def ensembles(chosen: list, k: int, threads: int, relax: bool = True) -> tuple:
     """Per molecule its first record's k ETKDG conformers, unrelaxed and relaxed (the
-    same embedding), and which force field relaxed it; molecules that do not embed are
-    left out of every arm."""
+    same embedding; relax=False: unrelaxed only), and which force field relaxed it;
+    molecules that do not embed are left out of every arm."""
     raw, relaxed, fields, failed = {}, {}, {}, []
     t = {"raw": 0.0, "relaxed": 0.0}
     for _, g in chosen:
@@ -78,12 +78,16 @@ def ensembles(chosen: list, k: int, threads: int) -> tuple:
             t0 = time.perf_counter()
             raw[g.name] = generate_conformers(first, k, threads=threads, minimize=False)
             t1 = time.perf_counter()
-            relaxed[g.name] = generate_conformers(first, k, threads=threads, minimize=True)
+            if relax:
+                relaxed[g.name] = generate_conformers(first, k, threads=threads,
+                                                      minimize=True)
             t["raw"] += t1 - t0
             t["relaxed"] += time.perf_counter() - t1
         except surfalign.InputError as e:
             say(f"left out: {e}")
             failed.append(g.name)
+            continue
+        if not relax:
             continue
         w = relaxed[g.name][0].warnings
         fields[g.name] = "UFF" if any("UFF" in x for x in w) else \
