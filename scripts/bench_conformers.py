@@ -160,11 +160,17 @@ def build(path: Path, arm: str, chosen: list, raw: dict, relaxed: dict, k: int,
     return path
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def sample_arguments(p: argparse.ArgumentParser) -> None:
+    """--work, --decoys and --seed: where the libraries go and the sample they are of,
+    the same for every experiment on these conformers (bench_ensemble.py too)."""
     p.add_argument("--work", default=str(REPO / "build" / "bench_conformers"))
     p.add_argument("--decoys", type=int, default=600, help="decoy molecules sampled")
     p.add_argument("--seed", type=int, default=20261218)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sample_arguments(p)
     p.add_argument("--k", default="1,3", help="conformers per molecule, comma list")
     p.add_argument("--arms", default=",".join(ARMS), help="comma list of " + ", ".join(ARMS))
     p.add_argument("--threads", type=int, default=2)
