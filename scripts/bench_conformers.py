@@ -66,10 +66,10 @@ def sample(n_decoys: int, seed: int) -> list:
     return [(True, g) for g in actives] + [(False, g) for g in decoys]
 
 
-def ensembles(chosen: list, k: int, threads: int) -> tuple:
+def ensembles(chosen: list, k: int, threads: int, relax: bool = True) -> tuple:
     """Per molecule its first record's k ETKDG conformers, unrelaxed and relaxed (the
-    same embedding), and which force field relaxed it; molecules that do not embed are
-    left out of every arm."""
+    same embedding; relax=False: unrelaxed only), and which force field relaxed it;
+    molecules that do not embed are left out of every arm."""
     raw, relaxed, fields, failed = {}, {}, {}, []
     t = {"raw": 0.0, "relaxed": 0.0}
     for _, g in chosen:
@@ -78,12 +78,16 @@ def ensembles(chosen: list, k: int, threads: int) -> tuple:
             t0 = time.perf_counter()
             raw[g.name] = generate_conformers(first, k, threads=threads, minimize=False)
             t1 = time.perf_counter()
-            relaxed[g.name] = generate_conformers(first, k, threads=threads, minimize=True)
+            if relax:
+                relaxed[g.name] = generate_conformers(first, k, threads=threads,
+                                                      minimize=True)
             t["raw"] += t1 - t0
             t["relaxed"] += time.perf_counter() - t1
         except surfalign.InputError as e:
             say(f"left out: {e}")
             failed.append(g.name)
+            continue
+        if not relax:
             continue
         w = relaxed[g.name][0].warnings
         fields[g.name] = "UFF" if any("UFF" in x for x in w) else \
@@ -156,11 +160,17 @@ def build(path: Path, arm: str, chosen: list, raw: dict, relaxed: dict, k: int,
     return path
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def sample_arguments(p: argparse.ArgumentParser) -> None:
+    """--work, --decoys and --seed: where the libraries go and the sample they are of,
+    the same for every experiment on these conformers (bench_ensemble.py too)."""
     p.add_argument("--work", default=str(REPO / "build" / "bench_conformers"))
     p.add_argument("--decoys", type=int, default=600, help="decoy molecules sampled")
     p.add_argument("--seed", type=int, default=20261218)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sample_arguments(p)
     p.add_argument("--k", default="1,3", help="conformers per molecule, comma list")
     p.add_argument("--arms", default=",".join(ARMS), help="comma list of " + ", ".join(ARMS))
     p.add_argument("--threads", type=int, default=2)
