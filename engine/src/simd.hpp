@@ -2,8 +2,8 @@
 // chosen when the library loads (GCC's target_clones on glibc; elsewhere one plain
 // build). AVX2 takes eight floats (four doubles) a step where SSE2 takes four (two), and
 // its three-operand forms save the copies SSE2 needs. Not FMA, which would round
-// differently: the results do not depend on which clone runs, to the bit. (What the
-// libraries below choose by CPU is theirs: two CPUs have moved a PKA pair; README.)
+// differently: the results do not depend on which clone runs, to the bit. (That is
+// all it promises: two VMs with the same packages moved two PKA pairs; README.)
 #pragma once
 
 // Where the clones (and a kernel chosen by the CPU, as volume.cpp's sums) are built: GCC
