@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import gzip
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -1067,3 +1068,29 @@ def test_prepare_and_screen_summaries_said_1_molecules(tmp_path):
     proc = run_surfalign("screen", library, surf)
     assert proc.returncode == 0, proc.stderr
     assert "(1 conformer); 1 molecule ranked, 1 conformer in " in proc.stdout
+
+
+def test_a_library_given_as_a_generator_lost_its_first_molecule():
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    library = [embedded("c1ccccc1CCO", "a"), embedded("CCCCO", "b"), embedded("Cc1cccnc1", "c")]
+    from_list = surfalign.screen(query, library, threads=1)
+    from_generator = surfalign.screen(query, (m for m in library), threads=1)
+    assert sorted(h.name for h in from_generator.hits) == ["a", "b", "c"]
+    assert [(h.name, h.similarity) for h in from_generator.hits] == \
+        [(h.name, h.similarity) for h in from_list.hits]
+
+
+def test_prepared_molecules_or_one_mol_as_the_library_were_a_type_error():
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    library = [embedded("c1ccccc1CCO", "a"), embedded("CCCCO", "b")]
+    expected = [(h.name, h.similarity) for h in surfalign.screen(query, library, threads=1)]
+    prepared = surfalign.screen(query, [surfalign.prepare(m) for m in library], threads=1)
+    assert [(h.name, h.similarity) for h in prepared] == expected and not prepared.errors
+    assert prepared.hits[0].mol().GetNumAtoms() == library[0].GetNumAtoms()
+    (one,) = surfalign.screen(query, library[1], threads=1).hits
+    assert (one.name, one.similarity) == expected[1]
+    for bad, words in ((3, "not int"), ([library[0], 5], "int (item 1)"),
+                       (["x.sdf", library[0]], "not files and molecules in one list")):
+        with pytest.raises(TypeError, match=re.escape(words)):
+            surfalign.screen(query, bad)
+

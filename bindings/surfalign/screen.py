@@ -253,7 +253,10 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             errors.append(RecordError.of(e, item.source, item.index, item.name))
             hit.error = one_line(e)
             continue
-        units.extend((hit, k, molecule, None) for k, molecule in enumerate(conformers))
+        # a PreparedMolecule given in the library is its own pose maker; a Molecule's
+        # is the PreparedMolecule made of it below
+        units.extend((hit, k, molecule, None if isinstance(molecule, Molecule) else molecule)
+                     for k, molecule in enumerate(conformers))
         if not conformers and not hit.error:
             hit.error = one_line(item.group.errors[0].message) if item.group.errors \
                 else "no conformer"
@@ -436,15 +439,36 @@ def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -
 
 # --------------------------------------------------------------------------- the library
 
+def library_list(library) -> list:
+    """A library as a list, taken once: its files, or its molecules (any iterable of
+    them: a generator is read here, not again by each look at what it holds; one
+    Molecule, RDKit Mol or PreparedMolecule is a library of one)."""
+    from .align import PreparedMolecule
+    if isinstance(library, (str, os.PathLike, Molecule, PreparedMolecule)) or \
+            _is_rdkit(library):
+        return [library]
+    what = ("a library is molecule files, .surf libraries or a list of Molecule, RDKit "
+            "Mol or PreparedMolecule")
+    try:
+        library = list(library)
+    except TypeError:
+        raise TypeError(f"{what}, not {type(library).__name__}") from None
+    paths = [isinstance(x, (str, os.PathLike)) for x in library]
+    if any(paths) and not all(paths):
+        raise TypeError(f"{what}: not files and molecules in one list")
+    for i, x in enumerate(library):
+        if not (paths[i] or isinstance(x, (Molecule, PreparedMolecule)) or _is_rdkit(x)):
+            raise TypeError(f"{what}, not a list holding a {type(x).__name__} (item {i})")
+    return library
+
+
 def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
                    **reading) -> Iterator[List[_Item]]:
     """Chunks of library molecules (lists of _Item), read as they are needed by read
     (read_molecules, or one taking its arguments: reading)."""
     from .library import Library, is_library
     order = itertools.count()
-    if isinstance(library, (str, os.PathLike)):
-        library = [library]
-    library = list(library)
+    library = library_list(library)
     if not (library and all(isinstance(p, (str, os.PathLike)) for p in library)):
         yield from _chunks(_python_groups(library, errors), chunk, order)
         return
@@ -477,17 +501,25 @@ def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:
 
 
 def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
-    """Molecules given in Python (a Molecule, or an RDKit Mol with its conformers): each
-    element is one molecule, whatever its name (a list of unnamed Mols would otherwise
-    all be "molecule_1" and group as conformers of one); index: its place in the list."""
+    """Molecules given in Python (a Molecule, a PreparedMolecule, or an RDKit Mol with
+    its conformers): each element is one molecule, whatever its name (a list of unnamed
+    Mols would otherwise all be "molecule_1" and group as conformers of one); index: its
+    place in the list."""
+    from .align import PreparedMolecule
     for i, x in enumerate(library):
         try:
-            members = _rdkit_conformers(x, default_name=f"molecule_{i + 1}", index=i) \
-                if _is_rdkit(x) else [replace(x, index=i)]
+            if _is_rdkit(x):
+                members = _rdkit_conformers(x, default_name=f"molecule_{i + 1}", index=i)
+            elif isinstance(x, PreparedMolecule):   # aligned as it is: no copy
+                members = [x]
+            else:
+                members = [replace(x, index=i)]
         except InputError as e:             # reported; the rest are still screened
             errors.append(replace(e.error, index=i))
             continue
-        yield ConformerGroup(name=members[0].name, source=members[0].source, index=i,
+        first = members[0].molecule if isinstance(members[0], PreparedMolecule) \
+            else members[0]
+        yield ConformerGroup(name=first.name, source=first.source, index=i,
                              molecules=members)
 
 
@@ -519,7 +551,7 @@ def count_molecules(library) -> Optional[int]:
     without parsing molecules (for the progress line); None when unknown."""
     from .chem import count_records
     from .library import Library, is_library
-    paths = [library] if isinstance(library, (str, os.PathLike)) else list(library)
+    paths = library_list(library)
     total = 0
     for path in paths:
         if not isinstance(path, (str, os.PathLike)):
@@ -555,10 +587,9 @@ class Screen:
                              ">= 1")
         prep, matching = _split_options(options)
         prep = stored_options(prep)
-        self.library = library
-        self.library_paths = [library] if isinstance(library, (str, os.PathLike)) else \
-            (list(library) if all(isinstance(p, (str, os.PathLike)) for p in library)
-             else [])
+        self.library = library = library_list(library)
+        self.library_paths = library if all(isinstance(p, (str, os.PathLike))
+                                            for p in library) else []
         surf = [p for p in self.library_paths if is_library(p)]
         parameters = {}
         for path in surf:
@@ -714,7 +745,7 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     run = Screen(query, library, top=top, conformers=conformers,
                  query_conformers=query_conformers, threads=threads, scheduler=scheduler,
                  chunk=chunk, **options)
-    total = count_molecules(library) if progress else None
+    total = count_molecules(run.library) if progress else None
     done = 0
     for result in run.run():
         done += sum(h.n_records for h in result.hits)   # total counts records, as the CLI
