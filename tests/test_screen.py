@@ -1094,3 +1094,13 @@ def test_prepared_molecules_or_one_mol_as_the_library_were_a_type_error():
         with pytest.raises(TypeError, match=re.escape(words)):
             surfalign.screen(query, bad)
 
+
+def test_generate_conformers_of_an_rdkit_mol_was_an_attribute_error():
+    smiles_mol = Chem.MolFromSmiles("CCCCO")         # no conformer, no hydrogens
+    conformers = generate_conformers(smiles_mol, 3)
+    assert 1 <= len(conformers) <= 3 and all(c.n_atoms == 15 for c in conformers)
+    prepared = surfalign.prepare(embedded("CCCCO", "butanol"))
+    assert [c.xyz.tolist() for c in generate_conformers(prepared, 2)] == \
+        [c.xyz.tolist() for c in generate_conformers(prepared.molecule, 2)]
+    with pytest.raises(TypeError, match="not str"):
+        generate_conformers("CCCCO", 2)

@@ -110,8 +110,18 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     or no relaxation, and a warning on each conformer saying so. Raises InputError when
     the molecule has no bonds to embed (PQR, XYZR) or ETKDG cannot embed it (within
     chem.EMBED_TIMEOUT seconds). threads: RDKit embeds (and relaxes) the conformers on
-    that many threads; they are the same for any number."""
+    that many threads; they are the same for any number. molecule may also be an
+    RDKit Mol (read by Molecule.from_rdkit; one without a conformer, as from a SMILES,
+    is embedded) or a PreparedMolecule (its molecule)."""
     from rdkit import Chem
+    from .align import PreparedMolecule
+    if isinstance(molecule, PreparedMolecule):
+        molecule = molecule.molecule
+    elif isinstance(molecule, Chem.Mol):
+        molecule = Molecule.from_rdkit(molecule, embed=True)
+    elif not isinstance(molecule, Molecule):
+        raise TypeError(f"expected a Molecule, RDKit Mol or PreparedMolecule, not "
+                        f"{type(molecule).__name__}")
     if k < 1:
         raise ValueError(f"the number of conformers must be at least 1, got {k}")
     if molecule.mol is None:
