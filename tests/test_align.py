@@ -522,3 +522,13 @@ def test_bug_a_failed_record_given_to_align_was_a_type_error_without_its_reason(
                  lambda: surfalign.align(surfalign.prepare(good), bad)):
         with pytest.raises(surfalign.InputError, match="aspirin_2d_drawing.*2D"):
             call()
+
+
+def test_to_dict_of_a_pose_without_a_surface_fit_was_not_json():
+    """json.dumps of to_dict() wrote NaN (no JSON parser reads it) where no point was
+    fitted; to_dict() gives plain JSON values, as the CLI's JSON has them."""
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    (pose,) = surfalign.align(mol, random_pose(mol, seed=3), surface_iterations=0)
+    record = json.loads(json.dumps(pose.to_dict(), allow_nan=False))
+    assert record["surface_rmsd"] is None and record["rank"] == 1
+    assert len(record["transform"]) == 4 and record["matched"]

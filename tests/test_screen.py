@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import gzip
+import json
 import os
 import re
 import signal
@@ -1104,3 +1105,12 @@ def test_generate_conformers_of_an_rdkit_mol_was_an_attribute_error():
         [c.xyz.tolist() for c in generate_conformers(prepared.molecule, 2)]
     with pytest.raises(TypeError, match="not str"):
         generate_conformers("CCCCO", 2)
+
+
+def test_hit_to_dict_was_not_json_where_no_point_was_fitted():
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    result = surfalign.screen(query, [embedded("CCCCO", "butanol")], threads=1,
+                              surface_iterations=0)
+    (record,) = [json.loads(json.dumps(h.to_dict(), allow_nan=False)) for h in result.hits]
+    assert record["name"] == "butanol" and record["rank"] == 1
+    assert record["surface_rmsd"] is None and record["similarity"] > 0

@@ -380,7 +380,9 @@ class Alignment:
 
     def to_dict(self, matched: bool = True) -> dict:
         """The record of the CLI's JSON: rank, the final score (similarity, tversky,
-        coverages), the paper's score, rmsd, n_matched, transform, matched (and start)."""
+        coverages), the paper's score, rmsd, n_matched, transform, matched (and start);
+        plain JSON values (surface_rmsd None where no point was fitted)."""
+        from .files import json_safe
         d = {"rank": self.rank, "similarity": self.similarity, "tversky": self.tversky,
              **{f"{term}_{form}": getattr(self, f"{term}_{form}")
                 for term in ("surface", "volume", "colour")
@@ -393,7 +395,7 @@ class Alignment:
              "start": self.start, "start_kind": self.start_kind}
         if matched:
             d["matched"] = self.matched.tolist()
-        return d
+        return json_safe(d)
 
 
 def _bare_mol(molecule: Molecule):

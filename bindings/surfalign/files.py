@@ -126,19 +126,20 @@ def write_text(path: str, text: str) -> None:
             f.write(text)
 
 
-def _finite(value):
-    """JSON has no NaN or infinity: they become null."""
+def json_safe(value):
+    """JSON has no NaN or infinity: they become null (the one rule of every JSON
+    surfalign writes and of the results' to_dict())."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
+        return [json_safe(v) for v in value]
     return value
 
 
 def write_json(path: str, document) -> None:
-    write_text(path, json.dumps(_finite(document), indent=1, allow_nan=False) + "\n")
+    write_text(path, json.dumps(json_safe(document), indent=1, allow_nan=False) + "\n")
 
 
 def check_output_file(path: str, inputs=(), overwrite: bool = False,

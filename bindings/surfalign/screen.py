@@ -121,9 +121,11 @@ class Hit:
                 f"{self.seconds:.4f}", self.error]
 
     def to_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in dataclass_fields(self)
-             if f.name not in ("pose", "n_records", "ranked_by")}
-        return d
+        """The hit's fields as plain JSON values (NaN, as the rmsd of a molecule that
+        failed, is None)."""
+        from .files import json_safe
+        return json_safe({f.name: getattr(self, f.name) for f in dataclass_fields(self)
+                          if f.name not in ("pose", "n_records", "ranked_by")})
 
 
 @dataclass
