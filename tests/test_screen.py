@@ -1114,3 +1114,17 @@ def test_hit_to_dict_was_not_json_where_no_point_was_fitted():
     (record,) = [json.loads(json.dumps(h.to_dict(), allow_nan=False)) for h in result.hits]
     assert record["name"] == "butanol" and record["rank"] == 1
     assert record["surface_rmsd"] is None and record["similarity"] > 0
+
+
+def test_a_mol_of_the_library_that_could_not_be_read_was_left_out_of_the_hits():
+    """A Mol without coordinates was only in errors, so the hits after it no longer
+    had their place in the list as Hit.order; it is a failed hit, as a bad record of a
+    library file is."""
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    flat = Chem.MolFromSmiles("CCO")                # no conformer: cannot be prepared
+    flat.SetProp("_Name", "flat")
+    library = [flat, embedded("CCCCO", "butanol")]
+    result = surfalign.screen(query, library, threads=1)
+    assert [(h.name, h.order, h.index, h.rank) for h in result.hits] == \
+        [("butanol", 1, 1, 1), ("flat", 0, 0, None)]
+    assert "no coordinates" in result.hits[1].error and len(result.errors) == 1

@@ -516,8 +516,11 @@ def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
                 members = [x]
             else:
                 members = [replace(x, index=i)]
-        except InputError as e:             # reported; the rest are still screened
-            errors.append(replace(e.error, index=i))
+        except InputError as e:     # reported, and a row of the scores as a bad record
+            error = replace(e.error, index=i)   # of a file is: Hit.order stays its place
+            errors.append(error)
+            yield ConformerGroup(name=error.name or "", source=error.source, index=i,
+                                 errors=[error])
             continue
         first = members[0].molecule if isinstance(members[0], PreparedMolecule) \
             else members[0]
