@@ -1128,3 +1128,21 @@ def test_a_mol_of_the_library_that_could_not_be_read_was_left_out_of_the_hits():
     assert [(h.name, h.order, h.index, h.rank) for h in result.hits] == \
         [("butanol", 1, 1, 1), ("flat", 0, 0, None)]
     assert "no coordinates" in result.hits[1].error and len(result.errors) == 1
+
+
+def test_running_a_screen_twice_was_a_type_error_comparing_hits():
+    from surfalign.screen import Screen
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    library = [embedded("CCCCO", "butanol"), embedded("Cc1cccnc1", "picoline"),
+               embedded("c1ccccc1CCO", "phenylethanol")]
+    run = Screen(query, library, threads=1, chunk=1)
+    before = run.result()
+    assert before.hits == [] and not before.complete
+    for _ in run.run():
+        break                               # stopped after the first chunk
+    stopped = run.result()
+    assert [h.name for h in stopped.hits] == ["butanol"] and not stopped.complete
+    assert [(h.name, h.rank) for h in run.result().hits] == [("butanol", 1)]
+    with pytest.raises(RuntimeError, match="already run"):
+        list(run.run())
+    assert len(run.result().hits) == 1

@@ -648,6 +648,7 @@ class Screen:
         self._poses: list = []          # heap of the best `top`: ((rank score, -order), ...)
         self.seconds = 0.0
         self.complete = False
+        self._started = False
         self.n_conformers = 0
 
     def _chunks(self):
@@ -656,7 +657,12 @@ class Screen:
 
     def run(self) -> Iterator[ChunkResult]:
         """ChunkResults as they finish (in library order locally, as workers finish on a
-        cluster)."""
+        cluster). A Screen runs once: its hits are of that run (a second run would
+        count every molecule twice)."""
+        if self._started:
+            raise RuntimeError("this Screen has already run (result() ranks what it did); "
+                               "make a new Screen to screen again")
+        self._started = True
         t0 = time.perf_counter()
         try:
             if self.scheduler is None:
