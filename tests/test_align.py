@@ -532,3 +532,34 @@ def test_to_dict_of_a_pose_without_a_surface_fit_was_not_json():
     record = json.loads(json.dumps(pose.to_dict(), allow_nan=False))
     assert record["surface_rmsd"] is None and record["rank"] == 1
     assert len(record["transform"]) == 4 and record["matched"]
+
+
+def test_repr_of_the_results_was_a_wall_of_numbers(tmp_path):
+    """A notebook shows the repr of what a cell returns: each result says in one short
+    line what it is (names and scores), not its coordinate and point arrays."""
+    from surfalign.screen import Screen
+    reference, probe = embedded("CC(=O)Nc1ccc(O)cc1"), embedded("Oc1ccccc1", seed=3)
+    reference.SetProp("_Name", "paracetamol")
+    probe.SetProp("_Name", "phenol")
+    prepared = surfalign.prepare(reference)
+    (pose,) = surfalign.align(prepared, probe)
+    result = Screen(prepared, [probe], threads=1)
+    list(result.run())
+    screened = result.result()
+    multiple = surfalign.multi([reference, probe], threads=1)
+    surface = prepared.surface
+    writer = Chem.SDWriter(str(tmp_path / "lib.sdf"))
+    writer.write(probe)
+    writer.close()
+    surfalign.prepare_library([tmp_path / "lib.sdf"], tmp_path / "lib.surf")
+    with surfalign.Library(tmp_path / "lib.surf") as library:
+        rows = library.rows()
+        shown = [repr(library), repr(rows[0])]
+    shown += [repr(x) for x in (prepared.molecule, prepared, pose, screened, screened.hits[0],
+                                multiple, multiple.molecules[0], multiple.regions[0],
+                                surface, surface.points())]
+    for text in shown:
+        assert "\n" not in text and len(text) < 160, text
+    assert "'phenol' onto 'paracetamol'" in repr(pose) and "similarity=" in repr(pose)
+    assert "'phenol'" in repr(screened) and "1 hits" in repr(screened)
+    assert repr(prepared).startswith("PreparedMolecule('paracetamol', 20 atoms")

@@ -141,6 +141,11 @@ class PreparedMolecule:
     def area(self) -> float:
         return float(self.cell_area.sum())
 
+    def __repr__(self) -> str:
+        return (f"PreparedMolecule({self.name!r}, {self.molecule.n_atoms} atoms, "
+                f"{self.n_points} points, area {self.area:.1f} Å², spacing "
+                f"{self.parameters.get('spacing')} Å)")
+
     def descriptor(self):
         """The engine's SurfaceDescriptor (what the Aligner takes), read-only."""
         return self.prepared.descriptor
@@ -341,6 +346,12 @@ class Alignment:
     probe_coverage: float = 0.0       # fraction of the probe's area on the reference's SES
     reference_coverage: float = 0.0   # fraction of the reference's area on the probe's SES
     surface_rmsd: float = float("nan")  # Å, refined points to the reference's SES (NaN: none)
+
+    def __repr__(self) -> str:
+        return (f"Alignment(rank={self.rank}, {self.probe.name!r} onto "
+                f"{self.reference.name!r}, similarity={self.similarity:.3f}, "
+                f"tversky={self.tversky:.3f}, score={self.score:.3f}, "
+                f"rmsd={self.rmsd:.2f} Å, n_matched={self.n_matched})")
 
     def aligned_xyz(self) -> np.ndarray:
         """The probe's atom coordinates in the reference frame."""

@@ -128,6 +128,12 @@ class Molecule:
     def n_atoms(self) -> int:
         return len(self.xyz)
 
+    def __repr__(self) -> str:      # a notebook shows it: what it is, not its arrays
+        added = f", {self.hydrogens_added} H added" if self.hydrogens_added else ""
+        embedded = ", embedded" if self.embedded else ""
+        return (f"Molecule({self.name!r}, {self.n_atoms} atoms{added}{embedded}, "
+                f"{RecordError(self.source, self.index, None, '').where()})")
+
     @classmethod
     def from_rdkit(cls, mol: Chem.Mol, name: Optional[str] = None, *, add_hs: bool = True,
                    embed: bool = False) -> "Molecule":

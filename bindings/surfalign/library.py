@@ -98,6 +98,10 @@ class LibraryRow:
     n_points: int
     seconds: float
 
+    def __repr__(self) -> str:      # not its mol block and state bytes
+        return (f"LibraryRow({self.name!r}, conformer {self.conformer}, {self.source} "
+                f"record {self.index + 1}, {self.n_points} points)")
+
     def surface(self):
         """The engine's PreparedSurface of this conformer, restored from its state."""
         from . import _engine
@@ -302,6 +306,12 @@ class Library:
             g = self._file["errors"]
             out.update(zip(_read_strings(g["source"][:m]), (int(v) for v in g["index"][:m])))
         return out
+
+    def __repr__(self) -> str:
+        if not self._file:                  # closed: h5py's File is false then
+            return f"Library({self.path!r}, closed)"
+        return (f"Library({self.path!r}, {self.n_molecules()} molecules, {len(self)} "
+                f"conformers, {self.n_errors} errors)")
 
     def close(self) -> None:
         self._file.close()

@@ -83,6 +83,10 @@ class Region:
     members: list               # RegionMember, the pivot first
     area: float = 0.0           # Å², the pivot points' cells
 
+    def __repr__(self) -> str:
+        return (f"Region({len(self.pivot_points)} pivot points, area {self.area:.1f} Å², "
+                f"support {self.support:.2f}, {len(self.members)} members)")
+
     def to_dict(self) -> dict:
         return {"pivot_points": self.pivot_points.tolist(), "support": round(self.support, 6),
                 "point_support": [round(float(s), 6) for s in self.point_support],
@@ -106,6 +110,10 @@ class MultiMolecule:
     @property
     def name(self) -> str:
         return self.prepared.name
+
+    def __repr__(self) -> str:
+        return (f"MultiMolecule({self.name!r}, score_to_pivot={self.score_to_pivot:.3f}, "
+                f"score_to_consensus={self.score_to_consensus:.3f})")
 
     def aligned_xyz(self) -> np.ndarray:
         return self.alignment.aligned_xyz()
@@ -133,6 +141,11 @@ class MultipleAlignment:
     @property
     def pivot_molecule(self) -> MultiMolecule:
         return self.molecules[self.pivot]
+
+    def __repr__(self) -> str:
+        return (f"MultipleAlignment({len(self.molecules)} molecules, pivot "
+                f"{self.pivot_molecule.name!r}, {len(self.regions)} regions, {self.rounds} "
+                f"rounds{'' if self.converged else ', not converged'})")
 
 
 def _inverse(t: np.ndarray) -> np.ndarray:

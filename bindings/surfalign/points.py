@@ -61,6 +61,13 @@ class SurfacePoints:
     def n_points(self) -> int:
         return len(self.positions)
 
+    def __repr__(self) -> str:
+        asked = f"spacing {self.spacing} Å" if self.spacing is not None else \
+            f"{self.point_density:g} per Å²"
+        return (f"SurfacePoints({self.n_points} points, {asked}, nearest-neighbour "
+                f"distance {self.nn_distance_mean:.2f} Å, {self.iterations} iterations"
+                f"{'' if self.converged else ', not converged'})")
+
     def atom_elements(self, elements) -> list:
         """The element of each point's nearest atom ('' where unknown)."""
         return [elements[i] if 0 <= i < len(elements) else "" for i in self.nearest_atom]

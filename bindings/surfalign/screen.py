@@ -77,6 +77,13 @@ class Hit:
     def aligned(self) -> bool:
         return self.conformer >= 0
 
+    def __repr__(self) -> str:
+        if not self.aligned:
+            return f"Hit(rank={self.rank}, {self.name!r}, error={self.error!r})"
+        return (f"Hit(rank={self.rank}, {self.name!r}, similarity={self.similarity:.3f}, "
+                f"tversky={self.tversky:.3f}, conformer={self.conformer} of "
+                f"{self.n_conformers}, query_conformer={self.query_conformer})")
+
     def sdf_block(self) -> Optional[str]:
         """The best pose's SD record as `surfalign screen -o HITS.sdf` writes it: its
         scores as SD properties and the screen's own (rank, conformer, query
@@ -142,6 +149,13 @@ class ScreenResult:
 
     def __len__(self) -> int:
         return len(self.hits)
+
+    def __repr__(self) -> str:      # the best few, not every hit of a large library
+        best = ", ".join(f"{h.name!r} {h.rank_score:.3f}" for h in self.top(3))
+        more = ", ..." if len(self.top(4)) > 3 else ""
+        return (f"ScreenResult(query {self.query_name!r}, {len(self.hits)} hits, "
+                f"{len(self.errors)} errors{'' if self.complete else ', interrupted'}"
+                f"{': ' + best + more if best else ''})")
 
     def __iter__(self):
         return iter(self.hits)

@@ -57,6 +57,11 @@ class Surface:
     def n_triangles(self) -> int:
         return len(self.faces)
 
+    def __repr__(self) -> str:
+        return (f"Surface({self.n_vertices} vertices, {self.n_triangles} triangles, area "
+                f"{self.area:.1f} Å², volume {self.volume:.1f} Å³, "
+                f"{'closed manifold' if self.closed_manifold else 'NOT a closed manifold'})")
+
     def min_angle_stats(self) -> dict:
         """Smallest, 1st and 5th percentile and median of the triangles' minimum angles
         (degrees); numpy's linear percentiles, as surfalign-engine reports them."""
