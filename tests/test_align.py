@@ -563,3 +563,19 @@ def test_repr_of_the_results_was_a_wall_of_numbers(tmp_path):
     assert "'phenol' onto 'paracetamol'" in repr(pose) and "similarity=" in repr(pose)
     assert "'phenol'" in repr(screened) and "1 hits" in repr(screened)
     assert repr(prepared).startswith("PreparedMolecule('paracetamol', 20 atoms")
+
+
+def test_prepare_of_a_prepared_molecule_ignored_the_options_asked():
+    """prepare(prepared, spacing=3.0) returned the molecule prepared at 2 Å as if it
+    were at 3 Å (and conf_id=3 as if it were that conformer); what it was not prepared
+    with is a ValueError, what it was (and threads) returns it as it is."""
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    prepared = surfalign.prepare(mol)
+    spacing = prepared.parameters["spacing"]
+    assert surfalign.prepare(prepared, spacing=spacing, threads=1) is prepared
+    with pytest.raises(ValueError, match=rf"prepared with spacing={spacing!r}, not 3.0"):
+        surfalign.prepare(prepared, spacing=3.0)
+    with pytest.raises(ValueError, match="conf_id 3 applies to the RDKit Mol"):
+        surfalign.prepare(prepared, conf_id=3)
+    with pytest.raises(TypeError, match="unknown preparation option.* spcing"):
+        surfalign.prepare(prepared, spcing=2.0)

@@ -230,13 +230,31 @@ def prepare(mol, *, conf_id: int = -1, **options) -> PreparedMolecule:
     probe_radius (Å), vertex_density (mesh vertices per Å²), spacing (Å between points,
     the paper's d), point_density, curvature_radius, atom_typing (one of ATOM_TYPINGS),
     keep_surface, threads, and the points stage's. Raises ValueError/RuntimeError (from
-    the engine) or InputError."""
+    the engine) or InputError. A PreparedMolecule is returned as it is, if the options
+    given are those it was prepared with (else ValueError: it is not prepared again)."""
     if isinstance(mol, PreparedMolecule):
-        return mol
+        return _as_prepared(mol, conf_id, options)
     parameters = _check_options(options)
     perceived = _perceive(mol, conf_id)
     surface = _engine.prepare(*perceived[3], **options)
     return _prepared(perceived, surface, parameters, conf_id)
+
+
+def _as_prepared(mol: PreparedMolecule, conf_id: int, options: dict) -> PreparedMolecule:
+    """mol, when what was asked of it is what it holds: the same preparation options
+    (but threads and keep_surface, which say how it was made: library.stored_options)
+    and no other conformer."""
+    from .library import stored_options
+    if conf_id not in (-1, mol.conf_id):
+        which = "its default conformer" if mol.conf_id == -1 else f"conformer {mol.conf_id}"
+        raise ValueError(f"{mol.name!r} is prepared ({which}): conf_id {conf_id} applies "
+                         "to the RDKit Mol it was prepared from")
+    _check_options(options)
+    for k, v in sorted(stored_options(options).items()):
+        if mol.parameters.get(k) != v:
+            raise ValueError(f"{mol.name!r} was prepared with {k}={mol.parameters.get(k)!r},"
+                             f" not {v!r}: prepare its molecule again with these options")
+    return mol
 
 
 def prepare_batch(threads: int) -> int:
