@@ -579,3 +579,16 @@ def test_prepare_of_a_prepared_molecule_ignored_the_options_asked():
         surfalign.prepare(prepared, conf_id=3)
     with pytest.raises(TypeError, match="unknown preparation option.* spcing"):
         surfalign.prepare(prepared, spcing=2.0)
+
+
+def test_top_of_two_and_a_half_was_rounded_down_quietly():
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    prepared = surfalign.prepare(mol)
+    assert len(surfalign.align(prepared, mol, top=np.int64(2))) <= 2
+    for top in (2.5, "3"):
+        with pytest.raises(TypeError, match="top must be a whole number"):
+            surfalign.align(prepared, mol, top=top)
+        with pytest.raises(TypeError, match="top must be a whole number"):
+            surfalign.Aligner(prepared, top=top)
+    with pytest.raises(TypeError, match="conformers must be a whole number, not 2.5"):
+        surfalign.screen(prepared, [mol], conformers=2.5)

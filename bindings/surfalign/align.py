@@ -439,6 +439,16 @@ def _bare_mol(molecule: Molecule):
     return rw.GetMol()
 
 
+def whole_number(name: str, value) -> int:
+    """value as an int, if it is one (an int or numpy integer); a float or a string is a
+    TypeError naming the argument, not rounded or parsed quietly."""
+    import operator
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise TypeError(f"{name} must be a whole number, not {value!r}") from None
+
+
 def _engine_options(options: dict, top: Optional[int]) -> dict:
     defaults = align_defaults()
     unknown = sorted(set(options) - set(defaults))
@@ -447,7 +457,7 @@ def _engine_options(options: dict, top: Optional[int]) -> dict:
                         f"knows {', '.join(sorted(defaults))}")
     opts = dict(options)
     if top is not None:
-        opts["top_k"] = int(top)
+        opts["top_k"] = whole_number("top", top)
     return opts
 
 

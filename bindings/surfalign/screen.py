@@ -599,8 +599,12 @@ class Screen:
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
                  read: Optional[Callable] = None, **options):
         from .align import (PreparedMolecule, _check_options, _engine_options,
-                            _split_options, prepare_many)
+                            _split_options, prepare_many, whole_number)
         from .library import Library, is_library, stored_options
+        top, conformers, query_conformers, chunk = (
+            whole_number(name, value) for name, value in (
+                ("top", top), ("conformers", conformers),
+                ("query_conformers", query_conformers), ("chunk", chunk)))
         if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
             raise ValueError("top, conformers and query_conformers must be >= 0 and chunk "
                              ">= 1")
