@@ -102,3 +102,20 @@ def test_ses_surface_of_a_record_that_failed_to_read_complained_of_missing_radii
                  lambda: ses_signed_distance(record, np.zeros((1, 3)))):
         with pytest.raises(InputError, match="empty.sdf: empty file"):
             call()
+
+
+def test_ses_surface_of_an_rdkit_mol_asked_for_radii():
+    """ses_surface(mol) of an RDKit Mol said radii were needed with coordinates, while
+    prepare() takes the same Mol; it is read as prepare() reads it."""
+    from rdkit import Chem
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles("CCO"))
+    AllChem.EmbedMolecule(mol, randomSeed=5)
+    molecule = surfalign.Molecule.from_rdkit(mol)
+    expected = surfalign.ses_surface(molecule)
+    for given in (mol, surfalign.prepare(mol)):
+        surface = surfalign.ses_surface(given)
+        assert surface.area == expected.area and surface.n_vertices == expected.n_vertices
+    point = molecule.xyz[:1] + [[10.0, 0.0, 0.0]]
+    assert surfalign.ses_signed_distance(mol, point) == \
+        surfalign.ses_signed_distance(molecule, point)

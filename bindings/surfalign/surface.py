@@ -136,9 +136,17 @@ def ses_signed_distance(molecule, points, radii=None, *, probe_radius: float = 1
 def _atoms(molecule, radii, function: str) -> tuple:
     """(xyz (n, 3), radii (n,)) float64 of a Molecule, or of coordinates with radii. A
     RecordError (a record read_molecules could not read) raises its own message as
-    InputError, as prepare() does, not a complaint about missing radii."""
+    InputError, as prepare() does, not a complaint about missing radii. An RDKit Mol is
+    read as prepare() reads it (Molecule.from_rdkit), a PreparedMolecule is its
+    molecule."""
+    from rdkit import Chem
+    from .align import PreparedMolecule
     if isinstance(molecule, RecordError):
         raise InputError(molecule)
+    if isinstance(molecule, PreparedMolecule):
+        molecule = molecule.molecule
+    elif isinstance(molecule, Chem.Mol):
+        molecule = Molecule.from_rdkit(molecule)
     if isinstance(molecule, Molecule):
         if radii is not None:
             raise TypeError("radii come with the Molecule; pass them only with coordinates")
