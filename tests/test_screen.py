@@ -1146,3 +1146,9 @@ def test_running_a_screen_twice_was_a_type_error_comparing_hits():
     with pytest.raises(RuntimeError, match="already run"):
         list(run.run())
     assert len(run.result().hits) == 1
+
+
+def test_prepare_library_of_rdkit_mols_was_a_type_error_about_paths(tmp_path):
+    with pytest.raises(TypeError, match="reads molecule files .paths., not a Mol"):
+        surfalign.prepare_library([embedded("CCCCO", "butanol")], tmp_path / "lib.surf")
+    assert not (tmp_path / "lib.surf").exists()

@@ -559,6 +559,11 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     from .conformers import conformer_groups
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
+    inputs = list(inputs)
+    for x in inputs:        # a library row names its record by file and index
+        if not isinstance(x, (str, os.PathLike)):
+            raise TypeError(f"prepare_library reads molecule files (paths), not a "
+                            f"{type(x).__name__}: write the molecules to an SDF first")
     # said before the file is created, as `screen` says them
     if conformers < 0 or chunk < 1 or threads < 0:
         raise ValueError(f"conformers and threads must be >= 0 and chunk >= 1, not "
