@@ -119,3 +119,19 @@ def test_ses_surface_of_an_rdkit_mol_asked_for_radii():
     point = molecule.xyz[:1] + [[10.0, 0.0, 0.0]]
     assert surfalign.ses_signed_distance(mol, point) == \
         surfalign.ses_signed_distance(molecule, point)
+
+
+def test_a_misspelt_option_of_ses_surface_or_points_was_a_page_of_array_types():
+    """nanobind's TypeError for an unknown keyword lists every argument's array type
+    and names no option; the one-line error names it."""
+    xyz, radii = np.zeros((1, 3)), np.array([1.7])
+    with pytest.raises(TypeError, match=r"^ses_surface: unknown option\(s\) prob_radius; "
+                                        r"the engine knows probe_radius,"):
+        ses_surface(xyz, radii, prob_radius=1.2)
+    surface = ses_surface(xyz, radii, vertex_density=5.0)
+    for call in (lambda: surface.points(spacng=1.0),
+                 lambda: surfalign.uniform_points(surface, spacing=2.0, max_iteration=3)):
+        with pytest.raises(TypeError, match=r"^uniform_points: unknown option\(s\) "
+                                            r"(spacng|max_iteration); the engine knows"):
+            call()
+    assert surface.points(spacing=2.0, max_iterations=3).n_points > 0

@@ -15,6 +15,7 @@ mesh it lies on, so the alignment can reuse both; `Surface.points()` caches it.
 from __future__ import annotations
 
 import math
+import re
 import time
 from dataclasses import dataclass
 from typing import Optional
@@ -25,6 +26,24 @@ from . import _engine
 from .files import write_text
 
 CSV_COLUMNS = ("x", "y", "z", "nx", "ny", "nz", "cell_area", "atom_index", "atom_element")
+
+
+def engine_keywords(function) -> dict:
+    """The keyword options of an engine function with their defaults, read from the
+    signature nanobind gives it (the binding is the one place they are set)."""
+    signature, _, defaults = function.__nb_signature__[0]
+    return {name: defaults[int(i)]
+            for name, i in re.findall(r"(\w+): [^=,]*? = \\(\d+)", signature)}
+
+
+def check_keywords(function, options: dict, caller: str) -> None:
+    """A TypeError naming the options `function` does not take: nanobind's own says
+    only that the arguments are incompatible, over a page of array types."""
+    known = engine_keywords(function)
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise TypeError(f"{caller}: unknown option(s) {', '.join(unknown)}; the engine "
+                        f"knows {', '.join(sorted(known))}")
 
 
 def hexagonal_density(spacing: float) -> float:
@@ -95,6 +114,7 @@ def uniform_points(surface, spacing: Optional[float] = 2.0, *,
     over_relaxation, init='metis' or 'farthest_point'); their defaults are the engine's,
     documented in surfalign/points.hpp. Raises ValueError for options out of range or a
     surface too small for one point, RuntimeError if METIS or Embree fail."""
+    check_keywords(_engine.uniform_points, engine_options, "uniform_points")
     if point_density is not None:
         spacing = None
         engine_options["point_density"] = float(point_density)

@@ -17,7 +17,7 @@ import numpy as np
 from . import _engine
 from .chem import InputError, Molecule, RecordError
 from .files import atomic_path
-from .points import SurfacePoints, uniform_points
+from .points import SurfacePoints, check_keywords, uniform_points
 
 # The engine's defaults, the one place they are set: the surface stage's probe radius and
 # mesh density (surfalign/surface.hpp; the preparation meshes coarser, prepare.hpp) and
@@ -106,6 +106,7 @@ def ses_surface(molecule, radii=None, *, probe_radius: float = _DEFAULTS["probe_
     their defaults are the engine's own, documented in surfalign/surface.hpp.
     Raises ValueError for input the engine refuses (empty, non-finite, radius <= 0,
     options out of range) and RuntimeError if the mesh cannot be built."""
+    check_keywords(_engine.ses_mesh, engine_options, "ses_surface")
     xyz, radii = _atoms(molecule, radii, "ses_surface")
     t0 = time.perf_counter()
     m = _engine.ses_mesh(xyz, radii, probe_radius=probe_radius,
