@@ -305,6 +305,25 @@ def test_one_probe_picture_shows_its_poses(tmp_path):
         assert image.width == 1800 and image.height > 400
 
 
+def test_page_or_picture_of_one_alignment_was_not_subscriptable(tmp_path):
+    """write_alignment_html(path, align(...)[0]) stopped on "'Alignment' object is not
+    subscriptable", and a generator of poses was taken twice by the page; one pose is a
+    page of one, a generator is read once."""
+    import surfalign
+    import surfalign.pictures
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles("Oc1ccccc1"))
+    AllChem.EmbedMolecule(mol, randomSeed=3)
+    poses = surfalign.align(mol, mol, top=2)
+    surfalign.html.write_alignment_html(tmp_path / "one.html", poses[0])
+    surfalign.html.write_alignment_html(tmp_path / "gen.html", (a for a in poses))
+    assert "<td>1</td>" in (tmp_path / "one.html").read_text()
+    assert (tmp_path / "gen.html").read_text().count("<tr><td>") == len(poses)
+    surfalign.pictures.write_alignment_png(tmp_path / "one.png", poses[0])
+    with Image.open(tmp_path / "one.png") as image:
+        assert image.width == 1800
+
+
 # ------------------------------------------------------------------- bad input
 
 @pytest.mark.parametrize("fixture, fragment", BAD_INPUTS + [

@@ -26,7 +26,8 @@ import numpy as np
 from .align import Alignment
 from .files import write_text
 from .style import PROBE_CARBON, REFERENCE_CARBON, view_rotation
-from .views import match_colors, moved_surface, nearest_index, vertex_colors, sticks
+from .views import (as_alignments, match_colors, moved_surface, nearest_index, sticks,
+                    vertex_colors)
 
 DISPLAY_VERTICES = 3000      # per molecule, at most
 PAGE_VERTICES = 60000        # over all meshes of a page, about
@@ -125,6 +126,7 @@ def alignment_figure(alignments: Sequence[Alignment]):
     surface is one trace in the first alignment's colours; `figure.layout.meta` holds
     what the page's script needs to colour it for the others (`pose_colors`)."""
     import plotly.graph_objects as go
+    alignments = as_alignments(alignments)
     if not alignments:
         raise ValueError("no alignment to show")
     reference = alignments[0].reference
@@ -293,6 +295,7 @@ exp(−α · rmsd) over the k matched point pairs (Baum &amp; Hege 2006); refere
 def alignment_page(alignments: Sequence[Alignment], *, note: Optional[str] = None) -> str:
     """The whole page as text."""
     from . import __version__
+    alignments = as_alignments(alignments)
     fig = alignment_figure(alignments)
     figure = fig.to_html(full_html=False, include_plotlyjs=True, div_id=PLOT_ID,
                          post_script=_PAGE_SCRIPT,

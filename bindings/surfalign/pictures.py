@@ -343,8 +343,8 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
     same side: (a) the reference's surface with the matched regions coloured, (b) the
     probe's surface in the reference frame, coloured alike, (c) the reference (grey
     carbons) and the placed probe (cyan carbons) as sticks."""
-    from .views import moved_surface, region_colors, sticks
-    alignments = list(alignments)[:MAX_PICTURE_ROWS]
+    from .views import as_alignments, moved_surface, region_colors, sticks
+    alignments = as_alignments(alignments)[:MAX_PICTURE_ROWS]
     if not alignments:
         raise ValueError("no alignment to draw")
     reference = alignments[0].reference

@@ -30,6 +30,12 @@ from .style import REFERENCE_CARBON, UNMATCHED, element_color, rainbow
 
 # ---------------------------------------------------------------- matched regions
 
+def as_alignments(alignments) -> list:
+    """The alignments a page or picture shows, as a list: one Alignment (align(...)[0])
+    is a list of one, and a generator is taken once."""
+    return [alignments] if isinstance(alignments, Alignment) else list(alignments)
+
+
 def nearest_index(queries: np.ndarray, points: np.ndarray, chunk: int = 4096) -> np.ndarray:
     """(m,) int64: for each query row, the index of the nearest row of points."""
     q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
