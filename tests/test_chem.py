@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from rdkit import Chem
 
+import surfalign
 from conftest import DATA, shared_path
 from surfalign import InputError, Molecule, RecordError, read_molecule, read_molecules
 from surfalign.radii import VDW_RADII
@@ -335,3 +336,10 @@ def test_smiles_of_a_salt_was_embedded_with_its_ion_inside_the_anion(tmp_path):
     molecule = Molecule.from_rdkit(mol, "sodium_acetate_3d")
     with pytest.raises(InputError, match="no conformers: 2 separate fragments"):
         generate_conformers(molecule, 3)
+
+
+def test_an_rdkit_mol_without_coordinates_was_told_to_use_the_cli_s_embed_option():
+    with pytest.raises(InputError, match=r"no coordinates: use Molecule.from_rdkit\(mol, "
+                                         r"embed=True\) or AllChem.EmbedMolecule"):
+        surfalign.prepare(Chem.MolFromSmiles("CCO"))
+    assert Molecule.from_rdkit(Chem.MolFromSmiles("CCO"), embed=True).n_atoms == 9

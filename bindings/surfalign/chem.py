@@ -960,7 +960,10 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         mol, embedded, charges = embedded_mol, True, None
     elif flat:
         what = "no coordinates" if no_coordinates else "2D coordinates (all z = 0)"
-        return ctx.error(index, name, f"{what}: use --embed to build 3D coordinates with "
+        # an RDKit Mol given in Python: the command line's option means nothing there
+        how = "Molecule.from_rdkit(mol, embed=True) or AllChem.EmbedMolecule(mol)" \
+            if ctx.fmt == "rdkit" else "--embed"
+        return ctx.error(index, name, f"{what}: use {how} to build 3D coordinates with "
                                       "ETKDG")
     elif ctx.add_hs and sanitized:
         # unsanitised records keep what the file has: their valences are not trusted
