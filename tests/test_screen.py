@@ -1152,3 +1152,13 @@ def test_prepare_library_of_rdkit_mols_was_a_type_error_about_paths(tmp_path):
     with pytest.raises(TypeError, match="reads molecule files .paths., not a Mol"):
         surfalign.prepare_library([embedded("CCCCO", "butanol")], tmp_path / "lib.surf")
     assert not (tmp_path / "lib.surf").exists()
+
+
+def test_progress_of_a_library_of_mols_with_conformers_went_past_its_total():
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    library = [embedded("CCCCO", "butanol", n_confs=3), embedded("Cc1cccnc1", "picoline")]
+    calls = []
+    surfalign.screen(query, library, threads=1, chunk=1,
+                     progress=lambda done, total: calls.append((done, total)))
+    n = library[0].GetNumConformers() + 1
+    assert calls == [(n - 1, n), (n, n)]

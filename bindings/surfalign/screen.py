@@ -567,14 +567,15 @@ def _row_items(rows, order) -> List[_Item]:
 
 def count_molecules(library) -> Optional[int]:
     """The number of records (or, for a .surf, molecules) a library holds, counted
-    without parsing molecules (for the progress line); None when unknown."""
+    without parsing molecules (for the progress line); None when unknown. An RDKit Mol
+    of a Python library counts as its conformers, the records Hit.n_records counts."""
     from .chem import count_records
     from .library import Library, is_library
     paths = library_list(library)
     total = 0
     for path in paths:
         if not isinstance(path, (str, os.PathLike)):
-            return len(paths)
+            return sum(max(1, x.GetNumConformers()) if _is_rdkit(x) else 1 for x in paths)
         if is_library(path):
             with Library(path) as lib:
                 total += lib.n_molecules()
