@@ -1162,3 +1162,9 @@ def test_progress_of_a_library_of_mols_with_conformers_went_past_its_total():
                      progress=lambda done, total: calls.append((done, total)))
     n = library[0].GetNumConformers() + 1
     assert calls == [(n - 1, n), (n, n)]
+
+
+def test_conformer_groups_of_rdkit_mols_was_an_attribute_error():
+    with pytest.raises(TypeError, match="records of read_molecules .Molecule or "
+                                        "RecordError., not a Mol"):
+        list(conformer_groups([embedded("CCCCO", "butanol")]))

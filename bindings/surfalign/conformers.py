@@ -67,6 +67,9 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
     molecule."""
     group = None
     for record in records:
+        if not isinstance(record, (Molecule, RecordError)):
+            raise TypeError(f"conformer_groups groups the records of read_molecules "
+                            f"(Molecule or RecordError), not a {type(record).__name__}")
         name = record.name if record.name is not None else ""
         same = group is not None and record.source == group.source and name == group.name \
             and record.index is not None and _same_structure(group, record)
