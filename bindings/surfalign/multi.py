@@ -128,6 +128,9 @@ class MultiMolecule:
 
 @dataclass
 class MultipleAlignment:
+    """A series in the pivot's frame (multi()): its molecules in the order given, the
+    common surface regions on the pivot's points, and how the consensus went. pivot is
+    the pivot's index in molecules (the CLI's JSON gives its name: pivot_molecule.name)."""
     molecules: list             # MultiMolecule, in the order given
     pivot: int                  # index of the pivot
     regions: list               # Region, largest first

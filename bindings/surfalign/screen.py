@@ -763,7 +763,8 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     first with the same name), a Molecule, an RDKit Mol (each of its conformers), a
     PreparedMolecule, or a list of these (conformers of one query). library: molecule
     files (.sdf .mol2 .smi ..., also .gz), prepared libraries (.surf, `surfalign
-    prepare`), or a list of Molecule / RDKit Mol. top: the best poses kept
+    prepare`), or a list (any iterable, taken once) of Molecule / RDKit Mol (each of
+    its conformers) / PreparedMolecule (aligned as prepared), or one of these. top: the best poses kept
     (Hit.pose, Hit.mol()). conformers: K generated per library molecule (0: its
     records); query_conformers: K generated for the query (0: as given). threads: cores
     (0: all; on a cluster, per task). scheduler: a Dask scheduler address
