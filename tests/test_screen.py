@@ -1168,3 +1168,16 @@ def test_conformer_groups_of_rdkit_mols_was_an_attribute_error():
     with pytest.raises(TypeError, match="records of read_molecules .Molecule or "
                                         "RecordError., not a Mol"):
         list(conformer_groups([embedded("CCCCO", "butanol")]))
+
+
+def test_a_library_of_read_molecules_records_with_a_record_error_was_a_type_error(tmp_path):
+    """screen(query, list(read_molecules(path))) with a bad record among them: the
+    RecordError is a failed hit that keeps its own file and record, the rest ranked."""
+    path = tmp_path / "library.smi"
+    path.write_text("CCCCO butanol\nC1=CC=CC=C1C(=O)(=O)(=O) broken\nCc1cccnc1 picoline\n")
+    records = list(surfalign.read_molecules(path, embed=True))
+    assert isinstance(records[1], surfalign.RecordError)
+    result = surfalign.screen(embedded("c1ccccc1CC(=O)O", "query"), records, threads=1)
+    assert sorted((h.name, h.rank is None) for h in result.hits) == \
+        [("broken", True), ("butanol", False), ("picoline", False)]
+    assert result.errors == [records[1]]

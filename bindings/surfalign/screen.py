@@ -458,7 +458,8 @@ def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -
 def library_list(library) -> list:
     """A library as a list, taken once: its files, or its molecules (any iterable of
     them: a generator is read here, not again by each look at what it holds; one
-    Molecule, RDKit Mol or PreparedMolecule is a library of one)."""
+    Molecule, RDKit Mol or PreparedMolecule is a library of one; a RecordError, as
+    read_molecules yields, is a molecule that failed)."""
     from .align import PreparedMolecule
     if isinstance(library, (str, os.PathLike, Molecule, PreparedMolecule)) or \
             _is_rdkit(library):
@@ -473,7 +474,8 @@ def library_list(library) -> list:
     if any(paths) and not all(paths):
         raise TypeError(f"{what}: not files and molecules in one list")
     for i, x in enumerate(library):
-        if not (paths[i] or isinstance(x, (Molecule, PreparedMolecule)) or _is_rdkit(x)):
+        if not (paths[i] or isinstance(x, (Molecule, PreparedMolecule, RecordError))
+                or _is_rdkit(x)):
             raise TypeError(f"{what}, not a list holding a {type(x).__name__} (item {i})")
     return library
 
@@ -523,6 +525,10 @@ def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
     place in the list."""
     from .align import PreparedMolecule
     for i, x in enumerate(library):
+        if isinstance(x, RecordError):  # a record read_molecules could not read, as it said
+            errors.append(x)
+            yield ConformerGroup(name=x.name or "", source=x.source, index=i, errors=[x])
+            continue
         try:
             if _is_rdkit(x):
                 members = _rdkit_conformers(x, default_name=f"molecule_{i + 1}", index=i)
