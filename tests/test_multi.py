@@ -233,3 +233,13 @@ def test_multi_page_called_the_score_to_consensus_a_final_score(result):
     assert "score to consensus: the mean of its shared-surface term" in page
     n = len(result.regions)
     assert f"{n} common region{'' if n == 1 else 's'} on " in page
+
+
+def test_multi_of_a_file_name_read_it_as_its_characters(tmp_path):
+    """multi("series.sdf") took each character as a molecule and said that molecule 1,
+    'a str', could not be prepared; a file name is a TypeError saying how to read it."""
+    with pytest.raises(TypeError, match=r"multi takes molecules, not a file name "
+                                        r"\('series.sdf'\)"):
+        surfalign.multi("series.sdf")
+    with pytest.raises(TypeError, match="not a file name"):
+        surfalign.multi(tmp_path / "series.sdf")

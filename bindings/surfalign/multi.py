@@ -21,6 +21,7 @@ and is refined against the others' points, until no molecule moves.
 
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -376,6 +377,9 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
     t_start = time.perf_counter()
     report = progress or (lambda stage, done, total: None)
 
+    if isinstance(molecules, (str, os.PathLike)):    # else read as its characters
+        raise TypeError(f"multi takes molecules, not a file name ({os.fspath(molecules)!r}):"
+                        " give it [m for m in surfalign.read_molecules(path)]")
     molecules = list(molecules)
     if len(molecules) < 2:
         raise ValueError(f"a multiple alignment needs at least 2 molecules, got "
