@@ -1181,3 +1181,13 @@ def test_a_library_of_read_molecules_records_with_a_record_error_was_a_type_erro
     assert sorted((h.name, h.rank is None) for h in result.hits) == \
         [("broken", True), ("butanol", False), ("picoline", False)]
     assert result.errors == [records[1]]
+
+
+def test_a_closed_library_read_as_a_key_error_about_an_invalid_identifier(tmp_path):
+    path = write_sdf(tmp_path / "library.sdf", [embedded("CCCCO", "butanol")])
+    surfalign.prepare_library([path], tmp_path / "lib.surf")
+    with surfalign.Library(tmp_path / "lib.surf") as library:
+        assert len(library.rows()) == 1
+    for read in (library.rows, library.n_molecules, library.errors, lambda: len(library)):
+        with pytest.raises(LibraryError, match=r"lib.surf: the library is closed"):
+            read()

@@ -208,6 +208,12 @@ class Library:
         return str(self._file.attrs.get("surfalign_version", ""))
 
     def _committed(self) -> tuple:
+        """(conformer rows, error rows) complete; every read of the rows asks it first,
+        so a closed library says so here (h5py's word is a KeyError about an invalid
+        identifier)."""
+        if not self._file:
+            raise LibraryError(f"{self.path}: the library is closed (use it inside its "
+                               "`with` block, or open it again)")
         c = self._file["meta/committed"][()]
         return int(c[0]), int(c[1])
 
