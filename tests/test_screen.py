@@ -1191,3 +1191,17 @@ def test_a_closed_library_read_as_a_key_error_about_an_invalid_identifier(tmp_pa
     for read in (library.rows, library.n_molecules, library.errors, lambda: len(library)):
         with pytest.raises(LibraryError, match=r"lib.surf: the library is closed"):
             read()
+
+
+def test_a_prepared_query_of_other_options_failed_every_molecule_of_the_screen():
+    """screen(prepared_query, library, spacing=3.0) prepared the library at 3 Å and
+    reported every molecule as an error against the 2 Å query; the query is refused
+    before any work, as prepare() refuses it (and prepare_many gives that error)."""
+    query = surfalign.prepare(embedded("c1ccccc1CC(=O)O", "query"))
+    spacing = query.parameters["spacing"]
+    with pytest.raises(ValueError, match=rf"'query' was prepared with spacing={spacing!r}, "
+                                         r"not 3.0"):
+        surfalign.screen(query, [embedded("CCCCO", "butanol")], threads=1, spacing=3.0)
+    (refused,) = surfalign.prepare_many([query], spacing=3.0)
+    assert isinstance(refused, ValueError) and "not 3.0" in str(refused)
+    assert surfalign.prepare_many([query], spacing=spacing) == [query]

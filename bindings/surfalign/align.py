@@ -288,10 +288,10 @@ def _stream(mols, conf_id: int, threads: int, parameters: dict, options: dict):
         go to the engine."""
         entries, todo = [], []
         for mol in itertools.islice(mols, batch):
-            if isinstance(mol, PreparedMolecule):
-                entries.append(mol)
-                continue
             try:
+                if isinstance(mol, PreparedMolecule):   # as prepare() takes it
+                    entries.append(_as_prepared(mol, conf_id, options))
+                    continue
                 entries.append(_perceive(mol, conf_id))
                 todo.append(len(entries) - 1)
             except (TypeError, ValueError, RuntimeError) as e:   # InputError: ValueError

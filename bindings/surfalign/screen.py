@@ -651,6 +651,7 @@ class Screen:
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
             if isinstance(p, Exception):
+                m = m.molecule if isinstance(m, PreparedMolecule) else m
                 raise InputError(RecordError.of(p, m.source, m.index, m.name))
         self.query = prepared
         fingerprint = prepared[0].fingerprint
