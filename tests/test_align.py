@@ -592,3 +592,22 @@ def test_top_of_two_and_a_half_was_rounded_down_quietly():
             surfalign.Aligner(prepared, top=top)
     with pytest.raises(TypeError, match="conformers must be a whole number, not 2.5"):
         surfalign.screen(prepared, [mol], conformers=2.5)
+
+
+def test_pickling_dropped_the_sd_properties_of_the_rdkit_mol():
+    """RDKit pickles a Mol without its properties: a pickled Molecule or
+    PreparedMolecule (as a Dask worker receives a library's molecules) wrote its pose
+    without the input's SD properties, which a local run keeps."""
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    mol.SetProp("_Name", "paracetamol")
+    mol.SetProp("vendor_id", "ZINC000000001")
+    molecule = pickle.loads(pickle.dumps(surfalign.Molecule.from_rdkit(mol)))
+    assert molecule.mol.GetProp("vendor_id") == "ZINC000000001"
+    assert molecule.mol.GetNumConformers() == 1
+    prepared = pickle.loads(pickle.dumps(surfalign.prepare(mol)))
+    for probe in (prepared, molecule):
+        (pose,) = surfalign.align(prepared, probe)
+        assert pose.aligned_mol().GetProp("vendor_id") == "ZINC000000001"
+    from surfalign.screen import screen
+    (hit,) = screen(prepared, [molecule], threads=1).hits
+    assert hit.mol().GetProp("vendor_id") == "ZINC000000001"

@@ -25,7 +25,7 @@ from typing import Iterator, Optional, Union
 import numpy as np
 
 from . import _engine
-from .chem import InputError, Molecule, RecordError
+from .chem import InputError, Molecule, RecordError, mol_from_state, mol_state
 from .properties import AtomProperties, PointProperties, atom_properties
 from .surface import Surface
 
@@ -153,7 +153,11 @@ class PreparedMolecule:
     def __getstate__(self):
         state = dict(self.__dict__)
         state["_surface"] = None         # rebuilt on demand
+        state["source_mol"] = mol_state(self.source_mol)
         return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, source_mol=mol_from_state(state["source_mol"]))
 
 
 def heavy_atom_types(molecule: Molecule, atoms: AtomProperties,

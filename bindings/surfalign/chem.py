@@ -128,6 +128,12 @@ class Molecule:
     def n_atoms(self) -> int:
         return len(self.xyz)
 
+    def __getstate__(self):
+        return {**self.__dict__, "mol": mol_state(self.mol)}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, mol=mol_from_state(state["mol"]))
+
     def __repr__(self) -> str:      # a notebook shows it: what it is, not its arrays
         added = f", {self.hydrogens_added} H added" if self.hydrogens_added else ""
         embedded = ", embedded" if self.embedded else ""
@@ -149,6 +155,17 @@ class Molecule:
 
 
 Record = Union[Molecule, RecordError]
+
+
+def mol_state(mol: Optional[Chem.Mol]) -> Optional[bytes]:
+    """An RDKit Mol as pickled bytes with all its properties: RDKit's own pickle keeps
+    none by default (not the name, nor the SD properties a pose is written with), so a
+    Molecule sent to a Dask worker or a pickled PreparedMolecule would lose them."""
+    return None if mol is None else mol.ToBinary(Chem.PropertyPickleOptions.AllProps)
+
+
+def mol_from_state(state: Optional[bytes]) -> Optional[Chem.Mol]:
+    return None if state is None else Chem.Mol(state)
 
 
 def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
