@@ -343,3 +343,18 @@ def test_an_rdkit_mol_without_coordinates_was_told_to_use_the_cli_s_embed_option
                                          r"embed=True\) or AllChem.EmbedMolecule"):
         surfalign.prepare(Chem.MolFromSmiles("CCO"))
     assert Molecule.from_rdkit(Chem.MolFromSmiles("CCO"), embed=True).n_atoms == 9
+
+
+def test_comparing_two_molecules_raised_the_truth_value_of_an_array_is_ambiguous():
+    """The dataclasses holding arrays compared them with ==, so `a == b`, `b in [a]`
+    raised numpy's ValueError, and they were unhashable; they compare (and hash) as
+    objects."""
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles("CCO"))
+    AllChem.EmbedMolecule(mol, randomSeed=5)
+    a, b = Molecule.from_rdkit(mol), Molecule.from_rdkit(mol)
+    assert a == a and a != b and b not in [a] and len({a, b}) == 2
+    prepared = surfalign.prepare(a)
+    (pose,) = surfalign.align(prepared, b)
+    assert prepared != surfalign.prepare(b) and {pose: 1}[pose] == 1
+    assert prepared.surface != surfalign.ses_surface(a)

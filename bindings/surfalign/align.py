@@ -61,7 +61,7 @@ def prepare_defaults() -> dict:
     return dict(_engine.prepare_defaults())
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class PreparedMolecule:
     """A molecule with everything the matcher needs, in the molecule's own frame: the
     engine's PreparedSurface (read-only arrays) with the molecule and its perception."""
@@ -339,7 +339,7 @@ def apply_transform(transform: np.ndarray, xyz: np.ndarray) -> np.ndarray:
     return np.asarray(xyz, dtype=np.float64) @ transform[:3, :3].T + transform[:3, 3]
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class Alignment:
     """One pose of the probe on the reference. transform moves the probe's coordinates
     (x -> R x + t) into the reference frame; matched holds (reference point, probe

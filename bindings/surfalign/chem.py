@@ -108,7 +108,7 @@ class RecordError:
         return f"{self.where()}: {self.message}"
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class Molecule:
     """One record: atoms with coordinates (Å), van der Waals radii and elements."""
 

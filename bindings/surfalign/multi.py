@@ -59,7 +59,7 @@ def multi_defaults() -> dict:
             "converged_rmsd": 0.1, "distinct_rmsd": 0.5, "min_support": 0.5, "seed": 0}
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class RegionMember:
     """One molecule's part in a region: its points matched to the region's pivot points
     and the atoms under them (the points' nearest atoms; indices into its Molecule)."""
@@ -72,7 +72,7 @@ class RegionMember:
                 "atoms": self.atoms.tolist()}
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class Region:
     """A connected patch of the pivot's surface points, each matched by at least
     min_support of the molecules. support: the mean of its points' supports;
@@ -95,7 +95,7 @@ class Region:
                 "members": [m.to_dict() for m in self.members]}
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class MultiMolecule:
     """One molecule in the common frame. transform moves its coordinates into it;
     alignment is its pose as an Alignment onto the pivot (the pivot's own: identity)."""
@@ -127,7 +127,7 @@ class MultiMolecule:
         return self.alignment.aligned_mol()
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class MultipleAlignment:
     """A series in the pivot's frame (multi()): its molecules in the order given, the
     common surface regions on the pivot's points, and how the consensus went. pivot is

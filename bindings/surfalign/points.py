@@ -51,7 +51,7 @@ def hexagonal_density(spacing: float) -> float:
     return 2.0 / (math.sqrt(3.0) * spacing * spacing)
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class SurfacePoints:
     """Uniform points on a surface mesh, in the mesh's frame, with what each step cost."""
 

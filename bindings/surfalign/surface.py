@@ -25,7 +25,7 @@ from .points import SurfacePoints, check_keywords, uniform_points
 _DEFAULTS = {**_engine.prepare_defaults(), **_engine.surface_defaults()}
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class Surface:
     vertices: np.ndarray        # (nv, 3) float64, Å
     normals: np.ndarray         # (nv, 3) outward unit normals
