@@ -611,3 +611,14 @@ def test_pickling_dropped_the_sd_properties_of_the_rdkit_mol():
     from surfalign.screen import screen
     (hit,) = screen(prepared, [molecule], threads=1).hits
     assert hit.mol().GetProp("vendor_id") == "ZINC000000001"
+
+
+def test_threads_of_a_string_was_nanobind_s_incompatible_function_arguments():
+    mol = embedded("CCCO")
+    for call in (lambda: surfalign.prepare_many([mol], threads="2"),
+                 lambda: surfalign.screen(mol, [mol], threads=1.5),
+                 lambda: surfalign.multi([mol, mol], threads="2")):
+        with pytest.raises(TypeError, match="^threads must be a whole number, not"):
+            call()
+    assert [p.n_points for p in surfalign.prepare_many([mol], threads=1)] == \
+        [surfalign.prepare(mol).n_points]

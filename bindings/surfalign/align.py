@@ -266,7 +266,14 @@ def prepare_batch(threads: int) -> int:
     core, so that a core that finishes early takes the next molecule while the slowest
     one runs, and few enough that a batch's meshes stay a small part of memory. The one
     rule for prepare_stream's batches and the command line's work in flight."""
-    return 4 * _engine.thread_count(threads)
+    return 4 * thread_count(threads)
+
+
+def thread_count(threads) -> int:
+    """The threads a `threads` option means (the engine's rule: itself when > 0, else
+    one per core), a whole number checked first: the engine's binding would say only
+    'incompatible function arguments' of a '2' or 1.5."""
+    return _engine.thread_count(whole_number("threads", threads))
 
 
 def prepare_stream(mols, *, conf_id: int = -1, threads: int = 0,

@@ -501,12 +501,11 @@ def _molblock(molecule) -> str:
 def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tuple:
     """Prepares whole molecules (ConformerGroup list): their records' conformers, or
     `conformers` generated from each. Returns (LibraryRow list, RecordError list)."""
-    from . import _engine
-    from .align import prepare_many
+    from .align import prepare_many, thread_count
     from .chem import InputError, RecordError, one_line, rdkit_messages
     from .conformers import ensemble
     errors, todo = [], []
-    embed_threads = _engine.thread_count(threads)
+    embed_threads = thread_count(threads)
     for group in groups:
         errors.extend(group.errors)
         try:

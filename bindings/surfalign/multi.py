@@ -31,7 +31,7 @@ import numpy as np
 
 from . import _engine
 from .align import (Alignment, PreparedMolecule, _alignments, _engine_options, _split_options,
-                    align_defaults, prepare_many)
+                    align_defaults, prepare_many, thread_count)
 
 
 def multi_defaults() -> dict:
@@ -390,7 +390,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
             raise ValueError(f"molecule {i + 1} cannot be prepared: {p}") from p
     n = len(prepared)
     names = [p.name for p in prepared]
-    n_threads = _engine.thread_count(threads)
+    n_threads = thread_count(threads)
     t_prepared = time.perf_counter()
 
     aligners = [_engine.Aligner(p.descriptor(), **engine_options) for p in prepared]

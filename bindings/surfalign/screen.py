@@ -243,14 +243,13 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
     for the chunk's best `settings.top` whose rank score is above pose_above (the
     screen's top so far: a molecule below it cannot be among the poses kept)."""
     from concurrent.futures import ThreadPoolExecutor
-    from . import _engine
-    from .align import fitted_surface_rmsd, prepare_many
+    from .align import fitted_surface_rmsd, prepare_many, thread_count
     t_start = time.perf_counter()
     if isinstance(query, _Query):
         query = query.conformers
     aligners = _aligners(query, settings)
     ranked_by = rank_field(settings.matching)
-    threads = _engine.thread_count(settings.threads)
+    threads = thread_count(settings.threads)
     hits, errors = [], []
     units = []                  # (hit, conformer number, descriptor holder, pose maker)
     for item in items:
