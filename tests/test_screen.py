@@ -1205,3 +1205,17 @@ def test_a_prepared_query_of_other_options_failed_every_molecule_of_the_screen()
     (refused,) = surfalign.prepare_many([query], spacing=3.0)
     assert isinstance(refused, ValueError) and "not 3.0" in str(refused)
     assert surfalign.prepare_many([query], spacing=spacing) == [query]
+
+
+def test_screen_was_not_exported_so_an_interrupted_notebook_screen_kept_nothing():
+    """Ctrl-C in surfalign.screen() raises and returns nothing; surfalign.Screen (not
+    exported before) keeps what was done for result()."""
+    assert "Screen" in surfalign.__all__
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    run = surfalign.Screen(query, [embedded("CCCCO", "butanol"), embedded("CCCO", "propanol")],
+                           threads=1, chunk=1)
+    with pytest.raises(KeyboardInterrupt):
+        for _ in run.run():
+            raise KeyboardInterrupt         # as Ctrl-C after the first chunk
+    result = run.result()
+    assert [h.name for h in result.hits] == ["butanol"] and not result.complete

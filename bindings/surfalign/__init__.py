@@ -16,7 +16,7 @@ from .multi import MultipleAlignment, multi, multi_defaults
 from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
 from .conformers import conformer_groups, generate_conformers
 from .library import Library, LibraryError, prepare_library
-from .screen import Hit, ScreenResult, screen
+from .screen import Hit, Screen, ScreenResult, screen
 from .points import SurfacePoints, farthest_point_sample, uniform_points
 from .surface import Surface, ses_signed_distance, ses_surface
 from . import html, views   # pages, colours and files of alignments
@@ -30,7 +30,7 @@ __all__ = [
     "Aligner", "Alignment", "PreparedMolecule", "align", "align_defaults", "apply_transform",
     "prepare", "prepare_defaults", "prepare_many", "prepare_stream",
     "MultipleAlignment", "multi", "multi_defaults",
-    "Hit", "Library", "LibraryError", "ScreenResult", "conformer_groups",
+    "Hit", "Library", "LibraryError", "Screen", "ScreenResult", "conformer_groups",
     "generate_conformers", "prepare_library", "screen",
     "InputError", "Molecule", "RecordError", "Surface", "__version__", "read_molecule",
     "read_molecules", "ses_signed_distance", "ses_surface",

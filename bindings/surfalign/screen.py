@@ -778,7 +778,9 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     progress(done, total): called after each chunk (total None when unknown).
     options: preparation (spacing, probe_radius, ...) and matching options, as
     surfalign.align takes them; a .surf library's own preparation options are used.
-    Returns a ScreenResult; bad records are in its errors and the rest ranked."""
+    Returns a ScreenResult; bad records are in its errors and the rest ranked.
+    Interrupted (Ctrl-C), it raises KeyboardInterrupt and returns nothing: to keep what
+    was done, run a surfalign.Screen (iterate its run(), then its result())."""
     run = Screen(query, library, top=top, conformers=conformers,
                  query_conformers=query_conformers, threads=threads, scheduler=scheduler,
                  chunk=chunk, **options)
