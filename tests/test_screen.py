@@ -1219,3 +1219,11 @@ def test_screen_was_not_exported_so_an_interrupted_notebook_screen_kept_nothing(
             raise KeyboardInterrupt         # as Ctrl-C after the first chunk
     result = run.result()
     assert [h.name for h in result.hits] == ["butanol"] and not result.complete
+
+
+def test_a_misspelt_screen_option_was_said_after_the_query_conformers_were_built(monkeypatch):
+    screen_module = sys.modules["surfalign.screen"]     # surfalign.screen is the function
+    monkeypatch.setattr(screen_module, "query_conformers_of", lambda *a, **k: pytest.fail(
+        "the query was read before the options were checked"))
+    with pytest.raises(TypeError, match=r"unknown alignment option\(s\) conformer;"):
+        surfalign.screen(embedded("CCCO", "propanol"), [], conformer=3, query_conformers=5)

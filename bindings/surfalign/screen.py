@@ -616,6 +616,7 @@ class Screen:
                              ">= 1")
         prep, matching = _split_options(options)
         prep = stored_options(prep)
+        matching = _engine_options(matching, 1)     # a misspelt option: said before any work
         self.library = library = library_list(library)
         self.library_paths = library if all(isinstance(p, (str, os.PathLike))
                                             for p in library) else []
@@ -661,7 +662,7 @@ class Screen:
                                      f"other options ({lib.fingerprint}); the query's "
                                      f"are ({fingerprint}): prepare the library again")
         self.settings = _Settings(
-            key=uuid.uuid4().hex, prepare=prep, matching=_engine_options(matching, 1),
+            key=uuid.uuid4().hex, prepare=prep, matching=matching,
             conformers=conformers, threads=threads, top=top, query_name=self.query_name,
             parameters=self.parameters, query_frames=frames)
         self.top = top
