@@ -522,3 +522,103 @@ def test_bug_a_failed_record_given_to_align_was_a_type_error_without_its_reason(
                  lambda: surfalign.align(surfalign.prepare(good), bad)):
         with pytest.raises(surfalign.InputError, match="aspirin_2d_drawing.*2D"):
             call()
+
+
+def test_to_dict_of_a_pose_without_a_surface_fit_was_not_json():
+    """json.dumps of to_dict() wrote NaN (no JSON parser reads it) where no point was
+    fitted; to_dict() gives plain JSON values, as the CLI's JSON has them."""
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    (pose,) = surfalign.align(mol, random_pose(mol, seed=3), surface_iterations=0)
+    record = json.loads(json.dumps(pose.to_dict(), allow_nan=False))
+    assert record["surface_rmsd"] is None and record["rank"] == 1
+    assert len(record["transform"]) == 4 and record["matched"]
+
+
+def test_repr_of_the_results_was_a_wall_of_numbers(tmp_path):
+    """A notebook shows the repr of what a cell returns: each result says in one short
+    line what it is (names and scores), not its coordinate and point arrays."""
+    from surfalign.screen import Screen
+    reference, probe = embedded("CC(=O)Nc1ccc(O)cc1"), embedded("Oc1ccccc1", seed=3)
+    reference.SetProp("_Name", "paracetamol")
+    probe.SetProp("_Name", "phenol")
+    prepared = surfalign.prepare(reference)
+    (pose,) = surfalign.align(prepared, probe)
+    result = Screen(prepared, [probe], threads=1)
+    list(result.run())
+    screened = result.result()
+    multiple = surfalign.multi([reference, probe], threads=1)
+    surface = prepared.surface
+    writer = Chem.SDWriter(str(tmp_path / "lib.sdf"))
+    writer.write(probe)
+    writer.close()
+    surfalign.prepare_library([tmp_path / "lib.sdf"], tmp_path / "lib.surf")
+    with surfalign.Library(tmp_path / "lib.surf") as library:
+        rows = library.rows()
+        shown = [repr(library), repr(rows[0])]
+    shown += [repr(x) for x in (prepared.molecule, prepared, pose, screened, screened.hits[0],
+                                multiple, multiple.molecules[0], multiple.regions[0],
+                                surface, surface.points())]
+    for text in shown:
+        assert "\n" not in text and len(text) < 160, text
+    assert "'phenol' onto 'paracetamol'" in repr(pose) and "similarity=" in repr(pose)
+    assert "'phenol'" in repr(screened) and "1 hits" in repr(screened)
+    assert repr(prepared).startswith("PreparedMolecule('paracetamol', 20 atoms")
+
+
+def test_prepare_of_a_prepared_molecule_ignored_the_options_asked():
+    """prepare(prepared, spacing=3.0) returned the molecule prepared at 2 Å as if it
+    were at 3 Å (and conf_id=3 as if it were that conformer); what it was not prepared
+    with is a ValueError, what it was (and threads) returns it as it is."""
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    prepared = surfalign.prepare(mol)
+    spacing = prepared.parameters["spacing"]
+    assert surfalign.prepare(prepared, spacing=spacing, threads=1) is prepared
+    with pytest.raises(ValueError, match=rf"prepared with spacing={spacing!r}, not 3.0"):
+        surfalign.prepare(prepared, spacing=3.0)
+    with pytest.raises(ValueError, match="conf_id 3 applies to the RDKit Mol"):
+        surfalign.prepare(prepared, conf_id=3)
+    with pytest.raises(TypeError, match="unknown preparation option.* spcing"):
+        surfalign.prepare(prepared, spcing=2.0)
+
+
+def test_top_of_two_and_a_half_was_rounded_down_quietly():
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    prepared = surfalign.prepare(mol)
+    assert len(surfalign.align(prepared, mol, top=np.int64(2))) <= 2
+    for top in (2.5, "3"):
+        with pytest.raises(TypeError, match="top must be a whole number"):
+            surfalign.align(prepared, mol, top=top)
+        with pytest.raises(TypeError, match="top must be a whole number"):
+            surfalign.Aligner(prepared, top=top)
+    with pytest.raises(TypeError, match="conformers must be a whole number, not 2.5"):
+        surfalign.screen(prepared, [mol], conformers=2.5)
+
+
+def test_pickling_dropped_the_sd_properties_of_the_rdkit_mol():
+    """RDKit pickles a Mol without its properties: a pickled Molecule or
+    PreparedMolecule (as a Dask worker receives a library's molecules) wrote its pose
+    without the input's SD properties, which a local run keeps."""
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    mol.SetProp("_Name", "paracetamol")
+    mol.SetProp("vendor_id", "ZINC000000001")
+    molecule = pickle.loads(pickle.dumps(surfalign.Molecule.from_rdkit(mol)))
+    assert molecule.mol.GetProp("vendor_id") == "ZINC000000001"
+    assert molecule.mol.GetNumConformers() == 1
+    prepared = pickle.loads(pickle.dumps(surfalign.prepare(mol)))
+    for probe in (prepared, molecule):
+        (pose,) = surfalign.align(prepared, probe)
+        assert pose.aligned_mol().GetProp("vendor_id") == "ZINC000000001"
+    from surfalign.screen import screen
+    (hit,) = screen(prepared, [molecule], threads=1).hits
+    assert hit.mol().GetProp("vendor_id") == "ZINC000000001"
+
+
+def test_threads_of_a_string_was_nanobind_s_incompatible_function_arguments():
+    mol = embedded("CCCO")
+    for call in (lambda: surfalign.prepare_many([mol], threads="2"),
+                 lambda: surfalign.screen(mol, [mol], threads=1.5),
+                 lambda: surfalign.multi([mol, mol], threads="2")):
+        with pytest.raises(TypeError, match="^threads must be a whole number, not"):
+            call()
+    assert [p.n_points for p in surfalign.prepare_many([mol], threads=1)] == \
+        [surfalign.prepare(mol).n_points]

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from rdkit import Chem
 
+import surfalign
 from conftest import DATA, shared_path
 from surfalign import InputError, Molecule, RecordError, read_molecule, read_molecules
 from surfalign.radii import VDW_RADII
@@ -335,3 +336,25 @@ def test_smiles_of_a_salt_was_embedded_with_its_ion_inside_the_anion(tmp_path):
     molecule = Molecule.from_rdkit(mol, "sodium_acetate_3d")
     with pytest.raises(InputError, match="no conformers: 2 separate fragments"):
         generate_conformers(molecule, 3)
+
+
+def test_an_rdkit_mol_without_coordinates_was_told_to_use_the_cli_s_embed_option():
+    with pytest.raises(InputError, match=r"no coordinates: use Molecule.from_rdkit\(mol, "
+                                         r"embed=True\) or AllChem.EmbedMolecule"):
+        surfalign.prepare(Chem.MolFromSmiles("CCO"))
+    assert Molecule.from_rdkit(Chem.MolFromSmiles("CCO"), embed=True).n_atoms == 9
+
+
+def test_comparing_two_molecules_raised_the_truth_value_of_an_array_is_ambiguous():
+    """The dataclasses holding arrays compared them with ==, so `a == b`, `b in [a]`
+    raised numpy's ValueError, and they were unhashable; they compare (and hash) as
+    objects."""
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles("CCO"))
+    AllChem.EmbedMolecule(mol, randomSeed=5)
+    a, b = Molecule.from_rdkit(mol), Molecule.from_rdkit(mol)
+    assert a == a and a != b and b not in [a] and len({a, b}) == 2
+    prepared = surfalign.prepare(a)
+    (pose,) = surfalign.align(prepared, b)
+    assert prepared != surfalign.prepare(b) and {pose: 1}[pose] == 1
+    assert prepared.surface != surfalign.ses_surface(a)

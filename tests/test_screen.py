@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import csv
 import gzip
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -1067,3 +1069,161 @@ def test_prepare_and_screen_summaries_said_1_molecules(tmp_path):
     proc = run_surfalign("screen", library, surf)
     assert proc.returncode == 0, proc.stderr
     assert "(1 conformer); 1 molecule ranked, 1 conformer in " in proc.stdout
+
+
+def test_a_library_given_as_a_generator_lost_its_first_molecule():
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    library = [embedded("c1ccccc1CCO", "a"), embedded("CCCCO", "b"), embedded("Cc1cccnc1", "c")]
+    from_list = surfalign.screen(query, library, threads=1)
+    from_generator = surfalign.screen(query, (m for m in library), threads=1)
+    assert sorted(h.name for h in from_generator.hits) == ["a", "b", "c"]
+    assert [(h.name, h.similarity) for h in from_generator.hits] == \
+        [(h.name, h.similarity) for h in from_list.hits]
+
+
+def test_prepared_molecules_or_one_mol_as_the_library_were_a_type_error():
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    library = [embedded("c1ccccc1CCO", "a"), embedded("CCCCO", "b")]
+    expected = [(h.name, h.similarity) for h in surfalign.screen(query, library, threads=1)]
+    prepared = surfalign.screen(query, [surfalign.prepare(m) for m in library], threads=1)
+    assert [(h.name, h.similarity) for h in prepared] == expected and not prepared.errors
+    assert prepared.hits[0].mol().GetNumAtoms() == library[0].GetNumAtoms()
+    (one,) = surfalign.screen(query, library[1], threads=1).hits
+    assert (one.name, one.similarity) == expected[1]
+    for bad, words in ((3, "not int"), ([library[0], 5], "int (item 1)"),
+                       (["x.sdf", library[0]], "not files and molecules in one list")):
+        with pytest.raises(TypeError, match=re.escape(words)):
+            surfalign.screen(query, bad)
+
+
+def test_generate_conformers_of_an_rdkit_mol_was_an_attribute_error():
+    smiles_mol = Chem.MolFromSmiles("CCCCO")         # no conformer, no hydrogens
+    conformers = generate_conformers(smiles_mol, 3)
+    assert 1 <= len(conformers) <= 3 and all(c.n_atoms == 15 for c in conformers)
+    prepared = surfalign.prepare(embedded("CCCCO", "butanol"))
+    assert [c.xyz.tolist() for c in generate_conformers(prepared, 2)] == \
+        [c.xyz.tolist() for c in generate_conformers(prepared.molecule, 2)]
+    with pytest.raises(TypeError, match="not str"):
+        generate_conformers("CCCCO", 2)
+
+
+def test_hit_to_dict_was_not_json_where_no_point_was_fitted():
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    result = surfalign.screen(query, [embedded("CCCCO", "butanol")], threads=1,
+                              surface_iterations=0)
+    (record,) = [json.loads(json.dumps(h.to_dict(), allow_nan=False)) for h in result.hits]
+    assert record["name"] == "butanol" and record["rank"] == 1
+    assert record["surface_rmsd"] is None and record["similarity"] > 0
+
+
+def test_a_mol_of_the_library_that_could_not_be_read_was_left_out_of_the_hits():
+    """A Mol without coordinates was only in errors, so the hits after it no longer
+    had their place in the list as Hit.order; it is a failed hit, as a bad record of a
+    library file is."""
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    flat = Chem.MolFromSmiles("CCO")                # no conformer: cannot be prepared
+    flat.SetProp("_Name", "flat")
+    library = [flat, embedded("CCCCO", "butanol")]
+    result = surfalign.screen(query, library, threads=1)
+    assert [(h.name, h.order, h.index, h.rank) for h in result.hits] == \
+        [("butanol", 1, 1, 1), ("flat", 0, 0, None)]
+    assert "no coordinates" in result.hits[1].error and len(result.errors) == 1
+
+
+def test_running_a_screen_twice_was_a_type_error_comparing_hits():
+    from surfalign.screen import Screen
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    library = [embedded("CCCCO", "butanol"), embedded("Cc1cccnc1", "picoline"),
+               embedded("c1ccccc1CCO", "phenylethanol")]
+    run = Screen(query, library, threads=1, chunk=1)
+    before = run.result()
+    assert before.hits == [] and not before.complete
+    for _ in run.run():
+        break                               # stopped after the first chunk
+    stopped = run.result()
+    assert [h.name for h in stopped.hits] == ["butanol"] and not stopped.complete
+    assert [(h.name, h.rank) for h in run.result().hits] == [("butanol", 1)]
+    with pytest.raises(RuntimeError, match="already run"):
+        list(run.run())
+    assert len(run.result().hits) == 1
+
+
+def test_prepare_library_of_rdkit_mols_was_a_type_error_about_paths(tmp_path):
+    with pytest.raises(TypeError, match="reads molecule files .paths., not a Mol"):
+        surfalign.prepare_library([embedded("CCCCO", "butanol")], tmp_path / "lib.surf")
+    assert not (tmp_path / "lib.surf").exists()
+
+
+def test_progress_of_a_library_of_mols_with_conformers_went_past_its_total():
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    library = [embedded("CCCCO", "butanol", n_confs=3), embedded("Cc1cccnc1", "picoline")]
+    calls = []
+    surfalign.screen(query, library, threads=1, chunk=1,
+                     progress=lambda done, total: calls.append((done, total)))
+    n = library[0].GetNumConformers() + 1
+    assert calls == [(n - 1, n), (n, n)]
+
+
+def test_conformer_groups_of_rdkit_mols_was_an_attribute_error():
+    with pytest.raises(TypeError, match="records of read_molecules .Molecule or "
+                                        "RecordError., not a Mol"):
+        list(conformer_groups([embedded("CCCCO", "butanol")]))
+
+
+def test_a_library_of_read_molecules_records_with_a_record_error_was_a_type_error(tmp_path):
+    """screen(query, list(read_molecules(path))) with a bad record among them: the
+    RecordError is a failed hit that keeps its own file and record, the rest ranked."""
+    path = tmp_path / "library.smi"
+    path.write_text("CCCCO butanol\nC1=CC=CC=C1C(=O)(=O)(=O) broken\nCc1cccnc1 picoline\n")
+    records = list(surfalign.read_molecules(path, embed=True))
+    assert isinstance(records[1], surfalign.RecordError)
+    result = surfalign.screen(embedded("c1ccccc1CC(=O)O", "query"), records, threads=1)
+    assert sorted((h.name, h.rank is None) for h in result.hits) == \
+        [("broken", True), ("butanol", False), ("picoline", False)]
+    assert result.errors == [records[1]]
+
+
+def test_a_closed_library_read_as_a_key_error_about_an_invalid_identifier(tmp_path):
+    path = write_sdf(tmp_path / "library.sdf", [embedded("CCCCO", "butanol")])
+    surfalign.prepare_library([path], tmp_path / "lib.surf")
+    with surfalign.Library(tmp_path / "lib.surf") as library:
+        assert len(library.rows()) == 1
+    for read in (library.rows, library.n_molecules, library.errors, lambda: len(library)):
+        with pytest.raises(LibraryError, match=r"lib.surf: the library is closed"):
+            read()
+
+
+def test_a_prepared_query_of_other_options_failed_every_molecule_of_the_screen():
+    """screen(prepared_query, library, spacing=3.0) prepared the library at 3 Å and
+    reported every molecule as an error against the 2 Å query; the query is refused
+    before any work, as prepare() refuses it (and prepare_many gives that error)."""
+    query = surfalign.prepare(embedded("c1ccccc1CC(=O)O", "query"))
+    spacing = query.parameters["spacing"]
+    with pytest.raises(ValueError, match=rf"'query' was prepared with spacing={spacing!r}, "
+                                         r"not 3.0"):
+        surfalign.screen(query, [embedded("CCCCO", "butanol")], threads=1, spacing=3.0)
+    (refused,) = surfalign.prepare_many([query], spacing=3.0)
+    assert isinstance(refused, ValueError) and "not 3.0" in str(refused)
+    assert surfalign.prepare_many([query], spacing=spacing) == [query]
+
+
+def test_screen_was_not_exported_so_an_interrupted_notebook_screen_kept_nothing():
+    """Ctrl-C in surfalign.screen() raises and returns nothing; surfalign.Screen (not
+    exported before) keeps what was done for result()."""
+    assert "Screen" in surfalign.__all__
+    query = embedded("c1ccccc1CC(=O)O", "query")
+    run = surfalign.Screen(query, [embedded("CCCCO", "butanol"), embedded("CCCO", "propanol")],
+                           threads=1, chunk=1)
+    with pytest.raises(KeyboardInterrupt):
+        for _ in run.run():
+            raise KeyboardInterrupt         # as Ctrl-C after the first chunk
+    result = run.result()
+    assert [h.name for h in result.hits] == ["butanol"] and not result.complete
+
+
+def test_a_misspelt_screen_option_was_said_after_the_query_conformers_were_built(monkeypatch):
+    screen_module = sys.modules["surfalign.screen"]     # surfalign.screen is the function
+    monkeypatch.setattr(screen_module, "query_conformers_of", lambda *a, **k: pytest.fail(
+        "the query was read before the options were checked"))
+    with pytest.raises(TypeError, match=r"unknown alignment option\(s\) conformer;"):
+        surfalign.screen(embedded("CCCO", "propanol"), [], conformer=3, query_conformers=5)

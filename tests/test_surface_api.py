@@ -102,3 +102,36 @@ def test_ses_surface_of_a_record_that_failed_to_read_complained_of_missing_radii
                  lambda: ses_signed_distance(record, np.zeros((1, 3)))):
         with pytest.raises(InputError, match="empty.sdf: empty file"):
             call()
+
+
+def test_ses_surface_of_an_rdkit_mol_asked_for_radii():
+    """ses_surface(mol) of an RDKit Mol said radii were needed with coordinates, while
+    prepare() takes the same Mol; it is read as prepare() reads it."""
+    from rdkit import Chem
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles("CCO"))
+    AllChem.EmbedMolecule(mol, randomSeed=5)
+    molecule = surfalign.Molecule.from_rdkit(mol)
+    expected = surfalign.ses_surface(molecule)
+    for given in (mol, surfalign.prepare(mol)):
+        surface = surfalign.ses_surface(given)
+        assert surface.area == expected.area and surface.n_vertices == expected.n_vertices
+    point = molecule.xyz[:1] + [[10.0, 0.0, 0.0]]
+    assert surfalign.ses_signed_distance(mol, point) == \
+        surfalign.ses_signed_distance(molecule, point)
+
+
+def test_a_misspelt_option_of_ses_surface_or_points_was_a_page_of_array_types():
+    """nanobind's TypeError for an unknown keyword lists every argument's array type
+    and names no option; the one-line error names it."""
+    xyz, radii = np.zeros((1, 3)), np.array([1.7])
+    with pytest.raises(TypeError, match=r"^ses_surface: unknown option\(s\) prob_radius; "
+                                        r"the engine knows probe_radius,"):
+        ses_surface(xyz, radii, prob_radius=1.2)
+    surface = ses_surface(xyz, radii, vertex_density=5.0)
+    for call in (lambda: surface.points(spacng=1.0),
+                 lambda: surfalign.uniform_points(surface, spacing=2.0, max_iteration=3)):
+        with pytest.raises(TypeError, match=r"^uniform_points: unknown option\(s\) "
+                                            r"(spacng|max_iteration); the engine knows"):
+            call()
+    assert surface.points(spacing=2.0, max_iterations=3).n_points > 0

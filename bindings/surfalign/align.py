@@ -25,7 +25,7 @@ from typing import Iterator, Optional, Union
 import numpy as np
 
 from . import _engine
-from .chem import InputError, Molecule, RecordError
+from .chem import InputError, Molecule, RecordError, mol_from_state, mol_state
 from .properties import AtomProperties, PointProperties, atom_properties
 from .surface import Surface
 
@@ -61,7 +61,7 @@ def prepare_defaults() -> dict:
     return dict(_engine.prepare_defaults())
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class PreparedMolecule:
     """A molecule with everything the matcher needs, in the molecule's own frame: the
     engine's PreparedSurface (read-only arrays) with the molecule and its perception."""
@@ -141,6 +141,11 @@ class PreparedMolecule:
     def area(self) -> float:
         return float(self.cell_area.sum())
 
+    def __repr__(self) -> str:
+        return (f"PreparedMolecule({self.name!r}, {self.molecule.n_atoms} atoms, "
+                f"{self.n_points} points, area {self.area:.1f} Å², spacing "
+                f"{self.parameters.get('spacing')} Å)")
+
     def descriptor(self):
         """The engine's SurfaceDescriptor (what the Aligner takes), read-only."""
         return self.prepared.descriptor
@@ -148,7 +153,11 @@ class PreparedMolecule:
     def __getstate__(self):
         state = dict(self.__dict__)
         state["_surface"] = None         # rebuilt on demand
+        state["source_mol"] = mol_state(self.source_mol)
         return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, source_mol=mol_from_state(state["source_mol"]))
 
 
 def heavy_atom_types(molecule: Molecule, atoms: AtomProperties,
@@ -225,13 +234,31 @@ def prepare(mol, *, conf_id: int = -1, **options) -> PreparedMolecule:
     probe_radius (Å), vertex_density (mesh vertices per Å²), spacing (Å between points,
     the paper's d), point_density, curvature_radius, atom_typing (one of ATOM_TYPINGS),
     keep_surface, threads, and the points stage's. Raises ValueError/RuntimeError (from
-    the engine) or InputError."""
+    the engine) or InputError. A PreparedMolecule is returned as it is, if the options
+    given are those it was prepared with (else ValueError: it is not prepared again)."""
     if isinstance(mol, PreparedMolecule):
-        return mol
+        return _as_prepared(mol, conf_id, options)
     parameters = _check_options(options)
     perceived = _perceive(mol, conf_id)
     surface = _engine.prepare(*perceived[3], **options)
     return _prepared(perceived, surface, parameters, conf_id)
+
+
+def _as_prepared(mol: PreparedMolecule, conf_id: int, options: dict) -> PreparedMolecule:
+    """mol, when what was asked of it is what it holds: the same preparation options
+    (but threads and keep_surface, which say how it was made: library.stored_options)
+    and no other conformer."""
+    from .library import stored_options
+    if conf_id not in (-1, mol.conf_id):
+        which = "its default conformer" if mol.conf_id == -1 else f"conformer {mol.conf_id}"
+        raise ValueError(f"{mol.name!r} is prepared ({which}): conf_id {conf_id} applies "
+                         "to the RDKit Mol it was prepared from")
+    _check_options(options)
+    for k, v in sorted(stored_options(options).items()):
+        if mol.parameters.get(k) != v:
+            raise ValueError(f"{mol.name!r} was prepared with {k}={mol.parameters.get(k)!r},"
+                             f" not {v!r}: prepare its molecule again with these options")
+    return mol
 
 
 def prepare_batch(threads: int) -> int:
@@ -239,7 +266,14 @@ def prepare_batch(threads: int) -> int:
     core, so that a core that finishes early takes the next molecule while the slowest
     one runs, and few enough that a batch's meshes stay a small part of memory. The one
     rule for prepare_stream's batches and the command line's work in flight."""
-    return 4 * _engine.thread_count(threads)
+    return 4 * thread_count(threads)
+
+
+def thread_count(threads) -> int:
+    """The threads a `threads` option means (the engine's rule: itself when > 0, else
+    one per core), a whole number checked first: the engine's binding would say only
+    'incompatible function arguments' of a '2' or 1.5."""
+    return _engine.thread_count(whole_number("threads", threads))
 
 
 def prepare_stream(mols, *, conf_id: int = -1, threads: int = 0,
@@ -265,10 +299,10 @@ def _stream(mols, conf_id: int, threads: int, parameters: dict, options: dict):
         go to the engine."""
         entries, todo = [], []
         for mol in itertools.islice(mols, batch):
-            if isinstance(mol, PreparedMolecule):
-                entries.append(mol)
-                continue
             try:
+                if isinstance(mol, PreparedMolecule):   # as prepare() takes it
+                    entries.append(_as_prepared(mol, conf_id, options))
+                    continue
                 entries.append(_perceive(mol, conf_id))
                 todo.append(len(entries) - 1)
             except (TypeError, ValueError, RuntimeError) as e:   # InputError: ValueError
@@ -312,7 +346,7 @@ def apply_transform(transform: np.ndarray, xyz: np.ndarray) -> np.ndarray:
     return np.asarray(xyz, dtype=np.float64) @ transform[:3, :3].T + transform[:3, 3]
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class Alignment:
     """One pose of the probe on the reference. transform moves the probe's coordinates
     (x -> R x + t) into the reference frame; matched holds (reference point, probe
@@ -341,6 +375,12 @@ class Alignment:
     probe_coverage: float = 0.0       # fraction of the probe's area on the reference's SES
     reference_coverage: float = 0.0   # fraction of the reference's area on the probe's SES
     surface_rmsd: float = float("nan")  # Å, refined points to the reference's SES (NaN: none)
+
+    def __repr__(self) -> str:
+        return (f"Alignment(rank={self.rank}, {self.probe.name!r} onto "
+                f"{self.reference.name!r}, similarity={self.similarity:.3f}, "
+                f"tversky={self.tversky:.3f}, score={self.score:.3f}, "
+                f"rmsd={self.rmsd:.2f} Å, n_matched={self.n_matched})")
 
     def aligned_xyz(self) -> np.ndarray:
         """The probe's atom coordinates in the reference frame."""
@@ -380,7 +420,9 @@ class Alignment:
 
     def to_dict(self, matched: bool = True) -> dict:
         """The record of the CLI's JSON: rank, the final score (similarity, tversky,
-        coverages), the paper's score, rmsd, n_matched, transform, matched (and start)."""
+        coverages), the paper's score, rmsd, n_matched, transform, matched (and start);
+        plain JSON values (surface_rmsd None where no point was fitted)."""
+        from .files import json_safe
         d = {"rank": self.rank, "similarity": self.similarity, "tversky": self.tversky,
              **{f"{term}_{form}": getattr(self, f"{term}_{form}")
                 for term in ("surface", "volume", "colour")
@@ -393,7 +435,7 @@ class Alignment:
              "start": self.start, "start_kind": self.start_kind}
         if matched:
             d["matched"] = self.matched.tolist()
-        return d
+        return json_safe(d)
 
 
 def _bare_mol(molecule: Molecule):
@@ -408,6 +450,16 @@ def _bare_mol(molecule: Molecule):
     return rw.GetMol()
 
 
+def whole_number(name: str, value) -> int:
+    """value as an int, if it is one (an int or numpy integer); a float or a string is a
+    TypeError naming the argument, not rounded or parsed quietly."""
+    import operator
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise TypeError(f"{name} must be a whole number, not {value!r}") from None
+
+
 def _engine_options(options: dict, top: Optional[int]) -> dict:
     defaults = align_defaults()
     unknown = sorted(set(options) - set(defaults))
@@ -416,7 +468,7 @@ def _engine_options(options: dict, top: Optional[int]) -> dict:
                         f"knows {', '.join(sorted(defaults))}")
     opts = dict(options)
     if top is not None:
-        opts["top_k"] = int(top)
+        opts["top_k"] = whole_number("top", top)
     return opts
 
 

@@ -108,7 +108,7 @@ class RecordError:
         return f"{self.where()}: {self.message}"
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class Molecule:
     """One record: atoms with coordinates (Å), van der Waals radii and elements."""
 
@@ -128,6 +128,18 @@ class Molecule:
     def n_atoms(self) -> int:
         return len(self.xyz)
 
+    def __getstate__(self):
+        return {**self.__dict__, "mol": mol_state(self.mol)}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, mol=mol_from_state(state["mol"]))
+
+    def __repr__(self) -> str:      # a notebook shows it: what it is, not its arrays
+        added = f", {self.hydrogens_added} H added" if self.hydrogens_added else ""
+        embedded = ", embedded" if self.embedded else ""
+        return (f"Molecule({self.name!r}, {self.n_atoms} atoms{added}{embedded}, "
+                f"{RecordError(self.source, self.index, None, '').where()})")
+
     @classmethod
     def from_rdkit(cls, mol: Chem.Mol, name: Optional[str] = None, *, add_hs: bool = True,
                    embed: bool = False) -> "Molecule":
@@ -143,6 +155,17 @@ class Molecule:
 
 
 Record = Union[Molecule, RecordError]
+
+
+def mol_state(mol: Optional[Chem.Mol]) -> Optional[bytes]:
+    """An RDKit Mol as pickled bytes with all its properties: RDKit's own pickle keeps
+    none by default (not the name, nor the SD properties a pose is written with), so a
+    Molecule sent to a Dask worker or a pickled PreparedMolecule would lose them."""
+    return None if mol is None else mol.ToBinary(Chem.PropertyPickleOptions.AllProps)
+
+
+def mol_from_state(state: Optional[bytes]) -> Optional[Chem.Mol]:
+    return None if state is None else Chem.Mol(state)
 
 
 def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
@@ -954,7 +977,10 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         mol, embedded, charges = embedded_mol, True, None
     elif flat:
         what = "no coordinates" if no_coordinates else "2D coordinates (all z = 0)"
-        return ctx.error(index, name, f"{what}: use --embed to build 3D coordinates with "
+        # an RDKit Mol given in Python: the command line's option means nothing there
+        how = "Molecule.from_rdkit(mol, embed=True) or AllChem.EmbedMolecule(mol)" \
+            if ctx.fmt == "rdkit" else "--embed"
+        return ctx.error(index, name, f"{what}: use {how} to build 3D coordinates with "
                                       "ETKDG")
     elif ctx.add_hs and sanitized:
         # unsanitised records keep what the file has: their valences are not trusted

@@ -98,6 +98,10 @@ class LibraryRow:
     n_points: int
     seconds: float
 
+    def __repr__(self) -> str:      # not its mol block and state bytes
+        return (f"LibraryRow({self.name!r}, conformer {self.conformer}, {self.source} "
+                f"record {self.index + 1}, {self.n_points} points)")
+
     def surface(self):
         """The engine's PreparedSurface of this conformer, restored from its state."""
         from . import _engine
@@ -204,6 +208,12 @@ class Library:
         return str(self._file.attrs.get("surfalign_version", ""))
 
     def _committed(self) -> tuple:
+        """(conformer rows, error rows) complete; every read of the rows asks it first,
+        so a closed library says so here (h5py's word is a KeyError about an invalid
+        identifier)."""
+        if not self._file:
+            raise LibraryError(f"{self.path}: the library is closed (use it inside its "
+                               "`with` block, or open it again)")
         c = self._file["meta/committed"][()]
         return int(c[0]), int(c[1])
 
@@ -302,6 +312,12 @@ class Library:
             g = self._file["errors"]
             out.update(zip(_read_strings(g["source"][:m]), (int(v) for v in g["index"][:m])))
         return out
+
+    def __repr__(self) -> str:
+        if not self._file:                  # closed: h5py's File is false then
+            return f"Library({self.path!r}, closed)"
+        return (f"Library({self.path!r}, {self.n_molecules()} molecules, {len(self)} "
+                f"conformers, {self.n_errors} errors)")
 
     def close(self) -> None:
         self._file.close()
@@ -485,12 +501,11 @@ def _molblock(molecule) -> str:
 def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tuple:
     """Prepares whole molecules (ConformerGroup list): their records' conformers, or
     `conformers` generated from each. Returns (LibraryRow list, RecordError list)."""
-    from . import _engine
-    from .align import prepare_many
+    from .align import prepare_many, thread_count
     from .chem import InputError, RecordError, one_line, rdkit_messages
     from .conformers import ensemble
     errors, todo = [], []
-    embed_threads = _engine.thread_count(threads)
+    embed_threads = thread_count(threads)
     for group in groups:
         errors.extend(group.errors)
         try:
@@ -549,6 +564,11 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     from .conformers import conformer_groups
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
+    inputs = list(inputs)
+    for x in inputs:        # a library row names its record by file and index
+        if not isinstance(x, (str, os.PathLike)):
+            raise TypeError(f"prepare_library reads molecule files (paths), not a "
+                            f"{type(x).__name__}: write the molecules to an SDF first")
     # said before the file is created, as `screen` says them
     if conformers < 0 or chunk < 1 or threads < 0:
         raise ValueError(f"conformers and threads must be >= 0 and chunk >= 1, not "

@@ -21,6 +21,7 @@ and is refined against the others' points, until no molecule moves.
 
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -30,7 +31,7 @@ import numpy as np
 
 from . import _engine
 from .align import (Alignment, PreparedMolecule, _alignments, _engine_options, _split_options,
-                    align_defaults, prepare_many)
+                    align_defaults, prepare_many, thread_count)
 
 
 def multi_defaults() -> dict:
@@ -58,7 +59,7 @@ def multi_defaults() -> dict:
             "converged_rmsd": 0.1, "distinct_rmsd": 0.5, "min_support": 0.5, "seed": 0}
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class RegionMember:
     """One molecule's part in a region: its points matched to the region's pivot points
     and the atoms under them (the points' nearest atoms; indices into its Molecule)."""
@@ -71,7 +72,7 @@ class RegionMember:
                 "atoms": self.atoms.tolist()}
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class Region:
     """A connected patch of the pivot's surface points, each matched by at least
     min_support of the molecules. support: the mean of its points' supports;
@@ -83,6 +84,10 @@ class Region:
     members: list               # RegionMember, the pivot first
     area: float = 0.0           # Å², the pivot points' cells
 
+    def __repr__(self) -> str:
+        return (f"Region({len(self.pivot_points)} pivot points, area {self.area:.1f} Å², "
+                f"support {self.support:.2f}, {len(self.members)} members)")
+
     def to_dict(self) -> dict:
         return {"pivot_points": self.pivot_points.tolist(), "support": round(self.support, 6),
                 "point_support": [round(float(s), 6) for s in self.point_support],
@@ -90,7 +95,7 @@ class Region:
                 "members": [m.to_dict() for m in self.members]}
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class MultiMolecule:
     """One molecule in the common frame. transform moves its coordinates into it;
     alignment is its pose as an Alignment onto the pivot (the pivot's own: identity)."""
@@ -107,6 +112,10 @@ class MultiMolecule:
     def name(self) -> str:
         return self.prepared.name
 
+    def __repr__(self) -> str:
+        return (f"MultiMolecule({self.name!r}, score_to_pivot={self.score_to_pivot:.3f}, "
+                f"score_to_consensus={self.score_to_consensus:.3f})")
+
     def aligned_xyz(self) -> np.ndarray:
         return self.alignment.aligned_xyz()
 
@@ -118,8 +127,11 @@ class MultiMolecule:
         return self.alignment.aligned_mol()
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class MultipleAlignment:
+    """A series in the pivot's frame (multi()): its molecules in the order given, the
+    common surface regions on the pivot's points, and how the consensus went. pivot is
+    the pivot's index in molecules (the CLI's JSON gives its name: pivot_molecule.name)."""
     molecules: list             # MultiMolecule, in the order given
     pivot: int                  # index of the pivot
     regions: list               # Region, largest first
@@ -133,6 +145,11 @@ class MultipleAlignment:
     @property
     def pivot_molecule(self) -> MultiMolecule:
         return self.molecules[self.pivot]
+
+    def __repr__(self) -> str:
+        return (f"MultipleAlignment({len(self.molecules)} molecules, pivot "
+                f"{self.pivot_molecule.name!r}, {len(self.regions)} regions, {self.rounds} "
+                f"rounds{'' if self.converged else ', not converged'})")
 
 
 def _inverse(t: np.ndarray) -> np.ndarray:
@@ -360,6 +377,9 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
     t_start = time.perf_counter()
     report = progress or (lambda stage, done, total: None)
 
+    if isinstance(molecules, (str, os.PathLike)):    # else read as its characters
+        raise TypeError(f"multi takes molecules, not a file name ({os.fspath(molecules)!r}):"
+                        " give it [m for m in surfalign.read_molecules(path)]")
     molecules = list(molecules)
     if len(molecules) < 2:
         raise ValueError(f"a multiple alignment needs at least 2 molecules, got "
@@ -370,7 +390,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
             raise ValueError(f"molecule {i + 1} cannot be prepared: {p}") from p
     n = len(prepared)
     names = [p.name for p in prepared]
-    n_threads = _engine.thread_count(threads)
+    n_threads = thread_count(threads)
     t_prepared = time.perf_counter()
 
     aligners = [_engine.Aligner(p.descriptor(), **engine_options) for p in prepared]

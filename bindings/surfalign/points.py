@@ -15,6 +15,7 @@ mesh it lies on, so the alignment can reuse both; `Surface.points()` caches it.
 from __future__ import annotations
 
 import math
+import re
 import time
 from dataclasses import dataclass
 from typing import Optional
@@ -27,12 +28,30 @@ from .files import write_text
 CSV_COLUMNS = ("x", "y", "z", "nx", "ny", "nz", "cell_area", "atom_index", "atom_element")
 
 
+def engine_keywords(function) -> dict:
+    """The keyword options of an engine function with their defaults, read from the
+    signature nanobind gives it (the binding is the one place they are set)."""
+    signature, _, defaults = function.__nb_signature__[0]
+    return {name: defaults[int(i)]
+            for name, i in re.findall(r"(\w+): [^=,]*? = \\(\d+)", signature)}
+
+
+def check_keywords(function, options: dict, caller: str) -> None:
+    """A TypeError naming the options `function` does not take: nanobind's own says
+    only that the arguments are incompatible, over a page of array types."""
+    known = engine_keywords(function)
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise TypeError(f"{caller}: unknown option(s) {', '.join(unknown)}; the engine "
+                        f"knows {', '.join(sorted(known))}")
+
+
 def hexagonal_density(spacing: float) -> float:
     """Points per Å² of a hexagonal packing with nearest-neighbour distance `spacing`."""
     return 2.0 / (math.sqrt(3.0) * spacing * spacing)
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class SurfacePoints:
     """Uniform points on a surface mesh, in the mesh's frame, with what each step cost."""
 
@@ -61,6 +80,13 @@ class SurfacePoints:
     def n_points(self) -> int:
         return len(self.positions)
 
+    def __repr__(self) -> str:
+        asked = f"spacing {self.spacing} Å" if self.spacing is not None else \
+            f"{self.point_density:g} per Å²"
+        return (f"SurfacePoints({self.n_points} points, {asked}, nearest-neighbour "
+                f"distance {self.nn_distance_mean:.2f} Å, {self.iterations} iterations"
+                f"{'' if self.converged else ', not converged'})")
+
     def atom_elements(self, elements) -> list:
         """The element of each point's nearest atom ('' where unknown)."""
         return [elements[i] if 0 <= i < len(elements) else "" for i in self.nearest_atom]
@@ -88,6 +114,7 @@ def uniform_points(surface, spacing: Optional[float] = 2.0, *,
     over_relaxation, init='metis' or 'farthest_point'); their defaults are the engine's,
     documented in surfalign/points.hpp. Raises ValueError for options out of range or a
     surface too small for one point, RuntimeError if METIS or Embree fail."""
+    check_keywords(_engine.uniform_points, engine_options, "uniform_points")
     if point_density is not None:
         spacing = None
         engine_options["point_density"] = float(point_density)

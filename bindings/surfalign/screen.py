@@ -77,6 +77,13 @@ class Hit:
     def aligned(self) -> bool:
         return self.conformer >= 0
 
+    def __repr__(self) -> str:
+        if not self.aligned:
+            return f"Hit(rank={self.rank}, {self.name!r}, error={self.error!r})"
+        return (f"Hit(rank={self.rank}, {self.name!r}, similarity={self.similarity:.3f}, "
+                f"tversky={self.tversky:.3f}, conformer={self.conformer} of "
+                f"{self.n_conformers}, query_conformer={self.query_conformer})")
+
     def sdf_block(self) -> Optional[str]:
         """The best pose's SD record as `surfalign screen -o HITS.sdf` writes it: its
         scores as SD properties and the screen's own (rank, conformer, query
@@ -121,9 +128,11 @@ class Hit:
                 f"{self.seconds:.4f}", self.error]
 
     def to_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in dataclass_fields(self)
-             if f.name not in ("pose", "n_records", "ranked_by")}
-        return d
+        """The hit's fields as plain JSON values (NaN, as the rmsd of a molecule that
+        failed, is None)."""
+        from .files import json_safe
+        return json_safe({f.name: getattr(self, f.name) for f in dataclass_fields(self)
+                          if f.name not in ("pose", "n_records", "ranked_by")})
 
 
 @dataclass
@@ -140,6 +149,13 @@ class ScreenResult:
 
     def __len__(self) -> int:
         return len(self.hits)
+
+    def __repr__(self) -> str:      # the best few, not every hit of a large library
+        best = ", ".join(f"{h.name!r} {h.rank_score:.3f}" for h in self.top(3))
+        more = ", ..." if len(self.top(4)) > 3 else ""
+        return (f"ScreenResult(query {self.query_name!r}, {len(self.hits)} hits, "
+                f"{len(self.errors)} errors{'' if self.complete else ', interrupted'}"
+                f"{': ' + best + more if best else ''})")
 
     def __iter__(self):
         return iter(self.hits)
@@ -227,14 +243,13 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
     for the chunk's best `settings.top` whose rank score is above pose_above (the
     screen's top so far: a molecule below it cannot be among the poses kept)."""
     from concurrent.futures import ThreadPoolExecutor
-    from . import _engine
-    from .align import fitted_surface_rmsd, prepare_many
+    from .align import fitted_surface_rmsd, prepare_many, thread_count
     t_start = time.perf_counter()
     if isinstance(query, _Query):
         query = query.conformers
     aligners = _aligners(query, settings)
     ranked_by = rank_field(settings.matching)
-    threads = _engine.thread_count(settings.threads)
+    threads = thread_count(settings.threads)
     hits, errors = [], []
     units = []                  # (hit, conformer number, descriptor holder, pose maker)
     for item in items:
@@ -253,7 +268,10 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             errors.append(RecordError.of(e, item.source, item.index, item.name))
             hit.error = one_line(e)
             continue
-        units.extend((hit, k, molecule, None) for k, molecule in enumerate(conformers))
+        # a PreparedMolecule given in the library is its own pose maker; a Molecule's
+        # is the PreparedMolecule made of it below
+        units.extend((hit, k, molecule, None if isinstance(molecule, Molecule) else molecule)
+                     for k, molecule in enumerate(conformers))
         if not conformers and not hit.error:
             hit.error = one_line(item.group.errors[0].message) if item.group.errors \
                 else "no conformer"
@@ -436,15 +454,38 @@ def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -
 
 # --------------------------------------------------------------------------- the library
 
+def library_list(library) -> list:
+    """A library as a list, taken once: its files, or its molecules (any iterable of
+    them: a generator is read here, not again by each look at what it holds; one
+    Molecule, RDKit Mol or PreparedMolecule is a library of one; a RecordError, as
+    read_molecules yields, is a molecule that failed)."""
+    from .align import PreparedMolecule
+    if isinstance(library, (str, os.PathLike, Molecule, PreparedMolecule)) or \
+            _is_rdkit(library):
+        return [library]
+    what = ("a library is molecule files, .surf libraries or a list of Molecule, RDKit "
+            "Mol or PreparedMolecule")
+    try:
+        library = list(library)
+    except TypeError:
+        raise TypeError(f"{what}, not {type(library).__name__}") from None
+    paths = [isinstance(x, (str, os.PathLike)) for x in library]
+    if any(paths) and not all(paths):
+        raise TypeError(f"{what}: not files and molecules in one list")
+    for i, x in enumerate(library):
+        if not (paths[i] or isinstance(x, (Molecule, PreparedMolecule, RecordError))
+                or _is_rdkit(x)):
+            raise TypeError(f"{what}, not a list holding a {type(x).__name__} (item {i})")
+    return library
+
+
 def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
                    **reading) -> Iterator[List[_Item]]:
     """Chunks of library molecules (lists of _Item), read as they are needed by read
     (read_molecules, or one taking its arguments: reading)."""
     from .library import Library, is_library
     order = itertools.count()
-    if isinstance(library, (str, os.PathLike)):
-        library = [library]
-    library = list(library)
+    library = library_list(library)
     if not (library and all(isinstance(p, (str, os.PathLike)) for p in library)):
         yield from _chunks(_python_groups(library, errors), chunk, order)
         return
@@ -477,17 +518,32 @@ def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:
 
 
 def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
-    """Molecules given in Python (a Molecule, or an RDKit Mol with its conformers): each
-    element is one molecule, whatever its name (a list of unnamed Mols would otherwise
-    all be "molecule_1" and group as conformers of one); index: its place in the list."""
+    """Molecules given in Python (a Molecule, a PreparedMolecule, or an RDKit Mol with
+    its conformers): each element is one molecule, whatever its name (a list of unnamed
+    Mols would otherwise all be "molecule_1" and group as conformers of one); index: its
+    place in the list."""
+    from .align import PreparedMolecule
     for i, x in enumerate(library):
-        try:
-            members = _rdkit_conformers(x, default_name=f"molecule_{i + 1}", index=i) \
-                if _is_rdkit(x) else [replace(x, index=i)]
-        except InputError as e:             # reported; the rest are still screened
-            errors.append(replace(e.error, index=i))
+        if isinstance(x, RecordError):  # a record read_molecules could not read, as it said
+            errors.append(x)
+            yield ConformerGroup(name=x.name or "", source=x.source, index=i, errors=[x])
             continue
-        yield ConformerGroup(name=members[0].name, source=members[0].source, index=i,
+        try:
+            if _is_rdkit(x):
+                members = _rdkit_conformers(x, default_name=f"molecule_{i + 1}", index=i)
+            elif isinstance(x, PreparedMolecule):   # aligned as it is: no copy
+                members = [x]
+            else:
+                members = [replace(x, index=i)]
+        except InputError as e:     # reported, and a row of the scores as a bad record
+            error = replace(e.error, index=i)   # of a file is: Hit.order stays its place
+            errors.append(error)
+            yield ConformerGroup(name=error.name or "", source=error.source, index=i,
+                                 errors=[error])
+            continue
+        first = members[0].molecule if isinstance(members[0], PreparedMolecule) \
+            else members[0]
+        yield ConformerGroup(name=first.name, source=first.source, index=i,
                              molecules=members)
 
 
@@ -516,14 +572,15 @@ def _row_items(rows, order) -> List[_Item]:
 
 def count_molecules(library) -> Optional[int]:
     """The number of records (or, for a .surf, molecules) a library holds, counted
-    without parsing molecules (for the progress line); None when unknown."""
+    without parsing molecules (for the progress line); None when unknown. An RDKit Mol
+    of a Python library counts as its conformers, the records Hit.n_records counts."""
     from .chem import count_records
     from .library import Library, is_library
-    paths = [library] if isinstance(library, (str, os.PathLike)) else list(library)
+    paths = library_list(library)
     total = 0
     for path in paths:
         if not isinstance(path, (str, os.PathLike)):
-            return len(paths)
+            return sum(max(1, x.GetNumConformers()) if _is_rdkit(x) else 1 for x in paths)
         if is_library(path):
             with Library(path) as lib:
                 total += lib.n_molecules()
@@ -548,17 +605,21 @@ class Screen:
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
                  read: Optional[Callable] = None, **options):
         from .align import (PreparedMolecule, _check_options, _engine_options,
-                            _split_options, prepare_many)
+                            _split_options, prepare_many, whole_number)
         from .library import Library, is_library, stored_options
+        top, conformers, query_conformers, chunk = (
+            whole_number(name, value) for name, value in (
+                ("top", top), ("conformers", conformers),
+                ("query_conformers", query_conformers), ("chunk", chunk)))
         if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
             raise ValueError("top, conformers and query_conformers must be >= 0 and chunk "
                              ">= 1")
         prep, matching = _split_options(options)
         prep = stored_options(prep)
-        self.library = library
-        self.library_paths = [library] if isinstance(library, (str, os.PathLike)) else \
-            (list(library) if all(isinstance(p, (str, os.PathLike)) for p in library)
-             else [])
+        matching = _engine_options(matching, 1)     # a misspelt option: said before any work
+        self.library = library = library_list(library)
+        self.library_paths = library if all(isinstance(p, (str, os.PathLike))
+                                            for p in library) else []
         surf = [p for p in self.library_paths if is_library(p)]
         parameters = {}
         for path in surf:
@@ -590,6 +651,7 @@ class Screen:
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
             if isinstance(p, Exception):
+                m = m.molecule if isinstance(m, PreparedMolecule) else m
                 raise InputError(RecordError.of(p, m.source, m.index, m.name))
         self.query = prepared
         fingerprint = prepared[0].fingerprint
@@ -600,7 +662,7 @@ class Screen:
                                      f"other options ({lib.fingerprint}); the query's "
                                      f"are ({fingerprint}): prepare the library again")
         self.settings = _Settings(
-            key=uuid.uuid4().hex, prepare=prep, matching=_engine_options(matching, 1),
+            key=uuid.uuid4().hex, prepare=prep, matching=matching,
             conformers=conformers, threads=threads, top=top, query_name=self.query_name,
             parameters=self.parameters, query_frames=frames)
         self.top = top
@@ -612,6 +674,7 @@ class Screen:
         self._poses: list = []          # heap of the best `top`: ((rank score, -order), ...)
         self.seconds = 0.0
         self.complete = False
+        self._started = False
         self.n_conformers = 0
 
     def _chunks(self):
@@ -620,7 +683,12 @@ class Screen:
 
     def run(self) -> Iterator[ChunkResult]:
         """ChunkResults as they finish (in library order locally, as workers finish on a
-        cluster)."""
+        cluster). A Screen runs once: its hits are of that run (a second run would
+        count every molecule twice)."""
+        if self._started:
+            raise RuntimeError("this Screen has already run (result() ranks what it did); "
+                               "make a new Screen to screen again")
+        self._started = True
         t0 = time.perf_counter()
         try:
             if self.scheduler is None:
@@ -702,7 +770,8 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     first with the same name), a Molecule, an RDKit Mol (each of its conformers), a
     PreparedMolecule, or a list of these (conformers of one query). library: molecule
     files (.sdf .mol2 .smi ..., also .gz), prepared libraries (.surf, `surfalign
-    prepare`), or a list of Molecule / RDKit Mol. top: the best poses kept
+    prepare`), or a list (any iterable, taken once) of Molecule / RDKit Mol (each of
+    its conformers) / PreparedMolecule (aligned as prepared), or one of these. top: the best poses kept
     (Hit.pose, Hit.mol()). conformers: K generated per library molecule (0: its
     records); query_conformers: K generated for the query (0: as given). threads: cores
     (0: all; on a cluster, per task). scheduler: a Dask scheduler address
@@ -710,11 +779,13 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     progress(done, total): called after each chunk (total None when unknown).
     options: preparation (spacing, probe_radius, ...) and matching options, as
     surfalign.align takes them; a .surf library's own preparation options are used.
-    Returns a ScreenResult; bad records are in its errors and the rest ranked."""
+    Returns a ScreenResult; bad records are in its errors and the rest ranked.
+    Interrupted (Ctrl-C), it raises KeyboardInterrupt and returns nothing: to keep what
+    was done, run a surfalign.Screen (iterate its run(), then its result())."""
     run = Screen(query, library, top=top, conformers=conformers,
                  query_conformers=query_conformers, threads=threads, scheduler=scheduler,
                  chunk=chunk, **options)
-    total = count_molecules(library) if progress else None
+    total = count_molecules(run.library) if progress else None
     done = 0
     for result in run.run():
         done += sum(h.n_records for h in result.hits)   # total counts records, as the CLI

@@ -17,7 +17,7 @@ import numpy as np
 from . import _engine
 from .chem import InputError, Molecule, RecordError
 from .files import atomic_path
-from .points import SurfacePoints, uniform_points
+from .points import SurfacePoints, check_keywords, uniform_points
 
 # The engine's defaults, the one place they are set: the surface stage's probe radius and
 # mesh density (surfalign/surface.hpp; the preparation meshes coarser, prepare.hpp) and
@@ -25,7 +25,7 @@ from .points import SurfacePoints, uniform_points
 _DEFAULTS = {**_engine.prepare_defaults(), **_engine.surface_defaults()}
 
 
-@dataclass
+@dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class Surface:
     vertices: np.ndarray        # (nv, 3) float64, Å
     normals: np.ndarray         # (nv, 3) outward unit normals
@@ -56,6 +56,11 @@ class Surface:
     @property
     def n_triangles(self) -> int:
         return len(self.faces)
+
+    def __repr__(self) -> str:
+        return (f"Surface({self.n_vertices} vertices, {self.n_triangles} triangles, area "
+                f"{self.area:.1f} Å², volume {self.volume:.1f} Å³, "
+                f"{'closed manifold' if self.closed_manifold else 'NOT a closed manifold'})")
 
     def min_angle_stats(self) -> dict:
         """Smallest, 1st and 5th percentile and median of the triangles' minimum angles
@@ -101,6 +106,7 @@ def ses_surface(molecule, radii=None, *, probe_radius: float = _DEFAULTS["probe_
     their defaults are the engine's own, documented in surfalign/surface.hpp.
     Raises ValueError for input the engine refuses (empty, non-finite, radius <= 0,
     options out of range) and RuntimeError if the mesh cannot be built."""
+    check_keywords(_engine.ses_mesh, engine_options, "ses_surface")
     xyz, radii = _atoms(molecule, radii, "ses_surface")
     t0 = time.perf_counter()
     m = _engine.ses_mesh(xyz, radii, probe_radius=probe_radius,
@@ -131,9 +137,17 @@ def ses_signed_distance(molecule, points, radii=None, *, probe_radius: float = 1
 def _atoms(molecule, radii, function: str) -> tuple:
     """(xyz (n, 3), radii (n,)) float64 of a Molecule, or of coordinates with radii. A
     RecordError (a record read_molecules could not read) raises its own message as
-    InputError, as prepare() does, not a complaint about missing radii."""
+    InputError, as prepare() does, not a complaint about missing radii. An RDKit Mol is
+    read as prepare() reads it (Molecule.from_rdkit), a PreparedMolecule is its
+    molecule."""
+    from rdkit import Chem
+    from .align import PreparedMolecule
     if isinstance(molecule, RecordError):
         raise InputError(molecule)
+    if isinstance(molecule, PreparedMolecule):
+        molecule = molecule.molecule
+    elif isinstance(molecule, Chem.Mol):
+        molecule = Molecule.from_rdkit(molecule)
     if isinstance(molecule, Molecule):
         if radii is not None:
             raise TypeError("radii come with the Molecule; pass them only with coordinates")
