@@ -25,7 +25,8 @@ from typing import Iterator, Optional, Union
 import numpy as np
 
 from . import _engine
-from .chem import InputError, Molecule, RecordError, mol_from_state, mol_state
+from .chem import (InputError, Molecule, RecordError, is_rdkit_mol, mol_from_state,
+                   mol_state)
 from .properties import AtomProperties, PointProperties, atom_properties
 from .surface import Surface
 
@@ -175,8 +176,8 @@ def _as_molecule(mol, conf_id: int = -1) -> tuple:
             raise ValueError("conf_id applies to an RDKit Mol, not to a Molecule (one "
                              "conformer)")
         return mol, None
-    from rdkit import Chem
-    if isinstance(mol, Chem.Mol):
+    if is_rdkit_mol(mol):
+        from rdkit import Chem
         if conf_id != -1:
             ids = [c.GetId() for c in mol.GetConformers()]
             if conf_id not in ids:

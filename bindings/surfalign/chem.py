@@ -157,6 +157,12 @@ class Molecule:
 Record = Union[Molecule, RecordError]
 
 
+def is_rdkit_mol(obj) -> bool:
+    """obj is an RDKit Mol (or RWMol): the one test of every function that also takes
+    surfalign's own molecules."""
+    return isinstance(obj, Chem.Mol)
+
+
 def mol_state(mol: Optional[Chem.Mol]) -> Optional[bytes]:
     """An RDKit Mol as pickled bytes with all its properties: RDKit's own pickle keeps
     none by default (not the name, nor the SD properties a pose is written with), so a

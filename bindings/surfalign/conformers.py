@@ -120,7 +120,7 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     from .align import PreparedMolecule
     if isinstance(molecule, PreparedMolecule):
         molecule = molecule.molecule
-    elif isinstance(molecule, Chem.Mol):
+    elif chem.is_rdkit_mol(molecule):
         molecule = Molecule.from_rdkit(molecule, embed=True)
     elif not isinstance(molecule, Molecule):
         raise TypeError(f"expected a Molecule, RDKit Mol or PreparedMolecule, not "

@@ -32,7 +32,8 @@ from typing import Callable, Iterator, List, Optional
 import numpy as np
 
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
-                   _parse_with_fallback, one_line, rdkit_messages, read_molecules)
+                   _parse_with_fallback, is_rdkit_mol, one_line, rdkit_messages,
+                   read_molecules)
 from .library import DEFAULT_CHUNK
 from .conformers import ConformerGroup, conformer_groups, ensemble, placement
 
@@ -414,7 +415,7 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
             raise ValueError("the query is an empty list")
         name = _name_of(molecules[0])
     else:
-        molecules = _rdkit_conformers(query) if _is_rdkit(query) else [query]
+        molecules = _rdkit_conformers(query) if is_rdkit_mol(query) else [query]
         if not isinstance(molecules[0], (Molecule, PreparedMolecule)):
             raise TypeError(f"a query is a file, Molecule, RDKit Mol or PreparedMolecule, "
                             f"not {type(query).__name__}")
@@ -430,14 +431,6 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
 
 def _name_of(m) -> str:
     return m.name
-
-
-def _is_rdkit(obj) -> bool:
-    try:
-        from rdkit import Chem
-    except ImportError:             # pragma: no cover
-        return False
-    return isinstance(obj, Chem.Mol)
 
 
 def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -> list:
@@ -461,7 +454,7 @@ def library_list(library) -> list:
     read_molecules yields, is a molecule that failed)."""
     from .align import PreparedMolecule
     if isinstance(library, (str, os.PathLike, Molecule, PreparedMolecule)) or \
-            _is_rdkit(library):
+            is_rdkit_mol(library):
         return [library]
     what = ("a library is molecule files, .surf libraries or a list of Molecule, RDKit "
             "Mol or PreparedMolecule")
@@ -474,7 +467,7 @@ def library_list(library) -> list:
         raise TypeError(f"{what}: not files and molecules in one list")
     for i, x in enumerate(library):
         if not (paths[i] or isinstance(x, (Molecule, PreparedMolecule, RecordError))
-                or _is_rdkit(x)):
+                or is_rdkit_mol(x)):
             raise TypeError(f"{what}, not a list holding a {type(x).__name__} (item {i})")
     return library
 
@@ -529,7 +522,7 @@ def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
             yield ConformerGroup(name=x.name or "", source=x.source, index=i, errors=[x])
             continue
         try:
-            if _is_rdkit(x):
+            if is_rdkit_mol(x):
                 members = _rdkit_conformers(x, default_name=f"molecule_{i + 1}", index=i)
             elif isinstance(x, PreparedMolecule):   # aligned as it is: no copy
                 members = [x]
@@ -580,7 +573,7 @@ def count_molecules(library) -> Optional[int]:
     total = 0
     for path in paths:
         if not isinstance(path, (str, os.PathLike)):
-            return sum(max(1, x.GetNumConformers()) if _is_rdkit(x) else 1 for x in paths)
+            return sum(max(1, x.GetNumConformers()) if is_rdkit_mol(x) else 1 for x in paths)
         if is_library(path):
             with Library(path) as lib:
                 total += lib.n_molecules()

@@ -15,7 +15,7 @@ from typing import Optional
 import numpy as np
 
 from . import _engine
-from .chem import InputError, Molecule, RecordError
+from .chem import InputError, Molecule, RecordError, is_rdkit_mol
 from .files import atomic_path
 from .points import SurfacePoints, check_keywords, uniform_points
 
@@ -140,13 +140,12 @@ def _atoms(molecule, radii, function: str) -> tuple:
     InputError, as prepare() does, not a complaint about missing radii. An RDKit Mol is
     read as prepare() reads it (Molecule.from_rdkit), a PreparedMolecule is its
     molecule."""
-    from rdkit import Chem
     from .align import PreparedMolecule
     if isinstance(molecule, RecordError):
         raise InputError(molecule)
     if isinstance(molecule, PreparedMolecule):
         molecule = molecule.molecule
-    elif isinstance(molecule, Chem.Mol):
+    elif is_rdkit_mol(molecule):
         molecule = Molecule.from_rdkit(molecule)
     if isinstance(molecule, Molecule):
         if radii is not None:
