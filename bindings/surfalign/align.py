@@ -169,6 +169,12 @@ def heavy_atom_types(molecule: Molecule, atoms: AtomProperties,
                                     np.ascontiguousarray(atoms.flags, dtype=np.int32), typing)
 
 
+def molecule_of(item):
+    """The Molecule of a PreparedMolecule, anything else as it is: for the functions
+    that take either and need the record (its atoms, name, source and index)."""
+    return item.molecule if isinstance(item, PreparedMolecule) else item
+
+
 def _as_molecule(mol, conf_id: int = -1) -> tuple:
     """(Molecule, the RDKit Mol given or None) of one conformer."""
     if isinstance(mol, Molecule):

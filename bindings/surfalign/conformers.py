@@ -117,10 +117,9 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     RDKit Mol (read by Molecule.from_rdkit; one without a conformer, as from a SMILES,
     is embedded) or a PreparedMolecule (its molecule)."""
     from rdkit import Chem
-    from .align import PreparedMolecule
-    if isinstance(molecule, PreparedMolecule):
-        molecule = molecule.molecule
-    elif chem.is_rdkit_mol(molecule):
+    from .align import molecule_of
+    molecule = molecule_of(molecule)
+    if chem.is_rdkit_mol(molecule):
         molecule = Molecule.from_rdkit(molecule, embed=True)
     elif not isinstance(molecule, Molecule):
         raise TypeError(f"expected a Molecule, RDKit Mol or PreparedMolecule, not "

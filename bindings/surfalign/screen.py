@@ -397,7 +397,7 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
     PreparedMolecule or a list of these. conformers > 0: that many generated from the
     first (surfalign.conformers), each in the frame ETKDG built it in (Screen places
     their hits in the first's: conformers.placement)."""
-    from .align import PreparedMolecule
+    from .align import PreparedMolecule, molecule_of
     if isinstance(query, (str, os.PathLike)):
         groups = conformer_groups(read(query, add_hs=add_hs, embed=embed,
                                        max_atoms=max_atoms))
@@ -421,9 +421,7 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
                             f"not {type(query).__name__}")
         name = _name_of(molecules[0])
     if conformers > 0:
-        first = molecules[0]
-        if isinstance(first, PreparedMolecule):
-            first = first.molecule
+        first = molecule_of(molecules[0])
         molecules = ensemble(ConformerGroup(name, first.source, first.index, [first]),
                              conformers)
     return name, molecules
@@ -515,7 +513,7 @@ def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
     its conformers): each element is one molecule, whatever its name (a list of unnamed
     Mols would otherwise all be "molecule_1" and group as conformers of one); index: its
     place in the list."""
-    from .align import PreparedMolecule
+    from .align import PreparedMolecule, molecule_of
     for i, x in enumerate(library):
         if isinstance(x, RecordError):  # a record read_molecules could not read, as it said
             errors.append(x)
@@ -534,8 +532,7 @@ def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
             yield ConformerGroup(name=error.name or "", source=error.source, index=i,
                                  errors=[error])
             continue
-        first = members[0].molecule if isinstance(members[0], PreparedMolecule) \
-            else members[0]
+        first = molecule_of(members[0])
         yield ConformerGroup(name=first.name, source=first.source, index=i,
                              molecules=members)
 
@@ -597,8 +594,8 @@ class Screen:
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
                  read: Optional[Callable] = None, **options):
-        from .align import (PreparedMolecule, _check_options, _engine_options,
-                            _split_options, prepare_many, whole_number)
+        from .align import (_check_options, _engine_options, _split_options, molecule_of,
+                            prepare_many, whole_number)
         from .library import Library, is_library, stored_options
         top, conformers, query_conformers, chunk = (
             whole_number(name, value) for name, value in (
@@ -636,15 +633,14 @@ class Screen:
                                                        **self.reading)
         molecules, frames = records, ()
         if query_conformers:
-            first = records[0].molecule if isinstance(records[0], PreparedMolecule) \
-                else records[0]
+            first = molecule_of(records[0])
             molecules = query_conformers_of([first], query_conformers)[1]
             frames = tuple(placement(m, first).tolist() for m in molecules)
         with rdkit_messages():
             prepared = prepare_many(molecules, threads=threads, **prep)
         for m, p in zip(molecules, prepared):
             if isinstance(p, Exception):
-                m = m.molecule if isinstance(m, PreparedMolecule) else m
+                m = molecule_of(m)
                 raise InputError(RecordError.of(p, m.source, m.index, m.name))
         self.query = prepared
         fingerprint = prepared[0].fingerprint

@@ -140,12 +140,11 @@ def _atoms(molecule, radii, function: str) -> tuple:
     InputError, as prepare() does, not a complaint about missing radii. An RDKit Mol is
     read as prepare() reads it (Molecule.from_rdkit), a PreparedMolecule is its
     molecule."""
-    from .align import PreparedMolecule
+    from .align import molecule_of
     if isinstance(molecule, RecordError):
         raise InputError(molecule)
-    if isinstance(molecule, PreparedMolecule):
-        molecule = molecule.molecule
-    elif is_rdkit_mol(molecule):
+    molecule = molecule_of(molecule)
+    if is_rdkit_mol(molecule):
         molecule = Molecule.from_rdkit(molecule)
     if isinstance(molecule, Molecule):
         if radii is not None:
