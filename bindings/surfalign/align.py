@@ -28,6 +28,7 @@ from . import _engine
 from .chem import (InputError, Molecule, RecordError, is_rdkit_mol, mol_from_state,
                    mol_state)
 from .properties import AtomProperties, PointProperties, atom_properties
+from .points import check_known
 from .surface import Surface
 
 # How heavy atoms are typed for the starts (the engine's rule, surfalign/properties.hpp).
@@ -201,10 +202,7 @@ def _as_molecule(mol, conf_id: int = -1) -> tuple:
 
 def _check_options(options: dict) -> dict:
     defaults = prepare_defaults()
-    unknown = sorted(set(options) - set(defaults))
-    if unknown:
-        raise TypeError(f"unknown preparation option(s) {', '.join(unknown)}; the engine "
-                        f"knows {', '.join(sorted(defaults))}")
+    check_known(options, defaults, "unknown preparation option(s)")
     return {**defaults, **options}
 
 
@@ -468,11 +466,7 @@ def whole_number(name: str, value) -> int:
 
 
 def _engine_options(options: dict, top: Optional[int]) -> dict:
-    defaults = align_defaults()
-    unknown = sorted(set(options) - set(defaults))
-    if unknown:
-        raise TypeError(f"unknown alignment option(s) {', '.join(unknown)}; the engine "
-                        f"knows {', '.join(sorted(defaults))}")
+    check_known(options, align_defaults(), "unknown alignment option(s)")
     opts = dict(options)
     if top is not None:
         opts["top_k"] = whole_number("top", top)

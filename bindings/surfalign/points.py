@@ -39,11 +39,16 @@ def engine_keywords(function) -> dict:
 def check_keywords(function, options: dict, caller: str) -> None:
     """A TypeError naming the options `function` does not take: nanobind's own says
     only that the arguments are incompatible, over a page of array types."""
-    known = engine_keywords(function)
+    check_known(options, engine_keywords(function), f"{caller}: unknown option(s)")
+
+
+def check_known(options, known, what: str) -> None:
+    """A TypeError, `what` followed by the options not among `known` and then the known
+    ones, if any option is unknown: the one message of every stage's option check."""
     unknown = sorted(set(options) - set(known))
     if unknown:
-        raise TypeError(f"{caller}: unknown option(s) {', '.join(unknown)}; the engine "
-                        f"knows {', '.join(sorted(known))}")
+        raise TypeError(f"{what} {', '.join(unknown)}; the engine knows "
+                        f"{', '.join(sorted(known))}")
 
 
 def hexagonal_density(spacing: float) -> float:
