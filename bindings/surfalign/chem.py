@@ -73,6 +73,12 @@ def one_line(text) -> str:
     return " ".join(str(text).split())
 
 
+def counted(n: int, noun: str) -> str:
+    """'1 molecule', '3 molecules', '0 errors': a count with its noun (plural in -s), for
+    every message and page that counts something."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 class InputError(ValueError):
     """A molecule file or record that cannot be used. `str()` names the file and record."""
 

@@ -24,6 +24,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .align import Alignment
+from .chem import counted
 from .files import write_text
 from .style import PROBE_CARBON, REFERENCE_CARBON, view_rotation
 from .views import (as_alignments, match_colors, moved_surface, nearest_index, sticks,
@@ -460,8 +461,7 @@ def multi_page(result, *, note: Optional[str] = None) -> str:
         title=html.escape(f"surfalign multi: {n} molecules in the frame of {pivot.name}"),
         min_support=min_support, extra=html.escape(extra), figure=figure,
         rows="\n".join(rows), version=html.escape(__version__),
-        regions=f"{len(result.regions)} common region"
-                f"{'' if len(result.regions) == 1 else 's'}",
+        regions=counted(len(result.regions), "common region"),
         n_points=int((result.point_support >= min_support - 1e-12).sum()),
         n_pivot=len(result.point_support))
 

@@ -17,6 +17,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
+from .chem import counted
 from .files import atomic_path
 from .style import (ELEMENT_COLORS, OTHER_COLOR, PLAIN_COLOR, PROBE_CARBON, REFERENCE_CARBON,
                     view_rotation)
@@ -267,10 +268,9 @@ def points_figure(surface, points, initial=None, molecule=None, *, title=None,
         panels.append((initial.patch, initial.positions, initial.normals,
                        f"(a) initial {'patches (METIS)' if initial.options.get('init') == 'metis' else 'cells (farthest-point start)'}, NN distance CV "
                        f"{initial.nn_distance_cv:.3f}"))
-    steps = "step" if points.iterations == 1 else "steps"
     panels.append((points.cell, points.positions, points.normals,
                    f"({'b' if initial is not None else 'a'}) Voronoi cells after "
-                   f"{points.iterations} {steps}, NN distance CV {points.nn_distance_cv:.3f}"))
+                   f"{counted(points.iterations, 'step')}, NN distance CV {points.nn_distance_cv:.3f}"))
     width = 0.96 / len(panels)
     for k, (labels, x, n, caption) in enumerate(panels):
         ax = fig.add_axes((0.02 + k * width, 0.1, width - 0.01, 0.72))

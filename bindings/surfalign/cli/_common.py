@@ -10,7 +10,7 @@ import sys
 import time
 from typing import Optional
 
-from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, one_line,  # noqa: F401
+from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, counted, one_line,  # noqa: F401
                     rdkit_messages, read_molecules)
 from ..files import OutputError, UniqueNames, check_ending, check_output_file, \
     prepare_output_dir, refuse_existing
@@ -193,11 +193,6 @@ def planned_files(directory: Optional[str], suffix: str, names, overwrite: bool)
     except OutputError as e:
         raise UsageError(str(e)) from None
     return paths
-
-
-def counted(n: int, noun: str) -> str:
-    """'1 molecule', '3 molecules', '0 errors': a count with its noun (plural in -s)."""
-    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def errors_above(n: int) -> str:
