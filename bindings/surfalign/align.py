@@ -196,8 +196,14 @@ def _as_molecule(mol, conf_id: int = -1) -> tuple:
         return Molecule.from_rdkit(one), mol
     if isinstance(mol, RecordError):    # a failed record of read_molecules: say its error
         raise InputError(mol)
-    raise TypeError(f"expected a PreparedMolecule, Molecule or RDKit Mol, not "
-                    f"{type(mol).__name__}")
+    raise not_a_molecule(mol)
+
+
+def not_a_molecule(obj) -> TypeError:
+    """The error of a function that takes one molecule (prepare, generate_conformers)
+    given something else."""
+    return TypeError(f"expected a PreparedMolecule, Molecule or RDKit Mol, not "
+                     f"{type(obj).__name__}")
 
 
 def _check_options(options: dict) -> dict:

@@ -117,13 +117,12 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     RDKit Mol (read by Molecule.from_rdkit; one without a conformer, as from a SMILES,
     is embedded) or a PreparedMolecule (its molecule)."""
     from rdkit import Chem
-    from .align import molecule_of
+    from .align import molecule_of, not_a_molecule
     molecule = molecule_of(molecule)
     if chem.is_rdkit_mol(molecule):
         molecule = Molecule.from_rdkit(molecule, embed=True)
     elif not isinstance(molecule, Molecule):
-        raise TypeError(f"expected a Molecule, RDKit Mol or PreparedMolecule, not "
-                        f"{type(molecule).__name__}")
+        raise not_a_molecule(molecule)
     if k < 1:
         raise ValueError(f"the number of conformers must be at least 1, got {k}")
     if molecule.mol is None:
