@@ -584,6 +584,27 @@ def count_molecules(library) -> Optional[int]:
 
 # --------------------------------------------------------------------------- the screen
 
+def _prepared_query(query, k: int, threads: int, prep: dict, read, reading: dict) -> tuple:
+    """(name, PreparedMolecule list, frames) of a screen's query: its conformers as
+    given, or k generated from its first (k > 0) with each one's placement into that
+    record's frame (_Settings.query_frames; () when none are generated). A conformer
+    that cannot be prepared is an InputError naming its record."""
+    from .align import molecule_of, prepare_many
+    name, records = query_conformers_of(query, 0, read=read, **reading)
+    molecules, frames = records, ()
+    if k:
+        first = molecule_of(records[0])
+        molecules = query_conformers_of([first], k)[1]
+        frames = tuple(placement(m, first).tolist() for m in molecules)
+    with rdkit_messages():
+        prepared = prepare_many(molecules, threads=threads, **prep)
+    for m, p in zip(molecules, prepared):
+        if isinstance(p, Exception):
+            m = molecule_of(m)
+            raise InputError(RecordError.of(p, m.source, m.index, m.name))
+    return name, prepared, frames
+
+
 class Screen:
     """A screen run chunk by chunk: iterate `run()` for the ChunkResults as they finish
     (stop at any time), then `result()` ranks what was done. `surfalign.screen()` does
@@ -594,8 +615,7 @@ class Screen:
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
                  read: Optional[Callable] = None, **options):
-        from .align import (_check_options, _engine_options, _split_options, molecule_of,
-                            prepare_many, whole_number)
+        from .align import _check_options, _engine_options, _split_options, whole_number
         from .library import Library, is_library, stored_options
         top, conformers, query_conformers, chunk = (
             whole_number(name, value) for name, value in (
@@ -629,21 +649,9 @@ class Screen:
         self.parameters = parameters or _check_options(prep)
         self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
         self.read = read or read_molecules      # what reads a file (read_molecules' arguments)
-        self.query_name, records = query_conformers_of(query, 0, read=self.read,
-                                                       **self.reading)
-        molecules, frames = records, ()
-        if query_conformers:
-            first = molecule_of(records[0])
-            molecules = query_conformers_of([first], query_conformers)[1]
-            frames = tuple(placement(m, first).tolist() for m in molecules)
-        with rdkit_messages():
-            prepared = prepare_many(molecules, threads=threads, **prep)
-        for m, p in zip(molecules, prepared):
-            if isinstance(p, Exception):
-                m = molecule_of(m)
-                raise InputError(RecordError.of(p, m.source, m.index, m.name))
-        self.query = prepared
-        fingerprint = prepared[0].fingerprint
+        self.query_name, self.query, frames = _prepared_query(
+            query, query_conformers, threads, prep, self.read, self.reading)
+        fingerprint = self.query[0].fingerprint
         for path in surf:
             with Library(path) as lib:
                 if lib.fingerprint != fingerprint:
