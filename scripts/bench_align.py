@@ -91,7 +91,7 @@ from surfalign.files import write_json
 
 # scripts/ is on sys.path when a script runs
 from bench_common import (CCDC, DATA, enrichment, machine, median, random_motion, roc_auc,
-                          versions)
+                          shape_align, versions)
 
 RDLogger.DisableLog("rdApp.*")
 
@@ -547,14 +547,6 @@ class SurfalignTool:
         by_paper = sorted(result, key=lambda a: -a.score)[:1] if result else []
         return ([a.aligned_mol() for a in result] + [a.aligned_mol() for a in by_paper],
                 t_prepare + t_align, t_align, result)
-
-
-def shape_align(ref, probe, colors) -> float:
-    """Aligns probe (in place) onto ref with rdShapeAlign as every set runs it (shape:
-    opt_param 1.0; shape + colour: 0.5); its score: shape, or (shape + colour) / 2."""
-    shape, color = rdShapeAlign.AlignMol(ref, probe, useColors=colors,
-                                         opt_param=0.5 if colors else 1.0)
-    return 0.5 * (shape + color) if colors else shape
 
 
 def run_shape(case, moved, colors):

@@ -21,6 +21,16 @@ DATA = REPO.parent / "shared" / "data"
 CCDC = DATA / "ccdc_protein_ligand_complexes_2025_ligands" / "ligands"
 
 
+def shape_align(ref, probe, colors: bool) -> float:
+    """Aligns probe (in place) onto ref with rdShapeAlign as every benchmark runs it
+    (shape: opt_param 1.0; shape + colour: 0.5); its score: shape, or (shape + colour)
+    / 2. The one rule of the peer's score, so every script compares the same peer."""
+    from rdkit.Chem import rdShapeAlign
+    shape, color = rdShapeAlign.AlignMol(ref, probe, useColors=colors,
+                                         opt_param=0.5 if colors else 1.0)
+    return 0.5 * (shape + color) if colors else shape
+
+
 def machine() -> dict:
     """Platform, CPU model (from /proc/cpuinfo where there is one), cores, Python."""
     cpu = platform.processor() or "?"

@@ -45,7 +45,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_common import (DATA, REPO, auc_difference, bedroc, enrichment, machine,  # noqa: E402
-                          median, roc_auc, versions)
+                          median, roc_auc, shape_align, versions)
 
 import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
@@ -157,14 +157,10 @@ def surfalign_scores(library: Path, threads: int) -> tuple:
 
 
 def rdshape_score(crystal, mol, colors: bool) -> float:
-    """rdShapeAlign.AlignMol's score of one conformer on the crystal ligand: the shape
-    Tanimoto, or with colours (opt_param 0.5) (shape + colour) / 2, as bench_align.py
-    scores it."""
+    """rdShapeAlign's score of one conformer (a copy: mol stays where it is) on the
+    crystal ligand (bench_common.shape_align)."""
     from rdkit import Chem
-    from rdkit.Chem import rdShapeAlign
-    shape, color = rdShapeAlign.AlignMol(crystal, Chem.Mol(mol), useColors=colors,
-                                         opt_param=0.5 if colors else 1.0)
-    return 0.5 * (shape + color) if colors else shape
+    return shape_align(crystal, Chem.Mol(mol), colors)
 
 
 def rdshape_scores(groups_by_key: dict, crystal) -> dict:
