@@ -231,8 +231,13 @@ def test_multi_page_called_the_score_to_consensus_a_final_score(result):
     page = multi_page(result)
     assert "scores are the final score" not in page
     assert "score to consensus: the mean of its shared-surface term" in page
-    n = len(result.regions)
-    assert f"{n} common region{'' if n == 1 else 's'} on " in page
+    # the count written with the rule it tests passed whatever the page said; one
+    # region, the case that was wrong, is shown for sure
+    from dataclasses import replace
+    one = multi_page(replace(result, regions=result.regions[:1]))
+    assert "1 common region on " in one and "1 common regions" not in one
+    if len(result.regions) > 1:
+        assert f"{len(result.regions)} common regions on " in page
 
 
 def test_multi_of_a_file_name_read_it_as_its_characters(tmp_path):
