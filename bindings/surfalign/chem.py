@@ -79,6 +79,14 @@ def counted(n: int, noun: str) -> str:
     return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
+def record_where(source: str, index: Optional[int], name: Optional[str] = None) -> str:
+    """'lib.sdf record 3 (aspirin)': a record as every message names it (index 0-based,
+    said from 1; None: the file as a whole)."""
+    if index is None:
+        return source
+    return f"{source} record {index + 1}" + (f" ({name})" if name else "")
+
+
 class InputError(ValueError):
     """A molecule file or record that cannot be used. `str()` names the file and record."""
 
@@ -105,10 +113,7 @@ class RecordError:
         return cls(source, index, name, one_line(e))
 
     def where(self) -> str:
-        if self.index is None:
-            return self.source
-        name = f" ({self.name})" if self.name else ""
-        return f"{self.source} record {self.index + 1}{name}"
+        return record_where(self.source, self.index, self.name)
 
     def __str__(self) -> str:
         return f"{self.where()}: {self.message}"
@@ -144,7 +149,7 @@ class Molecule:
         added = f", {self.hydrogens_added} H added" if self.hydrogens_added else ""
         embedded = ", embedded" if self.embedded else ""
         return (f"Molecule({self.name!r}, {self.n_atoms} atoms{added}{embedded}, "
-                f"{RecordError(self.source, self.index, None, '').where()})")
+                f"{record_where(self.source, self.index)})")
 
     @classmethod
     def from_rdkit(cls, mol: Chem.Mol, name: Optional[str] = None, *, add_hs: bool = True,

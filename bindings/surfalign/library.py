@@ -99,8 +99,9 @@ class LibraryRow:
     seconds: float
 
     def __repr__(self) -> str:      # not its mol block and state bytes
-        return (f"LibraryRow({self.name!r}, conformer {self.conformer}, {self.source} "
-                f"record {self.index + 1}, {self.n_points} points)")
+        from .chem import record_where
+        return (f"LibraryRow({self.name!r}, conformer {self.conformer}, "
+                f"{record_where(self.source, self.index)}, {self.n_points} points)")
 
     def surface(self):
         """The engine's PreparedSurface of this conformer, restored from its state."""
