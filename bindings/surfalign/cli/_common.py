@@ -11,7 +11,7 @@ import time
 from typing import Optional
 
 from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, counted, one_line,  # noqa: F401
-                    rdkit_messages, read_molecules)
+                    rdkit_messages, read_molecules, record_where)
 from ..files import OutputError, UniqueNames, check_ending, check_output_file, \
     prepare_output_dir, refuse_existing
 
@@ -301,7 +301,7 @@ def record_messages(reporter: "Reporter", molecule: Molecule):
         yield
     new = [line for line in log.lines if not any(line in w for w in molecule.warnings)]
     if new:
-        reporter.rdkit(_where(molecule), new)
+        reporter.rdkit(where_of(molecule), new)
 
 
 def in_order(pool, work, items: list, window: int):
@@ -362,7 +362,7 @@ def _noted(path, records, reporter: Reporter):
             n_with_h += record.hydrogens_added > 0
             n_embedded += record.embedded
             for warning in record.warnings:
-                reporter.note(f"{_where(record)}: {warning}")
+                reporter.note(f"{where_of(record)}: {warning}")
         yield record
     if n_embedded:
         reporter.note(f"{path}: {_count(n_embedded, n_records)} embedded in 3D with "
@@ -388,8 +388,9 @@ def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool =
     return molecules, errors
 
 
-def _where(molecule: Molecule) -> str:
-    return f"{molecule.source} record {molecule.index + 1} ({molecule.name})"
+def where_of(molecule: Molecule) -> str:
+    """The record a molecule was read from, as every message names it."""
+    return record_where(molecule.source, molecule.index, molecule.name)
 
 
 def _count(n: int, total: int) -> str:

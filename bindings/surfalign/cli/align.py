@@ -15,7 +15,7 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageErro
                       add_threads_option, cannot_write, check_outputs, error_record,
                       in_order, need_file_names, no_readable_input, one_line,
                       planned_files, positive_int, preparation_options, read_inputs,
-                      reading_options, record_messages)
+                      reading_options, record_messages, where_of)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -248,7 +248,7 @@ def _reference_record(args, reporter: Reporter):
     record, more = _first_record(args.reference, args)
     if isinstance(record, RecordError):
         raise UsageError(f"reference {record}")
-    where = f"reference {record.source} record {record.index + 1} ({record.name})"
+    where = f"reference {where_of(record)}"
     if more:
         reporter.note(f"{where}: the file holds more records; only this first one is used")
     if record.hydrogens_added:
@@ -267,8 +267,7 @@ def _reference(args, record, prep: dict, options: dict):
         reference = prepare(record, **prep)
         aligner = Aligner(reference, top=args.top, **options)
     except (ValueError, RuntimeError) as e:
-        raise UsageError(f"reference {record.source} record {record.index + 1} "
-                         f"({record.name}): {one_line(e)}") from None
+        raise UsageError(f"reference {where_of(record)}: {one_line(e)}") from None
     return reference, aligner, time.perf_counter() - t0
 
 
@@ -335,8 +334,7 @@ def run(args) -> int:
                 reporter.failed(errors, molecule, exc, args.debug)
                 continue
             if notes:
-                reporter.note(f"{molecule.source} record {molecule.index + 1} "
-                              f"({molecule.name}): {notes[0]}")
+                reporter.note(f"{where_of(molecule)}: {notes[0]}")
             if sdf:
                 sdf.write("".join(blocks))
             if points_csv:
@@ -345,8 +343,7 @@ def run(args) -> int:
             n_poses += len(alignments)
             views.add(alignments)
             if not alignments:
-                reporter.note(f"{molecule.source} record {molecule.index + 1} "
-                              f"({molecule.name}): no alignment matched 3 or more surface "
+                reporter.note(f"{where_of(molecule)}: no alignment matched 3 or more surface "
                               "points")
             results.append({
                 "name": molecule.name, "source": molecule.source, "index": molecule.index,
