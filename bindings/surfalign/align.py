@@ -25,8 +25,10 @@ from typing import Iterator, Optional, Union
 import numpy as np
 
 from . import _engine
-from .chem import InputError, Molecule, RecordError, mol_from_state, mol_state
+from .chem import (InputError, Molecule, RecordError, is_rdkit_mol, mol_from_state,
+                   mol_state)
 from .properties import AtomProperties, PointProperties, atom_properties
+from .points import check_known
 from .surface import Surface
 
 # How heavy atoms are typed for the starts (the engine's rule, surfalign/properties.hpp).
@@ -168,6 +170,12 @@ def heavy_atom_types(molecule: Molecule, atoms: AtomProperties,
                                     np.ascontiguousarray(atoms.flags, dtype=np.int32), typing)
 
 
+def molecule_of(item):
+    """The Molecule of a PreparedMolecule, anything else as it is: for the functions
+    that take either and need the record (its atoms, name, source and index)."""
+    return item.molecule if isinstance(item, PreparedMolecule) else item
+
+
 def _as_molecule(mol, conf_id: int = -1) -> tuple:
     """(Molecule, the RDKit Mol given or None) of one conformer."""
     if isinstance(mol, Molecule):
@@ -175,8 +183,8 @@ def _as_molecule(mol, conf_id: int = -1) -> tuple:
             raise ValueError("conf_id applies to an RDKit Mol, not to a Molecule (one "
                              "conformer)")
         return mol, None
-    from rdkit import Chem
-    if isinstance(mol, Chem.Mol):
+    if is_rdkit_mol(mol):
+        from rdkit import Chem
         if conf_id != -1:
             ids = [c.GetId() for c in mol.GetConformers()]
             if conf_id not in ids:
@@ -188,16 +196,19 @@ def _as_molecule(mol, conf_id: int = -1) -> tuple:
         return Molecule.from_rdkit(one), mol
     if isinstance(mol, RecordError):    # a failed record of read_molecules: say its error
         raise InputError(mol)
-    raise TypeError(f"expected a PreparedMolecule, Molecule or RDKit Mol, not "
-                    f"{type(mol).__name__}")
+    raise not_a_molecule(mol)
+
+
+def not_a_molecule(obj) -> TypeError:
+    """The error of a function that takes one molecule (prepare, generate_conformers)
+    given something else."""
+    return TypeError(f"expected a PreparedMolecule, Molecule or RDKit Mol, not "
+                     f"{type(obj).__name__}")
 
 
 def _check_options(options: dict) -> dict:
     defaults = prepare_defaults()
-    unknown = sorted(set(options) - set(defaults))
-    if unknown:
-        raise TypeError(f"unknown preparation option(s) {', '.join(unknown)}; the engine "
-                        f"knows {', '.join(sorted(defaults))}")
+    check_known(options, defaults, "unknown preparation option(s)")
     return {**defaults, **options}
 
 
@@ -461,11 +472,7 @@ def whole_number(name: str, value) -> int:
 
 
 def _engine_options(options: dict, top: Optional[int]) -> dict:
-    defaults = align_defaults()
-    unknown = sorted(set(options) - set(defaults))
-    if unknown:
-        raise TypeError(f"unknown alignment option(s) {', '.join(unknown)}; the engine "
-                        f"knows {', '.join(sorted(defaults))}")
+    check_known(options, align_defaults(), "unknown alignment option(s)")
     opts = dict(options)
     if top is not None:
         opts["top_k"] = whole_number("top", top)

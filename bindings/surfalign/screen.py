@@ -32,7 +32,8 @@ from typing import Callable, Iterator, List, Optional
 import numpy as np
 
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
-                   _parse_with_fallback, one_line, rdkit_messages, read_molecules)
+                   _parse_with_fallback, is_rdkit_mol, one_line, rdkit_messages,
+                   read_molecules)
 from .library import DEFAULT_CHUNK
 from .conformers import ConformerGroup, conformer_groups, ensemble, placement
 
@@ -396,7 +397,7 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
     PreparedMolecule or a list of these. conformers > 0: that many generated from the
     first (surfalign.conformers), each in the frame ETKDG built it in (Screen places
     their hits in the first's: conformers.placement)."""
-    from .align import PreparedMolecule
+    from .align import PreparedMolecule, molecule_of
     if isinstance(query, (str, os.PathLike)):
         groups = conformer_groups(read(query, add_hs=add_hs, embed=embed,
                                        max_atoms=max_atoms))
@@ -414,15 +415,13 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
             raise ValueError("the query is an empty list")
         name = _name_of(molecules[0])
     else:
-        molecules = _rdkit_conformers(query) if _is_rdkit(query) else [query]
+        molecules = _rdkit_conformers(query) if is_rdkit_mol(query) else [query]
         if not isinstance(molecules[0], (Molecule, PreparedMolecule)):
             raise TypeError(f"a query is a file, Molecule, RDKit Mol or PreparedMolecule, "
                             f"not {type(query).__name__}")
         name = _name_of(molecules[0])
     if conformers > 0:
-        first = molecules[0]
-        if isinstance(first, PreparedMolecule):
-            first = first.molecule
+        first = molecule_of(molecules[0])
         molecules = ensemble(ConformerGroup(name, first.source, first.index, [first]),
                              conformers)
     return name, molecules
@@ -430,14 +429,6 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
 
 def _name_of(m) -> str:
     return m.name
-
-
-def _is_rdkit(obj) -> bool:
-    try:
-        from rdkit import Chem
-    except ImportError:             # pragma: no cover
-        return False
-    return isinstance(obj, Chem.Mol)
 
 
 def _rdkit_conformers(mol, default_name: Optional[str] = None, index: int = 0) -> list:
@@ -461,7 +452,7 @@ def library_list(library) -> list:
     read_molecules yields, is a molecule that failed)."""
     from .align import PreparedMolecule
     if isinstance(library, (str, os.PathLike, Molecule, PreparedMolecule)) or \
-            _is_rdkit(library):
+            is_rdkit_mol(library):
         return [library]
     what = ("a library is molecule files, .surf libraries or a list of Molecule, RDKit "
             "Mol or PreparedMolecule")
@@ -474,7 +465,7 @@ def library_list(library) -> list:
         raise TypeError(f"{what}: not files and molecules in one list")
     for i, x in enumerate(library):
         if not (paths[i] or isinstance(x, (Molecule, PreparedMolecule, RecordError))
-                or _is_rdkit(x)):
+                or is_rdkit_mol(x)):
             raise TypeError(f"{what}, not a list holding a {type(x).__name__} (item {i})")
     return library
 
@@ -522,14 +513,14 @@ def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
     its conformers): each element is one molecule, whatever its name (a list of unnamed
     Mols would otherwise all be "molecule_1" and group as conformers of one); index: its
     place in the list."""
-    from .align import PreparedMolecule
+    from .align import PreparedMolecule, molecule_of
     for i, x in enumerate(library):
         if isinstance(x, RecordError):  # a record read_molecules could not read, as it said
             errors.append(x)
             yield ConformerGroup(name=x.name or "", source=x.source, index=i, errors=[x])
             continue
         try:
-            if _is_rdkit(x):
+            if is_rdkit_mol(x):
                 members = _rdkit_conformers(x, default_name=f"molecule_{i + 1}", index=i)
             elif isinstance(x, PreparedMolecule):   # aligned as it is: no copy
                 members = [x]
@@ -541,8 +532,7 @@ def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
             yield ConformerGroup(name=error.name or "", source=error.source, index=i,
                                  errors=[error])
             continue
-        first = members[0].molecule if isinstance(members[0], PreparedMolecule) \
-            else members[0]
+        first = molecule_of(members[0])
         yield ConformerGroup(name=first.name, source=first.source, index=i,
                              molecules=members)
 
@@ -580,7 +570,7 @@ def count_molecules(library) -> Optional[int]:
     total = 0
     for path in paths:
         if not isinstance(path, (str, os.PathLike)):
-            return sum(max(1, x.GetNumConformers()) if _is_rdkit(x) else 1 for x in paths)
+            return sum(max(1, x.GetNumConformers()) if is_rdkit_mol(x) else 1 for x in paths)
         if is_library(path):
             with Library(path) as lib:
                 total += lib.n_molecules()
@@ -594,6 +584,27 @@ def count_molecules(library) -> Optional[int]:
 
 # --------------------------------------------------------------------------- the screen
 
+def _prepared_query(query, k: int, threads: int, prep: dict, read, reading: dict) -> tuple:
+    """(name, PreparedMolecule list, frames) of a screen's query: its conformers as
+    given, or k generated from its first (k > 0) with each one's placement into that
+    record's frame (_Settings.query_frames; () when none are generated). A conformer
+    that cannot be prepared is an InputError naming its record."""
+    from .align import molecule_of, prepare_many
+    name, records = query_conformers_of(query, 0, read=read, **reading)
+    molecules, frames = records, ()
+    if k:
+        first = molecule_of(records[0])
+        molecules = query_conformers_of([first], k)[1]
+        frames = tuple(placement(m, first).tolist() for m in molecules)
+    with rdkit_messages():
+        prepared = prepare_many(molecules, threads=threads, **prep)
+    for m, p in zip(molecules, prepared):
+        if isinstance(p, Exception):
+            m = molecule_of(m)
+            raise InputError(RecordError.of(p, m.source, m.index, m.name))
+    return name, prepared, frames
+
+
 class Screen:
     """A screen run chunk by chunk: iterate `run()` for the ChunkResults as they finish
     (stop at any time), then `result()` ranks what was done. `surfalign.screen()` does
@@ -604,8 +615,7 @@ class Screen:
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
                  read: Optional[Callable] = None, **options):
-        from .align import (PreparedMolecule, _check_options, _engine_options,
-                            _split_options, prepare_many, whole_number)
+        from .align import _check_options, _engine_options, _split_options, whole_number
         from .library import Library, is_library, stored_options
         top, conformers, query_conformers, chunk = (
             whole_number(name, value) for name, value in (
@@ -639,22 +649,9 @@ class Screen:
         self.parameters = parameters or _check_options(prep)
         self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
         self.read = read or read_molecules      # what reads a file (read_molecules' arguments)
-        self.query_name, records = query_conformers_of(query, 0, read=self.read,
-                                                       **self.reading)
-        molecules, frames = records, ()
-        if query_conformers:
-            first = records[0].molecule if isinstance(records[0], PreparedMolecule) \
-                else records[0]
-            molecules = query_conformers_of([first], query_conformers)[1]
-            frames = tuple(placement(m, first).tolist() for m in molecules)
-        with rdkit_messages():
-            prepared = prepare_many(molecules, threads=threads, **prep)
-        for m, p in zip(molecules, prepared):
-            if isinstance(p, Exception):
-                m = m.molecule if isinstance(m, PreparedMolecule) else m
-                raise InputError(RecordError.of(p, m.source, m.index, m.name))
-        self.query = prepared
-        fingerprint = prepared[0].fingerprint
+        self.query_name, self.query, frames = _prepared_query(
+            query, query_conformers, threads, prep, self.read, self.reading)
+        fingerprint = self.query[0].fingerprint
         for path in surf:
             with Library(path) as lib:
                 if lib.fingerprint != fingerprint:

@@ -10,8 +10,8 @@ import sys
 import time
 from typing import Optional
 
-from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, one_line,  # noqa: F401
-                    rdkit_messages, read_molecules)
+from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, counted, one_line,  # noqa: F401
+                    rdkit_messages, read_molecules, record_where)
 from ..files import OutputError, UniqueNames, check_ending, check_output_file, \
     prepare_output_dir, refuse_existing
 
@@ -195,11 +195,6 @@ def planned_files(directory: Optional[str], suffix: str, names, overwrite: bool)
     return paths
 
 
-def counted(n: int, noun: str) -> str:
-    """'1 molecule', '3 molecules', '0 errors': a count with its noun (plural in -s)."""
-    return f"{n} {noun}{'' if n == 1 else 's'}"
-
-
 def errors_above(n: int) -> str:
     """'(1 error above)', '(3 errors above)': the count of the error lines said before."""
     return f"({counted(n, 'error')} above)"
@@ -306,7 +301,7 @@ def record_messages(reporter: "Reporter", molecule: Molecule):
         yield
     new = [line for line in log.lines if not any(line in w for w in molecule.warnings)]
     if new:
-        reporter.rdkit(_where(molecule), new)
+        reporter.rdkit(where_of(molecule), new)
 
 
 def in_order(pool, work, items: list, window: int):
@@ -367,7 +362,7 @@ def _noted(path, records, reporter: Reporter):
             n_with_h += record.hydrogens_added > 0
             n_embedded += record.embedded
             for warning in record.warnings:
-                reporter.note(f"{_where(record)}: {warning}")
+                reporter.note(f"{where_of(record)}: {warning}")
         yield record
     if n_embedded:
         reporter.note(f"{path}: {_count(n_embedded, n_records)} embedded in 3D with "
@@ -393,8 +388,9 @@ def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool =
     return molecules, errors
 
 
-def _where(molecule: Molecule) -> str:
-    return f"{molecule.source} record {molecule.index + 1} ({molecule.name})"
+def where_of(molecule: Molecule) -> str:
+    """The record a molecule was read from, as every message names it."""
+    return record_where(molecule.source, molecule.index, molecule.name)
 
 
 def _count(n: int, total: int) -> str:
