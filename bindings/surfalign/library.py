@@ -571,6 +571,9 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             raise TypeError(f"prepare_library reads molecule files (paths), not a "
                             f"{type(x).__name__}: write the molecules to an SDF first")
     # said before the file is created, as `screen` says them
+    from .align import whole_number
+    conformers, threads, chunk = (whole_number(name, value) for name, value in (
+        ("conformers", conformers), ("threads", threads), ("chunk", chunk)))
     if conformers < 0 or chunk < 1 or threads < 0:
         raise ValueError(f"conformers and threads must be >= 0 and chunk >= 1, not "
                          f"conformers={conformers}, threads={threads}, chunk={chunk}")
