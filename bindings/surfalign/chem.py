@@ -827,17 +827,16 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
 # RDKit Mol -> Molecule ---------------------------------------------------------------
 
 def fragments_problem(mol: Chem.Mol) -> Optional[str]:
-    """Why a molecule of several fragments (a salt, a solvent, a mixture: '.' in its
-    SMILES) cannot be embedded as it is, or None for one fragment. ETKDG embeds each
-    fragment on its own about the origin, so they overlap (a sodium ion 0.7 Å from an
-    acetate carbon, two benzenes on one another) and the surface of that is no
-    molecule's."""
+    """Why conformers of a record of several fragments (a 3D salt, solvate or mixture)
+    are not generated, or None for one fragment: ETKDG would embed each fragment on its
+    own about the origin, one on another, and the fragments' own placement is only the
+    record's. (A record to embed keeps its largest fragment: largest_fragment.)"""
     n = len(Chem.GetMolFrags(mol))
     if n < 2:
         return None
     return (f"{n} separate fragments (a salt, solvent or mixture): ETKDG would place them "
-            "on top of one another; give the molecule alone (salts stripped) or with 3D "
-            "coordinates")
+            "on top of one another; strip the salt to generate conformers (without them "
+            "the record is aligned as the file places it)")
 
 
 def largest_fragment(mol: Chem.Mol) -> Tuple[Chem.Mol, Optional[str]]:
@@ -845,8 +844,7 @@ def largest_fragment(mol: Chem.Mol) -> Tuple[Chem.Mol, Optional[str]]:
     and a note naming what was left out, or (mol, None) for one fragment. A salt or a
     solvate in a SMILES library is the compound with its counter-ion, which a shape
     screen compares without (salts stripped, as a library is usually prepared): refusing
-    the record would drop the compound, embedding it whole would pile the ions on it
-    (fragments_problem)."""
+    the record would drop the compound, embedding it whole would pile the ions on it."""
     frags = Chem.GetMolFrags(mol, asMols=True, sanitizeFrags=False)
     if len(frags) < 2:
         return mol, None
