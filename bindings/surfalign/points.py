@@ -14,6 +14,7 @@ mesh it lies on, so the alignment can reuse both; `Surface.points()` caches it.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import time
@@ -28,9 +29,11 @@ from .files import write_text
 CSV_COLUMNS = ("x", "y", "z", "nx", "ny", "nz", "cell_area", "atom_index", "atom_element")
 
 
+@functools.lru_cache(maxsize=None)     # the signature is parsed once per function
 def engine_keywords(function) -> dict:
     """The keyword options of an engine function with their defaults, read from the
-    signature nanobind gives it (the binding is the one place they are set)."""
+    signature nanobind gives it (the binding is the one place they are set); the dict
+    is shared: read it, do not change it."""
     signature, _, defaults = function.__nb_signature__[0]
     return {name: defaults[int(i)]
             for name, i in re.findall(r"(\w+): [^=,]*? = \\(\d+)", signature)}
