@@ -63,6 +63,29 @@ std::string element_from_atom_name(const std::string& atom_name) {
   return atomic_number(one) ? one : "X";
 }
 
+std::vector<int32_t> bonded_heavy_atoms(const std::vector<std::string>& elements,
+                                        const std::vector<Eigen::Vector3d>& xyz) {
+  if (elements.size() != xyz.size())
+    throw std::invalid_argument("bonded_heavy_atoms: " + std::to_string(elements.size()) +
+                                " elements for " + std::to_string(xyz.size()) + " atoms");
+  const size_t n = elements.size();
+  std::vector<size_t> heavy;
+  for (size_t i = 0; i < n; ++i)
+    if (elements[i] != "H") heavy.push_back(i);
+  std::vector<int32_t> parent(n, -1);
+  for (size_t i = 0; i < n; ++i) {
+    if (elements[i] != "H") continue;
+    double best = std::numeric_limits<double>::infinity();
+    size_t nearest = n;
+    for (size_t j : heavy) {
+      const double d = (xyz[j] - xyz[i]).norm();
+      if (d < best) best = d, nearest = j;
+    }
+    if (nearest < n && best < kBondedHydrogen) parent[i] = static_cast<int32_t>(nearest);
+  }
+  return parent;
+}
+
 ElementChemistry element_chemistry(const std::vector<std::string>& elements,
                                    const std::vector<Eigen::Vector3d>& xyz) {
   if (elements.size() != xyz.size())
@@ -72,12 +95,10 @@ ElementChemistry element_chemistry(const std::vector<std::string>& elements,
       {"C", 0.1441}, {"H", 0.1230}, {"N", -1.0190}, {"O", -0.2893}, {"S", 0.6482},
       {"P", 0.8612}, {"F", 0.4202}, {"Cl", 0.6895}, {"Br", 0.8456}, {"I", 0.8857}};
   const size_t n = elements.size();
+  const std::vector<int32_t> parent = bonded_heavy_atoms(elements, xyz);
   ElementChemistry out;
   out.atom_class.assign(n, 0);
   out.logp.assign(n, 0.0);
-  std::vector<size_t> heavy;
-  for (size_t i = 0; i < n; ++i)
-    if (elements[i] != "H") heavy.push_back(i);
   for (size_t i = 0; i < n; ++i) {
     const std::string& e = elements[i];
     const auto c = kCrippen.find(e);
@@ -86,15 +107,9 @@ ElementChemistry element_chemistry(const std::vector<std::string>& elements,
     if (e == "N" || e == "O") out.atom_class[i] = point_donor | point_acceptor;
     if (e != "H") continue;
     out.atom_class[i] = point_apolar;
-    double best = std::numeric_limits<double>::infinity();
-    size_t parent = n;
-    for (size_t j : heavy) {
-      const double d = (xyz[j] - xyz[i]).norm();
-      if (d < best) best = d, parent = j;
-    }
-    if (parent < n && best < kBondedHydrogen &&
-        (elements[parent] == "N" || elements[parent] == "O" || elements[parent] == "S"))
-      out.atom_class[i] = point_polar_h;
+    if (parent[i] < 0) continue;
+    const std::string& p = elements[static_cast<size_t>(parent[i])];
+    if (p == "N" || p == "O" || p == "S") out.atom_class[i] = point_polar_h;
   }
   return out;
 }

@@ -31,6 +31,13 @@ int atomic_number(const std::string& element);
 // An H this close (Å) to a heavy atom is bonded to it, for molecules without bonds.
 constexpr double kBondedHydrogen = 1.3;
 
+// Per atom, the heavy atom an H is bonded to by that rule (its nearest heavy atom, when
+// within kBondedHydrogen; the first of equally near ones), -1 for a heavy atom and for
+// an H bonded to none (H2, a stray H). The one bonded-H rule: element_chemistry's polar
+// H and prepare()'s heavy-atom surface both ask it.
+std::vector<int32_t> bonded_heavy_atoms(const std::vector<std::string>& elements,
+                                        const std::vector<Eigen::Vector3d>& xyz);
+
 // What elements and distances alone say (no bonds, no toolkit). Per atom:
 //   class: C and halogens apolar; N and O donor | acceptor (no bonds tell which, so they
 //     match any polar point and no apolar one); H polar H when its nearest heavy atom is
