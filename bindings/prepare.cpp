@@ -106,7 +106,7 @@ struct Reader {
     s.assign(c.begin(), c.end());
   }
 };
-constexpr uint32_t kStateVersion = 2;  // 2: cpu_seconds
+constexpr uint32_t kStateVersion = 3;  // 2: cpu_seconds; 3: surface_atoms
 
 template <typename F>
 void visit(PreparedSurface& s, F& f) {
@@ -114,7 +114,7 @@ void visit(PreparedSurface& s, F& f) {
   f(d.points), f(d.normals), f(d.point_class), f(d.potential), f(d.lipophilicity);
   f(d.shape_index), f(d.atom_xyz), f(d.atom_type), f(d.ses_atoms), f(d.ses_radii);
   f(d.probe_radius), f(d.point_area), f(d.fingerprint);
-  f(s.nearest_atom), f(s.triangle), f(s.heavy_atoms), f(s.atom_class);
+  f(s.nearest_atom), f(s.triangle), f(s.heavy_atoms), f(s.surface_atoms), f(s.atom_class);
   f(s.mesh.vertices), f(s.mesh.normals), f(s.mesh.faces), f(s.mesh_nearest_atom), f(s.min_angles);
   f(s.area), f(s.volume), f(s.cavity_volume), f(s.grid_spacing), f(s.max_abs_distance);
   f(s.components), f(s.cavities), f(s.closed_manifold);
@@ -153,6 +153,8 @@ void add_prepare(nb::module_& m) {
       .def_prop_ro("nearest_atom", [self_of](nb::handle self) { return view(self_of(self).nearest_atom, self); })
       .def_prop_ro("triangle", [self_of](nb::handle self) { return view(self_of(self).triangle, self); })
       .def_prop_ro("heavy_atoms", [self_of](nb::handle self) { return view(self_of(self).heavy_atoms, self); })
+      .def_prop_ro("surface_atoms", [self_of](nb::handle self) { return view(self_of(self).surface_atoms, self); },
+                   "Per descriptor.ses_atoms, its index in the atoms.")
       .def_prop_ro("atom_class", [self_of](nb::handle self) { return view(self_of(self).atom_class, self); })
       .def_prop_ro("vertices", [self_of](nb::handle self) { return view3(self_of(self).mesh.vertices, self); })
       .def_prop_ro("vertex_normals", [self_of](nb::handle self) { return view3(self_of(self).mesh.normals, self); })

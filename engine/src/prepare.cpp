@@ -57,6 +57,44 @@ void check_atoms(const MoleculeAtoms& a) {
   }
 }
 
+// The atoms the SES is built from, as indices into the input, and at each the charge
+// and logP contribution the potentials are computed from.
+struct SurfaceAtoms {
+  std::vector<int32_t> index;
+  std::vector<Eigen::Vector3d> xyz;
+  std::vector<double> radii, charges, logp;
+};
+
+// Every atom, or (hydrogens = false) every atom but the H bonded to a heavy atom, whose
+// charge and logP go to that atom, so the molecule's net charge and logP stay what they
+// were. An H bonded to no heavy atom is kept in the surface: dropping it would lose its
+// charge, and a molecule of H alone (H2) keeps all its atoms, so it still has a surface.
+SurfaceAtoms surface_atoms(const MoleculeAtoms& a, const std::vector<std::string>& elements,
+                           const std::vector<double>& charges, const std::vector<double>& logp,
+                           bool hydrogens) {
+  const size_t n = a.xyz.size();
+  const std::vector<int32_t> parent =
+      hydrogens ? std::vector<int32_t>(n, -1) : bonded_heavy_atoms(elements, a.xyz);
+  std::vector<size_t> slot(n);
+  SurfaceAtoms s;
+  for (size_t i = 0; i < n; ++i) {
+    if (parent[i] >= 0) continue;
+    slot[i] = s.index.size();
+    s.index.push_back(static_cast<int32_t>(i));
+    s.xyz.push_back(a.xyz[i]);
+    s.radii.push_back(a.radii[i]);
+    s.charges.push_back(charges[i]);
+    s.logp.push_back(logp[i]);
+  }
+  for (size_t i = 0; i < n; ++i) {  // in input order, so the sums are reproducible
+    if (parent[i] < 0) continue;
+    const size_t k = slot[static_cast<size_t>(parent[i])];
+    s.charges[k] += charges[i];
+    s.logp[k] += logp[i];
+  }
+  return s;
+}
+
 }  // namespace
 
 const std::vector<PrepareOptionField>& prepare_option_fields() {
@@ -70,6 +108,9 @@ const std::vector<PrepareOptionField>& prepare_option_fields() {
        "isotropic remeshing passes of the mesh"},
       {"unbias", nullptr, nullptr, &O::unbias, nullptr, true,
        "remove the chord bias of the mesh vertices"},
+      {"surface_hydrogens", nullptr, nullptr, &O::surface_hydrogens, nullptr, true,
+       "build the surface from every atom; off: heavy atoms only (H charge and logP to "
+       "their heavy atom)"},
       {"spacing", &O::spacing, nullptr, nullptr, nullptr, true,
        "approximate distance between surface points, Å"},
       {"point_density", &O::point_density, nullptr, nullptr, nullptr, true,
@@ -157,10 +198,24 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
   const size_t n_atoms = atoms.xyz.size();
   PreparedSurface out;
   SurfaceDescriptor& d = out.descriptor;
+  std::vector<std::string> elements = atoms.elements;
+  if (elements.empty()) elements.assign(n_atoms, "X");
+  const std::vector<double> charges =
+      atoms.charges.empty() ? std::vector<double>(n_atoms, 0.0) : atoms.charges;
+  const std::vector<double> logp =
+      atoms.logp.empty() ? std::vector<double>(n_atoms, 0.0) : atoms.logp;
+  // The stages below see the surface atoms only; their atom indices are mapped back to
+  // the input's as they come out (to_input), so a caller never sees the subset's.
+  const SurfaceAtoms s = surface_atoms(atoms, elements, charges, logp, options.surface_hydrogens);
+  const size_t n_surface = s.index.size();
+  auto to_input = [&s](std::vector<int32_t>* indices) {
+    for (int32_t& a : *indices)
+      if (a >= 0 && static_cast<size_t>(a) < s.index.size()) a = s.index[static_cast<size_t>(a)];
+  };
 
   auto t0 = Clock::now();
   double c0 = thread_cpu_seconds();
-  SurfaceMesh mesh = ses_mesh(atoms.xyz, atoms.radii, surface_options(options));
+  SurfaceMesh mesh = ses_mesh(s.xyz, s.radii, surface_options(options));
   out.seconds.surface = seconds_since(t0);
   out.cpu_seconds.surface = thread_cpu_seconds() - c0;
 
@@ -170,7 +225,7 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
   // The points lie on the mesh; inside a triangle that spans a crease that is up to
   // ~0.07 Å off the SES, so they go onto the exact surface, normals too, where the
   // nearest surface point is unique (elsewhere they stay on the mesh).
-  const SesDistance ses(atoms.xyz, atoms.radii, options.probe_radius);
+  const SesDistance ses(s.xyz, s.radii, options.probe_radius);
   for (size_t i = 0; i < sp.positions.size(); ++i) {
     Eigen::Vector3d on = sp.positions[i], normal = sp.normals[i];
     if (ses.project(sp.positions[i], &on, &normal)) {
@@ -183,34 +238,32 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
 
   t0 = Clock::now();
   c0 = thread_cpu_seconds();
-  std::vector<std::string> elements = atoms.elements;
-  if (elements.empty()) elements.assign(n_atoms, "X");
   out.atom_class = atoms.atom_class;
   if (out.atom_class.empty()) out.atom_class.assign(n_atoms, 0);
-  const std::vector<double> charges =
-      atoms.charges.empty() ? std::vector<double>(n_atoms, 0.0) : atoms.charges;
-  const std::vector<double> logp =
-      atoms.logp.empty() ? std::vector<double>(n_atoms, 0.0) : atoms.logp;
 
   d.points = sp.positions;
   d.normals = sp.normals;
   out.nearest_atom = sp.nearest_atom;
   out.triangle = sp.triangle;
-  d.point_class.resize(d.points.size());
+  out.nearest_atom.resize(d.points.size(), -1);
   for (size_t i = 0; i < d.points.size(); ++i) {
-    int32_t a = i < out.nearest_atom.size() ? out.nearest_atom[i] : -1;
-    if (a < 0 || static_cast<size_t>(a) >= n_atoms) {  // unknown: the nearest centre
+    int32_t& a = out.nearest_atom[i];
+    if (a < 0 || static_cast<size_t>(a) >= n_surface) {  // unknown: the nearest centre
       double best = std::numeric_limits<double>::infinity();
-      for (size_t j = 0; j < n_atoms; ++j) {
-        const double r = (d.points[i] - atoms.xyz[j]).norm();
+      for (size_t j = 0; j < n_surface; ++j) {
+        const double r = (d.points[i] - s.xyz[j]).norm();
         if (r < best) best = r, a = static_cast<int32_t>(j);
       }
-      if (i < out.nearest_atom.size()) out.nearest_atom[i] = a;
     }
-    d.point_class[i] = out.atom_class[static_cast<size_t>(a)];
   }
-  d.potential = electrostatic_potential(d.points, atoms.xyz, charges);
-  d.lipophilicity = lipophilicity_potential(d.points, atoms.xyz, logp);
+  to_input(&out.nearest_atom);
+  // A point where a polar H was takes its class from the donor the H was folded into,
+  // whose flags already say donor.
+  d.point_class.resize(d.points.size());
+  for (size_t i = 0; i < d.points.size(); ++i)
+    d.point_class[i] = out.atom_class[static_cast<size_t>(out.nearest_atom[i])];
+  d.potential = electrostatic_potential(d.points, s.xyz, s.charges);
+  d.lipophilicity = lipophilicity_potential(d.points, s.xyz, s.logp);
   std::vector<Eigen::Vector3d> vx(mesh.mesh.n_vertices()), vn(mesh.mesh.n_vertices());
   for (const auto v : mesh.mesh.vertices()) {
     vx[static_cast<size_t>(v.idx())] = to_eigen(mesh.mesh.point(v));
@@ -219,8 +272,9 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
   d.shape_index = shape_index(d.points, d.normals, vx, vn, options.curvature_radius);
   heavy_atom_types(elements, out.atom_class, options.atom_typing, &out.heavy_atoms, &d.atom_type);
   for (int32_t i : out.heavy_atoms) d.atom_xyz.push_back(atoms.xyz[static_cast<size_t>(i)]);
-  d.ses_atoms = atoms.xyz;
-  d.ses_radii = atoms.radii;
+  d.ses_atoms = s.xyz;
+  d.ses_radii = s.radii;
+  out.surface_atoms = s.index;
   d.probe_radius = options.probe_radius;
   d.point_area = sp.cell_area;
   d.fingerprint = fingerprint(options);
@@ -243,6 +297,7 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
   if (options.keep_surface) {
     out.mesh = to_arrays(mesh.mesh);
     out.mesh_nearest_atom = std::move(mesh.nearest_atom);
+    to_input(&out.mesh_nearest_atom);
     out.min_angles = std::move(mesh.min_angles);
   }
   return out;

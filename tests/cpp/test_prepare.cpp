@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace {
@@ -100,6 +101,161 @@ TEST(Prepare, RefusesBadInputWithItsName) {
   surfalign::PrepareOptions o;
   o.atom_typing = "bogus";
   EXPECT_THROW(surfalign::prepare(small_molecule(), o), std::invalid_argument);
+}
+
+// surface_hydrogens = false -------------------------------------------------------------
+
+// The atoms `order` of m, in that order: small_molecule() with H between the heavy
+// atoms (so that an index of the subset is not an index of the input by chance), or a
+// subset of it.
+MoleculeAtoms reordered(const MoleculeAtoms& m, const std::vector<size_t>& order) {
+  MoleculeAtoms r;
+  for (size_t i : order) {
+    r.xyz.push_back(m.xyz[i]);
+    r.radii.push_back(m.radii[i]);
+    r.elements.push_back(m.elements[i]);
+    r.atom_class.push_back(m.atom_class[i]);
+    r.charges.push_back(m.charges[i]);
+    r.logp.push_back(m.logp[i]);
+  }
+  return r;
+}
+
+surfalign::PrepareOptions heavy_only() {
+  surfalign::PrepareOptions o;
+  o.surface_hydrogens = false;
+  return o;
+}
+
+TEST(PrepareHeavyOnly, IsThePreparationOfTheHeavyAtomsGivenWithoutHydrogens) {
+  const MoleculeAtoms with_h = reordered(small_molecule(), {3, 0, 4, 5, 1, 6, 2});
+  const auto parent = surfalign::bonded_heavy_atoms(with_h.elements, with_h.xyz);
+  // The same heavy atoms alone, each with its H's charge and logP added in input order.
+  const std::vector<int32_t> heavy = {1, 4, 6};
+  MoleculeAtoms alone = reordered(with_h, {1, 4, 6});
+  for (int32_t i : heavy) ASSERT_NE(with_h.elements[static_cast<size_t>(i)], "H");
+  for (size_t i = 0; i < with_h.xyz.size(); ++i) {
+    if (parent[i] < 0) continue;
+    const size_t k = static_cast<size_t>(
+        std::find(heavy.begin(), heavy.end(), parent[i]) - heavy.begin());
+    alone.charges[k] += with_h.charges[i];
+    alone.logp[k] += with_h.logp[i];
+  }
+  const auto a = surfalign::prepare(with_h, heavy_only());
+  const auto b = surfalign::prepare(alone);
+  const auto &x = a.descriptor, &y = b.descriptor;
+  ASSERT_GT(x.points.size(), 10u);
+  EXPECT_EQ(x.points, y.points);  // bit for bit
+  EXPECT_EQ(x.normals, y.normals);
+  EXPECT_EQ(x.point_area, y.point_area);
+  EXPECT_EQ(x.shape_index, y.shape_index);
+  EXPECT_EQ(x.point_class, y.point_class);
+  EXPECT_EQ(x.potential, y.potential);
+  EXPECT_EQ(x.lipophilicity, y.lipophilicity);
+  EXPECT_EQ(x.ses_atoms, y.ses_atoms);
+  EXPECT_EQ(x.ses_radii, y.ses_radii);
+  EXPECT_EQ(x.atom_xyz, y.atom_xyz);
+  EXPECT_EQ(x.atom_type, y.atom_type);
+  EXPECT_EQ(a.mesh.vertices, b.mesh.vertices);
+  EXPECT_EQ(a.mesh.faces, b.mesh.faces);
+  EXPECT_EQ(a.area, b.area);
+  // the indices are the input's: the subset's index k is input atom heavy[k]
+  ASSERT_EQ(a.nearest_atom.size(), b.nearest_atom.size());
+  for (size_t i = 0; i < a.nearest_atom.size(); ++i)
+    EXPECT_EQ(a.nearest_atom[i], heavy[static_cast<size_t>(b.nearest_atom[i])]);
+  ASSERT_EQ(a.mesh_nearest_atom.size(), b.mesh_nearest_atom.size());
+  for (size_t v = 0; v < a.mesh_nearest_atom.size(); ++v)
+    EXPECT_EQ(a.mesh_nearest_atom[v], heavy[static_cast<size_t>(b.mesh_nearest_atom[v])]);
+  EXPECT_EQ(a.surface_atoms, heavy);
+  EXPECT_EQ(a.heavy_atoms, heavy);
+  EXPECT_EQ(a.atom_class, with_h.atom_class);  // per input atom, H included
+}
+
+TEST(PrepareHeavyOnly, NearestAtomsAreInputAtomsAndAllHeavy) {
+  const MoleculeAtoms m = reordered(small_molecule(), {3, 0, 4, 5, 1, 6, 2});
+  const auto all = surfalign::prepare(m);
+  const auto heavy = surfalign::prepare(m, heavy_only());
+  auto is_h = [&m](int32_t a) { return m.elements.at(static_cast<size_t>(a)) == "H"; };
+  EXPECT_TRUE(std::any_of(all.nearest_atom.begin(), all.nearest_atom.end(), is_h));
+  EXPECT_EQ(all.surface_atoms.size(), m.xyz.size());
+  EXPECT_EQ(all.descriptor.ses_atoms, m.xyz);
+  for (const auto* v : {&heavy.nearest_atom, &heavy.mesh_nearest_atom}) {
+    ASSERT_FALSE(v->empty());
+    for (int32_t a : *v) {
+      ASSERT_GE(a, 0);
+      ASSERT_LT(static_cast<size_t>(a), m.xyz.size());
+      EXPECT_FALSE(is_h(a));
+    }
+  }
+  EXPECT_EQ(heavy.descriptor.ses_atoms.size(), 3u);
+  EXPECT_EQ(heavy.heavy_atoms, all.heavy_atoms);  // the starts and the volume term's atoms
+  EXPECT_EQ(heavy.descriptor.atom_xyz, all.descriptor.atom_xyz);
+  EXPECT_EQ(heavy.descriptor.atom_type, all.descriptor.atom_type);
+  EXPECT_LT(heavy.area, all.area);
+}
+
+TEST(PrepareHeavyOnly, FingerprintDiffersSoAligningAcrossIsAnError) {
+  const auto all = surfalign::prepare(small_molecule());
+  const auto heavy = surfalign::prepare(small_molecule(2.0), heavy_only());
+  EXPECT_NE(all.descriptor.fingerprint, heavy.descriptor.fingerprint);
+  EXPECT_NE(heavy.descriptor.fingerprint.find("surface_hydrogens=false"), std::string::npos);
+  surfalign::Aligner aligner(all.descriptor);
+  EXPECT_THROW(aligner.align(heavy.descriptor), std::invalid_argument);
+}
+
+// H2 has no heavy atom to fold into: its atoms stay, so it prepares as with hydrogens.
+TEST(PrepareHeavyOnly, HydrogenBondedToNoHeavyAtomStays) {
+  MoleculeAtoms h2;
+  h2.xyz = {{0, 0, 0}, {0.74, 0, 0}};
+  h2.radii = {1.1, 1.1};
+  h2.elements = {"H", "H"};
+  h2.charges = {0.1, -0.1};
+  const auto a = surfalign::prepare(h2), b = surfalign::prepare(h2, heavy_only());
+  EXPECT_EQ(a.descriptor.points, b.descriptor.points);
+  EXPECT_EQ(a.descriptor.potential, b.descriptor.potential);
+  EXPECT_EQ(b.surface_atoms, (std::vector<int32_t>{0, 1}));
+  // a stray H 3 Å from the C keeps its place (and charge); the bonded one is folded
+  MoleculeAtoms stray;
+  stray.xyz = {{0, 0, 0}, {1.09, 0, 0}, {-3.0, 0, 0}};
+  stray.radii = {1.7, 1.1, 1.1};
+  stray.elements = {"C", "H", "H"};
+  stray.charges = {-0.2, 0.1, 0.1};
+  EXPECT_EQ(surfalign::prepare(stray, heavy_only()).surface_atoms, (std::vector<int32_t>{0, 2}));
+}
+
+// The point of a heavy-atom methanol surface that lies where the O-H pointed belongs to
+// the O, a donor (with hydrogens it is the H's, a polar H).
+TEST(PrepareHeavyOnly, DonorClassWhereThePolarHydrogenWas) {
+  MoleculeAtoms m;
+  m.xyz = {{0, 0, 0}, {1.43, 0, 0}, {1.75, 0.91, 0}, {-0.36, 1.03, 0}, {-0.36, -0.51, 0.89},
+           {-0.36, -0.51, -0.89}};
+  m.radii = {1.7, 1.52, 1.1, 1.1, 1.1, 1.1};
+  m.elements = {"C", "O", "H", "H", "H", "H"};
+  const auto c = surfalign::element_chemistry(m.elements, m.xyz);
+  m.atom_class = c.atom_class;
+  m.logp = c.logp;
+  const Eigen::Vector3d o = m.xyz[1], oh = (m.xyz[2] - m.xyz[1]).normalized();
+  auto along_oh = [&](const surfalign::PreparedSurface& p) {
+    size_t best = 0;
+    for (size_t i = 0; i < p.descriptor.points.size(); ++i)
+      if ((p.descriptor.points[i] - o).normalized().dot(oh) >
+          (p.descriptor.points[best] - o).normalized().dot(oh))
+        best = i;
+    return best;
+  };
+  const auto heavy = surfalign::prepare(m, heavy_only());
+  const size_t i = along_oh(heavy);
+  EXPECT_EQ(heavy.nearest_atom[i], 1);
+  EXPECT_TRUE(heavy.descriptor.point_class[i] & surfalign::point_donor);
+  const auto all = surfalign::prepare(m);
+  EXPECT_EQ(all.descriptor.point_class[along_oh(all)], surfalign::point_polar_h);
+}
+
+TEST(Properties, BondedHeavyAtomsIsTheNearestWithinTheCutoff) {
+  const std::vector<std::string> e = {"H", "O", "C", "H", "H"};
+  const std::vector<Eigen::Vector3d> x = {{0.96, 0, 0}, {0, 0, 0}, {2.5, 0, 0}, {3.59, 0, 0},
+                                          {9, 0, 0}};
+  EXPECT_EQ(surfalign::bonded_heavy_atoms(e, x), (std::vector<int32_t>{1, -1, -1, 2, -1}));
 }
 
 TEST(Properties, PqrNamesNaAndFeAreSodiumAndIronNotNitrogenAndFluorine) {

@@ -49,6 +49,14 @@ struct PrepareOptions {
   double vertex_density = 10.0;       // SES mesh vertices per Å² (the surface stage: 20)
   int remesh_iterations = SurfaceOptions{}.remesh_iterations;
   bool unbias = SurfaceOptions{}.unbias;
+  // false: the SES (mesh, points, the aligner's exact surface) is built from the heavy
+  // atoms only, as ROCS and rdShapeAlign build their shapes: hydrogen positions are not
+  // observed in crystal structures, a conformer generator places the rotatable ones (OH,
+  // NH3+, CH3) by rule, and a heavy-atom surface is cheaper. Each H bonded to a heavy
+  // atom (bonded_heavy_atoms, properties.hpp) gives that atom its partial charge and
+  // logP contribution; an H bonded to none (H2, a stray H) stays in the surface, so no
+  // charge is lost. Every per-atom index of the result still refers to the input atoms.
+  bool surface_hydrogens = true;
   // points (PointOptions)
   double spacing = PointOptions{}.spacing;
   double point_density = PointOptions{}.point_density;
@@ -97,12 +105,15 @@ struct PrepareTimings {  // seconds per stage
 struct PreparedSurface {
   // What the Aligner compares: points (on the exact SES where the projection is unique,
   // else on the mesh), normals, classes, potential, lipophilicity, shape index, the
-  // heavy atoms and their types, the SES atoms and radii, probe, point areas and the
-  // fingerprint.
+  // heavy atoms and their types, the SES atoms and radii (all atoms, or with
+  // surface_hydrogens = false the heavy ones and unbonded H), probe, point areas and the
+  // fingerprint. Every atom index below (nearest atoms, heavy and surface atoms) is an
+  // index into the input atoms.
   SurfaceDescriptor descriptor;
   std::vector<int32_t> nearest_atom;  // per point: atom whose vdW sphere is nearest
   std::vector<int32_t> triangle;      // per point: mesh face it was placed on
   std::vector<int32_t> heavy_atoms;   // per descriptor.atom_xyz: its index in the atoms
+  std::vector<int32_t> surface_atoms; // per descriptor.ses_atoms: its index in the atoms
   std::vector<int32_t> atom_class;    // per atom, the classes used (after defaults)
   // The mesh (empty with keep_surface = false) and its figures.
   MeshArrays mesh;
