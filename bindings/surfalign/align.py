@@ -131,8 +131,8 @@ class PreparedMolecule:
                 grid_spacing=p.grid_spacing, max_abs_distance=p.max_abs_distance,
                 probe_radius=self.parameters["probe_radius"],
                 vertex_density=self.parameters["vertex_density"],
-                seconds=self.seconds["surface"], atom_xyz=self.molecule.xyz,
-                atom_radii=self.molecule.radii)
+                seconds=self.seconds["surface"], atom_xyz=p.descriptor.ses_atoms,
+                atom_radii=p.descriptor.ses_radii)   # the atoms it was built from
         return self._surface
 
     @property
@@ -242,9 +242,10 @@ def prepare(mol, *, conf_id: int = -1, **options) -> PreparedMolecule:
     RDKit perceives the atoms (classes, charges, logP contributions); the engine's
     prepare does the rest. conf_id: which conformer of an RDKit Mol (-1: the default
     one, as in RDKit). options: the engine's, by name, defaults in prepare_defaults():
-    probe_radius (Å), vertex_density (mesh vertices per Å²), spacing (Å between points,
-    the paper's d), point_density, curvature_radius, atom_typing (one of ATOM_TYPINGS),
-    keep_surface, threads, and the points stage's. Raises ValueError/RuntimeError (from
+    probe_radius (Å), vertex_density (mesh vertices per Å²), surface_hydrogens (False:
+    the surface of the heavy atoms only), spacing (Å between points, the paper's d),
+    point_density, curvature_radius, atom_typing (one of ATOM_TYPINGS), keep_surface,
+    threads, and the points stage's. Raises ValueError/RuntimeError (from
     the engine) or InputError. A PreparedMolecule is returned as it is, if the options
     given are those it was prepared with (else ValueError: it is not prepared again)."""
     if isinstance(mol, PreparedMolecule):

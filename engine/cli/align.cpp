@@ -18,7 +18,8 @@ namespace {
 
 const char* const kAlignHelp =
     "usage: surfalign-engine align REFERENCE PROBE... [--json OUT] [--top K] [--spacing D]\n"
-    "                              [--probe R] [--density D] [--threads N]\n"
+    "                              [--probe R] [--density D] [--no-surface-hydrogens]\n"
+    "                              [--threads N]\n"
     "                              [--out-dir DIR] [--descriptors OUT] [--overwrite]\n"
     "                              [engine options]\n"
     "\n"
@@ -49,6 +50,10 @@ const char* const kAlignHelp =
     "  --spacing D    distance between surface points in Angstrom (default 2.0)\n"
     "  --probe R      solvent probe radius in Angstrom (default 1.4)\n"
     "  --density D    surface mesh vertices per square Angstrom (default 10)\n"
+    "  --[no-]surface-hydrogens  build the surface from every atom (default on); off:\n"
+    "                 from the heavy atoms only, each H's charge and logP given to the\n"
+    "                 heavy atom it is bonded to (nearest within 1.3 Angstrom); an H\n"
+    "                 bonded to none stays (no effect on XYZR input: no elements)\n"
     "  --threads N    probes prepared and aligned at once (default 0: one per core);\n"
     "                 the output is the same for any N\n"
     "  --out-dir DIR  write each pose's probe atoms placed in the reference frame as\n"
@@ -210,7 +215,8 @@ std::string write_placed_pqr(const std::string& path, const Molecule& m,
 int cmd_align(const std::vector<std::string>& argv) {
   std::set<std::string> with_value = {"--json", "--top", "--spacing", "--probe", "--density",
                                       "--threads", "--descriptors", "--out-dir"};
-  std::set<std::string> flags = {"--help", "--overwrite"};
+  std::set<std::string> flags = {"--help", "--overwrite", "--surface-hydrogens",
+                                 "--no-surface-hydrogens"};
   for (const auto& f : surfalign::align_option_fields()) {
     if (own_option(f)) continue;
     const std::string flag = option_flag(f.name);
@@ -394,6 +400,7 @@ int cmd_align(const std::vector<std::string>& argv) {
                                .set("spacing", prep.spacing)
                                .set("probe_radius", prep.probe_radius)
                                .set("vertex_density", prep.vertex_density)
+                               .set("surface_hydrogens", prep.surface_hydrogens)
                                .set("top", options.top_k)
                                .set("options", options_json(options)))
         .set("surfalign_version", SURFALIGN_VERSION);

@@ -167,6 +167,9 @@ surfalign::PrepareOptions prepare_options(const Args& args) {
   o.spacing = args.number("--spacing", o.spacing);
   o.point_density = args.number("--point-density", o.point_density);
   o.relaxation_iterations = args.integer("--max-iterations", o.relaxation_iterations);
+  if (args.flag("--surface-hydrogens") && args.flag("--no-surface-hydrogens"))
+    throw UsageError("give --surface-hydrogens or --no-surface-hydrogens, not both");
+  if (args.flag("--no-surface-hydrogens")) o.surface_hydrogens = false;
   o.threads = threads_option(args);
   check_options(o);
   return o;

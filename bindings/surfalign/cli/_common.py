@@ -104,12 +104,26 @@ def add_spacing_option(parser: argparse.ArgumentParser, library_note: bool = Fal
                         help=f"distance between surface points in Å (default {spacing:g}{note})")
 
 
+def add_surface_hydrogens_option(parser: argparse.ArgumentParser,
+                                 library_note: bool = False) -> None:
+    """--[no-]surface-hydrogens with the engine's default and help line (the option
+    table of surfalign/prepare.hpp); with library_note the parsed default is None, as
+    add_surface_options says why."""
+    from .. import _engine
+    default = _engine.prepare_defaults()["surface_hydrogens"]
+    helptext = _engine.prepare_option_help()["surface_hydrogens"]
+    note = ", or a .surf library's own" if library_note else ""
+    parser.add_argument("--surface-hydrogens", action=argparse.BooleanOptionalAction,
+                        default=None if library_note else default,
+                        help=f"{helptext} (default {'on' if default else 'off'}{note})")
+
+
 def preparation_options(args) -> dict:
-    """The preparation options of the command line (--spacing, --probe, --density)
-    that were given (with library_note, one not given is None and left out: a .surf
-    library's own apply), checked (check_preparation_options)."""
-    prep = {name: getattr(args, name) for name in ("spacing", "probe_radius", "vertex_density")
-            if getattr(args, name) is not None}
+    """The preparation options of the command line (--spacing, --probe, --density,
+    --[no-]surface-hydrogens) that were given (with library_note, one not given is None
+    and left out: a .surf library's own apply), checked (check_preparation_options)."""
+    names = ("spacing", "probe_radius", "vertex_density", "surface_hydrogens")
+    prep = {name: getattr(args, name) for name in names if getattr(args, name) is not None}
     check_preparation_options(**prep)
     return prep
 

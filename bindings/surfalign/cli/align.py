@@ -11,7 +11,8 @@ from ..chem import RecordError, rdkit_messages, read_molecules
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
-                      add_reading_options, add_spacing_option, add_surface_options,
+                      add_reading_options, add_spacing_option, add_surface_hydrogens_option,
+                      add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
                       in_order, need_file_names, no_readable_input, one_line,
                       planned_files, positive_int, preparation_options, read_inputs,
@@ -123,6 +124,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help=f"distinct poses kept per probe (default {DEFAULT_TOP})")
     add_spacing_option(p)
     add_surface_options(p)
+    add_surface_hydrogens_option(p)
     add_threads_option(p)
     add_reading_options(p)
     add_matching_options(p)

@@ -12,7 +12,8 @@ from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
 from ..views import _sd_text, without_surfalign_properties
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
-                      add_input_options, add_spacing_option, add_surface_options,
+                      add_input_options, add_spacing_option, add_surface_hydrogens_option,
+                      add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
                       errors_above, need_file_names, no_readable_input, one_line,
                       preparation_options, reading_options, read_inputs)
@@ -89,6 +90,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                         f"molecules, the pivot counted (default {defaults['min_support']:g})")
     add_spacing_option(p)
     add_surface_options(p)
+    add_surface_hydrogens_option(p)
     add_threads_option(p)
     p.set_defaults(run=run)
 

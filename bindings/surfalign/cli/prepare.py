@@ -8,7 +8,8 @@ import os
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
                        library_fingerprint, prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
-                      add_spacing_option, add_surface_options, add_threads_option, check_outputs,
+                      add_spacing_option, add_surface_hydrogens_option,
+                      add_surface_options, add_threads_option, check_outputs,
                       counted, errors_above,
                       need_ending, noted_reader, positive_int, preparation_options,
                       whole_number)
@@ -60,6 +61,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help=f"molecules prepared and written at a time (default {DEFAULT_CHUNK})")
     add_spacing_option(p)
     add_surface_options(p)
+    add_surface_hydrogens_option(p)
     add_threads_option(p)
     add_reading_options(p)
     p.set_defaults(run=run)

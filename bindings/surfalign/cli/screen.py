@@ -14,7 +14,8 @@ from ..files import AtomicFile
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
-                      add_reading_options, add_spacing_option, add_surface_options, check_outputs,
+                      add_reading_options, add_spacing_option, add_surface_hydrogens_option,
+                      add_surface_options, check_outputs,
                       counted, errors_above,
                       need_file_names, noted_reader, one_line, positive_int,
                       preparation_options, whole_number)
@@ -103,6 +104,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                         f"{DEFAULT_CHUNK})")
     add_spacing_option(p, library_note=True)
     add_surface_options(p, library_note=True)
+    add_surface_hydrogens_option(p, library_note=True)
     add_reading_options(p)
     add_matching_options(p)
     p.set_defaults(run=run)

@@ -1,0 +1,230 @@
+"""surface_hydrogens=False (surfalign/prepare.hpp): the surface of the heavy atoms only,
+each H's charge and logP folded into its heavy atom, every atom index still the
+input's; through the Python API, `surfalign align/prepare/screen` and surfalign-engine."""
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+from rdkit import Chem
+from rdkit.Chem import AllChem
+
+import surfalign
+from surfalign import _engine
+from surfalign.properties import DONOR, POLAR_H, atom_properties
+from conftest import assert_one_line, run_engine, run_surfalign
+
+HEAVY = {"surface_hydrogens": False}
+
+
+def embedded(smiles, name=None, seed=7):
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    params = AllChem.ETKDGv3()
+    params.randomSeed = seed
+    assert AllChem.EmbedMolecule(mol, params) == 0
+    mol.SetProp("_Name", name or smiles)
+    return mol
+
+
+def write_sdf(path, mols):
+    writer = Chem.SDWriter(str(path))
+    for mol in mols:
+        writer.write(mol)
+    writer.close()
+    return path
+
+
+def is_h(prepared, indices):
+    elements = np.array(prepared.molecule.elements)
+    return elements[np.asarray(indices)] == "H"
+
+
+def test_surface_hydrogens_is_an_engine_option_default_on():
+    assert surfalign.prepare_defaults()["surface_hydrogens"] is True
+    assert "heavy atoms only" in _engine.prepare_option_help()["surface_hydrogens"]
+    assert "surface_hydrogens=true" in _engine.fingerprint()
+    assert "surface_hydrogens=false" in _engine.fingerprint(surface_hydrogens=False)
+
+
+def test_heavy_only_indices_are_the_input_atoms_and_the_rest_unchanged():
+    mol = embedded("OCc1ccccc1N")          # H on O, N, C, interleaved with the heavy atoms
+    mol = Chem.RenumberAtoms(mol, list(reversed(range(mol.GetNumAtoms()))))  # H first
+    everything = surfalign.prepare(mol)
+    heavy = surfalign.prepare(mol, **HEAVY)
+    assert is_h(everything, everything.nearest_atom).any()
+    for indices in (heavy.nearest_atom, heavy.prepared.mesh_nearest_atom):
+        assert len(indices) and not is_h(heavy, indices).any()
+        assert indices.min() >= 0 and indices.max() < heavy.molecule.n_atoms
+    np.testing.assert_array_equal(heavy.prepared.surface_atoms, heavy.heavy_atoms)
+    np.testing.assert_array_equal(everything.prepared.surface_atoms,
+                                  np.arange(everything.molecule.n_atoms))
+    # what is indexed by atom, or is of the heavy atoms, is what it was
+    np.testing.assert_array_equal(heavy.heavy_atoms, everything.heavy_atoms)
+    np.testing.assert_array_equal(heavy.atom_type, everything.atom_type)
+    np.testing.assert_array_equal(heavy.descriptor().atom_xyz, everything.descriptor().atom_xyz)
+    np.testing.assert_array_equal(heavy.prepared.atom_class, everything.prepared.atom_class)
+    assert heavy.molecule.n_atoms == everything.molecule.n_atoms
+    # the mesh's atoms, for points put onto the exact SES, are the ones it was built from
+    np.testing.assert_array_equal(heavy.surface.atom_xyz,
+                                  heavy.molecule.xyz[heavy.heavy_atoms])
+    assert heavy.area < everything.area
+    assert heavy.parameters["surface_hydrogens"] is False
+    again = pickle.loads(pickle.dumps(heavy))
+    np.testing.assert_array_equal(again.prepared.surface_atoms, heavy.prepared.surface_atoms)
+
+
+def test_heavy_only_is_the_heavy_atoms_prepared_alone_bit_for_bit():
+    """The same heavy atoms given without H, each with its H's charge and logP added
+    (in input order, as the engine adds them), prepare to the same arrays, bit for bit."""
+    mol = embedded("CC(=O)Nc1ccc(O)cc1")
+    molecule = surfalign.Molecule.from_rdkit(mol)
+    atoms = atom_properties(molecule)
+    c = np.ascontiguousarray
+    xyz, radii, elements = c(molecule.xyz, dtype=float), c(molecule.radii, dtype=float), \
+        list(molecule.elements)
+    flags, charges, logp = c(atoms.flags, dtype=np.int32), c(atoms.charges, dtype=float), \
+        c(atoms.logp, dtype=float)
+    heavy = [i for i, e in enumerate(elements) if e != "H"]
+    slot = {a: k for k, a in enumerate(heavy)}
+    q, f = [float(charges[i]) for i in heavy], [float(logp[i]) for i in heavy]
+    for atom in mol.GetAtoms():     # RDKit's bonds: the H within 1.3 Å of its atom
+        if atom.GetSymbol() == "H":
+            (parent,) = [n.GetIdx() for n in atom.GetNeighbors()]
+            q[slot[parent]] += float(charges[atom.GetIdx()])
+            f[slot[parent]] += float(logp[atom.GetIdx()])
+    a = _engine.prepare(xyz, radii, elements, flags, charges, logp, **HEAVY)
+    b = _engine.prepare(c(xyz[heavy]), c(radii[heavy]), [elements[i] for i in heavy],
+                        c(flags[heavy]), np.array(q), np.array(f))
+    for key in ("points", "normals", "point_class", "potential", "lipophilicity",
+                "shape_index", "point_area", "ses_atoms", "ses_radii", "atom_xyz",
+                "atom_type"):
+        x, y = np.asarray(getattr(a.descriptor, key)), np.asarray(getattr(b.descriptor, key))
+        assert x.tobytes() == y.tobytes(), key
+    assert a.faces.tobytes() == b.faces.tobytes()
+    np.testing.assert_array_equal(a.nearest_atom, np.array(heavy)[b.nearest_atom])
+    # and the molecule's net charge is where it was: folded, not dropped
+    assert sum(q) == pytest.approx(float(np.sum(charges)), abs=1e-12)
+
+
+@pytest.mark.parametrize("smiles, donor", [("CO", "O"), ("CN", "N")])
+def test_polar_hydrogen_s_place_is_a_donor_point_of_its_heavy_atom(smiles, donor):
+    mol = embedded(smiles)
+    xyz = mol.GetConformer().GetPositions()
+    d = next(a for a in mol.GetAtoms() if a.GetSymbol() == donor)
+    h = next(n for n in d.GetNeighbors() if n.GetSymbol() == "H")
+    direction = xyz[h.GetIdx()] - xyz[d.GetIdx()]
+    direction /= np.linalg.norm(direction)
+
+    def along(prepared):
+        rays = prepared.points - xyz[d.GetIdx()]
+        return int(np.argmax(rays @ direction / np.linalg.norm(rays, axis=1)))
+    heavy = surfalign.prepare(mol, **HEAVY)
+    i = along(heavy)
+    assert heavy.nearest_atom[i] == d.GetIdx()
+    assert heavy.fields.point_class[i] & DONOR
+    everything = surfalign.prepare(mol)
+    assert everything.fields.point_class[along(everything)] & POLAR_H
+
+
+def test_molecule_of_hydrogens_only_keeps_them():
+    """H2 has no heavy atom to fold into: kept, it prepares as with hydrogens."""
+    mol = Chem.AddHs(Chem.MolFromSmiles("[H][H]"), explicitOnly=True)
+    conf = Chem.Conformer(2)
+    conf.SetAtomPosition(1, (0.74, 0.0, 0.0))
+    mol.AddConformer(conf)
+    a, b = surfalign.prepare(mol), surfalign.prepare(mol, **HEAVY)
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(b.prepared.surface_atoms, [0, 1])
+
+
+def test_aligning_across_the_option_is_refused():
+    mol = embedded("CCO")
+    with pytest.raises(ValueError, match="prepared with different options"):
+        surfalign.align(surfalign.prepare(mol), surfalign.prepare(mol, **HEAVY))
+    assert surfalign.align(surfalign.prepare(mol, **HEAVY), surfalign.prepare(mol, **HEAVY))
+
+
+# ---- the command lines ----------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def sdfs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("heavy")
+    return {"query": write_sdf(d / "query.sdf", [embedded("Cc1ccccc1O", "cresol")]),
+            "library": write_sdf(d / "library.sdf", [
+                embedded("Oc1ccccc1", "phenol"), embedded("CCO", "ethanol"),
+                embedded("Nc1ccccc1C", "toluidine")])}
+
+
+def test_cli_align_no_surface_hydrogens(sdfs, tmp_path):
+    docs = {}
+    for flag in ("--surface-hydrogens", "--no-surface-hydrogens"):
+        out = tmp_path / f"{flag}.json"
+        proc = run_surfalign("align", sdfs["query"], sdfs["library"], flag, "--json", out,
+                             "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        docs[flag] = json.loads(out.read_text())
+    on, off = docs["--surface-hydrogens"], docs["--no-surface-hydrogens"]
+    assert on["parameters"]["surface_hydrogens"] is True
+    assert off["parameters"]["surface_hydrogens"] is False
+    assert off["reference"]["n_points"] < on["reference"]["n_points"]
+    assert [r["name"] for r in off["results"]] == ["phenol", "ethanol", "toluidine"]
+
+
+def test_cli_prepare_and_screen_keep_the_library_s_choice(sdfs, tmp_path):
+    surf = tmp_path / "heavy.surf"
+    proc = run_surfalign("prepare", sdfs["library"], "-o", surf, "--no-surface-hydrogens",
+                         "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    with surfalign.Library(str(surf)) as lib:
+        assert "surface_hydrogens=false" in lib.fingerprint
+        assert not lib.options["surface_hydrogens"]
+    # screened with its own choice (not given), and with it given
+    for given in ((), ("--no-surface-hydrogens",)):
+        scores = tmp_path / f"scores{len(given)}.csv"
+        proc = run_surfalign("screen", sdfs["query"], surf, "--scores", scores, *given,
+                             "--threads", "1", "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        assert len(scores.read_text().splitlines()) == 4
+    # the other choice is refused, in one line, before any work
+    proc = run_surfalign("screen", sdfs["query"], surf, "--scores", tmp_path / "x.csv",
+                         "--surface-hydrogens", "--threads", "1")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "prepared with surface_hydrogens=False")
+    # and a library prepared one way is not continued the other
+    proc = run_surfalign("prepare", sdfs["library"], "-o", surf, "--threads", "1")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "surface_hydrogens")
+
+
+def test_cli_screen_of_a_molecule_file_without_surface_hydrogens(sdfs, tmp_path):
+    scores = tmp_path / "scores.csv"
+    proc = run_surfalign("screen", sdfs["query"], sdfs["library"], "--scores", scores,
+                         "--no-surface-hydrogens", "--threads", "1", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert len(scores.read_text().splitlines()) == 4
+
+
+def test_engine_no_surface_hydrogens_prepares_as_python_does(engine, tmp_path):
+    from test_prepare import DESCRIPTOR_ARRAYS, write_pqr
+    paths = [write_pqr(tmp_path / f"m{i}.pqr", embedded(s))
+             for i, s in enumerate(("CC(=O)Nc1ccc(O)cc1", "OCCc1ccccc1"))]
+    out, desc = tmp_path / "a.json", tmp_path / "descriptors.json"
+    proc = run_engine(engine, "align", *paths, "--no-surface-hydrogens", "--json", out,
+                      "--descriptors", desc)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(out.read_text())["parameters"]["surface_hydrogens"] is False
+    native = json.loads(desc.read_text())
+    for path, record in zip(paths, native):
+        python = surfalign.prepare(surfalign.read_molecule(path), **HEAVY).descriptor()
+        assert "surface_hydrogens=false" in record["fingerprint"]
+        assert record["fingerprint"] == python.fingerprint
+        for key in DESCRIPTOR_ARRAYS:
+            a = np.asarray(getattr(python, key), dtype=np.float64)
+            b = np.asarray(record[key], dtype=np.float64).reshape(a.shape)
+            assert np.allclose(a, b, rtol=0, atol=1e-9), key
+    proc = run_engine(engine, "align", *paths, "--surface-hydrogens",
+                      "--no-surface-hydrogens")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "not both")
+    assert "--[no-]surface-hydrogens" in run_engine(engine, "align", "--help").stdout
