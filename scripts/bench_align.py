@@ -87,6 +87,7 @@ from rdkit.Geometry import Point3D
 import surfalign
 from surfalign import align_defaults, prepare
 from surfalign import align as surfalign_align
+from surfalign.align import _split_options     # the API's rule: preparation vs matching
 from surfalign.files import write_json
 
 # scripts/ is on sys.path when a script runs
@@ -504,21 +505,28 @@ def dude_molecules(rng, n_decoys):
 # ------------------------------------------------------------------------- the tools
 
 class SurfalignTool:
+    """options: engine options by name, preparation ones (surface_hydrogens, ...) used
+    to prepare, the rest to match (prepared molecules are checked against them)."""
+
     def __init__(self, options, spacing, cache_dir=None):
         self.options = options
+        self.prepare_options = _split_options(options)[0]
         self.spacing = spacing
         self.cache_dir = Path(cache_dir) if cache_dir else None
         self._refs = {}
 
     def _prepared(self, key, mol):
         if self.cache_dir is None:
-            return prepare(mol, spacing=self.spacing, keep_surface=False)
+            return prepare(mol, spacing=self.spacing, keep_surface=False,
+                           **self.prepare_options)
+        tag = "".join(f"__{k}={v}" for k, v in sorted(self.prepare_options.items()))
         path = self.cache_dir / (key.replace("/", "__").replace("<", "_").replace(">", "_")
-                                 + f"__d{self.spacing:g}.pkl")
+                                 + f"__d{self.spacing:g}{tag}.pkl")
         if path.exists():
             with open(path, "rb") as f:
                 return pickle.load(f)
-        prepared = prepare(mol, spacing=self.spacing, keep_surface=False)
+        prepared = prepare(mol, spacing=self.spacing, keep_surface=False,
+                           **self.prepare_options)
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "wb") as f:
             pickle.dump(prepared, f)
@@ -630,9 +638,10 @@ def throughput(ligands, options, spacing, repeats):
     tools take turns within each repeat, so a change of the machine's load between
     repeats moves them alike; median over the repeats."""
     mols = [m for _, m in ligands]
-    prepared = [prepare(m, spacing=spacing, keep_surface=False) for m in mols]
+    preparation, matching = _split_options(options)
+    prepared = [prepare(m, spacing=spacing, keep_surface=False, **preparation) for m in mols]
     pairs = [(i, j) for i in range(len(mols)) for j in range(len(mols)) if i != j]
-    opts = dict(options)
+    opts = dict(matching)
     opts["top_k"] = 1
     times = {"surfalign": [], "shape": [], "color": []}
     for _ in range(repeats):
@@ -858,7 +867,9 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=20260822, help="poses and pair samples")
     p.add_argument("--spacing", type=float, default=2.0, help="surfalign point spacing, Å")
     p.add_argument("--option", type=parse_option, action="append", default=[],
-                   metavar="NAME=VALUE", help="a surfalign engine option (repeatable)")
+                   metavar="NAME=VALUE",
+                   help="a surfalign engine option, matching or preparation (such as "
+                        "surface_hydrogens=false; repeatable)")
     p.add_argument("--alpha", type=float, help="surfalign alpha (= --option alpha=A)")
     p.add_argument("--d-max", type=float, help="surfalign d_max (= --option d_max=D)")
     p.add_argument("--cache", metavar="DIR",
