@@ -19,9 +19,8 @@ namespace {
 const char* const kAlignHelp =
     "usage: surfalign-engine align REFERENCE PROBE... [--json OUT] [--top K] [--spacing D]\n"
     "                              [--probe R] [--density D] [--no-surface-hydrogens]\n"
-    "                              [--threads N]\n"
-    "                              [--out-dir DIR] [--descriptors OUT] [--overwrite]\n"
-    "                              [engine options]\n"
+    "                              [--threads N] [--out-dir DIR] [--descriptors OUT]\n"
+    "                              [--overwrite] [engine options]\n"
     "\n"
     "Aligns each PROBE (PQR or XYZR) onto REFERENCE by matching uniform points on their\n"
     "solvent-excluded surfaces (Baum & Hege 2006): clique and principal-axes starts,\n"
