@@ -73,12 +73,41 @@ def rel(path: Path, work: Path) -> str:
     return os.path.relpath(path, work)
 
 
+# --prepare-option NAME=VALUE: preparation options every `surfalign prepare` of the run
+# is given (as its flags); the in-process queries take the library's stored options
+PREPARE_FLAGS: list = []
+
+
+def prepare_flags(options: list) -> list:
+    """`surfalign prepare` flags of NAME=VALUE options (surface_hydrogens=false ->
+    --no-surface-hydrogens, spacing=1.5 -> --spacing 1.5); the CLI refuses what it lacks."""
+    flags = []
+    for option in options:
+        name, _, value = option.partition("=")
+        flag = name.strip().replace("_", "-")
+        if value.strip().lower() in ("true", "false"):
+            flags.append(f"--{'' if value.strip().lower() == 'true' else 'no-'}{flag}")
+        else:
+            flags += [f"--{flag}", value.strip()]
+    return flags
+
+
+def query_of(library: Path, **options):
+    """The crystal ligand prepared with the library's stored options, as a screen of it
+    prepares its query."""
+    with Library(str(library)) as lib:
+        stored = lib.options
+    return surfalign.prepare(surfalign.read_molecule(CRYSTAL),
+                             **{**stored, **options, "keep_surface": False})
+
+
 def prepare(work: Path, inputs, out: str, threads: int, extra=()) -> dict:
     """`surfalign prepare` (continuing the file if it exists): wall seconds, errors
     reported and what the library costs (prepare_cost)."""
     t0 = time.perf_counter()
     proc = subprocess.run([*surfalign_cli(), "prepare", *[rel(p, work) for p in inputs],
-                           "-o", out, "--threads", str(threads), "--quiet", *extra],
+                           "-o", out, "--threads", str(threads), "--quiet", *extra,
+                           *PREPARE_FLAGS],
                           cwd=work, capture_output=True, text=True)
     if proc.returncode not in (0, 1):
         raise SystemExit(f"surfalign prepare failed: {proc.stderr}")
@@ -271,8 +300,7 @@ def throughput(library: Path, n: int, repeats: int) -> dict:
     mols = [Chem.MolFromMolBlock(r.molblock, removeHs=False) or
             Chem.MolFromMolBlock(r.molblock, sanitize=False, removeHs=False) for r in rows]
     crystal = Chem.MolFromMol2File(str(CRYSTAL), removeHs=False)
-    query = surfalign.prepare(surfalign.read_molecule(CRYSTAL), keep_surface=False,
-                              threads=1)
+    query = query_of(library, threads=1)
     options = {**surfalign.align_defaults(), "top_k": 1}
     aligner = _engine.Aligner(query.descriptor(), **options)
     times = {"surfalign": [], "shape": [], "color": []}
@@ -316,8 +344,10 @@ def prepare_cpu(library: Path, n: int) -> dict:
         Chem.MolFromMolBlock(r.molblock, sanitize=False, removeHs=False), r.name,
         add_hs=False) for r in rows]
     t0, c0 = time.perf_counter(), time.process_time()
+    with Library(str(library)) as lib:
+        stored = lib.options
     for m in mols:
-        surfalign.prepare(m, keep_surface=False, threads=1)
+        surfalign.prepare(m, **{**stored, "keep_surface": False, "threads": 1})
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0
     say(f"\n== preparation of {n} conformers on one thread: {cpu / n:.3f} CPU s per "
         f"conformer ({wall / n:.3f} s wall)")
@@ -374,7 +404,10 @@ from surfalign import _engine
 from surfalign.library import Library
 with Library(sys.argv[2]) as lib:
     surfaces = [r.surface() for r in lib.rows(0, int(sys.argv[3]))]
-query = surfalign.prepare(surfalign.read_molecule(sys.argv[1]), keep_surface=False)
+with Library(sys.argv[2]) as lib:
+    stored = lib.options
+query = surfalign.prepare(surfalign.read_molecule(sys.argv[1]),
+                          **{**stored, "keep_surface": False})
 aligner = _engine.Aligner(query.descriptor(), top_k=1)
 t0, c0 = time.perf_counter(), time.process_time()
 for s in surfaces:
@@ -536,10 +569,14 @@ def main(argv=None):
     p.add_argument("--memory-sizes", default="1000,3000,10000")
     p.add_argument("--skip", default="", help="comma list of stages to skip: "
                    "k1,k10,throughput,speedup,dask,memory")
+    p.add_argument("--prepare-option", action="append", default=[], metavar="NAME=VALUE",
+                   help="a surfalign preparation option for every library (repeatable), "
+                        "e.g. surface_hydrogens=false; use its own --work")
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--update", action="store_true",
                    help="merge this run's stages into the JSON record that exists")
     args = p.parse_args(argv)
+    PREPARE_FLAGS[:] = prepare_flags(args.prepare_option)
     skip = set(filter(None, args.skip.split(",")))
     if not DUDE.exists():
         raise SystemExit(f"needs {DUDE} (../shared/data/dude_fabp4)")
