@@ -85,7 +85,7 @@ def test_bug_untitled_mol_file_was_named_after_the_file_with_1(tmp_path):
 def test_2d_drawing_is_refused_with_a_hint_and_embedded_on_request():
     error = only_error("flat_2d.sdf")
     assert error.index == 0 and error.name == "aspirin_2d_drawing"
-    assert "2D" in error.message and "--embed" in error.message
+    assert "2D" in error.message and "use embed=True" in error.message
     (mol,) = records("flat_2d.sdf", embed=True)
     assert mol.embedded and mol.n_atoms == 21 and mol.hydrogens_added == 8
     assert np.ptp(mol.xyz[:, 2]) > 0.5
@@ -358,3 +358,38 @@ def test_comparing_two_molecules_raised_the_truth_value_of_an_array_is_ambiguous
     (pose,) = surfalign.align(prepared, b)
     assert prepared != surfalign.prepare(b) and {pose: 1}[pose] == 1
     assert prepared.surface != surfalign.ses_surface(a)
+
+
+def _drawing_of_ethanol(tmp_path):
+    """ethanol as a 2D drawing (a molfile with the 2D flag, all z = 0), from its SMILES."""
+    from rdkit.Chem import AllChem
+    mol = Chem.MolFromSmiles("CCO")
+    AllChem.Compute2DCoords(mol)
+    mol.SetProp("_Name", "ethanol_drawing")
+    path = tmp_path / "ethanol_drawing.sdf"
+    path.write_text(Chem.MolToMolBlock(mol) + "$$$$\n")
+    return mol, path
+
+
+def test_python_read_of_a_2d_record_advised_the_cli_s_embed_option(tmp_path):
+    """read_molecules, Molecule.from_rdkit and prepare told a Python caller to "use
+    --embed", an option of the command line; from Python the advice is the keyword
+    (embed=True, max_atoms=...), while `surfalign` keeps its options' names."""
+    from conftest import run_surfalign
+    mol, path = _drawing_of_ethanol(tmp_path)
+    (error,) = read_molecules(path)
+    assert "2D coordinates (all z = 0): use embed=True" in error.message, error.message
+    assert "--" not in error.message
+    (big,) = read_molecules(path, embed=True, max_atoms=3)
+    assert "more than max_atoms=3" in big.message and "raise max_atoms" in big.message
+    assert "--" not in big.message
+    for call in (Molecule.from_rdkit, surfalign.prepare):
+        with pytest.raises(InputError, match=r"use Molecule.from_rdkit\(mol, embed=True\)") \
+                as caught:
+            call(mol)
+        assert "--" not in str(caught.value)
+    proc = run_surfalign("surface", path, "--json", tmp_path / "out.json")
+    assert "2D coordinates (all z = 0): use --embed to build" in proc.stderr, proc.stderr
+    proc = run_surfalign("surface", path, "--embed", "--max-atoms", "3", "--json",
+                         tmp_path / "out2.json")
+    assert "more than --max-atoms 3" in proc.stderr and "raise --max-atoms" in proc.stderr

@@ -593,7 +593,7 @@ def test_screen_query_above_max_atoms_is_refused_as_the_library_is(tmp_path):
     assert_one_line(proc.stderr, "query ", "record 1 (query_toluene): 15 atoms",
                     "more than --max-atoms 12")
     assert not (tmp_path / "a.csv").exists()
-    with pytest.raises(surfalign.InputError, match="more than --max-atoms 12"):
+    with pytest.raises(surfalign.InputError, match="more than max_atoms=12"):
         surfalign.screen(str(query), str(library), max_atoms=12, threads=1)
     proc = run_surfalign("screen", query, library, "--scores", tmp_path / "b.csv",
                          "--max-atoms", "15", "--threads", "1")
@@ -606,7 +606,7 @@ def test_screen_query_list_of_files_is_read_with_the_screen_s_reading_options(tm
     query = write_sdf(tmp_path / "query.sdf", [embedded("Cc1ccccc1", "query_toluene")])
     small = tmp_path / "small.smi"
     small.write_text("CCO ethanol\n")              # 9 atoms; the toluene 15
-    with pytest.raises(surfalign.InputError, match="query_toluene.*more than --max-atoms 12"):
+    with pytest.raises(surfalign.InputError, match="query_toluene.*more than max_atoms=12"):
         surfalign.screen([str(small), str(query)], str(small), max_atoms=12, threads=1)
     result = surfalign.screen([str(small), str(query)], str(small), max_atoms=15, threads=1)
     assert result.n_query_conformers == 2

@@ -50,6 +50,23 @@ MIN_ATOM_DISTANCE = 0.1      # Å; closer atoms are taken to be duplicates
 # limit: surfalign is made for drug-sized molecules, and a protein given by mistake would
 # take seconds per surface and align meaninglessly.
 DEFAULT_MAX_ATOMS = 1000
+# Whose words a reading message's advice is in: the keyword arguments of the Python API
+# (embed=True) or the options of the command line (--embed), the same option either way.
+FRONT_ENDS = ("python", "cli")
+
+
+def option_advice(front_end: str, keyword: str, value=None) -> str:
+    """A reading option as `front_end` spells it: keyword "max_atoms" is max_atoms=N in
+    Python and --max-atoms N on the command line (a flag, value True: embed=True,
+    --embed; no value: the name alone). The one rule of the advice in reading's
+    messages, so that a Python caller is never told of a command-line option."""
+    if front_end not in FRONT_ENDS:
+        raise ValueError(f"front_end must be one of {', '.join(FRONT_ENDS)}, not "
+                         f"{front_end!r}")
+    if front_end == "cli":
+        flag = "--" + keyword.replace("_", "-")
+        return flag if value is None or value is True else f"{flag} {value}"
+    return keyword if value is None else f"{keyword}={value!r}"
 
 
 # What reading a file can raise part way: a damaged deflate stream is a zlib.error,
@@ -57,15 +74,16 @@ DEFAULT_MAX_ATOMS = 1000
 _READ_ERRORS = (OSError, EOFError, zlib.error)
 
 
-def _too_many_atoms(record, max_atoms: Optional[int]):
+def _too_many_atoms(record, max_atoms: Optional[int], front_end: str):
     """The record, or a RecordError when it has more than max_atoms atoms (None: no
     limit): read_molecules' max_atoms."""
     if isinstance(record, RecordError) or max_atoms is None or record.n_atoms <= max_atoms:
         return record
     return RecordError(record.source, record.index, record.name,
-                       f"{record.n_atoms} atoms (hydrogens included), more than --max-atoms "
-                       f"{max_atoms}: surfalign is made for drug-sized molecules (a protein? "
-                       "raise --max-atoms to take it anyway)")
+                       f"{record.n_atoms} atoms (hydrogens included), more than "
+                       f"{option_advice(front_end, 'max_atoms', max_atoms)}: surfalign is "
+                       "made for drug-sized molecules (a protein? raise "
+                       f"{option_advice(front_end, 'max_atoms')} to take it anyway)")
 
 
 def one_line(text) -> str:
@@ -186,7 +204,8 @@ def mol_from_state(state: Optional[bytes]) -> Optional[Chem.Mol]:
 
 
 def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
-                   embed: bool = False, max_atoms: Optional[int] = None) -> Iterator[Record]:
+                   embed: bool = False, max_atoms: Optional[int] = None,
+                   front_end: str = "python") -> Iterator[Record]:
     """Yields one Molecule or RecordError per record of a molecule file.
 
     The format follows the file name (.sdf .sd .mol .mol2 .pdb .ent .pqr .xyzr .smi
@@ -196,8 +215,10 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     with coordinates (RDKit formats only). embed: build 3D coordinates with ETKDG for
     records that are 2D drawings. max_atoms: a record with more atoms (hydrogens
     included) is a RecordError (None: no limit; the command line's --max-atoms,
-    DEFAULT_MAX_ATOMS).
+    DEFAULT_MAX_ATOMS). front_end: whose option names the errors' advice uses, "python"
+    (embed=True) or "cli" (--embed; what the command line reads with), FRONT_ENDS.
     """
+    option_advice(front_end, "embed", True)    # an unknown front end: before any record
     source = os.fspath(path)
     fmt, stem = file_format(source)
     if os.path.isdir(source):           # `surfalign align ref.sdf ligands/` (no glob)
@@ -228,13 +249,14 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         if b"\0" in head:
             yield RecordError(source, None, None, "a binary file, not a molecule file")
             return
-        ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed)
+        ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed,
+                       front_end=front_end)
         lines = _lines(head, stream, failed)
         try:
             records = _LINE_READERS[fmt](ctx, lines) if fmt in _LINE_READERS else \
                 _READERS[fmt](ctx, "".join(lines))
             for record in records:
-                yield _too_many_atoms(record, max_atoms)
+                yield _too_many_atoms(record, max_atoms, front_end)
         except _ReadFailure as e:
             yield RecordError(source, None, None, f"cannot read the rest of the file: {e}")
     finally:
@@ -377,6 +399,7 @@ class _Context:
     fmt: str
     add_hs: bool
     embed: bool
+    front_end: str = "python"     # FRONT_ENDS: whose option names the advice uses
 
     def default_name(self, index: int, one_record: bool = False) -> str:
         # A file that holds a single record (XYZR, PQR, PDB without MODELs, MOL) is named
@@ -992,9 +1015,9 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         mol, embedded, charges = embedded_mol, True, None
     elif flat:
         what = "no coordinates" if no_coordinates else "2D coordinates (all z = 0)"
-        # an RDKit Mol given in Python: the command line's option means nothing there
-        how = "Molecule.from_rdkit(mol, embed=True) or AllChem.EmbedMolecule(mol)" \
-            if ctx.fmt == "rdkit" else "--embed"
+        how = option_advice(ctx.front_end, "embed", True)
+        if ctx.fmt == "rdkit":      # an RDKit Mol given in Python: no file to read again
+            how = f"Molecule.from_rdkit(mol, {how}) or AllChem.EmbedMolecule(mol)"
         return ctx.error(index, name, f"{what}: use {how} to build 3D coordinates with "
                                       "ETKDG")
     elif ctx.add_hs and sanitized:

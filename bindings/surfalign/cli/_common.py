@@ -356,13 +356,19 @@ def error_record(error: RecordError) -> dict:
             "message": error.message}
 
 
+def read_records(path, **reading):
+    """read_molecules as the command line reads: its errors' advice names the command
+    line's options (--embed, --max-atoms), not the Python keywords."""
+    return read_molecules(path, front_end="cli", **reading)
+
+
 def noted_reader(reporter: Reporter):
-    """read_molecules, with what was done to the records said on stderr as they are
+    """read_records, with what was done to the records said on stderr as they are
     read: each record's warnings, and once per file how many were embedded in 3D and how
     many got hydrogens. Errors pass through unsaid (the caller reports them). For the
     library code that reads files itself (`prepare`, `screen`: their `read`)."""
     def read(path, **reading):
-        return _noted(path, read_molecules(path, **reading), reporter)
+        return _noted(path, read_records(path, **reading), reporter)
     return read
 
 

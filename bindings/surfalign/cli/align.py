@@ -7,7 +7,7 @@ import time
 
 from .. import __version__
 from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_batch, prepare_many
-from ..chem import RecordError, rdkit_messages, read_molecules
+from ..chem import RecordError, rdkit_messages
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
@@ -16,7 +16,7 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageErro
                       add_threads_option, cannot_write, check_outputs, error_record,
                       in_order, need_file_names, no_readable_input, one_line,
                       planned_files, positive_int, preparation_options, read_inputs,
-                      reading_options, record_messages, where_of)
+                      read_records, reading_options, record_messages, where_of)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -172,8 +172,7 @@ def engine_options(args) -> dict:
 
 def _first_record(path: str, args) -> tuple:
     """(the first record of the reference file, whether the file holds more)."""
-    records = read_molecules(path, add_hs=args.add_hs, embed=args.embed,
-                             max_atoms=args.max_atoms)
+    records = read_records(path, **reading_options(args))
     first = next(records, None)
     if first is None:
         return RecordError(path, None, None, "no molecule in the file"), False
