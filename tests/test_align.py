@@ -622,3 +622,34 @@ def test_threads_of_a_string_was_nanobind_s_incompatible_function_arguments():
             call()
     assert [p.n_points for p in surfalign.prepare_many([mol], threads=1)] == \
         [surfalign.prepare(mol).n_points]
+
+
+def test_alignment_to_dict_named_neither_molecule(tmp_path):
+    """to_dict() gave a pose's scores and transform but not which probe was placed onto
+    which reference, so a list of records (a DataFrame, a JSON lines file) could not be
+    told apart; it names both, with the source and record index they were read from,
+    and so does each alignment record of `surfalign align --json`."""
+    ref, probe = embedded("CC(=O)Nc1ccc(O)cc1"), embedded("Cc1ccc(O)cc1")
+    ref.SetProp("_Name", "paracetamol")
+    probe.SetProp("_Name", "cresol")
+    (pose,) = surfalign.align(ref, probe)
+    record = pose.to_dict(matched=False)
+    assert {k: record[k] for k in ("reference_name", "reference_source", "reference_index",
+                                   "probe_name", "probe_source", "probe_index")} == {
+        "reference_name": "paracetamol", "reference_source": "<rdkit>",
+        "reference_index": 0, "probe_name": "cresol", "probe_source": "<rdkit>",
+        "probe_index": 0}
+    files = []
+    for mol, name in ((ref, "ref.sdf"), (probe, "probes.sdf")):
+        with Chem.SDWriter(str(tmp_path / name)) as w:
+            w.write(mol)
+            if name == "probes.sdf":
+                w.write(ref)
+        files.append(tmp_path / name)
+    proc = run_surfalign("align", *files, "--json", tmp_path / "a.json")
+    assert proc.returncode == 0, proc.stderr
+    results = strict_json((tmp_path / "a.json").read_text())["results"]
+    named = [(a["reference_name"], a["reference_index"], a["probe_name"], a["probe_index"],
+              a["probe_source"] == str(files[1])) for r in results for a in r["alignments"]]
+    assert named == [("paracetamol", 0, "cresol", 0, True),
+                     ("paracetamol", 0, "paracetamol", 1, True)]

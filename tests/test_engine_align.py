@@ -21,7 +21,9 @@ PARACETAMOL = DATA / "paracetamol_self_alignment.pqr"
 REFERENCE_KEYS = {"name", "source", "index", "n_atoms", "n_points", "area", "seconds_prepare"}
 RESULT_KEYS = {"name", "source", "index", "n_points", "alignments", "seconds_prepare",
                "seconds_align"}
-ALIGNMENT_KEYS = {"rank", "score", "rmsd", "n_matched", "transform", "matched"}
+ALIGNMENT_KEYS = {"rank", "score", "rmsd", "n_matched", "transform", "matched", "reference_name",
+                  "reference_source", "reference_index", "probe_name", "probe_source",
+                  "probe_index"}
 
 
 run = run_engine

@@ -431,20 +431,24 @@ class Alignment:
         return mol
 
     def to_dict(self, matched: bool = True) -> dict:
-        """The record of the CLI's JSON: rank, the final score (similarity, tversky,
+        """The record of the CLI's JSON: which probe onto which reference (the name,
+        source file and record index of each: reference_name, reference_source,
+        reference_index, probe_*), rank, the final score (similarity, tversky,
         coverages), the paper's score, rmsd, n_matched, transform, matched (and start);
         plain JSON values (surface_rmsd None where no point was fitted)."""
         from .files import json_safe
-        d = {"rank": self.rank, "similarity": self.similarity, "tversky": self.tversky,
-             **{f"{term}_{form}": getattr(self, f"{term}_{form}")
-                for term in ("surface", "volume", "colour")
-                for form in ("similarity", "tversky")},
-             "probe_coverage": self.probe_coverage,
-             "reference_coverage": self.reference_coverage, "score": self.score,
-             "rmsd": self.rmsd, "surface_rmsd": self.surface_rmsd,
-             "n_matched": self.n_matched,
-             "transform": [[float(v) for v in row] for row in self.transform],
-             "start": self.start, "start_kind": self.start_kind}
+        d = {f"{role}_{key}": getattr(getattr(self, role).molecule, key)
+             for role in ("reference", "probe") for key in ("name", "source", "index")}
+        d |= {"rank": self.rank, "similarity": self.similarity, "tversky": self.tversky,
+              **{f"{term}_{form}": getattr(self, f"{term}_{form}")
+                 for term in ("surface", "volume", "colour")
+                 for form in ("similarity", "tversky")},
+              "probe_coverage": self.probe_coverage,
+              "reference_coverage": self.reference_coverage, "score": self.score,
+              "rmsd": self.rmsd, "surface_rmsd": self.surface_rmsd,
+              "n_matched": self.n_matched,
+              "transform": [[float(v) for v in row] for row in self.transform],
+              "start": self.start, "start_kind": self.start_kind}
         if matched:
             d["matched"] = self.matched.tolist()
         return json_safe(d)

@@ -119,7 +119,10 @@ Json options_json(const surfalign::AlignOptions& o) {
   return d;
 }
 
-Json alignment_json(const surfalign::Alignment& a, int rank) {
+// One pose's record, naming which probe was placed onto which reference (as the Python
+// command's Alignment.to_dict() does), so a record read alone still says what it is.
+Json alignment_json(const surfalign::Alignment& a, int rank, const Molecule& reference,
+                    const Molecule& probe) {
   Json transform = Json::array();
   for (int i = 0; i < 4; ++i) {
     Json row = Json::array();
@@ -129,6 +132,12 @@ Json alignment_json(const surfalign::Alignment& a, int rank) {
   Json matched = Json::array();
   for (const auto& [r, p] : a.matched) matched.push(Json::array().push(r).push(p));
   return Json::object()
+      .set("reference_name", reference.name)
+      .set("reference_source", reference.source)
+      .set("reference_index", reference.index)
+      .set("probe_name", probe.name)
+      .set("probe_source", probe.source)
+      .set("probe_index", probe.index)
       .set("rank", rank)
       .set("similarity", a.similarity)
       .set("tversky", a.tversky)
@@ -352,7 +361,7 @@ int cmd_align(const std::vector<std::string>& argv) {
                     << ": no alignment matched 3 or more surface points\n";
         Json list = Json::array();
         for (size_t j = 0; j < alignments.size(); ++j) {
-          Json rec = alignment_json(alignments[j], static_cast<int>(j) + 1);
+          Json rec = alignment_json(alignments[j], static_cast<int>(j) + 1, reference, m);
           if (!pose_stems.empty()) {
             const int rank = static_cast<int>(j) + 1;
             rec.set("pqr_file", write_placed_pqr(pose_path(pose_stems[start + k], rank), m,
