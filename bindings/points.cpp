@@ -37,6 +37,25 @@ PointInit init_of(const std::string& name) {
   throw std::invalid_argument("init must be 'metis' or 'farthest_point', not '" + name + "'");
 }
 
+std::string init_name(PointInit init) {
+  return init == PointInit::metis ? "metis" : "farthest_point";
+}
+
+// uniform_points' keyword options with their defaults, PointOptions' (points.hpp, the one
+// place they are set): what the binding's signature takes and what points_defaults()
+// gives Python to check a caller's options against.
+nb::dict points_defaults(const PointOptions& d) {
+  nb::dict out;
+  out["spacing"] = d.spacing;
+  out["point_density"] = d.point_density;
+  out["max_iterations"] = d.max_iterations;
+  out["seed"] = d.seed;
+  out["tolerance"] = d.tolerance;
+  out["over_relaxation"] = d.over_relaxation;
+  out["init"] = init_name(d.init);
+  return out;
+}
+
 nb::dict points_to_dict(SurfacePoints&& p) {
   const size_t n = p.positions.size(), nf = p.patch.size();
   nb::dict d;
@@ -68,6 +87,7 @@ nb::dict points_to_dict(SurfacePoints&& p) {
 }  // namespace
 
 void add_points(nb::module_& m) {
+  const PointOptions defaults;
   m.def(
       "uniform_points",
       [](const CoordsIn& vertices, const FacesIn& faces, const IndexIn& nearest_atom,
@@ -91,16 +111,21 @@ void add_points(nb::module_& m) {
         }
         return points_to_dict(std::move(p));
       },
-      nb::arg("vertices"), nb::arg("faces"), nb::arg("nearest_atom"), nb::arg("spacing") = 2.0,
-      nb::arg("point_density") = 0.0, nb::arg("max_iterations") = 50, nb::arg("seed") = 1,
-      nb::arg("tolerance") = 0.01, nb::arg("over_relaxation") = 1.7,
-      nb::arg("init") = "metis",
+      nb::arg("vertices"), nb::arg("faces"), nb::arg("nearest_atom"),
+      nb::arg("spacing") = defaults.spacing, nb::arg("point_density") = defaults.point_density,
+      nb::arg("max_iterations") = defaults.max_iterations, nb::arg("seed") = defaults.seed,
+      nb::arg("tolerance") = defaults.tolerance,
+      nb::arg("over_relaxation") = defaults.over_relaxation,
+      nb::arg("init") = init_name(defaults.init),
       "N = round(area * density) points spread uniformly over a closed triangle mesh\n"
       "(Baum & Hege 2006): METIS patches, projected barycentres, Lloyd relaxation with\n"
       "geodesic Voronoi cells. nearest_atom: per vertex, or empty. Returns a dict of\n"
       "arrays (positions, normals, cell_area, triangle, nearest_atom; patch and cell per\n"
       "face) and figures (iterations, converged, nn_distance_mean/cv before (_initial)\n"
       "and after relaxation, seconds per step).");
+
+  m.def("points_defaults", [defaults] { return points_defaults(defaults); },
+        "uniform_points' keyword options and their defaults (PointOptions, points.hpp).");
 
   m.def(
       "farthest_point_sample",

@@ -45,7 +45,7 @@ void add_surface(nb::module_& m) {
   m.def(
       "ses_mesh",
       [](const CoordsIn& xyz, const VectorIn& radii, double probe_radius, double vertex_density,
-         int remesh_iterations, bool unbias, int threads) {
+         int remesh_iterations, bool unbias, double max_offset, int threads) {
         if (xyz.shape(0) != radii.shape(0))
           throw std::invalid_argument("coordinates and radii differ in length");
         if (threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
@@ -54,6 +54,7 @@ void add_surface(nb::module_& m) {
         o.vertex_density = vertex_density;
         o.remesh_iterations = remesh_iterations;
         o.unbias = unbias;
+        o.max_offset = max_offset;
         o.threads = threads;
         auto pts = to_points(xyz);
         auto r = to_vector(radii);
@@ -67,7 +68,7 @@ void add_surface(nb::module_& m) {
       nb::arg("xyz"), nb::arg("radii"), nb::arg("probe_radius") = defaults.probe_radius,
       nb::arg("vertex_density") = defaults.vertex_density,
       nb::arg("remesh_iterations") = defaults.remesh_iterations, nb::arg("unbias") = defaults.unbias,
-      nb::arg("threads") = defaults.threads,
+      nb::arg("max_offset") = defaults.max_offset, nb::arg("threads") = defaults.threads,
       "Closed 2-manifold mesh of the exact solvent-excluded surface; returns a dict of\n"
       "arrays (vertices, normals, faces, nearest_atom, min_angles) and figures.\n"
       "threads: 0 = one per core; the mesh does not depend on it.");
@@ -81,7 +82,7 @@ void add_surface(nb::module_& m) {
     d["max_offset"] = defaults.max_offset;
     d["threads"] = defaults.threads;
     return d;
-  }, "The surface stage's default options.");
+  }, "ses_mesh's keyword options and their defaults (SurfaceOptions, surface.hpp).");
 
   m.def(
       "ses_signed_distance",

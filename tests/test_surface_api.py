@@ -126,7 +126,7 @@ def test_a_misspelt_option_of_ses_surface_or_points_was_a_page_of_array_types():
     and names no option; the one-line error names it."""
     xyz, radii = np.zeros((1, 3)), np.array([1.7])
     with pytest.raises(TypeError, match=r"^ses_surface: unknown option\(s\) prob_radius; "
-                                        r"the engine knows probe_radius,"):
+                                        r"the engine knows max_offset, probe_radius,"):
         ses_surface(xyz, radii, prob_radius=1.2)
     surface = ses_surface(xyz, radii, vertex_density=5.0)
     for call in (lambda: surface.points(spacng=1.0),
@@ -135,3 +135,29 @@ def test_a_misspelt_option_of_ses_surface_or_points_was_a_page_of_array_types():
                                             r"(spacng|max_iteration); the engine knows"):
             call()
     assert surface.points(spacing=2.0, max_iterations=3).n_points > 0
+
+
+def test_engine_keywords_were_read_by_parsing_nanobind_s_signature_text():
+    """ses_surface and uniform_points checked their options against names parsed out of
+    the text nanobind writes for a signature (__nb_signature__), which a nanobind release
+    may word otherwise. The binding exports each checked function's keywords with their
+    defaults (surface_defaults, points_defaults, as prepare_defaults for prepare): each
+    default given by name gives what no option gives, and every SurfaceOptions field
+    surface_defaults lists is an option of ses_surface (max_offset was refused)."""
+    from surfalign import _engine
+    points, surface_options = _engine.points_defaults(), _engine.surface_defaults()
+    assert set(points) == {"spacing", "point_density", "max_iterations", "seed",
+                           "tolerance", "over_relaxation", "init"}
+    prepare = surfalign.prepare_defaults()      # its points options are PointOptions'
+    assert (points["spacing"], points["seed"], points["max_iterations"]) == \
+        (prepare["spacing"], prepare["seed"], prepare["relaxation_iterations"])
+    xyz, radii = np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0]]), np.array([1.7, 1.5])
+    plain = ses_surface(xyz, radii)
+    given = ses_surface(xyz, radii, **surface_options)
+    assert np.array_equal(plain.vertices, given.vertices)
+    coarse = ses_surface(xyz, radii, vertex_density=5.0)
+    explicit = {k: v for k, v in points.items() if k != "point_density"}
+    assert np.array_equal(surfalign.uniform_points(coarse).positions,
+                          surfalign.uniform_points(coarse, **explicit).positions)
+    with pytest.raises(TypeError, match="the engine knows " + ", ".join(sorted(points))):
+        surfalign.uniform_points(coarse, tolerence=0.1)

@@ -14,9 +14,7 @@ mesh it lies on, so the alignment can reuse both; `Surface.points()` caches it.
 
 from __future__ import annotations
 
-import functools
 import math
-import re
 import time
 from dataclasses import dataclass
 from typing import Optional
@@ -27,22 +25,6 @@ from . import _engine
 from .files import write_text
 
 CSV_COLUMNS = ("x", "y", "z", "nx", "ny", "nz", "cell_area", "atom_index", "atom_element")
-
-
-@functools.lru_cache(maxsize=None)     # the signature is parsed once per function
-def engine_keywords(function) -> dict:
-    """The keyword options of an engine function with their defaults, read from the
-    signature nanobind gives it (the binding is the one place they are set); the dict
-    is shared: read it, do not change it."""
-    signature, _, defaults = function.__nb_signature__[0]
-    return {name: defaults[int(i)]
-            for name, i in re.findall(r"(\w+): [^=,]*? = \\(\d+)", signature)}
-
-
-def check_keywords(function, options: dict, caller: str) -> None:
-    """A TypeError naming the options `function` does not take: nanobind's own says
-    only that the arguments are incompatible, over a page of array types."""
-    check_known(options, engine_keywords(function), f"{caller}: unknown option(s)")
 
 
 def check_known(options, known, what: str) -> None:
@@ -122,7 +104,8 @@ def uniform_points(surface, spacing: Optional[float] = 2.0, *,
     over_relaxation, init='metis' or 'farthest_point'); their defaults are the engine's,
     documented in surfalign/points.hpp. Raises ValueError for options out of range or a
     surface too small for one point, RuntimeError if METIS or Embree fail."""
-    check_keywords(_engine.uniform_points, engine_options, "uniform_points")
+    # the binding's keywords (points_defaults): nanobind's own TypeError names no option
+    check_known(engine_options, _engine.points_defaults(), "uniform_points: unknown option(s)")
     if point_density is not None:
         spacing = None
         engine_options["point_density"] = float(point_density)

@@ -17,7 +17,7 @@ import numpy as np
 from . import _engine
 from .chem import InputError, Molecule, RecordError, is_rdkit_mol
 from .files import atomic_path
-from .points import SurfacePoints, check_keywords, uniform_points
+from .points import SurfacePoints, check_known, uniform_points
 
 # The engine's defaults, the one place they are set: the surface stage's probe radius and
 # mesh density (surfalign/surface.hpp; the preparation meshes coarser, prepare.hpp) and
@@ -102,11 +102,13 @@ def ses_surface(molecule, radii=None, *, probe_radius: float = _DEFAULTS["probe_
     """The SES mesh of a Molecule, or of coordinates (n, 3) with radii (n,), in Å.
 
     probe_radius in Å, vertex_density in vertices per Å² (the paper's 20). Further
-    keyword options go to the engine's `ses_mesh` unchanged (remesh_iterations, unbias);
+    keyword options go to the engine's `ses_mesh` unchanged (remesh_iterations, unbias,
+    max_offset, threads; `surfalign._engine.surface_defaults()` lists them);
     their defaults are the engine's own, documented in surfalign/surface.hpp.
     Raises ValueError for input the engine refuses (empty, non-finite, radius <= 0,
     options out of range) and RuntimeError if the mesh cannot be built."""
-    check_keywords(_engine.ses_mesh, engine_options, "ses_surface")
+    # the binding's keywords (surface_defaults): nanobind's own TypeError names no option
+    check_known(engine_options, _engine.surface_defaults(), "ses_surface: unknown option(s)")
     xyz, radii = _atoms(molecule, radii, "ses_surface")
     t0 = time.perf_counter()
     m = _engine.ses_mesh(xyz, radii, probe_radius=probe_radius,
