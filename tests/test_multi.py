@@ -248,3 +248,26 @@ def test_multi_of_a_file_name_read_it_as_its_characters(tmp_path):
         surfalign.multi("series.sdf")
     with pytest.raises(TypeError, match="not a file name"):
         surfalign.multi(tmp_path / "series.sdf")
+
+
+def test_multi_pose_top_of_2_5_was_refused_in_words_naming_another_argument():
+    """multi(pose_top=2.5) was told "pose_top must be at least 1" (2.5 is), a numpy
+    integer was refused the same way, and the poses per pair reached the engine's check
+    under the name `top`; every whole-number check names the argument the caller wrote,
+    says whether it is not whole or too small, and takes a numpy integer."""
+    two = [Chem.AddHs(Chem.MolFromSmiles(s)) for s in ("CCO", "CCN")]
+    for mol in two:
+        assert AllChem.EmbedMolecule(mol, randomSeed=7) == 0
+    for name in ("pose_top", "all_pairs_max", "neighbours", "max_rounds", "seed"):
+        with pytest.raises(TypeError, match=f"^{name} must be a whole number, not 2.5$"):
+            surfalign.multi(two, **{name: 2.5})
+    with pytest.raises(ValueError, match="^pose_top must be at least 1, not 0$"):
+        surfalign.multi(two, pose_top=0)
+    with pytest.raises(ValueError, match="^max_rounds must be 0 or more, not -1$"):
+        surfalign.multi(two, max_rounds=-1)
+    result = surfalign.multi(two, pose_top=np.int64(2), threads=1)
+    assert result.parameters["pose_top"] == 2
+    for call, name in ((lambda: surfalign.screen(two[0], two, top=-1), "top"),
+                       (lambda: surfalign.screen(two[0], two, chunk=0), "chunk")):
+        with pytest.raises(ValueError, match=f"^{name} must be "):
+            call()

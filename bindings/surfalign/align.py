@@ -466,21 +466,35 @@ def _bare_mol(molecule: Molecule):
     return rw.GetMol()
 
 
-def whole_number(name: str, value) -> int:
+def lower_bound(minimum: int) -> str:
+    """How a whole number's lower bound is said ("0 or more", "at least 1"), by the
+    Python checks and the command line's alike."""
+    return "0 or more" if minimum == 0 else f"at least {minimum}"
+
+
+def whole_number(name: str, value, minimum: Optional[int] = None) -> int:
     """value as an int, if it is one (an int or numpy integer); a float or a string is a
-    TypeError naming the argument, not rounded or parsed quietly."""
+    TypeError naming the argument, not rounded or parsed quietly, and with `minimum` a
+    smaller number is a ValueError naming it. `name` is the argument as the caller
+    wrote it (pose_top, not the engine's top_k): the one check of every whole-number
+    argument of the API."""
     import operator
     try:
-        return operator.index(value)
+        number = operator.index(value)
     except TypeError:
         raise TypeError(f"{name} must be a whole number, not {value!r}") from None
+    if minimum is not None and number < minimum:
+        raise ValueError(f"{name} must be {lower_bound(minimum)}, not {number}")
+    return number
 
 
-def _engine_options(options: dict, top: Optional[int]) -> dict:
+def _engine_options(options: dict, top: Optional[int], top_name: str = "top") -> dict:
+    """The matching options checked, with the number of poses (the engine's top_k) from
+    the caller's argument `top_name`."""
     check_known(options, align_defaults(), "unknown alignment option(s)")
     opts = dict(options)
     if top is not None:
-        opts["top_k"] = whole_number("top", top)
+        opts["top_k"] = whole_number(top_name, top, 1)
     return opts
 
 

@@ -572,11 +572,10 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                             f"{type(x).__name__}: write the molecules to an SDF first")
     # said before the file is created, as `screen` says them
     from .align import whole_number
-    conformers, threads, chunk = (whole_number(name, value) for name, value in (
-        ("conformers", conformers), ("threads", threads), ("chunk", chunk)))
-    if conformers < 0 or chunk < 1 or threads < 0:
-        raise ValueError(f"conformers and threads must be >= 0 and chunk >= 1, not "
-                         f"conformers={conformers}, threads={threads}, chunk={chunk}")
+    conformers, threads, chunk = (whole_number(name, value, minimum)
+                                  for name, value, minimum in (("conformers", conformers, 0),
+                                                               ("threads", threads, 0),
+                                                               ("chunk", chunk, 1)))
     opts = library_options(**options)
     fingerprint = library_fingerprint(**options)
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}

@@ -31,7 +31,7 @@ import numpy as np
 
 from . import _engine
 from .align import (Alignment, PreparedMolecule, _alignments, _engine_options, _split_options,
-                    align_defaults, prepare_many, thread_count)
+                    align_defaults, prepare_many, thread_count, whole_number)
 
 
 def multi_defaults() -> dict:
@@ -372,7 +372,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
     settings.update({k: v for k, v in given.items() if v is not None})
     _check_settings(settings)
     prep_options, matching = _split_options(options)
-    engine_options = _engine_options(matching, settings["pose_top"])
+    engine_options = _engine_options(matching, settings["pose_top"], "pose_top")
     resolved = {**align_defaults(), **engine_options}      # every matching option
     t_start = time.perf_counter()
     report = progress or (lambda stage, done, total: None)
@@ -544,14 +544,14 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
 
 
 def _check_settings(s: dict) -> None:
+    """The scheme's settings checked, each error naming the argument given; the whole
+    numbers become ints (a numpy integer is one)."""
     def need(ok, text):
         if not ok:
             raise ValueError(text)
-    need(isinstance(s["pose_top"], int) and s["pose_top"] >= 1, "pose_top must be at least 1")
-    need(isinstance(s["all_pairs_max"], int) and s["all_pairs_max"] >= 2,
-         "all_pairs_max must be at least 2")
-    need(isinstance(s["neighbours"], int) and s["neighbours"] >= 1, "neighbours must be at least 1")
-    need(isinstance(s["max_rounds"], int) and s["max_rounds"] >= 0, "max_rounds must be 0 or more")
+    for name, minimum in (("pose_top", 1), ("all_pairs_max", 2), ("neighbours", 1),
+                          ("max_rounds", 0), ("seed", 0)):
+        s[name] = whole_number(name, s[name], minimum)
     need(s["converged_rmsd"] > 0, "converged_rmsd must be > 0 Å")
     need(s["distinct_rmsd"] >= 0, "distinct_rmsd must be >= 0 Å")
     need(0 < s["min_support"] <= 1, "min_support must be in (0, 1]")

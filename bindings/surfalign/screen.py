@@ -618,12 +618,9 @@ class Screen:
         from .align import _check_options, _engine_options, _split_options, whole_number
         from .library import Library, is_library, stored_options
         top, conformers, query_conformers, chunk = (
-            whole_number(name, value) for name, value in (
-                ("top", top), ("conformers", conformers),
-                ("query_conformers", query_conformers), ("chunk", chunk)))
-        if top < 0 or conformers < 0 or query_conformers < 0 or chunk < 1:
-            raise ValueError("top, conformers and query_conformers must be >= 0 and chunk "
-                             ">= 1")
+            whole_number(name, value, minimum) for name, value, minimum in (
+                ("top", top, 0), ("conformers", conformers, 0),
+                ("query_conformers", query_conformers, 0), ("chunk", chunk, 1)))
         prep, matching = _split_options(options)
         prep = stored_options(prep)
         matching = _engine_options(matching, 1)     # a misspelt option: said before any work

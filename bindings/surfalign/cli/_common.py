@@ -40,7 +40,8 @@ def positive_float(text: str) -> float:
 
 def whole_number(minimum: int):
     """An argparse type: a whole number >= minimum, else a one-line argument error."""
-    bound = "0 or more" if minimum == 0 else f"at least {minimum}"
+    from ..align import lower_bound
+    bound = lower_bound(minimum)
 
     def parse(text: str) -> int:
         try:
