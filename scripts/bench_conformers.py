@@ -66,31 +66,61 @@ def sample(n_decoys: int, seed: int) -> list:
     return [(True, g) for g in actives] + [(False, g) for g in decoys]
 
 
+def molecule_key(g: ConformerGroup) -> tuple:
+    """A molecule of the sample as the screen tells molecules apart: (its file's name,
+    its first record's index). Not its name: DUD-E's fabp4 decoys hold ZINC01439760
+    twice (records 247 and 250), two molecules whose ensembles a name would merge."""
+    return (Path(g.source).name, g.index)
+
+
+def hit_key(hit) -> tuple:
+    """molecule_key of a molecule of an arm's library (its source is "ARM:FILE")."""
+    return (hit.source.split(":", 1)[1], hit.index)
+
+
+def left_out_keys(failed: list) -> set:
+    """The molecule_keys of ensembles()'s `failed` ([file, index, name] each, as JSON
+    keeps it)."""
+    return {(source, index) for source, index, _ in failed}
+
+
+def read_left_out(path: Path) -> list:
+    """ensembles()'s `failed` as a run stored it beside its libraries; a SystemExit for
+    the files of a version that keyed ensembles by name (a name twice in the sample gave
+    both molecules the later one's conformers): those libraries are not to be reused."""
+    failed = json.loads(path.read_text())
+    if any(isinstance(f, str) for f in failed):
+        raise SystemExit(f"{path.parent}: libraries of an earlier bench_conformers.py "
+                         "(molecules keyed by name): remove its sub*.surf and "
+                         "*not_embedded.json files and run again")
+    return failed
+
+
 def ensembles(chosen: list, k: int, threads: int, relax: bool = True) -> tuple:
-    """Per molecule its first record's k ETKDG conformers, unrelaxed and relaxed (the
-    same embedding; relax=False: unrelaxed only), and which force field relaxed it;
-    molecules that do not embed are left out of every arm."""
+    """Per molecule (by molecule_key) its first record's k ETKDG conformers, unrelaxed
+    and relaxed (the same embedding; relax=False: unrelaxed only), and which force field
+    relaxed it; molecules that do not embed are left out of every arm (failed: [file,
+    index, name] each)."""
     raw, relaxed, fields, failed = {}, {}, {}, []
     t = {"raw": 0.0, "relaxed": 0.0}
     for _, g in chosen:
-        first = g.molecules[0]
+        first, key = g.molecules[0], molecule_key(g)
         try:
             t0 = time.perf_counter()
-            raw[g.name] = generate_conformers(first, k, threads=threads, minimize=False)
+            raw[key] = generate_conformers(first, k, threads=threads, minimize=False)
             t1 = time.perf_counter()
             if relax:
-                relaxed[g.name] = generate_conformers(first, k, threads=threads,
-                                                      minimize=True)
+                relaxed[key] = generate_conformers(first, k, threads=threads, minimize=True)
             t["raw"] += t1 - t0
             t["relaxed"] += time.perf_counter() - t1
         except surfalign.InputError as e:
             say(f"left out: {e}")
-            failed.append(g.name)
+            failed.append([*key, g.name])
             continue
         if not relax:
             continue
-        w = relaxed[g.name][0].warnings
-        fields[g.name] = "UFF" if any("UFF" in x for x in w) else \
+        w = relaxed[key][0].warnings
+        fields[key] = "UFF" if any("UFF" in x for x in w) else \
             "none" if any("not relaxed" in x for x in w) else "MMFF"
     return raw, relaxed, fields, failed, t
 
@@ -117,21 +147,22 @@ def mmff94(molecule):
 
 
 def arm_molecules(arm: str, g: ConformerGroup, raw: dict, relaxed: dict, k: int) -> list:
-    first = g.molecules[0]
+    first, key = g.molecules[0], molecule_key(g)
     if arm == "dude":
         return [copy.copy(first)]
     if arm == "dude_gasteiger":
         return with_charges([copy.copy(first)], None)
     if arm == "etkdg_mmff94":
-        return [mmff94(m) for m in raw[g.name][:k]]
+        return [mmff94(m) for m in raw[key][:k]]
     base = relaxed if "mmff" in arm else raw
-    confs = [copy.copy(m) for m in base[g.name][:k]]
+    confs = [copy.copy(m) for m in base[key][:k]]
     return with_charges(confs, first.charges if arm.endswith("_file") else None)
 
 
 def build(path: Path, arm: str, chosen: list, raw: dict, relaxed: dict, k: int,
           threads: int) -> Path:
-    """The arm's library (prepare_groups, as `surfalign prepare` runs it), made once."""
+    """The arm's library (prepare_groups, as `surfalign prepare` runs it), made once, of
+    the molecules `raw` holds (by molecule_key)."""
     if path.exists():
         return path
     opts = library_options()
@@ -141,7 +172,7 @@ def build(path: Path, arm: str, chosen: list, raw: dict, relaxed: dict, k: int,
         tmp.unlink()
     groups = []
     for _, g in chosen:
-        if g.name not in raw:
+        if molecule_key(g) not in raw:
             continue
         # (source, index) names a molecule in a screen: the arm and the DUD-E file
         source = f"{arm}:{Path(g.source).name}"
@@ -198,7 +229,7 @@ def main(argv=None):
     left_out = work / f"sub{args.decoys}_{args.seed}_not_embedded.json"
     if left_out.exists() and all(path_of(a, k)[1].exists() for k in ks for a in arms):
         raw = relaxed = fields = {}
-        failed, t_gen = json.loads(left_out.read_text()), {}
+        failed, t_gen = read_left_out(left_out), {}
         say("every library of this run exists: reused (the ensembles not generated again)")
     else:
         raw, relaxed, fields, failed, t_gen = ensembles(chosen, ks[-1], args.threads)
@@ -210,7 +241,7 @@ def main(argv=None):
         say(f"relaxed with MMFF94(s) {counts['MMFF']}, UFF {counts['UFF']} (no MMFF94 "
             f"parameters), not relaxed {counts['none']}; not embedded {len(failed)}; "
             f"generation {t_gen['raw']:.0f} s unrelaxed, {t_gen['relaxed']:.0f} s relaxed")
-    active = {g.name for a, g in chosen if a}
+    active = {molecule_key(g) for a, g in chosen if a}
     record = {"script": "scripts/bench_conformers.py", "machine": machine(),
               "versions": versions(), "date": time.strftime("%Y-%m-%d"),
               # where the files went is no part of how the figures were made
@@ -221,7 +252,7 @@ def main(argv=None):
               "force_field": counts if t_gen else None,
               "generation_seconds": t_gen or None, "runs": {}}
     # what every arm's screen must score: the sample less the molecules not embedded
-    expected = (n_act - sum(1 for name in failed if name in active), len(chosen) - len(failed))
+    expected = (n_act - len(left_out_keys(failed) & active), len(chosen) - len(failed))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     for k in ks:
@@ -232,7 +263,7 @@ def main(argv=None):
             base_of[tag] = path_of("etkdg", k)[0]
             lib = build(path, arm, chosen, raw, relaxed, k, args.threads)
             per_arm[tag] = {}
-            record["runs"][tag] = enrichment_run(tag, lib, lambda h: h.name in active,
+            record["runs"][tag] = enrichment_run(tag, lib, lambda h: hit_key(h) in active,
                                                  args.threads, scores_out=per_arm[tag])
             got = record["runs"][tag]["n_actives"], record["runs"][tag]["n_molecules"]
             if got != expected:

@@ -51,7 +51,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_common import (auc_difference, bedroc, enrichment, machine,  # noqa: E402
                           random_motion, roc_auc, versions)
-from bench_conformers import build, ensembles, sample, sample_arguments  # noqa: E402
+from bench_conformers import (build, ensembles, left_out_keys, molecule_key,  # noqa: E402
+                              read_left_out, sample, sample_arguments)
 from bench_screen import CRYSTAL, DUDE, library_molecules, rdshape_score, say  # noqa: E402
 
 import surfalign  # noqa: E402
@@ -78,7 +79,7 @@ def make_library(work: Path, chosen: list, n_decoys: int, seed: int, k: int,
     path = library_path(work, n_decoys, seed, k)
     left_out = work / f"sub{n_decoys}_{seed}_k{k}_not_embedded.json"
     if path.exists() and left_out.exists():
-        return path, json.loads(left_out.read_text())
+        return path, read_left_out(left_out)
     t0 = time.perf_counter()
     raw, _, _, failed, _ = ensembles(chosen, k, threads, relax=False)
     left_out.write_text(json.dumps(failed))
@@ -599,7 +600,8 @@ def main(argv=None):
     if args.records:
         # DUD-E's own record of each molecule, as `surfalign prepare` of the mol2 reads it
         # (bench_conformers.py's "dude" arm), the molecules not embedded left out
-        embedded = {g.name: [] for _, g in chosen if g.name not in failed}
+        embedded = {molecule_key(g): [] for _, g in chosen
+                    if molecule_key(g) not in left_out_keys(failed)}
         dude = build(work / f"sub{args.decoys}_{args.seed}_dude.surf", "dude", chosen,
                      embedded, {}, 1, args.threads)
         records = by_molecule(terms_of(dude, active, args.threads)["conformers"])
