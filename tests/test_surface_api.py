@@ -161,3 +161,27 @@ def test_engine_keywords_were_read_by_parsing_nanobind_s_signature_text():
                           surfalign.uniform_points(coarse, **explicit).positions)
     with pytest.raises(TypeError, match="the engine knows " + ", ".join(sorted(points))):
         surfalign.uniform_points(coarse, tolerence=0.1)
+
+
+def test_surface_points_and_prepare_had_other_point_defaults_and_neither_said_so():
+    """Surface.points / uniform_points start from METIS with the points stage's
+    tolerance, prepare from farthest points with a tighter one: two stages with their
+    own defaults on purpose (prepare.hpp), which no docstring said. Each says which it
+    uses and points at the other, and the recipe given gives prepare's points."""
+    from rdkit import Chem
+    from rdkit.Chem import AllChem
+    from surfalign import _engine
+    from surfalign.align import prepare_defaults
+    for doc in (surfalign.uniform_points.__doc__, Surface.points.__doc__):
+        assert "METIS" in doc and "farthest-point" in doc and "prepare_defaults()" in doc
+    assert "uniform_points" in prepare_defaults.__doc__
+    stage, prep = _engine.points_defaults(), surfalign.prepare_defaults()
+    assert (stage["init"], prep["init"]) == ("metis", "farthest_point")
+    assert prep["tolerance"] < stage["tolerance"]
+    mol = Chem.AddHs(Chem.MolFromSmiles("CC(=O)Nc1ccc(O)cc1"))
+    assert AllChem.EmbedMolecule(mol, randomSeed=7) == 0
+    surface = ses_surface(mol, vertex_density=prep["vertex_density"])
+    points = surface.points(prep["spacing"], init=prep["init"], tolerance=prep["tolerance"],
+                            over_relaxation=prep["over_relaxation"], seed=prep["seed"],
+                            max_iterations=prep["relaxation_iterations"])
+    assert np.array_equal(points.positions, surfalign.prepare(mol).points)

@@ -59,7 +59,11 @@ def align_defaults() -> dict:
 
 def prepare_defaults() -> dict:
     """The preparation options (surface, points, properties) and their defaults, from
-    the engine (surfalign/prepare.hpp, the only place they are set)."""
+    the engine (surfalign/prepare.hpp, the only place they are set). Three differ on
+    purpose from the stages' own (`surface_defaults()`, `points.uniform_points`): a
+    coarser mesh (vertex_density) and a farthest-point start (init) with a tighter
+    tolerance, because the preparation needs even points fast, not the mesh's area;
+    prepare.hpp gives the reasons, uniform_points how to get the same points there."""
     return dict(_engine.prepare_defaults())
 
 

@@ -101,9 +101,16 @@ def uniform_points(surface, spacing: Optional[float] = 2.0, *,
     spacing: approximate distance between neighbouring points, Å (the paper's d);
     point_density: points per Å² instead (then spacing is ignored). Further keyword
     options go to the engine unchanged (max_iterations, seed, tolerance,
-    over_relaxation, init='metis' or 'farthest_point'); their defaults are the engine's,
-    documented in surfalign/points.hpp. Raises ValueError for options out of range or a
-    surface too small for one point, RuntimeError if METIS or Embree fail."""
+    over_relaxation, init='metis' or 'farthest_point'); their defaults are the points
+    stage's own (PointOptions in surfalign/points.hpp, `_engine.points_defaults()`): the
+    paper's METIS start and the stage's looser tolerance, the method as published.
+    They differ on purpose from the preparation's (`prepare_defaults()`, which
+    `prepare`, `align` and `surfalign points` use): a farthest-point start, a small
+    fraction of METIS's time, with a tighter tolerance that makes its points as even
+    (why: surfalign/prepare.hpp). prepare's points are these with its init, tolerance,
+    over_relaxation, seed and relaxation_iterations (as max_iterations) on a mesh of its
+    vertex_density. Raises ValueError for options out of range or a surface too small
+    for one point, RuntimeError if METIS or Embree fail."""
     # the binding's keywords (points_defaults): nanobind's own TypeError names no option
     check_known(engine_options, _engine.points_defaults(), "uniform_points: unknown option(s)")
     if point_density is not None:

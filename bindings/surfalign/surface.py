@@ -76,7 +76,10 @@ class Surface:
                **engine_options) -> SurfacePoints:
         """Uniform points on this mesh (`surfalign.points.uniform_points`: spacing in Å,
         or point_density in points per Å², and the engine's options), computed once per
-        set of options and kept with the surface for the stages that reuse them."""
+        set of options and kept with the surface for the stages that reuse them. The
+        options default to the points stage's (METIS start, its own tolerance), not to
+        the preparation's (farthest-point start, tighter tolerance: prepare_defaults());
+        uniform_points says why they differ and how to get prepare's points."""
         key = (None if point_density is not None else float(spacing), point_density,
                tuple(sorted(engine_options.items())))
         if key not in self._points:
