@@ -49,11 +49,10 @@ from bench_common import REPO, auc_difference, machine, versions  # noqa: E402
 from bench_screen import DUDE, dude_sample, enrichment_run, say  # noqa: E402
 
 import surfalign  # noqa: E402
-from surfalign import _engine  # noqa: E402
 from surfalign.files import write_json  # noqa: E402
 from surfalign.conformers import ConformerGroup, generate_conformers  # noqa: E402
-from surfalign.library import (LibraryWriter, library_options, prepare_groups,  # noqa: E402
-                               stored_options)
+from surfalign.library import (LibraryWriter, library_options,  # noqa: E402
+                               options_fingerprint, prepare_groups)
 
 ARMS = ("dude", "dude_gasteiger", "etkdg", "etkdg_mmff", "etkdg_mmff_file", "etkdg_file",
         "etkdg_mmff94")
@@ -166,7 +165,7 @@ def build(path: Path, arm: str, chosen: list, raw: dict, relaxed: dict, k: int,
     if path.exists():
         return path
     opts = library_options()
-    fingerprint = _engine.fingerprint(**stored_options(opts))     # as prepare_library's
+    fingerprint = options_fingerprint(opts)
     tmp = path.with_suffix(".tmp.surf")
     if tmp.exists():
         tmp.unlink()

@@ -1227,3 +1227,38 @@ def test_a_misspelt_screen_option_was_said_after_the_query_conformers_were_built
         "the query was read before the options were checked"))
     with pytest.raises(TypeError, match=r"unknown alignment option\(s\) conformer;"):
         surfalign.screen(embedded("CCCO", "propanol"), [], conformer=3, query_conformers=5)
+
+
+def test_prepare_library_worked_out_its_library_options_twice(tmp_path, monkeypatch):
+    """prepare_library checked and completed its options with library_options, then
+    again inside library_fingerprint; it works them out once and fingerprints those
+    (the stored fingerprint is still the one a continuing run must match)."""
+    import surfalign.library as library
+    calls = []
+    real = library.library_options
+
+    def counted(**options):
+        calls.append(options)
+        return real(**options)
+    monkeypatch.setattr(library, "library_options", counted)
+    smi = tmp_path / "one.smi"
+    smi.write_text("CCO ethanol\n")
+    surf = tmp_path / "one.surf"
+    surfalign.prepare_library([str(smi)], str(surf), threads=1, spacing=2.5)
+    assert calls == [{"spacing": 2.5}]
+    with Library(str(surf)) as lib:
+        assert lib.fingerprint == library.library_fingerprint(spacing=2.5)
+
+
+def test_screen_query_conformers_were_generated_through_a_list_of_one_query():
+    """Screen built its query's K conformers as query_conformers_of([first], K), a list
+    of one query read again and wrapped in a group, where generate_conformers(first, K)
+    is the rule; the conformers (and the frames their hits are placed in) are the
+    same."""
+    from surfalign.chem import Molecule
+    from surfalign.screen import Screen
+    mol = embedded("CC(=O)Nc1ccc(O)cc1", "paracetamol")
+    run = Screen(mol, [mol], query_conformers=3, threads=1)
+    want = generate_conformers(Molecule.from_rdkit(mol), 3)
+    assert [p.molecule.xyz.tolist() for p in run.query] == [m.xyz.tolist() for m in want]
+    assert len(run.settings.query_frames) == len(want)

@@ -483,8 +483,14 @@ def library_fingerprint(**options) -> str:
     """The fingerprint a library prepared with these options (preparation options by
     name, the engine's defaults for the rest) stores: what a run that continues it must
     match."""
+    return options_fingerprint(library_options(**options))
+
+
+def options_fingerprint(options: dict) -> str:
+    """The fingerprint of a library's options as library_options gives them (for the
+    callers that hold those already, so they are not worked out again)."""
     from . import _engine
-    return _engine.fingerprint(**stored_options(library_options(**options)))
+    return _engine.fingerprint(**stored_options(options))
 
 
 def _molblock(molecule) -> str:
@@ -577,7 +583,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                                                                ("threads", threads, 0),
                                                                ("chunk", chunk, 1)))
     opts = library_options(**options)
-    fingerprint = library_fingerprint(**options)
+    fingerprint = options_fingerprint(opts)
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
     # counting reads every file once more: only for a progress line
     totals = [count_records(p) for p in inputs] if progress else [None]

@@ -35,7 +35,8 @@ from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    _parse_with_fallback, is_rdkit_mol, one_line, rdkit_messages,
                    read_molecules)
 from .library import DEFAULT_CHUNK
-from .conformers import ConformerGroup, conformer_groups, ensemble, placement
+from .conformers import (ConformerGroup, conformer_groups, ensemble, generate_conformers,
+                         placement)
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -421,9 +422,7 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
                             f"not {type(query).__name__}")
         name = _name_of(molecules[0])
     if conformers > 0:
-        first = molecule_of(molecules[0])
-        molecules = ensemble(ConformerGroup(name, first.source, first.index, [first]),
-                             conformers)
+        molecules = generate_conformers(molecule_of(molecules[0]), conformers)
     return name, molecules
 
 
@@ -594,7 +593,7 @@ def _prepared_query(query, k: int, threads: int, prep: dict, read, reading: dict
     molecules, frames = records, ()
     if k:
         first = molecule_of(records[0])
-        molecules = query_conformers_of([first], k)[1]
+        molecules = generate_conformers(first, k)       # as query_conformers generates them
         frames = tuple(placement(m, first).tolist() for m in molecules)
     with rdkit_messages():
         prepared = prepare_many(molecules, threads=threads, **prep)
