@@ -126,7 +126,7 @@ def test_a_misspelt_option_of_ses_surface_or_points_was_a_page_of_array_types():
     and names no option; the one-line error names it."""
     xyz, radii = np.zeros((1, 3)), np.array([1.7])
     with pytest.raises(TypeError, match=r"^ses_surface: unknown option\(s\) prob_radius; "
-                                        r"the engine knows probe_radius,"):
+                                        r"the engine knows max_offset, probe_radius,"):
         ses_surface(xyz, radii, prob_radius=1.2)
     surface = ses_surface(xyz, radii, vertex_density=5.0)
     for call in (lambda: surface.points(spacng=1.0),
@@ -135,3 +135,53 @@ def test_a_misspelt_option_of_ses_surface_or_points_was_a_page_of_array_types():
                                             r"(spacng|max_iteration); the engine knows"):
             call()
     assert surface.points(spacing=2.0, max_iterations=3).n_points > 0
+
+
+def test_engine_keywords_were_read_by_parsing_nanobind_s_signature_text():
+    """ses_surface and uniform_points checked their options against names parsed out of
+    the text nanobind writes for a signature (__nb_signature__), which a nanobind release
+    may word otherwise. The binding exports each checked function's keywords with their
+    defaults (surface_defaults, points_defaults, as prepare_defaults for prepare): each
+    default given by name gives what no option gives, and every SurfaceOptions field
+    surface_defaults lists is an option of ses_surface (max_offset was refused)."""
+    from surfalign import _engine
+    points, surface_options = _engine.points_defaults(), _engine.surface_defaults()
+    assert set(points) == {"spacing", "point_density", "max_iterations", "seed",
+                           "tolerance", "over_relaxation", "init"}
+    prepare = surfalign.prepare_defaults()      # its points options are PointOptions'
+    assert (points["spacing"], points["seed"], points["max_iterations"]) == \
+        (prepare["spacing"], prepare["seed"], prepare["relaxation_iterations"])
+    xyz, radii = np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0]]), np.array([1.7, 1.5])
+    plain = ses_surface(xyz, radii)
+    given = ses_surface(xyz, radii, **surface_options)
+    assert np.array_equal(plain.vertices, given.vertices)
+    coarse = ses_surface(xyz, radii, vertex_density=5.0)
+    explicit = {k: v for k, v in points.items() if k != "point_density"}
+    assert np.array_equal(surfalign.uniform_points(coarse).positions,
+                          surfalign.uniform_points(coarse, **explicit).positions)
+    with pytest.raises(TypeError, match="the engine knows " + ", ".join(sorted(points))):
+        surfalign.uniform_points(coarse, tolerence=0.1)
+
+
+def test_surface_points_and_prepare_had_other_point_defaults_and_neither_said_so():
+    """Surface.points / uniform_points start from METIS with the points stage's
+    tolerance, prepare from farthest points with a tighter one: two stages with their
+    own defaults on purpose (prepare.hpp), which no docstring said. Each says which it
+    uses and points at the other, and the recipe given gives prepare's points."""
+    from rdkit import Chem
+    from rdkit.Chem import AllChem
+    from surfalign import _engine
+    from surfalign.align import prepare_defaults
+    for doc in (surfalign.uniform_points.__doc__, Surface.points.__doc__):
+        assert "METIS" in doc and "farthest-point" in doc and "prepare_defaults()" in doc
+    assert "uniform_points" in prepare_defaults.__doc__
+    stage, prep = _engine.points_defaults(), surfalign.prepare_defaults()
+    assert (stage["init"], prep["init"]) == ("metis", "farthest_point")
+    assert prep["tolerance"] < stage["tolerance"]
+    mol = Chem.AddHs(Chem.MolFromSmiles("CC(=O)Nc1ccc(O)cc1"))
+    assert AllChem.EmbedMolecule(mol, randomSeed=7) == 0
+    surface = ses_surface(mol, vertex_density=prep["vertex_density"])
+    points = surface.points(prep["spacing"], init=prep["init"], tolerance=prep["tolerance"],
+                            over_relaxation=prep["over_relaxation"], seed=prep["seed"],
+                            max_iterations=prep["relaxation_iterations"])
+    assert np.array_equal(points.positions, surfalign.prepare(mol).points)

@@ -59,7 +59,11 @@ def align_defaults() -> dict:
 
 def prepare_defaults() -> dict:
     """The preparation options (surface, points, properties) and their defaults, from
-    the engine (surfalign/prepare.hpp, the only place they are set)."""
+    the engine (surfalign/prepare.hpp, the only place they are set). Three differ on
+    purpose from the stages' own (`surface_defaults()`, `points.uniform_points`): a
+    coarser mesh (vertex_density) and a farthest-point start (init) with a tighter
+    tolerance, because the preparation needs even points fast, not the mesh's area;
+    prepare.hpp gives the reasons, uniform_points how to get the same points there."""
     return dict(_engine.prepare_defaults())
 
 
@@ -431,20 +435,24 @@ class Alignment:
         return mol
 
     def to_dict(self, matched: bool = True) -> dict:
-        """The record of the CLI's JSON: rank, the final score (similarity, tversky,
+        """The record of the CLI's JSON: which probe onto which reference (the name,
+        source file and record index of each: reference_name, reference_source,
+        reference_index, probe_*), rank, the final score (similarity, tversky,
         coverages), the paper's score, rmsd, n_matched, transform, matched (and start);
         plain JSON values (surface_rmsd None where no point was fitted)."""
         from .files import json_safe
-        d = {"rank": self.rank, "similarity": self.similarity, "tversky": self.tversky,
-             **{f"{term}_{form}": getattr(self, f"{term}_{form}")
-                for term in ("surface", "volume", "colour")
-                for form in ("similarity", "tversky")},
-             "probe_coverage": self.probe_coverage,
-             "reference_coverage": self.reference_coverage, "score": self.score,
-             "rmsd": self.rmsd, "surface_rmsd": self.surface_rmsd,
-             "n_matched": self.n_matched,
-             "transform": [[float(v) for v in row] for row in self.transform],
-             "start": self.start, "start_kind": self.start_kind}
+        d = {f"{role}_{key}": getattr(getattr(self, role).molecule, key)
+             for role in ("reference", "probe") for key in ("name", "source", "index")}
+        d |= {"rank": self.rank, "similarity": self.similarity, "tversky": self.tversky,
+              **{f"{term}_{form}": getattr(self, f"{term}_{form}")
+                 for term in ("surface", "volume", "colour")
+                 for form in ("similarity", "tversky")},
+              "probe_coverage": self.probe_coverage,
+              "reference_coverage": self.reference_coverage, "score": self.score,
+              "rmsd": self.rmsd, "surface_rmsd": self.surface_rmsd,
+              "n_matched": self.n_matched,
+              "transform": [[float(v) for v in row] for row in self.transform],
+              "start": self.start, "start_kind": self.start_kind}
         if matched:
             d["matched"] = self.matched.tolist()
         return json_safe(d)
@@ -462,21 +470,35 @@ def _bare_mol(molecule: Molecule):
     return rw.GetMol()
 
 
-def whole_number(name: str, value) -> int:
+def lower_bound(minimum: int) -> str:
+    """How a whole number's lower bound is said ("0 or more", "at least 1"), by the
+    Python checks and the command line's alike."""
+    return "0 or more" if minimum == 0 else f"at least {minimum}"
+
+
+def whole_number(name: str, value, minimum: Optional[int] = None) -> int:
     """value as an int, if it is one (an int or numpy integer); a float or a string is a
-    TypeError naming the argument, not rounded or parsed quietly."""
+    TypeError naming the argument, not rounded or parsed quietly, and with `minimum` a
+    smaller number is a ValueError naming it. `name` is the argument as the caller
+    wrote it (pose_top, not the engine's top_k): the one check of every whole-number
+    argument of the API."""
     import operator
     try:
-        return operator.index(value)
+        number = operator.index(value)
     except TypeError:
         raise TypeError(f"{name} must be a whole number, not {value!r}") from None
+    if minimum is not None and number < minimum:
+        raise ValueError(f"{name} must be {lower_bound(minimum)}, not {number}")
+    return number
 
 
-def _engine_options(options: dict, top: Optional[int]) -> dict:
+def _engine_options(options: dict, top: Optional[int], top_name: str = "top") -> dict:
+    """The matching options checked, with the number of poses (the engine's top_k) from
+    the caller's argument `top_name`."""
     check_known(options, align_defaults(), "unknown alignment option(s)")
     opts = dict(options)
     if top is not None:
-        opts["top_k"] = whole_number("top", top)
+        opts["top_k"] = whole_number(top_name, top, 1)
     return opts
 
 

@@ -14,9 +14,7 @@ mesh it lies on, so the alignment can reuse both; `Surface.points()` caches it.
 
 from __future__ import annotations
 
-import functools
 import math
-import re
 import time
 from dataclasses import dataclass
 from typing import Optional
@@ -27,22 +25,6 @@ from . import _engine
 from .files import write_text
 
 CSV_COLUMNS = ("x", "y", "z", "nx", "ny", "nz", "cell_area", "atom_index", "atom_element")
-
-
-@functools.lru_cache(maxsize=None)     # the signature is parsed once per function
-def engine_keywords(function) -> dict:
-    """The keyword options of an engine function with their defaults, read from the
-    signature nanobind gives it (the binding is the one place they are set); the dict
-    is shared: read it, do not change it."""
-    signature, _, defaults = function.__nb_signature__[0]
-    return {name: defaults[int(i)]
-            for name, i in re.findall(r"(\w+): [^=,]*? = \\(\d+)", signature)}
-
-
-def check_keywords(function, options: dict, caller: str) -> None:
-    """A TypeError naming the options `function` does not take: nanobind's own says
-    only that the arguments are incompatible, over a page of array types."""
-    check_known(options, engine_keywords(function), f"{caller}: unknown option(s)")
 
 
 def check_known(options, known, what: str) -> None:
@@ -119,10 +101,18 @@ def uniform_points(surface, spacing: Optional[float] = 2.0, *,
     spacing: approximate distance between neighbouring points, Å (the paper's d);
     point_density: points per Å² instead (then spacing is ignored). Further keyword
     options go to the engine unchanged (max_iterations, seed, tolerance,
-    over_relaxation, init='metis' or 'farthest_point'); their defaults are the engine's,
-    documented in surfalign/points.hpp. Raises ValueError for options out of range or a
-    surface too small for one point, RuntimeError if METIS or Embree fail."""
-    check_keywords(_engine.uniform_points, engine_options, "uniform_points")
+    over_relaxation, init='metis' or 'farthest_point'); their defaults are the points
+    stage's own (PointOptions in surfalign/points.hpp, `_engine.points_defaults()`): the
+    paper's METIS start and the stage's looser tolerance, the method as published.
+    They differ on purpose from the preparation's (`prepare_defaults()`, which
+    `prepare`, `align` and `surfalign points` use): a farthest-point start, a small
+    fraction of METIS's time, with a tighter tolerance that makes its points as even
+    (why: surfalign/prepare.hpp). prepare's points are these with its init, tolerance,
+    over_relaxation, seed and relaxation_iterations (as max_iterations) on a mesh of its
+    vertex_density. Raises ValueError for options out of range or a surface too small
+    for one point, RuntimeError if METIS or Embree fail."""
+    # the binding's keywords (points_defaults): nanobind's own TypeError names no option
+    check_known(engine_options, _engine.points_defaults(), "uniform_points: unknown option(s)")
     if point_density is not None:
         spacing = None
         engine_options["point_density"] = float(point_density)
