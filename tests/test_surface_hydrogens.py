@@ -197,12 +197,42 @@ def test_cli_prepare_and_screen_keep_the_library_s_choice(sdfs, tmp_path):
     assert_one_line(proc.stderr, "surface_hydrogens")
 
 
-def test_cli_screen_of_a_molecule_file_without_surface_hydrogens(sdfs, tmp_path):
-    scores = tmp_path / "scores.csv"
-    proc = run_surfalign("screen", sdfs["query"], sdfs["library"], "--scores", scores,
-                         "--no-surface-hydrogens", "--threads", "1", "--quiet")
+def test_cli_multi_no_surface_hydrogens_prepares_every_molecule_heavy_only(sdfs, tmp_path):
+    """`surfalign multi` takes the flag as align does (no test ran it): every molecule
+    of the scheme is prepared without H surfaces."""
+    out = tmp_path / "multi.json"
+    proc = run_surfalign("multi", sdfs["library"], "--no-surface-hydrogens", "--json", out,
+                         "-o", tmp_path / "aligned.sdf",
+                         "--threads", "1", "--quiet")
     assert proc.returncode == 0, proc.stderr
-    assert len(scores.read_text().splitlines()) == 4
+    parameters = json.loads(out.read_text())["parameters"]
+    assert parameters["surface_hydrogens"] is False
+    assert parameters["preparation"]["surface_hydrogens"] is False
+
+
+def similarities(scores):
+    """{name: similarity} of a screen's scores CSV."""
+    import csv
+    with open(scores) as f:
+        return {row["name"]: float(row["similarity"]) for row in csv.DictReader(f)}
+
+
+def test_cli_screen_of_a_molecule_file_without_surface_hydrogens(sdfs, tmp_path):
+    """The test only counted the CSV's lines, which a screen that ignored the flag gave
+    too: the scores are those of the Python screen with surface_hydrogens=False, and
+    not the default's."""
+    got = {}
+    for given in ((), ("--no-surface-hydrogens",)):
+        scores = tmp_path / f"scores{len(given)}.csv"
+        proc = run_surfalign("screen", sdfs["query"], sdfs["library"], "--scores", scores,
+                             *given, "--threads", "1", "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        got[given] = similarities(scores)
+    heavy = got[("--no-surface-hydrogens",)]
+    assert sorted(heavy) == ["ethanol", "phenol", "toluidine"]
+    api = surfalign.screen(str(sdfs["query"]), str(sdfs["library"]), threads=1, **HEAVY)
+    assert heavy == pytest.approx({h.name: h.similarity for h in api.hits}, abs=1e-6)
+    assert heavy != pytest.approx(got[()], abs=1e-6)
 
 
 def test_engine_no_surface_hydrogens_prepares_as_python_does(engine, tmp_path):
