@@ -191,8 +191,13 @@ void add_prepare(nb::module_& m) {
         Reader r{static_cast<const char*>(state.data()), static_cast<const char*>(state.data()) + state.size()};
         uint32_t version = 0;
         r(version);
+        // The layout changes within a release (3 added surface_atoms), so the version
+        // number alone would not say why a pickle of the same surfalign is refused.
         if (version != kStateVersion)
-          throw std::invalid_argument("a PreparedSurface pickled by another surfalign version");
+          throw std::invalid_argument(
+              "a PreparedSurface pickled with state version " + std::to_string(version) +
+              ", this surfalign (" SURFALIGN_VERSION ") reads version " +
+              std::to_string(kStateVersion) + ": prepare the molecule again");
         visit(s, r);
       });
 

@@ -163,6 +163,23 @@ def test_prepared_molecule_pickles_with_read_only_views():
     assert bare.surface is None and bare.n_points == p.n_points
 
 
+def test_pickle_of_an_earlier_state_version_was_said_to_be_of_another_surfalign_version():
+    """A PreparedSurface pickled before surface_atoms (state version 2) was refused as
+    "pickled by another surfalign version", though the version number (0.1.0) is the
+    same: the message says which state version it is, which one this build reads, and
+    what to do."""
+    import struct
+    state = surfalign.prepare(embedded("CCO")).prepared.__getstate__()
+    (version,) = struct.unpack("<I", state[:4])
+    old = struct.pack("<I", version - 1) + state[4:]
+    restored = _engine.PreparedSurface.__new__(_engine.PreparedSurface)
+    with pytest.raises(ValueError, match=rf"^a PreparedSurface pickled with state version "
+                                         rf"{version - 1}, this surfalign \({surfalign.__version__}"
+                                         rf"\) reads version {version}: prepare the molecule "
+                                         r"again$"):
+        restored.__setstate__(old)
+
+
 def test_api_defaults_are_the_cli_defaults():
     import inspect
     from surfalign.cli import align as align_cli
