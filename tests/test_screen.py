@@ -1262,3 +1262,24 @@ def test_screen_query_conformers_were_generated_through_a_list_of_one_query():
     want = generate_conformers(Molecule.from_rdkit(mol), 3)
     assert [p.molecule.xyz.tolist() for p in run.query] == [m.xyz.tolist() for m in want]
     assert len(run.settings.query_frames) == len(want)
+
+
+def test_screen_of_two_libraries_prepared_differently_blamed_an_option_never_given(tmp_path):
+    """Two .surf libraries prepared with other options (one with surface_hydrogens=False)
+    were refused as "b.surf was prepared with surface_hydrogens=True, not False: screen
+    it with its own options", as if the caller had asked for False: it came from the
+    first library. The message names both libraries and each one's value."""
+    smi = tmp_path / "two.smi"
+    smi.write_text("CCO ethanol\nCCN ethylamine\n")
+    heavy, everything = str(tmp_path / "heavy.surf"), str(tmp_path / "all.surf")
+    surfalign.prepare_library([str(smi)], heavy, threads=1, surface_hydrogens=False)
+    surfalign.prepare_library([str(smi)], everything, threads=1)
+    query = embedded("CCCO", "propanol")
+    with pytest.raises(ValueError, match=rf"^{re.escape(everything)} was prepared with "
+                                         rf"surface_hydrogens=True, {re.escape(heavy)} with "
+                                         r"surface_hydrogens=False: screen them apart"):
+        surfalign.screen(query, [heavy, everything], threads=1)
+    # an option the caller gave is still named as the caller's
+    with pytest.raises(ValueError, match=rf"^{re.escape(heavy)} was prepared with "
+                                         r"surface_hydrogens=False, not True: screen it"):
+        surfalign.screen(query, [heavy], threads=1, surface_hydrogens=True)

@@ -627,17 +627,21 @@ class Screen:
         self.library_paths = library if all(isinstance(p, (str, os.PathLike))
                                             for p in library) else []
         surf = [p for p in self.library_paths if is_library(p)]
-        parameters = {}
+        parameters, prepared_by = {}, None     # prepared_by: the library prep is from
         for path in surf:
             with Library(path) as lib:
                 stored = lib.options
             clash = {k: v for k, v in prep.items() if k in stored and stored[k] != v}
             if clash:
                 k = sorted(clash)[0]
+                if prepared_by is not None:     # not the caller's option: the other file's
+                    raise ValueError(f"{path} was prepared with {k}={stored[k]!r}, "
+                                     f"{prepared_by} with {k}={clash[k]!r}: screen them "
+                                     "apart or prepare one again")
                 raise ValueError(f"{path} was prepared with {k}={stored[k]!r}, not "
                                  f"{clash[k]!r}: screen it with its own options or prepare "
                                  "it again")
-            parameters = stored
+            parameters, prepared_by = stored, path
             prep = stored_options(stored)
         if surf and conformers:
             raise ValueError("conformers apply to molecule files: a .surf library holds "
