@@ -138,6 +138,27 @@ def test_molecule_of_hydrogens_only_keeps_them():
     np.testing.assert_array_equal(b.prepared.surface_atoms, [0, 1])
 
 
+def test_html_view_of_a_heavy_only_molecule_showed_the_surface_with_hydrogens():
+    """The page's coarse mesh (a molecule prepared with keep_surface=False, or too fine a
+    mesh) was built again from every atom, so a heavy-only molecule was drawn with the H
+    surface its points do not lie on. It is the surface of the atoms the points lie on,
+    its nearest atoms the input's."""
+    from surfalign.html import _DisplayMeshes
+    mol = embedded("CCCCCC")                    # hexane: 14 H over 6 C
+    for heavy in (surfalign.prepare(mol, keep_surface=False, **HEAVY),
+                  surfalign.prepare(mol, **HEAVY)):
+        shown = _DisplayMeshes(vertices=300).get(heavy)
+        assert shown.n_vertices < 1.3 * 300 * 2
+        # the heavy atoms' surface (the points' area), not the larger one with H
+        assert shown.area == pytest.approx(heavy.area, rel=0.05)
+        assert len(shown.nearest_atom) and not is_h(heavy, shown.nearest_atom).any()
+    everything = surfalign.prepare(mol)
+    assert everything.area > 1.1 * heavy.area
+    shown = _DisplayMeshes(vertices=300).get(everything)
+    assert shown.area == pytest.approx(everything.area, rel=0.05)
+    assert is_h(everything, shown.nearest_atom).any()
+
+
 def test_aligning_across_the_option_is_refused():
     mol = embedded("CCO")
     with pytest.raises(ValueError, match="prepared with different options"):

@@ -139,6 +139,22 @@ class PreparedMolecule:
                 atom_radii=p.descriptor.ses_radii)   # the atoms it was built from
         return self._surface
 
+    def surface_at(self, vertex_density: float) -> Surface:
+        """The SES of the atoms this molecule's surface was built from (all, or with
+        surface_hydrogens=False the heavy atoms and unbonded H: descriptor.ses_atoms)
+        meshed again at another density, as a page shows it; its nearest atoms are the
+        input's, as the preparation's are."""
+        from .surface import ses_surface
+        d = self.prepared.descriptor
+        mesh = ses_surface(np.asarray(d.ses_atoms), np.asarray(d.ses_radii),
+                           probe_radius=self.parameters["probe_radius"],
+                           vertex_density=vertex_density)
+        surface_atoms = np.asarray(self.prepared.surface_atoms)
+        nearest = np.asarray(mesh.nearest_atom)
+        known = (nearest >= 0) & (nearest < len(surface_atoms))
+        mesh.nearest_atom = np.where(known, surface_atoms[np.where(known, nearest, 0)], nearest)
+        return mesh
+
     @property
     def n_points(self) -> int:
         return len(self.points)

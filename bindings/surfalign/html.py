@@ -53,12 +53,10 @@ class _DisplayMeshes:
         if key not in self._cache:
             surface = prepared.surface
             if surface is None or surface.n_vertices > 1.3 * self.vertices:
-                from .surface import ses_surface
                 area = surface.area if surface is not None else prepared.area
                 density = max(1.0, self.vertices / max(area, 1.0))
-                surface = ses_surface(prepared.molecule,
-                                      probe_radius=prepared.parameters["probe_radius"],
-                                      vertex_density=density)
+                # of the atoms the points lie on (not every atom: surface_hydrogens)
+                surface = prepared.surface_at(density)
             self._cache[key] = (prepared, surface)      # prepared kept: id stays unique
         return self._cache[key][1]
 
