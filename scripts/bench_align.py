@@ -889,6 +889,11 @@ def main(argv=None):
     for t in tools:
         if t not in ALL_TOOLS:
             p.error(f"unknown tool {t}")
+    # the preparation options the script sets itself (keep_surface off, the cache file
+    # named by --spacing): given again they reached prepare() twice, a TypeError
+    for own, how in (("spacing", "give --spacing D"), ("keep_surface", "always off here")):
+        if own in dict(args.option):
+            p.error(f"--option {own}: {how}, not an --option")
     if not PKA.exists():
         print(f"bench_align: needs the shared data ({DATA}); not found", file=sys.stderr)
         return 2

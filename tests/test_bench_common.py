@@ -82,3 +82,22 @@ def test_auc_difference_interval_holds_zero_for_one_score_and_not_for_a_better_o
     diff, low, high = bc.auc_difference(perfect, noisy, active, repeats=200)
     assert diff == pytest.approx(1.0 - bc.roc_auc(noisy, active))
     assert 0.0 < low <= diff <= high
+
+
+def test_bench_align_option_spacing_reached_prepare_twice():
+    """bench_align --option takes preparation options now, and --option spacing=1.5
+    went to prepare() beside the script's own spacing=--spacing: a TypeError traceback
+    after the data were read. The options the script sets itself are a usage error,
+    before any work."""
+    import subprocess
+    import sys
+    for option, advice in (("spacing=1.5", "give --spacing D"),
+                           ("keep_surface=true", "always off here")):
+        proc = subprocess.run([sys.executable, str(SCRIPTS / "bench_align.py"), "--option",
+                               option, "--quick"], capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode == 2
+        assert proc.stderr.strip().splitlines()[-1] == (
+            f"bench_align.py: error: --option {option.split('=')[0]}: {advice}, not an "
+            "--option")
+        assert "Traceback" not in proc.stderr
