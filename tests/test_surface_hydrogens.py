@@ -279,3 +279,24 @@ def test_engine_no_surface_hydrogens_prepares_as_python_does(engine, tmp_path):
     assert proc.returncode == 2
     assert_one_line(proc.stderr, "not both")
     assert "--[no-]surface-hydrogens" in run_engine(engine, "align", "--help").stdout
+
+
+def test_cli_both_surface_hydrogens_flags_ran_with_the_last_where_the_engine_refuses(sdfs,
+                                                                                    tmp_path):
+    """`surfalign align --surface-hydrogens --no-surface-hydrogens` ran heavy-only (argparse
+    keeps the last) where surfalign-engine refuses the two together; so did every
+    --[no-]NAME matching flag. Both front ends refuse them, in one line, exit 2."""
+    for flags in (("--surface-hydrogens", "--no-surface-hydrogens"),
+                  ("--no-match-classes", "--match-classes")):
+        proc = run_surfalign("align", sdfs["query"], sdfs["library"], *flags, "--json",
+                             tmp_path / "a.json")
+        assert proc.returncode == 2
+        on = flags[0] if not flags[0].startswith("--no-") else flags[1]
+        assert_one_line(proc.stderr, f"give {on} or --no-{on[2:]}, not both")
+        assert not (tmp_path / "a.json").exists()
+    # the same flag twice, or one of them, is not a contradiction
+    proc = run_surfalign("align", sdfs["query"], sdfs["library"], "--no-surface-hydrogens",
+                         "--no-surface-hydrogens", "--json", tmp_path / "b.json", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((tmp_path / "b.json").read_text())["parameters"][
+        "surface_hydrogens"] is False

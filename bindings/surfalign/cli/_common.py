@@ -28,6 +28,21 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+class OnOff(argparse.BooleanOptionalAction):
+    """--NAME / --no-NAME that refuses the two together, as surfalign-engine does,
+    where argparse's BooleanOptionalAction keeps whichever came last: the same command
+    line is one error in both front ends, not a run in one of them."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = f"_given_{self.dest}"       # the namespace's own: a parser is reused
+        first = getattr(namespace, given, option_string)
+        if first != option_string:
+            parser.error(f"give {self.option_strings[0]} or {self.option_strings[1]}, "
+                         "not both")
+        setattr(namespace, given, option_string)
+        super().__call__(parser, namespace, values, option_string)
+
+
 def positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -114,7 +129,7 @@ def add_surface_hydrogens_option(parser: argparse.ArgumentParser,
     default = _engine.prepare_defaults()["surface_hydrogens"]
     helptext = _engine.prepare_option_help()["surface_hydrogens"]
     note = ", or a .surf library's own" if library_note else ""
-    parser.add_argument("--surface-hydrogens", action=argparse.BooleanOptionalAction,
+    parser.add_argument("--surface-hydrogens", action=OnOff,
                         default=None if library_note else default,
                         help=f"{helptext} (default {'on' if default else 'off'}{note})")
 

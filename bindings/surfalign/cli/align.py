@@ -10,7 +10,7 @@ from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_batch
 from ..chem import RecordError, rdkit_messages
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, OnOff, Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
@@ -146,7 +146,7 @@ def add_matching_options(p: argparse.ArgumentParser) -> None:
         helptext, unit = helps[name]
         if isinstance(default, bool):
             engine.add_argument(flag, dest=f"opt_{name}", default=None,
-                                action=argparse.BooleanOptionalAction,
+                                action=OnOff,
                                 help=f"{helptext} (default {'on' if default else 'off'})")
         else:
             engine.add_argument(flag, dest=f"opt_{name}", default=None,
