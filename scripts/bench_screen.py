@@ -356,9 +356,16 @@ def prepare_cpu(library: Path, n: int) -> dict:
 
 def subset_library(source: Path, out: Path, n_rows: int, copies_to: int = 0) -> Path:
     """A library of the first n_rows rows of source, or (copies_to > 0) source's rows
-    copied under new names until copies_to rows (molecules kept whole)."""
+    copied under new names until copies_to rows (molecules kept whole); one left by a
+    run whose source was prepared otherwise (--prepare-option) is made again, not
+    screened as if it were a part of this source."""
     if out.exists():
-        return out
+        with Library(str(out)) as made, Library(str(source)) as lib:
+            same = made.fingerprint == lib.fingerprint
+        if same:
+            return out
+        say(f"{out.name}: of a library prepared with other options; made again")
+        out.unlink()
     tmp = out.with_suffix(".tmp.surf")
     if tmp.exists():
         tmp.unlink()

@@ -101,3 +101,25 @@ def test_bench_align_option_spacing_reached_prepare_twice():
             f"bench_align.py: error: --option {option.split('=')[0]}: {advice}, not an "
             "--option")
         assert "Traceback" not in proc.stderr
+
+
+def test_bench_screen_subset_of_a_library_prepared_otherwise_was_reused(tmp_path):
+    """bench_screen's subset libraries (the speed-up's, the memory stage's) were reused
+    whenever the file existed: a --work left by a run with other preparation options
+    (--prepare-option surface_hydrogens=false) had its subsets screened as parts of a
+    library prepared the other way. A subset of another fingerprint is made again."""
+    import surfalign
+    spec = importlib.util.spec_from_file_location("bench_screen", SCRIPTS / "bench_screen.py")
+    bench_screen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_screen)
+    smi = tmp_path / "three.smi"
+    smi.write_text("CCO ethanol\nCCN ethylamine\nCCC propane\n")
+    everything, heavy = tmp_path / "all.surf", tmp_path / "heavy.surf"
+    surfalign.prepare_library([str(smi)], str(everything), threads=1)
+    surfalign.prepare_library([str(smi)], str(heavy), threads=1, surface_hydrogens=False)
+    subset = tmp_path / "first2.surf"
+    for source in (everything, heavy, heavy):
+        assert bench_screen.subset_library(source, subset, 2) == subset
+        with surfalign.Library(str(subset)) as made, surfalign.Library(str(source)) as lib:
+            assert made.fingerprint == lib.fingerprint
+            assert len(made) == 2
