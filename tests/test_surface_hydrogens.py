@@ -159,6 +159,20 @@ def test_html_view_of_a_heavy_only_molecule_showed_the_surface_with_hydrogens():
     assert is_h(everything, shown.nearest_atom).any()
 
 
+def test_surface_at_the_preparation_s_density_gives_prepare_s_heavy_only_points():
+    """uniform_points' recipe for prepare's points holds for a heavy-only preparation
+    on the mesh PreparedMolecule.surface_at builds (of the heavy atoms)."""
+    prep = surfalign.prepare_defaults()
+    heavy = surfalign.prepare(embedded("CC(=O)Nc1ccc(O)cc1"), **HEAVY)
+    surface = heavy.surface_at(prep["vertex_density"])
+    np.testing.assert_array_equal(surface.faces, heavy.surface.faces)
+    points = surface.points(prep["spacing"], init=prep["init"], tolerance=prep["tolerance"],
+                            over_relaxation=prep["over_relaxation"], seed=prep["seed"],
+                            max_iterations=prep["relaxation_iterations"])
+    assert np.array_equal(points.positions, heavy.points)
+    np.testing.assert_array_equal(points.nearest_atom, heavy.nearest_atom)
+
+
 def test_aligning_across_the_option_is_refused():
     mol = embedded("CCO")
     with pytest.raises(ValueError, match="prepared with different options"):
