@@ -82,3 +82,44 @@ def test_auc_difference_interval_holds_zero_for_one_score_and_not_for_a_better_o
     diff, low, high = bc.auc_difference(perfect, noisy, active, repeats=200)
     assert diff == pytest.approx(1.0 - bc.roc_auc(noisy, active))
     assert 0.0 < low <= diff <= high
+
+
+def test_bench_align_option_spacing_reached_prepare_twice():
+    """bench_align --option takes preparation options now, and --option spacing=1.5
+    went to prepare() beside the script's own spacing=--spacing: a TypeError traceback
+    after the data were read. The options the script sets itself are a usage error,
+    before any work."""
+    import subprocess
+    import sys
+    for option, advice in (("spacing=1.5", "give --spacing D"),
+                           ("keep_surface=true", "always off here")):
+        proc = subprocess.run([sys.executable, str(SCRIPTS / "bench_align.py"), "--option",
+                               option, "--quick"], capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode == 2
+        assert proc.stderr.strip().splitlines()[-1] == (
+            f"bench_align.py: error: --option {option.split('=')[0]}: {advice}, not an "
+            "--option")
+        assert "Traceback" not in proc.stderr
+
+
+def test_bench_screen_subset_of_a_library_prepared_otherwise_was_reused(tmp_path):
+    """bench_screen's subset libraries (the speed-up's, the memory stage's) were reused
+    whenever the file existed: a --work left by a run with other preparation options
+    (--prepare-option surface_hydrogens=false) had its subsets screened as parts of a
+    library prepared the other way. A subset of another fingerprint is made again."""
+    import surfalign
+    spec = importlib.util.spec_from_file_location("bench_screen", SCRIPTS / "bench_screen.py")
+    bench_screen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_screen)
+    smi = tmp_path / "three.smi"
+    smi.write_text("CCO ethanol\nCCN ethylamine\nCCC propane\n")
+    everything, heavy = tmp_path / "all.surf", tmp_path / "heavy.surf"
+    surfalign.prepare_library([str(smi)], str(everything), threads=1)
+    surfalign.prepare_library([str(smi)], str(heavy), threads=1, surface_hydrogens=False)
+    subset = tmp_path / "first2.surf"
+    for source in (everything, heavy, heavy):
+        assert bench_screen.subset_library(source, subset, 2) == subset
+        with surfalign.Library(str(subset)) as made, surfalign.Library(str(source)) as lib:
+            assert made.fingerprint == lib.fingerprint
+            assert len(made) == 2

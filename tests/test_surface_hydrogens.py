@@ -138,6 +138,41 @@ def test_molecule_of_hydrogens_only_keeps_them():
     np.testing.assert_array_equal(b.prepared.surface_atoms, [0, 1])
 
 
+def test_html_view_of_a_heavy_only_molecule_showed_the_surface_with_hydrogens():
+    """The page's coarse mesh (a molecule prepared with keep_surface=False, or too fine a
+    mesh) was built again from every atom, so a heavy-only molecule was drawn with the H
+    surface its points do not lie on. It is the surface of the atoms the points lie on,
+    its nearest atoms the input's."""
+    from surfalign.html import _DisplayMeshes
+    mol = embedded("CCCCCC")                    # hexane: 14 H over 6 C
+    for heavy in (surfalign.prepare(mol, keep_surface=False, **HEAVY),
+                  surfalign.prepare(mol, **HEAVY)):
+        shown = _DisplayMeshes(vertices=300).get(heavy)
+        assert shown.n_vertices < 1.3 * 300 * 2
+        # the heavy atoms' surface (the points' area), not the larger one with H
+        assert shown.area == pytest.approx(heavy.area, rel=0.05)
+        assert len(shown.nearest_atom) and not is_h(heavy, shown.nearest_atom).any()
+    everything = surfalign.prepare(mol)
+    assert everything.area > 1.1 * heavy.area
+    shown = _DisplayMeshes(vertices=300).get(everything)
+    assert shown.area == pytest.approx(everything.area, rel=0.05)
+    assert is_h(everything, shown.nearest_atom).any()
+
+
+def test_surface_at_the_preparation_s_density_gives_prepare_s_heavy_only_points():
+    """uniform_points' recipe for prepare's points holds for a heavy-only preparation
+    on the mesh PreparedMolecule.surface_at builds (of the heavy atoms)."""
+    prep = surfalign.prepare_defaults()
+    heavy = surfalign.prepare(embedded("CC(=O)Nc1ccc(O)cc1"), **HEAVY)
+    surface = heavy.surface_at(prep["vertex_density"])
+    np.testing.assert_array_equal(surface.faces, heavy.surface.faces)
+    points = surface.points(prep["spacing"], init=prep["init"], tolerance=prep["tolerance"],
+                            over_relaxation=prep["over_relaxation"], seed=prep["seed"],
+                            max_iterations=prep["relaxation_iterations"])
+    assert np.array_equal(points.positions, heavy.points)
+    np.testing.assert_array_equal(points.nearest_atom, heavy.nearest_atom)
+
+
 def test_aligning_across_the_option_is_refused():
     mol = embedded("CCO")
     with pytest.raises(ValueError, match="prepared with different options"):
@@ -197,12 +232,42 @@ def test_cli_prepare_and_screen_keep_the_library_s_choice(sdfs, tmp_path):
     assert_one_line(proc.stderr, "surface_hydrogens")
 
 
-def test_cli_screen_of_a_molecule_file_without_surface_hydrogens(sdfs, tmp_path):
-    scores = tmp_path / "scores.csv"
-    proc = run_surfalign("screen", sdfs["query"], sdfs["library"], "--scores", scores,
-                         "--no-surface-hydrogens", "--threads", "1", "--quiet")
+def test_cli_multi_no_surface_hydrogens_prepares_every_molecule_heavy_only(sdfs, tmp_path):
+    """`surfalign multi` takes the flag as align does (no test ran it): every molecule
+    of the scheme is prepared without H surfaces."""
+    out = tmp_path / "multi.json"
+    proc = run_surfalign("multi", sdfs["library"], "--no-surface-hydrogens", "--json", out,
+                         "-o", tmp_path / "aligned.sdf",
+                         "--threads", "1", "--quiet")
     assert proc.returncode == 0, proc.stderr
-    assert len(scores.read_text().splitlines()) == 4
+    parameters = json.loads(out.read_text())["parameters"]
+    assert parameters["surface_hydrogens"] is False
+    assert parameters["preparation"]["surface_hydrogens"] is False
+
+
+def similarities(scores):
+    """{name: similarity} of a screen's scores CSV."""
+    import csv
+    with open(scores) as f:
+        return {row["name"]: float(row["similarity"]) for row in csv.DictReader(f)}
+
+
+def test_cli_screen_of_a_molecule_file_without_surface_hydrogens(sdfs, tmp_path):
+    """The test only counted the CSV's lines, which a screen that ignored the flag gave
+    too: the scores are those of the Python screen with surface_hydrogens=False, and
+    not the default's."""
+    got = {}
+    for given in ((), ("--no-surface-hydrogens",)):
+        scores = tmp_path / f"scores{len(given)}.csv"
+        proc = run_surfalign("screen", sdfs["query"], sdfs["library"], "--scores", scores,
+                             *given, "--threads", "1", "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        got[given] = similarities(scores)
+    heavy = got[("--no-surface-hydrogens",)]
+    assert sorted(heavy) == ["ethanol", "phenol", "toluidine"]
+    api = surfalign.screen(str(sdfs["query"]), str(sdfs["library"]), threads=1, **HEAVY)
+    assert heavy == pytest.approx({h.name: h.similarity for h in api.hits}, abs=1e-6)
+    assert heavy != pytest.approx(got[()], abs=1e-6)
 
 
 def test_engine_no_surface_hydrogens_prepares_as_python_does(engine, tmp_path):
@@ -228,3 +293,24 @@ def test_engine_no_surface_hydrogens_prepares_as_python_does(engine, tmp_path):
     assert proc.returncode == 2
     assert_one_line(proc.stderr, "not both")
     assert "--[no-]surface-hydrogens" in run_engine(engine, "align", "--help").stdout
+
+
+def test_cli_both_surface_hydrogens_flags_ran_with_the_last_where_the_engine_refuses(sdfs,
+                                                                                    tmp_path):
+    """`surfalign align --surface-hydrogens --no-surface-hydrogens` ran heavy-only (argparse
+    keeps the last) where surfalign-engine refuses the two together; so did every
+    --[no-]NAME matching flag. Both front ends refuse them, in one line, exit 2."""
+    for flags in (("--surface-hydrogens", "--no-surface-hydrogens"),
+                  ("--no-match-classes", "--match-classes")):
+        proc = run_surfalign("align", sdfs["query"], sdfs["library"], *flags, "--json",
+                             tmp_path / "a.json")
+        assert proc.returncode == 2
+        on = flags[0] if not flags[0].startswith("--no-") else flags[1]
+        assert_one_line(proc.stderr, f"give {on} or --no-{on[2:]}, not both")
+        assert not (tmp_path / "a.json").exists()
+    # the same flag twice, or one of them, is not a contradiction
+    proc = run_surfalign("align", sdfs["query"], sdfs["library"], "--no-surface-hydrogens",
+                         "--no-surface-hydrogens", "--json", tmp_path / "b.json", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((tmp_path / "b.json").read_text())["parameters"][
+        "surface_hydrogens"] is False
