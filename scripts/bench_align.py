@@ -91,8 +91,8 @@ from surfalign.align import _split_options     # the API's rule: preparation vs 
 from surfalign.files import write_json
 
 # scripts/ is on sys.path when a script runs
-from bench_common import (CCDC, DATA, enrichment, machine, median, random_motion, roc_auc,
-                          shape_align, versions)
+from bench_common import (CCDC, DATA, enrichment, machine, median, parse_option,  # noqa: E402
+                          random_motion, roc_auc, shape_align, versions)
 
 RDLogger.DisableLog("rdApp.*")
 
@@ -820,25 +820,6 @@ def run_fragment_screen(cases, surf, seed, tools):
             "scores": {k: {"median_auc": median(v), "mean_auc": float(np.mean(v)),
                            "auc": [round(float(x), 4) for x in v]}
                        for k, v in scores.items()}}
-
-
-def parse_option(text):
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
-    k, v = text.split("=", 1)
-    k = k.strip().replace("-", "_")
-    low = v.strip().lower()
-    if low in ("true", "false"):
-        return k, low == "true"
-    try:
-        return k, int(v)
-    except ValueError:
-        pass
-    try:
-        return k, float(v)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"option {k}: expected a number or true/false, "
-                                         f"got '{v}'") from None
 
 
 def main(argv=None):

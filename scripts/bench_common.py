@@ -142,3 +142,25 @@ def bedroc(scores, active, alpha=20.0) -> float:
     scores, active = np.asarray(scores, dtype=float), np.asarray(active, dtype=bool)
     order = np.argsort(-scores, kind="stable")
     return float(Scoring.CalcBEDROC([[bool(active[k])] for k in order], 0, alpha))
+
+
+def parse_option(text: str) -> tuple:
+    """NAME=VALUE of a script's --option (an argparse type): (name, True/False, an int
+    or a float); the one parser of the benchmark scripts' engine options."""
+    import argparse
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
+    k, v = text.split("=", 1)
+    k = k.strip().replace("-", "_")
+    low = v.strip().lower()
+    if low in ("true", "false"):
+        return k, low == "true"
+    try:
+        return k, int(v)
+    except ValueError:
+        pass
+    try:
+        return k, float(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"option {k}: expected a number or true/false, "
+                                         f"got '{v}'") from None

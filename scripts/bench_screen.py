@@ -45,7 +45,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_common import (DATA, REPO, auc_difference, bedroc, enrichment, machine,  # noqa: E402
-                          median, roc_auc, shape_align, versions)
+                          median, parse_option, roc_auc, shape_align, versions)
 
 import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
@@ -79,16 +79,16 @@ PREPARE_FLAGS: list = []
 
 
 def prepare_flags(options: list) -> list:
-    """`surfalign prepare` flags of NAME=VALUE options (surface_hydrogens=false ->
-    --no-surface-hydrogens, spacing=1.5 -> --spacing 1.5); the CLI refuses what it lacks."""
+    """`surfalign prepare` flags of (name, value) options (parse_option's:
+    surface_hydrogens=false -> --no-surface-hydrogens, spacing=1.5 -> --spacing 1.5);
+    the CLI refuses what it lacks."""
     flags = []
-    for option in options:
-        name, _, value = option.partition("=")
-        flag = name.strip().replace("_", "-")
-        if value.strip().lower() in ("true", "false"):
-            flags.append(f"--{'' if value.strip().lower() == 'true' else 'no-'}{flag}")
+    for name, value in options:
+        flag = name.replace("_", "-")
+        if isinstance(value, bool):
+            flags.append(f"--{'' if value else 'no-'}{flag}")
         else:
-            flags += [f"--{flag}", value.strip()]
+            flags += [f"--{flag}", str(value)]
     return flags
 
 
@@ -576,7 +576,8 @@ def main(argv=None):
     p.add_argument("--memory-sizes", default="1000,3000,10000")
     p.add_argument("--skip", default="", help="comma list of stages to skip: "
                    "k1,k10,throughput,speedup,dask,memory")
-    p.add_argument("--prepare-option", action="append", default=[], metavar="NAME=VALUE",
+    p.add_argument("--prepare-option", type=parse_option, action="append", default=[],
+                   metavar="NAME=VALUE",
                    help="a surfalign preparation option for every library (repeatable), "
                         "e.g. surface_hydrogens=false; use its own --work")
     p.add_argument("--json", metavar="FILE")

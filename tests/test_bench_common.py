@@ -11,7 +11,7 @@ from conftest import REPO, random_rigid_motion
 
 SCRIPTS = REPO / "scripts"
 SHARED = {"median", "versions", "random_motion", "machine", "roc_auc", "enrichment", "bedroc",
-          "auc_difference"}
+          "auc_difference", "parse_option"}
 # bench_align.py is being extended under issue 11, which folds its copies in.
 
 
@@ -46,6 +46,29 @@ def test_random_motion_of_scripts_and_tests_agree_and_is_rigid():
         assert np.array_equal(r, r2) and np.array_equal(t, t2)
         assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0)
         assert np.all(np.abs(t) <= 7.0)
+
+
+def test_parse_option_is_the_scripts_one_and_bench_screen_makes_cli_flags_of_it():
+    """bench_align --option, bench_screen --prepare-option and bench_sampling --option
+    each parsed NAME=VALUE themselves; one parser now, and bench_screen turns its
+    values into `surfalign prepare` flags."""
+    import argparse
+    import sys
+    parse = _bench_common().parse_option
+    assert parse("surface-hydrogens=False") == ("surface_hydrogens", False)
+    assert parse("refine_starts=6") == ("refine_starts", 6)
+    assert parse("spacing=1.5") == ("spacing", 1.5)
+    for bad in ("spacing", "spacing=wide"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            parse(bad)
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        import bench_screen
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    assert bench_screen.prepare_flags([parse("surface_hydrogens=false"),
+                                       parse("spacing=1.5")]) == [
+        "--no-surface-hydrogens", "--spacing", "1.5"]
 
 
 def test_median_leaves_out_failed_runs():
