@@ -110,10 +110,11 @@ class LibraryRow:
         surface.__setstate__(self.state)
         return surface
 
-    def prepared(self, parameters: dict):
-        """The PreparedMolecule of this conformer (no perception, no preparation)."""
+    def record(self):
+        """(Molecule, RDKit Mol) of this conformer, read from its mol block as it is
+        (its hydrogens included; unsanitised when RDKit cannot sanitise it), named as
+        the row names it. Raises InputError naming the row's record."""
         from rdkit import Chem
-        from .align import PreparedMolecule
         from .chem import InputError, Molecule, RecordError, _parse_with_fallback
         mol, _ = _parse_with_fallback(
             lambda sanitize: Chem.MolFromMolBlock(self.molblock, sanitize=sanitize,
@@ -121,8 +122,18 @@ class LibraryRow:
         if mol is None:
             raise InputError(RecordError(self.source, self.index, self.name,
                                          "the library's mol block does not read back"))
-        molecule = Molecule.from_rdkit(mol, self.name, add_hs=False)
+        try:
+            molecule = Molecule.from_rdkit(mol, self.name, add_hs=False)
+        except InputError as e:     # said of the row's record, not of "<rdkit>"
+            raise InputError(RecordError(self.source, self.index, self.name,
+                                         e.error.message)) from None
         molecule.source, molecule.index = self.source, self.index
+        return molecule, mol
+
+    def prepared(self, parameters: dict):
+        """The PreparedMolecule of this conformer (no perception, no preparation)."""
+        from .align import PreparedMolecule
+        molecule, mol = self.record()
         surface = self.surface()
         return PreparedMolecule(molecule=molecule, prepared=surface, atoms=None,
                                 parameters=parameters,
@@ -276,16 +287,30 @@ class Library:
         library_fingerprint) and --conformers may append to the library."""
         stored = self.fingerprint
         if stored != fingerprint:
-            was, now = _differing(stored, fingerprint)
-            raise LibraryError(
-                f"{self.path} was prepared with other options or another surfalign "
-                f"({was}); this run prepares with ({now}): give the same options, a "
-                "new file, or --overwrite")
+            raise LibraryError(prepared_otherwise(
+                self.path, stored, fingerprint, "this run prepares with",
+                "give the same options, a new file, or --overwrite"))
+        self.check_states()
         if self.conformers != conformers:
             raise LibraryError(
                 f"{self.path} holds {_conformer_words(self.conformers)}; this run asks "
                 f"for {_conformer_words(conformers)}: give the same --conformers, a new "
                 "file, or --overwrite")
+
+    def check_states(self) -> None:
+        """Raises LibraryError unless this build reads the library's prepared surfaces:
+        the state version changes within a release, where the fingerprint does not, so
+        the first row's state is restored (the engine's own check; the rows after it
+        were appended by runs of the same fingerprint)."""
+        from .chem import one_line
+        rows = self.rows(0, 1)
+        if not rows:
+            return
+        try:
+            rows[0].surface()
+        except ValueError as e:
+            raise LibraryError(f"{self.path} holds prepared surfaces this surfalign cannot "
+                               f"read ({one_line(e)}); {_again(self.path)}") from None
 
     def errors(self) -> list:
         from .chem import RecordError
@@ -329,6 +354,29 @@ class Library:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def prepare_again(path: str) -> str:
+    """How a library prepared by another surfalign or with other options is made one of
+    this build's (its conformers prepared again, with the options given): the one advice
+    of every message that refuses such a library."""
+    return f"surfalign prepare {path} -o NEW.surf"
+
+
+def prepared_otherwise(path: str, stored: str, fingerprint: str, whose: str,
+                       also: str = "") -> str:
+    """The message refusing library `path` of fingerprint `stored` where `fingerprint`
+    is wanted (`whose`: "the query's are", "this run prepares with"): the parts that
+    differ, then `also` (the caller's own remedies) and prepare_again."""
+    was, now = _differing(stored, fingerprint)
+    also = f"{also}; or " if also else ""
+    return (f"{path} was prepared by another surfalign or with other options ({was}); "
+            f"{whose} ({now}): {also}{_again(path)}")
+
+
+def _again(path: str) -> str:
+    return f"prepare its conformers again with this surfalign and these options: " \
+           f"{prepare_again(path)}"
 
 
 def _h5_reason(e: OSError) -> str:
@@ -454,7 +502,7 @@ def _create(h5py, path: str, fingerprint: str, options: dict, conformers: int) -
 
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "Library", "LibraryError", "LibraryRow",
-           "LibraryWriter", "SUFFIXES", "is_library"]
+           "LibraryWriter", "SUFFIXES", "input_library", "is_library", "prepare_again"]
 
 
 # --------------------------------------------------------------------------- building
@@ -554,6 +602,59 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
     return rows, errors
 
 
+def input_library(inputs, conformers: int, output=None) -> tuple:
+    """(path, K) of the .surf library among `inputs` whose conformers a run prepares
+    again, K being its --conformers (what the new library says of its conformers); (None,
+    conformers) for molecule files. The one rule of a .surf input, for prepare_library
+    and the command line: it stands alone (its rows are named by their own sources, a
+    molecule file beside it has no place among them), conformers are its own (asking for
+    K is an error: the conformers are the stored ones), and it is not the output."""
+    surf = [os.fspath(p) for p in inputs if isinstance(p, (str, os.PathLike))
+            and is_library(p)]
+    if not surf:
+        return None, conformers
+    if len(inputs) > 1:
+        raise LibraryError(f"{surf[0]}: a .surf library is prepared again on its own, not "
+                           "with other inputs: prepare each into its own library")
+    path = surf[0]
+    if conformers:
+        raise LibraryError(f"{path}: conformers (--conformers) apply to molecule files: "
+                           "a .surf library's conformers are prepared again as stored")
+    if output is not None and os.path.exists(output) and os.path.exists(path) \
+            and os.path.samefile(output, path):
+        raise LibraryError(f"{path}: the library prepared again cannot be the output: "
+                           "give a new file (-o NEW.surf)")
+    with Library(path) as lib:
+        return path, lib.conformers
+
+
+# rows of a .surf input read at a time (whole molecules; a chunk of rows is in memory)
+_READ_ROWS = 1024
+
+
+def _library_groups(lib: Library) -> Iterator:
+    """The molecules of a library (ConformerGroup), in file order, each of its rows of
+    one (source, molecule) read from their mol blocks as the records they were: the
+    record's source and index, the molecule's first record index, the stored hydrogens.
+    A mol block that does not read back is an error of its group. Rows are read a chunk
+    at a time, and no state is restored (a library of another state version reads)."""
+    from .chem import InputError
+    from .conformers import ConformerGroup
+    for rows in lib.chunks(_READ_ROWS):
+        group = None
+        for row in rows:
+            if group is None or (row.source, row.molecule) != (group.source, group.index):
+                if group is not None:
+                    yield group
+                group = ConformerGroup(name=row.name, source=row.source, index=row.molecule)
+            try:
+                group.molecules.append(row.record()[0])
+            except InputError as e:
+                group.errors.append(e.error)
+        if group is not None:
+            yield group
+
+
 def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
                     chunk: int = DEFAULT_CHUNK, add_hs: bool = True, embed: bool = False,
                     max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, on_error=None,
@@ -565,8 +666,14 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     is called per RecordError; progress(records done, records in all or None); read:
     what reads a file, read_molecules or one taking its arguments (the command line's
     says what was done to the records). Returns counts: molecules, conformers, errors,
-    skipped (records already in the file)."""
-    from . import _engine
+    skipped (records already in the file).
+
+    `inputs` may instead be one .surf library (input_library): its stored conformers
+    are prepared again, with this surfalign and these options, from their mol blocks as
+    they are (add_hs, embed, max_atoms and read do not apply), each keeping its name,
+    source, record index, molecule and conformer number; its stored errors are carried
+    over. A library of another surfalign or state version reads: only its mol blocks
+    are used."""
     from .chem import count_records, read_molecules
     from .conformers import conformer_groups
     if isinstance(inputs, (str, os.PathLike)):
@@ -582,12 +689,18 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                                   for name, value, minimum in (("conformers", conformers, 0),
                                                                ("threads", threads, 0),
                                                                ("chunk", chunk, 1)))
+    again, stored_k = input_library(inputs, conformers, output)
     opts = library_options(**options)
     fingerprint = options_fingerprint(opts)
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
-    # counting reads every file once more: only for a progress line
-    totals = [count_records(p) for p in inputs] if progress else [None]
-    total = None if None in totals else sum(totals)
+    total = None
+    if progress:            # counting reads every file once more: only for a progress line
+        if again:
+            with Library(again) as lib:
+                total = len(lib)
+        else:
+            totals = [count_records(p) for p in inputs]
+            total = None if None in totals else sum(totals)
     done_records = 0
 
     def failed(errors) -> None:
@@ -595,38 +708,52 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         for e in errors if on_error else ():
             on_error(e)
 
-    with LibraryWriter(output, fingerprint, opts, conformers) as writer:
-        done = writer.done()
+    def groups():
+        if again:
+            with Library(again) as lib:
+                yield from _library_groups(lib)
+            return
         for path in inputs:
-            source = os.fspath(path)
-            records = (read or read_molecules)(source, add_hs=add_hs, embed=embed,
-                                               max_atoms=max_atoms)
-            batch = []
+            yield from conformer_groups((read or read_molecules)(
+                os.fspath(path), add_hs=add_hs, embed=embed, max_atoms=max_atoms))
 
-            def flush():
-                nonlocal done_records
-                rows, errors = prepare_groups(batch, conformers, threads, opts)
-                writer.append(rows, [e for e in errors if e.index is not None])
-                failed(errors)
-                counts["conformers"] += len(rows)
-                counts["molecules"] += len({(r.source, r.molecule) for r in rows})
-                done_records += sum(g.n_records for g in batch)
-                batch.clear()
-                if progress:
-                    progress(done_records, total)
+    with LibraryWriter(output, fingerprint, opts, stored_k) as writer:
+        done = writer.done()
+        batch = []
 
-            for group in conformer_groups(records):
-                if not group.molecules and all(e.index is None for e in group.errors):
-                    failed(group.errors)        # the file as a whole
-                    continue
-                if (source, group.index) in done:
-                    counts["skipped"] += group.n_records
-                    done_records += group.n_records
-                    continue
-                batch.append(group)
-                if len(batch) >= chunk:
-                    flush()
-            if batch:
+        def flush():
+            nonlocal done_records
+            rows, errors = prepare_groups(batch, 0 if again else conformers, threads, opts)
+            writer.append(rows, [e for e in errors if e.index is not None])
+            failed(errors)
+            counts["conformers"] += len(rows)
+            counts["molecules"] += len({(r.source, r.molecule) for r in rows})
+            done_records += sum(g.n_records for g in batch)
+            batch.clear()
+            if progress:
+                progress(done_records, total)
+
+        for group in groups():
+            if not group.molecules and all(e.index is None for e in group.errors):
+                failed(group.errors)        # the file as a whole
+                continue
+            if (group.source, group.index) in done:
+                counts["skipped"] += group.n_records
+                done_records += group.n_records
+                continue
+            batch.append(group)
+            if len(batch) >= chunk:
                 flush()
+        if batch:
+            flush()
+        if again:
+            # the old library's errors, last: once carried (a resumed run finds them
+            # among the file's errors) they are neither stored nor reported again
+            with Library(again) as lib:
+                old = lib.errors()
+            have = {(e.source, e.index) for e in writer.errors()}
+            carried = [e for e in old if (e.source, e.index) not in have]
+            writer.append([], carried)
+            failed(carried)
         counts["stored_conformers"] = len(writer)
     return counts

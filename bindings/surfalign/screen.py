@@ -615,7 +615,8 @@ class Screen:
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
                  read: Optional[Callable] = None, **options):
         from .align import _check_options, _engine_options, _split_options, whole_number
-        from .library import Library, is_library, stored_options
+        from .library import (Library, is_library, prepare_again, prepared_otherwise,
+                              stored_options)
         top, conformers, query_conformers, chunk = (
             whole_number(name, value, minimum) for name, value, minimum in (
                 ("top", top, 0), ("conformers", conformers, 0),
@@ -637,10 +638,11 @@ class Screen:
                 if prepared_by is not None:     # not the caller's option: the other file's
                     raise ValueError(f"{path} was prepared with {k}={stored[k]!r}, "
                                      f"{prepared_by} with {k}={clash[k]!r}: screen them "
-                                     "apart or prepare one again")
+                                     f"apart or prepare one again ({prepare_again(path)} "
+                                     "with the other's options)")
                 raise ValueError(f"{path} was prepared with {k}={stored[k]!r}, not "
                                  f"{clash[k]!r}: screen it with its own options or prepare "
-                                 "it again")
+                                 f"it again with these: {prepare_again(path)}")
             parameters, prepared_by = stored, path
             prep = stored_options(stored)
         if surf and conformers:
@@ -655,9 +657,9 @@ class Screen:
         for path in surf:
             with Library(path) as lib:
                 if lib.fingerprint != fingerprint:
-                    raise ValueError(f"{path} was prepared by another surfalign or with "
-                                     f"other options ({lib.fingerprint}); the query's "
-                                     f"are ({fingerprint}): prepare the library again")
+                    raise ValueError(prepared_otherwise(path, lib.fingerprint, fingerprint,
+                                                        "the query's are"))
+                lib.check_states()
         self.settings = _Settings(
             key=uuid.uuid4().hex, prepare=prep, matching=matching,
             conformers=conformers, threads=threads, top=top, query_name=self.query_name,

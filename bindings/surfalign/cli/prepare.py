@@ -6,7 +6,7 @@ import argparse
 import os
 
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
-                       library_fingerprint, prepare_library)
+                       input_library, library_fingerprint, prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options, add_threads_option, check_outputs,
@@ -28,12 +28,21 @@ time and flushed: an interrupted run (Ctrl-C, a crash) loses nothing already wri
 and running the same command again continues where it stopped (records the file holds
 are skipped). A record that cannot be read or prepared is reported on one line, stored
 as an error and skipped.
+
+A .surf input (on its own) is a library prepared again: its stored conformers, read
+from their mol blocks (coordinates to the mol block's 4 decimals, hydrogens as stored),
+are prepared with this surfalign and the options given, each keeping its name, source,
+record index, molecule and conformer number; its stored errors are carried over. That
+is how a library of an earlier surfalign is upgraded, or prepared with other options
+(--no-surface-hydrogens, --spacing), without generating its conformers again; the
+reading options and --conformers do not apply.
 """
 
 EPILOG = """\
 example:
   surfalign prepare actives.mol2.gz decoys.mol2.gz -o dude.surf --threads 2
   surfalign prepare library.smi -o library.surf --conformers 10
+  surfalign prepare old.surf -o heavy.surf --no-surface-hydrogens
 
 LIB.surf that exists is continued (with the same options and --conformers, else the
 run stops before any work); --overwrite starts it afresh.
@@ -50,7 +59,8 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
         description=DESCRIPTION, epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("inputs", nargs="+", metavar="LIBRARY",
-                   help="molecule files: .sdf .mol2 .smi (each also .gz)")
+                   help="molecule files: .sdf .mol2 .smi (each also .gz); or one .surf "
+                        "library, whose conformers are prepared again")
     p.add_argument("-o", "--out", required=True, metavar="LIB.surf",
                    help="the prepared library to write or continue (.surf; required)")
     p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
@@ -71,6 +81,10 @@ def run(args) -> int:
     need_ending(args.out, SUFFIXES, "a prepared library")
     prep = preparation_options(args)
     reporter = Reporter(quiet=args.quiet)
+    try:
+        _, conformers = input_library(args.inputs, args.conformers, args.out)
+    except LibraryError as e:
+        raise UsageError(str(e)) from None
     resume = os.path.exists(args.out) and not args.overwrite
     if resume:
         problem = None
@@ -78,7 +92,7 @@ def run(args) -> int:
             with Library(args.out) as lib:
                 stored, molecules = len(lib), lib.n_molecules()
                 try:            # said before the note that it is continued
-                    lib.check_continuable(library_fingerprint(**prep), args.conformers)
+                    lib.check_continuable(library_fingerprint(**prep), conformers)
                 except LibraryError as e:
                     problem = str(e)
         except LibraryError as e:
