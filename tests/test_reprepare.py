@@ -200,3 +200,21 @@ def test_bug_screen_of_a_library_of_another_state_version_was_an_internal_error(
     proc = run_surfalign("prepare", old["smi"], "-o", stale, "--conformers", "2")
     assert proc.returncode == 2
     assert_one_line(proc.stderr, "cannot read", f"prepare {stale} -o NEW.surf")
+
+
+def test_preparing_again_reads_the_library_a_molecule_at_a_time_and_restores_no_state(
+        old, tmp_path, monkeypatch):
+    """With one molecule's rows read at a time the molecules come out whole and in
+    order, and no stored state is restored or even read on the way."""
+    from surfalign import library
+
+    def no_state(row):
+        raise AssertionError("a state was restored")
+
+    monkeypatch.setattr(library, "_READ_ROWS", 1)
+    monkeypatch.setattr(library.LibraryRow, "surface", no_state)
+    new = tmp_path / "new.surf"
+    surfalign.prepare_library(str(old["surf"]), str(new), threads=1, chunk=2)
+    with Library(str(new)) as lib:
+        again = lib.rows(states=False)
+    assert _names(again) == _names(_rows(old["surf"])[0])

@@ -244,14 +244,18 @@ class Library:
         g = self._file["conformers"]
         return int(np.count_nonzero(np.asarray(g["conformer"][:n]) == 0))
 
-    def rows(self, start: int = 0, stop: Optional[int] = None) -> List[LibraryRow]:
-        """Rows start..stop (complete rows only), read from the file."""
+    def rows(self, start: int = 0, stop: Optional[int] = None, *,
+             states: bool = True) -> List[LibraryRow]:
+        """Rows start..stop (complete rows only), read from the file; states=False
+        leaves the state bytes (most of a row) unread and empty."""
         n = len(self)
         stop = n if stop is None else min(stop, n)
         if start >= stop:
             return []
         g = self._file["conformers"]
-        cols = {f: g[f][start:stop] for f in _CONFORMER_FIELDS}
+        cols = {f: g[f][start:stop] for f in _CONFORMER_FIELDS if states or f != "state"}
+        if not states:
+            cols["state"] = [np.zeros(0, np.uint8)] * (stop - start)
         names, sources = _read_strings(cols["name"]), _read_strings(cols["source"])
         blocks = _read_strings(cols["molblock"])
         return [LibraryRow(name=names[k], source=sources[k], index=int(cols["index"][k]),
@@ -628,7 +632,7 @@ def input_library(inputs, conformers: int, output=None) -> tuple:
         return path, lib.conformers
 
 
-# rows of a .surf input read at a time (whole molecules; a chunk of rows is in memory)
+# rows of a .surf input read at a time (whole molecules; their mol blocks are in memory)
 _READ_ROWS = 1024
 
 
@@ -637,10 +641,11 @@ def _library_groups(lib: Library) -> Iterator:
     one (source, molecule) read from their mol blocks as the records they were: the
     record's source and index, the molecule's first record index, the stored hydrogens.
     A mol block that does not read back is an error of its group. Rows are read a chunk
-    at a time, and no state is restored (a library of another state version reads)."""
+    at a time without their states (a library of another state version reads)."""
     from .chem import InputError
     from .conformers import ConformerGroup
-    for rows in lib.chunks(_READ_ROWS):
+    for start, stop in lib.molecule_bounds(_READ_ROWS):
+        rows = lib.rows(start, stop, states=False)
         group = None
         for row in rows:
             if group is None or (row.source, row.molecule) != (group.source, group.index):
