@@ -55,12 +55,8 @@ def parse_options(text: str) -> dict:
 
 def versions_of(rows, stored: dict, jitter: float, seed: int, threads: int) -> dict:
     """{"stored", "moved", "jittered"}: one descriptor per row for each version."""
-    from rdkit import Chem
-
     def prepared(row, how):
-        mol = Chem.MolFromMolBlock(row.molblock, removeHs=False) or \
-            Chem.MolFromMolBlock(row.molblock, sanitize=False, removeHs=False)
-        molecule = surfalign.Molecule.from_rdkit(mol, row.name, add_hs=False)
+        molecule = row.record()[0]      # read back as a screen of the library reads it
         # one stream per conformer, so a run is the same for any thread count
         rng = np.random.default_rng([seed, row.molecule, row.index, row.conformer])
         if how == "moved":
