@@ -49,11 +49,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_common import (auc_difference, bedroc, enrichment, machine,  # noqa: E402
-                          random_motion, roc_auc, versions)
+from bench_common import (auc_difference, machine, random_motion, roc_auc,  # noqa: E402
+                          versions)
 from bench_conformers import (build, ensembles, left_out_keys, molecule_key,  # noqa: E402
                               read_left_out, sample, sample_arguments)
-from bench_screen import CRYSTAL, DUDE, library_molecules, rdshape_score, say  # noqa: E402
+from bench_screen import (CRYSTAL, DUDE, figures, library_molecules, rdshape_score,  # noqa: E402
+                          say)
 
 import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
@@ -271,11 +272,9 @@ def spearman(a, b) -> float:
 
 
 def scored(values: dict, active: dict) -> dict:
-    """ROC AUC, EF1 % and BEDROC20 of a ranking of the molecules by values."""
-    names = sorted(values)
-    s = [values[n] for n in names]
-    a = [active[n] for n in names]
-    return {"auc": roc_auc(s, a), "ef1": enrichment(s, a, 0.01), "bedroc20": bedroc(s, a, 20.0)}
+    """ROC AUC, EF1 % and BEDROC20 of a ranking of the molecules by values (the
+    figures of bench_screen's runs)."""
+    return figures(sorted(values), values, active)
 
 
 def fmt(f: dict) -> str:
