@@ -87,18 +87,15 @@ def run(args) -> int:
         raise UsageError(str(e)) from None
     resume = os.path.exists(args.out) and not args.overwrite
     if resume:
-        problem = None
         try:
             with Library(args.out) as lib:
                 stored, molecules = len(lib), lib.n_molecules()
-                try:            # said before the note that it is continued
+                try:            # said before the note that it is continued; a UsageError
                     lib.check_continuable(library_fingerprint(**prep), conformers)
-                except LibraryError as e:
-                    problem = str(e)
+                except LibraryError as e:   # passes the outer except
+                    raise UsageError(str(e)) from None
         except LibraryError as e:
             raise UsageError(f"cannot continue {e} (--overwrite replaces it)") from None
-        if problem:
-            raise UsageError(problem)
         reporter.note(f"{args.out} exists: continuing it ({counted(molecules, 'molecule')}, "
                       f"{counted(stored, 'conformer')} stored; --overwrite starts afresh)")
     else:
