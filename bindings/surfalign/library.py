@@ -728,7 +728,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
 
         def flush():
             nonlocal done_records
-            rows, errors = prepare_groups(batch, 0 if again else conformers, threads, opts)
+            # conformers is 0 for a .surf input (input_library refuses any other)
+            rows, errors = prepare_groups(batch, conformers, threads, opts)
             writer.append(rows, [e for e in errors if e.index is not None])
             failed(errors)
             counts["conformers"] += len(rows)
