@@ -213,14 +213,11 @@ def rdshape_scores(groups_by_key: dict, crystal) -> dict:
 def library_molecules(library: Path) -> dict:
     """{(source, molecule): [RDKit Mol of each conformer]} from a .surf's mol blocks: the
     conformers every tool is given."""
-    from rdkit import Chem
     out = {}
     with Library(str(library)) as lib:
         for rows in lib.chunks(512):
             for r in rows:
-                mol = Chem.MolFromMolBlock(r.molblock, removeHs=False) or \
-                    Chem.MolFromMolBlock(r.molblock, sanitize=False, removeHs=False)
-                out.setdefault((r.source, r.molecule), []).append(mol)
+                out.setdefault((r.source, r.molecule), []).append(r.record()[1])
     return out
 
 
@@ -297,8 +294,7 @@ def throughput(library: Path, n: int, repeats: int) -> dict:
     say(f"\n== throughput on {n} prepared conformers, one thread, median of {repeats}")
     rows = restored(library, n)
     surfaces = [r.surface() for r in rows]
-    mols = [Chem.MolFromMolBlock(r.molblock, removeHs=False) or
-            Chem.MolFromMolBlock(r.molblock, sanitize=False, removeHs=False) for r in rows]
+    mols = [r.record()[1] for r in rows]
     crystal = Chem.MolFromMol2File(str(CRYSTAL), removeHs=False)
     query = query_of(library, threads=1)
     options = {**surfalign.align_defaults(), "top_k": 1}
@@ -337,12 +333,8 @@ def prepare_cpu(library: Path, n: int) -> dict:
     """CPU seconds to prepare one conformer (RDKit perception and the engine, one
     thread): the conformers of the library's first n rows, from their mol blocks; CPU
     time, so the figure does not move with the machine's load as wall time does."""
-    from rdkit import Chem
     rows = restored(library, n)
-    mols = [surfalign.Molecule.from_rdkit(
-        Chem.MolFromMolBlock(r.molblock, removeHs=False) or
-        Chem.MolFromMolBlock(r.molblock, sanitize=False, removeHs=False), r.name,
-        add_hs=False) for r in rows]
+    mols = [r.record()[0] for r in rows]
     t0, c0 = time.perf_counter(), time.process_time()
     with Library(str(library)) as lib:
         stored = lib.options
