@@ -7,7 +7,7 @@ import argparse
 
 from .. import __version__
 from ..align import prepare_batch, prepare_stream
-from ..chem import rdkit_messages
+from ..chem import rdkit_messages, record_where
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
 from ..views import _sd_text, without_surfalign_properties
@@ -193,9 +193,9 @@ def run(args) -> int:
                 "that molecule could not be prepared (its error is above)" if failed else
                 "no molecule of that name (names are the records' titles)"))
         if len(hits) > 1:
+            first = good[hits[0]][0]
             reporter.note(f"--pivot {pivot}: {len(hits)} molecules have that name; the first "
-                          f"({good[hits[0]][0].source} record {good[hits[0]][0].index + 1}) "
-                          "is the pivot")
+                          f"({record_where(first.source, first.index)}) is the pivot")
         pivot = hits[0]
 
     def progress(stage: str, done: int, total: int) -> None:
