@@ -335,9 +335,9 @@ def prepare_cpu(library: Path, n: int) -> dict:
     time, so the figure does not move with the machine's load as wall time does."""
     rows = restored(library, n)
     mols = [r.record()[0] for r in rows]
-    t0, c0 = time.perf_counter(), time.process_time()
     with Library(str(library)) as lib:
         stored = lib.options
+    t0, c0 = time.perf_counter(), time.process_time()
     for m in mols:
         surfalign.prepare(m, **{**stored, "keep_surface": False, "threads": 1})
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0
