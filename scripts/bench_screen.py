@@ -403,7 +403,6 @@ from surfalign import _engine
 from surfalign.library import Library
 with Library(sys.argv[2]) as lib:
     surfaces = [r.surface() for r in lib.rows(0, int(sys.argv[3]))]
-with Library(sys.argv[2]) as lib:
     stored = lib.options
 query = surfalign.prepare(surfalign.read_molecule(sys.argv[1]),
                           **{**stored, "keep_surface": False})
