@@ -269,6 +269,16 @@ void add_prepare(nb::module_& m) {
   m.def("element_from_atom_name", &element_from_atom_name, nb::arg("atom_name"),
         "The element a PQR/PDB atom name spells ('X' if none): the rule of surfalign/properties.hpp.");
   m.def(
+      "surface_atom_indices",
+      [](const std::vector<std::string>& elements, const CoordsIn& xyz, bool surface_hydrogens) {
+        std::vector<int32_t> index = surface_atom_indices(elements, to_points(xyz), surface_hydrogens);
+        const size_t n = index.size();
+        return to_numpy(std::move(index), {n});
+      },
+      nb::arg("elements"), nb::arg("xyz"), nb::arg("surface_hydrogens"),
+      "(m,) int32: the atoms prepare() builds the SES from (all, or with\n"
+      "surface_hydrogens=False all but the H bonded to a heavy atom), by input index.");
+  m.def(
       "element_chemistry",
       [](const std::vector<std::string>& elements, const CoordsIn& xyz) {
         ElementChemistry c = element_chemistry(elements, to_points(xyz));

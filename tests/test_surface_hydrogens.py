@@ -314,3 +314,75 @@ def test_cli_both_surface_hydrogens_flags_ran_with_the_last_where_the_engine_ref
     assert proc.returncode == 0, proc.stderr
     assert json.loads((tmp_path / "b.json").read_text())["parameters"][
         "surface_hydrogens"] is False
+
+
+# ---- the points commands and the surface stage (they lacked the option) ---------------
+
+def test_ses_surface_lacked_surface_hydrogens():
+    """ses_surface(mol, surface_hydrogens=False) is the heavy-atom surface prepare()
+    meshes, nearest atoms by the molecule's indices, so its points (with the
+    preparation's point options) are prepare()'s heavy-only points; bare coordinates
+    have no elements to tell the hydrogens by, and say so."""
+    prep = surfalign.prepare_defaults()
+    molecule = surfalign.Molecule.from_rdkit(embedded("OCc1ccccc1N"))
+    heavy = surfalign.prepare(molecule, **HEAVY)
+    surface = surfalign.ses_surface(molecule, vertex_density=prep["vertex_density"], **HEAVY)
+    np.testing.assert_array_equal(surface.faces, heavy.surface.faces)
+    np.testing.assert_array_equal(surface.nearest_atom, heavy.prepared.mesh_nearest_atom)
+    points = surface.points(prep["spacing"], init=prep["init"], tolerance=prep["tolerance"],
+                            over_relaxation=prep["over_relaxation"], seed=prep["seed"],
+                            max_iterations=prep["relaxation_iterations"])
+    assert np.array_equal(points.positions, heavy.points)
+    np.testing.assert_array_equal(points.nearest_atom, heavy.nearest_atom)
+    assert surfalign.ses_surface(molecule).area > surface.area
+    with pytest.raises(TypeError, match="needs the atoms' elements"):
+        surfalign.ses_surface(molecule.xyz, molecule.radii, **HEAVY)
+
+
+def test_cli_points_lacked_no_surface_hydrogens(sdfs, tmp_path):
+    """`surfalign points --no-surface-hydrogens` places the points `surfalign align
+    --no-surface-hydrogens` aligns by (prepare()'s, of the heavy atoms), with either
+    start (--init metis too); the two flags together are one usage error."""
+    (molecule,) = surfalign.read_molecules(str(sdfs["query"]))
+    for init in ("farthest_point", "metis"):
+        out = tmp_path / f"{init}.json"
+        proc = run_surfalign("points", sdfs["query"], "--no-surface-hydrogens", "--init",
+                             init, "--json", out, "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        doc = json.loads(out.read_text())
+        assert doc["parameters"]["surface_hydrogens"] is False
+        (record,) = doc["molecules"]
+        heavy = surfalign.prepare(molecule, init=init, **HEAVY)
+        np.testing.assert_allclose(record["points"], heavy.points, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(record["atom_index"], heavy.nearest_atom)
+        assert not is_h(heavy, record["atom_index"]).any()
+    proc = run_surfalign("points", sdfs["query"], "--json", tmp_path / "all.json", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    everything = json.loads((tmp_path / "all.json").read_text())
+    assert everything["parameters"]["surface_hydrogens"] is True
+    assert everything["molecules"][0]["area"] > record["area"]
+    proc = run_surfalign("points", sdfs["query"], "--surface-hydrogens",
+                         "--no-surface-hydrogens", "--json", tmp_path / "both.json")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "not both")
+
+
+def test_engine_points_lacked_no_surface_hydrogens(engine, tmp_path):
+    """surfalign-engine points took no --no-surface-hydrogens though it prepares its
+    points as align does: now it does, and gives the Python prepare()'s heavy-only
+    points."""
+    from test_prepare import write_pqr
+    path = write_pqr(tmp_path / "m.pqr", embedded("OCCc1ccccc1"))
+    out = tmp_path / "points.json"
+    proc = run_engine(engine, "points", path, "--no-surface-hydrogens", "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(out.read_text())
+    assert doc["parameters"]["surface_hydrogens"] is False
+    python = surfalign.prepare(surfalign.read_molecule(path), **HEAVY)
+    (record,) = doc["molecules"]
+    assert np.allclose(record["points"], python.points, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(record["atom_index"], python.nearest_atom)
+    assert "--[no-]surface-hydrogens" in run_engine(engine, "points", "--help").stdout
+    proc = run_engine(engine, "points", path, "--surface-hydrogens", "--no-surface-hydrogens")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "not both")

@@ -144,16 +144,11 @@ class PreparedMolecule:
         surface_hydrogens=False the heavy atoms and unbonded H: descriptor.ses_atoms)
         meshed again at another density, as a page shows it; its nearest atoms are the
         input's, as the preparation's are."""
-        from .surface import ses_surface
+        from .surface import atoms_surface
         d = self.prepared.descriptor
-        mesh = ses_surface(np.asarray(d.ses_atoms), np.asarray(d.ses_radii),
-                           probe_radius=self.parameters["probe_radius"],
-                           vertex_density=vertex_density)
-        surface_atoms = np.asarray(self.prepared.surface_atoms)
-        nearest = np.asarray(mesh.nearest_atom)
-        known = (nearest >= 0) & (nearest < len(surface_atoms))
-        mesh.nearest_atom = np.where(known, surface_atoms[np.where(known, nearest, 0)], nearest)
-        return mesh
+        return atoms_surface(d.ses_atoms, d.ses_radii, self.prepared.surface_atoms,
+                             probe_radius=self.parameters["probe_radius"],
+                             vertex_density=vertex_density)
 
     @property
     def n_points(self) -> int:

@@ -101,25 +101,54 @@ class Surface:
 
 def ses_surface(molecule, radii=None, *, probe_radius: float = _DEFAULTS["probe_radius"],
                 vertex_density: float = _DEFAULTS["vertex_density"],  # 20, surface.hpp
+                surface_hydrogens: bool = _DEFAULTS["surface_hydrogens"],
                 **engine_options) -> Surface:
     """The SES mesh of a Molecule, or of coordinates (n, 3) with radii (n,), in Å.
 
-    probe_radius in Å, vertex_density in vertices per Å² (the paper's 20). Further
-    keyword options go to the engine's `ses_mesh` unchanged (remesh_iterations, unbias,
-    max_offset, threads; `surfalign._engine.surface_defaults()` lists them);
+    probe_radius in Å, vertex_density in vertices per Å² (the paper's 20).
+    surface_hydrogens=False: the SES of the heavy atoms only (an H bonded to none
+    stays), the atoms prepare() meshes with that option (surfalign/prepare.hpp), so its
+    points (Surface.points) are prepare()'s; nearest_atom still indexes the molecule's
+    atoms. It needs the elements: a Molecule (or RDKit Mol), not bare coordinates.
+    Further keyword options go to the engine's `ses_mesh` unchanged (remesh_iterations,
+    unbias, max_offset, threads; `surfalign._engine.surface_defaults()` lists them);
     their defaults are the engine's own, documented in surfalign/surface.hpp.
     Raises ValueError for input the engine refuses (empty, non-finite, radius <= 0,
     options out of range) and RuntimeError if the mesh cannot be built."""
     # the binding's keywords (surface_defaults): nanobind's own TypeError names no option
     check_known(engine_options, _engine.surface_defaults(), "ses_surface: unknown option(s)")
-    xyz, radii = _atoms(molecule, radii, "ses_surface")
+    xyz, radii, elements = _atoms(molecule, radii, "ses_surface")
+    if surface_hydrogens:
+        return atoms_surface(xyz, radii, None, probe_radius=probe_radius,
+                             vertex_density=vertex_density, **engine_options)
+    if elements is None:
+        raise TypeError("ses_surface: surface_hydrogens=False needs the atoms' elements "
+                        "to tell the hydrogens: give a Molecule, not coordinates")
+    index = _engine.surface_atom_indices(elements, xyz, False)
+    return atoms_surface(xyz[index], radii[index], index, probe_radius=probe_radius,
+                         vertex_density=vertex_density, **engine_options)
+
+
+def atoms_surface(xyz, radii, index, *, probe_radius: float, vertex_density: float,
+                  **engine_options) -> Surface:
+    """The SES mesh of some of a molecule's atoms (xyz, radii: those atoms; index: their
+    indices in the molecule, None when they are all of it, in order), its nearest atoms
+    by the molecule's indices, as prepare() gives them: ses_surface's mesh and
+    PreparedMolecule.surface_at's."""
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3)
+    radii = np.ascontiguousarray(radii, dtype=np.float64).reshape(-1)
     t0 = time.perf_counter()
     m = _engine.ses_mesh(xyz, radii, probe_radius=probe_radius,
                          vertex_density=vertex_density, **engine_options)
     seconds = time.perf_counter() - t0
+    nearest = np.asarray(m["nearest_atom"])
+    if index is not None:
+        index = np.asarray(index)
+        known = (nearest >= 0) & (nearest < len(index))
+        nearest = np.where(known, index[np.where(known, nearest, 0)], nearest)
     return Surface(
         vertices=np.asarray(m["vertices"]), normals=np.asarray(m["normals"]),
-        faces=np.asarray(m["faces"]), nearest_atom=np.asarray(m["nearest_atom"]),
+        faces=np.asarray(m["faces"]), nearest_atom=nearest,
         min_angles=np.asarray(m["min_angles"]),
         area=float(m["area"]), volume=float(m["volume"]),
         components=int(m["components"]), cavities=int(m["cavities"]),
@@ -133,32 +162,33 @@ def ses_surface(molecule, radii=None, *, probe_radius: float = _DEFAULTS["probe_
 
 def ses_signed_distance(molecule, points, radii=None, *, probe_radius: float = 1.4):
     """The exact SES signed distance (Å; > 0 on the solvent side) at each point (m, 3)."""
-    xyz, radii = _atoms(molecule, radii, "ses_signed_distance")
+    xyz, radii, _ = _atoms(molecule, radii, "ses_signed_distance")
     return _engine.ses_signed_distance(
         xyz, radii, float(probe_radius),
         np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3))
 
 
 def _atoms(molecule, radii, function: str) -> tuple:
-    """(xyz (n, 3), radii (n,)) float64 of a Molecule, or of coordinates with radii. A
-    RecordError (a record read_molecules could not read) raises its own message as
-    InputError, as prepare() does, not a complaint about missing radii. An RDKit Mol is
-    read as prepare() reads it (Molecule.from_rdkit), a PreparedMolecule is its
-    molecule."""
+    """(xyz (n, 3), radii (n,)) float64 and the elements (a list; None for bare
+    coordinates) of a Molecule, or of coordinates with radii. A RecordError (a record
+    read_molecules could not read) raises its own message as InputError, as prepare()
+    does, not a complaint about missing radii. An RDKit Mol is read as prepare() reads
+    it (Molecule.from_rdkit), a PreparedMolecule is its molecule."""
     from .align import molecule_of
     if isinstance(molecule, RecordError):
         raise InputError(molecule)
     molecule = molecule_of(molecule)
     if is_rdkit_mol(molecule):
         molecule = Molecule.from_rdkit(molecule)
+    elements = None
     if isinstance(molecule, Molecule):
         if radii is not None:
             raise TypeError("radii come with the Molecule; pass them only with coordinates")
-        xyz, radii = molecule.xyz, molecule.radii
+        xyz, radii, elements = molecule.xyz, molecule.radii, list(molecule.elements)
     else:
         if radii is None:
             raise TypeError(f"{function}(xyz, radii): radii are needed with coordinates "
                             "(or give a Molecule of surfalign.read_molecules)")
         xyz = molecule
     return (np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3),
-            np.ascontiguousarray(radii, dtype=np.float64).reshape(-1))
+            np.ascontiguousarray(radii, dtype=np.float64).reshape(-1), elements)

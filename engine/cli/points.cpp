@@ -11,8 +11,9 @@ namespace {
 
 const char* const kPointsHelp =
     "usage: surfalign-engine points FILE.pqr|FILE.xyzr... [--spacing D | --point-density RHO]\n"
-    "                               [--probe R] [--density D] [--max-iterations N]\n"
-    "                               [--threads N] [--csv OUT] [--json OUT] [--overwrite]\n"
+    "                               [--probe R] [--density D] [--no-surface-hydrogens]\n"
+    "                               [--max-iterations N] [--threads N] [--csv OUT]\n"
+    "                               [--json OUT] [--overwrite]\n"
     "\n"
     "N = area * rho points spread uniformly over each solvent-excluded surface, as\n"
     "align places them: a farthest-point start, geodesic Lloyd relaxation, then onto\n"
@@ -25,6 +26,9 @@ const char* const kPointsHelp =
     "  --probe R            probe radius in Angstrom (default 1.4)\n"
     "  --density D          mesh vertices per square Angstrom (default 10; the points\n"
     "                       go onto the exact SES, `surface` meshes at 20)\n"
+    "  --[no-]surface-hydrogens  build the surface from every atom (default on); off:\n"
+    "                       the heavy atoms only, as `align --no-surface-hydrogens`\n"
+    "                       (no effect on XYZR input: no elements)\n"
     "  --max-iterations N   Lloyd relaxation steps at most (default 50)\n"
     "  --threads N          molecules prepared at once (default 0: one per core); the\n"
     "                       output is the same for any N\n"
@@ -71,7 +75,7 @@ int cmd_points(const std::vector<std::string>& argv) {
   const Args args(argv,
                   {"--spacing", "--point-density", "--probe", "--density", "--max-iterations",
                    "--threads", "--csv", "--json"},
-                  {"--help", "--overwrite"});
+                  {"--help", "--overwrite", "--surface-hydrogens", "--no-surface-hydrogens"});
   if (args.flag("--help")) {
     std::cout << kPointsHelp;
     return kOk;
@@ -138,7 +142,8 @@ int cmd_points(const std::vector<std::string>& argv) {
                               .set("vertex_density", options.vertex_density)
                               .set("spacing", options.spacing)
                               .set("point_density", options.point_density)
-                              .set("max_iterations", options.relaxation_iterations);
+                              .set("max_iterations", options.relaxation_iterations)
+                              .set("surface_hydrogens", options.surface_hydrogens);
   return finish(report, parameters, mols.size(), args.text("--json"));
 }
 

@@ -65,27 +65,28 @@ struct SurfaceAtoms {
   std::vector<double> radii, charges, logp;
 };
 
-// Every atom, or (hydrogens = false) every atom but the H bonded to a heavy atom, whose
-// charge and logP go to that atom, so the molecule's net charge and logP stay what they
-// were. An H bonded to no heavy atom is kept in the surface: dropping it would lose its
-// charge, and a molecule of H alone (H2) keeps all its atoms, so it still has a surface.
+// The surface atoms (surface_atom_indices), each H left out giving its charge and logP
+// contribution to the heavy atom it is bonded to, so the molecule's net charge and logP
+// stay what they were. An H bonded to no heavy atom is kept in the surface: dropping it
+// would lose its charge, and a molecule of H alone (H2) keeps all its atoms, so it still
+// has a surface.
 SurfaceAtoms surface_atoms(const MoleculeAtoms& a, const std::vector<std::string>& elements,
                            const std::vector<double>& charges, const std::vector<double>& logp,
                            bool hydrogens) {
   const size_t n = a.xyz.size();
-  const std::vector<int32_t> parent =
-      hydrogens ? std::vector<int32_t>(n, -1) : bonded_heavy_atoms(elements, a.xyz);
-  std::vector<size_t> slot(n);
   SurfaceAtoms s;
-  for (size_t i = 0; i < n; ++i) {
-    if (parent[i] >= 0) continue;
-    slot[i] = s.index.size();
-    s.index.push_back(static_cast<int32_t>(i));
+  s.index = surface_atom_indices(elements, a.xyz, hydrogens);
+  std::vector<size_t> slot(n);
+  for (size_t k = 0; k < s.index.size(); ++k) {
+    const size_t i = static_cast<size_t>(s.index[k]);
+    slot[i] = k;
     s.xyz.push_back(a.xyz[i]);
     s.radii.push_back(a.radii[i]);
     s.charges.push_back(charges[i]);
     s.logp.push_back(logp[i]);
   }
+  if (hydrogens) return s;
+  const std::vector<int32_t> parent = bonded_heavy_atoms(elements, a.xyz);
   for (size_t i = 0; i < n; ++i) {  // in input order, so the sums are reproducible
     if (parent[i] < 0) continue;
     const size_t k = slot[static_cast<size_t>(parent[i])];
@@ -190,6 +191,19 @@ void validate(const PrepareOptions& o) {
 int thread_count(int threads) {
   if (threads > 0) return threads;
   return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
+
+std::vector<int32_t> surface_atom_indices(const std::vector<std::string>& elements,
+                                          const std::vector<Eigen::Vector3d>& xyz,
+                                          bool surface_hydrogens) {
+  const size_t n = xyz.size();
+  const std::vector<int32_t> parent =
+      surface_hydrogens || elements.empty() ? std::vector<int32_t>(n, -1)
+                                            : bonded_heavy_atoms(elements, xyz);
+  std::vector<int32_t> index;
+  for (size_t i = 0; i < n; ++i)
+    if (parent[i] < 0) index.push_back(static_cast<int32_t>(i));
+  return index;
 }
 
 PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& options) {

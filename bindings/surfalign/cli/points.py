@@ -8,7 +8,8 @@ from .. import __version__
 from ..files import write_json
 from ..points import hexagonal_density
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
-                      add_surface_options, add_threads_option, api_default, check_outputs,
+                      add_surface_hydrogens_option, add_surface_options, add_threads_option,
+                      api_default, check_outputs,
                       check_preparation_options,
                       error_record, no_readable_input, planned_files, positive_float,
                       read_inputs, reading_options, whole_number)
@@ -20,7 +21,8 @@ every molecule in the input files, as surfalign align places them: a farthest-po
 sample of the SES mesh (or, with --init metis, as in Baum & Hege 2006, section 2.1:
 METIS cuts the mesh into N patches and each patch's barycentre is projected onto it),
 then Lloyd relaxation with geodesic Voronoi cells evens out the spacing, and the points
-go onto the exact SES. The same molecule gives the same points in any pose. Reports
+go onto the exact SES (of the heavy atoms only with --no-surface-hydrogens, as align
+then builds it). The same molecule gives the same points in any pose. Reports
 the points, their normals and nearest atoms and how even they are (the coefficient of
 variation of nearest-neighbour distances) as JSON.
 """
@@ -63,6 +65,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                           f"the density of --spacing {spacing:g}, "
                           f"{hexagonal_density(spacing):.2f} per Å²)")
     add_surface_options(p)
+    add_surface_hydrogens_option(p)
     from .. import _engine
     defaults = _engine.prepare_defaults()
     p.add_argument("--init", choices=("farthest_point", "metis"), default=defaults["init"],
@@ -144,7 +147,7 @@ def run(args) -> int:
                "over_relaxation": defaults["over_relaxation"], "seed": defaults["seed"]}
     check_preparation_options(probe_radius=args.probe_radius, vertex_density=args.vertex_density,
                               relaxation_iterations=args.max_iterations, init=args.init,
-                              **how_many)
+                              surface_hydrogens=args.surface_hydrogens, **how_many)
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs(args.inputs, reporter, **reading_options(args))
     if not molecules:
@@ -157,7 +160,7 @@ def run(args) -> int:
     for molecule, surface, _ in build_surfaces(
             molecules, reporter, errors, probe_radius=args.probe_radius,
             vertex_density=args.vertex_density, debug=args.debug, threads=args.threads,
-            points={**how_many, **options}):
+            points={**how_many, **options}, surface_hydrogens=args.surface_hydrogens):
         try:
             points = surface.points(**how_many, **options)
             csv_file, png_file = csvs[id(molecule)], pngs[id(molecule)]
@@ -177,7 +180,8 @@ def run(args) -> int:
         "parameters": {"probe_radius": args.probe_radius,
                        "vertex_density": args.vertex_density,
                        "spacing": how_many.get("spacing"), "point_density": density,
-                       "max_iterations": args.max_iterations, "init": args.init},
+                       "max_iterations": args.max_iterations, "init": args.init,
+                       "surface_hydrogens": args.surface_hydrogens},
         "surfalign_version": __version__,
     }
     try:

@@ -79,13 +79,14 @@ def surface_record(molecule, surface, mesh_file) -> dict:
 
 def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius: float,
                    vertex_density: float, mesh_files=None, debug: bool = False,
-                   threads: int = 0, points: dict = None):
+                   threads: int = 0, points: dict = None, surface_hydrogens: bool = True):
     """Yields (molecule, surface, record) for each molecule whose surface was built (and
     written to its path in `mesh_files`, one per molecule, when given), in input order;
     failures are reported and appended to `errors`. The molecules are meshed `threads`
     at once (0: one per core; the engine releases the GIL, and the meshes do not depend
     on it), a window of prepare_batch in flight (in_order); with `points` (the options
-    of Surface.points) their points are made there too."""
+    of Surface.points) their points are made there too. surface_hydrogens=False: the
+    surfaces of the heavy atoms (ses_surface)."""
     from concurrent.futures import ThreadPoolExecutor
     n = _engine.thread_count(threads)
     one_each = {"threads": 1} if n > 1 else {}      # one molecule per core
@@ -93,7 +94,8 @@ def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius:
     def work(molecule):
         try:
             surface = ses_surface(molecule, probe_radius=probe_radius,
-                                  vertex_density=vertex_density, **one_each)
+                                  vertex_density=vertex_density,
+                                  surface_hydrogens=surface_hydrogens, **one_each)
             if points is not None:
                 surface.points(**points)            # kept with the surface
             return surface

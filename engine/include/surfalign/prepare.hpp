@@ -134,6 +134,15 @@ struct PreparedSurface {
   PrepareTimings cpu_seconds;
 };
 
+// The atoms a molecule's SES is built from, as indices into its atoms, in input order:
+// every atom, or with surface_hydrogens = false every atom but the H bonded to a heavy
+// atom (bonded_heavy_atoms). prepare() builds its surface from these; the Python
+// surface stage asks the same, so a heavy-atom mesh of `surfalign points` is prepare()'s.
+// elements: one per atom, or empty (all "X": no H).
+std::vector<int32_t> surface_atom_indices(const std::vector<std::string>& elements,
+                                          const std::vector<Eigen::Vector3d>& xyz,
+                                          bool surface_hydrogens);
+
 // Mesh, points and properties of one molecule. Throws std::invalid_argument for bad
 // atoms (empty, non-finite, radii <= 0, arrays of the wrong length, unknown element
 // arrays) or options, std::runtime_error when a stage fails (METIS, Embree).
