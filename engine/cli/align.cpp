@@ -6,9 +6,9 @@
 #include "prepare.hpp"
 
 #include "surfalign/alignment.hpp"
+#include "surfalign/properties.hpp"
 
 #include <cstdio>
-#include <cstring>
 #include <fstream>
 
 namespace surfalign::cli {
@@ -51,7 +51,7 @@ const char* const kAlignHelp =
     "  --density D    surface mesh vertices per square Angstrom (default 10)\n"
     "  --[no-]surface-hydrogens  build the surface from every atom (default on); off:\n"
     "                 from the heavy atoms only, each H's charge and logP given to the\n"
-    "                 heavy atom it is bonded to (nearest within 1.3 Angstrom); an H\n"
+    "                 heavy atom it is bonded to (nearest within %g Angstrom); an H\n"
     "                 bonded to none stays (no effect on XYZR input: no elements)\n"
     "  --threads N    probes prepared and aligned at once (default 0: one per core);\n"
     "                 the output is the same for any N\n"
@@ -237,12 +237,8 @@ int cmd_align(const std::vector<std::string>& argv) {
   }
   const Args args(argv, with_value, flags);
   if (args.flag("--help")) {
-    const std::string options = engine_options_help();
-    std::vector<char> text(std::strlen(kAlignHelp) + std::strlen(surfalign::cli::kChemistryHelp) +
-                           options.size() + 1);
-    std::snprintf(text.data(), text.size(), kAlignHelp, surfalign::cli::kChemistryHelp,
-                  options.c_str());
-    std::cout << text.data();
+    std::cout << formatted(kAlignHelp, chemistry_help().c_str(), surfalign::kBondedHydrogen,
+                           engine_options_help().c_str());
     return kOk;
   }
   if (args.positional().size() < 2)

@@ -16,6 +16,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
@@ -40,6 +41,17 @@ class UsageError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+// printf-style text of any length: help texts that state an engine constant take its
+// value, so the text cannot drift from the rule.
+template <typename... T>
+std::string formatted(const char* format, T... values) {
+  const int n = std::snprintf(nullptr, 0, format, values...);
+  std::string out(static_cast<size_t>(std::max(n, 0)) + 1, '\0');
+  std::snprintf(out.data(), out.size(), format, values...);
+  out.pop_back();
+  return out;
+}
 
 // The engine's range checks on a stage's options (surfalign/validate.hpp), said before
 // any work as a usage error.

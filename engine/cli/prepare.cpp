@@ -1,21 +1,26 @@
 #include "prepare.hpp"
 
+#include "command.hpp"
+
 #include "surfalign/properties.hpp"
 
 #include <algorithm>
 
 namespace surfalign::cli {
 
-const char* const kChemistryHelp =
-    "Chemistry from the file alone (the rules of surfalign/properties.hpp, the same as\n"
-    "the Python `surfalign` applies to PQR and XYZR files): the element from the PQR atom\n"
-    "name (leading digits skipped; two letters when the second is lower case, as in Na\n"
-    "or Fe1, for CL and BR, and for the whole names NA MG FE ZN MN CU NI LI SE, which are\n"
-    "ions; otherwise the first letter, so CA and HG are carbon and hydrogen). C and\n"
-    "halogens apolar, N and O polar (donor or acceptor: no bonds tell which), H polar\n"
-    "when its nearest heavy atom is N, O or S within 1.3 Angstrom, else apolar; the\n"
-    "potential from the PQR charges, the lipophilicity from per-element Crippen values.\n"
-    "An XYZR file gives radii only: no classes, potential or lipophilicity.\n";
+std::string chemistry_help() {
+  return formatted(
+      "Chemistry from the file alone (the rules of surfalign/properties.hpp, the same as\n"
+      "the Python `surfalign` applies to PQR and XYZR files): the element from the PQR atom\n"
+      "name (leading digits skipped; two letters when the second is lower case, as in Na\n"
+      "or Fe1, for CL and BR, and for the whole names NA MG FE ZN MN CU NI LI SE, which are\n"
+      "ions; otherwise the first letter, so CA and HG are carbon and hydrogen). C and\n"
+      "halogens apolar, N and O polar (donor or acceptor: no bonds tell which), H polar\n"
+      "when its nearest heavy atom is N, O or S within %g Angstrom, else apolar; the\n"
+      "potential from the PQR charges, the lipophilicity from per-element Crippen values.\n"
+      "An XYZR file gives radii only: no classes, potential or lipophilicity.\n",
+      kBondedHydrogen);
+}
 
 MoleculeAtoms molecule_atoms(const Atoms& atoms) {
   MoleculeAtoms m;

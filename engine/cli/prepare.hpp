@@ -22,7 +22,7 @@ MoleculeAtoms molecule_atoms(const Atoms& atoms);
 // What could not be known from the file, one line each (for the JSON notes).
 std::vector<std::string> chemistry_notes(const Atoms& atoms, const MoleculeAtoms& input);
 
-// The text of --help that states these rules.
-extern const char* const kChemistryHelp;
+// The text of --help that states these rules (kBondedHydrogen's distance its own).
+std::string chemistry_help();
 
 }  // namespace surfalign::cli
