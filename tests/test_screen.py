@@ -243,6 +243,19 @@ def test_records_sharing_a_name_but_not_their_atoms_were_merged_as_conformers(tm
     assert sorted(h.n_conformers for h in result.hits) == [1, 1, 1, 2]
 
 
+def test_generate_conformers_k_of_2_5_raised_rdkit_s_argument_error():
+    """generate_conformers checked k by hand (k < 1) where every other whole-number
+    argument has whole_number: 2.5 reached RDKit's EmbedMultipleConfs (a Boost.Python
+    signature dump), "3" a str-int comparison. Now the API's one check, before any work."""
+    molecule = surfalign.Molecule.from_rdkit(embedded("CCO", "ethanol"))
+    for k in (2.5, "3"):
+        with pytest.raises(TypeError, match=f"^k must be a whole number, not {k!r}$"):
+            generate_conformers(molecule, k)
+    with pytest.raises(ValueError, match="^k must be at least 1, not 0$"):
+        generate_conformers(molecule, 0)
+    assert len(generate_conformers(molecule, np.int64(2))) >= 1
+
+
 def test_generate_conformers_seeded_and_pruned():
     molecule = surfalign.Molecule.from_rdkit(embedded("CCCCCCOc1ccccc1", "hexyl"))
     a = generate_conformers(molecule, 6)

@@ -503,6 +503,14 @@ def whole_number(name: str, value, minimum: Optional[int] = None) -> int:
     return number
 
 
+def whole_numbers(**checks) -> dict:
+    """name=(value, minimum) per whole-number argument of a call: {name: the number},
+    in the order given, each checked by whole_number (minimum None: any), so a call
+    says its first bad argument before any work."""
+    return {name: whole_number(name, value, minimum)
+            for name, (value, minimum) in checks.items()}
+
+
 def _engine_options(options: dict, top: Optional[int], top_name: str = "top") -> dict:
     """The matching options checked, with the number of poses (the engine's top_k) from
     the caller's argument `top_name`."""

@@ -117,14 +117,13 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     RDKit Mol (read by Molecule.from_rdkit; one without a conformer, as from a SMILES,
     is embedded) or a PreparedMolecule (its molecule)."""
     from rdkit import Chem
-    from .align import molecule_of, not_a_molecule
+    from .align import molecule_of, not_a_molecule, whole_number
+    k = whole_number("k", k, 1)
     molecule = molecule_of(molecule)
     if chem.is_rdkit_mol(molecule):
         molecule = Molecule.from_rdkit(molecule, embed=True)
     elif not isinstance(molecule, Molecule):
         raise not_a_molecule(molecule)
-    if k < 1:
-        raise ValueError(f"the number of conformers must be at least 1, got {k}")
     if molecule.mol is None:
         raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
                                      "conformers need bonds: give the library as SDF, "

@@ -689,11 +689,9 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             raise TypeError(f"prepare_library reads molecule files (paths), not a "
                             f"{type(x).__name__}: write the molecules to an SDF first")
     # said before the file is created, as `screen` says them
-    from .align import whole_number
-    conformers, threads, chunk = (whole_number(name, value, minimum)
-                                  for name, value, minimum in (("conformers", conformers, 0),
-                                                               ("threads", threads, 0),
-                                                               ("chunk", chunk, 1)))
+    from .align import whole_numbers
+    conformers, threads, chunk = whole_numbers(
+        conformers=(conformers, 0), threads=(threads, 0), chunk=(chunk, 1)).values()
     again, stored_k = input_library(inputs, conformers, output)
     opts = library_options(**options)
     fingerprint = options_fingerprint(opts)

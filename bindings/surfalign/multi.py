@@ -31,7 +31,7 @@ import numpy as np
 
 from . import _engine
 from .align import (Alignment, PreparedMolecule, _alignments, _engine_options, _split_options,
-                    align_defaults, prepare_many, thread_count, whole_number)
+                    align_defaults, prepare_many, thread_count, whole_numbers)
 
 
 def multi_defaults() -> dict:
@@ -549,9 +549,9 @@ def _check_settings(s: dict) -> None:
     def need(ok, text):
         if not ok:
             raise ValueError(text)
-    for name, minimum in (("pose_top", 1), ("all_pairs_max", 2), ("neighbours", 1),
-                          ("max_rounds", 0), ("seed", 0)):
-        s[name] = whole_number(name, s[name], minimum)
+    s.update(whole_numbers(pose_top=(s["pose_top"], 1), all_pairs_max=(s["all_pairs_max"], 2),
+                           neighbours=(s["neighbours"], 1), max_rounds=(s["max_rounds"], 0),
+                           seed=(s["seed"], 0)))
     need(s["converged_rmsd"] > 0, "converged_rmsd must be > 0 Å")
     need(s["distinct_rmsd"] >= 0, "distinct_rmsd must be >= 0 Å")
     need(0 < s["min_support"] <= 1, "min_support must be in (0, 1]")

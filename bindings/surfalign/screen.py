@@ -614,13 +614,12 @@ class Screen:
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
                  read: Optional[Callable] = None, **options):
-        from .align import _check_options, _engine_options, _split_options, whole_number
+        from .align import _check_options, _engine_options, _split_options, whole_numbers
         from .library import (Library, is_library, prepare_again, prepared_otherwise,
                               stored_options)
-        top, conformers, query_conformers, chunk = (
-            whole_number(name, value, minimum) for name, value, minimum in (
-                ("top", top, 0), ("conformers", conformers, 0),
-                ("query_conformers", query_conformers, 0), ("chunk", chunk, 1)))
+        top, conformers, query_conformers, chunk = whole_numbers(
+            top=(top, 0), conformers=(conformers, 0),
+            query_conformers=(query_conformers, 0), chunk=(chunk, 1)).values()
         prep, matching = _split_options(options)
         prep = stored_options(prep)
         matching = _engine_options(matching, 1)     # a misspelt option: said before any work
