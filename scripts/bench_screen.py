@@ -118,16 +118,6 @@ def prepare(work: Path, inputs, out: str, threads: int, extra=()) -> dict:
 
 # ------------------------------------------------------------------------- inputs
 
-def read_groups(path: Path, work: Path) -> list:
-    """[(name, source as stored, [Molecule...])] of a DUD-E file, grouped by name."""
-    out = []
-    for g in conformer_groups(surfalign.read_molecules(rel(path, work) if not
-                                                         path.is_absolute() else path)):
-        if g.molecules:
-            out.append(g)
-    return out
-
-
 def dude_sample(n_decoys: int, seed: int) -> tuple:
     """(actives, decoys, sample): DUD-E's active and decoy molecules (ConformerGroups
     with records) and a seeded sample of n_decoys of the decoys, in file order; the one
