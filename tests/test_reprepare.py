@@ -218,3 +218,28 @@ def test_preparing_again_reads_the_library_a_molecule_at_a_time_and_restores_no_
     with Library(str(new)) as lib:
         again = lib.rows(states=False)
     assert _names(again) == _names(_rows(old["surf"])[0])
+
+
+def test_cli_prepare_of_a_surf_opened_the_old_library_four_times(old, tmp_path, monkeypatch):
+    """`surfalign prepare OLD.surf -o NEW` opened OLD.surf four times (the command's
+    check, prepare_library's, its rows', its errors'): now the command's check (a file
+    that is no library stops the run before an output is replaced) and one open that
+    reads conformers, rows and errors; the new library is the same."""
+    import h5py
+    from surfalign.cli import main
+    opened = []
+    real = h5py.File
+
+    def counting(name, *args, **kwargs):
+        opened.append(str(name))
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(h5py, "File", counting)
+    new = tmp_path / "new.surf"
+    assert main(["prepare", str(old["surf"]), "-o", str(new), "--threads", "1",
+                 "--quiet"]) == 1          # the old library's stored error, carried
+    assert opened.count(str(old["surf"])) == 2
+    again, errors, _, k = _rows(new)
+    rows, old_errors, _, old_k = _rows(old["surf"])
+    assert _names(again) == _names(rows) and len(errors) == len(old_errors) == 1
+    assert k == old_k == 2

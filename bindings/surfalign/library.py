@@ -44,6 +44,7 @@ a clear error, as is a fingerprint other than the one a run prepares with.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import os
@@ -612,11 +613,22 @@ def input_library(inputs, conformers: int, output=None) -> tuple:
     conformers) for molecule files. The one rule of a .surf input, for prepare_library
     and the command line: it stands alone (its rows are named by their own sources, a
     molecule file beside it has no place among them), conformers are its own (asking for
-    K is an error: the conformers are the stored ones), and it is not the output."""
+    K is an error: the conformers are the stored ones), and it is not the output
+    (input_library_path); and it opens as a library."""
+    path = input_library_path(inputs, conformers, output)
+    if path is None:
+        return None, conformers
+    with Library(path) as lib:
+        return path, lib.conformers
+
+
+def input_library_path(inputs, conformers: int, output=None) -> Optional[str]:
+    """The .surf library among `inputs` (None: molecule files) by input_library's rules
+    that need no look inside it; a LibraryError for one broken."""
     surf = [os.fspath(p) for p in inputs if isinstance(p, (str, os.PathLike))
             and is_library(p)]
     if not surf:
-        return None, conformers
+        return None
     if len(inputs) > 1:
         raise LibraryError(f"{surf[0]}: a .surf library is prepared again on its own, not "
                            "with other inputs: prepare each into its own library")
@@ -628,8 +640,7 @@ def input_library(inputs, conformers: int, output=None) -> tuple:
             and os.path.samefile(output, path):
         raise LibraryError(f"{path}: the library prepared again cannot be the output: "
                            "give a new file (-o NEW.surf)")
-    with Library(path) as lib:
-        return path, lib.conformers
+    return path
 
 
 # rows of a .surf input read at a time (whole molecules; their mol blocks are in memory)
@@ -692,18 +703,14 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     from .align import whole_numbers
     conformers, threads, chunk = whole_numbers(
         conformers=(conformers, 0), threads=(threads, 0), chunk=(chunk, 1)).values()
-    again, stored_k = input_library(inputs, conformers, output)
+    again = input_library_path(inputs, conformers, output)
     opts = library_options(**options)
     fingerprint = options_fingerprint(opts)
     counts = {"molecules": 0, "conformers": 0, "errors": 0, "skipped": 0}
     total = None
-    if progress:            # counting reads every file once more: only for a progress line
-        if again:
-            with Library(again) as lib:
-                total = len(lib)
-        else:
-            totals = [count_records(p) for p in inputs]
-            total = None if None in totals else sum(totals)
+    if progress and not again:  # counting reads every file once more: for a progress line
+        totals = [count_records(p) for p in inputs]
+        total = None if None in totals else sum(totals)
     done_records = 0
 
     def failed(errors) -> None:
@@ -712,15 +719,20 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             on_error(e)
 
     def groups():
-        if again:
-            with Library(again) as lib:
-                yield from _library_groups(lib)
+        if old is not None:
+            yield from _library_groups(old)
             return
         for path in inputs:
             yield from conformer_groups((read or read_molecules)(
                 os.fspath(path), add_hs=add_hs, embed=embed, max_atoms=max_atoms))
 
-    with LibraryWriter(output, fingerprint, opts, stored_k) as writer:
+    # A .surf input is opened once, before the output is created (a file that is no
+    # library stops the run there), and read for its conformers, rows and errors.
+    with (Library(again) if again else contextlib.nullcontext()) as old, \
+            LibraryWriter(output, fingerprint, opts,
+                          conformers if old is None else old.conformers) as writer:
+        if progress and old is not None:
+            total = len(old)
         done = writer.done()
         batch = []
 
@@ -750,13 +762,11 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                 flush()
         if batch:
             flush()
-        if again:
+        if old is not None:
             # the old library's errors, last: once carried (a resumed run finds them
             # among the file's errors) they are neither stored nor reported again
-            with Library(again) as lib:
-                old = lib.errors()
             have = {(e.source, e.index) for e in writer.errors()}
-            carried = [e for e in old if (e.source, e.index) not in have]
+            carried = [e for e in old.errors() if (e.source, e.index) not in have]
             writer.append([], carried)
             failed(carried)
         counts["stored_conformers"] = len(writer)
