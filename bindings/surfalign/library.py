@@ -57,7 +57,7 @@ import numpy as np
 from .chem import DEFAULT_MAX_ATOMS
 
 FORMAT = "surfalign-library"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 1      # the layout; the state bytes carry their own (docs/library.md)
 SUFFIXES = (".surf",)
 # Molecules prepared (or screened, a task on a cluster) and written at a time: a resumed
 # run loses at most one chunk, and a chunk's surfaces are all a screen holds in memory.
