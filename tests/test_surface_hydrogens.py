@@ -35,6 +35,14 @@ def write_sdf(path, mols):
     return path
 
 
+def preparation_s_points(surface):
+    """Points on `surface` by uniform_points' recipe for prepare()'s (its options)."""
+    prep = surfalign.prepare_defaults()
+    return surface.points(prep["spacing"], init=prep["init"], tolerance=prep["tolerance"],
+                          over_relaxation=prep["over_relaxation"], seed=prep["seed"],
+                          max_iterations=prep["relaxation_iterations"])
+
+
 def is_h(prepared, indices):
     elements = np.array(prepared.molecule.elements)
     return elements[np.asarray(indices)] == "H"
@@ -166,9 +174,7 @@ def test_surface_at_the_preparation_s_density_gives_prepare_s_heavy_only_points(
     heavy = surfalign.prepare(embedded("CC(=O)Nc1ccc(O)cc1"), **HEAVY)
     surface = heavy.surface_at(prep["vertex_density"])
     np.testing.assert_array_equal(surface.faces, heavy.surface.faces)
-    points = surface.points(prep["spacing"], init=prep["init"], tolerance=prep["tolerance"],
-                            over_relaxation=prep["over_relaxation"], seed=prep["seed"],
-                            max_iterations=prep["relaxation_iterations"])
+    points = preparation_s_points(surface)
     assert np.array_equal(points.positions, heavy.points)
     np.testing.assert_array_equal(points.nearest_atom, heavy.nearest_atom)
 
@@ -329,9 +335,7 @@ def test_ses_surface_lacked_surface_hydrogens():
     surface = surfalign.ses_surface(molecule, vertex_density=prep["vertex_density"], **HEAVY)
     np.testing.assert_array_equal(surface.faces, heavy.surface.faces)
     np.testing.assert_array_equal(surface.nearest_atom, heavy.prepared.mesh_nearest_atom)
-    points = surface.points(prep["spacing"], init=prep["init"], tolerance=prep["tolerance"],
-                            over_relaxation=prep["over_relaxation"], seed=prep["seed"],
-                            max_iterations=prep["relaxation_iterations"])
+    points = preparation_s_points(surface)
     assert np.array_equal(points.positions, heavy.points)
     np.testing.assert_array_equal(points.nearest_atom, heavy.nearest_atom)
     assert surfalign.ses_surface(molecule).area > surface.area
