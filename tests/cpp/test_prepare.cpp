@@ -258,6 +258,19 @@ TEST(Properties, BondedHeavyAtomsIsTheNearestWithinTheCutoff) {
   EXPECT_EQ(surfalign::bonded_heavy_atoms(e, x), (std::vector<int32_t>{1, -1, -1, 2, -1}));
 }
 
+TEST(Prepare, SurfaceAtomIndicesAreThoseAHeavyOnlyPreparationMeshes) {
+  const std::vector<std::string> e = {"H", "O", "C", "H", "H"};
+  const std::vector<Eigen::Vector3d> x = {{0.96, 0, 0}, {0, 0, 0}, {2.5, 0, 0}, {3.59, 0, 0},
+                                          {9, 0, 0}};
+  // the H bonded to O and to C leave; the stray H stays
+  EXPECT_EQ(surfalign::surface_atom_indices(e, x, false), (std::vector<int32_t>{1, 2, 4}));
+  EXPECT_EQ(surfalign::surface_atom_indices(e, x, true), (std::vector<int32_t>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(surfalign::surface_atom_indices({}, x, false), (std::vector<int32_t>{0, 1, 2, 3, 4}));
+  const MoleculeAtoms m = reordered(small_molecule(), {3, 0, 4, 5, 1, 6, 2});
+  EXPECT_EQ(surfalign::prepare(m, heavy_only()).surface_atoms,
+            surfalign::surface_atom_indices(m.elements, m.xyz, false));
+}
+
 TEST(Properties, PqrNamesNaAndFeAreSodiumAndIronNotNitrogenAndFluorine) {
   using surfalign::element_from_atom_name;
   EXPECT_EQ(element_from_atom_name("NA"), "Na");
