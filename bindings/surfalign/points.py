@@ -110,8 +110,9 @@ def uniform_points(surface, spacing: Optional[float] = 2.0, *,
     (why: surfalign/prepare.hpp). prepare's points are these with its init, tolerance,
     over_relaxation, seed and relaxation_iterations (as max_iterations) on a mesh of its
     vertex_density and of its atoms (with surface_hydrogens=False the heavy atoms only:
-    PreparedMolecule.surface_at meshes those). Raises ValueError for options out of range or a surface too small
-    for one point, RuntimeError if METIS or Embree fail."""
+    ses_surface(..., surface_hydrogens=False) meshes those). Raises ValueError for
+    options out of range or a surface too small for one point, RuntimeError if METIS or
+    Embree fail."""
     # the binding's keywords (points_defaults): nanobind's own TypeError names no option
     check_known(engine_options, _engine.points_defaults(), "uniform_points: unknown option(s)")
     if point_density is not None:
