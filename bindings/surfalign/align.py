@@ -144,16 +144,11 @@ class PreparedMolecule:
         surface_hydrogens=False the heavy atoms and unbonded H: descriptor.ses_atoms)
         meshed again at another density, as a page shows it; its nearest atoms are the
         input's, as the preparation's are."""
-        from .surface import ses_surface
+        from .surface import atoms_surface
         d = self.prepared.descriptor
-        mesh = ses_surface(np.asarray(d.ses_atoms), np.asarray(d.ses_radii),
-                           probe_radius=self.parameters["probe_radius"],
-                           vertex_density=vertex_density)
-        surface_atoms = np.asarray(self.prepared.surface_atoms)
-        nearest = np.asarray(mesh.nearest_atom)
-        known = (nearest >= 0) & (nearest < len(surface_atoms))
-        mesh.nearest_atom = np.where(known, surface_atoms[np.where(known, nearest, 0)], nearest)
-        return mesh
+        return atoms_surface(d.ses_atoms, d.ses_radii, self.prepared.surface_atoms,
+                             probe_radius=self.parameters["probe_radius"],
+                             vertex_density=vertex_density)
 
     @property
     def n_points(self) -> int:
@@ -506,6 +501,14 @@ def whole_number(name: str, value, minimum: Optional[int] = None) -> int:
     if minimum is not None and number < minimum:
         raise ValueError(f"{name} must be {lower_bound(minimum)}, not {number}")
     return number
+
+
+def whole_numbers(**checks) -> dict:
+    """name=(value, minimum) per whole-number argument of a call: {name: the number},
+    in the order given, each checked by whole_number (minimum None: any), so a call
+    says its first bad argument before any work."""
+    return {name: whole_number(name, value, minimum)
+            for name, (value, minimum) in checks.items()}
 
 
 def _engine_options(options: dict, top: Optional[int], top_name: str = "top") -> dict:
