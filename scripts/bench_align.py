@@ -69,6 +69,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import gzip
+import hashlib
 import json
 import os
 import pickle
@@ -520,8 +521,11 @@ class SurfalignTool:
             return prepare(mol, spacing=self.spacing, keep_surface=False,
                            **self.prepare_options)
         tag = "".join(f"__{k}={v}" for k, v in sorted(self.prepare_options.items()))
+        # the molecule itself (atoms and coordinates) names the file too: a case key is
+        # the same for every --seed, whose conformers and random poses are not
+        digest = hashlib.sha1(Chem.MolToMolBlock(mol, kekulize=False).encode()).hexdigest()[:12]
         path = self.cache_dir / (key.replace("/", "__").replace("<", "_").replace(">", "_")
-                                 + f"__d{self.spacing:g}{tag}.pkl")
+                                 + f"__d{self.spacing:g}{tag}__{digest}.pkl")
         if path.exists():
             with open(path, "rb") as f:
                 return pickle.load(f)

@@ -146,3 +146,30 @@ def test_bench_screen_subset_of_a_library_prepared_otherwise_was_reused(tmp_path
         with surfalign.Library(str(subset)) as made, surfalign.Library(str(source)) as lib:
             assert made.fingerprint == lib.fingerprint
             assert len(made) == 2
+
+
+def test_bench_align_cache_reused_another_seeds_conformer(tmp_path):
+    """bench_align --cache named a prepared surface by its case key alone, which is the
+    same for every --seed: a run with another seed was given the surface of the first
+    run's conformer (in the first run's random pose) and scored it against its own, so
+    the conformer figures of seeds 1-3 run after the default seed counted failures that
+    were not. The molecule's own mol block now names the file too."""
+    import sys
+    from rdkit import Chem
+    from rdkit.Chem import AllChem
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        import bench_align
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    mol = Chem.AddHs(Chem.MolFromSmiles("OCCc1ccccc1"))
+    first, second = (Chem.Mol(mol) for _ in range(2))
+    AllChem.EmbedMolecule(first, randomSeed=1)
+    AllChem.EmbedMolecule(second, randomSeed=2)
+    tool = bench_align.SurfalignTool({}, 2.0, tmp_path)
+    a = tool._prepared("probe/conformers/X", first)
+    b = tool._prepared("probe/conformers/X", second)
+    again = tool._prepared("probe/conformers/X", first)
+    assert len(list(tmp_path.glob("*.pkl"))) == 2
+    assert not np.allclose(a.descriptor().atom_xyz, b.descriptor().atom_xyz)
+    assert np.array_equal(a.descriptor().atom_xyz, again.descriptor().atom_xyz)
