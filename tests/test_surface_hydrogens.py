@@ -343,6 +343,19 @@ def test_ses_surface_lacked_surface_hydrogens():
         surfalign.ses_surface(molecule.xyz, molecule.radii, **HEAVY)
 
 
+def test_surface_atom_indices_took_elements_of_another_length():
+    """The engine's surface_atom_indices, public since the points commands ask it, took
+    one element for three atoms with the hydrogens on (every atom) and with them off
+    said bonded_heavy_atoms' message: now both say its own, as prepare() says it."""
+    xyz = np.array([[0.0, 0, 0], [0.96, 0, 0], [3.0, 0, 0]])
+    for hydrogens in (True, False):
+        with pytest.raises(ValueError, match=r"^surface_atom_indices: 1 elements for 3 "
+                                             r"atoms \(one per atom, or none\)$"):
+            _engine.surface_atom_indices(["O"], xyz, hydrogens)
+    assert list(_engine.surface_atom_indices(["O", "H", "C"], xyz, False)) == [0, 2]
+    assert list(_engine.surface_atom_indices([], xyz, False)) == [0, 1, 2]
+
+
 def test_cli_points_lacked_no_surface_hydrogens(sdfs, tmp_path):
     """`surfalign points --no-surface-hydrogens` places the points `surfalign align
     --no-surface-hydrogens` aligns by (prepare()'s, of the heavy atoms), with either

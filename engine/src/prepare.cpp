@@ -28,21 +28,24 @@ std::string shortest(double x) {
   return std::string(buf, res.ptr);
 }
 
+// An optional per-atom array (k values) of n atoms: one per atom, or none. `caller`
+// prefixes the message when the check is not prepare()'s own.
+void check_per_atom(size_t k, size_t n, const char* what, const std::string& caller = "") {
+  if (k != 0 && k != n)
+    throw std::invalid_argument(caller + std::to_string(k) + " " + what + " for " +
+                                std::to_string(n) + " atoms (one per atom, or none)");
+}
+
 void check_atoms(const MoleculeAtoms& a) {
   const size_t n = a.xyz.size();
   if (n == 0) throw std::invalid_argument("the molecule has no atoms");
   if (a.radii.size() != n)
     throw std::invalid_argument(std::to_string(a.radii.size()) + " radii for " +
                                 std::to_string(n) + " atoms");
-  auto sized = [n](size_t k, const char* what) {
-    if (k != 0 && k != n)
-      throw std::invalid_argument(std::to_string(k) + " " + what + " for " + std::to_string(n) +
-                                  " atoms (one per atom, or none)");
-  };
-  sized(a.elements.size(), "elements");
-  sized(a.atom_class.size(), "atom classes");
-  sized(a.charges.size(), "charges");
-  sized(a.logp.size(), "logP contributions");
+  check_per_atom(a.elements.size(), n, "elements");
+  check_per_atom(a.atom_class.size(), n, "atom classes");
+  check_per_atom(a.charges.size(), n, "charges");
+  check_per_atom(a.logp.size(), n, "logP contributions");
   for (size_t i = 0; i < n; ++i) {
     if (!a.xyz[i].allFinite())
       throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
@@ -197,6 +200,8 @@ std::vector<int32_t> surface_atom_indices(const std::vector<std::string>& elemen
                                           const std::vector<Eigen::Vector3d>& xyz,
                                           bool surface_hydrogens) {
   const size_t n = xyz.size();
+  // checked whichever way: with the hydrogens on, elements of another length would pass
+  check_per_atom(elements.size(), n, "elements", "surface_atom_indices: ");
   const std::vector<int32_t> parent =
       surface_hydrogens || elements.empty() ? std::vector<int32_t>(n, -1)
                                             : bonded_heavy_atoms(elements, xyz);

@@ -271,6 +271,21 @@ TEST(Prepare, SurfaceAtomIndicesAreThoseAHeavyOnlyPreparationMeshes) {
             surfalign::surface_atom_indices(m.elements, m.xyz, false));
 }
 
+TEST(Prepare, SurfaceAtomIndicesTookElementsOfAnotherLengthWithHydrogensOn) {
+  // one element for three atoms: with the hydrogens on it returned all three, with them
+  // off bonded_heavy_atoms' message, naming a function the caller did not call
+  const std::vector<Eigen::Vector3d> x = {{0, 0, 0}, {0.96, 0, 0}, {3, 0, 0}};
+  for (bool hydrogens : {true, false}) {
+    try {
+      surfalign::surface_atom_indices({"O"}, x, hydrogens);
+      ADD_FAILURE() << "no error with surface_hydrogens " << hydrogens;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_STREQ(e.what(),
+                   "surface_atom_indices: 1 elements for 3 atoms (one per atom, or none)");
+    }
+  }
+}
+
 TEST(Properties, PqrNamesNaAndFeAreSodiumAndIronNotNitrogenAndFluorine) {
   using surfalign::element_from_atom_name;
   EXPECT_EQ(element_from_atom_name("NA"), "Na");

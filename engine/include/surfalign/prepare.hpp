@@ -138,7 +138,7 @@ struct PreparedSurface {
 // every atom, or with surface_hydrogens = false every atom but the H bonded to a heavy
 // atom (bonded_heavy_atoms). prepare() builds its surface from these; the Python
 // surface stage asks the same, so a heavy-atom mesh of `surfalign points` is prepare()'s.
-// elements: one per atom, or empty (all "X": no H).
+// elements: one per atom, or empty (all "X": no H); another length is std::invalid_argument.
 std::vector<int32_t> surface_atom_indices(const std::vector<std::string>& elements,
                                           const std::vector<Eigen::Vector3d>& xyz,
                                           bool surface_hydrogens);
