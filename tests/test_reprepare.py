@@ -243,3 +243,40 @@ def test_cli_prepare_of_a_surf_opened_the_old_library_four_times(old, tmp_path, 
     rows, old_errors, _, old_k = _rows(old["surf"])
     assert _names(again) == _names(rows) and len(errors) == len(old_errors) == 1
     assert k == old_k == 2
+
+
+def test_a_library_of_another_format_version_was_told_to_be_prepared_again_by_prepare(
+        old, tmp_path):
+    """A library of another format version was refused with "prepare the library again
+    with this version (surfalign prepare)", which `surfalign prepare OLD.surf` itself
+    refuses (only a library of this format reads back): it names the molecule files.
+    Refused before any output is created, by the command and by prepare_library."""
+    import h5py
+    from surfalign.library import LibraryError
+    stale = tmp_path / "v0.surf"
+    shutil.copy(old["surf"], stale)
+    with h5py.File(stale, "r+") as f:
+        f.attrs["format_version"] = 0
+    new = tmp_path / "new.surf"
+    proc = run_surfalign("prepare", stale, "-o", new)
+    assert proc.returncode == 2, proc.stderr
+    assert_one_line(proc.stderr, str(stale), "format version 0",
+                    "from its molecule files (surfalign prepare FILES -o NEW.surf)")
+    assert "(surfalign prepare)" not in proc.stderr
+    with pytest.raises(LibraryError, match="from its molecule files"):
+        surfalign.prepare_library(str(stale), str(new))
+    assert not new.exists()
+
+
+def test_prepare_library_of_a_surf_that_is_no_library_creates_no_output(tmp_path):
+    """A .surf input that is not a library (or is missing) is refused by prepare_library
+    before the output is created: the one open of the old library comes first."""
+    from surfalign.library import LibraryError
+    bad = tmp_path / "bad.surf"
+    bad.write_text("hello\n")
+    new = tmp_path / "new.surf"
+    for path, words in ((bad, "not a surfalign library"), (tmp_path / "gone.surf",
+                                                            "no such file")):
+        with pytest.raises(LibraryError, match=words):
+            surfalign.prepare_library(str(path), str(new))
+        assert not new.exists()

@@ -194,10 +194,11 @@ class Library:
                                f"without format = '{FORMAT}')")
         version = int(attrs.get("format_version", -1))
         if version != FORMAT_VERSION:
+            # not from the file itself: `prepare OLD.surf` reads it with this reader too
             raise LibraryError(
                 f"{self.path}: library format version {version}, this surfalign "
                 f"({_package_version()}) reads version {FORMAT_VERSION}: prepare the "
-                "library again with this version (surfalign prepare)")
+                "library again from its molecule files (surfalign prepare FILES -o NEW.surf)")
         for group, fields in (("conformers", _CONFORMER_FIELDS), ("errors", _ERROR_FIELDS)):
             missing = [f for f in fields if f"{group}/{f}" not in self._file]
             if missing:
