@@ -96,7 +96,7 @@ def test_heavy_only_is_the_heavy_atoms_prepared_alone_bit_for_bit():
     heavy = [i for i, e in enumerate(elements) if e != "H"]
     slot = {a: k for k, a in enumerate(heavy)}
     q, f = [float(charges[i]) for i in heavy], [float(logp[i]) for i in heavy]
-    for atom in mol.GetAtoms():     # RDKit's bonds: the H within 1.3 Å of its atom
+    for atom in mol.GetAtoms():     # RDKit's bonds: each H is near its own atom
         if atom.GetSymbol() == "H":
             (parent,) = [n.GetIdx() for n in atom.GetNeighbors()]
             q[slot[parent]] += float(charges[atom.GetIdx()])
@@ -354,6 +354,23 @@ def test_surface_atom_indices_took_elements_of_another_length():
             _engine.surface_atom_indices(["O"], xyz, hydrogens)
     assert list(_engine.surface_atom_indices(["O", "H", "C"], xyz, False)) == [0, 2]
     assert list(_engine.surface_atom_indices([], xyz, False)) == [0, 1, 2]
+
+
+def test_a_thiol_s_h_was_taken_for_a_stray_h_and_kept_in_the_heavy_atom_surface():
+    """The bonded-H rule's 1.3 Å cutoff is shorter than an S-H bond (1.34 Å as RDKit
+    embeds it), so a thiol's H was bonded to no heavy atom: it stayed in the heavy-atom
+    surface with its own charge, and the element rule (PQR input) called it apolar,
+    though it says H on S is polar. Cysteine-like ligands (glutathione, captopril) carry
+    one."""
+    mol = embedded("CC(S)C(=O)O")
+    molecule = surfalign.Molecule.from_rdkit(mol)
+    thiol_h = next(n.GetIdx() for a in mol.GetAtoms() if a.GetSymbol() == "S"
+                   for n in a.GetNeighbors() if n.GetSymbol() == "H")
+    heavy = surfalign.prepare(molecule, **HEAVY)
+    assert thiol_h not in np.asarray(heavy.prepared.surface_atoms)
+    assert not is_h(heavy, heavy.prepared.surface_atoms).any()
+    atom_class, _ = _engine.element_chemistry(list(molecule.elements), molecule.xyz)
+    assert atom_class[thiol_h] == POLAR_H
 
 
 def test_cli_points_lacked_no_surface_hydrogens(sdfs, tmp_path):

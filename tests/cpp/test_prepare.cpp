@@ -301,12 +301,22 @@ TEST(Properties, PqrNamesNaAndFeAreSodiumAndIronNotNitrogenAndFluorine) {
 
 TEST(Properties, BondedHydrogenOnOneCutoff) {
   const std::vector<std::string> e = {"O", "H", "S", "H", "C", "H"};
-  const std::vector<Eigen::Vector3d> x = {{0, 0, 0}, {0.96, 0, 0}, {10, 0, 0}, {11.29, 0, 0},
+  const std::vector<Eigen::Vector3d> x = {{0, 0, 0}, {0.96, 0, 0}, {10, 0, 0}, {11.34, 0, 0},
                                           {20, 0, 0}, {21.09, 0, 0}};
   const auto c = surfalign::element_chemistry(e, x);
   EXPECT_EQ(c.atom_class[1], surfalign::point_polar_h);  // O-H
-  EXPECT_EQ(c.atom_class[3], surfalign::point_polar_h);  // S-H within 1.3 Å
+  EXPECT_EQ(c.atom_class[3], surfalign::point_polar_h);  // S-H at its bond length
   EXPECT_EQ(c.atom_class[5], surfalign::point_apolar);   // C-H
+}
+
+TEST(Properties, BondedHeavyAtomsTookAThiolHAtItsBondLengthForAStrayH) {
+  // S-H 1.34 Å (H2S, methanethiol; MMFF 1.341), P-H 1.42, Si-H 1.48: a 1.3 Å cutoff
+  // bonded none of them, so a thiol's H stayed in a heavy-atom surface and was apolar
+  const std::vector<std::string> e = {"S", "H", "P", "H", "Si", "H", "H"};
+  const std::vector<Eigen::Vector3d> x = {{0, 0, 0},   {1.34, 0, 0}, {10, 0, 0}, {11.42, 0, 0},
+                                          {20, 0, 0},  {21.48, 0, 0}, {30, 0, 0}};
+  EXPECT_EQ(surfalign::bonded_heavy_atoms(e, x), (std::vector<int32_t>{-1, 0, -1, 2, -1, 4, -1}));
+  EXPECT_EQ(surfalign::element_chemistry(e, x).atom_class[1], surfalign::point_polar_h);
 }
 
 TEST(Properties, ShapeIndexOfASphereIsACap) {

@@ -29,7 +29,10 @@ std::string element_from_atom_name(const std::string& atom_name);
 int atomic_number(const std::string& element);
 
 // An H this close (Å) to a heavy atom is bonded to it, for molecules without bonds.
-constexpr double kBondedHydrogen = 1.3;
+// Above the longest X-H bond of a drug-like element (S-H 1.34, P-H 1.42, Se-H 1.46,
+// Si-H 1.48), so a thiol's H is bonded; the nearest heavy atom is the one taken, so a
+// longer non-bonded contact (an H-bond acceptor) never wins over the H's own atom.
+constexpr double kBondedHydrogen = 1.6;
 
 // Per atom, the heavy atom an H is bonded to by that rule (its nearest heavy atom, when
 // within kBondedHydrogen; the first of equally near ones), -1 for a heavy atom and for
