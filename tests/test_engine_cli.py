@@ -79,6 +79,26 @@ def test_help_shows_a_real_example(engine, command):
     assert f"surfalign-engine {command} ../shared/data/ses_reference/molecules/" in proc.stdout
 
 
+@pytest.mark.parametrize("command", ["points", "align"])
+def test_native_help_typed_the_preparation_defaults_by_hand(engine, command):
+    """points' and align's help wrote 2.0, 1.4, 10 (and 50) as text beside the engine's
+    PrepareOptions: a default moved in the engine would leave the help stating the old
+    one. The help now prints the engine's own values."""
+    import re
+    from surfalign import _engine
+    d = _engine.prepare_defaults()
+    text = run(engine, command, "--help").stdout
+    def stated(flag):
+        # the option's own line of the options list: two spaces, the flag, its metavar
+        line = re.search(rf"^  {flag} \S+ +.*\(default ([0-9.]+)", text, re.MULTILINE)
+        return float(line.group(1))
+    assert stated("--spacing") == d["spacing"]
+    assert stated("--probe") == d["probe_radius"]
+    assert stated("--density") == d["vertex_density"]
+    if command == "points":
+        assert stated("--max-iterations") == d["relaxation_iterations"]
+
+
 @pytest.mark.parametrize("args", [
     [],
     ["align"],

@@ -46,9 +46,9 @@ const char* const kAlignHelp =
     "  --json OUT     write the results ('-' for standard output): the record of the\n"
     "                 Python `surfalign align --json`\n"
     "  --top K        distinct poses kept per probe (default 1)\n"
-    "  --spacing D    distance between surface points in Angstrom (default 2.0)\n"
-    "  --probe R      solvent probe radius in Angstrom (default 1.4)\n"
-    "  --density D    surface mesh vertices per square Angstrom (default 10)\n"
+    "  --spacing D    distance between surface points in Angstrom (default %g)\n"
+    "  --probe R      solvent probe radius in Angstrom (default %g)\n"
+    "  --density D    surface mesh vertices per square Angstrom (default %g)\n"
     "  --[no-]surface-hydrogens  build the surface from every atom (default on); off:\n"
     "                 from the heavy atoms only, each H's charge and logP given to the\n"
     "                 heavy atom it is bonded to (nearest within %g Angstrom); an H\n"
@@ -237,7 +237,9 @@ int cmd_align(const std::vector<std::string>& argv) {
   }
   const Args args(argv, with_value, flags);
   if (args.flag("--help")) {
-    std::cout << formatted(kAlignHelp, chemistry_help().c_str(), surfalign::kBondedHydrogen,
+    const surfalign::PrepareOptions d;
+    std::cout << formatted(kAlignHelp, chemistry_help().c_str(), d.spacing, d.probe_radius,
+                           d.vertex_density, surfalign::kBondedHydrogen,
                            engine_options_help().c_str());
     return kOk;
   }

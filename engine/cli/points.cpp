@@ -20,16 +20,16 @@ const char* const kPointsHelp =
     "the exact SES.\n"
     "\n"
     "options:\n"
-    "  --spacing D          approximate point spacing in Angstrom (default 2.0;\n"
+    "  --spacing D          approximate point spacing in Angstrom (default %g;\n"
     "                       hexagonal packing, rho = 2 / (sqrt(3) D^2))\n"
     "  --point-density RHO  points per square Angstrom (instead of --spacing)\n"
-    "  --probe R            probe radius in Angstrom (default 1.4)\n"
-    "  --density D          mesh vertices per square Angstrom (default 10; the points\n"
+    "  --probe R            probe radius in Angstrom (default %g)\n"
+    "  --density D          mesh vertices per square Angstrom (default %g; the points\n"
     "                       go onto the exact SES, `surface` meshes at 20)\n"
     "  --[no-]surface-hydrogens  build the surface from every atom (default on); off:\n"
     "                       the heavy atoms only, as `align --no-surface-hydrogens`\n"
     "                       (no effect on XYZR input: no elements)\n"
-    "  --max-iterations N   Lloyd relaxation steps at most (default 50)\n"
+    "  --max-iterations N   Lloyd relaxation steps at most (default %d)\n"
     "  --threads N          molecules prepared at once (default 0: one per core); the\n"
     "                       output is the same for any N\n"
     "  --csv OUT            write the points as CSV (x,y,z,nx,ny,nz,cell_area,\n"
@@ -77,7 +77,9 @@ int cmd_points(const std::vector<std::string>& argv) {
                    "--threads", "--csv", "--json"},
                   {"--help", "--overwrite", "--surface-hydrogens", "--no-surface-hydrogens"});
   if (args.flag("--help")) {
-    std::cout << kPointsHelp;
+    const surfalign::PrepareOptions d;
+    std::cout << formatted(kPointsHelp, d.spacing, d.probe_radius, d.vertex_density,
+                           d.relaxation_iterations);
     return kOk;
   }
   usage_if_no_input(args, "points");
