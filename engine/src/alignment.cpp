@@ -473,6 +473,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
   impl_->ref_surface = detail::exact_surface(impl_->reference, options, true);
+  detail::cache_surface(&impl_->ref_surface);
   impl_->ref_gauss = detail::gaussian_molecule(impl_->reference, impl_->ref_surface);
   impl_->grid.build(impl_->ref, options.d_max, options.d_max * kCandidateVoxelFraction);
   impl_->tables = std::make_unique<detail::ClassTables>(options);

@@ -225,6 +225,11 @@ ExactSurface exact_surface(const SurfaceDescriptor& d, const AlignOptions& o, bo
   return s;
 }
 
+void cache_surface(ExactSurface* s) {
+  if (!s->ses || s->cell_start.empty()) return;
+  s->ses->cache_region(s->lo, s->lo + s->cell_edge * Eigen::Vector3d(s->nx, s->ny, s->nz));
+}
+
 SlotPool::Lease::Lease(SlotPool& pool) : pool_(pool), slot_(-1) {
   std::unique_lock<std::mutex> lock(pool_.mutex_);
   pool_.freed_.wait(lock, [&] {

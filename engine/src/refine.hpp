@@ -44,6 +44,9 @@ struct ExactSurface {
 };
 // with_ses: build the distance function (its band covers every query made of it).
 ExactSurface exact_surface(const SurfaceDescriptor& d, const AlignOptions& o, bool with_ses);
+// For a surface built with_ses that many probes are scored on (an Aligner's reference):
+// sets up its query cells over the whole SAS once (SesDistance::cache_region).
+void cache_surface(ExactSurface* surface);
 
 // One of SesDistance::kCacheSlots per thread: a call takes a free slot for as long as it
 // queries and gives it back, waiting while all are taken.

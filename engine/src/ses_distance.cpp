@@ -188,8 +188,23 @@ struct SesDistance::Impl {
   struct CacheSlot {
     std::unordered_map<long long, Local> cache, coarse_cache;
     Local uncached;  // for a point beyond the keys' range, and a coarse cell's gathering
+    std::vector<double> d2, depth;  // eval()'s scratch for a shared cell
   };
   mutable CacheSlot slots[SesDistance::kCacheSlots];
+  // The small cells cache_region() set up, the same for every slot and read-only after:
+  // a slot reads them with its own scratch.
+  std::unordered_map<long long, Local> shared;
+
+  const Local* shared_cell(const Vector3d& x) const {
+    if (shared.empty() || !has_key(x)) return nullptr;
+    auto it = shared.find(cell_key(cell_index(x.x()), cell_index(x.y()), cell_index(x.z())));
+    return it == shared.end() ? nullptr : &it->second;
+  }
+  SesQuery eval_shared(const Vector3d& x, const Local& L, int slot) const {
+    CacheSlot& c = slots[slot];
+    if (c.d2.size() < L.ls.size()) c.d2.resize(L.ls.size()), c.depth.resize(L.ls.size());
+    return eval(x, L, c.d2.data(), c.depth.data());
+  }
 
   // 21 bits per axis: cells within ±2^20 of the origin, ±838 km. ses_mesh works in
   // the molecule's own frame, so only queries far from any atom come near the edge.
@@ -376,13 +391,16 @@ struct SesDistance::Impl {
 
   // With `limit` (< reach), distances from limit on are not resolved: the value is
   // clamped at r_p - limit instead of -band.
-  SURFALIGN_WIDE SesQuery eval(const Vector3d& x, Local& L, double limit = 0) const {
+  SesQuery eval(const Vector3d& x, Local& L, double limit = 0) const {
+    return eval(x, L, L.d2.data(), L.depth.data(), limit);
+  }
+  // The same with scratch of L.ls.size() each for the squared distances and depths.
+  SURFALIGN_WIDE SesQuery eval(const Vector3d& x, const Local& L, double* d2, double* depth,
+                               double limit = 0) const {
     SesQuery out;
     if (!(limit > 0 && limit < reach)) limit = reach;
     const double floor_value = limit == reach ? -band : rp - limit;
     const int n = static_cast<int>(L.ls.size());
-    double* d2 = L.d2.data();
-    double* depth = L.depth.data();
     double deepest = 0.0;
     int arg = -1;
     // Squared distances first: only spheres that contain x need a square root here.
@@ -648,13 +666,40 @@ SesQuery SesDistance::query(const Vector3d& x) const {
 SesQuery SesDistance::query_cached(const Vector3d& x, int slot) const {
   if (slot < 0 || slot >= kCacheSlots)
     throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
+  if (const Impl::Local* c = impl_->shared_cell(x)) return impl_->eval_shared(x, *c, slot);
   return impl_->eval(x, impl_->cached(x, slot));
 }
 
 SesQuery SesDistance::query_sparse(const Vector3d& x, int slot) const {
   if (slot < 0 || slot >= kCacheSlots)
     throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
+  if (const Impl::Local* c = impl_->shared_cell(x)) return impl_->eval_shared(x, *c, slot);
   return impl_->eval(x, impl_->sparse(x, slot));
+}
+
+void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
+  Impl& I = *impl_;
+  if (!Impl::has_key(lo) || !Impl::has_key(hi)) return;
+  const double r = 0.5 * std::sqrt(3.0) * Impl::kCacheCell;
+  const long long x0 = Impl::cell_index(lo.x()), y0 = Impl::cell_index(lo.y()), z0 = Impl::cell_index(lo.z());
+  const long long x1 = Impl::cell_index(hi.x()), y1 = Impl::cell_index(hi.y()), z1 = Impl::cell_index(hi.z());
+  for (long long iz = z0; iz <= z1; ++iz)
+    for (long long iy = y0; iy <= y1; ++iy)
+      for (long long ix = x0; ix <= x1; ++ix) {
+        // as cached() sets a cell up: its parent's lists pruned (slot 0 keeps the parents)
+        Impl::Local& P = I.parent(ix, iy, iz, 0);
+        if (P.ls.empty()) continue;  // no SAS sphere near: a query there is outside the SAS
+        const Vector3d q = Impl::kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
+        bool meets = false;
+        for (const Impl::LocalSphere& sp : P.ls)
+          if ((q - sp.c).norm() < sp.R + r) {
+            meets = true;
+            break;
+          }
+        if (!meets) continue;  // wholly outside the SAS: no query there needs the cell
+        Impl::Local& L = I.shared[Impl::cell_key(ix, iy, iz)];
+        I.prune(q, r, P, &L);
+      }
 }
 
 int SesDistance::nearest_atom(const Vector3d& x) const {

@@ -379,6 +379,30 @@ TEST_F(SyntheticSes, SparseQueryIsTheQuery) {
     }
 }
 
+TEST_F(SyntheticSes, RegionCachedOnceIsTheQueryInEverySlot) {
+  // cache_region() sets up the small cells of a box for every slot at once (an Aligner's
+  // reference): the sparse and the cached query read them, in any slot, and give the
+  // query's value, probe position and atom to the bit; outside the box as before.
+  const std::vector<Vector3d> pts = points_near_atoms(x, 5000, 3.0, 17);
+  std::vector<SesQuery> before;
+  for (const Vector3d& p : pts) before.push_back(f->query(p));
+  Vector3d lo = x[0], hi = x[0];
+  for (const Vector3d& c : x) lo = lo.cwiseMin(c), hi = hi.cwiseMax(c);
+  // half the molecule's box: queries on both sides of its edge
+  f->cache_region(lo, 0.5 * (lo + hi));
+  for (int slot : {3, 0})
+    for (size_t i = 0; i < pts.size(); ++i) {
+      const SesQuery s = f->query_sparse(pts[i], slot), c = f->query_cached(pts[i], slot);
+      for (const SesQuery& q : {s, c}) {
+        ASSERT_EQ(q.value, before[i].value);
+        ASSERT_EQ(q.has_probe, before[i].has_probe);
+        ASSERT_EQ(q.atom, before[i].atom);
+        ASSERT_EQ(q.radial, before[i].radial);
+        if (q.has_probe) ASSERT_EQ(q.probe, before[i].probe);
+      }
+    }
+}
+
 TEST(SesDistance, ProjectionFromTheSolventSideOfACreaseIsOnTheSurfaceOrRefused) {
   // Regression (7Q27_8KC, 7QF4_RBF): from the solvent side of a crease the point at r_p
   // from the nearest probe position lies where a second position is nearer, 0.01-0.03 Å

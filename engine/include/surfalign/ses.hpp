@@ -53,6 +53,11 @@ class SesDistance {
   // the query reads the larger cell around it instead.
   SesQuery query_sparse(const Eigen::Vector3d& x, int slot = 0) const;
   double signed_distance(const Eigen::Vector3d& x) const { return query(x).value; }
+  // Sets up the small cells of the query cache over the box [lo, hi] once, for every
+  // slot: a function that many scattered points are measured on (a reference that many
+  // probes are scored on) then answers each from its small cell, the same value.
+  // Not thread-safe: call it before the queries.
+  void cache_region(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
 
   // Nearest point on the SES to x (x within the band); the outward unit normal there.
   // Returns false where the nearest point is not unique (a cusp, or x outside the SAS),
