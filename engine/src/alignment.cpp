@@ -466,6 +466,14 @@ struct Aligner::Impl {
 };
 
 Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
+    : Aligner(std::move(reference), options, OneProbe()) {
+  // Every probe's fit and score query the reference's SES a few points to a small
+  // cell: set up once, the cells cost a few alignments and save a query most of its
+  // work for every probe after.
+  detail::cache_surface(&impl_->ref_surface);
+}
+
+Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options, OneProbe)
     : impl_(std::make_unique<Impl>()) {
   validate(options);
   validate(reference, "the reference");
@@ -473,7 +481,6 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
   impl_->ref_surface = detail::exact_surface(impl_->reference, options, true);
-  detail::cache_surface(&impl_->ref_surface);
   impl_->ref_gauss = detail::gaussian_molecule(impl_->reference, impl_->ref_surface);
   impl_->grid.build(impl_->ref, options.d_max, options.d_max * kCandidateVoxelFraction);
   impl_->tables = std::make_unique<detail::ClassTables>(options);
@@ -638,7 +645,7 @@ std::vector<SurfaceOverlap> Aligner::overlap(const SurfaceDescriptor& probe,
 
 std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                                       const AlignOptions& options) {
-  return Aligner(reference, options).align(probe);
+  return Aligner(reference, options, Aligner::OneProbe()).align(probe);
 }
 
 namespace {
@@ -672,7 +679,7 @@ VolumeOverlap volume_overlap(const SurfaceDescriptor& reference, const SurfaceDe
 
 Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                        const Eigen::Matrix4d& transform, const AlignOptions& options) {
-  return Aligner(reference, options).match(probe, transform);
+  return Aligner(reference, options, Aligner::OneProbe()).match(probe, transform);
 }
 
 const std::vector<AlignOptionField>& align_option_fields() {

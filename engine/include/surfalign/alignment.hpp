@@ -316,6 +316,14 @@ class Aligner {
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
+  // For the one-shot forms below: an Aligner for one probe, without the search
+  // structures only many probes repay (the reference's SES query cells).
+  struct OneProbe {};
+  Aligner(SurfaceDescriptor reference, const AlignOptions& options, OneProbe);
+  friend std::vector<Alignment> align_surfaces(const SurfaceDescriptor&, const SurfaceDescriptor&,
+                                               const AlignOptions&);
+  friend Alignment match_points(const SurfaceDescriptor&, const SurfaceDescriptor&, const Eigen::Matrix4d&,
+                                const AlignOptions&);
 };
 
 // One-shot forms of the Aligner.
