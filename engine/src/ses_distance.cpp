@@ -686,7 +686,7 @@ void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
   for (long long iz = z0; iz <= z1; ++iz)
     for (long long iy = y0; iy <= y1; ++iy)
       for (long long ix = x0; ix <= x1; ++ix) {
-        // as cached() sets a cell up: its parent's lists pruned (slot 0 keeps the parents)
+        // as cached() sets a cell up: its parent's lists pruned
         Impl::Local& P = I.parent(ix, iy, iz, 0);
         if (P.ls.empty()) continue;  // no SAS sphere near: a query there is outside the SAS
         const Vector3d q = Impl::kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
@@ -699,7 +699,12 @@ void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
         if (!meets) continue;  // wholly outside the SAS: no query there needs the cell
         Impl::Local& L = I.shared[Impl::cell_key(ix, iy, iz)];
         I.prune(q, r, P, &L);
+        // a slot's scratch serves instead (eval_shared)
+        std::vector<double>().swap(L.d2);
+        std::vector<double>().swap(L.depth);
       }
+  // The parents were only the way there: a query outside the cells sets up its own.
+  std::unordered_map<long long, Impl::Local>().swap(I.slots[0].coarse_cache);
 }
 
 int SesDistance::nearest_atom(const Vector3d& x) const {
