@@ -344,18 +344,25 @@ void add_alignment(nb::module_& m) {
 
   static const std::string aligner_doc =
       std::string("Aligns many probes onto one reference, whose search structures are built once.\n"
-                  "Aligner(reference, **options); align() releases the GIL and may run in\n"
-                  "several threads at once.\n") + kDescriptorDoc;
+                  "Aligner(reference, many_probes=False, **options); align() releases the GIL\n"
+                  "and may run in several threads at once. many_probes=True also sets up the\n"
+                  "cells of the reference's exact SES that every probe's fit and score query\n"
+                  "(the same results, to the bit): worth its cost, about a dozen alignments'\n"
+                  "time and some tens of MB, for a reference that meets tens of probes or more\n"
+                  "(a screen's query), not for one Aligner per molecule of a series.\n") +
+      kDescriptorDoc;
   nb::class_<Aligner>(m, "Aligner", aligner_doc.c_str())
       .def(
           "__init__",
-          [](Aligner* self, nb::handle reference, const nb::kwargs& kw) {
+          [](Aligner* self, nb::handle reference, bool many_probes, const nb::kwargs& kw) {
             const AlignOptions o = options_of(kw);
             SurfaceDescriptor r = descriptor_of(reference, "the reference");
             nb::gil_scoped_release release;
             new (self) Aligner(std::move(r), o);
+            // here, before any align() can run on another thread
+            if (many_probes) self->cache_reference_surface();
           },
-          nb::arg("reference"), nb::arg("options"))
+          nb::arg("reference"), nb::kw_only(), nb::arg("many_probes") = false, nb::arg("options"))
       .def(
           "align",
           [](const Aligner& self, nb::handle probe) {

@@ -288,11 +288,13 @@ def throughput(library: Path, n: int, repeats: int) -> dict:
     crystal = Chem.MolFromMol2File(str(CRYSTAL), removeHs=False)
     query = query_of(library, threads=1)
     options = {**surfalign.align_defaults(), "top_k": 1}
-    aligner = _engine.Aligner(query.descriptor(), **options)
     times = {"surfalign": [], "shape": [], "color": []}
     cpu = {"surfalign": [], "shape": [], "color": []}
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
+        # built as a screen builds its query's, on the clock: its SES cells are set up
+        # once for the whole library (many_probes)
+        aligner = _engine.Aligner(query.descriptor(), many_probes=True, **options)
         for s in surfaces:
             aligner.align(s.descriptor)
         times["surfalign"].append(time.perf_counter() - t0)
@@ -396,8 +398,8 @@ with Library(sys.argv[2]) as lib:
     stored = lib.options
 query = surfalign.prepare(surfalign.read_molecule(sys.argv[1]),
                           **{**stored, "keep_surface": False})
-aligner = _engine.Aligner(query.descriptor(), top_k=1)
 t0, c0 = time.perf_counter(), time.process_time()
+aligner = _engine.Aligner(query.descriptor(), many_probes=True, top_k=1)
 for s in surfaces:
     aligner.align(s.descriptor)
 print(json.dumps({"wall": time.perf_counter() - t0, "cpu": time.process_time() - c0}))

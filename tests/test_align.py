@@ -653,3 +653,28 @@ def test_alignment_to_dict_named_neither_molecule(tmp_path):
               a["probe_source"] == str(files[1])) for r in results for a in r["alignments"]]
     assert named == [("paracetamol", 0, "cresol", 0, True),
                      ("paracetamol", 0, "paracetamol", 1, True)]
+
+
+def test_aligner_many_probes_gives_every_result_to_the_bit():
+    """many_probes=True sets up the reference's SES query cells once (a screen's query);
+    every pose, score and matched pair must be what the plain Aligner gives, for probes
+    larger and smaller than the reference, and the option is a keyword of its own, not
+    an engine option."""
+    ref = surfalign.prepare(embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl"))
+    probes = [surfalign.prepare(random_pose(embedded(s, seed=3), seed=5)).descriptor()
+              for s in ("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl", "c1ccccc1S(N)(=O)=O",
+                        "CC(C)Nc1ccc(S(=O)(=O)NC2CCCCC2)cc1Cl")]
+    plain = _engine.Aligner(ref.descriptor(), top_k=5)
+    cached = _engine.Aligner(ref.descriptor(), many_probes=True, top_k=5)
+    for p in probes:
+        a, b = plain.align(p), cached.align(p)
+        assert len(a) == len(b) > 0
+        for x, y in zip(a, b):
+            assert x.keys() == y.keys()
+            for key in x:
+                if isinstance(x[key], np.ndarray):
+                    assert np.array_equal(x[key], y[key]), key
+                else:
+                    assert x[key] == y[key] or (x[key] != x[key] and y[key] != y[key]), key
+    with pytest.raises(TypeError):
+        _engine.Aligner(ref.descriptor(), True)

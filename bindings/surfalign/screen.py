@@ -233,7 +233,9 @@ def _aligners(query: list, settings: _Settings) -> list:
     if aligners is None:
         if len(_ALIGNERS) > 4:
             _ALIGNERS.clear()
-        aligners = [_engine.Aligner(q.descriptor(), **settings.matching) for q in query]
+        # a screen's query meets the whole library: its SES cells are set up once
+        aligners = [_engine.Aligner(q.descriptor(), many_probes=True, **settings.matching)
+                    for q in query]
         _ALIGNERS[settings.key] = aligners
     return aligners
 

@@ -246,6 +246,7 @@ struct Aligner::Impl {
   detail::NearestVoxels voxels;
   std::unique_ptr<detail::ClassTables> tables;
   bool use_normals = false;  // in the prescore
+  bool surface_cached = false;  // cache_reference_surface() done
   double cos_max = -1.0;
 
   // Everything one probe needs, built per call so align() stays const and thread-safe.
@@ -466,14 +467,6 @@ struct Aligner::Impl {
 };
 
 Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
-    : Aligner(std::move(reference), options, OneProbe()) {
-  // Every probe's fit and score query the reference's SES a few points to a small
-  // cell: set up once, the cells cost a few alignments and save a query most of its
-  // work for every probe after.
-  detail::cache_surface(&impl_->ref_surface);
-}
-
-Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options, OneProbe)
     : impl_(std::make_unique<Impl>()) {
   validate(options);
   validate(reference, "the reference");
@@ -493,6 +486,13 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options, OnePr
 Aligner::~Aligner() = default;
 Aligner::Aligner(Aligner&&) noexcept = default;
 Aligner& Aligner::operator=(Aligner&&) noexcept = default;
+
+void Aligner::cache_reference_surface() {
+  // Every probe's fit and score query the reference's SES a few points to a small cell:
+  // set up once, the cells save each query most of its work.
+  if (!impl_->surface_cached) detail::cache_surface(&impl_->ref_surface);
+  impl_->surface_cached = true;
+}
 
 const AlignOptions& Aligner::options() const { return impl_->o; }
 const SurfaceDescriptor& Aligner::reference() const { return impl_->reference; }
@@ -645,7 +645,7 @@ std::vector<SurfaceOverlap> Aligner::overlap(const SurfaceDescriptor& probe,
 
 std::vector<Alignment> align_surfaces(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                                       const AlignOptions& options) {
-  return Aligner(reference, options, Aligner::OneProbe()).align(probe);
+  return Aligner(reference, options).align(probe);
 }
 
 namespace {
@@ -679,7 +679,7 @@ VolumeOverlap volume_overlap(const SurfaceDescriptor& reference, const SurfaceDe
 
 Alignment match_points(const SurfaceDescriptor& reference, const SurfaceDescriptor& probe,
                        const Eigen::Matrix4d& transform, const AlignOptions& options) {
-  return Aligner(reference, options, Aligner::OneProbe()).match(probe, transform);
+  return Aligner(reference, options).match(probe, transform);
 }
 
 const std::vector<AlignOptionField>& align_option_fields() {

@@ -310,20 +310,21 @@ class Aligner {
   std::vector<SurfaceOverlap> overlap(const SurfaceDescriptor& probe,
                                       const std::vector<Eigen::Matrix4d>& transforms) const;
 
+  // For a reference that will meet many probes (a screen's query): sets up the cells of
+  // the reference's exact SES that every probe's fit and score query, once, instead of
+  // each query gathering its features from a coarser cell. Every result stays the same
+  // to the bit; the cells cost about a dozen alignments' time and some tens of MB, so
+  // they repay only a reference aligned with many probes (tens or more), and an
+  // Aligner per molecule (the multiple alignment's) would hold them all at once. Call
+  // it before align() runs on several threads; a second call does nothing.
+  void cache_reference_surface();
+
   const AlignOptions& options() const;
   const SurfaceDescriptor& reference() const;
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
-  // For the one-shot forms below: an Aligner for one probe, without the search
-  // structures only many probes repay (the reference's SES query cells).
-  struct OneProbe {};
-  Aligner(SurfaceDescriptor reference, const AlignOptions& options, OneProbe);
-  friend std::vector<Alignment> align_surfaces(const SurfaceDescriptor&, const SurfaceDescriptor&,
-                                               const AlignOptions&);
-  friend Alignment match_points(const SurfaceDescriptor&, const SurfaceDescriptor&, const Eigen::Matrix4d&,
-                                const AlignOptions&);
 };
 
 // One-shot forms of the Aligner.
