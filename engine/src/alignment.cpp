@@ -246,6 +246,7 @@ struct Aligner::Impl {
   detail::NearestVoxels voxels;
   std::unique_ptr<detail::ClassTables> tables;
   bool use_normals = false;  // in the prescore
+  bool surface_cached = false;  // cache_reference_surface() done
   double cos_max = -1.0;
 
   // Everything one probe needs, built per call so align() stays const and thread-safe.
@@ -485,6 +486,13 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
 Aligner::~Aligner() = default;
 Aligner::Aligner(Aligner&&) noexcept = default;
 Aligner& Aligner::operator=(Aligner&&) noexcept = default;
+
+void Aligner::cache_reference_surface() {
+  // Every probe's fit and score query the reference's SES a few points to a small cell:
+  // set up once, the cells save each query most of its work.
+  if (!impl_->surface_cached) detail::cache_surface(&impl_->ref_surface);
+  impl_->surface_cached = true;
+}
 
 const AlignOptions& Aligner::options() const { return impl_->o; }
 const SurfaceDescriptor& Aligner::reference() const { return impl_->reference; }
