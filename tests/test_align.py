@@ -678,3 +678,14 @@ def test_aligner_many_probes_gives_every_result_to_the_bit():
                     assert x[key] == y[key] or (x[key] != x[key] and y[key] != y[key]), key
     with pytest.raises(TypeError):
         _engine.Aligner(ref.descriptor(), True)
+
+
+def test_python_aligner_takes_many_probes_and_gives_the_same_poses():
+    """surfalign.Aligner(..., many_probes=True) reaches the engine's choice (the SES
+    cells of a screen's query) and changes no pose."""
+    ref = embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl")
+    probe = surfalign.prepare(random_pose(embedded("c1ccccc1S(N)(=O)=O", seed=3), seed=5))
+    plain = surfalign.Aligner(ref, top=3).align(probe)
+    cached = surfalign.Aligner(ref, top=3, many_probes=True).align(probe)
+    assert [a.similarity for a in plain] == [a.similarity for a in cached]
+    assert all(np.array_equal(a.transform, b.transform) for a, b in zip(plain, cached))

@@ -563,15 +563,19 @@ class Aligner:
     """One reference, many probes: the engine's Aligner keeps the reference's search
     structures between calls. options: the preparation options (prepare_defaults(),
     used for the probes that are not prepared yet) and the matching options
-    (align_defaults()); top: the number of poses (as the CLI's --top)."""
+    (align_defaults()); top: the number of poses (as the CLI's --top). many_probes:
+    also set up the reference's SES query cells once (the same results, to the bit;
+    about a dozen alignments' time and some tens of MB), worth it for tens of prepared
+    probes or more, as a screen's query."""
 
     def __init__(self, reference: PrepareInput, *, top: int = DEFAULT_TOP,
-                 conf_id: int = -1, **options):
+                 conf_id: int = -1, many_probes: bool = False, **options):
         _need_engine()
         self.prepare_options, matching = _split_options(options)
         self.reference = prepare(reference, conf_id=conf_id, **self.prepare_options)
         self.options = _engine_options(matching, top)
-        self._engine = _engine.Aligner(self.reference.descriptor(), **self.options)
+        self._engine = _engine.Aligner(self.reference.descriptor(),
+                                       many_probes=bool(many_probes), **self.options)
 
     def align(self, probe: PrepareInput, *, conf_id: int = -1) -> list:
         """The best distinct alignments of probe (prepared here if it is not yet),
