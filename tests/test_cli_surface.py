@@ -194,7 +194,8 @@ def test_json_to_stdout_and_options_reach_the_engine(tmp_path):
                          "1.0", "--json", "-")
     assert proc.returncode == 0, proc.stderr
     doc = strict_json(proc.stdout)
-    assert doc["parameters"] == {"probe_radius": 1.0, "vertex_density": 5.0}
+    assert doc["parameters"] == {"probe_radius": 1.0, "vertex_density": 5.0,
+                                 "surface_hydrogens": True}
     (rec,) = doc["molecules"]
     assert rec["mesh_file"] is None
     # about 5 vertices per Å² instead of 20

@@ -124,7 +124,8 @@ def test_surface_record_contract(engine, tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr == ""
     assert {"molecules", "errors", "parameters", "surfalign_version"} <= set(doc)
-    assert doc["parameters"] == {"probe_radius": 1.4, "vertex_density": 20.0}
+    assert doc["parameters"] == {"probe_radius": 1.4, "vertex_density": 20.0,
+                                 "surface_hydrogens": True}
     assert doc["errors"] == []
     (rec,) = doc["molecules"]
     assert SURFACE_KEYS <= set(rec)
@@ -460,14 +461,19 @@ def test_points_bad_input(engine, tmp_path):
 # ---- the same record as the Python command ------------------------------------------
 
 
-def test_same_record_as_the_python_cli(engine, tmp_path):
+@pytest.mark.parametrize("src, flags", [
+    (DATA / "three_atoms_concave.pqr", []),
+    # both front ends mesh the heavy atoms by the engine's one rule (surface_atom_indices)
+    (DATA / "paracetamol_self_alignment.pqr", ["--no-surface-hydrogens"]),
+    (DATA / "paracetamol_self_alignment.pqr", ["--surface-hydrogens"]),
+])
+def test_same_record_as_the_python_cli(engine, tmp_path, src, flags):
     python_cli = Path(engine).parent / "surfalign"
     if not python_cli.exists():
         pytest.skip("the Python command `surfalign` is not installed next to surfalign-engine")
-    src = DATA / "three_atoms_concave.pqr"
-    _, native = surface(engine, tmp_path, src)
+    _, native = surface(engine, tmp_path, src, *flags)
     out = tmp_path / "python.json"
-    proc = subprocess.run([str(python_cli), "surface", str(src), "--json", str(out)],
+    proc = subprocess.run([str(python_cli), "surface", str(src), *flags, "--json", str(out)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     py = strict_json(out.read_text())

@@ -420,3 +420,22 @@ def test_engine_points_lacked_no_surface_hydrogens(engine, tmp_path):
     proc = run_engine(engine, "points", path, "--surface-hydrogens", "--no-surface-hydrogens")
     assert proc.returncode == 2
     assert_one_line(proc.stderr, "not both")
+
+
+def test_cli_surface_lacked_no_surface_hydrogens(sdfs, tmp_path):
+    """`surfalign surface` meshed every atom although ses_surface() and every command
+    that prepares take --no-surface-hydrogens: its mesh of the heavy atoms is the one
+    `align --no-surface-hydrogens` aligns on, and the JSON says which it is."""
+    (molecule,) = surfalign.read_molecules(str(sdfs["query"]))
+    docs = {}
+    for flag in ("--surface-hydrogens", "--no-surface-hydrogens"):
+        out = tmp_path / f"{flag}.json"
+        proc = run_surfalign("surface", sdfs["query"], flag, "--json", out, "--quiet")
+        assert proc.returncode == 0, proc.stderr
+        docs[flag] = json.loads(out.read_text())
+    heavy = surfalign.ses_surface(molecule, surface_hydrogens=False)
+    assert docs["--no-surface-hydrogens"]["parameters"]["surface_hydrogens"] is False
+    assert docs["--surface-hydrogens"]["parameters"]["surface_hydrogens"] is True
+    (record,) = docs["--no-surface-hydrogens"]["molecules"]
+    assert record["area"] == pytest.approx(heavy.area, rel=1e-12)
+    assert record["area"] < docs["--surface-hydrogens"]["molecules"][0]["area"]

@@ -160,6 +160,12 @@ int threads_option(const Args& args) {
   return threads;
 }
 
+bool surface_hydrogens_option(const Args& args) {
+  if (args.flag("--surface-hydrogens") && args.flag("--no-surface-hydrogens"))
+    throw UsageError("give --surface-hydrogens or --no-surface-hydrogens, not both");
+  return args.flag("--no-surface-hydrogens") ? false : surfalign::PrepareOptions{}.surface_hydrogens;
+}
+
 surfalign::PrepareOptions prepare_options(const Args& args) {
   surfalign::PrepareOptions o;
   o.probe_radius = args.number("--probe", o.probe_radius);
@@ -167,9 +173,7 @@ surfalign::PrepareOptions prepare_options(const Args& args) {
   o.spacing = args.number("--spacing", o.spacing);
   o.point_density = args.number("--point-density", o.point_density);
   o.relaxation_iterations = args.integer("--max-iterations", o.relaxation_iterations);
-  if (args.flag("--surface-hydrogens") && args.flag("--no-surface-hydrogens"))
-    throw UsageError("give --surface-hydrogens or --no-surface-hydrogens, not both");
-  if (args.flag("--no-surface-hydrogens")) o.surface_hydrogens = false;
+  o.surface_hydrogens = surface_hydrogens_option(args);
   o.threads = threads_option(args);
   check_options(o);
   return o;

@@ -246,6 +246,8 @@ int threads_option(const Args& args);
 // The preparation options of the command line (--probe, --density, --spacing,
 // --point-density, --max-iterations, --threads); the rest keep the engine's defaults.
 PrepareOptions prepare_options(const Args& args);
+// --[no-]surface-hydrogens (both: a usage error; neither: PrepareOptions' default).
+bool surface_hydrogens_option(const Args& args);
 
 // fn(i) for every i in [0, n), `threads` at once (0: one per core), each i once; fn
 // must not touch what another i touches. The results do not depend on the threads.

@@ -1,7 +1,9 @@
 // surfalign-engine surface: the SES mesh of each input, its figures and PLY.
 #include "command.hpp"
+#include "prepare.hpp"
 
 #include "surfalign/mesh.hpp"
+#include "surfalign/prepare.hpp"
 #include "surfalign/surface.hpp"
 
 #include <cstdio>
@@ -12,13 +14,17 @@ namespace {
 
 const char* const kSurfaceHelp =
     "usage: surfalign-engine surface FILE.pqr|FILE.xyzr... [--probe R] [--density D]\n"
-    "                                [--threads N] [--ply OUT] [--json OUT] [--overwrite]\n"
+    "                                [--no-surface-hydrogens] [--threads N] [--ply OUT]\n"
+    "                                [--json OUT] [--overwrite]\n"
     "\n"
     "Closed 2-manifold mesh of the exact solvent-excluded surface of each input.\n"
     "\n"
     "options:\n"
-    "  --probe R     probe radius in Angstrom (default 1.4)\n"
-    "  --density D   mesh vertices per square Angstrom (default 20)\n"
+    "  --probe R     probe radius in Angstrom (default %g)\n"
+    "  --density D   mesh vertices per square Angstrom (default %g)\n"
+    "  --[no-]surface-hydrogens  mesh every atom (default on); off: the heavy atoms\n"
+    "                only, as `align --no-surface-hydrogens` builds its surface (no\n"
+    "                effect on XYZR input: no elements)\n"
     "  --threads N   molecules meshed at once (default 0: one per core); the output is\n"
     "                the same for any N\n"
     "  --ply OUT     write the mesh as binary PLY (vertex x y z nx ny nz, face\n"
@@ -63,13 +69,15 @@ surfalign::SurfaceOptions surface_options(const Args& args) {
 
 int cmd_surface(const std::vector<std::string>& argv) {
   const Args args(argv, {"--probe", "--density", "--threads", "--ply", "--json"},
-                  {"--help", "--overwrite"});
+                  {"--help", "--overwrite", "--surface-hydrogens", "--no-surface-hydrogens"});
   if (args.flag("--help")) {
-    std::cout << kSurfaceHelp;
+    const surfalign::SurfaceOptions d;
+    std::cout << formatted(kSurfaceHelp, d.probe_radius, d.vertex_density);
     return kOk;
   }
   usage_if_no_input(args, "surface");
   auto options = surface_options(args);
+  const bool hydrogens = surface_hydrogens_option(args);
   const int threads = threads_option(args);
   const bool overwrite = check_run_outputs(args, {"--json"}, "--ply");
   Report report;
@@ -92,7 +100,18 @@ int cmd_surface(const std::vector<std::string>& argv) {
       const auto& m = mols[start + k];
       try {
         const auto t0 = std::chrono::steady_clock::now();
-        meshes[k] = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, options);
+        if (hydrogens) {
+          meshes[k] = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, options);
+        } else {  // the atoms prepare() meshes heavy-only, by the one rule
+          const MoleculeAtoms a = molecule_atoms(m.atoms);
+          std::vector<Eigen::Vector3d> xyz;
+          std::vector<double> radius;
+          for (int32_t i : surfalign::surface_atom_indices(a.elements, a.xyz, false)) {
+            xyz.push_back(a.xyz[static_cast<size_t>(i)]);
+            radius.push_back(a.radii[static_cast<size_t>(i)]);
+          }
+          meshes[k] = surfalign::ses_mesh(xyz, radius, options);
+        }
         seconds[k] = seconds_since(t0);
       } catch (const std::exception& e) {
         failed[k] = e.what();
@@ -139,7 +158,8 @@ int cmd_surface(const std::vector<std::string>& argv) {
   }
   const Json parameters = Json::object()
                               .set("probe_radius", options.probe_radius)
-                              .set("vertex_density", options.vertex_density);
+                              .set("vertex_density", options.vertex_density)
+                              .set("surface_hydrogens", hydrogens);
   return finish(report, parameters, mols.size(), args.text("--json"));
 }
 

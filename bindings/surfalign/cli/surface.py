@@ -9,7 +9,8 @@ from ..align import prepare_batch
 from ..files import write_json
 from ..surface import ses_surface
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input_options,
-                      add_surface_options, add_threads_option, check_outputs,
+                      add_surface_hydrogens_option, add_surface_options,
+                      add_threads_option, check_outputs,
                       check_preparation_options,
                       error_record, in_order, no_readable_input, planned_files,
                       read_inputs, reading_options)
@@ -42,6 +43,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_input_options(p)
     add_surface_options(p, stage="surface")
+    add_surface_hydrogens_option(p)
     add_threads_option(p)
     p.add_argument("--mesh-out", metavar="DIR",
                    help="write one binary PLY mesh per molecule into DIR (created if "
@@ -119,11 +121,13 @@ def build_surfaces(molecules, reporter: Reporter, errors: list, *, probe_radius:
     reporter.done()
 
 
-def document(records, errors, *, probe_radius, vertex_density) -> dict:
+def document(records, errors, *, probe_radius, vertex_density,
+             surface_hydrogens: bool = True) -> dict:
     return {
         "molecules": records,
         "errors": [error_record(e) for e in errors],
-        "parameters": {"probe_radius": probe_radius, "vertex_density": vertex_density},
+        "parameters": {"probe_radius": probe_radius, "vertex_density": vertex_density,
+                       "surface_hydrogens": surface_hydrogens},
         "surfalign_version": __version__,
     }
 
@@ -142,10 +146,11 @@ def run(args) -> int:
     records = [record for _, _, record in build_surfaces(
         molecules, reporter, errors, probe_radius=args.probe_radius,
         vertex_density=args.vertex_density, mesh_files=mesh_files, debug=args.debug,
-        threads=args.threads)]
+        threads=args.threads, surface_hydrogens=args.surface_hydrogens)]
     try:
         write_json(args.json, document(records, errors, probe_radius=args.probe_radius,
-                                       vertex_density=args.vertex_density))
+                                       vertex_density=args.vertex_density,
+                                       surface_hydrogens=args.surface_hydrogens))
     except OSError as e:
         raise UsageError(f"cannot write {args.json}: {e.strerror or e}") from None
     return EXIT_SOME_FAILED if errors else EXIT_OK
