@@ -22,13 +22,18 @@ std::string chemistry_help() {
       kBondedHydrogen);
 }
 
+std::vector<std::string> elements_of(const Atoms& atoms) {
+  std::vector<std::string> elements(atoms.xyz.size(), "X");
+  if (atoms.name.size() == atoms.xyz.size())
+    std::transform(atoms.name.begin(), atoms.name.end(), elements.begin(), element_from_atom_name);
+  return elements;
+}
+
 MoleculeAtoms molecule_atoms(const Atoms& atoms) {
   MoleculeAtoms m;
   m.xyz = atoms.xyz;
   m.radii = atoms.radius;
-  m.elements.assign(atoms.xyz.size(), "X");
-  if (atoms.name.size() == atoms.xyz.size())
-    std::transform(atoms.name.begin(), atoms.name.end(), m.elements.begin(), element_from_atom_name);
+  m.elements = elements_of(atoms);
   ElementChemistry c = element_chemistry(m.elements, m.xyz);
   m.atom_class = std::move(c.atom_class);
   m.logp = std::move(c.logp);

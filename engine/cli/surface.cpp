@@ -103,12 +103,11 @@ int cmd_surface(const std::vector<std::string>& argv) {
         if (hydrogens) {
           meshes[k] = surfalign::ses_mesh(m.atoms.xyz, m.atoms.radius, options);
         } else {  // the atoms prepare() meshes heavy-only, by the one rule
-          const MoleculeAtoms a = molecule_atoms(m.atoms);
           std::vector<Eigen::Vector3d> xyz;
           std::vector<double> radius;
-          for (int32_t i : surfalign::surface_atom_indices(a.elements, a.xyz, false)) {
-            xyz.push_back(a.xyz[static_cast<size_t>(i)]);
-            radius.push_back(a.radii[static_cast<size_t>(i)]);
+          for (int32_t i : surfalign::surface_atom_indices(elements_of(m.atoms), m.atoms.xyz, false)) {
+            xyz.push_back(m.atoms.xyz[static_cast<size_t>(i)]);
+            radius.push_back(m.atoms.radius[static_cast<size_t>(i)]);
           }
           meshes[k] = surfalign::ses_mesh(xyz, radius, options);
         }

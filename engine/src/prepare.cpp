@@ -60,6 +60,26 @@ void check_atoms(const MoleculeAtoms& a) {
   }
 }
 
+// Per atom, the heavy atom an H left out of the surface is bonded to (its charge and
+// logP go there), -1 for an atom of the surface: surface_atom_indices' rule, worked out
+// once for both the indices and the folding.
+std::vector<int32_t> left_out_for(const std::vector<std::string>& elements,
+                                  const std::vector<Eigen::Vector3d>& xyz, bool surface_hydrogens) {
+  const size_t n = xyz.size();
+  // checked whichever way: with the hydrogens on, elements of another length would pass
+  check_per_atom(elements.size(), n, "elements", "surface_atom_indices: ");
+  return surface_hydrogens || elements.empty() ? std::vector<int32_t>(n, -1)
+                                               : bonded_heavy_atoms(elements, xyz);
+}
+
+// The atoms of the surface, in input order: those left out for no heavy atom.
+std::vector<int32_t> kept(const std::vector<int32_t>& left_out_for) {
+  std::vector<int32_t> index;
+  for (size_t i = 0; i < left_out_for.size(); ++i)
+    if (left_out_for[i] < 0) index.push_back(static_cast<int32_t>(i));
+  return index;
+}
+
 // The atoms the SES is built from, as indices into the input, and at each the charge
 // and logP contribution the potentials are computed from.
 struct SurfaceAtoms {
@@ -77,8 +97,9 @@ SurfaceAtoms surface_atoms(const MoleculeAtoms& a, const std::vector<std::string
                            const std::vector<double>& charges, const std::vector<double>& logp,
                            bool hydrogens) {
   const size_t n = a.xyz.size();
+  const std::vector<int32_t> parent = left_out_for(elements, a.xyz, hydrogens);
   SurfaceAtoms s;
-  s.index = surface_atom_indices(elements, a.xyz, hydrogens);
+  s.index = kept(parent);
   std::vector<size_t> slot(n);
   for (size_t k = 0; k < s.index.size(); ++k) {
     const size_t i = static_cast<size_t>(s.index[k]);
@@ -88,8 +109,6 @@ SurfaceAtoms surface_atoms(const MoleculeAtoms& a, const std::vector<std::string
     s.charges.push_back(charges[i]);
     s.logp.push_back(logp[i]);
   }
-  if (hydrogens) return s;
-  const std::vector<int32_t> parent = bonded_heavy_atoms(elements, a.xyz);
   for (size_t i = 0; i < n; ++i) {  // in input order, so the sums are reproducible
     if (parent[i] < 0) continue;
     const size_t k = slot[static_cast<size_t>(parent[i])];
@@ -199,16 +218,7 @@ int thread_count(int threads) {
 std::vector<int32_t> surface_atom_indices(const std::vector<std::string>& elements,
                                           const std::vector<Eigen::Vector3d>& xyz,
                                           bool surface_hydrogens) {
-  const size_t n = xyz.size();
-  // checked whichever way: with the hydrogens on, elements of another length would pass
-  check_per_atom(elements.size(), n, "elements", "surface_atom_indices: ");
-  const std::vector<int32_t> parent =
-      surface_hydrogens || elements.empty() ? std::vector<int32_t>(n, -1)
-                                            : bonded_heavy_atoms(elements, xyz);
-  std::vector<int32_t> index;
-  for (size_t i = 0; i < n; ++i)
-    if (parent[i] < 0) index.push_back(static_cast<int32_t>(i));
-  return index;
+  return kept(left_out_for(elements, xyz, surface_hydrogens));
 }
 
 PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& options) {
