@@ -397,7 +397,7 @@ class Alignment:
     surface_tversky: float = 0.0
     volume_similarity: float = 0.0    # heavy-atom Gaussian volumes, Tanimoto form
     volume_tversky: float = 0.0
-    colour_similarity: float = 0.0    # donor/acceptor/ion/aromatic Gaussians
+    colour_similarity: float = 0.0    # donor-like/acceptor-like/aromatic Gaussians
     colour_tversky: float = 0.0
     probe_coverage: float = 0.0       # fraction of the probe's area on the reference's SES
     reference_coverage: float = 0.0   # fraction of the reference's area on the probe's SES

@@ -738,7 +738,7 @@ const std::vector<AlignOptionField>& align_option_fields() {
       real("volume_score_weight", &O::volume_score_weight, "",
            "weight of volume_similarity (heavy-atom Gaussian overlap) in the final score"),
       real("colour_score_weight", &O::colour_score_weight, "",
-           "weight of colour_similarity (donor/acceptor/ion/aromatic Gaussians) in the final score"),
+           "weight of colour_similarity (donor-like/acceptor-like/aromatic Gaussians) in the final score"),
       integer("volume_iterations", &O::volume_iterations,
               "steps of the rigid ascent of the volume and colour terms from each pose (0: none)"),
       boolean("rank_by_tversky", &O::rank_by_tversky,

@@ -15,15 +15,11 @@ namespace surfalign {
 
 namespace {
 
-constexpr int32_t kDonorLike = point_donor | point_polar_h | point_cation;
-constexpr int32_t kAcceptorLike = point_acceptor | point_anion;
-constexpr int32_t kApolarLike = point_apolar | point_aromatic;
-
 // The rule of classes_compatible and pair_weight, by feature masks: 1 donor-like,
 // 2 acceptor-like, 4 apolar-like. Cheap enough for the 16 k entries of ClassTables,
 // which every Aligner builds (a one-shot alignment pays for them).
 constexpr uint8_t features(int32_t c) {
-  return ((c & kDonorLike) ? 1 : 0) | ((c & kAcceptorLike) ? 2 : 0) | ((c & kApolarLike) ? 4 : 0);
+  return ((c & donor_like) ? 1 : 0) | ((c & acceptor_like) ? 2 : 0) | ((c & apolar_like) ? 4 : 0);
 }
 
 constexpr bool charge_clash(int32_t a, int32_t b) {

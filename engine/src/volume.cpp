@@ -193,8 +193,7 @@ GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurfac
   // and shows the partner nothing)
   for (size_t a = 0; a < surface.atom_class.size() && a < d.ses_atoms.size(); ++a) {
     const int c = surface.atom_class[a];
-    const bool f[kFeatures] = {(c & (point_donor | point_polar_h)) != 0, (c & point_acceptor) != 0,
-                               (c & point_cation) != 0, (c & point_anion) != 0, (c & point_aromatic) != 0};
+    const bool f[kFeatures] = {(c & donor_like) != 0, (c & acceptor_like) != 0, (c & point_aromatic) != 0};
     for (int k = 0; k < kFeatures; ++k)
       if (f[k]) g.colour[k].push_back(d.ses_atoms[a]);
   }

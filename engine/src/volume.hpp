@@ -16,9 +16,11 @@
 
 namespace surfalign::detail {
 
-// Colour feature channels: donor-like (donor or polar H), acceptor, cation, anion,
-// aromatic. A feature overlaps only the same feature of the other molecule.
-constexpr int kFeatures = 5;
+// Colour feature channels: donor-like, acceptor-like (the features classes_compatible
+// matches by, so an ion is one feature with the donor or acceptor it offers a partner,
+// not a second one beside it) and aromatic. A feature overlaps only the same feature of
+// the other molecule.
+constexpr int kFeatures = 3;
 
 // Centres as separate single-precision arrays, for the pair loop.
 struct Centres {

@@ -159,6 +159,23 @@ TEST(Volume, FeaturesOverlapOnlyTheirOwnKind) {
   EXPECT_EQ(surfalign::volume_overlap(apolar, apolar, Matrix4d::Identity()).colour_similarity, 0.0);
 }
 
+// The colour's features are classes_compatible's: a charged amine offers a partner a
+// donor, a carboxylate an acceptor, so an ion overlaps the donor or acceptor it offers
+// (and counts once), never the opposite charge.
+TEST(Volume, AnIonIsTheDonorOrAcceptorItOffers) {
+  using surfalign::volume_overlap;
+  const Matrix4d I = Matrix4d::Identity();
+  const SurfaceDescriptor donor = atoms({Vector3d::Zero()}, {surfalign::point_donor});
+  const SurfaceDescriptor acceptor = atoms({Vector3d::Zero()}, {surfalign::point_acceptor});
+  const SurfaceDescriptor cation = atoms({Vector3d::Zero()}, {surfalign::point_cation});
+  const SurfaceDescriptor charged_donor = atoms({Vector3d::Zero()}, {surfalign::point_donor | surfalign::point_cation});
+  const SurfaceDescriptor anion = atoms({Vector3d::Zero()}, {surfalign::point_anion});
+  EXPECT_NEAR(volume_overlap(cation, donor, I).colour_similarity, 1.0, 1e-6);
+  EXPECT_NEAR(volume_overlap(charged_donor, donor, I).colour_similarity, 1.0, 1e-6);
+  EXPECT_NEAR(volume_overlap(anion, acceptor, I).colour_similarity, 1.0, 1e-6);
+  EXPECT_EQ(volume_overlap(cation, anion, I).colour_overlap, 0.0);
+}
+
 TEST(Volume, TverskyOfAPartInsideTheWholeIsNearOne) {
   const auto xyz = surfalign_test::atom_chain(14, 11);
   const std::vector<Vector3d> part(xyz.begin(), xyz.begin() + 5);

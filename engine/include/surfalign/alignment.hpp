@@ -26,11 +26,14 @@ enum PointClass : int32_t {
   point_polar_h = 64,    // H on N/O/S: the donor's own surface
 };
 
-// Two point classes may be matched when either is 0 (unknown) or both share a feature:
-//   donor-like    = donor | polar H | cation,
-//   acceptor-like = acceptor | anion,
-//   apolar-like   = apolar | aromatic,
-// and a cation never matches an anion. So donor↔donor, an OH (donor|acceptor) ↔ either,
+// The features a partner sees: a cation offers what a donor offers and an anion what
+// an acceptor does, so a charged group is one feature, not two.
+constexpr int32_t donor_like = point_donor | point_polar_h | point_cation;
+constexpr int32_t acceptor_like = point_acceptor | point_anion;
+constexpr int32_t apolar_like = point_apolar | point_aromatic;
+
+// Two point classes may be matched when either is 0 (unknown) or both share a feature
+// (donor_like, acceptor_like, apolar_like), and a cation never matches an anion. So donor↔donor, an OH (donor|acceptor) ↔ either,
 // acceptor↔anion, aromatic↔aromatic or apolar; but not donor↔acceptor nor polar↔apolar.
 bool classes_compatible(int32_t a, int32_t b);
 
@@ -249,8 +252,9 @@ struct SurfaceOverlap {
 // element (Grant & Pickup 1995; the integral of one is the volume of its sphere), and
 // O_AB = ∫ρ_Aρ_B = Σ_ij p²(π/2κ)^{3/2}·exp(−κ d_ij²/2) (first order). Colour: the same
 // Gaussians at the centres of the surface atoms (ses_atoms nearest to some point) whose
-// class has a feature, the five features donor-like (donor or polar H), acceptor,
-// cation, anion and aromatic each overlapping only itself, summed. For each term
+// class has a feature, the three features donor_like, acceptor_like (an ion counts as
+// the donor or acceptor it offers, once) and aromatic each overlapping only itself,
+// summed. For each term
 //   similarity = O_PR / (O_PP + O_RR − O_PR)         (Tanimoto)
 //   tversky    = O_PR / (β O_PP + (1 − β) O_RR)       (β = tversky_probe_weight)
 // clamped to [0, 1]; 0 when a molecule has no atoms (no features) to overlap.
