@@ -37,8 +37,9 @@ compatible], A_ref) over the probe's points (area a, distance d to the reference
 (β = --tversky-probe-weight). Volume: every heavy atom a Gaussian of radius 1.7 Å
 (Grant & Pickup), O the overlap integral:
   S = O_PR / (O_PP + O_RR − O_PR)   Tversky O_PR / (β·O_PP + (1 − β)·O_RR)
-Colour: the same of Gaussians on the surface atoms that are donors (or polar H),
-acceptors, cations, anions or aromatic, each overlapping its own kind. similarity is
+Colour: the same of Gaussians on the surface atoms that are donor-like (donors, polar
+H, cations), acceptor-like (acceptors, anions) or aromatic, each overlapping its own
+kind. similarity is
 symmetric, in [0, 1] (rank a library); tversky is probe-weighted (fragment searches;
 --rank-by-tversky orders the poses by it).
 Every term is in the JSON. The paper's score k/min(|P|,|Q|)·exp(−α·rmsd) over the k
