@@ -6,7 +6,7 @@ import pytest
 from rdkit import Chem
 
 import surfalign
-from conftest import DATA, shared_path
+from conftest import DATA, run_surfalign, shared_path
 from surfalign import InputError, Molecule, RecordError, read_molecule, read_molecules
 from surfalign.radii import VDW_RADII
 
@@ -375,7 +375,6 @@ def test_python_read_of_a_2d_record_advised_the_cli_s_embed_option(tmp_path):
     """read_molecules, Molecule.from_rdkit and prepare told a Python caller to "use
     --embed", an option of the command line; from Python the advice is the keyword
     (embed=True, max_atoms=...), while `surfalign` keeps its options' names."""
-    from conftest import run_surfalign
     mol, path = _drawing_of_ethanol(tmp_path)
     (error,) = read_molecules(path)
     assert "2D coordinates (all z = 0): use embed=True" in error.message, error.message
@@ -393,3 +392,32 @@ def test_python_read_of_a_2d_record_advised_the_cli_s_embed_option(tmp_path):
     proc = run_surfalign("surface", path, "--embed", "--max-atoms", "3", "--json",
                          tmp_path / "out2.json")
     assert "more than --max-atoms 3" in proc.stderr and "raise --max-atoms" in proc.stderr
+
+
+def _embedded_block(smiles: str, name: str) -> str:
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    AllChem.EmbedMolecule(mol, randomSeed=1)
+    mol.SetProp("_Name", name)
+    return Chem.MolToMolBlock(mol)
+
+
+def test_last_sd_value_without_a_line_end_or_blank_line_gained_the_dollar_terminator(
+        tmp_path):
+    # The reader splits at $$$$ and gives RDKit each block with "$$$$\n" after it: a
+    # file whose last line has no line end read its value as '7$$$$', a writer that
+    # leaves out the blank line before $$$$ as '7\n$$$$', and the poses carried it on.
+    block = _embedded_block("CCO", "ethanol")
+    no_line_end = tmp_path / "no_line_end.sdf"
+    no_line_end.write_text(block + "> <id>\n7")
+    no_blank = tmp_path / "no_blank_line.sdf"
+    no_blank.write_text((block + "> <id>\n7\n$$$$\n") * 2)
+    for path, n in ((no_line_end, 1), (no_blank, 2)):
+        result = list(read_molecules(path))
+        assert [r.mol.GetProp("id") for r in result] == ["7"] * n, (path, result)
+    out = tmp_path / "posed.sdf"
+    proc = run_surfalign("align", no_line_end, no_line_end, "-o", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    (posed,) = Chem.SDMolSupplier(str(out))
+    assert posed.GetProp("id") == "7"
+

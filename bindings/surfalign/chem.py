@@ -575,6 +575,18 @@ def _molblock_problem(block: str) -> Optional[str]:
     return None
 
 
+def _terminated(block: str) -> str:
+    """A record's block as RDKit reads one record: its last line ended, a blank line
+    (which ends an SD data item, CTfile spec) and "$$$$". A file whose last line has no
+    line end, or a writer that leaves out the blank line before $$$$, would otherwise
+    have the terminator read into the last data value ('7$$$$', '7\n$$$$'), which the
+    poses written carry on, or into the last atom line of a record cut short."""
+    lines = block.splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    return "\n".join(lines) + "\n\n$$$$\n"
+
+
 def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
     for index, (block, unterminated) in enumerate(_split_sdf(lines)):
         if index == 0 and "V2000" not in block and "V3000" not in block:
@@ -586,7 +598,7 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
         name = _first_line(block) or ctx.default_name(
             index, one_record=index == 0 and _extension(ctx.source) == ".mol")
         with rdkit_messages() as log:
-            supplier = Chem.ForwardSDMolSupplier(io.BytesIO((block + "$$$$\n").encode()),
+            supplier = Chem.ForwardSDMolSupplier(io.BytesIO(_terminated(block).encode()),
                                                  sanitize=True, removeHs=False)
             mol = next(iter(supplier), None)
         if mol is None:
