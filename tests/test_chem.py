@@ -421,3 +421,24 @@ def test_last_sd_value_without_a_line_end_or_blank_line_gained_the_dollar_termin
     (posed,) = Chem.SDMolSupplier(str(out))
     assert posed.GetProp("id") == "7"
 
+
+def test_sdf_record_cut_short_or_of_an_unknown_element_said_post_condition_violation(
+        tmp_path):
+    # RDKit logs an invariant in a frame of a dozen lines (its kind, the source line,
+    # a stack trace) around its one line of reason; the frame's first line was taken
+    # for the reason, and a cut record's last atom line was read with the $$$$ on it.
+    block = _embedded_block("CCO", "ethanol")
+    lines = block.splitlines(keepends=True)
+    cut = tmp_path / "cut_in_the_atoms.sdf"
+    cut.write_text(block + "$$$$\n" + "".join(lines[:5]) + lines[5][:12])
+    first, error = read_molecules(cut)
+    assert isinstance(first, Molecule)
+    assert error.index == 1 and "Atom line too short" in error.message, error
+    assert "$$$$" not in error.message and "Violation" not in error.message
+    unknown = tmp_path / "unknown_element.sdf"
+    unknown.write_text(block.replace(" O   ", " Zz  ", 1) + "$$$$\n")
+    (error,) = read_molecules(unknown)
+    assert "Element 'Zz' not found" in error.message, error
+    proc = run_surfalign("points", unknown, "--json", tmp_path / "out.json")
+    assert "Element 'Zz' not found" in proc.stderr and "Violation" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 2, proc.stderr   # the record, nothing written

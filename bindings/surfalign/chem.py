@@ -411,6 +411,15 @@ class _Context:
         return RecordError(self.source, index, name, message)
 
 
+# An RDKit invariant (an element it does not know, a record cut short) is logged in a
+# frame of a dozen lines around its one line of reason: its kind, where in RDKit's
+# sources, the failed expression, a stack trace. Only the reason says anything to a
+# chemist; the frame would be taken for it ("Post-condition Violation").
+_INVARIANT_FRAME = re.compile(r"(Pre-condition|Post-condition|Invariant) Violation$"
+                              r"|Range Error$|Violation occurred on line |Failed Expression: "
+                              r"|Stacktrace:$|-+$|\d+# ")
+
+
 class RDKitMessages(logging.Handler):
     """RDKit's log lines (timestamps and "ERROR:" taken off, each line once), collected
     instead of printed; with `echo`, each new line is also passed to echo(line)."""
@@ -445,6 +454,8 @@ class RDKitMessages(logging.Handler):
         for line in record.getMessage().splitlines():
             line = re.sub(r"^\[\d\d:\d\d:\d\d\]\s*", "", line).strip()
             line = re.sub(r"^ERROR:\s*", "", line)
+            if _INVARIANT_FRAME.match(line):
+                continue
             if line and line.strip("*") and line not in self.lines:
                 self.lines.append(line)
                 if self.echo is not None:
