@@ -442,3 +442,29 @@ def test_sdf_record_cut_short_or_of_an_unknown_element_said_post_condition_viola
     proc = run_surfalign("points", unknown, "--json", tmp_path / "out.json")
     assert "Element 'Zz' not found" in proc.stderr and "Violation" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 2, proc.stderr   # the record, nothing written
+
+
+def test_pdb_ligand_without_hydrogens_or_bond_orders_was_given_the_hydrogens_of_a_saturated_molecule(
+        tmp_path):
+    # A HETATM ligand without hydrogens or CONECT records (as cut from a crystal
+    # structure) reads with every bond single: paracetamol as a cyclohexane with C-OH,
+    # to which 17 hydrogens were added where it has 9, in and around the ring.
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles("CC(=O)Nc1ccc(O)cc1"))
+    AllChem.EmbedMolecule(mol, randomSeed=1)
+    mol.SetProp("_Name", "paracetamol")
+    heavy = Chem.RemoveHs(mol)
+    with_conect = Chem.MolToPDBBlock(heavy)      # RDKit repeats a multiple bond's CONECT
+    no_conect = "".join(line + "\n" for line in with_conect.splitlines()
+                        if not line.startswith("CONECT"))
+    bare = tmp_path / "paracetamol_no_conect.pdb"
+    bare.write_text(no_conect)
+    (read,) = read_molecules(bare)
+    assert read.n_atoms == 11 and read.hydrogens_added == 0
+    assert read.warnings and "no bond orders" in read.warnings[0], read.warnings
+    (kept,) = read_molecules(bare, add_hs=False)
+    assert kept.n_atoms == 11 and not kept.warnings
+    ordered = tmp_path / "paracetamol_conect.pdb"
+    ordered.write_text(with_conect)
+    (read,) = read_molecules(ordered)
+    assert read.n_atoms == 20 and read.hydrogens_added == 9 and not read.warnings

@@ -994,14 +994,27 @@ def drop_added_hydrogens(molh: Chem.Mol, n: int) -> Chem.Mol:
     return editable.GetMol()
 
 
+PDB_WITHOUT_BOND_ORDERS = ("the PDB file gives no bond orders (every bond read as single), "
+                           "so no hydrogens were added: RDKit would saturate every ring and "
+                           "double bond; give an SDF or MOL2, or a PDB with its hydrogens")
+
+
 def _add_hydrogens(ctx: _Context, mol: Chem.Mol) -> tuple:
-    # PDB files carry no bond orders, so RDKit's valences there are only a guess: a
-    # file that has any hydrogens is taken as protonated.
-    if ctx.fmt == "pdb" and any(a.GetAtomicNum() == 1 for a in mol.GetAtoms()):
-        return mol, 0
+    """(mol with its missing hydrogens, how many were added, a warning or None)."""
+    if ctx.fmt == "pdb":
+        # A PDB file carries no bond orders, so RDKit's valences there are only a guess:
+        # a file that has any hydrogens is taken as protonated. One without them is
+        # protonated only when it gives bond orders after all (standard residues, which
+        # RDKit knows; CONECT records that repeat a multiple bond): a HETATM ligand
+        # whose bonds all read as single (an aromatic ring as cyclohexane, C=O as C-OH)
+        # would be given hydrogens in and around every ring, its surface not its own.
+        if any(a.GetAtomicNum() == 1 for a in mol.GetAtoms()):
+            return mol, 0, None
+        if all(b.GetBondType() == Chem.BondType.SINGLE for b in mol.GetBonds()):
+            return mol, 0, PDB_WITHOUT_BOND_ORDERS
     n = mol.GetNumAtoms()
     molh = Chem.AddHs(mol, addCoords=True)
-    return molh, molh.GetNumAtoms() - n
+    return molh, molh.GetNumAtoms() - n, None
 
 
 def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
@@ -1026,7 +1039,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
             z = conformer.GetPositions()[:, 2]
             flat = (mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
                     and not (ctx.fmt in ("sdf", "rdkit") and conformer.Is3D()))
-    hydrogens_added, embedded, stripped = 0, False, None
+    hydrogens_added, embedded, stripped, not_added = 0, False, None, None
     if needs_embedding or (flat and ctx.embed):
         mol, stripped = largest_fragment(mol)
         with rdkit_messages() as log:
@@ -1046,7 +1059,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
     elif ctx.add_hs and sanitized:
         # unsanitised records keep what the file has: their valences are not trusted
         with rdkit_messages():
-            mol, hydrogens_added = _add_hydrogens(ctx, mol)
+            mol, hydrogens_added, not_added = _add_hydrogens(ctx, mol)
         if hydrogens_added:
             charges = None      # the new atoms have no charges from the file
     xyz = np.ascontiguousarray(mol.GetConformer().GetPositions(), dtype=np.float64)
@@ -1064,7 +1077,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         result.mol = mol
         result.hydrogens_added = hydrogens_added
         result.embedded = embedded
-        result.warnings = tuple(w for w in (warning, stripped) if w)
+        result.warnings = tuple(w for w in (warning, stripped, not_added) if w)
     return result
 
 
