@@ -6,6 +6,7 @@
 #include "matching.hpp"
 #include "refine.hpp"
 #include "starts.hpp"
+#include "surfalign/validate.hpp"
 #include "volume.hpp"
 
 #include <algorithm>
@@ -222,6 +223,13 @@ void validate(const SurfaceDescriptor& s, const std::string& what) {
   require_finite(s.potential, what, "the potential");
   require_finite(s.lipophilicity, what, "the lipophilicity");
   require_finite(s.shape_index, what, "the shape index");
+  // In [-1, 1] by its definition, and the matcher's property space takes it unscaled (the
+  // potentials saturate through tanh, it does not): a value far outside, as a damaged
+  // library's state restores, put points at infinity in its search tree and crashed it.
+  for (size_t i = 0; i < s.shape_index.size(); ++i)
+    if (!(std::abs(s.shape_index[i]) <= 1.0 + 1e-9))
+      bad(what + ": the shape index of point " + std::to_string(i) + " is " +
+          format_number(s.shape_index[i]) + ", outside [-1, 1]");
   require_finite(s.atom_xyz, what, "atom");
   per_point(s.point_area.size(), "point areas");
   require_finite(s.point_area, what, "a point area");

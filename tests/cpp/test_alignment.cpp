@@ -697,6 +697,25 @@ TEST(Alignment, RejectsBadInput) {
   }
 }
 
+// A damaged library's state restored a shape index of 6e133 (one byte of its exponent
+// changed); finite, it passed the checks and crashed the matcher's property search.
+TEST(Alignment, ShapeIndexFarOutsideItsRangeCrashedTheMatcher) {
+  const Molecule m = make_molecule(6, 52);
+  SurfaceDescriptor bad = m.d;
+  bad.shape_index.assign(bad.points.size(), 0.25);
+  EXPECT_NO_THROW(surfalign::align_surfaces(m.d, bad));
+  bad.shape_index[4] = 6.188576609512949e133;
+  try {
+    surfalign::align_surfaces(m.d, bad);
+    ADD_FAILURE() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("the probe: the shape index of point 4 is 6.189e+133, "
+                                         "outside [-1, 1]"), std::string::npos) << e.what();
+  }
+  bad.shape_index[4] = -1.0;  // the ends of the range are shapes (a cup)
+  EXPECT_NO_THROW(surfalign::align_surfaces(m.d, bad));
+}
+
 TEST(Alignment, OptionTableNamesEveryOptionOnce) {
   std::set<std::string> names;
   for (const auto& f : surfalign::align_option_fields()) {
