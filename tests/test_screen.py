@@ -967,6 +967,48 @@ def test_bug_truncated_surf_was_called_not_an_hdf5_file(files, tmp_path):
     assert not (tmp_path / "s.csv").exists()
 
 
+def test_screen_of_a_library_with_a_damaged_row_stopped_with_an_internal_error_or_crashed(
+        files, tmp_path):
+    # a row whose stored surface was damaged after it was written (cut short, or a byte
+    # of its shape index changed) stopped the screen with "internal error: ValueError:
+    # truncated PreparedSurface state" and nothing written, or crashed it (segfault);
+    # it is now that record's error and every other molecule is ranked
+    import shutil
+    import struct
+    import h5py
+    damaged = tmp_path / "damaged.surf"
+    shutil.copy(files["surf"], damaged)
+    with h5py.File(damaged, "r+") as f:
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["conformers/name"][:]]
+        states = f["conformers/state"]
+        # not the first row: that one is restored to check the library's state version
+        phenol, naphthalene = names.index("phenol"), names.index("naphthalene")
+        state = bytes(states[phenol])
+        states[phenol] = np.frombuffer(state[:len(state) // 2], np.uint8)
+        # the shape index's place in the state (bindings/prepare.cpp, visit): version,
+        # then five per-point arrays, each its count and values, before it
+        state = bytearray(states[naphthalene])
+        offset = 4
+        for size in (24, 24, 4, 8, 8):
+            offset += 8 + struct.unpack_from("<Q", state, offset)[0] * size
+        struct.pack_into("<d", state, offset + 8, 6.188576609512949e133)
+        states[naphthalene] = np.frombuffer(bytes(state), np.uint8)
+    scores = tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], damaged, "--scores", scores, "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 2, proc.stderr
+    assert "(phenol): conformer 0: its prepared surface in the library does not read " \
+        "back (truncated PreparedSurface state)" in lines[0], lines[0]
+    assert "(naphthalene): conformer 0: the probe: the shape index of point 0 is " \
+        "6.189e+133, outside [-1, 1]" in lines[1], lines[1]
+    with open(scores, newline="") as f:
+        rows = list(csv.DictReader(f))
+    ranked = [r["name"] for r in rows if r["rank"]]
+    assert sorted(ranked) == ["acetamide", "ethanol", "propane", "toluene"], rows
+    assert {r["name"] for r in rows if not r["rank"]} == {"phenol", "naphthalene"}
+
+
 def test_bug_screen_query_file_of_several_molecules_used_the_first_without_a_word(
         files, tmp_path):
     # align says that only its reference's first record is used; screen took the first

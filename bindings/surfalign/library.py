@@ -111,6 +111,15 @@ class LibraryRow:
         surface.__setstate__(self.state)
         return surface
 
+    def damaged(self, e: Exception):
+        """The RecordError of this row when its prepared surface does not restore (the
+        file damaged after it was written: the state's own checks refuse it)."""
+        from .chem import RecordError, one_line
+        return RecordError(self.source, self.index, self.name,
+                           f"conformer {self.conformer}: its prepared surface in the library "
+                           f"does not read back ({one_line(e)}): the library is damaged; "
+                           "copy it again or prepare it again")
+
     def record(self):
         """(Molecule, RDKit Mol) of this conformer, read from its mol block as it is
         (its hydrogens included; unsanitised when RDKit cannot sanitise it), named as

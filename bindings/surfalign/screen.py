@@ -263,7 +263,12 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         hits.append(hit)
         if item.rows is not None:
             for row in item.rows:
-                units.append((hit, row.conformer, row.surface(), row))
+                try:
+                    units.append((hit, row.conformer, row.surface(), row))
+                except ValueError as e:     # a damaged row: the others are still screened
+                    error = row.damaged(e)
+                    errors.append(error)
+                    hit.error = hit.error or error.message
             continue
         try:           # the group's read errors were said when it was read
             with rdkit_messages():
