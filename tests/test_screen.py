@@ -1009,6 +1009,36 @@ def test_screen_of_a_library_with_a_damaged_row_stopped_with_an_internal_error_o
     assert {r["name"] for r in rows if not r["rank"]} == {"phenol", "naphthalene"}
 
 
+def test_an_internal_error_mid_screen_left_scores_partial_to_refuse_the_next_run(
+        files, tmp_path):
+    # SCORES.csv.partial is to be left only by a process killed outright; a bug that
+    # ended the run part way (here: the second chunk raises) left it, and the same
+    # command run again then stopped at once: "SCORES.csv.partial: it exists"
+    script = textwrap.dedent("""
+        import importlib, sys
+        screening = importlib.import_module("surfalign.screen")
+        real, calls = screening.screen_chunk, []
+        def second_chunk_fails(*args, **kwargs):
+            calls.append(1)
+            if len(calls) > 1:
+                raise TypeError("a bug")
+            return real(*args, **kwargs)
+        screening.screen_chunk = second_chunk_fails
+        from surfalign.cli import main
+        sys.exit(main(sys.argv[1:]))
+        """)
+    scores = tmp_path / "scores.csv"
+    args = ["screen", str(files["query"]), str(files["surf"]), "--scores", str(scores),
+            "--chunk", "2", "--threads", "1", "--quiet"]
+    proc = subprocess.run([sys.executable, "-c", script, *args], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 2 and "internal error: TypeError: a bug" in proc.stderr
+    assert not list(tmp_path.iterdir()), list(tmp_path.iterdir())
+    proc = run_surfalign(*args)
+    assert proc.returncode == 0, proc.stderr
+    assert scores.exists() and not (tmp_path / "scores.csv.partial").exists()
+
+
 def test_bug_screen_query_file_of_several_molecules_used_the_first_without_a_word(
         files, tmp_path):
     # align says that only its reference's first record is used; screen took the first

@@ -53,6 +53,18 @@ def _remove(tmp: str) -> None:
     _LIVE.discard(tmp)
 
 
+def track_temporary(path: str) -> None:
+    """Counts `path`, a file of this run only that it removes itself when done
+    (discard_temporary), among the temporaries removed on the way out: an error that
+    ends the run unforeseen does not leave it behind."""
+    _LIVE.add(path)
+
+
+def discard_temporary(path: str) -> None:
+    """Removes a file given to track_temporary (or none)."""
+    _remove(path)
+
+
 def remove_temporaries() -> None:
     """Removes every temporary file of this process that was neither committed nor
     discarded (after an interruption)."""

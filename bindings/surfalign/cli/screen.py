@@ -10,7 +10,7 @@ import sys
 import zlib
 
 from ..chem import InputError
-from ..files import AtomicFile
+from ..files import AtomicFile, discard_temporary, track_temporary
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
@@ -111,11 +111,15 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
 
 
 class _Partial:
-    """SCORES.csv.partial: the rows as they finish, unranked, flushed per chunk."""
+    """SCORES.csv.partial: the rows as they finish, unranked, flushed per chunk. Only a
+    process killed outright leaves it: every way out of the command line removes it
+    (a temporary of the run, surfalign.files), an internal error's too, which left it
+    to refuse the next run ("SCORES.csv.partial: it exists")."""
 
     def __init__(self, path: str):
         self.path = path
         self.file = open(path, "w", newline="", encoding="utf-8")
+        track_temporary(path)
         self.writer = csv.writer(self.file)
         self.writer.writerow(CSV_COLUMNS)
 
@@ -125,7 +129,7 @@ class _Partial:
 
     def remove(self) -> None:
         self.file.close()
-        os.remove(self.path)
+        discard_temporary(self.path)
 
 
 def _holds_more_molecules(path: str) -> bool:
