@@ -1039,6 +1039,32 @@ def test_an_internal_error_mid_screen_left_scores_partial_to_refuse_the_next_run
     assert scores.exists() and not (tmp_path / "scores.csv.partial").exists()
 
 
+def test_screen_of_a_library_damaged_in_its_mol_blocks_was_an_internal_error_and_stopped(
+        files, tmp_path):
+    # rows HDF5 or UTF-8 cannot decode (a byte of a mol block changed) stopped the screen
+    # with "internal error: UnicodeDecodeError" (or HDF5's words, naming no file); the
+    # rows are now one error naming the library and them, and the rest are screened
+    with Library(files["surf"]) as lib:
+        rows = lib.rows()
+    k = [row.name for row in rows].index("propane")
+    data = bytearray(files["surf"].read_bytes())
+    at = data.find(rows[k].molblock.encode())
+    assert at > 0 and data.find(rows[k].molblock.encode(), at + 1) < 0
+    data[at + len("propane") + 3] = 0xFF
+    damaged = tmp_path / "damaged.surf"
+    damaged.write_bytes(bytes(data))
+    scores = tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], damaged, "--scores", scores, "--chunk",
+                         "1", "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, f"{damaged}: damaged library: conformers {k + 1}-{k + 1} "
+                    "cannot be read (text that is not UTF-8", "prepare it again from its "
+                    "molecule files")
+    with open(scores, newline="") as f:
+        ranked = sorted(r["name"] for r in csv.DictReader(f) if r["rank"])
+    assert ranked == sorted(n for n, _ in LIBRARY_SMILES if n != "propane")
+
+
 def test_bug_screen_query_file_of_several_molecules_used_the_first_without_a_word(
         files, tmp_path):
     # align says that only its reference's first record is used; screen took the first

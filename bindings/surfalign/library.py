@@ -71,6 +71,16 @@ class LibraryError(ValueError):
     """A library file that cannot be used; the message names the file and says why."""
 
 
+class DamagedRows(LibraryError):
+    """Rows of a library that cannot be read (the file damaged there after it was
+    written); `reason` is the message without the file's name. The rows after them may
+    well read: a screen reports these and goes on."""
+
+    def __init__(self, path: str, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.reason = reason
+
+
 def _h5py():
     try:
         import h5py
@@ -264,11 +274,18 @@ class Library:
         if start >= stop:
             return []
         g = self._file["conformers"]
-        cols = {f: g[f][start:stop] for f in _CONFORMER_FIELDS if states or f != "state"}
+        try:
+            cols = {f: g[f][start:stop] for f in _CONFORMER_FIELDS if states or f != "state"}
+            names, sources = _read_strings(cols["name"]), _read_strings(cols["source"])
+            blocks = _read_strings(cols["molblock"])
+        except (OSError, UnicodeDecodeError) as e:  # HDF5 cannot decode them, or not UTF-8
+            reason = _h5_reason(e) if isinstance(e, OSError) else f"text that is not UTF-8: {e}"
+            # not prepared again from itself: those rows would not read then either
+            raise DamagedRows(self.path, f"damaged library: conformers {start + 1}-{stop} "
+                                         f"cannot be read ({reason}); copy it again or "
+                                         "prepare it again from its molecule files") from None
         if not states:
             cols["state"] = [np.zeros(0, np.uint8)] * (stop - start)
-        names, sources = _read_strings(cols["name"]), _read_strings(cols["source"])
-        blocks = _read_strings(cols["molblock"])
         return [LibraryRow(name=names[k], source=sources[k], index=int(cols["index"][k]),
                            molecule=int(cols["molecule"][k]),
                            conformer=int(cols["conformer"][k]), molblock=blocks[k],

@@ -480,7 +480,7 @@ def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
                    **reading) -> Iterator[List[_Item]]:
     """Chunks of library molecules (lists of _Item), read as they are needed by read
     (read_molecules, or one taking its arguments: reading)."""
-    from .library import Library, is_library
+    from .library import DamagedRows, Library, is_library
     order = itertools.count()
     library = library_list(library)
     if not (library and all(isinstance(p, (str, os.PathLike)) for p in library)):
@@ -490,7 +490,12 @@ def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
         if is_library(path):
             with Library(path) as lib:
                 scored = set()
-                for rows in lib.chunks(chunk):
+                for start, stop in lib.molecule_bounds(chunk):
+                    try:
+                        rows = lib.rows(start, stop)
+                    except DamagedRows as e:    # said, and the rows after still screened
+                        errors.append(RecordError(lib.path, None, None, e.reason))
+                        continue
                     scored.update((row.source, row.name) for row in rows)
                     yield _row_items(rows, order)
                 stored = lib.errors()
