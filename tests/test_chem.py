@@ -468,3 +468,26 @@ def test_pdb_ligand_without_hydrogens_or_bond_orders_was_given_the_hydrogens_of_
     ordered.write_text(with_conect)
     (read,) = read_molecules(ordered)
     assert read.n_atoms == 20 and read.hydrogens_added == 9 and not read.warnings
+
+
+def test_byte_order_mark_went_into_the_first_name_and_utf16_was_called_binary(tmp_path):
+    # A Windows editor's UTF-8 byte order mark was read as part of the first record's
+    # title ('\ufeffethanol', in every output naming it); a file saved as UTF-16
+    # ("Unicode") was "a binary file"; a file of CR line ends named its records with
+    # the whole record.
+    block = _embedded_block("CCO", "ethanol") + "$$$$\n"
+    marked = tmp_path / "marked.sdf"
+    marked.write_bytes(b"\xef\xbb\xbf" + (block * 2).encode())
+    assert [r.name for r in read_molecules(marked)] == ["ethanol", "ethanol"]
+    smiles = tmp_path / "marked.smi"
+    smiles.write_bytes(b"\xef\xbb\xbfSMILES name\nCCO ethanol\n")
+    assert [r.name for r in read_molecules(smiles)] == ["ethanol"]
+    wide = tmp_path / "wide.smi"
+    wide.write_text("CCO ethanol\n", encoding="utf-16")
+    (error,) = read_molecules(wide)
+    assert error.index is None and "UTF-16 text" in error.message and "UTF-8" in error.message
+    old_mac = tmp_path / "old_mac.sdf"
+    old_mac.write_bytes(block.replace("\n", "\r").encode())
+    (mol,) = read_molecules(old_mac)
+    assert mol.name == "ethanol" and mol.n_atoms == 9
+

@@ -246,9 +246,16 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         if not head.strip():
             yield RecordError(source, None, None, "empty file")
             return
+        if head.startswith((b"\xff\xfe", b"\xfe\xff")):     # Windows' "Unicode"
+            yield RecordError(source, None, None, "UTF-16 text, which molecule files are "
+                                                  "not: save it as UTF-8 or ASCII")
+            return
         if b"\0" in head:
             yield RecordError(source, None, None, "a binary file, not a molecule file")
             return
+        # a byte order mark (Windows editors write one) is no part of the first record:
+        # it went into the first molecule's name, and so into every output naming it
+        head = head[3:] if head.startswith(b"\xef\xbb\xbf") else head
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed,
                        front_end=front_end)
         lines = _lines(head, stream, failed)
@@ -527,7 +534,8 @@ def interruptible(log: RDKitMessages):
 
 
 def _first_line(text: str) -> str:
-    return text.split("\n", 1)[0].strip()
+    # any line end: a file of old Mac line ends (CR alone) is one "line" to split("\n")
+    return (text.splitlines() or [""])[0].strip()
 
 
 # SDF ---------------------------------------------------------------------------------
