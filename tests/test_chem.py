@@ -491,3 +491,12 @@ def test_byte_order_mark_went_into_the_first_name_and_utf16_was_called_binary(tm
     (mol,) = read_molecules(old_mac)
     assert mol.name == "ethanol" and mol.n_atoms == 9
 
+
+def test_smiles_header_canonical_smiles_was_read_as_a_bad_first_record(tmp_path):
+    # A header of ChEMBL or pandas ("canonical_smiles\tchembl_id") was a record RDKit
+    # could not read, every run exit 1 and the records counted from it
+    path = tmp_path / "chembl.smi"
+    path.write_text("canonical_smiles\tchembl_id\nCCO\tCHEMBL545\nOc1ccccc1\tCHEMBL14060\n")
+    result = list(read_molecules(path))
+    assert [(r.name, r.index) for r in result] == [("CHEMBL545", 0), ("CHEMBL14060", 1)]
+    assert all(isinstance(r, Molecule) for r in result)

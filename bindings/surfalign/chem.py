@@ -862,8 +862,10 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
             continue
         tokens = line.split(None, 1)
         smiles = tokens[0]
-        if index == 0 and smiles.lower() in ("smiles", "smi"):
-            continue            # a column header
+        # a column header: "smiles", or a name with it ("canonical_smiles" of ChEMBL,
+        # "SMILES_std"), which no SMILES string can be ('m' is no element outside [])
+        if index == 0 and ("smiles" in smiles.lower() or smiles.lower() == "smi"):
+            continue
         name = tokens[1].strip() if len(tokens) > 1 else ctx.default_name(index)
         with rdkit_messages() as log:
             mol = Chem.MolFromSmiles(smiles)
