@@ -348,3 +348,35 @@ def test_rdkit_message_of_a_worker_thread_is_not_said_for_the_record_being_writt
                                 for line in record.lines), record.lines
     assert around.lines and not any("C1CC" in line for line in around.lines), around.lines
     assert any("c1cccc1N(" in line for line in around.lines), around.lines
+
+
+def test_threads_100000_failed_every_molecule_with_resource_temporarily_unavailable(
+        tmp_path):
+    # --threads is handed on to RDKit's embedding, which could not start 100000 threads
+    # and failed each molecule of the run; the engine's bound now refuses such a number
+    # before any work, in both command lines and in Python
+    from conftest import ENGINE, run_surfalign
+    import surfalign
+    sdf = tmp_path / "one.sdf"
+    writer = Chem.SDWriter(str(sdf))
+    writer.write(embedded("CCO"))
+    writer.close()
+    surf = tmp_path / "lib.surf"
+    proc = run_surfalign("prepare", sdf, "-o", surf, "--conformers", "2", "--threads",
+                         "100000")
+    assert proc.returncode == 2 and not surf.exists(), proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "--threads: threads 100000: at most 1024 (0: one per core" in proc.stderr
+    for command in (["screen", sdf, sdf, "--scores", tmp_path / "s.csv"],
+                    ["points", sdf, "--json", tmp_path / "p.json"]):
+        proc = run_surfalign(*command, "--threads", "1025")
+        assert proc.returncode == 2 and "at most 1024" in proc.stderr, proc.stderr
+    xyzr = tmp_path / "atom.xyzr"
+    xyzr.write_text("0 0 0 1.7\n")
+    proc = subprocess.run([ENGINE, "points", str(xyzr), "--threads", "5000"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "--threads 5000: at most 1024" in proc.stderr
+    with pytest.raises(ValueError, match="at most 1024"):
+        surfalign.prepare_many([surfalign.read_molecule(sdf)], threads=5000)
+    proc = run_surfalign("points", sdf, "--threads", "1024", "--json", "-", "--quiet")
+    assert proc.returncode == 0, proc.stderr

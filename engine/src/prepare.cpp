@@ -211,8 +211,12 @@ void validate(const PrepareOptions& o) {
 }
 
 int thread_count(int threads) {
-  if (threads > 0) return threads;
-  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  if (threads > kMaxThreads)
+    throw std::invalid_argument("threads " + std::to_string(threads) + ": at most " +
+                                std::to_string(kMaxThreads) + " (0: one per core, " +
+                                std::to_string(cores) + " here)");
+  return threads > 0 ? threads : cores;
 }
 
 std::vector<int32_t> surface_atom_indices(const std::vector<std::string>& elements,

@@ -73,9 +73,20 @@ def whole_number(minimum: int):
 positive_int = whole_number(1)
 
 
+def thread_option(text: str) -> int:
+    """A --threads value: a whole number >= 0 within the engine's bound (thread_count)."""
+    from .. import _engine
+    value = whole_number(0)(text)
+    try:
+        _engine.thread_count(value)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(one_line(e)) from None
+    return value
+
+
 def add_threads_option(parser: argparse.ArgumentParser) -> None:
     """--threads N: molecules prepared at once (the output does not depend on it)."""
-    parser.add_argument("--threads", type=whole_number(0), default=0, metavar="N",
+    parser.add_argument("--threads", type=thread_option, default=0, metavar="N",
                         help="molecules prepared at once, one per core (default 0: every "
                              "core); the output is the same for any N")
 

@@ -18,7 +18,7 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageErro
                       add_surface_options, check_outputs,
                       counted, errors_above,
                       need_file_names, noted_reader, one_line, positive_int,
-                      preparation_options, whole_number)
+                      preparation_options, thread_option, whole_number)
 from .align import add_matching_options, engine_options
 
 DESCRIPTION = """\
@@ -92,7 +92,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="generate K conformers of the query; the hits are placed in "
                         "the query record's frame (default 0: the query file's own "
                         "records of its first molecule)")
-    p.add_argument("--threads", type=whole_number(0), default=0, metavar="W",
+    p.add_argument("--threads", type=thread_option, default=0, metavar="W",
                    help="cores used at once (default 0: every core; with --scheduler, "
                         "per task, default 1); the ranking is the same for any W")
     p.add_argument("--scheduler", metavar="ADDRESS",
