@@ -500,3 +500,12 @@ def test_smiles_header_canonical_smiles_was_read_as_a_bad_first_record(tmp_path)
     result = list(read_molecules(path))
     assert [(r.name, r.index) for r in result] == [("CHEMBL545", 0), ("CHEMBL14060", 1)]
     assert all(isinstance(r, Molecule) for r in result)
+
+
+def test_salt_of_two_one_atom_ions_said_1_heavy_atoms(tmp_path):
+    # the fragment note counted its heavy atoms by hand: "(1 heavy atoms)"
+    smi = tmp_path / "ions.smi"
+    smi.write_text("[Na+].[Cl-] sodium_chloride\n")
+    (record,) = read_molecules(smi)
+    assert record.warnings == ("kept the largest of 2 fragments (1 heavy atom); left "
+                               "out: [Cl-]",)

@@ -911,7 +911,7 @@ def largest_fragment(mol: Chem.Mol) -> Tuple[Chem.Mol, Optional[str]]:
     keep = max(range(len(frags)), key=lambda i: (heavy(frags[i]), -i))
     dropped = ", ".join(Chem.MolToSmiles(f) for i, f in enumerate(frags) if i != keep)
     return frags[keep], (f"kept the largest of {len(frags)} fragments "
-                         f"({heavy(frags[keep])} heavy atoms); left out: {dropped}")
+                         f"({counted(heavy(frags[keep]), 'heavy atom')}); left out: {dropped}")
 
 
 def embed_conformers(molh: Chem.Mol, k: int, log: Optional[RDKitMessages] = None, *,
