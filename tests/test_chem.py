@@ -6,7 +6,7 @@ import pytest
 from rdkit import Chem
 
 import surfalign
-from conftest import DATA, shared_path
+from conftest import DATA, run_surfalign, shared_path
 from surfalign import InputError, Molecule, RecordError, read_molecule, read_molecules
 from surfalign.radii import VDW_RADII
 
@@ -375,7 +375,6 @@ def test_python_read_of_a_2d_record_advised_the_cli_s_embed_option(tmp_path):
     """read_molecules, Molecule.from_rdkit and prepare told a Python caller to "use
     --embed", an option of the command line; from Python the advice is the keyword
     (embed=True, max_atoms=...), while `surfalign` keeps its options' names."""
-    from conftest import run_surfalign
     mol, path = _drawing_of_ethanol(tmp_path)
     (error,) = read_molecules(path)
     assert "2D coordinates (all z = 0): use embed=True" in error.message, error.message
@@ -393,3 +392,120 @@ def test_python_read_of_a_2d_record_advised_the_cli_s_embed_option(tmp_path):
     proc = run_surfalign("surface", path, "--embed", "--max-atoms", "3", "--json",
                          tmp_path / "out2.json")
     assert "more than --max-atoms 3" in proc.stderr and "raise --max-atoms" in proc.stderr
+
+
+def _embedded_block(smiles: str, name: str) -> str:
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    AllChem.EmbedMolecule(mol, randomSeed=1)
+    mol.SetProp("_Name", name)
+    return Chem.MolToMolBlock(mol)
+
+
+def test_last_sd_value_without_a_line_end_or_blank_line_gained_the_dollar_terminator(
+        tmp_path):
+    # The reader splits at $$$$ and gives RDKit each block with "$$$$\n" after it: a
+    # file whose last line has no line end read its value as '7$$$$', a writer that
+    # leaves out the blank line before $$$$ as '7\n$$$$', and the poses carried it on.
+    block = _embedded_block("CCO", "ethanol")
+    no_line_end = tmp_path / "no_line_end.sdf"
+    no_line_end.write_text(block + "> <id>\n7")
+    no_blank = tmp_path / "no_blank_line.sdf"
+    no_blank.write_text((block + "> <id>\n7\n$$$$\n") * 2)
+    for path, n in ((no_line_end, 1), (no_blank, 2)):
+        result = list(read_molecules(path))
+        assert [r.mol.GetProp("id") for r in result] == ["7"] * n, (path, result)
+    out = tmp_path / "posed.sdf"
+    proc = run_surfalign("align", no_line_end, no_line_end, "-o", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    (posed,) = Chem.SDMolSupplier(str(out))
+    assert posed.GetProp("id") == "7"
+
+
+def test_sdf_record_cut_short_or_of_an_unknown_element_said_post_condition_violation(
+        tmp_path):
+    # RDKit logs an invariant in a frame of a dozen lines (its kind, the source line,
+    # a stack trace) around its one line of reason; the frame's first line was taken
+    # for the reason, and a cut record's last atom line was read with the $$$$ on it.
+    block = _embedded_block("CCO", "ethanol")
+    lines = block.splitlines(keepends=True)
+    cut = tmp_path / "cut_in_the_atoms.sdf"
+    cut.write_text(block + "$$$$\n" + "".join(lines[:5]) + lines[5][:12])
+    first, error = read_molecules(cut)
+    assert isinstance(first, Molecule)
+    assert error.index == 1 and "Atom line too short" in error.message, error
+    assert "$$$$" not in error.message and "Violation" not in error.message
+    unknown = tmp_path / "unknown_element.sdf"
+    unknown.write_text(block.replace(" O   ", " Zz  ", 1) + "$$$$\n")
+    (error,) = read_molecules(unknown)
+    assert "Element 'Zz' not found" in error.message, error
+    proc = run_surfalign("points", unknown, "--json", tmp_path / "out.json")
+    assert "Element 'Zz' not found" in proc.stderr and "Violation" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 2, proc.stderr   # the record, nothing written
+
+
+def test_pdb_ligand_without_hydrogens_or_bond_orders_was_given_the_hydrogens_of_a_saturated_molecule(
+        tmp_path):
+    # A HETATM ligand without hydrogens or CONECT records (as cut from a crystal
+    # structure) reads with every bond single: paracetamol as a cyclohexane with C-OH,
+    # to which 17 hydrogens were added where it has 9, in and around the ring.
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles("CC(=O)Nc1ccc(O)cc1"))
+    AllChem.EmbedMolecule(mol, randomSeed=1)
+    mol.SetProp("_Name", "paracetamol")
+    heavy = Chem.RemoveHs(mol)
+    with_conect = Chem.MolToPDBBlock(heavy)      # RDKit repeats a multiple bond's CONECT
+    no_conect = "".join(line + "\n" for line in with_conect.splitlines()
+                        if not line.startswith("CONECT"))
+    bare = tmp_path / "paracetamol_no_conect.pdb"
+    bare.write_text(no_conect)
+    (read,) = read_molecules(bare)
+    assert read.n_atoms == 11 and read.hydrogens_added == 0
+    assert read.warnings and "no bond orders" in read.warnings[0], read.warnings
+    (kept,) = read_molecules(bare, add_hs=False)
+    assert kept.n_atoms == 11 and not kept.warnings
+    ordered = tmp_path / "paracetamol_conect.pdb"
+    ordered.write_text(with_conect)
+    (read,) = read_molecules(ordered)
+    assert read.n_atoms == 20 and read.hydrogens_added == 9 and not read.warnings
+
+
+def test_byte_order_mark_went_into_the_first_name_and_utf16_was_called_binary(tmp_path):
+    # A Windows editor's UTF-8 byte order mark was read as part of the first record's
+    # title ('\ufeffethanol', in every output naming it); a file saved as UTF-16
+    # ("Unicode") was "a binary file"; a file of CR line ends named its records with
+    # the whole record.
+    block = _embedded_block("CCO", "ethanol") + "$$$$\n"
+    marked = tmp_path / "marked.sdf"
+    marked.write_bytes(b"\xef\xbb\xbf" + (block * 2).encode())
+    assert [r.name for r in read_molecules(marked)] == ["ethanol", "ethanol"]
+    smiles = tmp_path / "marked.smi"
+    smiles.write_bytes(b"\xef\xbb\xbfSMILES name\nCCO ethanol\n")
+    assert [r.name for r in read_molecules(smiles)] == ["ethanol"]
+    wide = tmp_path / "wide.smi"
+    wide.write_text("CCO ethanol\n", encoding="utf-16")
+    (error,) = read_molecules(wide)
+    assert error.index is None and "UTF-16 text" in error.message and "UTF-8" in error.message
+    old_mac = tmp_path / "old_mac.sdf"
+    old_mac.write_bytes(block.replace("\n", "\r").encode())
+    (mol,) = read_molecules(old_mac)
+    assert mol.name == "ethanol" and mol.n_atoms == 9
+
+
+def test_smiles_header_canonical_smiles_was_read_as_a_bad_first_record(tmp_path):
+    # A header of ChEMBL or pandas ("canonical_smiles\tchembl_id") was a record RDKit
+    # could not read, every run exit 1 and the records counted from it
+    path = tmp_path / "chembl.smi"
+    path.write_text("canonical_smiles\tchembl_id\nCCO\tCHEMBL545\nOc1ccccc1\tCHEMBL14060\n")
+    result = list(read_molecules(path))
+    assert [(r.name, r.index) for r in result] == [("CHEMBL545", 0), ("CHEMBL14060", 1)]
+    assert all(isinstance(r, Molecule) for r in result)
+
+
+def test_salt_of_two_one_atom_ions_said_1_heavy_atoms(tmp_path):
+    # the fragment note counted its heavy atoms by hand: "(1 heavy atoms)"
+    smi = tmp_path / "ions.smi"
+    smi.write_text("[Na+].[Cl-] sodium_chloride\n")
+    (record,) = read_molecules(smi)
+    assert record.warnings == ("kept the largest of 2 fragments (1 heavy atom); left "
+                               "out: [Cl-]",)

@@ -967,6 +967,104 @@ def test_bug_truncated_surf_was_called_not_an_hdf5_file(files, tmp_path):
     assert not (tmp_path / "s.csv").exists()
 
 
+def test_screen_of_a_library_with_a_damaged_row_stopped_with_an_internal_error_or_crashed(
+        files, tmp_path):
+    # a row whose stored surface was damaged after it was written (cut short, or a byte
+    # of its shape index changed) stopped the screen with "internal error: ValueError:
+    # truncated PreparedSurface state" and nothing written, or crashed it (segfault);
+    # it is now that record's error and every other molecule is ranked
+    import shutil
+    import struct
+    import h5py
+    damaged = tmp_path / "damaged.surf"
+    shutil.copy(files["surf"], damaged)
+    with h5py.File(damaged, "r+") as f:
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["conformers/name"][:]]
+        states = f["conformers/state"]
+        # not the first row: that one is restored to check the library's state version
+        phenol, naphthalene = names.index("phenol"), names.index("naphthalene")
+        state = bytes(states[phenol])
+        states[phenol] = np.frombuffer(state[:len(state) // 2], np.uint8)
+        # the shape index's place in the state (bindings/prepare.cpp, visit): version,
+        # then five per-point arrays, each its count and values, before it
+        state = bytearray(states[naphthalene])
+        offset = 4
+        for size in (24, 24, 4, 8, 8):
+            offset += 8 + struct.unpack_from("<Q", state, offset)[0] * size
+        struct.pack_into("<d", state, offset + 8, 6.188576609512949e133)
+        states[naphthalene] = np.frombuffer(bytes(state), np.uint8)
+    scores = tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], damaged, "--scores", scores, "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 2, proc.stderr
+    assert "(phenol): conformer 0: its prepared surface in the library does not read " \
+        "back (truncated PreparedSurface state)" in lines[0], lines[0]
+    assert "(naphthalene): conformer 0: the probe: the shape index of point 0 is " \
+        "6.189e+133, outside [-1, 1]" in lines[1], lines[1]
+    with open(scores, newline="") as f:
+        rows = list(csv.DictReader(f))
+    ranked = [r["name"] for r in rows if r["rank"]]
+    assert sorted(ranked) == ["acetamide", "ethanol", "propane", "toluene"], rows
+    assert {r["name"] for r in rows if not r["rank"]} == {"phenol", "naphthalene"}
+
+
+def test_an_internal_error_mid_screen_left_scores_partial_to_refuse_the_next_run(
+        files, tmp_path):
+    # SCORES.csv.partial is to be left only by a process killed outright; a bug that
+    # ended the run part way (here: the second chunk raises) left it, and the same
+    # command run again then stopped at once: "SCORES.csv.partial: it exists"
+    script = textwrap.dedent("""
+        import importlib, sys
+        screening = importlib.import_module("surfalign.screen")
+        real, calls = screening.screen_chunk, []
+        def second_chunk_fails(*args, **kwargs):
+            calls.append(1)
+            if len(calls) > 1:
+                raise TypeError("a bug")
+            return real(*args, **kwargs)
+        screening.screen_chunk = second_chunk_fails
+        from surfalign.cli import main
+        sys.exit(main(sys.argv[1:]))
+        """)
+    scores = tmp_path / "scores.csv"
+    args = ["screen", str(files["query"]), str(files["surf"]), "--scores", str(scores),
+            "--chunk", "2", "--threads", "1", "--quiet"]
+    proc = subprocess.run([sys.executable, "-c", script, *args], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 2 and "internal error: TypeError: a bug" in proc.stderr
+    assert not list(tmp_path.iterdir()), list(tmp_path.iterdir())
+    proc = run_surfalign(*args)
+    assert proc.returncode == 0, proc.stderr
+    assert scores.exists() and not (tmp_path / "scores.csv.partial").exists()
+
+
+def test_screen_of_a_library_damaged_in_its_mol_blocks_was_an_internal_error_and_stopped(
+        files, tmp_path):
+    # rows HDF5 or UTF-8 cannot decode (a byte of a mol block changed) stopped the screen
+    # with "internal error: UnicodeDecodeError" (or HDF5's words, naming no file); the
+    # rows are now one error naming the library and them, and the rest are screened
+    with Library(files["surf"]) as lib:
+        rows = lib.rows()
+    k = [row.name for row in rows].index("propane")
+    data = bytearray(files["surf"].read_bytes())
+    at = data.find(rows[k].molblock.encode())
+    assert at > 0 and data.find(rows[k].molblock.encode(), at + 1) < 0
+    data[at + len("propane") + 3] = 0xFF
+    damaged = tmp_path / "damaged.surf"
+    damaged.write_bytes(bytes(data))
+    scores = tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], damaged, "--scores", scores, "--chunk",
+                         "1", "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, f"{damaged}: damaged library: conformers {k + 1}-{k + 1} "
+                    "cannot be read (text that is not UTF-8", "prepare it again from its "
+                    "molecule files")
+    with open(scores, newline="") as f:
+        ranked = sorted(r["name"] for r in csv.DictReader(f) if r["rank"])
+    assert ranked == sorted(n for n, _ in LIBRARY_SMILES if n != "propane")
+
+
 def test_bug_screen_query_file_of_several_molecules_used_the_first_without_a_word(
         files, tmp_path):
     # align says that only its reference's first record is used; screen took the first

@@ -246,9 +246,16 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         if not head.strip():
             yield RecordError(source, None, None, "empty file")
             return
+        if head.startswith((b"\xff\xfe", b"\xfe\xff")):     # Windows' "Unicode"
+            yield RecordError(source, None, None, "UTF-16 text, which molecule files are "
+                                                  "not: save it as UTF-8 or ASCII")
+            return
         if b"\0" in head:
             yield RecordError(source, None, None, "a binary file, not a molecule file")
             return
+        # a byte order mark (Windows editors write one) is no part of the first record:
+        # it went into the first molecule's name, and so into every output naming it
+        head = head[3:] if head.startswith(b"\xef\xbb\xbf") else head
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed,
                        front_end=front_end)
         lines = _lines(head, stream, failed)
@@ -411,6 +418,15 @@ class _Context:
         return RecordError(self.source, index, name, message)
 
 
+# An RDKit invariant (an element it does not know, a record cut short) is logged in a
+# frame of a dozen lines around its one line of reason: its kind, where in RDKit's
+# sources, the failed expression, a stack trace. Only the reason says anything to a
+# chemist; the frame would be taken for it ("Post-condition Violation").
+_INVARIANT_FRAME = re.compile(r"(Pre-condition|Post-condition|Invariant) Violation$"
+                              r"|Range Error$|Violation occurred on line |Failed Expression: "
+                              r"|Stacktrace:$|-+$|\d+# ")
+
+
 class RDKitMessages(logging.Handler):
     """RDKit's log lines (timestamps and "ERROR:" taken off, each line once), collected
     instead of printed; with `echo`, each new line is also passed to echo(line)."""
@@ -445,6 +461,8 @@ class RDKitMessages(logging.Handler):
         for line in record.getMessage().splitlines():
             line = re.sub(r"^\[\d\d:\d\d:\d\d\]\s*", "", line).strip()
             line = re.sub(r"^ERROR:\s*", "", line)
+            if _INVARIANT_FRAME.match(line):
+                continue
             if line and line.strip("*") and line not in self.lines:
                 self.lines.append(line)
                 if self.echo is not None:
@@ -516,7 +534,8 @@ def interruptible(log: RDKitMessages):
 
 
 def _first_line(text: str) -> str:
-    return text.split("\n", 1)[0].strip()
+    # any line end: a file of old Mac line ends (CR alone) is one "line" to split("\n")
+    return (text.splitlines() or [""])[0].strip()
 
 
 # SDF ---------------------------------------------------------------------------------
@@ -575,6 +594,18 @@ def _molblock_problem(block: str) -> Optional[str]:
     return None
 
 
+def _terminated(block: str) -> str:
+    """A record's block as RDKit reads one record: its last line ended, a blank line
+    (which ends an SD data item, CTfile spec) and "$$$$". A file whose last line has no
+    line end, or a writer that leaves out the blank line before $$$$, would otherwise
+    have the terminator read into the last data value ('7$$$$', '7\n$$$$'), which the
+    poses written carry on, or into the last atom line of a record cut short."""
+    lines = block.splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    return "\n".join(lines) + "\n\n$$$$\n"
+
+
 def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
     for index, (block, unterminated) in enumerate(_split_sdf(lines)):
         if index == 0 and "V2000" not in block and "V3000" not in block:
@@ -586,7 +617,7 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
         name = _first_line(block) or ctx.default_name(
             index, one_record=index == 0 and _extension(ctx.source) == ".mol")
         with rdkit_messages() as log:
-            supplier = Chem.ForwardSDMolSupplier(io.BytesIO((block + "$$$$\n").encode()),
+            supplier = Chem.ForwardSDMolSupplier(io.BytesIO(_terminated(block).encode()),
                                                  sanitize=True, removeHs=False)
             mol = next(iter(supplier), None)
         if mol is None:
@@ -831,8 +862,10 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
             continue
         tokens = line.split(None, 1)
         smiles = tokens[0]
-        if index == 0 and smiles.lower() in ("smiles", "smi"):
-            continue            # a column header
+        # a column header: "smiles", or a name with it ("canonical_smiles" of ChEMBL,
+        # "SMILES_std"), which no SMILES string can be ('m' is no element outside [])
+        if index == 0 and ("smiles" in smiles.lower() or smiles.lower() == "smi"):
+            continue
         name = tokens[1].strip() if len(tokens) > 1 else ctx.default_name(index)
         with rdkit_messages() as log:
             mol = Chem.MolFromSmiles(smiles)
@@ -878,7 +911,7 @@ def largest_fragment(mol: Chem.Mol) -> Tuple[Chem.Mol, Optional[str]]:
     keep = max(range(len(frags)), key=lambda i: (heavy(frags[i]), -i))
     dropped = ", ".join(Chem.MolToSmiles(f) for i, f in enumerate(frags) if i != keep)
     return frags[keep], (f"kept the largest of {len(frags)} fragments "
-                         f"({heavy(frags[keep])} heavy atoms); left out: {dropped}")
+                         f"({counted(heavy(frags[keep]), 'heavy atom')}); left out: {dropped}")
 
 
 def embed_conformers(molh: Chem.Mol, k: int, log: Optional[RDKitMessages] = None, *,
@@ -971,14 +1004,27 @@ def drop_added_hydrogens(molh: Chem.Mol, n: int) -> Chem.Mol:
     return editable.GetMol()
 
 
+PDB_WITHOUT_BOND_ORDERS = ("the PDB file gives no bond orders (every bond read as single), "
+                           "so no hydrogens were added: RDKit would saturate every ring and "
+                           "double bond; give an SDF or MOL2, or a PDB with its hydrogens")
+
+
 def _add_hydrogens(ctx: _Context, mol: Chem.Mol) -> tuple:
-    # PDB files carry no bond orders, so RDKit's valences there are only a guess: a
-    # file that has any hydrogens is taken as protonated.
-    if ctx.fmt == "pdb" and any(a.GetAtomicNum() == 1 for a in mol.GetAtoms()):
-        return mol, 0
+    """(mol with its missing hydrogens, how many were added, a warning or None)."""
+    if ctx.fmt == "pdb":
+        # A PDB file carries no bond orders, so RDKit's valences there are only a guess:
+        # a file that has any hydrogens is taken as protonated. One without them is
+        # protonated only when it gives bond orders after all (standard residues, which
+        # RDKit knows; CONECT records that repeat a multiple bond): a HETATM ligand
+        # whose bonds all read as single (an aromatic ring as cyclohexane, C=O as C-OH)
+        # would be given hydrogens in and around every ring, its surface not its own.
+        if any(a.GetAtomicNum() == 1 for a in mol.GetAtoms()):
+            return mol, 0, None
+        if all(b.GetBondType() == Chem.BondType.SINGLE for b in mol.GetBonds()):
+            return mol, 0, PDB_WITHOUT_BOND_ORDERS
     n = mol.GetNumAtoms()
     molh = Chem.AddHs(mol, addCoords=True)
-    return molh, molh.GetNumAtoms() - n
+    return molh, molh.GetNumAtoms() - n, None
 
 
 def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
@@ -1003,7 +1049,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
             z = conformer.GetPositions()[:, 2]
             flat = (mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
                     and not (ctx.fmt in ("sdf", "rdkit") and conformer.Is3D()))
-    hydrogens_added, embedded, stripped = 0, False, None
+    hydrogens_added, embedded, stripped, not_added = 0, False, None, None
     if needs_embedding or (flat and ctx.embed):
         mol, stripped = largest_fragment(mol)
         with rdkit_messages() as log:
@@ -1023,7 +1069,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
     elif ctx.add_hs and sanitized:
         # unsanitised records keep what the file has: their valences are not trusted
         with rdkit_messages():
-            mol, hydrogens_added = _add_hydrogens(ctx, mol)
+            mol, hydrogens_added, not_added = _add_hydrogens(ctx, mol)
         if hydrogens_added:
             charges = None      # the new atoms have no charges from the file
     xyz = np.ascontiguousarray(mol.GetConformer().GetPositions(), dtype=np.float64)
@@ -1041,7 +1087,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         result.mol = mol
         result.hydrogens_added = hydrogens_added
         result.embedded = embedded
-        result.warnings = tuple(w for w in (warning, stripped) if w)
+        result.warnings = tuple(w for w in (warning, stripped, not_added) if w)
     return result
 
 

@@ -10,7 +10,7 @@ import sys
 import zlib
 
 from ..chem import InputError
-from ..files import AtomicFile
+from ..files import AtomicFile, discard_temporary, track_temporary
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
@@ -18,7 +18,7 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageErro
                       add_surface_options, check_outputs,
                       counted, errors_above,
                       need_file_names, noted_reader, one_line, positive_int,
-                      preparation_options, whole_number)
+                      preparation_options, thread_option, whole_number)
 from .align import add_matching_options, engine_options
 
 DESCRIPTION = """\
@@ -92,7 +92,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="generate K conformers of the query; the hits are placed in "
                         "the query record's frame (default 0: the query file's own "
                         "records of its first molecule)")
-    p.add_argument("--threads", type=whole_number(0), default=0, metavar="W",
+    p.add_argument("--threads", type=thread_option, default=0, metavar="W",
                    help="cores used at once (default 0: every core; with --scheduler, "
                         "per task, default 1); the ranking is the same for any W")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -111,11 +111,15 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
 
 
 class _Partial:
-    """SCORES.csv.partial: the rows as they finish, unranked, flushed per chunk."""
+    """SCORES.csv.partial: the rows as they finish, unranked, flushed per chunk. Only a
+    process killed outright leaves it: every way out of the command line removes it
+    (a temporary of the run, surfalign.files), an internal error's too, which left it
+    to refuse the next run ("SCORES.csv.partial: it exists")."""
 
     def __init__(self, path: str):
         self.path = path
         self.file = open(path, "w", newline="", encoding="utf-8")
+        track_temporary(path)
         self.writer = csv.writer(self.file)
         self.writer.writerow(CSV_COLUMNS)
 
@@ -125,7 +129,7 @@ class _Partial:
 
     def remove(self) -> None:
         self.file.close()
-        os.remove(self.path)
+        discard_temporary(self.path)
 
 
 def _holds_more_molecules(path: str) -> bool:
