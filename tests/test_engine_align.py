@@ -213,6 +213,24 @@ def test_xyzr_has_no_classes_and_says_so(engine, tmp_path):
     assert np.sqrt(((placed - pqr_xyz(PARACETAMOL)) ** 2).sum(axis=1).mean()) < 0.5
 
 
+def test_xyzr_self_alignment_scored_below_one_by_an_absent_colour(engine, tmp_path):
+    # XYZR carries no chemistry: the colour term has nothing to compare and counted as 0
+    # it held an exact self-overlay at similarity 0.75; left out, the copy scores ~1
+    radii = [line.split()[-1] for line in open(PARACETAMOL) if line.startswith("HETATM")]
+    xyz = pqr_xyz(PARACETAMOL)
+    moved = xyz @ rotation([1, 2, 3], 2.0).T + np.array([5.0, -3.0, 7.5])
+    paths = []
+    for name, coords in (("reference", xyz), ("moved", moved)):
+        paths.append(tmp_path / f"paracetamol_{name}.xyzr")
+        paths[-1].write_text("".join(f"{x:.4f} {y:.4f} {z:.4f} {r}\n"
+                                     for (x, y, z), r in zip(coords, radii)))
+    proc, doc = align(engine, tmp_path, *paths)
+    assert proc.returncode == 0, proc.stderr
+    best = doc["results"][0]["alignments"][0]
+    assert best["colour_similarity"] == 0.0
+    assert best["similarity"] > 0.95, best
+
+
 def test_same_record_as_the_python_cli(engine, tmp_path, moved):
     python_cli = Path(engine).parent / "surfalign"
     if not python_cli.exists():

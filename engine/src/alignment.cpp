@@ -103,9 +103,19 @@ struct Solution {
   double rank_score(const AlignOptions& o) const { return o.rank_by_tversky ? tversky : similarity; }
 };
 
+// Whether the colour term judges a pair: not when a molecule's chemistry is unknown (a
+// descriptor without classes, as XYZR input gives) nor when neither has a feature. Then
+// it has nothing to compare and says nothing of the pose, so the final score leaves it
+// out of the mean rather than counting it as 0 (which would score a molecule's exact
+// self-overlay below 1).
+bool colour_counts(const detail::GaussianMolecule& reference, const detail::GaussianMolecule& probe) {
+  return reference.typed && probe.typed && (reference.colour_self > 0.0 || probe.colour_self > 0.0);
+}
+
 // The final score: the three similarities (Tversky forms) weighted by their options.
-void combine(Solution* sol, const AlignOptions& o) {
-  const double ws = o.surface_score_weight, wv = o.volume_score_weight, wc = o.colour_score_weight;
+void combine(Solution* sol, const AlignOptions& o, bool with_colour) {
+  const double ws = o.surface_score_weight, wv = o.volume_score_weight;
+  const double wc = with_colour ? o.colour_score_weight : 0.0;
   const double w = ws + wv + wc;
   if (!(w > 0.0)) return;
   sol->similarity = (ws * sol->overlap.similarity + wv * sol->volume.volume_similarity +
@@ -397,7 +407,7 @@ struct Aligner::Impl {
     sol->volume = detail::volume_terms(ref_gauss, pr.gauss,
                                        detail::gaussian_overlap(ref_gauss, pr.gauss, sol->match.T, false),
                                        o.tversky_probe_weight);
-    combine(sol, o);
+    combine(sol, o, colour_counts(ref_gauss, pr.gauss));
   }
 
   bool has_surface(const Pair& pr) const { return ref_surface.ses && !pr.surface.atom_class.empty(); }

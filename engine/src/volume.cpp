@@ -189,6 +189,7 @@ double tversky(double o, double probe, double ref, double beta) {
 GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurface& surface) {
   GaussianMolecule g;
   g.shape = d.atom_xyz;
+  g.typed = !d.point_class.empty();
   // features of the atoms the surface shows (an atom no point lies nearest to is buried
   // and shows the partner nothing)
   for (size_t a = 0; a < surface.atom_class.size() && a < d.ses_atoms.size(); ++a) {
