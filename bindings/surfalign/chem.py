@@ -42,8 +42,9 @@ EMBED_SEED = 0xF00D          # ETKDG seed: the same SMILES always gives the same
 # s, wall-clock bound of one molecule's ETKDG embedding, both tries together. Some
 # library molecules carry stereochemistry no geometry satisfies (a caged DUD-E decoy
 # retried for hours); a drug-sized molecule embeds ten conformers in well under a
-# second, so only such hopeless cases reach the bound. Those then keep what was found
-# by then, which depends on the machine's speed; every other molecule stays seeded.
+# second, so only such hopeless cases reach the bound. RDKit's bound stops the whole
+# call, so such a molecule gets no conformer at all (not the ones found by then) and is
+# reported as a record that could not be embedded; every other molecule stays seeded.
 EMBED_TIMEOUT = 30.0
 MIN_ATOM_DISTANCE = 0.1      # Å; closer atoms are taken to be duplicates
 # Records with more atoms (hydrogens included) are refused unless the caller raises the
