@@ -9,6 +9,7 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <functional>
@@ -475,6 +476,29 @@ TEST_F(PointsTest, RigidlyMovedMeshGivesMovedPoints) {
     dev += (rot * a.positions[i] + shift - b.positions[i]).norm();
   dev /= a.positions.size();
   EXPECT_LT(dev, 0.1);
+}
+
+// Embree holds the mesh in single precision: with absolute coordinates, a mesh 5e4 Å
+// from the origin was rounded to 4 mÅ, the closest-point search radius (shrunk to the
+// best distance plus 1e-6 Å) passed over the nearest triangle, and the points moved by
+// up to 0.08 Å from those of the same mesh at the origin (surfalign-engine points on
+// paracetamol moved by (5e4, -5e4, 5e4)).
+TEST_F(PointsTest, MeshFarFromTheOriginGivesTheSamePointsMoved) {
+  const MeshArrays shape = peanut(24);
+  const Vector3d shift(5e4, -5e4, 5e4);
+  for (const auto init : {surfalign::PointInit::metis, surfalign::PointInit::farthest_point}) {
+    PointOptions o;
+    o.init = init;
+    const SurfacePoints a = surfalign::uniform_points(to_mesh(shape), {}, o);
+    const SurfacePoints b =
+        surfalign::uniform_points(to_mesh(shape, Eigen::Matrix3d::Identity(), shift), {}, o);
+    ASSERT_EQ(a.positions.size(), b.positions.size());
+    EXPECT_EQ(a.triangle, b.triangle);
+    double worst = 0.0;
+    for (size_t i = 0; i < a.positions.size(); ++i)
+      worst = std::max(worst, (a.positions[i] + shift - b.positions[i]).norm());
+    EXPECT_LT(worst, 1e-6);
+  }
 }
 
 TEST_F(PointsTest, NearestAtomComesFromTheMesh) {
