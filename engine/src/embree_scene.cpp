@@ -56,9 +56,19 @@ RTCDevice device() {
   return dev;
 }
 
+// Å: the scene's origin is a multiple of this; a float within it is good to 15 µÅ.
+constexpr double kOriginStep = 256.0;
+
+// Bound on the rounding of a float within `extent` (per axis) of the scene's origin, as
+// a distance: half an ulp on each axis, with room to spare.
+double float_rounding(const Eigen::Vector3d& extent) {
+  return 2.0 * std::numeric_limits<float>::epsilon() * extent.maxCoeff();
+}
+
 struct ClosestQuery {
   const FaceGraph* graph;
   Eigen::Vector3d p;
+  double slack;  // Å the float search sphere must exceed the best distance by
   SurfaceHit best;
 };
 
@@ -73,8 +83,8 @@ bool closest_point_callback(RTCPointQueryFunctionArguments* args) {
   const double d = (x - q->p).norm();
   if (q->best.face >= 0 && !(d < q->best.distance)) return false;
   q->best = {f, x, bary, d};
-  // Shrink the search sphere, with a margin for the float query point.
-  args->query->radius = static_cast<float>(d * (1.0 + 1e-6) + 1e-6);
+  // Shrink the search sphere, with a margin for the float query point and vertices.
+  args->query->radius = static_cast<float>(d * (1.0 + 1e-6) + q->slack);
   return true;
 }
 
@@ -101,8 +111,17 @@ EmbreeScene::EmbreeScene(const FaceGraph& graph) : graph_(graph) {
     check(dev, "allocate the mesh buffers");
     throw std::runtime_error("Embree failed to allocate the mesh buffers");
   }
+  if (graph.n_vertices > 0) {
+    Eigen::Vector3d lo = graph.vertex[0], hi = graph.vertex[0];
+    for (const Eigen::Vector3d& x : graph.vertex) lo = lo.cwiseMin(x), hi = hi.cwiseMax(x);
+    // The box's centre to a multiple of kOriginStep: a mesh near the origin keeps its
+    // own coordinates, and every answer they gave, to the bit.
+    origin_ = (0.5 * (lo + hi) / kOriginStep).array().round().matrix() * kOriginStep;
+    float_error_ = float_rounding((lo - origin_).cwiseAbs().cwiseMax((hi - origin_).cwiseAbs()));
+  }
   for (int i = 0; i < graph.n_vertices; ++i)
-    for (int k = 0; k < 3; ++k) v[3 * i + k] = static_cast<float>(graph.vertex[i][k]);
+    for (int k = 0; k < 3; ++k)
+      v[3 * i + k] = static_cast<float>(graph.vertex[i][k] - origin_[k]);
   for (size_t i = 0; i < graph.face_vertex.size(); ++i)
     idx[i] = static_cast<unsigned>(graph.face_vertex[i]);
   rtcCommitGeometry(geom);
@@ -126,9 +145,9 @@ bool EmbreeScene::cast(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   RTCRayHit rh;
-  rh.ray.org_x = static_cast<float>(origin[0]);
-  rh.ray.org_y = static_cast<float>(origin[1]);
-  rh.ray.org_z = static_cast<float>(origin[2]);
+  rh.ray.org_x = static_cast<float>(origin[0] - origin_[0]);
+  rh.ray.org_y = static_cast<float>(origin[1] - origin_[1]);
+  rh.ray.org_z = static_cast<float>(origin[2] - origin_[2]);
   rh.ray.dir_x = static_cast<float>(direction[0]);
   rh.ray.dir_y = static_cast<float>(direction[1]);
   rh.ray.dir_z = static_cast<float>(direction[2]);
@@ -189,11 +208,14 @@ bool EmbreeScene::project_along(const Eigen::Vector3d& origin, const Eigen::Vect
 }
 
 SurfaceHit EmbreeScene::closest_point(const Eigen::Vector3d& p) const {
-  ClosestQuery q{&graph_, p, {}};
+  // The search sphere is a float one around the rounded query point: its margin covers
+  // that rounding and the vertices', plus the margin the scene always had.
+  const double slack = float_error_ + float_rounding((p - origin_).cwiseAbs()) + 1e-6;
+  ClosestQuery q{&graph_, p, slack, {}};
   RTCPointQuery query;
-  query.x = static_cast<float>(p[0]);
-  query.y = static_cast<float>(p[1]);
-  query.z = static_cast<float>(p[2]);
+  query.x = static_cast<float>(p[0] - origin_[0]);
+  query.y = static_cast<float>(p[1] - origin_[1]);
+  query.z = static_cast<float>(p[2] - origin_[2]);
   query.time = 0.0f;
   query.radius = std::numeric_limits<float>::infinity();
   RTCPointQueryContext context;

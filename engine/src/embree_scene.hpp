@@ -1,7 +1,10 @@
 // Ray casting and closest-point queries on one triangle mesh with Embree 3 (the paper
 // used an octree). Embree works in float; every answer is refined on the double-precision
-// triangle, so returned points lie on the mesh to double rounding. Embree error codes
-// become std::runtime_error here.
+// triangle, so returned points lie on the mesh to double rounding. The scene holds the
+// vertices relative to an origin near the mesh, and each query is moved by it in double
+// first: single precision then resolves the molecule's own size, not its distance from
+// the origin (a float at 5e4 Å is good to 4 mÅ, a sixtieth of a mesh edge, enough to
+// pick a neighbouring triangle). Embree error codes become std::runtime_error here.
 #pragma once
 
 #include "face_graph.hpp"
@@ -44,6 +47,8 @@ class EmbreeScene {
 
   const FaceGraph& graph_;
   RTCSceneTy* scene_ = nullptr;
+  Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();  // of the scene's float coordinates
+  double float_error_ = 0.0;  // Å: bound on the rounding of a scene vertex
 };
 
 }  // namespace surfalign::detail
