@@ -120,6 +120,13 @@ def build():
     case("pqr_chain_id_no_radius.pqr", chain, "error",
          "with a chain ID and no radius the fields shifted: residue number as x, "
          "charge as radius", message=at_line(1))
+    # Whitespace-separated, each number 7 characters and one space: the PDB columns
+    # 31-54 hold y, z and the charge, one number each, right-justified.
+    spaced = "".join(f"ATOM {10001 + i} C{i + 1} LIG A 10 {x - 50:.3f} {y - 40:.3f} "
+                     f"{z - 30:.3f} -0.1000 {CARBON:.4f}\n" for i, (x, y, z) in enumerate(BASE))
+    case("pqr_whitespace_columns_hold_y_z_charge.pqr", spaced, "ok",
+         "surfalign-engine refused it: the columns 31-54 it took for x y z disagreed with "
+         "the fields", check={"n_atoms": [5, 0]})
     (OUT / "manifest.json").write_text(json.dumps(
         {"about": "expected outcomes; written by scripts/make_hostile_corpus.py",
          "cases": CASES}, indent=1) + "\n")
