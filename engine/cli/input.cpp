@@ -84,11 +84,18 @@ std::string lower(std::string s) {
   return s;
 }
 
-// x y z in the PDB columns 31-54, when each 8-column field holds one number.
+// x y z in the PDB columns 31-54, when the line is laid out as PDB lays it out: columns
+// 28-30 blank and each 8-column field one number, right-justified (%8.3f). A
+// whitespace-separated record can have one number in each of those fields by chance
+// ("ATOM 7994 C1 LIG A 200 -3.331 -14.446 -34.805 -0.1345 1.7000" holds y, z and the
+// charge there), and its fields must not be checked against them.
 std::optional<std::array<double, 3>> pdb_columns_xyz(const std::string& line) {
   if (line.size() < 54) return std::nullopt;
+  for (size_t i = 27; i < 30; ++i)
+    if (!std::isspace(static_cast<unsigned char>(line[i]))) return std::nullopt;
   std::array<double, 3> xyz;
   for (int k = 0; k < 3; ++k) {
+    if (std::isspace(static_cast<unsigned char>(line[37 + 8 * k]))) return std::nullopt;
     const auto f = split_ws(line.substr(30 + 8 * k, 8));
     if (f.size() != 1) return std::nullopt;
     auto d = to_number(f[0]);
