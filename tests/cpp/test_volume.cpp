@@ -126,6 +126,29 @@ TEST(Volume, IdenticalMoleculesOverlapByTheirSelfOverlap) {
   EXPECT_NEAR(v.volume_tversky, 1.0, 1e-6);
 }
 
+// The sums run in single precision: on absolute coordinates a molecule 5e4 Å from the
+// origin had its atoms rounded to 4 mÅ, and an exact self-alignment there scored a
+// volume similarity of 0.9998 (surfalign-engine align of paracetamol onto a copy moved
+// by (5e4, -5e4, 5e4)).
+TEST(Volume, IdenticalMoleculesFarFromTheOriginOverlapByTheirSelfOverlap) {
+  const auto xyz = surfalign_test::atom_chain(12, 3);
+  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
+  cls[2] = surfalign::point_donor;
+  cls[7] = surfalign::point_acceptor;
+  const SurfaceDescriptor near = atoms(xyz, cls);
+  const auto v0 = surfalign::volume_overlap(near, near, Matrix4d::Identity());
+  const Matrix4d far = rigid(Vector3d(1, 2, 3).normalized(), 0.7, Vector3d(5e4, -5e4, 5e4));
+  const SurfaceDescriptor a = moved(near, far);
+  // the same molecule far away, and a probe at the origin placed onto it
+  for (const auto& v : {surfalign::volume_overlap(a, a, Matrix4d::Identity()),
+                        surfalign::volume_overlap(a, near, far)}) {
+    EXPECT_NEAR(v.volume_overlap, v0.volume_overlap, 1e-6 * v0.volume_overlap);
+    EXPECT_NEAR(v.colour_overlap, v0.colour_overlap, 1e-6 * v0.colour_overlap);
+    EXPECT_NEAR(v.volume_similarity, 1.0, 1e-6);
+    EXPECT_NEAR(v.colour_similarity, 1.0, 1e-6);
+  }
+}
+
 TEST(Volume, InvariantUnderARigidMotion) {
   const auto xyz = surfalign_test::atom_chain(10, 5);
   std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
