@@ -105,7 +105,8 @@ __attribute__((always_inline)) inline double pair_sum_lanes(const Centres& a, co
     for (int l = 0; l < L; ++l) {
       if (l < m) {
         const Eigen::Vector3d& yj = y[l] = T ? (*T)(x[j0 + l]) : x[j0 + l];
-        yx[l] = static_cast<float>(yj[0]), yy[l] = static_cast<float>(yj[1]), yz[l] = static_cast<float>(yj[2]);
+        yx[l] = static_cast<float>(yj[0] - a.origin[0]), yy[l] = static_cast<float>(yj[1] - a.origin[1]),
+        yz[l] = static_cast<float>(yj[2] - a.origin[2]);
       } else {
         yx[l] = yy[l] = yz[l] = 1.0e4f;
       }
@@ -165,11 +166,18 @@ double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& x, const R
 }
 
 Centres centres(const std::vector<Eigen::Vector3d>& x) {
+  constexpr double kOriginStep = 256.0;  // Å
   Centres c;
+  if (!x.empty()) {
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const Eigen::Vector3d& v : x) mean += v;
+    mean /= static_cast<double>(x.size());
+    c.origin = (mean / kOriginStep).array().round().matrix() * kOriginStep;
+  }
   for (const Eigen::Vector3d& v : x) {
-    c.x.push_back(static_cast<float>(v[0]));
-    c.y.push_back(static_cast<float>(v[1]));
-    c.z.push_back(static_cast<float>(v[2]));
+    c.x.push_back(static_cast<float>(v[0] - c.origin[0]));
+    c.y.push_back(static_cast<float>(v[1] - c.origin[1]));
+    c.z.push_back(static_cast<float>(v[2] - c.origin[2]));
   }
   return c;
 }

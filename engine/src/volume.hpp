@@ -22,9 +22,12 @@ namespace surfalign::detail {
 // the other molecule.
 constexpr int kFeatures = 3;
 
-// Centres as separate single-precision arrays, for the pair loop.
+// Centres as separate single-precision arrays, for the pair loop, relative to an origin
+// near them (a multiple of 256 Å: 0 for a molecule near the origin), so that single
+// precision resolves the molecule, not its distance from the origin.
 struct Centres {
   std::vector<float> x, y, z;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
 };
 
 struct GaussianMolecule {
