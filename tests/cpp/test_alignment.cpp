@@ -558,6 +558,24 @@ TEST(Alignment, MovedCopyIsFoundExactly) {
   }
 }
 
+// The correspondence graph has a node per atom pair of equal type and n²/8 bytes of
+// adjacency: a 2573-atom protein (PQR) aligned onto itself asked for terabytes, ran for
+// 280 s up to 17 GB and failed with std::bad_alloc. Here 300 atoms of one type make
+// 90,000 nodes (1 GB); such pairs start from the principal axes, which find the copy.
+TEST(Alignment, ProteinSizedPairStartsFromThePrincipalAxesInsteadOfRunningOutOfMemory) {
+  Molecule m = make_molecule(300, 4);
+  std::fill(m.d.atom_type.begin(), m.d.atom_type.end(), 0);
+  const int n = static_cast<int>(m.d.points.size());
+  std::vector<int> same(n);
+  std::iota(same.begin(), same.end(), 0);
+  const Matrix4d M = rigid({1.0, -2.0, 0.5}, 1.3, {4, 1, -3});
+  const SurfaceDescriptor probe = moved(m.d, M, same);
+  const auto result = surfalign::align_surfaces(m.d, probe);
+  ASSERT_FALSE(result.empty());
+  EXPECT_LT((result.front().transform * M - Matrix4d::Identity()).norm(), 1e-6);
+  EXPECT_EQ(result.front().n_matched, n);
+}
+
 TEST(Alignment, FragmentLandsOnItsPlaceInTheParent) {
   for (unsigned seed : {4u, 5u, 6u}) {
     const Molecule m = make_molecule(20, seed);
