@@ -53,9 +53,17 @@ struct CorrespondenceGraph {
   BitGraph graph;
 };
 
+// The largest correspondence graph the clique starts are sought in. Its adjacency bits
+// take n²/8 bytes (128 MB at this size) and building it n² distance tests; two drugs
+// make hundreds to a few thousand nodes, and two untyped (XYZR) inputs of 181 atoms
+// still fit, where two small proteins would make millions, and the graph, built
+// regardless, ran out of memory after minutes (17 GB, std::bad_alloc).
+constexpr size_t kMaxCorrespondenceNodes = size_t{1} << 15;
+
 // Edge between (i, k) and (j, l) when i != j, k != l, both distances d_A(i, j) and
 // d_B(k, l) are >= min_distance and they differ by less than tolerance. Types empty on
-// either side: every pair is a node.
+// either side: every pair is a node. More than kMaxCorrespondenceNodes nodes: an empty
+// graph (no clique starts; the principal axes remain).
 CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref_atoms,
                                          const std::vector<int32_t>& ref_types,
                                          const std::vector<Eigen::Vector3d>& probe_atoms,

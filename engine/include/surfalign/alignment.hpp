@@ -107,7 +107,9 @@ struct AlignOptions {
 
   // Starts: correspondence graph of heavy atoms (nodes: atom pairs of equal type; an edge
   // when |d_A(i, j) − d_B(k, l)| < clique_tolerance and both distances >= clique_min_distance,
-  // which leaves out the bonds every C–C pair would agree on).
+  // which leaves out the bonds every C–C pair would agree on). A pair whose graph would
+  // have more than 32768 nodes (kMaxCorrespondenceNodes in starts.hpp; a protein's:
+  // terabytes of adjacency) starts from the principal axes alone.
   // Tight cliques: after the mesh moved every point a little, 1.0 Å placed fewer ligands
   // than 0.8 at the same throughput (README: "choices of the matching defaults").
   double clique_tolerance = 0.8;  // Å
