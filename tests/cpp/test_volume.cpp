@@ -54,6 +54,15 @@ SurfaceDescriptor moved(const SurfaceDescriptor& d, const Matrix4d& m) {
   return out;
 }
 
+// Ten atoms, apolar but for a donor and an acceptor.
+SurfaceDescriptor donor_acceptor_chain() {
+  const auto xyz = surfalign_test::atom_chain(10, 5);
+  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
+  cls[1] = surfalign::point_donor;
+  cls[6] = surfalign::point_acceptor;
+  return atoms(xyz, cls);
+}
+
 // ∫ p e^{−κ|r−a|²} p e^{−κ|r−b|²} dr by the midpoint rule on a fine grid.
 double numerical_overlap(double d) {
   const double p = 2.0 * std::sqrt(2.0), v = 4.0 / 3.0 * M_PI * std::pow(kSigma, 3);
@@ -131,11 +140,7 @@ TEST(Volume, IdenticalMoleculesOverlapByTheirSelfOverlap) {
 // volume similarity of 0.9998 (surfalign-engine align of paracetamol onto a copy moved
 // by (5e4, -5e4, 5e4)).
 TEST(Volume, IdenticalMoleculesFarFromTheOriginOverlapByTheirSelfOverlap) {
-  const auto xyz = surfalign_test::atom_chain(12, 3);
-  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
-  cls[2] = surfalign::point_donor;
-  cls[7] = surfalign::point_acceptor;
-  const SurfaceDescriptor near = atoms(xyz, cls);
+  const SurfaceDescriptor near = donor_acceptor_chain();
   const auto v0 = surfalign::volume_overlap(near, near, Matrix4d::Identity());
   const Matrix4d far = rigid(Vector3d(1, 2, 3).normalized(), 0.7, Vector3d(5e4, -5e4, 5e4));
   const SurfaceDescriptor a = moved(near, far);
@@ -150,11 +155,7 @@ TEST(Volume, IdenticalMoleculesFarFromTheOriginOverlapByTheirSelfOverlap) {
 }
 
 TEST(Volume, InvariantUnderARigidMotion) {
-  const auto xyz = surfalign_test::atom_chain(10, 5);
-  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
-  cls[1] = surfalign::point_donor;
-  cls[6] = surfalign::point_acceptor;
-  const SurfaceDescriptor a = atoms(xyz, cls);
+  const SurfaceDescriptor a = donor_acceptor_chain();
   const Matrix4d off = rigid(Vector3d(1, 2, 0.5), 0.3, Vector3d(0.4, -0.2, 0.7));  // a pose
   const Matrix4d m = rigid(Vector3d(-1, 0.3, 2), 2.1, Vector3d(5, -3, 8));       // both moved
   const auto v0 = surfalign::volume_overlap(a, a, off);
