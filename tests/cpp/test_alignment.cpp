@@ -601,6 +601,31 @@ TEST(Alignment, FragmentLandsOnItsPlaceInTheParent) {
   }
 }
 
+// The coarse stage matches a farthest-point subsample of the probe (40 points): on a
+// probe much larger than the reference only a point or two of it comes near the
+// reference from any start, no start scored, and the alignment returned no pose (a
+// 2573-atom protein onto paracetamol: 0 alignments, exit 0). Here a 200-atom parent is
+// the probe of its 7-atom fragment.
+TEST(Alignment, ParentMuchLargerThanTheReferenceStillGetsAPose) {
+  const Molecule m = make_molecule(200, 4);
+  SurfaceDescriptor frag;
+  for (size_t i = 0; i < m.d.points.size(); ++i)
+    if (m.owner[i] < 7) {
+      frag.points.push_back(m.d.points[i]);
+      frag.normals.push_back(m.d.normals[i]);
+      frag.point_class.push_back(m.d.point_class[i]);
+    }
+  for (int a = 0; a < 7; ++a) {
+    frag.atom_xyz.push_back(m.d.atom_xyz[a]);
+    frag.atom_type.push_back(m.d.atom_type[a]);
+  }
+  const auto result = surfalign::align_surfaces(frag, m.d);
+  ASSERT_FALSE(result.empty());
+  // the fragment's place in the parent, where it was cut out
+  EXPECT_LT(rms_between(frag.atom_xyz, result.front().transform, Matrix4d::Identity()), 1e-6);
+  EXPECT_EQ(result.front().n_matched, static_cast<int>(frag.points.size()));
+}
+
 TEST(Alignment, TopKAreDistinctAndRanked) {
   const Molecule m = make_molecule(16, 9);
   const SurfaceDescriptor probe = moved(m.d, rigid({0, 1, 0}, 1.0, {1, 1, 1}), shuffled(static_cast<int>(m.d.points.size()), 9));
