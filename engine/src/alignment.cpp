@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <stdexcept>
 
 namespace surfalign {
@@ -531,24 +532,38 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
 
   std::vector<int32_t> sub = detail::farthest_point_subset(pr.probe.x, o.coarse_points);
   const bool coarse = !sub.empty();
-  if (!coarse) {
+  auto take_all_points = [&] {
     sub.resize(pr.probe.size());
-    for (int i = 0; i < pr.probe.size(); ++i) sub[i] = i;
-  }
-  const double n_coarse = pr.n_full * sub.size() / pr.probe.size();
-  const std::vector<Start> starts = I.starts(pr, probe, sub, pose);
+    std::iota(sub.begin(), sub.end(), 0);
+  };
+  if (!coarse) take_all_points();
+  std::vector<Start> starts = I.starts(pr, probe, sub, pose);
 
   std::vector<Solution> rough;
   rough.reserve(starts.size());
   pr.matcher.set_exact(false);  // greedy in the search; exact_matching polishes the results
   double best = 0.0;
-  for (size_t s = 0; s < starts.size(); ++s) {
-    Solution sol;
-    sol.match = pr.matcher.iterate(starts[s].T, &sub, n_coarse, o.coarse_iterations, kGiveUpFraction * best);
-    sol.start = static_cast<int>(s);
-    sol.iterations = sol.match.iterations;
-    best = std::max(best, sol.match.score);
-    rough.push_back(std::move(sol));
+  auto coarse_stage = [&](const std::vector<int32_t>& points) {
+    const double n_coarse = pr.n_full * points.size() / pr.probe.size();
+    for (size_t s = 0; s < starts.size(); ++s) {
+      Solution sol;
+      sol.match = pr.matcher.iterate(starts[s].T, &points, n_coarse, o.coarse_iterations, kGiveUpFraction * best);
+      sol.start = static_cast<int>(s);
+      sol.iterations = sol.match.iterations;
+      best = std::max(best, sol.match.score);
+      rough.push_back(std::move(sol));
+    }
+  };
+  coarse_stage(sub);
+  // A subsample too sparse to meet the reference from any start (a probe many times
+  // larger: a point or two of it near the reference, fewer than a match needs) scored
+  // nothing and left no pose, and had ranked the clique starts by nothing; the starts
+  // and the coarse stage then take all the points.
+  if (coarse && !(best > 0.0)) {
+    take_all_points();
+    starts = I.starts(pr, probe, sub, pose);
+    rough.clear();
+    coarse_stage(sub);
   }
   // the best distinct coarse solutions: at least refine_starts (and top_k), and for a probe
   // much smaller than the reference every one within refine_fraction of the best, whose
