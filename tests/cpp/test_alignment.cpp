@@ -558,6 +558,24 @@ TEST(Alignment, MovedCopyIsFoundExactly) {
   }
 }
 
+// The correspondence graph has a node per atom pair of equal type and n²/8 bytes of
+// adjacency: a 2573-atom protein (PQR) aligned onto itself asked for terabytes, ran for
+// 280 s up to 17 GB and failed with std::bad_alloc. Here 300 atoms of one type make
+// 90,000 nodes (1 GB); such pairs start from the principal axes, which find the copy.
+TEST(Alignment, ProteinSizedPairStartsFromThePrincipalAxesInsteadOfRunningOutOfMemory) {
+  Molecule m = make_molecule(300, 4);
+  std::fill(m.d.atom_type.begin(), m.d.atom_type.end(), 0);
+  const int n = static_cast<int>(m.d.points.size());
+  std::vector<int> same(n);
+  std::iota(same.begin(), same.end(), 0);
+  const Matrix4d M = rigid({1.0, -2.0, 0.5}, 1.3, {4, 1, -3});
+  const SurfaceDescriptor probe = moved(m.d, M, same);
+  const auto result = surfalign::align_surfaces(m.d, probe);
+  ASSERT_FALSE(result.empty());
+  EXPECT_LT((result.front().transform * M - Matrix4d::Identity()).norm(), 1e-6);
+  EXPECT_EQ(result.front().n_matched, n);
+}
+
 TEST(Alignment, FragmentLandsOnItsPlaceInTheParent) {
   for (unsigned seed : {4u, 5u, 6u}) {
     const Molecule m = make_molecule(20, seed);
@@ -581,6 +599,31 @@ TEST(Alignment, FragmentLandsOnItsPlaceInTheParent) {
     EXPECT_EQ(a.n_matched, static_cast<int>(frag.points.size()));
     EXPECT_NEAR(a.score, 1.0, 1e-6);
   }
+}
+
+// The coarse stage matches a farthest-point subsample of the probe (40 points): on a
+// probe much larger than the reference only a point or two of it comes near the
+// reference from any start, no start scored, and the alignment returned no pose (a
+// 2573-atom protein onto paracetamol: 0 alignments, exit 0). Here a 200-atom parent is
+// the probe of its 7-atom fragment.
+TEST(Alignment, ParentMuchLargerThanTheReferenceStillGetsAPose) {
+  const Molecule m = make_molecule(200, 4);
+  SurfaceDescriptor frag;
+  for (size_t i = 0; i < m.d.points.size(); ++i)
+    if (m.owner[i] < 7) {
+      frag.points.push_back(m.d.points[i]);
+      frag.normals.push_back(m.d.normals[i]);
+      frag.point_class.push_back(m.d.point_class[i]);
+    }
+  for (int a = 0; a < 7; ++a) {
+    frag.atom_xyz.push_back(m.d.atom_xyz[a]);
+    frag.atom_type.push_back(m.d.atom_type[a]);
+  }
+  const auto result = surfalign::align_surfaces(frag, m.d);
+  ASSERT_FALSE(result.empty());
+  // the fragment's place in the parent, where it was cut out
+  EXPECT_LT(rms_between(frag.atom_xyz, result.front().transform, Matrix4d::Identity()), 1e-6);
+  EXPECT_EQ(result.front().n_matched, static_cast<int>(frag.points.size()));
 }
 
 TEST(Alignment, TopKAreDistinctAndRanked) {
