@@ -16,11 +16,11 @@ symbols and unstripped first, e.g. `SKBUILD_CMAKE_DEFINE="CMAKE_CXX_FLAGS_RELWIT
       "--toggle-collect=surfalign::Aligner::align(surfalign::SurfaceDescriptor const&) const" \\
       .venv/bin/python scripts/profile_align.py --out after.json
     callgrind_annotate --inclusive=yes callgrind.out.<pid>
+    .venv/bin/python scripts/profile_align.py --compare before.json after.json
 
 (The whole signature: a pattern such as "Aligner::align(*" also matches the lambdas
 defined inside align, and entering one toggles the collection off again, so their work
 would go uncounted.)
-    .venv/bin/python scripts/profile_align.py --compare before.json after.json
 """
 
 from __future__ import annotations
