@@ -1,5 +1,7 @@
 #include "embree_scene.hpp"
 
+#include "float_origin.hpp"
+
 #include <embree3/rtcore.h>
 
 #include <cmath>
@@ -56,9 +58,6 @@ RTCDevice device() {
   return dev;
 }
 
-// Å: the scene's origin is a multiple of this; a float within it is good to 15 µÅ.
-constexpr double kOriginStep = 256.0;
-
 // Bound on the rounding of a float within `extent` (per axis) of the scene's origin, as
 // a distance: half an ulp on each axis, with room to spare.
 double float_rounding(const Eigen::Vector3d& extent) {
@@ -114,9 +113,7 @@ EmbreeScene::EmbreeScene(const FaceGraph& graph) : graph_(graph) {
   if (graph.n_vertices > 0) {
     Eigen::Vector3d lo = graph.vertex[0], hi = graph.vertex[0];
     for (const Eigen::Vector3d& x : graph.vertex) lo = lo.cwiseMin(x), hi = hi.cwiseMax(x);
-    // The box's centre to a multiple of kOriginStep: a mesh near the origin keeps its
-    // own coordinates, and every answer they gave, to the bit.
-    origin_ = (0.5 * (lo + hi) / kOriginStep).array().round().matrix() * kOriginStep;
+    origin_ = float_origin(0.5 * (lo + hi));
     float_error_ = float_rounding((lo - origin_).cwiseAbs().cwiseMax((hi - origin_).cwiseAbs()));
   }
   for (int i = 0; i < graph.n_vertices; ++i)

@@ -7,6 +7,7 @@
 // than what a first-order overlap resolves, and the descriptor need not carry them.
 #include "volume.hpp"
 
+#include "float_origin.hpp"
 #include "simd.hpp"
 
 #include <Eigen/Geometry>
@@ -166,13 +167,12 @@ double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& x, const R
 }
 
 Centres centres(const std::vector<Eigen::Vector3d>& x) {
-  constexpr double kOriginStep = 256.0;  // Å
   Centres c;
   if (!x.empty()) {
     Eigen::Vector3d mean = Eigen::Vector3d::Zero();
     for (const Eigen::Vector3d& v : x) mean += v;
     mean /= static_cast<double>(x.size());
-    c.origin = (mean / kOriginStep).array().round().matrix() * kOriginStep;
+    c.origin = float_origin(mean);
   }
   for (const Eigen::Vector3d& v : x) {
     c.x.push_back(static_cast<float>(v[0] - c.origin[0]));

@@ -23,7 +23,7 @@ namespace surfalign::detail {
 constexpr int kFeatures = 3;
 
 // Centres as separate single-precision arrays, for the pair loop, relative to an origin
-// near them (a multiple of 256 Å: 0 for a molecule near the origin), so that single
+// near them (float_origin.hpp: 0 for a molecule near the origin), so that single
 // precision resolves the molecule, not its distance from the origin.
 struct Centres {
   std::vector<float> x, y, z;
