@@ -36,22 +36,17 @@ void check_per_atom(size_t k, size_t n, const char* what, const std::string& cal
                                 std::to_string(n) + " atoms (one per atom, or none)");
 }
 
-void check_atoms(const MoleculeAtoms& a) {
+// The positions and radii by the surface's one rule (validate_atoms, which every
+// surface-building call asks), so prepare() and the surface and points stages refuse a
+// bad atom in the same words; then the per-atom chemistry only prepare() reads.
+void check_atoms(const MoleculeAtoms& a, double probe_radius) {
+  validate_atoms(a.xyz, a.radii, probe_radius);
   const size_t n = a.xyz.size();
-  if (n == 0) throw std::invalid_argument("the molecule has no atoms");
-  if (a.radii.size() != n)
-    throw std::invalid_argument(std::to_string(a.radii.size()) + " radii for " +
-                                std::to_string(n) + " atoms");
   check_per_atom(a.elements.size(), n, "elements");
   check_per_atom(a.atom_class.size(), n, "atom classes");
   check_per_atom(a.charges.size(), n, "charges");
   check_per_atom(a.logp.size(), n, "logP contributions");
   for (size_t i = 0; i < n; ++i) {
-    if (!a.xyz[i].allFinite())
-      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has non-finite coordinates");
-    if (!(a.radii[i] > 0) || !std::isfinite(a.radii[i]))
-      throw std::invalid_argument("atom " + std::to_string(i + 1) + " has radius " +
-                                  shortest(a.radii[i]) + " (must be > 0)");
     if (!a.charges.empty() && !std::isfinite(a.charges[i]))
       throw std::invalid_argument("atom " + std::to_string(i + 1) + " has a non-finite charge");
     if (!a.logp.empty() && !std::isfinite(a.logp[i]))
@@ -227,7 +222,7 @@ std::vector<int32_t> surface_atom_indices(const std::vector<std::string>& elemen
 
 PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& options) {
   validate(options);
-  check_atoms(atoms);
+  check_atoms(atoms, options.probe_radius);
   const size_t n_atoms = atoms.xyz.size();
   PreparedSurface out;
   SurfaceDescriptor& d = out.descriptor;

@@ -2,11 +2,14 @@
 // synthetic molecules: what both front ends rely on.
 #include "surfalign/prepare.hpp"
 #include "surfalign/properties.hpp"
+#include "surfalign/validate.hpp"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <string>
 
 namespace {
 
@@ -101,6 +104,30 @@ TEST(Prepare, RefusesBadInputWithItsName) {
   surfalign::PrepareOptions o;
   o.atom_typing = "bogus";
   EXPECT_THROW(surfalign::prepare(small_molecule(), o), std::invalid_argument);
+}
+
+// prepare() had its own words for a bad position or radius ('has radius nan (must be >
+// 0)'), the surface and points stages validate_atoms' ('has a radius that is not a
+// number'): the same atom is now refused alike by every stage.
+TEST(Prepare, WordedABadRadiusUnlikeTheSurfaceStages) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (const double r : {nan, -1.0}) {
+    auto m = small_molecule();
+    m.radii[2] = r;
+    std::string surface_stages, prepare_stage;
+    try {
+      surfalign::validate_atoms(m.xyz, m.radii, surfalign::PrepareOptions{}.probe_radius);
+    } catch (const std::invalid_argument& e) {
+      surface_stages = e.what();
+    }
+    try {
+      surfalign::prepare(m);
+    } catch (const std::invalid_argument& e) {
+      prepare_stage = e.what();
+    }
+    EXPECT_FALSE(surface_stages.empty());
+    EXPECT_EQ(prepare_stage, surface_stages);
+  }
 }
 
 // surface_hydrogens = false -------------------------------------------------------------
