@@ -14,12 +14,11 @@
 
 namespace surfalign::cli {
 
-// Per atom: the element its PQR name spells (element_from_atom_name; "X" for XYZR or an
-// unreadable name), the classes and logP contributions of element_chemistry, the file's
-// charges (0 for XYZR).
 // The elements of the atoms from their PQR names ("X" for a name that spells none, and
 // for every atom of an XYZR file).
 std::vector<std::string> elements_of(const Atoms& atoms);
+// Per atom: the element its PQR name spells (elements_of), the classes and logP
+// contributions of element_chemistry, the file's charges (0 for XYZR).
 MoleculeAtoms molecule_atoms(const Atoms& atoms);
 
 // What could not be known from the file, one line each (for the JSON notes).

@@ -253,9 +253,15 @@ struct SesDistance::Impl {
     if (it != cache.end()) return it->second;
     Local& P = parent(ix, iy, iz, slot);
     Local& L = cache[key];
-    Vector3d centre = kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
-    prune(centre, 0.5 * std::sqrt(3.0) * kCacheCell, P, &L);
+    prune(cell_centre(ix, iy, iz), kCellReach, P, &L);
     return L;
+  }
+
+  // A small cell's centre, and the reach of its points from it (half its diagonal): a
+  // cell is its parent's lists pruned to what can be nearest within that reach.
+  static constexpr double kCellReach = 0.5 * 1.7320508075688772 * kCacheCell;
+  static Vector3d cell_centre(long long ix, long long iy, long long iz) {
+    return kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
   }
 
   // For scattered queries: the 0.8 Å cell where one is set up already, else its parent,
@@ -680,7 +686,7 @@ SesQuery SesDistance::query_sparse(const Vector3d& x, int slot) const {
 void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
   Impl& I = *impl_;
   if (!Impl::has_key(lo) || !Impl::has_key(hi)) return;
-  const double r = 0.5 * std::sqrt(3.0) * Impl::kCacheCell;
+  const double r = Impl::kCellReach;
   const long long x0 = Impl::cell_index(lo.x()), y0 = Impl::cell_index(lo.y()), z0 = Impl::cell_index(lo.z());
   const long long x1 = Impl::cell_index(hi.x()), y1 = Impl::cell_index(hi.y()), z1 = Impl::cell_index(hi.z());
   for (long long iz = z0; iz <= z1; ++iz)
@@ -689,7 +695,7 @@ void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
         // as cached() sets a cell up: its parent's lists pruned
         Impl::Local& P = I.parent(ix, iy, iz, 0);
         if (P.ls.empty()) continue;  // no SAS sphere near: a query there is outside the SAS
-        const Vector3d q = Impl::kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
+        const Vector3d q = Impl::cell_centre(ix, iy, iz);
         bool meets = false;
         for (const Impl::LocalSphere& sp : P.ls)
           if ((q - sp.c).norm() < sp.R + r) {
