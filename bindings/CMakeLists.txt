@@ -10,6 +10,7 @@ nanobind_add_module(_engine NB_STATIC
   points.cpp
   alignment.cpp
   prepare.cpp
+  atom_files.cpp
 )
 target_link_libraries(_engine PRIVATE surfalign_engine)
 install(TARGETS _engine LIBRARY DESTINATION surfalign)

@@ -96,5 +96,6 @@ void add_surface(nb::module_& m);
 void add_points(nb::module_& m);
 void add_alignment(nb::module_& m);
 void add_prepare(nb::module_& m);
+void add_atom_files(nb::module_& m);
 
 }  // namespace surfalign::bindings

@@ -43,4 +43,5 @@ NB_MODULE(_engine, m) {
   surfalign::bindings::add_points(m);
   surfalign::bindings::add_prepare(m);
   surfalign::bindings::add_alignment(m);
+  surfalign::bindings::add_atom_files(m);
 }

@@ -18,6 +18,7 @@ add_library(surfalign_engine STATIC
   src/properties.cpp
   src/prepare.cpp
   src/validate.cpp
+  src/atom_files.cpp
 )
 target_include_directories(surfalign_engine
   PUBLIC  ${CMAKE_CURRENT_SOURCE_DIR}/include

@@ -1,6 +1,7 @@
-// Atom input of the native executable: PQR (ATOM/HETATM records whose last five fields
-// are x y z charge radius) and XYZR (x y z r per line). Radii come from the file, so no
-// chemistry is needed here; the engine validates the numbers (finite, radii > 0).
+// Atom input of the native executable: PQR and XYZR files, their lines read by the
+// engine's rule (surfalign/atom_files.hpp, which the Python package reads them by too).
+// Radii come from the file, so no chemistry is needed here; the engine validates the
+// numbers (finite, radii > 0).
 #pragma once
 
 #include <Eigen/Core>

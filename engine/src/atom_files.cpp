@@ -1,0 +1,158 @@
+#include "surfalign/atom_files.hpp"
+
+#include "surfalign/validate.hpp"
+
+#include <array>
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <stdexcept>
+#include <vector>
+
+namespace surfalign {
+
+namespace {
+
+std::vector<std::string> split_ws(const std::string& line) {
+  std::vector<std::string> fields;
+  size_t i = 0;
+  while (i < line.size()) {
+    while (i < line.size() && std::isspace(static_cast<unsigned char>(line[i]))) ++i;
+    const size_t start = i;
+    while (i < line.size() && !std::isspace(static_cast<unsigned char>(line[i]))) ++i;
+    if (i > start) fields.push_back(line.substr(start, i - start));
+  }
+  return fields;
+}
+
+// The whole field as a decimal number, or nothing ("1.5x", "" and the hexadecimal
+// "0x1p3" that strtod would take are not numbers; "nan" and "inf" pass, for the
+// engine to name).
+std::optional<double> to_number(const std::string& s) {
+  if (s.empty() || s.find_first_of("xX") != std::string::npos) return std::nullopt;
+  errno = 0;
+  char* end = nullptr;
+  const double d = std::strtod(s.c_str(), &end);
+  if (end != s.c_str() + s.size() || errno == ERANGE) return std::nullopt;
+  return d;
+}
+
+// fields[first, first + n) as numbers into out; false when one of them is not a number
+// or there are fewer fields.
+bool numbers(const std::vector<std::string>& fields, size_t first, size_t n, double* out) {
+  if (fields.size() < first + n) return false;
+  for (size_t k = 0; k < n; ++k) {
+    const auto d = to_number(fields[first + k]);
+    if (!d) return false;
+    out[k] = *d;
+  }
+  return true;
+}
+
+// x y z in the PDB columns 31-54, when the line is laid out as PDB lays it out: columns
+// 28-30 blank and each 8-column field one number, right-justified (%8.3f). A
+// whitespace-separated record can have one number in each of those fields by chance
+// ("ATOM 7994 C1 LIG A 200 -3.331 -14.446 -34.805 -0.1345 1.7000" holds y, z and the
+// charge there), and its fields must not be checked against them.
+std::optional<std::array<double, 3>> pdb_columns_xyz(const std::string& line) {
+  if (line.size() < 54) return std::nullopt;
+  for (size_t i = 27; i < 30; ++i)
+    if (!std::isspace(static_cast<unsigned char>(line[i]))) return std::nullopt;
+  std::array<double, 3> xyz;
+  for (int k = 0; k < 3; ++k) {
+    if (std::isspace(static_cast<unsigned char>(line[37 + 8 * k]))) return std::nullopt;
+    const auto f = split_ws(line.substr(30 + 8 * k, 8));
+    if (f.size() != 1) return std::nullopt;
+    auto d = to_number(f[0]);
+    if (!d) return std::nullopt;
+    xyz[k] = *d;
+  }
+  return xyz;
+}
+
+std::string triple(const double* v) {
+  return format_number(v[0]) + " " + format_number(v[1]) + " " + format_number(v[2]);
+}
+
+// x y z charge radius of a PQR record, or a message saying what is wrong. Whitespace
+// form: "record serial name residue [chain] number x y z charge radius", ten fields, or
+// eleven with the chain (told by a field that is not a number after the residue): the
+// last five, unless the PDB columns 31-54 hold other coordinates (then a number is
+// missing and the residue number would be read as x, as with a chain ID that is a
+// digit and no charge). Otherwise, as when a wide coordinate has fused with its
+// neighbour ("-100.123-200.456"), the columns give x y z and the two fields after them
+// charge and radius.
+std::array<double, 5> pqr_numbers(const std::vector<std::string>& fields,
+                                  const std::string& line) {
+  std::array<double, 5> v;
+  const auto columns = pdb_columns_xyz(line);
+  // A serial of 5+ digits fused with "HETATM" makes one field less.
+  const size_t fused = fields[0] != "ATOM" && fields[0] != "HETATM" ? 1 : 0;
+  const bool chain = fields.size() > 4 - fused && !to_number(fields[4 - fused]);
+  const size_t expected = (chain ? 11 : 10) - fused;
+  bool disagree = false;
+  if (fields.size() == expected && numbers(fields, fields.size() - 5, 5, v.data())) {
+    for (int k = 0; k < 3 && columns; ++k) disagree |= std::abs(v[k] - (*columns)[k]) >= 1e-3;
+    if (!disagree) return v;
+  }
+  if (columns) {
+    const auto rest = split_ws(line.substr(54));
+    if (rest.size() == 2 && numbers(rest, 0, 2, v.data() + 3)) {
+      for (int k = 0; k < 3; ++k) v[k] = (*columns)[k];
+      return v;
+    }
+  }
+  std::string message = "expected x y z charge radius at the end of the " + fields[0] + " record";
+  if (disagree)
+    message += " (its fields give x y z = " + triple(v.data()) + " but the PDB columns 31-54 hold " +
+               triple(columns->data()) + ": a number is missing)";
+  else
+    message += " (" + std::to_string(expected) + " fields with" + (chain ? "" : "out") +
+               " a chain ID, found " + std::to_string(fields.size()) + ")";
+  throw std::invalid_argument(message);
+}
+
+// ATOM or HETATM, alone or fused with a long serial ("HETATM12345"); not "ATOMXX".
+bool atom_record(const std::string& line) {
+  for (const std::string name : {"ATOM", "HETATM"}) {
+    if (line.rfind(name, 0) != 0) continue;
+    if (line.size() == name.size()) return true;
+    const unsigned char next = static_cast<unsigned char>(line[name.size()]);
+    if (std::isspace(next) || std::isdigit(next)) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+std::optional<PqrAtom> pqr_atom(const std::string& line) {
+  if (line.rfind("ATOM", 0) != 0 && line.rfind("HETATM", 0) != 0) return std::nullopt;
+  const auto fields = split_ws(line);
+  if (!atom_record(line))
+    throw std::invalid_argument("record '" + fields[0] + "' is neither ATOM nor HETATM");
+  const auto v = pqr_numbers(fields, line);
+  PqrAtom atom;
+  atom.xyz = {v[0], v[1], v[2]};
+  atom.charge = v[3];
+  atom.radius = v[4];
+  // the third field ("ATOM 1 C1 LIG ..."), or the second when a serial of 5+ digits has
+  // fused with "HETATM"
+  const size_t k = fields[0] != "ATOM" && fields[0] != "HETATM" ? 1 : 2;
+  if (k < fields.size()) atom.name = fields[k];
+  return atom;
+}
+
+std::optional<XyzrAtom> xyzr_atom(const std::string& line) {
+  const std::string data = line.substr(0, line.find('#'));
+  const auto fields = split_ws(data);
+  if (fields.empty()) return std::nullopt;
+  double v[4];
+  if (fields.size() != 4 || !numbers(fields, 0, 4, v))
+    throw std::invalid_argument(
+        "expected 4 numbers (x y z radius), found " +
+        (fields.size() == 4 ? "'" + data.substr(0, 60) + "'" : std::to_string(fields.size()) + " fields"));
+  return XyzrAtom{{v[0], v[1], v[2]}, v[3]};
+}
+
+}  // namespace surfalign
