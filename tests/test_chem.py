@@ -6,7 +6,7 @@ import pytest
 from rdkit import Chem
 
 import surfalign
-from conftest import DATA, run_surfalign, shared_path
+from conftest import DATA, assert_one_line, run_engine, run_surfalign, shared_path
 from surfalign import InputError, Molecule, RecordError, read_molecule, read_molecules
 from surfalign.radii import VDW_RADII
 
@@ -250,6 +250,56 @@ def test_pqr_models_and_coordinates_that_run_together():
     assert second.xyz.tolist() == [[-100.0, -100.0, 0.0], [-101.75, -100.0, 0.0]]
 
 
+def test_pqr_numeric_chain_id_without_charge_was_read_with_residue_number_as_x(tmp_path,
+                                                                            engine):
+    """A chain ID that is a digit and no charge give the ten fields of a record without a
+    chain: the Python reader took the residue number (5) for x, z for the charge, and
+    read the molecule; surfalign-engine, which checks the fields against the PDB columns
+    31-54, refused it. Both now read a PQR line by the engine's one rule."""
+    path = tmp_path / "numeric_chain_no_charge.pqr"
+    path.write_text("REMARK chain 1, the charge left out\n"
+                    "ATOM      1  C1  LIG 1   5       1.000   2.000   3.000  1.7000\n"
+                    "ATOM      2  O1  LIG 1   5       2.400   2.000   3.000  1.5200\n")
+    (error,) = read_molecules(path)
+    assert isinstance(error, RecordError) and error.index == 0
+    assert error.message.startswith("line 2: expected x y z charge radius")
+    assert "x y z = 5 1 2 but the PDB columns 31-54 hold 1 2 3" in error.message
+    native = run_engine(engine, "surface", path, "--json", tmp_path / "native.json")
+    assert native.returncode == 2
+    assert_one_line(native.stderr, f"{path}:2: {error.message[len('line 2: '):]}")
+    # the command line: one line naming file and line (then that nothing was written)
+    proc = run_surfalign("surface", path, "--json", tmp_path / "python.json")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    said, closing = proc.stderr.strip().splitlines()
+    assert said == f"surfalign: {path} record 1 (numeric_chain_no_charge): {error.message}"
+    assert closing.endswith("nothing written")
+
+
+def test_pqr_error_in_a_later_model_named_a_line_of_its_model_not_of_the_file(tmp_path):
+    """A bad record's line was counted in its model's text (the header lines, without
+    MODEL), so "line 2" for the sixth line of the file."""
+    path = tmp_path / "second_model_bad.pqr"
+    path.write_text("REMARK two models\nMODEL        1\n"
+                    "ATOM      1  C1  LIG A   1       0.000   0.000   0.000  0.0000 1.7000\n"
+                    "ENDMDL\nMODEL        2\n"
+                    "ATOM      1  C1  LIG A   1       0.000   0.000   0.000  1.7000\n"
+                    "ENDMDL\n")
+    first, second = read_molecules(path)
+    assert isinstance(first, Molecule) and first.n_atoms == 1
+    assert isinstance(second, RecordError) and second.index == 1
+    assert second.message.startswith("line 6: expected x y z charge radius")
+
+
+def test_xyzr_radius_1_7_with_an_underscore_was_read_as_17(tmp_path):
+    """Python's float() takes "1_7" for 17 (digit grouping); surfalign-engine refused the
+    line. XYZR lines too are read by the engine's one rule now."""
+    path = tmp_path / "underscore.xyzr"
+    path.write_text("0 0 0 1.7\n1.5 0 0 1_7\n")
+    (error,) = read_molecules(path)
+    assert isinstance(error, RecordError)
+    assert error.message == "line 2: expected 4 numbers (x y z radius), found '1.5 0 0 1_7'"
+
+
 def test_overlapping_atoms_are_refused():
     error = only_error("overlapping_atoms.xyzr")
     assert "atoms 1 and 2 are on top of each other" in error.message
@@ -260,7 +310,8 @@ def test_xyzr_lines_that_are_not_numbers(tmp_path):
     path = tmp_path / "bad.xyzr"
     path.write_text("0 0 0 1.7\n1.5 0 0\n")
     (error,) = read_molecules(path)
-    assert error.index == 0 and "line 2: expected x y z radius" in error.message
+    assert error.index == 0
+    assert "line 2: expected 4 numbers (x y z radius), found 3 fields" in error.message
 
 
 # SMILES --------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """Reading molecules: the atoms a surface is built from, with names, radii and charges.
 
 SDF/MOL, MOL2, PDB and SMILES go through RDKit; PQR and XYZR carry their own radii
-(and, for PQR, charges) and are parsed here. A file gives a sequence of records and each
+(and, for PQR, charges), and their lines are read by the engine's rule
+(surfalign/atom_files.hpp), the one surfalign-engine reads them by. A file gives a sequence of records and each
 record becomes either a `Molecule` or a `RecordError`, so one bad record never stops the
 others. Checks made here are the ones the engine cannot phrase for a chemist: a 2D
 drawing, non-finite coordinates, atoms on top of each other, an element without a
@@ -691,26 +692,34 @@ def _parse_with_fallback(parse):
 
 # PDB ---------------------------------------------------------------------------------
 
-def _split_models(text: str) -> list:
-    """(header lines, [model text, ...]): one model per MODEL/ENDMDL pair, else one."""
-    lines = text.splitlines(keepends=True)
-    if not any(l.startswith("MODEL") for l in lines):
-        return [text]
+def _numbered_models(text: str) -> list:
+    """The lines of each model, one MODEL/ENDMDL pair (else the whole file) with the
+    header lines before the first MODEL leading it, as (line number in the file, line
+    with its end) pairs: a record's error names the line of the file."""
+    lines = list(enumerate(text.splitlines(keepends=True), 1))
+    if not any(line.startswith("MODEL") for _, line in lines):
+        return [lines]
     header, models, current = [], [], None
-    for line in lines:
+    for item in lines:
+        line = item[1]
         if line.startswith("MODEL"):
             current = []
         elif line.startswith("ENDMDL"):
             if current is not None:
-                models.append("".join(header + current))
+                models.append(header + current)
             current = None
         elif current is not None:
-            current.append(line)
+            current.append(item)
         elif not line.startswith(("ATOM", "HETATM")):
-            header.append(line)
+            header.append(item)
     if current:
-        models.append("".join(header + current))
+        models.append(header + current)
     return models
+
+
+def _split_models(text: str) -> list:
+    """[model text, ...]: one model per MODEL/ENDMDL pair, else one (_numbered_models)."""
+    return ["".join(line for _, line in model) for model in _numbered_models(text)]
 
 
 def _pdb_title(text: str) -> str:
@@ -755,100 +764,51 @@ def _element_from_atom_name(atom_name: str) -> str:
     return _engine.element_from_atom_name(atom_name)
 
 
-def _pqr_atom(line: str):
-    """(element, x, y, z, charge, radius) from an ATOM/HETATM line of a PQR file.
-
-    Whitespace-separated from the right end (the chain and residue fields vary between
-    programs); when coordinates run together, the PDB columns 31-54 are used."""
-    tokens = line.split()
-    # "record serial name residue [chain] number x y z charge radius": 10 fields, 11
-    # with a chain ID (a field after the residue that is not a number), one less when
-    # a long serial has fused with HETATM; with a field missing, the rest would shift.
-    fused = tokens[0] not in ("ATOM", "HETATM")
-    chain = len(tokens) > 4 - fused and not _is_number(tokens[4 - fused])
-    try:
-        if len(tokens) != (11 if chain else 10) - fused:
-            raise ValueError
-        x, y, z, q, r = (float(t) for t in tokens[-5:])
-        atom_name = tokens[2 - fused]
-    except (ValueError, IndexError):
-        try:
-            rest = line[54:].split()
-            if len(rest) != 2:
-                return None
-            x, y, z = float(line[30:38]), float(line[38:46]), float(line[46:54])
-            q, r = (float(t) for t in rest)
-        except ValueError:
-            return None
-        atom_name = line[12:16]
-    return _element_from_atom_name(atom_name), x, y, z, q, r
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _atom_record(line: str) -> bool:
-    """ATOM or HETATM, alone or fused with a long serial; not 'ATOMXX'."""
-    for name in ("ATOM", "HETATM"):
-        if line.startswith(name):
-            rest = line[len(name):len(name) + 1]
-            return rest == "" or rest.isspace() or rest.isdigit()
-    return False
-
-
 def _read_pqr(ctx: _Context, text: str) -> Iterator[Record]:
+    """The records of a PQR file, its lines read by the engine's rule (pqr_atom, that of
+    surfalign-engine: whitespace fields cross-checked with the PDB columns); the
+    elements, from the atom names, by the engine's rule too."""
+    from . import _engine
     if not _has_atoms(text):
         yield ctx.error(None, None, "not a PQR file: no ATOM or HETATM records")
         return
-    models = _split_models(text)
-    for index, block in enumerate(models):
+    models = _numbered_models(text)
+    for index, lines in enumerate(models):
+        block = "".join(line for _, line in lines)
         name = _pdb_title(block) or ctx.default_name(index, one_record=len(models) == 1)
         atoms = []
-        for number, line in enumerate(block.splitlines(), 1):
-            if not line.startswith(("ATOM", "HETATM")):
-                continue
-            if not _atom_record(line):
+        for number, line in lines:
+            try:
+                atom = _engine.pqr_atom(line.splitlines()[0])
+            except ValueError as e:
                 atoms = None
-                yield ctx.error(index, name, f"line {number}: record '{line.split()[0]}' is "
-                                             "neither ATOM nor HETATM")
+                yield ctx.error(index, name, f"line {number}: {e}")
                 break
-            atom = _pqr_atom(line)
-            if atom is None:
-                atoms = None
-                yield ctx.error(index, name, f"line {number}: cannot read x y z charge "
-                                             "radius")
-                break
-            atoms.append(atom)
+            if atom is not None:
+                atoms.append(atom)
         if atoms is None:
             continue
-        elements = tuple(a[0] for a in atoms)
-        xyz = np.array([a[1:4] for a in atoms], dtype=np.float64).reshape(-1, 3)
-        charges = np.array([a[4] for a in atoms], dtype=np.float64)
-        radii = np.array([a[5] for a in atoms], dtype=np.float64)
+        elements = tuple(_element_from_atom_name(a.name) for a in atoms)
+        xyz = np.array([a.xyz for a in atoms], dtype=np.float64).reshape(-1, 3)
+        charges = np.array([a.charge for a in atoms], dtype=np.float64)
+        radii = np.array([a.radius for a in atoms], dtype=np.float64)
         yield _from_arrays(ctx, index, name, xyz, radii, elements, charges)
 
 
 def _read_xyzr(ctx: _Context, text: str) -> Iterator[Record]:
+    """The one record of an XYZR file, its lines read by the engine's rule (xyzr_atom,
+    that of surfalign-engine)."""
+    from . import _engine
     name = ctx.default_name(0, one_record=True)
     rows = []
     for number, line in enumerate(text.splitlines(), 1):
-        line = line.split("#", 1)[0]
-        if not line.strip():
-            continue
-        fields = line.split()
         try:
-            if len(fields) != 4:
-                raise ValueError
-            rows.append([float(t) for t in fields])
-        except ValueError:
-            got = f"'{line.strip()[:40]}'" if len(fields) == 4 else f"{len(fields)} fields"
-            yield ctx.error(0, name, f"line {number}: expected x y z radius, got {got}")
+            atom = _engine.xyzr_atom(line)
+        except ValueError as e:
+            yield ctx.error(0, name, f"line {number}: {e}")
             return
+        if atom is not None:
+            rows.append((*atom.xyz, atom.radius))
     xyz = np.array([r[:3] for r in rows], dtype=np.float64).reshape(-1, 3)
     radii = np.array([r[3] for r in rows], dtype=np.float64)
     yield _from_arrays(ctx, 0, name, xyz, radii, ("X",) * len(rows), None)
