@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -270,6 +271,83 @@ def test_generate_conformers_seeded_and_pruned():
     rigid = surfalign.Molecule.from_rdkit(embedded("c1ccccc1", "benzene"))
     assert len(generate_conformers(rigid, 5)) == 1     # pruning: one distinct conformer
     assert all(c.name == "hexyl" and c.embedded for c in a)
+
+
+def _etkdg_at_its_bound(seconds):
+    """What RDKit's EmbedMultipleConfs answers when its time bound stops it: [-1], every
+    conformer built by then dropped (measured: cyclosporin, 10 conformers, timeout 1 s),
+    after `seconds`, the whole of chem.EMBED_TIMEOUT in these tests."""
+    def embed(mol, numConfs, params):
+        time.sleep(seconds)
+        mol.RemoveAllConformers()
+        return [-1]
+    return embed
+
+
+@pytest.mark.parametrize("timed_out", [True, False])
+def test_conformers_k_at_the_embedding_bound_lost_the_molecule(monkeypatch, timed_out):
+    """A molecule whose ETKDG embedding reached chem.EMBED_TIMEOUT (or failed) got no
+    conformers: generate_conformers raised, and `--conformers K` dropped the molecule
+    from prepare and screen. RDKit keeps none of a stopped call's conformers, so the
+    molecule is now its one conformer as read, as without K, with a note saying so."""
+    from surfalign import chem
+    from surfalign.conformers import generation_notes
+    molecule = surfalign.Molecule.from_rdkit(embedded("CCCCCCOc1ccccc1", "hexyl"))
+    monkeypatch.setattr(chem, "EMBED_TIMEOUT", 0.05 if timed_out else 30.0)
+    monkeypatch.setattr(chem.AllChem, "EmbedMultipleConfs",
+                        _etkdg_at_its_bound(0.06 if timed_out else 0.0))
+    (kept,) = generate_conformers(molecule, 5)
+    np.testing.assert_array_equal(kept.xyz, molecule.xyz)
+    assert (kept.name, kept.index, kept.embedded) == ("hexyl", molecule.index, False)
+    why = "ETKDG reached its 0.05 s bound, and RDKit keeps none of the conformers of a " \
+        "call it stops" if timed_out else "ETKDG failed (embedding failed)"
+    note = f"none of 5 conformers generated: {why}; the coordinates as read are its one " \
+        "conformer"
+    assert kept.warnings == molecule.warnings + (note,)
+    assert generation_notes(molecule, [kept]) == [f"{molecule.source} record 1 (hexyl): {note}"]
+
+
+def test_cli_conformers_k_at_the_embedding_bound_keeps_the_molecule_with_a_note(tmp_path):
+    """`prepare` and `screen` with --conformers K (and --query-conformers K) on molecules
+    whose embedding reaches the bound: each is kept as read, one conformer, and said in
+    a note naming its record; the run succeeds."""
+    library = write_sdf(tmp_path / "lib.sdf", [embedded("CCO", "ethanol"),
+                                               embedded("Oc1ccccc1", "phenol")])
+    query = write_sdf(tmp_path / "query.sdf", [embedded("Cc1ccccc1", "toluene", seed=3)])
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {os.path.dirname(__file__)!r})
+        from surfalign import chem
+        from test_screen import _etkdg_at_its_bound
+        chem.EMBED_TIMEOUT = 0.05
+        chem.AllChem.EmbedMultipleConfs = _etkdg_at_its_bound(0.06)
+        from surfalign.cli import main
+        sys.exit(main(sys.argv[1:]))
+        """)
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-c", script, *map(str, args)],
+                              capture_output=True, text=True, timeout=300)
+
+    note = ("none of 3 conformers generated: ETKDG reached its 0.05 s bound, and RDKit "
+            "keeps none of the conformers of a call it stops; the coordinates as read are "
+            "its one conformer")
+    surf = tmp_path / "lib.surf"
+    proc = run("prepare", library, "-o", surf, "--conformers", 3, "--threads", 1)
+    assert proc.returncode == 0, proc.stderr
+    assert f"surfalign: {library} record 1 (ethanol): {note}" in proc.stderr.splitlines()
+    assert f"surfalign: {library} record 2 (phenol): {note}" in proc.stderr.splitlines()
+    with Library(str(surf)) as lib:
+        assert (len(lib), lib.n_molecules()) == (2, 2)
+    scores = tmp_path / "scores.csv"
+    proc = run("screen", query, library, "--conformers", 3, "--query-conformers", 3,
+               "--scores", scores, "--threads", 1)
+    assert proc.returncode == 0, proc.stderr
+    said = proc.stderr.splitlines()
+    assert f"surfalign: query {query} record 1 (toluene): {note}" in said
+    assert f"surfalign: {library} record 2 (phenol): {note}" in said
+    with open(scores) as f:
+        assert sorted(row["name"] for row in csv.DictReader(f)) == ["ethanol", "phenol"]
 
 
 def _force_field_energies(conformers, uff=False):

@@ -44,8 +44,10 @@ EMBED_SEED = 0xF00D          # ETKDG seed: the same SMILES always gives the same
 # library molecules carry stereochemistry no geometry satisfies (a caged DUD-E decoy
 # retried for hours); a drug-sized molecule embeds ten conformers in well under a
 # second, so only such hopeless cases reach the bound. RDKit's bound stops the whole
-# call, so such a molecule gets no conformer at all (not the ones found by then) and is
-# reported as a record that could not be embedded; every other molecule stays seeded.
+# call, so such a molecule gets no conformer at all (not the ones found by then): a
+# SMILES record is reported as one that could not be embedded, a record with
+# coordinates keeps them as its one conformer (conformers.generate_conformers); every
+# other molecule stays seeded.
 EMBED_TIMEOUT = 30.0
 MIN_ATOM_DISTANCE = 0.1      # Å; closer atoms are taken to be duplicates
 # Records with more atoms (hydrogens included) are refused unless the caller raises the

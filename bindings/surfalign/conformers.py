@@ -17,8 +17,11 @@ geometry: relaxing them with a force field (minimize=True, chem.minimize_conform
 OMEGA relaxes its conformers) lowered surfalign's enrichment on DUD-E fabp4 instead of
 raising it (scripts/bench_conformers.py; README, "Benchmarks", screening), so it is an
 option for experiments, not the rule of `--conformers`. One molecule's embedding is
-bounded in time (chem.EMBED_TIMEOUT): a molecule whose stereochemistry no geometry
-satisfies is reported as a bad record instead of being retried for hours.
+bounded in time (chem.EMBED_TIMEOUT), so a molecule whose stereochemistry no geometry
+satisfies is not retried for hours. RDKit's bound stops the whole call and drops the
+conformers it had built, so a molecule that reaches it (or that ETKDG cannot embed at
+all) is kept as its record, the coordinates it was read with, as without K: with a
+note saying so (generation_notes), not lost from the screen.
 
     from surfalign.conformers import conformer_groups, generate_conformers
     for group in conformer_groups(surfalign.read_molecules("library.sdf")):
@@ -28,6 +31,7 @@ satisfies is reported as a bad record instead of being retried for hours.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator, List
 
@@ -35,7 +39,7 @@ import numpy as np
 
 from . import chem
 from .chem import (EMBED_SEED, InputError, Molecule, RecordError, drop_added_hydrogens,
-                   embed_conformers, minimize_conformers, rdkit_messages)
+                   embed_conformers, minimize_conformers, rdkit_messages, record_where)
 
 # Å, heavy-atom RMSD below which two generated conformers count as one (ETKDG's
 # pruneRmsThresh; 0.5 Å is the usual choice of conformer generators for shape screens:
@@ -110,9 +114,11 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     and index. Hydrogens the molecule does not have are used for the geometry and
     removed again. minimize: relax them with chem.minimize_conformers and prune again
     (two can relax into one minimum); a molecule without MMFF94 parameters gets UFF,
-    or no relaxation, and a warning on each conformer saying so. Raises InputError when
-    the molecule has no bonds to embed (PQR, XYZR) or ETKDG cannot embed it (within
-    chem.EMBED_TIMEOUT seconds). threads: RDKit embeds (and relaxes) the conformers on
+    or no relaxation, and a warning on each conformer saying so. When ETKDG builds none
+    (it cannot embed the molecule, or reached chem.EMBED_TIMEOUT, whereupon RDKit drops
+    the conformers built by then) the molecule itself is the one conformer, as it is
+    without k, with a warning saying so. Raises InputError when the molecule has no
+    bonds to embed (PQR, XYZR). threads: RDKit embeds (and relaxes) the conformers on
     that many threads; they are the same for any number. molecule may also be an
     RDKit Mol (read by Molecule.from_rdkit; one without a conformer, as from a SMILES,
     is embedded) or a PreparedMolecule (its molecule)."""
@@ -139,10 +145,12 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
         ids, timed_out = embed_conformers(molh, k, log, seed=seed, prune_rmsd=prune_rmsd,
                                            threads=threads)
     if not ids:
-        why = f"none within {chem.EMBED_TIMEOUT:g} s" if timed_out else \
-            log.first("embedding failed")
-        raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
-                                     f"ETKDG could not build conformers ({why})"))
+        why = (f"ETKDG reached its {chem.EMBED_TIMEOUT:g} s bound, and RDKit keeps none "
+               "of the conformers of a call it stops") if timed_out else \
+            f"ETKDG failed ({log.first('embedding failed')})"
+        note = (f"none of {k} conformers generated: {why}; the coordinates as read are "
+                "its one conformer")
+        return [dataclasses.replace(molecule, warnings=molecule.warnings + (note,))]
     warnings = ()
     if minimize:
         with rdkit_messages():
@@ -162,6 +170,16 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
         conformer.warnings = conformer.warnings + warnings
         out.append(conformer)
     return out
+
+
+def generation_notes(record: Molecule, conformers: List[Molecule]) -> List[str]:
+    """What generating `conformers` from `record` has to say: one "where: note" line per
+    warning they carry that the record does not (its own were said when it was read),
+    each once however many conformers carry it."""
+    said = set(record.warnings)
+    notes = dict.fromkeys(w for m in conformers for w in m.warnings if w not in said)
+    where = record_where(record.source, record.index, record.name)
+    return [f"{where}: {note}" for note in notes]
 
 
 def _pruned(molh, ids: List[int], threshold: float) -> List[int]:
@@ -200,4 +218,4 @@ def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecu
 
 
 __all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
-           "generate_conformers", "placement"]
+           "generate_conformers", "generation_notes", "placement"]

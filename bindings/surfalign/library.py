@@ -585,12 +585,14 @@ def _molblock(molecule) -> str:
         return Chem.MolToMolBlock(molecule.mol, kekulize=False)
 
 
-def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tuple:
+def prepare_groups(groups, conformers: int, threads: int, options: dict,
+                   on_note=None) -> tuple:
     """Prepares whole molecules (ConformerGroup list): their records' conformers, or
-    `conformers` generated from each. Returns (LibraryRow list, RecordError list)."""
+    `conformers` generated from each (on_note(line) is called per generation_notes line,
+    as for a molecule kept as read). Returns (LibraryRow list, RecordError list)."""
     from .align import prepare_many, thread_count
     from .chem import InputError, RecordError, one_line, rdkit_messages
-    from .conformers import ensemble
+    from .conformers import ensemble, generation_notes
     errors, todo = [], []
     embed_threads = thread_count(threads)
     for group in groups:
@@ -601,6 +603,9 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict) -> tupl
         except (InputError, ValueError, RuntimeError) as e:
             errors.append(RecordError.of(e, group.source, group.index, group.name))
             continue
+        if conformers and on_note and group.molecules:
+            for note in generation_notes(group.molecules[0], members):
+                on_note(note)
         for k, molecule in enumerate(members):
             if molecule.mol is None:
                 errors.append(RecordError(molecule.source, molecule.index, molecule.name,
@@ -701,12 +706,14 @@ def _library_groups(lib: Library) -> Iterator:
 def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
                     chunk: int = DEFAULT_CHUNK, add_hs: bool = True, embed: bool = False,
                     max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, on_error=None,
-                    progress=None, read=None,
+                    on_note=None, progress=None, read=None,
                     **options) -> dict:
     """Prepares every molecule of `inputs` (molecule files, also .gz) into the library
     `output` (.surf), appending to it if it exists (a resumed run: records it holds are
     skipped). Writes and flushes a chunk of `chunk` molecules at a time. on_error(err)
-    is called per RecordError; progress(records done, records in all or None); read:
+    is called per RecordError, on_note(line) per note on generated conformers (a
+    molecule ETKDG built none for, kept as read: conformers.generation_notes);
+    progress(records done, records in all or None); read:
     what reads a file, read_molecules or one taking its arguments (the command line's
     says what was done to the records). Returns counts: molecules, conformers, errors,
     skipped (records already in the file).
@@ -766,7 +773,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         def flush():
             nonlocal done_records
             # conformers is 0 for a .surf input (input_library refuses any other)
-            rows, errors = prepare_groups(batch, conformers, threads, opts)
+            rows, errors = prepare_groups(batch, conformers, threads, opts, on_note)
             writer.append(rows, [e for e in errors if e.index is not None])
             failed(errors)
             counts["conformers"] += len(rows)

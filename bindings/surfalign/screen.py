@@ -36,7 +36,7 @@ from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    read_molecules)
 from .library import DEFAULT_CHUNK
 from .conformers import (ConformerGroup, conformer_groups, ensemble, generate_conformers,
-                         placement)
+                         generation_notes, placement)
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -148,6 +148,9 @@ class ScreenResult:
     n_query_conformers: int
     seconds: float = 0.0
     complete: bool = True       # False: interrupted, the hits are those done
+    # "where: note" lines on generated conformers, the query's first (a molecule ETKDG
+    # built none for is kept as read: conformers.generation_notes)
+    notes: List[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.hits)
@@ -212,6 +215,8 @@ class ChunkResult:
     n_conformers: int
     seconds: float              # wall time of the chunk
     seconds_align: float = 0.0  # of it, aligning (engine calls, `threads` at once)
+    # "where: note" lines on generated conformers (conformers.generation_notes)
+    notes: List[str] = field(default_factory=list)
 
 
 @dataclass
@@ -254,7 +259,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
     aligners = _aligners(query, settings)
     ranked_by = rank_field(settings.matching)
     threads = thread_count(settings.threads)
-    hits, errors = [], []
+    hits, errors, notes = [], [], []
     units = []                  # (hit, conformer number, descriptor holder, pose maker)
     for item in items:
         hit = Hit(order=item.order, name=item.name, source=item.source, index=item.index,
@@ -277,6 +282,8 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
             errors.append(RecordError.of(e, item.source, item.index, item.name))
             hit.error = one_line(e)
             continue
+        if settings.conformers and item.group.molecules:
+            notes.extend(generation_notes(item.group.molecules[0], conformers))
         # a PreparedMolecule given in the library is its own pose maker; a Molecule's
         # is the PreparedMolecule made of it below
         units.extend((hit, k, molecule, None if isinstance(molecule, Molecule) else molecule)
@@ -363,7 +370,7 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         except (ValueError, RuntimeError) as e:
             errors.append(RecordError(hit.source, hit.index, hit.name,
                                       f"cannot write its pose: {one_line(e)}"))
-    return ChunkResult(hits=hits, errors=errors, n_conformers=len(units),
+    return ChunkResult(hits=hits, errors=errors, notes=notes, n_conformers=len(units),
                        seconds=time.perf_counter() - t_start, seconds_align=t_align)
 
 
@@ -596,24 +603,26 @@ def count_molecules(library) -> Optional[int]:
 # --------------------------------------------------------------------------- the screen
 
 def _prepared_query(query, k: int, threads: int, prep: dict, read, reading: dict) -> tuple:
-    """(name, PreparedMolecule list, frames) of a screen's query: its conformers as
-    given, or k generated from its first (k > 0) with each one's placement into that
-    record's frame (_Settings.query_frames; () when none are generated). A conformer
-    that cannot be prepared is an InputError naming its record."""
+    """(name, PreparedMolecule list, frames, notes) of a screen's query: its conformers
+    as given, or k generated from its first (k > 0) with each one's placement into that
+    record's frame (_Settings.query_frames; () when none are generated) and what
+    generating them has to say (generation_notes). A conformer that cannot be prepared
+    is an InputError naming its record."""
     from .align import molecule_of, prepare_many
     name, records = query_conformers_of(query, 0, read=read, **reading)
-    molecules, frames = records, ()
+    molecules, frames, notes = records, (), []
     if k:
         first = molecule_of(records[0])
         molecules = generate_conformers(first, k)       # as query_conformers generates them
         frames = tuple(placement(m, first).tolist() for m in molecules)
+        notes = generation_notes(first, molecules)
     with rdkit_messages():
         prepared = prepare_many(molecules, threads=threads, **prep)
     for m, p in zip(molecules, prepared):
         if isinstance(p, Exception):
             m = molecule_of(m)
             raise InputError(RecordError.of(p, m.source, m.index, m.name))
-    return name, prepared, frames
+    return name, prepared, frames, notes
 
 
 class Screen:
@@ -662,7 +671,7 @@ class Screen:
         self.parameters = parameters or _check_options(prep)
         self.reading = {"add_hs": add_hs, "embed": embed, "max_atoms": max_atoms}
         self.read = read or read_molecules      # what reads a file (read_molecules' arguments)
-        self.query_name, self.query, frames = _prepared_query(
+        self.query_name, self.query, frames, self.query_notes = _prepared_query(
             query, query_conformers, threads, prep, self.read, self.reading)
         fingerprint = self.query[0].fingerprint
         for path in surf:
@@ -680,6 +689,7 @@ class Screen:
         self.chunk = chunk
         self.hits: List[Hit] = []
         self.errors: List[RecordError] = []
+        self.notes: List[str] = []          # of the library's generated conformers
         self._read_errors: List[RecordError] = []
         self._poses: list = []          # heap of the best `top`: ((rank score, -order), ...)
         self.seconds = 0.0
@@ -724,6 +734,7 @@ class Screen:
     def _add(self, result: ChunkResult) -> None:
         self.n_conformers += result.n_conformers
         self.errors.extend(result.errors)
+        self.notes.extend(result.notes)
         for hit in result.hits:
             if hit.pose is not None:
                 key = (hit.rank_score, -hit.order)
@@ -750,7 +761,8 @@ class Screen:
         errors = self._read_errors + self.errors
         return ScreenResult(hits=scored + failed, errors=_unique(errors),
                             query_name=self.query_name, n_query_conformers=len(self.query),
-                            seconds=self.seconds, complete=self.complete)
+                            seconds=self.seconds, complete=self.complete,
+                            notes=self.query_notes + self.notes)
 
 
 def _unique(errors: list) -> list:

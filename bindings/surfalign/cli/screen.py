@@ -9,7 +9,7 @@ import signal
 import sys
 import zlib
 
-from ..chem import InputError
+from ..chem import EMBED_TIMEOUT, InputError
 from ..files import AtomicFile, discard_temporary, track_temporary
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
@@ -87,7 +87,9 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help=f"poses written to HITS.sdf (default {DEFAULT_TOP})")
     p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
                    help="generate K conformers per library molecule (seeded ETKDG, "
-                        "RMSD-pruned; default 0: the records' own)")
+                        f"RMSD-pruned; one ETKDG builds none for in {EMBED_TIMEOUT:g} s keeps "
+                        "its own, "
+                        "with a note; default 0: the records' own)")
     p.add_argument("--query-conformers", type=whole_number(0), default=0, metavar="K",
                    help="generate K conformers of the query; the hits are placed in "
                         "the query record's frame (default 0: the query file's own "
@@ -192,6 +194,8 @@ def run(args) -> int:
         raise UsageError(f"query {e}") from None
     except (LibraryError, ValueError, RuntimeError) as e:
         raise UsageError(one_line(e)) from None
+    for note in screen.query_notes:
+        reporter.note(f"query {note}")
     if len(screen.query) > 1:
         reporter.note(f"query {screen.query_name}: {len(screen.query)} conformers; each "
                       "library molecule is scored by its best")
@@ -211,6 +215,8 @@ def run(args) -> int:
             shown = len(screen._read_errors)
             for error in chunk.errors:
                 reporter.error(error)
+            for note in chunk.notes:
+                reporter.note(note)
             if stream:
                 stream.add(chunk.hits)
             done += sum(h.n_records for h in chunk.hits)
