@@ -266,6 +266,10 @@ void add_prepare(nb::module_& m) {
   m.def("thread_count", &thread_count, nb::arg("threads"),
         "The threads a `threads` option means: itself when > 0, else one per core.");
   m.def("atom_typings", &atom_typings, "The heavy-atom typings of the starts.");
+  m.def("halogens", &halogens,
+        "The halogens (apolar like carbon): the rule of surfalign/properties.hpp.");
+  m.def("polar_hydrogen_parents", &polar_hydrogen_parents,
+        "The heavy atoms whose hydrogens are polar H: the rule of surfalign/properties.hpp.");
   m.def("element_from_atom_name", &element_from_atom_name, nb::arg("atom_name"),
         "The element a PQR/PDB atom name spells ('X' if none): the rule of surfalign/properties.hpp.");
   m.def(

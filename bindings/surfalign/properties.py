@@ -54,8 +54,9 @@ POLAR_FEATURES = DONOR | ACCEPTOR | CATION | ANION
 CLASS_NAMES = {DONOR: "donor", ACCEPTOR: "acceptor", CATION: "cation", ANION: "anion",
                AROMATIC: "aromatic", APOLAR: "apolar", POLAR_H: "polar_h"}
 
-HALOGENS = {"F", "Cl", "Br", "I"}
-POLAR_HEAVY = {"N", "O", "S"}
+# The element groups of the classes, the engine's (element_chemistry's) for both paths.
+HALOGENS = frozenset(_engine.halogens())
+POLAR_HEAVY = frozenset(_engine.polar_hydrogen_parents())
 
 _FEATURE_FACTORY = None
 _FAMILIES = ("Donor", "Acceptor", "PosIonizable", "NegIonizable")

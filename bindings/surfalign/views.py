@@ -23,7 +23,7 @@ import numpy as np
 
 from .align import Alignment, apply_transform
 from .files import AtomicFile
-from .properties import class_names
+from .properties import POLAR_HEAVY, class_names
 from .style import REFERENCE_CARBON, UNMATCHED, element_color, rainbow
 
 
@@ -164,7 +164,7 @@ def shown_atoms(molecule, pairs: np.ndarray) -> np.ndarray:
     shown = np.array([e != "H" for e in elements], dtype=bool)
     for i, j in pairs:
         for h, other in ((i, j), (j, i)):
-            if elements[h] == "H" and elements[other] in ("N", "O", "S"):
+            if elements[h] == "H" and elements[other] in POLAR_HEAVY:
                 shown[h] = True
     if not shown.any():
         shown[:] = True

@@ -16,7 +16,11 @@ namespace surfalign {
 
 namespace {
 
-bool is_halogen(const std::string& e) { return e == "F" || e == "Cl" || e == "Br" || e == "I"; }
+bool one_of(const std::vector<std::string>& group, const std::string& e) {
+  return std::find(group.begin(), group.end(), e) != group.end();
+}
+
+bool is_halogen(const std::string& e) { return one_of(halogens(), e); }
 
 // Element symbols by atomic number, 1-86 (what a ligand or its ions may hold).
 constexpr std::array<const char*, 86> kSymbols = {
@@ -33,6 +37,16 @@ Eigen::Vector3d unit(const Eigen::Vector3d& v) {
 }
 
 }  // namespace
+
+const std::vector<std::string>& halogens() {
+  static const std::vector<std::string> group = {"F", "Cl", "Br", "I"};
+  return group;
+}
+
+const std::vector<std::string>& polar_hydrogen_parents() {
+  static const std::vector<std::string> group = {"N", "O", "S"};
+  return group;
+}
 
 int atomic_number(const std::string& element) {
   for (size_t z = 0; z < kSymbols.size(); ++z)
@@ -109,7 +123,7 @@ ElementChemistry element_chemistry(const std::vector<std::string>& elements,
     out.atom_class[i] = point_apolar;
     if (parent[i] < 0) continue;
     const std::string& p = elements[static_cast<size_t>(parent[i])];
-    if (p == "N" || p == "O" || p == "S") out.atom_class[i] = point_polar_h;
+    if (one_of(polar_hydrogen_parents(), p)) out.atom_class[i] = point_polar_h;
   }
   return out;
 }

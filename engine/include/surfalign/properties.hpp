@@ -28,6 +28,12 @@ std::string element_from_atom_name(const std::string& atom_name);
 // Atomic number of an element symbol ("Cl" -> 17), 0 for "X" or an unknown symbol.
 int atomic_number(const std::string& element);
 
+// Element groups the atom classes are told by, here once for element_chemistry and the
+// Python package's RDKit perception (through the bindings): the halogens (F Cl Br I,
+// apolar like carbon) and the heavy atoms whose hydrogens are polar H (N O S).
+const std::vector<std::string>& halogens();
+const std::vector<std::string>& polar_hydrogen_parents();
+
 // An H this close (Å) to a heavy atom is bonded to it, for molecules without bonds.
 // Above the longest X-H bond of a drug-like element (S-H 1.34, P-H 1.42, Se-H 1.46,
 // Si-H 1.48), so a thiol's H is bonded; the nearest heavy atom is the one taken, so a
