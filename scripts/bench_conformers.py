@@ -50,7 +50,8 @@ from bench_screen import DUDE, dude_sample, enrichment_run, say  # noqa: E402
 
 import surfalign  # noqa: E402
 from surfalign.files import write_json  # noqa: E402
-from surfalign.conformers import ConformerGroup, generate_conformers  # noqa: E402
+from surfalign.conformers import (ConformerGroup, generate_conformers,  # noqa: E402
+                                 generation_notes)
 from surfalign.library import (LibraryWriter, library_options,  # noqa: E402
                                options_fingerprint, prepare_groups)
 
@@ -108,14 +109,18 @@ def ensembles(chosen: list, k: int, threads: int, relax: bool = True) -> tuple:
             t0 = time.perf_counter()
             raw[key] = generate_conformers(first, k, threads=threads, minimize=False)
             t1 = time.perf_counter()
-            if relax:
+            why = generation_notes(first, raw[key])
+            if relax and not why:
                 relaxed[key] = generate_conformers(first, k, threads=threads, minimize=True)
-            t["raw"] += t1 - t0
-            t["relaxed"] += time.perf_counter() - t1
         except surfalign.InputError as e:
-            say(f"left out: {e}")
+            why = [str(e)]
+        if why:     # no ETKDG conformer (kept as read, or refused): as in the records before
+            say(f"left out: {why[0]}")
             failed.append([*key, g.name])
+            raw.pop(key, None)
             continue
+        t["raw"] += t1 - t0
+        t["relaxed"] += time.perf_counter() - t1
         if not relax:
             continue
         w = relaxed[key][0].warnings
