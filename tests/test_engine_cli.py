@@ -265,6 +265,23 @@ def test_short_pqr_record(engine, tmp_path):
     assert_one_line(proc.stderr, f"{src}:1: expected x y z charge radius")
 
 
+def test_pqr_of_two_models_was_read_as_one_molecule_of_both(engine, tmp_path):
+    """surfalign-engine read every ATOM record of a PQR with two MODELs as one molecule,
+    the models on top of each other, where `surfalign` reads two molecules; it reads
+    one molecule per file, so a second MODEL is refused, in one line naming it."""
+    atom = "ATOM      1  C1  LIG A   1       0.000   0.000   0.000  0.0000 1.7000\n"
+    two = tmp_path / "two_models.pqr"
+    two.write_text(f"REMARK two models\nMODEL        1\n{atom}ENDMDL\nMODEL        2\n{atom}"
+                   "ENDMDL\n")
+    proc, doc = surface(engine, tmp_path, two)
+    assert proc.returncode == 2 and doc["molecules"] == []
+    assert_one_line(proc.stderr, f"{two}:5: a second MODEL")
+    one = tmp_path / "one_model.pqr"
+    one.write_text(f"MODEL        1\n{atom}ENDMDL\n")
+    proc, doc = surface(engine, tmp_path, one)
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_engine_refusal_is_a_failed_record(engine, tmp_path):
     src = DATA / "zero_radius.xyzr"
     proc, doc = surface(engine, tmp_path, src)

@@ -60,7 +60,18 @@ auto atom_of(Read&& read, const std::string& line, const std::string& path, size
 
 Atoms read_pqr(const std::string& path) {
   Atoms atoms;
+  bool model = false;
   read_lines(path, [&](const std::string& line, size_t line_no) {
+    // Each MODEL is a molecule of its own (the Python `surfalign` reads them so); one
+    // record per file here, and all models read as one would pile them on each other.
+    if (line.rfind("MODEL", 0) == 0) {
+      if (model)
+        throw InputError(where(path, line_no) + "a second MODEL: surfalign-engine reads one "
+                                                "molecule per PQR file (the Python command "
+                                                "`surfalign` reads each model)",
+                         static_cast<int>(line_no));
+      model = true;
+    }
     const auto a = atom_of(pqr_atom, line, path, line_no);
     if (!a) return;
     atoms.xyz.push_back(a->xyz);
