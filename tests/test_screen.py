@@ -23,7 +23,7 @@ from rdkit.Chem import AllChem
 import surfalign
 from surfalign.conformers import PRUNE_RMSD, conformer_groups, generate_conformers
 from surfalign.library import FORMAT_VERSION, Library, LibraryError, LibraryWriter
-from surfalign.screen import CSV_COLUMNS
+from surfalign.screen import CSV_COLUMNS, Screen
 
 from conftest import DATA, assert_one_line, run_surfalign
 
@@ -529,6 +529,33 @@ def test_surf_library_same_ranking_as_file(files):
                                atol=1e-12)
 
 
+@pytest.mark.parametrize("library", ["library", "surf"])
+def test_two_threads_chunk_by_chunk_rank_and_pose_as_one_thread(files, library):
+    """Two threads align the next chunk while the one before is finished (its poses
+    chosen against the screen's top after the chunks before it): a chunk per molecule
+    gives the ranking, best conformers and poses of the one-thread run."""
+    runs = [surfalign.screen(str(files["query"]), str(files[library]), top=2, chunk=1,
+                             threads=t) for t in (1, 2)]
+    one, two = ([(h.name, h.rank, h.conformer, h.similarity, h.pose) for h in r.hits]
+                for r in runs)
+    assert one == two
+    assert sum(pose is not None for *_, pose in two) == 2
+
+
+def test_a_two_thread_screen_stopped_after_two_chunks_ranks_what_was_done(files):
+    """Stopping a screen (a notebook's break, Ctrl-C) while the next chunk is queued
+    keeps the chunks finished, ranked, and drops the chunk still being aligned."""
+    run = Screen(str(files["query"]), str(files["surf"]), top=3, chunk=1, threads=2)
+    chunks = run.run()
+    done = [next(chunks), next(chunks)]
+    chunks.close()              # as a broken loop, or Ctrl-C, leaves it
+    result = run.result()
+    assert not result.complete
+    assert sorted(h.name for h in result.hits) == sorted(h.name for c in done
+                                                         for h in c.hits)
+    assert [h.rank for h in result.hits] == [1, 2]
+
+
 def test_query_conformers_take_the_best(files):
     q = embedded("Cc1ccccc1", "query_toluene", seed=3)
     one = surfalign.screen(q, str(files["surf"]))
@@ -717,16 +744,18 @@ def test_cli_screen_bad_record_exit_1(files, tmp_path):
     assert "SMILES" in rows[2]["error"]
 
 
-def test_cli_screen_interrupted_writes_what_was_done(files, tmp_path):
-    """SIGINT during a screen (one molecule per chunk, slowed by conformer generation):
-    SCORES.csv and HITS.sdf are written, ranked, for the molecules done; no .partial."""
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_cli_screen_interrupted_writes_what_was_done(files, tmp_path, threads):
+    """SIGINT during a screen (one molecule per chunk, slowed by conformer generation;
+    on two threads with the next chunk queued): SCORES.csv and HITS.sdf are written,
+    ranked, for the molecules done; no .partial."""
     lib = tmp_path / "many.smi"
     lib.write_text("".join(f"{'C' * (3 + k % 5)}O{'C' * (k % 4)} m{k}\n" for k in range(60)))
     scores, hits = tmp_path / "s.csv", tmp_path / "h.sdf"
     from conftest import surfalign_command
     proc = subprocess.Popen([*surfalign_command(), "screen", str(files["query"]), str(lib),
                              "--scores", str(scores), "-o", str(hits), "--chunk", "1",
-                             "--conformers", "3", "--threads", "1"],
+                             "--conformers", "3", "--threads", threads],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             # Ctrl-C as in a shell: a Dask cluster started by an earlier
                             # test leaves this process ignoring SIGINT, which a child

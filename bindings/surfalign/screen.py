@@ -15,7 +15,8 @@ option rank_by_tversky (a fragment library against a larger query). The library 
 read and worked on a chunk of molecules at a time, so it is never in memory as a
 whole: locally each chunk's
 conformers are prepared and aligned on `threads` cores at once (the engine releases the
-GIL), on a Dask cluster (`scheduler=`) each chunk is a task that a worker prepares and
+GIL; the next chunk is read and prepared while the one before is aligned), on a Dask
+cluster (`scheduler=`) each chunk is a task that a worker prepares and
 aligns. Only the scores of every molecule and the poses of the best `top` are kept.
 """
 
@@ -245,20 +246,27 @@ def _aligners(query: list, settings: _Settings) -> list:
     return aligners
 
 
-def screen_chunk(query: list, items: List[_Item], settings: _Settings,
-                 pose_above: float = -1.0) -> ChunkResult:
-    """Prepares (or reads) and aligns one chunk of library molecules onto the query's
-    conformers; the unit of work of a local run and of a Dask task. Poses are written
-    for the chunk's best `settings.top` whose rank score is above pose_above (the
-    screen's top so far: a molecule below it cannot be among the poses kept)."""
-    from concurrent.futures import ThreadPoolExecutor
-    from .align import fitted_surface_rmsd, prepare_many, thread_count
+@dataclass
+class _Staged:
+    """A chunk read and prepared, ready to align: its hits, the errors and notes said so
+    far and its units (hit, conformer number, descriptor holder, pose maker)."""
+
+    hits: List[Hit]
+    errors: List[RecordError]
+    notes: List[str]            # on generated conformers (conformers.generation_notes)
+    units: list
+    t_start: float
+
+    def pairs(self, n_query: int) -> list:
+        return [(u, q) for u in self.units for q in range(n_query)]
+
+
+def _stage(items: List[_Item], settings: _Settings, threads: int) -> _Staged:
+    """Reads (a .surf's rows) or prepares (a molecule's conformers, `threads` at once)
+    every conformer of a chunk; a bad record becomes its hit's error."""
+    from .align import prepare_many
     t_start = time.perf_counter()
-    if isinstance(query, _Query):
-        query = query.conformers
-    aligners = _aligners(query, settings)
     ranked_by = rank_field(settings.matching)
-    threads = thread_count(settings.threads)
     hits, errors, notes = [], [], []
     units = []                  # (hit, conformer number, descriptor holder, pose maker)
     for item in items:
@@ -309,30 +317,33 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         units = [(h, k, ready[(id(h), k)], ready[(id(h), k)]) if isinstance(s, Molecule)
                  else (h, k, s, m) for h, k, s, m in units
                  if not isinstance(s, Molecule) or (id(h), k) in ready]
+    return _Staged(hits=hits, errors=errors, notes=notes, units=units, t_start=t_start)
 
-    pairs = [(u, q) for u in units for q in range(len(aligners))]
 
-    def align(pair):
-        (hit, k, surface, _), q = pair
-        t0 = time.perf_counter()
-        try:
-            return aligners[q].align(_descriptor(surface)), time.perf_counter() - t0
-        except (ValueError, RuntimeError) as e:
-            return e, time.perf_counter() - t0
+def _align_pair(aligners: list, pair) -> tuple:
+    """(the engine's poses or the error, start and end on the clock) of one conformer
+    onto one query conformer."""
+    (hit, k, surface, _), q = pair
+    t0 = time.perf_counter()
+    try:
+        result = aligners[q].align(_descriptor(surface))
+    except (ValueError, RuntimeError) as e:
+        result = e
+    return result, t0, time.perf_counter()
 
-    t_align = time.perf_counter()
-    if threads > 1 and len(pairs) > 1:
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            outcomes = list(pool.map(align, pairs))
-    else:
-        outcomes = [align(p) for p in pairs]
-    t_align = time.perf_counter() - t_align
 
+def _finish(staged: _Staged, pairs: list, outcomes: list, query: list,
+            settings: _Settings, pose_above: float) -> ChunkResult:
+    """Each hit's best alignment over its conformers and the query's, and the poses of
+    the chunk's best `settings.top` whose rank score is above pose_above."""
+    from .align import fitted_surface_rmsd
+    hits, errors = staged.hits, staged.errors
+    ranked_by = rank_field(settings.matching)
     best = {}                   # id(hit) -> (rank score, unit, query, result dict)
     counted = set()
     failed = {}                 # id(hit) -> its first alignment error
-    for ((hit, k, surface, maker), q), (result, seconds) in zip(pairs, outcomes):
-        hit.seconds += seconds
+    for ((hit, k, surface, maker), q), (result, t0, t1) in zip(pairs, outcomes):
+        hit.seconds += t1 - t0
         if isinstance(result, Exception):
             errors.append(RecordError(hit.source, hit.index, hit.name,
                                       f"conformer {k}: {one_line(result)}"))
@@ -370,8 +381,74 @@ def screen_chunk(query: list, items: List[_Item], settings: _Settings,
         except (ValueError, RuntimeError) as e:
             errors.append(RecordError(hit.source, hit.index, hit.name,
                                       f"cannot write its pose: {one_line(e)}"))
-    return ChunkResult(hits=hits, errors=errors, notes=notes, n_conformers=len(units),
-                       seconds=time.perf_counter() - t_start, seconds_align=t_align)
+    aligning = (max(o[2] for o in outcomes) - min(o[1] for o in outcomes)) if outcomes else 0.0
+    return ChunkResult(hits=hits, errors=errors, notes=staged.notes,
+                       n_conformers=len(staged.units),
+                       seconds=time.perf_counter() - staged.t_start, seconds_align=aligning)
+
+
+def screen_chunk(query: list, items: List[_Item], settings: _Settings,
+                 pose_above: float = -1.0) -> ChunkResult:
+    """Prepares (or reads) and aligns one chunk of library molecules onto the query's
+    conformers; the unit of work of a Dask task (and of a local one-thread run). Poses
+    are written for the chunk's best `settings.top` whose rank score is above
+    pose_above (the screen's top so far: a molecule below it cannot be among the poses
+    kept)."""
+    from concurrent.futures import ThreadPoolExecutor
+    from .align import thread_count
+    if isinstance(query, _Query):
+        query = query.conformers
+    aligners = _aligners(query, settings)
+    threads = thread_count(settings.threads)
+    staged = _stage(items, settings, threads)
+    pairs = staged.pairs(len(aligners))
+    if threads > 1 and len(pairs) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            outcomes = list(pool.map(lambda pair: _align_pair(aligners, pair), pairs))
+    else:
+        outcomes = [_align_pair(aligners, p) for p in pairs]
+    return _finish(staged, pairs, outcomes, query, settings, pose_above)
+
+
+def _local_chunks(query: list, chunks, settings: _Settings,
+                  pose_above: Callable) -> Iterator[ChunkResult]:
+    """screen_chunk of each chunk in turn, on `settings.threads` cores without a pause
+    between chunks: the next chunk is read and prepared, and its alignments queued,
+    while the pool still aligns the one before, whose result is then finished (with
+    the screen's top as it stands after the chunks before it, as screen_chunk would
+    be given). Reading, decoding and ranking hold the GIL; aligning does not, so they
+    overlap, and no core waits at a chunk's end for the last alignment of the chunk."""
+    from concurrent.futures import ThreadPoolExecutor
+    from .align import thread_count
+    threads = thread_count(settings.threads)
+    if threads == 1:
+        for items in chunks:
+            yield screen_chunk(query, items, settings, pose_above())
+        return
+    aligners = _aligners(query, settings)
+    pool = ThreadPoolExecutor(max_workers=threads)
+    try:
+        pending = None          # (staged, pairs, futures) of the chunk being aligned
+        for items in chunks:
+            staged = _stage(items, settings, threads)
+            pairs = staged.pairs(len(aligners))
+            futures = [pool.submit(_align_pair, aligners, p) for p in pairs]
+            if pending is not None:
+                yield _finish_pending(pending, query, settings, pose_above())
+            pending = (staged, pairs, futures)
+        if pending is not None:
+            yield _finish_pending(pending, query, settings, pose_above())
+    finally:
+        # stopped (Ctrl-C, or the caller closed the generator): the queued alignments
+        # are dropped and only the two running finish
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _finish_pending(pending: tuple, query: list, settings: _Settings,
+                    pose_above: float) -> ChunkResult:
+    staged, pairs, futures = pending
+    return _finish(staged, pairs, [f.result() for f in futures], query, settings,
+                   pose_above)
 
 
 def rank_field(matching: dict) -> str:
@@ -712,8 +789,8 @@ class Screen:
         t0 = time.perf_counter()
         try:
             if self.scheduler is None:
-                source = (screen_chunk(self.query, items, self.settings, self.pose_above())
-                          for items in self._chunks())
+                source = _local_chunks(self.query, self._chunks(), self.settings,
+                                       self.pose_above)
             else:
                 source = _dask_chunks(self.scheduler, self.query, self._chunks(),
                                       self.settings, self.pose_above)
