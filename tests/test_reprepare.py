@@ -14,7 +14,7 @@ from rdkit import Chem
 from rdkit.Chem import AllChem
 
 import surfalign
-from surfalign.library import Library
+from surfalign.library import Library, row_checksum
 
 from conftest import assert_one_line, run_surfalign
 
@@ -148,6 +148,11 @@ def _stale(old, path, fingerprint: bool):
             state = np.asarray(states[i], dtype=np.uint8).tobytes()
             (version,) = struct.unpack("<I", state[:4])
             states[i] = np.frombuffer(struct.pack("<I", version - 1) + state[4:], np.uint8)
+            # the earlier build wrote its rows' checksums of what it wrote
+            block = f["conformers/molblock"][i]
+            f["conformers/checksum"][i] = row_checksum(
+                block.decode() if isinstance(block, bytes) else block,
+                struct.pack("<I", version - 1) + state[4:])
         if fingerprint:
             rest = f.attrs["fingerprint"].split("; ", 1)[1]
             f.attrs["fingerprint"] = "surfalign 0.0.9; " + rest

@@ -1086,6 +1086,9 @@ def test_screen_of_a_library_with_a_damaged_row_stopped_with_an_internal_error_o
     damaged = tmp_path / "damaged.surf"
     shutil.copy(files["surf"], damaged)
     with h5py.File(damaged, "r+") as f:
+        # a library from before the rows' checksums, which would say so first: the
+        # state's own checks are what such a library has
+        del f["conformers/checksum"]
         names = [n.decode() if isinstance(n, bytes) else n for n in f["conformers/name"][:]]
         states = f["conformers/state"]
         # not the first row: that one is restored to check the library's state version
@@ -1144,6 +1147,89 @@ def test_an_internal_error_mid_screen_left_scores_partial_to_refuse_the_next_run
     proc = run_surfalign(*args)
     assert proc.returncode == 0, proc.stderr
     assert scores.exists() and not (tmp_path / "scores.csv.partial").exists()
+
+
+def _surf_with_changed_bytes(files, tmp_path, change) -> tuple:
+    """A copy of the library whose phenol row had change(mol block, state) applied in
+    place (same lengths): (its path, the phenol row's index)."""
+    import shutil
+    import h5py
+    damaged = tmp_path / "damaged.surf"
+    shutil.copy(files["surf"], damaged)
+    with h5py.File(damaged, "r+") as f:
+        g = f["conformers"]
+        names = [n.decode() if isinstance(n, bytes) else n for n in g["name"][:]]
+        k = names.index("phenol")
+        block = g["molblock"][k]
+        block = block.decode() if isinstance(block, bytes) else block
+        block, state = change(block, bytearray(g["state"][k]))
+        g["molblock"][k] = block
+        g["state"][k] = np.frombuffer(bytes(state), np.uint8)
+    return damaged, k
+
+
+def test_a_byte_changed_in_a_stored_point_was_screened_as_if_whole(files, tmp_path):
+    """A byte of a stored point's coordinate changed after the library was written: the
+    state restored (the value is a finite number) and the molecule was aligned and
+    ranked on a surface it does not have. The row's checksum now makes it that record's
+    error, and the rest are ranked."""
+    def change(block, state):
+        state[4 + 8 + 3] ^= 0x10        # version, count, then the first point's x
+        return block, state
+    damaged, _ = _surf_with_changed_bytes(files, tmp_path, change)
+    with Library(damaged) as lib:
+        row = next(r for r in lib.rows() if r.name == "phenol")
+    row.checksum = None                 # without the check the state restores
+    assert row.surface().descriptor.points.shape[0] == row.n_points
+    scores = tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], damaged, "--scores", scores, "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, "(phenol): conformer 0: its prepared surface in the "
+                    "library does not read back (its checksum does not match its mol block "
+                    "and state): the library is damaged")
+    with open(scores, newline="") as f:
+        ranked = sorted(r["name"] for r in csv.DictReader(f) if r["rank"])
+    assert ranked == sorted(n for n, _ in LIBRARY_SMILES if n != "phenol")
+
+
+def test_a_digit_changed_in_a_stored_mol_block_was_written_as_the_hit(files, tmp_path):
+    """A digit of a stored atom's coordinate changed after the library was written:
+    the mol block read, and the hit was written with an atom moved. The checksum, which
+    covers the mol block too, now refuses the row."""
+    def change(block, state):
+        lines = block.split("\n")
+        x = lines[4][:10].strip()        # the first atom's x
+        digit = "1" if x[-1] != "1" else "2"
+        lines[4] = lines[4][:9] + digit + lines[4][10:]
+        return "\n".join(lines), state
+    damaged, _ = _surf_with_changed_bytes(files, tmp_path, change)
+    result = surfalign.screen(str(files["query"]), str(damaged), threads=1)
+    phenol = next(h for h in result.hits if h.name == "phenol")
+    assert phenol.rank is None and "checksum does not match" in phenol.error
+    assert len([h for h in result.hits if h.rank]) == len(LIBRARY_SMILES) - 1
+
+
+def test_a_library_from_before_checksums_reads_screens_and_takes_more_rows(files, tmp_path):
+    """A library written before rows had checksums (no checksum column) still opens,
+    screens as before and is appended to (the new rows without checksums: one rule per
+    file)."""
+    import shutil
+    import h5py
+    old = tmp_path / "old.surf"
+    shutil.copy(files["surf"], old)
+    with h5py.File(old, "r+") as f:
+        del f["conformers/checksum"]
+    a = surfalign.screen(str(files["query"]), str(files["surf"]), threads=1)
+    b = surfalign.screen(str(files["query"]), str(old), threads=1)
+    assert [(h.name, h.similarity) for h in a.hits] == [(h.name, h.similarity) for h in b.hits]
+    more = tmp_path / "more.smi"
+    more.write_text("CCCl chloroethane\n")
+    counts = surfalign.prepare_library([str(more)], str(old), threads=1)
+    assert counts["errors"] == 0
+    with Library(old) as lib:
+        assert lib.n_molecules() == len(LIBRARY_SMILES) + 1
+        assert all(r.checksum is None for r in lib.rows())
+        assert "checksum" not in lib._file["conformers"]
 
 
 def test_screen_of_a_library_damaged_in_its_mol_blocks_was_an_internal_error_and_stopped(

@@ -31,6 +31,9 @@ row group still decodes whole columns.)
                                  the same surfalign version reads back
       n_points           int32   surface points (for a look without the engine)
       seconds            float32 preparation wall time, perception included
+      checksum           uint32  CRC-32 of molblock and state (row_checksum), checked
+                                 when a row's surface is restored; absent in libraries
+                                 written before it (they read, unchecked)
     /errors/             one row per record that could not be prepared (so a resumed
                          run does not try it again): source, index, name, message
     /meta/committed      int64[2]: rows of /conformers and /errors that are complete
@@ -49,6 +52,7 @@ import datetime
 import json
 import os
 import re
+import zlib
 from dataclasses import dataclass
 from typing import Iterator, List, Optional
 
@@ -65,6 +69,20 @@ DEFAULT_CHUNK = 64
 _CONFORMER_FIELDS = ("name", "source", "index", "molecule", "conformer", "molblock",
                      "state", "n_points", "seconds")
 _ERROR_FIELDS = ("source", "index", "name", "message")
+# Written since the column was added; a library written before has none and still reads
+# (the layout is the same otherwise, so the format version stays).
+_CHECKSUM = "checksum"
+
+
+def row_checksum(molblock: str, state: bytes) -> int:
+    """CRC-32 of a row's mol block (UTF-8) and state: what a hit is written from and
+    what it is aligned by. HDF5's own checksums cannot cover them: variable-length data
+    lives in the file's heap, outside the chunks its filters see."""
+    return zlib.crc32(state, zlib.crc32(molblock.encode("utf-8"))) & 0xFFFFFFFF
+
+
+class ChecksumMismatch(ValueError):
+    """A row whose mol block or state is not what was written."""
 
 
 class LibraryError(ValueError):
@@ -108,6 +126,7 @@ class LibraryRow:
     state: bytes
     n_points: int
     seconds: float
+    checksum: Optional[int] = None  # row_checksum as written; None: an older library
 
     def __repr__(self) -> str:      # not its mol block and state bytes
         from .chem import record_where
@@ -115,8 +134,12 @@ class LibraryRow:
                 f"{record_where(self.source, self.index)}, {self.n_points} points)")
 
     def surface(self):
-        """The engine's PreparedSurface of this conformer, restored from its state."""
+        """The engine's PreparedSurface of this conformer, restored from its state.
+        Raises ChecksumMismatch when the row's mol block or state was damaged after it
+        was written (a damaged byte can make a state that restores, and a wrong pose)."""
         from . import _engine
+        if self.checksum is not None and row_checksum(self.molblock, self.state) != self.checksum:
+            raise ChecksumMismatch("its checksum does not match its mol block and state")
         surface = _engine.PreparedSurface.__new__(_engine.PreparedSurface)
         surface.__setstate__(self.state)
         return surface
@@ -276,6 +299,7 @@ class Library:
         g = self._file["conformers"]
         try:
             cols = {f: g[f][start:stop] for f in _CONFORMER_FIELDS if states or f != "state"}
+            checksums = g[_CHECKSUM][start:stop] if states and _CHECKSUM in g else None
             names, sources = _read_strings(cols["name"]), _read_strings(cols["source"])
             blocks = _read_strings(cols["molblock"])
         except (OSError, UnicodeDecodeError) as e:  # HDF5 cannot decode them, or not UTF-8
@@ -291,7 +315,8 @@ class Library:
                            conformer=int(cols["conformer"][k]), molblock=blocks[k],
                            state=np.asarray(cols["state"][k], dtype=np.uint8).tobytes(),
                            n_points=int(cols["n_points"][k]),
-                           seconds=float(cols["seconds"][k]))
+                           seconds=float(cols["seconds"][k]),
+                           checksum=None if checksums is None else int(checksums[k]))
                 for k in range(stop - start)]
 
     def molecule_bounds(self, size: int) -> Iterator[tuple]:
@@ -340,6 +365,8 @@ class Library:
             return
         try:
             rows[0].surface()
+        except ChecksumMismatch:    # a damaged row, which the screen reports as such
+            return
         except ValueError as e:
             raise LibraryError(f"{self.path} holds prepared surfaces this surfalign cannot "
                                f"read ({one_line(e)}); {_again(self.path)}") from None
@@ -453,9 +480,11 @@ class LibraryWriter(Library):
     def _truncate(self) -> None:
         """Drops the rows of a chunk that was being written when a run was killed."""
         n, m = self._committed()
-        for group, count, fields in (("conformers", n, _CONFORMER_FIELDS),
+        for group, count, fields in (("conformers", n, _CONFORMER_FIELDS + (_CHECKSUM,)),
                                      ("errors", m, _ERROR_FIELDS)):
             for f in fields:
+                if f"{group}/{f}" not in self._file:     # a library from before checksums
+                    continue
                 d = self._file[f"{group}/{f}"]
                 if d.shape[0] != count:
                     d.resize((count,))
@@ -468,6 +497,9 @@ class LibraryWriter(Library):
             k = len(rows)
             for f in _CONFORMER_FIELDS:
                 g[f].resize((n + k,))
+            if _CHECKSUM in g:      # appended to a library from before checksums: none
+                g[_CHECKSUM].resize((n + k,))
+                g[_CHECKSUM][n:] = [row_checksum(r.molblock, r.state) for r in rows]
             g["name"][n:] = [r.name for r in rows]
             g["source"][n:] = [r.source for r in rows]
             g["index"][n:] = [r.index for r in rows]
@@ -525,6 +557,8 @@ def _create(h5py, path: str, fingerprint: str, options: dict, conformers: int) -
                     {"compression": "gzip", "compression_opts": 4}
                 g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=kinds[name],
                                  chunks=(1024,), **compress)
+            g.create_dataset(_CHECKSUM, shape=(0,), maxshape=(None,), dtype=np.uint32,
+                             chunks=(1024,), compression="gzip", compression_opts=4)
             e = f.create_group("errors")
             for name, kind in (("source", text), ("index", np.int64), ("name", text),
                                ("message", text)):
@@ -533,8 +567,9 @@ def _create(h5py, path: str, fingerprint: str, options: dict, conformers: int) -
             f.create_group("meta").create_dataset("committed", data=np.zeros(2, np.int64))
 
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "Library", "LibraryError", "LibraryRow",
-           "LibraryWriter", "SUFFIXES", "input_library", "is_library", "prepare_again"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "ChecksumMismatch", "Library", "LibraryError",
+           "LibraryRow", "LibraryWriter", "SUFFIXES", "input_library", "is_library",
+           "prepare_again", "row_checksum"]
 
 
 # --------------------------------------------------------------------------- building
