@@ -157,10 +157,10 @@ struct SesDistance::Impl {
 
   // The features near a region, gathered once and reused for many queries. Besides
   // the indices, eval() reads packed copies of the features, in the same order, so a
-  // query walks a few contiguous arrays.
+  // query walks a few contiguous arrays. A sphere's centre and radii are held apart
+  // from the rest (Local::cx ... R2): every query measures x against every sphere, a
+  // pass that runs in vector lanes only over separate arrays.
   struct LocalSphere {
-    Vector3d c;
-    double R, R2;
     bool candidate;
     int from, to;  // its buriers
     int atom;      // its index
@@ -173,11 +173,22 @@ struct SesDistance::Impl {
   };
   struct Local {
     std::vector<int> spheres, circles, points;
+    std::vector<double> cx, cy, cz, R, R2;  // per local sphere, in the order of ls
     std::vector<LocalSphere> ls;
     std::vector<LocalCircle> lc;
     std::vector<Vector3d> lp;
     std::vector<double> d2, depth;  // scratch, per local sphere
     std::vector<int> scratch;
+
+    Vector3d centre(int a) const { return Vector3d(cx[a], cy[a], cz[a]); }
+    void add_sphere(const Vector3d& c, double r, double r2, const LocalSphere& sp) {
+      cx.push_back(c.x()), cy.push_back(c.y()), cz.push_back(c.z()), R.push_back(r), R2.push_back(r2);
+      ls.push_back(sp);
+    }
+    void clear_spheres() {
+      cx.clear(), cy.clear(), cz.clear(), R.clear(), R2.clear();
+      ls.clear();
+    }
   };
 
   // Two levels: 3.2 Å cells gather their features from the atom hash and prune them;
@@ -287,6 +298,7 @@ struct SesDistance::Impl {
     SesQuery c = eval(q, in);
     const size_t n = in.ls.size();
     if (!c.has_probe) {
+      out->cx = in.cx, out->cy = in.cy, out->cz = in.cz, out->R = in.R, out->R2 = in.R2;
       out->ls = in.ls;
       out->lc = in.lc;
       out->lp = in.lp;
@@ -304,16 +316,18 @@ struct SesDistance::Impl {
       };
       std::vector<int>& index = in.scratch;  // parent local -> child local
       index.assign(n, -1);
-      out->ls.reserve(n);
+      out->clear_spheres();
       for (size_t a = 0; a < n; ++a) {
         LocalSphere sp = in.ls[a];
-        Vector3d b = q - sp.c;
+        const Vector3d c = in.centre(a);
+        const double R = in.R[a];
+        Vector3d b = q - c;
         const double len = b.norm();
-        if (!(std::abs(len - sp.R) < keep)) continue;
-        if (sp.candidate && len > 2 * r && held(sp.c + b * (sp.R / len), 2 * sp.R * r / len, sp.from, sp.to))
+        if (!(std::abs(len - R) < keep)) continue;
+        if (sp.candidate && len > 2 * r && held(c + b * (R / len), 2 * R * r / len, sp.from, sp.to))
           sp.candidate = false;
         index[a] = static_cast<int>(out->ls.size());
-        out->ls.push_back(sp);
+        out->add_sphere(c, R, in.R2[a], sp);
       }
       out->lc.reserve(in.lc.size());
       for (const LocalCircle& ci : in.lc) {
@@ -370,13 +384,13 @@ struct SesDistance::Impl {
   // eval() reads their depths by local index.
   void finish_local(Local* L) const {
     const size_t n = L->spheres.size();
-    L->ls.resize(n);
+    L->clear_spheres();
     L->d2.resize(n);
     L->depth.resize(n);
     for (size_t a = 0; a < n; ++a) {
       const int i = L->spheres[a];
       const Sphere& sp = s[i];
-      L->ls[a] = {sp.c, sp.R, sp.R2, sp.candidate, sphere_buriers[i], sphere_buriers[i + 1], i};
+      L->add_sphere(sp.c, sp.R, sp.R2, {sp.candidate, sphere_buriers[i], sphere_buriers[i + 1], i});
     }
     auto local_index = [&](int i) {
       const auto it = std::lower_bound(L->spheres.begin(), L->spheres.end(), i);
@@ -409,18 +423,25 @@ struct SesDistance::Impl {
     const int n = static_cast<int>(L.ls.size());
     double deepest = 0.0;
     int arg = -1;
-    // Squared distances first: only spheres that contain x need a square root here.
+    // The squared distance and the signed depth R - |x - c| of every sphere, in vector
+    // lanes (the same operations, in the same order, as one sphere alone; Eigen's square
+    // root of an array is the lanes' correctly rounded one), then the deepest of those
+    // that contain x: most queries go on to read every depth.
+    const double x0 = x.x(), x1 = x.y(), x2 = x.z();
+    const double* cx = L.cx.data();
+    const double* cy = L.cy.data();
+    const double* cz = L.cz.data();
     for (int a = 0; a < n; ++a) {
-      const LocalSphere& sp = L.ls[a];
-      d2[a] = (x - sp.c).squaredNorm();
-      if (d2[a] < sp.R2) {
-        const double dep = sp.R - std::sqrt(d2[a]);
-        if (dep > deepest) {
-          deepest = dep;
-          arg = a;
-        }
-      }
+      const double dx = x0 - cx[a], dy = x1 - cy[a], dz = x2 - cz[a];
+      d2[a] = dx * dx + dy * dy + dz * dz;
     }
+    Eigen::Map<Eigen::ArrayXd>(depth, n) =
+        Eigen::Map<const Eigen::ArrayXd>(L.R.data(), n) - Eigen::Map<const Eigen::ArrayXd>(d2, n).sqrt();
+    for (int a = 0; a < n; ++a)
+      if (d2[a] < L.R2[a] && depth[a] > deepest) {
+        deepest = depth[a];
+        arg = a;
+      }
     if (arg < 0) {  // outside every SAS sphere: a probe fits at x
       out.value = rp;
       return out;
@@ -433,8 +454,8 @@ struct SesDistance::Impl {
     // A candidate nearer than the answer is buried, most often by the sphere x is
     // deepest in: that one is tried before the candidate's list (a point strictly inside
     // any other sphere is buried, and no sphere holds a point of its own surface so).
-    const Vector3d c_arg = L.ls[arg].c;
-    const double lim_arg = L.ls[arg].R2 * (1.0 - 1e-10);
+    const Vector3d c_arg = L.centre(arg);
+    const double lim_arg = L.R2[arg] * (1.0 - 1e-10);
     auto buried_first = [&](const Vector3d& p) { return (p - c_arg).squaredNorm() < lim_arg; };
     double best = limit;
     Vector3d witness;
@@ -446,8 +467,9 @@ struct SesDistance::Impl {
       if (!sp.candidate || dist >= best) return;
       // At the centre every point of the sphere is as near: any exposed one will do,
       // and if the one tried is buried, a circle through an exposed one is as near.
-      Vector3d p = len < 1e-12 ? Vector3d(sp.c + Vector3d(sp.R, 0, 0))
-                               : Vector3d(sp.c + (x - sp.c) * (sp.R / len));
+      const Vector3d c = L.centre(a);
+      const double R = L.R[a];
+      Vector3d p = len < 1e-12 ? Vector3d(c + Vector3d(R, 0, 0)) : Vector3d(c + (x - c) * (R / len));
       if (!buried_first(p) && !buried_by(p, sp.from, sp.to)) {
         best = dist;
         witness = p;
@@ -457,10 +479,8 @@ struct SesDistance::Impl {
     };
     // The deepest sphere bounds the distance from below: if its projection is exposed,
     // that is the answer (the common, convex case).
-    try_sphere(arg, deepest, L.ls[arg].R - deepest);
+    try_sphere(arg, deepest, L.R[arg] - deepest);
     if (found) return finish(x, best, witness, out.atom, true);
-    // From here on depth[a] holds the signed depth R - |x - c| of each local sphere.
-    for (int a = 0; a < n; ++a) depth[a] = a == arg ? deepest : L.ls[a].R - std::sqrt(d2[a]);
     // Triple points need no burial test: they give a good bound cheaply.
     for (const Vector3d& tp : L.lp) {
       const double d = (x - tp).norm();
@@ -488,7 +508,7 @@ struct SesDistance::Impl {
       }
     }
     for (int a = 0; a < n; ++a)
-      if (a != arg) try_sphere(a, std::abs(depth[a]), L.ls[a].R - depth[a]);
+      if (a != arg) try_sphere(a, std::abs(depth[a]), L.R[a] - depth[a]);
     if (!found) {
       out.value = floor_value;
       return out;
@@ -697,8 +717,8 @@ void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
         if (P.ls.empty()) continue;  // no SAS sphere near: a query there is outside the SAS
         const Vector3d q = Impl::cell_centre(ix, iy, iz);
         bool meets = false;
-        for (const Impl::LocalSphere& sp : P.ls)
-          if ((q - sp.c).norm() < sp.R + r) {
+        for (size_t a = 0; a < P.ls.size(); ++a)
+          if ((q - P.centre(a)).norm() < P.R[a] + r) {
             meets = true;
             break;
           }
@@ -739,13 +759,13 @@ int SesDistance::nearest_atom_cached(const Vector3d& x, int slot) const {
   const Impl::Local& L = impl_->cached(x, slot);
   double deepest = 0.0;
   int atom = -1;
-  for (const auto& sp : L.ls) {
-    const double d2 = (x - sp.c).squaredNorm();
-    if (d2 >= sp.R2) continue;
-    const double depth = sp.R - std::sqrt(d2);
+  for (size_t a = 0; a < L.ls.size(); ++a) {
+    const double d2 = (x - L.centre(a)).squaredNorm();
+    if (d2 >= L.R2[a]) continue;
+    const double depth = L.R[a] - std::sqrt(d2);
     if (depth > deepest) {
       deepest = depth;
-      atom = sp.atom;
+      atom = L.ls[a].atom;
     }
   }
   return atom >= 0 ? atom : nearest_atom(x);
