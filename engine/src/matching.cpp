@@ -331,6 +331,15 @@ void PointGrid::build(const PointSet& set, double radius, double h, size_t max_v
   list_.resize(start_[voxels]);
   std::vector<int32_t> fill(start_.begin(), start_.end() - 1);
   visit([&](size_t v, int32_t i) { list_[fill[v]++] = i; });
+  list_x_.resize(list_.size());
+  list_y_.resize(list_.size());
+  list_z_.resize(list_.size());
+  for (size_t k = 0; k < list_.size(); ++k) {
+    const Eigen::Vector3f& p = slots_[list_[k]].x;
+    list_x_[k] = p[0], list_y_[k] = p[1], list_z_[k] = p[2];
+  }
+  longest_ = 0;
+  for (size_t v = 0; v < voxels; ++v) longest_ = std::max(longest_, start_[v + 1] - start_[v]);
 }
 
 void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, double h) {
@@ -453,38 +462,47 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
   const size_t kmax = std::min(ref_.x.size(), probe_.x.size());
   cand_.reserve(8 * probe_.x.size());
   accepted_.reserve(kmax);
+  voxel_d2_.resize(grid_.longest_list());
 }
 
-template <typename Slots>
-void Matcher::test_slots(int32_t q, const Eigen::Vector3f& yf, const Eigen::Vector3f& nq, Slots&& for_each) {
-  const float d2_max = static_cast<float>(d2_max_), cos_max = static_cast<float>(cos_max_);
-  const uint8_t* row = tables_.compatible[probe_.cls[q]];
-  const bool props = !terms_.ref.empty();
-  const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
-  // single precision is plenty to pick candidates; accepted pairs are measured in double
-  for_each([&](const PointGrid::Slot& s) {
-    const float d2 = (s.x - yf).squaredNorm();
-    if (d2 >= d2_max) return;
-    if (!row[s.cls]) return;
-    if (use_normals_ && s.n.dot(nq) < cos_max) return;
-    float key = std::sqrt(d2);
-    if (props) key += (terms_.ref[s.index] - pq).cwiseAbs().sum();
-    cand_.push_back({key, s.index, q});
-  });
-}
-
-void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
+// Single precision is plenty to pick candidates; accepted pairs are measured in double.
+// The squared distances to a voxel's points come first, in vector lanes over the
+// grid's coordinate arrays (each the same operations as one alone), and the tests that
+// follow read a point's slot only when it is near enough.
+SURFALIGN_WIDE void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
   cand_.clear();
+  const float d2_max = static_cast<float>(d2_max_), cos_max = static_cast<float>(cos_max_);
+  const bool props = !terms_.ref.empty();
+  float* d2 = voxel_d2_.data();
   const int n = subset ? static_cast<int>(subset->size()) : probe_.size();
   for (int i = 0; i < n; ++i) {
     const int32_t q = subset ? (*subset)[i] : i;
     const Eigen::Vector3d y = T(probe_.x[q]);
     y_[q] = y;
     const Eigen::Vector3f yf = y.cast<float>();
+    int32_t first, last;
+    if (!grid_.voxel(yf, &first, &last)) continue;
     const Eigen::Vector3f nq = use_normals_ ? Eigen::Vector3f((T.R * probe_.n[q]).cast<float>()) : Eigen::Vector3f::Zero();
-    test_slots(q, yf, nq, [&](auto&& f) {
-      grid_.for_each_near(yf, [&](int32_t, const PointGrid::Slot& s) { f(s); });
-    });
+    const int m = last - first;
+    const float* gx = grid_.xs() + first;
+    const float* gy = grid_.ys() + first;
+    const float* gz = grid_.zs() + first;
+    const float y0 = yf[0], y1 = yf[1], y2 = yf[2];
+    for (int k = 0; k < m; ++k) {
+      const float dx = gx[k] - y0, dy = gy[k] - y1, dz = gz[k] - y2;
+      d2[k] = dx * dx + dy * dy + dz * dz;
+    }
+    const uint8_t* row = tables_.compatible[probe_.cls[q]];
+    const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
+    for (int k = 0; k < m; ++k) {
+      if (d2[k] >= d2_max) continue;
+      const PointGrid::Slot& s = grid_.slot(grid_.list(first + k));
+      if (!row[s.cls]) continue;
+      if (use_normals_ && s.n.dot(nq) < cos_max) continue;
+      float key = std::sqrt(d2[k]);
+      if (props) key += (terms_.ref[s.index] - pq).cwiseAbs().sum();
+      cand_.push_back({key, s.index, q});
+    }
   }
 }
 

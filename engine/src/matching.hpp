@@ -83,7 +83,8 @@ double weighted_size(const PointSet& s, const AlignOptions& o);
 // query radius), the points within radius of some place in the voxel (of its centre
 // within radius + h·√3/2). A query is one voxel's short list, with no cell scan and no
 // per-start neighbour list to rebuild; positions off the grid have no point that near.
-// Points are stored with what the candidate test reads, in single precision.
+// Points are stored with what the candidate test reads, in single precision, and the
+// lists' coordinates once more in list order, for distance tests in vector lanes.
 class PointGrid {
  public:
   struct Slot {
@@ -96,13 +97,21 @@ class PointGrid {
   void build(const PointSet& s, double radius, double h, size_t max_voxels = size_t{1} << 21);
   double radius() const { return radius_; }
   const Slot& slot(int32_t s) const { return slots_[s]; }
-  template <typename F>
-  void for_each_near(const Eigen::Vector3f& y, F&& f) const {
+  // The list of y's voxel: positions [*first, *last), false off the grid. Position k
+  // holds the point list(k), whose coordinates are xs()[k], ys()[k], zs()[k].
+  bool voxel(const Eigen::Vector3f& y, int32_t* first, int32_t* last) const {
     const Eigen::Vector3f c = (y - origin_) * inv_h_;
-    if (!(c[0] >= 0.0f && c[1] >= 0.0f && c[2] >= 0.0f && c[0] < nx_ && c[1] < ny_ && c[2] < nz_)) return;
+    if (!(c[0] >= 0.0f && c[1] >= 0.0f && c[2] >= 0.0f && c[0] < nx_ && c[1] < ny_ && c[2] < nz_)) return false;
     const size_t v = (static_cast<size_t>(c[2]) * ny_ + static_cast<size_t>(c[1])) * nx_ + static_cast<size_t>(c[0]);
-    for (int32_t k = start_[v], e = start_[v + 1]; k < e; ++k) f(list_[k], slots_[list_[k]]);
+    *first = start_[v];
+    *last = start_[v + 1];
+    return true;
   }
+  int32_t list(int32_t k) const { return list_[k]; }
+  const float* xs() const { return list_x_.data(); }
+  const float* ys() const { return list_y_.data(); }
+  const float* zs() const { return list_z_.data(); }
+  int32_t longest_list() const { return longest_; }
 
  private:
   Eigen::Vector3f origin_ = Eigen::Vector3f::Zero();
@@ -110,6 +119,8 @@ class PointGrid {
   double radius_ = 0.0;
   int nx_ = 0, ny_ = 0, nz_ = 0;
   std::vector<int32_t> start_, list_;
+  std::vector<float> list_x_, list_y_, list_z_;
+  int32_t longest_ = 0;
   std::vector<Slot> slots_;
 };
 
@@ -183,9 +194,6 @@ class Matcher {
     float key;
     int32_t p, q;
   };
-  // The candidate test of one probe point (moved to y, normal nq) against one slot.
-  template <typename Slots>
-  void test_slots(int32_t q, const Eigen::Vector3f& y, const Eigen::Vector3f& nq, Slots&& for_each);
   void sort_candidates();
   double greedy(double normaliser, Match* out);
   double exact(double normaliser, Match* out);
@@ -201,6 +209,7 @@ class Matcher {
   bool use_normals_ = false, exact_ = false;
 
   std::vector<Candidate> cand_, sorted_;
+  std::vector<float> voxel_d2_;         // collect()'s squared distances to one voxel's points
   std::vector<Eigen::Vector3d> y_;      // transformed probe points (only those of the subset)
   std::vector<char> ref_used_, probe_used_;
   std::vector<std::pair<int32_t, int32_t>> accepted_;

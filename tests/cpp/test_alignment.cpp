@@ -396,7 +396,8 @@ TEST(Matching, ClassTablesFollowTheRules) {
 }
 
 // The candidate voxels list every reference point within the radius of any query (and
-// the query far outside the grid finds none), also when max_voxels coarsens the grid.
+// the query far outside the grid finds none), also when max_voxels coarsens the grid;
+// the lists' coordinate arrays hold the listed slots' coordinates.
 TEST(Matching, CandidateVoxelsHoldEveryPointInRadius) {
   std::mt19937 rng(5);
   surfalign::detail::PointSet s;
@@ -407,15 +408,22 @@ TEST(Matching, CandidateVoxelsHoldEveryPointInRadius) {
     grid.build(s, 2.0, 0.5, max_voxels);
     for (const Vector3d& y : random_points(2000, rng, 9.0)) {
       std::set<int32_t> listed;
-      grid.for_each_near(y.cast<float>(), [&](int32_t, const surfalign::detail::PointGrid::Slot& slot) {
-        listed.insert(slot.index);
-      });
+      int32_t first = 0, last = 0;
+      if (grid.voxel(y.cast<float>(), &first, &last)) {
+        EXPECT_LE(last - first, grid.longest_list());
+        for (int32_t k = first; k < last; ++k) {
+          const surfalign::detail::PointGrid::Slot& slot = grid.slot(grid.list(k));
+          listed.insert(slot.index);
+          EXPECT_EQ(grid.xs()[k], slot.x[0]);
+          EXPECT_EQ(grid.ys()[k], slot.x[1]);
+          EXPECT_EQ(grid.zs()[k], slot.x[2]);
+        }
+      }
       for (size_t i = 0; i < s.x.size(); ++i)
         if ((s.x[i] - y).norm() < 2.0) EXPECT_TRUE(listed.count(static_cast<int32_t>(i))) << i;
     }
-    int n = 0;
-    grid.for_each_near(Eigen::Vector3f(100.0f, 0.0f, 0.0f), [&](int32_t, const auto&) { ++n; });
-    EXPECT_EQ(n, 0);
+    int32_t first = 0, last = 0;
+    EXPECT_FALSE(grid.voxel(Eigen::Vector3f(100.0f, 0.0f, 0.0f), &first, &last));
   }
 }
 
