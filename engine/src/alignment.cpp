@@ -308,7 +308,11 @@ struct Aligner::Impl {
   // point under T is a candidate partner: a fast stand-in for one matching round. In
   // single precision, like the matcher's candidate test (it only ranks starts), and in
   // batches: transforming and locating a batch vectorise, the tests that follow do not.
-  SURFALIGN_WIDE double prescore(const PrescorePoints& pts, size_t n_points, const Rigid& T) const {
+  // Over the points [from, to) of pts, added to s: the sum over the points before from,
+  // which a longer prescore of the same start then need not repeat (the points are
+  // added one after another, so the sum is the same to the bit).
+  SURFALIGN_WIDE double prescore(const PrescorePoints& pts, size_t from, size_t to, const Rigid& T,
+                                 float s = 0.0f) const {
     const float d2max = static_cast<float>(o.d_max * o.d_max), inv_d2max = 1.0f / d2max,
                 cos = static_cast<float>(cos_max);
     const Eigen::Matrix3f R = T.R.cast<float>();
@@ -316,9 +320,8 @@ struct Aligner::Impl {
     constexpr int kBatch = 32;
     float yx[kBatch], yy[kBatch], yz[kBatch];
     int32_t near[kBatch];
-    float s = 0.0f;
-    const int n = static_cast<int>(std::min(pts.x.size(), n_points));
-    for (int b = 0; b < n; b += kBatch) {
+    const int n = static_cast<int>(std::min(pts.x.size(), to));
+    for (int b = static_cast<int>(from); b < n; b += kBatch) {
       const int m = std::min(kBatch, n - b);
       const float* px = pts.x.data() + b;
       const float* py = pts.y.data() + b;
@@ -368,14 +371,15 @@ struct Aligner::Impl {
         const Rigid T = sums.solve(&e2);
         // distances can agree while the atoms are mirror images: such a fit is poor
         if (std::sqrt(e2 / (last - first)) > o.clique_tolerance) continue;
-        ranked.emplace_back(-prescore(pts, kPrescorePoints, T), static_cast<int32_t>(fits.size()));
+        ranked.emplace_back(-prescore(pts, 0, kPrescorePoints, T), static_cast<int32_t>(fits.size()));
         fits.push_back(T);
       }
       // the best few again on the whole subsample, which ranks them more surely
       const size_t n_best = std::min(ranked.size(), static_cast<size_t>(kRescoreFactor * o.max_starts));
       std::partial_sort(ranked.begin(), ranked.begin() + n_best, ranked.end());
       ranked.resize(n_best);
-      for (auto& r : ranked) r.first = -prescore(pts, pts.x.size(), fits[r.second]);
+      for (auto& r : ranked)
+        r.first = -prescore(pts, kPrescorePoints, pts.x.size(), fits[r.second], static_cast<float>(-r.first));
       std::sort(ranked.begin(), ranked.end());
       for (const auto& r : ranked) {
         Start s;
