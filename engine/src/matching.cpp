@@ -463,7 +463,9 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
   cand_.reserve(8 * probe_.x.size());
   accepted_.reserve(kmax);
   voxel_d2_.resize(grid_.longest_list());
+  log_table_.assign(4 * kmax + 1, std::numeric_limits<double>::quiet_NaN());
 }
+
 
 // Single precision is plenty to pick candidates; accepted pairs are measured in double.
 // The squared distances to a voxel's points come first, in vector lanes over the
@@ -567,7 +569,7 @@ SURFALIGN_WIDE double Matcher::greedy(double normaliser, Match* out) {
     const size_t k = accepted_.size();
     if (k >= 3) {
       const double rmsd = std::sqrt(s2 / k);
-      const double log_score = std::log(sw) - log_n - o_.alpha * rmsd;  // log of eq. (2)
+      const double log_score = log_weight(sw) - log_n - o_.alpha * rmsd;  // log of eq. (2)
       if (log_score > best) {
         best = log_score;
         best_k = k;

@@ -196,6 +196,18 @@ class Matcher {
   };
   void sort_candidates();
   double greedy(double normaliser, Match* out);
+  // std::log(w) of a sum of pair weights, kept for whole sums (log_table_).
+  double log_weight(double w) {
+    if (w >= 1.0 && w < static_cast<double>(log_table_.size())) {
+      const int i = static_cast<int>(w);
+      if (static_cast<double>(i) == w) {
+        double& l = log_table_[i];
+        if (std::isnan(l)) l = std::log(w);
+        return l;
+      }
+    }
+    return std::log(w);
+  }
   double exact(double normaliser, Match* out);
 
   const PointSet& ref_;
@@ -210,6 +222,10 @@ class Matcher {
 
   std::vector<Candidate> cand_, sorted_;
   std::vector<float> voxel_d2_;         // collect()'s squared distances to one voxel's points
+  // The logarithms of the whole numbers a matching's Σ weights takes (NaN: not yet
+  // asked): with whole pair weights (the default's 1 and 3) the same few hundred sums
+  // recur in every matching, and each prefix of one is scored by the log of its sum.
+  std::vector<double> log_table_;
   std::vector<Eigen::Vector3d> y_;      // transformed probe points (only those of the subset)
   std::vector<char> ref_used_, probe_used_;
   std::vector<std::pair<int32_t, int32_t>> accepted_;
