@@ -28,12 +28,6 @@ inline int popcount(uint64_t x) {
 
 BitGraph::BitGraph(int n) : n_(n), words_((n + 63) / 64), bits_(static_cast<size_t>(n) * words_, 0) {}
 
-void BitGraph::add_edge(int a, int b) {
-  if (a == b) return;
-  bits_[static_cast<size_t>(a) * words_ + (b >> 6)] |= uint64_t{1} << (b & 63);
-  bits_[static_cast<size_t>(b) * words_ + (a >> 6)] |= uint64_t{1} << (a & 63);
-}
-
 int BitGraph::degree(int v) const {
   int d = 0;
   const uint64_t* r = row(v);

@@ -17,7 +17,11 @@ namespace surfalign::detail {
 class BitGraph {
  public:
   explicit BitGraph(int n = 0);
-  void add_edge(int a, int b);
+  void add_edge(int a, int b) {
+    if (a == b) return;
+    bits_[static_cast<size_t>(a) * words_ + (b >> 6)] |= uint64_t{1} << (b & 63);
+    bits_[static_cast<size_t>(b) * words_ + (a >> 6)] |= uint64_t{1} << (a & 63);
+  }
   bool has_edge(int a, int b) const { return (row(a)[b >> 6] >> (b & 63)) & 1u; }
   int size() const { return n_; }
   int words() const { return words_; }
