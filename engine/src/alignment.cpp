@@ -406,12 +406,14 @@ struct Aligner::Impl {
   }
 
   // The final score of sol at sol->match.T (slot: a lease of ref_surface's caches); fit:
-  // the surface fit that led there, if any, whose last queries the score need not repeat.
-  void score(const Pair& pr, Solution* sol, int slot, const detail::SurfaceFit* fit = nullptr) const {
+  // the surface fit that led there, if any, whose last queries the score need not repeat;
+  // gauss: the Gaussian overlap at that pose, if known.
+  void score(const Pair& pr, Solution* sol, int slot, const detail::SurfaceFit* fit = nullptr,
+             const detail::GaussianOverlap* gauss = nullptr) const {
     sol->overlap = detail::overlap(ref_surface, slot, pr.probe, pr.surface, sol->match.T, o, fit);
-    sol->volume = detail::volume_terms(ref_gauss, pr.gauss,
-                                       detail::gaussian_overlap(ref_gauss, pr.gauss, sol->match.T, false),
-                                       o.tversky_probe_weight);
+    sol->volume = detail::volume_terms(
+        ref_gauss, pr.gauss, gauss ? *gauss : detail::gaussian_overlap(ref_gauss, pr.gauss, sol->match.T, false),
+        o.tversky_probe_weight);
     combine(sol, o, colour_counts(ref_gauss, pr.gauss));
   }
 
@@ -436,7 +438,8 @@ struct Aligner::Impl {
   bool climb(Pair& pr, const Solution& from, Solution* out) const {
     if (o.volume_iterations <= 0 || !has_surface(pr)) return false;
     int steps = 0;
-    const Rigid T = detail::polish_volume(ref_gauss, pr.gauss, from.match.T, o, &steps);
+    detail::GaussianOverlap at;
+    const Rigid T = detail::polish_volume(ref_gauss, pr.gauss, from.match.T, o, &steps, &at);
     if (steps == 0) return false;
     *out = Solution();
     pr.matcher.match(T, nullptr, pr.n_full, &out->match);
@@ -447,7 +450,7 @@ struct Aligner::Impl {
     // describe another pose
     out->volume_steps = steps;
     detail::SlotPool::Lease lease(slots);
-    score(pr, out, lease.slot());
+    score(pr, out, lease.slot(), nullptr, &at);
     return true;
   }
 

@@ -251,7 +251,7 @@ VolumeOverlap volume_terms(const GaussianMolecule& reference, const GaussianMole
 }
 
 Rigid polish_volume(const GaussianMolecule& reference, const GaussianMolecule& probe, const Rigid& T0,
-                    const AlignOptions& o, int* steps) {
+                    const AlignOptions& o, int* steps, GaussianOverlap* at) {
   *steps = 0;
   const double ws = o.volume_score_weight, wc = o.colour_score_weight;
   if (o.volume_iterations <= 0 || probe.shape.empty() || reference.shape.empty() || !(ws + wc > 0.0))
@@ -306,6 +306,7 @@ Rigid polish_volume(const GaussianMolecule& reference, const GaussianMolecule& p
       h = std::clamp(norm * h * h / (2.0 * (f + norm * h - ft)), kLeastCut * h, kMostCut * h);
     }
   }
+  if (at) *at = g;
   return T;
 }
 
