@@ -320,6 +320,11 @@ struct Aligner::Impl {
     constexpr int kBatch = 32;
     float yx[kBatch], yy[kBatch], yz[kBatch];
     int32_t near[kBatch];
+    // read once: the stores into the batches could alias them for the compiler
+    const detail::ClassTables& tab = *tables;
+    const int32_t* cls = pts.cls.data();
+    const Eigen::Vector3f* normal = pts.n.data();
+    const bool normals = pts.normals;
     const int n = static_cast<int>(std::min(pts.x.size(), to));
     for (int b = static_cast<int>(from); b < n; b += kBatch) {
       const int m = std::min(kBatch, n - b);
@@ -339,10 +344,10 @@ struct Aligner::Impl {
         const float dx = r.x[0] - yx[i], dy = r.x[1] - yy[i], dz = r.x[2] - yz[i];
         const float d2 = dx * dx + dy * dy + dz * dz;
         if (d2 >= d2max) continue;
-        const int32_t c = pts.cls[b + i];
-        if (!tables->compatible[c][r.cls]) continue;
-        if (pts.normals && r.n.dot(R * pts.n[b + i]) < cos) continue;
-        s += tables->weight[r.cls][c] * (1.0f - d2 * inv_d2max);
+        const int32_t c = cls[b + i];
+        if (!tab.compatible[c][r.cls]) continue;
+        if (normals && r.n.dot(R * normal[b + i]) < cos) continue;
+        s += tab.weight[r.cls][c] * (1.0f - d2 * inv_d2max);
       }
     }
     return s;
