@@ -260,6 +260,7 @@ struct Aligner::Impl {
   PointSet ref;
   detail::ExactSurface ref_surface;
   detail::GaussianMolecule ref_gauss;
+  double ref_size = 0.0;  // weighted_size(ref)
   mutable detail::SlotPool slots;  // of ref_surface's query caches
   detail::PointGrid grid;
   detail::NearestVoxels voxels;
@@ -275,12 +276,14 @@ struct Aligner::Impl {
     detail::GaussianMolecule gauss;
     detail::PropertyTerms terms;
     Matcher matcher;
+    double size;  // weighted_size(probe)
     double n_full;
     Pair(const Impl& I, const SurfaceDescriptor& d)
         : probe(detail::make_point_set(d)), surface(detail::exact_surface(d, I.o, false)),
           gauss(detail::gaussian_molecule(d, surface)),
           terms(detail::property_terms(I.ref, probe, I.o)),
-          matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), n_full(normaliser(detail::weighted_size(I.ref, I.o), detail::weighted_size(probe, I.o), I.o)) {}
+          matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), size(detail::weighted_size(probe, I.o)),
+          n_full(normaliser(I.ref_size, size, I.o)) {}
   };
 
   // The probe's subsample as prescore() reads it, in order, in single precision, the
@@ -504,6 +507,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->reference = std::move(reference);
   impl_->o = options;
   impl_->ref = detail::make_point_set(impl_->reference);
+  impl_->ref_size = detail::weighted_size(impl_->ref, options);
   impl_->ref_surface = detail::exact_surface(impl_->reference, options, true);
   impl_->ref_gauss = detail::gaussian_molecule(impl_->reference, impl_->ref_surface);
   impl_->grid.build(impl_->ref, options.d_max, options.d_max * kCandidateVoxelFraction);
@@ -602,7 +606,7 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   std::vector<Solution> fine = Impl::distinct(std::move(rough), pose, o.distinct_rmsd, starts.size(), o);
   size_t n_refine = std::min(n_min, fine.size());
   const double best_coarse = fine.empty() ? 0.0 : fine.front().match.score;
-  const bool small = detail::weighted_size(pr.probe, o) <= o.refine_size_ratio * detail::weighted_size(I.ref, o);
+  const bool small = pr.size <= o.refine_size_ratio * I.ref_size;
   while (small && n_refine < fine.size() && fine[n_refine].match.score >= o.refine_fraction * best_coarse) ++n_refine;
   fine.resize(n_refine);
   double best_fine = 0.0;
