@@ -261,14 +261,25 @@ CorrespondenceCliques correspondence_cliques(const CorrespondenceGraph& g, int c
   CliqueList found;
   bron_kerbosch(g.graph, clique_min, clique_max, cap, per_root, &found);
   CorrespondenceCliques out;
-  out.start.assign(1, 0);
-  out.pairs.reserve(found.vertices.size());
+  // every clique found has clique_min..clique_max nodes: the copy fills arrays of the
+  // final sizes (cut back all the same should one not)
+  out.pairs.resize(found.vertices.size());
+  out.start.resize(found.size() + 1);
+  std::pair<int32_t, int32_t>* pairs = out.pairs.data();
+  const int32_t* vertices = found.vertices.data();
+  const int32_t* start = found.start.data();
+  const std::pair<int32_t, int32_t>* nodes = g.nodes.data();
+  int32_t filled = 0;
+  size_t n = 0;
+  out.start[0] = 0;
   for (int size = clique_max; size >= clique_min; --size)  // larger first, each in search order
     for (size_t i = 0; i < found.size(); ++i) {
-      if (found.start[i + 1] - found.start[i] != size) continue;
-      for (int32_t k = found.start[i]; k < found.start[i + 1]; ++k) out.pairs.push_back(g.nodes[found.vertices[k]]);
-      out.start.push_back(static_cast<int32_t>(out.pairs.size()));
+      if (start[i + 1] - start[i] != size) continue;
+      for (int32_t k = start[i]; k < start[i + 1]; ++k) pairs[filled++] = nodes[vertices[k]];
+      out.start[++n] = filled;
     }
+  out.pairs.resize(filled);
+  out.start.resize(n + 1);
   return out;
 }
 
