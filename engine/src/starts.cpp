@@ -37,7 +37,8 @@ int BitGraph::degree(int v) const {
 
 namespace {
 
-// One search; P and X of each depth live in one buffer, so the recursion allocates nothing.
+// One search; P and X of each depth live in one buffer, and so do the vertices each depth
+// branches on (at most all of them), so the recursion allocates nothing.
 class CliqueSearch {
  public:
   CliqueSearch(const BitGraph& g, int min_size, int max_size, size_t cap, size_t per_root_cap)
@@ -45,7 +46,7 @@ class CliqueSearch {
         per_root_cap_(per_root_cap) {
     const int depths = max_ + 2;
     buf_.assign(static_cast<size_t>(depths) * 2 * w_, 0);
-    cand_.resize(depths);
+    cand_.assign(static_cast<size_t>(depths) * g.size(), 0);
   }
 
   // The cliques one after another in out.vertices, the i-th from out.start[i].
@@ -105,14 +106,15 @@ class CliqueSearch {
           pivot = u;
         }
       }
-    std::vector<int32_t>& cand = cand_[depth];
-    cand.clear();
+    int32_t* cand = cand_.data() + static_cast<size_t>(depth) * g_.size();
+    int n_cand = 0;
     const uint64_t* npiv = g_.row(pivot);
     for (int i = 0; i < w_; ++i)
-      for (uint64_t m = P[i] & ~npiv[i]; m; m &= m - 1) cand.push_back(i * 64 + __builtin_ctzll(m));
+      for (uint64_t m = P[i] & ~npiv[i]; m; m &= m - 1) cand[n_cand++] = i * 64 + __builtin_ctzll(m);
     uint64_t* P1 = level(depth + 1);
     uint64_t* X1 = P1 + w_;
-    for (int32_t v : cand) {
+    for (int c = 0; c < n_cand; ++c) {
+      const int32_t v = cand[c];
       if (depth == 0) root_count_ = 0;
       if (r + 1 == max_) {  // R + v has the largest size: what expand(depth + 1) would do
         R_.push_back(v);
@@ -143,7 +145,7 @@ class CliqueSearch {
   const int w_, min_, max_;
   const size_t cap_, per_root_cap_;
   std::vector<uint64_t> buf_;
-  std::vector<std::vector<int32_t>> cand_;
+  std::vector<int32_t> cand_;  // depth d's from d · size
   std::vector<int32_t> R_;
   CliqueList* out_ = nullptr;
   size_t root_count_ = 0;
