@@ -474,7 +474,10 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
 SURFALIGN_WIDE void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
   cand_.clear();
   const float d2_max = static_cast<float>(d2_max_), cos_max = static_cast<float>(cos_max_);
-  const bool props = !terms_.ref.empty();
+  const bool props = !terms_.ref.empty(), use_normals = use_normals_;
+  // read once: the candidates stored could alias them for the compiler
+  const Eigen::Vector3f* ref_terms = terms_.ref.data();
+  const PointGrid::Slot* slots = grid_.slots();
   float* d2 = voxel_d2_.data();
   const int n = subset ? static_cast<int>(subset->size()) : probe_.size();
   for (int i = 0; i < n; ++i) {
@@ -489,6 +492,7 @@ SURFALIGN_WIDE void Matcher::collect(const Rigid& T, const std::vector<int32_t>*
     const float* gx = grid_.xs() + first;
     const float* gy = grid_.ys() + first;
     const float* gz = grid_.zs() + first;
+    const int32_t* listed = grid_.lists() + first;
     const float y0 = yf[0], y1 = yf[1], y2 = yf[2];
     for (int k = 0; k < m; ++k) {
       const float dx = gx[k] - y0, dy = gy[k] - y1, dz = gz[k] - y2;
@@ -498,11 +502,11 @@ SURFALIGN_WIDE void Matcher::collect(const Rigid& T, const std::vector<int32_t>*
     const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
     for (int k = 0; k < m; ++k) {
       if (d2[k] >= d2_max) continue;
-      const PointGrid::Slot& s = grid_.slot(grid_.list(first + k));
+      const PointGrid::Slot& s = slots[listed[k]];
       if (!row[s.cls]) continue;
-      if (use_normals_ && s.n.dot(nq) < cos_max) continue;
+      if (use_normals && s.n.dot(nq) < cos_max) continue;
       float key = std::sqrt(d2[k]);
-      if (props) key += (terms_.ref[s.index] - pq).cwiseAbs().sum();
+      if (props) key += (ref_terms[s.index] - pq).cwiseAbs().sum();
       cand_.push_back({key, s.index, q});
     }
   }

@@ -97,8 +97,9 @@ class PointGrid {
   void build(const PointSet& s, double radius, double h, size_t max_voxels = size_t{1} << 21);
   double radius() const { return radius_; }
   const Slot& slot(int32_t s) const { return slots_[s]; }
+  const Slot* slots() const { return slots_.data(); }
   // The list of y's voxel: positions [*first, *last), false off the grid. Position k
-  // holds the point list(k), whose coordinates are xs()[k], ys()[k], zs()[k].
+  // holds the point lists()[k], whose coordinates are xs()[k], ys()[k], zs()[k].
   bool voxel(const Eigen::Vector3f& y, int32_t* first, int32_t* last) const {
     const Eigen::Vector3f c = (y - origin_) * inv_h_;
     if (!(c[0] >= 0.0f && c[1] >= 0.0f && c[2] >= 0.0f && c[0] < nx_ && c[1] < ny_ && c[2] < nz_)) return false;
@@ -107,7 +108,7 @@ class PointGrid {
     *last = start_[v + 1];
     return true;
   }
-  int32_t list(int32_t k) const { return list_[k]; }
+  const int32_t* lists() const { return list_.data(); }
   const float* xs() const { return list_x_.data(); }
   const float* ys() const { return list_y_.data(); }
   const float* zs() const { return list_z_.data(); }

@@ -412,7 +412,7 @@ TEST(Matching, CandidateVoxelsHoldEveryPointInRadius) {
       if (grid.voxel(y.cast<float>(), &first, &last)) {
         EXPECT_LE(last - first, grid.longest_list());
         for (int32_t k = first; k < last; ++k) {
-          const surfalign::detail::PointGrid::Slot& slot = grid.slot(grid.list(k));
+          const surfalign::detail::PointGrid::Slot& slot = grid.slot(grid.lists()[k]);
           listed.insert(slot.index);
           EXPECT_EQ(grid.xs()[k], slot.x[0]);
           EXPECT_EQ(grid.ys()[k], slot.x[1]);
