@@ -283,6 +283,16 @@ void add_prepare(nb::module_& m) {
       "(m,) int32: the atoms prepare() builds the SES from (all, or with\n"
       "surface_hydrogens=False all but the H bonded to a heavy atom), by input index.");
   m.def(
+      "bonded_heavy_atoms",
+      [](const std::vector<std::string>& elements, const CoordsIn& xyz) {
+        std::vector<int32_t> parent = bonded_heavy_atoms(elements, to_points(xyz));
+        const size_t n = parent.size();
+        return to_numpy(std::move(parent), {n});
+      },
+      nb::arg("elements"), nb::arg("xyz"),
+      "Per atom, the heavy atom an H is bonded to (-1: a heavy atom, or an H bonded to none),\n"
+      "by distance alone: the bonded-H rule of surfalign/properties.hpp (kBondedHydrogen).");
+  m.def(
       "element_chemistry",
       [](const std::vector<std::string>& elements, const CoordsIn& xyz) {
         ElementChemistry c = element_chemistry(elements, to_points(xyz));

@@ -549,3 +549,28 @@ def test_points_csv_rows_of_two_probes_sharing_a_name_could_not_be_told_apart(tm
     assert by_record == {(str(probes), "0"), (str(probes), "1")}
     first = [r for r in rows if r["index"] == "0"]
     assert [int(r["point"]) for r in first] == list(range(len(first)))
+
+
+def test_picture_of_a_pqr_showed_an_h_nearest_a_carbon_as_polar_and_hid_a_long_o_h():
+    """A picture of a molecule without bonds (PQR, XYZR) bonded an H to every atom
+    within their covalent radii plus 0.45 Å, so an H 1.0 Å from a C and 1.18 Å from an O
+    was drawn as a polar H, and an O-H of 1.45 Å (within the engine's 1.6 Å) was hidden:
+    the picture disagreed with the engine, which types an H by its nearest heavy atom.
+    The H's bond is now the engine's (bonded_heavy_atoms)."""
+    from surfalign.chem import Molecule
+    from surfalign.views import bonds, shown_atoms
+    elements = ("C", "O", "H", "O", "H")
+    xyz = np.array([[0.0, 0.0, 0.0],       # C
+                    [2.0, 0.0, 0.0],       # O, 1.3 Å from the first H
+                    [0.9, 0.436, 0.0],     # H: 1.0 Å from C, 1.18 Å from that O
+                    [6.0, 0.0, 0.0],       # O alone
+                    [7.45, 0.0, 0.0]])     # H 1.45 Å from it
+    assert np.linalg.norm(xyz[2] - xyz[0]) == pytest.approx(1.0, abs=0.01)
+    assert np.linalg.norm(xyz[2] - xyz[1]) == pytest.approx(1.18, abs=0.01)
+    mol = Molecule(name="m", source="m.pqr", index=0, xyz=xyz, radii=np.full(5, 1.5),
+                   elements=elements)
+    pairs = {tuple(sorted(p)) for p in bonds(mol).tolist()}
+    assert (0, 2) in pairs and (1, 2) not in pairs and (3, 4) in pairs
+    assert shown_atoms(mol, bonds(mol)).tolist() == [True, True, False, True, True]
+    parent = _engine.bonded_heavy_atoms(list(elements), xyz)
+    assert parent.tolist() == [-1, -1, 0, -1, 3]

@@ -137,13 +137,15 @@ def moved_surface(surface, transform: np.ndarray):
 # ---------------------------------------------------------------- sticks
 
 def bonds(molecule) -> np.ndarray:
-    """(m, 2) atom index pairs: the RDKit bonds, or for PQR/XYZR input atoms closer than
-    their covalent radii plus 0.45 Å."""
+    """(m, 2) atom index pairs: the RDKit bonds, or for PQR/XYZR input heavy atoms closer
+    than their covalent radii plus 0.45 Å and each H to the heavy atom the engine bonds it
+    to (_engine.bonded_heavy_atoms), so a picture shows the polar H the engine types."""
     mol = molecule.mol
     if mol is not None and mol.GetNumAtoms() == molecule.n_atoms:
         pairs = [(b.GetBeginAtomIdx(), b.GetEndAtomIdx()) for b in mol.GetBonds()]
         return np.array(pairs, dtype=np.int64).reshape(-1, 2)
     from rdkit.Chem import GetPeriodicTable
+    from . import _engine
     table = GetPeriodicTable()
 
     def covalent(element):
@@ -151,11 +153,17 @@ def bonds(molecule) -> np.ndarray:
             return table.GetRcovalent(element)
         except RuntimeError:
             return 0.75
-    r = np.array([covalent(e) if e != "X" else 0.75 for e in molecule.elements])
-    xyz = np.asarray(molecule.xyz, dtype=np.float64)
+    elements = list(molecule.elements)
+    heavy = np.array([e != "H" for e in elements], dtype=bool)
+    r = np.array([covalent(e) if e != "X" else 0.75 for e in elements])
+    xyz = np.ascontiguousarray(molecule.xyz, dtype=np.float64).reshape(-1, 3)
     d = np.linalg.norm(xyz[:, None, :] - xyz[None, :, :], axis=2)
-    i, j = np.nonzero(np.triu(d < r[:, None] + r[None, :] + 0.45, k=1))
-    return np.column_stack([i, j]).astype(np.int64)
+    close = (d < r[:, None] + r[None, :] + 0.45) & heavy[:, None] & heavy[None, :]
+    i, j = np.nonzero(np.triu(close, k=1))
+    parent = _engine.bonded_heavy_atoms(elements, xyz)
+    h = np.flatnonzero(parent >= 0)
+    pairs = np.concatenate([np.column_stack([i, j]), np.column_stack([parent[h], h])])
+    return pairs.astype(np.int64).reshape(-1, 2)
 
 
 def shown_atoms(molecule, pairs: np.ndarray) -> np.ndarray:
