@@ -556,6 +556,32 @@ def test_a_two_thread_screen_stopped_after_two_chunks_ranks_what_was_done(files)
     assert [h.rank for h in result.hits] == [1, 2]
 
 
+@pytest.mark.parametrize("stop", [KeyboardInterrupt, OSError])
+def test_two_threads_lost_the_chunk_being_aligned_when_reading_the_next_one_stopped(
+        files, stop):
+    """Two threads read the next chunk while the one before is aligned: when that read
+    stopped (Ctrl-C, a file that cannot be read on), the chunk being aligned was
+    dropped, which one thread had finished and given. It is now given first."""
+    # one conformer each: a molecule's chunk is complete when the next record is read
+    molecules = list({m.name: m for m in surfalign.read_molecules(str(files["library"]))
+                      if m.name != "ethanol"}.values())[:3]
+
+    def read(path, **reading):
+        yield from molecules
+        raise stop("stopped while reading")
+    runs = []
+    for threads in (1, 2):
+        run = Screen(str(files["query"]), str(files["library"]), chunk=1, threads=threads,
+                     read=read)
+        done = []
+        with pytest.raises(stop):
+            for chunk in run.run():
+                done.append(chunk)
+        runs.append([(h.name, h.similarity) for c in done for h in c.hits])
+    assert len(runs[0]) == 2      # the third's group was never complete
+    assert runs[1] == runs[0]
+
+
 def test_query_conformers_take_the_best(files):
     q = embedded("Cc1ccccc1", "query_toluene", seed=3)
     one = surfalign.screen(q, str(files["surf"]))
@@ -1230,6 +1256,52 @@ def test_a_library_from_before_checksums_reads_screens_and_takes_more_rows(files
         assert lib.n_molecules() == len(LIBRARY_SMILES) + 1
         assert all(r.checksum is None for r in lib.rows())
         assert "checksum" not in lib._file["conformers"]
+
+
+def test_rows_an_older_build_appended_to_a_library_with_checksums_raised_index_error(
+        files, tmp_path):
+    """An older build of the same release appends rows without extending the checksum
+    column: reading them raised IndexError (the column shorter than the rows), and the
+    next append would have padded the column with zeros, failing every such row. They
+    now read unchecked, and later rows get no checksum, so none is ever another row's."""
+    import shutil
+    import h5py
+    lib = tmp_path / "mixed.surf"
+    shutil.copy(files["surf"], lib)
+    with h5py.File(lib, "r+") as f:       # as the older build leaves it: 2 rows unsummed
+        n = f["conformers/checksum"].shape[0]
+        f["conformers/checksum"].resize((n - 2,))
+    with Library(lib) as l:
+        rows = l.rows()
+    assert len(rows) == n and [r.checksum is None for r in rows][-3:] == [False, True, True]
+    result = surfalign.screen(str(files["query"]), str(lib), threads=1)
+    assert not result.errors and all(h.rank for h in result.hits)
+    more = tmp_path / "more.smi"
+    more.write_text("CCCl chloroethane\n")
+    assert surfalign.prepare_library([str(more)], str(lib), threads=1)["errors"] == 0
+    with Library(lib) as l:
+        assert len(l) == n + 1 and l._file["conformers/checksum"].shape[0] == n - 2
+        l.rows()[-1].surface()
+
+
+def test_preparing_again_from_a_library_took_a_damaged_mol_block_and_blessed_it(
+        files, tmp_path):
+    """Preparing a library again from a .surf (new options) read its mol blocks without
+    their checksums, so a damaged one was prepared and written with a new, valid
+    checksum. Its row is now that record's error."""
+    def change(block, state):
+        lines = block.split("\n")
+        digit = "1" if lines[4][9] != "1" else "2"
+        lines[4] = lines[4][:9] + digit + lines[4][10:]
+        return "\n".join(lines), state
+    damaged, _ = _surf_with_changed_bytes(files, tmp_path, change)
+    again = tmp_path / "again.surf"
+    errors = []
+    counts = surfalign.prepare_library(str(damaged), str(again), threads=1,
+                                       on_error=errors.append, surface_hydrogens=False)
+    assert counts["errors"] == 1 and "checksum does not match" in errors[0].message
+    with Library(again) as l:
+        assert "phenol" not in {r.name for r in l.rows()}
 
 
 def test_screen_of_a_library_damaged_in_its_mol_blocks_was_an_internal_error_and_stopped(

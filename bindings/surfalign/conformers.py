@@ -41,6 +41,11 @@ from . import chem
 from .chem import (EMBED_SEED, InputError, Molecule, RecordError, drop_added_hydrogens,
                    embed_conformers, minimize_conformers, rdkit_messages, record_where)
 
+# What --conformers K does with a molecule ETKDG builds no conformer for (generate_conformers),
+# in the words of every command's help.
+NO_CONFORMER_HELP = (f"a molecule ETKDG cannot embed, or not within {chem.EMBED_TIMEOUT:g} s, "
+                     "keeps its own coordinates, with a note")
+
 # Å, heavy-atom RMSD below which two generated conformers count as one (ETKDG's
 # pruneRmsThresh; 0.5 Å is the usual choice of conformer generators for shape screens:
 # closer conformers overlay to within the 2 Å spacing of the surface points anyway).

@@ -133,13 +133,18 @@ class LibraryRow:
         return (f"LibraryRow({self.name!r}, conformer {self.conformer}, "
                 f"{record_where(self.source, self.index)}, {self.n_points} points)")
 
-    def surface(self):
-        """The engine's PreparedSurface of this conformer, restored from its state.
-        Raises ChecksumMismatch when the row's mol block or state was damaged after it
-        was written (a damaged byte can make a state that restores, and a wrong pose)."""
-        from . import _engine
+    def verify(self) -> None:
+        """Raises ChecksumMismatch when the row's mol block or state was damaged after
+        it was written (a damaged byte can make a state that restores, and a wrong pose);
+        a row without a checksum (an older library) passes."""
         if self.checksum is not None and row_checksum(self.molblock, self.state) != self.checksum:
             raise ChecksumMismatch("its checksum does not match its mol block and state")
+
+    def surface(self):
+        """The engine's PreparedSurface of this conformer, restored from its state
+        (verify() first)."""
+        from . import _engine
+        self.verify()
         surface = _engine.PreparedSurface.__new__(_engine.PreparedSurface)
         surface.__setstate__(self.state)
         return surface
@@ -299,7 +304,8 @@ class Library:
         g = self._file["conformers"]
         try:
             cols = {f: g[f][start:stop] for f in _CONFORMER_FIELDS if states or f != "state"}
-            checksums = g[_CHECKSUM][start:stop] if states and _CHECKSUM in g else None
+            # the rows an older build appended to a library with checksums have none
+            checksums = list(g[_CHECKSUM][start:stop]) if states and _CHECKSUM in g else []
             names, sources = _read_strings(cols["name"]), _read_strings(cols["source"])
             blocks = _read_strings(cols["molblock"])
         except (OSError, UnicodeDecodeError) as e:  # HDF5 cannot decode them, or not UTF-8
@@ -316,7 +322,7 @@ class Library:
                            state=np.asarray(cols["state"][k], dtype=np.uint8).tobytes(),
                            n_points=int(cols["n_points"][k]),
                            seconds=float(cols["seconds"][k]),
-                           checksum=None if checksums is None else int(checksums[k]))
+                           checksum=int(checksums[k]) if k < len(checksums) else None)
                 for k in range(stop - start)]
 
     def molecule_bounds(self, size: int) -> Iterator[tuple]:
@@ -486,7 +492,7 @@ class LibraryWriter(Library):
                 if f"{group}/{f}" not in self._file:     # a library from before checksums
                     continue
                 d = self._file[f"{group}/{f}"]
-                if d.shape[0] != count:
+                if d.shape[0] > count or (d.shape[0] < count and f != _CHECKSUM):
                     d.resize((count,))
 
     def append(self, rows: List[LibraryRow], errors=()) -> None:
@@ -497,7 +503,9 @@ class LibraryWriter(Library):
             k = len(rows)
             for f in _CONFORMER_FIELDS:
                 g[f].resize((n + k,))
-            if _CHECKSUM in g:      # appended to a library from before checksums: none
+            # none for rows appended to a library from before checksums, or after rows an
+            # older build appended without them: a checksum is always its row's
+            if _CHECKSUM in g and g[_CHECKSUM].shape[0] == n:
                 g[_CHECKSUM].resize((n + k,))
                 g[_CHECKSUM][n:] = [row_checksum(r.molblock, r.state) for r in rows]
             g["name"][n:] = [r.name for r in rows]
@@ -718,12 +726,13 @@ def _library_groups(lib: Library) -> Iterator:
     """The molecules of a library (ConformerGroup), in file order, each of its rows of
     one (source, molecule) read from their mol blocks as the records they were: the
     record's source and index, the molecule's first record index, the stored hydrogens.
-    A mol block that does not read back is an error of its group. Rows are read a chunk
-    at a time without their states (a library of another state version reads)."""
+    A mol block that does not read back, or a row whose checksum does not match, is an
+    error of its group. Rows are read a chunk at a time; their states are read for the
+    checksum only, never restored (a library of another state version reads)."""
     from .chem import InputError
     from .conformers import ConformerGroup
     for start, stop in lib.molecule_bounds(_READ_ROWS):
-        rows = lib.rows(start, stop, states=False)
+        rows = lib.rows(start, stop)
         group = None
         for row in rows:
             if group is None or (row.source, row.molecule) != (group.source, group.index):
@@ -731,9 +740,12 @@ def _library_groups(lib: Library) -> Iterator:
                     yield group
                 group = ConformerGroup(name=row.name, source=row.source, index=row.molecule)
             try:
+                row.verify()
                 group.molecules.append(row.record()[0])
             except InputError as e:
                 group.errors.append(e.error)
+            except ChecksumMismatch as e:
+                group.errors.append(row.damaged(e))
         if group is not None:
             yield group
 

@@ -427,20 +427,34 @@ def _local_chunks(query: list, chunks, settings: _Settings,
         return
     aligners = _aligners(query, settings)
     pool = ThreadPoolExecutor(max_workers=threads)
+    chunks = iter(chunks)
+    pending = None              # (staged, pairs, futures) of the chunk being aligned
     try:
-        pending = None          # (staged, pairs, futures) of the chunk being aligned
-        for items in chunks:
-            staged = _stage(items, settings, threads)
+        while True:
+            try:
+                items = next(chunks, None)
+                staged = None if items is None else _stage(items, settings, threads)
+            except BaseException:
+                # reading or preparing the next chunk failed or was interrupted (a
+                # damaged file, Ctrl-C): the chunk being aligned is finished and given
+                # first, as it would have been without the overlap
+                if pending is not None:
+                    done, pending = _finish_pending(pending, query, settings, pose_above()), None
+                    yield done
+                raise
+            if staged is None:
+                break
             pairs = staged.pairs(len(aligners))
             futures = [pool.submit(_align_pair, aligners, p) for p in pairs]
             if pending is not None:
                 yield _finish_pending(pending, query, settings, pose_above())
             pending = (staged, pairs, futures)
         if pending is not None:
-            yield _finish_pending(pending, query, settings, pose_above())
+            done, pending = _finish_pending(pending, query, settings, pose_above()), None
+            yield done
     finally:
         # stopped (Ctrl-C, or the caller closed the generator): the queued alignments
-        # are dropped and only the two running finish
+        # are dropped and only those running finish
         pool.shutdown(wait=True, cancel_futures=True)
 
 

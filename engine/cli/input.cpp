@@ -63,7 +63,7 @@ Atoms read_pqr(const std::string& path) {
   bool model = false;
   read_lines(path, [&](const std::string& line, size_t line_no) {
     // Each MODEL is a molecule of its own (the Python `surfalign` reads them so); one
-    // record per file here, and all models read as one would pile them on each other.
+    // molecule per file here, and all models read as one would pile them on each other.
     if (line.rfind("MODEL", 0) == 0) {
       if (model)
         throw InputError(where(path, line_no) + "a second MODEL: surfalign-engine reads one "

@@ -1,7 +1,7 @@
 // Atom input of the native executable: PQR and XYZR files, their lines read by the
 // engine's rule (surfalign/atom_files.hpp, which the Python package reads them by too),
-// one molecule per file (a PQR's second MODEL is refused). Radii come from the file, so no chemistry is needed here; the engine validates the
-// numbers (finite, radii > 0).
+// one molecule per file (a PQR's second MODEL is refused). Radii come from the file, so
+// no chemistry is needed here; the engine validates the numbers (finite, radii > 0).
 #pragma once
 
 #include <Eigen/Core>

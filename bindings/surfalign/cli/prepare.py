@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from ..chem import EMBED_TIMEOUT
+from ..conformers import NO_CONFORMER_HELP
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
                        input_library, library_fingerprint, prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
@@ -66,8 +66,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="the prepared library to write or continue (.surf; required)")
     p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
                    help="generate K conformers per molecule (seeded ETKDG, RMSD-pruned; "
-                        f"one ETKDG builds none for in {EMBED_TIMEOUT:g} s keeps its own, "
-                        "with a note; "
+                        f"{NO_CONFORMER_HELP}; "
                         "default 0: the records' own, consecutive records with one name "
                         "being conformers of one molecule)")
     p.add_argument("--chunk", type=positive_int, default=DEFAULT_CHUNK, metavar="N",

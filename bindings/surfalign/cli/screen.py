@@ -9,7 +9,8 @@ import signal
 import sys
 import zlib
 
-from ..chem import EMBED_TIMEOUT, InputError
+from ..chem import InputError
+from ..conformers import NO_CONFORMER_HELP
 from ..files import AtomicFile, discard_temporary, track_temporary
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
@@ -87,9 +88,7 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help=f"poses written to HITS.sdf (default {DEFAULT_TOP})")
     p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
                    help="generate K conformers per library molecule (seeded ETKDG, "
-                        f"RMSD-pruned; one ETKDG builds none for in {EMBED_TIMEOUT:g} s keeps "
-                        "its own, "
-                        "with a note; default 0: the records' own)")
+                        f"RMSD-pruned; {NO_CONFORMER_HELP}; default 0: the records' own)")
     p.add_argument("--query-conformers", type=whole_number(0), default=0, metavar="K",
                    help="generate K conformers of the query; the hits are placed in "
                         "the query record's frame (default 0: the query file's own "
