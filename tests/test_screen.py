@@ -1153,13 +1153,13 @@ def test_an_internal_error_mid_screen_left_scores_partial_to_refuse_the_next_run
     script = textwrap.dedent("""
         import importlib, sys
         screening = importlib.import_module("surfalign.screen")
-        real, calls = screening.screen_chunk, []
+        real, calls = screening._stage, []
         def second_chunk_fails(*args, **kwargs):
             calls.append(1)
             if len(calls) > 1:
                 raise TypeError("a bug")
             return real(*args, **kwargs)
-        screening.screen_chunk = second_chunk_fails
+        screening._stage = second_chunk_fails
         from surfalign.cli import main
         sys.exit(main(sys.argv[1:]))
         """)

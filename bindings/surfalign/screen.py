@@ -22,6 +22,7 @@ aligns. Only the scores of every molecule and the poses of the best `top` are ke
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import itertools
 import os
@@ -390,42 +391,35 @@ def _finish(staged: _Staged, pairs: list, outcomes: list, query: list,
 def screen_chunk(query: list, items: List[_Item], settings: _Settings,
                  pose_above: float = -1.0) -> ChunkResult:
     """Prepares (or reads) and aligns one chunk of library molecules onto the query's
-    conformers; the unit of work of a Dask task (and of a local one-thread run). Poses
-    are written for the chunk's best `settings.top` whose rank score is above
-    pose_above (the screen's top so far: a molecule below it cannot be among the poses
-    kept)."""
-    from concurrent.futures import ThreadPoolExecutor
-    from .align import thread_count
+    conformers; the unit of work of a Dask task. Poses are written for the chunk's best
+    `settings.top` whose rank score is above pose_above (the screen's top so far: a
+    molecule below it cannot be among the poses kept)."""
     if isinstance(query, _Query):
         query = query.conformers
-    aligners = _aligners(query, settings)
-    threads = thread_count(settings.threads)
-    staged = _stage(items, settings, threads)
-    pairs = staged.pairs(len(aligners))
-    if threads > 1 and len(pairs) > 1:
-        with ThreadPoolExecutor(max_workers=threads) as pool:
-            outcomes = list(pool.map(lambda pair: _align_pair(aligners, pair), pairs))
-    else:
-        outcomes = [_align_pair(aligners, p) for p in pairs]
-    return _finish(staged, pairs, outcomes, query, settings, pose_above)
+    with contextlib.closing(_local_chunks(query, [items], settings,
+                                          lambda: pose_above)) as results:
+        return next(results)
 
 
 def _local_chunks(query: list, chunks, settings: _Settings,
                   pose_above: Callable) -> Iterator[ChunkResult]:
-    """screen_chunk of each chunk in turn, on `settings.threads` cores without a pause
-    between chunks: the next chunk is read and prepared, and its alignments queued,
-    while the pool still aligns the one before, whose result is then finished (with
-    the screen's top as it stands after the chunks before it, as screen_chunk would
-    be given). Reading, decoding and ranking hold the GIL; aligning does not, so they
-    overlap, and no core waits at a chunk's end for the last alignment of the chunk."""
+    """Each chunk prepared (or read) and aligned in turn, on `settings.threads` cores;
+    pose_above() is the screen's top as it stands after the chunks before. On several
+    threads there is no pause between chunks: the next chunk is read and prepared, and
+    its alignments queued, while the pool still aligns the one before, whose result is
+    then finished. Reading, decoding and ranking hold the GIL; aligning does not, so
+    they overlap, and no core waits at a chunk's end for the last alignment of it."""
     from concurrent.futures import ThreadPoolExecutor
     from .align import thread_count
     threads = thread_count(settings.threads)
+    aligners = _aligners(query, settings)
     if threads == 1:
         for items in chunks:
-            yield screen_chunk(query, items, settings, pose_above())
+            staged = _stage(items, settings, threads)
+            pairs = staged.pairs(len(aligners))
+            yield _finish(staged, pairs, [_align_pair(aligners, p) for p in pairs], query,
+                          settings, pose_above())
         return
-    aligners = _aligners(query, settings)
     pool = ThreadPoolExecutor(max_workers=threads)
     chunks = iter(chunks)
     pending = None              # (staged, pairs, futures) of the chunk being aligned
@@ -439,8 +433,7 @@ def _local_chunks(query: list, chunks, settings: _Settings,
                 # damaged file, Ctrl-C): the chunk being aligned is finished and given
                 # first, as it would have been without the overlap
                 if pending is not None:
-                    done, pending = _finish_pending(pending, query, settings, pose_above()), None
-                    yield done
+                    yield _finish_pending(pending, query, settings, pose_above())
                 raise
             if staged is None:
                 break
@@ -450,8 +443,7 @@ def _local_chunks(query: list, chunks, settings: _Settings,
                 yield _finish_pending(pending, query, settings, pose_above())
             pending = (staged, pairs, futures)
         if pending is not None:
-            done, pending = _finish_pending(pending, query, settings, pose_above()), None
-            yield done
+            yield _finish_pending(pending, query, settings, pose_above())
     finally:
         # stopped (Ctrl-C, or the caller closed the generator): the queued alignments
         # are dropped and only those running finish
