@@ -463,9 +463,10 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
   cand_.reserve(8 * probe_.x.size());
   accepted_.reserve(kmax);
   voxel_d2_.resize(grid_.longest_list());
+  // whole sums up to 4 per pair (1 + polar_weight at the defaults); a larger or
+  // fractional sum is not kept and takes std::log, the same value
   log_table_.assign(4 * kmax + 1, std::numeric_limits<double>::quiet_NaN());
 }
-
 
 // Single precision is plenty to pick candidates; accepted pairs are measured in double.
 // The squared distances to a voxel's points come first, in vector lanes over the
@@ -487,7 +488,7 @@ SURFALIGN_WIDE void Matcher::collect(const Rigid& T, const std::vector<int32_t>*
     const Eigen::Vector3f yf = y.cast<float>();
     int32_t first, last;
     if (!grid_.voxel(yf, &first, &last)) continue;
-    const Eigen::Vector3f nq = use_normals_ ? Eigen::Vector3f((T.R * probe_.n[q]).cast<float>()) : Eigen::Vector3f::Zero();
+    const Eigen::Vector3f nq = use_normals ? Eigen::Vector3f((T.R * probe_.n[q]).cast<float>()) : Eigen::Vector3f::Zero();
     const int m = last - first;
     const float* gx = grid_.xs() + first;
     const float* gy = grid_.ys() + first;

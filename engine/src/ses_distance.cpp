@@ -189,6 +189,10 @@ struct SesDistance::Impl {
       cx.clear(), cy.clear(), cz.clear(), R.clear(), R2.clear();
       ls.clear();
     }
+    void copy_spheres(const Local& from) {
+      cx = from.cx, cy = from.cy, cz = from.cz, R = from.R, R2 = from.R2;
+      ls = from.ls;
+    }
   };
 
   // Two levels: 3.2 Å cells gather their features from the atom hash and prune them;
@@ -298,8 +302,7 @@ struct SesDistance::Impl {
     SesQuery c = eval(q, in);
     const size_t n = in.ls.size();
     if (!c.has_probe) {
-      out->cx = in.cx, out->cy = in.cy, out->cz = in.cz, out->R = in.R, out->R2 = in.R2;
-      out->ls = in.ls;
+      out->copy_spheres(in);
       out->lc = in.lc;
       out->lp = in.lp;
     } else {

@@ -177,45 +177,19 @@ std::vector<std::vector<int32_t>> bron_kerbosch(const BitGraph& g, int min_size,
   return out;
 }
 
-namespace {
-
-// The nodes correspondence_graph() makes (pairs of equal type; every pair when either
-// side has no types), counted without making them.
-size_t correspondence_graph_size(size_t n_ref, const std::vector<int32_t>& ref_types,
-                                 size_t n_probe, const std::vector<int32_t>& probe_types) {
-  if (ref_types.empty() || probe_types.empty()) return n_ref * n_probe;
-  std::vector<int32_t> a = ref_types, b = probe_types;
-  std::sort(a.begin(), a.end());
-  std::sort(b.begin(), b.end());
-  size_t n = 0;
-  for (size_t i = 0, j = 0; i < a.size();) {  // runs of one type in a, and the same in b
-    size_t i1 = i;
-    while (i1 < a.size() && a[i1] == a[i]) ++i1;
-    while (j < b.size() && b[j] < a[i]) ++j;
-    size_t j1 = j;
-    while (j1 < b.size() && b[j1] == a[i]) ++j1;
-    n += (i1 - i) * (j1 - j);
-    i = i1;
-    j = j1;
-  }
-  return n;
-}
-
-}  // namespace
-
 CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref_atoms,
                                          const std::vector<int32_t>& ref_types,
                                          const std::vector<Eigen::Vector3d>& probe_atoms,
                                          const std::vector<int32_t>& probe_types,
                                          double tolerance, double min_distance) {
-  if (correspondence_graph_size(ref_atoms.size(), ref_types, probe_atoms.size(), probe_types) >
-      kMaxCorrespondenceNodes)
-    return CorrespondenceGraph();
   const bool typed = !ref_types.empty() && !probe_types.empty();
   std::vector<std::pair<int32_t, int32_t>> nodes;
   for (int32_t i = 0; i < static_cast<int32_t>(ref_atoms.size()); ++i)
     for (int32_t k = 0; k < static_cast<int32_t>(probe_atoms.size()); ++k)
-      if (!typed || ref_types[i] == probe_types[k]) nodes.emplace_back(i, k);
+      if (!typed || ref_types[i] == probe_types[k]) {
+        nodes.emplace_back(i, k);
+        if (nodes.size() > kMaxCorrespondenceNodes) return CorrespondenceGraph();
+      }
   const size_t na = ref_atoms.size(), nb = probe_atoms.size();
   const std::vector<double> da = distances(ref_atoms), db = distances(probe_atoms);
   const int n = static_cast<int>(nodes.size());
