@@ -51,7 +51,7 @@ from bench_screen import DUDE, dude_sample, enrichment_run, say  # noqa: E402
 import surfalign  # noqa: E402
 from surfalign.files import write_json  # noqa: E402
 from surfalign.conformers import (ConformerGroup, generate_conformers,  # noqa: E402
-                                 generation_notes)
+                                 none_generated)
 from surfalign.library import (LibraryWriter, library_options,  # noqa: E402
                                options_fingerprint, prepare_groups)
 
@@ -109,13 +109,13 @@ def ensembles(chosen: list, k: int, threads: int, relax: bool = True) -> tuple:
             t0 = time.perf_counter()
             raw[key] = generate_conformers(first, k, threads=threads, minimize=False)
             t1 = time.perf_counter()
-            why = generation_notes(first, raw[key])
+            why = none_generated(raw[key])
             if relax and not why:
                 relaxed[key] = generate_conformers(first, k, threads=threads, minimize=True)
         except surfalign.InputError as e:
-            why = [str(e)]
+            why = str(e)
         if why:     # no ETKDG conformer (kept as read, or refused): as in the records before
-            say(f"left out: {why[0]}")
+            say(f"left out: {why}")
             failed.append([*key, g.name])
             raw.pop(key, None)
             continue

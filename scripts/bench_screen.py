@@ -50,7 +50,7 @@ from bench_common import (DATA, REPO, auc_difference, bedroc, enrichment, machin
 import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
 from surfalign.conformers import (conformer_groups, generate_conformers,  # noqa: E402
-                                 generation_notes)
+                                 none_generated)
 from surfalign.library import Library, LibraryWriter  # noqa: E402
 from surfalign.screen import Screen  # noqa: E402
 
@@ -148,11 +148,11 @@ def k10_sdf(work: Path, n_decoys: int, seed: int, k: int) -> tuple:
     for g in actives + pick:
         try:
             conformers = generate_conformers(g.molecules[0], k)
-            why = generation_notes(g.molecules[0], conformers)
+            why = none_generated(conformers)
         except surfalign.InputError as error:
-            why = [str(error)]
+            why = str(error)
         if why:     # no ETKDG conformer (kept as read, or refused): as in the records before
-            say(f"left out: {why[0]}")
+            say(f"left out: {why}")
             failed.append(g.name)
             continue
         for conf in conformers:

@@ -760,12 +760,6 @@ def _read_pdb(ctx: _Context, text: str) -> Iterator[Record]:
 
 # PQR and XYZR ------------------------------------------------------------------------
 
-def _element_from_atom_name(atom_name: str) -> str:
-    # the engine's rule, shared with surfalign-engine's PQR reader ("NA" is sodium)
-    from . import _engine
-    return _engine.element_from_atom_name(atom_name)
-
-
 def _read_pqr(ctx: _Context, text: str) -> Iterator[Record]:
     """The records of a PQR file, its lines read by the engine's rule (pqr_atom, that of
     surfalign-engine: whitespace fields cross-checked with the PDB columns); the
@@ -790,7 +784,8 @@ def _read_pqr(ctx: _Context, text: str) -> Iterator[Record]:
                 atoms.append(atom)
         if atoms is None:
             continue
-        elements = tuple(_element_from_atom_name(a.name) for a in atoms)
+        # the engine's rule, shared with surfalign-engine's PQR reader ("NA" is sodium)
+        elements = tuple(_engine.element_from_atom_name(a.name) for a in atoms)
         xyz = np.array([a.xyz for a in atoms], dtype=np.float64).reshape(-1, 3)
         charges = np.array([a.charge for a in atoms], dtype=np.float64)
         radii = np.array([a.radius for a in atoms], dtype=np.float64)

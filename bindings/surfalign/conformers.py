@@ -31,9 +31,8 @@ note saying so (generation_notes), not lost from the screen.
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass, field
-from typing import Iterable, Iterator, List
+from dataclasses import dataclass, field, replace
+from typing import Iterable, Iterator, List, Optional
 
 import numpy as np
 
@@ -153,9 +152,8 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
         why = (f"ETKDG reached its {chem.EMBED_TIMEOUT:g} s bound, and RDKit keeps none "
                "of the conformers of a call it stops") if timed_out else \
             f"ETKDG failed ({log.first('embedding failed')})"
-        note = (f"none of {k} conformers generated: {why}; the coordinates as read are "
-                "its one conformer")
-        return [dataclasses.replace(molecule, warnings=molecule.warnings + (note,))]
+        note = f"none of {k} conformers generated: {why}{_KEPT_AS_READ}"
+        return [replace(molecule, warnings=molecule.warnings + (note,))]
     warnings = ()
     if minimize:
         with rdkit_messages():
@@ -175,6 +173,19 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
         conformer.warnings = conformer.warnings + warnings
         out.append(conformer)
     return out
+
+
+# How generate_conformers' note on a molecule ETKDG built none for ends (none_generated).
+_KEPT_AS_READ = "; the coordinates as read are its one conformer"
+
+
+def none_generated(conformers: List[Molecule]) -> Optional[str]:
+    """generate_conformers' note when ETKDG built no conformer and the molecule as read
+    is the one returned; None when the conformers are ETKDG's."""
+    if len(conformers) == 1 and conformers[0].warnings and \
+            conformers[0].warnings[-1].endswith(_KEPT_AS_READ):
+        return conformers[0].warnings[-1]
+    return None
 
 
 def generation_notes(record: Molecule, conformers: List[Molecule]) -> List[str]:
@@ -223,4 +234,4 @@ def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecu
 
 
 __all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
-           "generate_conformers", "generation_notes", "placement"]
+           "generate_conformers", "generation_notes", "none_generated", "placement"]
