@@ -326,6 +326,47 @@ def test_unicode_and_quotes_in_file_names(engine, tmp_path):
 
 
 
+ATOM_1 = "ATOM      1  C1  LIG A   1       0.000   0.000   0.000  0.0000 1.7000\n"
+ATOM_2 = "ATOM      2  C2  LIG A   1       1.500   0.000   0.000  0.0000 1.7000\n"
+
+
+@pytest.mark.parametrize("name, text", [
+    # a form feed in a REMARK made two lines of one for Python: the short record after
+    # it was "line 3" there and line 2 here
+    ("remark_form_feed.pqr", "REMARK page\x0cbreak\n" + ATOM_1[:60] + "\n"),
+    # a NEL (U+0085) inside the charge field: Python read the record cut at it
+    ("charge_nel.pqr", ATOM_1 + ATOM_2.replace("0.0000", "0.00\x8500")),
+    # a form feed between fields is whitespace to both: one line, three atoms
+    ("fields_form_feed.xyzr", "0 0 0 1.7\n1.5 0 0\x0c1.7\n3 0 0 1.7\n"),
+    ("remark_form_feed_ok.pqr", "REMARK page\x0cbreak\n" + ATOM_1 + ATOM_2),
+])
+def test_bug_line_with_a_form_feed_or_nel_was_two_lines_for_python_and_one_here(
+        engine, tmp_path, name, text):
+    """The Python reader split a PQR/XYZR file's text with str.splitlines, which also
+    ends a line at a form feed, \\x85, \\u2028 ...; surfalign-engine ends one at LF,
+    CR/LF or CR only. Both front ends now read the same lines: the same error naming
+    the same line, or the same molecule."""
+    python_cli = Path(engine).parent / "surfalign"
+    if not python_cli.exists():
+        pytest.skip("the Python command `surfalign` is not installed next to surfalign-engine")
+    src = tmp_path / name
+    src.write_bytes(text.encode("utf-8"))
+    _, native = surface(engine, tmp_path, src)
+    out = tmp_path / "python.json"
+    proc = subprocess.run([str(python_cli), "surface", str(src), "--json", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    py = strict_json(out.read_text()) if out.exists() else {"molecules": [], "errors": []}
+    if not native["errors"]:
+        assert proc.returncode == 0, proc.stderr
+        (a,), (b,) = native["molecules"], py["molecules"]
+        assert a["n_atoms"] == b["n_atoms"] and a["area"] == pytest.approx(b["area"])
+        return
+    (a,) = native["errors"]
+    # "FILE:LINE: why" here, "line LINE: why" from Python
+    line, why = a["message"][len(str(src)) + 1:].split(": ", 1)
+    assert_one_line(proc.stderr.splitlines()[0], f"line {line}: {why}")
+
+
 @pytest.mark.parametrize("command, flag", [("surface", "--json"), ("surface", "--ply"),
                                            ("points", "--json"), ("points", "--csv")])
 def test_engine_overwrite_replaced_an_input_file_with_its_output(engine, tmp_path, command,

@@ -265,7 +265,7 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         lines = _lines(head, stream, failed)
         try:
             records = _LINE_READERS[fmt](ctx, lines) if fmt in _LINE_READERS else \
-                _READERS[fmt](ctx, "".join(lines))
+                _READERS[fmt](ctx, list(lines))
             for record in records:
                 yield _too_many_atoms(record, max_atoms, front_end)
         except _ReadFailure as e:
@@ -361,7 +361,12 @@ def _read_head(stream) -> tuple:
 def _lines(head: bytes, stream, failed: Optional[BaseException] = None) -> Iterator[str]:
     """The text lines of a file whose first bytes were already read (UTF-8, else
     Latin-1 per line), with their line ends. Every whole line read before the file
-    broke (failed: the head's own read error) is given before the _ReadFailure."""
+    broke (failed: the head's own read error) is given before the _ReadFailure.
+
+    A line ends at LF, CR/LF or a lone CR and nowhere else (bytes.splitlines), the rule
+    of surfalign-engine's reader: a line number in an error names the same line in both
+    front ends. The readers never split these lines again (str.splitlines would also
+    split at a form feed, \\x85 or \\u2028 inside a field)."""
     pending = head
     while True:
         cut = pending.rfind(b"\n") + 1
@@ -694,11 +699,11 @@ def _parse_with_fallback(parse):
 
 # PDB ---------------------------------------------------------------------------------
 
-def _numbered_models(text: str) -> list:
+def _numbered_models(file_lines: list) -> list:
     """The lines of each model, one MODEL/ENDMDL pair (else the whole file) with the
     header lines before the first MODEL leading it, as (line number in the file, line
     with its end) pairs: a record's error names the line of the file."""
-    lines = list(enumerate(text.splitlines(keepends=True), 1))
+    lines = list(enumerate(file_lines, 1))
     if not any(line.startswith("MODEL") for _, line in lines):
         return [lines]
     header, models, current = [], [], None
@@ -719,13 +724,9 @@ def _numbered_models(text: str) -> list:
     return models
 
 
-def _split_models(text: str) -> list:
-    """[model text, ...]: one model per MODEL/ENDMDL pair, else one (_numbered_models)."""
-    return ["".join(line for _, line in model) for model in _numbered_models(text)]
-
-
-def _pdb_title(text: str) -> str:
-    compnd = [l[10:].strip() for l in text.splitlines() if l.startswith("COMPND")]
+def _pdb_title(lines) -> str:
+    """The molecule name of a model's lines (COMPND MOLECULE:, else HEADER)."""
+    compnd = [l[10:].strip() for l in lines if l.startswith("COMPND")]
     for entry in compnd:
         m = re.match(r"MOLECULE:\s*(.*?);?$", entry)
         if m and m.group(1):
@@ -733,23 +734,24 @@ def _pdb_title(text: str) -> str:
     plain = [c for c in compnd if c and not re.match(r"[A-Z_]+:", c)]
     if plain:
         return plain[0]
-    for line in text.splitlines():
+    for line in lines:
         if line.startswith("HEADER") and line[10:50].strip():
             return line[10:50].strip()
     return ""
 
 
-def _has_atoms(text: str) -> bool:
-    return any(l.startswith(("ATOM", "HETATM")) for l in text.splitlines())
+def _has_atoms(lines) -> bool:
+    return any(l.startswith(("ATOM", "HETATM")) for l in lines)
 
 
-def _read_pdb(ctx: _Context, text: str) -> Iterator[Record]:
-    if not _has_atoms(text):
+def _read_pdb(ctx: _Context, lines: list) -> Iterator[Record]:
+    if not _has_atoms(lines):
         yield ctx.error(None, None, "not a PDB file: no ATOM or HETATM records")
         return
-    models = _split_models(text)
-    for index, block in enumerate(models):
-        name = _pdb_title(block) or ctx.default_name(index, one_record=len(models) == 1)
+    models = [[line for _, line in model] for model in _numbered_models(lines)]
+    for index, model in enumerate(models):
+        block = "".join(model)
+        name = _pdb_title(model) or ctx.default_name(index, one_record=len(models) == 1)
         mol, warning = _parse_with_fallback(
             lambda sanitize: Chem.MolFromPDBBlock(block, sanitize=sanitize, removeHs=False))
         if mol is None:
@@ -760,22 +762,27 @@ def _read_pdb(ctx: _Context, text: str) -> Iterator[Record]:
 
 # PQR and XYZR ------------------------------------------------------------------------
 
-def _read_pqr(ctx: _Context, text: str) -> Iterator[Record]:
-    """The records of a PQR file, its lines read by the engine's rule (pqr_atom, that of
-    surfalign-engine: whitespace fields cross-checked with the PDB columns); the
-    elements, from the atom names, by the engine's rule too."""
+def _without_end(line: str) -> str:
+    """A line of _lines without its end: CR and LF occur nowhere else in it."""
+    return line.rstrip("\r\n")
+
+
+def _read_pqr(ctx: _Context, lines: list) -> Iterator[Record]:
+    """The records of a PQR file, its lines (_lines) read by the engine's rule
+    (pqr_atom, that of surfalign-engine: whitespace fields cross-checked with the PDB
+    columns); the elements, from the atom names, by the engine's rule too."""
     from . import _engine
-    if not _has_atoms(text):
+    if not _has_atoms(lines):
         yield ctx.error(None, None, "not a PQR file: no ATOM or HETATM records")
         return
-    models = _numbered_models(text)
-    for index, lines in enumerate(models):
-        block = "".join(line for _, line in lines)
-        name = _pdb_title(block) or ctx.default_name(index, one_record=len(models) == 1)
+    models = _numbered_models(lines)
+    for index, numbered in enumerate(models):
+        name = _pdb_title(line for _, line in numbered) or \
+            ctx.default_name(index, one_record=len(models) == 1)
         atoms = []
-        for number, line in lines:
+        for number, line in numbered:
             try:
-                atom = _engine.pqr_atom(line.splitlines()[0])
+                atom = _engine.pqr_atom(_without_end(line))
             except ValueError as e:
                 atoms = None
                 yield ctx.error(index, name, f"line {number}: {e}")
@@ -792,15 +799,15 @@ def _read_pqr(ctx: _Context, text: str) -> Iterator[Record]:
         yield _from_arrays(ctx, index, name, xyz, radii, elements, charges)
 
 
-def _read_xyzr(ctx: _Context, text: str) -> Iterator[Record]:
-    """The one record of an XYZR file, its lines read by the engine's rule (xyzr_atom,
-    that of surfalign-engine)."""
+def _read_xyzr(ctx: _Context, lines: list) -> Iterator[Record]:
+    """The one record of an XYZR file, its lines (_lines) read by the engine's rule
+    (xyzr_atom, that of surfalign-engine)."""
     from . import _engine
     name = ctx.default_name(0, one_record=True)
     rows = []
-    for number, line in enumerate(text.splitlines(), 1):
+    for number, line in enumerate(lines, 1):
         try:
-            atom = _engine.xyzr_atom(line)
+            atom = _engine.xyzr_atom(_without_end(line))
         except ValueError as e:
             yield ctx.error(0, name, f"line {number}: {e}")
             return
