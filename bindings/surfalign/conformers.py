@@ -225,13 +225,22 @@ def placement(conformer: Molecule, onto: Molecule) -> np.ndarray:
                                      np.ascontiguousarray(conformer.xyz[heavy])))
 
 
-def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecule]:
-    """The conformers a molecule is scored by: its records' (k = 0) or k generated from
-    its first record (generate_conformers, on `threads` threads)."""
+def generated(record: Molecule, k: int, threads: int = 1) -> tuple:
+    """(conformers, notes): k conformers generated from `record` (generate_conformers,
+    on `threads` threads) and what generating them has to say (generation_notes). The
+    one place notes are made: only conformers generated here have any to say."""
+    conformers = generate_conformers(record, k, threads=threads)
+    return conformers, generation_notes(record, conformers)
+
+
+def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> tuple:
+    """(conformers, notes) of a molecule: the conformers it is scored by, its records'
+    (k = 0; no notes) or k generated from its first record (generated)."""
     if k <= 0 or not group.molecules:
-        return list(group.molecules)
-    return generate_conformers(group.molecules[0], k, threads=threads)
+        return list(group.molecules), []
+    return generated(group.molecules[0], k, threads)
 
 
 __all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
-           "generate_conformers", "generation_notes", "none_generated", "placement"]
+           "generate_conformers", "generated", "generation_notes", "none_generated",
+           "placement"]

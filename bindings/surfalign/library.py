@@ -635,19 +635,19 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict,
     as for a molecule kept as read). Returns (LibraryRow list, RecordError list)."""
     from .align import prepare_many, thread_count
     from .chem import InputError, RecordError, one_line, rdkit_messages
-    from .conformers import ensemble, generation_notes
+    from .conformers import ensemble
     errors, todo = [], []
     embed_threads = thread_count(threads)
     for group in groups:
         errors.extend(group.errors)
         try:
             with rdkit_messages():
-                members = ensemble(group, conformers, embed_threads)
+                members, notes = ensemble(group, conformers, embed_threads)
         except (InputError, ValueError, RuntimeError) as e:
             errors.append(RecordError.of(e, group.source, group.index, group.name))
             continue
-        if conformers and on_note and group.molecules:
-            for note in generation_notes(group.molecules[0], members):
+        if on_note:
+            for note in notes:
                 on_note(note)
         for k, molecule in enumerate(members):
             if molecule.mol is None:

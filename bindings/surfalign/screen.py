@@ -38,7 +38,7 @@ from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    read_molecules)
 from .library import DEFAULT_CHUNK
 from .conformers import (ConformerGroup, conformer_groups, ensemble, generate_conformers,
-                         generation_notes, placement)
+                         generated, placement)
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -286,13 +286,12 @@ def _stage(items: List[_Item], settings: _Settings, threads: int) -> _Staged:
             continue
         try:           # the group's read errors were said when it was read
             with rdkit_messages():
-                conformers = ensemble(item.group, settings.conformers, threads)
+                conformers, conformer_notes = ensemble(item.group, settings.conformers, threads)
         except (InputError, ValueError, RuntimeError) as e:
             errors.append(RecordError.of(e, item.source, item.index, item.name))
             hit.error = one_line(e)
             continue
-        if settings.conformers and item.group.molecules:
-            notes.extend(generation_notes(item.group.molecules[0], conformers))
+        notes.extend(conformer_notes)
         # a PreparedMolecule given in the library is its own pose maker; a Molecule's
         # is the PreparedMolecule made of it below
         units.extend((hit, k, molecule, None if isinstance(molecule, Molecule) else molecule)
@@ -696,9 +695,8 @@ def _prepared_query(query, k: int, threads: int, prep: dict, read, reading: dict
     molecules, frames, notes = records, (), []
     if k:
         first = molecule_of(records[0])
-        molecules = generate_conformers(first, k)       # as query_conformers generates them
+        molecules, notes = generated(first, k)      # as query_conformers generates them
         frames = tuple(placement(m, first).tolist() for m in molecules)
-        notes = generation_notes(first, molecules)
     with rdkit_messages():
         prepared = prepare_many(molecules, threads=threads, **prep)
     for m, p in zip(molecules, prepared):
