@@ -1,6 +1,6 @@
 """What the benchmark scripts share: where the data is, the machine and the versions
-they ran with (for their JSON records), the median they report and the random rigid
-motion they put molecules in. One copy each; the tests have their own helper for the
+they ran with (for their JSON records), the median they report, the random rigid
+motion they put molecules in and which molecules a K-conformer run leaves out. One copy each; the tests have their own helper for the
 motion (tests/conftest.py `random_rigid_motion`), as tests import only the package."""
 
 from __future__ import annotations
@@ -43,6 +43,31 @@ def machine() -> dict:
         pass
     return {"platform": platform.platform(), "cpu": cpu, "nproc": os.cpu_count(),
             "python": platform.python_version()}
+
+
+def say(text):
+    """A line of a script's printout, shown at once (runs take minutes)."""
+    print(text, flush=True)
+
+
+def generated_or_left_out(record, k: int, **options):
+    """The k conformers surfalign generates from `record` (generate_conformers with
+    `options`), or None when ETKDG builds none of its own: the record's coordinates
+    kept as read (conformers.none_generated) or a record that cannot have any
+    (InputError). Such a molecule is left out for every tool alike, as in the records
+    before, with one "left out: why" line of the printout; the caller lists it in its
+    JSON record."""
+    import surfalign
+    from surfalign.conformers import generate_conformers, none_generated
+    try:
+        conformers = generate_conformers(record, k, **options)
+        why = none_generated(conformers)
+    except surfalign.InputError as e:
+        why = str(e)
+    if why:
+        say(f"left out: {why}")
+        return None
+    return conformers
 
 
 def pin_to_one_cpu():

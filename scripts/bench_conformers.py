@@ -45,13 +45,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_common import REPO, auc_difference, machine, versions  # noqa: E402
-from bench_screen import DUDE, dude_sample, enrichment_run, say  # noqa: E402
+from bench_common import (REPO, auc_difference, generated_or_left_out,  # noqa: E402
+                          machine, say, versions)
+from bench_screen import DUDE, dude_sample, enrichment_run  # noqa: E402
 
-import surfalign  # noqa: E402
 from surfalign.files import write_json  # noqa: E402
-from surfalign.conformers import (ConformerGroup, generate_conformers,  # noqa: E402
-                                 none_generated)
+from surfalign.conformers import ConformerGroup, generate_conformers  # noqa: E402
 from surfalign.library import (LibraryWriter, library_options,  # noqa: E402
                                options_fingerprint, prepare_groups)
 
@@ -105,20 +104,15 @@ def ensembles(chosen: list, k: int, threads: int, relax: bool = True) -> tuple:
     t = {"raw": 0.0, "relaxed": 0.0}
     for _, g in chosen:
         first, key = g.molecules[0], molecule_key(g)
-        try:
-            t0 = time.perf_counter()
-            raw[key] = generate_conformers(first, k, threads=threads, minimize=False)
-            t1 = time.perf_counter()
-            why = none_generated(raw[key])
-            if relax and not why:
-                relaxed[key] = generate_conformers(first, k, threads=threads, minimize=True)
-        except surfalign.InputError as e:
-            why = str(e)
-        if why:     # no ETKDG conformer (kept as read, or refused): as in the records before
-            say(f"left out: {why}")
+        t0 = time.perf_counter()
+        conformers = generated_or_left_out(first, k, threads=threads, minimize=False)
+        t1 = time.perf_counter()
+        if conformers is None:
             failed.append([*key, g.name])
-            raw.pop(key, None)
             continue
+        raw[key] = conformers
+        if relax:
+            relaxed[key] = generate_conformers(first, k, threads=threads, minimize=True)
         t["raw"] += t1 - t0
         t["relaxed"] += time.perf_counter() - t1
         if not relax:

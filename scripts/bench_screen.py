@@ -44,13 +44,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_common import (DATA, REPO, auc_difference, bedroc, enrichment, machine,  # noqa: E402
-                          median, parse_option, roc_auc, shape_align, versions)
+from bench_common import (DATA, REPO, auc_difference, bedroc, enrichment,  # noqa: E402
+                          generated_or_left_out, machine, median, parse_option, roc_auc,
+                          say, shape_align, versions)
 
 import surfalign  # noqa: E402
 from surfalign import _engine  # noqa: E402
-from surfalign.conformers import (conformer_groups, generate_conformers,  # noqa: E402
-                                 none_generated)
+from surfalign.conformers import conformer_groups  # noqa: E402
 from surfalign.library import Library, LibraryWriter  # noqa: E402
 from surfalign.screen import Screen  # noqa: E402
 
@@ -58,10 +58,6 @@ DUDE = DATA / "dude_fabp4" / "fabp4"
 CRYSTAL = DUDE / "crystal_ligand.mol2"
 ACTIVES = DUDE / "actives_final.mol2.gz"
 DECOYS = DUDE / "decoys_final.mol2.gz"
-
-
-def say(text):
-    print(text, flush=True)
 
 
 def surfalign_cli():
@@ -144,15 +140,10 @@ def k10_sdf(work: Path, n_decoys: int, seed: int, k: int) -> tuple:
     writer = Chem.SDWriter(str(tmp))
     t0 = time.perf_counter()
     n_conf = 0
-    failed = []                 # no conformer: left out for every tool alike
+    failed = []
     for g in actives + pick:
-        try:
-            conformers = generate_conformers(g.molecules[0], k)
-            why = none_generated(conformers)
-        except surfalign.InputError as error:
-            why = str(error)
-        if why:     # no ETKDG conformer (kept as read, or refused): as in the records before
-            say(f"left out: {why}")
+        conformers = generated_or_left_out(g.molecules[0], k)
+        if conformers is None:
             failed.append(g.name)
             continue
         for conf in conformers:

@@ -11,7 +11,7 @@ from conftest import REPO, random_rigid_motion
 
 SCRIPTS = REPO / "scripts"
 SHARED = {"median", "versions", "random_motion", "machine", "roc_auc", "enrichment", "bedroc",
-          "auc_difference", "parse_option"}
+          "auc_difference", "parse_option", "say", "generated_or_left_out"}
 # bench_align.py is being extended under issue 11, which folds its copies in.
 
 
@@ -69,6 +69,21 @@ def test_parse_option_is_the_scripts_one_and_bench_screen_makes_cli_flags_of_it(
     assert bench_screen.prepare_flags([parse("surface_hydrogens=false"),
                                        parse("spacing=1.5")]) == [
         "--no-surface-hydrogens", "--spacing", "1.5"]
+
+
+def test_a_molecule_without_conformers_of_its_own_is_left_out_in_one_line(capsys):
+    """bench_conformers and bench_screen each wrote the block that leaves out a molecule
+    ETKDG builds no conformer for; bench_common.generated_or_left_out is now theirs."""
+    import surfalign
+    left_out = _bench_common().generated_or_left_out
+    atoms = surfalign.Molecule.from_rdkit(surfalign.chem.Chem.MolFromSmiles("CCO"),
+                                          "ethanol", embed=True)
+    assert len(left_out(atoms, 2)) >= 1 and capsys.readouterr().out == ""
+    bondless = next(surfalign.read_molecules(REPO / "tests" / "data" / "engine" /
+                                             "three_atoms_concave.pqr"))
+    assert left_out(bondless, 2) is None
+    (line,) = capsys.readouterr().out.splitlines()
+    assert line.startswith("left out: ") and "conformers need bonds" in line
 
 
 def test_median_leaves_out_failed_runs():
