@@ -47,7 +47,8 @@ EMBED_SEED = 0xF00D          # ETKDG seed: the same SMILES always gives the same
 # call, so such a molecule gets no conformer at all (not the ones found by then): a
 # SMILES record is reported as one that could not be embedded, a record with
 # coordinates keeps them as its one conformer (conformers.generate_conformers); every
-# other molecule stays seeded.
+# other molecule stays seeded. This is the one explanation of the bound: the
+# docstrings and README say what it does and refer here for why.
 EMBED_TIMEOUT = 30.0
 MIN_ATOM_DISTANCE = 0.1      # Å; closer atoms are taken to be duplicates
 # Records with more atoms (hydrogens included) are refused unless the caller raises the

@@ -17,11 +17,10 @@ geometry: relaxing them with a force field (minimize=True, chem.minimize_conform
 OMEGA relaxes its conformers) lowered surfalign's enrichment on DUD-E fabp4 instead of
 raising it (scripts/bench_conformers.py; README, "Benchmarks", screening), so it is an
 option for experiments, not the rule of `--conformers`. One molecule's embedding is
-bounded in time (chem.EMBED_TIMEOUT), so a molecule whose stereochemistry no geometry
-satisfies is not retried for hours. RDKit's bound stops the whole call and drops the
-conformers it had built, so a molecule that reaches it (or that ETKDG cannot embed at
-all) is kept as its record, the coordinates it was read with, as without K: with a
-note saying so (generation_notes), not lost from the screen.
+bounded in time; a molecule that reaches the bound (chem.EMBED_TIMEOUT says why it
+then has no conformer of ETKDG's) or that ETKDG cannot embed at all is kept as its
+record, the coordinates it was read with, as without K: with a note saying so
+(generation_notes), not lost from the screen.
 
     from surfalign.conformers import conformer_groups, generate_conformers
     for group in conformer_groups(surfalign.read_molecules("library.sdf")):
@@ -119,13 +118,12 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     removed again. minimize: relax them with chem.minimize_conformers and prune again
     (two can relax into one minimum); a molecule without MMFF94 parameters gets UFF,
     or no relaxation, and a warning on each conformer saying so. When ETKDG builds none
-    (it cannot embed the molecule, or reached chem.EMBED_TIMEOUT, whereupon RDKit drops
-    the conformers built by then) the molecule itself is the one conformer, as it is
-    without k, with a warning saying so. Raises InputError when the molecule has no
-    bonds to embed (PQR, XYZR). threads: RDKit embeds (and relaxes) the conformers on
-    that many threads; they are the same for any number. molecule may also be an
-    RDKit Mol (read by Molecule.from_rdkit; one without a conformer, as from a SMILES,
-    is embedded) or a PreparedMolecule (its molecule)."""
+    (it cannot embed the molecule, or reached chem.EMBED_TIMEOUT) the molecule itself
+    is the one conformer, as it is without k, with a warning saying so. Raises
+    InputError when the molecule has no bonds to embed (PQR, XYZR). threads: RDKit
+    embeds (and relaxes) the conformers on that many threads; they are the same for any
+    number. molecule may also be an RDKit Mol (read by Molecule.from_rdkit; one without
+    a conformer, as from a SMILES, is embedded) or a PreparedMolecule (its molecule)."""
     from rdkit import Chem
     from .align import molecule_of, not_a_molecule, whole_number
     k = whole_number("k", k, 1)
