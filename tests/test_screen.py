@@ -582,6 +582,112 @@ def test_two_threads_lost_the_chunk_being_aligned_when_reading_the_next_one_stop
     assert runs[1] == runs[0]
 
 
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_read_error_of_the_next_chunk_was_reported_with_the_chunk_before(files, tmp_path,
+                                                                        threads):
+    """On two threads the next chunk is read while the one before is aligned: the read
+    errors of its records were said before the chunk before's own errors (with its
+    results, as if of it). Each chunk's read errors now come with it
+    (ChunkResult.read_errors), in library order on any number of threads."""
+    import h5py
+    damaged = tmp_path / "damaged.surf"
+    damaged.write_bytes(files["surf"].read_bytes())
+    with h5py.File(damaged, "r+") as f:
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["conformers/name"][:]]
+        phenol = names.index("phenol")      # its stored surface damaged: its chunk's error
+        state = bytearray(f["conformers/state"][phenol])
+        state[len(state) // 2] ^= 0xFF
+        f["conformers/state"][phenol] = np.frombuffer(bytes(state), np.uint8)
+    # the molecule after it, propane: rows that cannot be read, a read error of its chunk
+    propane = names.index("propane")
+    assert propane == phenol + 1
+    with Library(damaged) as lib:
+        block = lib.rows(propane, propane + 1)[0].molblock.encode()
+    data = bytearray(damaged.read_bytes())
+    at = data.find(block)
+    assert at > 0 and data.find(block, at + 1) < 0
+    data[at + len("propane") + 3] = 0xFF
+    damaged.write_bytes(bytes(data))
+    proc = run_surfalign("screen", files["query"], damaged, "--scores", tmp_path / "s.csv",
+                         "--chunk", "1", "--threads", threads, "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 2, proc.stderr
+    assert "(phenol): conformer 0: its prepared surface in the library does not read " \
+        "back" in lines[0], proc.stderr
+    assert f"damaged library: conformers {propane + 1}-{propane + 1} cannot be read" \
+        in lines[1], proc.stderr
+
+
+def test_a_chunk_that_cannot_be_read_was_not_named_and_a_cluster_lost_the_chunks_before(
+        files, tmp_path):
+    """A read that raises (an I/O error) part way: the message named neither the chunk
+    that could not be read nor where; the CLI now says "reading library chunk N, after
+    molecule M, FILE record I (name)", and the chunks before it are given whole, also
+    from a Dask cluster (which lost the chunk it had finished and those in flight)."""
+    molecules = list({m.name: m for m in surfalign.read_molecules(str(files["library"]))
+                      if m.name != "ethanol"}.values())[:3]
+
+    def read(path, **reading):
+        yield from molecules
+        raise OSError(5, "Input/output error")
+    runs = {"local": Screen(str(files["query"]), str(files["library"]), chunk=1, threads=2,
+                            read=read)}
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        runs["dask"] = Screen(str(files["query"]), str(files["library"]), chunk=1, read=read,
+                              scheduler=client)
+        done = {}
+        for kind, run in runs.items():
+            done[kind] = []
+            with pytest.raises(OSError):
+                for chunk in run.run():
+                    done[kind].append(chunk)
+    for kind, run in runs.items():
+        # the third's group is never complete: chunks 1 and 2 are given, 3 is not read
+        assert sorted(h.name for c in done[kind] for h in c.hits) == \
+            sorted(m.name for m in molecules[:2]), kind
+        second = molecules[1]
+        assert run.read_stopped_at == (
+            f"reading library chunk 3, after molecule 2, {second.source} record "
+            f"{second.index + 1} ({second.name})"), kind
+        assert [h.rank for h in run.result().hits] == [1, 2]
+    # the command line's one line names it
+    script = textwrap.dedent(f"""
+        import sys
+        import surfalign
+        from surfalign.cli import main, screen
+        def noted_reader(reporter):
+            def read(path, **reading):
+                records = surfalign.read_molecules(path, **reading)
+                if path != {str(files["library"])!r}:
+                    return records
+                def broken():
+                    for k, record in enumerate(records):
+                        if k == 4:
+                            raise OSError(5, "Input/output error")
+                        yield record
+                return broken()
+            return read
+        screen.noted_reader = noted_reader
+        sys.exit(main(["screen", {str(files["query"])!r}, {str(files["library"])!r},
+                       "--scores", {str(tmp_path / "s.csv")!r}, "--chunk", "1",
+                       "--threads", "2", "--quiet"]))
+        """)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert lines[0] == ("surfalign screen: error: reading library chunk 3, after molecule 2, "
+                        f"{files['library']} record 2 (ethanol): [Errno 5] Input/output "
+                        "error"), proc.stderr
+    assert "stopped after 2 library molecules" in lines[-1], proc.stderr
+    with open(tmp_path / "s.csv", newline="") as f:
+        assert sorted(r["name"] for r in csv.DictReader(f)) == ["ethanol", "toluene"]
+
+
 def test_query_conformers_take_the_best(files):
     q = embedded("Cc1ccccc1", "query_toluene", seed=3)
     one = surfalign.screen(q, str(files["surf"]))

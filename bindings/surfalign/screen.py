@@ -35,7 +35,7 @@ import numpy as np
 
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    _parse_with_fallback, is_rdkit_mol, one_line, rdkit_messages,
-                   read_molecules)
+                   read_molecules, record_where)
 from .library import DEFAULT_CHUNK
 from .conformers import (ConformerGroup, conformer_groups, ensemble, generate_conformers,
                          generated, placement)
@@ -209,6 +209,11 @@ class _Item:
     def index(self):
         return self.group.index if self.group is not None else self.rows[0].molecule
 
+    def where(self) -> str:
+        """Its first record, as every message names a record."""
+        first = self.group if self.group is not None else self.rows[0]
+        return record_where(first.source, first.index, first.name)
+
 
 @dataclass
 class ChunkResult:
@@ -219,6 +224,10 @@ class ChunkResult:
     seconds_align: float = 0.0  # of it, aligning (engine calls, `threads` at once)
     # "where: note" lines on generated conformers (conformers.generation_notes)
     notes: List[str] = field(default_factory=list)
+    # the library's read errors said while this chunk's molecules were read (Screen.run
+    # gives them here, not with the chunk before, which on several threads or a cluster
+    # is still being aligned when the next one is read)
+    read_errors: List[RecordError] = field(default_factory=list)
 
 
 @dataclass
@@ -772,6 +781,11 @@ class Screen:
         self.errors: List[RecordError] = []
         self.notes: List[str] = []          # of the library's generated conformers
         self._read_errors: List[RecordError] = []
+        self._chunk_read_errors: dict = {}      # first Hit.order of a chunk -> its read errors
+        self._read_errors_given = 0             # _read_errors given with a chunk read so far
+        # where reading the library stopped with an exception (the chunk that could not be
+        # read, after the last molecule read), for the message that reports it
+        self.read_stopped_at: Optional[str] = None
         self._poses: list = []          # heap of the best `top`: ((rank score, -order), ...)
         self.seconds = 0.0
         self.complete = False
@@ -779,8 +793,33 @@ class Screen:
         self.n_conformers = 0
 
     def _chunks(self):
-        return _library_items(self.library, chunk=self.chunk, errors=self._read_errors,
-                              read=self.read, **self.reading)
+        """The library's chunks as they are read, each one's read errors kept for its
+        ChunkResult (run); a read that raises sets read_stopped_at."""
+        chunks = _library_items(self.library, chunk=self.chunk, errors=self._read_errors,
+                                read=self.read, **self.reading)
+        last, n = None, 0
+        while True:
+            try:
+                items = next(chunks, None)
+            except Exception:
+                after = "" if last is None else \
+                    f", after molecule {last.order + 1}, {last.where()}"
+                self.read_stopped_at = f"reading library chunk {n + 1}{after}"
+                raise
+            if items is None:
+                return
+            n, last = n + 1, items[-1]
+            self._chunk_read_errors[items[0].order] = \
+                self._read_errors[self._read_errors_given:]
+            self._read_errors_given = len(self._read_errors)
+            yield items
+
+    def read_errors_left(self) -> List[RecordError]:
+        """The library's read errors no ChunkResult gave (ChunkResult.read_errors): said
+        after the last chunk was read (a file's last records, a .surf's stored errors),
+        or of chunks read but never finished (a run stopped part way)."""
+        return [e for errors in self._chunk_read_errors.values() for e in errors] + \
+            self._read_errors[self._read_errors_given:]
 
     def run(self) -> Iterator[ChunkResult]:
         """ChunkResults as they finish (in library order locally, as workers finish on a
@@ -799,6 +838,8 @@ class Screen:
                 source = _dask_chunks(self.scheduler, self.query, self._chunks(),
                                       self.settings, self.pose_above)
             for result in source:
+                if result.hits:
+                    result.read_errors = self._chunk_read_errors.pop(result.hits[0].order, [])
                 self._add(result)
                 yield result
             self.complete = True
@@ -932,17 +973,28 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings,
         in_flight = max(2, 2 * sum(workers.values()))
         pending = distributed.as_completed()
         chunks = iter(chunks)
+        failed = None               # the error that stopped reading the library
         for items in itertools.islice(chunks, in_flight):
             pending.add(client.submit(screen_chunk, query_future, items, settings,
                                       pose_above(), pure=False))
         for future in pending:
             result = future.result()
             future.release()
-            nxt = next(chunks, None)
+            try:
+                nxt = None if failed is not None else next(chunks, None)
+            except Exception as e:
+                # the next chunk cannot be read: the chunks in flight, read before it,
+                # are still finished and given, then the error is raised
+                failed, nxt = e, None
+            except BaseException:   # Ctrl-C: the chunk finished is given, the rest dropped
+                yield result
+                raise
             if nxt is not None:
                 pending.add(client.submit(screen_chunk, query_future, nxt, settings,
                                           pose_above(), pure=False))
             yield result
+        if failed is not None:
+            raise failed
     finally:
         if own:
             client.close()

@@ -204,14 +204,13 @@ def run(args) -> int:
     # counting reads every file once more: only for a progress line
     total = count_molecules(args.library) if reporter.show_progress else 0
     stream = _Partial(partial) if partial else None
-    done = shown = 0
+    done = 0
     interrupted = 0
     broken = None                   # the error that stopped the run part way, if any
     try:
         for chunk in screen.run():
-            for error in screen._read_errors[shown:]:
+            for error in chunk.read_errors:
                 reporter.error(error)
-            shown = len(screen._read_errors)
             for error in chunk.errors:
                 reporter.error(error)
             for note in chunk.notes:
@@ -226,11 +225,14 @@ def run(args) -> int:
         interrupted = 128 + signal.SIGTERM if type(e).__name__ == "Terminated" else 130
     except (LibraryError, RuntimeError, OSError, zlib.error) as e:
         # a library that breaks part way (a damaged .surf or .gz, a lost cluster): said
-        # in one line, and what was done is still ranked and written, as after Ctrl-C
+        # in one line naming the chunk that could not be read, and what was done (the
+        # chunks before it, all given) is still ranked and written, as after Ctrl-C
         broken = one_line(e)
+        if screen.read_stopped_at:
+            broken = f"{screen.read_stopped_at}: {broken}"
     finally:
         reporter.done()
-    for error in screen._read_errors[shown:]:
+    for error in screen.read_errors_left():
         reporter.error(error)
     result = screen.result()
     # the rows of records that failed are hits without a rank: a screen that scored no
