@@ -1436,6 +1436,42 @@ def test_screen_of_a_library_damaged_in_its_mol_blocks_was_an_internal_error_and
     assert ranked == sorted(n for n, _ in LIBRARY_SMILES if n != "propane")
 
 
+def test_prepare_of_a_record_with_a_nul_in_its_name_stopped_with_an_internal_error(
+        files, tmp_path):
+    # HDF5 keeps text up to a NUL and h5py refuses to store one with a NUL inside: a
+    # record named with one (past the first 64 kB, which would make the file "binary")
+    # stopped `surfalign prepare` with "internal error: ValueError: VLEN strings do not
+    # support embedded NULLs". It is refused in one line naming it, the rest prepared,
+    # and the refusal is stored (the NUL spelled out) and screened as a failed row.
+    ethanol, nul, amine = (embedded(smi, name) for smi, name in
+                           (("CCO", "ethanol"), ("CCCO", "prop\0anol"), ("CCN", "ethylamine")))
+    ethanol.SetProp("padding", "x" * 70000)
+    src = tmp_path / "nul.sdf"
+    with open(src, "w") as f:
+        for mol in (ethanol, nul, amine):
+            f.write(Chem.MolToMolBlock(mol))
+            f.write("".join(f">  <{k}>\n{mol.GetProp(k)}\n\n" for k in mol.GetPropNames()))
+            f.write("$$$$\n")
+    assert [m.name for m in surfalign.read_molecules(src)][1] == "prop\0anol"
+    surf = tmp_path / "nul.surf"
+    proc = run_surfalign("prepare", src, "-o", surf, "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, f"{src} record 2 (prop\\0anol): a NUL character in its "
+                    "name or mol block")
+    with Library(surf) as lib:
+        assert [r.name for r in lib.rows()] == ["ethanol", "ethylamine"]
+        (error,) = lib.errors()
+        assert (error.index, error.name) == (1, "prop\\0anol")
+    scores = tmp_path / "s.csv"
+    proc = run_surfalign("screen", files["query"], surf, "--scores", scores, "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, "record 2 (prop\\0anol): a NUL character")
+    assert "damaged" not in proc.stderr
+    with open(scores, newline="") as f:
+        assert sorted((r["name"], bool(r["rank"])) for r in csv.DictReader(f)) == [
+            ("ethanol", True), ("ethylamine", True), ("prop\\0anol", False)]
+
+
 def test_bug_screen_query_file_of_several_molecules_used_the_first_without_a_word(
         files, tmp_path):
     # align says that only its reference's first record is used; screen took the first

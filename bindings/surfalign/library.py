@@ -526,12 +526,23 @@ class LibraryWriter(Library):
             k = len(errors)
             for f in _ERROR_FIELDS:
                 e[f].resize((m + k,))
-            e["source"][m:] = [x.source for x in errors]
+            e["source"][m:] = [_nul_spelled(x.source) for x in errors]
             e["index"][m:] = [-1 if x.index is None else x.index for x in errors]
-            e["name"][m:] = [x.name or "" for x in errors]
-            e["message"][m:] = [x.message for x in errors]
+            e["name"][m:] = [_nul_spelled(x.name or "") for x in errors]
+            e["message"][m:] = [_nul_spelled(x.message) for x in errors]
         self._file["meta/committed"][:] = [n + len(rows), m + len(errors)]
         self._file.flush()
+
+
+# HDF5 keeps a variable-length string up to its first NUL, and h5py refuses to write one
+# with a NUL inside (ValueError): a row holding one is refused where rows are made
+# (prepare_groups; its mol block would not read back as written, nor match its
+# checksum), and the text of an error stored is written with the NUL spelled out.
+_NUL = "\0"
+
+
+def _nul_spelled(text: str) -> str:
+    return text.replace(_NUL, "\\0")
 
 
 def _conformer_words(k: int) -> str:
@@ -661,14 +672,18 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict,
                                 keep_surface=False, **stored_options(options))
     rows = []
     for (group, k, molecule), p in zip(todo, prepared):
+        molblock = None if isinstance(p, Exception) else _molblock(molecule)
+        if molblock is not None and _NUL in molblock + group.name:
+            p = ValueError("a NUL character in its name or mol block, which a library "
+                           "cannot store (its text would end there): remove it")
         if isinstance(p, Exception):
             message = one_line(p)
-            errors.append(RecordError(molecule.source, molecule.index, molecule.name,
+            errors.append(RecordError(molecule.source, molecule.index,
+                                      _nul_spelled(molecule.name),
                                       f"conformer {k}: {message}" if conformers else message))
             continue
         rows.append(LibraryRow(name=group.name, source=group.source, index=molecule.index,
-                               molecule=group.index, conformer=k,
-                               molblock=_molblock(molecule),
+                               molecule=group.index, conformer=k, molblock=molblock,
                                state=p.prepared.__getstate__(), n_points=p.n_points,
                                seconds=float(sum(p.seconds.values()))))
     # a conformer that failed leaves a gap in the numbers: renumber from 0 per molecule
