@@ -798,21 +798,22 @@ class Screen:
         chunks = _library_items(self.library, chunk=self.chunk, errors=self._read_errors,
                                 read=self.read, **self.reading)
         last, n = None, 0
-        while True:
-            try:
-                items = next(chunks, None)
-            except Exception:
-                after = "" if last is None else \
-                    f", after molecule {last.order + 1}, {last.where()}"
-                self.read_stopped_at = f"reading library chunk {n + 1}{after}"
-                raise
-            if items is None:
-                return
-            n, last = n + 1, items[-1]
-            self._chunk_read_errors[items[0].order] = \
-                self._read_errors[self._read_errors_given:]
-            self._read_errors_given = len(self._read_errors)
-            yield items
+        with contextlib.closing(chunks):    # a run stopped part way closes its files now
+            while True:
+                try:
+                    items = next(chunks, None)
+                except Exception:
+                    after = "" if last is None else \
+                        f", after molecule {last.order + 1}, {last.where()}"
+                    self.read_stopped_at = f"reading library chunk {n + 1}{after}"
+                    raise
+                if items is None:
+                    return
+                n, last = n + 1, items[-1]
+                self._chunk_read_errors[items[0].order] = \
+                    self._read_errors[self._read_errors_given:]
+                self._read_errors_given = len(self._read_errors)
+                yield items
 
     def read_errors_left(self) -> List[RecordError]:
         """The library's read errors no ChunkResult gave (ChunkResult.read_errors): said
