@@ -17,11 +17,10 @@ geometry: relaxing them with a force field (minimize=True, chem.minimize_conform
 OMEGA relaxes its conformers) lowered surfalign's enrichment on DUD-E fabp4 instead of
 raising it (scripts/bench_conformers.py; README, "Benchmarks", screening), so it is an
 option for experiments, not the rule of `--conformers`. One molecule's embedding is
-bounded in time (chem.EMBED_TIMEOUT), so a molecule whose stereochemistry no geometry
-satisfies is not retried for hours. RDKit's bound stops the whole call and drops the
-conformers it had built, so a molecule that reaches it (or that ETKDG cannot embed at
-all) is kept as its record, the coordinates it was read with, as without K: with a
-note saying so (generation_notes), not lost from the screen.
+bounded in time; a molecule that reaches the bound (chem.EMBED_TIMEOUT says why it
+then has no conformer of ETKDG's) or that ETKDG cannot embed at all is kept as its
+record, the coordinates it was read with, as without K: with a note saying so
+(generation_notes), not lost from the screen.
 
     from surfalign.conformers import conformer_groups, generate_conformers
     for group in conformer_groups(surfalign.read_molecules("library.sdf")):
@@ -119,13 +118,12 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     removed again. minimize: relax them with chem.minimize_conformers and prune again
     (two can relax into one minimum); a molecule without MMFF94 parameters gets UFF,
     or no relaxation, and a warning on each conformer saying so. When ETKDG builds none
-    (it cannot embed the molecule, or reached chem.EMBED_TIMEOUT, whereupon RDKit drops
-    the conformers built by then) the molecule itself is the one conformer, as it is
-    without k, with a warning saying so. Raises InputError when the molecule has no
-    bonds to embed (PQR, XYZR). threads: RDKit embeds (and relaxes) the conformers on
-    that many threads; they are the same for any number. molecule may also be an
-    RDKit Mol (read by Molecule.from_rdkit; one without a conformer, as from a SMILES,
-    is embedded) or a PreparedMolecule (its molecule)."""
+    (it cannot embed the molecule, or reached chem.EMBED_TIMEOUT) the molecule itself
+    is the one conformer, as it is without k, with a warning saying so. Raises
+    InputError when the molecule has no bonds to embed (PQR, XYZR). threads: RDKit
+    embeds (and relaxes) the conformers on that many threads; they are the same for any
+    number. molecule may also be an RDKit Mol (read by Molecule.from_rdkit; one without
+    a conformer, as from a SMILES, is embedded) or a PreparedMolecule (its molecule)."""
     from rdkit import Chem
     from .align import molecule_of, not_a_molecule, whole_number
     k = whole_number("k", k, 1)
@@ -225,13 +223,22 @@ def placement(conformer: Molecule, onto: Molecule) -> np.ndarray:
                                      np.ascontiguousarray(conformer.xyz[heavy])))
 
 
-def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> List[Molecule]:
-    """The conformers a molecule is scored by: its records' (k = 0) or k generated from
-    its first record (generate_conformers, on `threads` threads)."""
+def generated(record: Molecule, k: int, threads: int = 1) -> tuple:
+    """(conformers, notes): k conformers generated from `record` (generate_conformers,
+    on `threads` threads) and what generating them has to say (generation_notes). The
+    one place notes are made: only conformers generated here have any to say."""
+    conformers = generate_conformers(record, k, threads=threads)
+    return conformers, generation_notes(record, conformers)
+
+
+def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> tuple:
+    """(conformers, notes) of a molecule: the conformers it is scored by, its records'
+    (k = 0; no notes) or k generated from its first record (generated)."""
     if k <= 0 or not group.molecules:
-        return list(group.molecules)
-    return generate_conformers(group.molecules[0], k, threads=threads)
+        return list(group.molecules), []
+    return generated(group.molecules[0], k, threads)
 
 
 __all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
-           "generate_conformers", "generation_notes", "none_generated", "placement"]
+           "generate_conformers", "generated", "generation_notes", "none_generated",
+           "placement"]

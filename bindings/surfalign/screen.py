@@ -35,10 +35,10 @@ import numpy as np
 
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    _parse_with_fallback, is_rdkit_mol, one_line, rdkit_messages,
-                   read_molecules)
+                   read_molecules, record_where)
 from .library import DEFAULT_CHUNK
 from .conformers import (ConformerGroup, conformer_groups, ensemble, generate_conformers,
-                         generation_notes, placement)
+                         generated, placement)
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -209,6 +209,11 @@ class _Item:
     def index(self):
         return self.group.index if self.group is not None else self.rows[0].molecule
 
+    def where(self) -> str:
+        """Its first record, as every message names a record."""
+        first = self.group if self.group is not None else self.rows[0]
+        return record_where(first.source, first.index, first.name)
+
 
 @dataclass
 class ChunkResult:
@@ -219,6 +224,10 @@ class ChunkResult:
     seconds_align: float = 0.0  # of it, aligning (engine calls, `threads` at once)
     # "where: note" lines on generated conformers (conformers.generation_notes)
     notes: List[str] = field(default_factory=list)
+    # the library's read errors said while this chunk's molecules were read (Screen.run
+    # gives them here, not with the chunk before, which on several threads or a cluster
+    # is still being aligned when the next one is read)
+    read_errors: List[RecordError] = field(default_factory=list)
 
 
 @dataclass
@@ -286,13 +295,12 @@ def _stage(items: List[_Item], settings: _Settings, threads: int) -> _Staged:
             continue
         try:           # the group's read errors were said when it was read
             with rdkit_messages():
-                conformers = ensemble(item.group, settings.conformers, threads)
+                conformers, conformer_notes = ensemble(item.group, settings.conformers, threads)
         except (InputError, ValueError, RuntimeError) as e:
             errors.append(RecordError.of(e, item.source, item.index, item.name))
             hit.error = one_line(e)
             continue
-        if settings.conformers and item.group.molecules:
-            notes.extend(generation_notes(item.group.molecules[0], conformers))
+        notes.extend(conformer_notes)
         # a PreparedMolecule given in the library is its own pose maker; a Molecule's
         # is the PreparedMolecule made of it below
         units.extend((hit, k, molecule, None if isinstance(molecule, Molecule) else molecule)
@@ -696,9 +704,8 @@ def _prepared_query(query, k: int, threads: int, prep: dict, read, reading: dict
     molecules, frames, notes = records, (), []
     if k:
         first = molecule_of(records[0])
-        molecules = generate_conformers(first, k)       # as query_conformers generates them
+        molecules, notes = generated(first, k)      # as query_conformers generates them
         frames = tuple(placement(m, first).tolist() for m in molecules)
-        notes = generation_notes(first, molecules)
     with rdkit_messages():
         prepared = prepare_many(molecules, threads=threads, **prep)
     for m, p in zip(molecules, prepared):
@@ -774,6 +781,11 @@ class Screen:
         self.errors: List[RecordError] = []
         self.notes: List[str] = []          # of the library's generated conformers
         self._read_errors: List[RecordError] = []
+        self._chunk_read_errors: dict = {}      # first Hit.order of a chunk -> its read errors
+        self._read_errors_given = 0             # _read_errors given with a chunk read so far
+        # where reading the library stopped with an exception (the chunk that could not be
+        # read, after the last molecule read), for the message that reports it
+        self.read_stopped_at: Optional[str] = None
         self._poses: list = []          # heap of the best `top`: ((rank score, -order), ...)
         self.seconds = 0.0
         self.complete = False
@@ -781,8 +793,34 @@ class Screen:
         self.n_conformers = 0
 
     def _chunks(self):
-        return _library_items(self.library, chunk=self.chunk, errors=self._read_errors,
-                              read=self.read, **self.reading)
+        """The library's chunks as they are read, each one's read errors kept for its
+        ChunkResult (run); a read that raises sets read_stopped_at."""
+        chunks = _library_items(self.library, chunk=self.chunk, errors=self._read_errors,
+                                read=self.read, **self.reading)
+        last, n = None, 0
+        with contextlib.closing(chunks):    # a run stopped part way closes its files now
+            while True:
+                try:
+                    items = next(chunks, None)
+                except Exception:
+                    after = "" if last is None else \
+                        f", after molecule {last.order + 1}, {last.where()}"
+                    self.read_stopped_at = f"reading library chunk {n + 1}{after}"
+                    raise
+                if items is None:
+                    return
+                n, last = n + 1, items[-1]
+                self._chunk_read_errors[items[0].order] = \
+                    self._read_errors[self._read_errors_given:]
+                self._read_errors_given = len(self._read_errors)
+                yield items
+
+    def read_errors_left(self) -> List[RecordError]:
+        """The library's read errors no ChunkResult gave (ChunkResult.read_errors): said
+        after the last chunk was read (a file's last records, a .surf's stored errors),
+        or of chunks read but never finished (a run stopped part way)."""
+        return [e for errors in self._chunk_read_errors.values() for e in errors] + \
+            self._read_errors[self._read_errors_given:]
 
     def run(self) -> Iterator[ChunkResult]:
         """ChunkResults as they finish (in library order locally, as workers finish on a
@@ -801,6 +839,8 @@ class Screen:
                 source = _dask_chunks(self.scheduler, self.query, self._chunks(),
                                       self.settings, self.pose_above)
             for result in source:
+                if result.hits:
+                    result.read_errors = self._chunk_read_errors.pop(result.hits[0].order, [])
                 self._add(result)
                 yield result
             self.complete = True
@@ -934,17 +974,28 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings,
         in_flight = max(2, 2 * sum(workers.values()))
         pending = distributed.as_completed()
         chunks = iter(chunks)
+        failed = None               # the error that stopped reading the library
         for items in itertools.islice(chunks, in_flight):
             pending.add(client.submit(screen_chunk, query_future, items, settings,
                                       pose_above(), pure=False))
         for future in pending:
             result = future.result()
             future.release()
-            nxt = next(chunks, None)
+            try:
+                nxt = None if failed is not None else next(chunks, None)
+            except Exception as e:
+                # the next chunk cannot be read: the chunks in flight, read before it,
+                # are still finished and given, then the error is raised
+                failed, nxt = e, None
+            except BaseException:   # Ctrl-C: the chunk finished is given, the rest dropped
+                yield result
+                raise
             if nxt is not None:
                 pending.add(client.submit(screen_chunk, query_future, nxt, settings,
                                           pose_above(), pure=False))
             yield result
+        if failed is not None:
+            raise failed
     finally:
         if own:
             client.close()
