@@ -172,7 +172,8 @@ const char* kDescriptorDoc =
     "transform (4, 4) float64 applied to the probe, score, rmsd (Å), n_matched,\n"
     "matched_weight (the score's k), matched (k, 2) int32 (reference point, probe\n"
     "point), start, start_kind, iterations, surface_iterations, surface_pairs,\n"
-    "surface_rmsd (Å), similarity and tversky (the final score: the weighted mean of\n"
+    "surface_rmsd (Å, of the probe's points on the reference's SES at transform; NaN:\n"
+    "none), similarity and tversky (the final score: the weighted mean of\n"
     "surface_, volume_ and colour_similarity or _tversky, each also given),\n"
     "probe_coverage, reference_coverage (see surface_overlap), volume_steps (of the\n"
     "volume ascent that reached the pose; 0: not climbed).";
@@ -250,12 +251,14 @@ void add_alignment(nb::module_& m) {
         d["shared_area"] = v.shared_area;
         d["similarity"] = v.similarity;
         d["tversky"] = v.tversky;
+        d["contact_rmsd"] = v.contact_rmsd;
         return d;
       },
       nb::arg("reference"), nb::arg("probe"), nb::arg("transform"), nb::arg("options"),
       "The surface terms of the final score of the probe moved by transform (4, 4): areas\n"
       "(Å²), the probe's area on the reference's surface, the shared area, similarity\n"
-      "(symmetric) and tversky (probe-weighted); the formula is in surfalign/alignment.hpp.\n"
+      "(symmetric) and tversky (probe-weighted), contact_rmsd (Å; NaN: no point on the\n"
+      "reference's surface); the formula is in surfalign/alignment.hpp.\n"
       "The reference needs ses_atoms.");
 
   m.def(

@@ -98,25 +98,30 @@ def test_moved_copy_written_to_a_file_lands_on_itself(tmp_path):
 
 
 def test_surface_rmsd_read_zero_when_no_point_was_fitted(tmp_path):
-    """With no refinement on the surface (or none of its points within the cut) the
-    engine's surface_rmsd is 0, which read as a perfect fit; it is NaN (null in JSON,
-    empty in a CSV) when no point was fitted."""
+    """With no point on the reference's surface the engine's surface_rmsd was 0, which
+    read as a perfect fit; it is NaN (null in JSON, empty in a CSV) then. A pose not
+    fitted still has one: it is read at the pose, not taken from the fit."""
     import json
     mol = embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl")
     moved = random_pose(mol, seed=5)
     fitted = surfalign.align(mol, moved, top=1)[0]
     assert 0.0 < fitted.surface_rmsd < 0.05
     unfitted = surfalign.align(mol, moved, top=1, surface_iterations=0)[0]
-    assert np.isnan(unfitted.surface_rmsd)
+    assert 0.0 < unfitted.surface_rmsd < 0.5
+    ref, probe = surfalign.prepare(mol), surfalign.prepare(moved)
+    far = np.eye(4)
+    far[:3, 3] = 50.0                     # nothing of the probe within reach
+    untouched = surfalign._engine.surface_overlap(ref.descriptor(), probe.descriptor(), far)
+    assert np.isnan(untouched["contact_rmsd"]) and untouched["shared_area"] == 0.0
     path = tmp_path / "a.json"
-    surfalign.files.write_json(str(path), unfitted.to_dict())
+    surfalign.files.write_json(str(path), {"surface_rmsd": untouched["contact_rmsd"]})
     assert json.loads(path.read_text())["surface_rmsd"] is None
 
 
 def test_climbed_pose_reported_the_surface_fit_of_the_pose_it_left():
     """A pose the volume ascent reached from a refined one carried that one's surface
     fit (its rounds, points and surface_rmsd), though the ascent had moved it: it
-    reports no fit of its own."""
+    reports no fit of its own, and the surface_rmsd read at its own pose."""
     mol = embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl")
     moved = random_pose(embedded("Cc1ccc(S(=O)(=O)NC2CC2)cc1Cl", seed=3), seed=5)
     ref, probe = surfalign.prepare(mol), surfalign.prepare(moved)
@@ -126,7 +131,10 @@ def test_climbed_pose_reported_the_surface_fit_of_the_pose_it_left():
     for r in climbed:
         assert r["surface_iterations"] == 0 and r["surface_pairs"] == 0
     best = surfalign.align(ref, probe, top=1)[0]
-    assert results[0]["volume_steps"] > 0 and np.isnan(best.surface_rmsd)
+    assert results[0]["volume_steps"] > 0 and 0.0 < best.surface_rmsd < 0.5
+    at_pose = surfalign._engine.surface_overlap(ref.descriptor(), probe.descriptor(),
+                                                np.asarray(results[0]["transform"]))
+    assert best.surface_rmsd == at_pose["contact_rmsd"]
 
 
 def test_fragment_lands_on_its_place_in_the_parent():
@@ -526,9 +534,12 @@ def test_bug_a_failed_record_given_to_align_was_a_type_error_without_its_reason(
 
 def test_to_dict_of_a_pose_without_a_surface_fit_was_not_json():
     """json.dumps of to_dict() wrote NaN (no JSON parser reads it) where no point was
-    fitted; to_dict() gives plain JSON values, as the CLI's JSON has them."""
+    fitted (now: where none touches the reference); to_dict() gives plain JSON values,
+    as the CLI's JSON has them."""
+    import dataclasses
     mol = embedded("CC(=O)Nc1ccc(O)cc1")
-    (pose,) = surfalign.align(mol, random_pose(mol, seed=3), surface_iterations=0)
+    (pose,) = surfalign.align(mol, random_pose(mol, seed=3))
+    pose = dataclasses.replace(pose, surface_rmsd=float("nan"))
     record = json.loads(json.dumps(pose.to_dict(), allow_nan=False))
     assert record["surface_rmsd"] is None and record["rank"] == 1
     assert len(record["transform"]) == 4 and record["matched"]

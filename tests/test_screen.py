@@ -1484,12 +1484,27 @@ def test_generate_conformers_of_an_rdkit_mol_was_an_attribute_error():
 
 
 def test_hit_to_dict_was_not_json_where_no_point_was_fitted():
+    import dataclasses
     query = embedded("c1ccccc1CC(=O)O", "query")
-    result = surfalign.screen(query, [embedded("CCCCO", "butanol")], threads=1,
-                              surface_iterations=0)
-    (record,) = [json.loads(json.dumps(h.to_dict(), allow_nan=False)) for h in result.hits]
+    result = surfalign.screen(query, [embedded("CCCCO", "butanol")], threads=1)
+    hits = [dataclasses.replace(h, surface_rmsd=float("nan")) for h in result.hits]
+    (record,) = [json.loads(json.dumps(h.to_dict(), allow_nan=False)) for h in hits]
     assert record["name"] == "butanol" and record["rank"] == 1
     assert record["surface_rmsd"] is None and record["similarity"] > 0
+
+
+def test_scores_csv_left_surface_rmsd_empty_for_every_hit_the_volume_ascent_placed(files, tmp_path):
+    """surface_rmsd was the fit's, and a pose the volume ascent moved after the fit has
+    none, so the column was empty for most hits; it is read at the pose reported."""
+    out, scores = tmp_path / "hits.sdf", tmp_path / "scores.csv"
+    proc = run_surfalign("screen", files["query"], files["surf"], "-o", out, "--scores", scores,
+                         "--threads", 1)
+    assert proc.returncode == 0, proc.stderr
+    with open(scores, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["rank"]]
+    assert len(rows) == len(LIBRARY_SMILES)
+    assert all(0.0 < float(r["surface_rmsd"]) < surfalign.align_defaults()["contact_tolerance"]
+               for r in rows)
 
 
 def test_a_mol_of_the_library_that_could_not_be_read_was_left_out_of_the_hits():

@@ -401,7 +401,8 @@ class Alignment:
     colour_tversky: float = 0.0
     probe_coverage: float = 0.0       # fraction of the probe's area on the reference's SES
     reference_coverage: float = 0.0   # fraction of the reference's area on the probe's SES
-    surface_rmsd: float = float("nan")  # Å, refined points to the reference's SES (NaN: none)
+    # Å, the probe's points in contact to the reference's SES at this pose (NaN: none)
+    surface_rmsd: float = float("nan")
 
     def __repr__(self) -> str:
         return (f"Alignment(rank={self.rank}, {self.probe.name!r} onto "
@@ -450,7 +451,7 @@ class Alignment:
         source file and record index of each: reference_name, reference_source,
         reference_index, probe_*), rank, the final score (similarity, tversky,
         coverages), the paper's score, rmsd, n_matched, transform, matched (and start);
-        plain JSON values (surface_rmsd None where no point was fitted)."""
+        plain JSON values (surface_rmsd None where no point touches the reference)."""
         from .files import json_safe
         d = {f"{role}_{key}": getattr(getattr(self, role).molecule, key)
              for role in ("reference", "probe") for key in ("name", "source", "index")}
@@ -535,17 +536,8 @@ def _alignments(results, reference: PreparedMolecule, probe: PreparedMolecule) -
                for term in ("surface", "volume", "colour") for form in ("similarity", "tversky")},
             probe_coverage=float(r.get("probe_coverage", 0.0)),
             reference_coverage=float(r.get("reference_coverage", 0.0)),
-            surface_rmsd=fitted_surface_rmsd(r)))
+            surface_rmsd=float(r["surface_rmsd"])))
     return out
-
-
-def fitted_surface_rmsd(result: dict) -> float:
-    """The RMS distance of the points the last refinement fitted to the reference's SES,
-    from an engine result; NaN when it fitted none (not done, a probe without surface
-    atoms, no point within its cut), which the engine gives as 0 and would read as a
-    perfect fit. JSON writes it as null, a CSV leaves it empty."""
-    return float(result["surface_rmsd"]) if result.get("surface_pairs", 0) > 0 \
-        else float("nan")
 
 
 PrepareInput = Union[PreparedMolecule, Molecule, object]

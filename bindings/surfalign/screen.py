@@ -337,7 +337,6 @@ def _finish(staged: _Staged, pairs: list, outcomes: list, query: list,
             settings: _Settings, pose_above: float) -> ChunkResult:
     """Each hit's best alignment over its conformers and the query's, and the poses of
     the chunk's best `settings.top` whose rank score is above pose_above."""
-    from .align import fitted_surface_rmsd
     hits, errors = staged.hits, staged.errors
     ranked_by = rank_field(settings.matching)
     best = {}                   # id(hit) -> (rank score, unit, query, result dict)
@@ -366,7 +365,6 @@ def _finish(staged: _Staged, pairs: list, outcomes: list, query: list,
             hit.conformer, hit.query_conformer = k, q
             for f in SCORE_FIELDS:
                 setattr(hit, f, type(getattr(hit, f))(r.get(f, getattr(hit, f))))
-            hit.surface_rmsd = fitted_surface_rmsd(r)
             hit.error = ""
         elif not hit.error and not hit.n_conformers:
             # every alignment failed, or no conformer could be prepared: not ranked (an

@@ -139,7 +139,7 @@ Alignment to_alignment(Match&& m, int start, const char* kind, int iterations, c
   a.iterations = iterations;
   a.surface_iterations = fit.iterations;
   a.surface_pairs = fit.pairs;
-  a.surface_rmsd = fit.rmsd;
+  a.surface_rmsd = ov.contact_rmsd;
   a.similarity = sol.similarity;
   a.tversky = sol.tversky;
   a.surface_similarity = ov.similarity;

@@ -285,7 +285,6 @@ SURFALIGN_WIDE SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, 
     double radius2 = 0.0;
     Matrix6d A = Matrix6d::Zero();
     Vector6d b = Vector6d::Zero();
-    double sw = 0.0, s2 = 0.0;
     int k = 0;
     for (int32_t q : fitted) {
       const Eigen::Vector3d y = f.T(probe.x[q]);
@@ -303,14 +302,11 @@ SURFALIGN_WIDE SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, 
       const double w = area[q];
       A.noalias() += w * J * J.transpose();
       b.noalias() -= (w * m.dot(d)) * J;
-      s2 += w * d.squaredNorm();
-      sw += w;
       radius2 = std::max(radius2, (y - c).squaredNorm());
       ++k;
     }
     f.iterations = it;
     f.pairs = k;
-    f.rmsd = sw > 0.0 ? std::sqrt(s2 / sw) : 0.0;
     if (converged || it >= o.surface_iterations || k < kMinFitPoints) break;
     A.diagonal().array() += kDamping * A.trace() / 6.0;
     const Vector6d x = A.ldlt().solve(b);
@@ -338,18 +334,24 @@ SURFALIGN_WIDE SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, 
 
 namespace {
 
+struct Cover {
+  double sum = 0.0;                      // Σ of what the points cover
+  double area = 0.0, area_d2 = 0.0;      // Σ a_i and Σ a_i·d_i² over the points that cover some
+};
+
 // Σ over the points of `pts` (moved into the frame of `other` by M) of what each covers
-// of other's surface (SurfaceOverlap's formula); known (may be null): answers of the
-// surface at M for some of the points, the same a query would give.
-SURFALIGN_WIDE double covered(const ExactSurface& other, int slot, const PointSet& pts, const ExactSurface& own,
-                              const Rigid& M, const AlignOptions& o, const SurfaceAnswers* known) {
+// of other's surface (SurfaceOverlap's formula), and the distances of those that cover
+// some; known (may be null): answers of the surface at M for some of the points, the
+// same a query would give.
+SURFALIGN_WIDE Cover covered(const ExactSurface& other, int slot, const PointSet& pts, const ExactSurface& own,
+                             const Rigid& M, const AlignOptions& o, const SurfaceAnswers* known) {
   const std::vector<double>& area = own.area;
   const SesDistance& surface = *other.ses;
   const double tau2 = sqr(o.contact_tolerance);
   const bool classes = o.match_classes;
   const size_t n_known = known ? known->point.size() : 0;
   size_t k = 0;
-  double sum = 0.0;
+  Cover c;
   for (int i = 0; i < pts.size(); ++i) {
     const Eigen::Vector3d y = M(pts.x[i]);
     Eigen::Vector3d s, m;
@@ -369,9 +371,11 @@ SURFALIGN_WIDE double covered(const ExactSurface& other, int slot, const PointSe
     if (classes && !own.point_class.empty() && !other.atom_class.empty() &&
         !classes_compatible(own.point_class[i], other.atom_class[nearest_atom(other, s)]))
       continue;
-    sum += w;
+    c.sum += w;
+    c.area += area[i];
+    c.area_d2 += area[i] * d2;
   }
-  return sum;
+  return c;
 }
 
 }  // namespace
@@ -386,7 +390,9 @@ SurfaceOverlap overlap(const ExactSurface& ref_surface, int ref_slot, const Poin
   if (!ref_surface.ses || !(a_p > 0.0 && a_r > 0.0)) return out;
   // the fit's last answers hold where it queried at this very pose (the same y, bit for bit)
   const bool same_pose = fit && fit->T.R == T.R && fit->T.t == T.t;
-  out.probe_on_reference = covered(ref_surface, ref_slot, probe, probe_surface, T, o, same_pose ? &fit->last : nullptr);
+  const Cover c = covered(ref_surface, ref_slot, probe, probe_surface, T, o, same_pose ? &fit->last : nullptr);
+  out.probe_on_reference = c.sum;
+  if (c.area > 0.0) out.contact_rmsd = std::sqrt(c.area_d2 / c.area);
   // C <= A_P holds but for rounding (the sums run in different orders): bounded here
   out.shared_area = std::min({out.probe_on_reference, a_r, a_p});
   const double beta = o.tversky_probe_weight;

@@ -84,7 +84,6 @@ struct SurfaceFit {
   Rigid T;
   int iterations = 0;
   int pairs = 0;       // points kept in the last round
-  double rmsd = 0.0;   // Å, their RMS point-to-surface distance at T
   SurfaceAnswers last;  // of its last round, which queried at T
 };
 

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <string>
 #include <utility>
@@ -214,7 +215,9 @@ struct Alignment {
   // volume ascent reached from a refined one: volume_steps > 0):
   int surface_iterations = 0;     // its rounds
   int surface_pairs = 0;          // probe points fitted in its last round
-  double surface_rmsd = 0.0;      // Å, their RMS distance to the reference's SES
+  // Å, at transform, whether fitted or climbed: SurfaceOverlap::contact_rmsd of the
+  // final score (NaN without a point on the reference's surface, or without surface atoms)
+  double surface_rmsd = std::numeric_limits<double>::quiet_NaN();
   // The final score at transform: the poses of a probe are ranked by similarity (by
   // tversky with AlignOptions::rank_by_tversky), best first. similarity (tversky) = the
   // mean of surface_, volume_ and colour_similarity (_tversky) weighted by surface_,
@@ -248,6 +251,9 @@ struct SurfaceOverlap {
   double probe_on_reference = 0.0;  // C, Å²
   double shared_area = 0.0;         // I, Å²
   double similarity = 0.0, tversky = 0.0;
+  // Å: the RMS distance to the reference's SES of the probe's points that cover some of
+  // it, weighted by their areas: how closely the shared patch lies; NaN when none does.
+  double contact_rmsd = std::numeric_limits<double>::quiet_NaN();
 };
 
 // The volume and colour terms of the final score. Every heavy atom (atom_xyz) is a
