@@ -520,7 +520,7 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
             identity = {"transform": np.eye(4), "score": 1.0, "rmsd": 0.0,
                         "n_matched": len(matched[p]), "matched": matched[p],
                         "similarity": 1.0, "tversky": 1.0, "probe_coverage": 1.0,
-                        "reference_coverage": 1.0, "start_kind": "pivot"}
+                        "reference_coverage": 1.0, "surface_rmsd": 0.0, "start_kind": "pivot"}
             alignment = _alignments([identity], prepared[p], prepared[p])[0]
             score = 1.0
         else:

@@ -31,18 +31,19 @@ climbed pose is a second candidate), and the poses are ranked by the final score
   tversky    = the same of the three Tversky forms
 (w = --surface-score-weight, --volume-score-weight, --colour-score-weight). Surface,
 from the shared surface area I = min(Σ a·(1 − (d/τ)²)₊·max(0, cos θ)·[chemistry
-compatible], A_ref) over the probe's points (area a, distance d to the reference's SES,
-θ between the normals, τ = --contact-tolerance):
+compatible], A_probe, A_ref) over the probe's points (area a, distance d to the
+reference's SES, θ between the normals, τ = --contact-tolerance):
   S = I / (A_probe + A_ref − I)   Tversky I / (β·A_probe + (1 − β)·A_ref)
 (β = --tversky-probe-weight). Volume: every heavy atom a Gaussian of radius 1.7 Å
 (Grant & Pickup), O the overlap integral:
   S = O_PR / (O_PP + O_RR − O_PR)   Tversky O_PR / (β·O_PP + (1 − β)·O_RR)
 Colour: the same of Gaussians on the surface atoms that are donor-like (donors, polar
 H, cations), acceptor-like (acceptors, anions) or aromatic, each overlapping its own
-kind. similarity is
-symmetric, in [0, 1] (rank a library); tversky is probe-weighted (fragment searches;
---rank-by-tversky orders the poses by it).
-Every term is in the JSON. The paper's score k/min(|P|,|Q|)·exp(−α·rmsd) over the k
+kind; left out of the mean when a molecule's chemistry is unknown or neither has a
+feature. similarity is symmetric, in [0, 1] (rank a library); tversky is
+probe-weighted (fragment searches; --rank-by-tversky orders the poses by it).
+Every term is in the JSON, and surface_rmsd, the RMS distance d over the points that
+share surface. The paper's score k/min(|P|,|Q|)·exp(−α·rmsd) over the k
 matched point pairs stays in the output as score.
 """
 
