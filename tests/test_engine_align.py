@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import surfalign
 from surfalign import _engine
 
 from conftest import (assert_one_line, engine, run_engine, run_with_json,  # noqa: F401
@@ -229,6 +230,20 @@ def test_xyzr_self_alignment_scored_below_one_by_an_absent_colour(engine, tmp_pa
     best = doc["results"][0]["alignments"][0]
     assert best["colour_similarity"] == 0.0
     assert best["similarity"] > 0.95, best
+
+
+def test_engine_wrote_surface_rmsd_0_a_perfect_fit_for_a_pose_the_ascent_moved(engine, tmp_path):
+    """The native JSON took surface_rmsd from the surface fit, which a pose the volume
+    ascent moved after it does not have: 0, read as a perfect fit. It is read at the pose,
+    the same number as the Python package's."""
+    moved = moved_copy(PARACETAMOL, tmp_path / "turned.pqr", rotation([1, 2, 3], 0.7), [1.0, -2.0, 0.5])
+    proc, doc = align(engine, tmp_path, PARACETAMOL, moved, "--top", "3")
+    assert proc.returncode == 0, proc.stderr
+    alignments = doc["results"][0]["alignments"]
+    assert all(0.0 < a["surface_rmsd"] < 0.5 for a in alignments)
+    reference, probe = (next(iter(surfalign.read_molecules(str(p)))) for p in (PARACETAMOL, moved))
+    python = surfalign.align(reference, probe, top=3)
+    assert [a["surface_rmsd"] for a in alignments] == pytest.approx([a.surface_rmsd for a in python])
 
 
 def test_same_record_as_the_python_cli(engine, tmp_path, moved):
