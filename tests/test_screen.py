@@ -190,6 +190,48 @@ def test_resume_after_interruption(files, tmp_path):
         assert x.molblock == y.molblock
 
 
+def test_a_resumed_prepare_of_a_smiles_library_embedded_every_stored_record_again(tmp_path):
+    """A resumed run read every record before asking whether the library held it, so a
+    SMILES file was embedded with ETKDG again from its first record (hours for a large
+    library); the records the library holds are now passed over unbuilt."""
+    smiles = tmp_path / "library.smi"
+    smiles.write_text("CCO ethanol\nCCCO propanol\nc1ccccc1O phenol\nCC(=O)N acetamide\n"
+                      "CCN ethylamine\n")
+    out, whole = tmp_path / "resumed.surf", tmp_path / "whole.surf"
+    surfalign.prepare_library([str(smiles)], str(whole), chunk=2, threads=1)
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        surfalign.prepare_library([str(smiles)], str(out), chunk=2, threads=1, progress=stop)
+    embedded = []
+
+    def read(path, **reading):
+        for record in surfalign.read_molecules(path, **reading):
+            embedded.append(getattr(record, "embedded", False))
+            yield record
+
+    counts = surfalign.prepare_library([str(smiles)], str(out), chunk=2, threads=1, read=read)
+    assert counts["skipped"] == 2 and counts["molecules"] == 3
+    assert embedded == [False, False, True, True, True]
+    with Library(str(out)) as a, Library(str(whole)) as b:
+        assert [(r.name, r.index, r.molblock) for r in a.rows()] == \
+            [(r.name, r.index, r.molblock) for r in b.rows()]
+
+
+def test_a_skipped_record_and_a_read_one_of_one_name_stay_two_molecules():
+    """A resumed run passes over a stored molecule's records; a record of the same name
+    after them that the library does not hold is another molecule (groups are stored
+    whole), not a conformer of the one passed over."""
+    from surfalign.chem import SkippedRecord
+    read = surfalign.Molecule.from_rdkit(embedded("CCO", "a"))
+    read.source, read.index = "x.sdf", 2
+    records = [SkippedRecord("x.sdf", 0, "a"), SkippedRecord("x.sdf", 1, "a"), read]
+    groups = list(conformer_groups(records))
+    assert [(g.index, g.skipped, len(g.molecules)) for g in groups] == [(0, 2, 0), (2, 0, 1)]
+
+
 def test_resume_after_kill(files, tmp_path):
     """SIGKILL after two chunks were written (no clean-up at all): the second run of
     `surfalign prepare` continues the file and ends with every molecule once."""

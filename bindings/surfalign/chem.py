@@ -21,7 +21,7 @@ import threading
 import time
 import zlib
 from dataclasses import dataclass
-from typing import Iterator, List, Optional, Tuple, Union
+from typing import Callable, Iterator, List, Optional, Tuple, Union
 
 import numpy as np
 from rdkit import Chem, rdBase
@@ -81,7 +81,7 @@ _READ_ERRORS = (OSError, EOFError, zlib.error)
 def _too_many_atoms(record, max_atoms: Optional[int], front_end: str):
     """The record, or a RecordError when it has more than max_atoms atoms (None: no
     limit): read_molecules' max_atoms."""
-    if isinstance(record, RecordError) or max_atoms is None or record.n_atoms <= max_atoms:
+    if not isinstance(record, Molecule) or max_atoms is None or record.n_atoms <= max_atoms:
         return record
     return RecordError(record.source, record.index, record.name,
                        f"{record.n_atoms} atoms (hydrogens included), more than "
@@ -187,6 +187,17 @@ class Molecule:
         return result
 
 
+@dataclass(frozen=True)
+class SkippedRecord:
+    """A record read_molecules passed over because its `skip` said so: where it is and
+    its name, neither embedded nor given hydrogens (a resumed `prepare` passes over the
+    records its library already holds, which a SMILES file would embed again)."""
+
+    source: str
+    index: int
+    name: str
+
+
 Record = Union[Molecule, RecordError]
 
 
@@ -209,7 +220,8 @@ def mol_from_state(state: Optional[bytes]) -> Optional[Chem.Mol]:
 
 def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
                    embed: bool = False, max_atoms: Optional[int] = None,
-                   front_end: str = "python") -> Iterator[Record]:
+                   front_end: str = "python",
+                   skip: Optional[Callable[[int], bool]] = None) -> Iterator[Record]:
     """Yields one Molecule or RecordError per record of a molecule file.
 
     The format follows the file name (.sdf .sd .mol .mol2 .pdb .ent .pqr .xyzr .smi
@@ -221,6 +233,8 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     included) is a RecordError (None: no limit; the command line's --max-atoms,
     DEFAULT_MAX_ATOMS). front_end: whose option names the errors' advice uses, "python"
     (embed=True) or "cli" (--embed; what the command line reads with), FRONT_ENDS.
+    skip(record index): True yields that record of an RDKit format as a SkippedRecord,
+    before it is embedded or given hydrogens.
     """
     option_advice(front_end, "embed", True)    # an unknown front end: before any record
     source = os.fspath(path)
@@ -261,7 +275,7 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         # it went into the first molecule's name, and so into every output naming it
         head = head[3:] if head.startswith(b"\xef\xbb\xbf") else head
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed,
-                       front_end=front_end)
+                       front_end=front_end, skip=skip)
         lines = _lines(head, stream, failed)
         try:
             records = _LINE_READERS[fmt](ctx, lines) if fmt in _LINE_READERS else \
@@ -411,6 +425,7 @@ class _Context:
     add_hs: bool
     embed: bool
     front_end: str = "python"     # FRONT_ENDS: whose option names the advice uses
+    skip: Optional[Callable[[int], bool]] = None    # read_molecules' skip
 
     def default_name(self, index: int, one_record: bool = False) -> str:
         # A file that holds a single record (XYZR, PQR, PDB without MODELs, MOL) is named
@@ -988,6 +1003,8 @@ def _add_hydrogens(ctx: _Context, mol: Chem.Mol) -> tuple:
 def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
                 charges: Optional[np.ndarray] = None, sanitized: bool = True,
                 warning: Optional[str] = None, needs_embedding: bool = False) -> Record:
+    if ctx.skip is not None and ctx.skip(index):
+        return SkippedRecord(ctx.source, index, name)
     if mol.GetNumAtoms() == 0:
         return ctx.error(index, name, "no atoms")
     dummies = [a.GetIdx() + 1 for a in mol.GetAtoms() if a.GetAtomicNum() == 0]

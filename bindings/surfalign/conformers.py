@@ -37,8 +37,9 @@ from typing import Iterable, Iterator, List, Optional
 import numpy as np
 
 from . import chem
-from .chem import (EMBED_SEED, InputError, Molecule, RecordError, drop_added_hydrogens,
-                   embed_conformers, minimize_conformers, rdkit_messages, record_where)
+from .chem import (EMBED_SEED, InputError, Molecule, RecordError, SkippedRecord,
+                   drop_added_hydrogens, embed_conformers, minimize_conformers,
+                   rdkit_messages, record_where)
 
 # What --conformers K does with a molecule ETKDG builds no conformer for (generate_conformers),
 # in the words of every command's help.
@@ -61,21 +62,22 @@ class ConformerGroup:
     index: int                  # 0-based record index of its first record
     molecules: List[Molecule] = field(default_factory=list)
     errors: List[RecordError] = field(default_factory=list)
+    skipped: int = 0            # its records read_molecules passed over (SkippedRecord)
 
     @property
     def n_records(self) -> int:
-        return len(self.molecules) + len(self.errors)
+        return len(self.molecules) + len(self.errors) + self.skipped
 
 
 def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
-    """Groups a stream of Molecule / RecordError (read_molecules of one or several
-    files) into molecules: consecutive records of one source with the same name. A
-    record that failed with the group's name stays in the group (its other conformers
-    are still used); a file-level error (index None) is a group of its own with no
-    molecule."""
+    """Groups a stream of Molecule / RecordError / SkippedRecord (read_molecules of one
+    or several files) into molecules: consecutive records of one source with the same
+    name. A record that failed with the group's name stays in the group (its other
+    conformers are still used), as does a skipped one (counted); a file-level error
+    (index None) is a group of its own with no molecule."""
     group = None
     for record in records:
-        if not isinstance(record, (Molecule, RecordError)):
+        if not isinstance(record, (Molecule, RecordError, SkippedRecord)):
             raise TypeError(f"conformer_groups groups the records of read_molecules "
                             f"(Molecule or RecordError), not a {type(record).__name__}")
         name = record.name if record.name is not None else ""
@@ -88,6 +90,8 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
             group = ConformerGroup(name=name, source=record.source, index=index)
         if isinstance(record, RecordError):
             group.errors.append(record)
+        elif isinstance(record, SkippedRecord):
+            group.skipped += 1
         else:
             group.molecules.append(record)
     if group is not None:
@@ -103,11 +107,16 @@ def _structure(molecule: Molecule) -> tuple:
 
 
 def _same_structure(group: ConformerGroup, record) -> bool:
-    """record (a Molecule or a RecordError) can be a conformer of group's molecule: a
-    record that failed to read keeps its name's group, as it cannot be compared."""
-    if isinstance(record, RecordError) or not group.molecules:
+    """record (a Molecule, RecordError or SkippedRecord) can be a conformer of group's
+    molecule: a record that failed to read or was skipped keeps its name's group, as it
+    cannot be compared."""
+    if isinstance(record, SkippedRecord):
+        return not group.molecules
+    if isinstance(record, RecordError):
         return True
-    return _structure(group.molecules[0]) == _structure(record)
+    # a skipped molecule was stored whole: a record read in full is another molecule
+    return not group.skipped and (not group.molecules or
+                                  _structure(group.molecules[0]) == _structure(record))
 
 
 def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,

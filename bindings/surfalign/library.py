@@ -804,8 +804,11 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             yield from _library_groups(old)
             return
         for path in inputs:
+            source = os.fspath(path)
+            # what the library holds is passed over before it is embedded again
             yield from conformer_groups((read or read_molecules)(
-                os.fspath(path), add_hs=add_hs, embed=embed, max_atoms=max_atoms))
+                source, add_hs=add_hs, embed=embed, max_atoms=max_atoms,
+                skip=lambda index, source=source: (source, index) in done))
 
     # A .surf input is opened once, before the output is created (a file that is no
     # library stops the run there), and read for its conformers, rows and errors.
@@ -831,7 +834,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                 progress(done_records, total)
 
         for group in groups():
-            if not group.molecules and all(e.index is None for e in group.errors):
+            if group.errors and not group.molecules and \
+                    all(e.index is None for e in group.errors):
                 failed(group.errors)        # the file as a whole
                 continue
             if (group.source, group.index) in done:

@@ -10,8 +10,8 @@ import sys
 import time
 from typing import Optional
 
-from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, counted, one_line,  # noqa: F401
-                    rdkit_messages, read_molecules, record_where)
+from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, SkippedRecord,  # noqa: F401
+                    counted, one_line, rdkit_messages, read_molecules, record_where)
 from ..files import OutputError, UniqueNames, check_ending, check_output_file, \
     prepare_output_dir, refuse_existing
 
@@ -402,7 +402,9 @@ def noted_reader(reporter: Reporter):
 def _noted(path, records, reporter: Reporter):
     n_records = n_with_h = n_embedded = 0
     for record in records:
-        if isinstance(record, RecordError):
+        if isinstance(record, SkippedRecord):
+            pass
+        elif isinstance(record, RecordError):
             n_records += record.index is not None
         else:
             n_records += 1
