@@ -38,13 +38,14 @@ def test_demo_writes_meshes_pictures_and_json(tmp_path):
     # it replaces the first one's files rather than piling up copies
     before = (out / "surface.json").read_bytes()
     proc = run_surfalign("demo", "--out", out, "--quiet")
-    assert proc.returncode == 2 and "surface.json: it exists (and 7 more)" in proc.stderr
+    assert proc.returncode == 2 and "surface.json: it exists (and 9 more)" in proc.stderr
     assert (out / "surface.json").read_bytes() == before
     proc = run_surfalign("demo", "--out", out, "--quiet", "--overwrite")
     assert proc.returncode == 0
     assert sorted(os.listdir(out)) == ["aligned_core.sdf", "alignment.html", "alignment.png",
                                       "gefitinib.ply", "gefitinib.png", "gefitinib_core.ply",
-                                      "gefitinib_core.png", "surface.json"]
+                                      "gefitinib_core.png", "screen_hits.sdf",
+                                      "screen_scores.csv", "surface.json"]
 
 
 def test_demo_aligns_the_core_back_onto_its_place(tmp_path):
@@ -77,3 +78,25 @@ def test_picture_is_deterministic(tmp_path):
     assert a.read_bytes() == b.read_bytes()
     assert png_size(a) == (1200, 900)
     assert os.path.getsize(a) > 20_000           # a drawn surface, not an empty canvas
+
+
+def test_demo_screen_ranks_gefitinib_s_class_first(tmp_path):
+    """The demo's screen of twelve drugs against gefitinib: its outputs are those of
+    `surfalign screen`, and the 4-anilinoquinazolines (EGFR inhibitors of its class)
+    lead the ranking (rank 1 and three of the first four: the fourth's margin over the
+    fifth is a few hundredths, which another RDKit's conformers may move)."""
+    import csv
+    out = tmp_path / "demo"
+    proc = run_surfalign("demo", "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    with open(out / "screen_scores.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 12 and [int(r["rank"]) for r in rows] == list(range(1, 13))
+    pattern = Chem.MolFromSmarts("c1ccc2ncnc(Nc3ccccc3)c2c1")
+    poses = {m.GetProp("_Name"): m for m in Chem.SDMolSupplier(str(out / "screen_hits.sdf"))}
+    assert set(poses) == {r["name"] for r in rows}
+    in_class = [poses[r["name"]].HasSubstructMatch(pattern) for r in rows]
+    assert sum(in_class) == 4 and in_class[0] and sum(in_class[:4]) >= 3
+    line = next(l for l in proc.stdout.splitlines() if l.startswith("4-anilinoquinazolines"))
+    ranks = [int(r["rank"]) for r, c in zip(rows, in_class) if c]
+    assert line.endswith("at ranks " + ", ".join(map(str, ranks)))

@@ -2,7 +2,8 @@
 
 The SES of each bundled ligand as PLY, PNG and one JSON document in the `surfalign
 surface` format; then the core aligned onto the whole ligand, written as SDF, with its
-distance from the place it was cut from (the right answer, stored in the file).
+distance from the place it was cut from (the right answer, stored in the file); then
+the bundled SMILES library screened against gefitinib, as `surfalign screen` does it.
 """
 
 from __future__ import annotations
@@ -30,12 +31,19 @@ conformer): the solvent-excluded surface of each, written as PLY mesh, PNG pictu
 DIR/surface.json; then the core, moved away by a known transform, aligned back onto
 gefitinib by its surface points, with the heavy-atom RMSD to where it belongs: the pose
 (DIR/aligned_core.sdf), an interactive page of the matched surface regions that opens
-offline (DIR/alignment.html) and a picture of them (DIR/alignment.png). Files of an
-earlier run in DIR stop the run before any work, unless --overwrite is given (`make
-demo` gives it: the demo's directory is its own).
+offline (DIR/alignment.html) and a picture of them (DIR/alignment.png); then a screen
+of twelve drugs from SMILES against gefitinib, four of them EGFR inhibitors of its class
+(4-anilinoquinazolines), ranked by the final score (DIR/screen_scores.csv and the best
+poses, DIR/screen_hits.sdf). Files of an earlier run in DIR stop the run before any
+work, unless --overwrite is given (`make demo` gives it: the demo's directory is its
+own).
 """
 
 ALIGNMENT_FILES = ("aligned_core.sdf", "alignment.html", "alignment.png")
+SCREEN_LIBRARY = "screen_library.smi"
+SCREEN_FILES = ("screen_scores.csv", "screen_hits.sdf")
+# gefitinib's class, which the screen should rank first
+ANILINOQUINAZOLINE = "c1ccc2ncnc(Nc3ccccc3)c2c1"
 
 
 def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
@@ -63,7 +71,8 @@ def run(args) -> int:
     try:
         refuse_existing([json_path, *mesh_files,
                          *(os.path.splitext(m)[0] + ".png" for m in mesh_files),
-                         *(os.path.join(args.out, name) for name in ALIGNMENT_FILES)],
+                         *(os.path.join(args.out, name)
+                           for name in ALIGNMENT_FILES + SCREEN_FILES)],
                         args.overwrite)
     except OutputError as e:
         raise UsageError(str(e)) from None
@@ -85,6 +94,7 @@ def run(args) -> int:
     for name, atoms, area, volume, nv, seconds in rows:
         print(f"{name:<22} {atoms:>5} {area:>9.1f} {volume:>10.1f} {nv:>8} {seconds:>8.2f}")
     aligned = align_core(molecules, args.out) if len(molecules) == 2 else None
+    screened = screen_library(molecules[0], args.out, reporter) if molecules else None
     print(f"\nsurfaces: {json_path}")
     for record, png in zip(records, pictures):
         print(f"          {record['mesh_file']}  {png}")
@@ -92,7 +102,39 @@ def run(args) -> int:
         sdf, page, picture = aligned
         print(f"pose:     {sdf}\npage:     {page}  (open in a web browser; works offline)"
               f"\npicture:  {picture}")
+    if screened:
+        scores, hits = screened
+        print(f"screen:   {scores}\n          {hits}")
     return EXIT_SOME_FAILED if errors else EXIT_OK
+
+
+def screen_library(query, out_dir: str, reporter: Reporter):
+    """Screens the bundled SMILES library against `query` (gefitinib), prints the ranking
+    with which molecules are 4-anilinoquinazolines, writes SCORES.csv and HITS.sdf as
+    `surfalign screen` does and returns their paths."""
+    from rdkit import Chem
+    from ..screen import screen
+    from .screen import write_hits, write_scores
+    library = example_path(SCREEN_LIBRARY)
+    result = screen(query, [library])
+    for error in result.errors:
+        reporter.error(error)
+    pattern = Chem.MolFromSmarts(ANILINOQUINAZOLINE)
+    ranked = result.top(len(result.hits))
+    in_class = [h.rank for h in ranked if h.mol().HasSubstructMatch(pattern)]
+    print(f"\nscreen of {os.path.basename(library)} against {result.query_name}: "
+          f"{len(ranked)} molecules in {result.seconds:.1f} s")
+    print(f"{'rank':>5} {'name':<20} {'simil.':>7} {'tversky':>7}  4-anilinoquinazoline")
+    for hit in ranked:
+        mark = "yes" if hit.rank in in_class else ""
+        print(f"{hit.rank:>5} {hit.name[:20]:<20} {hit.similarity:>7.3f} "
+              f"{hit.tversky:>7.3f}  {mark}".rstrip())
+    print(f"4-anilinoquinazolines ({len(in_class)} of {len(ranked)}) at ranks "
+          f"{', '.join(map(str, in_class))}")
+    paths = [os.path.join(out_dir, name) for name in SCREEN_FILES]
+    write_scores(paths[0], result)
+    write_hits(paths[1], result, len(ranked))
+    return paths
 
 
 def align_core(molecules, out_dir: str):

@@ -146,20 +146,30 @@ def _holds_more_molecules(path: str) -> bool:
         groups.close()
 
 
+def write_scores(path: str, result) -> None:
+    """SCORES.csv: a row per molecule of the ScreenResult, in its order."""
+    with AtomicFile(path, newline="") as f:
+        writer = csv.writer(f.file)
+        writer.writerow(CSV_COLUMNS)
+        writer.writerows(h.csv_row() for h in result.hits)
+
+
+def write_hits(path: str, result, top: int) -> bool:
+    """HITS.sdf: the poses of the best `top`; not written (False) without a pose."""
+    blocks = [hit.sdf_block() for hit in result.top(top) if hit.pose is not None]
+    if blocks:
+        with AtomicFile(path) as f:
+            for block in blocks:
+                f.write(block)
+    return bool(blocks)
+
+
 def _write_outputs(args, result) -> dict:
     written = {}
     if args.scores:
-        with AtomicFile(args.scores, newline="") as f:
-            writer = csv.writer(f.file)
-            writer.writerow(CSV_COLUMNS)
-            writer.writerows(h.csv_row() for h in result.hits)
+        write_scores(args.scores, result)
         written["scores"] = args.scores
-    blocks = [hit.sdf_block() for hit in result.top(args.top) if hit.pose is not None] \
-        if args.out else []
-    if blocks:                  # an SDF without a single pose is not written
-        with AtomicFile(args.out) as f:
-            for block in blocks:
-                f.write(block)
+    if args.out and write_hits(args.out, result, args.top):
         written["hits"] = args.out
     return written
 
