@@ -220,16 +220,47 @@ def test_a_resumed_prepare_of_a_smiles_library_embedded_every_stored_record_agai
             [(r.name, r.index, r.molblock) for r in b.rows()]
 
 
-def test_a_skipped_record_and_a_read_one_of_one_name_stay_two_molecules():
-    """A resumed run passes over a stored molecule's records; a record of the same name
-    after them that the library does not hold is another molecule (groups are stored
-    whole), not a conformer of the one passed over."""
-    from surfalign.chem import SkippedRecord
+def test_a_resumed_prepare_with_conformers_stored_a_molecule_of_several_records_again(
+        tmp_path):
+    """With --conformers K a library stores a molecule's generated conformers under its
+    first record, so its other records are not among those it holds: passed over before
+    being read, the first record no longer told a resumed run that the records after it
+    (same name, same formula: conformers or DUD-E-style protomers) were its molecule's,
+    and each resume stored that molecule again."""
+    sdf = write_sdf(tmp_path / "several.sdf", [
+        embedded("CCO", "A", n_confs=3), embedded("CCCO", "B"), embedded("CCN", "C", n_confs=2)])
+    smiles = tmp_path / "protomers.smi"
+    smiles.write_text("CC(=O)O acid\nCC(=O)[O-] acid\nCCN amine\nCC[NH3+] amine\n"
+                      "c1ccccc1O phenol\n")
+    for path, n_molecules in ((sdf, 3), (smiles, 3)):
+        out, whole = tmp_path / f"{path.stem}.surf", tmp_path / f"{path.stem}_whole.surf"
+        surfalign.prepare_library([str(path)], str(whole), conformers=2, chunk=1, threads=1)
+
+        def stop(done, total):
+            raise KeyboardInterrupt
+
+        with pytest.raises(KeyboardInterrupt):
+            surfalign.prepare_library([str(path)], str(out), conformers=2, chunk=1,
+                                      threads=1, progress=stop)
+        for _ in range(2):              # the rest, then nothing more
+            surfalign.prepare_library([str(path)], str(out), conformers=2, chunk=1, threads=1)
+        with Library(str(out)) as a, Library(str(whole)) as b:
+            assert a.n_molecules() == b.n_molecules() == n_molecules
+            assert [(r.name, r.molecule, r.conformer, r.molblock) for r in a.rows()] == \
+                [(r.name, r.molecule, r.conformer, r.molblock) for r in b.rows()]
+
+
+def test_skipped_records_group_by_their_formula_as_read_ones_do():
+    from surfalign.chem import SkippedRecord, heavy_formula
     read = surfalign.Molecule.from_rdkit(embedded("CCO", "a"))
     read.source, read.index = "x.sdf", 2
-    records = [SkippedRecord("x.sdf", 0, "a"), SkippedRecord("x.sdf", 1, "a"), read]
+    other = surfalign.Molecule.from_rdkit(embedded("CCN", "a"))
+    other.source, other.index = "x.sdf", 3
+    ethanol = heavy_formula(read.elements)
+    records = [SkippedRecord("x.sdf", 0, "a", ethanol), SkippedRecord("x.sdf", 1, "a", ethanol),
+               read, other]
     groups = list(conformer_groups(records))
-    assert [(g.index, g.skipped, len(g.molecules)) for g in groups] == [(0, 2, 0), (2, 0, 1)]
+    assert [(g.index, g.skipped, len(g.molecules)) for g in groups] == [(0, 2, 1), (3, 0, 1)]
 
 
 def test_resume_after_kill(files, tmp_path):
@@ -1740,8 +1771,8 @@ def test_progress_of_a_library_of_mols_with_conformers_went_past_its_total():
 
 
 def test_conformer_groups_of_rdkit_mols_was_an_attribute_error():
-    with pytest.raises(TypeError, match="records of read_molecules .Molecule or "
-                                        "RecordError., not a Mol"):
+    with pytest.raises(TypeError, match="records of read_molecules .Molecule, "
+                                        "RecordError or SkippedRecord., not a Mol"):
         list(conformer_groups([embedded("CCCCO", "butanol")]))
 
 

@@ -188,18 +188,28 @@ class Molecule:
         return result
 
 
+def heavy_formula(elements) -> tuple:
+    """What the records of one molecule share: its heavy atoms' elements, sorted.
+    Hydrogens, charges, bonds and the atoms' order may differ: DUD-E, LigPrep and Epik
+    write a compound's protonation states and tautomers as consecutive records of one
+    name (DUD-E's in another atom order), scored as one molecule by its best."""
+    return tuple(sorted(e for e in elements if e != "H"))
+
+
 @dataclass(frozen=True)
 class SkippedRecord:
-    """A record read_molecules passed over because its `skip` said so: where it is and
-    its name, neither embedded nor given hydrogens (a resumed `prepare` passes over the
-    records its library already holds, which a SMILES file would embed again)."""
+    """A record read_molecules passed over because its `skip` said so: where it is, its
+    name and heavy_formula, neither embedded nor given hydrogens (a resumed `prepare`
+    passes over the records its library already holds, which a SMILES file would embed
+    again)."""
 
     source: str
     index: int
     name: str
+    formula: tuple
 
 
-Record = Union[Molecule, RecordError]
+Record = Union[Molecule, RecordError, SkippedRecord]
 
 
 def is_rdkit_mol(obj) -> bool:
@@ -223,7 +233,8 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
                    embed: bool = False, max_atoms: Optional[int] = None,
                    front_end: str = "python",
                    skip: Optional[Callable[[int], bool]] = None) -> Iterator[Record]:
-    """Yields one Molecule or RecordError per record of a molecule file.
+    """Yields one Molecule or RecordError (or SkippedRecord, see skip) per record of a
+    molecule file.
 
     The format follows the file name (.sdf .sd .mol .mol2 .pdb .ent .pqr .xyzr .smi
     .smiles), each also gzip-compressed with .gz after it (DUD-E ships .mol2.gz).
@@ -1011,8 +1022,6 @@ def _add_hydrogens(ctx: _Context, mol: Chem.Mol) -> tuple:
 def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
                 charges: Optional[np.ndarray] = None, sanitized: bool = True,
                 warning: Optional[str] = None, needs_embedding: bool = False) -> Record:
-    if ctx.skip is not None and ctx.skip(index):
-        return SkippedRecord(ctx.source, index, name)
     if mol.GetNumAtoms() == 0:
         return ctx.error(index, name, "no atoms")
     dummies = [a.GetIdx() + 1 for a in mol.GetAtoms() if a.GetAtomicNum() == 0]
@@ -1032,6 +1041,12 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
             z = conformer.GetPositions()[:, 2]
             flat = (mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
                     and not (ctx.fmt in ("sdf", "rdkit") and conformer.Is3D()))
+    if ctx.skip is not None and ctx.skip(index):
+        # the formula the record would have once read (a SMILES salt stripped), by which
+        # conformer_groups tells its molecule's other records from another molecule's
+        kept = largest_fragment(mol)[0] if needs_embedding or (flat and ctx.embed) else mol
+        return SkippedRecord(ctx.source, index, name,
+                             heavy_formula(a.GetSymbol() for a in kept.GetAtoms()))
     hydrogens_added, embedded, stripped, not_added = 0, False, None, None
     if needs_embedding or (flat and ctx.embed):
         mol, stripped = largest_fragment(mol)

@@ -37,8 +37,8 @@ import numpy as np
 
 from . import chem
 from .chem import (EMBED_SEED, InputError, Molecule, RecordError, SkippedRecord,
-                   drop_added_hydrogens, embed_conformers, minimize_conformers,
-                   rdkit_messages, record_where)
+                   drop_added_hydrogens, embed_conformers, heavy_formula,
+                   minimize_conformers, rdkit_messages, record_where)
 
 # What --conformers K does with a molecule ETKDG builds no conformer for (generate_conformers),
 # in the words of every command's help.
@@ -62,6 +62,7 @@ class ConformerGroup:
     molecules: List[Molecule] = field(default_factory=list)
     errors: List[RecordError] = field(default_factory=list)
     skipped: int = 0            # its records read_molecules passed over (SkippedRecord)
+    formula: Optional[tuple] = None     # chem.heavy_formula of its first record read
 
     @property
     def n_records(self) -> int:
@@ -78,7 +79,8 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
     for record in records:
         if not isinstance(record, (Molecule, RecordError, SkippedRecord)):
             raise TypeError(f"conformer_groups groups the records of read_molecules "
-                            f"(Molecule or RecordError), not a {type(record).__name__}")
+                            f"(Molecule, RecordError or SkippedRecord), not a "
+                            f"{type(record).__name__}")
         name = record.name if record.name is not None else ""
         same = group is not None and record.source == group.source and name == group.name \
             and record.index is not None and _same_structure(group, record)
@@ -87,6 +89,8 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
                 yield group
             index = record.index if record.index is not None else -1
             group = ConformerGroup(name=name, source=record.source, index=index)
+        if group.formula is None:
+            group.formula = _formula(record)
         if isinstance(record, RecordError):
             group.errors.append(record)
         elif isinstance(record, SkippedRecord):
@@ -97,25 +101,19 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
         yield group
 
 
-def _structure(molecule: Molecule) -> tuple:
-    """What the records of one molecule share: its heavy-atom formula. Hydrogens,
-    charges, bonds and the atoms' order may differ: DUD-E, LigPrep and Epik write a
-    compound's protonation states and tautomers as consecutive records of one name
-    (DUD-E's in another atom order), scored as one molecule by its best."""
-    return tuple(sorted(e for e in molecule.elements if e != "H"))
+def _formula(record) -> Optional[tuple]:
+    """chem.heavy_formula of a Molecule or SkippedRecord; None for a RecordError."""
+    if isinstance(record, SkippedRecord):
+        return record.formula
+    return heavy_formula(record.elements) if isinstance(record, Molecule) else None
 
 
 def _same_structure(group: ConformerGroup, record) -> bool:
     """record (a Molecule, RecordError or SkippedRecord) can be a conformer of group's
-    molecule: a record that failed to read or was skipped keeps its name's group, as it
-    cannot be compared."""
-    if isinstance(record, SkippedRecord):
-        return not group.molecules
-    if isinstance(record, RecordError):
-        return True
-    # a skipped molecule was stored whole: a record read in full is another molecule
-    return not group.skipped and (not group.molecules or
-                                  _structure(group.molecules[0]) == _structure(record))
+    molecule, whose formula is that of its first record read or skipped: a record that
+    failed to read keeps its name's group, as it cannot be compared."""
+    formula = _formula(record)
+    return formula is None or group.formula is None or formula == group.formula
 
 
 def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,

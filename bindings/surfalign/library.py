@@ -776,8 +776,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     is called per RecordError, on_note(line) per note on generated conformers (a
     molecule ETKDG built none for, kept as read: conformers.generation_notes);
     progress(records done, records in all or None); read:
-    what reads a file, read_molecules or one taking its arguments (the command line's
-    says what was done to the records). Returns counts: molecules, conformers, errors,
+    what reads a file, read_molecules or one taking its arguments, skip included (the
+    command line's says what was done to the records). Returns counts: molecules, conformers, errors,
     skipped (records already in the file).
 
     `inputs` may instead be one .surf library (input_library): its stored conformers
