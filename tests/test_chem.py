@@ -290,6 +290,19 @@ def test_pqr_error_in_a_later_model_named_a_line_of_its_model_not_of_the_file(tm
     assert second.message.startswith("line 6: expected x y z charge radius")
 
 
+def test_a_pqr_lost_its_header_name_to_a_generator_read_twice(tmp_path):
+    """The PQR reader gave the model's lines to the title rule as a generator, which its
+    COMPND pass used up: the HEADER fallback saw nothing and the molecule was named
+    after the file, unlike the same lines read as PDB."""
+    text = ("HEADER    LIGAND FROM DOCKING\n"
+            "ATOM      1  C1  LIG A   1       0.000   0.000   0.000  0.0000 1.7000\n"
+            "ATOM      2  O1  LIG A   1       1.400   0.000   0.000 -0.4000 1.5200\n")
+    path = tmp_path / "hdr.pqr"
+    path.write_text(text)
+    (pqr,) = read_molecules(path)
+    assert pqr.name == "LIGAND FROM DOCKING"
+
+
 def test_xyzr_radius_1_7_with_an_underscore_was_read_as_17(tmp_path):
     """Python's float() takes "1_7" for 17 (digit grouping); surfalign-engine refused the
     line. XYZR lines too are read by the engine's one rule now."""

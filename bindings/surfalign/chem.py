@@ -751,7 +751,7 @@ def _numbered_models(file_lines: list) -> list:
     return models
 
 
-def _pdb_title(lines) -> str:
+def _pdb_title(lines: list) -> str:
     """The molecule name of a model's lines (COMPND MOLECULE:, else HEADER)."""
     compnd = [l[10:].strip() for l in lines if l.startswith("COMPND")]
     for entry in compnd:
@@ -804,7 +804,7 @@ def _read_pqr(ctx: _Context, lines: list) -> Iterator[Record]:
         return
     models = _numbered_models(lines)
     for index, numbered in enumerate(models):
-        name = _pdb_title(line for _, line in numbered) or \
+        name = _pdb_title([line for _, line in numbered]) or \
             ctx.default_name(index, one_record=len(models) == 1)
         atoms = []
         for number, line in numbered:
