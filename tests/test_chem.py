@@ -4,6 +4,7 @@ catch, per-record errors that never stop the other records, names, radii, hydrog
 import numpy as np
 import pytest
 from rdkit import Chem
+from rdkit.Chem import AllChem
 
 import surfalign
 from conftest import DATA, assert_one_line, run_engine, run_surfalign, shared_path
@@ -301,6 +302,34 @@ def test_a_pqr_lost_its_header_name_to_a_generator_read_twice(tmp_path):
     path.write_text(text)
     (pqr,) = read_molecules(path)
     assert pqr.name == "LIGAND FROM DOCKING"
+
+
+@pytest.mark.parametrize("mark", ["\x0c", "\x85", "\u2028"])
+def test_an_sdf_or_mol2_title_with_a_form_feed_was_cut_into_two_lines(tmp_path, mark):
+    """The SDF and MOL2 readers split a record's text with str.splitlines, which also
+    ends a line at a form feed, \\x85 or \\u2028: a title holding one became two lines,
+    and the record failed ("Counts line too short") though RDKit reads it."""
+    mol = Chem.AddHs(Chem.MolFromSmiles("CCO"))
+    AllChem.EmbedMolecule(mol, randomSeed=7)
+    title = f"eth{mark}anol"
+    mol.SetProp("_Name", title)
+    sdf = tmp_path / "title.sdf"
+    sdf.write_text(Chem.MolToMolBlock(mol) + "$$$$\n", encoding="utf-8")
+    mol2 = tmp_path / "title.mol2"
+    mol2.write_text("@<TRIPOS>MOLECULE\n" + title + "\n 9 8 0 0 0\nSMALL\nNO_CHARGES\n\n"
+                    "@<TRIPOS>ATOM\n" + "".join(
+                        f"{k + 1:>7} {a.GetSymbol()}{k + 1:<4} {x:>10.4f} {y:>10.4f} {z:>10.4f} "
+                        f"{a.GetSymbol() if a.GetSymbol() == 'H' else a.GetSymbol() + '.3':<5}"
+                        "    1 LIG  0.0000\n"
+                        for k, (a, (x, y, z)) in enumerate(
+                            zip(mol.GetAtoms(), mol.GetConformer().GetPositions())))
+                    + "@<TRIPOS>BOND\n" + "".join(
+                        f"{k + 1:>6} {b.GetBeginAtomIdx() + 1:>5} {b.GetEndAtomIdx() + 1:>5} 1\n"
+                        for k, b in enumerate(mol.GetBonds())), encoding="utf-8")
+    for path in (sdf, mol2):
+        (record,) = read_molecules(path)
+        assert isinstance(record, Molecule), record
+        assert record.name == title and record.n_atoms == 9
 
 
 def test_xyzr_radius_1_7_with_an_underscore_was_read_as_17(tmp_path):

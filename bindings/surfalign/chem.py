@@ -384,6 +384,19 @@ def _read_head(stream) -> tuple:
     return b"".join(parts), None
 
 
+_LINE_END = re.compile(r"\r\n|\r|\n")
+
+
+def _split_lines(text: str) -> List[str]:
+    """The lines of a record's text (lines of _lines joined), without their ends, split
+    by _lines' rule: str.splitlines would also end a line at a form feed, \\x85 or
+    \\u2028 inside a title or a field."""
+    lines = _LINE_END.split(text)
+    if lines and not lines[-1]:
+        lines.pop()
+    return lines
+
+
 def _lines(head: bytes, stream, failed: Optional[BaseException] = None) -> Iterator[str]:
     """The text lines of a file whose first bytes were already read (UTF-8, else
     Latin-1 per line), with their line ends. Every whole line read before the file
@@ -391,8 +404,8 @@ def _lines(head: bytes, stream, failed: Optional[BaseException] = None) -> Itera
 
     A line ends at LF, CR/LF or a lone CR and nowhere else (bytes.splitlines), the rule
     of surfalign-engine's reader: a line number in an error names the same line in both
-    front ends. The readers never split these lines again (str.splitlines would also
-    split at a form feed, \\x85 or \\u2028 inside a field)."""
+    front ends. The readers split a record's text again by the same rule only
+    (_split_lines)."""
     pending = head
     while True:
         cut = pending.rfind(b"\n") + 1
@@ -571,7 +584,7 @@ def interruptible(log: RDKitMessages):
 
 def _first_line(text: str) -> str:
     # any line end: a file of old Mac line ends (CR alone) is one "line" to split("\n")
-    return (text.splitlines() or [""])[0].strip()
+    return (_split_lines(text) or [""])[0].strip()
 
 
 # SDF ---------------------------------------------------------------------------------
@@ -613,7 +626,7 @@ def _split_sdf(lines) -> Iterator[tuple]:
 
 def _molblock_problem(block: str) -> Optional[str]:
     """A clearer reason than RDKit's for a V2000 block RDKit refused, if there is one."""
-    lines = block.splitlines()
+    lines = _split_lines(block)
     if len(lines) < 4:
         return None
     try:
@@ -636,7 +649,7 @@ def _terminated(block: str) -> str:
     line end, or a writer that leaves out the blank line before $$$$, would otherwise
     have the terminator read into the last data value ('7$$$$', '7\n$$$$'), which the
     poses written carry on, or into the last atom line of a record cut short."""
-    lines = block.splitlines()
+    lines = _split_lines(block)
     while lines and not lines[-1].strip():
         lines.pop()
     return "\n".join(lines) + "\n\n$$$$\n"
@@ -683,7 +696,7 @@ def _split_mol2(lines) -> Iterator[str]:
 
 
 def _mol2_charges(block: str, mol: Chem.Mol) -> Optional[np.ndarray]:
-    lines = block.splitlines()
+    lines = _split_lines(block)
     if len(lines) > 4 and lines[4].strip().upper() == "NO_CHARGES":
         return None
     if not all(a.HasProp("_TriposPartialCharge") for a in mol.GetAtoms()):
@@ -694,7 +707,7 @@ def _mol2_charges(block: str, mol: Chem.Mol) -> Optional[np.ndarray]:
 def _read_mol2(ctx: _Context, lines) -> Iterator[Record]:
     index = -1
     for index, block in enumerate(_split_mol2(lines)):
-        lines = block.splitlines()
+        lines = _split_lines(block)
         name = (lines[1].strip() if len(lines) > 1 else "") or ctx.default_name(index)
         mol, warning = _parse_with_fallback(
             lambda sanitize: Chem.MolFromMol2Block(block, sanitize=sanitize, removeHs=False))
