@@ -692,41 +692,39 @@ def test_read_error_of_the_next_chunk_was_reported_with_the_chunk_before(files, 
         in lines[1], proc.stderr
 
 
+def _broken_read_runs(files, n_read: int, scheduler=None):
+    """A Screen, chunk 1, reading the library's first n_read molecules (one conformer
+    each) and then an I/O error; the chunks it gave before raising."""
+    molecules = list({m.name: m for m in surfalign.read_molecules(str(files["library"]))
+                      if m.name != "ethanol"}.values())[:n_read]
+
+    def read(path, **reading):
+        yield from molecules
+        raise OSError(5, "Input/output error")
+    run = Screen(str(files["query"]), str(files["library"]), chunk=1, read=read,
+                 **({"scheduler": scheduler} if scheduler else {"threads": 2}))
+    done = []
+    with pytest.raises(OSError):
+        for chunk in run.run():
+            done.append(chunk)
+    # the last molecule's group is never complete (the read raises before the record
+    # after it): the chunks before it are given, its own is not read
+    assert sorted(h.name for c in done for h in c.hits) == \
+        sorted(m.name for m in molecules[:-1])
+    last = molecules[-2]
+    assert run.read_stopped_at == (
+        f"reading library chunk {n_read}, after molecule {n_read - 1}, {last.source} record "
+        f"{last.index + 1} ({last.name})")
+    assert [h.rank for h in run.result().hits] == list(range(1, n_read))
+
+
 def test_a_chunk_that_cannot_be_read_was_not_named_and_a_cluster_lost_the_chunks_before(
         files, tmp_path):
     """A read that raises (an I/O error) part way: the message named neither the chunk
     that could not be read nor where; the CLI now says "reading library chunk N, after
     molecule M, FILE record I (name)", and the chunks before it are given whole, also
     from a Dask cluster (which lost the chunk it had finished and those in flight)."""
-    molecules = list({m.name: m for m in surfalign.read_molecules(str(files["library"]))
-                      if m.name != "ethanol"}.values())[:3]
-
-    def read(path, **reading):
-        yield from molecules
-        raise OSError(5, "Input/output error")
-    runs = {"local": Screen(str(files["query"]), str(files["library"]), chunk=1, threads=2,
-                            read=read)}
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
-        runs["dask"] = Screen(str(files["query"]), str(files["library"]), chunk=1, read=read,
-                              scheduler=client)
-        done = {}
-        for kind, run in runs.items():
-            done[kind] = []
-            with pytest.raises(OSError):
-                for chunk in run.run():
-                    done[kind].append(chunk)
-    for kind, run in runs.items():
-        # the third's group is never complete: chunks 1 and 2 are given, 3 is not read
-        assert sorted(h.name for c in done[kind] for h in c.hits) == \
-            sorted(m.name for m in molecules[:2]), kind
-        second = molecules[1]
-        assert run.read_stopped_at == (
-            f"reading library chunk 3, after molecule 2, {second.source} record "
-            f"{second.index + 1} ({second.name})"), kind
-        assert [h.rank for h in run.result().hits] == [1, 2]
+    _broken_read_runs(files, 3)
     # the command line's one line names it
     script = textwrap.dedent(f"""
         import sys
@@ -759,6 +757,24 @@ def test_a_chunk_that_cannot_be_read_was_not_named_and_a_cluster_lost_the_chunks
     assert "stopped after 2 library molecules" in lines[-1], proc.stderr
     with open(tmp_path / "s.csv", newline="") as f:
         assert sorted(r["name"] for r in csv.DictReader(f)) == ["ethanol", "toluene"]
+
+
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        _broken_read_runs(files, 3, client)
+
+
+def test_a_cluster_lost_every_chunk_it_had_sent_when_the_library_failed_while_filling(files):
+    """The Dask path sends up to 2 chunks per worker thread before it takes results; a
+    read that failed while those were being sent dropped every chunk sent, where the
+    local screen gives them (a library that breaks in its first chunks gave nothing)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        _broken_read_runs(files, 2, client)          # fails reading the second of two
 
 
 def test_query_conformers_take_the_best(files):

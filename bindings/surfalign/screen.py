@@ -973,9 +973,12 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings,
         pending = distributed.as_completed()
         chunks = iter(chunks)
         failed = None               # the error that stopped reading the library
-        for items in itertools.islice(chunks, in_flight):
-            pending.add(client.submit(screen_chunk, query_future, items, settings,
-                                      pose_above(), pure=False))
+        try:
+            for items in itertools.islice(chunks, in_flight):
+                pending.add(client.submit(screen_chunk, query_future, items, settings,
+                                          pose_above(), pure=False))
+        except Exception as e:      # as below: the chunks sent are finished first
+            failed = e
         for future in pending:
             result = future.result()
             future.release()
