@@ -5,7 +5,7 @@ import os
 import pytest
 from rdkit import Chem
 
-from conftest import png_size, read_ply, run_surfalign, strict_json
+from conftest import assert_one_line, png_size, read_ply, run_surfalign, strict_json
 from surfalign import read_molecules, ses_surface
 from surfalign.cli.demo import example_path
 from surfalign.pictures import write_surface_png
@@ -100,3 +100,36 @@ def test_demo_screen_ranks_gefitinib_s_class_first(tmp_path):
     line = next(l for l in proc.stdout.splitlines() if l.startswith("4-anilinoquinazolines"))
     ranks = [int(r["rank"]) for r, c in zip(rows, in_class) if c]
     assert line.endswith("at ranks " + ", ".join(map(str, ranks)))
+
+
+def test_demo_said_nothing_of_a_screen_that_failed_and_kept_an_earlier_run_s_hits(tmp_path):
+    """The demo's screen printed its errors but exited 0, and with no pose to write it
+    named, and left, the HITS.sdf an earlier run had written into DIR (--overwrite)."""
+    import subprocess
+    import sys
+    import textwrap
+    out = tmp_path / "demo"
+    assert run_surfalign("demo", "--out", out, "--quiet").returncode == 0
+    assert (out / "screen_hits.sdf").exists()
+
+    def demo_with(library_text):
+        smi = tmp_path / "library.smi"
+        smi.write_text(library_text)
+        script = textwrap.dedent(f"""
+            import sys
+            from surfalign.cli import demo, main
+            bundled = demo.example_path
+            demo.example_path = lambda name=demo.EXAMPLES: (
+                {str(smi)!r} if name == demo.SCREEN_LIBRARY else bundled(name))
+            sys.exit(main(["demo", "--out", {str(out)!r}, "--overwrite", "--quiet"]))
+            """)
+        return subprocess.run([sys.executable, "-c", script], capture_output=True,
+                              text=True, timeout=300)
+    proc = demo_with("CCO ethanol\nC1CC broken\n")
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr.strip().splitlines()[0], "record 2 (broken)")
+    assert (out / "screen_hits.sdf").exists()
+    proc = demo_with("C1CC broken\nnot_smiles bad\n")
+    assert proc.returncode == 1
+    assert not (out / "screen_hits.sdf").exists() and "screen_hits.sdf" not in proc.stdout
+    assert (out / "screen_scores.csv").exists()

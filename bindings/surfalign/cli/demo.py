@@ -94,7 +94,8 @@ def run(args) -> int:
     for name, atoms, area, volume, nv, seconds in rows:
         print(f"{name:<22} {atoms:>5} {area:>9.1f} {volume:>10.1f} {nv:>8} {seconds:>8.2f}")
     aligned = align_core(molecules, args.out) if len(molecules) == 2 else None
-    screened = screen_library(molecules[0], args.out, reporter) if molecules else None
+    screened, screen_errors = screen_library(molecules[0], args.out, reporter) \
+        if molecules else (None, [])
     print(f"\nsurfaces: {json_path}")
     for record, png in zip(records, pictures):
         print(f"          {record['mesh_file']}  {png}")
@@ -103,15 +104,14 @@ def run(args) -> int:
         print(f"pose:     {sdf}\npage:     {page}  (open in a web browser; works offline)"
               f"\npicture:  {picture}")
     if screened:
-        scores, hits = screened
-        print(f"screen:   {scores}\n          {hits}")
-    return EXIT_SOME_FAILED if errors else EXIT_OK
+        print("screen:   " + "\n          ".join(screened))
+    return EXIT_SOME_FAILED if errors or screen_errors else EXIT_OK
 
 
 def screen_library(query, out_dir: str, reporter: Reporter):
     """Screens the bundled SMILES library against `query` (gefitinib), prints the ranking
     with which molecules are 4-anilinoquinazolines, writes SCORES.csv and HITS.sdf as
-    `surfalign screen` does and returns their paths."""
+    `surfalign screen` does; returns (the paths written, the records that failed)."""
     from rdkit import Chem
     from ..screen import screen
     from .screen import write_hits, write_scores
@@ -124,17 +124,22 @@ def screen_library(query, out_dir: str, reporter: Reporter):
     in_class = [h.rank for h in ranked if h.mol().HasSubstructMatch(pattern)]
     print(f"\nscreen of {os.path.basename(library)} against {result.query_name}: "
           f"{len(ranked)} molecules in {result.seconds:.1f} s")
-    print(f"{'rank':>5} {'name':<20} {'simil.':>7} {'tversky':>7}  4-anilinoquinazoline")
+    if ranked:
+        print(f"{'rank':>5} {'name':<20} {'simil.':>7} {'tversky':>7}  4-anilinoquinazoline")
     for hit in ranked:
         mark = "yes" if hit.rank in in_class else ""
         print(f"{hit.rank:>5} {hit.name[:20]:<20} {hit.similarity:>7.3f} "
               f"{hit.tversky:>7.3f}  {mark}".rstrip())
-    print(f"4-anilinoquinazolines ({len(in_class)} of {len(ranked)}) at ranks "
-          f"{', '.join(map(str, in_class))}")
-    paths = [os.path.join(out_dir, name) for name in SCREEN_FILES]
-    write_scores(paths[0], result)
-    write_hits(paths[1], result, len(ranked))
-    return paths
+    if in_class:
+        print(f"4-anilinoquinazolines ({len(in_class)} of {len(ranked)}) at ranks "
+              f"{', '.join(map(str, in_class))}")
+    scores, hits = (os.path.join(out_dir, name) for name in SCREEN_FILES)
+    write_scores(scores, result)
+    if write_hits(hits, result, len(ranked)):
+        return [scores, hits], result.errors
+    if os.path.exists(hits):        # an earlier run's (--overwrite): not this one's poses
+        os.remove(hits)
+    return [scores], result.errors
 
 
 def align_core(molecules, out_dir: str):
