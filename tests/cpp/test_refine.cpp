@@ -272,6 +272,33 @@ TEST_F(Refinement, AlignerOverlapOfManyPosesEqualsSurfaceOverlap) {
   EXPECT_THROW(aligner.overlap(frag, poses), std::invalid_argument);
 }
 
+// contact_rmsd: the RMS distance of the points that count in the shared area, so ~0 for
+// a copy in place, about the offset for a copy moved off, none (NaN) where nothing
+// touches; every pose scored reports it as surface_rmsd, fitted or climbed (one left
+// unscored, similarity 0, has none).
+TEST_F(Refinement, ContactRmsdIsThePatchsDistanceAtThePoseReported) {
+  const auto self = surfalign::surface_overlap(*ref_, *ref_, Matrix4d::Identity());
+  const auto off = surfalign::surface_overlap(*ref_, *ref_, rigid({0, 0, 1}, 0.0, {0.3, 0.0, 0.0}));
+  const auto far = surfalign::surface_overlap(*ref_, *ref_, rigid({0, 0, 1}, 0.0, {30, 0, 0}));
+  EXPECT_LT(self.contact_rmsd, 0.02);
+  EXPECT_GT(off.contact_rmsd, self.contact_rmsd);
+  EXPECT_LT(off.contact_rmsd, 0.3);
+  EXPECT_TRUE(std::isnan(far.contact_rmsd));
+  const std::vector<Vector3d> moved = moved_and_rounded(*atoms_, rigid({1, -2, 0.5}, 2.1, {3.3, -1.2, 7.9}));
+  AlignOptions o;
+  o.top_k = 5;
+  const auto poses = surfalign::align_surfaces(*ref_, prepared(moved), o);
+  ASSERT_FALSE(poses.empty());
+  EXPECT_GT(poses[0].similarity, 0.0);
+  for (const auto& a : poses) {
+    const double at_pose = surfalign::surface_overlap(*ref_, prepared(moved), a.transform).contact_rmsd;
+    if (a.similarity > 0.0)
+      EXPECT_DOUBLE_EQ(a.surface_rmsd, at_pose) << "volume steps " << a.volume_steps;
+    else
+      EXPECT_TRUE(std::isnan(a.surface_rmsd));
+  }
+}
+
 // An exact overlay scores above the same overlay 0.3 Å off, for every probe.
 TEST_F(Refinement, ScoreSeparatesExactFromApproximateOverlays) {
   const auto exact = surfalign::surface_overlap(*ref_, *ref_, Matrix4d::Identity());
