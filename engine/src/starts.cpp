@@ -237,8 +237,8 @@ CorrespondenceCliques correspondence_cliques(const CorrespondenceGraph& g, int c
   CliqueList found;
   bron_kerbosch(g.graph, clique_min, clique_max, cap, per_root, &found);
   CorrespondenceCliques out;
-  // every clique found has clique_min..clique_max nodes: the copy fills arrays of the
-  // final sizes (cut back all the same should one not)
+  // every clique found has clique_min..clique_max nodes (bron_kerbosch reports no other
+  // size), so the copy fills the arrays exactly
   out.pairs.resize(found.vertices.size());
   out.start.resize(found.size() + 1);
   std::pair<int32_t, int32_t>* pairs = out.pairs.data();
@@ -254,8 +254,6 @@ CorrespondenceCliques correspondence_cliques(const CorrespondenceGraph& g, int c
       for (int32_t k = start[i]; k < start[i + 1]; ++k) pairs[filled++] = nodes[vertices[k]];
       out.start[++n] = filled;
     }
-  out.pairs.resize(filled);
-  out.start.resize(n + 1);
   return out;
 }
 
