@@ -166,14 +166,18 @@ double pair_sum(const Centres& a, const std::vector<Eigen::Vector3d>& x, const R
   return pair_sum_generic(a, x, T, c, grad);
 }
 
-Centres centres(const std::vector<Eigen::Vector3d>& x) {
+// The centroid of x (zero when empty).
+Eigen::Vector3d mean(const std::vector<Eigen::Vector3d>& x) {
+  Eigen::Vector3d m = Eigen::Vector3d::Zero();
+  if (x.empty()) return m;
+  for (const Eigen::Vector3d& v : x) m += v;
+  return m / static_cast<double>(x.size());
+}
+
+// x relative to the float origin near its centroid `centre` (mean(x)).
+Centres centres(const std::vector<Eigen::Vector3d>& x, const Eigen::Vector3d& centre) {
   Centres c;
-  if (!x.empty()) {
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (const Eigen::Vector3d& v : x) mean += v;
-    mean /= static_cast<double>(x.size());
-    c.origin = float_origin(mean);
-  }
+  c.origin = float_origin(centre);
   for (const Eigen::Vector3d& v : x) {
     c.x.push_back(static_cast<float>(v[0] - c.origin[0]));
     c.y.push_back(static_cast<float>(v[1] - c.origin[1]));
@@ -207,15 +211,14 @@ GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurfac
       if (f[k]) g.colour[k].push_back(d.ses_atoms[a]);
   }
   const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
-  g.shape_soa = centres(g.shape);
+  g.centroid = mean(g.shape);
+  g.shape_soa = centres(g.shape, g.centroid);
   g.shape_self = pair_sum(g.shape_soa, g.shape, nullptr, zero, nullptr);
   for (int k = 0; k < kFeatures; ++k) {
-    g.colour_soa[k] = centres(g.colour[k]);
+    g.colour_soa[k] = centres(g.colour[k], mean(g.colour[k]));
     g.colour_self += pair_sum(g.colour_soa[k], g.colour[k], nullptr, zero, nullptr);
   }
   if (!g.shape.empty()) {
-    for (const auto& x : g.shape) g.centroid += x;
-    g.centroid /= static_cast<double>(g.shape.size());
     double r2 = 0.0;
     for (const auto& x : g.shape) r2 += (x - g.centroid).squaredNorm();
     g.radius = std::max(1.0, std::sqrt(r2 / g.shape.size()));
