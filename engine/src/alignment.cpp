@@ -3,6 +3,7 @@
 // best distinct ones, and the top-k distinct solutions.
 #include "surfalign/alignment.hpp"
 
+#include "grid_cell.hpp"
 #include "matching.hpp"
 #include "refine.hpp"
 #include "starts.hpp"
@@ -514,7 +515,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->tables = std::make_unique<detail::ClassTables>(options);
   impl_->use_normals = !impl_->ref.n.empty() && options.max_normal_angle < 180.0;
   impl_->cos_max = std::cos(options.max_normal_angle * M_PI / 180.0);
-  impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + std::sqrt(3.0) * kVoxelFraction / 2.0),
+  impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + detail::cube_half_diagonal(kVoxelFraction)),
                       options.d_max * kVoxelFraction);
 }
 

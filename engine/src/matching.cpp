@@ -3,6 +3,8 @@
 // shortest paths, every prefix scored; Kabsch refits in between.
 #include "matching.hpp"
 
+#include "grid_cell.hpp"
+
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
@@ -297,7 +299,7 @@ void PointGrid::build(const PointSet& set, double radius, double h, size_t max_v
   inv_h_ = static_cast<float>(1.0 / h);
   // a point within radius of anywhere in a voxel is within this of its centre; the
   // slack covers the single-precision voxel index near a face
-  const double reach = radius + 0.5 * std::sqrt(3.0) * h + 1e-3;
+  const double reach = radius + cube_half_diagonal(h) + 1e-3;
   const double r2 = reach * reach;
   const size_t voxels = static_cast<size_t>(nx_) * ny_ * nz_;
   start_.assign(voxels + 1, 0);

@@ -1,5 +1,6 @@
 // Exact SES distance: features of the SAS boundary (exposed spheres, circles, triple
 // points) are found once; a query takes the nearest unburied candidate among them.
+#include "grid_cell.hpp"
 #include "simd.hpp"
 #include "surfalign/ses.hpp"
 #include "surfalign/validate.hpp"
@@ -17,6 +18,7 @@
 namespace surfalign {
 
 using Eigen::Vector3d;
+using detail::cube_half_diagonal;
 
 namespace {
 
@@ -200,6 +202,8 @@ struct SesDistance::Impl {
   // smaller the cell, the fewer features can be nearest for some point of it, but the
   // more cells to set up; 0.8 Å was measured best).
   static constexpr double kCacheCell = 0.8;
+  // The parent level: four small cells along each axis (cell indices >> 2).
+  static constexpr double kCoarseCell = 4 * kCacheCell;
   struct CacheSlot {
     std::unordered_map<long long, Local> cache, coarse_cache;
     Local uncached;  // for a point beyond the keys' range, and a coarse cell's gathering
@@ -241,9 +245,8 @@ struct SesDistance::Impl {
     auto pit = coarse_cache.find(pkey);
     if (pit != coarse_cache.end()) return pit->second;
     Local& P = coarse_cache[pkey];
-    const double h = 4 * kCacheCell;
-    Vector3d centre = h * Vector3d(px + 0.5, py + 0.5, pz + 0.5);
-    const double r = 0.5 * std::sqrt(3.0) * h;
+    const Vector3d centre = cell_centre(px, py, pz, kCoarseCell);
+    constexpr double r = cube_half_diagonal(kCoarseCell);
     Local& found = slots[slot].uncached;
     gather(centre, r, &found);
     prune(centre, r, found, &P);
@@ -272,11 +275,12 @@ struct SesDistance::Impl {
     return L;
   }
 
-  // A small cell's centre, and the reach of its points from it (half its diagonal): a
-  // cell is its parent's lists pruned to what can be nearest within that reach.
-  static constexpr double kCellReach = 0.5 * 1.7320508075688772 * kCacheCell;
-  static Vector3d cell_centre(long long ix, long long iy, long long iz) {
-    return kCacheCell * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
+  // The centre of cell (ix, iy, iz) of a level (edge: kCacheCell or kCoarseCell), and
+  // the reach of a small cell's points from its own (half its diagonal): a cell is its
+  // parent's lists pruned to what can be nearest within that reach.
+  static constexpr double kCellReach = cube_half_diagonal(kCacheCell);
+  static Vector3d cell_centre(long long ix, long long iy, long long iz, double edge = kCacheCell) {
+    return edge * Vector3d(ix + 0.5, iy + 0.5, iz + 0.5);
   }
 
   // For scattered queries: the 0.8 Å cell where one is set up already, else its parent,
@@ -809,7 +813,7 @@ void SesDistance::evaluate_grid(const Vector3d& origin, double h, int nx, int ny
                                 std::vector<double>* values, int threads) const {
   constexpr int B = 4;
   values->assign(static_cast<size_t>(nx) * ny * nz, impl_->rp);
-  const double half_diag = 0.5 * std::sqrt(3.0) * (B - 1) * h;
+  const double half_diag = cube_half_diagonal(B - 1) * h;  // of a block's B³ grid points
   const int zblocks = (nz + B - 1) / B;
   // The function is 1-Lipschitz (a clamped distance): at a point where it is below
   // -sqrt(3) h no grid edge (at most the cube diagonal long) changes sign, and the
