@@ -275,13 +275,14 @@ struct Aligner::Impl {
     PointSet probe;
     detail::ExactSurface surface;
     detail::GaussianMolecule gauss;
+    bool with_colour;  // colour_counts(reference, probe): the pair's, not a pose's
     detail::PropertyTerms terms;
     Matcher matcher;
     double size;  // weighted_size(probe)
     double n_full;
     Pair(const Impl& I, const SurfaceDescriptor& d)
         : probe(detail::make_point_set(d)), surface(detail::exact_surface(d, I.o, false)),
-          gauss(detail::gaussian_molecule(d, surface)),
+          gauss(detail::gaussian_molecule(d, surface)), with_colour(colour_counts(I.ref_gauss, gauss)),
           terms(detail::property_terms(I.ref, probe, I.o)),
           matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), size(detail::weighted_size(probe, I.o)),
           n_full(normaliser(I.ref_size, size, I.o)) {}
@@ -423,7 +424,7 @@ struct Aligner::Impl {
     sol->volume = detail::volume_terms(
         ref_gauss, pr.gauss, gauss ? *gauss : detail::gaussian_overlap(ref_gauss, pr.gauss, sol->match.T, false),
         o.tversky_probe_weight);
-    combine(sol, o, colour_counts(ref_gauss, pr.gauss));
+    combine(sol, o, pr.with_colour);
   }
 
   bool has_surface(const Pair& pr) const { return ref_surface.ses && !pr.surface.atom_class.empty(); }
