@@ -358,32 +358,43 @@ struct Aligner::Impl {
     return s;
   }
 
-  std::vector<Start> starts(const Pair& pr, const SurfaceDescriptor& probe,
-                            const std::vector<int32_t>& sub, const PoseDistance& pose) const {
+  // The rigid fits of the clique starts, not yet ranked: they depend on the two
+  // molecules' atoms alone, not on the points that rank them.
+  std::vector<Rigid> clique_fits(const SurfaceDescriptor& probe) const {
+    std::vector<Rigid> fits;
+    if (!(o.max_starts > 0 && reference.atom_xyz.size() >= 3 && probe.atom_xyz.size() >= 3 && o.max_cliques > 0))
+      return fits;
+    const detail::CorrespondenceGraph g = detail::correspondence_graph(
+        reference.atom_xyz, reference.atom_type, probe.atom_xyz, probe.atom_type, o.clique_tolerance,
+        o.clique_min_distance);
+    const auto cliques = detail::correspondence_cliques(g, o.clique_min, o.clique_max, o.max_cliques);
+    fits.reserve(cliques.size());
+    for (size_t c = 0; c < cliques.size(); ++c) {
+      const auto* first = cliques.pairs.data() + cliques.start[c];
+      const auto* last = cliques.pairs.data() + cliques.start[c + 1];
+      if (!spans_plane(reference.atom_xyz, first, last)) continue;
+      detail::KabschSums sums;
+      for (const auto* p = first; p != last; ++p) sums.add(reference.atom_xyz[p->first], probe.atom_xyz[p->second]);
+      double e2 = 0.0;
+      const Rigid T = sums.solve(&e2);
+      // distances can agree while the atoms are mirror images: such a fit is poor
+      if (std::sqrt(e2 / (last - first)) > o.clique_tolerance) continue;
+      fits.push_back(T);
+    }
+    return fits;
+  }
+
+  // The starts: the clique fits ranked by their prescore on the probe points sub and
+  // clustered, then the principal axes.
+  std::vector<Start> starts(const Pair& pr, const std::vector<Rigid>& fits, const std::vector<int32_t>& sub,
+                            const PoseDistance& pose) const {
     std::vector<Start> out;
-    if (o.max_starts > 0 && reference.atom_xyz.size() >= 3 && probe.atom_xyz.size() >= 3 && o.max_cliques > 0) {
-      const detail::CorrespondenceGraph g = detail::correspondence_graph(
-          reference.atom_xyz, reference.atom_type, probe.atom_xyz, probe.atom_type, o.clique_tolerance,
-          o.clique_min_distance);
-      const auto cliques = detail::correspondence_cliques(g, o.clique_min, o.clique_max, o.max_cliques);
-      std::vector<Rigid> fits;
+    if (!fits.empty()) {
       std::vector<std::pair<double, int32_t>> ranked;  // (-prescore, fit): ascending is best first
-      fits.reserve(cliques.size());
-      ranked.reserve(cliques.size());
+      ranked.reserve(fits.size());
       const PrescorePoints pts = prescore_points(pr, sub);
-      for (size_t c = 0; c < cliques.size(); ++c) {
-        const auto* first = cliques.pairs.data() + cliques.start[c];
-        const auto* last = cliques.pairs.data() + cliques.start[c + 1];
-        if (!spans_plane(reference.atom_xyz, first, last)) continue;
-        detail::KabschSums sums;
-        for (const auto* p = first; p != last; ++p) sums.add(reference.atom_xyz[p->first], probe.atom_xyz[p->second]);
-        double e2 = 0.0;
-        const Rigid T = sums.solve(&e2);
-        // distances can agree while the atoms are mirror images: such a fit is poor
-        if (std::sqrt(e2 / (last - first)) > o.clique_tolerance) continue;
-        ranked.emplace_back(-prescore(pts, 0, kPrescorePoints, T), static_cast<int32_t>(fits.size()));
-        fits.push_back(T);
-      }
+      for (size_t c = 0; c < fits.size(); ++c)
+        ranked.emplace_back(-prescore(pts, 0, kPrescorePoints, fits[c]), static_cast<int32_t>(c));
       // the best few again on the whole subsample, which ranks them more surely
       const size_t n_best = std::min(ranked.size(), static_cast<size_t>(kRescoreFactor * o.max_starts));
       std::partial_sort(ranked.begin(), ranked.begin() + n_best, ranked.end());
@@ -573,7 +584,8 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
     std::iota(sub.begin(), sub.end(), 0);
   };
   if (!coarse) take_all_points();
-  std::vector<Start> starts = I.starts(pr, probe, sub, pose);
+  const std::vector<Rigid> fits = I.clique_fits(probe);
+  std::vector<Start> starts = I.starts(pr, fits, sub, pose);
 
   std::vector<Solution> rough;
   rough.reserve(starts.size());
@@ -594,10 +606,11 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   // A subsample too sparse to meet the reference from any start (a probe many times
   // larger: a point or two of it near the reference, fewer than a match needs) scored
   // nothing and left no pose, and had ranked the clique starts by nothing; the starts
-  // and the coarse stage then take all the points.
+  // and the coarse stage then take all the points (the clique fits stay: only their
+  // ranking depends on the points).
   if (coarse && !(best > 0.0)) {
     take_all_points();
-    starts = I.starts(pr, probe, sub, pose);
+    starts = I.starts(pr, fits, sub, pose);
     rough.clear();
     coarse_stage(sub);
   }
