@@ -6,6 +6,7 @@
 
 #include "surfalign/prepare.hpp"
 #include "surfalign/properties.hpp"
+#include "surfalign/validate.hpp"
 
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
@@ -263,7 +264,7 @@ void add_prepare(nb::module_& m) {
   }, "One line of help per preparation option.");
   m.def("fingerprint", [](const nb::kwargs& kw) { return fingerprint(options_of(kw)); },
         "The fingerprint a surface prepared with these options carries.");
-  m.def("thread_count", &thread_count, nb::arg("threads"),
+  m.def("thread_count", nb::overload_cast<int>(&thread_count), nb::arg("threads"),
         "The threads a `threads` option means: itself when > 0, else one per core.");
   m.def("atom_typings", &atom_typings, "The heavy-atom typings of the starts.");
   m.def("halogens", &halogens,

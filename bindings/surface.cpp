@@ -48,7 +48,6 @@ void add_surface(nb::module_& m) {
          int remesh_iterations, bool unbias, double max_offset, int threads) {
         if (xyz.shape(0) != radii.shape(0))
           throw std::invalid_argument("coordinates and radii differ in length");
-        if (threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
         SurfaceOptions o;
         o.probe_radius = probe_radius;
         o.vertex_density = vertex_density;

@@ -350,6 +350,20 @@ def test_rdkit_message_of_a_worker_thread_is_not_said_for_the_record_being_writt
     assert any("c1cccc1N(" in line for line in around.lines), around.lines
 
 
+def test_threads_above_the_bound_were_taken_by_one_molecule_and_by_the_mesh():
+    # the bound on threads was applied by prepare_many and the command lines, while
+    # prepare() of one molecule and ses_mesh clamped any number silently (the mesh by
+    # its own count of the cores); thread_count is now the one rule every stage calls
+    xyz, radii = np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0]]), np.array([1.7, 1.7])
+    for threads in (5000, -1):
+        message = "at most 1024" if threads > 0 else "threads must be >= 0"
+        with pytest.raises(ValueError, match=message):
+            _engine.ses_mesh(xyz, radii, threads=threads)
+        with pytest.raises(ValueError, match=message):
+            surfalign.prepare(embedded("CCO"), threads=threads)
+    assert _engine.ses_mesh(xyz, radii, threads=1024)["vertices"].shape[0] > 0
+
+
 def test_threads_100000_failed_every_molecule_with_resource_temporarily_unavailable(
         tmp_path):
     # --threads is handed on to RDKit's embedding, which could not start 100000 threads

@@ -156,9 +156,8 @@ void usage_if_no_input(const Args& args, const char* command) {
 
 int threads_option(const Args& args) {
   const int threads = args.integer("--threads", surfalign::PrepareOptions{}.threads);
-  if (threads < 0) throw UsageError("--threads: must be 0 (one per core) or more");
   try {
-    surfalign::thread_count(threads);  // the engine's bound
+    surfalign::thread_count(threads);  // the engine's range
   } catch (const std::invalid_argument& e) {
     throw UsageError(std::string("--") + e.what());
   }

@@ -253,7 +253,7 @@ bool surface_hydrogens_option(const Args& args);
 // must not touch what another i touches. The results do not depend on the threads.
 template <typename F>
 void parallel_for(size_t n, int threads, F&& fn) {
-  const size_t k = std::min<size_t>(static_cast<size_t>(surfalign::thread_count(threads)), std::max<size_t>(n, 1));
+  const size_t k = static_cast<size_t>(surfalign::thread_count(threads, n));
   std::atomic<size_t> next{0};
   auto work = [&]() {
     for (size_t i = next++; i < n; i = next++) fn(i);

@@ -196,22 +196,12 @@ void validate(const PrepareOptions& o) {
   validate(point_options(o));
   if (!(o.curvature_radius > 0) || !std::isfinite(o.curvature_radius))
     throw std::invalid_argument("curvature_radius must be > 0 Å, not " + shortest(o.curvature_radius));
-  if (o.threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
   if (o.init != "metis" && o.init != "farthest_point")
     throw std::invalid_argument("init must be 'metis' or 'farthest_point', not '" + o.init + "'");
   const auto& typings = atom_typings();
   if (std::find(typings.begin(), typings.end(), o.atom_typing) == typings.end())
     throw std::invalid_argument("atom_typing must be one of pharmacophore, element, any, not '" +
                                 o.atom_typing + "'");
-}
-
-int thread_count(int threads) {
-  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-  if (threads > kMaxThreads)
-    throw std::invalid_argument("threads " + std::to_string(threads) + ": at most " +
-                                std::to_string(kMaxThreads) + " (0: one per core, " +
-                                std::to_string(cores) + " here)");
-  return threads > 0 ? threads : cores;
 }
 
 std::vector<int32_t> surface_atom_indices(const std::vector<std::string>& elements,
@@ -335,8 +325,7 @@ std::vector<PrepareResult> prepare_many(const std::vector<MoleculeAtoms>& molecu
                                         const PrepareOptions& options) {
   validate(options);
   std::vector<PrepareResult> results(molecules.size());
-  const int n_threads =
-      std::min<int>(thread_count(options.threads), std::max<int>(1, static_cast<int>(molecules.size())));
+  const int n_threads = thread_count(options.threads, molecules.size());
   // One molecule per thread: each builds its own SES distance (whose query caches are
   // per object), so nothing is shared; with one thread the mesh may use the cores.
   PrepareOptions each = options;

@@ -840,7 +840,7 @@ void SesDistance::evaluate_grid(const Vector3d& origin, double h, int nx, int ny
               }
         }
   };
-  threads = std::clamp(threads, 1, std::max(1, zblocks));
+  threads = thread_count(threads, static_cast<size_t>(zblocks));
   std::vector<std::thread> pool;
   for (int t = 1; t < threads; ++t)
     pool.emplace_back(slab, zblocks * t / threads, zblocks * (t + 1) / threads);

@@ -283,9 +283,7 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
           (denser <= kMaxVertexDensity ? " or a vertex density of at least " + format_number(denser)
                                        : std::string()));
     }
-  const int threads = std::clamp<int>(
-      o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()), 1,
-      SesDistance::kCacheSlots);
+  const int threads = thread_count(o.threads, SesDistance::kCacheSlots);  // a query slot each
   detail::LeanMesh lean;
   detail::Slabs slabs;
   polygonise(f, lo, hi, h, threads, &lean, &slabs, &out.seconds_grid,

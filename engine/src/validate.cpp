@@ -1,8 +1,10 @@
 #include "surfalign/validate.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
+#include <thread>
 
 namespace surfalign {
 
@@ -94,10 +96,24 @@ void validate(const SurfaceOptions& o) {
   if (o.remesh_iterations < 0 || o.remesh_iterations > 100)
     throw std::invalid_argument("remesh iterations must be in [0, 100], not " +
                                 std::to_string(o.remesh_iterations));
-  if (o.threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
+  thread_count(o.threads);  // its range
   if (!std::isfinite(o.max_offset) || !(o.max_offset >= 0))
     throw std::invalid_argument("max_offset must be a number >= 0 Å, not " +
                                 format_number(o.max_offset));
+}
+
+int thread_count(int threads) {
+  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  if (threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
+  if (threads > kMaxThreads)
+    throw std::invalid_argument("threads " + std::to_string(threads) + ": at most " +
+                                std::to_string(kMaxThreads) + " (0: one per core, " +
+                                std::to_string(cores) + " here)");
+  return threads > 0 ? threads : cores;
+}
+
+int thread_count(int threads, size_t work) {
+  return static_cast<int>(std::min<size_t>(static_cast<size_t>(thread_count(threads)), std::max<size_t>(work, 1)));
 }
 
 void validate(const PointOptions& o) {

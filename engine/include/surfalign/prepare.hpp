@@ -159,11 +159,4 @@ struct PrepareResult {
 std::vector<PrepareResult> prepare_many(const std::vector<MoleculeAtoms>& molecules,
                                         const PrepareOptions& options = {});
 
-// Threads a `threads` option means: itself when > 0, else one per core (at least 1).
-// Above kMaxThreads, std::invalid_argument: such a number is a slip, not a machine, and
-// the threads beyond the cores only wait; the Python side gives RDKit's embedding the
-// same number, which then fails every molecule ("Resource temporarily unavailable").
-inline constexpr int kMaxThreads = 1024;
-int thread_count(int threads);
-
 }  // namespace surfalign

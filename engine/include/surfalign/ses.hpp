@@ -80,7 +80,8 @@ class SesDistance {
   // Evaluates the function on a regular grid origin + (i, j, k) * h, i fastest, for a
   // polygoniser: the values query() would give, except below -sqrt(3) h (where no grid
   // edge at the point changes sign), clamped there. Uses blocks so each block gathers
-  // its features once, shared out over `threads` threads.
+  // its features once, shared out over `threads` threads (thread_count's rule: 0 is
+  // one per core, and no more than there are blocks).
   void evaluate_grid(const Eigen::Vector3d& origin, double h, int nx, int ny, int nz,
                      std::vector<double>* values, int threads = 1) const;
 

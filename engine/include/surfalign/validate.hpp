@@ -34,6 +34,10 @@ inline constexpr size_t kMaxAtoms = 200000;
 inline constexpr double kMaxOverlaps = 4e6;
 // Points of the surface grid: 8 bytes each for the distance, more for the polygoniser.
 inline constexpr double kMaxGridPoints = 1e8;
+// A `threads` option above this is a slip, not a machine: the threads beyond the cores
+// only wait, and the Python side gives RDKit's embedding the same number, which then
+// fails every molecule ("Resource temporarily unavailable").
+inline constexpr int kMaxThreads = 1024;
 
 // The remesher's target edge length at a vertex density (vertices per Å²); the grid
 // and the lower bounds of radii and probe follow from it.
@@ -51,6 +55,14 @@ void validate(const PointOptions& options);
 // The surface grid over a molecule spanning `extent` (its box, Å) at grid spacing h,
 // refused with its size before it is allocated.
 void check_grid_size(const Eigen::Vector3d& extent, double h, double vertex_density);
+
+// The threads a `threads` option means: itself when > 0, else one per core (at least 1);
+// std::invalid_argument below 0 or above kMaxThreads. The one rule of every stage and
+// front end that runs threads (the options' validation calls it too).
+int thread_count(int threads);
+// The same, for work that splits into at most `work` parts: no more threads than parts
+// (and at least one).
+int thread_count(int threads, size_t work);
 
 // Short form of a number for messages (4 significant digits, "nan", "inf").
 std::string format_number(double x);
