@@ -338,3 +338,31 @@ def test_unusable_reference_exits_2(engine, tmp_path, moved):
     proc = run(engine, "align", zero, moved)
     assert proc.returncode == 2
     assert_one_line(proc.stderr, "reference", str(zero))
+
+
+def test_colour_only_weighting_of_xyzr_input_tied_every_pose_at_similarity_0(engine, tmp_path):
+    # surface_score_weight = volume_score_weight = 0 left the colour term alone, and XYZR
+    # input has no feature, so the term was left out: every pose scored 0 and the ranking
+    # meant nothing, silently. The pair is now refused, naming the options to set.
+    xyz = np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0], [2.0, 1.4, 0.0], [3.5, 1.4, 0.6],
+                    [4.0, 2.8, 0.2]])
+    paths = []
+    for name, coords in (("chain", xyz), ("chain_moved", xyz @ rotation([1, 2, 3], 1.0).T + 4.0)):
+        paths.append(tmp_path / f"{name}.xyzr")
+        paths[-1].write_text("".join(f"{x:.4f} {y:.4f} {z:.4f} 1.7\n" for x, y, z in coords))
+    proc, doc = align(engine, tmp_path, *paths, "--surface-score-weight", "0",
+                      "--volume-score-weight", "0")
+    assert proc.returncode == 1, proc.stderr      # the probe is a failed record
+    assert_one_line(proc.stderr, "colour term alone", "neither molecule has a colour feature",
+                    "surface_score_weight or volume_score_weight > 0")
+    (error,) = doc["errors"]
+    assert "colour term alone" in error["message"] and doc["results"] == []
+    # the same pair under a weighting with the volume in it is scored
+    proc, doc = align(engine, tmp_path, *paths, "--surface-score-weight", "0")
+    assert proc.returncode == 0, proc.stderr
+    assert doc["results"][0]["alignments"][0]["similarity"] > 0.9
+    # and the Python API says the same, as a ValueError
+    surfalign = pytest.importorskip("surfalign")
+    ref, probe = (surfalign.prepare(surfalign.read_molecule(p)) for p in paths)
+    with pytest.raises(ValueError, match="colour term alone"):
+        surfalign.align(ref, probe, surface_score_weight=0, volume_score_weight=0)

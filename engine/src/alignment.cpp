@@ -105,21 +105,41 @@ struct Solution {
   double rank_score(const AlignOptions& o) const { return o.rank_by_tversky ? tversky : similarity; }
 };
 
-// Whether the colour term judges a pair: not when a molecule's chemistry is unknown (a
-// descriptor without classes, as XYZR input gives) nor when neither has a feature. Then
-// it has nothing to compare and says nothing of the pose, so the final score leaves it
-// out of the mean rather than counting it as 0 (which would score a molecule's exact
-// self-overlay below 1).
-bool colour_counts(const detail::GaussianMolecule& reference, const detail::GaussianMolecule& probe) {
-  return reference.typed && probe.typed && (reference.colour_self > 0.0 || probe.colour_self > 0.0);
+// Why the colour term cannot judge a pair, or nullptr when it can: not when a molecule's
+// chemistry is unknown (a descriptor without point classes) nor when neither has a
+// feature (as two XYZR inputs, whose atoms carry no classes). Then it has nothing to
+// compare and says nothing of the pose, so the final score leaves it out of the mean
+// rather than counting it as 0 (which would score a molecule's exact self-overlay below 1).
+const char* colour_left_out(const detail::GaussianMolecule& reference, const detail::GaussianMolecule& probe) {
+  if (!reference.typed) return "the reference's chemistry is unknown (its descriptor has no point classes)";
+  if (!probe.typed) return "the probe's chemistry is unknown (its descriptor has no point classes)";
+  if (!(reference.colour_self > 0.0 || probe.colour_self > 0.0))
+    return "neither molecule has a colour feature (donor-like, acceptor-like or aromatic; "
+           "XYZR input has none)";
+  return nullptr;
 }
 
-// The final score: the three similarities (Tversky forms) weighted by their options.
-void combine(Solution* sol, const AlignOptions& o, bool with_colour) {
-  const double ws = o.surface_score_weight, wv = o.volume_score_weight;
-  const double wc = with_colour ? o.colour_score_weight : 0.0;
+// The weights of the final score for a pair, the colour's 0 when the term is left out.
+// A weighting whose every weighted term is left out (the colour alone, on such a pair)
+// would score every pose 0 and rank them by nothing: refused, naming the options.
+struct ScoreWeights {
+  double surface = 0.0, volume = 0.0, colour = 0.0;
+};
+ScoreWeights score_weights(const AlignOptions& o, const detail::GaussianMolecule& reference,
+                           const detail::GaussianMolecule& probe) {
+  const char* left_out = colour_left_out(reference, probe);
+  ScoreWeights w{o.surface_score_weight, o.volume_score_weight, left_out ? 0.0 : o.colour_score_weight};
+  if (!(w.surface + w.volume + w.colour > 0.0))
+    bad(std::string("the final score weighs the colour term alone (surface_score_weight and "
+                    "volume_score_weight are 0), and ") + left_out +
+        ", so it would score every pose 0: give surface_score_weight or volume_score_weight > 0");
+  return w;
+}
+
+// The final score: the three similarities (Tversky forms) weighted (their sum is > 0).
+void combine(Solution* sol, const ScoreWeights& weights) {
+  const double ws = weights.surface, wv = weights.volume, wc = weights.colour;
   const double w = ws + wv + wc;
-  if (!(w > 0.0)) return;
   sol->similarity = (ws * sol->overlap.similarity + wv * sol->volume.volume_similarity +
                      wc * sol->volume.colour_similarity) / w;
   sol->tversky = (ws * sol->overlap.tversky + wv * sol->volume.volume_tversky + wc * sol->volume.colour_tversky) / w;
@@ -275,14 +295,14 @@ struct Aligner::Impl {
     PointSet probe;
     detail::ExactSurface surface;
     detail::GaussianMolecule gauss;
-    bool with_colour;  // colour_counts(reference, probe): the pair's, not a pose's
+    ScoreWeights weights;  // of the final score: the pair's, not a pose's
     detail::PropertyTerms terms;
     Matcher matcher;
     double size;  // weighted_size(probe)
     double n_full;
     Pair(const Impl& I, const SurfaceDescriptor& d)
         : probe(detail::make_point_set(d)), surface(detail::exact_surface(d, I.o, false)),
-          gauss(detail::gaussian_molecule(d, surface)), with_colour(colour_counts(I.ref_gauss, gauss)),
+          gauss(detail::gaussian_molecule(d, surface)), weights(score_weights(I.o, I.ref_gauss, gauss)),
           terms(detail::property_terms(I.ref, probe, I.o)),
           matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), size(detail::weighted_size(probe, I.o)),
           n_full(normaliser(I.ref_size, size, I.o)) {}
@@ -435,7 +455,7 @@ struct Aligner::Impl {
     sol->volume = detail::volume_terms(
         ref_gauss, pr.gauss, gauss ? *gauss : detail::gaussian_overlap(ref_gauss, pr.gauss, sol->match.T, false),
         o.tversky_probe_weight);
-    combine(sol, o, pr.with_colour);
+    combine(sol, pr.weights);
   }
 
   bool has_surface(const Pair& pr) const { return ref_surface.ses && !pr.surface.atom_class.empty(); }
