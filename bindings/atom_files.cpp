@@ -1,13 +1,16 @@
 // Bindings of the engine's reading of PQR and XYZR lines (surfalign/atom_files.hpp), so
 // that the Python package reads those files by the rule the native executable reads
-// them by. A malformed line raises ValueError saying what is wrong; the caller names
-// the file and line.
+// them by, and of the rules a record of any format is refused by (surfalign/validate.hpp:
+// atoms on top of each other, too many atoms). A malformed line raises ValueError saying
+// what is wrong; the caller names the file and line.
 #include "bindings.hpp"
 
 #include "surfalign/atom_files.hpp"
+#include "surfalign/validate.hpp"
 
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
 
 namespace surfalign::bindings {
 
@@ -32,6 +35,29 @@ void add_atom_files(nb::module_& m) {
   m.def("xyzr_atom", &xyzr_atom, nb::arg("line"),
         "The XyzrAtom of one line of an XYZR file, None for a blank line or a comment;\n"
         "ValueError saying what is wrong for one that is not four numbers.");
+
+  m.attr("MIN_ATOM_DISTANCE") = kMinAtomDistance;
+  m.attr("DEFAULT_MAX_ATOMS") = kDefaultMaxAtoms;
+  nb::class_<CoincidentAtoms>(m, "CoincidentAtoms", "Two atoms closer than MIN_ATOM_DISTANCE.")
+      .def_ro("first", &CoincidentAtoms::first, "0-based index of the first")
+      .def_ro("second", &CoincidentAtoms::second, "0-based index of the second (> first)")
+      .def_ro("distance", &CoincidentAtoms::distance, "Å")
+      .def_ro("message", &CoincidentAtoms::message, "the one line that refuses the record");
+  m.def(
+      "coincident_atoms",
+      [](const CoordsIn& xyz, const std::vector<std::string>& elements) {
+        return coincident_atoms(to_points(xyz), elements);
+      },
+      nb::arg("xyz"), nb::arg("elements") = std::vector<std::string>(),
+      "The first pair of atoms (least first, then least second) closer than\n"
+      "MIN_ATOM_DISTANCE, as CoincidentAtoms, or None: a record with such a pair is one atom\n"
+      "given twice, and both front ends refuse it with its message. elements name the atoms\n"
+      "in it (\"X\": the number alone); atoms with a non-finite coordinate are skipped.");
+  m.def("too_many_atoms", &too_many_atoms, nb::arg("n_atoms"), nb::arg("max_atoms"),
+        nb::arg("limit"), nb::arg("option"),
+        "The message that refuses a record of n_atoms atoms (hydrogens included) when there\n"
+        "are more than max_atoms, else \"\"; limit and option: the caller's spelling of the\n"
+        "option with the value and alone (\"max_atoms=1000\", \"max_atoms\").");
 }
 
 }  // namespace surfalign::bindings

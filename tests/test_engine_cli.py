@@ -296,7 +296,7 @@ def test_engine_refusal_is_a_failed_record(engine, tmp_path):
 @pytest.mark.parametrize("line", ["nan 0.0 0.0 1.7", "0.0 inf 0.0 1.7", "0.0 0.0 0.0 -1.0"])
 def test_non_finite_or_negative_values_never_crash(engine, tmp_path, line):
     src = tmp_path / "bad_values.xyzr"
-    src.write_text("0.0 0.0 0.0 1.7\n" + line + "\n")
+    src.write_text("3.0 0.0 0.0 1.7\n" + line + "\n")  # apart: only the line is bad
     proc, doc = surface(engine, tmp_path, src)
     assert proc.returncode == 1, proc.stderr  # readable, refused by the engine
     assert_one_line(proc.stderr, "bad_values.xyzr")
@@ -590,3 +590,52 @@ def test_sigterm_leaves_only_complete_files(engine, tmp_path):
         assert not no_temporaries(out)
         for ply in out.glob("*.ply"):
             read_ply(ply)  # asserts the size its header implies
+
+
+def pqr_lines(xyz, names=None):
+    """HETATM records of a PQR file, one per row of xyz (charge 0, radius 1.7)."""
+    names = names or ["C"] * len(xyz)
+    return "".join(f"HETATM{k + 1:5d} {name:<4s} LIG A   1    {x:8.3f}{y:8.3f}{z:8.3f}"
+                   f"  0.0000 1.7000\n" for k, ((x, y, z), name) in enumerate(zip(xyz, names)))
+
+
+def test_engine_took_coincident_atoms_the_python_reader_refuses(engine, tmp_path):
+    # surfalign-engine read two atoms 0.02 Å apart as two atoms (a record given twice),
+    # where the Python reader refuses atoms closer than 0.1 Å: both now ask the engine
+    path = tmp_path / "doubled.pqr"
+    path.write_text(pqr_lines([(0.0, 0.0, 0.0), (1.5, 0.0, 0.0), (1.52, 0.0, 0.0)],
+                              ["C1", "O1", "O2"]))
+    proc, doc = surface(engine, tmp_path, path)
+    assert proc.returncode != 0 and doc["molecules"] == []
+    message = "atoms 2 (O) and 3 (O) are on top of each other (0.020 Å apart, less than 0.1 Å)"
+    assert_one_line(proc.stderr, f"{path}:3: {message}")
+    (error,) = doc["errors"]
+    assert error["index"] == 0 and error["name"] == "doubled"
+    # the Python front end refuses the record with the same words
+    from surfalign import RecordError, read_molecules
+    (record,) = read_molecules(path)
+    assert isinstance(record, RecordError) and record.message == message
+
+
+def test_engine_took_200000_atoms_where_the_python_cli_stops_at_max_atoms(engine, tmp_path):
+    # the Python front ends refuse a record of more than DEFAULT_MAX_ATOMS = 1000 atoms
+    # (--max-atoms lifts it); surfalign-engine took up to the engine's 200,000
+    grid = [(2.0 * i, 2.0 * j, 2.0 * k) for i in range(11) for j in range(11) for k in range(9)]
+    big = tmp_path / "lump.pqr"
+    big.write_text(pqr_lines(grid[:1001]))
+    for command in ("surface", "points"):
+        proc = run(engine, command, big, "--json", tmp_path / f"{command}.json", "--overwrite")
+        assert proc.returncode != 0
+        assert_one_line(proc.stderr, f"{big}:1001: 1001 atoms (hydrogens included), more than "
+                        "--max-atoms 1000: surfalign is made for drug-sized molecules (a protein? "
+                        "raise --max-atoms to take it anyway)")
+    small = tmp_path / "three.pqr"
+    small.write_text(pqr_lines([(0.0, 0.0, 0.0), (1.5, 0.0, 0.0), (2.0, 1.4, 0.0)]))
+    proc, doc = surface(engine, tmp_path, small, "--max-atoms", "2")
+    assert proc.returncode != 0 and "more than --max-atoms 2" in proc.stderr
+    proc, doc = surface(engine, tmp_path, small, "--max-atoms", "3")
+    assert proc.returncode == 0, proc.stderr
+    proc = run(engine, "surface", small, "--max-atoms", "0")
+    assert proc.returncode == 2 and "--max-atoms: must be at least 1" in proc.stderr
+    proc = run(engine, "align", big, small)
+    assert proc.returncode == 2 and "reference" in proc.stderr and "1001 atoms" in proc.stderr

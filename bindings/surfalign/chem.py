@@ -27,6 +27,7 @@ import numpy as np
 from rdkit import Chem, rdBase
 from rdkit.Chem import AllChem
 
+from . import _engine
 from .radii import VDW_RADII
 
 # File name ending -> format.
@@ -50,11 +51,11 @@ EMBED_SEED = 0xF00D          # ETKDG seed: the same SMILES always gives the same
 # other molecule stays seeded. This is the one explanation of the bound: the
 # docstrings and README say what it does and refer here for why.
 EMBED_TIMEOUT = 30.0
-MIN_ATOM_DISTANCE = 0.1      # Å; closer atoms are taken to be duplicates
-# Records with more atoms (hydrogens included) are refused unless the caller raises the
-# limit: surfalign is made for drug-sized molecules, and a protein given by mistake would
-# take seconds per surface and align meaninglessly.
-DEFAULT_MAX_ATOMS = 1000
+# The engine's rules of a record, which surfalign-engine reads by too (validate.hpp):
+# closer atoms are one atom given twice (Å); records with more atoms (hydrogens included)
+# are refused unless the caller raises the limit (drug-sized molecules).
+MIN_ATOM_DISTANCE = _engine.MIN_ATOM_DISTANCE
+DEFAULT_MAX_ATOMS = _engine.DEFAULT_MAX_ATOMS
 # Whose words a reading message's advice is in: the keyword arguments of the Python API
 # (embed=True) or the options of the command line (--embed), the same option either way.
 FRONT_ENDS = ("python", "cli")
@@ -82,13 +83,12 @@ _READ_ERRORS = (OSError, EOFError, zlib.error)
 def _too_many_atoms(record, max_atoms: Optional[int], front_end: str):
     """The record, or a RecordError when it has more than max_atoms atoms (None: no
     limit): read_molecules' max_atoms."""
-    if not isinstance(record, Molecule) or max_atoms is None or record.n_atoms <= max_atoms:
+    if not isinstance(record, Molecule) or max_atoms is None:
         return record
-    return RecordError(record.source, record.index, record.name,
-                       f"{record.n_atoms} atoms (hydrogens included), more than "
-                       f"{option_advice(front_end, 'max_atoms', max_atoms)}: surfalign is "
-                       "made for drug-sized molecules (a protein? raise "
-                       f"{option_advice(front_end, 'max_atoms')} to take it anyway)")
+    message = _engine.too_many_atoms(record.n_atoms, max(int(max_atoms), 0),
+                                     option_advice(front_end, "max_atoms", max_atoms),
+                                     option_advice(front_end, "max_atoms"))
+    return RecordError(record.source, record.index, record.name, message) if message else record
 
 
 def one_line(text) -> str:
@@ -811,7 +811,6 @@ def _read_pqr(ctx: _Context, lines: list) -> Iterator[Record]:
     """The records of a PQR file, its lines (_lines) read by the engine's rule
     (pqr_atom, that of surfalign-engine: whitespace fields cross-checked with the PDB
     columns); the elements, from the atom names, by the engine's rule too."""
-    from . import _engine
     if not _has_atoms(lines):
         yield ctx.error(None, None, "not a PQR file: no ATOM or HETATM records")
         return
@@ -842,7 +841,6 @@ def _read_pqr(ctx: _Context, lines: list) -> Iterator[Record]:
 def _read_xyzr(ctx: _Context, lines: list) -> Iterator[Record]:
     """The one record of an XYZR file, its lines (_lines) read by the engine's rule
     (xyzr_atom, that of surfalign-engine)."""
-    from . import _engine
     name = ctx.default_name(0, one_record=True)
     rows = []
     for number, line in enumerate(lines, 1):
@@ -1102,23 +1100,6 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
     return result
 
 
-def _close_pair(xyz: np.ndarray, limit: float):
-    """The first pair of atoms (i < j) closer than limit, as (i, j, distance), or None."""
-    n = len(xyz)
-    block = 256
-    for start in range(0, n, block):
-        part = xyz[start:start + block]
-        with np.errstate(over="ignore", invalid="ignore"):  # far atoms: the engine says it
-            d2 = ((part[:, None, :] - xyz[None, :, :]) ** 2).sum(axis=-1)
-        rows = np.arange(start, start + len(part))
-        d2[np.arange(n)[None, :] <= rows[:, None]] = np.inf
-        hits = np.argwhere(d2 < limit * limit)
-        if len(hits):
-            i, j = hits[0]
-            return int(rows[i]), int(j), float(math.sqrt(d2[i, j]))
-    return None
-
-
 def _from_arrays(ctx: _Context, index: int, name: str, xyz: np.ndarray, radii: np.ndarray,
                  elements: tuple, charges: Optional[np.ndarray]) -> Record:
     if len(xyz) == 0:
@@ -1126,13 +1107,9 @@ def _from_arrays(ctx: _Context, index: int, name: str, xyz: np.ndarray, radii: n
     bad = np.flatnonzero(~np.isfinite(xyz).all(axis=1))
     if len(bad):
         return ctx.error(index, name, f"NaN or infinite coordinates (atom {bad[0] + 1})")
-    pair = _close_pair(xyz, MIN_ATOM_DISTANCE)
-    if pair:
-        i, j, d = pair
-        label = (lambda k: f"{k + 1}" if elements[k] == "X" else f"{k + 1} ({elements[k]})")
-        return ctx.error(index, name, f"atoms {label(i)} and {label(j)} are on top of each "
-                                      f"other ({d:.3f} Å apart, less than "
-                                      f"{MIN_ATOM_DISTANCE} Å)")
+    pair = _engine.coincident_atoms(np.ascontiguousarray(xyz, dtype=np.float64), list(elements))
+    if pair is not None:
+        return ctx.error(index, name, pair.message)
     return Molecule(name=name, source=ctx.source, index=index,
                     xyz=np.ascontiguousarray(xyz, dtype=np.float64),
                     radii=np.ascontiguousarray(radii, dtype=np.float64),

@@ -20,7 +20,7 @@ const char* const kAlignHelp =
     "usage: surfalign-engine align REFERENCE PROBE... [--json OUT] [--top K] [--spacing D]\n"
     "                              [--probe R] [--density D] [--no-surface-hydrogens]\n"
     "                              [--threads N] [--out-dir DIR] [--descriptors OUT]\n"
-    "                              [--overwrite] [engine options]\n"
+    "                              [--max-atoms N] [--overwrite] [engine options]\n"
     "\n"
     "Aligns each PROBE (PQR or XYZR) onto REFERENCE by matching uniform points on their\n"
     "solvent-excluded surfaces (Baum & Hege 2006): clique and principal-axes starts,\n"
@@ -61,6 +61,8 @@ const char* const kAlignHelp =
     "                 probe of the same name is PROBE_2)\n"
     "  --descriptors OUT  write what the matcher compared, per molecule (reference\n"
     "                 first): points, normals, classes, fields, atoms, fingerprint\n"
+    "  --max-atoms N  refuse a molecule of more atoms, hydrogens included (default\n"
+    "                 %zu: made for drug-sized molecules, as `surfalign` is)\n"
     "  --overwrite    replace output files that exist (by default a file that exists\n"
     "                 stops the run before any work)\n"
     "\n"
@@ -223,7 +225,7 @@ std::string write_placed_pqr(const std::string& path, const Molecule& m,
 
 int cmd_align(const std::vector<std::string>& argv) {
   std::set<std::string> with_value = {"--json", "--top", "--spacing", "--probe", "--density",
-                                      "--threads", "--descriptors", "--out-dir"};
+                                      "--threads", "--descriptors", "--out-dir", "--max-atoms"};
   std::set<std::string> flags = {"--help", "--overwrite", "--surface-hydrogens",
                                  "--no-surface-hydrogens"};
   for (const auto& f : surfalign::align_option_fields()) {
@@ -240,7 +242,7 @@ int cmd_align(const std::vector<std::string>& argv) {
   if (args.flag("--help")) {
     const surfalign::PrepareOptions d;
     std::cout << formatted(kAlignHelp, chemistry_help().c_str(), d.spacing, d.probe_radius,
-                           d.vertex_density, surfalign::kBondedHydrogen,
+                           d.vertex_density, surfalign::kBondedHydrogen, surfalign::kDefaultMaxAtoms,
                            engine_options_help().c_str());
     return kOk;
   }
@@ -249,6 +251,7 @@ int cmd_align(const std::vector<std::string>& argv) {
                      " align --help)");
 
   surfalign::PrepareOptions prep = prepare_options(args);
+  const size_t max_atoms = max_atoms_option(args);
   prep.keep_surface = false;
   surfalign::AlignOptions options;
   options.top_k = args.integer("--top", 1);  // the Python CLI's default: the best pose
@@ -274,7 +277,7 @@ int cmd_align(const std::vector<std::string>& argv) {
   reference.source = reference_path;
   reference.name = surfalign::cli::file_stem(reference_path);
   try {
-    reference.atoms = surfalign::cli::read_atoms(reference_path);
+    reference.atoms = surfalign::cli::read_atoms(reference_path, max_atoms);
   } catch (const std::exception& e) {
     std::string what = e.what();  // an InputError names the file (and line) itself
     std::replace(what.begin(), what.end(), '\n', ' ');
@@ -294,7 +297,7 @@ int cmd_align(const std::vector<std::string>& argv) {
 
   Report report;
   const std::vector<std::string> probe_paths(args.positional().begin() + 1, args.positional().end());
-  const auto mols = read_inputs(probe_paths, &report);
+  const auto mols = read_inputs(probe_paths, max_atoms, &report);
   // Every pose file a probe may get (ranks 1 to --top), checked before any work: the
   // directory is listed once (--top may be large) for STEM_poseK.pqr with K <= --top.
   std::vector<std::string> pose_stems;

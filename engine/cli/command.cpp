@@ -19,14 +19,15 @@ std::string one_line(const std::string& source, const std::string& what) {
   return msg;
 }
 
-std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report* report) {
+std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, size_t max_atoms,
+                                  Report* report) {
   std::vector<Molecule> mols;
   for (const auto& path : paths) {
     try {
       Molecule m;
       m.source = path;
       m.name = surfalign::cli::file_stem(path);
-      m.atoms = surfalign::cli::read_atoms(path);
+      m.atoms = surfalign::cli::read_atoms(path, max_atoms);
       mols.push_back(std::move(m));
     } catch (const surfalign::cli::InputError& e) {
       if (e.line() > 0)
@@ -162,6 +163,12 @@ int threads_option(const Args& args) {
     throw UsageError(std::string("--") + e.what());
   }
   return threads;
+}
+
+size_t max_atoms_option(const Args& args) {
+  const int n = args.integer("--max-atoms", static_cast<int>(surfalign::kDefaultMaxAtoms));
+  if (n < 1) throw UsageError("--max-atoms: must be at least 1, not " + std::to_string(n));
+  return static_cast<size_t>(n);
 }
 
 bool surface_hydrogens_option(const Args& args) {

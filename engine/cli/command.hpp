@@ -208,7 +208,8 @@ struct Report {
 // Engine failures name the file; the message itself is the engine's, one line.
 std::string one_line(const std::string& source, const std::string& what);
 // Every input file read; a file that cannot be read is reported and left out.
-std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, Report* report);
+std::vector<Molecule> read_inputs(const std::vector<std::string>& paths, size_t max_atoms,
+                                  Report* report);
 // The one output rule of both command lines (the Python CLI's, README "Command line"):
 // an output that exists is never replaced unless --overwrite is given, and a file that
 // cannot be created (no such directory, a directory of that name, a directory that takes
@@ -243,6 +244,8 @@ Json vectors_json(const std::vector<Eigen::Vector3d>& v);  // (n, 3) as rows
 
 // --threads N (0: one per core).
 int threads_option(const Args& args);
+// --max-atoms N (N >= 1; default the engine's kDefaultMaxAtoms, as the Python CLI's).
+size_t max_atoms_option(const Args& args);
 // The preparation options of the command line (--probe, --density, --spacing,
 // --point-density, --max-iterations, --threads); the rest keep the engine's defaults.
 PrepareOptions prepare_options(const Args& args);

@@ -1,6 +1,8 @@
 #include "input.hpp"
 
+#include "prepare.hpp"
 #include "surfalign/atom_files.hpp"
+#include "surfalign/validate.hpp"
 
 #include <cctype>
 #include <cerrno>
@@ -78,6 +80,7 @@ Atoms read_pqr(const std::string& path) {
     atoms.charge.push_back(a->charge);
     atoms.radius.push_back(a->radius);
     atoms.name.push_back(a->name);
+    atoms.line.push_back(static_cast<int>(line_no));
   });
   if (atoms.xyz.empty()) throw InputError(path + ": no ATOM or HETATM records");
   return atoms;
@@ -91,18 +94,34 @@ Atoms read_xyzr(const std::string& path) {
     atoms.xyz.push_back(a->xyz);
     atoms.radius.push_back(a->radius);
     atoms.charge.push_back(0.0);
+    atoms.line.push_back(static_cast<int>(line_no));
   });
   if (atoms.xyz.empty()) throw InputError(path + ": no atoms");
   return atoms;
 }
 
-Atoms read_atoms(const std::string& path) {
+Atoms read_atoms(const std::string& path, size_t max_atoms) {
   const auto dot = path.find_last_of('.');
   const std::string ext = dot == std::string::npos ? "" : lower(path.substr(dot));
-  if (ext == ".pqr") return read_pqr(path);
-  if (ext == ".xyzr") return read_xyzr(path);
-  throw InputError(path + ": unknown format (expected .pqr or .xyzr; other formats: "
-                          "the Python command `surfalign`)");
+  Atoms atoms;
+  if (ext == ".pqr")
+    atoms = read_pqr(path);
+  else if (ext == ".xyzr")
+    atoms = read_xyzr(path);
+  else
+    throw InputError(path + ": unknown format (expected .pqr or .xyzr; other formats: "
+                            "the Python command `surfalign`)");
+  const std::string many = too_many_atoms(atoms.xyz.size(), max_atoms,
+                                          "--max-atoms " + std::to_string(max_atoms), "--max-atoms");
+  if (!many.empty()) {
+    const int line = atoms.line[max_atoms];
+    throw InputError(where(path, line) + many, line);
+  }
+  if (const auto pair = coincident_atoms(atoms.xyz, elements_of(atoms))) {
+    const int line = atoms.line[pair->second];
+    throw InputError(where(path, line) + pair->message, line);
+  }
+  return atoms;
 }
 
 std::string file_stem(const std::string& path) {

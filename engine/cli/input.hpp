@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 
+#include <cstddef>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -17,6 +18,7 @@ struct Atoms {
   std::vector<double> radius;
   std::vector<double> charge;  // 0 where the format has none (XYZR)
   std::vector<std::string> name;  // PQR atom names ("C1", "HN2"); empty for XYZR
+  std::vector<int> line;          // the line of each atom's record
 };
 
 // A file that cannot be read; what() is one line, "FILE:LINE: what is wrong", or
@@ -34,8 +36,11 @@ class InputError : public std::runtime_error {
 
 Atoms read_pqr(const std::string& path);
 Atoms read_xyzr(const std::string& path);
-// By extension (.pqr, .xyzr, case-insensitive); throws InputError for any other.
-Atoms read_atoms(const std::string& path);
+// By extension (.pqr, .xyzr, case-insensitive); throws InputError for any other, and
+// refuses the file's molecule as the Python package refuses a record (the engine's rules,
+// surfalign/validate.hpp): more than max_atoms atoms ("FILE:LINE:" of the first atom past
+// the limit), or two atoms on top of each other (the line of the second).
+Atoms read_atoms(const std::string& path, size_t max_atoms);
 
 // "dir/aspirin.pqr" -> "aspirin": the record's name.
 std::string file_stem(const std::string& path);

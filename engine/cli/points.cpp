@@ -13,7 +13,7 @@ const char* const kPointsHelp =
     "usage: surfalign-engine points FILE.pqr|FILE.xyzr... [--spacing D | --point-density RHO]\n"
     "                               [--probe R] [--density D] [--no-surface-hydrogens]\n"
     "                               [--max-iterations N] [--threads N] [--csv OUT]\n"
-    "                               [--json OUT] [--overwrite]\n"
+    "                               [--json OUT] [--max-atoms N] [--overwrite]\n"
     "\n"
     "N = area * rho points spread uniformly over each solvent-excluded surface, as\n"
     "align places them: a farthest-point start, geodesic Lloyd relaxation, then onto\n"
@@ -37,6 +37,9 @@ const char* const kPointsHelp =
     "                       from 0), the points on the exact SES; with several\n"
     "                       inputs OUT is a directory\n"
     "  --json OUT           write the JSON record ('-' for standard output)\n"
+    "  --max-atoms N        refuse a molecule of more atoms, hydrogens included\n"
+    "                       (default %zu: made for drug-sized molecules, as\n"
+    "                       `surfalign` is)\n"
     "  --overwrite          replace output files that exist (by default a file that\n"
     "                       exists stops the run before any work)\n"
     "\n"
@@ -74,12 +77,12 @@ void write_points_csv(const std::string& path, const surfalign::PreparedSurface&
 int cmd_points(const std::vector<std::string>& argv) {
   const Args args(argv,
                   {"--spacing", "--point-density", "--probe", "--density", "--max-iterations",
-                   "--threads", "--csv", "--json"},
+                   "--threads", "--csv", "--json", "--max-atoms"},
                   {"--help", "--overwrite", "--surface-hydrogens", "--no-surface-hydrogens"});
   if (args.flag("--help")) {
     const surfalign::PrepareOptions d;
     std::cout << formatted(kPointsHelp, d.spacing, d.probe_radius, d.vertex_density,
-                           d.relaxation_iterations);
+                           d.relaxation_iterations, surfalign::kDefaultMaxAtoms);
     return kOk;
   }
   usage_if_no_input(args, "points");
@@ -90,7 +93,7 @@ int cmd_points(const std::vector<std::string>& argv) {
 
   const bool overwrite = check_run_outputs(args, {"--json"}, "--csv");
   Report report;
-  const auto mols = read_inputs(args.positional(), &report);
+  const auto mols = read_inputs(args.positional(), max_atoms_option(args), &report);
   OutputFiles csv(args.text("--csv"), args.positional().size(), ".csv");
   for (const auto& path : csv.planned(names_of(mols)))
     check_output(path, overwrite, args.positional());

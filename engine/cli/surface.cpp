@@ -15,7 +15,7 @@ namespace {
 const char* const kSurfaceHelp =
     "usage: surfalign-engine surface FILE.pqr|FILE.xyzr... [--probe R] [--density D]\n"
     "                                [--no-surface-hydrogens] [--threads N] [--ply OUT]\n"
-    "                                [--json OUT] [--overwrite]\n"
+    "                                [--json OUT] [--max-atoms N] [--overwrite]\n"
     "\n"
     "Closed 2-manifold mesh of the exact solvent-excluded surface of each input.\n"
     "\n"
@@ -30,6 +30,8 @@ const char* const kSurfaceHelp =
     "  --ply OUT     write the mesh as binary PLY (vertex x y z nx ny nz, face\n"
     "                vertex_indices); with several inputs OUT is a directory\n"
     "  --json OUT    write the JSON record ('-' for standard output)\n"
+    "  --max-atoms N refuse a molecule of more atoms, hydrogens included (default\n"
+    "                %zu: made for drug-sized molecules, as `surfalign` is)\n"
     "  --overwrite   replace output files that exist (by default a file that exists\n"
     "                stops the run before any work)\n"
     "\n"
@@ -68,11 +70,11 @@ surfalign::SurfaceOptions surface_options(const Args& args) {
 }  // namespace
 
 int cmd_surface(const std::vector<std::string>& argv) {
-  const Args args(argv, {"--probe", "--density", "--threads", "--ply", "--json"},
+  const Args args(argv, {"--probe", "--density", "--threads", "--ply", "--json", "--max-atoms"},
                   {"--help", "--overwrite", "--surface-hydrogens", "--no-surface-hydrogens"});
   if (args.flag("--help")) {
     const surfalign::SurfaceOptions d;
-    std::cout << formatted(kSurfaceHelp, d.probe_radius, d.vertex_density);
+    std::cout << formatted(kSurfaceHelp, d.probe_radius, d.vertex_density, surfalign::kDefaultMaxAtoms);
     return kOk;
   }
   usage_if_no_input(args, "surface");
@@ -81,7 +83,7 @@ int cmd_surface(const std::vector<std::string>& argv) {
   const int threads = threads_option(args);
   const bool overwrite = check_run_outputs(args, {"--json"}, "--ply");
   Report report;
-  const auto mols = read_inputs(args.positional(), &report);
+  const auto mols = read_inputs(args.positional(), max_atoms_option(args), &report);
   OutputFiles ply(args.text("--ply"), args.positional().size(), ".ply");
   for (const auto& path : ply.planned(names_of(mols)))
     check_output(path, overwrite, args.positional());

@@ -70,6 +70,46 @@ void validate_atoms(const std::vector<Eigen::Vector3d>& centres, const std::vect
   }
 }
 
+std::optional<CoincidentAtoms> coincident_atoms(const std::vector<Eigen::Vector3d>& xyz,
+                                                const std::vector<std::string>& elements) {
+  // A sweep along x: only atoms less than the distance apart in x can be that close, so
+  // each atom is compared with the few after it in x order, not with all n.
+  std::vector<size_t> order;
+  order.reserve(xyz.size());
+  for (size_t i = 0; i < xyz.size(); ++i)
+    if (xyz[i].allFinite()) order.push_back(i);
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return xyz[a].x() < xyz[b].x(); });
+  constexpr double d2_min = kMinAtomDistance * kMinAtomDistance;
+  std::optional<CoincidentAtoms> found;
+  for (size_t a = 0; a < order.size(); ++a)
+    for (size_t b = a + 1; b < order.size() && xyz[order[b]].x() - xyz[order[a]].x() < kMinAtomDistance; ++b) {
+      const size_t i = std::min(order[a], order[b]), j = std::max(order[a], order[b]);
+      const double d2 = (xyz[i] - xyz[j]).squaredNorm();
+      if (!(d2 < d2_min)) continue;
+      if (found && std::make_pair(found->first, found->second) < std::make_pair(i, j)) continue;
+      found = CoincidentAtoms{i, j, std::sqrt(d2), ""};
+    }
+  if (!found) return found;
+  auto label = [&](size_t k) {
+    const std::string n = std::to_string(k + 1);
+    return k < elements.size() && elements[k] != "X" && !elements[k].empty() ? n + " (" + elements[k] + ")" : n;
+  };
+  char apart[32];
+  std::snprintf(apart, sizeof apart, "%.3f", found->distance);
+  found->message = "atoms " + label(found->first) + " and " + label(found->second) +
+                   " are on top of each other (" + apart + " Å apart, less than " +
+                   format_number(kMinAtomDistance) + " Å)";
+  return found;
+}
+
+std::string too_many_atoms(size_t n_atoms, size_t max_atoms, const std::string& limit,
+                           const std::string& option) {
+  if (n_atoms <= max_atoms) return "";
+  return std::to_string(n_atoms) + " atoms (hydrogens included), more than " + limit +
+         ": surfalign is made for drug-sized molecules (a protein? raise " + option +
+         " to take it anyway)";
+}
+
 void validate(const SurfaceOptions& o) {
   if (!std::isfinite(o.vertex_density) || !(o.vertex_density > 0) ||
       o.vertex_density > kMaxVertexDensity)

@@ -144,3 +144,27 @@ TEST(Validate, PointOptionsOutOfRange) {
   o.spacing = -1;  // ignored when the density is given
   EXPECT_NO_THROW(validate(o));
 }
+
+TEST(Validate, CoincidentAtomsNameTheFirstPairInIndexOrder) {
+  // two close pairs, (1, 4) and (2, 3): the one of the least first atom is named, as the
+  // Python reader named it; a non-finite atom on top of another is left to validate_atoms
+  const std::vector<Vector3d> xyz = {Vector3d(0, 0, 0), Vector3d(5, 0, 0), Vector3d(-3, 0, 0),
+                                     Vector3d(-3, 0.05, 0), Vector3d(5, 0, 0.02),
+                                     Vector3d(0, std::nan(""), 0)};
+  const auto pair = coincident_atoms(xyz, {"C", "N", "X", "X", "O", "C"});
+  ASSERT_TRUE(pair);
+  EXPECT_EQ(pair->first, 1u);
+  EXPECT_EQ(pair->second, 4u);
+  EXPECT_EQ(pair->message, "atoms 2 (N) and 5 (O) are on top of each other (0.020 Å apart, "
+                           "less than 0.1 Å)");
+  EXPECT_FALSE(coincident_atoms({Vector3d(0, 0, 0), Vector3d(0.1, 0, 0)}));
+  EXPECT_EQ(coincident_atoms({Vector3d(0, 0, 0), Vector3d(0, 0, 0)})->message,
+            "atoms 1 and 2 are on top of each other (0.000 Å apart, less than 0.1 Å)");
+}
+
+TEST(Validate, TooManyAtomsSaysTheCallersOption) {
+  EXPECT_EQ(too_many_atoms(1000, kDefaultMaxAtoms, "--max-atoms 1000", "--max-atoms"), "");
+  EXPECT_EQ(too_many_atoms(1001, 1000, "max_atoms=1000", "max_atoms"),
+            "1001 atoms (hydrogens included), more than max_atoms=1000: surfalign is made for "
+            "drug-sized molecules (a protein? raise max_atoms to take it anyway)");
+}

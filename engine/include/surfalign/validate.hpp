@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 
 #include <cstddef>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -28,6 +29,14 @@ inline constexpr double kMaxAtomRadius = 10.0;
 inline constexpr double kMaxProbeRadius = 10.0;
 inline constexpr double kMaxVertexDensity = 2000.0;  // per Å² (edge 0.026 Å)
 inline constexpr size_t kMaxAtoms = 200000;
+// The records both front ends read (a file's molecules, before any work on them):
+// atoms closer than kMinAtomDistance are taken to be one atom given twice (a record
+// repeated, two alternate locations kept), and more than a max_atoms option, by default
+// kDefaultMaxAtoms (hydrogens included), are refused unless the caller raises it:
+// surfalign is made for drug-sized molecules, and a protein given by mistake would take
+// seconds per surface and align meaninglessly.
+inline constexpr double kMinAtomDistance = 0.1;
+inline constexpr size_t kDefaultMaxAtoms = 1000;
 // SAS spheres that overlap, counted over all atoms (each pair twice). A drug has some
 // 20 per atom; atoms repeated on top of each other make it n^2, and the neighbour
 // lists and burial tests grow with it.
@@ -47,6 +56,26 @@ double mesh_edge_length(double vertex_density);
 // in the message ("caffeine.pqr: atom 3 has ..."); empty for none.
 void validate_atoms(const std::vector<Eigen::Vector3d>& centres, const std::vector<double>& radii,
                     double probe_radius, const std::string& what = "");
+
+// The first pair of atoms (i < j: the least i, then the least j) closer than
+// kMinAtomDistance, and the message that refuses the record for it ("atoms 3 (C) and 7
+// (C) are on top of each other (0.000 Å apart, less than 0.1 Å)"); none when no pair is.
+// elements: per atom, naming it in the message ("X", or none given: the number alone).
+// Atoms with a coordinate that is not finite are skipped (validate_atoms names them).
+struct CoincidentAtoms {
+  size_t first = 0, second = 0;
+  double distance = 0.0;  // Å
+  std::string message;
+};
+std::optional<CoincidentAtoms> coincident_atoms(const std::vector<Eigen::Vector3d>& xyz,
+                                                const std::vector<std::string>& elements = {});
+
+// The message that refuses a record of n_atoms atoms (hydrogens included) when there are
+// more than max_atoms, else "". limit and option: the front end's spelling of the option
+// with this value and alone ("--max-atoms 1000" and "--max-atoms", "max_atoms=1000" and
+// "max_atoms"), so that the advice names an option the caller has.
+std::string too_many_atoms(size_t n_atoms, size_t max_atoms, const std::string& limit,
+                           const std::string& option);
 
 // The options alone (probe radius against the mesh it asks for, density, passes).
 void validate(const SurfaceOptions& options);
