@@ -111,15 +111,16 @@ Atoms read_atoms(const std::string& path, size_t max_atoms) {
   else
     throw InputError(path + ": unknown format (expected .pqr or .xyzr; other formats: "
                             "the Python command `surfalign`)");
+  // in the Python reader's order: the atoms of a record, then the record's size
+  if (const auto pair = coincident_atoms(atoms.xyz, elements_of(atoms))) {
+    const int line = atoms.line[pair->second];
+    throw InputError(where(path, line) + pair->message, line);
+  }
   const std::string many = too_many_atoms(atoms.xyz.size(), max_atoms,
                                           "--max-atoms " + std::to_string(max_atoms), "--max-atoms");
   if (!many.empty()) {
     const int line = atoms.line[max_atoms];
     throw InputError(where(path, line) + many, line);
-  }
-  if (const auto pair = coincident_atoms(atoms.xyz, elements_of(atoms))) {
-    const int line = atoms.line[pair->second];
-    throw InputError(where(path, line) + pair->message, line);
   }
   return atoms;
 }

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <stdexcept>
 #include <thread>
+#include <unordered_map>
 
 namespace surfalign {
 
@@ -72,23 +73,46 @@ void validate_atoms(const std::vector<Eigen::Vector3d>& centres, const std::vect
 
 std::optional<CoincidentAtoms> coincident_atoms(const std::vector<Eigen::Vector3d>& xyz,
                                                 const std::vector<std::string>& elements) {
-  // A sweep along x: only atoms less than the distance apart in x can be that close, so
-  // each atom is compared with the few after it in x order, not with all n.
-  std::vector<size_t> order;
-  order.reserve(xyz.size());
+  // A hash of cells of edge kMinAtomDistance: two atoms that close lie in the same or
+  // neighbouring cells, so each atom looks at its 27 cells, not at all n. Cell indices
+  // are clamped (a coordinate far out, which validate_atoms refuses, still hashes); that
+  // keeps close atoms in neighbouring cells. Each cell lists its atoms by index, so the
+  // first partner after i in a cell is that cell's least.
+  constexpr long long kHalf = 1 << 19;  // ±52 km of cells; with a neighbour, 21 bits a key
+  auto cell = [](double v) {
+    return static_cast<long long>(std::floor(std::clamp(v / kMinAtomDistance, -double(kHalf), double(kHalf))));
+  };
+  auto key = [](long long x, long long y, long long z) {
+    return ((z + kHalf + 1) << 42) | ((y + kHalf + 1) << 21) | (x + kHalf + 1);
+  };
+  std::unordered_map<long long, std::vector<size_t>> cells;
   for (size_t i = 0; i < xyz.size(); ++i)
-    if (xyz[i].allFinite()) order.push_back(i);
-  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return xyz[a].x() < xyz[b].x(); });
+    if (xyz[i].allFinite()) cells[key(cell(xyz[i].x()), cell(xyz[i].y()), cell(xyz[i].z()))].push_back(i);
   constexpr double d2_min = kMinAtomDistance * kMinAtomDistance;
   std::optional<CoincidentAtoms> found;
-  for (size_t a = 0; a < order.size(); ++a)
-    for (size_t b = a + 1; b < order.size() && xyz[order[b]].x() - xyz[order[a]].x() < kMinAtomDistance; ++b) {
-      const size_t i = std::min(order[a], order[b]), j = std::max(order[a], order[b]);
-      const double d2 = (xyz[i] - xyz[j]).squaredNorm();
-      if (!(d2 < d2_min)) continue;
-      if (found && std::make_pair(found->first, found->second) < std::make_pair(i, j)) continue;
-      found = CoincidentAtoms{i, j, std::sqrt(d2), ""};
-    }
+  for (size_t i = 0; i < xyz.size() && !found; ++i) {
+    if (!xyz[i].allFinite()) continue;
+    const long long cx = cell(xyz[i].x()), cy = cell(xyz[i].y()), cz = cell(xyz[i].z());
+    size_t best = xyz.size();
+    double best_d2 = 0.0;
+    for (long long dz = -1; dz <= 1; ++dz)
+      for (long long dy = -1; dy <= 1; ++dy)
+        for (long long dx = -1; dx <= 1; ++dx) {
+          const auto it = cells.find(key(cx + dx, cy + dy, cz + dz));
+          if (it == cells.end()) continue;
+          for (size_t j : it->second) {
+            if (j <= i) continue;
+            if (j >= best) break;
+            const Eigen::Vector3d d = xyz[j] - xyz[i];
+            const double d2 = d.x() * d.x() + d.y() * d.y() + d.z() * d.z();
+            if (d2 < d2_min) {
+              best = j, best_d2 = d2;
+              break;
+            }
+          }
+        }
+    if (best < xyz.size()) found = CoincidentAtoms{i, best, std::sqrt(best_d2), ""};
+  }
   if (!found) return found;
   auto label = [&](size_t k) {
     const std::string n = std::to_string(k + 1);

@@ -168,3 +168,17 @@ TEST(Validate, TooManyAtomsSaysTheCallersOption) {
             "1001 atoms (hydrogens included), more than max_atoms=1000: surfalign is made for "
             "drug-sized molecules (a protein? raise max_atoms to take it anyway)");
 }
+
+TEST(Validate, CoincidentAtomsOf200000IdenticalOrFarAtomsAreFound) {
+  // every atom on one spot: the first pair at once, not after n² comparisons; atoms
+  // far beyond any coordinate the engine takes still hash (their cells are clamped)
+  const auto same = coincident_atoms(std::vector<Vector3d>(200000, Vector3d(1, 2, 3)));
+  ASSERT_TRUE(same);
+  EXPECT_EQ(same->first, 0u);
+  EXPECT_EQ(same->second, 1u);
+  const auto far = coincident_atoms({Vector3d(1e300, 0, 0), Vector3d(0, 0, 0), Vector3d(1e300, 0, 0.05)});
+  ASSERT_TRUE(far);
+  EXPECT_EQ(far->first, 0u);
+  EXPECT_EQ(far->second, 2u);
+  EXPECT_FALSE(coincident_atoms({Vector3d(1e300, 0, 0), Vector3d(-1e300, 0, 0)}));
+}
