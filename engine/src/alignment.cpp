@@ -3,6 +3,7 @@
 // best distinct ones, and the top-k distinct solutions.
 #include "surfalign/alignment.hpp"
 
+#include "grid_cell.hpp"
 #include "matching.hpp"
 #include "refine.hpp"
 #include "starts.hpp"
@@ -104,21 +105,41 @@ struct Solution {
   double rank_score(const AlignOptions& o) const { return o.rank_by_tversky ? tversky : similarity; }
 };
 
-// Whether the colour term judges a pair: not when a molecule's chemistry is unknown (a
-// descriptor without classes, as XYZR input gives) nor when neither has a feature. Then
-// it has nothing to compare and says nothing of the pose, so the final score leaves it
-// out of the mean rather than counting it as 0 (which would score a molecule's exact
-// self-overlay below 1).
-bool colour_counts(const detail::GaussianMolecule& reference, const detail::GaussianMolecule& probe) {
-  return reference.typed && probe.typed && (reference.colour_self > 0.0 || probe.colour_self > 0.0);
+// Why the colour term cannot judge a pair, or nullptr when it can: not when a molecule's
+// chemistry is unknown (a descriptor without point classes) nor when neither has a
+// feature (as two XYZR inputs, whose atoms carry no classes). Then it has nothing to
+// compare and says nothing of the pose, so the final score leaves it out of the mean
+// rather than counting it as 0 (which would score a molecule's exact self-overlay below 1).
+const char* colour_left_out(const detail::GaussianMolecule& reference, const detail::GaussianMolecule& probe) {
+  if (!reference.typed) return "the reference's chemistry is unknown (its descriptor has no point classes)";
+  if (!probe.typed) return "the probe's chemistry is unknown (its descriptor has no point classes)";
+  if (!(reference.colour_self > 0.0 || probe.colour_self > 0.0))
+    return "neither molecule has a colour feature (donor-like, acceptor-like or aromatic; "
+           "XYZR input has none)";
+  return nullptr;
 }
 
-// The final score: the three similarities (Tversky forms) weighted by their options.
-void combine(Solution* sol, const AlignOptions& o, bool with_colour) {
-  const double ws = o.surface_score_weight, wv = o.volume_score_weight;
-  const double wc = with_colour ? o.colour_score_weight : 0.0;
+// The weights of the final score for a pair, the colour's 0 when the term is left out.
+// A weighting whose every weighted term is left out (the colour alone, on such a pair)
+// would score every pose 0 and rank them by nothing: refused, naming the options.
+struct ScoreWeights {
+  double surface = 0.0, volume = 0.0, colour = 0.0;
+};
+ScoreWeights score_weights(const AlignOptions& o, const detail::GaussianMolecule& reference,
+                           const detail::GaussianMolecule& probe) {
+  const char* left_out = colour_left_out(reference, probe);
+  ScoreWeights w{o.surface_score_weight, o.volume_score_weight, left_out ? 0.0 : o.colour_score_weight};
+  if (!(w.surface + w.volume + w.colour > 0.0))
+    bad(std::string("the final score weighs the colour term alone (surface_score_weight and "
+                    "volume_score_weight are 0), and ") + left_out +
+        ", so it would score every pose 0: give surface_score_weight or volume_score_weight > 0");
+  return w;
+}
+
+// The final score: the three similarities (Tversky forms) weighted (their sum is > 0).
+void combine(Solution* sol, const ScoreWeights& weights) {
+  const double ws = weights.surface, wv = weights.volume, wc = weights.colour;
   const double w = ws + wv + wc;
-  if (!(w > 0.0)) return;
   sol->similarity = (ws * sol->overlap.similarity + wv * sol->volume.volume_similarity +
                      wc * sol->volume.colour_similarity) / w;
   sol->tversky = (ws * sol->overlap.tversky + wv * sol->volume.volume_tversky + wc * sol->volume.colour_tversky) / w;
@@ -274,13 +295,14 @@ struct Aligner::Impl {
     PointSet probe;
     detail::ExactSurface surface;
     detail::GaussianMolecule gauss;
+    ScoreWeights weights;  // of the final score: the pair's, not a pose's
     detail::PropertyTerms terms;
     Matcher matcher;
     double size;  // weighted_size(probe)
     double n_full;
     Pair(const Impl& I, const SurfaceDescriptor& d)
         : probe(detail::make_point_set(d)), surface(detail::exact_surface(d, I.o, false)),
-          gauss(detail::gaussian_molecule(d, surface)),
+          gauss(detail::gaussian_molecule(d, surface)), weights(score_weights(I.o, I.ref_gauss, gauss)),
           terms(detail::property_terms(I.ref, probe, I.o)),
           matcher(I.ref, I.grid, probe, terms, *I.tables, I.o), size(detail::weighted_size(probe, I.o)),
           n_full(normaliser(I.ref_size, size, I.o)) {}
@@ -356,32 +378,43 @@ struct Aligner::Impl {
     return s;
   }
 
-  std::vector<Start> starts(const Pair& pr, const SurfaceDescriptor& probe,
-                            const std::vector<int32_t>& sub, const PoseDistance& pose) const {
+  // The rigid fits of the clique starts, not yet ranked: they depend on the two
+  // molecules' atoms alone, not on the points that rank them.
+  std::vector<Rigid> clique_fits(const SurfaceDescriptor& probe) const {
+    std::vector<Rigid> fits;
+    if (!(o.max_starts > 0 && reference.atom_xyz.size() >= 3 && probe.atom_xyz.size() >= 3 && o.max_cliques > 0))
+      return fits;
+    const detail::CorrespondenceGraph g = detail::correspondence_graph(
+        reference.atom_xyz, reference.atom_type, probe.atom_xyz, probe.atom_type, o.clique_tolerance,
+        o.clique_min_distance);
+    const auto cliques = detail::correspondence_cliques(g, o.clique_min, o.clique_max, o.max_cliques);
+    fits.reserve(cliques.size());
+    for (size_t c = 0; c < cliques.size(); ++c) {
+      const auto* first = cliques.pairs.data() + cliques.start[c];
+      const auto* last = cliques.pairs.data() + cliques.start[c + 1];
+      if (!spans_plane(reference.atom_xyz, first, last)) continue;
+      detail::KabschSums sums;
+      for (const auto* p = first; p != last; ++p) sums.add(reference.atom_xyz[p->first], probe.atom_xyz[p->second]);
+      double e2 = 0.0;
+      const Rigid T = sums.solve(&e2);
+      // distances can agree while the atoms are mirror images: such a fit is poor
+      if (std::sqrt(e2 / (last - first)) > o.clique_tolerance) continue;
+      fits.push_back(T);
+    }
+    return fits;
+  }
+
+  // The starts: the clique fits ranked by their prescore on the probe points sub and
+  // clustered, then the principal axes.
+  std::vector<Start> starts(const Pair& pr, const std::vector<Rigid>& fits, const std::vector<int32_t>& sub,
+                            const PoseDistance& pose) const {
     std::vector<Start> out;
-    if (o.max_starts > 0 && reference.atom_xyz.size() >= 3 && probe.atom_xyz.size() >= 3 && o.max_cliques > 0) {
-      const detail::CorrespondenceGraph g = detail::correspondence_graph(
-          reference.atom_xyz, reference.atom_type, probe.atom_xyz, probe.atom_type, o.clique_tolerance,
-          o.clique_min_distance);
-      const auto cliques = detail::correspondence_cliques(g, o.clique_min, o.clique_max, o.max_cliques);
-      std::vector<Rigid> fits;
+    if (!fits.empty()) {
       std::vector<std::pair<double, int32_t>> ranked;  // (-prescore, fit): ascending is best first
-      fits.reserve(cliques.size());
-      ranked.reserve(cliques.size());
+      ranked.reserve(fits.size());
       const PrescorePoints pts = prescore_points(pr, sub);
-      for (size_t c = 0; c < cliques.size(); ++c) {
-        const auto* first = cliques.pairs.data() + cliques.start[c];
-        const auto* last = cliques.pairs.data() + cliques.start[c + 1];
-        if (!spans_plane(reference.atom_xyz, first, last)) continue;
-        detail::KabschSums sums;
-        for (const auto* p = first; p != last; ++p) sums.add(reference.atom_xyz[p->first], probe.atom_xyz[p->second]);
-        double e2 = 0.0;
-        const Rigid T = sums.solve(&e2);
-        // distances can agree while the atoms are mirror images: such a fit is poor
-        if (std::sqrt(e2 / (last - first)) > o.clique_tolerance) continue;
-        ranked.emplace_back(-prescore(pts, 0, kPrescorePoints, T), static_cast<int32_t>(fits.size()));
-        fits.push_back(T);
-      }
+      for (size_t c = 0; c < fits.size(); ++c)
+        ranked.emplace_back(-prescore(pts, 0, kPrescorePoints, fits[c]), static_cast<int32_t>(c));
       // the best few again on the whole subsample, which ranks them more surely
       const size_t n_best = std::min(ranked.size(), static_cast<size_t>(kRescoreFactor * o.max_starts));
       std::partial_sort(ranked.begin(), ranked.begin() + n_best, ranked.end());
@@ -422,7 +455,7 @@ struct Aligner::Impl {
     sol->volume = detail::volume_terms(
         ref_gauss, pr.gauss, gauss ? *gauss : detail::gaussian_overlap(ref_gauss, pr.gauss, sol->match.T, false),
         o.tversky_probe_weight);
-    combine(sol, o, colour_counts(ref_gauss, pr.gauss));
+    combine(sol, pr.weights);
   }
 
   bool has_surface(const Pair& pr) const { return ref_surface.ses && !pr.surface.atom_class.empty(); }
@@ -514,7 +547,7 @@ Aligner::Aligner(SurfaceDescriptor reference, const AlignOptions& options)
   impl_->tables = std::make_unique<detail::ClassTables>(options);
   impl_->use_normals = !impl_->ref.n.empty() && options.max_normal_angle < 180.0;
   impl_->cos_max = std::cos(options.max_normal_angle * M_PI / 180.0);
-  impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + std::sqrt(3.0) * kVoxelFraction / 2.0),
+  impl_->voxels.build(impl_->ref.x, options.d_max * (1.0 + detail::cube_half_diagonal(kVoxelFraction)),
                       options.d_max * kVoxelFraction);
 }
 
@@ -571,7 +604,8 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
     std::iota(sub.begin(), sub.end(), 0);
   };
   if (!coarse) take_all_points();
-  std::vector<Start> starts = I.starts(pr, probe, sub, pose);
+  const std::vector<Rigid> fits = I.clique_fits(probe);
+  std::vector<Start> starts = I.starts(pr, fits, sub, pose);
 
   std::vector<Solution> rough;
   rough.reserve(starts.size());
@@ -592,10 +626,11 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   // A subsample too sparse to meet the reference from any start (a probe many times
   // larger: a point or two of it near the reference, fewer than a match needs) scored
   // nothing and left no pose, and had ranked the clique starts by nothing; the starts
-  // and the coarse stage then take all the points.
+  // and the coarse stage then take all the points (the clique fits stay: only their
+  // ranking depends on the points).
   if (coarse && !(best > 0.0)) {
     take_all_points();
-    starts = I.starts(pr, probe, sub, pose);
+    starts = I.starts(pr, fits, sub, pose);
     rough.clear();
     coarse_stage(sub);
   }

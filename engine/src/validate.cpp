@@ -1,8 +1,11 @@
 #include "surfalign/validate.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
+#include <thread>
+#include <unordered_map>
 
 namespace surfalign {
 
@@ -68,6 +71,69 @@ void validate_atoms(const std::vector<Eigen::Vector3d>& centres, const std::vect
   }
 }
 
+std::optional<CoincidentAtoms> coincident_atoms(const std::vector<Eigen::Vector3d>& xyz,
+                                                const std::vector<std::string>& elements) {
+  // A hash of cells of edge kMinAtomDistance: two atoms that close lie in the same or
+  // neighbouring cells, so each atom looks at its 27 cells, not at all n. Cell indices
+  // are clamped (a coordinate far out, which validate_atoms refuses, still hashes); that
+  // keeps close atoms in neighbouring cells. Each cell lists its atoms by index, so the
+  // first partner after i in a cell is that cell's least.
+  constexpr long long kHalf = 1 << 19;  // ±52 km of cells; with a neighbour, 21 bits a key
+  auto cell = [](double v) {
+    return static_cast<long long>(std::floor(std::clamp(v / kMinAtomDistance, -double(kHalf), double(kHalf))));
+  };
+  auto key = [](long long x, long long y, long long z) {
+    return ((z + kHalf + 1) << 42) | ((y + kHalf + 1) << 21) | (x + kHalf + 1);
+  };
+  std::unordered_map<long long, std::vector<size_t>> cells;
+  for (size_t i = 0; i < xyz.size(); ++i)
+    if (xyz[i].allFinite()) cells[key(cell(xyz[i].x()), cell(xyz[i].y()), cell(xyz[i].z()))].push_back(i);
+  constexpr double d2_min = kMinAtomDistance * kMinAtomDistance;
+  std::optional<CoincidentAtoms> found;
+  for (size_t i = 0; i < xyz.size() && !found; ++i) {
+    if (!xyz[i].allFinite()) continue;
+    const long long cx = cell(xyz[i].x()), cy = cell(xyz[i].y()), cz = cell(xyz[i].z());
+    size_t best = xyz.size();
+    double best_d2 = 0.0;
+    for (long long dz = -1; dz <= 1; ++dz)
+      for (long long dy = -1; dy <= 1; ++dy)
+        for (long long dx = -1; dx <= 1; ++dx) {
+          const auto it = cells.find(key(cx + dx, cy + dy, cz + dz));
+          if (it == cells.end()) continue;
+          for (size_t j : it->second) {
+            if (j <= i) continue;
+            if (j >= best) break;
+            const Eigen::Vector3d d = xyz[j] - xyz[i];
+            const double d2 = d.x() * d.x() + d.y() * d.y() + d.z() * d.z();
+            if (d2 < d2_min) {
+              best = j, best_d2 = d2;
+              break;
+            }
+          }
+        }
+    if (best < xyz.size()) found = CoincidentAtoms{i, best, std::sqrt(best_d2), ""};
+  }
+  if (!found) return found;
+  auto label = [&](size_t k) {
+    const std::string n = std::to_string(k + 1);
+    return k < elements.size() && elements[k] != "X" && !elements[k].empty() ? n + " (" + elements[k] + ")" : n;
+  };
+  char apart[32];
+  std::snprintf(apart, sizeof apart, "%.3f", found->distance);
+  found->message = "atoms " + label(found->first) + " and " + label(found->second) +
+                   " are on top of each other (" + apart + " Å apart, less than " +
+                   format_number(kMinAtomDistance) + " Å)";
+  return found;
+}
+
+std::string too_many_atoms(size_t n_atoms, size_t max_atoms, const std::string& limit,
+                           const std::string& option) {
+  if (n_atoms <= max_atoms) return "";
+  return std::to_string(n_atoms) + " atoms (hydrogens included), more than " + limit +
+         ": surfalign is made for drug-sized molecules (a protein? raise " + option +
+         " to take it anyway)";
+}
+
 void validate(const SurfaceOptions& o) {
   if (!std::isfinite(o.vertex_density) || !(o.vertex_density > 0) ||
       o.vertex_density > kMaxVertexDensity)
@@ -94,10 +160,24 @@ void validate(const SurfaceOptions& o) {
   if (o.remesh_iterations < 0 || o.remesh_iterations > 100)
     throw std::invalid_argument("remesh iterations must be in [0, 100], not " +
                                 std::to_string(o.remesh_iterations));
-  if (o.threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
+  thread_count(o.threads);  // its range
   if (!std::isfinite(o.max_offset) || !(o.max_offset >= 0))
     throw std::invalid_argument("max_offset must be a number >= 0 Å, not " +
                                 format_number(o.max_offset));
+}
+
+int thread_count(int threads) {
+  const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  if (threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
+  if (threads > kMaxThreads)
+    throw std::invalid_argument("threads " + std::to_string(threads) + ": at most " +
+                                std::to_string(kMaxThreads) + " (0: one per core, " +
+                                std::to_string(cores) + " here)");
+  return threads > 0 ? threads : cores;
+}
+
+int thread_count(int threads, size_t work) {
+  return static_cast<int>(std::min<size_t>(static_cast<size_t>(thread_count(threads)), std::max<size_t>(work, 1)));
 }
 
 void validate(const PointOptions& o) {
