@@ -487,8 +487,8 @@ struct Aligner::Impl {
     if (out->match.pairs.size() < 3) return false;
     out->start = from.start;
     out->iterations = from.iterations;
-    // no fit: the ascent moved the pose off the one fitted, whose surface_rmsd would
-    // describe another pose
+    // no fit: the ascent moved the pose off the one fitted, whose surface_iterations and
+    // surface_pairs would describe another pose
     out->volume_steps = steps;
     detail::SlotPool::Lease lease(slots);
     score(pr, out, lease.slot(), nullptr, &at);
