@@ -266,6 +266,8 @@ void add_prepare(nb::module_& m) {
         "The fingerprint a surface prepared with these options carries.");
   m.def("thread_count", nb::overload_cast<int>(&thread_count), nb::arg("threads"),
         "The threads a `threads` option means: itself when > 0, else one per core.");
+  m.def("prepare_batch", &prepare_batch, nb::arg("threads"),
+        "Molecules a front end hands to prepare_many at once: the rule of surfalign/prepare.hpp.");
   m.def("atom_typings", &atom_typings, "The heavy-atom typings of the starts.");
   m.def("halogens", &halogens,
         "The halogens (apolar like carbon): the rule of surfalign/properties.hpp.");

@@ -289,11 +289,10 @@ def _as_prepared(mol: PreparedMolecule, conf_id: int, options: dict) -> Prepared
 
 
 def prepare_batch(threads: int) -> int:
-    """Molecules handed to the engine at once on `threads` cores (0: every core): 4 per
-    core, so that a core that finishes early takes the next molecule while the slowest
-    one runs, and few enough that a batch's meshes stay a small part of memory. The one
-    rule for prepare_stream's batches and the command line's work in flight."""
-    return 4 * thread_count(threads)
+    """Molecules handed to the engine at once on `threads` cores (0: every core), the
+    engine's rule (surfalign/prepare.hpp, which surfalign-engine batches by too): for
+    prepare_stream's batches and the command line's work in flight."""
+    return _engine.prepare_batch(whole_number("threads", threads))
 
 
 def thread_count(threads) -> int:

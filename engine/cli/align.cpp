@@ -333,7 +333,7 @@ int cmd_align(const std::vector<std::string>& argv) {
   std::vector<Row> rows;
   // A batch of probes is prepared and aligned `threads` at once (one probe per thread;
   // the Aligner is shared, its align() is const), then reported in input order.
-  const size_t batch = batch_size(prep.threads);
+  const size_t batch = surfalign::prepare_batch(prep.threads);
   std::vector<MoleculeAtoms> inputs;
   for (size_t start = 0; start < mols.size(); start += batch) {
     const size_t n = std::min(batch, mols.size() - start);

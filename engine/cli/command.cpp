@@ -196,7 +196,6 @@ Json vectors_json(const std::vector<Eigen::Vector3d>& v) {
   return a;
 }
 
-size_t batch_size(int threads) { return 4 * static_cast<size_t>(surfalign::thread_count(threads)); }
 
 std::vector<PrepareResult> prepare_batch(const std::vector<Molecule>& mols, size_t start,
                                          size_t n, const PrepareOptions& options,

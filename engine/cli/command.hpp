@@ -267,9 +267,6 @@ void parallel_for(size_t n, int threads, F&& fn) {
   for (auto& t : pool) t.join();
 }
 
-// Molecules handled per batch: enough to keep every thread busy, few enough that only
-// a batch's surfaces are held at once.
-size_t batch_size(int threads);
 // The engine's input of mols[start, start + n) (inputs, by the rules of prepare.hpp)
 // and their preparation, one molecule per thread.
 std::vector<PrepareResult> prepare_batch(const std::vector<Molecule>& mols, size_t start,

@@ -101,7 +101,7 @@ int cmd_points(const std::vector<std::string>& argv) {
 
   // The engine's preparation (mesh, points on the exact SES, properties), as the
   // Python `surfalign points` and both align commands place their points.
-  const size_t batch = batch_size(options.threads);
+  const size_t batch = surfalign::prepare_batch(options.threads);
   std::vector<MoleculeAtoms> inputs;
   for (size_t start = 0; start < mols.size(); start += batch) {
     const size_t n = std::min(batch, mols.size() - start);

@@ -91,7 +91,7 @@ int cmd_surface(const std::vector<std::string>& argv) {
 
   // A batch of molecules is meshed at once, one per thread (then each mesh on one
   // thread), and reported in input order.
-  const size_t batch = batch_size(threads);
+  const size_t batch = surfalign::prepare_batch(threads);
   if (std::min(batch, mols.size()) > 1) options.threads = 1;
   for (size_t start = 0; start < mols.size(); start += batch) {
     const size_t n = std::min(batch, mols.size() - start);

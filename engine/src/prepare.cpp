@@ -321,6 +321,8 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
   return out;
 }
 
+size_t prepare_batch(int threads) { return 4 * static_cast<size_t>(thread_count(threads)); }
+
 std::vector<PrepareResult> prepare_many(const std::vector<MoleculeAtoms>& molecules,
                                         const PrepareOptions& options) {
   validate(options);

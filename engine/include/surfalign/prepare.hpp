@@ -159,4 +159,9 @@ struct PrepareResult {
 std::vector<PrepareResult> prepare_many(const std::vector<MoleculeAtoms>& molecules,
                                         const PrepareOptions& options = {});
 
+// Molecules handed to prepare_many at once by a front end on `threads` (thread_count):
+// 4 per thread, so that a thread that finishes early takes the next molecule while the
+// slowest one runs, and few enough that only a batch's surfaces are held at once.
+size_t prepare_batch(int threads);
+
 }  // namespace surfalign
