@@ -700,3 +700,17 @@ def test_python_aligner_takes_many_probes_and_gives_the_same_poses():
     cached = surfalign.Aligner(ref, top=3, many_probes=True).align(probe)
     assert [a.similarity for a in plain] == [a.similarity for a in cached]
     assert all(np.array_equal(a.transform, b.transform) for a, b in zip(plain, cached))
+
+
+def test_colour_only_weighting_tied_every_pose_at_0_when_only_one_molecule_had_features():
+    """A colour-only weighting was refused only when neither molecule had a feature; with
+    features on one side alone no pose overlaps any (hexane onto phenol), so every pose
+    still scored 0 and ranked by nothing. Refused too, naming the options to set."""
+    hexane, phenol = embedded("CCCCCC"), embedded("Oc1ccccc1")
+    with pytest.raises(ValueError, match="no colour feature kind .* is on both molecules.*"
+                                         "surface_score_weight or volume_score_weight > 0"):
+        surfalign.align(phenol, hexane, surface_score_weight=0, volume_score_weight=0)
+    # features of one kind on both: scored by the colour alone
+    poses = surfalign.align(phenol, embedded("Cc1ccccc1"), surface_score_weight=0,
+                            volume_score_weight=0, top=3)
+    assert poses and poses[0].similarity > 0

@@ -106,22 +106,30 @@ struct Solution {
 };
 
 // Why the colour term cannot judge a pair, or nullptr when it can: not when a molecule's
-// chemistry is unknown (a descriptor without point classes) nor when neither has a
-// feature (as two XYZR inputs, whose atoms carry no classes). Then it has nothing to
-// compare and says nothing of the pose, so the final score leaves it out of the mean
-// rather than counting it as 0 (which would score a molecule's exact self-overlay below 1).
+// chemistry is unknown (a descriptor without point classes, as XYZR input gives) nor
+// when neither has a feature. Then it has nothing to compare and says nothing of the
+// pose, so the final score leaves it out of the mean rather than counting it as 0
+// (which would score a molecule's exact self-overlay below 1).
 const char* colour_left_out(const detail::GaussianMolecule& reference, const detail::GaussianMolecule& probe) {
   if (!reference.typed) return "the reference's chemistry is unknown (its descriptor has no point classes)";
   if (!probe.typed) return "the probe's chemistry is unknown (its descriptor has no point classes)";
   if (!(reference.colour_self > 0.0 || probe.colour_self > 0.0))
-    return "neither molecule has a colour feature (donor-like, acceptor-like or aromatic; "
-           "XYZR input has none)";
+    return "neither molecule has a colour feature (donor-like, acceptor-like or aromatic)";
   return nullptr;
 }
 
+// Why the colour term is 0 at every pose of a pair it judges, or nullptr: no feature
+// kind is on both molecules, so no pose overlaps any (it still counts, as 0, in a
+// weighted mean: the chemistry differs).
+const char* colour_never_overlaps(const detail::GaussianMolecule& reference, const detail::GaussianMolecule& probe) {
+  for (int k = 0; k < detail::kFeatures; ++k)
+    if (!reference.colour[k].empty() && !probe.colour[k].empty()) return nullptr;
+  return "no colour feature kind (donor-like, acceptor-like, aromatic) is on both molecules";
+}
+
 // The weights of the final score for a pair, the colour's 0 when the term is left out.
-// A weighting whose every weighted term is left out (the colour alone, on such a pair)
-// would score every pose 0 and rank them by nothing: refused, naming the options.
+// The colour weighed alone where it is left out, or 0 at every pose, would score every
+// pose alike and rank them by nothing: refused, naming the options.
 struct ScoreWeights {
   double surface = 0.0, volume = 0.0, colour = 0.0;
 };
@@ -129,10 +137,13 @@ ScoreWeights score_weights(const AlignOptions& o, const detail::GaussianMolecule
                            const detail::GaussianMolecule& probe) {
   const char* left_out = colour_left_out(reference, probe);
   ScoreWeights w{o.surface_score_weight, o.volume_score_weight, left_out ? 0.0 : o.colour_score_weight};
-  if (!(w.surface + w.volume + w.colour > 0.0))
+  const char* why = w.surface + w.volume > 0.0 ? nullptr
+                    : left_out                 ? left_out
+                                               : colour_never_overlaps(reference, probe);
+  if (why)
     bad(std::string("the final score weighs the colour term alone (surface_score_weight and "
-                    "volume_score_weight are 0), and ") + left_out +
-        ", so it would score every pose 0: give surface_score_weight or volume_score_weight > 0");
+                    "volume_score_weight are 0), and ") + why +
+        ", so it would score every pose alike: give surface_score_weight or volume_score_weight > 0");
   return w;
 }
 

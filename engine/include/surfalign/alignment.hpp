@@ -161,9 +161,10 @@ struct AlignOptions {
   double tversky_probe_weight = 0.95;
   // The final score (Alignment::similarity, tversky) is the weighted mean of three
   // similarities of the pose (the colour left out when a molecule has no classes or
-  // neither has a feature; a pair whose every weighted term is left out, the colour
-  // alone on such a pair, is refused with std::invalid_argument): the shared surface area (surface_overlap()), the overlap
-  // of the heavy atoms' Gaussian volumes and that of their features' (volume_overlap()).
+  // neither has a feature; the colour weighed alone on such a pair, or on one with no
+  // feature kind on both molecules, is refused with std::invalid_argument): the shared
+  // surface area (surface_overlap()), the overlap of the heavy atoms' Gaussian volumes
+  // and that of their features' (volume_overlap()).
   // The surface measures where the two molecules touch a partner alike; the volumes
   // measure where their atoms lie, which a surface patch shared by two different
   // ligands leaves open (README: "the final score"). The surface counts as much as the
