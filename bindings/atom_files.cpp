@@ -38,6 +38,14 @@ void add_atom_files(nb::module_& m) {
 
   m.attr("MIN_ATOM_DISTANCE") = kMinAtomDistance;
   m.attr("DEFAULT_MAX_ATOMS") = kDefaultMaxAtoms;
+  nb::class_<NonFiniteAtom>(m, "NonFiniteAtom", "An atom with a coordinate that is not finite.")
+      .def_ro("atom", &NonFiniteAtom::atom, "0-based index")
+      .def_ro("message", &NonFiniteAtom::message, "the one line that refuses the record");
+  m.def(
+      "non_finite_atom", [](const CoordsIn& xyz) { return non_finite_atom(to_points(xyz)); },
+      nb::arg("xyz"),
+      "The first atom with a coordinate that is not finite, as NonFiniteAtom, or None:\n"
+      "checked before coincident_atoms by both front ends (surfalign/validate.hpp).");
   nb::class_<CoincidentAtoms>(m, "CoincidentAtoms", "Two atoms closer than MIN_ATOM_DISTANCE.")
       .def_ro("first", &CoincidentAtoms::first, "0-based index of the first")
       .def_ro("second", &CoincidentAtoms::second, "0-based index of the second (> first)")

@@ -293,13 +293,18 @@ def test_engine_refusal_is_a_failed_record(engine, tmp_path):
     assert err["index"] == 0 and err["name"] == "zero_radius"
 
 
-@pytest.mark.parametrize("line", ["nan 0.0 0.0 1.7", "0.0 inf 0.0 1.7", "0.0 0.0 0.0 -1.0"])
-def test_non_finite_or_negative_values_never_crash(engine, tmp_path, line):
+@pytest.mark.parametrize("line, code, said", [
+    # a coordinate that is not finite: refused as the record is read, as the Python
+    # reader refuses it (the only input unreadable: 2); a negative radius by the engine
+    ("nan 0.0 0.0 1.7", 2, "bad_values.xyzr:2: NaN or infinite coordinates (atom 2)"),
+    ("0.0 inf 0.0 1.7", 2, "bad_values.xyzr:2: NaN or infinite coordinates (atom 2)"),
+    ("0.0 0.0 0.0 -1.0", 1, "bad_values.xyzr")])
+def test_non_finite_or_negative_values_never_crash(engine, tmp_path, line, code, said):
     src = tmp_path / "bad_values.xyzr"
     src.write_text("3.0 0.0 0.0 1.7\n" + line + "\n")  # apart: only the line is bad
     proc, doc = surface(engine, tmp_path, src)
-    assert proc.returncode == 1, proc.stderr  # readable, refused by the engine
-    assert_one_line(proc.stderr, "bad_values.xyzr")
+    assert proc.returncode == code, proc.stderr
+    assert_one_line(proc.stderr, said)
     assert len(doc["errors"]) == 1
 
 
@@ -615,6 +620,39 @@ def test_engine_took_coincident_atoms_the_python_reader_refuses(engine, tmp_path
     from surfalign import RecordError, read_molecules
     (record,) = read_molecules(path)
     assert isinstance(record, RecordError) and record.message == message
+
+
+def test_engine_named_coincident_atoms_or_the_size_before_a_nan_the_python_reader_names(
+        engine, tmp_path):
+    # the Python reader checks a record's atoms for NaN, then coincident atoms, then its
+    # size; surfalign-engine skipped the NaN atom, named the other two faults first and
+    # the NaN only when preparing: both now check in the engine's one order
+    path = tmp_path / "nanco.xyzr"
+    path.write_text("0 0 0 1.7\nnan 0 0 1.7\n3 0 0 1.7\n3.01 0 0 1.7\n")
+    message = "NaN or infinite coordinates (atom 2)"
+    for extra in ((), ("--max-atoms", "2")):
+        proc, doc = surface(engine, tmp_path, path, *extra)
+        assert proc.returncode != 0
+        assert_one_line(proc.stderr, f"{path}:2: {message}")
+    from surfalign import RecordError, read_molecules
+    for limit in (None, 2):
+        (record,) = read_molecules(path, max_atoms=limit)
+        assert isinstance(record, RecordError) and record.message == message
+
+
+def test_max_atoms_of_the_python_api_was_clamped_or_overflowed(tmp_path):
+    # read_molecules took max_atoms = 0 or -1 (every record refused, "raise max_atoms"),
+    # 2.5 as 2, and math.inf or 10**20 raised OverflowError / TypeError from the engine
+    # call for the first record: checked once now, before any record
+    import math
+    from surfalign import Molecule, read_molecules
+    path = tmp_path / "three.pqr"
+    path.write_text(pqr_lines([(0.0, 0.0, 0.0), (1.5, 0.0, 0.0), (2.0, 1.4, 0.0)]))
+    for bad, error in ((0, ValueError), (-1, ValueError), (2.5, TypeError), (math.inf, TypeError)):
+        with pytest.raises(error, match="max_atoms must be"):
+            list(read_molecules(path, max_atoms=bad))
+    (record,) = read_molecules(path, max_atoms=10 ** 20)
+    assert isinstance(record, Molecule)
 
 
 def test_engine_took_200000_atoms_where_the_python_cli_stops_at_max_atoms(engine, tmp_path):

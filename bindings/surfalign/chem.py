@@ -51,10 +51,9 @@ EMBED_SEED = 0xF00D          # ETKDG seed: the same SMILES always gives the same
 # other molecule stays seeded. This is the one explanation of the bound: the
 # docstrings and README say what it does and refer here for why.
 EMBED_TIMEOUT = 30.0
-# The engine's rules of a record, which surfalign-engine reads by too (validate.hpp):
-# closer atoms are one atom given twice (Å); records with more atoms (hydrogens included)
-# are refused unless the caller raises the limit (drug-sized molecules).
-MIN_ATOM_DISTANCE = _engine.MIN_ATOM_DISTANCE
+# The engine's limit of a record, which surfalign-engine reads by too (validate.hpp):
+# records with more atoms (hydrogens included) are refused unless the caller raises it
+# (drug-sized molecules).
 DEFAULT_MAX_ATOMS = _engine.DEFAULT_MAX_ATOMS
 # Whose words a reading message's advice is in: the keyword arguments of the Python API
 # (embed=True) or the options of the command line (--embed), the same option either way.
@@ -80,12 +79,15 @@ def option_advice(front_end: str, keyword: str, value=None) -> str:
 _READ_ERRORS = (OSError, EOFError, zlib.error)
 
 
+_SIZE_MAX = 2 ** 64 - 1         # the engine's size_t: a larger limit is no limit
+
+
 def _too_many_atoms(record, max_atoms: Optional[int], front_end: str):
     """The record, or a RecordError when it has more than max_atoms atoms (None: no
     limit): read_molecules' max_atoms."""
     if not isinstance(record, Molecule) or max_atoms is None:
         return record
-    message = _engine.too_many_atoms(record.n_atoms, max(int(max_atoms), 0),
+    message = _engine.too_many_atoms(record.n_atoms, min(max_atoms, _SIZE_MAX),
                                      option_advice(front_end, "max_atoms", max_atoms),
                                      option_advice(front_end, "max_atoms"))
     return RecordError(record.source, record.index, record.name, message) if message else record
@@ -249,6 +251,9 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     before it is embedded or given hydrogens.
     """
     option_advice(front_end, "embed", True)    # an unknown front end: before any record
+    if max_atoms is not None:
+        from .align import whole_number
+        max_atoms = whole_number("max_atoms", max_atoms, 1)
     source = os.fspath(path)
     fmt, stem = file_format(source)
     if os.path.isdir(source):           # `surfalign align ref.sdf ligands/` (no glob)
@@ -1104,12 +1109,11 @@ def _from_arrays(ctx: _Context, index: int, name: str, xyz: np.ndarray, radii: n
                  elements: tuple, charges: Optional[np.ndarray]) -> Record:
     if len(xyz) == 0:
         return ctx.error(index, name, "no atoms")
-    bad = np.flatnonzero(~np.isfinite(xyz).all(axis=1))
-    if len(bad):
-        return ctx.error(index, name, f"NaN or infinite coordinates (atom {bad[0] + 1})")
-    pair = _engine.coincident_atoms(np.ascontiguousarray(xyz, dtype=np.float64), list(elements))
-    if pair is not None:
-        return ctx.error(index, name, pair.message)
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64)
+    # the engine's checks of a record's atoms, in its order (surfalign-engine's too)
+    problem = _engine.non_finite_atom(xyz) or _engine.coincident_atoms(xyz, list(elements))
+    if problem is not None:
+        return ctx.error(index, name, problem.message)
     return Molecule(name=name, source=ctx.source, index=index,
                     xyz=np.ascontiguousarray(xyz, dtype=np.float64),
                     radii=np.ascontiguousarray(radii, dtype=np.float64),

@@ -111,7 +111,11 @@ Atoms read_atoms(const std::string& path, size_t max_atoms) {
   else
     throw InputError(path + ": unknown format (expected .pqr or .xyzr; other formats: "
                             "the Python command `surfalign`)");
-  // in the Python reader's order: the atoms of a record, then the record's size
+  // in the Python reader's order (validate.hpp): the atoms of a record, then its size
+  if (const auto bad = non_finite_atom(atoms.xyz)) {
+    const int line = atoms.line[bad->atom];
+    throw InputError(where(path, line) + bad->message, line);
+  }
   if (const auto pair = coincident_atoms(atoms.xyz, elements_of(atoms))) {
     const int line = atoms.line[pair->second];
     throw InputError(where(path, line) + pair->message, line);

@@ -71,27 +71,37 @@ void validate_atoms(const std::vector<Eigen::Vector3d>& centres, const std::vect
   }
 }
 
+std::optional<NonFiniteAtom> non_finite_atom(const std::vector<Eigen::Vector3d>& xyz) {
+  for (size_t i = 0; i < xyz.size(); ++i)
+    if (!xyz[i].allFinite())
+      return NonFiniteAtom{i, "NaN or infinite coordinates (atom " + std::to_string(i + 1) + ")"};
+  return std::nullopt;
+}
+
 std::optional<CoincidentAtoms> coincident_atoms(const std::vector<Eigen::Vector3d>& xyz,
                                                 const std::vector<std::string>& elements) {
   // A hash of cells of edge kMinAtomDistance: two atoms that close lie in the same or
-  // neighbouring cells, so each atom looks at its 27 cells, not at all n. Cell indices
-  // are clamped (a coordinate far out, which validate_atoms refuses, still hashes); that
-  // keeps close atoms in neighbouring cells. Each cell lists its atoms by index, so the
-  // first partner after i in a cell is that cell's least.
-  constexpr long long kHalf = 1 << 19;  // ±52 km of cells; with a neighbour, 21 bits a key
+  // neighbouring cells, so each atom looks at its 27 cells, not at all n. The cells span
+  // every coordinate validate_atoms takes (±kMaxCoordinate); atoms beyond it, which it
+  // refuses, are left out here as the non-finite ones are (clamped into one plane of
+  // cells, a pile of them would be compared pair by pair). Each cell lists its atoms by
+  // index, so the first partner after i in a cell is that cell's least.
+  constexpr long long kHalf = (1 << 20) - 2;  // ±104,857 Å of cells; with a neighbour, 21 bits a key
+  static_assert(kHalf * kMinAtomDistance > kMaxCoordinate, "the cells span the coordinates taken");
   auto cell = [](double v) {
     return static_cast<long long>(std::floor(std::clamp(v / kMinAtomDistance, -double(kHalf), double(kHalf))));
   };
   auto key = [](long long x, long long y, long long z) {
     return ((z + kHalf + 1) << 42) | ((y + kHalf + 1) << 21) | (x + kHalf + 1);
   };
+  auto taken = [](const Eigen::Vector3d& x) { return x.allFinite() && x.cwiseAbs().maxCoeff() <= kMaxCoordinate; };
   std::unordered_map<long long, std::vector<size_t>> cells;
   for (size_t i = 0; i < xyz.size(); ++i)
-    if (xyz[i].allFinite()) cells[key(cell(xyz[i].x()), cell(xyz[i].y()), cell(xyz[i].z()))].push_back(i);
+    if (taken(xyz[i])) cells[key(cell(xyz[i].x()), cell(xyz[i].y()), cell(xyz[i].z()))].push_back(i);
   constexpr double d2_min = kMinAtomDistance * kMinAtomDistance;
   std::optional<CoincidentAtoms> found;
   for (size_t i = 0; i < xyz.size() && !found; ++i) {
-    if (!xyz[i].allFinite()) continue;
+    if (!taken(xyz[i])) continue;
     const long long cx = cell(xyz[i].x()), cy = cell(xyz[i].y()), cz = cell(xyz[i].z());
     size_t best = xyz.size();
     double best_d2 = 0.0;

@@ -170,15 +170,33 @@ TEST(Validate, TooManyAtomsSaysTheCallersOption) {
 }
 
 TEST(Validate, CoincidentAtomsOf200000IdenticalOrFarAtomsAreFound) {
-  // every atom on one spot: the first pair at once, not after n² comparisons; atoms
-  // far beyond any coordinate the engine takes still hash (their cells are clamped)
+  // every atom on one spot: the first pair at once, not after n² comparisons
   const auto same = coincident_atoms(std::vector<Vector3d>(200000, Vector3d(1, 2, 3)));
   ASSERT_TRUE(same);
   EXPECT_EQ(same->first, 0u);
   EXPECT_EQ(same->second, 1u);
-  const auto far = coincident_atoms({Vector3d(1e300, 0, 0), Vector3d(0, 0, 0), Vector3d(1e300, 0, 0.05)});
-  ASSERT_TRUE(far);
-  EXPECT_EQ(far->first, 0u);
-  EXPECT_EQ(far->second, 2u);
-  EXPECT_FALSE(coincident_atoms({Vector3d(1e300, 0, 0), Vector3d(-1e300, 0, 0)}));
+  // atoms beyond any coordinate the engine takes are validate_atoms' to refuse
+  EXPECT_FALSE(coincident_atoms({Vector3d(1e300, 0, 0), Vector3d(0, 0, 0), Vector3d(1e300, 0, 0.05)}));
+}
+
+TEST(Validate, CoincidentAtomsAreFoundOutToTheEdgeOfTheCoordinatesTaken) {
+  // the cells reach ±kMaxCoordinate (they stopped at ±52,429 Å, and every atom beyond
+  // shared one plane of cells, compared pair by pair: slow, not wrong, so this checks
+  // the answers there): a chain out there, 1.5 Å apart, one atom doubled at its end,
+  // and a pair at the corner of the range
+  std::vector<Vector3d> chain;
+  for (int k = 0; k < 20000; ++k) chain.emplace_back(60000.0 + 1.5 * k, 0.0, 0.0);
+  EXPECT_FALSE(coincident_atoms(chain));
+  chain.emplace_back(chain.back() + Vector3d(0.0, 0.05, 0.0));
+  chain.emplace_back(-99999.9, 99999.9, -99999.9);
+  chain.emplace_back(-99999.95, 99999.9, -99999.9);
+  const auto found = coincident_atoms(chain);
+  ASSERT_TRUE(found);
+  EXPECT_EQ(found->first, 19999u);
+  EXPECT_EQ(found->second, 20000u);
+  chain.erase(chain.begin(), chain.begin() + 20001);
+  const auto edge = coincident_atoms(chain);
+  ASSERT_TRUE(edge);
+  EXPECT_EQ(edge->first, 0u);
+  EXPECT_EQ(edge->second, 1u);
 }

@@ -57,6 +57,16 @@ double mesh_edge_length(double vertex_density);
 void validate_atoms(const std::vector<Eigen::Vector3d>& centres, const std::vector<double>& radii,
                     double probe_radius, const std::string& what = "");
 
+// The first atom with a coordinate that is not finite, and the message that refuses its
+// record ("NaN or infinite coordinates (atom 3)"); none when every one is finite. Both
+// front ends check a record's atoms in this order: this, then coincident_atoms, then
+// too_many_atoms.
+struct NonFiniteAtom {
+  size_t atom = 0;
+  std::string message;
+};
+std::optional<NonFiniteAtom> non_finite_atom(const std::vector<Eigen::Vector3d>& xyz);
+
 // The first pair of atoms (i < j: the least i, then the least j) closer than
 // kMinAtomDistance, and the message that refuses the record for it ("atoms 3 (C) and 7
 // (C) are on top of each other (0.000 Å apart, less than 0.1 Å)"); none when no pair is.
