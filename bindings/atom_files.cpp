@@ -1,7 +1,7 @@
 // Bindings of the engine's reading of PQR and XYZR lines (surfalign/atom_files.hpp), so
 // that the Python package reads those files by the rule the native executable reads
 // them by, and of the rules a record of any format is refused by (surfalign/validate.hpp:
-// atoms on top of each other, too many atoms). A malformed line raises ValueError saying
+// a coordinate that is not finite, atoms on top of each other, too many atoms). A malformed line raises ValueError saying
 // what is wrong; the caller names the file and line.
 #include "bindings.hpp"
 
@@ -38,29 +38,19 @@ void add_atom_files(nb::module_& m) {
 
   m.attr("MIN_ATOM_DISTANCE") = kMinAtomDistance;
   m.attr("DEFAULT_MAX_ATOMS") = kDefaultMaxAtoms;
-  nb::class_<NonFiniteAtom>(m, "NonFiniteAtom", "An atom with a coordinate that is not finite.")
-      .def_ro("atom", &NonFiniteAtom::atom, "0-based index")
-      .def_ro("message", &NonFiniteAtom::message, "the one line that refuses the record");
+  nb::class_<AtomsProblem>(m, "AtomsProblem", "What refuses a record's atoms.")
+      .def_ro("atom", &AtomsProblem::atom, "0-based index of the atom it names")
+      .def_ro("message", &AtomsProblem::message, "the one line that refuses the record");
   m.def(
-      "non_finite_atom", [](const CoordsIn& xyz) { return non_finite_atom(to_points(xyz)); },
-      nb::arg("xyz"),
-      "The first atom with a coordinate that is not finite, as NonFiniteAtom, or None:\n"
-      "checked before coincident_atoms by both front ends (surfalign/validate.hpp).");
-  nb::class_<CoincidentAtoms>(m, "CoincidentAtoms", "Two atoms closer than MIN_ATOM_DISTANCE.")
-      .def_ro("first", &CoincidentAtoms::first, "0-based index of the first")
-      .def_ro("second", &CoincidentAtoms::second, "0-based index of the second (> first)")
-      .def_ro("distance", &CoincidentAtoms::distance, "Å")
-      .def_ro("message", &CoincidentAtoms::message, "the one line that refuses the record");
-  m.def(
-      "coincident_atoms",
+      "atoms_problem",
       [](const CoordsIn& xyz, const std::vector<std::string>& elements) {
-        return coincident_atoms(to_points(xyz), elements);
+        return atoms_problem(to_points(xyz), elements);
       },
       nb::arg("xyz"), nb::arg("elements") = std::vector<std::string>(),
-      "The first pair of atoms (least first, then least second) closer than\n"
-      "MIN_ATOM_DISTANCE, as CoincidentAtoms, or None: a record with such a pair is one atom\n"
-      "given twice, and both front ends refuse it with its message. elements name the atoms\n"
-      "in it (\"X\": the number alone); atoms with a non-finite coordinate are skipped.");
+      "What refuses a record's atoms, as AtomsProblem, or None; both front ends' rule, in\n"
+      "its order (surfalign/validate.hpp): a coordinate that is not finite, then two atoms\n"
+      "closer than MIN_ATOM_DISTANCE (one atom given twice). elements name the atoms in the\n"
+      "message (\"X\": the number alone).");
   m.def("too_many_atoms", &too_many_atoms, nb::arg("n_atoms"), nb::arg("max_atoms"),
         nb::arg("limit"), nb::arg("option"),
         "The message that refuses a record of n_atoms atoms (hydrogens included) when there\n"

@@ -1,7 +1,8 @@
 """What the benchmark scripts share: where the data is, the machine and the versions
 they ran with (for their JSON records), the median they report, the random rigid
-motion they put molecules in and which molecules a K-conformer run leaves out. One copy each; the tests have their own helper for the
-motion (tests/conftest.py `random_rigid_motion`), as tests import only the package."""
+motion they put molecules in and which molecules a K-conformer run leaves out. One copy
+each; the tests have their own helper for the motion (tests/conftest.py
+`random_rigid_motion`), as tests import only the package."""
 
 from __future__ import annotations
 

@@ -1110,8 +1110,7 @@ def _from_arrays(ctx: _Context, index: int, name: str, xyz: np.ndarray, radii: n
     if len(xyz) == 0:
         return ctx.error(index, name, "no atoms")
     xyz = np.ascontiguousarray(xyz, dtype=np.float64)
-    # the engine's checks of a record's atoms, in its order (surfalign-engine's too)
-    problem = _engine.non_finite_atom(xyz) or _engine.coincident_atoms(xyz, list(elements))
+    problem = _engine.atoms_problem(xyz, list(elements))    # surfalign-engine's rule too
     if problem is not None:
         return ctx.error(index, name, problem.message)
     return Molecule(name=name, source=ctx.source, index=index,

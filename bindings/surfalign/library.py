@@ -777,8 +777,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     molecule ETKDG built none for, kept as read: conformers.generation_notes);
     progress(records done, records in all or None); read:
     what reads a file, read_molecules or one taking its arguments, skip included (the
-    command line's says what was done to the records). Returns counts: molecules, conformers, errors,
-    skipped (records already in the file).
+    command line's says what was done to the records). Returns counts: molecules,
+    conformers, errors, skipped (records already in the file).
 
     `inputs` may instead be one .surf library (input_library): its stored conformers
     are prepared again, with this surfalign and these options, from their mol blocks as

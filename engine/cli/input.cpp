@@ -111,21 +111,16 @@ Atoms read_atoms(const std::string& path, size_t max_atoms) {
   else
     throw InputError(path + ": unknown format (expected .pqr or .xyzr; other formats: "
                             "the Python command `surfalign`)");
-  // in the Python reader's order (validate.hpp): the atoms of a record, then its size
-  if (const auto bad = non_finite_atom(atoms.xyz)) {
-    const int line = atoms.line[bad->atom];
-    throw InputError(where(path, line) + bad->message, line);
-  }
-  if (const auto pair = coincident_atoms(atoms.xyz, elements_of(atoms))) {
-    const int line = atoms.line[pair->second];
-    throw InputError(where(path, line) + pair->message, line);
-  }
+  // as the Python reader judges a record (validate.hpp): its atoms, then its size, each
+  // refusal at the line of the atom it names
+  auto refuse = [&](size_t atom, const std::string& why) {
+    const int line = atoms.line[atom];
+    throw InputError(where(path, line) + why, line);
+  };
+  if (const auto problem = atoms_problem(atoms.xyz, elements_of(atoms))) refuse(problem->atom, problem->message);
   const std::string many = too_many_atoms(atoms.xyz.size(), max_atoms,
                                           "--max-atoms " + std::to_string(max_atoms), "--max-atoms");
-  if (!many.empty()) {
-    const int line = atoms.line[max_atoms];
-    throw InputError(where(path, line) + many, line);
-  }
+  if (!many.empty()) refuse(max_atoms, many);
   return atoms;
 }
 

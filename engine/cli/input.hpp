@@ -38,8 +38,9 @@ Atoms read_pqr(const std::string& path);
 Atoms read_xyzr(const std::string& path);
 // By extension (.pqr, .xyzr, case-insensitive); throws InputError for any other, and
 // refuses the file's molecule as the Python package refuses a record (the engine's rules,
-// surfalign/validate.hpp): more than max_atoms atoms ("FILE:LINE:" of the first atom past
-// the limit), or two atoms on top of each other (the line of the second).
+// surfalign/validate.hpp): a coordinate that is not finite, two atoms on top of each
+// other (the line of the second), more than max_atoms atoms (of the first atom past
+// the limit), "FILE:LINE:" first.
 Atoms read_atoms(const std::string& path, size_t max_atoms);
 
 // "dir/aspirin.pqr" -> "aspirin": the record's name.

@@ -71,13 +71,6 @@ void validate_atoms(const std::vector<Eigen::Vector3d>& centres, const std::vect
   }
 }
 
-std::optional<NonFiniteAtom> non_finite_atom(const std::vector<Eigen::Vector3d>& xyz) {
-  for (size_t i = 0; i < xyz.size(); ++i)
-    if (!xyz[i].allFinite())
-      return NonFiniteAtom{i, "NaN or infinite coordinates (atom " + std::to_string(i + 1) + ")"};
-  return std::nullopt;
-}
-
 std::optional<CoincidentAtoms> coincident_atoms(const std::vector<Eigen::Vector3d>& xyz,
                                                 const std::vector<std::string>& elements) {
   // A hash of cells of edge kMinAtomDistance: two atoms that close lie in the same or
@@ -134,6 +127,15 @@ std::optional<CoincidentAtoms> coincident_atoms(const std::vector<Eigen::Vector3
                    " are on top of each other (" + apart + " Å apart, less than " +
                    format_number(kMinAtomDistance) + " Å)";
   return found;
+}
+
+std::optional<AtomsProblem> atoms_problem(const std::vector<Eigen::Vector3d>& xyz,
+                                          const std::vector<std::string>& elements) {
+  for (size_t i = 0; i < xyz.size(); ++i)
+    if (!xyz[i].allFinite())
+      return AtomsProblem{i, "NaN or infinite coordinates (atom " + std::to_string(i + 1) + ")"};
+  if (const auto pair = coincident_atoms(xyz, elements)) return AtomsProblem{pair->second, pair->message};
+  return std::nullopt;
 }
 
 std::string too_many_atoms(size_t n_atoms, size_t max_atoms, const std::string& limit,

@@ -57,21 +57,12 @@ double mesh_edge_length(double vertex_density);
 void validate_atoms(const std::vector<Eigen::Vector3d>& centres, const std::vector<double>& radii,
                     double probe_radius, const std::string& what = "");
 
-// The first atom with a coordinate that is not finite, and the message that refuses its
-// record ("NaN or infinite coordinates (atom 3)"); none when every one is finite. Both
-// front ends check a record's atoms in this order: this, then coincident_atoms, then
-// too_many_atoms.
-struct NonFiniteAtom {
-  size_t atom = 0;
-  std::string message;
-};
-std::optional<NonFiniteAtom> non_finite_atom(const std::vector<Eigen::Vector3d>& xyz);
-
 // The first pair of atoms (i < j: the least i, then the least j) closer than
 // kMinAtomDistance, and the message that refuses the record for it ("atoms 3 (C) and 7
 // (C) are on top of each other (0.000 Å apart, less than 0.1 Å)"); none when no pair is.
 // elements: per atom, naming it in the message ("X", or none given: the number alone).
-// Atoms with a coordinate that is not finite are skipped (validate_atoms names them).
+// Atoms with a coordinate that is not finite or beyond ±kMaxCoordinate are skipped
+// (validate_atoms names them).
 struct CoincidentAtoms {
   size_t first = 0, second = 0;
   double distance = 0.0;  // Å
@@ -79,6 +70,17 @@ struct CoincidentAtoms {
 };
 std::optional<CoincidentAtoms> coincident_atoms(const std::vector<Eigen::Vector3d>& xyz,
                                                 const std::vector<std::string>& elements = {});
+
+// What refuses a record's atoms before any work on them, the rule of both front ends
+// in its order: the first atom with a coordinate that is not finite ("NaN or infinite
+// coordinates (atom 3)"), then coincident_atoms (atom: the second of the pair); none
+// when neither. A record's size (too_many_atoms) is judged after these.
+struct AtomsProblem {
+  size_t atom = 0;
+  std::string message;
+};
+std::optional<AtomsProblem> atoms_problem(const std::vector<Eigen::Vector3d>& xyz,
+                                          const std::vector<std::string>& elements = {});
 
 // The message that refuses a record of n_atoms atoms (hydrogens included) when there are
 // more than max_atoms, else "". limit and option: the front end's spelling of the option
