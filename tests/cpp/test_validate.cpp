@@ -169,7 +169,7 @@ TEST(Validate, TooManyAtomsSaysTheCallersOption) {
             "drug-sized molecules (a protein? raise max_atoms to take it anyway)");
 }
 
-TEST(Validate, CoincidentAtomsOf200000IdenticalOrFarAtomsAreFound) {
+TEST(Validate, CoincidentAtomsOf200000IdenticalAtomsAreFoundAtOnceAndFarOnesLeftToValidateAtoms) {
   // every atom on one spot: the first pair at once, not after n² comparisons
   const auto same = coincident_atoms(std::vector<Vector3d>(200000, Vector3d(1, 2, 3)));
   ASSERT_TRUE(same);
