@@ -250,6 +250,44 @@ def test_a_resumed_prepare_with_conformers_stored_a_molecule_of_several_records_
                 [(r.name, r.molecule, r.conformer, r.molblock) for r in b.rows()]
 
 
+def test_a_resumed_prepare_with_conformers_embedded_the_other_records_of_a_stored_molecule(
+        tmp_path):
+    """With --conformers K a library stores a molecule under its first record only: a
+    resumed run passed over that record unbuilt but embedded each of the records after
+    it (DUD-E-style protomers of a SMILES file) before finding their molecule stored.
+    They are now passed over before being built, as the first is; a record of the same
+    name after another molecule's record that failed to read is a molecule of its own
+    (conformer_groups' rule), read and prepared."""
+    smiles = tmp_path / "protomers.smi"
+    smiles.write_text("CC(=O)O acid\nCC(=O)[O-] acid\nOC(=O)C acid\nC1CC bad\n"
+                      "CC(=O)O acid\nCCN amine\nCC[NH3+] amine\n")
+    out, whole = tmp_path / "resumed.surf", tmp_path / "whole.surf"
+    surfalign.prepare_library([str(smiles)], str(whole), conformers=2, chunk=1, threads=1)
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):      # the first acid stored, then stopped
+        surfalign.prepare_library([str(smiles)], str(out), conformers=2, chunk=1,
+                                  threads=1, progress=stop)
+    built = []
+
+    def read(path, **reading):
+        for record in surfalign.read_molecules(path, **reading):
+            built.append((record.index, type(record).__name__))
+            yield record
+
+    counts = surfalign.prepare_library([str(smiles)], str(out), conformers=2, chunk=1,
+                                       threads=1, read=read)
+    assert built == [(0, "SkippedRecord"), (1, "SkippedRecord"), (2, "SkippedRecord"),
+                     (3, "RecordError"), (4, "Molecule"), (5, "Molecule"), (6, "Molecule")]
+    assert counts["skipped"] == 3 and counts["molecules"] == 2
+    with Library(str(out)) as a, Library(str(whole)) as b:
+        assert a.n_molecules() == b.n_molecules() == 3
+        assert [(r.name, r.molecule, r.conformer, r.molblock) for r in a.rows()] == \
+            [(r.name, r.molecule, r.conformer, r.molblock) for r in b.rows()]
+
+
 def test_skipped_records_group_by_their_formula_as_read_ones_do():
     from surfalign.chem import SkippedRecord, heavy_formula
     read = surfalign.Molecule.from_rdkit(embedded("CCO", "a"))

@@ -234,7 +234,7 @@ def mol_from_state(state: Optional[bytes]) -> Optional[Chem.Mol]:
 def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
                    embed: bool = False, max_atoms: Optional[int] = None,
                    front_end: str = "python",
-                   skip: Optional[Callable[[int], bool]] = None) -> Iterator[Record]:
+                   skip: Optional[Callable[[SkippedRecord], bool]] = None) -> Iterator[Record]:
     """Yields one Molecule or RecordError (or SkippedRecord, see skip) per record of a
     molecule file.
 
@@ -247,8 +247,9 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     included) is a RecordError (None: no limit; the command line's --max-atoms,
     DEFAULT_MAX_ATOMS). front_end: whose option names the errors' advice uses, "python"
     (embed=True) or "cli" (--embed; what the command line reads with), FRONT_ENDS.
-    skip(record index): True yields that record of an RDKit format as a SkippedRecord,
-    before it is embedded or given hydrogens.
+    skip(SkippedRecord): asked of each record of an RDKit format that parses, with its
+    place, name and formula, before it is embedded or given hydrogens; True yields it
+    as that SkippedRecord.
     """
     option_advice(front_end, "embed", True)    # an unknown front end: before any record
     if max_atoms is not None:
@@ -460,7 +461,7 @@ class _Context:
     add_hs: bool
     embed: bool
     front_end: str = "python"     # FRONT_ENDS: whose option names the advice uses
-    skip: Optional[Callable[[int], bool]] = None    # read_molecules' skip
+    skip: Optional[Callable[[SkippedRecord], bool]] = None    # read_molecules' skip
 
     def default_name(self, index: int, one_record: bool = False) -> str:
         # A file that holds a single record (XYZR, PQR, PDB without MODELs, MOL) is named
@@ -1057,12 +1058,14 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
             z = conformer.GetPositions()[:, 2]
             flat = (mol.GetNumAtoms() > 1 and bool(np.all(z == 0.0))
                     and not (ctx.fmt in ("sdf", "rdkit") and conformer.Is3D()))
-    if ctx.skip is not None and ctx.skip(index):
+    if ctx.skip is not None:
         # the formula the record would have once read (a SMILES salt stripped), by which
         # conformer_groups tells its molecule's other records from another molecule's
         kept = largest_fragment(mol)[0] if needs_embedding or (flat and ctx.embed) else mol
-        return SkippedRecord(ctx.source, index, name,
-                             heavy_formula(a.GetSymbol() for a in kept.GetAtoms()))
+        skipped = SkippedRecord(ctx.source, index, name,
+                                heavy_formula(a.GetSymbol() for a in kept.GetAtoms()))
+        if ctx.skip(skipped):
+            return skipped
     hydrogens_added, embedded, stripped, not_added = 0, False, None, None
     if needs_embedding or (flat and ctx.embed):
         mol, stripped = largest_fragment(mol)

@@ -69,26 +69,46 @@ class ConformerGroup:
         return len(self.molecules) + len(self.errors) + self.skipped
 
 
-def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
+class OpenGroup:
+    """The molecule conformer_groups has open, for a reader that asks, before it builds
+    its next record, whether that record continues it (a resumed `prepare` passes over
+    the records of a molecule its library holds: with --conformers K only the first is
+    stored under its own index)."""
+
+    def __init__(self):
+        self.group: Optional[ConformerGroup] = None
+        self.next_index: Optional[int] = None   # of the record after the group's last
+
+    def continued_by(self, record) -> Optional[ConformerGroup]:
+        """The open group, if record (as read_molecules would yield it) joins it by
+        conformer_groups' rule and comes right after the group's last record; None
+        otherwise (also when the group is not the one read just before: a reader that
+        reads ahead)."""
+        group = self.group
+        if group is None or record.index is None or record.index != self.next_index:
+            return None
+        return group if _joins(group, record) else None
+
+
+def conformer_groups(records: Iterable,
+                     open_group: Optional[OpenGroup] = None) -> Iterator[ConformerGroup]:
     """Groups a stream of Molecule / RecordError / SkippedRecord (read_molecules of one
     or several files) into molecules: consecutive records of one source with the same
     name. A record that failed with the group's name stays in the group (its other
     conformers are still used), as does a skipped one (counted); a file-level error
-    (index None) is a group of its own with no molecule."""
+    (index None) is a group of its own with no molecule. open_group: kept up to date
+    with the group being filled, after each record."""
     group = None
     for record in records:
         if not isinstance(record, (Molecule, RecordError, SkippedRecord)):
             raise TypeError(f"conformer_groups groups the records of read_molecules "
                             f"(Molecule, RecordError or SkippedRecord), not a "
                             f"{type(record).__name__}")
-        name = record.name if record.name is not None else ""
-        same = group is not None and record.source == group.source and name == group.name \
-            and record.index is not None and _same_structure(group, record)
-        if not same:
+        if group is None or not _joins(group, record):
             if group is not None:
                 yield group
             index = record.index if record.index is not None else -1
-            group = ConformerGroup(name=name, source=record.source, index=index)
+            group = ConformerGroup(name=_name(record), source=record.source, index=index)
         if group.formula is None:
             group.formula = _formula(record)
         if isinstance(record, RecordError):
@@ -97,8 +117,22 @@ def conformer_groups(records: Iterable) -> Iterator[ConformerGroup]:
             group.skipped += 1
         else:
             group.molecules.append(record)
+        if open_group is not None:
+            open_group.group = group
+            open_group.next_index = None if record.index is None else record.index + 1
     if group is not None:
         yield group
+
+
+def _name(record) -> str:
+    return record.name if record.name is not None else ""
+
+
+def _joins(group: ConformerGroup, record) -> bool:
+    """record is a conformer of group's molecule: the same source and name, and a
+    formula that fits (_same_structure); a file-level error joins none."""
+    return record.source == group.source and _name(record) == group.name \
+        and record.index is not None and _same_structure(group, record)
 
 
 def _formula(record) -> Optional[tuple]:

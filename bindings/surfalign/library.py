@@ -787,7 +787,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     over. A library of another surfalign or state version reads: only its mol blocks
     are used."""
     from .chem import count_records, read_molecules
-    from .conformers import conformer_groups
+    from .conformers import OpenGroup, conformer_groups
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
     inputs = list(inputs)
@@ -819,11 +819,19 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             yield from _library_groups(old)
             return
         for path in inputs:
-            source = os.fspath(path)
+            reading = OpenGroup()
+
+            def stored(record, reading=reading) -> bool:
+                # a record the library holds, or one continuing a molecule it holds
+                # (with K generated conformers only its first record is stored)
+                if (record.source, record.index) in done:
+                    return True
+                group = reading.continued_by(record)
+                return group is not None and (group.source, group.index) in done
             # what the library holds is passed over before it is embedded again
             yield from conformer_groups((read or read_molecules)(
-                source, add_hs=add_hs, embed=embed, max_atoms=max_atoms,
-                skip=lambda index, source=source: (source, index) in done))
+                os.fspath(path), add_hs=add_hs, embed=embed, max_atoms=max_atoms,
+                skip=stored), reading)
 
     # A .surf input is opened once, before the output is created (a file that is no
     # library stops the run there), and read for its conformers, rows and errors.
