@@ -815,6 +815,48 @@ def test_a_cluster_lost_every_chunk_it_had_sent_when_the_library_failed_while_fi
         _broken_read_runs(files, 2, client)          # fails reading the second of two
 
 
+def _interrupted_runs(files, n_read: int, scheduler=None, threads: int = 1):
+    """The names of the chunks a Screen (chunk 1) gave before a Ctrl-C that came while
+    reading the library's molecule n_read + 1 (one conformer each); on a cluster, once
+    every task it was sent had finished there."""
+    molecules = list({m.name: m for m in surfalign.read_molecules(str(files["library"]))
+                      if m.name != "ethanol"}.values())[:n_read]
+
+    def read(path, **reading):
+        yield from molecules
+        deadline = time.monotonic() + 120
+        while scheduler is not None and time.monotonic() < deadline and \
+                any(f.status != "finished" for f in scheduler.futures.values()):
+            time.sleep(0.02)
+        raise KeyboardInterrupt
+    run = Screen(str(files["query"]), str(files["library"]), chunk=1, read=read,
+                 **({"scheduler": scheduler} if scheduler else {"threads": threads}))
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        for chunk in run.run():
+            done.append(chunk)
+    assert [h.rank for h in run.result().hits] == list(range(1, len(done) + 1))
+    return sorted(h.name for c in done for h in c.hits)
+
+
+def test_ctrl_c_while_a_cluster_was_sent_its_first_chunks_lost_those_it_had_finished(files):
+    """The Dask path sends up to 2 chunks per worker thread before it takes results: a
+    Ctrl-C while those were being sent (reading the library) dropped every chunk sent,
+    finished or not, and one later gave only the chunk just taken, dropping others the
+    cluster had finished. Every chunk finished is now given at any moment, as a local
+    screen gives every chunk read before the one being read."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        # 2: while sending the first two chunks; 4: while reading the chunk after them
+        for n_read in (2, 4):
+            expected = sorted(m for m in _interrupted_runs(files, n_read, threads=1))
+            assert len(expected) == n_read - 1      # the last molecule's is never read
+            assert _interrupted_runs(files, n_read, threads=2) == expected
+            assert _interrupted_runs(files, n_read, client) == expected
+
+
 def test_query_conformers_take_the_best(files):
     q = embedded("Cc1ccccc1", "query_toluene", seed=3)
     one = surfalign.screen(q, str(files["surf"]))

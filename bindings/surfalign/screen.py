@@ -962,7 +962,13 @@ def dask_client(scheduler):
 def _dask_chunks(scheduler, query, chunks, settings: _Settings,
                  pose_above: Callable) -> Iterator[ChunkResult]:
     """screen_chunk of each chunk as a task on the cluster, a bounded number in flight
-    (the library is read only as fast as the workers take it)."""
+    (the library is read only as fast as the workers take it). A library that cannot
+    be read on: the chunks sent before are finished and given, then the error raised.
+    Ctrl-C at any moment (sending the first chunks, waiting for one, reading the next):
+    every chunk the cluster has finished is given, those still running are cancelled,
+    and the KeyboardInterrupt raised. (The local screen waits for the one chunk it is
+    aligning; here up to two per worker thread are in flight, and waiting for them all
+    would not be a stop.)"""
     import distributed
     client, own = dask_client(scheduler)
     try:
@@ -971,30 +977,45 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings,
         workers = client.nthreads()
         in_flight = max(2, 2 * sum(workers.values()))
         pending = distributed.as_completed()
+        sent = {}                   # the futures of chunks not given yet, in order sent
+        taken = None                # a chunk's result taken from the cluster, not given
+
+        def send(items):
+            future = client.submit(screen_chunk, query_future, items, settings,
+                                   pose_above(), pure=False)
+            sent[future] = None
+            pending.add(future)
+
         chunks = iter(chunks)
         failed = None               # the error that stopped reading the library
         try:
-            for items in itertools.islice(chunks, in_flight):
-                pending.add(client.submit(screen_chunk, query_future, items, settings,
-                                          pose_above(), pure=False))
-        except Exception as e:      # as below: the chunks sent are finished first
-            failed = e
-        for future in pending:
-            result = future.result()
-            future.release()
             try:
-                nxt = None if failed is not None else next(chunks, None)
-            except Exception as e:
-                # the next chunk cannot be read: the chunks in flight, read before it,
-                # are still finished and given, then the error is raised
-                failed, nxt = e, None
-            except BaseException:   # Ctrl-C: the chunk finished is given, the rest dropped
+                for items in itertools.islice(chunks, in_flight):
+                    send(items)
+            except Exception as e:  # as below: the chunks sent are finished first
+                failed = e
+            for future in pending:
+                taken = future.result()
+                del sent[future]
+                future.release()
+                try:
+                    nxt = None if failed is not None else next(chunks, None)
+                except Exception as e:
+                    # the next chunk cannot be read: the chunks in flight, read before
+                    # it, are still finished and given, then the error is raised
+                    failed, nxt = e, None
+                if nxt is not None:
+                    send(nxt)
+                result, taken = taken, None
                 yield result
-                raise
-            if nxt is not None:
-                pending.add(client.submit(screen_chunk, query_future, nxt, settings,
-                                          pose_above(), pure=False))
-            yield result
+        except KeyboardInterrupt:
+            finished = [f for f in sent if f.status == "finished"]
+            client.cancel([f for f in sent if f.status != "finished"])
+            if taken is not None:
+                yield taken
+            for future in finished:
+                yield future.result()
+            raise
         if failed is not None:
             raise failed
     finally:
