@@ -133,3 +133,49 @@ def test_demo_said_nothing_of_a_screen_that_failed_and_kept_an_earlier_run_s_hit
     assert proc.returncode == 1
     assert not (out / "screen_hits.sdf").exists() and "screen_hits.sdf" not in proc.stdout
     assert (out / "screen_scores.csv").exists()
+
+
+def test_demo_left_an_earlier_run_s_alignment_files_looking_current_when_a_ligand_failed(
+        tmp_path):
+    """With a bundled ligand that cannot be read (reachable only by editing the
+    package), the demo left the pose, page and picture (and the failed ligand's mesh
+    and picture) an earlier run had written into DIR (--overwrite), said nothing of the
+    alignment it did not run, and screened against the core when gefitinib failed. Every
+    file it names is now this run's or gone, and each step it cannot run says why."""
+    import subprocess
+    import sys
+    import textwrap
+    out = tmp_path / "demo"
+    assert run_surfalign("demo", "--out", out, "--quiet").returncode == 0
+    assert (out / "aligned_core.sdf").exists() and (out / "screen_hits.sdf").exists()
+
+    def demo_with(damaged: int):
+        blocks = open(example_path()).read().split("$$$$\n")
+        lines = blocks[damaged].split("\n")
+        lines[4] = "       nan" + lines[4][10:]        # the first atom's x
+        blocks[damaged] = "\n".join(lines)
+        sdf = tmp_path / "ligands.sdf"
+        sdf.write_text("$$$$\n".join(blocks))
+        script = textwrap.dedent(f"""
+            import sys
+            from surfalign.cli import demo, main
+            bundled = demo.example_path
+            demo.example_path = lambda name=demo.EXAMPLES: (
+                {str(sdf)!r} if name == demo.EXAMPLES else bundled(name))
+            sys.exit(main(["demo", "--out", {str(out)!r}, "--overwrite", "--quiet"]))
+            """)
+        return subprocess.run([sys.executable, "-c", script], capture_output=True,
+                              text=True, timeout=300)
+    proc = demo_with(1)                                 # the core
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, "record 2 (gefitinib_core): NaN or infinite coordinates")
+    assert "alignment: not run: the core could not be read (1 error above)" in proc.stdout
+    assert sorted(os.listdir(out)) == ["gefitinib.ply", "gefitinib.png", "screen_hits.sdf",
+                                      "screen_scores.csv", "surface.json"]
+    proc = demo_with(0)                                 # gefitinib, the screen's query
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, "record 1 (gefitinib): NaN or infinite coordinates")
+    assert "alignment: not run: gefitinib could not be read" in proc.stdout
+    assert "screen: not run: its query, gefitinib, could not be read" in proc.stdout
+    assert sorted(os.listdir(out)) == ["gefitinib_core.ply", "gefitinib_core.png",
+                                      "surface.json"]

@@ -19,7 +19,7 @@ from ..files import OutputError, refuse_existing, write_json, write_text
 from ..align import align
 from ..views import sdf_block
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, check_outputs,
-                      planned_files, read_inputs)
+                      errors_above, planned_files, read_inputs)
 from .surface import build_surfaces, document
 
 EXAMPLES = "ligands.sdf"
@@ -36,7 +36,8 @@ of twelve drugs from SMILES against gefitinib, four of them EGFR inhibitors of i
 (4-anilinoquinazolines), ranked by the final score (DIR/screen_scores.csv and the best
 poses, DIR/screen_hits.sdf). Files of an earlier run in DIR stop the run before any
 work, unless --overwrite is given (`make demo` gives it: the demo's directory is its
-own).
+own), which removes them first: a step that fails leaves none of its files behind, and
+says why it did not run.
 """
 
 ALIGNMENT_FILES = ("aligned_core.sdf", "alignment.html", "alignment.png")
@@ -66,16 +67,26 @@ def run(args) -> int:
     reporter = Reporter(quiet=args.quiet)
     molecules, errors = read_inputs([example_path()], reporter)
     probe_radius, vertex_density = 1.4, 20.0
-    mesh_files = planned_files(args.out, ".ply", [m.name for m in molecules], True)
+    # a file per bundled record, also of one that failed to read (its earlier run's
+    # mesh is no result of this one), in the order of the records
+    named = sorted([(m.index, m.name, m) for m in molecules] +
+                   [(e.index, e.name, None) for e in errors
+                    if e.index is not None and e.name], key=lambda r: r[0])
+    meshes = planned_files(args.out, ".ply", [name for _, name, _ in named], True)
+    mesh_files = [path for path, (_, _, m) in zip(meshes, named) if m is not None]
     json_path = os.path.join(args.out, "surface.json")
+    files = [json_path, *meshes, *(os.path.splitext(m)[0] + ".png" for m in meshes),
+             *(os.path.join(args.out, name) for name in ALIGNMENT_FILES + SCREEN_FILES)]
     try:
-        refuse_existing([json_path, *mesh_files,
-                         *(os.path.splitext(m)[0] + ".png" for m in mesh_files),
-                         *(os.path.join(args.out, name)
-                           for name in ALIGNMENT_FILES + SCREEN_FILES)],
-                        args.overwrite)
+        refuse_existing(files, args.overwrite)
     except OutputError as e:
         raise UsageError(str(e)) from None
+    # an earlier run's files (--overwrite) go before any work: a file the demo names
+    # that is in DIR after it is this run's, and none stays looking current beside
+    # the results of a step that failed this time
+    for path in files:
+        if os.path.lexists(path):
+            os.remove(path)
     rows, records, pictures = [], [], []
     for molecule, surface, record in build_surfaces(
             molecules, reporter, errors, probe_radius=probe_radius,
@@ -93,9 +104,23 @@ def run(args) -> int:
           f"{'vertices':>8} {'seconds':>8}")
     for name, atoms, area, volume, nv, seconds in rows:
         print(f"{name:<22} {atoms:>5} {area:>9.1f} {volume:>10.1f} {nv:>8} {seconds:>8.2f}")
-    aligned = align_core(molecules, args.out) if len(molecules) == 2 else None
-    screened, screen_errors = screen_library(molecules[0], args.out, reporter) \
-        if molecules else (None, [])
+    # gefitinib is the bundled file's first record, the core its second: each step
+    # runs only on the molecules it is about, and says so when one could not be read
+    ligand = next((m for m in molecules if m.index == 0), None)
+    core = next((m for m in molecules if m.index == 1), None)
+    aligned = screened = None
+    screen_errors = []
+    unread = [what for what, m in (("gefitinib", ligand), ("the core", core)) if m is None]
+    if unread:
+        print(f"\nalignment: not run: {' and '.join(unread)} could not be read "
+              f"{errors_above(len(errors))}")
+    else:
+        aligned = align_core(ligand, core, args.out)
+    if ligand is None:
+        print(f"screen: not run: its query, gefitinib, could not be read "
+              f"{errors_above(len(errors))}")
+    else:
+        screened, screen_errors = screen_library(ligand, args.out, reporter)
     print(f"\nsurfaces: {json_path}")
     for record, png in zip(records, pictures):
         print(f"          {record['mesh_file']}  {png}")
@@ -105,7 +130,8 @@ def run(args) -> int:
               f"\npicture:  {picture}")
     if screened:
         print("screen:   " + "\n          ".join(screened))
-    return EXIT_SOME_FAILED if errors or screen_errors else EXIT_OK
+    failed = errors or screen_errors or not aligned or not screened
+    return EXIT_SOME_FAILED if failed else EXIT_OK
 
 
 def screen_library(query, out_dir: str, reporter: Reporter):
@@ -137,16 +163,13 @@ def screen_library(query, out_dir: str, reporter: Reporter):
     write_scores(scores, result)
     if write_hits(hits, result, len(ranked)):
         return [scores, hits], result.errors
-    if os.path.exists(hits):        # an earlier run's (--overwrite): not this one's poses
-        os.remove(hits)
     return [scores], result.errors
 
 
-def align_core(molecules, out_dir: str):
+def align_core(ligand, core, out_dir: str):
     """Aligns the bundled core onto gefitinib, prints the result and the heavy-atom RMSD
     to the place it was cut from; writes the pose (SDF), the page (HTML) and the picture
-    (PNG) and returns their paths."""
-    ligand, core = molecules
+    (PNG) and returns their paths (None, and nothing written, when no pose is found)."""
     t0 = time.perf_counter()
     best = align(ligand, core, top=1)
     seconds = time.perf_counter() - t0
