@@ -118,6 +118,32 @@ def test_usage_errors_exit_2(engine, args):
 # ---- the surface record ------------------------------------------------------------
 
 
+@pytest.mark.parametrize("command", ["surface", "points", "align"])
+def test_python_cli_said_a_bad_threads_value_in_other_words_than_the_engine_s(engine,
+                                                                               tmp_path,
+                                                                               command):
+    """Both command lines take --threads' range from the engine's thread_count, but the
+    Python one said -1 as "argument --threads: must be 0 or more, got -1" and framed
+    the engine's own words for 5000 in argparse's, where surfalign-engine says
+    "--threads must be >= 0 (0: one per core)". It now says the engine's line; and a
+    number beyond a C int, which the engine's binding took for a wrong type (an
+    internal error), is one line too."""
+    from conftest import run_surfalign
+    xyzr = DATA / "two_atoms_reentrant_torus.xyzr"
+    inputs = [*([xyzr, xyzr] if command == "align" else [xyzr]), "--json",
+              tmp_path / "out.json"]
+    for threads in ("-1", "5000"):
+        native = run(engine, command, *inputs, "--threads", threads)
+        python = run_surfalign(command, *inputs, "--threads", threads)
+        assert native.returncode == python.returncode == 2
+        assert_one_line(native.stderr, f"surfalign-engine {command}: --threads")
+        assert python.stderr == native.stderr.replace("surfalign-engine", "surfalign")
+    python = run_surfalign(command, *inputs, "--threads", "99999999999")
+    assert python.returncode == 2
+    assert_one_line(python.stderr, f"surfalign {command}: --threads 99999999999: not a "
+                                   "thread count")
+
+
 def test_surface_record_contract(engine, tmp_path):
     src = DATA / "two_atoms_reentrant_torus.xyzr"
     proc, doc = surface(engine, tmp_path, src)

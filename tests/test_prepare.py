@@ -380,7 +380,7 @@ def test_threads_100000_failed_every_molecule_with_resource_temporarily_unavaila
                          "100000")
     assert proc.returncode == 2 and not surf.exists(), proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
-    assert "--threads: threads 100000: at most 1024 (0: one per core" in proc.stderr
+    assert "--threads 100000: at most 1024 (0: one per core" in proc.stderr
     for command in (["screen", sdf, sdf, "--scores", tmp_path / "s.csv"],
                     ["points", sdf, "--json", tmp_path / "p.json"]):
         proc = run_surfalign(*command, "--threads", "1025")

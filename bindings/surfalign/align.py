@@ -298,8 +298,12 @@ def prepare_batch(threads: int) -> int:
 def thread_count(threads) -> int:
     """The threads a `threads` option means (the engine's rule: itself when > 0, else
     one per core), a whole number checked first: the engine's binding would say only
-    'incompatible function arguments' of a '2' or 1.5."""
-    return _engine.thread_count(whole_number("threads", threads))
+    'incompatible function arguments' of a '2' or 1.5, or of a number beyond its C int
+    (outside the engine's range all the same: said here, where the number is known)."""
+    n = whole_number("threads", threads)
+    if not -2**31 <= n < 2**31:
+        raise ValueError(f"threads {n}: not a thread count (0: one per core)")
+    return _engine.thread_count(n)
 
 
 def prepare_stream(mols, *, conf_id: int = -1, threads: int = 0,

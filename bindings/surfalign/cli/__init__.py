@@ -15,7 +15,7 @@ from .. import __version__
 from ..chem import rdkit_messages
 from ..files import remove_temporaries
 from . import align, demo, multi, points, prepare, screen, surface
-from ._common import EXIT_USAGE, ArgumentParser, UsageError
+from ._common import EXIT_USAGE, ArgumentParser, UsageError, check_threads
 
 COMMANDS = (surface, points, align, multi, prepare, screen, demo)
 
@@ -75,6 +75,7 @@ def main(argv=None) -> int:
         return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_USAGE)
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
+        check_threads(args)
         # RDKit's own messages never reach stderr raw: one line each here, or one line
         # per record where a subcommand collects them (`_common.record_messages`)
         with rdkit_messages(echo=None if args.quiet else _rdkit_line):

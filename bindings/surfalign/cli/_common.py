@@ -53,10 +53,10 @@ def positive_float(text: str) -> float:
     return value
 
 
-def whole_number(minimum: int):
-    """An argparse type: a whole number >= minimum, else a one-line argument error."""
+def whole_number(minimum: Optional[int]):
+    """An argparse type: a whole number >= minimum (None: any), else a one-line argument
+    error."""
     from ..align import lower_bound
-    bound = lower_bound(minimum)
 
     def parse(text: str) -> int:
         try:
@@ -64,24 +64,31 @@ def whole_number(minimum: int):
         except ValueError:
             raise argparse.ArgumentTypeError(
                 f"expected a whole number, got '{text}'") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be {bound}, got {text}")
+        if minimum is not None and value < minimum:
+            raise argparse.ArgumentTypeError(f"must be {lower_bound(minimum)}, got {text}")
         return value
     return parse
 
 
 positive_int = whole_number(1)
 
+# A --threads value: any whole number here; its range is the engine's thread_count's,
+# checked by check_threads with the engine's words, as surfalign-engine says them.
+thread_option = whole_number(None)
 
-def thread_option(text: str) -> int:
-    """A --threads value: a whole number >= 0 within the engine's bound (thread_count)."""
-    from .. import _engine
-    value = whole_number(0)(text)
+
+def check_threads(args) -> None:
+    """A UsageError when the command's --threads is outside the engine's range
+    (thread_count), in the words of surfalign-engine's threads_option: "--" and the
+    engine's message."""
+    from ..align import thread_count
+    threads = getattr(args, "threads", None)
+    if threads is None:
+        return
     try:
-        _engine.thread_count(value)
+        thread_count(threads)
     except ValueError as e:
-        raise argparse.ArgumentTypeError(one_line(e)) from None
-    return value
+        raise UsageError(f"--{one_line(e)}") from None
 
 
 def add_threads_option(parser: argparse.ArgumentParser) -> None:
