@@ -857,6 +857,18 @@ def test_ctrl_c_while_a_cluster_was_sent_its_first_chunks_lost_those_it_had_fini
             assert _interrupted_runs(files, n_read, client) == expected
 
 
+def test_query_conformers_of_an_xyzr_query_asked_for_the_library_as_sdf(files, tmp_path):
+    """--query-conformers of a query without bonds (XYZR) was refused with "give the
+    library as SDF, MOL2 or SMILES": the library was not what lacked them."""
+    xyzr = tmp_path / "atom.xyzr"
+    xyzr.write_text("0 0 0 1.7\n")
+    proc = run_surfalign("screen", xyzr, files["library"], "--query-conformers", "2",
+                         "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 2 and not (tmp_path / "s.csv").exists()
+    assert_one_line(proc.stderr, f"query {xyzr} record 1 (atom): conformers need bonds: "
+                                 "give the molecule as SDF, MOL2 or SMILES")
+
+
 def test_query_conformers_take_the_best(files):
     q = embedded("Cc1ccccc1", "query_toluene", seed=3)
     one = surfalign.screen(q, str(files["surf"]))

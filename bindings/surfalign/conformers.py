@@ -175,7 +175,7 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
         raise not_a_molecule(molecule)
     if molecule.mol is None:
         raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
-                                     "conformers need bonds: give the library as SDF, "
+                                     "conformers need bonds: give the molecule as SDF, "
                                      "MOL2 or SMILES, not PQR or XYZR"))
     mol = Chem.Mol(molecule.mol)
     problem = chem.fragments_problem(mol)
