@@ -1100,6 +1100,35 @@ def test_cli_screen_interrupted_writes_what_was_done(files, tmp_path, threads):
     assert "interrupted" in err
 
 
+def test_cli_screen_interrupted_before_any_molecule_was_scored_said_nothing(files, tmp_path):
+    """Ctrl-C (or SIGTERM) before the first chunk was done exited 130 (143) without a
+    word: neither that it was interrupted nor that nothing was written."""
+    script = textwrap.dedent(f"""
+        import sys
+        import surfalign
+        from surfalign.cli import main, screen
+        def noted_reader(reporter):
+            def read(path, **reading):
+                records = surfalign.read_molecules(path, **reading)
+                if path != {str(files["library"])!r}:
+                    return records
+                def stopped():
+                    raise KeyboardInterrupt
+                    yield
+                return stopped()
+            return read
+        screen.noted_reader = noted_reader
+        sys.exit(main(["screen", {str(files["query"])!r}, {str(files["library"])!r},
+                       "--scores", {str(tmp_path / "s.csv")!r}, "--quiet"]))
+        """)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 130, proc.stderr
+    assert_one_line(proc.stderr, "surfalign screen: interrupted before any library "
+                                 "molecule was scored: nothing written")
+    assert os.listdir(tmp_path) == []
+
+
 def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
     lib = tmp_path / "lib.smi"
     lib.write_text("CCO ethanol\nC1CC bad_ring\nCCC propane\n")

@@ -251,6 +251,8 @@ def run(args) -> int:
         if stream:
             stream.remove()
         if interrupted:
+            print("surfalign screen: interrupted before any library molecule was scored: "
+                  "nothing written", file=sys.stderr)
             return interrupted
         raise UsageError(f"{broken}: nothing written" if broken else
                          f"no readable library molecule {errors_above(len(result.errors))}: "
