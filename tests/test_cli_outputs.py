@@ -17,7 +17,7 @@ from rdkit import Chem
 
 from surfalign import _engine
 
-from conftest import DATA, run_surfalign, strict_json, surfalign_command
+from conftest import DATA, assert_one_line, run_surfalign, strict_json, surfalign_command
 
 ALIGN = DATA / "align"
 REFERENCE = ALIGN / "reference_hydroxybenzyl_acetamide.sdf"
@@ -350,6 +350,19 @@ def test_json_written_as_the_readme_says_always_by_surface_points_align_on_reque
                              cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
         assert everything_in(tmp_path) == ["out.sdf"]
+
+
+def test_a_surf_library_given_as_the_screen_s_query_was_told_it_is_read_by_screen(tmp_path):
+    """`surfalign screen LIB.surf ...` was refused with "a .surf library of `surfalign
+    prepare` is read by `surfalign screen`", the command just run: the hint now says
+    where in it (its LIBRARY, not its query)."""
+    lib = tmp_path / "library.surf"
+    lib.write_bytes(b"\x89HDF\r\n\x1a\n")
+    sdf = DATA / "ethanol_no_hydrogens.sdf"
+    proc = run_surfalign("screen", lib, sdf, "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 2 and not (tmp_path / "s.csv").exists()
+    assert_one_line(proc.stderr, f"query {lib}: unknown file type '.surf'",
+                    "is the LIBRARY of `surfalign screen QUERY LIB.surf`, never its query")
 
 
 def test_bug_a_surf_library_given_to_align_said_only_unknown_file_type(tmp_path):

@@ -264,7 +264,8 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
     if fmt is None:
         known = " ".join(sorted(FORMATS))
         # a prepared library given where molecules are read (align, multi, prepare)
-        hint = ("; a .surf library of `surfalign prepare` is read by `surfalign screen`"
+        hint = ("; a .surf library of `surfalign prepare` is the LIBRARY of `surfalign "
+                "screen QUERY LIB.surf`, never its query"
                 if _extension(source) == ".surf" else "")
         yield RecordError(source, None, None,
                           f"unknown file type '{_extension(source) or source}' "
