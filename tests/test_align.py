@@ -635,6 +635,18 @@ def test_threads_of_a_string_was_nanobind_s_incompatible_function_arguments():
         [surfalign.prepare(mol).n_points]
 
 
+def test_threads_beyond_a_c_int_was_nanobind_s_incompatible_function_arguments():
+    """threads=10**12 reached the engine's binding, which takes a C int, and came back
+    as its "incompatible function arguments" TypeError from screen, prepare_many and
+    multi: a ValueError naming the number now, as a number above the engine's bound."""
+    mol = embedded("CCCO")
+    for call in (lambda: surfalign.prepare_many([mol], threads=10**12),
+                 lambda: surfalign.screen(mol, [mol], threads=10**12),
+                 lambda: surfalign.multi([mol, mol], threads=-10**12)):
+        with pytest.raises(ValueError, match="^threads -?1000000000000: not a thread count"):
+            call()
+
+
 def test_alignment_to_dict_named_neither_molecule(tmp_path):
     """to_dict() gave a pose's scores and transform but not which probe was placed onto
     which reference, so a list of records (a DataFrame, a JSON lines file) could not be

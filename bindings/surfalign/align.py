@@ -292,7 +292,7 @@ def prepare_batch(threads: int) -> int:
     """Molecules handed to the engine at once on `threads` cores (0: every core), the
     engine's rule (surfalign/prepare.hpp, which surfalign-engine batches by too): for
     prepare_stream's batches and the command line's work in flight."""
-    return _engine.prepare_batch(whole_number("threads", threads))
+    return _engine.prepare_batch(thread_count(threads))    # its checks, then its rule
 
 
 def thread_count(threads) -> int:
