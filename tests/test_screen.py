@@ -869,6 +869,35 @@ def test_query_conformers_of_an_xyzr_query_asked_for_the_library_as_sdf(files, t
                                  "give the molecule as SDF, MOL2 or SMILES")
 
 
+def test_conformers_beyond_what_etkdg_can_hold_were_an_internal_overflow_error(files,
+                                                                             tmp_path):
+    """--conformers 99999999999 (prepare, screen) stopped with "internal error:
+    OverflowError: bad numeric conversion" from RDKit, and 10**8 would fill the memory:
+    K is bounded (conformers.MAX_CONFORMERS) where it is given, on the command line and
+    in the API, before any work."""
+    from surfalign.conformers import MAX_CONFORMERS
+    big = str(10**11)
+    for command in (["screen", files["query"], files["library"], "--scores",
+                     tmp_path / "s.csv", "--conformers", big],
+                    ["screen", files["query"], files["library"], "--scores",
+                     tmp_path / "s.csv", "--query-conformers", big],
+                    ["prepare", files["library"], "-o", tmp_path / "l.surf",
+                     "--conformers", big]):
+        proc = run_surfalign(*command)
+        assert proc.returncode == 2, proc.stderr
+        assert_one_line(proc.stderr, f"must be at most {MAX_CONFORMERS}, got {big}")
+    assert os.listdir(tmp_path) == []
+    mol = surfalign.Molecule.from_rdkit(embedded("CCO", "ethanol"))
+    for call in (lambda: surfalign.generate_conformers(mol, 10**11),
+                 lambda: surfalign.screen(mol, [mol], conformers=MAX_CONFORMERS + 1),
+                 lambda: surfalign.prepare_library([str(files["library"])],
+                                                   str(tmp_path / "l.surf"),
+                                                   conformers=10**11)):
+        with pytest.raises(ValueError, match=f"must be at most {MAX_CONFORMERS}, not"):
+            call()
+    assert not (tmp_path / "l.surf").exists()
+
+
 def test_query_conformers_take_the_best(files):
     q = embedded("Cc1ccccc1", "query_toluene", seed=3)
     one = surfalign.screen(q, str(files["surf"]))

@@ -491,12 +491,13 @@ def lower_bound(minimum: int) -> str:
     return "0 or more" if minimum == 0 else f"at least {minimum}"
 
 
-def whole_number(name: str, value, minimum: Optional[int] = None) -> int:
+def whole_number(name: str, value, minimum: Optional[int] = None,
+                 maximum: Optional[int] = None) -> int:
     """value as an int, if it is one (an int or numpy integer); a float or a string is a
-    TypeError naming the argument, not rounded or parsed quietly, and with `minimum` a
-    smaller number is a ValueError naming it. `name` is the argument as the caller
-    wrote it (pose_top, not the engine's top_k): the one check of every whole-number
-    argument of the API."""
+    TypeError naming the argument, not rounded or parsed quietly, and with `minimum`
+    (`maximum`) a smaller (larger) number is a ValueError naming it. `name` is the
+    argument as the caller wrote it (pose_top, not the engine's top_k): the one check
+    of every whole-number argument of the API."""
     import operator
     try:
         number = operator.index(value)
@@ -504,15 +505,16 @@ def whole_number(name: str, value, minimum: Optional[int] = None) -> int:
         raise TypeError(f"{name} must be a whole number, not {value!r}") from None
     if minimum is not None and number < minimum:
         raise ValueError(f"{name} must be {lower_bound(minimum)}, not {number}")
+    if maximum is not None and number > maximum:
+        raise ValueError(f"{name} must be at most {maximum}, not {number}")
     return number
 
 
 def whole_numbers(**checks) -> dict:
-    """name=(value, minimum) per whole-number argument of a call: {name: the number},
-    in the order given, each checked by whole_number (minimum None: any), so a call
-    says its first bad argument before any work."""
-    return {name: whole_number(name, value, minimum)
-            for name, (value, minimum) in checks.items()}
+    """name=(value, minimum[, maximum]) per whole-number argument of a call: {name: the
+    number}, in the order given, each checked by whole_number (minimum None: any), so a
+    call says its first bad argument before any work."""
+    return {name: whole_number(name, *check) for name, check in checks.items()}
 
 
 def _engine_options(options: dict, top: Optional[int], top_name: str = "top") -> dict:

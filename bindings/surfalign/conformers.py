@@ -45,6 +45,12 @@ from .chem import (EMBED_SEED, InputError, Molecule, RecordError, SkippedRecord,
 NO_CONFORMER_HELP = (f"a molecule ETKDG cannot embed, or not within {chem.EMBED_TIMEOUT:g} s, "
                      "keeps its own coordinates, with a note")
 
+# Conformers asked of one molecule at most (K of --conformers, generate_conformers' k):
+# ETKDG holds all K in memory until its call ends (10**8 of ethanol is a MemoryError;
+# past RDKit's unsigned int count, an OverflowError) and stops at chem.EMBED_TIMEOUT,
+# within which no drug-sized molecule embeds this many: a larger K only ends in none.
+MAX_CONFORMERS = 10_000
+
 # Å, heavy-atom RMSD below which two generated conformers count as one (ETKDG's
 # pruneRmsThresh; 0.5 Å is the usual choice of conformer generators for shape screens:
 # closer conformers overlay to within the 2 Å spacing of the surface points anyway).
@@ -167,7 +173,7 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     a conformer, as from a SMILES, is embedded) or a PreparedMolecule (its molecule)."""
     from rdkit import Chem
     from .align import molecule_of, not_a_molecule, whole_number
-    k = whole_number("k", k, 1)
+    k = whole_number("k", k, 1, MAX_CONFORMERS)
     molecule = molecule_of(molecule)
     if chem.is_rdkit_mol(molecule):
         molecule = Molecule.from_rdkit(molecule, embed=True)

@@ -787,7 +787,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     over. A library of another surfalign or state version reads: only its mol blocks
     are used."""
     from .chem import count_records, read_molecules
-    from .conformers import OpenGroup, conformer_groups
+    from .conformers import MAX_CONFORMERS, OpenGroup, conformer_groups
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
     inputs = list(inputs)
@@ -798,7 +798,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     # said before the file is created, as `screen` says them
     from .align import whole_numbers
     conformers, threads, chunk = whole_numbers(
-        conformers=(conformers, 0), threads=(threads, 0), chunk=(chunk, 1)).values()
+        conformers=(conformers, 0, MAX_CONFORMERS), threads=(threads, 0),
+        chunk=(chunk, 1)).values()
     again = input_library_path(inputs, conformers, output)
     opts = library_options(**options)
     fingerprint = options_fingerprint(opts)

@@ -37,8 +37,8 @@ from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    _parse_with_fallback, is_rdkit_mol, one_line, rdkit_messages,
                    read_molecules, record_where)
 from .library import DEFAULT_CHUNK
-from .conformers import (ConformerGroup, conformer_groups, ensemble, generate_conformers,
-                         generated, placement)
+from .conformers import (MAX_CONFORMERS, ConformerGroup, conformer_groups, ensemble,
+                         generate_conformers, generated, placement)
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -727,8 +727,9 @@ class Screen:
         from .library import (Library, is_library, prepare_again, prepared_otherwise,
                               stored_options)
         top, conformers, query_conformers, chunk = whole_numbers(
-            top=(top, 0), conformers=(conformers, 0),
-            query_conformers=(query_conformers, 0), chunk=(chunk, 1)).values()
+            top=(top, 0), conformers=(conformers, 0, MAX_CONFORMERS),
+            query_conformers=(query_conformers, 0, MAX_CONFORMERS),
+            chunk=(chunk, 1)).values()
         prep, matching = _split_options(options)
         prep = stored_options(prep)
         matching = _engine_options(matching, 1)     # a misspelt option: said before any work

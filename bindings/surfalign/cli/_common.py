@@ -53,9 +53,9 @@ def positive_float(text: str) -> float:
     return value
 
 
-def whole_number(minimum: Optional[int]):
-    """An argparse type: a whole number >= minimum (None: any), else a one-line argument
-    error."""
+def whole_number(minimum: Optional[int], maximum: Optional[int] = None):
+    """An argparse type: a whole number >= minimum (None: any) and <= maximum (None:
+    any), else a one-line argument error."""
     from ..align import lower_bound
 
     def parse(text: str) -> int:
@@ -66,6 +66,8 @@ def whole_number(minimum: Optional[int]):
                 f"expected a whole number, got '{text}'") from None
         if minimum is not None and value < minimum:
             raise argparse.ArgumentTypeError(f"must be {lower_bound(minimum)}, got {text}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum}, got {text}")
         return value
     return parse
 

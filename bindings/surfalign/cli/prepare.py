@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from ..conformers import NO_CONFORMER_HELP
+from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
                        input_library, library_fingerprint, prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
@@ -64,7 +64,8 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                         "library, whose conformers are prepared again")
     p.add_argument("-o", "--out", required=True, metavar="LIB.surf",
                    help="the prepared library to write or continue (.surf; required)")
-    p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
+    p.add_argument("--conformers", type=whole_number(0, MAX_CONFORMERS), default=0,
+                   metavar="K",
                    help="generate K conformers per molecule (seeded ETKDG, RMSD-pruned; "
                         f"{NO_CONFORMER_HELP}; "
                         "default 0: the records' own, consecutive records with one name "

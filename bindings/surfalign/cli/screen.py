@@ -10,7 +10,7 @@ import sys
 import zlib
 
 from ..chem import InputError
-from ..conformers import NO_CONFORMER_HELP
+from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
 from ..files import AtomicFile, discard_temporary, track_temporary
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
@@ -86,10 +86,12 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="write one row per library molecule, ranked (default: none)")
     p.add_argument("--top", type=whole_number(0), default=DEFAULT_TOP, metavar="N",
                    help=f"poses written to HITS.sdf (default {DEFAULT_TOP})")
-    p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
+    p.add_argument("--conformers", type=whole_number(0, MAX_CONFORMERS), default=0,
+                   metavar="K",
                    help="generate K conformers per library molecule (seeded ETKDG, "
                         f"RMSD-pruned; {NO_CONFORMER_HELP}; default 0: the records' own)")
-    p.add_argument("--query-conformers", type=whole_number(0), default=0, metavar="K",
+    p.add_argument("--query-conformers", type=whole_number(0, MAX_CONFORMERS), default=0,
+                   metavar="K",
                    help="generate K conformers of the query; the hits are placed in "
                         "the query record's frame (default 0: the query file's own "
                         "records of its first molecule)")
