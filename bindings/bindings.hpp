@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -62,7 +63,13 @@ Options options_from_kwargs(const nb::kwargs& kw, const std::vector<Field>& fiel
     bool ok = false;
     const bool is_bool = nb::isinstance<nb::bool_>(v);
     if (f->real && !is_bool) ok = nb::try_cast(v, o.*(f->real), true);
-    if (f->integer && !is_bool && nb::isinstance<nb::int_>(v)) ok = nb::try_cast(v, o.*(f->integer), false);
+    if (f->integer && !is_bool && nb::isinstance<nb::int_>(v)) {
+      ok = nb::try_cast(v, o.*(f->integer), false);
+      if (!ok)  // an int all the same: "must be an int" would send the caller astray
+        throw nb::value_error((std::string(kind) + " option '" + name + "' must be at most " +
+                               std::to_string(std::numeric_limits<int>::max()) + " in size, not " +
+                               nb::repr(v).c_str()).c_str());
+    }
     if (f->boolean && is_bool) ok = nb::try_cast(v, o.*(f->boolean), false);
     if constexpr (has_text_field<Field>::value) {
       if (f->text && nb::isinstance<nb::str>(v)) ok = nb::try_cast(v, o.*(f->text), false);

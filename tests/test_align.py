@@ -647,6 +647,37 @@ def test_threads_beyond_a_c_int_was_nanobind_s_incompatible_function_arguments()
             call()
 
 
+def test_a_whole_number_beyond_a_c_int_was_said_to_be_no_int_or_an_internal_error(
+        tmp_path):
+    """An option beyond the C int the engine takes (a top, a matching or preparation
+    option of 10**11) was refused by the bindings as "must be an int, not 99999999999",
+    and `surfalign align --top 99999999999` stopped with an internal error. The command
+    line now bounds every whole number as surfalign-engine reads them, and the API says
+    the bound."""
+    from conftest import run_surfalign
+    mol = embedded("CCCO")
+    sdf = tmp_path / "one.sdf"
+    writer = Chem.SDWriter(str(sdf))
+    writer.write(mol)
+    writer.close()
+    big = 10**11
+    for command, flag in ((["align", sdf, sdf, "-o", tmp_path / "a.sdf"], "--top"),
+                          (["align", sdf, sdf, "-o", tmp_path / "a.sdf"], "--coarse-points"),
+                          (["points", sdf, "--json", tmp_path / "p.json"], "--max-iterations")):
+        proc = run_surfalign(*command, flag, big)
+        assert proc.returncode == 2, proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and f"argument {flag}: must be at most 2147483647, got {big}" \
+            in lines[0], proc.stderr
+    assert not list(tmp_path.glob("[ap].*"))
+    with pytest.raises(ValueError, match="^top must be at most 2147483647, not"):
+        surfalign.align(mol, mol, top=big)
+    with pytest.raises(ValueError, match="option 'coarse_points' must be at most 2147483647"):
+        surfalign.align(mol, mol, coarse_points=big)
+    with pytest.raises(ValueError, match="option 'relaxation_iterations' must be at most"):
+        surfalign.prepare(mol, relaxation_iterations=-big)
+
+
 def test_alignment_to_dict_named_neither_molecule(tmp_path):
     """to_dict() gave a pose's scores and transform but not which probe was placed onto
     which reference, so a list of records (a DataFrame, a JSON lines file) could not be

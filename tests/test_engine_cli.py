@@ -125,9 +125,7 @@ def test_python_cli_said_a_bad_threads_value_in_other_words_than_the_engine_s(en
     """Both command lines take --threads' range from the engine's thread_count, but the
     Python one said -1 as "argument --threads: must be 0 or more, got -1" and framed
     the engine's own words for 5000 in argparse's, where surfalign-engine says
-    "--threads must be >= 0 (0: one per core)". It now says the engine's line; and a
-    number beyond a C int, which the engine's binding took for a wrong type (an
-    internal error), is one line too."""
+    "--threads must be >= 0 (0: one per core)". It now says the engine's line."""
     from conftest import run_surfalign
     xyzr = DATA / "two_atoms_reentrant_torus.xyzr"
     inputs = [*([xyzr, xyzr] if command == "align" else [xyzr]), "--json",
@@ -140,8 +138,8 @@ def test_python_cli_said_a_bad_threads_value_in_other_words_than_the_engine_s(en
         assert python.stderr == native.stderr.replace("surfalign-engine", "surfalign")
     python = run_surfalign(command, *inputs, "--threads", "99999999999")
     assert python.returncode == 2
-    assert_one_line(python.stderr, f"surfalign {command}: --threads 99999999999: not a "
-                                   "thread count")
+    assert_one_line(python.stderr, "argument --threads: must be at most 2147483647, got "
+                                   "99999999999")
 
 
 def test_surface_record_contract(engine, tmp_path):

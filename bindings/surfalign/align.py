@@ -295,13 +295,19 @@ def prepare_batch(threads: int) -> int:
     return _engine.prepare_batch(thread_count(threads))    # its checks, then its rule
 
 
+# The largest whole number the engine takes (its options and counts are C ints): the
+# Python side refuses a larger one in words, where the bindings would take it for an
+# argument of the wrong type.
+ENGINE_INT_MAX = 2**31 - 1
+
+
 def thread_count(threads) -> int:
     """The threads a `threads` option means (the engine's rule: itself when > 0, else
     one per core), a whole number checked first: the engine's binding would say only
     'incompatible function arguments' of a '2' or 1.5, or of a number beyond its C int
     (outside the engine's range all the same: said here, where the number is known)."""
     n = whole_number("threads", threads)
-    if not -2**31 <= n < 2**31:
+    if abs(n) > ENGINE_INT_MAX:
         raise ValueError(f"threads {n}: not a thread count (0: one per core)")
     return _engine.thread_count(n)
 
@@ -523,7 +529,7 @@ def _engine_options(options: dict, top: Optional[int], top_name: str = "top") ->
     check_known(options, align_defaults(), "unknown alignment option(s)")
     opts = dict(options)
     if top is not None:
-        opts["top_k"] = whole_number(top_name, top, 1)
+        opts["top_k"] = whole_number(top_name, top, 1, ENGINE_INT_MAX)
     return opts
 
 

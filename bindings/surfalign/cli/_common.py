@@ -54,9 +54,12 @@ def positive_float(text: str) -> float:
 
 
 def whole_number(minimum: Optional[int], maximum: Optional[int] = None):
-    """An argparse type: a whole number >= minimum (None: any) and <= maximum (None:
-    any), else a one-line argument error."""
-    from ..align import lower_bound
+    """An argparse type: a whole number >= minimum and <= maximum (None: the bounds of
+    the numbers the engine takes, as surfalign-engine reads every number), else a
+    one-line argument error."""
+    from ..align import ENGINE_INT_MAX, lower_bound
+    minimum = -ENGINE_INT_MAX - 1 if minimum is None else minimum
+    maximum = ENGINE_INT_MAX if maximum is None else maximum
 
     def parse(text: str) -> int:
         try:
@@ -64,9 +67,9 @@ def whole_number(minimum: Optional[int], maximum: Optional[int] = None):
         except ValueError:
             raise argparse.ArgumentTypeError(
                 f"expected a whole number, got '{text}'") from None
-        if minimum is not None and value < minimum:
+        if value < minimum:
             raise argparse.ArgumentTypeError(f"must be {lower_bound(minimum)}, got {text}")
-        if maximum is not None and value > maximum:
+        if value > maximum:
             raise argparse.ArgumentTypeError(f"must be at most {maximum}, got {text}")
         return value
     return parse
@@ -74,8 +77,9 @@ def whole_number(minimum: Optional[int], maximum: Optional[int] = None):
 
 positive_int = whole_number(1)
 
-# A --threads value: any whole number here; its range is the engine's thread_count's,
-# checked by check_threads with the engine's words, as surfalign-engine says them.
+# A --threads value: any whole number the engine takes here; its range is the engine's
+# thread_count's, checked by check_threads in the engine's words, as surfalign-engine
+# says them.
 thread_option = whole_number(None)
 
 

@@ -16,7 +16,8 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, OnOff, Reporter, Us
                       add_threads_option, cannot_write, check_outputs, error_record,
                       in_order, need_file_names, no_readable_input, one_line,
                       planned_files, positive_int, preparation_options, read_inputs,
-                      read_records, reading_options, record_messages, where_of)
+                      read_records, reading_options, record_messages, where_of,
+                      whole_number)
 
 DESCRIPTION = """\
 Aligns every molecule of PROBES onto the first molecule of REFERENCE by matching
@@ -152,7 +153,8 @@ def add_matching_options(p: argparse.ArgumentParser) -> None:
                                 help=f"{helptext} (default {'on' if default else 'off'})")
         else:
             engine.add_argument(flag, dest=f"opt_{name}", default=None,
-                                type=int if isinstance(default, int) else float,
+                                type=whole_number(None) if isinstance(default, int)
+                                else float,
                                 metavar=name.split("_")[-1][0].upper(),
                                 help=f"{helptext} (default {default:g}"
                                      f"{' ' + unit if unit else ''})")
