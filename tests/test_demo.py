@@ -1,6 +1,9 @@
 """`surfalign demo` on the bundled ligands, and the PNG pictures it draws."""
 
 import os
+import subprocess
+import sys
+import textwrap
 
 import pytest
 from rdkit import Chem
@@ -102,12 +105,24 @@ def test_demo_screen_ranks_gefitinib_s_class_first(tmp_path):
     assert line.endswith("at ranks " + ", ".join(map(str, ranks)))
 
 
+def _demo_with_example(out, which: str, path):
+    """`surfalign demo --out OUT --overwrite --quiet` in a subprocess, with the bundled
+    example file demo.<which> (EXAMPLES, SCREEN_LIBRARY) replaced by path."""
+    script = textwrap.dedent(f"""
+        import sys
+        from surfalign.cli import demo, main
+        bundled = demo.example_path
+        demo.example_path = lambda name=demo.EXAMPLES: (
+            {str(path)!r} if name == demo.{which} else bundled(name))
+        sys.exit(main(["demo", "--out", {str(out)!r}, "--overwrite", "--quiet"]))
+        """)
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+
+
 def test_demo_said_nothing_of_a_screen_that_failed_and_kept_an_earlier_run_s_hits(tmp_path):
     """The demo's screen printed its errors but exited 0, and with no pose to write it
     named, and left, the HITS.sdf an earlier run had written into DIR (--overwrite)."""
-    import subprocess
-    import sys
-    import textwrap
     out = tmp_path / "demo"
     assert run_surfalign("demo", "--out", out, "--quiet").returncode == 0
     assert (out / "screen_hits.sdf").exists()
@@ -115,16 +130,7 @@ def test_demo_said_nothing_of_a_screen_that_failed_and_kept_an_earlier_run_s_hit
     def demo_with(library_text):
         smi = tmp_path / "library.smi"
         smi.write_text(library_text)
-        script = textwrap.dedent(f"""
-            import sys
-            from surfalign.cli import demo, main
-            bundled = demo.example_path
-            demo.example_path = lambda name=demo.EXAMPLES: (
-                {str(smi)!r} if name == demo.SCREEN_LIBRARY else bundled(name))
-            sys.exit(main(["demo", "--out", {str(out)!r}, "--overwrite", "--quiet"]))
-            """)
-        return subprocess.run([sys.executable, "-c", script], capture_output=True,
-                              text=True, timeout=300)
+        return _demo_with_example(out, "SCREEN_LIBRARY", smi)
     proc = demo_with("CCO ethanol\nC1CC broken\n")
     assert proc.returncode == 1, proc.stderr
     assert_one_line(proc.stderr.strip().splitlines()[0], "record 2 (broken)")
@@ -142,9 +148,6 @@ def test_demo_left_an_earlier_run_s_alignment_files_looking_current_when_a_ligan
     and picture) an earlier run had written into DIR (--overwrite), said nothing of the
     alignment it did not run, and screened against the core when gefitinib failed. Every
     file it names is now this run's or gone, and each step it cannot run says why."""
-    import subprocess
-    import sys
-    import textwrap
     out = tmp_path / "demo"
     assert run_surfalign("demo", "--out", out, "--quiet").returncode == 0
     assert (out / "aligned_core.sdf").exists() and (out / "screen_hits.sdf").exists()
@@ -156,16 +159,7 @@ def test_demo_left_an_earlier_run_s_alignment_files_looking_current_when_a_ligan
         blocks[damaged] = "\n".join(lines)
         sdf = tmp_path / "ligands.sdf"
         sdf.write_text("$$$$\n".join(blocks))
-        script = textwrap.dedent(f"""
-            import sys
-            from surfalign.cli import demo, main
-            bundled = demo.example_path
-            demo.example_path = lambda name=demo.EXAMPLES: (
-                {str(sdf)!r} if name == demo.EXAMPLES else bundled(name))
-            sys.exit(main(["demo", "--out", {str(out)!r}, "--overwrite", "--quiet"]))
-            """)
-        return subprocess.run([sys.executable, "-c", script], capture_output=True,
-                              text=True, timeout=300)
+        return _demo_with_example(out, "EXAMPLES", sdf)
     proc = demo_with(1)                                 # the core
     assert proc.returncode == 1, proc.stderr
     assert_one_line(proc.stderr, "record 2 (gefitinib_core): NaN or infinite coordinates")

@@ -756,6 +756,29 @@ def _broken_read_runs(files, n_read: int, scheduler=None):
     assert [h.rank for h in run.result().hits] == list(range(1, n_read))
 
 
+def _cli_screen_reading_through(files, tmp_path, reader: str, *args):
+    """`surfalign screen QUERY LIBRARY --scores s.csv --quiet ARGS`, run in a
+    subprocess whose library records pass through `reader`, the source of a generator
+    function broken(records)."""
+    script = textwrap.dedent("""
+        import sys
+        import surfalign
+        from surfalign.cli import main, screen
+        """) + textwrap.dedent(reader) + textwrap.dedent(f"""
+        def noted_reader(reporter):
+            def read(path, **reading):
+                records = surfalign.read_molecules(path, **reading)
+                return records if path != {str(files["library"])!r} else broken(records)
+            return read
+        screen.noted_reader = noted_reader
+        sys.exit(main(["screen", {str(files["query"])!r}, {str(files["library"])!r},
+                       "--scores", {str(tmp_path / "s.csv")!r}, "--quiet",
+                       *{[str(a) for a in args]!r}]))
+        """)
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+
+
 def test_a_chunk_that_cannot_be_read_was_not_named_and_a_cluster_lost_the_chunks_before(
         files, tmp_path):
     """A read that raises (an I/O error) part way: the message named neither the chunk
@@ -764,29 +787,13 @@ def test_a_chunk_that_cannot_be_read_was_not_named_and_a_cluster_lost_the_chunks
     from a Dask cluster (which lost the chunk it had finished and those in flight)."""
     _broken_read_runs(files, 3)
     # the command line's one line names it
-    script = textwrap.dedent(f"""
-        import sys
-        import surfalign
-        from surfalign.cli import main, screen
-        def noted_reader(reporter):
-            def read(path, **reading):
-                records = surfalign.read_molecules(path, **reading)
-                if path != {str(files["library"])!r}:
-                    return records
-                def broken():
-                    for k, record in enumerate(records):
-                        if k == 4:
-                            raise OSError(5, "Input/output error")
-                        yield record
-                return broken()
-            return read
-        screen.noted_reader = noted_reader
-        sys.exit(main(["screen", {str(files["query"])!r}, {str(files["library"])!r},
-                       "--scores", {str(tmp_path / "s.csv")!r}, "--chunk", "1",
-                       "--threads", "2", "--quiet"]))
-        """)
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=300)
+    proc = _cli_screen_reading_through(files, tmp_path, """
+        def broken(records):
+            for k, record in enumerate(records):
+                if k == 4:
+                    raise OSError(5, "Input/output error")
+                yield record
+        """, "--chunk", "1", "--threads", "2")
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert lines[0] == ("surfalign screen: error: reading library chunk 3, after molecule 2, "
@@ -1132,26 +1139,11 @@ def test_cli_screen_interrupted_writes_what_was_done(files, tmp_path, threads):
 def test_cli_screen_interrupted_before_any_molecule_was_scored_said_nothing(files, tmp_path):
     """Ctrl-C (or SIGTERM) before the first chunk was done exited 130 (143) without a
     word: neither that it was interrupted nor that nothing was written."""
-    script = textwrap.dedent(f"""
-        import sys
-        import surfalign
-        from surfalign.cli import main, screen
-        def noted_reader(reporter):
-            def read(path, **reading):
-                records = surfalign.read_molecules(path, **reading)
-                if path != {str(files["library"])!r}:
-                    return records
-                def stopped():
-                    raise KeyboardInterrupt
-                    yield
-                return stopped()
-            return read
-        screen.noted_reader = noted_reader
-        sys.exit(main(["screen", {str(files["query"])!r}, {str(files["library"])!r},
-                       "--scores", {str(tmp_path / "s.csv")!r}, "--quiet"]))
+    proc = _cli_screen_reading_through(files, tmp_path, """
+        def broken(records):
+            raise KeyboardInterrupt
+            yield
         """)
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=300)
     assert proc.returncode == 130, proc.stderr
     assert_one_line(proc.stderr, "surfalign screen: interrupted before any library "
                                  "molecule was scored: nothing written")
