@@ -365,6 +365,22 @@ def test_a_surf_library_given_as_the_screen_s_query_was_told_it_is_read_by_scree
                     "is the LIBRARY of `surfalign screen QUERY LIB.surf`, never its query")
 
 
+def test_an_output_named_gz_was_written_as_plain_text(tmp_path):
+    """`--scores scores.csv.gz` or `--json align.json.gz` wrote plain text under a gzip
+    name, which zcat, pandas and surfalign's own readers then refuse as not gzip (an
+    SDF output was refused only for its ending): a .gz output is refused, before any
+    work."""
+    sdf = DATA / "ethanol_no_hydrogens.sdf"
+    for command in (["screen", sdf, sdf, "--scores", tmp_path / "s.csv.gz"],
+                    ["align", sdf, sdf, "--json", tmp_path / "a.json.GZ"],
+                    ["surface", sdf, "--json", tmp_path / "s.json.gz"]):
+        proc = run_surfalign(*command)
+        assert proc.returncode == 2, proc.stderr
+        assert_one_line(proc.stderr, "surfalign writes it uncompressed; give a name "
+                                     "without .gz")
+    assert os.listdir(tmp_path) == []
+
+
 def test_bug_a_surf_library_given_to_align_said_only_unknown_file_type(tmp_path):
     # the user who prepared a library and aligns it was told the type is unknown,
     # not where a .surf is read

@@ -158,10 +158,15 @@ def check_output_file(path: str, inputs=(), overwrite: bool = False,
                       extensions: Optional[tuple] = None) -> None:
     """Raises OutputError unless `path` can be created ('-' always can): its directory
     exists and takes files, it is not one of the `inputs` (a run never writes over what
-    it reads), it does not exist unless `overwrite`, and its name ends in one of
-    `extensions` (lower case, with the dot) when they are given."""
+    it reads), it does not exist unless `overwrite`, its name does not end in .gz (no
+    output is compressed), and it ends in one of `extensions` (lower case, with the
+    dot) when they are given."""
     if path == "-":
         return
+    if path.lower().endswith(".gz"):
+        # every reader of a .gz (zcat, pandas, surfalign's own) expects gzip there
+        raise OutputError(f"cannot write {path}: surfalign writes it uncompressed; give "
+                          "a name without .gz (and gzip it afterwards)")
     if extensions:
         check_ending(path, extensions)
     for given in inputs:
