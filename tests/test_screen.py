@@ -288,6 +288,36 @@ def test_a_resumed_prepare_with_conformers_embedded_the_other_records_of_a_store
             [(r.name, r.molecule, r.conformer, r.molblock) for r in b.rows()]
 
 
+def test_a_resumed_prepare_given_its_file_by_another_path_stored_every_molecule_again(
+        tmp_path, monkeypatch):
+    """A library names a record by its file as first given (lib.smi): continued with the
+    same file as ./lib.smi or by its absolute path, a run passed over none of it and
+    stored every molecule again, each then ranked twice by a screen. The same file is
+    now matched to its stored name; from another directory, where the stored name is
+    not found and the file's name is the same, the run stops before any work."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "lib.smi").write_text("CCO ethanol\nCCCO propanol\nCCN ethylamine\n")
+    surfalign.prepare_library(["lib.smi"], "whole.surf", chunk=1, threads=1)
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        surfalign.prepare_library(["lib.smi"], "lib.surf", chunk=1, threads=1, progress=stop)
+    for spelling in ("./lib.smi", str(tmp_path / "lib.smi")):
+        surfalign.prepare_library([spelling], "lib.surf", chunk=1, threads=1)
+    with Library("lib.surf") as a, Library("whole.surf") as b:
+        assert [(r.source, r.name, r.molblock) for r in a.rows()] == \
+            [(r.source, r.name, r.molblock) for r in b.rows()]
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    with pytest.raises(LibraryError, match="^../lib.surf holds records of lib.smi, a path "
+                                           "not found from here: if ../lib.smi is that"):
+        surfalign.prepare_library(["../lib.smi"], "../lib.surf", chunk=1, threads=1)
+    with Library("../lib.surf") as a:
+        assert len(a) == 3
+
+
 def test_skipped_records_group_by_their_formula_as_read_ones_do():
     from surfalign.chem import SkippedRecord, heavy_formula
     read = surfalign.Molecule.from_rdkit(embedded("CCO", "a"))

@@ -765,6 +765,29 @@ def _library_groups(lib: Library) -> Iterator:
             yield group
 
 
+def _stored_spelling(path, sources: set, output: str) -> str:
+    """path as a library that holds records of that same file names it (its sources
+    are the paths as first given: `a.smi`, not `./a.smi` or `/abs/a.smi` of a resumed
+    run, which would pass over none of them and store every molecule again)."""
+    path = os.fspath(path)
+    if path in sources or not os.path.exists(path):
+        return path
+    same = sorted(s for s in sources if os.path.exists(s) and os.path.samefile(s, path))
+    if same:
+        return same[0]
+    # a relative source of a run in another directory cannot be found from here: a file
+    # of its name may be it (resumed from elsewhere) or another; either guess is wrong
+    # once, storing it twice or not at all
+    unknown = sorted(s for s in sources if not os.path.exists(s)
+                     and os.path.basename(s) == os.path.basename(path))
+    if unknown:
+        raise LibraryError(f"{output} holds records of {unknown[0]}, a path not found "
+                           f"from here: if {path} is that file, continue from the "
+                           "directory the library was prepared in; if it is another, "
+                           "give it another name (--overwrite starts afresh)")
+    return path
+
+
 def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
                     chunk: int = DEFAULT_CHUNK, add_hs: bool = True, embed: bool = False,
                     max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, on_error=None,
@@ -819,7 +842,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         if old is not None:
             yield from _library_groups(old)
             return
-        for path in inputs:
+        stored_sources = {source for source, _ in done}     # every input's, before any
+        for path in [_stored_spelling(p, stored_sources, output) for p in inputs]:
             reading = OpenGroup()
 
             def stored(record, reading=reading) -> bool:
