@@ -1180,6 +1180,21 @@ def test_cli_screen_interrupted_before_any_molecule_was_scored_said_nothing(file
     assert os.listdir(tmp_path) == []
 
 
+def test_a_partial_file_left_by_a_killed_screen_was_refused_as_if_the_user_named_it(
+        files, tmp_path):
+    """A screen killed outright (SIGKILL) leaves SCORES.csv.partial; the next run was
+    refused with "cannot write s.csv.partial: it exists; give a new name", a file the
+    user never named. It now says what the file is and what to do with it."""
+    (tmp_path / "s.csv.partial").write_text("rank,name\n")
+    proc = run_surfalign("screen", files["query"], files["library"], "--scores",
+                         tmp_path / "s.csv")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, f"cannot write {tmp_path / 's.csv'}: "
+                                 f"{tmp_path / 's.csv.partial'} exists, the unranked rows "
+                                 "of a screen killed before it could rank them")
+    assert os.listdir(tmp_path) == ["s.csv.partial"]
+
+
 def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
     lib = tmp_path / "lib.smi"
     lib.write_text("CCO ethanol\nC1CC bad_ring\nCCC propane\n")

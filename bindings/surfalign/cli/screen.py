@@ -183,6 +183,11 @@ def run(args) -> int:
         raise UsageError(f"-o {args.out} with --top 0 would hold no pose: give --top N "
                          "(N >= 1), or leave -o out for the scores alone")
     inputs = [args.query, *args.library]
+    if partial and os.path.lexists(partial) and not args.overwrite:
+        # not a file the user named: only a screen killed outright leaves it (_Partial)
+        raise UsageError(f"cannot write {args.scores}: {partial} exists, the unranked "
+                         "rows of a screen killed before it could rank them; move it "
+                         "away to keep them, or give --overwrite")
     check_outputs(args, files=[(args.out, SDF_EXTENSIONS), (args.scores, None),
                                (partial, None)], inputs=inputs)
     # those given: a .surf library brings its own, and one given that differs is refused
