@@ -318,6 +318,23 @@ def test_a_resumed_prepare_given_its_file_by_another_path_stored_every_molecule_
         assert len(a) == 3
 
 
+def test_prepare_given_one_file_twice_stored_every_molecule_twice_under_one_record(
+        tmp_path, monkeypatch):
+    """`surfalign prepare a.smi a.smi` (or a.smi ./a.smi: overlapping globs) stored each
+    molecule twice under the same file and record index, rows a resumed run and a
+    screen cannot tell apart ("6 molecules, 12 conformers", each ranked twice). An input
+    given twice is refused before any work."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a.smi").write_text("CCO ethanol\nCCN ethylamine\n")
+    for second in ("a.smi", "./a.smi"):
+        proc = run_surfalign("prepare", "a.smi", second, "-o", "lib.surf")
+        assert proc.returncode == 2, proc.stderr
+        also = "" if second == "a.smi" else " (also as a.smi)"
+        assert_one_line(proc.stderr, f"surfalign prepare: {second} is given twice{also}: "
+                                     "a library holds each record once")
+        assert not (tmp_path / "lib.surf").exists()
+
+
 def test_skipped_records_group_by_their_formula_as_read_ones_do():
     from surfalign.chem import SkippedRecord, heavy_formula
     read = surfalign.Molecule.from_rdkit(embedded("CCO", "a"))

@@ -818,6 +818,13 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         if not isinstance(x, (str, os.PathLike)):
             raise TypeError(f"prepare_library reads molecule files (paths), not a "
                             f"{type(x).__name__}: write the molecules to an SDF first")
+    for k, x in enumerate(inputs):     # each read in turn would store its records again
+        for y in inputs[:k]:
+            if os.fspath(x) == os.fspath(y) or (
+                    os.path.exists(x) and os.path.exists(y) and os.path.samefile(x, y)):
+                also = "" if os.fspath(x) == os.fspath(y) else f" (also as {os.fspath(y)})"
+                raise LibraryError(f"{os.fspath(x)} is given twice{also}: a library holds "
+                                   "each record once")
     # said before the file is created, as `screen` says them
     from .align import whole_numbers
     conformers, threads, chunk = whole_numbers(
