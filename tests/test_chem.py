@@ -602,3 +602,14 @@ def test_salt_of_two_one_atom_ions_said_1_heavy_atoms(tmp_path):
     (record,) = read_molecules(smi)
     assert record.warnings == ("kept the largest of 2 fragments (1 heavy atom); left "
                                "out: [Cl-]",)
+
+
+def test_a_gzip_file_named_without_gz_was_said_to_be_a_binary_file(tmp_path):
+    """library.sdf that is gzip-compressed (a download kept its contents, not its name)
+    was "a binary file, not a molecule file"; the message now says it is gzip and the
+    name that reads it."""
+    import gzip
+    path = tmp_path / "library.sdf"
+    path.write_bytes(gzip.compress(b"x\n"))
+    (error,) = surfalign.read_molecules(path)
+    assert error.message == "gzip-compressed, but not named .gz: name it library.sdf.gz"

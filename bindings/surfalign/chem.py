@@ -287,6 +287,10 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
             yield RecordError(source, None, None, "UTF-16 text, which molecule files are "
                                                   "not: save it as UTF-8 or ASCII")
             return
+        if head.startswith(b"\x1f\x8b"):     # gzip's magic, in a file named without .gz
+            yield RecordError(source, None, None, "gzip-compressed, but not named .gz: "
+                                                  f"name it {os.path.basename(source)}.gz")
+            return
         if b"\0" in head:
             yield RecordError(source, None, None, "a binary file, not a molecule file")
             return
