@@ -613,3 +613,16 @@ def test_a_gzip_file_named_without_gz_was_said_to_be_a_binary_file(tmp_path):
     path.write_bytes(gzip.compress(b"x\n"))
     (error,) = surfalign.read_molecules(path)
     assert error.message == "gzip-compressed, but not named .gz: name it library.sdf.gz"
+
+
+def test_a_cxsmiles_extension_was_read_as_the_start_of_the_molecule_s_name(tmp_path):
+    """`C[C@H](O)CC |&1:1| butanol` (ChEMBL's enhanced stereo, a CXSMILES extension)
+    was read as the SMILES `C[C@H](O)CC` named "|&1:1| butanol": the extension lost, and
+    every output named the molecule by it. The extension is now the SMILES' own."""
+    path = tmp_path / "cx.smi"
+    path.write_text("C[C@H](O)CC |&1:1| butanol\nCC(=O)O |$;;;$|\nCCO ethanol\n")
+    records = list(read_molecules(path))
+    assert [r.name for r in records] == ["butanol", "cx_2", "ethanol"]
+    assert all(isinstance(r, Molecule) for r in records), records
+    groups = records[0].mol.GetStereoGroups()
+    assert len(groups) == 1 and str(groups[0].GetGroupType()).endswith("STEREO_AND")

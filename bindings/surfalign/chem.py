@@ -876,11 +876,17 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
             continue
         tokens = line.split(None, 1)
         smiles = tokens[0]
+        rest = tokens[1].lstrip() if len(tokens) > 1 else ""
+        if rest.startswith("|") and "|" in rest[1:]:
+            # a CXSMILES extension (ChEMBL's enhanced stereo "|&1:3|", atom labels) is
+            # the SMILES' own, not the start of its name
+            end = rest.index("|", 1) + 1
+            smiles, rest = f"{smiles} {rest[:end]}", rest[end:]
         # a column header: "smiles", or a name with it ("canonical_smiles" of ChEMBL,
         # "SMILES_std"), which no SMILES string can be ('m' is no element outside [])
         if index == 0 and ("smiles" in smiles.lower() or smiles.lower() == "smi"):
             continue
-        name = tokens[1].strip() if len(tokens) > 1 else ctx.default_name(index)
+        name = rest.strip() or ctx.default_name(index)
         with rdkit_messages() as log:
             mol = Chem.MolFromSmiles(smiles)
         if mol is None:
