@@ -335,6 +335,31 @@ def test_prepare_given_one_file_twice_stored_every_molecule_twice_under_one_reco
         assert not (tmp_path / "lib.surf").exists()
 
 
+def test_a_library_another_prepare_was_writing_was_called_no_hdf5_file(files, tmp_path):
+    """While one `surfalign prepare` wrote LIB.surf, a second (or a screen of it) said
+    "not a surfalign library (not an HDF5 file: [Errno 11] Unable to synchronously open
+    file) (--overwrite replaces it)": h5py's reason stops before "unable to lock", and
+    --overwrite would have unlinked the file the first run was writing. Both now say
+    another process is writing it, and --overwrite leaves it alone."""
+    import h5py
+    lib = tmp_path / "lib.surf"
+    lib.write_bytes(files["surf"].read_bytes())
+    with h5py.File(lib, "r+"):                  # as a prepare writing it holds it
+        runs = [run_surfalign("prepare", files["library"], "-o", lib),
+                run_surfalign("prepare", files["library"], "-o", lib, "--overwrite"),
+                run_surfalign("screen", files["query"], lib, "--scores", tmp_path / "s.csv")]
+        if "unable to lock" not in repr(runs[0].stderr) and \
+                "another process" not in runs[0].stderr:
+            pytest.skip("HDF5 file locking is off here (HDF5_USE_FILE_LOCKING)")
+        for proc in runs:
+            assert proc.returncode == 2, proc.stderr
+            lines = proc.stderr.strip().splitlines()
+            assert f"{lib}: cannot open it: another process is writing it" in lines[-1], \
+                proc.stderr
+            assert "--overwrite" not in proc.stderr
+    assert lib.read_bytes() == files["surf"].read_bytes()
+
+
 def test_skipped_records_group_by_their_formula_as_read_ones_do():
     from surfalign.chem import SkippedRecord, heavy_formula
     read = surfalign.Molecule.from_rdkit(embedded("CCO", "a"))

@@ -89,6 +89,11 @@ class LibraryError(ValueError):
     """A library file that cannot be used; the message names the file and says why."""
 
 
+class LibraryLocked(LibraryError):
+    """A library another process has open for writing: neither to continue nor to
+    replace (--overwrite would unlink the file that process writes)."""
+
+
 class DamagedRows(LibraryError):
     """Rows of a library that cannot be read (the file damaged there after it was
     written); `reason` is the message without the file's name. The rows after them may
@@ -215,11 +220,14 @@ class Library:
             raise LibraryError(f"{self.path}: no such file") from None
         except OSError as e:
             reason = _h5_reason(e)
-            if isinstance(e, PermissionError) or "lock" in reason.lower():
-                # another process writing it (HDF5 locks a file open for writing), or no
-                # permission: the file may well be a library
-                raise LibraryError(f"{self.path}: cannot open ({reason}; is a `surfalign "
-                                   "prepare` still writing it?)") from None
+            if isinstance(e, BlockingIOError) or "unable to lock" in str(e).lower():
+                # HDF5 locks a file open for writing: another process has it (the
+                # reason h5py gives stops before it says so)
+                raise LibraryLocked(f"{self.path}: cannot open it: another process is "
+                                    "writing it (a `surfalign prepare` still running?); "
+                                    "wait for it to end") from None
+            if isinstance(e, PermissionError):      # the file may well be a library
+                raise LibraryError(f"{self.path}: cannot open ({reason})") from None
             truncated = re.search(r"truncated file: eof = (\d+).*stored_eof = (\d+)", str(e))
             if truncated:       # an HDF5 file whose end is missing: not a wrong file
                 have, want = truncated.groups()

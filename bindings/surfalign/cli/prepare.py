@@ -7,7 +7,8 @@ import os
 
 from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
-                       input_library, library_fingerprint, prepare_library)
+                       LibraryLocked, input_library, library_fingerprint,
+                       prepare_library)
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options, add_threads_option, check_outputs,
@@ -97,6 +98,8 @@ def run(args) -> int:
                     lib.check_continuable(library_fingerprint(**prep), conformers)
                 except LibraryError as e:   # passes the outer except
                     raise UsageError(str(e)) from None
+        except LibraryLocked as e:
+            raise UsageError(str(e)) from None
         except LibraryError as e:
             raise UsageError(f"cannot continue {e} (--overwrite replaces it)") from None
         reporter.note(f"{args.out} exists: continuing it ({counted(molecules, 'molecule')}, "
@@ -104,6 +107,12 @@ def run(args) -> int:
     else:
         check_outputs(args, files=[(args.out, None)], inputs=args.inputs)
         if os.path.exists(args.out):
+            try:            # --overwrite: not from under a run writing it
+                Library(args.out).close()
+            except LibraryLocked as e:
+                raise UsageError(str(e)) from None
+            except LibraryError:
+                pass
             os.remove(args.out)
     n_errors = 0
 
