@@ -250,6 +250,116 @@ def test_a_resumed_prepare_with_conformers_stored_a_molecule_of_several_records_
                 [(r.name, r.molecule, r.conformer, r.molblock) for r in b.rows()]
 
 
+def test_a_resumed_prepare_with_conformers_embedded_the_other_records_of_a_stored_molecule(
+        tmp_path):
+    """With --conformers K a library stores a molecule under its first record only: a
+    resumed run passed over that record unbuilt but embedded each of the records after
+    it (DUD-E-style protomers of a SMILES file) before finding their molecule stored.
+    They are now passed over before being built, as the first is; a record of the same
+    name after another molecule's record that failed to read is a molecule of its own
+    (conformer_groups' rule), read and prepared."""
+    smiles = tmp_path / "protomers.smi"
+    smiles.write_text("CC(=O)O acid\nCC(=O)[O-] acid\nOC(=O)C acid\nC1CC bad\n"
+                      "CC(=O)O acid\nCCN amine\nCC[NH3+] amine\n")
+    out, whole = tmp_path / "resumed.surf", tmp_path / "whole.surf"
+    surfalign.prepare_library([str(smiles)], str(whole), conformers=2, chunk=1, threads=1)
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):      # the first acid stored, then stopped
+        surfalign.prepare_library([str(smiles)], str(out), conformers=2, chunk=1,
+                                  threads=1, progress=stop)
+    built = []
+
+    def read(path, **reading):
+        for record in surfalign.read_molecules(path, **reading):
+            built.append((record.index, type(record).__name__))
+            yield record
+
+    counts = surfalign.prepare_library([str(smiles)], str(out), conformers=2, chunk=1,
+                                       threads=1, read=read)
+    assert built == [(0, "SkippedRecord"), (1, "SkippedRecord"), (2, "SkippedRecord"),
+                     (3, "RecordError"), (4, "Molecule"), (5, "Molecule"), (6, "Molecule")]
+    assert counts["skipped"] == 3 and counts["molecules"] == 2
+    with Library(str(out)) as a, Library(str(whole)) as b:
+        assert a.n_molecules() == b.n_molecules() == 3
+        assert [(r.name, r.molecule, r.conformer, r.molblock) for r in a.rows()] == \
+            [(r.name, r.molecule, r.conformer, r.molblock) for r in b.rows()]
+
+
+def test_a_resumed_prepare_given_its_file_by_another_path_stored_every_molecule_again(
+        tmp_path, monkeypatch):
+    """A library names a record by its file as first given (lib.smi): continued with the
+    same file as ./lib.smi or by its absolute path, a run passed over none of it and
+    stored every molecule again, each then ranked twice by a screen. The same file is
+    now matched to its stored name; from another directory, where the stored name is
+    not found and the file's name is the same, the run stops before any work."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "lib.smi").write_text("CCO ethanol\nCCCO propanol\nCCN ethylamine\n")
+    surfalign.prepare_library(["lib.smi"], "whole.surf", chunk=1, threads=1)
+
+    def stop(done, total):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        surfalign.prepare_library(["lib.smi"], "lib.surf", chunk=1, threads=1, progress=stop)
+    for spelling in ("./lib.smi", str(tmp_path / "lib.smi")):
+        surfalign.prepare_library([spelling], "lib.surf", chunk=1, threads=1)
+    with Library("lib.surf") as a, Library("whole.surf") as b:
+        assert [(r.source, r.name, r.molblock) for r in a.rows()] == \
+            [(r.source, r.name, r.molblock) for r in b.rows()]
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    with pytest.raises(LibraryError, match="^../lib.surf holds records of lib.smi, a path "
+                                           "not found from here: if ../lib.smi is that"):
+        surfalign.prepare_library(["../lib.smi"], "../lib.surf", chunk=1, threads=1)
+    with Library("../lib.surf") as a:
+        assert len(a) == 3
+
+
+def test_prepare_given_one_file_twice_stored_every_molecule_twice_under_one_record(
+        tmp_path, monkeypatch):
+    """`surfalign prepare a.smi a.smi` (or a.smi ./a.smi: overlapping globs) stored each
+    molecule twice under the same file and record index, rows a resumed run and a
+    screen cannot tell apart ("6 molecules, 12 conformers", each ranked twice). An input
+    given twice is refused before any work."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a.smi").write_text("CCO ethanol\nCCN ethylamine\n")
+    for second in ("a.smi", "./a.smi"):
+        proc = run_surfalign("prepare", "a.smi", second, "-o", "lib.surf")
+        assert proc.returncode == 2, proc.stderr
+        also = "" if second == "a.smi" else " (also as a.smi)"
+        assert_one_line(proc.stderr, f"surfalign prepare: {second} is given twice{also}: "
+                                     "a library holds each record once")
+        assert not (tmp_path / "lib.surf").exists()
+
+
+def test_a_library_another_prepare_was_writing_was_called_no_hdf5_file(files, tmp_path):
+    """While one `surfalign prepare` wrote LIB.surf, a second (or a screen of it) said
+    "not a surfalign library (not an HDF5 file: [Errno 11] Unable to synchronously open
+    file) (--overwrite replaces it)": h5py's reason stops before "unable to lock", and
+    --overwrite would have unlinked the file the first run was writing. Both now say
+    another process is writing it, and --overwrite leaves it alone."""
+    import h5py
+    lib = tmp_path / "lib.surf"
+    lib.write_bytes(files["surf"].read_bytes())
+    with h5py.File(lib, "r+"):                  # as a prepare writing it holds it
+        runs = [run_surfalign("prepare", files["library"], "-o", lib),
+                run_surfalign("prepare", files["library"], "-o", lib, "--overwrite"),
+                run_surfalign("screen", files["query"], lib, "--scores", tmp_path / "s.csv")]
+        if "unable to lock" not in repr(runs[0].stderr) and \
+                "another process" not in runs[0].stderr:
+            pytest.skip("HDF5 file locking is off here (HDF5_USE_FILE_LOCKING)")
+        for proc in runs:
+            assert proc.returncode == 2, proc.stderr
+            lines = proc.stderr.strip().splitlines()
+            assert f"{lib}: cannot open it: another process is writing it" in lines[-1], \
+                proc.stderr
+            assert "--overwrite" not in proc.stderr
+    assert lib.read_bytes() == files["surf"].read_bytes()
+
+
 def test_skipped_records_group_by_their_formula_as_read_ones_do():
     from surfalign.chem import SkippedRecord, heavy_formula
     read = surfalign.Molecule.from_rdkit(embedded("CCO", "a"))
@@ -718,6 +828,29 @@ def _broken_read_runs(files, n_read: int, scheduler=None):
     assert [h.rank for h in run.result().hits] == list(range(1, n_read))
 
 
+def _cli_screen_reading_through(files, tmp_path, reader: str, *args):
+    """`surfalign screen QUERY LIBRARY --scores s.csv --quiet ARGS`, run in a
+    subprocess whose library records pass through `reader`, the source of a generator
+    function broken(records)."""
+    script = textwrap.dedent("""
+        import sys
+        import surfalign
+        from surfalign.cli import main, screen
+        """) + textwrap.dedent(reader) + textwrap.dedent(f"""
+        def noted_reader(reporter):
+            def read(path, **reading):
+                records = surfalign.read_molecules(path, **reading)
+                return records if path != {str(files["library"])!r} else broken(records)
+            return read
+        screen.noted_reader = noted_reader
+        sys.exit(main(["screen", {str(files["query"])!r}, {str(files["library"])!r},
+                       "--scores", {str(tmp_path / "s.csv")!r}, "--quiet",
+                       *{[str(a) for a in args]!r}]))
+        """)
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+
+
 def test_a_chunk_that_cannot_be_read_was_not_named_and_a_cluster_lost_the_chunks_before(
         files, tmp_path):
     """A read that raises (an I/O error) part way: the message named neither the chunk
@@ -726,29 +859,13 @@ def test_a_chunk_that_cannot_be_read_was_not_named_and_a_cluster_lost_the_chunks
     from a Dask cluster (which lost the chunk it had finished and those in flight)."""
     _broken_read_runs(files, 3)
     # the command line's one line names it
-    script = textwrap.dedent(f"""
-        import sys
-        import surfalign
-        from surfalign.cli import main, screen
-        def noted_reader(reporter):
-            def read(path, **reading):
-                records = surfalign.read_molecules(path, **reading)
-                if path != {str(files["library"])!r}:
-                    return records
-                def broken():
-                    for k, record in enumerate(records):
-                        if k == 4:
-                            raise OSError(5, "Input/output error")
-                        yield record
-                return broken()
-            return read
-        screen.noted_reader = noted_reader
-        sys.exit(main(["screen", {str(files["query"])!r}, {str(files["library"])!r},
-                       "--scores", {str(tmp_path / "s.csv")!r}, "--chunk", "1",
-                       "--threads", "2", "--quiet"]))
-        """)
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=300)
+    proc = _cli_screen_reading_through(files, tmp_path, """
+        def broken(records):
+            for k, record in enumerate(records):
+                if k == 4:
+                    raise OSError(5, "Input/output error")
+                yield record
+        """, "--chunk", "1", "--threads", "2")
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert lines[0] == ("surfalign screen: error: reading library chunk 3, after molecule 2, "
@@ -775,6 +892,89 @@ def test_a_cluster_lost_every_chunk_it_had_sent_when_the_library_failed_while_fi
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         _broken_read_runs(files, 2, client)          # fails reading the second of two
+
+
+def _interrupted_runs(files, n_read: int, scheduler=None, threads: int = 1):
+    """The names of the chunks a Screen (chunk 1) gave before a Ctrl-C that came while
+    reading the library's molecule n_read + 1 (one conformer each); on a cluster, once
+    every task it was sent had finished there."""
+    molecules = list({m.name: m for m in surfalign.read_molecules(str(files["library"]))
+                      if m.name != "ethanol"}.values())[:n_read]
+
+    def read(path, **reading):
+        yield from molecules
+        deadline = time.monotonic() + 120
+        while scheduler is not None and time.monotonic() < deadline and \
+                any(f.status != "finished" for f in scheduler.futures.values()):
+            time.sleep(0.02)
+        raise KeyboardInterrupt
+    run = Screen(str(files["query"]), str(files["library"]), chunk=1, read=read,
+                 **({"scheduler": scheduler} if scheduler else {"threads": threads}))
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        for chunk in run.run():
+            done.append(chunk)
+    assert [h.rank for h in run.result().hits] == list(range(1, len(done) + 1))
+    return sorted(h.name for c in done for h in c.hits)
+
+
+def test_ctrl_c_while_a_cluster_was_sent_its_first_chunks_lost_those_it_had_finished(files):
+    """The Dask path sends up to 2 chunks per worker thread before it takes results: a
+    Ctrl-C while those were being sent (reading the library) dropped every chunk sent,
+    finished or not, and one later gave only the chunk just taken, dropping others the
+    cluster had finished. Every chunk finished is now given at any moment, as a local
+    screen gives every chunk read before the one being read."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        # 2: while sending the first two chunks; 4: while reading the chunk after them
+        for n_read in (2, 4):
+            expected = sorted(m for m in _interrupted_runs(files, n_read, threads=1))
+            assert len(expected) == n_read - 1      # the last molecule's is never read
+            assert _interrupted_runs(files, n_read, threads=2) == expected
+            assert _interrupted_runs(files, n_read, client) == expected
+
+
+def test_query_conformers_of_an_xyzr_query_asked_for_the_library_as_sdf(files, tmp_path):
+    """--query-conformers of a query without bonds (XYZR) was refused with "give the
+    library as SDF, MOL2 or SMILES": the library was not what lacked them."""
+    xyzr = tmp_path / "atom.xyzr"
+    xyzr.write_text("0 0 0 1.7\n")
+    proc = run_surfalign("screen", xyzr, files["library"], "--query-conformers", "2",
+                         "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 2 and not (tmp_path / "s.csv").exists()
+    assert_one_line(proc.stderr, f"query {xyzr} record 1 (atom): conformers need bonds: "
+                                 "give the molecule as SDF, MOL2 or SMILES")
+
+
+def test_conformers_beyond_what_etkdg_can_hold_were_an_internal_overflow_error(files,
+                                                                             tmp_path):
+    """--conformers 99999999999 (prepare, screen) stopped with "internal error:
+    OverflowError: bad numeric conversion" from RDKit, and 10**8 would fill the memory:
+    K is bounded (conformers.MAX_CONFORMERS) where it is given, on the command line and
+    in the API, before any work."""
+    from surfalign.conformers import MAX_CONFORMERS
+    big = str(10**11)
+    for command in (["screen", files["query"], files["library"], "--scores",
+                     tmp_path / "s.csv", "--conformers", big],
+                    ["screen", files["query"], files["library"], "--scores",
+                     tmp_path / "s.csv", "--query-conformers", big],
+                    ["prepare", files["library"], "-o", tmp_path / "l.surf",
+                     "--conformers", big]):
+        proc = run_surfalign(*command)
+        assert proc.returncode == 2, proc.stderr
+        assert_one_line(proc.stderr, f"must be at most {MAX_CONFORMERS}, got {big}")
+    assert os.listdir(tmp_path) == []
+    mol = surfalign.Molecule.from_rdkit(embedded("CCO", "ethanol"))
+    for call in (lambda: surfalign.generate_conformers(mol, 10**11),
+                 lambda: surfalign.screen(mol, [mol], conformers=MAX_CONFORMERS + 1),
+                 lambda: surfalign.prepare_library([str(files["library"])],
+                                                   str(tmp_path / "l.surf"),
+                                                   conformers=10**11)):
+        with pytest.raises(ValueError, match=f"must be at most {MAX_CONFORMERS}, not"):
+            call()
+    assert not (tmp_path / "l.surf").exists()
 
 
 def test_query_conformers_take_the_best(files):
@@ -1006,6 +1206,35 @@ def test_cli_screen_interrupted_writes_what_was_done(files, tmp_path, threads):
     assert not partial.exists()
     assert len(list(Chem.SDMolSupplier(str(hits)))) >= 2
     assert "interrupted" in err
+
+
+def test_cli_screen_interrupted_before_any_molecule_was_scored_said_nothing(files, tmp_path):
+    """Ctrl-C (or SIGTERM) before the first chunk was done exited 130 (143) without a
+    word: neither that it was interrupted nor that nothing was written."""
+    proc = _cli_screen_reading_through(files, tmp_path, """
+        def broken(records):
+            raise KeyboardInterrupt
+            yield
+        """)
+    assert proc.returncode == 130, proc.stderr
+    assert_one_line(proc.stderr, "surfalign screen: interrupted before any library "
+                                 "molecule was scored: nothing written")
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_partial_file_left_by_a_killed_screen_was_refused_as_if_the_user_named_it(
+        files, tmp_path):
+    """A screen killed outright (SIGKILL) leaves SCORES.csv.partial; the next run was
+    refused with "cannot write s.csv.partial: it exists; give a new name", a file the
+    user never named. It now says what the file is and what to do with it."""
+    (tmp_path / "s.csv.partial").write_text("rank,name\n")
+    proc = run_surfalign("screen", files["query"], files["library"], "--scores",
+                         tmp_path / "s.csv")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, f"cannot write {tmp_path / 's.csv'}: "
+                                 f"{tmp_path / 's.csv.partial'} exists, the unranked rows "
+                                 "of a screen killed before it could rank them")
+    assert os.listdir(tmp_path) == ["s.csv.partial"]
 
 
 def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):

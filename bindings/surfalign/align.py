@@ -292,14 +292,24 @@ def prepare_batch(threads: int) -> int:
     """Molecules handed to the engine at once on `threads` cores (0: every core), the
     engine's rule (surfalign/prepare.hpp, which surfalign-engine batches by too): for
     prepare_stream's batches and the command line's work in flight."""
-    return _engine.prepare_batch(whole_number("threads", threads))
+    return _engine.prepare_batch(thread_count(threads))    # its checks, then its rule
+
+
+# The largest whole number the engine takes (its options and counts are C ints): the
+# Python side refuses a larger one in words, where the bindings would take it for an
+# argument of the wrong type.
+ENGINE_INT_MAX = 2**31 - 1
 
 
 def thread_count(threads) -> int:
     """The threads a `threads` option means (the engine's rule: itself when > 0, else
     one per core), a whole number checked first: the engine's binding would say only
-    'incompatible function arguments' of a '2' or 1.5."""
-    return _engine.thread_count(whole_number("threads", threads))
+    'incompatible function arguments' of a '2' or 1.5, or of a number beyond its C int
+    (outside the engine's range all the same: said here, where the number is known)."""
+    n = whole_number("threads", threads)
+    if abs(n) > ENGINE_INT_MAX:
+        raise ValueError(f"threads {n}: not a thread count (0: one per core)")
+    return _engine.thread_count(n)
 
 
 def prepare_stream(mols, *, conf_id: int = -1, threads: int = 0,
@@ -487,12 +497,13 @@ def lower_bound(minimum: int) -> str:
     return "0 or more" if minimum == 0 else f"at least {minimum}"
 
 
-def whole_number(name: str, value, minimum: Optional[int] = None) -> int:
+def whole_number(name: str, value, minimum: Optional[int] = None,
+                 maximum: Optional[int] = None) -> int:
     """value as an int, if it is one (an int or numpy integer); a float or a string is a
-    TypeError naming the argument, not rounded or parsed quietly, and with `minimum` a
-    smaller number is a ValueError naming it. `name` is the argument as the caller
-    wrote it (pose_top, not the engine's top_k): the one check of every whole-number
-    argument of the API."""
+    TypeError naming the argument, not rounded or parsed quietly, and with `minimum`
+    (`maximum`) a smaller (larger) number is a ValueError naming it. `name` is the
+    argument as the caller wrote it (pose_top, not the engine's top_k): the one check
+    of every whole-number argument of the API."""
     import operator
     try:
         number = operator.index(value)
@@ -500,15 +511,16 @@ def whole_number(name: str, value, minimum: Optional[int] = None) -> int:
         raise TypeError(f"{name} must be a whole number, not {value!r}") from None
     if minimum is not None and number < minimum:
         raise ValueError(f"{name} must be {lower_bound(minimum)}, not {number}")
+    if maximum is not None and number > maximum:
+        raise ValueError(f"{name} must be at most {maximum}, not {number}")
     return number
 
 
 def whole_numbers(**checks) -> dict:
-    """name=(value, minimum) per whole-number argument of a call: {name: the number},
-    in the order given, each checked by whole_number (minimum None: any), so a call
-    says its first bad argument before any work."""
-    return {name: whole_number(name, value, minimum)
-            for name, (value, minimum) in checks.items()}
+    """name=(value, minimum[, maximum]) per whole-number argument of a call: {name: the
+    number}, in the order given, each checked by whole_number (minimum None: any), so a
+    call says its first bad argument before any work."""
+    return {name: whole_number(name, *check) for name, check in checks.items()}
 
 
 def _engine_options(options: dict, top: Optional[int], top_name: str = "top") -> dict:
@@ -517,7 +529,7 @@ def _engine_options(options: dict, top: Optional[int], top_name: str = "top") ->
     check_known(options, align_defaults(), "unknown alignment option(s)")
     opts = dict(options)
     if top is not None:
-        opts["top_k"] = whole_number(top_name, top, 1)
+        opts["top_k"] = whole_number(top_name, top, 1, ENGINE_INT_MAX)
     return opts
 
 

@@ -89,6 +89,11 @@ class LibraryError(ValueError):
     """A library file that cannot be used; the message names the file and says why."""
 
 
+class LibraryLocked(LibraryError):
+    """A library another process has open for writing: neither to continue nor to
+    replace (--overwrite would unlink the file that process writes)."""
+
+
 class DamagedRows(LibraryError):
     """Rows of a library that cannot be read (the file damaged there after it was
     written); `reason` is the message without the file's name. The rows after them may
@@ -215,11 +220,14 @@ class Library:
             raise LibraryError(f"{self.path}: no such file") from None
         except OSError as e:
             reason = _h5_reason(e)
-            if isinstance(e, PermissionError) or "lock" in reason.lower():
-                # another process writing it (HDF5 locks a file open for writing), or no
-                # permission: the file may well be a library
-                raise LibraryError(f"{self.path}: cannot open ({reason}; is a `surfalign "
-                                   "prepare` still writing it?)") from None
+            if isinstance(e, BlockingIOError) or "unable to lock" in str(e).lower():
+                # HDF5 locks a file open for writing: another process has it (the
+                # reason h5py gives stops before it says so)
+                raise LibraryLocked(f"{self.path}: cannot open it: another process is "
+                                    "writing it (a `surfalign prepare` still running?); "
+                                    "wait for it to end") from None
+            if isinstance(e, PermissionError):      # the file may well be a library
+                raise LibraryError(f"{self.path}: cannot open ({reason})") from None
             truncated = re.search(r"truncated file: eof = (\d+).*stored_eof = (\d+)", str(e))
             if truncated:       # an HDF5 file whose end is missing: not a wrong file
                 have, want = truncated.groups()
@@ -765,6 +773,29 @@ def _library_groups(lib: Library) -> Iterator:
             yield group
 
 
+def _stored_spelling(path, sources: set, output: str) -> str:
+    """path as a library that holds records of that same file names it (its sources
+    are the paths as first given: `a.smi`, not `./a.smi` or `/abs/a.smi` of a resumed
+    run, which would pass over none of them and store every molecule again)."""
+    path = os.fspath(path)
+    if path in sources or not os.path.exists(path):
+        return path
+    same = sorted(s for s in sources if os.path.exists(s) and os.path.samefile(s, path))
+    if same:
+        return same[0]
+    # a relative source of a run in another directory cannot be found from here: a file
+    # of its name may be it (resumed from elsewhere) or another; either guess is wrong
+    # once, storing it twice or not at all
+    unknown = sorted(s for s in sources if not os.path.exists(s)
+                     and os.path.basename(s) == os.path.basename(path))
+    if unknown:
+        raise LibraryError(f"{output} holds records of {unknown[0]}, a path not found "
+                           f"from here: if {path} is that file, continue from the "
+                           "directory the library was prepared in; if it is another, "
+                           "give it another name (--overwrite starts afresh)")
+    return path
+
+
 def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
                     chunk: int = DEFAULT_CHUNK, add_hs: bool = True, embed: bool = False,
                     max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, on_error=None,
@@ -787,7 +818,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     over. A library of another surfalign or state version reads: only its mol blocks
     are used."""
     from .chem import count_records, read_molecules
-    from .conformers import conformer_groups
+    from .conformers import MAX_CONFORMERS, OpenGroup, conformer_groups
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
     inputs = list(inputs)
@@ -795,10 +826,18 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         if not isinstance(x, (str, os.PathLike)):
             raise TypeError(f"prepare_library reads molecule files (paths), not a "
                             f"{type(x).__name__}: write the molecules to an SDF first")
+    for k, x in enumerate(inputs):     # each read in turn would store its records again
+        for y in inputs[:k]:
+            if os.fspath(x) == os.fspath(y) or (
+                    os.path.exists(x) and os.path.exists(y) and os.path.samefile(x, y)):
+                also = "" if os.fspath(x) == os.fspath(y) else f" (also as {os.fspath(y)})"
+                raise LibraryError(f"{os.fspath(x)} is given twice{also}: a library holds "
+                                   "each record once")
     # said before the file is created, as `screen` says them
     from .align import whole_numbers
     conformers, threads, chunk = whole_numbers(
-        conformers=(conformers, 0), threads=(threads, 0), chunk=(chunk, 1)).values()
+        conformers=(conformers, 0, MAX_CONFORMERS), threads=(threads, 0),
+        chunk=(chunk, 1)).values()
     again = input_library_path(inputs, conformers, output)
     opts = library_options(**options)
     fingerprint = options_fingerprint(opts)
@@ -818,12 +857,21 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         if old is not None:
             yield from _library_groups(old)
             return
-        for path in inputs:
-            source = os.fspath(path)
+        stored_sources = {source for source, _ in done}     # every input's, before any
+        for path in [_stored_spelling(p, stored_sources, output) for p in inputs]:
+            reading = OpenGroup()
+
+            def stored(record, reading=reading) -> bool:
+                # a record the library holds, or one continuing a molecule it holds
+                # (with K generated conformers only its first record is stored)
+                if (record.source, record.index) in done:
+                    return True
+                group = reading.continued_by(record)
+                return group is not None and (group.source, group.index) in done
             # what the library holds is passed over before it is embedded again
             yield from conformer_groups((read or read_molecules)(
-                source, add_hs=add_hs, embed=embed, max_atoms=max_atoms,
-                skip=lambda index, source=source: (source, index) in done))
+                os.fspath(path), add_hs=add_hs, embed=embed, max_atoms=max_atoms,
+                skip=stored), reading)
 
     # A .surf input is opened once, before the output is created (a file that is no
     # library stops the run there), and read for its conformers, rows and errors.

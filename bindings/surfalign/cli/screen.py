@@ -10,7 +10,7 @@ import sys
 import zlib
 
 from ..chem import InputError
-from ..conformers import NO_CONFORMER_HELP
+from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
 from ..files import AtomicFile, discard_temporary, track_temporary
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
@@ -86,10 +86,12 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="write one row per library molecule, ranked (default: none)")
     p.add_argument("--top", type=whole_number(0), default=DEFAULT_TOP, metavar="N",
                    help=f"poses written to HITS.sdf (default {DEFAULT_TOP})")
-    p.add_argument("--conformers", type=whole_number(0), default=0, metavar="K",
+    p.add_argument("--conformers", type=whole_number(0, MAX_CONFORMERS), default=0,
+                   metavar="K",
                    help="generate K conformers per library molecule (seeded ETKDG, "
                         f"RMSD-pruned; {NO_CONFORMER_HELP}; default 0: the records' own)")
-    p.add_argument("--query-conformers", type=whole_number(0), default=0, metavar="K",
+    p.add_argument("--query-conformers", type=whole_number(0, MAX_CONFORMERS), default=0,
+                   metavar="K",
                    help="generate K conformers of the query; the hits are placed in "
                         "the query record's frame (default 0: the query file's own "
                         "records of its first molecule)")
@@ -181,6 +183,11 @@ def run(args) -> int:
         raise UsageError(f"-o {args.out} with --top 0 would hold no pose: give --top N "
                          "(N >= 1), or leave -o out for the scores alone")
     inputs = [args.query, *args.library]
+    if partial and os.path.lexists(partial) and not args.overwrite:
+        # not a file the user named: only a screen killed outright leaves it (_Partial)
+        raise UsageError(f"cannot write {args.scores}: {partial} exists, the unranked "
+                         "rows of a screen killed before it could rank them; move it "
+                         "away to keep them, or give --overwrite")
     check_outputs(args, files=[(args.out, SDF_EXTENSIONS), (args.scores, None),
                                (partial, None)], inputs=inputs)
     # those given: a .surf library brings its own, and one given that differs is refused
@@ -251,6 +258,8 @@ def run(args) -> int:
         if stream:
             stream.remove()
         if interrupted:
+            print("surfalign screen: interrupted before any library molecule was scored: "
+                  "nothing written", file=sys.stderr)
             return interrupted
         raise UsageError(f"{broken}: nothing written" if broken else
                          f"no readable library molecule {errors_above(len(result.errors))}: "
