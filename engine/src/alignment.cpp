@@ -459,14 +459,41 @@ struct Aligner::Impl {
 
   // The final score of sol at sol->match.T (slot: a lease of ref_surface's caches); fit:
   // the surface fit that led there, if any, whose last queries the score need not repeat;
-  // gauss: the Gaussian overlap at that pose, if known.
-  void score(const Pair& pr, Solution* sol, int slot, const detail::SurfaceFit* fit = nullptr,
-             const detail::GaussianOverlap* gauss = nullptr) const {
-    sol->overlap = detail::overlap(ref_surface, slot, pr.probe, pr.surface, sol->match.T, o, fit);
+  // gauss: the Gaussian overlap at that pose, if known. beat > 0: a pose that surely
+  // ranks below it is left unscored (rank score 0), and false returned.
+  bool score(const Pair& pr, Solution* sol, int slot, const detail::SurfaceFit* fit = nullptr,
+             const detail::GaussianOverlap* gauss = nullptr, double beat = 0.0) const {
     sol->volume = detail::volume_terms(
         ref_gauss, pr.gauss, gauss ? *gauss : detail::gaussian_overlap(ref_gauss, pr.gauss, sol->match.T, false),
         o.tversky_probe_weight);
+    bool short_of = false;
+    sol->overlap = detail::overlap(ref_surface, slot, pr.probe, pr.surface, sol->match.T, o, fit,
+                                   beat > 0.0 ? covered_needed(pr, *sol, beat) : 0.0, &short_of);
+    if (short_of) {
+      sol->overlap = SurfaceOverlap();
+      sol->similarity = sol->tversky = 0.0;
+      return false;
+    }
     combine(sol, pr.weights);
+    return true;
+  }
+
+  // The probe's area on the reference (SurfaceOverlap::probe_on_reference) below which
+  // sol, its volume and colour terms known, ranks below beat for certain: the ranking
+  // form grows with the shared area I = min(C, A_R, A_P) <= C alone. 0: no such area
+  // (the surface term weighs nothing, or the atom terms reach beat alone).
+  double covered_needed(const Pair& pr, const Solution& sol, double beat) const {
+    const ScoreWeights& w = pr.weights;
+    if (!(w.surface > 0.0)) return 0.0;
+    const VolumeOverlap& v = sol.volume;
+    const double atoms = o.rank_by_tversky ? w.volume * v.volume_tversky + w.colour * v.colour_tversky
+                                           : w.volume * v.volume_similarity + w.colour * v.colour_similarity;
+    const double s = ((w.surface + w.volume + w.colour) * beat - atoms) / w.surface;  // the surface term needed
+    if (!(s > 0.0)) return 0.0;
+    const double a_p = pr.surface.total_area, a_r = ref_surface.total_area, beta = o.tversky_probe_weight;
+    const double shared = o.rank_by_tversky ? s * (beta * a_p + (1.0 - beta) * a_r) : s * (a_p + a_r) / (1.0 + s);
+    // to spare the rounding of the forms: never more than what surely ranks lower
+    return shared * (1.0 - 1e-9);
   }
 
   bool has_surface(const Pair& pr) const { return ref_surface.ses && !pr.surface.atom_class.empty(); }
@@ -475,11 +502,12 @@ struct Aligner::Impl {
   // matching there (so score, rmsd and pairs describe the pose reported) and the final
   // score. Without surface atoms on either side only the matching stands (no final
   // score: 0), as in the paper.
-  void finish(Pair& pr, Solution* sol, bool fit) const {
+  // beat: as score() takes it.
+  void finish(Pair& pr, Solution* sol, bool fit, double beat = 0.0) const {
     if (!has_surface(pr)) return;
     detail::SlotPool::Lease lease(slots);
     refine_on_surface(pr, sol, fit, lease.slot());
-    score(pr, sol, lease.slot(), &sol->fit);
+    score(pr, sol, lease.slot(), &sol->fit, nullptr, beat);
   }
 
   // The pose the ascent of the volume terms reaches from a finished one, matched and
@@ -487,7 +515,8 @@ struct Aligner::Impl {
   // then both candidates: the ascent places a second copy of a molecule where its atoms
   // lie, while a different ligand sharing a pocket's surface is better left where the
   // surface put it, and the final score decides between them.
-  bool climb(Pair& pr, const Solution& from, Solution* out) const {
+  // beat: as score() takes it; a climbed pose that surely ranks below it is no candidate.
+  bool climb(Pair& pr, const Solution& from, Solution* out, double beat = 0.0) const {
     if (o.volume_iterations <= 0 || !has_surface(pr)) return false;
     int steps = 0;
     detail::GaussianOverlap at;
@@ -502,8 +531,7 @@ struct Aligner::Impl {
     // surface_pairs would describe another pose
     out->volume_steps = steps;
     detail::SlotPool::Lease lease(slots);
-    score(pr, out, lease.slot(), nullptr, &at);
-    return true;
+    return score(pr, out, lease.slot(), nullptr, &at, beat);
   }
 
   void refine_on_surface(Pair& pr, Solution* sol, bool fit, int slot) const {
@@ -675,14 +703,22 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   }
   // the last refinement and the final score, which then picks the top_k: the matching's
   // score ranks near-ties of different poses poorly, but what it puts far below is no
-  // near-tie (and each refinement costs about a matching)
+  // near-tie (and each refinement costs about a matching). With one pose asked for, a
+  // pose whose final score surely stays below the best scored so far cannot be it: its
+  // score stops as soon as that is certain, and what is returned is the same.
   const double best_matched = fine.empty() ? 0.0 : fine.front().match.score;
   const size_t n_fine = fine.size();
+  double best_ranked = 0.0;
+  auto beat = [&] { return o.top_k == 1 ? best_ranked : 0.0; };
   for (size_t i = 0; i < n_fine; ++i)
     if (fine[i].match.score >= kFinishFraction * best_matched) {
-      I.finish(pr, &fine[i], true);
+      I.finish(pr, &fine[i], true, beat());
+      best_ranked = std::max(best_ranked, fine[i].rank_score(o));
       Solution climbed;
-      if (I.climb(pr, fine[i], &climbed)) fine.push_back(std::move(climbed));
+      if (I.climb(pr, fine[i], &climbed, beat())) {
+        best_ranked = std::max(best_ranked, climbed.rank_score(o));
+        fine.push_back(std::move(climbed));
+      }
     }
   fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k), o);
   std::vector<Alignment> out;

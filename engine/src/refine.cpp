@@ -337,14 +337,16 @@ namespace {
 struct Cover {
   double sum = 0.0;                      // Σ of what the points cover
   double area = 0.0, area_d2 = 0.0;      // Σ a_i and Σ a_i·d_i² over the points that cover some
+  bool short_of = false;                 // stopped: the sum cannot reach the need
 };
 
 // Σ over the points of `pts` (moved into the frame of `other` by M) of what each covers
 // of other's surface (SurfaceOverlap's formula), and the distances of those that cover
 // some; known (may be null): answers of the surface at M for some of the points, the
-// same a query would give.
+// same a query would give. need > 0: stops (short_of) once the sum so far and the areas
+// of the points left that may cover any (each covers at most its area) fall short of it.
 SURFALIGN_WIDE Cover covered(const ExactSurface& other, int slot, const PointSet& pts, const ExactSurface& own,
-                             const Rigid& M, const AlignOptions& o, const SurfaceAnswers* known) {
+                             const Rigid& M, const AlignOptions& o, const SurfaceAnswers* known, double need) {
   const std::vector<double>& area = own.area;
   const SesDistance& surface = *other.ses;
   const double tau2 = sqr(o.contact_tolerance);
@@ -352,10 +354,28 @@ SURFALIGN_WIDE Cover covered(const ExactSurface& other, int slot, const PointSet
   const size_t n_known = known ? known->point.size() : 0;
   size_t k = 0;
   Cover c;
+  // the points near enough to cover any, and what they could cover at most
+  std::vector<Eigen::Vector3d> ys;
+  std::vector<int32_t> near;
+  double left = 0.0;
+  ys.reserve(pts.size());
+  near.reserve(pts.size());
   for (int i = 0; i < pts.size(); ++i) {
     const Eigen::Vector3d y = M(pts.x[i]);
-    Eigen::Vector3d s, m;
     if (beyond(other, y, o.contact_tolerance)) continue;
+    ys.push_back(y);
+    near.push_back(i);
+    left += area[i];
+  }
+  for (size_t j = 0; j < near.size(); ++j) {
+    const int i = near[j];
+    const Eigen::Vector3d& y = ys[j];
+    if (need > 0.0 && c.sum + left < need) {
+      c.short_of = true;
+      return c;
+    }
+    left -= area[i];
+    Eigen::Vector3d s, m;
     while (k < n_known && known->point[k] < i) ++k;
     if (k < n_known && known->point[k] == i) {
       if (!known->found[k]) continue;
@@ -382,7 +402,8 @@ SURFALIGN_WIDE Cover covered(const ExactSurface& other, int slot, const PointSet
 
 SurfaceOverlap overlap(const ExactSurface& ref_surface, int ref_slot, const PointSet& probe,
                        const ExactSurface& probe_surface, const Rigid& T, const AlignOptions& o,
-                       const SurfaceFit* fit) {
+                       const SurfaceFit* fit, double need, bool* short_of) {
+  if (short_of) *short_of = false;
   SurfaceOverlap out;
   out.reference_area = ref_surface.total_area;
   out.probe_area = probe_surface.total_area;
@@ -390,7 +411,12 @@ SurfaceOverlap overlap(const ExactSurface& ref_surface, int ref_slot, const Poin
   if (!ref_surface.ses || !(a_p > 0.0 && a_r > 0.0)) return out;
   // the fit's last answers hold where it queried at this very pose (the same y, bit for bit)
   const bool same_pose = fit && fit->T.R == T.R && fit->T.t == T.t;
-  const Cover c = covered(ref_surface, ref_slot, probe, probe_surface, T, o, same_pose ? &fit->last : nullptr);
+  const Cover c = covered(ref_surface, ref_slot, probe, probe_surface, T, o, same_pose ? &fit->last : nullptr,
+                          short_of ? need : 0.0);
+  if (c.short_of) {
+    *short_of = true;
+    return out;
+  }
   out.probe_on_reference = c.sum;
   if (c.area > 0.0) out.contact_rmsd = std::sqrt(c.area_d2 / c.area);
   // C <= A_P holds but for rounding (the sums run in different orders): bounded here

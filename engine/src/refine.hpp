@@ -95,9 +95,13 @@ SurfaceFit fit_to_surface(const ExactSurface& surface, int slot, const PointSet&
 
 // The final score of the probe moved by T, as SurfaceOverlap documents it, read on the
 // reference's surface (which must have its ses). fit (may be null): a fit of the probe on
-// that surface, whose last answers are reused where its pose is T to the bit.
+// that surface, whose last answers are reused where its pose is T to the bit. short_of
+// (may be null; else need counts): set, the result left unfinished, when the walk over
+// the points stops because the probe's area on the reference (probe_on_reference) surely
+// stays below need: what the points walked cover and the areas of those left that are
+// near enough to cover any (each covers at most its area) fall short of it.
 SurfaceOverlap overlap(const ExactSurface& ref_surface, int ref_slot, const PointSet& probe,
                        const ExactSurface& probe_surface, const Rigid& T, const AlignOptions& o,
-                       const SurfaceFit* fit = nullptr);
+                       const SurfaceFit* fit = nullptr, double need = 0.0, bool* short_of = nullptr);
 
 }  // namespace surfalign::detail

@@ -299,6 +299,72 @@ TEST_F(Refinement, ContactRmsdIsThePatchsDistanceAtThePoseReported) {
   }
 }
 
+// A final score asked to reach a need stops only where it surely cannot (what the
+// points walked cover and the areas of those left fall short), and otherwise gives the
+// bits of a score asked for nothing.
+TEST_F(Refinement, ScoreStopsShortOnlyWhereItCannotReachTheNeed) {
+  AlignOptions o;
+  const surfalign::detail::ExactSurface surface = surfalign::detail::exact_surface(*ref_, o, true);
+  const SurfaceDescriptor probe = prepared(moved_and_rounded(*atoms_, Matrix4d::Identity()));
+  const surfalign::detail::ExactSurface own = surfalign::detail::exact_surface(probe, o, false);
+  const surfalign::detail::PointSet points = surfalign::detail::make_point_set(probe);
+  surfalign::detail::Rigid off;
+  off.R = Eigen::AngleAxisd(0.1, Vector3d(1, 2, -1).normalized()).toRotationMatrix();
+  off.t = Vector3d(0.3, -0.4, 0.2);
+  const auto fresh = surfalign::detail::overlap(surface, 0, points, own, off, o);
+  const double covered = fresh.probe_on_reference;
+  ASSERT_GT(covered, 0.0);
+  for (const double need : {0.0, 0.5 * covered, covered}) {
+    bool short_of = true;
+    const auto r = surfalign::detail::overlap(surface, 0, points, own, off, o, nullptr, need, &short_of);
+    EXPECT_FALSE(short_of) << need;
+    EXPECT_EQ(r.probe_on_reference, covered) << need;
+    EXPECT_EQ(r.similarity, fresh.similarity) << need;
+    EXPECT_EQ(r.contact_rmsd, fresh.contact_rmsd) << need;
+  }
+  // more than the whole probe's area: certain before the first point
+  bool short_of = false;
+  surfalign::detail::overlap(surface, 0, points, own, off, o, nullptr, own.total_area * 1.01, &short_of);
+  EXPECT_TRUE(short_of);
+  // above what it covers: stopped, or walked to the end and the same bits
+  const auto r = surfalign::detail::overlap(surface, 0, points, own, off, o, nullptr, covered * 1.2, &short_of);
+  if (!short_of) EXPECT_EQ(r.probe_on_reference, covered);
+}
+
+// With one pose asked for (top_k 1), the final scores of the poses that surely rank
+// below the best scored so far stop short; the pose returned is the first of two asked
+// for, to the bit, whichever form ranks.
+TEST_F(Refinement, OnePoseAskedForIsTheFirstOfTwoToTheBit) {
+  const std::vector<Vector3d> six(atoms_->begin() + 1, atoms_->begin() + 7);
+  const std::vector<Vector3d> five(atoms_->begin() + 6, atoms_->begin() + 11);
+  const std::vector<SurfaceDescriptor> probes = {
+      prepared(moved_and_rounded(*atoms_, rigid({1, -2, 0.5}, 2.1, {3.3, -1.2, 7.9}))),
+      prepared(moved_and_rounded(six, rigid({0.3, 1, -1}, -1.8, {-4.0, 2.5, 1.0}))),
+      prepared(moved_and_rounded(five, rigid({-1, 0.2, 0.4}, 0.7, {1.0, -3.0, 2.0}))),
+      prepared(moved_and_rounded(surfalign_test::atom_chain(9, 11), rigid({0, 1, 1}, 1.1, {2.0, 0.5, -1.5})))};
+  for (const bool tversky : {false, true}) {
+    AlignOptions one, two;
+    one.rank_by_tversky = two.rank_by_tversky = tversky;
+    one.top_k = 1;
+    two.top_k = 2;
+    const surfalign::Aligner a(*ref_, one), b(*ref_, two);
+    for (size_t k = 0; k < probes.size(); ++k) {
+      const auto x = a.align(probes[k]), y = b.align(probes[k]);
+      ASSERT_EQ(x.size(), 1u);
+      ASSERT_FALSE(y.empty());
+      EXPECT_EQ(x[0].transform, y[0].transform) << k << " " << tversky;
+      EXPECT_EQ(x[0].similarity, y[0].similarity) << k;
+      EXPECT_EQ(x[0].tversky, y[0].tversky) << k;
+      EXPECT_EQ(x[0].surface_similarity, y[0].surface_similarity) << k;
+      EXPECT_EQ(x[0].volume_similarity, y[0].volume_similarity) << k;
+      EXPECT_EQ(x[0].colour_similarity, y[0].colour_similarity) << k;
+      EXPECT_EQ(x[0].score, y[0].score) << k;
+      EXPECT_EQ(x[0].matched, y[0].matched) << k;
+      EXPECT_EQ(x[0].volume_steps, y[0].volume_steps) << k;
+    }
+  }
+}
+
 // An exact overlay scores above the same overlay 0.3 Å off, for every probe.
 TEST_F(Refinement, ScoreSeparatesExactFromApproximateOverlays) {
   const auto exact = surfalign::surface_overlap(*ref_, *ref_, Matrix4d::Identity());
