@@ -523,15 +523,20 @@ struct Aligner::Impl {
     const Rigid T = detail::polish_volume(ref_gauss, pr.gauss, from.match.T, o, &steps, &at);
     if (steps == 0) return false;
     *out = Solution();
-    pr.matcher.match(T, nullptr, pr.n_full, &out->match);
-    if (out->match.pairs.size() < 3) return false;
+    out->match.T = T;
     out->start = from.start;
     out->iterations = from.iterations;
     // no fit: the ascent moved the pose off the one fitted, whose surface_iterations and
     // surface_pairs would describe another pose
     out->volume_steps = steps;
-    detail::SlotPool::Lease lease(slots);
-    return score(pr, out, lease.slot(), nullptr, &at, beat);
+    {
+      // scored first: the score does not depend on the matching, which a pose that
+      // surely ranks below beat then need not have
+      detail::SlotPool::Lease lease(slots);
+      if (!score(pr, out, lease.slot(), nullptr, &at, beat)) return false;
+    }
+    pr.matcher.match(T, nullptr, pr.n_full, &out->match);
+    return out->match.pairs.size() >= 3;
   }
 
   void refine_on_surface(Pair& pr, Solution* sol, bool fit, int slot) const {
