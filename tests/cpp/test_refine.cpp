@@ -71,6 +71,20 @@ std::vector<Vector3d> moved_and_rounded(const std::vector<Vector3d>& x, const Ma
   return out;
 }
 
+// What a fit or a score of a probe on the reference reads, for a new sampling of the
+// reference's own atoms in place: the reference's exact surface, the probe's areas and
+// classes, its points.
+struct CopyOnReference {
+  surfalign::detail::ExactSurface surface, own;
+  surfalign::detail::PointSet points;
+};
+CopyOnReference copy_on_reference(const SurfaceDescriptor& ref, const std::vector<Vector3d>& atoms,
+                                  const AlignOptions& o) {
+  const SurfaceDescriptor probe = prepared(moved_and_rounded(atoms, Matrix4d::Identity()));
+  return {surfalign::detail::exact_surface(ref, o, true), surfalign::detail::exact_surface(probe, o, false),
+          surfalign::detail::make_point_set(probe)};
+}
+
 class Refinement : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -133,28 +147,25 @@ TEST_F(Refinement, FitConvergesInOneRoundFromHundredthsOfAnAngstromOff) {
 // instead of asking again: the same bits as a score that queries every point, and none
 // of them taken for another pose.
 TEST_F(Refinement, ScoreReusingTheFitsLastAnswersIsTheSameToTheBit) {
-  AlignOptions o;
-  const surfalign::detail::ExactSurface surface = surfalign::detail::exact_surface(*ref_, o, true);
-  const SurfaceDescriptor probe = prepared(moved_and_rounded(*atoms_, Matrix4d::Identity()));
-  const surfalign::detail::ExactSurface own = surfalign::detail::exact_surface(probe, o, false);
-  const surfalign::detail::PointSet points = surfalign::detail::make_point_set(probe);
+  const AlignOptions o;
+  const CopyOnReference c = copy_on_reference(*ref_, *atoms_, o);
   std::vector<int32_t> region;
-  for (int i = 0; i < points.size(); i += 2) region.push_back(i);
+  for (int i = 0; i < c.points.size(); i += 2) region.push_back(i);
   surfalign::detail::Rigid off;
   off.R = Eigen::AngleAxisd(0.05, Vector3d(1, 2, -1).normalized()).toRotationMatrix();
   off.t = Vector3d(0.2, -0.3, 0.1);
   const surfalign::detail::SurfaceFit f =
-      surfalign::detail::fit_to_surface(surface, 0, points, own.area, region, off, o);
+      surfalign::detail::fit_to_surface(c.surface, 0, c.points, c.own.area, region, off, o);
   ASSERT_FALSE(f.last.point.empty());
   EXPECT_TRUE(std::is_sorted(f.last.point.begin(), f.last.point.end()));
-  const auto fresh = surfalign::detail::overlap(surface, 0, points, own, f.T, o);
-  const auto reused = surfalign::detail::overlap(surface, 0, points, own, f.T, o, &f);
+  const auto fresh = surfalign::detail::overlap(c.surface, 0, c.points, c.own, f.T, o);
+  const auto reused = surfalign::detail::overlap(c.surface, 0, c.points, c.own, f.T, o, &f);
   EXPECT_GT(fresh.probe_on_reference, 0.0);
   EXPECT_EQ(fresh.probe_on_reference, reused.probe_on_reference);
   EXPECT_EQ(fresh.similarity, reused.similarity);
   // at another pose the answers are not used
-  const auto elsewhere = surfalign::detail::overlap(surface, 0, points, own, off, o, &f);
-  EXPECT_EQ(elsewhere.probe_on_reference, surfalign::detail::overlap(surface, 0, points, own, off, o).probe_on_reference);
+  const auto elsewhere = surfalign::detail::overlap(c.surface, 0, c.points, c.own, off, o, &f);
+  EXPECT_EQ(elsewhere.probe_on_reference, surfalign::detail::overlap(c.surface, 0, c.points, c.own, off, o).probe_on_reference);
 }
 
 // A fragment (the first atoms of the chain, sampled on its own: its surface closes where
@@ -303,20 +314,15 @@ TEST_F(Refinement, ContactRmsdIsThePatchsDistanceAtThePoseReported) {
 // points walked cover and the areas of those left fall short), and otherwise gives the
 // bits of a score asked for nothing.
 TEST_F(Refinement, ScoreStopsShortOnlyWhereItCannotReachTheNeed) {
-  AlignOptions o;
-  const surfalign::detail::ExactSurface surface = surfalign::detail::exact_surface(*ref_, o, true);
-  const SurfaceDescriptor probe = prepared(moved_and_rounded(*atoms_, Matrix4d::Identity()));
-  const surfalign::detail::ExactSurface own = surfalign::detail::exact_surface(probe, o, false);
-  const surfalign::detail::PointSet points = surfalign::detail::make_point_set(probe);
-  surfalign::detail::Rigid off;
-  off.R = Eigen::AngleAxisd(0.1, Vector3d(1, 2, -1).normalized()).toRotationMatrix();
-  off.t = Vector3d(0.3, -0.4, 0.2);
-  const auto fresh = surfalign::detail::overlap(surface, 0, points, own, off, o);
+  const AlignOptions o;
+  const CopyOnReference c = copy_on_reference(*ref_, *atoms_, o);
+  const auto off = surfalign::detail::Rigid::from_matrix(rigid({1, 2, -1}, 0.1, {0.3, -0.4, 0.2}));
+  const auto fresh = surfalign::detail::overlap(c.surface, 0, c.points, c.own, off, o);
   const double covered = fresh.probe_on_reference;
   ASSERT_GT(covered, 0.0);
   for (const double need : {0.0, 0.5 * covered, covered}) {
     bool short_of = true;
-    const auto r = surfalign::detail::overlap(surface, 0, points, own, off, o, nullptr, need, &short_of);
+    const auto r = surfalign::detail::overlap(c.surface, 0, c.points, c.own, off, o, nullptr, need, &short_of);
     EXPECT_FALSE(short_of) << need;
     EXPECT_EQ(r.probe_on_reference, covered) << need;
     EXPECT_EQ(r.similarity, fresh.similarity) << need;
@@ -324,10 +330,10 @@ TEST_F(Refinement, ScoreStopsShortOnlyWhereItCannotReachTheNeed) {
   }
   // more than the whole probe's area: certain before the first point
   bool short_of = false;
-  surfalign::detail::overlap(surface, 0, points, own, off, o, nullptr, own.total_area * 1.01, &short_of);
+  surfalign::detail::overlap(c.surface, 0, c.points, c.own, off, o, nullptr, c.own.total_area * 1.01, &short_of);
   EXPECT_TRUE(short_of);
   // above what it covers: stopped, or walked to the end and the same bits
-  const auto r = surfalign::detail::overlap(surface, 0, points, own, off, o, nullptr, covered * 1.2, &short_of);
+  const auto r = surfalign::detail::overlap(c.surface, 0, c.points, c.own, off, o, nullptr, covered * 1.2, &short_of);
   if (!short_of) EXPECT_EQ(r.probe_on_reference, covered);
 }
 
