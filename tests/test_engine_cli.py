@@ -701,3 +701,18 @@ def test_engine_took_200000_atoms_where_the_python_cli_stops_at_max_atoms(engine
     assert proc.returncode == 2 and "--max-atoms: must be at least 1" in proc.stderr
     proc = run(engine, "align", big, small)
     assert proc.returncode == 2 and "reference" in proc.stderr and "1001 atoms" in proc.stderr
+
+
+def test_engine_wrote_plain_json_under_a_gz_name(engine, tmp_path):
+    """`surfalign-engine align a.xyzr b.xyzr --json out.json.gz` wrote plain JSON under a
+    gzip name (the Python front end already refused it): refused before any work, in
+    the Python front end's words."""
+    torus = DATA / "two_atoms_reentrant_torus.xyzr"
+    for command in (["align", torus, torus, "--json", tmp_path / "a.json.gz"],
+                    ["surface", torus, "--json", tmp_path / "s.json.GZ"],
+                    ["points", torus, "--json", tmp_path / "p.json.gz"]):
+        proc = run(engine, *command)
+        assert proc.returncode == 2, proc.stderr
+        assert_one_line(proc.stderr, "surfalign writes it uncompressed; give a name "
+                                     "without .gz (and gzip it afterwards)")
+    assert list(tmp_path.iterdir()) == []

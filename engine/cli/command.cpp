@@ -4,6 +4,8 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
@@ -60,6 +62,15 @@ std::string cannot_create_in(const std::filesystem::path& dir) {
 void check_output(const std::optional<std::string>& path, bool overwrite,
                   const std::vector<std::string>& inputs) {
   if (!path || *path == "-") return;
+  // every reader of a .gz (zcat, pandas, surfalign's own) expects gzip there; the same
+  // words as the Python front end's check_output_file
+  if (path->size() >= 3) {
+    std::string end = path->substr(path->size() - 3);
+    std::transform(end.begin(), end.end(), end.begin(), [](unsigned char c) { return std::tolower(c); });
+    if (end == ".gz")
+      throw UsageError("cannot write " + *path + ": surfalign writes it uncompressed; give a name "
+                       "without .gz (and gzip it afterwards)");
+  }
   namespace fs = std::filesystem;
   std::error_code ec;
   for (const auto& input : inputs)

@@ -276,6 +276,12 @@ void validate(const SurfaceDescriptor& s, const std::string& what) {
   require_finite(s.atom_xyz, what, "atom");
   per_point(s.point_area.size(), "point areas");
   require_finite(s.point_area, what, "a point area");
+  // an area covers nothing below 0, and the final score's early stop counts what the
+  // points left could still cover by their areas
+  for (size_t i = 0; i < s.point_area.size(); ++i)
+    if (s.point_area[i] < 0)
+      bad(what + ": the area of point " + std::to_string(i) + " is " + format_number(s.point_area[i]) +
+          " Å², below 0");
   if (s.ses_radii.size() != s.ses_atoms.size())
     bad(what + " has " + count(s.ses_atoms.size(), "surface atoms") + " but " + count(s.ses_radii.size(), "radii"));
   require_finite(s.ses_atoms, what, "surface atom");
@@ -718,7 +724,10 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   for (size_t i = 0; i < n_fine; ++i)
     if (fine[i].match.score >= kFinishFraction * best_matched) {
       I.finish(pr, &fine[i], true, beat());
-      best_ranked = std::max(best_ranked, fine[i].rank_score(o));
+      // only a pose distinct() can return sets the bar: one of fewer than 3 pairs is
+      // dropped there, and a pose it had stopped would take its place
+      if (fine[i].match.pairs.size() >= 3)
+        best_ranked = std::max(best_ranked, fine[i].rank_score(o));
       Solution climbed;
       if (I.climb(pr, fine[i], &climbed, beat())) {
         best_ranked = std::max(best_ranked, climbed.rank_score(o));

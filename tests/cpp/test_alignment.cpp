@@ -767,6 +767,26 @@ TEST(Alignment, ShapeIndexFarOutsideItsRangeCrashedTheMatcher) {
   EXPECT_NO_THROW(surfalign::align_surfaces(m.d, bad));
 }
 
+// A negative point area passed the checks, and with top_k 1 the final score's early stop
+// (which counts what the points left could still cover by their areas) then stopped
+// poses that would have won: the first pose differed from top_k 2's first.
+TEST(Alignment, OnePoseAskedForDifferedFromTheFirstOfTwoWhenAPointAreaWasNegative) {
+  const Molecule m = make_molecule(6, 52);
+  SurfaceDescriptor bad = m.d;
+  bad.point_area.assign(bad.points.size(), 1.5);
+  EXPECT_NO_THROW(surfalign::align_surfaces(m.d, bad));
+  bad.point_area[3] = -1.5;
+  try {
+    surfalign::align_surfaces(m.d, bad);
+    ADD_FAILURE() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("the probe: the area of point 3 is -1.5 Å², below 0"),
+              std::string::npos) << e.what();
+  }
+  bad.point_area[3] = 0.0;  // a point that covers nothing is allowed
+  EXPECT_NO_THROW(surfalign::align_surfaces(m.d, bad));
+}
+
 TEST(Alignment, OptionTableNamesEveryOptionOnce) {
   std::set<std::string> names;
   for (const auto& f : surfalign::align_option_fields()) {

@@ -196,7 +196,8 @@ struct AlignOptions {
 // Throws std::invalid_argument naming the first bad option.
 void validate(const AlignOptions& options);
 // Throws std::invalid_argument for a descriptor the matcher cannot use (fewer than 3
-// points, array sizes that differ, non-finite values); what names it in the message.
+// points, array sizes that differ, non-finite values, values outside their range such as
+// a negative point area); what names it in the message.
 void validate(const SurfaceDescriptor& surface, const std::string& what);
 // Throws std::invalid_argument when both fingerprints are set and differ: the two were
 // sampled with different options (probe, density, spacing, ...) or engine versions, so
