@@ -65,10 +65,16 @@ Options options_from_kwargs(const nb::kwargs& kw, const std::vector<Field>& fiel
     if (f->real && !is_bool) ok = nb::try_cast(v, o.*(f->real), true);
     if (f->integer && !is_bool && nb::isinstance<nb::int_>(v)) {
       ok = nb::try_cast(v, o.*(f->integer), false);
-      if (!ok)  // an int all the same: "must be an int" would send the caller astray
-        throw nb::value_error((std::string(kind) + " option '" + name + "' must be at most " +
-                               std::to_string(std::numeric_limits<int>::max()) + " in size, not " +
-                               nb::repr(v).c_str()).c_str());
+      if (!ok) {  // an int all the same: "must be an int" would send the caller astray
+        // the bound of a C int on the side the number is beyond, in the words of the
+        // Python checks (align.whole_number): "must be at least -2147483648, not -1e11"
+        const bool negative = PyObject_RichCompareBool(v.ptr(), nb::int_(0).ptr(), Py_LT) == 1;
+        const std::string bound =
+            negative ? "at least " + std::to_string(std::numeric_limits<int>::min())
+                     : "at most " + std::to_string(std::numeric_limits<int>::max());
+        throw nb::value_error((std::string(kind) + " option '" + name + "' must be " + bound +
+                               ", not " + nb::repr(v).c_str()).c_str());
+      }
     }
     if (f->boolean && is_bool) ok = nb::try_cast(v, o.*(f->boolean), false);
     if constexpr (has_text_field<Field>::value) {

@@ -2,6 +2,7 @@
 // per file. Every engine exception reaches Python through the one translator below, so
 // the package (and the CLI's one-line errors) sees a small, fixed set of types.
 #include <exception>
+#include <limits>
 #include <new>
 #include <stdexcept>
 #include <string>
@@ -38,6 +39,9 @@ void translate_engine_errors(const std::exception_ptr& p, void*) {
 NB_MODULE(_engine, m) {
   m.doc() = "surfalign C++ engine (private; use the surfalign package)";
   m.attr("__version__") = SURFALIGN_VERSION;
+  // The largest whole number the engine takes (its options and counts are C ints): the
+  // one place the Python side reads that bound from.
+  m.attr("INT_MAX") = std::numeric_limits<int>::max();
   nanobind::register_exception_translator(translate_engine_errors);
   surfalign::bindings::add_surface(m);
   surfalign::bindings::add_points(m);

@@ -674,8 +674,21 @@ def test_a_whole_number_beyond_a_c_int_was_said_to_be_no_int_or_an_internal_erro
         surfalign.align(mol, mol, top=big)
     with pytest.raises(ValueError, match="option 'coarse_points' must be at most 2147483647"):
         surfalign.align(mol, mol, coarse_points=big)
-    with pytest.raises(ValueError, match="option 'relaxation_iterations' must be at most"):
+    with pytest.raises(ValueError, match="option .relaxation_iterations. must be at least "
+                                         r"-2147483648, not -100000000000$"):
         surfalign.prepare(mol, relaxation_iterations=-big)
+
+
+def test_a_large_negative_int_option_was_told_it_must_be_at_most_2147483647():
+    """align(a, b, max_iterations=-99999999999) was refused as "must be at most
+    2147483647 in size, not -99999999999": a negative is told the C int's lower bound."""
+    mol = embedded("CO")
+    with pytest.raises(ValueError, match="^alignment option 'max_iterations' must be at least "
+                                         r"-2147483648, not -99999999999$"):
+        surfalign.align(mol, mol, max_iterations=-99999999999)
+    with pytest.raises(ValueError, match="^alignment option 'max_iterations' must be at most "
+                                         r"2147483647, not 99999999999$"):
+        surfalign.align(mol, mol, max_iterations=99999999999)
 
 
 def test_alignment_to_dict_named_neither_molecule(tmp_path):

@@ -295,10 +295,11 @@ def prepare_batch(threads: int) -> int:
     return _engine.prepare_batch(thread_count(threads))    # its checks, then its rule
 
 
-# The largest whole number the engine takes (its options and counts are C ints): the
-# Python side refuses a larger one in words, where the bindings would take it for an
-# argument of the wrong type.
-ENGINE_INT_MAX = 2**31 - 1
+# The largest whole number the engine takes (its options and counts are C ints), as the
+# bindings say it: the Python side refuses a larger one in words, where the bindings
+# would take it for an argument of the wrong type.
+ENGINE_INT_MAX = _engine.INT_MAX
+ENGINE_INT_MIN = -ENGINE_INT_MAX - 1
 
 
 def thread_count(threads) -> int:
