@@ -638,13 +638,15 @@ def test_threads_of_a_string_was_nanobind_s_incompatible_function_arguments():
 def test_threads_beyond_a_c_int_was_nanobind_s_incompatible_function_arguments():
     """threads=10**12 reached the engine's binding, which takes a C int, and came back
     as its "incompatible function arguments" TypeError from screen, prepare_many and
-    multi: a ValueError naming the number now, as a number above the engine's bound."""
+    multi: a ValueError in the engine's words now, of a number above its bound or of
+    any negative."""
     mol = embedded("CCCO")
     for call in (lambda: surfalign.prepare_many([mol], threads=10**12),
-                 lambda: surfalign.screen(mol, [mol], threads=10**12),
-                 lambda: surfalign.multi([mol, mol], threads=-10**12)):
-        with pytest.raises(ValueError, match="^threads -?1000000000000: not a thread count"):
+                 lambda: surfalign.screen(mol, [mol], threads=10**12)):
+        with pytest.raises(ValueError, match=r"^threads 1000000000000: at most \d+ \(0: one"):
             call()
+    with pytest.raises(ValueError, match=r"^threads must be >= 0 \(0: one per core\)$"):
+        surfalign.multi([mol, mol], threads=-10**12)
 
 
 def test_a_whole_number_beyond_a_c_int_was_said_to_be_no_int_or_an_internal_error(

@@ -136,10 +136,34 @@ def test_python_cli_said_a_bad_threads_value_in_other_words_than_the_engine_s(en
         assert native.returncode == python.returncode == 2
         assert_one_line(native.stderr, f"surfalign-engine {command}: --threads")
         assert python.stderr == native.stderr.replace("surfalign-engine", "surfalign")
-    python = run_surfalign(command, *inputs, "--threads", "99999999999")
-    assert python.returncode == 2
-    assert_one_line(python.stderr, "argument --threads: must be at most 2147483647, got "
-                                   "99999999999")
+
+
+def test_threads_beyond_a_c_int_or_its_least_was_said_in_other_words_than_any_other(
+        engine, tmp_path):
+    """`--threads -2147483648` was "not a thread count" in the Python command line (the
+    engine's "--threads must be >= 0" of any other negative) and -99999999999 "must be
+    at least -2147483648": every negative is now the engine's line, and a number beyond
+    a C int the engine's line of a number above its bound. surfalign-engine cannot read
+    a number beyond a C int at all ("expected an integer, got '-99999999999'"): there
+    the Python command line says the engine's line of the number instead."""
+    from conftest import run_surfalign
+    xyzr = DATA / "two_atoms_reentrant_torus.xyzr"
+    inputs = [xyzr, "--json", tmp_path / "out.json"]
+    said = {}
+    for threads in ("-1", "-2147483648", "-99999999999", "5000", "99999999999"):
+        native = run(engine, "surface", *inputs, "--threads", threads)
+        python = run_surfalign("surface", *inputs, "--threads", threads)
+        assert native.returncode == python.returncode == 2
+        assert_one_line(python.stderr, "surfalign surface: --threads")
+        said[threads] = python.stderr
+        if threads.lstrip("-") != "99999999999":
+            assert python.stderr == native.stderr.replace("surfalign-engine", "surfalign")
+        else:
+            assert_one_line(native.stderr, "--threads: expected an integer, got")
+    assert said["-1"] == said["-2147483648"] == said["-99999999999"] == \
+        "surfalign surface: --threads must be >= 0 (0: one per core)\n"
+    assert said["99999999999"] == said["5000"].replace("5000", "99999999999")
+    assert not (tmp_path / "out.json").exists()
 
 
 def test_surface_record_contract(engine, tmp_path):

@@ -306,11 +306,17 @@ def thread_count(threads) -> int:
     """The threads a `threads` option means (the engine's rule: itself when > 0, else
     one per core), a whole number checked first: the engine's binding would say only
     'incompatible function arguments' of a '2' or 1.5, or of a number beyond its C int
-    (outside the engine's range all the same: said here, where the number is known)."""
+    (in the engine's words all the same: a negative as any negative, a larger number as
+    one above its bound)."""
     n = whole_number("threads", threads)
-    if abs(n) > ENGINE_INT_MAX:
-        raise ValueError(f"threads {n}: not a thread count (0: one per core)")
-    return _engine.thread_count(n)
+    try:
+        # the engine refuses every negative alike, and a number beyond its C int as one
+        # beyond its bound: each asked of a number it can take
+        return _engine.thread_count(min(max(n, -1), ENGINE_INT_MAX))
+    except ValueError as e:
+        if n <= ENGINE_INT_MAX:
+            raise
+        raise ValueError(str(e).replace(str(ENGINE_INT_MAX), str(n), 1)) from None
 
 
 def prepare_stream(mols, *, conf_id: int = -1, threads: int = 0,

@@ -53,20 +53,24 @@ def positive_float(text: str) -> float:
     return value
 
 
+def any_whole_number(text: str) -> int:
+    """An argparse type: any whole number, else a one-line argument error."""
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+
+
 def whole_number(minimum: Optional[int], maximum: Optional[int] = None):
     """An argparse type: a whole number >= minimum and <= maximum (None: the bounds of
     the numbers the engine takes, as surfalign-engine reads every number), else a
     one-line argument error."""
-    from ..align import ENGINE_INT_MAX, lower_bound
-    minimum = -ENGINE_INT_MAX - 1 if minimum is None else minimum
+    from ..align import ENGINE_INT_MAX, ENGINE_INT_MIN, lower_bound
+    minimum = ENGINE_INT_MIN if minimum is None else minimum
     maximum = ENGINE_INT_MAX if maximum is None else maximum
 
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"expected a whole number, got '{text}'") from None
+        value = any_whole_number(text)
         if value < minimum:
             raise argparse.ArgumentTypeError(f"must be {lower_bound(minimum)}, got {text}")
         if value > maximum:
@@ -77,10 +81,10 @@ def whole_number(minimum: Optional[int], maximum: Optional[int] = None):
 
 positive_int = whole_number(1)
 
-# A --threads value: any whole number the engine takes here; its range is the engine's
-# thread_count's, checked by check_threads in the engine's words, as surfalign-engine
-# says them.
-thread_option = whole_number(None)
+# A --threads value: any whole number here; its range, the C int's included, is the
+# engine's thread_count's, checked by check_threads in the engine's words, as
+# surfalign-engine says them (which cannot read a number beyond a C int at all).
+thread_option = any_whole_number
 
 
 def check_threads(args) -> None:
