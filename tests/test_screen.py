@@ -312,10 +312,34 @@ def test_a_resumed_prepare_given_its_file_by_another_path_stored_every_molecule_
     (tmp_path / "elsewhere").mkdir()
     monkeypatch.chdir(tmp_path / "elsewhere")
     with pytest.raises(LibraryError, match="^../lib.surf holds records of lib.smi, a path "
-                                           "not found from here: if ../lib.smi is that"):
+                                           r"not found from here \(.*\): if ../lib.smi is"):
         surfalign.prepare_library(["../lib.smi"], "../lib.surf", chunk=1, threads=1)
     with Library("../lib.surf") as a:
         assert len(a) == 3
+
+
+def test_a_deleted_source_was_taken_for_a_library_prepared_in_another_directory(
+        tmp_path, monkeypatch):
+    """A library's source not found from here was taken as "prepared in another
+    directory" ("continue from the directory the library was prepared in"), even an
+    absolute one, which names no other directory: a new file of its name is a new
+    input now. A relative one not found still stops (it may be the library's own file
+    from elsewhere), saying that it may have been moved or deleted."""
+    monkeypatch.chdir(tmp_path)
+    for d in ("old", "new"):
+        (tmp_path / d).mkdir()
+    (tmp_path / "old" / "y.smi").write_text("CCO ethanol\n")
+    (tmp_path / "new" / "y.smi").write_text("CCN ethylamine\n")
+    surfalign.prepare_library([str(tmp_path / "old" / "y.smi")], "abs.surf", threads=1)
+    surfalign.prepare_library(["old/y.smi"], "rel.surf", threads=1)
+    (tmp_path / "old" / "y.smi").unlink()
+    surfalign.prepare_library(["new/y.smi"], "abs.surf", threads=1)
+    with Library("abs.surf") as lib:
+        assert [(r.source, r.name) for r in lib.rows()] == [
+            (str(tmp_path / "old" / "y.smi"), "ethanol"), ("new/y.smi", "ethylamine")]
+    with pytest.raises(LibraryError, match=r"^rel.surf holds records of old/y.smi, a path "
+                                           r"not found from here \(.*moved or deleted\)"):
+        surfalign.prepare_library(["new/y.smi"], "rel.surf", threads=1)
 
 
 def test_prepare_given_one_file_twice_stored_every_molecule_twice_under_one_record(

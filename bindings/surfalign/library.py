@@ -785,13 +785,15 @@ def _stored_spelling(path, sources: set, output: str) -> str:
         return same[0]
     # a relative source of a run in another directory cannot be found from here: a file
     # of its name may be it (resumed from elsewhere) or another; either guess is wrong
-    # once, storing it twice or not at all
-    unknown = sorted(s for s in sources if not os.path.exists(s)
+    # once, storing it twice or not at all. An absolute source not found names no other
+    # directory: that file was moved or deleted, and this one is a new input
+    unknown = sorted(s for s in sources if not os.path.isabs(s) and not os.path.exists(s)
                      and os.path.basename(s) == os.path.basename(path))
     if unknown:
         raise LibraryError(f"{output} holds records of {unknown[0]}, a path not found "
-                           f"from here: if {path} is that file, continue from the "
-                           "directory the library was prepared in; if it is another, "
+                           "from here (the library prepared in another directory, or the "
+                           f"file moved or deleted): if {path} is that file, continue from "
+                           "the directory the library was prepared in; if it is another, "
                            "give it another name (--overwrite starts afresh)")
     return path
 
