@@ -620,9 +620,23 @@ def test_a_cxsmiles_extension_was_read_as_the_start_of_the_molecule_s_name(tmp_p
     was read as the SMILES `C[C@H](O)CC` named "|&1:1| butanol": the extension lost, and
     every output named the molecule by it. The extension is now the SMILES' own."""
     path = tmp_path / "cx.smi"
-    path.write_text("C[C@H](O)CC |&1:1| butanol\nCC(=O)O |$;;;$|\nCCO ethanol\n")
+    path.write_text("C[C@H](O)CC |&1:1| butanol\nCC(=O)O |$a;;;$|\nCCO ethanol\n")
     records = list(read_molecules(path))
     assert [r.name for r in records] == ["butanol", "cx_2", "ethanol"]
     assert all(isinstance(r, Molecule) for r in records), records
     groups = records[0].mol.GetStereoGroups()
     assert len(groups) == 1 and str(groups[0].GetGroupType()).endswith("STEREO_AND")
+
+
+def test_a_name_starting_with_bars_was_taken_for_a_cxsmiles_extension(tmp_path):
+    """A name in bars after a SMILES was read as its CXSMILES extension: `CCO |ethanol|
+    extra` was a RecordError (RDKit cannot read "CCO |ethanol|"), and `CCCl |x|` lost
+    its name (RDKit reads "|x|" and it tells it nothing). A |...| that RDKit cannot
+    read, or that leaves the molecule as the bare SMILES', now begins the name."""
+    path = tmp_path / "bars.smi"
+    path.write_text("CCO |ethanol| extra\nCCCl |x|\nC[C@H](O)CC |&1:1| butanol\n")
+    records = list(read_molecules(path))
+    assert all(isinstance(r, Molecule) for r in records), records
+    assert [r.name for r in records] == ["|ethanol| extra", "|x|", "butanol"]
+    assert [Chem.MolToSmiles(Chem.RemoveHs(r.mol)) for r in records[:2]] == ["CCO", "CCCl"]
+    assert records[2].mol.GetStereoGroups()

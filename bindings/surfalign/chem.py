@@ -869,6 +869,22 @@ def _read_xyzr(ctx: _Context, lines: list) -> Iterator[Record]:
 
 # SMILES ------------------------------------------------------------------------------
 
+def _cxsmiles_extension(smiles: str, rest: str, mol):
+    """(the SMILES with its CXSMILES extension, the rest, its molecule) when the text
+    after a SMILES starts with one (ChEMBL's enhanced stereo "|&1:3|", atom labels),
+    else None: the |...| is the SMILES' own only when RDKit reads it and it tells RDKit
+    something (the molecule differs from the bare SMILES'); otherwise it begins the
+    name ("CCO |ethanol| extra", "CCCl |x|"), kept whole."""
+    if mol is None or not (rest.startswith("|") and "|" in rest[1:]):
+        return None
+    end = rest.index("|", 1) + 1
+    extended = f"{smiles} {rest[:end]}"
+    with_fields = Chem.MolFromSmiles(extended)
+    if with_fields is None or Chem.MolToCXSmiles(with_fields) == Chem.MolToCXSmiles(mol):
+        return None
+    return extended, rest[end:], with_fields
+
+
 def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
     index = 0
     for number, line in enumerate(lines, 1):
@@ -877,18 +893,16 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
         tokens = line.split(None, 1)
         smiles = tokens[0]
         rest = tokens[1].lstrip() if len(tokens) > 1 else ""
-        if rest.startswith("|") and "|" in rest[1:]:
-            # a CXSMILES extension (ChEMBL's enhanced stereo "|&1:3|", atom labels) is
-            # the SMILES' own, not the start of its name
-            end = rest.index("|", 1) + 1
-            smiles, rest = f"{smiles} {rest[:end]}", rest[end:]
         # a column header: "smiles", or a name with it ("canonical_smiles" of ChEMBL,
         # "SMILES_std"), which no SMILES string can be ('m' is no element outside [])
         if index == 0 and ("smiles" in smiles.lower() or smiles.lower() == "smi"):
             continue
-        name = rest.strip() or ctx.default_name(index)
         with rdkit_messages() as log:
             mol = Chem.MolFromSmiles(smiles)
+            extended = _cxsmiles_extension(smiles, rest, mol)
+        if extended is not None:
+            smiles, rest, mol = extended
+        name = rest.strip() or ctx.default_name(index)
         if mol is None:
             yield ctx.error(index, name,
                             f"RDKit cannot read SMILES '{smiles}': {log.first('invalid')}")
