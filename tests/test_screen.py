@@ -318,6 +318,36 @@ def test_a_resumed_prepare_given_its_file_by_another_path_stored_every_molecule_
         assert len(a) == 3
 
 
+def test_screen_given_one_file_twice_ranked_every_molecule_twice(tmp_path, monkeypatch):
+    """The same-file rule lived in prepare_library alone: `surfalign screen q.smi
+    two.smi ./two.smi` ranked every molecule twice (align and multi took each probe or
+    molecule twice too). Every command's input reading refuses a file given twice now,
+    in one line naming both spellings, before any work."""
+    from surfalign.files import RepeatedInput
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "two.smi").write_text("CCO ethanol\nCCN ethylamine\n")
+    (tmp_path / "q.smi").write_text("CCO q\n")
+    absolute = str(tmp_path / "two.smi")
+    for command, why in (
+            (["screen", "q.smi", "two.smi", "./two.smi", "--scores", "s.csv"],
+             "each of its molecules would be ranked twice"),
+            (["align", "q.smi", "two.smi", "./two.smi", "-o", "a.sdf"],
+             "each of its molecules would be read twice"),
+            (["multi", "two.smi", "./two.smi", "--json", "m.json", "-o", "m.sdf"],
+             "each of its molecules would be read twice"),
+            (["prepare", "two.smi", "./two.smi", "-o", "l.surf"],
+             "a library holds each record once")):
+        proc = run_surfalign(*command)
+        assert proc.returncode == 2, proc.stderr
+        assert_one_line(proc.stderr, f"surfalign {command[0]}: ./two.smi is given twice "
+                                     f"(also as two.smi): {why}")
+    assert sorted(os.listdir(tmp_path)) == ["q.smi", "two.smi"]
+    with pytest.raises(RepeatedInput, match=f"^{re.escape(absolute)} is given twice"):
+        Screen("q.smi", ["two.smi", absolute])
+    proc = run_surfalign("align", "two.smi", "two.smi", "-o", "a.sdf", "--quiet")
+    assert proc.returncode == 0, proc.stderr    # a reference among the probes: aligned
+
+
 def test_a_deleted_source_was_taken_for_a_library_prepared_in_another_directory(
         tmp_path, monkeypatch):
     """A library's source not found from here was taken as "prepared in another

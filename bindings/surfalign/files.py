@@ -23,6 +23,30 @@ class OutputError(OSError):
     """An output path that cannot be written; the message names it and says why."""
 
 
+class RepeatedInput(ValueError):
+    """An input file given twice to one run; the message names both spellings."""
+
+
+def same_file(a, b) -> bool:
+    """a and b name one file: the same spelling, or two spellings of one that exists
+    (./a.smi, its absolute path, a link): the one test of a run's files against each
+    other."""
+    a, b = os.fspath(a), os.fspath(b)
+    return a == b or (os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b))
+
+
+def refuse_repeated(paths, why: str) -> None:
+    """Raises RepeatedInput naming the first file of `paths` given twice (overlapping
+    globs, a.smi and ./a.smi) and why that is wrong (`why`: each record read, stored or
+    ranked twice); objects other than paths are passed over."""
+    paths = [os.fspath(p) for p in paths if isinstance(p, (str, os.PathLike))]
+    for k, x in enumerate(paths):
+        for y in paths[:k]:
+            if same_file(x, y):
+                also = "" if x == y else f" (also as {y})"
+                raise RepeatedInput(f"{x} is given twice{also}: {why}")
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -170,7 +194,7 @@ def check_output_file(path: str, inputs=(), overwrite: bool = False,
     if extensions:
         check_ending(path, extensions)
     for given in inputs:
-        if os.path.exists(given) and os.path.exists(path) and os.path.samefile(given, path):
+        if same_file(given, path):
             raise OutputError(f"cannot write {path}: it is an input of this run")
     if os.path.isdir(path):
         raise OutputError(f"cannot write {path}: it is a directory")

@@ -59,6 +59,7 @@ from typing import Iterator, List, Optional
 import numpy as np
 
 from .chem import DEFAULT_MAX_ATOMS
+from .files import refuse_repeated, same_file
 
 FORMAT = "surfalign-library"
 FORMAT_VERSION = 1      # the layout; the state bytes carry their own (docs/library.md)
@@ -734,8 +735,7 @@ def input_library_path(inputs, conformers: int, output=None) -> Optional[str]:
     if conformers:
         raise LibraryError(f"{path}: conformers (--conformers) apply to molecule files: "
                            "a .surf library's conformers are prepared again as stored")
-    if output is not None and os.path.exists(output) and os.path.exists(path) \
-            and os.path.samefile(output, path):
+    if output is not None and same_file(output, path):
         raise LibraryError(f"{path}: the library prepared again cannot be the output: "
                            "give a new file (-o NEW.surf)")
     return path
@@ -780,7 +780,7 @@ def _stored_spelling(path, sources: set, output: str) -> str:
     path = os.fspath(path)
     if path in sources or not os.path.exists(path):
         return path
-    same = sorted(s for s in sources if os.path.exists(s) and os.path.samefile(s, path))
+    same = sorted(s for s in sources if same_file(s, path))
     if same:
         return same[0]
     # a relative source of a run in another directory cannot be found from here: a file
@@ -828,13 +828,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         if not isinstance(x, (str, os.PathLike)):
             raise TypeError(f"prepare_library reads molecule files (paths), not a "
                             f"{type(x).__name__}: write the molecules to an SDF first")
-    for k, x in enumerate(inputs):     # each read in turn would store its records again
-        for y in inputs[:k]:
-            if os.fspath(x) == os.fspath(y) or (
-                    os.path.exists(x) and os.path.exists(y) and os.path.samefile(x, y)):
-                also = "" if os.fspath(x) == os.fspath(y) else f" (also as {os.fspath(y)})"
-                raise LibraryError(f"{os.fspath(x)} is given twice{also}: a library holds "
-                                   "each record once")
+    # each read in turn would store its records again
+    refuse_repeated(inputs, "a library holds each record once")
     # said before the file is created, as `screen` says them
     from .align import whole_numbers
     conformers, threads, chunk = whole_numbers(

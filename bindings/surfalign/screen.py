@@ -36,6 +36,7 @@ import numpy as np
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
                    _parse_with_fallback, is_rdkit_mol, one_line, rdkit_messages,
                    read_molecules, record_where)
+from .files import refuse_repeated
 from .library import DEFAULT_CHUNK
 from .conformers import (MAX_CONFORMERS, ConformerGroup, conformer_groups, ensemble,
                          generate_conformers, generated, placement)
@@ -736,6 +737,7 @@ class Screen:
         self.library = library = library_list(library)
         self.library_paths = library if all(isinstance(p, (str, os.PathLike))
                                             for p in library) else []
+        refuse_repeated(self.library_paths, "each of its molecules would be ranked twice")
         surf = [p for p in self.library_paths if is_library(p)]
         parameters, prepared_by = {}, None     # prepared_by: the library prep is from
         for path in surf:

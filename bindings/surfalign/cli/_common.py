@@ -12,8 +12,8 @@ from typing import Optional
 
 from ..chem import (DEFAULT_MAX_ATOMS, Molecule, RecordError, SkippedRecord,  # noqa: F401
                     counted, one_line, rdkit_messages, read_molecules, record_where)
-from ..files import OutputError, UniqueNames, check_ending, check_output_file, \
-    prepare_output_dir, refuse_existing
+from ..files import OutputError, RepeatedInput, UniqueNames, check_ending, \
+    check_output_file, prepare_output_dir, refuse_existing, refuse_repeated
 
 EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -436,6 +436,15 @@ def _noted(path, records, reporter: Reporter):
     if n_with_h:
         reporter.note(f"{path}: hydrogens added with 3D coordinates to "
                       f"{_count(n_with_h, n_records)} (--no-add-hs keeps the file as it is)")
+
+
+def refuse_repeated_inputs(paths) -> None:
+    """A UsageError when a file of `paths` (probes, molecules of a multiple alignment)
+    is given twice, said before any is read: its molecules would be aligned twice."""
+    try:
+        refuse_repeated(paths, "each of its molecules would be read twice")
+    except RepeatedInput as e:
+        raise UsageError(str(e)) from None
 
 
 def read_inputs(paths, reporter: Reporter, *, add_hs: bool = True, embed: bool = False,

@@ -16,6 +16,7 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, OnOff, Reporter, Us
                       add_threads_option, cannot_write, check_outputs, error_record,
                       in_order, need_file_names, no_readable_input, one_line,
                       planned_files, positive_int, preparation_options, read_inputs,
+                      refuse_repeated_inputs,
                       read_records, reading_options, record_messages, where_of,
                       whole_number)
 
@@ -300,6 +301,7 @@ class _Meshes:
 
 
 def run(args) -> int:
+    refuse_repeated_inputs(args.probes)
     _check_outputs(args)
     try:
         align_defaults()

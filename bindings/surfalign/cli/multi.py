@@ -16,7 +16,8 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageErro
                       add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
                       errors_above, need_file_names, no_readable_input, one_line,
-                      preparation_options, reading_options, read_inputs)
+                      preparation_options, reading_options, read_inputs,
+                      refuse_repeated_inputs)
 from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 
 DESCRIPTION = """\
@@ -169,6 +170,7 @@ def document(result, molecules: list, errors: list, parameters: dict) -> dict:
 
 
 def run(args) -> int:
+    refuse_repeated_inputs(args.inputs)
     need_file_names(("--html", args.html), ("--png", args.png), ("-o", args.out))
     check_outputs(args, files=[(args.json, None), (args.out, SDF_EXTENSIONS),
                                (args.html, HTML_EXTENSIONS), (args.png, PNG_EXTENSIONS)],

@@ -9,6 +9,7 @@ from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
                        LibraryLocked, input_library, library_fingerprint,
                        prepare_library)
+from ..files import RepeatedInput
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options, add_threads_option, check_outputs,
@@ -132,7 +133,7 @@ def run(args) -> int:
             max_atoms=args.max_atoms, on_error=on_error, on_note=reporter.note,
             progress=progress if reporter.show_progress else None,
             read=noted_reader(reporter), **prep)
-    except LibraryError as e:
+    except (LibraryError, RepeatedInput) as e:
         raise UsageError(str(e)) from None
     except KeyboardInterrupt:
         reporter.done()
