@@ -394,7 +394,7 @@ def test_a_library_another_prepare_was_writing_was_called_no_hdf5_file(files, tm
     "not a surfalign library (not an HDF5 file: [Errno 11] Unable to synchronously open
     file) (--overwrite replaces it)": h5py's reason stops before "unable to lock", and
     --overwrite would have unlinked the file the first run was writing. Both now say
-    another process is writing it, and --overwrite leaves it alone."""
+    another process has it open, and --overwrite leaves it alone."""
     import h5py
     lib = tmp_path / "lib.surf"
     lib.write_bytes(files["surf"].read_bytes())
@@ -408,10 +408,28 @@ def test_a_library_another_prepare_was_writing_was_called_no_hdf5_file(files, tm
         for proc in runs:
             assert proc.returncode == 2, proc.stderr
             lines = proc.stderr.strip().splitlines()
-            assert f"{lib}: cannot open it: another process is writing it" in lines[-1], \
+            assert f"{lib}: cannot open it: another process has it open" in lines[-1], \
                 proc.stderr
             assert "--overwrite" not in proc.stderr
     assert lib.read_bytes() == files["surf"].read_bytes()
+
+
+def test_a_prepare_resumed_while_a_screen_read_the_library_said_another_was_writing_it(
+        tmp_path, monkeypatch):
+    """A resumed prepare while a screen only read the library said "another process is
+    writing it (a `surfalign prepare` still running?)": HDF5's lock cannot tell reading
+    from writing, and the message now says what it knows."""
+    import h5py
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a.smi").write_text("CCO ethanol\n")
+    surfalign.prepare_library(["a.smi"], "lib.surf", threads=1)
+    with h5py.File("lib.surf", "r"):            # as a screen reading it holds it
+        proc = run_surfalign("prepare", "a.smi", "-o", "lib.surf")
+    if "another process" not in proc.stderr:
+        pytest.skip("HDF5 file locking is off here (HDF5_USE_FILE_LOCKING)")
+    assert proc.returncode == 2, proc.stderr
+    assert "lib.surf: cannot open it: another process has it open (a `surfalign prepare` " \
+        "or `screen` still running?)" in proc.stderr.strip().splitlines()[-1], proc.stderr
 
 
 def test_skipped_records_group_by_their_formula_as_read_ones_do():

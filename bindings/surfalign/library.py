@@ -222,11 +222,12 @@ class Library:
         except OSError as e:
             reason = _h5_reason(e)
             if isinstance(e, BlockingIOError) or "unable to lock" in str(e).lower():
-                # HDF5 locks a file open for writing: another process has it (the
-                # reason h5py gives stops before it says so)
-                raise LibraryLocked(f"{self.path}: cannot open it: another process is "
-                                    "writing it (a `surfalign prepare` still running?); "
-                                    "wait for it to end") from None
+                # HDF5 locks a file open: another process has it, reading or writing
+                # (the lock does not tell which; the reason h5py gives stops before it
+                # says so)
+                raise LibraryLocked(f"{self.path}: cannot open it: another process has "
+                                    "it open (a `surfalign prepare` or `screen` still "
+                                    "running?); wait for it to end") from None
             if isinstance(e, PermissionError):      # the file may well be a library
                 raise LibraryError(f"{self.path}: cannot open ({reason})") from None
             truncated = re.search(r"truncated file: eof = (\d+).*stored_eof = (\d+)", str(e))
