@@ -57,11 +57,11 @@ def _align(d, flag, target):
 
 
 def _multi(d, flag, target):
-    """multi on the reference twice (a series of two), the other required output
-    beside the one tested."""
+    """multi on the reference and the small benzenes (one file given twice is refused),
+    the other required output beside the one tested."""
     outputs = {"-o": d / "multi_out.sdf", "--json": d / "multi_out.json"}
     outputs[flag] = target
-    return ["multi", REFERENCE, REFERENCE, *[x for k, v in outputs.items() for x in (k, v)]]
+    return ["multi", REFERENCE, GOOD, *[x for k, v in outputs.items() for x in (k, v)]]
 
 
 # (subcommand arguments given the output directory, the file that exists beforehand)
