@@ -173,3 +173,17 @@ def test_demo_left_an_earlier_run_s_alignment_files_looking_current_when_a_ligan
     assert "screen: not run: its query, gefitinib, could not be read" in proc.stdout
     assert sorted(os.listdir(out)) == ["gefitinib_core.ply", "gefitinib_core.png",
                                       "surface.json"]
+
+
+def test_demo_overwrite_with_a_directory_at_an_output_path_was_an_internal_error(tmp_path):
+    """`surfalign demo --overwrite` with a directory where it writes alignment.png
+    stopped with "internal error: IsADirectoryError" (removing the earlier run's files);
+    it is refused before any work, as every other output at a directory is."""
+    out = tmp_path / "dd"
+    (out / "alignment.png").mkdir(parents=True)
+    (out / "surface.json").write_text("{}\n")
+    proc = run_surfalign("demo", "--out", out, "--quiet", "--overwrite")
+    assert proc.returncode == 2, proc.stderr
+    assert_one_line(proc.stderr, f"surfalign demo: cannot write {out / 'alignment.png'}: "
+                                 "it is a directory")
+    assert sorted(os.listdir(out)) == ["alignment.png", "surface.json"]

@@ -196,8 +196,6 @@ def check_output_file(path: str, inputs=(), overwrite: bool = False,
     for given in inputs:
         if same_file(given, path):
             raise OutputError(f"cannot write {path}: it is an input of this run")
-    if os.path.isdir(path):
-        raise OutputError(f"cannot write {path}: it is a directory")
     refuse_existing([path], overwrite)
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
@@ -248,10 +246,16 @@ def safe_file_stem(name: str, default: str = "molecule") -> str:
 
 def refuse_existing(paths, overwrite: bool = False) -> None:
     """Raises OutputError naming the first of `paths` that exists (and how many do),
-    unless `overwrite`: an earlier result is never replaced silently."""
+    unless `overwrite`: an earlier result is never replaced silently. A directory at one
+    of them is refused even so: it is no earlier result (--overwrite would remove it,
+    or fail to)."""
+    paths = [p for p in paths if p != "-"]
+    for path in paths:
+        if os.path.isdir(path):
+            raise OutputError(f"cannot write {path}: it is a directory")
     if overwrite:
         return
-    existing = [p for p in paths if p != "-" and os.path.lexists(p)]
+    existing = [p for p in paths if os.path.lexists(p)]
     if existing:
         more = f" (and {len(existing) - 1} more)" if len(existing) > 1 else ""
         raise OutputError(f"cannot write {existing[0]}: it exists{more}; give a new name "
