@@ -1008,6 +1008,53 @@ def test_ctrl_c_while_a_cluster_was_sent_its_first_chunks_lost_those_it_had_fini
             assert _interrupted_runs(files, n_read, client) == expected
 
 
+def test_ctrl_c_just_after_a_cluster_s_chunk_was_taken_gave_that_chunk_twice(tmp_path):
+    """The Dask path took a chunk's result, then struck its future off those in flight:
+    a Ctrl-C between the two gave that chunk twice (as the one taken and as one the
+    cluster had finished). The future taken is what is tracked now: a Ctrl-C at any
+    line of the loop that takes the results gives no chunk twice."""
+    import inspect
+    distributed = pytest.importorskip("distributed")
+    from surfalign.screen import _dask_chunks
+    library = tmp_path / "lib.smi"
+    library.write_text("CCO ethanol\nCCN ethylamine\nCCC propane\n")
+    query = surfalign.Molecule.from_rdkit(embedded("CCO", "q"))
+    code = _dask_chunks.__code__
+    source, first = inspect.getsourcelines(_dask_chunks)
+    start = first + next(i for i, line in enumerate(source) if "for future in pending:" in line)
+    end = first + next(i for i, line in enumerate(source) if "except KeyboardInterrupt:" in line)
+    struck = set()                  # the lines a Ctrl-C came at
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        for line in range(start + 1, end):
+            def trace(frame, event, arg, line=line):
+                if frame.f_code is not code:
+                    return None
+
+                def local(frame, event, arg):
+                    if event == "line" and frame.f_lineno == line:
+                        sys.settrace(None)
+                        struck.add(line)
+                        raise KeyboardInterrupt
+                    return local
+                return local
+            run = Screen(query, str(library), chunk=1, scheduler=client)
+            done = []
+            sys.settrace(trace)
+            try:
+                for chunk in run.run():
+                    done.append(chunk)
+            except KeyboardInterrupt:
+                pass
+            finally:
+                sys.settrace(None)
+            names = [h.name for c in done for h in c.hits]
+            assert len(names) == len(set(names)), (line, names)
+    taking = first + next(i for i, text in enumerate(source) if "del sent[future]" in text)
+    assert taking in struck and len(struck) >= 5, sorted(struck)
+
+
 def test_query_conformers_of_an_xyzr_query_asked_for_the_library_as_sdf(files, tmp_path):
     """--query-conformers of a query without bonds (XYZR) was refused with "give the
     library as SDF, MOL2 or SMILES": the library was not what lacked them."""

@@ -967,11 +967,13 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings,
     """screen_chunk of each chunk as a task on the cluster, a bounded number in flight
     (the library is read only as fast as the workers take it). A library that cannot
     be read on: the chunks sent before are finished and given, then the error raised.
-    Ctrl-C at any moment (sending the first chunks, waiting for one, reading the next):
-    every chunk the cluster has finished is given, those still running are cancelled,
-    and the KeyboardInterrupt raised. (The local screen waits for the one chunk it is
-    aligning; here up to two per worker thread are in flight, and waiting for them all
-    would not be a stop.)"""
+    Ctrl-C while this generator runs (sending the first chunks, waiting for one,
+    reading the next): every chunk the cluster has finished is given, once, those still
+    running are cancelled, and the KeyboardInterrupt raised. (The local screen waits for
+    the one chunk it is aligning; here up to two per worker thread are in flight, and
+    waiting for them all would not be a stop.) A Ctrl-C while the caller is busy with a
+    chunk given (its own loop body) is raised there, not here: this generator is then
+    only closed, and the chunks finished meanwhile are not given, as on the local path."""
     import distributed
     client, own = dask_client(scheduler)
     try:
@@ -980,8 +982,8 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings,
         workers = client.nthreads()
         in_flight = max(2, 2 * sum(workers.values()))
         pending = distributed.as_completed()
-        sent = {}                   # the futures of chunks not given yet, in order sent
-        taken = None                # a chunk's result taken from the cluster, not given
+        sent = {}                   # the futures of chunks not taken yet, in order sent
+        taken = None                # the future of the chunk taken next, not given yet
 
         def send(items):
             future = client.submit(screen_chunk, query_future, items, settings,
@@ -998,9 +1000,10 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings,
             except Exception as e:  # as below: the chunks sent are finished first
                 failed = e
             for future in pending:
-                taken = future.result()
+                # the future, not its result, is what is tracked: a Ctrl-C before it
+                # leaves `sent` or while its result is fetched gives it once all the same
+                taken = future
                 del sent[future]
-                future.release()
                 try:
                     nxt = None if failed is not None else next(chunks, None)
                 except Exception as e:
@@ -1009,13 +1012,16 @@ def _dask_chunks(scheduler, query, chunks, settings: _Settings,
                     failed, nxt = e, None
                 if nxt is not None:
                     send(nxt)
-                result, taken = taken, None
+                # one statement, no call between it and the yield: given, or still taken
+                result, taken = future.result(), None
                 yield result
+                future.release()
         except KeyboardInterrupt:
-            finished = [f for f in sent if f.status == "finished"]
-            client.cancel([f for f in sent if f.status != "finished"])
+            others = [f for f in sent if f is not taken]
+            finished = [f for f in others if f.status == "finished"]
+            client.cancel([f for f in others if f.status != "finished"])
             if taken is not None:
-                yield taken
+                yield taken.result()
             for future in finished:
                 yield future.result()
             raise
