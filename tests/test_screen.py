@@ -312,10 +312,64 @@ def test_a_resumed_prepare_given_its_file_by_another_path_stored_every_molecule_
     (tmp_path / "elsewhere").mkdir()
     monkeypatch.chdir(tmp_path / "elsewhere")
     with pytest.raises(LibraryError, match="^../lib.surf holds records of lib.smi, a path "
-                                           "not found from here: if ../lib.smi is that"):
+                                           r"not found from here \(.*\): if ../lib.smi is"):
         surfalign.prepare_library(["../lib.smi"], "../lib.surf", chunk=1, threads=1)
     with Library("../lib.surf") as a:
         assert len(a) == 3
+
+
+def test_screen_given_one_file_twice_ranked_every_molecule_twice(tmp_path, monkeypatch):
+    """The same-file rule lived in prepare_library alone: `surfalign screen q.smi
+    two.smi ./two.smi` ranked every molecule twice (align and multi took each probe or
+    molecule twice too). Every command's input reading refuses a file given twice now,
+    in one line naming both spellings, before any work."""
+    from surfalign.files import RepeatedInput
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "two.smi").write_text("CCO ethanol\nCCN ethylamine\n")
+    (tmp_path / "q.smi").write_text("CCO q\n")
+    absolute = str(tmp_path / "two.smi")
+    for command, why in (
+            (["screen", "q.smi", "two.smi", "./two.smi", "--scores", "s.csv"],
+             "each of its molecules would be ranked twice"),
+            (["align", "q.smi", "two.smi", "./two.smi", "-o", "a.sdf"],
+             "each of its molecules would be read twice"),
+            (["multi", "two.smi", "./two.smi", "--json", "m.json", "-o", "m.sdf"],
+             "each of its molecules would be read twice"),
+            (["prepare", "two.smi", "./two.smi", "-o", "l.surf"],
+             "a library holds each record once")):
+        proc = run_surfalign(*command)
+        assert proc.returncode == 2, proc.stderr
+        assert_one_line(proc.stderr, f"surfalign {command[0]}: ./two.smi is given twice "
+                                     f"(also as two.smi): {why}")
+    assert sorted(os.listdir(tmp_path)) == ["q.smi", "two.smi"]
+    with pytest.raises(RepeatedInput, match=f"^{re.escape(absolute)} is given twice"):
+        Screen("q.smi", ["two.smi", absolute])
+    proc = run_surfalign("align", "two.smi", "two.smi", "-o", "a.sdf", "--quiet")
+    assert proc.returncode == 0, proc.stderr    # a reference among the probes: aligned
+
+
+def test_a_deleted_source_was_taken_for_a_library_prepared_in_another_directory(
+        tmp_path, monkeypatch):
+    """A library's source not found from here was taken as "prepared in another
+    directory" ("continue from the directory the library was prepared in"), even an
+    absolute one, which names no other directory: a new file of its name is a new
+    input now. A relative one not found still stops (it may be the library's own file
+    from elsewhere), saying that it may have been moved or deleted."""
+    monkeypatch.chdir(tmp_path)
+    for d in ("old", "new"):
+        (tmp_path / d).mkdir()
+    (tmp_path / "old" / "y.smi").write_text("CCO ethanol\n")
+    (tmp_path / "new" / "y.smi").write_text("CCN ethylamine\n")
+    surfalign.prepare_library([str(tmp_path / "old" / "y.smi")], "abs.surf", threads=1)
+    surfalign.prepare_library(["old/y.smi"], "rel.surf", threads=1)
+    (tmp_path / "old" / "y.smi").unlink()
+    surfalign.prepare_library(["new/y.smi"], "abs.surf", threads=1)
+    with Library("abs.surf") as lib:
+        assert [(r.source, r.name) for r in lib.rows()] == [
+            (str(tmp_path / "old" / "y.smi"), "ethanol"), ("new/y.smi", "ethylamine")]
+    with pytest.raises(LibraryError, match=r"^rel.surf holds records of old/y.smi, a path "
+                                           r"not found from here \(.*moved or deleted\)"):
+        surfalign.prepare_library(["new/y.smi"], "rel.surf", threads=1)
 
 
 def test_prepare_given_one_file_twice_stored_every_molecule_twice_under_one_record(
@@ -340,7 +394,7 @@ def test_a_library_another_prepare_was_writing_was_called_no_hdf5_file(files, tm
     "not a surfalign library (not an HDF5 file: [Errno 11] Unable to synchronously open
     file) (--overwrite replaces it)": h5py's reason stops before "unable to lock", and
     --overwrite would have unlinked the file the first run was writing. Both now say
-    another process is writing it, and --overwrite leaves it alone."""
+    another process has it open, and --overwrite leaves it alone."""
     import h5py
     lib = tmp_path / "lib.surf"
     lib.write_bytes(files["surf"].read_bytes())
@@ -354,10 +408,28 @@ def test_a_library_another_prepare_was_writing_was_called_no_hdf5_file(files, tm
         for proc in runs:
             assert proc.returncode == 2, proc.stderr
             lines = proc.stderr.strip().splitlines()
-            assert f"{lib}: cannot open it: another process is writing it" in lines[-1], \
+            assert f"{lib}: cannot open it: another process has it open" in lines[-1], \
                 proc.stderr
             assert "--overwrite" not in proc.stderr
     assert lib.read_bytes() == files["surf"].read_bytes()
+
+
+def test_a_prepare_resumed_while_a_screen_read_the_library_said_another_was_writing_it(
+        tmp_path, monkeypatch):
+    """A resumed prepare while a screen only read the library said "another process is
+    writing it (a `surfalign prepare` still running?)": HDF5's lock cannot tell reading
+    from writing, and the message now says what it knows."""
+    import h5py
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a.smi").write_text("CCO ethanol\n")
+    surfalign.prepare_library(["a.smi"], "lib.surf", threads=1)
+    with h5py.File("lib.surf", "r"):            # as a screen reading it holds it
+        proc = run_surfalign("prepare", "a.smi", "-o", "lib.surf")
+    if "another process" not in proc.stderr:
+        pytest.skip("HDF5 file locking is off here (HDF5_USE_FILE_LOCKING)")
+    assert proc.returncode == 2, proc.stderr
+    assert "lib.surf: cannot open it: another process has it open (a `surfalign prepare` " \
+        "or `screen` still running?)" in proc.stderr.strip().splitlines()[-1], proc.stderr
 
 
 def test_skipped_records_group_by_their_formula_as_read_ones_do():
@@ -934,6 +1006,53 @@ def test_ctrl_c_while_a_cluster_was_sent_its_first_chunks_lost_those_it_had_fini
             assert len(expected) == n_read - 1      # the last molecule's is never read
             assert _interrupted_runs(files, n_read, threads=2) == expected
             assert _interrupted_runs(files, n_read, client) == expected
+
+
+def test_ctrl_c_just_after_a_cluster_s_chunk_was_taken_gave_that_chunk_twice(tmp_path):
+    """The Dask path took a chunk's result, then struck its future off those in flight:
+    a Ctrl-C between the two gave that chunk twice (as the one taken and as one the
+    cluster had finished). The future taken is what is tracked now: a Ctrl-C at any
+    line of the loop that takes the results gives no chunk twice."""
+    import inspect
+    distributed = pytest.importorskip("distributed")
+    from surfalign.screen import _dask_chunks
+    library = tmp_path / "lib.smi"
+    library.write_text("CCO ethanol\nCCN ethylamine\nCCC propane\n")
+    query = surfalign.Molecule.from_rdkit(embedded("CCO", "q"))
+    code = _dask_chunks.__code__
+    source, first = inspect.getsourcelines(_dask_chunks)
+    start = first + next(i for i, line in enumerate(source) if "for future in pending:" in line)
+    end = first + next(i for i, line in enumerate(source) if "except KeyboardInterrupt:" in line)
+    struck = set()                  # the lines a Ctrl-C came at
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        for line in range(start + 1, end):
+            def trace(frame, event, arg, line=line):
+                if frame.f_code is not code:
+                    return None
+
+                def local(frame, event, arg):
+                    if event == "line" and frame.f_lineno == line:
+                        sys.settrace(None)
+                        struck.add(line)
+                        raise KeyboardInterrupt
+                    return local
+                return local
+            run = Screen(query, str(library), chunk=1, scheduler=client)
+            done = []
+            sys.settrace(trace)
+            try:
+                for chunk in run.run():
+                    done.append(chunk)
+            except KeyboardInterrupt:
+                pass
+            finally:
+                sys.settrace(None)
+            names = [h.name for c in done for h in c.hits]
+            assert len(names) == len(set(names)), (line, names)
+    taking = first + next(i for i, text in enumerate(source) if "del sent[future]" in text)
+    assert taking in struck and len(struck) >= 5, sorted(struck)
 
 
 def test_query_conformers_of_an_xyzr_query_asked_for_the_library_as_sdf(files, tmp_path):

@@ -59,6 +59,7 @@ from typing import Iterator, List, Optional
 import numpy as np
 
 from .chem import DEFAULT_MAX_ATOMS
+from .files import refuse_repeated, same_file
 
 FORMAT = "surfalign-library"
 FORMAT_VERSION = 1      # the layout; the state bytes carry their own (docs/library.md)
@@ -221,11 +222,12 @@ class Library:
         except OSError as e:
             reason = _h5_reason(e)
             if isinstance(e, BlockingIOError) or "unable to lock" in str(e).lower():
-                # HDF5 locks a file open for writing: another process has it (the
-                # reason h5py gives stops before it says so)
-                raise LibraryLocked(f"{self.path}: cannot open it: another process is "
-                                    "writing it (a `surfalign prepare` still running?); "
-                                    "wait for it to end") from None
+                # HDF5 locks a file open: another process has it, reading or writing
+                # (the lock does not tell which; the reason h5py gives stops before it
+                # says so)
+                raise LibraryLocked(f"{self.path}: cannot open it: another process has "
+                                    "it open (a `surfalign prepare` or `screen` still "
+                                    "running?); wait for it to end") from None
             if isinstance(e, PermissionError):      # the file may well be a library
                 raise LibraryError(f"{self.path}: cannot open ({reason})") from None
             truncated = re.search(r"truncated file: eof = (\d+).*stored_eof = (\d+)", str(e))
@@ -734,8 +736,7 @@ def input_library_path(inputs, conformers: int, output=None) -> Optional[str]:
     if conformers:
         raise LibraryError(f"{path}: conformers (--conformers) apply to molecule files: "
                            "a .surf library's conformers are prepared again as stored")
-    if output is not None and os.path.exists(output) and os.path.exists(path) \
-            and os.path.samefile(output, path):
+    if output is not None and same_file(output, path):
         raise LibraryError(f"{path}: the library prepared again cannot be the output: "
                            "give a new file (-o NEW.surf)")
     return path
@@ -780,18 +781,20 @@ def _stored_spelling(path, sources: set, output: str) -> str:
     path = os.fspath(path)
     if path in sources or not os.path.exists(path):
         return path
-    same = sorted(s for s in sources if os.path.exists(s) and os.path.samefile(s, path))
+    same = sorted(s for s in sources if same_file(s, path))
     if same:
         return same[0]
     # a relative source of a run in another directory cannot be found from here: a file
     # of its name may be it (resumed from elsewhere) or another; either guess is wrong
-    # once, storing it twice or not at all
-    unknown = sorted(s for s in sources if not os.path.exists(s)
+    # once, storing it twice or not at all. An absolute source not found names no other
+    # directory: that file was moved or deleted, and this one is a new input
+    unknown = sorted(s for s in sources if not os.path.isabs(s) and not os.path.exists(s)
                      and os.path.basename(s) == os.path.basename(path))
     if unknown:
         raise LibraryError(f"{output} holds records of {unknown[0]}, a path not found "
-                           f"from here: if {path} is that file, continue from the "
-                           "directory the library was prepared in; if it is another, "
+                           "from here (the library prepared in another directory, or the "
+                           f"file moved or deleted): if {path} is that file, continue from "
+                           "the directory the library was prepared in; if it is another, "
                            "give it another name (--overwrite starts afresh)")
     return path
 
@@ -826,13 +829,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
         if not isinstance(x, (str, os.PathLike)):
             raise TypeError(f"prepare_library reads molecule files (paths), not a "
                             f"{type(x).__name__}: write the molecules to an SDF first")
-    for k, x in enumerate(inputs):     # each read in turn would store its records again
-        for y in inputs[:k]:
-            if os.fspath(x) == os.fspath(y) or (
-                    os.path.exists(x) and os.path.exists(y) and os.path.samefile(x, y)):
-                also = "" if os.fspath(x) == os.fspath(y) else f" (also as {os.fspath(y)})"
-                raise LibraryError(f"{os.fspath(x)} is given twice{also}: a library holds "
-                                   "each record once")
+    # each read in turn would store its records again
+    refuse_repeated(inputs, "a library holds each record once")
     # said before the file is created, as `screen` says them
     from .align import whole_numbers
     conformers, threads, chunk = whole_numbers(
