@@ -1141,8 +1141,7 @@ def _from_arrays(ctx: _Context, index: int, name: str, xyz: np.ndarray, radii: n
     problem = _engine.atoms_problem(xyz, list(elements))    # surfalign-engine's rule too
     if problem is not None:
         return ctx.error(index, name, problem.message)
-    return Molecule(name=name, source=ctx.source, index=index,
-                    xyz=np.ascontiguousarray(xyz, dtype=np.float64),
+    return Molecule(name=name, source=ctx.source, index=index, xyz=xyz,
                     radii=np.ascontiguousarray(radii, dtype=np.float64),
                     elements=tuple(elements), charges=charges)
 
