@@ -354,6 +354,35 @@ SURFALIGN_WIDE Cover covered(const ExactSurface& other, int slot, const PointSet
   const size_t n_known = known ? known->point.size() : 0;
   size_t k = 0;
   Cover c;
+  // what point i, at y in other's frame and near enough to cover some, covers
+  auto add = [&](int i, const Eigen::Vector3d& y) {
+    Eigen::Vector3d s, m;
+    while (k < n_known && known->point[k] < i) ++k;
+    if (k < n_known && known->point[k] == i) {
+      if (!known->found[k]) return;
+      s = known->s[k], m = known->m[k];
+    } else if (!closest(surface, y, slot, &s, &m)) {
+      return;
+    }
+    const double d2 = (y - s).squaredNorm();
+    if (d2 >= tau2) return;
+    double w = area[i] * (1.0 - d2 / tau2);
+    if (!pts.n.empty()) w *= std::max(0.0, m.dot(M.R * pts.n[i]));
+    if (!(w > 0.0)) return;
+    if (classes && !own.point_class.empty() && !other.atom_class.empty() &&
+        !classes_compatible(own.point_class[i], other.atom_class[nearest_atom(other, s)]))
+      return;
+    c.sum += w;
+    c.area += area[i];
+    c.area_d2 += area[i] * d2;
+  };
+  if (!(need > 0.0)) {  // no stop asked for: one pass
+    for (int i = 0; i < pts.size(); ++i) {
+      const Eigen::Vector3d y = M(pts.x[i]);
+      if (!beyond(other, y, o.contact_tolerance)) add(i, y);
+    }
+    return c;
+  }
   // the points near enough to cover any, and what they could cover at most
   std::vector<Eigen::Vector3d> ys;
   std::vector<int32_t> near;
@@ -368,32 +397,12 @@ SURFALIGN_WIDE Cover covered(const ExactSurface& other, int slot, const PointSet
     left += area[i];
   }
   for (size_t j = 0; j < near.size(); ++j) {
-    const int i = near[j];
-    const Eigen::Vector3d& y = ys[j];
-    if (need > 0.0 && c.sum + left < need) {
+    if (c.sum + left < need) {
       c.short_of = true;
       return c;
     }
-    left -= area[i];
-    Eigen::Vector3d s, m;
-    while (k < n_known && known->point[k] < i) ++k;
-    if (k < n_known && known->point[k] == i) {
-      if (!known->found[k]) continue;
-      s = known->s[k], m = known->m[k];
-    } else if (!closest(surface, y, slot, &s, &m)) {
-      continue;
-    }
-    const double d2 = (y - s).squaredNorm();
-    if (d2 >= tau2) continue;
-    double w = area[i] * (1.0 - d2 / tau2);
-    if (!pts.n.empty()) w *= std::max(0.0, m.dot(M.R * pts.n[i]));
-    if (!(w > 0.0)) continue;
-    if (classes && !own.point_class.empty() && !other.atom_class.empty() &&
-        !classes_compatible(own.point_class[i], other.atom_class[nearest_atom(other, s)]))
-      continue;
-    c.sum += w;
-    c.area += area[i];
-    c.area_d2 += area[i] * d2;
+    left -= area[near[j]];
+    add(near[j], ys[j]);
   }
   return c;
 }
