@@ -562,18 +562,21 @@ class SurfalignTool:
 
 
 def run_shape(case, moved, colors):
-    probe = Chem.Mol(moved)
+    # the peers get copies of the reference too: RDKit's setup of a molecule stores
+    # properties on it, and surfalign, run after them, was given a reference they had
+    # touched (a few pairs of a set shared by several pairs differed by the tools run)
+    probe, ref = Chem.Mol(moved), Chem.Mol(case.ref)
     t0 = time.perf_counter()
-    shape_align(case.ref, probe, colors)
+    shape_align(ref, probe, colors)
     t = time.perf_counter() - t0
     return probe, t, t
 
 
 def run_o3a(case, moved):
-    probe = Chem.Mol(moved)
+    probe, ref = Chem.Mol(moved), Chem.Mol(case.ref)     # copies, as run_shape's
     t0 = time.perf_counter()
     try:
-        rdMolAlign.GetO3A(probe, case.ref).Align()
+        rdMolAlign.GetO3A(probe, ref).Align()
     except Exception:       # noqa: BLE001 - MMFF typing can fail on odd fragments
         return None, time.perf_counter() - t0, time.perf_counter() - t0
     t = time.perf_counter() - t0
