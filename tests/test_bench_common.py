@@ -188,3 +188,35 @@ def test_bench_align_cache_reused_another_seeds_conformer(tmp_path):
     assert len(list(tmp_path.glob("*.pkl"))) == 2
     assert not np.allclose(a.descriptor().atom_xyz, b.descriptor().atom_xyz)
     assert np.array_equal(a.descriptor().atom_xyz, again.descriptor().atom_xyz)
+
+
+def test_bench_align_gave_surfalign_a_reference_open3dalign_had_mmff_sanitized():
+    """bench_align's Open3DAlign run aligned onto the case's reference Mol itself, and
+    RDKit's MMFF setup sanitizes it in place (its aromaticity by MMFF's model, flagged
+    _MMFFSanitized): surfalign, run after the peers, was given that reference, so a run
+    of every tool placed a few pairs otherwise than a run of surfalign alone. The peers
+    now get copies of the reference, as of the probe."""
+    import sys
+    from types import SimpleNamespace
+    from rdkit import Chem
+    from rdkit.Chem import AllChem
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        spec = importlib.util.spec_from_file_location("bench_align", SCRIPTS / "bench_align.py")
+        bench_align = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(bench_align)
+    finally:
+        sys.path.remove(str(SCRIPTS))
+
+    def state(mol):     # the flags RDKit's setup leaves too (a list of names is no str)
+        props = mol.GetPropsAsDict(includePrivate=True, includeComputed=True)
+        return ({k: v if isinstance(v, (bool, int, float, str)) else list(v)
+                 for k, v in props.items()}, Chem.MolToMolBlock(mol))
+
+    ref = Chem.AddHs(Chem.MolFromSmiles("c1ccc2[nH]ccc2c1C(=O)N"))
+    assert AllChem.EmbedMolecule(ref, randomSeed=7) == 0
+    case = SimpleNamespace(ref=ref)
+    before = state(ref)
+    bench_align.run_o3a(case, Chem.Mol(ref))
+    bench_align.run_shape(case, Chem.Mol(ref), colors=True)
+    assert state(ref) == before
