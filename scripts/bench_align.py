@@ -580,7 +580,14 @@ def run_o3a(case, moved):
     except Exception:       # noqa: BLE001 - MMFF typing can fail on odd fragments
         return None, time.perf_counter() - t0, time.perf_counter() - t0
     t = time.perf_counter() - t0
-    return probe, t, t
+    # its pose on the probe as given: the MMFF setup sanitized the copy by MMFF's
+    # aromaticity, which the RMSD's symmetry matching against the truth as read would
+    # not match as the other tools' poses match
+    aligned = Chem.Mol(moved)
+    conformer = aligned.GetConformer()
+    for i, xyz in enumerate(probe.GetConformer().GetPositions()):
+        conformer.SetAtomPosition(i, xyz.tolist())
+    return aligned, t, t
 
 
 def probe_pose(case, seed):

@@ -217,6 +217,11 @@ def test_bench_align_gave_surfalign_a_reference_open3dalign_had_mmff_sanitized()
     assert AllChem.EmbedMolecule(ref, randomSeed=7) == 0
     case = SimpleNamespace(ref=ref)
     before = state(ref)
-    bench_align.run_o3a(case, Chem.Mol(ref))
+    aligned = bench_align.run_o3a(case, Chem.Mol(ref))[0]
     bench_align.run_shape(case, Chem.Mol(ref), colors=True)
     assert state(ref) == before
+    # and its pose is given on the probe as read, whose RMSD to the truth matches atoms
+    # as every tool's does (not on the copy MMFF sanitized)
+    assert "_MMFFSanitized" not in aligned.GetPropsAsDict(includePrivate=True,
+                                                          includeComputed=True)
+    assert aligned.GetNumAtoms() == ref.GetNumAtoms()
