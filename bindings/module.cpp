@@ -42,6 +42,8 @@ NB_MODULE(_engine, m) {
   // The largest whole number the engine takes (its options and counts are C ints): the
   // one place the Python side reads that bound from.
   m.attr("INT_MAX") = std::numeric_limits<int>::max();
+  // thread_count's argument, wider so that it states its bound of any count given
+  m.attr("LLONG_MAX") = std::numeric_limits<long long>::max();
   nanobind::register_exception_translator(translate_engine_errors);
   surfalign::bindings::add_surface(m);
   surfalign::bindings::add_points(m);

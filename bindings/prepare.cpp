@@ -264,7 +264,7 @@ void add_prepare(nb::module_& m) {
   }, "One line of help per preparation option.");
   m.def("fingerprint", [](const nb::kwargs& kw) { return fingerprint(options_of(kw)); },
         "The fingerprint a surface prepared with these options carries.");
-  m.def("thread_count", nb::overload_cast<int>(&thread_count), nb::arg("threads"),
+  m.def("thread_count", nb::overload_cast<long long>(&thread_count), nb::arg("threads"),
         "The threads a `threads` option means: itself when > 0, else one per core.");
   m.def("prepare_batch", &prepare_batch, nb::arg("threads"),
         "Molecules a front end hands to prepare_many at once: the rule of surfalign/prepare.hpp.");

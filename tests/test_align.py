@@ -645,6 +645,8 @@ def test_threads_beyond_a_c_int_was_nanobind_s_incompatible_function_arguments()
                  lambda: surfalign.screen(mol, [mol], threads=10**12)):
         with pytest.raises(ValueError, match=r"^threads 1000000000000: at most \d+ \(0: one"):
             call()
+    with pytest.raises(ValueError, match=r"^threads 1" + "0" * 30 + r": at most \d+ \(0: one"):
+        surfalign.prepare_many([mol], threads=10**30)  # beyond the engine's C long long
     with pytest.raises(ValueError, match=r"^threads must be >= 0 \(0: one per core\)$"):
         surfalign.multi([mol, mol], threads=-10**12)
 

@@ -143,26 +143,31 @@ def test_threads_beyond_a_c_int_or_its_least_was_said_in_other_words_than_any_ot
     """`--threads -2147483648` was "not a thread count" in the Python command line (the
     engine's "--threads must be >= 0" of any other negative) and -99999999999 "must be
     at least -2147483648": every negative is now the engine's line, and a number beyond
-    a C int the engine's line of a number above its bound. surfalign-engine cannot read
-    a number beyond a C int at all ("expected an integer, got '-99999999999'"): there
-    the Python command line says the engine's line of the number instead."""
+    a C int the engine's line of a number above its bound. surfalign-engine could not read
+    a number beyond a C int at all ("expected an integer, got '-99999999999'"); it reads
+    the thread count as the engine's thread_count takes it, a C long long, so both say
+    the engine's line. Beyond even that (20 digits) only the Python command line, whose
+    ints have no bound, can say it."""
     from conftest import run_surfalign
     xyzr = DATA / "two_atoms_reentrant_torus.xyzr"
     inputs = [xyzr, "--json", tmp_path / "out.json"]
     said = {}
-    for threads in ("-1", "-2147483648", "-99999999999", "5000", "99999999999"):
+    beyond_long_long = "99999999999999999999"
+    for threads in ("-1", "-2147483648", "-99999999999", "5000", "99999999999",
+                    beyond_long_long):
         native = run(engine, "surface", *inputs, "--threads", threads)
         python = run_surfalign("surface", *inputs, "--threads", threads)
         assert native.returncode == python.returncode == 2
         assert_one_line(python.stderr, "surfalign surface: --threads")
         said[threads] = python.stderr
-        if threads.lstrip("-") != "99999999999":
+        if threads != beyond_long_long:
             assert python.stderr == native.stderr.replace("surfalign-engine", "surfalign")
         else:
             assert_one_line(native.stderr, "--threads: expected an integer, got")
     assert said["-1"] == said["-2147483648"] == said["-99999999999"] == \
         "surfalign surface: --threads must be >= 0 (0: one per core)\n"
-    assert said["99999999999"] == said["5000"].replace("5000", "99999999999")
+    for big in ("99999999999", beyond_long_long):
+        assert said[big] == said["5000"].replace("5000", big)
     assert not (tmp_path / "out.json").exists()
 
 

@@ -305,18 +305,17 @@ ENGINE_INT_MIN = -ENGINE_INT_MAX - 1
 def thread_count(threads) -> int:
     """The threads a `threads` option means (the engine's rule: itself when > 0, else
     one per core), a whole number checked first: the engine's binding would say only
-    'incompatible function arguments' of a '2' or 1.5, or of a number beyond its C int
-    (in the engine's words all the same: a negative as any negative, a larger number as
-    one above its bound)."""
+    'incompatible function arguments' of a '2' or 1.5. The engine takes a C long long
+    and refuses any count beyond its bound in its own words; only a Python int beyond
+    even that is asked as the largest it takes, and the number given put back into its
+    message."""
     n = whole_number("threads", threads)
     try:
-        # the engine refuses every negative alike, and a number beyond its C int as one
-        # beyond its bound: each asked of a number it can take
-        return _engine.thread_count(min(max(n, -1), ENGINE_INT_MAX))
+        return _engine.thread_count(min(max(n, -1), _engine.LLONG_MAX))
     except ValueError as e:
-        if n <= ENGINE_INT_MAX:
+        if n <= _engine.LLONG_MAX:
             raise
-        raise ValueError(str(e).replace(str(ENGINE_INT_MAX), str(n), 1)) from None
+        raise ValueError(str(e).replace(str(_engine.LLONG_MAX), str(n), 1)) from None
 
 
 def prepare_stream(mols, *, conf_id: int = -1, threads: int = 0,

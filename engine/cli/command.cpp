@@ -167,13 +167,13 @@ void usage_if_no_input(const Args& args, const char* command) {
 }
 
 int threads_option(const Args& args) {
-  const int threads = args.integer("--threads", surfalign::PrepareOptions{}.threads);
+  const long long threads = args.whole("--threads", surfalign::PrepareOptions{}.threads);
   try {
-    surfalign::thread_count(threads);  // the engine's range
+    surfalign::thread_count(threads);  // the engine's range, in its words of any number
   } catch (const std::invalid_argument& e) {
     throw UsageError(std::string("--") + e.what());
   }
-  return threads;
+  return static_cast<int>(threads);  // within kMaxThreads
 }
 
 size_t max_atoms_option(const Args& args) {

@@ -13,6 +13,7 @@
 #include "surfalign/validate.hpp"
 
 #include <algorithm>
+#include <cerrno>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -119,14 +120,22 @@ class Args {
     return d;
   }
   int integer(const std::string& name, int fallback) const {
+    const long long v = whole(name, fallback);
+    if (v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max())
+      throw UsageError(name + ": expected an integer, got '" + *text(name) + "'");
+    return static_cast<int>(v);
+  }
+  // A whole number as wide as the engine's widest count argument (thread_count's), for an
+  // option whose bound the engine states in its own words.
+  long long whole(const std::string& name, long long fallback) const {
     auto t = text(name);
     if (!t) return fallback;
     char* end = nullptr;
-    const long v = std::strtol(t->c_str(), &end, 10);
-    if (t->empty() || end != t->c_str() + t->size() || v < std::numeric_limits<int>::min() ||
-        v > std::numeric_limits<int>::max())
+    errno = 0;
+    const long long v = std::strtoll(t->c_str(), &end, 10);
+    if (t->empty() || end != t->c_str() + t->size() || errno == ERANGE)
       throw UsageError(name + ": expected an integer, got '" + *t + "'");
-    return static_cast<int>(v);
+    return v;
   }
   const std::vector<std::string>& positional() const { return positional_; }
 

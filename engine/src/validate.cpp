@@ -178,17 +178,17 @@ void validate(const SurfaceOptions& o) {
                                 format_number(o.max_offset));
 }
 
-int thread_count(int threads) {
+int thread_count(long long threads) {
   const int cores = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   if (threads < 0) throw std::invalid_argument("threads must be >= 0 (0: one per core)");
   if (threads > kMaxThreads)
     throw std::invalid_argument("threads " + std::to_string(threads) + ": at most " +
                                 std::to_string(kMaxThreads) + " (0: one per core, " +
                                 std::to_string(cores) + " here)");
-  return threads > 0 ? threads : cores;
+  return threads > 0 ? static_cast<int>(threads) : cores;
 }
 
-int thread_count(int threads, size_t work) {
+int thread_count(long long threads, size_t work) {
   return static_cast<int>(std::min<size_t>(static_cast<size_t>(thread_count(threads)), std::max<size_t>(work, 1)));
 }
 

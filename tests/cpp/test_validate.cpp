@@ -200,3 +200,15 @@ TEST(Validate, CoincidentAtomsAreFoundOutToTheEdgeOfTheCoordinatesTaken) {
   EXPECT_EQ(edge->first, 0u);
   EXPECT_EQ(edge->second, 1u);
 }
+
+// surfalign-engine read --threads as a C int and said "expected an integer" of
+// 99999999999, where the Python front end said the engine's bound; the rule takes the
+// widest count either front end reads, so both say it in the same words.
+TEST(Validate, ThreadCountBeyondACIntWasExpectedAnIntegerInTheNativeCli) {
+  const std::string said = refusal([] { thread_count(99999999999LL); });
+  EXPECT_TRUE(contains(said, "threads 99999999999: at most " + std::to_string(kMaxThreads)))
+      << said;
+  EXPECT_EQ(refusal([] { thread_count(std::numeric_limits<long long>::min()); }),
+            refusal([] { thread_count(-1); }));
+  EXPECT_EQ(thread_count(static_cast<long long>(kMaxThreads)), kMaxThreads);
+}

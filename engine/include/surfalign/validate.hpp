@@ -100,10 +100,10 @@ void check_grid_size(const Eigen::Vector3d& extent, double h, double vertex_dens
 // The threads a `threads` option means: itself when > 0, else one per core (at least 1);
 // std::invalid_argument below 0 or above kMaxThreads. The one rule of every stage and
 // front end that runs threads (the options' validation calls it too).
-int thread_count(int threads);
+int thread_count(long long threads);
 // The same, for work that splits into at most `work` parts: no more threads than parts
 // (and at least one).
-int thread_count(int threads, size_t work);
+int thread_count(long long threads, size_t work);
 
 // Short form of a number for messages (4 significant digits, "nan", "inf").
 std::string format_number(double x);
