@@ -31,7 +31,8 @@ scatter, no conformation); (4) a molecule's score recomputed from the stored raw
 rdShapeAlign alike, and the molecule's size in place of each conformer's in the
 Tanimoto forms, each against the same tool's best conformer, paired bootstrap 95 %;
 (5) DUD-E's own record of each molecule (bench_conformers.py's "dude" arm) against
-its ETKDG conformers, term by term. Libraries and the per-conformer tables
+its ETKDG conformers, term by term; (6) each term's AUC within the molecules smaller
+than the query and within the rest. Libraries and the per-conformer tables
 (*_terms.json) are kept in --work and reused.
 
     python scripts/bench_ensemble.py --decoys 600 --k 10 --json bench_out/ensemble.json
@@ -538,6 +539,48 @@ def record_table(records: dict, mols: dict, active: dict) -> dict:
     return out
 
 
+# A molecule is "smaller than the query" below this fraction of its heavy atoms: a
+# Tanimoto form's union is then mostly the query's own part, whatever the pose.
+SMALLER = 0.75
+
+
+def size_table(mols: dict, active: dict, query: dict, records=None) -> dict:
+    """(6) Each term's ROC AUC within the molecules smaller than the query (at most
+    SMALLER of its heavy atoms) and within the rest: DUD-E property-matches every decoy
+    to an active, so within each part actives compete with decoys of their own size. At
+    K = 1 (the first conformer), at the best of K by the final score, and on DUD-E's own
+    records when given."""
+    cut = SMALLER * query["heavy_atoms"]
+    parts = {"smaller": lambda m: m["heavy_atoms"][0] <= cut,
+             "the rest": lambda m: m["heavy_atoms"][0] > cut}
+    say(f"\n== (6) ROC AUC within a size: at most {SMALLER:g} of the query's "
+        f"{query['heavy_atoms']} heavy atoms, and above; first conformer | best of K by "
+        f"the final score" + (" | DUD-E's record" if records else ""))
+    out = {}
+    for part, inside in parts.items():
+        names = sorted(n for n, m in mols.items() if inside(m))
+        if records:
+            names = [n for n in names if n in records]
+        act = np.array([active[n] for n in names])
+        o = out[part] = {"heavy_atoms_cut": cut, "actives": int(act.sum()),
+                         "decoys": int((~act).sum())}
+        say(f" {part}: {o['actives']} actives, {o['decoys']} decoys")
+        if not act.any() or act.all():
+            continue
+        for t in ("similarity", "surface_similarity", "volume_similarity",
+                  "colour_similarity", "rdshape_shape", "rdshape_colour"):
+            first = [float(mols[n][t][0]) for n in names]
+            # rdShapeAlign's best conformer by its own score, surfalign's by the final score
+            pick = [float(mols[n][t].max()) if t.startswith("rdshape") else
+                    float(mols[n][t][int(np.argmax(mols[n]["similarity"]))]) for n in names]
+            row = o[t] = {"auc_first": roc_auc(first, act), "auc_best": roc_auc(pick, act)}
+            if records:
+                row["auc_record"] = roc_auc([float(records[n][t][0]) for n in names], act)
+            say(f"  {t:20} {row['auc_first']:.3f} | {row['auc_best']:.3f}"
+                + (f" | {row['auc_record']:.3f}" if records else ""))
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sample_arguments(p)
@@ -605,6 +648,8 @@ def main(argv=None):
                      embedded, {}, 1, args.threads)
         records = by_molecule(terms_of(dude, active, args.threads)["conformers"])
         record["records"] = record_table(records, mols, is_active)
+    record["sizes"] = size_table(mols, is_active, data["query"],
+                                 records if args.records else None)
     if args.json:
         write_json(args.json, record)
         say(f"\nwritten: {args.json}")
