@@ -357,8 +357,15 @@ def set_self_ccdc(ligands, rng, folder):
     cases = []
     for name, mol in ligands:
         path = Path(folder) / f"{name}_moved.sdf"
+        moved = random_pose(mol, rng)
         with Chem.SDWriter(str(path)) as w:
-            w.write(random_pose(mol, rng))
+            try:
+                Chem.Kekulize(Chem.Mol(moved))
+            except Chem.KekulizeException:
+                # a ligand read unsanitised (as surfalign reads what RDKit cannot
+                # kekulize) is written with its aromatic bonds as read
+                w.SetKekulize(False)
+            w.write(moved)
         moved = read(path)[0][1]
         cases.append(Case("self_ccdc", name, mol, mol, THRESHOLDS["self"],
                           f"self_ccdc/{name}", probe=moved))

@@ -225,3 +225,32 @@ def test_bench_align_gave_surfalign_a_reference_open3dalign_had_mmff_sanitized()
     assert "_MMFFSanitized" not in aligned.GetPropsAsDict(includePrivate=True,
                                                           includeComputed=True)
     assert aligned.GetNumAtoms() == ref.GetNumAtoms()
+
+
+def test_bench_align_self_ccdc_stopped_at_a_ligand_rdkit_cannot_kekulize(tmp_path):
+    """bench_align --sets self_ccdc --ligands 486 stopped with a KekulizeException
+    traceback: a CCDC ligand that RDKit cannot kekulize (read unsanitised, as surfalign
+    reads it) could not be written to the moved copy's SDF. It is written with its
+    aromatic bonds as read, and read back moved."""
+    import sys
+    from rdkit import Chem
+    from rdkit.Geometry import Point3D
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        import bench_align
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    mol = Chem.MolFromSmiles("c1ccnc1", sanitize=False)   # a pyrrole without its N-H
+    mol.UpdatePropertyCache(strict=False)
+    conf = Chem.Conformer(mol.GetNumAtoms())
+    for i in range(mol.GetNumAtoms()):
+        a = 2 * np.pi * i / mol.GetNumAtoms()
+        conf.SetAtomPosition(i, Point3D(1.2 * np.cos(a), 1.2 * np.sin(a), 0.0))
+    mol.AddConformer(conf)
+    with pytest.raises(Chem.KekulizeException):
+        Chem.Kekulize(Chem.Mol(mol))
+    cases = bench_align.set_self_ccdc([("ring", mol)], np.random.default_rng(1), tmp_path)
+    assert len(cases) == 1
+    moved = cases[0].probe.GetConformer().GetPositions()
+    assert moved.shape == (5, 3)
+    assert not np.allclose(moved, mol.GetConformer().GetPositions(), atol=0.1)

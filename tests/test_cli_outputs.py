@@ -272,6 +272,30 @@ def test_sdf_of_an_unsanitisable_input_reads_back_and_rdkit_says_nothing_raw(tmp
     assert sum(m is None for m in sanitised) == 1
 
 
+@needs_alignment
+def test_surfalign_refused_its_own_sdf_of_an_input_it_read_unsanitised(tmp_path):
+    """A MOL2 record RDKit cannot sanitise is read as it is; its aligned pose was
+    written with its aromatic bonds and the note that it reads only unsanitised, and
+    then surfalign itself refused that SDF record ("RDKit cannot sanitise it"). A
+    record that carries the note is read as its input was, its aromatic atoms flagged
+    as the MOL2 types had them: aligned onto its own input it scores 1 on every term,
+    colour included."""
+    import json
+    probe = DATA / "cyclopentadienyl_unkekulizable.mol2"
+    out = tmp_path / "out.sdf"
+    assert run_surfalign("align", REFERENCE, probe, "-o", out).returncode == 0
+    assert "surfalign_note" in out.read_text()
+    report = tmp_path / "again.json"
+    proc = run_surfalign("align", probe, out, "--json", report)
+    assert proc.returncode == 0, proc.stderr
+    assert "cannot sanitise" not in proc.stderr
+    (result,) = json.loads(report.read_text())["results"]
+    best = result["alignments"][0]
+    for term in ("similarity", "surface_similarity", "volume_similarity",
+                 "colour_similarity"):
+        assert best[term] > 0.99, (term, best[term])
+
+
 # ------------------------------------------------------------------------------ help
 
 def _options(parser):

@@ -604,6 +604,11 @@ def _first_line(text: str) -> str:
 _COUNTS_LINE = re.compile(r"^[ \d]{6}.*V[23]000\s*$")
 
 UNTERMINATED_RECORD = "the record before it has no $$$$ line: read as a record of its own"
+# Said in an SD record surfalign writes (surfalign_note; views.sdf_block) when RDKit reads
+# it back only unsanitised, as it read the input. An SD record that does not sanitise is
+# refused, but one that carries this note is read as its input was: unsanitised.
+UNSANITISED_NOTE = ("RDKit reads this record only with sanitize=False, as it read the "
+                    "input: its bonds and valences are as the input had them")
 
 
 def _split_sdf(lines) -> Iterator[tuple]:
@@ -676,17 +681,26 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
         # fragment screen's x0091_B.mol is x0091_B, not x0091_B_1)
         name = _first_line(block) or ctx.default_name(
             index, one_record=index == 0 and _extension(ctx.source) == ".mol")
-        with rdkit_messages() as log:
+        def parse(sanitize, block=block):
             supplier = Chem.ForwardSDMolSupplier(io.BytesIO(_terminated(block).encode()),
-                                                 sanitize=True, removeHs=False)
-            mol = next(iter(supplier), None)
+                                                 sanitize=sanitize, removeHs=False)
+            return next(iter(supplier), None)
+
+        unsanitised = None
+        with rdkit_messages() as log:
+            mol = parse(True)
+        if mol is None and UNSANITISED_NOTE in block:
+            mol, unsanitised = _parse_with_fallback(parse)
+            if mol is not None:
+                _aromatic_atoms_of_aromatic_bonds(mol)
         if mol is None:
             verb = "sanitise" if log.sanitize_failed() else "read"
             yield ctx.error(index, name, _molblock_problem(block) or
                             f"RDKit cannot {verb} it: {log.first('not a molfile record')}")
             continue
-        yield _from_rdkit(ctx, index, name, mol,
-                          warning=UNTERMINATED_RECORD if unterminated else None)
+        warnings = [w for w in (unsanitised, UNTERMINATED_RECORD if unterminated else None) if w]
+        yield _from_rdkit(ctx, index, name, mol, sanitized=unsanitised is None,
+                          warning="; ".join(warnings) or None)
 
 
 # MOL2 --------------------------------------------------------------------------------
@@ -729,6 +743,18 @@ def _read_mol2(ctx: _Context, lines) -> Iterator[Record]:
                           sanitized=warning is None, warning=warning)
     if index < 0:
         yield ctx.error(None, None, "not a MOL2 file: no @<TRIPOS>MOLECULE record")
+
+
+def _aromatic_atoms_of_aromatic_bonds(mol: Chem.Mol) -> None:
+    """An unsanitised molfile's aromatic bonds (bond type 4) leave its atoms unflagged,
+    where sanitising, or a MOL2 file's atom types, would flag them: the atoms of an
+    aromatic bond are aromatic, as the file says, so the classes (aromatic, the colour
+    term's features) are those of the record it was written from."""
+    for bond in mol.GetBonds():
+        if bond.GetBondType() == Chem.BondType.AROMATIC:
+            bond.SetIsAromatic(True)
+            bond.GetBeginAtom().SetIsAromatic(True)
+            bond.GetEndAtom().SetIsAromatic(True)
 
 
 def _parse_with_fallback(parse):

@@ -246,11 +246,6 @@ def write_colored_meshes(alignment: Alignment, probe_path: str,
 
 SDF_PROPERTIES = ("surfalign_similarity", "surfalign_tversky", "surfalign_score",
                   "surfalign_rmsd", "surfalign_matched", "surfalign_rank", "surfalign_reference")
-# Said in the SD record (and on stderr by the command line) when RDKit reads the written
-# record back only unsanitised, as it read the input.
-UNSANITISED_NOTE = ("RDKit reads this record only with sanitize=False, as it read the "
-                    "input: its bonds and valences are as the input had them")
-
 
 def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] = None) -> str:
     """One SD record of the probe placed in the reference frame, with the SD properties
@@ -260,7 +255,7 @@ def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] =
     only unsanitised (its input did too) carries surfalign_note = UNSANITISED_NOTE, which
     is also appended to `notes`."""
     from rdkit import Chem
-    from .chem import rdkit_messages
+    from .chem import UNSANITISED_NOTE, rdkit_messages
     mol = without_surfalign_properties(alignment.aligned_mol())
     values = (f"{alignment.similarity:.6f}", f"{alignment.tversky:.6f}",
               f"{alignment.score:.6f}", f"{alignment.rmsd:.4f}", str(alignment.n_matched),
