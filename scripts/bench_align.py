@@ -90,6 +90,7 @@ from surfalign import align_defaults, prepare
 from surfalign import align as surfalign_align
 from surfalign.align import _split_options     # the API's rule: preparation vs matching
 from surfalign.files import write_json
+from surfalign.views import sd_record     # the record as surfalign writes it
 
 # scripts/ is on sys.path when a script runs
 from bench_common import (CCDC, DATA, enrichment, machine, median, parse_option,  # noqa: E402
@@ -357,15 +358,9 @@ def set_self_ccdc(ligands, rng, folder):
     cases = []
     for name, mol in ligands:
         path = Path(folder) / f"{name}_moved.sdf"
-        moved = random_pose(mol, rng)
-        with Chem.SDWriter(str(path)) as w:
-            try:
-                Chem.Kekulize(Chem.Mol(moved))
-            except Chem.KekulizeException:
-                # a ligand read unsanitised (as surfalign reads what RDKit cannot
-                # kekulize) is written with its aromatic bonds as read
-                w.SetKekulize(False)
-            w.write(moved)
+        # as surfalign writes a record: a ligand it read unsanitised (RDKit cannot
+        # sanitise it) so that surfalign reads it back as it read the ligand
+        path.write_text(sd_record(random_pose(mol, rng)))
         moved = read(path)[0][1]
         cases.append(Case("self_ccdc", name, mol, mol, THRESHOLDS["self"],
                           f"self_ccdc/{name}", probe=moved))

@@ -251,17 +251,23 @@ def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] =
     """One SD record of the probe placed in the reference frame, with the SD properties
     surfalign_similarity and surfalign_tversky (the final score), surfalign_score (the
     paper's), surfalign_rmsd (Å), surfalign_matched, surfalign_rank and
-    surfalign_reference. Checked by reading it back with RDKit: a record that reads back
-    only unsanitised (its input did too) carries surfalign_note = UNSANITISED_NOTE, which
-    is also appended to `notes`."""
-    from rdkit import Chem
-    from .chem import UNSANITISED_NOTE, rdkit_messages
+    surfalign_reference, as sd_record writes it."""
     mol = without_surfalign_properties(alignment.aligned_mol())
     values = (f"{alignment.similarity:.6f}", f"{alignment.tversky:.6f}",
               f"{alignment.score:.6f}", f"{alignment.rmsd:.4f}", str(alignment.n_matched),
               str(alignment.rank), reference_name)
     for key, value in zip(SDF_PROPERTIES, values):
         mol.SetProp(key, value)
+    return sd_record(mol, notes)
+
+
+def sd_record(mol, notes: Optional[list] = None) -> str:
+    """One SD record of mol (its properties set on it), checked by reading it back with
+    RDKit: a record that reads back only unsanitised (its input did too) carries
+    surfalign_note = UNSANITISED_NOTE, which is also appended to `notes`, and surfalign
+    reads it back as it read the input."""
+    from rdkit import Chem
+    from .chem import UNSANITISED_NOTE, rdkit_messages
     with rdkit_messages():              # the failed attempts say nothing on stderr
         text = _sd_text(mol)
         if Chem.MolFromMolBlock(text, sanitize=True, removeHs=False) is None:
