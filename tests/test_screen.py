@@ -1385,6 +1385,24 @@ def test_prepare_of_an_unkekulizable_record_printed_rdkit_s_raw_message(tmp_path
         assert Chem.MolFromMolBlock(row.molblock, sanitize=False).GetNumAtoms() == 10
 
 
+def test_library_row_of_a_record_read_unsanitised_lost_its_aromatic_atoms(tmp_path):
+    """A library row's mol block of a MOL2 record read unsanitised keeps its aromatic
+    bonds, but read back unsanitised its atoms were not aromatic, as the MOL2 types had
+    them: a library prepared again from the rows, and the hits' molecules, had other
+    classes than the record. They are flagged as the record's were."""
+    import surfalign
+    surf = tmp_path / "lib.surf"
+    source = DATA / "cyclopentadienyl_unkekulizable.mol2"
+    assert run_surfalign("prepare", source, "-o", surf).returncode == 0
+    (record,) = surfalign.read_molecules(str(source))
+    with Library(str(surf)) as lib:
+        (row,) = lib.rows()
+        _, mol = row.record()
+    aromatic = [a.GetIsAromatic() for a in record.mol.GetAtoms()]
+    assert any(aromatic)
+    assert [a.GetIsAromatic() for a in mol.GetAtoms()] == aromatic
+
+
 @pytest.mark.parametrize("command", ["align", "screen"])
 def test_matching_option_out_of_range_was_blamed_on_the_reference_or_an_internal_error(
         command, tmp_path):

@@ -690,9 +690,7 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
         with rdkit_messages() as log:
             mol = parse(True)
         if mol is None and UNSANITISED_NOTE in block:
-            mol, unsanitised = _parse_with_fallback(parse)
-            if mol is not None:
-                _aromatic_atoms_of_aromatic_bonds(mol)
+            mol, unsanitised = molfile_with_fallback(parse)
         if mol is None:
             verb = "sanitise" if log.sanitize_failed() else "read"
             yield ctx.error(index, name, _molblock_problem(block) or
@@ -745,16 +743,21 @@ def _read_mol2(ctx: _Context, lines) -> Iterator[Record]:
         yield ctx.error(None, None, "not a MOL2 file: no @<TRIPOS>MOLECULE record")
 
 
-def _aromatic_atoms_of_aromatic_bonds(mol: Chem.Mol) -> None:
-    """An unsanitised molfile's aromatic bonds (bond type 4) leave its atoms unflagged,
-    where sanitising, or a MOL2 file's atom types, would flag them: the atoms of an
-    aromatic bond are aromatic, as the file says, so the classes (aromatic, the colour
-    term's features) are those of the record it was written from."""
-    for bond in mol.GetBonds():
-        if bond.GetBondType() == Chem.BondType.AROMATIC:
-            bond.SetIsAromatic(True)
-            bond.GetBeginAtom().SetIsAromatic(True)
-            bond.GetEndAtom().SetIsAromatic(True)
+def molfile_with_fallback(parse):
+    """_parse_with_fallback of a molfile block (an SD record, a library's mol block),
+    which surfalign writes of a record it read unsanitised with its aromatic bonds as
+    bond type 4. Read unsanitised, those leave their atoms unflagged, where sanitising,
+    or the MOL2 file's atom types the record was read from, flag them: the atoms of an
+    aromatic bond are made aromatic, as the file says, so the classes (aromatic, the
+    colour term's features) are those of the record it was written from."""
+    mol, why = _parse_with_fallback(parse)
+    if mol is not None and why is not None:
+        for bond in mol.GetBonds():
+            if bond.GetBondType() == Chem.BondType.AROMATIC:
+                bond.SetIsAromatic(True)
+                bond.GetBeginAtom().SetIsAromatic(True)
+                bond.GetEndAtom().SetIsAromatic(True)
+    return mol, why
 
 
 def _parse_with_fallback(parse):

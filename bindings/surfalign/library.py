@@ -169,8 +169,8 @@ class LibraryRow:
         (its hydrogens included; unsanitised when RDKit cannot sanitise it), named as
         the row names it. Raises InputError naming the row's record."""
         from rdkit import Chem
-        from .chem import InputError, Molecule, RecordError, _parse_with_fallback
-        mol, _ = _parse_with_fallback(
+        from .chem import InputError, Molecule, RecordError, molfile_with_fallback
+        mol, _ = molfile_with_fallback(
             lambda sanitize: Chem.MolFromMolBlock(self.molblock, sanitize=sanitize,
                                                   removeHs=False))
         if mol is None:

@@ -34,7 +34,7 @@ from typing import Callable, Iterator, List, Optional
 import numpy as np
 
 from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
-                   _parse_with_fallback, is_rdkit_mol, one_line, rdkit_messages,
+                   is_rdkit_mol, molfile_with_fallback, one_line, rdkit_messages,
                    read_molecules, record_where)
 from .files import refuse_repeated
 from .library import DEFAULT_CHUNK
@@ -109,7 +109,7 @@ class Hit:
             return None
         import io
         from rdkit import Chem
-        return _parse_with_fallback(lambda sanitize: next(iter(Chem.ForwardSDMolSupplier(
+        return molfile_with_fallback(lambda sanitize: next(iter(Chem.ForwardSDMolSupplier(
             io.BytesIO(block.encode()), sanitize=sanitize, removeHs=False)), None))[0]
 
     @property
