@@ -145,29 +145,33 @@ def test_threads_beyond_a_c_int_or_its_least_was_said_in_other_words_than_any_ot
     at least -2147483648": every negative is now the engine's line, and a number beyond
     a C int the engine's line of a number above its bound. surfalign-engine could not read
     a number beyond a C int at all ("expected an integer, got '-99999999999'"); it reads
-    the thread count as the engine's thread_count takes it, a C long long, so both say
-    the engine's line. Beyond even that (20 digits) only the Python command line, whose
-    ints have no bound, can say it."""
+    the thread count as the engine's thread_count takes it, a C long long (and one
+    beyond even that as beyond any bound), so both say the engine's line of any number.
+    The Python command line took '5 ', '1_0' and other scripts' digits, which the native
+    one refuses: both read a whole number as C's strtoll does."""
     from conftest import run_surfalign
     xyzr = DATA / "two_atoms_reentrant_torus.xyzr"
     inputs = [xyzr, "--json", tmp_path / "out.json"]
     said = {}
-    beyond_long_long = "99999999999999999999"
-    for threads in ("-1", "-2147483648", "-99999999999", "5000", "99999999999",
-                    beyond_long_long):
+    beyond = ("99999999999999999999", "9223372036854775808", "-9223372036854775809")
+    for threads in ("-1", "-2147483648", "-99999999999", "5000", "99999999999", " +5000",
+                    *beyond):
         native = run(engine, "surface", *inputs, "--threads", threads)
         python = run_surfalign("surface", *inputs, "--threads", threads)
         assert native.returncode == python.returncode == 2
         assert_one_line(python.stderr, "surfalign surface: --threads")
         said[threads] = python.stderr
-        if threads != beyond_long_long:
-            assert python.stderr == native.stderr.replace("surfalign-engine", "surfalign")
-        else:
-            assert_one_line(native.stderr, "--threads: expected an integer, got")
+        assert python.stderr == native.stderr.replace("surfalign-engine", "surfalign")
     assert said["-1"] == said["-2147483648"] == said["-99999999999"] == \
-        "surfalign surface: --threads must be >= 0 (0: one per core)\n"
-    for big in ("99999999999", beyond_long_long):
+        said[beyond[2]] == "surfalign surface: --threads must be >= 0 (0: one per core)\n"
+    assert said[" +5000"] == said["5000"]
+    for big in ("99999999999", *beyond[:2]):
         assert said[big] == said["5000"].replace("5000", big)
+    for text in ("5 ", "1_0", "\u0665", "0x10", ""):
+        native = run(engine, "surface", *inputs, "--threads", text)
+        python = run_surfalign("surface", *inputs, "--threads", text)
+        assert native.returncode == python.returncode == 2, (text, python.stderr)
+        assert f"got '{text}'" in native.stderr and f"got '{text}'" in python.stderr
     assert not (tmp_path / "out.json").exists()
 
 

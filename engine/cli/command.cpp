@@ -171,7 +171,12 @@ int threads_option(const Args& args) {
   try {
     surfalign::thread_count(threads);  // the engine's range, in its words of any number
   } catch (const std::invalid_argument& e) {
-    throw UsageError(std::string("--") + e.what());
+    std::string said = e.what();
+    // a number beyond a long long was read as LLONG_MAX: its message names the number given
+    const std::string largest = std::to_string(std::numeric_limits<long long>::max());
+    if (threads == std::numeric_limits<long long>::max() && said.find(largest) != std::string::npos)
+      said.replace(said.find(largest), largest.size(), *args.text("--threads"));
+    throw UsageError("--" + said);
   }
   return static_cast<int>(threads);  // within kMaxThreads
 }

@@ -13,7 +13,6 @@
 #include "surfalign/validate.hpp"
 
 #include <algorithm>
-#include <cerrno>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -126,14 +125,14 @@ class Args {
     return static_cast<int>(v);
   }
   // A whole number as wide as the engine's widest count argument (thread_count's), for an
-  // option whose bound the engine states in its own words.
+  // option whose bound the engine states in its own words; one beyond even that is
+  // LLONG_MAX or LLONG_MIN (strtoll's saturation), beyond any bound all the same.
   long long whole(const std::string& name, long long fallback) const {
     auto t = text(name);
     if (!t) return fallback;
     char* end = nullptr;
-    errno = 0;
     const long long v = std::strtoll(t->c_str(), &end, 10);
-    if (t->empty() || end != t->c_str() + t->size() || errno == ERANGE)
+    if (t->empty() || end != t->c_str() + t->size())
       throw UsageError(name + ": expected an integer, got '" + *t + "'");
     return v;
   }

@@ -204,7 +204,7 @@ TEST(Validate, CoincidentAtomsAreFoundOutToTheEdgeOfTheCoordinatesTaken) {
 // surfalign-engine read --threads as a C int and said "expected an integer" of
 // 99999999999, where the Python front end said the engine's bound; the rule takes the
 // widest count either front end reads, so both say it in the same words.
-TEST(Validate, ThreadCountBeyondACIntWasExpectedAnIntegerInTheNativeCli) {
+TEST(Validate, ThreadCountStatesItsBoundOfACountBeyondACInt) {
   const std::string said = refusal([] { thread_count(99999999999LL); });
   EXPECT_TRUE(contains(said, "threads 99999999999: at most " + std::to_string(kMaxThreads)))
       << said;

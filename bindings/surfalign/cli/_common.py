@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import inspect
 import os
+import re
 import sys
 import time
 from typing import Optional
@@ -53,12 +54,17 @@ def positive_float(text: str) -> float:
     return value
 
 
+# A whole number as surfalign-engine reads one (C's strtoll in base 10): leading white
+# space, a sign, ASCII digits and nothing after; int() would also take trailing space,
+# '1_0' and other scripts' digits, which the native command line refuses.
+_WHOLE_NUMBER = re.compile(r"[ \t\n\v\f\r]*[+-]?[0-9]+")
+
+
 def any_whole_number(text: str) -> int:
     """An argparse type: any whole number, else a one-line argument error."""
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if not _WHOLE_NUMBER.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'")
+    return int(text)
 
 
 def whole_number(minimum: Optional[int], maximum: Optional[int] = None):
@@ -81,9 +87,8 @@ def whole_number(minimum: Optional[int], maximum: Optional[int] = None):
 
 positive_int = whole_number(1)
 
-# A --threads value: any whole number here; its range, the C int's included, is the
-# engine's thread_count's, checked by check_threads in the engine's words, as
-# surfalign-engine says them (which cannot read a number beyond a C int at all).
+# A --threads value: any whole number here; its range is the engine's thread_count's,
+# checked by check_threads in the engine's words, as surfalign-engine says them.
 thread_option = any_whole_number
 
 
