@@ -44,6 +44,26 @@ def test_sdf_record_rdkit_cannot_sanitise_is_skipped_and_named():
     assert isinstance(last, Molecule) and last.name == "phenol" and last.index == 2
 
 
+def test_sdf_record_that_quoted_surfalign_s_note_in_another_field_was_read_unsanitised(
+        tmp_path):
+    """The note surfalign writes of a record it read unsanitised was looked for anywhere
+    in the record: a user's record that could not be sanitised and quoted the note in a
+    comment field was read as if surfalign had written it. Only its surfalign_note field
+    counts."""
+    from surfalign.chem import UNSANITISED_NOTE
+    block = (DATA / "middle_record_bad_valence.sdf").read_text().split("$$$$\n")[1]
+    assert "pentavalent_nitrogen" in block
+    quoted = tmp_path / "quoted.sdf"
+    quoted.write_text(block.rstrip("\n") + f"\n>  <comment>\n{UNSANITISED_NOTE}\n\n$$$$\n")
+    (record,) = records(quoted)
+    assert isinstance(record, RecordError) and "sanitise" in record.message
+    noted = tmp_path / "noted.sdf"
+    noted.write_text(block.rstrip("\n") +
+                     f"\n>  <surfalign_note>  (1) \n{UNSANITISED_NOTE}\n\n$$$$\n")
+    (record,) = records(noted)
+    assert isinstance(record, Molecule) and "could not sanitise" in record.warnings[0]
+
+
 def test_sdf_keeps_hydrogens_of_the_file_and_gives_bondi_radii():
     mol = records("middle_record_bad_valence.sdf")[0]
     assert mol.n_atoms == 9 and mol.hydrogens_added == 0

@@ -604,11 +604,19 @@ def _first_line(text: str) -> str:
 _COUNTS_LINE = re.compile(r"^[ \d]{6}.*V[23]000\s*$")
 
 UNTERMINATED_RECORD = "the record before it has no $$$$ line: read as a record of its own"
-# Said in an SD record surfalign writes (surfalign_note; views.sdf_block) when RDKit reads
-# it back only unsanitised, as it read the input. An SD record that does not sanitise is
-# refused, but one that carries this note is read as its input was: unsanitised.
+# Said in an SD record surfalign writes (its surfalign_note field; views.sd_record) when
+# RDKit reads it back only unsanitised, as it read the input. An SD record that does not
+# sanitise is refused, but one whose surfalign_note field is this note is read as its
+# input was: unsanitised (the note quoted in another field is no such record).
 UNSANITISED_NOTE = ("RDKit reads this record only with sanitize=False, as it read the "
                     "input: its bonds and valences are as the input had them")
+_UNSANITISED_FIELD = re.compile(r"^>[^\n]*<surfalign_note>[^\n]*\n" + re.escape(UNSANITISED_NOTE)
+                                + r"\r?$", re.MULTILINE)
+
+
+def carries_unsanitised_note(block: str) -> bool:
+    """Whether an SD record's surfalign_note field is UNSANITISED_NOTE."""
+    return _UNSANITISED_FIELD.search(block) is not None
 
 
 def _split_sdf(lines) -> Iterator[tuple]:
@@ -687,14 +695,17 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
             return next(iter(supplier), None)
 
         unsanitised = None
-        with rdkit_messages() as log:
-            mol = parse(True)
-        if mol is None and UNSANITISED_NOTE in block:
+        if carries_unsanitised_note(block):
+            # written by surfalign of a record it read unsanitised: read as that one was
             mol, unsanitised = molfile_with_fallback(parse)
-        if mol is None:
+            problem = f"RDKit cannot read it: {unsanitised}"
+        else:
+            with rdkit_messages() as log:
+                mol = parse(True)
             verb = "sanitise" if log.sanitize_failed() else "read"
-            yield ctx.error(index, name, _molblock_problem(block) or
-                            f"RDKit cannot {verb} it: {log.first('not a molfile record')}")
+            problem = f"RDKit cannot {verb} it: {log.first('not a molfile record')}"
+        if mol is None:
+            yield ctx.error(index, name, _molblock_problem(block) or problem)
             continue
         warnings = [w for w in (unsanitised, UNTERMINATED_RECORD if unterminated else None) if w]
         yield _from_rdkit(ctx, index, name, mol, sanitized=unsanitised is None,
