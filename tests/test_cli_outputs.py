@@ -296,6 +296,28 @@ def test_surfalign_refused_its_own_sdf_of_an_input_it_read_unsanitised(tmp_path)
         assert best[term] > 0.99, (term, best[term])
 
 
+@needs_alignment
+@pytest.mark.parametrize("command", ["multi", "screen"])
+def test_multi_and_screen_wrote_a_record_read_unsanitised_without_the_note(command, tmp_path):
+    """multi wrote its SD records without the note align writes of a record that reads
+    back only unsanitised, so surfalign refused its own multi output; screen wrote the
+    note into HITS.sdf but said nothing on stderr. Both now write and say it, and every
+    record reads back."""
+    import surfalign
+    from surfalign.chem import UNSANITISED_NOTE
+    probe = DATA / "cyclopentadienyl_unkekulizable.mol2"
+    out = tmp_path / "out.sdf"
+    args = ([probe, GOOD, "--json", tmp_path / "m.json"] if command == "multi"
+            else [REFERENCE, probe, GOOD, "--top", "10"])
+    proc = run_surfalign(command, *args, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    said = [line for line in lines(proc.stderr) if UNSANITISED_NOTE in line]
+    assert len(said) == 1 and f"{probe} record 1 (cyclopentadienyl)" in said[0], proc.stderr
+    back = list(surfalign.read_molecules(str(out)))
+    assert back and not [r for r in back if isinstance(r, surfalign.RecordError)]
+    assert "cyclopentadienyl" in [r.name for r in back]
+
+
 # ------------------------------------------------------------------------------ help
 
 def _options(parser):

@@ -10,14 +10,14 @@ from ..align import prepare_batch, prepare_stream
 from ..chem import rdkit_messages, record_where
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
-from ..views import _sd_text, without_surfalign_properties
+from ..views import sd_record, without_surfalign_properties
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
                       add_input_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
                       errors_above, need_file_names, no_readable_input, one_line,
                       preparation_options, reading_options, read_inputs,
-                      refuse_repeated_inputs)
+                      refuse_repeated_inputs, where_of)
 from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 
 DESCRIPTION = """\
@@ -130,7 +130,9 @@ def _prepared(molecules, prep: dict, threads: int, reporter: Reporter, errors: l
     return out
 
 
-def _sdf_records(result) -> str:
+def _sdf_records(result, reporter) -> str:
+    """The molecules placed, one SD record each (views.sd_record: a record that reads back
+    only unsanitised carries the note, said here as align says it)."""
     pivot = result.pivot_molecule.name
     min_support = result.parameters["min_support"]
     blocks = []
@@ -146,8 +148,10 @@ def _sdf_records(result) -> str:
         mol.SetProp("surfalign_score_to_consensus", f"{m.score_to_consensus:.6f}")
         mol.SetProp("surfalign_region_atoms", " ".join(str(a + 1) for a in sorted(under)))
         mol.SetProp("surfalign_min_support", f"{min_support:g}")
-        with rdkit_messages():          # what RDKit says on writing was said on reading
-            blocks.append(_sd_text(mol))
+        notes = []
+        blocks.append(sd_record(mol, notes))
+        if notes:
+            reporter.note(f"{where_of(m.prepared.molecule)}: {notes[0]}")
     return "".join(blocks)
 
 
@@ -220,7 +224,7 @@ def run(args) -> int:
     written = {}
     try:
         with AtomicFile(args.out) as sdf:
-            sdf.write(_sdf_records(result))
+            sdf.write(_sdf_records(result, reporter))
         written["aligned"] = args.out
         if args.html:
             from ..html import write_multi_html

@@ -9,7 +9,7 @@ import signal
 import sys
 import zlib
 
-from ..chem import InputError
+from ..chem import UNSANITISED_NOTE, InputError, carries_unsanitised_note, record_where
 from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
 from ..files import AtomicFile, discard_temporary, track_temporary
 from ..library import LibraryError
@@ -156,22 +156,28 @@ def write_scores(path: str, result) -> None:
         writer.writerows(h.csv_row() for h in result.hits)
 
 
-def write_hits(path: str, result, top: int) -> bool:
-    """HITS.sdf: the poses of the best `top`; not written (False) without a pose."""
-    blocks = [hit.sdf_block() for hit in result.top(top) if hit.pose is not None]
-    if blocks:
+def write_hits(path: str, result, top: int, reporter=None) -> bool:
+    """HITS.sdf: the poses of the best `top`; not written (False) without a pose. A
+    pose that reads back only unsanitised carries the note (views.sd_record), said to
+    the reporter as align says it."""
+    hits = [hit for hit in result.top(top) if hit.pose is not None]
+    if hits:
         with AtomicFile(path) as f:
-            for block in blocks:
+            for hit in hits:
+                block = hit.sdf_block()
                 f.write(block)
-    return bool(blocks)
+                if reporter is not None and carries_unsanitised_note(block):
+                    reporter.note(f"{record_where(hit.source, hit.index, hit.name)}: "
+                                  f"{UNSANITISED_NOTE}")
+    return bool(hits)
 
 
-def _write_outputs(args, result) -> dict:
+def _write_outputs(args, result, reporter=None) -> dict:
     written = {}
     if args.scores:
         write_scores(args.scores, result)
         written["scores"] = args.scores
-    if args.out and write_hits(args.out, result, args.top):
+    if args.out and write_hits(args.out, result, args.top, reporter):
         written["hits"] = args.out
     return written
 
@@ -267,7 +273,7 @@ def run(args) -> int:
     if broken:
         print(f"surfalign screen: error: {broken}", file=sys.stderr)
     try:
-        written = _write_outputs(args, result)
+        written = _write_outputs(args, result, reporter)
     except OSError as e:
         raise UsageError(f"cannot write: {e.strerror or e}") from None
     if stream:
