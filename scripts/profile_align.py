@@ -53,17 +53,20 @@ def ligands(cache: Path | None):
     return prepared
 
 
-def run(prepared, options: dict) -> tuple:
-    """(every pair's poses as JSON-ready dicts, seconds of the alignments)."""
+def run(prepared, options: dict, repeat: int = 1) -> tuple:
+    """(every pair's poses as JSON-ready dicts, the seconds of each of `repeat` passes
+    over the pairs); the poses are the last pass's."""
     descriptors = [p.descriptor() for p in prepared]
     aligners = [_engine.Aligner(d, **options) for d in descriptors]
-    out = []
-    t0 = time.perf_counter()
-    for i, aligner in enumerate(aligners):
-        for j, probe in enumerate(descriptors):
-            if i != j:
-                out.append(aligner.align(probe))
-    seconds = time.perf_counter() - t0
+    seconds = []
+    for _ in range(repeat):
+        out = []
+        t0 = time.perf_counter()
+        for i, aligner in enumerate(aligners):
+            for j, probe in enumerate(descriptors):
+                if i != j:
+                    out.append(aligner.align(probe))
+        seconds.append(time.perf_counter() - t0)
     plain = [[{k: np.asarray(v).tolist() if isinstance(v, np.ndarray) else v
                for k, v in pose.items()} for pose in poses] for poses in out]
     return plain, seconds
@@ -94,6 +97,9 @@ def main(argv=None) -> int:
     p.add_argument("--option", type=parse_option, action="append", default=[],
                    metavar="NAME=VALUE",
                    help="an engine option (repeatable; top_k is 1 unless given)")
+    p.add_argument("--repeat", type=int, default=1, metavar="N",
+                   help="align the pairs N times in this process (enough samples for "
+                        "a sampling profiler; every pass's seconds are printed)")
     p.add_argument("--compare", nargs=2, metavar=("A", "B"),
                    help="compare two --out files instead; exit 1 when they differ")
     args = p.parse_args(argv)
@@ -103,8 +109,11 @@ def main(argv=None) -> int:
         print(f"profile_align: needs the shared data ({DATA}); not found", file=sys.stderr)
         return 2
     options = {"top_k": 1, **dict(args.option)}
-    plain, seconds = run(ligands(args.cache), options)
-    print(f"{len(plain)} alignments in {seconds:.2f} s", file=sys.stderr)
+    if args.repeat < 1:
+        p.error("--repeat must be at least 1")
+    plain, seconds = run(ligands(args.cache), options, args.repeat)
+    print(f"{len(plain)} alignments in {' '.join(f'{s:.3f}' for s in seconds)} s",
+          file=sys.stderr)
     if args.out:
         Path(args.out).write_text(json.dumps(plain))
     return 0
