@@ -173,13 +173,21 @@ struct SesDistance::Impl {
     int a, b;      // local indices of its two spheres
     int from, to;  // its buriers
   };
+  // eval()'s per-query values per local sphere, as long as the most spheres of a cell
+  // it served.
+  struct Scratch {
+    std::vector<double> d2, depth;
+    void fit(size_t spheres) {
+      if (d2.size() < spheres) d2.resize(spheres), depth.resize(spheres);
+    }
+  };
   struct Local {
     std::vector<int> spheres, circles, points;
     std::vector<double> cx, cy, cz, R, R2;  // per local sphere, in the order of ls
     std::vector<LocalSphere> ls;
     std::vector<LocalCircle> lc;
     std::vector<Vector3d> lp;
-    std::vector<double> d2, depth;  // scratch, per local sphere
+    Scratch own;  // for a query of this cell alone (a slot's scratch serves its caches)
     std::vector<int> scratch;
 
     Vector3d centre(int a) const { return Vector3d(cx[a], cy[a], cz[a]); }
@@ -207,7 +215,7 @@ struct SesDistance::Impl {
   struct CacheSlot {
     std::unordered_map<long long, Local> cache, coarse_cache;
     Local uncached;  // for a point beyond the keys' range, and a coarse cell's gathering
-    std::vector<double> d2, depth;  // eval()'s scratch for a shared cell
+    Scratch scratch;  // eval()'s, for the cells a query of this slot reads
   };
   mutable CacheSlot slots[SesDistance::kCacheSlots];
   // The small cells cache_region() set up, the same for every slot and read-only after:
@@ -219,10 +227,10 @@ struct SesDistance::Impl {
     auto it = shared.find(cell_key(cell_index(x.x()), cell_index(x.y()), cell_index(x.z())));
     return it == shared.end() ? nullptr : &it->second;
   }
-  SesQuery eval_shared(const Vector3d& x, const Local& L, int slot) const {
-    CacheSlot& c = slots[slot];
-    if (c.d2.size() < L.ls.size()) c.d2.resize(L.ls.size()), c.depth.resize(L.ls.size());
-    return eval(x, L, c.d2.data(), c.depth.data());
+  // A slot's query: the one scratch of the slot, for whichever cell it reads, stays in
+  // cache, where each cell's own would be another allocation to bring in.
+  SesQuery eval_slot(const Vector3d& x, const Local& L, int slot) const {
+    return eval(x, L, slots[slot].scratch);
   }
 
   // 21 bits per axis: cells within ±2^20 of the origin, ±838 km. ses_mesh works in
@@ -355,8 +363,6 @@ struct SesDistance::Impl {
       for (const Vector3d& tp : in.lp)
         if ((q - tp).norm() < keep) out->lp.push_back(tp);
     }
-    out->d2.resize(out->ls.size());
-    out->depth.resize(out->ls.size());
   }
 
   // The features within `limit` (default reach) of some point within radius of q.
@@ -392,8 +398,6 @@ struct SesDistance::Impl {
   void finish_local(Local* L) const {
     const size_t n = L->spheres.size();
     L->clear_spheres();
-    L->d2.resize(n);
-    L->depth.resize(n);
     for (size_t a = 0; a < n; ++a) {
       const int i = L->spheres[a];
       const Sphere& sp = s[i];
@@ -418,12 +422,12 @@ struct SesDistance::Impl {
 
   // With `limit` (< reach), distances from limit on are not resolved: the value is
   // clamped at r_p - limit instead of -band.
-  SesQuery eval(const Vector3d& x, Local& L, double limit = 0) const {
-    return eval(x, L, L.d2.data(), L.depth.data(), limit);
-  }
-  // The same with scratch of L.ls.size() each for the squared distances and depths.
-  SURFALIGN_WIDE SesQuery eval(const Vector3d& x, const Local& L, double* d2, double* depth,
-                               double limit = 0) const {
+  SesQuery eval(const Vector3d& x, Local& L, double limit = 0) const { return eval(x, L, L.own, limit); }
+  // The same with the given scratch.
+  SURFALIGN_WIDE SesQuery eval(const Vector3d& x, const Local& L, Scratch& scratch, double limit = 0) const {
+    scratch.fit(L.ls.size());
+    double* d2 = scratch.d2.data();
+    double* depth = scratch.depth.data();
     SesQuery out;
     if (!(limit > 0 && limit < reach)) limit = reach;
     const double floor_value = limit == reach ? -band : rp - limit;
@@ -699,15 +703,15 @@ SesQuery SesDistance::query(const Vector3d& x) const {
 SesQuery SesDistance::query_cached(const Vector3d& x, int slot) const {
   if (slot < 0 || slot >= kCacheSlots)
     throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
-  if (const Impl::Local* c = impl_->shared_cell(x)) return impl_->eval_shared(x, *c, slot);
-  return impl_->eval(x, impl_->cached(x, slot));
+  if (const Impl::Local* c = impl_->shared_cell(x)) return impl_->eval_slot(x, *c, slot);
+  return impl_->eval_slot(x, impl_->cached(x, slot), slot);
 }
 
 SesQuery SesDistance::query_sparse(const Vector3d& x, int slot) const {
   if (slot < 0 || slot >= kCacheSlots)
     throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
-  if (const Impl::Local* c = impl_->shared_cell(x)) return impl_->eval_shared(x, *c, slot);
-  return impl_->eval(x, impl_->sparse(x, slot));
+  if (const Impl::Local* c = impl_->shared_cell(x)) return impl_->eval_slot(x, *c, slot);
+  return impl_->eval_slot(x, impl_->sparse(x, slot), slot);
 }
 
 void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
@@ -732,9 +736,6 @@ void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
         if (!meets) continue;  // wholly outside the SAS: no query there needs the cell
         Impl::Local& L = I.shared[Impl::cell_key(ix, iy, iz)];
         I.prune(q, r, P, &L);
-        // a slot's scratch serves instead (eval_shared)
-        std::vector<double>().swap(L.d2);
-        std::vector<double>().swap(L.depth);
       }
   // The parents were only the way there: a query outside the cells sets up its own.
   std::unordered_map<long long, Impl::Local>().swap(I.slots[0].coarse_cache);
