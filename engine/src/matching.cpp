@@ -462,9 +462,10 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
   ref_used_.assign(ref_.x.size(), 0);
   probe_used_.assign(probe_.x.size(), 0);
   const size_t kmax = std::min(ref_.x.size(), probe_.x.size());
-  cand_.reserve(8 * probe_.x.size());
+  cand_.reserve(probe_.x.size() * static_cast<size_t>(grid_.longest_list()));  // collect()'s bound
   accepted_.reserve(kmax);
   voxel_d2_.resize(grid_.longest_list());
+  voxel_near_.resize(grid_.longest_list());
   // whole sums up to 4 per pair (1 + polar_weight at the defaults); a larger or
   // fractional sum is not kept and takes std::log, the same value
   log_table_.assign(4 * kmax + 1, std::numeric_limits<double>::quiet_NaN());
@@ -472,17 +473,23 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
 
 // Single precision is plenty to pick candidates; accepted pairs are measured in double.
 // The squared distances to a voxel's points come first, in vector lanes over the
-// grid's coordinate arrays (each the same operations as one alone), and the tests that
-// follow read a point's slot only when it is near enough.
+// grid's coordinate arrays (each the same operations as one alone). The tests that
+// follow decide how far the next write moves, not whether to write: whether a point is
+// within d_max is as likely as not, and the class and normal tests of those that are
+// fail one time in four, which branches mispredict at more than the tests cost. The
+// near points' positions are gathered first (a point beyond d_max has no slot to read).
 SURFALIGN_WIDE void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
-  cand_.clear();
   const float d2_max = static_cast<float>(d2_max_), cos_max = static_cast<float>(cos_max_);
   const bool props = !terms_.ref.empty(), use_normals = use_normals_;
   // read once: the candidates stored could alias them for the compiler
   const Eigen::Vector3f* ref_terms = terms_.ref.data();
   const PointGrid::Slot* slots = grid_.slots();
   float* d2 = voxel_d2_.data();
+  int32_t* near = voxel_near_.data();
   const int n = subset ? static_cast<int>(subset->size()) : probe_.size();
+  cand_.resize(static_cast<size_t>(n) * grid_.longest_list());  // at most every point's whole list
+  Candidate* out = cand_.data();
+  size_t kept = 0;
   for (int i = 0; i < n; ++i) {
     const int32_t q = subset ? (*subset)[i] : i;
     const Eigen::Vector3d y = T(probe_.x[q]);
@@ -503,16 +510,22 @@ SURFALIGN_WIDE void Matcher::collect(const Rigid& T, const std::vector<int32_t>*
     }
     const uint8_t* row = tables_.compatible[probe_.cls[q]];
     const Eigen::Vector3f pq = props ? terms_.probe[q] : Eigen::Vector3f::Zero();
+    int n_near = 0;
     for (int k = 0; k < m; ++k) {
-      if (d2[k] >= d2_max) continue;
+      near[n_near] = k;
+      n_near += d2[k] < d2_max;
+    }
+    for (int j = 0; j < n_near; ++j) {
+      const int k = near[j];
       const PointGrid::Slot& s = slots[listed[k]];
-      if (!row[s.cls]) continue;
-      if (use_normals && s.n.dot(nq) < cos_max) continue;
+      const bool pass = (row[s.cls] != 0) & (!use_normals | !(s.n.dot(nq) < cos_max));
       float key = std::sqrt(d2[k]);
       if (props) key += (ref_terms[s.index] - pq).cwiseAbs().sum();
-      cand_.push_back({key, s.index, q});
+      out[kept] = Candidate(key, s.index, q);
+      kept += pass;
     }
   }
+  cand_.resize(kept);
 }
 
 double Matcher::match(const Rigid& T, const std::vector<int32_t>* subset, double normaliser,

@@ -194,6 +194,11 @@ class Matcher {
   struct Candidate {
     float key;
     int32_t p, q;
+    // Left unset: collect() sizes cand_ for every point's whole list, writes each near
+    // point and keeps those that pass, then cuts it back; clearing what is overwritten
+    // or cut would cost as much again.
+    Candidate() {}
+    Candidate(float key, int32_t p, int32_t q) : key(key), p(p), q(q) {}
   };
   void sort_candidates();
   double greedy(double normaliser, Match* out);
@@ -223,6 +228,7 @@ class Matcher {
 
   std::vector<Candidate> cand_, sorted_;
   std::vector<float> voxel_d2_;         // collect()'s squared distances to one voxel's points
+  std::vector<int32_t> voxel_near_;     // and the positions of those within d_max
   // The logarithms of the whole numbers a matching's Σ weights takes (NaN: not yet
   // asked): with whole pair weights (the default's 1 and 3) the same few hundred sums
   // recur in every matching, and each prefix of one is scored by the log of its sum.
