@@ -66,8 +66,11 @@ bool cell_of(const ExactSurface& surface, const Eigen::Vector3d& y, const int32_
   return true;
 }
 
+// Every atom of the cell is tested, with no branch: whether a point lies in an atom's SAS
+// sphere, and deep enough in it, is in no order a branch predicts, and the lists are
+// short (the answer is the same as stopping at the first atom deep enough).
 SURFALIGN_WIDE bool beyond(const ExactSurface& surface, const Eigen::Vector3d& y, double cut) {
-  bool in_sas = false;
+  bool in_sas = false, deep_in = false;
   const int32_t* first;
   const int32_t* last;
   if (!cell_of(surface, y, &first, &last)) return true;
@@ -75,13 +78,12 @@ SURFALIGN_WIDE bool beyond(const ExactSurface& surface, const Eigen::Vector3d& y
   for (size_t k = 0; k < n; ++k) {
     const ExactSurface::Atom& a = surface.atoms[first ? first[k] : k];
     const double d2 = (y - a.c).squaredNorm();
-    if (d2 < a.R2) {
-      in_sas = true;
-      const double deep = a.r - cut - kBoundSlack;
-      if (deep > 0.0 && d2 < deep * deep) return true;
-    }
+    const double deep = a.r - cut - kBoundSlack;
+    const bool inside = d2 < a.R2;
+    in_sas |= inside;
+    deep_in |= inside & (deep > 0.0) & (d2 < deep * deep);
   }
-  return !in_sas;
+  return deep_in || !in_sas;
 }
 
 // The atom whose SAS sphere holds x deepest, as SesDistance::nearest_atom_cached finds
