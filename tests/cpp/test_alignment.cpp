@@ -427,6 +427,53 @@ TEST(Matching, CandidateVoxelsHoldEveryPointInRadius) {
   }
 }
 
+// collect() keeps a voxel's points by how far its next write moves, not by branches:
+// each probe point far from the others (so greedy matching pairs it with its own best
+// candidate) is matched with the reference point of the smallest distance among those
+// within d_max, of a compatible class and within the normal angle, and with no other.
+TEST(Matching, EachPairIsTheNearestCandidatePassingEveryTest) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::uniform_int_distribution<int> cls(0, 3);
+  surfalign::AlignOptions o;
+  o.d_max = 1.5;
+  o.max_normal_angle = 60.0;
+  const int32_t classes[4] = {0, 1, 2, 4};  // apolar and three polar kinds
+  surfalign::detail::PointSet ref, probe;
+  for (int q = 0; q < 6; ++q) {  // probe points 10 Å apart, each among 40 reference points
+    const Vector3d at(10.0 * q, 0.0, 0.0);
+    probe.x.push_back(at);
+    probe.n.push_back(Vector3d(u(rng), u(rng), u(rng)).normalized());
+    probe.cls.push_back(static_cast<uint8_t>(classes[q % 4]));
+    for (int k = 0; k < 40; ++k) {
+      ref.x.push_back(at + 1.6 * Vector3d(u(rng), u(rng), u(rng)));
+      ref.n.push_back(Vector3d(u(rng), u(rng), u(rng)).normalized());
+      ref.cls.push_back(static_cast<uint8_t>(classes[cls(rng)]));
+    }
+  }
+  surfalign::detail::PointGrid grid;
+  grid.build(ref, o.d_max, 0.5);
+  const surfalign::detail::PropertyTerms terms;  // no property terms: the key is the distance
+  const surfalign::detail::ClassTables tables(o);
+  surfalign::detail::Matcher matcher(ref, grid, probe, terms, tables, o);
+  surfalign::detail::Match m;
+  matcher.match(surfalign::detail::Rigid(), nullptr, 6.0, &m);
+  ASSERT_GE(m.pairs.size(), 3u);
+  const double cos_max = std::cos(o.max_normal_angle * M_PI / 180.0);
+  for (const auto& [p, q] : m.pairs) {
+    int best = -1;
+    float best_d = std::numeric_limits<float>::infinity();
+    for (int r = 0; r < ref.size(); ++r) {
+      const float d2 = (ref.x[r].cast<float>() - probe.x[q].cast<float>()).squaredNorm();
+      if (!(d2 < static_cast<float>(o.d_max * o.d_max))) continue;
+      if (!surfalign::classes_compatible(ref.cls[r], probe.cls[q])) continue;
+      if (ref.n[r].cast<float>().dot(probe.n[q].cast<float>()) < static_cast<float>(cos_max)) continue;
+      if (std::sqrt(d2) < best_d) best_d = std::sqrt(d2), best = r;
+    }
+    EXPECT_EQ(p, best) << "probe point " << q;
+  }
+}
+
 // ---------------------------------------------------------------- cliques
 
 surfalign::detail::BitGraph graph_of(int n, const std::vector<std::pair<int, int>>& edges) {
