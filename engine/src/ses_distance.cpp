@@ -1,6 +1,7 @@
 // Exact SES distance: features of the SAS boundary (exposed spheres, circles, triple
 // points) are found once; a query takes the nearest unburied candidate among them.
 #include "grid_cell.hpp"
+#include "root_bound.hpp"
 #include "simd.hpp"
 #include "surfalign/ses.hpp"
 #include "surfalign/validate.hpp"
@@ -495,7 +496,7 @@ struct SesDistance::Impl {
     // Triple points need no burial test: they give a good bound cheaply.
     for (const Vector3d& tp : L.lp) {
       const double d2 = (x - tp).squaredNorm();
-      if (surely_not_below(d2, best)) continue;
+      if (detail::root_surely_not_below(d2, best)) continue;  // most are farther than the best
       const double d = std::sqrt(d2);
       if (d < best) {
         best = d;
@@ -513,7 +514,7 @@ struct SesDistance::Impl {
       Vector3d p = f.wl < 1e-12 ? Vector3d(ci.centre + ci.radius * ci.axis.unitOrthogonal())
                                 : Vector3d(ci.centre + f.w * (ci.radius / f.wl));
       const double d2 = (x - p).squaredNorm();
-      if (surely_not_below(d2, best)) continue;
+      if (detail::root_surely_not_below(d2, best)) continue;  // most are farther than the best
       const double d = std::sqrt(d2);
       if (d < best && !buried_first(p) && !buried_by(p, ci.from, ci.to)) {
         best = d;
@@ -530,14 +531,6 @@ struct SesDistance::Impl {
     }
     return finish(x, best, witness, out.atom, radial);
   }
-
-  // Whether sqrt(d2), correctly rounded, is >= bound for certain, from d2 alone: where
-  // d2 exceeds bound² by more than the rounding of bound · bound (and of the margin),
-  // the exact root exceeds the bound, and rounding the root cannot take it below the
-  // representable bound. Near the bound the root is taken and compared as before. A
-  // square root's latency is that of several multiplications, a branch on it waits for
-  // it, and most candidates of a query are farther than the best so far.
-  static bool surely_not_below(double d2, double bound) { return d2 > bound * bound * (1.0 + 1e-14); }
 
   SesQuery finish(const Vector3d& x, double dist, const Vector3d& witness, int atom,
                   bool radial) const {

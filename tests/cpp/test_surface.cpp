@@ -2,6 +2,7 @@
 // (ordinary and self-intersecting), three spheres with concave patches; manifold
 // invariants and pose invariance.
 #include "remesh.hpp"
+#include "root_bound.hpp"
 #include "surfalign/mesh.hpp"
 #include "surfalign/ses.hpp"
 #include "surfalign/surface.hpp"
@@ -111,6 +112,30 @@ TEST(LeanMesh, OctahedronCornerTable) {
   auto twice = t;
   twice.push_back(t[0]);
   EXPECT_FALSE(detail::build_lean_mesh(p, p, twice, &m));
+}
+
+// The SES query drops a candidate by its squared distance where the rounded root would
+// surely fail "d < best": it may only ever do so where sqrt(d2) >= bound, also for d2
+// up to a hundred ulps either side of bound² and for the bound's neighbours; and it
+// drops what is clearly farther.
+TEST(SesDistance, RootBoundNeverDropsACandidateNearerThanTheBound) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(1e-3, 50.0);
+  int dropped = 0;
+  for (int t = 0; t < 60000; ++t) {
+    const double bound = u(rng);
+    double d2 = bound * bound;
+    const int step = t % 201 - 100;  // ulps from bound·bound (the margin is ~45)
+    for (int k = 0; k < std::abs(step); ++k) d2 = std::nextafter(d2, step > 0 ? 1e300 : 0.0);
+    for (double b : {bound, std::nextafter(bound, 0.0), std::nextafter(bound, 1e300)})
+      if (surfalign::detail::root_surely_not_below(d2, b)) {
+        ++dropped;
+        EXPECT_GE(std::sqrt(d2), b) << d2 << " " << b;
+      }
+  }
+  EXPECT_GT(dropped, 0);  // the ulps far above bound² are dropped
+  EXPECT_TRUE(surfalign::detail::root_surely_not_below(4.0001, 2.0));
+  EXPECT_FALSE(surfalign::detail::root_surely_not_below(std::nan(""), 2.0));
 }
 
 TEST(SesDistance, SphereIsDistanceToTheVdwSphere) {
