@@ -198,26 +198,38 @@ CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref
   std::vector<int> first(na + 1, 0);
   for (const auto& nd : nodes) ++first[nd.first + 1];
   for (size_t i = 0; i < na; ++i) first[i + 1] += first[i];
-  std::vector<std::pair<int, int>> edges;
+  // Whether two nodes' distances agree is in no order a branch predicts: each partner
+  // b is written as an edge and the count moves by the test. Edge's constructor
+  // leaves it unset, so room for a node's every partner costs nothing to make.
+  struct Edge {
+    int a, b;
+    Edge() {}
+  };
+  std::vector<Edge> edges;
+  size_t n_edges = 0;
   std::vector<int> degree(n, 0);
   for (int a = 0; a < n; ++a) {
     const auto [i, k] = nodes[a];
     const double* dbk = db.data() + static_cast<size_t>(k) * nb;
+    edges.resize(n_edges + static_cast<size_t>(n - first[i + 1]));  // every partner of a at most
+    Edge* e = edges.data();
+    int degree_a = 0;
     for (size_t j = i + 1; j < na; ++j) {
       const double x = da[i * na + j];
       if (x < min_distance) continue;
       for (int b = first[j]; b < first[j + 1]; ++b) {
         const int32_t l = nodes[b].second;
-        if (l == k) continue;
         const double y = dbk[l];
-        if (y >= min_distance && std::abs(x - y) < tolerance) {
-          edges.emplace_back(a, b);
-          ++degree[a];
-          ++degree[b];
-        }
+        const bool edge = (l != k) & (y >= min_distance) & (std::abs(x - y) < tolerance);
+        e[n_edges].a = a, e[n_edges].b = b;
+        n_edges += edge;
+        degree_a += edge;
+        degree[b] += edge;
       }
     }
+    degree[a] += degree_a;
   }
+  edges.resize(n_edges);
   std::vector<int> order(n);
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return degree[a] > degree[b]; });
@@ -227,7 +239,7 @@ CorrespondenceGraph correspondence_graph(const std::vector<Eigen::Vector3d>& ref
   out.graph = BitGraph(n);
   out.nodes.resize(n);
   for (int r = 0; r < n; ++r) out.nodes[r] = nodes[order[r]];
-  for (const auto& [a, b] : edges) out.graph.add_edge(rank[a], rank[b]);
+  for (const Edge& e : edges) out.graph.add_edge(rank[e.a], rank[e.b]);
   return out;
 }
 
