@@ -475,9 +475,9 @@ Matcher::Matcher(const PointSet& ref, const PointGrid& grid, const PointSet& pro
 // The squared distances to a voxel's points come first, in vector lanes over the
 // grid's coordinate arrays (each the same operations as one alone). The tests that
 // follow decide how far the next write moves, not whether to write: whether a point is
-// within d_max is as likely as not, and the class and normal tests of those that are
-// fail one time in four, which branches mispredict at more than the tests cost. The
-// near points' positions are gathered first (a point beyond d_max has no slot to read).
+// within d_max, and whether it then passes the class and normal tests, follow no order
+// a branch predicts, and a misprediction costs more than the tests. The near points'
+// positions are gathered first (a point beyond d_max has no slot to read).
 SURFALIGN_WIDE void Matcher::collect(const Rigid& T, const std::vector<int32_t>* subset) {
   const float d2_max = static_cast<float>(d2_max_), cos_max = static_cast<float>(cos_max_);
   const bool props = !terms_.ref.empty(), use_normals = use_normals_;
