@@ -175,6 +175,27 @@ def test_threads_beyond_a_c_int_or_its_least_was_said_in_other_words_than_any_ot
     assert not (tmp_path / "out.json").exists()
 
 
+def test_a_whole_number_mistake_was_said_in_other_words_by_the_two_command_lines(engine,
+                                                                                tmp_path):
+    """A word for a whole number was "expected an integer" in surfalign-engine and
+    "expected a whole number" in surfalign, and a number beyond a C int the native
+    "expected an integer" where the Python line says its bound. Both now say the same
+    after the option's name."""
+    from conftest import run_surfalign
+    xyzr = DATA / "two_atoms_reentrant_torus.xyzr"
+    inputs = [xyzr, "--json", tmp_path / "out.json"]
+    for value, said in (("many", "expected a whole number, got 'many'"),
+                        ("2.5", "expected a whole number, got '2.5'"),
+                        ("99999999999", "must be at most 2147483647, got 99999999999")):
+        native = run(engine, "points", *inputs, "--max-iterations", value)
+        python = run_surfalign("points", *inputs, "--max-iterations", value)
+        assert native.returncode == python.returncode == 2
+        assert_one_line(native.stderr, "surfalign-engine points: --max-iterations")
+        assert f"--max-iterations: {said}\n" in native.stderr
+        assert f"--max-iterations: {said} " in python.stderr, python.stderr
+    assert not (tmp_path / "out.json").exists()
+
+
 def test_surface_record_contract(engine, tmp_path):
     src = DATA / "two_atoms_reentrant_torus.xyzr"
     proc, doc = surface(engine, tmp_path, src)

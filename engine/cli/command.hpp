@@ -118,10 +118,16 @@ class Args {
       throw UsageError(name + ": expected a number, got '" + *t + "'");
     return d;
   }
+  // The words of the Python command line's whole_number, so that the same mistake reads
+  // the same in both front ends.
   int integer(const std::string& name, int fallback) const {
     const long long v = whole(name, fallback);
-    if (v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max())
-      throw UsageError(name + ": expected an integer, got '" + *text(name) + "'");
+    if (v < std::numeric_limits<int>::min())
+      throw UsageError(name + ": must be at least " +
+                       std::to_string(std::numeric_limits<int>::min()) + ", got " + *text(name));
+    if (v > std::numeric_limits<int>::max())
+      throw UsageError(name + ": must be at most " +
+                       std::to_string(std::numeric_limits<int>::max()) + ", got " + *text(name));
     return static_cast<int>(v);
   }
   // A whole number as wide as the engine's widest count argument (thread_count's), for an
@@ -133,7 +139,7 @@ class Args {
     char* end = nullptr;
     const long long v = std::strtoll(t->c_str(), &end, 10);
     if (t->empty() || end != t->c_str() + t->size())
-      throw UsageError(name + ": expected an integer, got '" + *t + "'");
+      throw UsageError(name + ": expected a whole number, got '" + *t + "'");
     return v;
   }
   const std::vector<std::string>& positional() const { return positional_; }
