@@ -175,6 +175,25 @@ def test_threads_beyond_a_c_int_or_its_least_was_said_in_other_words_than_any_ot
     assert not (tmp_path / "out.json").exists()
 
 
+def test_threads_given_with_a_sign_or_thousands_of_digits_was_said_otherwise_by_surfalign(
+        engine, tmp_path):
+    """A --threads number beyond a long long came back in the Python command line as
+    Python wrote it ('+0099999999999999999999' as 99999999999999999999) where
+    surfalign-engine puts back the text given, and one of more than 4,300 digits was
+    "invalid any_whole_number value" (Python's limit on converting digits). Both now
+    say the engine's line with the text given."""
+    from conftest import run_surfalign
+    xyzr = DATA / "two_atoms_reentrant_torus.xyzr"
+    inputs = [xyzr, "--json", tmp_path / "out.json"]
+    for threads in ("+99999999999999999999", "0099999999999999999999", "9" * 5000):
+        native = run(engine, "surface", *inputs, "--threads", threads)
+        python = run_surfalign("surface", *inputs, "--threads", threads)
+        assert native.returncode == python.returncode == 2
+        assert_one_line(python.stderr, f"surfalign surface: --threads {threads}: ")
+        assert python.stderr == native.stderr.replace("surfalign-engine", "surfalign")
+    assert not (tmp_path / "out.json").exists()
+
+
 def test_a_whole_number_mistake_was_said_in_other_words_by_the_two_command_lines(engine,
                                                                                 tmp_path):
     """A word for a whole number was "expected an integer" in surfalign-engine and
@@ -194,6 +213,24 @@ def test_a_whole_number_mistake_was_said_in_other_words_by_the_two_command_lines
         assert f"--max-iterations: {said}\n" in native.stderr
         assert f"--max-iterations: {said} " in python.stderr, python.stderr
     assert not (tmp_path / "out.json").exists()
+
+
+def test_an_option_below_its_least_was_said_with_not_by_surfalign_engine(engine, tmp_path):
+    """surfalign-engine said "--max-atoms: must be at least 1, not 0" and "--top: must be
+    at least 1" (no number) where surfalign says "must be at least 1, got 0"."""
+    from conftest import run_surfalign
+    xyzr = DATA / "two_atoms_reentrant_torus.xyzr"
+    json_out = tmp_path / "out.json"
+    for command, flag, value in (("points", "--max-atoms", "0"), ("points", "--max-atoms", "-3"),
+                                 ("align", "--top", "0")):
+        inputs = [xyzr] * (2 if command == "align" else 1) + ["--json", json_out]
+        native = run(engine, command, *inputs, flag, value)
+        python = run_surfalign(command, *inputs, flag, value)
+        assert native.returncode == python.returncode == 2
+        said = f"{flag}: must be at least 1, got {value}"
+        assert_one_line(native.stderr, f"surfalign-engine {command}: {said}")
+        assert f"{said} " in python.stderr, python.stderr
+    assert not json_out.exists()
 
 
 def test_surface_record_contract(engine, tmp_path):

@@ -254,7 +254,7 @@ int cmd_align(const std::vector<std::string>& argv) {
   const size_t max_atoms = max_atoms_option(args);
   prep.keep_surface = false;
   surfalign::AlignOptions options;
-  options.top_k = args.integer("--top", 1);  // the Python CLI's default: the best pose
+  options.top_k = args.integer("--top", 1, 1);  // the Python CLI's default: the best pose
   for (const auto& f : surfalign::align_option_fields()) {
     if (own_option(f)) continue;
     const std::string flag = option_flag(f.name);
@@ -267,7 +267,6 @@ int cmd_align(const std::vector<std::string>& argv) {
       if (args.flag(no)) options.*(f.boolean) = false;
     }
   }
-  if (options.top_k < 1) throw UsageError("--top: must be at least 1");
   check_options(options);
   const bool overwrite = check_run_outputs(args, {"--json", "--descriptors"}, "--out-dir");
 

@@ -182,9 +182,8 @@ int threads_option(const Args& args) {
 }
 
 size_t max_atoms_option(const Args& args) {
-  const int n = args.integer("--max-atoms", static_cast<int>(surfalign::kDefaultMaxAtoms));
-  if (n < 1) throw UsageError("--max-atoms: must be at least 1, not " + std::to_string(n));
-  return static_cast<size_t>(n);
+  return static_cast<size_t>(
+      args.integer("--max-atoms", static_cast<int>(surfalign::kDefaultMaxAtoms), 1));
 }
 
 bool surface_hydrogens_option(const Args& args) {

@@ -119,12 +119,15 @@ class Args {
     return d;
   }
   // The words of the Python command line's whole_number, so that the same mistake reads
-  // the same in both front ends.
-  int integer(const std::string& name, int fallback) const {
+  // the same in both front ends; `minimum` is the option's own least value, if it has one.
+  int integer(const std::string& name, int fallback,
+              int minimum = std::numeric_limits<int>::min()) const {
     const long long v = whole(name, fallback);
-    if (v < std::numeric_limits<int>::min())
-      throw UsageError(name + ": must be at least " +
-                       std::to_string(std::numeric_limits<int>::min()) + ", got " + *text(name));
+    if (v < minimum)
+      throw UsageError(name + ": must be " +
+                       (minimum == 0 ? std::string("0 or more")
+                                     : "at least " + std::to_string(minimum)) +
+                       ", got " + *text(name));
     if (v > std::numeric_limits<int>::max())
       throw UsageError(name + ": must be at most " +
                        std::to_string(std::numeric_limits<int>::max()) + ", got " + *text(name));

@@ -64,6 +64,11 @@ def any_whole_number(text: str) -> int:
     """An argparse type: any whole number, else a one-line argument error."""
     if not _WHOLE_NUMBER.fullmatch(text):
         raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'")
+    digits = text.strip().lstrip("+-").lstrip("0")
+    if len(digits) > 19:
+        # beyond any bound; int() of a text this long may also refuse it (Python's limit
+        # on converting digits), and each check says the number as given
+        return -(10 ** 19) if text.strip().startswith("-") else 10 ** 19
     return int(text)
 
 
@@ -87,23 +92,34 @@ def whole_number(minimum: Optional[int], maximum: Optional[int] = None):
 
 positive_int = whole_number(1)
 
-# A --threads value: any whole number here; its range is the engine's thread_count's,
-# checked by check_threads in the engine's words, as surfalign-engine says them.
-thread_option = any_whole_number
+# A --threads value: any whole number here, kept as given until check_threads reads it:
+# its range is the engine's thread_count's, said in the engine's words as
+# surfalign-engine says them, which put the text given back for a number beyond a long
+# long.
+def thread_option(text: str) -> str:
+    """An argparse type: the text of any whole number, else a one-line argument error."""
+    any_whole_number(text)
+    return text
 
 
 def check_threads(args) -> None:
-    """A UsageError when the command's --threads is outside the engine's range
-    (thread_count), in the words of surfalign-engine's threads_option: "--" and the
-    engine's message."""
+    """args.threads as the number of the text given, or a UsageError when it is outside
+    the engine's range (thread_count), in the words of surfalign-engine's
+    threads_option: "--" and the engine's message."""
+    from .. import _engine
     from ..align import thread_count
-    threads = getattr(args, "threads", None)
-    if threads is None:
+    given = getattr(args, "threads", None)
+    if not isinstance(given, str):
         return
+    threads = any_whole_number(given)
     try:
         thread_count(threads)
     except ValueError as e:
-        raise UsageError(f"--{one_line(e)}") from None
+        said = one_line(e)
+        if threads > _engine.LLONG_MAX:
+            said = said.replace(str(threads), given, 1)
+        raise UsageError(f"--{said}") from None
+    args.threads = threads
 
 
 def add_threads_option(parser: argparse.ArgumentParser) -> None:
