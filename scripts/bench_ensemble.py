@@ -304,7 +304,7 @@ def rise_table(mols: dict, active: dict) -> dict:
     """(2) How the best score rises from K = 1 to K, actives against decoys, and with
     what it grows."""
     names = sorted(mols)
-    act = np.array([active[n] for n in names])
+    act = np.array([active[n] for n in names], dtype=bool)
     say("\n== (2) rise of each molecule's best from K = 1 to K: median (actives | "
         "decoys), share that rose; AUC with only the actives' (only the decoys') scores "
         "at K, and with each molecule's rise given to a random other (mean of 200)")
@@ -365,7 +365,7 @@ def pick_table(mols: dict, active: dict, query: dict) -> dict:
     """(3) The conformer the final score picks: the one closest in shape to the query?
     Where its area and radius of gyration sit within the molecule's ensemble."""
     names = [n for n in sorted(mols) if len(mols[n]["similarity"]) > 1]
-    act = np.array([active[n] for n in names])
+    act = np.array([active[n] for n in names], dtype=bool)
     say(f"\n== (3) the best conformer by the final score, molecules with more than one "
         f"conformer ({act.sum()} actives | {(~act).sum()} decoys): actives | decoys")
     rows = {}
@@ -501,7 +501,7 @@ def record_table(records: dict, mols: dict, active: dict) -> dict:
     actives against decoys; where the record's SES area and radius of gyration sit
     within the ETKDG ensemble."""
     names = sorted(set(records) & set(mols))
-    act = np.array([active[n] for n in names])
+    act = np.array([active[n] for n in names], dtype=bool)
     say(f"\n== (5) DUD-E's record against the ETKDG conformers ({len(names)} molecules): "
         f"ROC AUC record | first ETKDG conformer | best of K; median change record -> "
         f"first conformer (actives | decoys)")
@@ -539,7 +539,7 @@ def record_table(records: dict, mols: dict, active: dict) -> dict:
     return out
 
 
-# A molecule is "smaller than the query" below this fraction of its heavy atoms: a
+# A molecule is "smaller than the query" at most this fraction of its heavy atoms: a
 # Tanimoto form's union is then mostly the query's own part, whatever the pose.
 SMALLER = 0.75
 
@@ -561,7 +561,7 @@ def size_table(mols: dict, active: dict, query: dict, records=None) -> dict:
         names = sorted(n for n, m in mols.items() if inside(m))
         if records:
             names = [n for n in names if n in records]
-        act = np.array([active[n] for n in names])
+        act = np.array([active[n] for n in names], dtype=bool)
         o = out[part] = {"heavy_atoms_cut": cut, "actives": int(act.sum()),
                          "decoys": int((~act).sum())}
         say(f" {part}: {o['actives']} actives, {o['decoys']} decoys")
@@ -624,7 +624,7 @@ def main(argv=None):
         copies = {}
     if copies:
         names = sorted(mols)
-        act = np.array([is_active[n] for n in names])
+        act = np.array([is_active[n] for n in names], dtype=bool)
         c = np.array([max(copies[n]) - copies[n][0] for n in names])
         scatter = np.array([np.std(copies[n]) for n in names])
         own = np.array([mols[n]["similarity"].std() for n in names])

@@ -254,3 +254,25 @@ def test_bench_align_self_ccdc_stopped_at_a_ligand_rdkit_cannot_kekulize(tmp_pat
     moved = cases[0].probe.GetConformer().GetPositions()
     assert moved.shape == (5, 3)
     assert not np.allclose(moved, mol.GetConformer().GetPositions(), atol=0.1)
+
+
+def test_a_size_part_without_molecules_stopped_bench_ensembles_size_table():
+    """bench_ensemble's size table took the actives of an empty part as a float array
+    (np.array([]) is float), whose ~ is a TypeError: a query whose every library molecule
+    is larger than 3/4 of it stopped the run. An empty part now counts no actives and no
+    decoys, and the other part is measured."""
+    import sys
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        import bench_ensemble
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    terms = ("similarity", "surface_similarity", "volume_similarity", "colour_similarity",
+             "rdshape_shape", "rdshape_colour")
+    mols = {f"m{i}": {"heavy_atoms": np.array([30]),
+                      **{t: np.array([0.1 * i, 0.05 * i]) for t in terms}} for i in range(4)}
+    active = {"m0": False, "m1": False, "m2": True, "m3": True}
+    out = bench_ensemble.size_table(mols, active, {"heavy_atoms": 20})
+    assert out["smaller"] == {"heavy_atoms_cut": 15.0, "actives": 0, "decoys": 0}
+    assert out["the rest"]["actives"] == 2 and out["the rest"]["decoys"] == 2
+    assert out["the rest"]["similarity"]["auc_first"] == 1.0
