@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <numeric>
 #include <random>
 #include <set>
@@ -458,9 +459,10 @@ TEST(Matching, EachPairIsTheNearestCandidatePassingEveryTest) {
   surfalign::detail::Matcher matcher(ref, grid, probe, terms, tables, o);
   surfalign::detail::Match m;
   matcher.match(surfalign::detail::Rigid(), nullptr, 6.0, &m);
-  ASSERT_GE(m.pairs.size(), 3u);
   const double cos_max = std::cos(o.max_normal_angle * M_PI / 180.0);
-  for (const auto& [p, q] : m.pairs) {
+  // every probe point: the reference point it must be paired with, or none (-1)
+  std::map<int32_t, int32_t> expected;
+  for (int q = 0; q < probe.size(); ++q) {
     int best = -1;
     float best_d = std::numeric_limits<float>::infinity();
     for (int r = 0; r < ref.size(); ++r) {
@@ -470,8 +472,12 @@ TEST(Matching, EachPairIsTheNearestCandidatePassingEveryTest) {
       if (ref.n[r].cast<float>().dot(probe.n[q].cast<float>()) < static_cast<float>(cos_max)) continue;
       if (std::sqrt(d2) < best_d) best_d = std::sqrt(d2), best = r;
     }
-    EXPECT_EQ(p, best) << "probe point " << q;
+    if (best >= 0) expected[q] = best;
   }
+  ASSERT_GE(expected.size(), 4u);  // the draw leaves most probe points a candidate
+  std::map<int32_t, int32_t> paired;
+  for (const auto& [p, q] : m.pairs) paired[q] = p;
+  EXPECT_EQ(paired, expected);
 }
 
 // ---------------------------------------------------------------- cliques
