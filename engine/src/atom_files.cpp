@@ -26,6 +26,25 @@ std::vector<std::string> split_ws(const std::string& line) {
   return fields;
 }
 
+// Text of the file as a message quotes it: bytes other than printable ASCII as \xNN,
+// so that a control character or a line end of another convention (a NEL, U+2028) in
+// a field does not break the one line of the message.
+std::string printable(const std::string& s) {
+  static const char kHex[] = "0123456789abcdef";
+  std::string out;
+  for (const char c : s) {
+    const auto b = static_cast<unsigned char>(c);
+    if (b >= 0x20 && b < 0x7f) {
+      out += c;
+    } else {
+      out += "\\x";
+      out += kHex[b >> 4];
+      out += kHex[b & 15];
+    }
+  }
+  return out;
+}
+
 // The whole field as a decimal number, or nothing ("1.5x", "" and the hexadecimal
 // "0x1p3" that strtod would take are not numbers; "nan" and "inf" pass, for the
 // engine to name).
@@ -107,9 +126,18 @@ std::array<double, 5> pqr_numbers(const std::vector<std::string>& fields,
   if (disagree)
     message += " (its fields give x y z = " + triple(v.data()) + " but the PDB columns 31-54 hold " +
                triple(columns->data()) + ": a number is missing)";
-  else
+  else if (fields.size() == expected) {  // the count is right: one of them is no number
+    for (size_t i = fields.size() - 5; i < fields.size(); ++i)
+      if (!to_number(fields[i])) {
+        static const char* const kWhat[5] = {"x", "y", "z", "charge", "radius"};
+        message += " (" + std::string(kWhat[i - (fields.size() - 5)]) + " is '" + printable(fields[i]) +
+                   "', not a number)";
+        break;
+      }
+  } else {
     message += " (" + std::to_string(expected) + " fields with" + (chain ? "" : "out") +
                " a chain ID, found " + std::to_string(fields.size()) + ")";
+  }
   throw std::invalid_argument(message);
 }
 
@@ -151,7 +179,7 @@ std::optional<XyzrAtom> xyzr_atom(const std::string& line) {
   if (fields.size() != 4 || !numbers(fields, 0, 4, v))
     throw std::invalid_argument(
         "expected 4 numbers (x y z radius), found " +
-        (fields.size() == 4 ? "'" + data.substr(0, 60) + "'" : std::to_string(fields.size()) + " fields"));
+        (fields.size() == 4 ? "'" + printable(data.substr(0, 60)) + "'" : std::to_string(fields.size()) + " fields"));
   return XyzrAtom{{v[0], v[1], v[2]}, v[3]};
 }
 

@@ -64,3 +64,20 @@ TEST(AtomFiles, XyzrCommentsNumbersAndRefusals) {
   for (const std::string line : {"0 0 0 1_7", "0 0 0 0x1p0", "0 0 0 1e999", "0 0 0"})
     EXPECT_THROW(xyzr_atom(line), std::invalid_argument) << line;
 }
+
+// A record with the right number of fields and a word for a number was refused as
+// "11 fields with a chain ID, found 11": the count was never the problem. The refusal
+// now names the field that is no number.
+TEST(AtomFiles, PqrFieldThatIsNoNumberWasSaidAsAWrongFieldCount) {
+  EXPECT_EQ(refusal("ATOM 1 C1 LIG A 1 abc 2.0 3.0 -0.1 1.7"),
+            "expected x y z charge radius at the end of the ATOM record (x is 'abc', not a number)");
+  EXPECT_EQ(refusal("HETATM 1 C1 LIG 1 1.0 2.0 3.0 -0.1 big"),
+            "expected x y z charge radius at the end of the HETATM record (radius is 'big', not a "
+            "number)");
+  EXPECT_NE(refusal("ATOM 1 C1 LIG A 1 1.0 2.0 3.0 -0.1").find("11 fields with a chain ID, found 10"),
+            std::string::npos);
+  // a byte that would end or break the message's line is quoted as \xNN
+  EXPECT_EQ(refusal("ATOM 1 C1 LIG A 1 1.0 2.0 3.0 0.00\xc2\x85" "00 1.7"),
+            "expected x y z charge radius at the end of the ATOM record (charge is "
+            "'0.00\\xc2\\x8500', not a number)");
+}
