@@ -774,3 +774,22 @@ def test_colour_only_weighting_tied_every_pose_at_0_when_only_one_molecule_had_f
     poses = surfalign.align(phenol, embedded("Cc1ccccc1"), surface_score_weight=0,
                             volume_score_weight=0, top=3)
     assert poses and poses[0].similarity > 0
+
+
+def test_top_k_poses_the_final_score_never_saw_were_returned_with_a_score_of_0():
+    """align(top=K) returned, after the poses it had scored, poses whose matching score
+    was far below the best: the final score never saw them (no last refinement, no
+    surface fit), and they came out with similarity, tversky and every term 0, as if
+    they overlapped nothing. Up to K poses are now those the final score ranks."""
+    pairs = [("CC(=O)Oc1ccccc1C(=O)O", "CC(=O)Nc1ccc(O)cc1"),     # aspirin, paracetamol
+             ("CC(=O)Nc1ccc(O)cc1", "Oc1ccccc1"),                 # paracetamol, phenol
+             ("CC(C)Cc1ccc(cc1)C(C)C(=O)O", "COc1ccc2cc(ccc2c1)C(C)C(=O)O")]
+    for reference, probe in pairs:
+        ref, prb = (surfalign.prepare(embedded(s, seed=7)) for s in (reference, probe))
+        poses = surfalign.align(ref, prb, top=10)
+        assert poses, (reference, probe)
+        for pose in poses:
+            assert pose.similarity > 0 and pose.tversky > 0, (reference, probe)
+            assert pose.surface_similarity > 0 and pose.volume_similarity > 0
+        ranked = [p.similarity for p in poses]
+        assert ranked == sorted(ranked, reverse=True)

@@ -598,7 +598,8 @@ def align(reference: PrepareInput, probe: PrepareInput, top: int = DEFAULT_TOP, 
     """The top distinct alignments of probe onto reference, best first (a list of
     `Alignment`; empty when nothing matched). Either may be a PreparedMolecule, a
     Molecule or an RDKit Mol (prepared here; *_conf_id: which conformer, as in RDKit's
-    rdMolAlign). top: the number of poses (as the CLI's --top). options: preparation options (spacing, probe_radius, ...; see
+    rdMolAlign). top: the number of poses at most, those the final score ranks (as the
+    CLI's --top). options: preparation options (spacing, probe_radius, ...; see
     prepare_defaults()) and the engine's matching options (alpha, d_max, ...; see
     align_defaults()). Two molecules prepared with different options are refused."""
     _need_engine()

@@ -32,7 +32,8 @@ constexpr double kGiveUpFraction = 0.5;
 // The same in the fine stage, where the solutions come in order of their coarse score.
 constexpr double kFineGiveUpFraction = 0.7;
 // Poses whose matching score is below this fraction of the best get no last refinement
-// and no final score (0): they rank after those that do.
+// and no final score, and are not returned: what the final score has not seen it cannot
+// rank.
 constexpr double kFinishFraction = 0.7;
 // Clique starts are pre-scored on the first points of the farthest-point subsample (its
 // prefix is itself spread evenly): enough to rank, and the cost of a start stays small.
@@ -101,6 +102,7 @@ struct Solution {
   VolumeOverlap volume;
   int volume_steps = 0;
   double similarity = 0.0, tversky = 0.0;  // the final score
+  bool scored = false;  // the final score was computed (finish, climb)
   // The form that ranks (AlignOptions::rank_by_tversky).
   double rank_score(const AlignOptions& o) const { return o.rank_by_tversky ? tversky : similarity; }
 };
@@ -514,6 +516,7 @@ struct Aligner::Impl {
     detail::SlotPool::Lease lease(slots);
     refine_on_surface(pr, sol, fit, lease.slot());
     score(pr, sol, lease.slot(), &sol->fit, nullptr, beat);
+    sol->scored = true;
   }
 
   // The pose the ascent of the volume terms reaches from a finished one, matched and
@@ -540,6 +543,7 @@ struct Aligner::Impl {
       // surely ranks below beat then need not have
       detail::SlotPool::Lease lease(slots);
       if (!score(pr, out, lease.slot(), nullptr, &at, beat)) return false;
+      out->scored = true;
     }
     pr.matcher.match(T, nullptr, pr.n_full, &out->match);
     return out->match.pairs.size() >= 3;
@@ -734,6 +738,12 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
         fine.push_back(std::move(climbed));
       }
     }
+  // A pose the final score never saw (its matching far below the best) would be
+  // returned with a final score of 0 among scored ones: up to top_k poses are those
+  // scored. Without surfaces to score on, the matching alone ranks every pose.
+  if (I.has_surface(pr))
+    fine.erase(std::remove_if(fine.begin(), fine.end(), [](const Solution& s) { return !s.scored; }),
+               fine.end());
   fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k), o);
   std::vector<Alignment> out;
   out.reserve(fine.size());

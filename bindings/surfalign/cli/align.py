@@ -63,7 +63,7 @@ probe region matched to it; per pose the placed probe's) and --points-csv every 
 with its chemistry, its nearest atom (atom_index: 0-based), its match partner (partner:
 the other molecule's point) and the record it belongs to (probe, source, index: 0-based).
 
-aligned.sdf holds each probe in the reference frame (K poses with --top K, best
+aligned.sdf holds each probe in the reference frame (up to K poses with --top K, best
 first) with the SD properties surfalign_similarity, surfalign_tversky (the final
 score), surfalign_score (the paper's), surfalign_rmsd (Å, over the matched point pairs),
 surfalign_matched (matched pairs) and surfalign_rank. align.json lists per
@@ -125,7 +125,10 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="write every surface point of every pose with its properties and "
                         "its match partner as CSV (default: none)")
     p.add_argument("--top", type=positive_int, default=DEFAULT_TOP, metavar="K",
-                   help=f"distinct poses kept per probe (default {DEFAULT_TOP})")
+                   help=f"distinct poses kept per probe, at most: those the final "
+                        f"score ranks; at least K candidates are refined (as "
+                        f"--refine-starts), so a larger K also searches deeper and its "
+                        f"best pose may beat --top 1's (default {DEFAULT_TOP})")
     add_spacing_option(p)
     add_surface_options(p)
     add_surface_hydrogens_option(p)

@@ -313,7 +313,9 @@ class Aligner {
   Aligner& operator=(Aligner&&) noexcept;
 
   // Up to top_k distinct alignments, best final score first (similarity, or tversky with
-  // rank_by_tversky); empty when no start matched 3 pairs.
+  // rank_by_tversky); empty when no start matched 3 pairs. Fewer when fewer poses reach
+  // the final score: one whose matching score is far below the best is not scored and
+  // not returned (without surface atoms the matching ranks every pose).
   std::vector<Alignment> align(const SurfaceDescriptor& probe) const;
   // One matching under the given transform, no refit: the score of a given pose.
   Alignment match(const SurfaceDescriptor& probe, const Eigen::Matrix4d& transform) const;
