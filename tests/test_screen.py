@@ -1368,8 +1368,9 @@ def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
         (error,) = l.errors()
         assert error.index == 1 and error.name == "bad_ring"
     proc = run_surfalign("prepare", lib, "-o", surf)       # continued: nothing to do
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 1, proc.stderr               # the library holds the error
     assert "3 records already stored" in proc.stdout
+    assert "bad_ring" not in proc.stderr                   # not tried or reported again
 
 
 def test_prepare_of_an_unkekulizable_record_printed_rdkit_s_raw_message(tmp_path):
@@ -2271,3 +2272,36 @@ def test_screen_of_two_libraries_prepared_differently_blamed_an_option_never_giv
     with pytest.raises(ValueError, match=rf"^{re.escape(heavy)} was prepared with "
                                          r"surface_hydrogens=False, not True: screen it"):
         surfalign.screen(query, [heavy], threads=1, surface_hydrogens=True)
+
+
+def test_prepare_library_wrote_a_library_under_any_name(tmp_path):
+    """surfalign.prepare_library(..., 'x.h5') wrote a library that screen then refused
+    as "unknown file type '.h5'" (the command line refuses the name before any work);
+    the Python call now refuses it as the command line does, and writes nothing."""
+    from surfalign.files import OutputError
+    smiles = tmp_path / "lib.smi"
+    smiles.write_text("CCO ethanol\n")
+    for name in ("x.h5", "lib.surf.gz", "lib"):
+        with pytest.raises(OutputError, match=f"^cannot write {re.escape(str(tmp_path / name))}: "
+                                              "the file written is a prepared library; give a "
+                                              "name ending in .surf$"):
+            surfalign.prepare_library([str(smiles)], str(tmp_path / name), threads=1)
+    assert sorted(os.listdir(tmp_path)) == ["lib.smi"]
+
+
+def test_a_continued_prepare_of_a_library_with_failed_records_said_0_errors(tmp_path):
+    """A second `surfalign prepare` of the same files said "0 errors; 2 conformers in
+    all" and exited 0 while the library held the first run's failed record, which every
+    screen of it then reports (exit 1). The summary now counts the errors the library
+    holds, and the status says it is incomplete, as the first run's did."""
+    lib = tmp_path / "lib.smi"
+    lib.write_text("CCO ethanol\nC1CC bad_ring\nCCC propane\n")
+    surf = tmp_path / "lib.surf"
+    first = run_surfalign("prepare", lib, "-o", surf, "--threads", "1")
+    assert first.returncode == 1, first.stderr
+    assert f"{surf}: 2 molecules, 2 conformers added, 1 error; 2 conformers in all" \
+        in first.stdout
+    again = run_surfalign("prepare", lib, "-o", surf, "--threads", "1")
+    assert again.returncode == 1, again.stderr
+    assert f"{surf}: 0 molecules, 0 conformers added, 3 records already stored, 0 errors; " \
+           "2 conformers and 1 error in all" in again.stdout

@@ -59,7 +59,7 @@ from typing import Iterator, List, Optional
 import numpy as np
 
 from .chem import DEFAULT_MAX_ATOMS
-from .files import refuse_repeated, same_file
+from .files import check_ending, refuse_repeated, same_file
 
 FORMAT = "surfalign-library"
 FORMAT_VERSION = 1      # the layout; the state bytes carry their own (docs/library.md)
@@ -812,7 +812,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     progress(records done, records in all or None); read:
     what reads a file, read_molecules or one taking its arguments, skip included (the
     command line's says what was done to the records). Returns counts: molecules,
-    conformers, errors, skipped (records already in the file).
+    conformers, errors, skipped (records already in the file), and what the file then
+    holds, stored_conformers and stored_errors (a resumed run's errors from before).
 
     `inputs` may instead be one .surf library (input_library): its stored conformers
     are prepared again, with this surfalign and these options, from their mol blocks as
@@ -825,6 +826,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     if isinstance(inputs, (str, os.PathLike)):
         inputs = [inputs]
     inputs = list(inputs)
+    # what screen, prepare and Library read as a library is told by its name
+    check_ending(os.fspath(output), SUFFIXES, "a prepared library")
     for x in inputs:        # a library row names its record by file and index
         if not isinstance(x, (str, os.PathLike)):
             raise TypeError(f"prepare_library reads molecule files (paths), not a "
@@ -916,4 +919,5 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             writer.append([], carried)
             failed(carried)
         counts["stored_conformers"] = len(writer)
+        counts["stored_errors"] = writer.n_errors
     return counts

@@ -50,7 +50,8 @@ example:
 LIB.surf that exists is continued (with the same options and --conformers, else the
 run stops before any work); --overwrite starts it afresh.
 
-exit status: 0 every record prepared; 1 some records failed (the others are stored);
+exit status: 0 every record prepared; 1 some records failed, in this run or one it
+continued (the others are stored);
 2 usage error, an output that cannot be written, or no readable record.
 """
 
@@ -151,12 +152,16 @@ def run(args) -> int:
         raise UsageError(f"no record could be prepared {errors_above(n_errors)}: "
                          "nothing written")
     size = os.path.getsize(args.out)
-    stored = counts["stored_conformers"]
+    stored, failed = counts["stored_conformers"], counts["stored_errors"]
     if not args.quiet:
         skipped = f", {counted(counts['skipped'], 'record')} already stored" \
             if counts["skipped"] else ""
         print(f"{args.out}: {counted(counts['molecules'], 'molecule')}, "
               f"{counted(counts['conformers'], 'conformer')} added{skipped}, "
-              f"{counted(counts['errors'], 'error')}; {counted(stored, 'conformer')} in "
-              f"all, {size / 1e6:.1f} MB ({size / max(stored, 1) / 1e3:.1f} kB per conformer)")
-    return EXIT_SOME_FAILED if counts["errors"] else EXIT_OK
+              f"{counted(counts['errors'], 'error')}; {counted(stored, 'conformer')}"
+              + (f" and {counted(failed, 'error')}" if failed != counts["errors"] else "")
+              + f" in all, {size / 1e6:.1f} MB "
+              f"({size / max(stored, 1) / 1e3:.1f} kB per conformer)")
+    # the status says what the library holds: a continued run of a library with failed
+    # records is as incomplete as the run that failed them (its screens say them too)
+    return EXIT_SOME_FAILED if counts["errors"] or failed else EXIT_OK
