@@ -427,6 +427,20 @@ def test_an_output_named_gz_was_written_as_plain_text(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+def test_a_scores_table_named_tsv_was_written_as_csv(tmp_path):
+    """`screen --scores s.tsv` and `align --points-csv p.txt` wrote comma-separated
+    text under another kind's name, where -o, --html, --png and a .surf are held to
+    their endings: a CSV output is held to .csv, before any work."""
+    sdf = DATA / "ethanol_no_hydrogens.sdf"
+    for command, path in ((["screen", sdf, sdf, "--scores"], tmp_path / "s.tsv"),
+                          (["align", sdf, sdf, "--points-csv"], tmp_path / "p.txt")):
+        proc = run_surfalign(*command, path)
+        assert proc.returncode == 2, proc.stderr
+        assert_one_line(proc.stderr, f"cannot write {path}: the file written is CSV; give "
+                                     "a name ending in .csv")
+    assert os.listdir(tmp_path) == []
+
+
 def test_bug_a_surf_library_given_to_align_said_only_unknown_file_type(tmp_path):
     # the user who prepared a library and aligns it was told the type is unknown,
     # not where a .surf is read

@@ -39,8 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"surfalign {__version__}")
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--quiet", action="store_true",
-                        help="no progress and no notes on stderr, errors are still shown "
-                             "(default: a progress line on a terminal, and notes)")
+                        help="no progress, notes or summary table: only the errors "
+                             "(stderr) and the outputs asked for (default: a progress line on "
+                             "a terminal, notes, and the summary on stdout)")
     common.add_argument("--debug", action="store_true",
                         help="show the full traceback of an unexpected error (default: "
                              "one line)")

@@ -204,6 +204,14 @@ def check_preparation_options(**options) -> None:
         raise UsageError(one_line(e)) from None
 
 
+# The endings each kind of output file takes: the file written is of that kind, so a
+# name of another kind's ending (scores.tsv) would be misleading.
+SDF_EXTENSIONS = (".sdf", ".sd")
+HTML_EXTENSIONS = (".html", ".htm")
+PNG_EXTENSIONS = (".png",)
+CSV_EXTENSIONS = (".csv",)
+
+
 def need_file_names(*outputs) -> None:
     """A UsageError for an output that is written as a file only but was given as '-'
     (standard output): outputs as (flag, path or None)."""

@@ -10,7 +10,8 @@ from ..align import DEFAULT_TOP, Aligner, align_defaults, prepare, prepare_batch
 from ..chem import RecordError, rdkit_messages
 from ..files import AtomicFile, write_json
 from ..views import PointsCsv, reference_mesh_colors, sdf_block, write_colored_meshes
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, OnOff, Reporter, UsageError,
+from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS, PNG_EXTENSIONS,
+                      SDF_EXTENSIONS, BatchNotes, OnOff, Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
@@ -235,12 +236,6 @@ class _Views:
         return ""
 
 
-# What each output file holds, by the name endings it may have (the first names it).
-SDF_EXTENSIONS = (".sdf", ".sd")
-HTML_EXTENSIONS = (".html", ".htm")
-PNG_EXTENSIONS = (".png",)
-
-
 def _check_outputs(args) -> None:
     """Every output can be written and none exists (unless --overwrite), or a
     UsageError before any work."""
@@ -248,7 +243,7 @@ def _check_outputs(args) -> None:
                     ("--points-csv", args.points_csv), ("-o", args.out))
     check_outputs(args, files=[(args.json, None), (args.out, SDF_EXTENSIONS),
                                (args.html, HTML_EXTENSIONS), (args.png, PNG_EXTENSIONS),
-                               (args.points_csv, None)],
+                               (args.points_csv, CSV_EXTENSIONS)],
                   directories=[args.ply_dir], inputs=[args.reference, *args.probes])
 
 

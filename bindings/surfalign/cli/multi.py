@@ -11,14 +11,15 @@ from ..chem import rdkit_messages, record_where
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
 from ..views import sd_record, without_surfalign_properties
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, BatchNotes, Reporter, UsageError,
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS,
+                      BatchNotes, Reporter, UsageError,
                       add_input_options, add_spacing_option, add_surface_hydrogens_option,
+                      counted,
                       add_surface_options,
                       add_threads_option, cannot_write, check_outputs, error_record,
                       errors_above, need_file_names, no_readable_input, one_line,
                       preparation_options, reading_options, read_inputs,
                       refuse_repeated_inputs, where_of)
-from .align import HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS
 
 DESCRIPTION = """\
 Aligns all molecules of the INPUT files into one frame, the pivot's, on the surface
@@ -245,8 +246,9 @@ def run(args) -> int:
 def _print_summary(result, written: dict) -> None:
     n = len(result.molecules)
     state = "converged" if result.converged else "stopped at the round limit"
-    print(f"{n} molecules in the frame of {result.pivot_molecule.name} "
-          f"({result.n_pairs} pairwise alignments, {result.rounds} consensus rounds, {state})")
+    print(f"{counted(n, 'molecule')} in the frame of {result.pivot_molecule.name} "
+          f"({counted(result.n_pairs, 'pairwise alignment')}, "
+          f"{counted(result.rounds, 'consensus round')}, {state})")
     print(f"{'molecule':<28} {'to pivot':>9} {'to consensus':>12}")
     for k, m in enumerate(result.molecules):
         label = (m.name[:20] + " (pivot)") if k == result.pivot else m.name[:28]

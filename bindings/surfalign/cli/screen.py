@@ -14,7 +14,8 @@ from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
 from ..files import AtomicFile, discard_temporary, track_temporary
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, Reporter, UsageError,
+from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, SDF_EXTENSIONS,
+                      Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options, check_outputs,
                       counted, errors_above,
@@ -48,8 +49,10 @@ example:
   dask scheduler &   dask worker tcp://HOST:8786 &     (on each machine)
   surfalign screen query.sdf library.surf --scores scores.csv --scheduler tcp://HOST:8786
 
-HITS.sdf: the best pose of each of the --top best molecules, ranked, in the query's
-frame, with the SD properties surfalign_screen_rank, surfalign_similarity,
+HITS.sdf: the best pose of each of the --top best molecules, ranked, in the frame of
+the query conformer it scored best against (the query file's conformers keep their own
+frames; --query-conformers puts the generated ones in the query record's, so the hits
+share one), with the SD properties surfalign_screen_rank, surfalign_similarity,
 surfalign_tversky, surfalign_score (the paper's), surfalign_rmsd, surfalign_matched,
 surfalign_conformer and surfalign_query_conformer. SCORES.csv: one row per library
 molecule (rank, name, source, index = 0-based record index of its first record,
@@ -66,8 +69,6 @@ exit status: 0 every molecule scored; 1 some records failed (the others are rank
 readable library molecule; 130 interrupted by Ctrl-C, 143 by SIGTERM (the outputs
 hold what was done, ranked).
 """
-
-SDF_EXTENSIONS = (".sdf", ".sd")
 
 
 def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
@@ -194,7 +195,7 @@ def run(args) -> int:
         raise UsageError(f"cannot write {args.scores}: {partial} exists, the unranked "
                          "rows of a screen killed before it could rank them; move it "
                          "away to keep them, or give --overwrite")
-    check_outputs(args, files=[(args.out, SDF_EXTENSIONS), (args.scores, None),
+    check_outputs(args, files=[(args.out, SDF_EXTENSIONS), (args.scores, CSV_EXTENSIONS),
                                (partial, None)], inputs=inputs)
     # those given: a .surf library brings its own, and one given that differs is refused
     prep = preparation_options(args)
