@@ -135,6 +135,24 @@ def test_continuing_a_library_with_other_options_listed_every_option_twice(files
     assert "probe_radius" not in proc.stderr
 
 
+def test_prepare_library_told_a_python_caller_to_give_overwrite(files, tmp_path):
+    """prepare_library onto a library of other options or conformers advised "give the
+    same --conformers, a new file, or --overwrite": prepare_library has no overwrite
+    keyword, and conformers is a keyword there. The Python call's advice is in its own
+    words; the command line's stays in its (the test above)."""
+    import shutil
+    copy = tmp_path / "copy.surf"
+    shutil.copy(files["surf"], copy)
+    for options, advice in (({"spacing": 3.0}, "give the same options, another output "
+                                                "file, or remove this one"),
+                            ({"conformers": 2}, "give the same conformers, another output "
+                                                "file, or remove this one")):
+        with pytest.raises(LibraryError, match=re.escape(advice)) as caught:
+            surfalign.prepare_library([str(files["library"])], str(copy), **options)
+        assert "--overwrite" not in str(caught.value)
+        assert "--conformers" not in str(caught.value)
+
+
 def test_prepare_said_it_continued_a_library_it_then_refused(files, tmp_path):
     """A library prepared with other options or --conformers: prepare said "LIB exists:
     continuing it" and on the next line that it could not."""

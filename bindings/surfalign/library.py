@@ -355,20 +355,25 @@ class Library:
         for start, stop in self.molecule_bounds(size):
             yield self.rows(start, stop)
 
-    def check_continuable(self, fingerprint: str, conformers: int) -> None:
+    def check_continuable(self, fingerprint: str, conformers: int,
+                          front_end: str = "python") -> None:
         """Raises LibraryError unless a run preparing with this fingerprint (of
-        library_fingerprint) and --conformers may append to the library."""
+        library_fingerprint) and conformers may append to the library; its advice in
+        the words of `front_end` (chem.FRONT_ENDS: "python" has no --overwrite)."""
+        from .chem import option_advice
+        afresh = "a new file, or --overwrite" if front_end == "cli" else \
+            "another output file, or remove this one"
         stored = self.fingerprint
         if stored != fingerprint:
             raise LibraryError(prepared_otherwise(
                 self.path, stored, fingerprint, "this run prepares with",
-                "give the same options, a new file, or --overwrite"))
+                f"give the same options, {afresh}"))
         self.check_states()
         if self.conformers != conformers:
             raise LibraryError(
                 f"{self.path} holds {_conformer_words(self.conformers)}; this run asks "
-                f"for {_conformer_words(conformers)}: give the same --conformers, a new "
-                "file, or --overwrite")
+                f"for {_conformer_words(conformers)}: give the same "
+                f"{option_advice(front_end, 'conformers')}, {afresh}")
 
     def check_states(self) -> None:
         """Raises LibraryError unless this build reads the library's prepared surfaces:

@@ -97,7 +97,7 @@ def run(args) -> int:
             with Library(args.out) as lib:
                 stored, molecules = len(lib), lib.n_molecules()
                 try:            # said before the note that it is continued; a UsageError
-                    lib.check_continuable(library_fingerprint(**prep), conformers)
+                    lib.check_continuable(library_fingerprint(**prep), conformers, "cli")
                 except LibraryError as e:   # passes the outer except
                     raise UsageError(str(e)) from None
         except LibraryLocked as e:
