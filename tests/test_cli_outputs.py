@@ -441,6 +441,17 @@ def test_a_scores_table_named_tsv_was_written_as_csv(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+def test_align_listed_every_file_written_but_its_json_record(tmp_path):
+    """align's summary named the SDF, the page and the picture written, not the --json
+    record; it names it now."""
+    sdf = DATA / "ethanol_no_hydrogens.sdf"
+    js = tmp_path / "align.json"
+    proc = run_surfalign("align", sdf, sdf, "-o", tmp_path / "a.sdf", "--json", js)
+    assert proc.returncode == 0, proc.stderr
+    assert f"aligned:  {tmp_path / 'a.sdf'}" in proc.stdout
+    assert f"record:   {js}" in proc.stdout
+
+
 def test_bug_a_surf_library_given_to_align_said_only_unknown_file_type(tmp_path):
     # the user who prepared a library and aligns it was told the type is unknown,
     # not where a .surf is read

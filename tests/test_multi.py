@@ -4,6 +4,7 @@ from SMILES and put in its own random pose), the JSON contract, bad records and 
 output rule."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -206,6 +207,22 @@ def test_cli_multi_output_rule(tmp_path, series_sdf):
                          "--quiet", "--threads", "1")
     assert proc.returncode == 1, proc.stderr
     assert sdf.read_text() != "mine\n" and js.exists()
+
+
+def test_cli_multi_asked_for_a_json_record_it_did_not_need(tmp_path, series_sdf):
+    """multi refused to run without --json, which align, screen and every other command
+    leave optional: a chemist who wants the series in one SDF had to write a record too.
+    --json is optional; when given, the summary lists it among the files written."""
+    sdf = tmp_path / "aligned.sdf"
+    proc = run_surfalign("multi", series_sdf, "-o", sdf, "--threads", "1")
+    assert proc.returncode == 1, proc.stderr           # the series' bad record
+    assert os.listdir(tmp_path) == ["aligned.sdf"]
+    assert f"aligned:  {sdf}" in proc.stdout and "record:" not in proc.stdout
+    js = tmp_path / "multi.json"
+    proc = run_surfalign("multi", series_sdf, "-o", sdf, "--json", js, "--overwrite",
+                         "--threads", "1")
+    assert proc.returncode == 1 and js.exists()
+    assert f"record:   {js}" in proc.stdout
 
 
 def test_cli_multi_usage_errors(tmp_path, series_sdf):

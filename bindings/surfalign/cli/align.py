@@ -392,6 +392,8 @@ def run(args) -> int:
         for f in (sdf, points_csv):
             if f and not f.file.closed:
                 f.discard()
+    if args.json:
+        written["json"] = args.json
     if args.json != "-" and not args.quiet:
         _print_summary(reference, rows, written)
     return EXIT_SOME_FAILED if errors else EXIT_OK
@@ -473,7 +475,7 @@ def _print_summary(reference, rows, written: dict) -> None:
                   f"{best.score:>7.3f} {best.rmsd:>7.2f} {best.n_matched:>7} {seconds:>8.2f}")
     files = [("aligned", written.get("-o")), ("page", written.get("html")),
              ("picture", written.get("png")), ("points", written.get("--points-csv")),
-             ("meshes", written.get("--ply-dir"))]
+             ("meshes", written.get("--ply-dir")), ("record", written.get("json"))]
     files = [(label, path) for label, path in files if path]
     if files:
         print()

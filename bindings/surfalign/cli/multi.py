@@ -74,9 +74,9 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--out", metavar="OUT.sdf", required=True,
                    help="write every molecule in the common frame as SDF (.sdf or .sd; "
                         "required)")
-    p.add_argument("--json", metavar="FILE", required=True,
+    p.add_argument("--json", metavar="FILE",
                    help="write the result as JSON to FILE ('-' for standard output; "
-                        "required)")
+                        "default: none)")
     p.add_argument("--pivot", default="auto", metavar="auto|NAME",
                    help="the molecule whose frame is the common one: auto (the highest "
                         "mean pairwise final score) or a molecule's name (default auto)")
@@ -235,7 +235,9 @@ def run(args) -> int:
             from ..pictures import write_multi_png
             write_multi_png(args.png, result)
             written["picture"] = args.png
-        write_json(args.json, document(result, molecules, errors, parameters))
+        if args.json:
+            write_json(args.json, document(result, molecules, errors, parameters))
+            written["record"] = args.json
     except OSError as e:
         raise UsageError(cannot_write(e)) from None
     if args.json != "-" and not args.quiet:
