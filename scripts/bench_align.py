@@ -512,8 +512,11 @@ class SurfalignTool:
     to prepare, the rest to match (prepared molecules are checked against them)."""
 
     def __init__(self, options, spacing, cache_dir=None):
-        self.options = options
-        self.prepare_options = _split_options(options)[0]
+        # --option top_k=K keeps K poses per pair instead of POSE_TOP (K = 1: what
+        # `align --top 1` and `screen` keep); the API takes it as top
+        self.options = {k: v for k, v in options.items() if k != "top_k"}
+        self.top = int(options.get("top_k", POSE_TOP))
+        self.prepare_options = _split_options(self.options)[0]
         self.spacing = spacing
         self.cache_dir = Path(cache_dir) if cache_dir else None
         self._refs = {}
@@ -555,7 +558,7 @@ class SurfalignTool:
         probe = self._prepared("probe/" + case.key, moved)
         t_prepare = sum(probe.seconds.values())
         t1 = time.perf_counter()
-        result = surfalign_align(ref, probe, top=POSE_TOP, **self.options)
+        result = surfalign_align(ref, probe, top=self.top, **self.options)
         t_align = time.perf_counter() - t1
         # the pose the paper's score would rank first, moved to the front of a copy
         by_paper = sorted(result, key=lambda a: -a.score)[:1] if result else []
@@ -775,7 +778,7 @@ def run_dude(surf, rng, n_decoys, tools):
     scores = {}
     if "surfalign" in tools:
         ref = surf._prepared("ref/dude/crystal", crystal)
-        aligner = surfalign.Aligner(ref, top=POSE_TOP, **surf.options)
+        aligner = surfalign.Aligner(ref, top=surf.top, **surf.options)
         terms = ("similarity", "tversky", "surface_similarity", "volume_similarity",
                  "colour_similarity")
         rank1 = {t: [] for t in terms}

@@ -793,3 +793,17 @@ def test_top_k_poses_the_final_score_never_saw_were_returned_with_a_score_of_0()
             assert pose.surface_similarity > 0 and pose.volume_similarity > 0
         ranked = [p.similarity for p in poses]
         assert ranked == sorted(ranked, reverse=True)
+
+
+def test_top_k_given_beside_top_was_overwritten_by_it():
+    """align(a, b, top_k=1) ran with top=1's default of the call (or the top given),
+    the engine's top_k overwritten without a word, so a benchmark asking for one pose
+    per pair measured five. The number of poses has one name in the API."""
+    mol = surfalign.prepare(embedded("CCO"))
+    for call in (lambda: surfalign.align(mol, mol, top_k=1),
+                 lambda: surfalign.Aligner(mol, top=3, top_k=1)):
+        with pytest.raises(TypeError, match=r"^the number of poses is top=K here, not the "
+                                            r"engine's top_k$"):
+            call()
+    with pytest.raises(TypeError, match=r"^the number of poses is pose_top=K here"):
+        surfalign.multi([mol, mol, mol], top_k=1)

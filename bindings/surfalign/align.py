@@ -533,6 +533,9 @@ def _engine_options(options: dict, top: Optional[int], top_name: str = "top") ->
     """The matching options checked, with the number of poses (the engine's top_k) from
     the caller's argument `top_name`."""
     check_known(options, align_defaults(), "unknown alignment option(s)")
+    if "top_k" in options:
+        # two names for one number, of which `top` silently won
+        raise TypeError(f"the number of poses is {top_name}=K here, not the engine's top_k")
     opts = dict(options)
     if top is not None:
         opts["top_k"] = whole_number(top_name, top, 1, ENGINE_INT_MAX)
@@ -572,7 +575,8 @@ class Aligner:
     """One reference, many probes: the engine's Aligner keeps the reference's search
     structures between calls. options: the preparation options (prepare_defaults(),
     used for the probes that are not prepared yet) and the matching options
-    (align_defaults()); top: the number of poses (as the CLI's --top). many_probes:
+    (align_defaults()); top: the number of poses at most, those the final score
+    ranks (as the CLI's --top). many_probes:
     also set up the reference's SES query cells once (the same results, to the bit;
     about a dozen alignments' time and some tens of MB), worth it for tens of prepared
     probes or more, as a screen's query."""
