@@ -58,7 +58,7 @@ def _align(d, flag, target):
 
 def _multi(d, flag, target):
     """multi on the reference and the small benzenes (one file given twice is refused),
-    the other required output beside the one tested."""
+    the other output beside the one tested."""
     outputs = {"-o": d / "multi_out.sdf", "--json": d / "multi_out.json"}
     outputs[flag] = target
     return ["multi", REFERENCE, GOOD, *[x for k, v in outputs.items() for x in (k, v)]]

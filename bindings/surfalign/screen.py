@@ -102,7 +102,8 @@ class Hit:
         return self.pose[:end] + extra + "$$$$\n"
 
     def mol(self):
-        """The best pose as an RDKit Mol in the query's frame, with the properties of
+        """The best pose as an RDKit Mol in the frame of the query conformer it scored
+        best against (query_conformer), with the properties of
         sdf_block() (kept for the top molecules only; None otherwise)."""
         block = self.sdf_block()
         if block is None:

@@ -740,8 +740,13 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
     }
   // A pose the final score never saw (its matching far below the best) would be
   // returned with a final score of 0 among scored ones: up to top_k poses are those
-  // scored. Without surfaces to score on, the matching alone ranks every pose.
-  if (I.has_surface(pr))
+  // scored. Without surfaces to score on, the matching alone ranks every pose, and so it
+  // does where no scored pose kept the 3 pairs a pose needs (exact_matching's polish
+  // can leave the best with fewer), rather than returning none.
+  const bool any_scored = std::any_of(fine.begin(), fine.end(), [](const Solution& s) {
+    return s.scored && s.match.pairs.size() >= 3;
+  });
+  if (I.has_surface(pr) && any_scored)
     fine.erase(std::remove_if(fine.begin(), fine.end(), [](const Solution& s) { return !s.scored; }),
                fine.end());
   fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k), o);

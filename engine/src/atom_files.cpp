@@ -122,7 +122,8 @@ std::array<double, 5> pqr_numbers(const std::vector<std::string>& fields,
       return v;
     }
   }
-  std::string message = "expected x y z charge radius at the end of the " + fields[0] + " record";
+  std::string message =
+      "expected x y z charge radius at the end of the " + printable(fields[0]) + " record";
   if (disagree)
     message += " (its fields give x y z = " + triple(v.data()) + " but the PDB columns 31-54 hold " +
                triple(columns->data()) + ": a number is missing)";
@@ -158,7 +159,7 @@ std::optional<PqrAtom> pqr_atom(const std::string& line) {
   if (line.rfind("ATOM", 0) != 0 && line.rfind("HETATM", 0) != 0) return std::nullopt;
   const auto fields = split_ws(line);
   if (!atom_record(line))
-    throw std::invalid_argument("record '" + fields[0] + "' is neither ATOM nor HETATM");
+    throw std::invalid_argument("record '" + printable(fields[0]) + "' is neither ATOM nor HETATM");
   const auto v = pqr_numbers(fields, line);
   PqrAtom atom;
   atom.xyz = {v[0], v[1], v[2]};

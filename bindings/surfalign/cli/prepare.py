@@ -159,7 +159,8 @@ def run(args) -> int:
         print(f"{args.out}: {counted(counts['molecules'], 'molecule')}, "
               f"{counted(counts['conformers'], 'conformer')} added{skipped}, "
               f"{counted(counts['errors'], 'error')}; {counted(stored, 'conformer')}"
-              + (f" and {counted(failed, 'error')}" if failed != counts["errors"] else "")
+              + (f" and {counted(failed, 'error')}" if failed and failed != counts["errors"]
+                 else "")
               + f" in all, {size / 1e6:.1f} MB "
               f"({size / max(stored, 1) / 1e3:.1f} kB per conformer)")
     # the status says what the library holds: a continued run of a library with failed
