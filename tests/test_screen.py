@@ -2323,3 +2323,23 @@ def test_a_continued_prepare_of_a_library_with_failed_records_said_0_errors(tmp_
     assert again.returncode == 1, again.stderr
     assert f"{surf}: 0 molecules, 0 conformers added, 3 records already stored, 0 errors; " \
            "2 conformers and 1 error in all" in again.stdout
+
+
+def test_a_continued_library_took_a_new_file_in_without_a_word(tmp_path):
+    """`surfalign prepare other.sdf -o lib.surf` on a library of lib.sdf.gz appended
+    other's records with only "lib.surf exists: continuing it" said: a user who meant
+    the same molecules under another name got every one stored twice. Appending stays
+    (a library grows file by file); the new file is now named as new to the library."""
+    first, second = tmp_path / "a.smi", tmp_path / "b.smi"
+    first.write_text("CCO ethanol\n")
+    second.write_text("CCC propane\n")
+    surf = tmp_path / "lib.surf"
+    assert run_surfalign("prepare", first, "-o", surf, "--threads", "1").returncode == 0
+    proc = run_surfalign("prepare", second, "-o", surf, "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert f"{second} is new to {surf}: its records are added to those the library " \
+        "holds" in proc.stderr
+    again = run_surfalign("prepare", second, "-o", surf, "--threads", "1")
+    assert "is new to" not in again.stderr                # continued, not new
+    with Library(str(surf)) as lib:
+        assert [r.name for r in lib.rows()] == ["ethanol", "propane"]

@@ -865,6 +865,11 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             return
         stored_sources = {source for source, _ in done}     # every input's, before any
         for path in [_stored_spelling(p, stored_sources, output) for p in inputs]:
+            if stored_sources and path not in stored_sources and on_note:
+                # appending is what a continued library does; said, because the same
+                # molecules in a file of another name would be stored twice
+                on_note(f"{path} is new to {output}: its records are added to those "
+                        "the library holds")
             reading = OpenGroup()
 
             def stored(record, reading=reading) -> bool:
