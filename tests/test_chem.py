@@ -615,6 +615,17 @@ def test_smiles_header_canonical_smiles_was_read_as_a_bad_first_record(tmp_path)
     assert all(isinstance(r, Molecule) for r in result)
 
 
+def test_a_smiles_tables_further_columns_were_read_into_the_name(tmp_path):
+    """`SMILES<TAB>ibuprofen<TAB>CHEMBL521<TAB>206.3` (a table export) was named
+    "ibuprofen\tCHEMBL521\t206.3", tabs included, in SCORES.csv and the HITS.sdf title.
+    A tab ends the name; a name of several words separated by spaces stays whole."""
+    path = tmp_path / "table.smi"
+    path.write_text("CC(C)Cc1ccc(cc1)C(C)C(=O)O\tibuprofen\tCHEMBL521\t206.3\n"
+                    "CCO ethyl alcohol\n")
+    records = list(read_molecules(path))
+    assert [(r.name, r.index) for r in records] == [("ibuprofen", 0), ("ethyl alcohol", 1)]
+
+
 def test_salt_of_two_one_atom_ions_said_1_heavy_atoms(tmp_path):
     # the fragment note counted its heavy atoms by hand: "(1 heavy atoms)"
     smi = tmp_path / "ions.smi"

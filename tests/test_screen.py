@@ -2343,3 +2343,38 @@ def test_a_continued_library_took_a_new_file_in_without_a_word(tmp_path):
     assert "is new to" not in again.stderr                # continued, not new
     with Library(str(surf)) as lib:
         assert [r.name for r in lib.rows()] == ["ethanol", "propane"]
+
+
+def test_a_failed_molecules_dict_read_as_scores_of_0(files, tmp_path):
+    """Hit.to_dict() of a molecule that could not be scored gave similarity 0.0,
+    tversky 0.0, score 0.0 and conformer -1, where SCORES.csv leaves them blank: a
+    DataFrame of the hits read the failure as a real score of 0. They are None."""
+    lib = tmp_path / "lib.smi"
+    lib.write_text("CCO ethanol\nC1CC bad_ring\n")
+    result = surfalign.screen(str(files["query"]), str(lib), threads=1)
+    good, failed = (h.to_dict() for h in result.hits)
+    assert failed["name"] == "bad_ring" and failed["rank"] is None and failed["error"]
+    for key in ("conformer", "query_conformer", "similarity", "tversky", "score", "rmsd",
+                "surface_rmsd", "probe_coverage", "reference_coverage", "n_matched"):
+        assert failed[key] is None, key
+        assert good[key] is not None, key
+    assert failed["n_conformers"] == 0 and failed["index"] == 1
+
+
+def test_prepare_library_of_nothing_readable_left_an_empty_library_behind(tmp_path):
+    """surfalign.prepare_library(["nosuch.smi"], "x.surf") created x.surf holding
+    nothing (the missing file is no record, so not even its error), which a screen then
+    refused as "no readable library molecule"; `surfalign prepare` removed such a file,
+    the Python call did not. The call now removes a file it created that holds no
+    molecule, as the command line did (the rule is the call's now)."""
+    out = tmp_path / "x.surf"
+    counts = surfalign.prepare_library([str(tmp_path / "nosuch.smi")], str(out), threads=1)
+    assert counts["errors"] == 1 and counts["stored_conformers"] == 0
+    assert not out.exists()
+    bad = tmp_path / "bad.smi"
+    bad.write_text("C1CC bad_ring\n")
+    counts = surfalign.prepare_library([str(bad)], str(out), threads=1)
+    assert counts["errors"] == 1 and not out.exists()
+    proc = run_surfalign("prepare", bad, "-o", out)
+    assert proc.returncode == 2 and "nothing written" in proc.stderr
+    assert not out.exists()

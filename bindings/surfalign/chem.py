@@ -942,7 +942,9 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
             extended = _cxsmiles_extension(smiles, rest, mol)
         if extended is not None:
             smiles, rest, mol = extended
-        name = rest.strip() or ctx.default_name(index)
+        # the rest of the line names it (a name may hold spaces), up to a tab: a tab
+        # separates the columns of a table export (ID, properties), never a name's words
+        name = rest.split("\t", 1)[0].strip() or ctx.default_name(index)
         if mol is None:
             yield ctx.error(index, name,
                             f"RDKit cannot read SMILES '{smiles}': {log.first('invalid')}")

@@ -818,7 +818,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     what reads a file, read_molecules or one taking its arguments, skip included (the
     command line's says what was done to the records). Returns counts: molecules,
     conformers, errors, skipped (records already in the file), and what the file then
-    holds, stored_conformers and stored_errors (a resumed run's errors from before).
+    holds, stored_conformers and stored_errors (a resumed run's errors from before). A
+    file the call created that would hold no molecule is removed (nothing written).
 
     `inputs` may instead be one .surf library (input_library): its stored conformers
     are prepared again, with this surfalign and these options, from their mol blocks as
@@ -884,6 +885,7 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                 os.fspath(path), add_hs=add_hs, embed=embed, max_atoms=max_atoms,
                 skip=stored), reading)
 
+    created = not os.path.exists(output)
     # A .surf input is opened once, before the output is created (a file that is no
     # library stops the run there), and read for its conformers, rows and errors.
     with (Library(again) if again else contextlib.nullcontext()) as old, \
@@ -930,4 +932,9 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             failed(carried)
         counts["stored_conformers"] = len(writer)
         counts["stored_errors"] = writer.n_errors
+    if created and not counts["stored_conformers"]:
+        # a file this call created that holds no molecule (only errors, or nothing) is
+        # removed: nothing readable writes nothing, and a second call, say with
+        # embed=True, is then not a continuation that skips those records as stored
+        os.remove(output)
     return counts

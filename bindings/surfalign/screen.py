@@ -134,11 +134,16 @@ class Hit:
                 f"{self.seconds:.4f}", self.error]
 
     def to_dict(self) -> dict:
-        """The hit's fields as plain JSON values (NaN, as the rmsd of a molecule that
-        failed, is None)."""
+        """The hit's fields as plain JSON values (NaN is None). A molecule that failed
+        has None for every field that only an alignment gives (its conformers and
+        scores), as SCORES.csv leaves them blank: a table of them must not read a
+        failure as a score of 0."""
         from .files import json_safe
-        return json_safe({f.name: getattr(self, f.name) for f in dataclass_fields(self)
-                          if f.name not in ("pose", "n_records", "ranked_by")})
+        out = {f.name: getattr(self, f.name) for f in dataclass_fields(self)
+               if f.name not in ("pose", "n_records", "ranked_by")}
+        if not self.aligned:
+            out.update(dict.fromkeys(("conformer", "query_conformer", *SCORE_FIELDS)))
+        return json_safe(out)
 
 
 @dataclass

@@ -144,11 +144,7 @@ def run(args) -> int:
         raise
     reporter.done()
     if not counts["conformers"] and not counts["skipped"] and not counts["stored_conformers"]:
-        # a file this run created that holds no molecule (only the errors) is removed:
-        # nothing readable writes nothing, and a second run, say with --embed, is then
-        # not a continuation that skips those records as already stored
-        if not resume and os.path.exists(args.out):
-            os.remove(args.out)
+        # prepare_library removed the file it created, holding no molecule
         raise UsageError(f"no record could be prepared {errors_above(n_errors)}: "
                          "nothing written")
     size = os.path.getsize(args.out)
