@@ -743,10 +743,9 @@ std::vector<Alignment> Aligner::align(const SurfaceDescriptor& probe) const {
   // scored. Without surfaces to score on, the matching alone ranks every pose, and so it
   // does where no scored pose kept the 3 pairs a pose needs (exact_matching's polish
   // can leave the best with fewer), rather than returning none.
-  const bool any_scored = std::any_of(fine.begin(), fine.end(), [](const Solution& s) {
-    return s.scored && s.match.pairs.size() >= 3;
-  });
-  if (I.has_surface(pr) && any_scored)
+  if (I.has_surface(pr) && std::any_of(fine.begin(), fine.end(), [](const Solution& s) {
+        return s.scored && s.match.pairs.size() >= 3;
+      }))
     fine.erase(std::remove_if(fine.begin(), fine.end(), [](const Solution& s) { return !s.scored; }),
                fine.end());
   fine = Impl::distinct(std::move(fine), pose, o.distinct_rmsd, static_cast<size_t>(o.top_k), o);

@@ -11,12 +11,11 @@ from ..chem import rdkit_messages, record_where
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
 from ..views import sd_record, without_surfalign_properties
-from ._common import (EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS, PNG_EXTENSIONS, SDF_EXTENSIONS,
-                      BatchNotes, Reporter, UsageError,
+from ._common import (EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS, PNG_EXTENSIONS,
+                      SDF_EXTENSIONS, BatchNotes, Reporter, UsageError,
                       add_input_options, add_spacing_option, add_surface_hydrogens_option,
-                      counted,
                       add_surface_options,
-                      add_threads_option, cannot_write, check_outputs, error_record,
+                      add_threads_option, cannot_write, check_outputs, counted, error_record,
                       errors_above, need_file_names, no_readable_input, one_line,
                       preparation_options, reading_options, read_inputs,
                       refuse_repeated_inputs, where_of)
