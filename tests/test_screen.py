@@ -2378,3 +2378,39 @@ def test_prepare_library_of_nothing_readable_left_an_empty_library_behind(tmp_pa
     proc = run_surfalign("prepare", bad, "-o", out)
     assert proc.returncode == 2 and "nothing written" in proc.stderr
     assert not out.exists()
+
+
+def test_screen_of_a_library_file_that_does_not_exist_returned_no_hits(files, tmp_path):
+    """surfalign.screen(query, "nosuch.sdf") returned a ScreenResult of 0 hits and 1
+    error where `surfalign screen` exits 2 and an unreadable query raises: a mistyped
+    path looked like a library that matched nothing. A library of which nothing is
+    read raises InputError naming it; one bad file among readable ones stays an error
+    of the result, the rest ranked."""
+    missing = str(tmp_path / "nosuch.sdf")
+    with pytest.raises(surfalign.InputError, match="nosuch.sdf: cannot read the file"):
+        surfalign.screen(str(files["query"]), missing, threads=1)
+    with pytest.raises(surfalign.InputError, match=r"\(and 1 more error: .*other.sdf\)"):
+        surfalign.screen(str(files["query"]), [missing, str(tmp_path / "other.sdf")],
+                         threads=1)
+    result = surfalign.screen(str(files["query"]), [str(files["library"]), missing],
+                              threads=1)
+    assert len(result.top(10)) == len(LIBRARY_SMILES)
+    assert [e.source for e in result.errors] == [missing]
+
+
+def test_a_list_of_smiles_strings_as_the_library_was_read_as_file_names(files):
+    """screen(query, ["CCO", "c1ccccc1"]) said "unknown file type 'CCO'" (a name with no
+    ending) and nothing else: the strings are read as file names. A name that is no
+    file and reads as SMILES is now said to be SMILES, with where SMILES go (a .smi
+    file); the command line says the same of `surfalign align ref.sdf CCO`."""
+    with pytest.raises(surfalign.InputError) as caught:
+        surfalign.screen(str(files["query"]), ["CCO", "c1ccccc1"], threads=1)
+    message = str(caught.value)
+    assert message.startswith("CCO: unknown file type 'CCO'")
+    assert "'CCO' reads as SMILES" in message and ".smi file" in message
+    assert "1 more error: c1ccccc1)" in message
+    proc = run_surfalign("align", files["query"], "CCO")
+    assert proc.returncode == 2 and "'CCO' reads as SMILES" in proc.stderr
+    # a name that is neither a file nor SMILES, or a file of no known type, is not
+    (errors,) = [list(surfalign.read_molecules(name)) for name in ["ligands"]]
+    assert "SMILES" not in errors[0].message

@@ -266,7 +266,7 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         # a prepared library given where molecules are read (align, multi, prepare)
         hint = ("; a .surf library of `surfalign prepare` is the LIBRARY of `surfalign "
                 "screen QUERY LIB.surf`, never its query"
-                if _extension(source) == ".surf" else "")
+                if _extension(source) == ".surf" else _smiles_hint(source))
         yield RecordError(source, None, None,
                           f"unknown file type '{_extension(source) or source}' "
                           f"(known: {known}, each also as .gz){hint}")
@@ -309,6 +309,20 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
             yield RecordError(source, None, None, f"cannot read the rest of the file: {e}")
     finally:
         stream.close()
+
+
+def _smiles_hint(source: str) -> str:
+    """What to say of a name of no known file type that is no file but reads as SMILES
+    (`screen(query, ["CCO", ...])`, `surfalign align ref.sdf CCO`): molecules are read
+    from files, and SMILES from a .smi file, where each is embedded in 3D."""
+    if not source.strip() or os.path.lexists(source):
+        return ""
+    with rdkit_messages():
+        mol = Chem.MolFromSmiles(source)
+    if mol is None or not mol.GetNumAtoms():
+        return ""
+    return (f"; '{source}' reads as SMILES, but molecules are read from files: write "
+            "SMILES to a .smi file, one per line with its name after it")
 
 
 def count_records(path: Union[str, os.PathLike]) -> Optional[int]:

@@ -33,7 +33,7 @@ from typing import Callable, Iterator, List, Optional
 
 import numpy as np
 
-from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError,
+from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError, counted,
                    is_rdkit_mol, molfile_with_fallback, one_line, rdkit_messages,
                    read_molecules, record_where)
 from .files import refuse_repeated
@@ -931,7 +931,9 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     progress(done, total): called after each chunk (total None when unknown).
     options: preparation (spacing, probe_radius, ...) and matching options, as
     surfalign.align takes them; a .surf library's own preparation options are used.
-    Returns a ScreenResult; bad records are in its errors and the rest ranked.
+    Returns a ScreenResult; bad records are in its errors and the rest ranked. A
+    library of which nothing could be read (a file that does not exist, of an unknown
+    type, empty) raises InputError naming it, as an unreadable query does.
     Interrupted (Ctrl-C), it raises KeyboardInterrupt and returns nothing: to keep what
     was done, run a surfalign.Screen (iterate its run(), then its result())."""
     run = Screen(query, library, top=top, conformers=conformers,
@@ -943,7 +945,22 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
         done += sum(h.n_records for h in result.hits)   # total counts records, as the CLI
         if progress:
             progress(done, total)
-    return run.result()
+    result = run.result()
+    if result.errors and not result.hits:
+        # nothing was read: a path mistaken is said as the CLI says it (exit 2), not
+        # returned as a result of no hits (a molecule that failed is a hit, unranked)
+        raise InputError(_no_library(result.errors))
+    return result
+
+
+def _no_library(errors: List[RecordError]) -> RecordError:
+    first = errors[0]
+    if len(errors) == 1:
+        return first
+    # the others by name only: their reasons are much alike (a list of SMILES strings)
+    more = ", ".join(e.where() for e in errors[1:4]) + (", ..." if len(errors) > 4 else "")
+    others = counted(len(errors) - 1, "more error")
+    return replace(first, message=f"{first.message} (and {others}: {more})")
 
 
 # --------------------------------------------------------------------------- Dask
