@@ -2414,3 +2414,137 @@ def test_a_list_of_smiles_strings_as_the_library_was_read_as_file_names(files):
     # a name that is neither a file nor SMILES, or a file of no known type, is not
     (errors,) = [list(surfalign.read_molecules(name)) for name in ["ligands"]]
     assert "SMILES" not in errors[0].message
+
+
+def _records_with_properties(path):
+    """An SDF of three molecules: one with a vendor ID and an assay value, one with two
+    conformers each with its own energy, one with no SD property at all."""
+    mols = [embedded("Cc1ccccc1C", "xylene"), embedded("CCO", "ethanol", n_confs=2),
+            embedded("c1ccc2ccccc2c1", "naphthalene")]
+    mols[0].SetProp("vendor_id", "Z1234")
+    mols[0].SetProp("IC50 (nM)", "12.5")
+    with Chem.SDWriter(str(path)) as writer:
+        writer.write(mols[0])
+        for conf, energy in zip(mols[1].GetConformers(), ("-3.1", "-2.7")):
+            mols[1].SetProp("energy", energy)
+            writer.write(mols[1], confId=conf.GetId())
+        writer.write(mols[2])
+    return path
+
+
+def _hit_properties(path) -> dict:
+    """{name: its SD properties other than surfalign's} of a hits file."""
+    return {m.GetProp("_Name"): {k: v for k, v in m.GetPropsAsDict().items()
+                                 if not k.startswith("surfalign_")}
+            for m in Chem.SDMolSupplier(str(path), removeHs=False)}
+
+
+def test_a_hit_from_a_surf_library_lost_its_records_sd_properties(files, tmp_path):
+    """A hit screened from a .surf library was written from the stored mol block
+    alone: the vendor ID and assay values of its input record were gone, where the same
+    screen of the SDF kept them. The library now stores each conformer's SD properties,
+    its hits carry them as the SDF's do (the best conformer's own), and a library
+    prepared again from it keeps them."""
+    sdf = _records_with_properties(tmp_path / "lib.sdf")
+    surf, again = tmp_path / "lib.surf", tmp_path / "again.surf"
+    assert surfalign.prepare_library([str(sdf)], str(surf), threads=1)["errors"] == 0
+    with Library(surf) as lib:
+        stored = [(r.name, r.conformer, r.property_items()) for r in lib.rows()]
+    assert stored == [("xylene", 0, [("vendor_id", "Z1234"), ("IC50 (nM)", "12.5")]),
+                      ("ethanol", 0, [("energy", "-3.1")]),
+                      ("ethanol", 1, [("energy", "-2.7")]), ("naphthalene", 0, [])]
+    assert surfalign.prepare_library(str(surf), str(again), threads=1)["errors"] == 0
+    written = {}
+    for library in (sdf, surf, again):
+        out = tmp_path / f"hits_{library.stem}{library.suffix[1:]}.sdf"
+        proc = run_surfalign("screen", files["query"], library, "-o", out, "--quiet",
+                             "--threads", "1")
+        assert proc.returncode == 0, proc.stderr
+        written[library] = _hit_properties(out)
+    assert written[sdf]["xylene"] == {"vendor_id": "Z1234", "IC50 (nM)": 12.5}
+    assert written[sdf]["naphthalene"] == {}
+    assert written[surf] == written[sdf] == written[again]
+    result = surfalign.screen(str(files["query"]), str(surf), threads=1)
+    (xylene,) = [h for h in result.hits if h.name == "xylene"]
+    assert xylene.mol().GetProp("vendor_id") == "Z1234"
+
+
+def test_generated_conformers_in_a_library_carry_their_records_sd_properties(tmp_path):
+    """With --conformers K every generated conformer is stored with the SD properties
+    of the record it was generated from."""
+    sdf = _records_with_properties(tmp_path / "lib.sdf")
+    surf = tmp_path / "lib.surf"
+    proc = run_surfalign("prepare", sdf, "-o", surf, "--conformers", "3", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    with Library(surf) as lib:
+        xylene = [r for r in lib.rows(states=False) if r.name == "xylene"]
+    assert xylene and all(dict(r.property_items())["vendor_id"] == "Z1234" for r in xylene)
+
+
+def test_a_library_from_before_the_properties_column_still_reads_and_appends(files,
+                                                                            tmp_path):
+    """A library written before the properties column (checksums of mol block and
+    state alone) opens, verifies, screens as before with hits carrying no SD
+    properties of their input, and takes new rows, which store none (the column would
+    not be theirs); a row's checksum without properties is what it was before."""
+    import shutil
+    import h5py
+    from surfalign.library import row_checksum
+    old = tmp_path / "old.surf"
+    shutil.copy(files["surf"], old)
+    with h5py.File(old, "r+") as f:
+        del f["conformers/properties"]
+    a = surfalign.screen(str(files["query"]), str(files["surf"]), threads=1)
+    b = surfalign.screen(str(files["query"]), str(old), threads=1)
+    assert [(h.name, h.similarity) for h in a.hits] == [(h.name, h.similarity) for h in b.hits]
+    more = _records_with_properties(tmp_path / "more.sdf")
+    assert surfalign.prepare_library([str(more)], str(old), threads=1)["errors"] == 0
+    with Library(old) as lib:
+        rows = lib.rows()
+        assert "properties" not in lib._file["conformers"]
+    assert all(r.properties == "" and r.checksum is not None for r in rows)
+    for r in rows:
+        r.verify()
+        assert r.checksum == row_checksum(r.molblock, r.state)
+    assert not rows[-4].record()[1].HasProp("vendor_id")
+
+
+def test_a_damaged_properties_text_is_that_records_error(files, tmp_path):
+    """A row whose stored SD properties were changed after it was written fails its
+    checksum: that record's error, every other molecule ranked. Text that is no JSON
+    object in a row with no checksum to say so (its surface, which the score rests on,
+    is sound) is ranked, and its pose is the record's error, naming the properties."""
+    import shutil
+    import h5py
+    sdf = _records_with_properties(tmp_path / "lib.sdf")
+    surf = tmp_path / "lib.surf"
+    surfalign.prepare_library([str(sdf)], str(surf), threads=1)
+    for damage, words, ranked in (('{"vendor_id": "Z9999", "IC50 (nM)": "12.5"}',
+                                   "checksum does not match", 2),
+                                  ('{"vendor_id": "Z1234", ',
+                                   "cannot write its pose: the library's SD properties do not read back", 3)):
+        damaged = tmp_path / "damaged.surf"
+        shutil.copy(surf, damaged)
+        with h5py.File(damaged, "r+") as f:
+            f["conformers/properties"][0] = damage
+            if ranked == 3:
+                del f["conformers/checksum"]
+        result = surfalign.screen(str(files["query"]), str(damaged), threads=1)
+        (error,) = result.errors
+        assert error.name == "xylene" and words in error.message, error
+        assert len(result.top(10)) == ranked
+
+
+def test_properties_text_holds_no_nul_and_keeps_the_records_order():
+    """HDF5 ends a string at a NUL: the stored text spells one out (JSON's \\u0000), and
+    reads back to the value given; the record's order is kept."""
+    from surfalign.library import LibraryRow, properties_text
+    mol = Chem.MolFromSmiles("CC")
+    mol.SetProp("z_first", "a\0b")
+    mol.SetProp("a_second", "ünï")
+    text = properties_text(mol)
+    assert "\0" not in text
+    row = LibraryRow(name="x", source="x.sdf", index=0, molecule=0, conformer=0,
+                     molblock="", state=b"", n_points=0, seconds=0.0, properties=text)
+    assert row.property_items() == [("z_first", "a\0b"), ("a_second", "ünï")]
+    assert properties_text(Chem.MolFromSmiles("CC")) == "" and properties_text(None) == ""

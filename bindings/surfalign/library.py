@@ -31,9 +31,14 @@ row group still decodes whole columns.)
                                  the same surfalign version reads back
       n_points           int32   surface points (for a look without the engine)
       seconds            float32 preparation wall time, perception included
-      checksum           uint32  CRC-32 of molblock and state (row_checksum), checked
-                                 when a row's surface is restored; absent in libraries
-                                 written before it (they read, unchecked)
+      checksum           uint32  CRC-32 of molblock, state and properties
+                                 (row_checksum), checked when a row's surface is
+                                 restored; absent in libraries written before it (they
+                                 read, unchecked)
+      properties         str     the record's SD properties, a JSON object of name to
+                                 text in the record's order ("" when it has none), which
+                                 a hit carries as its input's; absent in libraries
+                                 written before it (their hits carry none)
     /errors/             one row per record that could not be prepared (so a resumed
                          run does not try it again): source, index, name, message
     /meta/committed      int64[2]: rows of /conformers and /errors that are complete
@@ -70,16 +75,33 @@ DEFAULT_CHUNK = 64
 _CONFORMER_FIELDS = ("name", "source", "index", "molecule", "conformer", "molblock",
                      "state", "n_points", "seconds")
 _ERROR_FIELDS = ("source", "index", "name", "message")
-# Written since the column was added; a library written before has none and still reads
-# (the layout is the same otherwise, so the format version stays).
+# Columns written since they were added; a library written before has none of one and
+# still reads (the layout is the same otherwise, so the format version stays). Either
+# may be shorter than the rows (an older build appended some): rows past its end have
+# none, and none is written after them, so a value is always its own row's.
 _CHECKSUM = "checksum"
+_PROPERTIES = "properties"
+_OPTIONAL_FIELDS = (_CHECKSUM, _PROPERTIES)
 
 
-def row_checksum(molblock: str, state: bytes) -> int:
-    """CRC-32 of a row's mol block (UTF-8) and state: what a hit is written from and
-    what it is aligned by. HDF5's own checksums cannot cover them: variable-length data
-    lives in the file's heap, outside the chunks its filters see."""
-    return zlib.crc32(state, zlib.crc32(molblock.encode("utf-8"))) & 0xFFFFFFFF
+def row_checksum(molblock: str, state: bytes, properties: str = "") -> int:
+    """CRC-32 of a row's mol block (UTF-8), state and SD properties (UTF-8): what a hit
+    is written from and what it is aligned by. A row without properties has the
+    checksum of its mol block and state alone, as rows had before the column. HDF5's
+    own checksums cannot cover them: variable-length data lives in the file's heap,
+    outside the chunks its filters see."""
+    crc = zlib.crc32(state, zlib.crc32(molblock.encode("utf-8")))
+    return zlib.crc32(properties.encode("utf-8"), crc) & 0xFFFFFFFF
+
+
+def properties_text(mol) -> str:
+    """The SD properties of a record's RDKit Mol (not RDKit's private or computed ones)
+    as a library stores them: a JSON object of name to text in the record's order, ""
+    when it has none. JSON spells a NUL as \\u0000, which HDF5 would end the text at."""
+    if mol is None:
+        return ""
+    items = {name: mol.GetProp(name) for name in mol.GetPropNames()}
+    return json.dumps(items, ensure_ascii=False) if items else ""
 
 
 class ChecksumMismatch(ValueError):
@@ -133,6 +155,7 @@ class LibraryRow:
     n_points: int
     seconds: float
     checksum: Optional[int] = None  # row_checksum as written; None: an older library
+    properties: str = ""            # properties_text of its record ("": none stored)
 
     def __repr__(self) -> str:      # not its mol block and state bytes
         from .chem import record_where
@@ -143,7 +166,8 @@ class LibraryRow:
         """Raises ChecksumMismatch when the row's mol block or state was damaged after
         it was written (a damaged byte can make a state that restores, and a wrong pose);
         a row without a checksum (an older library) passes."""
-        if self.checksum is not None and row_checksum(self.molblock, self.state) != self.checksum:
+        if self.checksum is not None and \
+                row_checksum(self.molblock, self.state, self.properties) != self.checksum:
             raise ChecksumMismatch("its checksum does not match its mol block and state")
 
     def surface(self):
@@ -167,7 +191,8 @@ class LibraryRow:
     def record(self):
         """(Molecule, RDKit Mol) of this conformer, read from its mol block as it is
         (its hydrogens included; unsanitised when RDKit cannot sanitise it), named as
-        the row names it. Raises InputError naming the row's record."""
+        the row names it, with its record's SD properties. Raises InputError naming the
+        row's record."""
         from rdkit import Chem
         from .chem import InputError, Molecule, RecordError, molfile_with_fallback
         mol, _ = molfile_with_fallback(
@@ -176,6 +201,8 @@ class LibraryRow:
         if mol is None:
             raise InputError(RecordError(self.source, self.index, self.name,
                                          "the library's mol block does not read back"))
+        for key, value in self.property_items():
+            mol.SetProp(key, value)
         try:
             molecule = Molecule.from_rdkit(mol, self.name, add_hs=False)
         except InputError as e:     # said of the row's record, not of "<rdkit>"
@@ -183,6 +210,22 @@ class LibraryRow:
                                          e.error.message)) from None
         molecule.source, molecule.index = self.source, self.index
         return molecule, mol
+
+    def property_items(self) -> list:
+        """The record's SD properties, (name, text) in its order; [] when none are
+        stored. Text that is no JSON object (a row damaged after it was written) is
+        the record's error, as a mol block that does not read back is."""
+        if not self.properties:
+            return []
+        try:
+            items = json.loads(self.properties)
+            if isinstance(items, dict) and all(isinstance(v, str) for v in items.values()):
+                return list(items.items())
+        except ValueError:
+            pass
+        from .chem import InputError, RecordError
+        raise InputError(RecordError(self.source, self.index, self.name,
+                                     "the library's SD properties do not read back"))
 
     def prepared(self, parameters: dict):
         """The PreparedMolecule of this conformer (no perception, no preparation)."""
@@ -318,6 +361,8 @@ class Library:
             checksums = list(g[_CHECKSUM][start:stop]) if states and _CHECKSUM in g else []
             names, sources = _read_strings(cols["name"]), _read_strings(cols["source"])
             blocks = _read_strings(cols["molblock"])
+            properties = _read_strings(g[_PROPERTIES][start:stop]) if _PROPERTIES in g \
+                else []
         except (OSError, UnicodeDecodeError) as e:  # HDF5 cannot decode them, or not UTF-8
             reason = _h5_reason(e) if isinstance(e, OSError) else f"text that is not UTF-8: {e}"
             # not prepared again from itself: those rows would not read then either
@@ -332,7 +377,8 @@ class Library:
                            state=np.asarray(cols["state"][k], dtype=np.uint8).tobytes(),
                            n_points=int(cols["n_points"][k]),
                            seconds=float(cols["seconds"][k]),
-                           checksum=int(checksums[k]) if k < len(checksums) else None)
+                           checksum=int(checksums[k]) if k < len(checksums) else None,
+                           properties=properties[k] if k < len(properties) else "")
                 for k in range(stop - start)]
 
     def molecule_bounds(self, size: int) -> Iterator[tuple]:
@@ -501,13 +547,13 @@ class LibraryWriter(Library):
     def _truncate(self) -> None:
         """Drops the rows of a chunk that was being written when a run was killed."""
         n, m = self._committed()
-        for group, count, fields in (("conformers", n, _CONFORMER_FIELDS + (_CHECKSUM,)),
+        for group, count, fields in (("conformers", n, _CONFORMER_FIELDS + _OPTIONAL_FIELDS),
                                      ("errors", m, _ERROR_FIELDS)):
             for f in fields:
-                if f"{group}/{f}" not in self._file:     # a library from before checksums
+                if f"{group}/{f}" not in self._file:     # a library from before the column
                     continue
                 d = self._file[f"{group}/{f}"]
-                if d.shape[0] > count or (d.shape[0] < count and f != _CHECKSUM):
+                if d.shape[0] > count or (d.shape[0] < count and f not in _OPTIONAL_FIELDS):
                     d.resize((count,))
 
     def append(self, rows: List[LibraryRow], errors=()) -> None:
@@ -518,11 +564,17 @@ class LibraryWriter(Library):
             k = len(rows)
             for f in _CONFORMER_FIELDS:
                 g[f].resize((n + k,))
-            # none for rows appended to a library from before checksums, or after rows an
-            # older build appended without them: a checksum is always its row's
-            if _CHECKSUM in g and g[_CHECKSUM].shape[0] == n:
-                g[_CHECKSUM].resize((n + k,))
-                g[_CHECKSUM][n:] = [row_checksum(r.molblock, r.state) for r in rows]
+            # none for rows appended to a library from before the column, or after rows
+            # an older build appended without it: a value is always its own row's
+            optional = [f for f in _OPTIONAL_FIELDS if f in g and g[f].shape[0] == n]
+            for f in optional:
+                g[f].resize((n + k,))
+            if _PROPERTIES in optional:
+                g[_PROPERTIES][n:] = [r.properties for r in rows]
+            kept = _PROPERTIES in optional      # a checksum covers what the row holds
+            if _CHECKSUM in optional:
+                g[_CHECKSUM][n:] = [row_checksum(r.molblock, r.state,
+                                                 r.properties if kept else "") for r in rows]
             g["name"][n:] = [r.name for r in rows]
             g["source"][n:] = [r.source for r in rows]
             g["index"][n:] = [r.index for r in rows]
@@ -593,6 +645,8 @@ def _create(h5py, path: str, fingerprint: str, options: dict, conformers: int) -
                                  chunks=(1024,), **compress)
             g.create_dataset(_CHECKSUM, shape=(0,), maxshape=(None,), dtype=np.uint32,
                              chunks=(1024,), compression="gzip", compression_opts=4)
+            g.create_dataset(_PROPERTIES, shape=(0,), maxshape=(None,), dtype=text,
+                             chunks=(1024,))
             e = f.create_group("errors")
             for name, kind in (("source", text), ("index", np.int64), ("name", text),
                                ("message", text)):
@@ -603,7 +657,7 @@ def _create(h5py, path: str, fingerprint: str, options: dict, conformers: int) -
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "ChecksumMismatch", "Library", "LibraryError",
            "LibraryRow", "LibraryWriter", "SUFFIXES", "input_library", "is_library",
-           "prepare_again", "row_checksum"]
+           "prepare_again", "properties_text", "row_checksum"]
 
 
 # --------------------------------------------------------------------------- building
@@ -700,7 +754,8 @@ def prepare_groups(groups, conformers: int, threads: int, options: dict,
         rows.append(LibraryRow(name=group.name, source=group.source, index=molecule.index,
                                molecule=group.index, conformer=k, molblock=molblock,
                                state=p.prepared.__getstate__(), n_points=p.n_points,
-                               seconds=float(sum(p.seconds.values()))))
+                               seconds=float(sum(p.seconds.values())),
+                               properties=properties_text(molecule.mol)))
     # a conformer that failed leaves a gap in the numbers: renumber from 0 per molecule
     # (a molecule's rows are recognised by conformer 0)
     number, last = 0, None

@@ -392,9 +392,10 @@ def _finish(staged: _Staged, pairs: list, outcomes: list, query: list,
         _, (_, k, surface, maker), q, r = best[id(hit)]
         try:
             hit.pose = _pose_block(r, query[q], maker, settings, q)
-        except (ValueError, RuntimeError) as e:
+        except (ValueError, RuntimeError) as e:     # an InputError's message, not its place twice
+            reason = RecordError.of(e, hit.source, hit.index, hit.name).message
             errors.append(RecordError(hit.source, hit.index, hit.name,
-                                      f"cannot write its pose: {one_line(e)}"))
+                                      f"cannot write its pose: {reason}"))
     aligning = (max(o[2] for o in outcomes) - min(o[1] for o in outcomes)) if outcomes else 0.0
     return ChunkResult(hits=hits, errors=errors, notes=staged.notes,
                        n_conformers=len(staged.units),

@@ -54,7 +54,8 @@ the query conformer it scored best against (the query file's conformers keep the
 frames; --query-conformers puts the generated ones in the query record's, so the hits
 share one), with the SD properties surfalign_screen_rank, surfalign_similarity,
 surfalign_tversky, surfalign_score (the paper's), surfalign_rmsd, surfalign_matched,
-surfalign_conformer and surfalign_query_conformer. SCORES.csv: one row per library
+surfalign_conformer and surfalign_query_conformer, beside its input record's own (a
+.surf library stores them). SCORES.csv: one row per library
 molecule (rank, name, source, index = 0-based record index of its first record,
 conformer = the best one's number from 0, n_conformers, query_conformer, every score,
 seconds, error), best first; molecules that could not be scored come last without a
