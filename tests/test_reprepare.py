@@ -199,8 +199,8 @@ def test_bug_screen_of_a_library_of_another_state_version_was_an_internal_error(
     stale = _stale(old, tmp_path / "stale.surf", fingerprint=False)
     with pytest.raises(ValueError, match=rf"^{re.escape(str(stale))} holds prepared "
                                          r"surfaces this surfalign cannot read \(.*state "
-                                         rf"version.*\); .*surfalign prepare "
-                                         rf"{re.escape(str(stale))} -o NEW.surf$"):
+                                         rf"version.*\); .*surfalign.prepare_library\("
+                                         rf"{re.escape(repr(str(stale)))}, 'NEW.surf'\)$"):
         surfalign.screen(old["query"], str(stale), threads=1)
     proc = run_surfalign("prepare", old["smi"], "-o", stale, "--conformers", "2")
     assert proc.returncode == 2
@@ -285,3 +285,37 @@ def test_prepare_library_of_a_surf_that_is_no_library_creates_no_output(tmp_path
         with pytest.raises(LibraryError, match=words):
             surfalign.prepare_library(str(path), str(new))
         assert not new.exists()
+
+
+def test_the_advice_to_prepare_a_library_again_left_out_the_options_that_differ(old,
+                                                                                tmp_path):
+    """A library refused for its options was to be prepared again "with these
+    options: surfalign prepare OLD.surf -o NEW.surf", a command that prepares with the
+    defaults, not with the --spacing or --no-surface-hydrogens the run asked for; and a
+    Python caller was given that shell command. The advice now carries every option
+    not at its default, as flags on the command line and as keywords in Python."""
+    from surfalign.library import prepare_again
+    surf = str(old["surf"])
+    assert prepare_again(surf, {"spacing": 2.5, "surface_hydrogens": False,
+                                "probe_radius": 1.4}, "cli") == \
+        f"surfalign prepare {surf} -o NEW.surf --spacing 2.5 --no-surface-hydrogens"
+    assert prepare_again(surf, {"spacing": 2.5}, "python") == \
+        f"surfalign.prepare_library({surf!r}, 'NEW.surf', spacing=2.5)"
+    query = _query_file(old, tmp_path)
+    proc = run_surfalign("screen", query, surf, "--spacing", "2.5",
+                         "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, f"prepare {surf} -o NEW.surf --spacing 2.5")
+    with pytest.raises(ValueError, match=re.escape(
+            f"surfalign.prepare_library({surf!r}, 'NEW.surf', spacing=2.5)")):
+        surfalign.screen(str(query), surf, spacing=2.5, threads=1)
+    proc = run_surfalign("prepare", old["smi"], "-o", surf, "--no-surface-hydrogens")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, f"prepare {surf} -o NEW.surf --no-surface-hydrogens")
+    # what the advice says does what it says: the library it makes screens so
+    new = tmp_path / "NEW.surf"
+    proc = run_surfalign("prepare", surf, "-o", new, "--spacing", "2.5", "--quiet")
+    assert proc.returncode in (0, 1), proc.stderr
+    proc = run_surfalign("screen", query, new, "--spacing", "2.5", "--scores",
+                         tmp_path / "s2.csv")
+    assert proc.returncode in (0, 1) and "prepared with" not in proc.stderr, proc.stderr

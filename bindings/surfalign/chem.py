@@ -63,13 +63,16 @@ FRONT_ENDS = ("python", "cli")
 def option_advice(front_end: str, keyword: str, value=None) -> str:
     """A reading option as `front_end` spells it: keyword "max_atoms" is max_atoms=N in
     Python and --max-atoms N on the command line (a flag, value True: embed=True,
-    --embed; no value: the name alone). The one rule of the advice in reading's
-    messages, so that a Python caller is never told of a command-line option."""
+    --embed; False: surface_hydrogens=False, --no-surface-hydrogens; no value: the name
+    alone). The one rule of the advice in reading's and a library's messages, so that a
+    Python caller is never told of a command-line option."""
     if front_end not in FRONT_ENDS:
         raise ValueError(f"front_end must be one of {', '.join(FRONT_ENDS)}, not "
                          f"{front_end!r}")
     if front_end == "cli":
         flag = "--" + keyword.replace("_", "-")
+        if value is False:
+            return "--no-" + flag[2:]
         return flag if value is None or value is True else f"{flag} {value}"
     return keyword if value is None else f"{keyword}={value!r}"
 

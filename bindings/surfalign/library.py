@@ -401,31 +401,33 @@ class Library:
         for start, stop in self.molecule_bounds(size):
             yield self.rows(start, stop)
 
-    def check_continuable(self, fingerprint: str, conformers: int,
+    def check_continuable(self, options: dict, conformers: int,
                           front_end: str = "python") -> None:
-        """Raises LibraryError unless a run preparing with this fingerprint (of
-        library_fingerprint) and conformers may append to the library; its advice in
-        the words of `front_end` (chem.FRONT_ENDS: "python" has no --overwrite)."""
+        """Raises LibraryError unless a run preparing with these options (preparation
+        options by name, the engine's defaults for the rest) and conformers may append
+        to the library; its advice in the words of `front_end` (chem.FRONT_ENDS:
+        "python" has no --overwrite)."""
         from .chem import option_advice
         afresh = "a new file, or --overwrite" if front_end == "cli" else \
             "another output file, or remove this one"
-        stored = self.fingerprint
+        stored, fingerprint = self.fingerprint, options_fingerprint(options)
         if stored != fingerprint:
             raise LibraryError(prepared_otherwise(
-                self.path, stored, fingerprint, "this run prepares with",
-                f"give the same options, {afresh}"))
-        self.check_states()
+                self.path, stored, fingerprint, "this run prepares with", options,
+                front_end, f"give the same options, {afresh}"))
+        self.check_states(front_end)
         if self.conformers != conformers:
             raise LibraryError(
                 f"{self.path} holds {_conformer_words(self.conformers)}; this run asks "
                 f"for {_conformer_words(conformers)}: give the same "
                 f"{option_advice(front_end, 'conformers')}, {afresh}")
 
-    def check_states(self) -> None:
+    def check_states(self, front_end: str = "python") -> None:
         """Raises LibraryError unless this build reads the library's prepared surfaces:
         the state version changes within a release, where the fingerprint does not, so
         the first row's state is restored (the engine's own check; the rows after it
-        were appended by runs of the same fingerprint)."""
+        were appended by runs of the same fingerprint). The advice, to prepare it again
+        with its own options, is in the words of `front_end`."""
         from .chem import one_line
         rows = self.rows(0, 1)
         if not rows:
@@ -436,7 +438,9 @@ class Library:
             return
         except ValueError as e:
             raise LibraryError(f"{self.path} holds prepared surfaces this surfalign cannot "
-                               f"read ({one_line(e)}); {_again(self.path)}") from None
+                               f"read ({one_line(e)}); prepare its conformers again with "
+                               "this surfalign and its options: "
+                               f"{prepare_again(self.path, self.options, front_end)}") from None
 
     def errors(self) -> list:
         from .chem import RecordError
@@ -482,27 +486,32 @@ class Library:
         return False
 
 
-def prepare_again(path: str) -> str:
+def prepare_again(path: str, options: dict, front_end: str = "cli") -> str:
     """How a library prepared by another surfalign or with other options is made one of
-    this build's (its conformers prepared again, with the options given): the one advice
-    of every message that refuses such a library."""
-    return f"surfalign prepare {path} -o NEW.surf"
+    this build's with `options` (preparation options; those at the engine's defaults
+    need not be said): the one advice of every message that refuses such a library, as
+    a command (front_end "cli") or a call ("python") that does it as it reads."""
+    from . import _engine
+    from .chem import option_advice
+    defaults = _engine.prepare_defaults()
+    given = [option_advice(front_end, k, v) for k, v in stored_options(options).items()
+             if k != "keep_surface" and defaults.get(k) != v]
+    if front_end == "cli":
+        return " ".join(["surfalign prepare", path, "-o NEW.surf", *given])
+    return f"surfalign.prepare_library({', '.join([repr(path), repr('NEW.surf'), *given])})"
 
 
 def prepared_otherwise(path: str, stored: str, fingerprint: str, whose: str,
-                       also: str = "") -> str:
-    """The message refusing library `path` of fingerprint `stored` where `fingerprint`
-    is wanted (`whose`: "the query's are", "this run prepares with"): the parts that
-    differ, then `also` (the caller's own remedies) and prepare_again."""
+                       options: dict, front_end: str = "python", also: str = "") -> str:
+    """The message refusing library `path` of fingerprint `stored` where `fingerprint`,
+    of preparation options `options`, is wanted (`whose`: "the query's are", "this run
+    prepares with"): the parts that differ, then `also` (the caller's own remedies) and
+    prepare_again, in the words of `front_end`."""
     was, now = _differing(stored, fingerprint)
     also = f"{also}; or " if also else ""
     return (f"{path} was prepared by another surfalign or with other options ({was}); "
-            f"{whose} ({now}): {also}{_again(path)}")
-
-
-def _again(path: str) -> str:
-    return f"prepare its conformers again with this surfalign and these options: " \
-           f"{prepare_again(path)}"
+            f"{whose} ({now}): {also}prepare its conformers again with this surfalign "
+            f"and these options: {prepare_again(path, options, front_end)}")
 
 
 def _h5_reason(e: OSError) -> str:
@@ -538,7 +547,7 @@ class LibraryWriter(Library):
             _create(h5py, self.path, fingerprint, options, conformers)
         super().__init__(self.path, "r+")
         try:
-            self.check_continuable(fingerprint, conformers)
+            self.check_continuable(options, conformers)
         except LibraryError:
             self.close()
             raise

@@ -724,13 +724,15 @@ def _prepared_query(query, k: int, threads: int, prep: dict, read, reading: dict
 class Screen:
     """A screen run chunk by chunk: iterate `run()` for the ChunkResults as they finish
     (stop at any time), then `result()` ranks what was done. `surfalign.screen()` does
-    both; the command line streams its outputs between them."""
+    both; the command line streams its outputs between them. Its arguments are
+    screen()'s, and front_end: whose words a refused library's advice is in
+    (chem.FRONT_ENDS; "cli" names `surfalign prepare`, "python" prepare_library)."""
 
     def __init__(self, query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
                  query_conformers: int = 0, threads: int = 0,
                  scheduler=None, chunk: int = DEFAULT_CHUNK, add_hs: bool = True,
                  embed: bool = False, max_atoms: Optional[int] = DEFAULT_MAX_ATOMS,
-                 read: Optional[Callable] = None, **options):
+                 read: Optional[Callable] = None, front_end: str = "python", **options):
         from .align import _check_options, _engine_options, _split_options, whole_numbers
         from .library import (Library, is_library, prepare_again, prepared_otherwise,
                               stored_options)
@@ -756,11 +758,13 @@ class Screen:
                 if prepared_by is not None:     # not the caller's option: the other file's
                     raise ValueError(f"{path} was prepared with {k}={stored[k]!r}, "
                                      f"{prepared_by} with {k}={clash[k]!r}: screen them "
-                                     f"apart or prepare one again ({prepare_again(path)} "
-                                     "with the other's options)")
+                                     "apart or prepare one again with the other's options: "
+                                     f"{prepare_again(path, parameters, front_end)}")
+                # those given over the library's own, which apply to the rest
                 raise ValueError(f"{path} was prepared with {k}={stored[k]!r}, not "
                                  f"{clash[k]!r}: screen it with its own options or prepare "
-                                 f"it again with these: {prepare_again(path)}")
+                                 "it again with these: "
+                                 f"{prepare_again(path, {**stored, **prep}, front_end)}")
             parameters, prepared_by = stored, path
             prep = stored_options(stored)
         if surf and conformers:
@@ -775,9 +779,10 @@ class Screen:
         for path in surf:
             with Library(path) as lib:
                 if lib.fingerprint != fingerprint:
-                    raise ValueError(prepared_otherwise(path, lib.fingerprint, fingerprint,
-                                                        "the query's are"))
-                lib.check_states()
+                    raise ValueError(prepared_otherwise(
+                        path, lib.fingerprint, fingerprint, "the query's are",
+                        self.query[0].parameters, front_end))
+                lib.check_states(front_end)
         self.settings = _Settings(
             key=uuid.uuid4().hex, prepare=prep, matching=matching,
             conformers=conformers, threads=threads, top=top, query_name=self.query_name,

@@ -7,8 +7,7 @@ import os
 
 from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
-                       LibraryLocked, input_library, library_fingerprint,
-                       prepare_library)
+                       LibraryLocked, input_library, prepare_library)
 from ..files import RepeatedInput
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_hydrogens_option,
@@ -97,7 +96,7 @@ def run(args) -> int:
             with Library(args.out) as lib:
                 stored, molecules = len(lib), lib.n_molecules()
                 try:            # said before the note that it is continued; a UsageError
-                    lib.check_continuable(library_fingerprint(**prep), conformers, "cli")
+                    lib.check_continuable(prep, conformers, "cli")
                 except LibraryError as e:   # passes the outer except
                     raise UsageError(str(e)) from None
         except LibraryLocked as e:

@@ -213,7 +213,8 @@ def run(args) -> int:
                         query_conformers=args.query_conformers, threads=args.threads,
                         scheduler=scheduler, chunk=args.chunk, add_hs=args.add_hs,
                         embed=args.embed, max_atoms=args.max_atoms,
-                        read=noted_reader(reporter), **prep, **engine_options(args))
+                        read=noted_reader(reporter), front_end="cli", **prep,
+                        **engine_options(args))
     except InputError as e:
         raise UsageError(f"query {e}") from None
     except (LibraryError, ValueError, RuntimeError) as e:
