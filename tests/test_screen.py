@@ -1815,19 +1815,26 @@ def test_a_digit_changed_in_a_stored_mol_block_was_written_as_the_hit(files, tmp
     assert len([h for h in result.hits if h.rank]) == len(LIBRARY_SMILES) - 1
 
 
-def test_a_library_from_before_checksums_reads_screens_and_takes_more_rows(files, tmp_path):
-    """A library written before rows had checksums (no checksum column) still opens,
-    screens as before and is appended to (the new rows without checksums: one rule per
-    file)."""
+def _screened_without_column(files, tmp_path, column: str):
+    """old.surf: the fixture's library as written before `column` of /conformers was
+    added (the column deleted), after checking that it screens as the library does."""
     import shutil
     import h5py
     old = tmp_path / "old.surf"
     shutil.copy(files["surf"], old)
     with h5py.File(old, "r+") as f:
-        del f["conformers/checksum"]
+        del f[f"conformers/{column}"]
     a = surfalign.screen(str(files["query"]), str(files["surf"]), threads=1)
     b = surfalign.screen(str(files["query"]), str(old), threads=1)
     assert [(h.name, h.similarity) for h in a.hits] == [(h.name, h.similarity) for h in b.hits]
+    return old
+
+
+def test_a_library_from_before_checksums_reads_screens_and_takes_more_rows(files, tmp_path):
+    """A library written before rows had checksums (no checksum column) still opens,
+    screens as before and is appended to (the new rows without checksums: one rule per
+    file)."""
+    old = _screened_without_column(files, tmp_path, "checksum")
     more = tmp_path / "more.smi"
     more.write_text("CCCl chloroethane\n")
     counts = surfalign.prepare_library([str(more)], str(old), threads=1)
@@ -2487,16 +2494,8 @@ def test_a_library_from_before_the_properties_column_still_reads_and_appends(fil
     state alone) opens, verifies, screens as before with hits carrying no SD
     properties of their input, and takes new rows, which store none (the column would
     not be theirs); a row's checksum without properties is what it was before."""
-    import shutil
-    import h5py
     from surfalign.library import row_checksum
-    old = tmp_path / "old.surf"
-    shutil.copy(files["surf"], old)
-    with h5py.File(old, "r+") as f:
-        del f["conformers/properties"]
-    a = surfalign.screen(str(files["query"]), str(files["surf"]), threads=1)
-    b = surfalign.screen(str(files["query"]), str(old), threads=1)
-    assert [(h.name, h.similarity) for h in a.hits] == [(h.name, h.similarity) for h in b.hits]
+    old = _screened_without_column(files, tmp_path, "properties")
     more = _records_with_properties(tmp_path / "more.sdf")
     assert surfalign.prepare_library([str(more)], str(old), threads=1)["errors"] == 0
     with Library(old) as lib:
