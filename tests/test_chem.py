@@ -440,15 +440,19 @@ def test_smiles_of_a_salt_was_embedded_with_its_ion_inside_the_anion(tmp_path):
         assert len(Chem.GetMolFrags(record.mol)) == 1
     assert "Na" not in salt.elements
     assert isinstance(alone, Molecule) and alone.embedded and alone.warnings == ()
-    # a 3D record of a salt is read as the file places it; its conformers are refused
+    # a 3D record of a salt is read as the file places it; its generated conformers
+    # are its largest fragment's, as a SMILES record's (test_a_3d_salt_with_conformers_...)
     mol = Chem.AddHs(Chem.MolFromSmiles("CC(=O)[O-].[Na+]"))
     conf = Chem.Conformer(mol.GetNumAtoms())
     for i in range(mol.GetNumAtoms()):
         conf.SetAtomPosition(i, (1.5 * i, 0.3 * (i % 2), 0.2 * (i % 3)))
     mol.AddConformer(conf, assignId=True)
     molecule = Molecule.from_rdkit(mol, "sodium_acetate_3d")
-    with pytest.raises(InputError, match="no conformers: 2 separate fragments"):
-        generate_conformers(molecule, 3)
+    assert "Na" in molecule.elements
+    (conformer,) = generate_conformers(molecule, 3)
+    assert "Na" not in conformer.elements and conformer.embedded
+    assert conformer.warnings == ("kept the largest of 2 fragments (4 heavy atoms); "
+                                  "left out: [Na+]",)
 
 
 def test_an_rdkit_mol_without_coordinates_was_told_to_use_the_cli_s_embed_option():

@@ -2547,3 +2547,43 @@ def test_properties_text_holds_no_nul_and_keeps_the_records_order():
                      molblock="", state=b"", n_points=0, seconds=0.0, properties=text)
     assert row.property_items() == [("z_first", "a\0b"), ("a_second", "ünï")]
     assert properties_text(Chem.MolFromSmiles("CC")) == "" and properties_text(None) == ""
+
+
+def _salt_3d(path):
+    """An SDF of sodium benzoate in 3D (the ion placed by the file beside the anion)
+    and of toluene."""
+    salt = Chem.AddHs(Chem.MolFromSmiles("[O-]C(=O)c1ccccc1"))
+    AllChem.EmbedMolecule(salt, randomSeed=5)
+    sodium = Chem.RWMol(salt)
+    na = sodium.AddAtom(Chem.Atom(11))
+    sodium.GetAtomWithIdx(na).SetFormalCharge(1)
+    conf = sodium.GetConformer()
+    x = np.asarray(conf.GetAtomPosition(0))
+    conf.SetAtomPosition(na, (x[0] + 2.4, x[1], x[2]))
+    salt = sodium.GetMol()
+    Chem.SanitizeMol(salt)
+    salt.SetProp("_Name", "sodium benzoate")
+    return write_sdf(path, [salt, embedded("Cc1ccccc1", "toluene")])
+
+
+def test_a_3d_salt_with_conformers_was_dropped_where_its_note_said_it_was_kept(files,
+                                                                              tmp_path):
+    """With --conformers K a 3D record of several fragments was an error ("no
+    conformers: 2 separate fragments ... (without them the record is aligned as the file
+    places it)") and was not aligned: an unranked row, as in `prepare`. Its conformers
+    are now those of its largest fragment, as a SMILES salt is embedded, with a note
+    naming what was left out; the molecule is ranked."""
+    lib = _salt_3d(tmp_path / "salts.sdf")
+    scores = tmp_path / "s.csv"
+    proc = run_surfalign("screen", files["query"], lib, "--conformers", "3", "--scores",
+                         scores, "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert "sodium benzoate): kept the largest of 2 fragments (9 heavy atoms); left " \
+        "out: [Na+]" in proc.stderr
+    rows = list(csv.DictReader(open(scores)))
+    assert sorted(r["name"] for r in rows if r["rank"]) == ["sodium benzoate", "toluene"]
+    surf = tmp_path / "salts.surf"
+    proc = run_surfalign("prepare", lib, "-o", surf, "--conformers", "3", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    with Library(surf) as l:
+        assert l.n_molecules() == 2 and not l.errors()

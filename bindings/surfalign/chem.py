@@ -975,25 +975,14 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
 
 # RDKit Mol -> Molecule ---------------------------------------------------------------
 
-def fragments_problem(mol: Chem.Mol) -> Optional[str]:
-    """Why conformers of a record of several fragments (a 3D salt, solvate or mixture)
-    are not generated, or None for one fragment: ETKDG would embed each fragment on its
-    own about the origin, one on another, and the fragments' own placement is only the
-    record's. (A record to embed keeps its largest fragment: largest_fragment.)"""
-    n = len(Chem.GetMolFrags(mol))
-    if n < 2:
-        return None
-    return (f"{n} separate fragments (a salt, solvent or mixture): ETKDG would place them "
-            "on top of one another; strip the salt to generate conformers (without them "
-            "the record is aligned as the file places it)")
-
-
 def largest_fragment(mol: Chem.Mol) -> Tuple[Chem.Mol, Optional[str]]:
-    """The fragment of most heavy atoms (the first of equals) of a molecule to embed,
-    and a note naming what was left out, or (mol, None) for one fragment. A salt or a
-    solvate in a SMILES library is the compound with its counter-ion, which a shape
-    screen compares without (salts stripped, as a library is usually prepared): refusing
-    the record would drop the compound, embedding it whole would pile the ions on it."""
+    """The fragment of most heavy atoms (the first of equals) of a molecule to embed (a
+    SMILES record, or a record's generated conformers), and a note naming what was left
+    out, or (mol, None) for one fragment. A salt or a solvate in a library is the
+    compound with its counter-ion, which a shape screen compares without (salts
+    stripped, as a library is usually prepared): refusing the record would drop the
+    compound, embedding it whole would pile the ions on it (ETKDG places each fragment
+    about the origin)."""
     frags = Chem.GetMolFrags(mol, asMols=True, sanitizeFrags=False)
     if len(frags) < 2:
         return mol, None

@@ -12,15 +12,17 @@ are not one molecule, and taking them for one would drop all but one from a scre
 Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
 molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
 superposition): two conformers closer than PRUNE_RMSD are one, so a rigid molecule has
-fewer than K. The conformers replace the record's own coordinates and keep ETKDG's
-geometry: relaxing them with a force field (minimize=True, chem.minimize_conformers, as
+fewer than K. A library molecule's conformers replace the record's own coordinates (a
+query's are added to its own: generated_beside); they keep ETKDG's geometry: relaxing them with a force field (minimize=True, chem.minimize_conformers, as
 OMEGA relaxes its conformers) lowered surfalign's enrichment on DUD-E fabp4 instead of
 raising it (scripts/bench_conformers.py; README, "Benchmarks", screening), so it is an
 option for experiments, not the rule of `--conformers`. One molecule's embedding is
 bounded in time; a molecule that reaches the bound (chem.EMBED_TIMEOUT says why it
 then has no conformer of ETKDG's) or that ETKDG cannot embed at all is kept as its
 record, the coordinates it was read with, as without K: with a note saying so
-(generation_notes), not lost from the screen.
+(generation_notes), not lost from the screen. A record of several fragments (a 3D salt)
+has the conformers of its largest, as a SMILES record is embedded (chem.largest_fragment),
+with a note naming what was left out.
 
     from surfalign.conformers import conformer_groups, generate_conformers
     for group in conformer_groups(surfalign.read_molecules("library.sdf")):
@@ -166,7 +168,9 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
     (two can relax into one minimum); a molecule without MMFF94 parameters gets UFF,
     or no relaxation, and a warning on each conformer saying so. When ETKDG builds none
     (it cannot embed the molecule, or reached chem.EMBED_TIMEOUT) the molecule itself
-    is the one conformer, as it is without k, with a warning saying so. Raises
+    is the one conformer, as it is without k, with a warning saying so. A molecule of
+    several fragments (a salt) has the conformers of its largest, each with a warning
+    naming what was left out (ETKDG would pile the fragments on one another). Raises
     InputError when the molecule has no bonds to embed (PQR, XYZR). threads: RDKit
     embeds (and relaxes) the conformers on that many threads; they are the same for any
     number. molecule may also be an RDKit Mol (read by Molecule.from_rdkit; one without
@@ -183,11 +187,7 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
         raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
                                      "conformers need bonds: give the molecule as SDF, "
                                      "MOL2 or SMILES, not PQR or XYZR"))
-    mol = Chem.Mol(molecule.mol)
-    problem = chem.fragments_problem(mol)
-    if problem:
-        raise InputError(RecordError(molecule.source, molecule.index, molecule.name,
-                                     f"no conformers: {problem}"))
+    mol, stripped = chem.largest_fragment(Chem.Mol(molecule.mol))
     n = mol.GetNumAtoms()
     molh = Chem.AddHs(mol, addCoords=True)
     with rdkit_messages() as log:
@@ -199,7 +199,7 @@ def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
             f"ETKDG failed ({log.first('embedding failed')})"
         note = f"none of {k} conformers generated: {why}{_KEPT_AS_READ}"
         return [replace(molecule, warnings=molecule.warnings + (note,))]
-    warnings = ()
+    warnings = (stripped,) if stripped else ()
     if minimize:
         with rdkit_messages():
             field = minimize_conformers(molh, threads)
@@ -259,6 +259,29 @@ def _pruned(molh, ids: List[int], threshold: float) -> List[int]:
     return kept
 
 
+def generated_beside(records: list, conformers: List[Molecule],
+                     prune_rmsd: float = PRUNE_RMSD) -> List[Molecule]:
+    """The generated `conformers` that are new beside a molecule's own `records`
+    (Molecule or PreparedMolecule): those within prune_rmsd Å heavy-atom RMSD of a
+    record (after optimal superposition, as _pruned measures) are that record, and
+    left out. A query keeps its own conformers and gains these: its record is often
+    the bioactive (crystal) conformation, which no generated conformer should replace."""
+    from rdkit import Chem
+    from rdkit.Chem import rdMolAlign
+    from .align import molecule_of
+    own = [molecule_of(r).mol for r in records]
+    if prune_rmsd <= 0 or any(m is None for m in own):
+        return list(conformers)
+    own = [Chem.RemoveHs(m, sanitize=False) for m in own]
+    kept = []
+    for conformer in conformers:
+        heavy = Chem.RemoveHs(conformer.mol, sanitize=False)
+        if all(m.GetNumAtoms() != heavy.GetNumAtoms()
+               or rdMolAlign.GetBestRMS(heavy, m) >= prune_rmsd for m in own):
+            kept.append(conformer)
+    return kept
+
+
 def placement(conformer: Molecule, onto: Molecule) -> np.ndarray:
     """The rigid transform (4, 4) that superposes `conformer` onto `onto` (the record it
     was generated from) by their heavy atoms (Kabsch). ETKDG builds a conformer about
@@ -287,5 +310,5 @@ def ensemble(group: ConformerGroup, k: int = 0, threads: int = 1) -> tuple:
 
 
 __all__ = ["PRUNE_RMSD", "ConformerGroup", "conformer_groups", "ensemble",
-           "generate_conformers", "generated", "generation_notes", "none_generated",
-           "placement"]
+           "generate_conformers", "generated", "generated_beside", "generation_notes",
+           "none_generated", "placement"]
