@@ -1999,12 +1999,16 @@ def test_query_conformers_put_the_hits_far_from_the_query_s_frame(tmp_path):
     centre = conf.GetPositions().mean(axis=0)
     placed = hit.mol().GetConformer().GetPositions().mean(axis=0)
     assert np.linalg.norm(placed - centre) < 3.0, (placed, centre)
-    # the same scores as with the query record moved to the origin, where ETKDG builds
+    # the generated conformers, and so their scores, are those of the query record
+    # moved to the origin, where ETKDG builds: only their hits' frame follows the record
     at_origin = Chem.Mol(query_mol)
     for i, p in enumerate(conf.GetPositions() - shift):
         at_origin.GetConformer().SetAtomPosition(i, p.tolist())
-    other = surfalign.screen(at_origin, str(library), query_conformers=3, threads=1)
-    assert other.hits[0].similarity == hit.similarity
+    here, there = (Screen(q, str(library), query_conformers=3, threads=1)
+                   for q in (str(query), at_origin))
+    assert len(here.query) == len(there.query) > 1
+    assert [p.molecule.xyz.tolist() for p in here.query[1:]] == \
+        [p.molecule.xyz.tolist() for p in there.query[1:]]
 
 
 @pytest.mark.parametrize("command", ["screen", "align", "multi"])
@@ -2272,8 +2276,10 @@ def test_screen_query_conformers_were_generated_through_a_list_of_one_query():
     from surfalign.chem import Molecule
     from surfalign.screen import Screen
     mol = embedded("CC(=O)Nc1ccc(O)cc1", "paracetamol")
+    from surfalign.conformers import generated_beside
     run = Screen(mol, [mol], query_conformers=3, threads=1)
-    want = generate_conformers(Molecule.from_rdkit(mol), 3)
+    record = Molecule.from_rdkit(mol)
+    want = [record] + generated_beside([record], generate_conformers(record, 3))
     assert [p.molecule.xyz.tolist() for p in run.query] == [m.xyz.tolist() for m in want]
     assert len(run.settings.query_frames) == len(want)
 
@@ -2587,3 +2593,33 @@ def test_a_3d_salt_with_conformers_was_dropped_where_its_note_said_it_was_kept(f
     assert proc.returncode == 0, proc.stderr
     with Library(surf) as l:
         assert l.n_molecules() == 2 and not l.errors()
+
+
+def test_query_conformers_threw_away_the_query_records_own_conformation(files, tmp_path):
+    """--query-conformers K replaced the query by K ETKDG conformers: a crystal
+    ligand's bioactive conformation was gone, and on DUD-E FABP4 the AUC fell from
+    0.84 to 0.77 (a user's trial). The query keeps its own conformers, first and in
+    their own frames, and the generated ones are added, less any within PRUNE_RMSD of
+    an own one."""
+    from surfalign.chem import Molecule
+    from surfalign.conformers import PRUNE_RMSD
+    from rdkit.Chem import rdMolAlign
+    query = embedded("CC(=O)Nc1ccc(OCCN(C)C)cc1", "query", seed=11)
+    run = Screen(query, [query], query_conformers=4, threads=1)
+    record = Molecule.from_rdkit(query)
+    assert run.query[0].molecule.xyz.tolist() == record.xyz.tolist()
+    assert np.allclose(run.settings.query_frames[0], np.eye(4))
+    assert 2 <= len(run.query) <= 5
+    heavy = Chem.RemoveHs(query)
+    for p in run.query[1:]:
+        other = Chem.RemoveHs(p.molecule.mol, sanitize=False)
+        assert rdMolAlign.GetBestRMS(other, heavy) >= PRUNE_RMSD
+    # the record itself in the library is found on the query's own conformation
+    result = surfalign.screen(query, [query], query_conformers=4, threads=1)
+    (hit,) = result.hits
+    assert hit.query_conformer == 0 and hit.similarity > 0.99
+    # a query of several fragments has no frame to place generated conformers in
+    salt = _salt_3d(tmp_path / "salt.sdf")
+    with pytest.raises(surfalign.InputError, match="several fragments"):
+        surfalign.screen(str(salt), [query], query_conformers=2, threads=1)
+    assert len(surfalign.screen(str(salt), [query], threads=1).hits) == 1

@@ -39,7 +39,7 @@ from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError, counted
 from .files import refuse_repeated
 from .library import DEFAULT_CHUNK
 from .conformers import (MAX_CONFORMERS, ConformerGroup, conformer_groups, ensemble,
-                         generate_conformers, generated, placement)
+                         generate_conformers, generated, generated_beside, placement)
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -507,8 +507,9 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
     molecule: its first record and the records after it with the same name; read as
     read_molecules reads it), a Molecule, an RDKit Mol (every conformer), a
     PreparedMolecule or a list of these. conformers > 0: that many generated from the
-    first (surfalign.conformers), each in the frame ETKDG built it in (Screen places
-    their hits in the first's: conformers.placement)."""
+    first (surfalign.conformers) are added after the query's own, each in the frame
+    ETKDG built it in (Screen places their hits in the first's: conformers.placement);
+    one within PRUNE_RMSD of an own conformer is that conformer (generated_beside)."""
     from .align import PreparedMolecule, molecule_of
     if isinstance(query, (str, os.PathLike)):
         groups = conformer_groups(read(query, add_hs=add_hs, embed=embed,
@@ -533,8 +534,22 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
                             f"not {type(query).__name__}")
         name = _name_of(molecules[0])
     if conformers > 0:
-        molecules = generate_conformers(molecule_of(molecules[0]), conformers)
+        molecules = list(molecules) + generated_beside(
+            molecules, generate_conformers(_one_fragment(molecules[0]), conformers))
     return name, molecules
+
+
+def _one_fragment(query) -> Molecule:
+    """The query's first conformer to generate more from: one fragment, as the
+    generated ones must be superposed onto it atom for atom (conformers.placement)."""
+    from rdkit import Chem
+    from .align import molecule_of
+    first = molecule_of(query)
+    if first.mol is not None and len(Chem.GetMolFrags(first.mol)) > 1:
+        raise InputError(RecordError(first.source, first.index, first.name,
+                                     "the query is of several fragments (a salt, solvent "
+                                     "or mixture): strip them to generate its conformers"))
+    return first
 
 
 def _name_of(m) -> str:
@@ -701,17 +716,21 @@ def count_molecules(library) -> Optional[int]:
 
 def _prepared_query(query, k: int, threads: int, prep: dict, read, reading: dict) -> tuple:
     """(name, PreparedMolecule list, frames, notes) of a screen's query: its conformers
-    as given, or k generated from its first (k > 0) with each one's placement into that
-    record's frame (_Settings.query_frames; () when none are generated) and what
+    as given and k generated from its first (k > 0; as query_conformers adds them),
+    with each one's placement into that record's frame (_Settings.query_frames: the
+    own conformers stay where they are; () when none are generated), and what
     generating them has to say (generation_notes). A conformer that cannot be prepared
     is an InputError naming its record."""
     from .align import molecule_of, prepare_many
     name, records = query_conformers_of(query, 0, read=read, **reading)
     molecules, frames, notes = records, (), []
     if k:
-        first = molecule_of(records[0])
-        molecules, notes = generated(first, k)      # as query_conformers generates them
-        frames = tuple(placement(m, first).tolist() for m in molecules)
+        first = _one_fragment(records[0])
+        extra, notes = generated(first, k)
+        extra = generated_beside(records, extra)
+        molecules = list(records) + extra
+        frames = tuple([np.eye(4).tolist()] * len(records)) + \
+            tuple(placement(m, first).tolist() for m in extra)
     with rdkit_messages():
         prepared = prepare_many(molecules, threads=threads, **prep)
     for m, p in zip(molecules, prepared):
@@ -929,10 +948,11 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     PreparedMolecule, or a list of these (conformers of one query). library: molecule
     files (.sdf .mol2 .smi ..., also .gz), prepared libraries (.surf, `surfalign
     prepare`), or a list (any iterable, taken once) of Molecule / RDKit Mol (each of
-    its conformers) / PreparedMolecule (aligned as prepared), or one of these. top: the best poses kept
-    (Hit.pose, Hit.mol()). conformers: K generated per library molecule (0: its
-    records); query_conformers: K generated for the query (0: as given). threads: cores
-    (0: all; on a cluster, per task). scheduler: a Dask scheduler address
+    its conformers) / PreparedMolecule (aligned as prepared), or one of these. top: the
+    best poses kept (Hit.pose, Hit.mol()). conformers: K generated per library molecule,
+    in place of its records (0: its records); query_conformers: K generated for the
+    query, added to its own (its record, often the bioactive conformation, is kept; 0:
+    its own alone). threads: cores (0: all; on a cluster, per task). scheduler: a Dask scheduler address
     ('tcp://host:8786') or a distributed.Client, to run the chunks as tasks there.
     progress(done, total): called after each chunk (total None when unknown).
     options: preparation (spacing, probe_radius, ...) and matching options, as

@@ -10,7 +10,7 @@ import sys
 import zlib
 
 from ..chem import UNSANITISED_NOTE, InputError, carries_unsanitised_note, record_where
-from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
+from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP, PRUNE_RMSD
 from ..files import AtomicFile, discard_temporary, track_temporary
 from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
@@ -29,7 +29,7 @@ Aligns every molecule of LIBRARY onto QUERY and ranks the library by the final s
 terms, each in [0, 1]; the formula is in `surfalign align --help`). A molecule is
 scored by its best alignment over its conformers (consecutive records with the same
 name and heavy-atom formula, as OMEGA writes them, or K generated with --conformers)
-and over the query's conformers (the records of the query's first molecule, or K
+and over the query's conformers (the records of the query's first molecule, and K
 generated with --query-conformers). --rank-by-tversky ranks (and picks each molecule's conformer) by
 the probe-weighted tversky instead: a fragment library against a larger query, where
 similarity marks a small fragment down for the query's part it does not cover.
@@ -94,9 +94,11 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                         f"RMSD-pruned; {NO_CONFORMER_HELP}; default 0: the records' own)")
     p.add_argument("--query-conformers", type=whole_number(0, MAX_CONFORMERS), default=0,
                    metavar="K",
-                   help="generate K conformers of the query; the hits are placed in "
-                        "the query record's frame (default 0: the query file's own "
-                        "records of its first molecule)")
+                   help="generate K conformers of the query and add them to its own "
+                        "(the records of its first molecule: a crystal conformation is "
+                        f"kept, and a generated one within {PRUNE_RMSD:g} Å RMSD of it left out); "
+                        "hits on a generated one are placed in the query record's frame "
+                        "(default 0: its own alone)")
     p.add_argument("--threads", type=thread_option, default=0, metavar="W",
                    help="cores used at once (default 0: every core; with --scheduler, "
                         "per task, default 1); the ranking is the same for any W")
