@@ -2623,3 +2623,46 @@ def test_query_conformers_threw_away_the_query_records_own_conformation(files, t
     with pytest.raises(surfalign.InputError, match="several fragments"):
         surfalign.screen(str(salt), [query], query_conformers=2, threads=1)
     assert len(surfalign.screen(str(salt), [query], threads=1).hits) == 1
+
+
+def test_isomers_sharing_a_name_were_merged_into_one_molecule(tmp_path):
+    """Five consecutive records all "Untitled": phenylacetic, o-toluic and p-toluic
+    acid (each C8H8O2), then L- and D-alanine, were two molecules, the first of three
+    "conformers": the heavy-atom formula was the only test, and two compounds were lost
+    from the ranking. Records of another constitution (how the heavy atoms are bonded)
+    are now molecules of their own, in a screen as in a resumed prepare's skipped
+    records; stereoisomers share one constitution, as protonation states do, and stay
+    one molecule."""
+    smiles = ["OC(=O)Cc1ccccc1", "Cc1ccccc1C(=O)O", "Cc1ccc(cc1)C(=O)O",
+              "C[C@H](N)C(=O)O", "C[C@@H](N)C(=O)O"]
+    library = write_sdf(tmp_path / "untitled.sdf",
+                        [embedded(s, "Untitled", seed=1 + i) for i, s in enumerate(smiles)])
+    groups = list(conformer_groups(surfalign.read_molecules(str(library))))
+    assert [(g.index, len(g.molecules)) for g in groups] == [(0, 1), (1, 1), (2, 1), (3, 2)]
+    result = surfalign.screen(embedded("Cc1ccccc1", "toluene", seed=3), str(library),
+                              threads=1)
+    assert sorted(h.index for h in result.hits if h.rank) == [0, 1, 2, 3]
+    # a resumed prepare passes over the stored records by the same rule
+    surf = tmp_path / "untitled.surf"
+    assert surfalign.prepare_library([str(library)], str(surf), threads=1)["molecules"] == 4
+    counts = surfalign.prepare_library([str(library)], str(surf), threads=1)
+    assert counts["molecules"] == 0 and counts["skipped"] == 5
+    with Library(surf) as lib:
+        assert lib.n_molecules() == 4
+
+
+def test_heavy_skeleton_ignores_protonation_bond_orders_and_atom_order():
+    """One constitution, one skeleton: an acid and its anion, a keto and an enol
+    tautomer, the same molecule renumbered; another constitution, another."""
+    from surfalign.chem import heavy_skeleton
+    def key(smiles, order=None):
+        mol = Chem.MolFromSmiles(smiles)
+        if order:
+            mol = Chem.RenumberAtoms(mol, order(mol.GetNumAtoms()))
+        return heavy_skeleton(mol)
+    assert key("CC(=O)O") == key("CC(=O)[O-]") == key("CC(=O)O", lambda n: list(range(n))[::-1])
+    assert key("CC(=O)C") == key("CC(O)=C")
+    assert key("Oc1ccccn1") == key("O=c1cccc[nH]1")
+    assert key("OC(=O)Cc1ccccc1") != key("Cc1ccccc1C(=O)O")
+    assert key("C[C@H](N)C(=O)O") == key("C[C@@H](N)C(=O)O")
+    assert heavy_skeleton(None) is None

@@ -201,17 +201,47 @@ def heavy_formula(elements) -> tuple:
     return tuple(sorted(e for e in elements if e != "H"))
 
 
+def heavy_skeleton(mol: Optional[Chem.Mol]) -> Optional[str]:
+    """The constitution the records of one molecule share beyond heavy_formula: the
+    graph of its heavy atoms, as a canonical SMILES with every bond single and no
+    charge, aromaticity, hydrogen, isotope or stereo, so that a compound's protonation
+    states and tautomers (other hydrogens, charges and bond orders; DUD-E's) have one,
+    and isomers of one formula sharing a name (three C8H8O2 acids all "Untitled") each
+    their own. None without bonds (PQR, XYZR) or when RDKit cannot write it."""
+    if mol is None:
+        return None
+    try:
+        with rdkit_messages():
+            graph = Chem.RWMol(Chem.RemoveHs(mol, sanitize=False))
+            for atom in graph.GetAtoms():
+                atom.SetFormalCharge(0)
+                atom.SetIsAromatic(False)
+                atom.SetNumExplicitHs(0)
+                atom.SetNoImplicit(True)
+                atom.SetIsotope(0)
+                atom.SetChiralTag(Chem.ChiralType.CHI_UNSPECIFIED)
+            for bond in graph.GetBonds():
+                bond.SetBondType(Chem.BondType.SINGLE)
+                bond.SetIsAromatic(False)
+                bond.SetStereo(Chem.BondStereo.STEREONONE)
+            graph.UpdatePropertyCache(strict=False)
+            return Chem.MolToSmiles(graph, isomericSmiles=False)
+    except (RuntimeError, ValueError):
+        return None
+
+
 @dataclass(frozen=True)
 class SkippedRecord:
     """A record read_molecules passed over because its `skip` said so: where it is, its
-    name and heavy_formula, neither embedded nor given hydrogens (a resumed `prepare`
-    passes over the records its library already holds, which a SMILES file would embed
-    again)."""
+    name, heavy_formula and heavy_skeleton, neither embedded nor given hydrogens (a
+    resumed `prepare` passes over the records its library already holds, which a SMILES
+    file would embed again)."""
 
     source: str
     index: int
     name: str
     formula: tuple
+    skeleton: Optional[str] = None
 
 
 Record = Union[Molecule, RecordError, SkippedRecord]
@@ -1136,7 +1166,8 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         # conformer_groups tells its molecule's other records from another molecule's
         kept = largest_fragment(mol)[0] if needs_embedding or (flat and ctx.embed) else mol
         skipped = SkippedRecord(ctx.source, index, name,
-                                heavy_formula(a.GetSymbol() for a in kept.GetAtoms()))
+                                heavy_formula(a.GetSymbol() for a in kept.GetAtoms()),
+                                heavy_skeleton(kept))
         if ctx.skip(skipped):
             return skipped
     hydrogens_added, embedded, stripped, not_added = 0, False, None, None

@@ -5,9 +5,12 @@ makes K conformers of a molecule. One rule each, used by `surfalign prepare`,
 Grouping: consecutive records of one file with the same name are conformers of one
 molecule (as OMEGA writes them and ROCS reads them); a molecule is scored by its best
 conformer (the records may also be its protonation states or tautomers, as DUD-E
-writes them). A record named as the one before it but with another heavy-atom formula
-is a molecule of its own: two compounds that share a name (a series numbered "1", "1", ...)
-are not one molecule, and taking them for one would drop all but one from a screen.
+writes them). A record named as the one before it but of another constitution (heavy-atom
+formula, or how its heavy atoms are bonded: chem.heavy_skeleton) is a molecule of its
+own: two compounds that share a name (a series numbered "1", "1", ..., or isomers all
+"Untitled") are not one molecule, and taking them for one would drop all but one from a
+screen. Stereoisomers share a constitution, as a molecule's protonation states do, and
+stay one molecule.
 
 Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
 molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
@@ -39,7 +42,7 @@ import numpy as np
 
 from . import chem
 from .chem import (EMBED_SEED, InputError, Molecule, RecordError, SkippedRecord,
-                   drop_added_hydrogens, embed_conformers, heavy_formula,
+                   drop_added_hydrogens, embed_conformers, heavy_formula, heavy_skeleton,
                    minimize_conformers, rdkit_messages, record_where)
 
 # What --conformers K does with a molecule ETKDG builds no conformer for (generate_conformers),
@@ -70,7 +73,8 @@ class ConformerGroup:
     molecules: List[Molecule] = field(default_factory=list)
     errors: List[RecordError] = field(default_factory=list)
     skipped: int = 0            # its records read_molecules passed over (SkippedRecord)
-    formula: Optional[tuple] = None     # chem.heavy_formula of its first record read
+    # (chem.heavy_formula, chem.heavy_skeleton) of its first record read
+    formula: Optional[tuple] = None
 
     @property
     def n_records(self) -> int:
@@ -144,18 +148,26 @@ def _joins(group: ConformerGroup, record) -> bool:
 
 
 def _formula(record) -> Optional[tuple]:
-    """chem.heavy_formula of a Molecule or SkippedRecord; None for a RecordError."""
+    """(chem.heavy_formula, chem.heavy_skeleton) of a Molecule or SkippedRecord; None
+    for a RecordError."""
     if isinstance(record, SkippedRecord):
-        return record.formula
-    return heavy_formula(record.elements) if isinstance(record, Molecule) else None
+        return record.formula, record.skeleton
+    if isinstance(record, Molecule):
+        return heavy_formula(record.elements), heavy_skeleton(record.mol)
+    return None
 
 
 def _same_structure(group: ConformerGroup, record) -> bool:
     """record (a Molecule, RecordError or SkippedRecord) can be a conformer of group's
-    molecule, whose formula is that of its first record read or skipped: a record that
+    molecule, whose constitution is that of its first record read or skipped: the same
+    heavy-atom formula and, where both have bonds, the same skeleton. A record that
     failed to read keeps its name's group, as it cannot be compared."""
-    formula = _formula(record)
-    return formula is None or group.formula is None or formula == group.formula
+    mine, theirs = _formula(record), group.formula
+    if mine is None or theirs is None:
+        return True
+    (formula, skeleton), (group_formula, group_skeleton) = mine, theirs
+    return formula == group_formula and (skeleton is None or group_skeleton is None
+                                         or skeleton == group_skeleton)
 
 
 def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,

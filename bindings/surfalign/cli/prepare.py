@@ -23,8 +23,8 @@ their chemistry: what an alignment needs) and stores them in LIB.surf, an HDF5 f
 mol block, name, source file, record index and conformer number, and the preparation
 options' fingerprint. `surfalign screen QUERY LIB.surf` then only aligns.
 
-Consecutive records with the same name (and heavy-atom formula) are conformers of one
-molecule (or its protonation states); --conformers K replaces them by K seeded ETKDG
+Consecutive records with the same name (and constitution: heavy atoms and their bonds)
+are conformers of one molecule (or its protonation states); --conformers K replaces them by K seeded ETKDG
 conformers (RMSD-pruned) of the first. The file is written a chunk of molecules at a
 time and flushed: an interrupted run (Ctrl-C, a crash) loses nothing already written,
 and running the same command again continues where it stopped (records the file holds

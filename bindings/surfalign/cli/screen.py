@@ -28,7 +28,7 @@ Aligns every molecule of LIBRARY onto QUERY and ranks the library by the final s
 (similarity: the weighted mean of its shared-surface, atom-volume and feature-colour
 terms, each in [0, 1]; the formula is in `surfalign align --help`). A molecule is
 scored by its best alignment over its conformers (consecutive records with the same
-name and heavy-atom formula, as OMEGA writes them, or K generated with --conformers)
+name and constitution, as OMEGA writes them, or K generated with --conformers)
 and over the query's conformers (the records of the query's first molecule, and K
 generated with --query-conformers). --rank-by-tversky ranks (and picks each molecule's conformer) by
 the probe-weighted tversky instead: a fragment library against a larger query, where
