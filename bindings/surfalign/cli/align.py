@@ -43,8 +43,10 @@ reference's SES, θ between the normals, τ = --contact-tolerance):
 Colour: the same of Gaussians on the surface atoms that are donor-like (donors, polar
 H, cations), acceptor-like (acceptors, anions) or aromatic, each overlapping its own
 kind; left out of the mean when a molecule's chemistry is unknown or neither has a
-feature. similarity is symmetric, in [0, 1] (rank a library); tversky is
-probe-weighted (fragment searches; --rank-by-tversky orders the poses by it).
+feature. similarity is in [0, 1] and symmetric in form (rank a library against one
+query), but its surface term is measured from the probe's points onto the reference's
+surface only, so aligning B onto A can score a few hundredths from A onto B; tversky
+is probe-weighted (fragment searches; --rank-by-tversky orders the poses by it).
 Every term is in the JSON, and surface_rmsd, the RMS distance d over the points that
 share surface. The paper's score k/min(|P|,|Q|)·exp(−α·rmsd) over the k
 matched point pairs stays in the output as score.

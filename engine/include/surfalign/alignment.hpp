@@ -225,7 +225,7 @@ struct Alignment {
   // tversky with AlignOptions::rank_by_tversky), best first. similarity (tversky) = the
   // mean of surface_, volume_ and colour_similarity (_tversky) weighted by surface_,
   // volume_ and colour_score_weight.
-  double similarity = 0.0;        // symmetric, in [0, 1]
+  double similarity = 0.0;        // symmetric in form (see surface_overlap), in [0, 1]
   double tversky = 0.0;           // probe-weighted, in [0, 1]
   double surface_similarity = 0.0, surface_tversky = 0.0;  // surface_overlap(); 0 without surface atoms
   double volume_similarity = 0.0, volume_tversky = 0.0;    // volume_overlap(): heavy-atom Gaussians
@@ -247,8 +247,10 @@ struct Alignment {
 //   tversky    = I / (β A_P + (1 − β) A_R)      (β = tversky_probe_weight: fragments)
 // both in [0, 1]. For one probe both grow with I only, so they order its poses alike.
 // Only the reference's exact surface is read (building a probe's costs more than an
-// alignment), so swapping the two molecules gives the same similarity up to how τ reads
-// the two sides of the patch. Without point_area each point counts 1 Å².
+// alignment), so the patch is measured on the probe's side: swapping the two molecules
+// moves the surface terms (the README gives by how much), and a library is ranked
+// against one query, each of its molecules measured alike. Without point_area each
+// point counts 1 Å².
 struct SurfaceOverlap {
   double reference_area = 0.0, probe_area = 0.0;  // Å²
   double probe_on_reference = 0.0;  // C, Å²
