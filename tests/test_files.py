@@ -121,6 +121,18 @@ def test_progress_only_on_a_terminal_and_cleared_before_an_error():
     assert quiet.getvalue() == pipe.getvalue() == ""
 
 
+def test_progress_of_a_screen_said_121_of_120_after_its_last_chunk():
+    """A screen and a prepare say their progress after each chunk, done, where align
+    says it before each record; the line numbered the one "being worked on" as done + 1,
+    so the last chunk showed 121/120 (and prepare 58/57). It is never past the total."""
+    tty = FakeTerminal()
+    reporter = Reporter(stream=tty)
+    reporter.progress(64, 120, "chunk one")
+    reporter.progress(120, 120, "last")
+    text = tty.getvalue()
+    assert "65/120 chunk one" in text and "120/120 last" in text and "121/120" not in text
+
+
 def test_rdkit_messages_of_batches_in_flight_are_one_note_per_batch_naming_the_records():
     class Log:
         lines = []

@@ -370,7 +370,9 @@ class Reporter:
         if done > 0:
             seconds = (now - self._started) / done * (total - done)
             left = f"  {int(seconds // 60)}:{int(seconds % 60):02d} left"
-        self.stream.write(f"\r\033[K[{bar}] {done + 1}/{total} {name[:40]}{left}")
+        # the one being worked on is the next; after the last (a screen's chunks are
+        # said once done) there is none, and it is not numbered past the total
+        self.stream.write(f"\r\033[K[{bar}] {min(done + 1, total)}/{total} {name[:40]}{left}")
         self.stream.flush()
         self._progress_shown = True
 
