@@ -671,3 +671,28 @@ def test_a_name_starting_with_bars_was_taken_for_a_cxsmiles_extension(tmp_path):
     assert [r.name for r in records] == ["|ethanol| extra", "|x|", "butanol"]
     assert [Chem.MolToSmiles(Chem.RemoveHs(r.mol)) for r in records[:2]] == ["CCO", "CCCl"]
     assert records[2].mol.GetStereoGroups()
+
+
+
+def test_a_comma_separated_smi_said_only_that_rdkit_cannot_read_each_line(tmp_path):
+    """A .smi of `CCO,ethanol` lines (a CSV export named .smi) gave "RDKit cannot read
+    SMILES 'CCO,ethanol'" for every line, and nothing said why. A .smi file still
+    separates the SMILES from the name by whitespace (no CSV reading), but the message
+    now says so where what comes before the ',' or ';' reads as SMILES. Its header
+    ("smiles,name", "smi;id") is no record, for reading nor for counting."""
+    path = tmp_path / "export.smi"
+    path.write_text("smiles,name\nCCO,ethanol\nc1ccccc1O;phenol\nC1CC,ring\nCCN ethylamine\n")
+    result = list(read_molecules(path))
+    assert len(result) == 4
+    comma, semicolon, unclosed, good = result
+    assert str(comma) == (f"{path} record 1 (export_1): RDKit cannot read SMILES "
+                          "'CCO,ethanol': a .smi file separates the SMILES from its name "
+                          "by a space or tab, not ','")
+    assert semicolon.index == 1 and semicolon.message.endswith("not ';'")
+    # "C1CC" does not read: RDKit's own reason, not the separator's
+    assert isinstance(unclosed, RecordError) and "space or tab" not in unclosed.message
+    assert isinstance(good, Molecule) and (good.index, good.name) == (3, "ethylamine")
+    other = tmp_path / "other.smi"
+    other.write_text("smi;id\nCCO ethanol\n")
+    (record,) = read_molecules(other)
+    assert isinstance(record, Molecule) and record.index == 0

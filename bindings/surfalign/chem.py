@@ -942,18 +942,52 @@ def _cxsmiles_extension(smiles: str, rest: str, mol):
     return extended, rest[end:], with_fields
 
 
-def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
-    index = 0
-    for number, line in enumerate(lines, 1):
+def _smiles_header(word: str) -> bool:
+    """Whether the first word of a line before a SMILES file's first record is a column
+    header: "smiles", or a name with it ("canonical_smiles" of ChEMBL, "SMILES_std"),
+    which no SMILES string can be ('m' is no element outside []), or "smi"; a
+    comma-separated header ("smiles,name", "smi;id") is one word, whose first column
+    says it."""
+    word = word.lower()
+    return "smiles" in word or re.split(r"[,;]", word, 1)[0] == "smi"
+
+
+def _smiles_lines(lines) -> Iterator[tuple]:
+    """(SMILES, the rest of the line) of each record of a SMILES file: blank lines, #
+    comments and a column header before the first record are none. The one rule of
+    what a record is, for reading (_read_smiles) and counting (count_records)."""
+    started = False
+    for line in lines:
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         tokens = line.split(None, 1)
-        smiles = tokens[0]
-        rest = tokens[1].lstrip() if len(tokens) > 1 else ""
-        # a column header: "smiles", or a name with it ("canonical_smiles" of ChEMBL,
-        # "SMILES_std"), which no SMILES string can be ('m' is no element outside [])
-        if index == 0 and ("smiles" in smiles.lower() or smiles.lower() == "smi"):
+        if not started and _smiles_header(tokens[0]):
             continue
+        started = True
+        yield tokens[0], tokens[1].lstrip() if len(tokens) > 1 else ""
+
+
+def _separator_problem(smiles: str) -> Optional[str]:
+    """Why a SMILES RDKit cannot read is, it seems, a line of a comma- or
+    semicolon-separated table ("CCO,ethanol", the columns of a CSV export), or None:
+    what comes before its first ',' or ';' (which no SMILES holds) reads as SMILES. A
+    .smi file separates its columns by whitespace, and a CSV file is not read as one:
+    the message says what to change, where RDKit's would only repeat the line."""
+    cuts = [smiles.find(c) for c in ",;" if c in smiles]
+    cut = min(cuts, default=-1)
+    if cut <= 0:
+        return None
+    with rdkit_messages():
+        mol = Chem.MolFromSmiles(smiles[:cut])
+    if mol is None or not mol.GetNumAtoms():
+        return None
+    return (f"a .smi file separates the SMILES from its name by a space or tab, not "
+            f"'{smiles[cut]}'")
+
+
+def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
+    index = 0
+    for smiles, rest in _smiles_lines(lines):
         with rdkit_messages() as log:
             mol = Chem.MolFromSmiles(smiles)
             extended = _cxsmiles_extension(smiles, rest, mol)
@@ -963,8 +997,8 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
         # separates the columns of a table export (ID, properties), never a name's words
         name = rest.split("\t", 1)[0].strip() or ctx.default_name(index)
         if mol is None:
-            yield ctx.error(index, name,
-                            f"RDKit cannot read SMILES '{smiles}': {log.first('invalid')}")
+            why = _separator_problem(smiles) or log.first("invalid")
+            yield ctx.error(index, name, f"RDKit cannot read SMILES '{smiles}': {why}")
         else:
             mol.SetProp("_Name", name)
             yield _from_rdkit(ctx, index, name, mol, needs_embedding=True)
