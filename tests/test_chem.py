@@ -161,6 +161,49 @@ def test_bug_molfiles_concatenated_without_dollars_lost_every_record_but_the_fir
     assert "$$$$" in result[1].warnings[0]
 
 
+def _sd_block(smiles, name, seed=1):
+    """One SD record (with its $$$$) of a molecule embedded from SMILES."""
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    AllChem.EmbedMolecule(mol, randomSeed=seed)
+    mol.SetProp("_Name", name)
+    return Chem.MolToMolBlock(mol) + "$$$$\n"
+
+
+def test_an_empty_sdf_record_shifted_the_indices_of_the_records_after_it(tmp_path):
+    """`$$$$` right after `$$$$` (a record a writer left empty) was passed over without a
+    word, and every record after it was reported one lower than RDKit's SDMolSupplier
+    (suppl[i], len) and a count of $$$$ lines number it, which count the empty record.
+    It is now that record's error; a blank line after the last $$$$ is no record, to
+    RDKit neither; count_records counts what is read."""
+    from surfalign.chem import count_records
+    a, b, c = (_sd_block(s, n) for s, n in (("CCO", "a"), ("CCN", "b"), ("CCC", "c")))
+    path = tmp_path / "gap.sdf"
+    path.write_text(a + "$$$$\n" + b + "\n$$$$\n" + c + "\n")
+    result = list(read_molecules(path))
+    supplier = Chem.SDMolSupplier(str(path), removeHs=False)
+    assert len(result) == len(supplier) == count_records(path) == 5
+    for record, k in zip(result, range(len(supplier))):
+        mol = supplier[k]
+        assert record.index == k
+        if mol is None:
+            assert isinstance(record, RecordError) and record.name is None
+            assert str(record) == f"{path} record {k + 1}: an empty record: no molfile " \
+                                  "before its $$$$ line"
+        else:
+            assert isinstance(record, Molecule) and record.name == mol.GetProp("_Name")
+    assert [r.index for r in result if isinstance(r, RecordError)] == [1, 3]
+    # a file that starts with one, and one of $$$$ lines alone (no SDF at all)
+    first = tmp_path / "first.sdf"
+    first.write_text("$$$$\n" + a)
+    assert [(r.index, type(r).__name__) for r in read_molecules(first)] == \
+        [(0, "RecordError"), (1, "Molecule")]
+    assert count_records(first) == 2
+    only = tmp_path / "only.sdf"
+    only.write_text("$$$$\n$$$$\n")
+    (error,) = read_molecules(only)
+    assert error.index is None and "not an SDF/MOL file" in error.message
+
+
 def test_nan_coordinates_are_named():
     error = only_error("nan_coords.sdf")
     assert error.name == "ethanol_nan" and "NaN or infinite coordinates" in error.message
@@ -680,10 +723,11 @@ def test_a_comma_separated_smi_said_only_that_rdkit_cannot_read_each_line(tmp_pa
     separates the SMILES from the name by whitespace (no CSV reading), but the message
     now says so where what comes before the ',' or ';' reads as SMILES. Its header
     ("smiles,name", "smi;id") is no record, for reading nor for counting."""
+    from surfalign.chem import count_records
     path = tmp_path / "export.smi"
     path.write_text("smiles,name\nCCO,ethanol\nc1ccccc1O;phenol\nC1CC,ring\nCCN ethylamine\n")
     result = list(read_molecules(path))
-    assert len(result) == 4
+    assert len(result) == count_records(path) == 4
     comma, semicolon, unclosed, good = result
     assert str(comma) == (f"{path} record 1 (export_1): RDKit cannot read SMILES "
                           "'CCO,ethanol': a .smi file separates the SMILES from its name "
@@ -696,3 +740,4 @@ def test_a_comma_separated_smi_said_only_that_rdkit_cannot_read_each_line(tmp_pa
     other.write_text("smi;id\nCCO ethanol\n")
     (record,) = read_molecules(other)
     assert isinstance(record, Molecule) and record.index == 0
+    assert count_records(other) == 1

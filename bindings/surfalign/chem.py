@@ -297,9 +297,7 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         if b"\0" in head:
             yield RecordError(source, None, None, "a binary file, not a molecule file")
             return
-        # a byte order mark (Windows editors write one) is no part of the first record:
-        # it went into the first molecule's name, and so into every output naming it
-        head = head[3:] if head.startswith(b"\xef\xbb\xbf") else head
+        head = _without_bom(head)
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed,
                        front_end=front_end, skip=skip)
         lines = _lines(head, stream, failed)
@@ -329,26 +327,22 @@ def _smiles_hint(source: str) -> str:
 
 
 def count_records(path: Union[str, os.PathLike]) -> Optional[int]:
-    """The number of records of an SDF, MOL2 or SMILES file (also .gz), counted from
-    its record separators without parsing a molecule (for a progress line); None for
-    another format or a file that cannot be read."""
+    """The number of records of an SDF, MOL2 or SMILES file (also .gz), counted by the
+    rule that splits it into records for reading (_split_sdf, _split_mol2,
+    _smiles_lines) without parsing a molecule (for a progress line); None for another
+    format or a file that cannot be read."""
     source = os.fspath(path)
     fmt, _ = file_format(source)
-    if fmt not in _LINE_READERS:
+    if fmt not in _SPLITTERS:
         return None
-    marker = {"sdf": b"$$$$", "mol2": b"@<TRIPOS>MOLECULE"}.get(fmt)
-    n = 0
     try:
         with _open_binary(source) as f:
-            for line in f:
-                if marker is None:
-                    stripped = line.strip()
-                    n += bool(stripped) and not stripped.startswith(b"#")
-                elif line.startswith(marker):
-                    n += 1
-    except _READ_ERRORS:
+            head, failed = _read_head(f)
+            if failed is not None:
+                return None
+            return sum(1 for _ in _SPLITTERS[fmt](_lines(_without_bom(head), f)))
+    except (*_READ_ERRORS, _ReadFailure):
         return None
-    return n
 
 
 # Bytes looked at before reading records: enough to tell an empty or binary file.
@@ -371,6 +365,12 @@ def file_format(source: str) -> tuple:
         base = base[:-3]
     stem, ext = os.path.splitext(base)
     return FORMATS.get(ext.lower()), stem or "molecule"
+
+
+def _without_bom(head: bytes) -> bytes:
+    # a byte order mark (Windows editors write one) is no part of the first record:
+    # it went into the first molecule's name, and so into every output naming it
+    return head[3:] if head.startswith(b"\xef\xbb\xbf") else head
 
 
 def _open_binary(source: str):
@@ -637,18 +637,21 @@ def carries_unsanitised_note(block: str) -> bool:
 
 
 def _split_sdf(lines) -> Iterator[tuple]:
-    """(block, follows_an_unterminated_record) per record of an SDF, one at a time (blank
-    ones left out). Molfiles concatenated without $$$$ (`cat a.mol b.mol`) are split
-    where a counts line follows the previous record's "M  END" by its three header
-    lines; RDKit would read the first alone and drop the rest without a word."""
+    """(block, follows_an_unterminated_record) per record of an SDF, one at a time.
+    Every $$$$ line ends a record, one with nothing before it too (an empty block,
+    yielded blank): RDKit's SDMolSupplier numbers the records so (its len, suppl[i] and
+    GetItemText count it, as a text editor's count of $$$$ lines does), and a record is
+    looked up by its number. What follows the last $$$$ is a record only when it is not
+    blank (a last line end or blank line is none, to RDKit neither). Molfiles
+    concatenated without $$$$ (`cat a.mol b.mol`) are split where a counts line follows
+    the previous record's "M  END" by its three header lines; RDKit would read the first
+    alone and drop the rest without a word."""
     current = []
     ended = None                # len(current) just after the record's "M  END"
     unterminated = False
     for line in lines:
         if line.strip() == "$$$$":
-            block = "".join(current)
-            if block.strip():
-                yield block, unterminated
+            yield "".join(current), unterminated
             current, ended, unterminated = [], None, False
             continue
         if ended is not None and len(current) - ended >= 3 and _COUNTS_LINE.match(line):
@@ -696,12 +699,31 @@ def _terminated(block: str) -> str:
     return "\n".join(lines) + "\n\n$$$$\n"
 
 
+EMPTY_RECORD = "an empty record: no molfile before its $$$$ line"
+_NOT_AN_SDF = "not an SDF/MOL file: no V2000 or V3000 molfile record"
+
+
 def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
+    # The first record that is not empty says whether the file is an SDF at all; the
+    # empty ones before it wait for that (a file of $$$$ lines alone is none).
+    # RDKit's SDMolSupplier gives an empty record as a None of its own. (Its iteration,
+    # and ForwardSDMolSupplier's, then also takes the record after it for part of that
+    # one and drops it: that record is read here, by the number suppl[i] gives it.)
+    empty: Optional[list] = []      # the empty records before the first molfile; None after
     for index, (block, unterminated) in enumerate(_split_sdf(lines)):
-        if index == 0 and "V2000" not in block and "V3000" not in block:
-            yield ctx.error(None, None, "not an SDF/MOL file: no V2000 or V3000 molfile "
-                                        "record")
-            return
+        if not block.strip():
+            error = ctx.error(index, None, EMPTY_RECORD)
+            if empty is None:
+                yield error
+            else:
+                empty.append(error)
+            continue
+        if empty is not None:
+            if "V2000" not in block and "V3000" not in block:
+                yield ctx.error(None, None, _NOT_AN_SDF)
+                return
+            yield from empty
+            empty = None
         # a .mol file holds one molecule: an untitled one is named after the file (a
         # fragment screen's x0091_B.mol is x0091_B, not x0091_B_1)
         name = _first_line(block) or ctx.default_name(
@@ -727,6 +749,8 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
         warnings = [w for w in (unsanitised, UNTERMINATED_RECORD if unterminated else None) if w]
         yield _from_rdkit(ctx, index, name, mol, sanitized=unsanitised is None,
                           warning="; ".join(warnings) or None)
+    if empty is not None:
+        yield ctx.error(None, None, _NOT_AN_SDF)
 
 
 # MOL2 --------------------------------------------------------------------------------
@@ -1249,4 +1273,11 @@ _READERS = {
     "pdb": _read_pdb,
     "pqr": _read_pqr,
     "xyzr": _read_xyzr,
+}
+# How a format read a record at a time splits its lines into records, one item a
+# record: by the rule it is read by, the records counted (count_records) are those read.
+_SPLITTERS = {
+    "sdf": _split_sdf,
+    "mol2": _split_mol2,
+    "smiles": _smiles_lines,
 }
