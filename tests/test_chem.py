@@ -257,6 +257,34 @@ def test_bug_records_before_the_break_of_a_truncated_gz_were_lost(tmp_path):
     assert [r.name.split("_")[0] for r in records] == [f"m{k}" for k in range(len(records))]
 
 
+def test_a_truncated_gz_did_not_say_after_which_record_reading_stopped(tmp_path):
+    """A .gz cut short gave its records up to the break and "cannot read the rest of
+    the file", without saying where the rest begins; it now names the last record read,
+    numbered as every message numbers records."""
+    import gzip
+    blocks = [_sd_block(s, "", seed=1) for s in ("CCO", "c1ccccc1O", "CC(=O)N")]
+    text = "".join(f"mol{k + 1}" + blocks[k % 3] for k in range(300))
+    packed = gzip.compress(text.encode())
+    path = tmp_path / "cut.sdf.gz"
+    path.write_bytes(packed[:len(packed) // 2])
+    *records, last = read_molecules(path, add_hs=False)
+    assert len(records) > 10 and all(isinstance(r, Molecule) for r in records), records
+    assert [r.index for r in records] == list(range(len(records)))
+    n = len(records)
+    assert isinstance(last, RecordError) and last.index is None
+    assert last.message.startswith(f"cannot read the rest of the file after record {n} "
+                                   f"(mol{n}): not a valid gzip file"), last.message
+    # nothing of it read whole: said so, not after a record
+    small = tmp_path / "small.pdb.gz"
+    rows = "".join(f"HETATM{k + 1:5d}  C   LIG A   1    {k % 97:8.3f}{k % 89:8.3f}"
+                   f"{k % 83:8.3f}  1.00  0.00           C\n" for k in range(3000))
+    packed = gzip.compress(rows.encode())
+    small.write_bytes(packed[:len(packed) // 2])
+    (error,) = read_molecules(small)
+    assert error.message.startswith("cannot read the rest of the file before any record "
+                                    "was read: "), error.message
+
+
 def test_missing_file():
     (error,) = read_molecules(DATA / "no_such_file.sdf")
     assert error.index is None and "cannot read the file" in error.message

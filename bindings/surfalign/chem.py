@@ -112,7 +112,12 @@ def record_where(source: str, index: Optional[int], name: Optional[str] = None) 
     said from 1; None: the file as a whole)."""
     if index is None:
         return source
-    return f"{source} record {index + 1}" + (f" ({name})" if name else "")
+    return f"{source} {record_number(index, name)}"
+
+
+def record_number(index: int, name: Optional[str] = None) -> str:
+    """'record 3 (aspirin)': a record of a file already named, as record_where says it."""
+    return f"record {index + 1}" + (f" ({name})" if name else "")
 
 
 class InputError(ValueError):
@@ -301,13 +306,20 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed,
                        front_end=front_end, skip=skip)
         lines = _lines(head, stream, failed)
+        last = None         # the last record read: where a file that broke stopped
         try:
             records = _LINE_READERS[fmt](ctx, lines) if fmt in _LINE_READERS else \
                 _READERS[fmt](ctx, list(lines))
             for record in records:
+                if record.index is not None:
+                    last = record
                 yield _too_many_atoms(record, max_atoms, front_end)
         except _ReadFailure as e:
-            yield RecordError(source, None, None, f"cannot read the rest of the file: {e}")
+            # said by the record, so that the user knows which were read and which not
+            where = (f"after {record_number(last.index, last.name)}" if last is not None
+                     else "before any record was read")
+            yield RecordError(source, None, None,
+                              f"cannot read the rest of the file {where}: {e}")
     finally:
         stream.close()
 
