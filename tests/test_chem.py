@@ -161,6 +161,49 @@ def test_bug_molfiles_concatenated_without_dollars_lost_every_record_but_the_fir
     assert "$$$$" in result[1].warnings[0]
 
 
+def _sd_block(smiles, name, seed=1):
+    """One SD record (with its $$$$) of a molecule embedded from SMILES."""
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    AllChem.EmbedMolecule(mol, randomSeed=seed)
+    mol.SetProp("_Name", name)
+    return Chem.MolToMolBlock(mol) + "$$$$\n"
+
+
+def test_an_empty_sdf_record_shifted_the_indices_of_the_records_after_it(tmp_path):
+    """`$$$$` right after `$$$$` (a record a writer left empty) was passed over without a
+    word, and every record after it was reported one lower than RDKit's SDMolSupplier
+    (suppl[i], len) and a count of $$$$ lines number it, which count the empty record.
+    It is now that record's error; a blank line after the last $$$$ is no record, to
+    RDKit neither; count_records counts what is read."""
+    from surfalign.chem import count_records
+    a, b, c = (_sd_block(s, n) for s, n in (("CCO", "a"), ("CCN", "b"), ("CCC", "c")))
+    path = tmp_path / "gap.sdf"
+    path.write_text(a + "$$$$\n" + b + "\n$$$$\n" + c + "\n")
+    result = list(read_molecules(path))
+    supplier = Chem.SDMolSupplier(str(path), removeHs=False)
+    assert len(result) == len(supplier) == count_records(path) == 5
+    for record, k in zip(result, range(len(supplier))):
+        mol = supplier[k]
+        assert record.index == k
+        if mol is None:
+            assert isinstance(record, RecordError) and record.name is None
+            assert str(record) == f"{path} record {k + 1}: an empty record: no molfile " \
+                                  "before its $$$$ line"
+        else:
+            assert isinstance(record, Molecule) and record.name == mol.GetProp("_Name")
+    assert [r.index for r in result if isinstance(r, RecordError)] == [1, 3]
+    # a file that starts with one, and one of $$$$ lines alone (no SDF at all)
+    first = tmp_path / "first.sdf"
+    first.write_text("$$$$\n" + a)
+    assert [(r.index, type(r).__name__) for r in read_molecules(first)] == \
+        [(0, "RecordError"), (1, "Molecule")]
+    assert count_records(first) == 2
+    only = tmp_path / "only.sdf"
+    only.write_text("$$$$\n$$$$\n")
+    (error,) = read_molecules(only)
+    assert error.index is None and "not an SDF/MOL file" in error.message
+
+
 def test_nan_coordinates_are_named():
     error = only_error("nan_coords.sdf")
     assert error.name == "ethanol_nan" and "NaN or infinite coordinates" in error.message
@@ -212,6 +255,34 @@ def test_bug_records_before_the_break_of_a_truncated_gz_were_lost(tmp_path):
     assert "cannot read the rest of the file" in last.message
     assert len(records) > 50
     assert [r.name.split("_")[0] for r in records] == [f"m{k}" for k in range(len(records))]
+
+
+def test_a_truncated_gz_did_not_say_after_which_record_reading_stopped(tmp_path):
+    """A .gz cut short gave its records up to the break and "cannot read the rest of
+    the file", without saying where the rest begins; it now names the last record read,
+    numbered as every message numbers records."""
+    import gzip
+    blocks = [_sd_block(s, "", seed=1) for s in ("CCO", "c1ccccc1O", "CC(=O)N")]
+    text = "".join(f"mol{k + 1}" + blocks[k % 3] for k in range(300))
+    packed = gzip.compress(text.encode())
+    path = tmp_path / "cut.sdf.gz"
+    path.write_bytes(packed[:len(packed) // 2])
+    *records, last = read_molecules(path, add_hs=False)
+    assert len(records) > 10 and all(isinstance(r, Molecule) for r in records), records
+    assert [r.index for r in records] == list(range(len(records)))
+    n = len(records)
+    assert isinstance(last, RecordError) and last.index is None
+    assert last.message.startswith(f"cannot read the rest of the file after record {n} "
+                                   f"(mol{n}): not a valid gzip file"), last.message
+    # nothing of it read whole: said so, not after a record
+    small = tmp_path / "small.pdb.gz"
+    rows = "".join(f"HETATM{k + 1:5d}  C   LIG A   1    {k % 97:8.3f}{k % 89:8.3f}"
+                   f"{k % 83:8.3f}  1.00  0.00           C\n" for k in range(3000))
+    packed = gzip.compress(rows.encode())
+    small.write_bytes(packed[:len(packed) // 2])
+    (error,) = read_molecules(small)
+    assert error.message.startswith("cannot read the rest of the file before any record "
+                                    "was read: "), error.message
 
 
 def test_missing_file():
@@ -675,3 +746,30 @@ def test_a_name_starting_with_bars_was_taken_for_a_cxsmiles_extension(tmp_path):
     assert [r.name for r in records] == ["|ethanol| extra", "|x|", "butanol"]
     assert [Chem.MolToSmiles(Chem.RemoveHs(r.mol)) for r in records[:2]] == ["CCO", "CCCl"]
     assert records[2].mol.GetStereoGroups()
+
+
+
+def test_a_comma_separated_smi_said_only_that_rdkit_cannot_read_each_line(tmp_path):
+    """A .smi of `CCO,ethanol` lines (a CSV export named .smi) gave "RDKit cannot read
+    SMILES 'CCO,ethanol'" for every line, and nothing said why. A .smi file still
+    separates the SMILES from the name by whitespace (no CSV reading), but the message
+    now says so where what comes before the ',' or ';' reads as SMILES. Its header
+    ("smiles,name", "smi;id") is no record, for reading nor for counting."""
+    from surfalign.chem import count_records
+    path = tmp_path / "export.smi"
+    path.write_text("smiles,name\nCCO,ethanol\nc1ccccc1O;phenol\nC1CC,ring\nCCN ethylamine\n")
+    result = list(read_molecules(path))
+    assert len(result) == count_records(path) == 4
+    comma, semicolon, unclosed, good = result
+    assert str(comma) == (f"{path} record 1 (export_1): RDKit cannot read SMILES "
+                          "'CCO,ethanol': a .smi file separates the SMILES from its name "
+                          "by a space or tab, not ','")
+    assert semicolon.index == 1 and semicolon.message.endswith("not ';'")
+    # "C1CC" does not read: RDKit's own reason, not the separator's
+    assert isinstance(unclosed, RecordError) and "space or tab" not in unclosed.message
+    assert isinstance(good, Molecule) and (good.index, good.name) == (3, "ethylamine")
+    other = tmp_path / "other.smi"
+    other.write_text("smi;id\nCCO ethanol\n")
+    (record,) = read_molecules(other)
+    assert isinstance(record, Molecule) and record.index == 0
+    assert count_records(other) == 1

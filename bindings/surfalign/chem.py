@@ -112,7 +112,12 @@ def record_where(source: str, index: Optional[int], name: Optional[str] = None) 
     said from 1; None: the file as a whole)."""
     if index is None:
         return source
-    return f"{source} record {index + 1}" + (f" ({name})" if name else "")
+    return f"{source} {record_number(index, name)}"
+
+
+def record_number(index: int, name: Optional[str] = None) -> str:
+    """'record 3 (aspirin)': a record of a file already named, as record_where says it."""
+    return f"record {index + 1}" + (f" ({name})" if name else "")
 
 
 class InputError(ValueError):
@@ -327,19 +332,24 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
         if b"\0" in head:
             yield RecordError(source, None, None, "a binary file, not a molecule file")
             return
-        # a byte order mark (Windows editors write one) is no part of the first record:
-        # it went into the first molecule's name, and so into every output naming it
-        head = head[3:] if head.startswith(b"\xef\xbb\xbf") else head
+        head = _without_bom(head)
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed,
                        front_end=front_end, skip=skip)
         lines = _lines(head, stream, failed)
+        last = None         # the last record read: where a file that broke stopped
         try:
             records = _LINE_READERS[fmt](ctx, lines) if fmt in _LINE_READERS else \
                 _READERS[fmt](ctx, list(lines))
             for record in records:
+                if record.index is not None:
+                    last = record
                 yield _too_many_atoms(record, max_atoms, front_end)
         except _ReadFailure as e:
-            yield RecordError(source, None, None, f"cannot read the rest of the file: {e}")
+            # said by the record, so that the user knows which were read and which not
+            where = (f"after {record_number(last.index, last.name)}" if last is not None
+                     else "before any record was read")
+            yield RecordError(source, None, None,
+                              f"cannot read the rest of the file {where}: {e}")
     finally:
         stream.close()
 
@@ -359,26 +369,22 @@ def _smiles_hint(source: str) -> str:
 
 
 def count_records(path: Union[str, os.PathLike]) -> Optional[int]:
-    """The number of records of an SDF, MOL2 or SMILES file (also .gz), counted from
-    its record separators without parsing a molecule (for a progress line); None for
-    another format or a file that cannot be read."""
+    """The number of records of an SDF, MOL2 or SMILES file (also .gz), counted by the
+    rule that splits it into records for reading (_split_sdf, _split_mol2,
+    _smiles_lines) without parsing a molecule (for a progress line); None for another
+    format or a file that cannot be read."""
     source = os.fspath(path)
     fmt, _ = file_format(source)
-    if fmt not in _LINE_READERS:
+    if fmt not in _SPLITTERS:
         return None
-    marker = {"sdf": b"$$$$", "mol2": b"@<TRIPOS>MOLECULE"}.get(fmt)
-    n = 0
     try:
         with _open_binary(source) as f:
-            for line in f:
-                if marker is None:
-                    stripped = line.strip()
-                    n += bool(stripped) and not stripped.startswith(b"#")
-                elif line.startswith(marker):
-                    n += 1
-    except _READ_ERRORS:
+            head, failed = _read_head(f)
+            if failed is not None:
+                return None
+            return sum(1 for _ in _SPLITTERS[fmt](_lines(_without_bom(head), f)))
+    except (*_READ_ERRORS, _ReadFailure):
         return None
-    return n
 
 
 # Bytes looked at before reading records: enough to tell an empty or binary file.
@@ -401,6 +407,12 @@ def file_format(source: str) -> tuple:
         base = base[:-3]
     stem, ext = os.path.splitext(base)
     return FORMATS.get(ext.lower()), stem or "molecule"
+
+
+def _without_bom(head: bytes) -> bytes:
+    # a byte order mark (Windows editors write one) is no part of the first record:
+    # it went into the first molecule's name, and so into every output naming it
+    return head[3:] if head.startswith(b"\xef\xbb\xbf") else head
 
 
 def _open_binary(source: str):
@@ -667,18 +679,21 @@ def carries_unsanitised_note(block: str) -> bool:
 
 
 def _split_sdf(lines) -> Iterator[tuple]:
-    """(block, follows_an_unterminated_record) per record of an SDF, one at a time (blank
-    ones left out). Molfiles concatenated without $$$$ (`cat a.mol b.mol`) are split
-    where a counts line follows the previous record's "M  END" by its three header
-    lines; RDKit would read the first alone and drop the rest without a word."""
+    """(block, follows_an_unterminated_record) per record of an SDF, one at a time.
+    Every $$$$ line ends a record, one with nothing before it too (an empty block,
+    yielded blank): RDKit's SDMolSupplier numbers the records so (its len, suppl[i] and
+    GetItemText count it, as a text editor's count of $$$$ lines does), and a record is
+    looked up by its number. What follows the last $$$$ is a record only when it is not
+    blank (a last line end or blank line is none, to RDKit neither). Molfiles
+    concatenated without $$$$ (`cat a.mol b.mol`) are split where a counts line follows
+    the previous record's "M  END" by its three header lines; RDKit would read the first
+    alone and drop the rest without a word."""
     current = []
     ended = None                # len(current) just after the record's "M  END"
     unterminated = False
     for line in lines:
         if line.strip() == "$$$$":
-            block = "".join(current)
-            if block.strip():
-                yield block, unterminated
+            yield "".join(current), unterminated
             current, ended, unterminated = [], None, False
             continue
         if ended is not None and len(current) - ended >= 3 and _COUNTS_LINE.match(line):
@@ -726,12 +741,31 @@ def _terminated(block: str) -> str:
     return "\n".join(lines) + "\n\n$$$$\n"
 
 
+EMPTY_RECORD = "an empty record: no molfile before its $$$$ line"
+_NOT_AN_SDF = "not an SDF/MOL file: no V2000 or V3000 molfile record"
+
+
 def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
+    # The first record that is not empty says whether the file is an SDF at all; the
+    # empty ones before it wait for that (a file of $$$$ lines alone is none).
+    # RDKit's SDMolSupplier gives an empty record as a None of its own. (Its iteration,
+    # and ForwardSDMolSupplier's, then also takes the record after it for part of that
+    # one and drops it: that record is read here, by the number suppl[i] gives it.)
+    empty: Optional[list] = []      # the empty records before the first molfile; None after
     for index, (block, unterminated) in enumerate(_split_sdf(lines)):
-        if index == 0 and "V2000" not in block and "V3000" not in block:
-            yield ctx.error(None, None, "not an SDF/MOL file: no V2000 or V3000 molfile "
-                                        "record")
-            return
+        if not block.strip():
+            error = ctx.error(index, None, EMPTY_RECORD)
+            if empty is None:
+                yield error
+            else:
+                empty.append(error)
+            continue
+        if empty is not None:
+            if "V2000" not in block and "V3000" not in block:
+                yield ctx.error(None, None, _NOT_AN_SDF)
+                return
+            yield from empty
+            empty = None
         # a .mol file holds one molecule: an untitled one is named after the file (a
         # fragment screen's x0091_B.mol is x0091_B, not x0091_B_1)
         name = _first_line(block) or ctx.default_name(
@@ -757,6 +791,8 @@ def _read_sdf(ctx: _Context, lines) -> Iterator[Record]:
         warnings = [w for w in (unsanitised, UNTERMINATED_RECORD if unterminated else None) if w]
         yield _from_rdkit(ctx, index, name, mol, sanitized=unsanitised is None,
                           warning="; ".join(warnings) or None)
+    if empty is not None:
+        yield ctx.error(None, None, _NOT_AN_SDF)
 
 
 # MOL2 --------------------------------------------------------------------------------
@@ -972,18 +1008,52 @@ def _cxsmiles_extension(smiles: str, rest: str, mol):
     return extended, rest[end:], with_fields
 
 
-def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
-    index = 0
-    for number, line in enumerate(lines, 1):
+def _smiles_header(word: str) -> bool:
+    """Whether the first word of a line before a SMILES file's first record is a column
+    header: "smiles", or a name with it ("canonical_smiles" of ChEMBL, "SMILES_std"),
+    which no SMILES string can be ('m' is no element outside []), or "smi"; a
+    comma-separated header ("smiles,name", "smi;id") is one word, whose first column
+    says it."""
+    word = word.lower()
+    return "smiles" in word or re.split(r"[,;]", word, 1)[0] == "smi"
+
+
+def _smiles_lines(lines) -> Iterator[tuple]:
+    """(SMILES, the rest of the line) of each record of a SMILES file: blank lines, #
+    comments and a column header before the first record are none. The one rule of
+    what a record is, for reading (_read_smiles) and counting (count_records)."""
+    started = False
+    for line in lines:
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         tokens = line.split(None, 1)
-        smiles = tokens[0]
-        rest = tokens[1].lstrip() if len(tokens) > 1 else ""
-        # a column header: "smiles", or a name with it ("canonical_smiles" of ChEMBL,
-        # "SMILES_std"), which no SMILES string can be ('m' is no element outside [])
-        if index == 0 and ("smiles" in smiles.lower() or smiles.lower() == "smi"):
+        if not started and _smiles_header(tokens[0]):
             continue
+        started = True
+        yield tokens[0], tokens[1].lstrip() if len(tokens) > 1 else ""
+
+
+def _separator_problem(smiles: str) -> Optional[str]:
+    """Why a SMILES RDKit cannot read is, it seems, a line of a comma- or
+    semicolon-separated table ("CCO,ethanol", the columns of a CSV export), or None:
+    what comes before its first ',' or ';' (which no SMILES holds) reads as SMILES. A
+    .smi file separates its columns by whitespace, and a CSV file is not read as one:
+    the message says what to change, where RDKit's would only repeat the line."""
+    cuts = [smiles.find(c) for c in ",;" if c in smiles]
+    cut = min(cuts, default=-1)
+    if cut <= 0:
+        return None
+    with rdkit_messages():
+        mol = Chem.MolFromSmiles(smiles[:cut])
+    if mol is None or not mol.GetNumAtoms():
+        return None
+    return (f"a .smi file separates the SMILES from its name by a space or tab, not "
+            f"'{smiles[cut]}'")
+
+
+def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
+    index = 0
+    for smiles, rest in _smiles_lines(lines):
         with rdkit_messages() as log:
             mol = Chem.MolFromSmiles(smiles)
             extended = _cxsmiles_extension(smiles, rest, mol)
@@ -993,8 +1063,8 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
         # separates the columns of a table export (ID, properties), never a name's words
         name = rest.split("\t", 1)[0].strip() or ctx.default_name(index)
         if mol is None:
-            yield ctx.error(index, name,
-                            f"RDKit cannot read SMILES '{smiles}': {log.first('invalid')}")
+            why = _separator_problem(smiles) or log.first("invalid")
+            yield ctx.error(index, name, f"RDKit cannot read SMILES '{smiles}': {why}")
         else:
             mol.SetProp("_Name", name)
             yield _from_rdkit(ctx, index, name, mol, needs_embedding=True)
@@ -1235,4 +1305,11 @@ _READERS = {
     "pdb": _read_pdb,
     "pqr": _read_pqr,
     "xyzr": _read_xyzr,
+}
+# How a format read a record at a time splits its lines into records, one item a
+# record: by the rule it is read by, the records counted (count_records) are those read.
+_SPLITTERS = {
+    "sdf": _split_sdf,
+    "mol2": _split_mol2,
+    "smiles": _smiles_lines,
 }
