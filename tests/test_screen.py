@@ -2666,3 +2666,29 @@ def test_heavy_skeleton_ignores_protonation_bond_orders_and_atom_order():
     assert key("OC(=O)Cc1ccccc1") != key("Cc1ccccc1C(=O)O")
     assert key("C[C@H](N)C(=O)O") == key("C[C@@H](N)C(=O)O")
     assert heavy_skeleton(None) is None
+
+
+def test_the_scores_gave_no_way_to_tell_shape_from_chemistry(files, tmp_path):
+    """SCORES.csv and HITS.sdf gave the final score alone: a chemist could not see how
+    much of a hit's similarity came from shape and how much from its features (ROCS
+    gives ShapeTanimoto and ColorTanimoto beside TanimotoCombo). Its three terms are now
+    columns and SD properties, and similarity is their weighted mean."""
+    weights = surfalign.align_defaults()
+    w = [weights[f"{t}_score_weight"] for t in ("surface", "volume", "colour")]
+    scores, hits = tmp_path / "s.csv", tmp_path / "h.sdf"
+    proc = run_surfalign("screen", files["query"], files["surf"], "--scores", scores,
+                         "-o", hits, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    rows = [r for r in csv.DictReader(open(scores)) if r["rank"]]
+    assert len(rows) == len(LIBRARY_SMILES)
+    for r in rows:
+        terms = [float(r[f"{t}_similarity"]) for t in ("surface", "volume", "colour")]
+        assert all(0.0 <= t <= 1.0 for t in terms)
+        mean = sum(x * y for x, y in zip(w, terms)) / sum(w)
+        assert float(r["similarity"]) == pytest.approx(mean, abs=2e-6), r
+    assert len({r["surface_similarity"] for r in rows}) > 1
+    for mol in Chem.SDMolSupplier(str(hits), removeHs=False):
+        row = next(r for r in rows if r["name"] == mol.GetProp("_Name"))
+        for t in ("surface", "volume", "colour"):
+            assert mol.GetProp(f"surfalign_{t}_similarity") == \
+                f"{float(row[f'{t}_similarity']):.6f}"

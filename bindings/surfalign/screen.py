@@ -44,7 +44,10 @@ from .conformers import (MAX_CONFORMERS, ConformerGroup, conformer_groups, ensem
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
 
-SCORE_FIELDS = ("similarity", "tversky", "score", "rmsd", "surface_rmsd",
+# the final scores, similarity's three terms (the shape and chemistry it is made of, as
+# ROCS gives ShapeTanimoto and ColorTanimoto), the paper's score and the pose's measures
+SCORE_FIELDS = ("similarity", "tversky", "surface_similarity", "volume_similarity",
+                "colour_similarity", "score", "rmsd", "surface_rmsd",
                 "probe_coverage", "reference_coverage", "n_matched")
 CSV_COLUMNS = ("rank", "name", "source", "index", "conformer", "n_conformers",
                "query_conformer", *SCORE_FIELDS, "seconds", "error")
@@ -64,6 +67,9 @@ class Hit:
     query_conformer: int = -1   # the query conformer it was best on
     similarity: float = 0.0     # the final score (ranks the library, unless ranked_by)
     tversky: float = 0.0
+    surface_similarity: float = 0.0     # similarity's terms (surfalign align --help)
+    volume_similarity: float = 0.0
+    colour_similarity: float = 0.0
     score: float = 0.0          # the paper's score of that pose
     rmsd: float = float("nan")
     surface_rmsd: float = float("nan")

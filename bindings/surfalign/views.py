@@ -244,18 +244,26 @@ def write_colored_meshes(alignment: Alignment, probe_path: str,
     moved.write_ply(probe_path, to_uint8(probe_rgb))
 
 
-SDF_PROPERTIES = ("surfalign_similarity", "surfalign_tversky", "surfalign_score",
-                  "surfalign_rmsd", "surfalign_matched", "surfalign_rank", "surfalign_reference")
+# the final score's terms beside it, as a ROCS user reads ShapeTanimoto and ColorTanimoto
+# beside TanimotoCombo: which of shape and chemistry a pose's score comes from
+SDF_PROPERTIES = ("surfalign_similarity", "surfalign_tversky", "surfalign_surface_similarity",
+                  "surfalign_volume_similarity", "surfalign_colour_similarity",
+                  "surfalign_score", "surfalign_rmsd", "surfalign_matched", "surfalign_rank",
+                  "surfalign_reference")
 
 def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] = None) -> str:
     """One SD record of the probe placed in the reference frame, with the SD properties
-    surfalign_similarity and surfalign_tversky (the final score), surfalign_score (the
-    paper's), surfalign_rmsd (Å), surfalign_matched, surfalign_rank and
-    surfalign_reference, as sd_record writes it."""
+    surfalign_similarity and surfalign_tversky (the final score), its surface, volume
+    and colour terms (surfalign_surface_similarity, ...), surfalign_score (the paper's),
+    surfalign_rmsd (Å), surfalign_matched, surfalign_rank and surfalign_reference, as
+    sd_record writes it."""
     mol = without_surfalign_properties(alignment.aligned_mol())
-    values = (f"{alignment.similarity:.6f}", f"{alignment.tversky:.6f}",
-              f"{alignment.score:.6f}", f"{alignment.rmsd:.4f}", str(alignment.n_matched),
-              str(alignment.rank), reference_name)
+    values = (*(f"{x:.6f}" for x in (alignment.similarity, alignment.tversky,
+                                     alignment.surface_similarity,
+                                     alignment.volume_similarity,
+                                     alignment.colour_similarity, alignment.score)),
+              f"{alignment.rmsd:.4f}", str(alignment.n_matched), str(alignment.rank),
+              reference_name)
     for key, value in zip(SDF_PROPERTIES, values):
         mol.SetProp(key, value)
     return sd_record(mol, notes)

@@ -68,7 +68,8 @@ the other molecule's point) and the record it belongs to (probe, source, index: 
 
 aligned.sdf holds each probe in the reference frame (up to K poses with --top K, best
 first) with the SD properties surfalign_similarity, surfalign_tversky (the final
-score), surfalign_score (the paper's), surfalign_rmsd (Å, over the matched point pairs),
+score), surfalign_surface_similarity, _volume_similarity and _colour_similarity (its
+terms), surfalign_score (the paper's), surfalign_rmsd (Å, over the matched point pairs),
 surfalign_matched (matched pairs) and surfalign_rank. align.json lists per
 probe the poses with their 4x4 transforms (applied to the probe's input coordinates)
 and the matched (reference point, probe point) pairs. Only the first record of

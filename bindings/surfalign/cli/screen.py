@@ -53,7 +53,8 @@ HITS.sdf: the best pose of each of the --top best molecules, ranked, in the fram
 the query conformer it scored best against (the query file's conformers keep their own
 frames; --query-conformers puts the generated ones in the query record's, so the hits
 share one), with the SD properties surfalign_screen_rank, surfalign_similarity,
-surfalign_tversky, surfalign_score (the paper's), surfalign_rmsd, surfalign_matched,
+surfalign_tversky, surfalign_surface_similarity, _volume_similarity and
+_colour_similarity (similarity's terms), surfalign_score (the paper's), surfalign_rmsd, surfalign_matched,
 surfalign_conformer and surfalign_query_conformer, beside its input record's own (a
 .surf library stores them). SCORES.csv: one row per library
 molecule (rank, name, source, index = 0-based record index of its first record,
