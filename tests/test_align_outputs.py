@@ -164,29 +164,31 @@ setTimeout(function () {
     setTimeout(function () {
       document.body.setAttribute('data-sync', gd.layout.scene2.camera.eye.x);
       document.body.setAttribute('data-sync3', gd.layout.scene3.camera.eye.x);
-      var menu = gd.layout.updatemenus[0], b = menu.buttons[1];
-      Plotly.update(gd, b.args[0], b.args[1]).then(function () {
-        // what a click on the menu's second entry also does: the page's own handler
-        gd.emit('plotly_buttonclicked', {menu: menu, button: b, active: 1});
+      // the page's menu, as a user picks its second entry
+      var menu = document.getElementById('surfalign-pose');
+      menu.value = '1';
+      menu.dispatchEvent(new Event('change'));
+      setTimeout(function () {
         var shown = gd.data.filter(function (t) { return t.visible === true; });
         document.body.setAttribute('data-shown', JSON.stringify(
           shown.map(function (t) { return t.name; })));
-        document.body.setAttribute('data-title', gd.layout.title.text);
+        document.body.setAttribute('data-title',
+          document.getElementById('surfalign-pose-title').textContent);
+        var meta = gd.layout.meta, colours = gd.data[0].vertexcolor;
+        var first = meta.reference_vertex_point.every(function (p, v) {
+          return colours[v] === meta.pose_colors[0][p]; });
+        var second = meta.reference_vertex_point.every(function (p, v) {
+          return colours[v] === meta.pose_colors[1][p]; });
+        document.body.setAttribute('data-recoloured', String(second && !first));
+        var see = document.getElementById('surfalign-see-through');
+        see.checked = true;
+        see.dispatchEvent(new Event('change'));
         setTimeout(function () {
-          var meta = gd.layout.meta, colours = gd.data[0].vertexcolor;
-          var first = meta.reference_vertex_point.every(function (p, v) {
-            return colours[v] === meta.pose_colors[0][p]; });
-          var second = meta.reference_vertex_point.every(function (p, v) {
-            return colours[v] === meta.pose_colors[1][p]; });
-          document.body.setAttribute('data-recoloured', String(second && !first));
-          var see = gd.layout.updatemenus[1].buttons[1];
-          Plotly.restyle(gd, see.args[0], see.args[1]).then(function () {
-            document.body.setAttribute('data-opacity', JSON.stringify(gd.data.filter(
-              function (t) { return t.type === 'mesh3d'; }).map(function (t) {
-                return t.opacity; })));
-          });
+          document.body.setAttribute('data-opacity', JSON.stringify(gd.data.filter(
+            function (t) { return t.type === 'mesh3d'; }).map(function (t) {
+              return t.opacity; })));
         }, 300);
-      });
+      }, 500);
     }, 500);
   });
 }, 1500);
@@ -528,6 +530,61 @@ def test_html_table_showed_the_paper_s_score_but_not_the_final_score_that_ranks(
         cells = re.findall(r"<td>(.*?)</td>", row)
         assert cells[:4] == [str(a.rank), f"{a.similarity:.3f}", f"{a.tversky:.3f}",
                              f"{a.score:.3f}"]
+
+
+# What the page shows as text, the plotly SVG of the old page and the HTML of the new:
+# per element its box and whether it lies within the window.
+_LAYOUT_CHECK = """<script>
+setTimeout(function () {
+  function boxes(selector) {
+    return Array.prototype.map.call(document.querySelectorAll(selector), function (e) {
+      var r = e.getBoundingClientRect();
+      return [r.left, r.top, r.right, r.bottom]; });
+  }
+  document.body.setAttribute('data-layout', JSON.stringify({
+    width: window.innerWidth, scroll: document.documentElement.scrollWidth,
+    menu: boxes('#surfalign-pose, .updatemenu-header-group').slice(0, 1),   // the poses'
+    title: boxes('#surfalign-pose-title, .gtitle'),
+    captions: boxes('.captions > div, .annotation-text'),
+    table: boxes('table')}));
+}, 3000);
+</script></body>"""
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs a headless Chromium to run the page")
+@pytest.mark.parametrize("width", [700, 1400])
+def test_html_pose_menu_covered_the_title_cut_off_and_captions_ran_together(tmp_path,
+                                                                           width):
+    """At 1400 px the pose menu lay over the start of the pose's title, which ran off
+    the right edge ("80 ma"), and the middle view's caption ran into the right one's:
+    plotly drew them as SVG, which does not wrap. With 40-character names, at a narrow
+    window and a wide one, they now lie within the window and apart."""
+    import surfalign
+    from surfalign.html import alignment_page
+    reference = surfalign.prepare(_embedded("CC(=O)NCc1ccc(O)cc1",
+                                            "hydroxybenzyl_acetamide_reference_0123456"))
+    poses = surfalign.align(reference, _embedded("Oc1ccccc1C(=O)O",
+                                                 "jmc_23_salicylic_acid_analogue_long_nm"))
+    page = tmp_path / "page.html"
+    page.write_text(alignment_page(poses).replace("</body>", _LAYOUT_CHECK),
+                    encoding="utf-8")
+    proc = subprocess.run(
+        [CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+         "--enable-unsafe-swiftshader", "--hide-scrollbars", f"--window-size={width},1000",
+         "--virtual-time-budget=10000", "--dump-dom", page.as_uri()],
+        capture_output=True, text=True, timeout=180)
+    body = proc.stdout[proc.stdout.find("<body"):]
+    layout = json.loads(body.split('data-layout="')[1].split('"')[0].replace("&quot;", '"'))
+    assert layout["width"] == width and layout["scroll"] <= width   # nothing off the side
+    boxes = {k: layout[k] for k in ("menu", "title", "captions", "table")}
+    assert [len(boxes[k]) for k in ("menu", "title", "captions")] == [1, 1, 3], boxes
+    every = [(k, b) for k in boxes for b in boxes[k]]
+    for name, (left, top, right, bottom) in every:
+        assert 0 <= left and right <= width, (name, left, right)
+    for n, (name, a) in enumerate(every):
+        for other, b in every[n + 1:]:
+            apart = a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1]
+            assert apart, (name, a, other, b)
 
 
 def test_points_csv_rows_of_two_probes_sharing_a_name_could_not_be_told_apart(tmp_path):

@@ -102,12 +102,18 @@ def _stick_traces(st, name, group, scene, visible, width, legend):
     return traces
 
 
+def _breakable(name: str) -> str:
+    """name as HTML that may break after an underscore: a long name has no space to
+    wrap at, and in a table it widened its column past a narrow window."""
+    return html.escape(name).replace("_", "_<wbr>")
+
+
 def _label(a: Alignment) -> str:
     return f"{a.probe.name} · pose {a.rank} · similarity {a.similarity:.3f}"
 
 
 def _title(a: Alignment) -> str:
-    return (f"{html.escape(a.probe.name)} on {html.escape(a.reference.name)}: pose {a.rank}, "
+    return (f"{a.probe.name} on {a.reference.name}: pose {a.rank}, "
             f"similarity {a.similarity:.3f}, tversky {a.tversky:.3f} (paper's score "
             f"{a.score:.3f}), rmsd {a.rmsd:.2f} Å, {a.n_matched} matched points")
 
@@ -124,8 +130,43 @@ def alignment_figure(alignments: Sequence[Alignment]):
     one alignment at a time by the pose menu (the first is shown). The reference's
     surface is one trace in the first alignment's colours; `figure.layout.meta` holds
     what the page's script needs to colour it for the others (`pose_colors`)."""
-    import plotly.graph_objects as go
     alignments = as_alignments(alignments)
+    fig = _views_figure(alignments)
+    owner = fig.layout.meta["trace_pose"]
+    buttons = [{"label": _label(a), "method": "update",
+                "args": [{"visible": [o < 0 or o == n for o in owner]},
+                         {"title.text": html.escape(_title(a), quote=False)}]}
+               for n, a in enumerate(alignments)]
+    meshes_shown = [k for k, t in enumerate(fig.data) if t.type == "mesh3d"]
+    opacity = [{"label": "opaque surfaces", "method": "restyle",
+                "args": [{"opacity": 1.0}, meshes_shown]},
+               {"label": "see-through surfaces", "method": "restyle",
+                "args": [{"opacity": SEE_THROUGH_OPACITY}, meshes_shown]}]
+    third = 1.0 / len(SCENES)
+    fig.update_layout(
+        title={"text": html.escape(_title(alignments[0]), quote=False), "x": 0.5,
+               "font": {"size": 17}},
+        margin={"l": 0, "r": 0, "t": 90, "b": 40}, height=640,
+        **{scene: {"domain": {"x": [k * third, (k + 1) * third], "y": [0.08, 1.0]}}
+           for k, scene in enumerate(SCENES)},
+        annotations=[{"text": caption, "x": (k + 0.5) * third, "y": 0.04, "xref": "paper",
+                      "yref": "paper", "showarrow": False, "font": {"size": 14}}
+                     for k, caption in enumerate(CAPTIONS)],
+        updatemenus=[
+            {"buttons": buttons, "direction": "down", "x": 0.01, "y": 1.13,
+             "xanchor": "left", "yanchor": "top", "showactive": True, "bgcolor": "white",
+             "active": 0, "name": "pose"},
+            {"buttons": opacity, "type": "buttons", "direction": "right", "x": 0.99,
+             "y": 1.13, "xanchor": "right", "yanchor": "top", "showactive": True,
+             "bgcolor": "white", "active": 0, "name": "surfaces"}])
+    return fig
+
+
+def _views_figure(alignments: list):
+    """The three views, their legend and `layout.meta`, without a title, menus or
+    captions: `alignment_figure` draws those in the figure, the page in HTML (where
+    they wrap; plotly's text is SVG and does not)."""
+    import plotly.graph_objects as go
     if not alignments:
         raise ValueError("no alignment to show")
     reference = alignments[0].reference
@@ -144,8 +185,7 @@ def alignment_figure(alignments: Sequence[Alignment]):
         for t in _stick_traces(ref_sticks, f"reference: {reference.name}", "reference",
                                scene, True, 6, legend=scene == "scene"):
             fig.add_trace(t)
-    fixed = len(fig.data)
-    owner = []                                  # per trace: the alignment it belongs to
+    owner = [-1] * len(fig.data)                # per trace: its alignment, -1 for all
     placed = []                                 # the probe meshes in the reference frame
     for n, (a, c) in enumerate(zip(alignments, colors)):
         show = n == 0
@@ -161,40 +201,23 @@ def alignment_figure(alignments: Sequence[Alignment]):
         for t in traces:
             fig.add_trace(t)
         owner += [n] * len(traces)
-    buttons = []
-    for n, a in enumerate(alignments):
-        visible = [True] * fixed + [o == n for o in owner]
-        buttons.append({"label": _label(a), "method": "update",
-                        "args": [{"visible": visible}, {"title.text": _title(a)}]})
-    meshes_shown = [k for k, t in enumerate(fig.data) if t.type == "mesh3d"]
-    opacity = [{"label": "opaque surfaces", "method": "restyle",
-                "args": [{"opacity": 1.0}, meshes_shown]},
-               {"label": "see-through surfaces", "method": "restyle",
-                "args": [{"opacity": SEE_THROUGH_OPACITY}, meshes_shown]}]
     axes = _shared_axes([ref_mesh.vertices] + [m.vertices for m in placed])
     camera = _camera(ref_mesh)
     third = 1.0 / len(SCENES)
     fig.update_layout(
-        title={"text": _title(alignments[0]), "x": 0.5, "font": {"size": 17}},
-        paper_bgcolor="white", margin={"l": 0, "r": 0, "t": 90, "b": 40}, height=640,
-        **{scene: {"domain": {"x": [k * third, (k + 1) * third], "y": [0.08, 1.0]},
+        paper_bgcolor="white", margin={"l": 0, "r": 0, "t": 0, "b": 0},
+        **{scene: {"domain": {"x": [k * third, (k + 1) * third], "y": [0.0, 1.0]},
                    "bgcolor": "white", "camera": camera, **axes}
            for k, scene in enumerate(SCENES)},
-        annotations=[{"text": caption, "x": (k + 0.5) * third, "y": 0.04, "xref": "paper",
-                      "yref": "paper", "showarrow": False, "font": {"size": 14}}
-                     for k, caption in enumerate(CAPTIONS)],
+        # the title on its own line: beside the items it made the legend wider than a
+        # narrow page, and plotly cut it off on the left
         legend={"orientation": "h", "x": 0.5, "xanchor": "center", "y": 0.0,
-                "yanchor": "top", "title": {"text": "click to show or hide:"}},
-        updatemenus=[
-            {"buttons": buttons, "direction": "down", "x": 0.01, "y": 1.13,
-             "xanchor": "left", "yanchor": "top", "showactive": True, "bgcolor": "white",
-             "active": 0, "name": "pose"},
-            {"buttons": opacity, "type": "buttons", "direction": "right", "x": 0.99,
-             "y": 1.13, "xanchor": "right", "yanchor": "top", "showactive": True,
-             "bgcolor": "white", "active": 0, "name": "surfaces"}],
+                "yanchor": "top", "title": {"text": "click to show or hide:",
+                                            "side": "top center"}},
         meta={"reference_vertex_point": nearest_index(ref_mesh.vertices,
                                                       reference.points).tolist(),
-              "pose_colors": [[_css(rgb) for rgb in c.reference] for c in colors]})
+              "pose_colors": [[_css(rgb) for rgb in c.reference] for c in colors],
+              "trace_pose": owner})
     return fig
 
 
@@ -221,9 +244,10 @@ def _camera(surface) -> dict:
             "center": {"x": 0.0, "y": 0.0, "z": 0.0}}
 
 
-# Turning or zooming one view turns the others the same way; choosing a pose colours
-# the one reference mesh with that pose's matched regions (per reference point, spread
-# over the vertices by the nearest-point map stored once).
+# Turning or zooming one view turns the others the same way; choosing a pose in the
+# page's menu shows its traces, names it above the views and colours the one reference
+# mesh with its matched regions (per reference point, spread over the vertices by the
+# nearest-point map stored once); the switch makes the surfaces see-through.
 _PAGE_SCRIPT = """
 var gd = document.getElementById('{plot_id}');
 var scenes = ['scene', 'scene2', 'scene3'];
@@ -240,11 +264,22 @@ gd.on('plotly_relayout', function (e) {
     return;
   }
 });
-gd.on('plotly_buttonclicked', function (e) {
-  if (e.menu.name !== 'pose') return;
-  var meta = gd.layout.meta, colors = meta.pose_colors[e.active];
+var menu = document.getElementById('surfalign-pose');
+menu.addEventListener('change', function () {
+  var n = Number(menu.value), meta = gd.layout.meta, colors = meta.pose_colors[n];
+  var visible = meta.trace_pose.map(function (p) { return p < 0 || p === n; });
   var per_vertex = meta.reference_vertex_point.map(function (p) { return colors[p]; });
-  Plotly.restyle(gd, {vertexcolor: [per_vertex]}, [0]);
+  document.getElementById('surfalign-pose-title').textContent =
+    menu.options[menu.selectedIndex].getAttribute('data-title');
+  Plotly.restyle(gd, {visible: visible}).then(function () {
+    return Plotly.restyle(gd, {vertexcolor: [per_vertex]}, [0]);
+  });
+});
+var see = document.getElementById('surfalign-see-through');
+see.addEventListener('change', function () {
+  var meshes = [];
+  gd.data.forEach(function (t, k) { if (t.type === 'mesh3d') meshes.push(k); });
+  Plotly.restyle(gd, {opacity: see.checked ? {see_through} : 1.0}, meshes);
 });
 """
 
@@ -258,11 +293,30 @@ _HEAD = """<!DOCTYPE html>
 <style>
 body {{ font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 1.2em 2em;
        color: #222; }}
-h1 {{ font-size: 1.35em; margin-bottom: 0.2em; }}
+h1 {{ font-size: 1.35em; margin-bottom: 0.2em; overflow-wrap: anywhere; }}
 p.note {{ color: #555; margin-top: 0.2em; max-width: 60em; }}
 table {{ border-collapse: collapse; margin-top: 1em; font-size: 0.92em; }}
 th, td {{ padding: 0.25em 0.8em; border-bottom: 1px solid #ddd; text-align: right; }}
 th:first-child, td:first-child {{ text-align: left; }}
+div.table {{ overflow-x: auto; }}          /* a name that cannot break, on a phone */
+@media (max-width: 800px) {{
+  body {{ margin: 1em; }}
+  th, td {{ padding: 0.25em 0.4em; }}
+}}
+/* the views keep their shape as the window narrows (a tall narrow view cut the
+   surfaces off at its sides); the legend below takes its rows from this height */
+.views > div {{ aspect-ratio: 2.3 / 1; max-height: 640px; min-height: 340px; }}
+.views.two > div {{ aspect-ratio: 1.7 / 1; max-height: 760px; min-height: 420px; }}
+/* above the views, in HTML: plotly's SVG text cannot wrap, and its title, menus and
+   captions ran into one another */
+.controls {{ display: flex; flex-wrap: wrap; gap: 0.5em 2em; align-items: center;
+            justify-content: space-between; margin-top: 1em; font-size: 0.92em; }}
+.controls select {{ max-width: 100%; font: inherit; }}
+.controls label:first-child {{ min-width: 0; max-width: 100%; }}
+h2.pose {{ font-size: 1.06em; font-weight: normal; text-align: center; color: #2a3f5f;
+          margin: 0.7em 0 0.3em; overflow-wrap: anywhere; }}
+.captions {{ display: grid; grid-template-columns: repeat(3, 1fr); gap: 1em;
+            text-align: center; color: #2a3f5f; font-size: 0.92em; }}
 </style>
 </head>
 <body>
@@ -273,15 +327,23 @@ _PAGE = _HEAD + """\
 <p class="note">Coloured: the matched surface regions, in the same colour on the
 reference and on the probe (the colours run along the reference's longest axis); grey:
 not matched. The probe is shown in the reference's frame. Drag to turn, scroll to zoom;
-the menu at the top left selects a pose, the switch at the top right makes the surfaces
+the menu above the views selects a pose, the switch beside it makes the surfaces
 see-through (the sticks inside then show), the legend shows or hides each part.
 {extra}</p>
-{figure}
-<table>
+<div class="controls">
+<label>pose <select id="surfalign-pose">
+{options}
+</select></label>
+<label><input type="checkbox" id="surfalign-see-through"> see-through surfaces</label>
+</div>
+<h2 class="pose" id="surfalign-pose-title">{pose_title}</h2>
+<div class="captions">{captions}</div>
+<div class="views">{figure}</div>
+<div class="table"><table>
 <tr><th>probe</th><th>pose</th><th>similarity</th><th>tversky</th><th>paper's score</th>
 <th>rmsd / Å</th><th>matched points</th><th>probe points</th></tr>
 {rows}
-</table>
+</table></div>
 <p class="note">surfalign {version}; similarity and tversky: the final score, which ranks
 the poses (`surfalign align --help` gives its terms); paper's score = k / min(|P|, |Q|) ·
 exp(−α · rmsd) over the k matched point pairs (Baum &amp; Hege 2006); reference
@@ -295,19 +357,27 @@ def alignment_page(alignments: Sequence[Alignment], *, note: Optional[str] = Non
     """The whole page as text."""
     from . import __version__
     alignments = as_alignments(alignments)
-    fig = alignment_figure(alignments)
-    figure = fig.to_html(full_html=False, include_plotlyjs=True, div_id=PLOT_ID,
-                         post_script=_PAGE_SCRIPT,
-                         config={"displaylogo": False, "responsive": True})
+    figure = _views_figure(alignments).to_html(
+        full_html=False, include_plotlyjs=True, div_id=PLOT_ID,
+        post_script=_PAGE_SCRIPT.replace("{see_through}", str(SEE_THROUGH_OPACITY)),
+        config={"displaylogo": False, "responsive": True},
+        default_height="auto")                  # the page's style sets it
+    options = "\n".join(
+        f'<option value="{n}" data-title="{html.escape(_title(a))}"'
+        f'{" selected" if n == 0 else ""}>{html.escape(_label(a))}</option>'
+        for n, a in enumerate(alignments))
     reference = alignments[0].reference
     rows = "\n".join(
-        f"<tr><td>{html.escape(a.probe.name)}</td><td>{a.rank}</td>"
+        f"<tr><td>{_breakable(a.probe.name)}</td><td>{a.rank}</td>"
         f"<td>{a.similarity:.3f}</td><td>{a.tversky:.3f}</td><td>{a.score:.3f}</td>"
         f"<td>{a.rmsd:.2f}</td><td>{a.n_matched}</td><td>{a.probe.n_points}</td></tr>"
         for a in alignments)
     return _PAGE.format(
         title=f"surfalign: alignments onto {html.escape(reference.name)}",
-        extra=html.escape(note) if note else "", figure=figure, rows=rows,
+        extra=html.escape(note) if note else "", options=options,
+        pose_title=html.escape(_title(alignments[0])),
+        captions="".join(f"<div>{html.escape(c)}</div>" for c in CAPTIONS),
+        figure=figure, rows=rows,
         version=html.escape(__version__), reference=html.escape(reference.name),
         n_ref=reference.n_points)
 
@@ -330,12 +400,12 @@ fraction of the molecules whose surface matches it there; grey: below {min_suppo
 in no common region). Right: every molecule in the common frame as sticks, the atoms
 under the common regions as balls in the colour of their support. The views turn
 together; the legend shows or hides each molecule. {extra}</p>
-{figure}
-<table>
+<div class="views two">{figure}</div>
+<div class="table"><table>
 <tr><th>molecule</th><th>score to pivot</th><th>score to consensus</th>
 <th>atoms under regions (H included)</th></tr>
 {rows}
-</table>
+</table></div>
 <p class="note">surfalign {version}; score to pivot: the final score (similarity, in
 [0, 1]) onto the pivot; score to consensus: the mean of its shared-surface term
 (surface_similarity, in [0, 1]) against the other molecules; {regions} on {n_points} of
@@ -411,8 +481,11 @@ def multi_figure(result):
     fig.update_layout(
         scene={**axes, "domain": {"x": [0.0, 0.5]}, "camera": camera},
         scene2={**axes, "domain": {"x": [0.5, 1.0]}, "camera": camera},
-        height=720, margin={"l": 0, "r": 0, "t": 30, "b": 0},
-        legend={"itemsizing": "constant"}, paper_bgcolor="white")
+        height=720, margin={"l": 0, "r": 0, "t": 30, "b": 0}, paper_bgcolor="white",
+        # below the views, as on the alignment page: on the right the names took the
+        # views' width, and a narrow window cut the surface off at the view's side
+        legend={"itemsizing": "constant", "orientation": "h", "x": 0.5,
+                "xanchor": "center", "y": 0.0, "yanchor": "top"})
     return fig
 
 
@@ -439,15 +512,17 @@ def multi_page(result, *, note: Optional[str] = None) -> str:
     """The page of a multiple alignment (surfalign.multi) as text."""
     from . import __version__
     fig = multi_figure(result)
+    fig.layout.height = None                    # the page's style sets it, by the width
     figure = fig.to_html(full_html=False, include_plotlyjs=True, div_id=PLOT_ID,
                          post_script=_MULTI_SCRIPT,
-                         config={"displaylogo": False, "responsive": True})
+                         config={"displaylogo": False, "responsive": True},
+                         default_height="auto")
     min_support = result.parameters["min_support"]
     rows = []
     for k, m in enumerate(result.molecules):
         n_under = int((_atom_support(result, k) >= min_support - 1e-12).sum())
         label = f"{m.name} (pivot)" if k == result.pivot else m.name
-        rows.append(f"<tr><td>{html.escape(label)}</td><td>{m.score_to_pivot:.3f}</td>"
+        rows.append(f"<tr><td>{_breakable(label)}</td><td>{m.score_to_pivot:.3f}</td>"
                     f"<td>{m.score_to_consensus:.3f}</td><td>{n_under}</td></tr>")
     n = len(result.molecules)
     extra = f"The first {MULTI_PAGE_MOLECULES} of the {n} molecules are drawn." \
