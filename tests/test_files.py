@@ -88,6 +88,15 @@ def test_safe_file_stem(name, stem):
     assert safe_file_stem(name) == stem
 
 
+def test_output_file_names_lost_their_non_ascii_letters():
+    """A molecule named "phénol ü" was written as ph_nol.png: every letter outside ASCII
+    became "_". Letters of any script are kept, composed (NFC), and a long name is cut
+    to what a file name holds (255 bytes) in UTF-8, not only in characters."""
+    assert safe_file_stem("phénol ü") == "phénol_ü"
+    assert safe_file_stem("e\u0301") == "\u00e9" and safe_file_stem("β-alanine") == "β-alanine"
+    assert safe_file_stem("丙" * 100) == "丙" * 66
+
+
 def test_unique_names_never_reuse_and_earlier_files_refused(tmp_path):
     (tmp_path / "x.ply").write_text("earlier")
     names = UniqueNames(str(tmp_path), ".ply")

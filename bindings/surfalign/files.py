@@ -238,10 +238,15 @@ def _probe_directory(directory: str, shown: str) -> None:
 
 
 def safe_file_stem(name: str, default: str = "molecule") -> str:
-    """A file name stem from a molecule name: letters, digits and ._- only, at most 80
-    characters, never hidden and never empty."""
-    stem = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._")
-    return stem[:80] or default
+    """A file name stem from a molecule name: letters (of any script: phénol stays
+    phénol, not ph_nol), digits and ._- only, in Unicode's composed form (NFC, as a file
+    system lists it back), at most 80 characters and 200 bytes of UTF-8 (a file name's
+    limit is 255), never hidden and never empty."""
+    import unicodedata
+    stem = re.sub(r"[^\w.-]+", "_", unicodedata.normalize("NFC", name)).strip("._")[:80]
+    while len(stem.encode("utf-8")) > 200:
+        stem = stem[:-1]
+    return stem or default
 
 
 def refuse_existing(paths, overwrite: bool = False) -> None:
