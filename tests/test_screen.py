@@ -2692,3 +2692,24 @@ def test_the_scores_gave_no_way_to_tell_shape_from_chemistry(files, tmp_path):
         for t in ("surface", "volume", "colour"):
             assert mol.GetProp(f"surfalign_{t}_similarity") == \
                 f"{float(row[f'{t}_similarity']):.6f}"
+
+
+def test_a_surf_library_beside_the_file_it_was_prepared_from_ranked_every_molecule_twice(
+        files, tmp_path):
+    """`screen ref.sdf lib.surf lib.sdf`, the library beside the file it was prepared
+    from, ranked every molecule twice (rank 1 and 2 the same molecule, both of source
+    lib.sdf): refuse_repeated compares files given twice, not a file and a library of
+    it. It is now refused before any work, as a file given twice is."""
+    for library in ([str(files["surf"]), str(files["library"])],
+                    [str(files["library"]), str(files["surf"])]):
+        with pytest.raises(ValueError, match=r"library.sdf is given beside .*library.surf, "
+                                             r"which was prepared from it"):
+            surfalign.screen(str(files["query"]), library, threads=1)
+    proc = run_surfalign("screen", files["query"], files["surf"], files["library"],
+                         "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "which was prepared from it")
+    other = write_sdf(tmp_path / "other.sdf", [embedded("CCN", "ethylamine")])
+    result = surfalign.screen(str(files["query"]), [str(files["surf"]), str(other)],
+                              threads=1)
+    assert len(result.top(10)) == len(LIBRARY_SMILES) + 1

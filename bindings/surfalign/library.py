@@ -339,6 +339,12 @@ class Library:
     def n_errors(self) -> int:
         return self._committed()[1]
 
+    def sources(self) -> set:
+        """The input files its rows were prepared from, as first given (reads the source
+        of every row: for a look, not for each chunk of a screen)."""
+        n = len(self)
+        return set(_read_strings(self._file["conformers/source"][:n])) if n else set()
+
     def n_molecules(self) -> int:
         n = len(self)
         if not n:

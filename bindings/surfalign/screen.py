@@ -773,6 +773,7 @@ class Screen:
                                             for p in library) else []
         refuse_repeated(self.library_paths, "each of its molecules would be ranked twice")
         surf = [p for p in self.library_paths if is_library(p)]
+        _refuse_prepared_twice(surf, [p for p in self.library_paths if not is_library(p)])
         parameters, prepared_by = {}, None     # prepared_by: the library prep is from
         for path in surf:
             with Library(path) as lib:
@@ -983,6 +984,24 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
         # returned as a result of no hits (a molecule that failed is a hit, unranked)
         raise InputError(_no_library(result.errors))
     return result
+
+
+def _refuse_prepared_twice(libraries: list, files: list) -> None:
+    """Raises RepeatedInput when a molecule file is given beside a .surf library
+    prepared from it: its molecules would be ranked twice, once from each (the test of
+    refuse_repeated, across the two kinds of library)."""
+    from .files import RepeatedInput, same_file
+    from .library import Library
+    if not (libraries and files):
+        return
+    for path in libraries:
+        with Library(path) as lib:
+            stored = lib.sources()
+        for f in files:
+            if any(same_file(f, s) for s in stored):
+                raise RepeatedInput(f"{f} is given beside {path}, which was prepared from "
+                                    "it: each of its molecules would be ranked twice (give "
+                                    "one of them)")
 
 
 def _no_library(errors: List[RecordError]) -> RecordError:
