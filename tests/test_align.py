@@ -807,3 +807,23 @@ def test_top_k_given_beside_top_was_overwritten_by_it():
             call()
     with pytest.raises(TypeError, match=r"^the number of poses is pose_top=K here"):
         surfalign.multi([mol, mol, mol], top_k=1)
+
+
+def test_a_misspelt_keyword_listed_every_engine_option_but_not_the_one_meant():
+    """align(ref, probe, topp=3) listed the engine's forty options, among which `top`
+    (align's own argument) is not, and multi(pivott=...) did the same without `pivot`:
+    the caller had to find the typo in the list. The name meant is now said first,
+    from the engine's options and the API's own keywords; a name like none says none."""
+    mol = embedded("CCO")
+    for call, meant in ((lambda: surfalign.align(mol, mol, topp=3), "topp (did you mean top?)"),
+                        (lambda: surfalign.prepare(mol, spaceing=1.0),
+                         "spaceing (did you mean spacing?)"),
+                        (lambda: surfalign.multi([mol, mol], pivott="auto"),
+                         "pivott (did you mean pivot?)"),
+                        (lambda: surfalign.align(mol, mol, rank_by_tverski=True),
+                         "rank_by_tverski (did you mean rank_by_tversky?)")):
+        with pytest.raises(TypeError) as caught:
+            call()
+        assert meant in str(caught.value) and "; the engine knows " in str(caught.value)
+    with pytest.raises(TypeError, match=r"option\(s\) xyz; the engine knows"):
+        surfalign.align(mol, mol, xyz=1)

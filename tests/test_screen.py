@@ -2243,7 +2243,8 @@ def test_a_misspelt_screen_option_was_said_after_the_query_conformers_were_built
     screen_module = sys.modules["surfalign.screen"]     # surfalign.screen is the function
     monkeypatch.setattr(screen_module, "query_conformers_of", lambda *a, **k: pytest.fail(
         "the query was read before the options were checked"))
-    with pytest.raises(TypeError, match=r"unknown alignment option\(s\) conformer;"):
+    with pytest.raises(TypeError, match=r"unknown alignment option\(s\) conformer \(did you "
+                                         r"mean conformers\?\);"):
         surfalign.screen(embedded("CCCO", "propanol"), [], conformer=3, query_conformers=5)
 
 

@@ -14,6 +14,7 @@ mesh it lies on, so the alignment can reuse both; `Surface.points()` caches it.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -28,12 +29,43 @@ CSV_COLUMNS = ("x", "y", "z", "nx", "ny", "nz", "cell_area", "atom_index", "atom
 
 
 def check_known(options, known, what: str) -> None:
-    """A TypeError, `what` followed by the options not among `known` and then the known
-    ones, if any option is unknown: the one message of every stage's option check."""
+    """A TypeError, `what` followed by the options not among `known` (each with the
+    name it is likely a misspelling of, among these and the API's own keywords: topp,
+    top) and then the known ones, if any option is unknown: the one message of every
+    stage's option check."""
+    import difflib
     unknown = sorted(set(options) - set(known))
-    if unknown:
-        raise TypeError(f"{what} {', '.join(unknown)}; the engine knows "
-                        f"{', '.join(sorted(known))}")
+    if not unknown:
+        return
+    names = sorted(set(known) | _api_keywords())
+
+    def said(name):
+        close = [n for n in difflib.get_close_matches(name, names, n=2, cutoff=0.75)
+                 if n != name]
+        return f"{name} (did you mean {close[0]}?)" if close else name
+    raise TypeError(f"{what} {', '.join(said(n) for n in unknown)}; the engine knows "
+                    f"{', '.join(sorted(known))}")
+
+
+@functools.lru_cache(maxsize=1)
+def _api_keywords() -> frozenset:
+    """The keyword arguments of the package's public functions and classes (top,
+    pose_top, conformers, ...), which a misspelt option may have meant."""
+    import inspect
+    import surfalign
+    out = set()
+    for name in surfalign.__all__:
+        obj = getattr(surfalign, name, None)
+        # functions and Screen: not the result classes, whose fields are no options
+        if not (inspect.isfunction(obj) or obj is surfalign.Screen):
+            continue
+        try:
+            params = inspect.signature(obj).parameters.values()
+        except (TypeError, ValueError):     # the engine's classes: no Python signature
+            continue
+        out.update(p.name for p in params
+                   if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
+    return frozenset(out)
 
 
 def hexagonal_density(spacing: float) -> float:
