@@ -827,3 +827,25 @@ def test_a_misspelt_keyword_listed_every_engine_option_but_not_the_one_meant():
         assert meant in str(caught.value) and "; the engine knows " in str(caught.value)
     with pytest.raises(TypeError, match=r"option\(s\) xyz; the engine knows"):
         surfalign.align(mol, mol, xyz=1)
+
+
+def test_score_scores_a_pose_where_it_lies_as_align_scores_its_poses():
+    """surfalign.score (ROCS's -scoreonly): the probe where it lies, or moved by a
+    transform, with no search and no fit. At align's best pose it gives align's scores
+    to the bit; at the probe's own pose the probe is not moved; a copy of the reference
+    scores 1."""
+    reference = surfalign.prepare(embedded("CC(=O)Nc1ccc(O)cc1"))
+    probe = surfalign.prepare(embedded("CC(=O)Nc1ccc(OC)cc1", seed=3))
+    (best,) = surfalign.align(reference, probe)
+    again = surfalign.score(reference, probe, best.transform)
+    for field in ("similarity", "tversky", "surface_similarity", "volume_similarity",
+                  "colour_similarity", "score", "rmsd", "n_matched"):
+        assert getattr(again, field) == getattr(best, field), field
+    here = surfalign.Aligner(reference).score(probe)
+    assert np.array_equal(here.transform, np.eye(4)) and here.rank == 1
+    assert np.allclose(here.aligned_mol().GetConformer().GetPositions(),
+                       probe.source_mol.GetConformer().GetPositions())
+    assert here.similarity < best.similarity
+    assert surfalign.score(reference, reference).similarity == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="4x4"):
+        surfalign.score(reference, probe, np.eye(3))

@@ -17,8 +17,8 @@ from rdkit import Chem
 
 from surfalign import _engine
 
-from conftest import (BAD_INPUTS, DATA, protein_sized_xyzr, read_ply, run_surfalign,
-                      strict_json)
+from conftest import (BAD_INPUTS, DATA, assert_one_line, protein_sized_xyzr, read_ply,
+                      run_surfalign, strict_json)
 
 pytestmark = pytest.mark.skipif(not hasattr(_engine, "align_surfaces"),
                                 reason="this build of the engine has no alignment stage")
@@ -631,3 +631,41 @@ def test_picture_of_a_pqr_showed_an_h_nearest_a_carbon_as_polar_and_hid_a_long_o
     assert shown_atoms(mol, bonds(mol)).tolist() == [True, True, False, True, True]
     parent = _engine.bonded_heavy_atoms(list(elements), xyz)
     assert parent.tolist() == [-1, -1, 0, -1, 3]
+
+
+def test_align_score_only_scores_each_probe_where_it_lies(tmp_path):
+    """`align --score-only`: each probe scored in the pose the file gives it, one pose,
+    written unmoved, with the scores Python's surfalign.score gives; --top is refused
+    beside it."""
+    import surfalign
+    from rdkit.Chem import AllChem
+    mols = []
+    for smiles, seed in (("CC(=O)Nc1ccc(O)cc1", 1), ("CC(=O)Nc1ccc(OC)cc1", 2),
+                         ("Oc1ccccc1", 3)):
+        mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+        AllChem.EmbedMolecule(mol, randomSeed=seed)
+        mols.append(mol)
+    reference, probes = tmp_path / "ref.sdf", tmp_path / "probes.sdf"
+    with Chem.SDWriter(str(reference)) as w:
+        w.write(mols[0])
+    with Chem.SDWriter(str(probes)) as w:
+        for mol in mols[1:]:
+            w.write(mol)
+    out = tmp_path / "scored.sdf"
+    proc = run_surfalign("align", reference, probes, "--score-only", "-o", out,
+                         "--json", tmp_path / "s.json", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    scored = list(Chem.SDMolSupplier(str(out), removeHs=False))
+    assert len(scored) == 2
+    ref = surfalign.read_molecule(str(reference))
+    for mol, given, record in zip(scored, mols[1:], surfalign.read_molecules(str(probes))):
+        assert np.allclose(mol.GetConformer().GetPositions(),
+                           given.GetConformer().GetPositions(), atol=1e-4)
+        expected = surfalign.score(ref, record)     # the molecules as the files hold them
+        assert float(mol.GetProp("surfalign_similarity")) == \
+            pytest.approx(expected.similarity, abs=1e-6)
+    record = json.loads((tmp_path / "s.json").read_text())
+    assert record["parameters"]["score_only"] is True
+    proc = run_surfalign("align", reference, probes, "--score-only", "--top", "3")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "--score-only scores the one pose")

@@ -11,7 +11,7 @@ solvent-excluded surfaces (after Baum & Hege, CompLife 2006).
 """
 
 from .align import (Aligner, Alignment, PreparedMolecule, align, align_defaults, apply_transform,
-                    prepare, prepare_defaults, prepare_many, prepare_stream)
+                    prepare, prepare_defaults, prepare_many, prepare_stream, score)
 from .multi import MultipleAlignment, multi, multi_defaults
 from .chem import InputError, Molecule, RecordError, read_molecule, read_molecules
 from .conformers import conformer_groups, generate_conformers
@@ -28,7 +28,7 @@ from ._engine import __version__
 
 __all__ = [
     "Aligner", "Alignment", "PreparedMolecule", "align", "align_defaults", "apply_transform",
-    "prepare", "prepare_defaults", "prepare_many", "prepare_stream",
+    "prepare", "prepare_defaults", "prepare_many", "prepare_stream", "score",
     "MultipleAlignment", "multi", "multi_defaults",
     "Hit", "Library", "LibraryError", "Screen", "ScreenResult", "conformer_groups",
     "generate_conformers", "prepare_library", "screen",

@@ -596,6 +596,34 @@ class Aligner:
         probe = prepare(probe, conf_id=conf_id, **self.prepare_options)
         return _alignments(self._engine.align(probe.descriptor()), self.reference, probe)
 
+    def score(self, probe: PrepareInput, transform=None, *, conf_id: int = -1):
+        """The Alignment of probe where it lies (moved by `transform`, 4x4, when given):
+        every score of align()'s poses, with no search and no fit (ROCS's -scoreonly):
+        the score of a docked pose, of another tool's overlay, of two crystal ligands in
+        their common frame. Its matched pairs are those of one matching at that pose."""
+        probe = prepare(probe, conf_id=conf_id, **self.prepare_options)
+        pose = np.eye(4) if transform is None else _pose_matrix(transform)
+        return _alignments([self._engine.match(probe.descriptor(), pose)], self.reference,
+                           probe)[0]
+
+
+def _pose_matrix(transform) -> np.ndarray:
+    t = np.asarray(transform, dtype=np.float64)
+    if t.shape != (4, 4):
+        raise ValueError(f"a transform is a 4x4 matrix, not of shape {t.shape}")
+    return np.ascontiguousarray(t)
+
+
+def score(reference: PrepareInput, probe: PrepareInput, transform=None, *,
+          reference_conf_id: int = -1, probe_conf_id: int = -1, **options):
+    """The Alignment of probe onto reference where the probe lies (moved by `transform`,
+    4x4, when given), scored as align() scores its poses, with no search and no fit:
+    Aligner.score, for one pair. options: as align() takes them."""
+    _need_engine()
+    prep, matching = _split_options(options)
+    return Aligner(reference, conf_id=reference_conf_id, **prep, **matching).score(
+        probe, transform, conf_id=probe_conf_id)
+
 
 def align(reference: PrepareInput, probe: PrepareInput, top: int = DEFAULT_TOP, *,
           reference_conf_id: int = -1, probe_conf_id: int = -1, **options) -> list:
@@ -617,4 +645,4 @@ def align(reference: PrepareInput, probe: PrepareInput, top: int = DEFAULT_TOP, 
 
 __all__ = ["ATOM_TYPINGS", "DEFAULT_TOP", "Aligner", "Alignment", "PreparedMolecule", "align",
            "align_defaults", "apply_transform", "heavy_atom_types", "prepare",
-           "prepare_batch", "prepare_defaults", "prepare_many", "prepare_stream"]
+           "prepare_batch", "prepare_defaults", "prepare_many", "prepare_stream", "score"]

@@ -128,6 +128,11 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--points-csv", metavar="FILE",
                    help="write every surface point of every pose with its properties and "
                         "its match partner as CSV (default: none)")
+    p.add_argument("--score-only", action="store_true",
+                   help="score each probe where it lies, in the reference's frame (a "
+                        "docked pose, another tool's overlay, crystal ligands in a "
+                        "common frame), with no search and no fit: one pose per probe, "
+                        "its every score, as ROCS's -scoreonly")
     p.add_argument("--top", type=positive_int, default=DEFAULT_TOP, metavar="K",
                    help=f"distinct poses kept per probe, at most: those the final "
                         f"score ranks; at least K candidates are refined (as "
@@ -303,6 +308,9 @@ class _Meshes:
 
 def run(args) -> int:
     refuse_repeated_inputs(args.probes)
+    if args.score_only and args.top != DEFAULT_TOP:
+        raise UsageError("--score-only scores the one pose each probe has: --top does "
+                         "not apply")
     _check_outputs(args)
     try:
         align_defaults()
@@ -325,7 +333,7 @@ def run(args) -> int:
         sdf = AtomicFile(args.out) if args.out else None
         points_csv = PointsCsv(args.points_csv) if args.points_csv else None
         for i, molecule, probe, alignments, seconds in _prepared_and_aligned(
-                molecules, aligner, prep, args.threads, reporter):
+                molecules, aligner, prep, args.threads, reporter, args.score_only):
             reporter.progress(i, len(molecules), molecule.name)
             try:
                 with record_messages(reporter, molecule):
@@ -379,7 +387,7 @@ def run(args) -> int:
                               "seconds_prepare": round(seconds_reference, 4)},
                 "results": results,
                 "errors": [error_record(e) for e in errors],
-                "parameters": {**prep, "top": args.top,
+                "parameters": {**prep, "top": args.top, "score_only": args.score_only,
                                "options": {**align_defaults(), **aligner.options}},
                 "outputs": {"sdf": written.get("-o"),
                             "points_csv": written.get("--points-csv"),
@@ -402,9 +410,11 @@ def run(args) -> int:
     return EXIT_SOME_FAILED if errors else EXIT_OK
 
 
-def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter: Reporter):
+def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter: Reporter,
+                          score_only: bool = False):
     """(index, molecule, PreparedMolecule or its exception, alignments, (seconds of
-    preparation, of alignment)) per probe, in order. Each probe is one task, prepared
+    preparation, of alignment)) per probe, in order; score_only: its one pose where it
+    lies (Aligner.score) instead of a search. Each probe is one task, prepared
     (RDKit's perception, then the engine on one core) and aligned by one of `threads`
     workers. The perception holds the GIL, the engine releases it, so one worker's
     perception runs while the others' engine work does. A window of prepare_batch
@@ -425,7 +435,8 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
             return probe, probe, 0.0
         t0 = time.perf_counter()
         try:
-            return probe, aligner.align(probe), time.perf_counter() - t0
+            poses = [aligner.score(probe)] if score_only else aligner.align(probe)
+            return probe, poses, time.perf_counter() - t0
         except Exception as exc:            # noqa: BLE001 - reported with its record
             return probe, exc, time.perf_counter() - t0
 
