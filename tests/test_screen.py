@@ -2714,3 +2714,29 @@ def test_a_surf_library_beside_the_file_it_was_prepared_from_ranked_every_molecu
     result = surfalign.screen(str(files["query"]), [str(files["surf"]), str(other)],
                               threads=1)
     assert len(result.top(10)) == len(LIBRARY_SMILES) + 1
+
+
+def test_a_smiles_tables_columns_after_the_name_were_lost_from_the_hits(files, tmp_path):
+    """A tab-separated SMILES table with a header (SMILES, ID, MW, pIC50) named each
+    molecule by its ID, and MW and pIC50 were gone from HITS.sdf, where an SDF record's
+    properties stay. The header names them as SD properties of the record (an empty
+    cell none), so hits keep them, from the file as from its .surf library; without a
+    header there are no names, and no properties."""
+    table = tmp_path / "table.smi"
+    table.write_text("SMILES\tID\tMW\tpIC50\nCc1ccccc1C\txylene\t106.2\t6.1\n"
+                     "CCO\tethanol\t46.07\t\n")
+    records = list(surfalign.read_molecules(str(table)))
+    assert [(r.name, r.mol.GetPropsAsDict()) for r in records] == [
+        ("xylene", {"MW": 106.2, "pIC50": 6.1}), ("ethanol", {"MW": 46.07})]
+    surf = tmp_path / "table.surf"
+    assert surfalign.prepare_library([str(table)], str(surf), threads=1)["errors"] == 0
+    for library in (table, surf):
+        out = tmp_path / f"hits_{library.suffix[1:]}.sdf"
+        proc = run_surfalign("screen", files["query"], library, "-o", out, "--quiet",
+                             "--threads", "1")
+        assert proc.returncode == 0, proc.stderr
+        assert _hit_properties(out)["xylene"] == {"MW": 106.2, "pIC50": 6.1}
+    bare = tmp_path / "bare.smi"
+    bare.write_text("Cc1ccccc1C\txylene\t106.2\n")
+    (record,) = surfalign.read_molecules(str(bare))
+    assert record.name == "xylene" and record.mol.GetPropsAsDict() == {}

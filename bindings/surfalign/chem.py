@@ -1019,18 +1019,23 @@ def _smiles_header(word: str) -> bool:
 
 
 def _smiles_lines(lines) -> Iterator[tuple]:
-    """(SMILES, the rest of the line) of each record of a SMILES file: blank lines, #
-    comments and a column header before the first record are none. The one rule of
-    what a record is, for reading (_read_smiles) and counting (count_records)."""
-    started = False
+    """(SMILES, the rest of the line, the header's column names after the SMILES) of
+    each record of a SMILES file: blank lines, # comments and a column header before
+    the first record are none. The names are those of a tab-separated header (SMILES,
+    ID, MW, pIC50: a table export), () without one: columns after the name are told
+    apart by tabs only, as a name may hold spaces. The one rule of what a record is,
+    for reading (_read_smiles) and counting (count_records)."""
+    started, columns = False, ()
     for line in lines:
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         tokens = line.split(None, 1)
         if not started and _smiles_header(tokens[0]):
+            if "\t" in line.strip():
+                columns = tuple(c.strip() for c in line.strip().split("\t")[1:])
             continue
         started = True
-        yield tokens[0], tokens[1].lstrip() if len(tokens) > 1 else ""
+        yield tokens[0], tokens[1].lstrip() if len(tokens) > 1 else "", columns
 
 
 def _separator_problem(smiles: str) -> Optional[str]:
@@ -1053,7 +1058,7 @@ def _separator_problem(smiles: str) -> Optional[str]:
 
 def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
     index = 0
-    for smiles, rest in _smiles_lines(lines):
+    for smiles, rest, columns in _smiles_lines(lines):
         with rdkit_messages() as log:
             mol = Chem.MolFromSmiles(smiles)
             extended = _cxsmiles_extension(smiles, rest, mol)
@@ -1067,10 +1072,23 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
             yield ctx.error(index, name, f"RDKit cannot read SMILES '{smiles}': {why}")
         else:
             mol.SetProp("_Name", name)
-            yield _from_rdkit(ctx, index, name, mol, needs_embedding=True)
+            record = _from_rdkit(ctx, index, name, mol, needs_embedding=True)
+            if isinstance(record, Molecule) and record.mol is not None:
+                _set_columns(record.mol, columns, rest)
+            yield record
         index += 1
     if index == 0:
         yield ctx.error(None, None, "no SMILES in the file")
+
+
+def _set_columns(mol: Chem.Mol, columns: tuple, rest: str) -> None:
+    """A table's columns after the name (a vendor's MW, an assay's pIC50) as SD
+    properties of the record, named by the header, as an SDF record carries its own:
+    its hits keep them. Set on the record as built (a salt's largest fragment is a new
+    Mol)."""
+    for column, value in zip(columns[1:], rest.split("\t")[1:]):
+        if column and column != "_Name" and value.strip():
+            mol.SetProp(column, value.strip())
 
 
 # RDKit Mol -> Molecule ---------------------------------------------------------------
