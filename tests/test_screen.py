@@ -2740,3 +2740,18 @@ def test_a_smiles_tables_columns_after_the_name_were_lost_from_the_hits(files, t
     bare.write_text("Cc1ccccc1C\txylene\t106.2\n")
     (record,) = surfalign.read_molecules(str(bare))
     assert record.name == "xylene" and record.mol.GetPropsAsDict() == {}
+
+
+def test_reading_options_beside_a_surf_library_were_ignored_without_a_word(files,
+                                                                          tmp_path):
+    """`screen query.sdf lib.surf --max-atoms 5` exited 0 with every molecule ranked:
+    the reading options read the query, and a .surf library's molecules were read and
+    prepared when it was made, so they do not apply to them. A note says so."""
+    proc = run_surfalign("screen", files["query"], files["surf"], "--max-atoms", "50",
+                         "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert "--max-atoms 50: the query is read so; the .surf library's molecules are as " \
+        "they were prepared" in proc.stderr
+    proc = run_surfalign("screen", files["query"], files["library"], "--max-atoms", "50",
+                         "--scores", tmp_path / "t.csv")
+    assert "the .surf library's" not in proc.stderr
