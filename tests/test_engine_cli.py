@@ -807,3 +807,15 @@ def test_engine_wrote_plain_json_under_a_gz_name(engine, tmp_path):
         assert_one_line(proc.stderr, "surfalign writes it uncompressed; give a name "
                                      "without .gz (and gzip it afterwards)")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_engine_align_printed_an_empty_table_before_its_error(engine, tmp_path):
+    """`surfalign-engine align ref.pqr lib.sdf` printed the reference's line and a
+    table header with no rows before the one line saying SDF is not its format; the
+    Python `surfalign align` prints no table when no probe was read."""
+    probe = tmp_path / "lib.sdf"
+    probe.write_text("x\n")
+    proc = run(engine, "align", DATA / "paracetamol_self_alignment.pqr", probe)
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert_one_line(proc.stderr, "lib.sdf: unknown format")

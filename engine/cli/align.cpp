@@ -418,7 +418,9 @@ int cmd_align(const std::vector<std::string>& argv) {
         .set("surfalign_version", SURFALIGN_VERSION);
     if (!write_json(doc, *json_path)) return kUsage;
   }
-  if (table) {
+  // no probe read: the error lines say it all, as in the Python `surfalign align`, not
+  // a table of no rows under the reference's line
+  if (table && !rows.empty()) {
     std::printf("reference: %s (%zu points)\n", reference.name.c_str(), ref.descriptor.points.size());
     // the columns of the Python `surfalign align`: the final score that ranks the poses
     // first, then the paper's
