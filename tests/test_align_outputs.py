@@ -669,3 +669,25 @@ def test_align_score_only_scores_each_probe_where_it_lies(tmp_path):
     proc = run_surfalign("align", reference, probes, "--score-only", "--top", "3")
     assert proc.returncode == 2
     assert_one_line(proc.stderr, "--score-only scores the one pose")
+
+
+def test_align_top_k_returned_fewer_poses_without_a_word(tmp_path):
+    """`align --top 3` of a rigid probe gave one pose, with no word that fewer distinct
+    poses than asked were found (the help says "at most"); a note now counts them."""
+    from rdkit.Chem import AllChem
+    mols = []
+    for smiles in ("c1ccccc1O", "c1ccccc1N"):
+        mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+        AllChem.EmbedMolecule(mol, randomSeed=1)
+        mols.append(mol)
+    reference, probe = tmp_path / "ref.sdf", tmp_path / "probe.sdf"
+    for path, mol in ((reference, mols[0]), (probe, mols[1])):
+        with Chem.SDWriter(str(path)) as w:
+            w.write(mol)
+    proc = run_surfalign("align", reference, probe, "--top", "50", "-o", tmp_path / "o.sdf")
+    assert proc.returncode == 0, proc.stderr
+    n = len(list(Chem.SDMolSupplier(str(tmp_path / "o.sdf"))))
+    assert n < 50
+    assert "1 of 1 probe has fewer than 50 distinct poses" in proc.stderr
+    proc = run_surfalign("align", reference, probe, "-o", tmp_path / "p.sdf")
+    assert "distinct poses" not in proc.stderr

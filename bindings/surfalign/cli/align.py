@@ -14,7 +14,7 @@ from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS
                       SDF_EXTENSIONS, BatchNotes, OnOff, Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options,
-                      add_threads_option, cannot_write, check_outputs, error_record,
+                      add_threads_option, cannot_write, check_outputs, counted, error_record,
                       in_order, need_file_names, no_readable_input, one_line,
                       planned_files, positive_int, preparation_options, read_inputs,
                       refuse_repeated_inputs,
@@ -329,6 +329,7 @@ def run(args) -> int:
     results, rows, views = [], [], _Views()
     sdf = points_csv = None
     n_poses = 0
+    fewer = 0                       # probes with fewer distinct poses than --top
     try:
         sdf = AtomicFile(args.out) if args.out else None
         points_csv = PointsCsv(args.points_csv) if args.points_csv else None
@@ -357,6 +358,7 @@ def run(args) -> int:
                 for a in alignments:
                     points_csv.add(a)
             n_poses += len(alignments)
+            fewer += 0 < len(alignments) < args.top
             views.add(alignments)
             if not alignments:
                 reporter.note(f"{where_of(molecule)}: no alignment matched 3 or more surface "
@@ -370,6 +372,11 @@ def run(args) -> int:
             rows.append((molecule.name, probe.n_points, alignments[0] if alignments else None,
                          sum(seconds)))
         reporter.done()
+        if fewer:
+            reporter.note(f"{fewer} of {counted(len(rows), 'probe')} "
+                          f"{'has' if fewer == 1 else 'have'} fewer than "
+                          f"{args.top} distinct poses: a pose within --distinct-rmsd of a "
+                          "better one, or matched far below the best, is not kept")
         written = _write_views(args, views, reporter)
         # an SDF or CSV without a pose would only claim a result: not written
         for flag, f in (("-o", sdf), ("--points-csv", points_csv)):
