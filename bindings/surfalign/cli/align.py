@@ -132,7 +132,8 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="score each probe where it lies, in the reference's frame (a "
                         "docked pose, another tool's overlay, crystal ligands in a "
                         "common frame), with no search and no fit: one pose per probe, "
-                        "its every score, as ROCS's -scoreonly")
+                        "its every score, as ROCS's -scoreonly (default: each probe searched "
+                        "for its best poses)")
     p.add_argument("--top", type=positive_int, default=DEFAULT_TOP, metavar="K",
                    help=f"distinct poses kept per probe, at most: those the final "
                         f"score ranks; at least K candidates are refined (as "
