@@ -2755,3 +2755,14 @@ def test_reading_options_beside_a_surf_library_were_ignored_without_a_word(files
     proc = run_surfalign("screen", files["query"], files["library"], "--max-atoms", "50",
                          "--scores", tmp_path / "t.csv")
     assert "the .surf library's" not in proc.stderr
+
+
+def test_a_library_could_not_be_iterated_and_its_len_read_as_molecules(files):
+    """`for row in Library(...)` was a TypeError, and len() (the conformers) read
+    against a repr of "6 molecules" as a miscount. A library iterates over its
+    conformers (LibraryRow) a chunk at a time, and the docstring says what len counts."""
+    with Library(str(files["surf"])) as lib:
+        rows = list(lib)
+        assert len(rows) == len(lib) == lib.n_molecules() + 1     # ethanol's 2 conformers
+        assert [r.name for r in rows] == [r.name for rows_ in lib.chunks(2) for r in rows_]
+        assert "len" in Library.__doc__ and f"{lib.n_molecules()} molecules" in repr(lib)

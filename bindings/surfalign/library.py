@@ -250,9 +250,11 @@ class Library:
     """A prepared library opened for reading (or, through LibraryWriter, appending).
 
         with Library("lib.surf") as lib:
-            print(len(lib), lib.fingerprint)
+            print(len(lib), lib.n_molecules(), lib.fingerprint)  # conformers, molecules
             for rows in lib.chunks(256):       # lists of LibraryRow, molecules whole
                 ...
+            for row in lib:                    # or one LibraryRow (conformer) at a time
+                mol = row.record()[1]          # its RDKit Mol, SD properties and all
     """
 
     def __init__(self, path: str, mode: str = "r"):
@@ -400,6 +402,11 @@ class Library:
             if starts[k] - begin >= size or k == len(starts) - 1:
                 yield begin, int(starts[k])
                 begin = int(starts[k])
+
+    def __iter__(self) -> Iterator[LibraryRow]:
+        """Every stored conformer, in order, read a chunk at a time (chunks)."""
+        for rows in self.chunks():
+            yield from rows
 
     def chunks(self, size: int = 256) -> Iterator[List[LibraryRow]]:
         """The rows in lists of about `size`, molecules whole; one list at a time is
