@@ -849,3 +849,14 @@ def test_score_scores_a_pose_where_it_lies_as_align_scores_its_poses():
     assert surfalign.score(reference, reference).similarity == pytest.approx(1.0)
     with pytest.raises(ValueError, match="4x4"):
         surfalign.score(reference, probe, np.eye(3))
+
+
+def test_align_of_a_file_name_said_only_not_str():
+    """surfalign.align(ref, "probes.sdf") said "expected a PreparedMolecule, Molecule or
+    RDKit Mol, not str", where screen takes files: it now says how a file is read."""
+    mol = embedded("CCO")
+    with pytest.raises(TypeError, match=r"not str: a file is read with "
+                                        r"surfalign.read_molecule\(path\)"):
+        surfalign.align(mol, "probes.sdf")
+    with pytest.raises(TypeError, match=r"not list$"):
+        surfalign.align(mol, [mol])

@@ -18,6 +18,7 @@ options are the engine's, by the engine's names; their defaults live in the engi
 from __future__ import annotations
 
 import itertools
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Iterator, Optional, Union
@@ -217,8 +218,12 @@ def _as_molecule(mol, conf_id: int = -1) -> tuple:
 def not_a_molecule(obj) -> TypeError:
     """The error of a function that takes one molecule (prepare, generate_conformers)
     given something else."""
+    hint = ""
+    if isinstance(obj, (str, os.PathLike)):     # align(ref, "probes.sdf")
+        hint = (": a file is read with surfalign.read_molecule(path) (its first record) or "
+                "read_molecules(path) (every record)")
     return TypeError(f"expected a PreparedMolecule, Molecule or RDKit Mol, not "
-                     f"{type(obj).__name__}")
+                     f"{type(obj).__name__}{hint}")
 
 
 def _check_options(options: dict) -> dict:
