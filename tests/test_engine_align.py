@@ -366,3 +366,27 @@ def test_colour_only_weighting_of_xyzr_input_tied_every_pose_at_similarity_0(eng
     ref, probe = (surfalign.prepare(surfalign.read_molecule(p)) for p in paths)
     with pytest.raises(ValueError, match="colour term alone"):
         surfalign.align(ref, probe, surface_score_weight=0, volume_score_weight=0)
+
+
+def test_score_only_scores_where_the_probe_lies_as_the_python_cli_does(engine, tmp_path,
+                                                                       moved):
+    """surfalign-engine align --score-only (as the Python `align --score-only`): the
+    probe's one pose where it lies, the identity, with the Python CLI's scores; a copy
+    of the reference scores 1, a moved copy less; --top beside it is refused."""
+    proc, doc = align(engine, tmp_path, PARACETAMOL, PARACETAMOL, moved, "--score-only")
+    assert proc.returncode == 0, proc.stderr
+    same, off = (r["alignments"] for r in doc["results"])
+    assert len(same) == len(off) == 1 and doc["parameters"]["score_only"] is True
+    assert np.allclose(np.asarray(off[0]["transform"]).reshape(4, 4), np.eye(4))
+    assert same[0]["similarity"] == pytest.approx(1.0) and off[0]["similarity"] < 0.5
+    python_cli = Path(engine).parent / "surfalign"
+    if python_cli.exists():
+        out = tmp_path / "python.json"
+        subprocess.run([str(python_cli), "align", str(PARACETAMOL), str(moved),
+                        "--score-only", "--json", str(out)], check=True,
+                       capture_output=True, timeout=300)
+        py = strict_json(out.read_text())["results"][0]["alignments"][0]
+        assert py["similarity"] == pytest.approx(off[0]["similarity"], abs=1e-9)
+    proc = run(engine, "align", PARACETAMOL, moved, "--score-only", "--top", "2")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "--score-only scores the one pose")

@@ -17,7 +17,8 @@ namespace {
 
 
 const char* const kAlignHelp =
-    "usage: surfalign-engine align REFERENCE PROBE... [--json OUT] [--top K] [--spacing D]\n"
+    "usage: surfalign-engine align REFERENCE PROBE... [--json OUT] [--top K] [--score-only]\n"
+    "                              [--spacing D]\n"
     "                              [--probe R] [--density D] [--no-surface-hydrogens]\n"
     "                              [--threads N] [--out-dir DIR] [--descriptors OUT]\n"
     "                              [--max-atoms N] [--overwrite] [engine options]\n"
@@ -50,6 +51,10 @@ const char* const kAlignHelp =
     "                 ranks; at least K candidates are refined (as --refine-starts),\n"
     "                 so a larger K also searches deeper and its best pose may beat\n"
     "                 --top 1's (default 1)\n"
+    "  --score-only   score each probe where it lies, in the reference's frame (a\n"
+    "                 docked pose, crystal ligands in a common frame), with no search\n"
+    "                 and no fit: one pose per probe, its every score (default: each\n"
+    "                 probe searched for its best poses)\n"
     "  --spacing D    distance between surface points in Angstrom (default %g)\n"
     "  --probe R      solvent probe radius in Angstrom (default %g)\n"
     "  --density D    surface mesh vertices per square Angstrom (default %g)\n"
@@ -230,7 +235,7 @@ int cmd_align(const std::vector<std::string>& argv) {
   std::set<std::string> with_value = {"--json", "--top", "--spacing", "--probe", "--density",
                                       "--threads", "--descriptors", "--out-dir", "--max-atoms"};
   std::set<std::string> flags = {"--help", "--overwrite", "--surface-hydrogens",
-                                 "--no-surface-hydrogens"};
+                                 "--no-surface-hydrogens", "--score-only"};
   for (const auto& f : surfalign::align_option_fields()) {
     if (own_option(f)) continue;
     const std::string flag = option_flag(f.name);
@@ -258,6 +263,9 @@ int cmd_align(const std::vector<std::string>& argv) {
   prep.keep_surface = false;
   surfalign::AlignOptions options;
   options.top_k = args.integer("--top", 1, 1);  // the Python CLI's default: the best pose
+  const bool score_only = args.flag("--score-only");
+  if (score_only && options.top_k != 1)  // as the Python CLI tells it: --top away from 1
+    throw UsageError("--score-only scores the one pose each probe has: --top does not apply");
   for (const auto& f : surfalign::align_option_fields()) {
     if (own_option(f)) continue;
     const std::string flag = option_flag(f.name);
@@ -347,7 +355,9 @@ int cmd_align(const std::vector<std::string>& argv) {
       if (!prepared[k].error.empty()) return;
       try {
         const auto t = std::chrono::steady_clock::now();
-        aligned[k] = aligner->align(prepared[k].surface.descriptor);
+        const auto& probe = prepared[k].surface.descriptor;
+        aligned[k] = score_only ? std::vector{aligner->match(probe, Eigen::Matrix4d::Identity())}
+                                : aligner->align(probe);
         align_seconds[k] = seconds_since(t);
       } catch (const std::exception& e) {
         failed[k] = e.what();
@@ -414,6 +424,7 @@ int cmd_align(const std::vector<std::string>& argv) {
                                .set("vertex_density", prep.vertex_density)
                                .set("surface_hydrogens", prep.surface_hydrogens)
                                .set("top", options.top_k)
+                               .set("score_only", score_only)
                                .set("options", options_json(options)))
         .set("surfalign_version", SURFALIGN_VERSION);
     if (!write_json(doc, *json_path)) return kUsage;
