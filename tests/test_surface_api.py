@@ -125,14 +125,16 @@ def test_a_misspelt_option_of_ses_surface_or_points_was_a_page_of_array_types():
     """nanobind's TypeError for an unknown keyword lists every argument's array type
     and names no option; the one-line error names it."""
     xyz, radii = np.zeros((1, 3)), np.array([1.7])
-    with pytest.raises(TypeError, match=r"^ses_surface: unknown option\(s\) prob_radius; "
-                                        r"the engine knows max_offset, probe_radius,"):
+    with pytest.raises(TypeError, match=r"^ses_surface: unknown option\(s\) prob_radius "
+                                        r"\(did you mean probe_radius\?\); the engine knows "
+                                        r"max_offset, probe_radius,"):
         ses_surface(xyz, radii, prob_radius=1.2)
     surface = ses_surface(xyz, radii, vertex_density=5.0)
     for call in (lambda: surface.points(spacng=1.0),
                  lambda: surfalign.uniform_points(surface, spacing=2.0, max_iteration=3)):
         with pytest.raises(TypeError, match=r"^uniform_points: unknown option\(s\) "
-                                            r"(spacng|max_iteration); the engine knows"):
+                                            r"(spacng|max_iteration) \(did you mean "
+                                            r"(spacing|max_iterations)\?\); the engine knows"):
             call()
     assert surface.points(spacing=2.0, max_iterations=3).n_points > 0
 
