@@ -43,7 +43,9 @@ Sets (../shared/data, relative to the repository):
 For every pose set, surfalign's rank 1 is shown next to the best of its top 5 (the gap
 its ranking leaves); --poses FILE writes every one of those poses with its RMSD and
 every term of its final score (JSON lines), to see what separates a right pose from
-the chosen one.
+the chosen one. Each miss is also told apart: the true pose (the crystal pose, or a
+conformer's RMSD-optimal overlay) scored where it lies (surfalign.score) above rank 1
+is the search's miss, below it the ranking's (the final score prefers the pose found).
 Same site: centroids closer than 4 Å; chain copies and alternate locations of one
 compound (equal canonical SMILES) are no pair. Fragment and FEP pairs are sampled with
 a fixed seed (--pairs per set).
@@ -565,6 +567,18 @@ class SurfalignTool:
         return ([a.aligned_mol() for a in result] + [a.aligned_mol() for a in by_paper],
                 t_prepare + t_align, t_align, result)
 
+    def truth_pose(self, case, moved):
+        """The Alignment of the probe as prepared for the run, moved onto its true pose (case.truth, by the heavy atoms'
+        best superposition over their symmetries: the crystal pose, or a conformer's
+        RMSD-optimal overlay), with no search (surfalign.score): above rank 1's when a
+        failed pair is the search's miss, below when the score prefers the wrong pose."""
+        ref = self.reference(case)
+        probe = self._prepared("probe/" + case.key, moved)
+        _, transform = rdMolAlign.GetBestAlignmentTransform(
+            Chem.RemoveHs(moved, sanitize=False), Chem.RemoveHs(case.truth, sanitize=False))[:2]
+        matching = {k: v for k, v in self.options.items() if k not in self.prepare_options}
+        return surfalign.score(ref, probe, np.asarray(transform), **matching)
+
 
 def run_shape(case, moved, colors):
     # the peers get copies of the reference too: RDKit's setup of a molecule stores
@@ -605,6 +619,11 @@ def probe_pose(case, seed):
     return random_pose(getattr(case, "moving", case.truth), rng)
 
 
+# The scores compared at rank 1 and at the true pose: the rank score first (similarity,
+# or tversky with rank_by_tversky), then the terms it is the weighted mean of.
+TRUTH_TERMS = ("rank_score", "surface_similarity", "volume_similarity", "colour_similarity")
+
+
 def run_set(cases, tools, surf, seed, progress=True, poses_out=None):
     """Per tool: list of (rmsd of rank 1, seconds incl. preparation, seconds of
     alignment, best rmsd of the top POSE_TOP poses: surfalign's, others rank 1's).
@@ -625,8 +644,14 @@ def run_set(cases, tools, surf, seed, progress=True, poses_out=None):
                                "success": bool(r - case.offset <= case.threshold)}
                         row.pop("transform")
                         poses_out.write(json.dumps(row) + "\n")
-                # rank 1 by the final score, ..., and last rank 1 by the paper's score
-                results[tool].append((rmsds[0], t_all, t_align, min(rmsds), rmsds[-1]))
+                # rank 1 by the final score, ..., and last rank 1 by the paper's score;
+                # then, per TRUTH_TERMS, the scores of rank 1 and of the true pose
+                ranked = "tversky" if surf.options.get("rank_by_tversky") else "similarity"
+                truth = surf.truth_pose(case, moved)
+                terms = [ranked, *TRUTH_TERMS[1:]]
+                first = [getattr(alignments[0], t) if alignments else 0.0 for t in terms]
+                results[tool].append((rmsds[0], t_all, t_align, min(rmsds), rmsds[-1],
+                                      first, [getattr(truth, t) for t in terms]))
                 continue
             if tool == "shape":
                 aligned, t_all, t_align = run_shape(case, moved, colors=False)
@@ -699,6 +724,19 @@ def summarise(cases, results, threshold):
         best = np.array([r[3] for r in rows]) - offset
         paper = np.array([r[4] if len(r) > 4 else r[0] for r in rows]) - offset
         ok = rmsd <= limit
+        if tool == "surfalign" and rows:
+            # where a miss lies: the true pose scored above rank 1 (the search did not
+            # reach it) or below it (the score prefers the pose found)
+            gap = np.array([np.subtract(r[6], r[5]) for r in rows])    # (pairs, terms)
+            above = gap[:, 0] > 0
+            out["truth"] = {"failed_search": int((~ok & above).sum()),
+                            "failed_ranking": int((~ok & ~above).sum()),
+                            "placed_truth_above": int((ok & above).sum()),
+                            "median_truth_minus_rank1_of_failed": float(
+                                np.median(gap[~ok, 0])) if (~ok).any() else None,
+                            "median_truth_minus_rank1_of_failed_by_term": {
+                                t: float(np.median(gap[~ok, k])) if (~ok).any() else None
+                                for k, t in enumerate(TRUTH_TERMS)}}
         out["tools"][tool] = {
             "success": float(ok.mean()) if len(ok) else None,
             "n_success": int(ok.sum()),
@@ -732,6 +770,19 @@ def print_table(summary, tools, tput, dude=None, fragment_screen=None):
             row += (f"  {sa['success_top5']:>6.2f}  {sa['success_paper_rank1']:>8.2f}  "
                     f"{sa['median_rmsd']:>8.3f}  {sa['max_rmsd']:>6.2f}")
         print(row)
+    if "surfalign" in tools and any("truth" in s for s in summary.values()):
+        print("\nsurfalign's misses: the true pose (crystal, or the RMSD-optimal overlay), "
+              "scored where it lies, above rank 1 (search) or below it (ranking)")
+        print(f"{'set':<11} {'missed':>6} {'search':>6} {'ranking':>7} "
+              f"{'truth - rank 1':>14} {'placed, truth above':>19}")
+        for name, s in summary.items():
+            t = s.get("truth")
+            if t:
+                d = t["median_truth_minus_rank1_of_failed"]
+                print(f"{name:<11} {t['failed_search'] + t['failed_ranking']:>6} "
+                      f"{t['failed_search']:>6} {t['failed_ranking']:>7} "
+                      f"{'-' if d is None else format(d, '+.3f'):>14} "
+                      f"{t['placed_truth_above']:>19}")
     if dude:
         print(f"\nDUD-E FABP4: crystal ligand against {dude['n_actives']} actives and "
               f"{dude['n_decoys']} decoys")
