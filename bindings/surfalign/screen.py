@@ -39,7 +39,7 @@ from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError, counted
 from .files import refuse_repeated
 from .library import DEFAULT_CHUNK
 from .conformers import (MAX_CONFORMERS, ConformerGroup, conformer_groups, ensemble,
-                         generate_conformers, generated, generated_beside, placement)
+                         generated, generated_beside, placement)
 
 # Poses kept (and written to HITS.sdf) by default.
 DEFAULT_TOP = 100
@@ -540,9 +540,18 @@ def query_conformers(query, conformers: int = 0, *, add_hs: bool = True,
                             f"not {type(query).__name__}")
         name = _name_of(molecules[0])
     if conformers > 0:
-        molecules = list(molecules) + generated_beside(
-            molecules, generate_conformers(_one_fragment(molecules[0]), conformers))
+        molecules = _with_generated(molecules, conformers)[0]
     return name, molecules
+
+
+def _with_generated(records: list, k: int) -> tuple:
+    """(the query's own conformers `records` and k generated from its first beside
+    them, the generated ones, what generating them has to say, that first): the one
+    rule of a query's conformers, for query_conformers and the screen's query."""
+    first = _one_fragment(records[0])
+    extra, notes = generated(first, k)
+    extra = generated_beside(records, extra)
+    return list(records) + extra, extra, notes, first
 
 
 def _one_fragment(query) -> Molecule:
@@ -731,10 +740,7 @@ def _prepared_query(query, k: int, threads: int, prep: dict, read, reading: dict
     name, records = query_conformers_of(query, 0, read=read, **reading)
     molecules, frames, notes = records, (), []
     if k:
-        first = _one_fragment(records[0])
-        extra, notes = generated(first, k)
-        extra = generated_beside(records, extra)
-        molecules = list(records) + extra
+        molecules, extra, notes, first = _with_generated(records, k)
         frames = tuple([np.eye(4).tolist()] * len(records)) + \
             tuple(placement(m, first).tolist() for m in extra)
     with rdkit_messages():
