@@ -499,7 +499,7 @@ class Library:
         return False
 
 
-def prepare_again(path: str, options: dict, front_end: str = "cli") -> str:
+def prepare_again(path: str, options: dict, front_end: str = "python") -> str:
     """How a library prepared by another surfalign or with other options is made one of
     this build's with `options` (preparation options; those at the engine's defaults
     need not be said): the one advice of every message that refuses such a library, as
