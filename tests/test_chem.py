@@ -285,6 +285,27 @@ def test_a_truncated_gz_did_not_say_after_which_record_reading_stopped(tmp_path)
                                     "was read: "), error.message
 
 
+def test_a_truncated_gz_lost_the_whole_records_of_the_read_that_failed(tmp_path):
+    """A .gz cut short lost every record its last read had decompressed: read() gathers
+    several of gzip's reads into one and gives nothing when one fails, so record 28 of
+    a cut actives.mol2.gz was dropped though whole, and a small cut .smi.gz (all of it
+    one read) was "cannot read the file" with nothing kept. Every line gzip can still
+    decompress is read: as many records as the decompressed text holds whole."""
+    import gzip
+    import zlib
+    text = "".join(f"{'C' * (1 + k % 5)}O mol{k + 1}\n" for k in range(300))
+    packed = gzip.compress(text.encode())
+    for name, cut in (("big.smi.gz", len(packed) * 2 // 3), ("small.smi.gz", 150)):
+        path = tmp_path / name
+        path.write_bytes(packed[:cut])
+        readable = zlib.decompressobj(16 + zlib.MAX_WBITS).decompress(packed[:cut])
+        whole = readable[:readable.rfind(b"\n") + 1].count(b"\n")
+        records = list(read_molecules(path))
+        assert len(records) >= whole + 1 and isinstance(records[-1], RecordError)
+        assert records[whole - 1].name == f"mol{whole}", (name, whole)
+        assert "cannot read the rest of the file after record" in records[-1].message
+
+
 def test_missing_file():
     (error,) = read_molecules(DATA / "no_such_file.sdf")
     assert error.index is None and "cannot read the file" in error.message

@@ -433,8 +433,10 @@ class _ReadFailure(Exception):
     """The file stopped being readable part way (a truncated or corrupt .gz)."""
 
 
-# Bytes read at a time: a .gz that breaks part way loses the bytes of the read that
-# failed (gzip returns nothing of it), so the pieces are small.
+# Bytes read at a time, by read1: a .gz that breaks part way loses the bytes of the
+# read that failed (gzip returns nothing of it). read() gathers several of gzip's own
+# reads into one and lost them all (a whole record before the break); read1 makes one,
+# which gives what it decompressed or raises having decompressed nothing new.
 _PIECE = 1 << 13
 
 
@@ -444,7 +446,7 @@ def _read_head(stream) -> tuple:
     parts, size = [], 0
     while size < _SNIFF_BYTES:
         try:
-            piece = stream.read(_PIECE)
+            piece = stream.read1(_PIECE)
         except _READ_ERRORS as e:
             return b"".join(parts), e
         if not piece:
@@ -486,7 +488,7 @@ def _lines(head: bytes, stream, failed: Optional[BaseException] = None) -> Itera
         parts = [pending[cut:]]     # joined once a line ends: a long line stays linear
         while True:
             try:
-                more = stream.read(_PIECE)
+                more = stream.read1(_PIECE)
             except _READ_ERRORS as e:
                 raise _ReadFailure(_read_error(e)) from None
             parts.append(more)
