@@ -228,7 +228,7 @@ def test_xyzr_self_alignment_scored_below_one_by_an_absent_colour(engine, tmp_pa
     proc, doc = align(engine, tmp_path, *paths)
     assert proc.returncode == 0, proc.stderr
     best = doc["results"][0]["alignments"][0]
-    assert best["colour_similarity"] == 0.0
+    assert best["colour_similarity"] is None     # no chemistry in XYZR: left out, no 0
     assert best["similarity"] > 0.95, best
 
 

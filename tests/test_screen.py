@@ -2766,3 +2766,34 @@ def test_a_library_could_not_be_iterated_and_its_len_read_as_molecules(files):
         assert len(rows) == len(lib) == lib.n_molecules() + 1     # ethanol's 2 conformers
         assert [r.name for r in rows] == [r.name for rows_ in lib.chunks(2) for r in rows_]
         assert "len" in Library.__doc__ and f"{lib.n_molecules()} molecules" in repr(lib)
+
+
+def test_a_colour_term_left_out_of_the_score_was_reported_as_0(tmp_path):
+    """Cyclohexane against cyclohexane: neither has a feature, so the final score left
+    the colour term out ((surface + 0.5·volume) / 1.5), yet SCORES.csv, the SD records
+    and to_dict() gave colour_similarity 0.000, and the documented weighted mean of the
+    columns did not give similarity. A term left out is now no number: an empty cell,
+    no SD property, None, as surface_rmsd where no point touches."""
+    query = write_sdf(tmp_path / "q.sdf", [embedded("C1CCCCC1", "cyclohexane", seed=1)])
+    library = write_sdf(tmp_path / "lib.sdf", [embedded("C1CCCCC1", "cyclohexane", seed=2),
+                                               embedded("c1ccccc1O", "phenol", seed=2)])
+    scores, hits = tmp_path / "s.csv", tmp_path / "h.sdf"
+    proc = run_surfalign("screen", query, library, "--scores", scores, "-o", hits, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    rows = {r["name"]: r for r in csv.DictReader(open(scores))}
+    assert rows["cyclohexane"]["colour_similarity"] == ""
+    assert rows["phenol"]["colour_similarity"] != ""      # phenol has features: counted
+    w = surfalign.align_defaults()
+    apolar = rows["cyclohexane"]
+    mean = (w["surface_score_weight"] * float(apolar["surface_similarity"]) +
+            w["volume_score_weight"] * float(apolar["volume_similarity"])) / \
+        (w["surface_score_weight"] + w["volume_score_weight"])
+    assert float(apolar["similarity"]) == pytest.approx(mean, abs=2e-6)
+    by_name = {m.GetProp("_Name"): m for m in Chem.SDMolSupplier(str(hits), removeHs=False)}
+    assert not by_name["cyclohexane"].HasProp("surfalign_colour_similarity")
+    assert by_name["phenol"].HasProp("surfalign_colour_similarity")
+    result = surfalign.screen(str(query), str(library), threads=1)
+    hit = next(h for h in result.hits if h.name == "cyclohexane")
+    assert hit.to_dict()["colour_similarity"] is None
+    (pose,) = surfalign.align(*(surfalign.read_molecule(str(p)) for p in (query, library)))
+    assert np.isnan(pose.colour_similarity) and pose.to_dict()["colour_similarity"] is None

@@ -417,7 +417,9 @@ class Alignment:
     surface_tversky: float = 0.0
     volume_similarity: float = 0.0    # heavy-atom Gaussian volumes, Tanimoto form
     volume_tversky: float = 0.0
-    colour_similarity: float = 0.0    # donor-like/acceptor-like/aromatic Gaussians
+    # donor-like/acceptor-like/aromatic Gaussians; NaN where the final score left the
+    # term out (a molecule's chemistry unknown, or neither has a feature)
+    colour_similarity: float = 0.0
     colour_tversky: float = 0.0
     probe_coverage: float = 0.0       # fraction of the probe's area on the reference's SES
     reference_coverage: float = 0.0   # fraction of the reference's area on the probe's SES

@@ -254,9 +254,9 @@ SDF_PROPERTIES = ("surfalign_similarity", "surfalign_tversky", "surfalign_surfac
 def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] = None) -> str:
     """One SD record of the probe placed in the reference frame, with the SD properties
     surfalign_similarity and surfalign_tversky (the final score), its surface, volume
-    and colour terms (surfalign_surface_similarity, ...), surfalign_score (the paper's),
-    surfalign_rmsd (Å), surfalign_matched, surfalign_rank and surfalign_reference, as
-    sd_record writes it."""
+    and colour terms (surfalign_surface_similarity, ...; one the final score left out,
+    NaN, is not written), surfalign_score (the paper's), surfalign_rmsd (Å),
+    surfalign_matched, surfalign_rank and surfalign_reference, as sd_record writes it."""
     mol = without_surfalign_properties(alignment.aligned_mol())
     values = (*(f"{x:.6f}" for x in (alignment.similarity, alignment.tversky,
                                      alignment.surface_similarity,
@@ -265,7 +265,8 @@ def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] =
               f"{alignment.rmsd:.4f}", str(alignment.n_matched), str(alignment.rank),
               reference_name)
     for key, value in zip(SDF_PROPERTIES, values):
-        mol.SetProp(key, value)
+        if value != "nan":
+            mol.SetProp(key, value)
     return sd_record(mol, notes)
 
 

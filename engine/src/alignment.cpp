@@ -103,6 +103,7 @@ struct Solution {
   int volume_steps = 0;
   double similarity = 0.0, tversky = 0.0;  // the final score
   bool scored = false;  // the final score was computed (finish, climb)
+  bool colour_left_out = false;  // the final score left the colour term out (combine)
   // The form that ranks (AlignOptions::rank_by_tversky).
   double rank_score(const AlignOptions& o) const { return o.rank_by_tversky ? tversky : similarity; }
 };
@@ -134,11 +135,13 @@ const char* colour_never_overlaps(const detail::GaussianMolecule& reference, con
 // pose alike and rank them by nothing: refused, naming the options.
 struct ScoreWeights {
   double surface = 0.0, volume = 0.0, colour = 0.0;
+  bool colour_left_out = false;  // colour_left_out(): the term says nothing of the pair
 };
 ScoreWeights score_weights(const AlignOptions& o, const detail::GaussianMolecule& reference,
                            const detail::GaussianMolecule& probe) {
   const char* left_out = colour_left_out(reference, probe);
-  ScoreWeights w{o.surface_score_weight, o.volume_score_weight, left_out ? 0.0 : o.colour_score_weight};
+  ScoreWeights w{o.surface_score_weight, o.volume_score_weight, left_out ? 0.0 : o.colour_score_weight,
+                 left_out != nullptr};
   const char* why = w.surface + w.volume > 0.0 ? nullptr
                     : left_out                 ? left_out
                                                : colour_never_overlaps(reference, probe);
@@ -156,6 +159,7 @@ void combine(Solution* sol, const ScoreWeights& weights) {
   sol->similarity = (ws * sol->overlap.similarity + wv * sol->volume.volume_similarity +
                      wc * sol->volume.colour_similarity) / w;
   sol->tversky = (ws * sol->overlap.tversky + wv * sol->volume.volume_tversky + wc * sol->volume.colour_tversky) / w;
+  sol->colour_left_out = weights.colour_left_out;
 }
 
 Alignment to_alignment(Match&& m, int start, const char* kind, int iterations, const Solution& sol) {
@@ -180,8 +184,11 @@ Alignment to_alignment(Match&& m, int start, const char* kind, int iterations, c
   a.surface_tversky = ov.tversky;
   a.volume_similarity = sol.volume.volume_similarity;
   a.volume_tversky = sol.volume.volume_tversky;
-  a.colour_similarity = sol.volume.colour_similarity;
-  a.colour_tversky = sol.volume.colour_tversky;
+  // a term left out of the final score is no score of 0: NaN, as surface_rmsd where no
+  // point touches (JSON null, an empty CSV cell)
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  a.colour_similarity = sol.colour_left_out ? nan : sol.volume.colour_similarity;
+  a.colour_tversky = sol.colour_left_out ? nan : sol.volume.colour_tversky;
   a.volume_steps = sol.volume_steps;
   a.probe_coverage = ov.probe_area > 0.0 ? ov.shared_area / ov.probe_area : 0.0;
   a.reference_coverage = ov.reference_area > 0.0 ? ov.shared_area / ov.reference_area : 0.0;

@@ -229,7 +229,9 @@ struct Alignment {
   double tversky = 0.0;           // probe-weighted, in [0, 1]
   double surface_similarity = 0.0, surface_tversky = 0.0;  // surface_overlap(); 0 without surface atoms
   double volume_similarity = 0.0, volume_tversky = 0.0;    // volume_overlap(): heavy-atom Gaussians
-  double colour_similarity = 0.0, colour_tversky = 0.0;    // volume_overlap(): feature Gaussians
+  // volume_overlap(): feature Gaussians; NaN when the final score leaves the term out (a
+  // molecule's chemistry unknown, or neither has a feature), which is no score of 0
+  double colour_similarity = 0.0, colour_tversky = 0.0;
   double probe_coverage = 0.0;    // fraction of the probe's area on the reference's surface
   double reference_coverage = 0.0;  // fraction of the reference's area on the probe's surface
   int volume_steps = 0;           // steps of the volume ascent that reached this pose (0: not climbed)
