@@ -2669,6 +2669,26 @@ def test_heavy_skeleton_ignores_protonation_bond_orders_and_atom_order():
     assert heavy_skeleton(None) is None
 
 
+def test_saturated_and_aromatic_rings_sharing_a_name_were_one_molecule():
+    """The skeleton erased bond orders, so naphthalene and tetralin, cyclohexanone and
+    cyclohexanol, phenylacetic and cyclohexylacetic acid, each pair under one name,
+    were one molecule (the second dropped); and a deuterated record kept its [2H] atoms
+    in the graph, splitting it from its parent. The π bonds now tell saturation apart,
+    which protonation states and tautomers share; every hydrogen is left out."""
+    from surfalign.chem import heavy_skeleton
+    def key(smiles):
+        return heavy_skeleton(Chem.AddHs(Chem.MolFromSmiles(smiles)))
+    for a, b in (("c1ccc2ccccc2c1", "C1CCc2ccccc2C1"), ("O=C1CCCCC1", "OC1CCCCC1"),
+                 ("OC(=O)Cc1ccccc1", "OC(=O)CC1CCCCC1")):
+        assert key(a) != key(b), (a, b)
+    for a, b in (("CC(=O)O", "CC(=O)[O-]"), ("CC(C)=O", "CC(O)=C"), ("c1ccncc1", "c1cc[nH+]cc1"),
+                 ("Cc1ccccc1", "[2H]C([2H])([2H])c1ccccc1"), ("NC(C)=O", "N=C(O)C")):
+        assert key(a) == key(b), (a, b)
+    library = [embedded(s, "pair", seed=3) for s in ("c1ccc2ccccc2c1", "C1CCc2ccccc2C1")]
+    groups = list(conformer_groups(surfalign.Molecule.from_rdkit(m) for m in library))
+    assert len(groups) == 2
+
+
 def test_the_scores_gave_no_way_to_tell_shape_from_chemistry(files, tmp_path):
     """SCORES.csv and HITS.sdf gave the final score alone: a chemist could not see how
     much of a hit's similarity came from shape and how much from its features (ROCS

@@ -206,18 +206,20 @@ def heavy_formula(elements) -> tuple:
     return tuple(sorted(e for e in elements if e != "H"))
 
 
-def heavy_skeleton(mol: Optional[Chem.Mol]) -> Optional[str]:
-    """The constitution the records of one molecule share beyond heavy_formula: the
+def heavy_skeleton(mol: Optional[Chem.Mol]) -> Optional[tuple]:
+    """The constitution the records of one molecule share beyond heavy_formula: (the
     graph of its heavy atoms, as a canonical SMILES with every bond single and no
-    charge, aromaticity, hydrogen, isotope or stereo, so that a compound's protonation
-    states and tautomers (other hydrogens, charges and bond orders; DUD-E's) have one,
-    and isomers of one formula sharing a name (three C8H8O2 acids all "Untitled") each
-    their own. None without bonds (PQR, XYZR) or when RDKit cannot write it."""
+    charge, aromaticity, hydrogen, isotope or stereo; its number of π bonds, the double
+    bonds of a Kekulé form and triple bonds twice, None without a Kekulé form). A compound's
+    protonation states and tautomers (other hydrogens, charges and bond orders; DUD-E's)
+    share both, a deuterated record its parent's; isomers of one formula sharing a name
+    (three C8H8O2 acids all "Untitled") differ in the graph, naphthalene and tetralin
+    in the π bonds. None without bonds (PQR, XYZR) or when RDKit cannot write it."""
     if mol is None:
         return None
     try:
         with rdkit_messages():
-            graph = Chem.RWMol(Chem.RemoveHs(mol, sanitize=False))
+            graph = Chem.RWMol(Chem.RemoveAllHs(mol, sanitize=False))    # [2H] too
             for atom in graph.GetAtoms():
                 atom.SetFormalCharge(0)
                 atom.SetIsAromatic(False)
@@ -230,9 +232,21 @@ def heavy_skeleton(mol: Optional[Chem.Mol]) -> Optional[str]:
                 bond.SetIsAromatic(False)
                 bond.SetStereo(Chem.BondStereo.STEREONONE)
             graph.UpdatePropertyCache(strict=False)
-            return Chem.MolToSmiles(graph, isomericSmiles=False)
+            return Chem.MolToSmiles(graph, isomericSmiles=False), _pi_bonds(mol)
     except (RuntimeError, ValueError):
         return None
+
+
+def _pi_bonds(mol: Chem.Mol) -> Optional[int]:
+    """The π bonds of a Kekulé form of mol (heavy_skeleton); None when it has no
+    Kekulé form (a record read unsanitised)."""
+    kekule = Chem.Mol(mol)
+    try:
+        Chem.Kekulize(kekule, clearAromaticFlags=True)
+    except (RuntimeError, ValueError, Chem.KekulizeException):
+        return None
+    order = {Chem.BondType.DOUBLE: 1, Chem.BondType.TRIPLE: 2}
+    return sum(order.get(b.GetBondType(), 0) for b in kekule.GetBonds())
 
 
 @dataclass(frozen=True)
@@ -246,7 +260,7 @@ class SkippedRecord:
     index: int
     name: str
     formula: tuple
-    skeleton: Optional[str] = None
+    skeleton: Optional[tuple] = None
 
 
 Record = Union[Molecule, RecordError, SkippedRecord]

@@ -6,11 +6,11 @@ Grouping: consecutive records of one file with the same name are conformers of o
 molecule (as OMEGA writes them and ROCS reads them); a molecule is scored by its best
 conformer (the records may also be its protonation states or tautomers, as DUD-E
 writes them). A record named as the one before it but of another constitution (heavy-atom
-formula, or how its heavy atoms are bonded: chem.heavy_skeleton) is a molecule of its
-own: two compounds that share a name (a series numbered "1", "1", ..., or isomers all
-"Untitled") are not one molecule, and taking them for one would drop all but one from a
-screen. Stereoisomers share a constitution, as a molecule's protonation states do, and
-stay one molecule.
+formula, how its heavy atoms are bonded, or its number of π bonds: chem.heavy_skeleton)
+is a molecule of its own: two compounds that share a name (a series numbered "1", "1",
+..., isomers all "Untitled", naphthalene and tetralin) are not one molecule, and taking
+them for one would drop all but one from a screen. Stereoisomers share a constitution,
+as a molecule's protonation states and tautomers do, and stay one molecule.
 
 Generation: K conformers from RDKit's ETKDG (version 3) with a fixed seed, so the same
 molecule always gives the same ensemble, and RMSD pruning (heavy atoms, after optimal
@@ -166,8 +166,12 @@ def _same_structure(group: ConformerGroup, record) -> bool:
     if mine is None or theirs is None:
         return True
     (formula, skeleton), (group_formula, group_skeleton) = mine, theirs
-    return formula == group_formula and (skeleton is None or group_skeleton is None
-                                         or skeleton == group_skeleton)
+    if formula != group_formula:
+        return False
+    if skeleton is None or group_skeleton is None:
+        return True
+    (graph, pi), (group_graph, group_pi) = skeleton, group_skeleton
+    return graph == group_graph and (pi is None or group_pi is None or pi == group_pi)
 
 
 def generate_conformers(molecule: Molecule, k: int, *, seed: int = EMBED_SEED,
