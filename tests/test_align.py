@@ -851,6 +851,23 @@ def test_score_scores_a_pose_where_it_lies_as_align_scores_its_poses():
         surfalign.score(reference, probe, np.eye(3))
 
 
+def test_score_took_a_scaling_a_shear_or_a_mirror_for_a_pose():
+    """score(ref, probe, diag(2, 2, 2, 1)) scored a molecule of doubled bonds, and
+    diag(-1, 1, 1, 1) the probe's mirror image (its enantiomer); a last row other than
+    0 0 0 1 was ignored. Only a rigid motion is a pose."""
+    reference = surfalign.prepare(embedded("CC(=O)Nc1ccc(O)cc1"))
+    shear = np.eye(4)
+    shear[0, 1] = 0.3
+    tilted = np.eye(4)
+    tilted[3, 0] = 1.0
+    for t in (np.diag([2.0, 2, 2, 1]), np.diag([-1.0, 1, 1, 1]), shear, tilted):
+        with pytest.raises(ValueError, match="not a rigid motion"):
+            surfalign.score(reference, reference, t)
+    turn = np.eye(4)
+    turn[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    assert surfalign.score(reference, reference, turn).similarity < 1.0
+
+
 def test_align_of_a_file_name_said_only_not_str():
     """surfalign.align(ref, "probes.sdf") said "expected a PreparedMolecule, Molecule or
     RDKit Mol, not str", where screen takes files: it now says how a file is read."""

@@ -615,9 +615,20 @@ class Aligner:
 
 
 def _pose_matrix(transform) -> np.ndarray:
+    """A pose to score: a rigid motion (a proper rotation and a translation) as a 4x4
+    matrix. A scaling or shear would score a molecule that does not exist, and a
+    reflection its mirror image, the other enantiomer: both are refused."""
     t = np.asarray(transform, dtype=np.float64)
     if t.shape != (4, 4):
         raise ValueError(f"a transform is a 4x4 matrix, not of shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("the transform is not finite")
+    r = t[:3, :3]
+    if not (np.allclose(t[3], [0, 0, 0, 1], atol=1e-9) and
+            np.allclose(r.T @ r, np.eye(3), atol=1e-6) and np.linalg.det(r) > 0):
+        raise ValueError("the transform is not a rigid motion (a rotation, determinant "
+                         "+1, and a translation; last row 0 0 0 1): a scaling, shear or "
+                         "reflection would score a molecule that does not exist")
     return np.ascontiguousarray(t)
 
 
