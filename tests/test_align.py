@@ -877,3 +877,17 @@ def test_align_of_a_file_name_said_only_not_str():
         surfalign.align(mol, "probes.sdf")
     with pytest.raises(TypeError, match=r"not list$"):
         surfalign.align(mol, [mol])
+
+
+def test_a_probe_met_a_prepared_reference_at_the_default_options_and_was_refused():
+    """Aligner(surfalign.prepare(ref, spacing=1.0)).score(mol) and align(prepared, mol)
+    prepared the probe with the defaults and refused the pair as "prepared with
+    different options", though the caller had prepared no probe. A probe not yet
+    prepared is prepared as the reference was, unless options are given."""
+    reference = surfalign.prepare(embedded("CC(=O)Nc1ccc(O)cc1"), spacing=1.0)
+    probe = embedded("CC(=O)Nc1ccc(OC)cc1", seed=3)
+    for pose in (surfalign.Aligner(reference).score(probe),
+                 surfalign.align(reference, probe)[0], surfalign.score(reference, probe)):
+        assert pose.probe.parameters["spacing"] == 1.0
+    with pytest.raises(ValueError, match="different options"):
+        surfalign.align(reference, surfalign.prepare(probe))     # prepared otherwise

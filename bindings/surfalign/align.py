@@ -581,7 +581,8 @@ def _split_options(options: dict) -> tuple:
 class Aligner:
     """One reference, many probes: the engine's Aligner keeps the reference's search
     structures between calls. options: the preparation options (prepare_defaults(),
-    used for the probes that are not prepared yet) and the matching options
+    used for the probes that are not prepared yet; none given: the reference's own)
+    and the matching options
     (align_defaults()); top: the number of poses at most, those the final score
     ranks (as the CLI's --top). many_probes:
     also set up the reference's SES query cells once (the same results, to the bit;
@@ -591,8 +592,9 @@ class Aligner:
     def __init__(self, reference: PrepareInput, *, top: int = DEFAULT_TOP,
                  conf_id: int = -1, many_probes: bool = False, **options):
         _need_engine()
-        self.prepare_options, matching = _split_options(options)
-        self.reference = prepare(reference, conf_id=conf_id, **self.prepare_options)
+        prep, matching = _split_options(options)
+        self.reference = prepare(reference, conf_id=conf_id, **prep)
+        self.prepare_options = prep
         self.options = _engine_options(matching, top)
         self._engine = _engine.Aligner(self.reference.descriptor(),
                                        many_probes=bool(many_probes), **self.options)
@@ -600,7 +602,7 @@ class Aligner:
     def align(self, probe: PrepareInput, *, conf_id: int = -1) -> list:
         """The best distinct alignments of probe (prepared here if it is not yet),
         best first."""
-        probe = prepare(probe, conf_id=conf_id, **self.prepare_options)
+        probe = _prepared_probe(probe, self.reference, self.prepare_options, conf_id)
         return _alignments(self._engine.align(probe.descriptor()), self.reference, probe)
 
     def score(self, probe: PrepareInput, transform=None, *, conf_id: int = -1):
@@ -608,10 +610,23 @@ class Aligner:
         every score of align()'s poses, with no search and no fit (ROCS's -scoreonly):
         the score of a docked pose, of another tool's overlay, of two crystal ligands in
         their common frame. Its matched pairs are those of one matching at that pose."""
-        probe = prepare(probe, conf_id=conf_id, **self.prepare_options)
+        probe = _prepared_probe(probe, self.reference, self.prepare_options, conf_id)
         pose = np.eye(4) if transform is None else _pose_matrix(transform)
         return _alignments([self._engine.match(probe.descriptor(), pose)], self.reference,
                            probe)[0]
+
+
+def _prepared_probe(probe: PrepareInput, reference: "PreparedMolecule", prep: dict,
+                    conf_id: int) -> "PreparedMolecule":
+    """probe prepared for `reference`: with the options given, or, with none given and
+    the probe not prepared yet, with the reference's own (a reference prepared with
+    spacing=1.0 meets its probes at 1.0, not at the default, which could not be
+    compared with it). A probe prepared otherwise is left as it is, for the engine to
+    refuse the pair naming both."""
+    if not prep and not isinstance(probe, PreparedMolecule):
+        prep = {k: v for k, v in reference.parameters.items()
+                if k not in ("threads", "keep_surface")}
+    return prepare(probe, conf_id=conf_id, **prep)
 
 
 def _pose_matrix(transform) -> np.ndarray:
@@ -655,7 +670,7 @@ def align(reference: PrepareInput, probe: PrepareInput, top: int = DEFAULT_TOP, 
     _need_engine()
     prep, matching = _split_options(options)
     ref = prepare(reference, conf_id=reference_conf_id, **prep)
-    prb = prepare(probe, conf_id=probe_conf_id, **prep)
+    prb = _prepared_probe(probe, ref, prep, probe_conf_id)
     results = _engine.align_surfaces(ref.descriptor(), prb.descriptor(),
                                      **_engine_options(matching, top))
     return _alignments(results, ref, prb)
