@@ -25,7 +25,7 @@ from surfalign.conformers import PRUNE_RMSD, conformer_groups, generate_conforme
 from surfalign.library import FORMAT_VERSION, Library, LibraryError, LibraryWriter
 from surfalign.screen import CSV_COLUMNS, Screen
 
-from conftest import DATA, assert_one_line, run_surfalign
+from conftest import DATA, assert_one_line, run_surfalign, surfalign_command
 
 LIBRARY_SMILES = [
     ("toluene", "Cc1ccccc1"),
@@ -2734,6 +2734,22 @@ def test_a_surf_library_beside_the_file_it_was_prepared_from_ranked_every_molecu
     result = surfalign.screen(str(files["query"]), [str(files["surf"]), str(other)],
                               threads=1)
     assert len(result.top(10)) == len(LIBRARY_SMILES) + 1
+
+
+def test_a_surf_beside_its_file_from_another_directory_ranked_each_molecule_twice(
+        files, tmp_path):
+    """A library prepared from a relative name ("other.sdf"), screened from another
+    directory beside its file ("../other.surf ../other.sdf"), ranked each molecule
+    twice: the stored name was compared from where the screen ran. It is looked for
+    beside the library too, where a library is usually made."""
+    write_sdf(tmp_path / "other.sdf", [embedded("CCN", "ethylamine")])
+    (tmp_path / "sub").mkdir()
+    subprocess.run([*surfalign_command(), "prepare", "other.sdf", "-o", "other.surf",
+                    "--quiet"], cwd=tmp_path, check=True, capture_output=True, timeout=300)
+    proc = subprocess.run([*surfalign_command(), "screen", str(files["query"]),
+                           "../other.surf", "../other.sdf", "--scores", "s.csv"],
+                          cwd=tmp_path / "sub", capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "which was prepared from it" in proc.stderr, proc.stderr
 
 
 def test_a_smiles_tables_columns_after_the_name_were_lost_from_the_hits(files, tmp_path):

@@ -1003,6 +1003,10 @@ def _refuse_prepared_twice(libraries: list, files: list) -> None:
     for path in libraries:
         with Library(path) as lib:
             stored = lib.sources()
+        # a source is its file as given where the library was prepared: from another
+        # directory it is found beside the library, where a library is usually made
+        here = os.path.dirname(os.fspath(path))
+        stored |= {os.path.join(here, s) for s in stored if not os.path.isabs(s)}
         for f in files:
             if any(same_file(f, s) for s in stored):
                 raise RepeatedInput(f"{f} is given beside {path}, which was prepared from "
