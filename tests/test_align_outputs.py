@@ -691,3 +691,24 @@ def test_align_top_k_returned_fewer_poses_without_a_word(tmp_path):
     assert "1 of 1 probe has fewer than 50 distinct poses" in proc.stderr
     proc = run_surfalign("align", reference, probe, "-o", tmp_path / "p.sdf")
     assert "distinct poses" not in proc.stderr
+
+
+def test_score_only_of_probes_away_from_the_reference_gave_zeros_without_a_word(tmp_path):
+    """`align ref.sdf probes.smi --score-only`: SMILES embedded at the origin, far from
+    a reference in its crystal frame, scored 0.000 each with no word; a note now says
+    that the poses are scored as given, in the reference's frame."""
+    from rdkit.Chem import AllChem
+    mol = Chem.AddHs(Chem.MolFromSmiles("c1ccccc1O"))
+    AllChem.EmbedMolecule(mol, randomSeed=1)
+    conf = mol.GetConformer()
+    for i, p in enumerate(conf.GetPositions() + 30.0):
+        conf.SetAtomPosition(i, p.tolist())
+    reference = tmp_path / "ref.sdf"
+    with Chem.SDWriter(str(reference)) as w:
+        w.write(mol)
+    probes = tmp_path / "p.smi"
+    probes.write_text("c1ccccc1N aniline\n")
+    proc = run_surfalign("align", reference, probes, "--score-only", "-o", tmp_path / "o.sdf")
+    assert proc.returncode == 0, proc.stderr
+    assert "1 of 1 probe share no surface or volume with the reference where they lie" \
+        in proc.stderr

@@ -331,6 +331,7 @@ def run(args) -> int:
     sdf = points_csv = None
     n_poses = 0
     fewer = 0                       # probes with fewer distinct poses than --top
+    apart = 0                       # --score-only: probes sharing nothing where they lie
     try:
         sdf = AtomicFile(args.out) if args.out else None
         points_csv = PointsCsv(args.points_csv) if args.points_csv else None
@@ -360,6 +361,7 @@ def run(args) -> int:
                     points_csv.add(a)
             n_poses += len(alignments)
             fewer += 0 < len(alignments) < args.top
+            apart += args.score_only and all(a.similarity == 0.0 for a in alignments)
             views.add(alignments)
             if not alignments:
                 reporter.note(f"{where_of(molecule)}: no alignment matched 3 or more surface "
@@ -373,6 +375,11 @@ def run(args) -> int:
             rows.append((molecule.name, probe.n_points, alignments[0] if alignments else None,
                          sum(seconds)))
         reporter.done()
+        if apart:
+            reporter.note(f"{apart} of {counted(len(rows), 'probe')} share no surface or "
+                          "volume with the reference where they lie (similarity 0): "
+                          "--score-only scores the poses as given, in the reference's "
+                          "frame (a probe elsewhere, an embedded SMILES, is not moved)")
         if fewer:
             reporter.note(f"{fewer} of {counted(len(rows), 'probe')} "
                           f"{'has' if fewer == 1 else 'have'} fewer than "
