@@ -499,3 +499,16 @@ def test_bug_an_output_directory_given_as_dash_made_a_directory_named_dash(tmp_p
     assert proc.returncode == 2
     assert "needs a name, not '-'" in proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_misspelt_option_pointed_at_the_program_s_help_and_not_the_one_meant(tmp_path):
+    """`surfalign screen Q L --spacng 1` said "unrecognized arguments: --spacng 1 (see
+    surfalign --help)": the program's help, not the command's, and not --spacing. The
+    command's parser says it, with the option it likely meant."""
+    proc = run_surfalign("screen", "q.sdf", "l.sdf", "--spacng", "1")
+    assert proc.returncode == 2
+    assert_one_line(proc.stderr, "surfalign screen: error: unrecognized arguments: --spacng 1; "
+                                 "did you mean --spacing? (see surfalign screen --help)")
+    proc = run_surfalign("align", "a.sdf", "b.sdf", "--frobnicate")
+    assert_one_line(proc.stderr, "unrecognized arguments: --frobnicate (see surfalign align "
+                                 "--help)")

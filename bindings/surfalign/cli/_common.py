@@ -28,6 +28,28 @@ class ArgumentParser(argparse.ArgumentParser):
         # one line, not argparse's usage block: the user sees what is wrong at once
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
+    def parse_args(self, args=None, namespace=None):
+        # an option the command does not know is said by the command's own parser (its
+        # --help, not the program's), with the option it likely meant (--spacng: --spacing)
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            command = self._command_parser(parsed)
+            import difflib
+            known = [o for a in command._actions for o in a.option_strings]
+            close = [difflib.get_close_matches(x.split("=")[0], known, n=1, cutoff=0.75)
+                     for x in extras if x.startswith("--")]
+            meant = [c[0] for c in close if c]
+            hint = f"; did you mean {meant[0]}?" if meant else ""
+            command.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
+        return parsed
+
+    def _command_parser(self, parsed) -> argparse.ArgumentParser:
+        """The parser of the subcommand parsed (or this one, without subcommands)."""
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                return action.choices.get(getattr(parsed, action.dest, None), self)
+        return self
+
 
 class OnOff(argparse.BooleanOptionalAction):
     """--NAME / --no-NAME that refuses the two together, as surfalign-engine does,
