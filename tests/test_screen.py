@@ -2833,3 +2833,22 @@ def test_a_colour_term_left_out_of_the_score_was_reported_as_0(tmp_path):
     assert hit.to_dict()["colour_similarity"] is None
     (pose,) = surfalign.align(*(surfalign.read_molecule(str(p)) for p in (query, library)))
     assert np.isnan(pose.colour_similarity) and pose.to_dict()["colour_similarity"] is None
+
+
+def test_a_list_of_a_files_records_ranked_each_conformer_as_a_molecule(tmp_path):
+    """screen(query, "act.mol2") ranked 33 molecules where screen(query,
+    list(read_molecules("act.mol2"))) ranked 40, one compound twice: the list's
+    records were each a molecule, though conformers.py says one grouping rule serves
+    surfalign.screen. Records read from a file are grouped as the file is; Mols made in
+    Python stay one molecule each."""
+    library = write_sdf(tmp_path / "lib.sdf", [embedded("CCO", "ethanol", n_confs=2),
+                                               embedded("CCCO", "propanol")])
+    query = embedded("Cc1ccccc1", "toluene", seed=3)
+    from_file = surfalign.screen(query, str(library), threads=1)
+    from_list = surfalign.screen(query, list(surfalign.read_molecules(str(library))),
+                                 threads=1)
+    assert [(h.name, h.index, h.n_conformers) for h in from_list.hits] == \
+        [(h.name, h.index, h.n_conformers) for h in from_file.hits]
+    assert len(from_list.hits) == 2
+    mols = [surfalign.Molecule.from_rdkit(embedded("CCO", "same")) for _ in range(2)]
+    assert len(surfalign.screen(query, mols, threads=1).hits) == 2

@@ -120,6 +120,11 @@ def record_number(index: int, name: Optional[str] = None) -> str:
     return f"record {index + 1}" + (f" ({name})" if name else "")
 
 
+# The source of a Molecule made from an RDKit Mol in Python (Molecule.from_rdkit): no
+# file, so no record index to look it up by.
+RDKIT_SOURCE = "<rdkit>"
+
+
 class InputError(ValueError):
     """A molecule file or record that cannot be used. `str()` names the file and record."""
 
@@ -190,7 +195,7 @@ class Molecule:
         """A Molecule from an RDKit Mol with a conformer; raises InputError if unusable."""
         if name is None:
             name = mol.GetProp("_Name") if mol.HasProp("_Name") else ""
-        ctx = _Context(source="<rdkit>", stem="molecule", fmt="rdkit", add_hs=add_hs,
+        ctx = _Context(source=RDKIT_SOURCE, stem="molecule", fmt="rdkit", add_hs=add_hs,
                        embed=embed)
         result = _from_rdkit(ctx, 0, name or "molecule_1", Chem.Mol(mol))
         if isinstance(result, RecordError):

@@ -33,7 +33,7 @@ from typing import Callable, Iterator, List, Optional
 
 import numpy as np
 
-from .chem import (DEFAULT_MAX_ATOMS, InputError, Molecule, RecordError, counted,
+from .chem import (DEFAULT_MAX_ATOMS, RDKIT_SOURCE, InputError, Molecule, RecordError, counted,
                    is_rdkit_mol, molfile_with_fallback, one_line, rdkit_messages,
                    read_molecules, record_where)
 from .files import refuse_repeated
@@ -657,9 +657,18 @@ def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
     """Molecules given in Python (a Molecule, a PreparedMolecule, or an RDKit Mol with
     its conformers): each element is one molecule, whatever its name (a list of unnamed
     Mols would otherwise all be "molecule_1" and group as conformers of one); index: its
-    place in the list."""
+    place in the list. Records read from a file (read_molecules' Molecules and
+    RecordErrors, in a run) are grouped as the file would be (_file_groups), so that
+    list(read_molecules(path)) ranks what path ranks, each molecule by its record index."""
     from .align import PreparedMolecule, molecule_of
+    run: list = []              # consecutive records of a file, grouped when the run ends
     for i, x in enumerate(library):
+        if _of_a_file(x):
+            run.append(x)
+            continue
+        if run:
+            yield from _file_groups(run, errors)
+            run = []
         if isinstance(x, RecordError):  # a record read_molecules could not read, as it said
             errors.append(x)
             yield ConformerGroup(name=x.name or "", source=x.source, index=i, errors=[x])
@@ -680,6 +689,15 @@ def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
         first = molecule_of(members[0])
         yield ConformerGroup(name=first.name, source=first.source, index=i,
                              molecules=members)
+    if run:
+        yield from _file_groups(run, errors)
+
+
+def _of_a_file(x) -> bool:
+    """x is a record read_molecules read from a file (a Molecule or RecordError with
+    its record index), not a molecule made in Python (Molecule.from_rdkit's "<rdkit>")."""
+    return isinstance(x, (Molecule, RecordError)) and x.index is not None and \
+        x.source != RDKIT_SOURCE
 
 
 def _chunks(groups, chunk: int, order) -> Iterator[List[_Item]]:
@@ -961,7 +979,9 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
     PreparedMolecule, or a list of these (conformers of one query). library: molecule
     files (.sdf .mol2 .smi ..., also .gz), prepared libraries (.surf, `surfalign
     prepare`), or a list (any iterable, taken once) of Molecule / RDKit Mol (each of
-    its conformers) / PreparedMolecule (aligned as prepared), or one of these. top: the
+    its conformers) / PreparedMolecule (aligned as prepared), or one of these; the
+    records of read_molecules in such a list are grouped into molecules as their file's
+    are (consecutive records of one name and constitution). top: the
     best poses kept (Hit.pose, Hit.mol()). conformers: K generated per library molecule,
     in place of its records (0: its records); query_conformers: K generated for the
     query, added to its own (its record, often the bioactive conformation, is kept; 0:
