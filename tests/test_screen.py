@@ -2852,3 +2852,15 @@ def test_a_list_of_a_files_records_ranked_each_conformer_as_a_molecule(tmp_path)
     assert len(from_list.hits) == 2
     mols = [surfalign.Molecule.from_rdkit(embedded("CCO", "same")) for _ in range(2)]
     assert len(surfalign.screen(query, mols, threads=1).hits) == 2
+
+
+def test_a_screen_result_counted_its_failed_molecules_as_hits_and_said_1_errors(tmp_path):
+    """repr(ScreenResult) said "3 hits, 1 errors" of two molecules ranked and one that
+    failed: the failed one's row counted as a hit, and "1 errors"; Library and
+    MultipleAlignment said "1 errors", "1 regions" alike."""
+    lib = tmp_path / "lib.smi"
+    lib.write_text("CCO ethanol\nC1CC bad_ring\nCCCO propanol\n")
+    result = surfalign.screen(embedded("Cc1ccccc1", "toluene", seed=3), str(lib), threads=1)
+    text = repr(result)
+    assert "2 molecules ranked, 1 failed, 1 error:" in text, text
+    assert "errors" not in text

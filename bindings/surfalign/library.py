@@ -485,8 +485,9 @@ class Library:
     def __repr__(self) -> str:
         if not self._file:                  # closed: h5py's File is false then
             return f"Library({self.path!r}, closed)"
-        return (f"Library({self.path!r}, {self.n_molecules()} molecules, {len(self)} "
-                f"conformers, {self.n_errors} errors)")
+        from .chem import counted
+        return (f"Library({self.path!r}, {counted(self.n_molecules(), 'molecule')}, "
+                f"{counted(len(self), 'conformer')}, {counted(self.n_errors, 'error')})")
 
     def close(self) -> None:
         self._file.close()

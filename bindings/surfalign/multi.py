@@ -147,9 +147,10 @@ class MultipleAlignment:
         return self.molecules[self.pivot]
 
     def __repr__(self) -> str:
-        return (f"MultipleAlignment({len(self.molecules)} molecules, pivot "
-                f"{self.pivot_molecule.name!r}, {len(self.regions)} regions, {self.rounds} "
-                f"rounds{'' if self.converged else ', not converged'})")
+        from .chem import counted
+        return (f"MultipleAlignment({counted(len(self.molecules), 'molecule')}, pivot "
+                f"{self.pivot_molecule.name!r}, {counted(len(self.regions), 'region')}, "
+                f"{counted(self.rounds, 'round')}{'' if self.converged else ', not converged'})")
 
 
 def _inverse(t: np.ndarray) -> np.ndarray:

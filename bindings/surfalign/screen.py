@@ -173,8 +173,12 @@ class ScreenResult:
     def __repr__(self) -> str:      # the best few, not every hit of a large library
         best = ", ".join(f"{h.name!r} {h.rank_score:.3f}" for h in self.top(3))
         more = ", ..." if len(self.top(4)) > 3 else ""
-        return (f"ScreenResult(query {self.query_name!r}, {len(self.hits)} hits, "
-                f"{len(self.errors)} errors{'' if self.complete else ', interrupted'}"
+        # the failed molecules are hits too (unranked rows of the scores): counted apart
+        ranked = sum(h.rank is not None for h in self.hits)
+        failed = len(self.hits) - ranked
+        return (f"ScreenResult(query {self.query_name!r}, {counted(ranked, 'molecule')} "
+                f"ranked{f', {failed} failed' if failed else ''}, "
+                f"{counted(len(self.errors), 'error')}{'' if self.complete else ', interrupted'}"
                 f"{': ' + best + more if best else ''})")
 
     def __iter__(self):
