@@ -794,3 +794,26 @@ def test_a_comma_separated_smi_said_only_that_rdkit_cannot_read_each_line(tmp_pa
     (record,) = read_molecules(other)
     assert isinstance(record, Molecule) and record.index == 0
     assert count_records(other) == 1
+
+
+def test_a_space_separated_smiles_table_put_its_columns_into_the_name(tmp_path):
+    """A SMILES table with a space-separated header of four columns (SMILES ID MW
+    pIC50) named its records "ethanol 46.07 3.2"; and a header with the ID first
+    failed as "cannot read SMILES 'ID'" with RDKit's parse error alone. A header of
+    more than two columns without a tab separates them by whitespace; one that names
+    the SMILES column later says that the SMILES comes first. A two-column header
+    keeps names with spaces."""
+    table = tmp_path / "table.smi"
+    table.write_text("SMILES ID MW pIC50\nCCO ethanol 46.07 3.2\n")
+    (record,) = read_molecules(table)
+    assert record.name == "ethanol" and record.mol.GetPropsAsDict() == {"MW": 46.07,
+                                                                       "pIC50": 3.2}
+    pair = tmp_path / "pair.smi"
+    pair.write_text("smiles name\nCCO ethyl alcohol\n")
+    (record,) = read_molecules(pair)
+    assert record.name == "ethyl alcohol"
+    swapped = tmp_path / "swapped.smi"
+    swapped.write_text("ID\tSMILES\nethanol\tCCO\n")
+    first = next(iter(read_molecules(swapped)))
+    assert isinstance(first, RecordError)
+    assert "a header with the SMILES column not first" in first.message

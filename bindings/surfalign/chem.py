@@ -1040,23 +1040,25 @@ def _smiles_header(word: str) -> bool:
 
 
 def _smiles_lines(lines) -> Iterator[tuple]:
-    """(SMILES, the rest of the line, the header's column names after the SMILES) of
-    each record of a SMILES file: blank lines, # comments and a column header before
-    the first record are none. The names are those of a tab-separated header (SMILES,
-    ID, MW, pIC50: a table export), () without one: columns after the name are told
-    apart by tabs only, as a name may hold spaces. The one rule of what a record is,
-    for reading (_read_smiles) and counting (count_records)."""
-    started, columns = False, ()
+    """(SMILES, the rest of the line, the header's column names after the SMILES, the
+    separator of its columns) of each record of a SMILES file: blank lines, # comments
+    and a column header before the first record are none. The names are a header's
+    (SMILES, ID, MW, pIC50: a table export), () without one. Its columns are told apart
+    by tabs, or, in a header of more than two columns and no tab, by whitespace (the
+    separator None); a name may otherwise hold spaces. The one rule of what a record
+    is, for reading (_read_smiles) and counting (count_records)."""
+    started, columns, separator = False, (), "\t"
     for line in lines:
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         tokens = line.split(None, 1)
         if not started and _smiles_header(tokens[0]):
-            if "\t" in line.strip():
-                columns = tuple(c.strip() for c in line.strip().split("\t")[1:])
+            header = line.strip()
+            separator = "\t" if "\t" in header or len(header.split()) <= 2 else None
+            columns = tuple(c.strip() for c in header.split(separator)[1:])
             continue
         started = True
-        yield tokens[0], tokens[1].lstrip() if len(tokens) > 1 else "", columns
+        yield tokens[0], tokens[1].lstrip() if len(tokens) > 1 else "", columns, separator
 
 
 def _separator_problem(smiles: str) -> Optional[str]:
@@ -1079,7 +1081,7 @@ def _separator_problem(smiles: str) -> Optional[str]:
 
 def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
     index = 0
-    for smiles, rest, columns in _smiles_lines(lines):
+    for smiles, rest, columns, separator in _smiles_lines(lines):
         with rdkit_messages() as log:
             mol = Chem.MolFromSmiles(smiles)
             extended = _cxsmiles_extension(smiles, rest, mol)
@@ -1087,27 +1089,38 @@ def _read_smiles(ctx: _Context, lines) -> Iterator[Record]:
             smiles, rest, mol = extended
         # the rest of the line names it (a name may hold spaces), up to a tab: a tab
         # separates the columns of a table export (ID, properties), never a name's words
-        name = rest.split("\t", 1)[0].strip() or ctx.default_name(index)
+        name = rest.split(separator, 1)[0].strip() if rest.strip() else ""
+        name = name or ctx.default_name(index)
         if mol is None:
-            why = _separator_problem(smiles) or log.first("invalid")
+            why = _separator_problem(smiles) or _header_problem(index, rest) or \
+                log.first("invalid")
             yield ctx.error(index, name, f"RDKit cannot read SMILES '{smiles}': {why}")
         else:
             mol.SetProp("_Name", name)
             record = _from_rdkit(ctx, index, name, mol, needs_embedding=True)
             if isinstance(record, Molecule) and record.mol is not None:
-                _set_columns(record.mol, columns, rest)
+                _set_columns(record.mol, columns, rest, separator)
             yield record
         index += 1
     if index == 0:
         yield ctx.error(None, None, "no SMILES in the file")
 
 
-def _set_columns(mol: Chem.Mol, columns: tuple, rest: str) -> None:
+def _header_problem(index: int, rest: str) -> Optional[str]:
+    """Why a first line that fails as SMILES is, it seems, a header whose SMILES column
+    is not the first (ID, SMILES, ...), or None."""
+    if index == 0 and any(_smiles_header(word) for word in rest.split()):
+        return ("a header with the SMILES column not first: a .smi file gives each SMILES "
+                "first, then its name")
+    return None
+
+
+def _set_columns(mol: Chem.Mol, columns: tuple, rest: str, separator) -> None:
     """A table's columns after the name (a vendor's MW, an assay's pIC50) as SD
     properties of the record, named by the header, as an SDF record carries its own:
     its hits keep them. Set on the record as built (a salt's largest fragment is a new
     Mol)."""
-    for column, value in zip(columns[1:], rest.split("\t")[1:]):
+    for column, value in zip(columns[1:], rest.split(separator)[1:]):
         if column and column != "_Name" and value.strip():
             mol.SetProp(column, value.strip())
 
