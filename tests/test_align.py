@@ -572,7 +572,7 @@ def test_repr_of_the_results_was_a_wall_of_numbers(tmp_path):
     for text in shown:
         assert "\n" not in text and len(text) < 160, text
     assert "'phenol' onto 'paracetamol'" in repr(pose) and "similarity=" in repr(pose)
-    assert "'phenol'" in repr(screened) and "1 hits" in repr(screened)
+    assert "'phenol'" in repr(screened) and "1 molecule ranked" in repr(screened)
     assert repr(prepared).startswith("PreparedMolecule('paracetamol', 20 atoms")
 
 
