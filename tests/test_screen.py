@@ -2864,3 +2864,14 @@ def test_a_screen_result_counted_its_failed_molecules_as_hits_and_said_1_errors(
     text = repr(result)
     assert "2 molecules ranked, 1 failed, 1 error:" in text, text
     assert "errors" not in text
+
+
+def test_the_python_screen_of_a_surf_library_said_nothing_of_reading_options(files):
+    """screen(query, "lib.surf", embed=True) gave no note where the command line says
+    that the reading options read only the query: the rule was the command line's. It
+    is the screen's now, in its result's notes, in the caller's words."""
+    result = surfalign.screen(str(files["query"]), str(files["surf"]), embed=True,
+                              max_atoms=50, threads=1)
+    assert "embed=True, max_atoms=50: the query is read so; the .surf library's molecules " \
+        "are as they were prepared" in result.notes
+    assert not surfalign.screen(str(files["query"]), str(files["surf"]), threads=1).notes

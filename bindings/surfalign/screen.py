@@ -829,6 +829,7 @@ class Screen:
         self.read = read or read_molecules      # what reads a file (read_molecules' arguments)
         self.query_name, self.query, frames, self.query_notes = _prepared_query(
             query, query_conformers, threads, prep, self.read, self.reading)
+        self.library_notes = _reading_notes(self.library_paths, self.reading, front_end)
         fingerprint = self.query[0].fingerprint
         for path in surf:
             with Library(path) as lib:
@@ -952,7 +953,7 @@ class Screen:
         return ScreenResult(hits=scored + failed, errors=_unique(errors),
                             query_name=self.query_name, n_query_conformers=len(self.query),
                             seconds=self.seconds, complete=self.complete,
-                            notes=self.query_notes + self.notes)
+                            notes=self.query_notes + self.library_notes + self.notes)
 
 
 def _unique(errors: list) -> list:
@@ -1014,6 +1015,23 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
         # returned as a result of no hits (a molecule that failed is a hit, unranked)
         raise InputError(_no_library(result.errors))
     return result
+
+
+def _reading_notes(paths: list, reading: dict, front_end: str) -> List[str]:
+    """The note of a screen of .surf libraries only, with reading options away from
+    their defaults: they read the query; a library's molecules were read and prepared
+    when it was made. [] otherwise."""
+    from .chem import option_advice
+    from .library import is_library
+    if not (paths and all(is_library(p) for p in paths)):
+        return []
+    given = [option_advice(front_end, k, v) for k, v in (
+        ("add_hs", False), ("embed", True), ("max_atoms", reading["max_atoms"]))
+        if reading[k] == v and (k != "max_atoms" or v != DEFAULT_MAX_ATOMS)]
+    if not given:
+        return []
+    return [f"{', '.join(given)}: the query is read so; the .surf library's molecules are "
+            "as they were prepared"]
 
 
 def _refuse_prepared_twice(libraries: list, files: list) -> None:

@@ -9,11 +9,10 @@ import signal
 import sys
 import zlib
 
-from ..chem import (DEFAULT_MAX_ATOMS, UNSANITISED_NOTE, InputError,
-                    carries_unsanitised_note, record_where)
+from ..chem import UNSANITISED_NOTE, InputError, carries_unsanitised_note, record_where
 from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP, PRUNE_RMSD
 from ..files import AtomicFile, discard_temporary, track_temporary
-from ..library import LibraryError, is_library
+from ..library import LibraryError
 from ..screen import CSV_COLUMNS, DEFAULT_CHUNK, DEFAULT_TOP, Screen, count_molecules
 from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, SDF_EXTENSIONS,
                       Reporter, UsageError,
@@ -228,11 +227,8 @@ def run(args) -> int:
     if len(screen.query) > 1:
         reporter.note(f"query {screen.query_name}: {len(screen.query)} conformers; each "
                       "library molecule is scored by its best")
-    given = _reading_options_given(args)
-    if given and screen.library_paths and all(is_library(p) for p in screen.library_paths):
-        # they read the query; a library's molecules are read and prepared already
-        reporter.note(f"{', '.join(given)}: the query is read so; the .surf library's "
-                      "molecules are as they were prepared")
+    for note in screen.library_notes:
+        reporter.note(note)
     if _holds_more_molecules(args.query):
         reporter.note(f"query {args.query}: the file holds more molecules; only the first "
                       f"({screen.query_name}, with its conformers) is the query")
@@ -302,15 +298,6 @@ def run(args) -> int:
         return EXIT_USAGE
     failed = sum(1 for h in result.hits if h.rank is None)
     return EXIT_SOME_FAILED if result.errors or failed else EXIT_OK
-
-
-def _reading_options_given(args) -> list:
-    """The reading options given away from their defaults, as the command line spells
-    them."""
-    return [flag for flag, given in (("--no-add-hs", not args.add_hs),
-                                     ("--embed", args.embed),
-                                     (f"--max-atoms {args.max_atoms}",
-                                      args.max_atoms != DEFAULT_MAX_ATOMS)) if given]
 
 
 def _print_summary(result, written: dict, screen) -> None:
