@@ -624,8 +624,8 @@ def _prepared_probe(probe: PrepareInput, reference: "PreparedMolecule", prep: di
     compared with it). A probe prepared otherwise is left as it is, for the engine to
     refuse the pair naming both."""
     if not prep and not isinstance(probe, PreparedMolecule):
-        prep = {k: v for k, v in reference.parameters.items()
-                if k not in ("threads", "keep_surface")}
+        from .library import stored_options     # the options that make a surface what it is
+        prep = stored_options(reference.parameters)
     return prepare(probe, conf_id=conf_id, **prep)
 
 
@@ -652,9 +652,7 @@ def score(reference: PrepareInput, probe: PrepareInput, transform=None, *,
     """The Alignment of probe onto reference where the probe lies (moved by `transform`,
     4x4, when given), scored as align() scores its poses, with no search and no fit:
     Aligner.score, for one pair. options: as align() takes them."""
-    _need_engine()
-    prep, matching = _split_options(options)
-    return Aligner(reference, conf_id=reference_conf_id, **prep, **matching).score(
+    return Aligner(reference, conf_id=reference_conf_id, **options).score(
         probe, transform, conf_id=probe_conf_id)
 
 

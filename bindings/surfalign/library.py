@@ -694,7 +694,8 @@ _RUN_OPTIONS = ("threads", "keep_surface")
 def stored_options(options: dict) -> dict:
     """The preparation options among `options` that a library's molecules are prepared
     and compared with: all but threads and keep_surface (the one rule for a library's
-    options: preparing it, its fingerprint and a screen of it)."""
+    options: preparing it, its fingerprint and a screen of it; and for a probe prepared
+    as its reference was, align._prepared_probe)."""
     return {k: v for k, v in options.items() if k not in _RUN_OPTIONS}
 
 

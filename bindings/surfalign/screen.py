@@ -1025,9 +1025,9 @@ def _reading_notes(paths: list, reading: dict, front_end: str) -> List[str]:
     from .library import is_library
     if not (paths and all(is_library(p) for p in paths)):
         return []
-    given = [option_advice(front_end, k, v) for k, v in (
-        ("add_hs", False), ("embed", True), ("max_atoms", reading["max_atoms"]))
-        if reading[k] == v and (k != "max_atoms" or v != DEFAULT_MAX_ATOMS)]
+    away = (("add_hs", not reading["add_hs"]), ("embed", reading["embed"]),
+            ("max_atoms", reading["max_atoms"] != DEFAULT_MAX_ATOMS))
+    given = [option_advice(front_end, k, reading[k]) for k, differs in away if differs]
     if not given:
         return []
     return [f"{', '.join(given)}: the query is read so; the .surf library's molecules are "

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 from typing import Iterable, Optional
 
 import numpy as np
@@ -258,14 +259,13 @@ def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] =
     NaN, is not written), surfalign_score (the paper's), surfalign_rmsd (Å),
     surfalign_matched, surfalign_rank and surfalign_reference, as sd_record writes it."""
     mol = without_surfalign_properties(alignment.aligned_mol())
-    values = (*(f"{x:.6f}" for x in (alignment.similarity, alignment.tversky,
-                                     alignment.surface_similarity,
-                                     alignment.volume_similarity,
-                                     alignment.colour_similarity, alignment.score)),
+    scores = (alignment.similarity, alignment.tversky, alignment.surface_similarity,
+              alignment.volume_similarity, alignment.colour_similarity, alignment.score)
+    values = (*(None if math.isnan(x) else f"{x:.6f}" for x in scores),
               f"{alignment.rmsd:.4f}", str(alignment.n_matched), str(alignment.rank),
               reference_name)
     for key, value in zip(SDF_PROPERTIES, values):
-        if value != "nan":
+        if value is not None:
             mol.SetProp(key, value)
     return sd_record(mol, notes)
 
