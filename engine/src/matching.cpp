@@ -12,6 +12,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <utility>
 
 namespace surfalign {
 
@@ -33,6 +34,18 @@ double size_of(const Classes& classes, const AlignOptions& o) {
   double w = 0.0;
   for (const auto c : classes) w += pair_weight(c, c, o);
   return w;
+}
+
+// The box of x grown by radius on every side: a query within radius of a point falls in it.
+std::pair<Eigen::Vector3d, Eigen::Vector3d> padded_bounds(const std::vector<Eigen::Vector3d>& x,
+                                                          double radius) {
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
+  Eigen::Vector3d hi = -lo;
+  for (const auto& p : x) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  return {lo.array() - radius, hi.array() + radius};
 }
 
 }  // namespace
@@ -282,14 +295,7 @@ void PointGrid::build(const PointSet& set, double radius, double h, size_t max_v
     s.cls = set.cls[i];
   }
   radius_ = radius;
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
-  Eigen::Vector3d hi = -lo;
-  for (const auto& p : x) {
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
-  }
-  lo.array() -= radius;
-  hi.array() += radius;
+  const auto [lo, hi] = padded_bounds(x, radius);
   const Eigen::Vector3d size = hi - lo;
   h = std::max(h, std::cbrt(size.prod() / static_cast<double>(max_voxels)));
   nx_ = static_cast<int>(size[0] / h) + 1;
@@ -345,14 +351,7 @@ void PointGrid::build(const PointSet& set, double radius, double h, size_t max_v
 }
 
 void NearestVoxels::build(const std::vector<Eigen::Vector3d>& x, double radius, double h) {
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
-  Eigen::Vector3d hi = -lo;
-  for (const auto& p : x) {
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
-  }
-  lo.array() -= radius;
-  hi.array() += radius;
+  const auto [lo, hi] = padded_bounds(x, radius);
   // a large molecule gets coarser voxels rather than an unbounded grid
   constexpr double kMaxVoxels = 4.0e6;
   const Eigen::Vector3d ext = hi - lo;
