@@ -671,12 +671,80 @@ def test_pdb_ligand_without_hydrogens_or_bond_orders_was_given_the_hydrogens_of_
     (read,) = read_molecules(bare)
     assert read.n_atoms == 11 and read.hydrogens_added == 0
     assert read.warnings and "no bond orders" in read.warnings[0], read.warnings
-    (kept,) = read_molecules(bare, add_hs=False)
-    assert kept.n_atoms == 11 and not kept.warnings
+    (kept,) = read_molecules(bare, add_hs=False)     # the bonds are unsure either way
+    assert kept.n_atoms == 11 and kept.warnings == read.warnings
     ordered = tmp_path / "paracetamol_conect.pdb"
     ordered.write_text(with_conect)
     (read,) = read_molecules(ordered)
     assert read.n_atoms == 20 and read.hydrogens_added == 9 and not read.warnings
+
+
+def _pdb_block_of(smiles: str, name: str) -> str:
+    """A PDB block (Chem.MolToPDBBlock: CONECT records that repeat a multiple bond) of
+    the molecule with its hydrogens, embedded with a fixed seed."""
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    AllChem.EmbedMolecule(mol, randomSeed=1)
+    mol.SetProp("_Name", name)
+    return Chem.MolToPDBBlock(mol)
+
+
+def test_pdb_with_hydrogens_and_no_conect_was_read_without_a_note(tmp_path):
+    # A PDB with its hydrogens but no CONECT records read with every bond single (the
+    # rings saturated, the sulfonyl and carbonyl lost, a C-OH stereocentre where C=O
+    # is) and not a word: the note on missing bond orders was said only without
+    # hydrogens. Now the bond orders are assigned from the hydrogens and said so, in
+    # the note and in a pose's surfalign_note.
+    from surfalign.chem import PDB_WITHOUT_BOND_ORDERS
+    from surfalign.views import sd_record
+    smiles = "CS(=O)(=O)c1ccc(C(=O)N)cc1"
+    expected = Chem.CanonSmiles(smiles)
+    full = _pdb_block_of(smiles, "sulfonylbenzamide")
+    no_conect = "".join(line + "\n" for line in full.splitlines()
+                        if not line.startswith("CONECT"))
+    single_conect = []         # CONECT records with each partner once: no multiplicity
+    for line in full.splitlines():
+        if line.startswith("CONECT"):
+            partners = [line[k:k + 5] for k in range(11, len(line), 5)]
+            line = line[:11] + "".join(dict.fromkeys(partners))
+        single_conect.append(line + "\n")
+    for text, stem in ((no_conect, "no_conect"), ("".join(single_conect), "conect_once")):
+        path = tmp_path / f"{stem}.pdb"
+        path.write_text(text)
+        (read,) = read_molecules(path)
+        assert Chem.MolToSmiles(Chem.RemoveHs(read.mol)) == expected, stem
+        assert not any(a.GetChiralTag() != Chem.ChiralType.CHI_UNSPECIFIED
+                       for a in read.mol.GetAtoms()), stem
+        assert read.hydrogens_added == 0 and len(read.warnings) == 1, read.warnings
+        assert read.warnings[0].startswith(PDB_WITHOUT_BOND_ORDERS)
+        assert "DetermineBondOrders" in read.warnings[0]
+        assert f"<surfalign_note>  (1) \n{read.warnings[0]}\n" in sd_record(read.mol)
+    # only the polar hydrogens (a docking program's PDB): no bond orders fit, so the
+    # bonds stay single, and the note says so
+    carbon_h = {a.GetIdx() + 1 for a in Chem.MolFromPDBBlock(full, removeHs=False).GetAtoms()
+                if a.GetAtomicNum() == 1 and a.GetNeighbors()[0].GetAtomicNum() == 6}
+    polar = tmp_path / "polar_hydrogens.pdb"
+    polar.write_text("".join(line + "\n" for line in no_conect.splitlines()
+                             if not (line.startswith("HETATM") and int(line[6:11]) in carbon_h)))
+    (read,) = read_molecules(polar)
+    assert all(b.GetBondType() == Chem.BondType.SINGLE for b in read.mol.GetBonds())
+    assert len(read.warnings) == 1 and read.warnings[0].startswith(PDB_WITHOUT_BOND_ORDERS)
+    assert "finds none" in read.warnings[0]
+    # the command line says it on stderr for the record
+    proc = run_surfalign("surface", tmp_path / "no_conect.pdb", "--json", tmp_path / "s.json")
+    assert proc.returncode == 0, proc.stderr
+    assert f"no_conect.pdb record 1 (sulfonylbenzamide): {PDB_WITHOUT_BOND_ORDERS}" \
+        in proc.stderr, proc.stderr
+    # single bonds that fill every valence with the hydrogens are the molecule's: no note
+    ethanol = tmp_path / "ethanol_no_conect.pdb"
+    ethanol.write_text("".join(line + "\n" for line in _pdb_block_of("CCO", "e").splitlines()
+                               if not line.startswith("CONECT")))
+    (read,) = read_molecules(ethanol)
+    assert read.n_atoms == 9 and not read.warnings
+    # a PDB that gives its bond orders is read as before, without a note
+    ordered = tmp_path / "ordered.pdb"
+    ordered.write_text(full)
+    (read,) = read_molecules(ordered)
+    assert Chem.MolToSmiles(Chem.RemoveHs(read.mol)) == expected and not read.warnings
 
 
 def test_byte_order_mark_went_into_the_first_name_and_utf16_was_called_binary(tmp_path):

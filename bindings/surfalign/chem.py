@@ -952,7 +952,10 @@ def _read_pdb(ctx: _Context, lines: list) -> Iterator[Record]:
         if mol is None:
             yield ctx.error(index, name, f"RDKit cannot read it: {warning}")
             continue
-        yield _from_rdkit(ctx, index, name, mol, sanitized=warning is None, warning=warning)
+        sanitized = warning is None
+        if sanitized:
+            mol, warning = _pdb_bond_orders(mol)
+        yield _from_rdkit(ctx, index, name, mol, sanitized=sanitized, warning=warning)
 
 
 # PQR and XYZR ------------------------------------------------------------------------
@@ -1238,27 +1241,79 @@ def drop_added_hydrogens(molh: Chem.Mol, n: int) -> Chem.Mol:
     return editable.GetMol()
 
 
-PDB_WITHOUT_BOND_ORDERS = ("the PDB file gives no bond orders (every bond read as single), "
-                           "so no hydrogens were added: RDKit would saturate every ring and "
-                           "double bond; give an SDF or MOL2, or a PDB with its hydrogens")
+# Said of a PDB record that gives no bond orders (no CONECT records, or none that repeat
+# a multiple bond, so every bond is read as single: an aromatic ring as cyclohexane, C=O
+# as C-OH), on stderr and in its poses' surfalign_note field; the rest of the note says
+# what was made of it (_pdb_bond_orders).
+PDB_WITHOUT_BOND_ORDERS = "the PDB file gives no bond orders (every bond read as single)"
+# The private property of a read RDKit Mol that views.sd_record writes as its pose's
+# surfalign_note: a note on the chemistry the record was read with. Private, so that
+# it goes with the Mol (mol_state keeps it) but is no SD property of the input's.
+CHEMISTRY_NOTE = "_surfalign_chemistry_note"
+
+
+def _pdb_bond_orders(mol: Chem.Mol) -> tuple:
+    """(mol, note or None) of a sanitised PDB record: a record whose bonds all read as
+    single gives no bond orders. With its hydrogens they follow from the valences:
+    where the single bonds and hydrogens as read fill every atom's valence (ethanol),
+    they are the molecule's, and nothing is said; where they leave atoms short (RDKit
+    gives those implicit hydrogens: benzene as cyclohexane), RDKit's
+    DetermineBondOrders (the valence rules of Kim & Kim 2015, xyz2mol) assigns them,
+    given the net charge of the file's charge columns, and where it finds none
+    (hydrogens missing, a charge the file does not give) the bonds stay single.
+    Without hydrogens the record keeps its heavy atoms (_add_hydrogens adds none): the
+    hydrogens of its valences as read would saturate every ring and double bond. The
+    one rule of PDB bond orders; standard residues, which RDKit knows, and CONECT
+    records that repeat a multiple bond give them."""
+    if mol.GetNumBonds() == 0 or any(b.GetBondType() != Chem.BondType.SINGLE
+                                     for b in mol.GetBonds()):
+        return mol, None
+    hydrogens = any(a.GetAtomicNum() == 1 for a in mol.GetAtoms())
+    if hydrogens and not any(a.GetNumImplicitHs() or a.GetNumRadicalElectrons()
+                             for a in mol.GetAtoms()):
+        return mol, None
+    if not hydrogens:
+        note = (f"{PDB_WITHOUT_BOND_ORDERS}, so no hydrogens were added: RDKit would "
+                "saturate every ring and double bond; give an SDF or MOL2, or a PDB with "
+                "its hydrogens")
+    else:
+        from rdkit.Chem import rdDetermineBonds
+        charge = sum(a.GetFormalCharge() for a in mol.GetAtoms())
+        perceived = Chem.Mol(mol)
+        try:
+            with rdkit_messages():
+                rdDetermineBonds.DetermineBondOrders(perceived, charge=charge)
+        except (ValueError, RuntimeError):
+            perceived = None
+        if perceived is not None and not any(a.GetNumRadicalElectrons()
+                                             for a in perceived.GetAtoms()):
+            # the stereocentres RDKit saw in the all-single reading (a C-OH that is C=O)
+            # are taken again from the coordinates, of the molecule perceived
+            Chem.AssignStereochemistryFrom3D(perceived, replaceExistingTags=True)
+            mol = perceived
+            note = (f"{PDB_WITHOUT_BOND_ORDERS}: they were assigned from its hydrogens "
+                    f"and net charge {charge} by RDKit's DetermineBondOrders; give an SDF "
+                    "or MOL2 to be sure of them")
+        else:
+            note = (f"{PDB_WITHOUT_BOND_ORDERS}, and RDKit's DetermineBondOrders finds none "
+                    f"that fit its hydrogens and net charge {charge} (hydrogens missing?): "
+                    "its bonds stay single; give an SDF or MOL2, or a PDB with CONECT "
+                    "records")
+    mol.SetProp(CHEMISTRY_NOTE, note)
+    return mol, note
 
 
 def _add_hydrogens(ctx: _Context, mol: Chem.Mol) -> tuple:
-    """(mol with its missing hydrogens, how many were added, a warning or None)."""
+    """(mol with its missing hydrogens, how many were added)."""
     if ctx.fmt == "pdb":
-        # A PDB file carries no bond orders, so RDKit's valences there are only a guess:
-        # a file that has any hydrogens is taken as protonated. One without them is
-        # protonated only when it gives bond orders after all (standard residues, which
-        # RDKit knows; CONECT records that repeat a multiple bond): a HETATM ligand
-        # whose bonds all read as single (an aromatic ring as cyclohexane, C=O as C-OH)
-        # would be given hydrogens in and around every ring, its surface not its own.
-        if any(a.GetAtomicNum() == 1 for a in mol.GetAtoms()):
-            return mol, 0, None
-        if all(b.GetBondType() == Chem.BondType.SINGLE for b in mol.GetBonds()):
-            return mol, 0, PDB_WITHOUT_BOND_ORDERS
+        # A PDB file that has any hydrogens is taken as protonated. One without them
+        # that gives no bond orders keeps its heavy atoms, as _pdb_bond_orders says.
+        if any(a.GetAtomicNum() == 1 for a in mol.GetAtoms()) or \
+                mol.HasProp(CHEMISTRY_NOTE):
+            return mol, 0
     n = mol.GetNumAtoms()
     molh = Chem.AddHs(mol, addCoords=True)
-    return molh, molh.GetNumAtoms() - n, None
+    return molh, molh.GetNumAtoms() - n
 
 
 def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
@@ -1292,7 +1347,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
                                 heavy_skeleton(kept))
         if ctx.skip(skipped):
             return skipped
-    hydrogens_added, embedded, stripped, not_added = 0, False, None, None
+    hydrogens_added, embedded, stripped = 0, False, None
     if needs_embedding or (flat and ctx.embed):
         mol, stripped = largest_fragment(mol)
         with rdkit_messages() as log:
@@ -1312,7 +1367,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
     elif ctx.add_hs and sanitized:
         # unsanitised records keep what the file has: their valences are not trusted
         with rdkit_messages():
-            mol, hydrogens_added, not_added = _add_hydrogens(ctx, mol)
+            mol, hydrogens_added = _add_hydrogens(ctx, mol)
         if hydrogens_added:
             charges = None      # the new atoms have no charges from the file
     xyz = np.ascontiguousarray(mol.GetConformer().GetPositions(), dtype=np.float64)
@@ -1330,7 +1385,7 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
         result.mol = mol
         result.hydrogens_added = hydrogens_added
         result.embedded = embedded
-        result.warnings = tuple(w for w in (warning, stripped, not_added) if w)
+        result.warnings = tuple(w for w in (warning, stripped) if w)
     return result
 
 

@@ -274,9 +274,13 @@ def sd_record(mol, notes: Optional[list] = None) -> str:
     """One SD record of mol (its properties set on it), checked by reading it back with
     RDKit: a record that reads back only unsanitised (its input did too) carries
     surfalign_note = UNSANITISED_NOTE, which is also appended to `notes`, and surfalign
-    reads it back as it read the input."""
+    reads it back as it read the input. Otherwise the note on the chemistry it was read
+    with (chem.CHEMISTRY_NOTE: a PDB that gave no bond orders), if any, is its
+    surfalign_note: the pose's bonds are no more sure than the input's."""
     from rdkit import Chem
-    from .chem import UNSANITISED_NOTE, rdkit_messages
+    from .chem import CHEMISTRY_NOTE, UNSANITISED_NOTE, rdkit_messages
+    if mol.HasProp(CHEMISTRY_NOTE):
+        mol.SetProp("surfalign_note", mol.GetProp(CHEMISTRY_NOTE))
     with rdkit_messages():              # the failed attempts say nothing on stderr
         text = _sd_text(mol)
         if Chem.MolFromMolBlock(text, sanitize=True, removeHs=False) is None:
