@@ -694,7 +694,7 @@ def test_pdb_with_hydrogens_and_no_conect_was_read_without_a_note(tmp_path):
     # is) and not a word: the note on missing bond orders was said only without
     # hydrogens. Now the bond orders are assigned from the hydrogens and said so, in
     # the note and in a pose's surfalign_note.
-    from surfalign.chem import PDB_WITHOUT_BOND_ORDERS
+    from surfalign.chem import PDB_WITHOUT_BOND_ORDERS, count_records
     from surfalign.views import sd_record
     smiles = "CS(=O)(=O)c1ccc(C(=O)N)cc1"
     expected = Chem.CanonSmiles(smiles)
@@ -718,6 +718,7 @@ def test_pdb_with_hydrogens_and_no_conect_was_read_without_a_note(tmp_path):
         assert read.warnings[0].startswith(PDB_WITHOUT_BOND_ORDERS)
         assert "DetermineBondOrders" in read.warnings[0]
         assert f"<surfalign_note>  (1) \n{read.warnings[0]}\n" in sd_record(read.mol)
+        assert count_records(path) == 1
     # only the polar hydrogens (a docking program's PDB): no bond orders fit, so the
     # bonds stay single, and the note says so
     carbon_h = {a.GetIdx() + 1 for a in Chem.MolFromPDBBlock(full, removeHs=False).GetAtoms()
@@ -745,6 +746,39 @@ def test_pdb_with_hydrogens_and_no_conect_was_read_without_a_note(tmp_path):
     ordered.write_text(full)
     (read,) = read_molecules(ordered)
     assert Chem.MolToSmiles(Chem.RemoveHs(read.mol)) == expected and not read.warnings
+
+
+def test_pdb_of_molecules_separated_by_end_lost_all_but_the_first(tmp_path):
+    # Chem.PDBWriter writes several molecules one after another, END after each, no
+    # MODEL records; RDKit stops at the first END, so every molecule after the first
+    # was lost without a word (and count_records, for a progress line, said nothing).
+    from surfalign.chem import count_records
+    path = tmp_path / "two_molecules.pdb"
+    writer = Chem.PDBWriter(str(path))
+    for smiles, name in (("CCO", "ethanol"), ("CC(=O)Nc1ccc(O)cc1", "paracetamol")):
+        mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+        AllChem.EmbedMolecule(mol, randomSeed=1)
+        mol.SetProp("_Name", name)
+        writer.write(mol)
+    writer.close()
+    assert path.read_text().count("\nEND\n") == 2
+    with open(path, "a") as f:
+        f.write("REMARK   trailing words after the last END, no molecule\n")
+    result = list(read_molecules(path))
+    assert [(r.name, r.index, r.n_atoms) for r in result] == \
+        [("ethanol", 0, 9), ("paracetamol", 1, 20)], result
+    assert all(isinstance(r, Molecule) and not r.warnings for r in result)
+    assert Chem.MolToSmiles(Chem.RemoveHs(result[1].mol)) == \
+        Chem.CanonSmiles("CC(=O)Nc1ccc(O)cc1")
+    assert count_records(path) == 2
+    # MODEL records are read as before: one record each
+    models = tmp_path / "models.pdb"
+    block = _pdb_block_of("CCO", "ethanol")
+    atoms = [line for line in block.splitlines(keepends=True) if line.startswith("HETATM")]
+    models.write_text("COMPND    ethanol\n" + "".join(
+        f"MODEL     {k}\n" + "".join(atoms) + "ENDMDL\n" for k in (1, 2)) + "END\n")
+    assert [r.name for r in read_molecules(models)] == ["ethanol", "ethanol"]
+    assert count_records(models) == 2
 
 
 def test_byte_order_mark_went_into_the_first_name_and_utf16_was_called_binary(tmp_path):

@@ -388,20 +388,23 @@ def _smiles_hint(source: str) -> str:
 
 
 def count_records(path: Union[str, os.PathLike]) -> Optional[int]:
-    """The number of records of an SDF, MOL2 or SMILES file (also .gz), counted by the
-    rule that splits it into records for reading (_split_sdf, _split_mol2,
-    _smiles_lines) without parsing a molecule (for a progress line); None for another
-    format or a file that cannot be read."""
+    """The number of records of an SDF, MOL2, SMILES or PDB file (also .gz), counted by
+    the rule that splits it into records for reading (_split_sdf, _split_mol2,
+    _smiles_lines, _pdb_records) without parsing a molecule (for a progress line); None
+    for another format or a file that cannot be read."""
     source = os.fspath(path)
     fmt, _ = file_format(source)
-    if fmt not in _SPLITTERS:
+    if fmt not in _SPLITTERS and fmt not in _WHOLE_SPLITTERS:
         return None
     try:
         with _open_binary(source) as f:
             head, failed = _read_head(f)
             if failed is not None:
                 return None
-            return sum(1 for _ in _SPLITTERS[fmt](_lines(_without_bom(head), f)))
+            lines = _lines(_without_bom(head), f)
+            if fmt in _SPLITTERS:
+                return sum(1 for _ in _SPLITTERS[fmt](lines))
+            return len(_WHOLE_SPLITTERS[fmt](list(lines)))     # read whole, as it is read
     except (*_READ_ERRORS, _ReadFailure):
         return None
 
@@ -898,7 +901,11 @@ def _numbered_models(file_lines: list) -> list:
     """The lines of each model, one MODEL/ENDMDL pair (else the whole file) with the
     header lines before the first MODEL leading it, as (line number in the file, line
     with its end) pairs: a record's error names the line of the file."""
-    lines = list(enumerate(file_lines, 1))
+    return _models(list(enumerate(file_lines, 1)))
+
+
+def _models(lines: list) -> list:
+    """_numbered_models of (line number, line) pairs."""
     if not any(line.startswith("MODEL") for _, line in lines):
         return [lines]
     header, models, current = [], [], None
@@ -939,11 +946,29 @@ def _has_atoms(lines) -> bool:
     return any(l.startswith(("ATOM", "HETATM")) for l in lines)
 
 
+def _pdb_records(file_lines: list) -> list:
+    """_numbered_models of a PDB file whose blocks each end in an END line: each block
+    is read as a file of its own, split into its MODELs. Chem.PDBWriter writes several
+    molecules so, END after each, and RDKit stops reading at the first END: the others
+    would be lost without a word. A block without atoms (what follows the last END) is
+    no record. (A PQR file is one molecule to surfalign-engine, END or not.)"""
+    blocks, current = [], []
+    for item in enumerate(file_lines, 1):
+        if item[1][:6].strip() == "END":
+            blocks.append(current)
+            current = []
+        else:
+            current.append(item)
+    blocks.append(current)
+    return [model for block in blocks if _has_atoms(line for _, line in block)
+            for model in _models(block)]
+
+
 def _read_pdb(ctx: _Context, lines: list) -> Iterator[Record]:
     if not _has_atoms(lines):
         yield ctx.error(None, None, "not a PDB file: no ATOM or HETATM records")
         return
-    models = [[line for _, line in model] for model in _numbered_models(lines)]
+    models = [[line for _, line in model] for model in _pdb_records(lines)]
     for index, model in enumerate(models):
         block = "".join(model)
         name = _pdb_title(model) or ctx.default_name(index, one_record=len(models) == 1)
@@ -1419,4 +1444,8 @@ _SPLITTERS = {
     "sdf": _split_sdf,
     "mol2": _split_mol2,
     "smiles": _smiles_lines,
+}
+# The same of a format read whole, split from its list of lines.
+_WHOLE_SPLITTERS = {
+    "pdb": _pdb_records,
 }
