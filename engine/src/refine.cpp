@@ -137,7 +137,7 @@ bool closest(const SesDistance& surface, const Eigen::Vector3d& y, int slot, Eig
 // The cells of beyond(): each lists every atom whose SAS sphere comes within
 // kCellSlack of it (so rounding in the cell a point falls in never hides a sphere that
 // holds it), in the atoms' order. A few hundred cells of a ligand, built with the
-// reference once.
+// reference once; at most 8 per atom + 4096 for any.
 void atom_cells(ExactSurface* s) {
   if (s->atoms.empty()) return;
   Eigen::Vector3d lo = s->atoms[0].c, hi = lo;
@@ -147,7 +147,17 @@ void atom_cells(ExactSurface* s) {
   }
   lo -= Eigen::Vector3d::Constant(kCellSlack);
   hi += Eigen::Vector3d::Constant(kCellSlack);
-  const double h = kCellEdge;
+  // Atoms far apart (fragments of one record) would make most cells of the box empty,
+  // and a dense grid of them grows with its volume: past a few cells per atom the cells
+  // grow instead, which only lengthens their lists (as SesDistance's own cells do).
+  const double max_cells = 8.0 * static_cast<double>(s->atoms.size()) + 4096.0;
+  const Eigen::Vector3d span = hi - lo;
+  auto count = [&span](double edge) {
+    return std::ceil(span[0] / edge) * std::ceil(span[1] / edge) * std::ceil(span[2] / edge);
+  };
+  double h = kCellEdge;
+  if (count(h) > max_cells) h = std::max(h, std::cbrt(span.prod() / max_cells));
+  while (count(h) > max_cells) h *= 2;  // flat or thin
   s->lo = lo;
   s->cell_edge = h;
   s->nx = static_cast<int>(std::ceil((hi[0] - lo[0]) / h));

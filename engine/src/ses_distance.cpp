@@ -15,6 +15,7 @@
 #include <string>
 #include <thread>
 #include <unordered_map>
+#include <unordered_set>
 
 namespace surfalign {
 
@@ -699,7 +700,17 @@ SesDistance::~SesDistance() = default;
 SesDistance::SesDistance(SesDistance&&) noexcept = default;
 SesDistance& SesDistance::operator=(SesDistance&&) noexcept = default;
 
+namespace {
+// What every query answers at a point that is none (ses.hpp)
+SesQuery nowhere() {
+  SesQuery q;
+  q.value = std::numeric_limits<double>::quiet_NaN();
+  return q;
+}
+}  // namespace
+
 SesQuery SesDistance::query(const Vector3d& x) const {
+  if (!x.allFinite()) return nowhere();
   Impl::Local L;
   impl_->gather(x, 0.0, &L);
   return impl_->eval(x, L);
@@ -708,6 +719,7 @@ SesQuery SesDistance::query(const Vector3d& x) const {
 SesQuery SesDistance::query_cached(const Vector3d& x, int slot) const {
   if (slot < 0 || slot >= kCacheSlots)
     throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
+  if (!x.allFinite()) return nowhere();
   if (const Impl::Local* c = impl_->shared_cell(x)) return impl_->eval_slot(x, *c, slot);
   return impl_->eval_slot(x, impl_->cached(x, slot), slot);
 }
@@ -715,6 +727,7 @@ SesQuery SesDistance::query_cached(const Vector3d& x, int slot) const {
 SesQuery SesDistance::query_sparse(const Vector3d& x, int slot) const {
   if (slot < 0 || slot >= kCacheSlots)
     throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
+  if (!x.allFinite()) return nowhere();
   if (const Impl::Local* c = impl_->shared_cell(x)) return impl_->eval_slot(x, *c, slot);
   return impl_->eval_slot(x, impl_->sparse(x, slot), slot);
 }
@@ -725,12 +738,10 @@ void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
   const double r = Impl::kCellReach;
   const long long x0 = Impl::cell_index(lo.x()), y0 = Impl::cell_index(lo.y()), z0 = Impl::cell_index(lo.z());
   const long long x1 = Impl::cell_index(hi.x()), y1 = Impl::cell_index(hi.y()), z1 = Impl::cell_index(hi.z());
-  for (long long iz = z0; iz <= z1; ++iz)
-    for (long long iy = y0; iy <= y1; ++iy)
-      for (long long ix = x0; ix <= x1; ++ix) {
+  auto set_up = [&](long long ix, long long iy, long long iz) {
         // as cached() sets a cell up: its parent's lists pruned
         Impl::Local& P = I.parent(ix, iy, iz, 0);
-        if (P.ls.empty()) continue;  // no SAS sphere near: a query there is outside the SAS
+        if (P.ls.empty()) return;  // no SAS sphere near: a query there is outside the SAS
         const Vector3d q = Impl::cell_centre(ix, iy, iz);
         bool meets = false;
         for (size_t a = 0; a < P.ls.size(); ++a)
@@ -738,15 +749,39 @@ void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
             meets = true;
             break;
           }
-        if (!meets) continue;  // wholly outside the SAS: no query there needs the cell
+        if (!meets) return;  // wholly outside the SAS: no query there needs the cell
         Impl::Local& L = I.shared[Impl::cell_key(ix, iy, iz)];
         I.prune(q, r, P, &L);
-      }
+  };
+  // The box's cells one by one, unless the atoms' own neighbourhoods hold fewer: atoms
+  // far apart (fragments of one record) leave most of their box empty, and its volume,
+  // not the atoms, would set the cost.
+  const double box = static_cast<double>(x1 - x0 + 1) * static_cast<double>(y1 - y0 + 1) *
+                     static_cast<double>(z1 - z0 + 1);
+  double near = 0.0;
+  for (const auto& sp : I.s) near += std::pow(2.0 * (sp.R + r) / Impl::kCacheCell + 1.0, 3);
+  if (box <= near) {
+    for (long long iz = z0; iz <= z1; ++iz)
+      for (long long iy = y0; iy <= y1; ++iy)
+        for (long long ix = x0; ix <= x1; ++ix) set_up(ix, iy, iz);
+  } else {
+    std::unordered_set<long long> seen;
+    for (const auto& sp : I.s) {
+      const Vector3d a = (sp.c - Vector3d::Constant(sp.R + r)).cwiseMax(lo);
+      const Vector3d b = (sp.c + Vector3d::Constant(sp.R + r)).cwiseMin(hi);
+      if ((a.array() > b.array()).any()) continue;
+      for (long long iz = Impl::cell_index(a.z()); iz <= Impl::cell_index(b.z()); ++iz)
+        for (long long iy = Impl::cell_index(a.y()); iy <= Impl::cell_index(b.y()); ++iy)
+          for (long long ix = Impl::cell_index(a.x()); ix <= Impl::cell_index(b.x()); ++ix)
+            if (seen.insert(Impl::cell_key(ix, iy, iz)).second) set_up(ix, iy, iz);
+    }
+  }
   // The parents were only the way there: a query outside the cells sets up its own.
   std::unordered_map<long long, Impl::Local>().swap(I.slots[0].coarse_cache);
 }
 
 int SesDistance::nearest_atom(const Vector3d& x) const {
+  if (!x.allFinite()) return -1;  // the search below would widen for ever
   const auto& s = impl_->s;
   int best = -1;
   double bd = std::numeric_limits<double>::infinity();
@@ -767,6 +802,7 @@ int SesDistance::nearest_atom(const Vector3d& x) const {
 int SesDistance::nearest_atom_cached(const Vector3d& x, int slot) const {
   if (slot < 0 || slot >= kCacheSlots)
     throw std::invalid_argument("query cache slot out of range: " + std::to_string(slot));
+  if (!x.allFinite()) return -1;
   // The deepest SAS sphere at x, as eval() finds it; the cell keeps every sphere that
   // holds a point of it.
   const Impl::Local& L = impl_->cached(x, slot);

@@ -403,6 +403,28 @@ TEST_F(Refinement, AlignerFromMoreThreadsThanCacheSlotsGivesTheSameResults) {
   }
 }
 
+// The bug: the cells of the reference's exact surface filled its whole box, so two
+// fragments of one record far apart (a ligand and a stray ion) cost memory by the
+// box's volume: gigabytes, or out of memory, in the Aligner's constructor.
+TEST_F(Refinement, FarApartFragmentsFilledTheCellGridOfTheirBox) {
+  SurfaceDescriptor two = *ref_;
+  const Vector3d far(1e4, 1e4, 1e4);
+  two.ses_atoms.push_back(far);
+  two.ses_radii.push_back(1.7);
+  const auto s = surfalign::detail::exact_surface(two, surfalign::AlignOptions{}, true);
+  EXPECT_LE(static_cast<double>(s.nx) * s.ny * s.nz, 8.0 * two.ses_atoms.size() + 4096.0);
+  // the molecule's own surface reads as it did (the far atom has no points of its own)
+  surfalign::Aligner alone(*ref_);
+  const auto a = alone.overlap(*ref_, {Matrix4d::Identity()});
+  for (const bool many_probes : {false, true}) {
+    surfalign::Aligner with(two);
+    if (many_probes) with.cache_reference_surface();
+    const auto b = with.overlap(*ref_, {Matrix4d::Identity()});
+    EXPECT_NEAR(a[0].similarity, b[0].similarity, 1e-12) << many_probes;
+    EXPECT_NEAR(a[0].shared_area, b[0].shared_area, 1e-9) << many_probes;
+  }
+}
+
 TEST_F(Refinement, WithoutSurfaceAtomsTheScoreIsRefused) {
   SurfaceDescriptor bare = *ref_;
   bare.ses_atoms.clear();

@@ -117,11 +117,30 @@ TEST(Validate, FiveThousandIdenticalAtomsAreRefusedBeforeTheirNeighbourLists) {
 TEST(Validate, QueriesFarAwayOrNotFiniteDoNotOverflowTheCellKeys) {
   // UBSan: float-to-int overflow in the cache's cell index and the atom hash.
   const SesDistance f(three_atoms(), {1.7, 1.7, 1.7}, 1.4);
-  for (double far : {1e7, -1e300, std::numeric_limits<double>::infinity()}) {
+  for (double far : {1e7, -1e300}) {
     EXPECT_EQ(f.query_cached(Vector3d(far, 0, 0)).value, 1.4);
     EXPECT_EQ(f.query(Vector3d(0, far, 0)).value, 1.4);
   }
   EXPECT_EQ(f.nearest_atom_cached(Vector3d(1e7, 0, 0)), 2);
+}
+
+// The bug: a NaN query found no sphere, so query() read it as open solvent and
+// nearest_atom() widened its search for ever. A point with a non-finite coordinate is
+// none: every query answers so (ses.hpp).
+TEST(Validate, NonFiniteQueryHungOrReadAsSolvent) {
+  const SesDistance f(three_atoms(), {1.7, 1.7, 1.7}, 1.4);
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  for (const Vector3d& x : {Vector3d(nan, 0, 0), Vector3d(0, inf, 0), Vector3d(0, 0, -inf)}) {
+    for (const surfalign::SesQuery& q : {f.query(x), f.query_cached(x), f.query_sparse(x)}) {
+      EXPECT_TRUE(std::isnan(q.value));
+      EXPECT_FALSE(q.has_probe);
+      EXPECT_EQ(q.atom, -1);
+    }
+    EXPECT_EQ(f.nearest_atom(x), -1);
+    EXPECT_EQ(f.nearest_atom_cached(x), -1);
+    Vector3d on, normal;
+    EXPECT_FALSE(f.project(x, &on, &normal));
+  }
 }
 
 TEST(Validate, AtomHashOfAtomsFarApartStaysSmall) {

@@ -42,6 +42,9 @@ class SesDistance {
   // Up to this many threads may query one SesDistance at once, each with its own slot.
   static constexpr int kCacheSlots = 4;
 
+  // A query at a point with a non-finite coordinate answers value NaN, no probe and no
+  // atom (nearest_atom() and nearest_atom_cached() -1, project() false): no point of
+  // space, so neither solvent nor molecule.
   SesQuery query(const Eigen::Vector3d& x) const;
   // The same value, with the features near each small cell gathered once and kept:
   // much faster for many queries on one surface. One cache per slot in
