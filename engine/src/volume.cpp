@@ -282,7 +282,6 @@ Rigid polish_volume(const GaussianMolecule& reference, const GaussianMolecule& p
   double h = kFirstStep;
   const double r = probe.radius;
   for (int it = 0; it < o.volume_iterations && h >= kMinStep; ++it) {
-    ++*steps;
     // the steepest direction in the metric where a rotation ω moves the atoms by |ω|·r
     Eigen::Matrix<double, 6, 1> u;
     u.head<3>() = grad.head<3>() / r;
@@ -301,6 +300,7 @@ Rigid polish_volume(const GaussianMolecule& reference, const GaussianMolecule& p
     Eigen::Matrix<double, 6, 1> gradt;
     const double ft = value(gt, &gradt);
     if (ft > f) {
+      ++*steps;  // the steps taken: a refused trial leaves the pose where it was
       T = trial, g = gt, f = ft, grad = gradt;
       h = std::min(kMaxStep, h * kGrow);
     } else {

@@ -64,7 +64,8 @@ VolumeOverlap volume_terms(const GaussianMolecule& reference, const GaussianMole
 
 // Rigid ascent of volume_score_weight·S_volume + colour_score_weight·S_colour
 // (Tanimotos) from T0, at most `iterations` accepted or refused steps; returns the pose
-// and the number of steps taken; at (may be null): the overlap at that pose, its sums
+// and the number of steps taken (accepted: 0 when the pose is T0's, at a maximum of
+// the terms); at (may be null): the overlap at that pose, its sums
 // the same as gaussian_overlap(reference, probe, pose, false) gives (the gradient is
 // summed apart), so scoring the pose need not repeat them.
 Rigid polish_volume(const GaussianMolecule& reference, const GaussianMolecule& probe, const Rigid& T0,

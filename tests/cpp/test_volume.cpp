@@ -296,6 +296,23 @@ TEST(Volume, AscentBringsAShiftedCopyBack) {
   EXPECT_EQ(steps, 0);
 }
 
+// The bug: refused trial steps were counted as steps, so an ascent from a maximum (a
+// self-overlay) said it had climbed, and the aligner scored the same pose again.
+TEST(Volume, AscentFromAMaximumCountedItsRefusedSteps) {
+  const auto xyz = surfalign_test::atom_chain(12, 8);
+  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
+  cls[3] = surfalign::point_donor;
+  const SurfaceDescriptor a = atoms(xyz, cls);
+  const surfalign::AlignOptions o;
+  const auto g = surfalign::detail::gaussian_molecule(a, surfalign::detail::exact_surface(a, o, false));
+  const auto I = surfalign::detail::Rigid::from_matrix(Matrix4d::Identity());
+  int steps = -1;
+  const auto T = surfalign::detail::polish_volume(g, g, I, o, &steps);
+  EXPECT_EQ(steps, 0);
+  EXPECT_EQ(T.t, I.t);
+  EXPECT_EQ(T.R, I.R);
+}
+
 // After a refused step the ascent steps to the parabola's peak instead of halving, and
 // stops once its step moves the atoms by hundredths of an Å: a shifted copy comes back
 // within the default 30 steps, stopped by its step length and not by the cap.

@@ -234,7 +234,7 @@ struct Alignment {
   double colour_similarity = 0.0, colour_tversky = 0.0;
   double probe_coverage = 0.0;    // fraction of the probe's area on the reference's surface
   double reference_coverage = 0.0;  // fraction of the reference's area on the probe's surface
-  int volume_steps = 0;           // steps of the volume ascent that reached this pose (0: not climbed)
+  int volume_steps = 0;           // steps the volume ascent took to this pose (0: not climbed)
 };
 
 // The surface terms of the final score (Alignment::surface_similarity, surface_tversky):
