@@ -819,3 +819,24 @@ def test_engine_align_printed_an_empty_table_before_its_error(engine, tmp_path):
     assert proc.returncode == 2
     assert proc.stdout == ""
     assert_one_line(proc.stderr, "lib.sdf: unknown format")
+
+
+def test_pqr_reference_and_xyzr_probe_counted_the_colour_as_0(engine, tmp_path):
+    # The bug: an XYZR molecule (no elements, so every point class 0) against a PQR one
+    # with features had its colour term counted as 0 in the mean: the same atoms
+    # scored 0.75 against themselves. The term is left out when either molecule's
+    # chemistry is unknown, in either order.
+    atoms = [("C1", 0.0, 0.0, 0.0, 0.0, 1.7), ("C2", 1.52, 0.0, 0.0, 0.1, 1.7),
+             ("O1", 2.0, 1.35, 0.0, -0.5, 1.52), ("N1", -0.6, 1.3, 0.2, -0.4, 1.55),
+             ("C3", 2.3, -1.2, 0.4, 0.0, 1.7)]
+    pqr, xyzr = tmp_path / "m.pqr", tmp_path / "m.xyzr"
+    pqr.write_text("".join(f"ATOM  {i:5d}  {n:<3s} LIG A   1    {x:8.3f}{y:8.3f}{z:8.3f} "
+                           f"{q:7.4f} {r:6.4f}\n" for i, (n, x, y, z, q, r) in enumerate(atoms, 1)))
+    xyzr.write_text("".join(f"{x} {y} {z} {r}\n" for _, x, y, z, _, r in atoms))
+    for ref, probe in ((pqr, xyzr), (xyzr, pqr)):
+        proc, doc = run_with_json(run, engine, "align", ref, probe, "--overwrite",
+                                  out=tmp_path / "out.json")
+        assert proc.returncode == 0, proc.stderr
+        best = doc["results"][0]["alignments"][0]
+        assert best["colour_similarity"] is None and best["colour_tversky"] is None
+        assert best["similarity"] == pytest.approx(1.0, abs=1e-9)

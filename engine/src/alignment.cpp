@@ -109,13 +109,14 @@ struct Solution {
 };
 
 // Why the colour term cannot judge a pair, or nullptr when it can: not when a molecule's
-// chemistry is unknown (a descriptor without point classes, as XYZR input gives) nor
+// chemistry is unknown (a descriptor without point classes, or with every class 0, as
+// XYZR input gives: either molecule's, so a PQR reference and an XYZR probe too) nor
 // when neither has a feature. Then it has nothing to compare and says nothing of the
 // pose, so the final score leaves it out of the mean rather than counting it as 0
 // (which would score a molecule's exact self-overlay below 1).
 const char* colour_left_out(const detail::GaussianMolecule& reference, const detail::GaussianMolecule& probe) {
-  if (!reference.typed) return "the reference's chemistry is unknown (its descriptor has no point classes)";
-  if (!probe.typed) return "the probe's chemistry is unknown (its descriptor has no point classes)";
+  if (!reference.typed) return "the reference's chemistry is unknown (its descriptor has no point classes but 0)";
+  if (!probe.typed) return "the probe's chemistry is unknown (its descriptor has no point classes but 0)";
   if (!(reference.colour_self > 0.0 || probe.colour_self > 0.0))
     return "neither molecule has a colour feature (donor-like, acceptor-like or aromatic)";
   return nullptr;

@@ -201,7 +201,10 @@ double tversky(double o, double probe, double ref, double beta) {
 GaussianMolecule gaussian_molecule(const SurfaceDescriptor& d, const ExactSurface& surface) {
   GaussianMolecule g;
   g.shape = d.atom_xyz;
-  g.typed = !d.point_class.empty();
+  // every class 0 is no chemistry either: a molecule none of whose elements is known
+  // (XYZR input) gets that, and its colour would otherwise count 0 against a reference
+  // with features, as if it were a molecule of apolar atoms (they have a class bit)
+  g.typed = std::any_of(d.point_class.begin(), d.point_class.end(), [](int32_t c) { return c != 0; });
   // features of the atoms the surface shows (an atom no point lies nearest to is buried
   // and shows the partner nothing)
   for (size_t a = 0; a < surface.atom_class.size() && a < d.ses_atoms.size(); ++a) {

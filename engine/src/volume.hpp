@@ -38,7 +38,7 @@ struct GaussianMolecule {
   double shape_self = 0.0, colour_self = 0.0;                     // self-overlaps, Å³
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();             // of shape
   double radius = 1.0;                                            // RMS distance to it, Å (>= 1)
-  bool typed = false;  // the descriptor carries point classes (else its features are unknown)
+  bool typed = false;  // the descriptor carries point classes, not all 0 (else its features are unknown)
 };
 // From the descriptor's heavy atoms and the classes its surface atoms carry (surface
 // must be exact_surface(d, ...) of the same descriptor).

@@ -403,6 +403,27 @@ TEST_F(Refinement, AlignerFromMoreThreadsThanCacheSlotsGivesTheSameResults) {
   }
 }
 
+// The bug: a probe of unknown chemistry (XYZR input: every point class 0) against a
+// reference with features had its colour counted as 0 in the final score, which fell
+// well below either molecule's score against one of its own kind.
+TEST_F(Refinement, UnknownChemistryOfOneMoleculeLeftTheColourIn) {
+  SurfaceDescriptor bare = *ref_;
+  std::fill(bare.point_class.begin(), bare.point_class.end(), 0);
+  for (const bool probe_bare : {true, false}) {
+    const SurfaceDescriptor& reference = probe_bare ? *ref_ : bare;
+    const SurfaceDescriptor& probe = probe_bare ? bare : *ref_;
+    surfalign::Aligner aligner(reference);
+    const auto a = aligner.refine(probe, Matrix4d::Identity());
+    EXPECT_TRUE(std::isnan(a.colour_similarity)) << probe_bare;
+    const surfalign::AlignOptions o;
+    EXPECT_NEAR(a.similarity,
+                (o.surface_score_weight * a.surface_similarity + o.volume_score_weight * a.volume_similarity) /
+                    (o.surface_score_weight + o.volume_score_weight),
+                1e-12);
+    EXPECT_GT(a.similarity, 0.9);  // the molecule on itself
+  }
+}
+
 // The bug: the cells of the reference's exact surface filled its whole box, so two
 // fragments of one record far apart (a ligand and a stray ion) cost memory by the
 // box's volume: gigabytes, or out of memory, in the Aligner's constructor.
