@@ -466,6 +466,61 @@ class Library:
         return [RecordError(src[k], int(idx[k]), names[k] or None, msgs[k])
                 for k in range(n)]
 
+    def error_groups(self) -> tuple:
+        """The stored errors as conformers.conformer_groups groups the records they were
+        read with: (errors of stored molecules, by (source, molecule) of their rows;
+        ConformerGroup list of the molecules that failed whole, in record order). A
+        failed record is told by its place, not by its name alone: it is of the molecule
+        whose record (a row's index or first record) it is, or of the one stored before
+        it in its file when it bears that one's name (a conformer record that failed,
+        after its molecule's); another, even of a name stored elsewhere in the file (a
+        series numbering its compounds alike), is a molecule of its own. Records a run
+        with --conformers K does not store (a molecule's after its first) leave gaps
+        that join nothing. Rows that cannot be read (DamagedRows, said by the screen)
+        are told as if they were not stored."""
+        from .conformers import ConformerGroup
+        errors = self.errors()
+        if not errors:
+            return {}, []
+        # (source, record index) -> ((source, molecule), name) of every stored record
+        owner = {}
+        g = self._file["conformers"]
+        for start, stop in self.molecule_bounds(_READ_ROWS):
+            try:
+                names, sources = (_read_strings(g[f][start:stop]) for f in ("name", "source"))
+                index, molecule = (np.asarray(g[f][start:stop]) for f in ("index", "molecule"))
+            except (OSError, UnicodeDecodeError):
+                continue
+            for k, source in enumerate(sources):
+                key = ((source, int(molecule[k])), names[k])
+                owner[(source, int(index[k]))] = owner[(source, int(molecule[k]))] = key
+        at = {}                         # (source, record index) -> its errors, in order
+        for e in errors:
+            at.setdefault((e.source, e.index), []).append(e)
+        of_molecules, failed = {}, []
+        before = {}                     # source -> (owner, name) of the record before
+        for place in sorted(set(owner) | set(at)):
+            source, index = place
+            if place in owner:
+                molecule, name = owner[place]
+                before[source] = (molecule, name)
+                of_molecules.setdefault(molecule, []).extend(at.get(place, ()))
+                continue
+            for e in at[place]:
+                last, name = before.get(source, (None, None))
+                if index < 0 or last is None or (e.name or "") != name:
+                    group = ConformerGroup(name=e.name or "", source=source, index=index)
+                    failed.append(group)
+                    last, name = group, group.name
+                    before[source] = (last, name)
+                if isinstance(last, ConformerGroup):
+                    last.errors.append(e)
+                else:
+                    of_molecules.setdefault(last, []).append(e)
+            if index < 0:                # a file's error (no record) continues nothing
+                before.pop(source, None)
+        return {k: v for k, v in of_molecules.items() if v}, failed
+
     def done(self) -> set:
         """(source, index) of every record the file holds, as a conformer or an error:
         what a resumed run does not prepare again."""

@@ -627,23 +627,23 @@ def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
     for path in library:
         if is_library(path):
             with Library(path) as lib:
-                scored = set()
+                # a bad record of a prepared molecule is reported with its chunk, as
+                # with its file's; a molecule that could not be prepared is a row of
+                # the scores, as when its file is screened (conformer_groups' rule:
+                # Library.error_groups)
+                of_molecules, failed = lib.error_groups()
                 for start, stop in lib.molecule_bounds(chunk):
                     try:
                         rows = lib.rows(start, stop)
                     except DamagedRows as e:    # said, and the rows after still screened
                         errors.append(RecordError(lib.path, None, None, e.reason))
                         continue
-                    scored.update((row.source, row.name) for row in rows)
+                    for key in dict.fromkeys((row.source, row.molecule) for row in rows):
+                        errors.extend(of_molecules.pop(key, ()))
                     yield _row_items(rows, order)
-                stored = lib.errors()
-            errors.extend(stored)
-            # a molecule that could not be prepared is a row of the scores, as when its
-            # file is screened; a bad record beside prepared conformers of its molecule
-            # is only reported, as conformer_groups does
-            failed = (ConformerGroup(e.name or "", e.source, e.index, errors=[e])
-                      for e in stored if (e.source, e.name) not in scored)
-            yield from _chunks(failed, chunk, order)
+            # those of molecules whose rows could not be read
+            errors.extend(e for group in of_molecules.values() for e in group)
+            yield from _chunks(_reported(failed, errors), chunk, order)
         else:
             yield from _chunks(_file_groups(read(path, **reading), errors), chunk, order)
 
@@ -651,10 +651,16 @@ def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
 def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:
     """The molecules of a molecule file (consecutive records with one name); every
     read error goes to errors, a group with nothing readable is left out."""
-    for group in conformer_groups(records):
-        errors.extend(group.errors)
+    for group in _reported(conformer_groups(records), errors):
         if group.molecules or any(e.index is not None for e in group.errors):
             yield group
+
+
+def _reported(groups, errors: list) -> Iterator[ConformerGroup]:
+    """groups, each one's errors put in errors as it is taken: with its chunk."""
+    for group in groups:
+        errors.extend(group.errors)
+        yield group
 
 
 def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:

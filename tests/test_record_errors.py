@@ -1,0 +1,71 @@
+"""Which failed records a run reports: a screen of a .surf library the ones its molecule
+file gives. Each test writes its own small SDF."""
+
+import pytest
+from rdkit import Chem
+from rdkit.Chem import AllChem
+
+import surfalign
+
+
+def _record(smiles: str, name: str) -> str:
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    assert AllChem.EmbedMolecule(mol, randomSeed=7) == 0
+    mol.SetProp("_Name", name)
+    return Chem.MolToMolBlock(mol) + "$$$$\n"
+
+
+def _unreadable(name: str) -> str:
+    """A record RDKit cannot read (an element 'Xx'), named `name`."""
+    return _record("CCN", name).replace(" N ", " Xx", 1)
+
+
+def _write(path, *records):
+    path.write_text("".join(records))
+    return path
+
+
+def _failed(result) -> list:
+    return [(h.name, h.index) for h in result.hits if h.error]
+
+
+def _errors(result) -> list:
+    return sorted((e.name, e.index) for e in result.errors)
+
+
+@pytest.mark.parametrize("conformers", [0, 2])
+def test_a_failed_record_named_as_a_molecule_elsewhere_lost_its_row_screening_a_surf(
+        tmp_path, conformers):
+    """A .surf library's stored errors were told from its molecules' failed conformer
+    records by name: a record that failed, named as a molecule stored further up the
+    file (not consecutive: a molecule of its own, as the file's screen ranks it), had no
+    row in the scores, though still an error. Screening the library now gives the rows
+    screening its file gives: a failed record right after its molecule's, of its name,
+    is of that molecule (no row); one after another molecule is a molecule that
+    failed."""
+    library = _write(tmp_path / "lib.sdf", _record("CCO", "twin"), _unreadable("twin"),
+                     _record("CCC", "propane"), _unreadable("twin"))
+    query = _write(tmp_path / "query.sdf", _record("CCCO", "propanol"))
+    surf = tmp_path / "lib.surf"
+    counts = surfalign.prepare_library([str(library)], str(surf), conformers=conformers,
+                                       threads=1)
+    assert counts["errors"] == 2
+    direct = surfalign.screen(str(query), str(library), conformers=conformers, threads=1)
+    prepared = surfalign.screen(str(query), str(surf), threads=1)
+    assert _failed(direct) == [("twin", 3)]
+    assert _failed(prepared) == _failed(direct)
+    assert _errors(prepared) == _errors(direct) == [("twin", 1), ("twin", 3)]
+
+
+def test_a_molecule_whose_records_all_failed_was_a_row_per_record_screening_a_surf(tmp_path):
+    """Two consecutive failed records of one name are one molecule (conformer_groups),
+    one row of its file's scores; a .surf library of it gave a row per record."""
+    library = _write(tmp_path / "lib.sdf", _record("CCC", "propane"), _unreadable("bad"),
+                     _unreadable("bad"), _record("CCO", "ethanol"))
+    query = _write(tmp_path / "query.sdf", _record("CCCO", "propanol"))
+    surf = tmp_path / "lib.surf"
+    surfalign.prepare_library([str(library)], str(surf), threads=1)
+    direct = surfalign.screen(str(query), str(library), threads=1)
+    prepared = surfalign.screen(str(query), str(surf), threads=1)
+    assert _failed(direct) == _failed(prepared) == [("bad", 1)]
+    assert _errors(prepared) == _errors(direct) == [("bad", 1), ("bad", 2)]
