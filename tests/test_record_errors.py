@@ -1,11 +1,13 @@
 """Which failed records a run reports: a screen of a .surf library the ones its molecule
-file gives. Each test writes its own small SDF."""
+file gives, a screen stopped part way those of what it screened. Each test writes its
+own small SDF."""
 
 import pytest
 from rdkit import Chem
 from rdkit.Chem import AllChem
 
 import surfalign
+from surfalign.screen import Screen
 
 
 def _record(smiles: str, name: str) -> str:
@@ -69,3 +71,33 @@ def test_a_molecule_whose_records_all_failed_was_a_row_per_record_screening_a_su
     prepared = surfalign.screen(str(query), str(surf), threads=1)
     assert _failed(direct) == _failed(prepared) == [("bad", 1)]
     assert _errors(prepared) == _errors(direct) == [("bad", 1), ("bad", 2)]
+
+
+@pytest.mark.parametrize("surf", [False, True])
+def test_a_two_thread_screen_stopped_early_reported_errors_of_the_chunk_read_ahead(
+        tmp_path, surf):
+    """Two threads read the next chunk while one is aligned: a Screen stopped after two
+    chunks had, in result().errors, the failed records of the chunk read ahead, which
+    it never screened nor gave as hits (one thread had none). Its errors are now those
+    of the chunks it gave, on any number of threads; read_errors_left() still has the
+    others."""
+    library = _write(tmp_path / "lib.sdf", _record("CCO", "ethanol"),
+                     _record("CCC", "propane"), _unreadable("broken"),
+                     _record("CCCC", "butane"))
+    query = _write(tmp_path / "query.sdf", _record("CCCO", "propanol"))
+    if surf:
+        library_path = tmp_path / "lib.surf"
+        surfalign.prepare_library([str(library)], str(library_path), threads=1)
+    else:
+        library_path = library
+    for threads in (1, 2):
+        run = Screen(str(query), str(library_path), chunk=1, threads=threads)
+        chunks = run.run()
+        given = [next(chunks), next(chunks)]
+        chunks.close()              # as a broken loop leaves it
+        result = run.result()
+        assert [h.name for c in given for h in c.hits] == \
+            [h.name for h in result.hits] == ["ethanol", "propane"]
+        assert result.errors == [], threads
+    full = surfalign.screen(str(query), str(library_path), chunk=1, threads=2)
+    assert _errors(full) == [("broken", 2)]

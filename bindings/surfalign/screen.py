@@ -857,6 +857,7 @@ class Screen:
         self._read_errors: List[RecordError] = []
         self._chunk_read_errors: dict = {}      # first Hit.order of a chunk -> its read errors
         self._read_errors_given = 0             # _read_errors given with a chunk read so far
+        self._reported_read_errors: List[RecordError] = []  # of the ChunkResults run gave
         # where reading the library stopped with an exception (the chunk that could not be
         # read, after the last molecule read), for the message that reports it
         self.read_stopped_at: Optional[str] = None
@@ -915,6 +916,7 @@ class Screen:
             for result in source:
                 if result.hits:
                     result.read_errors = self._chunk_read_errors.pop(result.hits[0].order, [])
+                    self._reported_read_errors.extend(result.read_errors)
                 self._add(result)
                 yield result
             self.complete = True
@@ -946,7 +948,10 @@ class Screen:
 
     def result(self) -> ScreenResult:
         """The hits ranked by similarity, or tversky (rank_by_tversky; ties: library
-        order); failed molecules last, without a rank."""
+        order); failed molecules last, without a rank. Its errors are those of what was
+        screened: a run stopped part way leaves out the read errors of chunks read ahead
+        (threads > 1 reads the next while one is aligned) and never given, which
+        read_errors_left() still has."""
         scored = sorted((h for h in self.hits if h.n_conformers or not h.error),
                         key=Hit.sort_key)
         failed = sorted((h for h in self.hits if not (h.n_conformers or not h.error)),
@@ -955,7 +960,8 @@ class Screen:
             hit.rank = rank
         for hit in failed:
             hit.rank = None
-        errors = self._read_errors + self.errors
+        errors = (self._read_errors if self.complete else self._reported_read_errors) + \
+            self.errors
         return ScreenResult(hits=scored + failed, errors=_unique(errors),
                             query_name=self.query_name, n_query_conformers=len(self.query),
                             seconds=self.seconds, complete=self.complete,
