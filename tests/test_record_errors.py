@@ -1,6 +1,6 @@
 """Which failed records a run reports: a screen of a .surf library the ones its molecule
-file gives, a screen stopped part way those of what it screened. Each test writes its
-own small SDF."""
+file gives, a screen stopped part way those of what it screened, and `surfalign
+prepare` (its exit status) those of its own run. Each test writes its own small SDF."""
 
 import pytest
 from rdkit import Chem
@@ -8,6 +8,8 @@ from rdkit.Chem import AllChem
 
 import surfalign
 from surfalign.screen import Screen
+
+from conftest import run_surfalign
 
 
 def _record(smiles: str, name: str) -> str:
@@ -101,3 +103,27 @@ def test_a_two_thread_screen_stopped_early_reported_errors_of_the_chunk_read_ahe
         assert result.errors == [], threads
     full = surfalign.screen(str(query), str(library_path), chunk=1, threads=2)
     assert _errors(full) == [("broken", 2)]
+
+
+def test_a_continued_prepare_exited_1_for_errors_an_earlier_run_stored(tmp_path):
+    """`surfalign prepare` adding a file to a library with an earlier run's failed
+    records exited 1 with "0 errors" said of its own records: the status now says this
+    run's failures, as its --help says; the summary still counts what the library
+    holds. A run that skips every record (all stored) has none of its own either."""
+    first = _write(tmp_path / "first.sdf", _record("CCO", "ethanol"), _unreadable("bad"))
+    second = _write(tmp_path / "second.sdf", _record("CCC", "propane"))
+    surf = tmp_path / "lib.surf"
+    proc = run_surfalign("prepare", first, "-o", surf, "--threads", "1")
+    assert proc.returncode == 1, proc.stderr
+    proc = run_surfalign("prepare", second, "-o", surf, "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert f"{surf}: 1 molecule, 1 conformer added, 0 errors; 2 conformers and 1 error " \
+        "in all" in proc.stdout
+    proc = run_surfalign("prepare", first, "-o", surf, "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert "2 records already stored, 0 errors" in proc.stdout
+    proc = run_surfalign("prepare", first, second, "-o", tmp_path / "new.surf",
+                         "--threads", "1")
+    assert proc.returncode == 1, proc.stderr
+    help_text = run_surfalign("prepare", "--help").stdout
+    assert "1 some records failed in this run" in " ".join(help_text.split())

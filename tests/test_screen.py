@@ -1386,7 +1386,7 @@ def test_cli_prepare_bad_record_reported_stored_and_not_retried(tmp_path):
         (error,) = l.errors()
         assert error.index == 1 and error.name == "bad_ring"
     proc = run_surfalign("prepare", lib, "-o", surf)       # continued: nothing to do
-    assert proc.returncode == 1, proc.stderr               # the library holds the error
+    assert proc.returncode == 0, proc.stderr               # no failure of this run's
     assert "3 records already stored" in proc.stdout
     assert "bad_ring" not in proc.stderr                   # not tried or reported again
 
@@ -2325,7 +2325,8 @@ def test_a_continued_prepare_of_a_library_with_failed_records_said_0_errors(tmp_
     """A second `surfalign prepare` of the same files said "0 errors; 2 conformers in
     all" and exited 0 while the library held the first run's failed record, which every
     screen of it then reports (exit 1). The summary now counts the errors the library
-    holds, and the status says it is incomplete, as the first run's did."""
+    holds; the status says this run's failures (none: it skipped every record), as
+    test_a_continued_prepare_exited_1_for_errors_an_earlier_run_stored has it."""
     lib = tmp_path / "lib.smi"
     lib.write_text("CCO ethanol\nC1CC bad_ring\nCCC propane\n")
     surf = tmp_path / "lib.surf"
@@ -2334,7 +2335,7 @@ def test_a_continued_prepare_of_a_library_with_failed_records_said_0_errors(tmp_
     assert f"{surf}: 2 molecules, 2 conformers added, 1 error; 2 conformers in all" \
         in first.stdout
     again = run_surfalign("prepare", lib, "-o", surf, "--threads", "1")
-    assert again.returncode == 1, again.stderr
+    assert again.returncode == 0, again.stderr
     assert f"{surf}: 0 molecules, 0 conformers added, 3 records already stored, 0 errors; " \
            "2 conformers and 1 error in all" in again.stdout
 

@@ -49,9 +49,12 @@ example:
 LIB.surf that exists is continued (with the same options and --conformers, else the
 run stops before any work); --overwrite starts it afresh.
 
-exit status: 0 every record prepared; 1 some records failed, in this run or one it
-continued (the others are stored);
-2 usage error, an output that cannot be written, or no readable record.
+exit status: 0 no record failed in this run; 1 some records failed in this run (each
+reported and stored as an error; a .surf input's stored errors, carried over into the
+new library, count as this run's), the others prepared: records a continued run skips as
+stored, an earlier run's errors among them, are not this run's (the summary counts them,
+"N errors in all"); 2 usage error, an output that cannot be written, or no readable
+record.
 """
 
 
@@ -158,6 +161,7 @@ def run(args) -> int:
                  else "")
               + f" in all, {size / 1e6:.1f} MB "
               f"({size / max(stored, 1) / 1e3:.1f} kB per conformer)")
-    # the status says what the library holds: a continued run of a library with failed
-    # records is as incomplete as the run that failed them (its screens say them too)
-    return EXIT_SOME_FAILED if counts["errors"] or failed else EXIT_OK
+    # the status says what this run did, as its error lines do: a continued run that
+    # adds files, or skips what is stored, did not fail an earlier run's records (the
+    # summary above counts them, and every screen of the library reports them)
+    return EXIT_SOME_FAILED if counts["errors"] else EXIT_OK
