@@ -627,23 +627,23 @@ def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
     for path in library:
         if is_library(path):
             with Library(path) as lib:
-                scored = set()
+                # a bad record of a prepared molecule is reported with its chunk, as
+                # with its file's; a molecule that could not be prepared is a row of
+                # the scores, as when its file is screened (conformer_groups' rule:
+                # Library.error_groups)
+                of_molecules, failed = lib.error_groups()
                 for start, stop in lib.molecule_bounds(chunk):
                     try:
                         rows = lib.rows(start, stop)
                     except DamagedRows as e:    # said, and the rows after still screened
                         errors.append(RecordError(lib.path, None, None, e.reason))
                         continue
-                    scored.update((row.source, row.name) for row in rows)
+                    for key in dict.fromkeys((row.source, row.molecule) for row in rows):
+                        errors.extend(of_molecules.pop(key, ()))
                     yield _row_items(rows, order)
-                stored = lib.errors()
-            errors.extend(stored)
-            # a molecule that could not be prepared is a row of the scores, as when its
-            # file is screened; a bad record beside prepared conformers of its molecule
-            # is only reported, as conformer_groups does
-            failed = (ConformerGroup(e.name or "", e.source, e.index, errors=[e])
-                      for e in stored if (e.source, e.name) not in scored)
-            yield from _chunks(failed, chunk, order)
+            # those of molecules whose rows could not be read
+            errors.extend(e for group in of_molecules.values() for e in group)
+            yield from _chunks(_reported(failed, errors), chunk, order)
         else:
             yield from _chunks(_file_groups(read(path, **reading), errors), chunk, order)
 
@@ -651,10 +651,16 @@ def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
 def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:
     """The molecules of a molecule file (consecutive records with one name); every
     read error goes to errors, a group with nothing readable is left out."""
-    for group in conformer_groups(records):
-        errors.extend(group.errors)
+    for group in _reported(conformer_groups(records), errors):
         if group.molecules or any(e.index is not None for e in group.errors):
             yield group
+
+
+def _reported(groups, errors: list) -> Iterator[ConformerGroup]:
+    """groups, each one's errors put in errors as it is taken: with its chunk."""
+    for group in groups:
+        errors.extend(group.errors)
+        yield group
 
 
 def _python_groups(library: list, errors: list) -> Iterator[ConformerGroup]:
@@ -851,6 +857,7 @@ class Screen:
         self._read_errors: List[RecordError] = []
         self._chunk_read_errors: dict = {}      # first Hit.order of a chunk -> its read errors
         self._read_errors_given = 0             # _read_errors given with a chunk read so far
+        self._reported_read_errors: List[RecordError] = []  # of the ChunkResults run gave
         # where reading the library stopped with an exception (the chunk that could not be
         # read, after the last molecule read), for the message that reports it
         self.read_stopped_at: Optional[str] = None
@@ -909,6 +916,7 @@ class Screen:
             for result in source:
                 if result.hits:
                     result.read_errors = self._chunk_read_errors.pop(result.hits[0].order, [])
+                    self._reported_read_errors.extend(result.read_errors)
                 self._add(result)
                 yield result
             self.complete = True
@@ -940,7 +948,10 @@ class Screen:
 
     def result(self) -> ScreenResult:
         """The hits ranked by similarity, or tversky (rank_by_tversky; ties: library
-        order); failed molecules last, without a rank."""
+        order); failed molecules last, without a rank. Its errors are those of what was
+        screened: a run stopped part way leaves out the read errors of chunks read ahead
+        (threads > 1 reads the next while one is aligned) and never given, which
+        read_errors_left() still has."""
         scored = sorted((h for h in self.hits if h.n_conformers or not h.error),
                         key=Hit.sort_key)
         failed = sorted((h for h in self.hits if not (h.n_conformers or not h.error)),
@@ -949,7 +960,8 @@ class Screen:
             hit.rank = rank
         for hit in failed:
             hit.rank = None
-        errors = self._read_errors + self.errors
+        errors = (self._read_errors if self.complete else self._reported_read_errors) + \
+            self.errors
         return ScreenResult(hits=scored + failed, errors=_unique(errors),
                             query_name=self.query_name, n_query_conformers=len(self.query),
                             seconds=self.seconds, complete=self.complete,
