@@ -3,12 +3,30 @@
 
 #include "surfalign/ses.hpp"
 #include "surfalign/surface.hpp"
+#include "surfalign/validate.hpp"
 
 #include <nanobind/stl/string.h>
 
 namespace surfalign::bindings {
 
 namespace {
+
+// The exact SES of atoms given as arrays, built from them in canonical_atom_order, as
+// prepare() builds its own: what these functions answer is then prepare()'s to the
+// bit, whatever order the atoms come in (they answer no atom indices to map back).
+SesDistance ses_of(const CoordsIn& xyz, const VectorIn& radii, double probe_radius) {
+  if (xyz.shape(0) != radii.shape(0)) throw std::invalid_argument("coordinates and radii differ in length");
+  const std::vector<Eigen::Vector3d> c = to_points(xyz);
+  const std::vector<double> r = to_vector(radii);
+  validate_atoms(c, r, probe_radius);  // named in the order given, before any sort
+  std::vector<Eigen::Vector3d> cs;
+  std::vector<double> rs;
+  for (int32_t i : canonical_atom_order(c, r)) {
+    cs.push_back(c[static_cast<size_t>(i)]);
+    rs.push_back(r[static_cast<size_t>(i)]);
+  }
+  return SesDistance(cs, rs, probe_radius);
+}
 
 nb::dict mesh_to_dict(SurfaceMesh&& s) {
   MeshArrays a = to_arrays(s.mesh);
@@ -86,9 +104,7 @@ void add_surface(nb::module_& m) {
   m.def(
       "ses_signed_distance",
       [](const CoordsIn& xyz, const VectorIn& radii, double probe_radius, const CoordsIn& points) {
-        if (xyz.shape(0) != radii.shape(0))
-          throw std::invalid_argument("coordinates and radii differ in length");
-        SesDistance f(to_points(xyz), to_vector(radii), probe_radius);
+        const SesDistance f = ses_of(xyz, radii, probe_radius);
         std::vector<double> out(points.shape(0));
         const double* p = points.data();
         for (size_t i = 0; i < out.size(); ++i)
@@ -101,9 +117,7 @@ void add_surface(nb::module_& m) {
   m.def(
       "ses_project",
       [](const CoordsIn& xyz, const VectorIn& radii, double probe_radius, const CoordsIn& points) {
-        if (xyz.shape(0) != radii.shape(0))
-          throw std::invalid_argument("coordinates and radii differ in length");
-        SesDistance f(to_points(xyz), to_vector(radii), probe_radius);
+        const SesDistance f = ses_of(xyz, radii, probe_radius);
         const size_t n = points.shape(0);
         std::vector<double> pos(3 * n), nrm(3 * n);
         std::vector<uint8_t> ok(n);

@@ -513,7 +513,7 @@ class SurfalignTool:
     """options: engine options by name, preparation ones (surface_hydrogens, ...) used
     to prepare, the rest to match (prepared molecules are checked against them)."""
 
-    def __init__(self, options, spacing, cache_dir=None):
+    def __init__(self, options, spacing, cache_dir=None, resample=None):
         # --option top_k=K keeps K poses per pair instead of POSE_TOP (K = 1: what
         # `align --top 1` and `screen` keep); the API takes it as top
         self.options = {k: v for k, v in options.items() if k != "top_k"}
@@ -521,13 +521,32 @@ class SurfalignTool:
         self.prepare_options = _split_options(self.options)[0]
         self.spacing = spacing
         self.cache_dir = Path(cache_dir) if cache_dir else None
+        self.resample = resample
         self._refs = {}
 
+    def _jittered(self, key, mol):
+        """mol, or with --resample S a copy whose every coordinate is moved by up to
+        ±RESAMPLE_JITTER Å (seeded by S and key): a change no chemistry sees that gives
+        the molecule another draw of its surface points."""
+        if self.resample is None:
+            return mol
+        rng = np.random.default_rng([self.resample, abs(hash_key(key))])
+        out = Chem.Mol(mol)
+        conf = out.GetConformer()
+        xyz = conf.GetPositions() + rng.uniform(-RESAMPLE_JITTER, RESAMPLE_JITTER,
+                                                (mol.GetNumAtoms(), 3))
+        for i, p in enumerate(xyz):
+            conf.SetAtomPosition(i, Point3D(*map(float, p)))
+        return out
+
     def _prepared(self, key, mol):
+        mol = self._jittered(key, mol)
         if self.cache_dir is None:
             return prepare(mol, spacing=self.spacing, keep_surface=False,
                            **self.prepare_options)
         tag = "".join(f"__{k}={v}" for k, v in sorted(self.prepare_options.items()))
+        if self.resample is not None:   # below a mol block's last decimal: named apart
+            tag += f"__resample={self.resample}"
         # the molecule itself (atoms and coordinates) names the file too: a case key is
         # the same for every --seed, whose conformers and random poses are not
         digest = hashlib.sha1(Chem.MolToMolBlock(mol, kekulize=False).encode()).hexdigest()[:12]
@@ -621,6 +640,10 @@ def probe_pose(case, seed):
 
 # The scores compared at rank 1 and at the true pose: the rank score first (similarity,
 # or tversky with rank_by_tversky), then the terms it is the weighted mean of.
+# Å: the last decimal a mol block keeps; far below anything chemical, yet enough to
+# give a surface another sampling (README, "Sampling")
+RESAMPLE_JITTER = 5e-5
+
 TRUTH_TERMS = ("rank_score", "surface_similarity", "volume_similarity", "colour_similarity")
 
 
@@ -923,6 +946,10 @@ def main(argv=None):
                         "surface_hydrogens=false; repeatable)")
     p.add_argument("--alpha", type=float, help="surfalign alpha (= --option alpha=A)")
     p.add_argument("--d-max", type=float, help="surfalign d_max (= --option d_max=D)")
+    p.add_argument("--resample", type=int, metavar="S",
+                   help="surfalign: every molecule's coordinates moved by up to "
+                        f"±{RESAMPLE_JITTER:g} Å (seeded by S) before it is prepared: "
+                        "another draw of every surface's points, the same molecules and poses")
     p.add_argument("--cache", metavar="DIR",
                    help="keep prepared surfalign surfaces in DIR between runs (tuning; "
                         "empty DIR when the surface, points or properties code changes)")
@@ -957,7 +984,7 @@ def main(argv=None):
     n_pairs = 10 if args.quick else args.pairs
     repeats = 1 if args.quick else args.repeats
     ligands = pka_ligands()
-    surf = SurfalignTool(options, args.spacing, args.cache)
+    surf = SurfalignTool(options, args.spacing, args.cache, args.resample)
 
     summary = {}
     dude = None
@@ -1009,7 +1036,8 @@ def main(argv=None):
             "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
             "machine": machine(),
             "versions": {**versions(), "rdkit_build": rdBase.rdkitVersion},
-            "parameters": {"seed": args.seed, "quick": args.quick, "pairs": n_pairs,
+            "parameters": {"seed": args.seed, "resample": args.resample,
+                           "quick": args.quick, "pairs": n_pairs,
                            "repeats": repeats, "spacing": args.spacing,
                            "surfalign_options": effective, "same_site_angstrom": SAME_SITE,
                            "fep_series": list(FEP_SERIES),

@@ -145,10 +145,10 @@ def test_fragment_lands_on_its_place_in_the_parent():
 
 
 def test_rank_by_tversky_orders_a_fragments_poses_by_tversky():
-    # phenol on a fenamate: the pose best by tversky is not the one best by similarity
+    # aniline on a fenamate: the pose best by tversky is not the one best by similarity
     # (the two forms weigh the three terms differently), so the option decides rank 1
     ref = surfalign.prepare(embedded("O=C(O)c1ccccc1Nc1cccc(C(F)(F)F)c1", seed=1))
-    probe = surfalign.prepare(embedded("Oc1ccccc1", seed=2))
+    probe = surfalign.prepare(embedded("Nc1ccccc1", seed=3))
     default = surfalign.align(ref, probe, top=5)
     by_tversky = surfalign.align(ref, probe, top=5, rank_by_tversky=True)
     assert len(default) >= 2 and len(by_tversky) >= 2
@@ -161,7 +161,7 @@ def test_rank_by_tversky_orders_a_fragments_poses_by_tversky():
     both = default + by_tversky
     assert by_tversky[0].tversky == max(a.tversky for a in both)
     assert default[0].similarity == max(a.similarity for a in both)
-    # on this pair the two differ (tversky 0.827 against 0.823 at similarity's rank 1):
+    # on this pair the two differ (tversky 0.791 against 0.788 at similarity's rank 1):
     # were the option ignored, both runs would give the same rank 1. Should a change of
     # the candidates make them agree here, choose another pair where they differ.
     assert by_tversky[0].tversky > default[0].tversky
@@ -198,12 +198,13 @@ def cut_out(mol, smarts):
 
 
 def test_fragment_near_tie_of_the_coarse_score_is_refined():
-    # imatinib's toluidine ring fits several places of imatinib about as well on 40
+    # gefitinib's quinazoline fits several places of gefitinib about as well on 40
     # points; its own place came after the best 3 coarse poses, so only refining every
-    # coarse pose within refine_fraction of the best puts it first (it was 7 Å off)
-    parent = embedded("Cc1ccc(NC(=O)c2ccc(CN3CCN(C)CC3)cc2)cc1Nc1nccc(-c2cccnc2)n1")
-    fragment = cut_out(parent, "[CH3]c1ccc([NH])cc1")
-    assert fragment.GetNumHeavyAtoms() == 8
+    # coarse pose within refine_fraction of the best puts it first (it was 2 Å off).
+    # (Which fragment shows it moves with the sampling: an imatinib toluidine did before.)
+    parent = embedded("COc1cc2ncnc(Nc3ccc(F)c(Cl)c3)c2cc1OCCCN1CCOCC1", seed=2)
+    fragment = cut_out(parent, "c1cc2ncncc2cc1")
+    assert fragment.GetNumHeavyAtoms() == 10
     moved = random_pose(fragment, seed=5)
     defaults = surfalign.align_defaults()
     assert defaults["refine_fraction"] < 1.0
@@ -228,12 +229,13 @@ def test_like_sized_molecules_refine_only_the_best_starts():
 
 
 def test_second_conformer_fit_on_the_surface_does_not_slide_off():
-    # two ETKDG conformers of verapamil (best rigid fit 2.9 Å apart): with a cut of 1 Å
+    # two ETKDG conformers of verapamil (best rigid fit 2.5 Å apart): with a cut of 1 Å
     # the last fit pulled in points of the parts that differ and slid every pose off
-    # (best of the top 5 2.9 Å beyond the rigid fit); at surface_cut 0.5 Å one stays
+    # (best of the top 5 2.1 Å beyond the rigid fit); at surface_cut 0.5 Å one stays.
+    # (Which pair of conformers shows it moves with the sampling: ETKDG seed 1 did before.)
     mol = Chem.AddHs(Chem.MolFromSmiles("COc1ccc(CCN(C)CCCC(C#N)(C(C)C)c2ccc(OC)c(OC)c2)cc1OC"))
     params = AllChem.ETKDGv3()
-    params.randomSeed = 1
+    params.randomSeed = 10
     ids = list(AllChem.EmbedMultipleConfs(mol, 2, params))
     first, second = Chem.Mol(mol, confId=ids[0]), Chem.Mol(mol, confId=ids[1])
     best = rdMolAlign.GetBestRMS(Chem.RemoveHs(second), Chem.RemoveHs(first))
@@ -891,3 +893,26 @@ def test_a_probe_met_a_prepared_reference_at_the_default_options_and_was_refused
         assert pose.probe.parameters["spacing"] == 1.0
     with pytest.raises(ValueError, match="different options"):
         surfalign.align(reference, surfalign.prepare(probe))     # prepared otherwise
+
+
+def test_atoms_listed_in_another_order_got_other_points_and_scored_below_1():
+    # The bug: the sampling followed the atom order (the frame the mesh is built in took
+    # its axes' signs from the first atom listed), so one molecule from two files that
+    # list its atoms differently got other points and scored 0.94-1.00 against itself.
+    # The surface is now built from the atoms in one canonical order.
+    import random
+    mol = embedded("CC(=O)Nc1ccc(O)cc1C(=O)OCC", seed=7)
+    order = list(range(mol.GetNumAtoms()))
+    random.Random(3).shuffle(order)
+    shuffled = Chem.RenumberAtoms(mol, order)
+    a, b = surfalign.prepare(mol), surfalign.prepare(shuffled)
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.normals, b.normals)
+    np.testing.assert_array_equal(a.descriptor().point_class, b.descriptor().point_class)
+    assert a.area == b.area
+    # the same atoms, each named by its own file's index
+    np.testing.assert_array_equal(np.asarray(order)[b.nearest_atom], a.nearest_atom)
+    assert surfalign.score(a, b).similarity == 1.0
+    # the same in the native prepare of coordinates and radii (ses_surface, points)
+    sa, sb = surfalign.ses_surface(mol), surfalign.ses_surface(shuffled)
+    np.testing.assert_array_equal(sa.vertices, sb.vertices)

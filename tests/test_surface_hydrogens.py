@@ -64,9 +64,13 @@ def test_heavy_only_indices_are_the_input_atoms_and_the_rest_unchanged():
     for indices in (heavy.nearest_atom, heavy.prepared.mesh_nearest_atom):
         assert len(indices) and not is_h(heavy, indices).any()
         assert indices.min() >= 0 and indices.max() < heavy.molecule.n_atoms
-    np.testing.assert_array_equal(heavy.prepared.surface_atoms, heavy.heavy_atoms)
-    np.testing.assert_array_equal(everything.prepared.surface_atoms,
+    # the surface atoms, each named by its input index (in the canonical order the
+    # surface is built in, not the input's)
+    np.testing.assert_array_equal(np.sort(heavy.prepared.surface_atoms), heavy.heavy_atoms)
+    np.testing.assert_array_equal(np.sort(everything.prepared.surface_atoms),
                                   np.arange(everything.molecule.n_atoms))
+    np.testing.assert_array_equal(np.asarray(everything.descriptor().ses_atoms),
+                                  everything.molecule.xyz[everything.prepared.surface_atoms])
     # what is indexed by atom, or is of the heavy atoms, is what it was
     np.testing.assert_array_equal(heavy.heavy_atoms, everything.heavy_atoms)
     np.testing.assert_array_equal(heavy.atom_type, everything.atom_type)

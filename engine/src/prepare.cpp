@@ -3,6 +3,7 @@
 
 #include "surfalign/properties.hpp"
 #include "surfalign/ses.hpp"
+#include "surfalign/surface.hpp"
 
 #include "stopwatch.hpp"
 
@@ -88,13 +89,19 @@ struct SurfaceAtoms {
 // stay what they were. An H bonded to no heavy atom is kept in the surface: dropping it
 // would lose its charge, and a molecule of H alone (H2) keeps all its atoms, so it still
 // has a surface.
+//
+// They come in canonical_atom_order, not in the input's: every sum and list of the stages below then runs alike for the same atoms
+// listed in any order, so two files that list one molecule's atoms differently get the
+// same mesh, points and properties to the bit (and a score of 1 against each other).
 SurfaceAtoms surface_atoms(const MoleculeAtoms& a, const std::vector<std::string>& elements,
                            const std::vector<double>& charges, const std::vector<double>& logp,
                            bool hydrogens) {
   const size_t n = a.xyz.size();
   const std::vector<int32_t> parent = left_out_for(elements, a.xyz, hydrogens);
+  const std::vector<int32_t> order = canonical_atom_order(a.xyz, a.radii);
   SurfaceAtoms s;
-  s.index = kept(parent);
+  for (int32_t i : order)
+    if (parent[static_cast<size_t>(i)] < 0) s.index.push_back(i);
   std::vector<size_t> slot(n);
   for (size_t k = 0; k < s.index.size(); ++k) {
     const size_t i = static_cast<size_t>(s.index[k]);
@@ -104,7 +111,8 @@ SurfaceAtoms surface_atoms(const MoleculeAtoms& a, const std::vector<std::string
     s.charges.push_back(charges[i]);
     s.logp.push_back(logp[i]);
   }
-  for (size_t i = 0; i < n; ++i) {  // in input order, so the sums are reproducible
+  for (int32_t o : order) {  // in that order too, so the sums are the same to the bit
+    const size_t i = static_cast<size_t>(o);
     if (parent[i] < 0) continue;
     const size_t k = slot[static_cast<size_t>(parent[i])];
     s.charges[k] += charges[i];
@@ -233,7 +241,13 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
 
   auto t0 = Clock::now();
   double c0 = thread_cpu_seconds();
-  SurfaceMesh mesh = ses_mesh(s.xyz, s.radii, surface_options(options));
+  SurfaceMesh mesh;
+  try {
+    mesh = ses_mesh(s.xyz, s.radii, surface_options(options));
+  } catch (const AtomRefused& e) {  // named by the input's number, not the subset's
+    throw std::invalid_argument("atom " + std::to_string(s.index[static_cast<size_t>(e.atom)] + 1) +
+                                e.detail);
+  }
   out.seconds.surface = seconds_since(t0);
   out.cpu_seconds.surface = thread_cpu_seconds() - c0;
 

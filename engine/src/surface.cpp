@@ -14,6 +14,7 @@
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <tuple>
 
 namespace surfalign {
 
@@ -33,9 +34,14 @@ double now() {
   return std::chrono::duration<double>(clock::now().time_since_epoch()).count();
 }
 
-// A frame that moves with the molecule: principal axes, signs fixed by the atoms in
-// input order; where axes are degenerate, axes through atoms instead. Any rigid
-// motion of the input moves this frame with it, so the mesh built in it does too.
+// A frame that moves with the molecule: principal axes; where axes are degenerate,
+// axes through atoms instead. Any rigid motion of the input moves this frame with it,
+// so the mesh built in it does too. Each axis points to the side its third moment
+// (the skew of the atoms' projections) leans to, else to the side of the farthest
+// atom: both are kept by a motion and by any order of the atoms, so the grid, and the
+// mesh, sit alike on the molecule however a file lists its atoms. Only a molecule
+// symmetric about the plane normal to an axis falls back to its first atom in the
+// order given (ses_mesh's canonical one).
 Matrix3d molecule_frame(const std::vector<Vector3d>& x, const Vector3d& centroid) {
   Matrix3d C = Matrix3d::Zero();
   for (const auto& p : x) C += (p - centroid) * (p - centroid).transpose();
@@ -59,6 +65,24 @@ Matrix3d molecule_frame(const std::vector<Vector3d>& x, const Vector3d& centroid
     e1 = es.eigenvectors().col(2);
     e2 = es.eigenvectors().col(1);
     auto orient = [&](Vector3d& e) {
+      double skew = 0, scale3 = 0, far_plus = 0, far_minus = 0;
+      for (const auto& p : x) {
+        const double s = (p - centroid).dot(e);
+        skew += s * s * s;
+        scale3 += std::abs(s * s * s);
+        far_plus = std::max(far_plus, s);
+        far_minus = std::max(far_minus, -s);
+      }
+      // the same relative margin as the eigenvalues' above: a skew or an extent that
+      // differs by less is a symmetry a moved or rounded copy might break either way
+      if (std::abs(skew) > 1e-3 * scale3) {
+        if (skew < 0) e = -e;
+        return;
+      }
+      if (std::abs(far_plus - far_minus) > 1e-3) {
+        if (far_plus < far_minus) e = -e;
+        return;
+      }
       for (const auto& p : x) {
         const double s = (p - centroid).dot(e);
         if (std::abs(s) > 1e-3) {
@@ -248,11 +272,38 @@ int count_handles(const detail::LeanMesh& m) {
 
 }  // namespace
 
-SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<double>& radii,
-                     const SurfaceOptions& o) {
-  validate_atoms(centres, radii, o.probe_radius);
+std::vector<int32_t> canonical_atom_order(const std::vector<Vector3d>& centres,
+                                          const std::vector<double>& radii) {
+  std::vector<int32_t> order(centres.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int32_t>(i);
+  auto radius = [&radii](int32_t i) { return static_cast<size_t>(i) < radii.size() ? radii[static_cast<size_t>(i)] : 0.0; };
+  std::stable_sort(order.begin(), order.end(), [&](int32_t i, int32_t j) {
+    const Vector3d &p = centres[static_cast<size_t>(i)], &q = centres[static_cast<size_t>(j)];
+    return std::make_tuple(p.x(), p.y(), p.z(), radius(i)) <
+           std::make_tuple(q.x(), q.y(), q.z(), radius(j));
+  });
+  return order;
+}
+
+AtomRefused::AtomRefused(int atom_index, const std::string& detail_text)
+    : std::invalid_argument("atom " + std::to_string(atom_index + 1) + detail_text),
+      atom(atom_index),
+      detail(detail_text) {}
+
+SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres_given,
+                     const std::vector<double>& radii_given, const SurfaceOptions& o) {
+  validate_atoms(centres_given, radii_given, o.probe_radius);
   validate(o);
   SurfaceMesh out;
+  // the atoms in canonical order (order[k]: the k-th's index as given); the atom
+  // indices that come out are mapped back
+  const std::vector<int32_t> order = canonical_atom_order(centres_given, radii_given);
+  std::vector<Vector3d> centres(order.size());
+  std::vector<double> radii(order.size());
+  for (size_t k = 0; k < order.size(); ++k) {
+    centres[k] = centres_given[static_cast<size_t>(order[k])];
+    radii[k] = radii_given[static_cast<size_t>(order[k])];
+  }
 
   Vector3d centroid = Vector3d::Zero();
   for (const auto& c : centres) centroid += c;
@@ -276,8 +327,8 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
   for (int i = 0; i < f.n_atoms(); ++i)
     if (radii[i] < edge && f.exposed(i)) {
       const double denser = o.vertex_density * (edge / radii[i]) * (edge / radii[i]);
-      throw std::invalid_argument(
-          "atom " + std::to_string(i + 1) + " (radius " + format_number(radii[i]) +
+      throw AtomRefused(
+          order[static_cast<size_t>(i)], " (radius " + format_number(radii[i]) +
           " Å) is on the surface but smaller than the mesh edge, " + format_number(edge) +
           " Å at " + format_number(o.vertex_density) + " vertices per Å²: use larger radii" +
           (denser <= kMaxVertexDensity ? " or a vertex density of at least " + format_number(denser)
@@ -368,6 +419,8 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres, const std::vector<dou
         normal[v] = R * lean.n[v];
       });
   for (double w : worst) out.max_abs_distance = std::max(out.max_abs_distance, w);
+  for (int32_t& a : out.nearest_atom)
+    if (a >= 0 && static_cast<size_t>(a) < order.size()) a = order[static_cast<size_t>(a)];
   const size_t nf = lean.n_corners() / 3;
   out.min_angles.resize(nf);
   for (size_t f = 0; f < nf; ++f) {

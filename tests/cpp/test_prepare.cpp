@@ -1,7 +1,9 @@
 // The preparation (prepare.hpp) and the properties rules (properties.hpp) on small
 // synthetic molecules: what both front ends rely on.
+#include "surfalign/alignment.hpp"
 #include "surfalign/prepare.hpp"
 #include "surfalign/properties.hpp"
+#include "surfalign/surface.hpp"
 #include "surfalign/validate.hpp"
 
 #include <gtest/gtest.h>
@@ -205,7 +207,11 @@ TEST(PrepareHeavyOnly, NearestAtomsAreInputAtomsAndAllHeavy) {
   auto is_h = [&m](int32_t a) { return m.elements.at(static_cast<size_t>(a)) == "H"; };
   EXPECT_TRUE(std::any_of(all.nearest_atom.begin(), all.nearest_atom.end(), is_h));
   EXPECT_EQ(all.surface_atoms.size(), m.xyz.size());
-  EXPECT_EQ(all.descriptor.ses_atoms, m.xyz);
+  // in canonical_atom_order, each named by its input index
+  ASSERT_EQ(all.descriptor.ses_atoms.size(), m.xyz.size());
+  for (size_t k = 0; k < m.xyz.size(); ++k)
+    EXPECT_EQ(all.descriptor.ses_atoms[k], m.xyz[static_cast<size_t>(all.surface_atoms[k])]);
+  EXPECT_EQ(all.surface_atoms, surfalign::canonical_atom_order(m.xyz, m.radii));
   for (const auto* v : {&heavy.nearest_atom, &heavy.mesh_nearest_atom}) {
     ASSERT_FALSE(v->empty());
     for (int32_t a : *v) {
@@ -219,6 +225,47 @@ TEST(PrepareHeavyOnly, NearestAtomsAreInputAtomsAndAllHeavy) {
   EXPECT_EQ(heavy.descriptor.atom_xyz, all.descriptor.atom_xyz);
   EXPECT_EQ(heavy.descriptor.atom_type, all.descriptor.atom_type);
   EXPECT_LT(heavy.area, all.area);
+}
+
+// The bug: the sampling followed the atom order (the frame's axes took their signs
+// from the first atom listed), so one molecule listed in two orders got other points
+// and scored below 1 against itself.
+TEST(Prepare, AtomOrderDidNotChangeThePoints) {
+  const std::vector<size_t> order = {3, 0, 4, 5, 1, 6, 2};
+  for (const bool hydrogens : {true, false}) {
+    surfalign::PrepareOptions o;
+    o.surface_hydrogens = hydrogens;
+    const auto a = surfalign::prepare(small_molecule(), o);
+    const auto b = surfalign::prepare(reordered(small_molecule(), order), o);
+    EXPECT_EQ(a.descriptor.points, b.descriptor.points);  // to the bit
+    EXPECT_EQ(a.descriptor.normals, b.descriptor.normals);
+    EXPECT_EQ(a.descriptor.potential, b.descriptor.potential);
+    EXPECT_EQ(a.descriptor.point_class, b.descriptor.point_class);
+    EXPECT_EQ(a.descriptor.ses_atoms, b.descriptor.ses_atoms);
+    ASSERT_EQ(a.nearest_atom.size(), b.nearest_atom.size());
+    for (size_t i = 0; i < a.nearest_atom.size(); ++i)  // the same atom, by each input's index
+      EXPECT_EQ(static_cast<int32_t>(order[static_cast<size_t>(b.nearest_atom[i])]), a.nearest_atom[i]);
+    surfalign::Aligner aligner(a.descriptor);
+    EXPECT_DOUBLE_EQ(aligner.refine(b.descriptor, Eigen::Matrix4d::Identity()).similarity, 1.0);
+  }
+}
+
+// An atom too small for the mesh is named by the input's number, whatever order the
+// surface is built in and whichever atoms it leaves out.
+TEST(Prepare, TooSmallAtomIsNamedByItsInputNumber) {
+  MoleculeAtoms m = small_molecule();
+  m.xyz[2] = {2.0, 3.0, 0};   // the O moved out, alone on the surface
+  m.radii[2] = 0.05;
+  for (const bool hydrogens : {true, false}) {
+    surfalign::PrepareOptions o;
+    o.surface_hydrogens = hydrogens;
+    try {
+      surfalign::prepare(m, o);
+      ADD_FAILURE() << "accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_EQ(std::string(e.what()).rfind("atom 3 (radius 0.05", 0), 0u) << e.what();
+    }
+  }
 }
 
 TEST(PrepareHeavyOnly, FingerprintDiffersSoAligningAcrossIsAnError) {
@@ -247,7 +294,9 @@ TEST(PrepareHeavyOnly, HydrogenBondedToNoHeavyAtomStays) {
   stray.radii = {1.7, 1.1, 1.1};
   stray.elements = {"C", "H", "H"};
   stray.charges = {-0.2, 0.1, 0.1};
-  EXPECT_EQ(surfalign::prepare(stray, heavy_only()).surface_atoms, (std::vector<int32_t>{0, 2}));
+  std::vector<int32_t> kept = surfalign::prepare(stray, heavy_only()).surface_atoms;
+  std::sort(kept.begin(), kept.end());
+  EXPECT_EQ(kept, (std::vector<int32_t>{0, 2}));
 }
 
 // The point of a heavy-atom methanol surface that lies where the O-H pointed belongs to

@@ -10,6 +10,8 @@
 
 #include <Eigen/Core>
 
+#include <cstdint>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -44,7 +46,25 @@ struct SurfaceMesh {
   double seconds_grid = 0, seconds_polygonise = 0, seconds_remesh = 0, seconds_finish = 0;
 };
 
-// Throws std::invalid_argument for bad input (empty, non-finite, radii <= 0, options).
+// The atoms' indices sorted by their coordinates (x, then y, z, then radius; equal
+// atoms in the order given): one order for the same atoms however they are listed.
+// The coordinates must be finite (validate_atoms first).
+// ses_mesh and prepare() build from the atoms in this order, so their sums and lists,
+// and so the mesh and its points, are the same to the bit for any order of the input.
+std::vector<int32_t> canonical_atom_order(const std::vector<Eigen::Vector3d>& centres,
+                                          const std::vector<double>& radii);
+
+// A refusal of one atom of ses_mesh's input (`atom`, 0-based, an index into the centres
+// given), so that a caller that passed some of its atoms names its own: the message is
+// "atom N" + `detail` with N the 1-based number.
+struct AtomRefused : std::invalid_argument {
+  AtomRefused(int atom, const std::string& detail);
+  int atom;
+  std::string detail;
+};
+
+// Throws std::invalid_argument for bad input (empty, non-finite, radii <= 0, options),
+// AtomRefused for an atom on the surface that is too small for the mesh.
 SurfaceMesh ses_mesh(const std::vector<Eigen::Vector3d>& centres,
                      const std::vector<double>& radii, const SurfaceOptions& options = {});
 
