@@ -821,18 +821,26 @@ def test_engine_align_printed_an_empty_table_before_its_error(engine, tmp_path):
     assert_one_line(proc.stderr, "lib.sdf: unknown format")
 
 
+# Five atoms with elements (C, O, N) by their PQR names: a small molecule with features.
+FIVE_ATOMS = [("C1", 0.0, 0.0, 0.0, 0.0, 1.7), ("C2", 1.52, 0.0, 0.0, 0.1, 1.7),
+              ("O1", 2.0, 1.35, 0.0, -0.5, 1.52), ("N1", -0.6, 1.3, 0.2, -0.4, 1.55),
+              ("C3", 2.3, -1.2, 0.4, 0.0, 1.7)]
+
+
+def five_atoms_pqr(path, residue="LIG A   1"):
+    path.write_text("".join(f"ATOM  {i:5d}  {n:<3s} {residue}    {x:8.3f}{y:8.3f}{z:8.3f} "
+                            f"{q:7.4f} {r:6.4f}\n"
+                            for i, (n, x, y, z, q, r) in enumerate(FIVE_ATOMS, 1)))
+    return path
+
+
 def test_pqr_reference_and_xyzr_probe_counted_the_colour_as_0(engine, tmp_path):
     # The bug: an XYZR molecule (no elements, so every point class 0) against a PQR one
     # with features had its colour term counted as 0 in the mean: the same atoms
     # scored 0.75 against themselves. The term is left out when either molecule's
     # chemistry is unknown, in either order.
-    atoms = [("C1", 0.0, 0.0, 0.0, 0.0, 1.7), ("C2", 1.52, 0.0, 0.0, 0.1, 1.7),
-             ("O1", 2.0, 1.35, 0.0, -0.5, 1.52), ("N1", -0.6, 1.3, 0.2, -0.4, 1.55),
-             ("C3", 2.3, -1.2, 0.4, 0.0, 1.7)]
-    pqr, xyzr = tmp_path / "m.pqr", tmp_path / "m.xyzr"
-    pqr.write_text("".join(f"ATOM  {i:5d}  {n:<3s} LIG A   1    {x:8.3f}{y:8.3f}{z:8.3f} "
-                           f"{q:7.4f} {r:6.4f}\n" for i, (n, x, y, z, q, r) in enumerate(atoms, 1)))
-    xyzr.write_text("".join(f"{x} {y} {z} {r}\n" for _, x, y, z, _, r in atoms))
+    pqr, xyzr = five_atoms_pqr(tmp_path / "m.pqr"), tmp_path / "m.xyzr"
+    xyzr.write_text("".join(f"{x} {y} {z} {r}\n" for _, x, y, z, _, r in FIVE_ATOMS))
     for ref, probe in ((pqr, xyzr), (xyzr, pqr)):
         proc, doc = run_with_json(run, engine, "align", ref, probe, "--overwrite",
                                   out=tmp_path / "out.json")
@@ -840,3 +848,31 @@ def test_pqr_reference_and_xyzr_probe_counted_the_colour_as_0(engine, tmp_path):
         best = doc["results"][0]["alignments"][0]
         assert best["colour_similarity"] is None and best["colour_tversky"] is None
         assert best["similarity"] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_pose_pqr_dropped_the_residue_and_chain_it_was_read_with(engine, tmp_path):
+    # The bug: --out-dir wrote every pose's atoms in residue "LIG 1" with no chain,
+    # whatever the input's were, though --help said they were kept as read.
+    ref = five_atoms_pqr(tmp_path / "ref.pqr")
+    probe = five_atoms_pqr(tmp_path / "probe.pqr", residue="ABC B  17")
+    poses = tmp_path / "poses"
+    proc = run(engine, "align", ref, probe, "--out-dir", poses)
+    assert proc.returncode == 0, proc.stderr
+    lines = [l for l in (poses / "probe_pose1.pqr").read_text().splitlines()
+             if l.startswith("ATOM")]
+    assert len(lines) == len(FIVE_ATOMS)
+    for line, (name, *_rest) in zip(lines, FIVE_ATOMS):
+        fields = line.split()
+        assert fields[2:6] == [name, "ABC", "B", "17"], line
+        assert line[17:20] == "ABC" and line[21] == "B" and line[22:26] == "  17", line
+
+
+def test_top_gave_fewer_poses_than_asked_without_a_note(engine, tmp_path):
+    # The Python `surfalign align` says when a probe has fewer distinct poses than
+    # --top asks for; the native command said nothing.
+    ref = five_atoms_pqr(tmp_path / "ref.pqr")
+    proc, doc = run_with_json(run, engine, "align", ref, ref, "--top", "50",
+                              out=tmp_path / "out.json")
+    assert proc.returncode == 0, proc.stderr
+    assert len(doc["results"][0]["alignments"]) < 50
+    assert_one_line(proc.stderr, "1 of 1 probe has fewer than 50 distinct poses")

@@ -65,8 +65,9 @@ const char* const kAlignHelp =
     "  --threads N    probes prepared and aligned at once (default 0: one per core);\n"
     "                 the output is the same for any N\n"
     "  --out-dir DIR  write each pose's probe atoms placed in the reference frame as\n"
-    "                 DIR/PROBE_poseK.pqr (names, charges, radii as read; a second\n"
-    "                 probe of the same name is PROBE_2)\n"
+    "                 DIR/PROBE_poseK.pqr (atom and residue names, chains, residue\n"
+    "                 numbers, charges and radii as read; a second probe of the same\n"
+    "                 name is PROBE_2)\n"
     "  --descriptors OUT  write what the matcher compared, per molecule (reference\n"
     "                 first): points, normals, classes, fields, atoms, fingerprint\n"
     "  --max-atoms N  refuse a molecule of more atoms, hydrogens included (default\n"
@@ -203,8 +204,9 @@ std::string pose_path(const std::string& stem, int rank) {
   return stem + "_pose" + std::to_string(rank) + ".pqr";
 }
 
-// The probe's atoms in the pose, as PQR (names, charges and radii as read; XYZR input
-// gets the name X) at `path` (pose_path; checked against the output rule before any work).
+// The probe's atoms in the pose, as PQR (atom and residue names, chains, residue
+// numbers, charges and radii as read; XYZR input gets the name X in residue LIG 1) at
+// `path` (pose_path; checked against the output rule before any work).
 std::string write_placed_pqr(const std::string& path, const Molecule& m,
                              const surfalign::Alignment& a, int rank) {
   write_atomically(path, [&](const std::string& temp) {
@@ -216,10 +218,15 @@ std::string write_placed_pqr(const std::string& path, const Molecule& m,
     for (size_t i = 0; i < m.atoms.xyz.size(); ++i) {
       const Eigen::Vector3d x =
           a.transform.topLeftCorner<3, 3>() * m.atoms.xyz[i] + a.transform.topRightCorner<3, 1>();
-      const std::string name = i < m.atoms.name.size() ? m.atoms.name[i] : "X";
+      auto field = [&m, i](const std::vector<std::string>& v, const char* otherwise) {
+        return i < v.size() && !v[i].empty() ? v[i] : std::string(otherwise);
+      };
+      const std::string name = field(m.atoms.name, "X"), residue = field(m.atoms.residue, "LIG"),
+                        chain = field(m.atoms.chain, " "), number = field(m.atoms.residue_number, "1");
       const double q = i < m.atoms.charge.size() ? m.atoms.charge[i] : 0.0;
-      std::snprintf(line, sizeof line, "ATOM  %5zu %-4.4s LIG     1    %8.3f%8.3f%8.3f %8.4f %7.4f\n",
-                    i + 1, name.c_str(), x.x(), x.y(), x.z(), q, m.atoms.radius[i]);
+      std::snprintf(line, sizeof line, "ATOM  %5zu %-4.4s %-3.3s %1.1s%4.4s    %8.3f%8.3f%8.3f %8.4f %7.4f\n",
+                    i + 1, name.c_str(), residue.c_str(), chain.c_str(), number.c_str(), x.x(), x.y(),
+                    x.z(), q, m.atoms.radius[i]);
       out << line;
     }
     out << "END\n";
@@ -341,6 +348,7 @@ int cmd_align(const std::vector<std::string>& argv) {
   if (args.has("--descriptors")) descriptors.push(descriptor_json(reference.name, ref.descriptor));
   struct Row { std::string name; size_t n_points; std::optional<surfalign::Alignment> best; double seconds; };
   std::vector<Row> rows;
+  size_t fewer = 0;  // probes given fewer poses than --top asks for
   // A batch of probes is prepared and aligned `threads` at once (one probe per thread;
   // the Aligner is shared, its align() is const), then reported in input order.
   const size_t batch = surfalign::prepare_batch(prep.threads);
@@ -373,6 +381,8 @@ int cmd_align(const std::vector<std::string>& argv) {
         if (alignments.empty())
           std::cerr << kProgram << ": note: " << m.source
                     << ": no alignment matched 3 or more surface points\n";
+        else if (alignments.size() < static_cast<size_t>(options.top_k))
+          ++fewer;
         Json list = Json::array();
         for (size_t j = 0; j < alignments.size(); ++j) {
           Json rec = alignment_json(alignments[j], static_cast<int>(j) + 1, reference, m);
@@ -402,6 +412,12 @@ int cmd_align(const std::vector<std::string>& argv) {
       }
     }
   }
+  if (fewer)  // the Python `surfalign align`'s note
+    std::cerr << kProgram << ": note: " << fewer << " of " << rows.size()
+              << (rows.size() == 1 ? " probe " : " probes ") << (fewer == 1 ? "has" : "have")
+              << " fewer than " << options.top_k
+              << " distinct poses: a pose within --distinct-rmsd of a better one, or matched "
+                 "far below the best, is not kept\n";
   if (const auto path = args.text("--descriptors"))
     if (!write_json(descriptors, *path)) return kUsage;
 

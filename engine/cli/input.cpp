@@ -80,6 +80,9 @@ Atoms read_pqr(const std::string& path) {
     atoms.charge.push_back(a->charge);
     atoms.radius.push_back(a->radius);
     atoms.name.push_back(a->name);
+    atoms.residue.push_back(a->residue);
+    atoms.chain.push_back(a->chain);
+    atoms.residue_number.push_back(a->residue_number);
     atoms.line.push_back(static_cast<int>(line_no));
   });
   if (atoms.xyz.empty()) throw InputError(path + ": no ATOM or HETATM records");

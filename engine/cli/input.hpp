@@ -18,6 +18,8 @@ struct Atoms {
   std::vector<double> radius;
   std::vector<double> charge;  // 0 where the format has none (XYZR)
   std::vector<std::string> name;  // PQR atom names ("C1", "HN2"); empty for XYZR
+  // PQR residue name, chain and number of each atom (PqrAtom's); empty for XYZR
+  std::vector<std::string> residue, chain, residue_number;
   std::vector<int> line;          // the line of each atom's record
 };
 

@@ -169,6 +169,14 @@ std::optional<PqrAtom> pqr_atom(const std::string& line) {
   // fused with "HETATM"
   const size_t k = fields[0] != "ATOM" && fields[0] != "HETATM" ? 1 : 2;
   if (k < fields.size()) atom.name = fields[k];
+  // then "residue [chain] number": a chain is a field that is no number
+  if (k + 2 < fields.size()) {
+    atom.residue = fields[k + 1];
+    const bool chain = !to_number(fields[k + 2]);
+    if (chain) atom.chain = fields[k + 2];
+    if (k + 2 + chain < fields.size() && to_number(fields[k + 2 + chain]))
+      atom.residue_number = fields[k + 2 + chain];
+  }
   return atom;
 }
 

@@ -17,6 +17,9 @@ struct PqrAtom {
   double charge = 0.0;
   double radius = 0.0;
   std::string name;  // the atom name ("C1", "HN2"): what its element is told from
+  // the residue it is of, as the record gives it (empty where the record leaves one
+  // out): what a pose written back as PQR keeps
+  std::string residue, chain, residue_number;
 };
 
 // The atom of one line of a PQR file: nothing for a line that is no ATOM or HETATM
