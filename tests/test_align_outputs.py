@@ -712,3 +712,22 @@ def test_score_only_of_probes_away_from_the_reference_gave_zeros_without_a_word(
     assert proc.returncode == 0, proc.stderr
     assert "1 of 1 probe share no surface or volume with the reference where they lie" \
         in proc.stderr
+
+
+def test_summary_rows_of_two_probes_of_one_name_could_not_be_told_apart(tmp_path):
+    # The bug: the same molecule from two files (or two compounds a series names alike)
+    # gave two table rows of one name, with nothing to say which row was which file.
+    mol = next(iter(Chem.SDMolSupplier(str(GOOD), removeHs=False)))
+    name = mol.GetProp("_Name")
+    for f in ("a.sdf", "b.sdf"):
+        with Chem.SDWriter(str(tmp_path / f)) as w:
+            w.write(mol)
+    proc = run_surfalign("align", REFERENCE, tmp_path / "a.sdf", tmp_path / "b.sdf",
+                         cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    rows = [line for line in proc.stdout.splitlines() if line.startswith(name[:10])]
+    assert len(rows) == 2, proc.stdout
+    assert "(a.sdf:1)" in rows[0] and "(b.sdf:1)" in rows[1], proc.stdout
+    # a name no other probe has stays as it is
+    proc = run_surfalign("align", REFERENCE, tmp_path / "a.sdf", cwd=tmp_path)
+    assert "(a.sdf:1)" not in proc.stdout

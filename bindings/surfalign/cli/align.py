@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 from .. import __version__
@@ -372,7 +373,7 @@ def run(args) -> int:
                 "seconds_prepare": round(seconds[0], 4), "seconds_align": round(seconds[1], 4),
                 **({"notes": notes} if notes else {}),
             })
-            rows.append((molecule.name, probe.n_points, alignments[0] if alignments else None,
+            rows.append((molecule, probe.n_points, alignments[0] if alignments else None,
                          sum(seconds)))
         reporter.done()
         if apart:
@@ -489,13 +490,30 @@ def _write_views(args, views: _Views, reporter: Reporter) -> dict:
     return written
 
 
+def _row_labels(molecules, width: int = 28) -> list:
+    """Each probe's name in the table, cut to width; a name that more than one probe of
+    the run has is followed by its file and record number (two files of one molecule, a
+    series that numbers its compounds alike), so that each row says which it is."""
+    from collections import Counter
+    seen = Counter(m.name for m in molecules)
+    out = []
+    for m in molecules:
+        if seen[m.name] < 2:
+            out.append(m.name[:width])
+            continue
+        where = f" ({os.path.basename(str(m.source))}:{m.index + 1})"
+        out.append(m.name[:max(1, width - len(where))] + where[:width - 1])
+    return out
+
+
 def _print_summary(reference, rows, written: dict) -> None:
     if not rows:                    # every probe failed: its line on stderr says it all
         return
     print(f"reference: {reference.name} ({reference.n_points} points)")
     print(f"{'probe':<28} {'points':>6} {'simil.':>7} {'tversky':>7} {'score':>7} "
           f"{'rmsd/Å':>7} {'matched':>7} {'seconds':>8}")
-    for name, n_points, best, seconds in rows:
+    labels = _row_labels([m for m, *_ in rows])
+    for name, (_, n_points, best, seconds) in zip(labels, rows):
         if best is None:
             print(f"{name[:28]:<28} {n_points:>6} {'-':>7} {'-':>7} {'-':>7} {'-':>7} {'-':>7} "
                   f"{seconds:>8.2f}")
