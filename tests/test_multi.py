@@ -144,7 +144,7 @@ def test_cli_multi_json_contract(cli_run, series_sdf):
     assert doc["pivot"] in [n for n, _ in SERIES]
     for m in doc["molecules"]:
         assert set(m) == {"name", "source", "index", "transform", "score_to_pivot",
-                          "score_to_consensus"}
+                          "score_to_consensus", "mean_pair_score", "n_pair_scores"}
         assert m["source"] == str(series_sdf)
         assert np.asarray(m["transform"]).shape == (4, 4)
     assert [m["index"] for m in doc["molecules"]] == [0, 1, 3, 4, 5]
@@ -288,3 +288,69 @@ def test_multi_pose_top_of_2_5_was_refused_in_words_naming_another_argument():
                        (lambda: surfalign.screen(two[0], two, chunk=0), "chunk")):
         with pytest.raises(ValueError, match=f"^{name} must be "):
             call()
+
+
+def _three_from_smiles(tmp_path):
+    """Three small quinolines embedded from SMILES (fixed seed), as Mols and as an SDF."""
+    mols = []
+    for name, smiles in (("amide", "NC(=O)c1cccc2ncccc12"), ("chloro", "Clc1cccc2ncccc12"),
+                         ("methyl", "Cc1cccc2ncccc12")):
+        mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+        assert AllChem.EmbedMolecule(mol, randomSeed=7) == 0
+        mol.SetProp("_Name", name)
+        mols.append(mol)
+    path = tmp_path / "three.sdf"
+    path.write_text("".join(Chem.MolToMolBlock(m) + "$$$$\n" for m in mols))
+    return mols, path
+
+
+def test_multi_did_not_say_why_it_chose_its_pivot(tmp_path):
+    """multi chose the pivot by each molecule's mean pairwise score and threw the means
+    away: the summary said only "in the frame of X", the JSON "pivot": "auto". Each
+    molecule keeps its mean and count (the result, the JSON, the SDF), and the summary
+    names the pivot with its mean and the next highest; a given pivot is said to be
+    given. result.pivot is an index whether a name, an index or "auto" was given."""
+    mols, path = _three_from_smiles(tmp_path)
+    result = surfalign.multi(mols, threads=1)
+    means = [m.mean_pair_score for m in result.molecules]
+    assert all(0 < s <= 1 for s in means)
+    assert [m.n_pair_scores for m in result.molecules] == [2, 2, 2]     # every pair
+    assert isinstance(result.pivot, int) and means[result.pivot] == max(means)
+    runner_up = result.runner_up()
+    assert runner_up is not result.pivot_molecule
+    assert runner_up.mean_pair_score == max(s for k, s in enumerate(means)
+                                            if k != result.pivot)
+    other = next(k for k in range(3) if k != result.pivot)
+    given = surfalign.multi(mols, pivot=other, threads=1)
+    assert given.pivot == other and given.pivot_molecule.name == mols[other].GetProp("_Name")
+    assert [m.mean_pair_score for m in given.molecules] == means   # the same pairs
+
+    js, sdf = tmp_path / "m.json", tmp_path / "m.sdf"
+    proc = run_surfalign("multi", path, "-o", sdf, "--json", js, "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    doc = strict_json(js.read_text())
+    by_name = {m["name"]: m for m in doc["molecules"]}
+    pivot = by_name[doc["pivot"]]
+    second = max((m for m in doc["molecules"] if m is not pivot),
+                 key=lambda m: m["mean_pair_score"])
+    assert all(m["n_pair_scores"] == 2 for m in doc["molecules"])
+    assert (f"pivot {doc['pivot']}: the highest mean pairwise similarity "
+            f"{pivot['mean_pair_score']:.3f} over 2 pairs (next: {second['name']}, "
+            f"{second['mean_pair_score']:.3f})") in proc.stdout
+    for mol in Chem.SDMolSupplier(str(sdf), removeHs=False):
+        record = by_name[mol.GetProp("_Name")]
+        assert float(mol.GetProp("surfalign_mean_pair_score")) == pytest.approx(
+            record["mean_pair_score"], abs=1e-5)
+        assert int(mol.GetProp("surfalign_n_pair_scores")) == 2
+
+    name = second["name"]
+    proc = run_surfalign("multi", path, "-o", sdf, "--overwrite", "--pivot", name,
+                         "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert (f"pivot {name}: given by --pivot; its mean pairwise similarity "
+            f"{second['mean_pair_score']:.3f} over 2 pairs (highest of the others: "
+            f"{doc['pivot']}, {pivot['mean_pair_score']:.3f})") in proc.stdout
+    proc = run_surfalign("multi", path, "-o", sdf, "--overwrite", "--json", "-",
+                         "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert strict_json(proc.stdout)["pivot"] == doc["pivot"]    # the JSON alone

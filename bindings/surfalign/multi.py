@@ -5,14 +5,15 @@ before a pharmacophore or a 3D-QSAR model; the scheme is in docs/method.md).
     import surfalign
     result = surfalign.multi(mols)                  # RDKit Mols, Molecules or prepared
     for m in result.molecules:
-        print(m.name, m.score_to_pivot, m.score_to_consensus)
+        print(m.name, m.score_to_pivot, m.score_to_consensus, m.mean_pair_score)
         pose = m.aligned_mol()                      # in the common (the pivot's) frame
     for region in result.regions:                   # pivot points most molecules match
         print(region.support, len(region.pivot_points), region.members[0].atoms)
 
 The scheme: pairwise alignments (every pair for a small series, each molecule against a
 few neighbours and seeded others for a large one), the pivot with the highest mean
-pairwise score, every molecule placed onto the pivot; then rounds in which each
+pairwise score (each molecule's mean is kept: MultiMolecule.mean_pair_score), every
+molecule placed onto the pivot; then rounds in which each
 molecule takes, of its poses onto the pivot, the poses composed through the others'
 (its pose onto k, k's place in the common frame) and its current one, the pose that
 agrees best with the others where they are (the mean final score against each of them),
@@ -107,6 +108,11 @@ class MultiMolecule:
     score_to_consensus: float
     alignment: Alignment = field(repr=False)
     matched: np.ndarray = field(repr=False)  # (k, 2) int32 (pivot point, its point)
+    # the mean of its pairwise alignments' final scores (each pair's best pose) over the
+    # n_pair_scores pairs aligned before the pivot was chosen: what pivot="auto" chooses
+    # by, kept whether or not the pivot was given (None: no pair, n_pair_scores 0)
+    mean_pair_score: Optional[float] = None
+    n_pair_scores: int = 0
 
     @property
     def name(self) -> str:
@@ -131,9 +137,11 @@ class MultiMolecule:
 class MultipleAlignment:
     """A series in the pivot's frame (multi()): its molecules in the order given, the
     common surface regions on the pivot's points, and how the consensus went. pivot is
-    the pivot's index in molecules (the CLI's JSON gives its name: pivot_molecule.name)."""
+    an int, the pivot's index in molecules, whether multi() was given a name, an index
+    or "auto" (its name: pivot_molecule.name, which the CLI's JSON gives as "pivot").
+    Why this pivot: each molecule's mean_pair_score, the highest of which "auto" takes."""
     molecules: list             # MultiMolecule, in the order given
-    pivot: int                  # index of the pivot
+    pivot: int                  # index into molecules, not a name
     regions: list               # Region, largest first
     point_support: np.ndarray   # per pivot point, fraction of molecules matching it
     parameters: dict
@@ -145,6 +153,13 @@ class MultipleAlignment:
     @property
     def pivot_molecule(self) -> MultiMolecule:
         return self.molecules[self.pivot]
+
+    def runner_up(self) -> Optional[MultiMolecule]:
+        """Of the molecules but the pivot, the one of the highest mean_pair_score (the
+        first of equals; None when none has one): the choice "auto" passed over."""
+        others = [m for k, m in enumerate(self.molecules)
+                  if k != self.pivot and m.mean_pair_score is not None]
+        return max(others, key=lambda m: m.mean_pair_score, default=None)
 
     def __repr__(self) -> str:
         from .chem import counted
@@ -360,7 +375,8 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
           **options) -> MultipleAlignment:
     """N molecules (PreparedMolecule, Molecule or RDKit Mol; at least 2, all prepared
     alike) in one frame, the pivot's. pivot: "auto" (the highest mean pairwise final
-    score), a molecule's name or its index. threads: engine threads (0: every core);
+    score, MultiMolecule.mean_pair_score), a molecule's name or its index (an int into
+    molecules; the result's pivot is that index either way). threads: engine threads (0: every core);
     the result does not depend on it. progress(stage, done, total) is called as the
     work goes on (done = 0 as a stage starts). The scheme's options default to multi_defaults(); options: the
     preparation (prepare_defaults()) and matching (align_defaults()) options. Raises
@@ -414,8 +430,10 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
                 report(stage, done, len(todo))
         run_pairs(pairs, "pairwise alignments")
 
-        # 2. the pivot
-        p = _pivot_index(pivot, names, best, n)
+        # 2. the pivot, by the means of the pairs aligned so far (the pivot's missing
+        # pairs, aligned next, would favour the pivot's own mean)
+        mean_score, n_scores = _mean_pair_scores(best, n)
+        p = _pivot_index(pivot, names, mean_score, n)
         missing = [(min(p, m), max(p, m)) for m in range(n)
                    if m != p and (min(p, m), max(p, m)) not in poses]
         run_pairs(missing, "alignments to the pivot")
@@ -531,7 +549,10 @@ def multi(molecules: Sequence, *, pivot="auto", threads: int = 0,
         out.append(MultiMolecule(prepared=prepared[m], transform=transforms[m],
                                  score_to_pivot=float(score),
                                  score_to_consensus=float(to_consensus[m]),
-                                 alignment=alignment, matched=matched[m]))
+                                 alignment=alignment, matched=matched[m],
+                                 mean_pair_score=(float(mean_score[m]) if n_scores[m]
+                                                  else None),
+                                 n_pair_scores=int(n_scores[m])))
     t_end = time.perf_counter()
     parameters = {**settings, "pivot": pivot if isinstance(pivot, str) else int(pivot),
                   "scheme": "all_pairs" if n <= settings["all_pairs_max"] else "sparse",
@@ -558,21 +579,26 @@ def _check_settings(s: dict) -> None:
     need(0 < s["min_support"] <= 1, "min_support must be in (0, 1]")
 
 
-def _pivot_index(pivot, names: list, best: dict, n: int) -> int:
+def _mean_pair_scores(best: dict, n: int) -> tuple:
+    """(mean, count): per molecule the mean of the best final scores of the pairs it is
+    in, and how many (a molecule in none: mean 0)."""
+    total = np.zeros(n)
+    count = np.zeros(n, dtype=int)
+    for (i, j), s in best.items():
+        total[i] += s
+        total[j] += s
+        count[i] += 1
+        count[j] += 1
+    return total / np.maximum(count, 1), count
+
+
+def _pivot_index(pivot, names: list, mean_score: np.ndarray, n: int) -> int:
     if isinstance(pivot, (int, np.integer)) and not isinstance(pivot, bool):
         if not 0 <= pivot < n:
             raise ValueError(f"pivot index {pivot} is out of range (0 to {n - 1})")
         return int(pivot)
     if pivot == "auto":
-        total = np.zeros(n)
-        count = np.zeros(n)
-        for (i, j), s in best.items():
-            total[i] += s
-            total[j] += s
-            count[i] += 1
-            count[j] += 1
-        mean = total / np.maximum(count, 1)
-        return int(np.argmax(mean))         # the first of equals
+        return int(np.argmax(mean_score))   # the first of equals
     hits = [i for i, name in enumerate(names) if name == pivot]
     if not hits:
         raise ValueError(f"no molecule is named '{pivot}' (the pivot); the names are "

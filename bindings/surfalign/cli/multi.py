@@ -46,14 +46,17 @@ example:
 aligned.sdf holds every molecule in the common frame, in input order, with the SD
 properties surfalign_pivot (the pivot's name), surfalign_score_to_pivot and
 surfalign_score_to_consensus (the final score, similarity in [0, 1], onto the pivot;
-the mean of its shared-surface term against the others) and surfalign_region_atoms
-(1-based indices of the atoms under the common regions). multi.json: {"pivot",
-"molecules": [{"name", "source", "index", "transform", "score_to_pivot",
-"score_to_consensus"}], "regions": [{"pivot_points", "support", "members"}], "errors",
-"parameters"}; transform is the 4x4
+the mean of its shared-surface term against the others), surfalign_mean_pair_score and
+surfalign_n_pair_scores (the mean final score of its pairwise alignments and over how
+many pairs: auto takes the highest as the pivot) and surfalign_region_atoms (1-based
+indices of the atoms under the common regions). multi.json: {"pivot", "molecules":
+[{"name", "source", "index", "transform", "score_to_pivot", "score_to_consensus",
+"mean_pair_score", "n_pair_scores"}], "regions": [{"pivot_points", "support",
+"members"}], "errors", "parameters"}; transform is the 4x4
 applied to the molecule's input coordinates, a region's support is per pivot point the
 fraction of the molecules on it, and members lists per molecule ("molecule": its
 position in "molecules") its points on the region and the atoms under them (0-based).
+The summary names the pivot with its mean pairwise score and the next highest.
 The page and the picture show the pivot's surface coloured by support beside all
 molecules overlaid. No existing file is replaced unless --overwrite is given.
 
@@ -78,7 +81,8 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                         "default: none)")
     p.add_argument("--pivot", default="auto", metavar="auto|NAME",
                    help="the molecule whose frame is the common one: auto (the highest "
-                        "mean pairwise final score) or a molecule's name (default auto)")
+                        "mean pairwise final score) or a molecule's name (default auto; "
+                        "the summary says the means either way)")
     p.add_argument("--html", metavar="FILE",
                    help="an interactive page, .html (opens offline): the pivot's surface "
                         "coloured by support and all molecules (default: no page)")
@@ -146,6 +150,9 @@ def _sdf_records(result, reporter) -> str:
         mol.SetProp("surfalign_pivot", pivot)
         mol.SetProp("surfalign_score_to_pivot", f"{m.score_to_pivot:.6f}")
         mol.SetProp("surfalign_score_to_consensus", f"{m.score_to_consensus:.6f}")
+        if m.mean_pair_score is not None:
+            mol.SetProp("surfalign_mean_pair_score", f"{m.mean_pair_score:.6f}")
+        mol.SetProp("surfalign_n_pair_scores", str(m.n_pair_scores))
         mol.SetProp("surfalign_region_atoms", " ".join(str(a + 1) for a in sorted(under)))
         mol.SetProp("surfalign_min_support", f"{min_support:g}")
         notes = []
@@ -162,7 +169,10 @@ def document(result, molecules: list, errors: list, parameters: dict) -> dict:
         "molecules": [{"name": mol.name, "source": mol.source, "index": mol.index,
                        "transform": [[round(float(x), 8) for x in row] for row in m.transform],
                        "score_to_pivot": round(m.score_to_pivot, 6),
-                       "score_to_consensus": round(m.score_to_consensus, 6)}
+                       "score_to_consensus": round(m.score_to_consensus, 6),
+                       "mean_pair_score": (None if m.mean_pair_score is None
+                                           else round(m.mean_pair_score, 6)),
+                       "n_pair_scores": m.n_pair_scores}
                       for mol, m in zip(molecules, result.molecules)],
         "regions": [{"pivot_points": r.pivot_points.tolist(),
                      "support": [round(float(s), 6) for s in r.point_support],
@@ -240,16 +250,34 @@ def run(args) -> int:
     except OSError as e:
         raise UsageError(cannot_write(e)) from None
     if args.json != "-" and not args.quiet:
-        _print_summary(result, written)
+        _print_summary(result, written, given=args.pivot != "auto")
     return EXIT_SOME_FAILED if errors else EXIT_OK
 
 
-def _print_summary(result, written: dict) -> None:
+def _pivot_line(result, given: bool) -> str:
+    """Why this pivot: given by --pivot, or the highest mean pairwise score; its mean
+    and the highest among the others."""
+    pivot = result.pivot_molecule
+    if pivot.mean_pair_score is None:
+        return f"pivot {pivot.name}: " + ("given by --pivot" if given else "auto")
+    mean = (f"mean pairwise similarity {pivot.mean_pair_score:.3f} over "
+            f"{counted(pivot.n_pair_scores, 'pair')}")
+    line = (f"pivot {pivot.name}: given by --pivot; its {mean}" if given else
+            f"pivot {pivot.name}: the highest {mean}")
+    other = result.runner_up()
+    if other is not None:
+        line += (f" ({'highest of the others' if given else 'next'}: {other.name}, "
+                 f"{other.mean_pair_score:.3f})")
+    return line
+
+
+def _print_summary(result, written: dict, given: bool) -> None:
     n = len(result.molecules)
     state = "converged" if result.converged else "stopped at the round limit"
     print(f"{counted(n, 'molecule')} in the frame of {result.pivot_molecule.name} "
           f"({counted(result.n_pairs, 'pairwise alignment')}, "
           f"{counted(result.rounds, 'consensus round')}, {state})")
+    print(_pivot_line(result, given))
     print(f"{'molecule':<28} {'to pivot':>9} {'to consensus':>12}")
     for k, m in enumerate(result.molecules):
         label = (m.name[:20] + " (pivot)") if k == result.pivot else m.name[:28]
