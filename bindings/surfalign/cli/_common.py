@@ -304,6 +304,16 @@ def planned_files(directory: Optional[str], suffix: str, names, overwrite: bool)
     return paths
 
 
+def print_files(files) -> None:
+    """The end of a summary: the files a run wrote, `label: path` per line, (label,
+    path) pairs with path None left out, after a blank line (none written: nothing)."""
+    files = [(label, path) for label, path in files if path]
+    if files:
+        print()
+        for label, path in files:
+            print(f"{label + ':':<9} {path}")
+
+
 def errors_above(n: int) -> str:
     """'(1 error above)', '(3 errors above)': the count of the error lines said before."""
     return f"({counted(n, 'error')} above)"

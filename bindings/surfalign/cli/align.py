@@ -16,8 +16,8 @@ from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS
                       add_surface_options,
                       add_threads_option, cannot_write, check_outputs, counted, error_record,
                       in_order, need_file_names, no_readable_input, one_line,
-                      planned_files, positive_int, preparation_options, read_inputs,
-                      refuse_repeated_inputs,
+                      planned_files, positive_int, preparation_options, print_files,
+                      read_inputs, refuse_repeated_inputs,
                       read_records, reading_options, record_messages, where_of,
                       whole_number)
 
@@ -505,8 +505,4 @@ def _print_summary(reference, rows, written: dict) -> None:
     files = [("aligned", written.get("-o")), ("page", written.get("html")),
              ("picture", written.get("png")), ("points", written.get("--points-csv")),
              ("meshes", written.get("--ply-dir")), ("record", written.get("json"))]
-    files = [(label, path) for label, path in files if path]
-    if files:
-        print()
-        for label, path in files:
-            print(f"{label + ':':<9} {path}")
+    print_files(files)

@@ -17,7 +17,7 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS, PNG_EXTENSIONS
                       add_surface_options,
                       add_threads_option, cannot_write, check_outputs, counted, error_record,
                       errors_above, need_file_names, no_readable_input, one_line,
-                      preparation_options, reading_options, read_inputs,
+                      preparation_options, print_files, reading_options, read_inputs,
                       refuse_repeated_inputs, where_of)
 
 DESCRIPTION = """\
@@ -288,6 +288,4 @@ def _print_summary(result, written: dict, given: bool) -> None:
           f"{int((result.point_support >= min_support - 1e-12).sum())} of its "
           f"{len(result.point_support)} points on >= {min_support:g} of the molecules, "
           f"{full} on all")
-    print()
-    for label, path in written.items():
-        print(f"{label + ':':<9} {path}")
+    print_files(written.items())
