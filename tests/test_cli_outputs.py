@@ -512,3 +512,41 @@ def test_a_misspelt_option_pointed_at_the_program_s_help_and_not_the_one_meant(t
     proc = run_surfalign("align", "a.sdf", "b.sdf", "--frobnicate")
     assert_one_line(proc.stderr, "unrecognized arguments: --frobnicate (see surfalign align "
                                  "--help)")
+
+
+@pytest.mark.parametrize("command, directory", [("surface", "--mesh-out"),
+                                                ("points", "--points-out")])
+def test_surface_and_points_printed_no_summary_though_quiet_says_there_is_one(
+        tmp_path, command, directory):
+    """surface and points printed nothing on stdout, where --quiet's help says the
+    default shows the summary and align, multi, screen and demo print one. Now a row per
+    molecule and the files written; nothing with --quiet, and with --json - the JSON
+    alone."""
+    from rdkit.Chem import AllChem
+    sdf = tmp_path / "two.sdf"
+    with Chem.SDWriter(str(sdf)) as writer:
+        for name, smiles in (("ethanol", "CCO"), ("phenol", "Oc1ccccc1")):
+            mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+            assert AllChem.EmbedMolecule(mol, randomSeed=7) == 0
+            mol.SetProp("_Name", name)
+            writer.write(mol)
+    js, out = tmp_path / "out.json", tmp_path / "out"
+    proc = run_surfalign(command, sdf, "--json", js, directory, out)
+    assert proc.returncode == 0, proc.stderr
+    doc = strict_json(js.read_text())
+    rows = {line.split()[0]: line.split() for line in lines(proc.stdout)}
+    for rec in doc["molecules"]:
+        row = rows[rec["name"]]
+        if command == "surface":
+            assert row[1:] == [f"{rec['area']:.1f}", f"{rec['volume']:.1f}",
+                               str(rec["n_vertices"]), str(rec["n_triangles"]), "yes"]
+        else:
+            assert row[1:3] == [str(rec["n_points"]), f"{rec['nn_distance_mean']:.2f}"]
+    assert rows["record:"] == ["record:", str(js)]
+    assert rows["meshes:" if command == "surface" else "points:"][1] == str(out)
+
+    quiet = run_surfalign(command, sdf, "--json", tmp_path / "quiet.json", "--quiet")
+    assert quiet.returncode == 0 and quiet.stdout == "", quiet.stdout
+    piped = run_surfalign(command, sdf, "--json", "-")
+    assert piped.returncode == 0, piped.stderr
+    assert [m["name"] for m in strict_json(piped.stdout)["molecules"]] == ["ethanol", "phenol"]

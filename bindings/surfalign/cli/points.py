@@ -12,7 +12,7 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input
                       api_default, check_outputs,
                       check_preparation_options,
                       error_record, no_readable_input, planned_files, positive_float,
-                      read_inputs, reading_options, whole_number)
+                      print_files, read_inputs, reading_options, whole_number)
 from .surface import build_surfaces
 
 DESCRIPTION = """\
@@ -34,6 +34,10 @@ example:
 
 --spacing D asks for points about D Å apart (hexagonal packing, density 2/(sqrt(3) D²);
 the paper's Fig. 2 shows 2.0 and 1.0); --point-density gives the points per Å² instead.
+On stdout a table per molecule (points, their mean nearest-neighbour distance and its
+coefficient of variation) and the files written, unless --quiet or the JSON goes to
+stdout (--json -).
+
 Files are named after the molecules (points/aspirin.csv with columns
 x,y,z,nx,ny,nz,cell_area,atom_index,atom_element, atom_index being the nearest atom's
 0-based index in the record; pictures/aspirin.png: the initial
@@ -188,4 +192,19 @@ def run(args) -> int:
         write_json(args.json, document)
     except OSError as e:
         raise UsageError(f"cannot write {args.json}: {e.strerror or e}") from None
+    if args.json != "-" and not args.quiet:
+        _print_summary(records, args)
     return EXIT_SOME_FAILED if errors else EXIT_OK
+
+
+def _print_summary(records: list, args) -> None:
+    """A row per molecule placed (a failed record has its line on stderr) and the
+    files."""
+    if records:
+        print(f"{'molecule':<28} {'points':>6} {'nn mean/Å':>9} {'nn cv':>6}")
+    for r in records:
+        print(f"{r['name'][:28]:<28} {r['n_points']:>6} {r['nn_distance_mean']:>9.2f} "
+              f"{r['nn_distance_cv']:>6.3f}")
+    csvs = args.points_out if any(r["points_file"] for r in records) else None
+    pngs = args.png if any(r["png_file"] for r in records) else None
+    print_files([("points", csvs), ("pictures", pngs), ("record", args.json)])

@@ -13,7 +13,7 @@ from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_input
                       add_threads_option, check_outputs,
                       check_preparation_options,
                       error_record, in_order, no_readable_input, planned_files,
-                      read_inputs, reading_options)
+                      print_files, read_inputs, reading_options)
 
 DESCRIPTION = """\
 Builds the exact solvent-excluded surface (SES) of every molecule in the input files as
@@ -24,6 +24,9 @@ Bondi's van der Waals radii (PQR and XYZR files give their own).
 EPILOG = """\
 example:
   surfalign surface ligands.sdf aspirin.pqr --mesh-out meshes --json surface.json
+
+On stdout a table per molecule (area, volume, mesh size, closed manifold) and the files
+written, unless --quiet or the JSON goes to stdout (--json -).
 
 Mesh files are named after the molecules (meshes/aspirin.ply; a second record of the
 same name in the run gets aspirin_2.ply); the path written is in each record's
@@ -153,4 +156,19 @@ def run(args) -> int:
                                        surface_hydrogens=args.surface_hydrogens))
     except OSError as e:
         raise UsageError(f"cannot write {args.json}: {e.strerror or e}") from None
+    if args.json != "-" and not args.quiet:
+        _print_summary(records, args)
     return EXIT_SOME_FAILED if errors else EXIT_OK
+
+
+def _print_summary(records: list, args) -> None:
+    """A row per surface built (a failed record has its line on stderr) and the files."""
+    if records:
+        print(f"{'molecule':<28} {'area/Å²':>9} {'volume/Å³':>10} {'vertices':>8} "
+              f"{'triangles':>9} {'closed':>6}")
+    for r in records:
+        print(f"{r['name'][:28]:<28} {r['area']:>9.1f} {r['volume']:>10.1f} "
+              f"{r['n_vertices']:>8} {r['n_triangles']:>9} "
+              f"{'yes' if r['closed_manifold'] else 'NO':>6}")
+    meshes = args.mesh_out if any(r["mesh_file"] for r in records) else None
+    print_files([("meshes", meshes), ("record", args.json)])
