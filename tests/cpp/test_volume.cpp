@@ -274,11 +274,16 @@ TEST(Volume, WideAndPortableSumsAgreeToTheBit) {
   }
 }
 
-TEST(Volume, AscentBringsAShiftedCopyBack) {
-  const auto xyz = surfalign_test::atom_chain(12, 8);
+// The ascent tests' molecule: a chain of apolar atoms with one donor.
+SurfaceDescriptor chain_with_a_donor(const std::vector<Vector3d>& xyz) {
   std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
   cls[3] = surfalign::point_donor;
-  const SurfaceDescriptor a = atoms(xyz, cls);
+  return atoms(xyz, cls);
+}
+
+TEST(Volume, AscentBringsAShiftedCopyBack) {
+  const auto xyz = surfalign_test::atom_chain(12, 8);
+  const SurfaceDescriptor a = chain_with_a_donor(xyz);
   surfalign::AlignOptions o;
   o.volume_iterations = 200;
   const auto g = surfalign::detail::gaussian_molecule(a, surfalign::detail::exact_surface(a, o, false));
@@ -300,9 +305,7 @@ TEST(Volume, AscentBringsAShiftedCopyBack) {
 // self-overlay) said it had climbed, and the aligner scored the same pose again.
 TEST(Volume, AscentFromAMaximumCountedItsRefusedSteps) {
   const auto xyz = surfalign_test::atom_chain(12, 8);
-  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
-  cls[3] = surfalign::point_donor;
-  const SurfaceDescriptor a = atoms(xyz, cls);
+  const SurfaceDescriptor a = chain_with_a_donor(xyz);
   const surfalign::AlignOptions o;
   const auto g = surfalign::detail::gaussian_molecule(a, surfalign::detail::exact_surface(a, o, false));
   const auto I = surfalign::detail::Rigid::from_matrix(Matrix4d::Identity());
@@ -318,9 +321,7 @@ TEST(Volume, AscentFromAMaximumCountedItsRefusedSteps) {
 // within the default 30 steps, stopped by its step length and not by the cap.
 TEST(Volume, AscentStopsByItsStepLengthWithinTheDefaultSteps) {
   const auto xyz = surfalign_test::atom_chain(12, 8);
-  std::vector<int32_t> cls(xyz.size(), surfalign::point_apolar);
-  cls[3] = surfalign::point_donor;
-  const SurfaceDescriptor a = atoms(xyz, cls);
+  const SurfaceDescriptor a = chain_with_a_donor(xyz);
   const surfalign::AlignOptions o;
   const auto g = surfalign::detail::gaussian_molecule(a, surfalign::detail::exact_surface(a, o, false));
   const Matrix4d off = rigid(Vector3d(1, -1, 2), 0.25, Vector3d(0.6, -0.5, 0.4));
