@@ -107,7 +107,10 @@ struct Reader {
     s.assign(c.begin(), c.end());
   }
 };
-constexpr uint32_t kStateVersion = 3;  // 2: cpu_seconds; 3: surface_atoms
+// 2: cpu_seconds; 3: surface_atoms; 4: the surface built from the atoms in canonical
+// order (the layout is 3's, but every molecule's points changed: a state of 3, or a
+// library of them, mixed with this build's preparations would compare two samplings)
+constexpr uint32_t kStateVersion = 4;
 
 template <typename F>
 void visit(PreparedSurface& s, F& f) {
@@ -192,8 +195,9 @@ void add_prepare(nb::module_& m) {
         Reader r{static_cast<const char*>(state.data()), static_cast<const char*>(state.data()) + state.size()};
         uint32_t version = 0;
         r(version);
-        // The layout changes within a release (3 added surface_atoms), so the version
-        // number alone would not say why a pickle of the same surfalign is refused.
+        // The layout or the sampling changes within a release (3 added surface_atoms, 4
+        // the canonical atom order), so the version number alone would not say why a
+        // pickle of the same surfalign is refused.
         if (version != kStateVersion)
           throw std::invalid_argument(
               "a PreparedSurface pickled with state version " + std::to_string(version) +

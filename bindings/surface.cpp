@@ -6,6 +6,7 @@
 #include "surfalign/validate.hpp"
 
 #include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
 
 namespace surfalign::bindings {
 
@@ -63,7 +64,8 @@ void add_surface(nb::module_& m) {
   m.def(
       "ses_mesh",
       [](const CoordsIn& xyz, const VectorIn& radii, double probe_radius, double vertex_density,
-         int remesh_iterations, bool unbias, double max_offset, int threads) {
+         int remesh_iterations, bool unbias, double max_offset, int threads,
+         const std::vector<int32_t>& input_index) {
         if (xyz.shape(0) != radii.shape(0))
           throw std::invalid_argument("coordinates and radii differ in length");
         SurfaceOptions o;
@@ -78,7 +80,7 @@ void add_surface(nb::module_& m) {
         SurfaceMesh s;
         {
           nb::gil_scoped_release release;
-          s = ses_mesh(pts, r, o);
+          s = ses_mesh(pts, r, o, input_index);
         }
         return mesh_to_dict(std::move(s));
       },
@@ -86,9 +88,12 @@ void add_surface(nb::module_& m) {
       nb::arg("vertex_density") = defaults.vertex_density,
       nb::arg("remesh_iterations") = defaults.remesh_iterations, nb::arg("unbias") = defaults.unbias,
       nb::arg("max_offset") = defaults.max_offset, nb::arg("threads") = defaults.threads,
+      nb::arg("input_index") = std::vector<int32_t>{},
       "Closed 2-manifold mesh of the exact solvent-excluded surface; returns a dict of\n"
       "arrays (vertices, normals, faces, nearest_atom, min_angles) and figures.\n"
-      "threads: 0 = one per core; the mesh does not depend on it.");
+      "threads: 0 = one per core; the mesh does not depend on it. input_index: each\n"
+      "atom's index in the caller's molecule when these are some of its atoms or in\n"
+      "another order (surfalign/surface.hpp): an atom refused is named by it.");
 
   m.def("surface_defaults", [defaults]() {
     nb::dict d;

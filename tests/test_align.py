@@ -912,7 +912,33 @@ def test_atoms_listed_in_another_order_got_other_points_and_scored_below_1():
     assert a.area == b.area
     # the same atoms, each named by its own file's index
     np.testing.assert_array_equal(np.asarray(order)[b.nearest_atom], a.nearest_atom)
-    assert surfalign.score(a, b).similarity == 1.0
+    # (the volume term sums the heavy atoms in each file's order: equal to rounding)
+    assert surfalign.score(a, b).similarity == pytest.approx(1.0, abs=1e-12)
     # the same in the native prepare of coordinates and radii (ses_surface, points)
     sa, sb = surfalign.ses_surface(mol), surfalign.ses_surface(shuffled)
     np.testing.assert_array_equal(sa.vertices, sb.vertices)
+
+
+@pytest.mark.parametrize("smiles", ["c1ccccc1", "c1ccc2ccccc2c1", "Cc1ccc(C)cc1",
+                                    "ClC(Cl)(Cl)Cl"])
+def test_symmetric_molecule_moved_got_other_points(smiles):
+    # The bug (of the canonical atom order's first version): a molecule whose principal
+    # axes are degenerate (benzene, CCl4) or whose skew is symmetric (naphthalene,
+    # p-xylene) signed its frame by the first atom in the canonical order, which is by
+    # coordinates and so moves with the pose: a rotated copy got a new draw of points.
+    # The fallbacks take the atoms in the input's order, which a motion keeps.
+    mol = Chem.AddHs(Chem.MolFromSmiles(smiles))
+    AllChem.EmbedMolecule(mol, randomSeed=1)
+    AllChem.MMFFOptimizeMolecule(mol)          # the symmetric geometry
+    a = surfalign.prepare(mol)
+    for seed in range(3):
+        rot, shift = random_rigid_motion(np.random.default_rng(seed))
+        moved = Chem.Mol(mol)
+        conf = moved.GetConformer()
+        for i, p in enumerate(mol.GetConformer().GetPositions() @ rot.T + shift):
+            conf.SetAtomPosition(i, Point3D(*map(float, p)))
+        b = surfalign.prepare(moved)
+        assert b.n_points == a.n_points
+        back = (np.asarray(b.points) - shift) @ rot    # into the unmoved frame
+        gap = np.linalg.norm(back[:, None, :] - np.asarray(a.points)[None], axis=2).min(1)
+        assert gap.max() < 1e-6, (smiles, seed, gap.max())

@@ -79,7 +79,7 @@ def test_heavy_only_indices_are_the_input_atoms_and_the_rest_unchanged():
     assert heavy.molecule.n_atoms == everything.molecule.n_atoms
     # the mesh's atoms, for points put onto the exact SES, are the ones it was built from
     np.testing.assert_array_equal(heavy.surface.atom_xyz,
-                                  heavy.molecule.xyz[heavy.heavy_atoms])
+                                  heavy.molecule.xyz[heavy.prepared.surface_atoms])
     assert heavy.area < everything.area
     assert heavy.parameters["surface_hydrogens"] is False
     again = pickle.loads(pickle.dumps(heavy))

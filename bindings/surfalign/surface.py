@@ -138,8 +138,12 @@ def atoms_surface(xyz, radii, index, *, probe_radius: float, vertex_density: flo
     xyz = np.ascontiguousarray(xyz, dtype=np.float64).reshape(-1, 3)
     radii = np.ascontiguousarray(radii, dtype=np.float64).reshape(-1)
     t0 = time.perf_counter()
+    # index: an atom refused is named by the molecule's number, and a symmetric
+    # molecule's frame takes the atoms in the molecule's order (surfalign/surface.hpp)
     m = _engine.ses_mesh(xyz, radii, probe_radius=probe_radius,
-                         vertex_density=vertex_density, **engine_options)
+                         vertex_density=vertex_density,
+                         input_index=[] if index is None else [int(i) for i in index],
+                         **engine_options)
     seconds = time.perf_counter() - t0
     nearest = np.asarray(m["nearest_atom"])
     if index is not None:

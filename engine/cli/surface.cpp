@@ -107,11 +107,14 @@ int cmd_surface(const std::vector<std::string>& argv) {
         } else {  // the atoms prepare() meshes heavy-only, by the one rule
           std::vector<Eigen::Vector3d> xyz;
           std::vector<double> radius;
-          for (int32_t i : surfalign::surface_atom_indices(elements_of(m.atoms), m.atoms.xyz, false)) {
+          const std::vector<int32_t> index =
+              surfalign::surface_atom_indices(elements_of(m.atoms), m.atoms.xyz, false);
+          for (int32_t i : index) {
             xyz.push_back(m.atoms.xyz[static_cast<size_t>(i)]);
             radius.push_back(m.atoms.radius[static_cast<size_t>(i)]);
           }
-          meshes[k] = surfalign::ses_mesh(xyz, radius, options);
+          // the subset's atoms named, and a symmetric frame taken, by the file's order
+          meshes[k] = surfalign::ses_mesh(xyz, radius, options, index);
         }
         seconds[k] = seconds_since(t0);
       } catch (const std::exception& e) {

@@ -92,7 +92,8 @@ struct SurfaceAtoms {
 //
 // They come in canonical_atom_order, not in the input's: every sum and list of the stages below then runs alike for the same atoms
 // listed in any order, so two files that list one molecule's atoms differently get the
-// same mesh, points and properties to the bit (and a score of 1 against each other).
+// same mesh, points and properties to the bit (and score 1 against each other where
+// they lie; the heavy atoms of the starts and the volume term stay in input order).
 SurfaceAtoms surface_atoms(const MoleculeAtoms& a, const std::vector<std::string>& elements,
                            const std::vector<double>& charges, const std::vector<double>& logp,
                            bool hydrogens) {
@@ -241,13 +242,9 @@ PreparedSurface prepare(const MoleculeAtoms& atoms, const PrepareOptions& option
 
   auto t0 = Clock::now();
   double c0 = thread_cpu_seconds();
-  SurfaceMesh mesh;
-  try {
-    mesh = ses_mesh(s.xyz, s.radii, surface_options(options));
-  } catch (const AtomRefused& e) {  // named by the input's number, not the subset's
-    throw std::invalid_argument("atom " + std::to_string(s.index[static_cast<size_t>(e.atom)] + 1) +
-                                e.detail);
-  }
+  // s.index: an atom refused is named by the input's number, and a symmetric
+  // molecule's frame takes its atoms in the input's order (surface.hpp)
+  SurfaceMesh mesh = ses_mesh(s.xyz, s.radii, surface_options(options), s.index);
   out.seconds.surface = seconds_since(t0);
   out.cpu_seconds.surface = thread_cpu_seconds() - c0;
 

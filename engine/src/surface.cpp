@@ -39,10 +39,13 @@ double now() {
 // so the mesh built in it does too. Each axis points to the side its third moment
 // (the skew of the atoms' projections) leans to, else to the side of the farthest
 // atom: both are kept by a motion and by any order of the atoms, so the grid, and the
-// mesh, sit alike on the molecule however a file lists its atoms. Only a molecule
-// symmetric about the plane normal to an axis falls back to its first atom in the
-// order given (ses_mesh's canonical one).
-Matrix3d molecule_frame(const std::vector<Vector3d>& x, const Vector3d& centroid) {
+// mesh, sit alike on the molecule however a file lists its atoms. A molecule
+// symmetric about the plane normal to an axis (p-xylene), or whose axes are degenerate
+// (benzene, CCl4), falls back to atoms in the order its input lists them (`listed`:
+// indices into x, in that order), which a motion keeps; the canonical order of x, by
+// coordinates, would not be.
+Matrix3d molecule_frame(const std::vector<Vector3d>& x, const Vector3d& centroid,
+                        const std::vector<int32_t>& listed) {
   Matrix3d C = Matrix3d::Zero();
   for (const auto& p : x) C += (p - centroid) * (p - centroid).transpose();
   Eigen::SelfAdjointEigenSolver<Matrix3d> es(C);
@@ -50,7 +53,8 @@ Matrix3d molecule_frame(const std::vector<Vector3d>& x, const Vector3d& centroid
   const double scale = std::max(ev(2), 1e-12);
   const bool distinct = (ev(2) - ev(1)) > 1e-3 * scale && (ev(1) - ev(0)) > 1e-3 * scale;
   auto first_with_component = [&](const Vector3d& axis, Vector3d* dir) {
-    for (const auto& p : x) {
+    for (const int32_t k : listed) {
+      const Vector3d& p = x[static_cast<size_t>(k)];
       Vector3d d = p - centroid;
       Vector3d perp = d - d.dot(axis) * axis;
       if (axis.isZero() ? d.norm() > 1e-3 : perp.norm() > 1e-3) {
@@ -83,8 +87,8 @@ Matrix3d molecule_frame(const std::vector<Vector3d>& x, const Vector3d& centroid
         if (far_plus < far_minus) e = -e;
         return;
       }
-      for (const auto& p : x) {
-        const double s = (p - centroid).dot(e);
+      for (const int32_t k : listed) {
+        const double s = (x[static_cast<size_t>(k)] - centroid).dot(e);
         if (std::abs(s) > 1e-3) {
           if (s < 0) e = -e;
           return;
@@ -291,9 +295,13 @@ AtomRefused::AtomRefused(int atom_index, const std::string& detail_text)
       detail(detail_text) {}
 
 SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres_given,
-                     const std::vector<double>& radii_given, const SurfaceOptions& o) {
+                     const std::vector<double>& radii_given, const SurfaceOptions& o,
+                     const std::vector<int32_t>& input_index) {
   validate_atoms(centres_given, radii_given, o.probe_radius);
   validate(o);
+  if (!input_index.empty() && input_index.size() != centres_given.size())
+    throw std::invalid_argument("ses_mesh: " + std::to_string(input_index.size()) +
+                                " input indices for " + std::to_string(centres_given.size()) + " atoms");
   SurfaceMesh out;
   // the atoms in canonical order (order[k]: the k-th's index as given); the atom
   // indices that come out are mapped back
@@ -304,11 +312,20 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres_given,
     centres[k] = centres_given[static_cast<size_t>(order[k])];
     radii[k] = radii_given[static_cast<size_t>(order[k])];
   }
+  // an atom as the caller's input numbers it, and the sorted atoms in that input's order
+  auto input_of = [&](int32_t k) {
+    const int32_t given = order[static_cast<size_t>(k)];
+    return input_index.empty() ? given : input_index[static_cast<size_t>(given)];
+  };
+  std::vector<int32_t> listed(order.size());
+  for (size_t k = 0; k < listed.size(); ++k) listed[k] = static_cast<int32_t>(k);
+  std::stable_sort(listed.begin(), listed.end(),
+                   [&](int32_t a, int32_t b) { return input_of(a) < input_of(b); });
 
   Vector3d centroid = Vector3d::Zero();
   for (const auto& c : centres) centroid += c;
   centroid /= static_cast<double>(centres.size());
-  const Matrix3d R = molecule_frame(centres, centroid);
+  const Matrix3d R = molecule_frame(centres, centroid, listed);
   std::vector<Vector3d> local(centres.size());
   for (size_t i = 0; i < centres.size(); ++i) local[i] = R.transpose() * (centres[i] - centroid);
 
@@ -328,7 +345,7 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres_given,
     if (radii[i] < edge && f.exposed(i)) {
       const double denser = o.vertex_density * (edge / radii[i]) * (edge / radii[i]);
       throw AtomRefused(
-          order[static_cast<size_t>(i)], " (radius " + format_number(radii[i]) +
+          input_of(i), " (radius " + format_number(radii[i]) +
           " Å) is on the surface but smaller than the mesh edge, " + format_number(edge) +
           " Å at " + format_number(o.vertex_density) + " vertices per Å²: use larger radii" +
           (denser <= kMaxVertexDensity ? " or a vertex density of at least " + format_number(denser)

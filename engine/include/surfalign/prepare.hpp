@@ -136,8 +136,9 @@ struct PreparedSurface {
 
 // The atoms a molecule's SES is built from, as indices into its atoms, in input order:
 // every atom, or with surface_hydrogens = false every atom but the H bonded to a heavy
-// atom (bonded_heavy_atoms). prepare() builds its surface from these; the Python
-// surface stage asks the same, so a heavy-atom mesh of `surfalign points` is prepare()'s.
+// atom (bonded_heavy_atoms). prepare() builds its surface from these atoms (taken in
+// canonical_atom_order, as ses_mesh takes any); the Python surface stage asks the same,
+// so a heavy-atom mesh of `surfalign points` is prepare()'s.
 // elements: one per atom, or empty (all "X": no H); another length is std::invalid_argument.
 std::vector<int32_t> surface_atom_indices(const std::vector<std::string>& elements,
                                           const std::vector<Eigen::Vector3d>& xyz,
