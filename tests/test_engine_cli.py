@@ -876,3 +876,20 @@ def test_top_gave_fewer_poses_than_asked_without_a_note(engine, tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert len(doc["results"][0]["alignments"]) < 50
     assert_one_line(proc.stderr, "1 of 1 probe has fewer than 50 distinct poses")
+
+
+def test_pose_pqr_of_a_column_layout_record_took_x_for_its_residue_number(engine, tmp_path):
+    # A chain fused with a four-digit residue number ("A1000", the PDB columns) is one
+    # whitespace field: the residue is read from the columns, not the field after it
+    # (x). Found by review of the residue-keeping change.
+    ref = five_atoms_pqr(tmp_path / "ref.pqr")
+    probe = tmp_path / "probe.pqr"
+    probe.write_text("".join(
+        f"ATOM  {i:5d} {n:<4s} LIG A1000    {x:8.3f}{y:8.3f}{z:8.3f} {q:7.4f} {r:6.4f}\n"
+        for i, (n, x, y, z, q, r) in enumerate(FIVE_ATOMS, 1)))
+    poses = tmp_path / "poses"
+    proc = run(engine, "align", ref, probe, "--out-dir", poses)
+    assert proc.returncode == 0, proc.stderr
+    for line in (poses / "probe_pose1.pqr").read_text().splitlines():
+        if line.startswith("ATOM"):
+            assert line[17:20] == "LIG" and line[21] == "A" and line[22:26] == "1000", line

@@ -381,8 +381,6 @@ int cmd_align(const std::vector<std::string>& argv) {
         if (alignments.empty())
           std::cerr << kProgram << ": note: " << m.source
                     << ": no alignment matched 3 or more surface points\n";
-        else if (alignments.size() < static_cast<size_t>(options.top_k))
-          ++fewer;
         Json list = Json::array();
         for (size_t j = 0; j < alignments.size(); ++j) {
           Json rec = alignment_json(alignments[j], static_cast<int>(j) + 1, reference, m);
@@ -407,6 +405,8 @@ int cmd_align(const std::vector<std::string>& argv) {
         rows.push_back({m.name, probe.descriptor.points.size(),
                         alignments.empty() ? std::nullopt : std::optional(alignments[0]),
                         prepare_seconds + align_seconds[k]});
+        // counted with its row: a probe that fails after this has none
+        if (!alignments.empty() && alignments.size() < static_cast<size_t>(options.top_k)) ++fewer;
       } catch (const std::exception& e) {
         report.fail(m.source, m.index, m.name, one_line(m.source, e.what()));
       }

@@ -169,13 +169,23 @@ std::optional<PqrAtom> pqr_atom(const std::string& line) {
   // fused with "HETATM"
   const size_t k = fields[0] != "ATOM" && fields[0] != "HETATM" ? 1 : 2;
   if (k < fields.size()) atom.name = fields[k];
-  // then "residue [chain] number": a chain is a field that is no number
-  if (k + 2 < fields.size()) {
+  // then "residue [chain] number", as pqr_numbers tells the whitespace form (ten fields,
+  // or eleven with a chain); a record it read by the PDB columns has them in theirs
+  // (18-20, 22, 23-26), where a chain fused with a long residue number stays apart
+  const size_t fused = k == 1 ? 1 : 0;
+  const bool chain = fields.size() > 4 - fused && !to_number(fields[4 - fused]);
+  auto trimmed = [](std::string t) {
+    const size_t a = t.find_first_not_of(' '), b = t.find_last_not_of(' ');
+    return a == std::string::npos ? std::string() : t.substr(a, b - a + 1);
+  };
+  if (fields.size() == (chain ? 11u : 10u) - fused) {
     atom.residue = fields[k + 1];
-    const bool chain = !to_number(fields[k + 2]);
     if (chain) atom.chain = fields[k + 2];
-    if (k + 2 + chain < fields.size() && to_number(fields[k + 2 + chain]))
-      atom.residue_number = fields[k + 2 + chain];
+    atom.residue_number = fields[k + 2 + chain];
+  } else if (line.size() >= 26) {
+    atom.residue = trimmed(line.substr(17, 3));
+    atom.chain = trimmed(line.substr(21, 1));
+    atom.residue_number = trimmed(line.substr(22, 4));
   }
   return atom;
 }
