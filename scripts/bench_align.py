@@ -638,12 +638,12 @@ def probe_pose(case, seed):
     return random_pose(getattr(case, "moving", case.truth), rng)
 
 
-# The scores compared at rank 1 and at the true pose: the rank score first (similarity,
-# or tversky with rank_by_tversky), then the terms it is the weighted mean of.
 # Å: the last decimal a mol block keeps; far below anything chemical, yet enough to
-# give a surface another sampling (README, "Sampling")
+# give a surface another sampling (README, "Resampled draws")
 RESAMPLE_JITTER = 5e-5
 
+# The scores compared at rank 1 and at the true pose: the rank score first (similarity,
+# or tversky with rank_by_tversky), then the terms it is the weighted mean of.
 TRUTH_TERMS = ("rank_score", "surface_similarity", "volume_similarity", "colour_similarity")
 
 

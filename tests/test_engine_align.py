@@ -342,8 +342,8 @@ def test_unusable_reference_exits_2(engine, tmp_path, moved):
 
 def test_colour_only_weighting_of_xyzr_input_tied_every_pose_at_similarity_0(engine, tmp_path):
     # surface_score_weight = volume_score_weight = 0 left the colour term alone, and XYZR
-    # input has no feature, so the term was left out: every pose scored 0 and the ranking
-    # meant nothing, silently. The pair is now refused, naming the options to set.
+    # input has no chemistry, so the term was left out: every pose scored 0 and the
+    # ranking meant nothing, silently. The pair is now refused, naming the options to set.
     xyz = np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0], [2.0, 1.4, 0.0], [3.5, 1.4, 0.6],
                     [4.0, 2.8, 0.2]])
     paths = []
@@ -353,7 +353,7 @@ def test_colour_only_weighting_of_xyzr_input_tied_every_pose_at_similarity_0(eng
     proc, doc = align(engine, tmp_path, *paths, "--surface-score-weight", "0",
                       "--volume-score-weight", "0")
     assert proc.returncode == 1, proc.stderr      # the probe is a failed record
-    assert_one_line(proc.stderr, "colour term alone", "neither molecule has a colour feature",
+    assert_one_line(proc.stderr, "colour term alone", "chemistry is unknown",
                     "surface_score_weight or volume_score_weight > 0")
     (error,) = doc["errors"]
     assert "colour term alone" in error["message"] and doc["results"] == []

@@ -239,11 +239,14 @@ TEST_F(Refinement, ScoreIsBoundedAndSymmetric) {
     }
     EXPECT_EQ(a.shared_area, std::min({a.probe_on_reference, a.reference_area, a.probe_area}));
     // the shared patch measured on either side: the same up to the tolerance's reading
-    // of each side's sampling at the patch's edge (over 28 pairs of a real series this
-    // surface term's two orders differ by at most 0.10: README, "the final score")
-    EXPECT_NEAR(a.shared_area, b.shared_area, 0.2 * a.probe_area) << k;
-    EXPECT_NEAR(a.similarity, b.similarity, 0.1) << k;
-    EXPECT_NEAR(a.tversky, b.tversky, 0.1) << k;
+    // of each side's sampling; in place closely, and moved off the patch's edge (where
+    // a point lies just within or beyond the tolerance) reads differently from either
+    // side's points (over 28 pairs of a real series the surface term's two orders
+    // differ by at most 0.10: README, "the final score")
+    const double area_tol = k == 0 ? 0.05 : 0.2, tol = k == 0 ? 0.03 : 0.1;
+    EXPECT_NEAR(a.shared_area, b.shared_area, area_tol * a.probe_area) << k;
+    EXPECT_NEAR(a.similarity, b.similarity, tol) << k;
+    EXPECT_NEAR(a.tversky, b.tversky, k == 0 ? 0.05 : 0.1) << k;
     EXPECT_LE(a.similarity, a.tversky + 1e-12);  // the small probe is weighted: it scores higher
     if (k == 0) {
       // the fragment in its place: most of it lies on the parent, a small part of the parent on it

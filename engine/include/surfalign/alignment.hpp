@@ -160,9 +160,9 @@ struct AlignOptions {
   // reference's): near 1, a probe wholly on part of the reference scores near 1.
   double tversky_probe_weight = 0.95;
   // The final score (Alignment::similarity, tversky) is the weighted mean of three
-  // similarities of the pose (the colour left out when a molecule has no classes or
-  // neither has a feature; the colour weighed alone on such a pair, or on one with no
-  // feature kind on both molecules, is refused with std::invalid_argument): the shared
+  // similarities of the pose (the colour left out when a molecule has no classes, or
+  // all 0, or neither has a feature; the colour weighed alone on such a pair, or on one
+  // with no feature kind on both molecules, is refused with std::invalid_argument): the shared
   // surface area (surface_overlap()), the overlap of the heavy atoms' Gaussian volumes
   // and that of their features' (volume_overlap()).
   // The surface measures where the two molecules touch a partner alike; the volumes
