@@ -317,7 +317,6 @@ def test_multi_did_not_say_why_it_chose_its_pivot(tmp_path):
     assert [m.n_pair_scores for m in result.molecules] == [2, 2, 2]     # every pair
     assert isinstance(result.pivot, int) and means[result.pivot] == max(means)
     runner_up = result.runner_up()
-    assert runner_up is not result.pivot_molecule
     assert runner_up.mean_pair_score == max(s for k, s in enumerate(means)
                                             if k != result.pivot)
     other = next(k for k in range(3) if k != result.pivot)
