@@ -893,3 +893,17 @@ def test_pose_pqr_of_a_column_layout_record_took_x_for_its_residue_number(engine
     for line in (poses / "probe_pose1.pqr").read_text().splitlines():
         if line.startswith("ATOM"):
             assert line[17:20] == "LIG" and line[21] == "A" and line[22:26] == "1000", line
+
+
+def test_table_rows_of_two_probes_of_one_name_could_not_be_told_apart(engine, tmp_path):
+    # Two directories' m.pqr are both named m (the file stem): the table's rows said
+    # nothing more. A name more than one probe has is followed by its path as given.
+    ref = five_atoms_pqr(tmp_path / "ref.pqr")
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        five_atoms_pqr(tmp_path / d / "m.pqr")
+    proc = run(engine, "align", ref, "a/m.pqr", "b/m.pqr", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    rows = [line for line in proc.stdout.splitlines() if line.startswith("m ")]
+    assert len(rows) == 2, proc.stdout
+    assert "(a/m.pqr)" in rows[0] and "(b/m.pqr)" in rows[1], proc.stdout

@@ -8,8 +8,10 @@
 #include "surfalign/alignment.hpp"
 #include "surfalign/properties.hpp"
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
+#include <map>
 
 namespace surfalign::cli {
 
@@ -346,7 +348,12 @@ int cmd_align(const std::vector<std::string>& argv) {
   Json results = Json::array();
   Json descriptors = Json::array();
   if (args.has("--descriptors")) descriptors.push(descriptor_json(reference.name, ref.descriptor));
-  struct Row { std::string name; size_t n_points; std::optional<surfalign::Alignment> best; double seconds; };
+  struct Row {
+    std::string name, source;
+    size_t n_points;
+    std::optional<surfalign::Alignment> best;
+    double seconds;
+  };
   std::vector<Row> rows;
   size_t fewer = 0;  // probes given fewer poses than --top asks for
   // A batch of probes is prepared and aligned `threads` at once (one probe per thread;
@@ -402,7 +409,7 @@ int cmd_align(const std::vector<std::string>& argv) {
                          .set("seconds_align", rounded(align_seconds[k]))
                          .set("notes", notes_json(surfalign::cli::chemistry_notes(m.atoms, inputs[k]))));
         if (args.has("--descriptors")) descriptors.push(descriptor_json(m.name, probe.descriptor));
-        rows.push_back({m.name, probe.descriptor.points.size(),
+        rows.push_back({m.name, m.source, probe.descriptor.points.size(),
                         alignments.empty() ? std::nullopt : std::optional(alignments[0]),
                         prepare_seconds + align_seconds[k]});
         // counted with its row: a probe that fails after this has none
@@ -453,13 +460,23 @@ int cmd_align(const std::vector<std::string>& argv) {
     // first, then the paper's
     std::printf("%-28s %6s %7s %7s %7s %7s %7s %8s\n", "probe", "points", "simil.", "tversky", "score",
                 "rmsd/A", "matched", "seconds");
+    // a name (a file stem) more than one probe of the run has is followed by its path
+    // as given (two directories' m.pqr), as the Python `surfalign align` labels its rows;
+    // a long path keeps its end, which tells them apart
+    std::map<std::string, int> seen;
+    for (const auto& r : rows) ++seen[r.name];
     for (const auto& r : rows) {
+      std::string label = r.name;
+      if (seen[r.name] > 1) {
+        const std::string where = r.source.size() > 20 ? "..." + r.source.substr(r.source.size() - 17) : r.source;
+        label = r.name.substr(0, std::max<size_t>(1, 28 - where.size() - 3)) + " (" + where + ")";
+      }
       if (r.best)
-        std::printf("%-28.28s %6zu %7.3f %7.3f %7.3f %7.2f %7d %8.2f\n", r.name.c_str(), r.n_points,
+        std::printf("%-28.28s %6zu %7.3f %7.3f %7.3f %7.2f %7d %8.2f\n", label.c_str(), r.n_points,
                     r.best->similarity, r.best->tversky, r.best->score, r.best->rmsd, r.best->n_matched,
                     r.seconds);
       else
-        std::printf("%-28.28s %6zu %7s %7s %7s %7s %7s %8.2f\n", r.name.c_str(), r.n_points, "-", "-", "-",
+        std::printf("%-28.28s %6zu %7s %7s %7s %7s %7s %8.2f\n", label.c_str(), r.n_points, "-", "-", "-",
                     "-", "-", r.seconds);
     }
   }
