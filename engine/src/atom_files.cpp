@@ -102,14 +102,28 @@ std::string triple(const double* v) {
 // digit and no charge). Otherwise, as when a wide coordinate has fused with its
 // neighbour ("-100.123-200.456"), the columns give x y z and the two fields after them
 // charge and radius.
+// The whitespace form's layout of a record's fields (the one rule of pqr_numbers and
+// pqr_atom): where the atom name is, whether a chain field follows the residue, and
+// how many fields the form has.
+struct PqrLayout {
+  size_t name;      // 2 ("ATOM 1 C1 ..."), or 1 when a serial of 5+ digits has fused with "HETATM"
+  bool chain;       // a field that is no number after the residue
+  size_t expected;  // ten fields, eleven with the chain, one less fused
+};
+
+PqrLayout pqr_layout(const std::vector<std::string>& fields) {
+  const size_t fused = fields[0] != "ATOM" && fields[0] != "HETATM" ? 1 : 0;
+  const bool chain = fields.size() > 4 - fused && !to_number(fields[4 - fused]);
+  return {2 - fused, chain, (chain ? 11u : 10u) - fused};
+}
+
 std::array<double, 5> pqr_numbers(const std::vector<std::string>& fields,
                                   const std::string& line) {
   std::array<double, 5> v;
   const auto columns = pdb_columns_xyz(line);
-  // A serial of 5+ digits fused with "HETATM" makes one field less.
-  const size_t fused = fields[0] != "ATOM" && fields[0] != "HETATM" ? 1 : 0;
-  const bool chain = fields.size() > 4 - fused && !to_number(fields[4 - fused]);
-  const size_t expected = (chain ? 11 : 10) - fused;
+  const PqrLayout form = pqr_layout(fields);
+  const bool chain = form.chain;
+  const size_t expected = form.expected;
   bool disagree = false;
   if (fields.size() == expected && numbers(fields, fields.size() - 5, 5, v.data())) {
     for (int k = 0; k < 3 && columns; ++k) disagree |= std::abs(v[k] - (*columns)[k]) >= 1e-3;
@@ -165,27 +179,24 @@ std::optional<PqrAtom> pqr_atom(const std::string& line) {
   atom.xyz = {v[0], v[1], v[2]};
   atom.charge = v[3];
   atom.radius = v[4];
-  // the third field ("ATOM 1 C1 LIG ..."), or the second when a serial of 5+ digits has
-  // fused with "HETATM"
-  const size_t k = fields[0] != "ATOM" && fields[0] != "HETATM" ? 1 : 2;
+  const PqrLayout form = pqr_layout(fields);
+  const size_t k = form.name;
   if (k < fields.size()) atom.name = fields[k];
-  // then "residue [chain] number", as pqr_numbers tells the whitespace form (ten fields,
-  // or eleven with a chain); a record it read by the PDB columns has them in theirs
-  // (18-20, 22, 23-26), where a chain fused with a long residue number stays apart
-  const size_t fused = k == 1 ? 1 : 0;
-  const bool chain = fields.size() > 4 - fused && !to_number(fields[4 - fused]);
-  auto trimmed = [](std::string t) {
-    const size_t a = t.find_first_not_of(' '), b = t.find_last_not_of(' ');
-    return a == std::string::npos ? std::string() : t.substr(a, b - a + 1);
-  };
-  if (fields.size() == (chain ? 11u : 10u) - fused) {
+  // then "residue [chain] number" in the whitespace form; a record that has another
+  // count of fields (read by the PDB columns) has them in its columns (18-20, 22, 23-26),
+  // where a chain fused with a long residue number stays apart
+  if (fields.size() == form.expected) {
     atom.residue = fields[k + 1];
-    if (chain) atom.chain = fields[k + 2];
-    atom.residue_number = fields[k + 2 + chain];
+    if (form.chain) atom.chain = fields[k + 2];
+    atom.residue_number = fields[k + 2 + form.chain];
   } else if (line.size() >= 26) {
-    atom.residue = trimmed(line.substr(17, 3));
-    atom.chain = trimmed(line.substr(21, 1));
-    atom.residue_number = trimmed(line.substr(22, 4));
+    auto column = [&line](size_t from, size_t n) {
+      const std::vector<std::string> f = split_ws(line.substr(from, n));
+      return f.empty() ? std::string() : f[0];
+    };
+    atom.residue = column(17, 3);
+    atom.chain = column(21, 1);
+    atom.residue_number = column(22, 4);
   }
   return atom;
 }

@@ -90,10 +90,11 @@ struct SurfaceAtoms {
 // would lose its charge, and a molecule of H alone (H2) keeps all its atoms, so it still
 // has a surface.
 //
-// They come in canonical_atom_order, not in the input's: every sum and list of the stages below then runs alike for the same atoms
-// listed in any order, so two files that list one molecule's atoms differently get the
-// same mesh, points and properties to the bit (and score 1 against each other where
-// they lie; the heavy atoms of the starts and the volume term stay in input order).
+// They come in canonical_atom_order, not in the input's: every sum and list of the
+// stages below then runs alike for the same atoms listed in any order, so two files
+// that list one molecule's atoms differently get the same mesh, points and properties
+// to the bit (and score 1 against each other where they lie; the heavy atoms of the
+// starts and the volume term stay in input order).
 SurfaceAtoms surface_atoms(const MoleculeAtoms& a, const std::vector<std::string>& elements,
                            const std::vector<double>& charges, const std::vector<double>& logp,
                            bool hydrogens) {

@@ -6,6 +6,8 @@
 // score reads the same exact surfaces, so it too is free of the sampling.
 #include "refine.hpp"
 
+#include "grid_cell.hpp"
+
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 
@@ -147,17 +149,11 @@ void atom_cells(ExactSurface* s) {
   }
   lo -= Eigen::Vector3d::Constant(kCellSlack);
   hi += Eigen::Vector3d::Constant(kCellSlack);
-  // Atoms far apart (fragments of one record) would make most cells of the box empty,
-  // and a dense grid of them grows with its volume: past a few cells per atom the cells
-  // grow instead, which only lengthens their lists (as SesDistance's own cells do).
-  const double max_cells = 8.0 * static_cast<double>(s->atoms.size()) + 4096.0;
+  // atoms far apart (fragments of one record): the cells grow, as SesDistance's do
   const Eigen::Vector3d span = hi - lo;
-  auto count = [&span](double edge) {
+  const double h = detail::capped_cell_edge(kCellEdge, span, s->atoms.size(), [&span](double edge) {
     return std::ceil(span[0] / edge) * std::ceil(span[1] / edge) * std::ceil(span[2] / edge);
-  };
-  double h = kCellEdge;
-  if (count(h) > max_cells) h = std::max(h, std::cbrt(span.prod() / max_cells));
-  while (count(h) > max_cells) h *= 2;  // flat or thin
+  });
   s->lo = lo;
   s->cell_edge = h;
   s->nx = static_cast<int>(std::ceil((hi[0] - lo[0]) / h));

@@ -86,16 +86,12 @@ struct CellHash {
       mx = mx.cwiseMax(a.c);
     }
     lo = mn;
-    // Atoms far apart would make most cells empty (and the counts overflow an int):
-    // past a few cells per atom the cells grow instead, which only lengthens the lists.
-    const double max_cells = 8.0 * static_cast<double>(s.size()) + 4096.0;
+    // Atoms far apart would make most cells empty (and the counts overflow an int)
     const Vector3d span = mx - mn;
-    auto count = [&](double c) {
+    cell = detail::capped_cell_edge(cell, span, s.size(), [&span](double c) {
       return (std::floor(span.x() / c) + 1) * (std::floor(span.y() / c) + 1) *
              (std::floor(span.z() / c) + 1);
-    };
-    if (count(cell) > max_cells) cell = std::max(cell, std::cbrt(span.prod() / max_cells));
-    while (count(cell) > max_cells) cell *= 2;  // flat or thin molecules
+    });
     Vector3d ext = span / cell;
     nx = static_cast<int>(ext.x()) + 1;
     ny = static_cast<int>(ext.y()) + 1;
@@ -739,19 +735,14 @@ void SesDistance::cache_region(const Vector3d& lo, const Vector3d& hi) {
   const long long x0 = Impl::cell_index(lo.x()), y0 = Impl::cell_index(lo.y()), z0 = Impl::cell_index(lo.z());
   const long long x1 = Impl::cell_index(hi.x()), y1 = Impl::cell_index(hi.y()), z1 = Impl::cell_index(hi.z());
   auto set_up = [&](long long ix, long long iy, long long iz) {
-        // as cached() sets a cell up: its parent's lists pruned
-        Impl::Local& P = I.parent(ix, iy, iz, 0);
-        if (P.ls.empty()) return;  // no SAS sphere near: a query there is outside the SAS
-        const Vector3d q = Impl::cell_centre(ix, iy, iz);
-        bool meets = false;
-        for (size_t a = 0; a < P.ls.size(); ++a)
-          if ((q - P.centre(a)).norm() < P.R[a] + r) {
-            meets = true;
-            break;
-          }
-        if (!meets) return;  // wholly outside the SAS: no query there needs the cell
-        Impl::Local& L = I.shared[Impl::cell_key(ix, iy, iz)];
-        I.prune(q, r, P, &L);
+    // as cached() sets a cell up: its parent's lists pruned
+    Impl::Local& P = I.parent(ix, iy, iz, 0);
+    if (P.ls.empty()) return;  // no SAS sphere near: a query there is outside the SAS
+    const Vector3d q = Impl::cell_centre(ix, iy, iz);
+    bool meets = false;
+    for (size_t a = 0; a < P.ls.size() && !meets; ++a) meets = (q - P.centre(a)).norm() < P.R[a] + r;
+    if (!meets) return;  // wholly outside the SAS: no query there needs the cell
+    I.prune(q, r, P, &I.shared[Impl::cell_key(ix, iy, iz)]);
   };
   // The box's cells one by one, unless the atoms' own neighbourhoods hold fewer: atoms
   // far apart (fragments of one record) leave most of their box empty, and its volume,

@@ -289,11 +289,6 @@ std::vector<int32_t> canonical_atom_order(const std::vector<Vector3d>& centres,
   return order;
 }
 
-AtomRefused::AtomRefused(int atom_index, const std::string& detail_text)
-    : std::invalid_argument("atom " + std::to_string(atom_index + 1) + detail_text),
-      atom(atom_index),
-      detail(detail_text) {}
-
 SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres_given,
                      const std::vector<double>& radii_given, const SurfaceOptions& o,
                      const std::vector<int32_t>& input_index) {
@@ -344,8 +339,8 @@ SurfaceMesh ses_mesh(const std::vector<Vector3d>& centres_given,
   for (int i = 0; i < f.n_atoms(); ++i)
     if (radii[i] < edge && f.exposed(i)) {
       const double denser = o.vertex_density * (edge / radii[i]) * (edge / radii[i]);
-      throw AtomRefused(
-          input_of(i), " (radius " + format_number(radii[i]) +
+      throw std::invalid_argument(
+          "atom " + std::to_string(input_of(i) + 1) + " (radius " + format_number(radii[i]) +
           " Å) is on the surface but smaller than the mesh edge, " + format_number(edge) +
           " Å at " + format_number(o.vertex_density) + " vertices per Å²: use larger radii" +
           (denser <= kMaxVertexDensity ? " or a vertex density of at least " + format_number(denser)

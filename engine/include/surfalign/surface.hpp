@@ -11,7 +11,6 @@
 #include <Eigen/Core>
 
 #include <cstdint>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -54,21 +53,13 @@ struct SurfaceMesh {
 std::vector<int32_t> canonical_atom_order(const std::vector<Eigen::Vector3d>& centres,
                                           const std::vector<double>& radii);
 
-// A refusal of one atom of ses_mesh's input (`atom`, 0-based, by the caller's input:
-// input_index's, else the centres' own), the message "atom N" + `detail`, N 1-based.
-struct AtomRefused : std::invalid_argument {
-  AtomRefused(int atom, const std::string& detail);
-  int atom;
-  std::string detail;
-};
-
 // input_index (empty, or one per atom): each atom's index in the caller's input, when
 // the centres are some of its atoms or in another order (prepare()'s surface atoms):
 // what an atom refused is named by, and the order the frame's fallbacks for symmetric
 // molecules walk the atoms in (molecule_frame in surface.cpp), which must be the input's
 // and not the canonical one for the mesh to move with the molecule.
-// Throws std::invalid_argument for bad input (empty, non-finite, radii <= 0, options),
-// AtomRefused for an atom on the surface that is too small for the mesh.
+// Throws std::invalid_argument for bad input (empty, non-finite, radii <= 0, options, an
+// atom on the surface too small for the mesh: named by its 1-based input index).
 SurfaceMesh ses_mesh(const std::vector<Eigen::Vector3d>& centres,
                      const std::vector<double>& radii, const SurfaceOptions& options = {},
                      const std::vector<int32_t>& input_index = {});
