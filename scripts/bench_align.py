@@ -147,12 +147,16 @@ def random_pose(mol, rng) -> Chem.Mol:
     """A copy of mol turned by a uniformly random rotation about its centroid and moved
     (bench_common.random_motion)."""
     rot, shift = random_motion(rng)
+    xyz = mol.GetConformer().GetPositions()
+    c = xyz.mean(axis=0)
+    return with_positions(mol, (xyz - c) @ rot.T + c + shift)
+
+
+def with_positions(mol, xyz) -> Chem.Mol:
+    """A copy of mol with its conformer's atoms at xyz (n, 3)."""
     out = Chem.Mol(mol)
     conf = out.GetConformer()
-    xyz = conf.GetPositions()
-    c = xyz.mean(axis=0)
-    moved = (xyz - c) @ rot.T + c + shift
-    for i, p in enumerate(moved):
+    for i, p in enumerate(xyz):
         conf.SetAtomPosition(i, Point3D(*map(float, p)))
     return out
 
@@ -531,13 +535,8 @@ class SurfalignTool:
         if self.resample is None:
             return mol
         rng = np.random.default_rng([self.resample, abs(hash_key(key))])
-        out = Chem.Mol(mol)
-        conf = out.GetConformer()
-        xyz = conf.GetPositions() + rng.uniform(-RESAMPLE_JITTER, RESAMPLE_JITTER,
-                                                (mol.GetNumAtoms(), 3))
-        for i, p in enumerate(xyz):
-            conf.SetAtomPosition(i, Point3D(*map(float, p)))
-        return out
+        return with_positions(mol, mol.GetConformer().GetPositions() + rng.uniform(
+            -RESAMPLE_JITTER, RESAMPLE_JITTER, (mol.GetNumAtoms(), 3)))
 
     def _prepared(self, key, mol):
         mol = self._jittered(key, mol)
@@ -587,16 +586,17 @@ class SurfalignTool:
                 t_prepare + t_align, t_align, result)
 
     def truth_pose(self, case, moved):
-        """The Alignment of the probe as prepared for the run, moved onto its true pose (case.truth, by the heavy atoms'
-        best superposition over their symmetries: the crystal pose, or a conformer's
-        RMSD-optimal overlay), with no search (surfalign.score): above rank 1's when a
-        failed pair is the search's miss, below when the score prefers the wrong pose."""
+        """The Alignment of the probe as prepared for the run, moved onto its true pose
+        (case.truth, by the heavy atoms' best superposition over their symmetries: the
+        crystal pose, or a conformer's RMSD-optimal overlay), with no search
+        (surfalign.score): above rank 1's when a failed pair is the search's miss, below
+        when the score prefers the wrong pose."""
         ref = self.reference(case)
         probe = self._prepared("probe/" + case.key, moved)
         _, transform = rdMolAlign.GetBestAlignmentTransform(
             Chem.RemoveHs(moved, sanitize=False), Chem.RemoveHs(case.truth, sanitize=False))[:2]
-        matching = {k: v for k, v in self.options.items() if k not in self.prepare_options}
-        return surfalign.score(ref, probe, np.asarray(transform), **matching)
+        return surfalign.score(ref, probe, np.asarray(transform),
+                               **_split_options(self.options)[1])
 
 
 def run_shape(case, moved, colors):

@@ -857,7 +857,6 @@ class Screen:
         self._read_errors: List[RecordError] = []
         self._chunk_read_errors: dict = {}      # first Hit.order of a chunk -> its read errors
         self._read_errors_given = 0             # _read_errors given with a chunk read so far
-        self._reported_read_errors: List[RecordError] = []  # of the ChunkResults run gave
         # where reading the library stopped with an exception (the chunk that could not be
         # read, after the last molecule read), for the message that reports it
         self.read_stopped_at: Optional[str] = None
@@ -916,7 +915,6 @@ class Screen:
             for result in source:
                 if result.hits:
                     result.read_errors = self._chunk_read_errors.pop(result.hits[0].order, [])
-                    self._reported_read_errors.extend(result.read_errors)
                 self._add(result)
                 yield result
             self.complete = True
@@ -960,8 +958,8 @@ class Screen:
             hit.rank = rank
         for hit in failed:
             hit.rank = None
-        errors = (self._read_errors if self.complete else self._reported_read_errors) + \
-            self.errors
+        left = {id(e) for e in self.read_errors_left()} if not self.complete else set()
+        errors = [e for e in self._read_errors if id(e) not in left] + self.errors
         return ScreenResult(hits=scored + failed, errors=_unique(errors),
                             query_name=self.query_name, n_query_conformers=len(self.query),
                             seconds=self.seconds, complete=self.complete,
