@@ -353,3 +353,20 @@ def test_multi_did_not_say_why_it_chose_its_pivot(tmp_path):
                          "--threads", "1")
     assert proc.returncode == 0, proc.stderr
     assert strict_json(proc.stdout)["pivot"] == doc["pivot"]    # the JSON alone
+
+
+def test_multi_png_pivot_hidden_under_the_others(result):
+    """The overlay drew every molecule's sticks in one depth order, so the grey pivot
+    vanished under a series superposed on it: the pivot is now drawn over all of them
+    (its own, highest layer) and the others are translucent."""
+    from matplotlib.collections import LineCollection
+    from surfalign.pictures import multi_figure
+    from surfalign.style import REFERENCE_CARBON
+    overlay = multi_figure(result, width=600).axes[1]
+    layers = sorted((c for c in overlay.collections if isinstance(c, LineCollection)),
+                    key=lambda c: c.get_zorder())
+    grey = [bool(np.any(np.all(np.isclose(c.get_colors()[:, :3], REFERENCE_CARBON),
+                               axis=1))) for c in layers]
+    assert len(layers) == 2 and grey == [False, True], grey
+    assert np.all(layers[0].get_colors()[:, 3] < 1.0)
+    assert np.all(layers[1].get_colors()[:, 3] == 1.0)

@@ -308,9 +308,12 @@ def write_points_png(path: str, surface, points, initial=None, molecule=None, *,
 
 # ---- alignments: matched regions on both surfaces and the molecules overlaid -------
 
-def draw_sticks(ax, items, centre, rotation) -> None:
+def draw_sticks(ax, items, centre, rotation, *, zorder: float = 2,
+                alpha: float = 1.0) -> None:
     """Sticks (`surfalign.views.Sticks`) projected into the view, each item (sticks,
-    width in points) drawn as coloured half-bonds with a dark rim, far to near."""
+    width in points) drawn as coloured half-bonds with a dark rim, far to near. A
+    later call with a higher `zorder` draws over every earlier one whatever the depth:
+    the way to keep one molecule in view among many."""
     from matplotlib.collections import LineCollection
     segments, colours, widths, depth = [], [], [], []
     for st, width in items:
@@ -321,18 +324,18 @@ def draw_sticks(ax, items, centre, rotation) -> None:
                 d = float(seg[:, 2].mean())
                 # the rim first, then the colour, both at the segment's depth
                 segments += [seg[:, :2], seg[:, :2]]
-                colours += [(0.15, 0.15, 0.15, 1.0), tuple(c) + (1.0,)]
+                colours += [(0.15, 0.15, 0.15, alpha), tuple(c) + (alpha,)]
                 widths += [width + 1.6, width]
                 depth += [d, d + 1e-6]
         if len(st.atoms):
             a = (st.atoms - centre) @ rotation.T
             ax.scatter(a[:, 0], a[:, 1], s=(1.6 * width) ** 2, c=st.atom_colors,
-                       edgecolors="0.15", linewidths=0.8, zorder=3)
+                       edgecolors="0.15", linewidths=0.8, alpha=alpha, zorder=zorder + 1)
     if segments:
         order = np.argsort(np.asarray(depth), kind="stable")
         ax.add_collection(LineCollection(
             [segments[i] for i in order], colors=[colours[i] for i in order],
-            linewidths=[widths[i] for i in order], capstyle="round", zorder=2))
+            linewidths=[widths[i] for i in order], capstyle="round", zorder=zorder))
 
 
 MAX_PICTURE_ROWS = 6
@@ -458,7 +461,8 @@ def multi_figure(result, *, width: int = 1800, dpi: int = 100) -> Figure:
     """Two panels seen from the same side: (a) the consensus surface, the pivot's SES
     coloured by the support of its nearest point (the fraction of the molecules
     matching it; grey below the regions' min_support), (b) every molecule in the
-    common frame as sticks (the pivot's carbons grey, the others' cyan, thinner)."""
+    common frame as sticks (the pivot's carbons grey and drawn over the others, whose
+    carbons are cyan, thinner and translucent)."""
     from matplotlib import colormaps
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
@@ -488,10 +492,13 @@ def multi_figure(result, *, width: int = 1800, dpi: int = 100) -> Figure:
                               support_colors(result.point_support, min_support))
     draw_surface(a0, surface, rotation=rotation, colors=rgb, centre=centre)
     shown = result.molecules[:MAX_OVERLAY]
-    items = [(sticks(m.prepared.molecule, m.aligned_xyz(), carbon=PROBE_CARBON), 1.8)
-             for k, m in enumerate(shown) if k != result.pivot]
-    items.append((sticks(pivot.molecule, carbon=REFERENCE_CARBON), 3.5))
-    draw_sticks(a1, items, centre, rotation)
+    others = [(sticks(m.prepared.molecule, m.aligned_xyz(), carbon=PROBE_CARBON), 1.8)
+              for k, m in enumerate(shown) if k != result.pivot]
+    # Depth-sorted with the others, the pivot disappears under a dozen overlaid
+    # molecules: they go translucent below it, the pivot on top of them all.
+    draw_sticks(a1, others, centre, rotation, alpha=0.55)
+    draw_sticks(a1, [(sticks(pivot.molecule, carbon=REFERENCE_CARBON), 3.5)], centre,
+                rotation, zorder=4)
     for ax in (a0, a1):
         _set_limits(ax, xy, 0.02)
     n = len(result.molecules)
@@ -503,7 +510,7 @@ def multi_figure(result, *, width: int = 1800, dpi: int = 100) -> Figure:
              "(a) consensus surface (the pivot's) by support", ha="center",
              va="center", fontsize=13, color="0.3")
     fig.text(0.745, 1.0 - 90 * px / height,
-             f"(b) every molecule in the common frame{more}; pivot grey", ha="center",
+             f"(b) every molecule in the common frame{more}; pivot grey, on top", ha="center",
              va="center", fontsize=13, color="0.3")
     bar = fig.add_axes((0.08, 0.35 * foot / height, 0.34, 0.22 * foot / height))
     fig.colorbar(ScalarMappable(Normalize(min_support, 1.0), colormaps["plasma"]), cax=bar,
