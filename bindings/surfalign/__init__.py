@@ -19,6 +19,7 @@ from .library import Library, LibraryError, prepare_library
 from .screen import Hit, Screen, ScreenResult, screen
 from .points import SurfacePoints, farthest_point_sample, uniform_points
 from .surface import Surface, ses_signed_distance, ses_surface
+from .tables import to_pandas
 from . import html, views   # pages, colours and files of alignments
 
 # The one version number is pyproject.toml's, compiled into the engine by the build
@@ -34,5 +35,5 @@ __all__ = [
     "generate_conformers", "prepare_library", "screen",
     "InputError", "Molecule", "RecordError", "Surface", "__version__", "read_molecule",
     "read_molecules", "ses_signed_distance", "ses_surface",
-    "SurfacePoints", "farthest_point_sample", "uniform_points",
+    "SurfacePoints", "farthest_point_sample", "uniform_points", "to_pandas",
 ]

@@ -128,6 +128,20 @@ class MultiMolecule:
     def aligned_points(self) -> np.ndarray:
         return self.alignment.aligned_points()
 
+    def to_dict(self) -> dict:
+        """The molecule's record of `surfalign multi --json`: name, source, index,
+        transform and its scores, plain JSON values (mean_pair_score None without a
+        pair)."""
+        from .files import json_safe
+        molecule = self.prepared.molecule
+        return json_safe({"name": molecule.name, "source": molecule.source,
+                          "index": molecule.index,
+                          "transform": [[float(x) for x in row] for row in self.transform],
+                          "score_to_pivot": self.score_to_pivot,
+                          "score_to_consensus": self.score_to_consensus,
+                          "mean_pair_score": self.mean_pair_score,
+                          "n_pair_scores": self.n_pair_scores})
+
     def aligned_mol(self):
         """An RDKit Mol of the molecule in the common frame (a copy)."""
         return self.alignment.aligned_mol()
@@ -160,6 +174,12 @@ class MultipleAlignment:
         others = [m for k, m in enumerate(self.molecules)
                   if k != self.pivot and m.mean_pair_score is not None]
         return max(others, key=lambda m: m.mean_pair_score, default=None)
+
+    def to_pandas(self):
+        """A DataFrame of the molecules, their scores and which is the pivot
+        (surfalign.tables.to_pandas)."""
+        from .tables import to_pandas
+        return to_pandas(self)
 
     def __repr__(self) -> str:
         from .chem import counted

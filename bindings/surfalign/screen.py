@@ -187,6 +187,11 @@ class ScreenResult:
     def top(self, n: int) -> List[Hit]:
         return [h for h in self.hits if h.rank is not None][:n]
 
+    def to_pandas(self):
+        """A DataFrame of the hits, SCORES.csv's columns (surfalign.tables.to_pandas)."""
+        from .tables import to_pandas
+        return to_pandas(self)
+
 
 @dataclass
 class _Settings:

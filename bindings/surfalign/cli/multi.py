@@ -162,18 +162,21 @@ def _sdf_records(result, reporter) -> str:
     return "".join(blocks)
 
 
-def document(result, molecules: list, errors: list, parameters: dict) -> dict:
+def _rounded(record: dict) -> dict:
+    """A molecule's record as the JSON gives it: scores to 6 decimals, the transform
+    to 8."""
+    out = dict(record, transform=[[round(x, 8) for x in row] for row in record["transform"]])
+    for key in ("score_to_pivot", "score_to_consensus", "mean_pair_score"):
+        if out[key] is not None:
+            out[key] = round(out[key], 6)
+    return out
+
+
+def document(result, errors: list, parameters: dict) -> dict:
     """The JSON document of a run (the contract in the command's help)."""
     return {
         "pivot": result.pivot_molecule.name,
-        "molecules": [{"name": mol.name, "source": mol.source, "index": mol.index,
-                       "transform": [[round(float(x), 8) for x in row] for row in m.transform],
-                       "score_to_pivot": round(m.score_to_pivot, 6),
-                       "score_to_consensus": round(m.score_to_consensus, 6),
-                       "mean_pair_score": (None if m.mean_pair_score is None
-                                           else round(m.mean_pair_score, 6)),
-                       "n_pair_scores": m.n_pair_scores}
-                      for mol, m in zip(molecules, result.molecules)],
+        "molecules": [_rounded(m.to_dict()) for m in result.molecules],
         "regions": [{"pivot_points": r.pivot_points.tolist(),
                      "support": [round(float(s), 6) for s in r.point_support],
                      "members": [member.to_dict() for member in r.members]}
@@ -245,7 +248,7 @@ def run(args) -> int:
             write_multi_png(args.png, result)
             written["picture"] = args.png
         if args.json:
-            write_json(args.json, document(result, molecules, errors, parameters))
+            write_json(args.json, document(result, errors, parameters))
             written["record"] = args.json
     except OSError as e:
         raise UsageError(cannot_write(e)) from None
