@@ -42,9 +42,9 @@ constexpr size_t kPrescorePoints = 16;
 constexpr int kRescoreFactor = 4;
 // Å: how far off the line through its two farthest atoms a clique must reach.
 constexpr double kMinCliqueWidth = 0.5;
-// Voxel edge of the matcher's candidate lists, as a fraction of d_max. Half of it (0.5 Å)
-// matched ~2% faster on the PKA pairs but took 0.3 ms more to build, which a one-shot
-// alignment of a fragment pays in full.
+// Voxel edge of the matcher's candidate lists, as a fraction of d_max. Finer voxels
+// shorten the lists a little but cost more to build than they save, and a one-shot
+// alignment of a fragment pays the build in full.
 constexpr double kCandidateVoxelFraction = 0.5;
 // Voxel edge of the nearest-point grid that pre-scores clique starts, as a fraction of d_max.
 constexpr double kVoxelFraction = 0.5;

@@ -98,8 +98,8 @@ EmbreeScene::EmbreeScene(const FaceGraph& graph) : graph_(graph) {
   rtcSetSceneBuildQuality(scene_, RTC_BUILD_QUALITY_LOW);
   RTCGeometry geom = rtcNewGeometry(dev, RTC_GEOMETRY_TYPE_TRIANGLE);
   check(dev, "create the triangle geometry");
-  // The scene serves a few thousand rays: a LOW-quality BVH builds 4x faster (1.8 vs
-  // 7 ms for 22k triangles) and the rays do not notice. The geometry has its own setting.
+  // The scene serves a few thousand rays: a LOW-quality BVH builds several times faster
+  // and so few rays do not notice the looser boxes. The geometry has its own setting.
   rtcSetGeometryBuildQuality(geom, RTC_BUILD_QUALITY_LOW);
   auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(
       geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), graph.n_vertices));
