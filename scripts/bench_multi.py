@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import sys
 import time
@@ -270,6 +271,20 @@ def print_table(sets, tools):
                   "(means over the molecules)")
 
 
+def earlier_cost(path: str) -> dict:
+    """A --no-cost run written over a record keeps that record's cost stage, saying
+    from which run it is: the time against N is the slow stage, run less often."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            before = json.load(f)
+    except (OSError, ValueError):
+        return {}
+    if not before.get("cost"):
+        return {}
+    return {"cost": before["cost"],
+            "cost_from": before.get("cost_from") or before.get("date", "an earlier run")}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -328,6 +343,8 @@ def main(argv=None):
                                  "rdshapealign_color": {"useColors": True, "opt_param": 0.5},
                                  "rdshapealign_shape": {"useColors": False, "opt_param": 1.0}},
                   "sets": sets, "cost": costs, "seconds": time.time() - t_start}
+        if args.no_cost:
+            record.update(earlier_cost(args.json))
         write_json(args.json, record)
         print(f"\nwritten: {args.json}")
     return 0

@@ -276,3 +276,24 @@ def test_a_size_part_without_molecules_stopped_bench_ensembles_size_table():
     assert out["smaller"] == {"heavy_atoms_cut": 15.0, "actives": 0, "decoys": 0}
     assert out["the rest"]["actives"] == 2 and out["the rest"]["decoys"] == 2
     assert out["the rest"]["similarity"]["auc_first"] == 1.0
+
+
+def test_bench_multi_no_cost_lost_the_cost_stage(tmp_path, monkeypatch):
+    """`bench_multi.py --no-cost --json R` wrote an empty cost stage over the record's:
+    the time against N (the slow stage) is now kept, with the run it is from."""
+    import json
+    import sys
+    monkeypatch.syspath_prepend(str(SCRIPTS))
+    monkeypatch.delitem(sys.modules, "bench_multi", raising=False)
+    import bench_multi
+    record = tmp_path / "bench_multi.json"
+    record.write_text(json.dumps({"date": "2026-12-18T16:39", "cost": [{"n": 10}]}))
+    assert bench_multi.earlier_cost(str(record)) == {"cost": [{"n": 10}],
+                                                     "cost_from": "2026-12-18T16:39"}
+    # kept again by the next --no-cost run: still the run it was measured in
+    record.write_text(json.dumps({"date": "2026-12-25", "cost": [{"n": 10}],
+                                  "cost_from": "2026-12-18T16:39"}))
+    assert bench_multi.earlier_cost(str(record))["cost_from"] == "2026-12-18T16:39"
+    record.write_text(json.dumps({"date": "2026-12-25", "cost": []}))
+    assert bench_multi.earlier_cost(str(record)) == {}
+    assert bench_multi.earlier_cost(str(tmp_path / "none.json")) == {}
