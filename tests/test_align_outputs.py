@@ -326,6 +326,55 @@ def test_page_or_picture_of_one_alignment_was_not_subscriptable(tmp_path):
         assert image.width == 1800
 
 
+def test_png_probe_on_its_reference_hidden_under_it():
+    """A probe placed exactly on the reference (the demo's core, 0.00 Å) was drawn
+    under the reference's sticks, so most of it could not be seen: the probe is now its
+    own layer below the reference's thin rimless lines."""
+    import surfalign
+    from matplotlib.collections import LineCollection
+    from rdkit.Chem import AllChem
+    from surfalign.pictures import alignment_figure
+    from surfalign.style import PROBE_CARBON, REFERENCE_CARBON
+    mol = Chem.AddHs(Chem.MolFromSmiles("Oc1ccc(CC(N)=O)cc1"))
+    AllChem.EmbedMolecule(mol, randomSeed=3)
+    poses = surfalign.align(mol, mol, top=1)
+    sticks_panel = alignment_figure(poses, width=600).axes[2]
+    layers = sorted((c for c in sticks_panel.collections if isinstance(c, LineCollection)),
+                    key=lambda c: c.get_zorder())
+
+    def has(layer, colour):
+        return bool(np.any(np.all(np.isclose(layer.get_colors()[:, :3], colour), axis=1)))
+    assert len(layers) == 2
+    assert has(layers[0], PROBE_CARBON) and not has(layers[0], REFERENCE_CARBON)
+    assert has(layers[1], REFERENCE_CARBON) and not has(layers[1], PROBE_CARBON)
+    assert not has(layers[1], (0.15, 0.15, 0.15))       # no dark rim over the probe
+    assert max(layers[1].get_linewidths()) < min(layers[0].get_linewidths())
+
+
+def test_png_matched_points_were_counted_of_the_smaller_molecule():
+    """The row title said "47 of 112 points matched" with 112 the reference's points
+    and 126 the probe's; it now says both counts, and a pose scored where it lies
+    (surfalign.score, --score-only) is "as given", not "pose 1" of "best poses"."""
+    import surfalign
+    from rdkit.Chem import AllChem
+    from surfalign.pictures import alignment_figure
+    ref = Chem.AddHs(Chem.MolFromSmiles("c1ccc2ccccc2c1"))
+    probe = Chem.AddHs(Chem.MolFromSmiles("Cc1ccccc1"))
+    AllChem.EmbedMolecule(ref, randomSeed=1)
+    AllChem.EmbedMolecule(probe, randomSeed=2)
+    pose = surfalign.align(ref, probe)[0]
+    texts = [t.get_text() for t in alignment_figure([pose], width=600).texts]
+    row = next(t for t in texts if "point pairs matched" in t)
+    assert f"{pose.n_matched} point pairs matched (of {pose.probe.n_points} probe and " \
+        f"{pose.reference.n_points} reference points)" in row, row
+    assert "pose 1" in row
+    given = [surfalign.score(pose.reference, pose.probe, pose.transform),
+             surfalign.score(pose.reference, pose.reference)]
+    texts = [t.get_text() for t in alignment_figure(given, width=600).texts]
+    assert any("the poses as given on" in t for t in texts), texts
+    assert not any("pose 1" in t or "best poses" in t for t in texts), texts
+
+
 # ------------------------------------------------------------------- bad input
 
 @pytest.mark.parametrize("fixture, fragment", BAD_INPUTS + [

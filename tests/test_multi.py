@@ -370,3 +370,31 @@ def test_multi_png_pivot_hidden_under_the_others(result):
     assert len(layers) == 2 and grey == [False, True], grey
     assert np.all(layers[0].get_colors()[:, 3] < 1.0)
     assert np.all(layers[1].get_colors()[:, 3] == 1.0)
+
+
+def test_multi_pictures_did_not_tell_the_outliers_apart(result):
+    """Every molecule but the pivot was drawn in one cyan, so a series' misplaced
+    ligands could not be found in the overlay: those of the lowest scores to the
+    consensus (by rank: at most three, and most of a small series left cyan) get
+    magenta carbons and are named with their scores, in the PNG and on the page."""
+    from matplotlib.collections import LineCollection
+    from surfalign.html import multi_page
+    from surfalign.pictures import multi_figure
+    from surfalign.style import OUTLIER_CARBON
+    least = result.least_consistent()
+    others = [k for k in range(len(result.molecules)) if k != result.pivot]
+    assert len(least) == min(3, len(others) - 2) == 2
+    scores = [result.molecules[k].score_to_consensus for k in others]
+    assert [result.molecules[k].score_to_consensus for k in least] == sorted(scores)[:2]
+    fig = multi_figure(result, width=600)
+    below = min((c for c in fig.axes[1].collections if isinstance(c, LineCollection)),
+                key=lambda c: c.get_zorder())
+    assert np.any(np.all(np.isclose(below.get_colors()[:, :3], OUTLIER_CARBON), axis=1))
+    caption = next(t.get_text() for t in fig.texts if "magenta carbons" in t.get_text())
+    for k in least:
+        m = result.molecules[k]
+        assert f"{m.name} ({m.score_to_consensus:.2f})" in caption, caption
+    page = multi_page(result)
+    assert page.count("(magenta: among the lowest)") == len(least)
+    two = surfalign.multi(embedded_series()[:2], threads=1)
+    assert two.least_consistent() == []

@@ -26,7 +26,7 @@ import numpy as np
 from .align import Alignment
 from .chem import counted
 from .files import write_text
-from .style import PROBE_CARBON, REFERENCE_CARBON, view_rotation
+from .style import OUTLIER_CARBON, PROBE_CARBON, REFERENCE_CARBON, view_rotation
 from .views import (as_alignments, match_colors, moved_surface, nearest_index, sticks,
                     vertex_colors)
 
@@ -398,7 +398,8 @@ _MULTI_PAGE = _HEAD + """\
 <p class="note">Left: the consensus surface, the pivot's, coloured by support (the
 fraction of the molecules whose surface matches it there; grey: below {min_support:g},
 in no common region). Right: every molecule in the common frame as sticks, the atoms
-under the common regions as balls in the colour of their support. The views turn
+under the common regions as balls in the colour of their support; magenta carbons: the
+molecules of the lowest scores to the consensus (at most three). The views turn
 together; the legend shows or hides each molecule. {extra}</p>
 <div class="views two">{figure}</div>
 <div class="table"><table>
@@ -457,9 +458,11 @@ def multi_figure(result):
     shown = [k for k in range(len(result.molecules))][:MULTI_PAGE_MOLECULES]
     if result.pivot not in shown:
         shown[-1] = result.pivot
+    least = result.least_consistent()
     for k in shown:
         m = result.molecules[k]
-        carbon = REFERENCE_CARBON if k == result.pivot else PROBE_CARBON
+        carbon = REFERENCE_CARBON if k == result.pivot else \
+            OUTLIER_CARBON if k in least else PROBE_CARBON
         name = f"{m.name} (pivot)" if k == result.pivot else m.name
         xyz = m.aligned_xyz()
         traces += _stick_traces(sticks(m.prepared.molecule, xyz, carbon=carbon), name,
@@ -519,9 +522,11 @@ def multi_page(result, *, note: Optional[str] = None) -> str:
                          default_height="auto")
     min_support = result.parameters["min_support"]
     rows = []
+    least = result.least_consistent()
     for k, m in enumerate(result.molecules):
         n_under = int((_atom_support(result, k) >= min_support - 1e-12).sum())
-        label = f"{m.name} (pivot)" if k == result.pivot else m.name
+        label = f"{m.name} (pivot)" if k == result.pivot else \
+            f"{m.name} (magenta: among the lowest)" if k in least else m.name
         rows.append(f"<tr><td>{_breakable(label)}</td><td>{m.score_to_pivot:.3f}</td>"
                     f"<td>{m.score_to_consensus:.3f}</td><td>{n_under}</td></tr>")
     n = len(result.molecules)

@@ -26,7 +26,7 @@ import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence
+from typing import Callable, List, Optional, Sequence
 
 import numpy as np
 
@@ -174,6 +174,15 @@ class MultipleAlignment:
         others = [m for k, m in enumerate(self.molecules)
                   if k != self.pivot and m.mean_pair_score is not None]
         return max(others, key=lambda m: m.mean_pair_score, default=None)
+
+    def least_consistent(self) -> List[int]:
+        """Indices of the molecules but the pivot of the lowest score_to_consensus,
+        lowest first: three, or fewer in a small series so that most are not picked
+        out (the pictures draw them apart). By rank, not by a cut-off: what score is
+        low depends on the series, and what shows them gives the scores."""
+        others = [k for k in range(len(self.molecules)) if k != self.pivot]
+        n = max(0, min(3, len(others) - 2))
+        return sorted(others, key=lambda k: self.molecules[k].score_to_consensus)[:n]
 
     def to_pandas(self):
         """A DataFrame of the molecules, their scores and which is the pivot

@@ -19,8 +19,8 @@ from matplotlib.patches import Patch
 
 from .chem import counted
 from .files import atomic_path
-from .style import (ELEMENT_COLORS, OTHER_COLOR, PLAIN_COLOR, PROBE_CARBON, REFERENCE_CARBON,
-                    view_rotation)
+from .style import (ELEMENT_COLORS, OTHER_COLOR, OUTLIER_CARBON, PLAIN_COLOR, PROBE_CARBON,
+                    REFERENCE_CARBON, view_rotation)
 
 LIGHT = np.array([-0.45, 0.55, 0.70])
 LIGHT /= np.linalg.norm(LIGHT)
@@ -309,11 +309,12 @@ def write_points_png(path: str, surface, points, initial=None, molecule=None, *,
 # ---- alignments: matched regions on both surfaces and the molecules overlaid -------
 
 def draw_sticks(ax, items, centre, rotation, *, zorder: float = 2,
-                alpha: float = 1.0) -> None:
+                alpha: float = 1.0, rim: bool = True) -> None:
     """Sticks (`surfalign.views.Sticks`) projected into the view, each item (sticks,
-    width in points) drawn as coloured half-bonds with a dark rim, far to near. A
-    later call with a higher `zorder` draws over every earlier one whatever the depth:
-    the way to keep one molecule in view among many."""
+    width in points) drawn as coloured half-bonds with a dark rim (or without: thin
+    lines over other sticks), far to near. A later call with a higher `zorder` draws
+    over every earlier one whatever the depth: the way to keep one molecule in view
+    among many."""
     from matplotlib.collections import LineCollection
     segments, colours, widths, depth = [], [], [], []
     for st, width in items:
@@ -323,10 +324,15 @@ def draw_sticks(ax, items, centre, rotation, *, zorder: float = 2,
             for seg, c in zip(p, st.colors):
                 d = float(seg[:, 2].mean())
                 # the rim first, then the colour, both at the segment's depth
-                segments += [seg[:, :2], seg[:, :2]]
-                colours += [(0.15, 0.15, 0.15, alpha), tuple(c) + (alpha,)]
-                widths += [width + 1.6, width]
-                depth += [d, d + 1e-6]
+                if rim:
+                    segments.append(seg[:, :2])
+                    colours.append((0.15, 0.15, 0.15, alpha))
+                    widths.append(width + 1.6)
+                    depth.append(d)
+                segments.append(seg[:, :2])
+                colours.append(tuple(c) + (alpha,))
+                widths.append(width)
+                depth.append(d + 1e-6)
         if len(st.atoms):
             a = (st.atoms - centre) @ rotation.T
             ax.scatter(a[:, 0], a[:, 1], s=(1.6 * width) ** 2, c=st.atom_colors,
@@ -370,7 +376,7 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
     FigureCanvasAgg(fig)
     captions = ("(a) reference surface, matched regions", "(b) probe surface, placed",
-                "(c) reference (grey) and probe (cyan)")
+                "(c) probe (cyan sticks), reference (grey lines)")
     for row, (a, probe_surface) in enumerate(zip(alignments, placed)):
         ref_rgb, probe_rgb = region_colors(a, ref_surface, probe_surface)
         both = np.concatenate([v, probe_surface.vertices])
@@ -382,21 +388,30 @@ def alignment_figure(alignments, *, width: int = 1800, dpi: int = 100) -> Figure
         draw_surface(axes[0], ref_surface, rotation=rotation, colors=ref_rgb, centre=centre)
         draw_surface(axes[1], probe_surface, rotation=rotation, colors=probe_rgb,
                      centre=centre)
-        draw_sticks(axes[2], [(sticks(reference.molecule, carbon=REFERENCE_CARBON), 3.0),
-                              (sticks(a.probe.molecule, a.aligned_xyz(),
+        # Depth-sorted together, a probe placed exactly on the reference vanished under
+        # it: the probe is drawn as sticks, the reference as thin lines over it, so a
+        # match reads as a line inside a stick and what is the reference's alone as a
+        # line by itself.
+        draw_sticks(axes[2], [(sticks(a.probe.molecule, a.aligned_xyz(),
                                       carbon=PROBE_CARBON), 5.0)], centre, rotation)
+        draw_sticks(axes[2], [(sticks(reference.molecule, carbon=REFERENCE_CARBON), 1.8)],
+                    centre, rotation, zorder=4, rim=False)
         for ax in axes:
             _set_limits(ax, xy, 0.02)
         fig.text(0.5, top - 12 * px / height,
-                 f"{a.probe.name}, pose {a.rank}: similarity {a.similarity:.3f}, tversky "
-                 f"{a.tversky:.3f} (paper's score {a.score:.3f}), {a.n_matched} of "
-                 f"{min(reference.n_points, a.probe.n_points)} points matched", ha="center", va="center", fontsize=15, color="0.15")
+                 f"{a.probe.name}, {'as given' if a.start_kind == 'given' else f'pose {a.rank}'}: "
+                 f"similarity {a.similarity:.3f}, tversky {a.tversky:.3f} (paper's score "
+                 f"{a.score:.3f}), {a.n_matched} point pairs matched (of "
+                 f"{a.probe.n_points} probe and {reference.n_points} reference points)",
+                 ha="center", va="center", fontsize=15, color="0.15")
         if row == 0:
             for k, caption in enumerate(captions):
                 fig.text(0.01 + k * 0.33 + 0.155, top - 38 * px / height, caption,
                          ha="center", va="center", fontsize=12, color="0.35")
+    # poses scored where they lie (--score-only, surfalign.score) were not searched for
+    scored = all(a.start_kind == "given" for a in alignments)
     title = (f"{alignments[0].probe.name} on {reference.name}" if rows == 1
-             else f"best poses on {reference.name}")
+             else f"{'the poses as given' if scored else 'best poses'} on {reference.name}")
     fig.text(0.5, 1.0 - 36 * px / height, f"surfalign: {title}", ha="center", va="center",
              fontsize=22)
     fig.text(0.5, 1.0 - 72 * px / height,
@@ -492,7 +507,9 @@ def multi_figure(result, *, width: int = 1800, dpi: int = 100) -> Figure:
                               support_colors(result.point_support, min_support))
     draw_surface(a0, surface, rotation=rotation, colors=rgb, centre=centre)
     shown = result.molecules[:MAX_OVERLAY]
-    others = [(sticks(m.prepared.molecule, m.aligned_xyz(), carbon=PROBE_CARBON), 1.8)
+    least = result.least_consistent()
+    others = [(sticks(m.prepared.molecule, m.aligned_xyz(),
+                      carbon=OUTLIER_CARBON if k in least else PROBE_CARBON), 1.8)
               for k, m in enumerate(shown) if k != result.pivot]
     # Depth-sorted with the others, the pivot disappears under a dozen overlaid
     # molecules: they go translucent below it, the pivot on top of them all.
@@ -517,6 +534,12 @@ def multi_figure(result, *, width: int = 1800, dpi: int = 100) -> Figure:
                  orientation="horizontal")
     bar.set_title(f"fraction of the molecules matching a point (grey: below "
                   f"{min_support:g})", fontsize=11, color="0.25")
+    if least:
+        names = ", ".join(f"{result.molecules[k].name} "
+                          f"({result.molecules[k].score_to_consensus:.2f})" for k in least)
+        fig.text(0.745, 0.62 * foot / height, "magenta carbons: the lowest scores to the "
+                 f"consensus,\n{names}", ha="center", va="center", fontsize=12,
+                 color="0.25", wrap=True)
     return fig
 
 

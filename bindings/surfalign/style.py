@@ -25,6 +25,10 @@ PLAIN_COLOR = (0.70, 0.74, 0.80)      # when atoms are not known (XYZR)
 REFERENCE_CARBON = (0.55, 0.57, 0.60)
 PROBE_CARBON = (0.05, 0.72, 0.82)
 UNMATCHED = np.array([0.80, 0.80, 0.80])     # surface not matched in an alignment
+# Carbons of the molecules of a multiple alignment that agree least with the others
+# (the lowest scores to the consensus), picked out of the cyan ones: magenta is no
+# element's colour above.
+OUTLIER_CARBON = (0.86, 0.20, 0.72)
 
 
 def element_color(element: str, carbon=None) -> tuple:
@@ -60,7 +64,7 @@ def rainbow(values: np.ndarray) -> np.ndarray:
     return colormaps["turbo"](0.08 + 0.84 * np.clip(values, 0.0, 1.0))[:, :3]
 
 
-__all__ = ["ELEMENT_COLORS", "OTHER_COLOR", "PLAIN_COLOR", "PROBE_CARBON",
+__all__ = ["ELEMENT_COLORS", "OTHER_COLOR", "OUTLIER_CARBON", "PLAIN_COLOR", "PROBE_CARBON",
            "REFERENCE_CARBON", "UNMATCHED", "element_color", "rainbow", "view_rotation"]
 
 
