@@ -127,3 +127,18 @@ def test_a_continued_prepare_exited_1_for_errors_an_earlier_run_stored(tmp_path)
     assert proc.returncode == 1, proc.stderr
     help_text = run_surfalign("prepare", "--help").stdout
     assert "1 some records failed in this run" in " ".join(help_text.split())
+
+
+def test_the_hydrogens_note_counted_a_record_that_failed(tmp_path):
+    """`align Q bad.smi`, the second SMILES unreadable, said "2 of 3 records" got
+    hydrogens and were embedded: the record that failed got neither and has its own
+    line, so the count is of the records read."""
+    query = _write(tmp_path / "q.sdf", _record("Cc1ccccc1", "toluene"))
+    smiles = tmp_path / "bad.smi"
+    smiles.write_text("CCO ethanol\nC1CC(( broken\nc1ccccc1O phenol\n")
+    proc = run_surfalign("align", query, smiles, "-o", tmp_path / "out.sdf",
+                         "--threads", "1")
+    assert proc.returncode == 1, proc.stderr
+    assert "record 2 (broken)" in proc.stderr and "Traceback" not in proc.stderr
+    assert f"{smiles}: 2 of 2 records embedded in 3D" in proc.stderr, proc.stderr
+    assert "of 3 records" not in proc.stderr, proc.stderr

@@ -2876,3 +2876,23 @@ def test_the_python_screen_of_a_surf_library_said_nothing_of_reading_options(fil
     assert "embed=True, max_atoms=50: the query is read so; the .surf library's molecules " \
         "are as they were prepared" in result.notes
     assert not surfalign.screen(str(files["query"]), str(files["surf"]), threads=1).notes
+
+
+def test_a_smiles_query_got_one_random_conformer_without_advice(tmp_path, files):
+    """A SMILES query is one ETKDG conformer, a guess at its bound shape: the screen
+    says so and how to score on several (in the front end's own spelling); a query
+    given with conformers, or asked for more, gets no such note."""
+    smi = tmp_path / "query.smi"
+    smi.write_text("Cc1ccccc1 toluene\n")
+    result = surfalign.screen(str(smi), str(files["surf"]), threads=1)
+    advice = [n for n in result.notes if "a single conformer embedded in 3D by ETKDG" in n]
+    assert len(advice) == 1 and "query_conformers=10" in advice[0], result.notes
+    more = surfalign.screen(str(smi), str(files["surf"]), threads=1, query_conformers=2)
+    assert not any("a single conformer" in n for n in more.notes), more.notes
+    given = surfalign.screen(str(files["query"]), str(files["surf"]), threads=1)
+    assert not any("a single conformer" in n for n in given.notes), given.notes
+    proc = run_surfalign("screen", smi, files["surf"], "--scores", tmp_path / "s.csv",
+                         "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert "surfalign: query toluene: a single conformer embedded in 3D by ETKDG" in \
+        proc.stderr and "--query-conformers 10" in proc.stderr, proc.stderr

@@ -840,6 +840,8 @@ class Screen:
         self.read = read or read_molecules      # what reads a file (read_molecules' arguments)
         self.query_name, self.query, frames, self.query_notes = _prepared_query(
             query, query_conformers, threads, prep, self.read, self.reading)
+        self.query_notes += _embedded_query_note(self.query, self.query_name,
+                                                 query_conformers, front_end)
         self.library_notes = _reading_notes(self.library_paths, self.reading, front_end)
         fingerprint = self.query[0].fingerprint
         for path in surf:
@@ -1030,6 +1032,18 @@ def screen(query, library, *, top: int = DEFAULT_TOP, conformers: int = 0,
         # returned as a result of no hits (a molecule that failed is a hit, unranked)
         raise InputError(_no_library(result.errors))
     return result
+
+
+def _embedded_query_note(query: list, name: str, generated: int, front_end: str) -> List[str]:
+    """The advice for a query of one conformer that surfalign embedded itself (SMILES,
+    a 2D record): one random ETKDG shape is a guess at the bound one, and a flexible
+    query then misses library molecules its other shapes would fit. [] otherwise."""
+    from .chem import option_advice
+    if generated or len(query) != 1 or not query[0].molecule.embedded:
+        return []
+    return [f"{name}: a single conformer embedded in 3D by ETKDG, a guess at its bound "
+            f"shape; {option_advice(front_end, 'query_conformers', 10)} scores each "
+            "library molecule on the best of several"]
 
 
 def _reading_notes(paths: list, reading: dict, front_end: str) -> List[str]:

@@ -480,12 +480,12 @@ def noted_reader(reporter: Reporter):
 
 
 def _noted(path, records, reporter: Reporter):
+    # "of N records": of those read, as a record that failed was given no hydrogens
+    # and is reported on its own line
     n_records = n_with_h = n_embedded = 0
     for record in records:
-        if isinstance(record, SkippedRecord):
+        if isinstance(record, (SkippedRecord, RecordError)):
             pass
-        elif isinstance(record, RecordError):
-            n_records += record.index is not None
         else:
             n_records += 1
             n_with_h += record.hydrogens_added > 0

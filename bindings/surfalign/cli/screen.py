@@ -226,7 +226,7 @@ def run(args) -> int:
         reporter.note(f"query {note}")
     if len(screen.query) > 1:
         reporter.note(f"query {screen.query_name}: {len(screen.query)} conformers; each "
-                      "library molecule is scored by its best")
+                      "library molecule is scored on the query conformer it fits best")
     for note in screen.library_notes:
         reporter.note(note)
     if _holds_more_molecules(args.query):
