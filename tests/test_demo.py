@@ -187,3 +187,36 @@ def test_demo_overwrite_with_a_directory_at_an_output_path_was_an_internal_error
     assert_one_line(proc.stderr, f"surfalign demo: cannot write {out / 'alignment.png'}: "
                                  "it is a directory")
     assert sorted(os.listdir(out)) == ["alignment.png", "surface.json"]
+
+
+def test_readme_demo_output_was_stale(tmp_path):
+    """The README showed the demo's output of an earlier version (tversky 0.903, the
+    screen's scores a few hundredths off): its block is checked against a run, the
+    scores to 0.01 (another CPU's vector units may round otherwise), names and ranks
+    exactly; the seconds are the machine's."""
+    import re
+    from conftest import REPO
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    block = readme[readme.index("alignment                    tversky"):]
+    block = block[:block.index("```")]
+    proc = run_surfalign("demo", "--out", tmp_path / "demo", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+
+    def rows(text):
+        out = {}
+        for line in text.splitlines():
+            if line.startswith("gefitinib_core -> "):
+                out["core"] = [float(x) for x in line.split()[3:8]]
+            m = re.match(r"\s+(\d+) (\S+)\s+([0-9.]+)\s+([0-9.]+)", line)
+            if m:
+                out[int(m.group(1))] = (m.group(2), float(m.group(3)), float(m.group(4)))
+        return out
+    shown, measured = rows(block), rows(proc.stdout)
+    assert "core" in shown and len(shown) >= 7, block
+    assert shown["core"][3] == measured["core"][3]                  # matched pairs
+    assert shown["core"][:3] == pytest.approx(measured["core"][:3], abs=0.01)
+    assert shown["core"][4] == pytest.approx(measured["core"][4], abs=0.02)
+    for rank, (name, similarity, tversky) in ((k, v) for k, v in shown.items()
+                                              if k != "core"):
+        assert measured[rank][0] == name, (rank, measured[rank], name)
+        assert (similarity, tversky) == pytest.approx(measured[rank][1:], abs=0.01), rank

@@ -47,7 +47,10 @@ kind; left out of the mean when a molecule's chemistry is unknown or neither has
 feature. similarity is in [0, 1] and symmetric in form (rank a library against one
 query), but its surface term is measured from the probe's points onto the reference's
 surface only, so aligning B onto A can score a few hundredths from A onto B; tversky
-is probe-weighted (fragment searches; --rank-by-tversky orders the poses by it).
+is probe-weighted (fragment searches; --rank-by-tversky orders the poses by it): with
+the default β = 0.95 it is ROCS's FitTversky (is the probe contained in the reference?),
+with --tversky-probe-weight 0.05 its RefTversky (does the probe contain the reference?).
+Rank by similarity to find molecules like the reference, by tversky to place fragments.
 Every term is in the JSON, and surface_rmsd, the RMS distance d over the points that
 share surface. The paper's score k/min(|P|,|Q|)·exp(−α·rmsd) over the k
 matched point pairs stays in the output as score.
@@ -511,7 +514,7 @@ def _print_summary(reference, rows, written: dict) -> None:
         return
     print(f"reference: {reference.name} ({reference.n_points} points)")
     print(f"{'probe':<28} {'points':>6} {'simil.':>7} {'tversky':>7} {'score':>7} "
-          f"{'rmsd/Å':>7} {'matched':>7} {'seconds':>8}")
+          f"{'pt rmsd':>7} {'matched':>7} {'seconds':>8}")
     labels = _row_labels([m for m, *_ in rows])
     for name, (_, n_points, best, seconds) in zip(labels, rows):
         if best is None:
@@ -520,6 +523,8 @@ def _print_summary(reference, rows, written: dict) -> None:
         else:
             print(f"{name[:28]:<28} {n_points:>6} {best.similarity:>7.3f} {best.tversky:>7.3f} "
                   f"{best.score:>7.3f} {best.rmsd:>7.2f} {best.n_matched:>7} {seconds:>8.2f}")
+    print("(simil.: the final score, which ranks; tversky: its probe-weighted form; score: "
+          "the paper's; pt rmsd: Å over the matched surface point pairs, not atoms)")
     files = [("aligned", written.get("-o")), ("page", written.get("html")),
              ("picture", written.get("png")), ("points", written.get("--points-csv")),
              ("meshes", written.get("--ply-dir")), ("record", written.get("json"))]

@@ -173,7 +173,7 @@ def align_core(ligand, core, out_dir: str):
     t0 = time.perf_counter()
     best = align(ligand, core, top=1)
     seconds = time.perf_counter() - t0
-    print(f"\n{'alignment':<28} {'tversky':>7} {'score':>6} {'rmsd/Å':>7} {'matched':>7} "
+    print(f"\n{'alignment':<28} {'tversky':>7} {'score':>6} {'pt rmsd':>7} {'matched':>7} "
           f"{'atoms to true place/Å':>22} {'seconds':>8}")
     if not best:
         print(f"{core.name + ' -> ' + ligand.name:<28} no alignment found")
