@@ -385,12 +385,14 @@ def test_python_api_defaults_equal_the_command_line_defaults():
     assert args.init == prep["init"] and args.max_iterations == prep["relaxation_iterations"]
 
 
-def test_json_written_as_the_readme_says_always_by_surface_points_align_on_request(tmp_path):
-    # README: surface and points always report as JSON (--json is required), align only
-    # when given --json
-    for command in ("surface", "points"):
-        proc = run_surfalign(command, DATA / "one_atom.xyzr")
-        assert proc.returncode == 2 and "--json" in proc.stderr and "required" in proc.stderr
+def test_json_written_as_the_readme_says_on_request(tmp_path):
+    """surface and points refused to run without --json (surfalign-engine never asked
+    for it): without it they print their table and write no file, as align does."""
+    for command, column in (("surface", "area/Å²"), ("points", "nn mean/Å")):
+        proc = run_surfalign(command, DATA / "one_atom.xyzr", cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        assert column in proc.stdout and "one_atom" in proc.stdout
+        assert everything_in(tmp_path) == []
     if hasattr(_engine, "align_surfaces"):
         proc = run_surfalign("align", REFERENCE, REFERENCE, "-o", tmp_path / "out.sdf",
                              cwd=tmp_path)

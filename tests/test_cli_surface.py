@@ -153,10 +153,13 @@ def test_parameters_out_of_range_are_usage_errors(tmp_path, args, fragment):
     assert fragment in line
 
 
-def test_missing_json_option_is_a_usage_error():
-    proc = run_surfalign("surface", DATA / "one_atom.xyzr")
-    assert proc.returncode == 2 and len(stderr_lines(proc)) == 1
-    assert "--json" in proc.stderr
+def test_surface_without_json_was_refused(tmp_path):
+    """`surfalign surface x.sdf` stopped with "the following arguments are required:
+    --json" where a user wanted the table: it prints it and writes nothing."""
+    proc = run_surfalign("surface", DATA / "one_atom.xyzr", cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert "one_atom" in proc.stdout and "record" not in proc.stdout
+    assert os.listdir(tmp_path) == []
 
 
 def test_unwritable_output_reported_before_any_work(tmp_path):

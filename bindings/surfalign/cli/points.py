@@ -86,9 +86,9 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--png", metavar="DIR",
                    help="write one PNG picture per molecule into DIR (created if needed; "
                         "default: no pictures)")
-    p.add_argument("--json", required=True, metavar="FILE",
+    p.add_argument("--json", metavar="FILE",
                    help="write the results as JSON to FILE ('-' for standard output; "
-                        "required)")
+                        "default: none, the table on stdout only)")
     p.set_defaults(run=run)
 
 
@@ -189,7 +189,8 @@ def run(args) -> int:
         "surfalign_version": __version__,
     }
     try:
-        write_json(args.json, document)
+        if args.json is not None:
+            write_json(args.json, document)
     except OSError as e:
         raise UsageError(f"cannot write {args.json}: {e.strerror or e}") from None
     if args.json != "-" and not args.quiet:

@@ -51,9 +51,9 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
     p.add_argument("--mesh-out", metavar="DIR",
                    help="write one binary PLY mesh per molecule into DIR (created if "
                         "needed; default: no meshes)")
-    p.add_argument("--json", required=True, metavar="FILE",
+    p.add_argument("--json", metavar="FILE",
                    help="write the results as JSON to FILE ('-' for standard output; "
-                        "required)")
+                        "default: none, the table on stdout only)")
     p.set_defaults(run=run)
 
 
@@ -151,9 +151,10 @@ def run(args) -> int:
         vertex_density=args.vertex_density, mesh_files=mesh_files, debug=args.debug,
         threads=args.threads, surface_hydrogens=args.surface_hydrogens)]
     try:
-        write_json(args.json, document(records, errors, probe_radius=args.probe_radius,
-                                       vertex_density=args.vertex_density,
-                                       surface_hydrogens=args.surface_hydrogens))
+        if args.json is not None:
+            write_json(args.json, document(records, errors, probe_radius=args.probe_radius,
+                                           vertex_density=args.vertex_density,
+                                           surface_hydrogens=args.surface_hydrogens))
     except OSError as e:
         raise UsageError(f"cannot write {args.json}: {e.strerror or e}") from None
     if args.json != "-" and not args.quiet:
