@@ -731,3 +731,96 @@ def test_summary_rows_of_two_probes_of_one_name_could_not_be_told_apart(tmp_path
     # a name no other probe has stays as it is
     proc = run_surfalign("align", REFERENCE, tmp_path / "a.sdf", cwd=tmp_path)
     assert "(a.sdf:1)" not in proc.stdout
+
+
+def _align_signalled(tmp_path, signum, at: int, where: str = "between"):
+    """`surfalign align` of six small probes with every output, in a subprocess that
+    sends itself `signum` as a user would (Ctrl-C, SIGTERM): where="between", while the
+    probe `at` (from 0) is fetched; where="writing", while the probe `at`'s points are
+    being written (its files and records half done)."""
+    import sys
+    import textwrap
+    smiles = [("toluene", "Cc1ccccc1"), ("phenol", "Oc1ccccc1"), ("anisole", "COc1ccccc1"),
+              ("aniline", "Nc1ccccc1"), ("benzamide", "NC(=O)c1ccccc1"),
+              ("xylene", "Cc1ccccc1C")]
+    with Chem.SDWriter(str(tmp_path / "ref.sdf")) as w:
+        w.write(_embedded("CC(=O)NCc1ccc(O)cc1", "reference"))
+    with Chem.SDWriter(str(tmp_path / "probes.sdf")) as w:
+        for name, s in smiles:
+            w.write(_embedded(s, name))
+    out = {"sdf": tmp_path / "ai.sdf", "json": tmp_path / "ai.json",
+           "csv": tmp_path / "points.csv", "html": tmp_path / "ai.html",
+           "png": tmp_path / "ai.png", "ply": tmp_path / "meshes"}
+    args = ["align", str(tmp_path / "ref.sdf"), str(tmp_path / "probes.sdf"), "--threads",
+            "1", "--top", "2", "-o", str(out["sdf"]), "--json", str(out["json"]),
+            "--points-csv", str(out["csv"]), "--html", str(out["html"]), "--png",
+            str(out["png"]), "--ply-dir", str(out["ply"])]
+    script = textwrap.dedent(f"""
+        import os, signal, sys
+        from surfalign.cli import main, align
+        from surfalign.views import PointsCsv
+        real, add, seen = align._prepared_and_aligned, PointsCsv.add, []
+        def stopping(*a, **k):
+            for n, item in enumerate(real(*a, **k)):
+                if n == {at} and {where!r} == "between":
+                    os.kill(os.getpid(), {int(signum)})
+                yield item
+        def adding(self, alignment):
+            seen.append(alignment.probe.name)
+            if len(set(seen)) == {at} + 1 and {where!r} == "writing":
+                os.kill(os.getpid(), {int(signum)})
+            add(self, alignment)
+        align._prepared_and_aligned, PointsCsv.add = stopping, adding
+        sys.exit(main({args!r}))
+        """)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=600)
+    return proc, out, [name for name, _ in smiles]
+
+
+@pytest.mark.parametrize("signum, status", [(2, 130), (15, 143)])
+def test_align_ctrl_c_lost_every_pose(tmp_path, signum, status):
+    """Ctrl-C (or SIGTERM) part way through `align` exited with "surfalign: interrupted"
+    and wrote none of the outputs asked for; now each is written whole with the probes
+    done, the same probes in every one, and stderr says how many and where."""
+    proc, out, names = _align_signalled(tmp_path, signum, at=3)
+    assert proc.returncode == status, proc.stderr
+    done = names[:3]
+    assert_one_line(proc.stderr, "surfalign align: interrupted after 3 of 6 probes; the "
+                                 "outputs hold those: ", str(out["sdf"]), str(out["json"]),
+                    str(out["csv"]), str(out["html"]), str(out["png"]))
+    assert list(dict.fromkeys(sdf_names(out["sdf"]))) == done
+    doc = strict_json(out["json"].read_text())
+    assert [r["name"] for r in doc["results"]] == done and doc["complete"] is False
+    with open(out["csv"], newline="") as f:
+        assert list(dict.fromkeys(r["probe"] for r in csv.DictReader(f))) == done
+    assert Image.open(out["png"]).size[0] > 100 and out["html"].stat().st_size > 1000
+    meshes = sorted(p.name for p in out["ply"].iterdir())
+    assert meshes and all(m.split("_pose")[0] in done + ["reference_reference.ply"]
+                          for m in meshes), meshes
+    assert not [p for p in tmp_path.rglob(".*.tmp")]
+    assert "interrupted after 3 of 6 probes" in proc.stdout.splitlines()[0]
+
+
+def test_align_ctrl_c_while_a_probe_was_written_kept_the_outputs_in_step(tmp_path):
+    """A Ctrl-C that lands while one probe's records are being written (its SDF record,
+    its points, its JSON record) is taken after them: every output holds that probe,
+    none holds it in part."""
+    proc, out, names = _align_signalled(tmp_path, 2, at=2, where="writing")
+    assert proc.returncode == 130, proc.stderr
+    done = names[:3]
+    assert "interrupted after 3 of 6 probes" in proc.stderr
+    assert list(dict.fromkeys(sdf_names(out["sdf"]))) == done
+    assert [r["name"] for r in strict_json(out["json"].read_text())["results"]] == done
+    with open(out["csv"], newline="") as f:
+        assert list(dict.fromkeys(r["probe"] for r in csv.DictReader(f))) == done
+
+
+def test_align_ctrl_c_before_any_probe_was_done_wrote_nothing_and_said_so(tmp_path):
+    proc, out, _ = _align_signalled(tmp_path, 2, at=0)
+    assert proc.returncode == 130, proc.stderr
+    assert_one_line(proc.stderr, "surfalign align: interrupted before any probe was "
+                                 "aligned: nothing written")
+    # the --ply-dir directory is made before any work, as every run makes it; no file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["meshes", "probes.sdf", "ref.sdf"]
+    assert not list(out["ply"].iterdir())

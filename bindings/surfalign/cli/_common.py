@@ -7,6 +7,7 @@ import contextlib
 import inspect
 import os
 import re
+import signal
 import sys
 import time
 from typing import Optional
@@ -312,6 +313,31 @@ def print_files(files) -> None:
         print()
         for label, path in files:
             print(f"{label + ':':<9} {path}")
+
+
+def interrupted_status(e: KeyboardInterrupt) -> int:
+    """The exit status of a run stopped by `e`: 143 for SIGTERM (the command line's
+    Terminated, raised by cli._terminate), 130 for Ctrl-C, as the shell reports them."""
+    return 128 + signal.SIGTERM if type(e).__name__ == "Terminated" else 130
+
+
+@contextlib.contextmanager
+def signals_held():
+    """Ctrl-C and SIGTERM taken after the block, not inside it: what it writes for one
+    record (an aligned probe's SDF records, points and JSON record) is all written or
+    none of it, so the outputs of an interrupted run agree on what was done. Main
+    thread only (where signals are handled)."""
+    caught = []
+    kinds = (signal.SIGINT, signal.SIGTERM)
+    previous = {s: signal.signal(s, lambda signum, frame: caught.append(signum))
+                for s in kinds}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():     # None: one set outside Python
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
+        if caught:          # delivered again, to the handler it was meant for
+            signal.raise_signal(caught[0])
 
 
 def errors_above(n: int) -> str:

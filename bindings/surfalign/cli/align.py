@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 
 from .. import __version__
@@ -16,10 +17,11 @@ from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS
                       add_reading_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options,
                       add_threads_option, cannot_write, check_outputs, counted, error_record,
-                      in_order, need_file_names, no_readable_input, one_line,
-                      planned_files, positive_int, preparation_options, print_files,
+                      in_order, interrupted_status, need_file_names, no_readable_input,
+                      one_line, planned_files, positive_int, preparation_options, print_files,
                       read_inputs, refuse_repeated_inputs,
-                      read_records, reading_options, record_messages, where_of,
+                      read_records, reading_options, record_messages,
+                      signals_held, where_of,
                       whole_number)
 
 DESCRIPTION = """\
@@ -80,7 +82,9 @@ exists stops the run before any work, unless --overwrite is given.
 exit status: 0 all probes aligned; 1 some probes failed (the others are still written,
 each failure is in "errors" and on one stderr line); 2 usage error, an output that
 cannot be written or exists, an unusable reference, or no readable probe (then nothing
-is written).
+is written); 130 interrupted by Ctrl-C, 143 by SIGTERM: every output asked for is
+written whole with the probes done by then (the JSON's "complete" is false; stderr
+says how many and which files hold them), nothing when none was done.
 """
 
 # The engine's options the command line sets under its own names.
@@ -333,48 +337,71 @@ def run(args) -> int:
     n_poses = 0
     fewer = 0                       # probes with fewer distinct poses than --top
     apart = 0                       # --score-only: probes sharing nothing where they lie
+    finished = 0                    # probes done, aligned or failed
+    interrupted = 0                 # the exit status of a Ctrl-C or SIGTERM, if one came
     try:
         sdf = AtomicFile(args.out) if args.out else None
         points_csv = PointsCsv(args.points_csv) if args.points_csv else None
-        for i, molecule, probe, alignments, seconds in _prepared_and_aligned(
-                molecules, aligner, prep, args.threads, reporter, args.score_only):
-            reporter.progress(i, len(molecules), molecule.name)
-            try:
-                with record_messages(reporter, molecule):
-                    if isinstance(probe, Exception):
-                        raise probe
-                    notes = []
-                    blocks = [sdf_block(a, reference.name, notes) for a in alignments] \
-                        if sdf else []
-                    records = [a.to_dict() for a in alignments]
-                    if meshes:
-                        for a, rec in zip(alignments, records):
+        work = _prepared_and_aligned(molecules, aligner, prep, args.threads, reporter,
+                                     args.score_only)
+        try:
+            for i, molecule, probe, alignments, seconds in work:
+                reporter.progress(i, len(molecules), molecule.name)
+                try:
+                    with record_messages(reporter, molecule):
+                        if isinstance(probe, Exception):
+                            raise probe
+                        notes = []
+                        blocks = [sdf_block(a, reference.name, notes) for a in alignments] \
+                            if sdf else []
+                        records = [a.to_dict() for a in alignments]
+                except Exception as exc:        # noqa: BLE001 - each record fails on its own
+                    reporter.failed(errors, molecule, exc, args.debug)
+                    finished += 1
+                    continue
+                # a Ctrl-C is taken after the probe's files and records are all written:
+                # the outputs of an interrupted run hold the same probes
+                with signals_held():
+                    finished += 1
+                    try:
+                        for a, rec in zip(alignments, records) if meshes else ():
                             rec.update(meshes.write(molecule, a))
-            except Exception as exc:        # noqa: BLE001 - each record fails on its own
-                reporter.failed(errors, molecule, exc, args.debug)
-                continue
-            if notes:
-                reporter.note(f"{where_of(molecule)}: {notes[0]}")
-            if sdf:
-                sdf.write("".join(blocks))
-            if points_csv:
-                for a in alignments:
-                    points_csv.add(a)
-            n_poses += len(alignments)
-            fewer += 0 < len(alignments) < args.top
-            apart += args.score_only and all(a.similarity == 0.0 for a in alignments)
-            views.add(alignments)
-            if not alignments:
-                reporter.note(f"{where_of(molecule)}: no alignment matched 3 or more surface "
-                              "points")
-            results.append({
-                "name": molecule.name, "source": molecule.source, "index": molecule.index,
-                "n_points": probe.n_points, "alignments": records,
-                "seconds_prepare": round(seconds[0], 4), "seconds_align": round(seconds[1], 4),
-                **({"notes": notes} if notes else {}),
-            })
-            rows.append((molecule, probe.n_points, alignments[0] if alignments else None,
-                         sum(seconds)))
+                    except Exception as exc:    # noqa: BLE001 - as above
+                        reporter.failed(errors, molecule, exc, args.debug)
+                        continue
+                    if notes:
+                        reporter.note(f"{where_of(molecule)}: {notes[0]}")
+                    if sdf:
+                        sdf.write("".join(blocks))
+                    if points_csv:
+                        for a in alignments:
+                            points_csv.add(a)
+                    n_poses += len(alignments)
+                    fewer += 0 < len(alignments) < args.top
+                    apart += args.score_only and all(a.similarity == 0.0 for a in alignments)
+                    views.add(alignments)
+                    if not alignments:
+                        reporter.note(f"{where_of(molecule)}: no alignment matched 3 or more "
+                                      "surface points")
+                    results.append({
+                        "name": molecule.name, "source": molecule.source,
+                        "index": molecule.index, "n_points": probe.n_points,
+                        "alignments": records,
+                        "seconds_prepare": round(seconds[0], 4),
+                        "seconds_align": round(seconds[1], 4),
+                        **({"notes": notes} if notes else {}),
+                    })
+                    rows.append((molecule, probe.n_points,
+                                 alignments[0] if alignments else None, sum(seconds)))
+        except KeyboardInterrupt as e:      # Ctrl-C, or SIGTERM (the CLI's Terminated)
+            interrupted = interrupted_status(e)
+        finally:
+            work.close()                    # the probes queued are dropped, not aligned
+        if interrupted and not finished:
+            reporter.done()
+            print("surfalign align: interrupted before any probe was aligned: nothing "
+                  "written", file=sys.stderr)
+            return interrupted
         reporter.done()
         if apart:
             reporter.note(f"{apart} of {counted(len(rows), 'probe')} share no surface or "
@@ -412,6 +439,8 @@ def run(args) -> int:
                             if meshes and n_poses else None,
                             "html": written.get("html"), "png": written.get("png")},
                 "surfalign_version": __version__,
+                # false: interrupted, the results are the probes done before it
+                "complete": not interrupted,
             })
     except OSError as e:
         raise UsageError(cannot_write(e)) from None
@@ -421,8 +450,16 @@ def run(args) -> int:
                 f.discard()
     if args.json:
         written["json"] = args.json
+    done = f"{finished} of {len(molecules)} probes" if interrupted else ""
     if args.json != "-" and not args.quiet:
-        _print_summary(reference, rows, written)
+        _print_summary(reference, rows, written, done)
+    if interrupted:
+        held = ", ".join("standard output" if path == "-" else path
+                         for path in written.values())
+        print(f"surfalign align: interrupted after {done}; "
+              + (f"the outputs hold those: {held}" if held else "no output holds a pose"),
+              file=sys.stderr)
+        return interrupted
     return EXIT_SOME_FAILED if errors else EXIT_OK
 
 
@@ -458,17 +495,24 @@ def _prepared_and_aligned(molecules, aligner, prep: dict, threads: int, reporter
 
     # RDKit's perception runs in the workers: what it says is collected (never printed
     # raw) and said once per window of records that were being prepared meanwhile
-    with ThreadPoolExecutor(max_workers=n) as pool, rdkit_messages() as log:
-        notes = BatchNotes(reporter, log, window, len(molecules),
-                           "records {first}-{last} of the probes")
-        for k, molecule, (probe, alignments, seconds), submitted in in_order(
-                pool, task, molecules, window):
-            notes.after(k, submitted)
-            if isinstance(probe, Exception):
-                yield k, molecule, probe, [], (0.0, 0.0)
-                continue
-            outcome = alignments if isinstance(alignments, Exception) else probe
-            yield k, molecule, outcome, alignments, (sum(probe.seconds.values()), seconds)
+    pool = ThreadPoolExecutor(max_workers=n)
+    try:
+        with rdkit_messages() as log:
+            notes = BatchNotes(reporter, log, window, len(molecules),
+                               "records {first}-{last} of the probes")
+            for k, molecule, (probe, alignments, seconds), submitted in in_order(
+                    pool, task, molecules, window):
+                notes.after(k, submitted)
+                if isinstance(probe, Exception):
+                    yield k, molecule, probe, [], (0.0, 0.0)
+                    continue
+                outcome = alignments if isinstance(alignments, Exception) else probe
+                yield k, molecule, outcome, alignments, (sum(probe.seconds.values()),
+                                                         seconds)
+    finally:
+        # stopped (Ctrl-C, or the caller closed the generator): the probes queued are
+        # dropped and only those running finish, as a screen's chunk does
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _write_views(args, views: _Views, reporter: Reporter) -> dict:
@@ -506,10 +550,13 @@ def _row_labels(molecules, width: int = 28) -> list:
     return out
 
 
-def _print_summary(reference, rows, written: dict) -> None:
+def _print_summary(reference, rows, written: dict, interrupted: str = "") -> None:
+    """The table of the probes done; interrupted: how many, of a run stopped part way
+    ("3 of 10 probes"), said in its first line."""
     if not rows:                    # every probe failed: its line on stderr says it all
         return
-    print(f"reference: {reference.name} ({reference.n_points} points)")
+    stopped = f"; interrupted after {interrupted}" if interrupted else ""
+    print(f"reference: {reference.name} ({reference.n_points} points){stopped}")
     print(f"{'probe':<28} {'points':>6} {'simil.':>7} {'tversky':>7} {'score':>7} "
           f"{'rmsd/Å':>7} {'matched':>7} {'seconds':>8}")
     labels = _row_labels([m for m, *_ in rows])

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import signal
 import sys
 import zlib
 
@@ -18,7 +17,7 @@ from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, SDF
                       Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options, check_outputs,
-                      counted, errors_above,
+                      counted, errors_above, interrupted_status,
                       need_file_names, noted_reader, one_line, positive_int,
                       preparation_options, thread_option, whole_number)
 from .align import add_matching_options, engine_options
@@ -253,7 +252,7 @@ def run(args) -> int:
                 reporter.progress(min(done, total), total, chunk.hits[-1].name
                                   if chunk.hits else "")
     except KeyboardInterrupt as e:      # Ctrl-C, or SIGTERM (the CLI's Terminated)
-        interrupted = 128 + signal.SIGTERM if type(e).__name__ == "Terminated" else 130
+        interrupted = interrupted_status(e)
     except (LibraryError, RuntimeError, OSError, zlib.error) as e:
         # a library that breaks part way (a damaged .surf or .gz, a lost cluster): said
         # in one line naming the chunk that could not be read, and what was done (the
