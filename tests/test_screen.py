@@ -918,10 +918,10 @@ def _broken_read_runs(files, n_read: int, scheduler=None):
     assert [h.rank for h in run.result().hits] == list(range(1, n_read))
 
 
-def _cli_screen_reading_through(files, tmp_path, reader: str, *args):
-    """`surfalign screen QUERY LIBRARY --scores s.csv --quiet ARGS`, run in a
-    subprocess whose library records pass through `reader`, the source of a generator
-    function broken(records)."""
+def _cli_screen_reading_through(files, tmp_path, reader: str, *args, quiet=True):
+    """`surfalign screen QUERY LIBRARY --scores s.csv --quiet ARGS` (without --quiet
+    when not quiet), run in a subprocess whose library records pass through `reader`,
+    the source of a generator function broken(records)."""
     script = textwrap.dedent("""
         import sys
         import surfalign
@@ -934,8 +934,8 @@ def _cli_screen_reading_through(files, tmp_path, reader: str, *args):
             return read
         screen.noted_reader = noted_reader
         sys.exit(main(["screen", {str(files["query"])!r}, {str(files["library"])!r},
-                       "--scores", {str(tmp_path / "s.csv")!r}, "--quiet",
-                       *{[str(a) for a in args]!r}]))
+                       "--scores", {str(tmp_path / "s.csv")!r},
+                       *{(["--quiet"] if quiet else []) + [str(a) for a in args]!r}]))
         """)
     return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=300)
@@ -2876,3 +2876,28 @@ def test_the_python_screen_of_a_surf_library_said_nothing_of_reading_options(fil
     assert "embed=True, max_atoms=50: the query is read so; the .surf library's molecules " \
         "are as they were prepared" in result.notes
     assert not surfalign.screen(str(files["query"]), str(files["surf"]), threads=1).notes
+
+
+def test_interrupted_screen_summary_and_scores_looked_complete(files, tmp_path):
+    """A screen stopped by Ctrl-C printed its usual summary ("2 molecules ranked ...")
+    and said nothing of SCORES.csv being partial: now the summary says it was
+    interrupted and the stderr line names the files that hold only what was done (the
+    CSV keeps its columns)."""
+    proc = _cli_screen_reading_through(files, tmp_path, """
+        def broken(records):
+            for k, record in enumerate(records):
+                if k == 4:          # toluene and ethanol (its two conformers) done
+                    raise KeyboardInterrupt
+                yield record
+        """, "-o", tmp_path / "h.sdf", "--chunk", "1", "--threads", "1", quiet=False)
+    assert proc.returncode == 130, proc.stderr
+    first = proc.stdout.splitlines()[0]
+    assert "2 molecules ranked" in first and \
+        first.endswith("(interrupted: the molecules done before Ctrl-C)"), proc.stdout
+    line = proc.stderr.strip().splitlines()[-1]
+    assert line == (f"surfalign screen: interrupted after 2 library molecules; "
+                    f"{tmp_path / 's.csv'} and {tmp_path / 'h.sdf'} hold only those, ranked "
+                    "(the rest of the library was not screened)"), proc.stderr
+    with open(tmp_path / "s.csv", newline="") as f:
+        reader = csv.reader(f)
+        assert tuple(next(reader)) == CSV_COLUMNS and len(list(reader)) == 2

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import signal
 import sys
 import zlib
 
@@ -68,7 +69,8 @@ only when the process is killed outright). No existing file is replaced unless
 exit status: 0 every molecule scored; 1 some records failed (the others are ranked);
 2 usage error, an unusable query, an output that exists or cannot be written, or no
 readable library molecule; 130 interrupted by Ctrl-C, 143 by SIGTERM (the outputs
-hold what was done, ranked).
+hold what was done, ranked: the summary says it was interrupted, and stderr names
+the files that hold only those molecules; SCORES.csv keeps its columns).
 """
 
 
@@ -285,11 +287,17 @@ def run(args) -> int:
         raise UsageError(f"cannot write: {e.strerror or e}") from None
     if stream:
         stream.remove()
+    # what stopped the run, as the summary and the stderr line say it
+    by = ("SIGTERM" if interrupted == 128 + signal.SIGTERM else "Ctrl-C") if interrupted \
+        else ""
     if not args.quiet:
-        _print_summary(result, written, screen)
+        _print_summary(result, written, screen, by)
     if interrupted:
+        # SCORES.csv keeps its columns (other tools read it): this line says it is partial
+        held = " and ".join(written.values())
         print(f"surfalign screen: interrupted after {len(result.hits)} library molecules; "
-              "the outputs hold those, ranked", file=sys.stderr)
+              f"{held or 'no output'} {'hold' if len(written) > 1 else 'holds'} only "
+              "those, ranked (the rest of the library was not screened)", file=sys.stderr)
         return interrupted
     if broken:
         print(f"surfalign screen: stopped after {len(result.hits)} library molecules; the "
@@ -299,13 +307,17 @@ def run(args) -> int:
     return EXIT_SOME_FAILED if result.errors or failed else EXIT_OK
 
 
-def _print_summary(result, written: dict, screen) -> None:
+def _print_summary(result, written: dict, screen, interrupted_by: str = "") -> None:
+    """The summary on stdout; interrupted_by: what stopped the run part way (Ctrl-C,
+    SIGTERM), said in its first line: the ranking is of the molecules done."""
     ranked = [h for h in result.hits if h.rank is not None]
     rate = screen.n_conformers * len(screen.query) / result.seconds if result.seconds else 0
+    stopped = f" (interrupted: the molecules done before {interrupted_by})" \
+        if interrupted_by else ""
     print(f"query: {result.query_name} ({counted(result.n_query_conformers, 'conformer')}); "
           f"{counted(len(ranked), 'molecule')} ranked, "
           f"{counted(screen.n_conformers, 'conformer')} in {result.seconds:.1f} s "
-          f"({rate:.1f} alignments/s)")
+          f"({rate:.1f} alignments/s){stopped}")
     print(f"{'rank':>5} {'name':<28} {'simil.':>7} {'tversky':>7} {'conf':>4}")
     for hit in ranked[:10]:
         print(f"{hit.rank:>5} {hit.name[:28]:<28} {hit.similarity:>7.3f} "
