@@ -184,8 +184,9 @@ def test_a_library_of_an_earlier_state_version_is_refused_and_prepared_again(old
     assert re.search(r"not_a_ring", proc.stderr)
     assert _names(_rows(new)[0]) == _names(_rows(old["surf"])[0])
     proc = run_surfalign("screen", query, new, "--scores", tmp_path / "s.csv", "--overwrite")
-    assert proc.returncode == 1, proc.stderr        # the error row of not_a_ring
-    assert "internal error" not in proc.stderr
+    # the error row of not_a_ring, said as stored: no failure of the screen (exit 0)
+    assert proc.returncode == 0, proc.stderr
+    assert_one_line(proc.stderr, "not_a_ring", f"(stored when {new} was prepared)")
 
 
 def test_bug_screen_of_a_library_of_another_state_version_was_an_internal_error(old,

@@ -2901,3 +2901,42 @@ def test_interrupted_screen_summary_and_scores_looked_complete(files, tmp_path):
     with open(tmp_path / "s.csv", newline="") as f:
         reader = csv.reader(f)
         assert tuple(next(reader)) == CSV_COLUMNS and len(list(reader)) == 2
+
+
+def test_screen_of_a_library_with_a_stored_error_exited_1_though_nothing_failed(
+        files, tmp_path):
+    """Every screen of a .surf library holding an error stored by `prepare` said it as
+    a new error and exited 1 (breaking `set -e`), though nothing failed in that run: it
+    is now labelled as stored, keeps its SCORES.csv row and leaves the exit status 0;
+    an error of the run itself (a bad record of a molecule file beside it) still exits
+    1, and many stored errors are one line."""
+    lib = tmp_path / "lib.smi"
+    lib.write_text("CCO ethanol\nC1CC bad_ring\nOc1ccccc1 phenol\n")
+    surf = tmp_path / "lib.surf"
+    surfalign.prepare_library([str(lib)], str(surf))
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "s.csv",
+                         "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert_one_line(proc.stderr, f"{lib} record 2 (bad_ring): RDKit cannot read SMILES",
+                    f"(stored when {surf} was prepared)")
+    rows = read_csv(tmp_path / "s.csv")
+    assert [(r["name"], r["rank"]) for r in rows][-1] == ("bad_ring", "")
+    # an error of this run: exit 1, said as before
+    other = tmp_path / "other.smi"
+    other.write_text("CCC propane\nC1CC broken\n")
+    proc = run_surfalign("screen", files["query"], surf, other, "--scores",
+                         tmp_path / "s2.csv", "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert any(line.startswith(f"surfalign: {other} record 2 (broken)") and "stored" not in line
+               for line in lines), proc.stderr
+    # many stored errors: one line
+    many = tmp_path / "many.smi"
+    many.write_text("CCO ethanol\n" + "".join(f"C1CC bad{k}\n" for k in range(6)))
+    surf = tmp_path / "many.surf"
+    surfalign.prepare_library([str(many)], str(surf))
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "s3.csv",
+                         "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert_one_line(proc.stderr, f"{surf}: 6 errors stored when it was prepared")
+    assert len(read_csv(tmp_path / "s3.csv")) == 7

@@ -620,9 +620,10 @@ def library_list(library) -> list:
 
 
 def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
-                   **reading) -> Iterator[List[_Item]]:
+                   stored: Optional[dict] = None, **reading) -> Iterator[List[_Item]]:
     """Chunks of library molecules (lists of _Item), read as they are needed by read
-    (read_molecules, or one taking its arguments: reading)."""
+    (read_molecules, or one taking its arguments: reading). stored: filled with the
+    errors a .surf library stored when it was prepared (stored_key -> its path)."""
     from .library import DamagedRows, Library, is_library
     order = itertools.count()
     library = library_list(library)
@@ -637,6 +638,9 @@ def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
                 # the scores, as when its file is screened (conformer_groups' rule:
                 # Library.error_groups)
                 of_molecules, failed = lib.error_groups()
+                if stored is not None:
+                    stored.update((stored_key(e), lib.path) for e in itertools.chain(
+                        *of_molecules.values(), *(g.errors for g in failed)))
                 for start, stop in lib.molecule_bounds(chunk):
                     try:
                         rows = lib.rows(start, stop)
@@ -651,6 +655,11 @@ def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
             yield from _chunks(_reported(failed, errors), chunk, order)
         else:
             yield from _chunks(_file_groups(read(path, **reading), errors), chunk, order)
+
+
+def stored_key(error: RecordError) -> tuple:
+    """What tells a library's stored error among a screen's (Screen.is_stored)."""
+    return (error.source, error.index, error.message)
 
 
 def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:
@@ -860,6 +869,9 @@ class Screen:
         self.errors: List[RecordError] = []
         self.notes: List[str] = []          # of the library's generated conformers
         self._read_errors: List[RecordError] = []
+        # the errors .surf libraries stored when they were prepared (stored_key -> the
+        # library): said again by every screen of them, but no failure of this one
+        self._stored: dict = {}
         self._chunk_read_errors: dict = {}      # first Hit.order of a chunk -> its read errors
         self._read_errors_given = 0             # _read_errors given with a chunk read so far
         # where reading the library stopped with an exception (the chunk that could not be
@@ -875,7 +887,7 @@ class Screen:
         """The library's chunks as they are read, each one's read errors kept for its
         ChunkResult (run); a read that raises sets read_stopped_at."""
         chunks = _library_items(self.library, chunk=self.chunk, errors=self._read_errors,
-                                read=self.read, **self.reading)
+                                read=self.read, stored=self._stored, **self.reading)
         last, n = None, 0
         with contextlib.closing(chunks):    # a run stopped part way closes its files now
             while True:
@@ -893,6 +905,20 @@ class Screen:
                     self._read_errors[self._read_errors_given:]
                 self._read_errors_given = len(self._read_errors)
                 yield items
+
+    def is_stored(self, error: RecordError) -> Optional[str]:
+        """The .surf library that stored `error` when it was prepared (a record that
+        failed then, reported again by this screen but no failure of it); None for an
+        error of this run."""
+        return self._stored.get(stored_key(error))
+
+    def failed_here(self, result: "ScreenResult") -> bool:
+        """Whether anything failed in this run (what the command line's exit status
+        says): an error, or a molecule left unranked, that no library stored."""
+        return any(not self.is_stored(e) for e in result.errors) or any(
+            h.rank is None and not self.is_stored(RecordError(h.source, h.index, h.name,
+                                                              h.error))
+            for h in result.hits)
 
     def read_errors_left(self) -> List[RecordError]:
         """The library's read errors no ChunkResult gave (ChunkResult.read_errors): said

@@ -66,7 +66,10 @@ and HITS.sdf are written whole and ranked and the .partial file is removed (it s
 only when the process is killed outright). No existing file is replaced unless
 --overwrite is given.
 
-exit status: 0 every molecule scored; 1 some records failed (the others are ranked);
+exit status: 0 every molecule scored; 1 some records failed in this run (the others
+are ranked; a .surf library's stored errors, records that failed when it was
+prepared, are said again, labelled so, and keep their SCORES.csv rows, but are not
+this run's failures);
 2 usage error, an unusable query, an output that exists or cannot be written, or no
 readable library molecule; 130 interrupted by Ctrl-C, 143 by SIGTERM (the outputs
 hold what was done, ranked: the summary says it was interrupted, and stderr names
@@ -239,10 +242,18 @@ def run(args) -> int:
     done = 0
     interrupted = 0
     broken = None                   # the error that stopped the run part way, if any
+    stored = {}                     # library -> its stored errors met, said at the end
+
+    def said(error) -> None:
+        library = screen.is_stored(error)
+        if library:
+            stored.setdefault(library, []).append(error)
+        else:
+            reporter.error(error)
     try:
         for chunk in screen.run():
             for error in chunk.read_errors:
-                reporter.error(error)
+                said(error)
             for error in chunk.errors:
                 reporter.error(error)
             for note in chunk.notes:
@@ -265,7 +276,8 @@ def run(args) -> int:
     finally:
         reporter.done()
     for error in screen.read_errors_left():
-        reporter.error(error)
+        said(error)
+    _say_stored(stored, reporter)
     result = screen.result()
     # the rows of records that failed are hits without a rank: a screen that scored no
     # molecule wrote nothing (exit 2), not a SCORES.csv of errors alone
@@ -303,8 +315,25 @@ def run(args) -> int:
         print(f"surfalign screen: stopped after {len(result.hits)} library molecules; the "
               "outputs hold those, ranked", file=sys.stderr)
         return EXIT_USAGE
-    failed = sum(1 for h in result.hits if h.rank is None)
-    return EXIT_SOME_FAILED if result.errors or failed else EXIT_OK
+    # this run's failures only, as `prepare` counts them: a library's stored errors
+    # are said again by every screen of it, which would otherwise all exit 1
+    return EXIT_SOME_FAILED if screen.failed_here(result) else EXIT_OK
+
+
+# A library's stored errors said one line each up to this many, else in one line.
+_STORED_LINES = 5
+
+
+def _say_stored(stored: dict, reporter) -> None:
+    """The errors .surf libraries stored when they were prepared (their records that
+    failed then), labelled so: none is a failure of this screen."""
+    for library, errors in stored.items():
+        if len(errors) <= _STORED_LINES:
+            for error in errors:
+                reporter.error(f"{error} (stored when {library} was prepared)")
+        else:
+            reporter.error(f"{library}: {len(errors)} errors stored when it was prepared "
+                           f"(its records that failed then: first {errors[0]})")
 
 
 def _print_summary(result, written: dict, screen, interrupted_by: str = "") -> None:
