@@ -1945,8 +1945,9 @@ def test_prepare_of_a_record_with_a_nul_in_its_name_stopped_with_an_internal_err
         assert (error.index, error.name) == (1, "prop\\0anol")
     scores = tmp_path / "s.csv"
     proc = run_surfalign("screen", files["query"], surf, "--scores", scores, "--quiet")
-    assert proc.returncode == 1, proc.stderr
-    assert_one_line(proc.stderr, "record 2 (prop\\0anol): a NUL character")
+    assert proc.returncode == 0, proc.stderr        # stored by prepare: not this run's
+    assert_one_line(proc.stderr, "record 2 (prop\\0anol): a NUL character",
+                    f"(stored when {surf} was prepared)")
     assert "damaged" not in proc.stderr
     with open(scores, newline="") as f:
         assert sorted((r["name"], bool(r["rank"])) for r in csv.DictReader(f)) == [
