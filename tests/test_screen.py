@@ -2941,3 +2941,43 @@ def test_screen_of_a_library_with_a_stored_error_exited_1_though_nothing_failed(
     assert proc.returncode == 0, proc.stderr
     assert_one_line(proc.stderr, f"{surf}: 6 errors stored when it was prepared")
     assert len(read_csv(tmp_path / "s3.csv")) == 7
+
+
+def test_screen_of_an_unfinished_library_gave_no_warning(files, tmp_path):
+    """A library whose prepare was interrupted (SIGINT after its first chunks) was
+    screened with exit 0, "N molecules ranked", and nothing said of the records never
+    prepared: the library now marks each source read to its end, and a screen notes
+    the one that was not (the command line and the Python notes) until prepare finishes
+    it; a library from before the mark opens and claims nothing."""
+    import h5py
+    lib = tmp_path / "decoys.smi"
+    lib.write_text("".join(f"{'C' * (2 + k)}O m{k}\n" for k in range(6)))
+    surf = tmp_path / "lib.surf"
+
+    def stop(done, total):
+        if done >= 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        surfalign.prepare_library([str(lib)], str(surf), chunk=2, progress=stop)
+    note = (f"{surf}: the prepare of {lib} stopped after record 4 (interrupted?); run "
+            "`surfalign prepare` again with the same inputs to finish it")
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert f"surfalign: {note}" in proc.stderr.splitlines(), proc.stderr
+    assert "4 molecules ranked" in proc.stdout
+    result = surfalign.screen(str(files["query"]), str(surf))
+    assert f"{surf}: the prepare of {lib} stopped after record 4 (interrupted?); call " \
+           "surfalign.prepare_library again with the same inputs to finish it" in result.notes
+    # an old library, without the mark, says nothing; neither does a finished one
+    old = tmp_path / "old.surf"
+    import shutil
+    shutil.copy(surf, old)
+    with h5py.File(old, "r+") as f:
+        del f.attrs["sources_read"]
+    with Library(str(old)) as opened:
+        assert opened.sources_read() == {} and opened.unfinished() == []
+    surfalign.prepare_library([str(lib)], str(surf), chunk=2)
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "s2.csv")
+    assert proc.returncode == 0 and "stopped" not in proc.stderr, proc.stderr
+    assert "6 molecules ranked" in proc.stdout

@@ -14,7 +14,9 @@ row group still decodes whole columns.)
                          fingerprint (the preparation options' fingerprint, with the
                          engine's version: every row has it), options (JSON: the
                          preparation options), conformers (K of --conformers, 0: the
-                         records' own), created (UTC, ISO 8601)
+                         records' own), created (UTC, ISO 8601), sources_read
+                         (JSON: per source a run began reading, true once a run
+                         read it to its end; absent in libraries written before it)
     /conformers/         one row per prepared conformer, molecules whole and in
                          input order (the conformers of one molecule are consecutive):
       name               str     molecule name
@@ -82,6 +84,10 @@ _ERROR_FIELDS = ("source", "index", "name", "message")
 _CHECKSUM = "checksum"
 _PROPERTIES = "properties"
 _OPTIONAL_FIELDS = (_CHECKSUM, _PROPERTIES)
+# The root attribute that says how far each source was read (Library.sources_read); a
+# library written before it has none and claims nothing (old readers pass over it, so
+# the format version stays).
+_SOURCES_READ = "sources_read"
 
 
 def row_checksum(molblock: str, state: bytes, properties: str = "") -> int:
@@ -322,6 +328,36 @@ class Library:
     @property
     def surfalign_version(self) -> str:
         return str(self._file.attrs.get("surfalign_version", ""))
+
+    def sources_read(self) -> dict:
+        """Per source a prepare began reading, whether one read it to its end (False: the
+        run stopped part way, and the records after those stored were never prepared);
+        {} for a library written before this mark (nothing is claimed)."""
+        text = self._file.attrs.get(_SOURCES_READ)
+        try:
+            marks = json.loads(text) if text else {}
+        except ValueError:
+            return {}
+        return marks if isinstance(marks, dict) else {}
+
+    def unfinished(self) -> List[tuple]:
+        """(source, records stored: its last stored record's number from 1) of every
+        source a prepare stopped reading part way (sources_read), in its order."""
+        marks = [s for s, read in self.sources_read().items() if read is False]
+        if not marks:
+            return []
+        last = dict.fromkeys(marks, 0)
+        n, m = self._committed()
+        for group, count, columns in (("conformers", n, ("index", "molecule")),
+                                      ("errors", m, ("index",))):
+            if not count:
+                continue
+            sources = _read_strings(self._file[f"{group}/source"][:count])
+            for column in columns:
+                for source, index in zip(sources, self._file[f"{group}/{column}"][:count]):
+                    if source in last:
+                        last[source] = max(last[source], int(index) + 1)
+        return list(last.items())
 
     def _committed(self) -> tuple:
         """(conformer rows, error rows) complete; every read of the rows asks it first,
@@ -633,6 +669,15 @@ class LibraryWriter(Library):
                 d = self._file[f"{group}/{f}"]
                 if d.shape[0] > count or (d.shape[0] < count and f not in _OPTIONAL_FIELDS):
                     d.resize((count,))
+
+    def mark_sources(self, begun=(), ended=()) -> None:
+        """Says in the file (sources_read) that a run began reading the sources `begun`
+        and read the sources `ended` to their end (after their rows are committed)."""
+        marks = self.sources_read()
+        marks.update({s: marks.get(s) is True for s in begun if marks.get(s) is not True})
+        marks.update(dict.fromkeys(ended, True))
+        self._file.attrs[_SOURCES_READ] = json.dumps(marks, ensure_ascii=False)
+        self._file.flush()
 
     def append(self, rows: List[LibraryRow], errors=()) -> None:
         """Adds conformer rows and failed records (RecordError) and commits them."""
@@ -1014,10 +1059,14 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                     return True
                 group = reading.continued_by(record)
                 return group is not None and (group.source, group.index) in done
+            # begun now, read to its end once its last molecule is committed (flush):
+            # a screen of a library whose prepare stopped part way says so
+            writer.mark_sources(begun=[os.fspath(path)])
             # what the library holds is passed over before it is embedded again
             yield from conformer_groups((read or read_molecules)(
                 os.fspath(path), add_hs=add_hs, embed=embed, max_atoms=max_atoms,
                 skip=stored), reading)
+            ended.append(os.fspath(path))
 
     created = not os.path.exists(output)
     # A .surf input is opened once, before the output is created (a file that is no
@@ -1029,12 +1078,16 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             total = len(old)
         done = writer.done()
         batch = []
+        ended = []      # sources read to their end whose rows may not be committed yet
 
         def flush():
             nonlocal done_records
             # conformers is 0 for a .surf input (input_library refuses any other)
             rows, errors = prepare_groups(batch, conformers, threads, opts, on_note)
             writer.append(rows, [e for e in errors if e.index is not None])
+            # the groups taken by now hold every molecule of the files ended
+            writer.mark_sources(ended=ended)
+            ended.clear()
             failed(errors)
             counts["conformers"] += len(rows)
             counts["molecules"] += len({(r.source, r.molecule) for r in rows})
@@ -1057,7 +1110,13 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                 flush()
         if batch:
             flush()
+        writer.mark_sources(ended=ended)
         if old is not None:
+            # its conformers all prepared again: the new library says of their sources
+            # what the old one said
+            marks = old.sources_read()
+            writer.mark_sources(begun=[s for s, read in marks.items() if not read],
+                                ended=[s for s, read in marks.items() if read])
             # the old library's errors, last: once carried (a resumed run finds them
             # among the file's errors) they are neither stored nor reported again
             have = {(e.source, e.index) for e in writer.errors()}

@@ -858,6 +858,7 @@ class Screen:
                         path, lib.fingerprint, fingerprint, "the query's are",
                         self.query[0].parameters, front_end))
                 lib.check_states(front_end)
+                self.library_notes.extend(_unfinished_notes(lib, front_end))
         self.settings = _Settings(
             key=uuid.uuid4().hex, prepare=prep, matching=matching,
             conformers=conformers, threads=threads, top=top, query_name=self.query_name,
@@ -1073,6 +1074,18 @@ def _reading_notes(paths: list, reading: dict, front_end: str) -> List[str]:
         return []
     return [f"{', '.join(given)}: the query is read so; the .surf library's molecules are "
             "as they were prepared"]
+
+
+def _unfinished_notes(lib, front_end: str) -> List[str]:
+    """A note per source whose prepare into the open Library `lib` stopped part way
+    (Library.unfinished): the records after those it holds were never prepared, and a
+    screen of it ranks less than the source holds."""
+    again = "run `surfalign prepare` again" if front_end == "cli" else \
+        "call surfalign.prepare_library again"
+    return [f"{lib.path}: the prepare of {source} stopped "
+            + (f"after record {n}" if n else "before any of its records was stored")
+            + f" (interrupted?); {again} with the same inputs to finish it"
+            for source, n in lib.unfinished()]
 
 
 def _refuse_prepared_twice(libraries: list, files: list) -> None:
