@@ -824,3 +824,31 @@ def test_align_ctrl_c_before_any_probe_was_done_wrote_nothing_and_said_so(tmp_pa
     # the --ply-dir directory is made before any work, as every run makes it; no file
     assert sorted(p.name for p in tmp_path.iterdir()) == ["meshes", "probes.sdf", "ref.sdf"]
     assert not list(out["ply"].iterdir())
+
+
+def test_aligned_mol_lacked_the_score_properties_of_the_cli_sdf(tmp_path):
+    """Alignment.aligned_mol() gave a Mol without the surfalign_ score properties that
+    `surfalign align -o` writes for the same pose (and kept stale ones its record
+    brought): it now carries the same, the SDF being written from it."""
+    import surfalign
+    reference = _embedded("CC(=O)NCc1ccc(O)cc1", "reference")
+    probe = _embedded("Oc1ccccc1", "phenol")
+    probe.SetProp("surfalign_similarity", "0.123")      # a stale one of an earlier run
+    for name, mol in (("ref.sdf", reference), ("probe.sdf", probe)):
+        with Chem.SDWriter(str(tmp_path / name)) as w:
+            w.write(mol)
+    proc = run_surfalign("align", tmp_path / "ref.sdf", tmp_path / "probe.sdf", "--top",
+                         "2", "--threads", "1", "-o", tmp_path / "out.sdf", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    written = list(Chem.SDMolSupplier(str(tmp_path / "out.sdf"), removeHs=False))
+    # the records as the command line reads them (coordinates to the SDF's decimals)
+    ref_record, probe_record = (next(surfalign.read_molecules(tmp_path / f))
+                                for f in ("ref.sdf", "probe.sdf"))
+    poses = surfalign.align(surfalign.prepare(ref_record), probe_record, top=2)
+    assert len(poses) == len(written) == 2
+    for pose, w in zip(poses, written):
+        mol = pose.aligned_mol()
+        got = {n: mol.GetProp(n) for n in mol.GetPropNames() if n.startswith("surfalign_")}
+        want = {n: w.GetProp(n) for n in w.GetPropNames() if n.startswith("surfalign_")}
+        assert got == want and got["surfalign_rank"] == str(pose.rank)
+        assert got["surfalign_reference"] == "reference"

@@ -370,3 +370,26 @@ def test_multi_png_pivot_hidden_under_the_others(result):
     assert len(layers) == 2 and grey == [False, True], grey
     assert np.all(layers[0].get_colors()[:, 3] < 1.0)
     assert np.all(layers[1].get_colors()[:, 3] == 1.0)
+
+
+def test_multi_aligned_mol_lacked_the_sd_properties_the_cli_writes(cli_run, series_sdf):
+    """MultiMolecule.aligned_mol() gave a Mol without the surfalign_ scores of `surfalign
+    multi -o`'s records (and with the pose's own onto the pivot, which the CLI drops):
+    it now carries the molecule's, MultipleAlignment.aligned_mol(k) the regions' too,
+    the very properties of the CLI's SDF, which is written from it."""
+    _, out = cli_run
+    records = [m for m in surfalign.read_molecules(series_sdf)
+               if isinstance(m, surfalign.Molecule)]
+    result = surfalign.multi(records, threads=1)
+    written = list(Chem.SDMolSupplier(str(out / "aligned.sdf"), removeHs=False))
+    assert len(written) == len(result.molecules)
+    for k, (m, w) in enumerate(zip(result.molecules, written)):
+        mol = m.aligned_mol()
+        own = {n: mol.GetProp(n) for n in mol.GetPropNames() if n.startswith("surfalign_")}
+        assert own["surfalign_pivot"] == result.pivot_molecule.name
+        assert "surfalign_similarity" not in own       # the pairwise pose's, not the series'
+        mol = result.aligned_mol(k)
+        full = {n: mol.GetProp(n) for n in mol.GetPropNames() if n.startswith("surfalign_")}
+        assert full == {n: w.GetProp(n) for n in w.GetPropNames()
+                        if n.startswith("surfalign_")}
+        assert set(full) - set(own) == {"surfalign_region_atoms", "surfalign_min_support"}

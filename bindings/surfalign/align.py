@@ -18,6 +18,7 @@ options are the engine's, by the engine's names; their defaults live in the engi
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -393,6 +394,25 @@ def apply_transform(transform: np.ndarray, xyz: np.ndarray) -> np.ndarray:
     return np.asarray(xyz, dtype=np.float64) @ transform[:3, :3].T + transform[:3, 3]
 
 
+# A pose's SD properties (Alignment.sd_properties): the final score's terms beside it, as
+# a ROCS user reads ShapeTanimoto and ColorTanimoto beside TanimotoCombo: which of shape
+# and chemistry a pose's score comes from
+SDF_PROPERTIES = ("surfalign_similarity", "surfalign_tversky", "surfalign_surface_similarity",
+                  "surfalign_volume_similarity", "surfalign_colour_similarity",
+                  "surfalign_score", "surfalign_rmsd", "surfalign_matched", "surfalign_rank",
+                  "surfalign_reference")
+
+
+def without_surfalign_properties(mol):
+    """mol without the surfalign_ SD properties its record brought from an earlier run
+    (a hits file screened again, an aligned series aligned once more): the ones written
+    are this run's, never a second item of one name holding a stale value."""
+    for name in list(mol.GetPropNames()):
+        if name.startswith("surfalign_"):
+            mol.ClearProp(name)
+    return mol
+
+
 @dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
 class Alignment:
     """One pose of the probe on the reference. transform moves the probe's coordinates
@@ -439,8 +459,22 @@ class Alignment:
     def aligned_points(self) -> np.ndarray:
         return apply_transform(self.transform, self.probe.points)
 
-    def aligned_mol(self):
-        """An RDKit Mol of the probe in this pose (a copy; the original is untouched).
+    def sd_properties(self, reference_name: Optional[str] = None) -> dict:
+        """The pose's scores as SD properties (SDF_PROPERTIES, name to text), as
+        `surfalign align -o` writes them: a term the final score left out (NaN) is not
+        given; surfalign_reference is reference_name (default: the reference's name)."""
+        scores = (self.similarity, self.tversky, self.surface_similarity,
+                  self.volume_similarity, self.colour_similarity, self.score)
+        values = (*(None if math.isnan(x) else f"{x:.6f}" for x in scores),
+                  f"{self.rmsd:.4f}", str(self.n_matched), str(self.rank),
+                  self.reference.name if reference_name is None else reference_name)
+        return {k: v for k, v in zip(SDF_PROPERTIES, values) if v is not None}
+
+    def aligned_mol(self, reference_name: Optional[str] = None):
+        """An RDKit Mol of the probe in this pose (a copy; the original is untouched),
+        with the pose's scores as SD properties (sd_properties: those of `surfalign
+        align -o`'s records; reference_name for surfalign_reference, default the
+        reference's) in place of any surfalign_ ones its record brought.
 
         It is the Mol given to prepare() if there was one (its conformer used for the
         surface, moved), else the Molecule's Mol (with the hydrogens the reader added),
@@ -466,6 +500,9 @@ class Alignment:
         for i, (x, y, z) in enumerate(xyz):
             conf.SetAtomPosition(i, Point3D(float(x), float(y), float(z)))
         mol.SetProp("_Name", self.probe.name)
+        without_surfalign_properties(mol)
+        for key, value in self.sd_properties(reference_name).items():
+            mol.SetProp(key, value)
         return mol
 
     def to_dict(self, matched: bool = True) -> dict:

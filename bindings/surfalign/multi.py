@@ -143,8 +143,20 @@ class MultiMolecule:
                           "n_pair_scores": self.n_pair_scores})
 
     def aligned_mol(self):
-        """An RDKit Mol of the molecule in the common frame (a copy)."""
-        return self.alignment.aligned_mol()
+        """An RDKit Mol of the molecule in the common frame (a copy), with its scores
+        as the SD properties `surfalign multi -o` writes: surfalign_pivot,
+        _score_to_pivot, _score_to_consensus, _mean_pair_score (none without a pair)
+        and _n_pair_scores (MultipleAlignment.aligned_mol adds the regions' atoms)."""
+        from .align import without_surfalign_properties
+        # its pose's own onto the pivot (Alignment.sd_properties) are not the series'
+        mol = without_surfalign_properties(self.alignment.aligned_mol())
+        mol.SetProp("surfalign_pivot", self.alignment.reference.name)
+        mol.SetProp("surfalign_score_to_pivot", f"{self.score_to_pivot:.6f}")
+        mol.SetProp("surfalign_score_to_consensus", f"{self.score_to_consensus:.6f}")
+        if self.mean_pair_score is not None:
+            mol.SetProp("surfalign_mean_pair_score", f"{self.mean_pair_score:.6f}")
+        mol.SetProp("surfalign_n_pair_scores", str(self.n_pair_scores))
+        return mol
 
 
 @dataclass(eq=False)    # equal to itself, hashable: == of its arrays would raise
@@ -167,6 +179,17 @@ class MultipleAlignment:
     @property
     def pivot_molecule(self) -> MultiMolecule:
         return self.molecules[self.pivot]
+
+    def aligned_mol(self, k: int):
+        """The k-th molecule in the common frame as `surfalign multi -o` writes it: its
+        MultiMolecule.aligned_mol() with surfalign_region_atoms (1-based, its atoms
+        under the regions) and surfalign_min_support."""
+        mol = self.molecules[k].aligned_mol()
+        under = {int(a) for region in self.regions for member in region.members
+                 if member.molecule == k for a in member.atoms}
+        mol.SetProp("surfalign_region_atoms", " ".join(str(a + 1) for a in sorted(under)))
+        mol.SetProp("surfalign_min_support", f"{self.parameters['min_support']:g}")
+        return mol
 
     def runner_up(self) -> Optional[MultiMolecule]:
         """Of the molecules but the pivot, the one of the highest mean_pair_score (the

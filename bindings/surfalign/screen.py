@@ -109,8 +109,11 @@ class Hit:
 
     def mol(self):
         """The best pose as an RDKit Mol in the frame of the query conformer it scored
-        best against (query_conformer), with the properties of
-        sdf_block() (kept for the top molecules only; None otherwise)."""
+        best against (query_conformer), with the properties of sdf_block(). None for a
+        hit beyond the screen's `top` (only the best `top` poses are kept, so that a
+        library's poses are never all in memory: screen again with a larger top for
+        more) and for a molecule that failed. None rather than an error: a loop over
+        result.hits tells the two kinds of hit apart by it."""
         block = self.sdf_block()
         if block is None:
             return None

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import math
 from typing import Iterable, Optional
 
 import numpy as np
 
-from .align import Alignment, apply_transform
+# SDF_PROPERTIES and without_surfalign_properties are the pose's (align), given here too
+from .align import (SDF_PROPERTIES, Alignment, apply_transform,  # noqa: F401
+                    without_surfalign_properties)
 from .files import AtomicFile
 from .properties import POLAR_HEAVY, class_names
 from .style import REFERENCE_CARBON, UNMATCHED, element_color, rainbow
@@ -245,29 +246,12 @@ def write_colored_meshes(alignment: Alignment, probe_path: str,
     moved.write_ply(probe_path, to_uint8(probe_rgb))
 
 
-# the final score's terms beside it, as a ROCS user reads ShapeTanimoto and ColorTanimoto
-# beside TanimotoCombo: which of shape and chemistry a pose's score comes from
-SDF_PROPERTIES = ("surfalign_similarity", "surfalign_tversky", "surfalign_surface_similarity",
-                  "surfalign_volume_similarity", "surfalign_colour_similarity",
-                  "surfalign_score", "surfalign_rmsd", "surfalign_matched", "surfalign_rank",
-                  "surfalign_reference")
-
 def sdf_block(alignment: Alignment, reference_name: str, notes: Optional[list] = None) -> str:
-    """One SD record of the probe placed in the reference frame, with the SD properties
-    surfalign_similarity and surfalign_tversky (the final score), its surface, volume
-    and colour terms (surfalign_surface_similarity, ...; one the final score left out,
-    NaN, is not written), surfalign_score (the paper's), surfalign_rmsd (Å),
-    surfalign_matched, surfalign_rank and surfalign_reference, as sd_record writes it."""
-    mol = without_surfalign_properties(alignment.aligned_mol())
-    scores = (alignment.similarity, alignment.tversky, alignment.surface_similarity,
-              alignment.volume_similarity, alignment.colour_similarity, alignment.score)
-    values = (*(None if math.isnan(x) else f"{x:.6f}" for x in scores),
-              f"{alignment.rmsd:.4f}", str(alignment.n_matched), str(alignment.rank),
-              reference_name)
-    for key, value in zip(SDF_PROPERTIES, values):
-        if value is not None:
-            mol.SetProp(key, value)
-    return sd_record(mol, notes)
+    """One SD record of the probe placed in the reference frame with its scores as SD
+    properties (Alignment.sd_properties: surfalign_similarity, surfalign_tversky, their
+    terms, surfalign_score, _rmsd, _matched, _rank, and surfalign_reference =
+    reference_name), as sd_record writes it."""
+    return sd_record(alignment.aligned_mol(reference_name), notes)
 
 
 def sd_record(mol, notes: Optional[list] = None) -> str:
@@ -289,16 +273,6 @@ def sd_record(mol, notes: Optional[list] = None) -> str:
             if notes is not None:
                 notes.append(UNSANITISED_NOTE)
     return text
-
-
-def without_surfalign_properties(mol):
-    """mol without the surfalign_ SD properties its record brought from an earlier run
-    (a hits file screened again, an aligned series aligned once more): the ones written
-    are this run's, never a second item of one name holding a stale value."""
-    for name in list(mol.GetPropNames()):
-        if name.startswith("surfalign_"):
-            mol.ClearProp(name)
-    return mol
 
 
 def _sd_text(mol) -> str:

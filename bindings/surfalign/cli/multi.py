@@ -10,7 +10,7 @@ from ..align import prepare_batch, prepare_stream
 from ..chem import rdkit_messages, record_where
 from ..files import AtomicFile, write_json
 from ..multi import multi, multi_defaults
-from ..views import sd_record, without_surfalign_properties
+from ..views import sd_record
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS, PNG_EXTENSIONS,
                       SDF_EXTENSIONS, BatchNotes, Reporter, UsageError,
                       add_input_options, add_spacing_option, add_surface_hydrogens_option,
@@ -137,24 +137,9 @@ def _prepared(molecules, prep: dict, threads: int, reporter: Reporter, errors: l
 def _sdf_records(result, reporter) -> str:
     """The molecules placed, one SD record each (views.sd_record: a record that reads back
     only unsanitised carries the note, said here as align says it)."""
-    pivot = result.pivot_molecule.name
-    min_support = result.parameters["min_support"]
     blocks = []
     for k, m in enumerate(result.molecules):
-        mol = without_surfalign_properties(m.aligned_mol())
-        under = set()
-        for region in result.regions:
-            for member in region.members:
-                if member.molecule == k:
-                    under.update(int(a) for a in member.atoms)
-        mol.SetProp("surfalign_pivot", pivot)
-        mol.SetProp("surfalign_score_to_pivot", f"{m.score_to_pivot:.6f}")
-        mol.SetProp("surfalign_score_to_consensus", f"{m.score_to_consensus:.6f}")
-        if m.mean_pair_score is not None:
-            mol.SetProp("surfalign_mean_pair_score", f"{m.mean_pair_score:.6f}")
-        mol.SetProp("surfalign_n_pair_scores", str(m.n_pair_scores))
-        mol.SetProp("surfalign_region_atoms", " ".join(str(a + 1) for a in sorted(under)))
-        mol.SetProp("surfalign_min_support", f"{min_support:g}")
+        mol = result.aligned_mol(k)         # its SD properties, set in one place
         notes = []
         blocks.append(sd_record(mol, notes))
         if notes:
