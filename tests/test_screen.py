@@ -918,10 +918,10 @@ def _broken_read_runs(files, n_read: int, scheduler=None):
     assert [h.rank for h in run.result().hits] == list(range(1, n_read))
 
 
-def _cli_screen_reading_through(files, tmp_path, reader: str, *args):
-    """`surfalign screen QUERY LIBRARY --scores s.csv --quiet ARGS`, run in a
-    subprocess whose library records pass through `reader`, the source of a generator
-    function broken(records)."""
+def _cli_screen_reading_through(files, tmp_path, reader: str, *args, quiet=True):
+    """`surfalign screen QUERY LIBRARY --scores s.csv --quiet ARGS` (without --quiet
+    when not quiet), run in a subprocess whose library records pass through `reader`,
+    the source of a generator function broken(records)."""
     script = textwrap.dedent("""
         import sys
         import surfalign
@@ -934,8 +934,8 @@ def _cli_screen_reading_through(files, tmp_path, reader: str, *args):
             return read
         screen.noted_reader = noted_reader
         sys.exit(main(["screen", {str(files["query"])!r}, {str(files["library"])!r},
-                       "--scores", {str(tmp_path / "s.csv")!r}, "--quiet",
-                       *{[str(a) for a in args]!r}]))
+                       "--scores", {str(tmp_path / "s.csv")!r},
+                       *{(["--quiet"] if quiet else []) + [str(a) for a in args]!r}]))
         """)
     return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=300)
@@ -1945,8 +1945,9 @@ def test_prepare_of_a_record_with_a_nul_in_its_name_stopped_with_an_internal_err
         assert (error.index, error.name) == (1, "prop\\0anol")
     scores = tmp_path / "s.csv"
     proc = run_surfalign("screen", files["query"], surf, "--scores", scores, "--quiet")
-    assert proc.returncode == 1, proc.stderr
-    assert_one_line(proc.stderr, "record 2 (prop\\0anol): a NUL character")
+    assert proc.returncode == 0, proc.stderr        # stored by prepare: not this run's
+    assert_one_line(proc.stderr, "record 2 (prop\\0anol): a NUL character",
+                    f"(stored when {surf} was prepared)")
     assert "damaged" not in proc.stderr
     with open(scores, newline="") as f:
         assert sorted((r["name"], bool(r["rank"])) for r in csv.DictReader(f)) == [
@@ -2896,3 +2897,107 @@ def test_a_smiles_query_got_one_random_conformer_without_advice(tmp_path, files)
     assert proc.returncode == 0, proc.stderr
     assert "surfalign: query toluene: a single conformer embedded in 3D by ETKDG" in \
         proc.stderr and "--query-conformers 10" in proc.stderr, proc.stderr
+
+
+def test_interrupted_screen_summary_and_scores_looked_complete(files, tmp_path):
+    """A screen stopped by Ctrl-C printed its usual summary ("2 molecules ranked ...")
+    and said nothing of SCORES.csv being partial: now the summary says it was
+    interrupted and the stderr line names the files that hold only what was done (the
+    CSV keeps its columns)."""
+    proc = _cli_screen_reading_through(files, tmp_path, """
+        def broken(records):
+            for k, record in enumerate(records):
+                if k == 4:          # toluene and ethanol (its two conformers) done
+                    raise KeyboardInterrupt
+                yield record
+        """, "-o", tmp_path / "h.sdf", "--chunk", "1", "--threads", "1", quiet=False)
+    assert proc.returncode == 130, proc.stderr
+    first = proc.stdout.splitlines()[0]
+    assert "2 molecules ranked" in first and \
+        first.endswith("(interrupted: the molecules done before Ctrl-C)"), proc.stdout
+    line = proc.stderr.strip().splitlines()[-1]
+    assert line == (f"surfalign screen: interrupted after 2 library molecules; "
+                    f"{tmp_path / 's.csv'} and {tmp_path / 'h.sdf'} hold only those, ranked "
+                    "(the rest of the library was not screened)"), proc.stderr
+    with open(tmp_path / "s.csv", newline="") as f:
+        reader = csv.reader(f)
+        assert tuple(next(reader)) == CSV_COLUMNS and len(list(reader)) == 2
+
+
+def test_screen_of_a_library_with_a_stored_error_exited_1_though_nothing_failed(
+        files, tmp_path):
+    """Every screen of a .surf library holding an error stored by `prepare` said it as
+    a new error and exited 1 (breaking `set -e`), though nothing failed in that run: it
+    is now labelled as stored, keeps its SCORES.csv row and leaves the exit status 0;
+    an error of the run itself (a bad record of a molecule file beside it) still exits
+    1, and many stored errors are one line."""
+    lib = tmp_path / "lib.smi"
+    lib.write_text("CCO ethanol\nC1CC bad_ring\nOc1ccccc1 phenol\n")
+    surf = tmp_path / "lib.surf"
+    surfalign.prepare_library([str(lib)], str(surf))
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "s.csv",
+                         "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert_one_line(proc.stderr, f"{lib} record 2 (bad_ring): RDKit cannot read SMILES",
+                    f"(stored when {surf} was prepared)")
+    rows = read_csv(tmp_path / "s.csv")
+    assert [(r["name"], r["rank"]) for r in rows][-1] == ("bad_ring", "")
+    # an error of this run: exit 1, said as before
+    other = tmp_path / "other.smi"
+    other.write_text("CCC propane\nC1CC broken\n")
+    proc = run_surfalign("screen", files["query"], surf, other, "--scores",
+                         tmp_path / "s2.csv", "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert any(line.startswith(f"surfalign: {other} record 2 (broken)") and "stored" not in line
+               for line in lines), proc.stderr
+    # many stored errors: one line
+    many = tmp_path / "many.smi"
+    many.write_text("CCO ethanol\n" + "".join(f"C1CC bad{k}\n" for k in range(6)))
+    surf = tmp_path / "many.surf"
+    surfalign.prepare_library([str(many)], str(surf))
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "s3.csv",
+                         "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert_one_line(proc.stderr, f"{surf}: 6 errors stored when it was prepared")
+    assert len(read_csv(tmp_path / "s3.csv")) == 7
+
+
+def test_screen_of_an_unfinished_library_gave_no_warning(files, tmp_path):
+    """A library whose prepare was interrupted (SIGINT after its first chunks) was
+    screened with exit 0, "N molecules ranked", and nothing said of the records never
+    prepared: the library now marks each source read to its end, and a screen notes
+    the one that was not (the command line and the Python notes) until prepare finishes
+    it; a library from before the mark opens and claims nothing."""
+    import h5py
+    lib = tmp_path / "decoys.smi"
+    lib.write_text("".join(f"{'C' * (2 + k)}O m{k}\n" for k in range(6)))
+    surf = tmp_path / "lib.surf"
+
+    def stop(done, total):
+        if done >= 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        surfalign.prepare_library([str(lib)], str(surf), chunk=2, progress=stop)
+    note = (f"{surf}: the prepare of {lib} stopped after record 4 (interrupted?); run "
+            "`surfalign prepare` again with the same inputs to finish it")
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "s.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert f"surfalign: {note}" in proc.stderr.splitlines(), proc.stderr
+    assert "4 molecules ranked" in proc.stdout
+    result = surfalign.screen(str(files["query"]), str(surf))
+    assert f"{surf}: the prepare of {lib} stopped after record 4 (interrupted?); call " \
+           "surfalign.prepare_library again with the same inputs to finish it" in result.notes
+    # an old library, without the mark, says nothing; neither does a finished one
+    old = tmp_path / "old.surf"
+    import shutil
+    shutil.copy(surf, old)
+    with h5py.File(old, "r+") as f:
+        del f.attrs["sources_read"]
+    with Library(str(old)) as opened:
+        assert opened.sources_read() == {} and opened.unfinished() == []
+    surfalign.prepare_library([str(lib)], str(surf), chunk=2)
+    proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "s2.csv")
+    assert proc.returncode == 0 and "stopped" not in proc.stderr, proc.stderr
+    assert "6 molecules ranked" in proc.stdout

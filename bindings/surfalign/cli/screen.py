@@ -18,7 +18,7 @@ from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, SDF
                       Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options, check_outputs,
-                      counted, errors_above,
+                      counted, errors_above, interrupted_status,
                       need_file_names, noted_reader, one_line, positive_int,
                       preparation_options, thread_option, whole_number)
 from .align import add_matching_options, engine_options
@@ -66,10 +66,14 @@ and HITS.sdf are written whole and ranked and the .partial file is removed (it s
 only when the process is killed outright). No existing file is replaced unless
 --overwrite is given.
 
-exit status: 0 every molecule scored; 1 some records failed (the others are ranked);
+exit status: 0 every molecule scored; 1 some records failed in this run (the others
+are ranked; a .surf library's stored errors, records that failed when it was
+prepared, are said again, labelled so, and keep their SCORES.csv rows, but are not
+this run's failures);
 2 usage error, an unusable query, an output that exists or cannot be written, or no
 readable library molecule; 130 interrupted by Ctrl-C, 143 by SIGTERM (the outputs
-hold what was done, ranked).
+hold what was done, ranked: the summary says it was interrupted, and stderr names
+the files that hold only those molecules; SCORES.csv keeps its columns).
 """
 
 
@@ -238,10 +242,18 @@ def run(args) -> int:
     done = 0
     interrupted = 0
     broken = None                   # the error that stopped the run part way, if any
+    stored = {}                     # library -> its stored errors met, said at the end
+
+    def said(error) -> None:
+        library = screen.is_stored(error)
+        if library:
+            stored.setdefault(library, []).append(error)
+        else:
+            reporter.error(error)
     try:
         for chunk in screen.run():
             for error in chunk.read_errors:
-                reporter.error(error)
+                said(error)
             for error in chunk.errors:
                 reporter.error(error)
             for note in chunk.notes:
@@ -253,7 +265,7 @@ def run(args) -> int:
                 reporter.progress(min(done, total), total, chunk.hits[-1].name
                                   if chunk.hits else "")
     except KeyboardInterrupt as e:      # Ctrl-C, or SIGTERM (the CLI's Terminated)
-        interrupted = 128 + signal.SIGTERM if type(e).__name__ == "Terminated" else 130
+        interrupted = interrupted_status(e)
     except (LibraryError, RuntimeError, OSError, zlib.error) as e:
         # a library that breaks part way (a damaged .surf or .gz, a lost cluster): said
         # in one line naming the chunk that could not be read, and what was done (the
@@ -264,7 +276,8 @@ def run(args) -> int:
     finally:
         reporter.done()
     for error in screen.read_errors_left():
-        reporter.error(error)
+        said(error)
+    _say_stored(stored, reporter)
     result = screen.result()
     # the rows of records that failed are hits without a rank: a screen that scored no
     # molecule wrote nothing (exit 2), not a SCORES.csv of errors alone
@@ -286,27 +299,54 @@ def run(args) -> int:
         raise UsageError(f"cannot write: {e.strerror or e}") from None
     if stream:
         stream.remove()
+    # what stopped the run, as the summary and the stderr line say it
+    by = ("SIGTERM" if interrupted == 128 + signal.SIGTERM else "Ctrl-C") if interrupted \
+        else ""
     if not args.quiet:
-        _print_summary(result, written, screen)
+        _print_summary(result, written, screen, by)
     if interrupted:
+        # SCORES.csv keeps its columns (other tools read it): this line says it is partial
+        held = " and ".join(written.values())
         print(f"surfalign screen: interrupted after {len(result.hits)} library molecules; "
-              "the outputs hold those, ranked", file=sys.stderr)
+              f"{held or 'no output'} {'hold' if len(written) > 1 else 'holds'} only "
+              "those, ranked (the rest of the library was not screened)", file=sys.stderr)
         return interrupted
     if broken:
         print(f"surfalign screen: stopped after {len(result.hits)} library molecules; the "
               "outputs hold those, ranked", file=sys.stderr)
         return EXIT_USAGE
-    failed = sum(1 for h in result.hits if h.rank is None)
-    return EXIT_SOME_FAILED if result.errors or failed else EXIT_OK
+    # this run's failures only, as `prepare` counts them: a library's stored errors
+    # are said again by every screen of it, which would otherwise all exit 1
+    return EXIT_SOME_FAILED if screen.failed_here(result) else EXIT_OK
 
 
-def _print_summary(result, written: dict, screen) -> None:
+# A library's stored errors said one line each up to this many, else in one line.
+_STORED_LINES = 5
+
+
+def _say_stored(stored: dict, reporter) -> None:
+    """The errors .surf libraries stored when they were prepared (their records that
+    failed then), labelled so: none is a failure of this screen."""
+    for library, errors in stored.items():
+        if len(errors) <= _STORED_LINES:
+            for error in errors:
+                reporter.error(f"{error} (stored when {library} was prepared)")
+        else:
+            reporter.error(f"{library}: {len(errors)} errors stored when it was prepared "
+                           f"(its records that failed then: first {errors[0]})")
+
+
+def _print_summary(result, written: dict, screen, interrupted_by: str = "") -> None:
+    """The summary on stdout; interrupted_by: what stopped the run part way (Ctrl-C,
+    SIGTERM), said in its first line: the ranking is of the molecules done."""
     ranked = [h for h in result.hits if h.rank is not None]
     rate = screen.n_conformers * len(screen.query) / result.seconds if result.seconds else 0
+    stopped = f" (interrupted: the molecules done before {interrupted_by})" \
+        if interrupted_by else ""
     print(f"query: {result.query_name} ({counted(result.n_query_conformers, 'conformer')}); "
           f"{counted(len(ranked), 'molecule')} ranked, "
           f"{counted(screen.n_conformers, 'conformer')} in {result.seconds:.1f} s "
-          f"({rate:.1f} alignments/s)")
+          f"({rate:.1f} alignments/s){stopped}")
     print(f"{'rank':>5} {'name':<28} {'simil.':>7} {'tversky':>7} {'conf':>4}")
     for hit in ranked[:10]:
         print(f"{hit.rank:>5} {hit.name[:28]:<28} {hit.similarity:>7.3f} "
