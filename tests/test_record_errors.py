@@ -115,7 +115,7 @@ def test_a_continued_prepare_exited_1_for_errors_an_earlier_run_stored(tmp_path)
     surf = tmp_path / "lib.surf"
     proc = run_surfalign("prepare", first, "-o", surf, "--threads", "1")
     assert proc.returncode == 1, proc.stderr
-    proc = run_surfalign("prepare", second, "-o", surf, "--threads", "1")
+    proc = run_surfalign("prepare", second, "-o", surf, "--threads", "1", "--append")
     assert proc.returncode == 0, proc.stderr
     assert f"{surf}: 1 molecule, 1 conformer added, 0 errors; 2 conformers and 1 error " \
         "in all" in proc.stdout

@@ -381,7 +381,7 @@ def test_a_deleted_source_was_taken_for_a_library_prepared_in_another_directory(
     surfalign.prepare_library([str(tmp_path / "old" / "y.smi")], "abs.surf", threads=1)
     surfalign.prepare_library(["old/y.smi"], "rel.surf", threads=1)
     (tmp_path / "old" / "y.smi").unlink()
-    surfalign.prepare_library(["new/y.smi"], "abs.surf", threads=1)
+    surfalign.prepare_library(["new/y.smi"], "abs.surf", threads=1, append=True)
     with Library("abs.surf") as lib:
         assert [(r.source, r.name) for r in lib.rows()] == [
             (str(tmp_path / "old" / "y.smi"), "ethanol"), ("new/y.smi", "ethylamine")]
@@ -1837,7 +1837,7 @@ def test_a_library_from_before_checksums_reads_screens_and_takes_more_rows(files
     old = _screened_without_column(files, tmp_path, "checksum")
     more = tmp_path / "more.smi"
     more.write_text("CCCl chloroethane\n")
-    counts = surfalign.prepare_library([str(more)], str(old), threads=1)
+    counts = surfalign.prepare_library([str(more)], str(old), threads=1, append=True)
     assert counts["errors"] == 0
     with Library(old) as lib:
         assert lib.n_molecules() == len(LIBRARY_SMILES) + 1
@@ -1865,7 +1865,7 @@ def test_rows_an_older_build_appended_to_a_library_with_checksums_raised_index_e
     assert not result.errors and all(h.rank for h in result.hits)
     more = tmp_path / "more.smi"
     more.write_text("CCCl chloroethane\n")
-    assert surfalign.prepare_library([str(more)], str(lib), threads=1)["errors"] == 0
+    assert surfalign.prepare_library([str(more)], str(lib), threads=1, append=True)["errors"] == 0
     with Library(lib) as l:
         assert len(l) == n + 1 and l._file["conformers/checksum"].shape[0] == n - 2
         l.rows()[-1].surface()
@@ -2344,14 +2344,14 @@ def test_a_continued_prepare_of_a_library_with_failed_records_said_0_errors(tmp_
 def test_a_continued_library_took_a_new_file_in_without_a_word(tmp_path):
     """`surfalign prepare other.sdf -o lib.surf` on a library of lib.sdf.gz appended
     other's records with only "lib.surf exists: continuing it" said: a user who meant
-    the same molecules under another name got every one stored twice. Appending stays
-    (a library grows file by file); the new file is now named as new to the library."""
+    the same molecules under another name got every one stored twice. A library grows
+    file by file when asked (--append), and the new file is named as new to it."""
     first, second = tmp_path / "a.smi", tmp_path / "b.smi"
     first.write_text("CCO ethanol\n")
     second.write_text("CCC propane\n")
     surf = tmp_path / "lib.surf"
     assert run_surfalign("prepare", first, "-o", surf, "--threads", "1").returncode == 0
-    proc = run_surfalign("prepare", second, "-o", surf, "--threads", "1")
+    proc = run_surfalign("prepare", second, "-o", surf, "--threads", "1", "--append")
     assert proc.returncode == 0, proc.stderr
     assert f"{second} is new to {surf}: its records are added to those the library " \
         "holds" in proc.stderr
@@ -2506,7 +2506,7 @@ def test_a_library_from_before_the_properties_column_still_reads_and_appends(fil
     from surfalign.library import row_checksum
     old = _screened_without_column(files, tmp_path, "properties")
     more = _records_with_properties(tmp_path / "more.sdf")
-    assert surfalign.prepare_library([str(more)], str(old), threads=1)["errors"] == 0
+    assert surfalign.prepare_library([str(more)], str(old), threads=1, append=True)["errors"] == 0
     with Library(old) as lib:
         rows = lib.rows()
         assert "properties" not in lib._file["conformers"]
@@ -3001,3 +3001,42 @@ def test_screen_of_an_unfinished_library_gave_no_warning(files, tmp_path):
     proc = run_surfalign("screen", files["query"], surf, "--scores", tmp_path / "s2.csv")
     assert proc.returncode == 0 and "stopped" not in proc.stderr, proc.stderr
     assert "6 molecules ranked" in proc.stdout
+
+
+def test_prepare_into_an_existing_library_merged_another_file_silently(tmp_path):
+    """A mistyped `prepare other.sdf -o lib.surf` added other's records to a library of
+    other files, with a note but exit 1 of its own records' errors only: a file the
+    library holds no record of now stops the run before any work (exit 2, the library
+    untouched) unless --append; the Python call alike unless append=True. The same
+    command again still continues an interrupted run, also of a file it had not begun
+    (every input is marked begun when the run starts)."""
+    first, second, third = (tmp_path / f"{n}.smi" for n in "abc")
+    first.write_text("CCO ethanol\nCCN ethylamine\n")
+    second.write_text("CCC propane\n")
+    third.write_text("CCCl chloroethane\n")
+    surf = tmp_path / "lib.surf"
+    assert run_surfalign("prepare", first, "-o", surf, "--threads", "1").returncode == 0
+    before = surf.read_bytes()
+    proc = run_surfalign("prepare", second, "-o", surf, "--threads", "1")
+    assert proc.returncode == 2, proc.stderr
+    assert_one_line(proc.stderr, f"{surf} exists and holds the records of {first}, none "
+                    f"of {second}: --append adds them to it, --overwrite starts it afresh")
+    assert "continuing it" not in proc.stderr
+    assert surf.read_bytes() == before
+    with pytest.raises(LibraryError, match=r"append=True adds them to it, another output "
+                                           r"name starts afresh"):
+        surfalign.prepare_library([str(second)], str(surf), threads=1)
+    assert surf.read_bytes() == before
+    # a run of two files that stopped before its second: the same command continues it
+    with Library(str(surf)) as lib:
+        fingerprint, options = lib.fingerprint, lib.options
+    with LibraryWriter(str(surf), fingerprint, options) as writer:
+        writer.mark_sources(begun=[str(third)])
+    proc = run_surfalign("prepare", first, third, "-o", surf, "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    counts = surfalign.prepare_library([str(second)], str(surf), threads=1, append=True)
+    assert counts["molecules"] == 1
+    with Library(str(surf)) as lib:
+        assert [r.name for r in lib.rows()] == ["ethanol", "ethylamine", "chloroethane",
+                                                "propane"]
+        assert lib.unfinished() == []

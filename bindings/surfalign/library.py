@@ -983,14 +983,55 @@ def _stored_spelling(path, sources: set, output: str) -> str:
     return path
 
 
+def new_inputs(output: str, inputs) -> List[str]:
+    """The molecule files of `inputs` that the library `output` (if it exists) has never
+    begun reading, neither stored a record of nor been told to read by a run that
+    stopped before them (sources_read): what continuing it would add rather than
+    resume. [] when the file does not exist, holds no source yet, or is no library
+    (the writer says why). A relative path the library knows by another spelling of
+    the same file is not new (_stored_spelling)."""
+    if not os.path.exists(output):
+        return []
+    try:
+        with Library(output) as lib:
+            known = {source for source, _ in lib.done()} | set(lib.sources_read())
+    except LibraryError:
+        return []
+    if not known:
+        return []
+    paths = [os.fspath(p) for p in inputs]
+    return [p for p in paths if _stored_spelling(p, known, output) not in known]
+
+
+def refuse_new_inputs(output: str, inputs, front_end: str) -> None:
+    """LibraryError when continuing the library `output` would add molecule files it
+    holds none of: a mistyped -o would merge two libraries. Adding them is asked for
+    (--append, append=True); the message names the front end's own spelling."""
+    from .chem import option_advice
+    new = new_inputs(output, inputs)
+    if not new:
+        return
+    with Library(output) as lib:
+        known = sorted({source for source, _ in lib.done()} | set(lib.sources_read()))
+    held = ", ".join(known[:3]) + (f" and {len(known) - 3} more" if len(known) > 3 else "")
+    added = new[0] + (f" and {len(new) - 1} more" if len(new) > 1 else "")
+    afresh = "--overwrite starts it afresh" if front_end == "cli" else \
+        "another output name starts afresh"
+    raise LibraryError(f"{output} exists and holds the records of {held}, none of "
+                       f"{added}: {option_advice(front_end, 'append', True)} adds them to "
+                       f"it, {afresh}")
+
+
 def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 0,
                     chunk: int = DEFAULT_CHUNK, add_hs: bool = True, embed: bool = False,
                     max_atoms: Optional[int] = DEFAULT_MAX_ATOMS, on_error=None,
-                    on_note=None, progress=None, read=None,
-                    **options) -> dict:
+                    on_note=None, progress=None, read=None, append: bool = False,
+                    front_end: str = "python", **options) -> dict:
     """Prepares every molecule of `inputs` (molecule files, also .gz) into the library
-    `output` (.surf), appending to it if it exists (a resumed run: records it holds are
-    skipped). Writes and flushes a chunk of `chunk` molecules at a time. on_error(err)
+    `output` (.surf), continuing it if it exists (a resumed run: records it holds are
+    skipped); an input it has never begun reading (new_inputs) is refused with a
+    LibraryError unless append=True, as a mistyped output would merge two libraries
+    (front_end: whose spelling the message gives). Writes and flushes a chunk of `chunk` molecules at a time. on_error(err)
     is called per RecordError, on_note(line) per note on generated conformers (a
     molecule ETKDG built none for, kept as read: conformers.generation_notes);
     progress(records done, records in all or None); read:
@@ -1044,10 +1085,16 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             yield from _library_groups(old)
             return
         stored_sources = {source for source, _ in done}     # every input's, before any
-        for path in [_stored_spelling(p, stored_sources, output) for p in inputs]:
-            if stored_sources and path not in stored_sources and on_note:
-                # appending is what a continued library does; said, because the same
-                # molecules in a file of another name would be stored twice
+        paths = [_stored_spelling(p, stored_sources, output) for p in inputs]
+        # every input begun now, each read to its end once its last molecule is
+        # committed (flush): a screen of a library whose prepare stopped part way, even
+        # before a file's first record, says so, and running the same command again
+        # continues it without --append
+        writer.mark_sources(begun=[os.fspath(p) for p in paths])
+        for path in paths:
+            if stored_sources and path not in stored_sources and on_note and append:
+                # said, because the same molecules in a file of another name would be
+                # stored twice
                 on_note(f"{path} is new to {output}: its records are added to those "
                         "the library holds")
             reading = OpenGroup()
@@ -1059,15 +1106,14 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                     return True
                 group = reading.continued_by(record)
                 return group is not None and (group.source, group.index) in done
-            # begun now, read to its end once its last molecule is committed (flush):
-            # a screen of a library whose prepare stopped part way says so
-            writer.mark_sources(begun=[os.fspath(path)])
             # what the library holds is passed over before it is embedded again
             yield from conformer_groups((read or read_molecules)(
                 os.fspath(path), add_hs=add_hs, embed=embed, max_atoms=max_atoms,
                 skip=stored), reading)
             ended.append(os.fspath(path))
 
+    if not again and not append:
+        refuse_new_inputs(output, inputs, front_end)
     created = not os.path.exists(output)
     # A .surf input is opened once, before the output is created (a file that is no
     # library stops the run there), and read for its conformers, rows and errors.

@@ -7,7 +7,7 @@ import os
 
 from ..conformers import MAX_CONFORMERS, NO_CONFORMER_HELP
 from ..library import (DEFAULT_CHUNK, FORMAT_VERSION, SUFFIXES, Library, LibraryError,
-                       LibraryLocked, input_library, prepare_library)
+                       LibraryLocked, input_library, prepare_library, refuse_new_inputs)
 from ..files import RepeatedInput
 from ._common import (EXIT_OK, EXIT_SOME_FAILED, Reporter, UsageError, add_reading_options,
                       add_spacing_option, add_surface_hydrogens_option,
@@ -47,7 +47,9 @@ example:
   surfalign prepare old.surf -o heavy.surf --no-surface-hydrogens
 
 LIB.surf that exists is continued (with the same options and --conformers, else the
-run stops before any work); --overwrite starts it afresh.
+run stops before any work): the same command again finishes an interrupted run; a
+LIBRARY file it holds no record of is added only with --append (a mistyped -o would
+merge two libraries); --overwrite starts it afresh.
 
 exit status: 0 no record failed in this run; 1 some records failed in this run (each
 reported and stored as an error; a .surf input's stored errors, carried over into the
@@ -75,6 +77,9 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                         f"{NO_CONFORMER_HELP}; "
                         "default 0: the records' own, consecutive records with one name "
                         "being conformers of one molecule)")
+    p.add_argument("--append", action="store_true",
+                   help="add LIBRARY files that LIB.surf holds no record of to it "
+                        "(default: off, such a file stops the run before any work)")
     p.add_argument("--chunk", type=positive_int, default=DEFAULT_CHUNK, metavar="N",
                    help=f"molecules prepared and written at a time (default {DEFAULT_CHUNK})")
     add_spacing_option(p)
@@ -90,7 +95,7 @@ def run(args) -> int:
     prep = preparation_options(args)
     reporter = Reporter(quiet=args.quiet)
     try:
-        _, conformers = input_library(args.inputs, args.conformers, args.out)
+        again, conformers = input_library(args.inputs, args.conformers, args.out)
     except LibraryError as e:
         raise UsageError(str(e)) from None
     resume = os.path.exists(args.out) and not args.overwrite
@@ -101,6 +106,11 @@ def run(args) -> int:
                 try:            # said before the note that it is continued; a UsageError
                     lib.check_continuable(prep, conformers, "cli")
                 except LibraryError as e:   # passes the outer except
+                    raise UsageError(str(e)) from None
+            if not args.append and again is None:    # a .surf input is its own rows
+                try:
+                    refuse_new_inputs(args.out, args.inputs, "cli")
+                except LibraryError as e:
                     raise UsageError(str(e)) from None
         except LibraryLocked as e:
             raise UsageError(str(e)) from None
@@ -134,6 +144,7 @@ def run(args) -> int:
             args.inputs, args.out, conformers=args.conformers, threads=args.threads,
             chunk=args.chunk, add_hs=args.add_hs, embed=args.embed,
             max_atoms=args.max_atoms, on_error=on_error, on_note=reporter.note,
+            append=args.append, front_end="cli",
             progress=progress if reporter.show_progress else None,
             read=noted_reader(reporter), **prep)
     except (LibraryError, RepeatedInput) as e:
