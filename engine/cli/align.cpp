@@ -449,7 +449,10 @@ int cmd_align(const std::vector<std::string>& argv) {
                                .set("top", options.top_k)
                                .set("score_only", score_only)
                                .set("options", options_json(options)))
-        .set("surfalign_version", SURFALIGN_VERSION);
+        .set("surfalign_version", SURFALIGN_VERSION)
+        // the Python CLI's key: false there for a run interrupted part way, which this
+        // one never writes (a signal ends it before its outputs)
+        .set("complete", true);
     if (!write_json(doc, *json_path)) return kUsage;
   }
   // no probe read: the error lines say it all, as in the Python `surfalign align`, not
