@@ -1,6 +1,8 @@
 """Reading molecules (surfalign.chem): each format on small fixtures named for what they
 catch, per-record errors that never stop the other records, names, radii, hydrogens."""
 
+import textwrap
+
 import numpy as np
 import pytest
 from rdkit import Chem
@@ -919,3 +921,63 @@ def test_a_space_separated_smiles_table_put_its_columns_into_the_name(tmp_path):
     first = next(iter(read_molecules(swapped)))
     assert isinstance(first, RecordError)
     assert "a header with the SMILES column not first" in first.message
+
+
+def test_a_large_smiles_was_embedded_before_its_size_was_refused(tmp_path, monkeypatch):
+    """A SMILES of 600 carbons (1,802 atoms with its hydrogens) was embedded by ETKDG,
+    minutes and gigabytes, before max_atoms refused it (a fuzzing run's hang): its size
+    is now judged before the embedding, hydrogens counted as the record would have
+    them, and a molecule within the limit is still embedded."""
+    import surfalign.chem as chem
+    path = tmp_path / "big.smi"
+    path.write_text("C" * 600 + " big\nCCO ethanol\n")
+    embedded = []
+    real = chem._embed
+    monkeypatch.setattr(chem, "_embed", lambda mol, **kw: (embedded.append(mol.GetNumAtoms()),
+                                                           real(mol, **kw))[1])
+    big, ethanol = read_molecules(str(path), max_atoms=1000)
+    assert isinstance(big, RecordError) and big.name == "big"
+    assert "1802 atoms (hydrogens included), more than max_atoms=1000" in big.message, big
+    assert ethanol.name == "ethanol" and ethanol.n_atoms == 9
+    assert embedded == [3]                        # ethanol's heavy atoms alone
+    # hydrogens counted only where the record keeps them
+    small = tmp_path / "dodecane.smi"
+    small.write_text("CCCCCCCCCCCC dodecane\n")
+    (refused,) = read_molecules(str(small), max_atoms=20)
+    assert isinstance(refused, RecordError) and "38 atoms" in refused.message, refused
+    (kept,) = read_molecules(str(small), max_atoms=20, add_hs=False)
+    assert kept.n_atoms == 12 and kept.embedded
+    assert embedded == [3, 12]
+
+
+def test_a_negative_mol2_atom_count_ate_gigabytes(tmp_path):
+    """A MOL2 record whose counts line gives -1 atoms was handed to RDKit, which sized
+    its tables by it and took 6.7 GB in 5 s (a fuzzing run's): the counts are checked
+    first, the record is refused on one line and the next one is still read."""
+    good = textwrap.dedent("""\
+        @<TRIPOS>MOLECULE
+        water
+         3 2
+        SMALL
+        NO_CHARGES
+
+        @<TRIPOS>ATOM
+         1 O 0.0000 0.0000 0.0000 O.3 1 HOH 0.0
+         2 H 0.9572 0.0000 0.0000 H 1 HOH 0.0
+         3 H -0.2400 0.9266 0.1000 H 1 HOH 0.0
+        @<TRIPOS>BOND
+         1 1 2 1
+         2 1 3 1
+        """)
+    bad = good.replace("water\n 3 2", "negative\n -1 0").replace("water", "negative")
+    huge = good.replace("water\n 3 2", "huge\n 3000000000 2").replace("water", "huge")
+    word = good.replace("water\n 3 2", "word\n three 2").replace("water", "word")
+    path = tmp_path / "counts.mol2"
+    path.write_text(bad + huge + word + good)
+    records = list(read_molecules(str(path)))
+    assert [r.name for r in records] == ["negative", "huge", "word", "water"]
+    for r, fragment in zip(records, ("gives -1 atoms", "gives 3000000000 atoms",
+                                     "gives 'three' atoms, not a whole number")):
+        assert isinstance(r, RecordError) and fragment in r.message, r
+        assert "\n" not in r.message
+    assert records[3].n_atoms == 3

@@ -88,12 +88,20 @@ _SIZE_MAX = 2 ** 64 - 1         # the engine's size_t: a larger limit is no limi
 def _too_many_atoms(record, max_atoms: Optional[int], front_end: str):
     """The record, or a RecordError when it has more than max_atoms atoms (None: no
     limit): read_molecules' max_atoms."""
-    if not isinstance(record, Molecule) or max_atoms is None:
+    if not isinstance(record, Molecule):
         return record
-    message = _engine.too_many_atoms(record.n_atoms, min(max_atoms, _SIZE_MAX),
-                                     option_advice(front_end, "max_atoms", max_atoms),
-                                     option_advice(front_end, "max_atoms"))
+    message = _atom_limit(record.n_atoms, max_atoms, front_end)
     return RecordError(record.source, record.index, record.name, message) if message else record
+
+
+def _atom_limit(n_atoms: int, max_atoms: Optional[int], front_end: str) -> Optional[str]:
+    """Why n_atoms are more than read_molecules' max_atoms allows (None: within it, or
+    no limit): the engine's one message for both front ends."""
+    if max_atoms is None:
+        return None
+    return _engine.too_many_atoms(n_atoms, min(max_atoms, _SIZE_MAX),
+                                  option_advice(front_end, "max_atoms", max_atoms),
+                                  option_advice(front_end, "max_atoms")) or None
 
 
 def one_line(text) -> str:
@@ -353,7 +361,7 @@ def read_molecules(path: Union[str, os.PathLike], *, add_hs: bool = True,
             return
         head = _without_bom(head)
         ctx = _Context(source=source, stem=stem, fmt=fmt, add_hs=add_hs, embed=embed,
-                       front_end=front_end, skip=skip)
+                       front_end=front_end, skip=skip, max_atoms=max_atoms)
         lines = _lines(head, stream, failed)
         last = None         # the last record read: where a file that broke stopped
         try:
@@ -550,6 +558,7 @@ class _Context:
     embed: bool
     front_end: str = "python"     # FRONT_ENDS: whose option names the advice uses
     skip: Optional[Callable[[SkippedRecord], bool]] = None    # read_molecules' skip
+    max_atoms: Optional[int] = None     # read_molecules' max_atoms
 
     def default_name(self, index: int, one_record: bool = False) -> str:
         # A file that holds a single record (XYZR, PQR, PDB without MODELs, MOL) is named
@@ -845,11 +854,33 @@ def _mol2_charges(block: str, mol: Chem.Mol) -> Optional[np.ndarray]:
     return np.array([a.GetDoubleProp("_TriposPartialCharge") for a in mol.GetAtoms()])
 
 
+def _mol2_counts_problem(lines: list) -> Optional[str]:
+    """What is wrong with a MOL2 record's counts line (its atoms and bonds), or None.
+    RDKit sizes its tables by these numbers before it reads a line: a count of -1 took
+    it gigabytes in seconds (a fuzzing run's), so one that is no whole number from 0 to
+    the record's own length is refused here."""
+    if len(lines) < 3:
+        return None                     # RDKit says what is missing
+    for what, text in zip(("atoms", "bonds"), lines[2].split()[:2]):
+        try:
+            n = int(text)
+        except ValueError:
+            return f"its counts line gives {text!r} {what}, not a whole number"
+        if not 0 <= n <= len(lines):
+            return (f"its counts line gives {n} {what}, which a record of {len(lines)} "
+                    "lines cannot hold")
+    return None
+
+
 def _read_mol2(ctx: _Context, lines) -> Iterator[Record]:
     index = -1
     for index, block in enumerate(_split_mol2(lines)):
         lines = _split_lines(block)
         name = (lines[1].strip() if len(lines) > 1 else "") or ctx.default_name(index)
+        counts = _mol2_counts_problem(lines)
+        if counts:
+            yield ctx.error(index, name, f"not a valid MOL2 record: {counts}")
+            continue
         mol, warning = _parse_with_fallback(
             lambda sanitize: Chem.MolFromMol2Block(block, sanitize=sanitize, removeHs=False))
         if mol is None:
@@ -1375,6 +1406,13 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
     hydrogens_added, embedded, stripped = 0, False, None
     if needs_embedding or (flat and ctx.embed):
         mol, stripped = largest_fragment(mol)
+        # the limit before ETKDG, not after: a SMILES of thousands of atoms took it
+        # minutes and gigabytes to embed before the record was refused for its size
+        too_many = _atom_limit(mol.GetNumAtoms() + (sum(a.GetTotalNumHs() for a in
+                                                        mol.GetAtoms()) if ctx.add_hs else 0),
+                               ctx.max_atoms, ctx.front_end)
+        if too_many:
+            return ctx.error(index, name, too_many)
         with rdkit_messages() as log:
             embedded_mol, hydrogens_added = _embed(mol, keep_added_hydrogens=ctx.add_hs,
                                                    log=log)
