@@ -552,3 +552,19 @@ def test_surface_and_points_printed_no_summary_though_quiet_says_there_is_one(
     piped = run_surfalign(command, sdf, "--json", "-")
     assert piped.returncode == 0, piped.stderr
     assert [m["name"] for m in strict_json(piped.stdout)["molecules"]] == ["ethanol", "phenol"]
+
+
+@pytest.mark.parametrize("command, directory, suffix", [("points", "--points-out", ".csv"),
+                                                         ("surface", "--mesh-out", ".ply")])
+def test_json_named_as_a_molecules_own_file_was_overwritten_by_it(tmp_path, command,
+                                                                   directory, suffix):
+    """`points one.sdf --points-out . --json one.csv` (a molecule named one) wrote the
+    molecule's CSV and then the JSON to the same path, exit 0 and no word (a fuzzing
+    run's): the run now stops before any work, naming both."""
+    clash = tmp_path / f"one_atom{suffix}"
+    proc = run_surfalign(command, DATA / "one_atom.xyzr", directory, tmp_path,
+                         "--json", clash)
+    assert proc.returncode == 2, proc.stderr
+    assert_one_line(proc.stderr, f"cannot write {clash}: it is also the file {clash} of "
+                                 "one_atom; give it another name")
+    assert everything_in(tmp_path) == []

@@ -289,15 +289,23 @@ def check_outputs(args, files=(), directories=(), inputs=()) -> None:
         raise UsageError(str(e)) from None
 
 
-def planned_files(directory: Optional[str], suffix: str, names, overwrite: bool) -> list:
+def planned_files(directory: Optional[str], suffix: str, names, overwrite: bool,
+                  taken=()) -> list:
     """One path in `directory` per name (unique within the run, see UniqueNames), all
-    handed out before any work; a UsageError when one exists and not `overwrite`. None
-    per name without a directory."""
+    handed out before any work; a UsageError when one exists and not `overwrite`, or
+    is one of the run's own named outputs `taken` (--json x.csv beside --points-out
+    . for a molecule named x: one file would silently hold the other). None per name
+    without a directory."""
     names = list(names)
     if not directory:
         return [None] * len(names)
     unique = UniqueNames(directory, suffix)
     paths = [unique.path(name) for name in names]
+    given = {os.path.realpath(p): p for p in taken if p and p != "-"}
+    for name, path in zip(names, paths):
+        if os.path.realpath(path) in given:
+            raise UsageError(f"cannot write {given[os.path.realpath(path)]}: it is also the "
+                             f"file {path} of {name}; give it another name")
     try:
         refuse_existing(paths, overwrite)
     except OutputError as e:

@@ -299,7 +299,9 @@ class _Meshes:
     def __init__(self, args, reference_name: str, molecules):
         names = [f"{reference_name}_reference"] + [
             f"{m.name}_pose{rank}" for m in molecules for rank in range(1, args.top + 1)]
-        paths = planned_files(args.ply_dir, ".ply", names, args.overwrite)
+        paths = planned_files(args.ply_dir, ".ply", names, args.overwrite,
+                              taken=[args.out, args.json, args.html, args.png,
+                                     args.points_csv])
         self.reference_path = paths[0]
         self._paths = dict(zip([(id(m), rank) for m in molecules
                                 for rank in range(1, args.top + 1)], paths[1:]))

@@ -158,8 +158,10 @@ def run(args) -> int:
         raise no_readable_input(errors)
     names = [m.name for m in molecules]
     csvs = dict(zip(map(id, molecules),
-                    planned_files(args.points_out, ".csv", names, args.overwrite)))
-    pngs = dict(zip(map(id, molecules), planned_files(args.png, ".png", names, args.overwrite)))
+                    planned_files(args.points_out, ".csv", names, args.overwrite,
+                                  taken=[args.json])))
+    pngs = dict(zip(map(id, molecules), planned_files(args.png, ".png", names, args.overwrite,
+                                                      taken=[args.json])))
     records = []
     for molecule, surface, _ in build_surfaces(
             molecules, reporter, errors, probe_radius=args.probe_radius,

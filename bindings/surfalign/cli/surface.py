@@ -145,7 +145,7 @@ def run(args) -> int:
     if not molecules:
         raise no_readable_input(errors)
     mesh_files = planned_files(args.mesh_out, ".ply", [m.name for m in molecules],
-                               args.overwrite)
+                               args.overwrite, taken=[args.json])
     records = [record for _, _, record in build_surfaces(
         molecules, reporter, errors, probe_radius=args.probe_radius,
         vertex_density=args.vertex_density, mesh_files=mesh_files, debug=args.debug,
