@@ -3040,3 +3040,94 @@ def test_prepare_into_an_existing_library_merged_another_file_silently(tmp_path)
         assert [r.name for r in lib.rows()] == ["ethanol", "ethylamine", "chloroethane",
                                                 "propane"]
         assert lib.unfinished() == []
+
+
+# ------------------------------------------------------------------ damaged libraries
+
+@pytest.fixture(scope="module")
+def tiny_surf(tmp_path_factory):
+    """tiny.surf: a library of two molecules (toluene, ethanol), for copies to damage."""
+    d = tmp_path_factory.mktemp("tiny")
+    sdf = write_sdf(d / "tiny.sdf", [embedded("Cc1ccccc1", "toluene"),
+                                     embedded("CCO", "ethanol")])
+    surf = d / "tiny.surf"
+    counts = surfalign.prepare_library([str(sdf)], str(surf), threads=1)
+    assert counts["conformers"] == 2 and counts["errors"] == 0
+    return surf
+
+
+def _damaged_copy(tiny_surf, tmp_path, change):
+    """A copy of tiny.surf changed by change(h5py.File) (or, for bytes, change(bytes)
+    returning bytes)."""
+    import h5py
+    damaged = tmp_path / "damaged.surf"
+    damaged.write_bytes(tiny_surf.read_bytes())
+    if change.__name__.startswith("bytes_"):
+        damaged.write_bytes(change(damaged.read_bytes()))
+    else:
+        with h5py.File(damaged, "r+") as f:
+            change(f)
+    return damaged
+
+
+def _set_committed(values):
+    def change(f):
+        f["meta/committed"][:] = values
+    return change
+
+
+def _set_attribute(name, value):
+    def change(f):
+        if value is None:
+            del f.attrs[name]
+        else:
+            f.attrs[name] = value
+    return change
+
+
+def bytes_root_btree_signature(data: bytes) -> bytes:
+    # the first B-tree node (of the root group's links): "wrong B-tree signature"
+    at = data.index(b"TREE")
+    return data[:at] + b"XREE" + data[at + 4:]
+
+
+def _no_meta(f):
+    del f["meta"]
+
+
+@pytest.mark.parametrize("change, says", [
+    (_set_committed([99, 0]), "its committed row counts [99, 0] exceed its rows "
+                              "(2 conformers, 0 errors)"),
+    (_set_committed([3, 99]), "its committed row counts [3, 99] exceed its rows"),
+    (_set_committed([-1, -1]), "its committed row counts [-1, -1] are negative"),
+    (_no_meta, "it has no meta/committed"),
+    (_set_attribute("options", None), "it has no options attribute"),
+    (_set_attribute("options", "[1,2]"), "its options attribute is [1, 2], not a JSON object"),
+    (_set_attribute("options", "{bad"), "its options attribute is no JSON"),
+    (_set_attribute("format_version", "1"), "its format_version attribute is '1', not a "
+                                            "whole number"),
+    (_set_attribute("conformers", "x"), "its conformers attribute is 'x', not a whole number"),
+    (bytes_root_btree_signature, "HDF5 cannot read it ("),
+], ids=["committed-past-conformers", "committed-past-errors", "committed-negative",
+        "no-meta", "no-options", "options-a-list", "options-not-json",
+        "format-version-text", "conformers-text", "byte-damage"])
+def test_a_damaged_surf_was_an_internal_error_naming_no_file(tiny_surf, tmp_path, change,
+                                                             says):
+    """A library damaged in its committed counts, meta group, root attributes or HDF5
+    structure stopped screen and prepare with "internal error: IndexError: list index
+    out of range" (or a KeyError, ValueError, OSError; or a bare JSON message) naming no
+    file. Opening it now says, in one line, which library and what is wrong, for every
+    front end (the check is Library's), and prepare leaves no output behind."""
+    damaged = _damaged_copy(tiny_surf, tmp_path, change)
+    expected = f"{damaged}: not a readable surfalign library: {says}"
+    with pytest.raises(LibraryError) as caught:
+        Library(str(damaged))
+    assert expected in str(caught.value) and "prepare it again" in str(caught.value)
+    query = write_sdf(tmp_path / "q.sdf", [embedded("Cc1ccccc1", "q", seed=3)])
+    for args in (("screen", query, damaged, "--scores", tmp_path / "s.csv"),
+                 ("prepare", damaged, "-o", tmp_path / "new.surf")):
+        proc = run_surfalign(*args, "--quiet")
+        assert proc.returncode == 2, proc.stderr
+        assert_one_line(proc.stderr, expected)
+        assert "internal error" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["damaged.surf", "q.sdf"]

@@ -290,17 +290,42 @@ class Library:
             raise LibraryError(f"{self.path}: not a surfalign library (not an HDF5 file: "
                                f"{reason})") from None
         try:
-            self._check()
+            with self._reading():
+                self._check()
         except BaseException:
             self._file.close()
             raise
+
+    @contextlib.contextmanager
+    def _reading(self):
+        """Turns what h5py raises for a file damaged in its structure (OSError, and
+        RuntimeError or KeyError for a damaged link or object header) into a
+        LibraryError naming the file: bad input, not a bug."""
+        try:
+            yield
+        except (OSError, RuntimeError, KeyError, UnicodeDecodeError) as e:
+            reason = _h5_reason(e) if isinstance(e, OSError) else str(e).strip("'\"")
+            raise self._damaged(f"HDF5 cannot read it ({reason})") from None
+
+    def _damaged(self, what: str) -> LibraryError:
+        """The one message of a library damaged as a whole (its structure, attributes
+        or committed counts), `what` saying what is wrong."""
+        return LibraryError(f"{self.path}: not a readable surfalign library: {what} (the "
+                            "file is damaged; copy it again, or prepare it again from its "
+                            "molecule files)")
+
+    def _whole_number(self, name: str, default: int) -> int:
+        value = self._file.attrs.get(name, default)
+        if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
+            return int(value)
+        raise self._damaged(f"its {name} attribute is {value!r}, not a whole number")
 
     def _check(self) -> None:
         attrs = self._file.attrs
         if attrs.get("format") != FORMAT:
             raise LibraryError(f"{self.path}: not a surfalign library (an HDF5 file "
                                f"without format = '{FORMAT}')")
-        version = int(attrs.get("format_version", -1))
+        version = self._whole_number("format_version", -1)
         if version != FORMAT_VERSION:
             # not from the file itself: `prepare OLD.surf` reads it with this reader too
             raise LibraryError(
@@ -311,6 +336,36 @@ class Library:
             missing = [f for f in fields if f"{group}/{f}" not in self._file]
             if missing:
                 raise LibraryError(f"{self.path}: damaged library: no {group}/{missing[0]}")
+        # checked once here, so that what reads them later (every front end) need not
+        committed = self._file.get("meta/committed")
+        if committed is None:
+            raise self._damaged("it has no meta/committed (its committed row counts)")
+        if committed.shape != (2,) or committed.dtype.kind not in "iu":
+            raise self._damaged(f"its meta/committed is {committed.dtype} of shape "
+                                f"{committed.shape}, not 2 whole numbers")
+        try:
+            options = json.loads(attrs["options"])
+        except KeyError:
+            raise self._damaged("it has no options attribute") from None
+        except (TypeError, ValueError) as e:    # not text, or not JSON
+            raise self._damaged(f"its options attribute is no JSON ({e})") from None
+        if not isinstance(options, dict):
+            raise self._damaged(f"its options attribute is {options!r}, not a JSON object")
+        self._options = options
+        if not isinstance(attrs.get("fingerprint"), str):
+            raise self._damaged("it has no fingerprint attribute (text)")
+        if self._whole_number("conformers", 0) < 0:
+            raise self._damaged(f"its conformers attribute is {attrs['conformers']}, "
+                                "less than 0")
+        self._rows = self._row_counts()
+        self._committed()           # counts within the rows
+
+    def _row_counts(self) -> tuple:
+        """(conformer rows, error rows) every column of each group holds (the optional
+        ones may be shorter): what the committed counts cannot exceed."""
+        return tuple(min(self._file[f"{group}/{f}"].shape[0] for f in fields)
+                     for group, fields in (("conformers", _CONFORMER_FIELDS),
+                                           ("errors", _ERROR_FIELDS)))
 
     # -- what the file says
     @property
@@ -319,11 +374,11 @@ class Library:
 
     @property
     def options(self) -> dict:
-        return json.loads(self._file.attrs["options"])
+        return dict(self._options)      # read and checked on opening (_check)
 
     @property
     def conformers(self) -> int:
-        return int(self._file.attrs.get("conformers", 0))
+        return self._whole_number("conformers", 0)
 
     @property
     def surfalign_version(self) -> str:
@@ -366,8 +421,16 @@ class Library:
         if not self._file:
             raise LibraryError(f"{self.path}: the library is closed (use it inside its "
                                "`with` block, or open it again)")
-        c = self._file["meta/committed"][()]
-        return int(c[0]), int(c[1])
+        with self._reading():
+            n, m = (int(v) for v in self._file["meta/committed"][()])
+            if not (0 <= n <= self._rows[0] and 0 <= m <= self._rows[1]):
+                self._rows = self._row_counts()     # a writer appended rows since
+        if n < 0 or m < 0:
+            raise self._damaged(f"its committed row counts [{n}, {m}] are negative")
+        if n > self._rows[0] or m > self._rows[1]:
+            raise self._damaged(f"its committed row counts [{n}, {m}] exceed its rows "
+                                f"({self._rows[0]} conformers, {self._rows[1]} errors)")
+        return n, m
 
     def __len__(self) -> int:
         """Conformers stored (complete rows)."""
@@ -431,7 +494,8 @@ class Library:
         n = len(self)
         if not n:
             return
-        first = np.flatnonzero(np.asarray(self._file["conformers/conformer"][:n]) == 0)
+        with self._reading():
+            first = np.flatnonzero(np.asarray(self._file["conformers/conformer"][:n]) == 0)
         starts = list(first) + [n]
         begin = 0
         for k in range(1, len(starts)):
@@ -497,8 +561,9 @@ class Library:
         if not n:
             return []
         g = self._file["errors"]
-        src, names, msgs = (_read_strings(g[f][:n]) for f in ("source", "name", "message"))
-        idx = g["index"][:n]
+        with self._reading():
+            src, names, msgs = (_read_strings(g[f][:n]) for f in ("source", "name", "message"))
+            idx = g["index"][:n]
         return [RecordError(src[k], int(idx[k]), names[k] or None, msgs[k])
                 for k in range(n)]
 
@@ -562,6 +627,11 @@ class Library:
         what a resumed run does not prepare again."""
         out = set()
         n, m = self._committed()
+        with self._reading():
+            self._done(out, n, m)
+        return out
+
+    def _done(self, out: set, n: int, m: int) -> None:
         if n:
             g = self._file["conformers"]
             out.update(zip(_read_strings(g["source"][:n]), (int(v) for v in g["index"][:n])))
@@ -571,7 +641,6 @@ class Library:
         if m:
             g = self._file["errors"]
             out.update(zip(_read_strings(g["source"][:m]), (int(v) for v in g["index"][:m])))
-        return out
 
     def __repr__(self) -> str:
         if not self._file:                  # closed: h5py's File is false then
