@@ -3131,3 +3131,33 @@ def test_a_damaged_surf_was_an_internal_error_naming_no_file(tiny_surf, tmp_path
         assert_one_line(proc.stderr, expected)
         assert "internal error" not in proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["damaged.surf", "q.sdf"]
+
+
+def bytes_last_btree_signature(data: bytes) -> bytes:
+    # the last B-tree node, of a dataset's chunks: the file opens, its rows do not read
+    at = data.rindex(b"TREE")
+    return data[:at] + b"XREE" + data[at + 4:]
+
+
+def test_prepare_of_a_damaged_surf_left_an_empty_library_behind(tiny_surf, tmp_path):
+    """`prepare damaged.surf -o new.surf` stopped with an error (exit 2) and left new.surf,
+    an empty library, behind; a second run then continued it. A library the call
+    created that holds no row when it stops is now removed; one that existed before the
+    call is kept."""
+    damaged = _damaged_copy(tiny_surf, tmp_path, bytes_last_btree_signature)
+    new = tmp_path / "new.surf"
+    proc = run_surfalign("prepare", damaged, "-o", new, "--quiet")
+    assert proc.returncode == 2, proc.stderr
+    assert_one_line(proc.stderr, f"{damaged}: damaged library: conformers 1-2 cannot be read")
+    assert not new.exists()
+    with pytest.raises(LibraryError, match="cannot be read"):
+        surfalign.prepare_library(str(damaged), str(new), threads=1)
+    assert not new.exists()
+    # an empty library that was there before the call is not this call's to remove
+    with Library(str(tiny_surf)) as lib:
+        fingerprint, options = lib.fingerprint, lib.options
+    LibraryWriter(str(new), fingerprint, options).close()
+    with pytest.raises(LibraryError, match="cannot be read"):
+        surfalign.prepare_library(str(damaged), str(new), threads=1)
+    with Library(str(new)) as lib:
+        assert len(lib) == 0

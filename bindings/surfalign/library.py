@@ -1108,7 +1108,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     command line's says what was done to the records). Returns counts: molecules,
     conformers, errors, skipped (records already in the file), and what the file then
     holds, stored_conformers and stored_errors (a resumed run's errors from before). A
-    file the call created that would hold no molecule is removed (nothing written).
+    file the call created that would hold no molecule is removed (nothing written),
+    also when the call stops with an error; one that existed before it never is.
 
     `inputs` may instead be one .surf library (input_library): its stored conformers
     are prepared again, with this surfalign and these options, from their mol blocks as
@@ -1184,65 +1185,74 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     if not again and not append:
         refuse_new_inputs(output, inputs, front_end)
     created = not os.path.exists(output)
-    # A .surf input is opened once, before the output is created (a file that is no
-    # library stops the run there), and read for its conformers, rows and errors.
-    with (Library(again) if again else contextlib.nullcontext()) as old, \
-            LibraryWriter(output, fingerprint, opts,
-                          conformers if old is None else old.conformers) as writer:
-        if progress and old is not None:
-            total = len(old)
-        done = writer.done()
-        batch = []
-        ended = []      # sources read to their end whose rows may not be committed yet
+    opened = False      # the output opened by this call's writer, not another's
+    held = 0            # conformers the output holds (committed)
+    try:
+        # A .surf input is opened once, before the output is created (a file that is no
+        # library stops the run there), and read for its conformers, rows and errors.
+        with (Library(again) if again else contextlib.nullcontext()) as old, \
+                LibraryWriter(output, fingerprint, opts,
+                              conformers if old is None else old.conformers) as writer:
+            opened = True
+            if progress and old is not None:
+                total = len(old)
+            done = writer.done()
+            batch = []
+            ended = []      # sources read to their end whose rows may not be committed yet
 
-        def flush():
-            nonlocal done_records
-            # conformers is 0 for a .surf input (input_library refuses any other)
-            rows, errors = prepare_groups(batch, conformers, threads, opts, on_note)
-            writer.append(rows, [e for e in errors if e.index is not None])
-            # the groups taken by now hold every molecule of the files ended
-            writer.mark_sources(ended=ended)
-            ended.clear()
-            failed(errors)
-            counts["conformers"] += len(rows)
-            counts["molecules"] += len({(r.source, r.molecule) for r in rows})
-            done_records += sum(g.n_records for g in batch)
-            batch.clear()
-            if progress:
-                progress(done_records, total)
+            def flush():
+                nonlocal done_records, held
+                # conformers is 0 for a .surf input (input_library refuses any other)
+                rows, errors = prepare_groups(batch, conformers, threads, opts, on_note)
+                writer.append(rows, [e for e in errors if e.index is not None])
+                held = len(writer)
+                # the groups taken by now hold every molecule of the files ended
+                writer.mark_sources(ended=ended)
+                ended.clear()
+                failed(errors)
+                counts["conformers"] += len(rows)
+                counts["molecules"] += len({(r.source, r.molecule) for r in rows})
+                done_records += sum(g.n_records for g in batch)
+                batch.clear()
+                if progress:
+                    progress(done_records, total)
 
-        for group in groups():
-            if group.errors and not group.molecules and \
-                    all(e.index is None for e in group.errors):
-                failed(group.errors)        # the file as a whole
-                continue
-            if (group.source, group.index) in done:
-                counts["skipped"] += group.n_records
-                done_records += group.n_records
-                continue
-            batch.append(group)
-            if len(batch) >= chunk:
+            for group in groups():
+                if group.errors and not group.molecules and \
+                        all(e.index is None for e in group.errors):
+                    failed(group.errors)        # the file as a whole
+                    continue
+                if (group.source, group.index) in done:
+                    counts["skipped"] += group.n_records
+                    done_records += group.n_records
+                    continue
+                batch.append(group)
+                if len(batch) >= chunk:
+                    flush()
+            if batch:
                 flush()
-        if batch:
-            flush()
-        writer.mark_sources(ended=ended)
-        if old is not None:
-            # its conformers all prepared again: the new library says of their sources
-            # what the old one said
-            marks = old.sources_read()
-            writer.mark_sources(begun=[s for s, read in marks.items() if not read],
-                                ended=[s for s, read in marks.items() if read])
-            # the old library's errors, last: once carried (a resumed run finds them
-            # among the file's errors) they are neither stored nor reported again
-            have = {(e.source, e.index) for e in writer.errors()}
-            carried = [e for e in old.errors() if (e.source, e.index) not in have]
-            writer.append([], carried)
-            failed(carried)
-        counts["stored_conformers"] = len(writer)
-        counts["stored_errors"] = writer.n_errors
-    if created and not counts["stored_conformers"]:
-        # a file this call created that holds no molecule (only errors, or nothing) is
-        # removed: nothing readable writes nothing, and a second call, say with
-        # embed=True, is then not a continuation that skips those records as stored
-        os.remove(output)
+            writer.mark_sources(ended=ended)
+            if old is not None:
+                # its conformers all prepared again: the new library says of their sources
+                # what the old one said
+                marks = old.sources_read()
+                writer.mark_sources(begun=[s for s, read in marks.items() if not read],
+                                    ended=[s for s, read in marks.items() if read])
+                # the old library's errors, last: once carried (a resumed run finds them
+                # among the file's errors) they are neither stored nor reported again
+                have = {(e.source, e.index) for e in writer.errors()}
+                carried = [e for e in old.errors() if (e.source, e.index) not in have]
+                writer.append([], carried)
+                failed(carried)
+            counts["stored_conformers"] = held = len(writer)
+            counts["stored_errors"] = writer.n_errors
+    finally:
+        if created and opened and not held:
+            # a file this call created that holds no molecule (only errors, or nothing)
+            # is removed, at the end or when the run stops with an error: nothing
+            # readable writes nothing, nothing half-written is left, and a second call,
+            # say with embed=True, is then not a continuation that skips those records
+            # as stored. A library that existed before the call is never removed.
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(output)
     return counts
