@@ -886,8 +886,8 @@ def test_read_error_of_the_next_chunk_was_reported_with_the_chunk_before(files, 
     assert proc.returncode == 1, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 2, proc.stderr
-    assert "(phenol): conformer 0: its prepared surface in the library does not read " \
-        "back" in lines[0], proc.stderr
+    assert f"(phenol): conformer 0: its prepared surface in the library {damaged} does " \
+        "not read back" in lines[0], proc.stderr
     assert f"damaged library: conformers {propane + 1}-{propane + 1} cannot be read" \
         in lines[1], proc.stderr
 
@@ -1714,8 +1714,8 @@ def test_screen_of_a_library_with_a_damaged_row_stopped_with_an_internal_error_o
     assert proc.returncode == 1, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 2, proc.stderr
-    assert "(phenol): conformer 0: its prepared surface in the library does not read " \
-        "back (truncated PreparedSurface state)" in lines[0], lines[0]
+    assert f"(phenol): conformer 0: its prepared surface in the library {damaged} does " \
+        "not read back (truncated PreparedSurface state)" in lines[0], lines[0]
     assert "(naphthalene): conformer 0: the probe: the shape index of point 0 is " \
         "6.189e+133, outside [-1, 1]" in lines[1], lines[1]
     with open(scores, newline="") as f:
@@ -1791,7 +1791,7 @@ def test_a_byte_changed_in_a_stored_point_was_screened_as_if_whole(files, tmp_pa
     proc = run_surfalign("screen", files["query"], damaged, "--scores", scores, "--quiet")
     assert proc.returncode == 1, proc.stderr
     assert_one_line(proc.stderr, "(phenol): conformer 0: its prepared surface in the "
-                    "library does not read back (its checksum does not match its mol block "
+                    f"library {damaged} does not read back (its checksum does not match its mol block "
                     "and state): the library is damaged")
     with open(scores, newline="") as f:
         ranked = sorted(r["name"] for r in csv.DictReader(f) if r["rank"])
@@ -2530,7 +2530,8 @@ def test_a_damaged_properties_text_is_that_records_error(files, tmp_path):
     for damage, words, ranked in (('{"vendor_id": "Z9999", "IC50 (nM)": "12.5"}',
                                    "checksum does not match", 2),
                                   ('{"vendor_id": "Z1234", ',
-                                   "cannot write its pose: the library's SD properties do not read back", 3)):
+                                   "cannot write its pose: its SD properties in the library "
+                                   f"{tmp_path / 'damaged.surf'} do not read back", 3)):
         damaged = tmp_path / "damaged.surf"
         shutil.copy(surf, damaged)
         with h5py.File(damaged, "r+") as f:
@@ -3161,3 +3162,30 @@ def test_prepare_of_a_damaged_surf_left_an_empty_library_behind(tiny_surf, tmp_p
         surfalign.prepare_library(str(damaged), str(new), threads=1)
     with Library(str(new)) as lib:
         assert len(lib) == 0
+
+
+def test_a_damaged_row_was_said_of_its_source_file_not_of_its_library(tiny_surf, tmp_path):
+    """A row of a damaged library was reported as "tiny.sdf record 2 (ethanol): conformer
+    0: its prepared surface in the library does not read back ...": the record's source
+    file, not the library, so of several libraries screened the damaged one was not
+    told. The message now names the library too; the scores stay keyed by the record."""
+    def change(f):
+        state = bytearray(f["conformers/state"][1])
+        state[len(state) // 2] ^= 0xFF
+        f["conformers/state"][1] = np.frombuffer(bytes(state), np.uint8)
+    damaged = _damaged_copy(tiny_surf, tmp_path, change)
+    sound = tmp_path / "sound.surf"
+    sound.write_bytes(tiny_surf.read_bytes())
+    query = write_sdf(tmp_path / "q.sdf", [embedded("Cc1ccccc1", "q", seed=3)])
+    scores = tmp_path / "s.csv"
+    proc = run_surfalign("screen", query, sound, damaged, "--scores", scores, "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, "record 2 (ethanol): conformer 0: its prepared surface in "
+                    f"the library {damaged} does not read back")
+    with open(scores, newline="") as f:
+        failed = [r for r in csv.DictReader(f) if not r["rank"]]
+    assert [(r["name"], r["source"]) for r in failed] == [
+        ("ethanol", str(tiny_surf.with_suffix(".sdf")))], failed
+    # prepared again, the row is its record's error, said of the library too
+    proc = run_surfalign("prepare", damaged, "-o", tmp_path / "new.surf", "--quiet")
+    assert f"in the library {damaged} does not read back" in proc.stderr, proc.stderr

@@ -162,11 +162,17 @@ class LibraryRow:
     seconds: float
     checksum: Optional[int] = None  # row_checksum as written; None: an older library
     properties: str = ""            # properties_text of its record ("": none stored)
+    library: str = ""               # the .surf it was read from ("": made, not read)
 
     def __repr__(self) -> str:      # not its mol block and state bytes
         from .chem import record_where
         return (f"LibraryRow({self.name!r}, conformer {self.conformer}, "
                 f"{record_where(self.source, self.index)}, {self.n_points} points)")
+
+    def _in_library(self) -> str:
+        # a row's errors name its record (source and index, the scores' key) and the
+        # library it is stored in: of several, the one damaged
+        return f"the library {self.library}" if self.library else "the library"
 
     def verify(self) -> None:
         """Raises ChecksumMismatch when the row's mol block or state was damaged after
@@ -190,8 +196,9 @@ class LibraryRow:
         file damaged after it was written: the state's own checks refuse it)."""
         from .chem import RecordError, one_line
         return RecordError(self.source, self.index, self.name,
-                           f"conformer {self.conformer}: its prepared surface in the library "
-                           f"does not read back ({one_line(e)}): the library is damaged; "
+                           f"conformer {self.conformer}: its prepared surface in "
+                           f"{self._in_library()} does not read back ({one_line(e)}): the "
+                           "library is damaged; "
                            "copy it again or prepare it again")
 
     def record(self):
@@ -206,7 +213,8 @@ class LibraryRow:
                                                   removeHs=False))
         if mol is None:
             raise InputError(RecordError(self.source, self.index, self.name,
-                                         "the library's mol block does not read back"))
+                                         f"its mol block in {self._in_library()} does "
+                                         "not read back"))
         for key, value in self.property_items():
             mol.SetProp(key, value)
         try:
@@ -231,7 +239,8 @@ class LibraryRow:
             pass
         from .chem import InputError, RecordError
         raise InputError(RecordError(self.source, self.index, self.name,
-                                     "the library's SD properties do not read back"))
+                                     f"its SD properties in {self._in_library()} do not "
+                                     "read back"))
 
     def prepared(self, parameters: dict):
         """The PreparedMolecule of this conformer (no perception, no preparation)."""
@@ -485,7 +494,8 @@ class Library:
                            n_points=int(cols["n_points"][k]),
                            seconds=float(cols["seconds"][k]),
                            checksum=int(checksums[k]) if k < len(checksums) else None,
-                           properties=properties[k] if k < len(properties) else "")
+                           properties=properties[k] if k < len(properties) else "",
+                           library=self.path)
                 for k in range(stop - start)]
 
     def molecule_bounds(self, size: int) -> Iterator[tuple]:
