@@ -886,8 +886,8 @@ def test_read_error_of_the_next_chunk_was_reported_with_the_chunk_before(files, 
     assert proc.returncode == 1, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 2, proc.stderr
-    assert "(phenol): conformer 0: its prepared surface in the library does not read " \
-        "back" in lines[0], proc.stderr
+    assert f"(phenol): conformer 0: its prepared surface in the library {damaged} does " \
+        "not read back" in lines[0], proc.stderr
     assert f"damaged library: conformers {propane + 1}-{propane + 1} cannot be read" \
         in lines[1], proc.stderr
 
@@ -1714,8 +1714,8 @@ def test_screen_of_a_library_with_a_damaged_row_stopped_with_an_internal_error_o
     assert proc.returncode == 1, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 2, proc.stderr
-    assert "(phenol): conformer 0: its prepared surface in the library does not read " \
-        "back (truncated PreparedSurface state)" in lines[0], lines[0]
+    assert f"(phenol): conformer 0: its prepared surface in the library {damaged} does " \
+        "not read back (truncated PreparedSurface state)" in lines[0], lines[0]
     assert "(naphthalene): conformer 0: the probe: the shape index of point 0 is " \
         "6.189e+133, outside [-1, 1]" in lines[1], lines[1]
     with open(scores, newline="") as f:
@@ -1791,7 +1791,7 @@ def test_a_byte_changed_in_a_stored_point_was_screened_as_if_whole(files, tmp_pa
     proc = run_surfalign("screen", files["query"], damaged, "--scores", scores, "--quiet")
     assert proc.returncode == 1, proc.stderr
     assert_one_line(proc.stderr, "(phenol): conformer 0: its prepared surface in the "
-                    "library does not read back (its checksum does not match its mol block "
+                    f"library {damaged} does not read back (its checksum does not match its mol block "
                     "and state): the library is damaged")
     with open(scores, newline="") as f:
         ranked = sorted(r["name"] for r in csv.DictReader(f) if r["rank"])
@@ -2530,7 +2530,8 @@ def test_a_damaged_properties_text_is_that_records_error(files, tmp_path):
     for damage, words, ranked in (('{"vendor_id": "Z9999", "IC50 (nM)": "12.5"}',
                                    "checksum does not match", 2),
                                   ('{"vendor_id": "Z1234", ',
-                                   "cannot write its pose: the library's SD properties do not read back", 3)):
+                                   "cannot write its pose: its SD properties in the library "
+                                   f"{tmp_path / 'damaged.surf'} do not read back", 3)):
         damaged = tmp_path / "damaged.surf"
         shutil.copy(surf, damaged)
         with h5py.File(damaged, "r+") as f:
@@ -3040,3 +3041,151 @@ def test_prepare_into_an_existing_library_merged_another_file_silently(tmp_path)
         assert [r.name for r in lib.rows()] == ["ethanol", "ethylamine", "chloroethane",
                                                 "propane"]
         assert lib.unfinished() == []
+
+
+# ------------------------------------------------------------------ damaged libraries
+
+@pytest.fixture(scope="module")
+def tiny_surf(tmp_path_factory):
+    """tiny.surf: a library of two molecules (toluene, ethanol), for copies to damage."""
+    d = tmp_path_factory.mktemp("tiny")
+    sdf = write_sdf(d / "tiny.sdf", [embedded("Cc1ccccc1", "toluene"),
+                                     embedded("CCO", "ethanol")])
+    surf = d / "tiny.surf"
+    counts = surfalign.prepare_library([str(sdf)], str(surf), threads=1)
+    assert counts["conformers"] == 2 and counts["errors"] == 0
+    return surf
+
+
+def _damaged_copy(tiny_surf, tmp_path, change):
+    """A copy of tiny.surf changed by change(h5py.File) (or, for bytes, change(bytes)
+    returning bytes)."""
+    import h5py
+    damaged = tmp_path / "damaged.surf"
+    damaged.write_bytes(tiny_surf.read_bytes())
+    if change.__name__.startswith("bytes_"):
+        damaged.write_bytes(change(damaged.read_bytes()))
+    else:
+        with h5py.File(damaged, "r+") as f:
+            change(f)
+    return damaged
+
+
+def _set_committed(values):
+    def change(f):
+        f["meta/committed"][:] = values
+    return change
+
+
+def _set_attribute(name, value):
+    def change(f):
+        if value is None:
+            del f.attrs[name]
+        else:
+            f.attrs[name] = value
+    return change
+
+
+def bytes_root_btree_signature(data: bytes) -> bytes:
+    # the first B-tree node (of the root group's links): "wrong B-tree signature"
+    at = data.index(b"TREE")
+    return data[:at] + b"XREE" + data[at + 4:]
+
+
+def _no_meta(f):
+    del f["meta"]
+
+
+@pytest.mark.parametrize("change, says", [
+    (_set_committed([99, 0]), "its committed row counts [99, 0] exceed its rows "
+                              "(2 conformers, 0 errors)"),
+    (_set_committed([3, 99]), "its committed row counts [3, 99] exceed its rows"),
+    (_set_committed([-1, -1]), "its committed row counts [-1, -1] are negative"),
+    (_no_meta, "it has no meta/committed"),
+    (_set_attribute("options", None), "it has no options attribute"),
+    (_set_attribute("options", "[1,2]"), "its options attribute is [1, 2], not a JSON object"),
+    (_set_attribute("options", "{bad"), "its options attribute is no JSON"),
+    (_set_attribute("format_version", "1"), "its format_version attribute is '1', not a "
+                                            "whole number"),
+    (_set_attribute("conformers", "x"), "its conformers attribute is 'x', not a whole number"),
+    (bytes_root_btree_signature, "HDF5 cannot read it ("),
+], ids=["committed-past-conformers", "committed-past-errors", "committed-negative",
+        "no-meta", "no-options", "options-a-list", "options-not-json",
+        "format-version-text", "conformers-text", "byte-damage"])
+def test_a_damaged_surf_was_an_internal_error_naming_no_file(tiny_surf, tmp_path, change,
+                                                             says):
+    """A library damaged in its committed counts, meta group, root attributes or HDF5
+    structure stopped screen and prepare with "internal error: IndexError: list index
+    out of range" (or a KeyError, ValueError, OSError; or a bare JSON message) naming no
+    file. Opening it now says, in one line, which library and what is wrong, for every
+    front end (the check is Library's), and prepare leaves no output behind."""
+    damaged = _damaged_copy(tiny_surf, tmp_path, change)
+    expected = f"{damaged}: not a readable surfalign library: {says}"
+    with pytest.raises(LibraryError) as caught:
+        Library(str(damaged))
+    assert expected in str(caught.value) and "prepare it again" in str(caught.value)
+    query = write_sdf(tmp_path / "q.sdf", [embedded("Cc1ccccc1", "q", seed=3)])
+    for args in (("screen", query, damaged, "--scores", tmp_path / "s.csv"),
+                 ("prepare", damaged, "-o", tmp_path / "new.surf")):
+        proc = run_surfalign(*args, "--quiet")
+        assert proc.returncode == 2, proc.stderr
+        assert_one_line(proc.stderr, expected)
+        assert "internal error" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["damaged.surf", "q.sdf"]
+
+
+def bytes_last_btree_signature(data: bytes) -> bytes:
+    # the last B-tree node, of a dataset's chunks: the file opens, its rows do not read
+    at = data.rindex(b"TREE")
+    return data[:at] + b"XREE" + data[at + 4:]
+
+
+def test_prepare_of_a_damaged_surf_left_an_empty_library_behind(tiny_surf, tmp_path):
+    """`prepare damaged.surf -o new.surf` stopped with an error (exit 2) and left new.surf,
+    an empty library, behind; a second run then continued it. A library the call
+    created that holds no row when it stops is now removed; one that existed before the
+    call is kept."""
+    damaged = _damaged_copy(tiny_surf, tmp_path, bytes_last_btree_signature)
+    new = tmp_path / "new.surf"
+    proc = run_surfalign("prepare", damaged, "-o", new, "--quiet")
+    assert proc.returncode == 2, proc.stderr
+    assert_one_line(proc.stderr, f"{damaged}: damaged library: conformers 1-2 cannot be read")
+    assert not new.exists()
+    with pytest.raises(LibraryError, match="cannot be read"):
+        surfalign.prepare_library(str(damaged), str(new), threads=1)
+    assert not new.exists()
+    # an empty library that was there before the call is not this call's to remove
+    with Library(str(tiny_surf)) as lib:
+        fingerprint, options = lib.fingerprint, lib.options
+    LibraryWriter(str(new), fingerprint, options).close()
+    with pytest.raises(LibraryError, match="cannot be read"):
+        surfalign.prepare_library(str(damaged), str(new), threads=1)
+    with Library(str(new)) as lib:
+        assert len(lib) == 0
+
+
+def test_a_damaged_row_was_said_of_its_source_file_not_of_its_library(tiny_surf, tmp_path):
+    """A row of a damaged library was reported as "tiny.sdf record 2 (ethanol): conformer
+    0: its prepared surface in the library does not read back ...": the record's source
+    file, not the library, so of several libraries screened the damaged one was not
+    told. The message now names the library too; the scores stay keyed by the record."""
+    def change(f):
+        state = bytearray(f["conformers/state"][1])
+        state[len(state) // 2] ^= 0xFF
+        f["conformers/state"][1] = np.frombuffer(bytes(state), np.uint8)
+    damaged = _damaged_copy(tiny_surf, tmp_path, change)
+    sound = tmp_path / "sound.surf"
+    sound.write_bytes(tiny_surf.read_bytes())
+    query = write_sdf(tmp_path / "q.sdf", [embedded("Cc1ccccc1", "q", seed=3)])
+    scores = tmp_path / "s.csv"
+    proc = run_surfalign("screen", query, sound, damaged, "--scores", scores, "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    assert_one_line(proc.stderr, "record 2 (ethanol): conformer 0: its prepared surface in "
+                    f"the library {damaged} does not read back")
+    with open(scores, newline="") as f:
+        failed = [r for r in csv.DictReader(f) if not r["rank"]]
+    assert [(r["name"], r["source"]) for r in failed] == [
+        ("ethanol", str(tiny_surf.with_suffix(".sdf")))], failed
+    # prepared again, the row is its record's error, said of the library too
+    proc = run_surfalign("prepare", damaged, "-o", tmp_path / "new.surf", "--quiet")
+    assert f"in the library {damaged} does not read back" in proc.stderr, proc.stderr

@@ -162,11 +162,17 @@ class LibraryRow:
     seconds: float
     checksum: Optional[int] = None  # row_checksum as written; None: an older library
     properties: str = ""            # properties_text of its record ("": none stored)
+    library: str = ""               # the .surf it was read from ("": made, not read)
 
     def __repr__(self) -> str:      # not its mol block and state bytes
         from .chem import record_where
         return (f"LibraryRow({self.name!r}, conformer {self.conformer}, "
                 f"{record_where(self.source, self.index)}, {self.n_points} points)")
+
+    def _in_library(self) -> str:
+        # a row's errors name its record (source and index, the scores' key) and the
+        # library it is stored in: of several, the one damaged
+        return f"the library {self.library}" if self.library else "the library"
 
     def verify(self) -> None:
         """Raises ChecksumMismatch when the row's mol block or state was damaged after
@@ -190,8 +196,9 @@ class LibraryRow:
         file damaged after it was written: the state's own checks refuse it)."""
         from .chem import RecordError, one_line
         return RecordError(self.source, self.index, self.name,
-                           f"conformer {self.conformer}: its prepared surface in the library "
-                           f"does not read back ({one_line(e)}): the library is damaged; "
+                           f"conformer {self.conformer}: its prepared surface in "
+                           f"{self._in_library()} does not read back ({one_line(e)}): the "
+                           "library is damaged; "
                            "copy it again or prepare it again")
 
     def record(self):
@@ -206,7 +213,8 @@ class LibraryRow:
                                                   removeHs=False))
         if mol is None:
             raise InputError(RecordError(self.source, self.index, self.name,
-                                         "the library's mol block does not read back"))
+                                         f"its mol block in {self._in_library()} does "
+                                         "not read back"))
         for key, value in self.property_items():
             mol.SetProp(key, value)
         try:
@@ -231,7 +239,8 @@ class LibraryRow:
             pass
         from .chem import InputError, RecordError
         raise InputError(RecordError(self.source, self.index, self.name,
-                                     "the library's SD properties do not read back"))
+                                     f"its SD properties in {self._in_library()} do not "
+                                     "read back"))
 
     def prepared(self, parameters: dict):
         """The PreparedMolecule of this conformer (no perception, no preparation)."""
@@ -290,17 +299,42 @@ class Library:
             raise LibraryError(f"{self.path}: not a surfalign library (not an HDF5 file: "
                                f"{reason})") from None
         try:
-            self._check()
+            with self._reading():
+                self._check()
         except BaseException:
             self._file.close()
             raise
+
+    @contextlib.contextmanager
+    def _reading(self):
+        """Turns what h5py raises for a file damaged in its structure (OSError, and
+        RuntimeError or KeyError for a damaged link or object header) into a
+        LibraryError naming the file: bad input, not a bug."""
+        try:
+            yield
+        except (OSError, RuntimeError, KeyError, UnicodeDecodeError) as e:
+            reason = _h5_reason(e) if isinstance(e, OSError) else str(e).strip("'\"")
+            raise self._damaged(f"HDF5 cannot read it ({reason})") from None
+
+    def _damaged(self, what: str) -> LibraryError:
+        """The one message of a library damaged as a whole (its structure, attributes
+        or committed counts), `what` saying what is wrong."""
+        return LibraryError(f"{self.path}: not a readable surfalign library: {what} (the "
+                            "file is damaged; copy it again, or prepare it again from its "
+                            "molecule files)")
+
+    def _whole_number(self, name: str, default: int) -> int:
+        value = self._file.attrs.get(name, default)
+        if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
+            return int(value)
+        raise self._damaged(f"its {name} attribute is {value!r}, not a whole number")
 
     def _check(self) -> None:
         attrs = self._file.attrs
         if attrs.get("format") != FORMAT:
             raise LibraryError(f"{self.path}: not a surfalign library (an HDF5 file "
                                f"without format = '{FORMAT}')")
-        version = int(attrs.get("format_version", -1))
+        version = self._whole_number("format_version", -1)
         if version != FORMAT_VERSION:
             # not from the file itself: `prepare OLD.surf` reads it with this reader too
             raise LibraryError(
@@ -311,6 +345,36 @@ class Library:
             missing = [f for f in fields if f"{group}/{f}" not in self._file]
             if missing:
                 raise LibraryError(f"{self.path}: damaged library: no {group}/{missing[0]}")
+        # checked once here, so that what reads them later (every front end) need not
+        committed = self._file.get("meta/committed")
+        if committed is None:
+            raise self._damaged("it has no meta/committed (its committed row counts)")
+        if committed.shape != (2,) or committed.dtype.kind not in "iu":
+            raise self._damaged(f"its meta/committed is {committed.dtype} of shape "
+                                f"{committed.shape}, not 2 whole numbers")
+        try:
+            options = json.loads(attrs["options"])
+        except KeyError:
+            raise self._damaged("it has no options attribute") from None
+        except (TypeError, ValueError) as e:    # not text, or not JSON
+            raise self._damaged(f"its options attribute is no JSON ({e})") from None
+        if not isinstance(options, dict):
+            raise self._damaged(f"its options attribute is {options!r}, not a JSON object")
+        self._options = options
+        if not isinstance(attrs.get("fingerprint"), str):
+            raise self._damaged("it has no fingerprint attribute (text)")
+        if self._whole_number("conformers", 0) < 0:
+            raise self._damaged(f"its conformers attribute is {attrs['conformers']}, "
+                                "less than 0")
+        self._rows = self._row_counts()
+        self._committed()           # counts within the rows
+
+    def _row_counts(self) -> tuple:
+        """(conformer rows, error rows) every column of each group holds (the optional
+        ones may be shorter): what the committed counts cannot exceed."""
+        return tuple(min(self._file[f"{group}/{f}"].shape[0] for f in fields)
+                     for group, fields in (("conformers", _CONFORMER_FIELDS),
+                                           ("errors", _ERROR_FIELDS)))
 
     # -- what the file says
     @property
@@ -319,11 +383,11 @@ class Library:
 
     @property
     def options(self) -> dict:
-        return json.loads(self._file.attrs["options"])
+        return dict(self._options)      # read and checked on opening (_check)
 
     @property
     def conformers(self) -> int:
-        return int(self._file.attrs.get("conformers", 0))
+        return self._whole_number("conformers", 0)
 
     @property
     def surfalign_version(self) -> str:
@@ -366,8 +430,16 @@ class Library:
         if not self._file:
             raise LibraryError(f"{self.path}: the library is closed (use it inside its "
                                "`with` block, or open it again)")
-        c = self._file["meta/committed"][()]
-        return int(c[0]), int(c[1])
+        with self._reading():
+            n, m = (int(v) for v in self._file["meta/committed"][()])
+            if not (0 <= n <= self._rows[0] and 0 <= m <= self._rows[1]):
+                self._rows = self._row_counts()     # a writer appended rows since
+        if n < 0 or m < 0:
+            raise self._damaged(f"its committed row counts [{n}, {m}] are negative")
+        if n > self._rows[0] or m > self._rows[1]:
+            raise self._damaged(f"its committed row counts [{n}, {m}] exceed its rows "
+                                f"({self._rows[0]} conformers, {self._rows[1]} errors)")
+        return n, m
 
     def __len__(self) -> int:
         """Conformers stored (complete rows)."""
@@ -422,7 +494,8 @@ class Library:
                            n_points=int(cols["n_points"][k]),
                            seconds=float(cols["seconds"][k]),
                            checksum=int(checksums[k]) if k < len(checksums) else None,
-                           properties=properties[k] if k < len(properties) else "")
+                           properties=properties[k] if k < len(properties) else "",
+                           library=self.path)
                 for k in range(stop - start)]
 
     def molecule_bounds(self, size: int) -> Iterator[tuple]:
@@ -431,7 +504,8 @@ class Library:
         n = len(self)
         if not n:
             return
-        first = np.flatnonzero(np.asarray(self._file["conformers/conformer"][:n]) == 0)
+        with self._reading():
+            first = np.flatnonzero(np.asarray(self._file["conformers/conformer"][:n]) == 0)
         starts = list(first) + [n]
         begin = 0
         for k in range(1, len(starts)):
@@ -497,8 +571,9 @@ class Library:
         if not n:
             return []
         g = self._file["errors"]
-        src, names, msgs = (_read_strings(g[f][:n]) for f in ("source", "name", "message"))
-        idx = g["index"][:n]
+        with self._reading():
+            src, names, msgs = (_read_strings(g[f][:n]) for f in ("source", "name", "message"))
+            idx = g["index"][:n]
         return [RecordError(src[k], int(idx[k]), names[k] or None, msgs[k])
                 for k in range(n)]
 
@@ -562,6 +637,11 @@ class Library:
         what a resumed run does not prepare again."""
         out = set()
         n, m = self._committed()
+        with self._reading():
+            self._done(out, n, m)
+        return out
+
+    def _done(self, out: set, n: int, m: int) -> None:
         if n:
             g = self._file["conformers"]
             out.update(zip(_read_strings(g["source"][:n]), (int(v) for v in g["index"][:n])))
@@ -571,7 +651,6 @@ class Library:
         if m:
             g = self._file["errors"]
             out.update(zip(_read_strings(g["source"][:m]), (int(v) for v in g["index"][:m])))
-        return out
 
     def __repr__(self) -> str:
         if not self._file:                  # closed: h5py's File is false then
@@ -1039,7 +1118,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     command line's says what was done to the records). Returns counts: molecules,
     conformers, errors, skipped (records already in the file), and what the file then
     holds, stored_conformers and stored_errors (a resumed run's errors from before). A
-    file the call created that would hold no molecule is removed (nothing written).
+    file the call created that would hold no molecule is removed (nothing written),
+    also when the call stops with an error; one that existed before it never is.
 
     `inputs` may instead be one .surf library (input_library): its stored conformers
     are prepared again, with this surfalign and these options, from their mol blocks as
@@ -1115,65 +1195,74 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
     if not again and not append:
         refuse_new_inputs(output, inputs, front_end)
     created = not os.path.exists(output)
-    # A .surf input is opened once, before the output is created (a file that is no
-    # library stops the run there), and read for its conformers, rows and errors.
-    with (Library(again) if again else contextlib.nullcontext()) as old, \
-            LibraryWriter(output, fingerprint, opts,
-                          conformers if old is None else old.conformers) as writer:
-        if progress and old is not None:
-            total = len(old)
-        done = writer.done()
-        batch = []
-        ended = []      # sources read to their end whose rows may not be committed yet
+    opened = False      # the output opened by this call's writer, not another's
+    held = 0            # conformers the output holds (committed)
+    try:
+        # A .surf input is opened once, before the output is created (a file that is no
+        # library stops the run there), and read for its conformers, rows and errors.
+        with (Library(again) if again else contextlib.nullcontext()) as old, \
+                LibraryWriter(output, fingerprint, opts,
+                              conformers if old is None else old.conformers) as writer:
+            opened = True
+            if progress and old is not None:
+                total = len(old)
+            done = writer.done()
+            batch = []
+            ended = []      # sources read to their end whose rows may not be committed yet
 
-        def flush():
-            nonlocal done_records
-            # conformers is 0 for a .surf input (input_library refuses any other)
-            rows, errors = prepare_groups(batch, conformers, threads, opts, on_note)
-            writer.append(rows, [e for e in errors if e.index is not None])
-            # the groups taken by now hold every molecule of the files ended
-            writer.mark_sources(ended=ended)
-            ended.clear()
-            failed(errors)
-            counts["conformers"] += len(rows)
-            counts["molecules"] += len({(r.source, r.molecule) for r in rows})
-            done_records += sum(g.n_records for g in batch)
-            batch.clear()
-            if progress:
-                progress(done_records, total)
+            def flush():
+                nonlocal done_records, held
+                # conformers is 0 for a .surf input (input_library refuses any other)
+                rows, errors = prepare_groups(batch, conformers, threads, opts, on_note)
+                writer.append(rows, [e for e in errors if e.index is not None])
+                held = len(writer)
+                # the groups taken by now hold every molecule of the files ended
+                writer.mark_sources(ended=ended)
+                ended.clear()
+                failed(errors)
+                counts["conformers"] += len(rows)
+                counts["molecules"] += len({(r.source, r.molecule) for r in rows})
+                done_records += sum(g.n_records for g in batch)
+                batch.clear()
+                if progress:
+                    progress(done_records, total)
 
-        for group in groups():
-            if group.errors and not group.molecules and \
-                    all(e.index is None for e in group.errors):
-                failed(group.errors)        # the file as a whole
-                continue
-            if (group.source, group.index) in done:
-                counts["skipped"] += group.n_records
-                done_records += group.n_records
-                continue
-            batch.append(group)
-            if len(batch) >= chunk:
+            for group in groups():
+                if group.errors and not group.molecules and \
+                        all(e.index is None for e in group.errors):
+                    failed(group.errors)        # the file as a whole
+                    continue
+                if (group.source, group.index) in done:
+                    counts["skipped"] += group.n_records
+                    done_records += group.n_records
+                    continue
+                batch.append(group)
+                if len(batch) >= chunk:
+                    flush()
+            if batch:
                 flush()
-        if batch:
-            flush()
-        writer.mark_sources(ended=ended)
-        if old is not None:
-            # its conformers all prepared again: the new library says of their sources
-            # what the old one said
-            marks = old.sources_read()
-            writer.mark_sources(begun=[s for s, read in marks.items() if not read],
-                                ended=[s for s, read in marks.items() if read])
-            # the old library's errors, last: once carried (a resumed run finds them
-            # among the file's errors) they are neither stored nor reported again
-            have = {(e.source, e.index) for e in writer.errors()}
-            carried = [e for e in old.errors() if (e.source, e.index) not in have]
-            writer.append([], carried)
-            failed(carried)
-        counts["stored_conformers"] = len(writer)
-        counts["stored_errors"] = writer.n_errors
-    if created and not counts["stored_conformers"]:
-        # a file this call created that holds no molecule (only errors, or nothing) is
-        # removed: nothing readable writes nothing, and a second call, say with
-        # embed=True, is then not a continuation that skips those records as stored
-        os.remove(output)
+            writer.mark_sources(ended=ended)
+            if old is not None:
+                # its conformers all prepared again: the new library says of their sources
+                # what the old one said
+                marks = old.sources_read()
+                writer.mark_sources(begun=[s for s, read in marks.items() if not read],
+                                    ended=[s for s, read in marks.items() if read])
+                # the old library's errors, last: once carried (a resumed run finds them
+                # among the file's errors) they are neither stored nor reported again
+                have = {(e.source, e.index) for e in writer.errors()}
+                carried = [e for e in old.errors() if (e.source, e.index) not in have]
+                writer.append([], carried)
+                failed(carried)
+            counts["stored_conformers"] = held = len(writer)
+            counts["stored_errors"] = writer.n_errors
+    finally:
+        if created and opened and not held:
+            # a file this call created that holds no molecule (only errors, or nothing)
+            # is removed, at the end or when the run stops with an error: nothing
+            # readable writes nothing, nothing half-written is left, and a second call,
+            # say with embed=True, is then not a continuation that skips those records
+            # as stored. A library that existed before the call is never removed.
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(output)
     return counts
