@@ -192,8 +192,9 @@ def test_demo_overwrite_with_a_directory_at_an_output_path_was_an_internal_error
 def test_readme_demo_output_was_stale(tmp_path):
     """The README showed the demo's output of an earlier version (tversky 0.903, the
     screen's scores a few hundredths off): its block is checked against a run, the
-    scores to 0.01 (another CPU's vector units may round otherwise), names and ranks
-    exactly; the seconds are the machine's."""
+    scores to 0.01 and the matched pairs to 3 (another CPU's vector units may round
+    otherwise), the names of the ranks it shows exactly (they lie 0.01 or more apart);
+    the seconds are the machine's."""
     import re
     from conftest import REPO
     readme = (REPO / "README.md").read_text(encoding="utf-8")
@@ -213,7 +214,7 @@ def test_readme_demo_output_was_stale(tmp_path):
         return out
     shown, measured = rows(block), rows(proc.stdout)
     assert "core" in shown and len(shown) >= 7, block
-    assert shown["core"][3] == measured["core"][3]                  # matched pairs
+    assert abs(shown["core"][3] - measured["core"][3]) <= 3          # matched pairs
     assert shown["core"][:3] == pytest.approx(measured["core"][:3], abs=0.01)
     assert shown["core"][4] == pytest.approx(measured["core"][4], abs=0.02)
     for rank, (name, similarity, tversky) in ((k, v) for k, v in shown.items()

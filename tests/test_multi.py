@@ -383,7 +383,7 @@ def test_multi_pictures_did_not_tell_the_outliers_apart(result):
     from surfalign.style import OUTLIER_CARBON
     least = result.least_consistent()
     others = [k for k in range(len(result.molecules)) if k != result.pivot]
-    assert len(least) == min(3, len(others) - 2) == 2
+    assert len(least) == 2                  # 4 others: two picked out, two left cyan
     scores = [result.molecules[k].score_to_consensus for k in others]
     assert [result.molecules[k].score_to_consensus for k in least] == sorted(scores)[:2]
     fig = multi_figure(result, width=600)

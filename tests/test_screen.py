@@ -3189,3 +3189,36 @@ def test_a_damaged_row_was_said_of_its_source_file_not_of_its_library(tiny_surf,
     # prepared again, the row is its record's error, said of the library too
     proc = run_surfalign("prepare", damaged, "-o", tmp_path / "new.surf", "--quiet")
     assert f"in the library {damaged} does not read back" in proc.stderr, proc.stderr
+
+
+def test_append_marks_of_a_respelled_resume_an_old_library_and_a_missing_file(
+        tmp_path, monkeypatch):
+    """The review of the --append change: a run interrupted before b.smi and resumed as
+    ./b.smi stored b's rows but left b.smi marked unfinished for ever; a library from
+    before the marks could not be continued by the same command; and a mistyped input
+    was told to --append, then marked as read."""
+    import h5py
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a.smi").write_text("CCO ethanol\nCCN ethylamine\n")
+    (tmp_path / "b.smi").write_text("CCC propane\n")
+    surfalign.prepare_library(["a.smi"], "lib.surf", threads=1)
+    with Library("lib.surf") as lib:
+        fingerprint, options = lib.fingerprint, lib.options
+    with LibraryWriter("lib.surf", fingerprint, options) as writer:
+        writer.mark_sources(begun=["b.smi"])          # as a run stopped before b.smi
+    surfalign.prepare_library(["./a.smi", "./b.smi"], "lib.surf", threads=1)
+    with Library("lib.surf") as lib:
+        assert lib.sources_read() == {"a.smi": True, "b.smi": True}
+        assert lib.unfinished() == []
+        assert [r.source for r in lib.rows()] == ["a.smi", "a.smi", "b.smi"]
+    # a library without the marks: the same command continues it, claiming nothing
+    surfalign.prepare_library(["a.smi"], "old.surf", threads=1)
+    with h5py.File("old.surf", "r+") as f:
+        del f.attrs["sources_read"]
+    proc = run_surfalign("prepare", "a.smi", "b.smi", "-o", "old.surf", "--threads", "1")
+    assert proc.returncode == 0, proc.stderr
+    # a file that does not exist: the reader's error, not --append's advice, no mark
+    proc = run_surfalign("prepare", "a.smi", "typo.smi", "-o", "lib.surf", "--threads", "1")
+    assert "--append" not in proc.stderr and "typo.smi" in proc.stderr, proc.stderr
+    with Library("lib.surf") as lib:
+        assert "typo.smi" not in lib.sources_read()

@@ -52,8 +52,9 @@ def test_screen_table_is_its_scores_csv(screened, tmp_path):
 
 
 def test_screen_table_failed_molecule_is_na_not_zero():
-    """A molecule that failed has no score: its rank, conformer and scores are missing
-    values, which a sort or a mean leaves out, not zeros."""
+    """A molecule that failed has no score: its rank and conformer are missing (<NA>),
+    its scores NaN, which a sort or a mean leaves out, not zeros; no pose is an empty
+    table."""
     hits = [surfalign.Hit(order=0, name="good", source="lib.sdf", index=0, n_conformers=1,
                           conformer=0, query_conformer=0, similarity=0.5, rank=1),
             surfalign.Hit(order=1, name="bad", source="lib.sdf", index=1,
@@ -64,6 +65,7 @@ def test_screen_table_failed_molecule_is_na_not_zero():
     assert frame["conformer"].isna().tolist() == [False, True]
     assert frame["similarity"].mean() == 0.5
     assert frame.loc[1, "error"] == "no radius for element Xe"
+    assert surfalign.to_pandas([]).empty
 
 
 def test_alignment_table_is_its_json_records():

@@ -856,9 +856,9 @@ def _mol2_charges(block: str, mol: Chem.Mol) -> Optional[np.ndarray]:
 
 def _mol2_counts_problem(lines: list) -> Optional[str]:
     """What is wrong with a MOL2 record's counts line (its atoms and bonds), or None.
-    RDKit sizes its tables by these numbers before it reads a line: a count of -1 took
-    it gigabytes in seconds (a fuzzing run's), so one that is no whole number from 0 to
-    the record's own length is refused here."""
+    RDKit sizes its tables by these numbers before it reads a line, and a count of -1
+    has it allocate without bound, so one that is no whole number from 0 to the
+    record's own length is refused here."""
     if len(lines) < 3:
         return None                     # RDKit says what is missing
     for what, text in zip(("atoms", "bonds"), lines[2].split()[:2]):
@@ -1406,8 +1406,9 @@ def _from_rdkit(ctx: _Context, index: int, name: str, mol: Chem.Mol, *,
     hydrogens_added, embedded, stripped = 0, False, None
     if needs_embedding or (flat and ctx.embed):
         mol, stripped = largest_fragment(mol)
-        # the limit before ETKDG, not after: a SMILES of thousands of atoms took it
-        # minutes and gigabytes to embed before the record was refused for its size
+        # the limit before ETKDG, not after: embedding costs more than cubically in the
+        # atoms, so a SMILES far over the limit would be embedded at length only to be
+        # refused for its size
         too_many = _atom_limit(mol.GetNumAtoms() + (sum(a.GetTotalNumHs() for a in
                                                         mol.GetAtoms()) if ctx.add_hs else 0),
                                ctx.max_atoms, ctx.front_end)

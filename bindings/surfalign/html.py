@@ -458,7 +458,7 @@ def multi_figure(result):
     shown = [k for k in range(len(result.molecules))][:MULTI_PAGE_MOLECULES]
     if result.pivot not in shown:
         shown[-1] = result.pivot
-    least = result.least_consistent()
+    least = result.least_consistent(among=MULTI_PAGE_MOLECULES)
     for k in shown:
         m = result.molecules[k]
         carbon = REFERENCE_CARBON if k == result.pivot else \
@@ -522,7 +522,7 @@ def multi_page(result, *, note: Optional[str] = None) -> str:
                          default_height="auto")
     min_support = result.parameters["min_support"]
     rows = []
-    least = result.least_consistent()
+    least = result.least_consistent(among=MULTI_PAGE_MOLECULES)
     for k, m in enumerate(result.molecules):
         n_under = int((_atom_support(result, k) >= min_support - 1e-12).sum())
         label = f"{m.name} (pivot)" if k == result.pivot else \

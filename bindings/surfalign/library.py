@@ -1062,24 +1062,37 @@ def _stored_spelling(path, sources: set, output: str) -> str:
     return path
 
 
-def new_inputs(output: str, inputs) -> List[str]:
-    """The molecule files of `inputs` that the library `output` (if it exists) has never
-    begun reading, neither stored a record of nor been told to read by a run that
-    stopped before them (sources_read): what continuing it would add rather than
-    resume. [] when the file does not exist, holds no source yet, or is no library
-    (the writer says why). A relative path the library knows by another spelling of
-    the same file is not new (_stored_spelling)."""
+def known_sources(lib: "Library") -> set:
+    """The sources a library knows: those it stores a record of (a conformer or an
+    error: the source columns alone are read) and those a run began reading
+    (sources_read). What continuing it resumes rather than adds."""
+    n, m = lib._committed()
+    with lib._reading():
+        stored = {s for group, count in (("conformers", n), ("errors", m)) if count
+                  for s in _read_strings(lib._file[f"{group}/source"][:count])}
+    return stored | set(lib.sources_read())
+
+
+def new_inputs(output: str, inputs) -> tuple:
+    """(the molecule files of `inputs` that the library `output` has never begun reading,
+    the sources it knows: known_sources): what continuing it would add rather than
+    resume. No new input when the file does not exist, is no library (the writer says
+    why), or was written before runs marked what they began (sources_read: such a
+    library claims nothing, and its interrupted run must still continue). An input that
+    does not exist is left to the reader, which says so; a relative path the library
+    knows by another spelling of the same file is not new (_stored_spelling)."""
     if not os.path.exists(output):
-        return []
+        return [], set()
     try:
         with Library(output) as lib:
-            known = {source for source, _ in lib.done()} | set(lib.sources_read())
+            if not lib.sources_read():
+                return [], set()
+            known = known_sources(lib)
     except LibraryError:
-        return []
-    if not known:
-        return []
+        return [], set()
     paths = [os.fspath(p) for p in inputs]
-    return [p for p in paths if _stored_spelling(p, known, output) not in known]
+    return [p for p in paths if os.path.exists(p)
+            and _stored_spelling(p, known, output) not in known], known
 
 
 def refuse_new_inputs(output: str, inputs, front_end: str) -> None:
@@ -1087,11 +1100,10 @@ def refuse_new_inputs(output: str, inputs, front_end: str) -> None:
     holds none of: a mistyped -o would merge two libraries. Adding them is asked for
     (--append, append=True); the message names the front end's own spelling."""
     from .chem import option_advice
-    new = new_inputs(output, inputs)
+    new, known = new_inputs(output, inputs)
     if not new:
         return
-    with Library(output) as lib:
-        known = sorted({source for source, _ in lib.done()} | set(lib.sources_read()))
+    known = sorted(known)
     held = ", ".join(known[:3]) + (f" and {len(known) - 3} more" if len(known) > 3 else "")
     added = new[0] + (f" and {len(new) - 1} more" if len(new) > 1 else "")
     afresh = "--overwrite starts it afresh" if front_end == "cli" else \
@@ -1165,12 +1177,16 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             yield from _library_groups(old)
             return
         stored_sources = {source for source, _ in done}     # every input's, before any
-        paths = [_stored_spelling(p, stored_sources, output) for p in inputs]
+        # spelled as the library knows them, marks included: a resume given ./b.smi
+        # for the b.smi an interrupted run began must end b.smi's mark, not a new one
+        paths = [_stored_spelling(p, stored_sources | set(writer.sources_read()), output)
+                 for p in inputs]
         # every input begun now, each read to its end once its last molecule is
         # committed (flush): a screen of a library whose prepare stopped part way, even
         # before a file's first record, says so, and running the same command again
         # continues it without --append
-        writer.mark_sources(begun=[os.fspath(p) for p in paths])
+        # (a path that does not exist is the reader's error, and no source)
+        writer.mark_sources(begun=[os.fspath(p) for p in paths if os.path.exists(p)])
         for path in paths:
             if stored_sources and path not in stored_sources and on_note and append:
                 # said, because the same molecules in a file of another name would be
@@ -1190,7 +1206,8 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
             yield from conformer_groups((read or read_molecules)(
                 os.fspath(path), add_hs=add_hs, embed=embed, max_atoms=max_atoms,
                 skip=stored), reading)
-            ended.append(os.fspath(path))
+            if os.path.exists(path):
+                ended.append(os.fspath(path))
 
     if not again and not append:
         refuse_new_inputs(output, inputs, front_end)
@@ -1227,18 +1244,25 @@ def prepare_library(inputs, output: str, *, conformers: int = 0, threads: int = 
                 if progress:
                     progress(done_records, total)
 
-            for group in groups():
-                if group.errors and not group.molecules and \
-                        all(e.index is None for e in group.errors):
-                    failed(group.errors)        # the file as a whole
-                    continue
-                if (group.source, group.index) in done:
-                    counts["skipped"] += group.n_records
-                    done_records += group.n_records
-                    continue
-                batch.append(group)
-                if len(batch) >= chunk:
-                    flush()
+            try:
+                for group in groups():
+                    if group.errors and not group.molecules and \
+                            all(e.index is None for e in group.errors):
+                        failed(group.errors)        # the file as a whole
+                        continue
+                    if (group.source, group.index) in done:
+                        counts["skipped"] += group.n_records
+                        done_records += group.n_records
+                        continue
+                    batch.append(group)
+                    if len(batch) >= chunk:
+                        flush()
+            except BaseException:
+                # stopped (Ctrl-C) with nothing waiting to be written: the files ended
+                # so far are committed whole, and say so
+                if not batch:
+                    writer.mark_sources(ended=ended)
+                raise
             if batch:
                 flush()
             writer.mark_sources(ended=ended)

@@ -198,12 +198,14 @@ class MultipleAlignment:
                   if k != self.pivot and m.mean_pair_score is not None]
         return max(others, key=lambda m: m.mean_pair_score, default=None)
 
-    def least_consistent(self) -> List[int]:
+    def least_consistent(self, among: Optional[int] = None) -> List[int]:
         """Indices of the molecules but the pivot of the lowest score_to_consensus,
         lowest first: three, or fewer in a small series so that most are not picked
-        out (the pictures draw them apart). By rank, not by a cut-off: what score is
-        low depends on the series, and what shows them gives the scores."""
-        others = [k for k in range(len(self.molecules)) if k != self.pivot]
+        out (the pictures draw them apart); among: of the first `among` molecules only
+        (those a picture draws). By rank, not by a cut-off: what score is low depends on
+        the series, and what shows them gives the scores."""
+        n_shown = len(self.molecules) if among is None else min(among, len(self.molecules))
+        others = [k for k in range(n_shown) if k != self.pivot]
         n = max(0, min(3, len(others) - 2))
         return sorted(others, key=lambda k: self.molecules[k].score_to_consensus)[:n]
 

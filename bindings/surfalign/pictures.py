@@ -507,7 +507,7 @@ def multi_figure(result, *, width: int = 1800, dpi: int = 100) -> Figure:
                               support_colors(result.point_support, min_support))
     draw_surface(a0, surface, rotation=rotation, colors=rgb, centre=centre)
     shown = result.molecules[:MAX_OVERLAY]
-    least = result.least_consistent()
+    least = result.least_consistent(among=MAX_OVERLAY)
     others = [(sticks(m.prepared.molecule, m.aligned_xyz(),
                       carbon=OUTLIER_CARBON if k in least else PROBE_CARBON), 1.8)
               for k, m in enumerate(shown) if k != result.pivot]

@@ -662,7 +662,8 @@ def _library_items(library, *, chunk: int, errors: list, read=read_molecules,
 
 def stored_key(error: RecordError) -> tuple:
     """What tells a library's stored error among a screen's (Screen.is_stored)."""
-    return (error.source, error.index, error.message)
+    # one_line: a failed molecule's row keeps its error on one line (Hit.error)
+    return (error.source, error.index, one_line(error.message))
 
 
 def _file_groups(records, errors: list) -> Iterator[ConformerGroup]:

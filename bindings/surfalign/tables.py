@@ -51,6 +51,8 @@ def to_pandas(result):
                    "score_to_consensus", "mean_pair_score", "n_pair_scores")
         return _frame(rows, columns)
     items = list(result.hits if isinstance(result, ScreenResult) else result)
+    if not items and not isinstance(result, ScreenResult):
+        return _pandas().DataFrame()        # no pose (align found none): no columns
     if all(isinstance(x, Hit) for x in items):
         return _frame([h.to_dict() for h in items], ("order", *CSV_COLUMNS))
     if all(isinstance(x, Alignment) for x in items):

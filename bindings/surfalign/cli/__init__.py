@@ -15,7 +15,8 @@ from .. import __version__
 from ..chem import rdkit_messages
 from ..files import remove_temporaries
 from . import align, demo, multi, points, prepare, screen, surface
-from ._common import EXIT_USAGE, ArgumentParser, UsageError, check_threads
+from ._common import (EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, ArgumentParser,
+                      UsageError, check_threads)
 
 COMMANDS = (surface, points, align, multi, prepare, screen, demo)
 
@@ -86,10 +87,10 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     except Terminated:
         print("surfalign: terminated", file=sys.stderr)
-        return 128 + signal.SIGTERM
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("surfalign: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:                  # output piped into head and closed
         return 0
     except Exception as e:                   # a bug: one line unless --debug

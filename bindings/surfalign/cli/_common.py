@@ -323,10 +323,21 @@ def print_files(files) -> None:
             print(f"{label + ':':<9} {path}")
 
 
+# The exit statuses of a run stopped by SIGTERM and by Ctrl-C, as the shell reports them.
+EXIT_TERMINATED = 128 + signal.SIGTERM
+EXIT_INTERRUPTED = 130
+
+
 def interrupted_status(e: KeyboardInterrupt) -> int:
-    """The exit status of a run stopped by `e`: 143 for SIGTERM (the command line's
-    Terminated, raised by cli._terminate), 130 for Ctrl-C, as the shell reports them."""
-    return 128 + signal.SIGTERM if type(e).__name__ == "Terminated" else 130
+    """The exit status of a run stopped by `e`: EXIT_TERMINATED for SIGTERM (the
+    command line's Terminated, raised by cli._terminate), EXIT_INTERRUPTED for Ctrl-C."""
+    return EXIT_TERMINATED if type(e).__name__ == "Terminated" else EXIT_INTERRUPTED
+
+
+def interruption(status: int) -> str:
+    """What stopped a run of exit status `status` (interrupted_status), as a summary
+    says it."""
+    return "SIGTERM" if status == EXIT_TERMINATED else "Ctrl-C"
 
 
 @contextlib.contextmanager
@@ -342,8 +353,14 @@ def signals_held():
     try:
         yield
     finally:
-        for s, handler in previous.items():     # None: one set outside Python
-            signal.signal(s, signal.SIG_DFL if handler is None else handler)
+        # blocked while both are restored: signal.signal runs a pending handler first,
+        # and one raising then would leave the other signal on the catcher
+        signal.pthread_sigmask(signal.SIG_BLOCK, kinds)
+        try:
+            for s, handler in previous.items():     # None: one set outside Python
+                signal.signal(s, signal.SIG_DFL if handler is None else handler)
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, kinds)
         if caught:          # delivered again, to the handler it was meant for
             signal.raise_signal(caught[0])
 

@@ -50,8 +50,9 @@ feature. similarity is in [0, 1] and symmetric in form (rank a library against o
 query), but its surface term is measured from the probe's points onto the reference's
 surface only, so aligning B onto A can score a few hundredths from A onto B; tversky
 is probe-weighted (fragment searches; --rank-by-tversky orders the poses by it): with
-the default β = 0.95 it is ROCS's FitTversky (is the probe contained in the reference?),
-with --tversky-probe-weight 0.05 its RefTversky (does the probe contain the reference?).
+the default β (--tversky-probe-weight, near 1) it is ROCS's FitTversky (is the probe
+in the reference?), with --tversky-probe-weight 0.05 its RefTversky (is the reference
+in the probe?).
 Rank by similarity to find molecules like the reference, by tversky to place fragments.
 Every term is in the JSON, and surface_rmsd, the RMS distance d over the points that
 share surface. The paper's score k/min(|P|,|Q|)·exp(−α·rmsd) over the k
@@ -457,7 +458,8 @@ def run(args) -> int:
         written["json"] = args.json
     done = f"{finished} of {len(molecules)} probes" if interrupted else ""
     if args.json != "-" and not args.quiet:
-        _print_summary(reference, rows, written, done)
+        _print_summary(reference, rows, written, done,
+                       by_tversky=bool(getattr(args, "opt_rank_by_tversky", False)))
     if interrupted:
         held = ", ".join("standard output" if path == "-" else path
                          for path in written.values())
@@ -555,9 +557,11 @@ def _row_labels(molecules, width: int = 28) -> list:
     return out
 
 
-def _print_summary(reference, rows, written: dict, interrupted: str = "") -> None:
+def _print_summary(reference, rows, written: dict, interrupted: str = "",
+                   by_tversky: bool = False) -> None:
     """The table of the probes done; interrupted: how many, of a run stopped part way
-    ("3 of 10 probes"), said in its first line."""
+    ("3 of 10 probes"), said in its first line; by_tversky: the poses ranked by tversky
+    (--rank-by-tversky), as the legend under the table says."""
     if not rows:                    # every probe failed: its line on stderr says it all
         return
     stopped = f"; interrupted after {interrupted}" if interrupted else ""
@@ -572,8 +576,11 @@ def _print_summary(reference, rows, written: dict, interrupted: str = "") -> Non
         else:
             print(f"{name[:28]:<28} {n_points:>6} {best.similarity:>7.3f} {best.tversky:>7.3f} "
                   f"{best.score:>7.3f} {best.rmsd:>7.2f} {best.n_matched:>7} {seconds:>8.2f}")
-    print("(simil.: the final score, which ranks; tversky: its probe-weighted form; score: "
-          "the paper's; pt rmsd: Å over the matched surface point pairs, not atoms)")
+    ranks = ("simil.: the final score; tversky: its probe-weighted form, which ranks "
+             "(--rank-by-tversky)") if by_tversky else \
+        "simil.: the final score, which ranks; tversky: its probe-weighted form"
+    print(f"({ranks}; score: the paper's; pt rmsd: Å over the matched surface point pairs, "
+          "not atoms)")
     files = [("aligned", written.get("-o")), ("page", written.get("html")),
              ("picture", written.get("png")), ("points", written.get("--points-csv")),
              ("meshes", written.get("--ply-dir")), ("record", written.get("json"))]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import signal
 import sys
 import zlib
 
@@ -18,7 +17,7 @@ from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, SDF
                       Reporter, UsageError,
                       add_reading_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options, check_outputs,
-                      counted, errors_above, interrupted_status,
+                      counted, errors_above, interrupted_status, interruption,
                       need_file_names, noted_reader, one_line, positive_int,
                       preparation_options, thread_option, whole_number)
 from .align import add_matching_options, engine_options
@@ -300,8 +299,7 @@ def run(args) -> int:
     if stream:
         stream.remove()
     # what stopped the run, as the summary and the stderr line say it
-    by = ("SIGTERM" if interrupted == 128 + signal.SIGTERM else "Ctrl-C") if interrupted \
-        else ""
+    by = interruption(interrupted) if interrupted else ""
     if not args.quiet:
         _print_summary(result, written, screen, by)
     if interrupted:
