@@ -3222,3 +3222,26 @@ def test_append_marks_of_a_respelled_resume_an_old_library_and_a_missing_file(
     assert "--append" not in proc.stderr and "typo.smi" in proc.stderr, proc.stderr
     with Library("lib.surf") as lib:
         assert "typo.smi" not in lib.sources_read()
+
+
+def test_scores_to_standard_output_were_refused(files, tmp_path):
+    """`screen Q LIB --scores -` was refused ("needs a file name, not '-'") where
+    `--json -` works elsewhere: the ranked rows now go to standard output at the end,
+    alone (no summary), the same rows as SCORES.csv, and no .partial file is made."""
+    import csv
+    import io
+    scores = tmp_path / "scores.csv"
+    to_file = run_surfalign("screen", files["query"], files["surf"], "--scores", scores,
+                            "--threads", "1")
+    assert to_file.returncode == 0, to_file.stderr
+    proc = subprocess.run([*surfalign_command(), "screen", str(files["query"]),
+                           str(files["surf"]), "--scores", "-", "--threads", "1"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = list(csv.reader(io.StringIO(proc.stdout)))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    with open(scores, newline="") as f:
+        expected = list(csv.reader(f))
+    drop = CSV_COLUMNS.index("seconds")
+    assert [r[:drop] for r in rows] == [r[:drop] for r in expected]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scores.csv"]

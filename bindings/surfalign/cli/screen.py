@@ -89,7 +89,8 @@ def add_parser(subparsers, common: argparse.ArgumentParser) -> None:
                    help="write the best poses of the top molecules, ranked, as SDF "
                         "(default: none)")
     p.add_argument("--scores", metavar="SCORES.csv",
-                   help="write one row per library molecule, ranked (default: none)")
+                   help="write one row per library molecule, ranked ('-': standard "
+                        "output, at the end, with no summary; default: none)")
     p.add_argument("--top", type=whole_number(0), default=DEFAULT_TOP, metavar="N",
                    help=f"poses written to HITS.sdf (default {DEFAULT_TOP})")
     p.add_argument("--conformers", type=whole_number(0, MAX_CONFORMERS), default=0,
@@ -157,11 +158,18 @@ def _holds_more_molecules(path: str) -> bool:
 
 
 def write_scores(path: str, result) -> None:
-    """SCORES.csv: a row per molecule of the ScreenResult, in its order."""
-    with AtomicFile(path, newline="") as f:
-        writer = csv.writer(f.file)
+    """SCORES.csv: a row per molecule of the ScreenResult, in its order ('-': standard
+    output)."""
+    def rows(file) -> None:
+        writer = csv.writer(file)
         writer.writerow(CSV_COLUMNS)
         writer.writerows(h.csv_row() for h in result.hits)
+    if path == "-":
+        rows(sys.stdout)
+        sys.stdout.flush()
+        return
+    with AtomicFile(path, newline="") as f:
+        rows(f.file)
 
 
 def write_hits(path: str, result, top: int, reporter=None) -> bool:
@@ -191,8 +199,9 @@ def _write_outputs(args, result, reporter=None) -> dict:
 
 
 def run(args) -> int:
-    partial = args.scores + ".partial" if args.scores else None
-    need_file_names(("-o", args.out), ("--scores", args.scores))
+    # to standard output the ranked rows go at the end: no file streams them meanwhile
+    partial = args.scores + ".partial" if args.scores and args.scores != "-" else None
+    need_file_names(("-o", args.out))
     if args.out and args.top == 0:
         raise UsageError(f"-o {args.out} with --top 0 would hold no pose: give --top N "
                          "(N >= 1), or leave -o out for the scores alone")
@@ -300,11 +309,12 @@ def run(args) -> int:
         stream.remove()
     # what stopped the run, as the summary and the stderr line say it
     by = interruption(interrupted) if interrupted else ""
-    if not args.quiet:
+    if not args.quiet and args.scores != "-":   # stdout holds the CSV alone
         _print_summary(result, written, screen, by)
     if interrupted:
         # SCORES.csv keeps its columns (other tools read it): this line says it is partial
-        held = " and ".join(written.values())
+        held = " and ".join("standard output" if path == "-" else path
+                            for path in written.values())
         print(f"surfalign screen: interrupted after {len(result.hits)} library molecules; "
               f"{held or 'no output'} {'hold' if len(written) > 1 else 'holds'} only "
               "those, ranked (the rest of the library was not screened)", file=sys.stderr)
