@@ -479,6 +479,15 @@ class Alignment:
         It is the Mol given to prepare() if there was one (its conformer used for the
         surface, moved), else the Molecule's Mol (with the hydrogens the reader added),
         else a Mol of bare atoms for PQR/XYZR input."""
+        mol = self.placed_mol()
+        for key, value in self.sd_properties(reference_name).items():
+            mol.SetProp(key, value)
+        return mol
+
+    def placed_mol(self):
+        """aligned_mol() without this pose's scores: the probe moved into the reference
+        frame, without any surfalign_ SD property (what a caller that gives it scores
+        of its own starts from, as MultiMolecule.aligned_mol)."""
         from rdkit import Chem
         from rdkit.Geometry import Point3D
         src = self.probe.source_mol
@@ -500,10 +509,7 @@ class Alignment:
         for i, (x, y, z) in enumerate(xyz):
             conf.SetAtomPosition(i, Point3D(float(x), float(y), float(z)))
         mol.SetProp("_Name", self.probe.name)
-        without_surfalign_properties(mol)
-        for key, value in self.sd_properties(reference_name).items():
-            mol.SetProp(key, value)
-        return mol
+        return without_surfalign_properties(mol)
 
     def to_dict(self, matched: bool = True) -> dict:
         """The record of the CLI's JSON: which probe onto which reference (the name,

@@ -345,7 +345,8 @@ class Library:
             missing = [f for f in fields if f"{group}/{f}" not in self._file]
             if missing:
                 raise LibraryError(f"{self.path}: damaged library: no {group}/{missing[0]}")
-        # checked once here, so that what reads them later (every front end) need not
+        # checked once here, so that what reads them later (every front end) can trust
+        # them: damage is said here, naming the file, not as an error of whatever reads
         committed = self._file.get("meta/committed")
         if committed is None:
             raise self._damaged("it has no meta/committed (its committed row counts)")
@@ -638,19 +639,27 @@ class Library:
         out = set()
         n, m = self._committed()
         with self._reading():
-            self._done(out, n, m)
+            if n:
+                g = self._file["conformers"]
+                sources = _read_strings(g["source"][:n])
+                out.update(zip(sources, (int(v) for v in g["index"][:n])))
+                # a molecule's conformers (generated) share its first record's index
+                out.update(zip(sources, (int(v) for v in g["molecule"][:n])))
+            if m:
+                g = self._file["errors"]
+                out.update(zip(_read_strings(g["source"][:m]),
+                               (int(v) for v in g["index"][:m])))
         return out
 
-    def _done(self, out: set, n: int, m: int) -> None:
-        if n:
-            g = self._file["conformers"]
-            out.update(zip(_read_strings(g["source"][:n]), (int(v) for v in g["index"][:n])))
-            # a molecule's conformers (generated) share its first record's index
-            out.update(zip(_read_strings(g["source"][:n]),
-                           (int(v) for v in g["molecule"][:n])))
-        if m:
-            g = self._file["errors"]
-            out.update(zip(_read_strings(g["source"][:m]), (int(v) for v in g["index"][:m])))
+    def known_sources(self) -> set:
+        """The sources the library knows: those it stores a record of (a conformer or an
+        error: the source columns alone are read) and those a run began reading
+        (sources_read). What continuing it resumes rather than adds."""
+        n, m = self._committed()
+        with self._reading():
+            stored = {s for group, count in (("conformers", n), ("errors", m)) if count
+                      for s in _read_strings(self._file[f"{group}/source"][:count])}
+        return stored | set(self.sources_read())
 
     def __repr__(self) -> str:
         if not self._file:                  # closed: h5py's File is false then
@@ -1062,20 +1071,9 @@ def _stored_spelling(path, sources: set, output: str) -> str:
     return path
 
 
-def known_sources(lib: "Library") -> set:
-    """The sources a library knows: those it stores a record of (a conformer or an
-    error: the source columns alone are read) and those a run began reading
-    (sources_read). What continuing it resumes rather than adds."""
-    n, m = lib._committed()
-    with lib._reading():
-        stored = {s for group, count in (("conformers", n), ("errors", m)) if count
-                  for s in _read_strings(lib._file[f"{group}/source"][:count])}
-    return stored | set(lib.sources_read())
-
-
 def new_inputs(output: str, inputs) -> tuple:
     """(the molecule files of `inputs` that the library `output` has never begun reading,
-    the sources it knows: known_sources): what continuing it would add rather than
+    the sources it knows: Library.known_sources): what continuing it would add rather than
     resume. No new input when the file does not exist, is no library (the writer says
     why), or was written before runs marked what they began (sources_read: such a
     library claims nothing, and its interrupted run must still continue). An input that
@@ -1087,7 +1085,7 @@ def new_inputs(output: str, inputs) -> tuple:
         with Library(output) as lib:
             if not lib.sources_read():
                 return [], set()
-            known = known_sources(lib)
+            known = lib.known_sources()
     except LibraryError:
         return [], set()
     paths = [os.fspath(p) for p in inputs]

@@ -147,9 +147,8 @@ class MultiMolecule:
         as the SD properties `surfalign multi -o` writes: surfalign_pivot,
         _score_to_pivot, _score_to_consensus, _mean_pair_score (none without a pair)
         and _n_pair_scores (MultipleAlignment.aligned_mol adds the regions' atoms)."""
-        from .align import without_surfalign_properties
-        # its pose's own onto the pivot (Alignment.sd_properties) are not the series'
-        mol = without_surfalign_properties(self.alignment.aligned_mol())
+        # not its pose's own scores onto the pivot (Alignment.aligned_mol): the series'
+        mol = self.alignment.placed_mol()
         mol.SetProp("surfalign_pivot", self.alignment.reference.name)
         mol.SetProp("surfalign_score_to_pivot", f"{self.score_to_pivot:.6f}")
         mol.SetProp("surfalign_score_to_consensus", f"{self.score_to_consensus:.6f}")

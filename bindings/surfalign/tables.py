@@ -60,7 +60,7 @@ def to_pandas(result):
         return _frame(rows, ["rank", *(k for k in rows[0] if k not in ("rank", "transform"))])
     kinds = sorted({type(x).__name__ for x in items})
     raise TypeError("to_pandas takes a ScreenResult, a MultipleAlignment or a list of "
-                    f"Alignment or Hit objects, not {', '.join(kinds) or 'nothing'}")
+                    f"Alignment or Hit objects, not {', '.join(kinds)}")
 
 
 __all__ = ["to_pandas"]

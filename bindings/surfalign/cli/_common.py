@@ -313,6 +313,11 @@ def planned_files(directory: Optional[str], suffix: str, names, overwrite: bool,
     return paths
 
 
+def output_name(path: str) -> str:
+    """An output as a message names it: '-' is standard output."""
+    return "standard output" if path == "-" else path
+
+
 def print_files(files) -> None:
     """The end of a summary: the files a run wrote, `label: path` per line, (label,
     path) pairs with path None left out, after a blank line (none written: nothing)."""

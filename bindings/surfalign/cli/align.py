@@ -18,7 +18,8 @@ from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, HTML_EXTENSIONS
                       add_surface_options,
                       add_threads_option, cannot_write, check_outputs, counted, error_record,
                       in_order, interrupted_status, need_file_names, no_readable_input,
-                      one_line, planned_files, positive_int, preparation_options, print_files,
+                      one_line, output_name, planned_files, positive_int, preparation_options,
+                      print_files,
                       read_inputs, refuse_repeated_inputs,
                       read_records, reading_options, record_messages,
                       signals_held, where_of,
@@ -459,10 +460,9 @@ def run(args) -> int:
     done = f"{finished} of {len(molecules)} probes" if interrupted else ""
     if args.json != "-" and not args.quiet:
         _print_summary(reference, rows, written, done,
-                       by_tversky=bool(getattr(args, "opt_rank_by_tversky", False)))
+                       by_tversky=bool(args.opt_rank_by_tversky))
     if interrupted:
-        held = ", ".join("standard output" if path == "-" else path
-                         for path in written.values())
+        held = ", ".join(map(output_name, written.values()))
         print(f"surfalign align: interrupted after {done}; "
               + (f"the outputs hold those: {held}" if held else "no output holds a pose"),
               file=sys.stderr)

@@ -18,7 +18,7 @@ from ._common import (CSV_EXTENSIONS, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, SDF
                       add_reading_options, add_spacing_option, add_surface_hydrogens_option,
                       add_surface_options, check_outputs,
                       counted, errors_above, interrupted_status, interruption,
-                      need_file_names, noted_reader, one_line, positive_int,
+                      need_file_names, noted_reader, one_line, output_name, positive_int,
                       preparation_options, thread_option, whole_number)
 from .align import add_matching_options, engine_options
 
@@ -313,8 +313,7 @@ def run(args) -> int:
         _print_summary(result, written, screen, by)
     if interrupted:
         # SCORES.csv keeps its columns (other tools read it): this line says it is partial
-        held = " and ".join("standard output" if path == "-" else path
-                            for path in written.values())
+        held = " and ".join(map(output_name, written.values()))
         print(f"surfalign screen: interrupted after {len(result.hits)} library molecules; "
               f"{held or 'no output'} {'hold' if len(written) > 1 else 'holds'} only "
               "those, ranked (the rest of the library was not screened)", file=sys.stderr)
